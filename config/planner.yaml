@@ -1,0 +1,51 @@
+# I-ProMP planner parameters, in the ROS 2 parameter-file format.
+#
+# This file is the one place for the arm's geometry and limits, the gripper's radii and the planner's
+# settings: the ROS-free core (iprompt_ros.params.PlannerParams.default()), the planner node and the
+# simulation all read it. Nested keys become dotted ROS parameter names (arm.link1_length, ...).
+# Lengths in metres, angles in radians, times in seconds, frame: the arm base (READING.md).
+/**:
+  ros__parameters:
+    frame_id: arm_base
+    arm:
+      # SCARA PRR: prismatic z, then two revolute joints about z (authors' ROS 1 code).
+      joint_names: [scara_z_joint, scara_shoulder_joint, scara_elbow_joint]
+      link1_length: 0.210
+      link2_length: 0.1407
+      gripper_length: 0.0893          # continues link 2 to the gripper frame
+      base_offset: [0.0, 0.0, 0.0]    # gripper frame at q = 0, minus the link terms
+      position_min: [0.0, 0.0, 0.0]
+      position_max: [0.51, 3.141592653589793, 3.141592653589793]
+      velocity_max: [0.5, 2.0, 2.0]
+      acceleration_max: [2.0, 8.0, 8.0]
+      elbow: 1                        # +1: elbow joint angle >= 0 branch, -1: the mirror branch
+      home_position: [0.0, 0.22, 0.12]  # Cartesian start of the first pick
+    gripper:
+      opening_radius: 0.03            # r_g_max
+      fruit_radius_max: 0.015         # r_f_max
+    promp:
+      duration: 1.0                   # T
+      switch_time: 0.85               # t1, MP1 -> MP2
+      mp1_n_basis: 4
+      mp1_width: 0.02                 # h of exp(-(z - c)^2 / (2 h)), phase units squared
+      mp2_n_basis: 5
+      mp2_width: 0.02
+      mp2_grow_basis: true            # at least one MP2 basis function per via-point (false: the paper's 5)
+      regularisation: 1.0e-9          # lambda of Eq. (3)
+      weight_prior_variance: 1.0e-4   # added to Sigma_w's diagonal, see docs/reading.md
+      n_steps: 100                    # samples of the planned path over [0, T]
+      desired_variance: 1.0e-8        # Sigma_x* at start, p_bs, below-target and target
+      push_variance: 1.0e-8           # Sigma_x* at the pushing via-points
+      approach_offset: 0.1            # p_bs = p_ts - [0, 0, approach_offset]
+      below_target_margin: 0.001      # below-target point: r_f_max + margin under p_ts
+    demos:
+      n_nominal: 10
+      n_samples: 10
+      end_std: 0.001
+      radius: 0.05                    # end points spread around the goal at this distance
+      layout: sphere                  # sphere (all three axes vary) or circle (the paper's, horizontal)
+      seed: 0
+    sip:
+      pushing: true
+      cluster_radius: 0.05            # r of the radius nearest neighbours
+      level_tolerance: 0.015          # |dz| under which two fruits are at quasi-equal level

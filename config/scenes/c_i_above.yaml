@@ -1,0 +1,19 @@
+# C_I, isolated detached stems: the target above two unripe neighbours; one hangs in the gripper's column
+# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+description: 'C_I, isolated detached stems: the target above two unripe neighbours;
+  one hangs in the gripper''s column'
+frame_id: arm_base
+table_top_z: 0.4
+fruits:
+- id: target
+  ripe: true
+  position: [0.0, 0.25, 0.3]
+  stem_root: [0.0, 0.25, 0.4]
+- id: n1
+  ripe: false
+  position: [0.02, 0.25, 0.26]
+  stem_root: [0.02, 0.25, 0.4]
+- id: n2
+  ripe: false
+  position: [-0.038, 0.25, 0.275]
+  stem_root: [-0.038, 0.25, 0.4]

@@ -1,0 +1,18 @@
+# C_II, connected stems (one root): the target below two unripe neighbours
+# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+description: 'C_II, connected stems (one root): the target below two unripe neighbours'
+frame_id: arm_base
+table_top_z: 0.4
+fruits:
+- id: target
+  ripe: true
+  position: [0.0, 0.25, 0.26]
+  stem_root: [0.0, 0.25, 0.4]
+- id: n1
+  ripe: false
+  position: [0.025, 0.25, 0.31]
+  stem_root: [0.0, 0.25, 0.4]
+- id: n2
+  ripe: false
+  position: [-0.02, 0.26, 0.3]
+  stem_root: [0.0, 0.25, 0.4]

@@ -1,0 +1,20 @@
+# C_VI: the target occluded by a stiff inclined stem-fruit on one side and a straight stem-fruit on the other, at one level
+# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+description: 'C_VI: the target occluded by a stiff inclined stem-fruit on one side
+  and a straight stem-fruit on the other, at one level'
+frame_id: arm_base
+table_top_z: 0.4
+fruits:
+- id: target
+  ripe: true
+  position: [0.0, 0.25, 0.3]
+  stem_root: [0.0, 0.25, 0.4]
+- id: n1
+  ripe: false
+  position: [-0.018, 0.25, 0.26]
+  stem_root: [-0.001119, 0.25, 0.4]
+  stiffness: 0.5
+- id: n2
+  ripe: false
+  position: [0.02, 0.25, 0.265]
+  stem_root: [0.02, 0.25, 0.4]

@@ -1,0 +1,16 @@
+# Fig. 7a: the target occluded by one stiff inclined stem and an unripe fruit
+# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+description: 'Fig. 7a: the target occluded by one stiff inclined stem and an unripe
+  fruit'
+frame_id: arm_base
+table_top_z: 0.4
+fruits:
+- id: target
+  ripe: true
+  position: [0.0, 0.25, 0.31]
+  stem_root: [0.0, 0.25, 0.4]
+- id: n1
+  ripe: false
+  position: [-0.015, 0.255, 0.27]
+  stem_root: [-0.001956, 0.255, 0.4]
+  stiffness: 0.5

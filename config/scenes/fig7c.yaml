@@ -1,0 +1,21 @@
+# Fig. 7c: the target occluded by two stiff stem-fruits, one above and one below
+# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+description: 'Fig. 7c: the target occluded by two stiff stem-fruits, one above and
+  one below'
+frame_id: arm_base
+table_top_z: 0.4
+fruits:
+- id: target
+  ripe: true
+  position: [0.0, 0.25, 0.29]
+  stem_root: [0.0, 0.25, 0.4]
+- id: n_above
+  ripe: false
+  position: [0.015, 0.258, 0.325]
+  stem_root: [0.015, 0.258, 0.4]
+  stiffness: 0.5
+- id: n_below
+  ripe: false
+  position: [-0.012, 0.25, 0.255]
+  stem_root: [-0.001833, 0.25, 0.4]
+  stiffness: 0.5

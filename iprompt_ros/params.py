@@ -1,0 +1,275 @@
+"""Planner parameters: typed, range-checked, read from ``config/planner.yaml``.
+
+The YAML file is the single source of every default; the dataclasses here only say what each parameter
+is, its type and its range, so that the core, the ROS nodes (which declare one ROS parameter per field,
+with the description and range below) and the simulation all agree.
+
+Dotted names: a field ``link1_length`` of the ``arm`` group is the ROS parameter ``arm.link1_length``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from iprompt_ros.errors import ParameterError
+from iprompt_ros.resources import config_path
+
+INF = math.inf
+
+
+def _p(description: str, low: float | None = None, high: float | None = None,
+       choices: tuple[Any, ...] | None = None) -> Any:
+    """Declare a parameter field: its description, closed range [low, high] or allowed choices."""
+    return field(metadata={'description': description, 'low': low, 'high': high, 'choices': choices})
+
+
+def _check(group: str, obj: Any) -> None:
+    """Check every field of ``obj`` against its declared range; raise ParameterError naming it."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        name = f'{group}.{f.name}'
+        meta = f.metadata
+        if meta.get('choices') is not None:
+            if value not in meta['choices']:
+                raise ParameterError(f'{name} = {value!r} is not one of {meta["choices"]}')
+            continue
+        values = np.atleast_1d(np.asarray(value))
+        if values.dtype.kind in 'fiu':
+            if not np.all(np.isfinite(values)):
+                raise ParameterError(f'{name} = {value!r} is not finite')
+            if meta.get('low') is not None and np.any(values < meta['low']):
+                raise ParameterError(f'{name} = {value!r} is below its minimum {meta["low"]}')
+            if meta.get('high') is not None and np.any(values > meta['high']):
+                raise ParameterError(f'{name} = {value!r} is above its maximum {meta["high"]}')
+
+
+def _vector(name: str, value: Any, length: int = 3) -> tuple[float, ...]:
+    try:
+        array = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f'{name} must be {length} numbers, got {value!r}') from exc
+    if array.shape != (length,):
+        raise ParameterError(f'{name} must have {length} elements, got {array.size}')
+    return tuple(float(v) for v in array)
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """SCARA PRR arm: prismatic z joint, then shoulder and elbow revolute joints about z."""
+
+    joint_names: tuple[str, str, str] = _p('Names of the z, shoulder and elbow joints')
+    link1_length: float = _p('l1, shoulder to elbow (m)', 1e-3, 10.0)
+    link2_length: float = _p('l2, elbow to wrist (m)', 1e-3, 10.0)
+    gripper_length: float = _p('Wrist to gripper frame, along link 2 (m)', 0.0, 10.0)
+    base_offset: tuple[float, float, float] = _p('Gripper frame at q = 0 minus link terms (m)', -10.0, 10.0)
+    position_min: tuple[float, float, float] = _p('Lower joint limits (m, rad, rad)', -10.0, 10.0)
+    position_max: tuple[float, float, float] = _p('Upper joint limits (m, rad, rad)', -10.0, 10.0)
+    velocity_max: tuple[float, float, float] = _p('Joint speed limits (m/s, rad/s, rad/s)', 1e-6, 100.0)
+    acceleration_max: tuple[float, float, float] = _p('Joint acceleration limits', 1e-6, 1000.0)
+    elbow: int = _p('IK branch: +1 elbow angle >= 0, -1 the mirror', choices=(1, -1))
+    home_position: tuple[float, float, float] = _p('Cartesian start of the first pick (m)', -10.0, 10.0)
+
+    def __post_init__(self) -> None:
+        for name in ('base_offset', 'position_min', 'position_max', 'velocity_max', 'acceleration_max',
+                     'home_position'):
+            object.__setattr__(self, name, _vector(f'arm.{name}', getattr(self, name)))
+        names = tuple(str(n) for n in self.joint_names)
+        if len(names) != 3 or len(set(names)) != 3 or not all(names):
+            raise ParameterError(f'arm.joint_names must be 3 distinct names, got {self.joint_names!r}')
+        object.__setattr__(self, 'joint_names', names)
+        _check('arm', self)
+        if np.any(np.asarray(self.position_min) >= np.asarray(self.position_max)):
+            raise ParameterError(f'arm.position_min {self.position_min} must be below '
+                                 f'arm.position_max {self.position_max} for every joint')
+
+
+@dataclass(frozen=True)
+class GripperParams:
+    """Funnel gripper, swallowing a fruit from below."""
+
+    opening_radius: float = _p('r_g_max, radius of the funnel opening (m)', 1e-4, 1.0)
+    fruit_radius_max: float = _p('r_f_max, largest fruit radius (m)', 1e-4, 1.0)
+
+    def __post_init__(self) -> None:
+        _check('gripper', self)
+
+
+@dataclass(frozen=True)
+class ProMPParams:
+    """The two-phase ProMP: MP1 (reach) over [0, t1), MP2 (push and pick) over [t1, T]."""
+
+    duration: float = _p('T, duration of the demonstrations (s)', 1e-3, 100.0)
+    switch_time: float = _p('t1, time where MP1 hands over to MP2 at p_bs (s)', 0.0, 100.0)
+    mp1_n_basis: int = _p('Basis functions of MP1', 2, 50)
+    mp1_width: float = _p('Width h of the MP1 Gaussian basis (phase^2)', 1e-6, 10.0)
+    mp2_n_basis: int = _p('Basis functions of MP2', 2, 50)
+    mp2_width: float = _p('Width h of the MP2 Gaussian basis (phase^2)', 1e-6, 10.0)
+    mp2_grow_basis: bool = _p('Give MP2 at least one basis function per via-point', choices=(True, False))
+    regularisation: float = _p('lambda of Eq. (3)', 0.0, 1.0)
+    weight_prior_variance: float = _p('Added to the diagonal of the learnt Sigma_w (m^2)', 0.0, 1.0)
+    n_steps: int = _p('Samples of the planned path over [0, T]', 10, 100000)
+    desired_variance: float = _p('Sigma_x* at start, p_bs, below-target and target (m^2)', 1e-14, 1.0)
+    push_variance: float = _p('Sigma_x* at the pushing via-points (m^2)', 1e-14, 1.0)
+    approach_offset: float = _p('p_bs = p_ts - [0, 0, offset] (m)', 1e-3, 1.0)
+    below_target_margin: float = _p('Extra clearance of the below-target point (m)', 0.0, 0.1)
+
+    def __post_init__(self) -> None:
+        for name in ('mp1_n_basis', 'mp2_n_basis', 'n_steps'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not float(value).is_integer():
+                raise ParameterError(f'promp.{name} must be an integer, got {value!r}')
+            object.__setattr__(self, name, int(value))
+        _check('promp', self)
+        if not 0.0 < self.switch_time < self.duration:
+            raise ParameterError(f'promp.switch_time t1 = {self.switch_time} must lie in (0, T) with '
+                                 f'T = promp.duration = {self.duration}')
+
+
+@dataclass(frozen=True)
+class DemoParams:
+    """Synthetic demonstrations (Sect. III): nominal paths and their noisy samples."""
+
+    n_nominal: int = _p('Nominal paths, one per end point', 1, 1000)
+    n_samples: int = _p('Noisy samples of each nominal path', 1, 1000)
+    end_std: float = _p('Std of a sample end point about its nominal end (m)', 0.0, 1.0)
+    radius: float = _p('Distance of the nominal end points from the goal (m)', 1e-4, 1.0)
+    layout: str = _p('End points on a sphere or on the paper\'s horizontal circle',
+                     choices=('sphere', 'circle'))
+    seed: int = _p('Seed of the end-point noise', 0, 2**31 - 1)
+
+    def __post_init__(self) -> None:
+        _check('demos', self)
+
+
+@dataclass(frozen=True)
+class SIPParams:
+    """Stochastically-driven Interactive Planner (Algorithm 1)."""
+
+    pushing: bool = _p('Plan pushes (false: condition only at start, p_bs and target)',
+                       choices=(True, False))
+    cluster_radius: float = _p('r of the radius nearest neighbours search (m)', 1e-4, 10.0)
+    level_tolerance: float = _p('|dz| below which two fruits are at quasi-equal level (m)', 0.0, 1.0)
+
+    def __post_init__(self) -> None:
+        _check('sip', self)
+
+
+GROUPS: dict[str, type] = {'arm': ArmParams, 'gripper': GripperParams, 'promp': ProMPParams,
+                           'demos': DemoParams, 'sip': SIPParams}
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Every parameter of the planner, grouped as in ``config/planner.yaml``."""
+
+    arm: ArmParams
+    gripper: GripperParams
+    promp: ProMPParams
+    demos: DemoParams
+    sip: SIPParams
+    frame_id: str = 'arm_base'
+
+    @classmethod
+    def default(cls) -> 'PlannerParams':
+        """The parameters of the bundled ``config/planner.yaml``."""
+        return cls.from_yaml(config_path('planner.yaml'))
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, node_name: str = 'planner_node') -> 'PlannerParams':
+        """Read a ROS 2 parameter file (``/**`` and ``node_name`` sections, later ones win)."""
+        return cls.from_flat(load_parameter_file(path, node_name))
+
+    @classmethod
+    def from_flat(cls, flat: Mapping[str, Any], base: 'PlannerParams | None' = None) -> 'PlannerParams':
+        """Build from dotted names; names missing from ``flat`` come from ``base``."""
+        known = {f'{group}.{f.name}' for group, kind in GROUPS.items() for f in dataclasses.fields(kind)}
+        known.add('frame_id')
+        unknown = sorted(set(flat) - known)
+        if unknown:
+            raise ParameterError(f'unknown parameter(s): {", ".join(unknown)}')
+        groups = {}
+        for group, kind in GROUPS.items():
+            values = {}
+            for f in dataclasses.fields(kind):
+                name = f'{group}.{f.name}'
+                if name in flat:
+                    values[f.name] = flat[name]
+                elif base is not None:
+                    values[f.name] = getattr(getattr(base, group), f.name)
+                else:
+                    raise ParameterError(f'parameter {name} is missing')
+            try:
+                groups[group] = kind(**values)
+            except TypeError as exc:
+                raise ParameterError(f'{group}: {exc}') from exc
+        frame_id = flat.get('frame_id', base.frame_id if base is not None else 'arm_base')
+        if not isinstance(frame_id, str) or not frame_id:
+            raise ParameterError(f'frame_id must be a non-empty string, got {frame_id!r}')
+        return cls(frame_id=frame_id, **groups)
+
+    def to_flat(self) -> dict[str, Any]:
+        """Dotted name -> value, lists for vectors (as ROS parameters hold them)."""
+        flat: dict[str, Any] = {'frame_id': self.frame_id}
+        for group in GROUPS:
+            obj = getattr(self, group)
+            for f in dataclasses.fields(obj):
+                value = getattr(obj, f.name)
+                flat[f'{group}.{f.name}'] = list(value) if isinstance(value, tuple) else value
+        return flat
+
+    def replace(self, **flat: Any) -> 'PlannerParams':
+        """A copy with some dotted parameters changed, e.g. ``replace(**{'sip.pushing': False})``."""
+        return PlannerParams.from_flat(flat, base=self)
+
+
+def describe(name: str) -> dict[str, Any]:
+    """Description, range and choices of a dotted parameter name, for ROS parameter descriptors."""
+    if name == 'frame_id':
+        return {'description': 'Frame of the detections and the plan', 'low': None, 'high': None,
+                'choices': None}
+    group, _, field_name = name.partition('.')
+    for f in dataclasses.fields(GROUPS[group]):
+        if f.name == field_name:
+            return dict(f.metadata)
+    raise ParameterError(f'unknown parameter {name}')
+
+
+def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    flat = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, f'{name}.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_parameter_file(path: str | Path, node_name: str = 'planner_node') -> dict[str, Any]:
+    """Read a ROS 2 parameter file into dotted name -> value for one node.
+
+    Sections ``/**``, ``node_name`` and ``/node_name`` apply, in that order.
+    """
+    path = Path(path)
+    try:
+        tree = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ParameterError(f'cannot read parameter file {path}: {exc}') from exc
+    if not isinstance(tree, Mapping):
+        raise ParameterError(f'parameter file {path} does not hold a mapping of node names')
+    flat: dict[str, Any] = {}
+    for section in ('/**', node_name, f'/{node_name}'):
+        entry = tree.get(section)
+        if entry is None:
+            continue
+        if not isinstance(entry, Mapping) or 'ros__parameters' not in entry:
+            raise ParameterError(f'{path}: section {section!r} has no ros__parameters')
+        flat.update(_flatten(entry['ros__parameters']))
+    return flat

@@ -1,0 +1,335 @@
+"""The I-ProMP planner (Algorithm 2): SIP's pushes, two conditioned ProMPs, joint space, timing.
+
+One plan, from ``start`` g_{t-1} to the ripe target g_t = p_ts:
+
+1. SIP (Algorithm 1, :mod:`iprompt_ros.sip`) chooses the pushes and their via-points.
+2. Demonstrations from the start to end points about the target (:mod:`iprompt_ros.demonstrations`).
+3. MP1 (``promp.mp1_n_basis`` basis functions) learns the part [0, t1], MP2 the part [t1, T] (Eq. (3)).
+4. MP1 is conditioned at the start (time 0) and at p_bs = p_ts - [0, 0, approach_offset] (time t1); MP2 at
+   p_bs (time t1, so the phases meet), the pushing via-points and the point just below the target, spread
+   evenly over (t1, T) lowest first, and the target (time T) (Eqs. (6)-(7), all points in one update).
+5. The mean path goes through the SCARA inverse kinematics, is clipped to the joint limits (the plan
+   says where) and slowed uniformly until the joint velocity and acceleration limits hold.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from iprompt_ros.demonstrations import _interpolation_matrix, make_demonstrations
+from iprompt_ros.errors import IPrompError, ShapeError, WorkspaceError
+from iprompt_ros.kinematics import ScaraKinematics, time_scale
+from iprompt_ros.params import PlannerParams
+from iprompt_ros.promp import ProMP
+from iprompt_ros.scene import Scene
+from iprompt_ros.sip import Push, SIPResult, plan_pushes
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned pick. Times are execution times, after the time scaling.
+
+    Attributes
+    ----------
+    target_id : str
+    start, target, approach_point : array, shape (3,)
+        g_{t-1}, p_ts and p_bs.
+    times : array, shape (n,)
+    positions : array, shape (n, 3)
+        Mean of the I-ProMP, Cartesian, arm base frame.
+    covariances : array, shape (n, 3, 3)
+        Its marginal covariance (Eq. (4)).
+    via_points : array, shape (m, 3)
+        Every point the ProMPs were conditioned on, in time order.
+    via_times : array, shape (m,)
+    via_kinds : tuple of str, length m
+        ``start``, ``approach`` (p_bs), ``contact:<id>``, ``release:<id>``, ``below_target``, ``target``.
+    via_errors : array, shape (m,)
+        Distance from the mean path to each via-point at its time (m).
+    pushes : tuple of Push
+    sip : SIPResult
+    joint_names : tuple of str
+    joint_positions, joint_velocities, joint_accelerations : array, shape (n, 3)
+    time_scales : tuple of float
+        Factors by which MP1's and MP2's nominal timing were stretched to respect the joint limits.
+    clipped_samples : int
+        Samples whose joints were clipped to the position limits (0: nothing was clipped).
+    plan_time_s : float
+        Wall time spent in ``plan``.
+    """
+
+    target_id: str
+    start: np.ndarray
+    target: np.ndarray
+    approach_point: np.ndarray
+    times: np.ndarray
+    positions: np.ndarray
+    covariances: np.ndarray
+    via_points: np.ndarray
+    via_times: np.ndarray
+    via_kinds: tuple[str, ...]
+    via_errors: np.ndarray
+    pushes: tuple[Push, ...]
+    sip: SIPResult
+    joint_names: tuple[str, ...]
+    joint_positions: np.ndarray
+    joint_velocities: np.ndarray
+    joint_accelerations: np.ndarray
+    time_scales: tuple[float, ...]
+    clipped_samples: int
+    plan_time_s: float = field(default=0.0)
+
+    @property
+    def clipped(self) -> bool:
+        """Whether any joint sample was clipped to the limits."""
+        return self.clipped_samples > 0
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready data: the fields ``iprompt-plan --json`` prints."""
+        return {
+            'target': self.target_id,
+            'pushes': [{'fruit_id': p.fruit_id, 'direction': p.direction.tolist(),
+                        'direction_name': p.direction_name, 'displacement': p.displacement,
+                        'pushed_position': p.pushed_position.tolist(), 'd_theta': p.d_theta}
+                       for p in self.pushes],
+            'via_points': self.via_points.tolist(),
+            'via_times': self.via_times.tolist(),
+            'via_kinds': list(self.via_kinds),
+            'times': self.times.tolist(),
+            'positions': self.positions.tolist(),
+            'joint_names': list(self.joint_names),
+            'joint_positions': self.joint_positions.tolist(),
+            'time_scales': list(self.time_scales),
+            'clipped_samples': self.clipped_samples,
+            'plan_time_s': self.plan_time_s,
+        }
+
+
+def _point(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.shape != (3,):
+        raise ShapeError(f'{name} must have shape (3,), got {array.shape}')
+    if not np.all(np.isfinite(array)):
+        raise IPrompError(f'{name} {array.tolist()} is not finite')
+    return array
+
+
+class _FoldedFit:
+    """Eq. (3) for one phase, folded into matrices (see ``IProMPPlanner.learn_folded``).
+
+    ``gain (n_basis, 3)`` maps a demonstration's control points to its weights, ``residual (n_steps, 3)``
+    to its fit residual; ``spread (n_basis,)`` is how an end-point offset moves the weights.
+    """
+
+    def __init__(self, template: ProMP, phases: np.ndarray, interpolation: np.ndarray) -> None:
+        self.template = template
+        psi = template.basis(phases)
+        normal = template.reg * np.eye(template.n_basis) + psi.T @ psi
+        self.gain = np.linalg.solve(normal, psi.T @ interpolation)
+        self.residual = interpolation - psi @ self.gain
+        self.spread = self.gain[:, 1] + self.gain[:, 2]
+        self._spread_outer = np.outer(self.spread, self.spread)
+        residual_spread = self.residual[:, 1] + self.residual[:, 2]
+        self.residual_spread_sq = float(residual_spread @ residual_spread) / len(phases)
+
+    def promp(self, control: np.ndarray, offset_cov: np.ndarray, offset_moment: np.ndarray,
+              prior_variance: float) -> ProMP:
+        """The ProMP fitted to demonstrations with mean control points ``control (3, 3)``."""
+        t = self.template
+        mean_w = (self.gain @ control).T.reshape(-1)
+        k = len(self.spread)
+        cov_w = (offset_cov[:, None, :, None] * self._spread_outer[None, :, None, :]).reshape(3 * k, 3 * k)
+        cov_w[np.diag_indices_from(cov_w)] += prior_variance
+        beta = self.residual @ control                                      # mean residual per sample
+        obs_cov = beta.T @ beta / len(beta) + self.residual_spread_sq * offset_moment
+        promp = t._copy_with(mean_w, cov_w)
+        promp.obs_cov = obs_cov
+        return promp
+
+
+class IProMPPlanner:
+    """Plans picks with I-ProMP. ``params`` default to ``config/planner.yaml``."""
+
+    def __init__(self, params: PlannerParams | None = None) -> None:
+        self.params = params if params is not None else PlannerParams.default()
+        self.kinematics = ScaraKinematics(self.params.arm)
+        pp = self.params.promp
+        t1, total = pp.switch_time, pp.duration
+        # Half of the samples in each phase: MP2 is short in time but carries the pushes.
+        n1 = max(2, pp.n_steps // 2)
+        n2 = max(2, pp.n_steps - n1)
+        self._mp1_times = np.linspace(0.0, t1, n1 + 1)       # includes t1: MP1 is fitted up to p_bs
+        self._mp2_times = np.linspace(t1, total, n2)
+        self._demo_times = np.concatenate([self._mp1_times, self._mp2_times])
+        self._mp1_phases = self._mp1_times / t1
+        self._mp2_phases = (self._mp2_times - t1) / (total - t1)
+        # End-point offsets from the goal: the same for every plan (layout plus seeded noise).
+        origin = np.zeros(3)
+        offsets = make_demonstrations(origin, origin, np.array([0.0, total]), total, t1, pp.approach_offset,
+                                      self.params.demos).ends
+        self._offset_mean = offsets.mean(axis=0)
+        centred = offsets - self._offset_mean
+        self._offset_cov = centred.T @ centred / max(len(offsets) - 1, 1)
+        self._offset_moment = centred.T @ centred / len(offsets)
+        control_phases = (0.0, t1 / total, 1.0)
+        self._mp1_interpolation = _interpolation_matrix(control_phases, tuple(self._mp1_times / total))
+        self._mp2_interpolation = _interpolation_matrix(control_phases, tuple(self._mp2_times / total))
+        self._mp1_folded = _FoldedFit(self._mp1_template(), self._mp1_phases, self._mp1_interpolation)
+        self._mp2_folded: dict[int, _FoldedFit] = {}
+
+    def _mp1_template(self) -> ProMP:
+        pp = self.params.promp
+        return ProMP(pp.mp1_n_basis, pp.mp1_width, 3, pp.regularisation)
+
+    def _mp2_template(self, n_basis: int) -> ProMP:
+        pp = self.params.promp
+        return ProMP(n_basis, pp.mp2_width, 3, pp.regularisation)
+
+    def mp2_basis_count(self, n_via_points: int) -> int:
+        """Basis functions MP2 gets for ``n_via_points`` conditioning points.
+
+        The paper's 5 (``promp.mp2_n_basis``), or, with ``promp.mp2_grow_basis``, at least one per
+        via-point: with fewer weights than via-points the conditioned mean cannot pass through them all
+        (two pushes make 7 points; 5 basis functions miss them by up to 1.6 cm).
+        """
+        pp = self.params.promp
+        return max(pp.mp2_n_basis, n_via_points) if pp.mp2_grow_basis else pp.mp2_n_basis
+
+    # -- learning ----------------------------------------------------------------------------------
+    def learn(self, start: np.ndarray, goal: np.ndarray, mp2_n_basis: int | None = None
+              ) -> tuple[ProMP, ProMP]:
+        """MP1 and MP2 learnt from the demonstrations from ``start (3,)`` to about ``goal (3,)``.
+
+        This is the literal procedure: make the 100 demonstrations, fit each (Eq. (3)), take the mean and
+        covariance of the weights. ``plan`` uses :meth:`learn_folded`, which gives the same ProMPs.
+        """
+        pp = self.params.promp
+        demos = make_demonstrations(start, goal, self._demo_times, pp.duration, pp.switch_time,
+                                    pp.approach_offset, self.params.demos)
+        n1 = len(self._mp1_times)
+        part1, part2 = demos.trajectories[:, :n1], demos.trajectories[:, n1:]
+        mp1 = self._mp1_template().fit(np.broadcast_to(self._mp1_phases, part1.shape[:2]), part1)
+        mp2 = self._mp2_template(mp2_n_basis or pp.mp2_n_basis).fit(
+            np.broadcast_to(self._mp2_phases, part2.shape[:2]), part2)
+        # Every demonstration leaves the same start, so the learnt Sigma_w is nearly singular there and
+        # conditioning could not correct the fit's residual; a weak isotropic prior restores that freedom.
+        for mp in (mp1, mp2):
+            mp.cov_w = mp.cov_w + pp.weight_prior_variance * np.eye(len(mp.cov_w))
+        return mp1, mp2
+
+    def learn_folded(self, start: np.ndarray, goal: np.ndarray, mp2_n_basis: int | None = None
+                     ) -> tuple[ProMP, ProMP]:
+        """The ProMPs of :meth:`learn`, from the demonstrations' statistics instead of the demonstrations.
+
+        A demonstration is a fixed linear map (the cubic RBF interpolation) of its three control points
+        [start, end - lift, end], and Eq. (3) is linear in the demonstration, so each one's weights are
+        ``G @ control`` with G = (lambda I + Psi^T Psi)^-1 Psi^T M fixed per phase. The end points differ
+        from the goal by offsets that do not depend on start or goal (layout plus seeded noise), so mu_w,
+        Sigma_w and Sigma_x follow from the offsets' mean and covariance: learning costs a few products.
+        """
+        pp = self.params.promp
+        n_basis = mp2_n_basis or pp.mp2_n_basis
+        if n_basis not in self._mp2_folded:
+            self._mp2_folded[n_basis] = _FoldedFit(self._mp2_template(n_basis), self._mp2_phases,
+                                                   self._mp2_interpolation)
+        lift = np.array([0.0, 0.0, pp.approach_offset])
+        end = goal + self._offset_mean
+        control = np.stack([start, end - lift, end])                       # (3 control points, 3 dims)
+        return tuple(folded.promp(control, self._offset_cov, self._offset_moment, pp.weight_prior_variance)
+                     for folded in (self._mp1_folded, self._mp2_folded[n_basis]))  # type: ignore[return-value]
+
+    # -- planning ----------------------------------------------------------------------------------
+    def plan(self, start: Sequence[float] | np.ndarray, target_id: str, scene: Scene) -> Plan:
+        """Plan the pick of ``target_id`` starting from the Cartesian point ``start``.
+
+        Raises
+        ------
+        TargetError, WorkspaceError, ShapeError, IPrompError
+            The target is missing or unripe, a point the plan must reach is outside the workspace, or
+            an input is malformed.
+        """
+        began = time.perf_counter()
+        params, pp = self.params, self.params.promp
+        start = _point('start', start)
+        sip = plan_pushes(scene, target_id, params.gripper, params.sip)
+        target = sip.target_position
+        approach = target - np.array([0.0, 0.0, pp.approach_offset])
+        below = target - np.array([0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin])
+        kin = self.kinematics
+        # MP2's interior via-points: pushes, then the point below the target, lowest first.
+        interior, kinds, variances = [], [], []
+        for push in sip.pushes:
+            interior += [push.contact_point, push.release_point]
+            kinds += [f'contact:{push.fruit_id}', f'release:{push.fruit_id}']
+            variances += [pp.push_variance] * 2
+        if params.sip.pushing:
+            interior.append(below)
+            kinds.append('below_target')
+            variances.append(pp.desired_variance)
+        interior_points = np.array(interior).reshape(-1, 3)
+        order = np.argsort(interior_points[:, 2], kind='stable')
+        interior_points = interior_points[order]
+        kinds = [kinds[i] for i in order]
+        variances = [variances[i] for i in order]
+        kin.check_reachable(np.concatenate([[target, approach, start], interior_points]),
+                            [f'target {target_id}', f'approach point p_bs of {target_id}', 'start',
+                             *(f'via-point {kind}' for kind in kinds)])
+        mp1, mp2 = self.learn_folded(start, target, self.mp2_basis_count(len(interior_points) + 2))
+        mp1 = mp1.condition(np.array([0.0, 1.0]), np.stack([start, approach]), pp.desired_variance)
+        n_interior = len(interior_points)
+        mp2_via_phases = np.concatenate([[0.0], np.arange(1, n_interior + 1) / (n_interior + 1), [1.0]])
+        mp2_points = np.concatenate([approach[None], interior_points, target[None]])
+        mp2_var = np.array([pp.desired_variance] + variances + [pp.desired_variance])
+        mp2 = mp2.condition(mp2_via_phases, mp2_points, mp2_var)
+
+        t1, total = pp.switch_time, pp.duration
+        mp2_phases = np.union1d(self._mp2_phases, mp2_via_phases)
+        nominal_times = np.concatenate([self._mp1_times[:-1], t1 + mp2_phases * (total - t1)])
+        positions = np.concatenate([mp1.mean(self._mp1_phases[:-1]), mp2.mean(mp2_phases)])
+        covariances = np.concatenate([mp1.cov(self._mp1_phases[:-1]), mp2.cov(mp2_phases)])
+
+        try:
+            joints = kin.inverse(positions)
+        except WorkspaceError as exc:
+            raise WorkspaceError(f'the planned path to {target_id} leaves the arm\'s reach: {exc}') from None
+        joints, clipped = kin.clip(joints)
+        n1 = len(self._mp1_times) - 1
+        timed = time_scale(nominal_times, joints, kin.velocity_max, kin.acceleration_max,
+                           segments=[slice(0, n1), slice(n1, len(nominal_times))])
+
+        via_points = np.concatenate([start[None], mp2_points])
+        via_nominal = np.concatenate([[0.0], t1 + mp2_via_phases * (total - t1)])
+        via_kinds = ('start', 'approach', *kinds, 'target')
+        reached = np.concatenate([mp1.mean(np.array([0.0])), mp2.mean(mp2_via_phases)])
+        return Plan(target_id=target_id, start=start, target=target.copy(), approach_point=approach,
+                    times=timed.times, positions=positions, covariances=covariances,
+                    via_points=via_points, via_times=np.interp(via_nominal, nominal_times, timed.times), via_kinds=via_kinds,
+                    via_errors=np.linalg.norm(reached - via_points, axis=1), pushes=sip.pushes, sip=sip,
+                    joint_names=params.arm.joint_names, joint_positions=timed.positions,
+                    joint_velocities=timed.velocities, joint_accelerations=timed.accelerations,
+                    time_scales=timed.scales, clipped_samples=int(np.count_nonzero(clipped)),
+                    plan_time_s=time.perf_counter() - began)
+
+    def plan_all(self, scene: Scene, start: Sequence[float] | np.ndarray | None = None) -> list[Plan]:
+        """Cyclic picking: every ripe fruit in scene order, each pick starting at the previous target.
+
+        A picked fruit is gone from the scene for the picks after it.
+        """
+        current = _point('start', self.params.arm.home_position if start is None else start)
+        plans = []
+        remaining = scene
+        for target_id in scene.ripe_ids:
+            plan = self.plan(current, target_id, remaining)
+            plans.append(plan)
+            current = plan.target
+            if len(remaining) > 1:
+                remaining = remaining.without([target_id])
+        return plans
