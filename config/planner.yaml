@@ -32,7 +32,7 @@
       mp2_width: 0.02
       mp2_grow_basis: true            # at least one MP2 basis function per via-point (false: the paper's 5)
       regularisation: 1.0e-9          # lambda of Eq. (3)
-      weight_prior_variance: 1.0e-4   # added to Sigma_w's diagonal, see docs/reading.md
+      weight_prior_variance: 1.0e-2   # added to Sigma_w's diagonal, see docs/reading.md
       n_steps: 100                    # samples of the planned path over [0, T]
       desired_variance: 1.0e-8        # Sigma_x* at start, p_bs, below-target and target
       push_variance: 1.0e-8           # Sigma_x* at the pushing via-points

@@ -71,19 +71,22 @@ class ScaraKinematics:
         """
         points = _points('points', points)
         elbow = self.arm.elbow if elbow is None else elbow
-        cos2 = self._cos_elbow(points)
-        bad = np.flatnonzero(~(np.abs(cos2) <= 1.0 + 1e-12))
-        if bad.size:
-            i = int(bad[0])
+        dx, dy = points[:, 0] - self.base[0], points[:, 1] - self.base[1]
+        cos2 = (dx * dx + dy * dy - self.l1 ** 2 - self.l2 ** 2) / (2.0 * self.l1 * self.l2)
+        if not np.abs(cos2).max(initial=0.0) <= 1.0 + 1e-12:       # NaN fails too
+            i = int(np.flatnonzero(~(np.abs(cos2) <= 1.0 + 1e-12))[0])
             raise WorkspaceError(f'point #{i} {points[i].tolist()} is out of the arm\'s reach '
                                  f'(radius {self.l1 + self.l2:.4f} m about the shoulder)')
-        theta2 = elbow * np.arccos(np.clip(cos2, -1.0, 1.0))
-        dx, dy = points[:, 0] - self.base[0], points[:, 1] - self.base[1]
-        theta1 = np.arctan2(dy, dx) - np.arctan2(self.l2 * np.sin(theta2), self.l1 + self.l2 * np.cos(theta2))
+        cos2 = np.clip(cos2, -1.0, 1.0)
+        sin2 = elbow * np.sqrt(1.0 - cos2 * cos2)
+        q = np.empty_like(points)
+        q[:, 0] = points[:, 2] - self.base[2]
+        q[:, 2] = np.arctan2(sin2, cos2)
+        theta1 = np.arctan2(dy, dx) - np.arctan2(self.l2 * sin2, self.l1 + self.l2 * cos2)
         # Into the 2 pi window centred on the joint range: continuous along any path that stays within
         # the limits (the window's edges lie outside a range narrower than 2 pi).
-        theta1 = self._centre1 + (theta1 - self._centre1 + np.pi) % (2.0 * np.pi) - np.pi
-        return np.stack([points[:, 2] - self.base[2], theta1, theta2], axis=1)
+        q[:, 1] = self._centre1 + (theta1 - self._centre1 + np.pi) % (2.0 * np.pi) - np.pi
+        return q
 
     def within_limits(self, q: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
         """Whether each joint vector of ``q (n, 3)`` lies within the position limits, shape (n,)."""
@@ -158,35 +161,64 @@ class TimedJointPath:
     scales: tuple[float, ...]
 
 
-def _differences(t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First and second derivatives of ``q (n, 3)`` on the non-uniform grid ``t (n,)``.
+class Differences:
+    """Finite-difference operators of a sample grid cut into segments, built once per grid.
 
-    Central differences inside, one-sided at the ends; the second derivative is the difference of the
-    neighbouring slopes over the span they cover.
+    ``velocity @ q`` and ``acceleration @ q`` give the first and second derivatives of ``q (n, 3)``:
+    central differences inside a segment, one-sided at its ends (the neighbouring value for the second
+    derivative), and never across two segments: MP1 and MP2 meet at p_bs in position only. As matrices,
+    a whole path is differentiated by two products, which the planner does on every plan.
+
+    Parameters
+    ----------
+    times : array, shape (n,)
+        Strictly increasing sample times.
+    segments : list of slice
+        Consecutive index ranges covering 0..n.
     """
-    v = np.zeros_like(q)
-    a = np.zeros_like(q)
-    if len(t) < 2:
-        return v, a
-    dt = np.diff(t)[:, None]
-    slope = np.diff(q, axis=0) / dt                                   # (n - 1, 3)
-    v[0], v[-1] = slope[0], slope[-1]
-    if len(t) > 2:
-        v[1:-1] = (q[2:] - q[:-2]) / (t[2:] - t[:-2])[:, None]
-        a[1:-1] = 2.0 * (slope[1:] - slope[:-1]) / (t[2:] - t[:-2])[:, None]
-        a[0], a[-1] = a[1], a[-2]
-    return v, a
+
+    def __init__(self, times: np.ndarray, segments: list[slice] | None = None) -> None:
+        times = np.asarray(times, dtype=float)
+        n = len(times)
+        if times.ndim != 1 or n < 1:
+            raise ShapeError(f'times must have shape (n,), n >= 1, got {times.shape}')
+        if n > 1 and not np.diff(times).min() > 0:
+            raise ShapeError('times must be strictly increasing')
+        bounds = [seg.indices(n)[:2] for seg in (segments or [slice(0, n)])]
+        if (bounds[0][0] != 0 or bounds[-1][1] != n
+                or any(hi != lo for (_, hi), (lo, _) in zip(bounds, bounds[1:])) or any(lo >= hi for lo, hi in bounds)):
+            raise ShapeError(f'segments must cover 0..{n} one after another, got {segments}')
+        self.times = times
+        self.starts = np.array([lo for lo, _ in bounds])
+        self.lengths = np.array([hi - lo for lo, hi in bounds])
+        velocity = np.zeros((n, n))
+        acceleration = np.zeros((n, n))
+        for lo, hi in bounds:
+            for i in range(lo, hi):
+                if hi - lo < 2:
+                    continue
+                left, right = max(i - 1, lo), min(i + 1, hi - 1)
+                velocity[i, right] += 1.0 / (times[right] - times[left])
+                velocity[i, left] -= 1.0 / (times[right] - times[left])
+                if hi - lo < 3:
+                    continue
+                c = min(max(i, lo + 1), hi - 2)       # ends take their neighbour's second difference
+                h0, h1 = times[c] - times[c - 1], times[c + 1] - times[c]
+                acceleration[i, c - 1] += 2.0 / (h0 * (h0 + h1))
+                acceleration[i, c] -= 2.0 / (h0 * h1)
+                acceleration[i, c + 1] += 2.0 / (h1 * (h0 + h1))
+        self.velocity, self.acceleration = velocity, acceleration
 
 
 def time_scale(times: np.ndarray, q: np.ndarray, velocity_max: np.ndarray, acceleration_max: np.ndarray,
-               segments: list[slice] | None = None) -> TimedJointPath:
+               segments: list[slice] | None = None, differences: Differences | None = None) -> TimedJointPath:
     """Stretch the timing of each segment of a joint path so that velocity and acceleration limits hold.
 
     Temporal scaling of the phase (Sect. IV-B): with t' = s t, velocities scale by 1/s and accelerations
     by 1/s^2, so s = max(1, max|q'| / v_max, sqrt(max|q''| / a_max)). Each segment gets its own s (MP1's
-    reach is long and gentle, MP2's push short and brisk), and derivatives are finite differences within
-    a segment: MP1 and MP2 meet at p_bs in position only, so nothing is differentiated across the
-    hand-over. The interval from one segment to the next is stretched with the first one's factor.
+    reach is long and gentle, MP2's push short and brisk), derivatives are taken within a segment
+    (:class:`Differences`), and the interval from one segment to the next is stretched with the first
+    one's factor.
 
     Parameters
     ----------
@@ -197,28 +229,24 @@ def time_scale(times: np.ndarray, q: np.ndarray, velocity_max: np.ndarray, accel
     velocity_max, acceleration_max : array, shape (3,)
     segments : list of slice, optional
         Consecutive index ranges covering the path, each scaled on its own; default the whole path.
+    differences : Differences, optional
+        Operators already built for ``times`` and ``segments`` (a planner reuses them).
     """
-    times = np.asarray(times, dtype=float)
     q = np.asarray(q, dtype=float)
-    if times.ndim != 1 or q.shape != (len(times), 3):
-        raise ShapeError(f'times (n,) and q (n, 3) expected, got {times.shape} and {q.shape}')
-    if np.any(np.diff(times) <= 0):
-        raise ShapeError('times must be strictly increasing')
-    velocity_max = np.asarray(velocity_max, dtype=float)
-    acceleration_max = np.asarray(acceleration_max, dtype=float)
-    velocities = np.zeros_like(q)
-    accelerations = np.zeros_like(q)
-    gap_scale = np.ones(max(len(times) - 1, 0))
-    scales = []
-    for seg in segments or [slice(0, len(times))]:
-        t, part = times[seg], q[seg]
-        v, a = _differences(t, part)
-        scale = float(max(1.0, np.max(np.abs(v) / velocity_max),
-                          np.sqrt(np.max(np.abs(a) / acceleration_max))))
-        velocities[seg], accelerations[seg] = v / scale, a / scale ** 2
-        lo, hi, _ = seg.indices(len(times))
-        gap_scale[lo:hi] = scale
-        scales.append(scale)
-    scaled = np.concatenate([[times[0]], times[0] + np.cumsum(np.diff(times) * gap_scale)])
-    return TimedJointPath(times=scaled, positions=q, velocities=velocities, accelerations=accelerations,
-                          scales=tuple(scales))
+    ops = differences if differences is not None else Differences(times, segments)
+    if q.shape != (len(ops.times), 3):
+        raise ShapeError(f'q must have shape ({len(ops.times)}, 3), got {q.shape}')
+    velocities = ops.velocity @ q
+    accelerations = ops.acceleration @ q
+    v_ratio = np.maximum.reduceat((np.abs(velocities) / velocity_max).max(axis=1), ops.starts)
+    a_ratio = np.maximum.reduceat((np.abs(accelerations) / acceleration_max).max(axis=1), ops.starts)
+    scales = np.maximum(1.0, np.maximum(v_ratio, np.sqrt(a_ratio)))
+    per_sample = np.repeat(scales, ops.lengths)
+    times = ops.times
+    scaled = np.empty_like(times)
+    scaled[0] = times[0]
+    np.cumsum(np.diff(times) * per_sample[:-1], out=scaled[1:])
+    scaled[1:] += times[0]
+    return TimedJointPath(times=scaled, positions=q, velocities=velocities / per_sample[:, None],
+                          accelerations=accelerations / (per_sample ** 2)[:, None],
+                          scales=tuple(scales.tolist()))

@@ -22,7 +22,7 @@ import numpy as np
 
 from iprompt_ros.demonstrations import _interpolation_matrix, make_demonstrations
 from iprompt_ros.errors import IPrompError, ShapeError, WorkspaceError
-from iprompt_ros.kinematics import ScaraKinematics, time_scale
+from iprompt_ros.kinematics import Differences, ScaraKinematics, time_scale
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.promp import ProMP
 from iprompt_ros.scene import Scene
@@ -147,12 +147,23 @@ class _FoldedFit:
         mean_w = (self.gain @ control).T.reshape(-1)
         k = len(self.spread)
         cov_w = (offset_cov[:, None, :, None] * self._spread_outer[None, :, None, :]).reshape(3 * k, 3 * k)
-        cov_w[np.diag_indices_from(cov_w)] += prior_variance
+        cov_w.reshape(-1)[::3 * k + 1] += prior_variance            # the diagonal, as a strided view
         beta = self.residual @ control                                      # mean residual per sample
         obs_cov = beta.T @ beta / len(beta) + self.residual_spread_sq * offset_moment
         promp = t._copy_with(mean_w, cov_w)
         promp.obs_cov = obs_cov
         return promp
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where a plan with a given number of via-points samples its path (see ``_mp2_layout``)."""
+
+    via_phases: np.ndarray        # MP2 phases of p_bs, the interior via-points and the target
+    grid: np.ndarray              # MP2 sample phases, via-point phases included
+    nominal_times: np.ndarray     # every sample's time before time scaling, MP1 then MP2
+    via_index: np.ndarray         # sample index of each via-point, the start first
+    differences: Differences      # derivatives within MP1's and MP2's samples, time-scaled separately
 
 
 class IProMPPlanner:
@@ -184,6 +195,8 @@ class IProMPPlanner:
         self._mp2_interpolation = _interpolation_matrix(control_phases, tuple(self._mp2_times / total))
         self._mp1_folded = _FoldedFit(self._mp1_template(), self._mp1_phases, self._mp1_interpolation)
         self._mp2_folded: dict[int, _FoldedFit] = {}
+        self._mp1_via_phases = np.array([0.0, 1.0])
+        self._layouts: dict[int, _Layout] = {}
 
     def _mp1_template(self) -> ProMP:
         pp = self.params.promp
@@ -278,45 +291,63 @@ class IProMPPlanner:
         order = np.argsort(interior_points[:, 2], kind='stable')
         interior_points = interior_points[order]
         kinds = [kinds[i] for i in order]
-        variances = [variances[i] for i in order]
-        kin.check_reachable(np.concatenate([[target, approach, start], interior_points]),
-                            [f'target {target_id}', f'approach point p_bs of {target_id}', 'start',
-                             *(f'via-point {kind}' for kind in kinds)])
-        mp1, mp2 = self.learn_folded(start, target, self.mp2_basis_count(len(interior_points) + 2))
-        mp1 = mp1.condition(np.array([0.0, 1.0]), np.stack([start, approach]), pp.desired_variance)
-        n_interior = len(interior_points)
-        mp2_via_phases = np.concatenate([[0.0], np.arange(1, n_interior + 1) / (n_interior + 1), [1.0]])
+        layout = self._mp2_layout(len(interior_points))
+
+        mp1, mp2 = self.learn_folded(start, target, self.mp2_basis_count(len(layout.via_phases)))
+        mp1 = mp1.condition(self._mp1_via_phases, np.stack([start, approach]), pp.desired_variance)
         mp2_points = np.concatenate([approach[None], interior_points, target[None]])
-        mp2_var = np.array([pp.desired_variance] + variances + [pp.desired_variance])
-        mp2 = mp2.condition(mp2_via_phases, mp2_points, mp2_var)
+        mp2_var = np.array([pp.desired_variance, *(variances[i] for i in order), pp.desired_variance])
+        mp2 = mp2.condition(layout.via_phases, mp2_points, mp2_var)
+        mp1_grid = self._mp1_phases[:-1]
+        positions = np.concatenate([mp1.mean(mp1_grid), mp2.mean(layout.grid)])
+        covariances = np.concatenate([mp1.cov(mp1_grid), mp2.cov(layout.grid)])
 
-        t1, total = pp.switch_time, pp.duration
-        mp2_phases = np.union1d(self._mp2_phases, mp2_via_phases)
-        nominal_times = np.concatenate([self._mp1_times[:-1], t1 + mp2_phases * (total - t1)])
-        positions = np.concatenate([mp1.mean(self._mp1_phases[:-1]), mp2.mean(mp2_phases)])
-        covariances = np.concatenate([mp1.cov(self._mp1_phases[:-1]), mp2.cov(mp2_phases)])
-
+        # One IK call for the points that must be reached exactly and the whole path, one clip to the
+        # joint limits: the former must not need it, the latter reports how many samples did.
+        checks = np.concatenate([[target, approach, start], interior_points])
+        names = [f'target {target_id}', f'approach point p_bs of {target_id}', 'start',
+                 *(f'via-point {kind}' for kind in kinds)]
         try:
-            joints = kin.inverse(positions)
-        except WorkspaceError as exc:
-            raise WorkspaceError(f'the planned path to {target_id} leaves the arm\'s reach: {exc}') from None
-        joints, clipped = kin.clip(joints)
-        n1 = len(self._mp1_times) - 1
-        timed = time_scale(nominal_times, joints, kin.velocity_max, kin.acceleration_max,
-                           segments=[slice(0, n1), slice(n1, len(nominal_times))])
+            joints, clipped = kin.clip(kin.inverse(np.concatenate([checks, positions])))
+        except WorkspaceError:
+            kin.check_reachable(checks, names)
+            raise WorkspaceError(f'the planned path to {target_id} leaves the arm\'s reach') from None
+        if clipped[:len(checks)].any():
+            kin.check_reachable(checks, names)   # raises unless they were within rounding of a limit
+        joints, clipped = joints[len(checks):], clipped[len(checks):]
+        timed = time_scale(layout.nominal_times, joints, kin.velocity_max, kin.acceleration_max,
+                           differences=layout.differences)
 
         via_points = np.concatenate([start[None], mp2_points])
-        via_nominal = np.concatenate([[0.0], t1 + mp2_via_phases * (total - t1)])
-        via_kinds = ('start', 'approach', *kinds, 'target')
-        reached = np.concatenate([mp1.mean(np.array([0.0])), mp2.mean(mp2_via_phases)])
         return Plan(target_id=target_id, start=start, target=target.copy(), approach_point=approach,
                     times=timed.times, positions=positions, covariances=covariances,
-                    via_points=via_points, via_times=np.interp(via_nominal, nominal_times, timed.times), via_kinds=via_kinds,
-                    via_errors=np.linalg.norm(reached - via_points, axis=1), pushes=sip.pushes, sip=sip,
-                    joint_names=params.arm.joint_names, joint_positions=timed.positions,
-                    joint_velocities=timed.velocities, joint_accelerations=timed.accelerations,
-                    time_scales=timed.scales, clipped_samples=int(np.count_nonzero(clipped)),
-                    plan_time_s=time.perf_counter() - began)
+                    via_points=via_points, via_times=timed.times[layout.via_index],
+                    via_kinds=('start', 'approach', *kinds, 'target'),
+                    via_errors=np.linalg.norm(positions[layout.via_index] - via_points, axis=1),
+                    pushes=sip.pushes, sip=sip, joint_names=params.arm.joint_names,
+                    joint_positions=timed.positions, joint_velocities=timed.velocities,
+                    joint_accelerations=timed.accelerations, time_scales=timed.scales,
+                    clipped_samples=int(np.count_nonzero(clipped)), plan_time_s=time.perf_counter() - began)
+
+    def _mp2_layout(self, n_interior: int) -> '_Layout':
+        """Phases and sample grid of a plan with ``n_interior`` MP2 via-points between p_bs and the target.
+
+        The grid holds the via-points' own phases, so the sampled path passes through every via-point
+        at a sample; it depends only on the count, so it is built once per count.
+        """
+        layout = self._layouts.get(n_interior)
+        if layout is None:
+            pp = self.params.promp
+            t1, total = pp.switch_time, pp.duration
+            via_phases = np.concatenate([[0.0], np.arange(1, n_interior + 1) / (n_interior + 1), [1.0]])
+            grid = np.union1d(self._mp2_phases, via_phases)
+            n1 = len(self._mp1_phases) - 1
+            nominal_times = np.concatenate([self._mp1_times[:-1], t1 + grid * (total - t1)])
+            via_index = np.concatenate([[0], n1 + np.searchsorted(grid, via_phases)])
+            layout = _Layout(via_phases, grid, nominal_times, via_index,
+                             Differences(nominal_times, [slice(0, n1), slice(n1, len(nominal_times))]))
+            self._layouts[n_interior] = layout
+        return layout
 
     def plan_all(self, scene: Scene, start: Sequence[float] | np.ndarray | None = None) -> list[Plan]:
         """Cyclic picking: every ripe fruit in scene order, each pick starting at the previous target.

@@ -15,6 +15,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
 from iprompt_ros.errors import IPrompError, ParameterError, ShapeError
 
@@ -50,6 +51,14 @@ def _basis(n_basis: int, width: float, phases: bytes) -> np.ndarray:
     values /= values.sum(axis=1, keepdims=True)
     values.setflags(write=False)
     return values
+
+
+@lru_cache(maxsize=256)
+def _basis_outer(n_basis: int, width: float, phases: bytes) -> np.ndarray:
+    psi = _basis(n_basis, width, phases)
+    outer = (psi[:, :, None] * psi[:, None, :]).reshape(len(psi), n_basis * n_basis)
+    outer.setflags(write=False)
+    return outer
 
 
 @lru_cache(maxsize=256)
@@ -199,27 +208,21 @@ class ProMP:
         return self._block(phases).reshape(-1, self.n_dims * self.n_basis)
 
     def _add_observation_cov(self, innovation: np.ndarray, cov: float | np.ndarray, m: int) -> None:
-        """Add Sigma_x* to ``innovation (m n, m n)`` in place; raise on a covariance that is not valid."""
+        """Add Sigma_x* to ``innovation (m n, m n)`` in place; raise on a covariance of the wrong shape."""
         cov = _finite('cov', np.asarray(cov, dtype=float))
         n = self.n_dims
         if cov.ndim == 0 or cov.shape == (m,):
-            # Variances: the sum with H Sigma_w H^T is positive definite as soon as they are positive.
-            if np.any(cov <= 0):
+            if not cov.min() > 0:
                 raise IPrompError(f'desired variance must be positive, got {cov}')
-            innovation[np.diag_indices_from(innovation)] += np.repeat(np.broadcast_to(cov, (m,)), n)
+            # A variance per via-point lands on the diagonal: a strided view of the flat matrix.
+            innovation.reshape(-1)[::m * n + 1] += cov if cov.ndim == 0 else cov.repeat(n)
             return
         if cov.shape == (n, n):
             cov = np.broadcast_to(cov, (m, n, n))
         elif cov.shape != (m, n, n):
             raise ShapeError(f'cov must be a scalar, ({m},), ({n}, {n}) or ({m}, {n}, {n}), got {cov.shape}')
-        blocks = innovation.reshape(m, n, m, n)
         index = np.arange(m)
-        blocks[index, :, index, :] += cov
-        try:
-            np.linalg.cholesky(innovation)
-        except np.linalg.LinAlgError as exc:
-            raise IPrompError('conditioning covariance is not positive definite: give positive '
-                              'definite desired covariances') from exc
+        innovation.reshape(m, n, m, n)[index, :, index, :] += cov
 
     def condition(self, phases: np.ndarray, positions: np.ndarray, cov: float | np.ndarray) -> 'ProMP':
         """Condition on via-points, all in one update (Eqs. (6)-(7)); returns a new ProMP.
@@ -247,7 +250,11 @@ class ProMP:
         sigma_h = self.cov_w @ h.T                                   # (D, m n)
         innovation = h @ sigma_h
         self._add_observation_cov(innovation, cov, m)
-        gain_t = np.linalg.solve(innovation, sigma_h.T)              # K^T, (m n, D)
+        # LAPACK's Cholesky solve: one call that also tells whether the innovation is positive definite.
+        _, gain_t, info = dposv(innovation, sigma_h.T, overwrite_a=True)   # K^T, (m n, D)
+        if info != 0:
+            raise IPrompError('conditioning covariance is not positive definite: give positive desired '
+                              'variances (or positive definite desired covariances)')
         mean_w = self.mean_w + gain_t.T @ (y.reshape(-1) - h @ self.mean_w)
         cov_w = self.cov_w - sigma_h @ gain_t
         return self._copy_with(mean_w, 0.5 * (cov_w + cov_w.T))
@@ -259,8 +266,13 @@ class ProMP:
 
     def cov(self, phases: np.ndarray) -> np.ndarray:
         """Marginal covariance Psi_t^T Sigma_w Psi_t + Sigma_x (Eq. (4)), shape (n, n_dims, n_dims)."""
-        h = self._block(phases)                                   # (n, n_dims, D)
-        return (h @ self.cov_w) @ h.transpose(0, 2, 1) + self.obs_cov
+        z = _phases('phases', phases)
+        k, n = self.n_basis, self.n_dims
+        # sum_kl psi_k psi_l Sigma_w[(d, k), (e, l)]: the basis' outer products (cached) times Sigma_w
+        # laid out as (k l, d e), one product for every sample at once.
+        outer = _basis_outer(k, self.width, z.tobytes())                           # (m, k k)
+        blocks = self.cov_w.reshape(n, k, n, k).transpose(1, 3, 0, 2).reshape(k * k, n * n)
+        return (outer @ blocks).reshape(len(z), n, n) + self.obs_cov
 
     def sample(self, phases: np.ndarray, n_samples: int, rng: np.random.Generator | int | None = None
                ) -> np.ndarray:

@@ -31,8 +31,6 @@ from iprompt_ros.errors import TargetError
 from iprompt_ros.params import GripperParams, SIPParams
 from iprompt_ros.scene import Scene
 
-K = np.array([0.0, 0.0, 1.0])
-V2 = np.array([0.0, 1.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -130,26 +128,43 @@ class SIPResult:
         return np.concatenate([p.via_points for p in self.pushes])
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b of two 3-vectors (np.cross costs ten times more on vectors this small)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+Vector = tuple[float, float, float]
 
 
-def rotate_about_axis(vector: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues' rotation of ``vector (3,)`` about the unit ``axis (3,)`` by ``angle`` (rad)."""
+def _cross(a: Vector, b: Vector) -> Vector:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a: Vector, b: Vector) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _rotate(vector: Vector, axis: Vector, angle: float) -> Vector:
+    """Rodrigues' rotation of ``vector`` about the unit ``axis`` by ``angle`` (rad)."""
     cos, sin = math.cos(angle), math.sin(angle)
-    return vector * cos + _cross(axis, vector) * sin + axis * np.dot(axis, vector) * (1.0 - cos)
+    c = _cross(axis, vector)
+    k = _dot(axis, vector) * (1.0 - cos)
+    return (vector[0] * cos + c[0] * sin + axis[0] * k, vector[1] * cos + c[1] * sin + axis[1] * k,
+            vector[2] * cos + c[2] * sin + axis[2] * k)
+
+
+def _pushed(position: Vector, root: Vector, direction: Vector, d_theta: float) -> Vector:
+    stem = (position[0] - root[0], position[1] - root[1], position[2] - root[2])
+    axis = _cross(stem, direction)
+    norm = math.sqrt(_dot(axis, axis))
+    turned = _rotate(stem, (axis[0] / norm, axis[1] / norm, axis[2] / norm), d_theta)
+    return (root[0] + turned[0], root[1] + turned[1], root[2] + turned[2])
 
 
 def pushed_pose(position: np.ndarray, root: np.ndarray, direction: np.ndarray, d_theta: float) -> np.ndarray:
-    """P*: ``position (3,)`` rotated about ``root (3,)`` by ``d_theta`` so it moves along ``direction``.
+    """P*: ``position (3,)`` rotated about ``root (3,)`` by ``d_theta`` towards ``direction`` u_p.
 
-    The rotation axis is the horizontal ``u_p x k``: the stem swings in the vertical plane holding u_p,
-    so the fruit stays on the sphere of radius L_stem about its root.
+    The stem swings in the plane it spans with u_p (rotation axis ``stem x u_p``): the fruit stays on the
+    sphere of radius L_stem about its root, the stem turns by exactly d_theta, and the fruit moves by the
+    chord s = sqrt(2 L^2 (1 - cos d_theta)) with a positive component along u_p.
     """
-    axis = _cross(direction, K)
-    axis = axis / np.linalg.norm(axis)
-    return root + rotate_about_axis(position - root, axis, d_theta)
+    as_tuple = lambda v: tuple(np.asarray(v, dtype=float).tolist())  # noqa: E731
+    return np.array(_pushed(as_tuple(position), as_tuple(root), as_tuple(direction), d_theta))
 
 
 def stem_occludes(target: np.ndarray, fruit: np.ndarray, root: np.ndarray, radius: float) -> bool:
@@ -159,25 +174,23 @@ def stem_occludes(target: np.ndarray, fruit: np.ndarray, root: np.ndarray, radiu
     gripper rises towards the target. The horizontal distance to the target's vertical axis along that
     part is a quadratic in the segment parameter, minimised in closed form.
     """
-    stem = root - fruit
-    rise = stem[2]
-    s_max = 1.0 if rise <= 0 else min(1.0, max(0.0, (target[2] - fruit[2]) / rise))
-    start = fruit[:2] - target[:2]
-    step = stem[:2]
-    denom = float(step @ step)
-    s = 0.0 if denom == 0.0 else min(s_max, max(0.0, -float(start @ step) / denom))
-    return bool(np.linalg.norm(start + s * step) < radius)
+    sx, sy, rise = float(root[0] - fruit[0]), float(root[1] - fruit[1]), float(root[2] - fruit[2])
+    s_max = 1.0 if rise <= 0 else min(1.0, max(0.0, float(target[2] - fruit[2]) / rise))
+    ox, oy = float(fruit[0] - target[0]), float(fruit[1] - target[1])
+    denom = sx * sx + sy * sy
+    s = 0.0 if denom == 0.0 else min(s_max, max(0.0, -(ox * sx + oy * sy) / denom))
+    return math.hypot(ox + s * sx, oy + s * sy) < radius
 
 
-def _level_groups(order: np.ndarray, heights: np.ndarray, tolerance: float) -> list[list[int]]:
-    """Split indices sorted by height into groups at quasi-equal level (within ``tolerance`` of the
-    group's lowest member)."""
+def _level_groups(heights: list[float], tolerance: float) -> list[list[int]]:
+    """Split indices of ascending ``heights`` into groups at quasi-equal level (within ``tolerance`` of
+    the group's lowest member)."""
     groups: list[list[int]] = []
-    for i in order:
-        if groups and heights[i] - heights[groups[-1][0]] <= tolerance:
-            groups[-1].append(int(i))
+    for i, height in enumerate(heights):
+        if groups and height - heights[groups[-1][0]] <= tolerance:
+            groups[-1].append(i)
         else:
-            groups.append([int(i)])
+            groups.append([i])
     return groups
 
 
@@ -197,83 +210,85 @@ def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPPa
         raise TargetError(f'target {target_id!r} is not ripe')
     target = scene.positions[g_index]
     r_g, r_f = gripper.opening_radius, gripper.fruit_radius_max
+    ids = scene.ids
 
-    found = scene.kdtree.query_ball_point(target, sip.cluster_radius)
-    members = np.array([i for i in found if i != g_index], dtype=int)
-    if members.size:
-        members = members[np.argsort(np.linalg.norm(scene.positions[members] - target, axis=1),
-                                     kind='stable')]
-    offsets = scene.positions[members] - target
-    in_column = np.abs(offsets[:, 0]) <= r_g
-    below = offsets[:, 2] < -sip.level_tolerance
-    above = offsets[:, 2] > sip.level_tolerance
-    bottom = members[in_column & below]
-    plane = members[in_column & ~below & ~above]
-    top = members[in_column & above]
-    bottom = bottom[np.argsort(scene.positions[bottom, 2], kind='stable')]
+    # C_p: the cluster, nearest first. A cluster is a few fruits: from here on plain Python floats.
+    found = [i for i in scene.kdtree.query_ball_point(target, sip.cluster_radius) if i != g_index]
+    offsets = (scene.positions[found] - target).tolist()
+    cluster = sorted(zip(found, offsets), key=lambda item: _dot(item[1], item[1]))
+    bottom, plane, top = [], [], []
+    for i, (dx, _, dz) in cluster:
+        if abs(dx) > r_g:
+            continue
+        (bottom if dz < -sip.level_tolerance else top if dz > sip.level_tolerance else plane).append(i)
+    bottom.sort(key=lambda i: scene.positions[i, 2])
 
-    stems = scene.stem_roots[bottom] - scene.positions[bottom]
-    cos_0 = stems[:, 2] / np.linalg.norm(stems, axis=1)
-    theta_0 = {int(i): float(np.arccos(np.clip(c, -1.0, 1.0))) for i, c in zip(bottom, cos_0)}
-    occludes = {int(i): stem_occludes(target, scene.positions[i], scene.stem_roots[i], r_g) for i in bottom}
+    positions = scene.positions[bottom].tolist()
+    roots = scene.stem_roots[bottom].tolist()
+    theta_0, occludes = [], []
+    for position, root in zip(positions, roots):
+        stem = (root[0] - position[0], root[1] - position[1], root[2] - position[2])
+        theta_0.append(math.acos(max(-1.0, min(1.0, stem[2] / math.sqrt(_dot(stem, stem))))))
+        occludes.append(stem_occludes(target, position, root, r_g))
 
     decisions: list[Decision] = []
     pushes: list[Push] = []
     selected: list[int] = []
-    groups = _level_groups(np.arange(len(bottom)), scene.positions[bottom, 2], sip.level_tolerance)
-    for group in groups:
-        indices = [int(bottom[j]) for j in group]
-        if len(indices) == 1:
-            keep, why = indices[0], 'alone at its level'
-        elif any(occludes[i] for i in indices):
-            keep = min(indices, key=lambda i: theta_0[i])
+    for group in _level_groups([p[2] for p in positions], sip.level_tolerance):
+        if len(group) == 1:
+            keep, why = group[0], 'alone at its level'
+        elif any(occludes[j] for j in group):
+            keep = min(group, key=lambda j: theta_0[j])
             why = 'a stem of its level occludes the target: kept the stem closest to gravity'
         else:
-            keep = min(indices, key=lambda i: abs(scene.positions[i, 0] - target[0]))
+            keep = min(group, key=lambda j: abs(positions[j][0] - target[0]))
             why = 'no stem of its level occludes the target: kept the smallest |d . i|'
-        selected.append(keep)
-        for i in indices:
-            if i != keep:
-                decisions.append(Decision(scene.ids[i], scene.positions[i] - target, theta_0[i], occludes[i],
-                                          'dropped', f'SubsetOPT kept {scene.ids[keep]} at this level ({why})'))
-        decision, push = _push(scene, keep, target, theta_0[keep], occludes[keep], len(indices) > 1, r_g,
-                               r_f, sip.pushing, why)
+        selected.append(bottom[keep])
+        for j in group:
+            if j != keep:
+                decisions.append(Decision(ids[bottom[j]], np.array(positions[j]) - target, theta_0[j],
+                                          occludes[j], 'dropped',
+                                          f'SubsetOPT kept {ids[bottom[keep]]} at this level ({why})'))
+        decision, push = _push(ids[bottom[keep]], positions[keep], roots[keep], target, theta_0[keep],
+                               occludes[keep], len(group) > 1, r_g, r_f, sip.pushing, why)
         decisions.append(decision)
         if push is not None:
             pushes.append(push)
 
-    ids = scene.ids
     return SIPResult(target_id=target_id, target_position=target.copy(),
-                     cluster=tuple(ids[i] for i in members), bottom=tuple(ids[i] for i in bottom),
+                     cluster=tuple(ids[i] for i, _ in cluster), bottom=tuple(ids[i] for i in bottom),
                      plane=tuple(ids[i] for i in plane), top=tuple(ids[i] for i in top),
                      selected=tuple(ids[i] for i in selected), decisions=tuple(decisions),
                      pushes=tuple(pushes))
 
 
-def _push(scene: Scene, i: int, target: np.ndarray, theta_0: float, occludes: bool, shares_level: bool,
-          r_g: float, r_f: float, pushing: bool, why: str) -> tuple[Decision, Push | None]:
-    """Steps 9-16 of Algorithm 1 for one kept bottom fruit."""
-    position = scene.positions[i]
-    root = scene.stem_roots[i]
-    offset = position - target
+def _push(fruit_id: str, position: Vector, root: Vector, target: np.ndarray, theta_0: float,
+          occludes: bool, shares_level: bool, r_g: float, r_f: float, pushing: bool, why: str
+          ) -> tuple[Decision, Push | None]:
+    """Steps 9-16 of Algorithm 1 for one kept bottom fruit (``position``, ``root`` as plain floats)."""
+    offset = np.array(position) - target
     if not pushing:
-        return Decision(scene.ids[i], offset, theta_0, occludes, 'off', 'pushing is switched off'), None
-    length = float(np.linalg.norm(root - position))
+        return Decision(fruit_id, offset, theta_0, occludes, 'off', 'pushing is switched off'), None
+    stem = (root[0] - position[0], root[1] - position[1], root[2] - position[2])
+    length = math.sqrt(_dot(stem, stem))
     theta = math.asin(r_g / length) if length > r_g else math.pi / 2
     d_theta = theta - theta_0
     if d_theta <= 0.0:
-        return Decision(scene.ids[i], offset, theta_0, occludes, 'clear',
+        return Decision(fruit_id, offset, theta_0, occludes, 'clear',
                         f'd_theta = {d_theta:.4f} rad <= 0: its stem already clears the gripper'), None
     if shares_level:
-        direction, name = V2.copy(), 'v2'
+        direction, name = (0.0, 1.0, 0.0), 'v2'
     else:
-        direction, name = np.array([1.0 if offset[0] >= 0 else -1.0, 0.0, 0.0]), 'v1'
-    pushed = pushed_pose(position, root, direction, d_theta)
-    clearance = (r_g + r_f) * direction
-    push = Push(fruit_id=scene.ids[i], position=position.copy(), root=root.copy(), stem_length=length,
+        direction, name = (1.0 if offset[0] >= 0 else -1.0, 0.0, 0.0), 'v1'
+    pushed = _pushed(position, root, direction, d_theta)
+    back = r_g + r_f
+    rows = np.array([position, root, direction, pushed,
+                     [position[i] - back * direction[i] for i in range(3)],
+                     [pushed[i] - back * direction[i] for i in range(3)]])
+    push = Push(fruit_id=fruit_id, position=rows[0], root=rows[1], stem_length=length,
                 theta_0=theta_0, theta=theta, d_theta=d_theta,
                 displacement=math.sqrt(2.0 * length ** 2 * (1.0 - math.cos(d_theta))),
-                direction=direction, direction_name=name, pushed_position=pushed,
-                contact_point=position - clearance, release_point=pushed - clearance)
-    return Decision(scene.ids[i], offset, theta_0, occludes, 'push',
+                direction=rows[2], direction_name=name, pushed_position=rows[3],
+                contact_point=rows[4], release_point=rows[5])
+    return Decision(fruit_id, offset, theta_0, occludes, 'push',
                     f'pushed along {name} by {push.displacement * 100:.2f} cm ({why})'), push

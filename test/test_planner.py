@@ -1,0 +1,167 @@
+"""The whole plan (Algorithm 2): via-points met, joint limits and speed limits held, cyclic picking."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from iprompt_ros.clusters import random_cluster
+from iprompt_ros.errors import IPrompError, ParameterError, TargetError, WorkspaceError
+from iprompt_ros.params import PlannerParams
+from iprompt_ros.planner import IProMPPlanner
+from iprompt_ros.resources import config_path, scene_paths
+from iprompt_ros.scene import Scene
+
+PLANNER = IProMPPlanner()
+HOME = PLANNER.params.arm.home_position
+
+
+def scene(name):
+    return Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
+
+
+def check_plan(plan, planner=PLANNER):
+    n = len(plan.times)
+    assert plan.positions.shape == (n, 3) and plan.covariances.shape == (n, 3, 3)
+    assert plan.joint_positions.shape == plan.joint_velocities.shape == plan.joint_accelerations.shape == (n, 3)
+    assert plan.via_points.shape == (len(plan.via_times), 3) == (len(plan.via_kinds), 3)
+    assert np.all(np.diff(plan.times) > 0) and plan.times[0] == 0.0
+    assert np.all(np.diff(plan.via_times) > 0)
+    # every via-point is met, at its time, by the executed (sampled) path
+    assert plan.via_errors.max() < 1e-4
+    for point, t in zip(plan.via_points, plan.via_times):
+        i = int(np.argmin(np.abs(plan.times - t)))
+        assert abs(plan.times[i] - t) < 1e-9
+        assert np.linalg.norm(plan.positions[i] - point) < 1e-4
+    kin = planner.kinematics
+    assert kin.within_limits(plan.joint_positions).all()
+    assert np.all(np.abs(plan.joint_velocities) <= kin.velocity_max * (1 + 1e-9))
+    assert np.all(np.abs(plan.joint_accelerations) <= kin.acceleration_max * (1 + 1e-9))
+    if not plan.clipped:
+        np.testing.assert_allclose(kin.forward(plan.joint_positions), plan.positions, atol=1e-9)
+    np.testing.assert_allclose(plan.covariances, plan.covariances.transpose(0, 2, 1), atol=1e-15)
+    assert np.linalg.eigvalsh(plan.covariances).min() > -1e-12
+    assert plan.via_kinds[0] == 'start' and plan.via_kinds[1] == 'approach' and plan.via_kinds[-1] == 'target'
+    np.testing.assert_allclose(plan.via_points[-1], plan.target)
+    np.testing.assert_allclose(plan.approach_point, plan.target - [0, 0, planner.params.promp.approach_offset])
+
+
+@pytest.mark.parametrize('path', scene_paths(), ids=lambda p: p.stem)
+def test_every_bundled_scene(path):
+    for plan in PLANNER.plan_all(Scene.from_yaml(path)):
+        check_plan(plan)
+
+
+def test_fig7b_plan_content():
+    plan = PLANNER.plan(HOME, 'target', scene('fig7b'))
+    assert plan.via_kinds == ('start', 'approach', 'contact:n2', 'release:n2', 'contact:n1', 'release:n1',
+                              'below_target', 'target')
+    # MP2's via-points rise: lowest first
+    assert np.all(np.diff(plan.via_points[1:, 2]) >= 0)
+    assert [p.fruit_id for p in plan.pushes] == ['n2', 'n1']
+    assert plan.plan_time_s > 0
+    assert plan.time_scales[0] >= 1.0 and plan.time_scales[1] >= 1.0
+    data = plan.to_dict()
+    assert data['target'] == 'target' and len(data['pushes']) == 2 and len(data['times']) == len(plan.times)
+
+
+def test_learning_in_closed_form_equals_learning_from_demonstrations():
+    goal = scene('fig7b').fruit('target').position
+    for n_basis in (5, 8):
+        for literal, folded in zip(PLANNER.learn(np.array(HOME), goal, n_basis),
+                                   PLANNER.learn_folded(np.array(HOME), goal, n_basis)):
+            np.testing.assert_allclose(folded.mean_w, literal.mean_w, atol=1e-12)
+            np.testing.assert_allclose(folded.cov_w, literal.cov_w, atol=1e-14)
+            np.testing.assert_allclose(folded.obs_cov, literal.obs_cov, atol=1e-16)
+
+
+def test_cyclic_picking():
+    plans = PLANNER.plan_all(scene('c_iii'))
+    assert [p.target_id for p in plans] == ['target', 'ripe2']
+    np.testing.assert_allclose(plans[0].start, HOME)
+    np.testing.assert_allclose(plans[1].start, plans[0].target)
+    assert 'target' not in plans[1].sip.cluster
+
+
+def test_pushing_off_conditions_only_at_start_p_bs_and_target():
+    planner = IProMPPlanner(PLANNER.params.replace(**{'sip.pushing': False}))
+    plan = planner.plan(HOME, 'target', scene('fig7b'))
+    assert plan.via_kinds == ('start', 'approach', 'target') and plan.pushes == ()
+    check_plan(plan, planner)
+
+
+def test_paper_basis_count_misses_via_points_with_two_pushes():
+    planner = IProMPPlanner(PLANNER.params.replace(**{'promp.mp2_grow_basis': False}))
+    plan = planner.plan(HOME, 'target', scene('fig7b'))
+    assert planner.mp2_basis_count(7) == 5
+    assert plan.via_errors.max() > 1e-3      # why promp.mp2_grow_basis is on by default
+    assert PLANNER.mp2_basis_count(7) == 7
+
+
+def test_clipping_to_joint_limits_is_reported():
+    # The path from home dips below the start's height before rising; a z limit between the two clips it.
+    reference = PLANNER.plan(HOME, 'target', scene('fig7b'))
+    dip = reference.joint_positions[:, 0].min()
+    assert dip < HOME[2]
+    limit = 0.5 * (dip + HOME[2])
+    low = list(PLANNER.params.arm.position_min)
+    low[0] = limit
+    planner = IProMPPlanner(PLANNER.params.replace(**{'arm.position_min': low}))
+    plan = planner.plan(HOME, 'target', scene('fig7b'))
+    assert plan.clipped and plan.clipped_samples > 0
+    assert plan.joint_positions[:, 0].min() == pytest.approx(limit)
+    assert planner.kinematics.within_limits(plan.joint_positions).all()
+    assert not reference.clipped
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_random_clusters(seed):
+    check_plan(PLANNER.plan(HOME, 'target', random_cluster(seed)))
+
+
+class TestBadInput:
+    def test_target_outside_workspace(self):
+        far = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
+            {'id': 'far', 'ripe': True, 'position': [0.6, 0.3, 0.3], 'stem_root': [0.6, 0.3, 0.4]}]})
+        with pytest.raises(WorkspaceError, match='target far .* outside the arm'):
+            PLANNER.plan(HOME, 'far', far)
+
+    def test_target_behind_the_arm(self):
+        behind = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
+            {'id': 'b', 'ripe': True, 'position': [0.1, -0.2, 0.3], 'stem_root': [0.1, -0.2, 0.4]}]})
+        with pytest.raises(WorkspaceError, match='target b .* outside the limits'):
+            PLANNER.plan(HOME, 'b', behind)
+
+    def test_p_bs_below_the_z_travel(self):
+        low = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
+            {'id': 'low', 'ripe': True, 'position': [0.0, 0.25, 0.05], 'stem_root': [0.0, 0.25, 0.4]}]})
+        with pytest.raises(WorkspaceError, match='approach point p_bs of low'):
+            PLANNER.plan(HOME, 'low', low)
+
+    @pytest.mark.parametrize('target, error', [('n1', TargetError), ('ghost', TargetError)])
+    def test_bad_target(self, target, error):
+        with pytest.raises(error):
+            PLANNER.plan(HOME, target, scene('c_iv'))
+
+    @pytest.mark.parametrize('start', [[np.nan, 0.2, 0.1], [0.0, np.inf, 0.1], [0.0, 0.2]])
+    def test_bad_start(self, start):
+        with pytest.raises(IPrompError, match='start'):
+            PLANNER.plan(start, 'target', scene('c_iv'))
+
+    @pytest.mark.parametrize('name, value, message', [
+        ('promp.switch_time', 1.0, r'switch_time t1 = 1.0 must lie in \(0, T\)'),
+        ('promp.switch_time', 0.0, r'must lie in \(0, T\)'),
+        ('promp.mp1_width', 0.0, 'promp.mp1_width = 0.0 is below its minimum'),
+        ('promp.mp2_width', -0.1, 'promp.mp2_width'),
+        ('promp.mp1_n_basis', 2.5, 'must be an integer'),
+        ('gripper.opening_radius', float('nan'), 'not finite'),
+        ('arm.position_min', [0.0, 0.0], 'must have 3 elements'),
+        ('demos.layout', 'cube', 'not one of'),
+    ])
+    def test_bad_parameters(self, name, value, message):
+        with pytest.raises(ParameterError, match=message):
+            PLANNER.params.replace(**{name: value})
+
+    def test_unknown_parameter(self):
+        with pytest.raises(ParameterError, match='unknown parameter'):
+            PlannerParams.from_flat({'promp.colour': 1}, base=PLANNER.params)

@@ -1,0 +1,166 @@
+"""SIP (Algorithm 1) on every bundled scene, and its geometry as properties over random clusters."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from iprompt_ros.clusters import random_cluster
+from iprompt_ros.errors import TargetError
+from iprompt_ros.params import PlannerParams
+from iprompt_ros.resources import config_path
+from iprompt_ros.scene import Scene
+from iprompt_ros.sip import pushed_pose, plan_pushes, stem_occludes
+
+PARAMS = PlannerParams.default()
+R_G, R_F = PARAMS.gripper.opening_radius, PARAMS.gripper.fruit_radius_max
+I, J = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+
+# scene -> pushes in order (fruit, direction name, u_p) and the other decisions (fruit -> action)
+EXPECTED = {
+    'c_i_above': ([('n1', 'v1', I)], {}),
+    'c_i_below': ([], {}),
+    'c_i_level': ([], {}),
+    'c_ii_above': ([('n2', 'v1', -I)], {'n1': 'clear'}),
+    'c_ii_below': ([], {}),
+    'c_ii_level': ([], {}),
+    'c_iii': ([], {}),
+    'c_iv': ([('n1', 'v1', I)], {}),
+    'c_vi': ([('n2', 'v2', J)], {'n1': 'dropped'}),
+    'fig7a': ([('n1', 'v1', -I)], {}),
+    'fig7b': ([('n2', 'v1', I), ('n1', 'v1', -I)], {}),
+    'fig7c': ([('n_below', 'v1', -I)], {}),
+}
+
+
+def run(name, target='target', sip=None):
+    scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
+    return scene, plan_pushes(scene, target, PARAMS.gripper, sip or PARAMS.sip)
+
+
+@pytest.mark.parametrize('name', sorted(EXPECTED))
+def test_bundled_scene_decisions(name):
+    pushes, others = EXPECTED[name]
+    scene, result = run(name)
+    assert [(p.fruit_id, p.direction_name) for p in result.pushes] == [(f, d) for f, d, _ in pushes]
+    for push, (_, _, direction) in zip(result.pushes, pushes):
+        np.testing.assert_array_equal(push.direction, direction)
+    actions = {d.fruit_id: d.action for d in result.decisions if d.action != 'push'}
+    assert actions == others
+    # Every bottom-subset fruit is below the target and in the gripper's column, lowest first.
+    target = scene.fruit('target').position
+    heights = [scene.fruit(f).position[2] for f in result.bottom]
+    assert heights == sorted(heights)
+    for fruit_id in result.bottom:
+        offset = scene.fruit(fruit_id).position - target
+        assert offset[2] < -PARAMS.sip.level_tolerance and abs(offset[0]) <= R_G
+    assert set(result.selected) <= set(result.bottom)
+    assert set(result.bottom) | set(result.plane) | set(result.top) <= set(result.cluster)
+
+
+def test_subsets_are_reported():
+    _, above = run('fig7c')
+    assert above.top == ('n_above',) and above.bottom == ('n_below',)
+    _, level = run('c_i_level')
+    assert level.plane == ('n2',) and not level.bottom
+
+
+def test_no_push_when_already_clear():
+    scene, result = run('c_ii_above')
+    clear = next(d for d in result.decisions if d.fruit_id == 'n1')
+    fruit = scene.fruit('n1')
+    theta = math.asin(R_G / fruit.stem_length)
+    assert clear.theta_0 >= theta            # d_theta <= 0
+    assert 'n1' not in [p.fruit_id for p in result.pushes]
+
+
+def test_pushing_off_plans_no_push_but_reports():
+    _, result = run('fig7b', sip=PARAMS.sip.__class__(pushing=False, cluster_radius=0.05, level_tolerance=0.015))
+    assert result.pushes == ()
+    assert {d.action for d in result.decisions} == {'off'}
+    assert result.bottom == ('n2', 'n1')
+
+
+def test_c_vi_keeps_the_straight_stem():
+    scene, result = run('c_vi')
+    target = scene.fruit('target').position
+    for fruit_id in ('n1', 'n2'):
+        fruit = scene.fruit(fruit_id)
+        assert stem_occludes(target, fruit.position, fruit.stem_root, R_G)
+    assert result.selected == ('n2',)
+    kept = next(d for d in result.decisions if d.fruit_id == 'n2')
+    dropped = next(d for d in result.decisions if d.fruit_id == 'n1')
+    assert kept.theta_0 < dropped.theta_0
+
+
+def test_stem_occlusion_geometry():
+    target = np.array([0.0, 0.0, 0.3])
+    assert stem_occludes(target, np.array([0.02, 0.0, 0.25]), np.array([0.02, 0.0, 0.4]), 0.03)
+    assert not stem_occludes(target, np.array([0.04, 0.0, 0.25]), np.array([0.04, 0.0, 0.4]), 0.03)
+    # leaning across the target's column, from outside it
+    assert stem_occludes(target, np.array([0.05, 0.0, 0.25]), np.array([-0.05, 0.0, 0.4]), 0.03)
+    # leaning away: only its part above the target would be close, and that part does not count
+    assert not stem_occludes(target, np.array([0.045, 0.0, 0.25]), np.array([0.0, 0.0, 0.4]), 0.03)
+
+
+@pytest.mark.parametrize('target, message', [('nope', 'not in the scene'), ('n1', 'not ripe')])
+def test_bad_target(target, message):
+    scene = Scene.from_yaml(config_path('scenes', 'c_iv.yaml'))
+    with pytest.raises(TargetError, match=message):
+        plan_pushes(scene, target, PARAMS.gripper, PARAMS.sip)
+
+
+def check_push_geometry(scene, result):
+    target = result.target_position
+    for push in result.pushes:
+        fruit = scene.fruit(push.fruit_id)
+        length = fruit.stem_length
+        assert push.d_theta > 0
+        assert push.theta == pytest.approx(math.asin(min(1.0, R_G / length)))
+        assert push.d_theta == pytest.approx(push.theta - push.theta_0)
+        # the pushed pose is on the stem's arc, d_theta away from the current pose
+        assert np.linalg.norm(push.pushed_position - push.root) == pytest.approx(length, abs=1e-12)
+        before, after = fruit.position - push.root, push.pushed_position - push.root
+        angle = math.acos(np.clip(before @ after / (length * length), -1, 1))
+        assert angle == pytest.approx(push.d_theta, abs=1e-7)
+        # the chord of that arc is the displacement s
+        assert np.linalg.norm(push.pushed_position - fruit.position) == pytest.approx(push.displacement)
+        assert push.displacement == pytest.approx(math.sqrt(2 * length ** 2 * (1 - math.cos(push.d_theta))))
+        # the fruit moves along u_p (and rises, swinging on its stem)
+        assert (push.pushed_position - fruit.position) @ push.direction > 0
+        assert push.direction[2] == 0 and np.linalg.norm(push.direction) == pytest.approx(1.0)
+        if push.direction_name == 'v1':
+            assert np.sign(push.direction[0]) == (1 if fruit.position[0] >= target[0] else -1)
+        else:
+            np.testing.assert_array_equal(push.direction, J)
+        # via-points: the gripper frame r_g + r_f behind the fruit along u_p, before and after
+        np.testing.assert_allclose(push.contact_point, fruit.position - (R_G + R_F) * push.direction)
+        np.testing.assert_allclose(push.release_point, push.pushed_position - (R_G + R_F) * push.direction)
+
+
+@pytest.mark.parametrize('name', sorted(EXPECTED))
+def test_push_geometry_on_bundled_scenes(name):
+    check_push_geometry(*run(name))
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_push_geometry_on_random_clusters(seed):
+    scene = random_cluster(seed)
+    result = plan_pushes(scene, 'target', PARAMS.gripper, PARAMS.sip)
+    check_push_geometry(scene, result)
+    pushed = {p.fruit_id for p in result.pushes}
+    for decision in result.decisions:
+        assert (decision.action == 'push') == (decision.fruit_id in pushed)
+    assert len(result.selected) == len([d for d in result.decisions if d.action != 'dropped'])
+
+
+@given(d_theta=st.floats(0.0, 1.0), lean=st.floats(-0.3, 0.3))
+def test_pushed_pose_keeps_stem_length(d_theta, lean):
+    root = np.array([0.0, 0.25, 0.4])
+    position = root + 0.12 * np.array([math.sin(lean), 0.0, -math.cos(lean)])
+    for direction in (I, -I, J):
+        moved = pushed_pose(position, root, direction, d_theta)
+        assert np.linalg.norm(moved - root) == pytest.approx(0.12)
+        assert (moved - position) @ direction >= -1e-12

@@ -1,0 +1,66 @@
+"""The command lines: iprompt-plan (human and --json) and the demo's main job."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from iprompt_ros.resources import config_path
+from iprompt_ros.tools import demo, plan
+
+
+def test_json_output(capsys):
+    assert plan.main([str(config_path('scenes', 'fig7b.yaml')), '--target', 'target', '--json']) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert set(data) >= {'target', 'pushes', 'via_points', 'via_times', 'times', 'positions',
+                         'joint_positions', 'plan_time_s'}
+    assert data['target'] == 'target'
+    assert [(p['fruit_id'], p['direction']) for p in data['pushes']] == [('n2', [1.0, 0.0, 0.0]),
+                                                                         ('n1', [-1.0, 0.0, 0.0])]
+    assert all(set(p) >= {'fruit_id', 'direction', 'displacement', 'pushed_position', 'd_theta'}
+               for p in data['pushes'])
+    assert len(data['times']) == len(data['positions']) == len(data['joint_positions'])
+    assert len(data['via_points']) == len(data['via_times']) == 8
+    assert 0 < data['plan_time_s'] < 1.0
+
+
+def test_every_ripe_fruit_without_target(capsys):
+    assert plan.main([str(config_path('scenes', 'c_iii.yaml'))]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith('target: 0 push(es)') and '\nripe2: 0 push(es)' in out
+
+
+def test_human_output_names_pushes(capsys):
+    assert plan.main([str(config_path('scenes', 'c_vi.yaml'))]) == 0
+    out = capsys.readouterr().out
+    assert 'push n2 along v2 (+j)' in out and 'n1: dropped' in out
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['missing.yaml'], 'cannot read scene'),
+    ([str(config_path('scenes', 'c_iv.yaml')), '--target', 'n1'], "target 'n1' is not ripe"),
+    ([str(config_path('scenes', 'c_iv.yaml')), '--target', 'zz'], "target 'zz' is not in the scene"),
+])
+def test_errors_are_one_line_and_exit_2(argv, message, capsys):
+    assert plan.main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count('\n') == 1 and 'Traceback' not in err
+
+
+def test_bad_scene_file_from_a_subprocess(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('table_top_z: 0.4\nfruits:\n  - {id: a, ripe: true, position: [0, .nan, 0.3], '
+                   'stem_root: [0, 0.25, 0.4]}\n')
+    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.plan', str(bad)], capture_output=True,
+                         text=True, timeout=60)
+    assert run.returncode == 2
+    assert 'fruit a: position' in run.stderr and 'not finite' in run.stderr and 'Traceback' not in run.stderr
+
+
+def test_demo_prints_every_scene(capsys):
+    assert demo.main() == 0
+    out = capsys.readouterr().out
+    for name in ('c_i_above', 'c_iv', 'c_vi', 'fig7b'):
+        assert f'\n{name}' in out
+    assert 'n2 v1+' in out and 'n1 v1-' in out    # fig7b's two pushes, opposite directions
