@@ -1,0 +1,76 @@
+# Simulated harvester (pybullet), in the ROS 2 parameter-file format.
+#
+# The arm's link lengths, joint limits and speed limits and the gripper's radii are NOT here: they live in
+# planner.yaml (arm.*, gripper.*) and the simulation reads them from there, so the simulated arm and the
+# planned arm cannot disagree. This file holds what only the simulation needs.
+# Read by iprompt_ros.sim.params.SimParams.default(); nested keys become dotted ROS parameter names.
+# Lengths in metres, angles in radians, times in seconds, masses in kg; frame: the arm base (READING.md).
+/**:
+  ros__parameters:
+    physics:
+      time_step: 0.004166666666666667   # 1/240 s; controller and IR sensors run every step
+      solver_iterations: 50
+      gravity: 9.81
+    controller:
+      # Computed torque tau = ID(q, qd, kp e + kd e' + qdd_ref): error dynamics e'' + kd e' + kp e = 0,
+      # here omega = 30 rad/s, critically damped.
+      kp: [900.0, 900.0, 900.0]
+      kd: [60.0, 60.0, 60.0]
+      effort_max: [150.0, 20.0, 10.0]   # N (z), N m (shoulder), N m (elbow); the URDF carries them too
+    stem:
+      radius: 0.003                     # authors' ROS 1 scenes
+      mass: 0.002
+      default_stiffness: 0.2            # N m/rad, hinge spring where the scene gives no stiffness
+      default_damping: 0.004            # N m s/rad (damping ratio ~0.2 on a 0.15 m stem, 20 g fruit)
+      gravity_preload: true             # the scene pose is the rest pose, also for inclined stems
+      stability_bound: 1.0              # sqrt(k/I) dt <= this (explicit springs diverge above 2)
+      buckling: true                    # a fruit pushed towards its root shortens its stem (real stems
+      compression_stiffness: 10.0       # buckle) against 10 N/m: 0.2 N, a fruit's weight, per 2 cm;
+      axial_damping: 0.1                # false: rigid in length, a fruit's underside is a rigid stop
+      max_compression: 0.05
+    fruit:
+      radius: 0.015                     # must not exceed gripper.fruit_radius_max (planner.yaml)
+      mass: 0.02
+      friction: 0.5
+    funnel:
+      height: 0.08                      # cone from the opening (r_g_max, planner.yaml) down to ...
+      bottom_radius: 0.008              # ... this radius, smaller than a fruit
+      segments: 8                       # flat finger plates approximating the cone
+      wall_thickness: 0.002
+      mass: 0.3
+      ir_depth: 0.01                    # three infra-red beams across the funnel at this depth,
+      ir_angles: [0.0, 1.0471975511965976, 2.0943951023931953]   # 60 degrees apart, through the axis
+      ir_inset: 0.001
+      ir_min_beams: 2                   # a fruit blocking two of the three beams is inside
+      cut_lift: 0.02                    # on detecting the target the arm rises 2 cm, then cuts (paper)
+      lift_duration: 0.2
+      cut_delay: 0.05
+      detect_timeout: 0.5
+    robot:
+      arm_base_height: 0.8              # the table-top plane is then 1.2 m above the ground
+      link_drop: 0.1                    # links run under the funnel, which swallows fruits from below
+      link_width: 0.04
+      link_thickness: 0.02
+      carriage_mass: 1.0
+      link1_mass: 0.6
+      link2_mass: 0.4
+      chassis_size: [1.2, 0.6, 0.1]
+      wheel_radius: 0.2
+      punnet_position: [-0.35, 0.0, -0.3]   # on the chassis, behind the arm, below the links' sweep
+      punnet_size: [0.12, 0.12, 0.05]
+    tunnel:
+      table_near_y: 0.15                # the table in front (+j) spans y in [0.15, 0.55] ...
+      table_width: 0.4
+      table_thickness: 0.04             # ... above z = table_top_z; the second table mirrors it at -y
+      row_length: 6.0
+      hoop_spacing: 1.5
+      tunnel_height: 1.2
+    metrics:
+      altitude_tolerance: 0.002         # Table I: gripper "at a fruit's altitude" when |dz| <= 2 mm
+      log_max_duration: 120.0           # the per-step log restarts with each pick and stops after this
+
+harvester_sim_node:
+  ros__parameters:
+    gui: false
+    scene: ''                           # e.g. c_iv (config/scenes/c_iv.yaml) or a path
+    real_time_factor: 1.0               # 0: step as fast as possible

@@ -1,0 +1,17 @@
+"""The simulated harvester, ROS-free.
+
+A pybullet polytunnel, a Thorvald-like base with the SCARA PRR arm and its funnel gripper, the scene's
+strawberries on hinged stems, an effort controller and Table I.
+
+Modules: :mod:`params` (``config/harvester_sim.yaml``), :mod:`urdf` (the robot, generated from the
+parameter files), :mod:`world` (pybullet world), :mod:`fruits` (stems and fruits), :mod:`controller`
+(computed-torque trajectory tracking), :mod:`gripper` (infra-red sensors), :mod:`harvester` (the pick
+sequence and the log), :mod:`metrics` (Table I, pure numpy), :mod:`paths` (simple Cartesian paths).
+
+Importing this package does not import pybullet; its simulation modules do.
+"""
+
+from iprompt_ros.sim.metrics import AltitudeMetric, altitude_distances, altitude_metric, table_one
+from iprompt_ros.sim.params import SimParams
+
+__all__ = ['AltitudeMetric', 'SimParams', 'altitude_distances', 'altitude_metric', 'table_one']

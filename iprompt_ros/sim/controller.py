@@ -1,0 +1,261 @@
+"""Effort (torque) control of the arm: a joint trajectory tracked by computed torque.
+
+Each physics step::
+
+    a   = kp (q_ref - q) + kd (qd_ref - qd) + qdd_ref
+    tau = clip(ID(q, qd, a), -effort_max, effort_max)
+
+with ``ID`` pybullet's inverse dynamics of the arm (gravity, Coriolis and the mass matrix), so the error
+obeys e'' + kd e' + kp e = 0 while no effort limit is hit. Plain joint PD at 240 Hz was unstable on this arm;
+computed torque is not.
+
+Semantics, after ros2_control's joint_trajectory_controller:
+
+* A trajectory whose first point has a time above zero starts from the arm's current state at time zero
+  (the controller prepends it), so a goal need not begin exactly where the arm is.
+* The reference is interpolated with cubic splines: Hermite splines through the points' velocities when
+  given, else a spline at rest at both ends (``bc_type='clamped'``).
+* The reference is clipped to the joint position limits (velocity and acceleration zeroed where clipped):
+  the controller never commands the arm beyond them. Torques are clipped to the effort limits.
+* After the last point the controller holds the last position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
+from iprompt_ros.errors import ShapeError
+from iprompt_ros.sim.params import ControllerParams
+from iprompt_ros.sim.world import World
+
+
+class JointTrajectory:
+    """A joint trajectory of the three arm joints, interpolated by cubic splines.
+
+    Parameters
+    ----------
+    times : array, shape (n,)
+        Strictly increasing, from the trajectory's start (s), non-negative.
+    positions : array, shape (n, 3)
+        Joint positions (m, rad, rad).
+    velocities : array, shape (n, 3), optional
+        Joint velocities at the points; when given the interpolation is Hermite through them.
+    """
+
+    def __init__(self, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None) -> None:
+        times = np.array(times, dtype=float).reshape(-1)
+        positions = np.array(positions, dtype=float)
+        if positions.ndim == 1:
+            positions = positions.reshape(1, -1)
+        if positions.shape != (len(times), 3) or len(times) == 0:
+            raise ShapeError(f'times (n,) and positions (n, 3) expected, n >= 1, got {times.shape} and '
+                             f'{positions.shape}')
+        if velocities is not None:
+            velocities = np.array(velocities, dtype=float)
+            if velocities.shape != positions.shape:
+                raise ShapeError(f'velocities must have shape {positions.shape}, got {velocities.shape}')
+            if not np.all(np.isfinite(velocities)):
+                raise ShapeError('velocities must be finite')
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(positions))):
+            raise ShapeError('times and positions must be finite')
+        if times[0] < 0 or np.any(np.diff(times) <= 0):
+            raise ShapeError('times must be non-negative and strictly increasing')
+        self.times, self.positions, self.velocities = times, positions, velocities
+        for array in (times, positions, velocities):
+            if array is not None:
+                array.setflags(write=False)
+        if len(times) == 1:
+            self._spline = None
+        elif velocities is not None:
+            self._spline = CubicHermiteSpline(times, positions, velocities, axis=0)
+        else:
+            self._spline = CubicSpline(times, positions, axis=0, bc_type='clamped')
+
+    @classmethod
+    def from_path(cls, path) -> 'JointTrajectory':
+        """Build from an object with ``times (n,)``, ``positions (n, 3)``, optional ``velocities (n, 3)``.
+
+        For example an :class:`iprompt_ros.kinematics.TimedJointPath`.
+        """
+        return cls(path.times, path.positions, getattr(path, 'velocities', None))
+
+    @property
+    def start_time(self) -> float:
+        return float(self.times[0])
+
+    @property
+    def end_time(self) -> float:
+        return float(self.times[-1])
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Evaluate the reference at times ``t (m,)``: positions, velocities, accelerations, each (m, 3).
+
+        Before the first point the first position is held, after the last the last one, at rest.
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self._spline is None:
+            q = np.repeat(self.positions, len(t), axis=0)
+            return q, np.zeros_like(q), np.zeros_like(q)
+        inside = (t >= self.times[0]) & (t <= self.times[-1])
+        tc = np.clip(t, self.times[0], self.times[-1])
+        q = self._spline(tc)
+        qd = np.where(inside[:, None], self._spline(tc, 1), 0.0)
+        qdd = np.where(inside[:, None], self._spline(tc, 2), 0.0)
+        return q, qd, qdd
+
+    def with_start(self, q: np.ndarray, qd: np.ndarray) -> 'JointTrajectory':
+        """Return this trajectory with the state ``q (3,)``, ``qd (3,)`` prepended at time 0 (if first > 0)."""
+        if self.times[0] <= 0.0:
+            return self
+        velocities = self.velocities
+        if velocities is not None:
+            velocities = np.vstack([qd, velocities])
+        return JointTrajectory(np.concatenate([[0.0], self.times]), np.vstack([q, self.positions]), velocities)
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """What the controller commanded at one step; arrays of shape (3,) in joint order (z, shoulder, elbow).
+
+    Attributes
+    ----------
+    time : float
+        Simulated time of the step (s).
+    desired_positions, desired_velocities, desired_accelerations : array
+        The reference, after clipping to the joint limits.
+    actual_positions, actual_velocities : array
+    effort : array
+        Torques (forces for z) applied, after clipping.
+    saturated : array of bool
+        Joints whose torque was clipped to the effort limit.
+    """
+
+    time: float
+    desired_positions: np.ndarray
+    desired_velocities: np.ndarray
+    desired_accelerations: np.ndarray
+    actual_positions: np.ndarray
+    actual_velocities: np.ndarray
+    effort: np.ndarray
+    saturated: np.ndarray
+
+    @property
+    def error_positions(self) -> np.ndarray:
+        """Desired minus actual positions, shape (3,)."""
+        return self.desired_positions - self.actual_positions
+
+    @property
+    def error_velocities(self) -> np.ndarray:
+        """Desired minus actual velocities, shape (3,)."""
+        return self.desired_velocities - self.actual_velocities
+
+
+class EffortController:
+    """Computed-torque tracking of a :class:`JointTrajectory` by the arm of a :class:`World`.
+
+    Call :meth:`step` once before every ``world.step()``.
+
+    Parameters
+    ----------
+    world : World
+    gains : ControllerParams, optional
+        Default ``world.sim.controller``.
+    """
+
+    def __init__(self, world: World, gains: ControllerParams | None = None) -> None:
+        self.world = world
+        gains = gains or world.sim.controller
+        self.kp, self.kd = np.asarray(gains.kp), np.asarray(gains.kd)
+        self.effort_max = np.asarray(gains.effort_max)
+        self._kp, self._kd, self._effort_max = list(gains.kp), list(gains.kd), list(gains.effort_max)
+        self.lower, self.upper = world.kinematics.lower, world.kinematics.upper
+        self.trajectory: JointTrajectory | None = None
+        self.state: ControllerState | None = None
+        self._start_step = 0
+        self.hold()
+
+    # -- goals -------------------------------------------------------------------------------------
+    def follow(self, trajectory: JointTrajectory) -> int:
+        """Start tracking ``trajectory`` now (its time zero is the current simulated time).
+
+        Returns the number of reference samples clipped to the joint position limits (0: none).
+        """
+        q, qd = self.world.joint_state()
+        self.trajectory = trajectory.with_start(q, qd)
+        self._start_step = self.world.steps
+        return self._precompute()
+
+    def hold(self, q: np.ndarray | None = None) -> None:
+        """Hold ``q (3,)`` (default: where the arm is now)."""
+        if q is None:
+            q, _ = self.world.joint_state()
+        self.follow(JointTrajectory([0.0], np.asarray(q, dtype=float).reshape(1, 3)))
+
+    def _precompute(self) -> int:
+        """Sample the reference once on the physics time grid.
+
+        A spline evaluation per step would cost more than the physics step itself.
+        """
+        assert self.trajectory is not None
+        dt = self.world.time_step
+        n = int(np.ceil(self.trajectory.end_time / dt + 1e-9)) + 1
+        q, qd, qdd = self.trajectory.sample(np.arange(n) * dt)
+        clipped = (q < self.lower) | (q > self.upper)
+        q = np.clip(q, self.lower, self.upper)
+        qd[clipped] = 0.0
+        qdd[clipped] = 0.0
+        for array in (q, qd, qdd):
+            array.setflags(write=False)  # rows are handed out as the state's desired values
+        self._q_ref, self._qd_ref, self._qdd_ref = q, qd, qdd
+        return int(np.count_nonzero(np.any(clipped, axis=1)))
+
+    # -- stepping ----------------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        """Whether the reference has reached the trajectory's last point."""
+        return self.world.steps - self._start_step >= len(self._q_ref) - 1
+
+    @property
+    def elapsed(self) -> float:
+        """Time since the current trajectory started (s)."""
+        return (self.world.steps - self._start_step) * self.world.time_step
+
+    def reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the clipped reference now: positions, velocities, accelerations, each shape (3,)."""
+        k = self.world.steps - self._start_step
+        if k >= len(self._q_ref) - 1:  # holding the last point, at rest
+            return self._q_ref[-1], _ZERO, _ZERO
+        return self._q_ref[k], self._qd_ref[k], self._qdd_ref[k]
+
+    def step(self) -> ControllerState:
+        """Read the arm, compute and apply this step's torques; returns what was commanded."""
+        world = self.world
+        c, robot, joints = world.client, world.robot, world.joint_indices
+        states = p.getJointStates(robot, joints, physicsClientId=c)
+        q = [s[0] for s in states]
+        qd = [s[1] for s in states]
+        k = world.steps - self._start_step
+        if k >= len(self._q_ref) - 1:  # holding the last point, at rest
+            q_ref, qd_ref, qdd_ref = self._q_ref[-1], _ZERO, _ZERO
+        else:
+            q_ref, qd_ref, qdd_ref = self._q_ref[k], self._qd_ref[k], self._qdd_ref[k]
+        # Three joints: plain floats are several times cheaper than numpy operations on (3,) arrays.
+        qr, qdr, qddr = q_ref.tolist(), qd_ref.tolist(), qdd_ref.tolist()
+        acceleration = [kp * (a - b) + kd * (va - vb) + ac for kp, kd, a, b, va, vb, ac
+                        in zip(self._kp, self._kd, qr, q, qdr, qd, qddr)]
+        tau = p.calculateInverseDynamics(robot, q, qd, acceleration, physicsClientId=c)
+        effort = [min(max(t, -m), m) for t, m in zip(tau, self._effort_max)]
+        p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=effort, physicsClientId=c)
+        self.state = ControllerState(time=world.time, desired_positions=q_ref, desired_velocities=qd_ref,
+                                     desired_accelerations=qdd_ref, actual_positions=np.array(q),
+                                     actual_velocities=np.array(qd), effort=np.array(effort),
+                                     saturated=np.array([e != t for e, t in zip(effort, tau)]))
+        return self.state
+
+
+_ZERO = np.zeros(3)
+_ZERO.setflags(write=False)

@@ -1,0 +1,325 @@
+"""The pybullet world of the harvester: ground, polytunnel, the robot and a scene's hanging fruits.
+
+Frames (READING.md): the arm base frame is the world origin, i along the row, j across it towards the table
+in front of the robot, k up. The table-top plane is the scene's ``table_top_z``; the table in front spans
+``tunnel.table_near_y .. + table_width`` in y, its twin mirrors it at -y, and the ground lies
+``robot.arm_base_height`` below the arm base.
+
+The robot comes from the URDF generated from the parameter files (:mod:`iprompt_ros.sim.urdf`), loaded
+with ``URDF_USE_INERTIA_FROM_FILE`` (pybullet would otherwise recompute inertias from the collision shapes);
+its three movable joints are ``arm.joint_names``, their default velocity motors are off (torque control).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+
+from iprompt_ros.errors import ParameterError, ShapeError
+from iprompt_ros.kinematics import ScaraKinematics
+from iprompt_ros.params import PlannerParams
+from iprompt_ros.scene import Scene
+from iprompt_ros.sim.fruits import FRUIT_LINK, STEM_LINK, HangingFruits
+from iprompt_ros.sim.geometry import rotation_to
+from iprompt_ros.sim.params import SimParams
+from iprompt_ros.sim.urdf import GRIPPER_LINK, PUNNET_LINK, funnel_shape, robot_urdf
+
+
+@dataclass(frozen=True)
+class CutFruit:
+    """A fruit cut off its stem and dropped into the punnet.
+
+    Attributes
+    ----------
+    fruit_id : str
+    time : float
+        Simulated time of the cut (s).
+    position : array, shape (3,)
+        Fruit centre at the cut.
+    body : int
+        pybullet id of the free fruit body now in the punnet.
+    """
+
+    fruit_id: str
+    time: float
+    position: np.ndarray
+    body: int
+
+
+class World:
+    """A pybullet client holding the static world, the robot and (after ``load_scene``) the fruits.
+
+    Parameters
+    ----------
+    sim : SimParams, optional
+        Default ``SimParams.default()``.
+    planner : PlannerParams, optional
+        Arm geometry and gripper radii; default ``PlannerParams.default()``.
+    gui : bool, optional
+        Open the pybullet GUI; default ``sim.gui`` (DIRECT, headless, unless set).
+    """
+
+    def __init__(self, sim: SimParams | None = None, planner: PlannerParams | None = None,
+                 gui: bool | None = None) -> None:
+        self.sim = sim or SimParams.default()
+        self.planner = planner or PlannerParams.default()
+        self.arm = self.planner.arm
+        self.kinematics = ScaraKinematics(self.arm)
+        if self.sim.fruit.radius > self.planner.gripper.fruit_radius_max:
+            raise ParameterError(f'fruit.radius = {self.sim.fruit.radius} exceeds the planner\'s largest fruit '
+                                 f'radius gripper.fruit_radius_max = {self.planner.gripper.fruit_radius_max}')
+        self.funnel = funnel_shape(self.planner.gripper, self.sim)
+        self.gui = self.sim.gui if gui is None else gui
+        self.client = p.connect(p.GUI if self.gui else p.DIRECT)
+        try:
+            self._build()
+        except Exception:
+            self.close()  # a refused configuration leaves no pybullet client behind
+            raise
+
+    def _build(self) -> None:
+        """Set up physics, ground and robot in the new client."""
+        self.time_step = self.sim.physics.time_step
+        self.time = 0.0
+        self.steps = 0
+        self.fruits: HangingFruits | None = None
+        self.punnet: list[CutFruit] = []
+        self._stubs: list[int] = []
+        self._loose_shapes: dict = {}  # shapes of the cut fruits in the punnet
+        self._tables: list[int] = []  # the two table tops, which the stems hang from
+        self._decor: list[int] = []   # hoops, visual only
+        self._table_top_z: float | None = None
+        c = self.client
+        p.setGravity(0.0, 0.0, -self.sim.physics.gravity, physicsClientId=c)
+        p.setPhysicsEngineParameter(fixedTimeStep=self.time_step,
+                                    numSolverIterations=self.sim.physics.solver_iterations,
+                                    deterministicOverlappingPairs=1, physicsClientId=c)
+        if self.gui:
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=c)
+            p.resetDebugVisualizerCamera(0.9, 60.0, -25.0, [0.0, 0.3, 0.2], physicsClientId=c)
+        ground = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
+        self.ground = p.createMultiBody(0.0, ground, basePosition=[0.0, 0.0, -self.sim.robot.arm_base_height],
+                                        physicsClientId=c)
+        self._load_robot()
+        # The static base stands on the static ground: their contacts would be computed every step for
+        # nothing.
+        for link in range(-1, p.getNumJoints(self.robot, physicsClientId=c)):
+            p.setCollisionFilterPair(self.robot, self.ground, link, -1, 0, physicsClientId=c)
+
+    # -- robot -------------------------------------------------------------------------------------
+    def _load_robot(self) -> None:
+        c = self.client
+        text = robot_urdf(self.arm, self.planner.gripper, self.sim, root_inertial=True)
+        with tempfile.TemporaryDirectory(prefix='iprompt_urdf_') as folder:
+            path = Path(folder) / 'robot.urdf'
+            path.write_text(text)
+            self.robot = p.loadURDF(str(path), [0.0, 0.0, -self.sim.robot.arm_base_height], useFixedBase=True,
+                                    flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        joints, links = {}, {}
+        for j in range(p.getNumJoints(self.robot, physicsClientId=c)):
+            info = p.getJointInfo(self.robot, j, physicsClientId=c)
+            joints[info[1].decode()] = j
+            links[info[12].decode()] = j
+        missing = [name for name in self.arm.joint_names if name not in joints]
+        if missing:
+            raise ParameterError(f'the robot URDF has no joint(s) {missing}')
+        self.joint_indices: tuple[int, int, int] = tuple(joints[n] for n in self.arm.joint_names)
+        self.gripper_link = links[GRIPPER_LINK]
+        self.punnet_link = links[PUNNET_LINK]
+        # pybullet's default link damping (0.04) is drag the inverse dynamics does not model.
+        for link in range(-1, p.getNumJoints(self.robot, physicsClientId=c)):
+            p.changeDynamics(self.robot, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
+                             physicsClientId=c)
+        # Torque control needs the default velocity motors off first.
+        p.setJointMotorControlArray(self.robot, self.joint_indices, p.VELOCITY_CONTROL, forces=[0.0] * 3,
+                                    physicsClientId=c)
+        self.home = self.kinematics.inverse(np.asarray(self.arm.home_position))[0]
+        if not self.kinematics.within_limits(self.home)[0]:
+            raise ParameterError(f'arm.home_position {list(self.arm.home_position)} needs joints '
+                                 f'{np.round(self.home, 4).tolist()} outside the joint limits')
+        self.set_joint_positions(self.home)
+
+    def set_joint_positions(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Teleport the arm to joints ``q (3,)`` (velocities ``qd (3,)``, default zero)."""
+        q = np.asarray(q, dtype=float).reshape(-1)
+        qd = np.zeros(3) if qd is None else np.asarray(qd, dtype=float).reshape(-1)
+        if q.shape != (3,) or qd.shape != (3,):
+            raise ShapeError(f'q and qd must have shape (3,), got {q.shape} and {qd.shape}')
+        for j, value, rate in zip(self.joint_indices, q, qd):
+            p.resetJointState(self.robot, j, float(value), float(rate), physicsClientId=self.client)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions and velocities of the arm, each shape (3,)."""
+        states = p.getJointStates(self.robot, self.joint_indices, physicsClientId=self.client)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def gripper_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Gripper frame (centre of the funnel opening): position (3,) and rotation matrix (3, 3)."""
+        state = p.getLinkState(self.robot, self.gripper_link, computeForwardKinematics=True,
+                               physicsClientId=self.client)
+        rotation = np.array(p.getMatrixFromQuaternion(state[5], physicsClientId=self.client)).reshape(3, 3)
+        return np.array(state[4]), rotation
+
+    def gripper_position(self) -> np.ndarray:
+        """Gripper frame position, shape (3,)."""
+        return np.array(p.getLinkState(self.robot, self.gripper_link, computeForwardKinematics=True,
+                                       physicsClientId=self.client)[4])
+
+    # -- scene -------------------------------------------------------------------------------------
+    def _build_tunnel(self, table_top_z: float) -> None:
+        """Two table tops (and legs) along i, one each side of the robot, and the tunnel's hoops."""
+        c, tunnel = self.client, self.sim.tunnel
+        for body in self._tables + self._decor:
+            p.removeBody(body, physicsClientId=c)
+        self._tables, self._decor = [], []
+        ground_z = -self.sim.robot.arm_base_height
+        half = [0.5 * tunnel.row_length, 0.5 * tunnel.table_width, 0.5 * tunnel.table_thickness]
+        leg_height = table_top_z - ground_z
+        leg_half = [0.02, 0.02, 0.5 * leg_height]
+        top_col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        legs_x = np.arange(-half[0], half[0] + 1e-9, 1.5)[:15]  # top + legs: at most 16 coloured shapes
+        for side in (1.0, -1.0):
+            centre_y = side * (tunnel.table_near_y + 0.5 * tunnel.table_width)
+            # Legs stand under the far edge, out of the arm's reach; visual only. Every link of a body
+            # costs time each step, so the legs are visuals of the top's single base, not links.
+            leg_y = side * (tunnel.table_near_y + tunnel.table_width - 0.03) - centre_y
+            frames = [[0.0, 0.0, 0.0]] + [[float(x), leg_y, -half[2] - 0.5 * leg_height] for x in legs_x]
+            visual = p.createVisualShapeArray(
+                shapeTypes=[p.GEOM_BOX] * len(frames), halfExtents=[half] + [leg_half] * len(legs_x),
+                visualFramePositions=frames,
+                rgbaColors=[[0.45, 0.35, 0.25, 1.0]] + [[0.5, 0.5, 0.5, 1.0]] * len(legs_x), physicsClientId=c)
+            self._tables.append(p.createMultiBody(0.0, top_col, visual,
+                                                  basePosition=[0.0, centre_y, table_top_z + half[2]],
+                                                  physicsClientId=c))
+        if not self.gui:
+            self._table_top_z = table_top_z
+            return  # the hoops are only seen; each body costs ~0.6 us a step
+        # Hoops: half circles over the row, standing on the ground, visual only (nothing reaches them).
+        radius = table_top_z + tunnel.tunnel_height - ground_z
+        pieces = 16  # pybullet 3.2.7 crashes on createVisualShapeArray with more than 16 coloured shapes
+        seg = radius * math.pi / pieces
+        positions, orientations = [], []
+        for k in range(pieces):
+            a = math.pi * (k + 0.5) / pieces
+            positions.append([0.0, radius * math.cos(a), ground_z + radius * math.sin(a)])
+            orientations.append(p.getQuaternionFromEuler([a, 0.0, 0.0]))  # local z along the tangent
+        hoop = p.createVisualShapeArray(shapeTypes=[p.GEOM_BOX] * pieces,
+                                        halfExtents=[[0.01, 0.01, 0.5 * seg]] * pieces,
+                                        visualFramePositions=positions, visualFrameOrientations=orientations,
+                                        rgbaColors=[[0.85, 0.85, 0.85, 1.0]] * pieces, physicsClientId=c)
+        for x in np.arange(-0.5 * tunnel.row_length, 0.5 * tunnel.row_length + 1e-9, tunnel.hoop_spacing):
+            self._decor.append(p.createMultiBody(0.0, -1, hoop, basePosition=[float(x), 0.0, 0.0],
+                                                 physicsClientId=c))
+        self._table_top_z = table_top_z
+
+    def load_scene(self, scene: Scene) -> HangingFruits:
+        """Replace the fruits (and the table height) by those of ``scene``; the arm is not moved."""
+        self.clear_scene()
+        if self._table_top_z is None or abs(self._table_top_z - scene.table_top_z) > 1e-12:
+            self._build_tunnel(scene.table_top_z)
+        self.fruits = HangingFruits(self.client, scene, self.sim.stem, self.sim.fruit, self.time_step)
+        self._filter_table_contacts()
+        return self.fruits
+
+    def _filter_table_contacts(self, bodies: list[int] | None = None) -> None:
+        """Stems hang from the table: their contact with it (at the root) is the hinge's, not a collision.
+
+        ``bodies``: the fruit bodies to filter, default all.
+        """
+        assert self.fruits is not None
+        for body in self.fruits.bodies if bodies is None else bodies:
+            if body is None:
+                continue
+            for table in self._tables:
+                for link in (STEM_LINK, FRUIT_LINK):
+                    p.setCollisionFilterPair(table, body, -1, link, 0, physicsClientId=self.client)
+
+    def clear_scene(self) -> None:
+        """Remove the fruits, their stubs and the punnet's content."""
+        if self.fruits is not None:
+            self.fruits.remove()
+            self.fruits = None
+        self._clear_cuts()
+
+    def _clear_cuts(self) -> None:
+        """Remove the stubs of cut stems and the fruits in the punnet."""
+        for body in self._stubs + [cut.body for cut in self.punnet]:
+            p.removeBody(body, physicsClientId=self.client)
+        self._stubs, self.punnet = [], []
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Start again: the arm at ``q (3,)`` at rest, fruits on their stems at rest, punnet empty.
+
+        ``q`` defaults to the IK of ``arm.home_position``; the clock restarts at zero.
+        """
+        self._clear_cuts()
+        if self.fruits is not None:
+            self._filter_table_contacts(self.fruits.reset())
+        self.set_joint_positions(self.home if q is None else q)
+        self.time, self.steps = 0.0, 0
+
+    # -- stepping ----------------------------------------------------------------------------------
+    def step(self) -> None:
+        """One physics step: the stem springs, then pybullet (the arm's torques are set by the caller)."""
+        if self.fruits is not None:
+            self.fruits.apply_springs()
+        p.stepSimulation(physicsClientId=self.client)
+        self.steps += 1
+        self.time = self.steps * self.time_step
+
+    # -- cutting -----------------------------------------------------------------------------------
+    def cut(self, fruit_id: str) -> CutFruit:
+        """Cut a fruit's stem: the fruit leaves its stem and drops into the punnet; a stub stays hanging."""
+        if self.fruits is None:
+            raise KeyError(fruit_id)
+        c = self.client
+        position, _, stem_end = self.fruits.detach(fruit_id)
+        root = self.fruits.scene.stem_roots[self.fruits.index(fruit_id)]
+        length = float(np.linalg.norm(stem_end - root))
+        stub = p.createVisualShape(p.GEOM_CAPSULE, radius=self.sim.stem.radius, length=length,
+                                   rgbaColor=[0.3, 0.5, 0.2, 1.0], physicsClientId=c)
+        self._stubs.append(p.createMultiBody(0.0, -1, stub, basePosition=(0.5 * (root + stem_end)).tolist(),
+                                             baseOrientation=rotation_to(root - stem_end).tolist(),
+                                             physicsClientId=c))
+        # Into the punnet on a 3 x 3 grid, layer by layer, dropped from just above its floor.
+        floor = np.array(p.getLinkState(self.robot, self.punnet_link, physicsClientId=c)[4])
+        n = len(self.punnet)
+        r = self.sim.fruit.radius
+        spacing = min(self.sim.robot.punnet_size[:2]) / 3.0
+        offset = np.array([((n % 3) - 1) * spacing, ((n // 3 % 3) - 1) * spacing, r + 0.002 + 2 * r * (n // 9)])
+        ripe = bool(self.fruits.scene.ripe[self.fruits.index(fruit_id)])
+        if not self._loose_shapes:  # made once: pybullet never frees visual shapes
+            self._loose_shapes = {
+                'collision': p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=c),
+                True: p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=[0.85, 0.05, 0.05, 1.0],
+                                          physicsClientId=c),
+                False: p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=[0.2, 0.7, 0.2, 1.0],
+                                           physicsClientId=c)}
+        body = p.createMultiBody(self.sim.fruit.mass, self._loose_shapes['collision'], self._loose_shapes[ripe],
+                                 basePosition=(floor + offset).tolist(), physicsClientId=c)
+        cut = CutFruit(fruit_id=fruit_id, time=self.time, position=position, body=body)
+        self.punnet.append(cut)
+        return cut
+
+    @property
+    def punnet_count(self) -> int:
+        """Fruits cut into the punnet since the last reset."""
+        return len(self.punnet)
+
+    # -- lifetime ----------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Disconnect the pybullet client (idempotent)."""
+        if self.client is not None and p.isConnected(self.client):
+            p.disconnect(self.client)
+        self.client = None  # type: ignore[assignment]
+
+    def __enter__(self) -> 'World':
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,123 @@
+"""Effort controller (iprompt_ros.sim.controller): interpolation, tracking, position and effort limits."""
+
+import numpy as np
+import pytest
+
+from iprompt_ros.errors import ShapeError
+from iprompt_ros.sim.controller import EffortController, JointTrajectory
+from iprompt_ros.sim.params import SimParams
+from iprompt_ros.sim.paths import waypoint_trajectory
+from iprompt_ros.sim.world import World
+
+
+@pytest.fixture(scope='module')
+def world():
+    with World() as w:
+        yield w
+
+
+def run(world: World, controller: EffortController, duration: float):
+    """Step controller and world for ``duration`` s; the states, stacked per field."""
+    states = []
+    for _ in range(int(round(duration / world.time_step))):
+        states.append(controller.step())
+        world.step()
+    return states
+
+
+# -- JointTrajectory -------------------------------------------------------------------------------
+def test_trajectory_validation():
+    with pytest.raises(ShapeError):
+        JointTrajectory([0.0, 1.0], np.zeros((3, 3)))
+    with pytest.raises(ShapeError):
+        JointTrajectory([0.0, 0.0], np.zeros((2, 3)))
+    with pytest.raises(ShapeError):
+        JointTrajectory([0.0, 1.0], np.zeros((2, 3)), velocities=np.zeros((2, 2)))
+    with pytest.raises(ShapeError):
+        JointTrajectory([0.0, 1.0], [[0.0, 0.0, np.nan], [0.0, 0.0, 0.0]])
+
+
+def test_sampling_passes_the_points_and_holds_outside():
+    q = np.array([[0.1, 0.5, 1.0], [0.2, 0.7, 1.5], [0.15, 0.6, 1.2]])
+    qd = np.array([[0.0, 0.0, 0.0], [0.1, -0.2, 0.3], [0.0, 0.0, 0.0]])
+    trajectory = JointTrajectory([0.0, 1.0, 2.0], q, qd)
+    pos, vel, acc = trajectory.sample(np.array([0.0, 1.0, 2.0]))
+    np.testing.assert_allclose(pos, q, atol=1e-12)
+    np.testing.assert_allclose(vel, qd, atol=1e-12)
+    pos, vel, acc = trajectory.sample(np.array([-1.0, 5.0]))
+    np.testing.assert_allclose(pos, q[[0, -1]])
+    assert not vel.any() and not acc.any()
+    # Without velocities: a spline at rest at both ends.
+    _, vel, _ = JointTrajectory([0.0, 1.0], q[:2]).sample(np.array([0.0, 0.5, 1.0]))
+    assert not vel[[0, 2]].any() and np.all(np.abs(vel[1]) > 0)
+
+
+def test_first_point_after_zero_starts_from_the_current_state():
+    trajectory = JointTrajectory([0.5], [[0.2, 1.0, 1.0]])
+    started = trajectory.with_start(np.array([0.1, 0.9, 1.1]), np.zeros(3))
+    assert started.times.tolist() == [0.0, 0.5]
+    np.testing.assert_allclose(started.positions[0], [0.1, 0.9, 1.1])
+    assert JointTrajectory([0.0, 1.0], np.zeros((2, 3))).with_start(np.ones(3), np.ones(3)).times[0] == 0.0
+
+
+# -- tracking --------------------------------------------------------------------------------------
+def test_tracks_a_cartesian_trajectory(world):
+    world.reset()
+    controller = EffortController(world)
+    kinematics = world.kinematics
+    home = np.asarray(world.arm.home_position)
+    waypoints = np.array([home, [0.05, 0.3, 0.2], [0.05, 0.3, 0.3], [-0.05, 0.35, 0.25]])
+    trajectory = waypoint_trajectory(kinematics, waypoints, speed=0.2)
+    assert controller.follow(trajectory) == 0
+    states = run(world, controller, trajectory.end_time + 0.3)
+    error = np.array([s.error_positions for s in states])
+    # e'' + kd e' + kp e = 0 with omega = 30 rad/s: sub-millimetre, sub-milliradian tracking.
+    assert np.abs(error[:, 0]).max() < 1e-3
+    assert np.abs(error[:, 1:]).max() < 2e-3
+    assert controller.done
+    q, qd = world.joint_state()
+    np.testing.assert_allclose(kinematics.forward(q)[0], waypoints[-1], atol=5e-4)
+    assert np.abs(qd).max() < 1e-3
+    # Feedback fields are consistent.
+    last = states[-1]
+    np.testing.assert_allclose(last.error_positions, last.desired_positions - last.actual_positions)
+    assert last.effort.shape == (3,) and last.saturated.dtype == bool
+
+
+def test_holds_its_position_against_gravity(world):
+    world.reset()
+    controller = EffortController(world)
+    start, _ = world.joint_state()
+    run(world, controller, 1.0)
+    q, _ = world.joint_state()
+    np.testing.assert_allclose(q, start, atol=1e-5)
+
+
+def test_reference_is_clipped_to_the_position_limits(world):
+    world.reset()
+    controller = EffortController(world)
+    lower, upper = world.kinematics.lower, world.kinematics.upper
+    start, _ = world.joint_state()
+    beyond = np.array([upper[0] + 0.2, start[1], upper[2] + 0.5])  # z and elbow past their limits
+    clipped = controller.follow(JointTrajectory([0.0, 1.5], [start, beyond]))
+    assert clipped > 0
+    states = run(world, controller, 2.0)
+    desired = np.array([s.desired_positions for s in states])
+    actual = np.array([s.actual_positions for s in states])
+    assert np.all(desired <= upper + 1e-12) and np.all(desired >= lower - 1e-12)
+    # The clipped reference stops at the limit at full speed: the arm overshoots a little, then settles.
+    assert np.all(actual <= upper + 1e-2)
+    np.testing.assert_allclose(actual[-1, [0, 2]], upper[[0, 2]], atol=1e-3)
+
+
+def test_effort_never_exceeds_the_limits():
+    sim = SimParams.default().replace(**{'controller.effort_max': [40.0, 0.3, 0.2]})
+    with World(sim) as world:
+        controller = EffortController(world)
+        start, _ = world.joint_state()
+        goal = start + np.array([0.2, 1.0, -1.0])  # far and fast: needs more than the limits
+        controller.follow(JointTrajectory([0.0, 0.3], [start, goal]))
+        states = run(world, controller, 1.0)
+        effort = np.array([s.effort for s in states])
+        assert np.all(np.abs(effort) <= np.array([40.0, 0.3, 0.2]) + 1e-12)
+        assert np.array([s.saturated for s in states]).any()
