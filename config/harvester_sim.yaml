@@ -29,7 +29,7 @@
       axial_damping: 0.1                # false: rigid in length, a fruit's underside is a rigid stop
       max_compression: 0.05
     fruit:
-      radius: 0.015                     # must not exceed gripper.fruit_radius_max (planner.yaml)
+      radius: 0.0135                    # a 27 mm strawberry; must not exceed gripper.fruit_radius_max
       mass: 0.02
       friction: 0.5
     funnel:

@@ -17,7 +17,10 @@ Steps, with the paper's symbols:
 5. u_p: v2 = +j (across the row, away from the robot) when another S_d fruit is at the same level as
    n_d* (the C_VI case), else v1 = +-i signed away from the target.
 6. Via-points: the contact point P - (r_g_max + r_f_max) u_p at the neighbour's altitude, then the release
-   point P* - (r_g_max + r_f_max) u_p, so the gripper rim meets the fruit and carries it along u_p.
+   point P* - (r_g_max + r_f_max - overlap) u_p, so the gripper rim meets the fruit and carries it along
+   u_p. ``sip.push_overlap`` (0 in the paper) makes the rim press into the fruit on its way instead of
+   grazing it; the contact point keeps the full clearance, so the rising funnel never catches the fruit
+   from below.
 """
 
 from __future__ import annotations
@@ -250,7 +253,8 @@ def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPPa
                                           occludes[j], 'dropped',
                                           f'SubsetOPT kept {ids[bottom[keep]]} at this level ({why})'))
         decision, push = _push(ids[bottom[keep]], positions[keep], roots[keep], target, theta_0[keep],
-                               occludes[keep], len(group) > 1, r_g, r_f, sip.pushing, why)
+                               occludes[keep], len(group) > 1, r_g, r_g + r_f, sip.push_overlap, sip.pushing,
+                               why)
         decisions.append(decision)
         if push is not None:
             pushes.append(push)
@@ -263,9 +267,11 @@ def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPPa
 
 
 def _push(fruit_id: str, position: Vector, root: Vector, target: np.ndarray, theta_0: float,
-          occludes: bool, shares_level: bool, r_g: float, r_f: float, pushing: bool, why: str
-          ) -> tuple[Decision, Push | None]:
-    """Steps 9-16 of Algorithm 1 for one kept bottom fruit (``position``, ``root`` as plain floats)."""
+          occludes: bool, shares_level: bool, r_g: float, back: float, overlap: float, pushing: bool,
+          why: str) -> tuple[Decision, Push | None]:
+    """Steps 9-16 of Algorithm 1 for one kept bottom fruit (``position``, ``root`` as plain floats):
+    the contact point ``back`` behind the fruit along u_p, the release point ``back - overlap`` behind
+    its pushed pose."""
     offset = np.array(position) - target
     if not pushing:
         return Decision(fruit_id, offset, theta_0, occludes, 'off', 'pushing is switched off'), None
@@ -281,10 +287,9 @@ def _push(fruit_id: str, position: Vector, root: Vector, target: np.ndarray, the
     else:
         direction, name = (1.0 if offset[0] >= 0 else -1.0, 0.0, 0.0), 'v1'
     pushed = _pushed(position, root, direction, d_theta)
-    back = r_g + r_f
     rows = np.array([position, root, direction, pushed,
                      [position[i] - back * direction[i] for i in range(3)],
-                     [pushed[i] - back * direction[i] for i in range(3)]])
+                     [pushed[i] - (back - overlap) * direction[i] for i in range(3)]])
     push = Push(fruit_id=fruit_id, position=rows[0], root=rows[1], stem_length=length,
                 theta_0=theta_0, theta=theta, d_theta=d_theta,
                 displacement=math.sqrt(2.0 * length ** 2 * (1.0 - math.cos(d_theta))),

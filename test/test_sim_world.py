@@ -289,14 +289,14 @@ def test_log_stops_after_its_maximum_duration():
 
 @pytest.mark.parametrize('buckling', [True, False])
 def test_fruit_pushed_from_below_buckles_its_stem_or_stalls_the_arm(buckling):
-    """The funnel's rim rises under a fruit 3.5 cm off its axis (its underside, not the opening). A
+    """The funnel's rim rises under a fruit 3.1 cm off its axis (its underside, not the opening). A
     buckling stem lets the fruit ride up on the rim and the arm keeps to its path; a stem rigid in length
     holds the fruit up like a rod, so the arm stalls under it until it slips aside."""
     sim = SimParams.default().replace(**{'stem.buckling': buckling})
     with Harvester(sim) as h:
         h.load_scene(isolated(ripe=False))
         kinematics = h.world.kinematics
-        start = TARGET + [0.035, 0.0, -0.08]
+        start = TARGET + [0.031, 0.0, -0.08]
         h.reset(kinematics.inverse(start)[0])
         h.follow(waypoint_trajectory(kinematics, np.array([start, start + [0.0, 0.0, 0.1]]), speed=0.1))
         h.run(2.5)

@@ -1,5 +1,6 @@
 """SIP (Algorithm 1) on every bundled scene, and its geometry as properties over random clusters."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -76,7 +77,7 @@ def test_no_push_when_already_clear():
 
 
 def test_pushing_off_plans_no_push_but_reports():
-    _, result = run('fig7b', sip=PARAMS.sip.__class__(pushing=False, cluster_radius=0.05, level_tolerance=0.015))
+    _, result = run('fig7b', sip=dataclasses.replace(PARAMS.sip, pushing=False))
     assert result.pushes == ()
     assert {d.action for d in result.decisions} == {'off'}
     assert result.bottom == ('n2', 'n1')
@@ -134,9 +135,10 @@ def check_push_geometry(scene, result):
             assert np.sign(push.direction[0]) == (1 if fruit.position[0] >= target[0] else -1)
         else:
             np.testing.assert_array_equal(push.direction, J)
-        # via-points: the gripper frame r_g + r_f behind the fruit along u_p, before and after
+        # via-points: the gripper frame r_g + r_f behind the fruit along u_p (less the rim's overlap after)
         np.testing.assert_allclose(push.contact_point, fruit.position - (R_G + R_F) * push.direction)
-        np.testing.assert_allclose(push.release_point, push.pushed_position - (R_G + R_F) * push.direction)
+        np.testing.assert_allclose(push.release_point, push.pushed_position
+                                   - (R_G + R_F - PARAMS.sip.push_overlap) * push.direction)
 
 
 @pytest.mark.parametrize('name', sorted(EXPECTED))

@@ -1,4 +1,5 @@
 # C_II, connected stems (one root): the target above two unripe neighbours; one stem already leans clear (d_theta <= 0)
+# Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
 # Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
 description: 'C_II, connected stems (one root): the target above two unripe neighbours;
   one stem already leans clear (d_theta <= 0)'
@@ -11,9 +12,9 @@ fruits:
   stem_root: [-0.03, 0.25, 0.4]
 - id: n1
   ripe: false
-  position: [0.02, 0.25, 0.265]
+  position: [0.015, 0.285, 0.275]
   stem_root: [-0.03, 0.25, 0.4]
 - id: n2
   ripe: false
-  position: [-0.022, 0.232, 0.282]
+  position: [-0.018, 0.245, 0.257]
   stem_root: [-0.03, 0.25, 0.4]

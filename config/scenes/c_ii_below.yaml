@@ -1,4 +1,5 @@
 # C_II, connected stems (one root): the target below two unripe neighbours
+# Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
 # Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
 description: 'C_II, connected stems (one root): the target below two unripe neighbours'
 frame_id: arm_base

@@ -1,4 +1,5 @@
 # C_III: the target at the same level as its neighbours, and a second ripe fruit further along the row
+# Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
 # Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
 description: 'C_III: the target at the same level as its neighbours, and a second
   ripe fruit further along the row'

@@ -1,4 +1,5 @@
 # C_IV: the target occluded by one stiff inclined stem with an unripe fruit below it
+# Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
 # Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
 description: 'C_IV: the target occluded by one stiff inclined stem with an unripe
   fruit below it'
@@ -11,6 +12,6 @@ fruits:
   stem_root: [0.0, 0.25, 0.4]
 - id: n1
   ripe: false
-  position: [0.012, 0.25, 0.262]
-  stem_root: [0.000936, 0.25, 0.4]
+  position: [0.012, 0.262, 0.262]
+  stem_root: [0.000936, 0.262, 0.4]
   stiffness: 0.5

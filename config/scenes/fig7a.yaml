@@ -1,4 +1,5 @@
 # Fig. 7a: the target occluded by one stiff inclined stem and an unripe fruit
+# Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
 # Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
 description: 'Fig. 7a: the target occluded by one stiff inclined stem and an unripe
   fruit'
@@ -11,6 +12,6 @@ fruits:
   stem_root: [0.0, 0.25, 0.4]
 - id: n1
   ripe: false
-  position: [-0.015, 0.255, 0.27]
-  stem_root: [-0.001956, 0.255, 0.4]
+  position: [-0.015, 0.265, 0.27]
+  stem_root: [-0.001956, 0.265, 0.4]
   stiffness: 0.5

@@ -1,4 +1,5 @@
 # Fig. 7b: the target occluded by two stiff unripe stem-fruits, one on each side (the paper's timing scene)
+# Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
 # Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
 description: 'Fig. 7b: the target occluded by two stiff unripe stem-fruits, one on
   each side (the paper''s timing scene)'

@@ -1,4 +1,5 @@
 # Fig. 7c: the target occluded by two stiff stem-fruits, one above and one below
+# Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
 # Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
 description: 'Fig. 7c: the target occluded by two stiff stem-fruits, one above and
   one below'
@@ -16,6 +17,6 @@ fruits:
   stiffness: 0.5
 - id: n_below
   ripe: false
-  position: [-0.012, 0.25, 0.255]
-  stem_root: [-0.001833, 0.25, 0.4]
+  position: [-0.012, 0.238, 0.255]
+  stem_root: [-0.001833, 0.238, 0.4]
   stiffness: 0.5

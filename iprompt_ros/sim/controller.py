@@ -77,10 +77,13 @@ class JointTrajectory:
 
     @classmethod
     def from_path(cls, path) -> 'JointTrajectory':
-        """Build from an object with ``times (n,)``, ``positions (n, 3)``, optional ``velocities (n, 3)``.
+        """Build from a :class:`iprompt_ros.planner.Plan` (its ``joint_positions``, ``joint_velocities``)
+        or an :class:`iprompt_ros.kinematics.TimedJointPath` (``positions``, ``velocities``).
 
-        For example an :class:`iprompt_ros.kinematics.TimedJointPath`.
+        A Plan's ``positions`` are Cartesian, so its joint fields are taken whenever it has them.
         """
+        if hasattr(path, 'joint_positions'):
+            return cls(path.times, path.joint_positions, path.joint_velocities)
         return cls(path.times, path.positions, getattr(path, 'velocities', None))
 
     @property
