@@ -35,6 +35,8 @@ setup(
         'console_scripts': [
             'iprompt-plan = iprompt_ros.tools.plan:main',
             'iprompt-demo = iprompt_ros.tools.demo:main',
+            'planner_node = iprompt_ros.nodes.planner_node:main',
+            'harvester_sim_node = iprompt_ros.nodes.harvester_sim_node:main',
         ],
     },
 )

@@ -1,0 +1,283 @@
+"""``planner_node``: fruit detections in, I-ProMP joint trajectories out, executed through an action.
+
+Interface
+---------
+Subscribes
+    ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray, pose convention of READING.md): only the
+    latest of each is kept; a pair whose stamps lie within ``sync_tolerance`` is planned.
+    ``joint_states`` (sensor_msgs/JointState): where the arm is, the start of a pick after a failure.
+Publishes
+    ``planned_trajectory`` (trajectory_msgs/JointTrajectory, transient local), ``planned_path``
+    (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (diagnostic_msgs/DiagnosticArray).
+Services
+    ``~/pick_next``, ``~/pick_all`` (std_srvs/Trigger), ``~/set_pushing`` (std_srvs/SetBool).
+Action client
+    control_msgs/action/FollowJointTrajectory on ``action_name``.
+Parameters
+    Every planner parameter of ``config/planner.yaml`` (dotted names, ranges enforced, validated together
+    on every change), plus the node's own below.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import rclpy
+from control_msgs.action import FollowJointTrajectory
+from geometry_msgs.msg import PoseArray
+from rclpy.action import ActionClient
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+from diagnostic_msgs.msg import DiagnosticArray
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from iprompt_ros.errors import IPrompError
+from iprompt_ros.params import PlannerParams
+from iprompt_ros.planner import IProMPPlanner, Plan
+from iprompt_ros.ros.conversions import (duration, joint_trajectory, path_markers, plan_report,
+                                         scene_from_detections, to_seconds)
+from iprompt_ros.ros.parameters import (apply_changes, declare_planner_parameters, descriptor,
+                                        planner_parameters)
+from iprompt_ros.scene import Scene
+
+ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
+               -4: 'PATH_TOLERANCE_VIOLATED', -5: 'GOAL_TOLERANCE_VIOLATED'}
+
+
+class PlannerNode(Node):
+    """Plans on the latest detections and picks ripe fruits one after another through the action."""
+
+    def __init__(self) -> None:
+        super().__init__('planner_node')
+        defaults = PlannerParams.default()
+        declare_planner_parameters(self, defaults)
+        self._declare('table_top_z', 0.4, 'Height z_tt of the table-top plane in frame_id (m)', -10.0, 10.0)
+        self._declare('max_fruits', 5000, 'Detections beyond this count are refused whole', 1, 10_000_000)
+        self._declare('sync_tolerance', 0.05, 'Largest stamp difference of a ripe/unripe pair (s)', 0.0, 1e6)
+        self._declare('plan_on_detections', True, 'Plan (and publish) the next pick on every detection pair')
+        self._declare('action_name', '/scara_arm_controller/follow_joint_trajectory',
+                      'FollowJointTrajectory action server that executes the plans')
+        self._declare('goal_time_tolerance', 0.5, 'Allowed lateness of the goal at its end (s)', 0.0, 1e6)
+        self._declare('server_timeout', 2.0, 'How long a pick waits for the action server (s)', 0.0, 1e6)
+        self._params = planner_parameters(self, defaults)
+        self._planner = IProMPPlanner(self._params)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._ripe: PoseArray | None = None
+        self._unripe: PoseArray | None = None
+        self._scene: Scene | None = None
+        self._scenes = 0                          # detection pairs accepted so far
+        self._joints: JointState | None = None
+        self.create_subscription(PoseArray, 'fruits/ripe', self._on_ripe, latest)
+        self.create_subscription(PoseArray, 'fruits/unripe', self._on_unripe, latest)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state, latest)
+        self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', latched)
+        self._path_pub = self.create_publisher(MarkerArray, 'planned_path', latched)
+        self._report_pub = self.create_publisher(DiagnosticArray, '~/plan_report', 10)
+        self._action = ActionClient(self, FollowJointTrajectory, self.get_parameter('action_name').value)
+        self.create_service(Trigger, '~/pick_next', self._on_pick_next)
+        self.create_service(Trigger, '~/pick_all', self._on_pick_all)
+        self.create_service(SetBool, '~/set_pushing', self._on_set_pushing)
+
+        self._start = np.asarray(self._params.arm.home_position, dtype=float)
+        self._active: Plan | None = None          # the plan being executed, None when idle
+        self._goal_handle = None
+        self._picks_left = 0                      # pick_all: how many more picks to try
+        self._next_pick_scene = 0                 # pick_all: the next pick waits for this many pairs
+        self.rejected = 0
+        self.planned = 0
+        self.get_logger().info(f'planning for {self._params.frame_id}; executing on '
+                               f'{self.get_parameter("action_name").value}')
+
+    def _declare(self, name: str, value, description: str, low=None, high=None) -> None:
+        self.declare_parameter(name, value, descriptor(name, value, description, low, high))
+
+    # -- parameters --------------------------------------------------------------------------------
+    def _on_set_parameters(self, changes):
+        updated, result = apply_changes(self._params, changes)
+        if not result.successful:
+            self.get_logger().warning(f'parameter change refused: {result.reason}')
+        elif updated is not None:
+            self._params = updated
+            self._planner = IProMPPlanner(updated)
+        return result
+
+    # -- detections --------------------------------------------------------------------------------
+    def _on_ripe(self, message: PoseArray) -> None:
+        self._ripe = message
+        self._try_scene()
+
+    def _on_unripe(self, message: PoseArray) -> None:
+        self._unripe = message
+        self._try_scene()
+
+    def _on_joint_state(self, message: JointState) -> None:
+        self._joints = message
+
+    def _try_scene(self) -> None:
+        if self._ripe is None or self._unripe is None:
+            return
+        ripe, unripe, self._ripe, self._unripe = self._ripe, self._unripe, None, None
+        gap = abs(to_seconds(ripe.header.stamp) - to_seconds(unripe.header.stamp))
+        if gap > self.get_parameter('sync_tolerance').value:
+            # Not a pair: keep the newer one and wait for its partner.
+            if to_seconds(ripe.header.stamp) > to_seconds(unripe.header.stamp):
+                self._ripe = ripe
+            else:
+                self._unripe = unripe
+            return
+        try:
+            scene = scene_from_detections(ripe, unripe, self._params.frame_id,
+                                          self.get_parameter('table_top_z').value,
+                                          self.get_parameter('max_fruits').value)
+        except IPrompError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f'detections rejected: {exc}')
+            return
+        self._scene = scene
+        self._scenes += 1
+        if self._active is not None:
+            return
+        if self._picks_left > 0 and self._scenes >= self._next_pick_scene:
+            self._pick()
+        elif self.get_parameter('plan_on_detections').value and scene.ripe_ids:
+            self._plan(scene)
+
+    # -- planning ----------------------------------------------------------------------------------
+    def _plan(self, scene: Scene) -> Plan | None:
+        """Plan the next ripe fruit from the current start and publish it; None (logged) on failure."""
+        target = self._next_target(scene)
+        try:
+            plan = self._planner.plan(self._start, target, scene)
+        except IPrompError as exc:
+            self.get_logger().warning(f'no plan for {target}: {exc}')
+            return None
+        stamp = self.get_clock().now().to_msg()
+        frame = self._params.frame_id
+        self._trajectory_pub.publish(joint_trajectory(plan, frame, stamp))
+        self._path_pub.publish(path_markers(plan, frame, stamp))
+        self._report_pub.publish(plan_report(plan, self.get_name(), stamp))
+        self.planned += 1
+        return plan
+
+    def _next_target(self, scene: Scene) -> str:
+        """The ripe fruit nearest to where the pick starts: cyclic picking along the row."""
+        ripe = np.flatnonzero(scene.ripe)
+        nearest = ripe[np.argmin(np.linalg.norm(scene.positions[ripe] - self._start, axis=1))]
+        return scene.ids[int(nearest)]
+
+    # -- picking -----------------------------------------------------------------------------------
+    def _on_pick_next(self, request, response):
+        response.success, response.message = self._pick()
+        return response
+
+    def _on_pick_all(self, request, response):
+        if self._active is not None:
+            response.success, response.message = False, 'a pick is in progress'
+            return response
+        count = len(self._scene.ripe_ids) if self._scene is not None else 0
+        if count == 0:
+            response.success, response.message = False, 'no ripe fruit detected'
+            return response
+        self._picks_left = count
+        ok, message = self._pick()
+        response.success, response.message = ok, f'picking {count} ripe fruit(s): {message}'
+        return response
+
+    def _on_set_pushing(self, request, response):
+        result = self.set_parameters([rclpy.parameter.Parameter('sip.pushing', value=bool(request.data))])[0]
+        response.success = result.successful
+        response.message = f'pushing {"on" if request.data else "off"}' if result.successful else result.reason
+        return response
+
+    def _pick(self) -> tuple[bool, str]:
+        """Plan the next ripe fruit and send it to the action server."""
+        if self._active is not None:
+            return False, 'a pick is in progress'
+        if self._scene is None:
+            return False, 'no detections yet'
+        if not self._scene.ripe_ids:
+            self._picks_left = 0
+            return False, 'no ripe fruit detected'
+        if not self._action.wait_for_server(timeout_sec=self.get_parameter('server_timeout').value):
+            self._picks_left = 0
+            return False, f'action server {self.get_parameter("action_name").value} is not available'
+        plan = self._plan(self._scene)
+        if plan is None:
+            self._picks_left = 0
+            return False, 'planning failed (see the log)'
+        goal = FollowJointTrajectory.Goal(trajectory=joint_trajectory(plan, self._params.frame_id),
+                                          goal_time_tolerance=duration(
+                                              self.get_parameter('goal_time_tolerance').value))
+        self._active = plan
+        self._picks_left = max(0, self._picks_left - 1)
+        self._action.send_goal_async(goal, feedback_callback=self._on_feedback).add_done_callback(
+            self._on_goal_response)
+        return True, (f'picking {plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
+                      f'planned in {plan.plan_time_s * 1e3:.2f} ms')
+
+    def _on_feedback(self, feedback) -> None:
+        self.last_feedback = feedback.feedback
+
+    def _on_goal_response(self, future) -> None:
+        handle = future.result()
+        if handle is None or not handle.accepted:
+            self.get_logger().error(f'goal for {self._active.target_id} was rejected by the controller')
+            self._finish(False)
+            return
+        self._goal_handle = handle
+        handle.get_result_async().add_done_callback(self._on_result)
+
+    def _on_result(self, future) -> None:
+        result = future.result().result
+        plan = self._active
+        ok = result.error_code == FollowJointTrajectory.Result.SUCCESSFUL
+        log = self.get_logger().info if ok else self.get_logger().error
+        log(f'pick of {plan.target_id}: {ERROR_NAMES.get(result.error_code, result.error_code)} '
+            f'{result.error_string}'.rstrip())
+        self._finish(ok)
+
+    def _finish(self, ok: bool) -> None:
+        plan, self._active, self._goal_handle = self._active, None, None
+        if ok:
+            self._start = plan.target.copy()      # cyclic: the next pick starts at this target
+        elif self._joints is not None:
+            try:
+                self._start = self._arm_position()
+            except ValueError as exc:
+                self.get_logger().warning(f'joint_states unusable, keeping the start: {exc}')
+        # The next pick of pick_all plans on detections made after this one ended (the fruit is gone).
+        self._next_pick_scene = self._scenes + 2
+        if not ok:
+            self._picks_left = 0
+
+    def _arm_position(self) -> np.ndarray:
+        """Where the gripper is, from the latest joint states (the start of a pick after a failure)."""
+        names = list(self._joints.name)
+        q = np.array([self._joints.position[names.index(n)] for n in self._params.arm.joint_names])
+        return self._planner.kinematics.forward(q)[0]
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = PlannerNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The ROS 2 side: message conversions and parameter declarations shared by the nodes."""

@@ -1,0 +1,66 @@
+"""Declare :class:`~iprompt_ros.params.PlannerParams` as ROS parameters, with descriptors and ranges."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from iprompt_ros.errors import ParameterError
+from iprompt_ros.params import PlannerParams, describe
+
+
+def descriptor(name: str, value: Any, description: str, low: float | None = None, high: float | None = None,
+               choices: tuple | None = None) -> ParameterDescriptor:
+    """A ParameterDescriptor whose range ROS itself enforces (scalars), described for ``ros2 param``."""
+    text = description + (f' (one of {list(choices)})' if choices else '')
+    if low is not None and high is not None and not isinstance(value, (bool, list, tuple)):
+        text += f' [{low}, {high}]'
+        if isinstance(value, int):
+            return ParameterDescriptor(name=name, description=text,
+                                       integer_range=[IntegerRange(from_value=int(low), to_value=int(high), step=1)])
+        return ParameterDescriptor(name=name, description=text,
+                                   floating_point_range=[FloatingPointRange(from_value=float(low),
+                                                                            to_value=float(high), step=0.0)])
+    if low is not None and high is not None:
+        text += f' [{low}, {high}] each'
+    return ParameterDescriptor(name=name, description=text)
+
+
+def declare_planner_parameters(node: Node, defaults: PlannerParams) -> None:
+    """Declare every planner parameter on ``node`` with its default, description and range.
+
+    Values given on the command line or in a ``--params-file`` (config/planner.yaml) override the
+    defaults, as for any ROS parameter.
+    """
+    for name, value in defaults.to_flat().items():
+        meta = describe(name)
+        node.declare_parameter(name, value, descriptor(name, value, meta['description'], meta['low'],
+                                                       meta['high'], meta['choices']))
+
+
+def planner_parameters(node: Node, defaults: PlannerParams) -> PlannerParams:
+    """The node's current planner parameters; ParameterError if they do not form valid parameters."""
+    flat = {name: node.get_parameter(name).value for name in defaults.to_flat()}
+    return PlannerParams.from_flat(flat, base=defaults)
+
+
+def apply_changes(current: PlannerParams, changes: list[Parameter]) -> tuple[PlannerParams | None,
+                                                                              SetParametersResult]:
+    """Validate a batch of parameter changes against the planner's own rules.
+
+    Returns the new parameters (None when nothing of the planner changed, or when refused) and the
+    result to hand back to ROS: refused with the reason when any change is invalid, and then nothing
+    changes.
+    """
+    known = current.to_flat()
+    flat = {p.name: p.value for p in changes if p.name in known}
+    if not flat:
+        return None, SetParametersResult(successful=True)
+    try:
+        updated = PlannerParams.from_flat(flat, base=current)
+    except (ParameterError, TypeError, ValueError) as exc:
+        return None, SetParametersResult(successful=False, reason=str(exc))
+    return updated, SetParametersResult(successful=True)

@@ -1,0 +1,186 @@
+"""planner_node across processes over DDS: detections in, a JointTrajectory with the expected pushes out;
+bad detections rejected with a logged reason while the node keeps serving; parameters validated."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from iprompt_ros.kinematics import ScaraKinematics  # noqa: E402
+from iprompt_ros.params import PlannerParams  # noqa: E402
+from iprompt_ros.resources import config_path  # noqa: E402
+from iprompt_ros.ros.conversions import pose_arrays_from_scene  # noqa: E402
+from iprompt_ros.scene import Scene  # noqa: E402
+
+PARAMS = PlannerParams.default()
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Client:
+    """The test's side of the graph: publishes detections, collects what the planner publishes."""
+
+    def __init__(self, context) -> None:
+        self.node = rclpy.create_node('planner_test_client', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.ripe = self.node.create_publisher(PoseArray, 'fruits/ripe', 10)
+        self.unripe = self.node.create_publisher(PoseArray, 'fruits/unripe', 10)
+        self.trajectories: list[JointTrajectory] = []
+        self.reports: list[DiagnosticArray] = []
+        self.node.create_subscription(JointTrajectory, 'planned_trajectory', self.trajectories.append, LATCHED)
+        self.node.create_subscription(DiagnosticArray, 'planner_node/plan_report', self.reports.append, 10)
+
+    def wait(self, condition, timeout: float = 10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def wait_for_planner(self) -> None:
+        assert self.wait(lambda: self.node.count_subscribers('fruits/ripe') > 0
+                         and self.node.count_subscribers('fruits/unripe') > 0, 30.0), 'planner_node did not start'
+
+    def send(self, ripe: PoseArray, unripe: PoseArray) -> None:
+        stamp = self.node.get_clock().now().to_msg()
+        ripe.header.stamp = unripe.header.stamp = stamp
+        self.ripe.publish(ripe)
+        self.unripe.publish(unripe)
+
+    def plan_for(self, ripe: PoseArray, unripe: PoseArray, timeout: float = 10.0) -> DiagnosticArray | None:
+        before = len(self.reports)
+        self.send(ripe, unripe)
+        self.wait(lambda: len(self.reports) > before, timeout)
+        return self.reports[-1] if len(self.reports) > before else None
+
+    def call(self, service_type, name: str, request):
+        client = self.node.create_client(service_type, name)
+        assert client.wait_for_service(timeout_sec=10.0), name
+        future = client.call_async(request)
+        assert self.wait(future.done, 10.0), f'{name} did not answer'
+        return future.result()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def values(report: DiagnosticArray) -> dict[str, str]:
+    return {kv.key: kv.value for kv in report.status[0].values}
+
+
+@pytest.fixture
+def planner(spawn, ros_context, tmp_path):
+    process = spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node'])
+    client = Client(ros_context)
+    client.wait_for_planner()
+    yield client, process, tmp_path / 'process0.log'
+    client.close()
+
+
+def fig7b_detections() -> tuple[PoseArray, PoseArray, Scene]:
+    scene = Scene.from_yaml(config_path('scenes', 'fig7b.yaml'))
+    ripe, unripe = pose_arrays_from_scene(scene, stamp=None)
+    return ripe, unripe, scene
+
+
+def test_detections_in_trajectory_out_with_the_expected_pushes(planner):
+    client, process, _ = planner
+    ripe, unripe, scene = fig7b_detections()
+    report = client.plan_for(ripe, unripe)
+    assert report is not None, 'no plan report'
+    assert client.wait(lambda: client.trajectories, 5.0)
+    trajectory = client.trajectories[-1]
+    assert list(trajectory.joint_names) == list(PARAMS.arm.joint_names)
+    assert trajectory.header.frame_id == PARAMS.frame_id and len(trajectory.points) > 50
+    times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in trajectory.points]
+    assert all(b > a for a, b in zip(times, times[1:]))
+    final = np.array(trajectory.points[-1].positions)
+    target = scene.fruit('target').position
+    np.testing.assert_allclose(ScaraKinematics(PARAMS.arm).forward(final)[0], target, atol=1e-3)
+    # unripe detections come in scene order: n1 is unripe_0, n2 unripe_1 (Fig. 7b pushes n2 then n1)
+    info = values(report)
+    assert info['pushes'] == 'unripe_1:v1 unripe_0:v1'
+    assert info['target'] == 'ripe_0' and float(info['plan_time_s']) < 0.1
+    neighbours = {s.hardware_id: {kv.key: kv.value for kv in s.values} for s in report.status[1:]}
+    assert neighbours['unripe_1']['u_p'] == '[1.0, 0.0, 0.0]' and neighbours['unripe_0']['u_p'] == '[-1.0, 0.0, 0.0]'
+    assert process.poll() is None
+
+
+def bad_pose(**fields) -> Pose:
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = 0.0, 0.25, 0.3
+    pose.orientation.w = 1.0
+    for name, value in fields.items():
+        owner, attribute = name.split('_')
+        setattr(getattr(pose, {'p': 'position', 'q': 'orientation'}[owner]), attribute, value)
+    return pose
+
+
+def test_bad_detections_are_rejected_and_the_node_keeps_serving(planner):
+    client, process, log = planner
+    ripe, unripe, _ = fig7b_detections()
+
+    def with_poses(message: PoseArray, poses) -> PoseArray:
+        out = PoseArray(header=message.header)
+        out.poses = list(poses)
+        return out
+
+    cases = {
+        'NaN position': (with_poses(ripe, [bad_pose(p_x=math.nan)]), unripe, 'NaN or infinite'),
+        'infinite position': (ripe, with_poses(unripe, [bad_pose(p_z=math.inf)]), 'NaN or infinite'),
+        'empty arrays': (with_poses(ripe, []), with_poses(unripe, []), 'both pose arrays are empty'),
+        'zero quaternion': (with_poses(ripe, [bad_pose(q_w=0.0)]), unripe, 'quaternion has norm 0'),
+        'stem pointing down': (with_poses(ripe, [bad_pose(q_x=1.0, q_w=0.0)]), unripe, 'does not reach the table'),
+        'wrong frame': (PoseArray(header=type(ripe.header)(frame_id='camera'), poses=ripe.poses), unripe,
+                        "frame 'camera'"),
+        '100,000 poses': (with_poses(ripe, [bad_pose()] * 100_000), unripe, 'exceed max_fruits'),
+    }
+    for name, (bad_ripe, bad_unripe, reason) in cases.items():
+        before = len(client.reports)
+        client.send(bad_ripe, bad_unripe)
+        assert client.wait(lambda: reason in log.read_text(), 20.0), f'{name}: no log line with "{reason}"'
+        assert len(client.reports) == before, f'{name} was planned'
+        assert process.poll() is None, f'planner died on {name}'
+        # ... and it still plans good detections right after
+        assert client.plan_for(ripe, unripe) is not None, f'no plan after {name}'
+    assert log.read_text().count('detections rejected') >= len(cases)
+
+
+def set_parameter(client: Client, name: str, value: ParameterValue):
+    request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)])
+    return client.call(SetParameters, 'planner_node/set_parameters', request).results[0]
+
+
+def test_parameters_are_validated_at_run_time(planner):
+    client, _, _ = planner
+    ripe, unripe, _ = fig7b_detections()
+    double = lambda v: ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)  # noqa: E731
+    refused = set_parameter(client, 'promp.switch_time', double(1.5))       # outside (0, T)
+    assert not refused.successful and 'switch_time' in refused.reason
+    refused = set_parameter(client, 'sip.cluster_radius', double(-1.0))      # below its declared range
+    assert not refused.successful
+    accepted = set_parameter(client, 'sip.cluster_radius', double(0.06))
+    assert accepted.successful
+    assert values(client.plan_for(ripe, unripe))['pushes'] == 'unripe_1:v1 unripe_0:v1'
+    answer = client.call(SetBool, 'planner_node/set_pushing', SetBool.Request(data=False))
+    assert answer.success
+    info = values(client.plan_for(ripe, unripe))
+    assert info['pushes'] == '' and info['via_kinds'] == 'start approach target'
