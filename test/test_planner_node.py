@@ -154,9 +154,10 @@ def test_bad_detections_are_rejected_and_the_node_keeps_serving(planner):
         '100,000 poses': (with_poses(ripe, [bad_pose()] * 100_000), unripe, 'exceed max_fruits'),
     }
     for name, (bad_ripe, bad_unripe, reason) in cases.items():
-        before = len(client.reports)
+        before, logged = len(client.reports), log.read_text().count('detections rejected')
         client.send(bad_ripe, bad_unripe)
-        assert client.wait(lambda: reason in log.read_text(), 20.0), f'{name}: no log line with "{reason}"'
+        assert client.wait(lambda: log.read_text().count('detections rejected') > logged, 20.0), f'{name} not rejected'
+        assert reason in log.read_text().splitlines()[-1], f'{name}: the log line does not say "{reason}"'
         assert len(client.reports) == before, f'{name} was planned'
         assert process.poll() is None, f'planner died on {name}'
         # ... and it still plans good detections right after

@@ -21,6 +21,7 @@ Parameters
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 import rclpy
@@ -39,6 +40,7 @@ from visualization_msgs.msg import MarkerArray
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.planner import IProMPPlanner, Plan
+from iprompt_ros.ros.cdr import encode_joint_trajectory
 from iprompt_ros.ros.conversions import (duration, joint_trajectory, path_markers, plan_report,
                                          scene_from_detections, to_seconds)
 from iprompt_ros.ros.parameters import (apply_changes, declare_planner_parameters, descriptor,
@@ -64,6 +66,8 @@ class PlannerNode(Node):
                       'FollowJointTrajectory action server that executes the plans')
         self._declare('goal_time_tolerance', 0.5, 'Allowed lateness of the goal at its end (s)', 0.0, 1e6)
         self._declare('server_timeout', 2.0, 'How long a pick waits for the action server (s)', 0.0, 1e6)
+        self._declare('markers_period', 0.1, 'Least wall time between two planned_path marker arrays (s)',
+                      0.0, 1e6)
         self._params = planner_parameters(self, defaults)
         self._planner = IProMPPlanner(self._params)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -88,6 +92,7 @@ class PlannerNode(Node):
         self.create_service(SetBool, '~/set_pushing', self._on_set_pushing)
 
         self._start = np.asarray(self._params.arm.home_position, dtype=float)
+        self._markers_sent = -1e9
         self._active: Plan | None = None          # the plan being executed, None when idle
         self._goal_handle = None
         self._picks_left = 0                      # pick_all: how many more picks to try
@@ -152,7 +157,7 @@ class PlannerNode(Node):
             self._plan(scene)
 
     # -- planning ----------------------------------------------------------------------------------
-    def _plan(self, scene: Scene) -> Plan | None:
+    def _plan(self, scene: Scene, for_execution: bool = False) -> Plan | None:
         """Plan the next ripe fruit from the current start and publish it; None (logged) on failure."""
         target = self._next_target(scene)
         try:
@@ -162,9 +167,15 @@ class PlannerNode(Node):
             return None
         stamp = self.get_clock().now().to_msg()
         frame = self._params.frame_id
-        self._trajectory_pub.publish(joint_trajectory(plan, frame, stamp))
-        self._path_pub.publish(path_markers(plan, frame, stamp))
+        # Already serialised: building the message point by point would cost more than planning.
+        self._trajectory_pub.publish(encode_joint_trajectory(
+            stamp.sec, stamp.nanosec, frame, plan.joint_names, plan.times, plan.joint_positions,
+            plan.joint_velocities, plan.joint_accelerations))
         self._report_pub.publish(plan_report(plan, self.get_name(), stamp))
+        now = time.monotonic()
+        if for_execution or now - self._markers_sent >= self.get_parameter('markers_period').value:
+            self._markers_sent = now
+            self._path_pub.publish(path_markers(plan, frame, stamp))
         self.planned += 1
         return plan
 
@@ -210,7 +221,7 @@ class PlannerNode(Node):
         if not self._action.wait_for_server(timeout_sec=self.get_parameter('server_timeout').value):
             self._picks_left = 0
             return False, f'action server {self.get_parameter("action_name").value} is not available'
-        plan = self._plan(self._scene)
+        plan = self._plan(self._scene, for_execution=True)
         if plan is None:
             self._picks_left = 0
             return False, 'planning failed (see the log)'

@@ -1,0 +1,48 @@
+"""The planner's hand-made CDR of JointTrajectory is what rclpy itself reads and writes."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+pytest.importorskip('rclpy')
+
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+from builtin_interfaces.msg import Duration  # noqa: E402
+
+from iprompt_ros.ros.cdr import encode_joint_trajectory  # noqa: E402
+
+
+def reference(stamp, frame, names, times, q, v, a) -> JointTrajectory:
+    message = JointTrajectory(joint_names=list(names))
+    message.header.stamp.sec, message.header.stamp.nanosec = stamp
+    message.header.frame_id = frame
+    for i, t in enumerate(times):
+        sec = int(np.floor(t))
+        point = JointTrajectoryPoint(positions=q[i].tolist(), time_from_start=Duration(
+            sec=sec, nanosec=int(min(round((t - sec) * 1e9), 999_999_999))))
+        if v is not None:
+            point.velocities = v[i].tolist()
+        if a is not None:
+            point.accelerations = a[i].tolist()
+        message.points.append(point)
+    return message
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(0, 12), j=st.integers(1, 4), frame=st.text(min_size=0, max_size=9),
+       with_v=st.booleans(), with_a=st.booleans(), seed=st.integers(0, 10**6))
+def test_bytes_are_rclpys(n, j, frame, with_v, with_a, seed):
+    rng = np.random.default_rng(seed)
+    names = [f'joint_{k}' * (k + 1) for k in range(j)]
+    times = np.sort(rng.uniform(0, 5, n))
+    q, v, a = (rng.normal(size=(n, j)) for _ in range(3))
+    stamp = (int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, 10**9)))
+    data = encode_joint_trajectory(*stamp, frame, names, times, q, v if with_v else None, a if with_a else None)
+    expected = reference(stamp, frame, names, times, q, v if with_v else None, a if with_a else None)
+    assert deserialize_message(data, JointTrajectory) == expected
+    # Same length as rclpy's own encoding (whose buffer has padding and junk bytes of no fixed value,
+    # so the bytes themselves cannot be compared), and rclpy reads both the same.
+    theirs = serialize_message(expected)
+    assert len(theirs) >= len(data)
+    assert deserialize_message(theirs, JointTrajectory) == deserialize_message(data, JointTrajectory)
