@@ -50,3 +50,4 @@
       cluster_radius: 0.05            # r of the radius nearest neighbours
       level_tolerance: 0.015          # |dz| under which two fruits are at quasi-equal level
       push_overlap: 0.006             # the rim presses 6 mm into a pushed fruit (paper: 0), docs/reading.md
+      signed_inclination: true        # a stem leaning towards the target is pushed further (paper: false)

@@ -157,6 +157,8 @@ class SIPParams:
     cluster_radius: float = _p('r of the radius nearest neighbours search (m)', 1e-4, 10.0)
     level_tolerance: float = _p('|dz| below which two fruits are at quasi-equal level (m)', 0.0, 1.0)
     push_overlap: float = _p('How far the gripper rim presses into a pushed fruit (m, paper: 0)', 0.0, 0.03)
+    signed_inclination: bool = _p('theta_0 negative for a stem leaning against u_p (paper: unsigned)',
+                                  choices=(True, False))
 
     def __post_init__(self) -> None:
         _check('sip', self)

@@ -11,7 +11,9 @@ Steps, with the paper's symbols:
    gravity (smaller theta_0), which needs less effort to push. The kept fruits are S_d*.
 4. For each n_d* in S_d*: root (where u_stem meets the table top), L_stem = |root - n|,
    theta_0 = arccos(u_stem . k), theta = arcsin(r_g_max / L_stem), d_theta = theta - theta_0. If
-   d_theta <= 0 the stem is already inclined enough: no push. Else the displacement is the chord
+   d_theta <= 0 the stem is already inclined enough: no push. With ``sip.signed_inclination`` (the
+   default; the paper's formula is unsigned) theta_0 counts negative when the stem leans towards the
+   target, against u_p: the push must then swing it through the vertical and beyond. Else the displacement is the chord
    s = sqrt(2 L^2 (1 - cos d_theta)) and the pushed pose P* is the fruit rotated about its root by
    d_theta towards u_p (on the stem's arc).
 5. u_p: v2 = +j (across the row, away from the robot) when another S_d fruit is at the same level as
@@ -49,6 +51,8 @@ class Push:
         Stem root on the table top.
     stem_length, theta_0, theta, d_theta : float
         L_stem (m) and the angles of Algorithm 1 (rad).
+    lean : float
+        theta_0 signed along u_p: negative when the stem leans towards the target (rad).
     displacement : float
         s, the chord the fruit travels (m).
     direction : array, shape (3,)
@@ -66,6 +70,7 @@ class Push:
     root: np.ndarray
     stem_length: float
     theta_0: float
+    lean: float
     theta: float
     d_theta: float
     displacement: float
@@ -254,7 +259,7 @@ def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPPa
                                           f'SubsetOPT kept {ids[bottom[keep]]} at this level ({why})'))
         decision, push = _push(ids[bottom[keep]], positions[keep], roots[keep], target, theta_0[keep],
                                occludes[keep], len(group) > 1, r_g, r_g + r_f, sip.push_overlap, sip.pushing,
-                               why)
+                               sip.signed_inclination, why)
         decisions.append(decision)
         if push is not None:
             pushes.append(push)
@@ -268,7 +273,7 @@ def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPPa
 
 def _push(fruit_id: str, position: Vector, root: Vector, target: np.ndarray, theta_0: float,
           occludes: bool, shares_level: bool, r_g: float, back: float, overlap: float, pushing: bool,
-          why: str) -> tuple[Decision, Push | None]:
+          signed: bool, why: str) -> tuple[Decision, Push | None]:
     """Steps 9-16 of Algorithm 1 for one kept bottom fruit (``position``, ``root`` as plain floats):
     the contact point ``back`` behind the fruit along u_p, the release point ``back - overlap`` behind
     its pushed pose."""
@@ -278,20 +283,23 @@ def _push(fruit_id: str, position: Vector, root: Vector, target: np.ndarray, the
     stem = (root[0] - position[0], root[1] - position[1], root[2] - position[2])
     length = math.sqrt(_dot(stem, stem))
     theta = math.asin(r_g / length) if length > r_g else math.pi / 2
-    d_theta = theta - theta_0
-    if d_theta <= 0.0:
-        return Decision(fruit_id, offset, theta_0, occludes, 'clear',
-                        f'd_theta = {d_theta:.4f} rad <= 0: its stem already clears the gripper'), None
     if shares_level:
         direction, name = (0.0, 1.0, 0.0), 'v2'
     else:
         direction, name = (1.0 if offset[0] >= 0 else -1.0, 0.0, 0.0), 'v1'
+    # The stem's lean towards u_p: theta_0 when the fruit already hangs out along u_p from below its
+    # root, -theta_0 when it leans the other way (towards the target), so the push swings it through.
+    lean = theta_0 if _dot(stem, direction) <= 0.0 else -theta_0
+    d_theta = theta - (lean if signed else theta_0)
+    if d_theta <= 0.0:
+        return Decision(fruit_id, offset, theta_0, occludes, 'clear',
+                        f'd_theta = {d_theta:.4f} rad <= 0: its stem already clears the gripper'), None
     pushed = _pushed(position, root, direction, d_theta)
     rows = np.array([position, root, direction, pushed,
                      [position[i] - back * direction[i] for i in range(3)],
                      [pushed[i] - (back - overlap) * direction[i] for i in range(3)]])
     push = Push(fruit_id=fruit_id, position=rows[0], root=rows[1], stem_length=length,
-                theta_0=theta_0, theta=theta, d_theta=d_theta,
+                theta_0=theta_0, lean=lean, theta=theta, d_theta=d_theta,
                 displacement=math.sqrt(2.0 * length ** 2 * (1.0 - math.cos(d_theta))),
                 direction=rows[2], direction_name=name, pushed_position=rows[3],
                 contact_point=rows[4], release_point=rows[5])

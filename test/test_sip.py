@@ -72,7 +72,8 @@ def test_no_push_when_already_clear():
     clear = next(d for d in result.decisions if d.fruit_id == 'n1')
     fruit = scene.fruit('n1')
     theta = math.asin(R_G / fruit.stem_length)
-    assert clear.theta_0 >= theta            # d_theta <= 0
+    assert clear.theta_0 >= theta            # d_theta <= 0 (leaning along u_p = +i, away from the target)
+    assert (fruit.position - fruit.stem_root)[0] > 0
     assert 'n1' not in [p.fruit_id for p in result.pushes]
 
 
@@ -81,6 +82,14 @@ def test_pushing_off_plans_no_push_but_reports():
     assert result.pushes == ()
     assert {d.action for d in result.decisions} == {'off'}
     assert result.bottom == ('n2', 'n1')
+
+
+def test_paper_unsigned_inclination_is_a_parameter():
+    signed = run('c_ii_above')[1].pushes[0]
+    unsigned = run('c_ii_above', sip=dataclasses.replace(PARAMS.sip, signed_inclination=False))[1].pushes[0]
+    assert signed.lean < 0                   # n2 leans towards the target: pushed through the vertical
+    assert unsigned.d_theta == pytest.approx(signed.theta - signed.theta_0)
+    assert signed.d_theta == pytest.approx(signed.theta + signed.theta_0) and signed.d_theta > unsigned.d_theta
 
 
 def test_c_vi_keeps_the_straight_stem():
@@ -119,7 +128,10 @@ def check_push_geometry(scene, result):
         length = fruit.stem_length
         assert push.d_theta > 0
         assert push.theta == pytest.approx(math.asin(min(1.0, R_G / length)))
-        assert push.d_theta == pytest.approx(push.theta - push.theta_0)
+        assert abs(push.lean) == pytest.approx(push.theta_0)
+        assert push.d_theta == pytest.approx(push.theta - push.lean)       # sip.signed_inclination
+        # lean > 0: the fruit already hangs out along u_p from below its root
+        assert np.sign(push.lean) == np.sign((fruit.position - push.root) @ push.direction) or push.lean == 0
         # the pushed pose is on the stem's arc, d_theta away from the current pose
         assert np.linalg.norm(push.pushed_position - push.root) == pytest.approx(length, abs=1e-12)
         before, after = fruit.position - push.root, push.pushed_position - push.root

@@ -5,7 +5,8 @@ Interface
 Subscribes
     ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray, pose convention of READING.md): only the
     latest of each is kept; a pair whose stamps lie within ``sync_tolerance`` is planned.
-    ``joint_states`` (sensor_msgs/JointState): where the arm is, the start of a pick after a failure.
+    ``joint_states`` (sensor_msgs/JointState): where the arm is, so where the next pick starts (without
+    it, the last pick's target, as in the paper's cyclic picking).
 Publishes
     ``planned_trajectory`` (trajectory_msgs/JointTrajectory, transient local), ``planned_path``
     (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (diagnostic_msgs/DiagnosticArray).
@@ -159,9 +160,10 @@ class PlannerNode(Node):
     # -- planning ----------------------------------------------------------------------------------
     def _plan(self, scene: Scene, for_execution: bool = False) -> Plan | None:
         """Plan the next ripe fruit from the current start and publish it; None (logged) on failure."""
-        target = self._next_target(scene)
+        start = self._start_point()
+        target = self._next_target(scene, start)
         try:
-            plan = self._planner.plan(self._start, target, scene)
+            plan = self._planner.plan(start, target, scene)
         except IPrompError as exc:
             self.get_logger().warning(f'no plan for {target}: {exc}')
             return None
@@ -179,10 +181,21 @@ class PlannerNode(Node):
         self.planned += 1
         return plan
 
-    def _next_target(self, scene: Scene) -> str:
+    def _start_point(self) -> np.ndarray:
+        """Where the next pick starts: where the arm is (joint_states), else where the last pick ended."""
+        if self._joints is not None:
+            try:
+                return self._arm_position()
+            except ValueError as exc:
+                self.get_logger().warning(f'joint_states unusable ({exc}): starting from the last target',
+                                          throttle_duration_sec=5.0)
+        return self._start
+
+    @staticmethod
+    def _next_target(scene: Scene, start: np.ndarray) -> str:
         """The ripe fruit nearest to where the pick starts: cyclic picking along the row."""
         ripe = np.flatnonzero(scene.ripe)
-        nearest = ripe[np.argmin(np.linalg.norm(scene.positions[ripe] - self._start, axis=1))]
+        nearest = ripe[np.argmin(np.linalg.norm(scene.positions[ripe] - start, axis=1))]
         return scene.ids[int(nearest)]
 
     # -- picking -----------------------------------------------------------------------------------
@@ -259,19 +272,14 @@ class PlannerNode(Node):
     def _finish(self, ok: bool) -> None:
         plan, self._active, self._goal_handle = self._active, None, None
         if ok:
-            self._start = plan.target.copy()      # cyclic: the next pick starts at this target
-        elif self._joints is not None:
-            try:
-                self._start = self._arm_position()
-            except ValueError as exc:
-                self.get_logger().warning(f'joint_states unusable, keeping the start: {exc}')
+            self._start = plan.target.copy()      # cyclic: without joint_states the next pick starts here
         # The next pick of pick_all plans on detections made after this one ended (the fruit is gone).
         self._next_pick_scene = self._scenes + 2
         if not ok:
             self._picks_left = 0
 
     def _arm_position(self) -> np.ndarray:
-        """Where the gripper is, from the latest joint states (the start of a pick after a failure)."""
+        """Where the gripper is, from the latest joint states."""
         names = list(self._joints.name)
         q = np.array([self._joints.position[names.index(n)] for n in self._params.arm.joint_names])
         return self._planner.kinematics.forward(q)[0]

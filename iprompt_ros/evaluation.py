@@ -1,0 +1,118 @@
+"""Picks in the simulation without ROS: a plan (or a baseline path) executed by the simulated harvester.
+
+Three ways to approach the target, compared in the paper's spirit:
+
+``iprompt``
+    I-ProMP with SIP's pushes (the package's planner).
+``no_push``
+    The same two ProMPs conditioned only at the start, p_bs and the target (``sip.pushing`` off).
+``vertical``
+    Straight to p_bs, then straight up into the target: what a planner that ignores the cluster does.
+
+A pick is *clean* when the target is swallowed and cut, no other fruit entered the funnel (an unripe fruit
+in the funnel is cut or bruised with it) and the target was not knocked further than
+``knock_tolerance`` before it was swallowed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from iprompt_ros.planner import IProMPPlanner, Plan
+from iprompt_ros.scene import Scene
+from iprompt_ros.sim.controller import JointTrajectory
+from iprompt_ros.sim.harvester import Harvester, PickResult
+from iprompt_ros.sim.metrics import AltitudeMetric
+from iprompt_ros.sim.paths import waypoint_trajectory
+
+MODES = ('iprompt', 'no_push', 'vertical')
+KNOCK_TOLERANCE = 0.005
+
+
+@dataclass(frozen=True)
+class PickEvaluation:
+    """One pick of one target, in one mode.
+
+    Attributes
+    ----------
+    scene, target_id, mode : str
+    result : PickResult
+        The simulation's account of the pick.
+    table : dict of str to AltitudeMetric
+        Table I for the target and every neighbour in its cluster.
+    pushed : tuple of str
+        The neighbours the plan pushed (empty but for ``iprompt``).
+    plan_time_s : float
+        Wall time of planning (NaN for ``vertical``).
+    execution_s : float
+        Simulated time from the start of the trajectory to the end of the pick.
+    """
+
+    scene: str
+    target_id: str
+    mode: str
+    result: PickResult
+    table: dict[str, AltitudeMetric]
+    pushed: tuple[str, ...]
+    plan_time_s: float
+    execution_s: float
+    knock_tolerance: float = KNOCK_TOLERANCE
+    neighbours: tuple[str, ...] = field(default=())
+
+    @property
+    def clean(self) -> bool:
+        displacement = self.result.target_displacement
+        return (self.result.success and not self.result.others_inside
+                and not (displacement > self.knock_tolerance))
+
+    @property
+    def touched(self) -> bool:
+        """Every pushed neighbour met the gripper by Table I's criterion (0 < d_min <= 4.5 cm)."""
+        return all(self.table[f].contact for f in self.pushed)
+
+    @property
+    def contact(self) -> bool:
+        """Some neighbour met the gripper by Table I's criterion."""
+        return any(self.table[f].contact for f in self.neighbours if f in self.table)
+
+
+def _vertical_trajectory(planner: IProMPPlanner, start: np.ndarray, target: np.ndarray) -> JointTrajectory:
+    pp = planner.params.promp
+    below = target - np.array([0.0, 0.0, pp.approach_offset])
+    speed = 0.5 * float(planner.params.arm.velocity_max[0])
+    return waypoint_trajectory(planner.kinematics, np.array([start, below, target]), speed=speed)
+
+
+def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, target_id: str, mode: str,
+                  start: np.ndarray | None = None, knock_tolerance: float = KNOCK_TOLERANCE) -> PickEvaluation:
+    """Load ``scene``, put the arm at ``start`` (default: home), pick ``target_id`` the ``mode`` way."""
+    if mode not in MODES:
+        raise ValueError(f'unknown mode {mode!r}: one of {MODES}')
+    start = np.asarray(planner.params.arm.home_position if start is None else start, dtype=float)
+    harvester.load_scene(scene)
+    harvester.reset(planner.kinematics.inverse(start)[0])
+    plan: Plan | None = None
+    if mode == 'vertical':
+        trajectory, plan_time = _vertical_trajectory(planner, start, scene.fruit(target_id).position), math.nan
+    else:
+        if mode == 'no_push' and planner.params.sip.pushing:
+            planner = IProMPPlanner(planner.params.replace(**{'sip.pushing': False}))
+        began = time.perf_counter()
+        plan = planner.plan(start, target_id, scene)
+        plan_time = time.perf_counter() - began
+        trajectory = JointTrajectory.from_path(plan)
+    began_sim = harvester.world.time
+    result = harvester.run_pick(trajectory, target_id)
+    cluster = plan.sip.cluster if plan is not None else tuple(
+        i for i in scene.ids if i != target_id
+        and np.linalg.norm(scene.fruit(i).position - scene.fruit(target_id).position)
+        <= planner.params.sip.cluster_radius)
+    table = harvester.metrics([target_id, *cluster])
+    return PickEvaluation(scene=scene.name, target_id=target_id, mode=mode, result=result, table=table,
+                          pushed=tuple(p.fruit_id for p in plan.pushes) if plan is not None else (),
+                          plan_time_s=plan_time, execution_s=harvester.world.time - began_sim,
+                          knock_tolerance=knock_tolerance, neighbours=tuple(cluster))
