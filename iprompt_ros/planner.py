@@ -340,7 +340,9 @@ class IProMPPlanner:
             pp = self.params.promp
             t1, total = pp.switch_time, pp.duration
             via_phases = np.concatenate([[0.0], np.arange(1, n_interior + 1) / (n_interior + 1), [1.0]])
-            grid = np.union1d(self._mp2_phases, via_phases)
+            # The via-points' phases replace grid samples that fall (almost) on them: times stay increasing.
+            apart = np.abs(self._mp2_phases[:, None] - via_phases[None, :]).min(axis=1) > 1e-9
+            grid = np.sort(np.concatenate([self._mp2_phases[apart], via_phases]))
             n1 = len(self._mp1_phases) - 1
             nominal_times = np.concatenate([self._mp1_times[:-1], t1 + grid * (total - t1)])
             via_index = np.concatenate([[0], n1 + np.searchsorted(grid, via_phases)])

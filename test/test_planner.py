@@ -119,6 +119,15 @@ def test_random_clusters(seed):
     check_plan(PLANNER.plan(HOME, 'target', random_cluster(seed)))
 
 
+@settings(max_examples=25, deadline=None)
+@given(n_steps=st.integers(10, 400))
+def test_any_sample_count(n_steps):
+    planner = IProMPPlanner(PLANNER.params.replace(**{'promp.n_steps': n_steps}))
+    plan = planner.plan(HOME, 'target', scene('fig7b'))
+    check_plan(plan, planner)
+    assert len(plan.times) >= n_steps
+
+
 class TestBadInput:
     def test_target_outside_workspace(self):
         far = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
