@@ -189,6 +189,7 @@ class Differences:
                 or any(hi != lo for (_, hi), (lo, _) in zip(bounds, bounds[1:])) or any(lo >= hi for lo, hi in bounds)):
             raise ShapeError(f'segments must cover 0..{n} one after another, got {segments}')
         self.times = times
+        self.steps = np.diff(times)
         self.starts = np.array([lo for lo, _ in bounds])
         self.lengths = np.array([hi - lo for lo, hi in bounds])
         velocity = np.zeros((n, n))
@@ -238,15 +239,12 @@ def time_scale(times: np.ndarray, q: np.ndarray, velocity_max: np.ndarray, accel
         raise ShapeError(f'q must have shape ({len(ops.times)}, 3), got {q.shape}')
     velocities = ops.velocity @ q
     accelerations = ops.acceleration @ q
-    v_ratio = np.maximum.reduceat((np.abs(velocities) / velocity_max).max(axis=1), ops.starts)
-    a_ratio = np.maximum.reduceat((np.abs(accelerations) / acceleration_max).max(axis=1), ops.starts)
-    scales = np.maximum(1.0, np.maximum(v_ratio, np.sqrt(a_ratio)))
+    # Per sample the factor its own derivatives need, then the largest of each segment.
+    need = np.maximum((np.abs(velocities) / velocity_max).max(axis=1),
+                      np.sqrt((np.abs(accelerations) / acceleration_max).max(axis=1)))
+    scales = np.maximum(1.0, np.maximum.reduceat(need, ops.starts))
     per_sample = np.repeat(scales, ops.lengths)
-    times = ops.times
-    scaled = np.empty_like(times)
-    scaled[0] = times[0]
-    np.cumsum(np.diff(times) * per_sample[:-1], out=scaled[1:])
-    scaled[1:] += times[0]
+    scaled = ops.times[0] + np.concatenate([[0.0], np.cumsum(ops.steps * per_sample[:-1])])
     return TimedJointPath(times=scaled, positions=q, velocities=velocities / per_sample[:, None],
                           accelerations=accelerations / (per_sample ** 2)[:, None],
                           scales=tuple(scales.tolist()))
