@@ -63,3 +63,28 @@ def test_numeric_core_imports_no_ros():
     out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, check=True,
                          timeout=60).stdout.strip()
     assert out == '[]'
+
+
+@pytest.mark.skipif(not INSTALL.is_dir(), reason='no colcon install (run make setup)')
+def test_installed_planner_node_starts_and_answers(spawn, ros_context, ros_env):
+    """The planner_node executable of the install, found as ros2run finds it, joins the graph and serves."""
+    from std_srvs.srv import Trigger
+    import rclpy
+
+    exe = INSTALL / 'lib' / 'iprompt_ros' / 'planner_node'
+    assert exe.is_file() and os.access(exe, os.X_OK)
+    site = next((INSTALL / 'lib').glob('python3*/site-packages'))
+    spawn([str(exe)], extra_env={'PYTHONPATH': str(site), 'AMENT_PREFIX_PATH': str(INSTALL)})
+    node = rclpy.create_node('installed_probe', context=ros_context)
+    try:
+        client = node.create_client(Trigger, 'planner_node/pick_next')
+        assert client.wait_for_service(timeout_sec=30.0), 'installed planner_node never offered its service'
+        future = client.call_async(Trigger.Request())
+        executor = rclpy.executors.SingleThreadedExecutor(context=ros_context)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        answer = future.result()
+        assert answer is not None and not answer.success and answer.message == 'no detections yet'
+        executor.shutdown()
+    finally:
+        node.destroy_node()
