@@ -25,6 +25,8 @@ from iprompt_ros.errors import SceneError, ShapeError
 
 #: How far (m) a stem root may sit from the table-top plane and still be "on" it.
 ROOT_PLANE_TOLERANCE = 1e-6
+#: Coordinates beyond this (m) are refused: no fruit is that far, and squared distances would overflow.
+MAX_COORDINATE = 1e4
 
 
 @dataclass(frozen=True)
@@ -140,8 +142,8 @@ class Scene:
                      else np.asarray(self.stiffness, dtype=float).reshape(-1))
         if stiffness.shape != (n,):
             raise ShapeError(f'stiffness must have shape ({n},), got {stiffness.shape}')
-        if not math.isfinite(self.table_top_z):
-            raise SceneError(f'table_top_z = {self.table_top_z} is not finite')
+        if not (math.isfinite(self.table_top_z) and abs(self.table_top_z) <= MAX_COORDINATE):
+            raise SceneError(f'table_top_z = {self.table_top_z} is not a finite height within {MAX_COORDINATE:g} m')
         if len(set(ids)) != n:
             seen: set[str] = set()
             duplicate = next(i for i in ids if i in seen or seen.add(i))
@@ -151,6 +153,10 @@ class Scene:
             if bad.size:
                 i = int(bad[0])
                 raise SceneError(f'fruit {ids[i]}: {label} {array[i].tolist()} is not finite')
+            bad = np.flatnonzero(np.abs(array).max(axis=1) > MAX_COORDINATE)
+            if bad.size:
+                i = int(bad[0])
+                raise SceneError(f'fruit {ids[i]}: {label} {array[i].tolist()} is beyond {MAX_COORDINATE:g} m')
         bad = np.flatnonzero(np.abs(roots[:, 2] - self.table_top_z) > ROOT_PLANE_TOLERANCE)
         if bad.size:
             i = int(bad[0])

@@ -73,6 +73,7 @@ class TestBadScenes:
     @pytest.mark.parametrize('entry, message', [
         (good_entry(position=[float('nan'), 0.25, 0.3]), 'fruit a: position .* is not finite'),
         (good_entry(stem_root=[0.0, float('inf'), 0.4]), 'fruit a: stem_root .* is not finite'),
+        (good_entry(position=[1e300, 0.25, 0.3]), 'fruit a: position .* is beyond'),
         (good_entry(stem_root=[0.0, 0.25, 0.35]), 'fruit a: stem root z = 0.35 does not reach the table top'),
         (good_entry(position=[0.0, 0.25, 0.45], stem_root=[0.0, 0.25, 0.4]), 'fruit a: centre z = 0.45 is not below'),
         (good_entry(position=[0.0, 0.25]), 'fruit a: position must be 3 numbers'),

@@ -55,8 +55,8 @@ ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'O
 class PlannerNode(Node):
     """Plans on the latest detections and picks ripe fruits one after another through the action."""
 
-    def __init__(self) -> None:
-        super().__init__('planner_node')
+    def __init__(self, **node_options) -> None:
+        super().__init__('planner_node', **node_options)
         defaults = PlannerParams.default()
         declare_planner_parameters(self, defaults)
         self._declare('table_top_z', 0.4, 'Height z_tt of the table-top plane in frame_id (m)', -10.0, 10.0)
@@ -98,8 +98,11 @@ class PlannerNode(Node):
         self._goal_handle = None
         self._picks_left = 0                      # pick_all: how many more picks to try
         self._next_pick_scene = 0                 # pick_all: the next pick waits for this many pairs
-        self.rejected = 0
+        self.rejected = 0                         # detection pairs refused (each logged with its reason)
         self.planned = 0
+        self.unplannable = 0                      # valid detections the planner found no plan for
+        self.last_reason = ''
+        self.last_plan: Plan | None = None
         self.get_logger().info(f'planning for {self._params.frame_id}; executing on '
                                f'{self.get_parameter("action_name").value}')
 
@@ -146,7 +149,8 @@ class PlannerNode(Node):
                                           self.get_parameter('max_fruits').value)
         except IPrompError as exc:
             self.rejected += 1
-            self.get_logger().warning(f'detections rejected: {exc}')
+            self.last_reason = f'detections rejected: {exc}'
+            self.get_logger().warning(self.last_reason)
             return
         self._scene = scene
         self._scenes += 1
@@ -165,7 +169,9 @@ class PlannerNode(Node):
         try:
             plan = self._planner.plan(start, target, scene)
         except IPrompError as exc:
-            self.get_logger().warning(f'no plan for {target}: {exc}')
+            self.unplannable += 1
+            self.last_reason = f'no plan for {target}: {exc}'
+            self.get_logger().warning(self.last_reason)
             return None
         stamp = self.get_clock().now().to_msg()
         frame = self._params.frame_id
@@ -179,6 +185,7 @@ class PlannerNode(Node):
             self._markers_sent = now
             self._path_pub.publish(path_markers(plan, frame, stamp))
         self.planned += 1
+        self.last_plan = plan
         return plan
 
     def _start_point(self) -> np.ndarray:
