@@ -275,6 +275,17 @@ class Scene:
         """KD-tree over the fruit centres, built on first use and kept with the (immutable) scene."""
         return cKDTree(self.positions)
 
+    def neighbours(self, point: np.ndarray, radius: float) -> list[int]:
+        """Indices of the fruits within ``radius`` of ``point (3,)``.
+
+        A few dozen fruits are searched directly (cheaper than querying a tree); more through the KD-tree.
+        """
+        if len(self) <= 64:
+            offsets = self.positions - point
+            limit = radius * radius
+            return [i for i, d2 in enumerate((offsets * offsets).sum(axis=1).tolist()) if d2 <= limit]
+        return self.kdtree.query_ball_point(point, radius)
+
     def index(self, fruit_id: str) -> int:
         try:
             return self._index[fruit_id]

@@ -221,7 +221,7 @@ def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPPa
     ids = scene.ids
 
     # C_p: the cluster, nearest first. A cluster is a few fruits: from here on plain Python floats.
-    found = [i for i in scene.kdtree.query_ball_point(target, sip.cluster_radius) if i != g_index]
+    found = [i for i in scene.neighbours(target, sip.cluster_radius) if i != g_index]
     offsets = (scene.positions[found] - target).tolist()
     cluster = sorted(zip(found, offsets), key=lambda item: _dot(item[1], item[1]))
     bottom, plane, top = [], [], []

@@ -156,3 +156,17 @@ class TestRandomClusters:
         assert row[:, 0].min() >= 0.5
         pairs = scene.kdtree.query_pairs(0.03 - 1e-9)
         assert not pairs
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 200), radius=st.floats(0.001, 0.3))
+def test_neighbours_direct_and_through_the_tree_agree(seed, n, radius):
+    rng = np.random.default_rng(seed)
+    positions = rng.uniform([-0.2, 0.1, 0.1], [0.2, 0.4, 0.39], size=(n, 3))
+    roots = positions.copy()
+    roots[:, 2] = 0.4
+    scene = Scene(ids=tuple(map(str, range(n))), ripe=np.ones(n, bool), positions=positions, stem_roots=roots,
+                  table_top_z=0.4)
+    point = positions[0]
+    expected = sorted(scene.kdtree.query_ball_point(point, radius))
+    assert sorted(scene.neighbours(point, radius)) == expected
