@@ -37,6 +37,8 @@ setup(
             'iprompt-demo = iprompt_ros.tools.demo:main',
             'planner_node = iprompt_ros.nodes.planner_node:main',
             'harvester_sim_node = iprompt_ros.nodes.harvester_sim_node:main',
+            'run_recorder_node = iprompt_ros.nodes.run_recorder_node:main',
+            'iprompt-bag = iprompt_ros.tools.bag:main',
         ],
     },
 )

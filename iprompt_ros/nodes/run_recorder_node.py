@@ -1,0 +1,270 @@
+"""``run_recorder_node``: records a run's topics into a rosbag2-compatible MCAP bag, without rosbag2.
+
+Interface
+---------
+Subscribes
+    Every topic of ``topics`` once a publisher of it appears (checked every ``discovery_period``), with
+    the type the graph reports, as raw CDR (``raw=True``: the bag holds exactly the bytes on the wire).
+    The subscription is reliable if every publisher offers reliable, else best effort, and transient
+    local if every publisher offers it, so latched topics (``planned_trajectory``) are caught.
+Writes
+    ``<output>/<bag_name>/<bag_name>_0.mcap`` and ``metadata.yaml`` (rosbag2 Jazzy layout, see
+    :mod:`iprompt_ros.recording.bag`), with the publishers' offered QoS and type hashes. The log time of
+    a message is its receive time (wall clock, ns, as rosbag2 does), or the node's clock with
+    ``use_sim_time``; its publish time is the publisher's source timestamp.
+Stops
+    On SIGINT or SIGTERM: the last chunk, the summary and metadata.yaml are written, and the bag's path
+    is logged. After a SIGKILL, ``iprompt-bag recover`` makes the bag readable again; at most the chunk
+    being filled (bounded by ``chunk_size`` and ``flush_period``) is lost.
+Parameters (read only, fixed at start)
+    ``topics``, ``output``, ``bag_name``, ``discovery_period``, ``chunk_size``, ``flush_period``,
+    ``metadata_period``, ``compression``, ``queue_depth``; see their descriptions
+    (``ros2 param describe``).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import signal
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.signals import SignalHandlerOptions
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+
+from iprompt_ros.recording import definitions
+from iprompt_ros.recording.bag import BagError, BagWriter, qos_profile
+from iprompt_ros.ros.parameters import descriptor
+
+DEFAULT_TOPICS = ['fruits/ripe', 'fruits/unripe', 'planned_trajectory', 'planned_path',
+                  '/planner_node/plan_report', 'joint_states', '/harvester_sim_node/pick_report',
+                  '/scara_arm_controller/follow_joint_trajectory/_action/feedback',
+                  '/scara_arm_controller/follow_joint_trajectory/_action/status', '/clock']
+STAMP_FORMAT = '%Y_%m_%d-%H_%M_%S'           # rosbag2's directory stamp
+COMPRESSIONS = ('none', 'zstd', 'lz4')
+
+
+def message_class(type_name: str) -> type:
+    """The generated Python class of ``pkg/msg/Type`` (also ``pkg/action/X_FeedbackMessage``, ``_Goal``,
+    ``_Result``, ``_Feedback`` and ``pkg/srv/X_Request`` / ``_Response``)."""
+    package, namespace, name = definitions.split_type_name(type_name)
+    module = importlib.import_module(f'{package}.{namespace}')
+    if namespace == 'msg':
+        return getattr(module, name)
+    for suffix, attribute in (('_FeedbackMessage', 'FeedbackMessage'), ('_Feedback', 'Feedback'),
+                              ('_Goal', 'Goal'), ('_Result', 'Result'), ('_Request', 'Request'),
+                              ('_Response', 'Response')):
+        if name.endswith(suffix):
+            parent = getattr(module, name[:-len(suffix)])
+            return getattr(getattr(parent, 'Impl', parent), attribute, None) or getattr(parent, attribute)
+    return getattr(module, name)
+
+
+def offered_qos(endpoint: TopicEndpointInfo) -> dict[str, Any]:
+    """A publisher's QoS as rosbag2 writes it into ``offered_qos_profiles``."""
+    q = endpoint.qos_profile
+    return qos_profile(history=int(q.history), depth=int(q.depth), reliability=int(q.reliability),
+                       durability=int(q.durability), deadline_ns=q.deadline.nanoseconds,
+                       lifespan_ns=q.lifespan.nanoseconds, liveliness=int(q.liveliness),
+                       liveliness_lease_duration_ns=q.liveliness_lease_duration.nanoseconds,
+                       avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions))
+
+
+def subscription_qos(publishers: list[TopicEndpointInfo], depth: int) -> QoSProfile:
+    """QoS compatible with every publisher (rosbag2's ``adapt_request_to_offers``)."""
+    reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers)
+    latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+                      liveliness=LivelinessPolicy.AUTOMATIC)
+
+
+class RunRecorderNode(Node):
+    """Subscribes to the run's topics as they appear and writes every message into one bag."""
+
+    def __init__(self) -> None:
+        super().__init__('run_recorder_node')
+        self._declare('topics', DEFAULT_TOPICS, 'Topics to record (relative names resolve in the node namespace)')
+        self._declare('output', 'runs/{stamp}', 'Directory the bag directory is created in; {stamp} is '
+                      'replaced by the start time (YYYY_MM_DD-HH_MM_SS)')
+        self._declare('bag_name', '', 'Name of the bag directory and file stem (empty: rosbag2_{stamp})')
+        self._declare('discovery_period', 0.5, 'How often the graph is searched for new topics (s)', 0.01, 3600.0)
+        self._declare('chunk_size', 768 * 1024, 'Uncompressed bytes per MCAP chunk; a finished chunk is '
+                      'written to the file at once', 64, 1 << 30)
+        self._declare('flush_period', 5.0, 'Longest time a message waits in an unfinished chunk (s); 0: by '
+                      'size only', 0.0, 3600.0)
+        self._declare('metadata_period', 5.0, 'How often metadata.yaml is rewritten while recording (s); '
+                      '0: at start and stop only', 0.0, 3600.0)
+        self._declare('compression', 'none', f'Chunk compression, one of {list(COMPRESSIONS)}')
+        self._declare('queue_depth', 100, 'History depth of each subscription', 1, 100_000)
+
+        value = self._value
+        compression = value('compression').lower()
+        if compression not in COMPRESSIONS:
+            raise BagError(f'parameter compression: {compression!r} is not one of {", ".join(COMPRESSIONS)}')
+        stamp = datetime.now().strftime(STAMP_FORMAT)
+        bag_name = value('bag_name').replace('{stamp}', stamp) or f'rosbag2_{stamp}'
+        if '/' in bag_name or bag_name in ('.', '..'):
+            raise BagError(f'parameter bag_name: {bag_name!r} is not a directory name')
+        output = Path(value('output').replace('{stamp}', stamp)).expanduser()
+        self._use_sim_time = bool(value('use_sim_time'))
+        self._depth = value('queue_depth')
+        self._writer = BagWriter(output / bag_name, chunk_size=value('chunk_size'),
+                                 compression=None if compression == 'none' else compression,
+                                 flush_period=value('flush_period'), metadata_period=value('metadata_period'),
+                                 custom_data={'recorder': 'iprompt_ros run_recorder_node'})
+        self._wanted: list[str] = []
+        for name in value('topics'):
+            try:
+                resolved = self.resolve_topic_name(name)
+            except Exception as exc:  # noqa: BLE001 - rclpy raises several types for bad names
+                self.get_logger().error(f'topic {name!r} rejected: not a valid topic name ({exc})')
+                continue
+            if resolved not in self._wanted:
+                self._wanted.append(resolved)
+        self._subscriptions_by_topic: dict[str, Any] = {}
+        self._given_up: set[str] = set()
+        self._discovery_timer = self.create_timer(value('discovery_period'), self._discover)
+        self._poll_timer = self.create_timer(0.1, self._poll)
+        self.get_logger().info(f'recording {len(self._wanted)} topic(s) into {self._writer.directory.resolve()}')
+        self._discover()
+
+    # -- parameters --------------------------------------------------------------------------------
+    def _declare(self, name: str, value: Any, description: str, low=None, high=None) -> None:
+        meta = descriptor(name, value, description, low, high)
+        meta.read_only = True
+        self.declare_parameter(name, value, meta)
+
+    def _value(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    # -- discovery ---------------------------------------------------------------------------------
+    @property
+    def bag_directory(self) -> Path:
+        return self._writer.directory
+
+    def _discover(self) -> None:
+        missing = [t for t in self._wanted if t not in self._subscriptions_by_topic and t not in self._given_up]
+        if not missing:
+            return
+        graph = dict(self.get_topic_names_and_types())
+        for topic in missing:
+            types = graph.get(topic)
+            if not types:
+                continue
+            if len(types) > 1:
+                self._give_up(topic, f'published with several types ({", ".join(types)})')
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if publishers:      # a topic only subscribed to offers no QoS (and no data) yet
+                self._subscribe(topic, types[0], publishers)
+
+    def _give_up(self, topic: str, reason: str) -> None:
+        self._given_up.add(topic)
+        self.get_logger().error(f'not recording {topic}: {reason}')
+
+    def _subscribe(self, topic: str, type_name: str, publishers: list[TopicEndpointInfo]) -> None:
+        try:
+            message_type = message_class(type_name)
+            found = definitions.message_definition(type_name)
+        except (ImportError, AttributeError) as exc:
+            self._give_up(topic, f'no Python message module for {type_name} ({exc})')
+            return
+        except definitions.DefinitionNotFoundError as exc:
+            self._give_up(topic, str(exc))
+            return
+        offered = sorted({str(p.topic_type_hash) for p in publishers} - {'INVALID'})
+        type_hash = found.type_hash or (offered[0] if len(offered) == 1 else '')
+        if offered and found.type_hash and offered != [found.type_hash]:
+            self.get_logger().warning(f'{topic}: publishers offer {type_name} with type hash(es) '
+                                      f'{", ".join(offered)}, the installed definition has {found.type_hash}')
+        try:
+            self._writer.add_topic(topic, found.type_name, [offered_qos(p) for p in publishers], type_hash,
+                                   (found.encoding, found.text))
+        except BagError as exc:
+            self._give_up(topic, str(exc))
+            return
+        qos = subscription_qos(publishers, self._depth)
+        self._subscriptions_by_topic[topic] = self.create_subscription(
+            message_type, topic, functools.partial(self._on_message, topic), qos, raw=True)
+        self.get_logger().info(f'recording {topic} ({type_name}, {qos.reliability.name.lower()}, '
+                               f'{qos.durability.name.lower()})')
+
+    def _poll(self) -> None:
+        try:
+            self._writer.poll()
+        except BagError as exc:
+            self.get_logger().error(str(exc), throttle_duration_sec=1.0)
+
+    # -- messages ----------------------------------------------------------------------------------
+    def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        if self._use_sim_time:
+            log_time = self.get_clock().now().nanoseconds
+        else:
+            log_time = info.get('received_timestamp') or time.time_ns()
+        publish_time = info.get('source_timestamp') or log_time
+        try:
+            self._writer.write(topic, data, log_time, publish_time)
+        except BagError as exc:
+            self.get_logger().error(f'message on {topic} dropped: {exc}', throttle_duration_sec=1.0)
+
+    def close(self) -> Path:
+        """Finish the bag (idempotent); returns its directory."""
+        for timer in (self._discovery_timer, self._poll_timer):
+            timer.cancel()
+        first = not self._writer.closed
+        directory = self._writer.close()
+        if first:
+            counts = ', '.join(f'{name} {info.message_count}' for name, info in self._writer.topics.items())
+            self.get_logger().info(f'bag written: {directory.resolve()} ({self._writer.message_count} '
+                                   f'message(s){": " + counts if counts else ""})')
+        return directory
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.append(signum)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        try:
+            node = RunRecorderNode()
+        except (BagError, ParameterException) as exc:
+            print(f'run_recorder_node: {exc}', file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            while not stop and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except ExternalShutdownException:
+            pass
+        finally:
+            try:
+                node.close()
+            except BagError as exc:
+                node.get_logger().error(f'the bag could not be finished: {exc}')
+            executor.shutdown()
+            node.destroy_node()
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

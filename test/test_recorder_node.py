@@ -1,0 +1,276 @@
+"""run_recorder_node across processes over DDS: what the test publishes (several types, one latched)
+comes back from the bag through mcap_ros2 and rosbags with the publishers' QoS, full definitions and
+type hashes; SIGINT and SIGTERM finish the bag; after SIGKILL ``iprompt-bag recover`` keeps every
+message of the complete chunks."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytest.importorskip('rclpy')
+
+import rclpy  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.rosbag2 import Reader as Rosbag2Reader  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+from iprompt_ros.recording import definitions  # noqa: E402
+from iprompt_ros.recording.bag import read_metadata  # noqa: E402
+
+with warnings.catch_warnings():
+    warnings.simplefilter('ignore', DeprecationWarning)     # mcap_ros2.reader warns about itself
+    from mcap_ros2.reader import read_ros2_messages  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TYPES = {'/fruits/ripe': PoseArray, '/planned_trajectory': JointTrajectory,
+         '/planner_node/plan_report': DiagnosticArray, '/clock': Clock}
+
+
+def key(topic: str, message) -> str:
+    """What tells the test's messages apart, from rclpy, mcap_ros2 or rosbags objects alike."""
+    if topic == '/planner_node/plan_report':
+        return message.status[0].message
+    if topic == '/clock':
+        return f'clock {message.clock.sec}'
+    return message.header.frame_id
+
+
+def make(topic: str, i: int):
+    if topic == '/fruits/ripe':
+        m = PoseArray(poses=[Pose() for _ in range(5)])
+        m.header.frame_id = f'ripe {i}'
+        return m
+    if topic == '/planned_trajectory':
+        m = JointTrajectory(joint_names=['z', 'theta_1', 'theta_2'],
+                            points=[JointTrajectoryPoint(positions=[0.1 * i, 0.0, 1.0])])
+        m.header.frame_id = f'trajectory {i}'
+        return m
+    if topic == '/planner_node/plan_report':
+        return DiagnosticArray(status=[DiagnosticStatus(name='plan', message=f'report {i}')])
+    return Clock(clock=Time(sec=100 + i))
+
+
+class Publisher:
+    """The test's side of the graph: one publisher per type, the trajectory latched."""
+
+    def __init__(self, context) -> None:
+        self.node = rclpy.create_node('recorder_test_publisher', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.publishers = {topic: self.node.create_publisher(kind, topic,
+                                                             LATCHED if topic == '/planned_trajectory' else 10)
+                           for topic, kind in TYPES.items()}
+        self.sent: list[tuple[str, object]] = []
+
+    def publish(self, topic: str, i: int) -> None:
+        message = make(topic, i)
+        self.publishers[topic].publish(message)
+        self.sent.append((topic, message))
+
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def wait(self, condition, timeout: float = 20.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def recorder(spawn, output: Path, topics: list[str], **parameters) -> subprocess.Popen:
+    argv = [sys.executable, '-m', 'iprompt_ros.nodes.run_recorder_node', '--ros-args',
+            '-p', f'output:={output}', '-p', 'bag_name:=bag', '-p', f'topics:=[{", ".join(topics)}]',
+            '-p', 'discovery_period:=0.1']
+    for name, value in parameters.items():
+        argv += ['-p', f'{name}:={value}']
+    return spawn(argv)
+
+
+def stated_count(bag: Path) -> int:
+    try:
+        return int(read_metadata(bag)['message_count'])
+    except Exception:  # noqa: BLE001 - metadata.yaml may be mid-replace or absent at the start
+        return -1
+
+
+def read_back(bag: Path) -> dict[str, list[tuple[str, str]]]:
+    """(topic, key) in log-time order from each reader, and the log times from each."""
+    mcap_file = bag / 'bag_0.mcap'
+    result = {'mcap_ros2': [(m.channel.topic, key(m.channel.topic, m.ros_msg), m.log_time_ns)
+                            for m in read_ros2_messages(str(mcap_file))]}
+    with Rosbag2Reader(bag) as reader:
+        result['rosbags'] = [(c.topic, key(c.topic, deserialize_message(raw, TYPES[c.topic])), t)
+                             for c, t, raw in reader.messages()]
+        result['counts'] = {c.topic: c.msgcount for c in reader.connections}
+    with AnyReader([bag]) as reader:     # checks every type hash against the embedded definitions
+        result['anyreader'] = [(c.topic, key(c.topic, reader.deserialize(raw, c.msgtype)), t)
+                               for c, t, raw in reader.messages()]
+    return result
+
+
+def per_topic(items) -> dict[str, list[str]]:
+    topics: dict[str, list[str]] = {}
+    for topic, name, *_ in items:
+        topics.setdefault(topic, []).append(name)
+    return topics
+
+
+@pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGTERM])
+def test_recorded_bag_holds_what_was_published(spawn, ros_context, tmp_path, stop_signal):
+    client = Publisher(ros_context)
+    client.publish('/planned_trajectory', 0)          # latched before the recorder exists
+    process = recorder(spawn, tmp_path, list(TYPES) + ['/not_published'], metadata_period=0.1,
+                       flush_period=0.1)
+    bag = tmp_path / 'bag'
+    assert client.wait(lambda: all(client.node.count_subscribers(t) for t in TYPES), 30.0), \
+        'the recorder did not subscribe'
+    for i in range(1, 16):
+        for topic in TYPES:
+            if topic != '/planned_trajectory' or i % 5 == 0:
+                client.publish(topic, i)
+        client.spin(0.01)
+    assert client.wait(lambda: stated_count(bag) == len(client.sent), 20.0), \
+        f'metadata.yaml states {stated_count(bag)} of {len(client.sent)} messages'
+    process.send_signal(stop_signal)
+    assert process.wait(timeout=20) == 0
+    log = (tmp_path / 'process0.log').read_text()
+    assert f'bag written: {bag.resolve()}' in log and 'Traceback' not in log
+
+    expected = per_topic((topic, key(topic, m)) for topic, m in client.sent)
+    assert expected['/planned_trajectory'][0] == 'trajectory 0'
+    seen = read_back(bag)
+    for reader in ('mcap_ros2', 'rosbags', 'anyreader'):
+        assert per_topic(seen[reader]) == expected, reader
+        times = [t for *_, t in seen[reader]]
+        assert times == sorted(times), reader
+    counts = {topic: len(names) for topic, names in expected.items()}
+    info = read_metadata(bag)
+    assert info['message_count'] == len(client.sent)
+    assert {t['topic_metadata']['name']: t['message_count'] for t in info['topics_with_message_count']} == \
+        counts == seen['counts']
+
+    with open(bag / 'bag_0.mcap', 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    schemas = {s.name: s for s in summary.schemas.values()}
+    assert 'MSG: geometry_msgs/Pose\n' in schemas['geometry_msgs/msg/PoseArray'].data.decode()
+    assert 'MSG: trajectory_msgs/JointTrajectoryPoint\n' in schemas['trajectory_msgs/msg/JointTrajectory'].data.decode()
+    for schema in schemas.values():
+        assert schema.data.decode() == definitions.definition_text(schema.name) and schema.encoding == 'ros2msg'
+    entries = {t['topic_metadata']['name']: t['topic_metadata'] for t in info['topics_with_message_count']}
+    for channel in summary.channels.values():
+        # the hash the publisher announces over DDS = the .json one = what the bag states, twice
+        (endpoint,) = client.node.get_publishers_info_by_topic(channel.topic)
+        type_name = summary.schemas[channel.schema_id].name
+        assert channel.metadata['topic_type_hash'] == str(endpoint.topic_type_hash) \
+            == definitions.type_hash(type_name) == entries[channel.topic]['type_description_hash']
+        profiles = yaml.safe_load(channel.metadata['offered_qos_profiles'])
+        assert profiles == entries[channel.topic]['offered_qos_profiles'] and len(profiles) == 1
+        assert profiles[0]['reliability'] == 'reliable'
+        assert profiles[0]['durability'] == ('transient_local' if channel.topic == '/planned_trajectory'
+                                             else 'volatile')
+    client.close()
+
+
+def test_sigkill_then_recover_keeps_the_complete_chunks(spawn, ros_context, tmp_path):
+    client = Publisher(ros_context)
+    process = recorder(spawn, tmp_path, ['/fruits/ripe'], chunk_size=2048, flush_period=0.0,
+                       metadata_period=0.05)
+    bag = tmp_path / 'bag'
+    assert client.wait(lambda: client.node.count_subscribers('/fruits/ripe') > 0, 30.0)
+    for i in range(60):
+        client.publish('/fruits/ripe', i)
+        client.spin(0.005)
+    assert client.wait(lambda: stated_count(bag) >= 30, 20.0), 'no chunks were flushed'
+    for i in range(60, 80):                   # more until some sit in the chunk being filled
+        client.publish('/fruits/ripe', i)
+        client.spin(0.3)
+        if 0 <= stated_count(bag) < len(client.sent):
+            break
+    flushed = stated_count(bag)
+    assert 30 <= flushed < len(client.sent)
+    process.send_signal(signal.SIGKILL)
+    process.wait(timeout=10)
+    assert not (bag / 'bag_0.mcap.truncated').exists()
+
+    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.bag', 'recover', str(bag)], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert 'recovered' in run.stdout and (bag / 'bag_0.mcap.truncated').is_file()
+    published = [key(t, m) for t, m in client.sent]
+    seen = read_back(bag)
+    for reader in ('mcap_ros2', 'rosbags', 'anyreader'):
+        names = [name for _, name, _ in seen[reader]]
+        assert flushed <= len(names) < len(published), reader    # the unfinished chunk is lost
+        assert names == published[:len(names)], reader       # in order, none lost, none twice
+    assert read_metadata(bag)['message_count'] == len(seen['rosbags']) == seen['counts']['/fruits/ripe']
+    client.close()
+
+
+def test_topics_appearing_later_and_action_topics(spawn, ros_context, tmp_path):
+    action = pytest.importorskip('control_msgs.action')
+    from action_msgs.msg import GoalStatus, GoalStatusArray
+    feedback_type = action.FollowJointTrajectory.Impl.FeedbackMessage
+    feedback_topic = '/scara_arm_controller/follow_joint_trajectory/_action/feedback'
+    status_topic = '/scara_arm_controller/follow_joint_trajectory/_action/status'
+    client = Publisher(ros_context)
+    process = recorder(spawn, tmp_path, ['/clock', feedback_topic, status_topic], metadata_period=0.1,
+                       flush_period=0.1)
+    bag = tmp_path / 'bag'
+    assert client.wait(lambda: client.node.count_subscribers('/clock') > 0, 30.0)
+    client.publish('/clock', 1)
+    # the action server's topics appear only now; status is latched as rcl_action makes it
+    feedback = client.node.create_publisher(feedback_type, feedback_topic, 10)
+    status = client.node.create_publisher(GoalStatusArray, status_topic, LATCHED)
+    status.publish(GoalStatusArray(status_list=[GoalStatus(status=GoalStatus.STATUS_EXECUTING)]))
+    assert client.wait(lambda: client.node.count_subscribers(feedback_topic) > 0, 20.0), 'late topic missed'
+    for i in range(3):
+        message = feedback_type()
+        message.feedback.joint_names = [f'joint {i}']
+        feedback.publish(message)
+        client.spin(0.01)
+    assert client.wait(lambda: stated_count(bag) == 5, 20.0), f'metadata.yaml states {stated_count(bag)} of 5'
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=20) == 0
+    with AnyReader([bag]) as reader:        # rosbags checks the FeedbackMessage hash against its text
+        seen = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()]
+    assert [m.feedback.joint_names[0] for t, m in seen if t == feedback_topic] == ['joint 0', 'joint 1', 'joint 2']
+    assert [m.status_list[0].status for t, m in seen if t == status_topic] == [GoalStatus.STATUS_EXECUTING]
+    entries = {t['topic_metadata']['name']: t['topic_metadata']
+               for t in read_metadata(bag)['topics_with_message_count']}
+    assert entries[feedback_topic]['type'] == 'control_msgs/action/FollowJointTrajectory_FeedbackMessage'
+    assert entries[feedback_topic]['type_description_hash'] == str(
+        client.node.get_publishers_info_by_topic(feedback_topic)[0].topic_type_hash)
+    assert entries[status_topic]['offered_qos_profiles'][0]['durability'] == 'transient_local'
+    client.close()
+
+
+def test_bad_parameter_is_one_line_and_exit_2(spawn, tmp_path):
+    process = recorder(spawn, tmp_path, ['/clock'], compression='bz2')
+    assert process.wait(timeout=30) == 2
+    log = (tmp_path / 'process0.log').read_text()
+    assert 'compression' in log and 'bz2' in log and 'Traceback' not in log
