@@ -68,9 +68,8 @@
     metrics:
       altitude_tolerance: 0.002         # Table I: gripper "at a fruit's altitude" when |dz| <= 2 mm
       log_max_duration: 120.0           # the per-step log restarts with each pick and stops after this
-
-harvester_sim_node:
-  ros__parameters:
+    # Node settings, under /** too: a node-name section would override -p arguments and launch files
+    # (rcl files -p values under /**, and a node's own section wins over it).
     gui: false
     scene: ''                           # e.g. c_iv (config/scenes/c_iv.yaml) or a path
     real_time_factor: 1.0               # 0: step as fast as possible

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from iprompt_ros.resources import config_path
-from iprompt_ros.tools import demo, plan
+from iprompt_ros.tools import plan
 
 
 def test_json_output(capsys):
@@ -56,11 +56,3 @@ def test_bad_scene_file_from_a_subprocess(tmp_path):
                          text=True, timeout=60)
     assert run.returncode == 2
     assert 'fruit a: position' in run.stderr and 'not finite' in run.stderr and 'Traceback' not in run.stderr
-
-
-def test_demo_prints_every_scene(capsys):
-    assert demo.main() == 0
-    out = capsys.readouterr().out
-    for name in ('c_i_above', 'c_iv', 'c_vi', 'fig7b'):
-        assert f'\n{name}' in out
-    assert 'n2 v1+' in out and 'n1 v1-' in out    # fig7b's two pushes, opposite directions

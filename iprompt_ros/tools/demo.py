@@ -1,36 +1,225 @@
-"""``iprompt-demo``: the main job. Plans every bundled scene and prints what SIP decided.
+"""``iprompt-demo``: the main job. The simulated harvester picks every ripe fruit of the bundled scenes.
 
-Per scene and ripe fruit (cyclic picking): the pushed neighbours, their pushing direction and
-displacement, and the plan time.
+It starts ``harvester_sim_node`` (headless, as fast as possible), ``planner_node`` (on the simulation's
+clock) and ``run_recorder_node`` as separate processes, then for each scene resets the simulation to it and
+asks the planner to pick every ripe fruit through the FollowJointTrajectory action. Per pick it prints:
+success, the neighbours pushed, Table I's distances and contact flags, plan time and execution time.
+The run is recorded to ``runs/<timestamp>/`` (a rosbag2 bag), unless ``--no-record``.
+
+ROS_DOMAIN_ID is taken from the environment (default 0); discovery stays on this host unless
+ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
 """
 
 from __future__ import annotations
 
+import argparse
+import os
+import signal
+import subprocess
 import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
 
-from iprompt_ros.planner import IProMPPlanner
-from iprompt_ros.resources import scene_paths
+import numpy as np
+
+from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.scene import Scene
-from iprompt_ros.tools.plan import describe
 
 
-def main() -> int:
-    planner = IProMPPlanner()
-    print(f'{"scene":12s} {"target":8s} {"pushes":40s} {"plan ms":>8s} {"exec s":>7s}')
-    for path in scene_paths():
-        scene = Scene.from_yaml(path)
-        for plan in planner.plan_all(scene):
-            pushes = ', '.join(f'{p.fruit_id} {p.direction_name}{"+" if p.direction.sum() > 0 else "-"} '
-                               f'{p.displacement * 100:.1f}cm' for p in plan.pushes) or '-'
-            print(f'{scene.name:12s} {plan.target_id:8s} {pushes:40s} {plan.plan_time_s * 1e3:8.2f} '
-                  f'{plan.duration:7.2f}')
-    print('\nDetails per plan (iprompt-plan SCENE.yaml prints the same for one scene):')
-    for path in scene_paths():
-        scene = Scene.from_yaml(path)
-        print(f'\n{scene.name}: {scene.description}')
-        for plan in planner.plan_all(scene):
-            print(describe(plan))
-    return 0
+@dataclass
+class PickRow:
+    scene: str
+    target: str
+    success: bool
+    outcome: str
+    pushed: list[str]
+    table: dict[str, dict[str, str]]
+    plan_ms: float
+    execution_s: float
+    others_inside: str = ''
+
+
+@dataclass
+class Processes:
+    children: list[subprocess.Popen] = field(default_factory=list)
+
+    def start(self, argv: list[str], log: Path) -> subprocess.Popen:
+        child = subprocess.Popen(argv, stdout=log.open('w'), stderr=subprocess.STDOUT, start_new_session=True)
+        self.children.append(child)
+        return child
+
+    def stop(self) -> None:
+        for child in self.children:
+            if child.poll() is None:
+                os.killpg(child.pid, signal.SIGINT)
+        for child in self.children:
+            try:
+                child.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                os.killpg(child.pid, signal.SIGKILL)
+                child.wait()
+
+
+def _values(status) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def _pushed_ids(plan_status, scene: Scene) -> list[str]:
+    """The planner names fruits by detection (unripe_1); the scene by id: match pushes by stem root."""
+    names = []
+    for status in plan_status[1:]:
+        values = _values(status)
+        if values.get('action') != 'push':
+            continue
+        root = np.array([float(v) for v in values['root'].strip('[]').split(',')])
+        nearest = int(np.argmin(np.linalg.norm(scene.stem_roots - root, axis=1)))
+        direction = [float(v) for v in values['u_p'].strip('[]').split(',')]
+        names.append(f'{scene.ids[nearest]} {values["direction"]}{"+" if sum(direction) > 0 else "-"}')
+    return names
+
+
+def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, pushing: bool,
+        log_dir: Path) -> list[PickRow]:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_srvs.srv import SetBool, Trigger
+
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    python = sys.executable
+    processes = Processes()
+    log_dir.mkdir(parents=True, exist_ok=True)
+    processes.start([python, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', f'scene:={scenes[0]}',
+                     '-p', f'real_time_factor:={rtf}'], log_dir / 'harvester_sim_node.log')
+    processes.start([python, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'use_sim_time:=true',
+                     '-p', f'sip.pushing:={"true" if pushing else "false"}'], log_dir / 'planner_node.log')
+    if output is not None:
+        processes.start([python, '-m', 'iprompt_ros.nodes.run_recorder_node', '--ros-args', '-p',
+                         f'output:={output}'], log_dir / 'run_recorder_node.log')
+    rclpy.init()
+    node = rclpy.create_node('harvester_demo')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    picks: list = []
+    plans: list = []
+    node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report', picks.append, latched)
+    node.create_subscription(DiagnosticArray, '/planner_node/plan_report', plans.append, 10)
+
+    def wait(condition, seconds: float) -> bool:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def call(service_type, name: str, request, seconds: float = 30.0):
+        client = node.create_client(service_type, name)
+        if not client.wait_for_service(timeout_sec=seconds):
+            raise RuntimeError(f'{name} is not available (see {log_dir})')
+        future = client.call_async(request)
+        if not wait(future.done, seconds):
+            raise RuntimeError(f'{name} did not answer')
+        return future.result()
+
+    rows: list[PickRow] = []
+    try:
+        for name in scenes:
+            scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
+            value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
+            result = call(SetParameters, '/harvester_sim_node/set_parameters',
+                          SetParameters.Request(parameters=[Parameter(name='scene', value=value)])).results[0]
+            if not result.successful:
+                raise RuntimeError(f'scene {name} refused: {result.reason}')
+            if not call(Trigger, '/harvester_sim_node/reset', Trigger.Request()).success:
+                raise RuntimeError(f'reset to {name} failed')
+            before = len(plans)
+            wait(lambda: len(plans) > before + 1, 20.0)          # the planner sees the new scene
+            seen = len(picks)
+            answer = call(Trigger, '/planner_node/pick_all', Trigger.Request())
+            if not answer.success:
+                print(f'{name}: pick_all refused: {answer.message}')
+                continue
+            expected = len(scene.ripe_ids)
+            for k in range(expected):
+                if not wait(lambda: len(picks) > seen + k, timeout):
+                    print(f'{name}: timed out waiting for pick {k + 1} of {expected}')
+                    break
+                report = picks[seen + k]
+                summary = _values(report.status[0])
+                plan = plans[-1] if plans else None
+                plan_values = _values(plan.status[0]) if plan is not None else {}
+                rows.append(PickRow(
+                    scene=name, target=summary.get('target', ''), success=summary.get('success') == 'True',
+                    outcome=summary.get('outcome', ''),
+                    pushed=_pushed_ids(plan.status, scene) if plan is not None else [],
+                    table={s.hardware_id: _values(s) for s in report.status[1:]},
+                    plan_ms=float(plan_values.get('plan_time_s', 'nan')) * 1e3,
+                    execution_s=float(summary.get('duration_s', 'nan')),
+                    others_inside=summary.get('others_inside', '')))
+                print(format_row(rows[-1]), flush=True)
+                if summary.get('success') != 'True':
+                    break
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        processes.stop()
+    return rows
+
+
+def _cm(value: str) -> str:
+    try:
+        return f'{float(value) * 100:.2f}'
+    except ValueError:
+        return value
+
+
+def format_row(row: PickRow) -> str:
+    target = row.table.get(row.target, {})
+    neighbours = ', '.join(
+        f'{fruit}: {_cm(v["d_min"])}/{_cm(v["d_max"])} cm{" contact" if v.get("contact") == "True" else ""}'
+        for fruit, v in row.table.items() if fruit != row.target and v.get('reached') == 'True')
+    return (f'| {row.scene} | {row.target} | {"yes" if row.success else "NO (" + row.outcome + ")"} | '
+            f'{" ".join(row.pushed) or "-"} | {_cm(target.get("d_min", "nan"))}/{_cm(target.get("d_max", "nan"))} | '
+            f'{neighbours or "-"} | {row.plan_ms:.2f} | {row.execution_s:.2f} |')
+
+
+HEADER = ('| scene | target | picked | pushed (direction) | target d_min/d_max cm | neighbours at their '
+          'altitude: d_min/d_max (Table I) | plan ms | execution s |\n|---|---|---|---|---|---|---|---|')
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='iprompt-demo', description=__doc__.splitlines()[0])
+    parser.add_argument('--scenes', default=','.join(p.stem for p in scene_paths()),
+                        help='comma-separated bundled scene names (default: all)')
+    parser.add_argument('--real-time-factor', type=float, default=0.0, help='0: as fast as possible')
+    parser.add_argument('--timeout', type=float, default=60.0, help='wall seconds to wait for one pick')
+    parser.add_argument('--no-push', action='store_true', help='switch SIP pushing off')
+    parser.add_argument('--no-record', action='store_true', help='do not record the run')
+    parser.add_argument('--output', type=Path, help='bag directory (default runs/<timestamp>)')
+    args = parser.parse_args(argv)
+    scenes = [s for s in args.scenes.split(',') if s]
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    output = None if args.no_record else (args.output or Path('runs') / stamp).resolve()
+    log_dir = (Path('log') / f'demo-{stamp}').resolve()
+    print(f'harvesting {len(scenes)} scene(s); ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}; '
+          f'node logs in {log_dir}' + (f'; recording to {output}' if output else ''))
+    print(HEADER)
+    try:
+        rows = run(scenes, output, args.real_time_factor, args.timeout, not args.no_push, log_dir)
+    except RuntimeError as exc:
+        print(f'iprompt-demo: {exc}', file=sys.stderr)
+        return 1
+    picked = sum(r.success for r in rows)
+    print(f'\n{picked} of {len(rows)} picks succeeded' + (f'; the run is recorded in {output}' if output else ''))
+    return 0 if rows and picked == len(rows) else 1
 
 
 if __name__ == '__main__':

@@ -1,0 +1,167 @@
+#!/usr/bin/env python3
+"""How many times faster than real time one C_IV pick runs through the whole ROS system.
+
+The simulation node runs in a subprocess with ``real_time_factor`` 0 (as fast as it can) on a ROS domain of
+its own, localhost discovery; this process plans the pick with the I-ProMP planner (config/scenes/c_iv.yaml,
+from the arm's home), sends it as a FollowJointTrajectory goal and waits for the result. Simulated time is
+the pick's duration from ``~/pick_report`` (start of the pick to the cut), wall time the goal's round trip
+(send to result). Before every repeat, ``~/reset`` puts the scene and the arm back.
+
+For comparison, the same trajectory through the physics alone (``Harvester.run_pick``, no ROS) in this
+process.
+
+    python bench/sim_ros_bench.py [--repeats N]
+
+Prints each pick, then the best and median ratios against the target (5x real time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+TARGET_RATIO = 5.0
+
+
+def start_node(domain: int, log: Path) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get('PYTHONPATH', '')]).rstrip(os.pathsep))
+    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)   # the venv python sets its libraries up itself
+    return subprocess.Popen([sys.executable, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args',
+                             '-p', 'scene:=c_iv', '-p', 'real_time_factor:=0.0'], env=env, cwd=ROOT,
+                            stdout=log.open('w'), stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def stop_node(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGINT)
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=5)
+
+
+def physics_only(plan) -> tuple[float, float]:
+    """The planned pick in the bare Harvester: simulated and wall seconds."""
+    from iprompt_ros.resources import config_path
+    from iprompt_ros.scene import Scene
+    from iprompt_ros.sim.controller import JointTrajectory
+    from iprompt_ros.sim.harvester import Harvester
+
+    with Harvester() as harvester:
+        harvester.load_scene(Scene.from_yaml(config_path('scenes', 'c_iv.yaml')))
+        harvester.reset()
+        trajectory = JointTrajectory.from_path(plan)
+        best = None
+        for _ in range(3):
+            harvester.reset()
+            start = time.perf_counter()
+            result = harvester.run_pick(trajectory)
+            wall = time.perf_counter() - start
+            if best is None or wall < best[1]:
+                best = (result.duration, wall, result.outcome)
+    return best
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--repeats', type=int, default=5)
+    args = parser.parse_args(argv)
+
+    domain = random.Random(os.getpid() + time.monotonic_ns()).randint(1, 230)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    log = Path('/tmp') / f'sim_ros_bench_{os.getpid()}.log'
+    process = start_node(domain, log)
+
+    import rclpy
+    from control_msgs.action import FollowJointTrajectory
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.action import ActionClient
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_srvs.srv import Trigger
+
+    from iprompt_ros.planner import IProMPPlanner
+    from iprompt_ros.resources import config_path
+    from iprompt_ros.ros.conversions import joint_trajectory
+    from iprompt_ros.scene import Scene
+
+    scene = Scene.from_yaml(config_path('scenes', 'c_iv.yaml'))
+    planner = IProMPPlanner()
+    plan = planner.plan(np.asarray(planner.params.arm.home_position), 'target', scene)
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('sim_ros_bench', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    reports: list[DiagnosticArray] = []
+    node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report', reports.append,
+                             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    action = ActionClient(node, FollowJointTrajectory, '/scara_arm_controller/follow_joint_trajectory')
+    reset = node.create_client(Trigger, '/harvester_sim_node/reset')
+
+    def spin_until(condition, timeout: float = 30.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while not condition() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        return condition()
+
+    ratios = []
+    try:
+        if not action.wait_for_server(timeout_sec=30.0) or not reset.wait_for_service(timeout_sec=30.0):
+            print(f'the simulation node did not come up; its log: {log}')
+            return 1
+        print(f'C_IV pick: planned trajectory {plan.duration:.3f} s, {len(plan.times)} points')
+        for k in range(args.repeats):
+            future = reset.call_async(Trigger.Request())
+            spin_until(future.done)
+            count = len(reports)
+            goal = FollowJointTrajectory.Goal(trajectory=joint_trajectory(plan, 'arm_base'))
+            start = time.perf_counter()
+            sent = action.send_goal_async(goal)
+            spin_until(sent.done)
+            result_future = sent.result().get_result_async()
+            spin_until(result_future.done)
+            wall = time.perf_counter() - start
+            result = result_future.result().result
+            spin_until(lambda: len(reports) > count, 5.0)
+            summary = {v.key: v.value for v in reports[-1].status[0].values} if len(reports) > count else {}
+            simulated = float(summary.get('duration_s', 'nan'))
+            ratios.append(simulated / wall)
+            print(f'pick {k}: error_code {result.error_code} ({result.error_string}); outcome '
+                  f'{summary.get("outcome")}, simulated {simulated:.3f} s in {wall * 1e3:.1f} ms wall: '
+                  f'{ratios[-1]:.1f}x real time')
+    finally:
+        action.destroy()
+        executor.remove_node(node)
+        node.destroy_node()
+        context.try_shutdown()
+        stop_node(process)
+
+    simulated, wall, outcome = physics_only(plan)
+    best, median = max(ratios), statistics.median(ratios)
+    print(f'through ROS: best {best:.1f}x, median {median:.1f}x real time; target {TARGET_RATIO:.0f}x: '
+          f'{"met" if median >= TARGET_RATIO else "NOT met"}')
+    print(f'physics only (Harvester.run_pick, no ROS, best of 3): {outcome}, simulated {simulated:.3f} s in '
+          f'{wall * 1e3:.1f} ms: {simulated / wall:.1f}x real time')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

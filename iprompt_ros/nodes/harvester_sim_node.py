@@ -1,0 +1,705 @@
+"""``harvester_sim_node``: the pybullet harvester behind a joint_trajectory_controller-like ROS interface.
+
+Interface (docs/controller.md is the user's description of the controller's semantics)
+-------------------------------------------------------------------------------------
+Publishes
+    ``/clock`` (rosgraph_msgs/Clock) after every batch of physics steps: the simulation's time.
+    ``joint_states`` (sensor_msgs/JointState): the arm's position, velocity and effort at ``state_rate``.
+    ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray in ``frame_id``, pose convention of
+    READING.md): ground-truth detections of the hanging fruits at ``detection_rate``, with optional Gaussian
+    noise ``detection_noise`` on the centres; cut fruits are gone.
+    ``~/pick_report`` (diagnostic_msgs/DiagnosticArray, transient local): after every pick, its outcome and
+    Table I (d_min, d_max at the fruit's altitude, contact) for the target and every other fruit.
+Action server
+    ``/<controller_name>/follow_joint_trajectory`` (control_msgs/action/FollowJointTrajectory).
+Subscribes
+    ``/<controller_name>/joint_trajectory`` (trajectory_msgs/JointTrajectory): the same, without a result.
+Services
+    ``~/reset`` (std_srvs/Trigger): reload the scene named by ``scene``, arm home, punnet empty.
+Parameters
+    Every simulation parameter of config/harvester_sim.yaml (dotted names, read-only), the arm's and the
+    gripper's of config/planner.yaml (``arm.*``, ``gripper.*``, read-only: the limits every goal is checked
+    against), and the node's own (declared in ``_declare_node_parameters``). Stamps are simulation time.
+
+The simulation steps on a wall timer keeping simulated time at ``real_time_factor`` x wall time, or, with
+``real_time_factor`` 0, as fast as it can in :func:`main`'s loop, serving ROS callbacks between batches of
+steps (at most every ``SERVE_PERIOD`` of wall time).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from control_msgs.action import FollowJointTrajectory
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseArray
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMessage
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMessage
+from trajectory_msgs.msg import JointTrajectoryPoint
+
+from iprompt_ros import params as planner_params
+from iprompt_ros.errors import IPrompError, SceneError
+from iprompt_ros.params import PlannerParams
+from iprompt_ros.resources import config_path, scene_paths
+from iprompt_ros.ros.conversions import pose
+from iprompt_ros.ros.parameters import descriptor
+from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,
+                                             PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError, ParsedTrajectory,
+                                             Tolerances, parse_trajectory, resolve_tolerances, violation)
+from iprompt_ros.scene import Scene
+from iprompt_ros.sim import params as sim_params
+from iprompt_ros.sim.controller import ControllerState, JointTrajectory
+from iprompt_ros.sim.harvester import APPROACH, Harvester, PickResult
+from iprompt_ros.sim.params import SimParams
+
+Result = FollowJointTrajectory.Result
+
+#: Node parameters that may change while running; every other one is read at start.
+DYNAMIC = ('scene', 'real_time_factor', 'frame_id', 'detection_rate', 'detection_noise', 'feedback_rate',
+           'state_rate', 'clock_period', 'default_path_tolerance', 'default_goal_tolerance',
+           'stopped_velocity_tolerance', 'default_goal_time_tolerance', 'start_tolerance',
+           'max_trajectory_duration')
+#: Largest number of steps one wall tick may take when the simulation falls behind (x the nominal batch).
+CATCH_UP = 10
+#: Most ready callbacks served in one pass with real_time_factor 0.
+SERVE_BUDGET = 50
+#: With real_time_factor 0, ROS callbacks are served between batches at most this often (wall s): one pass of
+#: rclpy's executor costs about 0.4 ms, four physics steps' worth; every batch it would halve the speed.
+SERVE_PERIOD = 0.002
+
+
+def resolve_scene(value: str) -> Scene | None:
+    """The scene a ``scene`` parameter names: '' none, a bundled name (config/scenes/<name>.yaml) or a path.
+
+    Raises
+    ------
+    SceneError
+        Unknown name or unreadable file, with the bundled names.
+    """
+    if value == '':
+        return None
+    path = Path(value).expanduser()
+    if not path.is_file():
+        bundled = config_path('scenes', f'{value}.yaml')
+        if not bundled.is_file():
+            names = ', '.join(p.stem for p in scene_paths())
+            raise SceneError(f'unknown scene {value!r}: neither a file nor a bundled scene ({names})')
+        path = bundled
+    try:
+        return Scene.from_yaml(path)
+    except (OSError, ValueError, TypeError, KeyError) as exc:   # SceneError is a ValueError; YAML errors too
+        raise SceneError(f'scene {value!r} ({path}) cannot be read: {exc}') from exc
+
+
+def stamp(seconds: float) -> Time:
+    """A builtin_interfaces Time from float seconds (>= 0)."""
+    whole = math.floor(seconds)
+    nanosec = int(round((seconds - whole) * 1e9))
+    if nanosec >= 1_000_000_000:
+        whole, nanosec = whole + 1, nanosec - 1_000_000_000
+    return Time(sec=int(whole), nanosec=nanosec)
+
+
+@dataclass
+class Execution:
+    """A trajectory being executed (an action goal, or a message of the topic when ``goal_handle`` is None)."""
+
+    label: str
+    trajectory: JointTrajectory
+    tolerances: Tolerances
+    start_at: float                 # simulation time (node clock) of the start
+    goal_handle: object = None
+    future: Future | None = None
+    started: bool = False
+    picking: bool = False           # a pick of the Harvester decides the goal (scene loaded)
+    start_steps: int = 0
+    end: float = 0.0                # trajectory end, s from the start
+    canceled: bool = False
+    note: str = ''                  # what the pick came to, when it cut nothing
+    next_feedback: float = 0.0
+
+    @property
+    def check_path(self) -> bool:
+        return any(t > 0 for t in self.tolerances.path_position + self.tolerances.path_velocity)
+
+
+class HarvesterSimNode(Node):
+    """Steps the simulated harvester, executes joint trajectories as picks, publishes its state."""
+
+    def __init__(self) -> None:
+        super().__init__('harvester_sim_node')
+        sim_defaults, planner_defaults = SimParams.default(), PlannerParams.default()
+        self._declare_simulation_parameters(sim_defaults, planner_defaults)
+        self._declare_node_parameters(sim_defaults, planner_defaults)
+        sim = SimParams.from_flat({name: self.get_parameter(name).value for name in sim_defaults.to_flat()})
+        planner = PlannerParams.from_flat({name: self.get_parameter(name).value
+                                           for name in planner_defaults.to_flat() if name.split('.')[0]
+                                           in ('arm', 'gripper')}, base=planner_defaults)
+        self.arm = planner.arm
+        self.scene = resolve_scene(self.get_parameter('scene').value)
+        self.harvester = Harvester(sim, planner, gui=self.get_parameter('gui').value)
+        self._dt = self.harvester.world.time_step
+        self._clock_offset = 0.0            # simulated time before the last reset: /clock never goes back
+        if self.scene is not None:
+            self.harvester.load_scene(self.scene)
+        self.harvester.reset()
+        self._read_settings()
+        self._rng = np.random.default_rng()
+        self.execution: Execution | None = None
+        self._goals: dict[bytes, object] = {}   # accepted goal id -> Future of its result, or its refusal
+        self._reported: PickResult | None = None
+        self._next_state = self._next_detection = 0.0
+        self._debt, self._last_tick = 0.0, time.monotonic()
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._clock_pub = self.create_publisher(ClockMessage, '/clock', reliable)
+        self._state_pub = self.create_publisher(JointState, 'joint_states', reliable)
+        self._ripe_pub = self.create_publisher(PoseArray, 'fruits/ripe', reliable)
+        self._unripe_pub = self.create_publisher(PoseArray, 'fruits/unripe', reliable)
+        self._report_pub = self.create_publisher(DiagnosticArray, '~/pick_report', latched)
+        controller = self.get_parameter('controller_name').value
+        self._action = ActionServer(self, FollowJointTrajectory, f'/{controller}/follow_joint_trajectory',
+                                    execute_callback=self._execute, goal_callback=self._on_goal,
+                                    handle_accepted_callback=self._on_accepted, cancel_callback=self._on_cancel)
+        self.create_subscription(JointTrajectoryMessage, f'/{controller}/joint_trajectory', self._on_trajectory,
+                                 reliable)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._timer = None
+        self._make_timer()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self.get_logger().info(
+            f'scene {self.get_parameter("scene").value or "(empty)"}, time step {self._dt * 1e3:.3f} ms, '
+            f'real_time_factor {self._rtf:g}; controller /{controller}')
+
+    # -- parameters --------------------------------------------------------------------------------
+    def _declare(self, name: str, value, text: str, low=None, high=None, read_only: bool = False) -> None:
+        desc = descriptor(name, value, text, low, high)
+        desc.read_only = read_only
+        self.declare_parameter(name, value, desc)
+
+    def _declare_simulation_parameters(self, sim: SimParams, planner: PlannerParams) -> None:
+        for name, value in sim.to_flat().items():
+            if name in sim_params.TOP_LEVEL:
+                continue
+            meta = sim_params.describe(name)
+            self._declare(name, value, meta['description'], meta['low'], meta['high'], read_only=True)
+        for name, value in planner.to_flat().items():
+            if name.split('.')[0] in ('arm', 'gripper'):
+                meta = planner_params.describe(name)
+                self._declare(name, value, meta['description'] + ' (config/planner.yaml)', meta['low'],
+                              meta['high'], read_only=True)
+
+    def _declare_node_parameters(self, sim: SimParams, planner: PlannerParams) -> None:
+        top = sim_params.TOP_LEVEL
+        self._declare('gui', sim.gui, top['gui'][1], read_only=True)
+        self._declare('scene', sim.scene, top['scene'][1] + '; set at run time: reload it (as ~/reset)')
+        self._declare('real_time_factor', float(sim.real_time_factor), top['real_time_factor'][1], 0.0, 1000.0)
+        self._declare('controller_name', 'scara_arm_controller',
+                      'Namespace of follow_joint_trajectory and joint_trajectory', read_only=True)
+        self._declare('frame_id', planner.frame_id, 'Frame of the detections (the arm base)')
+        self._declare('detection_rate', 10.0, 'Ground-truth detections per simulated second; 0: none', 0.0, 1000.0)
+        self._declare('detection_noise', 0.0, 'Std of the Gaussian noise on detected fruit centres (m)', 0.0, 0.1)
+        self._declare('feedback_rate', 20.0, 'Action feedback per simulated second; 0: none', 0.0, 1000.0)
+        self._declare('state_rate', 50.0, 'joint_states per simulated second; 0: none', 0.0, 10000.0)
+        self._declare('clock_period', 0.01, 'Simulated time between /clock messages, and between serving ROS '
+                                            'callbacks when real_time_factor is 0 (s)', 1e-4, 1.0)
+        self._declare('default_path_tolerance', [0.0, 0.0, 0.0],
+                      'Position tolerance per joint while a trajectory runs (m, rad, rad); 0: not checked')
+        self._declare('default_goal_tolerance', [0.0, 0.0, 0.0],
+                      'Position tolerance per joint at the end of a goal (m, rad, rad); 0: not checked')
+        self._declare('stopped_velocity_tolerance', 0.01, 'Velocity tolerance of every joint at the end of a '
+                                                          'goal (m/s, rad/s); 0: not checked', 0.0, 100.0)
+        self._declare('default_goal_time_tolerance', 1.0, 'Time after the end of a goal\'s trajectory allowed '
+                                                          'to get within the goal tolerance (s)', 0.0, 1e4)
+        self._declare('start_tolerance', 0.05, 'Largest jump a first point at time 0 may ask of a joint (m, rad)',
+                      0.0, 10.0)
+        self._declare('max_trajectory_duration', 300.0, 'Longest trajectory accepted (s)', 1e-3, 3600.0)
+
+    def _read_settings(self) -> None:
+        get = lambda name: self.get_parameter(name).value  # noqa: E731
+        self._rtf = float(get('real_time_factor'))
+        self._frame_id = get('frame_id')
+        self._rates = {name: float(get(name)) for name in ('detection_rate', 'feedback_rate', 'state_rate')}
+        self._noise = float(get('detection_noise'))
+        self._batch = max(1, int(round(float(get('clock_period')) / self._dt)))
+        stopped = float(get('stopped_velocity_tolerance'))
+        self._defaults = Tolerances(path_position=tuple(float(v) for v in get('default_path_tolerance')),
+                                    goal_position=tuple(float(v) for v in get('default_goal_tolerance')),
+                                    goal_velocity=(stopped,) * 3, goal_time=float(get('default_goal_time_tolerance')))
+        self._start_tolerance = float(get('start_tolerance'))
+        self._max_duration = float(get('max_trajectory_duration'))
+
+    def _on_set_parameters(self, changes) -> SetParametersResult:
+        for change in changes:
+            if change.name in ('default_path_tolerance', 'default_goal_tolerance'):
+                values = list(change.value) if change.value is not None else []
+                if len(values) != 3 or not all(isinstance(v, float) and v >= 0 and math.isfinite(v)
+                                               for v in values):
+                    return self._refuse(f'{change.name} must be 3 finite numbers >= 0 (one per joint), '
+                                        f'got {values}')
+            elif change.name == 'scene':
+                try:
+                    resolve_scene(change.value)     # loaded after the change (_on_parameters_set)
+                except (SceneError, TypeError) as exc:
+                    return self._refuse(str(exc))
+        return SetParametersResult(successful=True)
+
+    def _refuse(self, reason: str) -> SetParametersResult:
+        self.get_logger().warning(f'parameter change refused: {reason}')
+        return SetParametersResult(successful=False, reason=reason)
+
+    def _on_parameters_set(self, changes) -> None:
+        names = {change.name for change in changes}
+        self._read_settings()
+        if names & {'real_time_factor', 'clock_period'}:
+            self._make_timer()
+        if 'scene' in names:
+            self.reset(f'scene set to {self.get_parameter("scene").value or "(empty)"}')
+
+    # -- stepping ----------------------------------------------------------------------------------
+    @property
+    def free_running(self) -> bool:
+        """real_time_factor is 0: :func:`main` steps as fast as it can."""
+        return self._rtf <= 0.0
+
+    def sim_time(self) -> float:
+        """The simulation's clock (s), monotonic across resets."""
+        return self._clock_offset + self.harvester.world.time
+
+    def _make_timer(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        self._debt, self._last_tick = 0.0, time.monotonic()
+        if not self.free_running:
+            period = min(max(self._batch * self._dt / self._rtf, 1e-3), 0.05)
+            self._timer = self.create_timer(period, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_tick(self) -> None:
+        """Wall timer: the steps that keep simulated time at real_time_factor x wall time."""
+        now = time.monotonic()
+        self._debt += (now - self._last_tick) * self._rtf / self._dt
+        self._last_tick = now
+        steps = int(self._debt)
+        if steps > CATCH_UP * self._batch:     # too slow for this factor: drop the backlog, stay responsive
+            steps, self._debt = CATCH_UP * self._batch, 0.0
+        else:
+            self._debt -= steps
+        if steps:
+            self.advance(steps)
+
+    def advance(self, steps: int | None = None) -> None:
+        """Step the physics ``steps`` times (default one batch), watching the goal; then publish what is due."""
+        harvester = self.harvester
+        for _ in range(self._batch if steps is None else steps):
+            state = harvester.step()
+            if self.execution is not None:
+                self._monitor(state)
+        self._publish()
+
+    # -- executions --------------------------------------------------------------------------------
+    def _parse(self, message) -> ParsedTrajectory:
+        q, qd = self.harvester.world.joint_state()
+        return parse_trajectory(message, self.arm, now=self.sim_time(), current=q, current_velocity=qd,
+                                start_tolerance=self._start_tolerance, max_duration=self._max_duration)
+
+    def _begin(self, parsed: ParsedTrajectory, tolerances: Tolerances, label: str, goal_handle=None,
+               future: Future | None = None) -> None:
+        """Preempt what runs and execute ``parsed`` (now, or after its start delay)."""
+        trajectory = JointTrajectory(parsed.times, parsed.positions, parsed.velocities)
+        self._preempt(f'preempted by {label}')
+        execution = Execution(label=label, trajectory=trajectory, tolerances=tolerances,
+                              start_at=self.sim_time() + parsed.start_delay, goal_handle=goal_handle, future=future)
+        extra = f', starting in {parsed.start_delay:.3f} s' if parsed.start_delay > 0 else ''
+        extra += f', {parsed.skipped} point(s) already past skipped' if parsed.skipped else ''
+        self.get_logger().info(f'{label}: {len(parsed.times)} points over {parsed.duration:.3f} s{extra}')
+        if parsed.start_delay <= 0:
+            self._start(execution)
+        self.execution = execution
+
+    def _start(self, execution: Execution) -> None:
+        harvester = self.harvester
+        fruits = harvester.world.fruits
+        execution.picking = fruits is not None and len(fruits) > 0
+        if execution.picking:
+            clipped = harvester.start_pick(execution.trajectory, None)
+        else:
+            clipped = harvester.follow(execution.trajectory)
+        if clipped:
+            self.get_logger().warning(f'{execution.label}: the interpolation overshoots the joint limits at '
+                                      f'{clipped} step(s): the reference is clipped there')
+        execution.started = True
+        execution.start_steps = harvester.world.steps
+        execution.end = harvester.controller.trajectory.end_time
+        execution.next_feedback = self.sim_time()
+
+    def _stop_arm(self) -> None:
+        """End a pick under way (reported) and hold the arm where it is."""
+        result = self.harvester.abort()
+        self.harvester.controller.hold()
+        if result is not None:
+            self._report(result)
+
+    def _preempt(self, reason: str) -> None:
+        execution = self.execution
+        if execution is not None:
+            self._stop_arm()
+            handle = execution.goal_handle
+            if execution.canceled and handle is not None and handle.is_cancel_requested:
+                self._finish(execution, SUCCESSFUL, 'canceled', 'canceled')
+            else:
+                self._finish(execution, INVALID_GOAL, reason, 'abort')
+
+    def abandon(self, reason: str) -> None:
+        """After an unexpected error: abort what runs, hold the arm."""
+        try:
+            self._preempt(reason)
+        except Exception:  # noqa: BLE001 - last resort: drop it
+            self.execution = None
+
+    def _finish(self, execution: Execution, code: int, text: str, how: str) -> None:
+        """End ``execution``: the goal's terminal state (``how``: succeed, abort, canceled) and result."""
+        if self.execution is execution:
+            self.execution = None
+        ended = {'succeed': 'succeeded', 'abort': 'aborted', 'canceled': 'canceled'}[how]
+        line = f'{execution.label} {ended} ({ERROR_NAMES.get(code, code)}): {text}'
+        if code == SUCCESSFUL and how == 'succeed':
+            self.get_logger().info(line)
+        else:   # rclpy's loggers refuse two severities from one line of code
+            self.get_logger().warning(line)
+        handle = execution.goal_handle
+        if handle is None:
+            return
+        if handle.is_active:
+            getattr(handle, how)()
+        if execution.future is not None and not execution.future.done():
+            execution.future.set_result(Result(error_code=code, error_string=text))
+
+    def _monitor(self, state: ControllerState) -> None:
+        """After every physics step: start, judge and end the execution as joint_trajectory_controller does."""
+        execution, harvester = self.execution, self.harvester
+        if execution.canceled:
+            return
+        if not execution.started:
+            if self.sim_time() >= execution.start_at - 1e-9:
+                self._start(execution)
+            return
+        if execution.picking:
+            if harvester.busy:
+                if harvester.phase != APPROACH:
+                    return                  # the target is in the funnel: lift and cut decide
+            else:
+                result = harvester.result
+                self._report(result)
+                execution.picking = False
+                if result.outcome == 'cut':
+                    count = harvester.world.punnet_count
+                    self._finish(execution, SUCCESSFUL,
+                                 f'picked {result.target_id!r}: swallowed '
+                                 f'{result.detect_time - result.start_time:.3f} s into the trajectory, lifted '
+                                 f'{harvester.sim.funnel.cut_lift * 100:g} cm and cut; {count} fruit(s) in the '
+                                 f'punnet', 'succeed')
+                    return
+                if result.outcome == 'escaped':
+                    self._finish(execution, SUCCESSFUL,
+                                 f'no fruit cut: {result.target_id!r} was swallowed, but out of the funnel at the '
+                                 f'cut (the arm left the trajectory for the cut lift)', 'succeed')
+                    return
+                execution.note = ('no fruit cut: no ripe fruit entered the funnel' if result.target_id is None
+                                  else f'no fruit cut: {result.target_id!r} never stayed in the funnel')
+        elapsed = (harvester.world.steps - execution.start_steps) * self._dt
+        tolerances, names = execution.tolerances, self.arm.joint_names
+        if elapsed < execution.end - 1e-9:
+            if execution.check_path:
+                text = violation(state.error_positions, state.error_velocities, tolerances.path_position,
+                                 tolerances.path_velocity, names)
+                if text is not None:
+                    self._stop_arm()
+                    self._finish(execution, PATH_TOLERANCE_VIOLATED,
+                                 f'path tolerance violated {elapsed:.3f} s into the trajectory: {text}', 'abort')
+            return
+        if execution.goal_handle is None:   # the topic: no goal tolerance, done when the pick is
+            if not execution.picking:
+                self._finish(execution, SUCCESSFUL, execution.note or 'trajectory completed', 'succeed')
+            return
+        text = violation(state.error_positions, state.error_velocities, tolerances.goal_position,
+                         tolerances.goal_velocity, names)
+        if text is None:
+            if not execution.picking:
+                done = 'trajectory completed within the goal tolerance'
+                self._finish(execution, SUCCESSFUL, f'{done}; {execution.note}' if execution.note else done,
+                             'succeed')
+        elif elapsed > execution.end + tolerances.goal_time + 1e-9:
+            self._stop_arm()
+            self._finish(execution, GOAL_TOLERANCE_VIOLATED,
+                         f'goal tolerance violated {elapsed - execution.end:.3f} s after the trajectory\'s end '
+                         f'(goal_time_tolerance {tolerances.goal_time:g} s): {text}', 'abort')
+
+    # -- action --------------------------------------------------------------------------------------
+    def _on_goal(self, goal) -> GoalResponse:
+        # Every goal is accepted; an invalid one is aborted at once with its error code and reason
+        # (docs/controller.md), without disturbing the goal that runs.
+        return GoalResponse.ACCEPT
+
+    def _on_accepted(self, goal_handle) -> None:
+        key = bytes(goal_handle.goal_id.uuid)
+        label = f'goal {key.hex()[:8]}'
+        try:
+            parsed = self._parse(goal_handle.request.trajectory)
+            tolerances = resolve_tolerances(goal_handle.request, self.arm, self._defaults)
+            future = Future()
+            self._begin(parsed, tolerances, label, goal_handle, future)
+            self._goals[key] = future
+        except GoalError as exc:
+            self.get_logger().warning(f'{label} refused ({ERROR_NAMES[exc.error_code]}): {exc.error_string}')
+            self._goals[key] = Result(error_code=exc.error_code, error_string=exc.error_string)
+        except IPrompError as exc:   # the trajectory passed the checks and the simulation still refused it
+            self.get_logger().error(f'{label} refused: {exc}')
+            self._goals[key] = Result(error_code=INVALID_GOAL, error_string=str(exc))
+        goal_handle.execute()
+
+    async def _execute(self, goal_handle) -> Result:
+        outcome = self._goals.pop(bytes(goal_handle.goal_id.uuid), None)
+        if isinstance(outcome, Result):
+            if goal_handle.is_active:
+                goal_handle.abort()
+            return outcome
+        if outcome is None:
+            goal_handle.abort()
+            return Result(error_code=INVALID_GOAL, error_string='goal unknown to the controller')
+        return await outcome
+
+    def _on_cancel(self, goal_handle) -> CancelResponse:
+        execution = self.execution
+        if execution is not None and execution.goal_handle is not None and \
+                bytes(execution.goal_handle.goal_id.uuid) == bytes(goal_handle.goal_id.uuid):
+            self._stop_arm()          # hold now; the goal ends canceled after this callback (see _publish)
+            execution.canceled = True
+        return CancelResponse.ACCEPT
+
+    # -- topic and service ---------------------------------------------------------------------------
+    def _on_trajectory(self, message: JointTrajectoryMessage) -> None:
+        try:
+            parsed = self._parse(message)
+        except GoalError as exc:
+            self.get_logger().warning(f'joint_trajectory message refused ({ERROR_NAMES[exc.error_code]}): '
+                                      f'{exc.error_string}')
+            return
+        defaults = self._defaults
+        try:
+            self._begin(parsed, Tolerances(path_position=defaults.path_position), 'topic trajectory')
+        except IPrompError as exc:
+            self.get_logger().error(f'joint_trajectory message refused: {exc}')
+
+    def _on_reset(self, request, response):
+        response.success, response.message = self.reset('~/reset')
+        return response
+
+    def reset(self, reason: str) -> tuple[bool, str]:
+        """Reload the scene of the ``scene`` parameter, arm home, punnet empty; the clock runs on."""
+        self._preempt(f'aborted: {reason}')
+        self._clock_offset += self.harvester.world.time
+        name = self.get_parameter('scene').value
+        try:
+            scene = resolve_scene(name)
+            if scene is None:
+                self.harvester.world.clear_scene()
+            else:
+                self.harvester.load_scene(scene)
+        except IPrompError as exc:
+            self.harvester.world.clear_scene()
+            self.harvester.reset()
+            self.scene = None
+            message = f'scene {name!r} could not be loaded, the world is empty: {exc}'
+            self.get_logger().error(message)
+            return False, message
+        self.scene = scene
+        self.harvester.reset()
+        self._reported = None
+        message = (f'scene {name} ({len(scene)} fruits)' if scene is not None else 'empty scene') + ', arm home'
+        self.get_logger().info(f'{reason}: {message}')
+        return True, message
+
+    # -- publishing ----------------------------------------------------------------------------------
+    def _publish(self) -> None:
+        """After a batch of steps: /clock, and what is due of joint_states, detections and feedback."""
+        now = self.sim_time()
+        now_msg = stamp(now)
+        self._clock_pub.publish(ClockMessage(clock=now_msg))
+        state = self.harvester.controller.state
+        if state is None:
+            return
+        rate = self._rates['state_rate']
+        if rate > 0 and now >= self._next_state - 1e-9:
+            self._next_state = max(self._next_state + 1.0 / rate, now)
+            self._state_pub.publish(JointState(header=Header(stamp=now_msg), name=list(self.arm.joint_names),
+                                               position=state.actual_positions.tolist(),
+                                               velocity=state.actual_velocities.tolist(),
+                                               effort=state.effort.tolist()))
+        rate = self._rates['detection_rate']
+        if rate > 0 and now >= self._next_detection - 1e-9:
+            self._next_detection = max(self._next_detection + 1.0 / rate, now)
+            self._publish_detections(now_msg)
+        execution = self.execution
+        if execution is None or execution.goal_handle is None:
+            return
+        if execution.canceled:
+            if execution.goal_handle.is_cancel_requested:
+                q = np.round(self.harvester.world.joint_state()[0], 4).tolist()
+                self._finish(execution, SUCCESSFUL, f'canceled: the arm holds {q}', 'canceled')
+            return
+        rate = self._rates['feedback_rate']
+        if execution.started and rate > 0 and now >= execution.next_feedback - 1e-9:
+            execution.next_feedback = max(execution.next_feedback + 1.0 / rate, now)
+            execution.goal_handle.publish_feedback(self._feedback(state, now_msg))
+
+    def _feedback(self, state: ControllerState, now_msg: Time) -> FollowJointTrajectory.Feedback:
+        return FollowJointTrajectory.Feedback(
+            header=Header(stamp=now_msg), joint_names=list(self.arm.joint_names),
+            desired=JointTrajectoryPoint(positions=state.desired_positions.tolist(),
+                                         velocities=state.desired_velocities.tolist(),
+                                         accelerations=state.desired_accelerations.tolist()),
+            actual=JointTrajectoryPoint(positions=state.actual_positions.tolist(),
+                                        velocities=state.actual_velocities.tolist()),
+            error=JointTrajectoryPoint(positions=state.error_positions.tolist(),
+                                       velocities=state.error_velocities.tolist()))
+
+    def _publish_detections(self, now_msg: Time) -> None:
+        header = Header(stamp=now_msg, frame_id=self._frame_id)
+        ripe, unripe = PoseArray(header=header), PoseArray(header=header)
+        fruits = self.harvester.world.fruits
+        if fruits is not None:
+            positions = fruits.positions()
+            roots = fruits.scene.stem_roots
+            noisy = positions + (self._rng.normal(0.0, self._noise, positions.shape) if self._noise > 0 else 0.0)
+            for i in np.flatnonzero(np.isfinite(positions).all(axis=1)):
+                target = ripe if fruits.scene.ripe[i] else unripe
+                target.poses.append(pose(noisy[i], roots[i] - positions[i]))
+        self._ripe_pub.publish(ripe)
+        self._unripe_pub.publish(unripe)
+
+    def _report(self, result: PickResult) -> None:
+        """~/pick_report: the pick's outcome, then Table I for the target and every other fruit."""
+        if result is None or result is self._reported:
+            return
+        self._reported = result
+        harvester = self.harvester
+        fruits = harvester.world.fruits
+        ids = [] if fruits is None else [f for f in fruits.ids if f == result.target_id
+                                         or not math.isnan(result.neighbour_max_displacement.get(f, 0.0))]
+        metrics = harvester.metrics(ids) if ids else {}
+        gripper = harvester.world.planner.gripper
+        offset = self._clock_offset
+        name = self.get_name()
+        summary = DiagnosticStatus(
+            level=DiagnosticStatus.OK if result.success else DiagnosticStatus.WARN, name=f'{name}: pick',
+            hardware_id=result.target_id or '',
+            message=(f'{result.target_id} cut' if result.success else f'no fruit cut: {result.outcome}'),
+            values=_values([
+                ('target', result.target_id or ''), ('success', result.success), ('outcome', result.outcome),
+                ('target_displacement_m', result.target_displacement),
+                ('target_max_displacement_m', result.target_max_displacement),
+                ('detect_time', offset + result.detect_time), ('cut_time', offset + result.cut_time),
+                ('start_time', offset + result.start_time), ('duration_s', result.duration),
+                ('punnet_count', harvester.world.punnet_count), ('others_inside', ' '.join(result.others_inside)),
+                ('contact_radius_m', gripper.opening_radius + gripper.fruit_radius_max)]))
+        statuses = [summary]
+        for fruit_id, row in metrics.items():
+            role = 'target' if fruit_id == result.target_id else 'neighbour'
+            moved = (result.target_max_displacement if role == 'target'
+                     else result.neighbour_max_displacement.get(fruit_id, math.nan))
+            statuses.append(DiagnosticStatus(
+                level=DiagnosticStatus.OK, name=f'{name}: fruit', hardware_id=fruit_id,
+                message=f'{role}: ' + (f'd_min {row.d_min * 100:.2f} cm, d_max {row.d_max * 100:.2f} cm, '
+                                       f'contact {row.contact}' if row.reached else 'altitude not reached'),
+                values=_values([('role', role), ('ripe', bool(fruits.scene.ripe[fruits.index(fruit_id)])),
+                                ('reached', row.reached), ('d_min', row.d_min), ('d_max', row.d_max),
+                                ('contact', row.contact), ('samples', row.samples),
+                                ('max_displacement_m', moved)])))
+        self._report_pub.publish(DiagnosticArray(header=Header(stamp=stamp(self.sim_time())), status=statuses))
+
+    def destroy_node(self) -> None:
+        self.harvester.close()
+        super().destroy_node()
+
+
+def _values(pairs) -> list[KeyValue]:
+    out = []
+    for key, value in pairs:
+        if isinstance(value, float) and not isinstance(value, bool):
+            value = f'{value:.6g}'
+        out.append(KeyValue(key=key, value=str(value)))
+    return out
+
+
+def serve_ready(executor: SingleThreadedExecutor, budget: int = SERVE_BUDGET) -> None:
+    """Run the callbacks ready now (one pass of the executor's wait set), without blocking."""
+    for _ in range(budget):
+        try:
+            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except TimeoutException:
+            return
+        handler()
+        if handler.exception() is not None:
+            raise handler.exception()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = HarvesterSimNode()
+    except (IPrompError, ParameterException, InvalidParameterTypeException) as exc:
+        print(f'harvester_sim_node: cannot start: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    next_serve = 0.0
+    try:
+        while rclpy.ok():
+            try:
+                if node.free_running:
+                    node.advance()
+                    now = time.monotonic()
+                    if now >= next_serve:
+                        next_serve = now + SERVE_PERIOD
+                        serve_ready(executor)
+                else:
+                    executor.spin_once(timeout_sec=0.05)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception as exc:  # noqa: BLE001 - a failing callback must not end the simulation
+                node.get_logger().error(f'callback failed, still serving: {type(exc).__name__}: {exc}')
+                node.abandon(f'internal error: {type(exc).__name__}: {exc}')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

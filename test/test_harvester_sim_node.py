@@ -1,0 +1,400 @@
+"""harvester_sim_node over ROS: the node in a subprocess (real_time_factor 0), clients in this process.
+
+Each test starts its own node on its own ROS domain (conftest's ``spawn`` and ``ros_context``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from action_msgs.msg import GoalStatus  # noqa: E402
+from builtin_interfaces.msg import Duration, Time  # noqa: E402
+from control_msgs.action import FollowJointTrajectory  # noqa: E402
+from control_msgs.msg import JointTolerance  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseArray  # noqa: E402
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+from iprompt_ros.params import PlannerParams  # noqa: E402
+
+ARM = PlannerParams.default().arm
+NAMES = list(ARM.joint_names)
+R = FollowJointTrajectory.Result
+ACTION = '/scara_arm_controller/follow_joint_trajectory'
+TOPIC = '/scara_arm_controller/joint_trajectory'
+NODE = [sys.executable, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', 'scene:=c_iv',
+        '-p', 'real_time_factor:=0.0']
+
+
+def duration(seconds: float) -> Duration:
+    whole = math.floor(seconds)
+    return Duration(sec=int(whole), nanosec=int(round((seconds - whole) * 1e9)))
+
+
+def trajectory(rows, times, names=None, velocities=None) -> JointTrajectory:
+    message = JointTrajectory(joint_names=list(NAMES if names is None else names))
+    for i, (row, t) in enumerate(zip(rows, times)):
+        point = JointTrajectoryPoint(positions=[float(v) for v in row], time_from_start=duration(t))
+        if velocities is not None:
+            point.velocities = [float(v) for v in velocities[i]]
+        message.points.append(point)
+    return message
+
+
+class Client:
+    """This test's side of the graph: an action client, subscriptions keeping what arrived, services."""
+
+    def __init__(self, context) -> None:
+        self.node = rclpy.create_node('sim_test_client', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        fast = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.clock: list[float] = []
+        self.joints: JointState | None = None
+        self.ripe: PoseArray | None = None
+        self.unripe: PoseArray | None = None
+        self.reports: list[DiagnosticArray] = []
+        self.feedback: list = []
+        node = self.node
+        node.create_subscription(Clock, '/clock', lambda m: self.clock.append(m.clock.sec + m.clock.nanosec * 1e-9),
+                                 fast)
+        node.create_subscription(JointState, 'joint_states', lambda m: setattr(self, 'joints', m), fast)
+        node.create_subscription(PoseArray, 'fruits/ripe', lambda m: setattr(self, 'ripe', m), fast)
+        node.create_subscription(PoseArray, 'fruits/unripe', lambda m: setattr(self, 'unripe', m), fast)
+        node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report', self.reports.append, latched)
+        self.action = ActionClient(node, FollowJointTrajectory, ACTION)
+        self.topic = node.create_publisher(JointTrajectory, TOPIC, 10)
+        self.reset_client = node.create_client(Trigger, '/harvester_sim_node/reset')
+        self.parameters = node.create_client(SetParameters, '/harvester_sim_node/set_parameters')
+
+    def spin_until(self, condition, timeout: float = 10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return condition()
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait_ready(self) -> None:
+        assert self.action.wait_for_server(timeout_sec=20.0), 'no action server'
+        assert self.spin_until(lambda: self.joints is not None and self.ripe is not None and len(self.clock) > 2,
+                               20.0), 'no joint_states, detections or /clock'
+
+    def position(self) -> np.ndarray:
+        self.joints = None
+        assert self.spin_until(lambda: self.joints is not None)
+        return np.array(self.joints.position)
+
+    def now(self) -> float:
+        count = len(self.clock)
+        assert self.spin_until(lambda: len(self.clock) > count)
+        return self.clock[-1]
+
+    def send(self, goal: FollowJointTrajectory.Goal, feedback: bool = False):
+        future = self.action.send_goal_async(goal, feedback_callback=self.feedback.append if feedback else None)
+        assert self.spin_until(future.done), 'goal not answered'
+        handle = future.result()
+        assert handle.accepted
+        return handle
+
+    def result(self, handle, timeout: float = 30.0):
+        future = handle.get_result_async()
+        assert self.spin_until(future.done, timeout), 'no result'
+        return future.result()
+
+    def run(self, goal: FollowJointTrajectory.Goal, **kwargs):
+        return self.result(self.send(goal, **kwargs))
+
+    def call(self, client, request, timeout: float = 10.0):
+        assert client.wait_for_service(timeout_sec=timeout)
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout)
+        return future.result()
+
+    def set_scene(self, name: str):
+        value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
+        response = self.call(self.parameters, SetParameters.Request(parameters=[Parameter(name='scene',
+                                                                                           value=value)]))
+        return response.results[0]
+
+    def close(self) -> None:
+        self.action.destroy()
+        self.executor.remove_node(self.node)
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def sim(spawn, ros_context, tmp_path):
+    process = spawn(NODE)
+    client = Client(ros_context)
+    client.log = tmp_path / 'process0.log'
+    try:
+        client.wait_ready()
+        yield client
+    finally:
+        client.close()
+    assert process.poll() is None, 'the node died'
+
+
+# -- streams ------------------------------------------------------------------------------------------
+def test_clock_joint_states_and_detections(sim):
+    first = sim.now()
+    sim.spin_for(0.5)
+    assert sim.now() > first + 0.5          # sim time runs faster than the wall (real_time_factor 0)
+    assert all(b >= a for a, b in zip(sim.clock, sim.clock[1:]))
+    joints = sim.joints
+    assert list(joints.name) == NAMES
+    assert len(joints.position) == len(joints.velocity) == len(joints.effort) == 3
+    assert np.all(np.asarray(joints.position) >= np.asarray(ARM.position_min) - 1e-6)
+    assert sim.ripe.header.frame_id == sim.unripe.header.frame_id == 'arm_base'
+    assert len(sim.ripe.poses) == 1 and len(sim.unripe.poses) == 1      # C_IV: the target and n1
+    target = sim.ripe.poses[0].position
+    assert (target.x, target.y, target.z) == pytest.approx((0.0, 0.25, 0.3), abs=2e-3)
+    # The stamps are simulation time.
+    stamp = sim.ripe.header.stamp.sec + sim.ripe.header.stamp.nanosec * 1e-9
+    assert abs(stamp - sim.now()) < 5.0
+
+
+# -- refusals -----------------------------------------------------------------------------------------
+def refusal_cases(here: np.ndarray, now: float):
+    q = here.copy()
+    q[0] = min(q[0] + 0.01, ARM.position_max[0])
+    high = here.copy()
+    high[0] = ARM.position_max[0] + 0.05
+    fast = here.copy()
+    fast[0] = max(here[0] - 0.1, 0.0) if here[0] > 0.05 else here[0] + 0.1
+    nan = q.copy()
+    nan[1] = math.nan
+    goals = {
+        'empty points': (FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=NAMES)), R.INVALID_GOAL,
+                         'no points'),
+        'unknown joint': (FollowJointTrajectory.Goal(trajectory=trajectory([q], [1.0], NAMES[:2] + ['wrist'])),
+                          R.INVALID_JOINTS, 'wrist'),
+        'missing joint': (FollowJointTrajectory.Goal(trajectory=trajectory([q[:2]], [1.0], NAMES[:2])),
+                          R.INVALID_JOINTS, 'missing'),
+        'joint twice': (FollowJointTrajectory.Goal(trajectory=trajectory([q], [1.0], [NAMES[0]] * 2 + NAMES[1:2])),
+                        R.INVALID_JOINTS, 'twice'),
+        'times': (FollowJointTrajectory.Goal(trajectory=trajectory([q, q], [1.0, 1.0])), R.INVALID_GOAL,
+                  'increase strictly'),
+        'nan': (FollowJointTrajectory.Goal(trajectory=trajectory([nan], [1.0])), R.INVALID_GOAL, 'non-finite'),
+        'limits': (FollowJointTrajectory.Goal(trajectory=trajectory([high], [5.0])), R.INVALID_GOAL, 'upper limit'),
+        'velocity': (FollowJointTrajectory.Goal(trajectory=trajectory([q], [1.0], velocities=[[0.0, 5.0, 0.0]])),
+                     R.INVALID_GOAL, 'exceeds its limit'),
+        'implied speed': (FollowJointTrajectory.Goal(trajectory=trajectory([fast], [0.1])), R.INVALID_GOAL,
+                          'average'),
+        'tolerance joint': (FollowJointTrajectory.Goal(trajectory=trajectory([q], [1.0]),
+                                                       path_tolerance=[JointTolerance(name='wrist', position=0.1)]),
+                            R.INVALID_JOINTS, 'wrist'),
+    }
+    old = trajectory([q], [1.0])
+    old.header.stamp = Time(sec=int(now) - 2, nanosec=0)      # 1 s long, ended a second ago
+    goals['old stamp'] = (FollowJointTrajectory.Goal(trajectory=old), R.OLD_HEADER_TIMESTAMP, 'in the past')
+    return goals
+
+
+def test_every_refusal_over_the_action(sim):
+    here = sim.position()
+    assert sim.spin_until(lambda: sim.now() > 4.0)
+    for name, (goal, code, word) in refusal_cases(here, sim.now()).items():
+        response = sim.run(goal)
+        assert response.status == GoalStatus.STATUS_ABORTED, name
+        assert response.result.error_code == code, (name, response.result.error_string)
+        assert word in response.result.error_string, (name, response.result.error_string)
+    np.testing.assert_allclose(sim.position(), here, atol=1e-4)     # none of them moved the arm
+    assert 'refused (INVALID_JOINTS)' in sim.log.read_text()
+
+
+# -- goals ------------------------------------------------------------------------------------------
+def test_goal_succeeds_with_feedback(sim):
+    start = sim.position()
+    target = start + [-0.02, 0.05, -0.05]
+    response = sim.run(FollowJointTrajectory.Goal(trajectory=trajectory([target], [1.0]),
+                                                  goal_tolerance=[JointTolerance(name=n, position=0.005)
+                                                                  for n in NAMES]), feedback=True)
+    assert response.status == GoalStatus.STATUS_SUCCEEDED
+    assert response.result.error_code == R.SUCCESSFUL
+    assert 'within the goal tolerance' in response.result.error_string
+    assert 'no fruit cut' in response.result.error_string
+    np.testing.assert_allclose(sim.position(), target, atol=5e-3)
+    sim.spin_until(lambda: len(sim.feedback) > 3, 2.0)
+    assert len(sim.feedback) > 3
+    last = sim.feedback[-1].feedback
+    assert list(last.joint_names) == NAMES
+    assert len(last.desired.positions) == len(last.actual.positions) == len(last.error.positions) == 3
+    np.testing.assert_allclose(np.subtract(last.desired.positions, last.actual.positions), last.error.positions,
+                               atol=1e-12)
+
+
+def test_path_tolerance_violation(sim):
+    start = sim.position()
+    target = start + [0.0, 0.4, -0.4]
+    goal = FollowJointTrajectory.Goal(trajectory=trajectory([target], [0.5]),
+                                      path_tolerance=[JointTolerance(name=NAMES[1], position=1e-5)])
+    response = sim.run(goal)
+    assert response.status == GoalStatus.STATUS_ABORTED
+    assert response.result.error_code == R.PATH_TOLERANCE_VIOLATED
+    assert 'path tolerance' in response.result.error_string and NAMES[1] in response.result.error_string
+    # The arm stopped near the start and holds there.
+    held = sim.position()
+    assert np.abs(held - start).max() < 0.05
+    sim.spin_for(0.3)
+    np.testing.assert_allclose(sim.position(), held, atol=1e-3)
+    assert sim.spin_until(lambda: sim.reports, 5.0)
+    assert any(v.key == 'outcome' and v.value == 'aborted' for v in sim.reports[-1].status[0].values)
+
+
+def test_goal_tolerance_violation(sim):
+    start = sim.position()
+    target = start + [-0.03, 0.1, 0.1]
+    goal = FollowJointTrajectory.Goal(trajectory=trajectory([target], [0.6]),
+                                      goal_tolerance=[JointTolerance(name=NAMES[0], position=1e-9)],
+                                      goal_time_tolerance=duration(0.001))
+    response = sim.run(goal)
+    assert response.status == GoalStatus.STATUS_ABORTED
+    assert response.result.error_code == R.GOAL_TOLERANCE_VIOLATED
+    assert 'goal tolerance' in response.result.error_string and NAMES[0] in response.result.error_string
+
+
+def test_cancel_holds_the_arm(sim):
+    start = sim.position()
+    target = start + [-0.05, 0.5, -0.5]
+    handle = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([target], [20.0])), feedback=True)
+    assert sim.spin_until(lambda: len(sim.feedback) > 2)
+    cancel = handle.cancel_goal_async()
+    assert sim.spin_until(cancel.done)
+    response = sim.result(handle)
+    assert response.status == GoalStatus.STATUS_CANCELED
+    assert response.result.error_code == R.SUCCESSFUL and 'canceled' in response.result.error_string
+    held = sim.position()
+    assert np.abs(held - target).max() > 0.1            # stopped on the way
+    sim.spin_for(0.5)                                   # several simulated seconds
+    np.testing.assert_allclose(sim.position(), held, atol=1e-4)
+
+
+def test_a_new_goal_preempts(sim):
+    start = sim.position()
+    first = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([start + [0.0, 0.5, -0.5]], [20.0])))
+    sim.spin_for(0.2)
+    second_target = start + [-0.02, -0.05, 0.05]
+    second = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([second_target], [1.0])))
+    old = sim.result(first)
+    assert old.status == GoalStatus.STATUS_ABORTED
+    assert old.result.error_code == R.INVALID_GOAL and 'preempted' in old.result.error_string
+    new = sim.result(second)
+    assert new.status == GoalStatus.STATUS_SUCCEEDED and new.result.error_code == R.SUCCESSFUL
+    np.testing.assert_allclose(sim.position(), second_target, atol=5e-3)
+
+
+# -- topic --------------------------------------------------------------------------------------------
+def test_joint_trajectory_topic_and_malformed_messages(sim):
+    assert sim.spin_until(lambda: sim.node.count_subscribers(TOPIC) > 0)
+    start = sim.position()
+    nan = start.copy()
+    nan[2] = math.nan
+    sim.topic.publish(trajectory([nan], [1.0]))
+    sim.topic.publish(trajectory([start], [1.0], names=['a', 'b', 'c']))
+    sim.spin_for(0.5)
+    np.testing.assert_allclose(sim.position(), start, atol=1e-4)   # refused: the arm did not move
+    log = sim.log.read_text()
+    assert 'joint_trajectory message refused (INVALID_GOAL)' in log and 'non-finite' in log
+    assert 'joint_trajectory message refused (INVALID_JOINTS)' in log
+    target = start + [-0.02, 0.05, -0.05]
+    order = [2, 0, 1]       # any joint order
+    sim.topic.publish(trajectory([target[order]], [0.5], names=[NAMES[k] for k in order]))
+    assert sim.spin_until(lambda: np.abs(sim.position() - target).max() < 5e-3, 10.0)
+    # And the action still serves.
+    response = sim.run(FollowJointTrajectory.Goal(trajectory=trajectory([start], [0.5])))
+    assert response.result.error_code == R.SUCCESSFUL
+
+
+# -- reset and scene parameter ----------------------------------------------------------------------
+def test_reset_and_scene_parameter(sim):
+    home = sim.position()
+    sim.run(FollowJointTrajectory.Goal(trajectory=trajectory([home + [-0.05, 0.1, 0.1]], [0.5])))
+    assert np.abs(sim.position() - home).max() > 0.04
+    before = sim.now()
+    response = sim.call(sim.reset_client, Trigger.Request())
+    assert response.success and 'c_iv' in response.message
+    np.testing.assert_allclose(sim.position(), home, atol=1e-3)
+    assert sim.now() >= before                       # the clock never goes back
+    refused = sim.set_scene('no_such_scene')
+    assert not refused.successful and 'unknown scene' in refused.reason
+    accepted = sim.set_scene('c_vi')
+    assert accepted.successful
+    sim.ripe = sim.unripe = None
+    assert sim.spin_until(lambda: sim.ripe is not None and sim.unripe is not None)
+    assert len(sim.ripe.poses) + len(sim.unripe.poses) > 2          # C_VI's fruits, not C_IV's two
+
+
+# -- the pick ----------------------------------------------------------------------------------------
+def test_c_iv_pick_from_a_planned_trajectory(sim):
+    from iprompt_ros.planner import IProMPPlanner
+    from iprompt_ros.resources import config_path
+    from iprompt_ros.ros.conversions import joint_trajectory
+    from iprompt_ros.scene import Scene
+
+    scene = Scene.from_yaml(config_path('scenes', 'c_iv.yaml'))
+    planner = IProMPPlanner()
+    plan = planner.plan(np.asarray(planner.params.arm.home_position), 'target', scene)
+    goal = FollowJointTrajectory.Goal(trajectory=joint_trajectory(plan, 'arm_base'))
+    response = sim.run(goal)
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_string
+    assert response.result.error_code == R.SUCCESSFUL
+    assert "picked 'target'" in response.result.error_string
+    assert sim.spin_until(lambda: sim.reports, 5.0)
+    report = sim.reports[-1]
+    summary = {v.key: v.value for v in report.status[0].values}
+    assert summary['success'] == 'True' and summary['outcome'] == 'cut' and summary['target'] == 'target'
+    assert int(summary['punnet_count']) == 1
+    assert float(summary['target_displacement_m']) < 0.05
+    fruits = {s.hardware_id: {v.key: v.value for v in s.values} for s in report.status[1:]}
+    assert set(fruits) == {'target', 'n1'}
+    assert fruits['target']['role'] == 'target' and fruits['n1']['role'] == 'neighbour'
+    for row in fruits.values():
+        assert {'d_min', 'd_max', 'contact'} <= set(row)
+        if row['reached'] == 'True':
+            assert float(row['d_min']) <= float(row['d_max'])
+            assert (row['contact'] == 'True') == (0 < float(row['d_min']) <= 0.045)
+    # The cut fruit is gone from the detections.
+    sim.ripe = None
+    assert sim.spin_until(lambda: sim.ripe is not None)
+    assert len(sim.ripe.poses) == 0 and len(sim.unripe.poses) == 1
+
+
+def test_real_time_factor_keeps_pace(spawn, ros_context):
+    spawn(NODE[:-1] + ['real_time_factor:=2.0'])
+    client = Client(ros_context)
+    try:
+        client.wait_ready()
+        first, wall = client.now(), time.monotonic()
+        client.spin_for(1.0)
+        rate = (client.now() - first) / (time.monotonic() - wall)
+        assert 1.6 < rate < 2.4
+        start = client.position()
+        response = client.run(FollowJointTrajectory.Goal(trajectory=trajectory([start + [-0.02, 0.05, 0.0]], [0.5])))
+        assert response.result.error_code == R.SUCCESSFUL
+    finally:
+        client.close()

@@ -1,0 +1,300 @@
+"""Trajectory and tolerance checks of the simulated controller (iprompt_ros.ros.trajectory_goals), no ROS graph."""
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Duration, Time
+from control_msgs.action import FollowJointTrajectory
+from control_msgs.msg import JointComponentTolerance, JointTolerance
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectoryPoint
+
+from iprompt_ros.params import PlannerParams
+from iprompt_ros.ros.trajectory_goals import (GOAL_TOLERANCE_VIOLATED, INVALID_GOAL, INVALID_JOINTS,
+                                             OLD_HEADER_TIMESTAMP, PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError,
+                                             Tolerances, check_trajectory, parse_trajectory, peak_speeds,
+                                             reference_spline, resolve_tolerances, violation, within)
+
+ARM = PlannerParams.default().arm
+NAMES = list(ARM.joint_names)
+LOW, HIGH = np.asarray(ARM.position_min), np.asarray(ARM.position_max)
+VMAX = np.asarray(ARM.velocity_max)
+MID = (LOW + HIGH) / 2
+
+
+def duration(seconds: float) -> Duration:
+    whole = math.floor(seconds)
+    return Duration(sec=int(whole), nanosec=int(round((seconds - whole) * 1e9)))
+
+
+def message(rows, times, names=None, velocities=None, stamp=None) -> JointTrajectory:
+    points = []
+    for i, (row, t) in enumerate(zip(rows, times)):
+        point = JointTrajectoryPoint(positions=[float(v) for v in row], time_from_start=duration(t))
+        if velocities is not None and velocities[i] is not None:
+            point.velocities = [float(v) for v in velocities[i]]
+        points.append(point)
+    trajectory = JointTrajectory(joint_names=list(NAMES if names is None else names), points=points)
+    if stamp is not None:
+        trajectory.header.stamp = Time(sec=int(stamp), nanosec=int(round((stamp - int(stamp)) * 1e9)))
+    return trajectory
+
+
+def refused(code: int, *words: str, **kwargs):
+    """Assert that parse_trajectory refuses with ``code`` and an error_string containing ``words``."""
+    msg = kwargs.pop('msg')
+    with pytest.raises(GoalError) as info:
+        parse_trajectory(msg, ARM, **kwargs)
+    assert info.value.error_code == code, info.value.error_string
+    for word in words:
+        assert word in info.value.error_string, info.value.error_string
+    assert check_trajectory(msg, ARM, **kwargs) == (code, info.value.error_string)
+    return info.value.error_string
+
+
+def test_error_codes_are_control_msgs_ones():
+    r = FollowJointTrajectory.Result
+    assert (SUCCESSFUL, INVALID_GOAL, INVALID_JOINTS, OLD_HEADER_TIMESTAMP, PATH_TOLERANCE_VIOLATED,
+            GOAL_TOLERANCE_VIOLATED) == (r.SUCCESSFUL, r.INVALID_GOAL, r.INVALID_JOINTS, r.OLD_HEADER_TIMESTAMP,
+                                         r.PATH_TOLERANCE_VIOLATED, r.GOAL_TOLERANCE_VIOLATED)
+
+
+def test_valid_trajectory_is_reordered_to_the_arm():
+    rows = [MID, MID + [0.01, 0.05, -0.05]]
+    order = [2, 0, 1]
+    msg = message([r[order] for r in rows], [0.5, 1.0], names=[NAMES[k] for k in order],
+                  velocities=[np.zeros(3), np.zeros(3)])
+    parsed = parse_trajectory(msg, ARM)
+    np.testing.assert_allclose(parsed.positions, rows)
+    np.testing.assert_allclose(parsed.times, [0.5, 1.0])
+    assert parsed.velocities.shape == (2, 3) and parsed.start_delay == 0.0
+    assert [NAMES[k] for k in order][parsed.order[0]] == NAMES[0]
+    assert check_trajectory(msg, ARM) == (SUCCESSFUL, '')
+
+
+def test_limits_are_inclusive():
+    msg = message([LOW, HIGH], [10.0, 20.0])
+    assert check_trajectory(msg, ARM) == (SUCCESSFUL, '')
+
+
+@pytest.mark.parametrize('names, word', [([], 'empty'), ([NAMES[0], NAMES[0], NAMES[1]], 'twice'),
+                                         ([NAMES[0], NAMES[1], 'wrist'], 'unknown'),
+                                         (NAMES[:2], 'missing')])
+def test_joint_names_refused(names, word):
+    msg = message([MID[:len(names)] if names else []], [1.0], names=names)
+    refused(INVALID_JOINTS, word, msg=msg)
+
+
+def test_empty_points_refused():
+    refused(INVALID_GOAL, 'no points', msg=JointTrajectory(joint_names=NAMES))
+
+
+def test_point_shapes_refused():
+    msg = message([MID, MID], [1.0, 2.0])
+    msg.points[1].positions = []
+    refused(INVALID_GOAL, 'point 1 has no positions', msg=msg)
+    msg = message([MID, MID[:2]], [1.0, 2.0])
+    refused(INVALID_GOAL, 'point 1 has 2 positions', msg=msg)
+    msg = message([MID, MID], [1.0, 2.0], velocities=[np.zeros(3), np.zeros(2)])
+    refused(INVALID_GOAL, 'point 1 has 2 velocities', msg=msg)
+    msg = message([MID, MID], [1.0, 2.0], velocities=[np.zeros(3), None])
+    refused(INVALID_GOAL, 'some points but not for point 1', msg=msg)
+    msg = message([MID], [1.0])
+    msg.points[0].accelerations = [0.0]
+    refused(INVALID_GOAL, 'accelerations', msg=msg)
+    # Accelerations (not used) may be given for some points only.
+    msg = message([MID, MID], [1.0, 2.0])
+    msg.points[1].accelerations = [0.0, 0.0, 0.0]
+    assert check_trajectory(msg, ARM) == (SUCCESSFUL, '')
+
+
+@pytest.mark.parametrize('field', ['positions', 'velocities', 'accelerations'])
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_non_finite_values_refused(field, bad):
+    msg = message([MID, MID], [1.0, 2.0], velocities=[np.zeros(3), np.zeros(3)])
+    msg.points[1].accelerations = [0.0, 0.0, 0.0]
+    values = list(getattr(msg.points[1], field))
+    values[2] = bad
+    setattr(msg.points[1], field, values)
+    refused(INVALID_GOAL, 'non-finite', field, repr(NAMES[2]), msg=msg)
+
+
+def test_times_refused():
+    refused(INVALID_GOAL, 'increase strictly', 'point 1', msg=message([MID, MID], [1.0, 1.0]))
+    refused(INVALID_GOAL, 'increase strictly', 'point 2', msg=message([MID, MID, MID], [1.0, 2.0, 1.5]))
+    msg = message([MID], [1.0])
+    msg.points[0].time_from_start = Duration(sec=-1, nanosec=0)
+    refused(INVALID_GOAL, 'negative time_from_start', msg=msg)
+    refused(INVALID_GOAL, 'longer than', msg=message([MID, MID], [1.0, 50.0]), max_duration=10.0)
+
+
+@pytest.mark.parametrize('joint', [0, 1, 2])
+@pytest.mark.parametrize('side', ['lower', 'upper'])
+def test_positions_outside_limits_refused(joint, side):
+    q = MID.copy()
+    q[joint] = LOW[joint] - 0.01 if side == 'lower' else HIGH[joint] + 0.01
+    text = refused(INVALID_GOAL, f'{side} limit', repr(NAMES[joint]), 'point 1', msg=message([MID, q], [5.0, 10.0]))
+    assert ('m' if joint == 0 else 'rad') in text
+
+
+def test_velocity_above_limit_refused():
+    v = np.zeros(3)
+    v[1] = VMAX[1] * 1.01
+    refused(INVALID_GOAL, 'velocity', 'exceeds its limit', repr(NAMES[1]),
+            msg=message([MID, MID + [0, 0.1, 0]], [1.0, 2.0], velocities=[np.zeros(3), v]))
+
+
+def test_average_speed_between_points_refused():
+    q = MID.copy()
+    q[0] += 0.1
+    refused(INVALID_GOAL, 'average', 'from point 0 to point 1', repr(NAMES[0]),
+            msg=message([MID, q], [1.0, 1.0 + 0.1 / (VMAX[0] * 1.05)]))
+
+
+def test_interpolated_speed_refused():
+    # Rest to rest over one segment, a cubic peaks at 1.5 x the average speed: average 0.8 x the limit.
+    start = LOW + 0.1
+    q = start.copy()
+    q[2] += 0.8 * VMAX[2] * 1.0
+    refused(INVALID_GOAL, 'interpolation', repr(NAMES[2]), msg=message([start, q], [1.0, 2.0]))
+    # Velocities at the points that keep the Hermite spline below the limit make it acceptable.
+    v = [np.zeros(3), np.zeros(3)]
+    ok = message([start, q], [1.0, 2.0], velocities=[np.array([0, 0, 0.8 * VMAX[2]])] * 2)
+    assert check_trajectory(ok, ARM) == (SUCCESSFUL, '')
+    assert check_trajectory(message([start, q], [1.0, 2.0], velocities=v), ARM)[0] == INVALID_GOAL
+
+
+def test_first_segment_from_the_arm():
+    far = MID.copy()
+    far[0] = LOW[0]
+    near = far.copy()
+    near[0] += 0.4
+    # From where the arm is to point 0 in 0.5 s: 0.8 m/s on z.
+    refused(INVALID_GOAL, 'from where the arm is to point 0', msg=message([near], [0.5]), current=far)
+    assert check_trajectory(message([near], [5.0]), ARM, current=far) == (SUCCESSFUL, '')
+    # A first point at time 0 is a jump unless it is where the arm is.
+    refused(INVALID_GOAL, 'time 0', 'start_tolerance', msg=message([near, near], [0.0, 1.0]), current=far,
+            start_tolerance=0.05)
+    assert check_trajectory(message([far, near], [0.0, 5.0]), ARM, current=far + 0.01,
+                            start_tolerance=0.05) == (SUCCESSFUL, '')
+
+
+def test_header_stamps():
+    rows, times = [MID, MID + 0.01, MID + 0.02], [1.0, 2.0, 3.0]
+    parsed = parse_trajectory(message(rows, times, stamp=105.0), ARM, now=100.0)
+    assert parsed.start_delay == pytest.approx(5.0) and parsed.skipped == 0
+    refused(INVALID_GOAL, 'ahead of the controller clock', msg=message(rows, times, stamp=1.7e9), now=100.0)
+    refused(OLD_HEADER_TIMESTAMP, 'in the past', msg=message(rows, times, stamp=90.0), now=100.0)
+    # Part-way: started 1.5 s ago, the first point is past, the others shifted.
+    parsed = parse_trajectory(message(rows, times, stamp=98.5), ARM, now=100.0)
+    assert parsed.skipped == 1 and parsed.start_delay == 0.0
+    np.testing.assert_allclose(parsed.times, [0.5, 1.5])
+    np.testing.assert_allclose(parsed.positions, rows[1:])
+    # A zero stamp (or no clock) means now.
+    assert parse_trajectory(message(rows, times), ARM, now=100.0).start_delay == 0.0
+    assert parse_trajectory(message(rows, times, stamp=1.7e9), ARM).start_delay == 0.0
+
+
+# -- tolerances ----------------------------------------------------------------------------------------
+DEFAULTS = Tolerances(path_position=(0.1, 0.1, 0.1), goal_position=(0.01, 0.02, 0.03), goal_velocity=(0.01,) * 3,
+                      goal_time=0.5)
+
+
+def goal(path=(), goal_tol=(), goal_time=0.0):
+    return FollowJointTrajectory.Goal(path_tolerance=list(path), goal_tolerance=list(goal_tol),
+                                      goal_time_tolerance=duration(goal_time))
+
+
+def test_tolerance_defaults_override_and_erase():
+    assert resolve_tolerances(goal(), ARM, DEFAULTS) == DEFAULTS
+    resolved = resolve_tolerances(goal(path=[JointTolerance(name=NAMES[1], position=0.5, velocity=0.2)],
+                                       goal_tol=[JointTolerance(name=NAMES[0], position=-1.0, velocity=-1.0),
+                                                 JointTolerance(name=NAMES[2], position=0.0)],
+                                       goal_time=2.0), ARM, DEFAULTS)
+    assert resolved.path_position == (0.1, 0.5, 0.1)
+    assert resolved.path_velocity == (0.0, 0.2, 0.0)
+    assert resolved.goal_position == (0.0, 0.02, 0.03)       # erased, default, default
+    assert resolved.goal_velocity == (0.0, 0.01, 0.01)
+    assert resolved.goal_time == 2.0
+    # Any negative value erases, as -1 does; infinity is no limit either.
+    resolved = resolve_tolerances(goal(path=[JointTolerance(name=NAMES[0], position=-7.0),
+                                             JointTolerance(name=NAMES[1], position=math.inf)]), ARM, DEFAULTS)
+    assert resolved.path_position[0] == 0.0 and resolved.path_position[1] == math.inf
+
+
+@pytest.mark.parametrize('request_, code, word', [
+    (goal(path=[JointTolerance(name='wrist', position=0.1)]), INVALID_JOINTS, 'wrist'),
+    (goal(goal_tol=[JointTolerance(name=NAMES[0], position=math.nan)]), INVALID_GOAL, 'NaN'),
+    (goal(goal_tol=[JointTolerance(name=NAMES[0], acceleration=math.nan)]), INVALID_GOAL, 'acceleration'),
+    (goal(goal_time=-1.0), INVALID_GOAL, 'negative'),
+])
+def test_tolerances_refused(request_, code, word):
+    with pytest.raises(GoalError) as info:
+        resolve_tolerances(request_, ARM, DEFAULTS)
+    assert info.value.error_code == code and word in info.value.error_string
+
+
+def test_multi_dof_refused():
+    request_ = goal()
+    request_.multi_dof_trajectory.joint_names = ['base']
+    request_.multi_dof_trajectory.points = [MultiDOFJointTrajectoryPoint()]
+    with pytest.raises(GoalError, match='multi_dof'):
+        resolve_tolerances(request_, ARM, DEFAULTS)
+    request_ = goal()
+    request_.component_goal_tolerance = [JointComponentTolerance(joint_name='base', component=1)]
+    with pytest.raises(GoalError, match='component_goal_tolerance'):
+        resolve_tolerances(request_, ARM, DEFAULTS)
+
+
+def test_violation():
+    tol = (0.01, 0.0, 0.02)
+    assert violation([0.01, 5.0, -0.02], [0, 0, 0], tol, (0, 0, 0), NAMES) is None   # inclusive, 0 unchecked
+    text = violation([0.0, 0.0, -0.021], [0, 0, 0], tol, (0, 0, 0), NAMES)
+    assert NAMES[2] in text and 'position error' in text and 'rad' in text
+    text = violation([0, 0, 0], [0.0, 0.3, 0.0], tol, (0.0, 0.2, 0.0), NAMES)
+    assert NAMES[1] in text and 'velocity error' in text
+    assert violation([math.nan, 0, 0], [0, 0, 0], tol, (0, 0, 0), NAMES) is not None
+    assert within([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], DEFAULTS, goal=True)
+    assert not within([0.02, 0.0, 0.0], [0.0, 0.0, 0.0], DEFAULTS, goal=True)
+    assert within([0.02, 0.0, 0.0], [0.0, 0.0, 0.0], DEFAULTS, goal=False)
+
+
+# -- properties ----------------------------------------------------------------------------------------
+fractions = st.floats(0.0, 1.0, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(fractions, fractions, fractions), min_size=1, max_size=6),
+       st.permutations([0, 1, 2]), st.floats(2.0, 10.0))
+def test_slow_trajectories_within_limits_are_accepted_in_any_joint_order(rows, order, step):
+    positions = LOW + np.asarray(rows) * (HIGH - LOW)
+    times = step * (1 + np.arange(len(rows)))
+    # Slow enough: at most ~1/step of the range per segment, far below the speed limits.
+    if len(rows) > 1 and np.any(np.abs(np.diff(positions, axis=0)) / step * 1.6 > VMAX):
+        return
+    msg = message(positions[:, order], times, names=[NAMES[k] for k in order])
+    parsed = parse_trajectory(msg, ARM)
+    np.testing.assert_allclose(parsed.positions, positions)
+    np.testing.assert_allclose(parsed.times, times, atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(fractions, fractions, fractions), min_size=2, max_size=6),
+       st.lists(st.tuples(fractions, fractions, fractions), min_size=6, max_size=6), st.booleans())
+def test_peak_speeds_bound_the_interpolation(rows, speeds, with_velocities):
+    positions = LOW + np.asarray(rows) * (HIGH - LOW)
+    times = np.arange(len(rows), dtype=float) + 0.5
+    velocities = (np.asarray(speeds[:len(rows)]) - 0.5) * VMAX if with_velocities else None
+    spline = reference_spline(times, positions, velocities)
+    peaks, where = peak_speeds(spline)
+    dense = np.union1d(np.linspace(times[0], times[-1], 4001), times)   # the knots too
+    sampled = np.abs(spline(dense, 1)).max(axis=0)
+    assert np.all(peaks.max(axis=0) >= sampled - 1e-9)
+    # Between samples a peak can only hide at a vertex of the quadratic velocity: by at most |a| (dt / 2)^2.
+    curvature = np.abs(spline.derivative().c[0]).max(axis=0)
+    assert np.all(peaks.max(axis=0) - sampled <= curvature * (np.diff(dense).max() / 2) ** 2 + 1e-9)
+    for j in range(3):
+        k = int(np.argmax(peaks[:, j]))
+        assert abs(spline(where[k, j], 1)[j]) == pytest.approx(peaks[k, j], rel=1e-9, abs=1e-12)
