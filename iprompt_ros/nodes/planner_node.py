@@ -80,6 +80,7 @@ class PlannerNode(Node):
         self._unripe: PoseArray | None = None
         self._scene: Scene | None = None
         self._scenes = 0                          # detection pairs accepted so far
+        self._scene_stamp = None                  # header stamp of the pair self._scene came from
         self._joints: JointState | None = None
         self.create_subscription(PoseArray, 'fruits/ripe', self._on_ripe, latest)
         self.create_subscription(PoseArray, 'fruits/unripe', self._on_unripe, latest)
@@ -153,6 +154,7 @@ class PlannerNode(Node):
             self.get_logger().warning(self.last_reason)
             return
         self._scene = scene
+        self._scene_stamp = ripe.header.stamp
         self._scenes += 1
         if self._active is not None:
             return
@@ -179,7 +181,7 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(encode_joint_trajectory(
             stamp.sec, stamp.nanosec, frame, plan.joint_names, plan.times, plan.joint_positions,
             plan.joint_velocities, plan.joint_accelerations))
-        self._report_pub.publish(plan_report(plan, self.get_name(), stamp))
+        self._report_pub.publish(plan_report(plan, self.get_name(), stamp, self._scene_stamp))
         now = time.monotonic()
         if for_execution or now - self._markers_sent >= self.get_parameter('markers_period').value:
             self._markers_sent = now

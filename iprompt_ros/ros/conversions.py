@@ -195,9 +195,11 @@ def _values(pairs: Iterable[tuple[str, object]]) -> list[KeyValue]:
     return [KeyValue(key=str(k), value=str(v)) for k, v in pairs]
 
 
-def plan_report(plan: Plan, node_name: str, stamp: Time | None = None) -> DiagnosticArray:
+def plan_report(plan: Plan, node_name: str, stamp: Time | None = None,
+                detections_stamp: Time | None = None) -> DiagnosticArray:
     """SIP's decisions and the plan's figures as a DiagnosticArray: one status for the plan, one per
-    decision about a bottom-subset neighbour."""
+    decision about a bottom-subset neighbour. ``start`` and ``detections_stamp`` are what the plan was
+    made from, so a recorded run can be planned again (``iprompt-replay --replan``)."""
     sip = plan.sip
     statuses = [DiagnosticStatus(
         level=DiagnosticStatus.WARN if plan.clipped else DiagnosticStatus.OK, name=f'{node_name}: plan',
@@ -205,6 +207,9 @@ def plan_report(plan: Plan, node_name: str, stamp: Time | None = None) -> Diagno
         message=f'{plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
                 f'planned in {plan.plan_time_s * 1e3:.2f} ms',
         values=_values([('target', plan.target_id), ('plan_time_s', f'{plan.plan_time_s:.6f}'),
+                        ('start', repr(plan.start.tolist())),
+                        ('detections_stamp', '' if detections_stamp is None
+                         else f'{detections_stamp.sec}.{detections_stamp.nanosec:09d}'),
                         ('duration_s', f'{plan.duration:.4f}'), ('time_scales', list(plan.time_scales)),
                         ('clipped_samples', plan.clipped_samples), ('cluster', ' '.join(sip.cluster)),
                         ('S_d', ' '.join(sip.bottom)), ('S_p', ' '.join(sip.plane)), ('S_t', ' '.join(sip.top)),
