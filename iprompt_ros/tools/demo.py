@@ -218,7 +218,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'iprompt-demo: {exc}', file=sys.stderr)
         return 1
     picked = sum(r.success for r in rows)
-    print(f'\n{picked} of {len(rows)} picks succeeded' + (f'; the run is recorded in {output}' if output else ''))
+    bags = sorted(output.glob('*/metadata.yaml')) if output is not None else []
+    where = f'; the run is recorded in {bags[-1].parent}' if bags else ''
+    print(f'\n{picked} of {len(rows)} picks succeeded{where}')
     return 0 if rows and picked == len(rows) else 1
 
 
