@@ -24,7 +24,7 @@ from iprompt_ros.demonstrations import _interpolation_matrix, make_demonstration
 from iprompt_ros.errors import IPrompError, ShapeError, WorkspaceError
 from iprompt_ros.kinematics import Differences, ScaraKinematics, time_scale
 from iprompt_ros.params import PlannerParams
-from iprompt_ros.promp import ProMP
+from iprompt_ros.promp import Conditioning, ProMP
 from iprompt_ros.scene import Scene
 from iprompt_ros.sip import Push, SIPResult, plan_pushes
 
@@ -139,20 +139,34 @@ class _FoldedFit:
         self._spread_outer = np.outer(self.spread, self.spread)
         residual_spread = self.residual[:, 1] + self.residual[:, 2]
         self.residual_spread_sq = float(residual_spread @ residual_spread) / len(phases)
+        self._cov_w: np.ndarray | None = None
+        self._cov_key: tuple | None = None
 
     def promp(self, control: np.ndarray, offset_cov: np.ndarray, offset_moment: np.ndarray,
               prior_variance: float) -> ProMP:
         """The ProMP fitted to demonstrations with mean control points ``control (3, 3)``."""
-        t = self.template
+        if self._cov_w is None or self._cov_key != (offset_cov.tobytes(), prior_variance):
+            k = len(self.spread)
+            cov_w = (offset_cov[:, None, :, None] * self._spread_outer[None, :, None, :]).reshape(3 * k, 3 * k)
+            cov_w.reshape(-1)[::3 * k + 1] += prior_variance        # the diagonal, as a strided view
+            cov_w.setflags(write=False)
+            self._cov_w, self._cov_key = cov_w, (offset_cov.tobytes(), prior_variance)
         mean_w = (self.gain @ control).T.reshape(-1)
-        k = len(self.spread)
-        cov_w = (offset_cov[:, None, :, None] * self._spread_outer[None, :, None, :]).reshape(3 * k, 3 * k)
-        cov_w.reshape(-1)[::3 * k + 1] += prior_variance            # the diagonal, as a strided view
         beta = self.residual @ control                                      # mean residual per sample
         obs_cov = beta.T @ beta / len(beta) + self.residual_spread_sq * offset_moment
-        promp = t._copy_with(mean_w, cov_w)
+        # Sigma_w depends on the offsets' spread only, not on start or goal: one (read-only) array serves
+        # every plan, which lets prepared conditionings be reused (IProMPPlanner._mp2_layout).
+        promp = self.template._copy_with(mean_w, self._cov_w)
         promp.obs_cov = obs_cov
         return promp
+
+
+@dataclass(frozen=True)
+class _Step:
+    """A prepared conditioning and the covariance of the path it gives (before Sigma_x)."""
+
+    conditioning: Conditioning
+    path_cov: np.ndarray          # (n, 3, 3)
 
 
 @dataclass(frozen=True)
@@ -197,6 +211,8 @@ class IProMPPlanner:
         self._mp2_folded: dict[int, _FoldedFit] = {}
         self._mp1_via_phases = np.array([0.0, 1.0])
         self._layouts: dict[int, _Layout] = {}
+        self._mp1_step: _Step | None = None
+        self._mp2_steps: dict[tuple, _Step] = {}
 
     def _mp1_template(self) -> ProMP:
         pp = self.params.promp
@@ -292,15 +308,17 @@ class IProMPPlanner:
         interior_points = interior_points[order]
         kinds = [kinds[i] for i in order]
         layout = self._mp2_layout(len(interior_points))
+        mp2_var = (pp.desired_variance, *(variances[i] for i in order), pp.desired_variance)
 
         mp1, mp2 = self.learn_folded(start, target, self.mp2_basis_count(len(layout.via_phases)))
-        mp1 = mp1.condition(self._mp1_via_phases, np.stack([start, approach]), pp.desired_variance)
+        mp1_step, mp2_step = self._conditionings(mp1, mp2, layout, mp2_var)
+        mp1 = mp1_step.conditioning.apply(mp1, np.stack([start, approach]))
         mp2_points = np.concatenate([approach[None], interior_points, target[None]])
-        mp2_var = np.array([pp.desired_variance, *(variances[i] for i in order), pp.desired_variance])
-        mp2 = mp2.condition(layout.via_phases, mp2_points, mp2_var)
-        mp1_grid = self._mp1_phases[:-1]
-        positions = np.concatenate([mp1.mean(mp1_grid), mp2.mean(layout.grid)])
-        covariances = np.concatenate([mp1.cov(mp1_grid), mp2.cov(layout.grid)])
+        mp2 = mp2_step.conditioning.apply(mp2, mp2_points)
+        positions = np.concatenate([mp1.mean(self._mp1_phases[:-1]), mp2.mean(layout.grid)])
+        # Psi Sigma_w* Psi^T is the same for every plan of this layout: only Sigma_x, the fit's residual,
+        # is the plan's own (Eq. (4)).
+        covariances = np.concatenate([mp1_step.path_cov + mp1.obs_cov, mp2_step.path_cov + mp2.obs_cov])
 
         # One IK call for the points that must be reached exactly and the whole path, one clip to the
         # joint limits: the former must not need it, the latter reports how many samples did.
@@ -328,6 +346,32 @@ class IProMPPlanner:
                     joint_positions=timed.positions, joint_velocities=timed.velocities,
                     joint_accelerations=timed.accelerations, time_scales=timed.scales,
                     clipped_samples=int(np.count_nonzero(clipped)), plan_time_s=time.perf_counter() - began)
+
+    def _conditionings(self, mp1: ProMP, mp2: ProMP, layout: '_Layout', mp2_variances: tuple
+                       ) -> tuple['_Step', '_Step']:
+        """Prepared Eqs. (6)-(7) for MP1 and for MP2 with this layout, and their path covariances.
+
+        Sigma_w is the same for every plan (``learn_folded``), and so are the phases and Sigma_x* of a
+        layout: the gains and Sigma_w* are computed once, then each plan only updates its mean.
+        """
+        pp = self.params.promp
+        if self._mp1_step is None or self._mp1_step.conditioning.prior_cov is not mp1.cov_w:
+            conditioning = mp1.prepare_condition(self._mp1_via_phases, pp.desired_variance)
+            self._mp1_step = _Step(conditioning, self._path_cov(mp1, conditioning, self._mp1_phases[:-1]))
+        key = (id(layout), mp2.n_basis, mp2_variances)
+        step = self._mp2_steps.get(key)
+        if step is None or step.conditioning.prior_cov is not mp2.cov_w:
+            conditioning = mp2.prepare_condition(layout.via_phases, np.array(mp2_variances))
+            step = _Step(conditioning, self._path_cov(mp2, conditioning, layout.grid))
+            self._mp2_steps[key] = step
+        return self._mp1_step, step
+
+    @staticmethod
+    def _path_cov(promp: ProMP, conditioning: Conditioning, phases: np.ndarray) -> np.ndarray:
+        """Psi_t^T Sigma_w* Psi_t at ``phases``, without Sigma_x: shape (n, 3, 3)."""
+        conditioned = promp._copy_with(promp.mean_w, conditioning.cov_w)
+        conditioned.obs_cov = np.zeros_like(promp.obs_cov)     # the plan adds its own
+        return conditioned.cov(phases)
 
     def _mp2_layout(self, n_interior: int) -> '_Layout':
         """Phases and sample grid of a plan with ``n_interior`` MP2 via-points between p_bs and the target.

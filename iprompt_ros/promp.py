@@ -72,6 +72,38 @@ def _block_basis(n_basis: int, width: float, n_dims: int, phases: bytes) -> np.n
     return h
 
 
+class Conditioning:
+    """Eqs. (6)-(7) prepared for fixed via-point phases, Sigma_x* and prior Sigma_w (see
+    :meth:`ProMP.prepare_condition`).
+
+    Attributes
+    ----------
+    prior_cov : array, shape (D, D)
+        The Sigma_w it was prepared for; :meth:`apply` refuses a ProMP with another one.
+    observation : array, shape (m * n_dims, D)
+        H, the stacked Psi_t^T of the via-points.
+    gain : array, shape (D, m * n_dims)
+        K = Sigma_w H^T (Sigma_x* + H Sigma_w H^T)^-1.
+    cov_w : array, shape (D, D)
+        Sigma_w*, the conditioned covariance.
+    """
+
+    def __init__(self, prior_cov: np.ndarray, observation: np.ndarray, gain: np.ndarray, cov_w: np.ndarray,
+                 n_points: int) -> None:
+        self.prior_cov, self.observation, self.gain, self.cov_w = prior_cov, observation, gain, cov_w
+        self.n_points = n_points
+
+    def apply(self, promp: 'ProMP', positions: np.ndarray) -> 'ProMP':
+        """``promp`` conditioned on ``positions (m, n_dims)`` at the prepared phases: Eq. (6) for the mean."""
+        if promp.cov_w is not self.prior_cov and not np.array_equal(promp.cov_w, self.prior_cov):
+            raise IPrompError('this conditioning was prepared for another Sigma_w')
+        y = _finite('positions', np.asarray(positions, dtype=float))
+        if y.shape != (self.n_points, promp.n_dims):
+            raise ShapeError(f'positions must have shape ({self.n_points}, {promp.n_dims}), got {y.shape}')
+        mean_w = promp.mean_w + self.gain @ (y.reshape(-1) - self.observation @ promp.mean_w)
+        return promp._copy_with(mean_w, self.cov_w)
+
+
 class ProMP:
     """A ProMP over phase z in [0, 1].
 
@@ -241,11 +273,16 @@ class ProMP:
             Sigma_x*, the desired observation covariance: one variance for all, one variance per
             via-point, one matrix for all, or one matrix per via-point.
         """
+        return self.prepare_condition(phases, cov).apply(self, positions)
+
+    def prepare_condition(self, phases: np.ndarray, cov: float | np.ndarray) -> 'Conditioning':
+        """The part of Eqs. (6)-(7) that does not depend on the via-points' positions.
+
+        The gain and Sigma_w* depend only on Sigma_w, the phases and Sigma_x*: a planner whose prior
+        covariance is the same for every plan prepares them once and applies them to each plan's mean.
+        """
         z = _phases('phases', phases)
-        y = _finite('positions', np.asarray(positions, dtype=float))
         m = len(z)
-        if y.shape != (m, self.n_dims):
-            raise ShapeError(f'positions must have shape ({m}, {self.n_dims}), got {y.shape}')
         h = self.observation_matrix(z)
         sigma_h = self.cov_w @ h.T                                   # (D, m n)
         innovation = h @ sigma_h
@@ -255,9 +292,9 @@ class ProMP:
         if info != 0:
             raise IPrompError('conditioning covariance is not positive definite: give positive desired '
                               'variances (or positive definite desired covariances)')
-        mean_w = self.mean_w + gain_t.T @ (y.reshape(-1) - h @ self.mean_w)
         cov_w = self.cov_w - sigma_h @ gain_t
-        return self._copy_with(mean_w, 0.5 * (cov_w + cov_w.T))
+        return Conditioning(prior_cov=self.cov_w, observation=h, gain=gain_t.T, cov_w=0.5 * (cov_w + cov_w.T),
+                            n_points=m)
 
     # -- evaluation --------------------------------------------------------------------------------
     def mean(self, phases: np.ndarray) -> np.ndarray:

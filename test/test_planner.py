@@ -174,3 +174,31 @@ class TestBadInput:
     def test_unknown_parameter(self):
         with pytest.raises(ParameterError, match='unknown parameter'):
             PlannerParams.from_flat({'promp.colour': 1}, base=PLANNER.params)
+
+
+def test_a_planner_reused_across_scenes_plans_as_a_fresh_one():
+    """The planner keeps prepared conditionings and sample layouts between plans: reuse changes nothing."""
+    reused = IProMPPlanner()
+    names = ['fig7b', 'c_iv', 'c_i_below', 'fig7b', 'c_vi', 'c_iv']
+    for name in names:
+        mine = reused.plan(HOME, 'target', scene(name))
+        fresh = IProMPPlanner().plan(HOME, 'target', scene(name))
+        np.testing.assert_array_equal(mine.positions, fresh.positions)
+        np.testing.assert_array_equal(mine.covariances, fresh.covariances)
+        np.testing.assert_array_equal(mine.joint_positions, fresh.joint_positions)
+        np.testing.assert_array_equal(mine.times, fresh.times)
+
+
+def test_plan_covariances_are_the_conditioned_promps():
+    """The cached path covariance plus Sigma_x is Eq. (4) of the conditioned ProMPs, computed afresh."""
+    planner = IProMPPlanner()
+    plan = planner.plan(HOME, 'target', scene('fig7b'))
+    mp1, mp2 = planner.learn(np.array(HOME), plan.target, planner.mp2_basis_count(len(plan.via_points) - 1))
+    pp = planner.params.promp
+    mp1 = mp1.condition(np.array([0.0, 1.0]), plan.via_points[:2], pp.desired_variance)
+    mp2 = mp2.condition(np.linspace(0, 1, len(plan.via_points) - 1), plan.via_points[1:], pp.desired_variance)
+    n1 = len(planner._mp1_phases) - 1
+    grid = planner._mp2_layout(len(plan.via_points) - 3).grid
+    expected = np.concatenate([mp1.cov(planner._mp1_phases[:-1]), mp2.cov(grid)])
+    np.testing.assert_allclose(plan.covariances, expected, rtol=1e-6, atol=1e-15)
+    np.testing.assert_allclose(plan.positions[:n1], mp1.mean(planner._mp1_phases[:-1]), atol=1e-9)

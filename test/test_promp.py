@@ -229,3 +229,19 @@ class TestBadInput:
     def test_condition_nan_position(self):
         with pytest.raises(IPrompError, match='positions'):
             random_prior(np.random.default_rng(0), 4).condition(np.array([0.5]), np.full((1, 3), np.inf), 1e-6)
+
+
+def test_prepared_conditioning_is_conditioning():
+    rng = np.random.default_rng(9)
+    prior = random_prior(rng, 5)
+    phases, points = np.array([0.0, 0.5, 1.0]), rng.normal(size=(3, 3))
+    prepared = prior.prepare_condition(phases, np.array([1e-6, 1e-4, 1e-6]))
+    direct = prior.condition(phases, points, np.array([1e-6, 1e-4, 1e-6]))
+    applied = prepared.apply(prior, points)
+    np.testing.assert_array_equal(applied.mean_w, direct.mean_w)
+    np.testing.assert_array_equal(applied.cov_w, direct.cov_w)
+    other = random_prior(np.random.default_rng(10), 5)
+    with pytest.raises(IPrompError, match='another Sigma_w'):
+        prepared.apply(other, points)
+    with pytest.raises(ShapeError):
+        prepared.apply(prior, points[:2])
