@@ -30,7 +30,7 @@ def reference(stamp, frame, names, times, q, v, a) -> JointTrajectory:
 
 
 @settings(max_examples=60, deadline=None)
-@given(n=st.integers(0, 12), j=st.integers(1, 4), frame=st.text(min_size=0, max_size=9),
+@given(n=st.integers(0, 12), j=st.integers(1, 4), frame=st.text(st.characters(blacklist_characters='\x00'), max_size=9),
        with_v=st.booleans(), with_a=st.booleans(), seed=st.integers(0, 10**6))
 def test_bytes_are_rclpys(n, j, frame, with_v, with_a, seed):
     rng = np.random.default_rng(seed)
@@ -46,3 +46,41 @@ def test_bytes_are_rclpys(n, j, frame, with_v, with_a, seed):
     theirs = serialize_message(expected)
     assert len(theirs) >= len(data)
     assert deserialize_message(theirs, JointTrajectory) == deserialize_message(data, JointTrajectory)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(0, 20), frame=st.text(st.characters(blacklist_characters='\x00'), max_size=12), seed=st.integers(0, 10**6))
+def test_pose_arrays_decode_as_rclpy_encodes_them(n, frame, seed):
+    from geometry_msgs.msg import Pose, PoseArray
+    from iprompt_ros.ros.cdr import decode_pose_array
+
+    rng = np.random.default_rng(seed)
+    values = rng.normal(size=(n, 7))
+    message = PoseArray()
+    message.header.frame_id = frame
+    message.header.stamp.sec, message.header.stamp.nanosec = int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, 10**9))
+    for row in values:
+        pose = Pose()
+        (pose.position.x, pose.position.y, pose.position.z, pose.orientation.x, pose.orientation.y,
+         pose.orientation.z, pose.orientation.w) = row.tolist()
+        message.poses.append(pose)
+    sec, nanosec, frame_id, poses = decode_pose_array(serialize_message(message))
+    assert (sec, nanosec, frame_id) == (message.header.stamp.sec, message.header.stamp.nanosec, frame)
+    np.testing.assert_array_equal(poses, values.reshape(n, 7))
+
+
+def test_pose_array_bad_bytes():
+    from geometry_msgs.msg import PoseArray
+    from iprompt_ros.ros.cdr import CdrError, decode_pose_array
+
+    good = serialize_message(PoseArray())
+    for bad in (b'', b'\x00', b'\x01\x00\x00\x00' + good[4:], good[:10]):
+        with pytest.raises(CdrError):
+            decode_pose_array(bad)
+    from geometry_msgs.msg import Pose
+    message = PoseArray()
+    message.poses = [Pose()] * 5
+    with pytest.raises(CdrError, match='exceed the limit'):
+        decode_pose_array(serialize_message(message), max_poses=4)
+    with pytest.raises(CdrError, match='truncated'):
+        decode_pose_array(serialize_message(message)[:60])

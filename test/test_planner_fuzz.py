@@ -16,6 +16,7 @@ pytest.importorskip('rclpy')
 
 import rclpy  # noqa: E402
 from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
 
 from iprompt_ros.nodes.planner_node import PlannerNode  # noqa: E402
 
@@ -83,8 +84,8 @@ def test_any_detection_pair(planner, data):
     unripe = data.draw(pose_arrays(planner._params.frame_id))
     ripe.header.stamp = unripe.header.stamp = planner.get_clock().now().to_msg()
     before = (planner.planned, planner.rejected, planner.unplannable)
-    planner._on_ripe(ripe)        # exactly what the subscriptions call
-    planner._on_unripe(unripe)
+    planner._on_ripe(serialize_message(ripe))        # what the raw subscriptions hand over
+    planner._on_unripe(serialize_message(unripe))
     after = (planner.planned, planner.rejected, planner.unplannable)
     changed = [b - a for a, b in zip(before, after)]
     has_ripe = bool(ripe.poses)

@@ -151,7 +151,7 @@ def test_bad_detections_are_rejected_and_the_node_keeps_serving(planner):
         'stem pointing down': (with_poses(ripe, [bad_pose(q_x=1.0, q_w=0.0)]), unripe, 'does not reach the table'),
         'wrong frame': (PoseArray(header=type(ripe.header)(frame_id='camera'), poses=ripe.poses), unripe,
                         "frame 'camera'"),
-        '100,000 poses': (with_poses(ripe, [bad_pose()] * 100_000), unripe, 'exceed max_fruits'),
+        '100,000 poses': (with_poses(ripe, [bad_pose()] * 100_000), unripe, '100000 poses exceed the limit of 5000'),
     }
     for name, (bad_ripe, bad_unripe, reason) in cases.items():
         before, logged = len(client.reports), log.read_text().count('detections rejected')

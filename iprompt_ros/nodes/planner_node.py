@@ -23,9 +23,11 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseArray
 from rclpy.action import ActionClient
@@ -41,15 +43,24 @@ from visualization_msgs.msg import MarkerArray
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.planner import IProMPPlanner, Plan
-from iprompt_ros.ros.cdr import encode_joint_trajectory
+from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
 from iprompt_ros.ros.conversions import (duration, joint_trajectory, path_markers, plan_report,
-                                         scene_from_detections, to_seconds)
+                                         scene_from_arrays, to_seconds)
 from iprompt_ros.ros.parameters import (apply_changes, declare_planner_parameters, descriptor,
                                         planner_parameters)
 from iprompt_ros.scene import Scene
 
 ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
                -4: 'PATH_TOLERANCE_VIOLATED', -5: 'GOAL_TOLERANCE_VIOLATED'}
+
+
+@dataclass(frozen=True)
+class _Detections:
+    """One decoded PoseArray: header stamp and frame, poses (n, 7) [x, y, z, qx, qy, qz, qw]."""
+
+    stamp: Time
+    frame_id: str
+    poses: np.ndarray
 
 
 class PlannerNode(Node):
@@ -76,14 +87,16 @@ class PlannerNode(Node):
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._ripe: PoseArray | None = None
-        self._unripe: PoseArray | None = None
+        self._ripe: _Detections | None = None
+        self._unripe: _Detections | None = None
         self._scene: Scene | None = None
         self._scenes = 0                          # detection pairs accepted so far
         self._scene_stamp = None                  # header stamp of the pair self._scene came from
         self._joints: JointState | None = None
-        self.create_subscription(PoseArray, 'fruits/ripe', self._on_ripe, latest)
-        self.create_subscription(PoseArray, 'fruits/unripe', self._on_unripe, latest)
+        # Raw: the poses are decoded straight into one numpy array (a PoseArray of 100,000 poses would
+        # otherwise be 100,000 Python objects before it could even be refused).
+        self.create_subscription(PoseArray, 'fruits/ripe', self._on_ripe, latest, raw=True)
+        self.create_subscription(PoseArray, 'fruits/unripe', self._on_unripe, latest, raw=True)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, latest)
         self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', latched)
         self._path_pub = self.create_publisher(MarkerArray, 'planned_path', latched)
@@ -121,13 +134,26 @@ class PlannerNode(Node):
         return result
 
     # -- detections --------------------------------------------------------------------------------
-    def _on_ripe(self, message: PoseArray) -> None:
-        self._ripe = message
+    def _on_ripe(self, data: bytes) -> None:
+        self._ripe = self._decode(data, 'ripe')
         self._try_scene()
 
-    def _on_unripe(self, message: PoseArray) -> None:
-        self._unripe = message
+    def _on_unripe(self, data: bytes) -> None:
+        self._unripe = self._decode(data, 'unripe')
         self._try_scene()
+
+    def _decode(self, data: bytes, label: str) -> _Detections | None:
+        try:
+            sec, nanosec, frame, poses = decode_pose_array(data, self.get_parameter('max_fruits').value)
+        except CdrError as exc:
+            self._refuse(f'{label} detections: {exc}')
+            return None
+        return _Detections(Time(sec=sec, nanosec=nanosec), frame, poses)
+
+    def _refuse(self, reason: str) -> None:
+        self.rejected += 1
+        self.last_reason = f'detections rejected: {reason}'
+        self.get_logger().warning(self.last_reason)
 
     def _on_joint_state(self, message: JointState) -> None:
         self._joints = message
@@ -136,25 +162,23 @@ class PlannerNode(Node):
         if self._ripe is None or self._unripe is None:
             return
         ripe, unripe, self._ripe, self._unripe = self._ripe, self._unripe, None, None
-        gap = abs(to_seconds(ripe.header.stamp) - to_seconds(unripe.header.stamp))
+        gap = abs(to_seconds(ripe.stamp) - to_seconds(unripe.stamp))
         if gap > self.get_parameter('sync_tolerance').value:
             # Not a pair: keep the newer one and wait for its partner.
-            if to_seconds(ripe.header.stamp) > to_seconds(unripe.header.stamp):
+            if to_seconds(ripe.stamp) > to_seconds(unripe.stamp):
                 self._ripe = ripe
             else:
                 self._unripe = unripe
             return
         try:
-            scene = scene_from_detections(ripe, unripe, self._params.frame_id,
-                                          self.get_parameter('table_top_z').value,
-                                          self.get_parameter('max_fruits').value)
+            scene = scene_from_arrays(ripe.frame_id, ripe.poses, unripe.frame_id, unripe.poses,
+                                      self._params.frame_id, self.get_parameter('table_top_z').value,
+                                      self.get_parameter('max_fruits').value)
         except IPrompError as exc:
-            self.rejected += 1
-            self.last_reason = f'detections rejected: {exc}'
-            self.get_logger().warning(self.last_reason)
+            self._refuse(str(exc))
             return
         self._scene = scene
-        self._scene_stamp = ripe.header.stamp
+        self._scene_stamp = ripe.stamp
         self._scenes += 1
         if self._active is not None:
             return

@@ -126,3 +126,47 @@ def encode_joint_trajectory(stamp_sec: int, stamp_nanosec: int, frame_id: str, j
         block['sec'], block['nanosec'] = seconds[first:], nanoseconds[first:]
         w.raw(block.tobytes(), 1)
     return w.bytes()
+
+
+class CdrError(ValueError):
+    """Bytes that are not the CDR of the expected message."""
+
+
+def decode_pose_array(data: bytes, max_poses: int | None = None) -> tuple[int, int, str, np.ndarray]:
+    """Header stamp (sec, nanosec), frame_id and poses ``(n, 7)`` [x, y, z, qx, qy, qz, qw] of a
+    serialised geometry_msgs/PoseArray, without building a Python object per pose.
+
+    Poses are 7 doubles each, 8-byte aligned after the count, so the whole array is one numpy view.
+    ``max_poses`` refuses larger arrays from their count alone, before reading them.
+
+    Raises
+    ------
+    CdrError
+        Not a little-endian CDR PoseArray, or truncated, or more than ``max_poses`` poses.
+    """
+    view = memoryview(data)
+    if len(view) < 4 or bytes(view[:2]) not in (b'\x00\x01',):
+        raise CdrError('not little-endian CDR data')
+    body = view[4:]
+    try:
+        sec, nanosec, length = struct.unpack_from('<iII', body, 0)
+        offset = 12
+        frame = bytes(body[offset:offset + length])
+        if len(frame) != length or length == 0 or frame[-1:] != b'\x00':
+            raise CdrError('truncated or malformed frame_id')
+        offset += length
+        offset += -offset % 4
+        (count,) = struct.unpack_from('<I', body, offset)
+        offset += 4
+    except struct.error as exc:
+        raise CdrError(f'truncated PoseArray: {exc}') from None
+    if max_poses is not None and count > max_poses:
+        raise CdrError(f'{count} poses exceed the limit of {max_poses}')
+    if count == 0:
+        return sec, nanosec, frame[:-1].decode('utf-8', errors='replace'), np.zeros((0, 7))
+    offset += -offset % 8
+    end = offset + 56 * count
+    if end > len(body):
+        raise CdrError(f'truncated PoseArray: {count} poses need {end} bytes, {len(body)} given')
+    poses = np.frombuffer(body, dtype='<f8', count=7 * count, offset=offset).reshape(count, 7)
+    return sec, nanosec, frame[:-1].decode('utf-8', errors='replace'), poses

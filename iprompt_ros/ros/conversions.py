@@ -30,19 +30,23 @@ class DetectionError(IPrompError):
     """A detection message cannot be turned into a scene; the message says why."""
 
 
-def poses_to_arrays(poses: Sequence[Pose], label: str) -> tuple[np.ndarray, np.ndarray]:
-    """Centres (n, 3) and stem directions u_stem (n, 3) of ``poses``.
+def pose_values(poses: Sequence[Pose]) -> np.ndarray:
+    """[x, y, z, qx, qy, qz, qw] of each pose, shape (n, 7)."""
+    values = np.empty((len(poses), 7))
+    for i, pose in enumerate(poses):
+        p, q = pose.position, pose.orientation
+        values[i] = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+    return values
+
+
+def poses_to_arrays(values: np.ndarray, label: str) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (n, 3) and stem directions u_stem (n, 3) of poses given as ``values (n, 7)``.
 
     Raises
     ------
     DetectionError
         A coordinate is NaN or infinite, or a quaternion is zero or far from unit length.
     """
-    n = len(poses)
-    values = np.empty((n, 7))
-    for i, pose in enumerate(poses):
-        p, q = pose.position, pose.orientation
-        values[i] = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
     bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
     if bad.size:
         i = int(bad[0])
@@ -60,30 +64,39 @@ def poses_to_arrays(poses: Sequence[Pose], label: str) -> tuple[np.ndarray, np.n
     return values[:, :3], directions
 
 
-def scene_from_detections(ripe: PoseArray, unripe: PoseArray, frame_id: str, table_top_z: float,
-                          max_fruits: int) -> Scene:
-    """A scene from the ripe and unripe detection arrays; ids are ``ripe_<i>`` and ``unripe_<i>``.
+def scene_from_arrays(ripe_frame: str, ripe: np.ndarray, unripe_frame: str, unripe: np.ndarray, frame_id: str,
+                      table_top_z: float, max_fruits: int) -> Scene:
+    """A scene from ripe and unripe poses ``(n, 7)`` and their frames; ids ``ripe_<i>``, ``unripe_<i>``.
 
     Raises
     ------
     DetectionError, SceneError
         Wrong frame, too many or no poses, bad values, stems that never reach the table top.
     """
-    for label, message in (('ripe', ripe), ('unripe', unripe)):
-        if message.header.frame_id != frame_id:
-            raise DetectionError(f'{label} detections are in frame {message.header.frame_id!r}, '
-                                 f'expected {frame_id!r}')
-    total = len(ripe.poses) + len(unripe.poses)
+    for label, frame in (('ripe', ripe_frame), ('unripe', unripe_frame)):
+        if frame != frame_id:
+            raise DetectionError(f'{label} detections are in frame {frame!r}, expected {frame_id!r}')
+    total = len(ripe) + len(unripe)
     if total > max_fruits:
         raise DetectionError(f'{total} detections exceed max_fruits = {max_fruits}')
     if total == 0:
         raise DetectionError('no detections: both pose arrays are empty')
-    ripe_positions, ripe_directions = poses_to_arrays(ripe.poses, 'ripe')
-    unripe_positions, unripe_directions = poses_to_arrays(unripe.poses, 'unripe')
-    ids = [f'ripe_{i}' for i in range(len(ripe.poses))] + [f'unripe_{i}' for i in range(len(unripe.poses))]
+    ripe_positions, ripe_directions = poses_to_arrays(ripe, 'ripe')
+    unripe_positions, unripe_directions = poses_to_arrays(unripe, 'unripe')
+    ids = [f'ripe_{i}' for i in range(len(ripe))] + [f'unripe_{i}' for i in range(len(unripe))]
     return Scene.from_detections(np.concatenate([ripe_positions, unripe_positions]),
                                  np.concatenate([ripe_directions, unripe_directions]),
-                                 np.arange(total) < len(ripe.poses), table_top_z, ids=ids, frame_id=frame_id)
+                                 np.arange(total) < len(ripe), table_top_z, ids=ids, frame_id=frame_id)
+
+
+def scene_from_detections(ripe: PoseArray, unripe: PoseArray, frame_id: str, table_top_z: float,
+                          max_fruits: int) -> Scene:
+    """:func:`scene_from_arrays` for PoseArray messages."""
+    total = len(ripe.poses) + len(unripe.poses)
+    if total > max_fruits:
+        raise DetectionError(f'{total} detections exceed max_fruits = {max_fruits}')
+    return scene_from_arrays(ripe.header.frame_id, pose_values(ripe.poses), unripe.header.frame_id,
+                             pose_values(unripe.poses), frame_id, table_top_z, max_fruits)
 
 
 def pose(position: Iterable[float], stem_direction: Iterable[float]) -> Pose:
