@@ -10,6 +10,7 @@ the end of that header. ``test/test_cdr.py`` checks the bytes against rclpy's ow
 from __future__ import annotations
 
 import struct
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -50,7 +51,8 @@ class _Writer:
         return ENCAPSULATION + b''.join(self.parts)
 
 
-def _point_layout(phase: int, counts: Sequence[int]) -> np.dtype:
+@lru_cache(maxsize=64)
+def _point_layout(phase: int, counts: tuple[int, ...]) -> np.dtype:
     """Structured dtype of one JointTrajectoryPoint starting ``phase`` bytes past an 8-byte boundary:
     for each of positions, velocities, accelerations, effort a uint32 count, padding to 8 and that many
     doubles; then time_from_start (int32 sec, uint32 nanosec)."""
@@ -99,7 +101,7 @@ def encode_joint_trajectory(stamp_sec: int, stamp_nanosec: int, frame_id: str, j
     empty = np.zeros((n, 0))
     columns = [np.asarray(c, dtype=float).reshape(n, len(joint_names)) if c is not None else empty
                for c in (positions, velocities, accelerations, None)]
-    counts = [c.shape[1] for c in columns]
+    counts = tuple(c.shape[1] for c in columns)
     w = _Writer()
     w.raw(struct.pack('<iI', int(stamp_sec), int(stamp_nanosec)), 4)
     w.string(frame_id)
