@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test bench evaluate clean
 
 setup:
 	@mkdir -p log && bash scripts/setup.sh
@@ -15,6 +15,9 @@ test: setup
 
 bench: setup
 	@$(PY) bench/plan_bench.py
+
+evaluate: setup
+	@$(PY) -m iprompt_ros.tools.evaluate --random 50 --seed 0
 
 clean:
 	rm -rf build install log .venv

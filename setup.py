@@ -39,6 +39,9 @@ setup(
             'harvester_sim_node = iprompt_ros.nodes.harvester_sim_node:main',
             'run_recorder_node = iprompt_ros.nodes.run_recorder_node:main',
             'iprompt-bag = iprompt_ros.tools.bag:main',
+            'iprompt-replay = iprompt_ros.tools.replay:main',
+            'iprompt-report = iprompt_ros.tools.report:main',
+            'iprompt-evaluate = iprompt_ros.tools.evaluate:main',
         ],
     },
 )

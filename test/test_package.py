@@ -11,7 +11,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / 'install' / 'iprompt_ros'
-EXECUTABLES = ['iprompt-plan', 'iprompt-demo']
+EXECUTABLES = ['iprompt-plan', 'iprompt-demo', 'iprompt-bag', 'iprompt-replay', 'iprompt-report', 'iprompt-evaluate',
+               'planner_node', 'harvester_sim_node', 'run_recorder_node']
 
 
 def test_package_xml_declares_its_dependencies():

@@ -297,9 +297,13 @@ class PlannerNode(Node):
         result = future.result().result
         plan = self._active
         ok = result.error_code == FollowJointTrajectory.Result.SUCCESSFUL
-        log = self.get_logger().info if ok else self.get_logger().error
-        log(f'pick of {plan.target_id}: {ERROR_NAMES.get(result.error_code, result.error_code)} '
-            f'{result.error_string}'.rstrip())
+        text = f'pick of {plan.target_id}: {ERROR_NAMES.get(result.error_code, result.error_code)} ' \
+               f'{result.error_string}'.rstrip()
+        # One call site per severity: rclpy refuses a logging line that changes its severity.
+        if ok:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().error(text)
         self._finish(ok)
 
     def _finish(self, ok: bool) -> None:
@@ -325,6 +329,10 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy may fail to take a message while the context shuts down under it: only then ignore it.
+        if rclpy.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -106,7 +106,7 @@ class RunRecorderNode(Node):
         self._declare('metadata_period', 5.0, 'How often metadata.yaml is rewritten while recording (s); '
                       '0: at start and stop only', 0.0, 3600.0)
         self._declare('compression', 'none', f'Chunk compression, one of {list(COMPRESSIONS)}')
-        self._declare('queue_depth', 100, 'History depth of each subscription', 1, 100_000)
+        self._declare('queue_depth', 1000, 'History depth of each subscription', 1, 100_000)
 
         value = self._value
         compression = value('compression').lower()

@@ -119,6 +119,14 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
             executor.spin_once(timeout_sec=0.05)
         return condition()
 
+    if output is not None:
+        # Record from the first pick on: wait until the recorder listens to what the table is made of.
+        # subscribers expected with the recorder: planner + recorder, recorder, this node + recorder ...
+        watched = {'/fruits/ripe': 2, '/planned_trajectory': 1, '/joint_states': 2, '/planner_node/plan_report': 2,
+                   '/harvester_sim_node/pick_report': 2}
+        if not wait(lambda: all(node.count_subscribers(t) >= n for t, n in watched.items()), 30.0):
+            print('warning: the recorder did not subscribe to every topic in time', flush=True)
+
     def call(service_type, name: str, request, seconds: float = 30.0):
         client = node.create_client(service_type, name)
         if not client.wait_for_service(timeout_sec=seconds):
@@ -170,6 +178,12 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+        # The recorder last, and a moment after the others: it takes in what is still on its way.
+        recorder = processes.children[2:]
+        processes.children = processes.children[:2]
+        processes.stop()
+        time.sleep(0.5)
+        processes.children = recorder
         processes.stop()
     return rows
 

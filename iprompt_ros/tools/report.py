@@ -1,0 +1,513 @@
+"""``iprompt-report BAG [--plots DIR] [--json]``: Table I of every pick of a recorded run, and Fig. 7's plots.
+
+Table
+-----
+From the recorded ``harvester_sim_node/pick_report`` of each pick: whether the target was picked, and for
+the target and every neighbour that was pushed or reached, Table I's minimum and maximum horizontal
+distance between the gripper and the fruit while the gripper was at the fruit's altitude, and the contact
+flag (0 < d_min <= r_f_max + r_g_max). A neighbour's push (v1 = along the row, v2 = across it, and its
+sign) comes from the plan report of the executed plan (the last plan made before the pick started, see
+:func:`iprompt_ros.replay.picks`), which also gives the plan time; the execution time is the pick's
+``duration_s``. ``-``: not in the bag. Printed as one Markdown table (``--json``: the same data, exact).
+
+Plots (``--plots DIR``, one PNG per pick, like the paper's Fig. 7 d-i)
+-------------------------------------------------------------------
+(a) the planned I-ProMP: mean path, +-2 sigma tube, via-points, pushed poses and their stems, with the
+fruits the plan was made on; from the recorded ``planned_path`` markers of the executed plan, else
+re-planned from the recorded detections; (b) the executed gripper path (forward kinematics of the
+recorded ``joint_states``) and every fruit's path (the recorded ground-truth detections); each as side
+(x-z), front (y-z) and top (x-y) views in the arm base frame; (c) the joint tracking error over the pick
+(the FollowJointTrajectory feedback's ``error``, else the executed trajectory minus ``joint_states``).
+
+Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, no pick reports) are one line on
+stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from iprompt_ros.errors import IPrompError
+from iprompt_ros.recording.bag import BagError
+from iprompt_ros.replay import (Pick, ReplanSettings, ReplayError, Recording, detection_pair,
+                                load_recording, match_by_stamp, open_bag, picks, plan_records, stamp_ns)
+
+PROG = 'iprompt-report'
+TABLE_ROLES = ('pick_report', 'plan_report', 'ripe', 'unripe')
+PLOT_ROLES = TABLE_ROLES + ('path', 'trajectory', 'joint_states', 'feedback')
+
+HEADER = ('| pick | target | picked | fruit | role | pushed | at its altitude | d_min cm | d_max cm | contact '
+          '| plan ms | execution s |')
+RULE = '|---|---|---|---|---|---|---|---|---|---|---|---|'
+
+
+# -------------------------------------------------------------------------------------------- table
+
+def _cm(value: float) -> str:
+    return '-' if not math.isfinite(value) else f'{value * 100:.2f}'
+
+
+def _fixed(value: float, scale: float = 1.0) -> str:
+    return '-' if not math.isfinite(value) else f'{value * scale:.2f}'
+
+
+def fruit_rows(pick: Pick) -> list[dict[str, Any]]:
+    """The target, then every neighbour pushed or reached, with its push (``v1+``) or ``''``."""
+    pushed = {p.fruit_id: p.direction for p in pick.pushes if p.fruit_id is not None}
+    rows = []
+    ordered = sorted(pick.fruits, key=lambda f: f.role != 'target')
+    for fruit in ordered:
+        if fruit.role != 'target' and not (fruit.reached or fruit.fruit_id in pushed):
+            continue
+        rows.append({'fruit': fruit.fruit_id, 'role': fruit.role, 'pushed': pushed.get(fruit.fruit_id, ''),
+                     'reached': fruit.reached, 'd_min': fruit.d_min, 'd_max': fruit.d_max,
+                     'contact': fruit.contact, 'max_displacement_m': fruit.max_displacement_m,
+                     'values': fruit.values})
+    for push in pick.pushes:                       # pushes the bag cannot name by fruit id
+        if push.fruit_id is None:
+            rows.append({'fruit': f'{push.detection_id} (detection)', 'role': 'neighbour',
+                         'pushed': push.direction, 'reached': None, 'd_min': math.nan, 'd_max': math.nan,
+                         'contact': None, 'max_displacement_m': math.nan, 'values': {}})
+    return rows
+
+
+def _flag(value: bool | None) -> str:
+    return '-' if value is None else ('yes' if value else 'no')
+
+
+def table(found: Sequence[Pick]) -> str:
+    """Table I of every pick as Markdown: one row per fruit, the pick's figures on its first row."""
+    lines = [HEADER, RULE]
+    for pick in found:
+        picked = 'yes' if pick.success else f'NO ({pick.outcome or "?"})'
+        plan_ms = _fixed(pick.plan.plan_time_s, 1e3) if pick.plan is not None else '-'
+        for k, row in enumerate(fruit_rows(pick)):
+            first = k == 0
+            lines.append('| ' + ' | '.join([
+                str(pick.number), pick.target if first else '', picked if first else '', row['fruit'], row['role'],
+                row['pushed'] or '-', _flag(row['reached']), _cm(row['d_min']), _cm(row['d_max']),
+                _flag(row['contact']), plan_ms if first else '', _fixed(pick.duration_s) if first else '']) + ' |')
+    return '\n'.join(lines)
+
+
+def summary(found: Sequence[Pick]) -> str:
+    picked = sum(p.success for p in found)
+    plan_ms = [p.plan.plan_time_s * 1e3 for p in found if p.plan is not None and math.isfinite(p.plan.plan_time_s)]
+    execution = [p.duration_s for p in found if math.isfinite(p.duration_s)]
+    parts = [f'{picked} of {len(found)} pick(s) succeeded']
+    if plan_ms:
+        parts.append(f'plan time mean {np.mean(plan_ms):.2f} ms')
+    if execution:
+        parts.append(f'execution mean {np.mean(execution):.2f} s')
+    missing = sum(p.plan is None for p in found)
+    if missing:
+        parts.append(f'{missing} pick(s) without their plan report in the bag')
+    return '; '.join(parts)
+
+
+def as_json(found: Sequence[Pick]) -> list[dict[str, Any]]:
+    """Every pick with the recorded values as published (strings) and the parsed numbers."""
+    def number(value: float) -> float | None:
+        return value if math.isfinite(value) else None
+
+    data = []
+    for pick in found:
+        plan = pick.plan
+        data.append({
+            'pick': pick.number, 'target': pick.target, 'success': pick.success, 'outcome': pick.outcome,
+            'start_time': number(pick.start_time), 'execution_s': number(pick.duration_s),
+            'summary': pick.summary,
+            'plan': None if plan is None else {
+                'number': plan.number, 'stamp_ns': plan.stamp_ns, 'target_detection': plan.target,
+                'plan_time_s': number(plan.plan_time_s), 'plan_time_ms': number(plan.plan_time_s * 1e3),
+                'pushes': [{'detection': p.detection_id, 'fruit': p.fruit_id, 'direction': p.direction}
+                           for p in pick.pushes]},
+            'fruits': [{key: (number(v) if isinstance(v, float) else v) for key, v in row.items()}
+                       for row in fruit_rows(pick)],
+        })
+    return data
+
+
+# -------------------------------------------------------------------------------------------- plots
+
+@dataclass
+class PlannedPath:
+    """What Fig. 7 d-f draws of a plan (arm base frame, m): mean path (n, 3), tube ellipsoid centres
+    (k, 3) and full extents (k, 3) (4 sigma: +-2 sigma), via-points (m, 3), pushed poses (p, 3), stems
+    (p, 2, 3) root -> pushed pose, and where it came from."""
+
+    mean: np.ndarray
+    tube_centres: np.ndarray
+    tube_sizes: np.ndarray
+    via_points: np.ndarray
+    pushed: np.ndarray
+    stems: np.ndarray
+    source: str
+
+
+def _points(marker: Any) -> np.ndarray:
+    return np.array([[p.x, p.y, p.z] for p in marker.points], dtype=float).reshape(-1, 3)
+
+
+def path_from_markers(markers: Any) -> PlannedPath:
+    """PlannedPath of a recorded ``planned_path`` MarkerArray (iprompt_ros.ros.conversions.path_markers)."""
+    by_ns: dict[str, list[Any]] = {}
+    for marker in markers.markers:
+        by_ns.setdefault(marker.ns, []).append(marker)
+
+    def first(ns: str) -> np.ndarray:
+        return _points(by_ns[ns][0]) if ns in by_ns else np.zeros((0, 3))
+
+    tube = by_ns.get('tube_2sigma', [])
+    centres = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in tube]).reshape(-1, 3)
+    sizes = np.array([[m.scale.x, m.scale.y, m.scale.z] for m in tube]).reshape(-1, 3)
+    stems = first('pushed_stems')
+    return PlannedPath(first('mean_path'), centres, sizes, first('via_points'), first('pushed_poses'),
+                       stems[: len(stems) // 2 * 2].reshape(-1, 2, 3), 'recorded planned_path')
+
+
+def path_from_plan(plan: Any, tube_every: int = 4) -> PlannedPath:
+    """PlannedPath of a re-planned :class:`~iprompt_ros.planner.Plan` (as path_markers draws it)."""
+    sigma = np.sqrt(np.maximum(np.einsum('nii->ni', plan.covariances), 0.0))
+    index = np.arange(0, len(plan.positions), tube_every)
+    pushed = np.array([p.pushed_position for p in plan.pushes]).reshape(-1, 3)
+    stems = np.array([[p.root, p.pushed_position] for p in plan.pushes]).reshape(-1, 2, 3)
+    return PlannedPath(plan.positions, plan.positions[index], np.maximum(4.0 * sigma[index], 1e-4),
+                       plan.via_points, pushed, stems, 're-planned from the recorded detections')
+
+
+@dataclass
+class Track:
+    """A fruit's recorded path: times (s, simulation) and centres (n, 3)."""
+
+    fruit_id: str
+    ripe: bool
+    times: np.ndarray
+    positions: np.ndarray
+
+
+def _poses(message: Any) -> np.ndarray:
+    return np.array([[p.position.x, p.position.y, p.position.z] for p in message.poses]).reshape(-1, 3)
+
+
+def fruit_tracks(recording: Recording, pick: Pick, start_ns: int, end_ns: int, gate: float = 0.05) -> list[Track]:
+    """Every detected fruit's path between ``start_ns`` and ``end_ns`` (detections' header stamps).
+
+    The first detection pair in the window names its fruits as the pick report does (by the simulation's
+    order, :func:`iprompt_ros.replay.fruit_ids`; detection ids when that fails); later pairs are associated
+    greedily, nearest first, with the last position of a track of the same ripeness within ``gate`` m.
+    """
+    from iprompt_ros.replay import fruit_ids
+
+    unripe = recording.by_stamp('unripe')
+    pairs = [(m, unripe[m.stamp_ns][-1]) for m in recording['ripe']
+             if start_ns <= m.stamp_ns <= end_ns and m.stamp_ns in unripe]
+    if not pairs:
+        return []
+    first_ripe, first_unripe = pairs[0]
+    names = fruit_ids(first_ripe.message, first_unripe.message, pick.fruits) or {}
+    tracks: list[dict[str, Any]] = []
+    for kind, message in (('ripe', first_ripe.message), ('unripe', first_unripe.message)):
+        for i, position in enumerate(_poses(message)):
+            detection = f'{kind}_{i}'
+            tracks.append({'id': names.get(detection, detection), 'ripe': kind == 'ripe',
+                           'times': [], 'positions': [], 'last': position})
+    for ripe, unripe_message in pairs:
+        t = ripe.stamp_ns * 1e-9
+        for is_ripe, message in ((True, ripe.message), (False, unripe_message.message)):
+            candidates = [k for k, track in enumerate(tracks) if track['ripe'] == is_ripe]
+            found = _poses(message)
+            if not candidates or not len(found):
+                continue
+            last = np.array([tracks[k]['last'] for k in candidates])
+            distances = np.linalg.norm(last[:, None, :] - found[None, :, :], axis=2)
+            used_tracks: set[int] = set()
+            used_detections: set[int] = set()
+            for flat in np.argsort(distances, axis=None):
+                a, b = (int(v) for v in np.unravel_index(flat, distances.shape))
+                if distances[a, b] > gate:
+                    break
+                if a in used_tracks or b in used_detections:
+                    continue
+                used_tracks.add(a)
+                used_detections.add(b)
+                track = tracks[candidates[a]]
+                track['times'].append(t)
+                track['positions'].append(found[b])
+                track['last'] = found[b]
+    return [Track(tr['id'], tr['ripe'], np.array(tr['times']), np.array(tr['positions']).reshape(-1, 3))
+            for tr in tracks if tr['times']]
+
+
+def _joint_order(names: Sequence[str], wanted: Sequence[str]) -> list[int] | None:
+    names = list(names)
+    return [names.index(n) for n in wanted] if all(n in names for n in wanted) else None
+
+
+def executed_path(recording: Recording, joint_names: Sequence[str], kinematics: Any, start_ns: int,
+                  end_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times (s), joint positions (n, 3) and gripper positions (n, 3) of the recorded joint_states."""
+    times, joints = [], []
+    for state in recording['joint_states']:
+        if not start_ns <= state.stamp_ns <= end_ns:
+            continue
+        order = _joint_order(state.message.name, joint_names)
+        if order is None or len(state.message.position) < len(state.message.name):
+            continue
+        times.append(state.stamp_ns * 1e-9)
+        joints.append([state.message.position[i] for i in order])
+    if not times:
+        return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
+    q = np.array(joints, dtype=float)
+    return np.array(times), q, kinematics.forward(q)
+
+
+def tracking_error(recording: Recording, pick: Pick, joint_names: Sequence[str], start_ns: int, end_ns: int,
+                   joints: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, str]:
+    """Times (s), error desired - actual (n, 3) and its source, over the pick."""
+    times, errors = [], []
+    for feedback in recording['feedback']:
+        message = feedback.message.feedback
+        t = stamp_ns(message.header.stamp)
+        if not start_ns <= t <= end_ns:
+            continue
+        order = _joint_order(message.joint_names, joint_names)
+        if order is None or len(message.error.positions) != len(message.joint_names):
+            continue
+        times.append(t * 1e-9)
+        errors.append([message.error.positions[i] for i in order])
+    if times:
+        return np.array(times), np.array(errors), 'FollowJointTrajectory feedback (desired - actual)'
+    trajectory = None
+    if pick.plan is not None:
+        trajectory = match_by_stamp(plan_records(recording), recording['trajectory']).get(pick.plan.number)
+    state_times, q = joints
+    if trajectory is None or not len(state_times):
+        return np.zeros(0), np.zeros((0, 3)), ''
+    message = trajectory.message
+    order = _joint_order(message.joint_names, joint_names)
+    if order is None or not message.points:
+        return np.zeros(0), np.zeros((0, 3)), ''
+    t_plan = np.array([stamp_ns(p.time_from_start) * 1e-9 for p in message.points])
+    q_plan = np.array([[p.positions[i] for i in order] for p in message.points])
+    since = state_times - pick.start_time
+    desired = np.stack([np.interp(since, t_plan, q_plan[:, j]) for j in range(q_plan.shape[1])], axis=1)
+    return state_times, desired - q, 'planned trajectory (linear between points) - joint_states'
+
+
+def planned_path(recording: Recording, pick: Pick, settings: ReplanSettings) -> PlannedPath | None:
+    """The executed plan's path: its recorded markers, else a re-plan of its detections, else None."""
+    if pick.plan is None:
+        return None
+    candidates = [m for m in recording['path'] if m.message.markers
+                  and stamp_ns(m.message.markers[-1].header.stamp) == pick.plan.stamp_ns]
+    if candidates:
+        return path_from_markers(candidates[-1].message)
+    pair = detection_pair(recording, pick.plan)
+    if pair is None or pick.plan.start is None:
+        return None
+    from iprompt_ros.planner import IProMPPlanner
+    from iprompt_ros.replay import plan_again
+    try:
+        return path_from_plan(plan_again(pick.plan, pair[0].message, pair[1].message, settings,
+                                         IProMPPlanner(settings.params)))
+    except IPrompError:
+        return None
+
+
+VIEWS = (('x', 'z', 0, 2, 'side'), ('y', 'z', 1, 2, 'front'), ('x', 'y', 0, 1, 'top'))
+
+
+def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: Path) -> Path:
+    """Write the Fig. 7-like PNG of one pick; returns its path."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Ellipse
+
+    from iprompt_ros.kinematics import ScaraKinematics
+
+    params = settings.params
+    joint_names = list(params.arm.joint_names)
+    start_ns = int(round(pick.start_time * 1e9)) if math.isfinite(pick.start_time) else pick.end_ns
+    end_ns = pick.end_ns
+    planned = planned_path(recording, pick, settings)
+    detections = detection_pair(recording, pick.plan) if pick.plan is not None else None
+    state_times, q, gripper = executed_path(recording, joint_names, ScaraKinematics(params.arm), start_ns, end_ns)
+    tracks = fruit_tracks(recording, pick, start_ns, end_ns)
+    error_times, errors, error_source = tracking_error(recording, pick, joint_names, start_ns, end_ns,
+                                                       (state_times, q))
+    radius = params.gripper.fruit_radius_max
+
+    figure = plt.figure(figsize=(16, 13))
+    grid = figure.add_gridspec(3, 3, left=0.05, right=0.98, bottom=0.05, top=0.93, wspace=0.22, hspace=0.3)
+    picked = 'picked' if pick.success else f'not picked ({pick.outcome})'
+    plan_ms = f'{pick.plan.plan_time_s * 1e3:.2f} ms' if pick.plan is not None else 'not recorded'
+    figure.suptitle(f'pick {pick.number}: {pick.target}, {picked}; plan {plan_ms}, execution '
+                    f'{pick.duration_s:.2f} s', fontsize=14)
+    names = pick.fruit_ids or {}
+
+    def fruits_at_plan(axis, a: int, b: int) -> None:
+        if detections is None:
+            return
+        for kind, message in (('ripe', detections[0].message), ('unripe', detections[1].message)):
+            for i, centre in enumerate(_poses(message)):
+                colour = 'tab:red' if kind == 'ripe' else 'tab:olive'
+                axis.add_patch(Circle((centre[a], centre[b]), radius, color=colour, alpha=0.35, lw=0))
+                axis.annotate(names.get(f'{kind}_{i}', f'{kind}_{i}'), (centre[a], centre[b]), fontsize=8,
+                              ha='center', va='center')
+
+    at_plan = [] if detections is None else [_poses(detections[0].message), _poses(detections[1].message)]
+    planned_extent = at_plan + ([] if planned is None else
+                                [planned.mean, planned.via_points, planned.pushed, planned.stems.reshape(-1, 3)])
+    executed_extent = [gripper] + [t.positions for t in tracks]
+    for column, (xa, ya, a, b, view) in enumerate(VIEWS):
+        axis = figure.add_subplot(grid[0, column])
+        axis.set_title(f'(a) planned I-ProMP, {view} view')
+        fruits_at_plan(axis, a, b)
+        if planned is not None:
+            for centre, size in zip(planned.tube_centres, planned.tube_sizes):
+                axis.add_patch(Ellipse((centre[a], centre[b]), size[a], size[b], fill=False, ec='tab:blue',
+                                       alpha=0.3, lw=0.7))
+            axis.plot(planned.mean[:, a], planned.mean[:, b], color='tab:blue', lw=1.8, label='mean path')
+            axis.plot([], [], color='tab:blue', alpha=0.3, lw=0.7, label='+-2 sigma (ellipses)')
+            axis.plot(planned.via_points[:, a], planned.via_points[:, b], 'o', color='orange', ms=5,
+                      label='via-points')
+            for k, (root, pushed) in enumerate(planned.stems):
+                axis.plot([root[a], pushed[a]], [root[b], pushed[b]], color='tab:green', lw=1.2,
+                          label='pushed stem' if k == 0 else None)
+            if len(planned.pushed):
+                axis.plot(planned.pushed[:, a], planned.pushed[:, b], 'o', mfc='none', mec='tab:green', ms=12,
+                          label='pushed pose')
+        else:
+            axis.text(0.5, 0.5, 'no planned path in the bag', transform=axis.transAxes, ha='center')
+        _finish_axis(axis, xa, ya, column == 0, planned_extent, a, b)
+
+        axis = figure.add_subplot(grid[1, column])
+        axis.set_title(f'(b) executed, {view} view')
+        for track in tracks:
+            colour = 'tab:red' if track.ripe else 'tab:olive'
+            axis.plot(track.positions[:, a], track.positions[:, b], color=colour, lw=1.5)
+            axis.add_patch(Circle((track.positions[0, a], track.positions[0, b]), radius, color=colour,
+                                  alpha=0.25, lw=0))
+            axis.annotate(track.fruit_id, (track.positions[0, a], track.positions[0, b]), fontsize=8,
+                          ha='center', va='center')
+        if len(gripper):
+            axis.plot(gripper[:, a], gripper[:, b], color='black', lw=1.5, label='gripper (FK of joint_states)')
+            axis.plot(gripper[0, a], gripper[0, b], 'k>', ms=6)
+        if planned is not None:
+            axis.plot(planned.mean[:, a], planned.mean[:, b], color='tab:blue', lw=1, ls='--', label='planned mean')
+        axis.plot([], [], color='tab:red', label='ripe fruit path')
+        axis.plot([], [], color='tab:olive', label='unripe fruit path')
+        if not len(gripper) and not tracks:
+            axis.text(0.5, 0.5, 'no joint_states or detections in the bag', transform=axis.transAxes,
+                      ha='center')
+        _finish_axis(axis, xa, ya, column == 0, executed_extent, a, b)
+
+    for column, (selected, unit, scale, label) in enumerate(
+            (([1, 2], 'mrad', 1e3, 'revolute joints'), ([0], 'mm', 1e3, 'prismatic joint'))):
+        axis = figure.add_subplot(grid[2, 0:2] if column == 0 else grid[2, 2])
+        axis.set_title(f'(c) tracking error, {label}')
+        if len(error_times):
+            since = error_times - pick.start_time
+            for j in selected:
+                axis.plot(since, errors[:, j] * scale, lw=1.2, label=joint_names[j])
+            axis.legend(fontsize=8, title=error_source, title_fontsize=7)
+        else:
+            axis.text(0.5, 0.5, 'no feedback or joint_states in the bag', transform=axis.transAxes,
+                      ha='center')
+        axis.axhline(0.0, color='grey', lw=0.5)
+        axis.set_xlabel('time since the pick started (s)')
+        axis.set_ylabel(f'desired - actual ({unit})')
+        axis.grid(alpha=0.3)
+    if planned is not None:
+        figure.text(0.01, 0.005, f'(a) from the {planned.source}', fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
+    return path
+
+
+def _finish_axis(axis: Any, xa: str, ya: str, legend: bool, points: Sequence[np.ndarray] = (),
+                 a: int = 0, b: int = 2, margin: float = 0.03) -> None:
+    """Labels, equal scales and limits around ``points`` (the +-2 sigma tube may reach far beyond the
+    cluster; it is clipped rather than let shrink the fruits to dots)."""
+    axis.set_xlabel(f'{xa} (m)')
+    axis.set_ylabel(f'{ya} (m)')
+    every = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 3) for p in points] or [np.zeros((0, 3))])
+    every = every[np.isfinite(every).all(axis=1)]
+    if len(every):
+        low, high = every.min(axis=0), every.max(axis=0)
+        half = 0.5 * max(high[a] - low[a], high[b] - low[b]) + margin
+        centre = 0.5 * (low + high)
+        axis.set_xlim(centre[a] - half, centre[a] + half)
+        axis.set_ylim(centre[b] - half, centre[b] + half)
+    axis.set_aspect('equal', adjustable='box')
+    axis.grid(alpha=0.3)
+    if legend and axis.get_legend_handles_labels()[0]:
+        axis.legend(fontsize=7, loc='best')
+
+
+def _safe(text: str) -> str:
+    return ''.join(c if c.isalnum() or c in '-_' else '_' for c in text) or 'pick'
+
+
+# --------------------------------------------------------------------------------------------- main
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0],
+                                     epilog='Exit status: 0 done, 2 bad input.')
+    parser.add_argument('bag', help='bag directory or .mcap file')
+    parser.add_argument('--plots', type=Path, metavar='DIR', help='write one PNG per pick into DIR')
+    parser.add_argument('--json', action='store_true', help='print the picks as JSON instead of the table')
+    parser.add_argument('--params', help='planner parameter file for the kinematics and re-plans '
+                        '(default: the bundled config/planner.yaml)')
+    args = parser.parse_args(argv)
+    try:
+        settings = ReplanSettings.load(args.params)
+        info = open_bag(args.bag)
+        recording = load_recording(args.bag, PLOT_ROLES if args.plots else TABLE_ROLES, info)
+        for warning in recording.warnings:
+            print(f'{PROG}: warning: {warning}', file=sys.stderr)
+        recording.require('pick_report', purpose='the report')
+        found = picks(recording)
+        if not found:
+            raise ReplayError(f'{info.directory}: its pick reports hold no pick')
+        if args.json:
+            json.dump(as_json(found), sys.stdout, indent=1)
+            sys.stdout.write('\n')
+        else:
+            print(f'{info.directory}: {len(found)} pick(s)\n')
+            print(table(found))
+            print(f'\n{summary(found)}')
+        if args.plots:
+            try:
+                import matplotlib  # noqa: F401 - only to say clearly that it is missing
+            except ImportError:
+                raise ReplayError('--plots needs matplotlib (pip install matplotlib)') from None
+            for pick in found:
+                written = plot_pick(recording, pick, settings,
+                                    args.plots / f'pick_{pick.number:02d}_{_safe(pick.target)}.png')
+                print(f'wrote {written}', file=sys.stderr if args.json else sys.stdout)
+    except (ReplayError, BagError, IPrompError) as exc:
+        print(f'{PROG}: {exc}', file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f'{PROG}: {getattr(exc, "filename", None) or args.bag}: {exc.strerror or exc}', file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001 - a command line prints one line, never a traceback
+        print(f'{PROG}: {args.bag}: unexpected {type(exc).__name__}: {exc}', file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,189 @@
+"""iprompt-evaluate: the three modes over ROS (simulation, planner and recorder processes), its tables, and its
+behaviour when a node dies or the set-up is wrong."""
+
+import csv
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from iprompt_ros.recording.bag import bag_info
+from iprompt_ros.tools import evaluate
+from iprompt_ros.tools.evaluate import OCCLUDED, PickRow, judge, summary_table
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _evaluate(args, env, timeout):
+    return subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.evaluate', '--no-progress', *args], env=env,
+                          cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def _rows(path):
+    with path.open(newline='') as stream:
+        return list(csv.DictReader(stream))
+
+
+def test_quick_evaluation_pushing_beats_no_pushing(ros_env, tmp_path):
+    output = tmp_path / 'tmp'
+    run = _evaluate(['--quick', '--output', str(output)], ros_env, timeout=150)    # ~25 s on 2 cores
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert 'Traceback' not in run.stderr
+    rows = _rows(output / 'results.csv')
+    assert set(rows[0]) >= {'scene', 'target', 'mode', 'success', 'clean', 'contact', 'target_displacement_m',
+                            'plan_time_s', 'execution_s', 'others_inside'}
+    scenes = {r['scene'] for r in rows}
+    assert scenes == set(OCCLUDED) | {'random_0', 'random_1'}
+    assert len(rows) == 7 * 3 and {r['mode'] for r in rows} == {'iprompt', 'no_push', 'vertical'}
+    assert not [r for r in rows if r['outcome'] in evaluate.HARNESS_FAILURES], rows
+
+    occluded = [r for r in rows if r['scene'] in OCCLUDED]
+    clean = {mode: sum(r['clean'] == 'true' for r in occluded if r['mode'] == mode) for mode in evaluate.MODES}
+    assert clean['iprompt'] > clean['no_push'], clean
+    assert clean['iprompt'] > clean['vertical'], clean
+    for row in occluded:
+        if row['mode'] == 'iprompt':
+            assert row['pushes'], row                     # the occluders are pushed
+        assert float(row['execution_s']) > 0.5, row
+        assert (row['plan_time_s'] == '') == (row['mode'] == 'vertical'), row
+        if row['clean'] == 'false':
+            assert row['reason'], row                     # why not, in words
+
+    table = (output / 'results.md').read_text()
+    for mode in evaluate.MODES:
+        assert f'| {mode} | 7 |' in run.stdout and f'| {mode} | 7 |' in table
+    assert str(output / 'results.csv') in run.stdout
+    for mode in evaluate.MODES:
+        info = bag_info(output / 'bags' / mode)
+        assert info.message_count > 0
+        assert str(output / 'bags' / mode) in run.stdout
+    assert sorted(p.name for p in (output / 'scenes').glob('*.yaml')) == ['random_0.yaml', 'random_1.yaml']
+
+
+def _children(domain, name):
+    """PIDs of the node processes ``name`` running on ROS domain ``domain`` (this test's own)."""
+    found = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            command = (entry / 'cmdline').read_bytes().split(b'\0')
+            environment = (entry / 'environ').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if f'iprompt_ros.nodes.{name}'.encode() in command and f'ROS_DOMAIN_ID={domain}'.encode() in environment:
+            found.append(int(entry.name))
+    return found
+
+
+def test_a_node_that_dies_fails_one_pick_and_the_run_goes_on(ros_env, ros_domain, tmp_path):
+    output = tmp_path / 'run'
+    scenes = 'c_iv,c_vi,fig7a,fig7b,fig7c,c_i_below'
+    process = subprocess.Popen([sys.executable, '-m', 'iprompt_ros.tools.evaluate', '--no-progress', '--scenes',
+                                scenes, '--random', '0', '--modes', 'vertical', '--output', str(output)],
+                               env=ros_env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        log = output / 'logs' / 'vertical' / 'harvester_sim_node.log'
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (log.is_file() and 'succeeded' in log.read_text()):
+            time.sleep(0.05)
+        pids = _children(ros_domain, 'harvester_sim_node')
+        assert len(pids) == 1, pids
+        os.kill(pids[0], signal.SIGKILL)
+        out, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 3, out + err            # some pick could not be run
+    assert 'Traceback' not in err
+    rows = _rows(output / 'results.csv')
+    assert len(rows) == 6
+    died = [r for r in rows if r['outcome'] == 'node_died']
+    assert len(died) == 1 and 'harvester_sim_node exited with code -9' in died[0]['reason'], rows
+    after = rows[rows.index(died[0]) + 1:]
+    assert after and all(r['outcome'] in ('cut', 'not_detected', 'escaped') for r in after), rows
+    assert (output / 'logs' / 'vertical' / 'harvester_sim_node.2.log').is_file()        # restarted
+    assert _children(ros_domain, 'harvester_sim_node') == [] and _children(ros_domain, 'run_recorder_node') == []
+    assert bag_info(output / 'bags' / 'vertical').message_count > 0
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--scenes', 'no_such_scene'], "unknown scene 'no_such_scene'"),
+    (['--modes', 'iprompt,sideways'], '--modes'),
+    (['--scenes', '', '--random', '0'], 'nothing to evaluate'),
+])
+def test_setup_errors_are_one_line(ros_env, tmp_path, args, message):
+    run = _evaluate([*args, '--output', str(tmp_path / 'out')], ros_env, timeout=60)
+    assert run.returncode == 1
+    assert run.stderr.startswith('iprompt-evaluate: ') and message in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr
+    assert not (tmp_path / 'out').exists()
+
+
+def test_an_existing_output_is_refused(tmp_path):
+    (tmp_path / 'results.csv').write_text('')
+    assert evaluate.main(['--quick', '--output', str(tmp_path), '--no-progress']) == 1
+
+
+def test_clean_and_the_reason_when_not():
+    tolerance = evaluate.KNOCK_TOLERANCE
+    clean = judge(PickRow('s', 'target', 'iprompt', success=True, target_displacement_m=tolerance, outcome='cut'))
+    assert clean.clean and clean.reason == ''
+    knocked = judge(PickRow('s', 'target', 'iprompt', success=True, target_displacement_m=tolerance + 1e-4,
+                            outcome='cut'))
+    assert not knocked.clean and 'knocked 5.1 mm' in knocked.reason
+    inside = judge(PickRow('s', 'target', 'no_push', success=True, target_displacement_m=0.0, others_inside='n1',
+                           outcome='cut'))
+    assert not inside.clean and 'n1 in the funnel' in inside.reason
+    missed = judge(PickRow('s', 'target', 'vertical', outcome='not_detected'))
+    assert not missed.clean and 'not_detected' in missed.reason
+
+
+def test_summary_table_rates_and_percentiles():
+    rows = [PickRow('s', f't{k}', 'iprompt', success=True, contact=k < 3, target_displacement_m=k * 1e-3,
+                    plan_time_s=(k + 1) * 1e-3, execution_s=2.0, outcome='cut') for k in range(10)]
+    rows += [PickRow('s', 't0', 'vertical', outcome='not_detected', execution_s=1.0)]
+    for row in rows:
+        judge(row)
+    lines = summary_table(rows, ['iprompt', 'vertical']).splitlines()
+    cells = [c.strip() for c in lines[2].split('|')[1:-1]]
+    assert cells[:5] == ['iprompt', '10', '100.0 % (10/10)', '60.0 % (6/10)', '30.0 % (3/10)']
+    assert cells[5:] == ['4.5', '9.0', '5.50', '9.91', '2.00']          # mm, mm, ms, ms, s
+    vertical = [c.strip() for c in lines[3].split('|')[1:-1]]
+    assert vertical == ['vertical', '1', '0.0 % (0/1)', '0.0 % (0/1)', '0.0 % (0/1)', '-', '-', '-', '-', '1.00']
+    assert all(math.isnan(r.plan_time_s) for r in rows if r.mode == 'vertical')
+
+
+def test_picks_of_every_ripe_fruit_and_random_scene_files(tmp_path):
+    specs = evaluate.pick_specs(evaluate.load_scenes(['c_iii', 'c_iv']), [7, 8], tmp_path)
+    assert [(s.scene, s.target) for s in specs] == [('c_iii', 'target'), ('c_iii', 'ripe2'), ('c_iv', 'target'),
+                                                    ('random_7', 'target'), ('random_8', 'target')]
+    second = specs[1]
+    assert 'target' not in second.layout and 'ripe2' in second.layout and Path(second.source).is_file()
+    assert specs[0].source == 'c_iii'                    # a bundled scene is loaded by name
+    for spec in specs[3:]:
+        assert Path(spec.source).parent == tmp_path and spec.layout.ripe_ids == ['target']
+
+
+def test_pushes_are_named_by_scene_fruit_also_on_shared_stem_roots():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    scene = evaluate.load_scenes(['c_ii_above'])[0][2]          # C_II: three stems from one root
+    n2 = scene.fruit('n2')
+    pushed = n2.position + [0.02, 0.0, 0.0]
+
+    def status(name, **values):
+        return DiagnosticStatus(hardware_id=name, values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+    report = DiagnosticArray(status=[
+        status('ripe_0', target='ripe_0'),
+        status('unripe_1', action='push', direction='v1', displacement_m=0.02, root=n2.stem_root.tolist(),
+               pushed_position=pushed.tolist()),
+        status('unripe_0', action='leave', reason='clear')])
+    assert evaluate.pushed_fruits(report, scene, 'target') == ['n2:v1']

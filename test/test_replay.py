@@ -1,0 +1,460 @@
+"""iprompt-replay: a recorded run re-planned offline reproduces its trajectories (and a tampered one does
+not); played into the live graph, every message arrives in order with /clock; bad input is one line."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from conftest import ROOT, _free_domain  # noqa: E402
+from iprompt_ros import replay  # noqa: E402
+from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages  # noqa: E402
+from iprompt_ros.ros.cdr import encode_joint_trajectory  # noqa: E402
+from iprompt_ros.tools import replay as tool  # noqa: E402
+
+
+def node_env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1',
+               PYTHONPATH=os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')]).rstrip(os.pathsep))
+    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
+    return env
+
+
+@dataclass
+class Run:
+    """A recorded run and what a subscriber saw of it live, in arrival order: ``('plan', report)``,
+    ``('status', GoalStatusArray)``, ``('pick', report)``."""
+
+    bag: Path
+    events: list[tuple[str, Any]]
+
+    @property
+    def picks(self) -> list[Any]:
+        return [message for kind, message in self.events if kind == 'pick']
+
+
+def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_factor: float = 2.0) -> Run:
+    """What ``iprompt-demo`` does (simulation, planner and recorder processes; every ripe fruit of each scene
+    picked through the action), except that the picking waits until the recorder records every topic.
+
+    The demo starts picking as soon as the simulation answers; its recorder, which subscribes to a topic
+    only once it has discovered a publisher, can then miss the first picks or (at real_time_factor 0, the
+    demo's default) the whole run. At 2x real time the recorder also keeps up with /clock to the end.
+    """
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.context import Context
+    from rclpy.qos import DurabilityPolicy
+
+    from action_msgs.msg import GoalStatusArray
+    from diagnostic_msgs.msg import DiagnosticArray
+    from iprompt_ros.nodes.run_recorder_node import DEFAULT_TOPICS
+    from iprompt_ros.resources import config_path
+    from iprompt_ros.scene import Scene
+
+    domain = _free_domain()
+    env = node_env(domain)
+    python = sys.executable
+    output = work / 'run'
+    commands = {
+        'harvester_sim_node': ['-p', f'scene:={scenes[0]}', '-p', f'real_time_factor:={real_time_factor}'],
+        'planner_node': ['-p', 'use_sim_time:=true'],
+        'run_recorder_node': ['-p', f'output:={output}'],
+    }
+    processes = {}
+    for name, arguments in commands.items():
+        with (work / f'{name}.log').open('w') as log:
+            processes[name] = subprocess.Popen([python, '-m', f'iprompt_ros.nodes.{name}', '--ros-args', *arguments],
+                                               env=env, cwd=work, stdout=log, stderr=subprocess.STDOUT,
+                                               start_new_session=True)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('harvest', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    events: list[tuple[str, Any]] = []
+    latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(DiagnosticArray, '/planner_node/plan_report', lambda m: events.append(('plan', m)),
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report',
+                             lambda m: events.append(('pick', m)), latched)
+    node.create_subscription(GoalStatusArray, '/scara_arm_controller/follow_joint_trajectory/_action/status',
+                             lambda m: events.append(('status', m)), latched)
+    recorder_log = work / 'run_recorder_node.log'
+    wanted = ['/' + t.lstrip('/') for t in DEFAULT_TOPICS]
+
+    def wait(condition, seconds: float, what: str) -> None:
+        deadline = time.monotonic() + seconds
+        while not condition():
+            if time.monotonic() > deadline:
+                logs = '\n'.join(f'--- {p.name}:\n' + p.read_text()[-3000:] for p in work.glob('*.log'))
+                raise AssertionError(f'timed out waiting for {what}\n{logs}')
+            executor.spin_once(timeout_sec=0.02)
+
+    def call(service_type, name: str, request):
+        client = node.create_client(service_type, name)
+        wait(client.service_is_ready, 60, name)
+        future = client.call_async(request)
+        wait(future.done, 60, f'the answer of {name}')
+        return future.result()
+
+    def count(kind: str) -> int:
+        return sum(k == kind for k, _ in events)
+
+    try:
+        wait(lambda: all(f'recording {t} (' in recorder_log.read_text() for t in wanted), 90,
+             'the recorder to record every topic')
+        for name in scenes:
+            value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
+            result = call(SetParameters, '/harvester_sim_node/set_parameters',
+                          SetParameters.Request(parameters=[Parameter(name='scene', value=value)]))
+            assert result.results[0].successful, result.results[0].reason
+            assert call(Trigger, '/harvester_sim_node/reset', Trigger.Request()).success
+            plans = count('plan')
+            wait(lambda: count('plan') >= plans + 2, 60, f'plans on the {name} detections')
+            picks = count('pick')
+            answer = call(Trigger, '/planner_node/pick_all', Trigger.Request())
+            assert answer.success, answer.message
+            ripe = len(Scene.from_yaml(config_path('scenes', f'{name}.yaml')).ripe_ids)
+            wait(lambda: count('pick') >= picks + ripe, 120, f'the picks of {name}')
+        end = time.monotonic() + 1.0                 # the recorder takes in the last messages
+        wait(lambda: time.monotonic() > end, 10, 'the tail')
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+        for process in processes.values():
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGINT)
+        for process in processes.values():
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+    (directory,) = output.iterdir()
+    return Run(directory, events)
+
+
+@pytest.fixture(scope='module')
+def run(tmp_path_factory) -> Run:
+    """One recorded run: C_IV and Fig. 7b picked by the simulation, planner and recorder processes."""
+    with pytest.MonkeyPatch.context() as patch:       # this process's participant stays on this host too
+        patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        return record_run(tmp_path_factory.mktemp('harvest'))
+
+
+@pytest.fixture(scope='module')
+def bag(run) -> Path:
+    return run.bag
+
+
+def copy_bag(source: Path, target: Path, keep=lambda raw: True, change=lambda raw: raw.data) -> Path:
+    """A copy of a bag written with BagWriter, with only the messages ``keep`` accepts, as ``change`` makes them."""
+    info = bag_info(source)
+    with BagWriter(target, flush_period=None, metadata_period=None) as writer:
+        for topic in info.topics:
+            writer.add_topic(topic.name, topic.type, topic.offered_qos_profiles, topic.type_description_hash)
+        for raw in iter_raw_messages(source):
+            if keep(raw):
+                writer.write(raw.topic, change(raw), raw.log_time_ns, raw.publish_time_ns)
+    return target
+
+
+# ------------------------------------------------------------------------------------------ replan
+
+def test_replan_reproduces_every_recorded_trajectory(bag, capsys):
+    assert tool.main(['--replan', str(bag)]) == 0
+    out = capsys.readouterr().out
+    last = out.splitlines()[-1]
+    assert last.endswith(': PASS'), out
+    compared = int(last.split(' re-planned')[0])
+    assert compared >= 1
+    assert 'largest |dq| 0 ' in last and 'largest |dt| 0 s' in last     # bit for bit, same machine
+    assert out.count('  ok') == compared
+
+
+def test_replan_from_the_command_line(bag):
+    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.replay', '--replan', str(bag), '-q'],
+                         capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert run.stdout.splitlines()[-1].endswith('PASS') and '  ok' not in run.stdout
+
+
+def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
+    recording = replay.load_recording(bag, tool.REPLAN_ROLES)
+    results = replay.replan(recording, replay.ReplanSettings.load())
+    checked = next(r for r in results if r.status == 'ok')
+    stamp = checked.plan.stamp_ns
+
+    def change(raw):
+        if raw.topic != '/planned_trajectory':
+            return raw.data
+        message = deserialize_message(raw.data, JointTrajectory)
+        if replay.stamp_ns(message.header.stamp) != stamp:
+            return raw.data
+        positions = [list(p.positions) for p in message.points]
+        positions[len(positions) // 2][1] += 2e-6          # one joint of one point, by 2 microradians
+        return encode_joint_trajectory(
+            message.header.stamp.sec, message.header.stamp.nanosec, message.header.frame_id,
+            list(message.joint_names), [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
+                                        for p in message.points], positions,
+            [list(p.velocities) for p in message.points], [list(p.accelerations) for p in message.points])
+
+    tampered = copy_bag(bag, tmp_path / 'tampered', change=change)
+    assert tool.main(['--replan', str(tampered), '-q']) == 1
+    out = capsys.readouterr().out
+    differing = [line for line in out.splitlines() if line.startswith('plan ') and 'skipped' not in line]
+    # Only the plan(s) of the changed trajectory (two plans made within one /clock tick share a stamp).
+    assert differing and all(f'stamp {replay.stamp_text(stamp)}' in line and '|dq| 2e-06 rad' in line
+                             and '|dt| 0 s  differs: above the tolerance' in line for line in differing), out
+    assert out.splitlines()[-1].endswith(f'FAIL ({len(differing)} plan(s) differ)')
+    assert tool.main(['--replan', str(tampered), '-q', '--tolerance', '1e-5']) == 0      # within a looser one
+    capsys.readouterr()
+
+
+def test_other_parameters_make_other_plans(bag, capsys):
+    assert tool.main(['--replan', str(bag), '-q', '--set', 'sip.pushing=false']) == 1
+    assert 'FAIL' in capsys.readouterr().out.splitlines()[-1]
+
+
+# ------------------------------------------------------------------------------------------ play
+
+class Listener:
+    """Raw subscriptions to a bag's topics (and /clock) spun in a thread of the test process."""
+
+    def __init__(self, context, topics: dict[str, str], clock: bool) -> None:
+        self.node = rclpy.create_node('replay_listener', context=context)
+        self.received: dict[str, list[bytes]] = {name: [] for name in topics}
+        self.clock: list[int] = []
+        qos = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
+        for name, type_name in topics.items():
+            self.node.create_subscription(replay.load_class(type_name), name,
+                                          lambda data, name=name: self.received[name].append(data), qos, raw=True)
+        if clock:
+            self.node.create_subscription(Clock, '/clock', lambda m: self.clock.append(replay.stamp_ns(m.clock)),
+                                          QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        time.sleep(0.3)
+        self._stop = True
+        self._thread.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def test_play_publishes_every_message_in_order_with_clock(bag, ros_env, ros_context):
+    info = bag_info(bag)
+    topics = {t.name: t.type for t in info.topics if t.name != '/clock'}
+    listener = Listener(ros_context, topics, clock=True)
+    try:
+        run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.replay', str(bag), '--rate', '4',
+                              '--clock', '100', '--wait-for-subscribers', '20', '--topics', *topics],
+                             env=ros_env, capture_output=True, text=True, timeout=120)
+    finally:
+        listener.close()
+    assert run.returncode == 0, run.stdout + run.stderr
+    expected: dict[str, list[bytes]] = {name: [] for name in topics}
+    for raw in iter_raw_messages(bag):
+        if raw.topic in expected:
+            expected[raw.topic].append(bytes(raw.data))
+    assert {n: len(v) for n, v in listener.received.items()} == {n: len(v) for n, v in expected.items()}
+    assert listener.received == expected                                  # the same bytes, in order
+    assert f'published {sum(map(len, expected.values()))} message(s)' in run.stdout
+    # /clock: the recorded log times (ns since the epoch), rising, 100 per second over the duration / 4.
+    clock = listener.clock
+    assert len(clock) >= 0.5 * 100 * info.duration_ns / 1e9 / 4
+    assert clock == sorted(clock) and info.start_ns <= clock[0] and clock[-1] <= info.end_ns + 100_000_000
+    assert '--clock: the recorded /clock is not played' not in run.stderr      # /clock was not selected
+
+
+def small_bag(directory: Path, texts: list[str | bytes], extra_type: bool = False) -> Path:
+    """A bag of /chatter std_msgs/String messages 10 ms apart (bytes are written as they are)."""
+    with BagWriter(directory, flush_period=None, metadata_period=None) as writer:
+        writer.add_topic('/chatter', 'std_msgs/msg/String')
+        for k, text in enumerate(texts):
+            data = text if isinstance(text, bytes) else bytes(serialize_message(String(data=text)))
+            writer.write('/chatter', data, 1_000_000_000 + k * 10_000_000)
+        if extra_type:
+            writer.add_topic('/elsewhere', 'nowhere_msgs/msg/Thing', definition=('ros2msg', 'int32 x\n'),
+                             type_hash='')
+            writer.write('/elsewhere', b'\x00\x01\x00\x00\x01\x00\x00\x00', 1_100_000_000)
+    return directory
+
+
+def test_undecodable_messages_are_skipped_and_counted(tmp_path, ros_env, ros_context):
+    source = small_bag(tmp_path / 'small', ['one', b'\x00\x01\x00\x00\xff\xff\xff\x7f', 'three'], extra_type=True)
+    listener = Listener(ros_context, {'/chatter': 'std_msgs/msg/String'}, clock=False)
+    try:
+        run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.replay', str(source),
+                              '--wait-for-subscribers', '20'], env=ros_env, capture_output=True, text=True,
+                             timeout=60)
+    finally:
+        listener.close()
+    assert run.returncode == 1, run.stdout + run.stderr
+    assert [deserialize_message(d, String).data for d in listener.received['/chatter']] == ['one', 'three']
+    warnings = [line for line in run.stderr.splitlines() if 'warning' in line]
+    assert len(warnings) == 2, run.stderr          # no class for /elsewhere; one undecodable message
+    assert any('/chatter: message 1 skipped' in w and 'do not decode as std_msgs/msg/String' in w for w in warnings)
+    assert any('/elsewhere' in w and 'nowhere_msgs/msg/Thing' in w for w in warnings)
+    assert 'published 2 message(s)' in run.stdout and '/chatter 1' in run.stdout and '/elsewhere 1' in run.stdout
+    assert 'Traceback' not in run.stderr
+
+
+def test_start_paused_waits_for_resume_and_loops(tmp_path, ros_env, ros_context):
+    source = small_bag(tmp_path / 'small', ['a', 'b'])
+    listener = Listener(ros_context, {'/chatter': 'std_msgs/msg/String'}, clock=False)
+    client = listener.node.create_client(Trigger, '/iprompt_replay/resume')
+    process = subprocess.Popen([sys.executable, '-m', 'iprompt_ros.tools.replay', str(source), '--start-paused',
+                                '--loop'], env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert client.wait_for_service(timeout_sec=20)
+        time.sleep(1.0)
+        assert listener.received['/chatter'] == []                 # paused: nothing yet
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + 10
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert future.done() and future.result().message == 'playing'
+        deadline = time.monotonic() + 10
+        while len(listener.received['/chatter']) < 6 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        texts = [deserialize_message(d, String).data for d in listener.received['/chatter']]
+        assert texts[:6] == ['a', 'b'] * 3                        # looping
+    finally:
+        process.send_signal(2)
+        out, err = process.communicate(timeout=20)
+        listener.close()
+    assert 'interrupted: published' in out and 'Traceback' not in err
+
+
+# ------------------------------------------------------------------------------------------ bad input
+
+def other_tool_mcap(path: Path) -> Path:
+    from mcap.writer import Writer
+
+    with open(path, 'wb') as stream:
+        writer = Writer(stream)
+        writer.start(profile='', library='someone else')
+        schema = writer.register_schema('Thing', 'jsonschema', b'{}')
+        channel = writer.register_channel('/things', 'json', schema)
+        writer.add_message(channel, 0, b'{"x": 1}', 0)
+        writer.finish()
+    return path
+
+
+def bad_inputs(tmp_path: Path, real: Path) -> dict[str, tuple[Path, str]]:
+    """name -> (path, what the one-line message must say)."""
+    (tmp_path / 'empty.mcap').write_bytes(b'')
+    data = next(real.glob('*.mcap')).read_bytes()
+    (tmp_path / 'truncated.mcap').write_bytes(data[: len(data) // 2])
+    (tmp_path / 'notes.mcap').write_text('not a bag at all\n')
+    (tmp_path / 'nothing').mkdir()
+    sqlite = tmp_path / 'sqlite_bag'
+    sqlite.mkdir()
+    (sqlite / 'sqlite_bag_0.db3').write_bytes(b'SQLite format 3\x00')
+    (sqlite / 'metadata.yaml').write_text('rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n')
+    return {
+        'missing': (tmp_path / 'missing', 'no such file or directory'),
+        'empty': (tmp_path / 'empty.mcap', 'empty file'),
+        'truncated': (tmp_path / 'truncated.mcap', 'truncated (no MCAP footer'),
+        'not mcap': (tmp_path / 'notes.mcap', 'not an MCAP file'),
+        'no mcap in directory': (tmp_path / 'nothing', 'no .mcap file'),
+        'sqlite3 bag': (sqlite, 'a sqlite3 bag'),
+        'another tool': (other_tool_mcap(tmp_path / 'other.mcap'), 'not a ROS 2 bag'),
+    }
+
+
+def one_line(capsys) -> str:
+    captured = capsys.readouterr()
+    assert captured.err.count('\n') == 1 and 'Traceback' not in captured.err, captured.err
+    return captured.err
+
+
+@pytest.mark.parametrize('mode', [[], ['--replan']])
+def test_bad_bags_are_one_line_and_exit_2(mode, bag, tmp_path, capsys):
+    for name, (path, message) in bad_inputs(tmp_path, bag).items():
+        assert tool.main([*mode, str(path)]) == 2, name
+        err = one_line(capsys)
+        assert err.startswith('iprompt-replay: ') and message in err, (name, err)
+
+
+def test_bags_without_what_replan_needs(bag, tmp_path, capsys):
+    chatter = small_bag(tmp_path / 'chatter', ['x'])
+    assert tool.main(['--replan', str(chatter)]) == 2
+    err = one_line(capsys)
+    assert 're-planning needs /fruits/ripe, /fruits/unripe, /planner_node/plan_report, /planned_trajectory' in err
+
+    no_trajectories = copy_bag(bag, tmp_path / 'no_trajectories', keep=lambda raw: raw.topic != '/planned_trajectory')
+    assert tool.main(['--replan', str(no_trajectories)]) == 2
+    assert 'needs /planned_trajectory' in one_line(capsys)
+
+    def older(raw):                                     # plan reports without start / detections_stamp
+        if raw.topic != '/planner_node/plan_report':
+            return raw.data
+        from diagnostic_msgs.msg import DiagnosticArray
+        message = deserialize_message(raw.data, DiagnosticArray)
+        status = message.status[0]
+        status.values = [kv for kv in status.values if kv.key not in ('start', 'detections_stamp')]
+        return bytes(serialize_message(message))
+
+    old = copy_bag(bag, tmp_path / 'old', change=older)
+    assert tool.main(['--replan', str(old)]) == 2
+    assert 'recorded by an older planner_node' in one_line(capsys)
+
+    no_detections = copy_bag(bag, tmp_path / 'no_detections', keep=lambda raw: raw.topic != '/fruits/ripe')
+    assert tool.main(['--replan', str(no_detections)]) == 2
+    assert 're-planning needs /fruits/ripe (no messages), which the bag does not hold' in one_line(capsys)
+
+
+def test_play_of_topics_not_in_the_bag(bag, capsys):
+    assert tool.main([str(bag), '--topics', '/not_there', 'neither']) == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1] == (f'iprompt-replay: {bag}: none of the topics /neither, /not_there is in the bag')
+    assert 'Traceback' not in err
+
+
+@pytest.mark.parametrize('argv', [['--rate', '0'], ['--rate', 'fast'], ['--clock', '-1'], ['--tolerance', '-1'],
+                                  ['--replan', '--set', 'novalue']])
+def test_bad_options_exit_2(argv, bag, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        tool.main([str(bag), *argv])
+    assert exit_info.value.code == 2
+    assert 'Traceback' not in capsys.readouterr().err
+
+
+def test_bad_parameters_are_one_line(bag, tmp_path, capsys):
+    assert tool.main(['--replan', str(bag), '--set', 'sip.cluster_radius=-1']) == 2
+    assert 'sip.cluster_radius' in one_line(capsys)
+    assert tool.main(['--replan', str(bag), '--params', str(tmp_path / 'none.yaml')]) == 2
+    assert 'cannot read parameter file' in one_line(capsys)

@@ -1,0 +1,202 @@
+"""iprompt-report: Table I of a recorded run equals what the simulation and the planner published live;
+--plots writes readable PNGs (also from a bag without markers or feedback); bad input is one line."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+pytest.importorskip('rclpy')
+pytest.importorskip('matplotlib')
+
+import numpy as np  # noqa: E402
+
+from iprompt_ros import replay  # noqa: E402
+from iprompt_ros.tools import report  # noqa: E402
+from test_replay import Run, bad_inputs, copy_bag, one_line, record_run, small_bag  # noqa: E402
+
+PNG = b'\x89PNG\r\n\x1a\n'
+
+
+@pytest.fixture(scope='module')
+def run(tmp_path_factory) -> Run:
+    """One recorded run (C_IV, Fig. 7b) and the pick reports, plan reports and goal statuses seen live."""
+    with pytest.MonkeyPatch.context() as patch:       # this process's participant stays on this host too
+        patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        return record_run(tmp_path_factory.mktemp('harvest'))
+
+
+def values(status) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def executed_plan_times(run: Run) -> list[str]:
+    """plan_time_s of each executed plan as seen live: the last plan report received before a new goal
+    appeared in the action's status (planner_node publishes the report, then sends the goal)."""
+    last_plan, seen, times = None, set(), []
+    for kind, message in run.events:
+        if kind == 'plan':
+            last_plan = message
+        elif kind == 'status':
+            for status in message.status_list:
+                goal = bytes(status.goal_info.goal_id.uuid)
+                if goal not in seen:
+                    seen.add(goal)
+                    times.append(values(last_plan.status[0])['plan_time_s'])
+    return times
+
+
+def test_the_report_holds_the_numbers_published_live(run, capsys):
+    assert report.main([str(run.bag), '--json']) == 0
+    data = json.loads(capsys.readouterr().out)
+    live = run.picks
+    assert len(data) == len(live) == 2
+    plan_times = executed_plan_times(run)
+    assert len(plan_times) == 2
+    for pick, message, plan_time in zip(data, live, plan_times):
+        summary = values(message.status[0])
+        assert (pick['target'], pick['success'], pick['outcome']) == (summary['target'], True, summary['outcome'])
+        assert pick['execution_s'] == float(summary['duration_s'])
+        assert pick['start_time'] == float(summary['start_time'])
+        assert pick['plan']['plan_time_s'] == float(plan_time)
+        fruits = {status.hardware_id: values(status) for status in message.status[1:]}
+        rows = {row['fruit']: row for row in pick['fruits']}
+        # The target and every neighbour reached are in the table, with the live values.
+        assert set(rows) == {f for f, v in fruits.items() if v['role'] == 'target' or v['reached'] == 'True'}
+        for fruit, row in rows.items():
+            live_row = fruits[fruit]
+            assert row['role'] == live_row['role']
+            assert row['d_min'] == float(live_row['d_min']) and row['d_max'] == float(live_row['d_max'])
+            assert row['contact'] == (live_row['contact'] == 'True')
+            assert row['reached'] == (live_row['reached'] == 'True')
+        # Every push is named by its fruit, and every pushed neighbour was touched (Table I's contact).
+        pushes = pick['plan']['pushes']
+        assert pushes and all(p['fruit'] in rows for p in pushes)
+        assert all(rows[p['fruit']]['contact'] and rows[p['fruit']]['pushed'] == p['direction'] for p in pushes)
+    assert sorted(p['direction'] for p in data[1]['plan']['pushes']) == ['v1+', 'v1-']    # Fig. 7b: both sides
+
+
+def test_the_markdown_table(run, capsys):
+    assert report.main([str(run.bag)]) == 0
+    out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert report.HEADER in lines and report.RULE in lines
+    rows = [[c.strip() for c in line.split('|')[1:-1]] for line in lines if line.startswith('| ') and
+            line != report.HEADER]
+    assert all(len(row) == 12 for row in rows)
+    plan_times = executed_plan_times(run)
+    for number, (message, plan_time) in enumerate(zip(run.picks, plan_times), 1):
+        summary = values(message.status[0])
+        fruits = {status.hardware_id: values(status) for status in message.status[1:]}
+        mine = [row for row in rows if row[0] == str(number)]
+        first = mine[0]
+        assert first[1:5] == [summary['target'], 'yes', summary['target'], 'target']
+        assert first[10] == f'{float(plan_time) * 1e3:.2f}' and first[11] == f'{float(summary["duration_s"]):.2f}'
+        for row in mine:
+            live_row = fruits[row[3]]
+            assert row[7] == f'{float(live_row["d_min"]) * 100:.2f}'
+            assert row[8] == f'{float(live_row["d_max"]) * 100:.2f}'
+            assert row[9] == ('yes' if live_row['contact'] == 'True' else 'no')
+        assert all(row[5] in ('v1+', 'v1-', 'v2+', 'v2-') for row in mine[1:] if row[5] != '-')
+    assert lines[-1].startswith('2 of 2 pick(s) succeeded; plan time mean ')
+
+
+def test_plots_are_written_per_pick(run, tmp_path, capsys):
+    import matplotlib.image
+
+    assert report.main([str(run.bag), '--plots', str(tmp_path / 'plots')]) == 0
+    written = sorted((tmp_path / 'plots').glob('*.png'))
+    assert [p.name for p in written] == ['pick_01_target.png', 'pick_02_target.png']
+    assert capsys.readouterr().out.count('wrote ') == 2
+    for path in written:
+        assert path.read_bytes()[:8] == PNG and path.stat().st_size > 50_000
+        image = matplotlib.image.imread(path)
+        assert image.shape[:2] == (1170, 1440) and image[..., :3].std() > 0.05      # not a blank page
+
+
+def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
+    recording = replay.load_recording(run.bag, report.PLOT_ROLES)
+    settings = replay.ReplanSettings.load()
+    pick = replay.picks(recording)[1]
+    recorded = report.planned_path(recording, pick, settings)
+    assert recorded.source == 'recorded planned_path' and len(recorded.stems) == 2
+
+    stripped = copy_bag(run.bag, tmp_path / 'stripped',
+                        keep=lambda raw: raw.topic not in ('/planned_path', recording.topics['feedback']))
+    bare = replay.load_recording(stripped, report.PLOT_ROLES)
+    pick = replay.picks(bare)[1]
+    again = report.planned_path(bare, pick, settings)
+    assert again.source.startswith('re-planned')
+    np.testing.assert_array_equal(again.mean, recorded.mean)       # the markers hold the plan's mean exactly
+    np.testing.assert_allclose(again.tube_sizes, recorded.tube_sizes, rtol=1e-12)
+    np.testing.assert_array_equal(again.via_points, recorded.via_points)
+    start = int(round(pick.start_time * 1e9))
+    names = list(settings.params.arm.joint_names)
+    from iprompt_ros.kinematics import ScaraKinematics
+    times, q, gripper = report.executed_path(bare, names, ScaraKinematics(settings.params.arm), start, pick.end_ns)
+    assert len(times) > 20 and np.all(np.diff(times) > 0)
+    error_times, errors, source = report.tracking_error(bare, pick, names, start, pick.end_ns, (times, q))
+    assert source.startswith('planned trajectory') and len(error_times) == len(times)
+    assert np.nanmax(np.abs(errors[: len(errors) // 2])) < 0.05    # the arm follows the plan until the pick
+    written = report.plot_pick(bare, pick, settings, tmp_path / 'plots' / 'bare.png')
+    assert written.read_bytes()[:8] == PNG and written.stat().st_size > 50_000
+
+
+def test_fruit_tracks_follow_the_pushed_neighbours(run):
+    recording = replay.load_recording(run.bag, report.PLOT_ROLES)
+    pick = replay.picks(recording)[1]                         # Fig. 7b: n1 and n2 pushed aside
+    tracks = {t.fruit_id: t for t in report.fruit_tracks(recording, pick, int(pick.start_time * 1e9), pick.end_ns)}
+    assert set(tracks) == {'target', 'n1', 'n2'}
+    ripe, unripe = replay.detection_pair(recording, pick.plan)           # the fruits at rest, planned on
+    rest = {pick.fruit_ids[f'{kind}_{i}']: position for kind, message in (('ripe', ripe), ('unripe', unripe))
+            for i, position in enumerate(report._poses(message.message))}
+    np.testing.assert_allclose(tracks['target'].positions[0], rest['target'], atol=0.01)
+    for fruit in pick.fruits:
+        if fruit.role != 'neighbour':
+            continue
+        moved = np.linalg.norm(tracks[fruit.fruit_id].positions - rest[fruit.fruit_id], axis=1)
+        # Pushed aside visibly; sampled at 10 Hz, at most the largest displacement the simulation measured.
+        assert 0.01 < moved.max() <= fruit.max_displacement_m + 1e-6, fruit
+
+
+# ------------------------------------------------------------------------------------------ bad input
+
+def test_bad_bags_are_one_line_and_exit_2(run, tmp_path, capsys):
+    for name, (path, message) in bad_inputs(tmp_path, run.bag).items():
+        assert report.main([str(path)]) == 2, name
+        err = one_line(capsys)
+        assert err.startswith('iprompt-report: ') and message in err, (name, err)
+
+
+def test_bags_without_pick_reports(run, tmp_path, capsys):
+    assert report.main([str(small_bag(tmp_path / 'chatter', ['x']))]) == 2
+    assert 'the report needs /harvester_sim_node/pick_report, which the bag does not hold' in one_line(capsys)
+    no_picks = copy_bag(run.bag, tmp_path / 'no_picks', keep=lambda raw: raw.topic != '/harvester_sim_node/pick_report')
+    assert report.main([str(no_picks), '--plots', str(tmp_path / 'plots')]) == 2
+    assert '/harvester_sim_node/pick_report (no messages)' in one_line(capsys)
+    assert not (tmp_path / 'plots').exists()
+
+
+def test_a_bag_without_plan_reports_still_reports(run, tmp_path, capsys):
+    only_picks = copy_bag(run.bag, tmp_path / 'only_picks',
+                          keep=lambda raw: raw.topic == '/harvester_sim_node/pick_report')
+    assert report.main([str(only_picks), '--plots', str(tmp_path / 'plots')]) == 0
+    out = capsys.readouterr().out
+    assert '2 pick(s) without their plan report in the bag' in out
+    first = [c.strip() for c in next(line for line in out.splitlines() if line.startswith('| 1 |')).split('|')]
+    assert first[-3] == '-' and math.isfinite(float(first[-2]))         # no plan time; the execution time
+    assert len(list((tmp_path / 'plots').glob('*.png'))) == 2        # panels say what is missing
+
+
+def test_plots_into_a_file_is_one_line(run, tmp_path, capsys):
+    (tmp_path / 'taken').write_text('')
+    assert report.main([str(run.bag), '--plots', str(tmp_path / 'taken')]) == 2
+    assert 'iprompt-report: ' in one_line(capsys)
+
+
+def test_bad_parameter_file_is_one_line(run, tmp_path, capsys):
+    (tmp_path / 'params.yaml').write_text('planner_node:\n  ros__parameters:\n    arm:\n      link1_length: -1\n')
+    assert report.main([str(run.bag), '--params', str(tmp_path / 'params.yaml')]) == 2
+    assert 'arm.link1_length' in one_line(capsys)
