@@ -31,6 +31,7 @@ from builtin_interfaces.msg import Time
 from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseArray
 from rclpy.action import ActionClient
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -78,6 +79,8 @@ class PlannerNode(Node):
                       'FollowJointTrajectory action server that executes the plans')
         self._declare('goal_time_tolerance', 0.5, 'Allowed lateness of the goal at its end (s)', 0.0, 1e6)
         self._declare('server_timeout', 2.0, 'How long a pick waits for the action server (s)', 0.0, 1e6)
+        self._declare('feedback_timeout', 1.0, 'A goal without feedback this long (wall s) means the '
+                      'controller is gone: the pick fails', 0.05, 1e6)
         self._declare('markers_period', 0.1, 'Least wall time between two planned_path marker arrays (s)',
                       0.0, 1e6)
         self._params = planner_parameters(self, defaults)
@@ -117,6 +120,11 @@ class PlannerNode(Node):
         self.unplannable = 0                      # valid detections the planner found no plan for
         self.last_reason = ''
         self.last_plan: Plan | None = None
+        self.lost_goals = 0
+        self._goal_count = 0
+        self._heard = time.monotonic()
+        # Steady time: with use_sim_time a dead simulation also stops /clock, and ROS timers with it.
+        self.create_timer(0.1, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'planning for {self._params.frame_id}; executing on '
                                f'{self.get_parameter("action_name").value}')
 
@@ -275,25 +283,35 @@ class PlannerNode(Node):
                                           goal_time_tolerance=duration(
                                               self.get_parameter('goal_time_tolerance').value))
         self._active = plan
+        self._goal_count += 1
+        token = self._goal_count
+        self._heard = time.monotonic()
         self._picks_left = max(0, self._picks_left - 1)
-        self._action.send_goal_async(goal, feedback_callback=self._on_feedback).add_done_callback(
-            self._on_goal_response)
+        self._action.send_goal_async(goal, feedback_callback=lambda f: self._on_feedback(token, f)
+                                     ).add_done_callback(lambda f: self._on_goal_response(token, f))
         return True, (f'picking {plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
                       f'planned in {plan.plan_time_s * 1e3:.2f} ms')
 
-    def _on_feedback(self, feedback) -> None:
-        self.last_feedback = feedback.feedback
+    def _on_feedback(self, token: int, feedback) -> None:
+        if token == self._goal_count:
+            self._heard = time.monotonic()
+            self.last_feedback = feedback.feedback
 
-    def _on_goal_response(self, future) -> None:
+    def _on_goal_response(self, token: int, future) -> None:
+        if token != self._goal_count or self._active is None:
+            return                                 # a goal given up on (controller lost)
         handle = future.result()
         if handle is None or not handle.accepted:
             self.get_logger().error(f'goal for {self._active.target_id} was rejected by the controller')
             self._finish(False)
             return
         self._goal_handle = handle
-        handle.get_result_async().add_done_callback(self._on_result)
+        self._heard = time.monotonic()
+        handle.get_result_async().add_done_callback(lambda f: self._on_result(token, f))
 
-    def _on_result(self, future) -> None:
+    def _on_result(self, token: int, future) -> None:
+        if token != self._goal_count or self._active is None:
+            return
         result = future.result().result
         plan = self._active
         ok = result.error_code == FollowJointTrajectory.Result.SUCCESSFUL
@@ -305,6 +323,17 @@ class PlannerNode(Node):
         else:
             self.get_logger().error(text)
         self._finish(ok)
+
+    def _watchdog(self) -> None:
+        """A goal whose controller has gone silent fails: a killed server never answers its futures."""
+        if self._active is None:
+            return
+        silent = time.monotonic() - self._heard
+        if silent > self.get_parameter('feedback_timeout').value:
+            self.get_logger().error(f'pick of {self._active.target_id}: CONTROLLER_LOST no word from '
+                                    f'{self.get_parameter("action_name").value} for {silent:.1f} s')
+            self.lost_goals += 1
+            self._finish(False)
 
     def _finish(self, ok: bool) -> None:
         plan, self._active, self._goal_handle = self._active, None, None

@@ -1,0 +1,1662 @@
+#!/usr/bin/env python3
+"""Hardening: the ROS system under load, over a long soak, through faults, and against hostile inputs.
+
+The scenarios live here; ``test/test_hardening_load.py``, ``test/test_hardening_faults.py`` and
+``test/test_action_fuzz.py`` run them at CI size and assert the bounds below. Every scenario runs its nodes
+as subprocesses on a ROS domain of its own with localhost discovery (:class:`Harness`), and stops them.
+
+Scenarios
+---------
+load
+    A separate process publishes detection pairs at 1 kHz at ``planner_node``. The planner keeps only the
+    latest pair (depth-1 QoS), so the plans it publishes come from recent pairs: every pair's header stamp
+    is its wall time of publishing, and the plan report's ``detections_stamp`` says which pair a plan came
+    from. Figures: rate sent, plans published, drops, plan_time_s p50/p99 (plan reports), staleness of each
+    plan (plan stamp - pair stamp, and how many newer pairs had been sent by then), publish -> trajectory
+    receive latency p50/p99, and the planner's resident memory growth (VmRSS).
+soak
+    Consecutive picks, each on a seeded random cluster (:func:`iprompt_ros.clusters.random_cluster`) loaded
+    into ``harvester_sim_node`` through its ``scene`` parameter and picked by ``planner_node``'s
+    ``~/pick_next``: every pick reported, both nodes alive, RSS and open file descriptors flat.
+faults
+    The simulation SIGKILLed during a goal; the planner SIGKILLed during a goal and restarted; ``~/reset``
+    during goals; two demos on two ROS domains side by side.
+parameters
+    Out-of-range changes through SetParameters on both nodes: refused with a reason, previous value kept.
+fuzz
+    Hypothesis-generated FollowJointTrajectory goals and joint_trajectory messages at a running simulation
+    while joint_states (positions, velocities, efforts) are checked against the limits of
+    config/planner.yaml and config/harvester_sim.yaml (:func:`arm_limits` derives the tracking overshoot
+    allowed). Two of its finds, made deterministic: :func:`sub_step_kick` (a goal shorter than a physics step)
+    and :func:`table_slam` (a goal into a table top).
+
+Usage: ``.venv/bin/python bench/hardening.py [--quick] [--only load,soak,faults,parameters,fuzz]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import re
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+# -- bounds (the tests assert them; the bench prints against them) -------------------------------------
+#: Plan latency: p99 of plan_time_s and of publish -> trajectory receive under the 1 kHz load (s).
+LATENCY_P99 = 0.010
+#: A plan is "recent" if it is published within this long of its pair being sent (s): no queue builds.
+STALENESS_MAX = 0.050
+#: Resident memory the planner may gain over the load run (bytes).
+LOAD_RSS_GROWTH = 20 * 2 ** 20
+#: Soak: resident memory either node may gain from the end of the warm-up picks to the last pick (bytes).
+#: The warm-up (SOAK_WARMUP picks) fills the allocator's arenas, Fast DDS's history pools and pybullet's
+#: caches; after it, allocator noise is a few MB whatever the run's length (the planner: +1.3 MB over 200
+#: picks). 20 MB over the full run (200 picks) allows 100 kB per pick, less than one scene's pybullet bodies
+#: and shapes or one pick's messages leaked each time. The CI run (10 picks) can only catch leaks of MBs per
+#: pick; the full bench run is the one that measures the slope.
+SOAK_RSS_GROWTH = 20 * 2 ** 20
+#: Soak: open file descriptors either node may gain after the warm-up (nothing should open files per pick).
+SOAK_FD_GROWTH = 2
+SOAK_WARMUP = 3
+#: Fault (a): the planner must notice a dead controller within this long (s).
+NOTICE_WITHIN = 2.0
+
+PLANNER = 'iprompt_ros.nodes.planner_node'
+SIM = 'iprompt_ros.nodes.harvester_sim_node'
+ACTION = '/scara_arm_controller/follow_joint_trajectory'
+TOPIC = '/scara_arm_controller/joint_trajectory'
+
+
+# -- processes and the probe node ----------------------------------------------------------------------
+def free_domain(exclude: tuple[int, ...] = ()) -> int:
+    """A ROS_DOMAIN_ID for one run: Fast DDS uses UDP ports 7400 + 250 * domain, so stay below 232."""
+    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
+    while True:
+        domain = rng.randint(1, 230)
+        if domain not in exclude:
+            return domain
+
+
+def node_env(domain: int) -> dict[str, str]:
+    """Environment of a node subprocess: its domain, localhost discovery, this source tree."""
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONPATH=os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')]).rstrip(os.pathsep),
+               PYTHONUNBUFFERED='1')
+    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)   # the venv python sets its libraries up itself
+    return env
+
+
+def node_argv(module: str, **parameters) -> list[str]:
+    """``python -m <module> --ros-args -p name:=value ...`` (dots in names as ``__``: ``sip__pushing``)."""
+    argv = [sys.executable, '-m', module]
+    if parameters:
+        argv.append('--ros-args')
+        for name, value in parameters.items():
+            text = str(value).lower() if isinstance(value, bool) else (str(value) if value != '' else "''")
+            argv += ['-p', f'{name.replace("__", ".")}:={text}']
+    return argv
+
+
+@dataclass
+class Process:
+    """A node (or helper) subprocess in a session of its own; output in ``log``."""
+
+    name: str
+    popen: subprocess.Popen
+    log: Path
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def text(self) -> str:
+        return self.log.read_text(errors='replace') if self.log.exists() else ''
+
+    def kill(self, sig: int = signal.SIGKILL) -> None:
+        if self.alive():
+            os.killpg(self.popen.pid, sig)
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """SIGINT (a clean shutdown), then SIGKILL after ``timeout``; the exit code."""
+        if self.alive():
+            os.killpg(self.popen.pid, signal.SIGINT)
+        try:
+            return self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            return self.popen.wait(timeout=5)
+
+
+def rss_bytes(pid: int) -> int:
+    """Resident memory of ``pid`` (VmRSS of /proc/<pid>/status)."""
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) * 1024
+    raise ValueError(f'no VmRSS for {pid}')
+
+
+def fd_count(pid: int) -> int:
+    """Open file descriptors of ``pid`` (entries of /proc/<pid>/fd)."""
+    return len(os.listdir(f'/proc/{pid}/fd'))
+
+
+class Harness:
+    """One ROS domain (localhost discovery), the processes started on it, and a probe node in this process.
+
+    Parameters
+    ----------
+    workdir : Path
+        Logs and generated files go here.
+    domain : int, optional
+        ROS_DOMAIN_ID (default: a free one).
+    context : rclpy.context.Context, optional
+        An initialised context on ``domain`` (test/conftest.py's ``ros_context``); default: one of its own,
+        shut down by :meth:`close`.
+    """
+
+    def __init__(self, workdir: Path, domain: int | None = None, context=None) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.workdir = Path(workdir)
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        self.domain = free_domain() if domain is None else int(domain)
+        self.env = node_env(self.domain)
+        self._own_context = context is None
+        if context is None:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+            context = Context()
+            rclpy.init(context=context, domain_id=self.domain)
+        self.context = context
+        self.node = rclpy.create_node('hardening_probe', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.processes: list[Process] = []
+
+    # processes
+    def start(self, name: str, argv: list[str], env: dict[str, str] | None = None,
+              cwd: Path | None = None) -> Process:
+        log = self.workdir / f'{name}-{len(self.processes)}.log'
+        popen = subprocess.Popen(argv, env=env or self.env, cwd=cwd or ROOT, stdout=log.open('w'),
+                                 stderr=subprocess.STDOUT, start_new_session=True)
+        process = Process(name, popen, log)
+        self.processes.append(process)
+        return process
+
+    def close(self, echo: bool = False) -> None:
+        """Stop every process (SIGINT, then SIGKILL), the probe node and an own context; ``echo``: print
+        the tail of each process's log to stderr (pytest shows it when a test fails)."""
+        for process in self.processes:
+            if process.alive():
+                os.killpg(process.pid, signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        for process in self.processes:
+            try:
+                process.popen.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.popen.wait(timeout=5)
+            if echo:
+                sys.stderr.write(f'--- {process.log.name} ({" ".join(map(str, process.popen.args))}), exit '
+                                 f'{process.popen.returncode}:\n' + ''.join(process.text().splitlines(True)[-30:]))
+        self.executor.shutdown()
+        self.node.destroy_node()
+        if self._own_context:
+            self.context.try_shutdown()
+
+    def __enter__(self) -> 'Harness':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # spinning
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return bool(condition())
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(0.01, max(0.0, deadline - time.monotonic())))
+
+    def call(self, service_type, name: str, request, timeout: float = 10.0):
+        """Call a service; None when it is not there or does not answer within ``timeout``."""
+        client = self.node.create_client(service_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                return None
+            future = client.call_async(request)
+            if not self.spin_until(future.done, timeout):
+                return None
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    # parameters
+    def set_parameter(self, node: str, name: str, value):
+        """SetParameters on ``/<node>``: the rcl_interfaces SetParametersResult (None: no answer)."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        message = Parameter(name, value=value).to_parameter_msg()
+        response = self.call(SetParameters, f'/{node}/set_parameters', SetParameters.Request(parameters=[message]))
+        return None if response is None else response.results[0]
+
+    def get_parameter(self, node: str, name: str):
+        """The current value of ``name`` on ``/<node>`` (python value), or None."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        response = self.call(GetParameters, f'/{node}/get_parameters', GetParameters.Request(names=[name]))
+        if response is None or not response.values:
+            return None
+        return parameter_value_to_python(response.values[0])
+
+
+@contextmanager
+def harness(workdir: Path | None = None, domain: int | None = None) -> Iterator[Harness]:
+    """A standalone :class:`Harness` (for the bench), in a temporary directory unless ``workdir``."""
+    with tempfile.TemporaryDirectory(prefix='hardening-') as tmp:
+        h = Harness(Path(workdir or tmp), domain=domain)
+        try:
+            yield h
+        finally:
+            h.close()
+
+
+# -- messages ------------------------------------------------------------------------------------------
+def deserialize(data: bytes, message_type):
+    from rclpy.serialization import deserialize_message
+    return deserialize_message(data, message_type)
+
+
+def header_stamp_ns(cdr: bytes) -> int:
+    """The header stamp of a serialised message that starts with a std_msgs/Header (CDR, little-endian)."""
+    sec, nanosec = struct.unpack_from('<iI', cdr, 4)   # after the 4-byte encapsulation header
+    return sec * 1_000_000_000 + nanosec
+
+
+def report_values(report) -> dict[str, str]:
+    """The first status's key/values of a DiagnosticArray (plan report or pick report)."""
+    return {kv.key: kv.value for kv in report.status[0].values} if report.status else {}
+
+
+def stamp_ns(text: str) -> int:
+    """``'sec.nanosec'`` (plan report's detections_stamp) as integer nanoseconds."""
+    sec, _, nanosec = text.partition('.')
+    return int(sec) * 1_000_000_000 + int(nanosec or 0)
+
+
+def draining_subscription(node, message_type, topic: str, qos, keep: Callable[[bytes, int], None]):
+    """A raw subscription whose callback takes every message waiting, calling ``keep(cdr, received_ns)``.
+
+    One executor pass costs far more than taking a message; draining keeps a Python receiver up with
+    hundreds of messages per second.
+    """
+    holder = []
+
+    def callback(data, info) -> None:
+        keep(data, info['received_timestamp'])
+        subscription = holder[0]
+        with subscription.handle:
+            while True:
+                taken = subscription.handle.take_message(message_type, True)
+                if taken is None:
+                    return
+                keep(taken[0], taken[1]['received_timestamp'])
+
+    holder.append(node.create_subscription(message_type, topic, callback, qos, raw=True))
+    return holder[0]
+
+
+def to_seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def percentile(values, q: float) -> float:
+    return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else math.nan
+
+
+def plannable_clusters(count: int, first_seed: int = 0):
+    """``count`` seeded random clusters the planner plans from the arm's home: [(seed, Scene)]."""
+    from iprompt_ros.clusters import random_cluster
+    from iprompt_ros.errors import IPrompError
+    from iprompt_ros.planner import IProMPPlanner
+
+    planner = IProMPPlanner()
+    out, seed = [], first_seed
+    while len(out) < count:
+        scene = random_cluster(seed)
+        try:
+            planner.plan(planner.params.arm.home_position, 'target', scene)
+            out.append((seed, scene))
+        except IPrompError:
+            pass
+        seed += 1
+    return out
+
+
+# == load ==============================================================================================
+@dataclass
+class LoadResult:
+    seconds: float
+    rate_asked: float
+    sent: int
+    rate_sent: float
+    planned: int                          # distinct pairs planned (plan reports received)
+    trajectories: int                     # planned_trajectory messages received
+    plan_time: list[float]                # plan_time_s of every report (s)
+    staleness: list[float]                # plan stamp - pair stamp (s)
+    behind: list[int]                     # pairs sent after the planned one, by the time its plan came out
+    latency: list[float]                  # pair sent -> its trajectory received here (s)
+    rss_start: int
+    rss_max: int
+    rss_end: int
+    planner_alive: bool
+
+    @property
+    def drop_rate(self) -> float:
+        return 1.0 - self.planned / self.sent if self.sent else math.nan
+
+    @property
+    def rss_growth(self) -> int:
+        return self.rss_max - self.rss_start
+
+    def violations(self) -> list[str]:
+        """The bounds this run broke (empty: the planner held the load)."""
+        out = []
+        if not self.planner_alive:
+            out.append('planner_node died')
+        if self.rate_sent < 0.9 * self.rate_asked:
+            out.append(f'the publisher reached only {self.rate_sent:.0f} Hz')
+        if self.planned < 0.1 * self.sent or not self.trajectories:
+            out.append(f'only {self.planned} of {self.sent} pairs planned')
+        if max(self.staleness, default=math.inf) > STALENESS_MAX:
+            out.append(f'a plan came from a pair {max(self.staleness) * 1e3:.1f} ms old (a queue)')
+        if percentile(self.plan_time, 99) >= LATENCY_P99:
+            out.append(f'plan_time p99 {percentile(self.plan_time, 99) * 1e3:.2f} ms')
+        if percentile(self.latency, 99) >= LATENCY_P99:
+            out.append(f'pair -> trajectory p99 {percentile(self.latency, 99) * 1e3:.2f} ms')
+        if self.rss_growth >= LOAD_RSS_GROWTH:
+            out.append(f'RSS grew {self.rss_growth / 2 ** 20:.1f} MB')
+        return out
+
+    def summary(self) -> str:
+        ms = lambda v: f'{v * 1e3:.2f}'  # noqa: E731
+        return (f'{self.sent} pairs in {self.seconds:g} s ({self.rate_sent:.0f} Hz of {self.rate_asked:g} asked); '
+                f'{self.planned} planned, {self.drop_rate:.1%} dropped (superseded by newer pairs); '
+                f'plan_time p50 {ms(percentile(self.plan_time, 50))} ms p99 {ms(percentile(self.plan_time, 99))} '
+                f'ms; pair -> trajectory received p50 {ms(percentile(self.latency, 50))} ms p99 '
+                f'{ms(percentile(self.latency, 99))} ms; staleness p99 {ms(percentile(self.staleness, 99))} ms '
+                f'max {ms(max(self.staleness, default=math.nan))} ms, newer pairs waiting p99 '
+                f'{percentile(self.behind, 99):.0f} max {max(self.behind, default=0)}; planner RSS '
+                f'{self.rss_start / 2 ** 20:.1f} -> max {self.rss_max / 2 ** 20:.1f} MB '
+                f'(+{self.rss_growth / 2 ** 20:.1f} MB)')
+
+
+def load_pairs(count: int = 16):
+    """Detection pairs of ``count`` plannable random clusters (PoseArrays, stamps set when sent)."""
+    from iprompt_ros.ros.conversions import pose_arrays_from_scene
+    return [pose_arrays_from_scene(scene) for _, scene in plannable_clusters(count, first_seed=1000)]
+
+
+def publish_load(seconds: float, rate: float, out: Path) -> int:
+    """The load publisher (a process of its own): pairs at ``rate`` for ``seconds``; stamps to ``out``.
+
+    Each pair's header stamp is the wall time (ns) it was published at; ripe and unripe share it.
+    """
+    import rclpy
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import PoseArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    rclpy.init()
+    node = rclpy.create_node('load_publisher')
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+    ripe_pub = node.create_publisher(PoseArray, 'fruits/ripe', qos)
+    unripe_pub = node.create_publisher(PoseArray, 'fruits/unripe', qos)
+    pairs = load_pairs()
+    deadline = time.monotonic() + 30.0
+    while (ripe_pub.get_subscription_count() < 1 or unripe_pub.get_subscription_count() < 1) \
+            and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.2)                   # let the reliable endpoints finish matching both ways
+    count = int(round(seconds * rate))
+    stamps = np.zeros(count, dtype=np.int64)
+    start = time.monotonic()
+    for i in range(count):
+        delay = start + i / rate - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        ns = time.time_ns()
+        stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        ripe, unripe = pairs[i % len(pairs)]
+        ripe.header.stamp = unripe.header.stamp = stamp
+        ripe_pub.publish(ripe)
+        unripe_pub.publish(unripe)
+        stamps[i] = ns
+    elapsed = time.monotonic() - start
+    np.save(out, stamps)
+    print(f'sent {count} pairs in {elapsed:.3f} s', flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
+    """1 kHz detection pairs at a planner_node subprocess for ``seconds``: see the module docstring."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from trajectory_msgs.msg import JointTrajectory
+
+    planner = h.start('planner_node', node_argv(PLANNER))
+    reports: list[tuple[int, bytes]] = []
+    trajectories: list[tuple[int, int]] = []
+    deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+    latched = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    # Raw, and every wake-up drains what has arrived: this process must not be what delays the figures.
+    # Receive times are the middleware's (message info ``received_timestamp``, system clock, ns).
+    report_sub = draining_subscription(h.node, DiagnosticArray, '/planner_node/plan_report', deep,
+                                       lambda data, received: reports.append((received, data)))
+    trajectory_sub = draining_subscription(
+        h.node, JointTrajectory, '/planned_trajectory', latched,
+        lambda data, received: trajectories.append((received, header_stamp_ns(data))))
+    try:
+        if not h.spin_until(lambda: h.node.count_publishers('/planner_node/plan_report') > 0
+                            and h.node.count_subscribers('/fruits/unripe') > 0, 30.0):
+            raise RuntimeError(f'planner_node did not come up (see {planner.log})')
+        h.spin_for(1.0)
+        rss_start = rss_bytes(planner.pid)
+        rss = [rss_start]
+        out = h.workdir / 'load_stamps.npy'
+        publisher = h.start('load_publisher', [sys.executable, str(Path(__file__).resolve()), '--publish-load',
+                                               str(seconds), '--rate', str(rate), '--out', str(out)])
+        next_sample = time.monotonic()
+        deadline = time.monotonic() + seconds + 60.0
+        while publisher.alive() and time.monotonic() < deadline:
+            h.executor.spin_once(timeout_sec=0.005)
+            if time.monotonic() >= next_sample and planner.alive():
+                rss.append(rss_bytes(planner.pid))
+                next_sample += 0.2
+        h.spin_for(0.5)                               # the last plans
+        alive = planner.alive()
+        if alive:
+            rss.append(rss_bytes(planner.pid))
+        if publisher.alive() or not out.exists():
+            raise RuntimeError(f'the load publisher did not finish (see {publisher.log})')
+        stamps = np.load(out)
+        elapsed = float(re.search(r'in ([0-9.]+) s', publisher.text()).group(1))
+    finally:
+        h.node.destroy_subscription(report_sub)
+        h.node.destroy_subscription(trajectory_sub)
+
+    plan_time, staleness, behind, pairs_planned = [], [], [], set()
+    pair_of_plan: dict[int, int] = {}
+    for _, data in reports:
+        report = deserialize(data, DiagnosticArray)
+        values = report_values(report)
+        if not values.get('detections_stamp'):
+            continue
+        pair = stamp_ns(values['detections_stamp'])
+        plan_stamp = report.header.stamp.sec * 1_000_000_000 + report.header.stamp.nanosec
+        pairs_planned.add(pair)
+        pair_of_plan[plan_stamp] = pair
+        plan_time.append(float(values['plan_time_s']))
+        staleness.append((plan_stamp - pair) * 1e-9)
+        behind.append(int(np.searchsorted(stamps, plan_stamp, 'right') - np.searchsorted(stamps, pair, 'right')))
+    latency = [(received - pair_of_plan[stamp]) * 1e-9 for received, stamp in trajectories if stamp in pair_of_plan]
+    return LoadResult(seconds=seconds, rate_asked=rate, sent=len(stamps), rate_sent=len(stamps) / elapsed,
+                      planned=len(pairs_planned), trajectories=len(trajectories), plan_time=plan_time,
+                      staleness=staleness, behind=behind, latency=latency, rss_start=rss_start,
+                      rss_max=max(rss), rss_end=rss[-1], planner_alive=alive)
+
+
+# == the system: simulation + planner ===================================================================
+class System:
+    """``harvester_sim_node`` and ``planner_node`` (on the simulation's clock) on ``h``, watched by the probe.
+
+    The probe keeps every plan report, pick report and joint state (with this process's monotonic receive
+    time) and the latest ripe detections.
+    """
+
+    def __init__(self, h: Harness, scene: str = 'c_iv', real_time_factor: float = 0.0,
+                 sim_parameters: dict | None = None, planner_parameters: dict | None = None) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseArray
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_srvs.srv import Trigger
+
+        self.h = h
+        self.sim_parameters = dict(scene=scene, real_time_factor=real_time_factor, **(sim_parameters or {}))
+        self.planner_parameters = dict(use_sim_time=True, **(planner_parameters or {}))
+        self.plan_reports: list = []
+        self.pick_reports: list = []
+        self.joints: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.ripe = None
+        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node = h.node
+        node.create_subscription(DiagnosticArray, '/planner_node/plan_report', self.plan_reports.append, deep)
+        node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report', self.pick_reports.append,
+                                 latched)
+        node.create_subscription(JointState, '/joint_states', self._on_joints, deep)
+        node.create_subscription(PoseArray, '/fruits/ripe', lambda m: setattr(self, 'ripe', m), deep)
+        self._pick_next = node.create_client(Trigger, '/planner_node/pick_next')
+        self._reset = node.create_client(Trigger, '/harvester_sim_node/reset')
+        self.sim = self.start_sim()
+        self.planner = self.start_planner()
+
+    def _on_joints(self, message) -> None:
+        self.joints.append((time.monotonic(), np.array(message.position), np.array(message.velocity),
+                            np.array(message.effort)))
+        if len(self.joints) > 200_000:
+            del self.joints[:100_000]
+
+    def start_sim(self) -> Process:
+        self.sim = self.h.start('harvester_sim_node', node_argv(SIM, **self.sim_parameters))
+        return self.sim
+
+    def start_planner(self) -> Process:
+        self.planner = self.h.start('planner_node', node_argv(PLANNER, **self.planner_parameters))
+        return self.planner
+
+    def wait_planning(self, timeout: float = 30.0, after: int | None = None) -> bool:
+        """Until the planner has published a plan report (after the first ``after`` ones)."""
+        count = len(self.plan_reports) if after is None else after
+        return self.h.spin_until(lambda: len(self.plan_reports) > count, timeout)
+
+    def wait_ready(self, timeout: float = 30.0) -> None:
+        if not (self.wait_planning(timeout) and self._pick_next.wait_for_service(timeout_sec=timeout)):
+            raise RuntimeError(f'the system did not come up (see {self.sim.log}, {self.planner.log})')
+
+    def pick_next(self, timeout: float = 10.0) -> tuple[bool, str] | None:
+        """~/pick_next: (success, message), None when the planner does not answer."""
+        from std_srvs.srv import Trigger
+        if not self._pick_next.wait_for_service(timeout_sec=timeout):
+            return None
+        future = self._pick_next.call_async(Trigger.Request())
+        if not self.h.spin_until(future.done, timeout):
+            return None
+        return future.result().success, future.result().message
+
+    def reset(self, timeout: float = 10.0) -> tuple[bool, str] | None:
+        from std_srvs.srv import Trigger
+        if not self._reset.wait_for_service(timeout_sec=timeout):
+            return None
+        future = self._reset.call_async(Trigger.Request())
+        if not self.h.spin_until(future.done, timeout):
+            return None
+        return future.result().success, future.result().message
+
+    def wait_pick_report(self, count: int, timeout: float = 30.0) -> dict[str, str] | None:
+        """The values of pick report number ``count`` (1-based), once it has arrived."""
+        if not self.h.spin_until(lambda: len(self.pick_reports) >= count, timeout):
+            return None
+        return report_values(self.pick_reports[count - 1])
+
+    def position(self, timeout: float = 5.0) -> np.ndarray:
+        """The arm's latest joint positions (waits for a fresh joint state)."""
+        count = len(self.joints)
+        if not self.h.spin_until(lambda: len(self.joints) > count, timeout):
+            raise RuntimeError('no joint_states')
+        return self.joints[-1][1]
+
+    def wait_for_scene(self, scene, timeout: float = 20.0) -> bool:
+        """Until ripe detections of ``scene`` arrive and the planner has planned on them or newer ones."""
+        target = scene.positions[np.flatnonzero(scene.ripe)[0]]
+
+        def shows_scene() -> bool:
+            ripe = self.ripe
+            return ripe is not None and any(np.linalg.norm(np.array([p.position.x, p.position.y, p.position.z])
+                                                           - target) < 2e-3 for p in ripe.poses)
+        if not self.h.spin_until(shows_scene, timeout):
+            return False
+        since = to_seconds(self.ripe.header.stamp)
+
+        def planned_on_it() -> bool:
+            for report in reversed(self.plan_reports[-20:]):
+                stamp = report_values(report).get('detections_stamp', '')
+                if stamp and stamp_ns(stamp) * 1e-9 >= since - 1e-9:
+                    return True
+            return False
+        return self.h.spin_until(planned_on_it, timeout)
+
+    def resources(self) -> dict[str, tuple[int, int]]:
+        """(RSS bytes, open fds) of each node that is alive."""
+        return {p.name: (rss_bytes(p.pid), fd_count(p.pid)) for p in (self.sim, self.planner) if p.alive()}
+
+
+# == soak ===============================================================================================
+@dataclass
+class SoakResult:
+    asked: int
+    picks: int                                  # goals sent (pick_next accepted)
+    reports: int                                # pick reports received
+    outcomes: dict[str, int]
+    refused: list[str]                          # pick_next refusals, with the reason
+    missing: list[str]                          # picks without a report, or scenes never seen
+    samples: dict[str, list[tuple[int, int]]]   # per node: (RSS, fds) after every pick
+    alive: bool
+    wall_s: float
+
+    def growth(self, name: str) -> tuple[int, int]:
+        """(RSS bytes, fds) gained from the end of the warm-up to the last pick."""
+        rows = self.samples[name]
+        base = rows[min(SOAK_WARMUP, len(rows)) - 1]
+        return max(r for r, _ in rows[SOAK_WARMUP - 1:]) - base[0], max(f for _, f in rows[SOAK_WARMUP - 1:]) - base[1]
+
+    def violations(self) -> list[str]:
+        out = [] if self.alive else ['a node died']
+        out += self.refused + self.missing
+        if self.picks != self.asked or self.reports != self.picks:
+            out.append(f'{self.picks} picks of {self.asked} sent, {self.reports} reported')
+        for name, rows in self.samples.items():
+            if not rows:
+                out.append(f'{name}: no samples')
+                continue
+            rss, fds = self.growth(name)
+            if rss >= SOAK_RSS_GROWTH:
+                out.append(f'{name} RSS +{rss / 2 ** 20:.1f} MB ({self.slope(name) / 1024:.0f} kB/pick)')
+            if fds > SOAK_FD_GROWTH:
+                out.append(f'{name} +{fds} file descriptors')
+        return out
+
+    def slope(self, name: str) -> float:
+        """Least-squares RSS growth per pick after the warm-up (bytes per pick)."""
+        rss = [r for r, _ in self.samples[name][SOAK_WARMUP - 1:]]
+        return float(np.polyfit(np.arange(len(rss)), rss, 1)[0]) if len(rss) > 2 else math.nan
+
+    def summary(self) -> str:
+        parts = [f'{self.picks} picks of {self.asked} clusters in {self.wall_s:.0f} s, {self.reports} reported '
+                 f'({", ".join(f"{k} {v}" for k, v in sorted(self.outcomes.items()))}); '
+                 f'{"both nodes alive" if self.alive else "A NODE DIED"}']
+        for name, rows in self.samples.items():
+            if not rows:
+                continue
+            rss, fds = self.growth(name)
+            parts.append(f'{name} RSS {rows[0][0] / 2 ** 20:.1f} -> {rows[-1][0] / 2 ** 20:.1f} MB (+{rss / 2 ** 20:.1f} '
+                         f'MB after {SOAK_WARMUP} warm-up picks, {self.slope(name) / 1024:.0f} kB/pick), fds '
+                         f'{rows[0][1]} -> {rows[-1][1]} (+{fds})')
+        if self.refused or self.missing:
+            parts.append(f'refused {self.refused[:3]}, missing {self.missing[:3]}')
+        return '; '.join(parts)
+
+
+def write_scene(scene, path: Path) -> Path:
+    import yaml
+    path.write_text(yaml.safe_dump(scene.to_dict(), sort_keys=False))
+    return path
+
+
+def soak(h: Harness, picks: int = 10, first_seed: int = 0) -> SoakResult:
+    """``picks`` consecutive picks, each on a fresh seeded random cluster, through the ROS system."""
+    began = time.monotonic()
+    clusters = plannable_clusters(picks, first_seed)
+    folder = h.workdir / 'scenes'
+    folder.mkdir(exist_ok=True)
+    paths = [write_scene(scene, folder / f'random_{seed}.yaml') for seed, scene in clusters]
+    system = System(h, scene=str(paths[0]), real_time_factor=0.0)
+    system.wait_ready()
+    outcomes: dict[str, int] = {}
+    refused, missing = [], []
+    samples: dict[str, list[tuple[int, int]]] = {'harvester_sim_node': [], 'planner_node': []}
+    sent = 0
+    for k, ((seed, scene), path) in enumerate(zip(clusters, paths)):
+        if k > 0:
+            result = h.set_parameter('harvester_sim_node', 'scene', str(path))
+            if result is None or not result.successful:
+                missing.append(f'seed {seed}: scene refused ({None if result is None else result.reason})')
+                continue
+        if not system.wait_for_scene(scene):
+            missing.append(f'seed {seed}: the planner never saw the scene')
+            continue
+        answer = system.pick_next()
+        deadline = time.monotonic() + 5.0         # the planner may not have the last goal's result yet
+        while answer is not None and 'in progress' in answer[1] and time.monotonic() < deadline:
+            h.spin_for(0.1)
+            answer = system.pick_next()
+        if answer is None or not answer[0]:
+            refused.append(f'seed {seed}: {answer}')
+            continue
+        sent += 1
+        values = system.wait_pick_report(sent, 60.0)
+        if values is None:
+            missing.append(f'seed {seed}: no pick report')
+            break
+        outcomes[values.get('outcome', '?')] = outcomes.get(values.get('outcome', '?'), 0) + 1
+        if not (system.sim.alive() and system.planner.alive()):
+            break
+        for name, row in system.resources().items():
+            samples[name].append(row)
+    h.spin_for(0.5)
+    return SoakResult(asked=picks, picks=sent, reports=len(system.pick_reports), outcomes=outcomes,
+                      refused=refused, missing=missing, samples=samples,
+                      alive=system.sim.alive() and system.planner.alive(), wall_s=time.monotonic() - began)
+
+
+# == faults ==============================================================================================
+@dataclass
+class FaultResult:
+    name: str
+    checks: list[tuple[str, bool]] = field(default_factory=list)
+    figures: dict[str, object] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def check(self, what: str, ok: bool) -> bool:
+        self.checks.append((what, bool(ok)))
+        return bool(ok)
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.checks) and all(ok for _, ok in self.checks)
+
+    def failures(self) -> list[str]:
+        return [what for what, ok in self.checks if not ok]
+
+    def summary(self) -> str:
+        figures = ', '.join(f'{k} {v}' for k, v in self.figures.items())
+        state = 'pass' if self.passed else 'FAIL: ' + '; '.join(self.failures())
+        return f'{self.name}: {state} ({self.seconds:.1f} s{"; " + figures if figures else ""})'
+
+
+@contextmanager
+def timed(result: FaultResult) -> Iterator[FaultResult]:
+    began = time.monotonic()
+    try:
+        yield result
+    finally:
+        result.seconds = time.monotonic() - began
+
+
+#: A failed-pick line of planner_node's log: ``pick of <target>: <ERROR_NAME or reason> ...``.
+PICK_FAILED = re.compile(r'pick of (\S+): (?!SUCCESSFUL)(.*)')
+
+
+def sim_killed(h: Harness) -> FaultResult:
+    """(a) SIGKILL the simulation during a goal: the planner notices within NOTICE_WITHIN s, says why, and
+    picks again through a new simulation."""
+    with timed(FaultResult('simulation SIGKILLed during a goal')) as result:
+        system = System(h, scene='c_iv', real_time_factor=1.0)
+        system.wait_ready()
+        if not result.check('pick_next accepted', (system.pick_next() or (False,))[0]):
+            return result
+        h.spin_for(0.5)
+        mark = len(system.planner.text())
+        system.sim.kill()
+        killed = time.monotonic()
+        noticed = h.spin_until(lambda: PICK_FAILED.search(system.planner.text()[mark:]) is not None,
+                               NOTICE_WITHIN + 1.0)
+        delay = time.monotonic() - killed
+        line = PICK_FAILED.search(system.planner.text()[mark:])
+        result.figures['noticed after'] = f'{delay:.2f} s' if noticed else f'not within {delay:.0f} s'
+        result.figures['planner said'] = repr(line.group(0)[:120]) if line else None
+        result.check(f'the planner reports the pick failed within {NOTICE_WITHIN:g} s', noticed
+                     and delay <= NOTICE_WITHIN)
+        result.check('the planner is alive', system.planner.alive())
+        planned = len(system.plan_reports)
+        system.start_sim()
+        result.check('plans resume with the new simulation', system.wait_planning(15.0, after=planned))
+        reports = len(system.pick_reports)
+        answer = system.pick_next()
+        result.figures['pick_next after the restart'] = repr(answer[1][:60]) if answer else None
+        if result.check('pick_next works with the new simulation', answer is not None and answer[0]):
+            result.check('the new simulation reports the pick', system.wait_pick_report(reports + 1, 30.0)
+                         is not None)
+    return result
+
+
+def planner_killed(h: Harness) -> FaultResult:
+    """(b) SIGKILL the planner during a goal: the controller finishes the goal and holds without drifting; a
+    restarted planner plans from where the arm is."""
+    from iprompt_ros.kinematics import ScaraKinematics
+    from iprompt_ros.params import PlannerParams
+
+    with timed(FaultResult('planner SIGKILLed during a goal')) as result:
+        system = System(h, scene='c_iii', real_time_factor=1.0)
+        system.wait_ready()
+        if not result.check('pick_next accepted', (system.pick_next() or (False,))[0]):
+            return result
+        h.spin_for(0.6)
+        system.planner.kill()
+        values = system.wait_pick_report(1, 20.0)
+        if not result.check('the controller ends the goal and reports the pick', values is not None):
+            return result
+        result.figures['outcome'] = values.get('outcome')
+        result.check('the goal was not aborted for the lost client', values.get('outcome') != 'aborted')
+        h.spin_for(0.3)                      # the cut's last motion
+        held = system.position()
+        start = len(system.joints)
+        h.spin_for(HOLD_SECONDS)
+        rows = system.joints[start:]
+        drift = np.max(np.abs(np.array([q for _, q, _, _ in rows]) - held), axis=0) if rows else np.full(3, np.inf)
+        speed = np.max(np.abs(np.array([v for _, _, v, _ in rows])), axis=0) if rows else np.full(3, np.inf)
+        result.figures['drift over hold'] = np.round(drift, 7).tolist()
+        result.check(f'{len(rows)} joint states over {HOLD_SECONDS:g} s stay within {DRIFT_TOLERANCE} of the held '
+                     f'position', len(rows) > 10 and np.all(drift <= DRIFT_TOLERANCE))
+        result.check('the arm is at rest', np.all(speed <= 1e-3))
+        planned = len(system.plan_reports)
+        system.start_planner()
+        if not result.check('the restarted planner plans', system.wait_planning(30.0, after=planned)):
+            return result
+        first = report_values(system.plan_reports[planned])
+        now = system.position()
+        expected = ScaraKinematics(PlannerParams.default().arm).forward(now)[0]
+        start_point = np.array(json.loads(first['start']))     # plan_report writes repr(list of floats)
+        gap = float(np.linalg.norm(start_point - expected))
+        result.figures['first plan start - FK(joints)'] = f'{gap * 1e3:.3f} mm'
+        result.check('its first plan starts at FK of the current joints', gap <= 1e-4)
+    return result
+
+
+#: Fault (b): joint positions while holding may move this much (m, rad). Holding is a constant reference
+#: under computed torque with gravity compensation: the only disturbance is the stems' springs against the
+#: funnel, which move the arm by micrometres (measured: below 1e-5); 1 mm / 1 mrad is well clear of that
+#: and far below any real drift (a dropped hold sags the z joint by centimetres within a second).
+DRIFT_TOLERANCE = 1e-3
+HOLD_SECONDS = 3.0
+
+
+def reset_mid_run(h: Harness, delays: tuple[float, ...] = (0.3, 1.2, 2.1)) -> FaultResult:
+    """(c) ~/reset while goals run (approach, push, lift and cut): no crash, the goal ends reported, plans and
+    picks resume; /clock never goes back."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    with timed(FaultResult('~/reset during goals')) as result:
+        clock: list[float] = []
+        h.node.create_subscription(Clock, '/clock', lambda m: clock.append(to_seconds(m.clock)),
+                                   QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        system = System(h, scene='c_iv', real_time_factor=1.0)
+        system.wait_ready()
+        outcomes = []
+        for delay in delays:
+            reports = len(system.pick_reports)
+            if not result.check(f'pick_next accepted (reset after {delay:g} s)', (system.pick_next() or (False,))[0]):
+                break
+            h.spin_for(delay)
+            mark = len(system.planner.text())
+            answer = system.reset()
+            result.check(f'~/reset answers after {delay:g} s', answer is not None and answer[0])
+            values = system.wait_pick_report(reports + 1, 10.0)
+            outcomes.append(values.get('outcome') if values else None)
+            result.check(f'the pick under way is reported (reset after {delay:g} s)', values is not None)
+            result.check('the planner learns the pick ended', h.spin_until(
+                lambda: 'pick of ' in system.planner.text()[mark:], 5.0))
+            result.check('plans resume after the reset', system.wait_planning(10.0))
+            result.check('both nodes alive', system.sim.alive() and system.planner.alive())
+        reports = len(system.pick_reports)
+        answer = system.pick_next()
+        if result.check('a pick after the resets is accepted', answer is not None and answer[0]):
+            values = system.wait_pick_report(reports + 1, 30.0)
+            result.check('... and reported', values is not None)
+            outcomes.append(values.get('outcome') if values else None)
+        result.figures['outcomes'] = outcomes
+        result.check('/clock never goes back', len(clock) > 10 and all(b >= a for a, b in zip(clock, clock[1:])))
+    return result
+
+
+def two_demos(workdir: Path, domain: int | None = None, context=None) -> FaultResult:
+    """(d) ``iprompt-demo --scenes c_iv --no-record`` twice at once on two domains: both succeed and a probe
+    on the first domain sees one of each node only."""
+    with timed(FaultResult('two demos on two ROS domains')) as result:
+        first = free_domain() if domain is None else domain
+        domains = (first, free_domain(exclude=(first,)))
+        demos = []
+        for d in domains:
+            cwd = Path(workdir) / f'demo_domain_{d}'
+            cwd.mkdir(parents=True, exist_ok=True)
+            log = cwd / 'demo.log'
+            # at real time (a pick then lasts 2.4 s) so that the probe has time to look at the graph
+            demos.append((subprocess.Popen([sys.executable, '-m', 'iprompt_ros.tools.demo', '--scenes', 'c_iv',
+                                            '--no-record', '--real-time-factor', '1'], env=node_env(d), cwd=cwd,
+                                           stdout=log.open('w'),
+                                           stderr=subprocess.STDOUT, start_new_session=True), log))
+        seen: dict[str, int] = {}
+        probe = Harness(Path(workdir) / 'probe', domain=first, context=context)
+        try:
+            wanted = ('harvester_sim_node', 'planner_node', 'harvester_demo')
+            deadline = time.monotonic() + 120.0
+            while any(p.poll() is None for p, _ in demos) and time.monotonic() < deadline:
+                probe.spin_for(0.1)
+                names = [name for name, _ in probe.node.get_node_names_and_namespaces()]
+                for name in set(names):
+                    seen[name] = max(seen.get(name, 0), names.count(name))
+                clock_publishers = probe.node.count_publishers('/clock')
+                seen['/clock publishers'] = max(seen.get('/clock publishers', 0), clock_publishers)
+        finally:
+            probe.close()
+            for process, _ in demos:
+                if process.poll() is None:
+                    os.killpg(process.pid, signal.SIGINT)
+                try:
+                    process.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    os.killpg(process.pid, signal.SIGKILL)
+                    process.wait()
+        result.figures['domains'] = list(domains)
+        result.figures['probe saw (most at once)'] = {k: v for k, v in sorted(seen.items())}
+        for (process, log), d in zip(demos, domains):
+            text = log.read_text(errors='replace')
+            result.check(f'demo on domain {d} succeeds', process.returncode == 0
+                         and '1 of 1 picks succeeded' in text)
+        result.check('the probe saw the first demo\'s nodes', all(seen.get(n, 0) >= 1 for n in wanted))
+        result.check('... and never the other demo\'s', all(seen.get(n, 0) <= 1 for n in wanted)
+                     and seen.get('/clock publishers', 0) == 1)
+    return result
+
+
+# == parameters ==========================================================================================
+#: Out-of-range changes at run time: (node, parameter, value). Each must be refused with a reason.
+BAD_PARAMETERS = [
+    ('planner_node', 'promp.switch_time', 1.5),                 # outside (0, promp.duration)
+    ('planner_node', 'sip.cluster_radius', -1.0),               # below its declared range
+    ('planner_node', 'max_fruits', 0),                          # integer range [1, 1e7]
+    ('planner_node', 'table_top_z', 100.0),                     # [-10, 10]
+    ('planner_node', 'arm.velocity_max', [-1.0, 2.0, 2.0]),     # a negative speed limit
+    ('planner_node', 'promp.n_steps', 'many'),                  # wrong type
+    ('planner_node', 'goal_time_tolerance', math.nan),          # NaN
+    ('harvester_sim_node', 'real_time_factor', -1.0),           # [0, 1000]
+    ('harvester_sim_node', 'detection_noise', 1.0),             # [0, 0.1]
+    ('harvester_sim_node', 'default_path_tolerance', [0.1, 0.1]),             # one per joint
+    ('harvester_sim_node', 'default_goal_tolerance', [math.nan, 0.0, 0.0]),   # finite
+    ('harvester_sim_node', 'scene', 'no_such_scene'),           # neither a file nor a bundled scene
+    ('harvester_sim_node', 'controller.kp', [1.0, 1.0, 1.0]),   # read-only
+    ('harvester_sim_node', 'clock_period', 0.0),                # [1e-4, 1]
+    ('harvester_sim_node', 'state_rate', 'fast'),               # wrong type
+]
+
+
+@dataclass
+class ParameterCase:
+    node: str
+    name: str
+    value: object
+    refused: bool
+    reason: str
+    before: object
+    after: object
+
+    @property
+    def ok(self) -> bool:
+        same = self.before == self.after or (isinstance(self.before, float) and math.isnan(self.before)
+                                            and math.isnan(self.after))
+        return self.refused and bool(self.reason.strip()) and same and self.before is not None
+
+
+def parameter_refusals(h: Harness, system: System | None = None) -> list[ParameterCase]:
+    """Every :data:`BAD_PARAMETERS` change through SetParameters; the value before and after each."""
+    system = system or System(h, scene='c_iv', real_time_factor=0.0)
+    system.wait_ready()
+    cases = []
+    for node, name, value in BAD_PARAMETERS:
+        before = h.get_parameter(node, name)
+        answer = h.set_parameter(node, name, value)
+        after = h.get_parameter(node, name)
+        cases.append(ParameterCase(node, name, value, answer is not None and not answer.successful,
+                                   '' if answer is None else answer.reason, before, after))
+    return cases
+
+
+# == action fuzz =========================================================================================
+def arm_limits() -> dict[str, np.ndarray]:
+    """The limits the fuzz checks joint_states against, from config/planner.yaml and config/harvester_sim.yaml.
+
+    ``position_slack`` (m, rad, rad) is the overshoot allowed beyond the position limits: the controller
+    clips its reference to the limits, and the arm tracks it through computed torque whose error obeys
+    e'' + kd e' + kp e = 0 (critically damped, omega = sqrt(kp) = 30 rad/s). A reference that stops dead
+    (a hold, a preemption, the clip at a limit) while the arm moves at v leaves e(t) = v t exp(-omega t),
+    whose peak is v / (e omega): at the speed limit 6.1 mm for z and 24.5 mrad for the revolute joints.
+    ``velocity_factor`` is the speed allowed above ``arm.velocity_max``: the same error makes the joint
+    velocity swing back by v exp(-2) (13.5 %) at t = 2 / omega, which adds to a reference that has reversed
+    to full speed by then; 1 + exp(-2). Efforts are clipped by the controller: no slack.
+    """
+    from iprompt_ros.params import PlannerParams
+    from iprompt_ros.sim.params import SimParams
+
+    arm, controller = PlannerParams.default().arm, SimParams.default().controller
+    velocity_max = np.array(arm.velocity_max)
+    omega = np.sqrt(np.array(controller.kp))
+    return {'names': tuple(arm.joint_names), 'position_min': np.array(arm.position_min), 'position_max': np.array(arm.position_max),
+            'velocity_max': velocity_max, 'effort_max': np.array(controller.effort_max),
+            'position_slack': velocity_max / (math.e * omega), 'velocity_factor': np.full(3, 1.0 + math.exp(-2.0))}
+
+
+@dataclass
+class FuzzCase:
+    """One hostile input, as a recipe: :meth:`build` turns it into a message against the arm's state then.
+
+    Positions are drawn in the arm's joint order, absolute or (``relative``) as offsets from where the arm
+    is when the input is sent, so that a good share of the valid trajectories start near the arm and move
+    it fast; ``corrupt`` then breaks one thing in the message.
+    """
+
+    via: str                          # 'action' or 'topic'
+    names: list[str]                  # joint_names as sent
+    rows: np.ndarray                  # (n, 3) positions or offsets, arm order
+    relative: bool
+    speed: float                      # times from the distances at this fraction of the speed limits
+    first_time: float                 # time_from_start of the first point when not relative
+    corrupt: str
+    corrupt_at: int
+    corrupt_value: float
+    velocities: str
+    accelerations: str
+    stamp_offset: float | None        # header stamp = sim time + this (None: stamp 0)
+    path_tolerance: list = field(default_factory=list)
+    goal_tolerance: list = field(default_factory=list)
+    goal_time: float = 0.0
+    extra: str = ''
+    wait: float = 0.1                 # wall seconds to watch before the next input
+    cancel: bool = False              # cancel this goal half-way through ``wait``
+    reset: bool = False               # ~/reset after it (puts the fruits back)
+
+    def build(self, q_now: np.ndarray, t_now: float):
+        """The FollowJointTrajectory goal or JointTrajectory message of this case."""
+        from builtin_interfaces.msg import Duration, Time
+        from control_msgs.action import FollowJointTrajectory
+        from control_msgs.msg import JointComponentTolerance
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
+
+        limits = arm_limits()
+        low, high, vmax = limits['position_min'], limits['position_max'], limits['velocity_max']
+        arm_names = list(limits['names'])
+        rows = np.array(self.rows, dtype=float).reshape(-1, 3)
+        if self.relative:
+            rows = np.clip(q_now + rows, low, high)
+        if self.corrupt == 'value' and len(rows):
+            rows[self.corrupt_at % len(rows), self.corrupt_at % 3] = self.corrupt_value
+        if self.corrupt == 'outside' and len(rows):
+            k = self.corrupt_at % len(rows)
+            rows[k, self.corrupt_at % 3] = (high if self.corrupt_value > 0 else low)[self.corrupt_at % 3] \
+                + self.corrupt_value
+        times, previous = [], q_now if self.relative else None
+        t = 0.0 if self.relative else self.first_time
+        for row in rows:
+            if previous is not None:
+                with np.errstate(all='ignore'):    # hostile values: the time of that point is then 1 s
+                    gap = np.nan_to_num(np.abs(row - previous) / vmax, nan=1.0, posinf=1.0, neginf=1.0).max()
+                t += max(float(gap) / self.speed, MIN_SEGMENT)
+            times.append(t)
+            previous = row
+        if self.corrupt == 'times' and len(times) > 1:
+            k = 1 + self.corrupt_at % (len(times) - 1)
+            if self.corrupt_value > 0.5:
+                times[k - 1], times[k] = times[k], times[k - 1]
+            elif self.corrupt_value > 0:
+                times[k] = times[k - 1]
+            elif self.corrupt_value > -0.5:
+                times[0] = -1.0
+            else:
+                times[-1] = 1e6
+        message = JointTrajectory(joint_names=list(self.names))
+        order = [arm_names.index(n) if n in arm_names else k % 3 for k, n in enumerate(self.names)]
+        for i, (row, t) in enumerate(zip(rows, times)):
+            values = [float(row[j]) for j in order]
+            if self.corrupt == 'length' and i == self.corrupt_at % len(rows):
+                values = values[:self.corrupt_at % 3] if self.corrupt_value < 0 else values + [0.0]
+            width = len(values)
+            t = min(t, 2e9) if math.isfinite(t) else 2e9        # a far-off point: its time is still an int32
+            sec = math.floor(t)
+            point = JointTrajectoryPoint(positions=values, time_from_start=Duration(
+                sec=int(max(min(sec, 2 ** 31 - 1), -2 ** 31)), nanosec=min(int(round((t - sec) * 1e9)), 999_999_999)))
+            mode = self.velocities
+            if mode == 'zero' or (mode == 'some' and i % 2 == 0):
+                point.velocities = [0.0] * width
+            elif mode == 'finite':
+                point.velocities = [float(self.speed * vmax[j] * math.sin(7.0 * i + j)) for j in order][:width]
+            elif mode == 'huge':
+                point.velocities = [self.corrupt_value * 1e3 or 1e308] * width
+            elif mode == 'nan':
+                point.velocities = [math.nan] * width
+            elif mode == 'short':
+                point.velocities = [0.0]
+            elif mode == 'fast_end' and i == len(rows) - 1:
+                point.velocities = [float(2.5 * vmax[j]) for j in order][:width]
+            if self.accelerations == 'huge':
+                point.accelerations = [1e9] * width
+            elif self.accelerations == 'nan':
+                point.accelerations = [math.nan] * width
+            elif self.accelerations == 'some' and i == 0:
+                point.accelerations = [0.0] * width
+            elif self.accelerations == 'effort':
+                point.effort = [1e6] * width
+            message.points.append(point)
+        if self.stamp_offset is not None:
+            stamp = max(t_now + self.stamp_offset, 1e-9)
+            sec = min(math.floor(stamp), 2 ** 31 - 1)
+            message.header.stamp = Time(sec=int(sec), nanosec=min(int((stamp - sec) * 1e9), 999_999_999))
+        if self.via == 'topic':
+            return message
+        goal = FollowJointTrajectory.Goal(trajectory=message, path_tolerance=list(self.path_tolerance),
+                                          goal_tolerance=list(self.goal_tolerance))
+        whole = math.floor(self.goal_time)
+        goal.goal_time_tolerance = Duration(sec=int(max(min(whole, 2 ** 31 - 1), -2 ** 31)),
+                                            nanosec=int(round((self.goal_time - whole) * 1e9)) % 1_000_000_000)
+        if self.extra == 'multi_dof':
+            goal.multi_dof_trajectory = MultiDOFJointTrajectory(joint_names=['virtual_joint'])
+        elif self.extra == 'component':
+            goal.component_path_tolerance = [JointComponentTolerance(joint_name=arm_names[0], component=1,
+                                                                     position=0.1)]
+        return goal
+
+
+#: Shortest time between generated points (s).
+MIN_SEGMENT = 1e-3
+
+
+def controller_kicks() -> bool:
+    """Whether the effort controller still feeds forward the spline's acceleration at the start of a physics
+    step for the whole step (found by the fuzz): on a 1 mrad move in 2 ms it commands thousands of rad/s^2,
+    and the arm is kicked beyond its speed limit (:func:`sub_step_kick`). In-process, no ROS."""
+    from iprompt_ros.sim.controller import JointTrajectory
+    from iprompt_ros.sim.harvester import Harvester
+
+    harvester = Harvester(log=False)
+    try:
+        q = harvester.world.joint_state()[0]
+        target = q + np.array([0.0, 1e-3, 0.0])
+        harvester.controller.follow(JointTrajectory(np.array([0.002, 0.004]), np.vstack([target, target])))
+        feedforward = harvester.controller.reference()[2]
+        # The reference's velocity goes from rest to rest within the step: no more is called for than 0.
+        return bool(np.max(np.abs(feedforward)) > 1.0)
+    finally:
+        harvester.close()
+
+
+def controller_clips() -> bool:
+    """Whether the controller still accepts a trajectory whose interpolation leaves the joint limits, and then
+    clips its reference there (velocity zeroed): an elbow reaching its lower limit at 1.5 rad/s. Found by the
+    fuzz: validated trajectories of many points near the limits are clipped in and out, and the arm, stopped
+    dead by the clip and the joint's hard stop, rebounds beyond its speed limit (in-process, 154 of 156 such
+    random walks clipped; the worst 2.5 x the elbow's limit, no contact; the unclipped ones at most 0.9 x)."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from iprompt_ros.params import PlannerParams
+    from iprompt_ros.ros.trajectory_goals import GoalError, parse_trajectory
+
+    arm = PlannerParams.default().arm
+    message = JointTrajectory(joint_names=list(arm.joint_names), points=[
+        JointTrajectoryPoint(positions=[0.2, 1.5, 0.0], velocities=[0.0, 0.0, -1.5],
+                             time_from_start=Duration(nanosec=400_000_000)),
+        JointTrajectoryPoint(positions=[0.2, 1.5, 0.3], velocities=[0.0, 0.0, 0.0],
+                             time_from_start=Duration(nanosec=800_000_000))])
+    try:
+        parse_trajectory(message, arm, current=np.array([0.2, 1.5, 0.5]), current_velocity=np.zeros(3))
+    except GoalError:
+        return False
+    return True
+
+
+def sub_step_kick(h: Harness) -> dict[str, object]:
+    """A valid goal shorter than one physics step (1 mrad of shoulder in 2 ms, twice): the peak joint speeds
+    it causes, against ``arm.velocity_max``."""
+    from builtin_interfaces.msg import Duration
+    from control_msgs.action import FollowJointTrajectory
+    from rclpy.action import ActionClient
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from iprompt_ros.ros.trajectory_goals import ERROR_NAMES
+
+    limits = arm_limits()
+    # joint_states after every physics step: the kick lasts a few steps
+    h.start('harvester_sim_node', node_argv(SIM, scene='', real_time_factor=0.0, state_rate=1000.0,
+                                            clock_period=0.004))
+    rows: list = []
+    h.node.create_subscription(JointState, '/joint_states', rows.append,
+                               QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+    action = ActionClient(h.node, FollowJointTrajectory, ACTION)
+    if not (action.wait_for_server(timeout_sec=30.0) and h.spin_until(lambda: len(rows) > 10, 30.0)):
+        raise RuntimeError('harvester_sim_node did not come up')
+
+    def run(points) -> str | None:
+        goal = FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=list(limits['names']),
+                                                                     points=points))
+        future = action.send_goal_async(goal)
+        if h.spin_until(future.done, 10.0) and future.result().accepted:
+            result = future.result().get_result_async()
+            if h.spin_until(result.done, 20.0):
+                return ERROR_NAMES.get(result.result().result.error_code)
+        return None
+
+    # Where the fuzz met it: elbow folded (less inertia about the shoulder), reached slowly.
+    run([JointTrajectoryPoint(positions=[0.2057, 1.3793, 2.5861], time_from_start=Duration(sec=4))])
+    h.spin_for(0.3)
+    q = np.array(rows[-1].position)
+    target = np.clip(q + [0.0, -1e-3, -4e-4], limits['position_min'], limits['position_max']).tolist()
+    before = len(rows)
+    outcome = run([JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=2_000_000)),
+                   JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=4_000_000))])
+    h.spin_for(0.5)
+    action.destroy()
+    speeds = np.max(np.abs([r.velocity for r in rows[before:]]), axis=0) if len(rows) > before else np.full(3, np.nan)
+    return {'result': outcome, 'peak_speed': speeds.tolist(),
+            'ratio': (speeds / limits['velocity_max']).round(3).tolist()}
+
+
+#: A bound broken within this long (simulated s) of the arm touching a table is the table's doing (a valid
+#: goal can drive the funnel into a table top: :func:`table_slam`), not the controller's tracking.
+TABLE_WINDOW = 0.2
+
+
+def table_slam(h: Harness) -> dict[str, object]:
+    """A goal within the joint limits and speed limits that lifts the funnel into the underside of a table top
+    (z 0.51, the table at 0.40) and sweeps it along and off the edge: the peak joint speeds, against
+    ``arm.velocity_max``. The scene has the tables and one fruit out of reach (nothing to pick)."""
+    from builtin_interfaces.msg import Duration
+    from control_msgs.action import FollowJointTrajectory
+    from rclpy.action import ActionClient
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from iprompt_ros.ros.trajectory_goals import ERROR_NAMES
+
+    limits = arm_limits()
+    scene = h.workdir / 'far_fruit.yaml'
+    scene.write_text('description: the tables, and one fruit out of the arm\'s reach\nframe_id: arm_base\n'
+                     'table_top_z: 0.4\nfruits:\n- {id: far, ripe: true, position: [1.5, 0.3, 0.3], '
+                     'stem_root: [1.5, 0.3, 0.4]}\n')
+    h.start('harvester_sim_node', node_argv(SIM, scene=str(scene), real_time_factor=0.0, state_rate=1000.0,
+                                            clock_period=0.004))
+    rows: list = []
+    h.node.create_subscription(JointState, '/joint_states', rows.append,
+                               QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+    action = ActionClient(h.node, FollowJointTrajectory, ACTION)
+    if not (action.wait_for_server(timeout_sec=30.0) and h.spin_until(lambda: len(rows) > 10, 30.0)):
+        raise RuntimeError('harvester_sim_node did not come up')
+    before = len(rows)
+    goal = FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=list(limits['names']), points=[
+        JointTrajectoryPoint(positions=[0.51, 2.529, 3.027], time_from_start=Duration(sec=2, nanosec=500_000_000)),
+        JointTrajectoryPoint(positions=[0.51, 0.473, 1.515], time_from_start=Duration(sec=4, nanosec=145_000_000))]))
+    outcome, text = None, ''
+    future = action.send_goal_async(goal)
+    if h.spin_until(future.done, 10.0) and future.result().accepted:
+        result = future.result().get_result_async()
+        if h.spin_until(result.done, 30.0):
+            outcome = ERROR_NAMES.get(result.result().result.error_code)
+            text = result.result().result.error_string
+    h.spin_for(0.3)
+    action.destroy()
+    taken = rows[before:]
+    speeds = np.max(np.abs([r.velocity for r in taken]), axis=0) if taken else np.full(3, np.nan)
+    efforts = np.max(np.abs([r.effort for r in taken]), axis=0) if taken else np.full(3, np.nan)
+    return {'result': outcome, 'error_string': text, 'peak_speed': speeds.tolist(),
+            'ratio': (speeds / limits['velocity_max']).round(3).tolist(),
+            'effort_ratio': (efforts / limits['effort_max']).round(3).tolist(),
+            'highest_z': float(max(r.position[0] for r in taken)) if taken else math.nan}
+
+
+def fuzz_strategy():
+    """Hypothesis strategy of :class:`FuzzCase`: plausible trajectories (a good share valid, near the speed
+    and position limits) mixed with wrong, missing and duplicated joints, NaN / inf / huge values, empty and
+    oversized point lists, decreasing times, huge velocities and accelerations, bad tolerances and stamps in
+    the past and future."""
+    from control_msgs.msg import JointTolerance
+    from hypothesis import strategies as st
+
+    limits = arm_limits()
+    names = list(limits['names'])
+    low, high = limits['position_min'], limits['position_max']
+    span = high - low
+    hostile = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 1e6, -1e6, 5e-324])
+    joint_names = st.sampled_from(['good'] * 12 + ['missing', 'twice', 'unknown', 'empty', 'extra', 'blank']).flatmap(
+        lambda how: st.permutations(names).map(lambda n: {
+            'good': n, 'missing': n[:2], 'twice': n + [n[0]], 'unknown': [n[0], n[1], 'wrist'], 'empty': [],
+            'extra': n + ['scara_extra_joint'], 'blank': ['', '', '']}[how]))
+    tolerance_value = st.sampled_from([0.0, 0.0, -1.0, 1e-6, 0.01, 0.1, 1.0, math.inf, -math.inf, math.nan])
+    tolerance = st.builds(JointTolerance, name=st.sampled_from(names * 3 + ['wrist', '']), position=tolerance_value,
+                          velocity=tolerance_value, acceleration=tolerance_value)
+    tolerances = st.one_of(st.just([]), st.just([]), st.just([]), st.lists(tolerance, max_size=4))
+
+    @st.composite
+    def case(draw) -> FuzzCase:
+        n = draw(st.sampled_from([1, 1, 2, 2, 3, 3, 4, 5, 6, 8, 0, 60, 300, 2500]))
+        relative = draw(st.sampled_from([True, True, True, False]))
+        scale = draw(st.sampled_from([0.02, 0.1, 0.3, 1.0]))
+        head = min(n, 4)
+        if relative:
+            rows = [np.array(draw(st.tuples(*[st.floats(-1.0, 1.0)] * 3))) * span * scale for _ in range(head)]
+        else:
+            rows = [np.array(draw(st.tuples(*[st.one_of(st.floats(float(a), float(b)), st.sampled_from(
+                [float(a), float(b)])) for a, b in zip(low, high)]))) for _ in range(head)]
+        rng = np.random.default_rng(draw(st.integers(0, 2 ** 32 - 1)))
+        while len(rows) < n:                       # the rest of a long trajectory: a random walk
+            step = rng.uniform(-0.01, 0.01, 3) * span
+            rows.append(rows[-1] + step if relative else np.clip(rows[-1] + step, low, high))
+        via = draw(st.sampled_from(['action', 'action', 'topic']))
+        return FuzzCase(
+            via=via, names=draw(joint_names), rows=np.array(rows).reshape(-1, 3), relative=relative,
+            speed=draw(st.sampled_from([0.1, 0.3, 0.5, 0.6, 0.66, 0.7, 0.9, 1.0, 1.3])),
+            first_time=draw(st.sampled_from([0.0, 0.5, 1.0, 2.0, 3.0])),
+            corrupt=draw(st.sampled_from(['none'] * 8 + ['value', 'outside', 'times', 'length'])),
+            corrupt_at=draw(st.integers(0, 2 ** 16)),
+            corrupt_value=draw(st.one_of(hostile, st.sampled_from([1e-3, -1e-3, 0.5, -0.5, 1e-12]),
+                                         st.floats(-1.0, 1.0))),
+            velocities=draw(st.sampled_from(['none'] * 6 + ['zero', 'finite', 'finite', 'huge', 'nan', 'some',
+                                                           'short', 'fast_end'])),
+            accelerations=draw(st.sampled_from(['none'] * 6 + ['huge', 'nan', 'some', 'effort'])),
+            stamp_offset=draw(st.sampled_from([None] * 6 + [-3.0, -0.5, -0.01, 0.2, 1.0, 3.0, -1e6, 100.0, 1e9])),
+            path_tolerance=draw(tolerances), goal_tolerance=draw(tolerances),
+            goal_time=draw(st.sampled_from([0.0, 0.0, 0.5, 5.0, -1.0, 1e6])),
+            extra=draw(st.sampled_from([''] * 20 + ['multi_dof', 'component'])),
+            wait=draw(st.sampled_from([0.0, 0.02, 0.05, 0.1, 0.1, 0.2, 0.3])),
+            cancel=draw(st.sampled_from([False] * 9 + [True])),
+            reset=draw(st.sampled_from([False] * 40 + [True])))
+
+    return case()
+
+
+def describe(message) -> str:
+    trajectory = getattr(message, 'trajectory', message)
+    points = trajectory.points
+    with np.errstate(all='ignore'):
+        head = [np.round(list(pt.positions), 4).tolist() for pt in points[:2]]
+    times = [round(pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9, 4) for pt in points[:3]]
+    return (f'{type(message).__name__}: joints {list(trajectory.joint_names)}, {len(points)} points {head}... at '
+            f'{times}..., stamp {to_seconds(trajectory.header.stamp):.3f}')
+
+
+class TableProbe:
+    """Whether the arm at joint positions q touches, or comes within ``margin`` of, a table top: a pybullet
+    world of its own built from the same parameter files and scene as the node's."""
+
+    def __init__(self, scene: str = 'c_iv', margin: float = 0.005) -> None:
+        from iprompt_ros.resources import config_path
+        from iprompt_ros.scene import Scene
+        from iprompt_ros.sim.harvester import Harvester
+
+        self.harvester = Harvester(log=False)
+        self.harvester.load_scene(Scene.from_yaml(config_path('scenes', f'{scene}.yaml')))
+        self.margin = margin
+
+    def touching(self, q) -> bool:
+        import pybullet as p
+
+        world = self.harvester.world
+        world.set_joint_positions(np.asarray(q, dtype=float))
+        return any(p.getClosestPoints(world.robot, table, self.margin, physicsClientId=world.client)
+                   for table in world._tables)    # noqa: SLF001 - the table bodies are the world's own
+
+    def close(self) -> None:
+        self.harvester.close()
+
+
+@dataclass
+class FuzzResult:
+    goals: int = 0
+    topic_messages: int = 0
+    cancels: int = 0
+    resets: int = 0
+    refused: int = 0                          # refusals logged by the node (goal ... refused / message refused)
+    executed: int = 0                         # trajectories the node started
+    results: dict[str, int] = field(default_factory=dict)   # results received, by error code name
+    joint_states: int = 0
+    worst: dict[str, list[float]] = field(default_factory=dict)   # per check: worst value per joint
+    escapes: list[str] = field(default_factory=list)           # beyond the bounds in free space; node errors
+    table_escapes: list[str] = field(default_factory=list)     # beyond the bounds on or just off a table
+    alive: bool = True
+    final_goal: str = ''
+    wall_s: float = 0.0
+
+    @property
+    def inputs(self) -> int:
+        return self.goals + self.topic_messages
+
+    def summary(self) -> str:
+        worst = '; '.join(f'{k} {np.round(v, 4).tolist()}' for k, v in self.worst.items())
+        return (f'{self.inputs} inputs in {self.wall_s:.0f} s ({self.goals} goals, {self.topic_messages} topic '
+                f'messages, {self.cancels} cancels, {self.resets} resets): {self.refused} refused with a reason, '
+                f'{self.executed} executed; results {dict(sorted(self.results.items()))}; {self.joint_states} '
+                f'joint states checked, worst: {worst}; escapes {len(self.escapes)} in free space'
+                + (f' {self.escapes[:3]}' if self.escapes else '')
+                + f', {len(self.table_escapes)} with the arm on (or within {TABLE_WINDOW:g} s of) a table'
+                + (f' {self.table_escapes[:1]}' if self.table_escapes else '')
+                + f'; node {"alive" if self.alive else "DIED"}; final goal {self.final_goal}')
+
+
+def action_fuzz(h: Harness, examples: int = 300, seconds: float = 60.0, seed: int | None = None) -> FuzzResult:
+    """Hypothesis-generated inputs at a running harvester_sim_node (scene c_iv, as fast as it can run) while
+    every joint state is checked against :func:`arm_limits`."""
+    from builtin_interfaces.msg import Duration, Time
+    from control_msgs.action import FollowJointTrajectory
+    from hypothesis import HealthCheck, Phase, given, seed as hypothesis_seed, settings
+    from rclpy.action import ActionClient
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from iprompt_ros.params import PlannerParams
+    from iprompt_ros.ros.trajectory_goals import ERROR_NAMES
+
+    began = time.monotonic()
+    limits = arm_limits()
+    result = FuzzResult(worst={'position below min': [0.0] * 3, 'position above max': [0.0] * 3,
+                               '|velocity| / velocity_max': [0.0] * 3, '|effort| / effort_max': [0.0] * 3})
+    # (worst values start at 0: a position inside its limits counts as 0 beyond them)
+    sim = h.start('harvester_sim_node', node_argv(SIM, scene='c_iv', real_time_factor=0.0, state_rate=1000.0))
+    states: list[bytes] = []
+    clock = [0.0]
+    deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+    draining_subscription(h.node, JointState, '/joint_states', deep, lambda data, _: states.append(data))
+    h.node.create_subscription(Clock, '/clock', lambda m: clock.__setitem__(0, to_seconds(m.clock)),
+                               QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    action = ActionClient(h.node, FollowJointTrajectory, ACTION)
+    topic = h.node.create_publisher(JointTrajectory, TOPIC, 10)
+    reset = h.node.create_client(Trigger, '/harvester_sim_node/reset')
+    if not (action.wait_for_server(timeout_sec=30.0) and h.spin_until(lambda: states and clock[0] > 0, 30.0)):
+        raise RuntimeError(f'harvester_sim_node did not come up (see {sim.log})')
+    recent: list[str] = []
+    handles: list = []
+    last_q = [np.zeros(3)]
+
+    def on_result(future) -> None:
+        code = future.result().result.error_code
+        name = ERROR_NAMES.get(code, str(code))
+        result.results[name] = result.results.get(name, 0) + 1
+
+    def on_response(future) -> None:
+        handle = future.result()
+        if handle is not None and handle.accepted:
+            handles.append(handle)
+            handle.get_result_async().add_done_callback(on_result)
+
+    probe = TableProbe('c_iv')
+    keys = tuple(result.worst)
+    reach = probe.harvester.world.fruits.scene.table_top_z - 0.02   # below this z no part can touch a table
+    last_touch = [-math.inf]
+
+    def check_states() -> None:
+        rows = [deserialize(data, JointState) for data in states]
+        states.clear()
+        if rows:
+            last_q[0] = np.array(rows[-1].position)
+        for message in rows:
+            q, v, e = (np.array(message.position), np.array(message.velocity), np.array(message.effort))
+            result.joint_states += 1
+            values = dict(zip(keys, (limits['position_min'] - q, q - limits['position_max'],
+                                     np.abs(v) / limits['velocity_max'], np.abs(e) / limits['effort_max'])))
+            for key in keys:
+                result.worst[key] = np.maximum(result.worst[key], values[key]).tolist()
+            now = to_seconds(message.header.stamp)
+            if q[0] >= reach and probe.touching(q):
+                last_touch[0] = now
+            problems = []
+            if np.any(values[keys[0]] > limits['position_slack']) or np.any(values[keys[1]] > limits['position_slack']):
+                problems.append(f'position {q.tolist()} outside the limits')
+            if np.any(values[keys[2]] > limits['velocity_factor']):
+                problems.append(f'velocity {v.tolist()} above the limits')
+            if np.any(values[keys[3]] > 1.0 + 1e-9) or not np.all(np.isfinite(e)):
+                problems.append(f'effort {e.tolist()} above the limits')
+            if problems:
+                near_table = now - last_touch[0] <= TABLE_WINDOW
+                (result.table_escapes if near_table else result.escapes).append(
+                    f'{"; ".join(problems)} at {now:.3f} s after {recent[-2:]}')
+
+    deadline = began + seconds
+
+    @settings(max_examples=examples, deadline=None, database=None, phases=[Phase.generate],
+              suppress_health_check=list(HealthCheck))
+    @given(case=fuzz_strategy())
+    def one(case: FuzzCase) -> None:
+        if time.monotonic() > deadline or not sim.alive():
+            return
+        message = case.build(np.array(deserialize(states[-1], JointState).position) if states else last_q[0],
+                             clock[0])
+        recent.append(describe(message))
+        del recent[:-5]
+        if case.via == 'action':
+            result.goals += 1
+            action.send_goal_async(message).add_done_callback(on_response)
+        else:
+            result.topic_messages += 1
+            topic.publish(message)
+        h.spin_for(case.wait / 2 if case.cancel else case.wait)
+        if case.cancel and handles:
+            result.cancels += 1
+            handles[-1].cancel_goal_async()
+            h.spin_for(case.wait / 2)
+        if case.reset:
+            result.resets += 1
+            reset.call_async(Trigger.Request())
+        check_states()
+        if not sim.alive():
+            result.escapes.append(f'harvester_sim_node died after {recent[-2:]}')
+            raise AssertionError(result.escapes[-1])
+
+    if seed is not None:
+        one = hypothesis_seed(seed)(one)
+    one()
+    # Still serving: a plain valid goal from where the arm is, after a reset, succeeds.
+    h.spin_for(0.5)
+    check_states()
+    result.alive = sim.alive()
+    if result.alive:
+        answer = h.call(Trigger, '/harvester_sim_node/reset', Trigger.Request())
+        h.spin_for(0.3)
+        check_states()
+        q = last_q[0]
+        if answer is not None:
+            target = np.clip(np.array(q) + [0.02, 0.05, -0.05], limits['position_min'], limits['position_max'])
+            goal = FollowJointTrajectory.Goal(trajectory=JointTrajectory(
+                joint_names=list(PlannerParams.default().arm.joint_names),
+                points=[JointTrajectoryPoint(positions=target.tolist(), time_from_start=Duration(sec=2))]))
+            future = action.send_goal_async(goal)
+            if h.spin_until(future.done, 10.0) and future.result().accepted:
+                outcome = future.result().get_result_async()
+                if h.spin_until(outcome.done, 30.0):
+                    r = outcome.result().result
+                    result.final_goal = f'{ERROR_NAMES.get(r.error_code, r.error_code)} ({r.error_string[:60]})'
+        check_states()
+    text = sim.text()
+    result.refused = len(re.findall(r'(?:goal \w+|joint_trajectory message) refused', text))
+    result.executed = len(re.findall(r'(?:goal \w+|topic trajectory): \d+ points over', text))
+    for line in re.findall(r'.*(?:callback failed|Traceback|internal error).*', text):
+        result.escapes.append(f'node: {line.strip()[:200]}')
+    result.alive = sim.alive()
+    action.destroy()
+    probe.close()
+    result.wall_s = time.monotonic() - began
+    return result
+
+
+# == command line =======================================================================================
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--quick', action='store_true', help='CI sizes: 10 s load, 10 picks, 30 s of fuzz')
+    parser.add_argument('--only', default='load,soak,faults,parameters,fuzz', help='comma-separated sections')
+    parser.add_argument('--publish-load', type=float, help=argparse.SUPPRESS)
+    parser.add_argument('--rate', type=float, default=1000.0, help=argparse.SUPPRESS)
+    parser.add_argument('--out', type=Path, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.publish_load is not None:
+        return publish_load(args.publish_load, args.rate, args.out)
+    sections = set(args.only.split(','))
+    quick = args.quick
+    mark = lambda problems: 'within bounds' if not problems else 'OUT OF BOUNDS: ' + '; '.join(problems)  # noqa: E731
+    if sections & {'load', 'soak'}:
+        print('== load held ==', flush=True)
+    if 'load' in sections:
+        with harness() as h:
+            result = load(h, 10.0 if quick else 60.0)
+        print(f'load ({mark(result.violations())}): {result.summary()}', flush=True)
+    if 'soak' in sections:
+        with harness() as h:
+            result = soak(h, 10 if quick else 200)
+        print(f'soak ({mark(result.violations())}): {result.summary()}', flush=True)
+    if sections & {'faults', 'parameters'}:
+        print('== faults survived ==', flush=True)
+    if 'faults' in sections:
+        for scenario in (sim_killed, planner_killed, reset_mid_run):
+            with harness() as h:
+                print(scenario(h).summary(), flush=True)
+        with tempfile.TemporaryDirectory(prefix='hardening-') as tmp:
+            print(two_demos(Path(tmp)).summary(), flush=True)
+    if 'parameters' in sections:
+        with harness() as h:
+            cases = parameter_refusals(h)
+        refused = sum(c.ok for c in cases)
+        print(f'out-of-range parameters at run time: {"pass" if refused == len(cases) else "FAIL"} ({refused} of '
+              f'{len(cases)} refused with a reason, the value kept)')
+        for case in cases:
+            print(f'  {"ok " if case.ok else "BAD"} {case.node} {case.name} := {case.value!r}: '
+                  f'{"refused" if case.refused else "ACCEPTED"} ({case.reason[:90]!r}); {case.before!r} -> '
+                  f'{case.after!r}')
+    if 'fuzz' in sections:
+        print('== inputs tried ==', flush=True)
+        with harness() as h:
+            result = action_fuzz(h, 150 if quick else 1000, 30.0 if quick else 180.0)
+        print(f'action fuzz: {result.inputs} inputs, {result.refused} refused with a reason, escapes '
+              f'{len(result.escapes)} in free space + {len(result.table_escapes)} on a table: {result.summary()}',
+              flush=True)
+        with harness() as h:
+            slam = table_slam(h)
+        print(f'goal into a table top (within the joint and speed limits): {slam["result"]}, peak joint speed '
+              f'{slam["ratio"]} x arm.velocity_max, effort {slam["effort_ratio"]} x effort_max '
+              f'({"escape" if max(slam["ratio"]) > 1 + math.exp(-2) else "within"})', flush=True)
+        with harness() as h:
+            kick = sub_step_kick(h)
+        print(f'goal shorter than a physics step (1 mrad in 2 ms): {kick["result"]}, peak joint speed '
+              f'{kick["ratio"]} x arm.velocity_max ({"escape" if max(kick["ratio"]) > 1 else "within"}); the '
+              f'controller {"still feeds forward" if controller_kicks() else "no longer feeds forward"} a step\'s '
+              f'start acceleration for the whole step; it {"still accepts" if controller_clips() else "refuses"} '
+              f'trajectories whose interpolation leaves the joint limits')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

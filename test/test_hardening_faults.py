@@ -1,0 +1,67 @@
+"""Faults, each bounded in time: bench/hardening.py's fault scenarios, and run-time parameter refusals.
+
+(a) harvester_sim_node SIGKILLed during a goal: planner_node notices within 2 s, reports the pick failed
+    with the reason, and picks again once a new simulation is up.
+(b) planner_node SIGKILLed during a goal: the controller finishes the goal and holds without drifting; a
+    restarted planner's first plan starts at FK of the current joints.
+(c) ``~/reset`` during goals (approach, push, cut): no crash, the goal ends reported, plans and picks resume,
+    ``/clock`` never goes back.
+(d) Two ``iprompt-demo --scenes c_iv --no-record`` on two ROS domains at once: both succeed; a probe on one
+    domain sees only that domain's nodes.
+Parameters out of range, set at run time through SetParameters on both nodes: refused with a reason, and
+the previous value stays.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
+import hardening  # noqa: E402
+
+
+@pytest.fixture
+def harness(ros_domain, ros_context, tmp_path):
+    h = hardening.Harness(tmp_path, domain=ros_domain, context=ros_context)
+    yield h
+    h.close(echo=True)
+
+
+def test_simulation_killed_during_a_goal(harness):
+    result = hardening.sim_killed(harness)
+    print(result.summary())
+    assert result.passed, result.summary()
+
+
+def test_planner_killed_during_a_goal(harness):
+    result = hardening.planner_killed(harness)
+    print(result.summary())
+    assert result.passed, result.summary()
+
+
+def test_reset_during_goals(harness):
+    result = hardening.reset_mid_run(harness)
+    print(result.summary())
+    assert result.passed, result.summary()
+
+
+def test_two_demos_on_two_domains(ros_domain, ros_context, tmp_path):
+    result = hardening.two_demos(tmp_path, domain=ros_domain, context=ros_context)
+    print(result.summary())
+    assert result.passed, result.summary()
+
+
+def test_out_of_range_parameters_are_refused_and_change_nothing(harness):
+    system = hardening.System(harness, scene='c_iv')
+    cases = hardening.parameter_refusals(harness, system)
+    assert {c.node for c in cases} == {'planner_node', 'harvester_sim_node'}
+    bad = [c for c in cases if not c.ok]
+    assert not bad, '\n'.join(f'{c.node} {c.name} := {c.value!r}: refused {c.refused} ({c.reason!r}), '
+                              f'{c.before!r} -> {c.after!r}' for c in bad)
+    # both nodes still serve after the refusals
+    assert system.wait_planning(10.0) and system.sim.alive() and system.planner.alive()

@@ -1,0 +1,49 @@
+"""Load and soak through the ROS system: bench/hardening.py's scenarios at CI size, with their bounds.
+
+* 1 kHz detection pairs from another process at a planner_node subprocess for 10 s: the planner plans on
+  the latest pair only (no queue: every plan comes from a pair sent moments before), its plan latency p99
+  stays under 10 ms, its resident memory grows by less than 20 MB.
+* Ten consecutive picks on seeded random clusters, simulation and planner over ROS: every pick reported,
+  no crash, RSS and open file descriptors of both nodes flat (bounds and their reasons in hardening.py).
+
+``bench/hardening.py`` runs the same scenarios at full size (60 s, 200 picks) and prints the figures.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
+import hardening  # noqa: E402
+from hardening import percentile  # noqa: E402
+
+
+@pytest.fixture
+def harness(ros_domain, ros_context, tmp_path):
+    h = hardening.Harness(tmp_path, domain=ros_domain, context=ros_context)
+    yield h
+    h.close(echo=True)
+
+
+def test_planner_keeps_up_with_1khz_detections(harness):
+    result = hardening.load(harness, seconds=10.0, rate=1000.0)
+    print(result.summary())
+    # hardening.LoadResult.violations: the publisher kept 1 kHz, no plan came from a pair older than
+    # STALENESS_MAX (a queue would age plans linearly, by seconds over the run), plan_time and pair ->
+    # trajectory p99 under LATENCY_P99, RSS growth under LOAD_RSS_GROWTH, the planner alive
+    assert not result.violations(), f'{result.violations()}: {result.summary()}'
+    assert percentile(result.behind, 99) <= 20, result.summary()   # only a handful of newer pairs waited
+
+
+def test_soak_consecutive_picks_on_random_clusters(harness):
+    result = hardening.soak(harness, picks=10)
+    print(result.summary())
+    # every pick sent and reported, both nodes alive, RSS and fds of both within SOAK_RSS_GROWTH and
+    # SOAK_FD_GROWTH after the warm-up (hardening.SoakResult.violations)
+    assert result.picks == 10 and all(len(rows) == 10 for rows in result.samples.values()), result.summary()
+    assert not result.violations(), f'{result.violations()}: {result.summary()}'
