@@ -192,26 +192,7 @@ class PlannerParams:
     @classmethod
     def from_flat(cls, flat: Mapping[str, Any], base: 'PlannerParams | None' = None) -> 'PlannerParams':
         """Build from dotted names; names missing from ``flat`` come from ``base``."""
-        known = {f'{group}.{f.name}' for group, kind in GROUPS.items() for f in dataclasses.fields(kind)}
-        known.add('frame_id')
-        unknown = sorted(set(flat) - known)
-        if unknown:
-            raise ParameterError(f'unknown parameter(s): {", ".join(unknown)}')
-        groups = {}
-        for group, kind in GROUPS.items():
-            values = {}
-            for f in dataclasses.fields(kind):
-                name = f'{group}.{f.name}'
-                if name in flat:
-                    values[f.name] = flat[name]
-                elif base is not None:
-                    values[f.name] = getattr(getattr(base, group), f.name)
-                else:
-                    raise ParameterError(f'parameter {name} is missing')
-            try:
-                groups[group] = kind(**values)
-            except TypeError as exc:
-                raise ParameterError(f'{group}: {exc}') from exc
+        groups = build_groups(GROUPS, flat, base, extra={'frame_id'})
         frame_id = flat.get('frame_id', base.frame_id if base is not None else 'arm_base')
         if not isinstance(frame_id, str) or not frame_id:
             raise ParameterError(f'frame_id must be a non-empty string, got {frame_id!r}')
@@ -219,17 +200,51 @@ class PlannerParams:
 
     def to_flat(self) -> dict[str, Any]:
         """Dotted name -> value, lists for vectors (as ROS parameters hold them)."""
-        flat: dict[str, Any] = {'frame_id': self.frame_id}
-        for group in GROUPS:
-            obj = getattr(self, group)
-            for f in dataclasses.fields(obj):
-                value = getattr(obj, f.name)
-                flat[f'{group}.{f.name}'] = list(value) if isinstance(value, tuple) else value
-        return flat
+        return {'frame_id': self.frame_id, **flatten_groups(self, GROUPS)}
 
     def replace(self, **flat: Any) -> 'PlannerParams':
         """A copy with some dotted parameters changed, e.g. ``replace(**{'sip.pushing': False})``."""
         return PlannerParams.from_flat(flat, base=self)
+
+
+def build_groups(groups: Mapping[str, type], flat: Mapping[str, Any], base: Any = None,
+                 extra: set[str] = frozenset(), what: str = 'parameter') -> dict[str, Any]:
+    """The group dataclasses of ``groups`` (name -> class) from dotted names ``group.field``.
+
+    Names missing from ``flat`` come from ``base`` (an object with one attribute per group); names
+    neither declared nor in ``extra`` are refused, and so is a field missing from both.
+    """
+    known = {f'{group}.{f.name}' for group, kind in groups.items() for f in dataclasses.fields(kind)} | set(extra)
+    unknown = sorted(set(flat) - known)
+    if unknown:
+        raise ParameterError(f'unknown {what}(s): {", ".join(unknown)}')
+    built = {}
+    for group, kind in groups.items():
+        values = {}
+        for f in dataclasses.fields(kind):
+            name = f'{group}.{f.name}'
+            if name in flat:
+                values[f.name] = flat[name]
+            elif base is not None:
+                values[f.name] = getattr(getattr(base, group), f.name)
+            else:
+                raise ParameterError(f'{what} {name} is missing')
+        try:
+            built[group] = kind(**values)
+        except TypeError as exc:
+            raise ParameterError(f'{group}: {exc}') from exc
+    return built
+
+
+def flatten_groups(obj: Any, groups: Mapping[str, type]) -> dict[str, Any]:
+    """Dotted name -> value of every group field of ``obj``, lists for vectors (as ROS holds them)."""
+    flat: dict[str, Any] = {}
+    for group in groups:
+        part = getattr(obj, group)
+        for f in dataclasses.fields(part):
+            value = getattr(part, f.name)
+            flat[f'{group}.{f.name}'] = list(value) if isinstance(value, tuple) else value
+    return flat
 
 
 def describe(name: str) -> dict[str, Any]:

@@ -20,7 +20,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from iprompt_ros.errors import ParameterError
-from iprompt_ros.params import load_parameter_file
+from iprompt_ros.params import build_groups, flatten_groups, load_parameter_file
 from iprompt_ros.resources import config_path
 
 NODE_NAME = 'harvester_sim_node'
@@ -265,23 +265,7 @@ class SimParams:
     @classmethod
     def from_flat(cls, flat: Mapping[str, Any], base: 'SimParams | None' = None) -> 'SimParams':
         """Build from dotted names; names missing from ``flat`` come from ``base``."""
-        known = {f'{g}.{f.name}' for g, kind in GROUPS.items() for f in dataclasses.fields(kind)}
-        known |= set(TOP_LEVEL)
-        unknown = sorted(set(flat) - known)
-        if unknown:
-            raise ParameterError(f'unknown simulation parameter(s): {", ".join(unknown)}')
-        groups = {}
-        for group, kind in GROUPS.items():
-            values = {}
-            for f in dataclasses.fields(kind):
-                name = f'{group}.{f.name}'
-                if name in flat:
-                    values[f.name] = flat[name]
-                elif base is not None:
-                    values[f.name] = getattr(getattr(base, group), f.name)
-                else:
-                    raise ParameterError(f'simulation parameter {name} is missing')
-            groups[group] = kind(**values)
+        groups = build_groups(GROUPS, flat, base, extra=set(TOP_LEVEL), what='simulation parameter')
         top = {name: flat.get(name, getattr(base, name) if base is not None else None)
                for name in TOP_LEVEL}
         top = {name: value for name, value in top.items() if value is not None}
@@ -291,13 +275,7 @@ class SimParams:
 
     def to_flat(self) -> dict[str, Any]:
         """Dotted name -> value, lists for vectors (as ROS parameters hold them)."""
-        flat: dict[str, Any] = {name: getattr(self, name) for name in TOP_LEVEL}
-        for group in GROUPS:
-            obj = getattr(self, group)
-            for f in dataclasses.fields(obj):
-                value = getattr(obj, f.name)
-                flat[f'{group}.{f.name}'] = list(value) if isinstance(value, tuple) else value
-        return flat
+        return {**{name: getattr(self, name) for name in TOP_LEVEL}, **flatten_groups(self, GROUPS)}
 
     def replace(self, **flat: Any) -> 'SimParams':
         """Copy with some dotted parameters changed.
