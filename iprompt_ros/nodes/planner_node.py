@@ -199,6 +199,8 @@ class PlannerNode(Node):
     def _plan(self, scene: Scene, for_execution: bool = False) -> Plan | None:
         """Plan the next ripe fruit from the current start and publish it; None (logged) on failure."""
         start = self._start_point()
+        if start is None:
+            return None
         target = self._next_target(scene, start)
         try:
             plan = self._planner.plan(start, target, scene)
@@ -222,8 +224,14 @@ class PlannerNode(Node):
         self.last_plan = plan
         return plan
 
-    def _start_point(self) -> np.ndarray:
-        """Where the next pick starts: where the arm is (joint_states), else where the last pick ended."""
+    def _start_point(self) -> np.ndarray | None:
+        """Where the next pick starts: where the arm is (joint_states), else where the last pick ended.
+
+        None while an arm publishes joint_states that have not arrived yet: a planner (re)started next
+        to a running arm plans from where the arm is, not from home.
+        """
+        if self._joints is None and self.count_publishers('joint_states') > 0:
+            return None
         if self._joints is not None:
             try:
                 return self._arm_position()
@@ -275,6 +283,8 @@ class PlannerNode(Node):
         if not self._action.wait_for_server(timeout_sec=self.get_parameter('server_timeout').value):
             self._picks_left = 0
             return False, f'action server {self.get_parameter("action_name").value} is not available'
+        if self._start_point() is None:
+            return False, 'waiting for the first joint_states'
         plan = self._plan(self._scene, for_execution=True)
         if plan is None:
             self._picks_left = 0
