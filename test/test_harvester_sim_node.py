@@ -379,9 +379,10 @@ def test_c_iv_pick_from_a_planned_trajectory(sim):
             assert float(row['d_min']) <= float(row['d_max'])
             assert (row['contact'] == 'True') == (0 < float(row['d_min']) <= 0.045)
     # The cut fruit is gone from the detections.
+    # (a pair published just before the cut may still be on its way: wait for one without the target)
     sim.ripe = None
-    assert sim.spin_until(lambda: sim.ripe is not None)
-    assert len(sim.ripe.poses) == 0 and len(sim.unripe.poses) == 1
+    assert sim.spin_until(lambda: sim.ripe is not None and len(sim.ripe.poses) == 0, 5.0)
+    assert len(sim.unripe.poses) == 1
 
 
 def test_real_time_factor_keeps_pace(spawn, ros_context):
