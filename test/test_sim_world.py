@@ -1,6 +1,7 @@
 """Simulated world (iprompt_ros.sim): URDF vs. kinematics, stems, infra-red sensors, the pick sequence."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
@@ -309,3 +310,32 @@ def test_fruit_pushed_from_below_buckles_its_stem_or_stalls_the_arm(buckling):
         else:
             assert rise < 2e-3 and h.world.fruits.compression('f1') == 0.0
             assert tracking > 0.01
+
+
+def _resident_bytes() -> int:
+    with open('/proc/self/statm') as status:
+        return int(status.read().split()[1]) * 4096
+
+
+@pytest.mark.skipif(not Path('/proc/self/statm').exists(), reason='needs /proc')
+def test_loading_scene_after_scene_keeps_memory_and_the_arm():
+    from iprompt_ros.clusters import random_cluster
+
+    scenes = [random_cluster(seed) for seed in range(10)]
+    with World() as world:
+        world.set_joint_positions(world.home + [0.01, 0.1, -0.1], np.array([0.0, 0.2, 0.0]))
+        world.step()
+        q, qd = world.joint_state()
+        steps = world.steps
+        for scene in scenes * 2:   # warm up: the allocator's pools settle
+            world.load_scene(scene)
+        before = _resident_bytes()
+        for scene in scenes * 10:
+            world.load_scene(scene)
+        grown = _resident_bytes() - before
+        after_q, after_qd = world.joint_state()
+        assert world.steps == steps and len(world.fruits) == len(scenes[-1])
+    np.testing.assert_allclose(after_q, q, atol=1e-12)
+    np.testing.assert_allclose(after_qd, qd, atol=1e-12)
+    # Removing bodies alone left about 60 kB a scene behind: 6 MB over these 100 loads.
+    assert grown < 1.5 * 2 ** 20, f'{grown / 2 ** 10:.0f} kB over 100 scene loads'

@@ -61,6 +61,42 @@ class Hinge:
     inertia: np.ndarray
 
 
+class FruitShapes:
+    """The collision and visual shapes of fruits and stems in one pybullet client, each made once.
+
+    pybullet frees no shape until ``resetSimulation``, even when the bodies that used it are removed: one
+    sphere serves every fruit, and a stem capsule every stem (and cut stub) of its length.
+    """
+
+    RIPE_RGBA = (0.85, 0.05, 0.05, 1.0)
+    UNRIPE_RGBA = (0.2, 0.7, 0.2, 1.0)
+    STEM_RGBA = (0.3, 0.5, 0.2, 1.0)
+
+    def __init__(self, client: int, stem: StemParams, fruit: FruitParams) -> None:
+        self.client = client
+        self.stem_radius = stem.radius
+        c, r = client, fruit.radius
+        self.fruit_collision = p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=c)
+        self._fruit_visual = {
+            True: p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=self.RIPE_RGBA, physicsClientId=c),
+            False: p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=self.UNRIPE_RGBA, physicsClientId=c)}
+        self._stems: dict[float, tuple[int, int]] = {}
+
+    def fruit_visual(self, ripe: bool) -> int:
+        return self._fruit_visual[bool(ripe)]
+
+    def stem(self, cylinder: float) -> tuple[int, int]:
+        """Collision and visual capsule whose cylinder (caps excluded) is ``cylinder`` m long."""
+        key = round(float(cylinder), 9)
+        if key not in self._stems:
+            c = self.client
+            self._stems[key] = (
+                p.createCollisionShape(p.GEOM_CAPSULE, radius=self.stem_radius, height=cylinder, physicsClientId=c),
+                p.createVisualShape(p.GEOM_CAPSULE, radius=self.stem_radius, length=cylinder,
+                                    rgbaColor=self.STEM_RGBA, physicsClientId=c))
+        return self._stems[key]
+
+
 class HangingFruits:
     """Every fruit of a scene as a hinged stem-fruit body; springs, positions and cutting.
 
@@ -72,10 +108,12 @@ class HangingFruits:
     stem, fruit : StemParams, FruitParams
     time_step : float
         Physics step (s), for the stability bound.
+    shapes : FruitShapes, optional
+        The client's shapes (default: made here, for this scene alone).
     """
 
     def __init__(self, client: int, scene: Scene, stem: StemParams, fruit: FruitParams,
-                 time_step: float) -> None:
+                 time_step: float, shapes: FruitShapes | None = None) -> None:
         self.client = client
         self.scene = scene
         self.ids: tuple[str, ...] = scene.ids
@@ -85,9 +123,7 @@ class HangingFruits:
         self.hinges: list[Hinge] = []
         self._by_body: dict[int, int] = {}
         self._joints = HINGE_JOINTS + ((SLIDE_JOINT,) if stem.buckling else ())
-        self._shapes = self._make_shapes()
-        self._stem_shapes: dict[int, int] = {}
-        self._stem_visuals: dict[int, int] = {}  # pybullet cannot remove visual shapes: they stay
+        self.shapes = shapes or FruitShapes(client, stem, fruit)
         try:
             for i in range(len(scene)):
                 self._create(i)
@@ -99,16 +135,6 @@ class HangingFruits:
         self._refresh_arrays()
 
     # -- construction ------------------------------------------------------------------------------
-    def _make_shapes(self) -> dict[str, int]:
-        c = self.client
-        rgba_ripe, rgba_unripe, rgba_stem = (0.85, 0.05, 0.05, 1.0), (0.2, 0.7, 0.2, 1.0), (0.3, 0.5, 0.2, 1.0)
-        r = self._fruit.radius
-        return {'fruit': p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=c),
-                'ripe': p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=rgba_ripe, physicsClientId=c),
-                'unripe': p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=rgba_unripe,
-                                              physicsClientId=c),
-                'stem_rgba': rgba_stem}  # stems differ in length: their shapes are made per fruit
-
     def _create(self, i: int) -> None:
         c, scene = self.client, self.scene
         fruit_id = scene.ids[i]
@@ -120,22 +146,15 @@ class HangingFruits:
             raise SceneError(f'fruit {fruit_id}: stem length {length:.4f} m is shorter than the fruit radius '
                              f'{r_f} m plus the stem radius')
         # A capsule's height excludes its two caps: with the caps it spans the root to the fruit's surface.
-        # Shapes are kept per fruit, so a fruit re-hung after its cut does not make new ones.
-        cylinder = max(visible - 2 * r_s, 1e-4)
-        if i not in self._stem_shapes:
-            self._stem_shapes[i] = p.createCollisionShape(p.GEOM_CAPSULE, radius=r_s, height=cylinder,
-                                                          physicsClientId=c)
-            self._stem_visuals[i] = p.createVisualShape(p.GEOM_CAPSULE, radius=r_s, length=cylinder,
-                                                        rgbaColor=self._shapes['stem_rgba'], physicsClientId=c)
-        stem_col, stem_vis = self._stem_shapes[i], self._stem_visuals[i]
+        stem_col, stem_vis = self.shapes.stem(max(visible - 2 * r_s, 1e-4))
         stem_mid = [0.0, 0.0, -0.5 * visible]
-        fruit_vis = self._shapes['ripe' if scene.ripe[i] else 'unripe']
+        fruit_vis = self.shapes.fruit_visual(scene.ripe[i])
         identity = [0.0, 0.0, 0.0, 1.0]
         slide = p.JOINT_PRISMATIC if self._stem.buckling else p.JOINT_FIXED
         body = p.createMultiBody(
             baseMass=0.0, basePosition=root.tolist(), baseOrientation=rotation_to(root - centre).tolist(),
             linkMasses=[_HINGE_MASS] * 3 + [self._stem.mass, self._fruit.mass],
-            linkCollisionShapeIndices=[-1, -1, -1, stem_col, self._shapes['fruit']],
+            linkCollisionShapeIndices=[-1, -1, -1, stem_col, self.shapes.fruit_collision],
             linkVisualShapeIndices=[-1, -1, -1, stem_vis, fruit_vis],
             linkPositions=[[0.0, 0.0, 0.0]] * 4 + [[0.0, 0.0, -length]],
             linkOrientations=[identity] * 5,

@@ -24,7 +24,7 @@ from iprompt_ros.errors import ParameterError, ShapeError
 from iprompt_ros.kinematics import ScaraKinematics
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.scene import Scene
-from iprompt_ros.sim.fruits import FRUIT_LINK, STEM_LINK, HangingFruits
+from iprompt_ros.sim.fruits import FRUIT_LINK, STEM_LINK, FruitShapes, HangingFruits
 from iprompt_ros.sim.geometry import rotation_to
 from iprompt_ros.sim.params import SimParams
 from iprompt_ros.sim.urdf import GRIPPER_LINK, PUNNET_LINK, funnel_shape, robot_urdf
@@ -75,6 +75,10 @@ class World:
                                  f'radius gripper.fruit_radius_max = {self.planner.gripper.fruit_radius_max}')
         self.funnel = funnel_shape(self.planner.gripper, self.sim)
         self.gui = self.sim.gui if gui is None else gui
+        # pybullet caches every URDF file it loads by its path: the world reloads its robot from one file.
+        self._urdf_folder = tempfile.TemporaryDirectory(prefix='iprompt_urdf_')
+        self._urdf = Path(self._urdf_folder.name) / 'robot.urdf'
+        self._urdf.write_text(robot_urdf(self.arm, self.planner.gripper, self.sim, root_inertial=True))
         self.client = p.connect(p.GUI if self.gui else p.DIRECT)
         try:
             self._build()
@@ -90,7 +94,6 @@ class World:
         self.fruits: HangingFruits | None = None
         self.punnet: list[CutFruit] = []
         self._stubs: list[int] = []
-        self._loose_shapes: dict = {}  # shapes of the cut fruits in the punnet
         self._tables: list[int] = []  # the two table tops, which the stems hang from
         self._decor: list[int] = []   # hoops, visual only
         self._table_top_z: float | None = None
@@ -102,6 +105,7 @@ class World:
         if self.gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=c)
             p.resetDebugVisualizerCamera(0.9, 60.0, -25.0, [0.0, 0.3, 0.2], physicsClientId=c)
+        self.fruit_shapes = FruitShapes(c, self.sim.stem, self.sim.fruit)
         ground = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
         self.ground = p.createMultiBody(0.0, ground, basePosition=[0.0, 0.0, -self.sim.robot.arm_base_height],
                                         physicsClientId=c)
@@ -114,12 +118,8 @@ class World:
     # -- robot -------------------------------------------------------------------------------------
     def _load_robot(self) -> None:
         c = self.client
-        text = robot_urdf(self.arm, self.planner.gripper, self.sim, root_inertial=True)
-        with tempfile.TemporaryDirectory(prefix='iprompt_urdf_') as folder:
-            path = Path(folder) / 'robot.urdf'
-            path.write_text(text)
-            self.robot = p.loadURDF(str(path), [0.0, 0.0, -self.sim.robot.arm_base_height], useFixedBase=True,
-                                    flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        self.robot = p.loadURDF(str(self._urdf), [0.0, 0.0, -self.sim.robot.arm_base_height], useFixedBase=True,
+                                flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
         joints, links = {}, {}
         for j in range(p.getNumJoints(self.robot, physicsClientId=c)):
             info = p.getJointInfo(self.robot, j, physicsClientId=c)
@@ -217,12 +217,36 @@ class World:
                                                  physicsClientId=c))
         self._table_top_z = table_top_z
 
+    @property
+    def tables(self) -> tuple[int, ...]:
+        """pybullet bodies of the two table tops (none before a scene or table top is set)."""
+        return tuple(self._tables)
+
+    @property
+    def table_top_z(self) -> float | None:
+        """Height of the table-top plane (m); None before a scene or table top is set."""
+        return self._table_top_z
+
+    def set_table_top(self, table_top_z: float) -> None:
+        """Put the table tops at ``table_top_z`` (m), without fruits; for a world that only checks poses."""
+        if self._table_top_z is None or abs(self._table_top_z - table_top_z) > 1e-12:
+            self._build_tunnel(table_top_z)
+
     def load_scene(self, scene: Scene) -> HangingFruits:
-        """Replace the fruits (and the table height) by those of ``scene``; the arm is not moved."""
-        self.clear_scene()
-        if self._table_top_z is None or abs(self._table_top_z - scene.table_top_z) > 1e-12:
-            self._build_tunnel(scene.table_top_z)
-        self.fruits = HangingFruits(self.client, scene, self.sim.stem, self.sim.fruit, self.time_step)
+        """Replace the fruits (and the table height) by those of ``scene``; the arm's state and the clock go on.
+
+        The whole pybullet world is rebuilt: pybullet frees removed bodies and unused shapes only with
+        ``resetSimulation``. Removing the fruits alone grew a long-running simulation by about 60 kB a scene.
+        """
+        q, qd = self.joint_state()
+        time, steps = self.time, self.steps
+        p.resetSimulation(physicsClientId=self.client)
+        self._build()
+        self.time, self.steps = time, steps
+        self.set_joint_positions(q, qd)
+        self._build_tunnel(scene.table_top_z)
+        self.fruits = HangingFruits(self.client, scene, self.sim.stem, self.sim.fruit, self.time_step,
+                                    self.fruit_shapes)
         self._filter_table_contacts()
         return self.fruits
 
@@ -281,8 +305,7 @@ class World:
         position, _, stem_end = self.fruits.detach(fruit_id)
         root = self.fruits.scene.stem_roots[self.fruits.index(fruit_id)]
         length = float(np.linalg.norm(stem_end - root))
-        stub = p.createVisualShape(p.GEOM_CAPSULE, radius=self.sim.stem.radius, length=length,
-                                   rgbaColor=[0.3, 0.5, 0.2, 1.0], physicsClientId=c)
+        stub = self.fruit_shapes.stem(length)[1]
         self._stubs.append(p.createMultiBody(0.0, -1, stub, basePosition=(0.5 * (root + stem_end)).tolist(),
                                              baseOrientation=rotation_to(root - stem_end).tolist(),
                                              physicsClientId=c))
@@ -293,14 +316,8 @@ class World:
         spacing = min(self.sim.robot.punnet_size[:2]) / 3.0
         offset = np.array([((n % 3) - 1) * spacing, ((n // 3 % 3) - 1) * spacing, r + 0.002 + 2 * r * (n // 9)])
         ripe = bool(self.fruits.scene.ripe[self.fruits.index(fruit_id)])
-        if not self._loose_shapes:  # made once: pybullet never frees visual shapes
-            self._loose_shapes = {
-                'collision': p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=c),
-                True: p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=[0.85, 0.05, 0.05, 1.0],
-                                          physicsClientId=c),
-                False: p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=[0.2, 0.7, 0.2, 1.0],
-                                           physicsClientId=c)}
-        body = p.createMultiBody(self.sim.fruit.mass, self._loose_shapes['collision'], self._loose_shapes[ripe],
+        shapes = self.fruit_shapes
+        body = p.createMultiBody(self.sim.fruit.mass, shapes.fruit_collision, shapes.fruit_visual(ripe),
                                  basePosition=(floor + offset).tolist(), physicsClientId=c)
         cut = CutFruit(fruit_id=fruit_id, time=self.time, position=position, body=body)
         self.punnet.append(cut)
@@ -317,6 +334,7 @@ class World:
         if self.client is not None and p.isConnected(self.client):
             p.disconnect(self.client)
         self.client = None  # type: ignore[assignment]
+        self._urdf_folder.cleanup()
 
     def __enter__(self) -> 'World':
         return self
