@@ -121,3 +121,36 @@ def test_effort_never_exceeds_the_limits():
         effort = np.array([s.effort for s in states])
         assert np.all(np.abs(effort) <= np.array([40.0, 0.3, 0.2]) + 1e-12)
         assert np.array([s.saturated for s in states]).any()
+
+
+def test_points_closer_than_a_physics_step_do_not_kick_the_arm(world):
+    # The fuzz's find: the spline's acceleration at a step's start, fed forward for the whole step, was
+    # thousands of rad/s^2 for a 1 mrad move in 2 ms, and the arm left its speed limit.
+    world.set_joint_positions(world.home)
+    controller = EffortController(world)
+    target = world.home + np.array([0.0, 1e-3, 0.0])
+    controller.follow(JointTrajectory([0.002, 0.004], [target, target]))
+    assert np.max(np.abs(controller.reference()[2])) < 1.0
+    states = run(world, controller, 0.3)
+    peak = np.max(np.abs([s.actual_velocities for s in states]), axis=0)
+    assert np.all(peak <= np.asarray(world.arm.velocity_max)), peak
+    np.testing.assert_allclose(states[-1].actual_positions, target, atol=1e-4)
+
+
+def test_a_goal_preempting_a_fast_motion_takes_over_its_velocity(world):
+    # Started at rest, the reference stopped the arm dead, which its efforts cannot: it overshot and swung
+    # back past its speed limit. Now the reference starts at the arm's velocity, and a velocity limiter caps
+    # what tracking asks.
+    world.set_joint_positions(world.home)
+    controller = EffortController(world)
+    vmax = np.asarray(world.arm.velocity_max)
+    fast = world.home + np.array([0.0, 1.0, -1.0])
+    controller.follow(JointTrajectory([0.75], [fast]))        # peaks near the speed limit half-way
+    run(world, controller, 0.375)
+    q, qd = world.joint_state()
+    assert np.abs(qd[1]) > 0.8 * vmax[1]
+    controller.follow(JointTrajectory([0.3], [world.home]))   # straight back, from full speed
+    np.testing.assert_allclose(controller.reference()[1], qd, atol=1e-9)
+    states = run(world, controller, 1.0)
+    peak = np.max(np.abs([s.actual_velocities for s in states]), axis=0)
+    assert np.all(peak <= vmax * (1 + 1e-6)), peak / vmax

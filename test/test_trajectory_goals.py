@@ -14,8 +14,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJ
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.ros.trajectory_goals import (GOAL_TOLERANCE_VIOLATED, INVALID_GOAL, INVALID_JOINTS,
                                              OLD_HEADER_TIMESTAMP, PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError,
-                                             Tolerances, check_trajectory, parse_trajectory, peak_speeds,
-                                             reference_spline, resolve_tolerances, violation, within)
+                                             Tolerances, check_trajectory, parse_trajectory, resolve_tolerances,
+                                             violation, within)
+from iprompt_ros.sim.interpolation import reference_spline
 
 ARM = PlannerParams.default().arm
 NAMES = list(ARM.joint_names)
@@ -280,21 +281,34 @@ def test_slow_trajectories_within_limits_are_accepted_in_any_joint_order(rows, o
     np.testing.assert_allclose(parsed.times, times, atol=1e-9)
 
 
+def test_velocities_that_carry_the_interpolation_past_a_limit_are_refused():
+    # The elbow reaches its lower limit at 1.5 rad/s: the Hermite segment dips below it before point 1.
+    low = float(LOW[2])
+    rows = [[MID[0], MID[1], low], [MID[0], MID[1], low + 0.3]]
+    msg = message(rows, [0.4, 0.8], velocities=[[0.0, 0.0, -1.5], [0.0, 0.0, 0.0]])
+    with pytest.raises(GoalError) as refused:
+        parse_trajectory(msg, ARM, current=np.array([MID[0], MID[1], low + 0.5]), current_velocity=np.zeros(3))
+    assert refused.value.error_code == INVALID_GOAL
+    text = refused.value.error_string
+    assert NAMES[2] in text and 'below its lower limit' in text and 'velocities' in text
+    # The same points without velocities cannot overshoot: accepted.
+    parse_trajectory(message(rows, [0.4, 0.8]), ARM, current=np.array([MID[0], MID[1], low + 0.5]))
+
+
+def test_an_arm_resting_just_beyond_a_limit_may_leave_it():
+    current = np.array([MID[0], MID[1], float(HIGH[2]) + 1e-4])    # pressed against its hard stop
+    parse_trajectory(message([MID], [2.0]), ARM, current=current, current_velocity=np.zeros(3))
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(fractions, fractions, fractions), min_size=2, max_size=6),
-       st.lists(st.tuples(fractions, fractions, fractions), min_size=6, max_size=6), st.booleans())
-def test_peak_speeds_bound_the_interpolation(rows, speeds, with_velocities):
+       st.lists(st.tuples(fractions, fractions, fractions), min_size=6, max_size=6))
+def test_accepted_trajectories_stay_within_the_limits(rows, speeds):
     positions = LOW + np.asarray(rows) * (HIGH - LOW)
-    times = np.arange(len(rows), dtype=float) + 0.5
-    velocities = (np.asarray(speeds[:len(rows)]) - 0.5) * VMAX if with_velocities else None
-    spline = reference_spline(times, positions, velocities)
-    peaks, where = peak_speeds(spline)
-    dense = np.union1d(np.linspace(times[0], times[-1], 4001), times)   # the knots too
-    sampled = np.abs(spline(dense, 1)).max(axis=0)
-    assert np.all(peaks.max(axis=0) >= sampled - 1e-9)
-    # Between samples a peak can only hide at a vertex of the quadratic velocity: by at most |a| (dt / 2)^2.
-    curvature = np.abs(spline.derivative().c[0]).max(axis=0)
-    assert np.all(peaks.max(axis=0) - sampled <= curvature * (np.diff(dense).max() / 2) ** 2 + 1e-9)
-    for j in range(3):
-        k = int(np.argmax(peaks[:, j]))
-        assert abs(spline(where[k, j], 1)[j]) == pytest.approx(peaks[k, j], rel=1e-9, abs=1e-12)
+    times = 3.0 * (1 + np.arange(len(rows)))
+    velocities = (np.asarray(speeds[:len(rows)]) - 0.5) * VMAX
+    code, _ = check_trajectory(message(positions, times, velocities=velocities), ARM)
+    if code == SUCCESSFUL:
+        reference = reference_spline(times, positions, velocities)(np.linspace(times[0], times[-1], 2001))
+        assert np.all(reference >= LOW - 1e-9) and np.all(reference <= HIGH + 1e-9)
+

@@ -13,7 +13,8 @@ tests share one set of rules. What is refused, and why (docs/controller.md has t
     length; velocities given for some points but not others; a NaN or infinite value; time_from_start
     negative or not strictly increasing; a position outside the joint limits; a velocity above
     ``arm.velocity_max``, an average speed between consecutive points above it, or the controller's
-    interpolation exceeding it; a first point at time 0 away from where the arm is (a jump); a trajectory
+    interpolation exceeding it; the interpolation leaving the joint limits between points (given velocities
+    can carry it past them); a first point at time 0 away from where the arm is (a jump); a trajectory
     longer than the allowed duration; a header stamp implausibly far in the future; NaN or malformed
     tolerances; multi-DOF trajectories or component tolerances (the arm has no multi-DOF joints).
 ``OLD_HEADER_TIMESTAMP``
@@ -31,10 +32,10 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from control_msgs.action import FollowJointTrajectory
-from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.params import ArmParams
+from iprompt_ros.sim.interpolation import peak_speeds, position_extremes, reference_spline
 
 _RESULT = FollowJointTrajectory.Result
 SUCCESSFUL: int = _RESULT.SUCCESSFUL
@@ -298,56 +299,24 @@ def check_limits(positions: np.ndarray, velocities: np.ndarray | None, arm: ArmP
                                               f'{UNITS[j]}/s exceeds its limit {_fmt(vmax[j])} {UNITS[j]}/s')
 
 
-def reference_spline(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None):
-    """The controller's interpolation (iprompt_ros.sim.controller.JointTrajectory): Hermite through the
-    velocities when given, else a cubic spline at rest at both ends. None for a single point."""
-    if len(times) < 2:
-        return None
-    if velocities is not None:
-        return CubicHermiteSpline(times, positions, velocities, axis=0)
-    return CubicSpline(times, positions, axis=0, bc_type='clamped')
-
-
-def peak_speeds(spline) -> tuple[np.ndarray, np.ndarray]:
-    """Largest |velocity| of a piecewise-cubic spline on each segment, exactly.
-
-    Returns
-    -------
-    peaks : array, shape (n - 1, 3)
-    where : array, shape (n - 1, 3)
-        Time of each peak (s).
-    """
-    derivative = spline.derivative()
-    a, b, c = derivative.c        # v(s) = a s^2 + b s + c on each segment, s from its start; (n - 1, 3) each
-    h = np.diff(spline.x)[:, None]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        vertex = np.where(a != 0, -b / (2 * a), 0.0)
-    vertex = np.clip(np.nan_to_num(vertex), 0.0, h)
-    candidates = np.stack([np.zeros_like(a), np.broadcast_to(h, a.shape), vertex])  # (3, n - 1, 3)
-    values = np.abs(a * candidates ** 2 + b * candidates + c)
-    best = np.argmax(values, axis=0)
-    peaks = np.take_along_axis(values, best[None], axis=0)[0]
-    where = np.take_along_axis(candidates, best[None], axis=0)[0] + spline.x[:-1, None]
-    return peaks, where
-
-
 def check_speeds(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None, arm: ArmParams,
                  current: np.ndarray | None = None, current_velocity: np.ndarray | None = None) -> None:
-    """Average speeds between consecutive points, then the interpolated reference, within velocity_max.
+    """Average speeds between consecutive points, then the interpolated reference, within velocity_max and
+    within the joint position limits.
 
     With ``current`` and a first point after time 0, the segment from the arm's state at time 0 (the
     controller prepends it) is included.
     """
     vmax = np.asarray(arm.velocity_max) * (1 + SPEED_SLACK)
     t, q, v = np.asarray(times, dtype=float), np.asarray(positions, dtype=float), velocities
-    first = 0
+    first, start_v = 0, None
     if current is not None and t[0] > 0.0:
         t = np.concatenate([[0.0], t])
         q = np.vstack([np.asarray(current, dtype=float).reshape(1, 3), q])
+        start_v = np.zeros(3) if current_velocity is None else np.asarray(current_velocity, dtype=float).reshape(3)
         if v is not None:
-            start_v = np.zeros(3) if current_velocity is None else np.asarray(current_velocity, dtype=float)
             v = np.vstack([start_v.reshape(1, 3), v])
-        first = -1   # segment 0 is the approach from the current state
+        first = -1   # segment 0 is the approach from the current state, at its velocity
     if len(t) < 2:
         return
     average = np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None]
@@ -359,7 +328,8 @@ def check_speeds(times: np.ndarray, positions: np.ndarray, velocities: np.ndarra
         raise GoalError(INVALID_GOAL, f'joint {arm.joint_names[j]!r} must average {_fmt(average[i, j])} '
                                       f'{UNITS[j]}/s {segment} ({_fmt(t[i])} s to {_fmt(t[i + 1])} s), above '
                                       f'its limit {_fmt(arm.velocity_max[j])} {UNITS[j]}/s')
-    peaks, where = peak_speeds(reference_spline(t, q, v))
+    spline = reference_spline(t, q, v, start_v)
+    peaks, where = peak_speeds(spline)
     bad = np.argwhere(peaks > vmax)
     if bad.size:
         i, j = (int(x) for x in bad[0])
@@ -367,6 +337,22 @@ def check_speeds(times: np.ndarray, positions: np.ndarray, velocities: np.ndarra
                                       f'{UNITS[j]}/s on joint {arm.joint_names[j]!r} at {_fmt(where[i, j])} s, '
                                       f'above its limit {_fmt(arm.velocity_max[j])} {UNITS[j]}/s: slow the '
                                       f'trajectory down or give velocities at the points')
+    moving = np.zeros(3) if start_v is None else start_v
+    lowest, highest, when_lowest, when_highest = position_extremes(spline)
+    low, high = np.asarray(arm.position_min), np.asarray(arm.position_max)
+    if first < 0:   # an arm resting a hair beyond a limit (at its hard stop) may still leave it
+        low, high = np.minimum(low, q[0]), np.maximum(high, q[0])
+    for values, when, limits, side in ((lowest, when_lowest, low, 'below its lower'),
+                                       (highest, when_highest, high, 'above its upper')):
+        beyond = values < limits - LIMIT_EPSILON if side.startswith('below') else values > limits + LIMIT_EPSILON
+        bad = np.argwhere(beyond)
+        if bad.size:
+            i, j = (int(x) for x in bad[0])
+            raise GoalError(INVALID_GOAL, f'the controller\'s interpolation takes joint {arm.joint_names[j]!r} '
+                                          f'to {_fmt(values[i, j])} {UNITS[j]} at {_fmt(when[i, j])} s, {side} '
+                                          f'limit {_fmt(limits[j])} {UNITS[j]}: carried past it by the '
+                                          f'velocities at the points, or by the arm\'s own ({_fmt(moving[j])} '
+                                          f'{UNITS[j]}/s)')
 
 
 def check_trajectory(message, arm: ArmParams, **kwargs) -> tuple[int, str]:

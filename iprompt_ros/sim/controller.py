@@ -3,6 +3,7 @@
 Each physics step::
 
     a   = kp (q_ref - q) + kd (qd_ref - qd) + qdd_ref
+    a   = clip(a, (-v_max - qd) / dt, (v_max - qd) / dt)     (velocity limiter)
     tau = clip(ID(q, qd, a), -effort_max, effort_max)
 
 with ``ID`` pybullet's inverse dynamics of the arm (gravity, Coriolis and the mass matrix), so the error
@@ -13,10 +14,11 @@ Semantics, after ros2_control's joint_trajectory_controller:
 
 * A trajectory whose first point has a time above zero starts from the arm's current state at time zero
   (the controller prepends it), so a goal need not begin exactly where the arm is.
-* The reference is interpolated with cubic splines: Hermite splines through the points' velocities when
-  given, else a spline at rest at both ends (``bc_type='clamped'``).
+* The reference is interpolated by piecewise-cubic Hermite splines (:mod:`iprompt_ros.sim.interpolation`):
+  through the points' velocities when given, else with monotone slopes, which cannot overshoot the points.
 * The reference is clipped to the joint position limits (velocity and acceleration zeroed where clipped):
-  the controller never commands the arm beyond them. Torques are clipped to the effort limits.
+  the controller never commands the arm beyond them. Goal validation refuses trajectories that would need
+  the clip, as stopping dead at a limit makes the arm rebound. Torques are clipped to the effort limits.
 * After the last point the controller holds the last position.
 """
 
@@ -26,15 +28,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
-from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from iprompt_ros.errors import ShapeError
+from iprompt_ros.sim.interpolation import reference_spline
 from iprompt_ros.sim.params import ControllerParams
 from iprompt_ros.sim.world import World
 
 
 class JointTrajectory:
-    """A joint trajectory of the three arm joints, interpolated by cubic splines.
+    """A joint trajectory of the three arm joints, interpolated by piecewise-cubic Hermite splines.
 
     Parameters
     ----------
@@ -43,10 +45,14 @@ class JointTrajectory:
     positions : array, shape (n, 3)
         Joint positions (m, rad, rad).
     velocities : array, shape (n, 3), optional
-        Joint velocities at the points; when given the interpolation is Hermite through them.
+        Joint velocities at the points; when given the interpolation passes through them, else it uses
+        monotone slopes and is at rest at both ends, or starts at ``start_velocity``.
+    start_velocity : array, shape (3,), optional
+        Without ``velocities``: the velocity at the first point (default rest).
     """
 
-    def __init__(self, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None) -> None:
+    def __init__(self, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None,
+                 start_velocity: np.ndarray | None = None) -> None:
         times = np.array(times, dtype=float).reshape(-1)
         positions = np.array(positions, dtype=float)
         if positions.ndim == 1:
@@ -68,12 +74,12 @@ class JointTrajectory:
         for array in (times, positions, velocities):
             if array is not None:
                 array.setflags(write=False)
-        if len(times) == 1:
-            self._spline = None
-        elif velocities is not None:
-            self._spline = CubicHermiteSpline(times, positions, velocities, axis=0)
-        else:
-            self._spline = CubicSpline(times, positions, axis=0, bc_type='clamped')
+        if start_velocity is not None:
+            start_velocity = np.array(start_velocity, dtype=float).reshape(3)
+            if not np.all(np.isfinite(start_velocity)):
+                raise ShapeError('start_velocity must be finite')
+        self.start_velocity = start_velocity
+        self._spline = reference_spline(times, positions, velocities, start_velocity)
 
     @classmethod
     def from_path(cls, path) -> 'JointTrajectory':
@@ -111,13 +117,14 @@ class JointTrajectory:
         return q, qd, qdd
 
     def with_start(self, q: np.ndarray, qd: np.ndarray) -> 'JointTrajectory':
-        """Return this trajectory with the state ``q (3,)``, ``qd (3,)`` prepended at time 0 (if first > 0)."""
+        """Return this trajectory with the state ``q (3,)``, ``qd (3,)`` prepended at time 0 (if first > 0):
+        the reference starts where the arm is, at its velocity."""
         if self.times[0] <= 0.0:
             return self
-        velocities = self.velocities
-        if velocities is not None:
-            velocities = np.vstack([qd, velocities])
-        return JointTrajectory(np.concatenate([[0.0], self.times]), np.vstack([q, self.positions]), velocities)
+        times, positions = np.concatenate([[0.0], self.times]), np.vstack([q, self.positions])
+        if self.velocities is not None:
+            return JointTrajectory(times, positions, np.vstack([qd, self.velocities]))
+        return JointTrajectory(times, positions, start_velocity=qd)
 
 
 @dataclass(frozen=True)
@@ -175,6 +182,7 @@ class EffortController:
         self.kp, self.kd = np.asarray(gains.kp), np.asarray(gains.kd)
         self.effort_max = np.asarray(gains.effort_max)
         self._kp, self._kd, self._effort_max = list(gains.kp), list(gains.kd), list(gains.effort_max)
+        self._velocity_max = list(world.arm.velocity_max)
         self.lower, self.upper = world.kinematics.lower, world.kinematics.upper
         self.trajectory: JointTrajectory | None = None
         self.state: ControllerState | None = None
@@ -211,6 +219,12 @@ class EffortController:
         q = np.clip(q, self.lower, self.upper)
         qd[clipped] = 0.0
         qdd[clipped] = 0.0
+        # The acceleration sampled at a step's start is fed forward for the whole step. Points closer than a
+        # step can make it thousands of rad/s^2 while the velocity barely changes over the step, and the arm
+        # was kicked beyond its speed limit: bound it by twice the step's mean acceleration. (The mean itself
+        # tracks no better, and shifts the reference by half a step.)
+        bound = 2.0 * np.abs(np.diff(qd, axis=0, append=qd[-1:])) / dt
+        qdd = np.clip(qdd, -bound, bound)
         for array in (q, qd, qdd):
             array.setflags(write=False)  # rows are handed out as the state's desired values
         self._q_ref, self._qd_ref, self._qdd_ref = q, qd, qdd
@@ -250,6 +264,13 @@ class EffortController:
         qr, qdr, qddr = q_ref.tolist(), qd_ref.tolist(), qdd_ref.tolist()
         acceleration = [kp * (a - b) + kd * (va - vb) + ac for kp, kd, a, b, va, vb, ac
                         in zip(self._kp, self._kd, qr, q, qdr, qd, qddr)]
+        # Velocity limiter, as ros2_control's joint limiters saturate a command: no acceleration that would
+        # take a joint past its speed limit by the next step, whatever the reference asks (tracking a
+        # reference within the limits still overshot them after efforts saturated); a joint beyond it is
+        # braked back within a step, as far as the effort limits allow.
+        dt = world.time_step
+        acceleration = [min(max(a, (-v_max - v) / dt), (v_max - v) / dt)
+                        for a, v, v_max in zip(acceleration, qd, self._velocity_max)]
         tau = p.calculateInverseDynamics(robot, q, qd, acceleration, physicsClientId=c)
         effort = [min(max(t, -m), m) for t, m in zip(tau, self._effort_max)]
         p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=effort, physicsClientId=c)
