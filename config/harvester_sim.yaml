@@ -17,6 +17,7 @@
       kp: [900.0, 900.0, 900.0]
       kd: [60.0, 60.0, 60.0]
       effort_max: [150.0, 20.0, 10.0]   # N (z), N m (shoulder), N m (elbow); the URDF carries them too
+      table_clearance: 0.005            # m; a goal whose reference comes closer to a table top is refused
     stem:
       radius: 0.003                     # authors' ROS 1 scenes
       mass: 0.002

@@ -3,7 +3,8 @@
 Interface (docs/controller.md is the user's description of the controller's semantics)
 -------------------------------------------------------------------------------------
 Publishes
-    ``/clock`` (rosgraph_msgs/Clock) after every batch of physics steps: the simulation's time.
+    ``/clock`` (rosgraph_msgs/Clock) after every batch of physics steps: the simulation's time; far below real
+    time also while no step is due, at least every 50 ms of wall time (a sign of life, the same time).
     ``joint_states`` (sensor_msgs/JointState): the arm's position, velocity and effort at ``state_rate``.
     ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray in ``frame_id``, pose convention of
     READING.md): ground-truth detections of the hanging fruits at ``detection_rate``, with optional Gaussian
@@ -308,6 +309,8 @@ class HarvesterSimNode(Node):
             self._debt -= steps
         if steps:
             self.advance(steps)
+        else:   # far below real time no step is due yet: /clock, unchanged, still says the simulation lives
+            self._clock_pub.publish(ClockMessage(clock=stamp(self.sim_time())))
 
     def advance(self, steps: int | None = None) -> None:
         """Step the physics ``steps`` times (default one batch), watching the goal; then publish what is due."""
@@ -321,8 +324,16 @@ class HarvesterSimNode(Node):
     # -- executions --------------------------------------------------------------------------------
     def _parse(self, message) -> ParsedTrajectory:
         q, qd = self.harvester.world.joint_state()
-        return parse_trajectory(message, self.arm, now=self.sim_time(), current=q, current_velocity=qd,
-                                start_tolerance=self._start_tolerance, max_duration=self._max_duration)
+        parsed = parse_trajectory(message, self.arm, now=self.sim_time(), current=q, current_velocity=qd,
+                                  start_tolerance=self._start_tolerance, max_duration=self._max_duration)
+        contact = self.harvester.table_contact(JointTrajectory(parsed.times, parsed.positions, parsed.velocities))
+        if contact is not None:
+            raise GoalError(INVALID_GOAL, f'the arm would hit the table top at {contact.time:.3f} s (joints '
+                                          f'{np.round(contact.positions, 4).tolist()}, {contact.distance:+.4f} m '
+                                          f'from it; controller.table_clearance '
+                                          f'{self.harvester.sim.controller.table_clearance:g} m): keep the '
+                                          f'funnel below table_top_z {self.harvester.world.table_top_z:g} m')
+        return parsed
 
     def _begin(self, parsed: ParsedTrajectory, tolerances: Tolerances, label: str, goal_handle=None,
                future: Future | None = None) -> None:

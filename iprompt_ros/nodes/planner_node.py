@@ -6,7 +6,9 @@ Subscribes
     ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray, pose convention of READING.md): only the
     latest of each is kept; a pair whose stamps lie within ``sync_tolerance`` is planned.
     ``joint_states`` (sensor_msgs/JointState): where the arm is, so where the next pick starts (without
-    it, the last pick's target, as in the paper's cyclic picking).
+    it, the last pick's target, as in the paper's cyclic picking). With ``/clock`` (only with use_sim_time)
+    and the action feedback, a sign that the controller lives: a goal without any for ``feedback_timeout``
+    wall seconds fails (CONTROLLER_LOST).
 Publishes
     ``planned_trajectory`` (trajectory_msgs/JointTrajectory, transient local), ``planned_path``
     (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (diagnostic_msgs/DiagnosticArray).
@@ -34,7 +36,8 @@ from rclpy.action import ActionClient
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from diagnostic_msgs.msg import DiagnosticArray
@@ -79,8 +82,8 @@ class PlannerNode(Node):
                       'FollowJointTrajectory action server that executes the plans')
         self._declare('goal_time_tolerance', 0.5, 'Allowed lateness of the goal at its end (s)', 0.0, 1e6)
         self._declare('server_timeout', 2.0, 'How long a pick waits for the action server (s)', 0.0, 1e6)
-        self._declare('feedback_timeout', 1.0, 'A goal without feedback this long (wall s) means the '
-                      'controller is gone: the pick fails', 0.05, 1e6)
+        self._declare('feedback_timeout', 1.0, 'A goal without feedback, joint_states or (use_sim_time) /clock '
+                      'this long (wall s) means the controller is gone: the pick fails', 0.05, 1e6)
         self._declare('markers_period', 0.1, 'Least wall time between two planned_path marker arrays (s)',
                       0.0, 1e6)
         self._params = planner_parameters(self, defaults)
@@ -101,6 +104,8 @@ class PlannerNode(Node):
         self.create_subscription(PoseArray, 'fruits/ripe', self._on_ripe, latest, raw=True)
         self.create_subscription(PoseArray, 'fruits/unripe', self._on_unripe, latest, raw=True)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, latest)
+        if self.get_parameter('use_sim_time').value:
+            self.create_subscription(ClockMessage, '/clock', self._on_clock, qos_profile_sensor_data)
         self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', latched)
         self._path_pub = self.create_publisher(MarkerArray, 'planned_path', latched)
         self._report_pub = self.create_publisher(DiagnosticArray, '~/plan_report', 10)
@@ -122,7 +127,7 @@ class PlannerNode(Node):
         self.last_plan: Plan | None = None
         self.lost_goals = 0
         self._goal_count = 0
-        self._heard = time.monotonic()
+        self._heard = time.monotonic()              # the controller's last sign of life (wall)
         # Steady time: with use_sim_time a dead simulation also stops /clock, and ROS timers with it.
         self.create_timer(0.1, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'planning for {self._params.frame_id}; executing on '
@@ -164,7 +169,12 @@ class PlannerNode(Node):
         self.get_logger().warning(self.last_reason)
 
     def _on_joint_state(self, message: JointState) -> None:
+        self._heard = time.monotonic()          # the controller's process is alive
         self._joints = message
+
+    def _on_clock(self, message: ClockMessage) -> None:
+        # A simulation far slower than real time sends feedback seldom, but /clock at a wall rate.
+        self._heard = time.monotonic()
 
     def _try_scene(self) -> None:
         if self._ripe is None or self._unripe is None:

@@ -90,6 +90,8 @@ class ControllerParams:
     kd: tuple[float, float, float] = _p('Velocity gains (1/s): 2 zeta omega', 0.0, 1e4, length=3)
     effort_max: tuple[float, float, float] = _p('Effort limits (N, N m, N m); also the URDF limits',
                                                 1e-6, 1e5, length=3)
+    table_clearance: float = _p('Goals whose reference brings the arm closer than this to a table top are '
+                                'refused (m); covers the tracking error', 0.0, 0.1)
 
     def __post_init__(self) -> None:
         _validate('controller', self)
