@@ -20,7 +20,8 @@ soak
     ``~/pick_next``: every pick reported, both nodes alive, RSS and open file descriptors flat.
 faults
     The simulation SIGKILLed during a goal; the planner SIGKILLed during a goal and restarted; ``~/reset``
-    during goals; two demos on two ROS domains side by side.
+    during goals; two demos on two ROS domains side by side; a simulation far slower than real time (not
+    to be taken for a dead one).
 parameters
     Out-of-range changes through SetParameters on both nodes: refused with a reason, previous value kept.
 fuzz
@@ -535,12 +536,15 @@ def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
 
     plan_time, staleness, behind, pairs_planned = [], [], [], set()
     pair_of_plan: dict[int, int] = {}
+    sent = set(int(stamp) for stamp in stamps)
     for _, data in reports:
         report = deserialize(data, DiagnosticArray)
         values = report_values(report)
         if not values.get('detections_stamp'):
             continue
         pair = stamp_ns(values['detections_stamp'])
+        if pair not in sent:
+            continue          # not this run's pair: only a participant that is not ours could have sent it
         plan_stamp = report.header.stamp.sec * 1_000_000_000 + report.header.stamp.nanosec
         pairs_planned.add(pair)
         pair_of_plan[plan_stamp] = pair
@@ -856,6 +860,34 @@ def sim_killed(h: Harness) -> FaultResult:
                 and len(system.pick_reports) > reports
         result.figures['pick_next tries after the restart'] = attempts
         result.check('a later pick_next works: the new simulation reports the pick', picked)
+    return result
+
+
+#: A simulation this much slower than real time publishes feedback less than once per feedback_timeout.
+SLOW_FACTOR = 0.02
+
+
+def slow_simulation(h: Harness, seconds: float = 8.0) -> FaultResult:
+    """(e) Not a fault: a simulation at SLOW_FACTOR x real time, whose feedback (20 per simulated second)
+    arrives every 2.5 wall s, against a feedback timeout of 1 s. The planner must not take it for a dead
+    controller; the pick ends reported once the simulation speeds up again."""
+    with timed(FaultResult(f'simulation at {SLOW_FACTOR:g} x real time during a goal')) as result:
+        system = System(h, scene='c_iv', real_time_factor=1.0)
+        system.wait_ready()
+        answer = h.set_parameter('harvester_sim_node', 'real_time_factor', SLOW_FACTOR)
+        if not result.check('real_time_factor lowered', answer is not None and answer.successful):
+            return result
+        h.spin_for(1.0)
+        mark, reports = len(system.planner.text()), len(system.pick_reports)
+        if not result.check('pick_next accepted', (system.pick_next() or (False,))[0]):
+            return result
+        h.spin_for(seconds)
+        line = PICK_FAILED.search(system.planner.text()[mark:])
+        result.figures['planner said'] = repr(line.group(0)[:120]) if line else None
+        result.check(f'no pick failed in {seconds:g} wall s of a slow but live simulation', line is None)
+        h.set_parameter('harvester_sim_node', 'real_time_factor', 0.0)
+        result.check('the pick is reported once the simulation is fast again',
+                     system.wait_pick_report(reports + 1, 30.0) is not None)
     return result
 
 
@@ -1202,50 +1234,6 @@ class FuzzCase:
 MIN_SEGMENT = 1e-3
 
 
-def controller_kicks() -> bool:
-    """Whether the effort controller still feeds forward the spline's acceleration at the start of a physics
-    step for the whole step (found by the fuzz): on a 1 mrad move in 2 ms it commands thousands of rad/s^2,
-    and the arm is kicked beyond its speed limit (:func:`sub_step_kick`). In-process, no ROS."""
-    from iprompt_ros.sim.controller import JointTrajectory
-    from iprompt_ros.sim.harvester import Harvester
-
-    harvester = Harvester(log=False)
-    try:
-        q = harvester.world.joint_state()[0]
-        target = q + np.array([0.0, 1e-3, 0.0])
-        harvester.controller.follow(JointTrajectory(np.array([0.002, 0.004]), np.vstack([target, target])))
-        feedforward = harvester.controller.reference()[2]
-        # The reference's velocity goes from rest to rest within the step: no more is called for than 0.
-        return bool(np.max(np.abs(feedforward)) > 1.0)
-    finally:
-        harvester.close()
-
-
-def controller_clips() -> bool:
-    """Whether the controller still accepts a trajectory whose interpolation leaves the joint limits, and then
-    clips its reference there (velocity zeroed): an elbow reaching its lower limit at 1.5 rad/s. Found by the
-    fuzz: validated trajectories of many points near the limits are clipped in and out, and the arm, stopped
-    dead by the clip and the joint's hard stop, rebounds beyond its speed limit (in-process, 154 of 156 such
-    random walks clipped; the worst 2.5 x the elbow's limit, no contact; the unclipped ones at most 0.9 x)."""
-    from builtin_interfaces.msg import Duration
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
-    from iprompt_ros.params import PlannerParams
-    from iprompt_ros.ros.trajectory_goals import GoalError, parse_trajectory
-
-    arm = PlannerParams.default().arm
-    message = JointTrajectory(joint_names=list(arm.joint_names), points=[
-        JointTrajectoryPoint(positions=[0.2, 1.5, 0.0], velocities=[0.0, 0.0, -1.5],
-                             time_from_start=Duration(nanosec=400_000_000)),
-        JointTrajectoryPoint(positions=[0.2, 1.5, 0.3], velocities=[0.0, 0.0, 0.0],
-                             time_from_start=Duration(nanosec=800_000_000))])
-    try:
-        parse_trajectory(message, arm, current=np.array([0.2, 1.5, 0.5]), current_velocity=np.zeros(3))
-    except GoalError:
-        return False
-    return True
-
-
 def sub_step_kick(h: Harness) -> dict[str, object]:
     """A valid goal shorter than one physics step (1 mrad of shoulder in 2 ms, twice): the peak joint speeds
     it causes, against ``arm.velocity_max``."""
@@ -1259,8 +1247,10 @@ def sub_step_kick(h: Harness) -> dict[str, object]:
     from iprompt_ros.ros.trajectory_goals import ERROR_NAMES
 
     limits = arm_limits()
-    # joint_states after every physics step: the kick lasts a few steps
-    h.start('harvester_sim_node', node_argv(SIM, scene='', real_time_factor=0.0, state_rate=1000.0,
+    # joint_states after every physics step (the kick lasts a few steps), in real time: as fast as it can
+    # run, the simulation would publish them faster than this process reads them, and the last one read
+    # would not be where the arm is
+    h.start('harvester_sim_node', node_argv(SIM, scene='', real_time_factor=1.0, state_rate=1000.0,
                                             clock_period=0.004))
     rows: list = []
     h.node.create_subscription(JointState, '/joint_states', rows.append,
@@ -1269,40 +1259,40 @@ def sub_step_kick(h: Harness) -> dict[str, object]:
     if not (action.wait_for_server(timeout_sec=30.0) and h.spin_until(lambda: len(rows) > 10, 30.0)):
         raise RuntimeError('harvester_sim_node did not come up')
 
-    def run(points) -> str | None:
+    def run(points) -> tuple[str | None, str]:
         goal = FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=list(limits['names']),
                                                                      points=points))
         future = action.send_goal_async(goal)
         if h.spin_until(future.done, 10.0) and future.result().accepted:
             result = future.result().get_result_async()
             if h.spin_until(result.done, 20.0):
-                return ERROR_NAMES.get(result.result().result.error_code)
-        return None
+                answer = result.result().result
+                return ERROR_NAMES.get(answer.error_code), answer.error_string
+        return None, 'no result'
 
-    # Where the fuzz met it: elbow folded (less inertia about the shoulder), reached slowly.
-    run([JointTrajectoryPoint(positions=[0.2057, 1.3793, 2.5861], time_from_start=Duration(sec=4))])
-    h.spin_for(0.3)
+    # Where the fuzz met it: elbow folded (less inertia about the shoulder), reached slowly, then at rest.
+    approach = run([JointTrajectoryPoint(positions=[0.2057, 1.3793, 2.5861], time_from_start=Duration(sec=4))])
+    if approach[0] != 'SUCCESSFUL' or not h.spin_until(
+            lambda: np.max(np.abs(rows[-1].velocity)) < 1e-3, 5.0):
+        raise RuntimeError(f'the arm did not come to rest at the start: {approach}')
     q = np.array(rows[-1].position)
     target = np.clip(q + [0.0, -1e-3, -4e-4], limits['position_min'], limits['position_max']).tolist()
     before = len(rows)
-    outcome = run([JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=2_000_000)),
-                   JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=4_000_000))])
+    outcome, text = run([JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=2_000_000)),
+                         JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=4_000_000))])
     h.spin_for(0.5)
     action.destroy()
     speeds = np.max(np.abs([r.velocity for r in rows[before:]]), axis=0) if len(rows) > before else np.full(3, np.nan)
-    return {'result': outcome, 'peak_speed': speeds.tolist(),
+    return {'result': outcome, 'error_string': text, 'peak_speed': speeds.tolist(),
             'ratio': (speeds / limits['velocity_max']).round(3).tolist()}
 
 
-#: A bound broken within this long (simulated s) of the arm touching a table is the table's doing (a valid
-#: goal can drive the funnel into a table top: :func:`table_slam`), not the controller's tracking.
-TABLE_WINDOW = 0.2
-
-
 def table_slam(h: Harness) -> dict[str, object]:
-    """A goal within the joint limits and speed limits that lifts the funnel into the underside of a table top
-    (z 0.51, the table at 0.40) and sweeps it along and off the edge: the peak joint speeds, against
-    ``arm.velocity_max``. The scene has the tables and one fruit out of reach (nothing to pick)."""
+    """A goal within the joint limits and speed limits that would lift the funnel into the underside of a table
+    top (z 0.51, the table at 0.40) and sweep it along and off the edge (the fuzz's find: joints at several
+    times their speed limits). The controller must refuse it (``controller.table_clearance``): its result,
+    the highest z joint position and the peak joint speeds against ``arm.velocity_max``. The scene has the
+    tables and one fruit out of reach (nothing to pick)."""
     from builtin_interfaces.msg import Duration
     from control_msgs.action import FollowJointTrajectory
     from rclpy.action import ActionClient
@@ -1417,31 +1407,6 @@ def describe(message) -> str:
             f'{times}..., stamp {to_seconds(trajectory.header.stamp):.3f}')
 
 
-class TableProbe:
-    """Whether the arm at joint positions q touches, or comes within ``margin`` of, a table top: a pybullet
-    world of its own built from the same parameter files and scene as the node's."""
-
-    def __init__(self, scene: str = 'c_iv', margin: float = 0.005) -> None:
-        from iprompt_ros.resources import config_path
-        from iprompt_ros.scene import Scene
-        from iprompt_ros.sim.harvester import Harvester
-
-        self.harvester = Harvester(log=False)
-        self.harvester.load_scene(Scene.from_yaml(config_path('scenes', f'{scene}.yaml')))
-        self.margin = margin
-
-    def touching(self, q) -> bool:
-        import pybullet as p
-
-        world = self.harvester.world
-        world.set_joint_positions(np.asarray(q, dtype=float))
-        return any(p.getClosestPoints(world.robot, table, self.margin, physicsClientId=world.client)
-                   for table in world._tables)    # noqa: SLF001 - the table bodies are the world's own
-
-    def close(self) -> None:
-        self.harvester.close()
-
-
 @dataclass
 class FuzzResult:
     goals: int = 0
@@ -1453,8 +1418,7 @@ class FuzzResult:
     results: dict[str, int] = field(default_factory=dict)   # results received, by error code name
     joint_states: int = 0
     worst: dict[str, list[float]] = field(default_factory=dict)   # per check: worst value per joint
-    escapes: list[str] = field(default_factory=list)           # beyond the bounds in free space; node errors
-    table_escapes: list[str] = field(default_factory=list)     # beyond the bounds on or just off a table
+    escapes: list[str] = field(default_factory=list)           # joint states beyond the bounds; node errors
     alive: bool = True
     final_goal: str = ''
     wall_s: float = 0.0
@@ -1468,10 +1432,8 @@ class FuzzResult:
         return (f'{self.inputs} inputs in {self.wall_s:.0f} s ({self.goals} goals, {self.topic_messages} topic '
                 f'messages, {self.cancels} cancels, {self.resets} resets): {self.refused} refused with a reason, '
                 f'{self.executed} executed; results {dict(sorted(self.results.items()))}; {self.joint_states} '
-                f'joint states checked, worst: {worst}; escapes {len(self.escapes)} in free space'
+                f'joint states checked, worst: {worst}; escapes {len(self.escapes)}'
                 + (f' {self.escapes[:3]}' if self.escapes else '')
-                + f', {len(self.table_escapes)} with the arm on (or within {TABLE_WINDOW:g} s of) a table'
-                + (f' {self.table_escapes[:1]}' if self.table_escapes else '')
                 + f'; node {"alive" if self.alive else "DIED"}; final goal {self.final_goal}')
 
 
@@ -1523,10 +1485,7 @@ def action_fuzz(h: Harness, examples: int = 300, seconds: float = 60.0, seed: in
             handles.append(handle)
             handle.get_result_async().add_done_callback(on_result)
 
-    probe = TableProbe('c_iv')
     keys = tuple(result.worst)
-    reach = probe.harvester.world.fruits.scene.table_top_z - 0.02   # below this z no part can touch a table
-    last_touch = [-math.inf]
 
     def check_states() -> None:
         rows = [deserialize(data, JointState) for data in states]
@@ -1541,8 +1500,6 @@ def action_fuzz(h: Harness, examples: int = 300, seconds: float = 60.0, seed: in
             for key in keys:
                 result.worst[key] = np.maximum(result.worst[key], values[key]).tolist()
             now = to_seconds(message.header.stamp)
-            if q[0] >= reach and probe.touching(q):
-                last_touch[0] = now
             problems = []
             if np.any(values[keys[0]] > limits['position_slack']) or np.any(values[keys[1]] > limits['position_slack']):
                 problems.append(f'position {q.tolist()} outside the limits')
@@ -1551,9 +1508,7 @@ def action_fuzz(h: Harness, examples: int = 300, seconds: float = 60.0, seed: in
             if np.any(values[keys[3]] > 1.0 + 1e-9) or not np.all(np.isfinite(e)):
                 problems.append(f'effort {e.tolist()} above the limits')
             if problems:
-                near_table = now - last_touch[0] <= TABLE_WINDOW
-                (result.table_escapes if near_table else result.escapes).append(
-                    f'{"; ".join(problems)} at {now:.3f} s after {recent[-2:]}')
+                result.escapes.append(f'{"; ".join(problems)} at {now:.3f} s after {recent[-2:]}')
 
     deadline = began + seconds
 
@@ -1617,7 +1572,6 @@ def action_fuzz(h: Harness, examples: int = 300, seconds: float = 60.0, seed: in
         result.escapes.append(f'node: {line.strip()[:200]}')
     result.alive = sim.alive()
     action.destroy()
-    probe.close()
     result.wall_s = time.monotonic() - began
     return result
 
@@ -1649,7 +1603,7 @@ def main(argv: list[str] | None = None) -> int:
     if sections & {'faults', 'parameters'}:
         print('== faults survived ==', flush=True)
     if 'faults' in sections:
-        for scenario in (sim_killed, planner_killed, reset_mid_run):
+        for scenario in (sim_killed, planner_killed, reset_mid_run, slow_simulation):
             with harness() as h:
                 print(scenario(h).summary(), flush=True)
         with tempfile.TemporaryDirectory(prefix='hardening-') as tmp:
@@ -1669,20 +1623,16 @@ def main(argv: list[str] | None = None) -> int:
         with harness() as h:
             result = action_fuzz(h, 150 if quick else 1000, 30.0 if quick else 180.0)
         print(f'action fuzz: {result.inputs} inputs, {result.refused} refused with a reason, escapes '
-              f'{len(result.escapes)} in free space + {len(result.table_escapes)} on a table: {result.summary()}',
-              flush=True)
+              f'{len(result.escapes)}: {result.summary()}', flush=True)
         with harness() as h:
             slam = table_slam(h)
-        print(f'goal into a table top (within the joint and speed limits): {slam["result"]}, peak joint speed '
-              f'{slam["ratio"]} x arm.velocity_max, effort {slam["effort_ratio"]} x effort_max '
-              f'({"escape" if max(slam["ratio"]) > 1 + math.exp(-2) else "within"})', flush=True)
+        print(f'goal into a table top (within the joint and speed limits): {slam["result"]} '
+              f'({slam["error_string"][:70]!r}), highest z {slam["highest_z"]:.3f} m, peak joint speed '
+              f'{slam["ratio"]} x arm.velocity_max', flush=True)
         with harness() as h:
             kick = sub_step_kick(h)
         print(f'goal shorter than a physics step (1 mrad in 2 ms): {kick["result"]}, peak joint speed '
-              f'{kick["ratio"]} x arm.velocity_max ({"escape" if max(kick["ratio"]) > 1 else "within"}); the '
-              f'controller {"still feeds forward" if controller_kicks() else "no longer feeds forward"} a step\'s '
-              f'start acceleration for the whole step; it {"still accepts" if controller_clips() else "refuses"} '
-              f'trajectories whose interpolation leaves the joint limits')
+              f'{kick["ratio"]} x arm.velocity_max ({"escape" if max(kick["ratio"]) > 1 else "within"})')
     return 0
 
 

@@ -85,3 +85,15 @@ def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., sub
             process.wait(timeout=5)
         sys.stderr.write(f'--- {log.name} ({" ".join(map(str, process.args))}):\n'
                          + ''.join(log.read_text().splitlines(keepends=True)[-40:]))
+
+
+@pytest.fixture
+def harness(ros_domain: int, ros_context, tmp_path: Path):
+    """bench/hardening.py's Harness on this test's domain: its processes are stopped, their logs' tails
+    printed, when the test ends."""
+    sys.path.insert(0, str(ROOT / 'bench'))
+    import hardening
+
+    h = hardening.Harness(tmp_path, domain=ros_domain, context=ros_context)
+    yield h
+    h.close(echo=True)

@@ -14,7 +14,6 @@ afterwards.
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
@@ -27,31 +26,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
 import hardening  # noqa: E402
 
 
-#: Bugs the fuzz found; KICK and TABLE are pinned by deterministic tests below.
-#: KICK: hardening.controller_kicks tells, in-process, whether it is still there; until it is fixed the fuzz's
-#: free-space escapes are expected failures and its test must fail, once fixed both must pass.
-KICK = ('the effort controller feeds forward the spline acceleration at the start of each physics step for the '
-        'whole step: a valid goal with points closer than a step kicks the arm beyond its speed limit (fix: '
-        'EffortController._precompute bounds the feed-forward by the mean acceleration of each step)')
-#: CLIP: hardening.controller_clips tells whether the controller still accepts trajectories whose interpolation
-#: leaves the joint limits (and clips its reference); free-space escapes are expected failures meanwhile too.
-CLIP = ('the controller accepts trajectories whose interpolation leaves the joint limits and clips its reference '
-        'there: stopped dead by the clip and the hard stop, the arm rebounds beyond its speed limit (fix: '
-        'trajectory_goals.check_speeds refuses an interpolation beyond position_min/max)')
-#: TABLE: escapes with the arm on, or just off, a table top (hardening.TABLE_WINDOW) are expected failures
-#: until the controller keeps the arm out of the tables; remove the marker of its test then.
-TABLE = ('goals within the joint and speed limits can drive the funnel into a table top: pressed into it at the '
-         'full effort and sliding off its edge, joints reach several times their speed limits, and the goal '
-         'still succeeds (the controller checks no workspace)')
-
-
-@pytest.fixture
-def harness(ros_domain, ros_context, tmp_path):
-    h = hardening.Harness(tmp_path, domain=ros_domain, context=ros_context)
-    yield h
-    h.close(echo=True)
-
-
 def test_hostile_trajectories_never_drive_the_arm_beyond_its_limits(harness):
     result = hardening.action_fuzz(harness, examples=500, seconds=60.0)
     print(result.summary())
@@ -61,19 +35,21 @@ def test_hostile_trajectories_never_drive_the_arm_beyond_its_limits(harness):
     assert result.refused >= 50 and result.executed >= 10, f'one side barely exercised: {result.summary()}'
     assert result.joint_states >= 1000, result.summary()
     assert result.final_goal.startswith('SUCCESSFUL'), result.summary()
-    known = [reason for reason, present in ((KICK, hardening.controller_kicks()), (CLIP, hardening.controller_clips()))
-             if present]
-    if result.escapes and known:
-        pytest.xfail(f'{" / ".join(known)}; {len(result.escapes)} joint states beyond the bounds, e.g. '
-                     f'{result.escapes[0]}')
     assert not result.escapes, '\n'.join(result.escapes[:10])
-    if result.table_escapes:
-        pytest.xfail(f'{TABLE}; {len(result.table_escapes)} joint states, e.g. {result.table_escapes[0]}')
 
 
-@pytest.mark.xfail('hardening.controller_kicks()', reason=KICK, strict=True)
+# The fuzz's finds, made deterministic.
 def test_a_goal_shorter_than_a_physics_step_does_not_kick_the_arm(harness):
-    outcome = hardening.sub_step_kick(harness)      # the fuzz's find, made deterministic
+    # The spline's acceleration at a step's start was fed forward for the whole step: beyond the speed limits.
+    outcome = hardening.sub_step_kick(harness)
     print(outcome)
     assert outcome['result'] == 'SUCCESSFUL'
     assert max(outcome['ratio']) <= 1.0, f'peak joint speeds {outcome["ratio"]} x arm.velocity_max'
+
+
+def test_a_goal_into_a_table_top_is_refused_and_the_arm_stays_below_it(harness):
+    # Within the joint and speed limits, it pressed the funnel into a table top and swept it off the edge.
+    outcome = hardening.table_slam(harness)
+    print(outcome)
+    assert outcome['result'] == 'INVALID_GOAL' and 'table top' in outcome['error_string'], outcome
+    assert outcome['highest_z'] < 0.39 and max(outcome['ratio']) <= 1.0, outcome

@@ -8,6 +8,8 @@
     ``/clock`` never goes back.
 (d) Two ``iprompt-demo --scenes c_iv --no-record`` on two ROS domains at once: both succeed; a probe on one
     domain sees only that domain's nodes.
+(e) The simulation slowed to 0.02 x real time during a goal: feedback then comes every 2.5 wall s, yet the
+    planner must not fail the pick (joint_states are a sign of life too, and set the watchdog's pace).
 Parameters out of range, set at run time through SetParameters on both nodes: refused with a reason, and
 the previous value stays.
 """
@@ -23,13 +25,6 @@ pytest.importorskip('rclpy')
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
 import hardening  # noqa: E402
-
-
-@pytest.fixture
-def harness(ros_domain, ros_context, tmp_path):
-    h = hardening.Harness(tmp_path, domain=ros_domain, context=ros_context)
-    yield h
-    h.close(echo=True)
 
 
 def test_simulation_killed_during_a_goal(harness):
@@ -53,6 +48,12 @@ def test_planner_killed_during_a_goal(harness):
 
 def test_reset_during_goals(harness):
     result = hardening.reset_mid_run(harness)
+    print(result.summary())
+    assert result.passed, result.summary()
+
+
+def test_a_slow_simulation_is_not_taken_for_a_dead_one(harness):
+    result = hardening.slow_simulation(harness)
     print(result.summary())
     assert result.passed, result.summary()
 

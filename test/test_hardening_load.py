@@ -23,13 +23,6 @@ import hardening  # noqa: E402
 from hardening import percentile  # noqa: E402
 
 
-@pytest.fixture
-def harness(ros_domain, ros_context, tmp_path):
-    h = hardening.Harness(tmp_path, domain=ros_domain, context=ros_context)
-    yield h
-    h.close(echo=True)
-
-
 def test_planner_keeps_up_with_1khz_detections(harness):
     result = hardening.load(harness, seconds=10.0, rate=1000.0)
     print(result.summary())
