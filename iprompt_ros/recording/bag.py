@@ -716,6 +716,40 @@ def _topic_from(channel: Channel, schemas: Mapping[int, Schema], path: Path,
     return _Topic(TopicInfo(channel.topic, schema.name, profiles, type_hash), schema.encoding, text)
 
 
+class _Tally:
+    """What records read in file order add up to: schemas, channels (as topics), per-topic and overall
+    message counts and log-time spans; messages of an unknown channel are counted as ``scan.orphans``."""
+
+    def __init__(self, file: Path, known: Mapping[str, Mapping[str, Any]], scan) -> None:
+        self.file, self.known, self.scan = file, known, scan
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, _Topic] = {}
+        self.span = _Span()
+
+    def take(self, record) -> _Topic | None:
+        """Count ``record``; the topic of a new channel or of a counted message, else None."""
+        if isinstance(record, Schema):
+            self.schemas[record.id] = record
+        elif isinstance(record, Channel) and record.id not in self.channels:
+            topic = _topic_from(record, self.schemas, self.file, self.known)
+            self.channels[record.id] = topic
+            return topic
+        elif isinstance(record, Message):
+            topic = self.channels.get(record.channel_id)
+            if topic is None:
+                self.scan.orphans += 1
+                return None
+            topic.info.message_count += 1
+            topic.span.add(record.log_time)
+            self.span.add(record.log_time)
+            return topic
+        return None
+
+    @property
+    def topics(self) -> list[TopicInfo]:
+        return [t.info for t in self.channels.values()]
+
+
 def _known_topics(directory: Path) -> tuple[dict[str, dict[str, Any]], dict[str, str] | None]:
     """Topic metadata and custom_data of an existing metadata.yaml ({} and None if unreadable)."""
     try:
@@ -798,24 +832,12 @@ def bag_info(path: str | os.PathLike) -> BagInfo:
         info = _info_from_summary(directory, file, scan.size, known)
         if info is not None:
             return info
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, _Topic] = {}
-    span = _Span()
+    tally = _Tally(file, known, scan)
     for record in _records(file, scan):
-        if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            channels.setdefault(record.id, _topic_from(record, schemas, file, known))
-        elif isinstance(record, Message):
-            topic = channels.get(record.channel_id)
-            if topic is None:
-                scan.orphans += 1
-                continue
-            topic.info.message_count += 1
-            topic.span.add(record.log_time)
-            span.add(record.log_time)
+        tally.take(record)
+    span = tally.span
     return BagInfo(directory, file, scan.complete, scan.size, scan.header.library if scan.header else '',
-                   [t.info for t in channels.values()], span.count, span.start if span.count else 0,
+                   tally.topics, span.count, span.start if span.count else 0,
                    span.end, scan.chunks, scan.bad_chunks, _stated_count(directory))
 
 
@@ -934,30 +956,16 @@ def recover(path: str | os.PathLike, chunk_size: int = DEFAULT_CHUNK_SIZE) -> Re
                                flush_period=None, metadata_period=None, custom_data=custom_data)
         return writer
 
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, _Topic] = {}
-    span = _Span()
+    tally = _Tally(file, known, scan)
+    channels, span = tally.channels, tally.span
     try:
         for record in _records(file, scan):
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                if record.id in channels:
-                    continue
-                topic = _topic_from(record, schemas, file, known)
-                channels[record.id] = topic
-                if output() is not None:
+            topic = tally.take(record)
+            if topic is not None and output() is not None:
+                if isinstance(record, Channel):
                     writer.add_topic(topic.info.name, topic.info.type, topic.info.offered_qos_profiles,
                                      topic.info.type_description_hash, (topic.encoding, topic.text))
-            elif isinstance(record, Message):
-                topic = channels.get(record.channel_id)
-                if topic is None:
-                    scan.orphans += 1
-                    continue
-                topic.info.message_count += 1
-                topic.span.add(record.log_time)
-                span.add(record.log_time)
-                if output() is not None:
+                else:
                     writer.write(topic.info.name, record.data, record.log_time, record.publish_time,
                                  record.sequence)
             elif isinstance(record, Metadata) and record.name != 'rosbag2' and output() is not None:

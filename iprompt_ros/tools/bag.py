@@ -15,6 +15,7 @@ from datetime import datetime, timezone
 from typing import Sequence
 
 from iprompt_ros.recording.bag import BagError, BagInfo, bag_info, recover
+from iprompt_ros.tools import run_command
 
 
 def _stamp(ns: int) -> str:
@@ -52,22 +53,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     fix = commands.add_parser('recover', help='make a bag whose recorder was killed readable again')
     fix.add_argument('bag', help='bag directory or .mcap file')
     args = parser.parse_args(argv)
-    try:
-        if args.command == 'info':
-            print(describe(bag_info(args.bag)))
-        else:
-            print(recover(args.bag).summary())
-    except BagError as exc:
-        print(f'iprompt-bag: {exc}', file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f'iprompt-bag: {getattr(exc, "filename", None) or args.bag}: {exc.strerror or exc}',
-              file=sys.stderr)
-        return 2
-    except Exception as exc:  # noqa: BLE001 - a command line prints one line, never a traceback
-        print(f'iprompt-bag: {args.bag}: unexpected {type(exc).__name__}: {exc}', file=sys.stderr)
-        return 1
-    return 0
+
+    def work() -> None:
+        print(describe(bag_info(args.bag)) if args.command == 'info' else recover(args.bag).summary())
+    return run_command('iprompt-bag', args.bag, work, (BagError,))
 
 
 if __name__ == '__main__':

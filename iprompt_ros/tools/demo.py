@@ -217,10 +217,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--timeout', type=float, default=60.0, help='wall seconds to wait for one pick')
     parser.add_argument('--no-push', action='store_true', help='switch SIP pushing off')
     parser.add_argument('--no-record', action='store_true', help='do not record the run')
-    parser.add_argument('--output', type=Path, help='bag directory (default runs/<timestamp>)')
+    parser.add_argument('--output', type=Path, help='bag directory (default runs/<timestamp>-<pid>)')
     args = parser.parse_args(argv)
     scenes = [s for s in args.scenes.split(',') if s]
-    stamp = time.strftime('%Y%m%d-%H%M%S')
+    stamp = f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"   # two demos started in one second differ
     output = None if args.no_record else (args.output or Path('runs') / stamp).resolve()
     log_dir = (Path('log') / f'demo-{stamp}').resolve()
     print(f'harvesting {len(scenes)} scene(s); ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}; '

@@ -45,6 +45,7 @@ from iprompt_ros.errors import IPrompError
 from iprompt_ros.recording.bag import BagError, BagInfo, TopicInfo, iter_raw_messages
 from iprompt_ros.replay import (DecodeError, ReplanSettings, ReplayError, decode, load_class, load_recording,
                                 open_bag, replan, stamp_text)
+from iprompt_ros.tools import run_command
 
 PROG = 'iprompt-replay'
 DEFAULT_CLOCK_HZ = 40.0                  # ros2 bag play --clock's default
@@ -415,16 +416,8 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    try:
-        return run_replan(args) if args.replan else run_play(args)
-    except (ReplayError, BagError, IPrompError) as exc:
-        return _error(str(exc))
-    except OSError as exc:
-        return _error(f'{getattr(exc, "filename", None) or args.bag}: {exc.strerror or exc}')
-    except KeyboardInterrupt:
-        return 130
-    except Exception as exc:  # noqa: BLE001 - a command line prints one line, never a traceback
-        return _error(f'{args.bag}: unexpected {type(exc).__name__}: {exc}', 1)
+    return run_command(PROG, args.bag, lambda: run_replan(args) if args.replan else run_play(args),
+                       (ReplayError, BagError, IPrompError))
 
 
 if __name__ == '__main__':

@@ -39,6 +39,7 @@ from iprompt_ros.errors import IPrompError
 from iprompt_ros.recording.bag import BagError
 from iprompt_ros.replay import (Pick, ReplanSettings, ReplayError, Recording, detection_pair,
                                 load_recording, match_by_stamp, open_bag, picks, plan_records, stamp_ns)
+from iprompt_ros.tools import run_command
 
 PROG = 'iprompt-report'
 TABLE_ROLES = ('pick_report', 'plan_report', 'ripe', 'unripe')
@@ -471,7 +472,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--params', help='planner parameter file for the kinematics and re-plans '
                         '(default: the bundled config/planner.yaml)')
     args = parser.parse_args(argv)
-    try:
+
+    def work() -> None:
         settings = ReplanSettings.load(args.params)
         info = open_bag(args.bag)
         recording = load_recording(args.bag, PLOT_ROLES if args.plots else TABLE_ROLES, info)
@@ -497,16 +499,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 written = plot_pick(recording, pick, settings,
                                     args.plots / f'pick_{pick.number:02d}_{_safe(pick.target)}.png')
                 print(f'wrote {written}', file=sys.stderr if args.json else sys.stdout)
-    except (ReplayError, BagError, IPrompError) as exc:
-        print(f'{PROG}: {exc}', file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f'{PROG}: {getattr(exc, "filename", None) or args.bag}: {exc.strerror or exc}', file=sys.stderr)
-        return 2
-    except Exception as exc:  # noqa: BLE001 - a command line prints one line, never a traceback
-        print(f'{PROG}: {args.bag}: unexpected {type(exc).__name__}: {exc}', file=sys.stderr)
-        return 1
-    return 0
+    return run_command(PROG, args.bag, work, (ReplayError, BagError, IPrompError))
 
 
 if __name__ == '__main__':
