@@ -1096,6 +1096,8 @@ def arm_limits() -> dict[str, np.ndarray]:
     e'' + kd e' + kp e = 0 (critically damped, omega = sqrt(kp) = 30 rad/s). A reference that stops dead
     (a hold, a preemption, the clip at a limit) while the arm moves at v leaves e(t) = v t exp(-omega t),
     whose peak is v / (e omega): at the speed limit 6.1 mm for z and 24.5 mrad for the revolute joints.
+    With the efforts saturated the arm brakes later (23.4 mrad measured at a limit), so the slack is that of
+    the simulation's hard stops, twice this (iprompt_ros.sim.world): the arm never reaches them.
     ``velocity_factor`` is the speed allowed above ``arm.velocity_max``: the same error makes the joint
     velocity swing back by v exp(-2) (13.5 %) at t = 2 / omega, which adds to a reference that has reversed
     to full speed by then; 1 + exp(-2). Efforts are clipped by the controller: no slack.
@@ -1108,7 +1110,7 @@ def arm_limits() -> dict[str, np.ndarray]:
     omega = np.sqrt(np.array(controller.kp))
     return {'names': tuple(arm.joint_names), 'position_min': np.array(arm.position_min), 'position_max': np.array(arm.position_max),
             'velocity_max': velocity_max, 'effort_max': np.array(controller.effort_max),
-            'position_slack': velocity_max / (math.e * omega), 'velocity_factor': np.full(3, 1.0 + math.exp(-2.0))}
+            'position_slack': 2.0 * velocity_max / (math.e * omega), 'velocity_factor': np.full(3, 1.0 + math.exp(-2.0))}
 
 
 @dataclass

@@ -105,8 +105,10 @@ def test_reference_is_clipped_to_the_position_limits(world):
     desired = np.array([s.desired_positions for s in states])
     actual = np.array([s.actual_positions for s in states])
     assert np.all(desired <= upper + 1e-12) and np.all(desired >= lower - 1e-12)
-    # The clipped reference stops at the limit at full speed: the arm overshoots a little, then settles.
-    assert np.all(actual <= upper + 1e-2)
+    # The clipped reference stops at the limit at speed v: the arm overshoots by at most v / (e omega) (the
+    # error dynamics, critically damped), short of the hard stops, then settles.
+    overshoot = np.asarray(world.arm.velocity_max) / (np.e * np.sqrt(world.sim.controller.kp))
+    assert np.all(actual <= upper + overshoot)
     np.testing.assert_allclose(actual[-1, [0, 2]], upper[[0, 2]], atol=1e-3)
 
 

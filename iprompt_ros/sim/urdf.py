@@ -101,12 +101,15 @@ def funnel_shape(gripper: GripperParams, sim: SimParams) -> FunnelShape:
                        segments=sim.funnel.segments)
 
 
-def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_inertial: bool = False) -> str:
+def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_inertial: bool = False,
+               stop_margin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> str:
     """Generate the URDF text of the robot; its movable joints are exactly ``arm.joint_names``.
 
     ``root_inertial``: give the root link ``base_footprint`` a token inertial. ROS (KDL) refuses a root
     link with an inertia, so the bundled file has none; pybullet warns about every link without one, so
     the simulation asks for it (the base is fixed: the token mass changes nothing).
+    ``stop_margin`` (m, rad, rad): put the joints' hard stops this far outside ``arm.position_min/max``, as
+    a real arm's mechanical stops lie outside its controller's limits (the bundled file: none).
     """
     robot = sim.robot
     drop, width, thick = robot.link_drop, robot.link_width, robot.link_thickness
@@ -163,15 +166,17 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
     carriage.add('box', carriage_size, xyz=(0.0, 0.0, -drop), collision=False)
     links.append(carriage)
     effort, velocity = sim.controller.effort_max, arm.velocity_max
+    low = [a - m for a, m in zip(arm.position_min, stop_margin)]
+    high = [a + m for a, m in zip(arm.position_max, stop_margin)]
     joints.append(_joint(z_joint, 'prismatic', 'arm_base', 'scara_carriage', arm.base_offset, (0, 0, 1),
-                         (arm.position_min[0], arm.position_max[0], effort[0], velocity[0])))
+                         (low[0], high[0], effort[0], velocity[0])))
 
     size1 = (l1 + width, width, thick)
     link1 = _Link('scara_link1', robot.link1_mass, (0.5 * l1, 0.0, -drop), box_inertia(robot.link1_mass, size1))
     link1.add('box', size1, xyz=(0.5 * l1, 0.0, -drop))
     links.append(link1)
     joints.append(_joint(shoulder_joint, 'revolute', 'scara_carriage', 'scara_link1', axis=(0, 0, 1),
-                         limits=(arm.position_min[1], arm.position_max[1], effort[1], velocity[1])))
+                         limits=(low[1], high[1], effort[1], velocity[1])))
 
     # Link 2 runs under the funnel to the gripper frame (link2_length + gripper_length).
     size2 = (l2 + width, width, thick)
@@ -180,7 +185,7 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
     link2.add('box', size2, xyz=(0.5 * l2, 0.0, -drop - thick))  # a layer under link 1: no overlap
     links.append(link2)
     joints.append(_joint(elbow_joint, 'revolute', 'scara_link1', 'scara_link2', (l1, 0.0, 0.0), (0, 0, 1),
-                         (arm.position_min[2], arm.position_max[2], effort[2], velocity[2])))
+                         (low[2], high[2], effort[2], velocity[2])))
 
     funnel = funnel_shape(gripper, sim)
     gripper_size = (2 * funnel.opening_radius, 2 * funnel.opening_radius, funnel.height)
