@@ -618,24 +618,22 @@ class System:
         if not (self.wait_planning(timeout) and self._pick_next.wait_for_service(timeout_sec=timeout)):
             raise RuntimeError(f'the system did not come up (see {self.sim.log}, {self.planner.log})')
 
-    def pick_next(self, timeout: float = 10.0) -> tuple[bool, str] | None:
-        """~/pick_next: (success, message), None when the planner does not answer."""
+    def _trigger(self, client, timeout: float) -> tuple[bool, str] | None:
         from std_srvs.srv import Trigger
-        if not self._pick_next.wait_for_service(timeout_sec=timeout):
+        if not client.wait_for_service(timeout_sec=timeout):
             return None
-        future = self._pick_next.call_async(Trigger.Request())
+        future = client.call_async(Trigger.Request())
         if not self.h.spin_until(future.done, timeout):
             return None
         return future.result().success, future.result().message
 
+    def pick_next(self, timeout: float = 10.0) -> tuple[bool, str] | None:
+        """~/pick_next: (success, message), None when the planner does not answer."""
+        return self._trigger(self._pick_next, timeout)
+
     def reset(self, timeout: float = 10.0) -> tuple[bool, str] | None:
-        from std_srvs.srv import Trigger
-        if not self._reset.wait_for_service(timeout_sec=timeout):
-            return None
-        future = self._reset.call_async(Trigger.Request())
-        if not self.h.spin_until(future.done, timeout):
-            return None
-        return future.result().success, future.result().message
+        """The simulation's ~/reset: (success, message), None when it does not answer."""
+        return self._trigger(self._reset, timeout)
 
     def wait_pick_report(self, count: int, timeout: float = 30.0) -> dict[str, str] | None:
         """The values of pick report number ``count`` (1-based), once it has arrived."""

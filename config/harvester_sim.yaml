@@ -18,6 +18,8 @@
       kd: [60.0, 60.0, 60.0]
       effort_max: [150.0, 20.0, 10.0]   # N (z), N m (shoulder), N m (elbow); the URDF carries them too
       table_clearance: 0.005            # m; a goal whose reference comes closer to a table top is refused
+      reference_effort: 0.8             # a goal whose reference needs more of effort_max is refused (the
+                                        # planner's need at most 0.66 of z's, 0.42 and 0.23 of the others')
     stem:
       radius: 0.003                     # authors' ROS 1 scenes
       mass: 0.002

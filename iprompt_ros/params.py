@@ -30,24 +30,27 @@ def _p(description: str, low: float | None = None, high: float | None = None,
     return field(metadata={'description': description, 'low': low, 'high': high, 'choices': choices})
 
 
+def check_value(name: str, value: Any, meta: Mapping[str, Any]) -> None:
+    """Check one parameter's value against its declaration (``choices``, or finite within ``low`` and
+    ``high``); raise ParameterError naming it."""
+    if meta.get('choices') is not None:
+        if value not in meta['choices']:
+            raise ParameterError(f'{name} = {value!r} is not one of {meta["choices"]}')
+        return
+    values = np.atleast_1d(np.asarray(value))
+    if values.dtype.kind in 'fiu':
+        if not np.all(np.isfinite(values)):
+            raise ParameterError(f'{name} = {value!r} is not finite')
+        if meta.get('low') is not None and np.any(values < meta['low']):
+            raise ParameterError(f'{name} = {value!r} is below its minimum {meta["low"]}')
+        if meta.get('high') is not None and np.any(values > meta['high']):
+            raise ParameterError(f'{name} = {value!r} is above its maximum {meta["high"]}')
+
+
 def _check(group: str, obj: Any) -> None:
     """Check every field of ``obj`` against its declared range; raise ParameterError naming it."""
     for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        name = f'{group}.{f.name}'
-        meta = f.metadata
-        if meta.get('choices') is not None:
-            if value not in meta['choices']:
-                raise ParameterError(f'{name} = {value!r} is not one of {meta["choices"]}')
-            continue
-        values = np.atleast_1d(np.asarray(value))
-        if values.dtype.kind in 'fiu':
-            if not np.all(np.isfinite(values)):
-                raise ParameterError(f'{name} = {value!r} is not finite')
-            if meta.get('low') is not None and np.any(values < meta['low']):
-                raise ParameterError(f'{name} = {value!r} is below its minimum {meta["low"]}')
-            if meta.get('high') is not None and np.any(values > meta['high']):
-                raise ParameterError(f'{name} = {value!r} is above its maximum {meta["high"]}')
+        check_value(f'{group}.{f.name}', getattr(obj, f.name), f.metadata)
 
 
 def _vector(name: str, value: Any, length: int = 3) -> tuple[float, ...]:

@@ -326,13 +326,23 @@ class HarvesterSimNode(Node):
         q, qd = self.harvester.world.joint_state()
         parsed = parse_trajectory(message, self.arm, now=self.sim_time(), current=q, current_velocity=qd,
                                   start_tolerance=self._start_tolerance, max_duration=self._max_duration)
-        contact = self.harvester.table_contact(JointTrajectory(parsed.times, parsed.positions, parsed.velocities))
+        trajectory = JointTrajectory(parsed.times, parsed.positions, parsed.velocities)
+        guard, controller = self.harvester.guard, self.harvester.sim.controller
+        contact = guard.first_contact(trajectory, q, qd)
         if contact is not None:
             raise GoalError(INVALID_GOAL, f'the arm would hit the table top at {contact.time:.3f} s (joints '
                                           f'{np.round(contact.positions, 4).tolist()}, {contact.distance:+.4f} m '
-                                          f'from it; controller.table_clearance '
-                                          f'{self.harvester.sim.controller.table_clearance:g} m): keep the '
-                                          f'funnel below table_top_z {self.harvester.world.table_top_z:g} m')
+                                          f'from it; controller.table_clearance {controller.table_clearance:g} '
+                                          f'm): keep the funnel below table_top_z '
+                                          f'{self.harvester.world.table_top_z:g} m')
+        overload = guard.first_overload(trajectory, q, qd)
+        if overload is not None:
+            unit = 'N' if overload.joint == 0 else 'N m'
+            raise GoalError(INVALID_GOAL, f'following it needs {abs(overload.effort):.4g} {unit} on joint '
+                                          f'{self.arm.joint_names[overload.joint]!r} at {overload.time:.3f} s, '
+                                          f'above controller.reference_effort {controller.reference_effort:g} x '
+                                          f'its effort limit ({overload.allowed:.4g} {unit}; the rest is kept '
+                                          f'for tracking): slow it down or smooth it')
         return parsed
 
     def _begin(self, parsed: ParsedTrajectory, tolerances: Tolerances, label: str, goal_handle=None,

@@ -127,6 +127,28 @@ class JointTrajectory:
         return JointTrajectory(times, positions, start_velocity=qd)
 
 
+def reference_grid(trajectory: JointTrajectory, dt: float, lower: np.ndarray,
+                   upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """What the controller commands of ``trajectory`` at each physics step of ``dt`` s from its time zero.
+
+    Returns positions, velocities and feed-forward accelerations, each (n, 3), clipped to ``lower`` and
+    ``upper`` (3,), and the number of samples clipped.
+    """
+    n = int(np.ceil(trajectory.end_time / dt + 1e-9)) + 1
+    q, qd, qdd = trajectory.sample(np.arange(n) * dt)
+    clipped = (q < lower) | (q > upper)
+    q = np.clip(q, lower, upper)
+    qd[clipped] = 0.0
+    qdd[clipped] = 0.0
+    # The acceleration sampled at a step's start is fed forward for the whole step. Points closer than a
+    # step can make it thousands of rad/s^2 while the velocity barely changes over the step, and the arm
+    # was kicked beyond its speed limit: bound it by twice the step's mean acceleration. (The mean itself
+    # tracks no better, and shifts the reference by half a step.)
+    bound = 2.0 * np.abs(np.diff(qd, axis=0, append=qd[-1:])) / dt
+    qdd = np.clip(qdd, -bound, bound)
+    return q, qd, qdd, int(np.count_nonzero(np.any(clipped, axis=1)))
+
+
 @dataclass(frozen=True)
 class ControllerState:
     """What the controller commanded at one step; arrays of shape (3,) in joint order (z, shoulder, elbow).
@@ -212,23 +234,11 @@ class EffortController:
         A spline evaluation per step would cost more than the physics step itself.
         """
         assert self.trajectory is not None
-        dt = self.world.time_step
-        n = int(np.ceil(self.trajectory.end_time / dt + 1e-9)) + 1
-        q, qd, qdd = self.trajectory.sample(np.arange(n) * dt)
-        clipped = (q < self.lower) | (q > self.upper)
-        q = np.clip(q, self.lower, self.upper)
-        qd[clipped] = 0.0
-        qdd[clipped] = 0.0
-        # The acceleration sampled at a step's start is fed forward for the whole step. Points closer than a
-        # step can make it thousands of rad/s^2 while the velocity barely changes over the step, and the arm
-        # was kicked beyond its speed limit: bound it by twice the step's mean acceleration. (The mean itself
-        # tracks no better, and shifts the reference by half a step.)
-        bound = 2.0 * np.abs(np.diff(qd, axis=0, append=qd[-1:])) / dt
-        qdd = np.clip(qdd, -bound, bound)
-        for array in (q, qd, qdd):
+        reference = reference_grid(self.trajectory, self.world.time_step, self.lower, self.upper)
+        for array in reference[:3]:
             array.setflags(write=False)  # rows are handed out as the state's desired values
-        self._q_ref, self._qd_ref, self._qdd_ref = q, qd, qdd
-        return int(np.count_nonzero(np.any(clipped, axis=1)))
+        self._q_ref, self._qd_ref, self._qdd_ref, clipped = reference
+        return clipped
 
     # -- stepping ----------------------------------------------------------------------------------
     @property

@@ -25,7 +25,7 @@ from iprompt_ros.sim.controller import ControllerState, EffortController, JointT
 from iprompt_ros.sim.gripper import InfraRedSensors, IRReading, in_funnel
 from iprompt_ros.sim.metrics import AltitudeMetric, table_one
 from iprompt_ros.sim.params import SimParams
-from iprompt_ros.sim.workspace import TableContact, TableGuard
+from iprompt_ros.sim.goal_guard import GoalGuard
 from iprompt_ros.sim.world import World
 
 IDLE, APPROACH, LIFT, CUT, DONE = 'idle', 'approach', 'lift', 'cut', 'done'
@@ -163,7 +163,7 @@ class Harvester:
         self.result: PickResult | None = None
         self.reading: IRReading | None = None
         self._pick: _Pick | None = None
-        self._guard: TableGuard | None = None   # made when first asked: a second pybullet world
+        self._guard: GoalGuard | None = None    # made when first asked: a second pybullet world
 
     # -- scene -------------------------------------------------------------------------------------
     def load_scene(self, scene: Scene) -> None:
@@ -191,15 +191,13 @@ class Harvester:
         """A pick is under way."""
         return self.phase in (APPROACH, LIFT, CUT)
 
-    def table_contact(self, trajectory: JointTrajectory) -> TableContact | None:
-        """Where the controller's reference for ``trajectory``, started now, would bring the arm within
-        ``controller.table_clearance`` of a table top; None if nowhere (or there are no tables)."""
-        if self.world.table_top_z is None:
-            return None
+    @property
+    def guard(self) -> GoalGuard:
+        """The checks of a goal's reference (tables, efforts), with this world's table tops."""
         if self._guard is None:
-            self._guard = TableGuard(self.world.sim, self.world.planner)
+            self._guard = GoalGuard(self.world.sim, self.world.planner)
         self._guard.set_table_top(self.world.table_top_z)
-        return self._guard.first_contact(trajectory, *self.world.joint_state())
+        return self._guard
 
     def follow(self, trajectory: JointTrajectory) -> int:
         """Follow a trajectory without picking (no cut); restarts the log. Returns the samples clipped."""

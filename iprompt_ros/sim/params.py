@@ -20,7 +20,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from iprompt_ros.errors import ParameterError
-from iprompt_ros.params import build_groups, flatten_groups, load_parameter_file
+from iprompt_ros.params import build_groups, check_value, flatten_groups, load_parameter_file
 from iprompt_ros.resources import config_path
 
 NODE_NAME = 'harvester_sim_node'
@@ -34,18 +34,20 @@ def _p(description: str, low: float | None = None, high: float | None = None,
 
 
 def _validate(group: str, obj: Any) -> None:
-    """Coerce vectors to tuples of float and check every field of ``obj`` against its declaration."""
+    """Coerce integers and vectors (to tuples of float), then check every field of ``obj`` against its
+    declaration."""
     for f in dataclasses.fields(obj):
         meta, name, value = f.metadata, f'{group}.{f.name}', getattr(obj, f.name)
-        if meta.get('choices') is not None:
-            if value not in meta['choices']:
-                raise ParameterError(f'{name} = {value!r} is not one of {meta["choices"]}')
-            continue
-        if f.type in ('int', int):
+        if meta.get('choices') is None and f.type in ('int', int):
             if isinstance(value, bool) or not float(value).is_integer():
                 raise ParameterError(f'{name} must be an integer, got {value!r}')
             value = int(value)
-        if meta.get('length') is not None:
+        elif meta.get('choices') is None and f.type in ('float', float):
+            try:
+                value = float(value)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError(f'{name} must be a number, got {value!r}') from exc
+        elif meta.get('choices') is None and meta.get('length') is not None:
             try:
                 array = np.asarray(value, dtype=float).reshape(-1)
             except (TypeError, ValueError) as exc:
@@ -56,16 +58,7 @@ def _validate(group: str, obj: Any) -> None:
             if length == 0 and array.size == 0:
                 raise ParameterError(f'{name} must not be empty')
             value = tuple(float(v) for v in array)
-        elif isinstance(value, str):
-            object.__setattr__(obj, f.name, value)
-            continue
-        values = np.atleast_1d(np.asarray(value, dtype=float))
-        if not np.all(np.isfinite(values)):
-            raise ParameterError(f'{name} = {value!r} is not finite')
-        if meta.get('low') is not None and np.any(values < meta['low']):
-            raise ParameterError(f'{name} = {value!r} is below its minimum {meta["low"]}')
-        if meta.get('high') is not None and np.any(values > meta['high']):
-            raise ParameterError(f'{name} = {value!r} is above its maximum {meta["high"]}')
+        check_value(name, value, meta)
         object.__setattr__(obj, f.name, value)
 
 
@@ -92,6 +85,8 @@ class ControllerParams:
                                                 1e-6, 1e5, length=3)
     table_clearance: float = _p('Goals whose reference brings the arm closer than this to a table top are '
                                 'refused (m); covers the tracking error', 0.0, 0.1)
+    reference_effort: float = _p('Goals whose reference alone needs more than this fraction of effort_max are '
+                                 'refused; the rest is kept for tracking', 0.01, 1.0)
 
     def __post_init__(self) -> None:
         _validate('controller', self)

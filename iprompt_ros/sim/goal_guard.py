@@ -1,10 +1,19 @@
-"""Keep the arm out of the table tops: the controller's reference checked against them before it runs.
+"""What the simulated controller checks of a goal's reference before it moves the arm, beyond the joint and
+speed limits of :mod:`iprompt_ros.ros.trajectory_goals`: that it keeps the arm out of the table tops, and
+that the arm's efforts can follow it.
 
-Goals within the joint and speed limits can still press the funnel into the underside of a table top (the
-z joint reaches 0.51, the table top lies at 0.40): pushed at the full effort and sliding off the table's
-edge, the joints then reached several times their speed limits. The arm cannot tell this from its joint
-limits, so the simulated controller asks its own pybullet world: the robot and the two table tops of the
-current scene, no fruits (they are meant to be pushed), posed at the reference's samples.
+Both were found by the action fuzz with goals that passed every joint and speed check:
+
+* a goal can press the funnel into the underside of a table top (the z joint reaches 0.51, the table top
+  lies at 0.40): pushed at the full effort and sliding off the table's edge, the joints then reached several
+  times their speed limits;
+* a goal can ask for more than the efforts give, e.g. a short first segment that stops a fast arm: with
+  the efforts saturated, shoulder and elbow pull each other about and the elbow reached 1.58 x its speed
+  limit.
+
+The checks run in a headless pybullet world of their own: the robot and the current scene's table tops, no
+fruits (those are meant to be pushed), posed at each physics step of the reference the controller would
+command (:func:`iprompt_ros.sim.controller.reference_grid`).
 """
 
 from __future__ import annotations
@@ -15,9 +24,10 @@ import numpy as np
 import pybullet as p
 
 from iprompt_ros.params import PlannerParams
-from iprompt_ros.sim.controller import JointTrajectory
+from iprompt_ros.sim.controller import JointTrajectory, reference_grid
 from iprompt_ros.sim.params import SimParams
 from iprompt_ros.sim.world import World
+
 
 @dataclass(frozen=True)
 class TableContact:
@@ -38,7 +48,29 @@ class TableContact:
     distance: float
 
 
-class TableGuard:
+@dataclass(frozen=True)
+class Overload:
+    """Where a reference first needs more effort than it may take.
+
+    Attributes
+    ----------
+    time : float
+        From the start of the trajectory (s).
+    joint : int
+        Arm joint index (z, shoulder, elbow).
+    effort : float
+        The effort the reference needs there (N or N m; signed).
+    allowed : float
+        ``controller.reference_effort x controller.effort_max`` of that joint.
+    """
+
+    time: float
+    joint: int
+    effort: float
+    allowed: float
+
+
+class GoalGuard:
     """The robot and the table tops in a headless pybullet client of their own.
 
     Parameters
@@ -52,7 +84,9 @@ class TableGuard:
     def __init__(self, sim: SimParams | None = None, planner: PlannerParams | None = None,
                  clearance: float | None = None) -> None:
         self.world = World(sim, planner, gui=False)
-        self.clearance = float(self.world.sim.controller.table_clearance if clearance is None else clearance)
+        controller = self.world.sim.controller
+        self.clearance = float(controller.table_clearance if clearance is None else clearance)
+        self.allowed_effort = controller.reference_effort * np.asarray(controller.effort_max)
         self.table_top_z: float | None = None
         self._fixed_top, self._carried_top = self._heights()
 
@@ -88,15 +122,22 @@ class TableGuard:
                    for point in p.getClosestPoints(world.robot, table, self.clearance, physicsClientId=world.client)]
         return min(closest, default=float('inf'))
 
+    def reference(self, trajectory: JointTrajectory, q: np.ndarray,
+                  qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Times (n,) and the positions, velocities and feed-forward accelerations (n, 3) the controller
+        commands for ``trajectory`` started from the state ``q, qd (3,)``."""
+        world = self.world
+        started = trajectory.with_start(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
+        q_ref, qd_ref, qdd_ref, _ = reference_grid(started, world.time_step, world.kinematics.lower,
+                                                   world.kinematics.upper)
+        return np.arange(len(q_ref)) * world.time_step, q_ref, qd_ref, qdd_ref
+
     def first_contact(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> TableContact | None:
         """Where the controller's reference for ``trajectory``, started from the state ``q, qd (3,)``, first
         comes within the clearance of a table top, sampled at every physics step; None if nowhere."""
         if self.table_top_z is None:
             return None
-        dt = self.world.time_step
-        reference = trajectory.with_start(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
-        times = np.arange(int(np.ceil(reference.end_time / dt + 1e-9)) + 1) * dt
-        positions = reference.sample(times)[0]
+        times, positions, _, _ = self.reference(trajectory, q, qd)
         highest = np.maximum(self._fixed_top, positions[:, 0] + self._carried_top)
         near = highest >= self.table_top_z - self.clearance
         for t, row in zip(times[near], positions[near]):
@@ -105,10 +146,22 @@ class TableGuard:
                 return TableContact(time=float(t), positions=row, distance=gap)
         return None
 
+    def first_overload(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> Overload | None:
+        """Where the reference for ``trajectory`` from ``q, qd (3,)`` first needs more than the allowed effort
+        (inverse dynamics of the arm along it: gravity, Coriolis and inertia); None if nowhere."""
+        world = self.world
+        times, positions, velocities, accelerations = self.reference(trajectory, q, qd)
+        for t, a, b, c in zip(times, positions.tolist(), velocities.tolist(), accelerations.tolist()):
+            effort = p.calculateInverseDynamics(world.robot, a, b, c, physicsClientId=world.client)
+            for j, (value, allowed) in enumerate(zip(effort, self.allowed_effort)):
+                if abs(value) > allowed:
+                    return Overload(time=float(t), joint=j, effort=float(value), allowed=float(allowed))
+        return None
+
     def close(self) -> None:
         self.world.close()
 
-    def __enter__(self) -> 'TableGuard':
+    def __enter__(self) -> 'GoalGuard':
         return self
 
     def __exit__(self, *exc: object) -> None:
