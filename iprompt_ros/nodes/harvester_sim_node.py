@@ -73,6 +73,11 @@ from iprompt_ros.sim.params import SimParams
 
 Result = FollowJointTrajectory.Result
 
+#: Seconds a goal's result is kept for late requests after the goal ends. rclpy keeps it 15 min by default:
+#: the simulation grew by about 40 kB per goal over a soak. Clients ask for the result when the goal is
+#: accepted (rclpy's and the ros2 CLI's do), so a result is delivered long before this.
+RESULT_TIMEOUT = 10
+
 #: Node parameters that may change while running; every other one is read at start.
 DYNAMIC = ('scene', 'real_time_factor', 'frame_id', 'detection_rate', 'detection_noise', 'feedback_rate',
            'state_rate', 'clock_period', 'default_path_tolerance', 'default_goal_tolerance',
@@ -181,7 +186,8 @@ class HarvesterSimNode(Node):
         controller = self.get_parameter('controller_name').value
         self._action = ActionServer(self, FollowJointTrajectory, f'/{controller}/follow_joint_trajectory',
                                     execute_callback=self._execute, goal_callback=self._on_goal,
-                                    handle_accepted_callback=self._on_accepted, cancel_callback=self._on_cancel)
+                                    handle_accepted_callback=self._on_accepted, cancel_callback=self._on_cancel,
+                                    result_timeout=RESULT_TIMEOUT)
         self.create_subscription(JointTrajectoryMessage, f'/{controller}/joint_trajectory', self._on_trajectory,
                                  reliable)
         self.create_service(Trigger, '~/reset', self._on_reset)
