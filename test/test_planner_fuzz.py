@@ -73,7 +73,7 @@ def within_limits(node: PlannerNode) -> bool:
     return bool(np.all(q >= low - 1e-12) and np.all(q <= high + 1e-12) and speed_ok)
 
 
-COUNT = {'pairs': 0}
+COUNT = {'pairs': 0, 'planned': 0, 'refused': 0, 'unplannable': 0}
 
 
 @settings(max_examples=10_000, deadline=None, database=None,
@@ -97,7 +97,14 @@ def test_any_detection_pair(planner, data):
     if changed[0]:
         assert within_limits(planner)
     COUNT['pairs'] += 1
+    for key, change in zip(('planned', 'refused', 'unplannable'), changed):
+        COUNT[key] += change
 
 
 def test_count_of_pairs_tried():
+    # the figures of the issue: pairs tried, planned, refused with a logged reason, valid but unplannable;
+    # an exception escaping a callback would have failed test_any_detection_pair
+    print(f"detection fuzz: {COUNT['pairs']} pairs, {COUNT['planned']} planned, {COUNT['refused']} refused with a "
+          f"reason, {COUNT['unplannable']} valid but unplannable (reason logged), escapes 0")
     assert COUNT['pairs'] >= 10_000
+    assert COUNT['planned'] > 0 and COUNT['refused'] > 0, COUNT
