@@ -1234,55 +1234,80 @@ class FuzzCase:
 MIN_SEGMENT = 1e-3
 
 
-def sub_step_kick(h: Harness) -> dict[str, object]:
-    """A valid goal shorter than one physics step (1 mrad of shoulder in 2 ms, twice): the peak joint speeds
-    it causes, against ``arm.velocity_max``."""
-    from builtin_interfaces.msg import Duration
-    from control_msgs.action import FollowJointTrajectory
-    from rclpy.action import ActionClient
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+class ArmUnderTest:
+    """A harvester_sim_node of its own on ``h``, publishing joint_states after every physics step (their
+    ``rows``), and a FollowJointTrajectory client to send it goals one at a time."""
 
-    from iprompt_ros.ros.trajectory_goals import ERROR_NAMES
+    def __init__(self, h: Harness, **sim_parameters) -> None:
+        from control_msgs.action import FollowJointTrajectory
+        from rclpy.action import ActionClient
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
 
-    limits = arm_limits()
-    # joint_states after every physics step (the kick lasts a few steps), in real time: as fast as it can
-    # run, the simulation would publish them faster than this process reads them, and the last one read
-    # would not be where the arm is
-    h.start('harvester_sim_node', node_argv(SIM, scene='', real_time_factor=1.0, state_rate=1000.0,
-                                            clock_period=0.004))
-    rows: list = []
-    h.node.create_subscription(JointState, '/joint_states', rows.append,
-                               QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
-    action = ActionClient(h.node, FollowJointTrajectory, ACTION)
-    if not (action.wait_for_server(timeout_sec=30.0) and h.spin_until(lambda: len(rows) > 10, 30.0)):
-        raise RuntimeError('harvester_sim_node did not come up')
+        self.h, self.limits = h, arm_limits()
+        h.start('harvester_sim_node', node_argv(SIM, state_rate=1000.0, clock_period=0.004, **sim_parameters))
+        self.rows: list = []
+        h.node.create_subscription(JointState, '/joint_states', self.rows.append,
+                                   QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+        self.action = ActionClient(h.node, FollowJointTrajectory, ACTION)
+        if not (self.action.wait_for_server(timeout_sec=30.0) and h.spin_until(lambda: len(self.rows) > 10, 30.0)):
+            raise RuntimeError('harvester_sim_node did not come up')
 
-    def run(points) -> tuple[str | None, str]:
-        goal = FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=list(limits['names']),
+    def run(self, points, timeout: float = 30.0) -> tuple[str | None, str]:
+        """Send a goal of ``points`` (trajectory_msgs/JointTrajectoryPoint, arm order) and wait for its result:
+        (error code name, error_string); (None, 'no result') if none comes."""
+        from control_msgs.action import FollowJointTrajectory
+        from trajectory_msgs.msg import JointTrajectory
+
+        from iprompt_ros.ros.trajectory_goals import ERROR_NAMES
+
+        goal = FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=list(self.limits['names']),
                                                                      points=points))
-        future = action.send_goal_async(goal)
-        if h.spin_until(future.done, 10.0) and future.result().accepted:
+        future = self.action.send_goal_async(goal)
+        if self.h.spin_until(future.done, 10.0) and future.result().accepted:
             result = future.result().get_result_async()
-            if h.spin_until(result.done, 20.0):
+            if self.h.spin_until(result.done, timeout):
                 answer = result.result().result
                 return ERROR_NAMES.get(answer.error_code), answer.error_string
         return None, 'no result'
 
+    def peaks_since(self, before: int) -> tuple[list, np.ndarray, np.ndarray]:
+        """The joint states after the first ``before``, and their peak |velocity| and |effort| (3,) each."""
+        taken = self.rows[before:]
+        if not taken:
+            return taken, np.full(3, np.nan), np.full(3, np.nan)
+        return (taken, np.max(np.abs([r.velocity for r in taken]), axis=0),
+                np.max(np.abs([r.effort for r in taken]), axis=0))
+
+    def close(self) -> None:
+        self.action.destroy()
+
+
+def sub_step_kick(h: Harness) -> dict[str, object]:
+    """A valid goal shorter than one physics step (1 mrad of shoulder in 2 ms, twice): the peak joint speeds
+    it causes, against ``arm.velocity_max``."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectoryPoint
+
+    # In real time: as fast as it can run, the simulation would publish joint_states faster than this
+    # process reads them, and the last one read would not be where the arm is.
+    arm = ArmUnderTest(h, scene='', real_time_factor=1.0)
+    rows, limits = arm.rows, arm.limits
     # Where the fuzz met it: elbow folded (less inertia about the shoulder), reached slowly, then at rest.
-    approach = run([JointTrajectoryPoint(positions=[0.2057, 1.3793, 2.5861], time_from_start=Duration(sec=4))])
+    approach = arm.run([JointTrajectoryPoint(positions=[0.2057, 1.3793, 2.5861], time_from_start=Duration(sec=4))],
+                       timeout=20.0)
     if approach[0] != 'SUCCESSFUL' or not h.spin_until(
             lambda: np.max(np.abs(rows[-1].velocity)) < 1e-3, 5.0):
         raise RuntimeError(f'the arm did not come to rest at the start: {approach}')
     q = np.array(rows[-1].position)
     target = np.clip(q + [0.0, -1e-3, -4e-4], limits['position_min'], limits['position_max']).tolist()
     before = len(rows)
-    outcome, text = run([JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=2_000_000)),
-                         JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=4_000_000))])
+    outcome, text = arm.run([JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=2_000_000)),
+                             JointTrajectoryPoint(positions=target, time_from_start=Duration(nanosec=4_000_000))],
+                            timeout=20.0)
     h.spin_for(0.5)
-    action.destroy()
-    speeds = np.max(np.abs([r.velocity for r in rows[before:]]), axis=0) if len(rows) > before else np.full(3, np.nan)
+    arm.close()
+    _, speeds, _ = arm.peaks_since(before)
     return {'result': outcome, 'error_string': text, 'peak_speed': speeds.tolist(),
             'ratio': (speeds / limits['velocity_max']).round(3).tolist()}
 
@@ -1294,43 +1319,21 @@ def table_slam(h: Harness) -> dict[str, object]:
     the highest z joint position and the peak joint speeds against ``arm.velocity_max``. The scene has the
     tables and one fruit out of reach (nothing to pick)."""
     from builtin_interfaces.msg import Duration
-    from control_msgs.action import FollowJointTrajectory
-    from rclpy.action import ActionClient
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from trajectory_msgs.msg import JointTrajectoryPoint
 
-    from iprompt_ros.ros.trajectory_goals import ERROR_NAMES
-
-    limits = arm_limits()
     scene = h.workdir / 'far_fruit.yaml'
     scene.write_text('description: the tables, and one fruit out of the arm\'s reach\nframe_id: arm_base\n'
                      'table_top_z: 0.4\nfruits:\n- {id: far, ripe: true, position: [1.5, 0.3, 0.3], '
                      'stem_root: [1.5, 0.3, 0.4]}\n')
-    h.start('harvester_sim_node', node_argv(SIM, scene=str(scene), real_time_factor=0.0, state_rate=1000.0,
-                                            clock_period=0.004))
-    rows: list = []
-    h.node.create_subscription(JointState, '/joint_states', rows.append,
-                               QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
-    action = ActionClient(h.node, FollowJointTrajectory, ACTION)
-    if not (action.wait_for_server(timeout_sec=30.0) and h.spin_until(lambda: len(rows) > 10, 30.0)):
-        raise RuntimeError('harvester_sim_node did not come up')
-    before = len(rows)
-    goal = FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=list(limits['names']), points=[
+    arm = ArmUnderTest(h, scene=str(scene), real_time_factor=0.0)
+    before = len(arm.rows)
+    outcome, text = arm.run([
         JointTrajectoryPoint(positions=[0.51, 2.529, 3.027], time_from_start=Duration(sec=2, nanosec=500_000_000)),
-        JointTrajectoryPoint(positions=[0.51, 0.473, 1.515], time_from_start=Duration(sec=4, nanosec=145_000_000))]))
-    outcome, text = None, ''
-    future = action.send_goal_async(goal)
-    if h.spin_until(future.done, 10.0) and future.result().accepted:
-        result = future.result().get_result_async()
-        if h.spin_until(result.done, 30.0):
-            outcome = ERROR_NAMES.get(result.result().result.error_code)
-            text = result.result().result.error_string
+        JointTrajectoryPoint(positions=[0.51, 0.473, 1.515], time_from_start=Duration(sec=4, nanosec=145_000_000))])
     h.spin_for(0.3)
-    action.destroy()
-    taken = rows[before:]
-    speeds = np.max(np.abs([r.velocity for r in taken]), axis=0) if taken else np.full(3, np.nan)
-    efforts = np.max(np.abs([r.effort for r in taken]), axis=0) if taken else np.full(3, np.nan)
+    arm.close()
+    taken, speeds, efforts = arm.peaks_since(before)
+    limits = arm.limits
     return {'result': outcome, 'error_string': text, 'peak_speed': speeds.tolist(),
             'ratio': (speeds / limits['velocity_max']).round(3).tolist(),
             'effort_ratio': (efforts / limits['effort_max']).round(3).tolist(),
