@@ -68,6 +68,7 @@ from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLAT
 from iprompt_ros.scene import Scene
 from iprompt_ros.sim import params as sim_params
 from iprompt_ros.sim.controller import ControllerState, JointTrajectory
+from iprompt_ros.sim.goal_guard import TableContact
 from iprompt_ros.sim.harvester import APPROACH, Harvester, PickResult
 from iprompt_ros.sim.params import SimParams
 
@@ -333,21 +334,20 @@ class HarvesterSimNode(Node):
         parsed = parse_trajectory(message, self.arm, now=self.sim_time(), current=q, current_velocity=qd,
                                   start_tolerance=self._start_tolerance, max_duration=self._max_duration)
         trajectory = JointTrajectory(parsed.times, parsed.positions, parsed.velocities)
-        guard, controller = self.harvester.guard, self.harvester.sim.controller
-        contact = guard.first_contact(trajectory, q, qd)
-        if contact is not None:
-            raise GoalError(INVALID_GOAL, f'the arm would hit the table top at {contact.time:.3f} s (joints '
-                                          f'{np.round(contact.positions, 4).tolist()}, {contact.distance:+.4f} m '
+        controller = self.harvester.sim.controller
+        finding = self.harvester.guard.check(trajectory, q, qd)
+        if isinstance(finding, TableContact):
+            raise GoalError(INVALID_GOAL, f'the arm would hit the table top at {finding.time:.3f} s (joints '
+                                          f'{np.round(finding.positions, 4).tolist()}, {finding.distance:+.4f} m '
                                           f'from it; controller.table_clearance {controller.table_clearance:g} '
                                           f'm): keep the funnel below table_top_z '
                                           f'{self.harvester.world.table_top_z:g} m')
-        overload = guard.first_overload(trajectory, q, qd)
-        if overload is not None:
-            unit = 'N' if overload.joint == 0 else 'N m'
-            raise GoalError(INVALID_GOAL, f'following it needs {abs(overload.effort):.4g} {unit} on joint '
-                                          f'{self.arm.joint_names[overload.joint]!r} at {overload.time:.3f} s, '
+        if finding is not None:   # an Overload
+            unit = 'N' if finding.joint == 0 else 'N m'
+            raise GoalError(INVALID_GOAL, f'following it needs {abs(finding.effort):.4g} {unit} on joint '
+                                          f'{self.arm.joint_names[finding.joint]!r} at {finding.time:.3f} s, '
                                           f'above controller.reference_effort {controller.reference_effort:g} x '
-                                          f'its effort limit ({overload.allowed:.4g} {unit}; the rest is kept '
+                                          f'its effort limit ({finding.allowed:.4g} {unit}; the rest is kept '
                                           f'for tracking): slow it down or smooth it')
         return parsed
 

@@ -132,12 +132,25 @@ class GoalGuard:
                                                    world.kinematics.upper)
         return np.arange(len(q_ref)) * world.time_step, q_ref, qd_ref, qdd_ref
 
+    def check(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> TableContact | Overload | None:
+        """:meth:`first_contact`, then :meth:`first_overload`, from one sampling of the reference: the first
+        finding, or None when the goal may run."""
+        reference = self.reference(trajectory, q, qd)
+        return self._contact(*reference[:2]) or self._overload(*reference)
+
     def first_contact(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> TableContact | None:
         """Where the controller's reference for ``trajectory``, started from the state ``q, qd (3,)``, first
         comes within the clearance of a table top, sampled at every physics step; None if nowhere."""
+        return self._contact(*self.reference(trajectory, q, qd)[:2])
+
+    def first_overload(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> Overload | None:
+        """Where the reference for ``trajectory`` from ``q, qd (3,)`` first needs more than the allowed effort
+        (inverse dynamics of the arm along it: gravity, Coriolis and inertia); None if nowhere."""
+        return self._overload(*self.reference(trajectory, q, qd))
+
+    def _contact(self, times: np.ndarray, positions: np.ndarray) -> TableContact | None:
         if self.table_top_z is None:
             return None
-        times, positions, _, _ = self.reference(trajectory, q, qd)
         highest = np.maximum(self._fixed_top, positions[:, 0] + self._carried_top)
         near = highest >= self.table_top_z - self.clearance
         for t, row in zip(times[near], positions[near]):
@@ -146,11 +159,9 @@ class GoalGuard:
                 return TableContact(time=float(t), positions=row, distance=gap)
         return None
 
-    def first_overload(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> Overload | None:
-        """Where the reference for ``trajectory`` from ``q, qd (3,)`` first needs more than the allowed effort
-        (inverse dynamics of the arm along it: gravity, Coriolis and inertia); None if nowhere."""
+    def _overload(self, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
+                  accelerations: np.ndarray) -> Overload | None:
         world = self.world
-        times, positions, velocities, accelerations = self.reference(trajectory, q, qd)
         for t, a, b, c in zip(times, positions.tolist(), velocities.tolist(), accelerations.tolist()):
             effort = p.calculateInverseDynamics(world.robot, a, b, c, physicsClientId=world.client)
             for j, (value, allowed) in enumerate(zip(effort, self.allowed_effort)):
