@@ -32,6 +32,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 
 from iprompt_ros.recording import definitions  # noqa: E402
 from iprompt_ros.recording.bag import read_metadata  # noqa: E402
+from test_recording import key  # noqa: E402
 
 with warnings.catch_warnings():
     warnings.simplefilter('ignore', DeprecationWarning)     # mcap_ros2.reader warns about itself
@@ -41,15 +42,6 @@ ROOT = Path(__file__).resolve().parents[1]
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TYPES = {'/fruits/ripe': PoseArray, '/planned_trajectory': JointTrajectory,
          '/planner_node/plan_report': DiagnosticArray, '/clock': Clock}
-
-
-def key(topic: str, message) -> str:
-    """What tells the test's messages apart, from rclpy, mcap_ros2 or rosbags objects alike."""
-    if topic == '/planner_node/plan_report':
-        return message.status[0].message
-    if topic == '/clock':
-        return f'clock {message.clock.sec}'
-    return message.header.frame_id
 
 
 def make(topic: str, i: int):

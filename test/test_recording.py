@@ -87,6 +87,18 @@ def sample(topic: str, i: int):
     return Clock(clock=Time(sec=1000 + i, nanosec=i))
 
 
+def foreign_mcap(path: Path) -> Path:
+    """An MCAP file another tool wrote at ``path``: no ros2 profile, a JSON channel."""
+    with open(path, 'wb') as stream:
+        writer = McapWriter(stream)
+        writer.start(profile='', library='someone else')
+        schema = writer.register_schema('Point', 'jsonschema', b'{}')
+        channel = writer.register_channel('/points', 'json', schema)
+        writer.add_message(channel, 1, b'{"x": 1}', 1)
+        writer.finish()
+    return path
+
+
 def key(topic: str, message) -> str:
     """What tells the messages of a topic apart, from rclpy, mcap_ros2 or rosbags objects alike."""
     if topic == '/planner_node/plan_report':
@@ -422,15 +434,8 @@ def bad_inputs(tmp_path: Path) -> dict[str, tuple[Path, str]]:
     torn = tmp_path / 'torn.mcap'
     write_sample_bag(tmp_path / 'whole', count=4)
     torn.write_bytes((tmp_path / 'whole' / 'whole_0.mcap').read_bytes()[:12])
-    foreign = tmp_path / 'foreign' / 'foreign.mcap'
-    foreign.parent.mkdir()
-    with open(foreign, 'wb') as stream:
-        other = McapWriter(stream)
-        other.start(profile='', library='someone else')
-        schema = other.register_schema('Point', 'jsonschema', b'{}')
-        channel = other.register_channel('/points', 'json', schema)
-        other.add_message(channel, 1, b'{"x": 1}', 1)
-        other.finish()
+    (tmp_path / 'foreign').mkdir()
+    foreign = foreign_mcap(tmp_path / 'foreign' / 'foreign.mcap')
     schemaless = tmp_path / 'schemaless' / 'schemaless.mcap'
     schemaless.parent.mkdir()
     with open(schemaless, 'wb') as stream:

@@ -31,6 +31,7 @@ from iprompt_ros import replay  # noqa: E402
 from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages  # noqa: E402
 from iprompt_ros.ros.cdr import encode_joint_trajectory  # noqa: E402
 from iprompt_ros.tools import replay as tool  # noqa: E402
+from test_recording import foreign_mcap  # noqa: E402
 
 
 def node_env(domain: int) -> dict[str, str]:
@@ -360,19 +361,6 @@ def test_start_paused_waits_for_resume_and_loops(tmp_path, ros_env, ros_context)
 
 # ------------------------------------------------------------------------------------------ bad input
 
-def other_tool_mcap(path: Path) -> Path:
-    from mcap.writer import Writer
-
-    with open(path, 'wb') as stream:
-        writer = Writer(stream)
-        writer.start(profile='', library='someone else')
-        schema = writer.register_schema('Thing', 'jsonschema', b'{}')
-        channel = writer.register_channel('/things', 'json', schema)
-        writer.add_message(channel, 0, b'{"x": 1}', 0)
-        writer.finish()
-    return path
-
-
 def bad_inputs(tmp_path: Path, real: Path) -> dict[str, tuple[Path, str]]:
     """name -> (path, what the one-line message must say)."""
     (tmp_path / 'empty.mcap').write_bytes(b'')
@@ -391,7 +379,7 @@ def bad_inputs(tmp_path: Path, real: Path) -> dict[str, tuple[Path, str]]:
         'not mcap': (tmp_path / 'notes.mcap', 'not an MCAP file'),
         'no mcap in directory': (tmp_path / 'nothing', 'no .mcap file'),
         'sqlite3 bag': (sqlite, 'a sqlite3 bag'),
-        'another tool': (other_tool_mcap(tmp_path / 'other.mcap'), 'not a ROS 2 bag'),
+        'another tool': (foreign_mcap(tmp_path / 'other.mcap'), 'not a ROS 2 bag'),
     }
 
 
