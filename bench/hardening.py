@@ -995,16 +995,16 @@ def two_demos(workdir: Path, domain: int | None = None, context=None) -> FaultRe
             cwd.mkdir(parents=True, exist_ok=True)
             log = cwd / 'demo.log'
             # at real time (a pick then lasts 2.4 s) so that the probe has time to look at the graph
-            demos.append((subprocess.Popen([sys.executable, '-m', 'iprompt_ros.tools.demo', '--scenes', 'c_iv',
-                                            '--no-record', '--real-time-factor', '1'], env=node_env(d), cwd=cwd,
-                                           stdout=log.open('w'),
-                                           stderr=subprocess.STDOUT, start_new_session=True), log))
+            demos.append(Process(f'demo on domain {d}', subprocess.Popen(
+                [sys.executable, '-m', 'iprompt_ros.tools.demo', '--scenes', 'c_iv', '--no-record',
+                 '--real-time-factor', '1'], env=node_env(d), cwd=cwd, stdout=log.open('w'),
+                stderr=subprocess.STDOUT, start_new_session=True), log))
         seen: dict[str, int] = {}
         probe = Harness(Path(workdir) / 'probe', domain=first, context=context)
         try:
             wanted = ('harvester_sim_node', 'planner_node', 'harvester_demo')
             deadline = time.monotonic() + 120.0
-            while any(p.poll() is None for p, _ in demos) and time.monotonic() < deadline:
+            while any(demo.alive() for demo in demos) and time.monotonic() < deadline:
                 probe.spin_for(0.1)
                 names = [name for name, _ in probe.node.get_node_names_and_namespaces()]
                 for name in set(names):
@@ -1013,20 +1013,13 @@ def two_demos(workdir: Path, domain: int | None = None, context=None) -> FaultRe
                 seen['/clock publishers'] = max(seen.get('/clock publishers', 0), clock_publishers)
         finally:
             probe.close()
-            for process, _ in demos:
-                if process.poll() is None:
-                    os.killpg(process.pid, signal.SIGINT)
-                try:
-                    process.wait(timeout=20)
-                except subprocess.TimeoutExpired:
-                    os.killpg(process.pid, signal.SIGKILL)
-                    process.wait()
+            for demo in demos:
+                demo.stop(timeout=20.0)
         result.figures['domains'] = list(domains)
         result.figures['probe saw (most at once)'] = {k: v for k, v in sorted(seen.items())}
-        for (process, log), d in zip(demos, domains):
-            text = log.read_text(errors='replace')
-            result.check(f'demo on domain {d} succeeds', process.returncode == 0
-                         and '1 of 1 picks succeeded' in text)
+        for demo in demos:
+            result.check(f'{demo.name} succeeds', demo.popen.returncode == 0
+                         and '1 of 1 picks succeeded' in demo.text())
         result.check('the probe saw the first demo\'s nodes', all(seen.get(n, 0) >= 1 for n in wanted))
         result.check('... and never the other demo\'s', all(seen.get(n, 0) <= 1 for n in wanted)
                      and seen.get('/clock publishers', 0) == 1)
