@@ -1098,10 +1098,9 @@ def arm_limits() -> dict[str, np.ndarray]:
 
     arm, controller = PlannerParams.default().arm, SimParams.default().controller
     velocity_max = np.array(arm.velocity_max)
-    omega = np.sqrt(np.array(controller.kp))
     return {'names': tuple(arm.joint_names), 'position_min': np.array(arm.position_min), 'position_max': np.array(arm.position_max),
             'velocity_max': velocity_max, 'effort_max': np.array(controller.effort_max),
-            'position_slack': 2.0 * velocity_max / (math.e * omega), 'velocity_factor': np.full(3, 1.0 + math.exp(-2.0))}
+            'position_slack': 2.0 * controller.tracking_overshoot(velocity_max), 'velocity_factor': np.full(3, 1.0 + math.exp(-2.0))}
 
 
 @dataclass

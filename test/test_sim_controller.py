@@ -107,7 +107,7 @@ def test_reference_is_clipped_to_the_position_limits(world):
     assert np.all(desired <= upper + 1e-12) and np.all(desired >= lower - 1e-12)
     # The clipped reference stops at the limit at speed v: the arm overshoots by at most v / (e omega) (the
     # error dynamics, critically damped), short of the hard stops, then settles.
-    overshoot = np.asarray(world.arm.velocity_max) / (np.e * np.sqrt(world.sim.controller.kp))
+    overshoot = world.sim.controller.tracking_overshoot(world.arm.velocity_max)
     assert np.all(actual <= upper + overshoot)
     np.testing.assert_allclose(actual[-1, [0, 2]], upper[[0, 2]], atol=1e-3)
 

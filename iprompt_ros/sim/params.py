@@ -91,6 +91,14 @@ class ControllerParams:
     def __post_init__(self) -> None:
         _validate('controller', self)
 
+    def tracking_overshoot(self, velocity_max) -> np.ndarray:
+        """How far (m, rad, rad) the arm overshoots a reference that stops dead at ``velocity_max (3,)``: the
+        error obeys e'' + kd e' + kp e = 0 (critically damped, omega = sqrt(kp)), whose peak is
+        v / (e omega). Shape (3,); 0 for a joint without gain."""
+        kp = np.asarray(self.kp, dtype=float)
+        with np.errstate(divide='ignore'):
+            return np.where(kp > 0, np.asarray(velocity_max, dtype=float) / (math.e * np.sqrt(kp)), 0.0)
+
 
 @dataclass(frozen=True)
 class StemParams:

@@ -78,11 +78,9 @@ class World:
         # pybullet caches every URDF file it loads by its path: the world reloads its robot from one file.
         self._urdf_folder = tempfile.TemporaryDirectory(prefix='iprompt_urdf_')
         self._urdf = Path(self._urdf_folder.name) / 'robot.urdf'
-        # The hard stops lie twice the tracking overshoot v_max / (e sqrt(kp)) outside the controller's limits:
-        # the arm arriving at a limit must not hit them (the stop's impulse threw the elbow back at 2.3 x
-        # its speed limit).
-        margin = tuple(2.0 * v / (math.e * math.sqrt(kp)) if kp > 0 else 0.0
-                       for v, kp in zip(self.arm.velocity_max, self.sim.controller.kp))
+        # The hard stops lie twice the tracking overshoot outside the controller's limits: the arm arriving at
+        # a limit must not hit them (the stop's impulse threw the elbow back at 2.3 x its speed limit).
+        margin = tuple(2.0 * self.sim.controller.tracking_overshoot(self.arm.velocity_max))
         self._urdf.write_text(robot_urdf(self.arm, self.planner.gripper, self.sim, root_inertial=True,
                                          stop_margin=margin))
         self.client = p.connect(p.GUI if self.gui else p.DIRECT)
