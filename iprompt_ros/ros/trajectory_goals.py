@@ -342,10 +342,9 @@ def check_speeds(times: np.ndarray, positions: np.ndarray, velocities: np.ndarra
     low, high = np.asarray(arm.position_min), np.asarray(arm.position_max)
     if first < 0:   # an arm resting a hair beyond a limit (at its hard stop) may still leave it
         low, high = np.minimum(low, q[0]), np.maximum(high, q[0])
-    for values, when, limits, side in ((lowest, when_lowest, low, 'below its lower'),
-                                       (highest, when_highest, high, 'above its upper')):
-        beyond = values < limits - LIMIT_EPSILON if side.startswith('below') else values > limits + LIMIT_EPSILON
-        bad = np.argwhere(beyond)
+    for bad, values, when, limits, side in (
+            (np.argwhere(lowest < low - LIMIT_EPSILON), lowest, when_lowest, low, 'below its lower'),
+            (np.argwhere(highest > high + LIMIT_EPSILON), highest, when_highest, high, 'above its upper')):
         if bad.size:
             i, j = (int(x) for x in bad[0])
             raise GoalError(INVALID_GOAL, f'the controller\'s interpolation takes joint {arm.joint_names[j]!r} '
