@@ -329,7 +329,9 @@ class HarvesterSimNode(Node):
         self._publish()
 
     # -- executions --------------------------------------------------------------------------------
-    def _parse(self, message) -> ParsedTrajectory:
+    def _parse(self, message) -> tuple[ParsedTrajectory, JointTrajectory]:
+        """Validate a trajectory message against the arm's limits, state and workspace: the parsed
+        trajectory and the controller's trajectory of it; GoalError if refused."""
         q, qd = self.harvester.world.joint_state()
         parsed = parse_trajectory(message, self.arm, now=self.sim_time(), current=q, current_velocity=qd,
                                   start_tolerance=self._start_tolerance, max_duration=self._max_duration)
@@ -349,12 +351,11 @@ class HarvesterSimNode(Node):
                                           f'above controller.reference_effort {controller.reference_effort:g} x '
                                           f'its effort limit ({finding.allowed:.4g} {unit}; the rest is kept '
                                           f'for tracking): slow it down or smooth it')
-        return parsed
+        return parsed, trajectory
 
-    def _begin(self, parsed: ParsedTrajectory, tolerances: Tolerances, label: str, goal_handle=None,
-               future: Future | None = None) -> None:
-        """Preempt what runs and execute ``parsed`` (now, or after its start delay)."""
-        trajectory = JointTrajectory(parsed.times, parsed.positions, parsed.velocities)
+    def _begin(self, parsed: ParsedTrajectory, trajectory: JointTrajectory, tolerances: Tolerances, label: str,
+               goal_handle=None, future: Future | None = None) -> None:
+        """Preempt what runs and execute ``trajectory`` (now, or after ``parsed``'s start delay)."""
         self._preempt(f'preempted by {label}')
         execution = Execution(label=label, trajectory=trajectory, tolerances=tolerances,
                               start_at=self.sim_time() + parsed.start_delay, goal_handle=goal_handle, future=future)
@@ -493,10 +494,10 @@ class HarvesterSimNode(Node):
         key = bytes(goal_handle.goal_id.uuid)
         label = f'goal {key.hex()[:8]}'
         try:
-            parsed = self._parse(goal_handle.request.trajectory)
+            parsed, trajectory = self._parse(goal_handle.request.trajectory)
             tolerances = resolve_tolerances(goal_handle.request, self.arm, self._defaults)
             future = Future()
-            self._begin(parsed, tolerances, label, goal_handle, future)
+            self._begin(parsed, trajectory, tolerances, label, goal_handle, future)
             self._goals[key] = future
         except GoalError as exc:
             self.get_logger().warning(f'{label} refused ({ERROR_NAMES[exc.error_code]}): {exc.error_string}')
@@ -528,14 +529,12 @@ class HarvesterSimNode(Node):
     # -- topic and service ---------------------------------------------------------------------------
     def _on_trajectory(self, message: JointTrajectoryMessage) -> None:
         try:
-            parsed = self._parse(message)
+            parsed, trajectory = self._parse(message)
+            self._begin(parsed, trajectory, Tolerances(path_position=self._defaults.path_position),
+                        'topic trajectory')
         except GoalError as exc:
             self.get_logger().warning(f'joint_trajectory message refused ({ERROR_NAMES[exc.error_code]}): '
                                       f'{exc.error_string}')
-            return
-        defaults = self._defaults
-        try:
-            self._begin(parsed, Tolerances(path_position=defaults.path_position), 'topic trajectory')
         except IPrompError as exc:
             self.get_logger().error(f'joint_trajectory message refused: {exc}')
 
