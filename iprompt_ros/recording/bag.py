@@ -957,7 +957,7 @@ def recover(path: str | os.PathLike, chunk_size: int = DEFAULT_CHUNK_SIZE) -> Re
         return writer
 
     tally = _Tally(file, known, scan)
-    channels, span = tally.channels, tally.span
+    span = tally.span
     try:
         for record in _records(file, scan):
             topic = tally.take(record)
@@ -983,7 +983,7 @@ def recover(path: str | os.PathLike, chunk_size: int = DEFAULT_CHUNK_SIZE) -> Re
 
     backup = None
     if writer is None:
-        write_metadata(directory, bag_metadata(file.name, [t.info for t in channels.values()], span, custom_data))
+        write_metadata(directory, bag_metadata(file.name, tally.topics, span, custom_data))
     else:
         backup = _backup_name(file)
         os.replace(file, backup)
@@ -992,4 +992,4 @@ def recover(path: str | os.PathLike, chunk_size: int = DEFAULT_CHUNK_SIZE) -> Re
         shutil.rmtree(workdir, ignore_errors=True)
     return RecoveryReport(directory, file, backup, complete, span.count, scan.chunks, scan.bad_chunks,
                           scan.orphans, scan.size - scan.end if not complete else 0,
-                          {t.info.name: t.info.message_count for t in channels.values()})
+                          {t.name: t.message_count for t in tally.topics})
