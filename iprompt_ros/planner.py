@@ -6,8 +6,9 @@ One plan, from ``start`` g_{t-1} to the ripe target g_t = p_ts:
 2. Demonstrations from the start to end points about the target (:mod:`iprompt_ros.demonstrations`).
 3. MP1 (``promp.mp1_n_basis`` basis functions) learns the part [0, t1], MP2 the part [t1, T] (Eq. (3)).
 4. MP1 is conditioned at the start (time 0) and at p_bs = p_ts - [0, 0, approach_offset] (time t1); MP2 at
-   p_bs (time t1, so the phases meet), the pushing via-points and the point just below the target, spread
-   evenly over (t1, T) lowest first, and the target (time T) (Eqs. (6)-(7), all points in one update).
+   p_bs (time t1, so the phases meet), the pushing via-points (each push's contact then release, pushes in
+   the order the rising funnel meets them) and the point just below the target, spread evenly over
+   (t1, T), and the target (time T) (Eqs. (6)-(7), all points in one update; see ``mp2_interior``).
 5. The mean path goes through the SCARA inverse kinematics, is clipped to the joint limits (the plan
    says where) and slowed uniformly until the joint velocity and acceleration limits hold.
 """
@@ -120,6 +121,37 @@ def _point(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(array)):
         raise IPrompError(f'{name} {array.tolist()} is not finite')
     return array
+
+
+def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance: float,
+                 below_variance: float) -> tuple[np.ndarray, list[str], list[float]]:
+    """MP2's interior via-points, in the order the rising funnel must meet them.
+
+    Each push keeps its contact point before its release point (the rim meets the fruit, then carries it
+    along u_p); pushes come in the order the funnel meets them, lowest contact point first; the point
+    ``below (3,)`` the target, if given, comes last, just before the target. Sorting every point by
+    altitude on its own (as the paper's "ordered by altitude" reads literally) can put a release before
+    its contact, or the below-target point between the two.
+
+    Returns
+    -------
+    points : array, shape (m, 3)
+    kinds : list of str, length m
+        ``contact:<id>``, ``release:<id>``, ``below_target``.
+    variances : list of float, length m
+        Sigma_x* of each point.
+    """
+    ordered = sorted(pushes, key=lambda push: float(push.contact_point[2]))
+    points, kinds, variances = [], [], []
+    for push in ordered:
+        points += [push.contact_point, push.release_point]
+        kinds += [f'contact:{push.fruit_id}', f'release:{push.fruit_id}']
+        variances += [push_variance] * 2
+    if below is not None:
+        points.append(below)
+        kinds.append('below_target')
+        variances.append(below_variance)
+    return np.array(points, dtype=float).reshape(-1, 3), kinds, variances
 
 
 class _FoldedFit:
@@ -293,22 +325,10 @@ class IProMPPlanner:
         approach = target - np.array([0.0, 0.0, pp.approach_offset])
         below = target - np.array([0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin])
         kin = self.kinematics
-        # MP2's interior via-points: pushes, then the point below the target, lowest first.
-        interior, kinds, variances = [], [], []
-        for push in sip.pushes:
-            interior += [push.contact_point, push.release_point]
-            kinds += [f'contact:{push.fruit_id}', f'release:{push.fruit_id}']
-            variances += [pp.push_variance] * 2
-        if params.sip.pushing:
-            interior.append(below)
-            kinds.append('below_target')
-            variances.append(pp.desired_variance)
-        interior_points = np.array(interior).reshape(-1, 3)
-        order = np.argsort(interior_points[:, 2], kind='stable')
-        interior_points = interior_points[order]
-        kinds = [kinds[i] for i in order]
+        interior_points, kinds, variances = mp2_interior(sip.pushes, below if params.sip.pushing else None,
+                                                         pp.push_variance, pp.desired_variance)
         layout = self._mp2_layout(len(interior_points))
-        mp2_var = (pp.desired_variance, *(variances[i] for i in order), pp.desired_variance)
+        mp2_var = (pp.desired_variance, *variances, pp.desired_variance)
 
         mp1, mp2 = self.learn_folded(start, target, self.mp2_basis_count(len(layout.via_phases)))
         mp1_step, mp2_step = self._conditionings(mp1, mp2, layout, mp2_var)

@@ -55,8 +55,9 @@ def test_fig7b_plan_content():
     plan = PLANNER.plan(HOME, 'target', scene('fig7b'))
     assert plan.via_kinds == ('start', 'approach', 'contact:n2', 'release:n2', 'contact:n1', 'release:n1',
                               'below_target', 'target')
-    # MP2's via-points rise: lowest first
-    assert np.all(np.diff(plan.via_points[1:, 2]) >= 0)
+    # Each push's contact then release, pushes in the order the rising funnel meets them, below-target last.
+    contacts = [plan.via_points[plan.via_kinds.index(f'contact:{p}'), 2] for p in ('n2', 'n1')]
+    assert contacts[0] <= contacts[1]
     assert [p.fruit_id for p in plan.pushes] == ['n2', 'n1']
     assert plan.plan_time_s > 0
     assert plan.time_scales[0] >= 1.0 and plan.time_scales[1] >= 1.0
@@ -202,3 +203,32 @@ def test_plan_covariances_are_the_conditioned_promps():
     expected = np.concatenate([mp1.cov(planner._mp1_phases[:-1]), mp2.cov(grid)])
     np.testing.assert_allclose(plan.covariances, expected, rtol=1e-6, atol=1e-15)
     np.testing.assert_allclose(plan.positions[:n1], mp1.mean(planner._mp1_phases[:-1]), atol=1e-9)
+
+
+def _push(fruit_id, contact_z, release_z):
+    from iprompt_ros.sip import Push
+    z = np.zeros(3)
+    return Push(fruit_id=fruit_id, position=z, root=z, stem_length=0.1, theta_0=0.0, lean=0.0, theta=0.3,
+                d_theta=0.3, displacement=0.03, direction=np.array([1.0, 0, 0]), direction_name='v1',
+                pushed_position=z, contact_point=np.array([0.0, 0.0, contact_z]),
+                release_point=np.array([0.05, 0.0, release_z]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.2, 0.4), st.floats(-0.05, 0.05)), min_size=0, max_size=4),
+       st.floats(0.2, 0.4))
+def test_mp2_interior_keeps_each_push_together_and_below_target_last(pushes, below_z):
+    # A release point may lie below its own contact point (a stem swung up and then down the arc), or
+    # below the next push's contact: the order is still contact, release per push, then below-target.
+    from iprompt_ros.planner import mp2_interior
+    made = [_push(f'n{i}', z, z + dz) for i, (z, dz) in enumerate(pushes)]
+    points, kinds, variances = mp2_interior(made, np.array([0.0, 0.0, below_z]), 1e-8, 2e-8)
+    assert len(points) == len(kinds) == len(variances) == 2 * len(made) + 1
+    assert kinds[-1] == 'below_target' and variances[-1] == 2e-8
+    order = [k.split(':')[1] for k in kinds[:-1:2]]
+    for i, fruit in enumerate(order):
+        assert kinds[2 * i] == f'contact:{fruit}' and kinds[2 * i + 1] == f'release:{fruit}'
+    contact_z = points[:-1:2, 2]
+    assert np.all(np.diff(contact_z) >= 0)
+    no_below, no_below_kinds, _ = mp2_interior(made, None, 1e-8, 2e-8)
+    assert no_below_kinds == kinds[:-1] and np.array_equal(no_below, points[:-1])
