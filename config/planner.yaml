@@ -51,3 +51,6 @@
       level_tolerance: 0.015          # |dz| under which two fruits are at quasi-equal level
       push_overlap: 0.006             # the rim presses 6 mm into a pushed fruit (paper: 0), docs/reading.md
       signed_inclination: true        # a stem leaning towards the target is pushed further (paper: false)
+      strategy: geometric             # push what enters the funnel's swept volume (paper: Algorithm 1)
+      clearance_margin: 0.005         # geometric: a pushed fruit clears the funnel's column by 5 mm
+      max_swing: 0.8                  # geometric: largest swing of a pushed stem (rad)

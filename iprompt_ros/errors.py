@@ -23,3 +23,14 @@ class TargetError(IPrompError):
 
 class WorkspaceError(IPrompError):
     """A point the plan must pass through is outside the arm's reach."""
+
+
+class NotPickableError(IPrompError):
+    """The target cannot be picked cleanly: some fruit in the funnel's way cannot be pushed clear.
+
+    ``blocked`` names those fruits; ``sip`` is SIP's whole account (an :class:`~iprompt_ros.sip.SIPResult`).
+    """
+
+    def __init__(self, message: str, blocked: tuple[str, ...] = (), sip: object = None) -> None:
+        super().__init__(message)
+        self.blocked, self.sip = blocked, sip

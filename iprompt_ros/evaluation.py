@@ -116,3 +116,53 @@ def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, ta
                           pushed=tuple(p.fruit_id for p in plan.pushes) if plan is not None else (),
                           plan_time_s=plan_time, execution_s=harvester.world.time - began_sim,
                           knock_tolerance=knock_tolerance, neighbours=tuple(cluster))
+
+
+# -- many picks, in process ------------------------------------------------------------------------
+_WORKER: dict = {}
+
+
+def _worker_start(params) -> None:
+    _WORKER['harvester'] = Harvester(planner=params)
+    _WORKER['planner'] = IProMPPlanner(params)
+
+
+def _worker_pick(job: tuple[Scene, str, str]) -> PickEvaluation | tuple[str, str, str, str]:
+    scene, target_id, mode = job
+    try:
+        return evaluate_pick(_WORKER['harvester'], _WORKER['planner'], scene, target_id, mode)
+    except Exception as exc:  # noqa: BLE001 - a pick that cannot be planned or run is a result too
+        return (scene.name, target_id, mode, f'{type(exc).__name__}: {exc}')
+
+
+def evaluate_in_process(picks: list[tuple[Scene, str]], modes: tuple[str, ...] = MODES, jobs: int = 1,
+                        params=None, progress=None) -> list[PickEvaluation | tuple[str, str, str, str]]:
+    """Every ``(scene, target_id)`` pick in every mode, in ``jobs`` worker processes without ROS.
+
+    The same physics and goal checks as ``harvester_sim_node`` (each worker holds one
+    :class:`~iprompt_ros.sim.harvester.Harvester`). Results come in the order of ``picks`` x ``modes``:
+    a :class:`PickEvaluation`, or ``(scene, target, mode, reason)`` when the pick could not be planned or
+    run (an unreachable target, a refused goal). ``progress`` is called once per finished pick.
+    """
+    from iprompt_ros.params import PlannerParams
+
+    params = params if params is not None else PlannerParams.default()
+    work = [(scene, target, mode) for scene, target in picks for mode in modes]
+    if jobs <= 1:
+        _worker_start(params)
+        results = []
+        for job in work:
+            results.append(_worker_pick(job))
+            if progress:
+                progress()
+        return results
+    import multiprocessing
+
+    context = multiprocessing.get_context('fork')
+    with context.Pool(jobs, initializer=_worker_start, initargs=(params,)) as pool:
+        results = []
+        for result in pool.imap(_worker_pick, work, chunksize=4):
+            results.append(result)
+            if progress:
+                progress()
+    return results

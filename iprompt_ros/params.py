@@ -162,6 +162,12 @@ class SIPParams:
     push_overlap: float = _p('How far the gripper rim presses into a pushed fruit (m, paper: 0)', 0.0, 0.03)
     signed_inclination: bool = _p('theta_0 negative for a stem leaning against u_p (paper: unsigned)',
                                   choices=(True, False))
+    strategy: str = _p('Which fruits to push, where and how far: geometric (those in the funnel\'s '
+                       'swept volume, docs/reading.md) or paper (Algorithm 1 as printed)',
+                       choices=('geometric', 'paper'))
+    clearance_margin: float = _p('geometric: a pushed fruit clears the funnel\'s column by this (m)',
+                                 0.0, 0.05)
+    max_swing: float = _p('geometric: largest swing of a pushed stem (rad)', 0.02, 1.5)
 
     def __post_init__(self) -> None:
         _check('sip', self)

@@ -22,7 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from iprompt_ros.demonstrations import _interpolation_matrix, make_demonstrations
-from iprompt_ros.errors import IPrompError, ShapeError, WorkspaceError
+from iprompt_ros.errors import IPrompError, NotPickableError, ShapeError, WorkspaceError
 from iprompt_ros.kinematics import Differences, ScaraKinematics, time_scale
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.promp import Conditioning, ProMP
@@ -316,11 +316,17 @@ class IProMPPlanner:
         TargetError, WorkspaceError, ShapeError, IPrompError
             The target is missing or unripe, a point the plan must reach is outside the workspace, or
             an input is malformed.
+        NotPickableError
+            A fruit in the funnel's way cannot be pushed clear (``sip.strategy: geometric``).
         """
         began = time.perf_counter()
         params, pp = self.params, self.params.promp
         start = _point('start', start)
-        sip = plan_pushes(scene, target_id, params.gripper, params.sip)
+        sip = plan_pushes(scene, target_id, params.gripper, params.sip, pp.approach_offset,
+                          self.kinematics.reachable)
+        if sip.blocked:
+            reasons = '; '.join(f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked')
+            raise NotPickableError(f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip)
         target = sip.target_position
         approach = target - np.array([0.0, 0.0, pp.approach_offset])
         below = target - np.array([0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin])

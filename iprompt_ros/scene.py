@@ -127,6 +127,7 @@ class Scene:
     stiffness: np.ndarray = field(default=None)  # type: ignore[assignment]
     name: str = ''
     description: str = ''
+    kind: str = ''
 
     def __post_init__(self) -> None:
         ids = tuple(str(i) for i in self.ids)
@@ -228,6 +229,7 @@ class Scene:
                                 None if stiffness is None else float(stiffness)))
         scene = cls.from_fruits(fruits, table_top_z, str(data.get('frame_id', 'arm_base')), name)
         object.__setattr__(scene, 'description', str(data.get('description', '')))
+        object.__setattr__(scene, 'kind', str(data.get('kind', '')))
         return scene
 
     @classmethod
@@ -260,7 +262,11 @@ class Scene:
             if fruit.stiffness is not None:
                 entry['stiffness'] = fruit.stiffness
             fruits.append(entry)
-        return {'description': self.description, 'frame_id': self.frame_id, 'table_top_z': self.table_top_z, 'fruits': fruits}
+        data: dict[str, Any] = {'description': self.description}
+        if self.kind:
+            data['kind'] = self.kind
+        data.update(frame_id=self.frame_id, table_top_z=self.table_top_z, fruits=fruits)
+        return data
 
     # -- queries -----------------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -324,4 +330,4 @@ class Scene:
         return Scene(ids=tuple(self.ids[i] for i in keep), ripe=self.ripe[keep], positions=self.positions[keep],
                      stem_roots=self.stem_roots[keep], stiffness=self.stiffness[keep],
                      table_top_z=self.table_top_z, frame_id=self.frame_id, name=self.name,
-                     description=self.description)
+                     description=self.description, kind=self.kind)

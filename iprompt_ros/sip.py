@@ -29,10 +29,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from iprompt_ros.errors import TargetError
+from iprompt_ros.occlusion import SweptVolume, rotate_about_roots, swallowed
 from iprompt_ros.params import GripperParams, SIPParams
 from iprompt_ros.scene import Scene
 
@@ -94,7 +96,8 @@ class Decision:
     offset: np.ndarray          # d = n - g, shape (3,)
     theta_0: float
     stem_occludes: bool
-    action: str                 # 'push', 'clear' (d_theta <= 0), 'dropped' (SubsetOPT), 'off' (pushing off)
+    action: str                 # 'push'; 'clear' (d_theta <= 0, or not in the funnel's way); 'dropped'
+                                # (SubsetOPT); 'off' (pushing off); 'blocked' (in the way, no push clears it)
     reason: str
 
 
@@ -116,6 +119,11 @@ class SIPResult:
         One per S_d fruit.
     pushes : tuple of Push
         The pushes to perform, lowest first.
+    strategy : str
+        ``sip.strategy`` that decided: ``'paper'`` or ``'geometric'``.
+    blocked : tuple of str
+        Fruits in the funnel's way that no push clears (``geometric`` only): the target is not pickable
+        cleanly.
     """
 
     target_id: str
@@ -127,6 +135,8 @@ class SIPResult:
     selected: tuple[str, ...]
     decisions: tuple[Decision, ...]
     pushes: tuple[Push, ...]
+    strategy: str = 'paper'
+    blocked: tuple[str, ...] = ()
 
     @property
     def via_points(self) -> np.ndarray:
@@ -202,25 +212,40 @@ def _level_groups(heights: list[float], tolerance: float) -> list[list[int]]:
     return groups
 
 
-def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPParams) -> SIPResult:
-    """Run Algorithm 1 for ``target_id`` in ``scene``.
+def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPParams,
+                approach_offset: float = 0.1, reachable: Callable[[np.ndarray], np.ndarray] | None = None
+                ) -> SIPResult:
+    """Decide the pushes for ``target_id`` in ``scene``: which fruits, where, how far.
+
+    ``sip.strategy`` ``'paper'`` runs Algorithm 1 as printed (S_d, SubsetOPT, d_theta);
+    ``'geometric'`` pushes exactly the fruits that enter the funnel's final approach (see
+    :func:`geometric_pushes`), which needs ``approach_offset`` (p_bs under the target, m) and
+    ``reachable``, a callable telling for points (n, 3) whether the arm reaches each (None: all are).
 
     Raises
     ------
     TargetError
         The target is not in the scene, or is not ripe.
     """
+    if sip.strategy == 'geometric':
+        return geometric_pushes(scene, target_id, gripper, sip, approach_offset, reachable)
+    return paper_pushes(scene, target_id, gripper, sip)
+
+
+def _target_index(scene: Scene, target_id: str) -> int:
     if target_id not in scene:
         raise TargetError(f'target {target_id!r} is not in the scene (fruits: '
                           f'{", ".join(scene.ids[:10])}{", ..." if len(scene) > 10 else ""})')
     g_index = scene.index(target_id)
     if not scene.ripe[g_index]:
         raise TargetError(f'target {target_id!r} is not ripe')
-    target = scene.positions[g_index]
-    r_g, r_f = gripper.opening_radius, gripper.fruit_radius_max
-    ids = scene.ids
+    return g_index
 
-    # C_p: the cluster, nearest first. A cluster is a few fruits: from here on plain Python floats.
+
+def _subsets(scene: Scene, g_index: int, sip: SIPParams, r_g: float
+             ) -> tuple[list[tuple[int, list[float]]], list[int], list[int], list[int]]:
+    """C_p (index and offset d, nearest first) and the subsets S_d (lowest first), S_p, S_t."""
+    target = scene.positions[g_index]
     found = [i for i in scene.neighbours(target, sip.cluster_radius) if i != g_index]
     offsets = (scene.positions[found] - target).tolist()
     cluster = sorted(zip(found, offsets), key=lambda item: _dot(item[1], item[1]))
@@ -230,6 +255,17 @@ def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPPa
             continue
         (bottom if dz < -sip.level_tolerance else top if dz > sip.level_tolerance else plane).append(i)
     bottom.sort(key=lambda i: scene.positions[i, 2])
+    return cluster, bottom, plane, top
+
+
+def paper_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPParams) -> SIPResult:
+    """Algorithm 1 as the paper prints it (``sip.strategy: paper``)."""
+    g_index = _target_index(scene, target_id)
+    target = scene.positions[g_index]
+    r_g, r_f = gripper.opening_radius, gripper.fruit_radius_max
+    ids = scene.ids
+    # C_p: the cluster, nearest first. A cluster is a few fruits: from here on plain Python floats.
+    cluster, bottom, plane, top = _subsets(scene, g_index, sip, r_g)
 
     positions = scene.positions[bottom].tolist()
     roots = scene.stem_roots[bottom].tolist()
@@ -305,3 +341,178 @@ def _push(fruit_id: str, position: Vector, root: Vector, target: np.ndarray, the
                 contact_point=rows[4], release_point=rows[5])
     return Decision(fruit_id, offset, theta_0, occludes, 'push',
                     f'pushed along {name} by {push.displacement * 100:.2f} cm ({why})'), push
+
+
+# -- beyond the paper: pushes from the funnel's swept volume ----------------------------------------
+#: Candidate pushing directions (horizontal): the paper's v1 (+-i) and v2 (+j), towards the robot (-j),
+#: the diagonals, and two that depend on the fruit: away from the funnel's axis ('radial') and along
+#: the way its stem already leans ('lean'), which needs the smallest swing.
+_COMPASS = (('v1', (1.0, 0.0)), ('v1', (-1.0, 0.0)), ('v2', (0.0, 1.0)), ('-v2', (0.0, -1.0)),
+            ('diagonal', (0.7071067811865476, 0.7071067811865476)),
+            ('diagonal', (-0.7071067811865476, 0.7071067811865476)),
+            ('diagonal', (0.7071067811865476, -0.7071067811865476)),
+            ('diagonal', (-0.7071067811865476, -0.7071067811865476)))
+#: Swing angles tried per direction: every degree up to ``sip.max_swing``.
+_SWING_STEP = math.radians(1.0)
+
+
+def _candidates(position: np.ndarray, root: np.ndarray, axis: np.ndarray) -> tuple[list[str], np.ndarray]:
+    names, vectors = [name for name, _ in _COMPASS], [v for _, v in _COMPASS]
+    for name, horizontal in (('radial', position[:2] - axis), ('lean', position[:2] - root[:2])):
+        norm = math.hypot(horizontal[0], horizontal[1])
+        if norm > 1e-3:
+            names.append(name)
+            vectors.append((horizontal[0] / norm, horizontal[1] / norm))
+    planar = np.array(vectors)
+    return names, np.column_stack([planar, np.zeros(len(planar))])
+
+
+def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: SweptVolume,
+                 others: np.ndarray, table_top_z: float, r_f: float, back: float, sip: SIPParams,
+                 reachable: Callable[[np.ndarray], np.ndarray] | None, previous: np.ndarray,
+                 obstacles: np.ndarray, then: np.ndarray | None = None) -> tuple[Push | None, str]:
+    """The shortest push that swings ``position`` on its stem out of ``volume``.
+
+    Every candidate direction u_p is tried with swings of 1 degree up to ``sip.max_swing``: the pushed
+    fruit P* and its stem must clear the column by ``sip.clearance_margin``, stay ``r_f`` under the table
+    top and at least two fruit radii from every fruit of ``others (m, 3)``; the contact and release
+    points must be reachable, and the funnel must get there without swallowing a fruit on the way: from
+    ``previous (3,)`` to the contact point, and, for the last push, from its release through the points
+    ``then (k, 3)``, its opening must not rise past any of ``obstacles (m, 3)`` (fruits at rest; this
+    fruit included, which the contact point leaves beside the rim) within r_g_max.
+    Of the directions that clear, the shortest arc wins.
+    """
+    stem = position - root
+    length = float(np.linalg.norm(stem))
+    names, directions = _candidates(position, root, volume.axis)
+    axes = np.cross(stem, directions)
+    norms = np.linalg.norm(axes, axis=1)
+    keep = norms > 1e-9
+    names = [n for n, k in zip(names, keep) if k]
+    directions, axes = directions[keep], axes[keep] / norms[keep, None]
+    angles = np.arange(1, int(sip.max_swing / _SWING_STEP) + 1) * _SWING_STEP
+    pushed = root + rotate_about_roots(np.repeat(stem[None], len(axes), axis=0), axes, angles)  # (k, m, 3)
+    margin = sip.clearance_margin
+    ok = ~volume.fruit_intrudes(pushed, margin, sip.level_tolerance)
+    ok &= ~volume.stem_intrudes(pushed, np.broadcast_to(root, pushed.shape), margin)
+    ok &= pushed[..., 2] < table_top_z - r_f
+    if len(others):
+        gaps = np.linalg.norm(pushed[:, :, None, :] - others[None, None], axis=-1).min(axis=-1)
+        ok &= gaps >= 2.0 * r_f
+    found = ok.any(axis=1)
+    if not found.any():
+        return None, (f'no push of up to {math.degrees(sip.max_swing):.0f} degrees in any of '
+                      f'{len(names)} directions clears it')
+    first = ok.argmax(axis=1)
+    rows = np.flatnonzero(found)
+    contact = position - back * directions[rows]
+    release = pushed[rows, first[rows]] - (back - sip.push_overlap) * directions[rows]
+    if reachable is not None:
+        reach = np.asarray(reachable(np.concatenate([contact, release])), dtype=bool)
+        usable = reach[:len(rows)] & reach[len(rows):]
+        if not usable.any():
+            return None, 'every push that clears it needs a via-point out of the arm\'s reach'
+        rows, contact, release = rows[usable], contact[usable], release[usable]
+    # A fruit sits in the opening as soon as the opening rises past its lower half, not only its centre.
+    radius, obstacles = volume.radius, obstacles - np.array([0.0, 0.0, 0.5 * r_f])
+    steps = np.linspace(0.0, 1.0, 12)[None, :, None]
+    approach = previous + steps * (contact[:, None, :] - previous)                 # (k, 12, 3)
+    usable = ~swallowed(approach, obstacles, radius).any(axis=-1)
+    if then is not None and len(then):
+        onward = np.concatenate([release[:, None, :], np.broadcast_to(then, (len(release),) + then.shape)],
+                                axis=1)
+        mine = np.linalg.norm(obstacles[:, :2] - position[:2], axis=1) > 1e-9   # this one is pushed aside
+        usable &= ~swallowed(onward, obstacles[mine], radius).any(axis=-1)
+    if not usable.any():
+        return None, 'every push that clears it makes the funnel swallow another fruit on its way'
+    rows, contact, release = rows[usable], contact[usable], release[usable]
+    best = int(np.argmin(angles[first[rows]]))
+    k = int(rows[best])
+    d_theta = float(angles[first[k]])
+    direction = directions[k]
+    theta_0 = math.acos(max(-1.0, min(1.0, -stem[2] / length)))
+    lean = theta_0 if float(np.dot(-stem, direction)) <= 0.0 else -theta_0
+    push = Push(fruit_id=fruit_id, position=position.copy(), root=root.copy(), stem_length=length,
+                theta_0=theta_0, lean=lean, theta=lean + d_theta, d_theta=d_theta,
+                displacement=math.sqrt(2.0 * length ** 2 * (1.0 - math.cos(d_theta))),
+                direction=direction.copy(), direction_name=names[k], pushed_position=pushed[k, first[k]].copy(),
+                contact_point=contact[best].copy(), release_point=release[best].copy())
+    return push, (f'in the funnel\'s way: pushed along {names[k]} by {push.displacement * 100:.2f} cm '
+                  f'(swing {math.degrees(d_theta):.0f} degrees)')
+
+
+def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPParams,
+                     approach_offset: float = 0.1,
+                     reachable: Callable[[np.ndarray], np.ndarray] | None = None) -> SIPResult:
+    """Push exactly the fruits in the funnel's way (``sip.strategy: geometric``), each the least.
+
+    A fruit is in the way when it, or its stem, enters the column the funnel sweeps from p_bs up to the
+    target (:class:`~iprompt_ros.occlusion.SweptVolume`, grown by ``sip.clearance_margin``), wherever it
+    hangs: inside the cluster radius or not, one per level or several. Each is swung on its stem's arc in
+    the direction that clears it with the smallest swing (:func:`_search_push`); a fruit no push clears
+    is ``blocked``, and the result says so. The paper's subsets S_d, S_p, S_t are still reported.
+    """
+    g_index = _target_index(scene, target_id)
+    target = scene.positions[g_index]
+    r_g, r_f = gripper.opening_radius, gripper.fruit_radius_max
+    ids = scene.ids
+    cluster, bottom, plane, top = _subsets(scene, g_index, sip, r_g)
+    volume = SweptVolume.of_target(target, approach_offset, r_g)
+    # Every fruit the column could meet lies within this sphere about the column's middle.
+    middle = target - np.array([0.0, 0.0, 0.5 * approach_offset])
+    reach = math.hypot(0.5 * approach_offset + r_f, r_g + r_f + sip.clearance_margin)
+    near = [i for i in scene.neighbours(middle, reach) if i != g_index]
+    stems_near = [i for i in scene.neighbours(target, sip.cluster_radius + 0.2) if i != g_index]
+    positions, roots = scene.positions, scene.stem_roots
+    candidates = sorted(set(near) | set(stems_near))
+    in_way = []
+    if candidates:
+        index = np.array(candidates)
+        fruit = volume.fruit_intrudes(positions[index], sip.clearance_margin, sip.level_tolerance)
+        stem = volume.stem_intrudes(positions[index], roots[index], sip.clearance_margin)
+        in_way = [int(i) for i, f, s in zip(index, fruit, stem) if f or s]
+    in_way.sort(key=lambda i: positions[i, 2])
+
+    decisions: list[Decision] = []
+    pushes: list[Push] = []
+    blocked: list[str] = []
+    back = r_g + r_f
+    previous = target - np.array([0.0, 0.0, approach_offset])
+    final = np.array([target - np.array([0.0, 0.0, r_f]), target])
+    obstacles_all = [j for j in range(len(scene)) if j != g_index]
+    obstacles = positions[obstacles_all] if obstacles_all else np.zeros((0, 3))
+    for order, i in enumerate(in_way):
+        offset = positions[i] - target
+        stem_vector = roots[i] - positions[i]
+        theta_0 = math.acos(max(-1.0, min(1.0, stem_vector[2] / float(np.linalg.norm(stem_vector)))))
+        occludes = bool(volume.stem_intrudes(positions[i], roots[i], 0.0))
+        if not sip.pushing:
+            decisions.append(Decision(ids[i], offset, theta_0, occludes, 'off', 'pushing is switched off'))
+            continue
+        others = positions[[j for j in range(len(scene)) if j != i and j != g_index]]
+        # Fruits already planned to move are judged where they will be.
+        moved = {p.fruit_id: p.pushed_position for p in pushes}
+        if moved:
+            others = np.array([moved.get(ids[j], positions[j]) for j in range(len(scene))
+                               if j != i and j != g_index]).reshape(-1, 3)
+        last = order == len(in_way) - 1
+        push, why = _search_push(ids[i], positions[i], roots[i], volume, others, scene.table_top_z,
+                                 r_f, back, sip, reachable, previous, obstacles, final if last else None)
+        if push is None:
+            blocked.append(ids[i])
+            decisions.append(Decision(ids[i], offset, theta_0, occludes, 'blocked', f'in the funnel\'s way: {why}'))
+        else:
+            pushes.append(push)
+            previous = push.release_point
+            decisions.append(Decision(ids[i], offset, theta_0, occludes, 'push', why))
+    for i, _ in cluster:
+        if i not in in_way:
+            decisions.append(Decision(ids[i], positions[i] - target, 0.0, False, 'clear',
+                                      'not in the funnel\'s way: left alone'))
+    cluster_ids = tuple(ids[i] for i, _ in cluster)
+    return SIPResult(target_id=target_id, target_position=target.copy(),
+                     cluster=cluster_ids + tuple(ids[i] for i in in_way if ids[i] not in cluster_ids),
+                     bottom=tuple(ids[i] for i in bottom), plane=tuple(ids[i] for i in plane),
+                     top=tuple(ids[i] for i in top), selected=tuple(ids[i] for i in in_way),
+                     decisions=tuple(decisions), pushes=tuple(pushes), strategy='geometric',
+                     blocked=tuple(blocked))
