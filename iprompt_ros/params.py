@@ -165,9 +165,15 @@ class SIPParams:
     strategy: str = _p('Which fruits to push, where and how far: geometric (those in the funnel\'s '
                        'swept volume, docs/reading.md) or paper (Algorithm 1 as printed)',
                        choices=('geometric', 'paper'))
+    occlusion_margin: float = _p('geometric: a fruit whose centre comes within r_g_max plus this of the '
+                                 'funnel\'s axis is in its way (m)', -0.02, 0.05)
     clearance_margin: float = _p('geometric: a pushed fruit clears the funnel\'s column by this (m)',
                                  0.0, 0.05)
     max_swing: float = _p('geometric: largest swing of a pushed stem (rad)', 0.02, 1.5)
+    passages: bool = _p('geometric: rise through a gap in a level of fruits in the way when there is '
+                        'one, instead of pushing them', choices=(True, False))
+    lift_height: float = _p('geometric: after a push the funnel rises this far before it moves on '
+                            '(m, 0: no lift via-point)', 0.0, 0.1)
 
     def __post_init__(self) -> None:
         _check('sip', self)

@@ -27,7 +27,7 @@ from iprompt_ros.kinematics import Differences, ScaraKinematics, time_scale
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.promp import Conditioning, ProMP
 from iprompt_ros.scene import Scene
-from iprompt_ros.sip import Push, SIPResult, plan_pushes
+from iprompt_ros.sip import Passage, Push, SIPResult, plan_pushes
 
 
 @dataclass(frozen=True)
@@ -124,11 +124,12 @@ def _point(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
 
 
 def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance: float,
-                 below_variance: float) -> tuple[np.ndarray, list[str], list[float]]:
+                 below_variance: float, passages: Sequence[Passage] = ()
+                 ) -> tuple[np.ndarray, list[str], list[float]]:
     """MP2's interior via-points, in the order the rising funnel must meet them.
 
     Each push keeps its contact point before its release point (the rim meets the fruit, then carries it
-    along u_p); pushes come in the order the funnel meets them, lowest contact point first; the point
+    along u_p) and its lift point, if any, after them; pushes come in the order the funnel meets them, lowest contact point first; the point
     ``below (3,)`` the target, if given, comes last, just before the target. Sorting every point by
     altitude on its own (as the paper's "ordered by altitude" reads literally) can put a release before
     its contact, or the below-target point between the two.
@@ -137,16 +138,26 @@ def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance
     -------
     points : array, shape (m, 3)
     kinds : list of str, length m
-        ``contact:<id>``, ``release:<id>``, ``below_target``.
+        ``contact:<id>``, ``release:<id>`` (then ``lift:<id>`` where the push has one),
+        ``below_target``.
     variances : list of float, length m
         Sigma_x* of each point.
     """
-    ordered = sorted(pushes, key=lambda push: float(push.contact_point[2]))
+    steps = [(float(push.contact_point[2]), push) for push in pushes]
+    steps += [(float(passage.low[2]), passage) for passage in passages]
     points, kinds, variances = [], [], []
-    for push in ordered:
-        points += [push.contact_point, push.release_point]
-        kinds += [f'contact:{push.fruit_id}', f'release:{push.fruit_id}']
-        variances += [push_variance] * 2
+    for _, step in sorted(steps, key=lambda item: item[0]):
+        if isinstance(step, Passage):
+            points += [step.low, step.high]
+            name = '+'.join(step.fruit_ids)
+            kinds += [f'pass_low:{name}', f'pass_high:{name}']
+        else:
+            points += [step.contact_point, step.release_point]
+            kinds += [f'contact:{step.fruit_id}', f'release:{step.fruit_id}']
+            if step.lift_point is not None:
+                points.append(step.lift_point)
+                kinds.append(f'lift:{step.fruit_id}')
+        variances += [push_variance] * (len(points) - len(variances))
     if below is not None:
         points.append(below)
         kinds.append('below_target')
@@ -332,7 +343,7 @@ class IProMPPlanner:
         below = target - np.array([0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin])
         kin = self.kinematics
         interior_points, kinds, variances = mp2_interior(sip.pushes, below if params.sip.pushing else None,
-                                                         pp.push_variance, pp.desired_variance)
+                                                         pp.push_variance, pp.desired_variance, sip.passages)
         layout = self._mp2_layout(len(interior_points))
         mp2_var = (pp.desired_variance, *variances, pp.desired_variance)
 

@@ -65,6 +65,9 @@ class Push:
         P*, the fruit centre after the push, on the stem's arc.
     contact_point, release_point : array, shape (3,)
         The two via-points this push adds.
+    lift_point : array, shape (3,), or None
+        ``sip.strategy: geometric``: a third via-point straight above the release point, so that the
+        opening rises past the released fruit's top while the rim still holds it aside.
     """
 
     fruit_id: str
@@ -81,11 +84,40 @@ class Push:
     pushed_position: np.ndarray
     contact_point: np.ndarray
     release_point: np.ndarray
+    lift_point: np.ndarray | None = None
 
     @property
     def via_points(self) -> np.ndarray:
-        """Contact then release point, shape (2, 3)."""
-        return np.stack([self.contact_point, self.release_point])
+        """Contact, release (and lift) point, shape (2, 3) or (3, 3)."""
+        points = [self.contact_point, self.release_point]
+        if self.lift_point is not None:
+            points.append(self.lift_point)
+        return np.stack(points)
+
+
+@dataclass(frozen=True)
+class Passage:
+    """A gap through a level of fruits in the funnel's way (``sip.strategy: geometric``).
+
+    The opening rises through the level at ``low`` -> ``high`` (same x, y), where no fruit centre comes
+    within r_g_max + ``sip.clearance_margin``; above the level the funnel moves on to the target's axis,
+    its cone (narrower than the opening) shouldering the level's fruits aside instead of swallowing them.
+
+    Attributes
+    ----------
+    fruit_ids : tuple of str
+        The fruits of this level that were in the funnel's way.
+    low, high : array, shape (3,)
+        The two via-points it adds.
+    """
+
+    fruit_ids: tuple[str, ...]
+    low: np.ndarray
+    high: np.ndarray
+
+    @property
+    def via_points(self) -> np.ndarray:
+        return np.stack([self.low, self.high])
 
 
 @dataclass(frozen=True)
@@ -124,6 +156,8 @@ class SIPResult:
     blocked : tuple of str
         Fruits in the funnel's way that no push clears (``geometric`` only): the target is not pickable
         cleanly.
+    passages : tuple of Passage
+        ``geometric``: levels of fruits the funnel rises through a gap of, instead of pushing them.
     """
 
     target_id: str
@@ -137,6 +171,7 @@ class SIPResult:
     pushes: tuple[Push, ...]
     strategy: str = 'paper'
     blocked: tuple[str, ...] = ()
+    passages: tuple[Passage, ...] = ()
 
     @property
     def via_points(self) -> np.ndarray:
@@ -370,7 +405,8 @@ def _candidates(position: np.ndarray, root: np.ndarray, axis: np.ndarray) -> tup
 def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: SweptVolume,
                  others: np.ndarray, table_top_z: float, r_f: float, back: float, sip: SIPParams,
                  reachable: Callable[[np.ndarray], np.ndarray] | None, previous: np.ndarray,
-                 obstacles: np.ndarray, then: np.ndarray | None = None) -> tuple[Push | None, str]:
+                 obstacles: np.ndarray, then: np.ndarray | None = None, lift_ceiling: float = math.inf
+                 ) -> tuple[Push | None, str]:
     """The shortest push that swings ``position`` on its stem out of ``volume``.
 
     Every candidate direction u_p is tried with swings of 1 degree up to ``sip.max_swing``: the pushed
@@ -407,25 +443,34 @@ def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: 
     rows = np.flatnonzero(found)
     contact = position - back * directions[rows]
     release = pushed[rows, first[rows]] - (back - sip.push_overlap) * directions[rows]
+    lift = None
+    if sip.lift_height > 0.0:
+        lift = release.copy()
+        lift[:, 2] = np.minimum(release[:, 2] + sip.lift_height, lift_ceiling)
+        lift = np.where((lift[:, 2] > release[:, 2] + 1e-3)[:, None], lift, release)
     if reachable is not None:
-        reach = np.asarray(reachable(np.concatenate([contact, release])), dtype=bool)
-        usable = reach[:len(rows)] & reach[len(rows):]
+        points = [contact, release] + ([lift] if lift is not None else [])
+        reach = np.asarray(reachable(np.concatenate(points)), dtype=bool).reshape(len(points), -1)
+        usable = reach.all(axis=0)
         if not usable.any():
             return None, 'every push that clears it needs a via-point out of the arm\'s reach'
         rows, contact, release = rows[usable], contact[usable], release[usable]
+        lift = lift[usable] if lift is not None else None
     # A fruit sits in the opening as soon as the opening rises past its lower half, not only its centre.
     radius, obstacles = volume.radius, obstacles - np.array([0.0, 0.0, 0.5 * r_f])
     steps = np.linspace(0.0, 1.0, 12)[None, :, None]
     approach = previous + steps * (contact[:, None, :] - previous)                 # (k, 12, 3)
     usable = ~swallowed(approach, obstacles, radius).any(axis=-1)
     if then is not None and len(then):
-        onward = np.concatenate([release[:, None, :], np.broadcast_to(then, (len(release),) + then.shape)],
+        last = lift if lift is not None else release
+        onward = np.concatenate([last[:, None, :], np.broadcast_to(then, (len(release),) + then.shape)],
                                 axis=1)
         mine = np.linalg.norm(obstacles[:, :2] - position[:2], axis=1) > 1e-9   # this one is pushed aside
         usable &= ~swallowed(onward, obstacles[mine], radius).any(axis=-1)
     if not usable.any():
         return None, 'every push that clears it makes the funnel swallow another fruit on its way'
     rows, contact, release = rows[usable], contact[usable], release[usable]
+    lift = lift[usable] if lift is not None else None
     best = int(np.argmin(angles[first[rows]]))
     k = int(rows[best])
     d_theta = float(angles[first[k]])
@@ -436,7 +481,8 @@ def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: 
                 theta_0=theta_0, lean=lean, theta=lean + d_theta, d_theta=d_theta,
                 displacement=math.sqrt(2.0 * length ** 2 * (1.0 - math.cos(d_theta))),
                 direction=direction.copy(), direction_name=names[k], pushed_position=pushed[k, first[k]].copy(),
-                contact_point=contact[best].copy(), release_point=release[best].copy())
+                contact_point=contact[best].copy(), release_point=release[best].copy(),
+                lift_point=lift[best].copy() if lift is not None else None)
     return push, (f'in the funnel\'s way: pushed along {names[k]} by {push.displacement * 100:.2f} cm '
                   f'(swing {math.degrees(d_theta):.0f} degrees)')
 
@@ -460,7 +506,7 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     volume = SweptVolume.of_target(target, approach_offset, r_g)
     # Every fruit the column could meet lies within this sphere about the column's middle.
     middle = target - np.array([0.0, 0.0, 0.5 * approach_offset])
-    reach = math.hypot(0.5 * approach_offset + r_f, r_g + r_f + sip.clearance_margin)
+    reach = math.hypot(0.5 * approach_offset + r_f, r_g + r_f + max(sip.occlusion_margin, 0.0))
     near = [i for i in scene.neighbours(middle, reach) if i != g_index]
     stems_near = [i for i in scene.neighbours(target, sip.cluster_radius + 0.2) if i != g_index]
     positions, roots = scene.positions, scene.stem_roots
@@ -468,10 +514,28 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     in_way = []
     if candidates:
         index = np.array(candidates)
-        fruit = volume.fruit_intrudes(positions[index], sip.clearance_margin, sip.level_tolerance)
-        stem = volume.stem_intrudes(positions[index], roots[index], sip.clearance_margin)
+        fruit = volume.fruit_intrudes(positions[index], sip.occlusion_margin, sip.level_tolerance)
+        stem = volume.stem_intrudes(positions[index], roots[index], sip.occlusion_margin)
         in_way = [int(i) for i, f, s in zip(index, fruit, stem) if f or s]
     in_way.sort(key=lambda i: positions[i, 2])
+
+    cluster_ids = tuple(ids[i] for i, _ in cluster)
+    common = dict(target_id=target_id, target_position=target.copy(),
+                  cluster=cluster_ids + tuple(ids[i] for i in in_way if ids[i] not in cluster_ids),
+                  bottom=tuple(ids[i] for i in bottom), plane=tuple(ids[i] for i in plane),
+                  top=tuple(ids[i] for i in top), selected=tuple(ids[i] for i in in_way),
+                  strategy='geometric')
+    left_alone = [Decision(ids[i], positions[i] - target, 0.0, False, 'clear',
+                           'not in the funnel\'s way: left alone') for i, _ in cluster if i not in in_way]
+    if in_way and sip.pushing and sip.passages:
+        passages = _passages(scene, g_index, in_way, r_g, r_f, sip, reachable)
+        if passages is not None:
+            decisions = [Decision(ids[i], positions[i] - target, 0.0, False, 'passed',
+                                  f'in the funnel\'s way: the opening rises through a gap beside it at '
+                                  f'{np.round((p.low[:2] - target[:2]) * 100, 1).tolist()} cm from the axis')
+                         for p in passages for i in [ids.index(f) for f in p.fruit_ids]]
+            return SIPResult(**common, decisions=tuple(decisions + left_alone), pushes=(),
+                             passages=tuple(passages))
 
     decisions: list[Decision] = []
     pushes: list[Push] = []
@@ -497,22 +561,63 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
                                if j != i and j != g_index]).reshape(-1, 3)
         last = order == len(in_way) - 1
         push, why = _search_push(ids[i], positions[i], roots[i], volume, others, scene.table_top_z,
-                                 r_f, back, sip, reachable, previous, obstacles, final if last else None)
+                                 r_f, back, sip, reachable, previous, obstacles, final if last else None,
+                                 lift_ceiling=float(final[0, 2]) - 0.002)
         if push is None:
             blocked.append(ids[i])
             decisions.append(Decision(ids[i], offset, theta_0, occludes, 'blocked', f'in the funnel\'s way: {why}'))
         else:
             pushes.append(push)
-            previous = push.release_point
+            previous = push.release_point if push.lift_point is None else push.lift_point
             decisions.append(Decision(ids[i], offset, theta_0, occludes, 'push', why))
-    for i, _ in cluster:
-        if i not in in_way:
-            decisions.append(Decision(ids[i], positions[i] - target, 0.0, False, 'clear',
-                                      'not in the funnel\'s way: left alone'))
-    cluster_ids = tuple(ids[i] for i, _ in cluster)
-    return SIPResult(target_id=target_id, target_position=target.copy(),
-                     cluster=cluster_ids + tuple(ids[i] for i in in_way if ids[i] not in cluster_ids),
-                     bottom=tuple(ids[i] for i in bottom), plane=tuple(ids[i] for i in plane),
-                     top=tuple(ids[i] for i in top), selected=tuple(ids[i] for i in in_way),
-                     decisions=tuple(decisions), pushes=tuple(pushes), strategy='geometric',
+    return SIPResult(**common, decisions=tuple(decisions + left_alone), pushes=tuple(pushes),
                      blocked=tuple(blocked))
+
+
+#: Where a passage may rise, about the target's axis: rings every 5 mm out to 6 cm, 24 bearings each.
+_RINGS = np.arange(0.0, 0.0601, 0.005)
+_BEARINGS = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+_PASS_GRID = np.concatenate([[[0.0, 0.0]], (_RINGS[1:, None, None] * np.stack(
+    [np.cos(_BEARINGS), np.sin(_BEARINGS)], axis=-1)[None]).reshape(-1, 2)])
+
+
+def _passages(scene: Scene, g_index: int, in_way: list[int], r_g: float, r_f: float, sip: SIPParams,
+              reachable: Callable[[np.ndarray], np.ndarray] | None) -> list[Passage] | None:
+    """A gap per level of the fruits ``in_way`` (lowest first), or None if some level has none.
+
+    Levels: fruits in the way within two fruit radii in altitude of the level's lowest. At a level the
+    opening may rise wherever every fruit centre of that altitude band (r_f below the lowest to r_f above
+    the highest, in the way or not) stays r_g_max + ``sip.clearance_margin`` away horizontally; of those
+    places, the one nearest the target's axis. It rises from r_f below the band to r_f above it, but stays
+    r_f + 3 mm under the target.
+    """
+    positions = scene.positions
+    target = positions[g_index]
+    others = np.array([j for j in range(len(scene)) if j != g_index])
+    levels: list[list[int]] = []
+    for i in in_way:
+        if levels and positions[i, 2] - positions[levels[-1][0], 2] <= 2.0 * r_f:
+            levels[-1].append(i)
+        else:
+            levels.append([i])
+    ceiling = target[2] - r_f - 0.003
+    passages = []
+    for level in levels:
+        low_z, high_z = positions[level, 2].min() - r_f, positions[level, 2].max() + r_f
+        band = others[(positions[others, 2] >= low_z - 1e-9) & (positions[others, 2] <= high_z + 1e-9)]
+        places = target[:2] + _PASS_GRID
+        gaps = np.linalg.norm(places[:, None, :] - positions[band][None, :, :2], axis=-1).min(axis=1)
+        fit = np.flatnonzero(gaps >= r_g + sip.clearance_margin)
+        if not len(fit):
+            return None
+        high_z = min(high_z, ceiling)
+        low = np.column_stack([places[fit], np.full(len(fit), low_z)])
+        high = np.column_stack([places[fit], np.full(len(fit), high_z)])
+        if reachable is not None:
+            ok = np.asarray(reachable(np.concatenate([low, high])), dtype=bool).reshape(2, -1).all(axis=0)
+            if not ok.any():
+                return None
+            low, high = low[ok], high[ok]
+        # _PASS_GRID runs outwards: the first place that fits is the nearest to the axis.
+        passages.append(Passage(tuple(scene.ids[i] for i in level), low[0], high[0]))
+    return passages
