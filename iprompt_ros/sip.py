@@ -520,58 +520,97 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     in_way.sort(key=lambda i: positions[i, 2])
 
     cluster_ids = tuple(ids[i] for i, _ in cluster)
-    common = dict(target_id=target_id, target_position=target.copy(),
-                  cluster=cluster_ids + tuple(ids[i] for i in in_way if ids[i] not in cluster_ids),
-                  bottom=tuple(ids[i] for i in bottom), plane=tuple(ids[i] for i in plane),
-                  top=tuple(ids[i] for i in top), selected=tuple(ids[i] for i in in_way),
-                  strategy='geometric')
     left_alone = [Decision(ids[i], positions[i] - target, 0.0, False, 'clear',
                            'not in the funnel\'s way: left alone') for i, _ in cluster if i not in in_way]
-    if in_way and sip.pushing and sip.passages:
-        passages = _passages(scene, g_index, in_way, r_g, r_f, sip, reachable)
-        if passages is not None:
-            decisions = [Decision(ids[i], positions[i] - target, 0.0, False, 'passed',
-                                  f'in the funnel\'s way: the opening rises through a gap beside it at '
-                                  f'{np.round((p.low[:2] - target[:2]) * 100, 1).tolist()} cm from the axis')
-                         for p in passages for i in [ids.index(f) for f in p.fruit_ids]]
-            return SIPResult(**common, decisions=tuple(decisions + left_alone), pushes=(),
-                             passages=tuple(passages))
-
     decisions: list[Decision] = []
     pushes: list[Push] = []
+    passages: list[Passage] = []
     blocked: list[str] = []
     back = r_g + r_f
     previous = target - np.array([0.0, 0.0, approach_offset])
     final = np.array([target - np.array([0.0, 0.0, r_f]), target])
     obstacles_all = [j for j in range(len(scene)) if j != g_index]
     obstacles = positions[obstacles_all] if obstacles_all else np.zeros((0, 3))
-    for order, i in enumerate(in_way):
-        offset = positions[i] - target
-        stem_vector = roots[i] - positions[i]
-        theta_0 = math.acos(max(-1.0, min(1.0, stem_vector[2] / float(np.linalg.norm(stem_vector)))))
-        occludes = bool(volume.stem_intrudes(positions[i], roots[i], 0.0))
+    levels = _levels(positions, in_way, r_f)
+    # Above a passage's top (r_f over the fruit) the opening comes back to the axis and rises: a stem
+    # that crosses the column's wall on the way catches on the rim and drags its fruit in. (A stem that
+    # stays inside the column, or outside it, threads through or stays clear.)
+    by_stem = {i for i in in_way if _stem_crosses_wall(positions[i], roots[i], positions[i, 2] + r_f,
+                                                        float(target[2]), volume)}
+    levels = _levels(positions, in_way, r_f)
+    for number, level in enumerate(levels):
         if not sip.pushing:
-            decisions.append(Decision(ids[i], offset, theta_0, occludes, 'off', 'pushing is switched off'))
+            decisions += [Decision(ids[i], positions[i] - target, _theta_0(positions[i], roots[i]), False,
+                                   'off', 'pushing is switched off') for i in level]
             continue
-        others = positions[[j for j in range(len(scene)) if j != i and j != g_index]]
-        # Fruits already planned to move are judged where they will be.
-        moved = {p.fruit_id: p.pushed_position for p in pushes}
-        if moved:
+        # A stem in the column catches on the rim wherever the opening rises: only a push clears it.
+        passage = (_passage(scene, g_index, level, r_g, r_f, sip, reachable)
+                   if sip.passages and not by_stem.intersection(level) else None)
+        if passage is not None:
+            passages.append(passage)
+            previous = passage.high
+            where = np.round((passage.low[:2] - target[:2]) * 100, 1).tolist()
+            decisions += [Decision(ids[i], positions[i] - target, _theta_0(positions[i], roots[i]), False,
+                                   'passed', f'in the funnel\'s way: the opening rises through a gap '
+                                   f'beside it, {where} cm from the axis') for i in level]
+            continue
+        for order, i in enumerate(level):
+            offset = positions[i] - target
+            theta_0 = _theta_0(positions[i], roots[i])
+            occludes = bool(volume.stem_intrudes(positions[i], roots[i], 0.0))
+            # Fruits already planned to move are judged where they will be.
+            moved = {p.fruit_id: p.pushed_position for p in pushes}
             others = np.array([moved.get(ids[j], positions[j]) for j in range(len(scene))
                                if j != i and j != g_index]).reshape(-1, 3)
-        last = order == len(in_way) - 1
-        push, why = _search_push(ids[i], positions[i], roots[i], volume, others, scene.table_top_z,
-                                 r_f, back, sip, reachable, previous, obstacles, final if last else None,
-                                 lift_ceiling=float(final[0, 2]) - 0.002)
-        if push is None:
-            blocked.append(ids[i])
-            decisions.append(Decision(ids[i], offset, theta_0, occludes, 'blocked', f'in the funnel\'s way: {why}'))
+            last = number == len(levels) - 1 and order == len(level) - 1
+            push, why = _search_push(ids[i], positions[i], roots[i], volume, others, scene.table_top_z,
+                                     r_f, back, sip, reachable, previous, obstacles,
+                                     final if last else None, lift_ceiling=float(final[0, 2]) - 0.002)
+            if push is None:
+                blocked.append(ids[i])
+                decisions.append(Decision(ids[i], offset, theta_0, occludes, 'blocked',
+                                          f'in the funnel\'s way: {why}'))
+            else:
+                pushes.append(push)
+                previous = push.release_point if push.lift_point is None else push.lift_point
+                decisions.append(Decision(ids[i], offset, theta_0, occludes, 'push', why))
+    return SIPResult(target_id=target_id, target_position=target.copy(),
+                     cluster=cluster_ids + tuple(ids[i] for i in in_way if ids[i] not in cluster_ids),
+                     bottom=tuple(ids[i] for i in bottom), plane=tuple(ids[i] for i in plane),
+                     top=tuple(ids[i] for i in top), selected=tuple(ids[i] for i in in_way),
+                     decisions=tuple(decisions + left_alone), pushes=tuple(pushes), strategy='geometric',
+                     blocked=tuple(blocked), passages=tuple(passages))
+
+
+def _stem_crosses_wall(fruit: np.ndarray, root: np.ndarray, z_from: float, z_to: float,
+                       volume: SweptVolume) -> bool:
+    """Whether the stem from ``fruit (3,)`` to ``root (3,)`` crosses the column's wall between the
+    altitudes ``z_from`` and ``z_to``: inside at one end and outside at the other, or outside at both
+    but inside between them."""
+    rise = float(root[2] - fruit[2])
+    if rise <= 0 or z_to <= z_from:
+        return False
+    ends = [fruit + min(1.0, max(0.0, (z - float(fruit[2])) / rise)) * (root - fruit) for z in (z_from, z_to)]
+    inside = volume.horizontal_distance(np.array(ends)) < volume.radius
+    if inside[0] != inside[1]:
+        return True
+    return not inside[0] and bool(volume.stem_intrudes(ends[0], ends[1] + [0.0, 0.0, 1e-9], 0.0))
+
+
+def _theta_0(position: np.ndarray, root: np.ndarray) -> float:
+    stem = root - position
+    return math.acos(max(-1.0, min(1.0, float(stem[2] / np.linalg.norm(stem)))))
+
+
+def _levels(positions: np.ndarray, fruits: list[int], r_f: float) -> list[list[int]]:
+    """``fruits`` (lowest first) in levels: within two fruit radii in altitude of the level's lowest."""
+    levels: list[list[int]] = []
+    for i in fruits:
+        if levels and positions[i, 2] - positions[levels[-1][0], 2] <= 2.0 * r_f:
+            levels[-1].append(i)
         else:
-            pushes.append(push)
-            previous = push.release_point if push.lift_point is None else push.lift_point
-            decisions.append(Decision(ids[i], offset, theta_0, occludes, 'push', why))
-    return SIPResult(**common, decisions=tuple(decisions + left_alone), pushes=tuple(pushes),
-                     blocked=tuple(blocked))
+            levels.append([i])
+    return levels
 
 
 #: Where a passage may rise, about the target's axis: rings every 5 mm out to 6 cm, 24 bearings each.
@@ -581,43 +620,32 @@ _PASS_GRID = np.concatenate([[[0.0, 0.0]], (_RINGS[1:, None, None] * np.stack(
     [np.cos(_BEARINGS), np.sin(_BEARINGS)], axis=-1)[None]).reshape(-1, 2)])
 
 
-def _passages(scene: Scene, g_index: int, in_way: list[int], r_g: float, r_f: float, sip: SIPParams,
-              reachable: Callable[[np.ndarray], np.ndarray] | None) -> list[Passage] | None:
-    """A gap per level of the fruits ``in_way`` (lowest first), or None if some level has none.
+def _passage(scene: Scene, g_index: int, level: list[int], r_g: float, r_f: float, sip: SIPParams,
+             reachable: Callable[[np.ndarray], np.ndarray] | None) -> Passage | None:
+    """A gap through the ``level`` of fruits in the way, or None if there is none.
 
-    Levels: fruits in the way within two fruit radii in altitude of the level's lowest. At a level the
-    opening may rise wherever every fruit centre of that altitude band (r_f below the lowest to r_f above
-    the highest, in the way or not) stays r_g_max + ``sip.clearance_margin`` away horizontally; of those
-    places, the one nearest the target's axis. It rises from r_f below the band to r_f above it, but stays
-    r_f + 3 mm under the target.
+    The opening may rise wherever every fruit centre of the level's altitude band (r_f below its lowest
+    to r_f above its highest, in the way or not) stays r_g_max + ``sip.clearance_margin`` away
+    horizontally; of those places, the nearest to the target's axis that the arm reaches. It rises from
+    r_f below the band to r_f above it, but stays r_f + 3 mm under the target.
     """
     positions = scene.positions
     target = positions[g_index]
     others = np.array([j for j in range(len(scene)) if j != g_index])
-    levels: list[list[int]] = []
-    for i in in_way:
-        if levels and positions[i, 2] - positions[levels[-1][0], 2] <= 2.0 * r_f:
-            levels[-1].append(i)
-        else:
-            levels.append([i])
-    ceiling = target[2] - r_f - 0.003
-    passages = []
-    for level in levels:
-        low_z, high_z = positions[level, 2].min() - r_f, positions[level, 2].max() + r_f
-        band = others[(positions[others, 2] >= low_z - 1e-9) & (positions[others, 2] <= high_z + 1e-9)]
-        places = target[:2] + _PASS_GRID
-        gaps = np.linalg.norm(places[:, None, :] - positions[band][None, :, :2], axis=-1).min(axis=1)
-        fit = np.flatnonzero(gaps >= r_g + sip.clearance_margin)
-        if not len(fit):
+    low_z, high_z = positions[level, 2].min() - r_f, positions[level, 2].max() + r_f
+    band = others[(positions[others, 2] >= low_z - 1e-9) & (positions[others, 2] <= high_z + 1e-9)]
+    places = target[:2] + _PASS_GRID
+    gaps = np.linalg.norm(places[:, None, :] - positions[band][None, :, :2], axis=-1).min(axis=1)
+    fit = np.flatnonzero(gaps >= r_g + sip.clearance_margin)
+    if not len(fit):
+        return None
+    high_z = min(high_z, target[2] - r_f - 0.003)
+    low = np.column_stack([places[fit], np.full(len(fit), low_z)])
+    high = np.column_stack([places[fit], np.full(len(fit), high_z)])
+    if reachable is not None:
+        ok = np.asarray(reachable(np.concatenate([low, high])), dtype=bool).reshape(2, -1).all(axis=0)
+        if not ok.any():
             return None
-        high_z = min(high_z, ceiling)
-        low = np.column_stack([places[fit], np.full(len(fit), low_z)])
-        high = np.column_stack([places[fit], np.full(len(fit), high_z)])
-        if reachable is not None:
-            ok = np.asarray(reachable(np.concatenate([low, high])), dtype=bool).reshape(2, -1).all(axis=0)
-            if not ok.any():
-                return None
-            low, high = low[ok], high[ok]
-        # _PASS_GRID runs outwards: the first place that fits is the nearest to the axis.
-        passages.append(Passage(tuple(scene.ids[i] for i in level), low[0], high[0]))
-    return passages
+        low, high = low[ok], high[ok]
+    # _PASS_GRID runs outwards: the first place that fits is the nearest to the axis.
+    return Passage(tuple(scene.ids[i] for i in level), low[0], high[0])
