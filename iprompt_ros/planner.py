@@ -15,6 +15,7 @@ One plan, from ``start`` g_{t-1} to the ripe target g_t = p_ts:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -335,6 +336,20 @@ class IProMPPlanner:
         start = _point('start', start)
         sip = plan_pushes(scene, target_id, params.gripper, params.sip, pp.approach_offset,
                           self.kinematics.reachable)
+        try:
+            return self._plan_through(start, target_id, sip, began)
+        except WorkspaceError:
+            if not sip.passages:
+                raise
+        # Near the edge of the workspace the path through a passage can overshoot the arm's reach; pushing
+        # the same fruits keeps the path closer to the target's axis.
+        sip = plan_pushes(scene, target_id, params.gripper, dataclasses.replace(params.sip, passages=False),
+                          pp.approach_offset, self.kinematics.reachable)
+        return self._plan_through(start, target_id, sip, began)
+
+    def _plan_through(self, start: np.ndarray, target_id: str, sip: SIPResult, began: float) -> Plan:
+        """Algorithm 2 after SIP: conditioning through SIP's via-points, IK, timing."""
+        params, pp = self.params, self.params.promp
         if sip.blocked:
             reasons = '; '.join(f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked')
             raise NotPickableError(f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip)

@@ -535,8 +535,9 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     # Above a passage's top (r_f over the fruit) the opening comes back to the axis and rises: a stem
     # that crosses the column's wall on the way catches on the rim and drags its fruit in. (A stem that
     # stays inside the column, or outside it, threads through or stays clear.)
-    by_stem = {i for i in in_way if _stem_crosses_wall(positions[i], roots[i], positions[i, 2] + r_f,
-                                                        float(target[2]), volume)}
+    by_stem = ({i for i in in_way if _stem_crosses_wall(positions[i], roots[i], positions[i, 2] + r_f,
+                                                         float(target[2]), volume)}
+               if sip.stem_rule else set())
     levels = _levels(positions, in_way, r_f)
     for number, level in enumerate(levels):
         if not sip.pushing:
@@ -624,9 +625,9 @@ def _passage(scene: Scene, g_index: int, level: list[int], r_g: float, r_f: floa
              reachable: Callable[[np.ndarray], np.ndarray] | None) -> Passage | None:
     """A gap through the ``level`` of fruits in the way, or None if there is none.
 
-    The opening may rise wherever every fruit centre of the level's altitude band (r_f below its lowest
-    to r_f above its highest, in the way or not) stays r_g_max + ``sip.clearance_margin`` away
-    horizontally; of those places, the nearest to the target's axis that the arm reaches. It rises from
+    The opening may rise wherever every fruit of the level's altitude band (centres from r_f below its
+    lowest to r_f above its highest, in the way or not) stays ``sip.passage_margin`` clear of the rim
+    horizontally (its centre r_g_max + r_f_max + margin away: a fruit touching the rim rides up on it); of those places, the nearest to the target's axis that the arm reaches. It rises from
     r_f below the band to r_f above it, but stays r_f + 3 mm under the target.
     """
     positions = scene.positions
@@ -636,7 +637,7 @@ def _passage(scene: Scene, g_index: int, level: list[int], r_g: float, r_f: floa
     band = others[(positions[others, 2] >= low_z - 1e-9) & (positions[others, 2] <= high_z + 1e-9)]
     places = target[:2] + _PASS_GRID
     gaps = np.linalg.norm(places[:, None, :] - positions[band][None, :, :2], axis=-1).min(axis=1)
-    fit = np.flatnonzero(gaps >= r_g + sip.clearance_margin)
+    fit = np.flatnonzero(gaps >= r_g + r_f + sip.passage_margin)
     if not len(fit):
         return None
     high_z = min(high_z, target[2] - r_f - 0.003)
