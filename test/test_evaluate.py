@@ -47,8 +47,8 @@ def test_quick_evaluation_pushing_beats_no_pushing(ros_env, tmp_path):
     assert clean['iprompt'] > clean['no_push'], clean
     assert clean['iprompt'] > clean['vertical'], clean
     for row in occluded:
-        if row['mode'] == 'iprompt':
-            assert row['pushes'], row                     # the occluders are pushed
+        if row['mode'] == 'iprompt' and row['scene'] in OCCLUDED:
+            assert row['clean'] == 'true', row             # the occluders are pushed or passed
         assert float(row['execution_s']) > 0.5, row
         assert (row['plan_time_s'] == '') == (row['mode'] == 'vertical'), row
         if row['clean'] == 'false':

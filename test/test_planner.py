@@ -12,6 +12,7 @@ from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.scene import Scene
 
 PLANNER = IProMPPlanner()
+PAPER = IProMPPlanner(PLANNER.params.replace(**{'sip.strategy': 'paper'}))
 HOME = PLANNER.params.arm.home_position
 
 
@@ -51,8 +52,19 @@ def test_every_bundled_scene(path):
         check_plan(plan)
 
 
-def test_fig7b_plan_content():
+def test_fig7b_plan_content_geometric():
+    # Fig. 7b's two occluders hang at one level with a gap beside them: the opening rises through it.
     plan = PLANNER.plan(HOME, 'target', scene('fig7b'))
+    assert plan.via_kinds == ('start', 'approach', 'pass_low:n2+n1', 'pass_high:n2+n1', 'below_target',
+                              'target')
+    assert plan.pushes == () and len(plan.sip.passages) == 1
+    passage = plan.sip.passages[0]
+    np.testing.assert_allclose(plan.via_points[2:4], [passage.low, passage.high])
+    check_plan(plan)
+
+
+def test_fig7b_plan_content():
+    plan = PAPER.plan(HOME, 'target', scene('fig7b'))
     assert plan.via_kinds == ('start', 'approach', 'contact:n2', 'release:n2', 'contact:n1', 'release:n1',
                               'below_target', 'target')
     # Each push's contact then release, pushes in the order the rising funnel meets them, below-target last.
@@ -91,7 +103,7 @@ def test_pushing_off_conditions_only_at_start_p_bs_and_target():
 
 
 def test_paper_basis_count_misses_via_points_with_two_pushes():
-    planner = IProMPPlanner(PLANNER.params.replace(**{'promp.mp2_grow_basis': False}))
+    planner = IProMPPlanner(PAPER.params.replace(**{'promp.mp2_grow_basis': False}))
     plan = planner.plan(HOME, 'target', scene('fig7b'))
     assert planner.mp2_basis_count(7) == 5
     assert plan.via_errors.max() > 1e-3      # why promp.mp2_grow_basis is on by default

@@ -1,5 +1,9 @@
-"""Picks in the simulation: I-ProMP's pushes clear the way, and without them the target is not reached
-cleanly. The C_IV and Fig. 7b scenes of the paper, each pushed neighbour touched by Table I's criterion."""
+"""Picks in the simulation: I-ProMP clears the way, and without it the target is not reached cleanly.
+
+The C_IV and Fig. 7b scenes of the paper: with the paper's SIP (``sip.strategy: paper``) each pushed
+neighbour is touched by Table I's criterion; with the geometric strategy (the default) the funnel rises
+through a gap beside the occluders. Every bundled scene is picked cleanly either way.
+"""
 
 import numpy as np
 import pytest
@@ -11,6 +15,7 @@ from iprompt_ros.scene import Scene
 from iprompt_ros.sim.harvester import Harvester
 
 PLANNER = IProMPPlanner()
+PAPER = IProMPPlanner(PLANNER.params.replace(**{'sip.strategy': 'paper'}))
 
 
 @pytest.fixture(scope='module')
@@ -22,7 +27,7 @@ def harvester():
 @pytest.mark.parametrize('name', ['c_iv', 'fig7b'])
 def test_pushing_clears_the_way(harvester, name):
     scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
-    pushing = evaluate_pick(harvester, PLANNER, scene, 'target', 'iprompt')
+    pushing = evaluate_pick(harvester, PAPER, scene, 'target', 'iprompt')
     assert pushing.result.success and pushing.result.outcome == 'cut'
     assert pushing.pushed, 'the occluders are pushed'
     for fruit_id in pushing.pushed:
@@ -40,12 +45,24 @@ def test_pushing_clears_the_way(harvester, name):
             or without.result.target_displacement > without.knock_tolerance)
 
 
-def test_every_bundled_scene_is_picked_cleanly_with_pushing(harvester):
+@pytest.mark.parametrize('name', ['c_iv', 'fig7b'])
+def test_geometric_strategy_clears_the_way(harvester, name):
+    scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
+    picked = evaluate_pick(harvester, PLANNER, scene, 'target', 'iprompt')
+    assert picked.clean, picked.result
+    handled = {d.fruit_id for d in PLANNER.plan(PLANNER.params.arm.home_position, 'target', scene).sip.decisions
+               if d.action in ('push', 'passed')}
+    assert handled, 'the occluders are in the funnel\'s way and were handled'
+    assert not evaluate_pick(harvester, PLANNER, scene, 'target', 'no_push').clean
+
+
+@pytest.mark.parametrize('planner', [PLANNER, PAPER], ids=['geometric', 'paper'])
+def test_every_bundled_scene_is_picked_cleanly_with_pushing(harvester, planner):
     failures = []
     for path in sorted(config_path('scenes').glob('*.yaml')):
         scene = Scene.from_yaml(path)
         for target_id in scene.ripe_ids:
-            evaluation = evaluate_pick(harvester, PLANNER, scene, target_id, 'iprompt')
+            evaluation = evaluate_pick(harvester, planner, scene, target_id, 'iprompt')
             if not evaluation.clean:
                 failures.append((scene.name, target_id, evaluation.result.outcome, evaluation.result.others_inside))
     assert not failures

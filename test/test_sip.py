@@ -1,4 +1,8 @@
-"""SIP (Algorithm 1) on every bundled scene, and its geometry as properties over random clusters."""
+"""SIP on every bundled scene, and its geometry as properties over random clusters.
+
+The first part pins Algorithm 1 as the paper prints it (``sip.strategy: paper``); the second the
+geometric strategy, the default (pushes and passages from the funnel's swept volume).
+"""
 
 import dataclasses
 import math
@@ -14,7 +18,8 @@ from iprompt_ros.resources import config_path
 from iprompt_ros.scene import Scene
 from iprompt_ros.sip import pushed_pose, plan_pushes, stem_occludes
 
-PARAMS = PlannerParams.default()
+PARAMS = PlannerParams.default().replace(**{'sip.strategy': 'paper'})
+GEOMETRIC = PlannerParams.default()
 R_G, R_F = PARAMS.gripper.opening_radius, PARAMS.gripper.fruit_radius_max
 I, J = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
 
@@ -178,3 +183,105 @@ def test_pushed_pose_keeps_stem_length(d_theta, lean):
         moved = pushed_pose(position, root, direction, d_theta)
         assert np.linalg.norm(moved - root) == pytest.approx(0.12)
         assert (moved - position) @ direction >= -1e-12
+
+
+
+# -- sip.strategy: geometric -------------------------------------------------------------------------
+from iprompt_ros.clusters import cluster_set, occluded_cluster  # noqa: E402
+from iprompt_ros.kinematics import ScaraKinematics  # noqa: E402
+from iprompt_ros.occlusion import SweptVolume  # noqa: E402
+
+REACH = ScaraKinematics(GEOMETRIC.arm).reachable
+APPROACH = GEOMETRIC.promp.approach_offset
+
+
+def geometric(scene, sip=None):
+    return plan_pushes(scene, 'target', GEOMETRIC.gripper, sip or GEOMETRIC.sip, APPROACH, REACH)
+
+
+def check_geometric(scene, result, sip=GEOMETRIC.sip):
+    """Every fruit in the funnel's way is pushed clear, passed through a gap, or blocked; none else is."""
+    target = scene.fruit('target').position
+    volume = SweptVolume.of_target(target, APPROACH, R_G)
+    others = [i for i, f in enumerate(scene.ids) if f != 'target']
+    in_way = {scene.ids[i] for i in others
+              if volume.fruit_intrudes(scene.positions[i], sip.occlusion_margin, sip.level_tolerance)
+              or volume.stem_intrudes(scene.positions[i], scene.stem_roots[i], sip.occlusion_margin)}
+    actions = {d.fruit_id: d.action for d in result.decisions}
+    assert set(result.selected) == in_way
+    for fruit_id in in_way:
+        assert actions[fruit_id] in ('push', 'passed', 'blocked')
+    assert {f for f, a in actions.items() if a in ('push', 'passed', 'blocked')} == in_way
+    assert set(result.blocked) == {f for f, a in actions.items() if a == 'blocked'}
+    for push in result.pushes:
+        fruit = scene.fruit(push.fruit_id)
+        # on the stem's arc, out of the column by the margin, the rim behind it along u_p
+        assert np.linalg.norm(push.pushed_position - push.root) == pytest.approx(fruit.stem_length)
+        assert volume.horizontal_distance(push.pushed_position) >= R_G + sip.clearance_margin - 1e-12
+        assert push.direction[2] == 0 and np.linalg.norm(push.direction) == pytest.approx(1.0)
+        np.testing.assert_allclose(push.contact_point, fruit.position - (R_G + R_F) * push.direction)
+        assert REACH(push.via_points).all()
+    for passage in result.passages:
+        # the opening rises straight up through the level, clear of every fruit of the level by the rim
+        np.testing.assert_allclose(passage.low[:2], passage.high[:2])
+        assert passage.low[2] < passage.high[2] < target[2]
+        level = [i for i in others if passage.low[2] - 1e-9 <= scene.positions[i, 2] <= passage.high[2] + 1e-9]
+        for i in level:
+            gap = np.linalg.norm(scene.positions[i, :2] - passage.low[:2])
+            assert gap >= R_G + R_F + sip.passage_margin - 1e-9
+        assert REACH(passage.via_points).all()
+
+
+@pytest.mark.parametrize('name', sorted(EXPECTED))
+def test_geometric_strategy_on_bundled_scenes(name):
+    scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
+    result = geometric(scene)
+    assert result.strategy == 'geometric' and not result.blocked
+    check_geometric(scene, result)
+
+
+@settings(max_examples=120, deadline=None)
+@given(seed=st.integers(0, 10**6 - 1))
+def test_geometric_strategy_on_generated_clusters(seed):
+    scene = occluded_cluster(seed)
+    for sip in (GEOMETRIC.sip, dataclasses.replace(GEOMETRIC.sip, passages=False)):
+        check_geometric(scene, geometric(scene, sip), sip)
+
+
+def test_a_fruit_beyond_the_cluster_radius_in_the_column_is_in_the_way():
+    # 7 cm straight under the target: outside the 5 cm cluster, but the rising funnel meets it.
+    scene = Scene(ids=('target', 'low'), ripe=np.array([True, False]),
+                  positions=np.array([[0.0, 0.25, 0.30], [0.005, 0.25, 0.23]]),
+                  stem_roots=np.array([[0.0, 0.25, 0.4], [0.06, 0.25, 0.4]]), table_top_z=0.4)
+    result = geometric(scene)
+    assert 'low' not in plan_pushes(scene, 'target', PARAMS.gripper, PARAMS.sip).cluster
+    assert result.selected == ('low',) and 'low' in result.cluster
+    assert {d.fruit_id: d.action for d in result.decisions}['low'] in ('push', 'passed')
+
+
+def test_a_fruit_that_cannot_be_cleared_is_blocked_and_the_plan_says_not_pickable():
+    from iprompt_ros.errors import NotPickableError
+    from iprompt_ros.planner import IProMPPlanner
+
+    # Four fruits packed around and under the target, stems too short to swing them clear.
+    ring = [(0.018, 0.0), (-0.018, 0.0), (0.0, 0.018), (0.0, -0.018)]
+    positions = [[0.0, 0.25, 0.33]] + [[x, 0.25 + y, 0.30] for x, y in ring]
+    roots = [[0.0, 0.25, 0.4]] + [[x, 0.25 + y, 0.4] for x, y in ring]
+    scene = Scene(ids=('target', 'a', 'b', 'c', 'd'), ripe=np.array([True] + [False] * 4),
+                  positions=np.array(positions), stem_roots=np.array(roots), table_top_z=0.4)
+    # (A passage 5 cm out would get by them: that way is closed here.)
+    sip = dataclasses.replace(GEOMETRIC.sip, max_swing=0.05, passages=False)
+    result = geometric(scene, sip)
+    assert set(result.blocked) and set(result.blocked) <= {'a', 'b', 'c', 'd'}
+    assert all('in the funnel' in d.reason for d in result.decisions if d.action == 'blocked')
+    planner = IProMPPlanner(GEOMETRIC.replace(**{'sip.max_swing': 0.05, 'sip.passages': False}))
+    with pytest.raises(NotPickableError, match='not pickable cleanly') as raised:
+        planner.plan(GEOMETRIC.arm.home_position, 'target', scene)
+    assert raised.value.blocked == result.blocked
+
+
+def test_nothing_in_the_way_means_nothing_pushed():
+    for scene in cluster_set('tuning', 12):
+        if scene.kind == 'control':
+            result = geometric(scene)
+            assert result.selected == () and result.pushes == () and result.passages == ()

@@ -75,7 +75,7 @@ MAX_RESTARTS = 3
 START_TIMEOUT = 60.0
 #: Outcomes that say the harness, not the approach, failed: they make the exit status 3.
 HARNESS_FAILURES = ('timeout', 'node_died', 'not_run', 'error')
-CSV_FIELDS = ('scene', 'target', 'mode', 'success', 'clean', 'contact', 'target_displacement_m',
+CSV_FIELDS = ('scene', 'kind', 'target', 'mode', 'success', 'clean', 'contact', 'target_displacement_m',
               'target_max_displacement_m', 'plan_time_s', 'execution_s', 'others_inside', 'pushes', 'outcome',
               'reason')
 SIM, PLANNER, RECORDER = 'harvester_sim_node', 'planner_node', 'run_recorder_node'
@@ -140,6 +140,7 @@ class PickRow:
     scene: str
     target: str
     mode: str
+    kind: str = ''
     success: bool = False
     clean: bool = False
     contact: bool = False
@@ -174,7 +175,17 @@ def load_scenes(names: Sequence[str]) -> list[tuple[str, str, Scene]]:
     from iprompt_ros.resources import config_path, scene_paths
 
     loaded = []
+    expanded: list[str] = []
     for name in names:
+        folder = Path(name).expanduser()
+        if folder.is_dir():
+            files = sorted(folder.glob('*.yaml'))
+            if not files:
+                raise SetupError(f'--scenes {name}: the folder holds no scene file (*.yaml)')
+            expanded += [str(f) for f in files]
+        else:
+            expanded.append(name)
+    for name in expanded:
         path = Path(name).expanduser()
         source = str(path.resolve()) if path.is_file() else name
         if not path.is_file():
@@ -193,7 +204,7 @@ def load_scenes(names: Sequence[str]) -> list[tuple[str, str, Scene]]:
 
 
 def pick_specs(scenes: Sequence[tuple[str, str, Scene]], random_seeds: Sequence[int],
-               scene_dir: Path) -> list[PickSpec]:
+               scene_dir: Path, clusters: Sequence[Scene] = ()) -> list[PickSpec]:
     """The picks of ``scenes`` (from :func:`load_scenes`) and of one random cluster per seed.
 
     Random clusters, and the scenes of later picks in scenes with several ripe fruits, are written into
@@ -211,6 +222,11 @@ def pick_specs(scenes: Sequence[tuple[str, str, Scene]], random_seeds: Sequence[
             scene = random_cluster(int(seed))
         except RuntimeError as exc:             # no room for its neighbours: that seed gives no cluster
             raise SetupError(str(exc)) from None
+        path = scene_dir / f'{scene.name}.yaml'
+        write_scene(scene, path)
+        sources.append((scene.name, str(path), Scene.from_yaml(path)))
+    for scene in clusters:
+        scene_dir.mkdir(parents=True, exist_ok=True)
         path = scene_dir / f'{scene.name}.yaml'
         write_scene(scene, path)
         sources.append((scene.name, str(path), Scene.from_yaml(path)))
@@ -336,6 +352,36 @@ def summary_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
     return '\n'.join(lines)
 
 
+def kind_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
+    """Clean rate per kind of cluster and mode, and what pushing buys against not pushing.
+
+    Rows without a kind (bundled scenes, ``--random`` clusters) are left out. ``rescued``: of the picks
+    where ``no_push`` is not clean, how many ``iprompt`` picks cleanly; ``spoiled``: of those where
+    ``no_push`` is clean, how many ``iprompt`` does not.
+    """
+    kinds = [k for k in dict.fromkeys(r.kind for r in rows) if k]
+    if not kinds:
+        return ''
+    compare = 'iprompt' in modes and 'no_push' in modes
+    header = '| kind | clusters | ' + ' | '.join(f'{m} clean' for m in modes)
+    header += ' | rescued | spoiled |' if compare else ' |'
+    lines = [header, '|---|---|' + '---|' * (len(modes) + 2 * compare)]
+    groups = [(k, [k]) for k in kinds] + [('all occluded', [k for k in kinds if k != 'control'])]
+    for label, members in groups:
+        mine = [r for r in rows if r.kind in members]
+        by = {(r.scene, r.target, r.mode): r for r in mine}
+        picks = list(dict.fromkeys((r.scene, r.target) for r in mine))
+        cells = [_rate([by[(*p, m)].clean for p in picks if (*p, m) in by]) for m in modes]
+        if compare:
+            both = [p for p in picks if (*p, 'iprompt') in by and (*p, 'no_push') in by]
+            failing = [p for p in both if not by[(*p, 'no_push')].clean]
+            cleaned = [p for p in both if by[(*p, 'no_push')].clean]
+            cells += [_rate([by[(*p, 'iprompt')].clean for p in failing]),
+                      _rate([not by[(*p, 'iprompt')].clean for p in cleaned])]
+        lines.append(f'| {label} | {len(picks)} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
 def _cell(row: PickRow | None) -> str:
     if row is None:
         return '-'
@@ -365,6 +411,9 @@ def markdown(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[st
              f'pick(s) per mode ({len(bundled)} scene(s) of --scenes, {len(random_scenes)} random cluster(s)), '
              f'{len(rows)} in all, wall time {wall_s:.0f} s. How to read it: docs/evaluation.md.', '',
              *[f'{note}\n' for note in notes], '## All picks', '', summary_table(rows, modes), '']
+    by_kind = kind_table(rows, modes)
+    if by_kind:
+        parts += ['## Per kind of generated cluster (--clusters)', '', by_kind, '']
     groups = [('Bundled occluded scenes (' + ', '.join(s for s in OCCLUDED if s in bundled) + ')',
                [r for r in rows if r.scene in OCCLUDED and r.scene in bundled]),
               ('Scenes of --scenes', [r for r in rows if r.scene in bundled]),
@@ -893,6 +942,38 @@ class Run:
     interrupted: bool = False
 
 
+def row_from_evaluation(spec: PickSpec, evaluation) -> PickRow:
+    """A row from an in-process pick (:class:`~iprompt_ros.evaluation.PickEvaluation`), or from the
+    ``(scene, target, mode, reason)`` of a pick that could not be planned or run."""
+    if isinstance(evaluation, tuple):
+        _, _, mode, reason = evaluation
+        outcome = 'not_pickable' if reason.startswith('NotPickableError') else 'refused'
+        return PickRow(scene=spec.scene, target=spec.target, mode=mode, outcome=outcome, reason=reason)
+    result = evaluation.result
+    row = PickRow(scene=spec.scene, target=spec.target, mode=evaluation.mode, success=result.success,
+                  contact=evaluation.contact, target_displacement_m=result.target_displacement,
+                  target_max_displacement_m=result.target_max_displacement,
+                  plan_time_s=evaluation.plan_time_s, execution_s=evaluation.execution_s,
+                  others_inside=' '.join(result.others_inside), outcome=result.outcome,
+                  pushes=' '.join(evaluation.pushed))
+    return judge(row)
+
+
+def run_in_process(specs: Sequence[PickSpec], modes: Sequence[str], jobs: int, progress: bool = True) -> Run:
+    """Every pick in every mode without ROS (``--in-process``), ``jobs`` worker processes."""
+    from tqdm import tqdm
+
+    from iprompt_ros.evaluation import evaluate_in_process
+
+    with tqdm(total=len(specs) * len(modes), unit='pick', desc='evaluating in process', file=sys.stderr,
+              disable=not progress, dynamic_ncols=True, mininterval=0.2) as bar:
+        results = evaluate_in_process([(spec.layout, spec.target) for spec in specs], tuple(modes),
+                                      jobs=jobs, progress=lambda: bar.update(1))
+    rows = [row_from_evaluation(spec, result)
+            for spec, result in zip((spec for spec in specs for _ in modes), results)]
+    return Run(rows=rows)
+
+
 def run(specs: Sequence[PickSpec], modes: Sequence[str], output: Path, timeout: float, jobs: int,
         base_domain: int, progress: bool = True) -> Run:
     from tqdm import tqdm
@@ -985,8 +1066,15 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='iprompt-evaluate', description=__doc__.split('\n\n')[0].strip('`'),
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog='docs/evaluation.md describes what is measured.')
-    parser.add_argument('--scenes', help='comma-separated bundled scene names or scene files '
-                        '(default: every bundled scene; "" for none)')
+    parser.add_argument('--scenes', help='comma-separated bundled scene names, scene files or folders of '
+                        'scene files (default: every bundled scene; "" for none)')
+    parser.add_argument('--clusters', metavar='SPLIT:N[:START]',
+                        help='also N generated occluded clusters of the split tuning or held_out '
+                        '(iprompt_ros.clusters: kinds below/front/side/above/mixed/control in turn), seeds '
+                        'START, START+1, ... of the split (default 0)')
+    parser.add_argument('--in-process', action='store_true',
+                        help='no ROS graph: the same physics and goal checks as harvester_sim_node, in '
+                        '--jobs worker processes (default: over ROS, as the nodes run)')
     parser.add_argument('--random', type=int, metavar='N', help='also N seeded random clusters (default 20)')
     parser.add_argument('--seed', type=int, default=0, help='the random clusters use seeds S, S+1, ... (default 0)')
     parser.add_argument('--modes', default=','.join(MODES), help=f'comma-separated, of {",".join(MODES)} (default all)')
@@ -995,22 +1083,36 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--quick', action='store_true', help=f'CI size: {",".join(OCCLUDED)} and {QUICK_RANDOM} random '
                         'clusters, every mode, a 30 s pick timeout')
     parser.add_argument('--jobs', type=int, default=1, help='modes run at once, each on its own ROS domain '
-                        '(ROS_DOMAIN_ID + k); default 1')
+                        '(ROS_DOMAIN_ID + k); with --in-process, worker processes; default 1')
     parser.add_argument('--timeout', type=float, help='wall seconds one pick may take (default 60; --quick 30)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     args = parser.parse_args(argv)
     if args.scenes is None:
         args.scenes = ','.join(OCCLUDED) if args.quick else ','.join(p.stem for p in scene_paths())
     if args.random is None:
-        args.random = QUICK_RANDOM if args.quick else 20
+        args.random = 0 if args.clusters else QUICK_RANDOM if args.quick else 20
     if args.timeout is None:
         args.timeout = 30.0 if args.quick else 60.0
     if args.random < 0:
         parser.error('--random must be >= 0')
     if args.timeout <= 0:
         parser.error('--timeout must be positive')
-    if not 1 <= args.jobs <= len(MODES):
-        parser.error(f'--jobs must be 1 to {len(MODES)}')
+    if not 1 <= args.jobs <= (64 if args.in_process else len(MODES)):
+        parser.error(f'--jobs must be 1 to {64 if args.in_process else len(MODES)}')
+    args.cluster_split, args.cluster_count, args.cluster_start = None, 0, 0
+    if args.clusters:
+        from iprompt_ros.clusters import SPLITS
+        parts = args.clusters.split(':')
+        try:
+            if len(parts) not in (2, 3) or parts[0] not in SPLITS:
+                raise ValueError
+            args.cluster_split, args.cluster_count = parts[0], int(parts[1])
+            args.cluster_start = int(parts[2]) if len(parts) == 3 else 0
+            if args.cluster_count < 0 or args.cluster_start < 0:
+                raise ValueError
+        except ValueError:
+            parser.error(f'--clusters {args.clusters!r}: give SPLIT:N or SPLIT:N:START with SPLIT one of '
+                         f'{", ".join(SPLITS)} and N, START >= 0')
     return args
 
 
@@ -1036,18 +1138,19 @@ def _main(argv: Sequence[str] | None) -> int:
             base_domain = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
         except ValueError:
             raise SetupError(f'ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]!r} is not a number') from None
-        jobs = min(args.jobs, len(modes))
-        if base_domain < 0 or base_domain + jobs - 1 > MAX_DOMAIN:
+        jobs = args.jobs if args.in_process else min(args.jobs, len(modes))
+        if not args.in_process and (base_domain < 0 or base_domain + jobs - 1 > MAX_DOMAIN):
             raise SetupError(f'--jobs {jobs} needs ROS domains {base_domain} to {base_domain + jobs - 1}; '
                              f'Fast DDS takes 0 to {MAX_DOMAIN}')
         try:
-            import control_msgs.action  # noqa: F401
-            import rclpy  # noqa: F401
             import tqdm  # noqa: F401
+            if not args.in_process:
+                import control_msgs.action  # noqa: F401
+                import rclpy  # noqa: F401
         except ImportError as exc:
             raise SetupError(f'{exc.name} cannot be imported ({exc}): run `make setup` or source ROS 2 Jazzy') from None
         bundled = load_scenes(_list(args.scenes))
-        if not bundled and not args.random:
+        if not bundled and not args.random and not args.cluster_count:
             raise SetupError('nothing to evaluate: no scenes and --random 0')
         output = (args.output or Path('runs') / f'evaluate-{time.strftime("%Y%m%d-%H%M%S")}').resolve()
         existing = [output / name for name in ('results.csv', 'bags', 'logs') if (output / name).exists()]
@@ -1057,7 +1160,11 @@ def _main(argv: Sequence[str] | None) -> int:
             output.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise SetupError(f'cannot create {output}: {exc.strerror}') from None
-        specs = pick_specs(bundled, range(args.seed, args.seed + args.random), output / 'scenes')
+        clusters = []
+        if args.cluster_split:
+            from iprompt_ros.clusters import cluster_set
+            clusters = cluster_set(args.cluster_split, args.cluster_count, args.cluster_start)
+        specs = pick_specs(bundled, range(args.seed, args.seed + args.random), output / 'scenes', clusters)
     except SetupError as exc:
         print(f'iprompt-evaluate: {exc}', file=sys.stderr)
         return 1
@@ -1066,9 +1173,15 @@ def _main(argv: Sequence[str] | None) -> int:
           f'; output {output}', flush=True)
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        result = run(specs, modes, output, args.timeout, jobs, base_domain, progress=not args.no_progress)
+        if args.in_process:
+            result = run_in_process(specs, modes, jobs, progress=not args.no_progress)
+        else:
+            result = run(specs, modes, output, args.timeout, jobs, base_domain, progress=not args.no_progress)
     finally:
         signal.signal(signal.SIGTERM, previous)
+    kinds = {spec.scene: spec.layout.kind for spec in specs}
+    for row in result.rows:
+        row.kind = kinds.get(row.scene, '')
     wall = time.monotonic() - began
     labels = [label for label, _, _ in bundled]
     write_csv(result.rows, output / 'results.csv')
@@ -1082,12 +1195,17 @@ def _main(argv: Sequence[str] | None) -> int:
     (output / 'results.md').write_text(markdown(result.rows, modes, labels, command, wall, notes))
     print()
     print(summary_table(result.rows, modes))
+    by_kind = kind_table(result.rows, modes)
+    if by_kind:
+        print()
+        print(by_kind)
     print()
     print(f'{len(result.rows)} pick(s) in {wall:.0f} s; results: {output / "results.csv"}, {output / "results.md"}')
     bags = [output / 'bags' / m for m in modes if (output / 'bags' / m).is_dir()]
     if bags:
         print(f'bags (one per mode, iprompt-bag info <dir>): {", ".join(str(b) for b in bags)}')
-    print(f'node logs: {output / "logs"}')
+    if not args.in_process:
+        print(f'node logs: {output / "logs"}')
     for warning in result.warnings:
         print(f'iprompt-evaluate: warning: {warning}', file=sys.stderr)
     if result.error:
