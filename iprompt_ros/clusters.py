@@ -103,7 +103,7 @@ CONTROL = 'control'
 KINDS = OCCLUDED_KINDS + (CONTROL,)
 #: Seeds of the two splits. Parameters and thresholds are chosen on ``tuning`` seeds only; tests that
 #: assert outcomes, and every figure quoted as the package's performance, use ``held_out`` seeds.
-SPLITS = {'tuning': 0, 'held_out': 1_000_000}
+SPLITS = {'tuning': 0, 'held_out': 1_200_000}      # both multiples of len(KINDS)
 
 _DIRECTIONS = {'below': (0.0, 0.0, -1.0), 'front': (0.0, -1.0, 0.0), 'above': (0.0, 0.0, 1.0)}
 
