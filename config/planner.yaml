@@ -52,7 +52,7 @@
       push_overlap: 0.006             # the rim presses 6 mm into a pushed fruit (paper: 0), docs/reading.md
       signed_inclination: true        # a stem leaning towards the target is pushed further (paper: false)
       strategy: geometric             # push what enters the funnel's swept volume (paper: Algorithm 1)
-      occlusion_margin: 0.0           # geometric: in the way when the centre is within r_g_max + this
+      occlusion_margin: 0.003         # geometric: in the way when the centre is within r_g_max + this
       clearance_margin: 0.005         # geometric: a pushed fruit clears the funnel's column by 5 mm
       max_swing: 0.8                  # geometric: largest swing of a pushed stem (rad)
       passages: true                  # geometric: rise through a gap between fruits rather than push
