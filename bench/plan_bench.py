@@ -176,7 +176,8 @@ def conditioning_inputs(s: Setup) -> Conditioning:
     n_interior = len(interior_kinds)
     mp2_points = plan.via_points[1:]                               # p_bs, interior, target
     mp2_phases = np.concatenate([[0.0], np.arange(1, n_interior + 1) / (n_interior + 1), [1.0]])
-    interior_var = [pp.push_variance if k.startswith(('contact:', 'release:')) else pp.desired_variance
+    interior_var = [pp.push_variance if k.startswith(('contact:', 'release:', 'pass_low:', 'pass_high:'))
+                    else pp.desired_variance
                     for k in interior_kinds]
     mp2_var = np.array([pp.desired_variance] + interior_var + [pp.desired_variance])
     mp1, mp2 = planner.learn_folded(s.start, plan.target, planner.mp2_basis_count(len(mp2_points)))
@@ -260,13 +261,23 @@ def section_plan(s: Setup, n: int, warmup: int) -> np.ndarray:
     print(f'scene {s.scene.name!r}: {len(s.scene)} fruits; pushes: {[p.fruit_id for p in plan.pushes]}; '
           f'{len(plan.via_points)} via-points ({", ".join(plan.via_kinds)}); {len(plan.times)} samples; '
           f'max via error {1e3 * plan.via_errors.max():.3f} mm')
-    ms = time_calls({'plan': lambda: s.planner.plan(s.start, TARGET_ID, s.scene)}, n, warmup)['plan']
+    paper = IProMPPlanner(s.planner.params.replace(**{'sip.strategy': 'paper'}))
+    timed = time_calls({'plan': lambda: s.planner.plan(s.start, TARGET_ID, s.scene),
+                        'paper': lambda: paper.plan(s.start, TARGET_ID, s.scene)}, n, warmup)
+    ms = timed['plan']
     st = stats(ms)
     speedup = PAPER_MEAN_MS / st['mean']
     print(f'ours  ({n} calls): {fmt_stats(ms)}')
     print(f'paper (Sect. V):  mean {PAPER_MEAN_MS:8.3f}  std {PAPER_STD_MS:7.3f} ms  '
           f'(other machine, ROS 1: context, not a same-run baseline)')
     print(f'speed-up vs paper mean: {speedup:.0f}x   (std ratio paper/ours {PAPER_STD_MS / st["std"]:.1f}x)')
+    # Same-run baseline: the paper's SIP rules (the planner before the geometric strategy).
+    base = stats(timed['paper'])
+    ratio = st['p50'] / base['p50']
+    print(f'sip.strategy: paper, same run ({n} calls, interleaved): {fmt_stats(timed["paper"])}')
+    print(f'target: geometric p50 within 1.5x of the paper\'s rules: {ratio:.2f}x  {verdict(ratio <= 1.5)}')
+    SUMMARY.append(('1. plan, Fig. 7b: geometric / paper SIP p50', f'{ratio:.2f}x',
+                    f'paper rules {base["p50"]:.3f} ms', verdict(ratio <= 1.5)))
     SUMMARY.append(('1. plan, Fig. 7b: mean / std', f'{st["mean"]:.3f} / {st["std"]:.3f} ms',
                     f'paper {PAPER_MEAN_MS:.0f} / {PAPER_STD_MS} ms', f'{speedup:.0f}x faster'))
     SUMMARY.append(('1. plan, Fig. 7b: p50 / p99', f'{st["p50"]:.3f} / {st["p99"]:.3f} ms', '', ''))

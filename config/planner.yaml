@@ -57,5 +57,3 @@
       max_swing: 0.8                  # geometric: largest swing of a pushed stem (rad)
       passages: true                  # geometric: rise through a gap between fruits rather than push
       passage_margin: 0.0               # geometric: a passage keeps fruits this far clear of the rim
-      stem_rule: false                # geometric: push a fruit whose stem crosses the column's wall
-      lift_height: 0.0                # geometric: rise past a released fruit's top before moving on

@@ -81,14 +81,16 @@ class SweptVolume:
         stem = roots - fruits
         rise = stem[..., 2]
         below = fruits[..., 2] < self.z_high
-        with np.errstate(divide='ignore', invalid='ignore'):
-            s_max = np.where(rise > 0, np.clip((self.z_high - fruits[..., 2]) / rise, 0.0, 1.0), 1.0)
+        climbing = rise > 0
+        s_max = np.ones_like(rise)
+        np.divide(self.z_high - fruits[..., 2], rise, out=s_max, where=climbing)
+        s_max = np.clip(s_max, 0.0, 1.0)
         offset = fruits[..., :2] - self.axis
         horizontal = stem[..., :2]
         denom = (horizontal * horizontal).sum(axis=-1)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            s = np.where(denom > 0, -(offset * horizontal).sum(axis=-1) / denom, 0.0)
-        s = np.clip(s, 0.0, s_max)
+        s = np.zeros_like(denom)
+        np.divide(-(offset * horizontal).sum(axis=-1), denom, out=s, where=denom > 0)
+        s = np.minimum(np.maximum(s, 0.0), s_max)
         closest = offset + s[..., None] * horizontal
         return below & (np.hypot(closest[..., 0], closest[..., 1]) < self.radius + margin)
 

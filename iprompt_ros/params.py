@@ -173,10 +173,6 @@ class SIPParams:
     passages: bool = _p('geometric: rise through a gap in a level of fruits in the way when there is '
                         'one, instead of pushing them', choices=(True, False))
     passage_margin: float = _p('geometric: a passage keeps fruits this far clear of the rim (m)', -0.03, 0.05)
-    stem_rule: bool = _p('geometric: push rather than pass a fruit whose stem crosses the column\'s wall above it',
-                         choices=(True, False))
-    lift_height: float = _p('geometric: after a push the funnel rises this far before it moves on '
-                            '(m, 0: no lift via-point)', 0.0, 0.1)
 
     def __post_init__(self) -> None:
         _check('sip', self)

@@ -130,7 +130,7 @@ def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance
     """MP2's interior via-points, in the order the rising funnel must meet them.
 
     Each push keeps its contact point before its release point (the rim meets the fruit, then carries it
-    along u_p) and its lift point, if any, after them; pushes come in the order the funnel meets them, lowest contact point first; the point
+    along u_p), a passage its low point before its high one; pushes come in the order the funnel meets them, lowest contact point first; the point
     ``below (3,)`` the target, if given, comes last, just before the target. Sorting every point by
     altitude on its own (as the paper's "ordered by altitude" reads literally) can put a release before
     its contact, or the below-target point between the two.
@@ -139,8 +139,7 @@ def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance
     -------
     points : array, shape (m, 3)
     kinds : list of str, length m
-        ``contact:<id>``, ``release:<id>`` (then ``lift:<id>`` where the push has one),
-        ``below_target``.
+        ``contact:<id>``, ``release:<id>``, ``pass_low:<ids>``, ``pass_high:<ids>``, ``below_target``.
     variances : list of float, length m
         Sigma_x* of each point.
     """
@@ -155,9 +154,6 @@ def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance
         else:
             points += [step.contact_point, step.release_point]
             kinds += [f'contact:{step.fruit_id}', f'release:{step.fruit_id}']
-            if step.lift_point is not None:
-                points.append(step.lift_point)
-                kinds.append(f'lift:{step.fruit_id}')
         variances += [push_variance] * (len(points) - len(variances))
     if below is not None:
         points.append(below)
@@ -341,8 +337,8 @@ class IProMPPlanner:
         except WorkspaceError:
             if not sip.passages:
                 raise
-        # Near the edge of the workspace the path through a passage can overshoot the arm's reach; pushing
-        # the same fruits keeps the path closer to the target's axis.
+        # Near the edge of the workspace a passage (SIP does not ask the kinematics about it) or the path
+        # through it can leave the arm's reach; pushing the same fruits keeps closer to the target's axis.
         sip = plan_pushes(scene, target_id, params.gripper, dataclasses.replace(params.sip, passages=False),
                           pp.approach_offset, self.kinematics.reachable)
         return self._plan_through(start, target_id, sip, began)

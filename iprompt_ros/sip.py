@@ -65,9 +65,6 @@ class Push:
         P*, the fruit centre after the push, on the stem's arc.
     contact_point, release_point : array, shape (3,)
         The two via-points this push adds.
-    lift_point : array, shape (3,), or None
-        ``sip.strategy: geometric``: a third via-point straight above the release point, so that the
-        opening rises past the released fruit's top while the rim still holds it aside.
     """
 
     fruit_id: str
@@ -84,15 +81,11 @@ class Push:
     pushed_position: np.ndarray
     contact_point: np.ndarray
     release_point: np.ndarray
-    lift_point: np.ndarray | None = None
 
     @property
     def via_points(self) -> np.ndarray:
-        """Contact, release (and lift) point, shape (2, 3) or (3, 3)."""
-        points = [self.contact_point, self.release_point]
-        if self.lift_point is not None:
-            points.append(self.lift_point)
-        return np.stack(points)
+        """Contact then release point, shape (2, 3)."""
+        return np.stack([self.contact_point, self.release_point])
 
 
 @dataclass(frozen=True)
@@ -405,8 +398,7 @@ def _candidates(position: np.ndarray, root: np.ndarray, axis: np.ndarray) -> tup
 def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: SweptVolume,
                  others: np.ndarray, table_top_z: float, r_f: float, back: float, sip: SIPParams,
                  reachable: Callable[[np.ndarray], np.ndarray] | None, previous: np.ndarray,
-                 obstacles: np.ndarray, then: np.ndarray | None = None, lift_ceiling: float = math.inf
-                 ) -> tuple[Push | None, str]:
+                 obstacles: np.ndarray, then: np.ndarray | None = None) -> tuple[Push | None, str]:
     """The shortest push that swings ``position`` on its stem out of ``volume``.
 
     Every candidate direction u_p is tried with swings of 1 degree up to ``sip.max_swing``: the pushed
@@ -443,34 +435,25 @@ def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: 
     rows = np.flatnonzero(found)
     contact = position - back * directions[rows]
     release = pushed[rows, first[rows]] - (back - sip.push_overlap) * directions[rows]
-    lift = None
-    if sip.lift_height > 0.0:
-        lift = release.copy()
-        lift[:, 2] = np.minimum(release[:, 2] + sip.lift_height, lift_ceiling)
-        lift = np.where((lift[:, 2] > release[:, 2] + 1e-3)[:, None], lift, release)
     if reachable is not None:
-        points = [contact, release] + ([lift] if lift is not None else [])
-        reach = np.asarray(reachable(np.concatenate(points)), dtype=bool).reshape(len(points), -1)
+        reach = np.asarray(reachable(np.concatenate([contact, release])), dtype=bool).reshape(2, -1)
         usable = reach.all(axis=0)
         if not usable.any():
             return None, 'every push that clears it needs a via-point out of the arm\'s reach'
         rows, contact, release = rows[usable], contact[usable], release[usable]
-        lift = lift[usable] if lift is not None else None
     # A fruit sits in the opening as soon as the opening rises past its lower half, not only its centre.
     radius, obstacles = volume.radius, obstacles - np.array([0.0, 0.0, 0.5 * r_f])
     steps = np.linspace(0.0, 1.0, 12)[None, :, None]
     approach = previous + steps * (contact[:, None, :] - previous)                 # (k, 12, 3)
     usable = ~swallowed(approach, obstacles, radius).any(axis=-1)
     if then is not None and len(then):
-        last = lift if lift is not None else release
-        onward = np.concatenate([last[:, None, :], np.broadcast_to(then, (len(release),) + then.shape)],
+        onward = np.concatenate([release[:, None, :], np.broadcast_to(then, (len(release),) + then.shape)],
                                 axis=1)
         mine = np.linalg.norm(obstacles[:, :2] - position[:2], axis=1) > 1e-9   # this one is pushed aside
         usable &= ~swallowed(onward, obstacles[mine], radius).any(axis=-1)
     if not usable.any():
         return None, 'every push that clears it makes the funnel swallow another fruit on its way'
     rows, contact, release = rows[usable], contact[usable], release[usable]
-    lift = lift[usable] if lift is not None else None
     best = int(np.argmin(angles[first[rows]]))
     k = int(rows[best])
     d_theta = float(angles[first[k]])
@@ -481,8 +464,7 @@ def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: 
                 theta_0=theta_0, lean=lean, theta=lean + d_theta, d_theta=d_theta,
                 displacement=math.sqrt(2.0 * length ** 2 * (1.0 - math.cos(d_theta))),
                 direction=direction.copy(), direction_name=names[k], pushed_position=pushed[k, first[k]].copy(),
-                contact_point=contact[best].copy(), release_point=release[best].copy(),
-                lift_point=lift[best].copy() if lift is not None else None)
+                contact_point=contact[best].copy(), release_point=release[best].copy())
     return push, (f'in the funnel\'s way: pushed along {names[k]} by {push.displacement * 100:.2f} cm '
                   f'(swing {math.degrees(d_theta):.0f} degrees)')
 
@@ -504,19 +486,22 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     ids = scene.ids
     cluster, bottom, plane, top = _subsets(scene, g_index, sip, r_g)
     volume = SweptVolume.of_target(target, approach_offset, r_g)
-    # Every fruit the column could meet lies within this sphere about the column's middle.
-    middle = target - np.array([0.0, 0.0, 0.5 * approach_offset])
-    reach = math.hypot(0.5 * approach_offset + r_f, r_g + r_f + max(sip.occlusion_margin, 0.0))
-    near = [i for i in scene.neighbours(middle, reach) if i != g_index]
-    stems_near = [i for i in scene.neighbours(target, sip.cluster_radius + 0.2) if i != g_index]
     positions, roots = scene.positions, scene.stem_roots
-    candidates = sorted(set(near) | set(stems_near))
+    if len(scene) <= 64:
+        candidates = [i for i in range(len(scene)) if i != g_index]     # cheaper than two searches
+    else:
+        # Every fruit the column could meet lies within this sphere about the column's middle; a stem
+        # that crosses it belongs to a fruit within a stem's length of the target.
+        middle = target - np.array([0.0, 0.0, 0.5 * approach_offset])
+        reach = math.hypot(0.5 * approach_offset + r_f, r_g + r_f + max(sip.occlusion_margin, 0.0))
+        near = set(scene.neighbours(middle, reach)) | set(scene.neighbours(target, sip.cluster_radius + 0.2))
+        candidates = sorted(near - {g_index})
     in_way = []
     if candidates:
         index = np.array(candidates)
         fruit = volume.fruit_intrudes(positions[index], sip.occlusion_margin, sip.level_tolerance)
         stem = volume.stem_intrudes(positions[index], roots[index], sip.occlusion_margin)
-        in_way = [int(i) for i, f, s in zip(index, fruit, stem) if f or s]
+        in_way = [int(i) for i in index[fruit | stem]]
     in_way.sort(key=lambda i: positions[i, 2])
 
     cluster_ids = tuple(ids[i] for i, _ in cluster)
@@ -526,35 +511,24 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     pushes: list[Push] = []
     passages: list[Passage] = []
     blocked: list[str] = []
-    back = r_g + r_f
     previous = target - np.array([0.0, 0.0, approach_offset])
-    final = np.array([target - np.array([0.0, 0.0, r_f]), target])
-    obstacles_all = [j for j in range(len(scene)) if j != g_index]
-    obstacles = positions[obstacles_all] if obstacles_all else np.zeros((0, 3))
-    levels = _levels(positions, in_way, r_f)
-    # Above a passage's top (r_f over the fruit) the opening comes back to the axis and rises: a stem
-    # that crosses the column's wall on the way catches on the rim and drags its fruit in. (A stem that
-    # stays inside the column, or outside it, threads through or stays clear.)
-    by_stem = ({i for i in in_way if _stem_crosses_wall(positions[i], roots[i], positions[i, 2] + r_f,
-                                                         float(target[2]), volume)}
-               if sip.stem_rule else set())
     levels = _levels(positions, in_way, r_f)
     for number, level in enumerate(levels):
         if not sip.pushing:
             decisions += [Decision(ids[i], positions[i] - target, _theta_0(positions[i], roots[i]), False,
                                    'off', 'pushing is switched off') for i in level]
             continue
-        # A stem in the column catches on the rim wherever the opening rises: only a push clears it.
-        passage = (_passage(scene, g_index, level, r_g, r_f, sip, reachable)
-                   if sip.passages and not by_stem.intersection(level) else None)
+        passage = _passage(scene, g_index, level, r_g, r_f, sip) if sip.passages else None
         if passage is not None:
             passages.append(passage)
             previous = passage.high
-            where = np.round((passage.low[:2] - target[:2]) * 100, 1).tolist()
+            where = f'{(passage.low[0] - target[0]) * 100:.1f}, {(passage.low[1] - target[1]) * 100:.1f}'
             decisions += [Decision(ids[i], positions[i] - target, _theta_0(positions[i], roots[i]), False,
                                    'passed', f'in the funnel\'s way: the opening rises through a gap '
-                                   f'beside it, {where} cm from the axis') for i in level]
+                                   f'beside it, at [{where}] cm from the axis') for i in level]
             continue
+        final = np.array([target - np.array([0.0, 0.0, r_f]), target])
+        obstacles = positions[np.arange(len(scene)) != g_index]
         for order, i in enumerate(level):
             offset = positions[i] - target
             theta_0 = _theta_0(positions[i], roots[i])
@@ -565,15 +539,15 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
                                if j != i and j != g_index]).reshape(-1, 3)
             last = number == len(levels) - 1 and order == len(level) - 1
             push, why = _search_push(ids[i], positions[i], roots[i], volume, others, scene.table_top_z,
-                                     r_f, back, sip, reachable, previous, obstacles,
-                                     final if last else None, lift_ceiling=float(final[0, 2]) - 0.002)
+                                     r_f, r_g + r_f, sip, reachable, previous, obstacles,
+                                     final if last else None)
             if push is None:
                 blocked.append(ids[i])
                 decisions.append(Decision(ids[i], offset, theta_0, occludes, 'blocked',
                                           f'in the funnel\'s way: {why}'))
             else:
                 pushes.append(push)
-                previous = push.release_point if push.lift_point is None else push.lift_point
+                previous = push.release_point
                 decisions.append(Decision(ids[i], offset, theta_0, occludes, 'push', why))
     return SIPResult(target_id=target_id, target_position=target.copy(),
                      cluster=cluster_ids + tuple(ids[i] for i in in_way if ids[i] not in cluster_ids),
@@ -583,24 +557,10 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
                      blocked=tuple(blocked), passages=tuple(passages))
 
 
-def _stem_crosses_wall(fruit: np.ndarray, root: np.ndarray, z_from: float, z_to: float,
-                       volume: SweptVolume) -> bool:
-    """Whether the stem from ``fruit (3,)`` to ``root (3,)`` crosses the column's wall between the
-    altitudes ``z_from`` and ``z_to``: inside at one end and outside at the other, or outside at both
-    but inside between them."""
-    rise = float(root[2] - fruit[2])
-    if rise <= 0 or z_to <= z_from:
-        return False
-    ends = [fruit + min(1.0, max(0.0, (z - float(fruit[2])) / rise)) * (root - fruit) for z in (z_from, z_to)]
-    inside = volume.horizontal_distance(np.array(ends)) < volume.radius
-    if inside[0] != inside[1]:
-        return True
-    return not inside[0] and bool(volume.stem_intrudes(ends[0], ends[1] + [0.0, 0.0, 1e-9], 0.0))
-
-
 def _theta_0(position: np.ndarray, root: np.ndarray) -> float:
-    stem = root - position
-    return math.acos(max(-1.0, min(1.0, float(stem[2] / np.linalg.norm(stem)))))
+    """theta_0 = arccos(u_stem . k) of a fruit at ``position (3,)`` on a stem to ``root (3,)``."""
+    x, y, z = (root - position).tolist()
+    return math.acos(max(-1.0, min(1.0, z / math.sqrt(x * x + y * y + z * z))))
 
 
 def _levels(positions: np.ndarray, fruits: list[int], r_f: float) -> list[list[int]]:
@@ -621,32 +581,35 @@ _PASS_GRID = np.concatenate([[[0.0, 0.0]], (_RINGS[1:, None, None] * np.stack(
     [np.cos(_BEARINGS), np.sin(_BEARINGS)], axis=-1)[None]).reshape(-1, 2)])
 
 
-def _passage(scene: Scene, g_index: int, level: list[int], r_g: float, r_f: float, sip: SIPParams,
-             reachable: Callable[[np.ndarray], np.ndarray] | None) -> Passage | None:
+def _passage(scene: Scene, g_index: int, level: list[int], r_g: float, r_f: float, sip: SIPParams
+             ) -> Passage | None:
     """A gap through the ``level`` of fruits in the way, or None if there is none.
 
     The opening may rise wherever every fruit of the level's altitude band (centres from r_f below its
     lowest to r_f above its highest, in the way or not) stays ``sip.passage_margin`` clear of the rim
-    horizontally (its centre r_g_max + r_f_max + margin away: a fruit touching the rim rides up on it); of those places, the nearest to the target's axis that the arm reaches. It rises from
-    r_f below the band to r_f above it, but stays r_f + 3 mm under the target.
+    horizontally (its centre r_g_max + r_f_max + margin away: a fruit touching the rim rides up on it);
+    of those places, the nearest to the target's axis. It rises from r_f below the band to r_f above it,
+    but stays r_f + 3 mm under the target.
     """
     positions = scene.positions
     target = positions[g_index]
-    others = np.array([j for j in range(len(scene)) if j != g_index])
     low_z, high_z = positions[level, 2].min() - r_f, positions[level, 2].max() + r_f
-    band = others[(positions[others, 2] >= low_z - 1e-9) & (positions[others, 2] <= high_z + 1e-9)]
+    heights = positions[:, 2]
+    band = (heights >= low_z - 1e-9) & (heights <= high_z + 1e-9)
+    band[g_index] = False
     places = target[:2] + _PASS_GRID
-    gaps = np.linalg.norm(places[:, None, :] - positions[band][None, :, :2], axis=-1).min(axis=1)
-    fit = np.flatnonzero(gaps >= r_g + r_f + sip.passage_margin)
+    offsets = places[:, None, :] - positions[band][None, :, :2]
+    squared = np.einsum('pmk,pmk->pm', offsets, offsets).min(axis=1)
+    clear = r_g + r_f + sip.passage_margin
+    fit = np.flatnonzero(squared >= clear * abs(clear))
     if not len(fit):
         return None
     high_z = min(high_z, target[2] - r_f - 0.003)
-    low = np.column_stack([places[fit], np.full(len(fit), low_z)])
-    high = np.column_stack([places[fit], np.full(len(fit), high_z)])
-    if reachable is not None:
-        ok = np.asarray(reachable(np.concatenate([low, high])), dtype=bool).reshape(2, -1).all(axis=0)
-        if not ok.any():
-            return None
-        low, high = low[ok], high[ok]
-    # _PASS_GRID runs outwards: the first place that fits is the nearest to the axis.
+    if high_z < low_z + r_f:
+        return None             # a level at the target's own: no room to rise through it under the target
+    # _PASS_GRID runs outwards: the first place that fits is the nearest to the axis. Whether the arm
+    # reaches it the planner checks with every other via-point, in its one inverse-kinematics call, and
+    # pushes instead where it does not (IProMPPlanner.plan): asking here too would double SIP's time.
+    place = places[fit[0]]
+    low, high = np.array([[place[0], place[1], low_z]]), np.array([[place[0], place[1], high_z]])
     return Passage(tuple(scene.ids[i] for i in level), low[0], high[0])

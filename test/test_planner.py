@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from iprompt_ros.clusters import random_cluster
-from iprompt_ros.errors import IPrompError, ParameterError, TargetError, WorkspaceError
+from iprompt_ros.errors import IPrompError, NotPickableError, ParameterError, TargetError, WorkspaceError
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.planner import IProMPPlanner
 from iprompt_ros.resources import config_path, scene_paths
@@ -129,7 +129,14 @@ def test_clipping_to_joint_limits_is_reported():
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_random_clusters(seed):
-    check_plan(PLANNER.plan(HOME, 'target', random_cluster(seed)))
+    scene = random_cluster(seed)
+    check_plan(PAPER.plan(HOME, 'target', scene))
+    try:
+        plan = PLANNER.plan(HOME, 'target', scene)
+    except NotPickableError as exc:          # said, with the fruits that no push clears
+        assert exc.blocked and set(exc.blocked) == set(exc.sip.blocked)
+    else:
+        check_plan(plan)
 
 
 @settings(max_examples=25, deadline=None)

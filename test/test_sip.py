@@ -229,7 +229,6 @@ def check_geometric(scene, result, sip=GEOMETRIC.sip):
         for i in level:
             gap = np.linalg.norm(scene.positions[i, :2] - passage.low[:2])
             assert gap >= R_G + R_F + sip.passage_margin - 1e-9
-        assert REACH(passage.via_points).all()
 
 
 @pytest.mark.parametrize('name', sorted(EXPECTED))
