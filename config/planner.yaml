@@ -57,3 +57,8 @@
       max_swing: 0.8                  # geometric: largest swing of a pushed stem (rad)
       passages: true                  # geometric: rise through a gap between fruits rather than push
       lift_height: 0.0                # geometric: rise past a released fruit's top before moving on
+    timing:
+      mode: optimal                   # time-optimal under the joint limits (uniform: the paper's scaling)
+      push_speed_max: 0.3             # gripper speed cap from p_bs to the target (m/s), chosen on tuning
+      target_speed_max: 0.1           # gripper speed cap on reaching the target (m/s, 0: at rest)
+      junction_refinement: 8          # timing grid steps per sample interval just before p_bs

@@ -139,6 +139,17 @@ class ScaraKinematics:
         jac[:, 2, 0] = 1.0
         return jac
 
+    def cartesian_speed(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """|J(q) qd|, the gripper's speed at joints ``q (n, 3)`` moving at ``qd (n, 3)``, shape (n,).
+
+        The two links' velocities are l1 theta_1' and L2 (theta_1' + theta_2'), theta_2 apart, so no
+        Jacobian is built: the timing evaluates this on every plan.
+        """
+        q, qd = _points('q', q), _points('qd', qd)
+        w1, w12 = qd[:, 1], qd[:, 1] + qd[:, 2]
+        planar = (self.l1 * w1) ** 2 + (self.l2 * w12) ** 2 + 2.0 * self.l1 * self.l2 * w1 * w12 * np.cos(q[:, 2])
+        return np.sqrt(np.maximum(planar, 0.0) + qd[:, 0] ** 2)
+
 
 @dataclass(frozen=True)
 class TimedJointPath:

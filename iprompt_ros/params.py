@@ -179,8 +179,30 @@ class SIPParams:
         _check('sip', self)
 
 
+@dataclass(frozen=True)
+class TimingParams:
+    """How the planned joint path is timed (docs/reading.md, "Timing")."""
+
+    mode: str = _p('optimal: as fast as the joint limits and the speed caps allow (TOPP-RA on the '
+                   'path); uniform: the paper\'s per-phase stretch of the nominal timing',
+                   choices=('optimal', 'uniform'))
+    push_speed_max: float = _p('optimal: largest gripper speed from p_bs to the target, through the '
+                               'pushes (m/s)', 0.01, 10.0)
+    target_speed_max: float = _p('optimal: largest gripper speed on reaching the target (m/s, 0: at rest)',
+                                 0.0, 10.0)
+    junction_refinement: int = _p('optimal: grid steps of the timing in each of the last two sample '
+                                  'intervals before p_bs, where MP1 meets MP2 at an angle', 1, 64)
+
+    def __post_init__(self) -> None:
+        value = self.junction_refinement
+        if isinstance(value, bool) or not float(value).is_integer():
+            raise ParameterError(f'timing.junction_refinement must be an integer, got {value!r}')
+        object.__setattr__(self, 'junction_refinement', int(value))
+        _check('timing', self)
+
+
 GROUPS: dict[str, type] = {'arm': ArmParams, 'gripper': GripperParams, 'promp': ProMPParams,
-                           'demos': DemoParams, 'sip': SIPParams}
+                           'demos': DemoParams, 'sip': SIPParams, 'timing': TimingParams}
 
 
 @dataclass(frozen=True)
@@ -192,6 +214,7 @@ class PlannerParams:
     promp: ProMPParams
     demos: DemoParams
     sip: SIPParams
+    timing: TimingParams
     frame_id: str = 'arm_base'
 
     @classmethod

@@ -10,7 +10,9 @@ One plan, from ``start`` g_{t-1} to the ripe target g_t = p_ts:
    the order the rising funnel meets them) and the point just below the target, spread evenly over
    (t1, T), and the target (time T) (Eqs. (6)-(7), all points in one update; see ``mp2_interior``).
 5. The mean path goes through the SCARA inverse kinematics, is clipped to the joint limits (the plan
-   says where) and slowed uniformly until the joint velocity and acceleration limits hold.
+   says where) and timed: as fast as the joint velocity and acceleration limits and the gripper's speed
+   caps allow (``timing.mode: optimal``, :mod:`iprompt_ros.timing`), or, as in the paper, slowed
+   uniformly per phase until the joint limits hold (``timing.mode: uniform``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from iprompt_ros.params import PlannerParams
 from iprompt_ros.promp import Conditioning, ProMP
 from iprompt_ros.scene import Scene
 from iprompt_ros.sip import Passage, Push, SIPResult, plan_pushes
+from iprompt_ros.timing import PathTiming, TimingLimits
 
 
 @dataclass(frozen=True)
@@ -56,11 +59,14 @@ class Plan:
     joint_names : tuple of str
     joint_positions, joint_velocities, joint_accelerations : array, shape (n, 3)
     time_scales : tuple of float
-        Factors by which MP1's and MP2's nominal timing were stretched to respect the joint limits.
+        Factors by which MP1's and MP2's nominal timing were stretched (uniform timing: to respect the
+        joint limits; optimal timing: timed over nominal duration of each phase).
     clipped_samples : int
         Samples whose joints were clipped to the position limits (0: nothing was clipped).
     plan_time_s : float
         Wall time spent in ``plan``.
+    timing : str
+        ``optimal`` or ``uniform`` (``timing.mode``).
     """
 
     target_id: str
@@ -83,6 +89,7 @@ class Plan:
     time_scales: tuple[float, ...]
     clipped_samples: int
     plan_time_s: float = field(default=0.0)
+    timing: str = field(default='uniform')
 
     @property
     def clipped(self) -> bool:
@@ -109,6 +116,7 @@ class Plan:
             'joint_names': list(self.joint_names),
             'joint_positions': self.joint_positions.tolist(),
             'time_scales': list(self.time_scales),
+            'timing': self.timing,
             'clipped_samples': self.clipped_samples,
             'plan_time_s': self.plan_time_s,
         }
@@ -256,6 +264,10 @@ class IProMPPlanner:
         self._layouts: dict[int, _Layout] = {}
         self._mp1_step: _Step | None = None
         self._mp2_steps: dict[tuple, _Step] = {}
+        self._timings: dict[int, PathTiming] = {}       # per layout (id), for timing.mode optimal
+        tp = self.params.timing
+        self._timing_limits = TimingLimits(self.kinematics.velocity_max, self.kinematics.acceleration_max,
+                                           tp.push_speed_max, tp.target_speed_max)
 
     def _mp1_template(self) -> ProMP:
         pp = self.params.promp
@@ -370,8 +382,16 @@ class IProMPPlanner:
         if clipped[:len(checks)].any():
             kin.check_reachable(checks, names)   # raises unless they were within rounding of a limit
         joints, clipped = joints[len(checks):], clipped[len(checks):]
-        timed = time_scale(layout.nominal_times, joints, kin.velocity_max, kin.acceleration_max,
-                           differences=layout.differences)
+        if params.timing.mode == 'optimal':
+            path_timing = self._timings.get(id(layout))
+            if path_timing is None:
+                path_timing = PathTiming.for_plan(layout.nominal_times, int(layout.differences.starts[1]),
+                                                  params.timing.junction_refinement)
+                self._timings[id(layout)] = path_timing
+            timed = path_timing.time(joints, self._timing_limits, kin)
+        else:
+            timed = time_scale(layout.nominal_times, joints, kin.velocity_max, kin.acceleration_max,
+                               differences=layout.differences)
 
         via_points = np.concatenate([start[None], mp2_points])
         return Plan(target_id=target_id, start=start, target=target.copy(), approach_point=approach,
@@ -382,7 +402,8 @@ class IProMPPlanner:
                     pushes=sip.pushes, sip=sip, joint_names=params.arm.joint_names,
                     joint_positions=timed.positions, joint_velocities=timed.velocities,
                     joint_accelerations=timed.accelerations, time_scales=timed.scales,
-                    clipped_samples=int(np.count_nonzero(clipped)), plan_time_s=time.perf_counter() - began)
+                    clipped_samples=int(np.count_nonzero(clipped)), plan_time_s=time.perf_counter() - began,
+                    timing=params.timing.mode)
 
     def _conditionings(self, mp1: ProMP, mp2: ProMP, layout: '_Layout', mp2_variances: tuple
                        ) -> tuple['_Step', '_Step']:

@@ -1,0 +1,251 @@
+"""Time-optimal timing of a planned joint path under joint velocity and acceleration limits.
+
+The planner's joint path ``q_k`` at nominal times ``s_k`` is a geometric path ``q(s)``: the not-a-knot
+cubic spline through the samples (the path ``toppra.SplineInterpolator`` makes of them). Timing it is
+choosing the path speed ``s'(t)`` (Sect. IV-B of the paper scales it uniformly per phase, see
+:func:`iprompt_ros.kinematics.time_scale`). With ``x = s'^2`` and ``u = s''`` the joint velocity and
+acceleration are
+
+    q'(t) = q_s(s) s',    q''(t) = q_ss(s) x + q_s(s) u,
+
+so the joint limits are linear in ``(x, u)`` at each point of the path, and ``dx/ds = 2 u``. On a grid
+``s_0 < ... < s_m`` with ``u_i`` constant over ``[s_i, s_i+1]`` (``x_i+1 = x_i + 2 u_i ds_i``) this is
+TOPP-RA's problem (Pham and Pham, "A new approach to time-optimal path parameterization based on
+reachability analysis", IEEE T-RO 2018), with the acceleration limits enforced at both ends of each grid
+interval (its "interpolation" discretisation, ``toppra``'s default), and solved exactly as it does:
+
+1. backward: ``K_i``, the largest ``x_i`` from which ``x_m <= x_end`` can still be reached;
+2. forward: from ``x_0`` (rest), each step takes the largest ``u_i`` that keeps ``x_i+1 <= K_i+1``.
+
+For joint limits each step's feasible set is simple enough for both passes to be closed-form: for fixed
+``x`` the acceleration rows bound ``u`` to ``[max_k(c_k x - w_k), min_k(c_k x + w_k)]``, so ``K_i`` is
+the minimum of a few affine functions of ``K_i+1`` and ``x_i+1`` that of ``x_i`` (see
+:class:`PathTiming`). Everything that does not depend on the previous step is computed with numpy for
+the whole path at once; the two passes are plain loops over floats (~100 steps each).
+
+Beyond the joint limits the gripper's Cartesian speed may be capped from a sample on (the pushing
+segment, MP2 from p_bs to the target: ``timing.push_speed_max``) and at the last sample (the target:
+``timing.target_speed_max``, 0 arrives at rest): both are bounds on ``x`` alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from iprompt_ros.errors import ShapeError
+from iprompt_ros.kinematics import ScaraKinematics, TimedJointPath
+
+#: |q_s| below this counts as zero in the acceleration rows (rad or m per nominal second).
+_TINY = 1e-12
+#: Upper bound of x = s'^2: a path that does not move at all is still timed with increasing times.
+_X_MAX = 1e12
+
+
+@dataclass(frozen=True)
+class TimingLimits:
+    """What an optimal timing must respect.
+
+    Attributes
+    ----------
+    velocity_max, acceleration_max : array, shape (3,)
+        Joint limits (m/s, rad/s and m/s^2, rad/s^2).
+    push_speed_max : float
+        Largest Cartesian gripper speed from sample ``push_start`` of the path on (m/s; inf: none).
+    target_speed_max : float
+        Largest Cartesian gripper speed at the last sample (m/s; 0: at rest; inf: none).
+    """
+
+    velocity_max: np.ndarray
+    acceleration_max: np.ndarray
+    push_speed_max: float = np.inf
+    target_speed_max: float = np.inf
+
+
+def _refined(times: np.ndarray, refine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Grid with ``refine[k]`` equal steps in the interval from sample k to k+1; where the samples are."""
+    refine = np.asarray(refine, dtype=int)
+    counts = np.concatenate([[0], np.cumsum(refine)])
+    grid = np.concatenate([times[k] + (times[k + 1] - times[k]) * np.arange(r) / r
+                           for k, r in enumerate(refine)] + [times[-1:]])
+    return grid, counts
+
+
+class PathTiming:
+    """Optimal timing of joint paths sampled at one set of nominal times, built once per set.
+
+    Parameters
+    ----------
+    times : array, shape (n,)
+        Nominal, strictly increasing sample times: the path parameter s of every sample.
+    push_start : int, optional
+        First sample of the pushing segment (``push_speed_max`` applies from there on); default n: none.
+    refine : int or array of int, shape (n - 1,)
+        TOPP grid steps per sample interval (1: the grid is the samples); 1 from ``push_start`` on.
+    """
+
+    def __init__(self, times: np.ndarray, push_start: int | None = None,
+                 refine: int | np.ndarray = 1) -> None:
+        times = np.asarray(times, dtype=float)
+        n = len(times)
+        if times.ndim != 1 or n < 3:
+            raise ShapeError(f'times must have shape (n,), n >= 3, got {times.shape}')
+        if not np.diff(times).min() > 0:
+            raise ShapeError('times must be strictly increasing')
+        push_start = n if push_start is None else int(push_start)
+        if not 0 <= push_start <= n:
+            raise ShapeError(f'push_start must lie in 0..{n}, got {push_start}')
+        refine = np.array(np.broadcast_to(np.asarray(refine, dtype=int), (n - 1,)))
+        if refine.min() < 1 or refine[push_start:].max(initial=1) != 1:
+            raise ShapeError('refine must be >= 1, and 1 from push_start on')
+        self.times, self.n, self.push_start = times, n, push_start
+        grid, counts = _refined(times, refine)
+        m = len(grid)
+        self.grid, self.m = grid, m
+        self.sample_index = counts                          # grid index of each sample
+        self.grid_push_start = int(counts[push_start]) if push_start < n else m
+        # The spline is linear in the samples: its derivatives on the grid are one matrix, (n, 2m).
+        # Arrays are laid out joints (or lines) first and grid points last: reductions over a few
+        # leading rows are fast in numpy, over a few trailing columns they are not.
+        spline = CubicSpline(times, np.eye(n), axis=0)
+        self._operator = np.ascontiguousarray(np.concatenate([spline(grid, 1), spline(grid, 2)]).T)
+        self._operator.setflags(write=False)
+        self.steps = np.diff(grid)
+        self._two_steps = 2.0 * self.steps
+        self._inverse_sample_steps = 1.0 / np.diff(times)
+        # The sample interval each grid point lies in, and at a sample also the one before it: the
+        # controller's interpolation between two samples averages their chord.
+        interval = np.repeat(np.arange(n - 1), refine)
+        self._chord_right = np.append(interval, n - 2)
+        left = self._chord_right.copy()
+        left[counts[1:-1]] -= 1
+        self._chord_left = left
+
+    @classmethod
+    def for_plan(cls, times: np.ndarray, push_start: int, junction_refinement: int) -> 'PathTiming':
+        """The timing of a planned path: MP1's samples, then MP2's from p_bs (sample ``push_start``) on.
+
+        MP1 and MP2 meet at p_bs in position only, so the path turns there, and the spline through the
+        samples bends sharply in MP1's last two intervals, which are about 6 times longer than MP2's: the
+        timing grid takes ``junction_refinement`` steps in each (1.03x -> 1.09x the duration toppra
+        finds on a fine grid with 1 on two bundled scenes; see bench/cycle_bench.py).
+        """
+        refine = np.ones(len(times) - 1, dtype=int)
+        refine[max(push_start - 2, 0):push_start] = junction_refinement
+        return cls(times, push_start, refine)
+
+    def time(self, q: np.ndarray, limits: TimingLimits,
+             kinematics: ScaraKinematics | None = None) -> TimedJointPath:
+        """Time the joint path ``q (n, 3)`` as fast as ``limits`` allow, from rest.
+
+        ``kinematics`` gives the gripper's Cartesian speed for the speed caps (needed when either is
+        finite). Returns the samples' times, positions (``q`` itself), velocities and accelerations;
+        ``scales`` holds the timed over nominal duration of the parts before and from ``push_start``.
+        """
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.n, 3):
+            raise ShapeError(f'q must have shape ({self.n}, 3), got {q.shape}')
+        if not np.all(np.isfinite(q)):
+            raise ShapeError('q must be finite')
+        # Rows that never bind divide by zero or make infinities on purpose: one errstate for all.
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+            return self._time(q, limits, kinematics)
+
+    def _time(self, q: np.ndarray, limits: TimingLimits, kinematics: ScaraKinematics | None
+              ) -> TimedJointPath:
+        m = self.m
+        vmax = np.asarray(limits.velocity_max, dtype=float)
+        amax = np.asarray(limits.acceleration_max, dtype=float)
+        derivatives = q.T @ self._operator
+        d1, d2 = derivatives[:, :m], derivatives[:, m:]    # q_s and q_ss on the grid, (3, m) each
+
+        # Caps on x: joint speeds at the grid points and along the chords of their sample intervals,
+        # then the Cartesian caps. ``need`` is the largest speed over its limit per unit s'.
+        chord = np.abs(np.diff(q.T, axis=1)) * self._inverse_sample_steps
+        speed = np.maximum(np.abs(d1), np.maximum(chord[:, self._chord_left], chord[:, self._chord_right]))
+        need = (speed / vmax[:, None]).max(axis=0)
+        push_from = self.grid_push_start
+        if np.isfinite(limits.push_speed_max) and push_from < m:
+            cart = _cartesian(kinematics, q[self.push_start:], d1[:, push_from:].T)
+            need[push_from:] = np.maximum(need[push_from:], cart / limits.push_speed_max)
+        if np.isfinite(limits.target_speed_max):            # 0: arrive at rest
+            cart = _cartesian(kinematics, q[-1:], d1[:, -1:].T)[0]
+            need[-1] = max(need[-1], cart / limits.target_speed_max if limits.target_speed_max > 0 else np.inf)
+        x_cap = np.minimum(1.0 / (need * need), _X_MAX)
+
+        # Acceleration rows of step i (interval i to i+1): a x_i + b u_i within +-A at both ends, (6, m-1).
+        two_ds = self._two_steps
+        a = np.concatenate([d2[:, :-1], d2[:, 1:]])
+        b = np.concatenate([d1[:, :-1], d1[:, 1:] + two_ds * d2[:, 1:]])
+        b += np.copysign(_TINY, b)                          # never 0: a row with q_s = 0 bounds x alone
+        w = np.concatenate([amax, amax])[:, None] / np.abs(b)    # u within c x -+ w
+        c = -a / b
+        # x where the rows still admit a u: (c_k - c_l) x <= w_k + w_l for every pair.
+        left, right = _PAIRS
+        x_acc = ((w[left] + w[right]) / np.abs(c[left] - c[right])).min(axis=0)
+        # x_i+1 = x_i + 2 ds u_i; with u_i at its largest, x_i+1 = min_k(p_k x_i + e_k).
+        p = 1.0 + two_ds * c
+        e = two_ds * w
+        # x_i + 2 ds u_i >= 0 must stay possible: p_k x_i + e_k >= 0 where p_k < 0.
+        x_stop = np.where(p < 0.0, e / -p, np.inf).min(axis=0)
+        # Backward: x_i + 2 ds min u(x_i) <= K_i+1, i.e. x_i <= (K_i+1 + e_k) / p_k where p_k > 0.
+        positive = p > 0.0
+        r = np.where(positive, 1.0 / p, 0.0)
+        f = np.where(positive, e / p, _BIG)
+        step_cap = np.minimum(np.minimum(x_cap[:-1], x_acc), x_stop)
+
+        # Backward pass: K_i = min(cap_i, min_k(r_k K_i+1 + f_k)); forward from rest:
+        # x_i+1 = min(K_i+1, min_k(p_k x_i + e_k)). Sequential, so loops over floats.
+        controllable = _backward(float(x_cap[-1]), np.concatenate([step_cap[None], r, f]).T.tolist())
+        x = np.array(_forward(np.concatenate([np.array(controllable)[None, 1:], p, e]).T.tolist()))
+        np.maximum(x, 0.0, out=x)
+        u = np.diff(x) / two_ds
+
+        path_speed = np.sqrt(x)
+        dt = two_ds / (path_speed[:-1] + path_speed[1:])
+        k = self.sample_index
+        times = np.concatenate([[0.0], np.cumsum(dt)])[k]
+        u_samples = np.append(u, u[-1])[k]                  # the last sample: the last interval's
+        d1k, d2k = d1[:, k], d2[:, k]
+        velocities = (d1k * path_speed[k]).T
+        accelerations = (d2k * x[k] + d1k * u_samples).T
+        split = min(self.push_start, self.n - 1)
+        scales = tuple(float((times[hi] - times[lo]) / (self.times[hi] - self.times[lo]))
+                       for lo, hi in ((0, split), (split, self.n - 1)) if hi > lo)
+        return TimedJointPath(times=times, positions=q, velocities=velocities, accelerations=accelerations,
+                              scales=scales)
+
+
+_PAIRS = np.triu_indices(6, 1)     # pairs of the six acceleration rows of a step
+_BIG = 1e300                       # the offset of a line that never binds
+
+
+def _cartesian(kinematics: ScaraKinematics | None, q: np.ndarray, q_s: np.ndarray) -> np.ndarray:
+    if kinematics is None:
+        raise ValueError('Cartesian speed caps need the kinematics')
+    return kinematics.cartesian_speed(q, q_s)
+
+
+def _backward(end: float, rows: list[list[float]]) -> list[float]:
+    """K_i = min(cap_i, min_k(r_k K_i+1 + f_k)) from the last step back, ``rows`` [cap, r (6), f (6)] per
+    step; K at every grid point. TOPP-RA's backward pass for this problem."""
+    k = end
+    out = [k]
+    for c, r0, r1, r2, r3, r4, r5, f0, f1, f2, f3, f4, f5 in reversed(rows):
+        k = min(c, k * r0 + f0, k * r1 + f1, k * r2 + f2, k * r3 + f3, k * r4 + f4, k * r5 + f5)
+        out.append(k)
+    out.reverse()
+    return out
+
+
+def _forward(rows: list[list[float]]) -> list[float]:
+    """x_i+1 = min(K_i+1, min_k(p_k x_i + e_k)) from rest, ``rows`` [K_i+1, p (6), e (6)] per step; x at
+    every grid point. TOPP-RA's forward pass: the largest u_i that keeps x_i+1 controllable."""
+    x = 0.0
+    out = [x]
+    for bound, p0, p1, p2, p3, p4, p5, e0, e1, e2, e3, e4, e5 in rows:
+        x = min(bound, x * p0 + e0, x * p1 + e1, x * p2 + e2, x * p3 + e3, x * p4 + e4, x * p5 + e5)
+        out.append(x)
+    return out
