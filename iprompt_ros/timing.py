@@ -168,10 +168,10 @@ class PathTiming:
         need = (speed / vmax[:, None]).max(axis=0)
         push_from = self.grid_push_start
         if np.isfinite(limits.push_speed_max) and push_from < m:
-            cart = _cartesian(kinematics, q[self.push_start:], d1[:, push_from:].T)
+            cart = _cartesian(kinematics, q[self.push_start:, 2], d1[:, push_from:])
             need[push_from:] = np.maximum(need[push_from:], cart / limits.push_speed_max)
         if np.isfinite(limits.target_speed_max):            # 0: arrive at rest
-            cart = _cartesian(kinematics, q[-1:], d1[:, -1:].T)[0]
+            cart = float(_cartesian(kinematics, q[-1:, 2], d1[:, -1:])[0])
             need[-1] = max(need[-1], cart / limits.target_speed_max if limits.target_speed_max > 0 else np.inf)
         x_cap = np.minimum(1.0 / (need * need), _X_MAX)
 
@@ -197,9 +197,16 @@ class PathTiming:
         step_cap = np.minimum(np.minimum(x_cap[:-1], x_acc), x_stop)
 
         # Backward pass: K_i = min(cap_i, min_k(r_k K_i+1 + f_k)); forward from rest:
-        # x_i+1 = min(K_i+1, min_k(p_k x_i + e_k)). Sequential, so loops over floats.
-        controllable = _backward(float(x_cap[-1]), np.concatenate([step_cap[None], r, f]).T.tolist())
-        x = np.array(_forward(np.concatenate([np.array(controllable)[None, 1:], p, e]).T.tolist()))
+        # x_i+1 = min(K_i+1, min_k(p_k x_i + e_k)). Sequential, so loops over floats; but where the
+        # next point is free (K_i+1 = cap_i+1) and the cap binds, K_i = cap_i, and where the forward pass
+        # rides on K and can stay on it, x_i+1 = K_i+1: the loops visit only the steps in between.
+        end = float(x_cap[-1])
+        upper = np.append(step_cap[1:], end)
+        braking = np.flatnonzero((r * upper + f).min(axis=0) < step_cap)[::-1].tolist()
+        controllable = _backward(end, step_cap.tolist(), np.concatenate([r, f]).T.tolist(), braking)
+        k_array = np.array(controllable)
+        leaving = np.flatnonzero((p * k_array[:-1] + e).min(axis=0) < k_array[1:]).tolist()
+        x = np.array(_forward(controllable, np.concatenate([p, e]).T.tolist(), leaving))
         np.maximum(x, 0.0, out=x)
         u = np.diff(x) / two_ds
 
@@ -222,30 +229,66 @@ _PAIRS = np.triu_indices(6, 1)     # pairs of the six acceleration rows of a ste
 _BIG = 1e300                       # the offset of a line that never binds
 
 
-def _cartesian(kinematics: ScaraKinematics | None, q: np.ndarray, q_s: np.ndarray) -> np.ndarray:
+def _cartesian(kinematics: ScaraKinematics | None, elbow: np.ndarray, q_s: np.ndarray) -> np.ndarray:
+    """The gripper's speed per unit s' at elbow angles ``elbow (k,)`` with joint tangents ``q_s (3, k)``:
+    :meth:`ScaraKinematics.cartesian_speed`'s formula on this module's (joints, points) layout."""
     if kinematics is None:
         raise ValueError('Cartesian speed caps need the kinematics')
-    return kinematics.cartesian_speed(q, q_s)
+    l1, l2 = kinematics.l1, kinematics.l2
+    w1 = q_s[1]
+    w12 = w1 + q_s[2]
+    return np.sqrt(np.maximum((l1 * w1) ** 2 + (l2 * w12) ** 2 + (2.0 * l1 * l2) * w1 * w12 * np.cos(elbow), 0.0)
+                   + q_s[0] ** 2)
 
 
-def _backward(end: float, rows: list[list[float]]) -> list[float]:
-    """K_i = min(cap_i, min_k(r_k K_i+1 + f_k)) from the last step back, ``rows`` [cap, r (6), f (6)] per
-    step; K at every grid point. TOPP-RA's backward pass for this problem."""
-    k = end
-    out = [k]
-    for c, r0, r1, r2, r3, r4, r5, f0, f1, f2, f3, f4, f5 in reversed(rows):
-        k = min(c, k * r0 + f0, k * r1 + f1, k * r2 + f2, k * r3 + f3, k * r4 + f4, k * r5 + f5)
-        out.append(k)
-    out.reverse()
-    return out
+def _backward(end: float, cap: list[float], rows: list[list[float]], braking: list[int]) -> list[float]:
+    """K_i = min(cap_i, min_k(r_k K_i+1 + f_k)) from the last step back, ``rows`` [r (6), f (6)] per step:
+    TOPP-RA's backward pass for this problem; K at every grid point.
+
+    ``braking`` (descending) holds the steps where K_i < cap_i if K_i+1 = cap_i+1: only from those on
+    does the pass need to step back, until K meets its cap again.
+    """
+    controllable = [*cap, end]
+    done = len(cap)                      # steps from here on are final
+    for i in braking:
+        if i >= done:
+            continue
+        k = controllable[i + 1]
+        while i >= 0:
+            r0, r1, r2, r3, r4, r5, f0, f1, f2, f3, f4, f5 = rows[i]
+            c = cap[i]
+            k = min(c, k * r0 + f0, k * r1 + f1, k * r2 + f2, k * r3 + f3, k * r4 + f4, k * r5 + f5)
+            controllable[i] = k
+            if k >= c:
+                break
+            i -= 1
+        done = i
+    return controllable
 
 
-def _forward(rows: list[list[float]]) -> list[float]:
-    """x_i+1 = min(K_i+1, min_k(p_k x_i + e_k)) from rest, ``rows`` [K_i+1, p (6), e (6)] per step; x at
-    every grid point. TOPP-RA's forward pass: the largest u_i that keeps x_i+1 controllable."""
-    x = 0.0
-    out = [x]
-    for bound, p0, p1, p2, p3, p4, p5, e0, e1, e2, e3, e4, e5 in rows:
-        x = min(bound, x * p0 + e0, x * p1 + e1, x * p2 + e2, x * p3 + e3, x * p4 + e4, x * p5 + e5)
-        out.append(x)
-    return out
+def _forward(controllable: list[float], rows: list[list[float]], leaving: list[int]) -> list[float]:
+    """x_i+1 = min(K_i+1, min_k(p_k x_i + e_k)) from rest, ``rows`` [p (6), e (6)] per step: TOPP-RA's
+    forward pass, the largest u_i that keeps x_i+1 controllable; x at every grid point.
+
+    From x_i = K_i the pass stays on K unless step i is in ``leaving`` (ascending): the pass steps only
+    from rest and from those until it meets K again.
+    """
+    x = list(controllable)
+    x[0] = 0.0
+    last = len(rows)
+    done = 0                             # steps before this are final
+    for start in (0, *leaving):
+        if start < done:
+            continue
+        i, value = start, x[start]
+        while i < last:
+            p0, p1, p2, p3, p4, p5, e0, e1, e2, e3, e4, e5 = rows[i]
+            bound = controllable[i + 1]
+            value = min(bound, value * p0 + e0, value * p1 + e1, value * p2 + e2, value * p3 + e3,
+                        value * p4 + e4, value * p5 + e5)
+            i += 1
+            x[i] = value
+            if value >= bound:
+                break
+        done = i
+    return x
