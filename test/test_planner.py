@@ -13,6 +13,7 @@ from iprompt_ros.scene import Scene
 
 PLANNER = IProMPPlanner()
 HOME = PLANNER.params.arm.home_position
+PLANNERS = {'optimal': PLANNER, 'uniform': IProMPPlanner(PLANNER.params.replace(**{'timing.mode': 'uniform'}))}
 
 
 def scene(name):
@@ -45,10 +46,13 @@ def check_plan(plan, planner=PLANNER):
     np.testing.assert_allclose(plan.approach_point, plan.target - [0, 0, planner.params.promp.approach_offset])
 
 
+@pytest.mark.parametrize('mode', PLANNERS)
 @pytest.mark.parametrize('path', scene_paths(), ids=lambda p: p.stem)
-def test_every_bundled_scene(path):
-    for plan in PLANNER.plan_all(Scene.from_yaml(path)):
-        check_plan(plan)
+def test_every_bundled_scene(path, mode):
+    planner = PLANNERS[mode]
+    for plan in planner.plan_all(Scene.from_yaml(path)):
+        assert plan.timing == mode
+        check_plan(plan, planner)
 
 
 def test_fig7b_plan_content():
@@ -115,9 +119,9 @@ def test_clipping_to_joint_limits_is_reported():
 
 
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1))
-def test_random_clusters(seed):
-    check_plan(PLANNER.plan(HOME, 'target', random_cluster(seed)))
+@given(seed=st.integers(0, 2**31 - 1), mode=st.sampled_from(sorted(PLANNERS)))
+def test_random_clusters(seed, mode):
+    check_plan(PLANNERS[mode].plan(HOME, 'target', random_cluster(seed)), PLANNERS[mode])
 
 
 @settings(max_examples=25, deadline=None)
