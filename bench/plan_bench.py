@@ -5,7 +5,7 @@ What it measures (all wall times from ``time.perf_counter`` around single calls,
 with the garbage collector paused during each timing loop):
 
 1. ``IProMPPlanner.plan`` on the Fig. 7b scene (the paper's timing scene, Sect. V), beside the paper's
-   0.19 s mean / 0.0022 s std.
+   0.19 s mean / 0.0022 s std, with the time-optimal timing and the uniform one interleaved.
 2. The conditioning step alone, ours (``ProMP.condition`` with all via-points in one update, then the
    mean path) against dfki-ric ``movement_primitives`` 0.9.1 (one ``condition_position`` per via-point,
    chained, then ``mean_trajectory``), on the same via-points, the same number of weights per dimension,
@@ -260,16 +260,27 @@ def section_plan(s: Setup, n: int, warmup: int) -> np.ndarray:
     print(f'scene {s.scene.name!r}: {len(s.scene)} fruits; pushes: {[p.fruit_id for p in plan.pushes]}; '
           f'{len(plan.via_points)} via-points ({", ".join(plan.via_kinds)}); {len(plan.times)} samples; '
           f'max via error {1e3 * plan.via_errors.max():.3f} mm')
-    ms = time_calls({'plan': lambda: s.planner.plan(s.start, TARGET_ID, s.scene)}, n, warmup)['plan']
+    # The default timing (config/planner.yaml: optimal) beside the paper's uniform scaling, interleaved.
+    other = 'uniform' if s.planner.params.timing.mode != 'uniform' else 'optimal'
+    other_planner = IProMPPlanner(s.planner.params.replace(**{'timing.mode': other}))
+    both = time_calls({'plan': lambda: s.planner.plan(s.start, TARGET_ID, s.scene),
+                       other: lambda: other_planner.plan(s.start, TARGET_ID, s.scene)}, n, warmup)
+    ms = both['plan']
     st = stats(ms)
     speedup = PAPER_MEAN_MS / st['mean']
-    print(f'ours  ({n} calls): {fmt_stats(ms)}')
+    print(f'ours, timing {s.planner.params.timing.mode} ({n} calls): {fmt_stats(ms)}')
+    print(f'ours, timing {other} ({n} calls): {fmt_stats(both[other])}')
     print(f'paper (Sect. V):  mean {PAPER_MEAN_MS:8.3f}  std {PAPER_STD_MS:7.3f} ms  '
           f'(other machine, ROS 1: context, not a same-run baseline)')
     print(f'speed-up vs paper mean: {speedup:.0f}x   (std ratio paper/ours {PAPER_STD_MS / st["std"]:.1f}x)')
+    p50 = {s.planner.params.timing.mode: st['p50'], other: stats(both[other])['p50']}
+    print(f'target: plan p50 <= 0.5 ms with the optimal timing: {p50["optimal"]:.3f} ms  '
+          f'{verdict(p50["optimal"] <= 0.5)}  (uniform {p50["uniform"]:.3f} ms, x{p50["optimal"] / p50["uniform"]:.2f})')
     SUMMARY.append(('1. plan, Fig. 7b: mean / std', f'{st["mean"]:.3f} / {st["std"]:.3f} ms',
                     f'paper {PAPER_MEAN_MS:.0f} / {PAPER_STD_MS} ms', f'{speedup:.0f}x faster'))
     SUMMARY.append(('1. plan, Fig. 7b: p50 / p99', f'{st["p50"]:.3f} / {st["p99"]:.3f} ms', '', ''))
+    SUMMARY.append(('1. plan p50, timing optimal / uniform', f'{p50["optimal"]:.3f} / {p50["uniform"]:.3f} ms',
+                    'target optimal <= 0.5 ms', verdict(p50['optimal'] <= 0.5)))
     return ms
 
 
