@@ -56,4 +56,9 @@
       clearance_margin: 0.005         # geometric: a pushed fruit clears the funnel's column by 5 mm
       max_swing: 0.8                  # geometric: largest swing of a pushed stem (rad)
       passages: true                  # geometric: rise through a gap between fruits rather than push
-      passage_margin: 0.0               # geometric: a passage keeps fruits this far clear of the rim
+      passage_margin: 0.0             # geometric: a passage keeps fruits this far clear of the rim
+    timing:
+      mode: optimal                   # time-optimal under the joint limits (uniform: the paper's scaling)
+      push_speed_max: 0.3             # gripper speed cap from p_bs to the target (m/s), chosen on tuning
+      target_speed_max: 0.1           # gripper speed cap on reaching the target (m/s, 0: at rest)
+      junction_refinement: 8          # timing grid steps per sample interval just before p_bs
