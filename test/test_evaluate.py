@@ -187,3 +187,45 @@ def test_pushes_are_named_by_scene_fruit_also_on_shared_stem_roots():
                pushed_position=pushed.tolist()),
         status('unripe_0', action='leave', reason='clear')])
     assert evaluate.pushed_fruits(report, scene, 'target') == ['n2:v1']
+
+
+# -- in process, on clusters nobody tuned for ------------------------------------------------------
+def test_in_process_on_held_out_clusters_pushing_beats_not_pushing(tmp_path):
+    # Held-out seeds (iprompt_ros.clusters.SPLITS): the parameters were chosen on the tuning split only.
+    # 24 clusters, four of each kind; the targets, with room for a small sample.
+    output = tmp_path / 'held_out'
+    code = evaluate.main(['--in-process', '--clusters', 'held_out:24', '--scenes', '', '--jobs', '2',
+                          '--modes', 'iprompt,no_push', '--output', str(output), '--no-progress'])
+    assert code == 0
+    rows = _rows(output / 'results.csv')
+    assert len(rows) == 24 * 2 and {r['kind'] for r in rows} == {'below', 'front', 'side', 'above', 'mixed',
+                                                                 'control'}
+    by = {(r['scene'], r['mode']): r for r in rows}
+    scenes = sorted({r['scene'] for r in rows})
+    occluded = [s for s in scenes if not s.startswith('control')]
+    clean = {m: [s for s in occluded if by[(s, m)]['clean'] == 'true'] for m in ('iprompt', 'no_push')}
+    assert len(clean['iprompt']) >= 0.85 * len(occluded), clean
+    assert all(by[(s, 'iprompt')]['clean'] == 'true' for s in scenes if s.startswith('control'))
+    failing = [s for s in occluded if s not in clean['no_push']]
+    assert failing and sum(s in clean['iprompt'] for s in failing) >= 0.75 * len(failing)
+    spoiled = [s for s in clean['no_push'] if s not in clean['iprompt']]
+    assert len(spoiled) <= 1, spoiled
+    table = (output / 'results.md').read_text()
+    assert '| all occluded | 20 |' in table and '| below | 4 |' in table
+
+
+def test_scenes_folder_in_process(tmp_path):
+    from iprompt_ros.clusters import cluster_set
+
+    folder = tmp_path / 'mine'
+    folder.mkdir()
+    for scene in cluster_set('held_out', 3, start=100):
+        evaluate.write_scene(scene, folder / f'{scene.name}.yaml')
+    output = tmp_path / 'out'
+    assert evaluate.main(['--in-process', '--scenes', str(folder), '--modes', 'iprompt', '--output', str(output),
+                          '--no-progress']) == 0
+    rows = _rows(output / 'results.csv')
+    assert [r['scene'] for r in rows] == sorted(p.stem for p in folder.glob('*.yaml'))
+    assert all(r['kind'] and r['plan_time_s'] for r in rows)
+    assert evaluate.main(['--in-process', '--scenes', str(tmp_path / 'empty'), '--output',
+                          str(tmp_path / 'o2')]) == 1
