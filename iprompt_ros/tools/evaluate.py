@@ -1075,7 +1075,8 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--in-process', action='store_true',
                         help='no ROS graph: the same physics and goal checks as harvester_sim_node, in '
                         '--jobs worker processes (default: over ROS, as the nodes run)')
-    parser.add_argument('--random', type=int, metavar='N', help='also N seeded random clusters (default 20)')
+    parser.add_argument('--random', type=int, metavar='N', help='also N seeded random clusters (default 20; 0 '
+                        'when --scenes or --clusters is given)')
     parser.add_argument('--seed', type=int, default=0, help='the random clusters use seeds S, S+1, ... (default 0)')
     parser.add_argument('--modes', default=','.join(MODES), help=f'comma-separated, of {",".join(MODES)} (default all)')
     parser.add_argument('--output', type=Path, help='results, bags, logs and scenes go here '
@@ -1087,10 +1088,11 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--timeout', type=float, help='wall seconds one pick may take (default 60; --quick 30)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     args = parser.parse_args(argv)
+    chosen = args.scenes is not None or args.clusters
     if args.scenes is None:
         args.scenes = ','.join(OCCLUDED) if args.quick else ','.join(p.stem for p in scene_paths())
-    if args.random is None:
-        args.random = 0 if args.clusters else QUICK_RANDOM if args.quick else 20
+    if args.random is None:      # random clusters are added to the default set only, not to a chosen one
+        args.random = 0 if chosen else QUICK_RANDOM if args.quick else 20
     if args.timeout is None:
         args.timeout = 30.0 if args.quick else 60.0
     if args.random < 0:
