@@ -1,7 +1,7 @@
 """control_msgs/action/FollowJointTrajectory is the Jazzy (5.x) type, wire-identical to upstream.
 
 On a real Jazzy install control_msgs comes from apt; here it comes from
-interfaces/control_msgs built by scripts/build_control_msgs.sh. Either way the
+interfaces/control_msgs built by scripts/build_interfaces.sh. Either way the
 fields, constants and RIHS01 type hash must be the upstream Jazzy ones, or
 MoveIt 2 / ros2_control peers will not match our action endpoints.
 """
@@ -21,7 +21,7 @@ try:
 except ImportError as exc:  # pragma: no cover - only without control_msgs
     raise ImportError(
         'control_msgs is not importable; on a machine without apt ROS run '
-        'scripts/build_control_msgs.sh <venv>') from exc
+        'scripts/build_interfaces.sh <venv>') from exc
 
 # The RIHS01 hash of control_msgs/action/FollowJointTrajectory from the
 # upstream Jazzy sources (control_msgs 5.x). master (6.x) is a different type.

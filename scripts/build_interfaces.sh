@@ -1,33 +1,45 @@
 #!/usr/bin/env bash
-# Build the fallback control_msgs interface package (interfaces/control_msgs)
-# into a Python venv that holds ROS 2 Jazzy from the PyPI wheels.
+# Build the interface packages of interfaces/ (control_msgs, tf2_msgs: fallback subsets of the upstream
+# packages; iprompt_msgs: this project's reports) into a Python venv that holds ROS 2 Jazzy from the
+# PyPI wheels.
 #
-#   usage: scripts/build_control_msgs.sh VENV_DIR
+#   usage: scripts/build_interfaces.sh VENV_DIR [PACKAGE ...]     (default: every package of interfaces/)
 #
-# Why: PyPI has the ROS 2 Jazzy core but no control_msgs. On a real Jazzy
-# install (apt ros-jazzy-control-msgs) this script is not needed and does
-# nothing, because `import control_msgs` already works.
+# Why: PyPI has the ROS 2 Jazzy core but neither control_msgs nor tf2_msgs, and iprompt_msgs is ours.
+# On a real Jazzy install control_msgs and tf2_msgs come from apt and are left alone; iprompt_msgs is
+# built there by colcon (README.md).
 #
-# Idempotent: exits at once when control_msgs.action.FollowJointTrajectory
-# already imports from VENV_DIR's python. Otherwise it installs the build-time
-# wheels, fixes their exported CMake files, and runs cmake configure / build /
-# install with the venv as install prefix (about 30 s on 2 cores).
+# Idempotent. A package is left as it is when
+#   - this script built it from the same sources (a digest of interfaces/<pkg> is kept beside its
+#     installed share/ files), or
+#   - it was not built by this script and every interface of interfaces/<pkg> already imports from
+#     VENV_DIR's python (the real package, from apt or a sourced workspace).
+# Otherwise the build-time wheels are installed, their exported CMake files fixed, and the package is
+# configured, built and installed with plain cmake into the venv prefix (about 30 s on 2 cores).
 set -euo pipefail
 
-if [[ $# -ne 1 ]]; then
-    echo "usage: $0 VENV_DIR" >&2
+if [[ $# -lt 1 ]]; then
+    echo "usage: $0 VENV_DIR [PACKAGE ...]" >&2
     exit 2
 fi
 
 VENV_DIR="$(cd "$1" && pwd)"
+shift
 PY="$VENV_DIR/bin/python"
 REPO_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-SRC_DIR="$REPO_DIR/interfaces/control_msgs"
-BUILD_DIR="$REPO_DIR/build/control_msgs"
+STAMP_NAME=iprompt_ros_source.sha256
 
 if [[ ! -x "$PY" ]]; then
     echo "error: $PY not found or not executable" >&2
     exit 2
+fi
+if [[ $# -gt 0 ]]; then
+    packages=("$@")
+else
+    packages=()
+    for dir in "$REPO_DIR"/interfaces/*/; do
+        [[ -f "$dir/package.xml" ]] && packages+=("$(basename "$dir")")
+    done
 fi
 
 # Run the venv's python as if started fresh. The ros-wheels-bootstrapper .pth
@@ -38,13 +50,48 @@ vpy() {
     env -u _ROS_WHEELS_BOOTSTRAP_COMPLETE "$PY" "$@"
 }
 
-# --- 0. Already there? ------------------------------------------------------
-if vpy -c 'from control_msgs.action import FollowJointTrajectory' 2>/dev/null; then
-    echo "control_msgs already importable from $PY; nothing to do."
-    exit 0
-fi
+# Every message, service and action of interfaces/<pkg> imports (its generated Python class exists).
+imports() {
+    vpy - "$REPO_DIR/interfaces/$1" "$1" <<'PYEOF' 2>/dev/null
+import importlib
+import pathlib
+import sys
 
-echo "Building control_msgs into $VENV_DIR"
+source, package = pathlib.Path(sys.argv[1]), sys.argv[2]
+for kind in ('msg', 'srv', 'action'):
+    for path in sorted((source / kind).glob(f'*.{kind}')):
+        getattr(importlib.import_module(f'{package}.{kind}'), path.stem)
+PYEOF
+}
+
+# A digest of the package's sources: its definitions, CMakeLists.txt and package.xml.
+digest() {
+    (cd "$REPO_DIR/interfaces/$1" && find . -type f ! -name '*.md' -print0 | LC_ALL=C sort -z |
+        xargs -0 sha256sum | sha256sum | cut -d' ' -f1)
+}
+
+todo=()
+for package in "${packages[@]}"; do
+    if [[ ! -f "$REPO_DIR/interfaces/$package/package.xml" ]]; then
+        echo "error: no interface package $package in $REPO_DIR/interfaces" >&2
+        exit 2
+    fi
+    stamp="$VENV_DIR/share/$package/$STAMP_NAME"
+    if [[ -f "$stamp" ]]; then
+        if [[ "$(cat "$stamp")" == "$(digest "$package")" ]] && imports "$package"; then
+            echo "$package: built from these sources already; nothing to do."
+            continue
+        fi
+        echo "$package: its sources changed since it was built; building it again"
+    elif imports "$package"; then
+        echo "$package: already importable from $PY (not built here); nothing to do."
+        continue
+    fi
+    todo+=("$package")
+done
+(( ${#todo[@]} )) || exit 0
+
+echo "Building ${todo[*]} into $VENV_DIR"
 start_time=$SECONDS
 
 # --- 1. Build-time wheels -----------------------------------------------------
@@ -118,7 +165,7 @@ for path in pathlib.Path(share).glob('*/cmake/*__rosidl_generator_pyExport.cmake
         print(f'rewrote include paths in {path}')
 PYEOF
 
-# --- 4. Configure, build, install -------------------------------------------------
+# --- 4. Configure, build, install each package -----------------------------------
 # The venv's bin/ first on PATH, and Python3_EXECUTABLE, so every generator
 # step runs with the venv's python (which has rosidl_* and empy/lark).
 # Installing into the venv prefix puts the Python package into site-packages
@@ -126,24 +173,32 @@ PYEOF
 # LD_LIBRARY_PATH: no PYTHONPATH or LD_LIBRARY_PATH changes are needed later.
 export PATH="$VENV_DIR/bin:$PATH"
 unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
-# The build dir is per repo, not per venv: a CMakeCache.txt left from another
-# venv would keep that venv's package paths, so start clean in that case.
-if [[ -f "$BUILD_DIR/CMakeCache.txt" ]] &&
-   ! grep -qxF "CMAKE_INSTALL_PREFIX:PATH=$VENV_DIR" "$BUILD_DIR/CMakeCache.txt"; then
-    echo "build dir was configured for another prefix; removing $BUILD_DIR"
-    rm -rf "$BUILD_DIR"
-fi
-mkdir -p "$BUILD_DIR"
-cmake -S "$SRC_DIR" -B "$BUILD_DIR" \
-    -DCMAKE_BUILD_TYPE=Release \
-    -DCMAKE_INSTALL_PREFIX="$VENV_DIR" \
-    -DCMAKE_PREFIX_PATH="$VENV_DIR" \
-    -DPython3_EXECUTABLE="$PY" \
-    -DPYTHON_EXECUTABLE="$PY" \
-    -DBUILD_TESTING=OFF
-cmake --build "$BUILD_DIR" --parallel "$(nproc)"
-cmake --install "$BUILD_DIR"
+for package in "${todo[@]}"; do
+    src_dir="$REPO_DIR/interfaces/$package"
+    build_dir="$REPO_DIR/build/$package"
+    # The build dir is per repo, not per venv: a CMakeCache.txt left from another
+    # venv would keep that venv's package paths, so start clean in that case.
+    if [[ -f "$build_dir/CMakeCache.txt" ]] &&
+       ! grep -qxF "CMAKE_INSTALL_PREFIX:PATH=$VENV_DIR" "$build_dir/CMakeCache.txt"; then
+        echo "build dir was configured for another prefix; removing $build_dir"
+        rm -rf "$build_dir"
+    fi
+    mkdir -p "$build_dir"
+    cmake -S "$src_dir" -B "$build_dir" \
+        -DCMAKE_BUILD_TYPE=Release \
+        -DCMAKE_INSTALL_PREFIX="$VENV_DIR" \
+        -DCMAKE_PREFIX_PATH="$VENV_DIR" \
+        -DPython3_EXECUTABLE="$PY" \
+        -DPYTHON_EXECUTABLE="$PY" \
+        -DBUILD_TESTING=OFF
+    cmake --build "$build_dir" --parallel "$(nproc)"
+    cmake --install "$build_dir"
+    if ! imports "$package"; then
+        echo "error: $package was built but its interfaces do not import from $PY" >&2
+        exit 1
+    fi
+    digest "$package" > "$VENV_DIR/share/$package/$STAMP_NAME"
+    echo "$package OK"
+done
 
-# --- 5. Check ----------------------------------------------------------------------
-vpy -c 'from control_msgs.action import FollowJointTrajectory; print("control_msgs OK:", FollowJointTrajectory)'
-echo "control_msgs built and installed in $((SECONDS - start_time)) s"
+echo "${todo[*]} built and installed in $((SECONDS - start_time)) s"

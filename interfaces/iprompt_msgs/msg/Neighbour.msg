@@ -1,0 +1,21 @@
+# A fruit of the target's cluster C_p (the neighbours within the cluster radius) and what the
+# Stochastically-driven Interactive Planner (SIP, Algorithm 1) decided about it.
+
+# Which subset of C_p the fruit is in, relative to the target's altitude.
+uint8 ROLE_BOTTOM = 0   # S_d: below the target, in the funnel's way up; SIP decides about it
+uint8 ROLE_PLANE = 1    # S_p: about level with the target
+uint8 ROLE_TOP = 2      # S_t: above the target
+
+# SIP's decision about a bottom fruit.
+string ACTION_PUSH = "push"        # pushed out of the way (see the plan's pushes)
+string ACTION_CLEAR = "clear"      # its stem already leaves the funnel's way (d_theta <= 0)
+string ACTION_DROPPED = "dropped"  # left out by SubsetOPT
+string ACTION_OFF = "off"          # pushing is switched off (sip.pushing false)
+
+string fruit_id         # detection id, as in the plan's target_id: ripe_<i> or unripe_<j>
+uint8 role
+bool selected           # in S_d*, the bottom fruits SubsetOPT kept
+string action           # one of ACTION_*, empty for plane and top fruits (SIP decides nothing there)
+string reason           # why, in words
+float64 theta_0         # the stem's angle from the vertical (rad); NaN for plane and top fruits
+bool stem_occludes      # the stem crosses the funnel's way up

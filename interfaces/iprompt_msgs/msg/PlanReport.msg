@@ -1,0 +1,18 @@
+# One plan of planner_node (~/plan_report): what it was made from, what SIP decided, the figures.
+# header.stamp is also the stamp of the plan's planned_trajectory and planned_path; every point is in
+# header.frame_id (the arm base).
+
+std_msgs/Header header
+string scene                              # name of the scene detected, when known; else empty
+string target_id                          # detection id of the target (ripe_<i>)
+builtin_interfaces/Time detections_stamp  # header stamp of the ripe detections it was planned on
+geometry_msgs/Point start                 # g_{t-1}, where the pick starts
+geometry_msgs/Point target                # p_ts, the target's centre
+geometry_msgs/Point approach_point        # p_bs
+float64 plan_time                         # wall time spent planning (s)
+float64 duration                          # the trajectory's duration (s)
+float64[] time_scales                     # how much MP1's and MP2's nominal timing was stretched
+uint32 clipped_samples                    # samples clipped to the joint limits (0: none)
+Neighbour[] neighbours                    # every fruit of C_p, nearest first
+Push[] pushes                             # in the order the funnel meets them
+ViaPoint[] via_points                     # in time order
