@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -31,6 +32,13 @@ from iprompt_ros.sim.paths import waypoint_trajectory
 
 MODES = ('iprompt', 'no_push', 'vertical')
 KNOCK_TOLERANCE = 0.005
+
+
+def clean_pick(success: bool, others_inside: Sequence[str], target_displacement: float,
+               knock_tolerance: float = KNOCK_TOLERANCE) -> bool:
+    """The target cut, no other fruit in the funnel, the target knocked at most ``knock_tolerance`` (m)
+    before it was swallowed (a NaN displacement, never swallowed, knocked nothing)."""
+    return bool(success and not others_inside and not (target_displacement > knock_tolerance))
 
 
 @dataclass(frozen=True)
@@ -65,9 +73,8 @@ class PickEvaluation:
 
     @property
     def clean(self) -> bool:
-        displacement = self.result.target_displacement
-        return (self.result.success and not self.result.others_inside
-                and not (displacement > self.knock_tolerance))
+        result = self.result
+        return clean_pick(result.success, result.others_inside, result.target_displacement, self.knock_tolerance)
 
     @property
     def touched(self) -> bool:

@@ -18,8 +18,8 @@ from action_msgs.msg import GoalStatus  # noqa: E402
 from builtin_interfaces.msg import Duration, Time  # noqa: E402
 from control_msgs.action import FollowJointTrajectory  # noqa: E402
 from control_msgs.msg import JointTolerance  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
+from iprompt_msgs.msg import FruitDistances, PickReport  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
@@ -27,7 +27,9 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
+from tf2_msgs.msg import TFMessage  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from iprompt_ros.params import PlannerParams  # noqa: E402
@@ -70,19 +72,30 @@ class Client:
         self.joints: JointState | None = None
         self.ripe: PoseArray | None = None
         self.unripe: PoseArray | None = None
-        self.reports: list[DiagnosticArray] = []
+        self.reports: list[PickReport] = []
+        self.states: list[JointState] = []
+        self.tf: list[TFMessage] = []
+        self.tf_static: list[TFMessage] = []
+        self.description: list[String] = []
         self.feedback: list = []
         node = self.node
         node.create_subscription(Clock, '/clock', lambda m: self.clock.append(m.clock.sec + m.clock.nanosec * 1e-9),
                                  fast)
-        node.create_subscription(JointState, 'joint_states', lambda m: setattr(self, 'joints', m), fast)
+        node.create_subscription(JointState, 'joint_states', self._on_joints, fast)
         node.create_subscription(PoseArray, 'fruits/ripe', lambda m: setattr(self, 'ripe', m), fast)
         node.create_subscription(PoseArray, 'fruits/unripe', lambda m: setattr(self, 'unripe', m), fast)
-        node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report', self.reports.append, latched)
+        node.create_subscription(PickReport, '/harvester_sim_node/pick_report', self.reports.append, latched)
+        node.create_subscription(String, '/robot_description', self.description.append, latched)
+        node.create_subscription(TFMessage, '/tf_static', self.tf_static.append, latched)
+        node.create_subscription(TFMessage, '/tf', self.tf.append, 100)
         self.action = ActionClient(node, FollowJointTrajectory, ACTION)
         self.topic = node.create_publisher(JointTrajectory, TOPIC, 10)
         self.reset_client = node.create_client(Trigger, '/harvester_sim_node/reset')
         self.parameters = node.create_client(SetParameters, '/harvester_sim_node/set_parameters')
+
+    def _on_joints(self, message: JointState) -> None:
+        self.joints = message
+        self.states.append(message)
 
     def spin_until(self, condition, timeout: float = 10.0) -> bool:
         deadline = time.monotonic() + timeout
@@ -263,7 +276,7 @@ def test_path_tolerance_violation(sim):
     sim.spin_for(0.3)
     np.testing.assert_allclose(sim.position(), held, atol=1e-3)
     assert sim.spin_until(lambda: sim.reports, 5.0)
-    assert any(v.key == 'outcome' and v.value == 'aborted' for v in sim.reports[-1].status[0].values)
+    assert sim.reports[-1].outcome == PickReport.OUTCOME_ABORTED and not sim.reports[-1].success
 
 
 def test_goal_tolerance_violation(sim):
@@ -366,18 +379,21 @@ def test_c_iv_pick_from_a_planned_trajectory(sim):
     assert "picked 'target'" in response.result.error_string
     assert sim.spin_until(lambda: sim.reports, 5.0)
     report = sim.reports[-1]
-    summary = {v.key: v.value for v in report.status[0].values}
-    assert summary['success'] == 'True' and summary['outcome'] == 'cut' and summary['target'] == 'target'
-    assert int(summary['punnet_count']) == 1
-    assert float(summary['target_displacement_m']) < 0.05
-    fruits = {s.hardware_id: {v.key: v.value for v in s.values} for s in report.status[1:]}
-    assert set(fruits) == {'target', 'n1'}
-    assert fruits['target']['role'] == 'target' and fruits['n1']['role'] == 'neighbour'
+    assert report.success and report.outcome == PickReport.OUTCOME_CUT and report.target_id == 'target'
+    assert report.scene == 'c_iv' and report.punnet_count == 1 and report.target_displacement < 0.05
+    assert report.clean == (not report.others_inside and report.target_displacement <= report.knock_tolerance)
+    assert 0 < report.detect_after < report.cut_after <= report.execution_time and math.isnan(report.cycle_time)
+    assert report.contact_radius == pytest.approx(0.045)
+    fruits = {f.fruit_id: f for f in report.fruits}
+    assert [f.fruit_id for f in report.fruits] == ['target', 'n1']           # the scene's order
+    assert fruits['target'].role == FruitDistances.ROLE_TARGET and fruits['target'].ripe
+    assert fruits['n1'].role == FruitDistances.ROLE_NEIGHBOUR and not fruits['n1'].ripe
     for row in fruits.values():
-        assert {'d_min', 'd_max', 'contact'} <= set(row)
-        if row['reached'] == 'True':
-            assert float(row['d_min']) <= float(row['d_max'])
-            assert (row['contact'] == 'True') == (0 < float(row['d_min']) <= 0.045)
+        if row.reached:
+            assert 0 <= row.d_min <= row.d_max and row.samples > 0
+            assert row.contact == (0 < row.d_min <= report.contact_radius)
+        else:
+            assert math.isnan(row.d_min) and not row.contact
     # The cut fruit is gone from the detections.
     # (a pair published just before the cut may still be on its way: wait for one without the target)
     sim.ripe = None
@@ -399,3 +415,56 @@ def test_real_time_factor_keeps_pace(spawn, ros_context):
         assert response.result.error_code == R.SUCCESSFUL
     finally:
         client.close()
+
+
+# -- the robot model ---------------------------------------------------------------------------------
+def transform_matrix(transform) -> np.ndarray:
+    """4 x 4 homogeneous matrix of a geometry_msgs Transform."""
+    x, y, z, w = (transform.rotation.x, transform.rotation.y, transform.rotation.z, transform.rotation.w)
+    matrix = np.eye(4)
+    matrix[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    matrix[:3, 3] = [transform.translation.x, transform.translation.y, transform.translation.z]
+    return matrix
+
+
+def test_robot_description_and_transforms_follow_the_arm(sim):
+    """/robot_description is the simulated URDF; /tf_static and /tf, composed as tf2 would, put the
+    gripper frame where the planner's kinematics puts it for the joint_states of the same stamp."""
+    from iprompt_ros.kinematics import ScaraKinematics
+    from iprompt_ros.sim.params import SimParams
+    from iprompt_ros.sim.urdf import robot_urdf
+
+    planner = PlannerParams.default()
+    assert sim.spin_until(lambda: sim.description and sim.tf_static, 10.0), 'no robot model (latched topics)'
+    assert sim.description[-1].data == robot_urdf(planner.arm, planner.gripper, SimParams.default())
+    static = {t.child_frame_id: t for t in sim.tf_static[-1].transforms}
+    assert {t.header.frame_id for t in static.values()} == {'base_footprint', 'scara_link2'}
+    assert set(static) == {'base_link', 'punnet', 'arm_base', 'gripper_frame'}
+    start = sim.position()
+    handle = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([start + [-0.02, 0.3, -0.4]], [0.6])))
+    sim.tf.clear()
+    sim.states.clear()
+    assert sim.result(handle).result.error_code == R.SUCCESSFUL
+    sim.spin_for(0.2)
+    states = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in sim.states}
+    kinematics = ScaraKinematics(ARM)
+    compared, moved = 0, []
+    for message in sim.tf:
+        frames = {t.child_frame_id: t for t in message.transforms}
+        assert set(frames) == {'scara_carriage', 'scara_link1', 'scara_link2'}
+        stamp = frames['scara_link1'].header.stamp
+        state = states.get((stamp.sec, stamp.nanosec))
+        if state is None:
+            continue
+        chain = np.eye(4)
+        for child in ('scara_carriage', 'scara_link1', 'scara_link2'):
+            chain = chain @ transform_matrix(frames[child].transform)
+        gripper = (chain @ transform_matrix(static['gripper_frame'].transform))[:3, 3]
+        q = np.array([state.position[state.name.index(n)] for n in NAMES])
+        np.testing.assert_allclose(gripper, kinematics.forward(q)[0], atol=1e-9)
+        moved.append(q)
+        compared += 1
+    assert compared > 10
+    assert np.ptp(np.array(moved), axis=0).min() > 0.01            # every joint moved in the messages compared

@@ -13,8 +13,8 @@ import pytest
 pytest.importorskip('rclpy')
 
 import rclpy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
+from iprompt_msgs.msg import Neighbour, PlanReport, ViaPoint  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -42,9 +42,9 @@ class Client:
         self.ripe = self.node.create_publisher(PoseArray, 'fruits/ripe', 10)
         self.unripe = self.node.create_publisher(PoseArray, 'fruits/unripe', 10)
         self.trajectories: list[JointTrajectory] = []
-        self.reports: list[DiagnosticArray] = []
+        self.reports: list[PlanReport] = []
         self.node.create_subscription(JointTrajectory, 'planned_trajectory', self.trajectories.append, LATCHED)
-        self.node.create_subscription(DiagnosticArray, 'planner_node/plan_report', self.reports.append, 10)
+        self.node.create_subscription(PlanReport, 'planner_node/plan_report', self.reports.append, 10)
 
     def wait(self, condition, timeout: float = 10.0) -> bool:
         deadline = time.monotonic() + timeout
@@ -64,7 +64,7 @@ class Client:
         self.ripe.publish(ripe)
         self.unripe.publish(unripe)
 
-    def plan_for(self, ripe: PoseArray, unripe: PoseArray, timeout: float = 10.0) -> DiagnosticArray | None:
+    def plan_for(self, ripe: PoseArray, unripe: PoseArray, timeout: float = 10.0) -> PlanReport | None:
         before = len(self.reports)
         self.send(ripe, unripe)
         self.wait(lambda: len(self.reports) > before, timeout)
@@ -82,8 +82,8 @@ class Client:
         self.node.destroy_node()
 
 
-def values(report: DiagnosticArray) -> dict[str, str]:
-    return {kv.key: kv.value for kv in report.status[0].values}
+def pushes(report: PlanReport) -> list[tuple[str, str]]:
+    return [(p.fruit_id, p.direction_name) for p in report.pushes]
 
 
 @pytest.fixture
@@ -116,11 +116,31 @@ def test_detections_in_trajectory_out_with_the_expected_pushes(planner):
     target = scene.fruit('target').position
     np.testing.assert_allclose(ScaraKinematics(PARAMS.arm).forward(final)[0], target, atol=1e-3)
     # unripe detections come in scene order: n1 is unripe_0, n2 unripe_1 (Fig. 7b pushes n2 then n1)
-    info = values(report)
-    assert info['pushes'] == 'unripe_1:v1 unripe_0:v1'
-    assert info['target'] == 'ripe_0' and float(info['plan_time_s']) < 0.1
-    neighbours = {s.hardware_id: {kv.key: kv.value for kv in s.values} for s in report.status[1:]}
-    assert neighbours['unripe_1']['u_p'] == '[1.0, 0.0, 0.0]' and neighbours['unripe_0']['u_p'] == '[-1.0, 0.0, 0.0]'
+    assert pushes(report) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]
+    assert report.target_id == 'ripe_0' and 0 < report.plan_time < 0.1
+    assert report.header.stamp == trajectory.header.stamp and report.header.frame_id == PARAMS.frame_id
+    assert report.detections_stamp == ripe.header.stamp
+    directions = {p.fruit_id: (p.direction.x, p.direction.y, p.direction.z) for p in report.pushes}
+    assert directions == {'unripe_1': (1.0, 0.0, 0.0), 'unripe_0': (-1.0, 0.0, 0.0)}
+    # Both pushed fruits are bottom neighbours SIP pushed, for a reason it gives.
+    neighbours = {n.fruit_id: n for n in report.neighbours}
+    for fruit in directions:
+        assert neighbours[fruit].role == Neighbour.ROLE_BOTTOM and neighbours[fruit].action == Neighbour.ACTION_PUSH
+        assert neighbours[fruit].selected and neighbours[fruit].reason and math.isfinite(neighbours[fruit].theta_0)
+    # A push's pushed pose lies on its stem's arc: as far from the root as the fruit was.
+    for push in report.pushes:
+        root = np.array([push.root.x, push.root.y, push.root.z])
+        before = np.array([push.position.x, push.position.y, push.position.z])
+        after = np.array([push.pushed_pose.position.x, push.pushed_pose.position.y, push.pushed_pose.position.z])
+        assert np.linalg.norm(after - root) == pytest.approx(np.linalg.norm(before - root), abs=1e-9)
+        assert np.linalg.norm(after - before) == pytest.approx(push.displacement, abs=1e-9)
+    kinds = [(v.kind, v.fruit_id) for v in report.via_points]
+    assert kinds[:2] == [(ViaPoint.KIND_START, ''), (ViaPoint.KIND_APPROACH, '')]
+    assert kinds[-1] == (ViaPoint.KIND_TARGET, '')
+    assert (ViaPoint.KIND_CONTACT, 'unripe_1') in kinds and (ViaPoint.KIND_RELEASE, 'unripe_0') in kinds
+    np.testing.assert_allclose([report.via_points[-1].position.x, report.via_points[-1].position.y,
+                                report.via_points[-1].position.z], target, atol=1e-12)
+    assert max(v.error for v in report.via_points) < 0.01
     assert process.poll() is None
 
 
@@ -180,8 +200,9 @@ def test_parameters_are_validated_at_run_time(planner):
     assert not refused.successful
     accepted = set_parameter(client, 'sip.cluster_radius', double(0.06))
     assert accepted.successful
-    assert values(client.plan_for(ripe, unripe))['pushes'] == 'unripe_1:v1 unripe_0:v1'
+    assert pushes(client.plan_for(ripe, unripe)) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]
     answer = client.call(SetBool, 'planner_node/set_pushing', SetBool.Request(data=False))
     assert answer.success
-    info = values(client.plan_for(ripe, unripe))
-    assert info['pushes'] == '' and info['via_kinds'] == 'start approach target'
+    report = client.plan_for(ripe, unripe)
+    assert report.pushes == [] and [v.kind for v in report.via_points] == ['start', 'approach', 'target']
+    assert {n.action for n in report.neighbours if n.role == Neighbour.ROLE_BOTTOM} == {Neighbour.ACTION_OFF}

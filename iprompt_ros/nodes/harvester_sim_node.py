@@ -9,8 +9,11 @@ Publishes
     ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray in ``frame_id``, pose convention of
     READING.md): ground-truth detections of the hanging fruits at ``detection_rate``, with optional Gaussian
     noise ``detection_noise`` on the centres; cut fruits are gone.
-    ``~/pick_report`` (diagnostic_msgs/DiagnosticArray, transient local): after every pick, its outcome and
+    ``~/pick_report`` (iprompt_msgs/PickReport, transient local): after every pick, its outcome and
     Table I (d_min, d_max at the fruit's altitude, contact) for the target and every other fruit.
+    ``/robot_description`` (std_msgs/String, transient local): the URDF simulated; ``/tf_static`` (its fixed
+    joints, transient local) and ``/tf`` (the arm's joints, with every joint_states) as tf2_msgs/TFMessage,
+    unless ``publish_robot_model`` is false (robot_state_publisher does it then, from joint_states).
 Action server
     ``/<controller_name>/follow_joint_trajectory`` (control_msgs/action/FollowJointTrajectory).
 Subscribes
@@ -39,8 +42,8 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from control_msgs.action import FollowJointTrajectory
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray
+from iprompt_msgs.msg import PickReport
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType
@@ -51,17 +54,21 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMessage
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from iprompt_ros import params as planner_params
 from iprompt_ros.errors import IPrompError, SceneError
+from iprompt_ros.evaluation import KNOCK_TOLERANCE, clean_pick
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.ros.conversions import pose
 from iprompt_ros.ros.parameters import descriptor
+from iprompt_ros.ros.reports import pick_report
+from iprompt_ros.ros.robot_model import LATCHED_QOS, TF_QOS, RobotModel
 from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,
                                              PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError, ParsedTrajectory,
                                              Tolerances, parse_trajectory, resolve_tolerances, violation)
@@ -71,6 +78,7 @@ from iprompt_ros.sim.controller import ControllerState, JointTrajectory
 from iprompt_ros.sim.goal_guard import TableContact
 from iprompt_ros.sim.harvester import APPROACH, Harvester, PickResult
 from iprompt_ros.sim.params import SimParams
+from iprompt_ros.sim.urdf import robot_urdf
 
 Result = FollowJointTrajectory.Result
 
@@ -162,6 +170,7 @@ class HarvesterSimNode(Node):
                                            in ('arm', 'gripper')}, base=planner_defaults)
         self.arm = planner.arm
         self.scene = resolve_scene(self.get_parameter('scene').value)
+        self._scene_name = self.get_parameter('scene').value if self.scene is not None else ''
         self.harvester = Harvester(sim, planner, gui=self.get_parameter('gui').value)
         self._dt = self.harvester.world.time_step
         self._clock_offset = 0.0            # simulated time before the last reset: /clock never goes back
@@ -183,7 +192,16 @@ class HarvesterSimNode(Node):
         self._state_pub = self.create_publisher(JointState, 'joint_states', reliable)
         self._ripe_pub = self.create_publisher(PoseArray, 'fruits/ripe', reliable)
         self._unripe_pub = self.create_publisher(PoseArray, 'fruits/unripe', reliable)
-        self._report_pub = self.create_publisher(DiagnosticArray, '~/pick_report', latched)
+        self._report_pub = self.create_publisher(PickReport, '~/pick_report', latched)
+        # The URDF as robot_state_publisher would serve it: controller limits, no token root inertia.
+        self._robot_model = RobotModel(robot_urdf(planner.arm, planner.gripper, sim))
+        self._tf_pub = None
+        if self.get_parameter('publish_robot_model').value:
+            self._description_pub = self.create_publisher(String, '/robot_description', LATCHED_QOS)
+            self._description_pub.publish(String(data=self._robot_model.urdf))
+            self._tf_static_pub = self.create_publisher(TFMessage, '/tf_static', LATCHED_QOS)
+            self._tf_static_pub.publish(self._robot_model.static_transforms(stamp(self.sim_time())))
+            self._tf_pub = self.create_publisher(TFMessage, '/tf', TF_QOS)
         controller = self.get_parameter('controller_name').value
         self._action = ActionServer(self, FollowJointTrajectory, f'/{controller}/follow_joint_trajectory',
                                     execute_callback=self._execute, goal_callback=self._on_goal,
@@ -243,6 +261,8 @@ class HarvesterSimNode(Node):
         self._declare('start_tolerance', 0.05, 'Largest jump a first point at time 0 may ask of a joint (m, rad)',
                       0.0, 10.0)
         self._declare('max_trajectory_duration', 300.0, 'Longest trajectory accepted (s)', 1e-3, 3600.0)
+        self._declare('publish_robot_model', True, 'Publish /robot_description, /tf_static and /tf (false: '
+                      'robot_state_publisher does it from joint_states)', read_only=True)
 
     def _read_settings(self) -> None:
         get = lambda name: self.get_parameter(name).value  # noqa: E731
@@ -557,10 +577,12 @@ class HarvesterSimNode(Node):
             self.harvester.world.clear_scene()
             self.harvester.reset()
             self.scene = None
+            self._scene_name = ''
             message = f'scene {name!r} could not be loaded, the world is empty: {exc}'
             self.get_logger().error(message)
             return False, message
         self.scene = scene
+        self._scene_name = name if scene is not None else ''
         self.harvester.reset()
         self._reported = None
         message = (f'scene {name} ({len(scene)} fruits)' if scene is not None else 'empty scene') + ', arm home'
@@ -583,6 +605,9 @@ class HarvesterSimNode(Node):
                                                position=state.actual_positions.tolist(),
                                                velocity=state.actual_velocities.tolist(),
                                                effort=state.effort.tolist()))
+            if self._tf_pub is not None:
+                self._tf_pub.publish(self._robot_model.transforms(now_msg, self.arm.joint_names,
+                                                                  state.actual_positions.tolist()))
         rate = self._rates['detection_rate']
         if rate > 0 and now >= self._next_detection - 1e-9:
             self._next_detection = max(self._next_detection + 1.0 / rate, now)
@@ -626,57 +651,28 @@ class HarvesterSimNode(Node):
         self._unripe_pub.publish(unripe)
 
     def _report(self, result: PickResult) -> None:
-        """~/pick_report: the pick's outcome, then Table I for the target and every other fruit."""
+        """~/pick_report: the pick's outcome and Table I for every fruit hanging at its start."""
         if result is None or result is self._reported:
             return
         self._reported = result
         harvester = self.harvester
         fruits = harvester.world.fruits
-        ids = [] if fruits is None else [f for f in fruits.ids if f == result.target_id
-                                         or not math.isnan(result.neighbour_max_displacement.get(f, 0.0))]
-        metrics = harvester.metrics(ids) if ids else {}
+        # Cut before the pick: NaN displacement; the others in the scene's order (that of the detections).
+        hanging = [] if fruits is None else [
+            (f, bool(fruits.scene.ripe[k])) for k, f in enumerate(fruits.ids)
+            if f == result.target_id or not math.isnan(result.neighbour_max_displacement.get(f, 0.0))]
+        metrics = harvester.metrics([f for f, _ in hanging]) if hanging else {}
         gripper = harvester.world.planner.gripper
-        offset = self._clock_offset
-        name = self.get_name()
-        summary = DiagnosticStatus(
-            level=DiagnosticStatus.OK if result.success else DiagnosticStatus.WARN, name=f'{name}: pick',
-            hardware_id=result.target_id or '',
-            message=(f'{result.target_id} cut' if result.success else f'no fruit cut: {result.outcome}'),
-            values=_values([
-                ('target', result.target_id or ''), ('success', result.success), ('outcome', result.outcome),
-                ('target_displacement_m', result.target_displacement),
-                ('target_max_displacement_m', result.target_max_displacement),
-                ('detect_time', offset + result.detect_time), ('cut_time', offset + result.cut_time),
-                ('start_time', offset + result.start_time), ('duration_s', result.duration),
-                ('punnet_count', harvester.world.punnet_count), ('others_inside', ' '.join(result.others_inside)),
-                ('contact_radius_m', gripper.opening_radius + gripper.fruit_radius_max)]))
-        statuses = [summary]
-        for fruit_id, row in metrics.items():
-            role = 'target' if fruit_id == result.target_id else 'neighbour'
-            moved = (result.target_max_displacement if role == 'target'
-                     else result.neighbour_max_displacement.get(fruit_id, math.nan))
-            statuses.append(DiagnosticStatus(
-                level=DiagnosticStatus.OK, name=f'{name}: fruit', hardware_id=fruit_id,
-                message=f'{role}: ' + (f'd_min {row.d_min * 100:.2f} cm, d_max {row.d_max * 100:.2f} cm, '
-                                       f'contact {row.contact}' if row.reached else 'altitude not reached'),
-                values=_values([('role', role), ('ripe', bool(fruits.scene.ripe[fruits.index(fruit_id)])),
-                                ('reached', row.reached), ('d_min', row.d_min), ('d_max', row.d_max),
-                                ('contact', row.contact), ('samples', row.samples),
-                                ('max_displacement_m', moved)])))
-        self._report_pub.publish(DiagnosticArray(header=Header(stamp=stamp(self.sim_time())), status=statuses))
+        self._report_pub.publish(pick_report(
+            result, metrics, hanging, stamp=stamp(self.sim_time()),
+            start_time=stamp(self._clock_offset + result.start_time), scene=self._scene_name,
+            clean=clean_pick(result.success, result.others_inside, result.target_displacement, KNOCK_TOLERANCE),
+            knock_tolerance=KNOCK_TOLERANCE, punnet_count=harvester.world.punnet_count,
+            contact_radius=gripper.opening_radius + gripper.fruit_radius_max))
 
     def destroy_node(self) -> None:
         self.harvester.close()
         super().destroy_node()
-
-
-def _values(pairs) -> list[KeyValue]:
-    out = []
-    for key, value in pairs:
-        if isinstance(value, float) and not isinstance(value, bool):
-            value = f'{value:.6g}'
-        out.append(KeyValue(key=key, value=str(value)))
-    return out
 
 
 def serve_ready(executor: SingleThreadedExecutor, budget: int = SERVE_BUDGET) -> None:

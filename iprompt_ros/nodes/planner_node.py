@@ -11,7 +11,8 @@ Subscribes
     wall seconds fails (CONTROLLER_LOST).
 Publishes
     ``planned_trajectory`` (trajectory_msgs/JointTrajectory, transient local), ``planned_path``
-    (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (diagnostic_msgs/DiagnosticArray).
+    (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (iprompt_msgs/PlanReport: SIP's
+    decisions, pushes, via-points, plan time, the detections planned on).
 Services
     ``~/pick_next``, ``~/pick_all`` (std_srvs/Trigger), ``~/set_pushing`` (std_srvs/SetBool).
 Action client
@@ -32,6 +33,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseArray
+from iprompt_msgs.msg import PlanReport
 from rclpy.action import ActionClient
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -40,7 +42,6 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
-from diagnostic_msgs.msg import DiagnosticArray
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -48,10 +49,11 @@ from iprompt_ros.errors import IPrompError
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.planner import IProMPPlanner, Plan
 from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
-from iprompt_ros.ros.conversions import (duration, joint_trajectory, path_markers, plan_report,
-                                         scene_from_arrays, to_seconds)
+from iprompt_ros.ros.conversions import (duration, joint_trajectory, path_markers, scene_from_arrays,
+                                         to_seconds)
 from iprompt_ros.ros.parameters import (apply_changes, declare_planner_parameters, descriptor,
                                         planner_parameters)
+from iprompt_ros.ros.reports import plan_report
 from iprompt_ros.scene import Scene
 
 ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
@@ -108,7 +110,7 @@ class PlannerNode(Node):
             self.create_subscription(ClockMessage, '/clock', self._on_clock, qos_profile_sensor_data)
         self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', latched)
         self._path_pub = self.create_publisher(MarkerArray, 'planned_path', latched)
-        self._report_pub = self.create_publisher(DiagnosticArray, '~/plan_report', 10)
+        self._report_pub = self.create_publisher(PlanReport, '~/plan_report', 10)
         self._action = ActionClient(self, FollowJointTrajectory, self.get_parameter('action_name').value)
         self.create_service(Trigger, '~/pick_next', self._on_pick_next)
         self.create_service(Trigger, '~/pick_all', self._on_pick_all)
@@ -225,7 +227,7 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(encode_joint_trajectory(
             stamp.sec, stamp.nanosec, frame, plan.joint_names, plan.times, plan.joint_positions,
             plan.joint_velocities, plan.joint_accelerations))
-        self._report_pub.publish(plan_report(plan, self.get_name(), stamp, self._scene_stamp))
+        self._report_pub.publish(plan_report(plan, frame, stamp, self._scene_stamp))
         now = time.monotonic()
         if for_execution or now - self._markers_sent >= self.get_parameter('markers_period').value:
             self._markers_sent = now

@@ -1,4 +1,5 @@
-"""Between ROS messages and the numeric core: detections in, trajectories, markers and reports out.
+"""Between ROS messages and the numeric core: detections in, trajectories and markers out (the reports:
+:mod:`iprompt_ros.ros.reports`).
 
 Pose convention (READING.md): a detected fruit's position is its centre and its orientation a quaternion
 whose local +z axis is u_stem, the unit vector from the fruit towards its stem's root.
@@ -12,7 +13,6 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray
 from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -202,45 +202,3 @@ def path_markers(plan: Plan, frame_id: str, stamp: Time | None = None, tube_ever
         stems.scale.x = 0.003
         markers += [pushed, stems]
     return MarkerArray(markers=markers)
-
-
-def _values(pairs: Iterable[tuple[str, object]]) -> list[KeyValue]:
-    return [KeyValue(key=str(k), value=str(v)) for k, v in pairs]
-
-
-def plan_report(plan: Plan, node_name: str, stamp: Time | None = None,
-                detections_stamp: Time | None = None) -> DiagnosticArray:
-    """SIP's decisions and the plan's figures as a DiagnosticArray: one status for the plan, one per
-    decision about a bottom-subset neighbour. ``start`` and ``detections_stamp`` are what the plan was
-    made from, so a recorded run can be planned again (``iprompt-replay --replan``)."""
-    sip = plan.sip
-    statuses = [DiagnosticStatus(
-        level=DiagnosticStatus.WARN if plan.clipped else DiagnosticStatus.OK, name=f'{node_name}: plan',
-        hardware_id=plan.target_id,
-        message=f'{plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
-                f'planned in {plan.plan_time_s * 1e3:.2f} ms',
-        values=_values([('target', plan.target_id), ('plan_time_s', f'{plan.plan_time_s:.6f}'),
-                        ('start', repr(plan.start.tolist())),
-                        ('detections_stamp', '' if detections_stamp is None
-                         else f'{detections_stamp.sec}.{detections_stamp.nanosec:09d}'),
-                        ('duration_s', f'{plan.duration:.4f}'), ('time_scales', list(plan.time_scales)),
-                        ('clipped_samples', plan.clipped_samples), ('cluster', ' '.join(sip.cluster)),
-                        ('S_d', ' '.join(sip.bottom)), ('S_p', ' '.join(sip.plane)), ('S_t', ' '.join(sip.top)),
-                        ('S_d_star', ' '.join(sip.selected)),
-                        ('pushes', ' '.join(f'{p.fruit_id}:{p.direction_name}' for p in plan.pushes)),
-                        ('via_kinds', ' '.join(plan.via_kinds)),
-                        ('max_via_error_m', f'{plan.via_errors.max():.3g}')]))]
-    pushes = {p.fruit_id: p for p in plan.pushes}
-    for decision in sip.decisions:
-        values = [('action', decision.action), ('reason', decision.reason), ('theta_0', f'{decision.theta_0:.4f}'),
-                  ('stem_occludes', decision.stem_occludes)]
-        push = pushes.get(decision.fruit_id)
-        if push is not None:
-            values += [('direction', push.direction_name), ('u_p', push.direction.tolist()),
-                       ('displacement_m', f'{push.displacement:.4f}'), ('d_theta', f'{push.d_theta:.4f}'),
-                       ('L_stem', f'{push.stem_length:.4f}'), ('root', push.root.round(4).tolist()),
-                       ('pushed_position', push.pushed_position.round(4).tolist())]
-        statuses.append(DiagnosticStatus(level=DiagnosticStatus.OK, name=f'{node_name}: neighbour',
-                                         hardware_id=decision.fruit_id, message=decision.reason,
-                                         values=_values(values)))
-    return DiagnosticArray(header=Header(stamp=stamp or Time(), frame_id=''), status=statuses)

@@ -1,10 +1,12 @@
 # A fruit of the target's cluster C_p (the neighbours within the cluster radius) and what the
 # Stochastically-driven Interactive Planner (SIP, Algorithm 1) decided about it.
 
-# Which subset of C_p the fruit is in, relative to the target's altitude.
+# Which subset of C_p the fruit is in. S_d, S_p and S_t hold the fruits within r_g of the target along
+# the row (|d . i| <= r_g), split by altitude.
 uint8 ROLE_BOTTOM = 0   # S_d: below the target, in the funnel's way up; SIP decides about it
 uint8 ROLE_PLANE = 1    # S_p: about level with the target
 uint8 ROLE_TOP = 2      # S_t: above the target
+uint8 ROLE_ASIDE = 3    # in no subset: further than r_g from the target along the row
 
 # SIP's decision about a bottom fruit.
 string ACTION_PUSH = "push"        # pushed out of the way (see the plan's pushes)
@@ -15,7 +17,7 @@ string ACTION_OFF = "off"          # pushing is switched off (sip.pushing false)
 string fruit_id         # detection id, as in the plan's target_id: ripe_<i> or unripe_<j>
 uint8 role
 bool selected           # in S_d*, the bottom fruits SubsetOPT kept
-string action           # one of ACTION_*, empty for plane and top fruits (SIP decides nothing there)
+string action           # one of ACTION_*, empty for the other roles (SIP decides nothing there)
 string reason           # why, in words
-float64 theta_0         # the stem's angle from the vertical (rad); NaN for plane and top fruits
+float64 theta_0         # the stem's angle from the vertical (rad); NaN for the other roles
 bool stem_occludes      # the stem crosses the funnel's way up

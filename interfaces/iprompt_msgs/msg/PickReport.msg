@@ -24,4 +24,7 @@ float64 execution_time               # s from the start to the end of the pick
 float64 cycle_time                   # the pick's cycle time (s); NaN: not measured
 uint32 punnet_count                  # fruits in the punnet after the pick
 float64 contact_radius               # r_f_max + r_g_max, Table I's contact distance (m)
-FruitDistances[] fruits              # the target, then every other fruit hanging at the start
+# Every fruit hanging at the pick's start, in the scene's order. harvester_sim_node publishes its
+# detections in that order too, so the i-th ripe fruit here is the planner's ripe_<i> and the j-th
+# unripe one its unripe_<j>.
+FruitDistances[] fruits
