@@ -37,7 +37,6 @@ Usage: ``.venv/bin/python bench/hardening.py [--quick] [--only load,soak,faults,
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import random
@@ -308,15 +307,9 @@ def header_stamp_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-def report_values(report) -> dict[str, str]:
-    """The first status's key/values of a DiagnosticArray (plan report or pick report)."""
-    return {kv.key: kv.value for kv in report.status[0].values} if report.status else {}
-
-
-def stamp_ns(text: str) -> int:
-    """``'sec.nanosec'`` (plan report's detections_stamp) as integer nanoseconds."""
-    sec, _, nanosec = text.partition('.')
-    return int(sec) * 1_000_000_000 + int(nanosec or 0)
+def stamp_ns(stamp) -> int:
+    """A builtin_interfaces Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def draining_subscription(node, message_type, topic: str, qos, keep: Callable[[bytes, int], None]):
@@ -488,7 +481,7 @@ def publish_load(seconds: float, rate: float, out: Path) -> int:
 
 def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
     """1 kHz detection pairs at a planner_node subprocess for ``seconds``: see the module docstring."""
-    from diagnostic_msgs.msg import DiagnosticArray
+    from iprompt_msgs.msg import PlanReport
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from trajectory_msgs.msg import JointTrajectory
 
@@ -500,7 +493,7 @@ def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     # Raw, and every wake-up drains what has arrived: this process must not be what delays the figures.
     # Receive times are the middleware's (message info ``received_timestamp``, system clock, ns).
-    report_sub = draining_subscription(h.node, DiagnosticArray, '/planner_node/plan_report', deep,
+    report_sub = draining_subscription(h.node, PlanReport, '/planner_node/plan_report', deep,
                                        lambda data, received: reports.append((received, data)))
     trajectory_sub = draining_subscription(
         h.node, JointTrajectory, '/planned_trajectory', latched,
@@ -538,17 +531,14 @@ def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
     pair_of_plan: dict[int, int] = {}
     sent = set(int(stamp) for stamp in stamps)
     for _, data in reports:
-        report = deserialize(data, DiagnosticArray)
-        values = report_values(report)
-        if not values.get('detections_stamp'):
-            continue
-        pair = stamp_ns(values['detections_stamp'])
+        report = deserialize(data, PlanReport)
+        pair = stamp_ns(report.detections_stamp)
         if pair not in sent:
             continue          # not this run's pair: only a participant that is not ours could have sent it
-        plan_stamp = report.header.stamp.sec * 1_000_000_000 + report.header.stamp.nanosec
+        plan_stamp = stamp_ns(report.header.stamp)
         pairs_planned.add(pair)
         pair_of_plan[plan_stamp] = pair
-        plan_time.append(float(values['plan_time_s']))
+        plan_time.append(report.plan_time)
         staleness.append((plan_stamp - pair) * 1e-9)
         behind.append(int(np.searchsorted(stamps, plan_stamp, 'right') - np.searchsorted(stamps, pair, 'right')))
     latency = [(received - pair_of_plan[stamp]) * 1e-9 for received, stamp in trajectories if stamp in pair_of_plan]
@@ -568,8 +558,8 @@ class System:
 
     def __init__(self, h: Harness, scene: str = 'c_iv', real_time_factor: float = 0.0,
                  sim_parameters: dict | None = None, planner_parameters: dict | None = None) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseArray
+        from iprompt_msgs.msg import PickReport, PlanReport
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_srvs.srv import Trigger
@@ -585,8 +575,8 @@ class System:
         latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node = h.node
-        node.create_subscription(DiagnosticArray, '/planner_node/plan_report', self.plan_reports.append, deep)
-        node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report', self.pick_reports.append,
+        node.create_subscription(PlanReport, '/planner_node/plan_report', self.plan_reports.append, deep)
+        node.create_subscription(PickReport, '/harvester_sim_node/pick_report', self.pick_reports.append,
                                  latched)
         node.create_subscription(JointState, '/joint_states', self._on_joints, deep)
         node.create_subscription(PoseArray, '/fruits/ripe', lambda m: setattr(self, 'ripe', m), deep)
@@ -635,11 +625,11 @@ class System:
         """The simulation's ~/reset: (success, message), None when it does not answer."""
         return self._trigger(self._reset, timeout)
 
-    def wait_pick_report(self, count: int, timeout: float = 30.0) -> dict[str, str] | None:
-        """The values of pick report number ``count`` (1-based), once it has arrived."""
+    def wait_pick_report(self, count: int, timeout: float = 30.0):
+        """Pick report number ``count`` (1-based, an iprompt_msgs/PickReport), once it has arrived."""
         if not self.h.spin_until(lambda: len(self.pick_reports) >= count, timeout):
             return None
-        return report_values(self.pick_reports[count - 1])
+        return self.pick_reports[count - 1]
 
     def position(self, timeout: float = 5.0) -> np.ndarray:
         """The arm's latest joint positions (waits for a fresh joint state)."""
@@ -662,8 +652,8 @@ class System:
 
         def planned_on_it() -> bool:
             for report in reversed(self.plan_reports[-20:]):
-                stamp = report_values(report).get('detections_stamp', '')
-                if stamp and stamp_ns(stamp) * 1e-9 >= since - 1e-9:
+                stamp = stamp_ns(report.detections_stamp)
+                if stamp and stamp * 1e-9 >= since - 1e-9:
                     return True
             return False
         return self.h.spin_until(planned_on_it, timeout)
@@ -766,11 +756,11 @@ def soak(h: Harness, picks: int = 10, first_seed: int = 0) -> SoakResult:
             refused.append(f'seed {seed}: {answer}')
             continue
         sent += 1
-        values = system.wait_pick_report(sent, 60.0)
-        if values is None:
+        report = system.wait_pick_report(sent, 60.0)
+        if report is None:
             missing.append(f'seed {seed}: no pick report')
             break
-        outcomes[values.get('outcome', '?')] = outcomes.get(values.get('outcome', '?'), 0) + 1
+        outcomes[report.outcome] = outcomes.get(report.outcome, 0) + 1
         if not (system.sim.alive() and system.planner.alive()):
             break
         for name, row in system.resources().items():
@@ -906,11 +896,11 @@ def planner_killed(h: Harness) -> FaultResult:
             return result
         h.spin_for(0.6)
         system.planner.kill()
-        values = system.wait_pick_report(1, 20.0)
-        if not result.check('the controller ends the goal and reports the pick', values is not None):
+        report = system.wait_pick_report(1, 20.0)
+        if not result.check('the controller ends the goal and reports the pick', report is not None):
             return result
-        result.figures['outcome'] = values.get('outcome')
-        result.check('the goal was not aborted for the lost client', values.get('outcome') != 'aborted')
+        result.figures['outcome'] = report.outcome
+        result.check('the goal was not aborted for the lost client', report.outcome != 'aborted')
         h.spin_for(0.3)                      # the cut's last motion
         held = system.position()
         start = len(system.joints)
@@ -926,10 +916,10 @@ def planner_killed(h: Harness) -> FaultResult:
         system.start_planner()
         if not result.check('the restarted planner plans', system.wait_planning(30.0, after=planned)):
             return result
-        first = report_values(system.plan_reports[planned])
+        first = system.plan_reports[planned].start
         now = system.position()
         expected = ScaraKinematics(PlannerParams.default().arm).forward(now)[0]
-        start_point = np.array(json.loads(first['start']))     # plan_report writes repr(list of floats)
+        start_point = np.array([first.x, first.y, first.z])
         gap = float(np.linalg.norm(start_point - expected))
         result.figures['first plan start - FK(joints)'] = f'{gap * 1e3:.3f} mm'
         result.check(FIRST_PLAN_AT_THE_ARM, gap <= 1e-4)
@@ -965,9 +955,9 @@ def reset_mid_run(h: Harness, delays: tuple[float, ...] = (0.3, 1.2, 2.1)) -> Fa
             mark = len(system.planner.text())
             answer = system.reset()
             result.check(f'~/reset answers after {delay:g} s', answer is not None and answer[0])
-            values = system.wait_pick_report(reports + 1, 10.0)
-            outcomes.append(values.get('outcome') if values else None)
-            result.check(f'the pick under way is reported (reset after {delay:g} s)', values is not None)
+            report = system.wait_pick_report(reports + 1, 10.0)
+            outcomes.append(report.outcome if report else None)
+            result.check(f'the pick under way is reported (reset after {delay:g} s)', report is not None)
             result.check('the planner learns the pick ended', h.spin_until(
                 lambda: 'pick of ' in system.planner.text()[mark:], 5.0))
             result.check('plans resume after the reset', system.wait_planning(10.0))
@@ -975,9 +965,9 @@ def reset_mid_run(h: Harness, delays: tuple[float, ...] = (0.3, 1.2, 2.1)) -> Fa
         reports = len(system.pick_reports)
         answer = system.pick_next()
         if result.check('a pick after the resets is accepted', answer is not None and answer[0]):
-            values = system.wait_pick_report(reports + 1, 30.0)
-            result.check('... and reported', values is not None)
-            outcomes.append(values.get('outcome') if values else None)
+            report = system.wait_pick_report(reports + 1, 30.0)
+            result.check('... and reported', report is not None)
+            outcomes.append(report.outcome if report else None)
         result.figures['outcomes'] = outcomes
         result.check('/clock never goes back', len(clock) > 10 and all(b >= a for a, b in zip(clock, clock[1:])))
     return result

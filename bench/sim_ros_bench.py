@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import rclpy
     from control_msgs.action import FollowJointTrajectory
-    from diagnostic_msgs.msg import DiagnosticArray
+    from iprompt_msgs.msg import PickReport
     from rclpy.action import ActionClient
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -109,8 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     node = rclpy.create_node('sim_ros_bench', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    reports: list[DiagnosticArray] = []
-    node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report', reports.append,
+    reports: list[PickReport] = []
+    node.create_subscription(PickReport, '/harvester_sim_node/pick_report', reports.append,
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                         durability=DurabilityPolicy.TRANSIENT_LOCAL))
     action = ActionClient(node, FollowJointTrajectory, '/scara_arm_controller/follow_joint_trajectory')
@@ -141,11 +141,11 @@ def main(argv: list[str] | None = None) -> int:
             wall = time.perf_counter() - start
             result = result_future.result().result
             spin_until(lambda: len(reports) > count, 5.0)
-            summary = {v.key: v.value for v in reports[-1].status[0].values} if len(reports) > count else {}
-            simulated = float(summary.get('duration_s', 'nan'))
+            report = reports[-1] if len(reports) > count else None
+            simulated = report.execution_time if report is not None else float('nan')
             ratios.append(simulated / wall)
             print(f'pick {k}: error_code {result.error_code} ({result.error_string}); outcome '
-                  f'{summary.get("outcome")}, simulated {simulated:.3f} s in {wall * 1e3:.1f} ms wall: '
+                  f'{report.outcome if report else None}, simulated {simulated:.3f} s in {wall * 1e3:.1f} ms wall: '
                   f'{ratios[-1]:.1f}x real time')
     finally:
         action.destroy()

@@ -18,7 +18,6 @@ No node, no context: message classes come from the installed interface packages 
 
 from __future__ import annotations
 
-import ast
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +31,8 @@ from iprompt_ros.nodes.run_recorder_node import message_class
 from iprompt_ros.params import PlannerParams, load_parameter_file
 from iprompt_ros.recording.bag import METADATA_FILE, BagError, BagInfo, bag_info, iter_raw_messages, \
     read_metadata
+from iprompt_ros.ros import reports
+from iprompt_ros.ros.reports import stamp_ns
 
 if TYPE_CHECKING:          # the planner (scipy) loads in about a second: only where plans are made
     from iprompt_ros.planner import IProMPPlanner, Plan
@@ -60,11 +61,11 @@ class Role:
 ROLES: dict[str, Role] = {
     'ripe': Role('fruits/ripe', 'geometry_msgs/msg/PoseArray'),
     'unripe': Role('fruits/unripe', 'geometry_msgs/msg/PoseArray'),
-    'plan_report': Role('planner_node/plan_report', 'diagnostic_msgs/msg/DiagnosticArray'),
+    'plan_report': Role('planner_node/plan_report', 'iprompt_msgs/msg/PlanReport'),
     'trajectory': Role('planned_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
     'path': Role('planned_path', 'visualization_msgs/msg/MarkerArray'),
     'joint_states': Role('joint_states', 'sensor_msgs/msg/JointState'),
-    'pick_report': Role('harvester_sim_node/pick_report', 'diagnostic_msgs/msg/DiagnosticArray'),
+    'pick_report': Role('harvester_sim_node/pick_report', 'iprompt_msgs/msg/PickReport'),
     # Any FollowJointTrajectory action's feedback (the planner's action_name may differ).
     'feedback': Role('_action/feedback', 'control_msgs/action/FollowJointTrajectory_FeedbackMessage'),
 }
@@ -145,45 +146,10 @@ def load_class(type_name: str) -> type:
         raise DecodeError(f'no Python message class for {type_name} ({exc})') from None
 
 
-def stamp_ns(stamp: Any) -> int:
-    """builtin_interfaces Time (or Duration) as integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def stamp_text(ns: int) -> str:
-    """``sec.nanosec``, the way plan reports write stamps."""
+    """``sec.nanosec``: a stamp (ns) printed exactly."""
     sec, nsec = divmod(int(ns), 1_000_000_000)
     return f'{sec}.{nsec:09d}'
-
-
-def parse_stamp(text: str) -> int | None:
-    """Nanoseconds of a ``sec.nanosec`` stamp; None for ``''`` or anything else."""
-    sec, dot, nsec = str(text).strip().partition('.')
-    if not (sec.isdigit() and dot and nsec.isdigit() and len(nsec) <= 9):
-        return None
-    return int(sec) * 1_000_000_000 + int(nsec.ljust(9, '0'))
-
-
-def values(status: Any) -> dict[str, str]:
-    """A DiagnosticStatus's key/value pairs."""
-    return {kv.key: kv.value for kv in status.values}
-
-
-def _float(text: Any, default: float = math.nan) -> float:
-    try:
-        return float(text)
-    except (TypeError, ValueError):
-        return default
-
-
-def _vector(text: Any) -> np.ndarray | None:
-    """``[x, y, z]`` written with repr / str of a list, as a float array; None if it is not one."""
-    try:
-        value = ast.literal_eval(str(text))
-        array = np.asarray(value, dtype=float).reshape(-1)
-    except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
-        return None
-    return array if array.size and np.all(np.isfinite(array)) else None
 
 
 @dataclass
@@ -284,43 +250,32 @@ def load_recording(path: str | Path, roles: Iterable[str], info: BagInfo | None 
 
 @dataclass
 class PlanRecord:
-    """One recorded ``plan_report``: what the plan was made from and what SIP decided.
+    """One recorded ``plan_report`` (an iprompt_msgs/PlanReport, ``report``) and what replay reads of it.
 
     ``number`` counts the plan reports of the bag from 1; ``stamp_ns`` is the report's header stamp,
-    which is also the stamp of the plan's ``planned_trajectory`` and ``planned_path``.
+    which is also the stamp of the plan's ``planned_trajectory`` and ``planned_path``;
+    ``detections_ns`` the stamp of the ripe detections it was planned on (None: the report does not say).
     """
 
     number: int
     record: Decoded
+    report: Any
     stamp_ns: int
     target: str
-    start: np.ndarray | None
+    start: np.ndarray
     detections_ns: int | None
     plan_time_s: float
-    pushes: list[tuple[str, str]]                 # (detection id, direction name)
-    neighbours: dict[str, dict[str, str]]          # detection id -> its decision's values
-    summary: dict[str, str]
 
 
 def plan_records(recording: Recording) -> list[PlanRecord]:
-    """Every plan report of the recording that has a plan status, in bag order."""
+    """Every plan report of the recording, in bag order."""
     plans = []
     for number, record in enumerate(recording['plan_report'], 1):
-        statuses = list(record.message.status)
-        if not statuses:
-            continue
-        summary = values(statuses[0])
-        pushes = []
-        for item in summary.get('pushes', '').split():
-            fruit, _, direction = item.rpartition(':')
-            pushes.append((fruit or direction, direction if fruit else ''))
-        detections = summary.get('detections_stamp')
-        plans.append(PlanRecord(
-            number=number, record=record, stamp_ns=record.stamp_ns, target=summary.get('target', ''),
-            start=_vector(summary['start']) if 'start' in summary else None,
-            detections_ns=parse_stamp(detections) if detections is not None else None,
-            plan_time_s=_float(summary.get('plan_time_s')), pushes=pushes,
-            neighbours={s.hardware_id: values(s) for s in statuses[1:]}, summary=summary))
+        report = record.message
+        detections = stamp_ns(report.detections_stamp)
+        plans.append(PlanRecord(number=number, record=record, report=report, stamp_ns=record.stamp_ns,
+                                target=report.target_id, start=reports.point(report.start),
+                                detections_ns=detections or None, plan_time_s=float(report.plan_time)))
     return plans
 
 
@@ -513,16 +468,16 @@ def replan(recording: Recording, settings: ReplanSettings, tolerance: float = 1e
     from iprompt_ros.planner import IProMPPlanner
 
     plans = plan_records(recording)
-    if plans and all(p.start is None or 'detections_stamp' not in p.summary for p in plans):
-        raise ReplayError(f'{recording.info.directory}: its plan reports do not say what they were planned '
-                          'from (no start / detections_stamp: recorded by an older planner_node)')
+    if plans and all(p.detections_ns is None for p in plans):
+        raise ReplayError(f'{recording.info.directory}: its plan reports do not say which detections they '
+                          'were planned on (every detections_stamp is zero)')
     trajectories = match_by_stamp(plans, recording['trajectory'])
     planner = IProMPPlanner(settings.params)
     results = []
     for plan in plans:
         recorded = trajectories.get(plan.number)
         pair = detection_pair(recording, plan)
-        if plan.start is None or plan.start.shape != (3,):
+        if not np.all(np.isfinite(plan.start)):
             results.append(Comparison(plan, 'skipped', reason='the report has no usable start'))
             continue
         if recorded is None:
@@ -557,21 +512,6 @@ def replan(recording: Recording, settings: ReplanSettings, tolerance: float = 1e
 # ------------------------------------------------------------------------------------------- picks
 
 @dataclass
-class FruitRow:
-    """Table I of one fruit in one pick, from the pick report (distances in m)."""
-
-    fruit_id: str
-    role: str
-    ripe: bool
-    reached: bool
-    d_min: float
-    d_max: float
-    contact: bool
-    max_displacement_m: float
-    values: dict[str, str]
-
-
-@dataclass
 class Push:
     """A push of the executed plan: the planner's detection id, the simulation's fruit id (None when the
     bag does not tell which fruit that is) and the direction (``v1+``: along the row, towards +x)."""
@@ -583,107 +523,74 @@ class Push:
 
 @dataclass
 class Pick:
-    """One recorded pick: the simulation's report and the plan that was executed (None if not in the bag)."""
+    """One recorded pick: the simulation's report (an iprompt_msgs/PickReport, ``report``) and the plan
+    that was executed (None if not in the bag)."""
 
     number: int
     record: Decoded
-    summary: dict[str, str]
-    fruits: list[FruitRow]
+    report: Any
     plan: PlanRecord | None = None
     pushes: list[Push] = field(default_factory=list)
     fruit_ids: dict[str, str] | None = None       # detection id -> fruit id, when known
 
     @property
     def target(self) -> str:
-        return self.summary.get('target', '')
+        return self.report.target_id
 
     @property
     def success(self) -> bool:
-        return self.summary.get('success') == 'True'
+        return bool(self.report.success)
 
     @property
     def outcome(self) -> str:
-        return self.summary.get('outcome', '')
+        return self.report.outcome
+
+    @property
+    def fruits(self) -> list[Any]:
+        """Table I per fruit (iprompt_msgs/FruitDistances), in the scene's order."""
+        return list(self.report.fruits)
+
+    @property
+    def start_ns(self) -> int:
+        return stamp_ns(self.report.start_time)
 
     @property
     def start_time(self) -> float:
-        return _float(self.summary.get('start_time'))
+        return self.start_ns * 1e-9
 
     @property
     def duration_s(self) -> float:
-        return _float(self.summary.get('duration_s'))
+        return float(self.report.execution_time)
 
     @property
     def end_ns(self) -> int:
         return self.record.stamp_ns
 
 
-def _slack(value: float) -> float:
-    """Half a unit in the last place of a number printed with 6 significant digits (``%.6g``)."""
-    if not math.isfinite(value) or value == 0:
-        return 0.0
-    return 0.5 * 10.0 ** (math.floor(math.log10(abs(value))) - 5)
-
-
-def fruit_ids(ripe: Any, unripe: Any, fruits: Sequence[FruitRow]) -> dict[str, str] | None:
-    """Detection ids (``ripe_<i>``, ``unripe_<j>``) -> the simulation's fruit ids.
-
-    harvester_sim_node publishes the hanging fruits in its scene's order, ripe ones in ``fruits/ripe`` and
-    the others in ``fruits/unripe``, and its pick report lists the fruits hanging at the pick's start in
-    the same order with their ripeness; so ``ripe_<i>`` is the i-th ripe fruit of the report. None when
-    the counts disagree (then the report cannot tell which fruit a detection was).
-    """
-    ripe_ids = [f.fruit_id for f in fruits if f.ripe]
-    unripe_ids = [f.fruit_id for f in fruits if not f.ripe]
-    if len(ripe.poses) != len(ripe_ids) or len(unripe.poses) != len(unripe_ids):
-        return None
-    mapping = {f'ripe_{i}': fruit for i, fruit in enumerate(ripe_ids)}
-    mapping.update({f'unripe_{i}': fruit for i, fruit in enumerate(unripe_ids)})
-    return mapping
-
-
 def picks(recording: Recording) -> list[Pick]:
     """Every recorded pick report with the plan that was executed for it.
 
-    The executed plan of a pick is the last plan report stamped before the pick started (``start_time``,
-    simulation time, which the planner's stamps follow under ``use_sim_time``) and after the previous pick
-    started: planner_node plans nothing while a pick runs, and plans for execution just before it sends
-    the goal. Its pushes are named by the simulation's fruit ids through :func:`fruit_ids`, from the detection
-    pair the plan names (else, for older plan reports, the last pair recorded before it).
+    The executed plan of a pick is the last plan report stamped at or before the pick's start
+    (``start_time``, simulation time, which the planner's stamps follow under ``use_sim_time``) and after
+    the previous pick's start: planner_node plans nothing while a pick runs, and plans for execution just
+    before it sends the goal. Its pushes are named by the simulation's fruit ids
+    (:func:`iprompt_ros.ros.reports.detection_fruit_ids`, checked against the counts of the detection pair
+    the plan names, else, for reports without a detections stamp, the last pair recorded before it).
     """
     plans = plan_records(recording)
     result: list[Pick] = []
-    previous_start = -math.inf
+    previous_start = -1
     for number, record in enumerate(recording['pick_report'], 1):
-        statuses = list(record.message.status)
-        if not statuses:
-            continue
-        summary = values(statuses[0])
-        fruits = []
-        for status in statuses[1:]:
-            row = values(status)
-            fruits.append(FruitRow(
-                fruit_id=status.hardware_id, role=row.get('role', ''), ripe=row.get('ripe') == 'True',
-                reached=row.get('reached') == 'True', d_min=_float(row.get('d_min')),
-                d_max=_float(row.get('d_max')), contact=row.get('contact') == 'True',
-                max_displacement_m=_float(row.get('max_displacement_m')), values=row))
-        pick = Pick(number, record, summary, fruits)
-        start = pick.start_time
-        if math.isfinite(start):
-            latest = (start + _slack(start)) * 1e9
-            earliest = (previous_start + _slack(previous_start)) * 1e9
-            executed = [p for p in plans if earliest < p.stamp_ns <= latest and p.record.index < record.index]
-            pick.plan = executed[-1] if executed else None
-            previous_start = start
+        pick = Pick(number, record, record.message)
+        start = pick.start_ns
+        executed = [p for p in plans if previous_start < p.stamp_ns <= start and p.record.index < record.index]
+        pick.plan = executed[-1] if executed else None
+        previous_start = start
         if pick.plan is not None:
             pair = detection_pair(recording, pick.plan) or latest_pair_before(recording, pick.plan.record.index)
             if pair is not None:
-                pick.fruit_ids = fruit_ids(pair[0].message, pair[1].message, fruits)
-            for detection, direction in pick.plan.pushes:
-                decision = pick.plan.neighbours.get(detection, {})
-                u_p = _vector(decision.get('u_p', ''))
-                sign = '' if u_p is None else ('+' if u_p.sum() > 0 else '-')
-                pick.pushes.append(Push(detection, (pick.fruit_ids or {}).get(detection),
-                                        f'{decision.get("direction", direction)}{sign}'))
+                pick.fruit_ids = reports.detection_fruit_ids(pick.report, len(pair[0].message.poses),
+                                                             len(pair[1].message.poses))
+            pick.pushes = [Push(*push) for push in reports.pushed_fruits(pick.plan.report, pick.fruit_ids)]
         result.append(pick)
     return result

@@ -171,19 +171,24 @@ def test_picks_of_every_ripe_fruit_and_random_scene_files(tmp_path):
         assert Path(spec.source).parent == tmp_path and spec.layout.ripe_ids == ['target']
 
 
-def test_pushes_are_named_by_scene_fruit_also_on_shared_stem_roots():
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+def test_a_row_from_typed_reports_names_pushes_by_scene_fruit():
+    """The planner names fruits by detection (unripe_1), the pick report lists the scene's fruits in the
+    order the simulation detects them: the row names the push by the scene's fruit, also where every
+    stem shares one root (C_II), and takes the figures from the reports' fields."""
+    from geometry_msgs.msg import Vector3
+    from iprompt_msgs.msg import FruitDistances, PickReport, PlanReport, Push
 
-    scene = evaluate.load_scenes(['c_ii_above'])[0][2]          # C_II: three stems from one root
-    n2 = scene.fruit('n2')
-    pushed = n2.position + [0.02, 0.0, 0.0]
-
-    def status(name, **values):
-        return DiagnosticStatus(hardware_id=name, values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
-
-    report = DiagnosticArray(status=[
-        status('ripe_0', target='ripe_0'),
-        status('unripe_1', action='push', direction='v1', displacement_m=0.02, root=n2.stem_root.tolist(),
-               pushed_position=pushed.tolist()),
-        status('unripe_0', action='leave', reason='clear')])
-    assert evaluate.pushed_fruits(report, scene, 'target') == ['n2:v1']
+    scene = evaluate.load_scenes(['c_ii_above'])[0][2]          # target, n1, n2: three stems from one root
+    spec = evaluate.PickSpec(scene='c_ii_above', source='c_ii_above', layout=scene, target='target')
+    role = {True: FruitDistances.ROLE_TARGET, False: FruitDistances.ROLE_NEIGHBOUR}
+    pick = PickReport(target_id='target', outcome='cut', success=True, target_displacement=0.001,
+                      target_max_displacement=0.002, execution_time=2.5, others_inside=['n1'], fruits=[
+                          FruitDistances(fruit_id=f, role=role[f == 'target'], ripe=bool(r), reached=True,
+                                         d_min=0.03, d_max=0.05, contact=f == 'n2')
+                          for f, r in zip(scene.ids, scene.ripe)])
+    plan = PlanReport(target_id='ripe_0', plan_time=0.004, pushes=[
+        Push(fruit_id='unripe_1', direction_name='v1', direction=Vector3(x=-1.0))])
+    row = evaluate.row_from_reports(spec, 'iprompt', pick, plan)
+    assert row.pushes == 'n2:v1' and row.plan_time_s == 0.004 and row.execution_s == 2.5
+    assert row.success and row.contact and row.others_inside == 'n1' and row.outcome == 'cut'
+    assert not row.clean and 'n1 in the funnel too' in row.reason          # another fruit was swallowed

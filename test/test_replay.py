@@ -69,7 +69,7 @@ def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_
     from rclpy.qos import DurabilityPolicy
 
     from action_msgs.msg import GoalStatusArray
-    from diagnostic_msgs.msg import DiagnosticArray
+    from iprompt_msgs.msg import PickReport, PlanReport
     from iprompt_ros.nodes.run_recorder_node import DEFAULT_TOPICS
     from iprompt_ros.resources import config_path
     from iprompt_ros.scene import Scene
@@ -96,9 +96,9 @@ def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_
     executor.add_node(node)
     events: list[tuple[str, Any]] = []
     latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    node.create_subscription(DiagnosticArray, '/planner_node/plan_report', lambda m: events.append(('plan', m)),
+    node.create_subscription(PlanReport, '/planner_node/plan_report', lambda m: events.append(('plan', m)),
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report',
+    node.create_subscription(PickReport, '/harvester_sim_node/pick_report',
                              lambda m: events.append(('pick', m)), latched)
     node.create_subscription(GoalStatusArray, '/scara_arm_controller/follow_joint_trajectory/_action/status',
                              lambda m: events.append(('status', m)), latched)
@@ -407,18 +407,27 @@ def test_bags_without_what_replan_needs(bag, tmp_path, capsys):
     assert tool.main(['--replan', str(no_trajectories)]) == 2
     assert 'needs /planned_trajectory' in one_line(capsys)
 
-    def older(raw):                                     # plan reports without start / detections_stamp
+    def unstamped(raw):                                 # plan reports that do not name their detections
         if raw.topic != '/planner_node/plan_report':
             return raw.data
-        from diagnostic_msgs.msg import DiagnosticArray
-        message = deserialize_message(raw.data, DiagnosticArray)
-        status = message.status[0]
-        status.values = [kv for kv in status.values if kv.key not in ('start', 'detections_stamp')]
+        from builtin_interfaces.msg import Time
+        from iprompt_msgs.msg import PlanReport
+        message = deserialize_message(raw.data, PlanReport)
+        message.detections_stamp = Time()
         return bytes(serialize_message(message))
 
-    old = copy_bag(bag, tmp_path / 'old', change=older)
+    old = copy_bag(bag, tmp_path / 'old', change=unstamped)
     assert tool.main(['--replan', str(old)]) == 2
-    assert 'recorded by an older planner_node' in one_line(capsys)
+    assert 'do not say which detections they were planned on' in one_line(capsys)
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    diagnostics = tmp_path / 'diagnostics'                            # a bag of the untyped reports
+    with BagWriter(diagnostics, flush_period=None, metadata_period=None) as writer:
+        writer.add_topic('/planner_node/plan_report', 'diagnostic_msgs/msg/DiagnosticArray')
+        writer.write('/planner_node/plan_report', bytes(serialize_message(DiagnosticArray())), 1_000_000_000)
+    assert tool.main(['--replan', str(diagnostics)]) == 2
+    assert ('/planner_node/plan_report is diagnostic_msgs/msg/DiagnosticArray, not '
+            'iprompt_msgs/msg/PlanReport') in one_line(capsys)
 
     no_detections = copy_bag(bag, tmp_path / 'no_detections', keep=lambda raw: raw.topic != '/fruits/ripe')
     assert tool.main(['--replan', str(no_detections)]) == 2

@@ -12,6 +12,7 @@ pytest.importorskip('rclpy')
 pytest.importorskip('matplotlib')
 
 import numpy as np  # noqa: E402
+from iprompt_msgs.msg import FruitDistances  # noqa: E402
 
 from iprompt_ros import replay  # noqa: E402
 from iprompt_ros.tools import report  # noqa: E402
@@ -28,12 +29,8 @@ def run(tmp_path_factory) -> Run:
         return record_run(tmp_path_factory.mktemp('harvest'))
 
 
-def values(status) -> dict[str, str]:
-    return {kv.key: kv.value for kv in status.values}
-
-
-def executed_plan_times(run: Run) -> list[str]:
-    """plan_time_s of each executed plan as seen live: the last plan report received before a new goal
+def executed_plan_times(run: Run) -> list[float]:
+    """plan_time of each executed plan as seen live: the last plan report received before a new goal
     appeared in the action's status (planner_node publishes the report, then sends the goal)."""
     last_plan, seen, times = None, set(), []
     for kind, message in run.events:
@@ -44,7 +41,7 @@ def executed_plan_times(run: Run) -> list[str]:
                 goal = bytes(status.goal_info.goal_id.uuid)
                 if goal not in seen:
                     seen.add(goal)
-                    times.append(values(last_plan.status[0])['plan_time_s'])
+                    times.append(last_plan.plan_time)
     return times
 
 
@@ -56,21 +53,21 @@ def test_the_report_holds_the_numbers_published_live(run, capsys):
     plan_times = executed_plan_times(run)
     assert len(plan_times) == 2
     for pick, message, plan_time in zip(data, live, plan_times):
-        summary = values(message.status[0])
-        assert (pick['target'], pick['success'], pick['outcome']) == (summary['target'], True, summary['outcome'])
-        assert pick['execution_s'] == float(summary['duration_s'])
-        assert pick['start_time'] == float(summary['start_time'])
-        assert pick['plan']['plan_time_s'] == float(plan_time)
-        fruits = {status.hardware_id: values(status) for status in message.status[1:]}
+        assert (pick['target'], pick['success'], pick['outcome']) == (message.target_id, True, message.outcome)
+        assert pick['scene'] == message.scene and pick['scene'] in ('c_iv', 'fig7b')
+        assert pick['execution_s'] == message.execution_time
+        assert pick['start_time'] == (message.start_time.sec * 1_000_000_000 + message.start_time.nanosec) * 1e-9
+        assert pick['plan']['plan_time_s'] == plan_time
+        assert pick['report']['fruits'][0]['fruit_id'] == message.fruits[0].fruit_id     # every field, as sent
+        fruits = {f.fruit_id: f for f in message.fruits}
         rows = {row['fruit']: row for row in pick['fruits']}
         # The target and every neighbour reached are in the table, with the live values.
-        assert set(rows) == {f for f, v in fruits.items() if v['role'] == 'target' or v['reached'] == 'True'}
+        assert set(rows) == {f for f, v in fruits.items() if v.role == FruitDistances.ROLE_TARGET or v.reached}
         for fruit, row in rows.items():
             live_row = fruits[fruit]
-            assert row['role'] == live_row['role']
-            assert row['d_min'] == float(live_row['d_min']) and row['d_max'] == float(live_row['d_max'])
-            assert row['contact'] == (live_row['contact'] == 'True')
-            assert row['reached'] == (live_row['reached'] == 'True')
+            assert row['role'] == ('target' if live_row.role == FruitDistances.ROLE_TARGET else 'neighbour')
+            assert row['d_min'] == live_row.d_min and row['d_max'] == live_row.d_max
+            assert row['contact'] == live_row.contact and row['reached'] == live_row.reached
         # Every push is named by its fruit, and every pushed neighbour was touched (Table I's contact).
         pushes = pick['plan']['pushes']
         assert pushes and all(p['fruit'] in rows for p in pushes)
@@ -88,17 +85,16 @@ def test_the_markdown_table(run, capsys):
     assert all(len(row) == 12 for row in rows)
     plan_times = executed_plan_times(run)
     for number, (message, plan_time) in enumerate(zip(run.picks, plan_times), 1):
-        summary = values(message.status[0])
-        fruits = {status.hardware_id: values(status) for status in message.status[1:]}
+        fruits = {f.fruit_id: f for f in message.fruits}
         mine = [row for row in rows if row[0] == str(number)]
         first = mine[0]
-        assert first[1:5] == [summary['target'], 'yes', summary['target'], 'target']
-        assert first[10] == f'{float(plan_time) * 1e3:.2f}' and first[11] == f'{float(summary["duration_s"]):.2f}'
+        assert first[1:5] == [message.target_id, 'yes', message.target_id, 'target']
+        assert first[10] == f'{plan_time * 1e3:.2f}' and first[11] == f'{message.execution_time:.2f}'
         for row in mine:
             live_row = fruits[row[3]]
-            assert row[7] == f'{float(live_row["d_min"]) * 100:.2f}'
-            assert row[8] == f'{float(live_row["d_max"]) * 100:.2f}'
-            assert row[9] == ('yes' if live_row['contact'] == 'True' else 'no')
+            assert row[7] == f'{live_row.d_min * 100:.2f}'
+            assert row[8] == f'{live_row.d_max * 100:.2f}'
+            assert row[9] == ('yes' if live_row.contact else 'no')
         assert all(row[5] in ('v1+', 'v1-', 'v2+', 'v2-') for row in mine[1:] if row[5] != '-')
     assert lines[-1].startswith('2 of 2 pick(s) succeeded; plan time mean ')
 
@@ -132,7 +128,7 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
     np.testing.assert_array_equal(again.mean, recorded.mean)       # the markers hold the plan's mean exactly
     np.testing.assert_allclose(again.tube_sizes, recorded.tube_sizes, rtol=1e-12)
     np.testing.assert_array_equal(again.via_points, recorded.via_points)
-    start = int(round(pick.start_time * 1e9))
+    start = pick.start_ns
     names = list(settings.params.arm.joint_names)
     from iprompt_ros.kinematics import ScaraKinematics
     times, q, gripper = report.executed_path(bare, names, ScaraKinematics(settings.params.arm), start, pick.end_ns)
@@ -147,18 +143,18 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
 def test_fruit_tracks_follow_the_pushed_neighbours(run):
     recording = replay.load_recording(run.bag, report.PLOT_ROLES)
     pick = replay.picks(recording)[1]                         # Fig. 7b: n1 and n2 pushed aside
-    tracks = {t.fruit_id: t for t in report.fruit_tracks(recording, pick, int(pick.start_time * 1e9), pick.end_ns)}
+    tracks = {t.fruit_id: t for t in report.fruit_tracks(recording, pick, pick.start_ns, pick.end_ns)}
     assert set(tracks) == {'target', 'n1', 'n2'}
     ripe, unripe = replay.detection_pair(recording, pick.plan)           # the fruits at rest, planned on
     rest = {pick.fruit_ids[f'{kind}_{i}']: position for kind, message in (('ripe', ripe), ('unripe', unripe))
             for i, position in enumerate(report._poses(message.message))}
     np.testing.assert_allclose(tracks['target'].positions[0], rest['target'], atol=0.01)
     for fruit in pick.fruits:
-        if fruit.role != 'neighbour':
+        if fruit.role != FruitDistances.ROLE_NEIGHBOUR:
             continue
         moved = np.linalg.norm(tracks[fruit.fruit_id].positions - rest[fruit.fruit_id], axis=1)
         # Pushed aside visibly; sampled at 10 Hz, at most the largest displacement the simulation measured.
-        assert 0.01 < moved.max() <= fruit.max_displacement_m + 1e-6, fruit
+        assert 0.01 < moved.max() <= fruit.max_displacement + 1e-6, fruit
 
 
 # ------------------------------------------------------------------------------------------ bad input

@@ -48,7 +48,8 @@ from iprompt_ros.ros.parameters import descriptor
 DEFAULT_TOPICS = ['fruits/ripe', 'fruits/unripe', 'planned_trajectory', 'planned_path',
                   '/planner_node/plan_report', 'joint_states', '/harvester_sim_node/pick_report',
                   '/scara_arm_controller/follow_joint_trajectory/_action/feedback',
-                  '/scara_arm_controller/follow_joint_trajectory/_action/status', '/clock']
+                  '/scara_arm_controller/follow_joint_trajectory/_action/status', '/clock',
+                  '/robot_description', '/tf', '/tf_static']
 STAMP_FORMAT = '%Y_%m_%d-%H_%M_%S'           # rosbag2's directory stamp
 COMPRESSIONS = ('none', 'zstd', 'lz4')
 

@@ -13,6 +13,7 @@ ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import subprocess
@@ -20,9 +21,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
-
-import numpy as np
+from typing import Any, Sequence
 
 from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.scene import Scene
@@ -30,15 +29,20 @@ from iprompt_ros.scene import Scene
 
 @dataclass
 class PickRow:
+    """One printed row: the pick report (iprompt_msgs/PickReport) and the executed plan's figures."""
+
     scene: str
-    target: str
-    success: bool
-    outcome: str
+    report: Any
     pushed: list[str]
-    table: dict[str, dict[str, str]]
     plan_ms: float
-    execution_s: float
-    others_inside: str = ''
+
+    @property
+    def target(self) -> str:
+        return self.report.target_id
+
+    @property
+    def success(self) -> bool:
+        return bool(self.report.success)
 
 
 @dataclass
@@ -62,28 +66,18 @@ class Processes:
                 child.wait()
 
 
-def _values(status) -> dict[str, str]:
-    return {kv.key: kv.value for kv in status.values}
+def _pushed(plan, pick) -> list[str]:
+    """``n2 v1+`` per push of the executed plan, named by the simulation's fruit ids."""
+    from iprompt_ros.ros.reports import detection_fruit_ids, pushed_fruits
 
-
-def _pushed_ids(plan_status, scene: Scene) -> list[str]:
-    """The planner names fruits by detection (unripe_1); the scene by id: match pushes by stem root."""
-    names = []
-    for status in plan_status[1:]:
-        values = _values(status)
-        if values.get('action') != 'push':
-            continue
-        root = np.array([float(v) for v in values['root'].strip('[]').split(',')])
-        nearest = int(np.argmin(np.linalg.norm(scene.stem_roots - root, axis=1)))
-        direction = [float(v) for v in values['u_p'].strip('[]').split(',')]
-        names.append(f'{scene.ids[nearest]} {values["direction"]}{"+" if sum(direction) > 0 else "-"}')
-    return names
+    return [f'{fruit or detection} {direction}'
+            for detection, fruit, direction in pushed_fruits(plan, detection_fruit_ids(pick))]
 
 
 def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, pushing: bool,
         log_dir: Path) -> list[PickRow]:
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
+    from iprompt_msgs.msg import PickReport, PlanReport
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from rclpy.executors import SingleThreadedExecutor
@@ -108,8 +102,8 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
     latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     picks: list = []
     plans: list = []
-    node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report', picks.append, latched)
-    node.create_subscription(DiagnosticArray, '/planner_node/plan_report', plans.append, 10)
+    node.create_subscription(PickReport, '/harvester_sim_node/pick_report', picks.append, latched)
+    node.create_subscription(PlanReport, '/planner_node/plan_report', plans.append, 10)
 
     def wait(condition, seconds: float) -> bool:
         deadline = time.monotonic() + seconds
@@ -160,19 +154,12 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                     print(f'{name}: timed out waiting for pick {k + 1} of {expected}')
                     break
                 report = picks[seen + k]
-                summary = _values(report.status[0])
                 plan = plans[-1] if plans else None
-                plan_values = _values(plan.status[0]) if plan is not None else {}
-                rows.append(PickRow(
-                    scene=name, target=summary.get('target', ''), success=summary.get('success') == 'True',
-                    outcome=summary.get('outcome', ''),
-                    pushed=_pushed_ids(plan.status, scene) if plan is not None else [],
-                    table={s.hardware_id: _values(s) for s in report.status[1:]},
-                    plan_ms=float(plan_values.get('plan_time_s', 'nan')) * 1e3,
-                    execution_s=float(summary.get('duration_s', 'nan')),
-                    others_inside=summary.get('others_inside', '')))
+                rows.append(PickRow(scene=name, report=report,
+                                    pushed=_pushed(plan, report) if plan is not None else [],
+                                    plan_ms=plan.plan_time * 1e3 if plan is not None else math.nan))
                 print(format_row(rows[-1]), flush=True)
-                if summary.get('success') != 'True':
+                if not report.success:
                     break
     finally:
         executor.shutdown()
@@ -188,21 +175,22 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
     return rows
 
 
-def _cm(value: str) -> str:
-    try:
-        return f'{float(value) * 100:.2f}'
-    except ValueError:
-        return value
+def _cm(value: float) -> str:
+    return f'{value * 100:.2f}' if math.isfinite(value) else '-'
 
 
 def format_row(row: PickRow) -> str:
-    target = row.table.get(row.target, {})
-    neighbours = ', '.join(
-        f'{fruit}: {_cm(v["d_min"])}/{_cm(v["d_max"])} cm{" contact" if v.get("contact") == "True" else ""}'
-        for fruit, v in row.table.items() if fruit != row.target and v.get('reached') == 'True')
-    return (f'| {row.scene} | {row.target} | {"yes" if row.success else "NO (" + row.outcome + ")"} | '
-            f'{" ".join(row.pushed) or "-"} | {_cm(target.get("d_min", "nan"))}/{_cm(target.get("d_max", "nan"))} | '
-            f'{neighbours or "-"} | {row.plan_ms:.2f} | {row.execution_s:.2f} |')
+    from iprompt_ros.ros.reports import FRUIT_ROLES
+
+    report = row.report
+    fruits = {f.fruit_id: f for f in report.fruits}
+    target = fruits.get(report.target_id)
+    neighbours = ', '.join(f'{f.fruit_id}: {_cm(f.d_min)}/{_cm(f.d_max)} cm{" contact" if f.contact else ""}'
+                           for f in report.fruits if FRUIT_ROLES[f.role] == 'neighbour' and f.reached)
+    distances = f'{_cm(target.d_min)}/{_cm(target.d_max)}' if target is not None else '-'
+    return (f'| {row.scene} | {row.target} | {"yes" if row.success else "NO (" + report.outcome + ")"} | '
+            f'{" ".join(row.pushed) or "-"} | {distances} | {neighbours or "-"} | {row.plan_ms:.2f} | '
+            f'{report.execution_time:.2f} |')
 
 
 HEADER = ('| scene | target | picked | pushed (direction) | target d_min/d_max cm | neighbours at their '

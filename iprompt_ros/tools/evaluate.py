@@ -237,21 +237,10 @@ def write_scene(scene: Scene, path: Path) -> None:
 
 
 # -- reports ---------------------------------------------------------------------------------------
-def _values(status) -> dict[str, str]:
-    return {kv.key: kv.value for kv in status.values}
-
-
-def _float(text: str | None) -> float:
-    try:
-        return float(text)
-    except (TypeError, ValueError):
-        return math.nan
-
-
 def judge(row: PickRow, knock_tolerance: float = KNOCK_TOLERANCE) -> PickRow:
     """Set ``clean`` (evaluation.PickEvaluation's definition) and, when it is not, the reason why."""
     displacement = row.target_displacement_m
-    row.clean = row.success and not row.others_inside and not (displacement > knock_tolerance)
+    row.clean = _evaluation.clean_pick(row.success, row.others_inside, displacement, knock_tolerance)
     if not row.clean and not row.reason:
         why = []
         if not row.success:
@@ -265,48 +254,25 @@ def judge(row: PickRow, knock_tolerance: float = KNOCK_TOLERANCE) -> PickRow:
 
 
 def row_from_reports(spec: PickSpec, mode: str, pick_report, plan_report=None) -> PickRow:
-    """A row from the simulation's pick report (DiagnosticArray) and the planner's plan report."""
-    summary = _values(pick_report.status[0])
-    fruits = {s.hardware_id: _values(s) for s in pick_report.status[1:]}
-    target = summary.get('target') or spec.target
-    row = PickRow(scene=spec.scene, target=target, mode=mode, success=summary.get('success') == 'True',
-                  contact=any(v.get('role') == 'neighbour' and v.get('contact') == 'True' for v in fruits.values()),
-                  target_displacement_m=_float(summary.get('target_displacement_m')),
-                  target_max_displacement_m=_float(summary.get('target_max_displacement_m')),
-                  execution_s=_float(summary.get('duration_s')), others_inside=summary.get('others_inside', ''),
-                  outcome=summary.get('outcome', ''))
+    """A row from the simulation's pick report and the planner's plan report (iprompt_msgs)."""
+    from iprompt_ros.ros.reports import detection_fruit_ids, neighbour_contact, pushed_fruits
+
+    target = pick_report.target_id or spec.target
+    row = PickRow(scene=spec.scene, target=target, mode=mode, success=bool(pick_report.success),
+                  contact=neighbour_contact(pick_report),
+                  target_displacement_m=float(pick_report.target_displacement),
+                  target_max_displacement_m=float(pick_report.target_max_displacement),
+                  execution_s=float(pick_report.execution_time),
+                  others_inside=' '.join(pick_report.others_inside), outcome=pick_report.outcome)
     if plan_report is not None:
-        row.plan_time_s = _float(_values(plan_report.status[0]).get('plan_time_s'))
-        row.pushes = ' '.join(pushed_fruits(plan_report, spec.layout, target))
+        row.plan_time_s = float(plan_report.plan_time)
+        names = detection_fruit_ids(pick_report)
+        row.pushes = ' '.join(f'{fruit or detection}:{direction[:-1]}'
+                              for detection, fruit, direction in pushed_fruits(plan_report, names))
     judge(row)
     if target != spec.target:
         row.reason = '; '.join(filter(None, [row.reason, f'went for {target}, expected {spec.target}']))
     return row
-
-
-def pushed_fruits(plan_report, scene: Scene, target: str) -> list[str]:
-    """``<fruit id>:<direction>`` per push.
-
-    The planner names fruits by detection (``unripe_1``); a push is matched to the scene's fruit whose stem
-    root it names and which it moves by its displacement (stems may share a root, as in C_II).
-    """
-    names = []
-    others = [i for i, fruit_id in enumerate(scene.ids) if fruit_id != target]
-    for status in plan_report.status[1:]:
-        values = _values(status)
-        if values.get('action') != 'push':
-            continue
-        try:
-            root, pushed = (np.array([float(v) for v in values[key].strip('[]').split(',')])
-                            for key in ('root', 'pushed_position'))
-            moved = float(values['displacement_m'])
-            error = [float(np.linalg.norm(scene.stem_roots[i] - root))
-                     + abs(float(np.linalg.norm(scene.positions[i] - pushed)) - moved) for i in others]
-            fruit = scene.ids[others[int(np.argmin(error))]]
-        except (KeyError, ValueError):
-            fruit = status.hardware_id
-        names.append(f'{fruit}:{values.get("direction", "?")}')
-    return names
 
 
 # -- statistics and tables -------------------------------------------------------------------------
@@ -491,7 +457,7 @@ class Lane:
         import rclpy
         from action_msgs.msg import GoalStatusArray
         from action_msgs.srv import CancelGoal
-        from diagnostic_msgs.msg import DiagnosticArray
+        from iprompt_msgs.msg import PickReport, PlanReport
         from rclpy.action import ActionClient
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -512,8 +478,8 @@ class Lane:
         self.plan_reports: list = []
         self.goal_status: dict[bytes, int] = {}     # latest action_msgs/GoalStatus per goal id
         node = self.node
-        node.create_subscription(DiagnosticArray, f'/{SIM}/pick_report', self.pick_reports.append, latched)
-        node.create_subscription(DiagnosticArray, f'/{PLANNER}/plan_report', self.plan_reports.append, 10)
+        node.create_subscription(PickReport, f'/{SIM}/pick_report', self.pick_reports.append, latched)
+        node.create_subscription(PlanReport, f'/{PLANNER}/plan_report', self.plan_reports.append, 10)
         status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node.create_subscription(GoalStatusArray, f'{ACTION}/_action/status', self._on_status, status_qos)
@@ -670,7 +636,7 @@ class Lane:
 
     def _pick_report(self, since: float):
         for report in self.pick_reports:
-            if _float(_values(report.status[0]).get('start_time')) >= since - 1e-6:
+            if report.start_time.sec + report.start_time.nanosec * 1e-9 >= since - 1e-6:
                 return report
         return None
 
@@ -692,7 +658,7 @@ class Lane:
         # plan_on_detections is off: the first plan report after pick_next is this pick's.
         self._wait(lambda: bool(self.plan_reports), 10.0, f'the plan report of {spec.scene}')
         plan = self.plan_reports[0]
-        planned_from = _float(_values(plan.status[0]).get('detections_stamp'))
+        planned_from = plan.detections_stamp.sec + plan.detections_stamp.nanosec * 1e-9
         if not planned_from >= since - 1e-6:
             goal = self._new_goal(known, 5.0)
             if goal is not None:
@@ -716,7 +682,7 @@ class Lane:
         if report is None:
             goal = ended()[0]
             return judge(PickRow(scene=spec.scene, target=spec.target, mode=self.mode, outcome='refused',
-                                 plan_time_s=_float(_values(plan.status[0]).get('plan_time_s')),
+                                 plan_time_s=float(plan.plan_time),
                                  reason=self._refusal(goal)))
         goal = self._new_goal(known, 5.0)
         if goal is not None:

@@ -182,11 +182,12 @@ class Player:
                                                                      playback_qos(topic))
             self.published[topic.name] = 0
         self._clock_pub = None
+        self._clock_timer = None
         if clock_hz:
             self._clock_type = Clock
             self._clock_pub = self.node.create_publisher(Clock, '/clock',
                                                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-            self.node.create_timer(1.0 / clock_hz, self._publish_clock)
+            self._clock_timer = self.node.create_timer(1.0 / clock_hz, self._publish_clock)
         self.node.create_service(Trigger, '~/pause', self._on_pause)
         self.node.create_service(Trigger, '~/resume', self._on_resume)
         self.node.create_service(Trigger, '~/toggle_paused', self._on_toggle)
@@ -216,6 +217,13 @@ class Player:
 
     def _due(self, log_time_ns: int) -> float:
         return self._wall_start + (log_time_ns - self._bag_start) / 1e9 / self.rate
+
+    def _keep_clock(self) -> None:
+        """/clock when its timer is due while a burst of due messages leaves the executor unspun."""
+        timer = self._clock_timer
+        if timer is not None and (timer.time_until_next_call() or 0) <= 0:
+            timer.reset()
+            self._publish_clock()
 
     def _publish_clock(self) -> None:
         from builtin_interfaces.msg import Time
@@ -281,6 +289,7 @@ class Player:
                 if left <= 0:
                     break
                 self.executor.spin_once(timeout_sec=min(left, 0.05))
+            self._keep_clock()
             data = bytes(raw.data)
             try:
                 decode(raw.type, data, self.classes[raw.topic])

@@ -39,6 +39,7 @@ from iprompt_ros.errors import IPrompError
 from iprompt_ros.recording.bag import BagError
 from iprompt_ros.replay import (Pick, ReplanSettings, ReplayError, Recording, detection_pair,
                                 load_recording, match_by_stamp, open_bag, picks, plan_records, stamp_ns)
+from iprompt_ros.ros.reports import FRUIT_ROLES, detection_fruit_ids, message_dict
 from iprompt_ros.tools import run_command
 
 PROG = 'iprompt-report'
@@ -64,14 +65,15 @@ def fruit_rows(pick: Pick) -> list[dict[str, Any]]:
     """The target, then every neighbour pushed or reached, with its push (``v1+``) or ``''``."""
     pushed = {p.fruit_id: p.direction for p in pick.pushes if p.fruit_id is not None}
     rows = []
-    ordered = sorted(pick.fruits, key=lambda f: f.role != 'target')
+    ordered = sorted(pick.fruits, key=lambda f: FRUIT_ROLES[f.role] != 'target')
     for fruit in ordered:
-        if fruit.role != 'target' and not (fruit.reached or fruit.fruit_id in pushed):
+        role = FRUIT_ROLES[fruit.role]
+        if role != 'target' and not (fruit.reached or fruit.fruit_id in pushed):
             continue
-        rows.append({'fruit': fruit.fruit_id, 'role': fruit.role, 'pushed': pushed.get(fruit.fruit_id, ''),
+        rows.append({'fruit': fruit.fruit_id, 'role': role, 'pushed': pushed.get(fruit.fruit_id, ''),
                      'reached': fruit.reached, 'd_min': fruit.d_min, 'd_max': fruit.d_max,
-                     'contact': fruit.contact, 'max_displacement_m': fruit.max_displacement_m,
-                     'values': fruit.values})
+                     'contact': fruit.contact, 'max_displacement_m': fruit.max_displacement,
+                     'values': message_dict(fruit)})
     for push in pick.pushes:                       # pushes the bag cannot name by fruit id
         if push.fruit_id is None:
             rows.append({'fruit': f'{push.detection_id} (detection)', 'role': 'neighbour',
@@ -114,8 +116,17 @@ def summary(found: Sequence[Pick]) -> str:
     return '; '.join(parts)
 
 
+def _finite(value: Any) -> Any:
+    """NaN and infinities as None (JSON has neither), through dicts and lists."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
 def as_json(found: Sequence[Pick]) -> list[dict[str, Any]]:
-    """Every pick with the recorded values as published (strings) and the parsed numbers."""
+    """Every pick with the recorded report's fields (``report``) and the figures the table shows."""
     def number(value: float) -> float | None:
         return value if math.isfinite(value) else None
 
@@ -125,14 +136,13 @@ def as_json(found: Sequence[Pick]) -> list[dict[str, Any]]:
         data.append({
             'pick': pick.number, 'target': pick.target, 'success': pick.success, 'outcome': pick.outcome,
             'start_time': number(pick.start_time), 'execution_s': number(pick.duration_s),
-            'summary': pick.summary,
+            'scene': pick.report.scene, 'report': _finite(message_dict(pick.report)),
             'plan': None if plan is None else {
                 'number': plan.number, 'stamp_ns': plan.stamp_ns, 'target_detection': plan.target,
                 'plan_time_s': number(plan.plan_time_s), 'plan_time_ms': number(plan.plan_time_s * 1e3),
                 'pushes': [{'detection': p.detection_id, 'fruit': p.fruit_id, 'direction': p.direction}
                            for p in pick.pushes]},
-            'fruits': [{key: (number(v) if isinstance(v, float) else v) for key, v in row.items()}
-                       for row in fruit_rows(pick)],
+            'fruits': [_finite(row) for row in fruit_rows(pick)],
         })
     return data
 
@@ -203,18 +213,16 @@ def fruit_tracks(recording: Recording, pick: Pick, start_ns: int, end_ns: int, g
     """Every detected fruit's path between ``start_ns`` and ``end_ns`` (detections' header stamps).
 
     The first detection pair in the window names its fruits as the pick report does (by the simulation's
-    order, :func:`iprompt_ros.replay.fruit_ids`; detection ids when that fails); later pairs are associated
+    order, :func:`iprompt_ros.ros.reports.detection_fruit_ids`; detection ids when that fails); later pairs are associated
     greedily, nearest first, with the last position of a track of the same ripeness within ``gate`` m.
     """
-    from iprompt_ros.replay import fruit_ids
-
     unripe = recording.by_stamp('unripe')
     pairs = [(m, unripe[m.stamp_ns][-1]) for m in recording['ripe']
              if start_ns <= m.stamp_ns <= end_ns and m.stamp_ns in unripe]
     if not pairs:
         return []
     first_ripe, first_unripe = pairs[0]
-    names = fruit_ids(first_ripe.message, first_unripe.message, pick.fruits) or {}
+    names = detection_fruit_ids(pick.report, len(first_ripe.message.poses), len(first_unripe.message.poses)) or {}
     tracks: list[dict[str, Any]] = []
     for kind, message in (('ripe', first_ripe.message), ('unripe', first_unripe.message)):
         for i, position in enumerate(_poses(message)):
@@ -313,7 +321,7 @@ def planned_path(recording: Recording, pick: Pick, settings: ReplanSettings) -> 
     if candidates:
         return path_from_markers(candidates[-1].message)
     pair = detection_pair(recording, pick.plan)
-    if pair is None or pick.plan.start is None:
+    if pair is None:
         return None
     from iprompt_ros.planner import IProMPPlanner
     from iprompt_ros.replay import plan_again
@@ -338,7 +346,7 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
 
     params = settings.params
     joint_names = list(params.arm.joint_names)
-    start_ns = int(round(pick.start_time * 1e9)) if math.isfinite(pick.start_time) else pick.end_ns
+    start_ns = pick.start_ns
     end_ns = pick.end_ns
     planned = planned_path(recording, pick, settings)
     detections = detection_pair(recording, pick.plan) if pick.plan is not None else None
