@@ -20,6 +20,8 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         share('config', '*.yaml'),
+        share('config', '*.rviz'),
+        share('config', '*.foxglove.json'),
         share('config/scenes', '*.yaml'),
         share('launch', '*.py'),
         share('urdf', '*.urdf'),

@@ -5,7 +5,8 @@
 #   2. the interface packages of interfaces/ built into .venv: control_msgs and tf2_msgs when they do not
 #      import (PyPI has neither; apt has both on real Jazzy), iprompt_msgs (ours) when its sources changed;
 #   3. a colcon build of this package into install/, so `lib/iprompt_ros/<exe>` and the ament index
-#      exist as `ros2 run` expects them.
+#      exist as `ros2 run` expects them;
+#   4. Foxglove's bag readers (npm) for the test that decodes a bag as Foxglove does, when npm exists.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 REPO=$(pwd)
@@ -52,3 +53,6 @@ if [[ ! -f "$built" ]] || [[ -n "$(find "${sources[@]}" -newer "$built" -print -
         cat "$REPO/log/colcon-last.txt" >&2; exit 1; }
     touch "$built"
 fi
+
+# -- 4. Foxglove's readers for the tests (skipped without node and npm) --------------------------------
+bash scripts/install_js_readers.sh || echo "setup: warning: npm could not install test/js; the Foxglove reader test will be skipped" >&2

@@ -117,7 +117,7 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
         # Record from the first pick on: wait until the recorder listens to what the table is made of.
         # subscribers expected with the recorder: planner + recorder, recorder, this node + recorder ...
         watched = {'/fruits/ripe': 2, '/planned_trajectory': 1, '/joint_states': 2, '/planner_node/plan_report': 2,
-                   '/harvester_sim_node/pick_report': 2}
+                   '/harvester_sim_node/pick_report': 2, '/tf': 1, '/robot_description': 1}
         if not wait(lambda: all(node.count_subscribers(t) >= n for t, n in watched.items()), 30.0):
             print('warning: the recorder did not subscribe to every topic in time', flush=True)
 
