@@ -27,7 +27,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>iprompt_msgs</exec_depend>  <!-- interfaces/iprompt_msgs, built beside this package -->
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>control_msgs</exec_depend>

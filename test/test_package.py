@@ -19,7 +19,7 @@ def test_package_xml_declares_its_dependencies():
     text = (ROOT / 'package.xml').read_text()
     assert '<package format="3">' in text and '<build_type>ament_python</build_type>' in text
     for key in ('rclpy', 'python3-numpy', 'python3-scipy', 'python3-yaml', 'geometry_msgs', 'trajectory_msgs',
-                'control_msgs', 'python3-pytest', 'python3-hypothesis'):
+                'control_msgs', 'iprompt_msgs', 'tf2_msgs', 'python3-pytest', 'python3-hypothesis'):
         assert f'>{key}<' in text, key
 
 

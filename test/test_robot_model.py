@@ -168,3 +168,49 @@ def test_robot_model_messages():
 def test_bad_urdfs_are_refused_with_the_reason(text, message):
     with pytest.raises(UrdfError, match=message):
         urdf_joints(text)
+
+
+# ------------------------------------------------------------------------------------------ viewers
+
+def _recorded_topics() -> set[str]:
+    from iprompt_ros.nodes.run_recorder_node import DEFAULT_TOPICS
+
+    return {'/' + t.lstrip('/') for t in DEFAULT_TOPICS}
+
+
+def test_rviz_config_shows_what_a_run_publishes():
+    import yaml
+
+    from iprompt_ros.resources import config_path
+
+    config = yaml.safe_load(config_path('harvester.rviz').read_text())['Visualization Manager']
+    assert config['Global Options']['Fixed Frame'] == PlannerParams.default().frame_id
+    displays = {d['Class']: d for d in config['Displays']}
+    model = displays['rviz_default_plugins/RobotModel']
+    assert model['Description Source'] == 'Topic' and model['Description Topic']['Value'] == '/robot_description'
+    assert model['Description Topic']['Durability Policy'] == 'Transient Local'     # latched: a late viewer
+    topics = {d['Topic']['Value'] for d in config['Displays'] if 'Topic' in d}
+    assert topics == {'/planned_path', '/fruits/ripe', '/fruits/unripe'} and topics <= _recorded_topics()
+    markers = displays['rviz_default_plugins/MarkerArray']
+    assert set(markers['Namespaces']) == {'mean_path', 'tube_2sigma', 'via_points', 'pushed_poses', 'pushed_stems'}
+
+
+def test_foxglove_layout_shows_what_a_run_publishes():
+    import json
+
+    from iprompt_ros.resources import config_path
+
+    layout = json.loads(config_path('harvester.foxglove.json').read_text())
+    panels = layout['configById']
+    three_d = panels['3D!harvester']
+    assert three_d['followTf'] == PlannerParams.default().frame_id
+    urdf = [layer for layer in three_d['layers'].values() if layer['layerId'] == 'foxglove.Urdf']
+    assert [(u['sourceType'], u['topic']) for u in urdf] == [('topic', '/robot_description')]
+    paths = [p['topicPath'] for p in panels.values() if 'topicPath' in p]
+    paths += [p['value'] for panel in panels.values() for p in panel.get('paths', [])]
+    topics = {path.split('.')[0] for path in paths} | set(three_d['topics'])
+    assert topics <= _recorded_topics() and '/planner_node/plan_report' in topics
+
+    def panel_ids(node):
+        return [node] if isinstance(node, str) else panel_ids(node['first']) + panel_ids(node['second'])
+    assert sorted(panel_ids(layout['layout'])) == sorted(panels)              # every panel is placed
