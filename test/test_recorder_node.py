@@ -19,8 +19,8 @@ pytest.importorskip('rclpy')
 
 import rclpy  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
+from iprompt_msgs.msg import Neighbour, PlanReport  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -41,7 +41,7 @@ with warnings.catch_warnings():
 ROOT = Path(__file__).resolve().parents[1]
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TYPES = {'/fruits/ripe': PoseArray, '/planned_trajectory': JointTrajectory,
-         '/planner_node/plan_report': DiagnosticArray, '/clock': Clock}
+         '/planner_node/plan_report': PlanReport, '/clock': Clock}
 
 
 def make(topic: str, i: int):
@@ -55,7 +55,7 @@ def make(topic: str, i: int):
         m.header.frame_id = f'trajectory {i}'
         return m
     if topic == '/planner_node/plan_report':
-        return DiagnosticArray(status=[DiagnosticStatus(name='plan', message=f'report {i}')])
+        return PlanReport(target_id=f'report {i}', neighbours=[Neighbour(fruit_id=f'unripe_{i}', reason='clear')])
     return Clock(clock=Time(sec=100 + i))
 
 

@@ -17,8 +17,8 @@ import yaml
 pytest.importorskip('rclpy')
 
 from builtin_interfaces.msg import Time  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
-from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
+from geometry_msgs.msg import Pose, PoseArray, Vector3  # noqa: E402
+from iprompt_msgs.msg import Neighbour, PlanReport, Push  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap.writer import Writer as McapWriter  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
@@ -40,7 +40,7 @@ with warnings.catch_warnings():
 ROOT = Path(__file__).resolve().parents[1]
 TYPES = {'/fruits/ripe': ('geometry_msgs/msg/PoseArray', PoseArray),
          '/planned_trajectory': ('trajectory_msgs/msg/JointTrajectory', JointTrajectory),
-         '/planner_node/plan_report': ('diagnostic_msgs/msg/DiagnosticArray', DiagnosticArray),
+         '/planner_node/plan_report': ('iprompt_msgs/msg/PlanReport', PlanReport),
          '/clock': ('rosgraph_msgs/msg/Clock', Clock)}
 LATCHED = qos_profile(history='unknown', depth=0, reliability='reliable', durability='transient_local')
 VOLATILE = qos_profile(history='unknown', depth=0, reliability='best_effort', durability='volatile')
@@ -82,8 +82,9 @@ def sample(topic: str, i: int):
         m.points = [JointTrajectoryPoint(positions=[0.1 * i, 0.2, 0.3]) for _ in range(i % 3 + 1)]
         return m
     if topic == '/planner_node/plan_report':
-        return DiagnosticArray(status=[DiagnosticStatus(level=b'\x00', name='plan', message=f'report {i}',
-                                                        values=[KeyValue(key='i', value=str(i))])])
+        return PlanReport(target_id=f'report {i}', plan_time=i * 1e-3, time_scales=[1.0, 1.0 + i],
+                          neighbours=[Neighbour(fruit_id='unripe_0', role=Neighbour.ROLE_BOTTOM, theta_0=0.1 * i)],
+                          pushes=[Push(fruit_id='unripe_0', direction=Vector3(x=-1.0))] * (i % 2))
     return Clock(clock=Time(sec=1000 + i, nanosec=i))
 
 
@@ -102,7 +103,7 @@ def foreign_mcap(path: Path) -> Path:
 def key(topic: str, message) -> str:
     """What tells the messages of a topic apart, from rclpy, mcap_ros2 or rosbags objects alike."""
     if topic == '/planner_node/plan_report':
-        return message.status[0].message
+        return message.target_id
     if topic == '/clock':
         return f'clock {message.clock.sec}'
     return message.header.frame_id
