@@ -21,8 +21,10 @@ from iprompt_ros.recording.bag import bag_info, iter_raw_messages, read_metadata
 
 JS = ROOT / 'test' / 'js'
 ROBOT_MODEL = ('/robot_description', '/tf', '/tf_static')
-REPORTS = {'/planner_node/plan_report': 'iprompt_msgs/msg/PlanReport',
-           '/harvester_sim_node/pick_report': 'iprompt_msgs/msg/PickReport'}
+REPORTS = {
+    '/planner_node/plan_report': 'iprompt_msgs/msg/PlanReport',
+    '/harvester_sim_node/pick_report': 'iprompt_msgs/msg/PickReport',
+}
 
 
 @dataclass
@@ -36,9 +38,22 @@ def demo(tmp_path_factory) -> Demo:
     from test_replay import node_env
 
     output = tmp_path_factory.mktemp('demo') / 'run'
-    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.demo', '--scenes', 'c_iv,fig7b',
-                          '--output', str(output)], env=node_env(_free_domain()), cwd=ROOT,
-                         capture_output=True, text=True, timeout=240)
+    run = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'iprompt_ros.tools.demo',
+            '--scenes',
+            'c_iv,fig7b',
+            '--output',
+            str(output),
+        ],
+        env=node_env(_free_domain()),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert run.returncode == 0, run.stdout + run.stderr
     bag = Path(run.stdout.split('recorded in ')[1].strip())
     assert str(bag).startswith(str(output))
@@ -46,8 +61,11 @@ def demo(tmp_path_factory) -> Demo:
 
 
 def test_demo_picks_c_iv_and_fig7b_and_records(demo):
-    rows = {line.split('|')[1].strip(): line for line in demo.run.stdout.splitlines()
-            if line.startswith('| c_iv') or line.startswith('| fig7b')}
+    rows = {
+        line.split('|')[1].strip(): line
+        for line in demo.run.stdout.splitlines()
+        if line.startswith('| c_iv') or line.startswith('| fig7b')
+    }
     assert set(rows) == {'c_iv', 'fig7b'}
     for name, line in rows.items():
         cells = [c.strip() for c in line.split('|')[1:-1]]
@@ -55,9 +73,12 @@ def test_demo_picks_c_iv_and_fig7b_and_records(demo):
         assert picked == 'yes', line
         assert pushed != '-', line
         for fruit in [word for word in pushed.split() if not word.startswith('v')]:
-            assert f'{fruit}:' in neighbours and 'contact' in neighbours.split(f'{fruit}:')[1].split(',')[0], line
+            assert (
+                f'{fruit}:' in neighbours
+                and 'contact' in neighbours.split(f'{fruit}:')[1].split(',')[0]
+            ), line
         assert 0 < float(plan_ms) < 50 and float(execution) > 0.5
-    assert rows['fig7b'].count(' v1') == 2            # one occluder each side, pushed along the row
+    assert rows['fig7b'].count(' v1') == 2  # one occluder each side, pushed along the row
     assert bag_info(demo.bag).message_count > 0
 
 
@@ -66,8 +87,11 @@ def _rclpy_messages(bag: Path, topic: str) -> list:
 
     from iprompt_ros.nodes.run_recorder_node import message_class
 
-    return [deserialize_message(bytes(raw.data), message_class(raw.type))
-            for raw in iter_raw_messages(bag) if raw.topic == topic]
+    return [
+        deserialize_message(bytes(raw.data), message_class(raw.type))
+        for raw in iter_raw_messages(bag)
+        if raw.topic == topic
+    ]
 
 
 def test_the_bag_holds_the_robot_model_and_typed_reports(demo):
@@ -79,12 +103,17 @@ def test_the_bag_holds_the_robot_model_and_typed_reports(demo):
     assert types['/robot_description'] == 'std_msgs/msg/String'
     assert types['/tf'] == types['/tf_static'] == 'tf2_msgs/msg/TFMessage'
     assert {topic: types[topic] for topic in REPORTS} == REPORTS
-    assert counts['/robot_description'] == counts['/tf_static'] == 1          # latched, caught once
+    assert counts['/robot_description'] == counts['/tf_static'] == 1  # latched, caught once
     # A /tf with every joint state: the arm moves in the viewer as in the simulation.
-    tf = {(m.transforms[0].header.stamp.sec, m.transforms[0].header.stamp.nanosec)
-          for m in _rclpy_messages(demo.bag, '/tf')}
-    states = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in _rclpy_messages(demo.bag, '/joint_states')]
-    after = [s for s in states if s >= min(tf)]          # the recorder may discover /tf a moment later
+    tf = {
+        (m.transforms[0].header.stamp.sec, m.transforms[0].header.stamp.nanosec)
+        for m in _rclpy_messages(demo.bag, '/tf')
+    }
+    states = [
+        (m.header.stamp.sec, m.header.stamp.nanosec)
+        for m in _rclpy_messages(demo.bag, '/joint_states')
+    ]
+    after = [s for s in states if s >= min(tf)]  # the recorder may discover /tf a moment later
     assert len(after) > 100 and set(after) <= tf
     assert [m.data for m in _rclpy_messages(demo.bag, '/robot_description')] == [default_urdf()]
     offered = {t.name: t.offered_qos_profiles[0]['durability'] for t in info.topics}
@@ -101,9 +130,14 @@ def test_the_bag_holds_the_robot_model_and_typed_reports(demo):
     for channel in summary.channels.values():
         if channel.topic in (*ROBOT_MODEL, *REPORTS):
             schema = summary.schemas[channel.schema_id]
-            assert schema.encoding == 'ros2msg' and schema.data.decode() == definitions.definition_text(schema.name)
+            assert (
+                schema.encoding == 'ros2msg'
+                and schema.data.decode() == definitions.definition_text(schema.name)
+            )
             assert channel.metadata['topic_type_hash'] == definitions.type_hash(schema.name)
-    plan_schema = next(s for s in summary.schemas.values() if s.name == 'iprompt_msgs/msg/PlanReport')
+    plan_schema = next(
+        s for s in summary.schemas.values() if s.name == 'iprompt_msgs/msg/PlanReport'
+    )
     assert 'MSG: iprompt_msgs/Push\n' in plan_schema.data.decode()
     assert 'MSG: geometry_msgs/Pose\n' in plan_schema.data.decode()
 
@@ -112,33 +146,51 @@ def test_every_message_decodes_with_mcap_ros2_and_rosbags(demo):
     from rosbags.highlevel import AnyReader
 
     with warnings.catch_warnings():
-        warnings.simplefilter('ignore', DeprecationWarning)     # mcap_ros2.reader warns about itself
+        warnings.simplefilter('ignore', DeprecationWarning)  # mcap_ros2.reader warns about itself
         from mcap_ros2.reader import read_ros2_messages
 
-    metadata = {t['topic_metadata']['name']: t['message_count']
-                for t in read_metadata(demo.bag)['topics_with_message_count']}
+    metadata = {
+        t['topic_metadata']['name']: t['message_count']
+        for t in read_metadata(demo.bag)['topics_with_message_count']
+    }
     mcap_file = next(demo.bag.glob('*.mcap'))
     # mcap_ros2 refuses the action feedback's type name (FollowJointTrajectory_FeedbackMessage, as rosbag2
     # writes it) by ROS 1 naming rules: it reads every other topic; rosbags reads them all.
     feedback = '/scara_arm_controller/follow_joint_trajectory/_action/feedback'
     by_mcap_ros2: dict[str, list] = {}
-    for message in read_ros2_messages(str(mcap_file), topics=[t for t in metadata if t != feedback]):
-        by_mcap_ros2.setdefault(message.channel.topic, []).append(message.ros_msg)  # from the stored schemas
+    for message in read_ros2_messages(
+        str(mcap_file), topics=[t for t in metadata if t != feedback]
+    ):
+        by_mcap_ros2.setdefault(message.channel.topic, []).append(
+            message.ros_msg
+        )  # from the stored schemas
     by_rosbags: dict[str, list] = {}
-    with AnyReader([demo.bag]) as reader:          # checks every type hash against the stored definitions
+    with AnyReader([demo.bag]) as reader:  # checks every type hash against the stored definitions
         for connection, _, raw in reader.messages():
-            by_rosbags.setdefault(connection.topic, []).append(reader.deserialize(raw, connection.msgtype))
+            by_rosbags.setdefault(connection.topic, []).append(
+                reader.deserialize(raw, connection.msgtype)
+            )
     assert {t: len(m) for t, m in by_rosbags.items()} == metadata and metadata[feedback] > 0
-    assert {t: len(m) for t, m in by_mcap_ros2.items()} == {t: n for t, n in metadata.items() if t != feedback}
-    for topic in REPORTS:                           # the report fields, as rclpy reads them
-        for mine, theirs, ours in zip(by_mcap_ros2[topic], by_rosbags[topic], _rclpy_messages(demo.bag, topic)):
+    assert {t: len(m) for t, m in by_mcap_ros2.items()} == {
+        t: n for t, n in metadata.items() if t != feedback
+    }
+    for topic in REPORTS:  # the report fields, as rclpy reads them
+        for mine, theirs, ours in zip(
+            by_mcap_ros2[topic], by_rosbags[topic], _rclpy_messages(demo.bag, topic)
+        ):
             assert mine.target_id == theirs.target_id == ours.target_id
             if topic.endswith('pick_report'):
-                assert [f.d_min for f in mine.fruits] == [f.d_min for f in theirs.fruits] == \
-                    [f.d_min for f in ours.fruits]
+                assert (
+                    [f.d_min for f in mine.fruits]
+                    == [f.d_min for f in theirs.fruits]
+                    == [f.d_min for f in ours.fruits]
+                )
             else:
-                assert [p.displacement for p in mine.pushes] == [p.displacement for p in theirs.pushes] == \
-                    [p.displacement for p in ours.pushes]
+                assert (
+                    [p.displacement for p in mine.pushes]
+                    == [p.displacement for p in theirs.pushes]
+                    == [p.displacement for p in ours.pushes]
+                )
     frames = {t.child_frame_id for m in by_rosbags['/tf'] for t in m.transforms}
     assert frames == {'scara_carriage', 'scara_link1', 'scara_link2'}
     assert by_mcap_ros2['/robot_description'][0].data.startswith('<?xml')
@@ -149,15 +201,26 @@ def test_every_message_decodes_with_foxgloves_reader(demo):
     if node is None:
         pytest.skip('node is not installed: the Foxglove reader (npm) cannot run')
     if not (JS / 'node_modules' / '@foxglove' / 'rosmsg2-serialization').is_dir():
-        pytest.skip('Foxglove readers not installed: run scripts/install_js_readers.sh (needs npm)')
+        pytest.skip(
+            'Foxglove readers not installed: run scripts/install_js_readers.sh (needs npm)'
+        )
     mcap_file = next(demo.bag.glob('*.mcap'))
-    run = subprocess.run([node, str(JS / 'decode_bag.mjs'), str(mcap_file)], cwd=JS, capture_output=True,
-                         text=True, timeout=120)
+    run = subprocess.run(
+        [node, str(JS / 'decode_bag.mjs'), str(mcap_file)],
+        cwd=JS,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 0, run.stderr
     topics = json.loads(run.stdout)['topics']
     info = bag_info(demo.bag)
-    assert {name: entry['count'] for name, entry in topics.items()} == {t.name: t.message_count for t in info.topics}
-    assert {name: entry['schema'] for name, entry in topics.items()} == {t.name: t.type for t in info.topics}
+    assert {name: entry['count'] for name, entry in topics.items()} == {
+        t.name: t.message_count for t in info.topics
+    }
+    assert {name: entry['schema'] for name, entry in topics.items()} == {
+        t.name: t.type for t in info.topics
+    }
     assert {name: entry['errors'] for name, entry in topics.items() if entry['errors']} == {}
     plan = _rclpy_messages(demo.bag, '/planner_node/plan_report')[0]
     first = topics['/planner_node/plan_report']['first']
@@ -166,9 +229,15 @@ def test_every_message_decodes_with_foxgloves_reader(demo):
     assert [n['role'] for n in first['neighbours']] == [n.role for n in plan.neighbours]
     pick = _rclpy_messages(demo.bag, '/harvester_sim_node/pick_report')[0]
     first = topics['/harvester_sim_node/pick_report']['first']
-    assert (first['scene'], first['outcome'], first['start_time']) == \
-        (pick.scene, pick.outcome, {'sec': pick.start_time.sec, 'nanosec': pick.start_time.nanosec})
+    assert (first['scene'], first['outcome'], first['start_time']) == (
+        pick.scene,
+        pick.outcome,
+        {'sec': pick.start_time.sec, 'nanosec': pick.start_time.nanosec},
+    )
     assert [f['fruit_id'] for f in first['fruits']] == [f.fruit_id for f in pick.fruits]
-    assert {t['child_frame_id'] for t in topics['/tf']['first']['transforms']} == \
-        {'scara_carriage', 'scara_link1', 'scara_link2'}
+    assert {t['child_frame_id'] for t in topics['/tf']['first']['transforms']} == {
+        'scara_carriage',
+        'scara_link1',
+        'scara_link2',
+    }
     assert topics['/robot_description']['first']['data'].startswith('<?xml')

@@ -21,27 +21,46 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E
 from iprompt_ros.kinematics import ScaraKinematics  # noqa: E402
 from iprompt_ros.params import PlannerParams  # noqa: E402
 from iprompt_ros.recording import definitions  # noqa: E402
-from iprompt_ros.sim.frames import UrdfError, chain_transform, quaternion_from_rpy, rotate, urdf_joints  # noqa: E402
+from iprompt_ros.sim.frames import (
+    UrdfError,
+    chain_transform,
+    quaternion_from_rpy,
+    rotate,
+    urdf_joints,
+)  # noqa: E402
 from iprompt_ros.sim.params import SimParams  # noqa: E402
 from iprompt_ros.sim.urdf import robot_urdf  # noqa: E402
 
 #: tf2_msgs/msg/TFMessage of ROS 2 Jazzy (ros2/geometry2 0.36.x).
 UPSTREAM_TF_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
-REPORTS = ['iprompt_msgs/msg/PlanReport', 'iprompt_msgs/msg/PickReport', 'iprompt_msgs/msg/Neighbour',
-           'iprompt_msgs/msg/Push', 'iprompt_msgs/msg/ViaPoint', 'iprompt_msgs/msg/FruitDistances']
+REPORTS = [
+    'iprompt_msgs/msg/PlanReport',
+    'iprompt_msgs/msg/PickReport',
+    'iprompt_msgs/msg/Neighbour',
+    'iprompt_msgs/msg/Push',
+    'iprompt_msgs/msg/ViaPoint',
+    'iprompt_msgs/msg/FruitDistances',
+]
 
 
 def test_tf_message_is_upstream_jazzys():
     from tf2_msgs.msg import TFMessage
 
-    assert TFMessage.get_fields_and_field_types() == {'transforms': 'sequence<geometry_msgs/TransformStamped>'}
-    jazzy = get_typestore(Stores.ROS2_JAZZY)          # rosbags' copy of the Jazzy definitions
+    assert TFMessage.get_fields_and_field_types() == {
+        'transforms': 'sequence<geometry_msgs/TransformStamped>'
+    }
+    jazzy = get_typestore(Stores.ROS2_JAZZY)  # rosbags' copy of the Jazzy definitions
     assert jazzy.hash_rihs01('tf2_msgs/msg/TFMessage') == UPSTREAM_TF_HASH
-    assert definitions.type_hash('tf2_msgs/msg/TFMessage') == UPSTREAM_TF_HASH     # the built package's .json
+    assert (
+        definitions.type_hash('tf2_msgs/msg/TFMessage') == UPSTREAM_TF_HASH
+    )  # the built package's .json
     # The text a bag stores for it hashes to the same, computed by rosbags from that text alone.
     store = get_typestore(Stores.EMPTY)
-    store.register(get_types_from_msg(definitions.definition_text('tf2_msgs/msg/TFMessage'),
-                                      'tf2_msgs/msg/TFMessage'))
+    store.register(
+        get_types_from_msg(
+            definitions.definition_text('tf2_msgs/msg/TFMessage'), 'tf2_msgs/msg/TFMessage'
+        )
+    )
     assert store.hash_rihs01('tf2_msgs/msg/TFMessage') == UPSTREAM_TF_HASH
 
 
@@ -57,13 +76,26 @@ def test_report_definitions_hash_to_the_built_packages_hash(type_name):
 def test_report_constants_are_what_the_nodes_write():
     from iprompt_msgs.msg import Neighbour, PickReport, ViaPoint
 
-    assert {PickReport.OUTCOME_CUT, PickReport.OUTCOME_NOT_DETECTED, PickReport.OUTCOME_ESCAPED,
-            PickReport.OUTCOME_ABORTED} == {'cut', 'not_detected', 'escaped', 'aborted'}     # PickResult.outcome
-    assert {Neighbour.ACTION_PUSH, Neighbour.ACTION_CLEAR, Neighbour.ACTION_DROPPED, Neighbour.ACTION_OFF} == \
-        {'push', 'clear', 'dropped', 'off'}                 # iprompt_ros.sip.Decision.action
-    assert {ViaPoint.KIND_START, ViaPoint.KIND_APPROACH, ViaPoint.KIND_CONTACT, ViaPoint.KIND_RELEASE,
-            ViaPoint.KIND_BELOW_TARGET, ViaPoint.KIND_TARGET} == \
-        {'start', 'approach', 'contact', 'release', 'below_target', 'target'}      # Plan.via_kinds
+    assert {
+        PickReport.OUTCOME_CUT,
+        PickReport.OUTCOME_NOT_DETECTED,
+        PickReport.OUTCOME_ESCAPED,
+        PickReport.OUTCOME_ABORTED,
+    } == {'cut', 'not_detected', 'escaped', 'aborted'}  # PickResult.outcome
+    assert {
+        Neighbour.ACTION_PUSH,
+        Neighbour.ACTION_CLEAR,
+        Neighbour.ACTION_DROPPED,
+        Neighbour.ACTION_OFF,
+    } == {'push', 'clear', 'dropped', 'off'}  # iprompt_ros.sip.Decision.action
+    assert {
+        ViaPoint.KIND_START,
+        ViaPoint.KIND_APPROACH,
+        ViaPoint.KIND_CONTACT,
+        ViaPoint.KIND_RELEASE,
+        ViaPoint.KIND_BELOW_TARGET,
+        ViaPoint.KIND_TARGET,
+    } == {'start', 'approach', 'contact', 'release', 'below_target', 'target'}  # Plan.via_kinds
 
 
 def test_plan_report_of_a_real_plan():
@@ -79,9 +111,19 @@ def test_plan_report_of_a_real_plan():
     planner = IProMPPlanner()
     scene = Scene.from_yaml(config_path('scenes', 'fig7b.yaml'))
     plan = planner.plan(np.asarray(planner.params.arm.home_position), 'target', scene)
-    report = plan_report(plan, 'arm_base', Time(sec=3, nanosec=5), Time(sec=2, nanosec=7), scene='fig7b')
-    assert (report.header.frame_id, report.header.stamp.sec, report.detections_stamp.nanosec) == ('arm_base', 3, 7)
-    assert report.target_id == 'target' and report.scene == 'fig7b' and report.plan_time == plan.plan_time_s
+    report = plan_report(
+        plan, 'arm_base', Time(sec=3, nanosec=5), Time(sec=2, nanosec=7), scene='fig7b'
+    )
+    assert (report.header.frame_id, report.header.stamp.sec, report.detections_stamp.nanosec) == (
+        'arm_base',
+        3,
+        7,
+    )
+    assert (
+        report.target_id == 'target'
+        and report.scene == 'fig7b'
+        and report.plan_time == plan.plan_time_s
+    )
     np.testing.assert_array_equal(point(report.start), plan.start)
     assert [n.fruit_id for n in report.neighbours] == list(plan.sip.cluster)
     for neighbour in report.neighbours:
@@ -90,13 +132,17 @@ def test_plan_report_of_a_real_plan():
             assert (neighbour.action, neighbour.reason) == (decision.action, decision.reason)
         else:
             assert neighbour.action == '' and math.isnan(neighbour.theta_0)
-    assert [(p.fruit_id, direction_label(p)) for p in report.pushes] == \
-        [(p.fruit_id, f'{p.direction_name}{"+" if p.direction.sum() > 0 else "-"}') for p in plan.pushes]
+    assert [(p.fruit_id, direction_label(p)) for p in report.pushes] == [
+        (p.fruit_id, f'{p.direction_name}{"+" if p.direction.sum() > 0 else "-"}')
+        for p in plan.pushes
+    ]
     for message, push in zip(report.pushes, plan.pushes):
         np.testing.assert_array_equal(point(message.pushed_pose.position), push.pushed_position)
-        u = message.pushed_pose.orientation            # +z of the pushed pose points at the stem's root
+        u = message.pushed_pose.orientation  # +z of the pushed pose points at the stem's root
         z_axis = rotate(np.array([u.x, u.y, u.z, u.w]), np.array([0.0, 0.0, 1.0]))
-        towards_root = (push.root - push.pushed_position) / np.linalg.norm(push.root - push.pushed_position)
+        towards_root = (push.root - push.pushed_position) / np.linalg.norm(
+            push.root - push.pushed_position
+        )
         np.testing.assert_allclose(z_axis, towards_root, atol=1e-12)
     kinds = [f'{v.kind}:{v.fruit_id}' if v.fruit_id else v.kind for v in report.via_points]
     assert kinds == list(plan.via_kinds)
@@ -106,6 +152,7 @@ def test_plan_report_of_a_real_plan():
 
 
 # ------------------------------------------------------------------------------------------ frames
+
 
 def test_gripper_frame_of_the_urdf_is_the_planners_kinematics():
     params = PlannerParams.default()
@@ -118,16 +165,26 @@ def test_gripper_frame_of_the_urdf_is_the_planners_kinematics():
         translation, rotation = chain_transform(joints, positions, 'arm_base', 'gripper_frame')
         np.testing.assert_allclose(translation, kinematics.forward(q)[0], atol=1e-12)
         # A SCARA: the gripper's z axis stays vertical, turned by theta1 + theta2 about it.
-        np.testing.assert_allclose(rotate(rotation, np.array([0.0, 0.0, 1.0])), [0.0, 0.0, 1.0], atol=1e-12)
+        np.testing.assert_allclose(
+            rotate(rotation, np.array([0.0, 0.0, 1.0])), [0.0, 0.0, 1.0], atol=1e-12
+        )
         heading = rotate(rotation, np.array([1.0, 0.0, 0.0]))
-        assert math.atan2(heading[1], heading[0]) == pytest.approx(math.remainder(q[1] + q[2], 2 * math.pi))
+        assert math.atan2(heading[1], heading[0]) == pytest.approx(
+            math.remainder(q[1] + q[2], 2 * math.pi)
+        )
 
 
 def test_rpy_is_urdfs_fixed_axis_convention():
     roll, pitch, yaw = 0.3, -0.4, 1.1
     q = quaternion_from_rpy(roll, pitch, yaw)
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
     rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
@@ -144,33 +201,57 @@ def test_robot_model_messages():
     model = RobotModel(robot_urdf(params.arm, params.gripper, SimParams.default()))
     static = model.static_transforms(Time(sec=1))
     assert {(t.header.frame_id, t.child_frame_id) for t in static.transforms} == {
-        ('base_footprint', 'base_link'), ('base_footprint', 'punnet'), ('base_footprint', 'arm_base'),
-        ('scara_link2', 'gripper_frame')}
+        ('base_footprint', 'base_link'),
+        ('base_footprint', 'punnet'),
+        ('base_footprint', 'arm_base'),
+        ('scara_link2', 'gripper_frame'),
+    }
     moving = model.transforms(Time(sec=2, nanosec=9), params.arm.joint_names, [0.1, 0.2, 0.3])
-    assert [t.child_frame_id for t in moving.transforms] == ['scara_carriage', 'scara_link1', 'scara_link2']
+    assert [t.child_frame_id for t in moving.transforms] == [
+        'scara_carriage',
+        'scara_link1',
+        'scara_link2',
+    ]
     assert all((t.header.stamp.sec, t.header.stamp.nanosec) == (2, 9) for t in moving.transforms)
-    assert moving.transforms[0].transform.translation.z == pytest.approx(params.arm.base_offset[2] + 0.1)
+    assert moving.transforms[0].transform.translation.z == pytest.approx(
+        params.arm.base_offset[2] + 0.1
+    )
     with pytest.raises(UrdfError, match='scara_elbow_joint'):
         model.transforms(Time(), params.arm.joint_names[:2], [0.1, 0.2])
 
 
-@pytest.mark.parametrize('text, message', [
-    ('<robot', 'not a URDF'),
-    ('<model name="x"/>', 'not <robot>'),
-    ('<robot><joint name="j" type="floating"><parent link="a"/><child link="b"/></joint></robot>',
-     "type 'floating' is not supported"),
-    ('<robot><joint name="j" type="fixed"><parent link="a"/></joint></robot>', 'needs a name, a type'),
-    ('<robot><joint name="j" type="fixed"><parent link="a"/><child link="b"/><origin xyz="1 2"/></joint>'
-     '</robot>', 'is not three finite numbers'),
-    ('<robot><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 0"/></joint>'
-     '</robot>', 'its axis is zero'),
-])
+@pytest.mark.parametrize(
+    'text, message',
+    [
+        ('<robot', 'not a URDF'),
+        ('<model name="x"/>', 'not <robot>'),
+        (
+            '<robot><joint name="j" type="floating"><parent link="a"/><child link="b"/></joint></robot>',
+            "type 'floating' is not supported",
+        ),
+        (
+            '<robot><joint name="j" type="fixed"><parent link="a"/></joint></robot>',
+            'needs a name, a type',
+        ),
+        (
+            '<robot><joint name="j" type="fixed"><parent link="a"/><child link="b"/><origin xyz="1 2"/></joint>'
+            '</robot>',
+            'is not three finite numbers',
+        ),
+        (
+            '<robot><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 0"/></joint>'
+            '</robot>',
+            'its axis is zero',
+        ),
+    ],
+)
 def test_bad_urdfs_are_refused_with_the_reason(text, message):
     with pytest.raises(UrdfError, match=message):
         urdf_joints(text)
 
 
 # ------------------------------------------------------------------------------------------ viewers
+
 
 def _recorded_topics() -> set[str]:
     from iprompt_ros.nodes.run_recorder_node import DEFAULT_TOPICS
@@ -187,12 +268,26 @@ def test_rviz_config_shows_what_a_run_publishes():
     assert config['Global Options']['Fixed Frame'] == PlannerParams.default().frame_id
     displays = {d['Class']: d for d in config['Displays']}
     model = displays['rviz_default_plugins/RobotModel']
-    assert model['Description Source'] == 'Topic' and model['Description Topic']['Value'] == '/robot_description'
-    assert model['Description Topic']['Durability Policy'] == 'Transient Local'     # latched: a late viewer
+    assert (
+        model['Description Source'] == 'Topic'
+        and model['Description Topic']['Value'] == '/robot_description'
+    )
+    assert (
+        model['Description Topic']['Durability Policy'] == 'Transient Local'
+    )  # latched: a late viewer
     topics = {d['Topic']['Value'] for d in config['Displays'] if 'Topic' in d}
-    assert topics == {'/planned_path', '/fruits/ripe', '/fruits/unripe'} and topics <= _recorded_topics()
+    assert (
+        topics == {'/planned_path', '/fruits/ripe', '/fruits/unripe'}
+        and topics <= _recorded_topics()
+    )
     markers = displays['rviz_default_plugins/MarkerArray']
-    assert set(markers['Namespaces']) == {'mean_path', 'tube_2sigma', 'via_points', 'pushed_poses', 'pushed_stems'}
+    assert set(markers['Namespaces']) == {
+        'mean_path',
+        'tube_2sigma',
+        'via_points',
+        'pushed_poses',
+        'pushed_stems',
+    }
 
 
 def test_foxglove_layout_shows_what_a_run_publishes():
@@ -212,5 +307,10 @@ def test_foxglove_layout_shows_what_a_run_publishes():
     assert topics <= _recorded_topics() and '/planner_node/plan_report' in topics
 
     def panel_ids(node):
-        return [node] if isinstance(node, str) else panel_ids(node['first']) + panel_ids(node['second'])
-    assert sorted(panel_ids(layout['layout'])) == sorted(panels)              # every panel is placed
+        return (
+            [node]
+            if isinstance(node, str)
+            else panel_ids(node['first']) + panel_ids(node['second'])
+        )
+
+    assert sorted(panel_ids(layout['layout'])) == sorted(panels)  # every panel is placed

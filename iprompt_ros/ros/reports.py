@@ -19,14 +19,18 @@ from geometry_msgs.msg import Point, Vector3
 from iprompt_msgs.msg import FruitDistances, Neighbour, PickReport, PlanReport, Push, ViaPoint
 from std_msgs.msg import Header
 
-if TYPE_CHECKING:          # readers of bags load neither the planner (scipy) nor the simulation (pybullet)
+if TYPE_CHECKING:  # readers of bags load neither the planner (scipy) nor the simulation (pybullet)
     from iprompt_ros.planner import Plan
     from iprompt_ros.sim.harvester import PickResult
     from iprompt_ros.sim.metrics import AltitudeMetric
 
 #: Names of the Neighbour.role and FruitDistances.role constants, for printing.
-NEIGHBOUR_ROLES = {Neighbour.ROLE_BOTTOM: 'bottom', Neighbour.ROLE_PLANE: 'plane', Neighbour.ROLE_TOP: 'top',
-                   Neighbour.ROLE_ASIDE: 'aside'}
+NEIGHBOUR_ROLES = {
+    Neighbour.ROLE_BOTTOM: 'bottom',
+    Neighbour.ROLE_PLANE: 'plane',
+    Neighbour.ROLE_TOP: 'top',
+    Neighbour.ROLE_ASIDE: 'aside',
+}
 FRUIT_ROLES = {FruitDistances.ROLE_TARGET: 'target', FruitDistances.ROLE_NEIGHBOUR: 'neighbour'}
 
 
@@ -42,48 +46,103 @@ def _vector(values: Sequence[float]) -> Vector3:
 
 # ------------------------------------------------------------------------------------------ building
 
-def plan_report(plan: Plan, frame_id: str, stamp: Time, detections_stamp: Time | None = None,
-                scene: str = '') -> PlanReport:
+
+def plan_report(
+    plan: Plan, frame_id: str, stamp: Time, detections_stamp: Time | None = None, scene: str = ''
+) -> PlanReport:
     """The PlanReport of ``plan``: SIP's role and decision for every cluster neighbour, the pushes, the
     via-points and the figures. ``stamp`` is the plan's (that of its planned_trajectory);
     ``detections_stamp`` the ripe detections' it was planned on, so a recorded run can be planned again
     (``iprompt-replay --replan``)."""
-    from iprompt_ros.ros.conversions import duration, pose     # with the planner: the node has it loaded
+    from iprompt_ros.ros.conversions import (
+        duration,
+        pose,
+    )  # with the planner: the node has it loaded
 
     sip = plan.sip
     decisions = {d.fruit_id: d for d in sip.decisions}
-    roles = {**{f: Neighbour.ROLE_TOP for f in sip.top}, **{f: Neighbour.ROLE_PLANE for f in sip.plane},
-             **{f: Neighbour.ROLE_BOTTOM for f in sip.bottom}}
+    roles = {
+        **{f: Neighbour.ROLE_TOP for f in sip.top},
+        **{f: Neighbour.ROLE_PLANE for f in sip.plane},
+        **{f: Neighbour.ROLE_BOTTOM for f in sip.bottom},
+    }
     neighbours = []
     for fruit_id in sip.cluster:
         decision = decisions.get(fruit_id)
-        neighbours.append(Neighbour(
-            fruit_id=fruit_id, role=roles.get(fruit_id, Neighbour.ROLE_ASIDE), selected=fruit_id in sip.selected,
-            action=decision.action if decision else '', reason=decision.reason if decision else '',
-            theta_0=float(decision.theta_0) if decision else math.nan,
-            stem_occludes=bool(decision.stem_occludes) if decision else False))
-    pushes = [Push(fruit_id=p.fruit_id, direction_name=p.direction_name, direction=_vector(p.direction),
-                   displacement=float(p.displacement), position=_point(p.position), root=_point(p.root),
-                   stem_length=float(p.stem_length), theta_0=float(p.theta_0), d_theta=float(p.d_theta),
-                   pushed_pose=pose(p.pushed_position, p.root - p.pushed_position),
-                   contact_point=_point(p.contact_point), release_point=_point(p.release_point))
-              for p in plan.pushes]
+        neighbours.append(
+            Neighbour(
+                fruit_id=fruit_id,
+                role=roles.get(fruit_id, Neighbour.ROLE_ASIDE),
+                selected=fruit_id in sip.selected,
+                action=decision.action if decision else '',
+                reason=decision.reason if decision else '',
+                theta_0=float(decision.theta_0) if decision else math.nan,
+                stem_occludes=bool(decision.stem_occludes) if decision else False,
+            )
+        )
+    pushes = [
+        Push(
+            fruit_id=p.fruit_id,
+            direction_name=p.direction_name,
+            direction=_vector(p.direction),
+            displacement=float(p.displacement),
+            position=_point(p.position),
+            root=_point(p.root),
+            stem_length=float(p.stem_length),
+            theta_0=float(p.theta_0),
+            d_theta=float(p.d_theta),
+            pushed_pose=pose(p.pushed_position, p.root - p.pushed_position),
+            contact_point=_point(p.contact_point),
+            release_point=_point(p.release_point),
+        )
+        for p in plan.pushes
+    ]
     via_points = []
-    for kind, position, at, error in zip(plan.via_kinds, plan.via_points, plan.via_times, plan.via_errors):
-        name, _, fruit_id = kind.partition(':')        # contact:<id>, release:<id>
-        via_points.append(ViaPoint(kind=name, fruit_id=fruit_id, position=_point(position),
-                                   time_from_start=duration(float(at)), error=float(error)))
+    for kind, position, at, error in zip(
+        plan.via_kinds, plan.via_points, plan.via_times, plan.via_errors
+    ):
+        name, _, fruit_id = kind.partition(':')  # contact:<id>, release:<id>
+        via_points.append(
+            ViaPoint(
+                kind=name,
+                fruit_id=fruit_id,
+                position=_point(position),
+                time_from_start=duration(float(at)),
+                error=float(error),
+            )
+        )
     return PlanReport(
-        header=Header(stamp=stamp, frame_id=frame_id), scene=scene, target_id=plan.target_id,
-        detections_stamp=detections_stamp or Time(), start=_point(plan.start), target=_point(plan.target),
-        approach_point=_point(plan.approach_point), plan_time=float(plan.plan_time_s),
-        duration=float(plan.duration), time_scales=[float(s) for s in plan.time_scales],
-        clipped_samples=int(plan.clipped_samples), neighbours=neighbours, pushes=pushes, via_points=via_points)
+        header=Header(stamp=stamp, frame_id=frame_id),
+        scene=scene,
+        target_id=plan.target_id,
+        detections_stamp=detections_stamp or Time(),
+        start=_point(plan.start),
+        target=_point(plan.target),
+        approach_point=_point(plan.approach_point),
+        plan_time=float(plan.plan_time_s),
+        duration=float(plan.duration),
+        time_scales=[float(s) for s in plan.time_scales],
+        clipped_samples=int(plan.clipped_samples),
+        neighbours=neighbours,
+        pushes=pushes,
+        via_points=via_points,
+    )
 
 
-def pick_report(result: PickResult, metrics: Mapping[str, AltitudeMetric], fruits: Sequence[tuple[str, bool]],
-                *, stamp: Time, start_time: Time, scene: str, clean: bool, knock_tolerance: float,
-                punnet_count: int, contact_radius: float, cycle_time: float = math.nan) -> PickReport:
+def pick_report(
+    result: PickResult,
+    metrics: Mapping[str, AltitudeMetric],
+    fruits: Sequence[tuple[str, bool]],
+    *,
+    stamp: Time,
+    start_time: Time,
+    scene: str,
+    clean: bool,
+    knock_tolerance: float,
+    punnet_count: int,
+    contact_radius: float,
+    cycle_time: float = math.nan,
+) -> PickReport:
     """The PickReport of a pick: its outcome, and Table I (``metrics``) for each of ``fruits``, the
     (id, ripe) of every fruit hanging at the pick's start in the scene's order. ``start_time`` is the
     pick's start on the node's clock; the other times are taken relative to it."""
@@ -91,24 +150,48 @@ def pick_report(result: PickResult, metrics: Mapping[str, AltitudeMetric], fruit
     for fruit_id, ripe in fruits:
         row = metrics[fruit_id]
         target = fruit_id == result.target_id
-        moved = (result.target_max_displacement if target
-                 else result.neighbour_max_displacement.get(fruit_id, math.nan))
-        rows.append(FruitDistances(
-            fruit_id=fruit_id, role=FruitDistances.ROLE_TARGET if target else FruitDistances.ROLE_NEIGHBOUR,
-            ripe=bool(ripe), reached=bool(row.reached), d_min=float(row.d_min), d_max=float(row.d_max),
-            contact=bool(row.contact), samples=int(row.samples), max_displacement=float(moved)))
+        moved = (
+            result.target_max_displacement
+            if target
+            else result.neighbour_max_displacement.get(fruit_id, math.nan)
+        )
+        rows.append(
+            FruitDistances(
+                fruit_id=fruit_id,
+                role=FruitDistances.ROLE_TARGET if target else FruitDistances.ROLE_NEIGHBOUR,
+                ripe=bool(ripe),
+                reached=bool(row.reached),
+                d_min=float(row.d_min),
+                d_max=float(row.d_max),
+                contact=bool(row.contact),
+                samples=int(row.samples),
+                max_displacement=float(moved),
+            )
+        )
     return PickReport(
-        header=Header(stamp=stamp), scene=scene, target_id=result.target_id or '', outcome=result.outcome,
-        success=bool(result.success), clean=bool(clean), knock_tolerance=float(knock_tolerance),
+        header=Header(stamp=stamp),
+        scene=scene,
+        target_id=result.target_id or '',
+        outcome=result.outcome,
+        success=bool(result.success),
+        clean=bool(clean),
+        knock_tolerance=float(knock_tolerance),
         target_displacement=float(result.target_displacement),
-        target_max_displacement=float(result.target_max_displacement), others_inside=list(result.others_inside),
-        start_time=start_time, detect_after=float(result.detect_time - result.start_time),
-        cut_after=float(result.cut_time - result.start_time), execution_time=float(result.duration),
-        cycle_time=float(cycle_time), punnet_count=int(punnet_count), contact_radius=float(contact_radius),
-        fruits=rows)
+        target_max_displacement=float(result.target_max_displacement),
+        others_inside=list(result.others_inside),
+        start_time=start_time,
+        detect_after=float(result.detect_time - result.start_time),
+        cut_after=float(result.cut_time - result.start_time),
+        execution_time=float(result.duration),
+        cycle_time=float(cycle_time),
+        punnet_count=int(punnet_count),
+        contact_radius=float(contact_radius),
+        fruits=rows,
+    )
 
 
 # ------------------------------------------------------------------------------------------- reading
+
 
 def stamp_ns(stamp: Any) -> int:
     """builtin_interfaces Time (or Duration) as integer nanoseconds."""
@@ -140,8 +223,9 @@ def neighbour_contact(pick: PickReport) -> bool:
     return any(f.contact for f in pick.fruits if f.role == FruitDistances.ROLE_NEIGHBOUR)
 
 
-def detection_fruit_ids(pick: PickReport, ripe_count: int | None = None,
-                        unripe_count: int | None = None) -> dict[str, str] | None:
+def detection_fruit_ids(
+    pick: PickReport, ripe_count: int | None = None, unripe_count: int | None = None
+) -> dict[str, str] | None:
     """Detection ids (``ripe_<i>``, ``unripe_<j>``) -> the simulation's fruit ids.
 
     harvester_sim_node publishes the hanging fruits in its scene's order, ripe ones in ``fruits/ripe`` and
@@ -152,15 +236,18 @@ def detection_fruit_ids(pick: PickReport, ripe_count: int | None = None,
     """
     ripe = [f.fruit_id for f in pick.fruits if f.ripe]
     unripe = [f.fruit_id for f in pick.fruits if not f.ripe]
-    if (ripe_count is not None and ripe_count != len(ripe)) or \
-            (unripe_count is not None and unripe_count != len(unripe)):
+    if (ripe_count is not None and ripe_count != len(ripe)) or (
+        unripe_count is not None and unripe_count != len(unripe)
+    ):
         return None
     mapping = {f'ripe_{i}': fruit for i, fruit in enumerate(ripe)}
     mapping.update({f'unripe_{i}': fruit for i, fruit in enumerate(unripe)})
     return mapping
 
 
-def pushed_fruits(plan: PlanReport, fruit_ids: Mapping[str, str] | None) -> list[tuple[str, str | None, str]]:
+def pushed_fruits(
+    plan: PlanReport, fruit_ids: Mapping[str, str] | None
+) -> list[tuple[str, str | None, str]]:
     """(detection id, simulation fruit id or None when unknown, ``v1+``) of every push of ``plan``;
     ``fruit_ids`` from :func:`detection_fruit_ids`."""
     fruit_ids = fruit_ids or {}
@@ -170,7 +257,10 @@ def pushed_fruits(plan: PlanReport, fruit_ids: Mapping[str, str] | None) -> list
 def message_dict(message: Any) -> Any:
     """A message as plain dicts, lists and numbers (JSON-ready; NaN stays a float), field by field."""
     if hasattr(message, 'get_fields_and_field_types'):
-        return {name: message_dict(getattr(message, name)) for name in message.get_fields_and_field_types()}
+        return {
+            name: message_dict(getattr(message, name))
+            for name in message.get_fields_and_field_types()
+        }
     if isinstance(message, (list, tuple, array.array, np.ndarray)):
         return [message_dict(v) for v in message]
     if isinstance(message, bytes):

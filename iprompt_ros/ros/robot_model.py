@@ -19,15 +19,22 @@ from tf2_msgs.msg import TFMessage
 from iprompt_ros.sim.frames import UrdfError, UrdfJoint, urdf_joints
 
 #: robot_state_publisher's /robot_description and tf2's StaticTransformBroadcaster: latched, depth 1.
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 #: tf2's TransformBroadcaster.
-TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+TF_QOS = QoSProfile(
+    depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
+)
 
 
 def _stamped(joint: UrdfJoint, stamp: Time, position: float = 0.0) -> TransformStamped:
     translation, rotation = joint.transform(position)
-    message = TransformStamped(header=Header(stamp=stamp, frame_id=joint.parent), child_frame_id=joint.child,
-                               transform=Transform())
+    message = TransformStamped(
+        header=Header(stamp=stamp, frame_id=joint.parent),
+        child_frame_id=joint.child,
+        transform=Transform(),
+    )
     t, r = message.transform.translation, message.transform.rotation
     t.x, t.y, t.z = (float(v) for v in translation)
     r.x, r.y, r.z, r.w = (float(v) for v in rotation)
@@ -46,7 +53,9 @@ class RobotModel:
         """Every fixed joint's transform, for ``/tf_static``."""
         return TFMessage(transforms=[_stamped(j, stamp) for j in self.joints if not j.moving])
 
-    def transforms(self, stamp: Time, names: Sequence[str], positions: Sequence[float]) -> TFMessage:
+    def transforms(
+        self, stamp: Time, names: Sequence[str], positions: Sequence[float]
+    ) -> TFMessage:
         """Every moving joint's transform at the joint positions ``positions`` of joints ``names``, for
         ``/tf``.
 
@@ -59,4 +68,6 @@ class RobotModel:
         missing = [j.name for j in self.moving if j.name not in given]
         if missing:
             raise UrdfError(f'no position for joint(s) {", ".join(missing)}')
-        return TFMessage(transforms=[_stamped(j, stamp, float(given[j.name])) for j in self.moving])
+        return TFMessage(
+            transforms=[_stamped(j, stamp, float(given[j.name])) for j in self.moving]
+        )

@@ -32,8 +32,14 @@ def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The rotation ``a`` then (in a's frame) ``b``, quaternions [x, y, z, w]."""
     ax, ay, az, aw = a
     bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+    return np.array(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -80,7 +86,9 @@ class UrdfJoint:
         return translation, rotation
 
 
-def _triple(text: str | None, default: tuple[float, float, float], what: str) -> tuple[float, float, float]:
+def _triple(
+    text: str | None, default: tuple[float, float, float], what: str
+) -> tuple[float, float, float]:
     if text is None:
         return default
     try:
@@ -111,28 +119,56 @@ def urdf_joints(text: str) -> list[UrdfJoint]:
     for element in root.iter('joint'):
         name, kind = element.get('name'), element.get('type')
         parent, child = element.find('parent'), element.find('child')
-        if not name or not kind or parent is None or child is None or not parent.get('link') \
-                or not child.get('link'):
-            raise UrdfError(f'joint {name!r}: needs a name, a type, a parent link and a child link')
+        if (
+            not name
+            or not kind
+            or parent is None
+            or child is None
+            or not parent.get('link')
+            or not child.get('link')
+        ):
+            raise UrdfError(
+                f'joint {name!r}: needs a name, a type, a parent link and a child link'
+            )
         if kind not in ('fixed', *MOVING):
-            raise UrdfError(f'joint {name!r}: type {kind!r} is not supported (fixed, {", ".join(MOVING)})')
+            raise UrdfError(
+                f'joint {name!r}: type {kind!r} is not supported (fixed, {", ".join(MOVING)})'
+            )
         origin = element.find('origin')
         axis_element = element.find('axis')
-        axis = _triple(axis_element.get('xyz') if axis_element is not None else None, (1.0, 0.0, 0.0),
-                       f'joint {name!r} axis')
+        axis = _triple(
+            axis_element.get('xyz') if axis_element is not None else None,
+            (1.0, 0.0, 0.0),
+            f'joint {name!r} axis',
+        )
         norm = math.sqrt(sum(a * a for a in axis))
         if kind in MOVING and norm == 0:
             raise UrdfError(f'joint {name!r}: its axis is zero')
-        joints.append(UrdfJoint(
-            name=name, kind=kind, parent=parent.get('link'), child=child.get('link'),
-            xyz=_triple(origin.get('xyz') if origin is not None else None, (0.0, 0.0, 0.0), f'joint {name!r} xyz'),
-            rpy=_triple(origin.get('rpy') if origin is not None else None, (0.0, 0.0, 0.0), f'joint {name!r} rpy'),
-            axis=tuple(a / norm for a in axis) if norm else axis))   # type: ignore[arg-type]
+        joints.append(
+            UrdfJoint(
+                name=name,
+                kind=kind,
+                parent=parent.get('link'),
+                child=child.get('link'),
+                xyz=_triple(
+                    origin.get('xyz') if origin is not None else None,
+                    (0.0, 0.0, 0.0),
+                    f'joint {name!r} xyz',
+                ),
+                rpy=_triple(
+                    origin.get('rpy') if origin is not None else None,
+                    (0.0, 0.0, 0.0),
+                    f'joint {name!r} rpy',
+                ),
+                axis=tuple(a / norm for a in axis) if norm else axis,
+            )
+        )  # type: ignore[arg-type]
     return joints
 
 
-def chain_transform(joints: list[UrdfJoint], positions: dict[str, float], base: str,
-                    link: str) -> tuple[np.ndarray, np.ndarray]:
+def chain_transform(
+    joints: list[UrdfJoint], positions: dict[str, float], base: str, link: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Translation and rotation of ``link``'s frame in ``base``'s (an ancestor of it), through the
     joints at ``positions`` (joint name -> position; missing moving joints at 0)."""
     by_child = {j.child: j for j in joints}
