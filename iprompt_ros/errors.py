@@ -23,3 +23,8 @@ class TargetError(IPrompError):
 
 class WorkspaceError(IPrompError):
     """A point the plan must pass through is outside the arm's reach."""
+
+
+class PlanError(IPrompError):
+    """A plan was not made or not accepted: beyond its budget, a numerical failure, or it misses its
+    via-points by more than the tolerance."""

@@ -72,6 +72,13 @@ def _block_basis(n_basis: int, width: float, n_dims: int, phases: bytes) -> np.n
     return h
 
 
+def clear_basis_caches() -> None:
+    """Forget the cached basis matrices: a planner with new sample grids (other ``promp.n_steps``, other
+    basis counts) makes new entries, and up to 256 of another grid's each would stay resident."""
+    for cached in (_basis, _basis_outer, _block_basis):
+        cached.cache_clear()
+
+
 class Conditioning:
     """Eqs. (6)-(7) prepared for fixed via-point phases, Sigma_x* and prior Sigma_w (see
     :meth:`ProMP.prepare_condition`).
