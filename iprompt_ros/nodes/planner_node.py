@@ -13,12 +13,23 @@ Publishes
     ``planned_trajectory`` (trajectory_msgs/JointTrajectory, transient local), ``planned_path``
     (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (diagnostic_msgs/DiagnosticArray).
 Services
-    ``~/pick_next``, ``~/pick_all`` (std_srvs/Trigger), ``~/set_pushing`` (std_srvs/SetBool).
+    ``~/pick_next``, ``~/pick_all`` (std_srvs/Trigger), ``~/set_pushing`` (std_srvs/SetBool). The picking
+    services serialise: while a pick runs, or pick_all has picks left, either is refused with the reason;
+    a pick plans only on detections stamped after the last pick ended (pick_next waits up to
+    ``detections_timeout`` for them, and up to ``server_timeout`` for the action server, without
+    blocking the node).
 Action client
-    control_msgs/action/FollowJointTrajectory on ``action_name``.
+    control_msgs/action/FollowJointTrajectory on ``action_name`` (read-only). A pick succeeded only if its
+    goal SUCCEEDED with error_code SUCCESSFUL.
 Parameters
     Every planner parameter of ``config/planner.yaml`` (dotted names, ranges enforced, validated together
-    on every change), plus the node's own below.
+    on every change: a set is accepted only if the planner it makes is within the plan budget and plans
+    the reference scenes within ``plan_tolerance``; ``arm.home_position`` is read-only), plus the node's
+    own below.
+
+Every callback is guarded (:mod:`iprompt_ros.ros.callbacks`): an error inside one is logged (throttled),
+counted (``callback_errors`` in each plan report) and answered, and the node keeps serving. Refused
+inputs (detections, joint states, parameters, plans) are logged throttled by kind and counted.
 """
 
 from __future__ import annotations
@@ -26,16 +37,21 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import rclpy
+from action_msgs.msg import GoalStatus
 from builtin_interfaces.msg import Time
 from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseArray
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.task import Future
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
@@ -44,18 +60,31 @@ from diagnostic_msgs.msg import DiagnosticArray
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from iprompt_ros.errors import IPrompError
+from iprompt_ros.errors import IPrompError, ParameterError
 from iprompt_ros.params import PlannerParams
-from iprompt_ros.planner import IProMPPlanner, Plan
+from iprompt_ros.plan_checks import (PlanBudget, build_planner, check_plausible, check_quality,
+                                     check_stamp)
+from iprompt_ros.planner import Plan
+from iprompt_ros.resources import config_path
+from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog, service_failed
 from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
-from iprompt_ros.ros.conversions import (duration, joint_trajectory, path_markers, plan_report,
-                                         scene_from_arrays, to_seconds)
+from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions, duration, joint_trajectory,
+                                         path_markers, plan_report, scene_from_arrays, to_seconds)
 from iprompt_ros.ros.parameters import (apply_changes, declare_planner_parameters, descriptor,
                                         planner_parameters)
 from iprompt_ros.scene import Scene
 
 ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
                -4: 'PATH_TOLERANCE_VIOLATED', -5: 'GOAL_TOLERANCE_VIOLATED'}
+STATUS_NAMES = {GoalStatus.STATUS_SUCCEEDED: 'SUCCEEDED', GoalStatus.STATUS_CANCELED: 'CANCELED',
+                GoalStatus.STATUS_ABORTED: 'ABORTED'}
+#: Scenes every parameter set is tried on before it is accepted (bundled, each with a ripe ``target``):
+#: two pushes (five MP2 interior via-points), and none.
+REFERENCE_SCENES = ('fig7b', 'c_i_below')
+#: Node parameters that shape the planner check: a change rebuilds and re-tries the planner.
+CHECK_PARAMETERS = ('plan_memory_limit', 'plan_work_limit', 'plan_tolerance')
+#: Planner parameters that only mean something at start.
+READ_ONLY = ('arm.home_position',)
 
 
 @dataclass(frozen=True)
@@ -72,23 +101,44 @@ class PlannerNode(Node):
 
     def __init__(self, **node_options) -> None:
         super().__init__('planner_node', **node_options)
+        self._log = ThrottledLog(self.get_logger(), period=5.0)
+        self._guard = CallbackGuard(self._log)
         defaults = PlannerParams.default()
-        declare_planner_parameters(self, defaults)
+        declare_planner_parameters(self, defaults, read_only=READ_ONLY)
         self._declare('table_top_z', 0.4, 'Height z_tt of the table-top plane in frame_id (m)', -10.0, 10.0)
         self._declare('max_fruits', 5000, 'Detections beyond this count are refused whole', 1, 10_000_000)
         self._declare('sync_tolerance', 0.05, 'Largest stamp difference of a ripe/unripe pair (s)', 0.0, 1e6)
         self._declare('plan_on_detections', True, 'Plan (and publish) the next pick on every detection pair')
         self._declare('action_name', '/scara_arm_controller/follow_joint_trajectory',
-                      'FollowJointTrajectory action server that executes the plans')
+                      'FollowJointTrajectory action server that executes the plans (read-only: set at start)',
+                      read_only=True)
         self._declare('goal_time_tolerance', 0.5, 'Allowed lateness of the goal at its end (s)', 0.0, 1e6)
-        self._declare('server_timeout', 2.0, 'How long a pick waits for the action server (s)', 0.0, 1e6)
+        self._declare('server_timeout', 2.0, 'How long a pick waits for the action server (s; the node '
+                      'keeps serving meanwhile)', 0.0, 60.0)
+        self._declare('detections_timeout', 2.0, 'How long pick_next waits for detections stamped after the '
+                      'last pick ended (s; the node keeps serving meanwhile)', 0.0, 60.0)
         self._declare('feedback_timeout', 1.0, 'A goal without feedback, joint_states or (use_sim_time) /clock '
                       'this long (wall s) means the controller is gone: the pick fails', 0.05, 1e6)
         self._declare('markers_period', 0.1, 'Least wall time between two planned_path marker arrays (s)',
                       0.0, 1e6)
+        self._declare('plan_tolerance', 0.002, 'Largest distance of the executed path from any via-point, the '
+                      'target included (m): a plan that misses by more is refused, not executed', 1e-6, 0.1)
+        self._declare('plan_memory_limit', 256.0, 'Largest memory of one plan\'s arrays (MiB), estimated '
+                      'from the parameters before planning: sets and plans beyond it are refused', 1.0, 65536.0)
+        self._declare('plan_work_limit', 0.5, 'Largest work of one plan (GFLOP), estimated like '
+                      'plan_memory_limit', 1e-3, 1000.0)
+        self._declare('overlap_tolerance', 0.015, 'How far two detected fruits may overlap (m): centres closer '
+                      'than 2 gripper.fruit_radius_max minus this are refused as impossible', 0.0, 1.0)
+        self._declare('max_detection_age', 10.0, 'Detections stamped longer ago than this (s, node clock) are '
+                      'refused as stale', 1e-3, 3600.0)
+        self._declare('max_clock_skew', 2.0, 'Detections stamped further than this in the future of the node\'s '
+                      'clock (s) are refused', 0.0, 3600.0)
+        self._references = [(name, Scene.from_yaml(config_path('scenes', f'{name}.yaml')))
+                            for name in REFERENCE_SCENES]
         self._params = planner_parameters(self, defaults)
-        self._planner = IProMPPlanner(self._params)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._planner = build_planner(self._params, self._budget(), self.get_parameter('plan_tolerance').value,
+                                      self._references)
+        self.add_on_set_parameters_callback(self._guard(self._on_set_parameters, on_error=_parameters_failed))
 
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -98,52 +148,93 @@ class PlannerNode(Node):
         self._scene: Scene | None = None
         self._scenes = 0                          # detection pairs accepted so far
         self._scene_stamp = None                  # header stamp of the pair self._scene came from
-        self._joints: JointState | None = None
+        self._joints: np.ndarray | None = None     # the arm's joint positions, from the last usable state
+        self._joint_states_seen = False
+        guard = self._guard
         # Raw: the poses are decoded straight into one numpy array (a PoseArray of 100,000 poses would
         # otherwise be 100,000 Python objects before it could even be refused).
-        self.create_subscription(PoseArray, 'fruits/ripe', self._on_ripe, latest, raw=True)
-        self.create_subscription(PoseArray, 'fruits/unripe', self._on_unripe, latest, raw=True)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state, latest)
+        self.create_subscription(PoseArray, 'fruits/ripe', guard(self._on_ripe), latest, raw=True)
+        self.create_subscription(PoseArray, 'fruits/unripe', guard(self._on_unripe), latest, raw=True)
+        self.create_subscription(JointState, 'joint_states', guard(self._on_joint_state), latest)
         if self.get_parameter('use_sim_time').value:
-            self.create_subscription(ClockMessage, '/clock', self._on_clock, qos_profile_sensor_data)
+            self.create_subscription(ClockMessage, '/clock', guard(self._on_clock), qos_profile_sensor_data)
         self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', latched)
         self._path_pub = self.create_publisher(MarkerArray, 'planned_path', latched)
         self._report_pub = self.create_publisher(DiagnosticArray, '~/plan_report', 10)
         self._action = ActionClient(self, FollowJointTrajectory, self.get_parameter('action_name').value)
-        self.create_service(Trigger, '~/pick_next', self._on_pick_next)
-        self.create_service(Trigger, '~/pick_all', self._on_pick_all)
-        self.create_service(SetBool, '~/set_pushing', self._on_set_pushing)
+        # Reentrant: a pick request waiting for the server or for fresh detections must not hold back the
+        # next request (which is refused at once) nor, in the default group, every other callback.
+        picking = ReentrantCallbackGroup()
+        self.create_service(Trigger, '~/pick_next', guard(self._on_pick_next, on_error=service_failed),
+                            callback_group=picking)
+        self.create_service(Trigger, '~/pick_all', guard(self._on_pick_all, on_error=service_failed),
+                            callback_group=picking)
+        self.create_service(SetBool, '~/set_pushing', guard(self._on_set_pushing, on_error=service_failed))
 
         self._start = np.asarray(self._params.arm.home_position, dtype=float)
         self._markers_sent = -1e9
         self._active: Plan | None = None          # the plan being executed, None when idle
         self._goal_handle = None
         self._picks_left = 0                      # pick_all: how many more picks to try
-        self._next_pick_scene = 0                 # pick_all: the next pick waits for this many pairs
+        self._preparing = False                   # a pick request waits for the server or detections
+        self._next_pick_scene = 0                 # a pick waits for this many pairs (one whole after a cut)
+        self._cut_stamp: float | None = None      # node clock (s) when the last pick ended
         self.rejected = 0                         # detection pairs refused (each logged with its reason)
         self.planned = 0
         self.unplannable = 0                      # valid detections the planner found no plan for
+        self.plans_refused = 0                    # ... of which plans made but missing beyond plan_tolerance
+        self.joint_states_refused = 0
+        self.parameters_refused = 0
         self.last_reason = ''
         self.last_plan: Plan | None = None
         self.lost_goals = 0
         self._goal_count = 0
         self._heard = time.monotonic()              # the controller's last sign of life (wall)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Steady time: with use_sim_time a dead simulation also stops /clock, and ROS timers with it.
-        self.create_timer(0.1, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(0.1, guard(self._watchdog), clock=self._steady)
         self.get_logger().info(f'planning for {self._params.frame_id}; executing on '
                                f'{self.get_parameter("action_name").value}')
 
-    def _declare(self, name: str, value, description: str, low=None, high=None) -> None:
-        self.declare_parameter(name, value, descriptor(name, value, description, low, high))
+    def _declare(self, name: str, value, description: str, low=None, high=None, read_only: bool = False
+                 ) -> None:
+        desc = descriptor(name, value, description, low, high)
+        desc.read_only = read_only
+        self.declare_parameter(name, value, desc)
+
+    @property
+    def callback_errors(self) -> int:
+        """Errors caught at the callbacks' boundary so far (each logged, throttled)."""
+        return self._guard.errors
 
     # -- parameters --------------------------------------------------------------------------------
+    def _budget(self, values: dict | None = None) -> PlanBudget:
+        """The plan budget of the current parameters, or of those with the changes ``values``."""
+        def value(name: str) -> float:
+            return (values or {}).get(name, self.get_parameter(name).value)
+        return PlanBudget(bytes=value('plan_memory_limit') * 2 ** 20, flops=value('plan_work_limit') * 1e9)
+
     def _on_set_parameters(self, changes):
-        updated, result = apply_changes(self._params, changes)
+        """Accept a set only if the planner it makes is within budget and plans the reference scenes."""
+        values = {p.name: p.value for p in changes}
+        budget = self._budget(values)
+        tolerance = values.get('plan_tolerance', self.get_parameter('plan_tolerance').value)
+
+        def build(params: PlannerParams):
+            return build_planner(params, budget, tolerance, self._references)
+        updated, planner, result = apply_changes(self._params, changes, build)
+        if result.successful and updated is None and set(values) & set(CHECK_PARAMETERS):
+            try:
+                updated, planner = self._params, build(self._params)
+            except ParameterError as exc:
+                result = SetParametersResult(successful=False, reason=str(exc))
         if not result.successful:
-            self.get_logger().warning(f'parameter change refused: {result.reason}')
+            self.parameters_refused += 1
+            self._log('warning', f'parameter change refused: {result.reason}')
         elif updated is not None:
-            self._params = updated
-            self._planner = IProMPPlanner(updated)
+            if updated.arm.joint_names != self._params.arm.joint_names:
+                self._joints = None               # read for other joints: wait for a state naming these
+            self._params, self._planner = updated, planner
         return result
 
     # -- detections --------------------------------------------------------------------------------
@@ -166,11 +257,17 @@ class PlannerNode(Node):
     def _refuse(self, reason: str) -> None:
         self.rejected += 1
         self.last_reason = f'detections rejected: {reason}'
-        self.get_logger().warning(self.last_reason)
+        self._log('warning', self.last_reason)
 
     def _on_joint_state(self, message: JointState) -> None:
-        self._heard = time.monotonic()          # the controller's process is alive
-        self._joints = message
+        self._heard = time.monotonic()          # the controller's process is alive, whatever it sends
+        self._joint_states_seen = True
+        try:
+            self._joints = arm_joint_positions(message.name, message.position, message.velocity,
+                                               message.effort, self._params.arm.joint_names)
+        except JointStateError as exc:
+            self.joint_states_refused += 1
+            self._log('warning', f'joint_states refused: {exc}')
 
     def _on_clock(self, message: ClockMessage) -> None:
         # A simulation far slower than real time sends feedback seldom, but /clock at a wall rate.
@@ -189,21 +286,37 @@ class PlannerNode(Node):
                 self._unripe = unripe
             return
         try:
+            now = self.get_clock().now().nanoseconds * 1e-9
+            for detections in (ripe, unripe):
+                check_stamp(to_seconds(detections.stamp), now, self.get_parameter('max_detection_age').value,
+                            self.get_parameter('max_clock_skew').value)
             scene = scene_from_arrays(ripe.frame_id, ripe.poses, unripe.frame_id, unripe.poses,
                                       self._params.frame_id, self.get_parameter('table_top_z').value,
                                       self.get_parameter('max_fruits').value)
+            check_plausible(scene, self._params.gripper.fruit_radius_max,
+                            self.get_parameter('overlap_tolerance').value)
         except IPrompError as exc:
             self._refuse(str(exc))
             return
         self._scene = scene
         self._scene_stamp = ripe.stamp
         self._scenes += 1
-        if self._active is not None:
+        if self._active is not None or self._preparing:
             return
-        if self._picks_left > 0 and self._scenes >= self._next_pick_scene:
-            self._pick()
+        if self._picks_left > 0 and self._fresh():
+            ok, message = self._pick()
+            if not ok and self._picks_left == 0:
+                self._log('error', f'pick_all stopped: {message}')
         elif self.get_parameter('plan_on_detections').value and scene.ripe_ids:
             self._plan(scene)
+
+    def _fresh(self) -> bool:
+        """Whether the detections are newer than the last pick: stamped after it ended, and the second pair
+        since (the first may have been on its way when it ended)."""
+        if self._cut_stamp is None:
+            return True
+        return (self._scene_stamp is not None and to_seconds(self._scene_stamp) > self._cut_stamp
+                and self._scenes >= self._next_pick_scene)
 
     # -- planning ----------------------------------------------------------------------------------
     def _plan(self, scene: Scene, for_execution: bool = False) -> Plan | None:
@@ -217,7 +330,15 @@ class PlannerNode(Node):
         except IPrompError as exc:
             self.unplannable += 1
             self.last_reason = f'no plan for {target}: {exc}'
-            self.get_logger().warning(self.last_reason)
+            self._log('warning', self.last_reason)
+            return None
+        try:
+            quality = check_quality(plan, self._planner.kinematics, self.get_parameter('plan_tolerance').value)
+        except IPrompError as exc:
+            self.unplannable += 1
+            self.plans_refused += 1
+            self.last_reason = f'plan refused: {exc}'
+            self._log('warning', self.last_reason)
             return None
         stamp = self.get_clock().now().to_msg()
         frame = self._params.frame_id
@@ -225,7 +346,12 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(encode_joint_trajectory(
             stamp.sec, stamp.nanosec, frame, plan.joint_names, plan.times, plan.joint_positions,
             plan.joint_velocities, plan.joint_accelerations))
-        self._report_pub.publish(plan_report(plan, self.get_name(), stamp, self._scene_stamp))
+        worst, error = quality.worst
+        self._report_pub.publish(plan_report(plan, self.get_name(), stamp, self._scene_stamp, extra=[
+            ('executed_via_error_m', f'{error:.3g}'), ('worst_via', worst),
+            ('target_miss_m', f'{quality.target_miss:.3g}'), ('callback_errors', self.callback_errors),
+            ('detections_refused', self.rejected), ('joint_states_refused', self.joint_states_refused),
+            ('plans_refused', self.plans_refused), ('parameters_refused', self.parameters_refused)]))
         now = time.monotonic()
         if for_execution or now - self._markers_sent >= self.get_parameter('markers_period').value:
             self._markers_sent = now
@@ -238,16 +364,16 @@ class PlannerNode(Node):
         """Where the next pick starts: where the arm is (joint_states), else where the last pick ended.
 
         None while an arm publishes joint_states that have not arrived yet: a planner (re)started next
-        to a running arm plans from where the arm is, not from home.
+        to a running arm plans from where the arm is, not from home. States that arrive but cannot say
+        where the arm is (refused, logged) leave the last target.
         """
-        if self._joints is None and self.count_publishers('joint_states') > 0:
-            return None
         if self._joints is not None:
-            try:
-                return self._arm_position()
-            except ValueError as exc:
-                self.get_logger().warning(f'joint_states unusable ({exc}): starting from the last target',
-                                          throttle_duration_sec=5.0)
+            return self._planner.kinematics.forward(self._joints)[0]
+        if self._joint_states_seen:
+            self._log('warning', 'no usable joint_states (see the refusals): starting from the last target')
+            return self._start
+        if self.count_publishers('joint_states') > 0:
+            return None
         return self._start
 
     @staticmethod
@@ -258,17 +384,64 @@ class PlannerNode(Node):
         return scene.ids[int(nearest)]
 
     # -- picking -----------------------------------------------------------------------------------
-    def _on_pick_next(self, request, response):
-        response.success, response.message = self._pick()
+    def _busy(self) -> str | None:
+        """Why no pick can start now, or None. (The words 'in progress' tell a caller to try again.)"""
+        if self._picks_left > 0:
+            return f'pick_all is in progress: {self._picks_left} pick(s) left'
+        if self._active is not None:
+            return f'a pick is in progress ({self._active.target_id})'
+        if self._preparing:
+            return 'a pick is in progress (waiting for the action server or fresh detections)'
+        return None
+
+    async def _prepare(self) -> str | None:
+        """Wait, without blocking the node, for the action server and for detections newer than the last
+        pick; why not, or None when ready."""
+        self._preparing = True
+        try:
+            if not await self._until(self._action.server_is_ready, self.get_parameter('server_timeout').value):
+                return f'action server {self.get_parameter("action_name").value} is not available'
+            if not await self._until(self._fresh, self.get_parameter('detections_timeout').value):
+                return (f'no detections stamped after the last pick ended (at {self._cut_stamp:.3f} s) within '
+                        f'detections_timeout')
+            return None
+        finally:
+            self._preparing = False
+
+    async def _until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Whether ``condition`` holds within ``timeout`` wall seconds, polled by a timer: the executor
+        serves every other callback meanwhile."""
+        if condition():
+            return True
+        done, deadline = Future(), time.monotonic() + timeout
+
+        def poll() -> None:
+            if not done.done() and (condition() or time.monotonic() >= deadline):
+                done.set_result(condition())
+        timer = self.create_timer(0.02, self._guard(poll), clock=self._steady)
+        try:
+            return bool(await done)
+        finally:
+            self.destroy_timer(timer)
+
+    async def _on_pick_next(self, request, response):
+        busy = self._busy()
+        if busy is not None:
+            response.success, response.message = False, busy
+            return response
+        refusal = await self._prepare()
+        response.success, response.message = (False, refusal) if refusal else self._pick()
         return response
 
-    def _on_pick_all(self, request, response):
-        if self._active is not None:
-            response.success, response.message = False, 'a pick is in progress'
+    async def _on_pick_all(self, request, response):
+        busy = self._busy()
+        if busy is not None:
+            response.success, response.message = False, busy
             return response
+        refusal = await self._prepare()
         count = len(self._scene.ripe_ids) if self._scene is not None else 0
-        if count == 0:
-            response.success, response.message = False, 'no ripe fruit detected'
+        if refusal or count == 0 or self._busy() is not None:
+            response.success, response.message = False, refusal or self._busy() or 'no ripe fruit detected'
             return response
         self._picks_left = count
         ok, message = self._pick()
@@ -290,7 +463,9 @@ class PlannerNode(Node):
         if not self._scene.ripe_ids:
             self._picks_left = 0
             return False, 'no ripe fruit detected'
-        if not self._action.wait_for_server(timeout_sec=self.get_parameter('server_timeout').value):
+        if not self._fresh():
+            return False, 'no detections newer than the last pick yet'
+        if not self._action.server_is_ready():      # never a blocking wait here: see _prepare
             self._picks_left = 0
             return False, f'action server {self.get_parameter("action_name").value} is not available'
         if self._start_point() is None:
@@ -307,8 +482,9 @@ class PlannerNode(Node):
         token = self._goal_count
         self._heard = time.monotonic()
         self._picks_left = max(0, self._picks_left - 1)
-        self._action.send_goal_async(goal, feedback_callback=lambda f: self._on_feedback(token, f)
-                                     ).add_done_callback(lambda f: self._on_goal_response(token, f))
+        on_feedback, on_response = self._guard(self._on_feedback), self._guard(self._on_goal_response)
+        self._action.send_goal_async(goal, feedback_callback=lambda f: on_feedback(token, f)
+                                     ).add_done_callback(lambda f: on_response(token, f))
         return True, (f'picking {plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
                       f'planned in {plan.plan_time_s * 1e3:.2f} ms')
 
@@ -327,16 +503,22 @@ class PlannerNode(Node):
             return
         self._goal_handle = handle
         self._heard = time.monotonic()
-        handle.get_result_async().add_done_callback(lambda f: self._on_result(token, f))
+        on_result = self._guard(self._on_result)
+        handle.get_result_async().add_done_callback(lambda f: on_result(token, f))
 
     def _on_result(self, token: int, future) -> None:
         if token != self._goal_count or self._active is None:
             return
-        result = future.result().result
-        plan = self._active
-        ok = result.error_code == FollowJointTrajectory.Result.SUCCESSFUL
-        text = f'pick of {plan.target_id}: {ERROR_NAMES.get(result.error_code, result.error_code)} ' \
-               f'{result.error_string}'.rstrip()
+        response, plan = future.result(), self._active
+        result = response.result
+        code = ERROR_NAMES.get(result.error_code, result.error_code)
+        # error_code SUCCESSFUL of a goal that did not SUCCEED (canceled, aborted) is no successful pick.
+        ok = response.status == GoalStatus.STATUS_SUCCEEDED and result.error_code == 0
+        if ok or response.status == GoalStatus.STATUS_SUCCEEDED:
+            verdict = code
+        else:
+            verdict = f'{STATUS_NAMES.get(response.status, f"status {response.status}")} (error_code {code})'
+        text = f'pick of {plan.target_id}: {verdict} {result.error_string}'.rstrip()
         # One call site per severity: rclpy refuses a logging line that changes its severity.
         if ok:
             self.get_logger().info(text)
@@ -359,21 +541,29 @@ class PlannerNode(Node):
         plan, self._active, self._goal_handle = self._active, None, None
         if ok:
             self._start = plan.target.copy()      # cyclic: without joint_states the next pick starts here
-        # The next pick of pick_all plans on detections made after this one ended (the fruit is gone).
+        # The next pick plans on detections made after this one ended (the fruit is gone).
+        self._cut_stamp = self.get_clock().now().nanoseconds * 1e-9
         self._next_pick_scene = self._scenes + 2
         if not ok:
             self._picks_left = 0
 
-    def _arm_position(self) -> np.ndarray:
-        """Where the gripper is, from the latest joint states."""
-        names = list(self._joints.name)
-        q = np.array([self._joints.position[names.index(n)] for n in self._params.arm.joint_names])
-        return self._planner.kinematics.forward(q)[0]
+
+
+def _parameters_failed(exc: Exception, changes) -> SetParametersResult:
+    """The answer to a parameter change whose check itself failed: refused, nothing changed."""
+    return SetParametersResult(successful=False, reason=f'internal error checking the change, nothing '
+                                                        f'changed: {type(exc).__name__}: {exc}')
 
 
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
-    node = PlannerNode()
+    try:
+        node = PlannerNode()
+    except ParameterError as exc:
+        # Parameters given at start that cannot make a planner: one line, not a traceback.
+        print(f'planner_node: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -30,6 +30,42 @@ class DetectionError(IPrompError):
     """A detection message cannot be turned into a scene; the message says why."""
 
 
+class JointStateError(IPrompError):
+    """A JointState message cannot tell where the arm is; the message says why."""
+
+
+def arm_joint_positions(names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
+                        effort: Sequence[float], joint_names: Sequence[str]) -> np.ndarray:
+    """The positions of ``joint_names`` (3,) from a JointState's fields, checked as a whole.
+
+    A JointState may legally leave ``position`` empty (a velocity-only driver) or carry joints of other
+    devices; it tells where the arm is only if every array matches ``name`` in length (velocity and
+    effort may be empty), the names are distinct, the arm's joints are among them and every position is
+    finite.
+
+    Raises
+    ------
+    JointStateError
+    """
+    names = list(names)
+    n = len(names)
+    if len(position) != n:
+        raise JointStateError(f'{n} joint name(s) but {len(position)} position(s)'
+                              + (' (a velocity-only driver?)' if not len(position) else ''))
+    for field, values in (('velocity', velocity), ('effort', effort)):
+        if len(values) not in (0, n):
+            raise JointStateError(f'{n} joint name(s) but {len(values)} {field} value(s)')
+    if len(set(names)) != n:
+        raise JointStateError(f'joint names repeat: {sorted({x for x in names if names.count(x) > 1})}')
+    missing = [j for j in joint_names if j not in names]
+    if missing:
+        raise JointStateError(f'the arm\'s joint(s) {missing} are missing (got {names[:10]})')
+    values = np.asarray(position, dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise JointStateError(f'positions hold NaN or infinite values: {values[:10].tolist()}')
+    return values[[names.index(j) for j in joint_names]]
+
+
 def pose_values(poses: Sequence[Pose]) -> np.ndarray:
     """[x, y, z, qx, qy, qz, qw] of each pose, shape (n, 7)."""
     values = np.empty((len(poses), 7))
@@ -209,10 +245,12 @@ def _values(pairs: Iterable[tuple[str, object]]) -> list[KeyValue]:
 
 
 def plan_report(plan: Plan, node_name: str, stamp: Time | None = None,
-                detections_stamp: Time | None = None) -> DiagnosticArray:
+                detections_stamp: Time | None = None,
+                extra: Iterable[tuple[str, object]] = ()) -> DiagnosticArray:
     """SIP's decisions and the plan's figures as a DiagnosticArray: one status for the plan, one per
     decision about a bottom-subset neighbour. ``start`` and ``detections_stamp`` are what the plan was
-    made from, so a recorded run can be planned again (``iprompt-replay --replan``)."""
+    made from, so a recorded run can be planned again (``iprompt-replay --replan``); ``extra`` key/values
+    (the plan's quality, the node's counters) end the plan's status."""
     sip = plan.sip
     statuses = [DiagnosticStatus(
         level=DiagnosticStatus.WARN if plan.clipped else DiagnosticStatus.OK, name=f'{node_name}: plan',
@@ -229,7 +267,7 @@ def plan_report(plan: Plan, node_name: str, stamp: Time | None = None,
                         ('S_d_star', ' '.join(sip.selected)),
                         ('pushes', ' '.join(f'{p.fruit_id}:{p.direction_name}' for p in plan.pushes)),
                         ('via_kinds', ' '.join(plan.via_kinds)),
-                        ('max_via_error_m', f'{plan.via_errors.max():.3g}')]))]
+                        ('max_via_error_m', f'{plan.via_errors.max():.3g}'), *extra]))]
     pushes = {p.fruit_id: p for p in plan.pushes}
     for decision in sip.decisions:
         values = [('action', decision.action), ('reason', decision.reason), ('theta_0', f'{decision.theta_0:.4f}'),

@@ -1,0 +1,106 @@
+"""A node's callbacks at their boundary: whatever goes wrong inside one is logged (throttled), counted
+and answered, and the node keeps serving.
+
+rclpy re-raises an exception of a callback out of ``spin``: one unforeseen input would end the node. The
+node wraps each callback once, where it registers it (``guard(self._on_ripe)``), instead of copying a
+try/except into each; a service or parameter callback that fails still answers, with the error.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import re
+import time
+import traceback
+from collections import OrderedDict
+from typing import Any, Callable
+
+from rclpy.executors import ExternalShutdownException
+
+
+class ThrottledLog:
+    """Warnings and errors throttled by what they say: a new kind of line is logged at once, the same
+    kind again at most once per ``period`` s, with how many were held back meanwhile.
+
+    A line's kind is its text with the numbers taken out (``key`` overrides): a flood of refusals that
+    differ only in their values costs one line per period, and a different refusal is never held back
+    by another one. The ``kinds`` most recent kinds are remembered.
+    """
+
+    def __init__(self, logger, period: float = 5.0, kinds: int = 256) -> None:
+        self.logger, self.period, self.kinds = logger, float(period), int(kinds)
+        self._last: OrderedDict[str, tuple[float, int]] = OrderedDict()    # kind -> (logged at, held back)
+
+    def __call__(self, severity: str, text: str, key: str | None = None) -> bool:
+        """Log ``text`` at ``severity`` ('info', 'warning' or 'error') unless held back; whether logged."""
+        kind = key if key is not None else re.sub(r'\d+', '#', text)[:120]
+        now = time.monotonic()
+        logged_at, held = self._last.get(kind, (-float('inf'), 0))
+        if now - logged_at < self.period:
+            self._last[kind] = (logged_at, held + 1)
+            return False
+        self._last[kind] = (now, 0)
+        self._last.move_to_end(kind)
+        while len(self._last) > self.kinds:
+            self._last.popitem(last=False)
+        if held:
+            text += f' ({held} more like it in the last {now - logged_at:.0f} s)'
+        # One call site per severity: rclpy refuses a call site whose severity changes.
+        if severity == 'error':
+            self.logger.error(text)
+        elif severity == 'warning':
+            self.logger.warning(text)
+        else:
+            self.logger.info(text)
+        return True
+
+
+class CallbackGuard:
+    """Wraps callbacks so that an exception inside one is caught, counted (``errors``), logged through
+    ``log`` and answered by ``on_error(exc, *args)`` (None when not given)."""
+
+    def __init__(self, log: ThrottledLog) -> None:
+        self.log = log
+        self.errors = 0
+        self.last_error = ''
+
+    def __call__(self, callback: Callable, on_error: Callable[..., Any] | None = None) -> Callable:
+        name = getattr(callback, '__name__', repr(callback))
+        if inspect.iscoroutinefunction(callback):
+            @functools.wraps(callback)
+            async def guarded_coroutine(*args):
+                try:
+                    return await callback(*args)
+                except ExternalShutdownException:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - the boundary: nothing may end the node
+                    return self._failed(name, exc, on_error, args)
+            return guarded_coroutine
+
+        @functools.wraps(callback)
+        def guarded(*args):
+            try:
+                return callback(*args)
+            except ExternalShutdownException:
+                raise
+            except Exception as exc:  # noqa: BLE001 - the boundary: nothing may end the node
+                return self._failed(name, exc, on_error, args)
+        return guarded
+
+    def _failed(self, name: str, exc: Exception, on_error, args: tuple):
+        self.errors += 1
+        frame = traceback.extract_tb(exc.__traceback__)[-1]
+        self.last_error = f'{name}: {type(exc).__name__}: {exc}'
+        self.log('error', f'callback {self.last_error} (at {frame.filename.rsplit("/", 1)[-1]}:{frame.lineno}; '
+                 f'error {self.errors}, still serving)', key=f'{name}:{type(exc).__name__}')
+        if on_error is None:
+            return None
+        return on_error(exc, *args)
+
+
+def service_failed(exc: Exception, request, response):
+    """``on_error`` of a std_srvs Trigger or SetBool service: refused, with the error as the message."""
+    response.success = False
+    response.message = f'internal error, nothing done: {type(exc).__name__}: {exc}'
+    return response
