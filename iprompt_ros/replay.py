@@ -40,7 +40,8 @@ if TYPE_CHECKING:          # the planner (scipy) loads in about a second: only w
 NODE_DEFAULTS = {'table_top_z': 0.4, 'max_fruits': 5000, 'sync_tolerance': 0.05}
 #: Parameters of planner_node that do not change a plan (ignored when read from a parameter file).
 _NODE_ONLY = ('plan_on_detections', 'action_name', 'goal_time_tolerance', 'server_timeout', 'markers_period',
-              'use_sim_time')
+              'use_sim_time', 'detections_timeout', 'feedback_timeout', 'plan_tolerance', 'plan_memory_limit',
+              'plan_work_limit', 'overlap_tolerance', 'max_detection_age', 'max_clock_skew')
 
 
 class ReplayError(Exception):

@@ -267,7 +267,7 @@ class PlannerNode(Node):
                                                message.effort, self._params.arm.joint_names)
         except JointStateError as exc:
             self.joint_states_refused += 1
-            self._log('warning', f'joint_states refused: {exc}')
+            self._log('warning', f'joint_states refused: {exc}', key='joint_states')
 
     def _on_clock(self, message: ClockMessage) -> None:
         # A simulation far slower than real time sends feedback seldom, but /clock at a wall rate.
@@ -301,9 +301,9 @@ class PlannerNode(Node):
         self._scene = scene
         self._scene_stamp = ripe.stamp
         self._scenes += 1
-        if self._active is not None or self._preparing:
+        if self._active is not None:
             return
-        if self._picks_left > 0 and self._fresh():
+        if self._picks_left > 0 and not self._preparing and self._fresh():
             ok, message = self._pick()
             if not ok and self._picks_left == 0:
                 self._log('error', f'pick_all stopped: {message}')
@@ -323,6 +323,7 @@ class PlannerNode(Node):
         """Plan the next ripe fruit from the current start and publish it; None (logged) on failure."""
         start = self._start_point()
         if start is None:
+            self._log('info', 'not planning: waiting for the first joint_states')
             return None
         target = self._next_target(scene, start)
         try:

@@ -13,7 +13,7 @@ import inspect
 import re
 import time
 import traceback
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from typing import Any, Callable
 
 from rclpy.executors import ExternalShutdownException
@@ -24,28 +24,33 @@ class ThrottledLog:
     kind again at most once per ``period`` s, with how many were held back meanwhile.
 
     A line's kind is its text with the numbers taken out (``key`` overrides): a flood of refusals that
-    differ only in their values costs one line per period, and a different refusal is never held back
-    by another one. The ``kinds`` most recent kinds are remembered.
+    differ only in their values costs one line per period, and a different refusal is not held back by
+    another one, unless ``burst`` lines of any kinds were logged in the last period already. The
+    ``kinds`` most recent kinds are remembered.
     """
 
-    def __init__(self, logger, period: float = 5.0, kinds: int = 256) -> None:
-        self.logger, self.period, self.kinds = logger, float(period), int(kinds)
+    def __init__(self, logger, period: float = 5.0, burst: int = 10, kinds: int = 256) -> None:
+        self.logger, self.period, self.burst, self.kinds = logger, float(period), int(burst), int(kinds)
         self._last: OrderedDict[str, tuple[float, int]] = OrderedDict()    # kind -> (logged at, held back)
+        self._recent: deque[float] = deque()                              # when the last lines were logged
 
     def __call__(self, severity: str, text: str, key: str | None = None) -> bool:
         """Log ``text`` at ``severity`` ('info', 'warning' or 'error') unless held back; whether logged."""
         kind = key if key is not None else re.sub(r'\d+', '#', text)[:120]
         now = time.monotonic()
+        while self._recent and now - self._recent[0] >= self.period:
+            self._recent.popleft()
         logged_at, held = self._last.get(kind, (-float('inf'), 0))
-        if now - logged_at < self.period:
+        if now - logged_at < self.period or len(self._recent) >= self.burst:
             self._last[kind] = (logged_at, held + 1)
             return False
+        self._recent.append(now)
         self._last[kind] = (now, 0)
         self._last.move_to_end(kind)
         while len(self._last) > self.kinds:
             self._last.popitem(last=False)
         if held:
-            text += f' ({held} more like it in the last {now - logged_at:.0f} s)'
+            text += f' ({held} more like it held back)'
         # One call site per severity: rclpy refuses a call site whose severity changes.
         if severity == 'error':
             self.logger.error(text)
