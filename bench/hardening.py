@@ -31,7 +31,12 @@ fuzz
     allowed). Two of its finds, made deterministic: :func:`sub_step_kick` (a goal shorter than a physics step)
     and :func:`table_slam` (a goal into a table top).
 
-Usage: ``.venv/bin/python bench/hardening.py [--quick] [--only load,soak,faults,parameters,fuzz]``.
+hostile_planner
+    Malformed joint states, random parameter sets within their declared ranges (set atomically) and
+    ``pick_next`` storms during ``pick_all`` at planner_node (``bench/hostile_planner.py``; CI size in
+    ``test/test_planner_hostile.py``).
+
+Usage: ``.venv/bin/python bench/hardening.py [--quick] [--only load,soak,faults,parameters,fuzz,hostile_planner]``.
 """
 
 from __future__ import annotations
@@ -1575,7 +1580,8 @@ def action_fuzz(h: Harness, examples: int = 300, seconds: float = 60.0, seed: in
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='CI sizes: 10 s load, 10 picks, 30 s of fuzz')
-    parser.add_argument('--only', default='load,soak,faults,parameters,fuzz', help='comma-separated sections')
+    parser.add_argument('--only', default='load,soak,faults,parameters,fuzz,hostile_planner',
+                        help='comma-separated sections')
     parser.add_argument('--publish-load', type=float, help=argparse.SUPPRESS)
     parser.add_argument('--rate', type=float, default=1000.0, help=argparse.SUPPRESS)
     parser.add_argument('--out', type=Path, help=argparse.SUPPRESS)
@@ -1628,6 +1634,15 @@ def main(argv: list[str] | None = None) -> int:
             kick = sub_step_kick(h)
         print(f'goal shorter than a physics step (1 mrad in 2 ms): {kick["result"]}, peak joint speed '
               f'{kick["ratio"]} x arm.velocity_max ({"escape" if max(kick["ratio"]) > 1 else "within"})')
+    if 'hostile_planner' in sections:
+        print('== hostile input at planner_node ==', flush=True)
+        import hostile_planner
+        for name, scenario, size in (('joint states', hostile_planner.hostile_joint_states, 30 if quick else 200),
+                                     ('parameter sets', hostile_planner.parameter_fuzz, 12 if quick else 100),
+                                     ('pick races', hostile_planner.pick_races, 1 if quick else 3)):
+            with harness() as h:
+                result = scenario(h, size)
+            print(f'{name} ({"held" if not result.problems else "FAILED"}): {result.summary()}', flush=True)
     return 0
 
 
