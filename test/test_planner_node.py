@@ -141,6 +141,10 @@ def test_detections_in_trajectory_out_with_the_expected_pushes(planner):
     np.testing.assert_allclose([report.via_points[-1].position.x, report.via_points[-1].position.y,
                                 report.via_points[-1].position.z], target, atol=1e-12)
     assert max(v.error for v in report.via_points) < 0.01
+    # what the arm executes, checked against plan_tolerance before the plan was published
+    assert all(v.error <= v.executed_error <= 0.002 for v in report.via_points)
+    assert (report.callback_errors, report.detections_refused, report.joint_states_refused,
+            report.plans_refused, report.parameters_refused) == (0, 0, 0, 0, 0)
     assert process.poll() is None
 
 

@@ -30,6 +30,42 @@ class DetectionError(IPrompError):
     """A detection message cannot be turned into a scene; the message says why."""
 
 
+class JointStateError(IPrompError):
+    """A JointState message cannot tell where the arm is; the message says why."""
+
+
+def arm_joint_positions(names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
+                        effort: Sequence[float], joint_names: Sequence[str]) -> np.ndarray:
+    """The positions of ``joint_names`` (3,) from a JointState's fields, checked as a whole.
+
+    A JointState may legally leave ``position`` empty (a velocity-only driver) or carry joints of other
+    devices; it tells where the arm is only if every array matches ``name`` in length (velocity and
+    effort may be empty), the names are distinct, the arm's joints are among them and every position is
+    finite.
+
+    Raises
+    ------
+    JointStateError
+    """
+    names = list(names)
+    n = len(names)
+    if len(position) != n:
+        raise JointStateError(f'{n} joint name(s) but {len(position)} position(s)'
+                              + (' (a velocity-only driver?)' if not len(position) else ''))
+    for field, values in (('velocity', velocity), ('effort', effort)):
+        if len(values) not in (0, n):
+            raise JointStateError(f'{n} joint name(s) but {len(values)} {field} value(s)')
+    if len(set(names)) != n:
+        raise JointStateError(f'joint names repeat: {sorted({x for x in names if names.count(x) > 1})}')
+    missing = [j for j in joint_names if j not in names]
+    if missing:
+        raise JointStateError(f'the arm\'s joint(s) {missing} are missing (got {names[:10]})')
+    values = np.asarray(position, dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise JointStateError(f'positions hold NaN or infinite values: {values[:10].tolist()}')
+    return values[[names.index(j) for j in joint_names]]
+
+
 def pose_values(poses: Sequence[Pose]) -> np.ndarray:
     """[x, y, z, qx, qy, qz, qw] of each pose, shape (n, 7)."""
     values = np.empty((len(poses), 7))

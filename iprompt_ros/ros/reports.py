@@ -48,12 +48,20 @@ def _vector(values: Sequence[float]) -> Vector3:
 
 
 def plan_report(
-    plan: Plan, frame_id: str, stamp: Time, detections_stamp: Time | None = None, scene: str = ''
+    plan: Plan,
+    frame_id: str,
+    stamp: Time,
+    detections_stamp: Time | None = None,
+    scene: str = '',
+    executed_errors: Sequence[float] | None = None,
+    counters: Mapping[str, int] | None = None,
 ) -> PlanReport:
     """The PlanReport of ``plan``: SIP's role and decision for every cluster neighbour, the pushes, the
     via-points and the figures. ``stamp`` is the plan's (that of its planned_trajectory);
     ``detections_stamp`` the ripe detections' it was planned on, so a recorded run can be planned again
-    (``iprompt-replay --replan``)."""
+    (``iprompt-replay --replan``). ``executed_errors`` (one per via-point, m: the executed path's
+    distance, :func:`iprompt_ros.plan_checks.plan_quality`) fill ``ViaPoint.executed_error`` (NaN when
+    not given); ``counters`` the node's counter fields by name (``callback_errors``, ...)."""
     from iprompt_ros.ros.conversions import (
         duration,
         pose,
@@ -97,9 +105,15 @@ def plan_report(
         )
         for p in plan.pushes
     ]
+    if executed_errors is None:
+        executed_errors = [math.nan] * len(plan.via_kinds)
+    elif len(executed_errors) != len(plan.via_kinds):
+        raise ValueError(
+            f'{len(executed_errors)} executed errors for {len(plan.via_kinds)} via-points'
+        )
     via_points = []
-    for kind, position, at, error in zip(
-        plan.via_kinds, plan.via_points, plan.via_times, plan.via_errors
+    for kind, position, at, error, executed in zip(
+        plan.via_kinds, plan.via_points, plan.via_times, plan.via_errors, executed_errors
     ):
         name, _, fruit_id = kind.partition(':')  # contact:<id>, release:<id>
         via_points.append(
@@ -109,6 +123,7 @@ def plan_report(
                 position=_point(position),
                 time_from_start=duration(float(at)),
                 error=float(error),
+                executed_error=float(executed),
             )
         )
     return PlanReport(
@@ -126,6 +141,7 @@ def plan_report(
         neighbours=neighbours,
         pushes=pushes,
         via_points=via_points,
+        **dict(counters or {}),
     )
 
 

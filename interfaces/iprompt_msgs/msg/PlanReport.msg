@@ -16,3 +16,10 @@ uint32 clipped_samples                    # samples clipped to the joint limits 
 Neighbour[] neighbours                    # every fruit of C_p, nearest first
 Push[] pushes                             # in the order the funnel meets them
 ViaPoint[] via_points                     # in time order
+
+# planner_node's counters since it started (each refusal is also logged, throttled by kind)
+uint32 callback_errors                    # errors caught at a callback's boundary (logged, answered)
+uint32 detections_refused                 # detection pairs refused (malformed, stale, impossible)
+uint32 joint_states_refused               # joint_states that could not tell where the arm is
+uint32 plans_refused                      # plans made but missing a via-point beyond plan_tolerance
+uint32 parameters_refused                 # parameter sets refused

@@ -12,3 +12,6 @@ string fruit_id                             # the pushed fruit for contact and r
 geometry_msgs/Point position
 builtin_interfaces/Duration time_from_start # when the mean path should pass it (execution time)
 float64 error                               # distance of the mean path from it at that time (m)
+float64 executed_error                      # distance of the executed path (the planned joints after
+                                            # clipping, through forward kinematics) at that time, at
+                                            # least error (m); planner_node's plan_tolerance bounds it
