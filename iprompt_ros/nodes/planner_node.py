@@ -402,7 +402,10 @@ class PlannerNode(Node):
 
     async def _prepare(self) -> str | None:
         """Wait, without blocking the node, for the action server and for detections newer than the last
-        pick; why not, or None when ready."""
+        pick; why not, or None when ready. Without any detections so far there is nothing to wait for:
+        refused at once (a pick plans on detections that came, not on the first ones to come)."""
+        if self._scene is None:
+            return 'no detections yet'
         self._preparing = True
         try:
             if not await self._until(self._action.server_is_ready, self.get_parameter('server_timeout').value):
