@@ -32,6 +32,7 @@ from iprompt_ros.nodes.run_recorder_node import message_class
 from iprompt_ros.params import PlannerParams, load_parameter_file
 from iprompt_ros.recording.bag import METADATA_FILE, BagError, BagInfo, bag_info, iter_raw_messages, \
     read_metadata
+from iprompt_ros.ros.stamps import total_nanoseconds
 
 if TYPE_CHECKING:          # the planner (scipy) loads in about a second: only where plans are made
     from iprompt_ros.planner import IProMPPlanner, Plan
@@ -470,10 +471,8 @@ def _trajectory_arrays(message: Any) -> tuple[list[str], np.ndarray, np.ndarray]
 
 
 def _times_ns(times: np.ndarray) -> np.ndarray:
-    """time_from_start as planner_node writes it (iprompt_ros.ros.cdr): whole seconds + rounded ns."""
-    seconds = np.floor(times)
-    nanoseconds = np.minimum(np.round((times - seconds) * 1e9), 999_999_999)
-    return seconds.astype(np.int64) * 1_000_000_000 + nanoseconds.astype(np.int64)
+    """time_from_start as planner_node writes it (iprompt_ros.ros.cdr), in ns."""
+    return total_nanoseconds(times)
 
 
 def compare(plan: PlanRecord, replanned: Plan, recorded: Any, tolerance: float,

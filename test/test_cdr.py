@@ -1,5 +1,7 @@
 """The planner's hand-made CDR of JointTrajectory is what rclpy itself reads and writes."""
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -18,9 +20,8 @@ def reference(stamp, frame, names, times, q, v, a) -> JointTrajectory:
     message.header.stamp.sec, message.header.stamp.nanosec = stamp
     message.header.frame_id = frame
     for i, t in enumerate(times):
-        sec = int(np.floor(t))
-        point = JointTrajectoryPoint(positions=q[i].tolist(), time_from_start=Duration(
-            sec=sec, nanosec=int(min(round((t - sec) * 1e9), 999_999_999))))
+        sec, nanosec = divmod(round(Fraction(float(t)) * 10**9), 10**9)     # exact, then to the nearest ns
+        point = JointTrajectoryPoint(positions=q[i].tolist(), time_from_start=Duration(sec=sec, nanosec=nanosec))
         if v is not None:
             point.velocities = v[i].tolist()
         if a is not None:

@@ -60,7 +60,7 @@ from iprompt_ros import params as planner_params
 from iprompt_ros.errors import IPrompError, SceneError
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.resources import config_path, scene_paths
-from iprompt_ros.ros.conversions import pose
+from iprompt_ros.ros.conversions import pose, time_stamp as stamp
 from iprompt_ros.ros.parameters import descriptor
 from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,
                                              PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError, ParsedTrajectory,
@@ -114,15 +114,6 @@ def resolve_scene(value: str) -> Scene | None:
         return Scene.from_yaml(path)
     except (OSError, ValueError, TypeError, KeyError) as exc:   # SceneError is a ValueError; YAML errors too
         raise SceneError(f'scene {value!r} ({path}) cannot be read: {exc}') from exc
-
-
-def stamp(seconds: float) -> Time:
-    """A builtin_interfaces Time from float seconds (>= 0)."""
-    whole = math.floor(seconds)
-    nanosec = int(round((seconds - whole) * 1e9))
-    if nanosec >= 1_000_000_000:
-        whole, nanosec = whole + 1, nanosec - 1_000_000_000
-    return Time(sec=int(whole), nanosec=nanosec)
 
 
 @dataclass

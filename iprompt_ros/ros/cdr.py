@@ -15,6 +15,8 @@ from typing import Sequence
 
 import numpy as np
 
+from iprompt_ros.ros.stamps import split_seconds
+
 ENCAPSULATION = b'\x00\x01\x00\x00'   # CDR, little endian
 
 
@@ -96,8 +98,7 @@ def encode_joint_trajectory(stamp_sec: int, stamp_nanosec: int, frame_id: str, j
     """
     times = np.asarray(times, dtype=float)
     n = len(times)
-    seconds = np.floor(times)
-    nanoseconds = np.minimum(np.round((times - seconds) * 1e9), 999_999_999).astype(np.int64)
+    seconds, nanoseconds = split_seconds(times)
     empty = np.zeros((n, 0))
     columns = [np.asarray(c, dtype=float).reshape(n, len(joint_names)) if c is not None else empty
                for c in (positions, velocities, accelerations, None)]

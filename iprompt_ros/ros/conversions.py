@@ -20,6 +20,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.planner import Plan
+from iprompt_ros.ros.stamps import sec_nanosec, split_seconds
 from iprompt_ros.scene import Scene
 
 #: A quaternion whose norm is further than this from 1 is refused rather than normalised.
@@ -131,8 +132,15 @@ def pose_arrays_from_scene(scene: Scene, stamp: Time | None = None, positions: n
 
 
 def duration(seconds: float) -> Duration:
-    whole = math.floor(seconds)
-    return Duration(sec=int(whole), nanosec=int(round((seconds - whole) * 1e9)) % 1_000_000_000)
+    """A builtin_interfaces Duration of float seconds, to the nearest nanosecond (:mod:`.stamps`)."""
+    sec, nanosec = sec_nanosec(seconds)
+    return Duration(sec=sec, nanosec=nanosec)
+
+
+def time_stamp(seconds: float) -> Time:
+    """A builtin_interfaces Time of float seconds, to the nearest nanosecond (:mod:`.stamps`)."""
+    sec, nanosec = sec_nanosec(seconds)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def to_seconds(value: Duration | Time) -> float:
@@ -149,11 +157,10 @@ def joint_trajectory(plan: Plan, frame_id: str, stamp: Time | None = None) -> Jo
     """The plan's joint path as a JointTrajectory (positions, velocities, accelerations per point)."""
     message = JointTrajectory(header=Header(stamp=stamp or Time(), frame_id=frame_id),
                               joint_names=list(plan.joint_names))
-    seconds = np.floor(plan.times)
-    nanoseconds = np.minimum(np.round((plan.times - seconds) * 1e9), 999_999_999)
+    seconds, nanoseconds = split_seconds(plan.times)
     # array('d') fields skip the generated setters' per-element checks: ten times faster than lists.
     for q, v, a, sec, nsec in zip(plan.joint_positions, plan.joint_velocities, plan.joint_accelerations,
-                                  seconds.astype(int).tolist(), nanoseconds.astype(int).tolist()):
+                                  seconds.tolist(), nanoseconds.tolist()):
         point = JointTrajectoryPoint(time_from_start=Duration(sec=sec, nanosec=nsec))
         point.positions, point.velocities, point.accelerations = _doubles(q), _doubles(v), _doubles(a)
         message.points.append(point)
