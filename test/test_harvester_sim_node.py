@@ -31,6 +31,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from iprompt_ros.params import PlannerParams  # noqa: E402
+from iprompt_ros.ros.conversions import duration  # noqa: E402
 
 ARM = PlannerParams.default().arm
 NAMES = list(ARM.joint_names)
@@ -39,11 +40,6 @@ ACTION = '/scara_arm_controller/follow_joint_trajectory'
 TOPIC = '/scara_arm_controller/joint_trajectory'
 NODE = [sys.executable, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', 'scene:=c_iv',
         '-p', 'real_time_factor:=0.0']
-
-
-def duration(seconds: float) -> Duration:
-    whole = math.floor(seconds)
-    return Duration(sec=int(whole), nanosec=int(round((seconds - whole) * 1e9)))
 
 
 def trajectory(rows, times, names=None, velocities=None) -> JointTrajectory:
@@ -386,14 +382,26 @@ def test_c_iv_pick_from_a_planned_trajectory(sim):
 
 
 def test_real_time_factor_keeps_pace(spawn, ros_context):
-    spawn(NODE[:-1] + ['real_time_factor:=2.0'])
+    # Integers, as ROS types them (the launch argument's help says 0): a double parameter takes them,
+    # at start (it stopped with "INTEGER ... expecting type DOUBLE") and at run time.
+    process = spawn(NODE[:-1] + ['real_time_factor:=0', '-p', 'default_goal_tolerance:=[0, 0, 0]'])
     client = Client(ros_context)
-    try:
-        client.wait_ready()
+
+    def rate() -> float:
         first, wall = client.now(), time.monotonic()
         client.spin_for(1.0)
-        rate = (client.now() - first) / (time.monotonic() - wall)
-        assert 1.6 < rate < 2.4
+        return (client.now() - first) / (time.monotonic() - wall)
+
+    try:
+        client.wait_ready()
+        assert process.poll() is None
+        assert rate() > 3.0                     # 0: as fast as it can
+        value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2)
+        result = client.call(client.parameters, SetParameters.Request(
+            parameters=[Parameter(name='real_time_factor', value=value)])).results[0]
+        assert result.successful, result.reason
+        client.spin_for(0.2)
+        assert 1.6 < rate() < 2.4
         start = client.position()
         response = client.run(FollowJointTrajectory.Goal(trajectory=trajectory([start + [-0.02, 0.05, 0.0]], [0.5])))
         assert response.result.error_code == R.SUCCESSFUL

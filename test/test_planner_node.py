@@ -4,6 +4,7 @@ bad detections rejected with a logged reason while the node keeps serving; param
 from __future__ import annotations
 
 import math
+import subprocess
 import sys
 import time
 
@@ -185,3 +186,27 @@ def test_parameters_are_validated_at_run_time(planner):
     assert answer.success
     info = values(client.plan_for(ripe, unripe))
     assert info['pushes'] == '' and info['via_kinds'] == 'start approach target'
+
+
+def test_an_integer_sets_a_double_parameter_and_a_bad_value_is_one_line(spawn, ros_context, ros_env):
+    from rcl_interfaces.srv import GetParameters
+
+    spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'table_top_z:=1'])
+    client = Client(ros_context)
+    try:
+        client.wait_for_planner()
+        (value,) = client.call(GetParameters, 'planner_node/get_parameters',
+                               GetParameters.Request(names=['table_top_z'])).values
+        assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 1.0)
+        integer = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=0)
+        assert set_parameter(client, 'sip.cluster_radius', integer).successful is False   # range, not type
+        assert set_parameter(client, 'table_top_z', integer).successful
+    finally:
+        client.close()
+    for argument, reason in (('table_top_z:=abc', "'abc' of type 'STRING', expecting type 'DOUBLE'"),
+                             ('table_top_z:=100', 'out of range'), ('promp.switch_time:=2', 'must lie in (0, T)')):
+        run = subprocess.run([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', argument],
+                             env=ros_env, capture_output=True, text=True, timeout=60)
+        assert run.returncode == 2, run.stderr
+        assert run.stderr.startswith('planner_node: cannot start: ') and reason in run.stderr, run.stderr
+        assert run.stderr.count('\n') == 1 and 'Traceback' not in run.stderr

@@ -61,7 +61,7 @@ from iprompt_ros.errors import IPrompError, SceneError
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.ros.conversions import pose, time_stamp as stamp
-from iprompt_ros.ros.parameters import descriptor
+from iprompt_ros.ros.parameters import accept_integers_for_doubles, declare, descriptor
 from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,
                                              PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError, ParsedTrajectory,
                                              Tolerances, parse_trajectory, resolve_tolerances, violation)
@@ -144,6 +144,7 @@ class HarvesterSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__('harvester_sim_node')
+        accept_integers_for_doubles(self)       # real_time_factor:=0 is an integer to ROS
         sim_defaults, planner_defaults = SimParams.default(), PlannerParams.default()
         self._declare_simulation_parameters(sim_defaults, planner_defaults)
         self._declare_node_parameters(sim_defaults, planner_defaults)
@@ -195,7 +196,7 @@ class HarvesterSimNode(Node):
     def _declare(self, name: str, value, text: str, low=None, high=None, read_only: bool = False) -> None:
         desc = descriptor(name, value, text, low, high)
         desc.read_only = read_only
-        self.declare_parameter(name, value, desc)
+        declare(self, name, value, desc)
 
     def _declare_simulation_parameters(self, sim: SimParams, planner: PlannerParams) -> None:
         for name, value in sim.to_flat().items():

@@ -34,6 +34,7 @@ from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseArray
 from rclpy.action import ActionClient
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -50,8 +51,8 @@ from iprompt_ros.planner import IProMPPlanner, Plan
 from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
 from iprompt_ros.ros.conversions import (duration, joint_trajectory, path_markers, plan_report,
                                          scene_from_arrays, to_seconds)
-from iprompt_ros.ros.parameters import (apply_changes, declare_planner_parameters, descriptor,
-                                        planner_parameters)
+from iprompt_ros.ros.parameters import (accept_integers_for_doubles, apply_changes, declare,
+                                        declare_planner_parameters, descriptor, planner_parameters)
 from iprompt_ros.scene import Scene
 
 ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
@@ -72,6 +73,7 @@ class PlannerNode(Node):
 
     def __init__(self, **node_options) -> None:
         super().__init__('planner_node', **node_options)
+        accept_integers_for_doubles(self)       # table_top_z:=1 is an integer to ROS
         defaults = PlannerParams.default()
         declare_planner_parameters(self, defaults)
         self._declare('table_top_z', 0.4, 'Height z_tt of the table-top plane in frame_id (m)', -10.0, 10.0)
@@ -134,7 +136,7 @@ class PlannerNode(Node):
                                f'{self.get_parameter("action_name").value}')
 
     def _declare(self, name: str, value, description: str, low=None, high=None) -> None:
-        self.declare_parameter(name, value, descriptor(name, value, description, low, high))
+        declare(self, name, value, descriptor(name, value, description, low, high))
 
     # -- parameters --------------------------------------------------------------------------------
     def _on_set_parameters(self, changes):
@@ -373,7 +375,13 @@ class PlannerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
-    node = PlannerNode()
+    try:
+        node = PlannerNode()
+    except (IPrompError, ParameterException) as exc:
+        # A bad -p value or params file: one line that names it, not a traceback.
+        print(f'planner_node: cannot start: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

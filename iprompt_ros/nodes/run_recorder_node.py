@@ -43,7 +43,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from iprompt_ros.recording import definitions
 from iprompt_ros.recording.bag import BagError, BagWriter, qos_profile
-from iprompt_ros.ros.parameters import descriptor
+from iprompt_ros.ros.parameters import declare, descriptor
 
 DEFAULT_TOPICS = ['fruits/ripe', 'fruits/unripe', 'planned_trajectory', 'planned_path',
                   '/planner_node/plan_report', 'joint_states', '/harvester_sim_node/pick_report',
@@ -143,7 +143,7 @@ class RunRecorderNode(Node):
     def _declare(self, name: str, value: Any, description: str, low=None, high=None) -> None:
         meta = descriptor(name, value, description, low, high)
         meta.read_only = True
-        self.declare_parameter(name, value, meta)
+        declare(self, name, value, meta)
 
     def _value(self, name: str) -> Any:
         return self.get_parameter(name).value

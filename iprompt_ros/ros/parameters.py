@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                               SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -29,6 +30,46 @@ def descriptor(name: str, value: Any, description: str, low: float | None = None
     return ParameterDescriptor(name=name, description=text)
 
 
+def _as_double(parameter: Parameter) -> Parameter:
+    """``parameter`` with integer values as doubles (INTEGER -> DOUBLE, INTEGER_ARRAY -> DOUBLE_ARRAY)."""
+    if parameter.type_ == Parameter.Type.INTEGER:
+        return Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
+    if parameter.type_ == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in parameter.value])
+    return parameter
+
+
+_DOUBLES = (ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_DOUBLE_ARRAY)
+
+
+def _is_double(value: Any) -> bool:
+    if isinstance(value, (list, tuple)):
+        return bool(value) and all(isinstance(v, float) for v in value)
+    return isinstance(value, float)
+
+
+def declare(node: Node, name: str, value: Any, meta: ParameterDescriptor) -> None:
+    """``node.declare_parameter``, where an integer given at start sets a double parameter.
+
+    ROS types ``-p real_time_factor:=0`` (and ``x: 1`` in a params file) as an integer, which a
+    parameter declared with a double default refuses ("Wrong parameter type"): the start value is
+    turned into a double first. :func:`accept_integers_for_doubles` does the same for later changes.
+    """
+    overrides = getattr(node, '_parameter_overrides', {})      # rclpy keeps the start values there
+    if name in overrides and _is_double(value):
+        overrides[name] = _as_double(overrides[name])
+    node.declare_parameter(name, value, meta)
+
+
+def accept_integers_for_doubles(node: Node) -> None:
+    """Integer values set at run time (``ros2 param set /node x 1``) become doubles for double parameters."""
+    def coerce(parameters: list[Parameter]) -> list[Parameter]:
+        return [_as_double(p) if node.has_parameter(p.name)
+                and node.describe_parameter(p.name).type in _DOUBLES else p for p in parameters]
+
+    node.add_pre_set_parameters_callback(coerce)
+
+
 def declare_planner_parameters(node: Node, defaults: PlannerParams) -> None:
     """Declare every planner parameter on ``node`` with its default, description and range.
 
@@ -37,8 +78,8 @@ def declare_planner_parameters(node: Node, defaults: PlannerParams) -> None:
     """
     for name, value in defaults.to_flat().items():
         meta = describe(name)
-        node.declare_parameter(name, value, descriptor(name, value, meta['description'], meta['low'],
-                                                       meta['high'], meta['choices']))
+        declare(node, name, value, descriptor(name, value, meta['description'], meta['low'], meta['high'],
+                                              meta['choices']))
 
 
 def planner_parameters(node: Node, defaults: PlannerParams) -> PlannerParams:
