@@ -19,10 +19,11 @@ from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from iprompt_ros.frames import FrameTransform, quaternion_multiply, rotation_matrix  # noqa: E402
 from iprompt_ros.kinematics import ScaraKinematics  # noqa: E402
 from iprompt_ros.params import PlannerParams  # noqa: E402
 from iprompt_ros.resources import config_path  # noqa: E402
@@ -36,12 +37,12 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 class Client:
     """The test's side of the graph: publishes detections, collects what the planner publishes."""
 
-    def __init__(self, context) -> None:
+    def __init__(self, context, detections_qos=10) -> None:
         self.node = rclpy.create_node('planner_test_client', context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
-        self.ripe = self.node.create_publisher(PoseArray, 'fruits/ripe', 10)
-        self.unripe = self.node.create_publisher(PoseArray, 'fruits/unripe', 10)
+        self.ripe = self.node.create_publisher(PoseArray, 'fruits/ripe', detections_qos)
+        self.unripe = self.node.create_publisher(PoseArray, 'fruits/unripe', detections_qos)
         self.trajectories: list[JointTrajectory] = []
         self.reports: list[DiagnosticArray] = []
         self.node.create_subscription(JointTrajectory, 'planned_trajectory', self.trajectories.append, LATCHED)
@@ -65,10 +66,15 @@ class Client:
         self.ripe.publish(ripe)
         self.unripe.publish(unripe)
 
-    def plan_for(self, ripe: PoseArray, unripe: PoseArray, timeout: float = 10.0) -> DiagnosticArray | None:
+    def plan_for(self, ripe: PoseArray, unripe: PoseArray, timeout: float = 10.0,
+                 resend: float = 1.0) -> DiagnosticArray | None:
+        """The plan report of this pair, sent again every ``resend`` s until it comes: the planner's
+        subscriptions are best effort, and a pair sent while the endpoints still match is lost."""
         before = len(self.reports)
-        self.send(ripe, unripe)
-        self.wait(lambda: len(self.reports) > before, timeout)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and len(self.reports) == before:
+            self.send(ripe, unripe)
+            self.wait(lambda: len(self.reports) > before, min(resend, deadline - time.monotonic()))
         return self.reports[-1] if len(self.reports) > before else None
 
     def call(self, service_type, name: str, request):
@@ -92,6 +98,8 @@ def planner(spawn, ros_context, tmp_path):
     process = spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node'])
     client = Client(ros_context)
     client.wait_for_planner()
+    ripe, unripe, _ = fig7b_detections()
+    assert client.plan_for(ripe, unripe) is not None, 'the planner never planned'   # both ways matched
     yield client, process, tmp_path / 'process0.log'
     client.close()
 
@@ -150,9 +158,10 @@ def test_bad_detections_are_rejected_and_the_node_keeps_serving(planner):
         'empty arrays': (with_poses(ripe, []), with_poses(unripe, []), 'both pose arrays are empty'),
         'zero quaternion': (with_poses(ripe, [bad_pose(q_w=0.0)]), unripe, 'quaternion has norm 0'),
         'stem pointing down': (with_poses(ripe, [bad_pose(q_x=1.0, q_w=0.0)]), unripe, 'does not reach the table'),
-        'wrong frame': (PoseArray(header=type(ripe.header)(frame_id='camera'), poses=ripe.poses), unripe,
-                        "frame 'camera'"),
-        '100,000 poses': (with_poses(ripe, [bad_pose()] * 100_000), unripe, '100000 poses exceed the limit of 5000'),
+        'unknown frame': (PoseArray(header=type(ripe.header)(frame_id='camera'), poses=ripe.poses), unripe,
+                          "ripe detections are in frame 'camera', expected 'arm_base': no transform is known"),
+        # 8,000 poses (450 kB): more would not come whole over best effort (UDP fragments, unrecovered)
+        '8,000 poses': (with_poses(ripe, [bad_pose()] * 8_000), unripe, '8000 poses exceed the limit of 5000'),
     }
     for name, (bad_ripe, bad_unripe, reason) in cases.items():
         before, logged = len(client.reports), log.read_text().count('detections rejected')
@@ -210,3 +219,75 @@ def test_an_integer_sets_a_double_parameter_and_a_bad_value_is_one_line(spawn, r
         assert run.returncode == 2, run.stderr
         assert run.stderr.startswith('planner_node: cannot start: ') and reason in run.stderr, run.stderr
         assert run.stderr.count('\n') == 1 and 'Traceback' not in run.stderr
+
+
+def test_a_best_effort_detector_gets_plans(spawn, ros_context):
+    """A camera driver's sensor-data publisher (best effort): a reliable subscription never matched it."""
+    spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node'])
+    client = Client(ros_context, detections_qos=qos_profile_sensor_data)
+    try:
+        client.wait_for_planner()
+        assert client.wait(lambda: client.ripe.get_subscription_count() > 0, 10.0)
+        ripe, unripe, _ = fig7b_detections()
+        report = client.plan_for(ripe, unripe)
+        assert report is not None, 'no plan for best-effort detections'
+        assert values(report)['pushes'] == 'unripe_1:v1 unripe_0:v1'
+    finally:
+        client.close()
+
+
+#: The camera's pose in arm_base: 0.6 m up, looking down (180 deg about x), turned 30 deg about z.
+CAMERA = FrameTransform.from_values(
+    'arm_base', 'camera', [0.05, -0.3, 0.6],
+    quaternion_multiply([0.0, 0.0, math.sin(math.pi / 12), math.cos(math.pi / 12)], [1.0, 0.0, 0.0, 0.0]))
+
+
+def in_camera(message: PoseArray) -> PoseArray:
+    """The poses of an arm_base PoseArray as the camera sees them (CAMERA's inverse applied by hand)."""
+    out = PoseArray(header=type(message.header)(frame_id='camera'))
+    rotation = rotation_matrix(CAMERA.rotation)
+    inverse = CAMERA.rotation * [-1, -1, -1, 1]
+    for pose in message.poses:
+        p = rotation.T @ (np.array([pose.position.x, pose.position.y, pose.position.z]) - CAMERA.translation)
+        o = pose.orientation
+        q = quaternion_multiply(inverse, [o.x, o.y, o.z, o.w])
+        seen = Pose()
+        seen.position.x, seen.position.y, seen.position.z = p.tolist()
+        seen.orientation.x, seen.orientation.y, seen.orientation.z, seen.orientation.w = q.tolist()
+        out.poses.append(seen)
+    return out
+
+
+def test_detections_in_a_camera_frame_through_the_static_transform(spawn, ros_context, tmp_path):
+    process = spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args',
+                     '-p', 'detection_frame:=camera', '-p', f'detection_translation:={CAMERA.translation.tolist()}',
+                     '-p', f'detection_rotation:={CAMERA.rotation.tolist()}'])
+    client = Client(ros_context)
+    log = tmp_path / 'process0.log'
+    try:
+        client.wait_for_planner()
+        ripe, unripe, scene = fig7b_detections()
+        seen_ripe, seen_unripe = in_camera(ripe), in_camera(unripe)
+        assert seen_ripe.poses[0].position.z > 0.2          # really another frame: the camera looks down
+        report = client.plan_for(seen_ripe, seen_unripe)
+        assert report is not None, log.read_text()[-2000:]
+        assert values(report)['pushes'] == 'unripe_1:v1 unripe_0:v1'     # as in arm_base
+        assert client.wait(lambda: client.trajectories, 5.0)
+        final = np.array(client.trajectories[-1].points[-1].positions)
+        np.testing.assert_allclose(ScaraKinematics(PARAMS.arm).forward(final)[0],
+                                   scene.fruit('target').position, atol=1e-3)
+        # A frame it has no transform for is refused with the reason; the node keeps planning.
+        lidar = PoseArray(header=type(ripe.header)(frame_id='lidar'), poses=ripe.poses)
+        before = len(client.reports)
+        client.send(lidar, unripe)
+        assert client.wait(lambda: "in frame 'lidar'" in log.read_text(), 10.0)
+        line = [x for x in log.read_text().splitlines() if "in frame 'lidar'" in x][-1]
+        assert 'detections rejected' in line and 'no transform is known' in line and 'detection_frame:=lidar' in line
+        assert len(client.reports) == before and process.poll() is None
+        # A transform that is none is refused as a parameter, and the old one stays.
+        bad = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.0, 0.0, 0.0, 2.0])
+        refused = set_parameter(client, 'detection_rotation', bad)
+        assert not refused.successful and 'norm 2' in refused.reason
+        assert client.plan_for(seen_ripe, seen_unripe) is not None
+    finally:
+        client.close()

@@ -4,7 +4,11 @@ Interface
 ---------
 Subscribes
     ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray, pose convention of READING.md): only the
-    latest of each is kept; a pair whose stamps lie within ``sync_tolerance`` is planned.
+    latest of each is kept; a pair whose stamps lie within ``sync_tolerance`` is planned. Best effort,
+    depth 1, so both sensor-data (``qos_profile_sensor_data``) and reliable publishers connect.
+    Detections in ``frame_id`` are used as they are; in ``detection_frame``, through the static transform
+    ``detection_translation`` / ``detection_rotation`` (that frame's pose in ``frame_id``, as tf gives
+    it); in any other frame, through tf2 where it is installed; else they are refused with the reason.
     ``joint_states`` (sensor_msgs/JointState): where the arm is, so where the next pick starts (without
     it, the last pick's target, as in the paper's cyclic picking). With ``/clock`` (only with use_sim_time)
     and the action feedback, a sign that the controller lives: a goal without any for ``feedback_timeout``
@@ -32,12 +36,14 @@ import rclpy
 from builtin_interfaces.msg import Time
 from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseArray
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
@@ -45,15 +51,25 @@ from diagnostic_msgs.msg import DiagnosticArray
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from iprompt_ros.errors import IPrompError
+from iprompt_ros.errors import IPrompError, ParameterError
+from iprompt_ros.frames import FrameTransform
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.planner import IProMPPlanner, Plan
 from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
-from iprompt_ros.ros.conversions import (duration, joint_trajectory, path_markers, plan_report,
-                                         scene_from_arrays, to_seconds)
+from iprompt_ros.ros.conversions import (DetectionError, duration, joint_trajectory, path_markers,
+                                         plan_report, scene_from_arrays, to_seconds)
 from iprompt_ros.ros.parameters import (accept_integers_for_doubles, apply_changes, declare,
                                         declare_planner_parameters, descriptor, planner_parameters)
 from iprompt_ros.scene import Scene
+
+try:        # tf2 where it is installed (apt's ros-jazzy-tf2-ros-py); the PyPI wheels have none
+    from tf2_ros import Buffer as TransformBuffer, TransformException, TransformListener
+except ImportError:
+    TransformBuffer = TransformListener = None
+    TransformException = Exception
+
+#: The node's parameters of the static detection_frame -> frame_id transform.
+TRANSFORM_PARAMETERS = ('detection_frame', 'detection_translation', 'detection_rotation')
 
 ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
                -4: 'PATH_TOLERANCE_VIOLATED', -5: 'GOAL_TOLERANCE_VIOLATED'}
@@ -88,8 +104,17 @@ class PlannerNode(Node):
                       'this long (wall s) means the controller is gone: the pick fails', 0.05, 1e6)
         self._declare('markers_period', 0.1, 'Least wall time between two planned_path marker arrays (s)',
                       0.0, 1e6)
+        self._declare('scene', '', 'Name of the scene being picked: a label every plan report carries (the '
+                      'planner plans on the detections); harvester_sim_node\'s scene, or a row name')
+        self._declare('detection_frame', '', 'Frame of detections to take through the static transform below '
+                      '(e.g. a camera\'s); empty: none')
+        self._declare('detection_translation', [0.0, 0.0, 0.0],
+                      'Position of detection_frame\'s origin in frame_id [x, y, z] (m)')
+        self._declare('detection_rotation', [0.0, 0.0, 0.0, 1.0],
+                      'Orientation of detection_frame in frame_id, a unit quaternion [x, y, z, w]')
         self._params = planner_parameters(self, defaults)
         self._planner = IProMPPlanner(self._params)
+        self._transform = self._static_transform({})
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
@@ -103,8 +128,16 @@ class PlannerNode(Node):
         self._joints: JointState | None = None
         # Raw: the poses are decoded straight into one numpy array (a PoseArray of 100,000 poses would
         # otherwise be 100,000 Python objects before it could even be refused).
-        self.create_subscription(PoseArray, 'fruits/ripe', self._on_ripe, latest, raw=True)
-        self.create_subscription(PoseArray, 'fruits/unripe', self._on_unripe, latest, raw=True)
+        # Best effort matches both sensor-data (best-effort) and reliable publishers; a reliable subscription
+        # never matches a camera driver's sensor-data publisher (nothing delivered, a QoS warning). Depth 1:
+        # only the latest array of each is planned on, a queue would hand out stale ones.
+        detections = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.create_subscription(PoseArray, 'fruits/ripe', self._on_ripe, detections, raw=True)
+        self.create_subscription(PoseArray, 'fruits/unripe', self._on_unripe, detections, raw=True)
+        self._tf = None
+        if TransformBuffer is not None:
+            self._tf = TransformBuffer()
+            self._tf_listener = TransformListener(self._tf, self)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, latest)
         if self.get_parameter('use_sim_time').value:
             self.create_subscription(ClockMessage, '/clock', self._on_clock, qos_profile_sensor_data)
@@ -141,12 +174,55 @@ class PlannerNode(Node):
     # -- parameters --------------------------------------------------------------------------------
     def _on_set_parameters(self, changes):
         updated, result = apply_changes(self._params, changes)
+        transform = self._transform
+        if result.successful and any(p.name in TRANSFORM_PARAMETERS for p in changes):
+            try:
+                transform = self._static_transform({p.name: p.value for p in changes})
+            except ParameterError as exc:
+                result = SetParametersResult(successful=False, reason=str(exc))
         if not result.successful:
             self.get_logger().warning(f'parameter change refused: {result.reason}')
-        elif updated is not None:
+            return result
+        self._transform = transform
+        if updated is not None:
             self._params = updated
             self._planner = IProMPPlanner(updated)
         return result
+
+    def _static_transform(self, changes: dict) -> FrameTransform | None:
+        """The detection_frame -> frame_id transform of the parameters (``changes`` over the current
+        values); None without a detection_frame. ParameterError if the values are not a transform."""
+        value = lambda name: changes[name] if name in changes else self.get_parameter(name).value  # noqa: E731
+        child = value('detection_frame')
+        if not child:
+            return None
+        return FrameTransform.from_values(self._params.frame_id, child, value('detection_translation'),
+                                          value('detection_rotation'))
+
+    def _in_planning_frame(self, detections: _Detections, label: str) -> np.ndarray:
+        """The poses (n, 7) of ``detections`` in frame_id: as they are, through the static transform, or
+        through tf2. DetectionError (the reason) when no transform is known."""
+        frame, target = detections.frame_id, self._params.frame_id
+        if frame == target:
+            return detections.poses
+        if self._transform is not None and frame == self._transform.child:
+            return self._transform.apply(detections.poses)
+        if self._tf is None:
+            raise DetectionError(
+                f'{label} detections are in frame {frame!r}, expected {target!r}: no transform is known (set '
+                f'detection_frame:={frame} with detection_translation and detection_rotation, its pose in '
+                f'{target!r}; tf2 is not installed)')
+        try:
+            found = self._tf.lookup_transform(target, frame, RosTime.from_msg(detections.stamp))
+        except TransformException as exc:
+            raise DetectionError(f'{label} detections are in frame {frame!r}, expected {target!r}: tf2 has no '
+                                 f'transform between them ({type(exc).__name__}: {exc})') from None
+        t, q = found.transform.translation, found.transform.rotation
+        try:
+            return FrameTransform.from_values(target, frame, [t.x, t.y, t.z], [q.x, q.y, q.z, q.w]).apply(
+                detections.poses)
+        except ParameterError as exc:
+            raise DetectionError(f'{label} detections: the tf2 transform is unusable: {exc}') from None
 
     # -- detections --------------------------------------------------------------------------------
     def _on_ripe(self, data: bytes) -> None:
@@ -190,9 +266,11 @@ class PlannerNode(Node):
             else:
                 self._unripe = unripe
             return
+        frame = self._params.frame_id
         try:
-            scene = scene_from_arrays(ripe.frame_id, ripe.poses, unripe.frame_id, unripe.poses,
-                                      self._params.frame_id, self.get_parameter('table_top_z').value,
+            scene = scene_from_arrays(frame, self._in_planning_frame(ripe, 'ripe'), frame,
+                                      self._in_planning_frame(unripe, 'unripe'), frame,
+                                      self.get_parameter('table_top_z').value,
                                       self.get_parameter('max_fruits').value)
         except IPrompError as exc:
             self._refuse(str(exc))
@@ -227,7 +305,8 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(encode_joint_trajectory(
             stamp.sec, stamp.nanosec, frame, plan.joint_names, plan.times, plan.joint_positions,
             plan.joint_velocities, plan.joint_accelerations))
-        self._report_pub.publish(plan_report(plan, self.get_name(), stamp, self._scene_stamp))
+        self._report_pub.publish(plan_report(plan, self.get_name(), stamp, self._scene_stamp,
+                                             self.get_parameter('scene').value))
         now = time.monotonic()
         if for_execution or now - self._markers_sent >= self.get_parameter('markers_period').value:
             self._markers_sent = now
