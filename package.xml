@@ -11,12 +11,15 @@
   <maintainer email="iprompt-ros@example.org">iprompt_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- Numeric core -->
+  <!-- Numeric core, simulation, recording, tools. Keys as in rosdistro's rosdep/python.yaml.
+       mcap (the recorder's MCAP writer and reader) has no key there: it comes from PyPI
+       (`pip install mcap`, pinned in requirements.txt); test/test_package.py holds the reasons. -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-pybullet-pip</exec_depend>
 
   <!-- ROS nodes -->
   <exec_depend>rclpy</exec_depend>
@@ -33,6 +36,12 @@
   <exec_depend>control_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>action_msgs</exec_depend>
+  <exec_depend>unique_identifier_msgs</exec_depend>
+  <!-- planner_node takes detections in other frames through tf2 where it is installed -->
+  <exec_depend>tf2_ros_py</exec_depend>
+  <!-- launch/harvester.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

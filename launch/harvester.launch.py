@@ -2,8 +2,9 @@
 
     ros2 launch iprompt_ros harvester.launch.py scene:=fig7b real_time_factor:=1.0 gui:=false
 
-The planner runs on the simulation's /clock. On machines without the launch packages, the same pair is
-started by ``ros2 run iprompt_ros harvester_demo`` (iprompt_ros.nodes.demo).
+The planner runs on the simulation's /clock and labels its plan reports with the scene's name. On
+machines without the launch packages, ``ros2 run iprompt_ros iprompt-demo`` (iprompt_ros.tools.demo)
+starts the same pair, with a recorder, and picks every ripe fruit.
 """
 
 import os
@@ -28,5 +29,5 @@ def generate_launch_description() -> LaunchDescription:
              parameters=[os.path.join(config, 'planner.yaml'), os.path.join(config, 'harvester_sim.yaml'),
                          {'scene': scene, 'real_time_factor': rtf, 'gui': gui}]),
         Node(package='iprompt_ros', executable='planner_node', name='planner_node', output='screen',
-             parameters=[os.path.join(config, 'planner.yaml'), {'use_sim_time': True}]),
+             parameters=[os.path.join(config, 'planner.yaml'), {'use_sim_time': True, 'scene': scene}]),
     ])

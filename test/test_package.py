@@ -15,6 +15,118 @@ EXECUTABLES = ['iprompt-plan', 'iprompt-demo', 'iprompt-bag', 'iprompt-replay', 
                'planner_node', 'harvester_sim_node', 'run_recorder_node']
 
 
+#: Python modules that are not ROS packages -> their rosdep key (checked against rosdistro's
+#: rosdep/python.yaml), or None for a module rosdistro has no key for, with the reason in PIP_ONLY.
+PYTHON_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
+               'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'pybullet': 'python3-pybullet-pip',
+               'mcap': None, 'setuptools': None}
+PIP_ONLY = {'mcap': 'no rosdep key in rosdistro (python.yaml has none): installed from PyPI (requirements.txt)',
+            'setuptools': 'setup.py only, part of every Python install'}
+#: ROS packages whose Python module has another name.
+ROS_MODULES = {'tf2_ros': 'tf2_ros_py'}
+#: Keys known to rosdistro's python.yaml (system packages) that package.xml may name.
+SYSTEM_KEYS = set(v for v in PYTHON_KEYS.values() if v) | {'python3-pytest', 'python3-hypothesis'}
+
+
+def imported_modules(paths) -> dict[str, set[str]]:
+    """Top-level module -> files importing it (every import, also inside functions and try blocks)."""
+    import ast
+
+    found: dict[str, set[str]] = {}
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                found.setdefault(name.split('.')[0], set()).add(str(path.relative_to(ROOT)))
+    return found
+
+
+def declared_dependencies() -> dict[str, set[str]]:
+    import xml.etree.ElementTree as ET
+
+    tags = {}
+    for element in ET.parse(ROOT / 'package.xml').getroot():
+        if element.tag.endswith('depend'):
+            tags.setdefault(element.tag, set()).add(element.text.strip())
+    return tags
+
+
+def test_every_import_has_a_declared_dependency():
+    """What `rosdep install` must bring for the package to import on a real Jazzy machine."""
+    declared = declared_dependencies()
+    run_keys = declared.get('exec_depend', set()) | declared.get('depend', set())
+    sources = sorted((ROOT / 'iprompt_ros').rglob('*.py')) + sorted((ROOT / 'launch').glob('*.py'))
+    missing = {}
+    for module, files in imported_modules(sources).items():
+        if module in sys.stdlib_module_names or module in ('iprompt_ros', '__future__'):
+            continue
+        if module in PYTHON_KEYS:
+            key = PYTHON_KEYS[module]
+            if key is None:
+                assert module in PIP_ONLY, module
+                continue
+        else:
+            key = ROS_MODULES.get(module, module)       # a ROS package: its module is its name
+        if key not in run_keys:
+            missing[module] = (key, sorted(files))
+    assert not missing, f'imported but not in package.xml (module: key, files): {missing}'
+    requirements = (ROOT / 'requirements.txt').read_text()
+    assert all(f'{module}==' in requirements for module in PIP_ONLY if module != 'setuptools')
+    test_keys = declared.get('test_depend', set())
+    for module in imported_modules(sorted((ROOT / 'test').glob('*.py'))):
+        if module in ('pytest', 'hypothesis'):
+            assert f'python3-{module}' in test_keys
+
+
+def test_declared_system_keys_are_rosdistro_keys():
+    """A key rosdep cannot resolve fails `rosdep install` for everyone: only keys seen in rosdistro."""
+    declared = set().union(*declared_dependencies().values())
+    system = {key for key in declared if key.startswith('python3-')}
+    assert system <= SYSTEM_KEYS, system - SYSTEM_KEYS
+    assert 'python3-pybullet' not in declared and 'python3-mcap' not in declared   # no such keys
+
+
+def console_scripts() -> set[str]:
+    import ast
+
+    tree = ast.parse((ROOT / 'setup.py').read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values):
+                if isinstance(key, ast.Constant) and key.value == 'console_scripts':
+                    return {ast.literal_eval(item).split('=')[0].strip() for item in value.elts}
+    raise AssertionError('setup.py has no console_scripts')
+
+
+def test_every_executable_named_in_launch_files_and_docs_exists():
+    """launch/harvester.launch.py named `harvester_demo`, which no entry point provides."""
+    import ast
+    import re
+
+    scripts = console_scripts()
+    named: dict[str, str] = {}
+    for path in sorted((ROOT / 'launch').glob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.keyword) and node.arg == 'executable':
+                assert isinstance(node.value, ast.Constant), f'{path.name}: executable is not a literal'
+                named[node.value.value] = path.name
+    assert named, 'no Node(executable=...) found in launch/'
+    texts = [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md')), *sorted((ROOT / 'launch').glob('*.py'))]
+    for path in texts:
+        for name in re.findall(r'ros2 run iprompt_ros ([\w-]+)', path.read_text()):
+            named[name] = path.name
+        for name in re.findall(r'lib/iprompt_ros/([\w-]+)', path.read_text()):
+            named[name] = path.name
+    unknown = {name: where for name, where in named.items() if name not in scripts}
+    assert not unknown, f'executables that setup.py does not install: {unknown}'
+    assert set(EXECUTABLES) == scripts
+
+
 def test_package_xml_declares_its_dependencies():
     text = (ROOT / 'package.xml').read_text()
     assert '<package format="3">' in text and '<build_type>ament_python</build_type>' in text
@@ -58,7 +170,8 @@ class TestInstalledLayout:
 
 def test_numeric_core_imports_no_ros():
     code = ('import sys; import iprompt_ros.planner, iprompt_ros.promp, iprompt_ros.sip, '
-            'iprompt_ros.kinematics, iprompt_ros.scene, iprompt_ros.clusters, iprompt_ros.demonstrations; '
+            'iprompt_ros.kinematics, iprompt_ros.scene, iprompt_ros.clusters, iprompt_ros.demonstrations, '
+            'iprompt_ros.frames; '
             'bad = sorted(m for m in sys.modules if m.split(".")[0] in '
             '("rclpy", "rosidl_runtime_py", "geometry_msgs", "trajectory_msgs", "pybullet")); print(bad)')
     out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, check=True,
