@@ -597,6 +597,11 @@ class Pick:
         return self.summary.get('target', '')
 
     @property
+    def scene(self) -> str:
+        """The scene the pick was made in (harvester_sim_node's ``scene``); '' in older bags."""
+        return self.summary.get('scene', '')
+
+    @property
     def success(self) -> bool:
         return self.summary.get('success') == 'True'
 

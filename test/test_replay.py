@@ -128,9 +128,10 @@ def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_
              'the recorder to record every topic')
         for name in scenes:
             value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
-            result = call(SetParameters, '/harvester_sim_node/set_parameters',
-                          SetParameters.Request(parameters=[Parameter(name='scene', value=value)]))
-            assert result.results[0].successful, result.results[0].reason
+            for node_name in ('harvester_sim_node', 'planner_node'):       # as the demo: load it, label plans
+                result = call(SetParameters, f'/{node_name}/set_parameters',
+                              SetParameters.Request(parameters=[Parameter(name='scene', value=value)]))
+                assert result.results[0].successful, result.results[0].reason
             assert call(Trigger, '/harvester_sim_node/reset', Trigger.Request()).success
             plans = count('plan')
             wait(lambda: count('plan') >= plans + 2, 60, f'plans on the {name} detections')

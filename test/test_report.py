@@ -58,6 +58,7 @@ def test_the_report_holds_the_numbers_published_live(run, capsys):
     for pick, message, plan_time in zip(data, live, plan_times):
         summary = values(message.status[0])
         assert (pick['target'], pick['success'], pick['outcome']) == (summary['target'], True, summary['outcome'])
+        assert pick['scene'] == pick['plan']['scene'] == summary['scene']
         assert pick['execution_s'] == float(summary['duration_s'])
         assert pick['start_time'] == float(summary['start_time'])
         assert pick['plan']['plan_time_s'] == float(plan_time)
@@ -76,6 +77,7 @@ def test_the_report_holds_the_numbers_published_live(run, capsys):
         assert pushes and all(p['fruit'] in rows for p in pushes)
         assert all(rows[p['fruit']]['contact'] and rows[p['fruit']]['pushed'] == p['direction'] for p in pushes)
     assert sorted(p['direction'] for p in data[1]['plan']['pushes']) == ['v1+', 'v1-']    # Fig. 7b: both sides
+    assert [pick['scene'] for pick in data] == ['c_iv', 'fig7b']        # which scene each pick came from
 
 
 def test_the_markdown_table(run, capsys):
@@ -85,13 +87,14 @@ def test_the_markdown_table(run, capsys):
     assert report.HEADER in lines and report.RULE in lines
     rows = [[c.strip() for c in line.split('|')[1:-1]] for line in lines if line.startswith('| ') and
             line != report.HEADER]
-    assert all(len(row) == 12 for row in rows)
+    assert all(len(row) == 13 for row in rows)
     plan_times = executed_plan_times(run)
     for number, (message, plan_time) in enumerate(zip(run.picks, plan_times), 1):
         summary = values(message.status[0])
         fruits = {status.hardware_id: values(status) for status in message.status[1:]}
-        mine = [row for row in rows if row[0] == str(number)]
+        mine = [row[:1] + row[2:] for row in rows if row[0] == str(number)]      # the scene column aside
         first = mine[0]
+        assert rows[[r[0] for r in rows].index(str(number))][1] == summary['scene'] == ('c_iv', 'fig7b')[number - 1]
         assert first[1:5] == [summary['target'], 'yes', summary['target'], 'target']
         assert first[10] == f'{float(plan_time) * 1e3:.2f}' and first[11] == f'{float(summary["duration_s"]):.2f}'
         for row in mine:

@@ -9,8 +9,9 @@ Publishes
     ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray in ``frame_id``, pose convention of
     READING.md): ground-truth detections of the hanging fruits at ``detection_rate``, with optional Gaussian
     noise ``detection_noise`` on the centres; cut fruits are gone.
-    ``~/pick_report`` (diagnostic_msgs/DiagnosticArray, transient local): after every pick, its outcome and
-    Table I (d_min, d_max at the fruit's altitude, contact) for the target and every other fruit.
+    ``~/pick_report`` (diagnostic_msgs/DiagnosticArray, transient local): after every pick, its scene (the
+    ``scene`` parameter it was loaded from), its outcome and Table I (d_min, d_max at the fruit's
+    altitude, contact) for the target and every other fruit.
 Action server
     ``/<controller_name>/follow_joint_trajectory`` (control_msgs/action/FollowJointTrajectory).
 Subscribes
@@ -154,6 +155,7 @@ class HarvesterSimNode(Node):
                                            in ('arm', 'gripper')}, base=planner_defaults)
         self.arm = planner.arm
         self.scene = resolve_scene(self.get_parameter('scene').value)
+        self.scene_name = self.get_parameter('scene').value     # of the scene loaded, for the reports
         self.harvester = Harvester(sim, planner, gui=self.get_parameter('gui').value)
         self._dt = self.harvester.world.time_step
         self._clock_offset = 0.0            # simulated time before the last reset: /clock never goes back
@@ -548,11 +550,11 @@ class HarvesterSimNode(Node):
         except IPrompError as exc:
             self.harvester.world.clear_scene()
             self.harvester.reset()
-            self.scene = None
+            self.scene, self.scene_name = None, ''
             message = f'scene {name!r} could not be loaded, the world is empty: {exc}'
             self.get_logger().error(message)
             return False, message
-        self.scene = scene
+        self.scene, self.scene_name = scene, name if scene is not None else ''
         self.harvester.reset()
         self._reported = None
         message = (f'scene {name} ({len(scene)} fruits)' if scene is not None else 'empty scene') + ', arm home'
@@ -635,7 +637,8 @@ class HarvesterSimNode(Node):
             hardware_id=result.target_id or '',
             message=(f'{result.target_id} cut' if result.success else f'no fruit cut: {result.outcome}'),
             values=_values([
-                ('target', result.target_id or ''), ('success', result.success), ('outcome', result.outcome),
+                ('target', result.target_id or ''), ('scene', self.scene_name), ('success', result.success),
+                ('outcome', result.outcome),
                 ('target_displacement_m', result.target_displacement),
                 ('target_max_displacement_m', result.target_max_displacement),
                 ('detect_time', offset + result.detect_time), ('cut_time', offset + result.cut_time),

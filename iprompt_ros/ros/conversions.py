@@ -216,17 +216,19 @@ def _values(pairs: Iterable[tuple[str, object]]) -> list[KeyValue]:
 
 
 def plan_report(plan: Plan, node_name: str, stamp: Time | None = None,
-                detections_stamp: Time | None = None) -> DiagnosticArray:
+                detections_stamp: Time | None = None, scene: str = '') -> DiagnosticArray:
     """SIP's decisions and the plan's figures as a DiagnosticArray: one status for the plan, one per
     decision about a bottom-subset neighbour. ``start`` and ``detections_stamp`` are what the plan was
-    made from, so a recorded run can be planned again (``iprompt-replay --replan``)."""
+    made from, so a recorded run can be planned again (``iprompt-replay --replan``); ``scene`` names
+    the scene being picked (planner_node's ``scene`` parameter), so a bag says where a plan belongs."""
     sip = plan.sip
     statuses = [DiagnosticStatus(
         level=DiagnosticStatus.WARN if plan.clipped else DiagnosticStatus.OK, name=f'{node_name}: plan',
         hardware_id=plan.target_id,
         message=f'{plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
                 f'planned in {plan.plan_time_s * 1e3:.2f} ms',
-        values=_values([('target', plan.target_id), ('plan_time_s', f'{plan.plan_time_s:.6f}'),
+        values=_values([('target', plan.target_id), ('scene', scene),
+                        ('plan_time_s', f'{plan.plan_time_s:.6f}'),
                         ('start', repr(plan.start.tolist())),
                         ('detections_stamp', '' if detections_stamp is None
                          else f'{detections_stamp.sec}.{detections_stamp.nanosec:09d}'),

@@ -97,7 +97,8 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
     processes.start([python, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', f'scene:={scenes[0]}',
                      '-p', f'real_time_factor:={rtf}'], log_dir / 'harvester_sim_node.log')
     processes.start([python, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'use_sim_time:=true',
-                     '-p', f'sip.pushing:={"true" if pushing else "false"}'], log_dir / 'planner_node.log')
+                     '-p', f'sip.pushing:={"true" if pushing else "false"}', '-p', f'scene:={scenes[0]}'],
+                    log_dir / 'planner_node.log')
     if output is not None:
         processes.start([python, '-m', 'iprompt_ros.nodes.run_recorder_node', '--ros-args', '-p',
                          f'output:={output}'], log_dir / 'run_recorder_node.log')
@@ -141,10 +142,12 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
         for name in scenes:
             scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
             value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
-            result = call(SetParameters, '/harvester_sim_node/set_parameters',
-                          SetParameters.Request(parameters=[Parameter(name='scene', value=value)])).results[0]
-            if not result.successful:
-                raise RuntimeError(f'scene {name} refused: {result.reason}')
+            # The simulation loads the scene; the planner writes its name into every plan report.
+            for node_name in ('harvester_sim_node', 'planner_node'):
+                result = call(SetParameters, f'/{node_name}/set_parameters',
+                              SetParameters.Request(parameters=[Parameter(name='scene', value=value)])).results[0]
+                if not result.successful:
+                    raise RuntimeError(f'scene {name} refused by {node_name}: {result.reason}')
             if not call(Trigger, '/harvester_sim_node/reset', Trigger.Request()).success:
                 raise RuntimeError(f'reset to {name} failed')
             before = len(plans)
@@ -164,7 +167,7 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                 plan = plans[-1] if plans else None
                 plan_values = _values(plan.status[0]) if plan is not None else {}
                 rows.append(PickRow(
-                    scene=name, target=summary.get('target', ''), success=summary.get('success') == 'True',
+                    scene=summary.get('scene', ''), target=summary.get('target', ''), success=summary.get('success') == 'True',
                     outcome=summary.get('outcome', ''),
                     pushed=_pushed_ids(plan.status, scene) if plan is not None else [],
                     table={s.hardware_id: _values(s) for s in report.status[1:]},

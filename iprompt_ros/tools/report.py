@@ -2,9 +2,9 @@
 
 Table
 -----
-From the recorded ``harvester_sim_node/pick_report`` of each pick: whether the target was picked, and for
-the target and every neighbour that was pushed or reached, Table I's minimum and maximum horizontal
-distance between the gripper and the fruit while the gripper was at the fruit's altitude, and the contact
+From the recorded ``harvester_sim_node/pick_report`` of each pick: its scene, whether the target was
+picked, and for the target and every neighbour that was pushed or reached, Table I's minimum and maximum
+horizontal distance between the gripper and the fruit while the gripper was at the fruit's altitude, and the contact
 flag (0 < d_min <= r_f_max + r_g_max). A neighbour's push (v1 = along the row, v2 = across it, and its
 sign) comes from the plan report of the executed plan (the last plan made before the pick started, see
 :func:`iprompt_ros.replay.picks`), which also gives the plan time; the execution time is the pick's
@@ -45,9 +45,9 @@ PROG = 'iprompt-report'
 TABLE_ROLES = ('pick_report', 'plan_report', 'ripe', 'unripe')
 PLOT_ROLES = TABLE_ROLES + ('path', 'trajectory', 'joint_states', 'feedback')
 
-HEADER = ('| pick | target | picked | fruit | role | pushed | at its altitude | d_min cm | d_max cm | contact '
-          '| plan ms | execution s |')
-RULE = '|---|---|---|---|---|---|---|---|---|---|---|---|'
+HEADER = ('| pick | scene | target | picked | fruit | role | pushed | at its altitude | d_min cm | d_max cm '
+          '| contact | plan ms | execution s |')
+RULE = '|---|---|---|---|---|---|---|---|---|---|---|---|---|'
 
 
 # -------------------------------------------------------------------------------------------- table
@@ -93,7 +93,8 @@ def table(found: Sequence[Pick]) -> str:
         for k, row in enumerate(fruit_rows(pick)):
             first = k == 0
             lines.append('| ' + ' | '.join([
-                str(pick.number), pick.target if first else '', picked if first else '', row['fruit'], row['role'],
+                str(pick.number), (pick.scene or '-') if first else '', pick.target if first else '',
+                picked if first else '', row['fruit'], row['role'],
                 row['pushed'] or '-', _flag(row['reached']), _cm(row['d_min']), _cm(row['d_max']),
                 _flag(row['contact']), plan_ms if first else '', _fixed(pick.duration_s) if first else '']) + ' |')
     return '\n'.join(lines)
@@ -123,11 +124,13 @@ def as_json(found: Sequence[Pick]) -> list[dict[str, Any]]:
     for pick in found:
         plan = pick.plan
         data.append({
-            'pick': pick.number, 'target': pick.target, 'success': pick.success, 'outcome': pick.outcome,
+            'pick': pick.number, 'scene': pick.scene, 'target': pick.target, 'success': pick.success,
+            'outcome': pick.outcome,
             'start_time': number(pick.start_time), 'execution_s': number(pick.duration_s),
             'summary': pick.summary,
             'plan': None if plan is None else {
-                'number': plan.number, 'stamp_ns': plan.stamp_ns, 'target_detection': plan.target,
+                'number': plan.number, 'stamp_ns': plan.stamp_ns, 'scene': plan.summary.get('scene', ''),
+                'target_detection': plan.target,
                 'plan_time_s': number(plan.plan_time_s), 'plan_time_ms': number(plan.plan_time_s * 1e3),
                 'pushes': [{'detection': p.detection_id, 'fruit': p.fruit_id, 'direction': p.direction}
                            for p in pick.pushes]},
