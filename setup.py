@@ -4,8 +4,31 @@ import os
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.install_scripts import install_scripts
 
 PACKAGE = 'iprompt_ros'
+
+#: Put in each installed executable after its first line: without `source install/setup.bash` nothing
+#: puts this install's site-packages on sys.path, and the entry point died with PackageNotFoundError.
+FIND_INSTALL = """# iprompt_ros: find this install's Python packages without `source install/setup.bash`
+import os as _os, sys as _sys
+_site = _os.path.normpath(_os.path.join(_os.path.dirname(_os.path.realpath(__file__)), {relative!r}))
+if _os.path.isdir(_site) and _site not in _sys.path:
+    _sys.path.insert(0, _site)
+    _os.environ['PYTHONPATH'] = _os.pathsep.join(filter(None, [_site, _os.environ.get('PYTHONPATH')]))
+"""
+
+
+class InstallScripts(install_scripts):
+    """Console scripts that find the package next to them (under lib/python3.X/site-packages)."""
+
+    def write_script(self, script_name, contents, mode='t', *ignored):
+        if mode == 't' and contents.startswith('#!'):
+            library = self.get_finalized_command('install').install_lib
+            relative = os.path.relpath(library, self.install_dir)
+            shebang, _, rest = contents.partition('\n')
+            contents = f'{shebang}\n{FIND_INSTALL.format(relative=relative)}{rest}'
+        return super().write_script(script_name, contents, mode, *ignored)
 
 
 def share(folder: str, pattern: str = '*') -> tuple[str, list[str]]:
@@ -31,6 +54,7 @@ setup(
     description='Interactive ProMP planning to push occluding fruits, with ROS 2 nodes around it',
     license='Apache-2.0',
     tests_require=['pytest', 'hypothesis'],
+    cmdclass={'install_scripts': InstallScripts},
     entry_points={
         'console_scripts': [
             'iprompt-plan = iprompt_ros.tools.plan:main',

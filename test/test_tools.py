@@ -1,8 +1,10 @@
 """The command lines: iprompt-plan (human and --json) and the demo's main job."""
 
 import json
+import shlex
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -56,3 +58,48 @@ def test_bad_scene_file_from_a_subprocess(tmp_path):
                          text=True, timeout=60)
     assert run.returncode == 2
     assert 'fruit a: position' in run.stderr and 'not finite' in run.stderr and 'Traceback' not in run.stderr
+
+
+INSTALL = Path(__file__).resolve().parents[1] / 'install' / 'iprompt_ros'
+README = Path(__file__).resolve().parents[1] / 'README.md'
+
+
+def readme_install_commands() -> list[list[str]]:
+    """The README's ``install/iprompt_ros/lib/iprompt_ros/<tool> ...`` lines, comments cut."""
+    commands = []
+    for line in README.read_text().splitlines():
+        if line.startswith('install/iprompt_ros/lib/iprompt_ros/'):
+            commands.append(shlex.split(line.split('  #')[0]))
+    return commands
+
+
+@pytest.mark.skipif(not INSTALL.is_dir(), reason='no colcon install (run make setup)')
+def test_readme_commands_work_without_sourcing(tmp_path):
+    """As a newcomer types them after `make demo`: no `source install/setup.bash`, no PYTHONPATH, no venv
+    on PATH (the executables died with PackageNotFoundError). A command that needs a recorded bag gets a
+    bag written here for its ``runs/<timestamp>-<pid>/<bag>``; those needing a whole run answer --help."""
+    from iprompt_ros.recording.bag import BagWriter
+
+    root = README.parent
+    bag = tmp_path / 'bag'
+    with BagWriter(bag, flush_period=None, metadata_period=None) as writer:
+        writer.add_topic('/chatter', 'std_msgs/msg/String', [])
+        writer.write('/chatter', b'\x00\x01\x00\x00\x06\x00\x00\x00hello\x00', 10, 10)
+    clean = {'PATH': '/usr/bin:/bin', 'HOME': str(tmp_path), 'LANG': 'C.UTF-8'}
+    commands = readme_install_commands()
+    assert {Path(c[0]).name for c in commands} >= {'iprompt-plan', 'iprompt-bag', 'iprompt-report',
+                                                   'iprompt-replay', 'iprompt-evaluate'}
+    for argv in commands:
+        tool = Path(argv[0]).name
+        needs_run = any('<bag>' in a for a in argv) and argv[1:2] != ['info']
+        if argv[1:2] == ['info']:
+            argv = [a.replace('runs/<timestamp>-<pid>/<bag>', str(bag)) for a in argv]
+        elif needs_run or tool == 'iprompt-evaluate':         # a whole run, or minutes of evaluation
+            argv = [argv[0], '--help']
+        run = subprocess.run(argv, cwd=root, env=clean, capture_output=True, text=True, timeout=120)
+        assert run.returncode == 0, f'{" ".join(argv)}: {run.stderr[-2000:]}'
+        assert 'Traceback' not in run.stderr and run.stdout, argv
+        if tool == 'iprompt-plan':
+            assert 'push n2 along v1' in run.stdout
+        if argv[1:2] == ['info']:
+            assert '/chatter' in run.stdout
