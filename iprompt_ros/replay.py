@@ -450,8 +450,10 @@ def plan_again(plan: PlanRecord, ripe: Any, unripe: Any, settings: ReplanSetting
 @dataclass
 class Comparison:
     """How a re-plan compares with the recorded plan. ``status``: ``ok``, ``differs`` (above the
-    tolerance, or a different shape, joints or target), ``failed`` (no plan now) or ``skipped`` (the bag
-    lacks what the re-plan needs; ``reason`` says what)."""
+    tolerance, or a different shape, joints or target), ``failed`` (no plan now), ``missing`` (the bag
+    lost what the plan needs: its trajectory or detections were published while the topic was being
+    recorded, and are not there) or ``skipped`` (the plan was made before the recording of what it needs
+    began, or cannot be re-planned for another reason); ``reason`` says what."""
 
     plan: PlanRecord
     status: str
@@ -516,6 +518,10 @@ def replan(recording: Recording, settings: ReplanSettings, tolerance: float = 1e
         raise ReplayError(f'{recording.info.directory}: its plan reports do not say what they were planned '
                           'from (no start / detections_stamp: recorded by an older planner_node)')
     trajectories = match_by_stamp(plans, recording['trajectory'])
+    # What a topic's recording covers: from its first recorded stamp on (a transient-local topic also
+    # hands a late recorder older messages, so this is the oldest stamp, not the first in bag order).
+    first_trajectory = min((m.stamp_ns for m in recording['trajectory']), default=None)
+    first_ripe = min((m.stamp_ns for m in recording['ripe']), default=None)
     planner = IProMPPlanner(settings.params)
     results = []
     for plan in plans:
@@ -525,11 +531,22 @@ def replan(recording: Recording, settings: ReplanSettings, tolerance: float = 1e
             results.append(Comparison(plan, 'skipped', reason='the report has no usable start'))
             continue
         if recorded is None:
-            results.append(Comparison(plan, 'skipped', reason='its planned_trajectory is not in the bag'))
+            if first_trajectory is not None and plan.stamp_ns < first_trajectory:
+                results.append(Comparison(plan, 'skipped', reason='planned before planned_trajectory was '
+                                          'recorded'))
+            else:
+                results.append(Comparison(plan, 'missing', reason='its planned_trajectory is not in the bag '
+                                          '(published while the topic was recorded: the recording lost it)'))
             continue
         if pair is None:
-            results.append(Comparison(plan, 'skipped', reason='the detections it was planned on are not in '
-                                      'the bag' if plan.detections_ns is not None else 'no detections stamp'))
+            if plan.detections_ns is None:
+                results.append(Comparison(plan, 'skipped', reason='no detections stamp'))
+            elif first_ripe is not None and plan.detections_ns < first_ripe:
+                results.append(Comparison(plan, 'skipped', reason='planned on detections from before '
+                                          'fruits/ripe was recorded'))
+            else:
+                results.append(Comparison(plan, 'missing', reason='the detections it was planned on are not '
+                                          'in the bag (the recording lost them)'))
             continue
         ripe, unripe = pair
         gap = abs(ripe.stamp_ns - unripe.stamp_ns) * 1e-9

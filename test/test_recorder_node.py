@@ -22,6 +22,7 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
@@ -266,3 +267,28 @@ def test_bad_parameter_is_one_line_and_exit_2(spawn, tmp_path):
     assert process.wait(timeout=30) == 2
     log = (tmp_path / 'process0.log').read_text()
     assert 'compression' in log and 'bz2' in log and 'Traceback' not in log
+
+
+def test_a_clean_stop_keeps_what_arrived_just_before_it(spawn, ros_context, tmp_path):
+    """In about 1 of 12 demo runs the bag lacked the last pick's report: the recorder stopped spinning at
+    the signal and dropped what its subscriptions still held. Now it drains them first."""
+    client = Publisher(ros_context)
+    process = recorder(spawn, tmp_path, ['/planner_node/plan_report'], queue_depth=10000)
+    bag = tmp_path / 'bag'
+    publisher = client.publishers['/planner_node/plan_report']
+    assert client.wait(lambda: client.node.count_subscribers('/planner_node/plan_report') > 0, 30.0)
+    client.spin(0.5)                                   # matched both ways
+    sent = 6000                                        # faster than the recorder takes them
+    publisher_qos = QoSProfile(depth=sent, reliability=ReliabilityPolicy.RELIABLE)
+    burst = client.node.create_publisher(DiagnosticArray, '/planner_node/plan_report', publisher_qos)
+    assert client.wait(lambda: burst.get_subscription_count() > 0, 20.0)
+    client.spin(0.5)
+    for i in range(sent):
+        burst.publish(make('/planner_node/plan_report', i))
+    # Every message is in the recorder's reader queue (acknowledged), most not yet taken by its executor.
+    assert burst.wait_for_all_acked(Duration(seconds=60))
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=30) == 0
+    recorded = [key('/planner_node/plan_report', m.ros_msg) for m in read_ros2_messages(str(bag / 'bag_0.mcap'))]
+    assert recorded == [f'report {i}' for i in range(sent)]
+    client.close()

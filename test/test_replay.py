@@ -236,6 +236,30 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
     capsys.readouterr()
 
 
+def test_a_plan_the_bag_lost_fails_the_regression(bag, tmp_path, capsys):
+    """iprompt-replay --replan printed "4 skipped ... PASS" when the recorder had lost trajectories."""
+    recording = replay.load_recording(bag, tool.REPLAN_ROLES)
+    stamps = sorted({m.stamp_ns for m in recording['trajectory']})
+    assert len(stamps) >= 3
+    lost = stamps[len(stamps) // 2]                       # one in the middle of the recording
+
+    def keep(raw):
+        return raw.topic != '/planned_trajectory' or \
+            replay.stamp_ns(deserialize_message(raw.data, JointTrajectory).header.stamp) != lost
+
+    holed = copy_bag(bag, tmp_path / 'holed', keep=keep)
+    assert tool.main(['--replan', str(holed), '-q']) == 1
+    out = capsys.readouterr().out
+    assert f'stamp {replay.stamp_text(lost)}' in out and 'missing: its planned_trajectory is not in the bag' in out
+    assert 'not checkable: the bag lost their data)' in out.splitlines()[-1] and 'FAIL' in out.splitlines()[-1]
+    # Plans made before the recording of planned_trajectory began are no loss: skipped, and it passes.
+    late = copy_bag(bag, tmp_path / 'late', keep=lambda raw: raw.topic != '/planned_trajectory' or replay.stamp_ns(
+        deserialize_message(raw.data, JointTrajectory).header.stamp) >= stamps[1])
+    assert tool.main(['--replan', str(late), '-q']) == 0
+    out = capsys.readouterr().out
+    assert 'skipped: planned before planned_trajectory was recorded' in out and out.splitlines()[-1].endswith('PASS')
+
+
 def test_other_parameters_make_other_plans(bag, capsys):
     assert tool.main(['--replan', str(bag), '-q', '--set', 'sip.pushing=false']) == 1
     assert 'FAIL' in capsys.readouterr().out.splitlines()[-1]

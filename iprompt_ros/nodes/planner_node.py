@@ -71,6 +71,11 @@ except ImportError:
 #: The node's parameters of the static detection_frame -> frame_id transform.
 TRANSFORM_PARAMETERS = ('detection_frame', 'detection_translation', 'detection_rotation')
 
+#: History of the latched planned_trajectory publisher. Depth 1 lost plans: a reliable keep-last writer
+#: drops a sample as soon as a newer one comes, so a subscriber that missed it on the wire (a recorder
+#: on a busy machine) could never get it resent. Late joiners get up to this many, the newest last.
+TRAJECTORY_HISTORY = 100
+
 ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
                -4: 'PATH_TOLERANCE_VIOLATED', -5: 'GOAL_TOLERANCE_VIOLATED'}
 
@@ -141,7 +146,9 @@ class PlannerNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, latest)
         if self.get_parameter('use_sim_time').value:
             self.create_subscription(ClockMessage, '/clock', self._on_clock, qos_profile_sensor_data)
-        self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', latched)
+        self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', QoSProfile(
+            depth=TRAJECTORY_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._path_pub = self.create_publisher(MarkerArray, 'planned_path', latched)
         self._report_pub = self.create_publisher(DiagnosticArray, '~/plan_report', 10)
         self._action = ActionClient(self, FollowJointTrajectory, self.get_parameter('action_name').value)

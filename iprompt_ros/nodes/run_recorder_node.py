@@ -13,8 +13,9 @@ Writes
     a message is its receive time (wall clock, ns, as rosbag2 does), or the node's clock with
     ``use_sim_time``; its publish time is the publisher's source timestamp.
 Stops
-    On SIGINT or SIGTERM: the last chunk, the summary and metadata.yaml are written, and the bag's path
-    is logged. After a SIGKILL, ``iprompt-bag recover`` makes the bag readable again; at most the chunk
+    On SIGINT or SIGTERM: first every message already received is written (the subscriptions are
+    drained until they stay empty for ``DRAIN_QUIET`` s, at most ``DRAIN_LIMIT`` s), then the last
+    chunk, the summary and metadata.yaml, and the bag's path is logged. After a SIGKILL, ``iprompt-bag recover`` makes the bag readable again; at most the chunk
     being filled (bounded by ``chunk_size`` and ``flush_period``) is lost.
 Parameters (read only, fixed at start)
     ``topics``, ``output``, ``bag_name``, ``discovery_period``, ``chunk_size``, ``flush_period``,
@@ -51,6 +52,10 @@ DEFAULT_TOPICS = ['fruits/ripe', 'fruits/unripe', 'planned_trajectory', 'planned
                   '/scara_arm_controller/follow_joint_trajectory/_action/status', '/clock']
 STAMP_FORMAT = '%Y_%m_%d-%H_%M_%S'           # rosbag2's directory stamp
 COMPRESSIONS = ('none', 'zstd', 'lz4')
+#: At a stop, the subscriptions are served until no message came for DRAIN_QUIET s (at most DRAIN_LIMIT
+#: s): what arrived just before the signal (a demo's last pick report) is still in their queues.
+DRAIN_QUIET = 0.3
+DRAIN_LIMIT = 5.0
 
 
 def message_class(type_name: str) -> type:
@@ -133,6 +138,7 @@ class RunRecorderNode(Node):
             if resolved not in self._wanted:
                 self._wanted.append(resolved)
         self._subscriptions_by_topic: dict[str, Any] = {}
+        self._received = 0
         self._given_up: set[str] = set()
         self._discovery_timer = self.create_timer(value('discovery_period'), self._discover)
         self._poll_timer = self.create_timer(0.1, self._poll)
@@ -208,6 +214,7 @@ class RunRecorderNode(Node):
 
     # -- messages ----------------------------------------------------------------------------------
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        self._received += 1
         if self._use_sim_time:
             log_time = self.get_clock().now().nanoseconds
         else:
@@ -217,6 +224,11 @@ class RunRecorderNode(Node):
             self._writer.write(topic, data, log_time, publish_time)
         except BagError as exc:
             self.get_logger().error(f'message on {topic} dropped: {exc}', throttle_duration_sec=1.0)
+
+    @property
+    def received(self) -> int:
+        """Messages taken from the subscriptions so far (written or refused)."""
+        return self._received
 
     def close(self) -> Path:
         """Finish the bag (idempotent); returns its directory."""
@@ -229,6 +241,17 @@ class RunRecorderNode(Node):
             self.get_logger().info(f'bag written: {directory.resolve()} ({self._writer.message_count} '
                                    f'message(s){": " + counts if counts else ""})')
         return directory
+
+
+def drain(executor: SingleThreadedExecutor, node: RunRecorderNode, quiet: float = DRAIN_QUIET,
+          limit: float = DRAIN_LIMIT) -> None:
+    """Serve the subscriptions until none delivers for ``quiet`` s (at most ``limit`` s in all)."""
+    end = time.monotonic() + limit
+    last, heard = node.received, time.monotonic()
+    while rclpy.ok() and time.monotonic() < end and time.monotonic() - heard < quiet:
+        executor.spin_once(timeout_sec=0.02)
+        if node.received != last:
+            last, heard = node.received, time.monotonic()
 
 
 def main(args: list[str] | None = None) -> int:
@@ -250,6 +273,7 @@ def main(args: list[str] | None = None) -> int:
         try:
             while not stop and rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
+            drain(executor, node)
         except ExternalShutdownException:
             pass
         finally:

@@ -100,8 +100,11 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                      '-p', f'sip.pushing:={"true" if pushing else "false"}', '-p', f'scene:={scenes[0]}'],
                     log_dir / 'planner_node.log')
     if output is not None:
+        # Chunks on disk within 0.5 s, metadata.yaml (counts of what is on disk) every 0.2 s: the demo reads
+        # there that every report it printed is in the bag before it stops the recorder.
         processes.start([python, '-m', 'iprompt_ros.nodes.run_recorder_node', '--ros-args', '-p',
-                         f'output:={output}'], log_dir / 'run_recorder_node.log')
+                         f'output:={output}', '-p', 'flush_period:=0.5', '-p', 'metadata_period:=0.2'],
+                        log_dir / 'run_recorder_node.log')
     rclpy.init()
     node = rclpy.create_node('harvester_demo')
     executor = SingleThreadedExecutor()
@@ -177,18 +180,40 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                 print(format_row(rows[-1]), flush=True)
                 if summary.get('success') != 'True':
                     break
+        if output is not None and not wait(lambda: recorded(output, PICK_REPORT) >= len(picks), 10.0):
+            print(f'warning: after 10 s the bag holds {recorded(output, PICK_REPORT)} of the {len(picks)} '
+                  'pick report(s) received', flush=True)
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        # The recorder last, and a moment after the others: it takes in what is still on its way.
+        # The recorder last: it drains its subscriptions when stopped (run_recorder_node.drain).
         recorder = processes.children[2:]
         processes.children = processes.children[:2]
         processes.stop()
-        time.sleep(0.5)
         processes.children = recorder
         processes.stop()
+    if output is not None and recorded(output, PICK_REPORT) < len(picks):
+        raise RuntimeError(f'the bag in {output} holds {recorded(output, PICK_REPORT)} of the {len(picks)} pick '
+                           f'report(s) printed (see {log_dir / "run_recorder_node.log"})')
     return rows
+
+
+PICK_REPORT = '/harvester_sim_node/pick_report'
+
+
+def recorded(output: Path, topic: str) -> int:
+    """Messages of ``topic`` in the bag under ``output``, as its metadata.yaml states (0 if none yet)."""
+    from iprompt_ros.recording.bag import BagError, read_metadata
+
+    total = 0
+    for path in output.glob('*/metadata.yaml'):
+        try:
+            entries = read_metadata(path.parent).get('topics_with_message_count') or []
+        except BagError:
+            continue
+        total += sum(int(e['message_count']) for e in entries if e['topic_metadata']['name'] == topic)
+    return total
 
 
 def _cm(value: str) -> str:

@@ -25,7 +25,9 @@ then ``--set NAME=VALUE``), compared with the recorded ``planned_trajectory`` of
 stamp; see :func:`iprompt_ros.replay.match_by_stamp`). One line per plan: the largest joint-position
 difference (rad, m for the z joint) and time difference (s); then the largest overall. Exit status 0 when
 every compared plan is within ``--tolerance`` (rad) and ``--time-tolerance`` (s), 1 when one is not (or
-cannot be planned now), 2 when nothing could be compared.
+cannot be planned now) or when the bag lost a plan's trajectory or detections (``missing``: published
+while their topic was recorded, yet not in the bag, so that plan goes unchecked), 2 when nothing could
+be compared. Plans made before the recording of what they need began are ``skipped``.
 
 Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, missing topics) are one line on
 stderr and exit status 2.
@@ -87,7 +89,8 @@ def run_replan(args: argparse.Namespace) -> int:
     print(f'{info.directory}: {len(results)} plan report(s); re-planning with {source}'
           f'{" and " + ", ".join(f"{k}={v}" for k, v in args.set) if args.set else ""} '
           f'(tolerance {args.tolerance:g} rad, {args.time_tolerance:g} s)')
-    compared = [r for r in results if r.status != 'skipped']
+    compared = [r for r in results if r.status not in ('skipped', 'missing')]
+    missing = [r for r in results if r.status == 'missing']
     for result in results:
         if args.quiet and result.status == 'ok':
             continue
@@ -95,24 +98,30 @@ def run_replan(args: argparse.Namespace) -> int:
         detections = stamp_text(plan.detections_ns) if plan.detections_ns is not None else '-'
         head = (f'plan {plan.number:4d}  stamp {stamp_text(plan.stamp_ns)}  {plan.target or "?"}  '
                 f'detections {detections}')
-        if result.status == 'skipped':
-            print(f'{head}  skipped: {result.reason}')
+        if result.status in ('skipped', 'missing'):
+            print(f'{head}  {result.status}: {result.reason}')
         else:
             print(f'{head}  |dq| {_number(result.joint_difference)} rad  |dt| {_number(result.time_difference)} s  '
                   f'{result.status}{": " + result.reason if result.reason else ""}')
-    skipped = len(results) - len(compared)
-    if not compared:
+    skipped = len(results) - len(compared) - len(missing)
+    if not compared and not missing:
         reasons = sorted({r.reason for r in results})
         return _error(f'{info.directory}: no recorded plan could be re-planned'
                       f'{" (" + "; ".join(reasons) + ")" if reasons else ""}')
-    worst_q = max(compared, key=lambda r: r.joint_difference)
-    worst_t = max(compared, key=lambda r: r.time_difference)
     bad = [r for r in compared if r.status != 'ok']
-    verdict = 'PASS' if not bad else f'FAIL ({len(bad)} plan(s) differ)'
-    print(f'{len(compared)} re-planned, {skipped} skipped; largest |dq| {_number(worst_q.joint_difference)} '
-          f'(plan {worst_q.plan.number}), largest |dt| {_number(worst_t.time_difference)} s '
-          f'(plan {worst_t.plan.number}): {verdict}')
-    return 1 if bad else 0
+    # A plan the recording lost is not checked: the regression test cannot pass on it.
+    problems = ([f'{len(bad)} plan(s) differ'] if bad else []) + \
+        ([f'{len(missing)} plan(s) not checkable: the bag lost their data'] if missing else [])
+    verdict = 'PASS' if not problems else f'FAIL ({"; ".join(problems)})'
+    if compared:
+        worst_q = max(compared, key=lambda r: r.joint_difference)
+        worst_t = max(compared, key=lambda r: r.time_difference)
+        largest = (f'largest |dq| {_number(worst_q.joint_difference)} (plan {worst_q.plan.number}), largest '
+                   f'|dt| {_number(worst_t.time_difference)} s (plan {worst_t.plan.number})')
+    else:
+        largest = 'nothing compared'
+    print(f'{len(compared)} re-planned, {len(missing)} missing, {skipped} skipped; {largest}: {verdict}')
+    return 1 if problems else 0
 
 
 # -------------------------------------------------------------------------------------------- play
