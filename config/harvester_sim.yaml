@@ -4,7 +4,8 @@
 # planner.yaml (arm.*, gripper.*) and the simulation reads them from there, so the simulated arm and the
 # planned arm cannot disagree. This file holds what only the simulation needs.
 # Read by iprompt_ros.sim.params.SimParams.default(); nested keys become dotted ROS parameter names.
-# Lengths in metres, angles in radians, times in seconds, masses in kg; frame: the arm base (READING.md).
+# Lengths in metres, angles in radians, times in seconds, masses in kg; frame: the arm base
+# (docs/paper-reading.md).
 /**:
   ros__parameters:
     physics:

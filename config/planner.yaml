@@ -3,7 +3,8 @@
 # This file is the one place for the arm's geometry and limits, the gripper's radii and the planner's
 # settings: the ROS-free core (iprompt_ros.params.PlannerParams.default()), the planner node and the
 # simulation all read it. Nested keys become dotted ROS parameter names (arm.link1_length, ...).
-# Lengths in metres, angles in radians, times in seconds, frame: the arm base (READING.md).
+# Lengths in metres, angles in radians, times in seconds, frame: the arm base
+# (docs/paper-reading.md).
 /**:
   ros__parameters:
     frame_id: arm_base

@@ -3,7 +3,8 @@
 A scene file (YAML) holds ``frame_id``, ``table_top_z`` and ``fruits``; each fruit has ``id``, ``ripe``,
 ``position [x, y, z]`` (the fruit centre) and ``stem_root [x, y, z]`` (where its stem meets the table-top
 plane z = z_tt), and optionally ``stiffness`` (N m / rad, for the simulation's hinge). Frames and
-conventions are those of ``READING.md``: i along the row, j across it away from the robot, k up.
+conventions are those of ``docs/paper-reading.md``: i along the row, j across it away from the
+robot, k up.
 
 The stem direction ``u_stem`` of a fruit is the unit vector from the fruit centre to its root, as a
 detector reports it (the local +z axis of the fruit's pose).

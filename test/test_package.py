@@ -202,3 +202,43 @@ def test_installed_planner_node_starts_and_answers(spawn, ros_context, ros_env):
         executor.shutdown()
     finally:
         node.destroy_node()
+
+
+#: Paths the docs name that are made, not shipped: by the build, a run, or a user's own workspace.
+MADE = ('install/', 'build/', 'log/', 'runs/', 'plots/', 'eval/', '~/', '/', '$', 'src/', '.venv/')
+#: Files the docs name that a command writes or the reader supplies, not the repository.
+WRITTEN = {'SCENE.yaml': 'a placeholder for the reader\'s scene', 'results.md': 'iprompt-evaluate writes it',
+           'permissions.xml': 'SROS2 writes it into the keystore', 'policy.xml': 'ros2 security generate_policy'}
+
+
+def mentioned_paths(text: str) -> set[str]:
+    """Every file path a text names: ``dir/file.ext`` or a bare ``file.ext`` with a file's extension."""
+    import re
+
+    pattern = r'(?<![\w./<-])((?:[\w.-]+/)*[\w-]+\.(?:md|py|yaml|yml|urdf|xml|txt|sh|tex|json|cfg|rviz|launch))\b'
+    return {m for m in re.findall(pattern, text) if not m.startswith(MADE) and m not in WRITTEN}
+
+
+def test_every_repository_path_in_the_docs_exists():
+    """The docs pointed to READING.md (24 times), which is not in this repository."""
+    texts = [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md'))]
+    tracked = subprocess.run(['git', 'ls-files'], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    names = {Path(t).name for t in tracked}
+    missing = []
+    for path in texts:
+        for mention in sorted(mentioned_paths(path.read_text())):
+            if mention.startswith('../') or '/../' in mention:
+                found = False                                  # outside this repository
+            elif '/' in mention:
+                found = (ROOT / mention).exists() or (path.parent / mention).exists()
+            else:
+                found = mention in names or (path.parent / mention).exists()
+            if not found:
+                missing.append(f'{path.relative_to(ROOT)}: {mention}')
+    assert not missing, missing
+    assert mentioned_paths('see READING.md, docs/x.md and ../shared/y.md') == {      # it would find them
+        'READING.md', 'docs/x.md', '../shared/y.md'}
+    # ... and comments, docstrings and configuration say where the reading is, too.
+    stale = [t for t in tracked if Path(t).suffix in ('.py', '.yaml', '.md', '.xml')
+             and 'READING.md' in (ROOT / t).read_text() and t != 'test/test_package.py']
+    assert not stale, stale

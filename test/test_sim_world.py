@@ -258,7 +258,8 @@ def test_missing_the_target_fails_after_the_timeout(harvester):
 
 
 def test_cyclic_picks_start_where_the_last_one_ended(harvester):
-    """Pick i's target is pick i+1's start (READING.md): two ripe fruits, one after the other."""
+    """Pick i's target is pick i+1's start (docs/paper-reading.md): two ripe fruits, one after the
+    other."""
     second = TARGET + [0.08, 0.0, 0.02]
     scene = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
         {'id': 'a', 'ripe': True, 'position': TARGET.tolist(), 'stem_root': [0.0, 0.3, 0.4]},

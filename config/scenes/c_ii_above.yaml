@@ -1,6 +1,6 @@
 # C_II, connected stems (one root): the target above two unripe neighbours; one stem already leans clear (d_theta <= 0)
 # Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
-# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+# Arm base frame (docs/paper-reading.md): x along the row, y across away from the robot, z up (m).
 description: 'C_II, connected stems (one root): the target above two unripe neighbours;
   one stem already leans clear (d_theta <= 0)'
 frame_id: arm_base

@@ -1,6 +1,6 @@
 # C_II, connected stems (one root): the target level with two unripe neighbours
 # Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
-# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+# Arm base frame (docs/paper-reading.md): x along the row, y across away from the robot, z up (m).
 description: 'C_II, connected stems (one root): the target level with two unripe neighbours'
 frame_id: arm_base
 table_top_z: 0.4

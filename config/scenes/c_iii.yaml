@@ -1,6 +1,6 @@
 # C_III: the target at the same level as its neighbours, and a second ripe fruit further along the row
 # Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
-# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+# Arm base frame (docs/paper-reading.md): x along the row, y across away from the robot, z up (m).
 description: 'C_III: the target at the same level as its neighbours, and a second
   ripe fruit further along the row'
 frame_id: arm_base

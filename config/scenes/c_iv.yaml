@@ -1,6 +1,6 @@
 # C_IV: the target occluded by one stiff inclined stem with an unripe fruit below it
 # Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
-# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+# Arm base frame (docs/paper-reading.md): x along the row, y across away from the robot, z up (m).
 description: 'C_IV: the target occluded by one stiff inclined stem with an unripe
   fruit below it'
 frame_id: arm_base

@@ -1,6 +1,6 @@
 # C_VI: the target occluded by a stiff inclined stem-fruit on one side and a straight stem-fruit on the other, at one level
 # Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
-# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+# Arm base frame (docs/paper-reading.md): x along the row, y across away from the robot, z up (m).
 description: 'C_VI: the target occluded by a stiff inclined stem-fruit on one side
   and a straight stem-fruit on the other, at one level'
 frame_id: arm_base

@@ -1,6 +1,6 @@
 # Fig. 7c: the target occluded by two stiff stem-fruits, one above and one below
 # Stems do not cross: each occluder stem passes beside the target stem (C_II stems share one root).
-# Arm base frame (READING.md): x along the row, y across it away from the robot, z up; metres.
+# Arm base frame (docs/paper-reading.md): x along the row, y across away from the robot, z up (m).
 description: 'Fig. 7c: the target occluded by two stiff stem-fruits, one above and
   one below'
 frame_id: arm_base

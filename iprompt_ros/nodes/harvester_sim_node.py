@@ -7,8 +7,8 @@ Publishes
     time also while no step is due, at least every 50 ms of wall time (a sign of life, the same time).
     ``joint_states`` (sensor_msgs/JointState): the arm's position, velocity and effort at ``state_rate``.
     ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray in ``frame_id``, pose convention of
-    READING.md): ground-truth detections of the hanging fruits at ``detection_rate``, with optional Gaussian
-    noise ``detection_noise`` on the centres; cut fruits are gone.
+    docs/paper-reading.md): ground-truth detections of the hanging fruits at ``detection_rate``,
+    with optional Gaussian noise ``detection_noise`` on the centres; cut fruits are gone.
     ``~/pick_report`` (diagnostic_msgs/DiagnosticArray, transient local): after every pick, its scene (the
     ``scene`` parameter it was loaded from), its outcome and Table I (d_min, d_max at the fruit's
     altitude, contact) for the target and every other fruit.

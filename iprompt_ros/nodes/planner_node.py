@@ -3,12 +3,14 @@
 Interface
 ---------
 Subscribes
-    ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray, pose convention of READING.md): only the
-    latest of each is kept; a pair whose stamps lie within ``sync_tolerance`` is planned. Best effort,
-    depth 1, so both sensor-data (``qos_profile_sensor_data``) and reliable publishers connect.
-    Detections in ``frame_id`` are used as they are; in ``detection_frame``, through the static transform
-    ``detection_translation`` / ``detection_rotation`` (that frame's pose in ``frame_id``, as tf gives
-    it); in any other frame, through tf2 where it is installed; else they are refused with the reason.
+    ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray, pose convention of
+    docs/paper-reading.md): only the latest of each is kept; a pair whose stamps lie within
+    ``sync_tolerance`` is planned. Best effort, depth 1, so both sensor-data
+    (``qos_profile_sensor_data``) and reliable publishers connect. Detections in ``frame_id`` are
+    used as they are; in ``detection_frame``, through the static transform
+    ``detection_translation`` / ``detection_rotation`` (that frame's pose in ``frame_id``, as tf
+    gives it); in any other frame, through tf2 where it is installed; else they are refused with
+    the reason.
     ``joint_states`` (sensor_msgs/JointState): where the arm is, so where the next pick starts (without
     it, the last pick's target, as in the paper's cyclic picking). With ``/clock`` (only with use_sim_time)
     and the action feedback, a sign that the controller lives: a goal without any for ``feedback_timeout``

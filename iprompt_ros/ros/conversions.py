@@ -1,7 +1,8 @@
 """Between ROS messages and the numeric core: detections in, trajectories, markers and reports out.
 
-Pose convention (READING.md): a detected fruit's position is its centre and its orientation a quaternion
-whose local +z axis is u_stem, the unit vector from the fruit towards its stem's root.
+Pose convention (docs/paper-reading.md): a detected fruit's position is its centre and its
+orientation a quaternion whose local +z axis is u_stem, the unit vector from the fruit towards its
+stem's root.
 """
 
 from __future__ import annotations

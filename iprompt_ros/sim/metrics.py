@@ -1,8 +1,9 @@
 """Table I of the paper: the gripper's horizontal distance to each fruit when it reaches the fruit's altitude.
 
-READING.md: when the gripper frame reaches a fruit's altitude, the horizontal distance between the
-gripper frame and that fruit; its minimum and maximum over the time spent at that altitude, for the target
-and each pushed neighbour. A contact occurred when ``0 < d_min <= r_f_max + r_g_max`` (4.5 cm).
+docs/paper-reading.md: when the gripper frame reaches a fruit's altitude, the horizontal distance
+between the gripper frame and that fruit; its minimum and maximum over the time spent at that
+altitude, for the target and each pushed neighbour. A contact occurred when ``0 < d_min <= r_f_max
++ r_g_max`` (4.5 cm).
 
 "At the fruit's altitude" is ``|z_gripper - z_fruit| <= tolerance``, and also every instant where that
 difference changes sign between two samples (found by linear interpolation): a gripper moving fast, or a

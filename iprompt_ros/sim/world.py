@@ -1,9 +1,9 @@
 """The pybullet world of the harvester: ground, polytunnel, the robot and a scene's hanging fruits.
 
-Frames (READING.md): the arm base frame is the world origin, i along the row, j across it towards the table
-in front of the robot, k up. The table-top plane is the scene's ``table_top_z``; the table in front spans
-``tunnel.table_near_y .. + table_width`` in y, its twin mirrors it at -y, and the ground lies
-``robot.arm_base_height`` below the arm base.
+Frames (docs/paper-reading.md): the arm base frame is the world origin, i along the row, j across
+it towards the table in front of the robot, k up. The table-top plane is the scene's
+``table_top_z``; the table in front spans ``tunnel.table_near_y .. + table_width`` in y, its twin
+mirrors it at -y, and the ground lies ``robot.arm_base_height`` below the arm base.
 
 The robot comes from the URDF generated from the parameter files (:mod:`iprompt_ros.sim.urdf`), loaded
 with ``URDF_USE_INERTIA_FROM_FILE`` (pybullet would otherwise recompute inertias from the collision shapes);
