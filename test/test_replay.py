@@ -239,7 +239,8 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
 def test_a_plan_the_bag_lost_fails_the_regression(bag, tmp_path, capsys):
     """iprompt-replay --replan printed "4 skipped ... PASS" when the recorder had lost trajectories."""
     recording = replay.load_recording(bag, tool.REPLAN_ROLES)
-    stamps = sorted({m.stamp_ns for m in recording['trajectory']})
+    # Stamps of recorded plans (the recorder may also hold older latched trajectories without a report).
+    stamps = sorted({p.stamp_ns for p in replay.plan_records(recording)})
     assert len(stamps) >= 3
     lost = stamps[len(stamps) // 2]                       # one in the middle of the recording
 
