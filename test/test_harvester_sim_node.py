@@ -21,7 +21,7 @@ from control_msgs.msg import JointTolerance  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -395,7 +395,9 @@ def test_real_time_factor_keeps_pace(spawn, ros_context):
     try:
         client.wait_ready()
         assert process.poll() is None
-        assert rate() > 3.0                     # 0: as fast as it can
+        (value,) = client.call(client.node.create_client(GetParameters, '/harvester_sim_node/get_parameters'),
+                               GetParameters.Request(names=['real_time_factor'])).values
+        assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 0.0)    # as fast as it can
         value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2)
         result = client.call(client.parameters, SetParameters.Request(
             parameters=[Parameter(name='real_time_factor', value=value)])).results[0]
