@@ -75,8 +75,9 @@ TRANSFORM_PARAMETERS = ('detection_frame', 'detection_translation', 'detection_r
 
 #: History of the latched planned_trajectory publisher. Depth 1 lost plans: a reliable keep-last writer
 #: drops a sample as soon as a newer one comes, so a subscriber that missed it on the wire (a recorder
-#: on a busy machine) could never get it resent. Late joiners get up to this many, the newest last.
-TRAJECTORY_HISTORY = 100
+#: on a busy machine) could never get it resent. 10 covers the plans made while a resend is asked for
+#: (milliseconds on one host); late joiners get up to this many, the newest last.
+TRAJECTORY_HISTORY = 10
 
 ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
                -4: 'PATH_TOLERANCE_VIOLATED', -5: 'GOAL_TOLERANCE_VIOLATED'}
