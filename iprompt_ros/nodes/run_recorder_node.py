@@ -245,13 +245,19 @@ class RunRecorderNode(Node):
 
 def drain(executor: SingleThreadedExecutor, node: RunRecorderNode, quiet: float = DRAIN_QUIET,
           limit: float = DRAIN_LIMIT) -> None:
-    """Serve the subscriptions until none delivers for ``quiet`` s (at most ``limit`` s in all)."""
+    """Serve the subscriptions until none delivers for ``quiet`` s (at most ``limit`` s in all).
+
+    Quiet counts only waits that found nothing: a process the machine did not run for a while (a loaded
+    host) has not seen its queues empty in that time.
+    """
     end = time.monotonic() + limit
-    last, heard = node.received, time.monotonic()
-    while rclpy.ok() and time.monotonic() < end and time.monotonic() - heard < quiet:
-        executor.spin_once(timeout_sec=0.02)
+    last, heard, idle = node.received, time.monotonic(), 0
+    while rclpy.ok() and time.monotonic() < end and (idle < 5 or time.monotonic() - heard < quiet):
+        executor.spin_once(timeout_sec=0.05)
         if node.received != last:
-            last, heard = node.received, time.monotonic()
+            last, heard, idle = node.received, time.monotonic(), 0
+        else:
+            idle += 1
 
 
 def main(args: list[str] | None = None) -> int:
