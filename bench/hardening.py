@@ -1134,6 +1134,11 @@ class FuzzCase:
         from control_msgs.msg import JointComponentTolerance
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
+        from iprompt_ros.ros.stamps import sec_nanosec
+
+        def int32(sec: int) -> int:            # a far-off time still fits the message's int32
+            return max(min(sec, 2 ** 31 - 1), -2 ** 31)
+
         limits = arm_limits()
         low, high, vmax = limits['position_min'], limits['position_max'], limits['velocity_max']
         arm_names = list(limits['names'])
@@ -1173,9 +1178,8 @@ class FuzzCase:
                 values = values[:self.corrupt_at % 3] if self.corrupt_value < 0 else values + [0.0]
             width = len(values)
             t = min(t, 2e9) if math.isfinite(t) else 2e9        # a far-off point: its time is still an int32
-            sec = math.floor(t)
-            point = JointTrajectoryPoint(positions=values, time_from_start=Duration(
-                sec=int(max(min(sec, 2 ** 31 - 1), -2 ** 31)), nanosec=min(int(round((t - sec) * 1e9)), 999_999_999)))
+            sec, nanosec = sec_nanosec(t)
+            point = JointTrajectoryPoint(positions=values, time_from_start=Duration(sec=int32(sec), nanosec=nanosec))
             mode = self.velocities
             if mode == 'zero' or (mode == 'some' and i % 2 == 0):
                 point.velocities = [0.0] * width
@@ -1199,16 +1203,14 @@ class FuzzCase:
                 point.effort = [1e6] * width
             message.points.append(point)
         if self.stamp_offset is not None:
-            stamp = max(t_now + self.stamp_offset, 1e-9)
-            sec = min(math.floor(stamp), 2 ** 31 - 1)
-            message.header.stamp = Time(sec=int(sec), nanosec=min(int((stamp - sec) * 1e9), 999_999_999))
+            sec, nanosec = sec_nanosec(min(max(t_now + self.stamp_offset, 1e-9), 2 ** 31 - 1))
+            message.header.stamp = Time(sec=sec, nanosec=nanosec)
         if self.via == 'topic':
             return message
         goal = FollowJointTrajectory.Goal(trajectory=message, path_tolerance=list(self.path_tolerance),
                                           goal_tolerance=list(self.goal_tolerance))
-        whole = math.floor(self.goal_time)
-        goal.goal_time_tolerance = Duration(sec=int(max(min(whole, 2 ** 31 - 1), -2 ** 31)),
-                                            nanosec=int(round((self.goal_time - whole) * 1e9)) % 1_000_000_000)
+        sec, nanosec = sec_nanosec(self.goal_time)
+        goal.goal_time_tolerance = Duration(sec=int32(sec), nanosec=nanosec)
         if self.extra == 'multi_dof':
             goal.multi_dof_trajectory = MultiDOFJointTrajectory(joint_names=['virtual_joint'])
         elif self.extra == 'component':

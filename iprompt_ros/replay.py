@@ -27,12 +27,14 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 
 from iprompt_ros.errors import IPrompError, ParameterError
+from iprompt_ros.frames import FrameTransform
 from iprompt_ros.nodes.run_recorder_node import message_class
 from iprompt_ros.params import PlannerParams, load_parameter_file
 from iprompt_ros.recording.bag import METADATA_FILE, BagError, BagInfo, bag_info, iter_raw_messages, \
     read_metadata
 from iprompt_ros.ros import reports
 from iprompt_ros.ros.reports import stamp_ns
+from iprompt_ros.ros.stamps import total_nanoseconds
 
 if TYPE_CHECKING:          # the planner (scipy) loads in about a second: only where plans are made
     from iprompt_ros.planner import IProMPPlanner, Plan
@@ -42,7 +44,10 @@ NODE_DEFAULTS = {'table_top_z': 0.4, 'max_fruits': 5000, 'sync_tolerance': 0.05}
 #: Parameters of planner_node that do not change a plan (ignored when read from a parameter file).
 _NODE_ONLY = ('plan_on_detections', 'action_name', 'goal_time_tolerance', 'server_timeout', 'markers_period',
               'use_sim_time', 'detections_timeout', 'feedback_timeout', 'plan_tolerance', 'plan_memory_limit',
-              'plan_work_limit', 'overlap_tolerance', 'max_detection_age', 'max_clock_skew')
+              'plan_work_limit', 'overlap_tolerance', 'max_detection_age', 'max_clock_skew', 'scene')
+#: planner_node's static transform of detections in another frame, with the node's defaults.
+TRANSFORM_DEFAULTS = {'detection_frame': '', 'detection_translation': [0.0, 0.0, 0.0],
+                      'detection_rotation': [0.0, 0.0, 0.0, 1.0]}
 
 
 class ReplayError(Exception):
@@ -314,6 +319,7 @@ class ReplanSettings:
     table_top_z: float = NODE_DEFAULTS['table_top_z']
     max_fruits: int = NODE_DEFAULTS['max_fruits']
     sync_tolerance: float = NODE_DEFAULTS['sync_tolerance']
+    transform: FrameTransform | None = None     # detection_frame -> frame_id, as the node's parameters
 
     @classmethod
     def load(cls, params_file: str | Path | None = None,
@@ -331,9 +337,15 @@ class ReplanSettings:
             flat.update(load_parameter_file(params_file, 'planner_node'))
         flat.update(overrides or {})
         node = {key: flat.pop(key) for key in list(flat) if key in NODE_DEFAULTS}
+        frames = {key: flat.pop(key, default) for key, default in TRANSFORM_DEFAULTS.items()}
         for key in _NODE_ONLY:
             flat.pop(key, None)
         params = PlannerParams.from_flat(flat, base=PlannerParams.default())
+        transform = None
+        if frames['detection_frame']:
+            transform = FrameTransform.from_values(params.frame_id, str(frames['detection_frame']),
+                                                   frames['detection_translation'],
+                                                   frames['detection_rotation'])
         settings = {**NODE_DEFAULTS, **node}
         try:
             table_top_z = float(settings['table_top_z'])
@@ -343,7 +355,7 @@ class ReplanSettings:
             raise ParameterError(f'planner_node parameter: {exc}') from None
         if not (math.isfinite(table_top_z) and max_fruits >= 1 and sync_tolerance >= 0):
             raise ParameterError(f'planner_node parameters out of range: {settings}')
-        return cls(params, table_top_z, max_fruits, sync_tolerance)
+        return cls(params, table_top_z, max_fruits, sync_tolerance, transform)
 
 
 def detection_pair(recording: Recording, plan: PlanRecord) -> tuple[Decoded, Decoded] | None:
@@ -373,11 +385,12 @@ def detection_pair(recording: Recording, plan: PlanRecord) -> tuple[Decoded, Dec
 
 def scene_of(ripe: Any, unripe: Any, settings: ReplanSettings) -> Any:
     """The scene planner_node builds of a detection pair (``scene_from_detections`` with the node's frame,
-    table top and fruit limit); IPrompError where the node would refuse the pair."""
+    static detection_frame transform, table top and fruit limit); IPrompError where the node would
+    refuse the pair."""
     from iprompt_ros.ros.conversions import scene_from_detections
 
     return scene_from_detections(ripe, unripe, settings.params.frame_id, settings.table_top_z,
-                                 settings.max_fruits)
+                                 settings.max_fruits, settings.transform)
 
 
 def latest_pair_before(recording: Recording, index: int) -> tuple[Decoded, Decoded] | None:
@@ -405,8 +418,10 @@ def plan_again(plan: PlanRecord, ripe: Any, unripe: Any, settings: ReplanSetting
 @dataclass
 class Comparison:
     """How a re-plan compares with the recorded plan. ``status``: ``ok``, ``differs`` (above the
-    tolerance, or a different shape, joints or target), ``failed`` (no plan now) or ``skipped`` (the bag
-    lacks what the re-plan needs; ``reason`` says what)."""
+    tolerance, or a different shape, joints or target), ``failed`` (no plan now), ``missing`` (the bag
+    lost what the plan needs: its trajectory or detections were published while the topic was being
+    recorded, and are not there) or ``skipped`` (the plan was made before the recording of what it needs
+    began, or cannot be re-planned for another reason); ``reason`` says what."""
 
     plan: PlanRecord
     status: str
@@ -426,10 +441,8 @@ def _trajectory_arrays(message: Any) -> tuple[list[str], np.ndarray, np.ndarray]
 
 
 def _times_ns(times: np.ndarray) -> np.ndarray:
-    """time_from_start as planner_node writes it (iprompt_ros.ros.cdr): whole seconds + rounded ns."""
-    seconds = np.floor(times)
-    nanoseconds = np.minimum(np.round((times - seconds) * 1e9), 999_999_999)
-    return seconds.astype(np.int64) * 1_000_000_000 + nanoseconds.astype(np.int64)
+    """time_from_start as planner_node writes it (iprompt_ros.ros.cdr), in ns."""
+    return total_nanoseconds(times)
 
 
 def compare(plan: PlanRecord, replanned: Plan, recorded: Any, tolerance: float,
@@ -473,6 +486,10 @@ def replan(recording: Recording, settings: ReplanSettings, tolerance: float = 1e
         raise ReplayError(f'{recording.info.directory}: its plan reports do not say which detections they '
                           'were planned on (every detections_stamp is zero)')
     trajectories = match_by_stamp(plans, recording['trajectory'])
+    # What a topic's recording covers: from its first recorded stamp on (a transient-local topic also
+    # hands a late recorder older messages, so this is the oldest stamp, not the first in bag order).
+    first_trajectory = min((m.stamp_ns for m in recording['trajectory']), default=None)
+    first_ripe = min((m.stamp_ns for m in recording['ripe']), default=None)
     planner = IProMPPlanner(settings.params)
     results = []
     for plan in plans:
@@ -482,11 +499,22 @@ def replan(recording: Recording, settings: ReplanSettings, tolerance: float = 1e
             results.append(Comparison(plan, 'skipped', reason='the report has no usable start'))
             continue
         if recorded is None:
-            results.append(Comparison(plan, 'skipped', reason='its planned_trajectory is not in the bag'))
+            if first_trajectory is not None and plan.stamp_ns < first_trajectory:
+                results.append(Comparison(plan, 'skipped', reason='planned before planned_trajectory was '
+                                          'recorded'))
+            else:
+                results.append(Comparison(plan, 'missing', reason='its planned_trajectory is not in the bag '
+                                          '(published while the topic was recorded: the recording lost it)'))
             continue
         if pair is None:
-            results.append(Comparison(plan, 'skipped', reason='the detections it was planned on are not in '
-                                      'the bag' if plan.detections_ns is not None else 'no detections stamp'))
+            if plan.detections_ns is None:
+                results.append(Comparison(plan, 'skipped', reason='no detections stamp'))
+            elif first_ripe is not None and plan.detections_ns < first_ripe:
+                results.append(Comparison(plan, 'skipped', reason='planned on detections from before '
+                                          'fruits/ripe was recorded'))
+            else:
+                results.append(Comparison(plan, 'missing', reason='the detections it was planned on are not '
+                                          'in the bag (the recording lost them)'))
             continue
         ripe, unripe = pair
         gap = abs(ripe.stamp_ns - unripe.stamp_ns) * 1e-9
@@ -537,6 +565,11 @@ class Pick:
     @property
     def target(self) -> str:
         return self.report.target_id
+
+    @property
+    def scene(self) -> str:
+        """The scene the pick was made in (harvester_sim_node's ``scene``); '' in older bags."""
+        return self.report.scene
 
     @property
     def success(self) -> bool:

@@ -15,13 +15,13 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from action_msgs.msg import GoalStatus  # noqa: E402
-from builtin_interfaces.msg import Duration, Time  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402
 from control_msgs.action import FollowJointTrajectory  # noqa: E402
 from control_msgs.msg import JointTolerance  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from iprompt_msgs.msg import FruitDistances, PickReport  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -33,6 +33,7 @@ from tf2_msgs.msg import TFMessage  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from iprompt_ros.params import PlannerParams  # noqa: E402
+from iprompt_ros.ros.conversions import duration  # noqa: E402
 
 ARM = PlannerParams.default().arm
 NAMES = list(ARM.joint_names)
@@ -41,11 +42,6 @@ ACTION = '/scara_arm_controller/follow_joint_trajectory'
 TOPIC = '/scara_arm_controller/joint_trajectory'
 NODE = [sys.executable, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', 'scene:=c_iv',
         '-p', 'real_time_factor:=0.0']
-
-
-def duration(seconds: float) -> Duration:
-    whole = math.floor(seconds)
-    return Duration(sec=int(whole), nanosec=int(round((seconds - whole) * 1e9)))
 
 
 def trajectory(rows, times, names=None, velocities=None) -> JointTrajectory:
@@ -402,14 +398,28 @@ def test_c_iv_pick_from_a_planned_trajectory(sim):
 
 
 def test_real_time_factor_keeps_pace(spawn, ros_context):
-    spawn(NODE[:-1] + ['real_time_factor:=2.0'])
+    # Integers, as ROS types them (the launch argument's help says 0): a double parameter takes them,
+    # at start (it stopped with "INTEGER ... expecting type DOUBLE") and at run time.
+    process = spawn(NODE[:-1] + ['real_time_factor:=0', '-p', 'default_goal_tolerance:=[0, 0, 0]'])
     client = Client(ros_context)
-    try:
-        client.wait_ready()
+
+    def rate() -> float:
         first, wall = client.now(), time.monotonic()
         client.spin_for(1.0)
-        rate = (client.now() - first) / (time.monotonic() - wall)
-        assert 1.6 < rate < 2.4
+        return (client.now() - first) / (time.monotonic() - wall)
+
+    try:
+        client.wait_ready()
+        assert process.poll() is None
+        (value,) = client.call(client.node.create_client(GetParameters, '/harvester_sim_node/get_parameters'),
+                               GetParameters.Request(names=['real_time_factor'])).values
+        assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 0.0)    # as fast as it can
+        value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2)
+        result = client.call(client.parameters, SetParameters.Request(
+            parameters=[Parameter(name='real_time_factor', value=value)])).results[0]
+        assert result.successful, result.reason
+        client.spin_for(0.2)
+        assert 1.6 < rate() < 2.4
         start = client.position()
         response = client.run(FollowJointTrajectory.Goal(trajectory=trajectory([start + [-0.02, 0.05, 0.0]], [0.5])))
         assert response.result.error_code == R.SUCCESSFUL

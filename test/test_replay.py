@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
@@ -28,6 +29,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from conftest import ROOT, _free_domain  # noqa: E402
 from iprompt_ros import replay  # noqa: E402
+from iprompt_ros.errors import IPrompError  # noqa: E402
 from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages  # noqa: E402
 from iprompt_ros.ros.cdr import encode_joint_trajectory  # noqa: E402
 from iprompt_ros.tools import replay as tool  # noqa: E402
@@ -128,9 +130,10 @@ def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_
              'the recorder to record every topic')
         for name in scenes:
             value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
-            result = call(SetParameters, '/harvester_sim_node/set_parameters',
-                          SetParameters.Request(parameters=[Parameter(name='scene', value=value)]))
-            assert result.results[0].successful, result.results[0].reason
+            for node_name in ('harvester_sim_node', 'planner_node'):       # as the demo: load it, label plans
+                result = call(SetParameters, f'/{node_name}/set_parameters',
+                              SetParameters.Request(parameters=[Parameter(name='scene', value=value)]))
+                assert result.results[0].successful, result.results[0].reason
             assert call(Trigger, '/harvester_sim_node/reset', Trigger.Request()).success
             plans = count('plan')
             wait(lambda: count('plan') >= plans + 2, 60, f'plans on the {name} detections')
@@ -233,6 +236,31 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
     assert out.splitlines()[-1].endswith(f'FAIL ({len(differing)} plan(s) differ)')
     assert tool.main(['--replan', str(tampered), '-q', '--tolerance', '1e-5']) == 0      # within a looser one
     capsys.readouterr()
+
+
+def test_a_plan_the_bag_lost_fails_the_regression(bag, tmp_path, capsys):
+    """iprompt-replay --replan printed "4 skipped ... PASS" when the recorder had lost trajectories."""
+    recording = replay.load_recording(bag, tool.REPLAN_ROLES)
+    # Stamps of recorded plans (the recorder may also hold older latched trajectories without a report).
+    stamps = sorted({p.stamp_ns for p in replay.plan_records(recording)})
+    assert len(stamps) >= 3
+    lost = stamps[len(stamps) // 2]                       # one in the middle of the recording
+
+    def keep(raw):
+        return raw.topic != '/planned_trajectory' or \
+            replay.stamp_ns(deserialize_message(raw.data, JointTrajectory).header.stamp) != lost
+
+    holed = copy_bag(bag, tmp_path / 'holed', keep=keep)
+    assert tool.main(['--replan', str(holed), '-q']) == 1
+    out = capsys.readouterr().out
+    assert f'stamp {replay.stamp_text(lost)}' in out and 'missing: its planned_trajectory is not in the bag' in out
+    assert 'not checkable: the bag lost their data)' in out.splitlines()[-1] and 'FAIL' in out.splitlines()[-1]
+    # Plans made before the recording of planned_trajectory began are no loss: skipped, and it passes.
+    late = copy_bag(bag, tmp_path / 'late', keep=lambda raw: raw.topic != '/planned_trajectory' or replay.stamp_ns(
+        deserialize_message(raw.data, JointTrajectory).header.stamp) >= stamps[1])
+    assert tool.main(['--replan', str(late), '-q']) == 0
+    out = capsys.readouterr().out
+    assert 'skipped: planned before planned_trajectory was recorded' in out and out.splitlines()[-1].endswith('PASS')
 
 
 def test_other_parameters_make_other_plans(bag, capsys):
@@ -455,3 +483,22 @@ def test_bad_parameters_are_one_line(bag, tmp_path, capsys):
     assert 'sip.cluster_radius' in one_line(capsys)
     assert tool.main(['--replan', str(bag), '--params', str(tmp_path / 'none.yaml')]) == 2
     assert 'cannot read parameter file' in one_line(capsys)
+
+
+def test_replan_settings_take_the_nodes_own_parameters_and_its_detection_frame(tmp_path):
+    """A parameter file of planner_node (``ros2 param dump``) names its scene label and detection frame:
+    the label changes no plan, the frame's static transform makes the scene the node planned on."""
+    from test_planner_node import CAMERA, fig7b_detections, in_camera
+
+    params = tmp_path / 'planner.yaml'
+    params.write_text('planner_node:\n  ros__parameters:\n    scene: fig7b\n    detection_frame: camera\n'
+                      f'    detection_translation: {CAMERA.translation.tolist()}\n'
+                      f'    detection_rotation: {CAMERA.rotation.tolist()}\n')
+    settings = replay.ReplanSettings.load(params)
+    assert settings.transform is not None and settings.transform.child == 'camera'
+    ripe, unripe, scene = fig7b_detections()
+    seen = replay.scene_of(in_camera(ripe), in_camera(unripe), settings)
+    np.testing.assert_allclose(seen.positions, replay.scene_of(ripe, unripe, settings).positions, atol=1e-12)
+    # without the transform, camera-frame detections are refused as the node refuses them
+    with pytest.raises(IPrompError, match="frame 'camera'"):
+        replay.scene_of(in_camera(ripe), in_camera(unripe), replay.ReplanSettings.load())

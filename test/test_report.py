@@ -54,7 +54,7 @@ def test_the_report_holds_the_numbers_published_live(run, capsys):
     assert len(plan_times) == 2
     for pick, message, plan_time in zip(data, live, plan_times):
         assert (pick['target'], pick['success'], pick['outcome']) == (message.target_id, True, message.outcome)
-        assert pick['scene'] == message.scene and pick['scene'] in ('c_iv', 'fig7b')
+        assert pick['scene'] == pick['plan']['scene'] == message.scene and pick['scene'] in ('c_iv', 'fig7b')
         assert pick['execution_s'] == message.execution_time
         assert pick['start_time'] == (message.start_time.sec * 1_000_000_000 + message.start_time.nanosec) * 1e-9
         assert pick['plan']['plan_time_s'] == plan_time
@@ -73,6 +73,7 @@ def test_the_report_holds_the_numbers_published_live(run, capsys):
         assert pushes and all(p['fruit'] in rows for p in pushes)
         assert all(rows[p['fruit']]['contact'] and rows[p['fruit']]['pushed'] == p['direction'] for p in pushes)
     assert sorted(p['direction'] for p in data[1]['plan']['pushes']) == ['v1+', 'v1-']    # Fig. 7b: both sides
+    assert [pick['scene'] for pick in data] == ['c_iv', 'fig7b']        # which scene each pick came from
 
 
 def test_the_markdown_table(run, capsys):
@@ -82,12 +83,13 @@ def test_the_markdown_table(run, capsys):
     assert report.HEADER in lines and report.RULE in lines
     rows = [[c.strip() for c in line.split('|')[1:-1]] for line in lines if line.startswith('| ') and
             line != report.HEADER]
-    assert all(len(row) == 12 for row in rows)
+    assert all(len(row) == 13 for row in rows)
     plan_times = executed_plan_times(run)
     for number, (message, plan_time) in enumerate(zip(run.picks, plan_times), 1):
         fruits = {f.fruit_id: f for f in message.fruits}
-        mine = [row for row in rows if row[0] == str(number)]
+        mine = [row[:1] + row[2:] for row in rows if row[0] == str(number)]      # the scene column aside
         first = mine[0]
+        assert rows[[r[0] for r in rows].index(str(number))][1] == message.scene == ('c_iv', 'fig7b')[number - 1]
         assert first[1:5] == [message.target_id, 'yes', message.target_id, 'target']
         assert first[10] == f'{plan_time * 1e3:.2f}' and first[11] == f'{message.execution_time:.2f}'
         for row in mine:

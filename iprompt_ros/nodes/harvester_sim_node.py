@@ -7,10 +7,11 @@ Publishes
     time also while no step is due, at least every 50 ms of wall time (a sign of life, the same time).
     ``joint_states`` (sensor_msgs/JointState): the arm's position, velocity and effort at ``state_rate``.
     ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray in ``frame_id``, pose convention of
-    READING.md): ground-truth detections of the hanging fruits at ``detection_rate``, with optional Gaussian
-    noise ``detection_noise`` on the centres; cut fruits are gone.
-    ``~/pick_report`` (iprompt_msgs/PickReport, transient local): after every pick, its outcome and
-    Table I (d_min, d_max at the fruit's altitude, contact) for the target and every other fruit.
+    docs/paper-reading.md): ground-truth detections of the hanging fruits at ``detection_rate``,
+    with optional Gaussian noise ``detection_noise`` on the centres; cut fruits are gone.
+    ``~/pick_report`` (iprompt_msgs/PickReport, transient local): after every pick, its scene (the
+    ``scene`` parameter it was loaded from), its outcome and Table I (d_min, d_max at the fruit's
+    altitude, contact) for the target and every other fruit.
     ``/robot_description`` (std_msgs/String, transient local): the URDF simulated; ``/tf_static`` (its fixed
     joints, transient local) and ``/tf`` (the arm's joints, with every joint_states) as tf2_msgs/TFMessage,
     unless ``publish_robot_model`` is false (robot_state_publisher does it then, from joint_states).
@@ -65,8 +66,8 @@ from iprompt_ros.errors import IPrompError, SceneError
 from iprompt_ros.evaluation import KNOCK_TOLERANCE, clean_pick
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.resources import config_path, scene_paths
-from iprompt_ros.ros.conversions import pose
-from iprompt_ros.ros.parameters import descriptor
+from iprompt_ros.ros.conversions import pose, time_stamp as stamp
+from iprompt_ros.ros.parameters import accept_integers_for_doubles, declare, descriptor
 from iprompt_ros.ros.reports import pick_report
 from iprompt_ros.ros.robot_model import LATCHED_QOS, TF_QOS, RobotModel
 from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,
@@ -124,15 +125,6 @@ def resolve_scene(value: str) -> Scene | None:
         raise SceneError(f'scene {value!r} ({path}) cannot be read: {exc}') from exc
 
 
-def stamp(seconds: float) -> Time:
-    """A builtin_interfaces Time from float seconds (>= 0)."""
-    whole = math.floor(seconds)
-    nanosec = int(round((seconds - whole) * 1e9))
-    if nanosec >= 1_000_000_000:
-        whole, nanosec = whole + 1, nanosec - 1_000_000_000
-    return Time(sec=int(whole), nanosec=nanosec)
-
-
 @dataclass
 class Execution:
     """A trajectory being executed (an action goal, or a message of the topic when ``goal_handle`` is None)."""
@@ -161,6 +153,7 @@ class HarvesterSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__('harvester_sim_node')
+        accept_integers_for_doubles(self)       # real_time_factor:=0 is an integer to ROS
         sim_defaults, planner_defaults = SimParams.default(), PlannerParams.default()
         self._declare_simulation_parameters(sim_defaults, planner_defaults)
         self._declare_node_parameters(sim_defaults, planner_defaults)
@@ -170,7 +163,7 @@ class HarvesterSimNode(Node):
                                            in ('arm', 'gripper')}, base=planner_defaults)
         self.arm = planner.arm
         self.scene = resolve_scene(self.get_parameter('scene').value)
-        self._scene_name = self.get_parameter('scene').value if self.scene is not None else ''
+        self._scene_name = self.get_parameter('scene').value if self.scene is not None else ''  # for the reports
         self.harvester = Harvester(sim, planner, gui=self.get_parameter('gui').value)
         self._dt = self.harvester.world.time_step
         self._clock_offset = 0.0            # simulated time before the last reset: /clock never goes back
@@ -222,7 +215,7 @@ class HarvesterSimNode(Node):
     def _declare(self, name: str, value, text: str, low=None, high=None, read_only: bool = False) -> None:
         desc = descriptor(name, value, text, low, high)
         desc.read_only = read_only
-        self.declare_parameter(name, value, desc)
+        declare(self, name, value, desc)
 
     def _declare_simulation_parameters(self, sim: SimParams, planner: PlannerParams) -> None:
         for name, value in sim.to_flat().items():

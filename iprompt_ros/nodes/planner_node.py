@@ -3,8 +3,14 @@
 Interface
 ---------
 Subscribes
-    ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray, pose convention of READING.md): only the
-    latest of each is kept; a pair whose stamps lie within ``sync_tolerance`` is planned.
+    ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray, pose convention of
+    docs/paper-reading.md): only the latest of each is kept; a pair whose stamps lie within
+    ``sync_tolerance`` is planned. Best effort, depth 1, so both sensor-data
+    (``qos_profile_sensor_data``) and reliable publishers connect. Detections in ``frame_id`` are
+    used as they are; in ``detection_frame``, through the static transform
+    ``detection_translation`` / ``detection_rotation`` (that frame's pose in ``frame_id``, as tf
+    gives it); in any other frame, through tf2 where it is installed; else they are refused with
+    the reason.
     ``joint_states`` (sensor_msgs/JointState): where the arm is, so where the next pick starts (without
     it, the last pick's target, as in the paper's cyclic picking). With ``/clock`` (only with use_sim_time)
     and the action feedback, a sign that the controller lives: a goal without any for ``feedback_timeout``
@@ -12,7 +18,8 @@ Subscribes
 Publishes
     ``planned_trajectory`` (trajectory_msgs/JointTrajectory, transient local), ``planned_path``
     (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (iprompt_msgs/PlanReport: SIP's
-    decisions, pushes, via-points, plan time, the detections planned on).
+    decisions, pushes, via-points, plan time, the detections planned on, the ``scene`` parameter's label,
+    the node's counters).
 Services
     ``~/pick_next``, ``~/pick_all`` (std_srvs/Trigger), ``~/set_pushing`` (std_srvs/SetBool). The picking
     services serialise: while a pick runs, or pick_all has picks left, either is refused with the reason;
@@ -51,10 +58,12 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
@@ -62,6 +71,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from iprompt_ros.errors import IPrompError, ParameterError
+from iprompt_ros.frames import FrameTransform
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.plan_checks import (PlanBudget, build_planner, check_plausible, check_quality,
                                      check_stamp)
@@ -69,12 +79,27 @@ from iprompt_ros.planner import Plan
 from iprompt_ros.resources import config_path
 from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog, service_failed
 from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
-from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions, duration, joint_trajectory,
-                                         path_markers, scene_from_arrays, to_seconds)
-from iprompt_ros.ros.parameters import (apply_changes, declare_planner_parameters, descriptor,
-                                        planner_parameters)
+from iprompt_ros.ros.conversions import (DetectionError, JointStateError, arm_joint_positions, duration,
+                                         joint_trajectory, path_markers, scene_from_arrays, to_seconds)
+from iprompt_ros.ros.parameters import (accept_integers_for_doubles, apply_changes, declare,
+                                        declare_planner_parameters, descriptor, planner_parameters)
 from iprompt_ros.ros.reports import plan_report
 from iprompt_ros.scene import Scene
+
+try:        # tf2 where it is installed (apt's ros-jazzy-tf2-ros-py); the PyPI wheels have none
+    from tf2_ros import Buffer as TransformBuffer, TransformException, TransformListener
+except ImportError:
+    TransformBuffer = TransformListener = None
+    TransformException = Exception
+
+#: The node's parameters of the static detection_frame -> frame_id transform.
+TRANSFORM_PARAMETERS = ('detection_frame', 'detection_translation', 'detection_rotation')
+
+#: History of the latched planned_trajectory publisher. Depth 1 lost plans: a reliable keep-last writer
+#: drops a sample as soon as a newer one comes, so a subscriber that missed it on the wire (a recorder
+#: on a busy machine) could never get it resent. 10 covers the plans made while a resend is asked for
+#: (milliseconds on one host); late joiners get up to this many, the newest last.
+TRAJECTORY_HISTORY = 10
 
 ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
                -4: 'PATH_TOLERANCE_VIOLATED', -5: 'GOAL_TOLERANCE_VIOLATED'}
@@ -105,6 +130,7 @@ class PlannerNode(Node):
         super().__init__('planner_node', **node_options)
         self._log = ThrottledLog(self.get_logger(), period=5.0)
         self._guard = CallbackGuard(self._log)
+        accept_integers_for_doubles(self)       # table_top_z:=1 is an integer to ROS
         defaults = PlannerParams.default()
         declare_planner_parameters(self, defaults, read_only=READ_ONLY)
         self._declare('table_top_z', 0.4, 'Height z_tt of the table-top plane in frame_id (m)', -10.0, 10.0)
@@ -135,11 +161,20 @@ class PlannerNode(Node):
                       'refused as stale', 1e-3, 3600.0)
         self._declare('max_clock_skew', 2.0, 'Detections stamped further than this in the future of the node\'s '
                       'clock (s) are refused', 0.0, 3600.0)
+        self._declare('scene', '', 'Name of the scene being picked: a label every plan report carries (the '
+                      'planner plans on the detections); harvester_sim_node\'s scene, or a row name')
+        self._declare('detection_frame', '', 'Frame of detections to take through the static transform below '
+                      '(e.g. a camera\'s); empty: none')
+        self._declare('detection_translation', [0.0, 0.0, 0.0],
+                      'Position of detection_frame\'s origin in frame_id [x, y, z] (m)')
+        self._declare('detection_rotation', [0.0, 0.0, 0.0, 1.0],
+                      'Orientation of detection_frame in frame_id, a unit quaternion [x, y, z, w]')
         self._references = [(name, Scene.from_yaml(config_path('scenes', f'{name}.yaml')))
                             for name in REFERENCE_SCENES]
         self._params = planner_parameters(self, defaults)
         self._planner = build_planner(self._params, self._budget(), self.get_parameter('plan_tolerance').value,
                                       self._references)
+        self._transform = self._static_transform({}, self._params.frame_id)
         self.add_on_set_parameters_callback(self._guard(self._on_set_parameters, on_error=_parameters_failed))
 
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
@@ -155,12 +190,22 @@ class PlannerNode(Node):
         guard = self._guard
         # Raw: the poses are decoded straight into one numpy array (a PoseArray of 100,000 poses would
         # otherwise be 100,000 Python objects before it could even be refused).
-        self.create_subscription(PoseArray, 'fruits/ripe', guard(self._on_ripe), latest, raw=True)
-        self.create_subscription(PoseArray, 'fruits/unripe', guard(self._on_unripe), latest, raw=True)
+        # Best effort matches both sensor-data (best-effort) and reliable publishers; a reliable subscription
+        # never matches a camera driver's sensor-data publisher (nothing delivered, a QoS warning). Depth 1:
+        # only the latest array of each is planned on, a queue would hand out stale ones.
+        detections = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.create_subscription(PoseArray, 'fruits/ripe', guard(self._on_ripe), detections, raw=True)
+        self.create_subscription(PoseArray, 'fruits/unripe', guard(self._on_unripe), detections, raw=True)
+        self._tf = None
+        if TransformBuffer is not None:
+            self._tf = TransformBuffer()
+            self._tf_listener = TransformListener(self._tf, self)
         self.create_subscription(JointState, 'joint_states', guard(self._on_joint_state), latest)
         if self.get_parameter('use_sim_time').value:
             self.create_subscription(ClockMessage, '/clock', guard(self._on_clock), qos_profile_sensor_data)
-        self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', latched)
+        self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', QoSProfile(
+            depth=TRAJECTORY_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._path_pub = self.create_publisher(MarkerArray, 'planned_path', latched)
         self._report_pub = self.create_publisher(PlanReport, '~/plan_report', 10)
         self._action = ActionClient(self, FollowJointTrajectory, self.get_parameter('action_name').value)
@@ -202,7 +247,7 @@ class PlannerNode(Node):
                  ) -> None:
         desc = descriptor(name, value, description, low, high)
         desc.read_only = read_only
-        self.declare_parameter(name, value, desc)
+        declare(self, name, value, desc)
 
     @property
     def callback_errors(self) -> int:
@@ -224,7 +269,8 @@ class PlannerNode(Node):
         return PlanBudget(bytes=value('plan_memory_limit') * 2 ** 20, flops=value('plan_work_limit') * 1e9)
 
     def _on_set_parameters(self, changes):
-        """Accept a set only if the planner it makes is within budget and plans the reference scenes."""
+        """Accept a set only if the planner it makes is within budget and plans the reference scenes, and
+        the detection_frame transform it gives is one."""
         values = {p.name: p.value for p in changes}
         budget = self._budget(values)
         tolerance = values.get('plan_tolerance', self.get_parameter('plan_tolerance').value)
@@ -237,14 +283,57 @@ class PlannerNode(Node):
                 updated, planner = self._params, build(self._params)
             except ParameterError as exc:
                 result = SetParametersResult(successful=False, reason=str(exc))
+        transform = self._transform
+        if result.successful and set(values) & set(TRANSFORM_PARAMETERS + ('frame_id',)):
+            try:
+                transform = self._static_transform(values, (updated or self._params).frame_id)
+            except ParameterError as exc:
+                result = SetParametersResult(successful=False, reason=str(exc))
         if not result.successful:
             self.parameters_refused += 1
             self._log('warning', f'parameter change refused: {result.reason}')
-        elif updated is not None:
+            return result
+        self._transform = transform
+        if updated is not None:
             if updated.arm.joint_names != self._params.arm.joint_names:
                 self._joints = None               # read for other joints: wait for a state naming these
             self._params, self._planner = updated, planner
         return result
+
+    def _static_transform(self, changes: dict, frame_id: str) -> FrameTransform | None:
+        """The detection_frame -> ``frame_id`` transform of the parameters (``changes`` over the current
+        values); None without a detection_frame. ParameterError if the values are not a transform."""
+        value = lambda name: changes[name] if name in changes else self.get_parameter(name).value  # noqa: E731
+        child = value('detection_frame')
+        if not child:
+            return None
+        return FrameTransform.from_values(frame_id, child, value('detection_translation'),
+                                          value('detection_rotation'))
+
+    def _in_planning_frame(self, detections: _Detections, label: str) -> np.ndarray:
+        """The poses (n, 7) of ``detections`` in frame_id: as they are, through the static transform, or
+        through tf2. DetectionError (the reason) when no transform is known."""
+        frame, target = detections.frame_id, self._params.frame_id
+        if frame == target:
+            return detections.poses
+        if self._transform is not None and frame == self._transform.child:
+            return self._transform.apply(detections.poses)
+        if self._tf is None:
+            raise DetectionError(
+                f'{label} detections are in frame {frame!r}, expected {target!r}: no transform is known (set '
+                f'detection_frame:={frame} with detection_translation and detection_rotation, its pose in '
+                f'{target!r}; tf2 is not installed)')
+        try:
+            found = self._tf.lookup_transform(target, frame, RosTime.from_msg(detections.stamp))
+        except TransformException as exc:
+            raise DetectionError(f'{label} detections are in frame {frame!r}, expected {target!r}: tf2 has no '
+                                 f'transform between them ({type(exc).__name__}: {exc})') from None
+        t, q = found.transform.translation, found.transform.rotation
+        try:
+            return FrameTransform.from_values(target, frame, [t.x, t.y, t.z], [q.x, q.y, q.z, q.w]).apply(
+                detections.poses)
+        except ParameterError as exc:
+            raise DetectionError(f'{label} detections: the tf2 transform is unusable: {exc}') from None
 
     # -- detections --------------------------------------------------------------------------------
     def _on_ripe(self, data: bytes) -> None:
@@ -294,13 +383,15 @@ class PlannerNode(Node):
             else:
                 self._unripe = unripe
             return
+        frame = self._params.frame_id
         try:
             now = self.get_clock().now().nanoseconds * 1e-9
             for detections in (ripe, unripe):
                 check_stamp(to_seconds(detections.stamp), now, self.get_parameter('max_detection_age').value,
                             self.get_parameter('max_clock_skew').value)
-            scene = scene_from_arrays(ripe.frame_id, ripe.poses, unripe.frame_id, unripe.poses,
-                                      self._params.frame_id, self.get_parameter('table_top_z').value,
+            scene = scene_from_arrays(frame, self._in_planning_frame(ripe, 'ripe'), frame,
+                                      self._in_planning_frame(unripe, 'unripe'), frame,
+                                      self.get_parameter('table_top_z').value,
                                       self.get_parameter('max_fruits').value)
             check_plausible(scene, self._params.gripper.fruit_radius_max,
                             self.get_parameter('overlap_tolerance').value)
@@ -357,7 +448,8 @@ class PlannerNode(Node):
             stamp.sec, stamp.nanosec, frame, plan.joint_names, plan.times, plan.joint_positions,
             plan.joint_velocities, plan.joint_accelerations))
         self._report_pub.publish(plan_report(
-            plan, frame, stamp, self._scene_stamp, executed_errors=quality.errors, counters=self.counters))
+            plan, frame, stamp, self._scene_stamp, scene=self.get_parameter('scene').value,
+            executed_errors=quality.errors, counters=self.counters))
         now = time.monotonic()
         if for_execution or now - self._markers_sent >= self.get_parameter('markers_period').value:
             self._markers_sent = now
@@ -568,9 +660,10 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     try:
         node = PlannerNode()
-    except ParameterError as exc:
-        # Parameters given at start that cannot make a planner: one line, not a traceback.
-        print(f'planner_node: {exc}', file=sys.stderr)
+    except (IPrompError, ParameterException) as exc:
+        # A bad -p value or params file, or parameters that cannot make a planner: one line that names
+        # it, not a traceback.
+        print(f'planner_node: cannot start: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     try:

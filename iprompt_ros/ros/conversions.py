@@ -1,8 +1,9 @@
 """Between ROS messages and the numeric core: detections in, trajectories and markers out (the reports:
 :mod:`iprompt_ros.ros.reports`).
 
-Pose convention (READING.md): a detected fruit's position is its centre and its orientation a quaternion
-whose local +z axis is u_stem, the unit vector from the fruit towards its stem's root.
+Pose convention (docs/paper-reading.md): a detected fruit's position is its centre and its
+orientation a quaternion whose local +z axis is u_stem, the unit vector from the fruit towards its
+stem's root.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from iprompt_ros.errors import IPrompError
+from iprompt_ros.frames import FrameTransform
 from iprompt_ros.planner import Plan
+from iprompt_ros.ros.stamps import sec_nanosec, split_seconds
 from iprompt_ros.scene import Scene
 
 #: A quaternion whose norm is further than this from 1 is refused rather than normalised.
@@ -126,13 +129,19 @@ def scene_from_arrays(ripe_frame: str, ripe: np.ndarray, unripe_frame: str, unri
 
 
 def scene_from_detections(ripe: PoseArray, unripe: PoseArray, frame_id: str, table_top_z: float,
-                          max_fruits: int) -> Scene:
-    """:func:`scene_from_arrays` for PoseArray messages."""
+                          max_fruits: int, transform: FrameTransform | None = None) -> Scene:
+    """:func:`scene_from_arrays` for PoseArray messages; an array in ``transform.child`` (planner_node's
+    ``detection_frame``) is taken into ``frame_id`` through ``transform`` first."""
     total = len(ripe.poses) + len(unripe.poses)
     if total > max_fruits:
         raise DetectionError(f'{total} detections exceed max_fruits = {max_fruits}')
-    return scene_from_arrays(ripe.header.frame_id, pose_values(ripe.poses), unripe.header.frame_id,
-                             pose_values(unripe.poses), frame_id, table_top_z, max_fruits)
+
+    def in_frame(message: PoseArray) -> tuple[str, np.ndarray]:
+        values = pose_values(message.poses)
+        if transform is not None and message.header.frame_id == transform.child:
+            return frame_id, transform.apply(values)
+        return message.header.frame_id, values
+    return scene_from_arrays(*in_frame(ripe), *in_frame(unripe), frame_id, table_top_z, max_fruits)
 
 
 def pose(position: Iterable[float], stem_direction: Iterable[float]) -> Pose:
@@ -167,8 +176,15 @@ def pose_arrays_from_scene(scene: Scene, stamp: Time | None = None, positions: n
 
 
 def duration(seconds: float) -> Duration:
-    whole = math.floor(seconds)
-    return Duration(sec=int(whole), nanosec=int(round((seconds - whole) * 1e9)) % 1_000_000_000)
+    """A builtin_interfaces Duration of float seconds, to the nearest nanosecond (:mod:`.stamps`)."""
+    sec, nanosec = sec_nanosec(seconds)
+    return Duration(sec=sec, nanosec=nanosec)
+
+
+def time_stamp(seconds: float) -> Time:
+    """A builtin_interfaces Time of float seconds, to the nearest nanosecond (:mod:`.stamps`)."""
+    sec, nanosec = sec_nanosec(seconds)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def to_seconds(value: Duration | Time) -> float:
@@ -185,11 +201,10 @@ def joint_trajectory(plan: Plan, frame_id: str, stamp: Time | None = None) -> Jo
     """The plan's joint path as a JointTrajectory (positions, velocities, accelerations per point)."""
     message = JointTrajectory(header=Header(stamp=stamp or Time(), frame_id=frame_id),
                               joint_names=list(plan.joint_names))
-    seconds = np.floor(plan.times)
-    nanoseconds = np.minimum(np.round((plan.times - seconds) * 1e9), 999_999_999)
+    seconds, nanoseconds = split_seconds(plan.times)
     # array('d') fields skip the generated setters' per-element checks: ten times faster than lists.
     for q, v, a, sec, nsec in zip(plan.joint_positions, plan.joint_velocities, plan.joint_accelerations,
-                                  seconds.astype(int).tolist(), nanoseconds.astype(int).tolist()):
+                                  seconds.tolist(), nanoseconds.tolist()):
         point = JointTrajectoryPoint(time_from_start=Duration(sec=sec, nanosec=nsec))
         point.positions, point.velocities, point.accelerations = _doubles(q), _doubles(v), _doubles(a)
         message.points.append(point)

@@ -31,10 +31,14 @@ from iprompt_ros.scene import Scene
 class PickRow:
     """One printed row: the pick report (iprompt_msgs/PickReport) and the executed plan's figures."""
 
-    scene: str
     report: Any
     pushed: list[str]
     plan_ms: float
+
+    @property
+    def scene(self) -> str:
+        """The scene the simulation had loaded for the pick (the report says it)."""
+        return self.report.scene
 
     @property
     def target(self) -> str:
@@ -91,10 +95,14 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
     processes.start([python, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', f'scene:={scenes[0]}',
                      '-p', f'real_time_factor:={rtf}'], log_dir / 'harvester_sim_node.log')
     processes.start([python, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'use_sim_time:=true',
-                     '-p', f'sip.pushing:={"true" if pushing else "false"}'], log_dir / 'planner_node.log')
+                     '-p', f'sip.pushing:={"true" if pushing else "false"}', '-p', f'scene:={scenes[0]}'],
+                    log_dir / 'planner_node.log')
     if output is not None:
+        # Chunks on disk within 0.5 s, metadata.yaml (counts of what is on disk) every 0.2 s: the demo reads
+        # there that every report it printed is in the bag before it stops the recorder.
         processes.start([python, '-m', 'iprompt_ros.nodes.run_recorder_node', '--ros-args', '-p',
-                         f'output:={output}'], log_dir / 'run_recorder_node.log')
+                         f'output:={output}', '-p', 'flush_period:=0.5', '-p', 'metadata_period:=0.2'],
+                        log_dir / 'run_recorder_node.log')
     rclpy.init()
     node = rclpy.create_node('harvester_demo')
     executor = SingleThreadedExecutor()
@@ -135,10 +143,12 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
         for name in scenes:
             scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
             value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
-            result = call(SetParameters, '/harvester_sim_node/set_parameters',
-                          SetParameters.Request(parameters=[Parameter(name='scene', value=value)])).results[0]
-            if not result.successful:
-                raise RuntimeError(f'scene {name} refused: {result.reason}')
+            # The simulation loads the scene; the planner writes its name into every plan report.
+            for node_name in ('harvester_sim_node', 'planner_node'):
+                result = call(SetParameters, f'/{node_name}/set_parameters',
+                              SetParameters.Request(parameters=[Parameter(name='scene', value=value)])).results[0]
+                if not result.successful:
+                    raise RuntimeError(f'scene {name} refused by {node_name}: {result.reason}')
             if not call(Trigger, '/harvester_sim_node/reset', Trigger.Request()).success:
                 raise RuntimeError(f'reset to {name} failed')
             before = len(plans)
@@ -155,24 +165,45 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                     break
                 report = picks[seen + k]
                 plan = plans[-1] if plans else None
-                rows.append(PickRow(scene=name, report=report,
-                                    pushed=_pushed(plan, report) if plan is not None else [],
+                rows.append(PickRow(report=report, pushed=_pushed(plan, report) if plan is not None else [],
                                     plan_ms=plan.plan_time * 1e3 if plan is not None else math.nan))
                 print(format_row(rows[-1]), flush=True)
                 if not report.success:
                     break
+        if output is not None and not wait(lambda: recorded(output, PICK_REPORT) >= len(picks), 10.0):
+            print(f'warning: after 10 s the bag holds {recorded(output, PICK_REPORT)} of the {len(picks)} '
+                  'pick report(s) received', flush=True)
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        # The recorder last, and a moment after the others: it takes in what is still on its way.
+        # The recorder last: it drains its subscriptions when stopped (run_recorder_node.drain).
         recorder = processes.children[2:]
         processes.children = processes.children[:2]
         processes.stop()
-        time.sleep(0.5)
         processes.children = recorder
         processes.stop()
+    if output is not None and recorded(output, PICK_REPORT) < len(picks):
+        raise RuntimeError(f'the bag in {output} holds {recorded(output, PICK_REPORT)} of the {len(picks)} pick '
+                           f'report(s) printed (see {log_dir / "run_recorder_node.log"})')
     return rows
+
+
+PICK_REPORT = '/harvester_sim_node/pick_report'
+
+
+def recorded(output: Path, topic: str) -> int:
+    """Messages of ``topic`` in the bag under ``output``, as its metadata.yaml states (0 if none yet)."""
+    from iprompt_ros.recording.bag import BagError, read_metadata
+
+    total = 0
+    for path in output.glob('*/metadata.yaml'):
+        try:
+            entries = read_metadata(path.parent).get('topics_with_message_count') or []
+        except BagError:
+            continue
+        total += sum(int(e['message_count']) for e in entries if e['topic_metadata']['name'] == topic)
+    return total
 
 
 def _cm(value: float) -> str:
