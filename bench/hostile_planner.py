@@ -158,6 +158,18 @@ def hostile_joint_states(h: Harness, count: int = 60, seed: int = 0) -> HostileR
     result = HostileResult()
     process, probe = start_planner(h)
     cases = joint_state_cases(count, seed)
+    valid_state = next(f for label, f, _ in joint_state_cases(13) if label == 'valid')
+    # Matched both ways first: a state or pair sent before the planner has matched this process is lost
+    # (the detections are best effort), and a lost malformed state would be one the count misses. The
+    # planner plans only once it has taken a joint state from this publisher.
+    for _ in range(10):
+        probe.joints.publish(JointState(**valid_state))
+        h.spin_for(0.05)
+        if probe.answers() == 'planned':
+            break
+    else:
+        result.problems.append('planner_node never planned on a valid joint state and a pair')
+        return result
     unanswered, invalid, checked = [], 0, 0
     for label, fields, valid in cases:
         invalid += not valid
@@ -175,7 +187,7 @@ def hostile_joint_states(h: Harness, count: int = 60, seed: int = 0) -> HostileR
             result.problems.append(f'planner_node died after {label!r}')
             break
     # A last valid state, then a pair: the planner plans from there.
-    probe.joints.publish(JointState(**next(f for label, f, _ in joint_state_cases(13) if label == 'valid')))
+    probe.joints.publish(JointState(**valid_state))
     h.spin_for(0.2)
     last = probe.answers(5.0)
     refused = probe.counter('joint_states_refused')

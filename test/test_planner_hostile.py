@@ -37,13 +37,40 @@ ACTION = '/scara_arm_controller/follow_joint_trajectory'
 
 
 def start(spawn, ros_context, *parameters: str):
+    """A planner_node process and a client matched with it both ways: its detection subscriptions are
+    best effort, and what is sent before the planner has matched the client is lost (a plan came back)."""
     argv = [sys.executable, '-m', 'iprompt_ros.nodes.planner_node']
     if parameters:
         argv += ['--ros-args', *[a for p in parameters for a in ('-p', p)]]
     process = spawn(argv)
     client = Client(ros_context)
     client.wait_for_planner()
+    if 'plan_on_detections:=false' not in parameters:
+        ripe, unripe, _ = fig7b_detections()
+        assert client.plan_for(ripe, unripe) is not None, 'the planner never planned'
     return client, process
+
+
+def until_said(client: Client, ripe, unripe, text: str, log: Path, timeout: float = 10.0) -> bool:
+    """Publish the pair (stamps as they are) every 0.5 s until ``text`` is in the log (best effort)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        client.ripe.publish(ripe)
+        client.unripe.publish(unripe)
+        if client.wait(lambda: text in log.read_text(), min(0.5, deadline - time.monotonic())):
+            return True
+    return False
+
+
+def pick_on(client: Client, ripe, unripe, tries: int = 10):
+    """pick_next after sending the pair, sent again while the planner has no detections (best effort)."""
+    for _ in range(tries):
+        client.send(ripe, unripe)
+        client.wait(lambda: False, 0.3)
+        answer = client.call(Trigger, 'planner_node/pick_next', Trigger.Request())
+        if answer.message != 'no detections yet':
+            return answer
+    return answer
 
 
 def log_of(tmp_path: Path) -> Path:
@@ -193,9 +220,7 @@ def test_picks_serialise_on_fresh_detections_and_an_unsuccessful_one_is_never_su
     client, process = start(spawn, ros_context, 'detections_timeout:=1.0', 'plan_on_detections:=false')
     controller = Controller(client)
     ripe, unripe, _ = fig7b_detections()
-    client.send(ripe, unripe)
-    client.wait(lambda: False, 0.5)
-    answer = client.call(Trigger, 'planner_node/pick_next', Trigger.Request())
+    answer = pick_on(client, ripe, unripe)
     assert answer.success, answer.message
     assert client.wait(lambda: 'pick of ripe_0:' in log_of(tmp_path).read_text(), 10.0)
     text = log_of(tmp_path).read_text()
@@ -231,14 +256,12 @@ def test_stale_future_and_impossible_detections_are_refused(spawn, ros_context, 
     for name, (stamp, reason) in cases.items():
         ripe.header.stamp = unripe.header.stamp = Time(sec=int(stamp), nanosec=0)
         before = len(client.reports)
-        client.ripe.publish(ripe)
-        client.unripe.publish(unripe)
-        assert client.wait(lambda: reason in log_of(tmp_path).read_text(), 10.0), name
+        assert until_said(client, ripe, unripe, reason, log_of(tmp_path)), name
         assert len(client.reports) == before, f'{name} was planned'
     inside = type(unripe)(header=unripe.header, poses=[ripe.poses[0], *unripe.poses[1:]])   # the same place
     before = len(client.reports)
-    client.send(ripe, inside)
-    assert client.wait(lambda: 'mm apart: fruits of radius up to 15.0 mm' in log_of(tmp_path).read_text(), 10.0)
+    ripe.header.stamp = inside.header.stamp = client.node.get_clock().now().to_msg()
+    assert until_said(client, ripe, inside, 'mm apart: fruits of radius up to 15.0 mm', log_of(tmp_path))
     assert len(client.reports) == before and process.poll() is None
     assert plan_for(client, ripe, unripe) is not None
 
