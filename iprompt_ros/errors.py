@@ -34,3 +34,8 @@ class NotPickableError(IPrompError):
     def __init__(self, message: str, blocked: tuple[str, ...] = (), sip: object = None) -> None:
         super().__init__(message)
         self.blocked, self.sip = blocked, sip
+
+
+class PlanError(IPrompError):
+    """A plan was not made or not accepted: beyond its budget, a numerical failure, or it misses its
+    via-points by more than the tolerance."""

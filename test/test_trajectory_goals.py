@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Duration
 from control_msgs.action import FollowJointTrajectory
 from control_msgs.msg import JointComponentTolerance, JointTolerance
 from hypothesis import given, settings
@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectoryPoint
 
 from iprompt_ros.params import PlannerParams
+from iprompt_ros.ros.conversions import duration, time_stamp
 from iprompt_ros.ros.trajectory_goals import (GOAL_TOLERANCE_VIOLATED, INVALID_GOAL, INVALID_JOINTS,
                                              OLD_HEADER_TIMESTAMP, PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError,
                                              Tolerances, check_trajectory, parse_trajectory, resolve_tolerances,
@@ -25,9 +26,6 @@ VMAX = np.asarray(ARM.velocity_max)
 MID = (LOW + HIGH) / 2
 
 
-def duration(seconds: float) -> Duration:
-    whole = math.floor(seconds)
-    return Duration(sec=int(whole), nanosec=int(round((seconds - whole) * 1e9)))
 
 
 def message(rows, times, names=None, velocities=None, stamp=None) -> JointTrajectory:
@@ -39,7 +37,7 @@ def message(rows, times, names=None, velocities=None, stamp=None) -> JointTrajec
         points.append(point)
     trajectory = JointTrajectory(joint_names=list(NAMES if names is None else names), points=points)
     if stamp is not None:
-        trajectory.header.stamp = Time(sec=int(stamp), nanosec=int(round((stamp - int(stamp)) * 1e9)))
+        trajectory.header.stamp = time_stamp(stamp)
     return trajectory
 
 
