@@ -16,6 +16,11 @@ def world():
         yield w
 
 
+#: How far (m, rad) the arm may pass a position limit: pybullet's integration, not the controller's overshoot
+#: (0.011 to 0.025 rad before the limiter braked for the limits).
+LIMIT_SLACK = 1e-4
+
+
 def run(world: World, controller: EffortController, duration: float):
     """Step controller and world for ``duration`` s; the states, stacked per field."""
     states = []
@@ -105,10 +110,9 @@ def test_reference_is_clipped_to_the_position_limits(world):
     desired = np.array([s.desired_positions for s in states])
     actual = np.array([s.actual_positions for s in states])
     assert np.all(desired <= upper + 1e-12) and np.all(desired >= lower - 1e-12)
-    # The clipped reference stops at the limit at speed v: the arm overshoots by at most v / (e omega) (the
-    # error dynamics, critically damped), short of the hard stops, then settles.
-    overshoot = world.sim.controller.tracking_overshoot(world.arm.velocity_max)
-    assert np.all(actual <= upper + overshoot)
+    # The clipped reference stops dead at the limit: the arm, tracking it, would overshoot by v / (e omega);
+    # the limiter brakes it at arm.acceleration_max before the limit instead.
+    assert np.all(actual <= upper + LIMIT_SLACK), (actual - upper).max(axis=0)
     np.testing.assert_allclose(actual[-1, [0, 2]], upper[[0, 2]], atol=1e-3)
 
 
@@ -156,3 +160,59 @@ def test_a_goal_preempting_a_fast_motion_takes_over_its_velocity(world):
     states = run(world, controller, 1.0)
     peak = np.max(np.abs([s.actual_velocities for s in states]), axis=0)
     assert np.all(peak <= vmax * (1 + 1e-6)), peak / vmax
+
+
+# -- limits, whatever the reference ----------------------------------------------------------------
+def settle_at(world: World, controller: EffortController, q: np.ndarray) -> None:
+    """Bring the arm to ``q`` slowly and let it come to rest."""
+    controller.follow(JointTrajectory([3.0], [q]))
+    run(world, controller, 3.3)
+
+
+@pytest.mark.parametrize('joint', [0, 1, 2])
+def test_a_reference_ending_on_a_limit_at_speed_does_not_carry_the_arm_past_it(world, joint):
+    # The reference ends on the upper limit at (almost) the speed limit and then holds: the arm coasted
+    # 0.011 rad (0.025 with saturated efforts) past the limit. The limiter brakes it before the limit.
+    world.reset()
+    controller = EffortController(world)
+    vmax, upper = np.asarray(world.arm.velocity_max), world.kinematics.upper
+    start, _ = world.joint_state()
+    start[joint] = upper[joint] - 0.5 * vmax[joint]
+    settle_at(world, controller, start)
+    q, _ = world.joint_state()
+    end = q.copy()
+    end[joint] = upper[joint]
+    velocities = np.zeros((2, 3))
+    velocities[:, joint] = 0.99 * vmax[joint]
+    controller.follow(JointTrajectory([0.0, 0.5], [q, end], velocities))
+    states = run(world, controller, 1.0)
+    actual = np.array([s.actual_positions for s in states])
+    assert actual[:, joint].max() <= upper[joint] + LIMIT_SLACK, actual[:, joint].max() - upper[joint]
+    assert np.abs(actual[-1, joint] - upper[joint]) < 1e-3    # and it still gets there
+
+
+# Far first points at time 0 (a start_tolerance of up to 10 is in range): with the efforts saturated and
+# clipped joint by joint, the elbow reached 2.16 to 2.53 x its speed limit (found by a random search).
+FAR_STARTS = [
+    ([0.261, 2.986, 0.453], [0.51, 0.0, 0.0], [0.422, 1.286, 1.727], 0.875),
+    ([0.06, 1.132, 0.294], [0.16, 0.0, 0.0], [0.147, 0.307, 2.328], 1.543),
+    ([0.084, 0.075, 0.206], [0.492, 2.029, 2.975], [0.178, 2.373, 0.205], 1.5),
+]
+
+
+@pytest.mark.parametrize('arm_at, first, second, duration', FAR_STARTS)
+def test_a_far_first_point_at_time_zero_never_drives_the_arm_past_its_limits(world, arm_at, first, second,
+                                                                             duration):
+    world.reset()
+    controller = EffortController(world)
+    settle_at(world, controller, np.array(arm_at))
+    controller.follow(JointTrajectory([0.0, duration], [first, second]))
+    states = run(world, controller, duration + 1.5)
+    vmax = np.asarray(world.arm.velocity_max)
+    peak = np.max(np.abs([s.actual_velocities for s in states]), axis=0)
+    assert np.all(peak <= vmax * (1 + 1e-6)), peak / vmax
+    actual = np.array([s.actual_positions for s in states])
+    assert np.all(actual <= world.kinematics.upper + LIMIT_SLACK)
+    assert np.all(actual >= world.kinematics.lower - LIMIT_SLACK)
+    efforts = np.array([s.effort for s in states])
+    assert np.all(np.abs(efforts) <= np.asarray(world.sim.controller.effort_max) + 1e-9)

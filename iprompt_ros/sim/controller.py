@@ -3,8 +3,14 @@
 Each physics step::
 
     a   = kp (q_ref - q) + kd (qd_ref - qd) + qdd_ref
-    a   = clip(a, (-v_max - qd) / dt, (v_max - qd) / dt)     (velocity limiter)
-    tau = clip(ID(q, qd, a), -effort_max, effort_max)
+    a   = clip(a, (-v_low - qd) / dt, (v_high - qd) / dt)    (velocity and position limiter)
+    tau = ID(q, qd, 0) + s (ID(q, qd, a) - ID(q, qd, 0))      (s <= 1: the largest within effort_max)
+
+with ``v_high = min(v_max, v_stop(q_max - q))`` (and ``v_low`` likewise towards ``q_min``): no faster than the
+speed limit, nor faster towards a position limit than the arm can stop from at ``arm.acceleration_max``
+before reaching it. Scaling the accelerating part of the torques as a whole keeps every joint within the
+limiter's bounds when the efforts saturate (clipped joint by joint, the coupling of shoulder and elbow
+drove the elbow to 2.5 x its speed limit).
 
 with ``ID`` pybullet's inverse dynamics of the arm (gravity, Coriolis and the mass matrix), so the error
 obeys e'' + kd e' + kp e = 0 while no effort limit is hit. Plain joint PD at 240 Hz was unstable on this arm;
@@ -16,14 +22,17 @@ Semantics, after ros2_control's joint_trajectory_controller:
   (the controller prepends it), so a goal need not begin exactly where the arm is.
 * The reference is interpolated by piecewise-cubic Hermite splines (:mod:`iprompt_ros.sim.interpolation`):
   through the points' velocities when given, else with monotone slopes, which cannot overshoot the points.
-* The reference is clipped to the joint position limits (velocity and acceleration zeroed where clipped):
-  the controller never commands the arm beyond them. Goal validation refuses trajectories that would need
-  the clip, as stopping dead at a limit makes the arm rebound. Torques are clipped to the effort limits.
+* The reference is clipped to the joint position limits (velocity and acceleration zeroed where clipped),
+  and the limiter brakes the arm before a limit whatever the reference and the arm's state (a far first
+  point, an end at speed): the controller never commands the arm beyond them. Goal validation refuses
+  trajectories that would need the clip or end moving towards a limit they cannot stop before. Torques
+  stay within the effort limits.
 * After the last point the controller holds the last position.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -205,7 +214,9 @@ class EffortController:
         self.effort_max = np.asarray(gains.effort_max)
         self._kp, self._kd, self._effort_max = list(gains.kp), list(gains.kd), list(gains.effort_max)
         self._velocity_max = list(world.arm.velocity_max)
+        self._braking = list(world.arm.acceleration_max)
         self.lower, self.upper = world.kinematics.lower, world.kinematics.upper
+        self._lower, self._upper = list(map(float, self.lower)), list(map(float, self.upper))
         self.trajectory: JointTrajectory | None = None
         self.state: ControllerState | None = None
         self._start_step = 0
@@ -274,21 +285,55 @@ class EffortController:
         qr, qdr, qddr = q_ref.tolist(), qd_ref.tolist(), qdd_ref.tolist()
         acceleration = [kp * (a - b) + kd * (va - vb) + ac for kp, kd, a, b, va, vb, ac
                         in zip(self._kp, self._kd, qr, q, qdr, qd, qddr)]
-        # Velocity limiter, as ros2_control's joint limiters saturate a command: no acceleration that would
-        # take a joint past its speed limit by the next step, whatever the reference asks (tracking a
-        # reference within the limits still overshot them after efforts saturated); a joint beyond it is
-        # braked back within a step, as far as the effort limits allow.
+        # Velocity and position limiter, as ros2_control's joint limiters saturate a command: no acceleration
+        # that would take a joint past its speed limit by the next step, nor faster towards a position
+        # limit than it can stop from at arm.acceleration_max before reaching it, whatever the reference
+        # asks (a goal ending on a limit at speed made the arm coast 0.025 rad past it); a joint beyond
+        # either is braked back, as far as the effort limits allow.
         dt = world.time_step
-        acceleration = [min(max(a, (-v_max - v) / dt), (v_max - v) / dt)
-                        for a, v, v_max in zip(acceleration, qd, self._velocity_max)]
+        acceleration = [min(max(a, (max(-v_max, -self._stop_speed(b - low, a_max)) - v) / dt),
+                            (min(v_max, self._stop_speed(high - b, a_max)) - v) / dt)
+                        for a, b, v, v_max, a_max, low, high
+                        in zip(acceleration, q, qd, self._velocity_max, self._braking, self._lower, self._upper)]
         tau = p.calculateInverseDynamics(robot, q, qd, acceleration, physicsClientId=c)
-        effort = [min(max(t, -m), m) for t, m in zip(tau, self._effort_max)]
+        effort, saturated = self._saturate(tau, q, qd)
         p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=effort, physicsClientId=c)
         self.state = ControllerState(time=world.time, desired_positions=q_ref, desired_velocities=qd_ref,
                                      desired_accelerations=qdd_ref, actual_positions=np.array(q),
                                      actual_velocities=np.array(qd), effort=np.array(effort),
-                                     saturated=np.array([e != t for e, t in zip(effort, tau)]))
+                                     saturated=np.array(saturated))
         return self.state
+
+    def _stop_speed(self, distance: float, deceleration: float) -> float:
+        """Fastest speed towards a limit ``distance`` ahead that the next step may reach, such that the arm
+        still stops before the limit braking at ``deceleration``: v dt + v^2 / (2 a) <= distance (0 at or
+        beyond the limit; stepped as pybullet integrates, velocity first)."""
+        dt = self.world.time_step
+        if distance <= 0.0:
+            return 0.0
+        return deceleration * (math.sqrt(dt * dt + 2.0 * distance / deceleration) - dt)
+
+    def _saturate(self, tau: list[float], q: list[float], qd: list[float]) -> tuple[list[float], list[bool]]:
+        """Torques ``tau`` within the effort limits, and which joints bind.
+
+        Clipping each joint on its own changed the direction of the acceleration: a shoulder held back at
+        its limit while the elbow got its full torque (computed for the shoulder's full acceleration) spun
+        the elbow to 2.5 x its speed limit. So the part of ``tau`` that accelerates, ``tau - ID(q, qd, 0)``,
+        is scaled by the largest factor that fits every joint: each joint then accelerates by the same
+        fraction of what the limiter allowed it, which keeps it within the limiter's bounds.
+        """
+        limits = self._effort_max
+        if all(-m <= t <= m for t, m in zip(tau, limits)):
+            return list(tau), [False] * len(tau)
+        hold = p.calculateInverseDynamics(self.world.robot, q, qd, [0.0] * len(q),
+                                          physicsClientId=self.world.client)
+        scale = 1.0
+        for t, h, m in zip(tau, hold, limits):
+            bound = m if t > m else -m if t < -m else None
+            if bound is not None and t != h:
+                scale = min(scale, max(0.0, (bound - h) / (t - h)))
+        effort = [min(max(h + scale * (t - h), -m), m) for t, h, m in zip(tau, hold, limits)]
+        return effort, [abs(e) >= m * (1.0 - 1e-9) for e, m in zip(effort, limits)]
 
 
 _ZERO = np.zeros(3)
