@@ -312,3 +312,54 @@ def test_accepted_trajectories_stay_within_the_limits(rows, speeds):
         reference = reference_spline(times, positions, velocities)(np.linspace(times[0], times[-1], 2001))
         assert np.all(reference >= LOW - 1e-9) and np.all(reference <= HIGH + 1e-9)
 
+
+
+# -- hostile input, round two ------------------------------------------------------------------------
+@pytest.mark.parametrize('joint', [0, 1, 2])
+def test_a_last_point_on_a_limit_while_moving_is_refused(joint):
+    # Accepted and reported SUCCESSFUL, it let the arm coast about 0.025 rad past the limit.
+    rows = np.array([MID, MID])
+    rows[1, joint] = HIGH[joint]
+    rows[0, joint] = HIGH[joint] - 0.4 * VMAX[joint]
+    ending = np.zeros((2, 3))
+    ending[:, joint] = 0.5 * VMAX[joint]
+    text = refused(INVALID_GOAL, NAMES[joint], 'upper limit', 'acceleration_max',
+                   msg=message(rows, [1.0, 1.8], velocities=ending))
+    assert 'last point' in text
+    # Towards the lower limit too, with the stopping distance v^2 / (2 a) just beyond it.
+    speed = 0.5 * VMAX[joint]
+    stop = speed ** 2 / (2 * ARM.acceleration_max[joint])
+    rows = np.array([MID, MID])
+    rows[1, joint] = LOW[joint] + 0.9 * stop
+    rows[0, joint] = rows[1, joint] + 0.8 * speed
+    refused(INVALID_GOAL, 'lower limit', msg=message(rows, [1.0, 2.0], velocities=-np.abs(ending)))
+    # Room to stop: accepted.
+    rows[1, joint] = LOW[joint] + 1.1 * stop
+    rows[0, joint] = rows[1, joint] + 0.8 * speed
+    parse_trajectory(message(rows, [1.0, 2.0], velocities=-np.abs(ending)), ARM)
+
+
+def test_durations_with_nanosec_of_a_second_or_more_are_refused():
+    msg = message([MID, MID], [1.0, 2.0])
+    msg.points[1].time_from_start = Duration(sec=1, nanosec=1_500_000_000)
+    refused(INVALID_GOAL, 'point 1', 'nanosec', msg=msg)
+    msg = message([MID], [1.0], stamp=5.0)
+    msg.header.stamp = Time(sec=5, nanosec=4_000_000_000)
+    refused(INVALID_GOAL, 'header.stamp', 'nanosec', msg=msg, now=5.0)
+    goal = FollowJointTrajectory.Goal(trajectory=message([MID], [1.0]),
+                                      goal_time_tolerance=Duration(sec=0, nanosec=1_000_000_000))
+    with pytest.raises(GoalError, match='goal_time_tolerance has nanosec'):
+        resolve_tolerances(goal, ARM, Tolerances())
+    # The largest valid one is taken as it is.
+    msg = message([MID], [1.0])
+    msg.points[0].time_from_start = Duration(sec=0, nanosec=999_999_999)
+    assert parse_trajectory(msg, ARM).times[0] == pytest.approx(0.999999999)
+
+
+def test_more_points_than_allowed_are_refused_before_they_are_read():
+    rows = np.repeat(MID[None], 50, axis=0)
+    msg = message(rows, 0.1 * (1 + np.arange(50)))
+    msg.points[10].positions = [math.nan] * 3         # never looked at: the count comes first
+    refused(INVALID_GOAL, '50 points', 'max_trajectory_points', msg=msg, max_points=49)
+    msg.points[10].positions = [float(v) for v in MID]
+    assert len(parse_trajectory(msg, ARM, max_points=50).times) == 50

@@ -11,10 +11,12 @@ tests share one set of rules. What is refused, and why (docs/controller.md has t
 ``INVALID_GOAL``
     No points; a point without positions, or with positions / velocities / accelerations of the wrong
     length; velocities given for some points but not others; a NaN or infinite value; time_from_start
-    negative or not strictly increasing; a position outside the joint limits; a velocity above
+    negative or not strictly increasing; more points than allowed; a Duration or Time whose nanosec is
+    1e9 or more; a position outside the joint limits; a velocity above
     ``arm.velocity_max``, an average speed between consecutive points above it, or the controller's
     interpolation exceeding it; the interpolation leaving the joint limits between points (given velocities
-    can carry it past them); a first point at time 0 away from where the arm is (a jump); a trajectory
+    can carry it past them); a last point whose velocity would carry the arm past a limit before it can
+    stop at ``arm.acceleration_max``; a first point at time 0 away from where the arm is (a jump); a trajectory
     longer than the allowed duration; a header stamp implausibly far in the future; NaN or malformed
     tolerances; multi-DOF trajectories or component tolerances (the arm has no multi-DOF joints).
 ``OLD_HEADER_TIMESTAMP``
@@ -59,6 +61,8 @@ SPEED_SLACK = 1e-6
 #: A header stamp further than this ahead of the controller's clock is refused (s): it is almost certainly
 #: on another clock (wall time instead of the simulation's /clock).
 MAX_START_DELAY = 60.0
+#: nanosec of a builtin_interfaces Duration or Time must stay below this.
+NANOSEC_PER_SEC = 1_000_000_000
 
 
 class GoalError(IPrompError):
@@ -124,8 +128,13 @@ class Tolerances:
 
 
 # -- helpers -----------------------------------------------------------------------------------------
-def seconds(value) -> float:
-    """A builtin_interfaces Duration or Time as float seconds."""
+def seconds(value, label: str = 'a time') -> float:
+    """A builtin_interfaces Duration or Time as float seconds; GoalError(INVALID_GOAL) for a nanosec field
+    of a second or more (not normalised: the sender's arithmetic went wrong, and taken at face value
+    4.29e9 ns would add 4 s unseen)."""
+    if value.nanosec >= NANOSEC_PER_SEC:
+        raise GoalError(INVALID_GOAL, f'{label} has nanosec = {value.nanosec}, not below 1e9: carry whole '
+                                      f'seconds into sec')
     return value.sec + value.nanosec * 1e-9
 
 
@@ -191,7 +200,8 @@ def _field(points, attribute: str, names: Sequence[str], required: bool,
 # -- trajectories ------------------------------------------------------------------------------------
 def parse_trajectory(message, arm: ArmParams, now: float | None = None, current: np.ndarray | None = None,
                      start_tolerance: float = math.inf, max_duration: float = math.inf,
-                     current_velocity: np.ndarray | None = None) -> ParsedTrajectory:
+                     current_velocity: np.ndarray | None = None,
+                     max_points: int | None = None) -> ParsedTrajectory:
     """Validate a trajectory_msgs/JointTrajectory for the arm and return it in the arm's joint order.
 
     Parameters
@@ -213,6 +223,9 @@ def parse_trajectory(message, arm: ArmParams, now: float | None = None, current:
         Longest trajectory accepted (s).
     current_velocity : array, shape (3,), optional
         The arm's joint velocities (default at rest), where the controller's interpolation starts from.
+    max_points : int, optional
+        Most points accepted (checked before any point is read: 300,000 points held the simulation for
+        seconds); None: no bound.
 
     Raises
     ------
@@ -221,6 +234,9 @@ def parse_trajectory(message, arm: ArmParams, now: float | None = None, current:
     """
     if getattr(message, 'points', None) is None or len(message.points) == 0:
         raise GoalError(INVALID_GOAL, 'the trajectory has no points')
+    if max_points is not None and len(message.points) > max_points:
+        raise GoalError(INVALID_GOAL, f'the trajectory has {len(message.points)} points, more than the '
+                                      f'{max_points} allowed (max_trajectory_points): send it in parts')
     names = list(message.joint_names)
     order = joint_order(names, arm)
     points = message.points
@@ -228,7 +244,8 @@ def parse_trajectory(message, arm: ArmParams, now: float | None = None, current:
     velocities = _field(points, 'velocities', names, False)
     _field(points, 'accelerations', names, False, all_or_none=False)   # checked, not used (docs/controller.md)
     _field(points, 'effort', names, False, all_or_none=False)
-    times = np.array([seconds(p.time_from_start) for p in points], dtype=float)
+    times = np.array([seconds(p.time_from_start, f'point {i}: time_from_start')
+                      for i, p in enumerate(points)], dtype=float)
     for i, t in enumerate(times):
         if t < 0:
             raise GoalError(INVALID_GOAL, f'point {i} has a negative time_from_start ({_fmt(t)} s)')
@@ -244,7 +261,8 @@ def parse_trajectory(message, arm: ArmParams, now: float | None = None, current:
     check_limits(positions, velocity_array, arm)
 
     start_delay, skipped = 0.0, 0
-    stamp = seconds(message.header.stamp) if getattr(message, 'header', None) is not None else 0.0
+    stamp = (seconds(message.header.stamp, 'header.stamp') if getattr(message, 'header', None) is not None
+             else 0.0)
     if now is not None and stamp != 0.0:
         if stamp > now:
             start_delay = stamp - now
@@ -352,6 +370,30 @@ def check_speeds(times: np.ndarray, positions: np.ndarray, velocities: np.ndarra
                                           f'limit {_fmt(limits[j])} {UNITS[j]}: carried past it by the '
                                           f'velocities at the points, or by the arm\'s own ({_fmt(moving[j])} '
                                           f'{UNITS[j]}/s)')
+    if v is not None:
+        check_final_velocity(q[-1], v[-1], arm)
+
+
+def check_final_velocity(position: np.ndarray, velocity: np.ndarray, arm: ArmParams) -> None:
+    """A last point ``position (3,)`` reached at ``velocity (3,)`` that leaves the arm room to stop within
+    the joint limits at ``arm.acceleration_max`` (stopping distance v^2 / (2 a)).
+
+    After its last point the controller holds it: a joint still moving coasts on, and one on a limit at
+    speed went 0.025 rad past it (reported SUCCESSFUL).
+    """
+    stopping = np.asarray(velocity, dtype=float) ** 2 / (2.0 * np.asarray(arm.acceleration_max))
+    low, high = np.asarray(arm.position_min), np.asarray(arm.position_max)
+    reach = np.where(velocity > 0, position + stopping, position - stopping)
+    for j in range(3):
+        if velocity[j] == 0.0 or low[j] - LIMIT_EPSILON <= reach[j] <= high[j] + LIMIT_EPSILON:
+            continue
+        side, limit = ('upper', high[j]) if velocity[j] > 0 else ('lower', low[j])
+        raise GoalError(INVALID_GOAL, f'the last point leaves joint {arm.joint_names[j]!r} moving at '
+                                      f'{_fmt(velocity[j])} {UNITS[j]}/s at {_fmt(position[j])} {UNITS[j]}: '
+                                      f'stopping at arm.acceleration_max {_fmt(arm.acceleration_max[j])} '
+                                      f'{UNITS[j]}/s^2 takes it to {_fmt(reach[j])} {UNITS[j]}, past its '
+                                      f'{side} limit {_fmt(limit)} {UNITS[j]}: end at rest, or further from '
+                                      f'the limit')
 
 
 def check_trajectory(message, arm: ArmParams, **kwargs) -> tuple[int, str]:
@@ -411,7 +453,7 @@ def resolve_tolerances(goal, arm: ArmParams, defaults: Tolerances) -> Tolerances
     goal_p, goal_v = list(defaults.goal_position), list(defaults.goal_velocity)
     _resolve_list(goal.path_tolerance, arm, 'path_tolerance', path_p, path_v)
     _resolve_list(goal.goal_tolerance, arm, 'goal_tolerance', goal_p, goal_v)
-    goal_time = seconds(goal.goal_time_tolerance)
+    goal_time = seconds(goal.goal_time_tolerance, 'goal_time_tolerance')
     if goal_time < 0:
         raise GoalError(INVALID_GOAL, f'goal_time_tolerance is negative ({_fmt(goal_time)} s)')
     return Tolerances(path_position=tuple(path_p), path_velocity=tuple(path_v), goal_position=tuple(goal_p),
