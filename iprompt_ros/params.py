@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
+from iprompt_ros.bounded_yaml import YamlLimitError, load_yaml_file
 from iprompt_ros.errors import ParameterError
 from iprompt_ros.resources import config_path
 
@@ -280,9 +280,9 @@ def load_parameter_file(path: str | Path, node_name: str = 'planner_node') -> di
     """
     path = Path(path)
     try:
-        tree = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f'cannot read parameter file {path}: {exc}') from exc
+        tree = load_yaml_file(path)     # a regular file, bounded in size, depth and aliases
+    except YamlLimitError as exc:
+        raise ParameterError(f'cannot read parameter file {exc}') from None
     if not isinstance(tree, Mapping):
         raise ParameterError(f'parameter file {path} does not hold a mapping of node names')
     flat: dict[str, Any] = {}

@@ -18,15 +18,20 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
-import yaml
 from scipy.spatial import cKDTree
 
+from iprompt_ros.bounded_yaml import YamlLimitError, YamlLimits, load_yaml_file
 from iprompt_ros.errors import SceneError, ShapeError
 
 #: How far (m) a stem root may sit from the table-top plane and still be "on" it.
 ROOT_PLANE_TOLERANCE = 1e-6
 #: Coordinates beyond this (m) are refused: no fruit is that far, and squared distances would overflow.
 MAX_COORDINATE = 1e4
+#: Most fruits a scene file may hold by default (as many as planner_node takes from its detections).
+MAX_FRUITS = 5000
+#: Bounds on a scene file: a 1 MiB file holds about 10,000 fruits; a scene needs no deep nesting and few
+#: aliases (a YAML alias bomb froze the simulation for minutes).
+SCENE_FILE_LIMITS = YamlLimits(max_bytes=1 << 20, max_depth=16, max_aliases=1000, max_nodes=200_000)
 
 
 @dataclass(frozen=True)
@@ -190,8 +195,8 @@ class Scene:
                    table_top_z=float(table_top_z), frame_id=frame_id, name=name)
 
     @classmethod
-    def from_dict(cls, data: Any, name: str = '') -> 'Scene':
-        """Build from the mapping a scene file holds."""
+    def from_dict(cls, data: Any, name: str = '', max_fruits: int = MAX_FRUITS) -> 'Scene':
+        """Build from the mapping a scene file holds, of at most ``max_fruits`` fruits."""
         if not isinstance(data, dict):
             raise SceneError(f'scene {name}: expected a mapping with frame_id, table_top_z and fruits')
         for key in ('table_top_z', 'fruits'):
@@ -204,6 +209,8 @@ class Scene:
         entries = data['fruits']
         if not isinstance(entries, list):
             raise SceneError(f'scene {name}: fruits must be a list')
+        if len(entries) > max_fruits:
+            raise SceneError(f'scene {name}: {len(entries)} fruits, more than the {max_fruits} allowed')
         fruits = []
         for index, entry in enumerate(entries):
             if not isinstance(entry, dict):
@@ -224,21 +231,28 @@ class Scene:
                     raise SceneError(f'scene {name}: fruit {fruit_id}: {key} must be 3 numbers, got '
                                      f'{entry[key]!r}')
             stiffness = entry.get('stiffness')
-            fruits.append(Fruit(fruit_id, entry['ripe'], points['position'], points['stem_root'],
-                                None if stiffness is None else float(stiffness)))
+            if stiffness is not None:
+                try:
+                    stiffness = float(stiffness)
+                except (TypeError, ValueError):
+                    raise SceneError(f'scene {name}: fruit {fruit_id}: stiffness must be a number, got '
+                                     f'{stiffness!r}') from None
+            fruits.append(Fruit(fruit_id, entry['ripe'], points['position'], points['stem_root'], stiffness))
         scene = cls.from_fruits(fruits, table_top_z, str(data.get('frame_id', 'arm_base')), name)
         object.__setattr__(scene, 'description', str(data.get('description', '')))
         return scene
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> 'Scene':
-        """Read a scene file; every problem is a SceneError naming the file and the fruit."""
+    def from_yaml(cls, path: str | Path, max_fruits: int = MAX_FRUITS,
+                  limits: YamlLimits = SCENE_FILE_LIMITS) -> 'Scene':
+        """Read a scene file of at most ``max_fruits`` fruits, within ``limits`` (a regular file, its size,
+        nesting and aliases); every problem is a SceneError naming the file and the fruit."""
         path = Path(path)
         try:
-            data = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise SceneError(f'cannot read scene {path}: {exc}') from exc
-        return cls.from_dict(data, name=path.stem)
+            data = load_yaml_file(path, limits)
+        except YamlLimitError as exc:
+            raise SceneError(f'cannot read scene {exc}') from None
+        return cls.from_dict(data, name=path.stem, max_fruits=max_fruits)
 
     @classmethod
     def from_detections(cls, positions: np.ndarray, stem_directions: np.ndarray, ripe: np.ndarray,

@@ -170,3 +170,60 @@ def test_neighbours_direct_and_through_the_tree_agree(seed, n, radius):
     point = positions[0]
     expected = sorted(scene.kdtree.query_ball_point(point, radius))
     assert sorted(scene.neighbours(point, radius)) == expected
+
+
+# -- hostile scene files ---------------------------------------------------------------------------
+def alias_bomb(levels: int = 9, width: int = 9) -> str:
+    """A few hundred bytes of nested aliases that describe width ** levels nodes (a "billion laughs")."""
+    lines = ['a0: &a0 ["x", "x", "x", "x", "x", "x", "x", "x", "x"]']
+    for level in range(1, levels):
+        lines.append(f'a{level}: &a{level} [' + ', '.join([f'*a{level - 1}'] * width) + ']')
+    return '\n'.join(lines) + f'\ntable_top_z: 0.4\nfruits: *a{levels - 1}\n'
+
+
+@pytest.mark.parametrize('text, words', [
+    (alias_bomb(), 'nodes once its aliases are expanded'),
+    ('table_top_z: 0.4\nfruits: ' + '[' * 200 + ']' * 200 + '\n', 'nested more than'),
+    ('table_top_z: 0.4\nfruits: &f [*f]\n', 'recursive'),
+    ('table_top_z: 0.4\nfruits: [\n', 'not YAML'),
+    ('table_top_z: 0.4\nfruits:\n  - ' + '\n  - '.join(
+        '{id: f%d, ripe: true, position: [0, 0.25, 0.3], stem_root: [0, 0.25, 0.4]}' % i for i in range(60))
+     + '\n', '60 fruits, more than the 50 allowed'),
+    ('table_top_z: 0.4\nfruits:\n  - {id: a, ripe: true, position: [0, 0.25, 0.3], stem_root: [0, 0.25, '
+     '0.4], stiffness: stiff}\n', 'stiffness must be a number'),
+])
+def test_hostile_scene_files_are_refused_quickly_in_one_line(tmp_path, text, words):
+    import time
+    path = tmp_path / 'hostile.yaml'
+    path.write_text(text)
+    began = time.monotonic()
+    with pytest.raises(SceneError) as info:
+        Scene.from_yaml(path, max_fruits=50)
+    assert time.monotonic() - began < 1.0
+    assert words in str(info.value) and '\n' not in str(info.value), str(info.value)
+
+
+def test_scene_files_that_are_not_small_regular_utf8_files_are_refused(tmp_path):
+    import os
+    fifo = tmp_path / 'fifo.yaml'
+    os.mkfifo(fifo)                         # opening it would wait for a writer forever
+    with pytest.raises(SceneError, match='not a regular file'):
+        Scene.from_yaml(fifo)
+    with pytest.raises(SceneError, match='a directory'):
+        Scene.from_yaml(tmp_path)
+    big = tmp_path / 'big.yaml'
+    big.write_text('# ' + 'x' * (1 << 20) + '\n')
+    with pytest.raises(SceneError, match='larger than'):
+        Scene.from_yaml(big)
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'\xff\xfe\x00table_top_z')
+    with pytest.raises(SceneError, match='not UTF-8'):
+        Scene.from_yaml(binary)
+
+
+def test_aliases_within_the_bounds_still_work(tmp_path):
+    path = tmp_path / 'aliases.yaml'
+    path.write_text('table_top_z: 0.4\nroot: &root [0.0, 0.25, 0.4]\nfruits:\n'
+                    '  - {id: a, ripe: true, position: [0.0, 0.25, 0.3], stem_root: *root}\n'
+                    '  - {id: b, ripe: false, position: [0.0, 0.25, 0.28], stem_root: *root}\n')
+    assert Scene.from_yaml(path).ids == ('a', 'b')

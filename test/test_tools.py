@@ -56,3 +56,21 @@ def test_bad_scene_file_from_a_subprocess(tmp_path):
                          text=True, timeout=60)
     assert run.returncode == 2
     assert 'fruit a: position' in run.stderr and 'not finite' in run.stderr and 'Traceback' not in run.stderr
+
+
+def test_hostile_files_are_one_line_and_exit_2(tmp_path, capsys):
+    import os
+    fifo = tmp_path / 'fifo.yaml'
+    os.mkfifo(fifo)
+    deep = tmp_path / 'deep.yaml'
+    deep.write_text('x: ' + '[' * 5000 + ']' * 5000 + '\n')      # a RecursionError inside PyYAML
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'\xff\xfe\x00 not text')
+    scene = str(config_path('scenes', 'c_iv.yaml'))
+    for argv, words in (([str(fifo)], 'not a regular file'), ([str(deep)], 'nested more than'),
+                        ([str(binary)], 'not UTF-8'), ([scene, '--params', str(fifo)], 'not a regular file'),
+                        ([scene, '--params', str(deep)], 'nested more than'),
+                        ([scene, '--params', str(binary)], 'not UTF-8')):
+        assert plan.main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert words in err and err.count('\n') == 1 and 'Traceback' not in err, (argv, err)

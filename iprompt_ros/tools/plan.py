@@ -1,7 +1,8 @@
 """``iprompt-plan SCENE.yaml [--target ID] [--json]``: plan picks of a scene file from the command line.
 
 Without ``--target`` every ripe fruit is planned in turn (cyclic picking from the arm's home position).
-Errors in the scene or the plan are printed as one line and give exit status 2.
+Errors in the scene, the parameter file or the plan are printed as one line and give exit status 2
+(a FIFO, device or directory given as a file is refused, not read).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from iprompt_ros.errors import IPrompError
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.planner import IProMPPlanner, Plan
 from iprompt_ros.scene import Scene
+from iprompt_ros.tools import run_command
 
 
 def describe(plan: Plan) -> str:
@@ -40,7 +42,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--params', help='ROS parameter file (default: the bundled config/planner.yaml)')
     parser.add_argument('--json', action='store_true', help='print one JSON object (a list without --target)')
     args = parser.parse_args(argv)
-    try:
+
+    def work() -> None:
         params = PlannerParams.from_yaml(args.params) if args.params else PlannerParams.default()
         scene = Scene.from_yaml(args.scene)
         planner = IProMPPlanner(params)
@@ -48,18 +51,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             plans = [planner.plan(params.arm.home_position, args.target, scene)]
         else:
             plans = planner.plan_all(scene)
-    except IPrompError as exc:
-        print(f'iprompt-plan: {exc}', file=sys.stderr)
-        return 2
-    if args.json:
-        data = [plan.to_dict() for plan in plans]
-        json.dump(data[0] if args.target is not None else data, sys.stdout)
-        sys.stdout.write('\n')
-    else:
-        for plan in plans:
-            print(describe(plan))
-    return 0
-
+        if args.json:
+            data = [plan.to_dict() for plan in plans]
+            json.dump(data[0] if args.target is not None else data, sys.stdout)
+            sys.stdout.write('\n')
+        else:
+            for plan in plans:
+                print(describe(plan))
+    # Bad files and plans exit 2 in one line; anything unexpected exits 1, also in one line.
+    return run_command('iprompt-plan', args.scene, work, (IPrompError,))
 
 if __name__ == '__main__':
     sys.exit(main())
