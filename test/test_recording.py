@@ -406,9 +406,10 @@ def test_info_prints_topics_types_counts_and_duration(tmp_path, capsys):
 def test_info_flags_a_truncated_file(tmp_path, capsys):
     bag = tmp_path / 'bag'
     writer, _, sizes = write_with_known_chunks(bag)
-    assert bag_tool.main(['info', str(bag)]) == 0
+    assert bag_tool.main(['info', str(bag)]) == 1             # not whole: a script can tell
     out = capsys.readouterr().out
     assert 'TRUNCATED' in out and 'Messages:     30' in out
+    assert bag_tool.main(['info', '--allow-damaged', str(bag)]) == 0
     writer.close()
 
 
@@ -480,3 +481,136 @@ def test_bag_module_and_command_import_no_ros():
     out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, check=True,
                          timeout=60).stdout.strip()
     assert out == '[]'
+
+
+# ------------------------------------------------------------------------------------------- damage
+
+def chunk_indexes(file: Path):
+    """The chunk indexes of a complete file's summary, in file order."""
+    with open(file, 'rb') as stream:
+        return sorted(make_reader(stream).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+
+
+def flip_bit(file: Path, offset: int, bit: int = 3) -> None:
+    data = bytearray(file.read_bytes())
+    data[offset] ^= 1 << bit
+    file.write_bytes(bytes(data))
+
+
+def damaged_bag(tmp_path: Path, chunk: int = 1, count: int = 40):
+    """A sample bag of small chunks with one bit flipped in the records of chunk ``chunk``; returns the
+    bag, the messages written and those of the damaged chunk (topic, log time, data)."""
+    bag = tmp_path / 'bag'
+    written = write_sample_bag(bag, count=count, chunk_size=600)
+    file = bag / 'bag_0.mcap'
+    index = chunk_indexes(file)[chunk]
+    times = (index.message_start_time, index.message_end_time)
+    inside = [(t, lt, d) for t, lt, d, _ in written if times[0] <= lt <= times[1]]
+    flip_bit(file, index.chunk_start_offset + index.chunk_length - 10)     # in the chunk's records
+    return bag, [(t, lt, d) for t, lt, d, _ in written], inside
+
+
+def test_a_flipped_bit_is_reported_with_what_was_lost(tmp_path, capsys):
+    # Skipped silently, the chunk's messages were missing while info said "complete".
+    bag, written, lost = damaged_bag(tmp_path)
+    info = bag_info(bag)
+    assert info.complete and info.damaged and info.bad_chunks == 1
+    expected = {}
+    for topic, _, _ in lost:
+        expected[topic] = expected.get(topic, 0) + 1
+    assert info.lost == expected and info.message_count == len(written) - len(lost)
+    assert info.damage[0].messages == len(lost) and info.damage[0].topics == expected
+    assert [(m.topic, m.log_time_ns, m.data) for m in iter_raw_messages(bag)] == [w for w in written if w not in lost]
+    assert bag_tool.main(['info', str(bag)]) == 1
+    out = capsys.readouterr().out
+    assert 'DAMAGED' in out and f'{len(lost)} message(s) lost' in out and 'fails its CRC' in out
+    assert bag_tool.main(['info', '--allow-damaged', str(bag)]) == 0
+
+
+@pytest.mark.parametrize('where', ['chunk header', 'record length', 'message index', 'summary', 'metadata record'])
+def test_damage_anywhere_is_found(tmp_path, where):
+    bag = tmp_path / 'bag'
+    write_sample_bag(bag, count=40, chunk_size=600)
+    file = bag / 'bag_0.mcap'
+    indexes = chunk_indexes(file)
+    with open(file, 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    offset = {'chunk header': indexes[2].chunk_start_offset + 9 + 3,          # message_start_time
+              'record length': indexes[2].chunk_start_offset + 5,             # the chunk's length field
+              'message index': next(iter(indexes[2].message_index_offsets.values())) + 12,
+              'summary': summary.statistics and file.stat().st_size - 200,
+              'metadata record': summary.metadata_indexes[0].offset + 20}[where]
+    flip_bit(file, offset, 6)
+    info = bag_info(file)
+    assert info.damaged, where
+    assert bag_tool.main(['info', str(bag)]) == 1
+
+
+def test_recover_rewrites_a_damaged_file_and_keeps_what_it_replaces(tmp_path):
+    bag, written, lost = damaged_bag(tmp_path)
+    original = (bag / 'bag_0.mcap').read_bytes()
+    stated = (bag / 'metadata.yaml').read_text()
+    report = recover(bag)
+    assert report.backup == bag / 'bag_0.mcap.damaged' and report.backup.read_bytes() == original
+    assert report.metadata_backup == bag / 'metadata.yaml.bak' and report.metadata_backup.read_text() == stated
+    assert report.damage and 'damaged part(s) skipped' in report.summary()
+    kept = [w for w in written if w not in lost]
+    assert [(m.topic, m.log_time_ns, m.data) for m in iter_raw_messages(bag)] == kept
+    info = bag_info(bag)
+    assert info.complete and not info.damaged and read_metadata(bag)['message_count'] == len(kept)
+
+
+def test_recover_never_zeroes_a_metadata_yaml(tmp_path):
+    # Damage that leaves no message readable made recover write a metadata.yaml of 0 messages over the
+    # correct one, without a copy.
+    bag = tmp_path / 'bag'
+    write_sample_bag(bag, count=8)                       # one chunk
+    file = bag / 'bag_0.mcap'
+    flip_bit(file, chunk_indexes(file)[0].chunk_start_offset + 200)
+    stated, before = (bag / 'metadata.yaml').read_text(), file.read_bytes()
+    assert bag_info(bag).message_count == 0
+    with pytest.raises(BagError, match='no message can be read.*states 8: nothing was changed'):
+        recover(bag)
+    assert (bag / 'metadata.yaml').read_text() == stated and file.read_bytes() == before
+    assert sorted(p.name for p in bag.iterdir()) == ['bag_0.mcap', 'metadata.yaml']
+
+
+HOSTILE_METADATA = {
+    'garbage': 'rosbag2_bagfile_information: [unclosed\n',
+    'not a mapping': '- 1\n- 2\n',
+    'binary': b'\xff\xfe\x00\x01',
+    'alias bomb': 'a: &a [x, x, x, x, x, x, x, x, x, x]\n' + ''.join(
+        f'{c}: &{c} [' + ', '.join([f'*{p}'] * 10) + ']\n' for p, c in zip('abcdefgh', 'bcdefghi'))
+        + 'rosbag2_bagfile_information: *i\n',
+    'deep': 'rosbag2_bagfile_information: ' + '[' * 3000 + ']' * 3000 + '\n',
+    'wrong types': 'rosbag2_bagfile_information:\n  message_count: -3\n  relative_file_paths: 5\n'
+                   '  topics_with_message_count:\n    - topic_metadata: {name: /clock, offered_qos_profiles: 7,'
+                   ' type_description_hash: [1]}\n  custom_data: {a: [1]}\n',
+    'other file': 'rosbag2_bagfile_information:\n  message_count: 3\n  relative_file_paths: [elsewhere.mcap]\n',
+    'empty': '',
+}
+
+
+@pytest.mark.parametrize('case', [*HOSTILE_METADATA, 'directory', 'fifo'])
+def test_a_damaged_metadata_yaml_beside_an_intact_mcap_does_not_stop_the_tools(tmp_path, capsys, case):
+    import os
+    bag = tmp_path / 'bag'
+    written = write_sample_bag(bag, count=12)
+    metadata = bag / 'metadata.yaml'
+    metadata.unlink()
+    if case == 'directory':
+        metadata.mkdir()
+    elif case == 'fifo':
+        os.mkfifo(metadata)                 # reading it would wait for a writer forever
+    else:
+        text = HOSTILE_METADATA[case]
+        metadata.write_bytes(text if isinstance(text, bytes) else text.encode())
+    assert bag_tool.main(['info', str(bag)]) == 0
+    captured = capsys.readouterr()
+    assert 'Messages:     12' in captured.out and 'Traceback' not in captured.err
+    assert 'warning' in captured.err and 'the .mcap is read alone' in captured.err, captured.err
+    assert len(list(iter_raw_messages(bag))) == len(written)
+    if case in ('directory', 'other file'):
+        return                              # recover refuses to replace a directory / another bag's file
+    report = recover(bag)
+    assert report.metadata_backup is not None and read_metadata(bag)['message_count'] == 12

@@ -31,24 +31,29 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import io
 import os
 import re
 import shutil
+import stat
 import struct
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, Iterator, Mapping, Sequence
 
 import yaml
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message, MessageIndex, Metadata,
+                          MetadataIndex, Schema, Statistics)
+from mcap.stream_reader import CRCValidationError, breakup_chunk
 from mcap.writer import CompressionType, IndexType, Writer
 
 from iprompt_ros import __version__ as _package_version
+from iprompt_ros.bounded_yaml import YamlLimitError, YamlLimits, load_yaml, load_yaml_file
 from iprompt_ros.recording import definitions
 
 try:
@@ -69,6 +74,9 @@ INFINITE_NS = 2**63 - 1                  # RMW_DURATION_INFINITE
 EMPTY_START_NS = 2**63 - 1               # rosbag2's starting_time of a bag without messages
 MAGIC = b'\x89MCAP0\r\n'
 SCHEMA_ENCODINGS = ('ros2msg', 'ros2idl')
+#: Bounds on a metadata.yaml (rosbag2's of a thousand topics is about 1 MiB).
+METADATA_LIMITS = YamlLimits(max_bytes=16 << 20, max_depth=32, max_aliases=1000, max_nodes=2_000_000)
+QOS_LIMITS = YamlLimits(max_bytes=1 << 20, max_depth=16, max_aliases=100, max_nodes=100_000)
 _TYPE_HASH = re.compile(r'^(RIHS01_[0-9a-f]{64})?$')
 _COMPRESSION = {None: CompressionType.NONE, '': CompressionType.NONE, 'none': CompressionType.NONE,
                 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
@@ -120,10 +128,11 @@ def normalize_qos_profiles(profiles: str | Sequence[Mapping[str, Any]] | None) -
     if profiles is None or (isinstance(profiles, str) and not profiles.strip()):
         return []
     if isinstance(profiles, (str, bytes)):
-        try:
-            profiles = yaml.safe_load(profiles)
-        except yaml.YAMLError as exc:
-            raise BagError(f'offered_qos_profiles is not YAML: {str(exc).splitlines()[0]}') from None
+        try:     # from the bag's own channels: within bounds like any file's YAML
+            text = profiles.decode('utf-8') if isinstance(profiles, bytes) else profiles
+            profiles = load_yaml(text, QOS_LIMITS)
+        except (YamlLimitError, UnicodeDecodeError) as exc:
+            raise BagError(f'offered_qos_profiles is not YAML within bounds: {exc}') from None
         if profiles is None:
             return []
     if not isinstance(profiles, Sequence) or isinstance(profiles, (str, bytes)):
@@ -248,16 +257,18 @@ def write_metadata(directory: str | os.PathLike, information: Mapping[str, Any])
 
 
 def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
-    """The ``rosbag2_bagfile_information`` mapping of a bag directory (or of a metadata.yaml path)."""
+    """The ``rosbag2_bagfile_information`` mapping of a bag directory (or of a metadata.yaml path).
+
+    The file is read within bounds (a regular file of at most 16 MiB, nesting, aliases): a damaged or
+    hostile metadata.yaml is a BagError in one line, never a hang or a crash.
+    """
     path = Path(path)
     if path.is_dir():
         path = path / METADATA_FILE
     try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except OSError as exc:
-        raise BagError(f'{path}: cannot read: {exc.strerror or exc}') from None
-    except yaml.YAMLError as exc:
-        raise BagError(f'{path}: not YAML: {str(exc).splitlines()[0]}') from None
+        data = load_yaml_file(path, METADATA_LIMITS)
+    except YamlLimitError as exc:
+        raise BagError(str(exc)) from None
     if not isinstance(data, dict) or not isinstance(data.get('rosbag2_bagfile_information'), dict):
         raise BagError(f'{path}: no rosbag2_bagfile_information mapping')
     return data['rosbag2_bagfile_information']
@@ -324,11 +335,12 @@ class BagWriter:
             raise BagError(f'{self.path}: cannot create: {exc.strerror or exc}') from None
         try:
             # chunk_size is ours to enforce: the mcap Writer must never finish a chunk on its own, or it
-            # would sit in a buffer we do not know about.
+            # would sit in a buffer we do not know about. The data section's CRC covers what the chunks'
+            # CRCs do not (message indexes, metadata, chunk headers): a flipped bit there is found too.
             self._writer = Writer(self._file, chunk_size=2**62, compression=_COMPRESSION[key],
                                   index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
                                   use_chunking=True, use_statistics=True, use_summary_offsets=True,
-                                  enable_crcs=True)
+                                  enable_crcs=True, enable_data_crcs=True)
         except McapError as exc:
             self._file.close()
             self.path.unlink(missing_ok=True)
@@ -540,16 +552,34 @@ class BagWriter:
 
 # ---------------------------------------------------------------------------------------- reading
 
+#: Largest record read into memory (bytes): a damaged length beyond it breaks the framing instead of being
+#: allocated. A chunk holds chunk_size bytes plus one message (camera images are a few MB).
+MAX_RECORD_BYTES = 1 << 30
+_FOOTER_RECORD = 1 + 8 + 20          # opcode, length, summary_start, summary_offset_start, summary_crc
+
+
+def _listed_files(information: Mapping[str, Any]) -> list[str] | None:
+    """metadata.yaml's relative_file_paths as names, None when it is not a list of strings."""
+    listed = information.get('relative_file_paths')
+    if not isinstance(listed, list) or not all(isinstance(p, str) and p for p in listed):
+        return None
+    return [Path(p).name for p in listed]
+
+
 def resolve_bag(path: str | os.PathLike) -> tuple[Path, Path]:
-    """(bag directory, MCAP file) of a bag directory or of an MCAP file; BagError if there is neither."""
+    """(bag directory, MCAP file) of a bag directory or of an MCAP file; BagError if there is neither.
+
+    A directory's file is the one its metadata.yaml lists; when metadata.yaml is unreadable or lists no
+    file that is there, the directory's only ``.mcap`` (its damage is reported by :func:`bag_info`).
+    """
     path = Path(path)
     if not path.exists():
         raise BagError(f'{path}: no such file or directory')
     if path.is_dir():
         files: list[Path] = []
-        if (path / METADATA_FILE).is_file():
+        if (path / METADATA_FILE).exists():
             try:
-                files = [path / Path(p).name for p in read_metadata(path).get('relative_file_paths') or []]
+                files = [path / name for name in _listed_files(read_metadata(path)) or []]
             except BagError:
                 files = []
             files = [f for f in files if f.is_file()]
@@ -563,19 +593,51 @@ def resolve_bag(path: str | os.PathLike) -> tuple[Path, Path]:
     return path.parent, path
 
 
-class _Bounded:
-    """A read-only view of the first ``limit`` bytes of a file."""
+@dataclass
+class Damage:
+    """A part of an MCAP file that cannot be read, and what it held as far as the file tells.
 
-    def __init__(self, file: BinaryIO, limit: int) -> None:
-        self._file = file
-        self._left = limit - file.tell()
+    Attributes
+    ----------
+    offset, length : int
+        Where it lies (bytes from the file's start) and how long it is.
+    what : str
+        What is wrong with it.
+    messages : int or None
+        Messages it held (a chunk's message indexes, or the chunk indexes of the summary), None: unknown.
+    topics : dict
+        Of those, per topic (``#<channel id>`` for a channel the file no longer names).
+    start_ns, end_ns : int or None
+        Log-time range of its messages (a chunk's header), None: unknown.
+    lost : bool
+        Whether messages are lost with it (False: damage to indexes, which the messages do not need).
+    """
 
-    def read(self, size: int = -1) -> bytes:
-        if size < 0 or size > self._left:
-            size = self._left
-        data = self._file.read(size) if size > 0 else b''
-        self._left -= len(data)
-        return data
+    offset: int
+    length: int
+    what: str
+    messages: int | None = None
+    topics: dict[str, int] = field(default_factory=dict)
+    start_ns: int | None = None
+    end_ns: int | None = None
+    lost: bool = True
+
+    def count(self, topic: str, messages: int) -> None:
+        self.messages = (self.messages or 0) + messages
+        self.topics[topic] = self.topics.get(topic, 0) + messages
+
+    def describe(self) -> str:
+        held = ''
+        if self.messages is not None:
+            held = f'; held {self.messages} message(s)'
+            if self.topics:
+                held += ' (' + ', '.join(f'{topic} {n}' for topic, n in self.topics.items()) + ')'
+        elif self.lost:
+            held = '; what it held is unknown'
+        when = ''
+        if self.start_ns is not None and self.end_ns is not None and self.messages != 0:
+            when = f', log times {self.start_ns} to {self.end_ns} ns'
+        return f'{self.what} at byte {self.offset} ({self.length} bytes{held}{when})'
 
 
 @dataclass
@@ -585,34 +647,38 @@ class _Scan:
     path: Path
     size: int = 0
     header: Header | None = None
-    complete: bool = False           # ends with footer and magic
-    end: int = 0                     # bytes of complete records read
-    chunks: int = 0
-    bad_chunks: int = 0
+    complete: bool = False           # ends with footer and magic: its writer finished it
+    end: int = 0                     # bytes of records read in order (where a truncated file is cut)
+    chunks: int = 0                  # chunks read intact
     orphans: int = 0                 # messages whose channel record is missing
     compression: str | None = None   # of the first chunk
+    damage: list[Damage] = field(default_factory=list)
+    counted: dict[int, int] = field(default_factory=dict)        # messages read, per channel id
+    expected: dict[int, int] | None = None   # per channel id, from a summary that passed its CRC
+    channel_topics: dict[int, str] = field(default_factory=dict)
 
+    @property
+    def bad_chunks(self) -> int:
+        return sum(1 for d in self.damage if d.what.startswith('chunk'))
 
-def _frame_end(file: BinaryIO, size: int) -> tuple[int, bool]:
-    """Offset after the last complete top-level record, and whether the file is complete (footer and
-    closing magic). Reads only the 9-byte record headers."""
-    offset = len(MAGIC)
-    while offset + 9 <= size:
-        file.seek(offset)
-        opcode, length = struct.unpack('<BQ', file.read(9))
-        if opcode == 0 or offset + 9 + length > size:
-            break                    # zeroed or torn tail
-        if opcode == Opcode.FOOTER:
-            file.seek(offset + 9 + length)
-            if file.read(len(MAGIC)) == MAGIC:
-                return offset + 9 + length + len(MAGIC), True
-            break
-        offset += 9 + length
-    return offset, False
+    def lost(self) -> dict[str, int] | None:
+        """Messages per topic that the summary counts and the read did not find; None without a summary
+        to tell (a truncated file, a damaged summary)."""
+        if self.expected is None:
+            return None
+        lost: dict[str, int] = {}
+        for channel, count in self.expected.items():
+            missing = count - self.counted.get(channel, 0)
+            if missing > 0:
+                topic = self.channel_topics.get(channel, f'#{channel}')
+                lost[topic] = lost.get(topic, 0) + missing
+        return lost
 
 
 def _open_scan(path: Path) -> tuple[BinaryIO, _Scan]:
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise BagError(f'{path}: not a regular file')
         size = path.stat().st_size
         file = open(path, 'rb')
     except OSError as exc:
@@ -627,31 +693,175 @@ def _open_scan(path: Path) -> tuple[BinaryIO, _Scan]:
     return file, scan
 
 
+_READERS = {Opcode.HEADER: Header.read, Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read,
+            Opcode.CHUNK: Chunk.read, Opcode.MESSAGE_INDEX: MessageIndex.read, Opcode.METADATA: Metadata.read,
+            Opcode.DATA_END: DataEnd.read, Opcode.STATISTICS: Statistics.read,
+            Opcode.CHUNK_INDEX: ChunkIndex.read, Opcode.METADATA_INDEX: MetadataIndex.read,
+            Opcode.FOOTER: Footer.read}
+
+
+def _parse(opcode: int, body: bytes):
+    """The record of ``opcode`` held in ``body``; None for a kind this module does not read. Raises on
+    malformed bytes (whatever the mcap library raises)."""
+    stream = ReadDataStream(io.BytesIO(body))
+    if opcode == Opcode.MESSAGE:
+        return Message.read(stream, len(body))
+    reader = _READERS.get(opcode)
+    return None if reader is None else reader(stream)
+
+
+def _footer(file: BinaryIO, size: int) -> Footer | None:
+    """The footer of a file its writer finished (footer record, then the closing magic), else None."""
+    if size < 2 * len(MAGIC) + _FOOTER_RECORD:
+        return None
+    file.seek(size - len(MAGIC) - _FOOTER_RECORD)
+    data = file.read(_FOOTER_RECORD + len(MAGIC))
+    if data[-len(MAGIC):] != MAGIC:
+        return None
+    opcode, length = struct.unpack_from('<BQ', data)
+    if opcode != Opcode.FOOTER or length != _FOOTER_RECORD - 9:
+        return None
+    start, offsets, crc = struct.unpack_from('<QQI', data, 9)
+    return Footer(summary_start=start, summary_offset_start=offsets, summary_crc=crc)
+
+
+@dataclass
+class _Summary:
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    statistics: Statistics | None = None
+    chunk_indexes: list[ChunkIndex] = field(default_factory=list)
+    offsets: list[int] = field(default_factory=list)    # where data-section records start (chunks, metadata)
+
+
+def _summary(file: BinaryIO, size: int, footer: Footer) -> tuple[_Summary | None, Damage | None]:
+    """The summary section a finished file's footer points to, checked against its CRC; (None, damage)
+    when it fails, (None, None) when there is none."""
+    footer_at = size - len(MAGIC) - _FOOTER_RECORD
+    start = footer.summary_start
+    if start == 0:
+        return None, None
+    if not len(MAGIC) < start <= footer_at:
+        return None, Damage(footer_at, _FOOTER_RECORD, f'the footer points to a summary at byte {start}, '
+                                                       'outside the file', lost=False)
+    file.seek(start)
+    data = file.read(footer_at - start)
+    if footer.summary_crc:
+        crc = zlib.crc32(struct.pack('<BQQQ', Opcode.FOOTER, _FOOTER_RECORD - 9, start,
+                                     footer.summary_offset_start), zlib.crc32(data))
+        if crc != footer.summary_crc:
+            return None, Damage(start, len(data), 'the summary section fails its CRC (the counts are taken '
+                                                  'from the records themselves)', lost=False)
+    summary, offset = _Summary(), 0
+    try:
+        while offset < len(data):
+            opcode, length = struct.unpack_from('<BQ', data, offset)
+            record = _parse(opcode, data[offset + 9:offset + 9 + length])
+            offset += 9 + length
+            if isinstance(record, Schema):
+                summary.schemas[record.id] = record
+            elif isinstance(record, Channel):
+                summary.channels[record.id] = record
+            elif isinstance(record, Statistics):
+                summary.statistics = record
+            elif isinstance(record, ChunkIndex):
+                summary.chunk_indexes.append(record)
+                summary.offsets.append(record.chunk_start_offset)
+            elif isinstance(record, MetadataIndex):
+                summary.offsets.append(record.offset)
+    except Exception:  # noqa: BLE001 - whatever the bytes make the parser raise: the summary is unusable
+        return None, Damage(start, len(data), 'the summary section cannot be parsed', lost=False)
+    summary.offsets.sort()
+    return summary, None
+
+
+def _indexed_counts(file: BinaryIO, index: ChunkIndex) -> dict[int, int] | None:
+    """Messages per channel of a chunk, from its message index records (None if they cannot be read)."""
+    counts = {}
+    try:
+        for channel, offset in index.message_index_offsets.items():
+            file.seek(offset)
+            opcode, length = struct.unpack('<BQ', file.read(9))
+            if opcode != Opcode.MESSAGE_INDEX or length > MAX_RECORD_BYTES:
+                return None
+            counts[channel] = len(_parse(opcode, file.read(length)).records)
+    except Exception:  # noqa: BLE001 - damaged indexes: the count is unknown
+        return None
+    return counts
+
+
 def _records(path: Path, scan: _Scan) -> Iterator[Schema | Channel | Message | Metadata]:
     """Schemas, channels, messages and metadata of an MCAP file in file order, the records of chunks
-    included; stops quietly at a truncated tail and skips chunks that fail their CRC or decompression.
-    ``scan`` comes from :func:`_open_scan` (which checked that the file is not empty and starts with
-    the MCAP magic) and is filled in as the records are read."""
+    included, each read and checked on its own. ``scan`` comes from :func:`_open_scan` (which checked that
+    the file is not empty and starts with the MCAP magic) and is filled in as the records are read.
+
+    A file its writer did not finish (no footer) ends at its last complete record: a truncated tail. In a
+    finished file everything that cannot be read is damage (``scan.damage``), reported with what it
+    held: a chunk that fails its CRC or decompression (its messages counted from its message indexes), a
+    record that cannot be parsed, a record header whose length cannot be right (reading resumes at the
+    next chunk the summary indexes), a summary that fails its CRC, a data section whose CRC fails
+    outside every chunk. With a summary that passes its CRC, the channels it lists are read first (so
+    messages of a chunk whose channel record was lost still have their topic), and its statistics tell
+    exactly how many messages of each topic are missing (:meth:`_Scan.lost`).
+    """
     try:
         file = open(path, 'rb')
     except OSError as exc:
         raise BagError(f'{path}: cannot read: {exc.strerror or exc}') from None
     try:
-        limit, scan.complete = _frame_end(file, scan.size)
-        scan.end = limit
-        file.seek(len(MAGIC))
-        reader = StreamReader(_Bounded(file, limit), skip_magic=True, emit_chunks=True)
-        iterator = reader.records
-        first = True
-        while True:
+        size = scan.size
+        footer = _footer(file, size)
+        scan.complete = footer is not None
+        summary = None
+        if footer is not None:
+            summary, problem = _summary(file, size, footer)
+            if problem is not None:
+                scan.damage.append(problem)
+        if summary is not None and summary.statistics is not None:
+            scan.expected = dict(summary.statistics.channel_message_counts)
+        data_end = footer.summary_start if footer is not None and footer.summary_start else size
+        offset, first, framed = len(MAGIC), True, True
+        data_crc = zlib.crc32(MAGIC)
+        broken: Damage | None = None             # the last chunk that failed: its message indexes follow
+        while offset + 9 <= size:
+            file.seek(offset)
+            head = file.read(9)
+            opcode, length = struct.unpack('<BQ', head)
+            end = offset + 9 + length
+            if opcode == 0 or length > MAX_RECORD_BYTES or end > size:
+                if first or not scan.complete:
+                    break                        # torn or zeroed tail of an unfinished file
+                resume = next((o for o in (summary.offsets if summary else []) if o > offset), data_end)
+                damage = Damage(offset, max(resume - offset, 0), f'a record header (opcode {opcode}, length '
+                                                                 f'{length}) that cannot be right')
+                for index in (summary.chunk_indexes if summary else []):
+                    if offset <= index.chunk_start_offset < resume:
+                        counts = _indexed_counts(file, index)
+                        damage.start_ns = index.message_start_time if damage.start_ns is None else damage.start_ns
+                        damage.end_ns = index.message_end_time
+                        for channel, count in (counts or {}).items():
+                            damage.count(scan.channel_topics.get(channel, f'#{channel}'), count)
+                scan.damage.append(damage)
+                framed = False                   # the data section's CRC can no longer be checked
+                if resume <= offset or resume >= data_end:
+                    break
+                offset = resume
+                continue
+            body = file.read(length)
+            before, data_crc = data_crc, zlib.crc32(body, zlib.crc32(head, data_crc))
             try:
-                record = next(iterator)
-            except StopIteration:
-                break
-            except (McapError, struct.error, UnicodeDecodeError, ValueError) as exc:
+                record = _parse(opcode, body)
+            except Exception:  # noqa: BLE001 - whatever malformed bytes make the parser raise
                 if first:
-                    raise BagError(f'{path}: not a readable MCAP file ({exc})') from None
-                break
+                    raise BagError(f'{path}: not a readable MCAP file (its header record cannot be '
+                                   'parsed)') from None
+                kind = 'chunk' if opcode == Opcode.CHUNK else f'record (opcode {opcode})'
+                damage = Damage(offset, 9 + length, f'{kind} that cannot be parsed',
+                                lost=opcode in (Opcode.CHUNK, Opcode.MESSAGE, Opcode.CHANNEL, Opcode.SCHEMA))
+                scan.damage.append(damage)
+                broken = damage if opcode == Opcode.CHUNK else None
+                offset = scan.end = end
+                continue
             if first:
                 if not isinstance(record, Header):
                     raise BagError(f'{path}: not a readable MCAP file (no header record)')
@@ -660,25 +870,59 @@ def _records(path: Path, scan: _Scan) -> Iterator[Schema | Channel | Message | M
                     raise BagError(f'{path}: MCAP profile is {record.profile!r}, not {PROFILE!r}: '
                                    'not a ROS 2 bag')
                 first = False
-                continue
-            if isinstance(record, Chunk):
+                if summary is not None:          # channels first: a chunk that held one may be lost
+                    yield from summary.schemas.values()
+                    for channel in summary.channels.values():
+                        scan.channel_topics[channel.id] = channel.topic
+                        yield channel
+            elif isinstance(record, Chunk):
                 try:
                     inner = breakup_chunk(record, validate_crc=True)
-                except Exception:  # noqa: BLE001 - any damage in a chunk drops that chunk only
-                    scan.bad_chunks += 1
-                    continue
-                if not scan.chunks:
-                    scan.compression = record.compression or None
-                scan.chunks += 1
-                yield from (r for r in inner if isinstance(r, (Schema, Channel, Message)))
-            elif isinstance(record, (Schema, Channel, Message, Metadata)):
-                yield record
+                except Exception as exc:  # noqa: BLE001 - any damage in a chunk drops that chunk only
+                    what = ('chunk that fails its CRC' if isinstance(exc, CRCValidationError)
+                            else 'chunk that cannot be decompressed or parsed')
+                    broken = Damage(offset, 9 + length, what, start_ns=record.message_start_time,
+                                    end_ns=record.message_end_time)
+                    scan.damage.append(broken)
+                else:
+                    broken = None
+                    if not scan.chunks:
+                        scan.compression = record.compression or None
+                    scan.chunks += 1
+                    for inner_record in inner:
+                        if isinstance(inner_record, (Schema, Channel, Message)):
+                            yield from _count(scan, inner_record)
+            elif isinstance(record, MessageIndex):
+                if broken is not None:
+                    broken.count(scan.channel_topics.get(record.channel_id, f'#{record.channel_id}'),
+                                 len(record.records))
+            elif isinstance(record, DataEnd):
+                if framed and record.data_section_crc and record.data_section_crc != before \
+                        and not any(d.lost for d in scan.damage):
+                    scan.damage.append(Damage(len(MAGIC), offset - len(MAGIC), 'the data section fails its '
+                                              'CRC outside every chunk (message indexes or other records; '
+                                              'every message passed its chunk CRC)', lost=False))
+                scan.end = end
+                break                            # the summary follows: read above, or damaged
             elif isinstance(record, Footer):
+                scan.end = end
                 break
+            elif isinstance(record, (Schema, Channel, Message, Metadata)):
+                yield from _count(scan, record)
+            offset = scan.end = end
         if first:
             raise BagError(f'{path}: not a readable MCAP file (no header record)')
     finally:
         file.close()
+
+
+def _count(scan: _Scan, record):
+    """Yield ``record``, counting a message per channel and naming a channel's topic."""
+    if isinstance(record, Message):
+        scan.counted[record.channel_id] = scan.counted.get(record.channel_id, 0) + 1
+    elif isinstance(record, Channel):
+        scan.channel_topics.setdefault(record.id, record.topic)
+    yield record
 
 
 @dataclass
@@ -691,7 +935,8 @@ class _Topic:
 
 def _topic_from(channel: Channel, schemas: Mapping[int, Schema], path: Path,
                 fallback: Mapping[str, Mapping[str, Any]]) -> _Topic:
-    """A channel's topic, checked for what a ROS 2 bag needs: a ros2msg/ros2idl schema and cdr data."""
+    """A channel's topic, checked for what a ROS 2 bag needs: a ros2msg/ros2idl schema and cdr data.
+    ``fallback``: metadata.yaml's topics (already checked by :func:`_metadata`), for what the channel lacks."""
     schema = schemas.get(channel.schema_id)
     if channel.message_encoding != SERIALIZATION_FORMAT:
         raise BagError(f'{path}: topic {channel.topic} has message encoding {channel.message_encoding!r}, '
@@ -750,24 +995,76 @@ class _Tally:
         return [t.info for t in self.channels.values()]
 
 
-def _known_topics(directory: Path) -> tuple[dict[str, dict[str, Any]], dict[str, str] | None]:
-    """Topic metadata and custom_data of an existing metadata.yaml ({} and None if unreadable)."""
+@dataclass
+class _Metadata:
+    """What a bag's metadata.yaml says, as far as it can be trusted: its topics (only entries whose QoS and
+    hash are well-formed), custom_data, stated message count and file names; ``problem`` says why (part
+    of) it was not used."""
+
+    present: bool = False
+    information: dict[str, Any] | None = None
+    topics: dict[str, dict[str, Any]] = field(default_factory=dict)
+    custom_data: dict[str, str] | None = None
+    message_count: int | None = None
+    files: list[str] | None = None
+    problem: str | None = None
+
+
+def _metadata(directory: Path) -> _Metadata:
+    """metadata.yaml of a bag directory, never raising: a damaged one must not stop the tools, which read
+    the .mcap itself (:class:`BagInfo` carries the problem as a warning)."""
+    path = directory / METADATA_FILE
+    result = _Metadata(present=path.exists() or path.is_symlink())
+    if not result.present:
+        return result
     try:
-        information = read_metadata(directory)
-    except BagError:
-        return {}, None
-    topics = {}
-    for entry in information.get('topics_with_message_count') or []:
-        if isinstance(entry, dict) and isinstance(entry.get('topic_metadata'), dict):
-            topics[str(entry['topic_metadata'].get('name'))] = entry['topic_metadata']
+        information = read_metadata(path)
+    except BagError as exc:
+        result.problem = str(exc)
+        return result
+    result.information = information
+    problems = []
+    entries = information.get('topics_with_message_count')
+    for entry in entries if isinstance(entries, list) else []:
+        topic = entry.get('topic_metadata') if isinstance(entry, dict) else None
+        if not isinstance(topic, dict) or not isinstance(topic.get('name'), str):
+            continue
+        kept: dict[str, Any] = {}
+        try:
+            kept['offered_qos_profiles'] = normalize_qos_profiles(topic.get('offered_qos_profiles'))
+        except BagError as exc:
+            problems.append(f'topic {topic["name"]}: {exc}')
+        hash_ = topic.get('type_description_hash')
+        if isinstance(hash_, str) and _TYPE_HASH.match(hash_):
+            kept['type_description_hash'] = hash_
+        result.topics[topic['name']] = kept
+    if entries is not None and not isinstance(entries, list):
+        problems.append('topics_with_message_count is not a list')
     custom = information.get('custom_data')
-    custom = {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else None
-    return topics, custom
+    if isinstance(custom, dict):
+        result.custom_data = {str(k): str(v) for k, v in custom.items()}
+    count = information.get('message_count')
+    if isinstance(count, int) and not isinstance(count, bool) and count >= 0:
+        result.message_count = count
+    else:
+        problems.append(f'message_count {count!r} is not a count')
+    result.files = _listed_files(information)
+    if result.files is None:
+        problems.append('relative_file_paths is not a list of file names')
+    if problems:
+        result.problem = f'{path}: ' + '; '.join(problems)
+    return result
 
 
 @dataclass
 class BagInfo:
-    """What an MCAP file of a bag holds (read from the file itself, not from metadata.yaml)."""
+    """What an MCAP file of a bag holds, read from the file itself and checked record by record (CRCs),
+    not taken from metadata.yaml or the file's summary.
+
+    ``damage`` lists what cannot be read; ``lost`` the messages per topic the file's summary counts and the
+    read did not find (None when no intact summary tells: a truncated file, a damaged summary); ``warnings``
+    what else a reader should know (a damaged metadata.yaml, which was not used).
+    """
 
     directory: Path
     file: Path
@@ -781,64 +1078,61 @@ class BagInfo:
     chunks: int
     bad_chunks: int
     metadata_message_count: int | None      # what metadata.yaml says (None: no readable metadata.yaml)
+    damage: list[Damage] = field(default_factory=list)
+    lost: dict[str, int] | None = None
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def duration_ns(self) -> int:
         return self.end_ns - self.start_ns if self.message_count else 0
 
+    @property
+    def damaged(self) -> bool:
+        return bool(self.damage)
 
-def _stated_count(directory: Path) -> int | None:
-    try:
-        return int(read_metadata(directory)['message_count'])
-    except (BagError, KeyError, TypeError, ValueError):
-        return None
-
-
-def _info_from_summary(directory: Path, file: Path, size: int,
-                       known: Mapping[str, Mapping[str, Any]]) -> BagInfo | None:
-    """BagInfo from a complete file's summary section (None if it has no usable summary)."""
-    try:
-        with open(file, 'rb') as stream:
-            reader = make_reader(stream)
-            header = reader.get_header()
-            summary = reader.get_summary()
-    except Exception:  # noqa: BLE001 - any problem: fall back to reading the file through
-        return None
-    if summary is None or summary.statistics is None:
-        return None
-    if header.profile != PROFILE:
-        raise BagError(f'{file}: MCAP profile is {header.profile!r}, not {PROFILE!r}: not a ROS 2 bag')
-    statistics = summary.statistics
-    topics = []
-    for channel in summary.channels.values():
-        topic = _topic_from(channel, summary.schemas, file, known)
-        topic.info.message_count = statistics.channel_message_counts.get(channel.id, 0)
-        topics.append(topic.info)
-    count = statistics.message_count
-    return BagInfo(directory, file, True, size, header.library, topics, count,
-                   statistics.message_start_time if count else 0, statistics.message_end_time if count else 0,
-                   statistics.chunk_count, 0, _stated_count(directory))
+    def damage_summary(self) -> str:
+        """One line: how many parts are damaged and what was lost with them ('' when nothing is)."""
+        if not self.damage:
+            return ''
+        lost = self.lost
+        if lost is None:
+            counted = [d.messages for d in self.damage if d.lost]
+            if any(m is None for m in counted):
+                what = 'an unknown number of messages lost'
+            else:
+                topics: dict[str, int] = {}
+                for d in self.damage:
+                    for topic, n in d.topics.items():
+                        topics[topic] = topics.get(topic, 0) + n
+                lost = topics
+                what = f'{sum(counted)} message(s) lost (from the message indexes)'
+        else:
+            what = f'{sum(lost.values())} message(s) lost'
+        if lost:
+            what += ': ' + ', '.join(f'{topic} {n}' for topic, n in lost.items())
+        return f'{len(self.damage)} damaged part(s), {what}'
 
 
 def bag_info(path: str | os.PathLike) -> BagInfo:
-    """Topics, types, counts and time range of a bag directory or MCAP file: from the summary of a
-    complete file, else by reading the file through (as :func:`recover` would)."""
+    """Topics, types, counts and time range of a bag directory or MCAP file, and its damage, read from
+    the file itself as :func:`recover` would."""
     directory, file = resolve_bag(path)
     handle, scan = _open_scan(file)
-    _, complete = _frame_end(handle, scan.size)
     handle.close()
-    known, _ = _known_topics(directory)
-    if complete:
-        info = _info_from_summary(directory, file, scan.size, known)
-        if info is not None:
-            return info
-    tally = _Tally(file, known, scan)
+    metadata = _metadata(directory)
+    tally = _Tally(file, metadata.topics, scan)
     for record in _records(file, scan):
         tally.take(record)
     span = tally.span
+    warnings = []
+    if metadata.problem is not None:
+        warnings.append(f'{metadata.problem}: not used, the .mcap is read alone')
+    elif metadata.files is not None and file.name not in metadata.files:
+        warnings.append(f'{directory / METADATA_FILE} lists {", ".join(metadata.files) or "no file"}, not '
+                        f'{file.name}: not used, the .mcap is read alone')
     return BagInfo(directory, file, scan.complete, scan.size, scan.header.library if scan.header else '',
-                   tally.topics, span.count, span.start if span.count else 0,
-                   span.end, scan.chunks, scan.bad_chunks, _stated_count(directory))
+                   tally.topics, span.count, span.start if span.count else 0, span.end, scan.chunks,
+                   scan.bad_chunks, metadata.message_count, list(scan.damage), scan.lost(), warnings)
 
 
 @dataclass
@@ -853,7 +1147,8 @@ class RawMessage:
 
 
 def iter_raw_messages(path: str | os.PathLike) -> Iterator[RawMessage]:
-    """Every message of a bag directory or MCAP file in file order (a truncated tail is ignored)."""
+    """Every intact message of a bag directory or MCAP file in file order (a truncated tail and damaged
+    chunks are skipped: :func:`bag_info` says what they held)."""
     directory, file = resolve_bag(path)
     handle, scan = _open_scan(file)
     handle.close()
@@ -864,7 +1159,7 @@ def iter_raw_messages(path: str | os.PathLike) -> Iterator[RawMessage]:
             schemas[record.id] = record
         elif isinstance(record, Channel):
             schema = schemas.get(record.schema_id)
-            channels[record.id] = (record.topic, schema.name if schema else '')
+            channels.setdefault(record.id, (record.topic, schema.name if schema else ''))
         elif isinstance(record, Message) and record.channel_id in channels:
             topic, type_name = channels[record.channel_id]
             yield RawMessage(topic, type_name, record.log_time, record.publish_time, record.data)
@@ -879,117 +1174,149 @@ class RecoveryReport:
     directory: Path
     file: Path
     backup: Path | None              # the original, kept when the file was rewritten
-    was_complete: bool               # the file had its footer: only metadata.yaml was rewritten
+    was_complete: bool               # the file had its footer
     messages: int
     chunks: int
     bad_chunks: int
     orphans: int
     dropped_bytes: int               # bytes after the last complete record
     topics: dict[str, int]           # message count per topic
+    damage: list[Damage] = field(default_factory=list)
+    metadata_backup: Path | None = None   # the metadata.yaml replaced, when it said something else
 
     def summary(self) -> str:
         topics = ', '.join(f'{name} {count}' for name, count in self.topics.items()) or 'no topics'
-        if self.was_complete:
+        if self.backup is None:
             head = f'{self.file}: complete already; metadata.yaml rewritten'
+        elif self.was_complete:
+            head = (f'{self.file}: rewritten without its damage, {self.messages} message(s) from '
+                    f'{self.chunks} intact chunk(s); original kept as {self.backup}')
         else:
             head = (f'{self.file}: recovered {self.messages} message(s) from {self.chunks} complete chunk(s); '
                     f'{self.dropped_bytes} byte(s) of truncated tail dropped; original kept as {self.backup}')
         extra = ''
-        if self.bad_chunks:
-            extra += f'; {self.bad_chunks} damaged chunk(s) skipped'
+        if self.damage:
+            extra += f'; {len(self.damage)} damaged part(s) skipped'
         if self.orphans:
             extra += f'; {self.orphans} message(s) without channel skipped'
-        return f'{head}{extra}\n  {topics}'
+        if self.metadata_backup is not None:
+            extra += f'; the metadata.yaml replaced is kept as {self.metadata_backup}'
+        lines = [f'{head}{extra}', f'  {topics}'] + [f'  damaged: {d.describe()}' for d in self.damage]
+        return '\n'.join(lines)
 
 
-def _backup_name(file: Path) -> Path:
-    candidate = file.with_name(file.name + '.truncated')
+def _backup_name(file: Path, suffix: str) -> Path:
+    candidate = file.with_name(f'{file.name}.{suffix}')
     number = 2
     while candidate.exists():
-        candidate = file.with_name(f'{file.name}.truncated.{number}')
+        candidate = file.with_name(f'{file.name}.{suffix}.{number}')
         number += 1
     return candidate
 
 
-def recover(path: str | os.PathLike, chunk_size: int = DEFAULT_CHUNK_SIZE) -> RecoveryReport:
-    """Make a bag readable again after its recorder died (no footer or summary in the MCAP file).
+def _replace_metadata(directory: Path, new: Path | None, information: Mapping[str, Any] | None) -> Path | None:
+    """Put a new metadata.yaml in place (the file ``new``, or written from ``information``), keeping the
+    one it replaces as ``metadata.yaml.bak`` (numbered) unless it said the same; returns that backup."""
+    path = directory / METADATA_FILE
+    if new is None:
+        new = directory / f'.{METADATA_FILE}.new'
+        new.write_text(dump_yaml({'rosbag2_bagfile_information': dict(information)}), encoding='utf-8')
+    backup = None
+    if path.exists() or path.is_symlink():
+        same = False
+        with contextlib.suppress(OSError, BagError):
+            same = path.is_file() and read_metadata(path) == read_metadata(new)
+        if not same:
+            backup = _backup_name(path, 'bak')
+            os.replace(path, backup)
+    os.replace(new, path)
+    return backup
 
-    Reads the file's records in order, keeps every message of every complete chunk (and unchunked
-    message records) and writes them, with the original schemas, channels and times, into a new file
-    of the same name with summary and footer; the original is kept as ``<file>.truncated``.
-    metadata.yaml is rewritten to describe the result exactly. A file that is complete already is left
-    alone and only metadata.yaml is rewritten from it.
+
+def recover(path: str | os.PathLike, chunk_size: int = DEFAULT_CHUNK_SIZE) -> RecoveryReport:
+    """Make a bag readable again after its recorder died (no footer or summary in the MCAP file) or its
+    file was damaged (chunks failing their CRC, records that cannot be read).
+
+    Reads the file's records in order, checking each; keeps every message of every intact chunk (and
+    unchunked message records) and writes them, with the original schemas, channels and times, into a new
+    file of the same name with summary and footer, checks that the new file holds every one of them, and
+    only then replaces the original, kept as ``<file>.truncated`` (or ``.damaged``). metadata.yaml is
+    rewritten to describe the result exactly; the one it replaces is kept as ``metadata.yaml.bak``. A
+    complete intact file is left alone and only metadata.yaml is rewritten from it.
 
     Raises
     ------
     BagError
-        Missing path, empty file, not an MCAP file, not a ROS 2 bag (profile, encodings, schemas).
+        Missing path, empty file, not an MCAP file, not a ROS 2 bag (profile, encodings, schemas); a file
+        of which no message can be read while metadata.yaml states some (nothing is changed: writing the
+        empty result would lose what metadata.yaml still tells).
     """
     directory, file = resolve_bag(path)
     handle, scan = _open_scan(file)
     handle.close()
-    known, custom_data = _known_topics(directory)
-    stray = directory / METADATA_FILE
-    if stray.is_file():
-        try:
-            listed = [Path(p).name for p in read_metadata(directory).get('relative_file_paths') or []]
-        except BagError:
-            listed = []
-        if listed and file.name not in listed:
-            raise BagError(f'{stray} describes {", ".join(listed)}, not {file.name}; move {file.name} to a '
-                           'directory of its own first')
+    metadata = _metadata(directory)
+    known, custom_data = metadata.topics, metadata.custom_data
+    if metadata.files and file.name not in metadata.files:
+        raise BagError(f'{directory / METADATA_FILE} describes {", ".join(metadata.files)}, not {file.name}; '
+                       f'move {file.name} to a directory of its own first')
 
-    # First pass: is the file complete? If so only metadata.yaml needs writing.
-    with open(file, 'rb') as probe:
-        _, complete = _frame_end(probe, scan.size)
-    workdir = directory / f'.recover-{os.getpid()}-{file.stem}'
-    if workdir.exists():
-        shutil.rmtree(workdir)
-    writer: BagWriter | None = None
-
-    def output() -> BagWriter | None:
-        """The new file, opened at the first record (when the original's compression is known)."""
-        nonlocal writer
-        if writer is None and not complete:
-            compression = scan.compression if scan.compression in _COMPRESSION else None
-            writer = BagWriter(workdir, file_name=file.name, chunk_size=chunk_size, compression=compression,
-                               flush_period=None, metadata_period=None, custom_data=custom_data)
-        return writer
-
+    # First pass: what the file holds, and whether it needs rewriting.
     tally = _Tally(file, known, scan)
-    span = tally.span
+    for record in _records(file, scan):
+        tally.take(record)
+    found = {t.name: t.message_count for t in tally.topics}
+    rewrite = not scan.complete or bool(scan.damage)
+    if tally.span.count == 0 and (metadata.message_count or 0) > 0:
+        raise BagError(f'{file}: no message can be read ({len(scan.damage)} damaged part(s)), but '
+                       f'{METADATA_FILE} states {metadata.message_count}: nothing was changed')
+
+    metadata_backup = None
+    backup = None
+    if not rewrite:
+        metadata_backup = _replace_metadata(directory, None, bag_metadata(file.name, tally.topics, tally.span,
+                                                                            custom_data))
+    else:
+        workdir = directory / f'.recover-{os.getpid()}-{file.stem}'
+        if workdir.exists():
+            shutil.rmtree(workdir)
+        try:
+            _rewrite(file, workdir, known, custom_data, chunk_size, scan.compression)
+            written = bag_info(workdir / file.name)
+            held = {t.name: t.message_count for t in written.topics}
+            if written.damaged or any(held.get(name, 0) < count for name, count in found.items()):
+                raise BagError(f'{file}: the rewritten file holds {held}, not the {found} read: nothing was '
+                               'replaced')
+            backup = _backup_name(file, 'truncated' if not scan.complete else 'damaged')
+            os.replace(file, backup)
+            os.replace(workdir / file.name, file)
+            metadata_backup = _replace_metadata(directory, workdir / METADATA_FILE, None)
+        finally:
+            shutil.rmtree(workdir, ignore_errors=True)
+    return RecoveryReport(directory, file, backup, scan.complete, tally.span.count, scan.chunks, scan.bad_chunks,
+                          scan.orphans, scan.size - scan.end if not scan.complete else 0, found,
+                          list(scan.damage), metadata_backup)
+
+
+def _rewrite(file: Path, workdir: Path, known: Mapping[str, Mapping[str, Any]],
+             custom_data: Mapping[str, str] | None, chunk_size: int, compression: str | None) -> None:
+    """Write every intact record of ``file`` into a new bag in ``workdir`` (same file name)."""
+    handle, scan = _open_scan(file)
+    handle.close()
+    writer = BagWriter(workdir, file_name=file.name, chunk_size=chunk_size,
+                       compression=compression if compression in _COMPRESSION else None,
+                       flush_period=None, metadata_period=None, custom_data=custom_data)
+    tally = _Tally(file, known, scan)
     try:
         for record in _records(file, scan):
             topic = tally.take(record)
-            if topic is not None and output() is not None:
+            if topic is not None:
                 if isinstance(record, Channel):
                     writer.add_topic(topic.info.name, topic.info.type, topic.info.offered_qos_profiles,
                                      topic.info.type_description_hash, (topic.encoding, topic.text))
                 else:
                     writer.write(topic.info.name, record.data, record.log_time, record.publish_time,
                                  record.sequence)
-            elif isinstance(record, Metadata) and record.name != 'rosbag2' and output() is not None:
+            elif isinstance(record, Metadata) and record.name != 'rosbag2':
                 writer.add_metadata(record.name, record.metadata)
-        if output() is not None:
-            writer.close()
-    except BaseException:
-        if writer is not None and not writer.closed:
-            try:
-                writer.close()
-            except Exception:  # noqa: BLE001 - the original error matters
-                pass
-        shutil.rmtree(workdir, ignore_errors=True)
-        raise
-
-    backup = None
-    if writer is None:
-        write_metadata(directory, bag_metadata(file.name, tally.topics, span, custom_data))
-    else:
-        backup = _backup_name(file)
-        os.replace(file, backup)
-        os.replace(workdir / file.name, file)
-        os.replace(workdir / METADATA_FILE, directory / METADATA_FILE)
-        shutil.rmtree(workdir, ignore_errors=True)
-    return RecoveryReport(directory, file, backup, complete, span.count, scan.chunks, scan.bad_chunks,
-                          scan.orphans, scan.size - scan.end if not complete else 0,
-                          {t.name: t.message_count for t in tally.topics})
+    finally:
+        writer.close()
