@@ -91,9 +91,11 @@ def find_topic(info: BagInfo, role: str) -> str | None:
 
 # ------------------------------------------------------------------------------------- opening bags
 
-def open_bag(path: str | Path) -> BagInfo:
+def open_bag(path: str | Path, allow_damaged: bool = False) -> BagInfo:
     """Topics and counts of a bag that can be read through; ReplayError or BagError (one line) if the
-    path is missing, the file empty, truncated (no footer), not MCAP, not a ROS 2 bag or without messages."""
+    path is missing, the file empty, truncated (no footer), not MCAP, not a ROS 2 bag or without messages,
+    or damaged (:attr:`BagInfo.damage`: what is lost is said) unless ``allow_damaged``: then its intact
+    messages are used, and the caller says what was not (:func:`damage_warnings`)."""
     path = Path(path)
     if path.is_dir() and not any(p.is_file() for p in path.glob('*.mcap')):
         storage = ''
@@ -109,9 +111,22 @@ def open_bag(path: str | Path) -> BagInfo:
     if not info.complete:
         raise ReplayError(f'{info.file}: truncated (no MCAP footer; the recorder was stopped hard): '
                           f'run iprompt-bag recover {info.file} first')
+    if info.damaged and not allow_damaged:
+        raise ReplayError(f'{info.file}: damaged, {info.damage_summary()}; first {info.damage[0].describe()}: '
+                          f'pass --allow-damaged to use what is intact, or run iprompt-bag recover on it')
     if info.message_count == 0:
         raise ReplayError(f'{info.file}: the bag holds no messages')
     return info
+
+
+def damage_warnings(info: BagInfo) -> list[str]:
+    """What a tool working on ``info``'s bag must say: its damage and what was lost, and metadata.yaml's
+    problems (one line each)."""
+    lines = list(info.warnings)
+    if info.damaged:
+        lines.append(f'{info.file}: damaged, {info.damage_summary()}: working on what is intact')
+        lines += [f'  {part.describe()}' for part in info.damage[:10]]
+    return lines
 
 
 # ----------------------------------------------------------------------------------------- decoding

@@ -200,3 +200,31 @@ def test_bad_parameter_file_is_one_line(run, tmp_path, capsys):
     (tmp_path / 'params.yaml').write_text('planner_node:\n  ros__parameters:\n    arm:\n      link1_length: -1\n')
     assert report.main([str(run.bag), '--params', str(tmp_path / 'params.yaml')]) == 2
     assert 'arm.link1_length' in one_line(capsys)
+
+
+def test_a_damaged_bag_is_refused_unless_allowed_and_the_loss_is_said(run, tmp_path, capsys):
+    # A chunk failing its CRC was skipped silently: exit 0 with one pick fewer.
+    from test_recording import chunk_indexes, flip_bit
+
+    from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages
+    from iprompt_ros.tools import replay as replay_tool
+
+    source, bag = bag_info(run.bag), tmp_path / 'damaged'
+    with BagWriter(bag, chunk_size=1, flush_period=None, metadata_period=None) as writer:   # a chunk a message
+        for topic in source.topics:
+            writer.add_topic(topic.name, topic.type, topic.offered_qos_profiles, topic.type_description_hash)
+        for raw in iter_raw_messages(run.bag):
+            if raw.topic == '/harvester_sim_node/pick_report':
+                writer.write(raw.topic, raw.data, raw.log_time_ns, raw.publish_time_ns)
+    first = chunk_indexes(bag / 'damaged_0.mcap')[0]
+    flip_bit(bag / 'damaged_0.mcap', first.chunk_start_offset + first.chunk_length - 20)
+    assert report.main([str(bag)]) == 2
+    err = one_line(capsys)
+    assert 'damaged' in err and '1 message(s) lost: /harvester_sim_node/pick_report 1' in err, err
+    assert '--allow-damaged' in err
+    assert report.main([str(bag), '--allow-damaged', '--json']) == 0
+    captured = capsys.readouterr()
+    assert len(json.loads(captured.out)) == 1
+    assert 'warning' in captured.err and '1 message(s) lost' in captured.err
+    assert replay_tool.main(['--replan', str(bag)]) == 2
+    assert 'damaged' in one_line(capsys)

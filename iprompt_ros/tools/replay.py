@@ -27,8 +27,9 @@ difference (rad, m for the z joint) and time difference (s); then the largest ov
 every compared plan is within ``--tolerance`` (rad) and ``--time-tolerance`` (s), 1 when one is not (or
 cannot be planned now), 2 when nothing could be compared.
 
-Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, missing topics) are one line on
-stderr and exit status 2.
+Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, missing topics, and a damaged file
+unless ``--allow-damaged``) are one line on stderr and exit status 2. With ``--allow-damaged`` the intact
+messages are played or re-planned, and what was lost is printed first.
 """
 
 from __future__ import annotations
@@ -43,8 +44,8 @@ import yaml
 
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.recording.bag import BagError, BagInfo, TopicInfo, iter_raw_messages
-from iprompt_ros.replay import (DecodeError, ReplanSettings, ReplayError, decode, load_class, load_recording,
-                                open_bag, replan, stamp_text)
+from iprompt_ros.replay import (DecodeError, ReplanSettings, ReplayError, damage_warnings, decode, load_class,
+                                load_recording, open_bag, replan, stamp_text)
 from iprompt_ros.tools import run_command
 
 PROG = 'iprompt-replay'
@@ -77,7 +78,9 @@ def _number(value: float) -> str:
 
 def run_replan(args: argparse.Namespace) -> int:
     settings = ReplanSettings.load(args.params, dict(args.set or []))
-    info = open_bag(args.bag)
+    info = open_bag(args.bag, allow_damaged=args.allow_damaged)
+    for warning in damage_warnings(info):
+        print(f'{PROG}: warning: {warning}', file=sys.stderr)
     recording = load_recording(args.bag, REPLAN_ROLES, info)
     for warning in recording.warnings:
         print(f'{PROG}: warning: {warning}', file=sys.stderr)
@@ -311,7 +314,9 @@ class Player:
 
 
 def run_play(args: argparse.Namespace) -> int:
-    info = open_bag(args.bag)
+    info = open_bag(args.bag, allow_damaged=args.allow_damaged)
+    for warning in damage_warnings(info):
+        print(f'{PROG}: warning: {warning}', file=sys.stderr)
     clock_hz = args.clock
     topics = _selected(info, args.topics, clock_hz is not None)
     import rclpy
@@ -390,6 +395,8 @@ def parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog='Exit status: 0 done, 1 messages skipped / plans differ, 2 bad input.')
     p.add_argument('bag', help='bag directory or .mcap file')
+    p.add_argument('--allow-damaged', action='store_true',
+                   help='play or re-plan the intact part of a damaged bag (what was lost is printed)')
     play = p.add_argument_group('playing')
     play.add_argument('-r', '--rate', type=_positive, default=1.0, help='playback speed factor (default 1)')
     play.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')

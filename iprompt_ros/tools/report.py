@@ -37,7 +37,7 @@ import numpy as np
 
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.recording.bag import BagError
-from iprompt_ros.replay import (Pick, ReplanSettings, ReplayError, Recording, detection_pair,
+from iprompt_ros.replay import (Pick, ReplanSettings, ReplayError, Recording, damage_warnings, detection_pair,
                                 load_recording, match_by_stamp, open_bag, picks, plan_records, stamp_ns)
 from iprompt_ros.tools import run_command
 
@@ -465,17 +465,21 @@ def _safe(text: str) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0],
-                                     epilog='Exit status: 0 done, 2 bad input.')
+                                     epilog='Exit status: 0 done, 2 bad input (a damaged bag too, without --allow-damaged).')
     parser.add_argument('bag', help='bag directory or .mcap file')
     parser.add_argument('--plots', type=Path, metavar='DIR', help='write one PNG per pick into DIR')
     parser.add_argument('--json', action='store_true', help='print the picks as JSON instead of the table')
     parser.add_argument('--params', help='planner parameter file for the kinematics and re-plans '
                         '(default: the bundled config/planner.yaml)')
+    parser.add_argument('--allow-damaged', action='store_true',
+                        help='report on the intact part of a damaged bag (what was lost is printed)')
     args = parser.parse_args(argv)
 
     def work() -> None:
         settings = ReplanSettings.load(args.params)
-        info = open_bag(args.bag)
+        info = open_bag(args.bag, allow_damaged=args.allow_damaged)
+        for warning in damage_warnings(info):
+            print(f'{PROG}: warning: {warning}', file=sys.stderr)
         recording = load_recording(args.bag, PLOT_ROLES if args.plots else TABLE_ROLES, info)
         for warning in recording.warnings:
             print(f'{PROG}: warning: {warning}', file=sys.stderr)
