@@ -7,7 +7,8 @@ simulation for minutes. :func:`load_yaml_file` refuses each before it costs anyt
 
 * only regular files, at most ``max_bytes``, UTF-8;
 * nodes nested at most ``max_depth`` deep, at most ``max_aliases`` aliases, and at most ``max_nodes`` nodes
-  in the document once every alias is expanded (counted on the composed graph, each node once: cheap).
+  in the document once every alias is expanded (counted over the parser's events before anything is
+  composed, each anchored node's size remembered: one pass).
 """
 
 from __future__ import annotations
@@ -41,61 +42,53 @@ class YamlLimitError(IPrompError):
     """A YAML file is not a regular file, too big, not UTF-8, not YAML, or beyond one of the bounds."""
 
 
-class _BoundedLoader(yaml.SafeLoader):
-    """SafeLoader that counts depth and aliases while composing, before anything is constructed."""
-
-    def __init__(self, stream: str, limits: YamlLimits) -> None:
-        super().__init__(stream)
-        self._limits, self._depth, self._aliases = limits, 0, 0
-
-    def compose_node(self, parent, index):  # noqa: ANN001, ANN201 - PyYAML's signature
-        if self.check_event(yaml.AliasEvent):
-            self._aliases += 1
-            if self._aliases > self._limits.max_aliases:
-                raise YamlLimitError(f'more than {self._limits.max_aliases} aliases')
-        self._depth += 1
-        if self._depth > self._limits.max_depth:
-            raise YamlLimitError(f'nested more than {self._limits.max_depth} levels deep')
-        try:
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
+#: libyaml's parser when PyYAML has it (about 7 x faster than PyYAML's own); its composer recurses in C,
+#: so a document is only composed once the events have shown it shallow.
+_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
-def _children(node: yaml.Node) -> list[yaml.Node]:
-    if isinstance(node, yaml.SequenceNode):
-        return list(node.value)
-    if isinstance(node, yaml.MappingNode):
-        return [part for pair in node.value for part in pair]
-    return []
+def _check_events(text: str, limits: YamlLimits) -> None:
+    """Walk the parser's events (libyaml's parser keeps an explicit stack: no recursion) and refuse a
+    document nested deeper than ``max_depth``, with more than ``max_aliases`` aliases, with an alias inside
+    its own anchor (a recursive document, which no reader of ours can walk), or of more than
+    ``max_nodes`` nodes once every alias is expanded (sizes of anchored nodes are remembered, so this
+    costs one pass whatever the aliases expand to)."""
+    stack: list[list] = []                  # open collections: [anchor, expanded size so far]
+    sizes: dict[str, int] = {}              # anchor -> expanded size of its node
+    total = aliases = 0
 
+    def add(size: int) -> None:
+        nonlocal total
+        if stack:
+            stack[-1][1] += size
+            size = stack[-1][1]
+        else:
+            total += size
+            size = total
+        if size > limits.max_nodes:
+            raise YamlLimitError(f'more than {limits.max_nodes} nodes once its aliases are expanded')
 
-def _expanded_size(node: yaml.Node, limit: int) -> int:
-    """Nodes of the document under ``node`` with every alias expanded, counting each distinct node once
-    (iteratively: no recursion); stops counting above ``limit``. YamlLimitError for an alias inside its
-    own anchor (a recursive document, which no reader of ours can walk)."""
-    sizes: dict[int, int] = {}
-    open_nodes: set[int] = set()
-    stack: list[tuple[yaml.Node, bool]] = [(node, False)]
-    while stack:
-        current, finished = stack.pop()
-        key = id(current)
-        if finished:
-            open_nodes.discard(key)
-            sizes[key] = min(limit + 1, 1 + sum(sizes[id(child)] for child in _children(current)))
-            continue
-        if key in sizes:
-            continue
-        if key in open_nodes:
-            raise YamlLimitError('an alias refers to a node that contains it (a recursive document)')
-        open_nodes.add(key)
-        stack.append((current, True))
-        for child in _children(current):
-            if id(child) in open_nodes:
+    for event in yaml.parse(text, Loader=_LOADER):
+        if isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+            stack.append([event.anchor, 1])
+            if len(stack) > limits.max_depth:
+                raise YamlLimitError(f'nested more than {limits.max_depth} levels deep')
+        elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+            anchor, size = stack.pop()
+            if anchor is not None:
+                sizes[anchor] = size
+            add(size)
+        elif isinstance(event, yaml.ScalarEvent):
+            if event.anchor is not None:
+                sizes[event.anchor] = 1
+            add(1)
+        elif isinstance(event, yaml.AliasEvent):
+            aliases += 1
+            if aliases > limits.max_aliases:
+                raise YamlLimitError(f'more than {limits.max_aliases} aliases')
+            if any(anchor == event.anchor for anchor, _ in stack):
                 raise YamlLimitError('an alias refers to a node that contains it (a recursive document)')
-            if id(child) not in sizes:
-                stack.append((child, False))
-    return sizes[id(node)]
+            add(sizes.get(event.anchor, 1))      # an undefined alias: the loader says so
 
 
 def _describe(exc: yaml.YAMLError) -> str:
@@ -111,21 +104,13 @@ def load_yaml(text: str, limits: YamlLimits = DEFAULT_LIMITS) -> Any:
     """``yaml.safe_load(text)`` within ``limits``; YamlLimitError (one line) otherwise."""
     if len(text.encode('utf-8', errors='replace')) > limits.max_bytes:
         raise YamlLimitError(f'larger than {limits.max_bytes} bytes')
-    loader = _BoundedLoader(text, limits)
     try:
-        node = loader.get_single_node()
-        if node is None:
-            return None
-        size = _expanded_size(node, limits.max_nodes)
-        if size > limits.max_nodes:
-            raise YamlLimitError(f'more than {limits.max_nodes} nodes once its aliases are expanded')
-        return loader.construct_document(node)
+        _check_events(text, limits)
+        return yaml.load(text, Loader=_LOADER)   # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         raise YamlLimitError(f'not YAML: {_describe(exc)}') from None
-    except RecursionError:          # a bound below the recursion limit should prevent it; still one line
+    except RecursionError:          # the depth bound should prevent it; still one line
         raise YamlLimitError('nested too deeply') from None
-    finally:
-        loader.dispose()
 
 
 def read_text_file(path: str | os.PathLike, max_bytes: int = DEFAULT_LIMITS.max_bytes) -> str:

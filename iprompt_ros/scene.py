@@ -29,9 +29,19 @@ ROOT_PLANE_TOLERANCE = 1e-6
 MAX_COORDINATE = 1e4
 #: Most fruits a scene file may hold by default (as many as planner_node takes from its detections).
 MAX_FRUITS = 5000
-#: Bounds on a scene file: a 1 MiB file holds about 10,000 fruits; a scene needs no deep nesting and few
+#: Bounds on any scene file: a 1 MiB file holds about 8,000 fruits; a scene needs no deep nesting and few
 #: aliases (a YAML alias bomb froze the simulation for minutes).
 SCENE_FILE_LIMITS = YamlLimits(max_bytes=1 << 20, max_depth=16, max_aliases=1000, max_nodes=200_000)
+
+
+def scene_file_limits(max_fruits: int) -> YamlLimits:
+    """The bounds on a scene file of at most ``max_fruits`` fruits: 512 bytes and 40 YAML nodes a fruit
+    (the bundled files need 130 and 16) plus 16 KiB and 1000 nodes of comments and the rest, within
+    :data:`SCENE_FILE_LIMITS`. Reading a file is refused before its fruits are counted, and parsing costs
+    about 5 us a byte: a file of 5,000 fruits held a simulation that takes 200 for 20 s."""
+    return YamlLimits(max_bytes=min(SCENE_FILE_LIMITS.max_bytes, (16 << 10) + 512 * max_fruits),
+                      max_depth=SCENE_FILE_LIMITS.max_depth, max_aliases=SCENE_FILE_LIMITS.max_aliases,
+                      max_nodes=min(SCENE_FILE_LIMITS.max_nodes, 1000 + 40 * max_fruits))
 
 
 @dataclass(frozen=True)
@@ -243,13 +253,13 @@ class Scene:
         return scene
 
     @classmethod
-    def from_yaml(cls, path: str | Path, max_fruits: int = MAX_FRUITS,
-                  limits: YamlLimits = SCENE_FILE_LIMITS) -> 'Scene':
+    def from_yaml(cls, path: str | Path, max_fruits: int = MAX_FRUITS, limits: YamlLimits | None = None) -> 'Scene':
         """Read a scene file of at most ``max_fruits`` fruits, within ``limits`` (a regular file, its size,
-        nesting and aliases); every problem is a SceneError naming the file and the fruit."""
+        nesting and aliases; default :func:`scene_file_limits`); every problem is a SceneError naming the
+        file and the fruit."""
         path = Path(path)
         try:
-            data = load_yaml_file(path, limits)
+            data = load_yaml_file(path, scene_file_limits(max_fruits) if limits is None else limits)
         except YamlLimitError as exc:
             raise SceneError(f'cannot read scene {exc}') from None
         return cls.from_dict(data, name=path.stem, max_fruits=max_fruits)

@@ -63,7 +63,7 @@ def test_hostile_files_are_one_line_and_exit_2(tmp_path, capsys):
     fifo = tmp_path / 'fifo.yaml'
     os.mkfifo(fifo)
     deep = tmp_path / 'deep.yaml'
-    deep.write_text('x: ' + '[' * 5000 + ']' * 5000 + '\n')      # a RecursionError inside PyYAML
+    deep.write_text('x: ' + '[' * 500 + ']' * 500 + '\n')        # a RecursionError inside PyYAML's composer
     binary = tmp_path / 'binary.yaml'
     binary.write_bytes(b'\xff\xfe\x00 not text')
     scene = str(config_path('scenes', 'c_iv.yaml'))
