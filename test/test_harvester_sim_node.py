@@ -330,6 +330,60 @@ def test_joint_trajectory_topic_and_malformed_messages(sim):
     assert response.result.error_code == R.SUCCESSFUL
 
 
+def test_oversized_goals_are_refused_and_a_storm_of_refusals_is_throttled_not_lost(sim):
+    # 300,000 points held the simulation for seconds; every refusal was a log line.
+    assert sim.spin_until(lambda: sim.node.count_subscribers(TOPIC) > 0)
+    start = sim.position()
+    many = trajectory([start] * 5001, 0.01 * (1 + np.arange(5001)))
+    began = time.monotonic()
+    response = sim.run(FollowJointTrajectory.Goal(trajectory=many))
+    assert response.result.error_code == R.INVALID_GOAL and 'max_trajectory_points' in response.result.error_string
+    assert time.monotonic() - began < 5.0
+    late = trajectory([start], [1.0])
+    late.points[0].time_from_start = Duration(sec=0, nanosec=2_000_000_000)
+    response = sim.run(FollowJointTrajectory.Goal(trajectory=late))
+    assert response.result.error_code == R.INVALID_GOAL and 'nanosec' in response.result.error_string
+    bad = FollowJointTrajectory.Goal(trajectory=trajectory([start], [1.0], names=['a', 'b', 'c']))
+    for _ in range(10):                             # 80 within a second or so, 8 at a time (the action's
+        sent = [sim.action.send_goal_async(bad) for _ in range(8)]      # request queues keep 10)
+        assert sim.spin_until(lambda: all(f.done() for f in sent), 10.0)
+        results = [f.result().get_result_async() for f in sent]
+        assert sim.spin_until(lambda: all(r.done() for r in results), 10.0)
+        assert all(r.result().result.error_code == R.INVALID_JOINTS for r in results)
+    sim.spin_for(1.2)
+    sim.topic.publish(trajectory([start], [1.0], names=['a', 'b', 'c']))   # a second later: logged, with the count
+    assert sim.spin_until(lambda: 'joint_trajectory message refused (INVALID_JOINTS)' in sim.log.read_text(), 5.0)
+    lines = [line for line in sim.log.read_text().splitlines() if 'refused (INVALID_JOINTS)' in line]
+    held = sum(int(line.split('[')[-1].split()[0]) for line in lines if 'not logged before' in line)
+    assert len(lines) <= 40 and len(lines) + held == 81, (len(lines), held)     # few lines, every one counted
+    response = sim.run(FollowJointTrajectory.Goal(trajectory=trajectory([start], [0.5])))
+    assert response.result.error_code == R.SUCCESSFUL
+
+
+def test_a_scene_that_cannot_be_loaded_is_refused_and_reset_keeps_the_scene(sim, tmp_path):
+    # It was accepted ("successful"), then failed to load and left the world empty.
+    short = tmp_path / 'short_stem.yaml'
+    short.write_text('table_top_z: 0.4\nfruits:\n  - {id: s, ripe: true, position: [0.0, 0.3, 0.395], '
+                     'stem_root: [0.0, 0.3, 0.4]}\n')
+    refused = sim.set_scene(str(short))
+    assert not refused.successful and 'stem length' in refused.reason
+    sim.ripe = sim.unripe = None
+    assert sim.spin_until(lambda: sim.ripe is not None and sim.unripe is not None)
+    assert (len(sim.ripe.poses), len(sim.unripe.poses)) == (1, 1)           # still C_IV
+    good = tmp_path / 'good.yaml'
+    good.write_text('table_top_z: 0.4\nfruits:\n' + ''.join(
+        f'  - {{id: f{i}, ripe: true, position: [{0.05 * i}, 0.3, 0.3], stem_root: [{0.05 * i}, 0.3, 0.4]}}\n'
+        for i in range(3)))
+    assert sim.set_scene(str(good)).successful
+    sim.ripe = None
+    assert sim.spin_until(lambda: sim.ripe is not None and len(sim.ripe.poses) == 3)
+    good.unlink()                                   # gone: ~/reset says so and keeps the scene
+    response = sim.call(sim.reset_client, Trigger.Request())
+    assert not response.success and 'kept' in response.message, response.message
+    sim.ripe = None
+    assert sim.spin_until(lambda: sim.ripe is not None) and len(sim.ripe.poses) == 3
+
+
 # -- reset and scene parameter ----------------------------------------------------------------------
 def test_reset_and_scene_parameter(sim):
     home = sim.position()

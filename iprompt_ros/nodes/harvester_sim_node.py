@@ -65,7 +65,8 @@ from iprompt_ros.ros.parameters import descriptor
 from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,
                                              PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError, ParsedTrajectory,
                                              Tolerances, parse_trajectory, resolve_tolerances, violation)
-from iprompt_ros.scene import Scene
+from iprompt_ros.ros.throttle import Throttle
+from iprompt_ros.scene import MAX_FRUITS, Scene
 from iprompt_ros.sim import params as sim_params
 from iprompt_ros.sim.controller import ControllerState, JointTrajectory
 from iprompt_ros.sim.goal_guard import TableContact
@@ -83,7 +84,7 @@ RESULT_TIMEOUT = 10
 DYNAMIC = ('scene', 'real_time_factor', 'frame_id', 'detection_rate', 'detection_noise', 'feedback_rate',
            'state_rate', 'clock_period', 'default_path_tolerance', 'default_goal_tolerance',
            'stopped_velocity_tolerance', 'default_goal_time_tolerance', 'start_tolerance',
-           'max_trajectory_duration')
+           'max_trajectory_duration', 'max_trajectory_points', 'max_scene_fruits')
 #: Largest number of steps one wall tick may take when the simulation falls behind (x the nominal batch).
 CATCH_UP = 10
 #: Most ready callbacks served in one pass with real_time_factor 0.
@@ -91,29 +92,33 @@ SERVE_BUDGET = 50
 #: With real_time_factor 0, ROS callbacks are served between batches at most this often (wall s): one pass of
 #: rclpy's executor costs about 0.4 ms, four physics steps' worth; every batch it would halve the speed.
 SERVE_PERIOD = 0.002
+#: Refusals of goals and messages logged per second at most; the rest are counted, and the next line logged
+#: says how many were not (a sender can make thousands a second).
+REFUSALS_PER_SECOND = 10
 
 
-def resolve_scene(value: str) -> Scene | None:
-    """The scene a ``scene`` parameter names: '' none, a bundled name (config/scenes/<name>.yaml) or a path.
+def resolve_scene(value: str, max_fruits: int = MAX_FRUITS) -> Scene | None:
+    """The scene a ``scene`` parameter names: '' none, a bundled name (config/scenes/<name>.yaml) or a path;
+    its file read within the bounds of :meth:`Scene.from_yaml`, of at most ``max_fruits`` fruits.
 
     Raises
     ------
     SceneError
-        Unknown name or unreadable file, with the bundled names.
+        Unknown name or unreadable, oversized or invalid file, with the bundled names.
     """
     if value == '':
         return None
     path = Path(value).expanduser()
-    if not path.is_file():
+    if not path.exists() or path.is_dir():      # a FIFO or a device is not skipped: from_yaml refuses it
         bundled = config_path('scenes', f'{value}.yaml')
         if not bundled.is_file():
             names = ', '.join(p.stem for p in scene_paths())
             raise SceneError(f'unknown scene {value!r}: neither a file nor a bundled scene ({names})')
         path = bundled
     try:
-        return Scene.from_yaml(path)
-    except (OSError, ValueError, TypeError, KeyError) as exc:   # SceneError is a ValueError; YAML errors too
-        raise SceneError(f'scene {value!r} ({path}) cannot be read: {exc}') from exc
+        return Scene.from_yaml(path, max_fruits=max_fruits)
+    except (OSError, ValueError, TypeError, KeyError) as exc:   # SceneError is a ValueError
+        raise SceneError(f'scene {value!r} ({path}) cannot be read: {exc}') from None
 
 
 def stamp(seconds: float) -> Time:
@@ -161,7 +166,8 @@ class HarvesterSimNode(Node):
                                            for name in planner_defaults.to_flat() if name.split('.')[0]
                                            in ('arm', 'gripper')}, base=planner_defaults)
         self.arm = planner.arm
-        self.scene = resolve_scene(self.get_parameter('scene').value)
+        self.scene = resolve_scene(self.get_parameter('scene').value, self.get_parameter('max_scene_fruits').value)
+        self._accepted_scene: tuple[str, Scene | None] | None = None   # checked by _on_set_parameters
         self.harvester = Harvester(sim, planner, gui=self.get_parameter('gui').value)
         self._dt = self.harvester.world.time_step
         self._clock_offset = 0.0            # simulated time before the last reset: /clock never goes back
@@ -170,6 +176,7 @@ class HarvesterSimNode(Node):
         self.harvester.reset()
         self._read_settings()
         self._rng = np.random.default_rng()
+        self._refusals = Throttle(1.0, REFUSALS_PER_SECOND)
         self.execution: Execution | None = None
         self._goals: dict[bytes, object] = {}   # accepted goal id -> Future of its result, or its refusal
         self._reported: PickResult | None = None
@@ -243,6 +250,10 @@ class HarvesterSimNode(Node):
         self._declare('start_tolerance', 0.05, 'Largest jump a first point at time 0 may ask of a joint (m, rad)',
                       0.0, 10.0)
         self._declare('max_trajectory_duration', 300.0, 'Longest trajectory accepted (s)', 1e-3, 3600.0)
+        self._declare('max_trajectory_points', 5000, 'Most points of a trajectory accepted (checking 300,000 '
+                                                     'held the simulation for seconds)', 1, 100000)
+        self._declare('max_scene_fruits', 200, 'Most fruits of a scene accepted (each costs physics time: 500 '
+                                               'fruits took 9 s to load and 62 ms a step)', 1, 5000)
 
     def _read_settings(self) -> None:
         get = lambda name: self.get_parameter(name).value  # noqa: E731
@@ -257,8 +268,11 @@ class HarvesterSimNode(Node):
                                     goal_velocity=(stopped,) * 3, goal_time=float(get('default_goal_time_tolerance')))
         self._start_tolerance = float(get('start_tolerance'))
         self._max_duration = float(get('max_trajectory_duration'))
+        self._max_points = int(get('max_trajectory_points'))
 
     def _on_set_parameters(self, changes) -> SetParametersResult:
+        self._accepted_scene = None
+        scene_change, max_fruits = None, self.get_parameter('max_scene_fruits').value
         for change in changes:
             if change.name in ('default_path_tolerance', 'default_goal_tolerance'):
                 values = list(change.value) if change.value is not None else []
@@ -267,11 +281,26 @@ class HarvesterSimNode(Node):
                     return self._refuse(f'{change.name} must be 3 finite numbers >= 0 (one per joint), '
                                         f'got {values}')
             elif change.name == 'scene':
-                try:
-                    resolve_scene(change.value)     # loaded after the change (_on_parameters_set)
-                except (SceneError, TypeError) as exc:
-                    return self._refuse(str(exc))
+                scene_change = change
+            elif change.name == 'max_scene_fruits':
+                max_fruits = change.value
+        if scene_change is not None:     # last: the costliest check, once the rest of the set holds
+            try:
+                self._accepted_scene = (scene_change.value, self._check_scene(scene_change.value, max_fruits))
+            except (SceneError, TypeError) as exc:
+                return self._refuse(str(exc))
         return SetParametersResult(successful=True)
+
+    def _check_scene(self, value: str, max_fruits: int) -> Scene | None:
+        """The scene ``value`` names, read within bounds and built once in the goal guard's own world (its
+        stems checked as loading checks them), so that a scene accepted loads; SceneError otherwise."""
+        scene = resolve_scene(value, max_fruits)
+        if scene is not None:
+            try:
+                self.harvester.check_scene(scene)
+            except IPrompError as exc:
+                raise SceneError(f'scene {value!r} cannot be loaded: {exc}') from None
+        return scene
 
     def _refuse(self, reason: str) -> SetParametersResult:
         self.get_logger().warning(f'parameter change refused: {reason}')
@@ -283,7 +312,9 @@ class HarvesterSimNode(Node):
         if names & {'real_time_factor', 'clock_period'}:
             self._make_timer()
         if 'scene' in names:
-            self.reset(f'scene set to {self.get_parameter("scene").value or "(empty)"}')
+            accepted, self._accepted_scene = self._accepted_scene, None
+            self.reset(f'scene set to {self.get_parameter("scene").value or "(empty)"}',
+                       accepted[1] if accepted is not None else None, accepted is not None)
 
     # -- stepping ----------------------------------------------------------------------------------
     @property
@@ -334,7 +365,8 @@ class HarvesterSimNode(Node):
         trajectory and the controller's trajectory of it; GoalError if refused."""
         q, qd = self.harvester.world.joint_state()
         parsed = parse_trajectory(message, self.arm, now=self.sim_time(), current=q, current_velocity=qd,
-                                  start_tolerance=self._start_tolerance, max_duration=self._max_duration)
+                                  start_tolerance=self._start_tolerance, max_duration=self._max_duration,
+                                  max_points=self._max_points)
         trajectory = JointTrajectory(parsed.times, parsed.positions, parsed.velocities)
         controller = self.harvester.sim.controller
         finding = self.harvester.guard.check(trajectory, q, qd)
@@ -500,10 +532,10 @@ class HarvesterSimNode(Node):
             self._begin(parsed, trajectory, tolerances, label, goal_handle, future)
             self._goals[key] = future
         except GoalError as exc:
-            self.get_logger().warning(f'{label} refused ({ERROR_NAMES[exc.error_code]}): {exc.error_string}')
+            self._log_refusal(f'{label} refused ({ERROR_NAMES[exc.error_code]}): {exc.error_string}')
             self._goals[key] = Result(error_code=exc.error_code, error_string=exc.error_string)
         except IPrompError as exc:   # the trajectory passed the checks and the simulation still refused it
-            self.get_logger().error(f'{label} refused: {exc}')
+            self._log_refusal(f'{label} refused: {exc}', error=True)
             self._goals[key] = Result(error_code=INVALID_GOAL, error_string=str(exc))
         goal_handle.execute()
 
@@ -533,31 +565,59 @@ class HarvesterSimNode(Node):
             self._begin(parsed, trajectory, Tolerances(path_position=self._defaults.path_position),
                         'topic trajectory')
         except GoalError as exc:
-            self.get_logger().warning(f'joint_trajectory message refused ({ERROR_NAMES[exc.error_code]}): '
-                                      f'{exc.error_string}')
+            self._log_refusal(f'joint_trajectory message refused ({ERROR_NAMES[exc.error_code]}): '
+                              f'{exc.error_string}')
         except IPrompError as exc:
-            self.get_logger().error(f'joint_trajectory message refused: {exc}')
+            self._log_refusal(f'joint_trajectory message refused: {exc}', error=True)
+
+    def _log_refusal(self, line: str, error: bool = False) -> None:
+        """Log a refused goal or message, at most REFUSALS_PER_SECOND a second; the next line logged says
+        how many were not (the action's result still carries every refusal's reason)."""
+        held = self._refusals.admit()
+        if held is None:
+            return
+        line += self._refusals.suffix(held)
+        if error:
+            self.get_logger().error(line)
+        else:
+            self.get_logger().warning(line)
+
+    def _load(self, scene: Scene | None) -> None:
+        if scene is None:
+            self.harvester.world.clear_scene()
+        else:
+            self.harvester.load_scene(scene)
 
     def _on_reset(self, request, response):
         response.success, response.message = self.reset('~/reset')
         return response
 
-    def reset(self, reason: str) -> tuple[bool, str]:
-        """Reload the scene of the ``scene`` parameter, arm home, punnet empty; the clock runs on."""
+    def reset(self, reason: str, scene: Scene | None = None, checked: bool = False) -> tuple[bool, str]:
+        """Reload the scene of the ``scene`` parameter (``scene`` when ``checked``: the one
+        :meth:`_on_set_parameters` read and checked), arm home, punnet empty; the clock runs on.
+
+        A scene file that no longer reads or loads leaves the scene loaded before in place (reloaded, at
+        rest), and the answer says so.
+        """
         self._preempt(f'aborted: {reason}')
         self._clock_offset += self.harvester.world.time
         name = self.get_parameter('scene').value
         try:
-            scene = resolve_scene(name)
-            if scene is None:
-                self.harvester.world.clear_scene()
-            else:
-                self.harvester.load_scene(scene)
+            if not checked:
+                scene = resolve_scene(name, self.get_parameter('max_scene_fruits').value)
+            self._load(scene)
         except IPrompError as exc:
-            self.harvester.world.clear_scene()
+            kept = self.scene
+            try:
+                self._load(kept)
+            except IPrompError:      # loaded before, it loads again; should it not, the world is empty
+                kept = None
+                self._load(None)
+            self.scene = kept
             self.harvester.reset()
-            self.scene = None
-            message = f'scene {name!r} could not be loaded, the world is empty: {exc}'
+            message = (f'scene {name!r} could not be loaded ({exc}); '
+                       + (f'the scene loaded before ({kept.name or "unnamed"}, {len(kept)} fruits) is kept'
+                          if kept is not None else 'the world is empty'))
             self.get_logger().error(message)
             return False, message
         self.scene = scene

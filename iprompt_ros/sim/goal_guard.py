@@ -24,6 +24,7 @@ import numpy as np
 import pybullet as p
 
 from iprompt_ros.params import PlannerParams
+from iprompt_ros.scene import Scene
 from iprompt_ros.sim.controller import JointTrajectory, reference_grid
 from iprompt_ros.sim.params import SimParams
 from iprompt_ros.sim.world import World
@@ -168,6 +169,18 @@ class GoalGuard:
                 if abs(value) > allowed:
                     return Overload(time=float(t), joint=j, effort=float(value), allowed=float(allowed))
         return None
+
+    def check_scene(self, scene: Scene) -> None:
+        """Build ``scene``'s fruits in this world and remove them again: SceneError (or another IPrompError)
+        where :meth:`World.load_scene` would fail, before a simulation takes the scene. The table tops are
+        put back where :meth:`set_table_top` had them."""
+        world = self.world
+        try:
+            world.load_scene(scene)
+        finally:
+            world.clear_scene()
+            if self.table_top_z is not None:
+                world.set_table_top(self.table_top_z)
 
     def close(self) -> None:
         self.world.close()

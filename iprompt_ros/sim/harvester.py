@@ -199,6 +199,11 @@ class Harvester:
         self._guard.set_table_top(self.world.table_top_z)
         return self._guard
 
+    def check_scene(self, scene: Scene) -> None:
+        """Raise what :meth:`load_scene` would raise for ``scene`` (SceneError: a stem too short, too stiff
+        for the time step, ...), without touching this world: the goal guard's world builds it."""
+        self.guard.check_scene(scene)
+
     def follow(self, trajectory: JointTrajectory) -> int:
         """Follow a trajectory without picking (no cut); restarts the log. Returns the samples clipped."""
         self.abort()
