@@ -31,7 +31,11 @@ fuzz
     allowed). Two of its finds, made deterministic: :func:`sub_step_kick` (a goal shorter than a physics step)
     and :func:`table_slam` (a goal into a table top).
 
-Usage: ``.venv/bin/python bench/hardening.py [--quick] [--only load,soak,faults,parameters,fuzz]``.
+hostile_sim
+    Goals at and past the joint limits with every tolerance, hostile scene files as the simulation's
+    ``scene`` parameter, damaged bags and metadata through the bag tools (``bench/hostile_sim.py``).
+
+Usage: ``.venv/bin/python bench/hardening.py [--quick] [--only load,soak,faults,parameters,fuzz,hostile_sim]``.
 """
 
 from __future__ import annotations
@@ -1561,7 +1565,9 @@ def action_fuzz(h: Harness, examples: int = 300, seconds: float = 60.0, seed: in
                     result.final_goal = f'{ERROR_NAMES.get(r.error_code, r.error_code)} ({r.error_string[:60]})'
         check_states()
     text = sim.text()
-    result.refused = len(re.findall(r'(?:goal \w+|joint_trajectory message) refused', text))
+    # Refusals are logged at most 10 a second; a line logged after some were not says how many.
+    result.refused = len(re.findall(r'(?:goal \w+|joint_trajectory message) refused', text)) + sum(
+        int(n) for n in re.findall(r'refused .*\[(\d+) similar line\(s\) not logged before this one\]', text))
     result.executed = len(re.findall(r'(?:goal \w+|topic trajectory): \d+ points over', text))
     for line in re.findall(r'.*(?:callback failed|Traceback|internal error).*', text):
         result.escapes.append(f'node: {line.strip()[:200]}')
@@ -1575,7 +1581,8 @@ def action_fuzz(h: Harness, examples: int = 300, seconds: float = 60.0, seed: in
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='CI sizes: 10 s load, 10 picks, 30 s of fuzz')
-    parser.add_argument('--only', default='load,soak,faults,parameters,fuzz', help='comma-separated sections')
+    parser.add_argument('--only', default='load,soak,faults,parameters,fuzz,hostile_sim',
+                        help='comma-separated sections')
     parser.add_argument('--publish-load', type=float, help=argparse.SUPPRESS)
     parser.add_argument('--rate', type=float, default=1000.0, help=argparse.SUPPRESS)
     parser.add_argument('--out', type=Path, help=argparse.SUPPRESS)
@@ -1628,6 +1635,9 @@ def main(argv: list[str] | None = None) -> int:
             kick = sub_step_kick(h)
         print(f'goal shorter than a physics step (1 mrad in 2 ms): {kick["result"]}, peak joint speed '
               f'{kick["ratio"]} x arm.velocity_max ({"escape" if max(kick["ratio"]) > 1 else "within"})')
+    if 'hostile_sim' in sections:       # goals at the limits, hostile scene files, damaged bags (hostile_sim.py)
+        import hostile_sim
+        hostile_sim.run(quick)
     return 0
 
 
