@@ -1,31 +1,32 @@
 #!/usr/bin/env python3
 """Hostile input, round two, on the simulation's side: goals at and past the limits, hostile scene files,
-damaged bags. ``bench/hardening.py --only hostile_sim`` runs these at full size and prints their figures;
-``test/test_hostile_sim.py`` runs them at CI size and asserts that they find nothing.
+damaged bags. ``bench/hardening.py --only hostile_sim`` runs these at full size and prints their
+figures; ``test/test_hostile_sim.py`` runs them at CI size and asserts that they find nothing.
 
 limit_goals
-    FollowJointTrajectory goals at a running harvester_sim_node (no scene, as fast as it runs), each joint
-    and side: last points on a limit at speed and short of it with and without room to stop, at rest on a
-    limit, past it by a hair and by more, through it with velocities, fast straight at it, and first points
-    far from the arm at time 0 after in-range changes of ``start_tolerance``; every kind with a rotation of
-    path, goal and goal-time tolerances (default, erased, tight, loose, infinite) and of the node's default
-    tolerances. Every joint state is checked against ``arm.position_min/max`` (to pybullet's integration,
-    ``POSITION_SLACK``), ``arm.velocity_max`` and ``controller.effort_max``, every goal must be answered,
-    and what must be refused is.
+    FollowJointTrajectory goals at a running harvester_sim_node (no scene, as fast as it runs),
+    each joint and side: last points on a limit at speed and short of it with and without room to
+    stop, at rest on a limit, past it by a hair and by more, through it with velocities, fast
+    straight at it, and first points far from the arm at time 0 after in-range changes of
+    ``start_tolerance``; every kind with a rotation of path, goal and goal-time tolerances
+    (default, erased, tight, loose, infinite) and of the node's default tolerances. Every joint
+    state is checked against ``arm.position_min/max`` (to pybullet's integration,
+    ``POSITION_SLACK``), ``arm.velocity_max`` and ``controller.effort_max``, every goal must be
+    answered, and what must be refused is.
 hostile_scenes
-    The simulation's ``scene`` parameter set to hostile files: an alias bomb, deep nesting, a recursive
-    alias, thousands of fruits, an oversized file, binary, a FIFO, a device, a directory, stems that
-    cannot be built, NaN, missing fields, and (full size) random mutations of a good file. Every request
-    must be answered within ``ANSWER_WITHIN`` seconds, refused with a reason (the scene before still
-    detected) or accepted and in effect (its fruits detected); a good scene after them takes effect, and
-    ``~/reset`` with its file gone keeps it.
+    The simulation's ``scene`` parameter set to hostile files: an alias bomb, deep nesting, a
+    recursive alias, thousands of fruits, an oversized file, binary, a FIFO, a device, a directory,
+    stems that cannot be built, NaN, missing fields, and (full size) random mutations of a good
+    file. Every request must be answered within ``ANSWER_WITHIN`` seconds, refused with a reason
+    (the scene before still detected) or accepted and in effect (its fruits detected); a good scene
+    after them takes effect, and ``~/reset`` with its file gone keeps it.
 damaged_bags
-    A recorded run of pick reports, joint states and detections, with bits flipped, bytes zeroed, tails cut
-    or garbage appended, and its metadata.yaml damaged, through ``iprompt-bag info``, ``iprompt-report``,
-    ``iprompt-replay`` and ``iprompt-bag recover``: no tool fails with a traceback; no damaged message
-    passes as intact; no loss goes unsaid (info exits 1, report and replay refuse unless
-    ``--allow-damaged``, and then say what was lost); recover keeps what it replaces, writes every message
-    it read, or changes nothing.
+    A recorded run of pick reports, joint states and detections, with bits flipped, bytes zeroed,
+    tails cut or garbage appended, and its metadata.yaml damaged, through ``iprompt-bag info``,
+    ``iprompt-report``, ``iprompt-replay`` and ``iprompt-bag recover``: no tool fails with a
+    traceback; no damaged message passes as intact; no loss goes unsaid (info exits 1, report and
+    replay refuse unless ``--allow-damaged``, and then say what was lost); recover keeps what it
+    replaces, writes every message it read, or changes nothing.
 """
 
 from __future__ import annotations
@@ -48,8 +49,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hardening import (ACTION, SIM, Harness, arm_limits, deserialize, draining_subscription,  # noqa: E402
                        node_argv, to_seconds)
 
-#: How far (m, rad) a joint may be seen past a position limit: pybullet's integration (1.8e-6 measured),
-#: not the controller (which brakes for the limits at arm.acceleration_max).
+#: How far (m, rad) a joint may be seen past a position limit: pybullet's integration (1.8e-6
+#: measured), not the controller (which brakes for the limits at arm.acceleration_max).
 POSITION_SLACK = 1e-4
 #: Relative slack on the speed limits (rounding of the velocity limiter's bound).
 SPEED_SLACK = 1e-6
@@ -61,11 +62,13 @@ def _figures(values: dict[str, object]) -> str:
     return ', '.join(f'{k} {v}' for k, v in values.items())
 
 
-# == goals at and past the limits ========================================================================
+# == goals at and past the limits
+# ========================================================================
 #: Tolerance values of control_msgs/JointTolerance: default, erased, tight, loose, infinite.
 TOLERANCE_VALUES = (0.0, -1.0, 1e-6, 0.05, 1.0, math.inf)
 GOAL_TIMES = (0.0, 0.05, 1.0, 10.0)
-#: Node defaults (default_path_tolerance, default_goal_tolerance, stopped_velocity_tolerance) tried in turn.
+#: Node defaults (default_path_tolerance, default_goal_tolerance, stopped_velocity_tolerance) tried
+#: in turn.
 NODE_TOLERANCES = (([0.0] * 3, [0.0] * 3, 0.01), ([0.02] * 3, [0.01] * 3, 0.05), ([1e-6] * 3, [1e-6] * 3, 0.0))
 START_TOLERANCES = (0.05, 0.5, 2.0, 10.0)
 #: Kinds of goal and whether each must be refused (None: either answer is right).
@@ -172,16 +175,17 @@ def limit_case(kind: str, joint: int, side: int, q: np.ndarray, fraction: float,
         duration = 1.0 + abs(limit - q[joint]) / vmax[joint] * 2
         return [_point(target, duration, velocity), _point(inside, duration + 1.0, np.zeros(3))]
     if kind == 'far_first_point':
-        # Every joint jumps (shoulder and elbow opposite ways, z by its share of the speed limits), then the
-        # reference heads back: with the efforts saturated, the coupling of the joints is what overspeeds.
+        # Every joint jumps (shoulder and elbow opposite ways, z by its share of the speed limits),
+        # then the reference heads back: with the efforts saturated, the coupling of the joints is
+        # what overspeeds.
         direction = side * np.array([vmax[0] / vmax[1], 1.0, -1.0])
         direction[joint] *= 1.5
         first = np.clip(q + 0.9 * start_tolerance * direction, low, high)
         second = np.clip(first - 0.4 * direction, low, high)
         return [_point(first, 0.0), _point(second, 1.0)]
     if kind == 'anywhere_at_time_zero':
-        # start_tolerance 10 lets a first point at time 0 lie anywhere: random points, the second at up to
-        # the speed limit from the first (the Hermite peaks at 1.5 x the average speed).
+        # start_tolerance 10 lets a first point at time 0 lie anywhere: random points, the second
+        # at up to the speed limit from the first (the Hermite peaks at 1.5 x the average speed).
         rng = rng or random.Random(0)
         first = np.array([rng.uniform(a, b) for a, b in zip(low, high)])
         second = np.array([rng.uniform(a, b) for a, b in zip(low, high)])
@@ -289,7 +293,8 @@ def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
     return result
 
 
-# == hostile scene files =================================================================================
+# == hostile scene files
+# =================================================================================
 def _fruit_lines(count: int, extra: str = '') -> str:
     return ''.join(f'  - {{id: f{i}, ripe: {str(i % 2 == 0).lower()}, position: [{-1.0 + 0.002 * i:.4f}, 0.3, 0.3], '
                    f'stem_root: [{-1.0 + 0.002 * i:.4f}, 0.3, 0.4]{extra}}}\n' for i in range(count))
@@ -459,7 +464,8 @@ def hostile_scenes(h: Harness, mutations: int = 0, seed: int = 0) -> SceneResult
     return result
 
 
-# == damaged bags ========================================================================================
+# == damaged bags
+# ========================================================================================
 def pick_report(number: int, start: float):
     """A pick report as harvester_sim_node publishes it: the outcome, then a fruit row."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -689,7 +695,8 @@ def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
     return result
 
 
-# == command line =========================================================================================
+# == command line
+# =========================================================================================
 def run(quick: bool = True) -> int:
     """Every scenario, at CI size (``quick``) or full size; prints the figures. Returns the number of
     escapes."""

@@ -1,12 +1,14 @@
 """Reading YAML files given by users, within bounds of size, depth and aliases; no ROS.
 
-``yaml.safe_load`` constructs no arbitrary objects, but is unbounded otherwise: a FIFO given as the file
-hangs the reader, deep nesting (``[[[[...``) exhausts Python's recursion limit, and a few kilobytes of
-nested aliases (a "billion laughs") describe a document of billions of nodes, whose traversal froze the
-simulation for minutes. :func:`load_yaml_file` refuses each before it costs anything:
+``yaml.safe_load`` constructs no arbitrary objects, but is unbounded otherwise: a FIFO given as the
+file hangs the reader, deep nesting (``[[[[...``) exhausts Python's recursion limit, and a few
+kilobytes of nested aliases (a "billion laughs") describe a document of billions of nodes, whose
+traversal froze the simulation for minutes. :func:`load_yaml_file` refuses each before it costs
+anything:
 
 * only regular files, at most ``max_bytes``, UTF-8;
-* nodes nested at most ``max_depth`` deep, at most ``max_aliases`` aliases, and at most ``max_nodes`` nodes
+* nodes nested at most ``max_depth`` deep, at most ``max_aliases`` aliases, and at most
+``max_nodes`` nodes
   in the document once every alias is expanded (counted over the parser's events before anything is
   composed, each anchored node's size remembered: one pass).
 """
@@ -39,20 +41,20 @@ DEFAULT_LIMITS = YamlLimits()
 
 
 class YamlLimitError(IPrompError):
-    """A YAML file is not a regular file, too big, not UTF-8, not YAML, or beyond one of the bounds."""
+    """A YAML file is not a regular file, too big, not UTF-8, not YAML, or beyond a bound."""
 
 
-#: libyaml's parser when PyYAML has it (about 7 x faster than PyYAML's own); its composer recurses in C,
-#: so a document is only composed once the events have shown it shallow.
+#: libyaml's parser when PyYAML has it (about 7 x faster than PyYAML's own); its composer recurses
+#: in C, so a document is only composed once the events have shown it shallow.
 _LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 def _check_events(text: str, limits: YamlLimits) -> None:
-    """Walk the parser's events (libyaml's parser keeps an explicit stack: no recursion) and refuse a
-    document nested deeper than ``max_depth``, with more than ``max_aliases`` aliases, with an alias inside
-    its own anchor (a recursive document, which no reader of ours can walk), or of more than
-    ``max_nodes`` nodes once every alias is expanded (sizes of anchored nodes are remembered, so this
-    costs one pass whatever the aliases expand to)."""
+    """Walk the parser's events (libyaml's parser keeps an explicit stack: no recursion), refusing
+    a document nested deeper than ``max_depth``, with more than ``max_aliases`` aliases, with an
+    alias inside its own anchor (a recursive document, which no reader here can walk), or of more
+    than ``max_nodes`` nodes once every alias is expanded (the size of each anchored node is kept,
+    so this costs one pass whatever the aliases expand to)."""
     stack: list[list] = []                  # open collections: [anchor, expanded size so far]
     sizes: dict[str, int] = {}              # anchor -> expanded size of its node
     total = aliases = 0
@@ -66,7 +68,8 @@ def _check_events(text: str, limits: YamlLimits) -> None:
             total += size
             size = total
         if size > limits.max_nodes:
-            raise YamlLimitError(f'more than {limits.max_nodes} nodes once its aliases are expanded')
+            raise YamlLimitError(f'more than {limits.max_nodes} nodes once its aliases are '
+                                 'expanded')
 
     for event in yaml.parse(text, Loader=_LOADER):
         if isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
@@ -87,12 +90,13 @@ def _check_events(text: str, limits: YamlLimits) -> None:
             if aliases > limits.max_aliases:
                 raise YamlLimitError(f'more than {limits.max_aliases} aliases')
             if any(anchor == event.anchor for anchor, _ in stack):
-                raise YamlLimitError('an alias refers to a node that contains it (a recursive document)')
+                raise YamlLimitError('an alias refers to a node that contains it (a recursive '
+                                     'document)')
             add(sizes.get(event.anchor, 1))      # an undefined alias: the loader says so
 
 
 def _describe(exc: yaml.YAMLError) -> str:
-    """A YAML error in one line: what is wrong and where (PyYAML's own text spans several lines)."""
+    """A YAML error in one line: what is wrong and where (PyYAML's text spans several lines)."""
     if isinstance(exc, yaml.MarkedYAMLError) and exc.problem:
         mark = exc.problem_mark
         where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
@@ -114,9 +118,10 @@ def load_yaml(text: str, limits: YamlLimits = DEFAULT_LIMITS) -> Any:
 
 
 def read_text_file(path: str | os.PathLike, max_bytes: int = DEFAULT_LIMITS.max_bytes) -> str:
-    """The UTF-8 text of a regular file of at most ``max_bytes``; YamlLimitError (one line) otherwise.
+    """The UTF-8 text of a regular file of at most ``max_bytes``; else YamlLimitError (one line).
 
-    A FIFO, a device or a directory is refused before it is read (opening a FIFO waits for a writer).
+    A FIFO, a device or a directory is refused before it is read (opening a FIFO waits for a
+    writer).
     """
     path = Path(path)
     try:
@@ -124,10 +129,12 @@ def read_text_file(path: str | os.PathLike, max_bytes: int = DEFAULT_LIMITS.max_
     except OSError as exc:
         raise YamlLimitError(f'{path}: cannot read: {exc.strerror or exc}') from None
     if not stat.S_ISREG(kind):
-        what = 'a directory' if stat.S_ISDIR(kind) else 'not a regular file (a FIFO, socket or device)'
+        what = ('a directory' if stat.S_ISDIR(kind)
+                else 'not a regular file (a FIFO, socket or device)')
         raise YamlLimitError(f'{path}: {what}')
     try:
-        # O_NONBLOCK: should the path turn into a FIFO after the check, opening it still does not wait.
+        # O_NONBLOCK: should the path turn into a FIFO after the check, opening it still does not
+        # wait.
         descriptor = os.open(path, os.O_RDONLY | getattr(os, 'O_NONBLOCK', 0))
         with os.fdopen(descriptor, 'rb') as file:
             if not stat.S_ISREG(os.fstat(file.fileno()).st_mode):
@@ -144,7 +151,7 @@ def read_text_file(path: str | os.PathLike, max_bytes: int = DEFAULT_LIMITS.max_
 
 
 def load_yaml_file(path: str | os.PathLike, limits: YamlLimits = DEFAULT_LIMITS) -> Any:
-    """The YAML document of a regular file, within ``limits``; YamlLimitError naming the file otherwise."""
+    """The YAML document of a regular file within ``limits``; else YamlLimitError naming it."""
     text = read_text_file(path, limits.max_bytes)
     try:
         return load_yaml(text, limits)

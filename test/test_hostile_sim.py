@@ -1,6 +1,7 @@
-"""Hostile input, round two, at CI size (``bench/hostile_sim.py`` at full size through ``bench/hardening.py
---only hostile_sim``): goals at and past the joint limits with every tolerance, hostile scene files as the
-simulation's ``scene`` parameter, damaged bags and metadata through the bag tools. Each must find nothing.
+"""Hostile input, round two, at CI size (``bench/hostile_sim.py``; at full size through
+``bench/hardening.py --only hostile_sim``): goals at and past the joint limits with every
+tolerance, hostile scene files as the simulation's ``scene`` parameter, damaged bags and metadata
+through the bag tools. Each must find nothing.
 """
 
 from __future__ import annotations
@@ -19,9 +20,11 @@ import hostile_sim  # noqa: E402
 def test_goals_at_and_past_the_limits_never_take_the_arm_past_them(harness):
     result = hostile_sim.limit_goals(harness, rounds=1, seed=2)
     print(result.summary())
-    assert result.alive and result.goals == len(hostile_sim.KINDS) * 6 == result.answered, result.summary()
+    assert result.alive, result.summary()
+    assert result.goals == len(hostile_sim.KINDS) * 6 == result.answered, result.summary()
     # Both sides exercised: refusals (what must be refused) and goals that ran.
-    assert result.results.get('INVALID_GOAL', 0) >= 20 and result.results.get('SUCCESSFUL', 0) >= 3, result.summary()
+    refused, succeeded = result.results.get('INVALID_GOAL', 0), result.results.get('SUCCESSFUL', 0)
+    assert refused >= 20 and succeeded >= 3, result.summary()
     assert result.joint_states > 2000, result.summary()
     assert not result.escapes, '\n'.join(result.escapes[:10])
 

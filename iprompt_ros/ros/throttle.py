@@ -1,9 +1,9 @@
 """Throttling of repeated log lines that counts what it holds back; no ROS.
 
-rclpy's ``throttle_duration_sec`` drops lines without a trace. A storm of hostile inputs should neither
-flood the log (each refusal is a formatted line, and a sender can make thousands a second) nor vanish from
-it: :class:`Throttle` lets ``burst`` lines through per ``period`` and tells the next line it admits how many
-it held back, so the log still adds up.
+rclpy's ``throttle_duration_sec`` drops lines without a trace. A storm of hostile inputs should
+neither flood the log (each refusal is a formatted line, and a sender can make thousands a second)
+nor vanish from it: :class:`Throttle` lets ``burst`` lines through per ``period`` and tells the
+next line it admits how many it held back, so the log still adds up.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ class Throttle:
         Seconds, monotonic (default :func:`time.monotonic`).
     """
 
-    def __init__(self, period: float = 1.0, burst: int = 10, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, period: float = 1.0, burst: int = 10,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         if not period > 0 or burst < 1:
             raise ValueError(f'period must be > 0 and burst >= 1, got {period} and {burst}')
         self.period, self.burst, self._clock = float(period), int(burst), clock
@@ -36,7 +37,7 @@ class Throttle:
         self.held_total = 0     # every line held back
 
     def admit(self) -> int | None:
-        """Offer one line: None if it is held back (counted), else how many were held back before it."""
+        """Offer a line: None if it is held back (counted), else how many were held before it."""
         self.total += 1
         now = self._clock()
         if now - self._window_start >= self.period:
