@@ -100,6 +100,24 @@ def test_readme_commands_work_without_sourcing(tmp_path):
         assert run.returncode == 0, f'{" ".join(argv)}: {run.stderr[-2000:]}'
         assert 'Traceback' not in run.stderr and run.stdout, argv
         if tool == 'iprompt-plan':
-            assert 'push n2 along v1' in run.stdout
+            assert 'n2: passed' in run.stdout      # fig7b's occluders: a gap beside them
         if argv[1:2] == ['info']:
             assert '/chatter' in run.stdout
+
+
+def test_hostile_files_are_one_line_and_exit_2(tmp_path, capsys):
+    import os
+    fifo = tmp_path / 'fifo.yaml'
+    os.mkfifo(fifo)
+    deep = tmp_path / 'deep.yaml'
+    deep.write_text('x: ' + '[' * 500 + ']' * 500 + '\n')        # a RecursionError inside PyYAML's composer
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'\xff\xfe\x00 not text')
+    scene = str(config_path('scenes', 'c_iv.yaml'))
+    for argv, words in (([str(fifo)], 'not a regular file'), ([str(deep)], 'nested more than'),
+                        ([str(binary)], 'not UTF-8'), ([scene, '--params', str(fifo)], 'not a regular file'),
+                        ([scene, '--params', str(deep)], 'nested more than'),
+                        ([scene, '--params', str(binary)], 'not UTF-8')):
+        assert plan.main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert words in err and err.count('\n') == 1 and 'Traceback' not in err, (argv, err)
