@@ -165,7 +165,9 @@ class TestInstalledLayout:
                              capture_output=True, text=True, timeout=60)
         assert run.returncode == 0, run.stderr
         data = json.loads(run.stdout)
-        assert data['target'] == 'target' and data['pushes'][0]['fruit_id'] == 'n1'
+        # C_IV's occluder n1 is in the funnel's way: pushed, or passed through a gap beside it
+        assert data['target'] == 'target'
+        assert [p['fruit_id'] for p in data['pushes']] == ['n1'] or 'pass_low:n1' in data['via_kinds']
 
 
 def test_numeric_core_imports_no_ros():

@@ -15,7 +15,9 @@ from iprompt_ros.scene import Scene
 from iprompt_ros.sim.harvester import Harvester
 
 PLANNER = IProMPPlanner()
-PAPER = IProMPPlanner(PLANNER.params.replace(**{'sip.strategy': 'paper'}))
+# The paper's planner: its SIP rules and its uniform time scaling (with the optimal timing the gripper
+# passes a pushed fruit's altitude between two logged steps' 2 mm band, and Table I misses it).
+PAPER = IProMPPlanner(PLANNER.params.replace(**{'sip.strategy': 'paper', 'timing.mode': 'uniform'}))
 
 
 @pytest.fixture(scope='module')

@@ -12,8 +12,16 @@ from iprompt_ros.resources import config_path
 from iprompt_ros.tools import plan
 
 
-def test_json_output(capsys):
-    assert plan.main([str(config_path('scenes', 'fig7b.yaml')), '--target', 'target', '--json']) == 0
+def paper_params(tmp_path):
+    """config/planner.yaml with the paper's SIP rules (sip.strategy: paper)."""
+    path = tmp_path / 'paper.yaml'
+    path.write_text(config_path('planner.yaml').read_text().replace('strategy: geometric', 'strategy: paper'))
+    return path
+
+
+def test_json_output(capsys, tmp_path):
+    assert plan.main([str(config_path('scenes', 'fig7b.yaml')), '--target', 'target', '--json',
+                      '--params', str(paper_params(tmp_path))]) == 0
     data = json.loads(capsys.readouterr().out)
     assert set(data) >= {'target', 'pushes', 'via_points', 'via_times', 'times', 'positions',
                          'joint_positions', 'plan_time_s'}
@@ -27,16 +35,23 @@ def test_json_output(capsys):
     assert 0 < data['plan_time_s'] < 1.0
 
 
-def test_every_ripe_fruit_without_target(capsys):
-    assert plan.main([str(config_path('scenes', 'c_iii.yaml'))]) == 0
+def test_every_ripe_fruit_without_target(capsys, tmp_path):
+    assert plan.main([str(config_path('scenes', 'c_iii.yaml')), '--params', str(paper_params(tmp_path))]) == 0
     out = capsys.readouterr().out
     assert out.startswith('target: 0 push(es)') and '\nripe2: 0 push(es)' in out
 
 
-def test_human_output_names_pushes(capsys):
-    assert plan.main([str(config_path('scenes', 'c_vi.yaml'))]) == 0
+def test_human_output_names_pushes(capsys, tmp_path):
+    assert plan.main([str(config_path('scenes', 'c_vi.yaml')), '--params', str(paper_params(tmp_path))]) == 0
     out = capsys.readouterr().out
     assert 'push n2 along v2 (+j)' in out and 'n1: dropped' in out
+
+
+def test_human_output_names_passages(capsys):
+    # The default geometric strategy: fig7b's two occluders hang at one level, with a gap beside them.
+    assert plan.main([str(config_path('scenes', 'fig7b.yaml')), '--target', 'target']) == 0
+    out = capsys.readouterr().out
+    assert out.startswith('target: 0 push(es)') and 'n1: passed' in out and 'n2: passed' in out
 
 
 @pytest.mark.parametrize('argv, message', [
