@@ -35,9 +35,10 @@ NUMERICAL_ERRORS = (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError
 class PlanBudget:
     """The largest plan a planner may make: bytes of its arrays and floating-point operations.
 
-    The defaults allow about 3,300 samples per plan (``promp.n_steps``), 30 times what the default
-    parameters make (110 samples, 0.3 MB of arrays); a planner at the budget takes about 0.5 s to build
-    and plan, 0.15 s for each further plan (measured on this project's 2-core machine).
+    The defaults allow about 1,250 samples per plan (``promp.n_steps``) with the optimal timing, whose
+    spline operator is the largest array (3,300 with ``timing.mode: uniform``), 11 times what the
+    default parameters make (110 samples); a planner at the budget takes about 0.7 s to build and
+    plan, 0.02 s for each further plan (measured on this project's 2-core machine).
     """
 
     bytes: float = 256 * 2 ** 20
@@ -71,13 +72,31 @@ def _phase_cost(samples: int, n_basis: int, n_points: int) -> tuple[float, float
     return elements, flops
 
 
+def _timing_cost(params: PlannerParams, n: int) -> tuple[float, float]:
+    """Elements and operations of building and applying ``PathTiming.for_plan`` to ``n`` samples.
+
+    Its grid has m = n + 2 (junction_refinement - 1) points. ``CubicSpline(times, eye(n))`` is a spline
+    of n columns: building it peaks at about 12 n^2 elements (its 4 (n-1) n coefficients, slopes and
+    the banded solve's right-hand sides; measured 12.0 n^2 for n = 100..1200), evaluating its two
+    derivatives on the grid beside the coefficients at 4 n^2 + 6 n m (two (m, n) results, their
+    concatenation, its contiguous transpose, which the timing keeps); the passes are linear in m.
+    """
+    if params.timing.mode != 'optimal':
+        return 0.0, 0.0
+    m = n + 2 * (params.timing.junction_refinement - 1)
+    elements = max(12 * n * n, 4 * n * n + 6 * n * m) + 150 * m
+    flops = 30 * n * n + 24 * n * m + 6 * n * m + 500 * m    # solve, evaluation, q^T @ operator, passes
+    return float(elements), float(flops)
+
+
 def plan_cost(params: PlannerParams, n_interior: int = 0) -> PlanCost:
     """Upper bound of the memory and work of a plan with ``n_interior`` MP2 via-points (pushes' contact and
     release points and the below-target point) under ``params``, computed before anything is allocated.
 
     It follows ``IProMPPlanner``: n1 = n_steps // 2 MP1 samples, n2 = n_steps - n1 MP2 samples plus the
     via-points' own, two dense (n x n) finite-difference matrices over all n samples, MP2's basis grown
-    to one function per via-point (``promp.mp2_grow_basis``), the demonstrations' end-point offsets
+    to one function per via-point (``promp.mp2_grow_basis``), the optimal timing's spline operator
+    (``timing.mode: optimal``, :func:`_timing_cost`), the demonstrations' end-point offsets
     (``demos.n_nominal`` x ``demos.n_samples``) made when the planner is built.
     """
     pp = params.promp
@@ -89,11 +108,12 @@ def plan_cost(params: PlannerParams, n_interior: int = 0) -> PlanCost:
     e1, f1 = _phase_cost(n1 + 1, pp.mp1_n_basis, 2)
     e2, f2 = _phase_cost(n2, k2, mp2_points)
     demos = params.demos.n_nominal * params.demos.n_samples
+    e3, f3 = _timing_cost(params, n)
     elements = (2 * n * n                         # Differences: velocity and acceleration operators
                 + 40 * n                          # path, joints, their derivatives, IK temporaries
-                + e1 + e2 + 60 * demos)           # the phases; the demonstrations' ends (and copies)
+                + e1 + e2 + e3 + 60 * demos)      # the phases, the timing; the demonstrations' ends
     flops = (12 * n * n + 2e3 * n                 # the two products of time_scale; building the operators
-             + f1 + f2 + 100 * demos)
+             + f1 + f2 + f3 + 100 * demos)
     # 1.5: numpy's temporaries beside the arrays counted (measured peak / estimate < 0.7, see the tests)
     return PlanCost(bytes=1.5 * 8 * elements + 2 ** 20, flops=float(flops))
 

@@ -59,8 +59,8 @@ def test_a_plan_beyond_the_budget_is_refused_before_anything_is_allocated():
     # A plan whose via-points make it too big is refused the same way, before its layout is built.
     planner = BoundedPlanner(PARAMS, PlanBudget(bytes=plan_cost(PARAMS, 1).bytes * 1.01))
     planner.plan(PARAMS.arm.home_position, 'target', REFERENCES[1][1])   # no push: one interior point
-    with pytest.raises(PlanError, match='5 interior via-points would need'):
-        planner.plan(PARAMS.arm.home_position, 'target', FIG7B)          # two pushes: five
+    with pytest.raises(PlanError, match='3 interior via-points would need'):
+        planner.plan(PARAMS.arm.home_position, 'target', FIG7B)          # passing n1, n2: three
 
 
 def test_singular_parameters_are_refused_with_the_reason():
@@ -72,10 +72,10 @@ def test_singular_parameters_are_refused_with_the_reason():
 
 
 def test_a_numerical_failure_in_a_plan_is_a_plan_error():
-    # MP2 grows to 7 one-hot basis functions for Fig. 7b's 7 via-points, on 5 samples: singular only
-    # for plans with pushes; the scene without one plans.
+    # MP2 grows to 7 one-hot basis functions for Fig. 7b's 7 via-points with the paper's two pushes, on
+    # 5 samples: singular only for plans with pushes; the scene without one plans.
     params = PARAMS.replace(**{'promp.regularisation': 0.0, 'promp.mp2_width': 1e-6, 'promp.mp2_n_basis': 2,
-                               'promp.n_steps': 10})
+                               'promp.n_steps': 10, 'sip.strategy': 'paper'})
     planner = BoundedPlanner(params)
     planner.plan(params.arm.home_position, 'target', REFERENCES[1][1])
     with pytest.raises(PlanError, match='numerical failure planning target: LinAlgError'):
@@ -90,8 +90,9 @@ def test_a_plan_reports_its_quality_and_one_that_misses_is_refused():
     quality = check_quality(plan, planner.kinematics, 0.002)
     assert quality.kinds == plan.via_kinds and quality.target_miss < 1e-5
     np.testing.assert_allclose(quality.errors, plan.via_errors, atol=1e-9)   # nothing clipped
-    # The paper's five MP2 basis functions cannot pass seven via-points: centimetres off.
-    paper = PARAMS.replace(**{'promp.mp2_grow_basis': False})
+    # The paper's five MP2 basis functions cannot pass the seven via-points of its two pushes:
+    # centimetres off.
+    paper = PARAMS.replace(**{'promp.mp2_grow_basis': False, 'sip.strategy': 'paper'})
     coarse = IProMPPlanner(paper)
     missed = coarse.plan(PARAMS.arm.home_position, 'target', FIG7B)
     assert plan_quality(missed, coarse.kinematics).worst[1] > 0.01
