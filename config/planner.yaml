@@ -59,3 +59,14 @@
       passage_margin: 0.0               # geometric: a passage keeps fruits this far clear of the rim
       stem_rule: false                # geometric: push a fruit whose stem crosses the column's wall
       lift_height: 0.0                # geometric: rise past a released fruit's top before moving on
+    closed_loop:
+      # Re-planning while a pick executes (docs/reading.md): off by default; the evaluation's mode
+      # iprompt_closed switches it on. Thresholds chosen on the tuning clusters only.
+      enabled: false
+      max_replans: 2                  # at most this many re-plans per pick
+      period: 0.05                    # detections checked every 50 ms (simulated time)
+      target_tolerance: 0.003         # the target moved 3 mm from where the plan aims: re-plan
+      fruit_tolerance: 0.01           # a fruit to push, or back in the way, moved 1 cm from the plan's idea
+      intrusion_margin: 0.0           # in the way: the rest of the path rises past it within r_g_max
+      freeze_distance: 0.03           # none once the opening is within 3 cm below the target's centre
+      replan: rest                    # rest: MP2 from the arm's position; fresh: a new plan from it

@@ -8,6 +8,11 @@ Three ways to approach the target, compared in the paper's spirit:
     The same two ProMPs conditioned only at the start, p_bs and the target (``sip.pushing`` off).
 ``vertical``
     Straight to p_bs, then straight up into the target: what a planner that ignores the cluster does.
+``iprompt_closed``
+    ``iprompt`` with the closed loop (:mod:`iprompt_ros.closed_loop`): every ``closed_loop.period`` the
+    fruits' centres are read from the world, as a detector sees them, and the rest of the pick is
+    re-planned from the arm's state when a fruit is back in the funnel's way or the target moved, at most
+    ``closed_loop.max_replans`` times. Not among the default :data:`MODES`; :data:`ALL_MODES` has it.
 
 A pick is *clean* when the target is swallowed and cut, no other fruit entered the funnel (an unripe fruit
 in the funnel is cut or bruised with it) and the target was not knocked further than
@@ -18,18 +23,22 @@ from __future__ import annotations
 
 import math
 import time
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from iprompt_ros.closed_loop import ClosedLoop, detected_scene, preempting_samples
 from iprompt_ros.planner import IProMPPlanner, Plan
 from iprompt_ros.scene import Scene
 from iprompt_ros.sim.controller import JointTrajectory
-from iprompt_ros.sim.harvester import Harvester, PickResult
+from iprompt_ros.sim.harvester import APPROACH, Harvester, PickResult
 from iprompt_ros.sim.metrics import AltitudeMetric
 from iprompt_ros.sim.paths import waypoint_trajectory
 
 MODES = ('iprompt', 'no_push', 'vertical')
+CLOSED_LOOP = 'iprompt_closed'
+ALL_MODES = MODES + (CLOSED_LOOP,)
 KNOCK_TOLERANCE = 0.005
 
 
@@ -50,6 +59,10 @@ class PickEvaluation:
         Wall time of planning (NaN for ``vertical``).
     execution_s : float
         Simulated time from the start of the trajectory to the end of the pick.
+    replans : int
+        Re-plans the closed loop made and sent (``iprompt_closed``; 0 otherwise).
+    replan_reasons : tuple of str
+        Why each re-plan was attempted and, for a failed attempt, why it failed.
     """
 
     scene: str
@@ -62,6 +75,8 @@ class PickEvaluation:
     execution_s: float
     knock_tolerance: float = KNOCK_TOLERANCE
     neighbours: tuple[str, ...] = field(default=())
+    replans: int = 0
+    replan_reasons: tuple[str, ...] = ()
 
     @property
     def clean(self) -> bool:
@@ -90,8 +105,8 @@ def _vertical_trajectory(planner: IProMPPlanner, start: np.ndarray, target: np.n
 def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, target_id: str, mode: str,
                   start: np.ndarray | None = None, knock_tolerance: float = KNOCK_TOLERANCE) -> PickEvaluation:
     """Load ``scene``, put the arm at ``start`` (default: home), pick ``target_id`` the ``mode`` way."""
-    if mode not in MODES:
-        raise ValueError(f'unknown mode {mode!r}: one of {MODES}')
+    if mode not in ALL_MODES:
+        raise ValueError(f'unknown mode {mode!r}: one of {ALL_MODES}')
     start = np.asarray(planner.params.arm.home_position if start is None else start, dtype=float)
     harvester.load_scene(scene)
     harvester.reset(planner.kinematics.inverse(start)[0])
@@ -106,16 +121,55 @@ def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, ta
         plan_time = time.perf_counter() - began
         trajectory = JointTrajectory.from_path(plan)
     began_sim = harvester.world.time
-    result = harvester.run_pick(trajectory, target_id)
+    loop = None
+    if mode == CLOSED_LOOP:
+        assert plan is not None
+        result, loop = run_closed_loop(harvester, planner, plan, scene, target_id)
+    else:
+        result = harvester.run_pick(trajectory, target_id)
     cluster = plan.sip.cluster if plan is not None else tuple(
         i for i in scene.ids if i != target_id
         and np.linalg.norm(scene.fruit(i).position - scene.fruit(target_id).position)
         <= planner.params.sip.cluster_radius)
     table = harvester.metrics([target_id, *cluster])
+    pushed = tuple(p.fruit_id for p in plan.pushes) if plan is not None else ()
+    replans, reasons = 0, ()
+    if loop is not None:
+        later = [p.fruit_id for r in loop.replans if r.plan is not None for p in r.plan.pushes]
+        pushed = tuple(dict.fromkeys(pushed + tuple(f for f in later if f in table)))
+        replans = loop.replanned
+        reasons = tuple(f'{r.elapsed:.3f}s {r.trigger}' + (f': {r.error}' if r.error else '')
+                        for r in loop.replans)
     return PickEvaluation(scene=scene.name, target_id=target_id, mode=mode, result=result, table=table,
-                          pushed=tuple(p.fruit_id for p in plan.pushes) if plan is not None else (),
-                          plan_time_s=plan_time, execution_s=harvester.world.time - began_sim,
-                          knock_tolerance=knock_tolerance, neighbours=tuple(cluster))
+                          pushed=pushed, plan_time_s=plan_time, execution_s=harvester.world.time - began_sim,
+                          knock_tolerance=knock_tolerance, neighbours=tuple(cluster), replans=replans,
+                          replan_reasons=reasons)
+
+
+def run_closed_loop(harvester: Harvester, planner: IProMPPlanner, plan: Plan, scene: Scene,
+                    target_id: str) -> tuple[PickResult, ClosedLoop]:
+    """Pick ``target_id`` along ``plan`` with the closed loop on, whatever ``closed_loop.enabled`` says.
+
+    The harvester steps; every ``closed_loop.period`` of the running trajectory, until the target is
+    inside, the loop reads the fruits' centres from the world (a detector's view; stems from the scene's
+    roots) and the arm's position (forward kinematics of its joints). A new plan preempts the running
+    trajectory from its second sample on, so the controller starts it from the arm's position and
+    velocity, and the pick goes on (:meth:`~iprompt_ros.sim.harvester.Harvester.preempt`).
+    """
+    loop = ClosedLoop(planner, plan, scene, dataclasses.replace(planner.params.closed_loop, enabled=True))
+    harvester.start_pick(JointTrajectory.from_path(plan), target_id)
+    world, kinematics = harvester.world, planner.kinematics
+    while harvester.busy:
+        harvester.step()
+        if harvester.phase != APPROACH or not loop.due(harvester.controller.elapsed):
+            continue
+        q, _ = world.joint_state()
+        new = loop.update(harvester.controller.elapsed, kinematics.forward(q)[0],
+                          detected_scene(scene, world.fruits.positions()))
+        if new is not None:
+            harvester.preempt(JointTrajectory(*preempting_samples(new)))
+    assert harvester.result is not None
+    return harvester.result, loop
 
 
 # -- many picks, in process ------------------------------------------------------------------------

@@ -182,8 +182,36 @@ class SIPParams:
         _check('sip', self)
 
 
+@dataclass(frozen=True)
+class ClosedLoopParams:
+    """Re-planning while a pick executes (:mod:`iprompt_ros.closed_loop`; the paper's future work)."""
+
+    enabled: bool = _p('Re-plan from the arm\'s state when detections show a fruit back in the funnel\'s '
+                       'way or the target moved', choices=(True, False))
+    max_replans: int = _p('Most re-plans in one pick', 0, 10)
+    period: float = _p('Time between two detections that are checked (s)', 1e-3, 1.0)
+    target_tolerance: float = _p('The target moved more than this from where the plan aims: re-plan (m)',
+                                 1e-4, 0.1)
+    fruit_tolerance: float = _p('A fruit still to be pushed moved more than this from where the plan '
+                                'meets it, or a fruit in the way moved this far from where the plan '
+                                'left it: re-plan (m)', 1e-4, 0.1)
+    intrusion_margin: float = _p('A fruit is in the way when the rest of the path rises past its centre '
+                                 'within r_g_max plus this (m)', -0.02, 0.05)
+    freeze_distance: float = _p('No re-plan once the opening is within this below the target\'s '
+                                'centre: the target is entering (m)', 0.0, 0.2)
+    replan: str = _p('rest: MP2 re-conditioned from the arm\'s position; fresh: a whole new plan from it',
+                     choices=('rest', 'fresh'))
+
+    def __post_init__(self) -> None:
+        value = self.max_replans
+        if isinstance(value, bool) or not float(value).is_integer():
+            raise ParameterError(f'closed_loop.max_replans must be an integer, got {value!r}')
+        object.__setattr__(self, 'max_replans', int(value))
+        _check('closed_loop', self)
+
+
 GROUPS: dict[str, type] = {'arm': ArmParams, 'gripper': GripperParams, 'promp': ProMPParams,
-                           'demos': DemoParams, 'sip': SIPParams}
+                           'demos': DemoParams, 'sip': SIPParams, 'closed_loop': ClosedLoopParams}
 
 
 @dataclass(frozen=True)
@@ -195,6 +223,7 @@ class PlannerParams:
     promp: ProMPParams
     demos: DemoParams
     sip: SIPParams
+    closed_loop: ClosedLoopParams
     frame_id: str = 'arm_base'
 
     @classmethod

@@ -462,3 +462,84 @@ class IProMPPlanner:
             if len(remaining) > 1:
                 remaining = remaining.without([target_id])
         return plans
+
+    # -- closed loop -------------------------------------------------------------------------------
+    def plan_rest(self, position: Sequence[float] | np.ndarray, target_id: str, scene: Scene) -> Plan:
+        """The rest of a pick from the arm's Cartesian ``position (3,)``, part-way up MP2: MP2 alone,
+        conditioned at phase 0 on ``position`` instead of p_bs, then through the via-points SIP chooses for
+        ``scene`` (the detections now) above it, the point below the target and the target.
+
+        SIP sees the funnel's column from the arm's altitude up (``approach_offset`` = the target's height
+        above the arm), so fruits the opening has already risen past are left alone. The plan's
+        ``approach_point`` and first via-point are ``position``; its one time scale is MP2's. Used by
+        :mod:`iprompt_ros.closed_loop`; the arm must be below the point under the target.
+
+        Raises
+        ------
+        The errors of :meth:`plan`; WorkspaceError also when ``position`` is not below the point under
+        the target.
+        """
+        began = time.perf_counter()
+        params, pp = self.params, self.params.promp
+        position = _point('position', position)
+        if target_id not in scene:
+            plan_pushes(scene, target_id, params.gripper, params.sip)        # raises the TargetError
+        target = scene.fruit(target_id).position
+        below_z = target[2] - params.gripper.fruit_radius_max - pp.below_target_margin
+        if not position[2] < below_z - 1e-3:
+            raise WorkspaceError(f'the arm at z = {position[2]:.4f} m is not below the point under '
+                                 f'{target_id} (z = {below_z:.4f} m): nothing is left to re-plan')
+        rise = float(target[2] - position[2])
+        sip = plan_pushes(scene, target_id, params.gripper, params.sip, rise, self.kinematics.reachable)
+        try:
+            return self._plan_rest_through(position, target_id, sip, began)
+        except WorkspaceError:
+            if not sip.passages:
+                raise
+        sip = plan_pushes(scene, target_id, params.gripper, dataclasses.replace(params.sip, passages=False),
+                          rise, self.kinematics.reachable)
+        return self._plan_rest_through(position, target_id, sip, began)
+
+    def _plan_rest_through(self, position: np.ndarray, target_id: str, sip: SIPResult,
+                           began: float) -> Plan:
+        """:meth:`_plan_through` for MP2 alone, from ``position``."""
+        params, pp = self.params, self.params.promp
+        if sip.blocked:
+            reasons = '; '.join(f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked')
+            raise NotPickableError(f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip)
+        target = sip.target_position
+        below = target - np.array([0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin])
+        kin = self.kinematics
+        interior_points, kinds, variances = mp2_interior(sip.pushes, below if params.sip.pushing else None,
+                                                         pp.push_variance, pp.desired_variance, sip.passages)
+        layout = self._mp2_layout(len(interior_points))
+        mp2_var = (pp.desired_variance, *variances, pp.desired_variance)
+        mp1, mp2 = self.learn_folded(position, target, self.mp2_basis_count(len(layout.via_phases)))
+        _, mp2_step = self._conditionings(mp1, mp2, layout, mp2_var)
+        via_points = np.concatenate([position[None], interior_points, target[None]])
+        mp2 = mp2_step.conditioning.apply(mp2, via_points)
+        positions = mp2.mean(layout.grid)
+        covariances = mp2_step.path_cov + mp2.obs_cov
+
+        checks = np.concatenate([[target, position], interior_points])
+        names = [f'target {target_id}', 'start', *(f'via-point {kind}' for kind in kinds)]
+        try:
+            joints, clipped = kin.clip(kin.inverse(np.concatenate([checks, positions])))
+        except WorkspaceError:
+            kin.check_reachable(checks, names)
+            raise WorkspaceError(f'the re-planned path to {target_id} leaves the arm\'s reach') from None
+        if clipped[:len(checks)].any():
+            kin.check_reachable(checks, names)
+        joints, clipped = joints[len(checks):], clipped[len(checks):]
+        timed = time_scale(layout.grid * (pp.duration - pp.switch_time), joints, kin.velocity_max,
+                           kin.acceleration_max)
+        via_index = np.searchsorted(layout.grid, layout.via_phases)
+        return Plan(target_id=target_id, start=position, target=target.copy(), approach_point=position.copy(),
+                    times=timed.times, positions=positions, covariances=covariances,
+                    via_points=via_points, via_times=timed.times[via_index],
+                    via_kinds=('start', *kinds, 'target'),
+                    via_errors=np.linalg.norm(positions[via_index] - via_points, axis=1),
+                    pushes=sip.pushes, sip=sip, joint_names=params.arm.joint_names,
+                    joint_positions=timed.positions, joint_velocities=timed.velocities,
+                    joint_accelerations=timed.accelerations, time_scales=timed.scales,
+                    clipped_samples=int(np.count_nonzero(clipped)), plan_time_s=time.perf_counter() - began)

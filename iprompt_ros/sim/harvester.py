@@ -227,6 +227,22 @@ class Harvester:
         self.phase, self.result = APPROACH, None
         return clipped
 
+    def preempt(self, trajectory: JointTrajectory) -> int:
+        """Replace the trajectory of the pick under way, which goes on: same target, same account (what
+        was seen inside, the displacements). The controller starts ``trajectory`` from the arm's position
+        and velocity when its first point lies after time zero; the pick now gives up
+        ``funnel.detect_timeout`` after its end. Returns the number of reference samples clipped.
+
+        Raises RuntimeError when no pick is approaching its target (none runs, or it is lifting or
+        cutting: the target is already inside).
+        """
+        if self.phase != APPROACH or self._pick is None:
+            raise RuntimeError(f'no pick is approaching its target (phase {self.phase})')
+        clipped = self.controller.follow(trajectory)
+        self._pick.give_up_time = (self.world.time + self.controller.trajectory.end_time
+                                   + self.sim.funnel.detect_timeout)
+        return clipped
+
     def abort(self) -> PickResult | None:
         """Stop a pick under way (the arm holds where it is); returns its result, outcome 'aborted'."""
         if not self.busy:

@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""What the closed loop adds: I-ProMP with it (``iprompt_closed``) and without (``iprompt``), in process,
+on the same clusters; prints a table per kind and every pick whose outcome differs, asserts nothing.
+
+Tuning clusters only (``clusters.cluster_set('tuning', N)``): the closed loop's thresholds are chosen
+here; held-out figures are for the final evaluation.
+
+Usage (from anywhere; the repository root is put on sys.path):
+
+    .venv/bin/python bench/closed_loop_bench.py [--count 240] [--jobs 2] [--set closed_loop.period=0.05 ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import yaml  # noqa: E402
+
+from iprompt_ros.clusters import KINDS, cluster_set  # noqa: E402
+from iprompt_ros.evaluation import CLOSED_LOOP, evaluate_in_process  # noqa: E402
+from iprompt_ros.params import PlannerParams  # noqa: E402
+
+OPEN = 'iprompt'
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--count', type=int, default=240, help='tuning clusters (default 240)')
+    parser.add_argument('--start', type=int, default=0, help='first tuning seed (default 0)')
+    parser.add_argument('--jobs', type=int, default=2)
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        help='override a planner parameter (YAML value), e.g. closed_loop.period=0.02')
+    parser.add_argument('--closed-only', action='store_true', help='skip the open-loop picks')
+    args = parser.parse_args(argv)
+    flat = {}
+    for item in args.set:
+        name, _, value = item.partition('=')
+        flat[name] = yaml.safe_load(value)
+    params = PlannerParams.default().replace(**flat)
+    modes = (CLOSED_LOOP,) if args.closed_only else (OPEN, CLOSED_LOOP)
+    scenes = cluster_set('tuning', args.count, args.start)
+    began = time.perf_counter()
+    results = evaluate_in_process([(scene, 'target') for scene in scenes], modes, jobs=args.jobs,
+                                  params=params)
+    wall = time.perf_counter() - began
+    clean = {mode: Counter() for mode in modes}
+    replans, replanned = Counter(), Counter()
+    outcome: dict[tuple[str, str], object] = {}
+    for k, result in enumerate(results):
+        scene, mode = scenes[k // len(modes)], modes[k % len(modes)]
+        outcome[scene.name, mode] = result
+        ok = not isinstance(result, tuple) and result.clean
+        clean[mode][scene.kind] += ok
+        if mode == CLOSED_LOOP and not isinstance(result, tuple):
+            replans[scene.kind] += result.replans
+            replanned[scene.kind] += result.replans > 0
+    total = Counter(scene.kind for scene in scenes)
+    print(f'{len(scenes)} tuning clusters (seeds {args.start}..{args.start + args.count - 1}), '
+          f'{len(results)} picks in {wall:.0f} s, jobs {args.jobs}; overrides {flat or "none"}')
+    print(f'closed_loop: {params.closed_loop}')
+    header = '| kind | n | ' + ' | '.join(f'{m} clean' for m in modes) + ' | picks re-planned | re-plans |'
+    print(header)
+    print('|' + '---|' * (header.count('|') - 1))
+    for kind in [*KINDS, 'all']:
+        kinds = KINDS if kind == 'all' else (kind,)
+        n = sum(total[k] for k in kinds)
+        if not n:
+            continue
+        cells = [f'{sum(clean[m][k] for k in kinds)} ({100 * sum(clean[m][k] for k in kinds) / n:.1f} %)'
+                 for m in modes]
+        print(f'| {kind} | {n} | ' + ' | '.join(cells) + f' | {sum(replanned[k] for k in kinds)} | '
+              f'{sum(replans[k] for k in kinds)} |')
+    print()
+    for scene in scenes:
+        closed = outcome[scene.name, CLOSED_LOOP]
+        describe = (closed[3] if isinstance(closed, tuple) else
+                    f'clean {closed.clean} {closed.result.outcome} inside {closed.result.others_inside} '
+                    f'knock {closed.result.target_displacement * 1000:.1f} mm; {closed.replan_reasons}')
+        if OPEN in modes:
+            opened = outcome[scene.name, OPEN]
+            was = not isinstance(opened, tuple) and opened.clean
+            now = not isinstance(closed, tuple) and closed.clean
+            if was != now:
+                print(f'{scene.name}: open clean {was} -> closed {describe}')
+        elif isinstance(closed, tuple) or not closed.clean:
+            print(f'{scene.name}: {describe}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
