@@ -25,6 +25,7 @@ import numpy as np
 from iprompt_ros.demonstrations import _interpolation_matrix, make_demonstrations
 from iprompt_ros.errors import IPrompError, NotPickableError, ShapeError, WorkspaceError
 from iprompt_ros.kinematics import Differences, ScaraKinematics, time_scale
+from iprompt_ros.occlusion import SweptVolume
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.promp import Conditioning, ProMP
 from iprompt_ros.scene import Scene
@@ -490,6 +491,7 @@ class IProMPPlanner:
             raise WorkspaceError(f'the arm at z = {position[2]:.4f} m is not below the point under '
                                  f'{target_id} (z = {below_z:.4f} m): nothing is left to re-plan')
         rise = float(target[2] - position[2])
+        scene = self._not_yet_passed(scene, target_id, position, rise)
         sip = plan_pushes(scene, target_id, params.gripper, params.sip, rise, self.kinematics.reachable)
         try:
             return self._plan_rest_through(position, target_id, sip, began)
@@ -499,6 +501,22 @@ class IProMPPlanner:
         sip = plan_pushes(scene, target_id, params.gripper, dataclasses.replace(params.sip, passages=False),
                           rise, self.kinematics.reachable)
         return self._plan_rest_through(position, target_id, sip, began)
+
+    def _not_yet_passed(self, scene: Scene, target_id: str, position: np.ndarray, rise: float) -> Scene:
+        """``scene`` without the fruits the opening at ``position (3,)`` has risen past: wholly below it,
+        their stem out of the funnel's column from the opening's altitude up."""
+        r_g, r_f = self.params.gripper.opening_radius, self.params.gripper.fruit_radius_max
+        fruits, roots = scene.positions, scene.stem_roots
+        below = (fruits[:, 2] + r_f < position[2]) & (np.asarray(scene.ids) != target_id)
+        if not below.any():
+            return scene
+        # Where each stem crosses the opening's altitude: the part of it the funnel can still catch.
+        s = (position[2] - fruits[below, 2]) / (roots[below, 2] - fruits[below, 2])
+        crossing = fruits[below] + s[:, None] * (roots[below] - fruits[below])
+        volume = SweptVolume.of_target(scene.fruit(target_id).position, rise, r_g)
+        caught = volume.stem_intrudes(crossing, roots[below], self.params.sip.occlusion_margin)
+        passed = [fruit_id for fruit_id, c in zip(np.asarray(scene.ids)[below], caught) if not c]
+        return scene.without(passed) if passed else scene
 
     def _plan_rest_through(self, position: np.ndarray, target_id: str, sip: SIPResult,
                            began: float) -> Plan:

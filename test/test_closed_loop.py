@@ -1,0 +1,252 @@
+"""The closed loop: when the rest of a plan no longer holds, the bound on re-plans, the rest of MP2
+re-planned from the arm's position, a preempting trajectory, and closed-loop picks in the simulation."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from iprompt_ros import closed_loop
+from iprompt_ros.closed_loop import IN_THE_WAY, PUSH_MOVED, TARGET_MOVED, ClosedLoop, check, detected_scene
+from iprompt_ros.errors import ParameterError, WorkspaceError
+from iprompt_ros.evaluation import ALL_MODES, CLOSED_LOOP, MODES, evaluate_pick, run_closed_loop
+from iprompt_ros.params import PlannerParams
+from iprompt_ros.planner import IProMPPlanner
+from iprompt_ros.resources import config_path
+from iprompt_ros.scene import Scene
+from iprompt_ros.sim.controller import JointTrajectory
+from iprompt_ros.sim.harvester import APPROACH, Harvester
+
+# Pushes only (no passage), so that the plan pushes the fruit under the target.
+PARAMS = PlannerParams.default().replace(**{'sip.passages': False})
+PLANNER = IProMPPlanner(PARAMS)
+LOOP, GRIPPER = PARAMS.closed_loop, PARAMS.gripper
+HOME = np.array(PARAMS.arm.home_position)
+# 'low' hangs in the funnel's way under the target, 'aside' 8 cm along the row, out of it.
+SCENE = Scene(ids=('target', 'low', 'aside'), ripe=np.array([True, False, False]),
+              positions=np.array([[0.0, 0.25, 0.30], [0.005, 0.25, 0.26], [0.08, 0.25, 0.28]]),
+              stem_roots=np.array([[0.0, 0.25, 0.4], [0.005, 0.25, 0.4], [0.08, 0.25, 0.4]]),
+              table_top_z=0.4, name='closed_loop_test')
+PLAN = PLANNER.plan(HOME, 'target', SCENE)
+TIMES = dict(zip(PLAN.via_kinds, PLAN.via_times))
+
+
+def moved(scene, fruit_id, offset):
+    positions = scene.positions.copy()
+    positions[scene.index(fruit_id)] += offset
+    return dataclasses.replace(scene, positions=positions)
+
+
+def on_path(t):
+    return PLAN.positions[np.searchsorted(PLAN.times, t)]
+
+
+def test_the_plan_pushes_the_fruit_in_the_way():
+    assert [p.fruit_id for p in PLAN.pushes] == ['low']
+    assert TIMES['approach'] < TIMES['contact:low'] < TIMES['release:low'] < TIMES['target']
+
+
+def test_a_still_scene_never_triggers():
+    pushed = moved(SCENE, 'low', PLAN.pushes[0].pushed_position - SCENE.fruit('low').position)
+    for t in np.linspace(0.0, PLAN.duration, 60):
+        assert check(PLAN, t, on_path(t), SCENE, SCENE, LOOP, GRIPPER) is None, t
+        if t >= TIMES['release:low']:      # where the push left it
+            assert check(PLAN, t, on_path(t), pushed, SCENE, LOOP, GRIPPER) is None, t
+
+
+def test_a_fruit_knocked_into_the_way_triggers():
+    t = TIMES['approach']
+    # 'aside' swung under the target, above the arm: the rising funnel would swallow it.
+    knocked = moved(SCENE, 'aside', [-0.075, 0.0, -0.005])
+    trigger = check(PLAN, t, on_path(t), knocked, SCENE, LOOP, GRIPPER)
+    assert trigger is not None and (trigger.reason, trigger.fruit_id) == (IN_THE_WAY, 'aside')
+    assert trigger.distance == pytest.approx(np.hypot(0.075, 0.005))
+    # Swung the same way but still clear of the funnel: nothing to do.
+    nudged = moved(SCENE, 'aside', [0.02, 0.0, 0.0])
+    assert check(PLAN, t, on_path(t), nudged, SCENE, LOOP, GRIPPER) is None
+    # Once the opening is above it, a fruit in the column is no longer in the way.
+    assert check(PLAN, t, [0.0, 0.25, 0.285], knocked, SCENE, LOOP, GRIPPER) is None
+
+
+def test_a_pushed_fruit_back_in_the_way_triggers():
+    t = TIMES['release:low'] + 0.01
+    lagging = on_path(t) - [0.0, 0.0, 0.02]           # the arm 2 cm under the fruit, rising
+    trigger = check(PLAN, t, lagging, SCENE, SCENE, LOOP, GRIPPER)   # 'low' swung back to its rest
+    assert trigger is not None and (trigger.reason, trigger.fruit_id) == (IN_THE_WAY, 'low')
+    pushed = moved(SCENE, 'low', PLAN.pushes[0].pushed_position - SCENE.fruit('low').position)
+    assert check(PLAN, t, lagging, pushed, SCENE, LOOP, GRIPPER) is None
+
+
+def test_the_target_moved_triggers_until_it_is_entering():
+    t = TIMES['approach']
+    for offset, due in (([0.005, 0.0, 0.0], True), ([0.0, 0.002, 0.0], False), ([0.0, 0.0, -0.01], True)):
+        trigger = check(PLAN, t, on_path(t), moved(SCENE, 'target', offset), SCENE, LOOP, GRIPPER)
+        assert (trigger is not None) == due, offset
+        if due:
+            assert (trigger.reason, trigger.fruit_id) == (TARGET_MOVED, 'target')
+    # Within freeze_distance under the target it is entering the funnel and moves with it.
+    entering = PLAN.target - [0.0, 0.0, 0.5 * LOOP.freeze_distance]
+    assert check(PLAN, TIMES['below_target'], entering, moved(SCENE, 'target', [0.01, 0.0, 0.0]), SCENE,
+                 LOOP, GRIPPER) is None
+
+
+def test_a_fruit_still_to_push_that_moved_triggers_but_not_while_pushed():
+    before = TIMES['approach']
+    trigger = check(PLAN, before, on_path(before), moved(SCENE, 'low', [0.0, 0.015, 0.0]), SCENE, LOOP,
+                    GRIPPER)
+    assert trigger is not None and (trigger.reason, trigger.fruit_id) == (PUSH_MOVED, 'low')
+    assert check(PLAN, before, on_path(before), moved(SCENE, 'low', [0.0, 0.005, 0.0]), SCENE, LOOP,
+                 GRIPPER) is None
+    during = 0.5 * (TIMES['contact:low'] + TIMES['release:low'])     # the rim carries it: as planned
+    assert check(PLAN, during, on_path(during), moved(SCENE, 'low', [0.03, 0.0, 0.0]), SCENE, LOOP,
+                 GRIPPER) is None
+
+
+@pytest.mark.parametrize('bound', [0, 1, 2])
+def test_the_bound_on_re_plans_holds(bound):
+    loop = ClosedLoop(PLANNER, PLAN, SCENE, dataclasses.replace(LOOP, max_replans=bound))
+    sent, elapsed = 0, 0.0
+    for k in range(12):
+        # The target keeps drifting 1 cm per detection: every check wants a re-plan.
+        now = moved(SCENE, 'target', [0.01 * (k + 1), 0.0, 0.0])
+        if loop.update(elapsed, HOME, now) is not None:
+            sent, elapsed = sent + 1, 0.0
+        elapsed += LOOP.period
+    assert sent == loop.replanned == len(loop.replans) == bound
+    assert all(r.trigger.reason == TARGET_MOVED for r in loop.replans)
+    if bound:
+        np.testing.assert_allclose(loop.plan.target, SCENE.fruit('target').position + [0.01 * bound, 0, 0])
+
+
+def test_checks_come_once_per_period():
+    loop = ClosedLoop(PLANNER, PLAN, SCENE, LOOP)
+    assert loop.due(0.0)
+    assert loop.update(0.0, HOME, SCENE) is None
+    assert not loop.due(0.5 * LOOP.period) and loop.due(LOOP.period)
+
+
+def test_a_failed_re_plan_counts_and_keeps_the_plan():
+    loop = ClosedLoop(PLANNER, PLAN, SCENE, dataclasses.replace(LOOP, max_replans=1))
+    # The target 'moved' out of the arm's reach: the re-plan fails, the running plan stays.
+    assert loop.update(0.0, HOME, moved(SCENE, 'target', [0.0, 1.0, 0.0])) is None
+    assert loop.plan is PLAN and loop.replanned == 0 and len(loop.replans) == 1
+    assert 'WorkspaceError' in loop.replans[0].error
+    assert not loop.due(1.0)
+
+
+def test_the_rest_of_mp2_from_the_arms_position():
+    kin = PLANNER.kinematics
+    below_low = np.array([0.0, 0.25, 0.235])          # above p_bs, under 'low'
+    rest = PLANNER.plan_rest(below_low, 'target', SCENE)
+    assert rest.via_kinds[0] == 'start' and 'approach' not in rest.via_kinds
+    assert rest.via_kinds[1:] == ('contact:low', 'release:low', 'below_target', 'target')
+    np.testing.assert_allclose(rest.positions[0], below_low, atol=1e-4)
+    np.testing.assert_allclose(rest.positions[-1], SCENE.fruit('target').position, atol=1e-4)
+    assert rest.via_errors.max() < 1e-4 and len(rest.time_scales) == 1
+    assert kin.within_limits(rest.joint_positions).all()
+    assert np.all(np.abs(rest.joint_velocities) <= kin.velocity_max * (1 + 1e-9))
+    assert np.all(np.abs(rest.joint_accelerations) <= kin.acceleration_max * (1 + 1e-9))
+    # From above 'low' its stem still rises through the funnel's column: it would catch on the rim.
+    above_low = np.array([0.0, 0.25, 0.28])
+    assert [p.fruit_id for p in PLANNER.plan_rest(above_low, 'target', SCENE).pushes] == ['low']
+    # A stem that leans out of the column under the opening: the funnel has risen past that fruit.
+    roots = SCENE.stem_roots.copy()
+    roots[1] = [0.005, 0.55, 0.4]
+    leaning = dataclasses.replace(SCENE, stem_roots=roots)
+    assert [p.fruit_id for p in PLANNER.plan_rest(below_low, 'target', leaning).pushes] == ['low']
+    assert PLANNER.plan_rest(above_low, 'target', leaning).pushes == ()
+    with pytest.raises(WorkspaceError, match='nothing is left to re-plan'):
+        PLANNER.plan_rest([0.0, 0.25, 0.29], 'target', SCENE)
+
+
+def test_replan_rest_above_p_bs_and_fresh_below():
+    above = closed_loop.replan(PLANNER, 'target', np.array([0.0, 0.25, 0.235]), SCENE)
+    assert 'approach' not in above.via_kinds
+    below = closed_loop.replan(PLANNER, 'target', HOME, SCENE)
+    assert below.via_kinds[:2] == ('start', 'approach')
+    fresh = closed_loop.replan(PLANNER, 'target', np.array([0.0, 0.25, 0.235]), SCENE,
+                               dataclasses.replace(LOOP, replan='fresh'))
+    assert fresh.via_kinds[:2] == ('start', 'approach')
+
+
+def test_detected_scene_keeps_the_roots_and_drops_cut_fruits():
+    positions = SCENE.positions + [0.001, 0.0, 0.0]
+    positions[1] = np.nan
+    now = detected_scene(SCENE, positions)
+    assert now.ids == ('target', 'aside')
+    np.testing.assert_allclose(now.positions, positions[[0, 2]])
+    np.testing.assert_allclose(now.stem_roots, SCENE.stem_roots[[0, 2]])
+
+
+def test_parameters_are_declared_with_ranges():
+    loop = PlannerParams.default().closed_loop
+    assert loop.enabled is False and 1 <= loop.max_replans <= 10
+    for name, value in (('closed_loop.max_replans', 11), ('closed_loop.max_replans', 1.5),
+                        ('closed_loop.period', 0.0), ('closed_loop.replan', 'again')):
+        with pytest.raises(ParameterError, match='closed_loop'):
+            PARAMS.replace(**{name: value})
+
+
+# -- in the simulation ------------------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def harvester():
+    with Harvester(planner=PARAMS) as h:
+        yield h
+
+
+def test_preempt_starts_from_the_arms_state_and_keeps_the_pick(harvester):
+    with pytest.raises(RuntimeError, match='no pick'):
+        harvester.preempt(JointTrajectory.from_path(PLAN))
+    harvester.load_scene(SCENE)
+    harvester.reset(PLANNER.kinematics.inverse(HOME)[0])
+    harvester.start_pick(JointTrajectory.from_path(PLAN), 'target')
+    for _ in range(120):
+        harvester.step()
+    q, qd = harvester.world.joint_state()
+    assert np.abs(qd).max() > 0.01                     # moving
+    rest = PLANNER.plan(PLANNER.kinematics.forward(q)[0], 'target', SCENE)
+    harvester.preempt(JointTrajectory(*closed_loop.preempting_samples(rest)))
+    reference = harvester.controller.trajectory.sample(np.array([0.0]))
+    np.testing.assert_allclose(reference[0][0], q, atol=1e-12)
+    np.testing.assert_allclose(reference[1][0], qd, atol=1e-12)
+    assert harvester.phase == APPROACH and harvester._pick.target == 'target'
+    while harvester.busy:
+        harvester.step()
+    assert harvester.result.success and harvester.result.start_time == 0.0
+
+
+def test_modes_keep_the_default_three():
+    assert MODES == ('iprompt', 'no_push', 'vertical') and ALL_MODES == MODES + (CLOSED_LOOP,)
+
+
+def test_a_still_pick_in_closed_loop_is_not_re_planned(harvester):
+    scene = Scene.from_yaml(config_path('scenes', 'c_iv.yaml'))
+    evaluation = evaluate_pick(harvester, IProMPPlanner(), scene, 'target', CLOSED_LOOP)
+    assert evaluation.mode == CLOSED_LOOP and evaluation.clean, evaluation.result
+    assert evaluation.replans == 0 and evaluation.replan_reasons == ()
+
+
+@pytest.mark.parametrize('name', ['c_iv', 'fig7b'])
+def test_a_stale_target_detection_is_corrected_in_closed_loop(harvester, name):
+    # The plan is made from detections that put the target 2 cm off; the world holds it where it is.
+    truth = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
+    shift = np.array([0.02, 0.0, 0.0])
+    roots = truth.stem_roots.copy()
+    roots[truth.index('target')] += shift
+    stale = dataclasses.replace(moved(truth, 'target', shift), stem_roots=roots)
+    planner = IProMPPlanner()
+    start = np.array(planner.params.arm.home_position)
+    results = {}
+    for closed in (False, True):
+        harvester.load_scene(truth)
+        harvester.reset(planner.kinematics.inverse(start)[0])
+        plan = planner.plan(start, 'target', stale)
+        if closed:
+            results[closed], loop = run_closed_loop(harvester, planner, plan, stale, 'target')
+        else:
+            results[closed] = harvester.run_pick(JointTrajectory.from_path(plan), 'target')
+    assert not results[False].success                  # the open loop aims 2 cm off and misses
+    assert results[True].success and not results[True].others_inside, results[True]
+    assert results[True].target_displacement <= 0.005
+    assert loop.replanned == 1 and loop.replans[0].trigger.reason == TARGET_MOVED
+    np.testing.assert_allclose(loop.plan.target, truth.fruit('target').position, atol=1e-3)
