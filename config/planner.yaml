@@ -63,7 +63,7 @@
       # Re-planning while a pick executes (docs/reading.md): off by default; the evaluation's mode
       # iprompt_closed switches it on. Thresholds chosen on the tuning clusters only.
       enabled: false
-      max_replans: 2                  # at most this many re-plans per pick
+      max_replans: 3                  # at most this many re-plans (attempts) per pick
       period: 0.05                    # detections checked every 50 ms (simulated time)
       target_tolerance: 0.003         # the target moved 3 mm from where the plan aims: re-plan
       fruit_tolerance: 0.01           # a fruit to push, or back in the way, moved 1 cm from the plan's idea
