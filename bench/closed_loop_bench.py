@@ -1,13 +1,22 @@
 #!/usr/bin/env python3
-"""What the closed loop adds: I-ProMP with it (``iprompt_closed``) and without (``iprompt``), in process,
-on the same clusters; prints a table per kind and every pick whose outcome differs, asserts nothing.
+"""What the closed loop adds: I-ProMP with it (``iprompt_closed``) and without (``iprompt``), in
+process,
+on the same clusters; prints a table per kind and every pick whose outcome differs, asserts
+nothing.
 
-Tuning clusters only (``clusters.cluster_set('tuning', N)``): the closed loop's thresholds are chosen
-here; held-out figures are for the final evaluation.
+Tuning clusters only (``clusters.cluster_set('tuning', N)``): the closed loop's thresholds are
+chosen here; held-out figures are for the final evaluation.
 
 Usage (from anywhere; the repository root is put on sys.path):
 
-    .venv/bin/python bench/closed_loop_bench.py [--count 240] [--jobs 2] [--set closed_loop.period=0.05 ...]
+    .venv/bin/python bench/closed_loop_bench.py [--count 240] [--jobs 2] [--set
+    closed_loop.period=0.05 ...]
+        [--stale SIGMA]
+
+``--stale SIGMA`` plans each pick from detections off by N(0, SIGMA^2) per axis and fruit (seeded
+by the cluster's seed), as a detector seeing the cluster from afar would; the world holds the true
+cluster, and the closed loop's detections are the world's. Without it, the planner is told the
+truth.
 """
 
 from __future__ import annotations
@@ -23,10 +32,51 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import yaml  # noqa: E402
 
 from iprompt_ros.clusters import KINDS, cluster_set  # noqa: E402
-from iprompt_ros.evaluation import CLOSED_LOOP, evaluate_in_process  # noqa: E402
+from iprompt_ros.evaluation import CLOSED_LOOP, evaluate_in_process, evaluate_pick  # noqa: E402
 from iprompt_ros.params import PlannerParams  # noqa: E402
+from iprompt_ros.scene import Scene  # noqa: E402
 
 OPEN = 'iprompt'
+_WORKER: dict = {}
+
+
+def stale(scene: Scene, sigma: float, seed: int) -> Scene:
+    """``scene`` as a detector with a Gaussian error of ``sigma`` m per axis sees it (roots
+    kept)."""
+    import dataclasses
+
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    positions = scene.positions + rng.normal(0.0, sigma, scene.positions.shape)
+    positions[:, 2] = np.minimum(positions[:, 2], scene.table_top_z - 0.01)
+    return dataclasses.replace(scene, positions=positions)
+
+
+def _start(params) -> None:
+    from iprompt_ros.planner import IProMPPlanner
+    from iprompt_ros.sim.harvester import Harvester
+
+    _WORKER['harvester'], _WORKER['planner'] = Harvester(planner=params), IProMPPlanner(params)
+
+
+def _pick(job):
+    scene, detected, mode = job
+    try:
+        return evaluate_pick(_WORKER['harvester'], _WORKER['planner'], scene, 'target', mode,
+                             detected=detected)
+    except Exception as exc:  # noqa: BLE001 - a pick that cannot be planned is a result too
+        return (scene.name, 'target', mode, f'{type(exc).__name__}: {exc}')
+
+
+def evaluate_stale(scenes, sigma: float, modes, jobs: int, params):
+    import multiprocessing
+
+    work = [(scene, stale(scene, sigma, int(scene.name.rsplit('_', 1)[1])), mode)
+            for scene in scenes for mode in modes]
+    context = multiprocessing.get_context('fork')
+    with context.Pool(jobs, initializer=_start, initargs=(params,)) as pool:
+        return list(pool.imap(_pick, work, chunksize=4))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,8 +85,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--start', type=int, default=0, help='first tuning seed (default 0)')
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                        help='override a planner parameter (YAML value), e.g. closed_loop.period=0.02')
+                        help='override a planner parameter (a YAML value), '
+                             'e.g. closed_loop.period=0.02')
     parser.add_argument('--closed-only', action='store_true', help='skip the open-loop picks')
+    parser.add_argument('--stale', type=float, default=0.0, metavar='SIGMA',
+                        help='plan from detections with this error per axis '
+                             '(m; default 0: the truth)')
     args = parser.parse_args(argv)
     flat = {}
     for item in args.set:
@@ -46,8 +100,11 @@ def main(argv: list[str] | None = None) -> int:
     modes = (CLOSED_LOOP,) if args.closed_only else (OPEN, CLOSED_LOOP)
     scenes = cluster_set('tuning', args.count, args.start)
     began = time.perf_counter()
-    results = evaluate_in_process([(scene, 'target') for scene in scenes], modes, jobs=args.jobs,
-                                  params=params)
+    if args.stale > 0:
+        results = evaluate_stale(scenes, args.stale, modes, args.jobs, params)
+    else:
+        results = evaluate_in_process([(scene, 'target') for scene in scenes], modes,
+                                      jobs=args.jobs, params=params)
     wall = time.perf_counter() - began
     clean = {mode: Counter() for mode in modes}
     replans, replanned = Counter(), Counter()
@@ -62,9 +119,11 @@ def main(argv: list[str] | None = None) -> int:
             replanned[scene.kind] += result.replans > 0
     total = Counter(scene.kind for scene in scenes)
     print(f'{len(scenes)} tuning clusters (seeds {args.start}..{args.start + args.count - 1}), '
-          f'{len(results)} picks in {wall:.0f} s, jobs {args.jobs}; overrides {flat or "none"}')
+          f'{len(results)} picks in {wall:.0f} s, jobs {args.jobs}; overrides {flat or "none"}; '
+          f'detection error {args.stale * 1000:g} mm per axis')
     print(f'closed_loop: {params.closed_loop}')
-    header = '| kind | n | ' + ' | '.join(f'{m} clean' for m in modes) + ' | picks re-planned | re-plans |'
+    header = ('| kind | n | ' + ' | '.join(f'{m} clean' for m in modes)
+              + ' | picks re-planned | re-plans |')
     print(header)
     print('|' + '---|' * (header.count('|') - 1))
     for kind in [*KINDS, 'all']:
@@ -72,16 +131,20 @@ def main(argv: list[str] | None = None) -> int:
         n = sum(total[k] for k in kinds)
         if not n:
             continue
-        cells = [f'{sum(clean[m][k] for k in kinds)} ({100 * sum(clean[m][k] for k in kinds) / n:.1f} %)'
-                 for m in modes]
-        print(f'| {kind} | {n} | ' + ' | '.join(cells) + f' | {sum(replanned[k] for k in kinds)} | '
-              f'{sum(replans[k] for k in kinds)} |')
+        counts = [sum(clean[m][k] for k in kinds) for m in modes]
+        cells = [f'{c} ({100 * c / n:.1f} %)' for c in counts]
+        print(f'| {kind} | {n} | ' + ' | '.join(cells)
+              + f' | {sum(replanned[k] for k in kinds)} | {sum(replans[k] for k in kinds)} |')
     print()
     for scene in scenes:
         closed = outcome[scene.name, CLOSED_LOOP]
-        describe = (closed[3] if isinstance(closed, tuple) else
-                    f'clean {closed.clean} {closed.result.outcome} inside {closed.result.others_inside} '
-                    f'knock {closed.result.target_displacement * 1000:.1f} mm; {closed.replan_reasons}')
+        if isinstance(closed, tuple):
+            describe = closed[3]
+        else:
+            result = closed.result
+            describe = (f'clean {closed.clean} {result.outcome} inside {result.others_inside} '
+                        f'knock {result.target_displacement * 1000:.1f} mm; '
+                        f'{closed.replan_reasons}')
         if OPEN in modes:
             opened = outcome[scene.name, OPEN]
             was = not isinstance(opened, tuple) and opened.clean

@@ -1,29 +1,31 @@
-"""Closed-loop re-planning while a pick executes (the paper's future work: "online closed loop feedback
-and primitive update").
+"""Closed-loop re-planning while a pick executes (the paper's future work: "online closed loop
+feedback and primitive update").
 
-While the arm follows a plan, detections keep arriving: a :class:`~iprompt_ros.scene.Scene` of where
-the fruits are now (stems from their roots on the table, which do not move). :func:`check` decides
-whether the rest of the plan still holds; :class:`ClosedLoop` re-plans when it does not, from the arm's
-current position, at most ``closed_loop.max_replans`` times, and hands back the new plan for the
-controller to preempt the old one with (its semantics: the new trajectory starts from the arm's position
-and velocity).
+While the arm follows a plan, detections keep arriving: a :class:`~iprompt_ros.scene.Scene` of
+where the fruits are now (stems from their roots on the table, which do not move). :func:`check`
+decides whether the rest of the plan still holds; :class:`ClosedLoop` re-plans when it does not,
+from the arm's current position, at most ``closed_loop.max_replans`` times, and hands back the new
+plan for the controller to preempt the old one with (its semantics: the new trajectory starts from
+the arm's position and velocity).
 
 A re-plan is due (``closed_loop.*`` parameters) when
 
 * the **target moved** more than ``target_tolerance`` from where the plan aims;
-* a fruit the plan **is still to push** moved more than ``fruit_tolerance`` from where the plan meets it;
-* a fruit is **in the way** of the rest of the path: from the arm's position on, the funnel's opening
-  rises past the fruit's lower half within r_g_max + ``intrusion_margin`` (the test SIP plans with,
-  :func:`~iprompt_ros.occlusion.swallowed`), and either the plan has already pushed it (it swung back,
-  or the rest of the path runs under where the push left it) or it moved more than ``fruit_tolerance``
-  from where the plan left it (knocked into the way). A fruit the plan never touched and that hangs
-  where the plan saw it does not count: re-planning from the same detections gives the same plan.
+* a fruit the plan **is still to push** moved more than ``fruit_tolerance`` from where the plan
+  meets it;
+* a fruit is **in the way** of the rest of the path: from the arm's position on, the funnel's
+  opening rises past the fruit's lower half within r_g_max + ``intrusion_margin`` (the test SIP
+  plans with, :func:`~iprompt_ros.occlusion.swallowed`), and either the plan has already pushed it
+  (it swung back, or the rest of the path runs under where the push left it) or it moved more than
+  ``fruit_tolerance`` from where the plan left it (knocked into the way). A fruit the plan never
+  touched and that hangs where the plan saw it does not count: re-planning from the same detections
+  gives the same plan.
 
-No check is made once the opening is within ``freeze_distance`` below the target's centre: the target
-is then entering the funnel and moves with it.
+No check is made once the opening is within ``freeze_distance`` below the target's centre: the
+target is then entering the funnel and moves with it.
 
-Arrays: points are (3,) or (n, 3) in the arm base frame, metres; times are seconds since the start of
-the trajectory the controller follows.
+Arrays: points are (3,) or (n, 3) in the arm base frame, metres; times are seconds since the start
+of the trajectory the controller follows.
 """
 
 from __future__ import annotations
@@ -71,8 +73,9 @@ def remaining_path(plan: Plan, elapsed: float, position: np.ndarray) -> np.ndarr
 
 
 def expected_positions(plan: Plan, elapsed: float, planned: Scene) -> dict[str, np.ndarray]:
-    """Where the plan expects every fruit of ``planned`` (the detections it was made from) ``elapsed`` s
-    in: a fruit whose push is released at its pushed position P*, every other one where it was seen."""
+    """Where the plan expects every fruit of ``planned`` (the detections it was made from)
+    ``elapsed`` s in: a fruit whose push is released at its pushed position P*, every other one
+    where it was seen."""
     releases = dict(zip(plan.via_kinds, plan.via_times))
     expected = {fruit_id: planned.positions[i] for i, fruit_id in enumerate(planned.ids)}
     for push in plan.pushes:
@@ -83,8 +86,8 @@ def expected_positions(plan: Plan, elapsed: float, planned: Scene) -> dict[str, 
 
 def check(plan: Plan, elapsed: float, position: np.ndarray, now: Scene, planned: Scene,
           params: ClosedLoopParams, gripper: GripperParams) -> Trigger | None:
-    """Whether the rest of ``plan`` still holds ``elapsed`` s into it, with the arm at ``position (3,)``
-    and the fruits as detected in ``now``; ``planned`` is the scene the plan was made from.
+    """Whether the rest of ``plan`` still holds ``elapsed`` s into it, with the arm at ``position
+    (3,)`` and the fruits as detected in ``now``; ``planned`` is the scene the plan was made from.
 
     Returns the first reason found (the target first, then the fruits in ``now``'s order), or None.
     Fruits missing from either scene (cut, not detected) are not judged.
@@ -97,10 +100,12 @@ def check(plan: Plan, elapsed: float, position: np.ndarray, now: Scene, planned:
     if moved > params.target_tolerance:
         return Trigger(TARGET_MOVED, target_id, moved)
     times = dict(zip(plan.via_kinds, plan.via_times))
-    ahead = {p.fruit_id: p for p in plan.pushes if times.get(f'contact:{p.fruit_id}', math.inf) > elapsed}
+    ahead = {p.fruit_id: p for p in plan.pushes
+             if times.get(f'contact:{p.fruit_id}', math.inf) > elapsed}
     # Between its contact and its release a fruit moves with the rim, as planned: not judged.
     under_way = {p.fruit_id for p in plan.pushes
-                 if p.fruit_id not in ahead and times.get(f'release:{p.fruit_id}', math.inf) > elapsed}
+                 if p.fruit_id not in ahead
+                 and times.get(f'release:{p.fruit_id}', math.inf) > elapsed}
     pushed = {p.fruit_id for p in plan.pushes}
     expected = expected_positions(plan, elapsed, planned)
     path = remaining_path(plan, elapsed, position)
@@ -114,7 +119,8 @@ def check(plan: Plan, elapsed: float, position: np.ndarray, now: Scene, planned:
             if moved > params.fruit_tolerance:
                 return Trigger(PUSH_MOVED, fruit_id, moved)
             continue
-        candidates.append((fruit_id, float(np.linalg.norm(here - expected[fruit_id])), fruit_id in pushed))
+        distance = float(np.linalg.norm(here - expected[fruit_id]))
+        candidates.append((fruit_id, distance, fruit_id in pushed))
         offsets.append(here)
     if not candidates:
         return None
@@ -128,8 +134,8 @@ def check(plan: Plan, elapsed: float, position: np.ndarray, now: Scene, planned:
 
 
 def detected_scene(planned: Scene, positions: np.ndarray) -> Scene:
-    """The detections a pick sees now: ``planned``'s fruits at ``positions (n, 3)`` (NaN rows: cut, left
-    out), their stems from the same roots."""
+    """The detections a pick sees now: ``planned``'s fruits at ``positions (n, 3)`` (NaN rows: cut,
+    left out), their stems from the same roots."""
     positions = np.asarray(positions, dtype=float)
     keep = np.flatnonzero(np.isfinite(positions).all(axis=1))
     # A fruit pressed up against the table top by a push is still a fruit below it.
@@ -143,7 +149,8 @@ def detected_scene(planned: Scene, positions: np.ndarray) -> Scene:
 
 @dataclass(frozen=True)
 class Replan:
-    """One re-plan of a pick: when, why, and the plan (None when planning failed, ``error`` says why)."""
+    """One re-plan of a pick: when, why, and the plan (None when planning failed, ``error`` says
+    why)."""
 
     elapsed: float
     trigger: Trigger
@@ -153,11 +160,13 @@ class Replan:
 
 @dataclass
 class ClosedLoop:
-    """The closed loop of one pick: the plan that runs, the detections it was made from, the re-plans.
+    """The closed loop of one pick: the plan that runs, the detections it was made from, the
+    re-plans.
 
-    Call :meth:`update` with each detection; it returns a new plan to preempt the running one with, or
-    None. The plan's trajectory should be sent from its second sample on (:func:`preempting_samples`):
-    the controller then starts it from the arm's position and velocity.
+    Call :meth:`update` with each detection; it returns a new plan to preempt the running one with,
+    or None. The plan's trajectory should be sent from its second sample on
+    (:func:`preempting_samples`): the controller then starts it from the arm's position and
+    velocity.
     """
 
     planner: IProMPPlanner
@@ -181,8 +190,9 @@ class ClosedLoop:
         return len(self.replans) < self.params.max_replans and elapsed >= self.next_check - 1e-9
 
     def update(self, elapsed: float, position: np.ndarray, now: Scene) -> Plan | None:
-        """Check the detections ``now`` with the arm at ``position (3,)``, ``elapsed`` s into the running
-        trajectory; re-plan if due. Returns the new plan (the loop then follows it) or None.
+        """Check the detections ``now`` with the arm at ``position (3,)``, ``elapsed`` s into the
+        running trajectory; re-plan if due. Returns the new plan (the loop then follows it) or
+        None.
 
         Every attempt counts towards ``max_replans``, failed ones too (their error is kept): a pick
         never re-plans without bound.
@@ -206,11 +216,12 @@ class ClosedLoop:
 
 def replan(planner: IProMPPlanner, target_id: str, position: np.ndarray, now: Scene,
            params: ClosedLoopParams | None = None) -> Plan:
-    """The rest of the pick of ``target_id`` from the arm's ``position (3,)`` and the detections ``now``.
+    """The rest of the pick of ``target_id`` from the arm's ``position (3,)`` and the detections
+    ``now``.
 
     ``closed_loop.replan: rest`` re-conditions MP2 from ``position``
-    (:meth:`~iprompt_ros.planner.IProMPPlanner.plan_rest`) while the arm is above p_bs; below it (still
-    on MP1), and with ``fresh``, a whole new plan from ``position``.
+    (:meth:`~iprompt_ros.planner.IProMPPlanner.plan_rest`) while the arm is above p_bs; below it
+    (still on MP1), and with ``fresh``, a whole new plan from ``position``.
     """
     params = params if params is not None else planner.params.closed_loop
     position = np.asarray(position, dtype=float)
@@ -221,7 +232,8 @@ def replan(planner: IProMPPlanner, target_id: str, position: np.ndarray, now: Sc
 
 
 def preempting_samples(plan: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``plan``'s joint trajectory without its first sample (the arm's position when it was planned):
-    times (n - 1,) from above zero, positions and velocities (n - 1, 3). A controller with
-    joint_trajectory_controller's semantics starts it from the arm's actual position and velocity."""
+    """``plan``'s joint trajectory without its first sample (the arm's position when it was
+    planned): times (n - 1,) from above zero, positions and velocities (n - 1, 3). A controller
+    with joint_trajectory_controller's semantics starts it from the arm's actual position and
+    velocity."""
     return plan.times[1:], plan.joint_positions[1:], plan.joint_velocities[1:]

@@ -103,8 +103,15 @@ def _vertical_trajectory(planner: IProMPPlanner, start: np.ndarray, target: np.n
 
 
 def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, target_id: str, mode: str,
-                  start: np.ndarray | None = None, knock_tolerance: float = KNOCK_TOLERANCE) -> PickEvaluation:
-    """Load ``scene``, put the arm at ``start`` (default: home), pick ``target_id`` the ``mode`` way."""
+                  start: np.ndarray | None = None, knock_tolerance: float = KNOCK_TOLERANCE,
+                  detected: Scene | None = None) -> PickEvaluation:
+    """Load ``scene``, put the arm at ``start`` (default: home), pick ``target_id`` the ``mode`` way.
+
+    ``detected`` (default ``scene``) is what the planner is told before the pick: the same fruits where
+    a detector placed them, with its errors; the world holds ``scene``. The closed loop's later
+    detections are the world's.
+    """
+    detected = scene if detected is None else detected
     if mode not in ALL_MODES:
         raise ValueError(f'unknown mode {mode!r}: one of {ALL_MODES}')
     start = np.asarray(planner.params.arm.home_position if start is None else start, dtype=float)
@@ -112,19 +119,19 @@ def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, ta
     harvester.reset(planner.kinematics.inverse(start)[0])
     plan: Plan | None = None
     if mode == 'vertical':
-        trajectory, plan_time = _vertical_trajectory(planner, start, scene.fruit(target_id).position), math.nan
+        trajectory, plan_time = _vertical_trajectory(planner, start, detected.fruit(target_id).position), math.nan
     else:
         if mode == 'no_push' and planner.params.sip.pushing:
             planner = IProMPPlanner(planner.params.replace(**{'sip.pushing': False}))
         began = time.perf_counter()
-        plan = planner.plan(start, target_id, scene)
+        plan = planner.plan(start, target_id, detected)
         plan_time = time.perf_counter() - began
         trajectory = JointTrajectory.from_path(plan)
     began_sim = harvester.world.time
     loop = None
     if mode == CLOSED_LOOP:
         assert plan is not None
-        result, loop = run_closed_loop(harvester, planner, plan, scene, target_id)
+        result, loop = run_closed_loop(harvester, planner, plan, detected, target_id)
     else:
         result = harvester.run_pick(trajectory, target_id)
     cluster = plan.sip.cluster if plan is not None else tuple(

@@ -1,5 +1,6 @@
 """The closed loop: when the rest of a plan no longer holds, the bound on re-plans, the rest of MP2
-re-planned from the arm's position, a preempting trajectory, and closed-loop picks in the simulation."""
+re-planned from the arm's position, a preempting trajectory, and closed-loop picks in the
+simulation."""
 
 import dataclasses
 
@@ -7,7 +8,8 @@ import numpy as np
 import pytest
 
 from iprompt_ros import closed_loop
-from iprompt_ros.closed_loop import IN_THE_WAY, PUSH_MOVED, TARGET_MOVED, ClosedLoop, check, detected_scene
+from iprompt_ros.closed_loop import (IN_THE_WAY, PUSH_MOVED, TARGET_MOVED, ClosedLoop, check,
+                                     detected_scene)
 from iprompt_ros.errors import ParameterError, WorkspaceError
 from iprompt_ros.evaluation import ALL_MODES, CLOSED_LOOP, MODES, evaluate_pick, run_closed_loop
 from iprompt_ros.params import PlannerParams
@@ -79,25 +81,26 @@ def test_a_pushed_fruit_back_in_the_way_triggers():
 
 def test_the_target_moved_triggers_until_it_is_entering():
     t = TIMES['approach']
-    for offset, due in (([0.005, 0.0, 0.0], True), ([0.0, 0.002, 0.0], False), ([0.0, 0.0, -0.01], True)):
+    cases = (([0.005, 0.0, 0.0], True), ([0.0, 0.002, 0.0], False), ([0.0, 0.0, -0.01], True))
+    for offset, due in cases:
         trigger = check(PLAN, t, on_path(t), moved(SCENE, 'target', offset), SCENE, LOOP, GRIPPER)
         assert (trigger is not None) == due, offset
         if due:
             assert (trigger.reason, trigger.fruit_id) == (TARGET_MOVED, 'target')
     # Within freeze_distance under the target it is entering the funnel and moves with it.
     entering = PLAN.target - [0.0, 0.0, 0.5 * LOOP.freeze_distance]
-    assert check(PLAN, TIMES['below_target'], entering, moved(SCENE, 'target', [0.01, 0.0, 0.0]), SCENE,
-                 LOOP, GRIPPER) is None
+    knocked = moved(SCENE, 'target', [0.01, 0.0, 0.0])
+    assert check(PLAN, TIMES['below_target'], entering, knocked, SCENE, LOOP, GRIPPER) is None
 
 
 def test_a_fruit_still_to_push_that_moved_triggers_but_not_while_pushed():
     before = TIMES['approach']
-    trigger = check(PLAN, before, on_path(before), moved(SCENE, 'low', [0.0, 0.015, 0.0]), SCENE, LOOP,
-                    GRIPPER)
+    trigger = check(PLAN, before, on_path(before), moved(SCENE, 'low', [0.0, 0.015, 0.0]), SCENE,
+                    LOOP, GRIPPER)
     assert trigger is not None and (trigger.reason, trigger.fruit_id) == (PUSH_MOVED, 'low')
-    assert check(PLAN, before, on_path(before), moved(SCENE, 'low', [0.0, 0.005, 0.0]), SCENE, LOOP,
-                 GRIPPER) is None
-    during = 0.5 * (TIMES['contact:low'] + TIMES['release:low'])     # the rim carries it: as planned
+    assert check(PLAN, before, on_path(before), moved(SCENE, 'low', [0.0, 0.005, 0.0]), SCENE,
+                 LOOP, GRIPPER) is None
+    during = 0.5 * (TIMES['contact:low'] + TIMES['release:low'])    # the rim carries it
     assert check(PLAN, during, on_path(during), moved(SCENE, 'low', [0.03, 0.0, 0.0]), SCENE, LOOP,
                  GRIPPER) is None
 
@@ -115,7 +118,8 @@ def test_the_bound_on_re_plans_holds(bound):
     assert sent == loop.replanned == len(loop.replans) == bound
     assert all(r.trigger.reason == TARGET_MOVED for r in loop.replans)
     if bound:
-        np.testing.assert_allclose(loop.plan.target, SCENE.fruit('target').position + [0.01 * bound, 0, 0])
+        drifted = SCENE.fruit('target').position + [0.01 * bound, 0.0, 0.0]
+        np.testing.assert_allclose(loop.plan.target, drifted)
 
 
 def test_checks_come_once_per_period():
@@ -187,7 +191,8 @@ def test_parameters_are_declared_with_ranges():
             PARAMS.replace(**{name: value})
 
 
-# -- in the simulation ------------------------------------------------------------------------------
+# -- in the simulation
+# ------------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def harvester():
     with Harvester(planner=PARAMS) as h:
@@ -228,25 +233,32 @@ def test_a_still_pick_in_closed_loop_is_not_re_planned(harvester):
 
 @pytest.mark.parametrize('name', ['c_iv', 'fig7b'])
 def test_a_stale_target_detection_is_corrected_in_closed_loop(harvester, name):
-    # The plan is made from detections that put the target 2 cm off; the world holds it where it is.
+    # The plan is made from detections that put the target 2 cm off; the world holds it where it
+    # is.
     truth = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
     shift = np.array([0.02, 0.0, 0.0])
     roots = truth.stem_roots.copy()
     roots[truth.index('target')] += shift
     stale = dataclasses.replace(moved(truth, 'target', shift), stem_roots=roots)
     planner = IProMPPlanner()
+    opened = evaluate_pick(harvester, planner, truth, 'target', 'iprompt', detected=stale)
+    assert not opened.result.success and opened.replans == 0     # aims 2 cm off and misses
+    closed = evaluate_pick(harvester, planner, truth, 'target', CLOSED_LOOP, detected=stale)
+    assert closed.clean, closed.result
+    assert closed.replans == 1
+    assert 'target_moved:target (20.0 mm)' in closed.replan_reasons[0]
+    # The re-plan, from the world's detections, rose under the target's true position.
+    assert closed.table['target'].d_min < 0.01
+
+
+def test_run_closed_loop_aims_at_the_detected_target(harvester):
+    truth = Scene.from_yaml(config_path('scenes', 'c_iv.yaml'))
+    stale = moved(truth, 'target', [0.0, 0.02, 0.0])
+    planner = IProMPPlanner()
     start = np.array(planner.params.arm.home_position)
-    results = {}
-    for closed in (False, True):
-        harvester.load_scene(truth)
-        harvester.reset(planner.kinematics.inverse(start)[0])
-        plan = planner.plan(start, 'target', stale)
-        if closed:
-            results[closed], loop = run_closed_loop(harvester, planner, plan, stale, 'target')
-        else:
-            results[closed] = harvester.run_pick(JointTrajectory.from_path(plan), 'target')
-    assert not results[False].success                  # the open loop aims 2 cm off and misses
-    assert results[True].success and not results[True].others_inside, results[True]
-    assert results[True].target_displacement <= 0.005
-    assert loop.replanned == 1 and loop.replans[0].trigger.reason == TARGET_MOVED
+    harvester.load_scene(truth)
+    harvester.reset(planner.kinematics.inverse(start)[0])
+    plan = planner.plan(start, 'target', stale)
+    result, loop = run_closed_loop(harvester, planner, plan, stale, 'target')
+    assert result.success and loop.replanned == 1
     np.testing.assert_allclose(loop.plan.target, truth.fruit('target').position, atol=1e-3)
