@@ -3,7 +3,8 @@
 # This file is the one place for the arm's geometry and limits, the gripper's radii and the planner's
 # settings: the ROS-free core (iprompt_ros.params.PlannerParams.default()), the planner node and the
 # simulation all read it. Nested keys become dotted ROS parameter names (arm.link1_length, ...).
-# Lengths in metres, angles in radians, times in seconds, frame: the arm base (READING.md).
+# Lengths in metres, angles in radians, times in seconds, frame: the arm base
+# (docs/paper-reading.md).
 /**:
   ros__parameters:
     frame_id: arm_base
@@ -52,13 +53,16 @@
       push_overlap: 0.006             # the rim presses 6 mm into a pushed fruit (paper: 0), docs/reading.md
       signed_inclination: true        # a stem leaning towards the target is pushed further (paper: false)
       strategy: geometric             # push what enters the funnel's swept volume (paper: Algorithm 1)
-      occlusion_margin: 0.0           # geometric: in the way when the centre is within r_g_max + this
+      occlusion_margin: 0.003         # geometric: in the way when the centre is within r_g_max + this
       clearance_margin: 0.005         # geometric: a pushed fruit clears the funnel's column by 5 mm
       max_swing: 0.8                  # geometric: largest swing of a pushed stem (rad)
       passages: true                  # geometric: rise through a gap between fruits rather than push
-      passage_margin: 0.0               # geometric: a passage keeps fruits this far clear of the rim
-      stem_rule: false                # geometric: push a fruit whose stem crosses the column's wall
-      lift_height: 0.0                # geometric: rise past a released fruit's top before moving on
+      passage_margin: 0.0             # geometric: a passage keeps fruits this far clear of the rim
+    timing:
+      mode: optimal                   # time-optimal under the joint limits (uniform: the paper's scaling)
+      push_speed_max: 0.3             # gripper speed cap from p_bs to the target (m/s), chosen on tuning
+      target_speed_max: 0.1           # gripper speed cap on reaching the target (m/s, 0: at rest)
+      junction_refinement: 8          # timing grid steps per sample interval just before p_bs
     closed_loop:
       # Re-planning while a pick executes (docs/reading.md): off by default; the evaluation's mode
       # iprompt_closed switches it on. Thresholds chosen on the tuning clusters only.

@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
+from iprompt_ros.bounded_yaml import YamlLimitError, load_yaml_file
 from iprompt_ros.errors import ParameterError
 from iprompt_ros.resources import config_path
 
@@ -173,13 +173,31 @@ class SIPParams:
     passages: bool = _p('geometric: rise through a gap in a level of fruits in the way when there is '
                         'one, instead of pushing them', choices=(True, False))
     passage_margin: float = _p('geometric: a passage keeps fruits this far clear of the rim (m)', -0.03, 0.05)
-    stem_rule: bool = _p('geometric: push rather than pass a fruit whose stem crosses the column\'s wall above it',
-                         choices=(True, False))
-    lift_height: float = _p('geometric: after a push the funnel rises this far before it moves on '
-                            '(m, 0: no lift via-point)', 0.0, 0.1)
 
     def __post_init__(self) -> None:
         _check('sip', self)
+
+
+@dataclass(frozen=True)
+class TimingParams:
+    """How the planned joint path is timed (docs/reading.md, "Timing")."""
+
+    mode: str = _p('optimal: as fast as the joint limits and the speed caps allow (TOPP-RA on the '
+                   'path); uniform: the paper\'s per-phase stretch of the nominal timing',
+                   choices=('optimal', 'uniform'))
+    push_speed_max: float = _p('optimal: largest gripper speed from p_bs to the target, through the '
+                               'pushes (m/s)', 0.01, 10.0)
+    target_speed_max: float = _p('optimal: largest gripper speed on reaching the target (m/s, 0: at rest)',
+                                 0.0, 10.0)
+    junction_refinement: int = _p('optimal: grid steps of the timing in each of the last two sample '
+                                  'intervals before p_bs, where MP1 meets MP2 at an angle', 1, 64)
+
+    def __post_init__(self) -> None:
+        value = self.junction_refinement
+        if isinstance(value, bool) or not float(value).is_integer():
+            raise ParameterError(f'timing.junction_refinement must be an integer, got {value!r}')
+        object.__setattr__(self, 'junction_refinement', int(value))
+        _check('timing', self)
 
 
 @dataclass(frozen=True)
@@ -211,7 +229,8 @@ class ClosedLoopParams:
 
 
 GROUPS: dict[str, type] = {'arm': ArmParams, 'gripper': GripperParams, 'promp': ProMPParams,
-                           'demos': DemoParams, 'sip': SIPParams, 'closed_loop': ClosedLoopParams}
+                           'demos': DemoParams, 'sip': SIPParams, 'timing': TimingParams,
+                           'closed_loop': ClosedLoopParams}
 
 
 @dataclass(frozen=True)
@@ -223,6 +242,7 @@ class PlannerParams:
     promp: ProMPParams
     demos: DemoParams
     sip: SIPParams
+    timing: TimingParams
     closed_loop: ClosedLoopParams
     frame_id: str = 'arm_base'
 
@@ -324,9 +344,9 @@ def load_parameter_file(path: str | Path, node_name: str = 'planner_node') -> di
     """
     path = Path(path)
     try:
-        tree = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f'cannot read parameter file {path}: {exc}') from exc
+        tree = load_yaml_file(path)     # a regular file, bounded in size, depth and aliases
+    except YamlLimitError as exc:
+        raise ParameterError(f'cannot read parameter file {exc}') from None
     if not isinstance(tree, Mapping):
         raise ParameterError(f'parameter file {path} does not hold a mapping of node names')
     flat: dict[str, Any] = {}

@@ -10,7 +10,9 @@ One plan, from ``start`` g_{t-1} to the ripe target g_t = p_ts:
    the order the rising funnel meets them) and the point just below the target, spread evenly over
    (t1, T), and the target (time T) (Eqs. (6)-(7), all points in one update; see ``mp2_interior``).
 5. The mean path goes through the SCARA inverse kinematics, is clipped to the joint limits (the plan
-   says where) and slowed uniformly until the joint velocity and acceleration limits hold.
+   says where) and timed: as fast as the joint velocity and acceleration limits and the gripper's speed
+   caps allow (``timing.mode: optimal``, :mod:`iprompt_ros.timing`), or, as in the paper, slowed
+   uniformly per phase until the joint limits hold (``timing.mode: uniform``).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from iprompt_ros.params import PlannerParams
 from iprompt_ros.promp import Conditioning, ProMP
 from iprompt_ros.scene import Scene
 from iprompt_ros.sip import Passage, Push, SIPResult, plan_pushes
+from iprompt_ros.timing import PathTiming, TimingLimits
 
 
 @dataclass(frozen=True)
@@ -58,11 +61,14 @@ class Plan:
     joint_names : tuple of str
     joint_positions, joint_velocities, joint_accelerations : array, shape (n, 3)
     time_scales : tuple of float
-        Factors by which MP1's and MP2's nominal timing were stretched to respect the joint limits.
+        Factors by which MP1's and MP2's nominal timing were stretched (uniform timing: to respect the
+        joint limits; optimal timing: timed over nominal duration of each phase).
     clipped_samples : int
         Samples whose joints were clipped to the position limits (0: nothing was clipped).
     plan_time_s : float
         Wall time spent in ``plan``.
+    timing : str
+        ``optimal`` or ``uniform`` (``timing.mode``).
     """
 
     target_id: str
@@ -85,6 +91,7 @@ class Plan:
     time_scales: tuple[float, ...]
     clipped_samples: int
     plan_time_s: float = field(default=0.0)
+    timing: str = field(default='uniform')
 
     @property
     def clipped(self) -> bool:
@@ -111,6 +118,7 @@ class Plan:
             'joint_names': list(self.joint_names),
             'joint_positions': self.joint_positions.tolist(),
             'time_scales': list(self.time_scales),
+            'timing': self.timing,
             'clipped_samples': self.clipped_samples,
             'plan_time_s': self.plan_time_s,
         }
@@ -131,7 +139,7 @@ def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance
     """MP2's interior via-points, in the order the rising funnel must meet them.
 
     Each push keeps its contact point before its release point (the rim meets the fruit, then carries it
-    along u_p) and its lift point, if any, after them; pushes come in the order the funnel meets them, lowest contact point first; the point
+    along u_p), a passage its low point before its high one; pushes come in the order the funnel meets them, lowest contact point first; the point
     ``below (3,)`` the target, if given, comes last, just before the target. Sorting every point by
     altitude on its own (as the paper's "ordered by altitude" reads literally) can put a release before
     its contact, or the below-target point between the two.
@@ -140,8 +148,7 @@ def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance
     -------
     points : array, shape (m, 3)
     kinds : list of str, length m
-        ``contact:<id>``, ``release:<id>`` (then ``lift:<id>`` where the push has one),
-        ``below_target``.
+        ``contact:<id>``, ``release:<id>``, ``pass_low:<ids>``, ``pass_high:<ids>``, ``below_target``.
     variances : list of float, length m
         Sigma_x* of each point.
     """
@@ -156,9 +163,6 @@ def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance
         else:
             points += [step.contact_point, step.release_point]
             kinds += [f'contact:{step.fruit_id}', f'release:{step.fruit_id}']
-            if step.lift_point is not None:
-                points.append(step.lift_point)
-                kinds.append(f'lift:{step.fruit_id}')
         variances += [push_variance] * (len(points) - len(variances))
     if below is not None:
         points.append(below)
@@ -258,6 +262,10 @@ class IProMPPlanner:
         self._layouts: dict[int, _Layout] = {}
         self._mp1_step: _Step | None = None
         self._mp2_steps: dict[tuple, _Step] = {}
+        self._timings: dict[int, PathTiming] = {}       # per layout (id), for timing.mode optimal
+        tp = self.params.timing
+        self._timing_limits = TimingLimits(self.kinematics.velocity_max, self.kinematics.acceleration_max,
+                                           tp.push_speed_max, tp.target_speed_max)
 
     def _mp1_template(self) -> ProMP:
         pp = self.params.promp
@@ -342,8 +350,8 @@ class IProMPPlanner:
         except WorkspaceError:
             if not sip.passages:
                 raise
-        # Near the edge of the workspace the path through a passage can overshoot the arm's reach; pushing
-        # the same fruits keeps the path closer to the target's axis.
+        # Near the edge of the workspace a passage (SIP does not ask the kinematics about it) or the path
+        # through it can leave the arm's reach; pushing the same fruits keeps closer to the target's axis.
         sip = plan_pushes(scene, target_id, params.gripper, dataclasses.replace(params.sip, passages=False),
                           pp.approach_offset, self.kinematics.reachable)
         return self._plan_through(start, target_id, sip, began)
@@ -386,8 +394,16 @@ class IProMPPlanner:
         if clipped[:len(checks)].any():
             kin.check_reachable(checks, names)   # raises unless they were within rounding of a limit
         joints, clipped = joints[len(checks):], clipped[len(checks):]
-        timed = time_scale(layout.nominal_times, joints, kin.velocity_max, kin.acceleration_max,
-                           differences=layout.differences)
+        if params.timing.mode == 'optimal':
+            path_timing = self._timings.get(id(layout))
+            if path_timing is None:
+                path_timing = PathTiming.for_plan(layout.nominal_times, int(layout.differences.starts[1]),
+                                                  params.timing.junction_refinement)
+                self._timings[id(layout)] = path_timing
+            timed = path_timing.time(joints, self._timing_limits, kin)
+        else:
+            timed = time_scale(layout.nominal_times, joints, kin.velocity_max, kin.acceleration_max,
+                               differences=layout.differences)
 
         via_points = np.concatenate([start[None], mp2_points])
         return Plan(target_id=target_id, start=start, target=target.copy(), approach_point=approach,
@@ -398,7 +414,8 @@ class IProMPPlanner:
                     pushes=sip.pushes, sip=sip, joint_names=params.arm.joint_names,
                     joint_positions=timed.positions, joint_velocities=timed.velocities,
                     joint_accelerations=timed.accelerations, time_scales=timed.scales,
-                    clipped_samples=int(np.count_nonzero(clipped)), plan_time_s=time.perf_counter() - began)
+                    clipped_samples=int(np.count_nonzero(clipped)), plan_time_s=time.perf_counter() - began,
+                    timing=params.timing.mode)
 
     def _conditionings(self, mp1: ProMP, mp2: ProMP, layout: '_Layout', mp2_variances: tuple
                        ) -> tuple['_Step', '_Step']:

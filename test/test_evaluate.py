@@ -171,19 +171,67 @@ def test_picks_of_every_ripe_fruit_and_random_scene_files(tmp_path):
         assert Path(spec.source).parent == tmp_path and spec.layout.ripe_ids == ['target']
 
 
-def test_pushes_are_named_by_scene_fruit_also_on_shared_stem_roots():
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+def test_a_row_from_typed_reports_names_pushes_by_scene_fruit():
+    """The planner names fruits by detection (unripe_1), the pick report lists the scene's fruits in the
+    order the simulation detects them: the row names the push by the scene's fruit, also where every
+    stem shares one root (C_II), and takes the figures from the reports' fields."""
+    from geometry_msgs.msg import Vector3
+    from iprompt_msgs.msg import FruitDistances, PickReport, PlanReport, Push
 
-    scene = evaluate.load_scenes(['c_ii_above'])[0][2]          # C_II: three stems from one root
-    n2 = scene.fruit('n2')
-    pushed = n2.position + [0.02, 0.0, 0.0]
+    scene = evaluate.load_scenes(['c_ii_above'])[0][2]          # target, n1, n2: three stems from one root
+    spec = evaluate.PickSpec(scene='c_ii_above', source='c_ii_above', layout=scene, target='target')
+    role = {True: FruitDistances.ROLE_TARGET, False: FruitDistances.ROLE_NEIGHBOUR}
+    pick = PickReport(target_id='target', outcome='cut', success=True, target_displacement=0.001,
+                      target_max_displacement=0.002, execution_time=2.5, others_inside=['n1'], fruits=[
+                          FruitDistances(fruit_id=f, role=role[f == 'target'], ripe=bool(r), reached=True,
+                                         d_min=0.03, d_max=0.05, contact=f == 'n2')
+                          for f, r in zip(scene.ids, scene.ripe)])
+    plan = PlanReport(target_id='ripe_0', plan_time=0.004, pushes=[
+        Push(fruit_id='unripe_1', direction_name='v1', direction=Vector3(x=-1.0))])
+    row = evaluate.row_from_reports(spec, 'iprompt', pick, plan)
+    assert row.pushes == 'n2:v1' and row.plan_time_s == 0.004 and row.execution_s == 2.5
+    assert row.success and row.contact and row.others_inside == 'n1' and row.outcome == 'cut'
+    assert not row.clean and 'n1 in the funnel too' in row.reason          # another fruit was swallowed
 
-    def status(name, **values):
-        return DiagnosticStatus(hardware_id=name, values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
-    report = DiagnosticArray(status=[
-        status('ripe_0', target='ripe_0'),
-        status('unripe_1', action='push', direction='v1', displacement_m=0.02, root=n2.stem_root.tolist(),
-               pushed_position=pushed.tolist()),
-        status('unripe_0', action='leave', reason='clear')])
-    assert evaluate.pushed_fruits(report, scene, 'target') == ['n2:v1']
+
+# -- in process, on clusters nobody tuned for ------------------------------------------------------
+def test_in_process_on_held_out_clusters_pushing_beats_not_pushing(tmp_path):
+    # Held-out seeds (iprompt_ros.clusters.SPLITS): the parameters were chosen on the tuning split only.
+    # 24 clusters, four of each kind; the issue's targets, with room for a small sample.
+    output = tmp_path / 'held_out'
+    code = evaluate.main(['--in-process', '--clusters', 'held_out:24', '--scenes', '', '--jobs', '2',
+                          '--modes', 'iprompt,no_push', '--output', str(output), '--no-progress'])
+    assert code == 0
+    rows = _rows(output / 'results.csv')
+    assert len(rows) == 24 * 2 and {r['kind'] for r in rows} == {'below', 'front', 'side', 'above', 'mixed',
+                                                                 'control'}
+    by = {(r['scene'], r['mode']): r for r in rows}
+    scenes = sorted({r['scene'] for r in rows})
+    occluded = [s for s in scenes if not s.startswith('control')]
+    clean = {m: [s for s in occluded if by[(s, m)]['clean'] == 'true'] for m in ('iprompt', 'no_push')}
+    assert len(clean['iprompt']) >= 0.85 * len(occluded), clean
+    assert all(by[(s, 'iprompt')]['clean'] == 'true' for s in scenes if s.startswith('control'))
+    failing = [s for s in occluded if s not in clean['no_push']]
+    assert failing and sum(s in clean['iprompt'] for s in failing) >= 0.75 * len(failing)
+    spoiled = [s for s in clean['no_push'] if s not in clean['iprompt']]
+    assert len(spoiled) <= 1, spoiled
+    table = (output / 'results.md').read_text()
+    assert '| all occluded | 20 |' in table and '| below | 4 |' in table
+
+
+def test_scenes_folder_in_process(tmp_path):
+    from iprompt_ros.clusters import cluster_set
+
+    folder = tmp_path / 'mine'
+    folder.mkdir()
+    for scene in cluster_set('held_out', 3, start=100):
+        evaluate.write_scene(scene, folder / f'{scene.name}.yaml')
+    output = tmp_path / 'out'
+    assert evaluate.main(['--in-process', '--scenes', str(folder), '--modes', 'iprompt', '--output', str(output),
+                          '--no-progress']) == 0
+    rows = _rows(output / 'results.csv')
+    assert [r['scene'] for r in rows] == sorted(p.stem for p in folder.glob('*.yaml'))
+    assert all(r['kind'] and r['plan_time_s'] for r in rows)
+    assert evaluate.main(['--in-process', '--scenes', str(tmp_path / 'empty'), '--output',
+                          str(tmp_path / 'o2')]) == 1

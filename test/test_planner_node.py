@@ -4,6 +4,7 @@ bad detections rejected with a logged reason while the node keeps serving; param
 from __future__ import annotations
 
 import math
+import subprocess
 import sys
 import time
 
@@ -13,15 +14,16 @@ import pytest
 pytest.importorskip('rclpy')
 
 import rclpy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
+from iprompt_msgs.msg import Neighbour, PlanReport, ViaPoint  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from iprompt_ros.frames import FrameTransform, quaternion_multiply, rotation_matrix  # noqa: E402
 from iprompt_ros.kinematics import ScaraKinematics  # noqa: E402
 from iprompt_ros.params import PlannerParams  # noqa: E402
 from iprompt_ros.resources import config_path  # noqa: E402
@@ -35,16 +37,16 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 class Client:
     """The test's side of the graph: publishes detections, collects what the planner publishes."""
 
-    def __init__(self, context) -> None:
+    def __init__(self, context, detections_qos=10) -> None:
         self.node = rclpy.create_node('planner_test_client', context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
-        self.ripe = self.node.create_publisher(PoseArray, 'fruits/ripe', 10)
-        self.unripe = self.node.create_publisher(PoseArray, 'fruits/unripe', 10)
+        self.ripe = self.node.create_publisher(PoseArray, 'fruits/ripe', detections_qos)
+        self.unripe = self.node.create_publisher(PoseArray, 'fruits/unripe', detections_qos)
         self.trajectories: list[JointTrajectory] = []
-        self.reports: list[DiagnosticArray] = []
+        self.reports: list[PlanReport] = []
         self.node.create_subscription(JointTrajectory, 'planned_trajectory', self.trajectories.append, LATCHED)
-        self.node.create_subscription(DiagnosticArray, 'planner_node/plan_report', self.reports.append, 10)
+        self.node.create_subscription(PlanReport, 'planner_node/plan_report', self.reports.append, 10)
 
     def wait(self, condition, timeout: float = 10.0) -> bool:
         deadline = time.monotonic() + timeout
@@ -64,10 +66,15 @@ class Client:
         self.ripe.publish(ripe)
         self.unripe.publish(unripe)
 
-    def plan_for(self, ripe: PoseArray, unripe: PoseArray, timeout: float = 10.0) -> DiagnosticArray | None:
+    def plan_for(self, ripe: PoseArray, unripe: PoseArray, timeout: float = 10.0,
+                 resend: float = 1.0) -> PlanReport | None:
+        """The plan report of this pair, sent again every ``resend`` s until it comes: the planner's
+        subscriptions are best effort, and a pair sent while the endpoints still match is lost."""
         before = len(self.reports)
-        self.send(ripe, unripe)
-        self.wait(lambda: len(self.reports) > before, timeout)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and len(self.reports) == before:
+            self.send(ripe, unripe)
+            self.wait(lambda: len(self.reports) > before, min(resend, deadline - time.monotonic()))
         return self.reports[-1] if len(self.reports) > before else None
 
     def call(self, service_type, name: str, request):
@@ -82,8 +89,8 @@ class Client:
         self.node.destroy_node()
 
 
-def values(report: DiagnosticArray) -> dict[str, str]:
-    return {kv.key: kv.value for kv in report.status[0].values}
+def pushes(report: PlanReport) -> list[tuple[str, str]]:
+    return [(p.fruit_id, p.direction_name) for p in report.pushes]
 
 
 @pytest.fixture
@@ -91,6 +98,8 @@ def planner(spawn, ros_context, tmp_path):
     process = spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node'])
     client = Client(ros_context)
     client.wait_for_planner()
+    ripe, unripe, _ = fig7b_detections()
+    assert client.plan_for(ripe, unripe) is not None, 'the planner never planned'   # both ways matched
     yield client, process, tmp_path / 'process0.log'
     client.close()
 
@@ -116,11 +125,35 @@ def test_detections_in_trajectory_out_with_the_expected_pushes(planner):
     target = scene.fruit('target').position
     np.testing.assert_allclose(ScaraKinematics(PARAMS.arm).forward(final)[0], target, atol=1e-3)
     # unripe detections come in scene order: n1 is unripe_0, n2 unripe_1 (Fig. 7b pushes n2 then n1)
-    info = values(report)
-    assert info['pushes'] == 'unripe_1:v1 unripe_0:v1'
-    assert info['target'] == 'ripe_0' and float(info['plan_time_s']) < 0.1
-    neighbours = {s.hardware_id: {kv.key: kv.value for kv in s.values} for s in report.status[1:]}
-    assert neighbours['unripe_1']['u_p'] == '[1.0, 0.0, 0.0]' and neighbours['unripe_0']['u_p'] == '[-1.0, 0.0, 0.0]'
+    assert pushes(report) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]
+    assert report.target_id == 'ripe_0' and 0 < report.plan_time < 0.1
+    assert report.header.stamp == trajectory.header.stamp and report.header.frame_id == PARAMS.frame_id
+    assert report.detections_stamp == ripe.header.stamp
+    directions = {p.fruit_id: (p.direction.x, p.direction.y, p.direction.z) for p in report.pushes}
+    assert directions == {'unripe_1': (1.0, 0.0, 0.0), 'unripe_0': (-1.0, 0.0, 0.0)}
+    # Both pushed fruits are bottom neighbours SIP pushed, for a reason it gives.
+    neighbours = {n.fruit_id: n for n in report.neighbours}
+    for fruit in directions:
+        assert neighbours[fruit].role == Neighbour.ROLE_BOTTOM and neighbours[fruit].action == Neighbour.ACTION_PUSH
+        assert neighbours[fruit].selected and neighbours[fruit].reason and math.isfinite(neighbours[fruit].theta_0)
+    # A push's pushed pose lies on its stem's arc: as far from the root as the fruit was.
+    for push in report.pushes:
+        root = np.array([push.root.x, push.root.y, push.root.z])
+        before = np.array([push.position.x, push.position.y, push.position.z])
+        after = np.array([push.pushed_pose.position.x, push.pushed_pose.position.y, push.pushed_pose.position.z])
+        assert np.linalg.norm(after - root) == pytest.approx(np.linalg.norm(before - root), abs=1e-9)
+        assert np.linalg.norm(after - before) == pytest.approx(push.displacement, abs=1e-9)
+    kinds = [(v.kind, v.fruit_id) for v in report.via_points]
+    assert kinds[:2] == [(ViaPoint.KIND_START, ''), (ViaPoint.KIND_APPROACH, '')]
+    assert kinds[-1] == (ViaPoint.KIND_TARGET, '')
+    assert (ViaPoint.KIND_CONTACT, 'unripe_1') in kinds and (ViaPoint.KIND_RELEASE, 'unripe_0') in kinds
+    np.testing.assert_allclose([report.via_points[-1].position.x, report.via_points[-1].position.y,
+                                report.via_points[-1].position.z], target, atol=1e-12)
+    assert max(v.error for v in report.via_points) < 0.01
+    # what the arm executes, checked against plan_tolerance before the plan was published
+    assert all(v.error <= v.executed_error <= 0.002 for v in report.via_points)
+    assert (report.callback_errors, report.detections_refused, report.joint_states_refused,
+            report.plans_refused, report.parameters_refused) == (0, 0, 0, 0, 0)
     assert process.poll() is None
 
 
@@ -149,9 +182,10 @@ def test_bad_detections_are_rejected_and_the_node_keeps_serving(planner):
         'empty arrays': (with_poses(ripe, []), with_poses(unripe, []), 'both pose arrays are empty'),
         'zero quaternion': (with_poses(ripe, [bad_pose(q_w=0.0)]), unripe, 'quaternion has norm 0'),
         'stem pointing down': (with_poses(ripe, [bad_pose(q_x=1.0, q_w=0.0)]), unripe, 'does not reach the table'),
-        'wrong frame': (PoseArray(header=type(ripe.header)(frame_id='camera'), poses=ripe.poses), unripe,
-                        "frame 'camera'"),
-        '100,000 poses': (with_poses(ripe, [bad_pose()] * 100_000), unripe, '100000 poses exceed the limit of 5000'),
+        'unknown frame': (PoseArray(header=type(ripe.header)(frame_id='camera'), poses=ripe.poses), unripe,
+                          "ripe detections are in frame 'camera', expected 'arm_base': no transform is known"),
+        # 8,000 poses (450 kB): more would not come whole over best effort (UDP fragments, unrecovered)
+        '8,000 poses': (with_poses(ripe, [bad_pose()] * 8_000), unripe, '8000 poses exceed the limit of 5000'),
     }
     for name, (bad_ripe, bad_unripe, reason) in cases.items():
         before, logged = len(client.reports), log.read_text().count('detections rejected')
@@ -180,8 +214,105 @@ def test_parameters_are_validated_at_run_time(planner):
     assert not refused.successful
     accepted = set_parameter(client, 'sip.cluster_radius', double(0.06))
     assert accepted.successful
-    assert values(client.plan_for(ripe, unripe))['pushes'] == 'unripe_1:v1 unripe_0:v1'
+    assert pushes(client.plan_for(ripe, unripe)) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]
     answer = client.call(SetBool, 'planner_node/set_pushing', SetBool.Request(data=False))
     assert answer.success
-    info = values(client.plan_for(ripe, unripe))
-    assert info['pushes'] == '' and info['via_kinds'] == 'start approach target'
+    report = client.plan_for(ripe, unripe)
+    assert report.pushes == [] and [v.kind for v in report.via_points] == ['start', 'approach', 'target']
+    assert {n.action for n in report.neighbours if n.role == Neighbour.ROLE_BOTTOM} == {Neighbour.ACTION_OFF}
+
+
+def test_an_integer_sets_a_double_parameter_and_a_bad_value_is_one_line(spawn, ros_context, ros_env):
+    from rcl_interfaces.srv import GetParameters
+
+    spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'table_top_z:=1'])
+    client = Client(ros_context)
+    try:
+        client.wait_for_planner()
+        (value,) = client.call(GetParameters, 'planner_node/get_parameters',
+                               GetParameters.Request(names=['table_top_z'])).values
+        assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 1.0)
+        integer = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=0)
+        assert set_parameter(client, 'sip.cluster_radius', integer).successful is False   # range, not type
+        assert set_parameter(client, 'table_top_z', integer).successful
+    finally:
+        client.close()
+    for argument, reason in (('table_top_z:=abc', "'abc' of type 'STRING', expecting type 'DOUBLE'"),
+                             ('table_top_z:=100', 'out of range'), ('promp.switch_time:=2', 'must lie in (0, T)')):
+        run = subprocess.run([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', argument],
+                             env=ros_env, capture_output=True, text=True, timeout=60)
+        assert run.returncode == 2, run.stderr
+        assert run.stderr.startswith('planner_node: cannot start: ') and reason in run.stderr, run.stderr
+        assert run.stderr.count('\n') == 1 and 'Traceback' not in run.stderr
+
+
+def test_a_best_effort_detector_gets_plans(spawn, ros_context):
+    """A camera driver's sensor-data publisher (best effort): a reliable subscription never matched it."""
+    spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node'])
+    client = Client(ros_context, detections_qos=qos_profile_sensor_data)
+    try:
+        client.wait_for_planner()
+        assert client.wait(lambda: client.ripe.get_subscription_count() > 0, 10.0)
+        ripe, unripe, _ = fig7b_detections()
+        report = client.plan_for(ripe, unripe)
+        assert report is not None, 'no plan for best-effort detections'
+        assert pushes(report) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]
+    finally:
+        client.close()
+
+
+#: The camera's pose in arm_base: 0.6 m up, looking down (180 deg about x), turned 30 deg about z.
+CAMERA = FrameTransform.from_values(
+    'arm_base', 'camera', [0.05, -0.3, 0.6],
+    quaternion_multiply([0.0, 0.0, math.sin(math.pi / 12), math.cos(math.pi / 12)], [1.0, 0.0, 0.0, 0.0]))
+
+
+def in_camera(message: PoseArray) -> PoseArray:
+    """The poses of an arm_base PoseArray as the camera sees them (CAMERA's inverse applied by hand)."""
+    out = PoseArray(header=type(message.header)(frame_id='camera'))
+    rotation = rotation_matrix(CAMERA.rotation)
+    inverse = CAMERA.rotation * [-1, -1, -1, 1]
+    for pose in message.poses:
+        p = rotation.T @ (np.array([pose.position.x, pose.position.y, pose.position.z]) - CAMERA.translation)
+        o = pose.orientation
+        q = quaternion_multiply(inverse, [o.x, o.y, o.z, o.w])
+        seen = Pose()
+        seen.position.x, seen.position.y, seen.position.z = p.tolist()
+        seen.orientation.x, seen.orientation.y, seen.orientation.z, seen.orientation.w = q.tolist()
+        out.poses.append(seen)
+    return out
+
+
+def test_detections_in_a_camera_frame_through_the_static_transform(spawn, ros_context, tmp_path):
+    process = spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args',
+                     '-p', 'detection_frame:=camera', '-p', f'detection_translation:={CAMERA.translation.tolist()}',
+                     '-p', f'detection_rotation:={CAMERA.rotation.tolist()}'])
+    client = Client(ros_context)
+    log = tmp_path / 'process0.log'
+    try:
+        client.wait_for_planner()
+        ripe, unripe, scene = fig7b_detections()
+        seen_ripe, seen_unripe = in_camera(ripe), in_camera(unripe)
+        assert seen_ripe.poses[0].position.z > 0.2          # really another frame: the camera looks down
+        report = client.plan_for(seen_ripe, seen_unripe)
+        assert report is not None, log.read_text()[-2000:]
+        assert pushes(report) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]     # as in arm_base
+        assert client.wait(lambda: client.trajectories, 5.0)
+        final = np.array(client.trajectories[-1].points[-1].positions)
+        np.testing.assert_allclose(ScaraKinematics(PARAMS.arm).forward(final)[0],
+                                   scene.fruit('target').position, atol=1e-3)
+        # A frame it has no transform for is refused with the reason; the node keeps planning.
+        lidar = PoseArray(header=type(ripe.header)(frame_id='lidar'), poses=ripe.poses)
+        before = len(client.reports)
+        client.send(lidar, unripe)
+        assert client.wait(lambda: "in frame 'lidar'" in log.read_text(), 10.0)
+        line = [x for x in log.read_text().splitlines() if "in frame 'lidar'" in x][-1]
+        assert 'detections rejected' in line and 'no transform is known' in line and 'detection_frame:=lidar' in line
+        assert len(client.reports) == before and process.poll() is None
+        # A transform that is none is refused as a parameter, and the old one stays.
+        bad = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.0, 0.0, 0.0, 2.0])
+        refused = set_parameter(client, 'detection_rotation', bad)
+        assert not refused.successful and 'norm 2' in refused.reason
+        assert client.plan_for(seen_ripe, seen_unripe) is not None
+    finally:
+        client.close()

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Duration
 from control_msgs.action import FollowJointTrajectory
 from control_msgs.msg import JointComponentTolerance, JointTolerance
 from hypothesis import given, settings
@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectoryPoint
 
 from iprompt_ros.params import PlannerParams
+from iprompt_ros.ros.conversions import duration, time_stamp
 from iprompt_ros.ros.trajectory_goals import (GOAL_TOLERANCE_VIOLATED, INVALID_GOAL, INVALID_JOINTS,
                                              OLD_HEADER_TIMESTAMP, PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError,
                                              Tolerances, check_trajectory, parse_trajectory, resolve_tolerances,
@@ -25,9 +26,6 @@ VMAX = np.asarray(ARM.velocity_max)
 MID = (LOW + HIGH) / 2
 
 
-def duration(seconds: float) -> Duration:
-    whole = math.floor(seconds)
-    return Duration(sec=int(whole), nanosec=int(round((seconds - whole) * 1e9)))
 
 
 def message(rows, times, names=None, velocities=None, stamp=None) -> JointTrajectory:
@@ -39,7 +37,7 @@ def message(rows, times, names=None, velocities=None, stamp=None) -> JointTrajec
         points.append(point)
     trajectory = JointTrajectory(joint_names=list(NAMES if names is None else names), points=points)
     if stamp is not None:
-        trajectory.header.stamp = Time(sec=int(stamp), nanosec=int(round((stamp - int(stamp)) * 1e9)))
+        trajectory.header.stamp = time_stamp(stamp)
     return trajectory
 
 
@@ -312,3 +310,54 @@ def test_accepted_trajectories_stay_within_the_limits(rows, speeds):
         reference = reference_spline(times, positions, velocities)(np.linspace(times[0], times[-1], 2001))
         assert np.all(reference >= LOW - 1e-9) and np.all(reference <= HIGH + 1e-9)
 
+
+
+# -- hostile input, round two ------------------------------------------------------------------------
+@pytest.mark.parametrize('joint', [0, 1, 2])
+def test_a_last_point_on_a_limit_while_moving_is_refused(joint):
+    # Accepted and reported SUCCESSFUL, it let the arm coast about 0.025 rad past the limit.
+    rows = np.array([MID, MID])
+    rows[1, joint] = HIGH[joint]
+    rows[0, joint] = HIGH[joint] - 0.4 * VMAX[joint]
+    ending = np.zeros((2, 3))
+    ending[:, joint] = 0.5 * VMAX[joint]
+    text = refused(INVALID_GOAL, NAMES[joint], 'upper limit', 'acceleration_max',
+                   msg=message(rows, [1.0, 1.8], velocities=ending))
+    assert 'last point' in text
+    # Towards the lower limit too, with the stopping distance v^2 / (2 a) just beyond it.
+    speed = 0.5 * VMAX[joint]
+    stop = speed ** 2 / (2 * ARM.acceleration_max[joint])
+    rows = np.array([MID, MID])
+    rows[1, joint] = LOW[joint] + 0.9 * stop
+    rows[0, joint] = rows[1, joint] + 0.8 * speed
+    refused(INVALID_GOAL, 'lower limit', msg=message(rows, [1.0, 2.0], velocities=-np.abs(ending)))
+    # Room to stop: accepted.
+    rows[1, joint] = LOW[joint] + 1.1 * stop
+    rows[0, joint] = rows[1, joint] + 0.8 * speed
+    parse_trajectory(message(rows, [1.0, 2.0], velocities=-np.abs(ending)), ARM)
+
+
+def test_durations_with_nanosec_of_a_second_or_more_are_refused():
+    msg = message([MID, MID], [1.0, 2.0])
+    msg.points[1].time_from_start = Duration(sec=1, nanosec=1_500_000_000)
+    refused(INVALID_GOAL, 'point 1', 'nanosec', msg=msg)
+    msg = message([MID], [1.0], stamp=5.0)
+    msg.header.stamp = Time(sec=5, nanosec=4_000_000_000)
+    refused(INVALID_GOAL, 'header.stamp', 'nanosec', msg=msg, now=5.0)
+    goal = FollowJointTrajectory.Goal(trajectory=message([MID], [1.0]),
+                                      goal_time_tolerance=Duration(sec=0, nanosec=1_000_000_000))
+    with pytest.raises(GoalError, match='goal_time_tolerance has nanosec'):
+        resolve_tolerances(goal, ARM, Tolerances())
+    # The largest valid one is taken as it is.
+    msg = message([MID], [1.0])
+    msg.points[0].time_from_start = Duration(sec=0, nanosec=999_999_999)
+    assert parse_trajectory(msg, ARM).times[0] == pytest.approx(0.999999999)
+
+
+def test_more_points_than_allowed_are_refused_before_they_are_read():
+    rows = np.repeat(MID[None], 50, axis=0)
+    msg = message(rows, 0.1 * (1 + np.arange(50)))
+    msg.points[10].positions = [math.nan] * 3         # never looked at: the count comes first
+    refused(INVALID_GOAL, '50 points', 'max_trajectory_points', msg=msg, max_points=49)
+    msg.points[10].positions = [float(v) for v in MID]
+    assert len(parse_trajectory(msg, ARM, max_points=50).times) == 50

@@ -1,7 +1,9 @@
-"""Between ROS messages and the numeric core: detections in, trajectories, markers and reports out.
+"""Between ROS messages and the numeric core: detections in, trajectories and markers out (the reports:
+:mod:`iprompt_ros.ros.reports`).
 
-Pose convention (READING.md): a detected fruit's position is its centre and its orientation a quaternion
-whose local +z axis is u_stem, the unit vector from the fruit towards its stem's root.
+Pose convention (docs/paper-reading.md): a detected fruit's position is its centre and its
+orientation a quaternion whose local +z axis is u_stem, the unit vector from the fruit towards its
+stem's root.
 """
 
 from __future__ import annotations
@@ -12,14 +14,15 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray
 from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from iprompt_ros.errors import IPrompError
+from iprompt_ros.frames import FrameTransform
 from iprompt_ros.planner import Plan
+from iprompt_ros.ros.stamps import sec_nanosec, split_seconds
 from iprompt_ros.scene import Scene
 
 #: A quaternion whose norm is further than this from 1 is refused rather than normalised.
@@ -28,6 +31,42 @@ QUATERNION_NORM_TOLERANCE = 1e-2
 
 class DetectionError(IPrompError):
     """A detection message cannot be turned into a scene; the message says why."""
+
+
+class JointStateError(IPrompError):
+    """A JointState message cannot tell where the arm is; the message says why."""
+
+
+def arm_joint_positions(names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
+                        effort: Sequence[float], joint_names: Sequence[str]) -> np.ndarray:
+    """The positions of ``joint_names`` (3,) from a JointState's fields, checked as a whole.
+
+    A JointState may legally leave ``position`` empty (a velocity-only driver) or carry joints of other
+    devices; it tells where the arm is only if every array matches ``name`` in length (velocity and
+    effort may be empty), the names are distinct, the arm's joints are among them and every position is
+    finite.
+
+    Raises
+    ------
+    JointStateError
+    """
+    names = list(names)
+    n = len(names)
+    if len(position) != n:
+        raise JointStateError(f'{n} joint name(s) but {len(position)} position(s)'
+                              + (' (a velocity-only driver?)' if not len(position) else ''))
+    for field, values in (('velocity', velocity), ('effort', effort)):
+        if len(values) not in (0, n):
+            raise JointStateError(f'{n} joint name(s) but {len(values)} {field} value(s)')
+    if len(set(names)) != n:
+        raise JointStateError(f'joint names repeat: {sorted({x for x in names if names.count(x) > 1})}')
+    missing = [j for j in joint_names if j not in names]
+    if missing:
+        raise JointStateError(f'the arm\'s joint(s) {missing} are missing (got {names[:10]})')
+    values = np.asarray(position, dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise JointStateError(f'positions hold NaN or infinite values: {values[:10].tolist()}')
+    return values[[names.index(j) for j in joint_names]]
 
 
 def pose_values(poses: Sequence[Pose]) -> np.ndarray:
@@ -90,13 +129,19 @@ def scene_from_arrays(ripe_frame: str, ripe: np.ndarray, unripe_frame: str, unri
 
 
 def scene_from_detections(ripe: PoseArray, unripe: PoseArray, frame_id: str, table_top_z: float,
-                          max_fruits: int) -> Scene:
-    """:func:`scene_from_arrays` for PoseArray messages."""
+                          max_fruits: int, transform: FrameTransform | None = None) -> Scene:
+    """:func:`scene_from_arrays` for PoseArray messages; an array in ``transform.child`` (planner_node's
+    ``detection_frame``) is taken into ``frame_id`` through ``transform`` first."""
     total = len(ripe.poses) + len(unripe.poses)
     if total > max_fruits:
         raise DetectionError(f'{total} detections exceed max_fruits = {max_fruits}')
-    return scene_from_arrays(ripe.header.frame_id, pose_values(ripe.poses), unripe.header.frame_id,
-                             pose_values(unripe.poses), frame_id, table_top_z, max_fruits)
+
+    def in_frame(message: PoseArray) -> tuple[str, np.ndarray]:
+        values = pose_values(message.poses)
+        if transform is not None and message.header.frame_id == transform.child:
+            return frame_id, transform.apply(values)
+        return message.header.frame_id, values
+    return scene_from_arrays(*in_frame(ripe), *in_frame(unripe), frame_id, table_top_z, max_fruits)
 
 
 def pose(position: Iterable[float], stem_direction: Iterable[float]) -> Pose:
@@ -131,8 +176,15 @@ def pose_arrays_from_scene(scene: Scene, stamp: Time | None = None, positions: n
 
 
 def duration(seconds: float) -> Duration:
-    whole = math.floor(seconds)
-    return Duration(sec=int(whole), nanosec=int(round((seconds - whole) * 1e9)) % 1_000_000_000)
+    """A builtin_interfaces Duration of float seconds, to the nearest nanosecond (:mod:`.stamps`)."""
+    sec, nanosec = sec_nanosec(seconds)
+    return Duration(sec=sec, nanosec=nanosec)
+
+
+def time_stamp(seconds: float) -> Time:
+    """A builtin_interfaces Time of float seconds, to the nearest nanosecond (:mod:`.stamps`)."""
+    sec, nanosec = sec_nanosec(seconds)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def to_seconds(value: Duration | Time) -> float:
@@ -149,11 +201,10 @@ def joint_trajectory(plan: Plan, frame_id: str, stamp: Time | None = None) -> Jo
     """The plan's joint path as a JointTrajectory (positions, velocities, accelerations per point)."""
     message = JointTrajectory(header=Header(stamp=stamp or Time(), frame_id=frame_id),
                               joint_names=list(plan.joint_names))
-    seconds = np.floor(plan.times)
-    nanoseconds = np.minimum(np.round((plan.times - seconds) * 1e9), 999_999_999)
+    seconds, nanoseconds = split_seconds(plan.times)
     # array('d') fields skip the generated setters' per-element checks: ten times faster than lists.
     for q, v, a, sec, nsec in zip(plan.joint_positions, plan.joint_velocities, plan.joint_accelerations,
-                                  seconds.astype(int).tolist(), nanoseconds.astype(int).tolist()):
+                                  seconds.tolist(), nanoseconds.tolist()):
         point = JointTrajectoryPoint(time_from_start=Duration(sec=sec, nanosec=nsec))
         point.positions, point.velocities, point.accelerations = _doubles(q), _doubles(v), _doubles(a)
         message.points.append(point)
@@ -202,45 +253,3 @@ def path_markers(plan: Plan, frame_id: str, stamp: Time | None = None, tube_ever
         stems.scale.x = 0.003
         markers += [pushed, stems]
     return MarkerArray(markers=markers)
-
-
-def _values(pairs: Iterable[tuple[str, object]]) -> list[KeyValue]:
-    return [KeyValue(key=str(k), value=str(v)) for k, v in pairs]
-
-
-def plan_report(plan: Plan, node_name: str, stamp: Time | None = None,
-                detections_stamp: Time | None = None) -> DiagnosticArray:
-    """SIP's decisions and the plan's figures as a DiagnosticArray: one status for the plan, one per
-    decision about a bottom-subset neighbour. ``start`` and ``detections_stamp`` are what the plan was
-    made from, so a recorded run can be planned again (``iprompt-replay --replan``)."""
-    sip = plan.sip
-    statuses = [DiagnosticStatus(
-        level=DiagnosticStatus.WARN if plan.clipped else DiagnosticStatus.OK, name=f'{node_name}: plan',
-        hardware_id=plan.target_id,
-        message=f'{plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
-                f'planned in {plan.plan_time_s * 1e3:.2f} ms',
-        values=_values([('target', plan.target_id), ('plan_time_s', f'{plan.plan_time_s:.6f}'),
-                        ('start', repr(plan.start.tolist())),
-                        ('detections_stamp', '' if detections_stamp is None
-                         else f'{detections_stamp.sec}.{detections_stamp.nanosec:09d}'),
-                        ('duration_s', f'{plan.duration:.4f}'), ('time_scales', list(plan.time_scales)),
-                        ('clipped_samples', plan.clipped_samples), ('cluster', ' '.join(sip.cluster)),
-                        ('S_d', ' '.join(sip.bottom)), ('S_p', ' '.join(sip.plane)), ('S_t', ' '.join(sip.top)),
-                        ('S_d_star', ' '.join(sip.selected)),
-                        ('pushes', ' '.join(f'{p.fruit_id}:{p.direction_name}' for p in plan.pushes)),
-                        ('via_kinds', ' '.join(plan.via_kinds)),
-                        ('max_via_error_m', f'{plan.via_errors.max():.3g}')]))]
-    pushes = {p.fruit_id: p for p in plan.pushes}
-    for decision in sip.decisions:
-        values = [('action', decision.action), ('reason', decision.reason), ('theta_0', f'{decision.theta_0:.4f}'),
-                  ('stem_occludes', decision.stem_occludes)]
-        push = pushes.get(decision.fruit_id)
-        if push is not None:
-            values += [('direction', push.direction_name), ('u_p', push.direction.tolist()),
-                       ('displacement_m', f'{push.displacement:.4f}'), ('d_theta', f'{push.d_theta:.4f}'),
-                       ('L_stem', f'{push.stem_length:.4f}'), ('root', push.root.round(4).tolist()),
-                       ('pushed_position', push.pushed_position.round(4).tolist())]
-        statuses.append(DiagnosticStatus(level=DiagnosticStatus.OK, name=f'{node_name}: neighbour',
-                                         hardware_id=decision.fruit_id, message=decision.reason,
-                                         values=_values(values)))
-    return DiagnosticArray(header=Header(stamp=stamp or Time(), frame_id=''), status=statuses)

@@ -13,6 +13,7 @@ ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import subprocess
@@ -20,9 +21,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
-
-import numpy as np
+from typing import Any, Sequence
 
 from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.scene import Scene
@@ -30,15 +29,24 @@ from iprompt_ros.scene import Scene
 
 @dataclass
 class PickRow:
-    scene: str
-    target: str
-    success: bool
-    outcome: str
+    """One printed row: the pick report (iprompt_msgs/PickReport) and the executed plan's figures."""
+
+    report: Any
     pushed: list[str]
-    table: dict[str, dict[str, str]]
     plan_ms: float
-    execution_s: float
-    others_inside: str = ''
+
+    @property
+    def scene(self) -> str:
+        """The scene the simulation had loaded for the pick (the report says it)."""
+        return self.report.scene
+
+    @property
+    def target(self) -> str:
+        return self.report.target_id
+
+    @property
+    def success(self) -> bool:
+        return bool(self.report.success)
 
 
 @dataclass
@@ -62,28 +70,18 @@ class Processes:
                 child.wait()
 
 
-def _values(status) -> dict[str, str]:
-    return {kv.key: kv.value for kv in status.values}
+def _pushed(plan, pick) -> list[str]:
+    """``n2 v1+`` per push of the executed plan, named by the simulation's fruit ids."""
+    from iprompt_ros.ros.reports import detection_fruit_ids, pushed_fruits
 
-
-def _pushed_ids(plan_status, scene: Scene) -> list[str]:
-    """The planner names fruits by detection (unripe_1); the scene by id: match pushes by stem root."""
-    names = []
-    for status in plan_status[1:]:
-        values = _values(status)
-        if values.get('action') != 'push':
-            continue
-        root = np.array([float(v) for v in values['root'].strip('[]').split(',')])
-        nearest = int(np.argmin(np.linalg.norm(scene.stem_roots - root, axis=1)))
-        direction = [float(v) for v in values['u_p'].strip('[]').split(',')]
-        names.append(f'{scene.ids[nearest]} {values["direction"]}{"+" if sum(direction) > 0 else "-"}')
-    return names
+    return [f'{fruit or detection} {direction}'
+            for detection, fruit, direction in pushed_fruits(plan, detection_fruit_ids(pick))]
 
 
 def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, pushing: bool,
         log_dir: Path) -> list[PickRow]:
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
+    from iprompt_msgs.msg import PickReport, PlanReport
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from rclpy.executors import SingleThreadedExecutor
@@ -97,10 +95,14 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
     processes.start([python, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', f'scene:={scenes[0]}',
                      '-p', f'real_time_factor:={rtf}'], log_dir / 'harvester_sim_node.log')
     processes.start([python, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'use_sim_time:=true',
-                     '-p', f'sip.pushing:={"true" if pushing else "false"}'], log_dir / 'planner_node.log')
+                     '-p', f'sip.pushing:={"true" if pushing else "false"}', '-p', f'scene:={scenes[0]}'],
+                    log_dir / 'planner_node.log')
     if output is not None:
+        # Chunks on disk within 0.5 s, metadata.yaml (counts of what is on disk) every 0.2 s: the demo reads
+        # there that every report it printed is in the bag before it stops the recorder.
         processes.start([python, '-m', 'iprompt_ros.nodes.run_recorder_node', '--ros-args', '-p',
-                         f'output:={output}'], log_dir / 'run_recorder_node.log')
+                         f'output:={output}', '-p', 'flush_period:=0.5', '-p', 'metadata_period:=0.2'],
+                        log_dir / 'run_recorder_node.log')
     rclpy.init()
     node = rclpy.create_node('harvester_demo')
     executor = SingleThreadedExecutor()
@@ -108,8 +110,8 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
     latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     picks: list = []
     plans: list = []
-    node.create_subscription(DiagnosticArray, '/harvester_sim_node/pick_report', picks.append, latched)
-    node.create_subscription(DiagnosticArray, '/planner_node/plan_report', plans.append, 10)
+    node.create_subscription(PickReport, '/harvester_sim_node/pick_report', picks.append, latched)
+    node.create_subscription(PlanReport, '/planner_node/plan_report', plans.append, 10)
 
     def wait(condition, seconds: float) -> bool:
         deadline = time.monotonic() + seconds
@@ -123,7 +125,7 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
         # Record from the first pick on: wait until the recorder listens to what the table is made of.
         # subscribers expected with the recorder: planner + recorder, recorder, this node + recorder ...
         watched = {'/fruits/ripe': 2, '/planned_trajectory': 1, '/joint_states': 2, '/planner_node/plan_report': 2,
-                   '/harvester_sim_node/pick_report': 2}
+                   '/harvester_sim_node/pick_report': 2, '/tf': 1, '/robot_description': 1}
         if not wait(lambda: all(node.count_subscribers(t) >= n for t, n in watched.items()), 30.0):
             print('warning: the recorder did not subscribe to every topic in time', flush=True)
 
@@ -141,10 +143,12 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
         for name in scenes:
             scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
             value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
-            result = call(SetParameters, '/harvester_sim_node/set_parameters',
-                          SetParameters.Request(parameters=[Parameter(name='scene', value=value)])).results[0]
-            if not result.successful:
-                raise RuntimeError(f'scene {name} refused: {result.reason}')
+            # The simulation loads the scene; the planner writes its name into every plan report.
+            for node_name in ('harvester_sim_node', 'planner_node'):
+                result = call(SetParameters, f'/{node_name}/set_parameters',
+                              SetParameters.Request(parameters=[Parameter(name='scene', value=value)])).results[0]
+                if not result.successful:
+                    raise RuntimeError(f'scene {name} refused by {node_name}: {result.reason}')
             if not call(Trigger, '/harvester_sim_node/reset', Trigger.Request()).success:
                 raise RuntimeError(f'reset to {name} failed')
             before = len(plans)
@@ -160,49 +164,64 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                     print(f'{name}: timed out waiting for pick {k + 1} of {expected}')
                     break
                 report = picks[seen + k]
-                summary = _values(report.status[0])
                 plan = plans[-1] if plans else None
-                plan_values = _values(plan.status[0]) if plan is not None else {}
-                rows.append(PickRow(
-                    scene=name, target=summary.get('target', ''), success=summary.get('success') == 'True',
-                    outcome=summary.get('outcome', ''),
-                    pushed=_pushed_ids(plan.status, scene) if plan is not None else [],
-                    table={s.hardware_id: _values(s) for s in report.status[1:]},
-                    plan_ms=float(plan_values.get('plan_time_s', 'nan')) * 1e3,
-                    execution_s=float(summary.get('duration_s', 'nan')),
-                    others_inside=summary.get('others_inside', '')))
+                rows.append(PickRow(report=report, pushed=_pushed(plan, report) if plan is not None else [],
+                                    plan_ms=plan.plan_time * 1e3 if plan is not None else math.nan))
                 print(format_row(rows[-1]), flush=True)
-                if summary.get('success') != 'True':
+                if not report.success:
                     break
+        if output is not None and not wait(lambda: recorded(output, PICK_REPORT) >= len(picks), 10.0):
+            print(f'warning: after 10 s the bag holds {recorded(output, PICK_REPORT)} of the {len(picks)} '
+                  'pick report(s) received', flush=True)
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        # The recorder last, and a moment after the others: it takes in what is still on its way.
+        # The recorder last: it drains its subscriptions when stopped (run_recorder_node.drain).
         recorder = processes.children[2:]
         processes.children = processes.children[:2]
         processes.stop()
-        time.sleep(0.5)
         processes.children = recorder
         processes.stop()
+    if output is not None and recorded(output, PICK_REPORT) < len(picks):
+        raise RuntimeError(f'the bag in {output} holds {recorded(output, PICK_REPORT)} of the {len(picks)} pick '
+                           f'report(s) printed (see {log_dir / "run_recorder_node.log"})')
     return rows
 
 
-def _cm(value: str) -> str:
-    try:
-        return f'{float(value) * 100:.2f}'
-    except ValueError:
-        return value
+PICK_REPORT = '/harvester_sim_node/pick_report'
+
+
+def recorded(output: Path, topic: str) -> int:
+    """Messages of ``topic`` in the bag under ``output``, as its metadata.yaml states (0 if none yet)."""
+    from iprompt_ros.recording.bag import BagError, read_metadata
+
+    total = 0
+    for path in output.glob('*/metadata.yaml'):
+        try:
+            entries = read_metadata(path.parent).get('topics_with_message_count') or []
+        except BagError:
+            continue
+        total += sum(int(e['message_count']) for e in entries if e['topic_metadata']['name'] == topic)
+    return total
+
+
+def _cm(value: float) -> str:
+    return f'{value * 100:.2f}' if math.isfinite(value) else '-'
 
 
 def format_row(row: PickRow) -> str:
-    target = row.table.get(row.target, {})
-    neighbours = ', '.join(
-        f'{fruit}: {_cm(v["d_min"])}/{_cm(v["d_max"])} cm{" contact" if v.get("contact") == "True" else ""}'
-        for fruit, v in row.table.items() if fruit != row.target and v.get('reached') == 'True')
-    return (f'| {row.scene} | {row.target} | {"yes" if row.success else "NO (" + row.outcome + ")"} | '
-            f'{" ".join(row.pushed) or "-"} | {_cm(target.get("d_min", "nan"))}/{_cm(target.get("d_max", "nan"))} | '
-            f'{neighbours or "-"} | {row.plan_ms:.2f} | {row.execution_s:.2f} |')
+    from iprompt_ros.ros.reports import FRUIT_ROLES
+
+    report = row.report
+    fruits = {f.fruit_id: f for f in report.fruits}
+    target = fruits.get(report.target_id)
+    neighbours = ', '.join(f'{f.fruit_id}: {_cm(f.d_min)}/{_cm(f.d_max)} cm{" contact" if f.contact else ""}'
+                           for f in report.fruits if FRUIT_ROLES[f.role] == 'neighbour' and f.reached)
+    distances = f'{_cm(target.d_min)}/{_cm(target.d_max)}' if target is not None else '-'
+    return (f'| {row.scene} | {row.target} | {"yes" if row.success else "NO (" + report.outcome + ")"} | '
+            f'{" ".join(row.pushed) or "-"} | {distances} | {neighbours or "-"} | {row.plan_ms:.2f} | '
+            f'{report.execution_time:.2f} |')
 
 
 HEADER = ('| scene | target | picked | pushed (direction) | target d_min/d_max cm | neighbours at their '

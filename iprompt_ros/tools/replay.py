@@ -25,10 +25,13 @@ then ``--set NAME=VALUE``), compared with the recorded ``planned_trajectory`` of
 stamp; see :func:`iprompt_ros.replay.match_by_stamp`). One line per plan: the largest joint-position
 difference (rad, m for the z joint) and time difference (s); then the largest overall. Exit status 0 when
 every compared plan is within ``--tolerance`` (rad) and ``--time-tolerance`` (s), 1 when one is not (or
-cannot be planned now), 2 when nothing could be compared.
+cannot be planned now) or when the bag lost a plan's trajectory or detections (``missing``: published
+while their topic was recorded, yet not in the bag, so that plan goes unchecked), 2 when nothing could
+be compared. Plans made before the recording of what they need began are ``skipped``.
 
-Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, missing topics) are one line on
-stderr and exit status 2.
+Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, missing topics, and a damaged file
+unless ``--allow-damaged``) are one line on stderr and exit status 2. With ``--allow-damaged`` the intact
+messages are played or re-planned, and what was lost is printed first.
 """
 
 from __future__ import annotations
@@ -43,8 +46,8 @@ import yaml
 
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.recording.bag import BagError, BagInfo, TopicInfo, iter_raw_messages
-from iprompt_ros.replay import (DecodeError, ReplanSettings, ReplayError, decode, load_class, load_recording,
-                                open_bag, replan, stamp_text)
+from iprompt_ros.replay import (DecodeError, ReplanSettings, ReplayError, damage_warnings, decode, load_class,
+                                load_recording, open_bag, replan, stamp_text)
 from iprompt_ros.tools import run_command
 
 PROG = 'iprompt-replay'
@@ -77,7 +80,9 @@ def _number(value: float) -> str:
 
 def run_replan(args: argparse.Namespace) -> int:
     settings = ReplanSettings.load(args.params, dict(args.set or []))
-    info = open_bag(args.bag)
+    info = open_bag(args.bag, allow_damaged=args.allow_damaged)
+    for warning in damage_warnings(info):
+        print(f'{PROG}: warning: {warning}', file=sys.stderr)
     recording = load_recording(args.bag, REPLAN_ROLES, info)
     for warning in recording.warnings:
         print(f'{PROG}: warning: {warning}', file=sys.stderr)
@@ -87,7 +92,8 @@ def run_replan(args: argparse.Namespace) -> int:
     print(f'{info.directory}: {len(results)} plan report(s); re-planning with {source}'
           f'{" and " + ", ".join(f"{k}={v}" for k, v in args.set) if args.set else ""} '
           f'(tolerance {args.tolerance:g} rad, {args.time_tolerance:g} s)')
-    compared = [r for r in results if r.status != 'skipped']
+    compared = [r for r in results if r.status not in ('skipped', 'missing')]
+    missing = [r for r in results if r.status == 'missing']
     for result in results:
         if args.quiet and result.status == 'ok':
             continue
@@ -95,24 +101,30 @@ def run_replan(args: argparse.Namespace) -> int:
         detections = stamp_text(plan.detections_ns) if plan.detections_ns is not None else '-'
         head = (f'plan {plan.number:4d}  stamp {stamp_text(plan.stamp_ns)}  {plan.target or "?"}  '
                 f'detections {detections}')
-        if result.status == 'skipped':
-            print(f'{head}  skipped: {result.reason}')
+        if result.status in ('skipped', 'missing'):
+            print(f'{head}  {result.status}: {result.reason}')
         else:
             print(f'{head}  |dq| {_number(result.joint_difference)} rad  |dt| {_number(result.time_difference)} s  '
                   f'{result.status}{": " + result.reason if result.reason else ""}')
-    skipped = len(results) - len(compared)
-    if not compared:
+    skipped = len(results) - len(compared) - len(missing)
+    if not compared and not missing:
         reasons = sorted({r.reason for r in results})
         return _error(f'{info.directory}: no recorded plan could be re-planned'
                       f'{" (" + "; ".join(reasons) + ")" if reasons else ""}')
-    worst_q = max(compared, key=lambda r: r.joint_difference)
-    worst_t = max(compared, key=lambda r: r.time_difference)
     bad = [r for r in compared if r.status != 'ok']
-    verdict = 'PASS' if not bad else f'FAIL ({len(bad)} plan(s) differ)'
-    print(f'{len(compared)} re-planned, {skipped} skipped; largest |dq| {_number(worst_q.joint_difference)} '
-          f'(plan {worst_q.plan.number}), largest |dt| {_number(worst_t.time_difference)} s '
-          f'(plan {worst_t.plan.number}): {verdict}')
-    return 1 if bad else 0
+    # A plan the recording lost is not checked: the regression test cannot pass on it.
+    problems = ([f'{len(bad)} plan(s) differ'] if bad else []) + \
+        ([f'{len(missing)} plan(s) not checkable: the bag lost their data'] if missing else [])
+    verdict = 'PASS' if not problems else f'FAIL ({"; ".join(problems)})'
+    if compared:
+        worst_q = max(compared, key=lambda r: r.joint_difference)
+        worst_t = max(compared, key=lambda r: r.time_difference)
+        largest = (f'largest |dq| {_number(worst_q.joint_difference)} (plan {worst_q.plan.number}), largest '
+                   f'|dt| {_number(worst_t.time_difference)} s (plan {worst_t.plan.number})')
+    else:
+        largest = 'nothing compared'
+    print(f'{len(compared)} re-planned, {len(missing)} missing, {skipped} skipped; {largest}: {verdict}')
+    return 1 if problems else 0
 
 
 # -------------------------------------------------------------------------------------------- play
@@ -182,11 +194,12 @@ class Player:
                                                                      playback_qos(topic))
             self.published[topic.name] = 0
         self._clock_pub = None
+        self._clock_timer = None
         if clock_hz:
             self._clock_type = Clock
             self._clock_pub = self.node.create_publisher(Clock, '/clock',
                                                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-            self.node.create_timer(1.0 / clock_hz, self._publish_clock)
+            self._clock_timer = self.node.create_timer(1.0 / clock_hz, self._publish_clock)
         self.node.create_service(Trigger, '~/pause', self._on_pause)
         self.node.create_service(Trigger, '~/resume', self._on_resume)
         self.node.create_service(Trigger, '~/toggle_paused', self._on_toggle)
@@ -216,6 +229,13 @@ class Player:
 
     def _due(self, log_time_ns: int) -> float:
         return self._wall_start + (log_time_ns - self._bag_start) / 1e9 / self.rate
+
+    def _keep_clock(self) -> None:
+        """/clock when its timer is due while a burst of due messages leaves the executor unspun."""
+        timer = self._clock_timer
+        if timer is not None and (timer.time_until_next_call() or 0) <= 0:
+            timer.reset()
+            self._publish_clock()
 
     def _publish_clock(self) -> None:
         from builtin_interfaces.msg import Time
@@ -281,6 +301,7 @@ class Player:
                 if left <= 0:
                     break
                 self.executor.spin_once(timeout_sec=min(left, 0.05))
+            self._keep_clock()
             data = bytes(raw.data)
             try:
                 decode(raw.type, data, self.classes[raw.topic])
@@ -311,7 +332,9 @@ class Player:
 
 
 def run_play(args: argparse.Namespace) -> int:
-    info = open_bag(args.bag)
+    info = open_bag(args.bag, allow_damaged=args.allow_damaged)
+    for warning in damage_warnings(info):
+        print(f'{PROG}: warning: {warning}', file=sys.stderr)
     clock_hz = args.clock
     topics = _selected(info, args.topics, clock_hz is not None)
     import rclpy
@@ -390,6 +413,8 @@ def parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog='Exit status: 0 done, 1 messages skipped / plans differ, 2 bad input.')
     p.add_argument('bag', help='bag directory or .mcap file')
+    p.add_argument('--allow-damaged', action='store_true',
+                   help='play or re-plan the intact part of a damaged bag (what was lost is printed)')
     play = p.add_argument_group('playing')
     play.add_argument('-r', '--rate', type=_positive, default=1.0, help='playback speed factor (default 1)')
     play.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
