@@ -63,3 +63,14 @@
       push_speed_max: 0.3             # gripper speed cap from p_bs to the target (m/s), chosen on tuning
       target_speed_max: 0.1           # gripper speed cap on reaching the target (m/s, 0: at rest)
       junction_refinement: 8          # timing grid steps per sample interval just before p_bs
+    closed_loop:
+      # Re-planning while a pick executes (docs/reading.md): off by default; the evaluation's mode
+      # iprompt_closed switches it on. Thresholds chosen on the tuning clusters only.
+      enabled: false
+      max_replans: 3                  # at most this many re-plans (attempts) per pick
+      period: 0.05                    # detections checked every 50 ms (simulated time)
+      target_tolerance: 0.003         # the target moved 3 mm from where the plan aims: re-plan
+      fruit_tolerance: 0.01           # a fruit to push, or back in the way, moved 1 cm from the plan's idea
+      intrusion_margin: 0.0           # in the way: the rest of the path rises past it within r_g_max
+      freeze_distance: 0.03           # none once the opening is within 3 cm below the target's centre
+      replan: rest                    # rest: MP2 from the arm's position; fresh: a new plan from it
