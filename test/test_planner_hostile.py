@@ -126,8 +126,9 @@ def test_in_range_parameters_that_would_break_the_planner_are_refused(spawn, ros
     answer = atomically(client, promp__desired_variance=1e-14, promp__push_variance=1e-14,
                         promp__weight_prior_variance=0.0)
     assert not answer.successful and 'beyond plan_tolerance' in answer.reason
-    # ... unless the tolerance is raised in the same set
-    answer = atomically(client, promp__mp2_grow_basis=False, plan_tolerance=0.05)
+    # ... unless the tolerance is raised in the same set: the paper's five MP2 basis functions through
+    # the seven via-points of its two pushes on Fig. 7b (passing n1, n2 needs only five)
+    answer = atomically(client, promp__mp2_grow_basis=False, sip__strategy='paper', plan_tolerance=0.05)
     assert answer.successful, answer.reason
     assert process.poll() is None
     report = plan_for(client, ripe, unripe)
