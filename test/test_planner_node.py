@@ -93,9 +93,26 @@ def pushes(report: PlanReport) -> list[tuple[str, str]]:
     return [(p.fruit_id, p.direction_name) for p in report.pushes]
 
 
+def way(report: PlanReport) -> tuple[list[tuple[str, str]], dict[str, str], list[str]]:
+    """How a plan clears Fig. 7b's occluders: its pushes, SIP's decisions about the fruits in the way,
+    the via-points' kinds."""
+    return (pushes(report), {n.fruit_id: n.action for n in report.neighbours if n.selected},
+            [v.kind for v in report.via_points])
+
+
+#: Fig. 7b under the default (geometric) strategy: the opening rises beside n1 and n2 (unripe_0,
+#: unripe_1) and through the gap above them, nothing pushed.
+FIG7B_WAY = ([], {'unripe_0': Neighbour.ACTION_PASSED, 'unripe_1': Neighbour.ACTION_PASSED},
+             [ViaPoint.KIND_START, ViaPoint.KIND_APPROACH, ViaPoint.KIND_PASS_LOW, ViaPoint.KIND_PASS_HIGH,
+              ViaPoint.KIND_BELOW_TARGET, ViaPoint.KIND_TARGET])
+
+
 @pytest.fixture
-def planner(spawn, ros_context, tmp_path):
-    process = spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node'])
+def planner(spawn, ros_context, tmp_path, request):
+    # indirect parametrisation: extra planner_node parameters, e.g. the paper's pushes
+    extra = getattr(request, 'param', [])
+    arguments = ['--ros-args', *extra] if extra else []
+    process = spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', *arguments])
     client = Client(ros_context)
     client.wait_for_planner()
     ripe, unripe, _ = fig7b_detections()
@@ -110,6 +127,7 @@ def fig7b_detections() -> tuple[PoseArray, PoseArray, Scene]:
     return ripe, unripe, scene
 
 
+@pytest.mark.parametrize('planner', [['-p', 'sip.strategy:=paper']], indirect=True, ids=['paper'])
 def test_detections_in_trajectory_out_with_the_expected_pushes(planner):
     client, process, _ = planner
     ripe, unripe, scene = fig7b_detections()
@@ -214,7 +232,7 @@ def test_parameters_are_validated_at_run_time(planner):
     assert not refused.successful
     accepted = set_parameter(client, 'sip.cluster_radius', double(0.06))
     assert accepted.successful
-    assert pushes(client.plan_for(ripe, unripe)) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]
+    assert way(client.plan_for(ripe, unripe)) == FIG7B_WAY
     answer = client.call(SetBool, 'planner_node/set_pushing', SetBool.Request(data=False))
     assert answer.success
     report = client.plan_for(ripe, unripe)
@@ -256,7 +274,7 @@ def test_a_best_effort_detector_gets_plans(spawn, ros_context):
         ripe, unripe, _ = fig7b_detections()
         report = client.plan_for(ripe, unripe)
         assert report is not None, 'no plan for best-effort detections'
-        assert pushes(report) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]
+        assert way(report) == FIG7B_WAY
     finally:
         client.close()
 
@@ -296,7 +314,7 @@ def test_detections_in_a_camera_frame_through_the_static_transform(spawn, ros_co
         assert seen_ripe.poses[0].position.z > 0.2          # really another frame: the camera looks down
         report = client.plan_for(seen_ripe, seen_unripe)
         assert report is not None, log.read_text()[-2000:]
-        assert pushes(report) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]     # as in arm_base
+        assert way(report) == FIG7B_WAY                                       # as in arm_base
         assert client.wait(lambda: client.trajectories, 5.0)
         final = np.array(client.trajectories[-1].points[-1].positions)
         np.testing.assert_allclose(ScaraKinematics(PARAMS.arm).forward(final)[0],
