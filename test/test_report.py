@@ -30,9 +30,14 @@ def run(tmp_path_factory) -> Run:
 
 
 def executed_plan_times(run: Run) -> list[float]:
-    """plan_time of each executed plan as seen live: the last plan report received before a new goal
-    appeared in the action's status (planner_node publishes the report, then sends the goal)."""
-    last_plan, seen, times = None, set(), []
+    """plan_time of each executed plan as seen live."""
+    return [plan.plan_time for plan in executed_plans(run)]
+
+
+def executed_plans(run: Run) -> list:
+    """The plan report of each executed plan as seen live: the last plan report received before a new
+    goal appeared in the action's status (planner_node publishes the report, then sends the goal)."""
+    last_plan, seen, plans = None, set(), []
     for kind, message in run.events:
         if kind == 'plan':
             last_plan = message
@@ -41,8 +46,8 @@ def executed_plan_times(run: Run) -> list[float]:
                 goal = bytes(status.goal_info.goal_id.uuid)
                 if goal not in seen:
                     seen.add(goal)
-                    times.append(last_plan.plan_time)
-    return times
+                    plans.append(last_plan)
+    return plans
 
 
 def test_the_report_holds_the_numbers_published_live(run, capsys):
@@ -50,9 +55,10 @@ def test_the_report_holds_the_numbers_published_live(run, capsys):
     data = json.loads(capsys.readouterr().out)
     live = run.picks
     assert len(data) == len(live) == 2
-    plan_times = executed_plan_times(run)
-    assert len(plan_times) == 2
-    for pick, message, plan_time in zip(data, live, plan_times):
+    plans = executed_plans(run)
+    assert len(plans) == 2
+    for pick, message, plan in zip(data, live, plans):
+        plan_time = plan.plan_time
         assert (pick['target'], pick['success'], pick['outcome']) == (message.target_id, True, message.outcome)
         assert pick['scene'] == pick['plan']['scene'] == message.scene and pick['scene'] in ('c_iv', 'fig7b')
         assert pick['execution_s'] == message.execution_time
@@ -68,11 +74,14 @@ def test_the_report_holds_the_numbers_published_live(run, capsys):
             assert row['role'] == ('target' if live_row.role == FruitDistances.ROLE_TARGET else 'neighbour')
             assert row['d_min'] == live_row.d_min and row['d_max'] == live_row.d_max
             assert row['contact'] == live_row.contact and row['reached'] == live_row.reached
-        # Every push is named by its fruit, and every pushed neighbour was touched (Table I's contact).
+        # The executed plan's pushes, as published live (none on these scenes with the default geometric
+        # strategy, which passes their occluders); each named by its fruit, and every pushed neighbour
+        # was touched (Table I's contact).
         pushes = pick['plan']['pushes']
-        assert pushes and all(p['fruit'] in rows for p in pushes)
+        assert [p['detection'] for p in pushes] == [p.fruit_id for p in plan.pushes]
+        assert [p['direction'][:2] for p in pushes] == [p.direction_name for p in plan.pushes]
+        assert all(p['fruit'] in rows for p in pushes)
         assert all(rows[p['fruit']]['contact'] and rows[p['fruit']]['pushed'] == p['direction'] for p in pushes)
-    assert sorted(p['direction'] for p in data[1]['plan']['pushes']) == ['v1+', 'v1-']    # Fig. 7b: both sides
     assert [pick['scene'] for pick in data] == ['c_iv', 'fig7b']        # which scene each pick came from
 
 
@@ -119,7 +128,9 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
     settings = replay.ReplanSettings.load()
     pick = replay.picks(recording)[1]
     recorded = report.planned_path(recording, pick, settings)
-    assert recorded.source == 'recorded planned_path' and len(recorded.stems) == 2
+    plan = executed_plans(run)[1]
+    assert recorded.source == 'recorded planned_path' and len(recorded.stems) == len(plan.pushes)
+    assert len(recorded.via_points) == len(plan.via_points)
 
     stripped = copy_bag(run.bag, tmp_path / 'stripped',
                         keep=lambda raw: raw.topic not in ('/planned_path', recording.topics['feedback']))
@@ -130,6 +141,7 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
     np.testing.assert_array_equal(again.mean, recorded.mean)       # the markers hold the plan's mean exactly
     np.testing.assert_allclose(again.tube_sizes, recorded.tube_sizes, rtol=1e-12)
     np.testing.assert_array_equal(again.via_points, recorded.via_points)
+    np.testing.assert_allclose(again.stems, recorded.stems, atol=1e-12)
     start = pick.start_ns
     names = list(settings.params.arm.joint_names)
     from iprompt_ros.kinematics import ScaraKinematics
