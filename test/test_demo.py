@@ -14,6 +14,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import ROOT, _free_domain
@@ -45,6 +46,8 @@ def demo(tmp_path_factory) -> Demo:
             'iprompt_ros.tools.demo',
             '--scenes',
             'c_iv,fig7b',
+            '--strategy',      # the paper's pushes: this run checks every pushed neighbour is touched
+            'paper',
             '--output',
             str(output),
         ],
@@ -180,11 +183,11 @@ def test_every_message_decodes_with_mcap_ros2_and_rosbags(demo):
         ):
             assert mine.target_id == theirs.target_id == ours.target_id
             if topic.endswith('pick_report'):
-                assert (
-                    [f.d_min for f in mine.fruits]
-                    == [f.d_min for f in theirs.fruits]
-                    == [f.d_min for f in ours.fruits]
-                )
+                # NaN: a fruit never at its altitude; the readers must agree on it too
+                d_min = [f.d_min for f in mine.fruits]
+                assert len(d_min) == len(theirs.fruits) == len(ours.fruits)
+                np.testing.assert_array_equal(d_min, [f.d_min for f in theirs.fruits])
+                np.testing.assert_array_equal(d_min, [f.d_min for f in ours.fruits])
             else:
                 assert (
                     [p.displacement for p in mine.pushes]

@@ -79,7 +79,7 @@ def _pushed(plan, pick) -> list[str]:
 
 
 def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, pushing: bool,
-        log_dir: Path) -> list[PickRow]:
+        log_dir: Path, strategy: str | None = None) -> list[PickRow]:
     import rclpy
     from iprompt_msgs.msg import PickReport, PlanReport
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -95,7 +95,8 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
     processes.start([python, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', f'scene:={scenes[0]}',
                      '-p', f'real_time_factor:={rtf}'], log_dir / 'harvester_sim_node.log')
     processes.start([python, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'use_sim_time:=true',
-                     '-p', f'sip.pushing:={"true" if pushing else "false"}', '-p', f'scene:={scenes[0]}'],
+                     '-p', f'sip.pushing:={"true" if pushing else "false"}', '-p', f'scene:={scenes[0]}',
+                     *(['-p', f'sip.strategy:={strategy}'] if strategy else [])],
                     log_dir / 'planner_node.log')
     if output is not None:
         # Chunks on disk within 0.5 s, metadata.yaml (counts of what is on disk) every 0.2 s: the demo reads
@@ -235,6 +236,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--real-time-factor', type=float, default=0.0, help='0: as fast as possible')
     parser.add_argument('--timeout', type=float, default=60.0, help='wall seconds to wait for one pick')
     parser.add_argument('--no-push', action='store_true', help='switch SIP pushing off')
+    parser.add_argument('--strategy', choices=('geometric', 'paper'),
+                        help="SIP's strategy (default: config/planner.yaml's sip.strategy); paper: "
+                             "Algorithm 1's pushes, where geometric passes most occluders")
     parser.add_argument('--no-record', action='store_true', help='do not record the run')
     parser.add_argument('--output', type=Path, help='bag directory (default runs/<timestamp>-<pid>)')
     args = parser.parse_args(argv)
@@ -246,7 +250,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f'node logs in {log_dir}' + (f'; recording to {output}' if output else ''))
     print(HEADER)
     try:
-        rows = run(scenes, output, args.real_time_factor, args.timeout, not args.no_push, log_dir)
+        rows = run(scenes, output, args.real_time_factor, args.timeout, not args.no_push, log_dir,
+                   args.strategy)
     except RuntimeError as exc:
         print(f'iprompt-demo: {exc}', file=sys.stderr)
         return 1
