@@ -96,7 +96,10 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                      '-p', f'real_time_factor:={rtf}'], log_dir / 'harvester_sim_node.log')
     processes.start([python, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'use_sim_time:=true',
                      '-p', f'sip.pushing:={"true" if pushing else "false"}', '-p', f'scene:={scenes[0]}',
-                     *(['-p', f'sip.strategy:={strategy}'] if strategy else [])],
+                     *(['-p', f'sip.strategy:={strategy}'] if strategy else []),
+                     # the paper's method also times the path the paper's way: the optimal timing
+                     # cuts the corners of the pushes, and Table I misses the fruit's altitude
+                     *(['-p', 'timing.mode:=uniform'] if strategy == 'paper' else [])],
                     log_dir / 'planner_node.log')
     if output is not None:
         # Chunks on disk within 0.5 s, metadata.yaml (counts of what is on disk) every 0.2 s: the demo reads
@@ -238,7 +241,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--no-push', action='store_true', help='switch SIP pushing off')
     parser.add_argument('--strategy', choices=('geometric', 'paper'),
                         help="SIP's strategy (default: config/planner.yaml's sip.strategy); paper: "
-                             "Algorithm 1's pushes, where geometric passes most occluders")
+                             "Algorithm 1's pushes and its uniform timing, where geometric passes most "
+                             'occluders')
     parser.add_argument('--no-record', action='store_true', help='do not record the run')
     parser.add_argument('--output', type=Path, help='bag directory (default runs/<timestamp>-<pid>)')
     args = parser.parse_args(argv)
