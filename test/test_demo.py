@@ -116,7 +116,9 @@ def test_the_bag_holds_the_robot_model_and_typed_reports(demo):
         (m.header.stamp.sec, m.header.stamp.nanosec)
         for m in _rclpy_messages(demo.bag, '/joint_states')
     ]
-    after = [s for s in states if s >= min(tf)]  # the recorder may discover /tf a moment later
+    # The recorder may discover /tf a moment later than /joint_states, and the run may stop between a
+    # joint state and its /tf: compare over the time both were recorded.
+    after = [s for s in states if min(tf) <= s <= max(tf)]
     assert len(after) > 100 and set(after) <= tf
     assert [m.data for m in _rclpy_messages(demo.bag, '/robot_description')] == [default_urdf()]
     offered = {t.name: t.offered_qos_profiles[0]['durability'] for t in info.topics}
