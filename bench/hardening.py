@@ -944,9 +944,10 @@ DRIFT_TOLERANCE = 1e-3
 HOLD_SECONDS = 3.0
 
 
-def reset_mid_run(h: Harness, delays: tuple[float, ...] = (0.3, 1.2, 2.1)) -> FaultResult:
-    """(c) ~/reset while goals run (approach, push, lift and cut): no crash, the goal ends reported, plans and
-    picks resume; /clock never goes back."""
+def reset_mid_run(h: Harness, delays: tuple[float, ...] = (0.3, 1.1, 1.5)) -> FaultResult:
+    """(c) ~/reset while goals run (approach, the passage or push, the final rise): no crash, the goal ends
+    reported, plans and picks resume; /clock never goes back. The delays fall within C_IV's pick, which
+    the time-optimal timing brought to about 1.5 s of motion (2.2 s with the uniform timing)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
 
