@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -343,18 +343,28 @@ class IProMPPlanner:
         began = time.perf_counter()
         params, pp = self.params, self.params.promp
         start = _point('start', start)
-        sip = plan_pushes(scene, target_id, params.gripper, params.sip, pp.approach_offset,
+        return self._sip_then(scene, target_id, pp.approach_offset,
+                              lambda sip: self._plan_through(start, target_id, sip, began))
+
+    def _sip_then(self, scene: Scene, target_id: str, approach_offset: float,
+                  build: Callable[[SIPResult], Plan]) -> Plan:
+        """SIP's decisions for ``target_id``, then ``build`` a plan through them.
+
+        Near the edge of the workspace a passage (SIP does not ask the kinematics about it) or the path
+        through it can leave the arm's reach: then SIP decides again without passages, and pushing the
+        same fruits keeps closer to the target's axis.
+        """
+        params = self.params
+        sip = plan_pushes(scene, target_id, params.gripper, params.sip, approach_offset,
                           self.kinematics.reachable)
         try:
-            return self._plan_through(start, target_id, sip, began)
+            return build(sip)
         except WorkspaceError:
             if not sip.passages:
                 raise
-        # Near the edge of the workspace a passage (SIP does not ask the kinematics about it) or the path
-        # through it can leave the arm's reach; pushing the same fruits keeps closer to the target's axis.
         sip = plan_pushes(scene, target_id, params.gripper, dataclasses.replace(params.sip, passages=False),
-                          pp.approach_offset, self.kinematics.reachable)
-        return self._plan_through(start, target_id, sip, began)
+                          approach_offset, self.kinematics.reachable)
+        return build(sip)
 
     def _plan_through(self, start: np.ndarray, target_id: str, sip: SIPResult, began: float) -> Plan:
         """Algorithm 2 after SIP: conditioning through SIP's via-points, IK, timing."""
@@ -509,15 +519,8 @@ class IProMPPlanner:
                                  f'{target_id} (z = {below_z:.4f} m): nothing is left to re-plan')
         rise = float(target[2] - position[2])
         scene = self._not_yet_passed(scene, target_id, position, rise)
-        sip = plan_pushes(scene, target_id, params.gripper, params.sip, rise, self.kinematics.reachable)
-        try:
-            return self._plan_rest_through(position, target_id, sip, began)
-        except WorkspaceError:
-            if not sip.passages:
-                raise
-        sip = plan_pushes(scene, target_id, params.gripper, dataclasses.replace(params.sip, passages=False),
-                          rise, self.kinematics.reachable)
-        return self._plan_rest_through(position, target_id, sip, began)
+        return self._sip_then(scene, target_id, rise,
+                              lambda sip: self._plan_rest_through(position, target_id, sip, began))
 
     def _not_yet_passed(self, scene: Scene, target_id: str, position: np.ndarray, rise: float) -> Scene:
         """``scene`` without the fruits the opening at ``position (3,)`` has risen past: wholly below it,
