@@ -341,7 +341,7 @@ class IProMPPlanner:
             A fruit in the funnel's way cannot be pushed clear (``sip.strategy: geometric``).
         """
         began = time.perf_counter()
-        params, pp = self.params, self.params.promp
+        pp = self.params.promp
         start = _point('start', start)
         return self._sip_then(scene, target_id, pp.approach_offset,
                               lambda sip: self._plan_through(start, target_id, sip, began))
