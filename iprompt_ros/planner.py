@@ -32,7 +32,7 @@ from iprompt_ros.params import PlannerParams
 from iprompt_ros.promp import Conditioning, ProMP
 from iprompt_ros.scene import Scene
 from iprompt_ros.sip import Passage, Push, SIPResult, plan_pushes
-from iprompt_ros.timing import PathTiming, TimingLimits
+from iprompt_ros.timing import PathTiming, TimingLimits, within_reference_limits
 
 
 @dataclass(frozen=True)
@@ -414,6 +414,7 @@ class IProMPPlanner:
         else:
             timed = time_scale(layout.nominal_times, joints, kin.velocity_max, kin.acceleration_max,
                                differences=layout.differences)
+        timed = within_reference_limits(timed, kin.velocity_max)
 
         via_points = np.concatenate([start[None], mp2_points])
         return Plan(target_id=target_id, start=start, target=target.copy(), approach_point=approach,
@@ -571,6 +572,7 @@ class IProMPPlanner:
         joints, clipped = joints[len(checks):], clipped[len(checks):]
         timed = time_scale(layout.grid * (pp.duration - pp.switch_time), joints, kin.velocity_max,
                            kin.acceleration_max)
+        timed = within_reference_limits(timed, kin.velocity_max)
         via_index = np.searchsorted(layout.grid, layout.via_phases)
         return Plan(target_id=target_id, start=position, target=target.copy(), approach_point=position.copy(),
                     times=timed.times, positions=positions, covariances=covariances,

@@ -225,6 +225,51 @@ class PathTiming:
                               scales=scales)
 
 
+def hermite_peak_speeds(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+    """Largest |velocity| on each segment of the cubic Hermite through the samples, exactly.
+
+    This is the reference joint_trajectory_controller (and the simulation's controller) builds from
+    points with velocities. Between samples at a limit it can bulge past it (2.005 rad/s on a 2 rad/s
+    joint), and the controller refuses such a goal.
+
+    Parameters
+    ----------
+    times : array, shape (n,)
+    positions, velocities : array, shape (n, 3)
+
+    Returns
+    -------
+    peaks : array, shape (n - 1, 3)
+    """
+    h = np.diff(times)[:, None]
+    v0, v1 = velocities[:-1], velocities[1:]
+    slope = np.diff(positions, axis=0) / h
+    # v(tau) = a tau^2 + b tau + v0 on tau = (t - t_k) / h in [0, 1]
+    a = 3.0 * (v0 + v1) - 6.0 * slope
+    b = 6.0 * slope - 4.0 * v0 - 2.0 * v1
+    with np.errstate(divide='ignore', invalid='ignore'):
+        vertex = np.clip(np.nan_to_num(-b / (2.0 * a)), 0.0, 1.0)
+    inside = np.abs((a * vertex + b) * vertex + v0)
+    return np.maximum(np.maximum(np.abs(v0), np.abs(v1)), inside)
+
+
+def within_reference_limits(timed: TimedJointPath, velocity_max: np.ndarray) -> TimedJointPath:
+    """``timed`` slowed uniformly, if need be, until the controller's cubic Hermite reference through its
+    samples keeps within ``velocity_max (3,)``.
+
+    Stretching time by c scales every velocity of the Hermite by 1 / c, so one factor suffices; for a
+    time-optimal path it is at most a few per mille.
+    """
+    peaks = hermite_peak_speeds(timed.times, timed.positions, timed.velocities)
+    stretch = float(np.max(peaks / np.asarray(velocity_max, dtype=float), initial=1.0))
+    if stretch <= 1.0:
+        return timed
+    return TimedJointPath(times=timed.times * stretch, positions=timed.positions,
+                          velocities=timed.velocities / stretch,
+                          accelerations=timed.accelerations / stretch ** 2,
+                          scales=tuple(s * stretch for s in timed.scales))
+
+
 _PAIRS = np.triu_indices(6, 1)     # pairs of the six acceleration rows of a step
 _BIG = 1e300                       # the offset of a line that never binds
 

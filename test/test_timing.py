@@ -3,17 +3,23 @@
 import numpy as np
 import pytest
 import toppra
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import toppra.algorithm
 import toppra.constraint
 
-from iprompt_ros.errors import ParameterError, ShapeError
+from iprompt_ros.clusters import occluded_cluster, split_seeds
+from iprompt_ros.errors import IPrompError, ParameterError, ShapeError
+from iprompt_ros.kinematics import TimedJointPath
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.planner import IProMPPlanner
 from iprompt_ros.resources import scene_paths
 from iprompt_ros.scene import Scene
 from iprompt_ros.sim.controller import JointTrajectory
+from iprompt_ros.sim.interpolation import peak_speeds, reference_spline
 from iprompt_ros.ros.trajectory_goals import check_speeds
-from iprompt_ros.timing import PathTiming, TimingLimits
+from iprompt_ros.timing import (PathTiming, TimingLimits, hermite_peak_speeds,
+                                within_reference_limits)
 
 PARAMS = PlannerParams.default()
 OPTIMAL = IProMPPlanner(PARAMS)
@@ -164,3 +170,49 @@ def test_bad_input():
 def test_timing_parameters_are_checked(name, value):
     with pytest.raises(ParameterError, match='timing'):
         PARAMS.replace(**{name: value})
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(0.01, 1.0), min_size=1, max_size=8),
+       st.lists(st.floats(-2.0, 2.0), min_size=54, max_size=54))
+def test_hermite_peaks_are_the_controllers(steps, values):
+    # The planner's closed form agrees with the controller's own spline (scipy's Hermite, exact extremes).
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    n = len(times)
+    q = np.asarray(values[:3 * n]).reshape(n, 3)
+    v = np.asarray(values[27:27 + 3 * n]).reshape(n, 3)
+    ours = hermite_peak_speeds(times, q, v)
+    theirs, _ = peak_speeds(reference_spline(times, q, v))
+    np.testing.assert_allclose(ours, theirs, rtol=1e-9, atol=1e-9)
+
+
+def test_held_out_plans_are_goals_the_controller_takes():
+    # Time-optimal samples sit at the speed limits, and the cubic Hermite between two of them bulged to
+    # 2.005 rad/s on a 2 rad/s joint: over ROS the controller refused 3 of 30 held-out picks. The plan is
+    # now stretched by that bulge (a few per mille at most).
+    planned = 0
+    for seed in split_seeds('held_out', 30):
+        scene = occluded_cluster(seed)
+        for planner in (OPTIMAL, UNIFORM):
+            try:
+                plan = planner.plan(PARAMS.arm.home_position, 'target', scene)
+            except IPrompError:
+                continue
+            check_speeds(plan.times, plan.joint_positions, plan.joint_velocities, PARAMS.arm)
+            planned += 1
+    assert planned >= 50
+
+
+def test_stretch_keeps_the_path_and_scales_time():
+    t = np.array([0.0, 0.5, 1.0])
+    q = np.array([[0.0, 0.0, 0.0], [0.1, 0.75, 0.0], [0.2, 1.5, 0.0]])
+    v = np.array([[0.0, 0.0, 0.0], [0.3, 1.9, 0.0], [0.0, 0.0, 0.0]])
+    timed = TimedJointPath(t, q, v, np.zeros_like(q), (1.0,))
+    limits = np.array([0.5, 2.0, 2.0])
+    assert hermite_peak_speeds(t, q, v)[:, 1].max() > 2.04     # samples within 2, the Hermite beyond
+    out = within_reference_limits(timed, limits)
+    peaks = hermite_peak_speeds(out.times, out.positions, out.velocities)
+    assert (peaks / limits).max() == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_array_equal(out.positions, q)
+    assert out.times[-1] > 1.02 and out.scales[0] == pytest.approx(out.times[-1])
+    assert within_reference_limits(out, limits) is out
