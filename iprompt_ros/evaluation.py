@@ -63,6 +63,8 @@ class PickEvaluation:
         Table I for the target and every neighbour in its cluster.
     pushed : tuple of str
         The neighbours the plan pushed (empty but for ``iprompt``).
+    push_labels : tuple of str
+        ``n1:v2`` per push, as the ROS evaluation reads them from the plan report.
     plan_time_s : float
         Wall time of planning (NaN for ``vertical``).
     execution_s : float
@@ -85,6 +87,7 @@ class PickEvaluation:
     neighbours: tuple[str, ...] = field(default=())
     replans: int = 0
     replan_reasons: tuple[str, ...] = ()
+    push_labels: tuple[str, ...] = ()
 
     @property
     def clean(self) -> bool:
@@ -141,23 +144,24 @@ def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, ta
         result, loop = run_closed_loop(harvester, planner, plan, detected, target_id)
     else:
         result = harvester.run_pick(trajectory, target_id)
-    cluster = plan.sip.cluster if plan is not None else tuple(
-        i for i in scene.ids if i != target_id
-        and np.linalg.norm(scene.fruit(i).position - scene.fruit(target_id).position)
-        <= planner.params.sip.cluster_radius)
+    # Every other fruit of the scene, as harvester_sim_node's pick report has them: a fruit beyond SIP's
+    # cluster radius that meets the funnel counts too.
+    cluster = tuple(i for i in scene.ids if i != target_id)
     table = harvester.metrics([target_id, *cluster])
-    pushed = tuple(p.fruit_id for p in plan.pushes) if plan is not None else ()
+    pushes = list(plan.pushes) if plan is not None else []
     replans, reasons = 0, ()
     if loop is not None:
-        later = [p.fruit_id for r in loop.replans if r.plan is not None for p in r.plan.pushes]
-        pushed = tuple(dict.fromkeys(pushed + tuple(f for f in later if f in table)))
+        pushes += [p for r in loop.replans if r.plan is not None for p in r.plan.pushes if p.fruit_id in table]
+    pushed = tuple(dict.fromkeys(p.fruit_id for p in pushes))
+    labels = tuple(dict.fromkeys(f'{p.fruit_id}:{p.direction_name}' for p in pushes))
+    if loop is not None:
         replans = loop.replanned
         reasons = tuple(f'{r.elapsed:.3f}s {r.trigger}' + (f': {r.error}' if r.error else '')
                         for r in loop.replans)
     return PickEvaluation(scene=scene.name, target_id=target_id, mode=mode, result=result, table=table,
                           pushed=pushed, plan_time_s=plan_time, execution_s=harvester.world.time - began_sim,
                           knock_tolerance=knock_tolerance, neighbours=tuple(cluster), replans=replans,
-                          replan_reasons=reasons)
+                          replan_reasons=reasons, push_labels=labels)
 
 
 def run_closed_loop(harvester: Harvester, planner: IProMPPlanner, plan: Plan, scene: Scene,

@@ -921,7 +921,7 @@ def row_from_evaluation(spec: PickSpec, evaluation) -> PickRow:
                   target_max_displacement_m=result.target_max_displacement,
                   plan_time_s=evaluation.plan_time_s, execution_s=evaluation.execution_s,
                   others_inside=' '.join(result.others_inside), outcome=result.outcome,
-                  pushes=' '.join(evaluation.pushed))
+                  pushes=' '.join(evaluation.push_labels))
     return judge(row)
 
 

@@ -1,0 +1,37 @@
+"""The in-process evaluation and the evaluation over ROS agree pick for pick on held-out clusters.
+
+Over ROS the picks go through planner_node, the controller's goal checks in harvester_sim_node and the
+typed reports; in-process they do not. Two disagreements were found this way: plans the controller refused
+(the cubic reference bulged past a speed limit) and contact counted only within SIP's cluster radius.
+"""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+from iprompt_ros.tools import evaluate
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Held-out clusters 24-29: one of each kind; 26 and 28 were the refused ones.
+CLUSTERS = ['--clusters', 'held_out:6:24', '--scenes', '', '--modes', 'iprompt,no_push']
+COMPARED = ('success', 'clean', 'contact', 'outcome', 'pushes', 'others_inside')
+
+
+def _rows(path: Path) -> dict:
+    with path.open(newline='') as stream:
+        return {(r['scene'], r['mode']): r for r in csv.DictReader(stream)}
+
+
+def test_over_ros_as_in_process(ros_env, tmp_path):
+    assert evaluate.main(['--in-process', *CLUSTERS, '--output', str(tmp_path / 'in'), '--no-progress']) == 0
+    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.evaluate', '--no-progress', *CLUSTERS,
+                          '--output', str(tmp_path / 'ros')], env=ros_env, cwd=ROOT, capture_output=True,
+                         text=True, timeout=240)
+    assert run.returncode == 0, run.stdout + run.stderr
+    inside, over_ros = _rows(tmp_path / 'in' / 'results.csv'), _rows(tmp_path / 'ros' / 'results.csv')
+    assert len(inside) == 12 and inside.keys() == over_ros.keys()
+    for key, row in inside.items():
+        assert {c: row[c] for c in COMPARED} == {c: over_ros[key][c] for c in COMPARED}, key
+        assert row['outcome'] != 'refused', row
+    assert {r['kind'] for r in inside.values()} == {'below', 'front', 'side', 'above', 'mixed', 'control'}
