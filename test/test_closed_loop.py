@@ -262,3 +262,13 @@ def test_run_closed_loop_aims_at_the_detected_target(harvester):
     result, loop = run_closed_loop(harvester, planner, plan, stale, 'target')
     assert result.success and loop.replanned == 1
     np.testing.assert_allclose(loop.plan.target, truth.fruit('target').position, atol=1e-3)
+
+
+def test_iprompt_evaluate_runs_the_closed_loop_in_process_only(tmp_path, capsys):
+    from iprompt_ros.tools import evaluate
+    args = ['--clusters', 'held_out:2', '--scenes', '', '--modes', 'iprompt,iprompt_closed', '--no-progress']
+    assert evaluate.main([*args, '--output', str(tmp_path / 'ros')]) == 1
+    assert 'in process only' in capsys.readouterr().err
+    assert evaluate.main([*args, '--in-process', '--output', str(tmp_path / 'in')]) == 0
+    rows = (tmp_path / 'in' / 'results.csv').read_text().splitlines()[1:]
+    assert sorted(r.split(',')[3] for r in rows) == ['iprompt', 'iprompt', CLOSED_LOOP, CLOSED_LOOP]

@@ -1044,7 +1044,9 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--random', type=int, metavar='N', help='also N seeded random clusters (default 20; 0 '
                         'when --scenes or --clusters is given)')
     parser.add_argument('--seed', type=int, default=0, help='the random clusters use seeds S, S+1, ... (default 0)')
-    parser.add_argument('--modes', default=','.join(MODES), help=f'comma-separated, of {",".join(MODES)} (default all)')
+    parser.add_argument('--modes', default=','.join(MODES),
+                        help=f'comma-separated, of {",".join(MODES)} (default all); with --in-process '
+                        f'also {_evaluation.CLOSED_LOOP} (I-ProMP with the closed loop)')
     parser.add_argument('--output', type=Path, help='results, bags, logs and scenes go here '
                         '(default runs/evaluate-<timestamp>)')
     parser.add_argument('--quick', action='store_true', help=f'CI size: {",".join(OCCLUDED)} and {QUICK_RANDOM} random '
@@ -1098,10 +1100,14 @@ def _main(argv: Sequence[str] | None) -> int:
     command = shlex.join(['iprompt-evaluate', *(sys.argv[1:] if argv is None else argv)])
     try:
         modes = _list(args.modes)
-        unknown = [m for m in modes if m not in MODES]
+        known = _evaluation.ALL_MODES if args.in_process else MODES
+        if _evaluation.CLOSED_LOOP in modes and not args.in_process:
+            raise SetupError(f'--modes {_evaluation.CLOSED_LOOP}: the closed loop runs in process only '
+                             f'(--in-process); planner_node does not re-plan yet')
+        unknown = [m for m in modes if m not in known]
         if unknown or not modes or len(set(modes)) != len(modes):
-            raise SetupError(f'--modes {args.modes!r}: give each of {", ".join(MODES)} at most once')
-        modes = [m for m in MODES if m in modes]
+            raise SetupError(f'--modes {args.modes!r}: give each of {", ".join(known)} at most once')
+        modes = [m for m in known if m in modes]
         try:
             base_domain = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
         except ValueError:
