@@ -22,6 +22,7 @@ in the funnel is cut or bruised with it) and the target was not knocked further 
 from __future__ import annotations
 
 import math
+import signal
 import time
 import dataclasses
 from dataclasses import dataclass, field
@@ -199,6 +200,14 @@ def _worker_start(params) -> None:
     _WORKER['planner'] = IProMPPlanner(params)
 
 
+def _pool_worker_start(params) -> None:
+    # A forked worker inherits the CLI's SIGTERM handler (raise KeyboardInterrupt); the pool's terminate()
+    # then printed a worker's traceback at the end of every run. The parent handles Ctrl-C for all.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _worker_start(params)
+
+
 def _worker_pick(job: tuple[Scene, str, str]) -> PickEvaluation | tuple[str, str, str, str]:
     scene, target_id, mode = job
     try:
@@ -231,7 +240,7 @@ def evaluate_in_process(picks: list[tuple[Scene, str]], modes: tuple[str, ...] =
     import multiprocessing
 
     context = multiprocessing.get_context('fork')
-    with context.Pool(jobs, initializer=_worker_start, initargs=(params,)) as pool:
+    with context.Pool(jobs, initializer=_pool_worker_start, initargs=(params,)) as pool:
         results = []
         for result in pool.imap(_worker_pick, work, chunksize=4):
             results.append(result)
