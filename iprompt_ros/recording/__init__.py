@@ -1,4 +1,5 @@
-"""Recording runs: rosbag2-compatible MCAP bags written without rosbag2 (:mod:`.bag`), the message
+"""Recording runs: rosbag2-compatible MCAP bags written without rosbag2 (:mod:`.bag`, built of
+:mod:`.format`, :mod:`.writer`, :mod:`.scan`, :mod:`.reader` and :mod:`.recovery`), the message
 definitions and type hashes they embed (:mod:`.definitions`)."""
 
 from iprompt_ros.recording.bag import (BagError, BagInfo, BagWriter, RecoveryReport, TopicInfo, bag_info,
