@@ -39,3 +39,31 @@ class NotPickableError(IPrompError):
 class PlanError(IPrompError):
     """A plan was not made or not accepted: beyond its budget, a numerical failure, or it misses its
     via-points by more than the tolerance."""
+
+
+# -- goals -----------------------------------------------------------------------------------------
+# The result codes of control_msgs/action/FollowJointTrajectory (test_trajectory_goals checks them
+# against the interface), here so that the controller's rules and the tools that print results need
+# no ROS: one table of their names for every log line and report.
+SUCCESSFUL = 0
+INVALID_GOAL = -1
+INVALID_JOINTS = -2
+OLD_HEADER_TIMESTAMP = -3
+PATH_TOLERANCE_VIOLATED = -4
+GOAL_TOLERANCE_VIOLATED = -5
+
+ERROR_NAMES: dict[int, str] = {SUCCESSFUL: 'SUCCESSFUL', INVALID_GOAL: 'INVALID_GOAL',
+                               INVALID_JOINTS: 'INVALID_JOINTS',
+                               OLD_HEADER_TIMESTAMP: 'OLD_HEADER_TIMESTAMP',
+                               PATH_TOLERANCE_VIOLATED: 'PATH_TOLERANCE_VIOLATED',
+                               GOAL_TOLERANCE_VIOLATED: 'GOAL_TOLERANCE_VIOLATED'}
+
+
+class GoalError(IPrompError):
+    """A trajectory or its tolerances are refused: ``error_code`` (one of the codes above) and
+    ``error_string``."""
+
+    def __init__(self, error_code: int, error_string: str) -> None:
+        super().__init__(error_string)
+        self.error_code = int(error_code)
+        self.error_string = error_string

@@ -25,7 +25,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from iprompt_ros.demonstrations import _interpolation_matrix, make_demonstrations
-from iprompt_ros.errors import IPrompError, NotPickableError, ShapeError, WorkspaceError
+from iprompt_ros.errors import (IPrompError, NotPickableError, ShapeError, TargetError,
+                                WorkspaceError)
 from iprompt_ros.kinematics import Differences, ScaraKinematics, time_scale
 from iprompt_ros.occlusion import SweptVolume
 from iprompt_ros.params import PlannerParams
@@ -131,6 +132,44 @@ def _point(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(array)):
         raise IPrompError(f'{name} {array.tolist()} is not finite')
     return array
+
+
+
+def next_target(scene: Scene, start: Sequence[float] | np.ndarray) -> str:
+    """The ripe fruit nearest to ``start (3,)``, where the pick starts: cyclic picking along the row
+    (the first in scene order of those equally near). planner_node picks it next, and so do
+    :meth:`IProMPPlanner.plan_all`, the evaluation and the replay (:func:`pick_order`).
+
+    Raises
+    ------
+    TargetError
+        The scene has no ripe fruit.
+    """
+    return pick_order(scene, start, chain=False, count=1)[0]
+
+
+def pick_order(scene: Scene, start: Sequence[float] | np.ndarray, chain: bool = True,
+               count: int | None = None) -> list[str]:
+    """The ripe fruits of ``scene`` in the order they are picked, each the :func:`next_target` of the
+    fruits not picked yet: from where the previous pick ended, its target (``chain``), or from
+    ``start`` every time (the arm goes back there between picks); the first ``count`` (default all).
+
+    Raises
+    ------
+    TargetError
+        ``count`` is asked of a scene without ripe fruit.
+    """
+    current = _point('start', start)
+    left = [int(i) for i in np.flatnonzero(scene.ripe)]
+    if not left and count:
+        raise TargetError(f'no ripe fruit to pick in the scene {scene.name or "(unnamed)"}')
+    order: list[str] = []
+    while left and (count is None or len(order) < count):
+        k = left.pop(int(np.argmin(np.linalg.norm(scene.positions[left] - current, axis=1))))
+        order.append(scene.ids[k])
+        if chain:
+            current = scene.positions[k]
+    return order
 
 
 def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance: float,
@@ -475,15 +514,17 @@ class IProMPPlanner:
             self._layouts[n_interior] = layout
         return layout
 
-    def plan_all(self, scene: Scene, start: Sequence[float] | np.ndarray | None = None) -> list[Plan]:
-        """Cyclic picking: every ripe fruit in scene order, each pick starting at the previous target.
+    def plan_all(self, scene: Scene,
+                 start: Sequence[float] | np.ndarray | None = None) -> list[Plan]:
+        """Cyclic picking: every ripe fruit in :func:`pick_order` (the nearest one next, as
+        planner_node picks), each pick starting at the previous target.
 
         A picked fruit is gone from the scene for the picks after it.
         """
         current = _point('start', self.params.arm.home_position if start is None else start)
         plans = []
         remaining = scene
-        for target_id in scene.ripe_ids:
+        for target_id in pick_order(scene, current):
             plan = self.plan(current, target_id, remaining)
             plans.append(plan)
             current = plan.target

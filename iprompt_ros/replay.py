@@ -28,10 +28,10 @@ from rclpy.serialization import deserialize_message
 
 from iprompt_ros.errors import IPrompError, ParameterError
 from iprompt_ros.frames import FrameTransform
-from iprompt_ros.nodes.run_recorder_node import message_class
 from iprompt_ros.params import PlannerParams, load_parameter_file
 from iprompt_ros.recording.bag import METADATA_FILE, BagError, BagInfo, bag_info, iter_raw_messages, \
     read_metadata
+from iprompt_ros.recording.definitions import message_class
 from iprompt_ros.ros import reports
 from iprompt_ros.ros.reports import stamp_ns
 from iprompt_ros.ros.stamps import total_nanoseconds
@@ -493,8 +493,7 @@ def replan(recording: Recording, settings: ReplanSettings, tolerance: float = 1e
     chooses the target itself (the ripe fruit nearest to the start); a re-plan whose scene makes it
     choose another one differs. Plans the bag cannot support are ``skipped``.
     """
-    from iprompt_ros.nodes.planner_node import PlannerNode
-    from iprompt_ros.planner import IProMPPlanner
+    from iprompt_ros.planner import IProMPPlanner, next_target
 
     plans = plan_records(recording)
     if plans and all(p.detections_ns is None for p in plans):
@@ -539,7 +538,7 @@ def replan(recording: Recording, settings: ReplanSettings, tolerance: float = 1e
             continue
         try:
             scene = scene_of(ripe.message, unripe.message, settings)
-            chosen = PlannerNode._next_target(scene, plan.start) if scene.ripe_ids else ''
+            chosen = next_target(scene, plan.start) if scene.ripe_ids else ''
             replanned = planner.plan(plan.start, plan.target, scene)
         except IPrompError as exc:
             results.append(Comparison(plan, 'failed', math.inf, math.inf, f'no plan now: {exc}'))

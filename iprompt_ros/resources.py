@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+from iprompt_ros.errors import SceneError
+
+if TYPE_CHECKING:   # the scene module loads scipy: only load_scene needs it
+    from iprompt_ros.scene import Scene
 
 PACKAGE = 'iprompt_ros'
 
@@ -41,3 +47,43 @@ def config_path(*parts: str) -> Path:
 def scene_paths() -> list[Path]:
     """Every bundled scene file, sorted by name."""
     return sorted(config_path('scenes').glob('*.yaml'))
+
+
+def scene_file(value: str) -> Path:
+    """The scene file ``value`` names: a path (``~`` expanded), else a bundled scene's name
+    (``config/scenes/<value>.yaml``). A path that exists and is not a directory is taken as it is (a
+    FIFO or a device too: the reader refuses it with its reason).
+
+    Raises
+    ------
+    SceneError
+        Neither a file nor a bundled scene; the message lists the bundled names.
+    """
+    path = Path(value).expanduser()
+    if path.exists() and not path.is_dir():
+        return path
+    bundled = config_path('scenes', f'{value}.yaml')
+    if not bundled.is_file():
+        names = ', '.join(p.stem for p in scene_paths())
+        raise SceneError(f'unknown scene {value!r}: neither a file nor a bundled scene ({names})')
+    return bundled
+
+
+def load_scene(value: str, max_fruits: int | None = None) -> Scene | None:
+    """The scene of a ``scene`` parameter: '' none, else :func:`scene_file`'s, read within the bounds
+    of :meth:`Scene.from_yaml` and of at most ``max_fruits`` fruits (default its own bound).
+
+    Raises
+    ------
+    SceneError
+        Unknown name, or an unreadable, oversized or invalid file (with the file's path).
+    """
+    from iprompt_ros.scene import MAX_FRUITS, Scene
+
+    if value == '':
+        return None
+    path = scene_file(value)
+    try:
+        return Scene.from_yaml(path, max_fruits=MAX_FRUITS if max_fruits is None else max_fruits)
+    except (OSError, ValueError, TypeError, KeyError) as exc:   # SceneError is a ValueError
+        raise SceneError(f'scene {value!r} ({path}) cannot be read: {exc}') from None

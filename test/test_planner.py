@@ -1,5 +1,7 @@
 """The whole plan (Algorithm 2): via-points met, joint limits and speed limits held, cyclic picking."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -7,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 from iprompt_ros.clusters import random_cluster
 from iprompt_ros.errors import IPrompError, NotPickableError, ParameterError, TargetError, WorkspaceError
 from iprompt_ros.params import PlannerParams
-from iprompt_ros.planner import IProMPPlanner
+from iprompt_ros.planner import IProMPPlanner, next_target, pick_order
 from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.scene import Scene
 
@@ -97,6 +99,32 @@ def test_cyclic_picking():
     np.testing.assert_allclose(plans[0].start, HOME)
     np.testing.assert_allclose(plans[1].start, plans[0].target)
     assert 'target' not in plans[1].sip.cluster
+
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_one_target_order_nearest_to_where_the_pick_starts(seed):
+    """The node's rule (nearest ripe fruit to the start, first in scene order on a tie), checked by
+    brute force on random clusters with extra ripe fruits: from home each time it is the order by
+    distance from home (the evaluation's), chained it starts each pick at the last target."""
+    rng = np.random.default_rng(seed)
+    base = random_cluster(seed)
+    ripe = rng.random(len(base)) < 0.6
+    ripe[base.index(base.ripe_ids[0])] = True
+    scene_ = Scene(ids=base.ids, ripe=ripe, positions=base.positions, stem_roots=base.stem_roots,
+                   stiffness=base.stiffness, table_top_z=base.table_top_z, name=base.name)
+    start = np.asarray(HOME, dtype=float)
+    distance = {f: float(np.linalg.norm(scene_.fruit(f).position - start)) for f in scene_.ripe_ids}
+    assert pick_order(scene_, start, chain=False) == sorted(scene_.ripe_ids, key=distance.get)
+    assert next_target(scene_, start) == min(scene_.ripe_ids, key=distance.get)
+    chained, left, at = pick_order(scene_, start), list(scene_.ripe_ids), start
+    for fruit in chained:
+        assert fruit == min(left, key=lambda f: np.linalg.norm(scene_.fruit(f).position - at))
+        left.remove(fruit)
+        at = scene_.fruit(fruit).position
+    assert not left
+    with pytest.raises(TargetError):
+        next_target(dataclasses.replace(scene_, ripe=np.zeros(len(scene_), dtype=bool)), start)
 
 
 def test_pushing_off_conditions_only_at_start_p_bs_and_target():

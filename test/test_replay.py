@@ -502,3 +502,13 @@ def test_replan_settings_take_the_nodes_own_parameters_and_its_detection_frame(t
     # without the transform, camera-frame detections are refused as the node refuses them
     with pytest.raises(IPrompError, match="frame 'camera'"):
         replay.scene_of(in_camera(ripe), in_camera(unripe), replay.ReplanSettings.load())
+
+
+def test_the_replay_library_imports_no_node_and_no_tool():
+    # A library reaches no further up than the core: the nodes and the command lines build on it.
+    code = ('import sys; import iprompt_ros.replay; '
+            'print(sorted(m for m in sys.modules if m.startswith(("iprompt_ros.nodes", '
+            '"iprompt_ros.tools"))))')
+    out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True,
+                         check=True, timeout=60).stdout.strip()
+    assert out == '[]'

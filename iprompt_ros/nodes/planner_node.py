@@ -70,12 +70,12 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from iprompt_ros.errors import IPrompError, ParameterError
+from iprompt_ros.errors import ERROR_NAMES, IPrompError, ParameterError
 from iprompt_ros.frames import FrameTransform
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.plan_checks import (PlanBudget, build_planner, check_plausible, check_quality,
                                      check_stamp)
-from iprompt_ros.planner import Plan
+from iprompt_ros.planner import Plan, next_target
 from iprompt_ros.resources import config_path
 from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog, service_failed
 from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
@@ -101,8 +101,6 @@ TRANSFORM_PARAMETERS = ('detection_frame', 'detection_translation', 'detection_r
 #: (milliseconds on one host); late joiners get up to this many, the newest last.
 TRAJECTORY_HISTORY = 10
 
-ERROR_NAMES = {0: 'SUCCESSFUL', -1: 'INVALID_GOAL', -2: 'INVALID_JOINTS', -3: 'OLD_HEADER_TIMESTAMP',
-               -4: 'PATH_TOLERANCE_VIOLATED', -5: 'GOAL_TOLERANCE_VIOLATED'}
 STATUS_NAMES = {GoalStatus.STATUS_SUCCEEDED: 'SUCCEEDED', GoalStatus.STATUS_CANCELED: 'CANCELED',
                 GoalStatus.STATUS_ABORTED: 'ABORTED'}
 #: Scenes every parameter set is tried on before it is accepted (bundled, each with a ripe ``target``):
@@ -425,7 +423,7 @@ class PlannerNode(Node):
         if start is None:
             self._log('info', 'not planning: waiting for the first joint_states')
             return None
-        target = self._next_target(scene, start)
+        target = next_target(scene, start)
         try:
             plan = self._planner.plan(start, target, scene)
         except IPrompError as exc:
@@ -473,13 +471,6 @@ class PlannerNode(Node):
         if self.count_publishers('joint_states') > 0:
             return None
         return self._start
-
-    @staticmethod
-    def _next_target(scene: Scene, start: np.ndarray) -> str:
-        """The ripe fruit nearest to where the pick starts: cyclic picking along the row."""
-        ripe = np.flatnonzero(scene.ripe)
-        nearest = ripe[np.argmin(np.linalg.norm(scene.positions[ripe] - start, axis=1))]
-        return scene.ids[int(nearest)]
 
     # -- picking -----------------------------------------------------------------------------------
     def _busy(self) -> str | None:

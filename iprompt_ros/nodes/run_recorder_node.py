@@ -26,7 +26,6 @@ Parameters (read only, fixed at start)
 from __future__ import annotations
 
 import functools
-import importlib
 import signal
 import sys
 import time
@@ -44,6 +43,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from iprompt_ros.recording import definitions
 from iprompt_ros.recording.bag import BagError, BagWriter, qos_profile
+from iprompt_ros.recording.definitions import message_class
 from iprompt_ros.ros.parameters import declare, descriptor
 
 DEFAULT_TOPICS = ['fruits/ripe', 'fruits/unripe', 'planned_trajectory', 'planned_path',
@@ -57,22 +57,6 @@ COMPRESSIONS = ('none', 'zstd', 'lz4')
 #: s): what arrived just before the signal (a demo's last pick report) is still in their queues.
 DRAIN_QUIET = 0.3
 DRAIN_LIMIT = 5.0
-
-
-def message_class(type_name: str) -> type:
-    """The generated Python class of ``pkg/msg/Type`` (also ``pkg/action/X_FeedbackMessage``, ``_Goal``,
-    ``_Result``, ``_Feedback`` and ``pkg/srv/X_Request`` / ``_Response``)."""
-    package, namespace, name = definitions.split_type_name(type_name)
-    module = importlib.import_module(f'{package}.{namespace}')
-    if namespace == 'msg':
-        return getattr(module, name)
-    for suffix, attribute in (('_FeedbackMessage', 'FeedbackMessage'), ('_Feedback', 'Feedback'),
-                              ('_Goal', 'Goal'), ('_Result', 'Result'), ('_Request', 'Request'),
-                              ('_Response', 'Response')):
-        if name.endswith(suffix):
-            parent = getattr(module, name[:-len(suffix)])
-            return getattr(getattr(parent, 'Impl', parent), attribute, None) or getattr(parent, attribute)
-    return getattr(module, name)
 
 
 def offered_qos(endpoint: TopicEndpointInfo) -> dict[str, Any]:

@@ -20,6 +20,7 @@ ROS 2 Jazzy install them).
 from __future__ import annotations
 
 import functools
+import importlib
 import json
 import os
 import re
@@ -247,3 +248,21 @@ def message_definition(type_name: str) -> MessageDefinition:
     except DefinitionNotFoundError:
         digest = ''
     return MessageDefinition(full_name, SCHEMA_ENCODING, text, digest)
+
+
+def message_class(type_name: str) -> type:
+    """The generated Python class of ``pkg/msg/Type`` (also ``pkg/action/X_FeedbackMessage``,
+    ``_Goal``, ``_Result``, ``_Feedback`` and ``pkg/srv/X_Request`` / ``_Response``), imported when
+    asked: this module itself loads no ROS package."""
+    package, namespace, name = split_type_name(type_name)
+    module = importlib.import_module(f'{package}.{namespace}')
+    if namespace == 'msg':
+        return getattr(module, name)
+    for suffix, attribute in (('_FeedbackMessage', 'FeedbackMessage'), ('_Feedback', 'Feedback'),
+                              ('_Goal', 'Goal'), ('_Result', 'Result'), ('_Request', 'Request'),
+                              ('_Response', 'Response')):
+        if name.endswith(suffix):
+            parent = getattr(module, name[:-len(suffix)])
+            return (getattr(getattr(parent, 'Impl', parent), attribute, None)
+                    or getattr(parent, attribute))
+    return getattr(module, name)

@@ -33,24 +33,13 @@ from dataclasses import dataclass
 from typing import Iterable, Sequence
 
 import numpy as np
-from control_msgs.action import FollowJointTrajectory
 
-from iprompt_ros.errors import IPrompError
+# The codes and the error are the core's (no ROS); imported from here too.
+from iprompt_ros.errors import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,  # noqa: F401
+                                INVALID_JOINTS, OLD_HEADER_TIMESTAMP, PATH_TOLERANCE_VIOLATED,
+                                SUCCESSFUL, GoalError)
 from iprompt_ros.params import ArmParams
 from iprompt_ros.sim.interpolation import peak_speeds, position_extremes, reference_spline
-
-_RESULT = FollowJointTrajectory.Result
-SUCCESSFUL: int = _RESULT.SUCCESSFUL
-INVALID_GOAL: int = _RESULT.INVALID_GOAL
-INVALID_JOINTS: int = _RESULT.INVALID_JOINTS
-OLD_HEADER_TIMESTAMP: int = _RESULT.OLD_HEADER_TIMESTAMP
-PATH_TOLERANCE_VIOLATED: int = _RESULT.PATH_TOLERANCE_VIOLATED
-GOAL_TOLERANCE_VIOLATED: int = _RESULT.GOAL_TOLERANCE_VIOLATED
-
-ERROR_NAMES: dict[int, str] = {SUCCESSFUL: 'SUCCESSFUL', INVALID_GOAL: 'INVALID_GOAL',
-                               INVALID_JOINTS: 'INVALID_JOINTS', OLD_HEADER_TIMESTAMP: 'OLD_HEADER_TIMESTAMP',
-                               PATH_TOLERANCE_VIOLATED: 'PATH_TOLERANCE_VIOLATED',
-                               GOAL_TOLERANCE_VIOLATED: 'GOAL_TOLERANCE_VIOLATED'}
 
 #: Units of the SCARA PRR arm's joints (prismatic z, then two revolute joints).
 UNITS = ('m', 'rad', 'rad')
@@ -63,15 +52,6 @@ SPEED_SLACK = 1e-6
 MAX_START_DELAY = 60.0
 #: nanosec of a builtin_interfaces Duration or Time must stay below this.
 NANOSEC_PER_SEC = 1_000_000_000
-
-
-class GoalError(IPrompError):
-    """A trajectory or its tolerances are refused: ``error_code`` (control_msgs) and ``error_string``."""
-
-    def __init__(self, error_code: int, error_string: str) -> None:
-        super().__init__(error_string)
-        self.error_code = int(error_code)
-        self.error_string = error_string
 
 
 @dataclass(frozen=True)

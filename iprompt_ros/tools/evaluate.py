@@ -172,7 +172,7 @@ def home_position() -> np.ndarray:
 def load_scenes(names: Sequence[str]) -> list[tuple[str, str, Scene]]:
     """``(label, source, scene)`` per bundled scene name or scene file; SetupError if one cannot be read."""
     from iprompt_ros.errors import IPrompError
-    from iprompt_ros.resources import config_path, scene_paths
+    from iprompt_ros.resources import scene_file
 
     loaded = []
     expanded: list[str] = []
@@ -188,13 +188,8 @@ def load_scenes(names: Sequence[str]) -> list[tuple[str, str, Scene]]:
     for name in expanded:
         path = Path(name).expanduser()
         source = str(path.resolve()) if path.is_file() else name
-        if not path.is_file():
-            path = config_path('scenes', f'{name}.yaml')
-            if not path.is_file():
-                bundled = ', '.join(p.stem for p in scene_paths())
-                raise SetupError(f'unknown scene {name!r}: neither a file nor a bundled scene ({bundled})')
         try:
-            scene = Scene.from_yaml(path)
+            scene = Scene.from_yaml(scene_file(name))
         except (IPrompError, OSError) as exc:
             raise SetupError(str(exc)) from None
         if not scene.ripe_ids:
@@ -211,6 +206,7 @@ def pick_specs(scenes: Sequence[tuple[str, str, Scene]], random_seeds: Sequence[
     ``scene_dir`` as scene files.
     """
     from iprompt_ros.clusters import random_cluster
+    from iprompt_ros.planner import pick_order
 
     home = home_position()
     specs: list[PickSpec] = []
@@ -231,7 +227,7 @@ def pick_specs(scenes: Sequence[tuple[str, str, Scene]], random_seeds: Sequence[
         write_scene(scene, path)
         sources.append((scene.name, str(path), Scene.from_yaml(path)))
     for label, source, scene in sources:
-        order = sorted(scene.ripe_ids, key=lambda f: float(np.linalg.norm(scene.fruit(f).position - home)))
+        order = pick_order(scene, home, chain=False)   # every pick starts from home
         for k, target in enumerate(order):
             layout = scene
             if k:
