@@ -41,7 +41,7 @@ class PlanError(IPrompError):
     via-points by more than the tolerance."""
 
 
-# -- goals -----------------------------------------------------------------------------------------
+# -- goals ----------------------------------------------------------------------------------------
 # The result codes of control_msgs/action/FollowJointTrajectory (test_trajectory_goals checks them
 # against the interface), here so that the controller's rules and the tools that print results need
 # no ROS: one table of their names for every log line and report.

@@ -136,8 +136,8 @@ def _point(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
 
 
 def next_target(scene: Scene, start: Sequence[float] | np.ndarray) -> str:
-    """The ripe fruit nearest to ``start (3,)``, where the pick starts: cyclic picking along the row
-    (the first in scene order of those equally near). planner_node picks it next, and so do
+    """The ripe fruit nearest to ``start (3,)``, where the pick starts: cyclic picking along the
+    row (the first in scene order of those equally near). planner_node picks it next, and so do
     :meth:`IProMPPlanner.plan_all`, the evaluation and the replay (:func:`pick_order`).
 
     Raises
@@ -150,9 +150,10 @@ def next_target(scene: Scene, start: Sequence[float] | np.ndarray) -> str:
 
 def pick_order(scene: Scene, start: Sequence[float] | np.ndarray, chain: bool = True,
                count: int | None = None) -> list[str]:
-    """The ripe fruits of ``scene`` in the order they are picked, each the :func:`next_target` of the
-    fruits not picked yet: from where the previous pick ended, its target (``chain``), or from
-    ``start`` every time (the arm goes back there between picks); the first ``count`` (default all).
+    """The ripe fruits of ``scene`` in the order they are picked, each the :func:`next_target` of
+    the fruits not picked yet: from where the previous pick ended, its target (``chain``), or
+    from ``start`` every time (the arm goes back there between picks); the first ``count``
+    (default all).
 
     Raises
     ------

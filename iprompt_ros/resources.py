@@ -51,8 +51,8 @@ def scene_paths() -> list[Path]:
 
 def scene_file(value: str) -> Path:
     """The scene file ``value`` names: a path (``~`` expanded), else a bundled scene's name
-    (``config/scenes/<value>.yaml``). A path that exists and is not a directory is taken as it is (a
-    FIFO or a device too: the reader refuses it with its reason).
+    (``config/scenes/<value>.yaml``). A path that exists and is not a directory is taken as it is
+    (a FIFO or a device too: the reader refuses it with its reason).
 
     Raises
     ------
@@ -70,8 +70,9 @@ def scene_file(value: str) -> Path:
 
 
 def load_scene(value: str, max_fruits: int | None = None) -> Scene | None:
-    """The scene of a ``scene`` parameter: '' none, else :func:`scene_file`'s, read within the bounds
-    of :meth:`Scene.from_yaml` and of at most ``max_fruits`` fruits (default its own bound).
+    """The scene of a ``scene`` parameter: '' none, else :func:`scene_file`'s, read within the
+    bounds of :meth:`Scene.from_yaml` and of at most ``max_fruits`` fruits (default its own
+    bound).
 
     Raises
     ------

@@ -317,6 +317,30 @@ def test_a_new_goal_preempts(sim):
     np.testing.assert_allclose(sim.position(), second_target, atol=5e-3)
 
 
+
+def test_a_goal_preempting_a_pick_takes_the_pick_over(sim):
+    """As the in-process Harvester.preempt: the first goal ends aborted (preempted), the pick
+    goes on along the second trajectory; one report, of the pick begun with the first goal."""
+    start = sim.position()
+    began = sim.now()
+    first = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([start + [0.0, 0.5, -0.5]],
+                                                                      [20.0])))
+    sim.spin_for(0.2)
+    before_second = sim.now()
+    goal = FollowJointTrajectory.Goal(trajectory=trajectory([start + [-0.02, -0.05, 0.05]], [1.0]))
+    second = sim.send(goal)
+    old = sim.result(first)
+    assert old.status == GoalStatus.STATUS_ABORTED and 'preempted' in old.result.error_string
+    new = sim.result(second)
+    assert new.status == GoalStatus.STATUS_SUCCEEDED
+    assert 'no fruit cut' in new.result.error_string, new.result.error_string
+    assert sim.spin_until(lambda: sim.reports, 5.0)
+    sim.spin_for(0.3)
+    assert [r.outcome for r in sim.reports] == [PickReport.OUTCOME_NOT_DETECTED]
+    began_at = sim.reports[0].start_time.sec + sim.reports[0].start_time.nanosec * 1e-9
+    assert began <= began_at < before_second            # the pick that began with the first goal
+
+
 # -- topic --------------------------------------------------------------------------------------------
 def test_joint_trajectory_topic_and_malformed_messages(sim):
     assert sim.spin_until(lambda: sim.node.count_subscribers(TOPIC) > 0)

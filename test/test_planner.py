@@ -114,7 +114,8 @@ def test_one_target_order_nearest_to_where_the_pick_starts(seed):
     scene_ = Scene(ids=base.ids, ripe=ripe, positions=base.positions, stem_roots=base.stem_roots,
                    stiffness=base.stiffness, table_top_z=base.table_top_z, name=base.name)
     start = np.asarray(HOME, dtype=float)
-    distance = {f: float(np.linalg.norm(scene_.fruit(f).position - start)) for f in scene_.ripe_ids}
+    distance = {f: float(np.linalg.norm(scene_.fruit(f).position - start))
+                for f in scene_.ripe_ids}
     assert pick_order(scene_, start, chain=False) == sorted(scene_.ripe_ids, key=distance.get)
     assert next_target(scene_, start) == min(scene_.ripe_ids, key=distance.get)
     chained, left, at = pick_order(scene_, start), list(scene_.ripe_ids), start

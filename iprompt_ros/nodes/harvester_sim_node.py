@@ -36,8 +36,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -62,23 +60,21 @@ from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMessage
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from iprompt_ros import params as planner_params
-from iprompt_ros.errors import IPrompError, SceneError
-from iprompt_ros.evaluation import KNOCK_TOLERANCE, clean_pick
+from iprompt_ros.errors import ERROR_NAMES, INVALID_GOAL, IPrompError, GoalError, SceneError
 from iprompt_ros.params import PlannerParams
-from iprompt_ros.resources import config_path, scene_paths
+from iprompt_ros.resources import load_scene
 from iprompt_ros.ros.conversions import pose, time_stamp as stamp
 from iprompt_ros.ros.parameters import accept_integers_for_doubles, declare, descriptor
-from iprompt_ros.ros.reports import pick_report
+from iprompt_ros.ros.reports import harvester_pick_report
 from iprompt_ros.ros.robot_model import LATCHED_QOS, TF_QOS, RobotModel
-from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,
-                                             PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError, ParsedTrajectory,
-                                             Tolerances, parse_trajectory, resolve_tolerances, violation)
+from iprompt_ros.ros.trajectory_goals import Tolerances
 from iprompt_ros.ros.throttle import Throttle
-from iprompt_ros.scene import MAX_FRUITS, Scene
+from iprompt_ros.scene import Scene
 from iprompt_ros.sim import params as sim_params
-from iprompt_ros.sim.controller import ControllerState, JointTrajectory
-from iprompt_ros.sim.goal_guard import TableContact
-from iprompt_ros.sim.harvester import APPROACH, Harvester, PickResult
+from iprompt_ros.sim.controller import ControllerState
+from iprompt_ros.sim.execution import (CANCELED, SUCCEEDED, Accepted, Execution, GoalLimits,
+                                       TrajectoryExecutor)
+from iprompt_ros.sim.harvester import Harvester, PickResult
 from iprompt_ros.sim.params import SimParams
 from iprompt_ros.sim.urdf import robot_urdf
 
@@ -106,53 +102,6 @@ SERVE_PERIOD = 0.002
 REFUSALS_PER_SECOND = 10
 
 
-def resolve_scene(value: str, max_fruits: int = MAX_FRUITS) -> Scene | None:
-    """The scene a ``scene`` parameter names: '' none, a bundled name (config/scenes/<name>.yaml) or a path;
-    its file read within the bounds of :meth:`Scene.from_yaml`, of at most ``max_fruits`` fruits.
-
-    Raises
-    ------
-    SceneError
-        Unknown name or unreadable, oversized or invalid file, with the bundled names.
-    """
-    if value == '':
-        return None
-    path = Path(value).expanduser()
-    if not path.exists() or path.is_dir():      # a FIFO or a device is not skipped: from_yaml refuses it
-        bundled = config_path('scenes', f'{value}.yaml')
-        if not bundled.is_file():
-            names = ', '.join(p.stem for p in scene_paths())
-            raise SceneError(f'unknown scene {value!r}: neither a file nor a bundled scene ({names})')
-        path = bundled
-    try:
-        return Scene.from_yaml(path, max_fruits=max_fruits)
-    except (OSError, ValueError, TypeError, KeyError) as exc:   # SceneError is a ValueError
-        raise SceneError(f'scene {value!r} ({path}) cannot be read: {exc}') from None
-
-
-@dataclass
-class Execution:
-    """A trajectory being executed (an action goal, or a message of the topic when ``goal_handle`` is None)."""
-
-    label: str
-    trajectory: JointTrajectory
-    tolerances: Tolerances
-    start_at: float                 # simulation time (node clock) of the start
-    goal_handle: object = None
-    future: Future | None = None
-    started: bool = False
-    picking: bool = False           # a pick of the Harvester decides the goal (scene loaded)
-    start_steps: int = 0
-    end: float = 0.0                # trajectory end, s from the start
-    canceled: bool = False
-    note: str = ''                  # what the pick came to, when it cut nothing
-    next_feedback: float = 0.0
-
-    @property
-    def check_path(self) -> bool:
-        return any(t > 0 for t in self.tolerances.path_position + self.tolerances.path_velocity)
-
-
 class HarvesterSimNode(Node):
     """Steps the simulated harvester, executes joint trajectories as picks, publishes its state."""
 
@@ -167,7 +116,8 @@ class HarvesterSimNode(Node):
                                            for name in planner_defaults.to_flat() if name.split('.')[0]
                                            in ('arm', 'gripper')}, base=planner_defaults)
         self.arm = planner.arm
-        self.scene = resolve_scene(self.get_parameter('scene').value, self.get_parameter('max_scene_fruits').value)
+        self.scene = load_scene(self.get_parameter('scene').value,
+                                self.get_parameter('max_scene_fruits').value)
         self._scene_name = self.get_parameter('scene').value if self.scene is not None else ''  # for the reports
         self._accepted_scene: tuple[str, Scene | None] | None = None   # checked by _on_set_parameters
         self.harvester = Harvester(sim, planner, gui=self.get_parameter('gui').value)
@@ -179,9 +129,11 @@ class HarvesterSimNode(Node):
         self._read_settings()
         self._rng = np.random.default_rng()
         self._refusals = Throttle(1.0, REFUSALS_PER_SECOND)
-        self.execution: Execution | None = None
+        # The goals' state machine; the node wires ROS to it (goal handles, feedback, reports).
+        self.trajectories = TrajectoryExecutor(self.harvester, self.arm, clock=self.sim_time,
+                                           on_end=self._on_end, on_report=self._report,
+                                           logger=self.get_logger())
         self._goals: dict[bytes, object] = {}   # accepted goal id -> Future of its result, or its refusal
-        self._reported: PickResult | None = None
         self._next_state = self._next_detection = 0.0
         self._debt, self._last_tick = 0.0, time.monotonic()
 
@@ -307,7 +259,7 @@ class HarvesterSimNode(Node):
     def _check_scene(self, value: str, max_fruits: int) -> Scene | None:
         """The scene ``value`` names, read within bounds and built once in the goal guard's own world (its
         stems checked as loading checks them), so that a scene accepted loads; SceneError otherwise."""
-        scene = resolve_scene(value, max_fruits)
+        scene = load_scene(value, max_fruits)
         if scene is not None:
             try:
                 self.harvester.check_scene(scene)
@@ -365,169 +317,32 @@ class HarvesterSimNode(Node):
 
     def advance(self, steps: int | None = None) -> None:
         """Step the physics ``steps`` times (default one batch), watching the goal; then publish what is due."""
-        harvester = self.harvester
         for _ in range(self._batch if steps is None else steps):
-            state = harvester.step()
-            if self.execution is not None:
-                self._monitor(state)
+            self.trajectories.step()
         self._publish()
 
     # -- executions --------------------------------------------------------------------------------
-    def _parse(self, message) -> tuple[ParsedTrajectory, JointTrajectory]:
-        """Validate a trajectory message against the arm's limits, state and workspace: the parsed
-        trajectory and the controller's trajectory of it; GoalError if refused."""
-        q, qd = self.harvester.world.joint_state()
-        parsed = parse_trajectory(message, self.arm, now=self.sim_time(), current=q, current_velocity=qd,
-                                  start_tolerance=self._start_tolerance, max_duration=self._max_duration,
-                                  max_points=self._max_points)
-        trajectory = JointTrajectory(parsed.times, parsed.positions, parsed.velocities)
-        controller = self.harvester.sim.controller
-        finding = self.harvester.guard.check(trajectory, q, qd)
-        if isinstance(finding, TableContact):
-            raise GoalError(INVALID_GOAL, f'the arm would hit the table top at {finding.time:.3f} s (joints '
-                                          f'{np.round(finding.positions, 4).tolist()}, {finding.distance:+.4f} m '
-                                          f'from it; controller.table_clearance {controller.table_clearance:g} '
-                                          f'm): keep the funnel below table_top_z '
-                                          f'{self.harvester.world.table_top_z:g} m')
-        if finding is not None:   # an Overload
-            unit = 'N' if finding.joint == 0 else 'N m'
-            raise GoalError(INVALID_GOAL, f'following it needs {abs(finding.effort):.4g} {unit} on joint '
-                                          f'{self.arm.joint_names[finding.joint]!r} at {finding.time:.3f} s, '
-                                          f'above controller.reference_effort {controller.reference_effort:g} x '
-                                          f'its effort limit ({finding.allowed:.4g} {unit}; the rest is kept '
-                                          f'for tracking): slow it down or smooth it')
-        return parsed, trajectory
+    def _judge(self, message, goal=None) -> Accepted:
+        """:meth:`TrajectoryExecutor.judge` with the current parameters; GoalError if refused."""
+        self.trajectories.limits = GoalLimits(self._defaults, self._start_tolerance,
+                                              self._max_duration, self._max_points)
+        return self.trajectories.judge(message, goal)
 
-    def _begin(self, parsed: ParsedTrajectory, trajectory: JointTrajectory, tolerances: Tolerances, label: str,
-               goal_handle=None, future: Future | None = None) -> None:
-        """Preempt what runs and execute ``trajectory`` (now, or after ``parsed``'s start delay)."""
-        self._preempt(f'preempted by {label}')
-        execution = Execution(label=label, trajectory=trajectory, tolerances=tolerances,
-                              start_at=self.sim_time() + parsed.start_delay, goal_handle=goal_handle, future=future)
-        extra = f', starting in {parsed.start_delay:.3f} s' if parsed.start_delay > 0 else ''
-        extra += f', {parsed.skipped} point(s) already past skipped' if parsed.skipped else ''
-        self.get_logger().info(f'{label}: {len(parsed.times)} points over {parsed.duration:.3f} s{extra}')
-        if parsed.start_delay <= 0:
-            self._start(execution)
-        self.execution = execution
-
-    def _start(self, execution: Execution) -> None:
-        harvester = self.harvester
-        fruits = harvester.world.fruits
-        execution.picking = fruits is not None and len(fruits) > 0
-        if execution.picking:
-            clipped = harvester.start_pick(execution.trajectory, None)
-        else:
-            clipped = harvester.follow(execution.trajectory)
-        if clipped:
-            self.get_logger().warning(f'{execution.label}: the interpolation overshoots the joint limits at '
-                                      f'{clipped} step(s): the reference is clipped there')
-        execution.started = True
-        execution.start_steps = harvester.world.steps
-        execution.end = harvester.controller.trajectory.end_time
-        execution.next_feedback = self.sim_time()
-
-    def _stop_arm(self) -> None:
-        """End a pick under way (reported) and hold the arm where it is."""
-        result = self.harvester.abort()
-        self.harvester.controller.hold()
-        if result is not None:
-            self._report(result)
-
-    def _preempt(self, reason: str) -> None:
-        execution = self.execution
-        if execution is not None:
-            self._stop_arm()
-            handle = execution.goal_handle
-            if execution.canceled and handle is not None and handle.is_cancel_requested:
-                self._finish(execution, SUCCESSFUL, 'canceled', 'canceled')
-            else:
-                self._finish(execution, INVALID_GOAL, reason, 'abort')
-
-    def abandon(self, reason: str) -> None:
-        """After an unexpected error: abort what runs, hold the arm."""
-        try:
-            self._preempt(reason)
-        except Exception:  # noqa: BLE001 - last resort: drop it
-            self.execution = None
-
-    def _finish(self, execution: Execution, code: int, text: str, how: str) -> None:
-        """End ``execution``: the goal's terminal state (``how``: succeed, abort, canceled) and result."""
-        if self.execution is execution:
-            self.execution = None
-        ended = {'succeed': 'succeeded', 'abort': 'aborted', 'canceled': 'canceled'}[how]
-        line = f'{execution.label} {ended} ({ERROR_NAMES.get(code, code)}): {text}'
-        if code == SUCCESSFUL and how == 'succeed':
-            self.get_logger().info(line)
-        else:   # rclpy's loggers refuse two severities from one line of code
-            self.get_logger().warning(line)
-        handle = execution.goal_handle
-        if handle is None:
+    def _on_end(self, execution: Execution) -> None:
+        """An execution ended: an action goal takes its terminal state and result."""
+        if execution.owner is None:
             return
+        handle, future = execution.owner
+        ending = execution.ending
         if handle.is_active:
-            getattr(handle, how)()
-        if execution.future is not None and not execution.future.done():
-            execution.future.set_result(Result(error_code=code, error_string=text))
-
-    def _monitor(self, state: ControllerState) -> None:
-        """After every physics step: start, judge and end the execution as joint_trajectory_controller does."""
-        execution, harvester = self.execution, self.harvester
-        if execution.canceled:
-            return
-        if not execution.started:
-            if self.sim_time() >= execution.start_at - 1e-9:
-                self._start(execution)
-            return
-        if execution.picking:
-            if harvester.busy:
-                if harvester.phase != APPROACH:
-                    return                  # the target is in the funnel: lift and cut decide
-            else:
-                result = harvester.result
-                self._report(result)
-                execution.picking = False
-                if result.outcome == 'cut':
-                    count = harvester.world.punnet_count
-                    self._finish(execution, SUCCESSFUL,
-                                 f'picked {result.target_id!r}: swallowed '
-                                 f'{result.detect_time - result.start_time:.3f} s into the trajectory, lifted '
-                                 f'{harvester.sim.funnel.cut_lift * 100:g} cm and cut; {count} fruit(s) in the '
-                                 f'punnet', 'succeed')
-                    return
-                if result.outcome == 'escaped':
-                    self._finish(execution, SUCCESSFUL,
-                                 f'no fruit cut: {result.target_id!r} was swallowed, but out of the funnel at the '
-                                 f'cut (the arm left the trajectory for the cut lift)', 'succeed')
-                    return
-                execution.note = ('no fruit cut: no ripe fruit entered the funnel' if result.target_id is None
-                                  else f'no fruit cut: {result.target_id!r} never stayed in the funnel')
-        elapsed = (harvester.world.steps - execution.start_steps) * self._dt
-        tolerances, names = execution.tolerances, self.arm.joint_names
-        if elapsed < execution.end - 1e-9:
-            if execution.check_path:
-                text = violation(state.error_positions, state.error_velocities, tolerances.path_position,
-                                 tolerances.path_velocity, names)
-                if text is not None:
-                    self._stop_arm()
-                    self._finish(execution, PATH_TOLERANCE_VIOLATED,
-                                 f'path tolerance violated {elapsed:.3f} s into the trajectory: {text}', 'abort')
-            return
-        if execution.goal_handle is None:   # the topic: no goal tolerance, done when the pick is
-            if not execution.picking:
-                self._finish(execution, SUCCESSFUL, execution.note or 'trajectory completed', 'succeed')
-            return
-        text = violation(state.error_positions, state.error_velocities, tolerances.goal_position,
-                         tolerances.goal_velocity, names)
-        if text is None:
-            if not execution.picking:
-                done = 'trajectory completed within the goal tolerance'
-                self._finish(execution, SUCCESSFUL, f'{done}; {execution.note}' if execution.note else done,
-                             'succeed')
-        elif elapsed > execution.end + tolerances.goal_time + 1e-9:
-            self._stop_arm()
-            self._finish(execution, GOAL_TOLERANCE_VIOLATED,
-                         f'goal tolerance violated {elapsed - execution.end:.3f} s after the trajectory\'s end '
-                         f'(goal_time_tolerance {tolerances.goal_time:g} s): {text}', 'abort')
+            if ending.state == SUCCEEDED:
+                handle.succeed()
+            elif ending.state == CANCELED and handle.is_cancel_requested:
+                handle.canceled()
+            else:   # ABORTED, or a cancel the goal never took up
+                handle.abort()
+        if not future.done():
+            future.set_result(Result(error_code=ending.code, error_string=ending.text))
 
     # -- action --------------------------------------------------------------------------------------
     def _on_goal(self, goal) -> GoalResponse:
@@ -539,10 +354,9 @@ class HarvesterSimNode(Node):
         key = bytes(goal_handle.goal_id.uuid)
         label = f'goal {key.hex()[:8]}'
         try:
-            parsed, trajectory = self._parse(goal_handle.request.trajectory)
-            tolerances = resolve_tolerances(goal_handle.request, self.arm, self._defaults)
+            accepted = self._judge(goal_handle.request.trajectory, goal_handle.request)
             future = Future()
-            self._begin(parsed, trajectory, tolerances, label, goal_handle, future)
+            self.trajectories.begin(accepted, label, owner=(goal_handle, future))
             self._goals[key] = future
         except GoalError as exc:
             self._log_refusal(f'{label} refused ({ERROR_NAMES[exc.error_code]}): {exc.error_string}')
@@ -564,19 +378,17 @@ class HarvesterSimNode(Node):
         return await outcome
 
     def _on_cancel(self, goal_handle) -> CancelResponse:
-        execution = self.execution
-        if execution is not None and execution.goal_handle is not None and \
-                bytes(execution.goal_handle.goal_id.uuid) == bytes(goal_handle.goal_id.uuid):
-            self._stop_arm()          # hold now; the goal ends canceled after this callback (see _publish)
-            execution.canceled = True
+        execution = self.trajectories.execution
+        if execution is not None and execution.owner is not None and \
+                bytes(execution.owner[0].goal_id.uuid) == bytes(goal_handle.goal_id.uuid):
+            # Hold now; it ends canceled after this callback (_publish).
+            self.trajectories.cancel(execution)
         return CancelResponse.ACCEPT
 
     # -- topic and service ---------------------------------------------------------------------------
     def _on_trajectory(self, message: JointTrajectoryMessage) -> None:
         try:
-            parsed, trajectory = self._parse(message)
-            self._begin(parsed, trajectory, Tolerances(path_position=self._defaults.path_position),
-                        'topic trajectory')
+            self.trajectories.begin(self._judge(message), 'topic trajectory', action=False)
         except GoalError as exc:
             self._log_refusal(f'joint_trajectory message refused ({ERROR_NAMES[exc.error_code]}): '
                               f'{exc.error_string}')
@@ -612,12 +424,12 @@ class HarvesterSimNode(Node):
         A scene file that no longer reads or loads leaves the scene loaded before in place (reloaded, at
         rest), and the answer says so.
         """
-        self._preempt(f'aborted: {reason}')
+        self.trajectories.preempt(f'aborted: {reason}')
         self._clock_offset += self.harvester.world.time
         name = self.get_parameter('scene').value
         try:
             if not checked:
-                scene = resolve_scene(name, self.get_parameter('max_scene_fruits').value)
+                scene = load_scene(name, self.get_parameter('max_scene_fruits').value)
             self._load(scene)
         except IPrompError as exc:
             kept = self.scene
@@ -638,7 +450,6 @@ class HarvesterSimNode(Node):
         self.scene = scene
         self._scene_name = name if scene is not None else ''
         self.harvester.reset()
-        self._reported = None
         message = (f'scene {name} ({len(scene)} fruits)' if scene is not None else 'empty scene') + ', arm home'
         self.get_logger().info(f'{reason}: {message}')
         return True, message
@@ -666,18 +477,16 @@ class HarvesterSimNode(Node):
         if rate > 0 and now >= self._next_detection - 1e-9:
             self._next_detection = max(self._next_detection + 1.0 / rate, now)
             self._publish_detections(now_msg)
-        execution = self.execution
-        if execution is None or execution.goal_handle is None:
+        execution = self.trajectories.execution
+        if execution is None or execution.owner is None:
             return
+        handle = execution.owner[0]
         if execution.canceled:
-            if execution.goal_handle.is_cancel_requested:
-                q = np.round(self.harvester.world.joint_state()[0], 4).tolist()
-                self._finish(execution, SUCCESSFUL, f'canceled: the arm holds {q}', 'canceled')
+            if handle.is_cancel_requested:
+                self.trajectories.conclude_cancel()
             return
-        rate = self._rates['feedback_rate']
-        if execution.started and rate > 0 and now >= execution.next_feedback - 1e-9:
-            execution.next_feedback = max(execution.next_feedback + 1.0 / rate, now)
-            execution.goal_handle.publish_feedback(self._feedback(state, now_msg))
+        if execution.feedback_due(now, self._rates['feedback_rate']):
+            handle.publish_feedback(self._feedback(state, now_msg))
 
     def _feedback(self, state: ControllerState, now_msg: Time) -> FollowJointTrajectory.Feedback:
         return FollowJointTrajectory.Feedback(
@@ -706,23 +515,9 @@ class HarvesterSimNode(Node):
 
     def _report(self, result: PickResult) -> None:
         """~/pick_report: the pick's outcome and Table I for every fruit hanging at its start."""
-        if result is None or result is self._reported:
-            return
-        self._reported = result
-        harvester = self.harvester
-        fruits = harvester.world.fruits
-        # Cut before the pick: NaN displacement; the others in the scene's order (that of the detections).
-        hanging = [] if fruits is None else [
-            (f, bool(fruits.scene.ripe[k])) for k, f in enumerate(fruits.ids)
-            if f == result.target_id or not math.isnan(result.neighbour_max_displacement.get(f, 0.0))]
-        metrics = harvester.metrics([f for f, _ in hanging]) if hanging else {}
-        gripper = harvester.world.planner.gripper
-        self._report_pub.publish(pick_report(
-            result, metrics, hanging, stamp=stamp(self.sim_time()),
-            start_time=stamp(self._clock_offset + result.start_time), scene=self._scene_name,
-            clean=clean_pick(result.success, result.others_inside, result.target_displacement, KNOCK_TOLERANCE),
-            knock_tolerance=KNOCK_TOLERANCE, punnet_count=harvester.world.punnet_count,
-            contact_radius=gripper.opening_radius + gripper.fruit_radius_max))
+        self._report_pub.publish(harvester_pick_report(
+            self.harvester, result, stamp=stamp(self.sim_time()),
+            start_time=stamp(self._clock_offset + result.start_time), scene=self._scene_name))
 
     def destroy_node(self) -> None:
         self.harvester.close()
@@ -767,7 +562,7 @@ def main(args: list[str] | None = None) -> int:
                 raise
             except Exception as exc:  # noqa: BLE001 - a failing callback must not end the simulation
                 node.get_logger().error(f'callback failed, still serving: {type(exc).__name__}: {exc}')
-                node.abandon(f'internal error: {type(exc).__name__}: {exc}')
+                node.trajectories.abandon(f'internal error: {type(exc).__name__}: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

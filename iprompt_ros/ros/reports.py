@@ -21,7 +21,7 @@ from std_msgs.msg import Header
 
 if TYPE_CHECKING:  # readers of bags load neither the planner (scipy) nor the simulation (pybullet)
     from iprompt_ros.planner import Plan
-    from iprompt_ros.sim.harvester import PickResult
+    from iprompt_ros.sim.harvester import Harvester, PickResult
     from iprompt_ros.sim.metrics import AltitudeMetric
 
 #: Names of the Neighbour.role and FruitDistances.role constants, for printing.
@@ -205,6 +205,28 @@ def pick_report(
         contact_radius=float(contact_radius),
         fruits=rows,
     )
+
+
+def harvester_pick_report(harvester: Harvester, result: PickResult, *, stamp: Time,
+                          start_time: Time, scene: str) -> PickReport:
+    """The PickReport of the pick ``result`` that just ended on ``harvester``: its outcome, whether
+    it was clean (:func:`iprompt_ros.evaluation.clean_pick`), and Table I over the harvester's log
+    for the target and every other fruit hanging at the pick's start (a fruit cut before it has a
+    NaN displacement), in the scene's order (that of the detections)."""
+    from iprompt_ros.evaluation import KNOCK_TOLERANCE, clean_pick   # with the simulation loaded
+
+    fruits = harvester.world.fruits
+    hanging = [] if fruits is None else [
+        (f, bool(fruits.scene.ripe[k])) for k, f in enumerate(fruits.ids)
+        if f == result.target_id or not math.isnan(result.neighbour_max_displacement.get(f, 0.0))]
+    metrics = harvester.metrics([f for f, _ in hanging]) if hanging else {}
+    gripper = harvester.world.planner.gripper
+    clean = clean_pick(result.success, result.others_inside, result.target_displacement,
+                       KNOCK_TOLERANCE)
+    return pick_report(result, metrics, hanging, stamp=stamp, start_time=start_time, scene=scene,
+                       clean=clean, knock_tolerance=KNOCK_TOLERANCE,
+                       punnet_count=harvester.world.punnet_count,
+                       contact_radius=gripper.opening_radius + gripper.fruit_radius_max)
 
 
 # ------------------------------------------------------------------------------------------- reading
