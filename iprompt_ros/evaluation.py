@@ -34,6 +34,7 @@ from iprompt_ros.closed_loop import ClosedLoop, detected_scene, preempting_sampl
 from iprompt_ros.planner import IProMPPlanner, Plan
 from iprompt_ros.scene import Scene
 from iprompt_ros.sim.controller import JointTrajectory
+from iprompt_ros.sim.execution import check_reference
 from iprompt_ros.sim.harvester import APPROACH, Harvester, PickResult
 from iprompt_ros.sim.metrics import AltitudeMetric
 from iprompt_ros.sim.paths import waypoint_trajectory
@@ -138,6 +139,9 @@ def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, ta
         plan = planner.plan(start, target_id, detected)
         plan_time = time.perf_counter() - began
         trajectory = JointTrajectory.from_path(plan)
+    # The goal checks of harvester_sim_node, with the simulated arm's limits (not the planner's idea
+    # of them): over ROS such a goal is refused (outcome ``refused``).
+    check_reference(harvester, harvester.world.planner.arm, trajectory)
     began_sim = harvester.world.time
     loop = None
     if mode == CLOSED_LOOP:

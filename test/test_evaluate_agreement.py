@@ -35,3 +35,26 @@ def test_over_ros_as_in_process(ros_env, tmp_path):
         assert {c: row[c] for c in COMPARED} == {c: over_ros[key][c] for c in COMPARED}, key
         assert row['outcome'] != 'refused', row
     assert {r['kind'] for r in inside.values()} == {'below', 'front', 'side', 'above', 'mixed', 'control'}
+
+
+def test_in_process_refuses_what_the_controller_would(tmp_path):
+    # A planner that believes the arm 3x faster and livelier than it is: harvester_sim_node refuses its
+    # goals, and so does the in-process evaluation, with the node's reason.
+    from iprompt_ros.clusters import occluded_cluster, split_seeds
+    from iprompt_ros.errors import GoalError
+    from iprompt_ros.evaluation import evaluate_pick
+    from iprompt_ros.params import PlannerParams
+    from iprompt_ros.planner import IProMPPlanner
+    from iprompt_ros.sim.harvester import Harvester
+    import numpy as np
+    import pytest
+
+    params = PlannerParams.default()
+    hasty = IProMPPlanner(params.replace(**{
+        'arm.velocity_max': list(3.0 * np.asarray(params.arm.velocity_max)),
+        'arm.acceleration_max': list(9.0 * np.asarray(params.arm.acceleration_max))}))
+    scene = occluded_cluster(split_seeds('held_out', 1)[0])
+    with Harvester(planner=params) as harvester:
+        with pytest.raises(GoalError, match='limit'):
+            evaluate_pick(harvester, hasty, scene, 'target', 'iprompt')
+        assert evaluate_pick(harvester, IProMPPlanner(params), scene, 'target', 'iprompt').result.success

@@ -28,14 +28,53 @@ import numpy as np
 from iprompt_ros.errors import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,
                                 PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError)
 from iprompt_ros.params import ArmParams
-from iprompt_ros.ros.trajectory_goals import (ParsedTrajectory, Tolerances, parse_trajectory,
-                                             resolve_tolerances, violation)
+from iprompt_ros.ros.trajectory_goals import (ParsedTrajectory, Tolerances, check_limits,
+                                             check_speeds, parse_trajectory, resolve_tolerances,
+                                             violation)
 from iprompt_ros.sim.controller import ControllerState, JointTrajectory
 from iprompt_ros.sim.goal_guard import TableContact
 from iprompt_ros.sim.harvester import APPROACH, Harvester, PickResult
 
 #: Terminal states of an execution (those of an action goal).
 SUCCEEDED, ABORTED, CANCELED = 'succeeded', 'aborted', 'canceled'
+
+
+def refuse_unsafe(harvester: Harvester, arm: ArmParams, trajectory: JointTrajectory, q: np.ndarray,
+                  qd: np.ndarray) -> None:
+    """GoalError when the reference would bring the arm, at joints ``q (3,)`` moving at ``qd (3,)``,
+    into a table top or needs more effort than the controller may command."""
+    controller = harvester.sim.controller
+    finding = harvester.guard.check(trajectory, q, qd)
+    if isinstance(finding, TableContact):
+        raise GoalError(INVALID_GOAL, (
+            f'the arm would hit the table top at {finding.time:.3f} s (joints '
+            f'{np.round(finding.positions, 4).tolist()}, {finding.distance:+.4f} m from it; '
+            f'controller.table_clearance {controller.table_clearance:g} m): keep the funnel '
+            f'below table_top_z {harvester.world.table_top_z:g} m'))
+    if finding is not None:   # an Overload
+        unit = 'N' if finding.joint == 0 else 'N m'
+        raise GoalError(INVALID_GOAL, (
+            f'following it needs {abs(finding.effort):.4g} {unit} on joint '
+            f'{arm.joint_names[finding.joint]!r} at {finding.time:.3f} s, above '
+            f'controller.reference_effort {controller.reference_effort:g} x its effort limit '
+            f'({finding.allowed:.4g} {unit}; the rest is kept for tracking): slow it down or '
+            f'smooth it'))
+
+
+def check_reference(harvester: Harvester, arm: ArmParams, trajectory: JointTrajectory) -> None:
+    """What :meth:`TrajectoryExecutor.judge` checks of a trajectory starting now, for callers that
+    hold arrays rather than a message (the in-process evaluation): joint and speed limits of the
+    controller's reference from the arm's state, table tops and efforts.
+
+    Raises
+    ------
+    GoalError
+        With the result's error code and the reason, as the node would refuse the goal.
+    """
+    q, qd = harvester.world.joint_state()
+    check_limits(trajectory.positions, trajectory.velocities, arm)
+    check_speeds(trajectory.times, trajectory.positions, trajectory.velocities, arm, q, qd)
+    refuse_unsafe(harvester, arm, trajectory, q, qd)
 
 
 @dataclass(frozen=True)
@@ -168,33 +207,12 @@ class TrajectoryExecutor:
                                   current_velocity=qd, start_tolerance=limits.start_tolerance,
                                   max_duration=limits.max_duration, max_points=limits.max_points)
         trajectory = JointTrajectory(parsed.times, parsed.positions, parsed.velocities)
-        self._guard(trajectory, q, qd)
+        refuse_unsafe(harvester, self.arm, trajectory, q, qd)
         if goal is None:
             tolerances = Tolerances(path_position=limits.defaults.path_position)
         else:
             tolerances = resolve_tolerances(goal, self.arm, limits.defaults)
         return Accepted(parsed, trajectory, tolerances)
-
-    def _guard(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> None:
-        """GoalError when the reference would bring the arm into a table top or needs more effort
-        than the controller may command."""
-        harvester = self.harvester
-        controller = harvester.sim.controller
-        finding = harvester.guard.check(trajectory, q, qd)
-        if isinstance(finding, TableContact):
-            raise GoalError(INVALID_GOAL, (
-                f'the arm would hit the table top at {finding.time:.3f} s (joints '
-                f'{np.round(finding.positions, 4).tolist()}, {finding.distance:+.4f} m from it; '
-                f'controller.table_clearance {controller.table_clearance:g} m): keep the funnel '
-                f'below table_top_z {harvester.world.table_top_z:g} m'))
-        if finding is not None:   # an Overload
-            unit = 'N' if finding.joint == 0 else 'N m'
-            raise GoalError(INVALID_GOAL, (
-                f'following it needs {abs(finding.effort):.4g} {unit} on joint '
-                f'{self.arm.joint_names[finding.joint]!r} at {finding.time:.3f} s, above '
-                f'controller.reference_effort {controller.reference_effort:g} x its effort limit '
-                f'({finding.allowed:.4g} {unit}; the rest is kept for tracking): slow it down or '
-                f'smooth it'))
 
     # -- running ---------------------------------------------------------------------------------
     def begin(self, accepted: Accepted, label: str, action: bool = True,
