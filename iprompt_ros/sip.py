@@ -594,13 +594,19 @@ def _passage(scene: Scene, g_index: int, level: list[int], r_g: float, r_f: floa
     positions = scene.positions
     target = positions[g_index]
     low_z, high_z = positions[level, 2].min() - r_f, positions[level, 2].max() + r_f
-    heights = positions[:, 2]
-    band = (heights >= low_z - 1e-9) & (heights <= high_z + 1e-9)
-    band[g_index] = False
-    places = target[:2] + _PASS_GRID
-    offsets = places[:, None, :] - positions[band][None, :, :2]
-    squared = np.einsum('pmk,pmk->pm', offsets, offsets).min(axis=1)
     clear = r_g + r_f + sip.passage_margin
+    # Only fruits within the grid's reach of the axis can block a place: the KD-tree's ball about the
+    # band's middle holds that cylinder, so a row of 10,000 fruits costs what a cluster does.
+    half = 0.5 * (high_z - low_z) + 1e-9
+    reach = _RINGS[-1] + max(clear, 0.0)
+    near = np.array(scene.neighbours(np.array([target[0], target[1], low_z + half]),
+                                     math.hypot(reach, half)), dtype=int)
+    near = near[near != g_index]
+    heights = positions[near, 2]
+    near = near[(heights >= low_z - 1e-9) & (heights <= high_z + 1e-9)]
+    places = target[:2] + _PASS_GRID
+    offsets = places[:, None, :] - positions[near][None, :, :2]
+    squared = np.einsum('pmk,pmk->pm', offsets, offsets).min(axis=1, initial=np.inf)
     fit = np.flatnonzero(squared >= clear * abs(clear))
     if not len(fit):
         return None
