@@ -46,6 +46,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>diagnostic_msgs</test_depend>  <!-- iprompt_ros/hardening's damaged bags -->
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
 

@@ -1,45 +1,31 @@
 """Shared fixtures for tests that start ROS 2 nodes.
 
 Every test that talks over DDS gets its own ROS_DOMAIN_ID and discovery limited to this host, so runs never
-cross-talk, and every process a test starts is stopped when it ends.
+cross-talk, and every process a test starts is stopped when it ends (:mod:`iprompt_ros.graph`).
 """
 
 from __future__ import annotations
 
-import os
-import random
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Callable, Iterator
 
 import pytest
 
+from iprompt_ros.graph import Harness, Processes, free_domain, node_env
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _free_domain() -> int:
-    # Fast DDS uses UDP ports 7400 + 250 * domain: stay below 232 and pick at random so that two
-    # test runs on one machine are unlikely to meet; LOCALHOST discovery keeps other hosts out anyway.
-    return random.Random(os.getpid() * 7919 + time.monotonic_ns()).randint(1, 230)
 
 
 @pytest.fixture
 def ros_domain() -> int:
-    return _free_domain()
+    return free_domain()
 
 
 @pytest.fixture
 def ros_env(ros_domain: int) -> dict[str, str]:
     """Environment for node subprocesses: this test's domain, localhost discovery, the source tree."""
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONPATH=os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')]).rstrip(os.pathsep),
-               PYTHONUNBUFFERED='1')
-    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)   # let the venv python set up its libraries itself
-    return env
+    return node_env(ros_domain)
 
 
 @pytest.fixture
@@ -58,42 +44,24 @@ def ros_context(ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> Iterator[ob
 
 
 @pytest.fixture
-def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., subprocess.Popen]]:
-    """Start processes (``spawn([argv...])``) on the test's domain; all are stopped afterwards.
+def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., object]]:
+    """Start processes (``spawn([argv...])``, a subprocess.Popen) on the test's domain; all are stopped
+    afterwards. Output goes to a log file per process under the test's tmp_path; its tail is printed."""
+    processes = Processes()
 
-    Output goes to a log file per process under the test's tmp_path; on failure its tail is printed.
-    """
-    processes: list[tuple[subprocess.Popen, Path]] = []
-
-    def start(argv: list[str], extra_env: dict[str, str] | None = None) -> subprocess.Popen:
-        log = tmp_path / f'process{len(processes)}.log'
-        process = subprocess.Popen(argv, env={**ros_env, **(extra_env or {})}, cwd=ROOT,
-                                   stdout=log.open('w'), stderr=subprocess.STDOUT, start_new_session=True)
-        processes.append((process, log))
-        return process
+    def start(argv: list[str], extra_env: dict[str, str] | None = None):
+        log = tmp_path / f'process{len(processes.started)}.log'
+        return processes.start(log.stem, argv, log, {**ros_env, **(extra_env or {})}, ROOT).popen
 
     yield start
-    for process, log in processes:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGINT)
-    deadline = time.monotonic() + 10.0
-    for process, log in processes:
-        try:
-            process.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait(timeout=5)
-        sys.stderr.write(f'--- {log.name} ({" ".join(map(str, process.args))}):\n'
-                         + ''.join(log.read_text().splitlines(keepends=True)[-40:]))
+    for process in processes.stop():
+        sys.stderr.write(process.tail(40))
 
 
 @pytest.fixture
-def harness(ros_domain: int, ros_context, tmp_path: Path):
-    """bench/hardening.py's Harness on this test's domain: its processes are stopped, their logs' tails
-    printed, when the test ends."""
-    sys.path.insert(0, str(ROOT / 'bench'))
-    import hardening
-
-    h = hardening.Harness(tmp_path, domain=ros_domain, context=ros_context)
+def harness(ros_domain: int, ros_context, tmp_path: Path) -> Iterator[Harness]:
+    """A :class:`iprompt_ros.graph.Harness` on this test's domain: its processes are stopped, their logs'
+    tails printed, when the test ends."""
+    h = Harness(tmp_path, domain=ros_domain, context=ros_context)
     yield h
     h.close(echo=True)

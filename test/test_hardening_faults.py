@@ -1,4 +1,4 @@
-"""Faults, each bounded in time: bench/hardening.py's fault scenarios, and run-time parameter refusals.
+"""Faults, each bounded in time: iprompt_ros.hardening.faults, and run-time parameter refusals.
 
 (a) harvester_sim_node SIGKILLed during a goal: planner_node notices within 2 s, reports the pick failed
     with the reason, and picks again once a new simulation is up.
@@ -16,19 +16,17 @@ the previous value stays.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
 pytest.importorskip('rclpy')
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
-import hardening  # noqa: E402
+from iprompt_ros.hardening import faults  # noqa: E402
+from iprompt_ros.hardening.parameters import parameter_refusals  # noqa: E402
+from iprompt_ros.hardening.system import System  # noqa: E402
 
 
 def test_simulation_killed_during_a_goal(harness):
-    result = hardening.sim_killed(harness)
+    result = faults.sim_killed(harness)
     print(result.summary())
     failed = [what for what, ok in result.checks if not ok]
     recovery = 'a later pick_next works: the new simulation reports the pick'
@@ -41,32 +39,32 @@ def test_simulation_killed_during_a_goal(harness):
 
 
 def test_planner_killed_during_a_goal(harness):
-    result = hardening.planner_killed(harness)
+    result = faults.planner_killed(harness)
     print(result.summary())
     assert result.passed, result.summary()
 
 
 def test_reset_during_goals(harness):
-    result = hardening.reset_mid_run(harness)
+    result = faults.reset_mid_run(harness)
     print(result.summary())
     assert result.passed, result.summary()
 
 
 def test_a_slow_simulation_is_not_taken_for_a_dead_one(harness):
-    result = hardening.slow_simulation(harness)
+    result = faults.slow_simulation(harness)
     print(result.summary())
     assert result.passed, result.summary()
 
 
 def test_two_demos_on_two_domains(ros_domain, ros_context, tmp_path):
-    result = hardening.two_demos(tmp_path, domain=ros_domain, context=ros_context)
+    result = faults.two_demos(tmp_path, domain=ros_domain, context=ros_context)
     print(result.summary())
     assert result.passed, result.summary()
 
 
 def test_out_of_range_parameters_are_refused_and_change_nothing(harness):
-    system = hardening.System(harness, scene='c_iv')
-    cases = hardening.parameter_refusals(harness, system)
+    system = System(harness, scene='c_iv')
+    cases = parameter_refusals(harness, system)
     assert {c.node for c in cases} == {'planner_node', 'harvester_sim_node'}
     bad = [c for c in cases if not c.ok]
     assert not bad, '\n'.join(f'{c.node} {c.name} := {c.value!r}: refused {c.refused} ({c.reason!r}), '

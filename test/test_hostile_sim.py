@@ -1,4 +1,4 @@
-"""Hostile input, round two, at CI size (``bench/hostile_sim.py``; at full size through
+"""Hostile input, round two, at CI size (``iprompt_ros.hardening.hostile_sim``; at full size through
 ``bench/hardening.py --only hostile_sim``): goals at and past the joint limits with every
 tolerance, hostile scene files as the simulation's ``scene`` parameter, damaged bags and metadata
 through the bag tools. Each must find nothing.
@@ -6,15 +6,12 @@ through the bag tools. Each must find nothing.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
 pytest.importorskip('rclpy')
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
-import hostile_sim  # noqa: E402
+from iprompt_ros.hardening import hostile_sim  # noqa: E402
+from iprompt_ros.hardening.damaged_bags import damaged_bags  # noqa: E402
 
 
 def test_goals_at_and_past_the_limits_never_take_the_arm_past_them(harness):
@@ -37,7 +34,7 @@ def test_hostile_scene_files_are_refused_in_time_and_a_good_one_takes_effect(har
 
 
 def test_damaged_bags_and_metadata_never_lose_messages_unsaid(tmp_path):
-    result = hostile_sim.damaged_bags(tmp_path, cases=14, seed=2)
+    result = damaged_bags(tmp_path, cases=14, seed=2)
     print(result.summary())
     assert result.cases == 14 and result.damaged >= 5, result.summary()
     assert result.recovered >= 5, result.summary()

@@ -19,13 +19,15 @@ EXECUTABLES = ['iprompt-plan', 'iprompt-demo', 'iprompt-bag', 'iprompt-replay', 
 #: rosdep/python.yaml), or None for a module rosdistro has no key for, with the reason in PIP_ONLY.
 PYTHON_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
                'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'pybullet': 'python3-pybullet-pip',
-               'mcap': None, 'setuptools': None}
+               'mcap': None, 'setuptools': None, 'hypothesis': 'python3-hypothesis'}
 PIP_ONLY = {'mcap': 'no rosdep key in rosdistro (python.yaml has none): installed from PyPI (requirements.txt)',
             'setuptools': 'setup.py only, part of every Python install'}
 #: ROS packages whose Python module has another name.
 ROS_MODULES = {'tf2_ros': 'tf2_ros_py'}
 #: Keys known to rosdistro's python.yaml (system packages) that package.xml may name.
-SYSTEM_KEYS = set(v for v in PYTHON_KEYS.values() if v) | {'python3-pytest', 'python3-hypothesis'}
+SYSTEM_KEYS = set(v for v in PYTHON_KEYS.values() if v) | {'python3-pytest'}
+#: The hardening scenarios run from the tests and the benches only: what they import may be a test_depend.
+TEST_SUPPORT = ROOT / 'iprompt_ros' / 'hardening'
 
 
 def imported_modules(paths) -> dict[str, set[str]]:
@@ -60,6 +62,7 @@ def test_every_import_has_a_declared_dependency():
     """What `rosdep install` must bring for the package to import on a real Jazzy machine."""
     declared = declared_dependencies()
     run_keys = declared.get('exec_depend', set()) | declared.get('depend', set())
+    test_keys = declared.get('test_depend', set())
     sources = sorted((ROOT / 'iprompt_ros').rglob('*.py')) + sorted((ROOT / 'launch').glob('*.py'))
     missing = {}
     for module, files in imported_modules(sources).items():
@@ -72,12 +75,12 @@ def test_every_import_has_a_declared_dependency():
                 continue
         else:
             key = ROS_MODULES.get(module, module)       # a ROS package: its module is its name
-        if key not in run_keys:
+        support = all(TEST_SUPPORT in (ROOT / f).parents for f in files)
+        if key not in run_keys and not (support and key in test_keys):
             missing[module] = (key, sorted(files))
     assert not missing, f'imported but not in package.xml (module: key, files): {missing}'
     requirements = (ROOT / 'requirements.txt').read_text()
     assert all(f'{module}==' in requirements for module in PIP_ONLY if module != 'setuptools')
-    test_keys = declared.get('test_depend', set())
     for module in imported_modules(sorted((ROOT / 'test').glob('*.py'))):
         if module in ('pytest', 'hypothesis'):
             assert f'python3-{module}' in test_keys

@@ -29,8 +29,7 @@ from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from test_planner_node import Client, fig7b_detections  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'bench'))
-import hostile_planner  # noqa: E402
+from iprompt_ros.hardening import hostile_planner  # noqa: E402
 
 ARM = ('scara_z_joint', 'scara_shoulder_joint', 'scara_elbow_joint')
 ACTION = '/scara_arm_controller/follow_joint_trajectory'
