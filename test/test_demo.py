@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, _free_domain
+from iprompt_ros.graph import free_domain, node_env
 from iprompt_ros.recording.bag import bag_info, iter_raw_messages, read_metadata
 
+ROOT = Path(__file__).resolve().parents[1]
 JS = ROOT / 'test' / 'js'
 ROBOT_MODEL = ('/robot_description', '/tf', '/tf_static')
 REPORTS = {
@@ -36,8 +37,6 @@ class Demo:
 
 @pytest.fixture(scope='module')
 def demo(tmp_path_factory) -> Demo:
-    from test_replay import node_env
-
     output = tmp_path_factory.mktemp('demo') / 'run'
     run = subprocess.run(
         [
@@ -51,7 +50,7 @@ def demo(tmp_path_factory) -> Demo:
             '--output',
             str(output),
         ],
-        env=node_env(_free_domain()),
+        env=node_env(free_domain()),
         cwd=ROOT,
         capture_output=True,
         text=True,

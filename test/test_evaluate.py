@@ -7,14 +7,17 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from iprompt_ros import evaluation
+from iprompt_ros.evaluation import picks
+from iprompt_ros.evaluation.results import (HARNESS_FAILURES, OCCLUDED, PickRow, judge, row_from_reports,
+                                            summary_table)
+from iprompt_ros.graph import spin_until
 from iprompt_ros.recording.bag import bag_info
 from iprompt_ros.tools import evaluate
-from iprompt_ros.tools.evaluate import OCCLUDED, PickRow, judge, summary_table
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -40,10 +43,10 @@ def test_quick_evaluation_pushing_beats_no_pushing(ros_env, tmp_path):
     scenes = {r['scene'] for r in rows}
     assert scenes == set(OCCLUDED) | {'random_0', 'random_1'}
     assert len(rows) == 7 * 3 and {r['mode'] for r in rows} == {'iprompt', 'no_push', 'vertical'}
-    assert not [r for r in rows if r['outcome'] in evaluate.HARNESS_FAILURES], rows
+    assert not [r for r in rows if r['outcome'] in HARNESS_FAILURES], rows
 
     occluded = [r for r in rows if r['scene'] in OCCLUDED]
-    clean = {mode: sum(r['clean'] == 'true' for r in occluded if r['mode'] == mode) for mode in evaluate.MODES}
+    clean = {mode: sum(r['clean'] == 'true' for r in occluded if r['mode'] == mode) for mode in evaluation.MODES}
     assert clean['iprompt'] > clean['no_push'], clean
     assert clean['iprompt'] > clean['vertical'], clean
     for row in occluded:
@@ -55,10 +58,10 @@ def test_quick_evaluation_pushing_beats_no_pushing(ros_env, tmp_path):
             assert row['reason'], row                     # why not, in words
 
     table = (output / 'results.md').read_text()
-    for mode in evaluate.MODES:
+    for mode in evaluation.MODES:
         assert f'| {mode} | 7 |' in run.stdout and f'| {mode} | 7 |' in table
     assert str(output / 'results.csv') in run.stdout
-    for mode in evaluate.MODES:
+    for mode in evaluation.MODES:
         info = bag_info(output / 'bags' / mode)
         assert info.message_count > 0
         assert str(output / 'bags' / mode) in run.stdout
@@ -89,9 +92,7 @@ def test_a_node_that_dies_fails_one_pick_and_the_run_goes_on(ros_env, ros_domain
                                env=ros_env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         log = output / 'logs' / 'vertical' / 'harvester_sim_node.log'
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not (log.is_file() and 'succeeded' in log.read_text()):
-            time.sleep(0.05)
+        spin_until(None, lambda: log.is_file() and 'succeeded' in log.read_text(), 60, period=0.05)
         pids = _children(ros_domain, 'harvester_sim_node')
         assert len(pids) == 1, pids
         os.kill(pids[0], signal.SIGKILL)
@@ -132,7 +133,7 @@ def test_an_existing_output_is_refused(tmp_path):
 
 
 def test_clean_and_the_reason_when_not():
-    tolerance = evaluate.KNOCK_TOLERANCE
+    tolerance = evaluation.KNOCK_TOLERANCE
     clean = judge(PickRow('s', 'target', 'iprompt', success=True, target_displacement_m=tolerance, outcome='cut'))
     assert clean.clean and clean.reason == ''
     knocked = judge(PickRow('s', 'target', 'iprompt', success=True, target_displacement_m=tolerance + 1e-4,
@@ -161,7 +162,7 @@ def test_summary_table_rates_and_percentiles():
 
 
 def test_picks_of_every_ripe_fruit_and_random_scene_files(tmp_path):
-    specs = evaluate.pick_specs(evaluate.load_scenes(['c_iii', 'c_iv']), [7, 8], tmp_path)
+    specs = picks.pick_specs(picks.load_scenes(['c_iii', 'c_iv']), [7, 8], tmp_path)
     assert [(s.scene, s.target) for s in specs] == [('c_iii', 'target'), ('c_iii', 'ripe2'), ('c_iv', 'target'),
                                                     ('random_7', 'target'), ('random_8', 'target')]
     second = specs[1]
@@ -178,8 +179,8 @@ def test_a_row_from_typed_reports_names_pushes_by_scene_fruit():
     from geometry_msgs.msg import Vector3
     from iprompt_msgs.msg import FruitDistances, PickReport, PlanReport, Push
 
-    scene = evaluate.load_scenes(['c_ii_above'])[0][2]          # target, n1, n2: three stems from one root
-    spec = evaluate.PickSpec(scene='c_ii_above', source='c_ii_above', layout=scene, target='target')
+    scene = picks.load_scenes(['c_ii_above'])[0][2]          # target, n1, n2: three stems from one root
+    spec = picks.PickSpec(scene='c_ii_above', source='c_ii_above', layout=scene, target='target')
     role = {True: FruitDistances.ROLE_TARGET, False: FruitDistances.ROLE_NEIGHBOUR}
     pick = PickReport(target_id='target', outcome='cut', success=True, target_displacement=0.001,
                       target_max_displacement=0.002, execution_time=2.5, others_inside=['n1'], fruits=[
@@ -188,7 +189,7 @@ def test_a_row_from_typed_reports_names_pushes_by_scene_fruit():
                           for f, r in zip(scene.ids, scene.ripe)])
     plan = PlanReport(target_id='ripe_0', plan_time=0.004, pushes=[
         Push(fruit_id='unripe_1', direction_name='v1', direction=Vector3(x=-1.0))])
-    row = evaluate.row_from_reports(spec, 'iprompt', pick, plan)
+    row = row_from_reports(spec, 'iprompt', pick, plan)
     assert row.pushes == 'n2:v1' and row.plan_time_s == 0.004 and row.execution_s == 2.5
     assert row.success and row.contact and row.others_inside == 'n1' and row.outcome == 'cut'
     assert not row.clean and 'n1 in the funnel too' in row.reason          # another fruit was swallowed
@@ -226,7 +227,7 @@ def test_scenes_folder_in_process(tmp_path):
     folder = tmp_path / 'mine'
     folder.mkdir()
     for scene in cluster_set('held_out', 3, start=100):
-        evaluate.write_scene(scene, folder / f'{scene.name}.yaml')
+        picks.write_scene(scene, folder / f'{scene.name}.yaml')
     output = tmp_path / 'out'
     assert evaluate.main(['--in-process', '--scenes', str(folder), '--modes', 'iprompt', '--output', str(output),
                           '--no-progress']) == 0

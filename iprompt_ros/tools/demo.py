@@ -15,14 +15,13 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
-import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+from iprompt_ros.graph import PICK_REPORT
 from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.scene import Scene
 
@@ -49,27 +48,6 @@ class PickRow:
         return bool(self.report.success)
 
 
-@dataclass
-class Processes:
-    children: list[subprocess.Popen] = field(default_factory=list)
-
-    def start(self, argv: list[str], log: Path) -> subprocess.Popen:
-        child = subprocess.Popen(argv, stdout=log.open('w'), stderr=subprocess.STDOUT, start_new_session=True)
-        self.children.append(child)
-        return child
-
-    def stop(self) -> None:
-        for child in self.children:
-            if child.poll() is None:
-                os.killpg(child.pid, signal.SIGINT)
-        for child in self.children:
-            try:
-                child.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                os.killpg(child.pid, signal.SIGKILL)
-                child.wait()
-
-
 def _pushed(plan, pick) -> list[str]:
     """``n2 v1+`` per push of the executed plan, named by the simulation's fruit ids."""
     from iprompt_ros.ros.reports import detection_fruit_ids, pushed_fruits
@@ -81,90 +59,58 @@ def _pushed(plan, pick) -> list[str]:
 def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, pushing: bool,
         log_dir: Path, strategy: str | None = None) -> list[PickRow]:
     import rclpy
-    from iprompt_msgs.msg import PickReport, PlanReport
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_srvs.srv import SetBool, Trigger
+
+    from iprompt_ros.graph import GraphError, HarvesterClient, Processes, node_argv
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    python = sys.executable
     processes = Processes()
     log_dir.mkdir(parents=True, exist_ok=True)
-    processes.start([python, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', f'scene:={scenes[0]}',
-                     '-p', f'real_time_factor:={rtf}'], log_dir / 'harvester_sim_node.log')
-    processes.start([python, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'use_sim_time:=true',
-                     '-p', f'sip.pushing:={"true" if pushing else "false"}', '-p', f'scene:={scenes[0]}',
-                     *(['-p', f'sip.strategy:={strategy}'] if strategy else []),
-                     # the paper's method also times the path the paper's way: the optimal timing
-                     # cuts the corners of the pushes, and Table I misses the fruit's altitude
-                     *(['-p', 'timing.mode:=uniform'] if strategy == 'paper' else [])],
-                    log_dir / 'planner_node.log')
+    nodes = {
+        'harvester_sim_node': dict(scene=scenes[0], real_time_factor=rtf),
+        # the paper's method also times the path the paper's way: the optimal timing
+        # cuts the corners of the pushes, and Table I misses the fruit's altitude
+        'planner_node': dict(use_sim_time=True, sip__pushing=pushing, scene=scenes[0],
+                             **({'sip__strategy': strategy} if strategy else {}),
+                             **({'timing__mode': 'uniform'} if strategy == 'paper' else {})),
+    }
     if output is not None:
         # Chunks on disk within 0.5 s, metadata.yaml (counts of what is on disk) every 0.2 s: the demo reads
         # there that every report it printed is in the bag before it stops the recorder.
-        processes.start([python, '-m', 'iprompt_ros.nodes.run_recorder_node', '--ros-args', '-p',
-                         f'output:={output}', '-p', 'flush_period:=0.5', '-p', 'metadata_period:=0.2'],
-                        log_dir / 'run_recorder_node.log')
+        nodes['run_recorder_node'] = dict(output=output, flush_period=0.5, metadata_period=0.2)
+    for name, parameters in nodes.items():
+        processes.start(name, node_argv(f'iprompt_ros.nodes.{name}', **parameters), log_dir / f'{name}.log')
     rclpy.init()
     node = rclpy.create_node('harvester_demo')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    picks: list = []
-    plans: list = []
-    node.create_subscription(PickReport, '/harvester_sim_node/pick_report', picks.append, latched)
-    node.create_subscription(PlanReport, '/planner_node/plan_report', plans.append, 10)
-
-    def wait(condition, seconds: float) -> bool:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            executor.spin_once(timeout_sec=0.05)
-        return condition()
+    client = HarvesterClient(node, executor, period=0.05)
+    picks, plans = client.pick_reports, client.plan_reports
 
     if output is not None:
         # Record from the first pick on: wait until the recorder listens to what the table is made of.
         # subscribers expected with the recorder: planner + recorder, recorder, this node + recorder ...
         watched = {'/fruits/ripe': 2, '/planned_trajectory': 1, '/joint_states': 2, '/planner_node/plan_report': 2,
                    '/harvester_sim_node/pick_report': 2, '/tf': 1, '/robot_description': 1}
-        if not wait(lambda: all(node.count_subscribers(t) >= n for t, n in watched.items()), 30.0):
+        if not client.wait(lambda: all(node.count_subscribers(t) >= n for t, n in watched.items()), 30.0):
             print('warning: the recorder did not subscribe to every topic in time', flush=True)
-
-    def call(service_type, name: str, request, seconds: float = 30.0):
-        client = node.create_client(service_type, name)
-        if not client.wait_for_service(timeout_sec=seconds):
-            raise RuntimeError(f'{name} is not available (see {log_dir})')
-        future = client.call_async(request)
-        if not wait(future.done, seconds):
-            raise RuntimeError(f'{name} did not answer')
-        return future.result()
 
     rows: list[PickRow] = []
     try:
         for name in scenes:
             scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
-            value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
-            # The simulation loads the scene; the planner writes its name into every plan report.
-            for node_name in ('harvester_sim_node', 'planner_node'):
-                result = call(SetParameters, f'/{node_name}/set_parameters',
-                              SetParameters.Request(parameters=[Parameter(name='scene', value=value)])).results[0]
-                if not result.successful:
-                    raise RuntimeError(f'scene {name} refused by {node_name}: {result.reason}')
-            if not call(Trigger, '/harvester_sim_node/reset', Trigger.Request()).success:
-                raise RuntimeError(f'reset to {name} failed')
-            before = len(plans)
-            wait(lambda: len(plans) > before + 1, 20.0)          # the planner sees the new scene
-            seen = len(picks)
-            answer = call(Trigger, '/planner_node/pick_all', Trigger.Request())
-            if not answer.success:
-                print(f'{name}: pick_all refused: {answer.message}')
+            try:
+                client.load_scene(name, plans=2, timeout=20.0)        # the planner sees the new scene
+                seen = len(picks)
+                accepted, message = client.pick_all()
+            except GraphError as exc:
+                raise RuntimeError(f'{exc} (see {log_dir})') from None
+            if not accepted:
+                print(f'{name}: pick_all refused: {message}')
                 continue
             expected = len(scene.ripe_ids)
             for k in range(expected):
-                if not wait(lambda: len(picks) > seen + k, timeout):
+                if not client.wait_for_picks(seen + k + 1, timeout):
                     print(f'{name}: timed out waiting for pick {k + 1} of {expected}')
                     break
                 report = picks[seen + k]
@@ -174,7 +120,7 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                 print(format_row(rows[-1]), flush=True)
                 if not report.success:
                     break
-        if output is not None and not wait(lambda: recorded(output, PICK_REPORT) >= len(picks), 10.0):
+        if output is not None and not client.wait(lambda: recorded(output, PICK_REPORT) >= len(picks), 10.0):
             print(f'warning: after 10 s the bag holds {recorded(output, PICK_REPORT)} of the {len(picks)} '
                   'pick report(s) received', flush=True)
     finally:
@@ -182,18 +128,13 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
         node.destroy_node()
         rclpy.try_shutdown()
         # The recorder last: it drains its subscriptions when stopped (run_recorder_node.drain).
-        recorder = processes.children[2:]
-        processes.children = processes.children[:2]
-        processes.stop()
-        processes.children = recorder
-        processes.stop()
+        processes.stop(['harvester_sim_node', 'planner_node'], grace=15.0)
+        processes.stop(grace=15.0)
     if output is not None and recorded(output, PICK_REPORT) < len(picks):
         raise RuntimeError(f'the bag in {output} holds {recorded(output, PICK_REPORT)} of the {len(picks)} pick '
                            f'report(s) printed (see {log_dir / "run_recorder_node.log"})')
     return rows
 
-
-PICK_REPORT = '/harvester_sim_node/pick_report'
 
 
 def recorded(output: Path, topic: str) -> int:

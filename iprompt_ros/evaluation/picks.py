@@ -1,0 +1,129 @@
+"""What an evaluation picks: the scenes (bundled, files, folders, random and generated clusters) and one
+:class:`PickSpec` per ripe fruit, each picked from home in a freshly reset scene."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import yaml
+
+from iprompt_ros.scene import Scene
+
+
+class SetupError(Exception):
+    """The evaluation cannot start (bad option, missing package, nodes that do not come up)."""
+
+
+
+@dataclass(frozen=True)
+class PickSpec:
+    """One pick to make in every mode.
+
+    Attributes
+    ----------
+    scene : str
+        Its label in the results: the bundled scene's name or ``random_<seed>``.
+    source : str
+        What the simulation's ``scene`` parameter is set to: a bundled name or a scene file's path.
+    layout : Scene
+        The scene the simulation loads (to recognise its detections, and for the vertical approach).
+    target : str
+        The ripe fruit nearest home: the one the planner goes for.
+    """
+
+    scene: str
+    source: str
+    layout: Scene
+    target: str
+
+
+
+def home_position() -> np.ndarray:
+    from iprompt_ros.params import PlannerParams
+    return np.asarray(PlannerParams.default().arm.home_position, dtype=float)
+
+
+def load_scenes(names: Sequence[str]) -> list[tuple[str, str, Scene]]:
+    """``(label, source, scene)`` per bundled scene name or scene file; SetupError if one cannot be read."""
+    from iprompt_ros.errors import IPrompError
+    from iprompt_ros.resources import config_path, scene_paths
+
+    loaded = []
+    expanded: list[str] = []
+    for name in names:
+        folder = Path(name).expanduser()
+        if folder.is_dir():
+            files = sorted(folder.glob('*.yaml'))
+            if not files:
+                raise SetupError(f'--scenes {name}: the folder holds no scene file (*.yaml)')
+            expanded += [str(f) for f in files]
+        else:
+            expanded.append(name)
+    for name in expanded:
+        path = Path(name).expanduser()
+        source = str(path.resolve()) if path.is_file() else name
+        if not path.is_file():
+            path = config_path('scenes', f'{name}.yaml')
+            if not path.is_file():
+                bundled = ', '.join(p.stem for p in scene_paths())
+                raise SetupError(f'unknown scene {name!r}: neither a file nor a bundled scene ({bundled})')
+        try:
+            scene = Scene.from_yaml(path)
+        except (IPrompError, OSError) as exc:
+            raise SetupError(str(exc)) from None
+        if not scene.ripe_ids:
+            raise SetupError(f'scene {name!r} has no ripe fruit to pick')
+        loaded.append((scene.name, source, scene))
+    return loaded
+
+
+def pick_specs(scenes: Sequence[tuple[str, str, Scene]], random_seeds: Sequence[int],
+               scene_dir: Path, clusters: Sequence[Scene] = ()) -> list[PickSpec]:
+    """The picks of ``scenes`` (from :func:`load_scenes`) and of one random cluster per seed.
+
+    Random clusters, and the scenes of later picks in scenes with several ripe fruits, are written into
+    ``scene_dir`` as scene files.
+    """
+    from iprompt_ros.clusters import random_cluster
+
+    home = home_position()
+    specs: list[PickSpec] = []
+    sources = list(scenes)
+    if random_seeds:
+        scene_dir.mkdir(parents=True, exist_ok=True)
+    for seed in random_seeds:
+        try:
+            scene = random_cluster(int(seed))
+        except RuntimeError as exc:             # no room for its neighbours: that seed gives no cluster
+            raise SetupError(str(exc)) from None
+        path = scene_dir / f'{scene.name}.yaml'
+        write_scene(scene, path)
+        sources.append((scene.name, str(path), Scene.from_yaml(path)))
+    for scene in clusters:
+        scene_dir.mkdir(parents=True, exist_ok=True)
+        path = scene_dir / f'{scene.name}.yaml'
+        write_scene(scene, path)
+        sources.append((scene.name, str(path), Scene.from_yaml(path)))
+    for label, source, scene in sources:
+        order = sorted(scene.ripe_ids, key=lambda f: float(np.linalg.norm(scene.fruit(f).position - home)))
+        for k, target in enumerate(order):
+            layout = scene
+            if k:
+                # The k-th pick finds the scene without the ripe fruits nearer home (already picked).
+                layout = scene.without(order[:k])
+                path = scene_dir / f'{label}-without-{"-".join(order[:k])}.yaml'
+                scene_dir.mkdir(parents=True, exist_ok=True)
+                write_scene(layout, path)
+                source = str(path)
+                layout = Scene.from_yaml(path)
+            specs.append(PickSpec(scene=label, source=source, layout=layout, target=target))
+    return specs
+
+
+def write_scene(scene: Scene, path: Path) -> None:
+    data = scene.to_dict()
+    path.write_text(f'# {scene.description or scene.name}, written by iprompt-evaluate\n'
+                    + yaml.safe_dump(data, sort_keys=False, default_flow_style=None))

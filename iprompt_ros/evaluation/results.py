@@ -1,0 +1,249 @@
+"""An evaluation's results: a row per pick (results.csv), whether it is clean and why not, and the
+Markdown tables of results.md."""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from iprompt_ros.evaluation import in_process as _evaluation
+from iprompt_ros.evaluation.in_process import KNOCK_TOLERANCE
+from iprompt_ros.evaluation.picks import PickSpec
+
+#: The bundled scenes where the target is occluded from below (``--quick`` runs these).
+OCCLUDED = ('c_iv', 'c_vi', 'fig7a', 'fig7b', 'fig7c')
+#: Outcomes that say the harness, not the approach, failed: they make the exit status 3.
+HARNESS_FAILURES = ('timeout', 'node_died', 'not_run', 'error')
+CSV_FIELDS = ('scene', 'kind', 'target', 'mode', 'success', 'clean', 'contact', 'target_displacement_m',
+              'target_max_displacement_m', 'plan_time_s', 'execution_s', 'others_inside', 'pushes', 'outcome',
+              'reason')
+
+
+@dataclass
+class PickRow:
+    """One pick's line of results.csv; NaN where a figure does not exist (no plan, not swallowed)."""
+
+    scene: str
+    target: str
+    mode: str
+    kind: str = ''
+    success: bool = False
+    clean: bool = False
+    contact: bool = False
+    target_displacement_m: float = math.nan
+    target_max_displacement_m: float = math.nan
+    plan_time_s: float = math.nan
+    execution_s: float = math.nan
+    others_inside: str = ''
+    pushes: str = ''
+    outcome: str = ''
+    reason: str = ''
+
+    def csv_row(self) -> dict[str, str]:
+        out = {}
+        for name, value in asdict(self).items():
+            if isinstance(value, bool):
+                value = 'true' if value else 'false'
+            elif isinstance(value, float):
+                value = '' if math.isnan(value) else f'{round(value, 9) + 0.0:.6g}'   # no 5.6e-17 noise
+            out[name] = value
+        return out
+
+
+
+# -- reports ---------------------------------------------------------------------------------------
+def judge(row: PickRow, knock_tolerance: float = KNOCK_TOLERANCE) -> PickRow:
+    """Set ``clean`` (evaluation.PickEvaluation's definition) and, when it is not, the reason why."""
+    displacement = row.target_displacement_m
+    row.clean = _evaluation.clean_pick(row.success, row.others_inside, displacement, knock_tolerance)
+    if not row.clean and not row.reason:
+        why = []
+        if not row.success:
+            why.append(f'no fruit cut ({row.outcome})')
+        if row.others_inside:
+            why.append(f'{row.others_inside} in the funnel too')
+        if displacement > knock_tolerance:
+            why.append(f'target knocked {displacement * 1e3:.1f} mm before it was swallowed')
+        row.reason = '; '.join(why)
+    return row
+
+
+def row_from_reports(spec: PickSpec, mode: str, pick_report, plan_report=None) -> PickRow:
+    """A row from the simulation's pick report and the planner's plan report (iprompt_msgs)."""
+    from iprompt_ros.ros.reports import detection_fruit_ids, neighbour_contact, pushed_fruits
+
+    target = pick_report.target_id or spec.target
+    row = PickRow(scene=spec.scene, target=target, mode=mode, success=bool(pick_report.success),
+                  contact=neighbour_contact(pick_report),
+                  target_displacement_m=float(pick_report.target_displacement),
+                  target_max_displacement_m=float(pick_report.target_max_displacement),
+                  execution_s=float(pick_report.execution_time),
+                  others_inside=' '.join(pick_report.others_inside), outcome=pick_report.outcome)
+    if plan_report is not None:
+        row.plan_time_s = float(plan_report.plan_time)
+        names = detection_fruit_ids(pick_report)
+        row.pushes = ' '.join(f'{fruit or detection}:{direction[:-1]}'
+                              for detection, fruit, direction in pushed_fruits(plan_report, names))
+    judge(row)
+    if target != spec.target:
+        row.reason = '; '.join(filter(None, [row.reason, f'went for {target}, expected {spec.target}']))
+    return row
+
+
+def row_from_evaluation(spec: PickSpec, evaluation) -> PickRow:
+    """A row from an in-process pick (:class:`~iprompt_ros.evaluation.PickEvaluation`), or from the
+    ``(scene, target, mode, reason)`` of a pick that could not be planned or run."""
+    if isinstance(evaluation, tuple):
+        _, _, mode, reason = evaluation
+        outcome = 'not_pickable' if reason.startswith('NotPickableError') else 'refused'
+        return PickRow(scene=spec.scene, target=spec.target, mode=mode, outcome=outcome, reason=reason)
+    result = evaluation.result
+    row = PickRow(scene=spec.scene, target=spec.target, mode=evaluation.mode, success=result.success,
+                  contact=evaluation.contact, target_displacement_m=result.target_displacement,
+                  target_max_displacement_m=result.target_max_displacement,
+                  plan_time_s=evaluation.plan_time_s, execution_s=evaluation.execution_s,
+                  others_inside=' '.join(result.others_inside), outcome=result.outcome,
+                  pushes=' '.join(evaluation.pushed))
+    return judge(row)
+
+
+
+# -- statistics and tables -------------------------------------------------------------------------
+def _rate(flags: list[bool]) -> str:
+    return f'{100.0 * sum(flags) / len(flags):.1f} % ({sum(flags)}/{len(flags)})' if flags else '-'
+
+
+def _stat(values: list[float], how: Callable[[np.ndarray], float], scale: float, digits: int) -> str:
+    finite = np.array([v for v in values if math.isfinite(v)], dtype=float)
+    return f'{how(finite) * scale:.{digits}f}' if finite.size else '-'
+
+
+def summary_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
+    """The per-mode Markdown table of results.md."""
+    lines = ['| mode | picks | success | clean | contact | target displacement mean (mm) | max (mm) | '
+             'plan time p50 (ms) | p99 (ms) | execution mean (s) |',
+             '|---|---|---|---|---|---|---|---|---|---|']
+    for mode in modes:
+        mine = [r for r in rows if r.mode == mode]
+        displacement = [r.target_displacement_m for r in mine]
+        plan = [r.plan_time_s for r in mine]
+        lines.append(' | '.join([
+            f'| {mode}', str(len(mine)), _rate([r.success for r in mine]), _rate([r.clean for r in mine]),
+            _rate([r.contact for r in mine]), _stat(displacement, np.mean, 1e3, 1), _stat(displacement, np.max, 1e3, 1),
+            _stat(plan, lambda a: np.percentile(a, 50), 1e3, 2), _stat(plan, lambda a: np.percentile(a, 99), 1e3, 2),
+            _stat([r.execution_s for r in mine], np.mean, 1.0, 2)]) + ' |')
+    return '\n'.join(lines)
+
+
+def kind_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
+    """Clean rate per kind of cluster and mode, and what pushing buys against not pushing.
+
+    Rows without a kind (bundled scenes, ``--random`` clusters) are left out. ``rescued``: of the picks
+    where ``no_push`` is not clean, how many ``iprompt`` picks cleanly; ``spoiled``: of those where
+    ``no_push`` is clean, how many ``iprompt`` does not.
+    """
+    kinds = [k for k in dict.fromkeys(r.kind for r in rows) if k]
+    if not kinds:
+        return ''
+    compare = 'iprompt' in modes and 'no_push' in modes
+    header = '| kind | clusters | ' + ' | '.join(f'{m} clean' for m in modes)
+    header += ' | rescued | spoiled |' if compare else ' |'
+    lines = [header, '|---|---|' + '---|' * (len(modes) + 2 * compare)]
+    groups = [(k, [k]) for k in kinds] + [('all occluded', [k for k in kinds if k != 'control'])]
+    for label, members in groups:
+        mine = [r for r in rows if r.kind in members]
+        by = {(r.scene, r.target, r.mode): r for r in mine}
+        picks = list(dict.fromkeys((r.scene, r.target) for r in mine))
+        cells = [_rate([by[(*p, m)].clean for p in picks if (*p, m) in by]) for m in modes]
+        if compare:
+            both = [p for p in picks if (*p, 'iprompt') in by and (*p, 'no_push') in by]
+            failing = [p for p in both if not by[(*p, 'no_push')].clean]
+            cleaned = [p for p in both if by[(*p, 'no_push')].clean]
+            cells += [_rate([by[(*p, 'iprompt')].clean for p in failing]),
+                      _rate([not by[(*p, 'iprompt')].clean for p in cleaned])]
+        lines.append(f'| {label} | {len(picks)} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def _cell(row: PickRow | None) -> str:
+    if row is None:
+        return '-'
+    if row.clean:
+        return 'clean' + (f' (pushed {row.pushes})' if row.pushes else '')
+    return ('cut, ' if row.success else '') + row.reason.replace('|', '/')
+
+
+def scene_table(rows: Sequence[PickRow], modes: Sequence[str], scenes: Sequence[str]) -> str:
+    """Scene x mode: what became of each pick."""
+    lines = ['| scene | target | ' + ' | '.join(modes) + ' |', '|---|---|' + '---|' * len(modes)]
+    seen = []
+    for row in rows:
+        if row.scene in scenes and (row.scene, row.target) not in seen:
+            seen.append((row.scene, row.target))
+    for scene, target in seen:
+        by_mode = {r.mode: r for r in rows if r.scene == scene and r.target == target}
+        lines.append(f'| {scene} | {target} | ' + ' | '.join(_cell(by_mode.get(m)) for m in modes) + ' |')
+    return '\n'.join(lines)
+
+
+def markdown(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[str], command: str,
+             wall_s: float, notes: Sequence[str] = ()) -> str:
+    random_scenes = sorted({r.scene for r in rows} - set(bundled))
+    parts = ['# I-ProMP evaluation', '',
+             f'`{command}`, {time.strftime("%Y-%m-%d %H:%M")}: {len({(r.scene, r.target) for r in rows})} '
+             f'pick(s) per mode ({len(bundled)} scene(s) of --scenes, {len(random_scenes)} random cluster(s)), '
+             f'{len(rows)} in all, wall time {wall_s:.0f} s. How to read it: docs/evaluation.md.', '',
+             *[f'{note}\n' for note in notes], '## All picks', '', summary_table(rows, modes), '']
+    by_kind = kind_table(rows, modes)
+    if by_kind:
+        parts += ['## Per kind of generated cluster (--clusters)', '', by_kind, '']
+    groups = [('Bundled occluded scenes (' + ', '.join(s for s in OCCLUDED if s in bundled) + ')',
+               [r for r in rows if r.scene in OCCLUDED and r.scene in bundled]),
+              ('Scenes of --scenes', [r for r in rows if r.scene in bundled]),
+              ('Random clusters (--random)', [r for r in rows if r.scene in random_scenes])]
+    shown = [rows]
+    for title, subset in groups:
+        if subset and not any(len(subset) == len(other) and all(a is b for a, b in zip(subset, other))
+                              for other in shown):
+            shown.append(subset)
+            parts += [f'## {title}', '', summary_table(subset, modes), '']
+    if bundled:
+        parts += ['## Scenes of --scenes, pick by pick', '', scene_table(rows, modes, bundled), '']
+    failed = [r for r in rows if r.outcome in HARNESS_FAILURES]
+    if failed:
+        parts += ['## Picks the harness could not complete', '']
+        parts += [f'- {r.scene} / {r.target} / {r.mode}: {r.outcome}: {r.reason}' for r in failed] + ['']
+    return '\n'.join(parts)
+
+
+def write_csv(rows: Sequence[PickRow], path: Path) -> None:
+    with path.open('w', newline='') as stream:
+        writer = csv.DictWriter(stream, fieldnames=CSV_FIELDS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow(row.csv_row())
+
+
+def read_csv(path: Path) -> list[PickRow]:
+    """results.csv back into rows (for comparing runs)."""
+    types = {f.name: f.type for f in fields(PickRow)}
+    rows = []
+    with path.open(newline='') as stream:
+        for record in csv.DictReader(stream):
+            values = {}
+            for name, text in record.items():
+                kind = types.get(name)
+                if kind in ('bool', bool):
+                    values[name] = text == 'true'
+                elif kind in ('float', float):
+                    values[name] = math.nan if text == '' else float(text)
+                elif kind is not None:
+                    values[name] = text
+            rows.append(PickRow(**values))
+    return rows
