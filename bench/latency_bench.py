@@ -11,15 +11,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
-import signal
-import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from iprompt_ros.graph import Processes, free_domain, node_argv, node_env, spin_until  # noqa: E402
 
 
 def relay_main() -> None:
@@ -68,25 +68,18 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     pairs = 100 if args.quick else args.pairs
 
-    domain = random.Random(os.getpid()).randint(1, 230)
-    env = {**os.environ, 'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-           'PYTHONPATH': str(ROOT)}
-    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
+    domain = free_domain()
+    env = node_env(domain)
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    children = [subprocess.Popen([sys.executable, '-m', 'iprompt_ros.nodes.planner_node'], env=env,
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True),
-                subprocess.Popen([sys.executable, __file__, '--relay'], env=env, stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL, start_new_session=True)]
-    try:
-        return run(domain, pairs)
-    finally:
-        for child in children:
-            os.killpg(child.pid, signal.SIGINT)
-        for child in children:
-            try:
-                child.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(child.pid, signal.SIGKILL)
+    with tempfile.TemporaryDirectory(prefix='latency-bench-') as logs:
+        processes = Processes()
+        processes.start('planner_node', node_argv('iprompt_ros.nodes.planner_node'), Path(logs) / 'planner.log',
+                        env)
+        processes.start('relay_node', [sys.executable, __file__, '--relay'], Path(logs) / 'relay.log', env)
+        try:
+            return run(domain, pairs)
+        finally:
+            processes.stop()
 
 
 def run(domain: int, pairs: int) -> int:
@@ -125,10 +118,7 @@ def run(domain: int, pairs: int) -> int:
     def ready() -> bool:
         return all(p.get_subscription_count() > 0 for pair in publishers.values() for p in pair)
 
-    deadline = time.monotonic() + 30
-    while not ready() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.1)
-    if not ready():
+    if not spin_until(executor, ready, 30.0, period=0.1):
         print('nodes did not come up')
         return 1
     time.sleep(1.0)
@@ -140,10 +130,8 @@ def run(domain: int, pairs: int) -> int:
         start = time.perf_counter()
         publishers[kind][0].publish(ripe)
         publishers[kind][1].publish(unripe)
-        while received[kind] == before:
-            executor.spin_once(timeout_sec=0.5)
-            if time.perf_counter() - start > 2.0:
-                return None
+        if not spin_until(executor, lambda: received[kind] != before, 2.0, period=0.5):
+            return None
         return (time.perf_counter() - start) * 1e3
 
     for _ in range(20):                       # warm-up: caches, DDS discovery of the reply paths
@@ -165,7 +153,7 @@ def run(domain: int, pairs: int) -> int:
     p99 = {k: percentile(v, 99) for k, v in latencies.items()}
     added = p50['planner'] - p50['relay']
     print(f'{pairs} detection pairs each, Fig. 7b scene, ping-pong across processes (Fast DDS, localhost)')
-    print(f'| path | p50 ms | p99 ms | lost |\n|---|---|---|---|')
+    print('| path | p50 ms | p99 ms | lost |\n|---|---|---|---|')
     for kind, label in (('relay', 'relay (DDS floor)'), ('planner', 'planner_node -> JointTrajectory')):
         print(f'| {label} | {p50[kind]:.3f} | {p99[kind]:.3f} | {lost[kind]} |')
     print(f'planner adds {added:.3f} ms at p50 (target <= 1 ms: {"PASS" if added <= 1.0 else "MISS"}), '

@@ -19,10 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
-import signal
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -32,26 +29,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from iprompt_ros import graph  # noqa: E402
+
 TARGET_RATIO = 5.0
-
-
-def start_node(domain: int, log: Path) -> subprocess.Popen:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get('PYTHONPATH', '')]).rstrip(os.pathsep))
-    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)   # the venv python sets its libraries up itself
-    return subprocess.Popen([sys.executable, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args',
-                             '-p', 'scene:=c_iv', '-p', 'real_time_factor:=0.0'], env=env, cwd=ROOT,
-                            stdout=log.open('w'), stderr=subprocess.STDOUT, start_new_session=True)
-
-
-def stop_node(process: subprocess.Popen) -> None:
-    if process.poll() is None:
-        os.killpg(process.pid, signal.SIGINT)
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait(timeout=5)
 
 
 def physics_only(plan) -> tuple[float, float]:
@@ -81,10 +61,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--repeats', type=int, default=5)
     args = parser.parse_args(argv)
 
-    domain = random.Random(os.getpid() + time.monotonic_ns()).randint(1, 230)
+    domain = graph.free_domain()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     log = Path('/tmp') / f'sim_ros_bench_{os.getpid()}.log'
-    process = start_node(domain, log)
+    process = graph.start('harvester_sim_node', graph.node_argv('iprompt_ros.nodes.harvester_sim_node', scene='c_iv',
+                                                    real_time_factor=0.0), log, graph.node_env(domain), ROOT)
 
     import rclpy
     from control_msgs.action import FollowJointTrajectory
@@ -116,11 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     action = ActionClient(node, FollowJointTrajectory, '/scara_arm_controller/follow_joint_trajectory')
     reset = node.create_client(Trigger, '/harvester_sim_node/reset')
 
-    def spin_until(condition, timeout: float = 30.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while not condition() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
-        return condition()
+    def wait(condition, timeout: float = 30.0) -> bool:
+        return graph.spin_until(executor, condition, timeout)
 
     ratios = []
     try:
@@ -130,17 +108,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f'C_IV pick: planned trajectory {plan.duration:.3f} s, {len(plan.times)} points')
         for k in range(args.repeats):
             future = reset.call_async(Trigger.Request())
-            spin_until(future.done)
+            wait(future.done)
             count = len(reports)
             goal = FollowJointTrajectory.Goal(trajectory=joint_trajectory(plan, 'arm_base'))
             start = time.perf_counter()
             sent = action.send_goal_async(goal)
-            spin_until(sent.done)
+            wait(sent.done)
             result_future = sent.result().get_result_async()
-            spin_until(result_future.done)
+            wait(result_future.done)
             wall = time.perf_counter() - start
             result = result_future.result().result
-            spin_until(lambda: len(reports) > count, 5.0)
+            wait(lambda: len(reports) > count, 5.0)
             report = reports[-1] if len(reports) > count else None
             simulated = report.execution_time if report is not None else float('nan')
             ratios.append(simulated / wall)
@@ -152,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         executor.remove_node(node)
         node.destroy_node()
         context.try_shutdown()
-        stop_node(process)
+        process.stop()
 
     simulated, wall, outcome = physics_only(plan)
     best, median = max(ratios), statistics.median(ratios)

@@ -151,6 +151,8 @@ def test_action_server_and_client_exchange_goal(ros_context):
     from rclpy.executors import SingleThreadedExecutor
     from trajectory_msgs.msg import JointTrajectoryPoint
 
+    from iprompt_ros.graph import spin_until
+
     action_name = '/test_fjt/follow_joint_trajectory'
     received = {}
 
@@ -214,10 +216,7 @@ def test_action_server_and_client_exchange_goal(ros_context):
             'goal_time_tolerance': 250_000_000,
         }
         # Feedback travels on a topic; give it a moment if it trails the result.
-        for _ in range(50):
-            if feedback:
-                break
-            executor.spin_once(timeout_sec=0.1)
+        spin_until(executor, lambda: feedback, 5.0, period=0.1)
         assert feedback and list(feedback[0].feedback.joint_names) == ['z', 'theta1', 'theta2']
         assert list(feedback[0].feedback.desired.positions) == [0.3, 0.4, 0.5]
 

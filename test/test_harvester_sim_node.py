@@ -32,6 +32,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from tf2_msgs.msg import TFMessage  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from iprompt_ros.graph import spin_for, spin_until  # noqa: E402
 from iprompt_ros.params import PlannerParams  # noqa: E402
 from iprompt_ros.ros.conversions import duration  # noqa: E402
 
@@ -94,17 +95,10 @@ class Client:
         self.states.append(message)
 
     def spin_until(self, condition, timeout: float = 10.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return condition()
+        return spin_until(self.executor, condition, timeout, period=0.02)
 
     def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
+        spin_for(self.executor, seconds, period=0.02)
 
     def wait_ready(self) -> None:
         assert self.action.wait_for_server(timeout_sec=20.0), 'no action server'

@@ -29,6 +29,7 @@ from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from test_planner_node import Client, fig7b_detections  # noqa: E402
 
+from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.hardening import hostile_planner  # noqa: E402
 
 ARM = ('scara_z_joint', 'scara_shoulder_joint', 'scara_elbow_joint')
@@ -52,13 +53,12 @@ def start(spawn, ros_context, *parameters: str):
 
 def until_said(client: Client, ripe, unripe, text: str, log: Path, timeout: float = 10.0) -> bool:
     """Publish the pair (stamps as they are) every 0.5 s until ``text`` is in the log (best effort)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    def publish_and_wait() -> None:
         client.ripe.publish(ripe)
         client.unripe.publish(unripe)
-        if client.wait(lambda: text in log.read_text(), min(0.5, deadline - time.monotonic())):
-            return True
-    return False
+        client.wait(lambda: text in log.read_text(), 0.5)
+
+    return spin_until(None, lambda: text in log.read_text(), timeout, period=0.0, between=publish_and_wait)
 
 
 def pick_on(client: Client, ripe, unripe, tries: int = 10):

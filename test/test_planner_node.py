@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -24,6 +23,7 @@ from std_srvs.srv import SetBool  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from iprompt_ros.frames import FrameTransform, quaternion_multiply, rotation_matrix  # noqa: E402
+from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.kinematics import ScaraKinematics  # noqa: E402
 from iprompt_ros.params import PlannerParams  # noqa: E402
 from iprompt_ros.resources import config_path  # noqa: E402
@@ -49,12 +49,7 @@ class Client:
         self.node.create_subscription(PlanReport, 'planner_node/plan_report', self.reports.append, 10)
 
     def wait(self, condition, timeout: float = 10.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return condition()
+        return spin_until(self.executor, condition, timeout, period=0.05)
 
     def wait_for_planner(self) -> None:
         assert self.wait(lambda: self.node.count_subscribers('fruits/ripe') > 0
@@ -71,10 +66,12 @@ class Client:
         """The plan report of this pair, sent again every ``resend`` s until it comes: the planner's
         subscriptions are best effort, and a pair sent while the endpoints still match is lost."""
         before = len(self.reports)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and len(self.reports) == before:
+
+        def send_and_wait() -> None:
             self.send(ripe, unripe)
-            self.wait(lambda: len(self.reports) > before, min(resend, deadline - time.monotonic()))
+            self.wait(lambda: len(self.reports) > before, resend)
+
+        spin_until(None, lambda: len(self.reports) > before, timeout, period=0.0, between=send_and_wait)
         return self.reports[-1] if len(self.reports) > before else None
 
     def call(self, service_type, name: str, request):

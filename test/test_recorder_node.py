@@ -8,7 +8,6 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from rosbags.rosbag2 import Reader as Rosbag2Reader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from iprompt_ros.graph import spin_for, spin_until  # noqa: E402
 from iprompt_ros.recording import definitions  # noqa: E402
 from iprompt_ros.recording.bag import read_metadata  # noqa: E402
 from test_recording import key  # noqa: E402
@@ -78,17 +78,10 @@ class Publisher:
         self.sent.append((topic, message))
 
     def spin(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_for(self.executor, seconds)
 
     def wait(self, condition, timeout: float = 20.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return condition()
+        return spin_until(self.executor, condition, timeout, period=0.05)
 
     def close(self) -> None:
         self.executor.shutdown()

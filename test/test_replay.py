@@ -3,8 +3,6 @@ not); played into the live graph, every message arrives in order with /clock; ba
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
 import threading
@@ -27,21 +25,15 @@ from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from conftest import ROOT, _free_domain  # noqa: E402
 from iprompt_ros import replay  # noqa: E402
 from iprompt_ros.errors import IPrompError  # noqa: E402
+from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages  # noqa: E402
 from iprompt_ros.ros.cdr import encode_joint_trajectory  # noqa: E402
 from iprompt_ros.tools import replay as tool  # noqa: E402
 from test_recording import foreign_mcap  # noqa: E402
 
-
-def node_env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1',
-               PYTHONPATH=os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')]).rstrip(os.pathsep))
-    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
-    return env
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @dataclass
@@ -65,98 +57,62 @@ def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_
     only once it has discovered a publisher, can then miss the first picks or (at real_time_factor 0, the
     demo's default) the whole run. At 2x real time the recorder also keeps up with /clock to the end.
     """
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
     from rclpy.context import Context
-    from rclpy.qos import DurabilityPolicy
 
-    from action_msgs.msg import GoalStatusArray
-    from iprompt_msgs.msg import PickReport, PlanReport
+    from iprompt_ros.graph import GraphError, HarvesterClient, Processes, free_domain, node_argv, node_env
     from iprompt_ros.nodes.run_recorder_node import DEFAULT_TOPICS
     from iprompt_ros.resources import config_path
     from iprompt_ros.scene import Scene
 
-    domain = _free_domain()
+    domain = free_domain()
     env = node_env(domain)
-    python = sys.executable
     output = work / 'run'
     commands = {
-        'harvester_sim_node': ['-p', f'scene:={scenes[0]}', '-p', f'real_time_factor:={real_time_factor}'],
-        'planner_node': ['-p', 'use_sim_time:=true'],
-        'run_recorder_node': ['-p', f'output:={output}'],
+        'harvester_sim_node': dict(scene=scenes[0], real_time_factor=real_time_factor),
+        'planner_node': dict(use_sim_time=True),
+        'run_recorder_node': dict(output=output),
     }
-    processes = {}
-    for name, arguments in commands.items():
-        with (work / f'{name}.log').open('w') as log:
-            processes[name] = subprocess.Popen([python, '-m', f'iprompt_ros.nodes.{name}', '--ros-args', *arguments],
-                                               env=env, cwd=work, stdout=log, stderr=subprocess.STDOUT,
-                                               start_new_session=True)
+    processes = Processes()
+    for name, parameters in commands.items():
+        processes.start(name, node_argv(f'iprompt_ros.nodes.{name}', **parameters), work / f'{name}.log', env,
+                        work)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node('harvest', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    events: list[tuple[str, Any]] = []
-    latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    node.create_subscription(PlanReport, '/planner_node/plan_report', lambda m: events.append(('plan', m)),
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    node.create_subscription(PickReport, '/harvester_sim_node/pick_report',
-                             lambda m: events.append(('pick', m)), latched)
-    node.create_subscription(GoalStatusArray, '/scara_arm_controller/follow_joint_trajectory/_action/status',
-                             lambda m: events.append(('status', m)), latched)
+    client = HarvesterClient(node, executor, goal_status=True)
     recorder_log = work / 'run_recorder_node.log'
     wanted = ['/' + t.lstrip('/') for t in DEFAULT_TOPICS]
 
+    def logs() -> str:
+        return '\n'.join(f'--- {p.name}:\n' + p.read_text()[-3000:] for p in work.glob('*.log'))
+
     def wait(condition, seconds: float, what: str) -> None:
-        deadline = time.monotonic() + seconds
-        while not condition():
-            if time.monotonic() > deadline:
-                logs = '\n'.join(f'--- {p.name}:\n' + p.read_text()[-3000:] for p in work.glob('*.log'))
-                raise AssertionError(f'timed out waiting for {what}\n{logs}')
-            executor.spin_once(timeout_sec=0.02)
-
-    def call(service_type, name: str, request):
-        client = node.create_client(service_type, name)
-        wait(client.service_is_ready, 60, name)
-        future = client.call_async(request)
-        wait(future.done, 60, f'the answer of {name}')
-        return future.result()
-
-    def count(kind: str) -> int:
-        return sum(k == kind for k, _ in events)
+        if not client.wait(condition, seconds):
+            raise AssertionError(f'timed out waiting for {what}\n{logs()}')
 
     try:
         wait(lambda: all(f'recording {t} (' in recorder_log.read_text() for t in wanted), 90,
              'the recorder to record every topic')
         for name in scenes:
-            value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
-            for node_name in ('harvester_sim_node', 'planner_node'):       # as the demo: load it, label plans
-                result = call(SetParameters, f'/{node_name}/set_parameters',
-                              SetParameters.Request(parameters=[Parameter(name='scene', value=value)]))
-                assert result.results[0].successful, result.results[0].reason
-            assert call(Trigger, '/harvester_sim_node/reset', Trigger.Request()).success
-            plans = count('plan')
-            wait(lambda: count('plan') >= plans + 2, 60, f'plans on the {name} detections')
-            picks = count('pick')
-            answer = call(Trigger, '/planner_node/pick_all', Trigger.Request())
-            assert answer.success, answer.message
+            try:       # as the demo: load it into both nodes (the planner labels its plans), pick every fruit
+                if not client.load_scene(name, plans=2, timeout=60, call_timeout=60):
+                    raise AssertionError(f'timed out waiting for plans on the {name} detections\n{logs()}')
+                picks = len(client.pick_reports)
+                answer = client.pick_all(60)
+            except GraphError as exc:
+                raise AssertionError(f'{exc}\n{logs()}') from None
+            assert answer[0], answer[1]
             ripe = len(Scene.from_yaml(config_path('scenes', f'{name}.yaml')).ripe_ids)
-            wait(lambda: count('pick') >= picks + ripe, 120, f'the picks of {name}')
-        end = time.monotonic() + 1.0                 # the recorder takes in the last messages
-        wait(lambda: time.monotonic() > end, 10, 'the tail')
+            wait(lambda: len(client.pick_reports) >= picks + ripe, 120, f'the picks of {name}')
+        client.wait(lambda: False, 1.0)              # the recorder takes in the last messages
     finally:
         executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
-        for process in processes.values():
-            if process.poll() is None:
-                os.killpg(process.pid, signal.SIGINT)
-        for process in processes.values():
-            try:
-                process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(process.pid, signal.SIGKILL)
-                process.wait()
+        processes.stop(grace=20.0)
+    events = client.events
     (directory,) = output.iterdir()
     return Run(directory, events)
 
@@ -371,13 +327,8 @@ def test_start_paused_waits_for_resume_and_loops(tmp_path, ros_env, ros_context)
         time.sleep(1.0)
         assert listener.received['/chatter'] == []                 # paused: nothing yet
         future = client.call_async(Trigger.Request())
-        deadline = time.monotonic() + 10
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert future.done() and future.result().message == 'playing'
-        deadline = time.monotonic() + 10
-        while len(listener.received['/chatter']) < 6 and time.monotonic() < deadline:
-            time.sleep(0.02)
+        assert spin_until(None, future.done, 10, period=0.02) and future.result().message == 'playing'
+        spin_until(None, lambda: len(listener.received['/chatter']) >= 6, 10, period=0.02)
         texts = [deserialize_message(d, String).data for d in listener.received['/chatter']]
         assert texts[:6] == ['a', 'b'] * 3                        # looping
     finally:

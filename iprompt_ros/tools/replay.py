@@ -45,6 +45,7 @@ from typing import Any, Sequence
 import yaml
 
 from iprompt_ros.errors import IPrompError
+from iprompt_ros.graph import spin_for, spin_until
 from iprompt_ros.recording.bag import BagError, BagInfo, TopicInfo, iter_raw_messages
 from iprompt_ros.replay import (DecodeError, ReplanSettings, ReplayError, damage_warnings, decode, load_class,
                                 load_recording, open_bag, replan, stamp_text)
@@ -270,18 +271,12 @@ class Player:
 
     # -- playing ----------------------------------------------------------------------------------
     def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while (left := deadline - time.monotonic()) > 0:
-            self.executor.spin_once(timeout_sec=min(left, 0.05))
+        spin_for(self.executor, seconds, period=0.05)
 
     def wait_for_subscribers(self, timeout: float) -> bool:
         publishers = list(self.publishers.values()) + ([self._clock_pub] if self._clock_pub else [])
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if all(p.get_subscription_count() > 0 for p in publishers):
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return False
+        return spin_until(self.executor, lambda: all(p.get_subscription_count() > 0 for p in publishers),
+                          timeout, period=0.02)
 
     def play_once(self) -> None:
         """Every selected message of the bag once, at its time."""
