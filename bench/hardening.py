@@ -1,23 +1,27 @@
 #!/usr/bin/env python3
-"""Hardening: the ROS system under load, over a long soak, through faults, and against hostile inputs.
+"""Hardening: the ROS system under load, over a long soak, through faults, and against hostile
+inputs.
 
-The scenarios live in :mod:`iprompt_ros.hardening` (one module per section); this command line runs them
-at full size (or ``--quick``, CI size) and prints their figures against their bounds. The tests
-(``test/test_hardening_load.py``, ``test_hardening_faults.py``, ``test_action_fuzz.py``,
+The scenarios live in :mod:`iprompt_ros.hardening` (one module per section); this command line runs
+them at full size (or ``--quick``, CI size) and prints their figures against their bounds. The
+tests (``test/test_hardening_load.py``, ``test_hardening_faults.py``, ``test_action_fuzz.py``,
 ``test_hostile_sim.py``, ``test_planner_hostile.py``) run them at CI size and assert the bounds.
 
 Sections
 --------
 load
-    1 kHz detection pairs from another process at ``planner_node`` (:mod:`iprompt_ros.hardening.load`).
+    1 kHz detection pairs from another process at ``planner_node``
+    (:mod:`iprompt_ros.hardening.load`).
 soak
-    Consecutive picks on seeded random clusters through the ROS system (:mod:`~iprompt_ros.hardening.soak`).
+    Consecutive picks on seeded random clusters through the ROS system
+    (:mod:`~iprompt_ros.hardening.soak`).
 faults
-    The simulation SIGKILLed during a goal; the planner SIGKILLed during a goal and restarted; ``~/reset``
-    during goals; two demos on two ROS domains side by side; a simulation far slower than real time
-    (:mod:`~iprompt_ros.hardening.faults`).
+    The simulation SIGKILLed during a goal; the planner SIGKILLed during a goal and restarted;
+    ``~/reset`` during goals; two demos on two ROS domains side by side; a simulation far slower
+    than real time (:mod:`~iprompt_ros.hardening.faults`).
 parameters
-    Out-of-range changes through SetParameters on both nodes (:mod:`~iprompt_ros.hardening.parameters`).
+    Out-of-range changes through SetParameters on both nodes
+    (:mod:`~iprompt_ros.hardening.parameters`).
 fuzz
     Hypothesis-generated goals and trajectories at a running simulation, and two of its finds made
     deterministic (:mod:`~iprompt_ros.hardening.fuzz`).
@@ -25,7 +29,8 @@ hostile_planner
     Malformed joint states, random parameter sets and ``pick_next`` storms at planner_node
     (``bench/hostile_planner.py``).
 hostile_sim
-    Goals at and past the joint limits, hostile scene files, damaged bags (``bench/hostile_sim.py``).
+    Goals at and past the joint limits, hostile scene files, damaged bags
+    (``bench/hostile_sim.py``).
 
 Usage: ``.venv/bin/python bench/hardening.py [--quick]
 [--only load,soak,faults,parameters,fuzz,hostile_planner,hostile_sim]``.
@@ -65,7 +70,8 @@ def run_soak(quick: bool) -> None:
 
 
 def run_faults(quick: bool) -> None:
-    for scenario in (faults.sim_killed, faults.planner_killed, faults.reset_mid_run, faults.slow_simulation):
+    for scenario in (faults.sim_killed, faults.planner_killed, faults.reset_mid_run,
+                     faults.slow_simulation):
         with harness() as h:
             print(scenario(h).summary(), flush=True)
     with tempfile.TemporaryDirectory(prefix='hardening-') as tmp:
@@ -76,12 +82,13 @@ def run_parameters(quick: bool) -> None:
     with harness() as h:
         cases = parameters.parameter_refusals(h)
     refused = sum(c.ok for c in cases)
-    print(f'out-of-range parameters at run time: {"pass" if refused == len(cases) else "FAIL"} ({refused} of '
-          f'{len(cases)} refused with a reason, the value kept)')
+    verdict = 'pass' if refused == len(cases) else 'FAIL'
+    print(f'out-of-range parameters at run time: {verdict} ({refused} of {len(cases)} refused '
+          'with a reason, the value kept)')
     for case in cases:
+        answer = 'refused' if case.refused else 'ACCEPTED'
         print(f'  {"ok " if case.ok else "BAD"} {case.node} {case.name} := {case.value!r}: '
-              f'{"refused" if case.refused else "ACCEPTED"} ({case.reason[:90]!r}); {case.before!r} -> '
-              f'{case.after!r}')
+              f'{answer} ({case.reason[:90]!r}); {case.before!r} -> {case.after!r}')
 
 
 def run_fuzz(quick: bool) -> None:
@@ -93,12 +100,13 @@ def run_fuzz(quick: bool) -> None:
     with harness() as h:
         slam = fuzz.table_slam(h)
     print(f'goal into a table top (within the joint and speed limits): {slam["result"]} '
-          f'({slam["error_string"][:70]!r}), highest z {slam["highest_z"]:.3f} m, peak joint speed '
-          f'{slam["ratio"]} x arm.velocity_max', flush=True)
+          f'({slam["error_string"][:70]!r}), highest z {slam["highest_z"]:.3f} m, peak joint '
+          f'speed {slam["ratio"]} x arm.velocity_max', flush=True)
     with harness() as h:
         kick = fuzz.sub_step_kick(h)
+    within = 'escape' if max(kick['ratio']) > 1 else 'within'
     print(f'goal shorter than a physics step (1 mrad in 2 ms): {kick["result"]}, peak joint speed '
-          f'{kick["ratio"]} x arm.velocity_max ({"escape" if max(kick["ratio"]) > 1 else "within"})')
+          f'{kick["ratio"]} x arm.velocity_max ({within})')
 
 
 def run_hostile_planner(quick: bool) -> None:
@@ -107,13 +115,14 @@ def run_hostile_planner(quick: bool) -> None:
 
 
 def run_hostile_sim(quick: bool) -> None:
-    import hostile_sim              # bench/hostile_sim.py: goals at the limits, scene files, damaged bags
+    import hostile_sim      # bench/hostile_sim.py: goals at the limits, scene files, damaged bags
     hostile_sim.run(quick)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--quick', action='store_true', help='CI sizes: 10 s load, 10 picks, 30 s of fuzz')
+    parser.add_argument('--quick', action='store_true',
+                        help='CI sizes: 10 s load, 10 picks, 30 s of fuzz')
     parser.add_argument('--only', default=SECTIONS, help='comma-separated sections')
     args = parser.parse_args(argv)
     sections = set(args.only.split(','))

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Hostile inputs at a running ``planner_node`` (:mod:`iprompt_ros.hardening.hostile_planner`): malformed
-joint states, random parameter sets within their declared ranges, ``pick_next`` storms during
-``pick_all``. Prints each scenario's figures; ``bench/hardening.py --only hostile_planner`` runs it too.
+"""Hostile inputs at a running ``planner_node`` (:mod:`iprompt_ros.hardening.hostile_planner`):
+malformed joint states, random parameter sets within their declared ranges, ``pick_next`` storms
+during ``pick_all``. Prints each scenario's figures; ``bench/hardening.py --only hostile_planner``
+runs it too.
 
 Usage: ``.venv/bin/python bench/hostile_planner.py [--quick]``.
 """
@@ -21,16 +22,19 @@ from iprompt_ros.hardening import hostile_planner  # noqa: E402
 
 
 def run(quick: bool = True) -> int:
-    """Every scenario, at CI size (``quick``) or full size; prints the figures. The number that failed."""
+    """Every scenario, at CI size (``quick``) or full size; prints the figures. The number that
+    failed."""
     print('== hostile input at planner_node ==', flush=True)
     failed = 0
-    for name, scenario, size in (('joint states', hostile_planner.hostile_joint_states, 30 if quick else 200),
-                                 ('parameter sets', hostile_planner.parameter_fuzz, 12 if quick else 100),
-                                 ('pick races', hostile_planner.pick_races, 1 if quick else 3)):
+    scenarios = (('joint states', hostile_planner.hostile_joint_states, 30 if quick else 200),
+                 ('parameter sets', hostile_planner.parameter_fuzz, 12 if quick else 100),
+                 ('pick races', hostile_planner.pick_races, 1 if quick else 3))
+    for name, scenario, size in scenarios:
         with harness() as h:
             result = scenario(h, size)
         failed += bool(result.problems)
-        print(f'{name} ({"held" if not result.problems else "FAILED"}): {result.summary()}', flush=True)
+        state = 'held' if not result.problems else 'FAILED'
+        print(f'{name} ({state}): {result.summary()}', flush=True)
     return failed
 
 

@@ -1,7 +1,8 @@
 """Shared fixtures for tests that start ROS 2 nodes.
 
-Every test that talks over DDS gets its own ROS_DOMAIN_ID and discovery limited to this host, so runs never
-cross-talk, and every process a test starts is stopped when it ends (:mod:`iprompt_ros.graph`).
+Every test that talks over DDS gets its own ROS_DOMAIN_ID and discovery limited to this host, so
+runs never cross-talk, and every process a test starts is stopped when it ends
+(:mod:`iprompt_ros.graph`).
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ def ros_domain() -> int:
 
 @pytest.fixture
 def ros_env(ros_domain: int) -> dict[str, str]:
-    """Environment for node subprocesses: this test's domain, localhost discovery, the source tree."""
+    """Environment for node subprocesses: this test's domain, localhost discovery, the source
+    tree."""
     return node_env(ros_domain)
 
 
@@ -45,8 +47,9 @@ def ros_context(ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> Iterator[ob
 
 @pytest.fixture
 def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., object]]:
-    """Start processes (``spawn([argv...])``, a subprocess.Popen) on the test's domain; all are stopped
-    afterwards. Output goes to a log file per process under the test's tmp_path; its tail is printed."""
+    """Start processes (``spawn([argv...])``, a subprocess.Popen) on the test's domain; all are
+    stopped afterwards. Output goes to a log file per process under the test's tmp_path; its tail
+    is printed."""
     processes = Processes()
 
     def start(argv: list[str], extra_env: dict[str, str] | None = None):
@@ -60,8 +63,8 @@ def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., obj
 
 @pytest.fixture
 def harness(ros_domain: int, ros_context, tmp_path: Path) -> Iterator[Harness]:
-    """A :class:`iprompt_ros.graph.Harness` on this test's domain: its processes are stopped, their logs'
-    tails printed, when the test ends."""
+    """A :class:`iprompt_ros.graph.Harness` on this test's domain: its processes are stopped, their
+    logs' tails printed, when the test ends."""
     h = Harness(tmp_path, domain=ros_domain, context=ros_context)
     yield h
     h.close(echo=True)

@@ -1,10 +1,12 @@
-"""Evaluation: I-ProMP against no pushing and a vertical approach, pick by pick (the library; its command
-line is ``iprompt-evaluate``, :mod:`iprompt_ros.tools.evaluate`; docs/evaluation.md explains the figures).
+"""Evaluation: I-ProMP against no pushing and a vertical approach, pick by pick (the library; its
+command line is ``iprompt-evaluate``, :mod:`iprompt_ros.tools.evaluate`; docs/evaluation.md
+explains the figures).
 
 :mod:`~iprompt_ros.evaluation.in_process`
     A pick in the simulation without ROS (:func:`evaluate_pick`), the modes, what a clean pick is.
 :mod:`~iprompt_ros.evaluation.picks`
-    What is picked: the scenes and one :class:`~iprompt_ros.evaluation.picks.PickSpec` per ripe fruit.
+    What is picked: the scenes and one :class:`~iprompt_ros.evaluation.picks.PickSpec` per ripe
+    fruit.
 :mod:`~iprompt_ros.evaluation.results`
     A row per pick, whether it is clean and why not; results.csv and the tables of results.md.
 :mod:`~iprompt_ros.evaluation.lane`

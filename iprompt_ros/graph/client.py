@@ -1,9 +1,9 @@
 """A client of the running harvester: load a scene, pick, wait for the reports.
 
-:class:`HarvesterClient` owns the service clients and subscriptions a user of ``harvester_sim_node`` and
-``planner_node`` needs (as nav2_simple_commander's BasicNavigator owns its action clients), so that the
-demo, the evaluation, the benches and the tests call ``load_scene`` / ``pick_all`` / ``wait_for_picks``
-instead of writing their own spin loops.
+:class:`HarvesterClient` owns the service clients and subscriptions a user of
+``harvester_sim_node`` and ``planner_node`` needs (as nav2_simple_commander's BasicNavigator owns
+its action clients), so that the demo, the evaluation, the benches and the tests call
+``load_scene`` / ``pick_all`` / ``wait_for_picks`` instead of writing their own spin loops.
 """
 
 from __future__ import annotations
@@ -36,14 +36,16 @@ class HarvesterClient:
     period : float
         Longest executor pass while waiting (s).
     between : callable, optional
-        Called while waiting; raises to end a wait early (see :func:`~iprompt_ros.graph.spin_until`).
+        Called while waiting; raises to end a wait early (see
+        :func:`~iprompt_ros.graph.spin_until`).
 
     Attributes
     ----------
     plan_reports, pick_reports : list
         iprompt_msgs/PlanReport and PickReport, as they arrived.
     events : list of (str, message)
-        ``('plan', report)``, ``('pick', report)`` and ``('status', GoalStatusArray)`` in arrival order.
+        ``('plan', report)``, ``('pick', report)`` and ``('status', GoalStatusArray)`` in arrival
+        order.
     """
 
     def __init__(self, node: Any, executor: Any, goal_status: bool = False, period: float = 0.02,
@@ -58,11 +60,12 @@ class HarvesterClient:
         deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        node.create_subscription(PlanReport, PLAN_REPORT, self._keeper('plan', self.plan_reports), deep)
-        node.create_subscription(PickReport, PICK_REPORT, self._keeper('pick', self.pick_reports), latched)
+        keep = self._keeper
+        node.create_subscription(PlanReport, PLAN_REPORT, keep('plan', self.plan_reports), deep)
+        node.create_subscription(PickReport, PICK_REPORT, keep('pick', self.pick_reports), latched)
         if goal_status:
             from action_msgs.msg import GoalStatusArray
-            node.create_subscription(GoalStatusArray, GOAL_STATUS, self._keeper('status', None), latched)
+            node.create_subscription(GoalStatusArray, GOAL_STATUS, keep('status', None), latched)
         self._clients: dict[tuple[Any, str], Any] = {}
 
     def _keeper(self, kind: str, kept: list | None) -> Callable[[Any], None]:
@@ -72,7 +75,8 @@ class HarvesterClient:
             self.events.append((kind, message))
         return keep
 
-    # waiting and calling ----------------------------------------------------------------------------
+    # waiting and calling
+    # ----------------------------------------------------------------------------
     def wait(self, condition: Callable[[], Any], timeout: float) -> bool:
         """Serve callbacks until ``condition()`` or ``timeout`` s; whether it holds."""
         return spin_until(self.executor, condition, timeout, self.period, self.between)
@@ -95,42 +99,48 @@ class HarvesterClient:
         return answer
 
     def trigger(self, name: str, timeout: float = 10.0) -> tuple[bool, str] | None:
-        """std_srvs/Trigger ``name``: (success, message); None when it is not there or does not answer."""
+        """std_srvs/Trigger ``name``: (success, message); None when it is not there or does not
+        answer."""
         from std_srvs.srv import Trigger
 
-        answer = call_service(self.executor, self.client(Trigger, name), Trigger.Request(), timeout)
+        client = self.client(Trigger, name)
+        answer = call_service(self.executor, client, Trigger.Request(), timeout)
         return None if answer is None else (answer.success, answer.message)
 
-    # the scene ----------------------------------------------------------------------------------------
-    def set_scene(self, scene: str, nodes: Sequence[str] = (SIM, PLANNER), timeout: float = 30.0) -> None:
-        """Set the ``scene`` parameter of ``nodes``: the simulation loads it, the planner writes its name
-        into every plan report. GraphError when one refuses."""
+    # the scene
+    # ----------------------------------------------------------------------------------------
+    def set_scene(self, scene: str, nodes: Sequence[str] = (SIM, PLANNER),
+                  timeout: float = 30.0) -> None:
+        """Set the ``scene`` parameter of ``nodes``: the simulation loads it, the planner writes
+        its name into every plan report. GraphError when one refuses."""
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
         from rcl_interfaces.srv import SetParameters
 
         value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=scene)
         request = SetParameters.Request(parameters=[Parameter(name='scene', value=value)])
         for node in nodes:
-            result = self.call(SetParameters, f'/{node}/set_parameters', request, timeout).results[0]
+            name = f'/{node}/set_parameters'
+            result = self.call(SetParameters, name, request, timeout).results[0]
             if not result.successful:
                 raise GraphError(f'scene {scene} refused by {node}: {result.reason}')
 
     def reset(self, timeout: float = 10.0) -> tuple[bool, str] | None:
-        """The simulation's ``~/reset`` (the scene's fruits and the arm back): (success, message); None
-        when it does not answer."""
+        """The simulation's ``~/reset`` (the scene's fruits and the arm back): (success, message);
+        None when it does not answer."""
         return self.trigger(f'/{SIM}/reset', timeout)
 
     def load_scene(self, scene: str, plans: int = 2, timeout: float = 20.0,
                    call_timeout: float = 30.0) -> bool:
-        """Load ``scene`` into both nodes and reset the simulation to it; then wait until ``plans`` plan
-        reports have come (the planner sees the new scene). Whether they came in ``timeout`` s;
-        GraphError when a node refuses the scene or the reset fails."""
+        """Load ``scene`` into both nodes and reset the simulation to it; then wait until ``plans``
+        plan reports have come (the planner sees the new scene). Whether they came in ``timeout``
+        s; GraphError when a node refuses the scene or the reset fails."""
         self.set_scene(scene, timeout=call_timeout)
         if not (self.reset(call_timeout) or (False,))[0]:
             raise GraphError(f'reset to {scene} failed')
         return self.wait_for_plans(len(self.plan_reports) + plans - 1, timeout)
 
-    # picking ------------------------------------------------------------------------------------------
+    # picking
+    # ------------------------------------------------------------------------------------------
     def pick_all(self, timeout: float = 30.0) -> tuple[bool, str]:
         """The planner's ``~/pick_all`` (every ripe fruit in turn): (accepted, message)."""
         from std_srvs.srv import Trigger
@@ -141,8 +151,8 @@ class HarvesterClient:
     def pick_next(self, timeout: float = 10.0, busy_for: float = 0.0) -> tuple[bool, str] | None:
         """The planner's ``~/pick_next``: (accepted, message); None when it does not answer.
 
-        ``busy_for``: while the planner answers that a pick is in progress (its last goal's result is on
-        its way), ask again every 0.1 s for up to this long.
+        ``busy_for``: while the planner answers that a pick is in progress (its last goal's result
+        is on its way), ask again every 0.1 s for up to this long.
         """
         name = f'/{PLANNER}/pick_next'
         answers = [self.trigger(name, timeout)]
@@ -166,5 +176,6 @@ class HarvesterClient:
         return self.wait(lambda: len(self.pick_reports) >= count, timeout)
 
     def wait_pick_report(self, number: int, timeout: float = 30.0) -> Any:
-        """Pick report number ``number`` (1-based), once it has arrived; None after ``timeout`` s."""
+        """Pick report number ``number`` (1-based), once it has arrived; None after ``timeout``
+        s."""
         return self.pick_reports[number - 1] if self.wait_for_picks(number, timeout) else None

@@ -1,4 +1,5 @@
-"""One ROS domain, the node processes started on it, and a probe node in this process to watch them."""
+"""One ROS domain, the node processes started on it, and a probe node in this process to watch
+them."""
 
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ from iprompt_ros.graph.waiting import spin_for, spin_until
 
 
 def call_service(executor: Any, client: Any, request: Any, timeout: float) -> Any:
-    """``client``'s answer to ``request``, serving ``executor`` meanwhile; None when the service is not
-    there or does not answer within ``timeout`` s (each)."""
+    """``client``'s answer to ``request``, serving ``executor`` meanwhile; None when the service is
+    not there or does not answer within ``timeout`` s (each)."""
     if not client.wait_for_service(timeout_sec=timeout):
         return None
     future = client.call_async(request)
@@ -34,8 +35,8 @@ class Harness:
     domain : int, optional
         ROS_DOMAIN_ID (default: a free one).
     context : rclpy.context.Context, optional
-        An initialised context on ``domain`` (test/conftest.py's ``ros_context``); default: one of its own,
-        shut down by :meth:`close`.
+        An initialised context on ``domain`` (test/conftest.py's ``ros_context``); default: one of
+        its own, shut down by :meth:`close`.
     """
 
     def __init__(self, workdir: Path, domain: int | None = None, context=None,
@@ -69,8 +70,8 @@ class Harness:
         return process
 
     def close(self, echo: bool = False) -> None:
-        """Stop every process (SIGINT, then SIGKILL), the probe node and an own context; ``echo``: print
-        the tail of each process's log to stderr (pytest shows it when a test fails)."""
+        """Stop every process (SIGINT, then SIGKILL), the probe node and an own context; ``echo``:
+        print the tail of each process's log to stderr (pytest shows it when a test fails)."""
         self._group.stop()
         if echo:
             for process in self.processes:
@@ -103,12 +104,14 @@ class Harness:
 
     # parameters
     def set_parameter(self, node: str, name: str, value):
-        """SetParameters on ``/<node>``: the rcl_interfaces SetParametersResult (None: no answer)."""
+        """SetParameters on ``/<node>``: the rcl_interfaces SetParametersResult (None: no
+        answer)."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
         message = Parameter(name, value=value).to_parameter_msg()
-        response = self.call(SetParameters, f'/{node}/set_parameters', SetParameters.Request(parameters=[message]))
+        request = SetParameters.Request(parameters=[message])
+        response = self.call(SetParameters, f'/{node}/set_parameters', request)
         return None if response is None else response.results[0]
 
     def get_parameter(self, node: str, name: str):
@@ -116,7 +119,8 @@ class Harness:
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
 
-        response = self.call(GetParameters, f'/{node}/get_parameters', GetParameters.Request(names=[name]))
+        request = GetParameters.Request(names=[name])
+        response = self.call(GetParameters, f'/{node}/get_parameters', request)
         if response is None or not response.values:
             return None
         return parameter_value_to_python(response.values[0])
@@ -124,7 +128,8 @@ class Harness:
 
 @contextmanager
 def harness(workdir: Path | None = None, domain: int | None = None) -> Iterator[Harness]:
-    """A standalone :class:`Harness` (for the bench), in a temporary directory unless ``workdir``."""
+    """A standalone :class:`Harness` (for the bench), in a temporary directory unless
+    ``workdir``."""
     with tempfile.TemporaryDirectory(prefix='hardening-') as tmp:
         h = Harness(Path(workdir or tmp), domain=domain)
         try:

@@ -1,8 +1,8 @@
 """Node processes: a free ROS domain, their environment and command line, start and stop.
 
-Every process runs in a session of its own (``start_new_session``), so that a signal reaches the node and
-whatever it started. Stopping is one way everywhere: SIGINT (the nodes' clean exit: the recorder finishes
-its bag), then SIGKILL for whatever has not exited after the grace period.
+Every process runs in a session of its own (``start_new_session``), so that a signal reaches the
+node and whatever it started. Stopping is one way everywhere: SIGINT (the nodes' clean exit: the
+recorder finishes its bag), then SIGKILL for whatever has not exited after the grace period.
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
-#: The folder holding the ``iprompt_ros`` package (the source tree, or site-packages when installed):
+#: The folder holding the ``iprompt_ros`` package (the source tree, or site-packages when
+#: installed):
 #: what a node subprocess needs on PYTHONPATH to import this very copy of the package.
 ROOT = Path(__file__).resolve().parents[2]
 #: Largest ROS_DOMAIN_ID picked: Fast DDS uses UDP ports 7400 + 250 * domain and accepts 0 to 232.
@@ -41,9 +42,9 @@ def free_domain(exclude: Iterable[int] = ()) -> int:
 def node_env(domain: int, localhost: bool = True, source_tree: bool = True) -> dict[str, str]:
     """Environment of a node subprocess on ``domain``, unbuffered output.
 
-    ``localhost``: discovery on this host only (else only when the environment does not say otherwise).
-    ``source_tree``: this copy of the package first on PYTHONPATH, and the venv python left to set up its
-    libraries itself (the wheels' bootstrap re-executes it once).
+    ``localhost``: discovery on this host only (else only when the environment does not say
+    otherwise). ``source_tree``: this copy of the package first on PYTHONPATH, and the venv python
+    left to set up its libraries itself (the wheels' bootstrap re-executes it once).
     """
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
@@ -52,18 +53,23 @@ def node_env(domain: int, localhost: bool = True, source_tree: bool = True) -> d
     else:
         env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if source_tree:
-        env['PYTHONPATH'] = os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')]).rstrip(os.pathsep)
+        paths = [str(ROOT), env.get('PYTHONPATH', '')]
+        env['PYTHONPATH'] = os.pathsep.join(paths).rstrip(os.pathsep)
         env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
     return env
 
 
 def node_argv(module: str, **parameters) -> list[str]:
-    """``python -m <module> --ros-args -p name:=value ...`` (dots in names as ``__``: ``sip__pushing``)."""
+    """``python -m <module> --ros-args -p name:=value ...`` (dots in names as ``__``:
+    ``sip__pushing``)."""
     argv = [sys.executable, '-m', module]
     if parameters:
         argv.append('--ros-args')
         for name, value in parameters.items():
-            text = str(value).lower() if isinstance(value, bool) else (str(value) if value != '' else "''")
+            if isinstance(value, bool):
+                text = str(value).lower()
+            else:
+                text = str(value) if value != '' else "''"
             argv += ['-p', f'{name.replace("__", ".")}:={text}']
     return argv
 
@@ -109,7 +115,8 @@ class Process:
 
     def tail(self, lines: int) -> str:
         """The last ``lines`` of the log, under a line naming the process and its exit code."""
-        return (f'--- {self.log.name} ({" ".join(map(str, self.popen.args))}), exit {self.popen.returncode}:\n'
+        command = ' '.join(map(str, self.popen.args))
+        return (f'--- {self.log.name} ({command}), exit {self.popen.returncode}:\n'
                 + ''.join(self.text().splitlines(keepends=True)[-lines:]))
 
     def kill(self, sig: int = signal.SIGKILL) -> None:
@@ -124,10 +131,11 @@ class Process:
 
 def start(name: str, argv: Sequence[str], log: Path, env: dict[str, str] | None = None,
           cwd: Path | None = None) -> Process:
-    """Start ``argv`` in a session of its own, stdout and stderr into ``log`` (``env`` None: this one's)."""
+    """Start ``argv`` in a session of its own, stdout and stderr into ``log`` (``env`` None: this
+    one's)."""
     with Path(log).open('w') as stream:
-        popen = subprocess.Popen(list(argv), env=env, cwd=cwd, stdin=subprocess.DEVNULL, stdout=stream,
-                                 stderr=subprocess.STDOUT, start_new_session=True)
+        popen = subprocess.Popen(list(argv), env=env, cwd=cwd, stdin=subprocess.DEVNULL,
+                                 stdout=stream, stderr=subprocess.STDOUT, start_new_session=True)
     return Process(name, popen, Path(log))
 
 

@@ -1,11 +1,13 @@
-"""Waiting for a condition of the ROS graph: one loop, serving an executor's callbacks meanwhile."""
+"""Waiting for a condition of the ROS graph: one loop, serving an executor's callbacks
+meanwhile."""
 
 from __future__ import annotations
 
 import time
 from typing import Any, Callable
 
-#: How long one executor pass may block while waiting (s): short, so that the condition is seen soon.
+#: How long one executor pass may block while waiting (s): short, so that the condition is seen
+#: soon.
 PERIOD = 0.01
 
 

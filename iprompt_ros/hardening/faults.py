@@ -60,13 +60,20 @@ def timed(result: FaultResult) -> Iterator[FaultResult]:
 PICK_FAILED = re.compile(r'pick of (\S+): (?!SUCCESSFUL)(.*)')
 
 
+def picking(h: Harness, result: FaultResult, scene: str) -> System | None:
+    """The system at real time on ``scene`` with a pick under way (``pick_next`` accepted, checked in
+    ``result``); None when the planner refused it."""
+    system = System(h, scene=scene, real_time_factor=1.0)
+    system.wait_ready()
+    return system if result.check('pick_next accepted', (system.pick_next() or (False,))[0]) else None
+
+
 def sim_killed(h: Harness) -> FaultResult:
     """(a) SIGKILL the simulation during a goal: the planner notices within NOTICE_WITHIN s, says why, and
     picks again through a new simulation."""
     with timed(FaultResult('simulation SIGKILLed during a goal')) as result:
-        system = System(h, scene='c_iv', real_time_factor=1.0)
-        system.wait_ready()
-        if not result.check('pick_next accepted', (system.pick_next() or (False,))[0]):
+        system = picking(h, result, 'c_iv')
+        if system is None:
             return result
         h.spin_for(0.5)
         mark = len(system.planner.text())
@@ -141,9 +148,8 @@ def planner_killed(h: Harness) -> FaultResult:
     from iprompt_ros.params import PlannerParams
 
     with timed(FaultResult('planner SIGKILLed during a goal')) as result:
-        system = System(h, scene='c_iii', real_time_factor=1.0)
-        system.wait_ready()
-        if not result.check('pick_next accepted', (system.pick_next() or (False,))[0]):
+        system = picking(h, result, 'c_iii')
+        if system is None:
             return result
         h.spin_for(0.6)
         system.planner.kill()
