@@ -3,7 +3,9 @@
 # The arm's link lengths, joint limits and speed limits and the gripper's radii are NOT here: they live in
 # planner.yaml (arm.*, gripper.*) and the simulation reads them from there, so the simulated arm and the
 # planned arm cannot disagree. This file holds what only the simulation needs.
-# Read by iprompt_ros.sim.params.SimParams.default(); nested keys become dotted ROS parameter names.
+# Values only: each parameter is declared once (type, range, description) in
+# iprompt_ros/sim/params.py (SimParams); docs/parameters.md lists them. Nested keys become dotted
+# ROS parameter names.
 # Lengths in metres, angles in radians, times in seconds, masses in kg; frame: the arm base
 # (docs/paper-reading.md).
 /**:
@@ -77,3 +79,18 @@
     gui: false
     scene: ''                           # e.g. c_iv (config/scenes/c_iv.yaml) or a path
     real_time_factor: 1.0               # 0: step as fast as possible
+    controller_name: scara_arm_controller   # as in a ros2_control controllers file
+    publish_robot_model: true
+    clock_period: 0.01                  # one /clock message per 10 ms of simulated time
+    detection_rate: 10.0                # Hz of simulated time, as a camera's
+    detection_noise: 0.0
+    state_rate: 50.0
+    feedback_rate: 20.0
+    default_path_tolerance: [0.0, 0.0, 0.0]   # 0: not checked, as JTC's defaults
+    default_goal_tolerance: [0.0, 0.0, 0.0]
+    stopped_velocity_tolerance: 0.01
+    default_goal_time_tolerance: 1.0
+    start_tolerance: 0.05
+    max_trajectory_duration: 300.0
+    max_trajectory_points: 5000
+    max_scene_fruits: 200

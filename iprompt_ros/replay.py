@@ -26,10 +26,11 @@ from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 import numpy as np
 from rclpy.serialization import deserialize_message
 
-from iprompt_ros.errors import IPrompError, ParameterError
+from iprompt_ros.declarations import ROS_PARAMETERS
+from iprompt_ros.errors import IPrompError
 from iprompt_ros.frames import FrameTransform
 from iprompt_ros.nodes.run_recorder_node import message_class
-from iprompt_ros.params import PlannerParams, load_parameter_file
+from iprompt_ros.params import PlannerNodeParams, PlannerParams, load_parameter_file
 from iprompt_ros.recording.bag import METADATA_FILE, BagError, BagInfo, bag_info, iter_raw_messages, \
     read_metadata
 from iprompt_ros.ros import reports
@@ -38,16 +39,6 @@ from iprompt_ros.ros.stamps import total_nanoseconds
 
 if TYPE_CHECKING:          # the planner (scipy) loads in about a second: only where plans are made
     from iprompt_ros.planner import IProMPPlanner, Plan
-
-#: planner_node's own parameters that shape the scene it plans on, with the node's defaults.
-NODE_DEFAULTS = {'table_top_z': 0.4, 'max_fruits': 5000, 'sync_tolerance': 0.05}
-#: Parameters of planner_node that do not change a plan (ignored when read from a parameter file).
-_NODE_ONLY = ('plan_on_detections', 'action_name', 'goal_time_tolerance', 'server_timeout', 'markers_period',
-              'use_sim_time', 'detections_timeout', 'feedback_timeout', 'plan_tolerance', 'plan_memory_limit',
-              'plan_work_limit', 'overlap_tolerance', 'max_detection_age', 'max_clock_skew', 'scene')
-#: planner_node's static transform of detections in another frame, with the node's defaults.
-TRANSFORM_DEFAULTS = {'detection_frame': '', 'detection_translation': [0.0, 0.0, 0.0],
-                      'detection_rotation': [0.0, 0.0, 0.0, 1.0]}
 
 
 class ReplayError(Exception):
@@ -328,19 +319,23 @@ def match_by_stamp(plans: Sequence[PlanRecord], messages: Sequence[Decoded]) -> 
 
 @dataclass(frozen=True)
 class ReplanSettings:
-    """What a re-plan needs beyond the detections: the planner's parameters and planner_node's own."""
+    """What a re-plan needs beyond the detections: the planner's parameters and those of
+    planner_node's own that shape the scene it plans on
+    (:class:`~iprompt_ros.params.PlannerNodeParams`)."""
 
     params: PlannerParams
-    table_top_z: float = NODE_DEFAULTS['table_top_z']
-    max_fruits: int = NODE_DEFAULTS['max_fruits']
-    sync_tolerance: float = NODE_DEFAULTS['sync_tolerance']
+    table_top_z: float
+    max_fruits: int
+    sync_tolerance: float
     transform: FrameTransform | None = None     # detection_frame -> frame_id, as the node's parameters
 
     @classmethod
     def load(cls, params_file: str | Path | None = None,
              overrides: Mapping[str, Any] | None = None) -> ReplanSettings:
-        """From a ROS 2 parameter file for planner_node (default: the bundled config/planner.yaml),
-        then ``overrides`` (dotted names, e.g. ``{'sip.pushing': False, 'table_top_z': 0.45}``).
+        """From a ROS 2 parameter file for planner_node (default: the bundled config/planner.yaml
+        and config/planner_node.yaml), then ``overrides`` (dotted names, e.g. ``{'sip.pushing':
+        False, 'table_top_z': 0.45}``). The node's other parameters change no plan: they are
+        checked only.
 
         Raises
         ------
@@ -351,26 +346,18 @@ class ReplanSettings:
         if params_file is not None:
             flat.update(load_parameter_file(params_file, 'planner_node'))
         flat.update(overrides or {})
-        node = {key: flat.pop(key) for key in list(flat) if key in NODE_DEFAULTS}
-        frames = {key: flat.pop(key, default) for key, default in TRANSFORM_DEFAULTS.items()}
-        for key in _NODE_ONLY:
+        for key in ROS_PARAMETERS:
             flat.pop(key, None)
+        own = {spec.name for spec in PlannerNodeParams.specs()}
+        node = PlannerNodeParams.from_flat({k: flat.pop(k) for k in list(flat) if k in own},
+                                           base=PlannerNodeParams.default())
         params = PlannerParams.from_flat(flat, base=PlannerParams.default())
         transform = None
-        if frames['detection_frame']:
-            transform = FrameTransform.from_values(params.frame_id, str(frames['detection_frame']),
-                                                   frames['detection_translation'],
-                                                   frames['detection_rotation'])
-        settings = {**NODE_DEFAULTS, **node}
-        try:
-            table_top_z = float(settings['table_top_z'])
-            max_fruits = int(settings['max_fruits'])
-            sync_tolerance = float(settings['sync_tolerance'])
-        except (TypeError, ValueError) as exc:
-            raise ParameterError(f'planner_node parameter: {exc}') from None
-        if not (math.isfinite(table_top_z) and max_fruits >= 1 and sync_tolerance >= 0):
-            raise ParameterError(f'planner_node parameters out of range: {settings}')
-        return cls(params, table_top_z, max_fruits, sync_tolerance, transform)
+        if node.detection_frame:
+            transform = FrameTransform.from_values(params.frame_id, node.detection_frame,
+                                                   node.detection_translation,
+                                                   node.detection_rotation)
+        return cls(params, node.table_top_z, node.max_fruits, node.sync_tolerance, transform)
 
 
 def detection_pair(recording: Recording, plan: PlanRecord) -> tuple[Decoded, Decoded] | None:

@@ -1,12 +1,17 @@
-"""Parameters: the YAML file is the one source, every field is declared with a description and range."""
+"""Parameters: declared once (type, range, read-only, description), their values in YAML files."""
 
 import dataclasses
+import math
 
 import pytest
 
+from iprompt_ros.declarations import Spec, specs
 from iprompt_ros.errors import ParameterError
-from iprompt_ros.params import GROUPS, PlannerParams, describe, load_parameter_file
+from iprompt_ros.params import (GROUPS, PLANNER_NODE, PlannerNodeParams, PlannerParams, describe,
+                                load_parameter_file)
+from iprompt_ros.recording.params import RecorderParams
 from iprompt_ros.resources import config_path
+from iprompt_ros.sim.params import SIM_NODE, SimParams
 
 PARAMS = PlannerParams.default()
 
@@ -74,3 +79,68 @@ def test_missing_parameter_named():
 def test_out_of_range(name, value):
     with pytest.raises(ParameterError, match=name.split('.')[0]):
         PARAMS.replace(**{name: value})
+
+
+@pytest.mark.parametrize('spec, value, message', [
+    (Spec('n', 'integer', '', 1, 10), 2.5, 'n must be an integer, got 2.5'),
+    (Spec('n', 'integer', '', 1, 10), True, 'n must be a number, got True'),
+    (Spec('x', 'double', '', 0.0, 1.0), math.nan, 'x = nan is not finite'),
+    (Spec('x', 'double', '', 0.0, 1.0), 'abc', "x must be a number, got 'abc'"),
+    (Spec('x', 'double', '', 0.0, 1.0), 1.5, 'x = 1.5 is above its maximum 1.0'),
+    (Spec('v', 'double_array', '', 0.0, length=3), [0.1, 0.1], 'v must have 3 elements, got 2'),
+    (Spec('v', 'double_array', '', 0.0, length=3), [0.1, -1.0, 0.0], 'is below its minimum 0.0'),
+    (Spec('v', 'double_array', ''), [], 'v must not be empty'),
+    (Spec('b', 'bool', ''), 1, 'b must be true or false, got 1'),
+    (Spec('s', 'string', '', choices=('a', 'b')), 'c', "s = 'c' is not one of ('a', 'b')"),
+    (Spec('t', 'string_array', ''), ['a', 2], 't must be a list of strings'),
+])
+def test_a_declaration_refuses_what_does_not_fit_it_naming_the_parameter(spec, value, message):
+    with pytest.raises(ParameterError, match=message.replace('(', r'\(').replace(')', r'\)')):
+        spec.check(value)
+
+
+def test_a_declaration_coerces_to_its_type():
+    integer, double = Spec('n', 'integer', '').check(3.0), Spec('x', 'double', '').check(1)
+    assert (integer, type(integer), double, type(double)) == (3, int, 1.0, float)
+    assert Spec('v', 'double_array', '', length=3).check([0, 1, 2]) == (0.0, 1.0, 2.0)
+
+
+def test_types_and_lengths_come_from_the_annotations():
+    arm = {s.name: s for s in specs(PlannerParams) if s.name.startswith('arm.')}
+    assert (arm['arm.joint_names'].kind, arm['arm.joint_names'].length) == ('string_array', 3)
+    assert (arm['arm.home_position'].kind, arm['arm.home_position'].type_name) == ('double_array',
+                                                                                   'double[3]')
+    assert arm['arm.elbow'].kind == 'integer' and arm['arm.elbow'].choices == (1, -1)
+    sim = {s.name: s for s in SimParams.specs()}
+    assert sim['funnel.ir_angles'].length is None and sim['gui'].kind == 'bool'
+    kinds = {s.kind for s in RecorderParams.specs()}
+    assert kinds == {'string_array', 'string', 'double', 'integer'}
+
+
+def test_read_only_is_declared_once_and_a_node_can_lock_what_it_borrows():
+    assert PLANNER_NODE.spec('arm.home_position').read_only
+    assert not PLANNER_NODE.spec('arm.velocity_max').read_only       # the planner re-plans with it
+    assert SIM_NODE.spec('arm.velocity_max').read_only               # the simulation checks goals
+    assert not SIM_NODE.spec('frame_id').read_only
+    assert all(s.read_only for s in SimParams.specs() if '.' in s.name)   # the world is built once
+    assert all(s.read_only for s in RecorderParams.specs())
+    assert [s.name for s in PlannerNodeParams.specs() if s.read_only] == ['action_name']
+
+
+def test_no_default_is_written_in_a_declaration():
+    """The values are in config/ only: no field of a declaration has a default."""
+    for kind in (PlannerParams, PlannerNodeParams, SimParams, RecorderParams, *GROUPS.values()):
+        for field in dataclasses.fields(kind):
+            assert field.default is dataclasses.MISSING, f'{kind.__name__}.{field.name}'
+            assert field.default_factory is dataclasses.MISSING, f'{kind.__name__}.{field.name}'
+
+
+def test_the_nodes_own_settings_read_from_their_files():
+    node = PlannerNodeParams.default()
+    assert (node.table_top_z, node.max_fruits, node.goal_time_tolerance) == (0.4, 5000, 0.5)
+    assert node.detection_rotation == (0.0, 0.0, 0.0, 1.0)
+    with pytest.raises(ParameterError, match='max_fruits = 0 is below its minimum 1'):
+        node.replace(max_fruits=0)
+    assert RecorderParams.default().replace(compression='ZSTD').compression == 'zstd'
+    with pytest.raises(ParameterError, match="compression = 'bz2' is not one of"):
+        RecorderParams.default().replace(compression='bz2')

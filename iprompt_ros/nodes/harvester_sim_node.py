@@ -24,7 +24,8 @@ Services
 Parameters
     Every simulation parameter of config/harvester_sim.yaml (dotted names, read-only), the arm's and the
     gripper's of config/planner.yaml (``arm.*``, ``gripper.*``, read-only: the limits every goal is checked
-    against), and the node's own (declared in ``_declare_node_parameters``). Stamps are simulation time.
+    against), and the node's own (:class:`iprompt_ros.sim.params.SimParams`, docs/parameters.md).
+    Stamps are simulation time.
 
 The simulation steps on a wall timer keeping simulated time at ``real_time_factor`` x wall time, or, with
 ``real_time_factor`` 0, as fast as it can in :func:`main`'s loop, serving ROS callbacks between batches of
@@ -61,13 +62,13 @@ from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMessage
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from iprompt_ros import params as planner_params
 from iprompt_ros.errors import IPrompError, SceneError
 from iprompt_ros.evaluation import KNOCK_TOLERANCE, clean_pick
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.ros.conversions import pose, time_stamp as stamp
-from iprompt_ros.ros.parameters import accept_integers_for_doubles, declare, descriptor
+from iprompt_ros.ros.parameters import (accept_integers_for_doubles, check_changes,
+                                        declare_parameters, parameter_values)
 from iprompt_ros.ros.reports import pick_report
 from iprompt_ros.ros.robot_model import LATCHED_QOS, TF_QOS, RobotModel
 from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLATED, INVALID_GOAL,
@@ -75,11 +76,10 @@ from iprompt_ros.ros.trajectory_goals import (ERROR_NAMES, GOAL_TOLERANCE_VIOLAT
                                              Tolerances, parse_trajectory, resolve_tolerances, violation)
 from iprompt_ros.ros.throttle import Throttle
 from iprompt_ros.scene import MAX_FRUITS, Scene
-from iprompt_ros.sim import params as sim_params
 from iprompt_ros.sim.controller import ControllerState, JointTrajectory
 from iprompt_ros.sim.goal_guard import TableContact
 from iprompt_ros.sim.harvester import APPROACH, Harvester, PickResult
-from iprompt_ros.sim.params import SimParams
+from iprompt_ros.sim.params import SIM_NODE, SimParams
 from iprompt_ros.sim.urdf import robot_urdf
 
 Result = FollowJointTrajectory.Result
@@ -89,11 +89,6 @@ Result = FollowJointTrajectory.Result
 #: accepted (rclpy's and the ros2 CLI's do), so a result is delivered long before this.
 RESULT_TIMEOUT = 10
 
-#: Node parameters that may change while running; every other one is read at start.
-DYNAMIC = ('scene', 'real_time_factor', 'frame_id', 'detection_rate', 'detection_noise', 'feedback_rate',
-           'state_rate', 'clock_period', 'default_path_tolerance', 'default_goal_tolerance',
-           'stopped_velocity_tolerance', 'default_goal_time_tolerance', 'start_tolerance',
-           'max_trajectory_duration', 'max_trajectory_points', 'max_scene_fruits')
 #: Largest number of steps one wall tick may take when the simulation falls behind (x the nominal batch).
 CATCH_UP = 10
 #: Most ready callbacks served in one pass with real_time_factor 0.
@@ -159,13 +154,11 @@ class HarvesterSimNode(Node):
     def __init__(self) -> None:
         super().__init__('harvester_sim_node')
         accept_integers_for_doubles(self)       # real_time_factor:=0 is an integer to ROS
-        sim_defaults, planner_defaults = SimParams.default(), PlannerParams.default()
-        self._declare_simulation_parameters(sim_defaults, planner_defaults)
-        self._declare_node_parameters(sim_defaults, planner_defaults)
-        sim = SimParams.from_flat({name: self.get_parameter(name).value for name in sim_defaults.to_flat()})
-        planner = PlannerParams.from_flat({name: self.get_parameter(name).value
-                                           for name in planner_defaults.to_flat() if name.split('.')[0]
-                                           in ('arm', 'gripper')}, base=planner_defaults)
+        declare_parameters(self, SIM_NODE)      # iprompt_ros/sim/params.py, config/*.yaml
+        sim = SimParams.from_flat(parameter_values(self, [s.name for s in SimParams.specs()]))
+        arm = [name for name in SIM_NODE.names() if name.startswith(('arm.', 'gripper.'))]
+        planner = PlannerParams.from_flat(parameter_values(self, arm),
+                                          base=PlannerParams.default())
         self.arm = planner.arm
         self.scene = resolve_scene(self.get_parameter('scene').value, self.get_parameter('max_scene_fruits').value)
         self._scene_name = self.get_parameter('scene').value if self.scene is not None else ''  # for the reports
@@ -219,55 +212,6 @@ class HarvesterSimNode(Node):
             f'real_time_factor {self._rtf:g}; controller /{controller}')
 
     # -- parameters --------------------------------------------------------------------------------
-    def _declare(self, name: str, value, text: str, low=None, high=None, read_only: bool = False) -> None:
-        desc = descriptor(name, value, text, low, high)
-        desc.read_only = read_only
-        declare(self, name, value, desc)
-
-    def _declare_simulation_parameters(self, sim: SimParams, planner: PlannerParams) -> None:
-        for name, value in sim.to_flat().items():
-            if name in sim_params.TOP_LEVEL:
-                continue
-            meta = sim_params.describe(name)
-            self._declare(name, value, meta['description'], meta['low'], meta['high'], read_only=True)
-        for name, value in planner.to_flat().items():
-            if name.split('.')[0] in ('arm', 'gripper'):
-                meta = planner_params.describe(name)
-                self._declare(name, value, meta['description'] + ' (config/planner.yaml)', meta['low'],
-                              meta['high'], read_only=True)
-
-    def _declare_node_parameters(self, sim: SimParams, planner: PlannerParams) -> None:
-        top = sim_params.TOP_LEVEL
-        self._declare('gui', sim.gui, top['gui'][1], read_only=True)
-        self._declare('scene', sim.scene, top['scene'][1] + '; set at run time: reload it (as ~/reset)')
-        self._declare('real_time_factor', float(sim.real_time_factor), top['real_time_factor'][1], 0.0, 1000.0)
-        self._declare('controller_name', 'scara_arm_controller',
-                      'Namespace of follow_joint_trajectory and joint_trajectory', read_only=True)
-        self._declare('frame_id', planner.frame_id, 'Frame of the detections (the arm base)')
-        self._declare('detection_rate', 10.0, 'Ground-truth detections per simulated second; 0: none', 0.0, 1000.0)
-        self._declare('detection_noise', 0.0, 'Std of the Gaussian noise on detected fruit centres (m)', 0.0, 0.1)
-        self._declare('feedback_rate', 20.0, 'Action feedback per simulated second; 0: none', 0.0, 1000.0)
-        self._declare('state_rate', 50.0, 'joint_states per simulated second; 0: none', 0.0, 10000.0)
-        self._declare('clock_period', 0.01, 'Simulated time between /clock messages, and between serving ROS '
-                                            'callbacks when real_time_factor is 0 (s)', 1e-4, 1.0)
-        self._declare('default_path_tolerance', [0.0, 0.0, 0.0],
-                      'Position tolerance per joint while a trajectory runs (m, rad, rad); 0: not checked')
-        self._declare('default_goal_tolerance', [0.0, 0.0, 0.0],
-                      'Position tolerance per joint at the end of a goal (m, rad, rad); 0: not checked')
-        self._declare('stopped_velocity_tolerance', 0.01, 'Velocity tolerance of every joint at the end of a '
-                                                          'goal (m/s, rad/s); 0: not checked', 0.0, 100.0)
-        self._declare('default_goal_time_tolerance', 1.0, 'Time after the end of a goal\'s trajectory allowed '
-                                                          'to get within the goal tolerance (s)', 0.0, 1e4)
-        self._declare('start_tolerance', 0.05, 'Largest jump a first point at time 0 may ask of a joint (m, rad)',
-                      0.0, 10.0)
-        self._declare('max_trajectory_duration', 300.0, 'Longest trajectory accepted (s)', 1e-3, 3600.0)
-        self._declare('publish_robot_model', True, 'Publish /robot_description, /tf_static and /tf (false: '
-                      'robot_state_publisher does it from joint_states)', read_only=True)
-        self._declare('max_trajectory_points', 5000, 'Most points of a trajectory accepted (checking 300,000 '
-                                                     'held the simulation for seconds)', 1, 100000)
-        self._declare('max_scene_fruits', 200, 'Most fruits of a scene accepted (each costs physics time: 500 '
-                                               'fruits took 9 s to load and 62 ms a step)', 1, 5000)
-
     def _read_settings(self) -> None:
         get = lambda name: self.get_parameter(name).value  # noqa: E731
         self._rtf = float(get('real_time_factor'))
@@ -286,14 +230,11 @@ class HarvesterSimNode(Node):
     def _on_set_parameters(self, changes) -> SetParametersResult:
         self._accepted_scene = None
         scene_change, max_fruits = None, self.get_parameter('max_scene_fruits').value
+        reason = check_changes(SIM_NODE, changes)   # what ROS does not check: lengths, elements
+        if reason is not None:
+            return self._refuse(reason)
         for change in changes:
-            if change.name in ('default_path_tolerance', 'default_goal_tolerance'):
-                values = list(change.value) if change.value is not None else []
-                if len(values) != 3 or not all(isinstance(v, float) and v >= 0 and math.isfinite(v)
-                                               for v in values):
-                    return self._refuse(f'{change.name} must be 3 finite numbers >= 0 (one per joint), '
-                                        f'got {values}')
-            elif change.name == 'scene':
+            if change.name == 'scene':
                 scene_change = change
             elif change.name == 'max_scene_fruits':
                 max_fruits = change.value

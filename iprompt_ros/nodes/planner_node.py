@@ -33,7 +33,7 @@ Parameters
     Every planner parameter of ``config/planner.yaml`` (dotted names, ranges enforced, validated together
     on every change: a set is accepted only if the planner it makes is within the plan budget and plans
     the reference scenes within ``plan_tolerance``; ``arm.home_position`` is read-only), plus the node's
-    own below.
+    own (``config/planner_node.yaml``); docs/parameters.md lists them all.
 
 Every callback is guarded (:mod:`iprompt_ros.ros.callbacks`): an error inside one is logged (throttled),
 counted (``callback_errors`` in each plan report) and answered, and the node keeps serving. Refused
@@ -72,7 +72,7 @@ from visualization_msgs.msg import MarkerArray
 
 from iprompt_ros.errors import IPrompError, ParameterError
 from iprompt_ros.frames import FrameTransform
-from iprompt_ros.params import PlannerParams
+from iprompt_ros.params import PLANNER_NODE, PlannerParams
 from iprompt_ros.plan_checks import (PlanBudget, build_planner, check_plausible, check_quality,
                                      check_stamp)
 from iprompt_ros.planner import Plan
@@ -81,8 +81,8 @@ from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog, service_faile
 from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
 from iprompt_ros.ros.conversions import (DetectionError, JointStateError, arm_joint_positions, duration,
                                          joint_trajectory, path_markers, scene_from_arrays, to_seconds)
-from iprompt_ros.ros.parameters import (accept_integers_for_doubles, apply_changes, declare,
-                                        declare_planner_parameters, descriptor, planner_parameters)
+from iprompt_ros.ros.parameters import (accept_integers_for_doubles, apply_changes,
+                                        declare_parameters, planner_parameters)
 from iprompt_ros.ros.reports import plan_report
 from iprompt_ros.scene import Scene
 
@@ -110,8 +110,6 @@ STATUS_NAMES = {GoalStatus.STATUS_SUCCEEDED: 'SUCCEEDED', GoalStatus.STATUS_CANC
 REFERENCE_SCENES = ('fig7b', 'c_i_below')
 #: Node parameters that shape the planner check: a change rebuilds and re-tries the planner.
 CHECK_PARAMETERS = ('plan_memory_limit', 'plan_work_limit', 'plan_tolerance')
-#: Planner parameters that only mean something at start.
-READ_ONLY = ('arm.home_position',)
 
 
 @dataclass(frozen=True)
@@ -132,43 +130,7 @@ class PlannerNode(Node):
         self._guard = CallbackGuard(self._log)
         accept_integers_for_doubles(self)       # table_top_z:=1 is an integer to ROS
         defaults = PlannerParams.default()
-        declare_planner_parameters(self, defaults, read_only=READ_ONLY)
-        self._declare('table_top_z', 0.4, 'Height z_tt of the table-top plane in frame_id (m)', -10.0, 10.0)
-        self._declare('max_fruits', 5000, 'Detections beyond this count are refused whole', 1, 10_000_000)
-        self._declare('sync_tolerance', 0.05, 'Largest stamp difference of a ripe/unripe pair (s)', 0.0, 1e6)
-        self._declare('plan_on_detections', True, 'Plan (and publish) the next pick on every detection pair')
-        self._declare('action_name', '/scara_arm_controller/follow_joint_trajectory',
-                      'FollowJointTrajectory action server that executes the plans (read-only: set at start)',
-                      read_only=True)
-        self._declare('goal_time_tolerance', 0.5, 'Allowed lateness of the goal at its end (s)', 0.0, 1e6)
-        self._declare('server_timeout', 2.0, 'How long a pick waits for the action server (s; the node '
-                      'keeps serving meanwhile)', 0.0, 60.0)
-        self._declare('detections_timeout', 2.0, 'How long pick_next waits for detections stamped after the '
-                      'last pick ended (s; the node keeps serving meanwhile)', 0.0, 60.0)
-        self._declare('feedback_timeout', 1.0, 'A goal without feedback, joint_states or (use_sim_time) /clock '
-                      'this long (wall s) means the controller is gone: the pick fails', 0.05, 1e6)
-        self._declare('markers_period', 0.1, 'Least wall time between two planned_path marker arrays (s)',
-                      0.0, 1e6)
-        self._declare('plan_tolerance', 0.002, 'Largest distance of the executed path from any via-point, the '
-                      'target included (m): a plan that misses by more is refused, not executed', 1e-6, 0.1)
-        self._declare('plan_memory_limit', 256.0, 'Largest memory of one plan\'s arrays (MiB), estimated '
-                      'from the parameters before planning: sets and plans beyond it are refused', 1.0, 65536.0)
-        self._declare('plan_work_limit', 0.5, 'Largest work of one plan (GFLOP), estimated like '
-                      'plan_memory_limit', 1e-3, 1000.0)
-        self._declare('overlap_tolerance', 0.015, 'How far two detected fruits may overlap (m): centres closer '
-                      'than 2 gripper.fruit_radius_max minus this are refused as impossible', 0.0, 1.0)
-        self._declare('max_detection_age', 10.0, 'Detections stamped longer ago than this (s, node clock) are '
-                      'refused as stale', 1e-3, 3600.0)
-        self._declare('max_clock_skew', 2.0, 'Detections stamped further than this in the future of the node\'s '
-                      'clock (s) are refused', 0.0, 3600.0)
-        self._declare('scene', '', 'Name of the scene being picked: a label every plan report carries (the '
-                      'planner plans on the detections); harvester_sim_node\'s scene, or a row name')
-        self._declare('detection_frame', '', 'Frame of detections to take through the static transform below '
-                      '(e.g. a camera\'s); empty: none')
-        self._declare('detection_translation', [0.0, 0.0, 0.0],
-                      'Position of detection_frame\'s origin in frame_id [x, y, z] (m)')
-        self._declare('detection_rotation', [0.0, 0.0, 0.0, 1.0],
-                      'Orientation of detection_frame in frame_id, a unit quaternion [x, y, z, w]')
+        declare_parameters(self, PLANNER_NODE)     # iprompt_ros/params.py, config/planner*.yaml
         self._references = [(name, Scene.from_yaml(config_path('scenes', f'{name}.yaml')))
                             for name in REFERENCE_SCENES]
         self._params = planner_parameters(self, defaults)
@@ -242,12 +204,6 @@ class PlannerNode(Node):
         self.create_timer(0.1, guard(self._watchdog), clock=self._steady)
         self.get_logger().info(f'planning for {self._params.frame_id}; executing on '
                                f'{self.get_parameter("action_name").value}')
-
-    def _declare(self, name: str, value, description: str, low=None, high=None, read_only: bool = False
-                 ) -> None:
-        desc = descriptor(name, value, description, low, high)
-        desc.read_only = read_only
-        declare(self, name, value, desc)
 
     @property
     def callback_errors(self) -> int:

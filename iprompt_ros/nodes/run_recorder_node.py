@@ -42,17 +42,15 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
 from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
+from iprompt_ros.errors import ParameterError
 from iprompt_ros.recording import definitions
 from iprompt_ros.recording.bag import BagError, BagWriter, qos_profile
-from iprompt_ros.ros.parameters import declare, descriptor
+from iprompt_ros.recording.params import RECORDER_NODE, RecorderParams
+from iprompt_ros.ros.parameters import declare_parameters, parameter_values
 
-DEFAULT_TOPICS = ['fruits/ripe', 'fruits/unripe', 'planned_trajectory', 'planned_path',
-                  '/planner_node/plan_report', 'joint_states', '/harvester_sim_node/pick_report',
-                  '/scara_arm_controller/follow_joint_trajectory/_action/feedback',
-                  '/scara_arm_controller/follow_joint_trajectory/_action/status', '/clock',
-                  '/robot_description', '/tf', '/tf_static']
+#: The topics recorded unless ``topics`` says otherwise (config/run_recorder.yaml).
+DEFAULT_TOPICS = list(RecorderParams.default().topics)
 STAMP_FORMAT = '%Y_%m_%d-%H_%M_%S'           # rosbag2's directory stamp
-COMPRESSIONS = ('none', 'zstd', 'lz4')
 #: At a stop, the subscriptions are served until no message came for DRAIN_QUIET s (at most DRAIN_LIMIT
 #: s): what arrived just before the signal (a demo's last pick report) is still in their queues.
 DRAIN_QUIET = 0.3
@@ -100,37 +98,23 @@ class RunRecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__('run_recorder_node')
-        self._declare('topics', DEFAULT_TOPICS, 'Topics to record (relative names resolve in the node namespace)')
-        self._declare('output', 'runs/{stamp}', 'Directory the bag directory is created in; {stamp} is '
-                      'replaced by the start time (YYYY_MM_DD-HH_MM_SS)')
-        self._declare('bag_name', '', 'Name of the bag directory and file stem (empty: rosbag2_{stamp})')
-        self._declare('discovery_period', 0.5, 'How often the graph is searched for new topics (s)', 0.01, 3600.0)
-        self._declare('chunk_size', 768 * 1024, 'Uncompressed bytes per MCAP chunk; a finished chunk is '
-                      'written to the file at once', 64, 1 << 30)
-        self._declare('flush_period', 5.0, 'Longest time a message waits in an unfinished chunk (s); 0: by '
-                      'size only', 0.0, 3600.0)
-        self._declare('metadata_period', 5.0, 'How often metadata.yaml is rewritten while recording (s); '
-                      '0: at start and stop only', 0.0, 3600.0)
-        self._declare('compression', 'none', f'Chunk compression, one of {list(COMPRESSIONS)}')
-        self._declare('queue_depth', 1000, 'History depth of each subscription', 1, 100_000)
-
-        value = self._value
-        compression = value('compression').lower()
-        if compression not in COMPRESSIONS:
-            raise BagError(f'parameter compression: {compression!r} is not one of {", ".join(COMPRESSIONS)}')
+        declare_parameters(self, RECORDER_NODE)   # iprompt_ros/recording/params.py
+        settings = RecorderParams.from_flat(parameter_values(self, RECORDER_NODE.names()))
+        compression = settings.compression
         stamp = datetime.now().strftime(STAMP_FORMAT)
-        bag_name = value('bag_name').replace('{stamp}', stamp) or f'rosbag2_{stamp}'
+        bag_name = settings.bag_name.replace('{stamp}', stamp) or f'rosbag2_{stamp}'
         if '/' in bag_name or bag_name in ('.', '..'):
             raise BagError(f'parameter bag_name: {bag_name!r} is not a directory name')
-        output = Path(value('output').replace('{stamp}', stamp)).expanduser()
-        self._use_sim_time = bool(value('use_sim_time'))
-        self._depth = value('queue_depth')
-        self._writer = BagWriter(output / bag_name, chunk_size=value('chunk_size'),
+        output = Path(settings.output.replace('{stamp}', stamp)).expanduser()
+        self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._depth = settings.queue_depth
+        self._writer = BagWriter(output / bag_name, chunk_size=settings.chunk_size,
                                  compression=None if compression == 'none' else compression,
-                                 flush_period=value('flush_period'), metadata_period=value('metadata_period'),
+                                 flush_period=settings.flush_period,
+                                 metadata_period=settings.metadata_period,
                                  custom_data={'recorder': 'iprompt_ros run_recorder_node'})
         self._wanted: list[str] = []
-        for name in value('topics'):
+        for name in settings.topics:
             try:
                 resolved = self.resolve_topic_name(name)
             except Exception as exc:  # noqa: BLE001 - rclpy raises several types for bad names
@@ -141,19 +125,10 @@ class RunRecorderNode(Node):
         self._subscriptions_by_topic: dict[str, Any] = {}
         self._received = 0
         self._given_up: set[str] = set()
-        self._discovery_timer = self.create_timer(value('discovery_period'), self._discover)
+        self._discovery_timer = self.create_timer(settings.discovery_period, self._discover)
         self._poll_timer = self.create_timer(0.1, self._poll)
         self.get_logger().info(f'recording {len(self._wanted)} topic(s) into {self._writer.directory.resolve()}')
         self._discover()
-
-    # -- parameters --------------------------------------------------------------------------------
-    def _declare(self, name: str, value: Any, description: str, low=None, high=None) -> None:
-        meta = descriptor(name, value, description, low, high)
-        meta.read_only = True
-        declare(self, name, value, meta)
-
-    def _value(self, name: str) -> Any:
-        return self.get_parameter(name).value
 
     # -- discovery ---------------------------------------------------------------------------------
     @property
@@ -272,7 +247,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         try:
             node = RunRecorderNode()
-        except (BagError, ParameterException) as exc:
+        except (BagError, ParameterException, ParameterError) as exc:
             print(f'run_recorder_node: {exc}', file=sys.stderr)
             return 2
         executor = SingleThreadedExecutor()

@@ -1,33 +1,43 @@
-"""Declare :class:`~iprompt_ros.params.PlannerParams` as ROS parameters, with descriptors and ranges."""
+"""Declare a node's parameters on ROS from their one declaration (:mod:`iprompt_ros.declarations`).
+
+Each parameter gets a ParameterDescriptor with its description, its range (enforced by ROS itself
+for scalars), its choices (in the description; the node's dataclass checks them) and its read-only
+flag; its default is its value in ``config/`` (:meth:`NodeDeclaration.defaults`), which
+``--params-file`` and ``-p`` override as for any ROS parameter.
+"""
 
 from __future__ import annotations
 
-from typing import Any, Callable, Collection
+from typing import Any, Callable, Mapping
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
-                               SetParametersResult)
+                                SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from iprompt_ros.declarations import NodeDeclaration, Spec
 from iprompt_ros.errors import ParameterError
-from iprompt_ros.params import PlannerParams, describe
+from iprompt_ros.params import PlannerParams
 
 
-def descriptor(name: str, value: Any, description: str, low: float | None = None, high: float | None = None,
-               choices: tuple | None = None) -> ParameterDescriptor:
-    """A ParameterDescriptor whose range ROS itself enforces (scalars), described for ``ros2 param``."""
-    text = description + (f' (one of {list(choices)})' if choices else '')
-    if low is not None and high is not None and not isinstance(value, (bool, list, tuple)):
-        text += f' [{low}, {high}]'
-        if isinstance(value, int):
-            return ParameterDescriptor(name=name, description=text,
-                                       integer_range=[IntegerRange(from_value=int(low), to_value=int(high), step=1)])
-        return ParameterDescriptor(name=name, description=text,
-                                   floating_point_range=[FloatingPointRange(from_value=float(low),
-                                                                            to_value=float(high), step=0.0)])
-    if low is not None and high is not None:
-        text += f' [{low}, {high}] each'
-    return ParameterDescriptor(name=name, description=text)
+def descriptor(spec: Spec) -> ParameterDescriptor:
+    """The ParameterDescriptor of a declared parameter, described for ``ros2 param describe``."""
+    text = spec.description
+    if spec.choices is not None:
+        text += f' ({spec.range_text()})'
+    elif spec.range_text():
+        text += f' {spec.range_text()}'
+    if spec.read_only:
+        text += ' (read-only: set at start)'
+    desc = ParameterDescriptor(name=spec.name, description=text, read_only=spec.read_only)
+    if spec.low is not None and spec.high is not None and spec.choices is None:
+        if spec.kind == 'integer':
+            desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                               step=1)]
+        elif spec.kind == 'double':
+            desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                            to_value=float(spec.high), step=0.0)]
+    return desc
 
 
 def _as_double(parameter: Parameter) -> Parameter:
@@ -35,20 +45,15 @@ def _as_double(parameter: Parameter) -> Parameter:
     if parameter.type_ == Parameter.Type.INTEGER:
         return Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
     if parameter.type_ == Parameter.Type.INTEGER_ARRAY:
-        return Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in parameter.value])
+        return Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
+                         [float(v) for v in parameter.value])
     return parameter
 
 
 _DOUBLES = (ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_DOUBLE_ARRAY)
 
 
-def _is_double(value: Any) -> bool:
-    if isinstance(value, (list, tuple)):
-        return bool(value) and all(isinstance(v, float) for v in value)
-    return isinstance(value, float)
-
-
-def declare(node: Node, name: str, value: Any, meta: ParameterDescriptor) -> None:
+def declare(node: Node, name: str, value: Any, meta: ParameterDescriptor, double: bool) -> None:
     """``node.declare_parameter``, where an integer given at start sets a double parameter.
 
     ROS types ``-p real_time_factor:=0`` (and ``x: 1`` in a params file) as an integer, which a
@@ -56,13 +61,14 @@ def declare(node: Node, name: str, value: Any, meta: ParameterDescriptor) -> Non
     turned into a double first. :func:`accept_integers_for_doubles` does the same for later changes.
     """
     overrides = getattr(node, '_parameter_overrides', {})      # rclpy keeps the start values there
-    if name in overrides and _is_double(value):
+    if name in overrides and double:
         overrides[name] = _as_double(overrides[name])
     node.declare_parameter(name, value, meta)
 
 
 def accept_integers_for_doubles(node: Node) -> None:
-    """Integer values set at run time (``ros2 param set /node x 1``) become doubles for double parameters."""
+    """Integer values set at run time (``ros2 param set /node x 1``) become doubles for double
+    parameters."""
     def coerce(parameters: list[Parameter]) -> list[Parameter]:
         return [_as_double(p) if node.has_parameter(p.name)
                 and node.describe_parameter(p.name).type in _DOUBLES else p for p in parameters]
@@ -70,27 +76,39 @@ def accept_integers_for_doubles(node: Node) -> None:
     node.add_pre_set_parameters_callback(coerce)
 
 
-def declare_planner_parameters(node: Node, defaults: PlannerParams,
-                               read_only: Collection[str] = ()) -> None:
-    """Declare every planner parameter on ``node`` with its default, description and range.
+def declare_parameters(node: Node, declaration: NodeDeclaration,
+                       values: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Declare every parameter of ``declaration`` on ``node``, with its descriptor; the defaults
+    are ``values`` (name -> value; default: the declaration's values in ``config/``). Returns
+    them."""
+    values = declaration.defaults() if values is None else values
+    for spec in declaration.specs():
+        declare(node, spec.name, values[spec.name], descriptor(spec),
+                spec.kind in ('double', 'double_array'))
+    return dict(values)
 
-    Values given on the command line or in a ``--params-file`` (config/planner.yaml) override the
-    defaults, as for any ROS parameter. Names in ``read_only`` are set at start only: ROS refuses a
-    change at run time with the reason.
-    """
-    for name, value in defaults.to_flat().items():
-        meta = describe(name)
-        desc = descriptor(name, value, meta['description'], meta['low'], meta['high'], meta['choices'])
-        if name in read_only:
-            desc.read_only = True
-            desc.description += ' (read-only: set at start)'
-        declare(node, name, value, desc)
+
+def parameter_values(node: Node, names: Any) -> dict[str, Any]:
+    """Name -> current value of the node's parameters ``names``."""
+    return {name: node.get_parameter(name).value for name in names}
+
+
+def check_changes(declaration: NodeDeclaration, changes: list[Parameter]) -> str | None:
+    """The reason a batch of changes breaks a declaration (an array's length or element range, a
+    choice: what ROS does not check itself), or None."""
+    names = declaration.names()
+    for change in changes:
+        if change.name in names:
+            try:
+                declaration.spec(change.name).check(change.value)
+            except ParameterError as exc:
+                return str(exc)
+    return None
 
 
 def planner_parameters(node: Node, defaults: PlannerParams) -> PlannerParams:
     """The node's current planner parameters; ParameterError if they do not form valid parameters."""
-    flat = {name: node.get_parameter(name).value for name in defaults.to_flat()}
-    return PlannerParams.from_flat(flat, base=defaults)
+    return PlannerParams.from_flat(parameter_values(node, defaults.to_flat()), base=defaults)
 
 
 def apply_changes(current: PlannerParams, changes: list[Parameter],

@@ -43,7 +43,9 @@ from typing import Callable, Sequence
 import numpy as np
 import yaml
 
+from iprompt_ros.params import PlannerNodeParams
 from iprompt_ros.scene import Scene
+from iprompt_ros.sim.params import SimParams
 
 
 def _import_quietly(module: str):
@@ -79,8 +81,8 @@ CSV_FIELDS = ('scene', 'kind', 'target', 'mode', 'success', 'clean', 'contact', 
               'target_max_displacement_m', 'plan_time_s', 'execution_s', 'others_inside', 'pushes', 'outcome',
               'reason')
 SIM, PLANNER, RECORDER = 'harvester_sim_node', 'planner_node', 'run_recorder_node'
-ACTION = '/scara_arm_controller/follow_joint_trajectory'
-GOAL_TIME_TOLERANCE = 0.5       # as planner_node's goal_time_tolerance
+ACTION = f'/{SimParams.default().controller_name}/follow_joint_trajectory'
+GOAL_TIME_TOLERANCE = PlannerNodeParams.default().goal_time_tolerance   # as planner_node's goals
 #: Wall seconds a goal may run on after its pick was reported, before it is canceled.
 GOAL_END = 5.0
 DETECTION_MATCH = 0.005         # detections within this of the scene's rest positions are the new scene (m)
