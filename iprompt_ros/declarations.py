@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +35,6 @@ from iprompt_ros.bounded_yaml import YamlLimitError, load_yaml_file
 from iprompt_ros.errors import ParameterError
 from iprompt_ros.resources import config_path
 
-INF = math.inf
 #: Parameters every rclpy node declares itself; a ``ros2 param dump`` of a node holds them too.
 ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 #: ROS parameter type of each annotation (arrays: ``tuple[float, ...]`` or a fixed-length tuple).
