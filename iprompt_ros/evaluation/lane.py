@@ -18,6 +18,8 @@ import numpy as np
 
 from iprompt_ros.evaluation import in_process as _evaluation
 from iprompt_ros.graph import HarvesterClient, Processes, node_env, spin_until
+from iprompt_ros.params import PlannerNodeParams
+from iprompt_ros.sim.params import SimParams
 from iprompt_ros.evaluation.picks import PickSpec, SetupError
 from iprompt_ros.evaluation.results import PickRow, judge, row_from_reports
 
@@ -26,8 +28,8 @@ MAX_RESTARTS = 3
 #: Wall seconds for the nodes to come up.
 START_TIMEOUT = 60.0
 SIM, PLANNER, RECORDER = 'harvester_sim_node', 'planner_node', 'run_recorder_node'
-ACTION = '/scara_arm_controller/follow_joint_trajectory'
-GOAL_TIME_TOLERANCE = 0.5       # as planner_node's goal_time_tolerance
+ACTION = f'/{SimParams.default().controller_name}/follow_joint_trajectory'
+GOAL_TIME_TOLERANCE = PlannerNodeParams.default().goal_time_tolerance   # as planner_node's goals
 #: Wall seconds a goal may run on after its pick was reported, before it is canceled.
 GOAL_END = 5.0
 DETECTION_MATCH = 0.005         # detections within this of the scene's rest positions are the new scene (m)

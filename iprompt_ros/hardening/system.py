@@ -12,11 +12,13 @@ import numpy as np
 
 from iprompt_ros.graph import Harness, HarvesterClient, Process, node_argv
 from iprompt_ros.hardening.messages import stamp_ns, to_seconds
+from iprompt_ros.sim.params import SimParams
 
 PLANNER = 'iprompt_ros.nodes.planner_node'
 SIM = 'iprompt_ros.nodes.harvester_sim_node'
-ACTION = '/scara_arm_controller/follow_joint_trajectory'
-TOPIC = '/scara_arm_controller/joint_trajectory'
+CONTROLLER = SimParams.default().controller_name
+ACTION = f'/{CONTROLLER}/follow_joint_trajectory'
+TOPIC = f'/{CONTROLLER}/joint_trajectory'
 
 
 def rss_bytes(pid: int) -> int:
