@@ -71,7 +71,7 @@ def test_demo_picks_c_iv_and_fig7b_and_records(demo):
     assert set(rows) == {'c_iv', 'fig7b'}
     for name, line in rows.items():
         cells = [c.strip() for c in line.split('|')[1:-1]]
-        scene, target, picked, pushed, _, neighbours, plan_ms, execution = cells
+        scene, target, picked, pushed, _, neighbours, plan_ms, execution, cycle = cells
         assert picked == 'yes', line
         assert pushed != '-', line
         for fruit in [word for word in pushed.split() if not word.startswith('v')]:
@@ -80,6 +80,9 @@ def test_demo_picks_c_iv_and_fig7b_and_records(demo):
                 and 'contact' in neighbours.split(f'{fruit}:')[1].split(',')[0]
             ), line
         assert 0 < float(plan_ms) < 50 and float(execution) > 0.5
+        # Cycle time: from the detections planned on to the cut (plan time + execution).
+        assert abs(float(cycle) - float(plan_ms) / 1e3 - float(execution)) <= 0.01, line
+    assert ' picks per hour of cycle time' in demo.run.stdout
     assert rows['fig7b'].count(' v1') == 2  # one occluder each side, pushed along the row
     assert bag_info(demo.bag).message_count > 0
 

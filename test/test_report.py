@@ -92,7 +92,7 @@ def test_the_markdown_table(run, capsys):
     assert report.HEADER in lines and report.RULE in lines
     rows = [[c.strip() for c in line.split('|')[1:-1]] for line in lines if line.startswith('| ') and
             line != report.HEADER]
-    assert all(len(row) == 13 for row in rows)
+    assert all(len(row) == 14 for row in rows)
     plan_times = executed_plan_times(run)
     for number, (message, plan_time) in enumerate(zip(run.picks, plan_times), 1):
         fruits = {f.fruit_id: f for f in message.fruits}
@@ -101,6 +101,7 @@ def test_the_markdown_table(run, capsys):
         assert rows[[r[0] for r in rows].index(str(number))][1] == message.scene == ('c_iv', 'fig7b')[number - 1]
         assert first[1:5] == [message.target_id, 'yes', message.target_id, 'target']
         assert first[10] == f'{plan_time * 1e3:.2f}' and first[11] == f'{message.execution_time:.2f}'
+        assert first[12] == f'{plan_time + message.execution_time:.2f}'      # cycle time, read back
         for row in mine:
             live_row = fruits[row[3]]
             assert row[7] == f'{live_row.d_min * 100:.2f}'
@@ -108,6 +109,7 @@ def test_the_markdown_table(run, capsys):
             assert row[9] == ('yes' if live_row.contact else 'no')
         assert all(row[5] in ('v1+', 'v1-', 'v2+', 'v2-') for row in mine[1:] if row[5] != '-')
     assert lines[-1].startswith('2 of 2 pick(s) succeeded; plan time mean ')
+    assert ' picks per hour' in lines[-1]
 
 
 def test_plots_are_written_per_pick(run, tmp_path, capsys):
@@ -196,7 +198,8 @@ def test_a_bag_without_plan_reports_still_reports(run, tmp_path, capsys):
     out = capsys.readouterr().out
     assert '2 pick(s) without their plan report in the bag' in out
     first = [c.strip() for c in next(line for line in out.splitlines() if line.startswith('| 1 |')).split('|')]
-    assert first[-3] == '-' and math.isfinite(float(first[-2]))         # no plan time; the execution time
+    # No plan time, so no cycle time; the execution time.
+    assert first[-4] == '-' and math.isfinite(float(first[-3])) and first[-2] == '-'
     assert len(list((tmp_path / 'plots').glob('*.png'))) == 2        # panels say what is missing
 
 

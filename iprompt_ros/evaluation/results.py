@@ -15,14 +15,15 @@ import numpy as np
 from iprompt_ros.evaluation import in_process as _evaluation
 from iprompt_ros.evaluation.in_process import KNOCK_TOLERANCE
 from iprompt_ros.evaluation.picks import PickSpec
+from iprompt_ros.sim.metrics import cycle_time, picks_per_hour
 
 #: The bundled scenes where the target is occluded from below (``--quick`` runs these).
 OCCLUDED = ('c_iv', 'c_vi', 'fig7a', 'fig7b', 'fig7c')
 #: Outcomes that say the harness, not the approach, failed: they make the exit status 3.
 HARNESS_FAILURES = ('timeout', 'node_died', 'not_run', 'error')
 CSV_FIELDS = ('scene', 'kind', 'target', 'mode', 'success', 'clean', 'contact', 'target_displacement_m',
-              'target_max_displacement_m', 'plan_time_s', 'execution_s', 'others_inside', 'pushes', 'outcome',
-              'reason')
+              'target_max_displacement_m', 'plan_time_s', 'execution_s', 'cycle_s', 'others_inside', 'pushes',
+              'outcome', 'reason')
 
 
 @dataclass
@@ -40,6 +41,7 @@ class PickRow:
     target_max_displacement_m: float = math.nan
     plan_time_s: float = math.nan
     execution_s: float = math.nan
+    cycle_s: float = math.nan       # sim.metrics.cycle_time: plan time + execution to the cut
     others_inside: str = ''
     pushes: str = ''
     outcome: str = ''
@@ -61,6 +63,7 @@ class PickRow:
 def judge(row: PickRow, knock_tolerance: float = KNOCK_TOLERANCE) -> PickRow:
     """Set ``clean`` (evaluation.PickEvaluation's definition) and, when it is not, the reason why."""
     displacement = row.target_displacement_m
+    row.cycle_s = cycle_time(row.plan_time_s, row.execution_s)
     row.clean = _evaluation.clean_pick(row.success, row.others_inside, displacement, knock_tolerance)
     if not row.clean and not row.reason:
         why = []
@@ -124,11 +127,15 @@ def _stat(values: list[float], how: Callable[[np.ndarray], float], scale: float,
     return f'{how(finite) * scale:.{digits}f}' if finite.size else '-'
 
 
+def _number(value: float) -> str:
+    return f'{value:.0f}' if math.isfinite(value) else '-'
+
+
 def summary_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
     """The per-mode Markdown table of results.md."""
     lines = ['| mode | picks | success | clean | contact | target displacement mean (mm) | max (mm) | '
-             'plan time p50 (ms) | p99 (ms) | execution mean (s) |',
-             '|---|---|---|---|---|---|---|---|---|---|']
+             'plan time p50 (ms) | p99 (ms) | execution mean (s) | cycle mean (s) | picks per hour |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
     for mode in modes:
         mine = [r for r in rows if r.mode == mode]
         displacement = [r.target_displacement_m for r in mine]
@@ -137,7 +144,8 @@ def summary_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
             f'| {mode}', str(len(mine)), _rate([r.success for r in mine]), _rate([r.clean for r in mine]),
             _rate([r.contact for r in mine]), _stat(displacement, np.mean, 1e3, 1), _stat(displacement, np.max, 1e3, 1),
             _stat(plan, lambda a: np.percentile(a, 50), 1e3, 2), _stat(plan, lambda a: np.percentile(a, 99), 1e3, 2),
-            _stat([r.execution_s for r in mine], np.mean, 1.0, 2)]) + ' |')
+            _stat([r.execution_s for r in mine], np.mean, 1.0, 2), _stat([r.cycle_s for r in mine], np.mean, 1.0, 2),
+            _number(picks_per_hour([r.cycle_s for r in mine], [r.success for r in mine]))]) + ' |')
     return '\n'.join(lines)
 
 

@@ -13,8 +13,9 @@ at the same times; NaN rows (a fruit after its cut) are ignored. Pure numpy, no 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -150,3 +151,22 @@ def format_table(rows: Mapping[str, AltitudeMetric]) -> str:
         else:
             lines.append(f'{row.fruit_id:>12} {"not reached":>23} {"no":>8}')
     return '\n'.join(lines)
+
+
+def cycle_time(plan_time: float, execution_time: float) -> float:
+    """Seconds from the detections a pick was planned on to its fruit cut, with the arm at rest and
+    ready for the next: the plan's wall time (NaN, as for a path that was not planned: 0) plus the
+    trajectory's execution to the cut, or to its end and the funnel's timeout when nothing was cut.
+
+    The harvester's lift ends at rest before the cut, so the cut is when the arm is ready.
+    """
+    return (plan_time if math.isfinite(plan_time) else 0.0) + execution_time
+
+
+def picks_per_hour(cycle_times: Sequence[float], picked: Sequence[bool]) -> float:
+    """Fruits cut per hour of picking: 3600 x the picks that cut their fruit over the summed cycle
+    times of every pick, so a failed pick costs its time too. NaN without a measured cycle."""
+    times = [t for t in cycle_times if math.isfinite(t)]
+    if not times or sum(times) <= 0.0:
+        return math.nan
+    return 3600.0 * sum(bool(p) for p, t in zip(picked, cycle_times) if math.isfinite(t)) / sum(times)

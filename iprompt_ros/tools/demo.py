@@ -47,6 +47,13 @@ class PickRow:
     def success(self) -> bool:
         return bool(self.report.success)
 
+    @property
+    def cycle_s(self) -> float:
+        """From the detections planned on to the cut, the arm ready (sim.metrics.cycle_time)."""
+        from iprompt_ros.sim.metrics import cycle_time
+
+        return cycle_time(self.plan_ms * 1e-3, float(self.report.execution_time))
+
 
 def _pushed(plan, pick) -> list[str]:
     """``n2 v1+`` per push of the executed plan, named by the simulation's fruit ids."""
@@ -166,11 +173,12 @@ def format_row(row: PickRow) -> str:
     distances = f'{_cm(target.d_min)}/{_cm(target.d_max)}' if target is not None else '-'
     return (f'| {row.scene} | {row.target} | {"yes" if row.success else "NO (" + report.outcome + ")"} | '
             f'{" ".join(row.pushed) or "-"} | {distances} | {neighbours or "-"} | {row.plan_ms:.2f} | '
-            f'{report.execution_time:.2f} |')
+            f'{report.execution_time:.2f} | {row.cycle_s:.2f} |')
 
 
 HEADER = ('| scene | target | picked | pushed (direction) | target d_min/d_max cm | neighbours at their '
-          'altitude: d_min/d_max (Table I) | plan ms | execution s |\n|---|---|---|---|---|---|---|---|')
+          'altitude: d_min/d_max (Table I) | plan ms | execution s | cycle s |\n'
+          '|---|---|---|---|---|---|---|---|---|')
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -203,7 +211,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     picked = sum(r.success for r in rows)
     bags = sorted(output.glob('*/metadata.yaml')) if output is not None else []
     where = f'; the run is recorded in {bags[-1].parent}' if bags else ''
-    print(f'\n{picked} of {len(rows)} picks succeeded{where}')
+    from iprompt_ros.sim.metrics import picks_per_hour
+
+    hourly = picks_per_hour([r.cycle_s for r in rows], [r.success for r in rows])
+    print(f'\n{picked} of {len(rows)} picks succeeded, {hourly:.0f} picks per hour of cycle time{where}')
     return 0 if rows and picked == len(rows) else 1
 
 

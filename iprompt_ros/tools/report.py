@@ -40,6 +40,7 @@ from iprompt_ros.recording.bag import BagError
 from iprompt_ros.replay import (Pick, ReplanSettings, ReplayError, Recording, damage_warnings, detection_pair,
                                 load_recording, match_by_stamp, open_bag, picks, plan_records, stamp_ns)
 from iprompt_ros.ros.reports import FRUIT_ROLES, detection_fruit_ids, message_dict
+from iprompt_ros.sim.metrics import cycle_time, picks_per_hour
 from iprompt_ros.tools import run_command
 
 PROG = 'iprompt-report'
@@ -47,8 +48,8 @@ TABLE_ROLES = ('pick_report', 'plan_report', 'ripe', 'unripe')
 PLOT_ROLES = TABLE_ROLES + ('path', 'trajectory', 'joint_states', 'feedback')
 
 HEADER = ('| pick | scene | target | picked | fruit | role | pushed | at its altitude | d_min cm | d_max cm '
-          '| contact | plan ms | execution s |')
-RULE = '|---|---|---|---|---|---|---|---|---|---|---|---|---|'
+          '| contact | plan ms | execution s | cycle s |')
+RULE = '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|'
 
 
 # -------------------------------------------------------------------------------------------- table
@@ -86,6 +87,14 @@ def _flag(value: bool | None) -> str:
     return '-' if value is None else ('yes' if value else 'no')
 
 
+def cycle_of(pick: Pick) -> float:
+    """The pick's cycle time from its recorded reports: plan time + execution to the cut
+    (:func:`iprompt_ros.sim.metrics.cycle_time`); NaN when the bag lacks the plan report."""
+    if pick.plan is None:
+        return math.nan
+    return cycle_time(pick.plan.plan_time_s, pick.duration_s)
+
+
 def table(found: Sequence[Pick]) -> str:
     """Table I of every pick as Markdown: one row per fruit, the pick's figures on its first row."""
     lines = [HEADER, RULE]
@@ -98,7 +107,8 @@ def table(found: Sequence[Pick]) -> str:
                 str(pick.number), (pick.scene or '-') if first else '', pick.target if first else '',
                 picked if first else '', row['fruit'], row['role'],
                 row['pushed'] or '-', _flag(row['reached']), _cm(row['d_min']), _cm(row['d_max']),
-                _flag(row['contact']), plan_ms if first else '', _fixed(pick.duration_s) if first else '']) + ' |')
+                _flag(row['contact']), plan_ms if first else '', _fixed(pick.duration_s) if first else '',
+                _fixed(cycle_of(pick)) if first else '']) + ' |')
     return '\n'.join(lines)
 
 
@@ -111,6 +121,10 @@ def summary(found: Sequence[Pick]) -> str:
         parts.append(f'plan time mean {np.mean(plan_ms):.2f} ms')
     if execution:
         parts.append(f'execution mean {np.mean(execution):.2f} s')
+    cycles = [cycle_of(p) for p in found]
+    if any(math.isfinite(c) for c in cycles):
+        hourly = picks_per_hour(cycles, [p.success for p in found])
+        parts.append(f'cycle mean {np.nanmean(cycles):.2f} s, {hourly:.0f} picks per hour')
     missing = sum(p.plan is None for p in found)
     if missing:
         parts.append(f'{missing} pick(s) without their plan report in the bag')
@@ -138,6 +152,7 @@ def as_json(found: Sequence[Pick]) -> list[dict[str, Any]]:
             'pick': pick.number, 'scene': pick.scene, 'target': pick.target, 'success': pick.success,
             'outcome': pick.outcome,
             'start_time': number(pick.start_time), 'execution_s': number(pick.duration_s),
+            'cycle_s': number(cycle_of(pick)),
             'report': _finite(message_dict(pick.report)),
             'plan': None if plan is None else {
                 'number': plan.number, 'stamp_ns': plan.stamp_ns, 'scene': plan.report.scene,
