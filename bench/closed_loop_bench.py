@@ -4,8 +4,8 @@ process,
 on the same clusters; prints a table per kind and every pick whose outcome differs, asserts
 nothing.
 
-Tuning clusters only (``clusters.cluster_set('tuning', N)``): the closed loop's thresholds are
-chosen here; held-out figures are for the final evaluation.
+Tuning clusters by default (``clusters.cluster_set('tuning', N)``): the closed loop's thresholds are
+chosen there; ``--split held_out`` gives the figures to report, on clusters nobody tuned on.
 
 Usage (from anywhere; the repository root is put on sys.path):
 
@@ -81,8 +81,11 @@ def evaluate_stale(scenes, sigma: float, modes, jobs: int, params):
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--count', type=int, default=240, help='tuning clusters (default 240)')
-    parser.add_argument('--start', type=int, default=0, help='first tuning seed (default 0)')
+    parser.add_argument('--split', choices=('tuning', 'held_out'), default='tuning',
+                        help='the clusters (default tuning: where thresholds are chosen; held_out for '
+                             'the figures to report)')
+    parser.add_argument('--count', type=int, default=240, help='clusters (default 240)')
+    parser.add_argument('--start', type=int, default=0, help='first seed of the split (default 0)')
     parser.add_argument('--jobs', type=int, default=2)
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                         help='override a planner parameter (a YAML value), '
@@ -98,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         flat[name] = yaml.safe_load(value)
     params = PlannerParams.default().replace(**flat)
     modes = (CLOSED_LOOP,) if args.closed_only else (OPEN, CLOSED_LOOP)
-    scenes = cluster_set('tuning', args.count, args.start)
+    scenes = cluster_set(args.split, args.count, args.start)
     began = time.perf_counter()
     if args.stale > 0:
         results = evaluate_stale(scenes, args.stale, modes, args.jobs, params)
@@ -118,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
             replans[scene.kind] += result.replans
             replanned[scene.kind] += result.replans > 0
     total = Counter(scene.kind for scene in scenes)
-    print(f'{len(scenes)} tuning clusters (seeds {args.start}..{args.start + args.count - 1}), '
+    first = int(scenes[0].name.rsplit('_', 1)[1]) if scenes else 0
+    print(f'{len(scenes)} {args.split} clusters (seeds {first}..{first + len(scenes) - 1}), '
           f'{len(results)} picks in {wall:.0f} s, jobs {args.jobs}; overrides {flat or "none"}; '
           f'detection error {args.stale * 1000:g} mm per axis')
     print(f'closed_loop: {params.closed_loop}')
