@@ -22,13 +22,14 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from iprompt_ros.declarations import NodeDeclaration, ParameterSet, Spec, load_parameter_file
-from iprompt_ros.params import PLANNER_NODE
+from iprompt_ros.params import ALLOCATOR_NODE, PLANNER_NODE
 from iprompt_ros.recording.params import RECORDER_NODE
 from iprompt_ros.resources import share_dir
 from iprompt_ros.sim.params import SIM_NODE
 
 #: Every node of the package, by name.
-NODES: dict[str, NodeDeclaration] = {d.node: d for d in (PLANNER_NODE, SIM_NODE, RECORDER_NODE)}
+NODES: dict[str, NodeDeclaration] = {d.node: d for d in (PLANNER_NODE, SIM_NODE, RECORDER_NODE,
+                                                          ALLOCATOR_NODE)}
 #: A generated block of a doc: its key, its text.
 BLOCK = re.compile(r'(<!-- parameters: (?P<key>[^>]*?) -->\n)(?P<body>.*?)'
                    r'(<!-- end of parameters -->)', re.DOTALL)

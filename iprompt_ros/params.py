@@ -24,6 +24,7 @@ from iprompt_ros.errors import ParameterError
 
 __all__ = ['ArmParams', 'GripperParams', 'ProMPParams', 'DemoParams', 'SIPParams', 'TimingParams',
            'ClosedLoopParams', 'PlannerParams', 'PlannerNodeParams', 'GROUPS', 'PLANNER_NODE',
+           'ArmMountParams', 'AllocationParams', 'RobotArmsParams', 'ALLOCATOR_NODE',
            'describe', 'load_parameter_file']
 
 
@@ -268,6 +269,78 @@ class PlannerNodeParams(ParameterSet):
 
 #: Every parameter of planner_node: the planner's and its own.
 PLANNER_NODE = NodeDeclaration('planner_node', (Part(PlannerParams), Part(PlannerNodeParams)))
+
+
+@dataclass(frozen=True)
+class ArmMountParams:
+    """The robot's arms (the paper's Thorvald carries two, side by side along the row)."""
+
+    count: int = param('Arms simulated and planned for: 1, the single arm at the robot frame\'s '
+                       'origin under the single-arm names (no namespace); 2, the arms below',
+                       1, 2, read_only=True)
+    names: tuple[str, ...] = param('Name (ROS namespace) of each arm of a two-arm robot',
+                                   read_only=True)
+    mount_x: tuple[float, ...] = param('Position of each arm\'s base along the row, robot frame '
+                                       '(m)', -10.0, 10.0, read_only=True)
+    mount_y: float = param('Position of the arms\' bases across the row, robot frame (m)',
+                           -10.0, 10.0, read_only=True)
+    mount_z: float = param('Height of the arms\' bases, robot frame (m)', -10.0, 10.0,
+                           read_only=True)
+    mirrored: str = param('The arm (of names) whose elbow branch is mirrored (arm.elbow negated, '
+                          'the elbow\'s limits mirrored), its elbow pointing away from the other '
+                          'arm\'s; empty: none', read_only=True)
+
+    def __post_init__(self) -> None:
+        validate(self, 'arms')
+        if not len(self.names) == len(self.mount_x) == 2:
+            raise ParameterError(f'arms.names and arms.mount_x need 2 entries each, got '
+                                 f'{len(self.names)} and {len(self.mount_x)}')
+        if len(set(self.names)) != 2 or not all(n.isidentifier() for n in self.names):
+            raise ParameterError(f'arms.names must be 2 distinct ROS names, got {self.names!r}')
+        if self.mirrored and self.mirrored not in self.names:
+            raise ParameterError(f'arms.mirrored {self.mirrored!r} is none of arms.names')
+
+
+@dataclass(frozen=True)
+class AllocationParams:
+    """Who picks which fruit (:mod:`iprompt_ros.allocation`)."""
+
+    separation: float = param('Least gap between two arms\' footprints along the row (m)',
+                              0.0, 2.0)
+    max_attempts: int = param('Failed picks of one fruit by one arm after which it leaves it',
+                              1, 100)
+    pick_overhead: float = param('Seconds a pick takes beyond its travel (detect, lift, cut) in '
+                                 'the travel-time model (s)', 0.0, 60.0)
+    period: float = param('allocator_node: how often it allocates (wall s)', 0.01, 10.0)
+    pick_timeout: float = param('allocator_node: a pick without a pick report this long (wall '
+                                's) counts as failed', 0.1, 600.0)
+
+    def __post_init__(self) -> None:
+        validate(self, 'allocation')
+
+
+@dataclass(frozen=True)
+class RobotArmsParams(ParameterSet):
+    """The arms of the robot and their allocation (``config/arms.yaml``)."""
+
+    CONFIG = 'arms.yaml'
+    NODE = 'allocator_node'
+
+    arms: ArmMountParams = group()
+    allocation: AllocationParams = group()
+    robot_frame: str = param('Frame of the robot (the detections of a two-arm robot)',
+                             read_only=True)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+#: Every parameter of allocator_node: the arms', the allocation's, and the planner's it models.
+ALLOCATOR_NODE = NodeDeclaration('allocator_node', (
+    Part(RobotArmsParams),
+    Part(PlannerParams, only=('arm', 'gripper', 'promp.approach_offset', 'timing.push_speed_max',
+                              'sip.cluster_radius'), read_only=('arm', 'gripper', 'promp', 'timing',
+                                                                'sip'))))
 
 
 def describe(name: str) -> dict[str, Any]:

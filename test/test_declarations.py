@@ -26,7 +26,8 @@ BEFORE = json.loads((ROOT / 'test' / 'data' / 'declared_before_redesign.json').r
 
 def test_every_declared_parameter_has_a_value_in_config_and_config_holds_nothing_else():
     assert config_problems() == []
-    assert set(NODES) == {'planner_node', 'harvester_sim_node', 'run_recorder_node'}
+    assert set(NODES) == {'planner_node', 'harvester_sim_node', 'run_recorder_node',
+                          'allocator_node'}
 
 
 def test_every_declared_parameter_is_in_its_nodes_docs_table_and_the_tables_are_up_to_date():

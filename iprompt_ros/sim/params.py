@@ -24,7 +24,7 @@ from iprompt_ros.declarations import (NodeDeclaration, ParameterSet, Part, group
                                       validate)
 from iprompt_ros.declarations import describe as _describe
 from iprompt_ros.errors import ParameterError
-from iprompt_ros.params import PlannerParams
+from iprompt_ros.params import PlannerParams, RobotArmsParams
 
 NODE_NAME = 'harvester_sim_node'
 
@@ -263,7 +263,8 @@ GROUPS: dict[str, type] = groups(SimParams)
 #: (read-only: the limits every goal is checked against) and the frame of the detections.
 SIM_NODE = NodeDeclaration(NODE_NAME, (
     Part(SimParams),
-    Part(PlannerParams, only=('arm', 'gripper', 'frame_id'), read_only=('arm', 'gripper'))))
+    Part(PlannerParams, only=('arm', 'gripper', 'frame_id'), read_only=('arm', 'gripper')),
+    Part(RobotArmsParams, only=('arms', 'robot_frame'))))
 
 
 def describe(name: str) -> dict[str, Any]:
