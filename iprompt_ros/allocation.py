@@ -152,7 +152,8 @@ def approach_point(target: np.ndarray, settings: AllocationSettings) -> np.ndarr
 
 
 def reachable(arm: ArmModel, targets: np.ndarray, settings: AllocationSettings) -> np.ndarray:
-    """Whether ``arm`` reaches each of ``targets (n, 3)`` (robot frame) and its p_bs, shape (n,)."""
+    """Whether ``arm`` reaches each of ``targets (n, 3)`` (robot frame) and its p_bs, shape
+    (n,)."""
     targets = _rows('targets', targets)
     local = targets - arm.mount
     return (arm.kinematics.reachable(local)

@@ -27,6 +27,14 @@ Parameters
     against), and the node's own (:class:`iprompt_ros.sim.params.SimParams`, docs/parameters.md).
     Stamps are simulation time.
 
+Two arms (``arms.count`` 2, config/arms.yaml): the world's origin is the robot frame
+(``robot_frame``, the detections' frame); each arm of ``arms.names`` stands at its mount and has
+its own interface under its namespace: ``/<arm>/joint_states``, ``/<arm>/pick_report``,
+``/<arm>/<controller_name>/follow_joint_trajectory`` and ``.../joint_trajectory``, each executed by
+its own TrajectoryExecutor. A contact between the two arms' moving links aborts the goal of each
+arm touching (PATH_TOLERANCE_VIOLATED, the links named) and is logged. With one arm, the names
+above are the single-arm ones.
+
 The simulation steps on a wall timer keeping simulated time at ``real_time_factor`` x wall time, or, with
 ``real_time_factor`` 0, as fast as it can in :func:`main`'s loop, serving ROS callbacks between batches of
 steps (at most every ``SERVE_PERIOD`` of wall time).
@@ -36,6 +44,7 @@ from __future__ import annotations
 
 import sys
 import time
+from functools import partial
 
 import numpy as np
 import rclpy
@@ -59,8 +68,9 @@ from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMessage
 from trajectory_msgs.msg import JointTrajectoryPoint
 
+from iprompt_ros.arms import robot_arms
 from iprompt_ros.errors import ERROR_NAMES, INVALID_GOAL, IPrompError, GoalError, SceneError
-from iprompt_ros.params import PlannerParams
+from iprompt_ros.params import ArmMountParams, PlannerParams
 from iprompt_ros.resources import load_scene
 from iprompt_ros.ros.conversions import pose, time_stamp as stamp
 from iprompt_ros.ros.parameters import (accept_integers_for_doubles, check_changes,
@@ -72,8 +82,8 @@ from iprompt_ros.ros.throttle import Throttle
 from iprompt_ros.scene import Scene
 from iprompt_ros.sim.controller import ControllerState
 from iprompt_ros.sim.execution import (CANCELED, SUCCEEDED, Accepted, Execution, GoalLimits,
-                                       TrajectoryExecutor)
-from iprompt_ros.sim.harvester import Harvester, PickResult
+                                       TrajectoryExecutor, step_arms)
+from iprompt_ros.sim.harvester import Harvester, PickResult, Robot
 from iprompt_ros.sim.params import SIM_NODE, SimParams
 from iprompt_ros.sim.urdf import robot_urdf
 
@@ -96,6 +106,34 @@ SERVE_PERIOD = 0.002
 REFUSALS_PER_SECOND = 10
 
 
+class ArmInterface:
+    """One simulated arm's ROS interface: its executor, action server, topics and goals."""
+
+    def __init__(self, node: 'HarvesterSimNode', name: str, harvester: Harvester, arm,
+                 controller: str, reliable: QoSProfile, latched: QoSProfile) -> None:
+        self.name, self.harvester, self.arm = name, harvester, arm
+        prefix = f'/{name}' if name else ''
+        # accepted goal id -> Future of its result, or its refusal
+        self.goals: dict[bytes, object] = {}
+        self.trajectories = TrajectoryExecutor(harvester, arm, clock=node.sim_time,
+                                               on_end=node._on_end,
+                                               on_report=partial(node._report, self),
+                                               logger=node.get_logger())
+        self.state_pub = node.create_publisher(JointState, f'{prefix}/joint_states' if name
+                                               else 'joint_states', reliable)
+        self.report_pub = node.create_publisher(PickReport, f'{prefix}/pick_report' if name
+                                                else '~/pick_report', latched)
+        self.action_name = f'{prefix}/{controller}/follow_joint_trajectory'
+        self.action = ActionServer(node, FollowJointTrajectory, self.action_name,
+                                   execute_callback=partial(node._execute, self),
+                                   goal_callback=node._on_goal,
+                                   handle_accepted_callback=partial(node._on_accepted, self),
+                                   cancel_callback=partial(node._on_cancel, self),
+                                   result_timeout=RESULT_TIMEOUT)
+        node.create_subscription(JointTrajectoryMessage, f'{prefix}/{controller}/joint_trajectory',
+                                 partial(node._on_trajectory, self), reliable)
+
+
 class HarvesterSimNode(Node):
     """Steps the simulated harvester, executes joint trajectories as picks, publishes its state."""
 
@@ -107,25 +145,32 @@ class HarvesterSimNode(Node):
         arm = [name for name in SIM_NODE.names() if name.startswith(('arm.', 'gripper.'))]
         planner = PlannerParams.from_flat(parameter_values(self, arm),
                                           base=PlannerParams.default())
-        self.arm = planner.arm
+        mounts = ArmMountParams(**{name.split('.', 1)[1]: self.get_parameter(name).value
+                                   for name in SIM_NODE.names() if name.startswith('arms.')})
+        arms = robot_arms(mounts, planner)
+        self.arm = arms[0].arm
         self.scene = load_scene(self.get_parameter('scene').value,
                                 self.get_parameter('max_scene_fruits').value)
         self._scene_name = self.get_parameter('scene').value if self.scene is not None else ''  # for the reports
         self._accepted_scene: tuple[str, Scene | None] | None = None   # checked by _on_set_parameters
-        self.harvester = Harvester(sim, planner, gui=self.get_parameter('gui').value)
-        self._dt = self.harvester.world.time_step
+        gui = self.get_parameter('gui').value
+        if len(arms) == 1:
+            self.robot = None
+            harvesters = [Harvester(sim, planner, gui=gui)]
+        else:
+            self.robot = Robot(arms, sim, planner, gui=gui)
+            harvesters = self.robot.harvesters
+        self.harvester = harvesters[0]
+        self.world = self.robot.world if self.robot is not None else self.harvester.world
+        self.collisions = 0                 # arm-arm contacts that ended goals or were logged
+        self._dt = self.world.time_step
         self._clock_offset = 0.0            # simulated time before the last reset: /clock never goes back
         if self.scene is not None:
-            self.harvester.load_scene(self.scene)
-        self.harvester.reset()
+            self._load(self.scene)
+        self._reset_world()
         self._read_settings()
         self._rng = np.random.default_rng()
         self._refusals = Throttle(1.0, REFUSALS_PER_SECOND)
-        # The goals' state machine; the node wires ROS to it (goal handles, feedback, reports).
-        self.trajectories = TrajectoryExecutor(self.harvester, self.arm, clock=self.sim_time,
-                                           on_end=self._on_end, on_report=self._report,
-                                           logger=self.get_logger())
-        self._goals: dict[bytes, object] = {}   # accepted goal id -> Future of its result, or its refusal
         self._next_state = self._next_detection = 0.0
         self._debt, self._last_tick = 0.0, time.monotonic()
 
@@ -133,26 +178,22 @@ class HarvesterSimNode(Node):
         latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._clock_pub = self.create_publisher(ClockMessage, '/clock', reliable)
-        self._state_pub = self.create_publisher(JointState, 'joint_states', reliable)
+        controller = self.get_parameter('controller_name').value
+        # The goals' state machines, one per arm; the node wires ROS to them.
+        self.arms = [ArmInterface(self, a.name, h, a.arm, controller, reliable, latched)
+                     for a, h in zip(arms, harvesters)]
+        self.trajectories = self.arms[0].trajectories
         self._ripe_pub = self.create_publisher(PoseArray, 'fruits/ripe', reliable)
         self._unripe_pub = self.create_publisher(PoseArray, 'fruits/unripe', reliable)
-        self._report_pub = self.create_publisher(PickReport, '~/pick_report', latched)
         # The URDF as robot_state_publisher would serve it: controller limits, no token root inertia.
         self._robot_model = RobotModel(robot_urdf(planner.arm, planner.gripper, sim))
         self._tf_pub = None
-        if self.get_parameter('publish_robot_model').value:
+        if self.get_parameter('publish_robot_model').value and len(self.arms) == 1:
             self._description_pub = self.create_publisher(String, '/robot_description', LATCHED_QOS)
             self._description_pub.publish(String(data=self._robot_model.urdf))
             self._tf_static_pub = self.create_publisher(TFMessage, '/tf_static', LATCHED_QOS)
             self._tf_static_pub.publish(self._robot_model.static_transforms(stamp(self.sim_time())))
             self._tf_pub = self.create_publisher(TFMessage, '/tf', TF_QOS)
-        controller = self.get_parameter('controller_name').value
-        self._action = ActionServer(self, FollowJointTrajectory, f'/{controller}/follow_joint_trajectory',
-                                    execute_callback=self._execute, goal_callback=self._on_goal,
-                                    handle_accepted_callback=self._on_accepted, cancel_callback=self._on_cancel,
-                                    result_timeout=RESULT_TIMEOUT)
-        self.create_subscription(JointTrajectoryMessage, f'/{controller}/joint_trajectory', self._on_trajectory,
-                                 reliable)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._timer = None
         self._make_timer()
@@ -160,13 +201,14 @@ class HarvesterSimNode(Node):
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.get_logger().info(
             f'scene {self.get_parameter("scene").value or "(empty)"}, time step {self._dt * 1e3:.3f} ms, '
-            f'real_time_factor {self._rtf:g}; controller /{controller}')
+            f'real_time_factor {self._rtf:g}; controller(s) '
+            f'{", ".join(a.action_name for a in self.arms)}')
 
     # -- parameters --------------------------------------------------------------------------------
     def _read_settings(self) -> None:
         get = lambda name: self.get_parameter(name).value  # noqa: E731
         self._rtf = float(get('real_time_factor'))
-        self._frame_id = get('frame_id')
+        self._frame_id = get('frame_id') if get('arms.count') == 1 else get('robot_frame')
         self._rates = {name: float(get(name)) for name in ('detection_rate', 'feedback_rate', 'state_rate')}
         self._noise = float(get('detection_noise'))
         self._batch = max(1, int(round(float(get('clock_period')) / self._dt)))
@@ -229,7 +271,7 @@ class HarvesterSimNode(Node):
 
     def sim_time(self) -> float:
         """The simulation's clock (s), monotonic across resets."""
-        return self._clock_offset + self.harvester.world.time
+        return self._clock_offset + self.world.time
 
     def _make_timer(self) -> None:
         if self._timer is not None:
@@ -257,16 +299,22 @@ class HarvesterSimNode(Node):
 
     def advance(self, steps: int | None = None) -> None:
         """Step the physics ``steps`` times (default one batch), watching the goal; then publish what is due."""
+        executors = [arm.trajectories for arm in self.arms]
         for _ in range(self._batch if steps is None else steps):
-            self.trajectories.step()
+            if len(executors) == 1:
+                executors[0].step()
+                continue
+            for text in step_arms(executors, self.world)[1]:
+                self.collisions += 1
+                self._log_refusal(f'arm-arm contact: {text}', error=True)
         self._publish()
 
     # -- executions --------------------------------------------------------------------------------
-    def _judge(self, message, goal=None) -> Accepted:
+    def _judge(self, arm: ArmInterface, message, goal=None) -> Accepted:
         """:meth:`TrajectoryExecutor.judge` with the current parameters; GoalError if refused."""
-        self.trajectories.limits = GoalLimits(self._defaults, self._start_tolerance,
-                                              self._max_duration, self._max_points)
-        return self.trajectories.judge(message, goal)
+        arm.trajectories.limits = GoalLimits(self._defaults, self._start_tolerance,
+                                             self._max_duration, self._max_points)
+        return arm.trajectories.judge(message, goal)
 
     def _on_end(self, execution: Execution) -> None:
         """An execution ended: an action goal takes its terminal state and result."""
@@ -290,24 +338,24 @@ class HarvesterSimNode(Node):
         # (docs/controller.md), without disturbing the goal that runs.
         return GoalResponse.ACCEPT
 
-    def _on_accepted(self, goal_handle) -> None:
+    def _on_accepted(self, arm: ArmInterface, goal_handle) -> None:
         key = bytes(goal_handle.goal_id.uuid)
-        label = f'goal {key.hex()[:8]}'
+        label = f'{arm.name + " " if arm.name else ""}goal {key.hex()[:8]}'
         try:
-            accepted = self._judge(goal_handle.request.trajectory, goal_handle.request)
+            accepted = self._judge(arm, goal_handle.request.trajectory, goal_handle.request)
             future = Future()
-            self.trajectories.begin(accepted, label, owner=(goal_handle, future))
-            self._goals[key] = future
+            arm.trajectories.begin(accepted, label, owner=(goal_handle, future))
+            arm.goals[key] = future
         except GoalError as exc:
             self._log_refusal(f'{label} refused ({ERROR_NAMES[exc.error_code]}): {exc.error_string}')
-            self._goals[key] = Result(error_code=exc.error_code, error_string=exc.error_string)
+            arm.goals[key] = Result(error_code=exc.error_code, error_string=exc.error_string)
         except IPrompError as exc:   # the trajectory passed the checks and the simulation still refused it
             self._log_refusal(f'{label} refused: {exc}', error=True)
-            self._goals[key] = Result(error_code=INVALID_GOAL, error_string=str(exc))
+            arm.goals[key] = Result(error_code=INVALID_GOAL, error_string=str(exc))
         goal_handle.execute()
 
-    async def _execute(self, goal_handle) -> Result:
-        outcome = self._goals.pop(bytes(goal_handle.goal_id.uuid), None)
+    async def _execute(self, arm: ArmInterface, goal_handle) -> Result:
+        outcome = arm.goals.pop(bytes(goal_handle.goal_id.uuid), None)
         if isinstance(outcome, Result):
             if goal_handle.is_active:
                 goal_handle.abort()
@@ -317,18 +365,18 @@ class HarvesterSimNode(Node):
             return Result(error_code=INVALID_GOAL, error_string='goal unknown to the controller')
         return await outcome
 
-    def _on_cancel(self, goal_handle) -> CancelResponse:
-        execution = self.trajectories.execution
+    def _on_cancel(self, arm: ArmInterface, goal_handle) -> CancelResponse:
+        execution = arm.trajectories.execution
         if execution is not None and execution.owner is not None and \
                 bytes(execution.owner[0].goal_id.uuid) == bytes(goal_handle.goal_id.uuid):
             # Hold now; it ends canceled after this callback (_publish).
-            self.trajectories.cancel(execution)
+            arm.trajectories.cancel(execution)
         return CancelResponse.ACCEPT
 
     # -- topic and service ---------------------------------------------------------------------------
-    def _on_trajectory(self, message: JointTrajectoryMessage) -> None:
+    def _on_trajectory(self, arm: ArmInterface, message: JointTrajectoryMessage) -> None:
         try:
-            self.trajectories.begin(self._judge(message), 'topic trajectory', action=False)
+            arm.trajectories.begin(self._judge(arm, message), 'topic trajectory', action=False)
         except GoalError as exc:
             self._log_refusal(f'joint_trajectory message refused ({ERROR_NAMES[exc.error_code]}): '
                               f'{exc.error_string}')
@@ -348,10 +396,14 @@ class HarvesterSimNode(Node):
             self.get_logger().warning(line)
 
     def _load(self, scene: Scene | None) -> None:
+        owner = self.robot if self.robot is not None else self.harvester
         if scene is None:
-            self.harvester.world.clear_scene()
+            self.world.clear_scene()
         else:
-            self.harvester.load_scene(scene)
+            owner.load_scene(scene)
+
+    def _reset_world(self) -> None:
+        (self.robot if self.robot is not None else self.harvester).reset()
 
     def _on_reset(self, request, response):
         response.success, response.message = self.reset('~/reset')
@@ -364,8 +416,9 @@ class HarvesterSimNode(Node):
         A scene file that no longer reads or loads leaves the scene loaded before in place (reloaded, at
         rest), and the answer says so.
         """
-        self.trajectories.preempt(f'aborted: {reason}')
-        self._clock_offset += self.harvester.world.time
+        for arm in self.arms:
+            arm.trajectories.preempt(f'aborted: {reason}')
+        self._clock_offset += self.world.time
         name = self.get_parameter('scene').value
         try:
             if not checked:
@@ -379,7 +432,7 @@ class HarvesterSimNode(Node):
                 kept = None
                 self._load(None)
             self.scene = kept
-            self.harvester.reset()
+            self._reset_world()
             if kept is None:
                 self._scene_name = ''
             message = (f'scene {name!r} could not be loaded ({exc}); '
@@ -389,7 +442,7 @@ class HarvesterSimNode(Node):
             return False, message
         self.scene = scene
         self._scene_name = name if scene is not None else ''
-        self.harvester.reset()
+        self._reset_world()
         message = (f'scene {name} ({len(scene)} fruits)' if scene is not None else 'empty scene') + ', arm home'
         self.get_logger().info(f'{reason}: {message}')
         return True, message
@@ -400,37 +453,44 @@ class HarvesterSimNode(Node):
         now = self.sim_time()
         now_msg = stamp(now)
         self._clock_pub.publish(ClockMessage(clock=now_msg))
-        state = self.harvester.controller.state
-        if state is None:
+        if self.harvester.controller.state is None:
             return
         rate = self._rates['state_rate']
         if rate > 0 and now >= self._next_state - 1e-9:
             self._next_state = max(self._next_state + 1.0 / rate, now)
-            self._state_pub.publish(JointState(header=Header(stamp=now_msg), name=list(self.arm.joint_names),
-                                               position=state.actual_positions.tolist(),
-                                               velocity=state.actual_velocities.tolist(),
-                                               effort=state.effort.tolist()))
+            for arm in self.arms:
+                state = arm.harvester.controller.state
+                arm.state_pub.publish(JointState(
+                    header=Header(stamp=now_msg), name=list(arm.arm.joint_names),
+                    position=state.actual_positions.tolist(),
+                    velocity=state.actual_velocities.tolist(), effort=state.effort.tolist()))
             if self._tf_pub is not None:
+                state = self.harvester.controller.state
                 self._tf_pub.publish(self._robot_model.transforms(now_msg, self.arm.joint_names,
                                                                   state.actual_positions.tolist()))
         rate = self._rates['detection_rate']
         if rate > 0 and now >= self._next_detection - 1e-9:
             self._next_detection = max(self._next_detection + 1.0 / rate, now)
             self._publish_detections(now_msg)
-        execution = self.trajectories.execution
+        for arm in self.arms:
+            self._publish_feedback(arm, now, now_msg)
+
+    def _publish_feedback(self, arm: ArmInterface, now: float, now_msg: Time) -> None:
+        execution = arm.trajectories.execution
         if execution is None or execution.owner is None:
             return
         handle = execution.owner[0]
         if execution.canceled:
             if handle.is_cancel_requested:
-                self.trajectories.conclude_cancel()
+                arm.trajectories.conclude_cancel()
             return
         if execution.feedback_due(now, self._rates['feedback_rate']):
-            handle.publish_feedback(self._feedback(state, now_msg))
+            handle.publish_feedback(self._feedback(arm, arm.harvester.controller.state, now_msg))
 
-    def _feedback(self, state: ControllerState, now_msg: Time) -> FollowJointTrajectory.Feedback:
+    def _feedback(self, arm: ArmInterface, state: ControllerState,
+                  now_msg: Time) -> FollowJointTrajectory.Feedback:
         return FollowJointTrajectory.Feedback(
-            header=Header(stamp=now_msg), joint_names=list(self.arm.joint_names),
+            header=Header(stamp=now_msg), joint_names=list(arm.arm.joint_names),
             desired=JointTrajectoryPoint(positions=state.desired_positions.tolist(),
                                          velocities=state.desired_velocities.tolist(),
                                          accelerations=state.desired_accelerations.tolist()),
@@ -442,7 +502,7 @@ class HarvesterSimNode(Node):
     def _publish_detections(self, now_msg: Time) -> None:
         header = Header(stamp=now_msg, frame_id=self._frame_id)
         ripe, unripe = PoseArray(header=header), PoseArray(header=header)
-        fruits = self.harvester.world.fruits
+        fruits = self.world.fruits
         if fruits is not None:
             positions = fruits.positions()
             roots = fruits.scene.stem_roots
@@ -453,14 +513,14 @@ class HarvesterSimNode(Node):
         self._ripe_pub.publish(ripe)
         self._unripe_pub.publish(unripe)
 
-    def _report(self, result: PickResult) -> None:
+    def _report(self, arm: ArmInterface, result: PickResult) -> None:
         """~/pick_report: the pick's outcome and Table I for every fruit hanging at its start."""
-        self._report_pub.publish(harvester_pick_report(
-            self.harvester, result, stamp=stamp(self.sim_time()),
+        arm.report_pub.publish(harvester_pick_report(
+            arm.harvester, result, stamp=stamp(self.sim_time()),
             start_time=stamp(self._clock_offset + result.start_time), scene=self._scene_name))
 
     def destroy_node(self) -> None:
-        self.harvester.close()
+        (self.robot if self.robot is not None else self.harvester).close()
         super().destroy_node()
 
 
@@ -502,7 +562,8 @@ def main(args: list[str] | None = None) -> int:
                 raise
             except Exception as exc:  # noqa: BLE001 - a failing callback must not end the simulation
                 node.get_logger().error(f'callback failed, still serving: {type(exc).__name__}: {exc}')
-                node.trajectories.abandon(f'internal error: {type(exc).__name__}: {exc}')
+                for arm in node.arms:
+                    arm.trajectories.abandon(f'internal error: {type(exc).__name__}: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -274,6 +274,26 @@ class TrajectoryExecutor:
             self._monitor(self.execution, state)
         return state
 
+    def collide(self, contacts: list[tuple[str, str, str, str]]) -> str | None:
+        """The arm touched another (``contacts`` of :meth:`World.arm_contacts` naming this arm):
+        the execution under way ends aborted, the arm holds. Returns the reason, None when no
+        contact names this arm."""
+        name = self.harvester.world.name
+        mine = [c for c in contacts if name in (c[0], c[2])]
+        if not mine:
+            return None
+        arm, link, other, other_link = mine[0]
+        if arm != name:
+            arm, link, other, other_link = other, other_link, arm, link
+        text = (f'collision with the other arm: {name} {link} touched {other} {other_link} '
+                f'({len(mine)} contact point(s))')
+        execution = self.execution
+        if execution is not None and execution.started and not execution.canceled:
+            self._stop_arm()
+            self._end(execution, PATH_TOLERANCE_VIOLATED, text, ABORTED)
+        return text
+
+
     def _monitor(self, execution: Execution, state: ControllerState) -> None:
         """Start, judge and end ``execution`` as joint_trajectory_controller does."""
         harvester = self.harvester
@@ -406,3 +426,24 @@ class TrajectoryExecutor:
             self.logger.info(line)
         else:
             self.logger.warning(line)
+
+
+def step_arms(executors: list['TrajectoryExecutor'], world) -> tuple[list[ControllerState],
+                                                                      list[str]]:
+    """One physics step of a world of several arms, each executing through its own executor:
+    every arm's control, the physics once, then each arm's sensors and pick, its contacts with
+    another arm (which abort its goal: :meth:`TrajectoryExecutor.collide`) and its execution.
+    Returns the controller states and the collisions' texts."""
+    states = [executor.harvester.controller.step() for executor in executors]
+    world.step()
+    contacts = world.arm_contacts() if len(executors) > 1 else []
+    collisions = []
+    for executor, state in zip(executors, states):
+        executor.harvester.observe(state)
+        if contacts:
+            text = executor.collide(contacts)
+            if text is not None:
+                collisions.append(text)
+        if executor.execution is not None:
+            executor._monitor(executor.execution, state)
+    return states, collisions

@@ -26,7 +26,7 @@ from iprompt_ros.sim.gripper import InfraRedSensors, IRReading, in_funnel
 from iprompt_ros.sim.metrics import AltitudeMetric, table_one
 from iprompt_ros.sim.params import SimParams
 from iprompt_ros.sim.goal_guard import GoalGuard
-from iprompt_ros.sim.world import World
+from iprompt_ros.sim.world import ArmWorld, World
 
 IDLE, APPROACH, LIFT, CUT, DONE = 'idle', 'approach', 'lift', 'cut', 'done'
 
@@ -149,11 +149,14 @@ class Harvester:
         Default ``sim.gui``.
     log : bool
         Record every step in :attr:`log` (default True).
+    world : ArmWorld, optional
+        One arm of a shared world (a robot of several arms): this harvester is that arm; the
+        world is stepped, loaded and reset for all by its owner (:class:`Robot`).
     """
 
     def __init__(self, sim: SimParams | None = None, planner: PlannerParams | None = None,
-                 gui: bool | None = None, log: bool = True) -> None:
-        self.world = World(sim, planner, gui)
+                 gui: bool | None = None, log: bool = True, world: ArmWorld | None = None) -> None:
+        self.world = world if world is not None else World(sim, planner, gui)
         self.sim = self.world.sim
         self.controller = EffortController(self.world)
         self.sensors = InfraRedSensors(self.world)
@@ -257,9 +260,14 @@ class Harvester:
 
     def step(self) -> ControllerState:
         """One physics step: control, physics, sensors, the pick's sequence, the log."""
-        world = self.world
         state = self.controller.step()
-        world.step()
+        self.world.step()
+        self.observe(state)
+        return state
+
+    def observe(self, state: ControllerState) -> ControllerState:
+        """After the physics step: sensors, the pick's sequence, the log."""
+        world = self.world
         if not (self.busy or self.logging):
             return state
         # Read once per step what the sensors, the sequence and the log all need.
@@ -379,3 +387,48 @@ class Harvester:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class Robot:
+    """Several arms in one world, each a :class:`Harvester` (issue 13): the world is built, loaded,
+    reset and stepped once for all of them.
+
+    Parameters
+    ----------
+    arms : sequence of RobotArm
+        :func:`iprompt_ros.arms.robot_arms`: each arm's name, parameters and mount.
+    sim, planner, gui, log
+        As :class:`Harvester`'s.
+    """
+
+    def __init__(self, arms, sim: SimParams | None = None, planner: PlannerParams | None = None,
+                 gui: bool | None = None, log: bool = True) -> None:
+        self.world = World(sim, planner, gui, arms=[(a.name, a.arm, a.mount) for a in arms])
+        self.sim = self.world.sim
+        self.harvesters = [Harvester(world=ArmWorld(self.world, k), log=log)
+                           for k in range(len(arms))]
+
+    def load_scene(self, scene: Scene) -> None:
+        """Put a scene's fruits in the world, for every arm (the arms stay where they are)."""
+        self.world.load_scene(scene)
+        for harvester in self.harvesters:
+            harvester.world.refresh()
+            harvester._reset_log()
+
+    def clear_scene(self) -> None:
+        self.world.clear_scene()
+
+    def reset(self) -> None:
+        """Every arm home holding, fruits at rest, punnets empty; the clock restarts at zero."""
+        self.world.reset()
+        for harvester in self.harvesters:
+            harvester.reset()
+
+    def check_scene(self, scene: Scene) -> None:
+        """As :meth:`Harvester.check_scene` (the first arm's goal guard builds it)."""
+        self.harvesters[0].check_scene(scene)
+
+    def close(self) -> None:
+        for harvester in self.harvesters:
+            harvester.close()
+        self.world.close()

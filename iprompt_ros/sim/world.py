@@ -8,10 +8,17 @@ mirrors it at -y, and the ground lies ``robot.arm_base_height`` below the arm ba
 The robot comes from the URDF generated from the parameter files (:mod:`iprompt_ros.sim.urdf`), loaded
 with ``URDF_USE_INERTIA_FROM_FILE`` (pybullet would otherwise recompute inertias from the collision shapes);
 its three movable joints are ``arm.joint_names``, their default velocity motors are off (torque control).
+
+With several arms (``arms``, :mod:`iprompt_ros.arms`) the world's origin is the robot frame
+and each arm is a robot body of its own, its base at its mount (the URDF's ``arm.base_offset``),
+with its own joints, funnel and punnet; :meth:`World.arm_contacts` reports the contacts between
+two arms' bodies.
+Arm 0's attributes (``robot``, ``joint_indices``, ...) keep the single-arm names.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
 from dataclasses import dataclass
@@ -22,12 +29,51 @@ import pybullet as p
 
 from iprompt_ros.errors import ParameterError, ShapeError
 from iprompt_ros.kinematics import ScaraKinematics
-from iprompt_ros.params import PlannerParams
+from iprompt_ros.params import ArmParams, PlannerParams
 from iprompt_ros.scene import Scene
 from iprompt_ros.sim.fruits import FRUIT_LINK, STEM_LINK, FruitShapes, HangingFruits
 from iprompt_ros.sim.geometry import rotation_to
 from iprompt_ros.sim.params import SimParams
 from iprompt_ros.sim.urdf import GRIPPER_LINK, PUNNET_LINK, funnel_shape, robot_urdf
+
+
+@dataclass
+class ArmBody:
+    """One arm's robot body in the world.
+
+    Attributes
+    ----------
+    name : str
+        The arm's name ('' for the single arm).
+    arm : ArmParams
+        Its parameters in the world (robot) frame: ``base_offset`` includes its mount.
+    kinematics : ScaraKinematics
+        In the world frame.
+    robot : int
+        pybullet body.
+    joint_indices : tuple of int
+    gripper_link, punnet_link : int
+    home : array, shape (3,)
+        Joints at ``arm.home_position`` (taken in the arm's own base frame).
+    urdf : Path
+    """
+
+    name: str
+    arm: ArmParams
+    kinematics: ScaraKinematics
+    urdf: Path
+    robot: int = -1
+    joint_indices: tuple[int, int, int] = (-1, -1, -1)
+    gripper_link: int = -1
+    punnet_link: int = -1
+    home: np.ndarray | None = None
+
+
+def mounted(arm: ArmParams, mount: np.ndarray) -> ArmParams:
+    """``arm`` with its base offset moved by ``mount (3,)``: the same arm, in the robot frame."""
+    offset = tuple(float(a + b) for a, b in zip(arm.base_offset, mount))
+    home = tuple(float(a + b) for a, b in zip(arm.home_position, mount))
+    return dataclasses.replace(arm, base_offset=offset, home_position=home)
 
 
 @dataclass(frozen=True)
@@ -62,10 +108,14 @@ class World:
         Arm geometry and gripper radii; default ``PlannerParams.default()``.
     gui : bool, optional
         Open the pybullet GUI; default ``sim.gui`` (DIRECT, headless, unless set).
+    arms : sequence of (name, ArmParams, mount), optional
+        The arms of a robot of several (:func:`iprompt_ros.arms.robot_arms`): each one's name, its
+        parameters in its own base frame and its mount (3,) in the robot frame. Default: the one
+        arm of ``planner`` at the origin.
     """
 
     def __init__(self, sim: SimParams | None = None, planner: PlannerParams | None = None,
-                 gui: bool | None = None) -> None:
+                 gui: bool | None = None, arms=None) -> None:
         self.sim = sim or SimParams.default()
         self.planner = planner or PlannerParams.default()
         self.arm = self.planner.arm
@@ -77,12 +127,22 @@ class World:
         self.gui = self.sim.gui if gui is None else gui
         # pybullet caches every URDF file it loads by its path: the world reloads its robot from one file.
         self._urdf_folder = tempfile.TemporaryDirectory(prefix='iprompt_urdf_')
-        self._urdf = Path(self._urdf_folder.name) / 'robot.urdf'
-        # The hard stops lie twice the tracking overshoot outside the controller's limits: the arm arriving at
-        # a limit must not hit them (the stop's impulse threw the elbow back at 2.3 x its speed limit).
-        margin = tuple(2.0 * self.sim.controller.tracking_overshoot(self.arm.velocity_max))
-        self._urdf.write_text(robot_urdf(self.arm, self.planner.gripper, self.sim, root_inertial=True,
-                                         stop_margin=margin))
+        folder = Path(self._urdf_folder.name)
+        if arms is None:
+            arms = [('', self.arm, np.zeros(3))]
+        self.arms: list[ArmBody] = []
+        for k, (name, arm, mount) in enumerate(arms):
+            arm = mounted(arm, np.asarray(mount, dtype=float))
+            self.arms.append(ArmBody(name, arm, ScaraKinematics(arm),
+                                     folder / ('robot.urdf' if k == 0 else f'robot_{k}.urdf')))
+            # The hard stops lie twice the tracking overshoot outside the controller's limits: the
+            # arm arriving at a limit must not hit them (the stop's impulse threw the elbow back at
+            # 2.3 x its speed limit).
+            margin = tuple(2.0 * self.sim.controller.tracking_overshoot(arm.velocity_max))
+            self.arms[-1].urdf.write_text(robot_urdf(arm, self.planner.gripper, self.sim,
+                                                     root_inertial=True, stop_margin=margin))
+        self.arm, self.kinematics = self.arms[0].arm, self.arms[0].kinematics
+        self._urdf = self.arms[0].urdf
         self.client = p.connect(p.GUI if self.gui else p.DIRECT)
         try:
             self._build()
@@ -113,66 +173,117 @@ class World:
         ground = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
         self.ground = p.createMultiBody(0.0, ground, basePosition=[0.0, 0.0, -self.sim.robot.arm_base_height],
                                         physicsClientId=c)
-        self._load_robot()
-        # The static base stands on the static ground: their contacts would be computed every step for
-        # nothing.
-        for link in range(-1, p.getNumJoints(self.robot, physicsClientId=c)):
-            p.setCollisionFilterPair(self.robot, self.ground, link, -1, 0, physicsClientId=c)
+        for body in self.arms:
+            self._load_robot(body)
+            # The static base stands on the static ground: their contacts would be computed every
+            # step for nothing.
+            for link in range(-1, p.getNumJoints(body.robot, physicsClientId=c)):
+                p.setCollisionFilterPair(body.robot, self.ground, link, -1, 0, physicsClientId=c)
+        self._filter_static_pairs()
+        first = self.arms[0]
+        self.robot, self.joint_indices, self.home = first.robot, first.joint_indices, first.home
+        self.gripper_link, self.punnet_link = first.gripper_link, first.punnet_link
 
     # -- robot -------------------------------------------------------------------------------------
-    def _load_robot(self) -> None:
+    def _load_robot(self, body: ArmBody) -> None:
         c = self.client
-        self.robot = p.loadURDF(str(self._urdf), [0.0, 0.0, -self.sim.robot.arm_base_height], useFixedBase=True,
-                                flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        body.robot = p.loadURDF(str(body.urdf), [0.0, 0.0, -self.sim.robot.arm_base_height],
+                                useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
+                                physicsClientId=c)
         joints, links = {}, {}
-        for j in range(p.getNumJoints(self.robot, physicsClientId=c)):
-            info = p.getJointInfo(self.robot, j, physicsClientId=c)
+        for j in range(p.getNumJoints(body.robot, physicsClientId=c)):
+            info = p.getJointInfo(body.robot, j, physicsClientId=c)
             joints[info[1].decode()] = j
             links[info[12].decode()] = j
-        missing = [name for name in self.arm.joint_names if name not in joints]
+        missing = [name for name in body.arm.joint_names if name not in joints]
         if missing:
             raise ParameterError(f'the robot URDF has no joint(s) {missing}')
-        self.joint_indices: tuple[int, int, int] = tuple(joints[n] for n in self.arm.joint_names)
-        self.gripper_link = links[GRIPPER_LINK]
-        self.punnet_link = links[PUNNET_LINK]
+        body.joint_indices = tuple(joints[n] for n in body.arm.joint_names)
+        body.gripper_link = links[GRIPPER_LINK]
+        body.punnet_link = links[PUNNET_LINK]
         # pybullet's default link damping (0.04) is drag the inverse dynamics does not model.
-        for link in range(-1, p.getNumJoints(self.robot, physicsClientId=c)):
-            p.changeDynamics(self.robot, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
-                             physicsClientId=c)
+        for link in range(-1, p.getNumJoints(body.robot, physicsClientId=c)):
+            p.changeDynamics(body.robot, link, linearDamping=0.0, angularDamping=0.0,
+                             jointDamping=0.0, physicsClientId=c)
         # Torque control needs the default velocity motors off first.
-        p.setJointMotorControlArray(self.robot, self.joint_indices, p.VELOCITY_CONTROL, forces=[0.0] * 3,
-                                    physicsClientId=c)
-        self.home = self.kinematics.inverse(np.asarray(self.arm.home_position))[0]
-        if not self.kinematics.within_limits(self.home)[0]:
-            raise ParameterError(f'arm.home_position {list(self.arm.home_position)} needs joints '
-                                 f'{np.round(self.home, 4).tolist()} outside the joint limits')
-        self.set_joint_positions(self.home)
+        p.setJointMotorControlArray(body.robot, body.joint_indices, p.VELOCITY_CONTROL,
+                                    forces=[0.0] * 3, physicsClientId=c)
+        body.home = body.kinematics.inverse(np.asarray(body.arm.home_position))[0]
+        if not body.kinematics.within_limits(body.home)[0]:
+            raise ParameterError(f'arm.home_position {list(body.arm.home_position)} needs joints '
+                                 f'{np.round(body.home, 4).tolist()} outside the joint limits')
+        self.set_joint_positions(body.home, arm=self.arms.index(body))
 
-    def set_joint_positions(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
-        """Teleport the arm to joints ``q (3,)`` (velocities ``qd (3,)``, default zero)."""
+    def _static_links(self, body: int) -> list[int]:
+        """The links of ``body`` that no joint moves (chassis, mast, punnet): base included."""
+        c, fixed = self.client, [-1]
+        for j in range(p.getNumJoints(body, physicsClientId=c)):
+            info = p.getJointInfo(body, j, physicsClientId=c)
+            if info[2] == p.JOINT_FIXED and info[16] in fixed:
+                fixed.append(j)
+        return fixed
+
+    def _filter_static_pairs(self) -> None:
+        """Two arms' chassis and punnets overlap where they are mounted on one robot: only a moving
+        link's contact with the other arm is a collision."""
+        c = self.client
+        for a in range(len(self.arms)):
+            for b in range(a + 1, len(self.arms)):
+                first, second = self.arms[a].robot, self.arms[b].robot
+                for i in self._static_links(first):
+                    for j in self._static_links(second):
+                        p.setCollisionFilterPair(first, second, i, j, 0, physicsClientId=c)
+
+    def set_joint_positions(self, q: np.ndarray, qd: np.ndarray | None = None,
+                            arm: int = 0) -> None:
+        """Teleport arm ``arm`` to joints ``q (3,)`` (velocities ``qd (3,)``, default zero)."""
         q = np.asarray(q, dtype=float).reshape(-1)
         qd = np.zeros(3) if qd is None else np.asarray(qd, dtype=float).reshape(-1)
         if q.shape != (3,) or qd.shape != (3,):
             raise ShapeError(f'q and qd must have shape (3,), got {q.shape} and {qd.shape}')
-        for j, value, rate in zip(self.joint_indices, q, qd):
-            p.resetJointState(self.robot, j, float(value), float(rate), physicsClientId=self.client)
+        body = self.arms[arm]
+        for j, value, rate in zip(body.joint_indices, q, qd):
+            p.resetJointState(body.robot, j, float(value), float(rate),
+                              physicsClientId=self.client)
 
-    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Joint positions and velocities of the arm, each shape (3,)."""
-        states = p.getJointStates(self.robot, self.joint_indices, physicsClientId=self.client)
+    def joint_state(self, arm: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions and velocities of arm ``arm``, each shape (3,)."""
+        body = self.arms[arm]
+        states = p.getJointStates(body.robot, body.joint_indices, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
-    def gripper_pose(self) -> tuple[np.ndarray, np.ndarray]:
+    def gripper_pose(self, arm: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Gripper frame (centre of the funnel opening): position (3,) and rotation matrix (3, 3)."""
-        state = p.getLinkState(self.robot, self.gripper_link, computeForwardKinematics=True,
+        body = self.arms[arm]
+        state = p.getLinkState(body.robot, body.gripper_link, computeForwardKinematics=True,
                                physicsClientId=self.client)
-        rotation = np.array(p.getMatrixFromQuaternion(state[5], physicsClientId=self.client)).reshape(3, 3)
-        return np.array(state[4]), rotation
+        rotation = np.array(p.getMatrixFromQuaternion(state[5], physicsClientId=self.client))
+        return np.array(state[4]), rotation.reshape(3, 3)
 
-    def gripper_position(self) -> np.ndarray:
+    def gripper_position(self, arm: int = 0) -> np.ndarray:
         """Gripper frame position, shape (3,)."""
-        return np.array(p.getLinkState(self.robot, self.gripper_link, computeForwardKinematics=True,
+        body = self.arms[arm]
+        return np.array(p.getLinkState(body.robot, body.gripper_link,
+                                       computeForwardKinematics=True,
                                        physicsClientId=self.client)[4])
+
+    def arm_contacts(self) -> list[tuple[str, str, str, str]]:
+        """Contacts between two arms' bodies now (after the last step), as (arm, link, other arm,
+        other link); empty with one arm."""
+        found = []
+        c = self.client
+        for a in range(len(self.arms)):
+            for b in range(a + 1, len(self.arms)):
+                first, second = self.arms[a], self.arms[b]
+                for point in p.getContactPoints(first.robot, second.robot, physicsClientId=c):
+                    found.append((first.name, self._link_name(first.robot, point[3]),
+                                  second.name, self._link_name(second.robot, point[4])))
+        return found
+
+    def _link_name(self, body: int, link: int) -> str:
+        if link < 0:
+            return 'base'
+        return p.getJointInfo(body, link, physicsClientId=self.client)[12].decode()
 
     # -- scene -------------------------------------------------------------------------------------
     def _build_tunnel(self, table_top_z: float) -> None:
@@ -242,12 +353,13 @@ class World:
         The whole pybullet world is rebuilt: pybullet frees removed bodies and unused shapes only with
         ``resetSimulation``. Removing the fruits alone grew a long-running simulation by about 60 kB a scene.
         """
-        q, qd = self.joint_state()
+        states = [self.joint_state(k) for k in range(len(self.arms))]
         time, steps = self.time, self.steps
         p.resetSimulation(physicsClientId=self.client)
         self._build()
         self.time, self.steps = time, steps
-        self.set_joint_positions(q, qd)
+        for k, (q, qd) in enumerate(states):
+            self.set_joint_positions(q, qd, arm=k)
         self._build_tunnel(scene.table_top_z)
         self.fruits = HangingFruits(self.client, scene, self.sim.stem, self.sim.fruit, self.time_step,
                                     self.fruit_shapes)
@@ -288,7 +400,8 @@ class World:
         self._clear_cuts()
         if self.fruits is not None:
             self._filter_table_contacts(self.fruits.reset())
-        self.set_joint_positions(self.home if q is None else q)
+        for k, body in enumerate(self.arms):
+            self.set_joint_positions(body.home if q is None or k else q, arm=k)
         self.time, self.steps = 0.0, 0
 
     # -- stepping ----------------------------------------------------------------------------------
@@ -301,8 +414,9 @@ class World:
         self.time = self.steps * self.time_step
 
     # -- cutting -----------------------------------------------------------------------------------
-    def cut(self, fruit_id: str) -> CutFruit:
-        """Cut a fruit's stem: the fruit leaves its stem and drops into the punnet; a stub stays hanging."""
+    def cut(self, fruit_id: str, arm: int = 0) -> CutFruit:
+        """Cut a fruit's stem: the fruit leaves its stem and drops into arm ``arm``'s punnet; a
+        stub stays hanging."""
         if self.fruits is None:
             raise KeyError(fruit_id)
         c = self.client
@@ -314,7 +428,8 @@ class World:
                                              baseOrientation=rotation_to(root - stem_end).tolist(),
                                              physicsClientId=c))
         # Into the punnet on a 3 x 3 grid, layer by layer, dropped from just above its floor.
-        floor = np.array(p.getLinkState(self.robot, self.punnet_link, physicsClientId=c)[4])
+        body = self.arms[arm]
+        floor = np.array(p.getLinkState(body.robot, body.punnet_link, physicsClientId=c)[4])
         n = len(self.punnet)
         r = self.sim.fruit.radius
         spacing = min(self.sim.robot.punnet_size[:2]) / 3.0
@@ -345,3 +460,58 @@ class World:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class ArmWorld:
+    """One arm's view of a shared :class:`World`: what a
+    :class:`~iprompt_ros.sim.harvester.Harvester`, its controller and its sensors use of a world,
+    for arm ``index``; the rest is the world's.
+
+    ``step`` is not forwarded: with several arms the world steps once for all
+    (:func:`iprompt_ros.sim.harvester.step_arms`).
+    """
+
+    def __init__(self, world: World, index: int) -> None:
+        self._world, self.index = world, index
+        body = world.arms[index]
+        self.name, self.arm, self.kinematics = body.name, body.arm, body.kinematics
+        self.robot, self.joint_indices, self.home = body.robot, body.joint_indices, body.home
+        self.gripper_link, self.punnet_link = body.gripper_link, body.punnet_link
+        self.planner = dataclasses.replace(world.planner, arm=body.arm)
+
+    def __getattr__(self, name: str):
+        return getattr(self._world, name)
+
+    def refresh(self) -> None:
+        """Take the bodies again after the world was rebuilt (a scene loaded)."""
+        body = self._world.arms[self.index]
+        self.robot, self.joint_indices = body.robot, body.joint_indices
+        self.gripper_link, self.punnet_link = body.gripper_link, body.punnet_link
+
+    def step(self) -> None:
+        raise RuntimeError('a shared world steps once for all its arms (step_arms)')
+
+    def set_joint_positions(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        self._world.set_joint_positions(q, qd, arm=self.index)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._world.joint_state(self.index)
+
+    def gripper_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._world.gripper_pose(self.index)
+
+    def gripper_position(self) -> np.ndarray:
+        return self._world.gripper_position(self.index)
+
+    def cut(self, fruit_id: str) -> CutFruit:
+        return self._world.cut(fruit_id, arm=self.index)
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Only this arm at ``q`` (default home) at rest: the world is reset once for all."""
+        self._world.set_joint_positions(self.home if q is None else q, arm=self.index)
+
+    def load_scene(self, scene: Scene) -> HangingFruits:
+        raise RuntimeError('a shared world loads a scene once for all its arms')
+
+    def close(self) -> None:
+        """The world is closed by its owner."""
