@@ -155,7 +155,20 @@ def occluded_cluster(seed: int, kind: str | None = None, table_top_z: float = 0.
         from iprompt_ros.params import PlannerParams
         kinematics = ScaraKinematics(PlannerParams.default().arm)
         reach = kinematics.reachable
-    rng = np.random.default_rng(seed)
+    for retry in range(100):
+        # Retries only where no neighbour found room (a target just under the table top has none
+        # above it): every other seed's cluster is what its first draw gives.
+        scene = _occluded_draw(seed, retry, kind, table_top_z, fruit_radius, gap, stem_length,
+                               max_lean, stiffness, reach)
+        if len(scene.ids) > 1:
+            return scene
+    raise RuntimeError(f'occluded_cluster: no room for a {kind} neighbour (seed {seed})')
+
+
+def _occluded_draw(seed: int, retry: int, kind: str, table_top_z: float, fruit_radius: float,
+                   gap: tuple[float, float], stem_length: tuple[float, float], max_lean: float,
+                   stiffness: tuple[float, float], reach) -> Scene:
+    rng = np.random.default_rng(seed if retry == 0 else [seed, retry])
     count = int(rng.integers(1, 5))
     contact = 2.0 * fruit_radius
     for _ in range(1000):

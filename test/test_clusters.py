@@ -73,3 +73,10 @@ def test_cluster_geometry(seed):
             assert np.all(offsets[:, 2] > 0)
         elif scene.kind == 'front':
             assert np.all(offsets[:, 1] < 0)
+
+
+def test_a_target_without_room_for_its_neighbours_is_drawn_again():
+    # Seed 309 (above) drew its target 8 cm under the table top: no neighbour fitted above it, and the
+    # cluster came out empty (found by hypothesis). Such a seed is drawn again; others are unchanged.
+    scene = occluded_cluster(309)
+    assert scene.kind == 'above' and len(scene.ids) >= 2
