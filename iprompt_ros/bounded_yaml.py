@@ -50,11 +50,14 @@ _LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 def _check_events(text: str, limits: YamlLimits) -> None:
-    """Walk the parser's events (libyaml's parser keeps an explicit stack: no recursion), refusing
-    a document nested deeper than ``max_depth``, with more than ``max_aliases`` aliases, with an
-    alias inside its own anchor (a recursive document, which no reader here can walk), or of more
-    than ``max_nodes`` nodes once every alias is expanded (the size of each anchored node is kept,
-    so this costs one pass whatever the aliases expand to)."""
+    """Walk the parser's events.
+
+    (libyaml's parser keeps an explicit stack: no recursion), refusing a document nested deeper
+    than ``max_depth``, with more than ``max_aliases`` aliases, with an alias inside its own anchor
+    (a recursive document, which no reader here can walk), or of more than ``max_nodes`` nodes once
+    every alias is expanded (the size of each anchored node is kept, so this costs one pass
+    whatever the aliases expand to).
+    """
     stack: list[list] = []                  # open collections: [anchor, expanded size so far]
     sizes: dict[str, int] = {}              # anchor -> expanded size of its node
     total = aliases = 0
@@ -96,7 +99,10 @@ def _check_events(text: str, limits: YamlLimits) -> None:
 
 
 def _describe(exc: yaml.YAMLError) -> str:
-    """A YAML error in one line: what is wrong and where (PyYAML's text spans several lines)."""
+    """Return a YAML error in one line.
+
+    What is wrong and where (PyYAML's text spans several lines).
+    """
     if isinstance(exc, yaml.MarkedYAMLError) and exc.problem:
         mark = exc.problem_mark
         where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
@@ -118,7 +124,9 @@ def load_yaml(text: str, limits: YamlLimits = DEFAULT_LIMITS) -> Any:
 
 
 def read_text_file(path: str | os.PathLike, max_bytes: int = DEFAULT_LIMITS.max_bytes) -> str:
-    """The UTF-8 text of a regular file of at most ``max_bytes``; else YamlLimitError (one line).
+    """Return the UTF-8 text of a regular file of at most ``max_bytes``.
+
+    Else YamlLimitError (one line).
 
     A FIFO, a device or a directory is refused before it is read (opening a FIFO waits for a
     writer).
@@ -151,7 +159,10 @@ def read_text_file(path: str | os.PathLike, max_bytes: int = DEFAULT_LIMITS.max_
 
 
 def load_yaml_file(path: str | os.PathLike, limits: YamlLimits = DEFAULT_LIMITS) -> Any:
-    """The YAML document of a regular file within ``limits``; else YamlLimitError naming it."""
+    """Return the YAML document of a regular file within ``limits``.
+
+    Else YamlLimitError naming it.
+    """
     text = read_text_file(path, limits.max_bytes)
     try:
         return load_yaml(text, limits)

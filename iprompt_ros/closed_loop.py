@@ -1,5 +1,6 @@
-"""Closed-loop re-planning while a pick executes (the paper's future work: "online closed loop
-feedback and primitive update").
+"""Closed-loop re-planning while a pick executes.
+
+(the paper's future work: "online closed loop feedback and primitive update").
 
 While the arm follows a plan, detections keep arriving: a :class:`~iprompt_ros.scene.Scene` of
 where the fruits are now (stems from their roots on the table, which do not move). :func:`check`
@@ -66,16 +67,20 @@ class Trigger:
 
 
 def remaining_path(plan: Plan, elapsed: float, position: np.ndarray) -> np.ndarray:
-    """The rest of ``plan``'s Cartesian path after ``elapsed`` s, from the arm's ``position (3,)``:
-    shape (k, 3), ``position`` first."""
+    """Return the rest of ``plan``'s Cartesian path after ``elapsed`` s.
+
+    From the arm's ``position (3,)``: shape (k, 3), ``position`` first.
+    """
     ahead = plan.positions[plan.times > elapsed]
     return np.concatenate([np.asarray(position, dtype=float).reshape(1, 3), ahead])
 
 
 def expected_positions(plan: Plan, elapsed: float, planned: Scene) -> dict[str, np.ndarray]:
-    """Where the plan expects every fruit of ``planned`` (the detections it was made from)
-    ``elapsed`` s in: a fruit whose push is released at its pushed position P*, every other one
-    where it was seen."""
+    """Where the plan expects every fruit of ``planned``.
+
+    (the detections it was made from) ``elapsed`` s in: a fruit whose push is released at its
+    pushed position P*, every other one where it was seen.
+    """
     releases = dict(zip(plan.via_kinds, plan.via_times))
     expected = {fruit_id: planned.positions[i] for i, fruit_id in enumerate(planned.ids)}
     for push in plan.pushes:
@@ -86,8 +91,10 @@ def expected_positions(plan: Plan, elapsed: float, planned: Scene) -> dict[str, 
 
 def check(plan: Plan, elapsed: float, position: np.ndarray, now: Scene, planned: Scene,
           params: ClosedLoopParams, gripper: GripperParams) -> Trigger | None:
-    """Whether the rest of ``plan`` still holds ``elapsed`` s into it, with the arm at ``position
-    (3,)`` and the fruits as detected in ``now``; ``planned`` is the scene the plan was made from.
+    """Whether the rest of ``plan`` still holds ``elapsed`` s into it.
+
+    With the arm at ``position (3,)`` and the fruits as detected in ``now``; ``planned`` is the
+    scene the plan was made from.
 
     Returns the first reason found (the target first, then the fruits in ``now``'s order), or None.
     Fruits missing from either scene (cut, not detected) are not judged.
@@ -134,8 +141,11 @@ def check(plan: Plan, elapsed: float, position: np.ndarray, now: Scene, planned:
 
 
 def detected_scene(planned: Scene, positions: np.ndarray) -> Scene:
-    """The detections a pick sees now: ``planned``'s fruits at ``positions (n, 3)`` (NaN rows: cut,
-    left out), their stems from the same roots."""
+    """Return the detections a pick sees now.
+
+    ``planned``'s fruits at ``positions (n, 3)`` (NaN rows: cut, left out), their stems from the
+    same roots.
+    """
     positions = np.asarray(positions, dtype=float)
     keep = np.flatnonzero(np.isfinite(positions).all(axis=1))
     # A fruit pressed up against the table top by a push is still a fruit below it.
@@ -149,8 +159,10 @@ def detected_scene(planned: Scene, positions: np.ndarray) -> Scene:
 
 @dataclass(frozen=True)
 class Replan:
-    """One re-plan of a pick: when, why, and the plan (None when planning failed, ``error`` says
-    why)."""
+    """One re-plan of a pick.
+
+    When, why, and the plan (None when planning failed, ``error`` says why).
+    """
 
     elapsed: float
     trigger: Trigger
@@ -160,8 +172,9 @@ class Replan:
 
 @dataclass
 class ClosedLoop:
-    """The closed loop of one pick: the plan that runs, the detections it was made from, the
-    re-plans.
+    """The closed loop of one pick.
+
+    The plan that runs, the detections it was made from, the re-plans.
 
     Call :meth:`update` with each detection; it returns a new plan to preempt the running one with,
     or None. The plan's trajectory should be sent from its second sample on
@@ -190,9 +203,10 @@ class ClosedLoop:
         return len(self.replans) < self.params.max_replans and elapsed >= self.next_check - 1e-9
 
     def update(self, elapsed: float, position: np.ndarray, now: Scene) -> Plan | None:
-        """Check the detections ``now`` with the arm at ``position (3,)``, ``elapsed`` s into the
-        running trajectory; re-plan if due. Returns the new plan (the loop then follows it) or
-        None.
+        """Check the detections ``now`` with the arm at ``position (3,)``.
+
+        ``elapsed`` s into the running trajectory; re-plan if due. Returns the new plan (the loop
+        then follows it) or None.
 
         Every attempt counts towards ``max_replans``, failed ones too (their error is kept): a pick
         never re-plans without bound.
@@ -216,8 +230,9 @@ class ClosedLoop:
 
 def replan(planner: IProMPPlanner, target_id: str, position: np.ndarray, now: Scene,
            params: ClosedLoopParams | None = None) -> Plan:
-    """The rest of the pick of ``target_id`` from the arm's ``position (3,)`` and the detections
-    ``now``.
+    """Return the rest of the pick of ``target_id`` from ``position (3,)``.
+
+    The arm is at ``position (3,)``; the detections are ``now``.
 
     ``closed_loop.replan: rest`` re-conditions MP2 from ``position``
     (:meth:`~iprompt_ros.planner.IProMPPlanner.plan_rest`) while the arm is above p_bs; below it
@@ -232,8 +247,10 @@ def replan(planner: IProMPPlanner, target_id: str, position: np.ndarray, now: Sc
 
 
 def preempting_samples(plan: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``plan``'s joint trajectory without its first sample (the arm's position when it was
-    planned): times (n - 1,) from above zero, positions and velocities (n - 1, 3). A controller
-    with joint_trajectory_controller's semantics starts it from the arm's actual position and
-    velocity."""
+    """``plan``'s joint trajectory without its first sample.
+
+    (the arm's position when it was planned): times (n - 1,) from above zero, positions and
+    velocities (n - 1, 3). A controller with joint_trajectory_controller's semantics starts it from
+    the arm's actual position and velocity.
+    """
     return plan.times[1:], plan.joint_positions[1:], plan.joint_velocities[1:]

@@ -43,8 +43,11 @@ KINDS = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
 
 def param(description: str, low: float | None = None, high: float | None = None, *,
           choices: tuple[Any, ...] | None = None, read_only: bool = False) -> Any:
-    """Declare a parameter field: its description, closed range [low, high] (of every element of an
-    array) or allowed ``choices``, and whether it is set at start only (``read_only``)."""
+    """Declare a parameter field.
+
+    Its description, closed range [low, high] (of every element of an array) or allowed
+    ``choices``, and whether it is set at start only (``read_only``).
+    """
     return field(metadata={'description': description, 'low': low, 'high': high,
                            'choices': choices, 'read_only': read_only})
 
@@ -75,7 +78,10 @@ class Spec:
         return f'{self.kind[:-len("_array")]}[{self.length or ""}]'
 
     def range_text(self) -> str:
-        """The declared range or choices, as the docs and ``ros2 param describe`` print them."""
+        """Return the declared range or choices.
+
+        As the docs and ``ros2 param describe`` print them.
+        """
         if self.choices is not None:
             return 'one of ' + ', '.join(_literal(c) for c in self.choices)
         if self.low is None and self.high is None:
@@ -88,13 +94,19 @@ class Spec:
         return f'[{self.low}, {self.high}]{each}'
 
     def as_dict(self) -> dict[str, Any]:
-        """Description, range and choices (what ``describe`` of the parameter modules returns)."""
+        """Return description, range and choices.
+
+        (what ``describe`` of the parameter modules returns).
+        """
         return {'description': self.description, 'low': self.low, 'high': self.high,
                 'choices': self.choices, 'length': self.length, 'read_only': self.read_only}
 
     def check(self, value: Any) -> Any:
-        """``value`` coerced to the declared type (tuples for arrays) and checked against the range
-        or choices; ParameterError naming the parameter otherwise."""
+        """``value`` coerced to the declared type.
+
+        (tuples for arrays) and checked against the range or choices; ParameterError naming the
+        parameter otherwise.
+        """
         value = self._coerce(value)
         if self.choices is not None:
             if value not in self.choices:
@@ -197,14 +209,17 @@ def specs(kind: type, prefix: str = '', read_only: bool = False) -> tuple[Spec, 
 
 
 def groups(kind: type) -> dict[str, type]:
-    """The group fields of the dataclass ``kind``: name -> dataclass."""
+    """Return the group fields of the dataclass ``kind``: name -> dataclass."""
     return {f.name: annotation for f, annotation in _fields(kind)
             if dataclasses.is_dataclass(annotation)}
 
 
 def validate(obj: Any, prefix: str = '') -> None:
-    """Coerce and check, in place, every parameter field of the frozen dataclass ``obj`` (not its
-    groups, which validated themselves); ``prefix`` names its group in the messages (``'arm'``)."""
+    """Coerce and check, in place, every parameter field of the frozen dataclass ``obj``.
+
+    (not its groups, which validated themselves); ``prefix`` names its group in the messages
+    (``'arm'``).
+    """
     dotted = f'{prefix}.' if prefix else ''
     for f, annotation in _fields(type(obj)):
         if dataclasses.is_dataclass(annotation):
@@ -251,8 +266,9 @@ def to_flat(obj: Any, prefix: str = '') -> dict[str, Any]:
 
 
 class ParameterSet:
-    """Base of a root parameter dataclass: the parameters whose values one file of ``config/``
-    holds.
+    """Base of a root parameter dataclass.
+
+    The parameters whose values one file of ``config/`` holds.
 
     A subclass is a frozen dataclass of :func:`param` and :func:`group` fields and says which file
     holds its values (``CONFIG``) and which node's section of it applies (``NODE``).
@@ -268,7 +284,7 @@ class ParameterSet:
 
     @classmethod
     def default(cls) -> Any:
-        """The values of the bundled ``config/<CONFIG>``."""
+        """Return the values of the bundled ``config/<CONFIG>``."""
         return cls.from_yaml(config_path(cls.CONFIG))
 
     @classmethod
@@ -278,8 +294,9 @@ class ParameterSet:
 
     @classmethod
     def from_flat(cls, flat: Mapping[str, Any], base: Any = None) -> Any:
-        """Build from dotted names; names missing from ``flat`` come from ``base`` (without one,
-        all are needed).
+        """Build from dotted names.
+
+        Names missing from ``flat`` come from ``base`` (without one, all are needed).
 
         Raises
         ------
@@ -296,12 +313,15 @@ class ParameterSet:
         return to_flat(self)
 
     def replace(self, **flat: Any) -> Any:
-        """A copy with some dotted parameters changed: ``replace(**{'sip.pushing': False})``."""
+        """Return a copy with some dotted parameters changed.
+
+        ``replace(**{'sip.pushing': False})``.
+        """
         return type(self).from_flat(flat, base=self)
 
 
 def describe(kind: type, name: str, what: str = 'parameter') -> dict[str, Any]:
-    """Description, range and choices of the dotted parameter ``name`` of ``kind``."""
+    """Return description, range and choices of the dotted parameter ``name`` of ``kind``."""
     for spec in specs(kind):
         if spec.name == name:
             return spec.as_dict()
@@ -350,8 +370,10 @@ class NodeDeclaration:
         return {s.name for s in self.specs()}
 
     def defaults(self, config_dir: str | Path | None = None) -> dict[str, Any]:
-        """Name -> value of every parameter, from the files of ``config_dir`` (default: the bundled
-        ``config/``), each file read whole and validated."""
+        """Name -> value of every parameter, from the files of ``config_dir``.
+
+        (default: the bundled ``config/``), each file read whole and validated.
+        """
         values: dict[str, Any] = {}
         for part in self.parts:
             folder = Path(config_dir) if config_dir is not None else config_path()

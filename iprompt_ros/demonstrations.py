@@ -1,15 +1,17 @@
 """Synthetic demonstrations, as Sect. III makes them.
 
-``n_nominal`` nominal paths leave one start and end at points spread around the goal; each is sampled
-``n_samples`` times with its end point drawn from N(nominal end, end_std^2 I). A path is the cubic radial
-basis function interpolation (phi(x) = ||x - c||^3, scipy's ``kernel='cubic'``) over the phase of three
-control points: the start (phase 0), a point ``approach_offset`` below the end (phase t1 / T, where MP1
-hands over to MP2) and the end (phase 1). The middle point makes every demonstration approach its end from
-below, as the funnel gripper must; the paper does not say how its paths were shaped, see ``docs/``.
+``n_nominal`` nominal paths leave one start and end at points spread around the goal; each is
+sampled ``n_samples`` times with its end point drawn from N(nominal end, end_std^2 I). A path is
+the cubic radial basis function interpolation (phi(x) = ||x - c||^3, scipy's ``kernel='cubic'``)
+over the phase of three control points: the start (phase 0), a point ``approach_offset`` below the
+end (phase t1 / T, where MP1 hands over to MP2) and the end (phase 1). The middle point makes every
+demonstration approach its end from below, as the funnel gripper must; the paper does not say how
+its paths were shaped, see ``docs/``.
 
-End-point layouts: ``circle`` is the paper's (a horizontal circle of radius ``radius`` about the goal);
-``sphere`` (the default) spreads them over a sphere, so the demonstrations vary along k too and the learnt
-Sigma_w can move the path in altitude, which pushing via-points at other heights need.
+End-point layouts: ``circle`` is the paper's (a horizontal circle of radius ``radius`` about the
+goal); ``sphere`` (the default) spreads them over a sphere, so the demonstrations vary along k too
+and the learnt Sigma_w can move the path in altitude, which pushing via-points at other heights
+need.
 """
 
 from __future__ import annotations
@@ -48,8 +50,8 @@ class Demonstrations:
 def end_points(goal: np.ndarray, radius: float, count: int, layout: str = 'sphere') -> np.ndarray:
     """``count`` points at distance ``radius`` from ``goal (3,)``, shape (count, 3).
 
-    ``sphere``: a Fibonacci lattice (evenly spread, deterministic); ``circle``: evenly on the horizontal
-    circle.
+    ``sphere``: a Fibonacci lattice (evenly spread, deterministic); ``circle``: evenly on the
+    horizontal circle.
     """
     goal = np.asarray(goal, dtype=float).reshape(3)
     k = np.arange(count)
@@ -67,11 +69,16 @@ def end_points(goal: np.ndarray, radius: float, count: int, layout: str = 'spher
 
 
 @lru_cache(maxsize=64)
-def _interpolation_matrix(control_phases: tuple[float, ...], phases: tuple[float, ...]) -> np.ndarray:
-    """Cubic RBF interpolation as a matrix: values at ``phases`` = M @ values at ``control_phases``.
+def _interpolation_matrix(
+    control_phases: tuple[float, ...], phases: tuple[float, ...]
+) -> np.ndarray:
+    """Cubic RBF interpolation as a matrix.
 
-    RBF interpolation is linear in the data, so interpolating the identity once gives the matrix that
-    interpolates any data on the same control phases; 100 demonstrations then cost one product.
+    Values at ``phases`` = M @ values at ``control_phases``.
+
+    RBF interpolation is linear in the data, so interpolating the identity once gives the matrix
+    that interpolates any data on the same control phases; 100 demonstrations then cost one
+    product.
     """
     centres = np.asarray(control_phases)[:, None]
     interpolator = RBFInterpolator(centres, np.eye(len(control_phases)), kernel='cubic', degree=1)
@@ -83,7 +90,9 @@ def _interpolation_matrix(control_phases: tuple[float, ...], phases: tuple[float
 def make_demonstrations(start: np.ndarray, goal: np.ndarray, times: np.ndarray, duration: float,
                         switch_time: float, approach_offset: float, params: DemoParams,
                         rng: np.random.Generator | None = None) -> Demonstrations:
-    """Demonstrations from ``start (3,)`` to end points about ``goal (3,)``, sampled at ``times (n,)``.
+    """Demonstrations from ``start (3,)`` to end points about ``goal (3,)``.
+
+    Sampled at ``times (n,)``.
 
     Parameters
     ----------
@@ -94,8 +103,8 @@ def make_demonstrations(start: np.ndarray, goal: np.ndarray, times: np.ndarray, 
     approach_offset : float
         Height of the middle control point below each end point.
     rng : numpy Generator, optional
-        Source of the end-point noise; default ``default_rng(params.seed)``, so the same inputs give the
-        same demonstrations.
+        Source of the end-point noise; default ``default_rng(params.seed)``, so the same inputs
+        give the same demonstrations.
     """
     start = np.asarray(start, dtype=float).reshape(3)
     goal = np.asarray(goal, dtype=float).reshape(3)
@@ -109,7 +118,8 @@ def make_demonstrations(start: np.ndarray, goal: np.ndarray, times: np.ndarray, 
     noise = rng.normal(0.0, params.end_std, size=(params.n_nominal, params.n_samples, 3))
     ends = (nominal[:, None, :] + noise).reshape(-1, 3)
     lift = np.array([0.0, 0.0, approach_offset])
-    control = np.stack([np.broadcast_to(start, ends.shape), ends - lift, ends], axis=1)  # (n_demos, 3, 3)
+    # (n_demos, 3, 3)
+    control = np.stack([np.broadcast_to(start, ends.shape), ends - lift, ends], axis=1)
     matrix = _interpolation_matrix((0.0, switch_time / duration, 1.0), tuple(times / duration))
     trajectories = matrix @ control
     return Demonstrations(times=times, trajectories=trajectories, nominal_ends=nominal, ends=ends)

@@ -28,7 +28,8 @@ class WorkspaceError(IPrompError):
 class NotPickableError(IPrompError):
     """The target cannot be picked cleanly: some fruit in the funnel's way cannot be pushed clear.
 
-    ``blocked`` names those fruits; ``sip`` is SIP's whole account (an :class:`~iprompt_ros.sip.SIPResult`).
+    ``blocked`` names those fruits; ``sip`` is SIP's whole account (an
+    :class:`~iprompt_ros.sip.SIPResult`).
     """
 
     def __init__(self, message: str, blocked: tuple[str, ...] = (), sip: object = None) -> None:
@@ -37,8 +38,10 @@ class NotPickableError(IPrompError):
 
 
 class PlanError(IPrompError):
-    """A plan was not made or not accepted: beyond its budget, a numerical failure, or it misses its
-    via-points by more than the tolerance."""
+    """A plan was not made or not accepted.
+
+    Beyond its budget, a numerical failure, or it misses its via-points by more than the tolerance.
+    """
 
 
 # -- goals ----------------------------------------------------------------------------------------
@@ -60,8 +63,10 @@ ERROR_NAMES: dict[int, str] = {SUCCESSFUL: 'SUCCESSFUL', INVALID_GOAL: 'INVALID_
 
 
 class GoalError(IPrompError):
-    """A trajectory or its tolerances are refused: ``error_code`` (one of the codes above) and
-    ``error_string``."""
+    """A trajectory or its tolerances are refused.
+
+    ``error_code`` (one of the codes above) and ``error_string``.
+    """
 
     def __init__(self, error_code: int, error_string: str) -> None:
         super().__init__(error_string)

@@ -1,9 +1,9 @@
 """Rigid transforms of detected fruit poses between frames (a camera's and the arm base's).
 
-The transform from frame ``child`` to frame ``parent`` is given as tf gives it: the translation and the
-rotation quaternion [x, y, z, w] of ``child`` in ``parent``, so a point p_c of the child frame is
-``R p_c + t`` in the parent frame (``ros2 run tf2_ros static_transform_publisher --frame-id parent
---child-frame-id child --x .. --qw ..`` publishes the same transform). ROS-free: numpy only.
+The transform from frame ``child`` to frame ``parent`` is given as tf gives it: the translation and
+the rotation quaternion [x, y, z, w] of ``child`` in ``parent``, so a point p_c of the child frame
+is ``R p_c + t`` in the parent frame (``ros2 run tf2_ros static_transform_publisher --frame-id
+parent --child-frame-id child --x .. --qw ..`` publishes the same transform). ROS-free: numpy only.
 """
 
 from __future__ import annotations
@@ -20,7 +20,10 @@ QUATERNION_NORM_TOLERANCE = 1e-3
 
 
 def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton products ``a * b`` of quaternions [x, y, z, w], shapes (4,) or (n, 4), broadcast."""
+    """Hamilton products ``a * b`` of quaternions [x, y, z, w], shapes (4,) or.
+
+    (n, 4), broadcast.
+    """
     ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
     bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
     return np.stack([aw * bx + ax * bw + ay * bz - az * by,
@@ -30,7 +33,7 @@ def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def rotation_matrix(q: np.ndarray) -> np.ndarray:
-    """The 3 x 3 rotation of a unit quaternion [x, y, z, w]."""
+    """Return the 3 x 3 rotation of a unit quaternion [x, y, z, w]."""
     x, y, z, w = np.asarray(q, dtype=float)
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -39,8 +42,10 @@ def rotation_matrix(q: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FrameTransform:
-    """The pose of frame ``child`` in frame ``parent``: ``translation (3,)`` (m), ``rotation (4,)``
-    [x, y, z, w] (unit)."""
+    """The pose of frame ``child`` in frame ``parent``.
+
+    ``translation (3,)`` (m), ``rotation (4,)`` [x, y, z, w] (unit).
+    """
 
     parent: str
     child: str
@@ -50,7 +55,7 @@ class FrameTransform:
     @classmethod
     def from_values(cls, parent: str, child: str, translation: Sequence[float],
                     rotation: Sequence[float]) -> FrameTransform:
-        """A checked transform.
+        """Return a checked transform.
 
         Raises
         ------
@@ -60,21 +65,29 @@ class FrameTransform:
         t = np.asarray(translation, dtype=float).reshape(-1)
         q = np.asarray(rotation, dtype=float).reshape(-1)
         if t.shape != (3,) or not np.all(np.isfinite(t)):
-            raise ParameterError(f'the translation of {child!r} in {parent!r} must be 3 finite values '
-                                 f'[x, y, z] (m), got {t.tolist()}')
+            raise ParameterError(
+                f'the translation of {child!r} in {parent!r} must be 3 finite values '
+                f'[x, y, z] (m), got {t.tolist()}'
+            )
         if q.shape != (4,) or not np.all(np.isfinite(q)):
-            raise ParameterError(f'the rotation of {child!r} in {parent!r} must be 4 finite values '
-                                 f'[x, y, z, w], got {q.tolist()}')
+            raise ParameterError(
+                f'the rotation of {child!r} in {parent!r} must be 4 finite values '
+                f'[x, y, z, w], got {q.tolist()}'
+            )
         norm = float(np.linalg.norm(q))
         if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
-            raise ParameterError(f'the rotation of {child!r} in {parent!r} has norm {norm:.6g}, not 1 '
-                                 f'(a quaternion [x, y, z, w])')
+            raise ParameterError(
+                f'the rotation of {child!r} in {parent!r} has norm {norm:.6g}, not 1 '
+                f'(a quaternion [x, y, z, w])'
+            )
         if not child or child == parent:
-            raise ParameterError(f'a transform needs two different frames, got {child!r} -> {parent!r}')
+            raise ParameterError(
+                f'a transform needs two different frames, got {child!r} -> {parent!r}'
+            )
         return cls(parent, child, t, q / norm)
 
     def apply(self, poses: np.ndarray) -> np.ndarray:
-        """Poses ``(n, 7)`` [x, y, z, qx, qy, qz, qw] of the child frame expressed in the parent frame.
+        """Poses ``(n, 7)`` [x, y, z, qx, qy, qz, qw] of the child frame in the parent frame.
 
         Positions become ``R p + t``; orientations ``q_T * q`` (so each pose's +z axis, a fruit's
         u_stem, is rotated with it). A new array: ``poses`` is not changed.

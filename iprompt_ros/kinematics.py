@@ -1,6 +1,7 @@
 """SCARA PRR kinematics: forward, analytic inverse, Jacobian, joint limits and time scaling.
 
-Joint vector ``q = (z, theta_1, theta_2)``: the prismatic z joint, then the shoulder and elbow revolute
+Joint vector ``q = (z, theta_1, theta_2)``: the prismatic z joint, then the shoulder and elbow
+revolute
 joints about k. With ``L2 = link2_length + gripper_length`` and ``b = base_offset``::
 
     x = b_x + l1 cos(theta_1) + L2 cos(theta_1 + theta_2)
@@ -44,7 +45,7 @@ class ScaraKinematics:
         self.acceleration_max = np.asarray(arm.acceleration_max)
         self._centre1 = 0.5 * (self.lower[1] + self.upper[1])
 
-    # -- position ----------------------------------------------------------------------------------
+    # -- position ---------------------------------------------------------------------------------
     def forward(self, q: np.ndarray) -> np.ndarray:
         """Gripper-frame positions of joint vectors ``q (n, 3)`` (or ``(3,)``), shape (n, 3)."""
         q = _points('q', q)
@@ -60,9 +61,10 @@ class ScaraKinematics:
     def inverse(self, points: np.ndarray, elbow: int | None = None) -> np.ndarray:
         """Joint vectors reaching ``points (n, 3)`` on one elbow branch, shape (n, 3).
 
-        The branch (``elbow`` = +1: theta_2 >= 0, -1: theta_2 <= 0; default ``arm.elbow``) is the same
-        for every point, so a path never flips its elbow half-way. theta_1 is unwrapped along the batch
-        and shifted into the 2 pi window centred on its joint range. Joint limits are not applied here.
+        The branch (``elbow`` = +1: theta_2 >= 0, -1: theta_2 <= 0; default ``arm.elbow``) is the
+        same for every point, so a path never flips its elbow half-way. theta_1 is unwrapped along
+        the batch and shifted into the 2 pi window centred on its joint range. Joint limits are not
+        applied here.
 
         Raises
         ------
@@ -83,18 +85,24 @@ class ScaraKinematics:
         q[:, 0] = points[:, 2] - self.base[2]
         q[:, 2] = np.arctan2(sin2, cos2)
         theta1 = np.arctan2(dy, dx) - np.arctan2(self.l2 * sin2, self.l1 + self.l2 * cos2)
-        # Into the 2 pi window centred on the joint range: continuous along any path that stays within
-        # the limits (the window's edges lie outside a range narrower than 2 pi).
+        # Into the 2 pi window centred on the joint range: continuous along any path that stays
+        # within the limits (the window's edges lie outside a range narrower than 2 pi).
         q[:, 1] = self._centre1 + (theta1 - self._centre1 + np.pi) % (2.0 * np.pi) - np.pi
         return q
 
     def within_limits(self, q: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
-        """Whether each joint vector of ``q (n, 3)`` lies within the position limits, shape (n,)."""
+        """Whether each joint vector of ``q (n, 3)`` lies within the position limits, shape.
+
+        (n,).
+        """
         q = _points('q', q)
         return np.all((q >= self.lower - tolerance) & (q <= self.upper + tolerance), axis=1)
 
     def reachable(self, points: np.ndarray, elbow: int | None = None) -> np.ndarray:
-        """Whether each point has an IK solution within the joint limits on the branch, shape (n,)."""
+        """Whether each point has an IK solution within the joint limits on the branch, shape.
+
+        (n,).
+        """
         points = _points('points', points)
         ok = np.abs(self._cos_elbow(points)) <= 1.0
         result = np.zeros(len(points), dtype=bool)
@@ -103,29 +111,38 @@ class ScaraKinematics:
 
     def check_reachable(self, points: np.ndarray, names: Sequence[str], elbow: int | None = None
                         ) -> np.ndarray:
-        """IK of points that must be reached exactly, shape (n, 3); WorkspaceError naming the first
-        point out of reach or needing joints outside the limits."""
+        """IK of points that must be reached exactly, shape (n, 3).
+
+        WorkspaceError naming the first point out of reach or needing joints outside the limits.
+        """
         points = _points('points', points)
         ok = np.abs(self._cos_elbow(points)) <= 1.0
         if not ok.all():
             i = int(np.flatnonzero(~ok)[0])
-            raise WorkspaceError(f'{names[i]} {points[i].tolist()} is outside the arm\'s workspace '
-                                 f'(reach {self.l1 + self.l2:.4f} m about the shoulder)')
+            raise WorkspaceError(
+                f'{names[i]} {points[i].tolist()} is outside the arm\'s workspace '
+                f'(reach {self.l1 + self.l2:.4f} m about the shoulder)'
+            )
         q = self.inverse(points, elbow)
         inside = self.within_limits(q)
         if not inside.all():
             i = int(np.flatnonzero(~inside)[0])
-            raise WorkspaceError(f'{names[i]} {points[i].tolist()} needs joints {np.round(q[i], 4).tolist()}, '
-                                 f'outside the limits {self.lower.tolist()} .. {self.upper.tolist()}')
+            raise WorkspaceError(
+                f'{names[i]} {points[i].tolist()} needs joints {np.round(q[i], 4).tolist()}, '
+                f'outside the limits {self.lower.tolist()} .. {self.upper.tolist()}'
+            )
         return q
 
     def clip(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Clip ``q (n, 3)`` to the position limits; returns the clipped copy and which rows changed."""
+        """Clip ``q (n, 3)`` to the position limits.
+
+        Returns the clipped copy and which rows changed.
+        """
         q = _points('q', q)
         clipped = np.clip(q, self.lower, self.upper)
         return clipped, np.any(clipped != q, axis=1)
 
-    # -- velocity ----------------------------------------------------------------------------------
+    # -- velocity ---------------------------------------------------------------------------------
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """d(x, y, z)/d(z, theta_1, theta_2) at each ``q (n, 3)``, shape (n, 3, 3)."""
         q = _points('q', q)
@@ -140,14 +157,18 @@ class ScaraKinematics:
         return jac
 
     def cartesian_speed(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """|J(q) qd|, the gripper's speed at joints ``q (n, 3)`` moving at ``qd (n, 3)``, shape (n,).
+        """|J(q) qd|, shape (n,): the gripper's speed at joints ``q (n, 3)`` moving at ``qd``.
 
-        The two links' velocities are l1 theta_1' and L2 (theta_1' + theta_2'), theta_2 apart, so no
-        Jacobian is built: the timing evaluates this on every plan.
+        The two links' velocities are l1 theta_1' and L2 (theta_1' + theta_2'), theta_2 apart, so
+        no Jacobian is built: the timing evaluates this on every plan.
         """
         q, qd = _points('q', q), _points('qd', qd)
         w1, w12 = qd[:, 1], qd[:, 1] + qd[:, 2]
-        planar = (self.l1 * w1) ** 2 + (self.l2 * w12) ** 2 + 2.0 * self.l1 * self.l2 * w1 * w12 * np.cos(q[:, 2])
+        planar = (
+            (self.l1 * w1) ** 2
+            + (self.l2 * w12) ** 2
+            + 2.0 * self.l1 * self.l2 * w1 * w12 * np.cos(q[:, 2])
+        )
         return np.sqrt(np.maximum(planar, 0.0) + qd[:, 0] ** 2)
 
 
@@ -175,10 +196,11 @@ class TimedJointPath:
 class Differences:
     """Finite-difference operators of a sample grid cut into segments, built once per grid.
 
-    ``velocity @ q`` and ``acceleration @ q`` give the first and second derivatives of ``q (n, 3)``:
-    central differences inside a segment, one-sided at its ends (the neighbouring value for the second
-    derivative), and never across two segments: MP1 and MP2 meet at p_bs in position only. As matrices,
-    a whole path is differentiated by two products, which the planner does on every plan.
+    ``velocity @ q`` and ``acceleration @ q`` give the first and second derivatives of ``q (n,
+    3)``: central differences inside a segment, one-sided at its ends (the neighbouring value for
+    the second derivative), and never across two segments: MP1 and MP2 meet at p_bs in position
+    only. As matrices, a whole path is differentiated by two products, which the planner does on
+    every plan.
 
     Parameters
     ----------
@@ -196,8 +218,12 @@ class Differences:
         if n > 1 and not np.diff(times).min() > 0:
             raise ShapeError('times must be strictly increasing')
         bounds = [seg.indices(n)[:2] for seg in (segments or [slice(0, n)])]
-        if (bounds[0][0] != 0 or bounds[-1][1] != n
-                or any(hi != lo for (_, hi), (lo, _) in zip(bounds, bounds[1:])) or any(lo >= hi for lo, hi in bounds)):
+        if (
+            bounds[0][0] != 0
+            or bounds[-1][1] != n
+            or any(hi != lo for (_, hi), (lo, _) in zip(bounds, bounds[1:]))
+            or any(lo >= hi for lo, hi in bounds)
+        ):
             raise ShapeError(f'segments must cover 0..{n} one after another, got {segments}')
         self.times = times
         self.steps = np.diff(times)
@@ -214,7 +240,8 @@ class Differences:
                 velocity[i, left] -= 1.0 / (times[right] - times[left])
                 if hi - lo < 3:
                     continue
-                c = min(max(i, lo + 1), hi - 2)       # ends take their neighbour's second difference
+                # ends take their neighbour's second difference
+                c = min(max(i, lo + 1), hi - 2)
                 h0, h1 = times[c] - times[c - 1], times[c + 1] - times[c]
                 acceleration[i, c - 1] += 2.0 / (h0 * (h0 + h1))
                 acceleration[i, c] -= 2.0 / (h0 * h1)
@@ -222,15 +249,21 @@ class Differences:
         self.velocity, self.acceleration = velocity, acceleration
 
 
-def time_scale(times: np.ndarray, q: np.ndarray, velocity_max: np.ndarray, acceleration_max: np.ndarray,
-               segments: list[slice] | None = None, differences: Differences | None = None) -> TimedJointPath:
-    """Stretch the timing of each segment of a joint path so that velocity and acceleration limits hold.
+def time_scale(
+    times: np.ndarray,
+    q: np.ndarray,
+    velocity_max: np.ndarray,
+    acceleration_max: np.ndarray,
+    segments: list[slice] | None = None,
+    differences: Differences | None = None,
+) -> TimedJointPath:
+    """Stretch each segment of a joint path so that the velocity and acceleration limits hold.
 
-    Temporal scaling of the phase (Sect. IV-B): with t' = s t, velocities scale by 1/s and accelerations
-    by 1/s^2, so s = max(1, max|q'| / v_max, sqrt(max|q''| / a_max)). Each segment gets its own s (MP1's
-    reach is long and gentle, MP2's push short and brisk), derivatives are taken within a segment
-    (:class:`Differences`), and the interval from one segment to the next is stretched with the first
-    one's factor.
+    Temporal scaling of the phase (Sect. IV-B): with t' = s t, velocities scale by 1/s and
+    accelerations by 1/s^2, so s = max(1, max|q'| / v_max, sqrt(max|q''| / a_max)). Each segment
+    gets its own s (MP1's reach is long and gentle, MP2's push short and brisk), derivatives are
+    taken within a segment (:class:`Differences`), and the interval from one segment to the next is
+    stretched with the first one's factor.
 
     Parameters
     ----------

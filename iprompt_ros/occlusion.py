@@ -1,19 +1,22 @@
-"""Which fruits are in the way: the volume the funnel sweeps on its final approach, and what enters it.
+"""Which fruits are in the way.
 
-The paper decides occlusion from the cluster (fruits within ``sip.cluster_radius`` of the target), the
-bottom subset S_d (below the target and |d . i| <= r_g_max) and one fruit per level (SubsetOPT). On
-clusters it was not tuned on, those rules both miss fruits that the funnel swallows (a fruit across the
-row, |d . j| small but |d . i| > r_g_max is never in S_d even when it hangs in the funnel's column; a
-fruit 6 cm below the target lies outside the 5 cm cluster) and push fruits that were never in the way.
+The volume the funnel sweeps on its final approach, and what enters it.
+
+The paper decides occlusion from the cluster (fruits within ``sip.cluster_radius`` of the target),
+the bottom subset S_d (below the target and |d . i| <= r_g_max) and one fruit per level
+(SubsetOPT). On clusters it was not tuned on, those rules both miss fruits that the funnel swallows
+(a fruit across the row, |d . j| small but |d . i| > r_g_max is never in S_d even when it hangs in
+the funnel's column; a fruit 6 cm below the target lies outside the 5 cm cluster) and push fruits
+that were never in the way.
 
 Here the test is the geometry itself. On its final approach the funnel rises vertically from p_bs
-(``promp.approach_offset`` under the target) to the target p_ts. Its opening, of radius r_g_max, is its
-widest part, so it sweeps a vertical cylinder of radius r_g_max about the target's vertical. A fruit is
-in the way when its centre lies in that cylinder, grown by a margin, anywhere from p_bs up to the
-target's level (the rising opening swallows it; a fruit whose centre stays outside is only nudged); a
-stem is in the way when its part between its fruit's altitude and the target's comes within r_g_max of
-the target's vertical (the rim catches it and drags the fruit in). Fruits above the target's level are
-not: the funnel stops at the target.
+(``promp.approach_offset`` under the target) to the target p_ts. Its opening, of radius r_g_max, is
+its widest part, so it sweeps a vertical cylinder of radius r_g_max about the target's vertical. A
+fruit is in the way when its centre lies in that cylinder, grown by a margin, anywhere from p_bs up
+to the target's level (the rising opening swallows it; a fruit whose centre stays outside is only
+nudged); a stem is in the way when its part between its fruit's altitude and the target's comes
+within r_g_max of the target's vertical (the rim catches it and drags the fruit in). Fruits above
+the target's level are not: the funnel stops at the target.
 
 Arrays: points are (n, 3) in the arm base frame (i along the row, j across it, k up), metres.
 """
@@ -47,7 +50,7 @@ class SweptVolume:
     @classmethod
     def of_target(cls, target: np.ndarray, approach_offset: float, opening_radius: float
                   ) -> 'SweptVolume':
-        """The column under ``target (3,)``, from ``approach_offset`` below it up to it."""
+        """Return the column under ``target (3,)``, from ``approach_offset`` below it up to it."""
         target = np.asarray(target, dtype=float)
         return cls(axis=target[:2].copy(), z_low=float(target[2] - approach_offset),
                    z_high=float(target[2]), radius=float(opening_radius))
@@ -57,13 +60,17 @@ class SweptVolume:
         offset = np.asarray(points, dtype=float)[..., :2] - self.axis
         return np.hypot(offset[..., 0], offset[..., 1])
 
-    def fruit_intrudes(self, points: np.ndarray, margin: float, level_tolerance: float = 0.0) -> np.ndarray:
-        """Whether fruit centres ``points (..., 3)`` lie within the column's radius plus ``margin`` of
-        the axis, between p_bs and ``level_tolerance`` above the target's level; shape ``(...)``.
+    def fruit_intrudes(
+        self, points: np.ndarray, margin: float, level_tolerance: float = 0.0
+    ) -> np.ndarray:
+        """Whether fruit centres ``points (..., 3)`` lie in the column; shape ``(...)``.
 
-        The centre is what counts: a fruit whose centre the rising rim passes outside the opening is
-        nudged aside, not swallowed (measured on the tuning clusters without pushing: of fruits crossed
-        2.5-3 cm from the axis 34 % were swallowed, 3-3.5 cm 3 %, beyond 3.5 cm none).
+        In the column: within its radius plus ``margin`` of the axis, between p_bs and
+        ``level_tolerance`` above the target's level.
+
+        The centre is what counts: a fruit whose centre the rising rim passes outside the opening
+        is nudged aside, not swallowed (measured on the tuning clusters without pushing: of fruits
+        crossed 2.5-3 cm from the axis 34 % were swallowed, 3-3.5 cm 3 %, beyond 3.5 cm none).
         """
         points = np.asarray(points, dtype=float)
         z = points[..., 2]
@@ -71,11 +78,14 @@ class SweptVolume:
         return near & (z > self.z_low) & (z <= self.z_high + level_tolerance)
 
     def stem_intrudes(self, fruits: np.ndarray, roots: np.ndarray, margin: float) -> np.ndarray:
-        """Whether the stems from ``fruits (..., 3)`` to ``roots (..., 3)`` come within the column's
-        radius plus ``margin`` of the axis, along their part below the target; shape ``(...)``.
+        """Whether the stems from ``fruits (..., 3)`` to ``roots (..., 3)`` enter the column.
+
+        They enter it when they come within the column's radius plus ``margin`` of the axis, along
+        their part below the target; shape ``(...)``.
 
         Only a stem of a fruit below the target counts: above it, the funnel never rises. The
-        horizontal distance along the segment is a quadratic in its parameter, minimised in closed form.
+        horizontal distance along the segment is a quadratic in its parameter, minimised in closed
+        form.
         """
         fruits, roots = np.asarray(fruits, dtype=float), np.asarray(roots, dtype=float)
         stem = roots - fruits
@@ -96,10 +106,12 @@ class SweptVolume:
 
 
 def rotate_about_roots(stems: np.ndarray, axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rodrigues' rotation of ``stems (k, 3)`` about unit ``axes (k, 3)`` by each of ``angles (m,)``.
+    """Rodrigues' rotation of ``stems (k, 3)`` about ``axes (k, 3)`` by each of ``angles (m,)``.
 
-    Returns shape (k, m, 3): stem k turned by angle m. A stem keeps its length: a fruit on it stays on
-    the sphere about its root.
+    The axes are unit vectors.
+
+    Returns shape (k, m, 3): stem k turned by angle m. A stem keeps its length: a fruit on it stays
+    on the sphere about its root.
     """
     cos, sin = np.cos(angles)[None, :, None], np.sin(angles)[None, :, None]
     v, a = stems[:, None, :], axes[:, None, :]
@@ -109,9 +121,11 @@ def rotate_about_roots(stems: np.ndarray, axes: np.ndarray, angles: np.ndarray) 
 
 
 def swallowed(path: np.ndarray, fruits: np.ndarray, radius: float) -> np.ndarray:
-    """Whether the funnel's opening, moving along ``path (..., s, 3)``, rises past a fruit's centre
-    within ``radius`` of it horizontally: the fruit then enters the funnel through its opening (or is
-    caught by the rim), whatever pushes follow. Shape ``(..., m)`` for ``fruits (m, 3)``.
+    """Whether the funnel's opening, moving along ``path (..., s, 3)``.
+
+    Rises past a fruit's centre within ``radius`` of it horizontally: the fruit then enters the
+    funnel through its opening (or is caught by the rim), whatever pushes follow. Shape ``(...,
+    m)`` for ``fruits (m, 3)``.
 
     The opening swallows from below: a fruit is at risk only where the opening's altitude goes from
     below the fruit's centre to at or above it. Between two samples the path is taken as straight.

@@ -1,5 +1,6 @@
-"""The docs' parameter tables, generated from the declarations, and the checks that keep the
-declarations, ``config/`` and the docs in step.
+"""The docs' parameter tables, generated from the declarations.
+
+And the checks that keep the declarations, ``config/`` and the docs in step.
 
 A doc holds a generated table between two markers::
 
@@ -49,8 +50,10 @@ def _literal(value: Any) -> str:
 
 
 def markdown_table(specs: Iterable[Spec], values: Mapping[str, Any], short: bool = False) -> str:
-    """A markdown table of parameters and their values in ``config/``; ``short``: name, value,
-    range and meaning only."""
+    """Return a markdown table of parameters and their values in ``config/``.
+
+    ``short``: name, value, range and meaning only.
+    """
     if short:
         lines = ['| Parameter | Default | Range | Meaning |', '|---|---|---|---|']
         lines += [f'| `{s.name}` | `{_literal(values[s.name])}` | {_cell(s.range_text())} | '
@@ -81,7 +84,7 @@ def node_tables(declaration: NodeDeclaration, values: Mapping[str, Any] | None =
 
 def block(key: str, nodes: Mapping[str, NodeDeclaration] = NODES,
           config_dir: Path | None = None) -> str:
-    """The generated text of the block ``key`` (``node`` or ``node, changeable``)."""
+    """Return the generated text of the block ``key`` (``node`` or ``node, changeable``)."""
     name, _, which = (part.strip() for part in key.partition(','))
     if name not in nodes:
         raise KeyError(f'no node {name!r} (nodes: {", ".join(nodes)})')
@@ -116,8 +119,11 @@ def documented(text: str) -> dict[str, set[str]]:
 
 def docs_problems(docs: Mapping[str, str], nodes: Mapping[str, NodeDeclaration] = NODES,
                   config_dir: Path | None = None) -> list[str]:
-    """What is wrong with the docs ``docs`` (name -> text): a node without a full table, a declared
-    parameter missing from it, a row nothing declares, a block out of date."""
+    """Return what is wrong with the docs ``docs`` (name -> text).
+
+    A node without a full table, a declared parameter missing from it, a row nothing declares, a
+    block out of date.
+    """
     problems = []
     tables = {key: (name, names) for name, text in docs.items()
               for key, names in documented(text).items()}
@@ -139,9 +145,11 @@ def docs_problems(docs: Mapping[str, str], nodes: Mapping[str, NodeDeclaration] 
 
 def config_problems(nodes: Mapping[str, NodeDeclaration] = NODES,
                     config_dir: Path | None = None) -> list[str]:
-    """What is wrong with the parameter files of ``config_dir`` (default: the bundled
-    ``config/``): a declared parameter without a value, a value nothing declares, a file no
-    declaration names."""
+    """Return what is wrong with the parameter files of ``config_dir``.
+
+    (default: the bundled ``config/``): a declared parameter without a value, a value nothing
+    declares, a file no declaration names.
+    """
     config_dir = config_dir or share_dir() / 'config'
     kinds: dict[str, set[type[ParameterSet]]] = {}
     for declaration in nodes.values():

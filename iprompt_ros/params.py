@@ -1,4 +1,5 @@
-"""Planner parameters: the planner's (``config/planner.yaml``) and planner_node's own
+"""Planner parameters: the planner's (``config/planner.yaml``) and planner_node's own.
+
 (``config/planner_node.yaml``), each declared once with its type, range and description.
 
 The declarations are the dataclasses' fields (:func:`iprompt_ros.declarations.param`); the values
@@ -163,8 +164,10 @@ class TimingParams:
 
 @dataclass(frozen=True)
 class ClosedLoopParams:
-    """Re-planning while a pick executes (:mod:`iprompt_ros.closed_loop`; the paper's future
-    work)."""
+    """Re-planning while a pick executes.
+
+    (:mod:`iprompt_ros.closed_loop`; the paper's future work).
+    """
 
     enabled: bool = param('Re-plan from the arm\'s state when detections show a fruit back in the '
                           'funnel\'s way or the target moved')
@@ -271,5 +274,8 @@ PLANNER_NODE = NodeDeclaration('planner_node', (Part(PlannerParams), Part(Planne
 
 
 def describe(name: str) -> dict[str, Any]:
-    """Description, range and choices of a dotted planner parameter (ROS parameter descriptors)."""
+    """Return description, range and choices of a dotted planner parameter.
+
+    (ROS parameter descriptors).
+    """
     return _describe(PlannerParams, name)

@@ -1,4 +1,7 @@
-"""Where the package's data (config, scenes, URDF) lives: the source tree or an install's share/."""
+"""Where the package's data (config, scenes, URDF) lives.
+
+The source tree or an install's share/.
+"""
 
 from __future__ import annotations
 
@@ -15,10 +18,11 @@ PACKAGE = 'iprompt_ros'
 
 
 def share_dir() -> Path:
-    """The directory holding ``config/`` (and, later, ``urdf/``, ``launch/``).
+    """Return the directory holding ``config/`` (and, later, ``urdf/``, ``launch/``).
 
     Looked for, in order: ``$IPROMPT_ROS_SHARE``; the source checkout this module sits in; the
-    ``share/iprompt_ros`` of the prefix this module is installed under (colcon or pip); the ament index.
+    ``share/iprompt_ros`` of the prefix this module is installed under (colcon or pip); the ament
+    index.
     """
     override = os.environ.get('IPROMPT_ROS_SHARE')
     if override:
@@ -40,7 +44,7 @@ def share_dir() -> Path:
 
 
 def config_path(*parts: str) -> Path:
-    """A file under ``config/``, e.g. ``config_path('scenes', 'c_iv.yaml')``."""
+    """Return a file under ``config/``, e.g. ``config_path('scenes', 'c_iv.yaml')``."""
     return share_dir().joinpath('config', *parts)
 
 
@@ -50,9 +54,11 @@ def scene_paths() -> list[Path]:
 
 
 def scene_file(value: str) -> Path:
-    """The scene file ``value`` names: a path (``~`` expanded), else a bundled scene's name
-    (``config/scenes/<value>.yaml``). A path that exists and is not a directory is taken as it is
-    (a FIFO or a device too: the reader refuses it with its reason).
+    """Return the scene file ``value`` names.
+
+    A path (``~`` expanded), else a bundled scene's name (``config/scenes/<value>.yaml``). A path
+    that exists and is not a directory is taken as it is (a FIFO or a device too: the reader
+    refuses it with its reason).
 
     Raises
     ------
@@ -70,9 +76,10 @@ def scene_file(value: str) -> Path:
 
 
 def load_scene(value: str, max_fruits: int | None = None) -> Scene | None:
-    """The scene of a ``scene`` parameter: '' none, else :func:`scene_file`'s, read within the
-    bounds of :meth:`Scene.from_yaml` and of at most ``max_fruits`` fruits (default its own
-    bound).
+    """Return the scene of a ``scene`` parameter.
+
+    '' none, else :func:`scene_file`'s, read within the bounds of :meth:`Scene.from_yaml` and of at
+    most ``max_fruits`` fruits (default its own bound).
 
     Raises
     ------

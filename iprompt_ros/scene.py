@@ -1,10 +1,10 @@
 """Scenes: strawberries hanging on stems from a table top, as data.
 
-A scene file (YAML) holds ``frame_id``, ``table_top_z`` and ``fruits``; each fruit has ``id``, ``ripe``,
-``position [x, y, z]`` (the fruit centre) and ``stem_root [x, y, z]`` (where its stem meets the table-top
-plane z = z_tt), and optionally ``stiffness`` (N m / rad, for the simulation's hinge). Frames and
-conventions are those of ``docs/paper-reading.md``: i along the row, j across it away from the
-robot, k up.
+A scene file (YAML) holds ``frame_id``, ``table_top_z`` and ``fruits``; each fruit has ``id``,
+``ripe``, ``position [x, y, z]`` (the fruit centre) and ``stem_root [x, y, z]`` (where its stem
+meets the table-top plane z = z_tt), and optionally ``stiffness`` (N m / rad, for the simulation's
+hinge). Frames and conventions are those of ``docs/paper-reading.md``: i along the row, j across it
+away from the robot, k up.
 
 The stem direction ``u_stem`` of a fruit is the unit vector from the fruit centre to its root, as a
 detector reports it (the local +z axis of the fruit's pose).
@@ -26,23 +26,33 @@ from iprompt_ros.errors import SceneError, ShapeError
 
 #: How far (m) a stem root may sit from the table-top plane and still be "on" it.
 ROOT_PLANE_TOLERANCE = 1e-6
-#: Coordinates beyond this (m) are refused: no fruit is that far, and squared distances would overflow.
+#: Coordinates beyond this (m) are refused: no fruit is that far, and squared distances would
+#: overflow.
 MAX_COORDINATE = 1e4
-#: Most fruits a scene file may hold by default (as many as planner_node takes from its detections).
+#: Most fruits a scene file may hold by default (as many as planner_node takes from its
+#: detections).
 MAX_FRUITS = 5000
-#: Bounds on any scene file: a 1 MiB file holds about 8,000 fruits; a scene needs no deep nesting and few
-#: aliases (a YAML alias bomb froze the simulation for minutes).
-SCENE_FILE_LIMITS = YamlLimits(max_bytes=1 << 20, max_depth=16, max_aliases=1000, max_nodes=200_000)
+#: Bounds on any scene file: a 1 MiB file holds about 8,000 fruits; a scene needs no deep nesting
+#: and few aliases (a YAML alias bomb froze the simulation for minutes).
+SCENE_FILE_LIMITS = YamlLimits(
+    max_bytes=1 << 20, max_depth=16, max_aliases=1000, max_nodes=200_000
+)
 
 
 def scene_file_limits(max_fruits: int) -> YamlLimits:
-    """The bounds on a scene file of at most ``max_fruits`` fruits: 512 bytes and 40 YAML nodes a fruit
-    (the bundled files need 130 and 16) plus 16 KiB and 1000 nodes of comments and the rest, within
-    :data:`SCENE_FILE_LIMITS`. Reading a file is refused before its fruits are counted, and parsing costs
-    about 5 us a byte: a file of 5,000 fruits held a simulation that takes 200 for 20 s."""
-    return YamlLimits(max_bytes=min(SCENE_FILE_LIMITS.max_bytes, (16 << 10) + 512 * max_fruits),
-                      max_depth=SCENE_FILE_LIMITS.max_depth, max_aliases=SCENE_FILE_LIMITS.max_aliases,
-                      max_nodes=min(SCENE_FILE_LIMITS.max_nodes, 1000 + 40 * max_fruits))
+    """Return the bounds on a scene file of at most ``max_fruits`` fruits.
+
+    512 bytes and 40 YAML nodes a fruit (the bundled files need 130 and 16) plus 16 KiB and 1000
+    nodes of comments and the rest, within :data:`SCENE_FILE_LIMITS`. Reading a file is refused
+    before its fruits are counted, and parsing costs about 5 us a byte: a file of 5,000 fruits held
+    a simulation that takes 200 for 20 s.
+    """
+    return YamlLimits(
+        max_bytes=min(SCENE_FILE_LIMITS.max_bytes, (16 << 10) + 512 * max_fruits),
+        max_depth=SCENE_FILE_LIMITS.max_depth,
+        max_aliases=SCENE_FILE_LIMITS.max_aliases,
+        max_nodes=min(SCENE_FILE_LIMITS.max_nodes, 1000 + 40 * max_fruits),
+    )
 
 
 @dataclass(frozen=True)
@@ -102,8 +112,8 @@ def stem_root_on_table(position: np.ndarray, stem_direction: np.ndarray, table_t
     Raises
     ------
     SceneError
-        A direction is zero, or its stem points down or runs parallel to the table, so that it never
-        reaches the table top above the fruit; or a fruit is not below the table top.
+        A direction is zero, or its stem points down or runs parallel to the table, so that it
+        never reaches the table top above the fruit; or a fruit is not below the table top.
     """
     position = _as_points('position', position)
     direction = _as_points('stem_direction', stem_direction, len(position))
@@ -160,7 +170,10 @@ class Scene:
         if stiffness.shape != (n,):
             raise ShapeError(f'stiffness must have shape ({n},), got {stiffness.shape}')
         if not (math.isfinite(self.table_top_z) and abs(self.table_top_z) <= MAX_COORDINATE):
-            raise SceneError(f'table_top_z = {self.table_top_z} is not a finite height within {MAX_COORDINATE:g} m')
+            raise SceneError(
+                f'table_top_z = {self.table_top_z} is not a finite height within '
+                f'{MAX_COORDINATE:g} m'
+            )
         if len(set(ids)) != n:
             seen: set[str] = set()
             duplicate = next(i for i in ids if i in seen or seen.add(i))
@@ -173,17 +186,23 @@ class Scene:
             bad = np.flatnonzero(np.abs(array).max(axis=1) > MAX_COORDINATE)
             if bad.size:
                 i = int(bad[0])
-                raise SceneError(f'fruit {ids[i]}: {label} {array[i].tolist()} is beyond {MAX_COORDINATE:g} m')
+                raise SceneError(
+                    f'fruit {ids[i]}: {label} {array[i].tolist()} is beyond {MAX_COORDINATE:g} m'
+                )
         bad = np.flatnonzero(np.abs(roots[:, 2] - self.table_top_z) > ROOT_PLANE_TOLERANCE)
         if bad.size:
             i = int(bad[0])
-            raise SceneError(f'fruit {ids[i]}: stem root z = {roots[i, 2]} does not reach the table top '
-                             f'z = {self.table_top_z}')
+            raise SceneError(
+                f'fruit {ids[i]}: stem root z = {roots[i, 2]} does not reach the table top '
+                f'z = {self.table_top_z}'
+            )
         bad = np.flatnonzero(~(positions[:, 2] < self.table_top_z))
         if bad.size:
             i = int(bad[0])
-            raise SceneError(f'fruit {ids[i]}: centre z = {positions[i, 2]} is not below the table top '
-                             f'z = {self.table_top_z}')
+            raise SceneError(
+                f'fruit {ids[i]}: centre z = {positions[i, 2]} is not below the table top '
+                f'z = {self.table_top_z}'
+            )
         bad = np.flatnonzero(~(stiffness > 0) & ~np.isnan(stiffness))
         if bad.size:
             i = int(bad[0])
@@ -194,23 +213,29 @@ class Scene:
                 value.setflags(write=False)
             object.__setattr__(self, name, value)
 
-    # -- construction ------------------------------------------------------------------------------
+    # -- construction -----------------------------------------------------------------------------
     @classmethod
     def from_fruits(cls, fruits: Iterable[Fruit], table_top_z: float, frame_id: str = 'arm_base',
                     name: str = '') -> 'Scene':
         fruits = list(fruits)
-        return cls(ids=tuple(f.id for f in fruits),
-                   ripe=np.array([f.ripe for f in fruits], dtype=bool),
-                   positions=np.array([f.position for f in fruits], dtype=float).reshape(-1, 3),
-                   stem_roots=np.array([f.stem_root for f in fruits], dtype=float).reshape(-1, 3),
-                   stiffness=np.array([np.nan if f.stiffness is None else f.stiffness for f in fruits]),
-                   table_top_z=float(table_top_z), frame_id=frame_id, name=name)
+        return cls(
+            ids=tuple(f.id for f in fruits),
+            ripe=np.array([f.ripe for f in fruits], dtype=bool),
+            positions=np.array([f.position for f in fruits], dtype=float).reshape(-1, 3),
+            stem_roots=np.array([f.stem_root for f in fruits], dtype=float).reshape(-1, 3),
+            stiffness=np.array([np.nan if f.stiffness is None else f.stiffness for f in fruits]),
+            table_top_z=float(table_top_z),
+            frame_id=frame_id,
+            name=name,
+        )
 
     @classmethod
     def from_dict(cls, data: Any, name: str = '', max_fruits: int = MAX_FRUITS) -> 'Scene':
         """Build from the mapping a scene file holds, of at most ``max_fruits`` fruits."""
         if not isinstance(data, dict):
-            raise SceneError(f'scene {name}: expected a mapping with frame_id, table_top_z and fruits')
+            raise SceneError(
+                f'scene {name}: expected a mapping with frame_id, table_top_z and fruits'
+            )
         for key in ('table_top_z', 'fruits'):
             if key not in data:
                 raise SceneError(f'scene {name}: field {key} is missing')
@@ -222,7 +247,9 @@ class Scene:
         if not isinstance(entries, list):
             raise SceneError(f'scene {name}: fruits must be a list')
         if len(entries) > max_fruits:
-            raise SceneError(f'scene {name}: {len(entries)} fruits, more than the {max_fruits} allowed')
+            raise SceneError(
+                f'scene {name}: {len(entries)} fruits, more than the {max_fruits} allowed'
+            )
         fruits = []
         for index, entry in enumerate(entries):
             if not isinstance(entry, dict):
@@ -238,31 +265,45 @@ class Scene:
                 try:
                     points[key] = np.array(entry[key], dtype=float)
                 except (TypeError, ValueError) as exc:
-                    raise SceneError(f'scene {name}: fruit {fruit_id}: {key} must be 3 numbers') from exc
+                    raise SceneError(
+                        f'scene {name}: fruit {fruit_id}: {key} must be 3 numbers'
+                    ) from exc
                 if points[key].shape != (3,):
-                    raise SceneError(f'scene {name}: fruit {fruit_id}: {key} must be 3 numbers, got '
-                                     f'{entry[key]!r}')
+                    raise SceneError(
+                        f'scene {name}: fruit {fruit_id}: {key} must be 3 numbers, got '
+                        f'{entry[key]!r}'
+                    )
             stiffness = entry.get('stiffness')
             if stiffness is not None:
                 try:
                     stiffness = float(stiffness)
                 except (TypeError, ValueError):
-                    raise SceneError(f'scene {name}: fruit {fruit_id}: stiffness must be a number, got '
-                                     f'{stiffness!r}') from None
-            fruits.append(Fruit(fruit_id, entry['ripe'], points['position'], points['stem_root'], stiffness))
+                    raise SceneError(
+                        f'scene {name}: fruit {fruit_id}: stiffness must be a number, got '
+                        f'{stiffness!r}'
+                    ) from None
+            fruits.append(
+                Fruit(fruit_id, entry['ripe'], points['position'], points['stem_root'], stiffness)
+            )
         scene = cls.from_fruits(fruits, table_top_z, str(data.get('frame_id', 'arm_base')), name)
         object.__setattr__(scene, 'description', str(data.get('description', '')))
         object.__setattr__(scene, 'kind', str(data.get('kind', '')))
         return scene
 
     @classmethod
-    def from_yaml(cls, path: str | Path, max_fruits: int = MAX_FRUITS, limits: YamlLimits | None = None) -> 'Scene':
-        """Read a scene file of at most ``max_fruits`` fruits, within ``limits`` (a regular file, its size,
-        nesting and aliases; default :func:`scene_file_limits`); every problem is a SceneError naming the
-        file and the fruit."""
+    def from_yaml(
+        cls, path: str | Path, max_fruits: int = MAX_FRUITS, limits: YamlLimits | None = None
+    ) -> 'Scene':
+        """Read a scene file of at most ``max_fruits`` fruits, within ``limits``.
+
+        (a regular file, its size, nesting and aliases; default :func:`scene_file_limits`); every
+        problem is a SceneError naming the file and the fruit.
+        """
         path = Path(path)
         try:
-            data = load_yaml_file(path, scene_file_limits(max_fruits) if limits is None else limits)
+            data = load_yaml_file(
+                path, scene_file_limits(max_fruits) if limits is None else limits
+            )
         except YamlLimitError as exc:
             raise SceneError(f'cannot read scene {exc}') from None
         return cls.from_dict(data, name=path.stem, max_fruits=max_fruits)
@@ -271,12 +312,21 @@ class Scene:
     def from_detections(cls, positions: np.ndarray, stem_directions: np.ndarray, ripe: np.ndarray,
                         table_top_z: float, ids: Sequence[str] | None = None,
                         frame_id: str = 'arm_base') -> 'Scene':
-        """Build from detections: centres (n, 3), u_stem (n, 3), ripeness (n,); roots are computed."""
+        """Build from detections.
+
+        Centres (n, 3), u_stem (n, 3), ripeness (n,); roots are computed.
+        """
         positions = _as_points('positions', positions)
         ids = tuple(ids) if ids is not None else tuple(str(i) for i in range(len(positions)))
         roots = stem_root_on_table(positions, stem_directions, table_top_z, ids)
-        return cls(ids=ids, ripe=ripe, positions=positions, stem_roots=roots, table_top_z=table_top_z,
-                   frame_id=frame_id)
+        return cls(
+            ids=ids,
+            ripe=ripe,
+            positions=positions,
+            stem_roots=roots,
+            table_top_z=table_top_z,
+            frame_id=frame_id,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         fruits = []
@@ -293,7 +343,7 @@ class Scene:
         data.update(frame_id=self.frame_id, table_top_z=self.table_top_z, fruits=fruits)
         return data
 
-    # -- queries -----------------------------------------------------------------------------------
+    # -- queries ----------------------------------------------------------------------------------
     def __len__(self) -> int:
         return len(self.ids)
 
@@ -303,18 +353,24 @@ class Scene:
 
     @cached_property
     def kdtree(self) -> cKDTree:
-        """KD-tree over the fruit centres, built on first use and kept with the (immutable) scene."""
+        """KD-tree over the fruit centres, built on first use and kept with the.
+
+        (immutable) scene.
+        """
         return cKDTree(self.positions)
 
     def neighbours(self, point: np.ndarray, radius: float) -> list[int]:
-        """Indices of the fruits within ``radius`` of ``point (3,)``.
+        """Return indices of the fruits within ``radius`` of ``point (3,)``.
 
-        A few dozen fruits are searched directly (cheaper than querying a tree); more through the KD-tree.
+        A few dozen fruits are searched directly (cheaper than querying a tree); more through the
+        KD-tree.
         """
         if len(self) <= 64:
             offsets = self.positions - point
             limit = radius * radius
-            return [i for i, d2 in enumerate((offsets * offsets).sum(axis=1).tolist()) if d2 <= limit]
+            return [
+                i for i, d2 in enumerate((offsets * offsets).sum(axis=1).tolist()) if d2 <= limit
+            ]
         return self.kdtree.query_ball_point(point, radius)
 
     def index(self, fruit_id: str) -> int:
@@ -331,8 +387,13 @@ class Scene:
 
     def _fruit(self, i: int) -> Fruit:
         stiffness = float(self.stiffness[i])
-        return Fruit(self.ids[i], bool(self.ripe[i]), self.positions[i].copy(), self.stem_roots[i].copy(),
-                     None if math.isnan(stiffness) else stiffness)
+        return Fruit(
+            self.ids[i],
+            bool(self.ripe[i]),
+            self.positions[i].copy(),
+            self.stem_roots[i].copy(),
+            None if math.isnan(stiffness) else stiffness,
+        )
 
     @property
     def fruits(self) -> list[Fruit]:
@@ -349,10 +410,18 @@ class Scene:
         return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
 
     def without(self, fruit_ids: Iterable[str]) -> 'Scene':
-        """A copy without the given fruits (e.g. once they are picked)."""
+        """Return a copy without the given fruits (e.g. once they are picked)."""
         drop = {self.index(fruit_id) for fruit_id in fruit_ids}
         keep = np.array([i for i in range(len(self)) if i not in drop], dtype=int)
-        return Scene(ids=tuple(self.ids[i] for i in keep), ripe=self.ripe[keep], positions=self.positions[keep],
-                     stem_roots=self.stem_roots[keep], stiffness=self.stiffness[keep],
-                     table_top_z=self.table_top_z, frame_id=self.frame_id, name=self.name,
-                     description=self.description, kind=self.kind)
+        return Scene(
+            ids=tuple(self.ids[i] for i in keep),
+            ripe=self.ripe[keep],
+            positions=self.positions[keep],
+            stem_roots=self.stem_roots[keep],
+            stiffness=self.stiffness[keep],
+            table_top_z=self.table_top_z,
+            frame_id=self.frame_id,
+            name=self.name,
+            description=self.description,
+            kind=self.kind,
+        )

@@ -1,31 +1,32 @@
 """Time-optimal timing of a planned joint path under joint velocity and acceleration limits.
 
-The planner's joint path ``q_k`` at nominal times ``s_k`` is a geometric path ``q(s)``: the not-a-knot
-cubic spline through the samples (the path ``toppra.SplineInterpolator`` makes of them). Timing it is
-choosing the path speed ``s'(t)`` (Sect. IV-B of the paper scales it uniformly per phase, see
-:func:`iprompt_ros.kinematics.time_scale`). With ``x = s'^2`` and ``u = s''`` the joint velocity and
-acceleration are
+The planner's joint path ``q_k`` at nominal times ``s_k`` is a geometric path ``q(s)``: the
+not-a-knot cubic spline through the samples (the path ``toppra.SplineInterpolator`` makes of them).
+Timing it is choosing the path speed ``s'(t)`` (Sect. IV-B of the paper scales it uniformly per
+phase, see :func:`iprompt_ros.kinematics.time_scale`). With ``x = s'^2`` and ``u = s''`` the joint
+velocity and acceleration are
 
     q'(t) = q_s(s) s',    q''(t) = q_ss(s) x + q_s(s) u,
 
-so the joint limits are linear in ``(x, u)`` at each point of the path, and ``dx/ds = 2 u``. On a grid
-``s_0 < ... < s_m`` with ``u_i`` constant over ``[s_i, s_i+1]`` (``x_i+1 = x_i + 2 u_i ds_i``) this is
-TOPP-RA's problem (Pham and Pham, "A new approach to time-optimal path parameterization based on
-reachability analysis", IEEE T-RO 2018), with the acceleration limits enforced at both ends of each grid
-interval (its "interpolation" discretisation, ``toppra``'s default), and solved exactly as it does:
+so the joint limits are linear in ``(x, u)`` at each point of the path, and ``dx/ds = 2 u``. On a
+grid ``s_0 < ... < s_m`` with ``u_i`` constant over ``[s_i, s_i+1]`` (``x_i+1 = x_i + 2 u_i ds_i``)
+this is TOPP-RA's problem (Pham and Pham, "A new approach to time-optimal path parameterization
+based on reachability analysis", IEEE T-RO 2018), with the acceleration limits enforced at both
+ends of each grid interval (its "interpolation" discretisation, ``toppra``'s default), and solved
+exactly as it does:
 
 1. backward: ``K_i``, the largest ``x_i`` from which ``x_m <= x_end`` can still be reached;
 2. forward: from ``x_0`` (rest), each step takes the largest ``u_i`` that keeps ``x_i+1 <= K_i+1``.
 
-For joint limits each step's feasible set is simple enough for both passes to be closed-form: for fixed
-``x`` the acceleration rows bound ``u`` to ``[max_k(c_k x - w_k), min_k(c_k x + w_k)]``, so ``K_i`` is
-the minimum of a few affine functions of ``K_i+1`` and ``x_i+1`` that of ``x_i`` (see
-:class:`PathTiming`). Everything that does not depend on the previous step is computed with numpy for
-the whole path at once; the two passes are plain loops over floats (~100 steps each).
+For joint limits each step's feasible set is simple enough for both passes to be closed-form: for
+fixed ``x`` the acceleration rows bound ``u`` to ``[max_k(c_k x - w_k), min_k(c_k x + w_k)]``, so
+``K_i`` is the minimum of a few affine functions of ``K_i+1`` and ``x_i+1`` that of ``x_i`` (see
+:class:`PathTiming`). Everything that does not depend on the previous step is computed with numpy
+for the whole path at once; the two passes are plain loops over floats (~100 steps each).
 
 Beyond the joint limits the gripper's Cartesian speed may be capped from a sample on (the pushing
-segment, MP2 from p_bs to the target: ``timing.push_speed_max``) and at the last sample (the target:
-``timing.target_speed_max``, 0 arrives at rest): both are bounds on ``x`` alone.
+segment, MP2 from p_bs to the target: ``timing.push_speed_max``) and at the last sample (the
+target: ``timing.target_speed_max``, 0 arrives at rest): both are bounds on ``x`` alone.
 """
 
 from __future__ import annotations
@@ -65,7 +66,10 @@ class TimingLimits:
 
 
 def _refined(times: np.ndarray, refine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Grid with ``refine[k]`` equal steps in the interval from sample k to k+1; where the samples are."""
+    """Grid with ``refine[k]`` equal steps in the interval from sample k to k+1.
+
+    Where the samples are.
+    """
     refine = np.asarray(refine, dtype=int)
     counts = np.concatenate([[0], np.cumsum(refine)])
     grid = np.concatenate([times[k] + (times[k + 1] - times[k]) * np.arange(r) / r
@@ -81,7 +85,8 @@ class PathTiming:
     times : array, shape (n,)
         Nominal, strictly increasing sample times: the path parameter s of every sample.
     push_start : int, optional
-        First sample of the pushing segment (``push_speed_max`` applies from there on); default n: none.
+        First sample of the pushing segment (``push_speed_max`` applies from there on); default n:
+        none.
     refine : int or array of int, shape (n - 1,)
         TOPP grid steps per sample interval (1: the grid is the samples); 1 from ``push_start`` on.
     """
@@ -124,13 +129,18 @@ class PathTiming:
         self._chord_left = left
 
     @classmethod
-    def for_plan(cls, times: np.ndarray, push_start: int, junction_refinement: int) -> 'PathTiming':
-        """The timing of a planned path: MP1's samples, then MP2's from p_bs (sample ``push_start``) on.
+    def for_plan(
+        cls, times: np.ndarray, push_start: int, junction_refinement: int
+    ) -> 'PathTiming':
+        """Return the timing of a planned path.
 
-        MP1 and MP2 meet at p_bs in position only, so the path turns there, and the spline through the
-        samples bends sharply in MP1's last two intervals, which are about 6 times longer than MP2's: the
-        timing grid takes ``junction_refinement`` steps in each (1.03x -> 1.09x the duration toppra
-        finds on a fine grid with 1 on two bundled scenes; see bench/cycle_bench.py).
+        MP1's samples, then MP2's from p_bs (sample ``push_start``) on.
+
+        MP1 and MP2 meet at p_bs in position only, so the path turns there, and the spline through
+        the samples bends sharply in MP1's last two intervals, which are about 6 times longer than
+        MP2's: the timing grid takes ``junction_refinement`` steps in each (1.03x -> 1.09x the
+        duration toppra finds on a fine grid with 1 on two bundled scenes; see
+        bench/cycle_bench.py).
         """
         refine = np.ones(len(times) - 1, dtype=int)
         refine[max(push_start - 2, 0):push_start] = junction_refinement
@@ -140,9 +150,10 @@ class PathTiming:
              kinematics: ScaraKinematics | None = None) -> TimedJointPath:
         """Time the joint path ``q (n, 3)`` as fast as ``limits`` allow, from rest.
 
-        ``kinematics`` gives the gripper's Cartesian speed for the speed caps (needed when either is
-        finite). Returns the samples' times, positions (``q`` itself), velocities and accelerations;
-        ``scales`` holds the timed over nominal duration of the parts before and from ``push_start``.
+        ``kinematics`` gives the gripper's Cartesian speed for the speed caps (needed when either
+        is finite). Returns the samples' times, positions (``q`` itself), velocities and
+        accelerations; ``scales`` holds the timed over nominal duration of the parts before and
+        from ``push_start``.
         """
         q = np.asarray(q, dtype=float)
         if q.shape != (self.n, 3):
@@ -161,10 +172,13 @@ class PathTiming:
         derivatives = q.T @ self._operator
         d1, d2 = derivatives[:, :m], derivatives[:, m:]    # q_s and q_ss on the grid, (3, m) each
 
-        # Caps on x: joint speeds at the grid points and along the chords of their sample intervals,
-        # then the Cartesian caps. ``need`` is the largest speed over its limit per unit s'.
+        # Caps on x: joint speeds at the grid points and along the chords of their sample
+        # intervals, then the Cartesian caps. ``need`` is the largest speed over its limit per unit
+        # s'.
         chord = np.abs(np.diff(q.T, axis=1)) * self._inverse_sample_steps
-        speed = np.maximum(np.abs(d1), np.maximum(chord[:, self._chord_left], chord[:, self._chord_right]))
+        speed = np.maximum(
+            np.abs(d1), np.maximum(chord[:, self._chord_left], chord[:, self._chord_right])
+        )
         need = (speed / vmax[:, None]).max(axis=0)
         push_from = self.grid_push_start
         if np.isfinite(limits.push_speed_max) and push_from < m:
@@ -172,14 +186,18 @@ class PathTiming:
             need[push_from:] = np.maximum(need[push_from:], cart / limits.push_speed_max)
         if np.isfinite(limits.target_speed_max):            # 0: arrive at rest
             cart = float(_cartesian(kinematics, q[-1:, 2], d1[:, -1:])[0])
-            need[-1] = max(need[-1], cart / limits.target_speed_max if limits.target_speed_max > 0 else np.inf)
+            need[-1] = max(
+                need[-1], cart / limits.target_speed_max if limits.target_speed_max > 0 else np.inf
+            )
         x_cap = np.minimum(1.0 / (need * need), _X_MAX)
 
-        # Acceleration rows of step i (interval i to i+1): a x_i + b u_i within +-A at both ends, (6, m-1).
+        # Acceleration rows of step i (interval i to i+1): a x_i + b u_i within +-A at both ends,
+        # (6, m-1).
         two_ds = self._two_steps
         a = np.concatenate([d2[:, :-1], d2[:, 1:]])
         b = np.concatenate([d1[:, :-1], d1[:, 1:] + two_ds * d2[:, 1:]])
-        b += np.copysign(_TINY, b)                          # never 0: a row with q_s = 0 bounds x alone
+        # never 0: a row with q_s = 0 bounds x alone
+        b += np.copysign(_TINY, b)
         w = np.concatenate([amax, amax])[:, None] / np.abs(b)    # u within c x -+ w
         c = -a / b
         # x where the rows still admit a u: (c_k - c_l) x <= w_k + w_l for every pair.
@@ -198,12 +216,15 @@ class PathTiming:
 
         # Backward pass: K_i = min(cap_i, min_k(r_k K_i+1 + f_k)); forward from rest:
         # x_i+1 = min(K_i+1, min_k(p_k x_i + e_k)). Sequential, so loops over floats; but where the
-        # next point is free (K_i+1 = cap_i+1) and the cap binds, K_i = cap_i, and where the forward pass
-        # rides on K and can stay on it, x_i+1 = K_i+1: the loops visit only the steps in between.
+        # next point is free (K_i+1 = cap_i+1) and the cap binds, K_i = cap_i, and where the
+        # forward pass rides on K and can stay on it, x_i+1 = K_i+1: the loops visit only the steps
+        # in between.
         end = float(x_cap[-1])
         upper = np.append(step_cap[1:], end)
         braking = np.flatnonzero((r * upper + f).min(axis=0) < step_cap)[::-1].tolist()
-        controllable = _backward(end, step_cap.tolist(), np.concatenate([r, f]).T.tolist(), braking)
+        controllable = _backward(
+            end, step_cap.tolist(), np.concatenate([r, f]).T.tolist(), braking
+        )
         k_array = np.array(controllable)
         leaving = np.flatnonzero((p * k_array[:-1] + e).min(axis=0) < k_array[1:]).tolist()
         x = np.array(_forward(controllable, np.concatenate([p, e]).T.tolist(), leaving))
@@ -221,16 +242,23 @@ class PathTiming:
         split = min(self.push_start, self.n - 1)
         scales = tuple(float((times[hi] - times[lo]) / (self.times[hi] - self.times[lo]))
                        for lo, hi in ((0, split), (split, self.n - 1)) if hi > lo)
-        return TimedJointPath(times=times, positions=q, velocities=velocities, accelerations=accelerations,
-                              scales=scales)
+        return TimedJointPath(
+            times=times,
+            positions=q,
+            velocities=velocities,
+            accelerations=accelerations,
+            scales=scales,
+        )
 
 
-def hermite_peak_speeds(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+def hermite_peak_speeds(
+    times: np.ndarray, positions: np.ndarray, velocities: np.ndarray
+) -> np.ndarray:
     """Largest |velocity| on each segment of the cubic Hermite through the samples, exactly.
 
     This is the reference joint_trajectory_controller (and the simulation's controller) builds from
-    points with velocities. Between samples at a limit it can bulge past it (2.005 rad/s on a 2 rad/s
-    joint), and the controller refuses such a goal.
+    points with velocities. Between samples at a limit it can bulge past it (2.005 rad/s on a 2
+    rad/s joint), and the controller refuses such a goal.
 
     Parameters
     ----------
@@ -254,11 +282,13 @@ def hermite_peak_speeds(times: np.ndarray, positions: np.ndarray, velocities: np
 
 
 def within_reference_limits(timed: TimedJointPath, velocity_max: np.ndarray) -> TimedJointPath:
-    """``timed`` slowed uniformly, if need be, until the controller's cubic Hermite reference through its
-    samples keeps within ``velocity_max (3,)``.
+    """Return ``timed`` slowed uniformly, if need be.
 
-    Stretching time by c scales every velocity of the Hermite by 1 / c, so one factor suffices; for a
-    time-optimal path it is at most a few per mille.
+    Until the controller's cubic Hermite reference through its samples keeps within ``velocity_max
+    (3,)``.
+
+    Stretching time by c scales every velocity of the Hermite by 1 / c, so one factor suffices; for
+    a time-optimal path it is at most a few per mille.
     """
     peaks = hermite_peak_speeds(timed.times, timed.positions, timed.velocities)
     stretch = float(np.max(peaks / np.asarray(velocity_max, dtype=float), initial=1.0))
@@ -274,24 +304,37 @@ _PAIRS = np.triu_indices(6, 1)     # pairs of the six acceleration rows of a ste
 _BIG = 1e300                       # the offset of a line that never binds
 
 
-def _cartesian(kinematics: ScaraKinematics | None, elbow: np.ndarray, q_s: np.ndarray) -> np.ndarray:
-    """The gripper's speed per unit s' at elbow angles ``elbow (k,)`` with joint tangents ``q_s (3, k)``:
-    :meth:`ScaraKinematics.cartesian_speed`'s formula on this module's (joints, points) layout."""
+def _cartesian(
+    kinematics: ScaraKinematics | None, elbow: np.ndarray, q_s: np.ndarray
+) -> np.ndarray:
+    """Return the gripper's speed per unit s' at elbow angles ``elbow (k,)``.
+
+    With joint tangents ``q_s (3, k)``: :meth:`ScaraKinematics.cartesian_speed`'s formula on this
+    module's (joints, points) layout.
+    """
     if kinematics is None:
         raise ValueError('Cartesian speed caps need the kinematics')
     l1, l2 = kinematics.l1, kinematics.l2
     w1 = q_s[1]
     w12 = w1 + q_s[2]
-    return np.sqrt(np.maximum((l1 * w1) ** 2 + (l2 * w12) ** 2 + (2.0 * l1 * l2) * w1 * w12 * np.cos(elbow), 0.0)
-                   + q_s[0] ** 2)
+    return np.sqrt(
+        np.maximum(
+            (l1 * w1) ** 2 + (l2 * w12) ** 2 + (2.0 * l1 * l2) * w1 * w12 * np.cos(elbow), 0.0
+        )
+        + q_s[0] ** 2
+    )
 
 
-def _backward(end: float, cap: list[float], rows: list[list[float]], braking: list[int]) -> list[float]:
-    """K_i = min(cap_i, min_k(r_k K_i+1 + f_k)) from the last step back, ``rows`` [r (6), f (6)] per step:
-    TOPP-RA's backward pass for this problem; K at every grid point.
+def _backward(
+    end: float, cap: list[float], rows: list[list[float]], braking: list[int]
+) -> list[float]:
+    """K_i = min(cap_i, min_k(r_k K_i+1 + f_k)) from the last step back.
 
-    ``braking`` (descending) holds the steps where K_i < cap_i if K_i+1 = cap_i+1: only from those on
-    does the pass need to step back, until K meets its cap again.
+    ``rows`` [r (6), f (6)] per step: TOPP-RA's backward pass for this problem; K at every grid
+    point.
+
+    ``braking`` (descending) holds the steps where K_i < cap_i if K_i+1 = cap_i+1: only from those
+    on does the pass need to step back, until K meets its cap again.
     """
     controllable = [*cap, end]
     done = len(cap)                      # steps from here on are final
@@ -302,7 +345,9 @@ def _backward(end: float, cap: list[float], rows: list[list[float]], braking: li
         while i >= 0:
             r0, r1, r2, r3, r4, r5, f0, f1, f2, f3, f4, f5 = rows[i]
             c = cap[i]
-            k = min(c, k * r0 + f0, k * r1 + f1, k * r2 + f2, k * r3 + f3, k * r4 + f4, k * r5 + f5)
+            k = min(
+                c, k * r0 + f0, k * r1 + f1, k * r2 + f2, k * r3 + f3, k * r4 + f4, k * r5 + f5
+            )
             controllable[i] = k
             if k >= c:
                 break
@@ -311,12 +356,15 @@ def _backward(end: float, cap: list[float], rows: list[list[float]], braking: li
     return controllable
 
 
-def _forward(controllable: list[float], rows: list[list[float]], leaving: list[int]) -> list[float]:
-    """x_i+1 = min(K_i+1, min_k(p_k x_i + e_k)) from rest, ``rows`` [p (6), e (6)] per step: TOPP-RA's
-    forward pass, the largest u_i that keeps x_i+1 controllable; x at every grid point.
+def _forward(
+    controllable: list[float], rows: list[list[float]], leaving: list[int]
+) -> list[float]:
+    """x_i+1 = min(K_i+1, min_k(p_k x_i + e_k)) from rest, ``rows`` [p (6), e (6)] per step.
 
-    From x_i = K_i the pass stays on K unless step i is in ``leaving`` (ascending): the pass steps only
-    from rest and from those until it meets K again.
+    TOPP-RA's forward pass, the largest u_i that keeps x_i+1 controllable; x at every grid point.
+
+    From x_i = K_i the pass stays on K unless step i is in ``leaving`` (ascending): the pass steps
+    only from rest and from those until it meets K again.
     """
     x = list(controllable)
     x[0] = 0.0
