@@ -3,16 +3,19 @@
 One plan, from ``start`` g_{t-1} to the ripe target g_t = p_ts:
 
 1. SIP (Algorithm 1, :mod:`iprompt_ros.sip`) chooses the pushes and their via-points.
-2. Demonstrations from the start to end points about the target (:mod:`iprompt_ros.demonstrations`).
-3. MP1 (``promp.mp1_n_basis`` basis functions) learns the part [0, t1], MP2 the part [t1, T] (Eq. (3)).
-4. MP1 is conditioned at the start (time 0) and at p_bs = p_ts - [0, 0, approach_offset] (time t1); MP2 at
-   p_bs (time t1, so the phases meet), the pushing via-points (each push's contact then release, pushes in
-   the order the rising funnel meets them) and the point just below the target, spread evenly over
-   (t1, T), and the target (time T) (Eqs. (6)-(7), all points in one update; see ``mp2_interior``).
-5. The mean path goes through the SCARA inverse kinematics, is clipped to the joint limits (the plan
-   says where) and timed: as fast as the joint velocity and acceleration limits and the gripper's speed
-   caps allow (``timing.mode: optimal``, :mod:`iprompt_ros.timing`), or, as in the paper, slowed
-   uniformly per phase until the joint limits hold (``timing.mode: uniform``).
+2. Demonstrations from the start to end points about the target
+   (:mod:`iprompt_ros.demonstrations`).
+3. MP1 (``promp.mp1_n_basis`` basis functions) learns the part [0, t1], MP2 the part [t1, T] (Eq.
+   (3)).
+4. MP1 is conditioned at the start (time 0) and at p_bs = p_ts - [0, 0, approach_offset] (time t1);
+   MP2 at p_bs (time t1, so the phases meet), the pushing via-points (each push's contact then
+   release, pushes in the order the rising funnel meets them) and the point just below the target,
+   spread evenly over (t1, T), and the target (time T) (Eqs. (6)-(7), all points in one update; see
+   ``mp2_interior``).
+5. The mean path goes through the SCARA inverse kinematics, is clipped to the joint limits (the
+   plan says where) and timed: as fast as the joint velocity and acceleration limits and the
+   gripper's speed caps allow (``timing.mode: optimal``, :mod:`iprompt_ros.timing`), or, as in the
+   paper, slowed uniformly per phase until the joint limits hold (``timing.mode: uniform``).
 """
 
 from __future__ import annotations
@@ -54,7 +57,8 @@ class Plan:
         Every point the ProMPs were conditioned on, in time order.
     via_times : array, shape (m,)
     via_kinds : tuple of str, length m
-        ``start``, ``approach`` (p_bs), ``contact:<id>``, ``release:<id>``, ``below_target``, ``target``.
+        ``start``, ``approach`` (p_bs), ``contact:<id>``, ``release:<id>``, ``below_target``,
+        ``target``.
     via_errors : array, shape (m,)
         Distance from the mean path to each via-point at its time (m).
     pushes : tuple of Push
@@ -62,8 +66,8 @@ class Plan:
     joint_names : tuple of str
     joint_positions, joint_velocities, joint_accelerations : array, shape (n, 3)
     time_scales : tuple of float
-        Factors by which MP1's and MP2's nominal timing were stretched (uniform timing: to respect the
-        joint limits; optimal timing: timed over nominal duration of each phase).
+        Factors by which MP1's and MP2's nominal timing were stretched (uniform timing: to respect
+        the joint limits; optimal timing: timed over nominal duration of each phase).
     clipped_samples : int
         Samples whose joints were clipped to the position limits (0: nothing was clipped).
     plan_time_s : float
@@ -134,11 +138,12 @@ def _point(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
     return array
 
 
-
 def next_target(scene: Scene, start: Sequence[float] | np.ndarray) -> str:
-    """The ripe fruit nearest to ``start (3,)``, where the pick starts: cyclic picking along the
-    row (the first in scene order of those equally near). planner_node picks it next, and so do
-    :meth:`IProMPPlanner.plan_all`, the evaluation and the replay (:func:`pick_order`).
+    """Return the ripe fruit nearest to ``start (3,)``, where the pick starts.
+
+    Cyclic picking along the row (the first in scene order of those equally near). planner_node
+    picks it next, and so do :meth:`IProMPPlanner.plan_all`, the evaluation and the replay
+    (:func:`pick_order`).
 
     Raises
     ------
@@ -150,10 +155,11 @@ def next_target(scene: Scene, start: Sequence[float] | np.ndarray) -> str:
 
 def pick_order(scene: Scene, start: Sequence[float] | np.ndarray, chain: bool = True,
                count: int | None = None) -> list[str]:
-    """The ripe fruits of ``scene`` in the order they are picked, each the :func:`next_target` of
-    the fruits not picked yet: from where the previous pick ended, its target (``chain``), or
-    from ``start`` every time (the arm goes back there between picks); the first ``count``
-    (default all).
+    """Return the ripe fruits of ``scene`` in the order they are picked.
+
+    Each the :func:`next_target` of the fruits not picked yet: from where the previous pick ended,
+    its target (``chain``), or from ``start`` every time (the arm goes back there between picks);
+    the first ``count`` (default all).
 
     Raises
     ------
@@ -178,17 +184,19 @@ def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance
                  ) -> tuple[np.ndarray, list[str], list[float]]:
     """MP2's interior via-points, in the order the rising funnel must meet them.
 
-    Each push keeps its contact point before its release point (the rim meets the fruit, then carries it
-    along u_p), a passage its low point before its high one; pushes come in the order the funnel meets them, lowest contact point first; the point
-    ``below (3,)`` the target, if given, comes last, just before the target. Sorting every point by
-    altitude on its own (as the paper's "ordered by altitude" reads literally) can put a release before
-    its contact, or the below-target point between the two.
+    Each push keeps its contact point before its release point (the rim meets the fruit, then
+    carries it along u_p), a passage its low point before its high one; pushes come in the order
+    the funnel meets them, lowest contact point first; the point ``below (3,)`` the target, if
+    given, comes last, just before the target. Sorting every point by altitude on its own (as the
+    paper's "ordered by altitude" reads literally) can put a release before its contact, or the
+    below-target point between the two.
 
     Returns
     -------
     points : array, shape (m, 3)
     kinds : list of str, length m
-        ``contact:<id>``, ``release:<id>``, ``pass_low:<ids>``, ``pass_high:<ids>``, ``below_target``.
+        ``contact:<id>``, ``release:<id>``, ``pass_low:<ids>``, ``pass_high:<ids>``,
+        ``below_target``.
     variances : list of float, length m
         Sigma_x* of each point.
     """
@@ -214,8 +222,9 @@ def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance
 class _FoldedFit:
     """Eq. (3) for one phase, folded into matrices (see ``IProMPPlanner.learn_folded``).
 
-    ``gain (n_basis, 3)`` maps a demonstration's control points to its weights, ``residual (n_steps, 3)``
-    to its fit residual; ``spread (n_basis,)`` is how an end-point offset moves the weights.
+    ``gain (n_basis, 3)`` maps a demonstration's control points to its weights, ``residual
+    (n_steps, 3)`` to its fit residual; ``spread (n_basis,)`` is how an end-point offset moves the
+    weights.
     """
 
     def __init__(self, template: ProMP, phases: np.ndarray, interpolation: np.ndarray) -> None:
@@ -233,18 +242,26 @@ class _FoldedFit:
 
     def promp(self, control: np.ndarray, offset_cov: np.ndarray, offset_moment: np.ndarray,
               prior_variance: float) -> ProMP:
-        """The ProMP fitted to demonstrations with mean control points ``control (3, 3)``."""
+        """Return the ProMP fitted to demonstrations with mean control points ``control``.
+
+        ``control`` has shape (3, 3).
+        """
         if self._cov_w is None or self._cov_key != (offset_cov.tobytes(), prior_variance):
             k = len(self.spread)
-            cov_w = (offset_cov[:, None, :, None] * self._spread_outer[None, :, None, :]).reshape(3 * k, 3 * k)
-            cov_w.reshape(-1)[::3 * k + 1] += prior_variance        # the diagonal, as a strided view
+            cov_w = (offset_cov[:, None, :, None] * self._spread_outer[None, :, None, :]).reshape(
+                3 * k, 3 * k
+            )
+            # the diagonal, as a strided view
+            cov_w.reshape(-1)[::3 * k + 1] += prior_variance
             cov_w.setflags(write=False)
             self._cov_w, self._cov_key = cov_w, (offset_cov.tobytes(), prior_variance)
         mean_w = (self.gain @ control).T.reshape(-1)
-        beta = self.residual @ control                                      # mean residual per sample
+        # mean residual per sample
+        beta = self.residual @ control
         obs_cov = beta.T @ beta / len(beta) + self.residual_spread_sq * offset_moment
-        # Sigma_w depends on the offsets' spread only, not on start or goal: one (read-only) array serves
-        # every plan, which lets prepared conditionings be reused (IProMPPlanner._mp2_layout).
+        # Sigma_w depends on the offsets' spread only, not on start or goal: one (read-only) array
+        # serves every plan, which lets prepared conditionings be reused
+        # (IProMPPlanner._mp2_layout).
         promp = self.template._copy_with(mean_w, self._cov_w)
         promp.obs_cov = obs_cov
         return promp
@@ -266,7 +283,8 @@ class _Layout:
     grid: np.ndarray              # MP2 sample phases, via-point phases included
     nominal_times: np.ndarray     # every sample's time before time scaling, MP1 then MP2
     via_index: np.ndarray         # sample index of each via-point, the start first
-    differences: Differences      # derivatives within MP1's and MP2's samples, time-scaled separately
+    # derivatives within MP1's and MP2's samples, time-scaled separately
+    differences: Differences
 
 
 class IProMPPlanner:
@@ -280,23 +298,37 @@ class IProMPPlanner:
         # Half of the samples in each phase: MP2 is short in time but carries the pushes.
         n1 = max(2, pp.n_steps // 2)
         n2 = max(2, pp.n_steps - n1)
-        self._mp1_times = np.linspace(0.0, t1, n1 + 1)       # includes t1: MP1 is fitted up to p_bs
+        # includes t1: MP1 is fitted up to p_bs
+        self._mp1_times = np.linspace(0.0, t1, n1 + 1)
         self._mp2_times = np.linspace(t1, total, n2)
         self._demo_times = np.concatenate([self._mp1_times, self._mp2_times])
         self._mp1_phases = self._mp1_times / t1
         self._mp2_phases = (self._mp2_times - t1) / (total - t1)
         # End-point offsets from the goal: the same for every plan (layout plus seeded noise).
         origin = np.zeros(3)
-        offsets = make_demonstrations(origin, origin, np.array([0.0, total]), total, t1, pp.approach_offset,
-                                      self.params.demos).ends
+        offsets = make_demonstrations(
+            origin,
+            origin,
+            np.array([0.0, total]),
+            total,
+            t1,
+            pp.approach_offset,
+            self.params.demos,
+        ).ends
         self._offset_mean = offsets.mean(axis=0)
         centred = offsets - self._offset_mean
         self._offset_cov = centred.T @ centred / max(len(offsets) - 1, 1)
         self._offset_moment = centred.T @ centred / len(offsets)
         control_phases = (0.0, t1 / total, 1.0)
-        self._mp1_interpolation = _interpolation_matrix(control_phases, tuple(self._mp1_times / total))
-        self._mp2_interpolation = _interpolation_matrix(control_phases, tuple(self._mp2_times / total))
-        self._mp1_folded = _FoldedFit(self._mp1_template(), self._mp1_phases, self._mp1_interpolation)
+        self._mp1_interpolation = _interpolation_matrix(
+            control_phases, tuple(self._mp1_times / total)
+        )
+        self._mp2_interpolation = _interpolation_matrix(
+            control_phases, tuple(self._mp2_times / total)
+        )
+        self._mp1_folded = _FoldedFit(
+            self._mp1_template(), self._mp1_phases, self._mp1_interpolation
+        )
         self._mp2_folded: dict[int, _FoldedFit] = {}
         self._mp1_via_phases = np.array([0.0, 1.0])
         self._layouts: dict[int, _Layout] = {}
@@ -304,8 +336,12 @@ class IProMPPlanner:
         self._mp2_steps: dict[tuple, _Step] = {}
         self._timings: dict[int, PathTiming] = {}       # per layout (id), for timing.mode optimal
         tp = self.params.timing
-        self._timing_limits = TimingLimits(self.kinematics.velocity_max, self.kinematics.acceleration_max,
-                                           tp.push_speed_max, tp.target_speed_max)
+        self._timing_limits = TimingLimits(
+            self.kinematics.velocity_max,
+            self.kinematics.acceleration_max,
+            tp.push_speed_max,
+            tp.target_speed_max,
+        )
 
     def _mp1_template(self) -> ProMP:
         pp = self.params.promp
@@ -319,19 +355,20 @@ class IProMPPlanner:
         """Basis functions MP2 gets for ``n_via_points`` conditioning points.
 
         The paper's 5 (``promp.mp2_n_basis``), or, with ``promp.mp2_grow_basis``, at least one per
-        via-point: with fewer weights than via-points the conditioned mean cannot pass through them all
-        (two pushes make 7 points; 5 basis functions miss them by up to 1.6 cm).
+        via-point: with fewer weights than via-points the conditioned mean cannot pass through them
+        all (two pushes make 7 points; 5 basis functions miss them by up to 1.6 cm).
         """
         pp = self.params.promp
         return max(pp.mp2_n_basis, n_via_points) if pp.mp2_grow_basis else pp.mp2_n_basis
 
-    # -- learning ----------------------------------------------------------------------------------
+    # -- learning ---------------------------------------------------------------------------------
     def learn(self, start: np.ndarray, goal: np.ndarray, mp2_n_basis: int | None = None
               ) -> tuple[ProMP, ProMP]:
         """MP1 and MP2 learnt from the demonstrations from ``start (3,)`` to about ``goal (3,)``.
 
-        This is the literal procedure: make the 100 demonstrations, fit each (Eq. (3)), take the mean and
-        covariance of the weights. ``plan`` uses :meth:`learn_folded`, which gives the same ProMPs.
+        This is the literal procedure: make the 100 demonstrations, fit each (Eq. (3)), take the
+        mean and covariance of the weights. ``plan`` uses :meth:`learn_folded`, which gives the
+        same ProMPs.
         """
         pp = self.params.promp
         demos = make_demonstrations(start, goal, self._demo_times, pp.duration, pp.switch_time,
@@ -341,21 +378,25 @@ class IProMPPlanner:
         mp1 = self._mp1_template().fit(np.broadcast_to(self._mp1_phases, part1.shape[:2]), part1)
         mp2 = self._mp2_template(mp2_n_basis or pp.mp2_n_basis).fit(
             np.broadcast_to(self._mp2_phases, part2.shape[:2]), part2)
-        # Every demonstration leaves the same start, so the learnt Sigma_w is nearly singular there and
-        # conditioning could not correct the fit's residual; a weak isotropic prior restores that freedom.
+        # Every demonstration leaves the same start, so the learnt Sigma_w is nearly singular there
+        # and conditioning could not correct the fit's residual; a weak isotropic prior restores
+        # that freedom.
         for mp in (mp1, mp2):
             mp.cov_w = mp.cov_w + pp.weight_prior_variance * np.eye(len(mp.cov_w))
         return mp1, mp2
 
     def learn_folded(self, start: np.ndarray, goal: np.ndarray, mp2_n_basis: int | None = None
                      ) -> tuple[ProMP, ProMP]:
-        """The ProMPs of :meth:`learn`, from the demonstrations' statistics instead of the demonstrations.
+        """Return the ProMPs of :meth:`learn`.
 
-        A demonstration is a fixed linear map (the cubic RBF interpolation) of its three control points
-        [start, end - lift, end], and Eq. (3) is linear in the demonstration, so each one's weights are
-        ``G @ control`` with G = (lambda I + Psi^T Psi)^-1 Psi^T M fixed per phase. The end points differ
-        from the goal by offsets that do not depend on start or goal (layout plus seeded noise), so mu_w,
-        Sigma_w and Sigma_x follow from the offsets' mean and covariance: learning costs a few products.
+        From the demonstrations' statistics instead of the demonstrations.
+
+        A demonstration is a fixed linear map (the cubic RBF interpolation) of its three control
+        points [start, end - lift, end], and Eq. (3) is linear in the demonstration, so each one's
+        weights are ``G @ control`` with G = (lambda I + Psi^T Psi)^-1 Psi^T M fixed per phase. The
+        end points differ from the goal by offsets that do not depend on start or goal (layout plus
+        seeded noise), so mu_w, Sigma_w and Sigma_x follow from the offsets' mean and covariance:
+        learning costs a few products.
         """
         pp = self.params.promp
         n_basis = mp2_n_basis or pp.mp2_n_basis
@@ -364,19 +405,22 @@ class IProMPPlanner:
                                                    self._mp2_interpolation)
         lift = np.array([0.0, 0.0, pp.approach_offset])
         end = goal + self._offset_mean
-        control = np.stack([start, end - lift, end])                       # (3 control points, 3 dims)
-        return tuple(folded.promp(control, self._offset_cov, self._offset_moment, pp.weight_prior_variance)
-                     for folded in (self._mp1_folded, self._mp2_folded[n_basis]))  # type: ignore[return-value]
+        # (3 control points, 3 dims)
+        control = np.stack([start, end - lift, end])
+        return tuple(
+            folded.promp(control, self._offset_cov, self._offset_moment, pp.weight_prior_variance)
+            for folded in (self._mp1_folded, self._mp2_folded[n_basis])
+        )  # type: ignore[return-value]
 
-    # -- planning ----------------------------------------------------------------------------------
+    # -- planning ---------------------------------------------------------------------------------
     def plan(self, start: Sequence[float] | np.ndarray, target_id: str, scene: Scene) -> Plan:
         """Plan the pick of ``target_id`` starting from the Cartesian point ``start``.
 
         Raises
         ------
         TargetError, WorkspaceError, ShapeError, IPrompError
-            The target is missing or unripe, a point the plan must reach is outside the workspace, or
-            an input is malformed.
+            The target is missing or unripe, a point the plan must reach is outside the workspace,
+            or an input is malformed.
         NotPickableError
             A fruit in the funnel's way cannot be pushed clear (``sip.strategy: geometric``).
         """
@@ -390,9 +434,9 @@ class IProMPPlanner:
                   build: Callable[[SIPResult], Plan]) -> Plan:
         """SIP's decisions for ``target_id``, then ``build`` a plan through them.
 
-        Near the edge of the workspace a passage (SIP does not ask the kinematics about it) or the path
-        through it can leave the arm's reach: then SIP decides again without passages, and pushing the
-        same fruits keeps closer to the target's axis.
+        Near the edge of the workspace a passage (SIP does not ask the kinematics about it) or the
+        path through it can leave the arm's reach: then SIP decides again without passages, and
+        pushing the same fruits keeps closer to the target's axis.
         """
         params = self.params
         sip = plan_pushes(scene, target_id, params.gripper, params.sip, approach_offset,
@@ -402,22 +446,41 @@ class IProMPPlanner:
         except WorkspaceError:
             if not sip.passages:
                 raise
-        sip = plan_pushes(scene, target_id, params.gripper, dataclasses.replace(params.sip, passages=False),
-                          approach_offset, self.kinematics.reachable)
+        sip = plan_pushes(
+            scene,
+            target_id,
+            params.gripper,
+            dataclasses.replace(params.sip, passages=False),
+            approach_offset,
+            self.kinematics.reachable,
+        )
         return build(sip)
 
-    def _plan_through(self, start: np.ndarray, target_id: str, sip: SIPResult, began: float) -> Plan:
+    def _plan_through(
+        self, start: np.ndarray, target_id: str, sip: SIPResult, began: float
+    ) -> Plan:
         """Algorithm 2 after SIP: conditioning through SIP's via-points, IK, timing."""
         params, pp = self.params, self.params.promp
         if sip.blocked:
-            reasons = '; '.join(f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked')
-            raise NotPickableError(f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip)
+            reasons = '; '.join(
+                f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked'
+            )
+            raise NotPickableError(
+                f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip
+            )
         target = sip.target_position
         approach = target - np.array([0.0, 0.0, pp.approach_offset])
-        below = target - np.array([0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin])
+        below = target - np.array(
+            [0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin]
+        )
         kin = self.kinematics
-        interior_points, kinds, variances = mp2_interior(sip.pushes, below if params.sip.pushing else None,
-                                                         pp.push_variance, pp.desired_variance, sip.passages)
+        interior_points, kinds, variances = mp2_interior(
+            sip.pushes,
+            below if params.sip.pushing else None,
+            pp.push_variance,
+            pp.desired_variance,
+            sip.passages,
+        )
         layout = self._mp2_layout(len(interior_points))
         mp2_var = (pp.desired_variance, *variances, pp.desired_variance)
 
@@ -427,12 +490,14 @@ class IProMPPlanner:
         mp2_points = np.concatenate([approach[None], interior_points, target[None]])
         mp2 = mp2_step.conditioning.apply(mp2, mp2_points)
         positions = np.concatenate([mp1.mean(self._mp1_phases[:-1]), mp2.mean(layout.grid)])
-        # Psi Sigma_w* Psi^T is the same for every plan of this layout: only Sigma_x, the fit's residual,
-        # is the plan's own (Eq. (4)).
-        covariances = np.concatenate([mp1_step.path_cov + mp1.obs_cov, mp2_step.path_cov + mp2.obs_cov])
+        # Psi Sigma_w* Psi^T is the same for every plan of this layout: only Sigma_x, the fit's
+        # residual, is the plan's own (Eq. (4)).
+        covariances = np.concatenate(
+            [mp1_step.path_cov + mp1.obs_cov, mp2_step.path_cov + mp2.obs_cov]
+        )
 
-        # One IK call for the points that must be reached exactly and the whole path, one clip to the
-        # joint limits: the former must not need it, the latter reports how many samples did.
+        # One IK call for the points that must be reached exactly and the whole path, one clip to
+        # the joint limits: the former must not need it, the latter reports how many samples did.
         checks = np.concatenate([[target, approach, start], interior_points])
         names = [f'target {target_id}', f'approach point p_bs of {target_id}', 'start',
                  *(f'via-point {kind}' for kind in kinds)]
@@ -440,45 +505,74 @@ class IProMPPlanner:
             joints, clipped = kin.clip(kin.inverse(np.concatenate([checks, positions])))
         except WorkspaceError:
             kin.check_reachable(checks, names)
-            raise WorkspaceError(f'the planned path to {target_id} leaves the arm\'s reach') from None
+            raise WorkspaceError(
+                f'the planned path to {target_id} leaves the arm\'s reach'
+            ) from None
         if clipped[:len(checks)].any():
-            kin.check_reachable(checks, names)   # raises unless they were within rounding of a limit
+            # raises unless they were within rounding of a limit
+            kin.check_reachable(checks, names)
         joints, clipped = joints[len(checks):], clipped[len(checks):]
         if params.timing.mode == 'optimal':
             path_timing = self._timings.get(id(layout))
             if path_timing is None:
-                path_timing = PathTiming.for_plan(layout.nominal_times, int(layout.differences.starts[1]),
-                                                  params.timing.junction_refinement)
+                path_timing = PathTiming.for_plan(
+                    layout.nominal_times,
+                    int(layout.differences.starts[1]),
+                    params.timing.junction_refinement,
+                )
                 self._timings[id(layout)] = path_timing
             timed = path_timing.time(joints, self._timing_limits, kin)
         else:
-            timed = time_scale(layout.nominal_times, joints, kin.velocity_max, kin.acceleration_max,
-                               differences=layout.differences)
+            timed = time_scale(
+                layout.nominal_times,
+                joints,
+                kin.velocity_max,
+                kin.acceleration_max,
+                differences=layout.differences,
+            )
         timed = within_reference_limits(timed, kin.velocity_max)
 
         via_points = np.concatenate([start[None], mp2_points])
-        return Plan(target_id=target_id, start=start, target=target.copy(), approach_point=approach,
-                    times=timed.times, positions=positions, covariances=covariances,
-                    via_points=via_points, via_times=timed.times[layout.via_index],
-                    via_kinds=('start', 'approach', *kinds, 'target'),
-                    via_errors=np.linalg.norm(positions[layout.via_index] - via_points, axis=1),
-                    pushes=sip.pushes, sip=sip, joint_names=params.arm.joint_names,
-                    joint_positions=timed.positions, joint_velocities=timed.velocities,
-                    joint_accelerations=timed.accelerations, time_scales=timed.scales,
-                    clipped_samples=int(np.count_nonzero(clipped)), plan_time_s=time.perf_counter() - began,
-                    timing=params.timing.mode)
+        return Plan(
+            target_id=target_id,
+            start=start,
+            target=target.copy(),
+            approach_point=approach,
+            times=timed.times,
+            positions=positions,
+            covariances=covariances,
+            via_points=via_points,
+            via_times=timed.times[layout.via_index],
+            via_kinds=('start', 'approach', *kinds, 'target'),
+            via_errors=np.linalg.norm(positions[layout.via_index] - via_points, axis=1),
+            pushes=sip.pushes,
+            sip=sip,
+            joint_names=params.arm.joint_names,
+            joint_positions=timed.positions,
+            joint_velocities=timed.velocities,
+            joint_accelerations=timed.accelerations,
+            time_scales=timed.scales,
+            clipped_samples=int(np.count_nonzero(clipped)),
+            plan_time_s=time.perf_counter() - began,
+            timing=params.timing.mode,
+        )
 
     def _conditionings(self, mp1: ProMP, mp2: ProMP, layout: '_Layout', mp2_variances: tuple
                        ) -> tuple['_Step', '_Step']:
-        """Prepared Eqs. (6)-(7) for MP1 and for MP2 with this layout, and their path covariances.
+        """Return prepared Eqs.
 
-        Sigma_w is the same for every plan (``learn_folded``), and so are the phases and Sigma_x* of a
-        layout: the gains and Sigma_w* are computed once, then each plan only updates its mean.
+        (6)-(7) for MP1 and for MP2 with this layout, and their path covariances.
+
+        Sigma_w is the same for every plan (``learn_folded``), and so are the phases and Sigma_x*
+        of a layout: the gains and Sigma_w* are computed once, then each plan only updates its
+        mean.
         """
         pp = self.params.promp
         if self._mp1_step is None or self._mp1_step.conditioning.prior_cov is not mp1.cov_w:
             conditioning = mp1.prepare_condition(self._mp1_via_phases, pp.desired_variance)
-            self._mp1_step = _Step(conditioning, self._path_cov(mp1, conditioning, self._mp1_phases[:-1]))
+            self._mp1_step = _Step(
+                conditioning, self._path_cov(mp1, conditioning, self._mp1_phases[:-1])
+            )
         key = (id(layout), mp2.n_basis, mp2_variances)
         step = self._mp2_steps.get(key)
         if step is None or step.conditioning.prior_cov is not mp2.cov_w:
@@ -495,31 +589,42 @@ class IProMPPlanner:
         return conditioned.cov(phases)
 
     def _mp2_layout(self, n_interior: int) -> '_Layout':
-        """Phases and sample grid of a plan with ``n_interior`` MP2 via-points between p_bs and the target.
+        """Phases and sample grid of a plan with ``n_interior`` MP2 via-points.
 
-        The grid holds the via-points' own phases, so the sampled path passes through every via-point
-        at a sample; it depends only on the count, so it is built once per count.
+        The via-points lie between p_bs and the target.
+
+        The grid holds the via-points' own phases, so the sampled path passes through every
+        via-point at a sample; it depends only on the count, so it is built once per count.
         """
         layout = self._layouts.get(n_interior)
         if layout is None:
             pp = self.params.promp
             t1, total = pp.switch_time, pp.duration
-            via_phases = np.concatenate([[0.0], np.arange(1, n_interior + 1) / (n_interior + 1), [1.0]])
-            # The via-points' phases replace grid samples that fall (almost) on them: times stay increasing.
+            via_phases = np.concatenate(
+                [[0.0], np.arange(1, n_interior + 1) / (n_interior + 1), [1.0]]
+            )
+            # The via-points' phases replace grid samples that fall (almost) on them: times stay
+            # increasing.
             apart = np.abs(self._mp2_phases[:, None] - via_phases[None, :]).min(axis=1) > 1e-9
             grid = np.sort(np.concatenate([self._mp2_phases[apart], via_phases]))
             n1 = len(self._mp1_phases) - 1
             nominal_times = np.concatenate([self._mp1_times[:-1], t1 + grid * (total - t1)])
             via_index = np.concatenate([[0], n1 + np.searchsorted(grid, via_phases)])
-            layout = _Layout(via_phases, grid, nominal_times, via_index,
-                             Differences(nominal_times, [slice(0, n1), slice(n1, len(nominal_times))]))
+            layout = _Layout(
+                via_phases,
+                grid,
+                nominal_times,
+                via_index,
+                Differences(nominal_times, [slice(0, n1), slice(n1, len(nominal_times))]),
+            )
             self._layouts[n_interior] = layout
         return layout
 
     def plan_all(self, scene: Scene,
                  start: Sequence[float] | np.ndarray | None = None) -> list[Plan]:
-        """Cyclic picking: every ripe fruit in :func:`pick_order` (the nearest one next, as
-        planner_node picks), each pick starting at the previous target.
+        """Cyclic picking: every ripe fruit in :func:`pick_order`.
+
+        (the nearest one next, as planner_node picks), each pick starting at the previous target.
 
         A picked fruit is gone from the scene for the picks after it.
         """
@@ -534,46 +639,59 @@ class IProMPPlanner:
                 remaining = remaining.without([target_id])
         return plans
 
-    # -- closed loop -------------------------------------------------------------------------------
-    def plan_rest(self, position: Sequence[float] | np.ndarray, target_id: str, scene: Scene) -> Plan:
-        """The rest of a pick from the arm's Cartesian ``position (3,)``, part-way up MP2: MP2 alone,
-        conditioned at phase 0 on ``position`` instead of p_bs, then through the via-points SIP chooses for
-        ``scene`` (the detections now) above it, the point below the target and the target.
+    # -- closed loop ------------------------------------------------------------------------------
+    def plan_rest(
+        self, position: Sequence[float] | np.ndarray, target_id: str, scene: Scene
+    ) -> Plan:
+        """Return the rest of a pick from the arm's Cartesian ``position (3,)``, part-way up MP2.
 
-        SIP sees the funnel's column from the arm's altitude up (``approach_offset`` = the target's height
-        above the arm), so fruits the opening has already risen past are left alone. The plan's
-        ``approach_point`` and first via-point are ``position``; its one time scale is MP2's. Used by
-        :mod:`iprompt_ros.closed_loop`; the arm must be below the point under the target.
+        MP2 alone, conditioned at phase 0 on ``position`` instead of p_bs, then through the
+        via-points SIP chooses for ``scene`` (the detections now) above it, the point below the
+        target and the target.
+
+        SIP sees the funnel's column from the arm's altitude up (``approach_offset`` = the target's
+        height above the arm), so fruits the opening has already risen past are left alone. The
+        plan's ``approach_point`` and first via-point are ``position``; its one time scale is
+        MP2's. Used by :mod:`iprompt_ros.closed_loop`; the arm must be below the point under the
+        target.
 
         Raises
         ------
-        The errors of :meth:`plan`; WorkspaceError also when ``position`` is not below the point under
-        the target.
+        The errors of :meth:`plan`; WorkspaceError also when ``position`` is not below the point
+        under the target.
         """
         began = time.perf_counter()
         params, pp = self.params, self.params.promp
         position = _point('position', position)
         if target_id not in scene:
-            plan_pushes(scene, target_id, params.gripper, params.sip)        # raises the TargetError
+            # raises the TargetError
+            plan_pushes(scene, target_id, params.gripper, params.sip)
         target = scene.fruit(target_id).position
         below_z = target[2] - params.gripper.fruit_radius_max - pp.below_target_margin
         if not position[2] < below_z - 1e-3:
-            raise WorkspaceError(f'the arm at z = {position[2]:.4f} m is not below the point under '
-                                 f'{target_id} (z = {below_z:.4f} m): nothing is left to re-plan')
+            raise WorkspaceError(
+                f'the arm at z = {position[2]:.4f} m is not below the point under '
+                f'{target_id} (z = {below_z:.4f} m): nothing is left to re-plan'
+            )
         rise = float(target[2] - position[2])
         scene = self._not_yet_passed(scene, target_id, position, rise)
         return self._sip_then(scene, target_id, rise,
                               lambda sip: self._plan_rest_through(position, target_id, sip, began))
 
-    def _not_yet_passed(self, scene: Scene, target_id: str, position: np.ndarray, rise: float) -> Scene:
-        """``scene`` without the fruits the opening at ``position (3,)`` has risen past: wholly below it,
-        their stem out of the funnel's column from the opening's altitude up."""
+    def _not_yet_passed(
+        self, scene: Scene, target_id: str, position: np.ndarray, rise: float
+    ) -> Scene:
+        """``scene`` without the fruits the opening at ``position (3,)`` has risen past.
+
+        Wholly below it, their stem out of the funnel's column from the opening's altitude up.
+        """
         r_g, r_f = self.params.gripper.opening_radius, self.params.gripper.fruit_radius_max
         fruits, roots = scene.positions, scene.stem_roots
         below = (fruits[:, 2] + r_f < position[2]) & (np.asarray(scene.ids) != target_id)
         if not below.any():
             return scene
-        # Where each stem crosses the opening's altitude: the part of it the funnel can still catch.
+        # Where each stem crosses the opening's altitude: the part of it the funnel can still
+        # catch.
         s = (position[2] - fruits[below, 2]) / (roots[below, 2] - fruits[below, 2])
         crossing = fruits[below] + s[:, None] * (roots[below] - fruits[below])
         volume = SweptVolume.of_target(scene.fruit(target_id).position, rise, r_g)
@@ -586,16 +704,29 @@ class IProMPPlanner:
         """:meth:`_plan_through` for MP2 alone, from ``position``."""
         params, pp = self.params, self.params.promp
         if sip.blocked:
-            reasons = '; '.join(f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked')
-            raise NotPickableError(f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip)
+            reasons = '; '.join(
+                f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked'
+            )
+            raise NotPickableError(
+                f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip
+            )
         target = sip.target_position
-        below = target - np.array([0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin])
+        below = target - np.array(
+            [0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin]
+        )
         kin = self.kinematics
-        interior_points, kinds, variances = mp2_interior(sip.pushes, below if params.sip.pushing else None,
-                                                         pp.push_variance, pp.desired_variance, sip.passages)
+        interior_points, kinds, variances = mp2_interior(
+            sip.pushes,
+            below if params.sip.pushing else None,
+            pp.push_variance,
+            pp.desired_variance,
+            sip.passages,
+        )
         layout = self._mp2_layout(len(interior_points))
         mp2_var = (pp.desired_variance, *variances, pp.desired_variance)
-        mp1, mp2 = self.learn_folded(position, target, self.mp2_basis_count(len(layout.via_phases)))
+        mp1, mp2 = self.learn_folded(
+            position, target, self.mp2_basis_count(len(layout.via_phases))
+        )
         _, mp2_step = self._conditionings(mp1, mp2, layout, mp2_var)
         via_points = np.concatenate([position[None], interior_points, target[None]])
         mp2 = mp2_step.conditioning.apply(mp2, via_points)
@@ -608,7 +739,9 @@ class IProMPPlanner:
             joints, clipped = kin.clip(kin.inverse(np.concatenate([checks, positions])))
         except WorkspaceError:
             kin.check_reachable(checks, names)
-            raise WorkspaceError(f'the re-planned path to {target_id} leaves the arm\'s reach') from None
+            raise WorkspaceError(
+                f'the re-planned path to {target_id} leaves the arm\'s reach'
+            ) from None
         if clipped[:len(checks)].any():
             kin.check_reachable(checks, names)
         joints, clipped = joints[len(checks):], clipped[len(checks):]
@@ -616,12 +749,25 @@ class IProMPPlanner:
                            kin.acceleration_max)
         timed = within_reference_limits(timed, kin.velocity_max)
         via_index = np.searchsorted(layout.grid, layout.via_phases)
-        return Plan(target_id=target_id, start=position, target=target.copy(), approach_point=position.copy(),
-                    times=timed.times, positions=positions, covariances=covariances,
-                    via_points=via_points, via_times=timed.times[via_index],
-                    via_kinds=('start', *kinds, 'target'),
-                    via_errors=np.linalg.norm(positions[via_index] - via_points, axis=1),
-                    pushes=sip.pushes, sip=sip, joint_names=params.arm.joint_names,
-                    joint_positions=timed.positions, joint_velocities=timed.velocities,
-                    joint_accelerations=timed.accelerations, time_scales=timed.scales,
-                    clipped_samples=int(np.count_nonzero(clipped)), plan_time_s=time.perf_counter() - began)
+        return Plan(
+            target_id=target_id,
+            start=position,
+            target=target.copy(),
+            approach_point=position.copy(),
+            times=timed.times,
+            positions=positions,
+            covariances=covariances,
+            via_points=via_points,
+            via_times=timed.times[via_index],
+            via_kinds=('start', *kinds, 'target'),
+            via_errors=np.linalg.norm(positions[via_index] - via_points, axis=1),
+            pushes=sip.pushes,
+            sip=sip,
+            joint_names=params.arm.joint_names,
+            joint_positions=timed.positions,
+            joint_velocities=timed.velocities,
+            joint_accelerations=timed.accelerations,
+            time_scales=timed.scales,
+            clipped_samples=int(np.count_nonzero(clipped)),
+            plan_time_s=time.perf_counter() - began,
+        )

@@ -1,28 +1,32 @@
-"""The Stochastically-driven Interactive Planner, SIP (Algorithm 1): which neighbours to push, where, how far.
+"""The Stochastically-driven Interactive Planner, SIP (Algorithm 1).
+
+Which neighbours to push, where, how far.
 
 Steps, with the paper's symbols:
 
-1. Cluster C_p: radius nearest neighbours (r = ``sip.cluster_radius``) of the target g_t among all fruits.
-2. d = n - g for each neighbour n. Bottom subset S_d: below the target (d . k < -level tolerance) and in
-   the gripper's column along the row (|d . i| <= r_g_max); plane subset S_p: at the target's level; top
-   subset S_t: above. Only S_d is pushed (S_p and S_t are the paper's future work, reported here).
-3. S_d ordered along k; SubsetOPT keeps one fruit of each group at quasi-equal level: the one with the
-   smaller |d . i| when no stem of the group occludes the target, else the one whose stem is closer to
-   gravity (smaller theta_0), which needs less effort to push. The kept fruits are S_d*.
+1. Cluster C_p: radius nearest neighbours (r = ``sip.cluster_radius``) of the target g_t among all
+   fruits.
+2. d = n - g for each neighbour n. Bottom subset S_d: below the target (d . k < -level tolerance)
+   and in the gripper's column along the row (|d . i| <= r_g_max); plane subset S_p: at the
+   target's level; top subset S_t: above. Only S_d is pushed (S_p and S_t are the paper's future
+   work, reported here).
+3. S_d ordered along k; SubsetOPT keeps one fruit of each group at quasi-equal level: the one with
+   the smaller |d . i| when no stem of the group occludes the target, else the one whose stem is
+   closer to gravity (smaller theta_0), which needs less effort to push. The kept fruits are S_d*.
 4. For each n_d* in S_d*: root (where u_stem meets the table top), L_stem = |root - n|,
    theta_0 = arccos(u_stem . k), theta = arcsin(r_g_max / L_stem), d_theta = theta - theta_0. If
    d_theta <= 0 the stem is already inclined enough: no push. With ``sip.signed_inclination`` (the
-   default; the paper's formula is unsigned) theta_0 counts negative when the stem leans towards the
-   target, against u_p: the push must then swing it through the vertical and beyond. Else the displacement is the chord
-   s = sqrt(2 L^2 (1 - cos d_theta)) and the pushed pose P* is the fruit rotated about its root by
-   d_theta towards u_p (on the stem's arc).
-5. u_p: v2 = +j (across the row, away from the robot) when another S_d fruit is at the same level as
-   n_d* (the C_VI case), else v1 = +-i signed away from the target.
-6. Via-points: the contact point P - (r_g_max + r_f_max) u_p at the neighbour's altitude, then the release
-   point P* - (r_g_max + r_f_max - overlap) u_p, so the gripper rim meets the fruit and carries it along
-   u_p. ``sip.push_overlap`` (0 in the paper) makes the rim press into the fruit on its way instead of
-   grazing it; the contact point keeps the full clearance, so the rising funnel never catches the fruit
-   from below.
+   default; the paper's formula is unsigned) theta_0 counts negative when the stem leans towards
+   the target, against u_p: the push must then swing it through the vertical and beyond. Else the
+   displacement is the chord s = sqrt(2 L^2 (1 - cos d_theta)) and the pushed pose P* is the fruit
+   rotated about its root by d_theta towards u_p (on the stem's arc).
+5. u_p: v2 = +j (across the row, away from the robot) when another S_d fruit is at the same level
+   as n_d* (the C_VI case), else v1 = +-i signed away from the target.
+6. Via-points: the contact point P - (r_g_max + r_f_max) u_p at the neighbour's altitude, then the
+   release point P* - (r_g_max + r_f_max - overlap) u_p, so the gripper rim meets the fruit and
+   carries it along u_p. ``sip.push_overlap`` (0 in the paper) makes the rim press into the fruit
+   on its way instead of grazing it; the contact point keeps the full clearance, so the rising
+   funnel never catches the fruit from below.
 """
 
 from __future__ import annotations
@@ -37,7 +41,6 @@ from iprompt_ros.errors import TargetError
 from iprompt_ros.occlusion import SweptVolume, rotate_about_roots, swallowed
 from iprompt_ros.params import GripperParams, SIPParams
 from iprompt_ros.scene import Scene
-
 
 
 @dataclass(frozen=True)
@@ -92,9 +95,10 @@ class Push:
 class Passage:
     """A gap through a level of fruits in the funnel's way (``sip.strategy: geometric``).
 
-    The opening rises through the level at ``low`` -> ``high`` (same x, y), where no fruit centre comes
-    within r_g_max + ``sip.clearance_margin``; above the level the funnel moves on to the target's axis,
-    its cone (narrower than the opening) shouldering the level's fruits aside instead of swallowing them.
+    The opening rises through the level at ``low`` -> ``high`` (same x, y), where no fruit centre
+    comes within r_g_max + ``sip.clearance_margin``; above the level the funnel moves on to the
+    target's axis, its cone (narrower than the opening) shouldering the level's fruits aside
+    instead of swallowing them.
 
     Attributes
     ----------
@@ -121,8 +125,9 @@ class Decision:
     offset: np.ndarray          # d = n - g, shape (3,)
     theta_0: float
     stem_occludes: bool
-    action: str                 # 'push'; 'clear' (d_theta <= 0, or not in the funnel's way); 'dropped'
-                                # (SubsetOPT); 'off' (pushing off); 'blocked' (in the way, no push clears it)
+    # 'push'; 'clear' (d_theta <= 0, or not in the funnel's way); 'dropped'
+    # (SubsetOPT); 'off' (pushing off); 'blocked' (in the way, no push clears it)
+    action: str
     reason: str
 
 
@@ -147,8 +152,8 @@ class SIPResult:
     strategy : str
         ``sip.strategy`` that decided: ``'paper'`` or ``'geometric'``.
     blocked : tuple of str
-        Fruits in the funnel's way that no push clears (``geometric`` only): the target is not pickable
-        cleanly.
+        Fruits in the funnel's way that no push clears (``geometric`` only): the target is not
+        pickable cleanly.
     passages : tuple of Passage
         ``geometric``: levels of fruits the funnel rises through a gap of, instead of pushing them.
     """
@@ -202,23 +207,27 @@ def _pushed(position: Vector, root: Vector, direction: Vector, d_theta: float) -
     return (root[0] + turned[0], root[1] + turned[1], root[2] + turned[2])
 
 
-def pushed_pose(position: np.ndarray, root: np.ndarray, direction: np.ndarray, d_theta: float) -> np.ndarray:
+def pushed_pose(
+    position: np.ndarray, root: np.ndarray, direction: np.ndarray, d_theta: float
+) -> np.ndarray:
     """P*: ``position (3,)`` rotated about ``root (3,)`` by ``d_theta`` towards ``direction`` u_p.
 
-    The stem swings in the plane it spans with u_p (rotation axis ``stem x u_p``): the fruit stays on the
-    sphere of radius L_stem about its root, the stem turns by exactly d_theta, and the fruit moves by the
-    chord s = sqrt(2 L^2 (1 - cos d_theta)) with a positive component along u_p.
+    The stem swings in the plane it spans with u_p (rotation axis ``stem x u_p``): the fruit stays
+    on the sphere of radius L_stem about its root, the stem turns by exactly d_theta, and the fruit
+    moves by the chord s = sqrt(2 L^2 (1 - cos d_theta)) with a positive component along u_p.
     """
     as_tuple = lambda v: tuple(np.asarray(v, dtype=float).tolist())  # noqa: E731
     return np.array(_pushed(as_tuple(position), as_tuple(root), as_tuple(direction), d_theta))
 
 
 def stem_occludes(target: np.ndarray, fruit: np.ndarray, root: np.ndarray, radius: float) -> bool:
-    """Whether the stem from ``fruit`` to ``root`` enters the column of ``radius`` under ``target``.
+    """Whether the stem from ``fruit`` to ``root`` enters the column under ``target``.
 
-    Only the part of the stem between the fruit's altitude and the target's matters: that is where the
-    gripper rises towards the target. The horizontal distance to the target's vertical axis along that
-    part is a quadratic in the segment parameter, minimised in closed form.
+    The column has radius ``radius``.
+
+    Only the part of the stem between the fruit's altitude and the target's matters: that is where
+    the gripper rises towards the target. The horizontal distance to the target's vertical axis
+    along that part is a quadratic in the segment parameter, minimised in closed form.
     """
     sx, sy, rise = float(root[0] - fruit[0]), float(root[1] - fruit[1]), float(root[2] - fruit[2])
     s_max = 1.0 if rise <= 0 else min(1.0, max(0.0, float(target[2] - fruit[2]) / rise))
@@ -229,8 +238,10 @@ def stem_occludes(target: np.ndarray, fruit: np.ndarray, root: np.ndarray, radiu
 
 
 def _level_groups(heights: list[float], tolerance: float) -> list[list[int]]:
-    """Split indices of ascending ``heights`` into groups at quasi-equal level (within ``tolerance`` of
-    the group's lowest member)."""
+    """Split indices of ascending ``heights`` into groups at quasi-equal level.
+
+    (within ``tolerance`` of the group's lowest member).
+    """
     groups: list[list[int]] = []
     for i, height in enumerate(heights):
         if groups and height - heights[groups[-1][0]] <= tolerance:
@@ -240,15 +251,21 @@ def _level_groups(heights: list[float], tolerance: float) -> list[list[int]]:
     return groups
 
 
-def plan_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPParams,
-                approach_offset: float = 0.1, reachable: Callable[[np.ndarray], np.ndarray] | None = None
-                ) -> SIPResult:
+def plan_pushes(
+    scene: Scene,
+    target_id: str,
+    gripper: GripperParams,
+    sip: SIPParams,
+    approach_offset: float = 0.1,
+    reachable: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> SIPResult:
     """Decide the pushes for ``target_id`` in ``scene``: which fruits, where, how far.
 
     ``sip.strategy`` ``'paper'`` runs Algorithm 1 as printed (S_d, SubsetOPT, d_theta);
     ``'geometric'`` pushes exactly the fruits that enter the funnel's final approach (see
     :func:`geometric_pushes`), which needs ``approach_offset`` (p_bs under the target, m) and
-    ``reachable``, a callable telling for points (n, 3) whether the arm reaches each (None: all are).
+    ``reachable``, a callable telling for points (n, 3) whether the arm reaches each (None: all
+    are).
 
     Raises
     ------
@@ -281,12 +298,16 @@ def _subsets(scene: Scene, g_index: int, sip: SIPParams, r_g: float
     for i, (dx, _, dz) in cluster:
         if abs(dx) > r_g:
             continue
-        (bottom if dz < -sip.level_tolerance else top if dz > sip.level_tolerance else plane).append(i)
+        (
+            bottom if dz < -sip.level_tolerance else top if dz > sip.level_tolerance else plane
+        ).append(i)
     bottom.sort(key=lambda i: scene.positions[i, 2])
     return cluster, bottom, plane, top
 
 
-def paper_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPParams) -> SIPResult:
+def paper_pushes(
+    scene: Scene, target_id: str, gripper: GripperParams, sip: SIPParams
+) -> SIPResult:
     """Algorithm 1 as the paper prints it (``sip.strategy: paper``)."""
     g_index = _target_index(scene, target_id)
     target = scene.positions[g_index]
@@ -318,32 +339,73 @@ def paper_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPP
         selected.append(bottom[keep])
         for j in group:
             if j != keep:
-                decisions.append(Decision(ids[bottom[j]], np.array(positions[j]) - target, theta_0[j],
-                                          occludes[j], 'dropped',
-                                          f'SubsetOPT kept {ids[bottom[keep]]} at this level ({why})'))
-        decision, push = _push(ids[bottom[keep]], positions[keep], roots[keep], target, theta_0[keep],
-                               occludes[keep], len(group) > 1, r_g, r_g + r_f, sip.push_overlap, sip.pushing,
-                               sip.signed_inclination, why)
+                decisions.append(
+                    Decision(
+                        ids[bottom[j]],
+                        np.array(positions[j]) - target,
+                        theta_0[j],
+                        occludes[j],
+                        'dropped',
+                        f'SubsetOPT kept {ids[bottom[keep]]} at this level ({why})',
+                    )
+                )
+        decision, push = _push(
+            ids[bottom[keep]],
+            positions[keep],
+            roots[keep],
+            target,
+            theta_0[keep],
+            occludes[keep],
+            len(group) > 1,
+            r_g,
+            r_g + r_f,
+            sip.push_overlap,
+            sip.pushing,
+            sip.signed_inclination,
+            why,
+        )
         decisions.append(decision)
         if push is not None:
             pushes.append(push)
 
-    return SIPResult(target_id=target_id, target_position=target.copy(),
-                     cluster=tuple(ids[i] for i, _ in cluster), bottom=tuple(ids[i] for i in bottom),
-                     plane=tuple(ids[i] for i in plane), top=tuple(ids[i] for i in top),
-                     selected=tuple(ids[i] for i in selected), decisions=tuple(decisions),
-                     pushes=tuple(pushes))
+    return SIPResult(
+        target_id=target_id,
+        target_position=target.copy(),
+        cluster=tuple(ids[i] for i, _ in cluster),
+        bottom=tuple(ids[i] for i in bottom),
+        plane=tuple(ids[i] for i in plane),
+        top=tuple(ids[i] for i in top),
+        selected=tuple(ids[i] for i in selected),
+        decisions=tuple(decisions),
+        pushes=tuple(pushes),
+    )
 
 
-def _push(fruit_id: str, position: Vector, root: Vector, target: np.ndarray, theta_0: float,
-          occludes: bool, shares_level: bool, r_g: float, back: float, overlap: float, pushing: bool,
-          signed: bool, why: str) -> tuple[Decision, Push | None]:
-    """Steps 9-16 of Algorithm 1 for one kept bottom fruit (``position``, ``root`` as plain floats):
-    the contact point ``back`` behind the fruit along u_p, the release point ``back - overlap`` behind
-    its pushed pose."""
+def _push(
+    fruit_id: str,
+    position: Vector,
+    root: Vector,
+    target: np.ndarray,
+    theta_0: float,
+    occludes: bool,
+    shares_level: bool,
+    r_g: float,
+    back: float,
+    overlap: float,
+    pushing: bool,
+    signed: bool,
+    why: str,
+) -> tuple[Decision, Push | None]:
+    """Return steps 9-16 of Algorithm 1 for one kept bottom fruit.
+
+    (``position``, ``root`` as plain floats): the contact point ``back`` behind the fruit along
+    u_p, the release point ``back - overlap`` behind its pushed pose.
+    """
     offset = np.array(position) - target
     if not pushing:
-        return Decision(fruit_id, offset, theta_0, occludes, 'off', 'pushing is switched off'), None
+        return Decision(
+            fruit_id, offset, theta_0, occludes, 'off', 'pushing is switched off'
+        ), None
     stem = (root[0] - position[0], root[1] - position[1], root[2] - position[2])
     length = math.sqrt(_dot(stem, stem))
     theta = math.asin(r_g / length) if length > r_g else math.pi / 2
@@ -351,13 +413,20 @@ def _push(fruit_id: str, position: Vector, root: Vector, target: np.ndarray, the
         direction, name = (0.0, 1.0, 0.0), 'v2'
     else:
         direction, name = (1.0 if offset[0] >= 0 else -1.0, 0.0, 0.0), 'v1'
-    # The stem's lean towards u_p: theta_0 when the fruit already hangs out along u_p from below its
-    # root, -theta_0 when it leans the other way (towards the target), so the push swings it through.
+    # The stem's lean towards u_p: theta_0 when the fruit already hangs out along u_p from below
+    # its root, -theta_0 when it leans the other way (towards the target), so the push swings it
+    # through.
     lean = theta_0 if _dot(stem, direction) <= 0.0 else -theta_0
     d_theta = theta - (lean if signed else theta_0)
     if d_theta <= 0.0:
-        return Decision(fruit_id, offset, theta_0, occludes, 'clear',
-                        f'd_theta = {d_theta:.4f} rad <= 0: its stem already clears the gripper'), None
+        return Decision(
+            fruit_id,
+            offset,
+            theta_0,
+            occludes,
+            'clear',
+            f'd_theta = {d_theta:.4f} rad <= 0: its stem already clears the gripper',
+        ), None
     pushed = _pushed(position, root, direction, d_theta)
     rows = np.array([position, root, direction, pushed,
                      [position[i] - back * direction[i] for i in range(3)],
@@ -371,10 +440,10 @@ def _push(fruit_id: str, position: Vector, root: Vector, target: np.ndarray, the
                     f'pushed along {name} by {push.displacement * 100:.2f} cm ({why})'), push
 
 
-# -- beyond the paper: pushes from the funnel's swept volume ----------------------------------------
-#: Candidate pushing directions (horizontal): the paper's v1 (+-i) and v2 (+j), towards the robot (-j),
-#: the diagonals, and two that depend on the fruit: away from the funnel's axis ('radial') and along
-#: the way its stem already leans ('lean'), which needs the smallest swing.
+# -- beyond the paper: pushes from the funnel's swept volume --------------------------------------
+#: Candidate pushing directions (horizontal): the paper's v1 (+-i) and v2 (+j), towards the robot
+#: (-j), the diagonals, and two that depend on the fruit: away from the funnel's axis ('radial')
+#: and along the way its stem already leans ('lean'), which needs the smallest swing.
 _COMPASS = (('v1', (1.0, 0.0)), ('v1', (-1.0, 0.0)), ('v2', (0.0, 1.0)), ('-v2', (0.0, -1.0)),
             ('diagonal', (0.7071067811865476, 0.7071067811865476)),
             ('diagonal', (-0.7071067811865476, 0.7071067811865476)),
@@ -384,7 +453,9 @@ _COMPASS = (('v1', (1.0, 0.0)), ('v1', (-1.0, 0.0)), ('v2', (0.0, 1.0)), ('-v2',
 _SWING_STEP = math.radians(1.0)
 
 
-def _candidates(position: np.ndarray, root: np.ndarray, axis: np.ndarray) -> tuple[list[str], np.ndarray]:
+def _candidates(
+    position: np.ndarray, root: np.ndarray, axis: np.ndarray
+) -> tuple[list[str], np.ndarray]:
     names, vectors = [name for name, _ in _COMPASS], [v for _, v in _COMPASS]
     for name, horizontal in (('radial', position[:2] - axis), ('lean', position[:2] - root[:2])):
         norm = math.hypot(horizontal[0], horizontal[1])
@@ -399,16 +470,16 @@ def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: 
                  others: np.ndarray, table_top_z: float, r_f: float, back: float, sip: SIPParams,
                  reachable: Callable[[np.ndarray], np.ndarray] | None, previous: np.ndarray,
                  obstacles: np.ndarray, then: np.ndarray | None = None) -> tuple[Push | None, str]:
-    """The shortest push that swings ``position`` on its stem out of ``volume``.
+    """Return the shortest push that swings ``position`` on its stem out of ``volume``.
 
-    Every candidate direction u_p is tried with swings of 1 degree up to ``sip.max_swing``: the pushed
-    fruit P* and its stem must clear the column by ``sip.clearance_margin``, stay ``r_f`` under the table
-    top and at least two fruit radii from every fruit of ``others (m, 3)``; the contact and release
-    points must be reachable, and the funnel must get there without swallowing a fruit on the way: from
-    ``previous (3,)`` to the contact point, and, for the last push, from its release through the points
-    ``then (k, 3)``, its opening must not rise past any of ``obstacles (m, 3)`` (fruits at rest; this
-    fruit included, which the contact point leaves beside the rim) within r_g_max.
-    Of the directions that clear, the shortest arc wins.
+    Every candidate direction u_p is tried with swings of 1 degree up to ``sip.max_swing``: the
+    pushed fruit P* and its stem must clear the column by ``sip.clearance_margin``, stay ``r_f``
+    under the table top and at least two fruit radii from every fruit of ``others (m, 3)``; the
+    contact and release points must be reachable, and the funnel must get there without swallowing
+    a fruit on the way: from ``previous (3,)`` to the contact point, and, for the last push, from
+    its release through the points ``then (k, 3)``, its opening must not rise past any of
+    ``obstacles (m, 3)`` (fruits at rest; this fruit included, which the contact point leaves
+    beside the rim) within r_g_max. Of the directions that clear, the shortest arc wins.
     """
     stem = position - root
     length = float(np.linalg.norm(stem))
@@ -419,7 +490,8 @@ def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: 
     names = [n for n, k in zip(names, keep) if k]
     directions, axes = directions[keep], axes[keep] / norms[keep, None]
     angles = np.arange(1, int(sip.max_swing / _SWING_STEP) + 1) * _SWING_STEP
-    pushed = root + rotate_about_roots(np.repeat(stem[None], len(axes), axis=0), axes, angles)  # (k, m, 3)
+    # (k, m, 3)
+    pushed = root + rotate_about_roots(np.repeat(stem[None], len(axes), axis=0), axes, angles)
     margin = sip.clearance_margin
     ok = ~volume.fruit_intrudes(pushed, margin, sip.level_tolerance)
     ok &= ~volume.stem_intrudes(pushed, np.broadcast_to(root, pushed.shape), margin)
@@ -436,20 +508,25 @@ def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: 
     contact = position - back * directions[rows]
     release = pushed[rows, first[rows]] - (back - sip.push_overlap) * directions[rows]
     if reachable is not None:
-        reach = np.asarray(reachable(np.concatenate([contact, release])), dtype=bool).reshape(2, -1)
+        reach = np.asarray(reachable(np.concatenate([contact, release])), dtype=bool).reshape(
+            2, -1
+        )
         usable = reach.all(axis=0)
         if not usable.any():
             return None, 'every push that clears it needs a via-point out of the arm\'s reach'
         rows, contact, release = rows[usable], contact[usable], release[usable]
-    # A fruit sits in the opening as soon as the opening rises past its lower half, not only its centre.
+    # A fruit sits in the opening as soon as the opening rises past its lower half, not only its
+    # centre.
     radius, obstacles = volume.radius, obstacles - np.array([0.0, 0.0, 0.5 * r_f])
     steps = np.linspace(0.0, 1.0, 12)[None, :, None]
     approach = previous + steps * (contact[:, None, :] - previous)                 # (k, 12, 3)
     usable = ~swallowed(approach, obstacles, radius).any(axis=-1)
     if then is not None and len(then):
-        onward = np.concatenate([release[:, None, :], np.broadcast_to(then, (len(release),) + then.shape)],
-                                axis=1)
-        mine = np.linalg.norm(obstacles[:, :2] - position[:2], axis=1) > 1e-9   # this one is pushed aside
+        onward = np.concatenate(
+            [release[:, None, :], np.broadcast_to(then, (len(release),) + then.shape)], axis=1
+        )
+        # this one is pushed aside
+        mine = np.linalg.norm(obstacles[:, :2] - position[:2], axis=1) > 1e-9
         usable &= ~swallowed(onward, obstacles[mine], radius).any(axis=-1)
     if not usable.any():
         return None, 'every push that clears it makes the funnel swallow another fruit on its way'
@@ -460,13 +537,26 @@ def _search_push(fruit_id: str, position: np.ndarray, root: np.ndarray, volume: 
     direction = directions[k]
     theta_0 = math.acos(max(-1.0, min(1.0, -stem[2] / length)))
     lean = theta_0 if float(np.dot(-stem, direction)) <= 0.0 else -theta_0
-    push = Push(fruit_id=fruit_id, position=position.copy(), root=root.copy(), stem_length=length,
-                theta_0=theta_0, lean=lean, theta=lean + d_theta, d_theta=d_theta,
-                displacement=math.sqrt(2.0 * length ** 2 * (1.0 - math.cos(d_theta))),
-                direction=direction.copy(), direction_name=names[k], pushed_position=pushed[k, first[k]].copy(),
-                contact_point=contact[best].copy(), release_point=release[best].copy())
-    return push, (f'in the funnel\'s way: pushed along {names[k]} by {push.displacement * 100:.2f} cm '
-                  f'(swing {math.degrees(d_theta):.0f} degrees)')
+    push = Push(
+        fruit_id=fruit_id,
+        position=position.copy(),
+        root=root.copy(),
+        stem_length=length,
+        theta_0=theta_0,
+        lean=lean,
+        theta=lean + d_theta,
+        d_theta=d_theta,
+        displacement=math.sqrt(2.0 * length**2 * (1.0 - math.cos(d_theta))),
+        direction=direction.copy(),
+        direction_name=names[k],
+        pushed_position=pushed[k, first[k]].copy(),
+        contact_point=contact[best].copy(),
+        release_point=release[best].copy(),
+    )
+    return push, (
+        f'in the funnel\'s way: pushed along {names[k]} by {push.displacement * 100:.2f} cm '
+        f'(swing {math.degrees(d_theta):.0f} degrees)'
+    )
 
 
 def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: SIPParams,
@@ -474,11 +564,12 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
                      reachable: Callable[[np.ndarray], np.ndarray] | None = None) -> SIPResult:
     """Push exactly the fruits in the funnel's way (``sip.strategy: geometric``), each the least.
 
-    A fruit is in the way when it, or its stem, enters the column the funnel sweeps from p_bs up to the
-    target (:class:`~iprompt_ros.occlusion.SweptVolume`, grown by ``sip.clearance_margin``), wherever it
-    hangs: inside the cluster radius or not, one per level or several. Each is swung on its stem's arc in
-    the direction that clears it with the smallest swing (:func:`_search_push`); a fruit no push clears
-    is ``blocked``, and the result says so. The paper's subsets S_d, S_p, S_t are still reported.
+    A fruit is in the way when it, or its stem, enters the column the funnel sweeps from p_bs up to
+    the target (:class:`~iprompt_ros.occlusion.SweptVolume`, grown by ``sip.clearance_margin``),
+    wherever it hangs: inside the cluster radius or not, one per level or several. Each is swung on
+    its stem's arc in the direction that clears it with the smallest swing (:func:`_search_push`);
+    a fruit no push clears is ``blocked``, and the result says so. The paper's subsets S_d, S_p,
+    S_t are still reported.
     """
     g_index = _target_index(scene, target_id)
     target = scene.positions[g_index]
@@ -490,11 +581,13 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     if len(scene) <= 64:
         candidates = [i for i in range(len(scene)) if i != g_index]     # cheaper than two searches
     else:
-        # Every fruit the column could meet lies within this sphere about the column's middle; a stem
-        # that crosses it belongs to a fruit within a stem's length of the target.
+        # Every fruit the column could meet lies within this sphere about the column's middle; a
+        # stem that crosses it belongs to a fruit within a stem's length of the target.
         middle = target - np.array([0.0, 0.0, 0.5 * approach_offset])
         reach = math.hypot(0.5 * approach_offset + r_f, r_g + r_f + max(sip.occlusion_margin, 0.0))
-        near = set(scene.neighbours(middle, reach)) | set(scene.neighbours(target, sip.cluster_radius + 0.2))
+        near = set(scene.neighbours(middle, reach)) | set(
+            scene.neighbours(target, sip.cluster_radius + 0.2)
+        )
         candidates = sorted(near - {g_index})
     in_way = []
     if candidates:
@@ -505,8 +598,18 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     in_way.sort(key=lambda i: positions[i, 2])
 
     cluster_ids = tuple(ids[i] for i, _ in cluster)
-    left_alone = [Decision(ids[i], positions[i] - target, 0.0, False, 'clear',
-                           'not in the funnel\'s way: left alone') for i, _ in cluster if i not in in_way]
+    left_alone = [
+        Decision(
+            ids[i],
+            positions[i] - target,
+            0.0,
+            False,
+            'clear',
+            'not in the funnel\'s way: left alone',
+        )
+        for i, _ in cluster
+        if i not in in_way
+    ]
     decisions: list[Decision] = []
     pushes: list[Push] = []
     passages: list[Passage] = []
@@ -515,17 +618,37 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     levels = _levels(positions, in_way, r_f)
     for number, level in enumerate(levels):
         if not sip.pushing:
-            decisions += [Decision(ids[i], positions[i] - target, _theta_0(positions[i], roots[i]), False,
-                                   'off', 'pushing is switched off') for i in level]
+            decisions += [
+                Decision(
+                    ids[i],
+                    positions[i] - target,
+                    _theta_0(positions[i], roots[i]),
+                    False,
+                    'off',
+                    'pushing is switched off',
+                )
+                for i in level
+            ]
             continue
         passage = _passage(scene, g_index, level, r_g, r_f, sip) if sip.passages else None
         if passage is not None:
             passages.append(passage)
             previous = passage.high
-            where = f'{(passage.low[0] - target[0]) * 100:.1f}, {(passage.low[1] - target[1]) * 100:.1f}'
-            decisions += [Decision(ids[i], positions[i] - target, _theta_0(positions[i], roots[i]), False,
-                                   'passed', f'in the funnel\'s way: the opening rises through a gap '
-                                   f'beside it, at [{where}] cm from the axis') for i in level]
+            dx = (passage.low[0] - target[0]) * 100
+            dy = (passage.low[1] - target[1]) * 100
+            where = f'{dx:.1f}, {dy:.1f}'
+            decisions += [
+                Decision(
+                    ids[i],
+                    positions[i] - target,
+                    _theta_0(positions[i], roots[i]),
+                    False,
+                    'passed',
+                    f'in the funnel\'s way: the opening rises through a gap '
+                    f'beside it, at [{where}] cm from the axis',
+                )
+                for i in level
+            ]
             continue
         final = np.array([target - np.array([0.0, 0.0, r_f]), target])
         obstacles = positions[np.arange(len(scene)) != g_index]
@@ -538,9 +661,21 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
             others = np.array([moved.get(ids[j], positions[j]) for j in range(len(scene))
                                if j != i and j != g_index]).reshape(-1, 3)
             last = number == len(levels) - 1 and order == len(level) - 1
-            push, why = _search_push(ids[i], positions[i], roots[i], volume, others, scene.table_top_z,
-                                     r_f, r_g + r_f, sip, reachable, previous, obstacles,
-                                     final if last else None)
+            push, why = _search_push(
+                ids[i],
+                positions[i],
+                roots[i],
+                volume,
+                others,
+                scene.table_top_z,
+                r_f,
+                r_g + r_f,
+                sip,
+                reachable,
+                previous,
+                obstacles,
+                final if last else None,
+            )
             if push is None:
                 blocked.append(ids[i])
                 decisions.append(Decision(ids[i], offset, theta_0, occludes, 'blocked',
@@ -549,12 +684,20 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
                 pushes.append(push)
                 previous = push.release_point
                 decisions.append(Decision(ids[i], offset, theta_0, occludes, 'push', why))
-    return SIPResult(target_id=target_id, target_position=target.copy(),
-                     cluster=cluster_ids + tuple(ids[i] for i in in_way if ids[i] not in cluster_ids),
-                     bottom=tuple(ids[i] for i in bottom), plane=tuple(ids[i] for i in plane),
-                     top=tuple(ids[i] for i in top), selected=tuple(ids[i] for i in in_way),
-                     decisions=tuple(decisions + left_alone), pushes=tuple(pushes), strategy='geometric',
-                     blocked=tuple(blocked), passages=tuple(passages))
+    return SIPResult(
+        target_id=target_id,
+        target_position=target.copy(),
+        cluster=cluster_ids + tuple(ids[i] for i in in_way if ids[i] not in cluster_ids),
+        bottom=tuple(ids[i] for i in bottom),
+        plane=tuple(ids[i] for i in plane),
+        top=tuple(ids[i] for i in top),
+        selected=tuple(ids[i] for i in in_way),
+        decisions=tuple(decisions + left_alone),
+        pushes=tuple(pushes),
+        strategy='geometric',
+        blocked=tuple(blocked),
+        passages=tuple(passages),
+    )
 
 
 def _theta_0(position: np.ndarray, root: np.ndarray) -> float:
@@ -564,7 +707,10 @@ def _theta_0(position: np.ndarray, root: np.ndarray) -> float:
 
 
 def _levels(positions: np.ndarray, fruits: list[int], r_f: float) -> list[list[int]]:
-    """``fruits`` (lowest first) in levels: within two fruit radii in altitude of the level's lowest."""
+    """``fruits`` (lowest first) in levels.
+
+    Within two fruit radii in altitude of the level's lowest.
+    """
     levels: list[list[int]] = []
     for i in fruits:
         if levels and positions[i, 2] - positions[levels[-1][0], 2] <= 2.0 * r_f:
@@ -574,7 +720,8 @@ def _levels(positions: np.ndarray, fruits: list[int], r_f: float) -> list[list[i
     return levels
 
 
-#: Where a passage may rise, about the target's axis: rings every 5 mm out to 6 cm, 24 bearings each.
+#: Where a passage may rise, about the target's axis: rings every 5 mm out to 6 cm, 24 bearings
+#: each.
 _RINGS = np.arange(0.0, 0.0601, 0.005)
 _BEARINGS = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
 _PASS_GRID = np.concatenate([[[0.0, 0.0]], (_RINGS[1:, None, None] * np.stack(
@@ -583,20 +730,20 @@ _PASS_GRID = np.concatenate([[[0.0, 0.0]], (_RINGS[1:, None, None] * np.stack(
 
 def _passage(scene: Scene, g_index: int, level: list[int], r_g: float, r_f: float, sip: SIPParams
              ) -> Passage | None:
-    """A gap through the ``level`` of fruits in the way, or None if there is none.
+    """Return a gap through the ``level`` of fruits in the way, or None if there is none.
 
-    The opening may rise wherever every fruit of the level's altitude band (centres from r_f below its
-    lowest to r_f above its highest, in the way or not) stays ``sip.passage_margin`` clear of the rim
-    horizontally (its centre r_g_max + r_f_max + margin away: a fruit touching the rim rides up on it);
-    of those places, the nearest to the target's axis. It rises from r_f below the band to r_f above it,
-    but stays r_f + 3 mm under the target.
+    The opening may rise wherever every fruit of the level's altitude band (centres from r_f below
+    its lowest to r_f above its highest, in the way or not) stays ``sip.passage_margin`` clear of
+    the rim horizontally (its centre r_g_max + r_f_max + margin away: a fruit touching the rim
+    rides up on it); of those places, the nearest to the target's axis. It rises from r_f below the
+    band to r_f above it, but stays r_f + 3 mm under the target.
     """
     positions = scene.positions
     target = positions[g_index]
     low_z, high_z = positions[level, 2].min() - r_f, positions[level, 2].max() + r_f
     clear = r_g + r_f + sip.passage_margin
-    # Only fruits within the grid's reach of the axis can block a place: the KD-tree's ball about the
-    # band's middle holds that cylinder, so a row of 10,000 fruits costs what a cluster does.
+    # Only fruits within the grid's reach of the axis can block a place: the KD-tree's ball about
+    # the band's middle holds that cylinder, so a row of 10,000 fruits costs what a cluster does.
     half = 0.5 * (high_z - low_z) + 1e-9
     reach = _RINGS[-1] + max(clear, 0.0)
     near = np.array(scene.neighbours(np.array([target[0], target[1], low_z + half]),
@@ -612,10 +759,12 @@ def _passage(scene: Scene, g_index: int, level: list[int], r_g: float, r_f: floa
         return None
     high_z = min(high_z, target[2] - r_f - 0.003)
     if high_z < low_z + r_f:
-        return None             # a level at the target's own: no room to rise through it under the target
-    # _PASS_GRID runs outwards: the first place that fits is the nearest to the axis. Whether the arm
-    # reaches it the planner checks with every other via-point, in its one inverse-kinematics call, and
-    # pushes instead where it does not (IProMPPlanner.plan): asking here too would double SIP's time.
+        # a level at the target's own: no room to rise through it under the target
+        return None
+    # _PASS_GRID runs outwards: the first place that fits is the nearest to the axis. Whether the
+    # arm reaches it the planner checks with every other via-point, in its one inverse-kinematics
+    # call, and pushes instead where it does not (IProMPPlanner.plan): asking here too would double
+    # SIP's time.
     place = places[fit[0]]
     low, high = np.array([[place[0], place[1], low_z]]), np.array([[place[0], place[1], high_z]])
     return Passage(tuple(scene.ids[i] for i in level), low[0], high[0])

@@ -1,4 +1,6 @@
-"""``planner_node``: fruit detections in, I-ProMP joint trajectories out, executed through an action.
+"""``planner_node``: fruit detections in, I-ProMP joint trajectories out.
+
+Executed through an action.
 
 Interface
 ---------
@@ -11,33 +13,35 @@ Subscribes
     ``detection_translation`` / ``detection_rotation`` (that frame's pose in ``frame_id``, as tf
     gives it); in any other frame, through tf2 where it is installed; else they are refused with
     the reason.
-    ``joint_states`` (sensor_msgs/JointState): where the arm is, so where the next pick starts (without
-    it, the last pick's target, as in the paper's cyclic picking). With ``/clock`` (only with use_sim_time)
-    and the action feedback, a sign that the controller lives: a goal without any for ``feedback_timeout``
-    wall seconds fails (CONTROLLER_LOST).
+    ``joint_states`` (sensor_msgs/JointState): where the arm is, so where the next pick starts
+    (without it, the last pick's target, as in the paper's cyclic picking). With ``/clock`` (only
+    with use_sim_time) and the action feedback, a sign that the controller lives: a goal without
+    any for ``feedback_timeout`` wall seconds fails (CONTROLLER_LOST).
 Publishes
     ``planned_trajectory`` (trajectory_msgs/JointTrajectory, transient local), ``planned_path``
-    (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (iprompt_msgs/PlanReport: SIP's
-    decisions, pushes, via-points, plan time, the detections planned on, the ``scene`` parameter's label,
-    the node's counters).
+    (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (iprompt_msgs/PlanReport:
+    SIP's decisions, pushes, via-points, plan time, the detections planned on, the ``scene``
+    parameter's label, the node's counters).
 Services
-    ``~/pick_next``, ``~/pick_all`` (std_srvs/Trigger), ``~/set_pushing`` (std_srvs/SetBool). The picking
-    services serialise: while a pick runs, or pick_all has picks left, either is refused with the reason;
-    a pick plans only on detections stamped after the last pick ended (pick_next waits up to
-    ``detections_timeout`` for them, and up to ``server_timeout`` for the action server, without
-    blocking the node).
+    ``~/pick_next``, ``~/pick_all`` (std_srvs/Trigger), ``~/set_pushing`` (std_srvs/SetBool). The
+    picking services serialise: while a pick runs, or pick_all has picks left, either is refused
+    with the reason; a pick plans only on detections stamped after the last pick ended (pick_next
+    waits up to ``detections_timeout`` for them, and up to ``server_timeout`` for the action
+    server, without blocking the node).
 Action client
-    control_msgs/action/FollowJointTrajectory on ``action_name`` (read-only). A pick succeeded only if its
-    goal SUCCEEDED with error_code SUCCESSFUL.
+    control_msgs/action/FollowJointTrajectory on ``action_name`` (read-only). A pick succeeded only
+    if its goal SUCCEEDED with error_code SUCCESSFUL.
 Parameters
-    Every planner parameter of ``config/planner.yaml`` (dotted names, ranges enforced, validated together
-    on every change: a set is accepted only if the planner it makes is within the plan budget and plans
-    the reference scenes within ``plan_tolerance``; ``arm.home_position`` is read-only), plus the node's
-    own (``config/planner_node.yaml``); docs/parameters.md lists them all.
+    Every planner parameter of ``config/planner.yaml`` (dotted names, ranges enforced, validated
+    together on every change: a set is accepted only if the planner it makes is within the plan
+    budget and plans the reference scenes within ``plan_tolerance``; ``arm.home_position`` is
+    read-only), plus the node's own (``config/planner_node.yaml``); docs/parameters.md lists them
+    all.
 
-Every callback is guarded (:mod:`iprompt_ros.ros.callbacks`): an error inside one is logged (throttled),
-counted (``callback_errors`` in each plan report) and answered, and the node keeps serving. Refused
-inputs (detections, joint states, parameters, plans) are logged throttled by kind and counted.
+Every callback is guarded (:mod:`iprompt_ros.ros.callbacks`): an error inside one is logged
+(throttled), counted (``callback_errors`` in each plan report) and answered, and the node keeps
+serving. Refused inputs (detections, joint states, parameters, plans) are logged throttled by kind
+and counted.
 """
 
 from __future__ import annotations
@@ -79,8 +83,16 @@ from iprompt_ros.planner import Plan, next_target
 from iprompt_ros.resources import config_path
 from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog, service_failed
 from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
-from iprompt_ros.ros.conversions import (DetectionError, JointStateError, arm_joint_positions, duration,
-                                         joint_trajectory, path_markers, scene_from_arrays, to_seconds)
+from iprompt_ros.ros.conversions import (
+    DetectionError,
+    JointStateError,
+    arm_joint_positions,
+    duration,
+    joint_trajectory,
+    path_markers,
+    scene_from_arrays,
+    to_seconds,
+)
 from iprompt_ros.ros.parameters import (accept_integers_for_doubles, apply_changes,
                                         declare_parameters, planner_parameters)
 from iprompt_ros.ros.reports import plan_report
@@ -95,16 +107,17 @@ except ImportError:
 #: The node's parameters of the static detection_frame -> frame_id transform.
 TRANSFORM_PARAMETERS = ('detection_frame', 'detection_translation', 'detection_rotation')
 
-#: History of the latched planned_trajectory publisher. Depth 1 lost plans: a reliable keep-last writer
-#: drops a sample as soon as a newer one comes, so a subscriber that missed it on the wire (a recorder
-#: on a busy machine) could never get it resent. 10 covers the plans made while a resend is asked for
-#: (milliseconds on one host); late joiners get up to this many, the newest last.
+#: History of the latched planned_trajectory publisher. Depth 1 lost plans: a reliable keep-last
+#: writer drops a sample as soon as a newer one comes, so a subscriber that missed it on the wire
+#: (a recorder on a busy machine) could never get it resent. 10 covers the plans made while a
+#: resend is asked for (milliseconds on one host); late joiners get up to this many, the newest
+#: last.
 TRAJECTORY_HISTORY = 10
 
 STATUS_NAMES = {GoalStatus.STATUS_SUCCEEDED: 'SUCCEEDED', GoalStatus.STATUS_CANCELED: 'CANCELED',
                 GoalStatus.STATUS_ABORTED: 'ABORTED'}
-#: Scenes every parameter set is tried on before it is accepted (bundled, each with a ripe ``target``):
-#: two pushes (five MP2 interior via-points), and none.
+#: Scenes every parameter set is tried on before it is accepted (bundled, each with a ripe
+#: ``target``): two pushes (five MP2 interior via-points), and none.
 REFERENCE_SCENES = ('fig7b', 'c_i_below')
 #: Node parameters that shape the planner check: a change rebuilds and re-tries the planner.
 CHECK_PARAMETERS = ('plan_memory_limit', 'plan_work_limit', 'plan_tolerance')
@@ -120,7 +133,10 @@ class _Detections:
 
 
 class PlannerNode(Node):
-    """Plans on the latest detections and picks ripe fruits one after another through the action."""
+    """Plans on the latest detections and picks ripe fruits one after another.
+
+    The picks go through the FollowJointTrajectory action.
+    """
 
     def __init__(self, **node_options) -> None:
         super().__init__('planner_node', **node_options)
@@ -132,10 +148,16 @@ class PlannerNode(Node):
         self._references = [(name, Scene.from_yaml(config_path('scenes', f'{name}.yaml')))
                             for name in REFERENCE_SCENES]
         self._params = planner_parameters(self, defaults)
-        self._planner = build_planner(self._params, self._budget(), self.get_parameter('plan_tolerance').value,
-                                      self._references)
+        self._planner = build_planner(
+            self._params,
+            self._budget(),
+            self.get_parameter('plan_tolerance').value,
+            self._references,
+        )
         self._transform = self._static_transform({}, self._params.frame_id)
-        self.add_on_set_parameters_callback(self._guard(self._on_set_parameters, on_error=_parameters_failed))
+        self.add_on_set_parameters_callback(
+            self._guard(self._on_set_parameters, on_error=_parameters_failed)
+        )
 
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -145,51 +167,82 @@ class PlannerNode(Node):
         self._scene: Scene | None = None
         self._scenes = 0                          # detection pairs accepted so far
         self._scene_stamp = None                  # header stamp of the pair self._scene came from
-        self._joints: np.ndarray | None = None     # the arm's joint positions, from the last usable state
+        # the arm's joint positions, from the last usable state
+        self._joints: np.ndarray | None = None
         self._joint_states_seen = False
         guard = self._guard
-        # Raw: the poses are decoded straight into one numpy array (a PoseArray of 100,000 poses would
-        # otherwise be 100,000 Python objects before it could even be refused).
-        # Best effort matches both sensor-data (best-effort) and reliable publishers; a reliable subscription
-        # never matches a camera driver's sensor-data publisher (nothing delivered, a QoS warning). Depth 1:
-        # only the latest array of each is planned on, a queue would hand out stale ones.
+        # Raw: the poses are decoded straight into one numpy array (a PoseArray of 100,000 poses
+        # would otherwise be 100,000 Python objects before it could even be refused).
+        # Best effort matches both sensor-data (best-effort) and reliable publishers; a reliable
+        # subscription never matches a camera driver's sensor-data publisher (nothing delivered, a
+        # QoS warning). Depth 1: only the latest array of each is planned on, a queue would hand
+        # out stale ones.
         detections = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.create_subscription(PoseArray, 'fruits/ripe', guard(self._on_ripe), detections, raw=True)
-        self.create_subscription(PoseArray, 'fruits/unripe', guard(self._on_unripe), detections, raw=True)
+        self.create_subscription(
+            PoseArray, 'fruits/ripe', guard(self._on_ripe), detections, raw=True
+        )
+        self.create_subscription(
+            PoseArray, 'fruits/unripe', guard(self._on_unripe), detections, raw=True
+        )
         self._tf = None
         if TransformBuffer is not None:
             self._tf = TransformBuffer()
             self._tf_listener = TransformListener(self._tf, self)
         self.create_subscription(JointState, 'joint_states', guard(self._on_joint_state), latest)
         if self.get_parameter('use_sim_time').value:
-            self.create_subscription(ClockMessage, '/clock', guard(self._on_clock), qos_profile_sensor_data)
-        self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory', QoSProfile(
-            depth=TRAJECTORY_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self.create_subscription(
+                ClockMessage, '/clock', guard(self._on_clock), qos_profile_sensor_data
+            )
+        self._trajectory_pub = self.create_publisher(
+            JointTrajectory,
+            'planned_trajectory',
+            QoSProfile(
+                depth=TRAJECTORY_HISTORY,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL,
+            ),
+        )
         self._path_pub = self.create_publisher(MarkerArray, 'planned_path', latched)
         self._report_pub = self.create_publisher(PlanReport, '~/plan_report', 10)
-        self._action = ActionClient(self, FollowJointTrajectory, self.get_parameter('action_name').value)
-        # Reentrant: a pick request waiting for the server or for fresh detections must not hold back the
-        # next request (which is refused at once) nor, in the default group, every other callback.
+        self._action = ActionClient(
+            self, FollowJointTrajectory, self.get_parameter('action_name').value
+        )
+        # Reentrant: a pick request waiting for the server or for fresh detections must not hold
+        # back the next request (which is refused at once) nor, in the default group, every other
+        # callback.
         picking = ReentrantCallbackGroup()
-        self.create_service(Trigger, '~/pick_next', guard(self._on_pick_next, on_error=service_failed),
-                            callback_group=picking)
-        self.create_service(Trigger, '~/pick_all', guard(self._on_pick_all, on_error=service_failed),
-                            callback_group=picking)
-        self.create_service(SetBool, '~/set_pushing', guard(self._on_set_pushing, on_error=service_failed))
+        self.create_service(
+            Trigger,
+            '~/pick_next',
+            guard(self._on_pick_next, on_error=service_failed),
+            callback_group=picking,
+        )
+        self.create_service(
+            Trigger,
+            '~/pick_all',
+            guard(self._on_pick_all, on_error=service_failed),
+            callback_group=picking,
+        )
+        self.create_service(
+            SetBool, '~/set_pushing', guard(self._on_set_pushing, on_error=service_failed)
+        )
 
         self._start = np.asarray(self._params.arm.home_position, dtype=float)
         self._markers_sent = -1e9
         self._active: Plan | None = None          # the plan being executed, None when idle
         self._goal_handle = None
         self._picks_left = 0                      # pick_all: how many more picks to try
-        self._preparing = False                   # a pick request waits for the server or detections
-        self._next_pick_scene = 0                 # a pick waits for this many pairs (one whole after a cut)
+        # a pick request waits for the server or detections
+        self._preparing = False
+        # a pick waits for this many pairs (one whole after a cut)
+        self._next_pick_scene = 0
         self._cut_stamp: float | None = None      # node clock (s) when the last pick ended
-        self.rejected = 0                         # detection pairs refused (each logged with its reason)
+        # detection pairs refused (each logged with its reason)
+        self.rejected = 0
         self.planned = 0
         self.unplannable = 0                      # valid detections the planner found no plan for
-        self.plans_refused = 0                    # ... of which plans made but missing beyond plan_tolerance
+        # ... of which plans made but missing beyond plan_tolerance
+        self.plans_refused = 0
         self.joint_states_refused = 0
         self.parameters_refused = 0
         self.last_reason = ''
@@ -198,7 +251,8 @@ class PlannerNode(Node):
         self._goal_count = 0
         self._heard = time.monotonic()              # the controller's last sign of life (wall)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        # Steady time: with use_sim_time a dead simulation also stops /clock, and ROS timers with it.
+        # Steady time: with use_sim_time a dead simulation also stops /clock, and ROS timers with
+        # it.
         self.create_timer(0.1, guard(self._watchdog), clock=self._steady)
         self.get_logger().info(f'planning for {self._params.frame_id}; executing on '
                                f'{self.get_parameter("action_name").value}')
@@ -211,20 +265,32 @@ class PlannerNode(Node):
     @property
     def counters(self) -> dict[str, int]:
         """The counters every plan report carries (PlanReport fields of the same names)."""
-        return {'callback_errors': self.callback_errors, 'detections_refused': self.rejected,
-                'joint_states_refused': self.joint_states_refused, 'plans_refused': self.plans_refused,
-                'parameters_refused': self.parameters_refused}
+        return {
+            'callback_errors': self.callback_errors,
+            'detections_refused': self.rejected,
+            'joint_states_refused': self.joint_states_refused,
+            'plans_refused': self.plans_refused,
+            'parameters_refused': self.parameters_refused,
+        }
 
-    # -- parameters --------------------------------------------------------------------------------
+    # -- parameters -------------------------------------------------------------------------------
     def _budget(self, values: dict | None = None) -> PlanBudget:
-        """The plan budget of the current parameters, or of those with the changes ``values``."""
+        """Return the plan budget of the current parameters.
+
+        Or of those with the changes ``values``.
+        """
         def value(name: str) -> float:
             return (values or {}).get(name, self.get_parameter(name).value)
-        return PlanBudget(bytes=value('plan_memory_limit') * 2 ** 20, flops=value('plan_work_limit') * 1e9)
+
+        return PlanBudget(
+            bytes=value('plan_memory_limit') * 2**20, flops=value('plan_work_limit') * 1e9
+        )
 
     def _on_set_parameters(self, changes):
-        """Accept a set only if the planner it makes is within budget and plans the reference scenes, and
-        the detection_frame transform it gives is one."""
+        """Accept a set only if its planner is within budget and plans the reference scenes.
+
+        The detection_frame transform it gives must be one, too.
+        """
         values = {p.name: p.value for p in changes}
         budget = self._budget(values)
         tolerance = values.get('plan_tolerance', self.get_parameter('plan_tolerance').value)
@@ -250,13 +316,17 @@ class PlannerNode(Node):
         self._transform = transform
         if updated is not None:
             if updated.arm.joint_names != self._params.arm.joint_names:
-                self._joints = None               # read for other joints: wait for a state naming these
+                # read for other joints: wait for a state naming these
+                self._joints = None
             self._params, self._planner = updated, planner
         return result
 
     def _static_transform(self, changes: dict, frame_id: str) -> FrameTransform | None:
-        """The detection_frame -> ``frame_id`` transform of the parameters (``changes`` over the current
-        values); None without a detection_frame. ParameterError if the values are not a transform."""
+        """Return the detection_frame -> ``frame_id`` transform of the parameters.
+
+        (``changes`` over the current values); None without a detection_frame. ParameterError if
+        the values are not a transform.
+        """
         value = lambda name: changes[name] if name in changes else self.get_parameter(name).value  # noqa: E731
         child = value('detection_frame')
         if not child:
@@ -265,8 +335,11 @@ class PlannerNode(Node):
                                           value('detection_rotation'))
 
     def _in_planning_frame(self, detections: _Detections, label: str) -> np.ndarray:
-        """The poses (n, 7) of ``detections`` in frame_id: as they are, through the static transform, or
-        through tf2. DetectionError (the reason) when no transform is known."""
+        """Return the poses (n, 7) of ``detections`` in frame_id.
+
+        As they are, through the static transform, or through tf2. DetectionError (the reason) when
+        no transform is known.
+        """
         frame, target = detections.frame_id, self._params.frame_id
         if frame == target:
             return detections.poses
@@ -274,22 +347,29 @@ class PlannerNode(Node):
             return self._transform.apply(detections.poses)
         if self._tf is None:
             raise DetectionError(
-                f'{label} detections are in frame {frame!r}, expected {target!r}: no transform is known (set '
-                f'detection_frame:={frame} with detection_translation and detection_rotation, its pose in '
-                f'{target!r}; tf2 is not installed)')
+                f'{label} detections are in frame {frame!r}, expected {target!r}: no transform is '
+                'known (set '
+                f'detection_frame:={frame} with detection_translation and detection_rotation, its '
+                f'pose in {target!r}; tf2 is not installed)'
+            )
         try:
             found = self._tf.lookup_transform(target, frame, RosTime.from_msg(detections.stamp))
         except TransformException as exc:
-            raise DetectionError(f'{label} detections are in frame {frame!r}, expected {target!r}: tf2 has no '
-                                 f'transform between them ({type(exc).__name__}: {exc})') from None
+            raise DetectionError(
+                f'{label} detections are in frame {frame!r}, expected {target!r}: tf2 has no '
+                f'transform between them ({type(exc).__name__}: {exc})'
+            ) from None
         t, q = found.transform.translation, found.transform.rotation
         try:
-            return FrameTransform.from_values(target, frame, [t.x, t.y, t.z], [q.x, q.y, q.z, q.w]).apply(
-                detections.poses)
+            return FrameTransform.from_values(
+                target, frame, [t.x, t.y, t.z], [q.x, q.y, q.z, q.w]
+            ).apply(detections.poses)
         except ParameterError as exc:
-            raise DetectionError(f'{label} detections: the tf2 transform is unusable: {exc}') from None
+            raise DetectionError(
+                f'{label} detections: the tf2 transform is unusable: {exc}'
+            ) from None
 
-    # -- detections --------------------------------------------------------------------------------
+    # -- detections -------------------------------------------------------------------------------
     def _on_ripe(self, data: bytes) -> None:
         self._ripe = self._decode(data, 'ripe')
         self._try_scene()
@@ -300,7 +380,9 @@ class PlannerNode(Node):
 
     def _decode(self, data: bytes, label: str) -> _Detections | None:
         try:
-            sec, nanosec, frame, poses = decode_pose_array(data, self.get_parameter('max_fruits').value)
+            sec, nanosec, frame, poses = decode_pose_array(
+                data, self.get_parameter('max_fruits').value
+            )
         except CdrError as exc:
             self._refuse(f'{label} detections: {exc}')
             return None
@@ -312,7 +394,8 @@ class PlannerNode(Node):
         self._log('warning', self.last_reason)
 
     def _on_joint_state(self, message: JointState) -> None:
-        self._heard = time.monotonic()          # the controller's process is alive, whatever it sends
+        # the controller's process is alive, whatever it sends
+        self._heard = time.monotonic()
         self._joint_states_seen = True
         try:
             self._joints = arm_joint_positions(message.name, message.position, message.velocity,
@@ -341,8 +424,12 @@ class PlannerNode(Node):
         try:
             now = self.get_clock().now().nanoseconds * 1e-9
             for detections in (ripe, unripe):
-                check_stamp(to_seconds(detections.stamp), now, self.get_parameter('max_detection_age').value,
-                            self.get_parameter('max_clock_skew').value)
+                check_stamp(
+                    to_seconds(detections.stamp),
+                    now,
+                    self.get_parameter('max_detection_age').value,
+                    self.get_parameter('max_clock_skew').value,
+                )
             scene = scene_from_arrays(frame, self._in_planning_frame(ripe, 'ripe'), frame,
                                       self._in_planning_frame(unripe, 'unripe'), frame,
                                       self.get_parameter('table_top_z').value,
@@ -365,16 +452,22 @@ class PlannerNode(Node):
             self._plan(scene)
 
     def _fresh(self) -> bool:
-        """Whether the detections are newer than the last pick: stamped after it ended, and the second pair
-        since (the first may have been on its way when it ended)."""
+        """Whether the detections are newer than the last pick.
+
+        Stamped after it ended, and the second pair since (the first may have been on its way when
+        it ended).
+        """
         if self._cut_stamp is None:
             return True
         return (self._scene_stamp is not None and to_seconds(self._scene_stamp) > self._cut_stamp
                 and self._scenes >= self._next_pick_scene)
 
-    # -- planning ----------------------------------------------------------------------------------
+    # -- planning ---------------------------------------------------------------------------------
     def _plan(self, scene: Scene, for_execution: bool = False) -> Plan | None:
-        """Plan the next ripe fruit from the current start and publish it; None (logged) on failure."""
+        """Plan the next ripe fruit from the current start and publish it.
+
+        None (logged) on failure.
+        """
         start = self._start_point()
         if start is None:
             self._log('info', 'not planning: waiting for the first joint_states')
@@ -388,7 +481,9 @@ class PlannerNode(Node):
             self._log('warning', self.last_reason)
             return None
         try:
-            quality = check_quality(plan, self._planner.kinematics, self.get_parameter('plan_tolerance').value)
+            quality = check_quality(
+                plan, self._planner.kinematics, self.get_parameter('plan_tolerance').value
+            )
         except IPrompError as exc:
             self.unplannable += 1
             self.plans_refused += 1
@@ -413,24 +508,32 @@ class PlannerNode(Node):
         return plan
 
     def _start_point(self) -> np.ndarray | None:
-        """Where the next pick starts: where the arm is (joint_states), else where the last pick ended.
+        """Where the next pick starts.
 
-        None while an arm publishes joint_states that have not arrived yet: a planner (re)started next
-        to a running arm plans from where the arm is, not from home. States that arrive but cannot say
-        where the arm is (refused, logged) leave the last target.
+        Where the arm is (joint_states), else where the last pick ended.
+
+        None while an arm publishes joint_states that have not arrived yet: a planner (re)started
+        next to a running arm plans from where the arm is, not from home. States that arrive but
+        cannot say where the arm is (refused, logged) leave the last target.
         """
         if self._joints is not None:
             return self._planner.kinematics.forward(self._joints)[0]
         if self._joint_states_seen:
-            self._log('warning', 'no usable joint_states (see the refusals): starting from the last target')
+            self._log(
+                'warning',
+                'no usable joint_states (see the refusals): starting from the last target',
+            )
             return self._start
         if self.count_publishers('joint_states') > 0:
             return None
         return self._start
 
-    # -- picking -----------------------------------------------------------------------------------
+    # -- picking ----------------------------------------------------------------------------------
     def _busy(self) -> str | None:
-        """Why no pick can start now, or None. (The words 'in progress' tell a caller to try again.)"""
+        """Why no pick can start now, or None.
+
+        (The words 'in progress' tell a caller to try again.)
+        """
         if self._picks_left > 0:
             return f'pick_all is in progress: {self._picks_left} pick(s) left'
         if self._active is not None:
@@ -440,25 +543,34 @@ class PlannerNode(Node):
         return None
 
     async def _prepare(self) -> str | None:
-        """Wait, without blocking the node, for the action server and for detections newer than the last
-        pick; why not, or None when ready. Without any detections so far there is nothing to wait for:
-        refused at once (a pick plans on detections that came, not on the first ones to come)."""
+        """Wait, without blocking the node.
+
+        For the action server and for detections newer than the last pick; why not, or None when
+        ready. Without any detections so far there is nothing to wait for: refused at once (a pick
+        plans on detections that came, not on the first ones to come).
+        """
         if self._scene is None:
             return 'no detections yet'
         self._preparing = True
         try:
-            if not await self._until(self._action.server_is_ready, self.get_parameter('server_timeout').value):
+            if not await self._until(
+                self._action.server_is_ready, self.get_parameter('server_timeout').value
+            ):
                 return f'action server {self.get_parameter("action_name").value} is not available'
             if not await self._until(self._fresh, self.get_parameter('detections_timeout').value):
-                return (f'no detections stamped after the last pick ended (at {self._cut_stamp:.3f} s) within '
-                        f'detections_timeout')
+                return (
+                    f'no detections stamped after the last pick ended (at {self._cut_stamp:.3f} '
+                    f's) within detections_timeout'
+                )
             return None
         finally:
             self._preparing = False
 
     async def _until(self, condition: Callable[[], bool], timeout: float) -> bool:
-        """Whether ``condition`` holds within ``timeout`` wall seconds, polled by a timer: the executor
-        serves every other callback meanwhile."""
+        """Whether ``condition`` holds within ``timeout`` wall seconds, polled by a timer.
+
+        The executor serves every other callback meanwhile.
+        """
         if condition():
             return True
         done, deadline = Future(), time.monotonic() + timeout
@@ -489,7 +601,10 @@ class PlannerNode(Node):
         refusal = await self._prepare()
         count = len(self._scene.ripe_ids) if self._scene is not None else 0
         if refusal or count == 0 or self._busy() is not None:
-            response.success, response.message = False, refusal or self._busy() or 'no ripe fruit detected'
+            response.success, response.message = (
+                False,
+                refusal or self._busy() or 'no ripe fruit detected',
+            )
             return response
         self._picks_left = count
         ok, message = self._pick()
@@ -497,9 +612,13 @@ class PlannerNode(Node):
         return response
 
     def _on_set_pushing(self, request, response):
-        result = self.set_parameters([rclpy.parameter.Parameter('sip.pushing', value=bool(request.data))])[0]
+        result = self.set_parameters(
+            [rclpy.parameter.Parameter('sip.pushing', value=bool(request.data))]
+        )[0]
         response.success = result.successful
-        response.message = f'pushing {"on" if request.data else "off"}' if result.successful else result.reason
+        response.message = (
+            f'pushing {"on" if request.data else "off"}' if result.successful else result.reason
+        )
         return response
 
     def _pick(self) -> tuple[bool, str]:
@@ -515,7 +634,10 @@ class PlannerNode(Node):
             return False, 'no detections newer than the last pick yet'
         if not self._action.server_is_ready():      # never a blocking wait here: see _prepare
             self._picks_left = 0
-            return False, f'action server {self.get_parameter("action_name").value} is not available'
+            return (
+                False,
+                f'action server {self.get_parameter("action_name").value} is not available',
+            )
         if self._start_point() is None:
             return False, 'waiting for the first joint_states'
         plan = self._plan(self._scene, for_execution=True)
@@ -530,11 +652,16 @@ class PlannerNode(Node):
         token = self._goal_count
         self._heard = time.monotonic()
         self._picks_left = max(0, self._picks_left - 1)
-        on_feedback, on_response = self._guard(self._on_feedback), self._guard(self._on_goal_response)
+        on_feedback, on_response = (
+            self._guard(self._on_feedback),
+            self._guard(self._on_goal_response),
+        )
         self._action.send_goal_async(goal, feedback_callback=lambda f: on_feedback(token, f)
                                      ).add_done_callback(lambda f: on_response(token, f))
-        return True, (f'picking {plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
-                      f'planned in {plan.plan_time_s * 1e3:.2f} ms')
+        return True, (
+            f'picking {plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
+            f'planned in {plan.plan_time_s * 1e3:.2f} ms'
+        )
 
     def _on_feedback(self, token: int, feedback) -> None:
         if token == self._goal_count:
@@ -546,7 +673,9 @@ class PlannerNode(Node):
             return                                 # a goal given up on (controller lost)
         handle = future.result()
         if handle is None or not handle.accepted:
-            self.get_logger().error(f'goal for {self._active.target_id} was rejected by the controller')
+            self.get_logger().error(
+                f'goal for {self._active.target_id} was rejected by the controller'
+            )
             self._finish(False)
             return
         self._goal_handle = handle
@@ -560,12 +689,14 @@ class PlannerNode(Node):
         response, plan = future.result(), self._active
         result = response.result
         code = ERROR_NAMES.get(result.error_code, result.error_code)
-        # error_code SUCCESSFUL of a goal that did not SUCCEED (canceled, aborted) is no successful pick.
+        # error_code SUCCESSFUL of a goal that did not SUCCEED (canceled, aborted) is no successful
+        # pick.
         ok = response.status == GoalStatus.STATUS_SUCCEEDED and result.error_code == 0
         if ok or response.status == GoalStatus.STATUS_SUCCEEDED:
             verdict = code
         else:
-            verdict = f'{STATUS_NAMES.get(response.status, f"status {response.status}")} (error_code {code})'
+            status = STATUS_NAMES.get(response.status, f'status {response.status}')
+            verdict = f'{status} (error_code {code})'
         text = f'pick of {plan.target_id}: {verdict} {result.error_string}'.rstrip()
         # One call site per severity: rclpy refuses a logging line that changes its severity.
         if ok:
@@ -575,20 +706,26 @@ class PlannerNode(Node):
         self._finish(ok)
 
     def _watchdog(self) -> None:
-        """A goal whose controller has gone silent fails: a killed server never answers its futures."""
+        """Fail a goal whose controller has gone silent.
+
+        A killed server never answers its futures.
+        """
         if self._active is None:
             return
         silent = time.monotonic() - self._heard
         if silent > self.get_parameter('feedback_timeout').value:
-            self.get_logger().error(f'pick of {self._active.target_id}: CONTROLLER_LOST no word from '
-                                    f'{self.get_parameter("action_name").value} for {silent:.1f} s')
+            self.get_logger().error(
+                f'pick of {self._active.target_id}: CONTROLLER_LOST no word from '
+                f'{self.get_parameter("action_name").value} for {silent:.1f} s'
+            )
             self.lost_goals += 1
             self._finish(False)
 
     def _finish(self, ok: bool) -> None:
         plan, self._active, self._goal_handle = self._active, None, None
         if ok:
-            self._start = plan.target.copy()      # cyclic: without joint_states the next pick starts here
+            # cyclic: without joint_states the next pick starts here
+            self._start = plan.target.copy()
         # The next pick plans on detections made after this one ended (the fruit is gone).
         self._cut_stamp = self.get_clock().now().nanoseconds * 1e-9
         self._next_pick_scene = self._scenes + 2
@@ -596,11 +733,16 @@ class PlannerNode(Node):
             self._picks_left = 0
 
 
-
 def _parameters_failed(exc: Exception, changes) -> SetParametersResult:
-    """The answer to a parameter change whose check itself failed: refused, nothing changed."""
-    return SetParametersResult(successful=False, reason=f'internal error checking the change, nothing '
-                                                        f'changed: {type(exc).__name__}: {exc}')
+    """Return the answer to a parameter change whose check itself failed.
+
+    Refused, nothing changed.
+    """
+    return SetParametersResult(
+        successful=False,
+        reason=f'internal error checking the change, nothing '
+        f'changed: {type(exc).__name__}: {exc}',
+    )
 
 
 def main(args: list[str] | None = None) -> int:
@@ -608,8 +750,8 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = PlannerNode()
     except (IPrompError, ParameterException) as exc:
-        # A bad -p value or params file, or parameters that cannot make a planner: one line that names
-        # it, not a traceback.
+        # A bad -p value or params file, or parameters that cannot make a planner: one line that
+        # names it, not a traceback.
         print(f'planner_node: cannot start: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
@@ -618,7 +760,8 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # rclpy may fail to take a message while the context shuts down under it: only then ignore it.
+        # rclpy may fail to take a message while the context shuts down under it: only then ignore
+        # it.
         if rclpy.ok():
             raise
     finally:
