@@ -1,22 +1,26 @@
-"""``run_recorder_node``: records a run's topics into a rosbag2-compatible MCAP bag, without rosbag2.
+"""``run_recorder_node``.
+
+Records a run's topics into a rosbag2-compatible MCAP bag, without rosbag2.
 
 Interface
 ---------
 Subscribes
-    Every topic of ``topics`` once a publisher of it appears (checked every ``discovery_period``), with
-    the type the graph reports, as raw CDR (``raw=True``: the bag holds exactly the bytes on the wire).
-    The subscription is reliable if every publisher offers reliable, else best effort, and transient
-    local if every publisher offers it, so latched topics (``planned_trajectory``) are caught.
+    Every topic of ``topics`` once a publisher of it appears (checked every ``discovery_period``),
+    with the type the graph reports, as raw CDR (``raw=True``: the bag holds exactly the bytes on
+    the wire). The subscription is reliable if every publisher offers reliable, else best effort,
+    and transient local if every publisher offers it, so latched topics (``planned_trajectory``)
+    are caught.
 Writes
     ``<output>/<bag_name>/<bag_name>_0.mcap`` and ``metadata.yaml`` (rosbag2 Jazzy layout, see
-    :mod:`iprompt_ros.recording.bag`), with the publishers' offered QoS and type hashes. The log time of
-    a message is its receive time (wall clock, ns, as rosbag2 does), or the node's clock with
-    ``use_sim_time``; its publish time is the publisher's source timestamp.
+    :mod:`iprompt_ros.recording.bag`), with the publishers' offered QoS and type hashes. The log
+    time of a message is its receive time (wall clock, ns, as rosbag2 does), or the node's clock
+    with ``use_sim_time``; its publish time is the publisher's source timestamp.
 Stops
     On SIGINT or SIGTERM: first every message already received is written (the subscriptions are
     drained until they stay empty for ``DRAIN_QUIET`` s, at most ``DRAIN_LIMIT`` s), then the last
-    chunk, the summary and metadata.yaml, and the bag's path is logged. After a SIGKILL, ``iprompt-bag recover`` makes the bag readable again; at most the chunk
-    being filled (bounded by ``chunk_size`` and ``flush_period``) is lost.
+    chunk, the summary and metadata.yaml, and the bag's path is logged. After a SIGKILL,
+    ``iprompt-bag recover`` makes the bag readable again; at most the chunk being filled (bounded
+    by ``chunk_size`` and ``flush_period``) is lost.
 Parameters (read only, fixed at start)
     ``topics``, ``output``, ``bag_name``, ``discovery_period``, ``chunk_size``, ``flush_period``,
     ``metadata_period``, ``compression``, ``queue_depth``; see their descriptions
@@ -37,7 +41,13 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
@@ -51,14 +61,15 @@ from iprompt_ros.ros.parameters import declare_parameters, parameter_values
 #: The topics recorded unless ``topics`` says otherwise (config/run_recorder.yaml).
 DEFAULT_TOPICS = list(RecorderParams.default().topics)
 STAMP_FORMAT = '%Y_%m_%d-%H_%M_%S'           # rosbag2's directory stamp
-#: At a stop, the subscriptions are served until no message came for DRAIN_QUIET s (at most DRAIN_LIMIT
-#: s): what arrived just before the signal (a demo's last pick report) is still in their queues.
+#: At a stop, the subscriptions are served until no message came for DRAIN_QUIET s (at most
+#: DRAIN_LIMIT s): what arrived just before the signal (a demo's last pick report) is still in
+#: their queues.
 DRAIN_QUIET = 0.3
 DRAIN_LIMIT = 5.0
 
 
 def offered_qos(endpoint: TopicEndpointInfo) -> dict[str, Any]:
-    """A publisher's QoS as rosbag2 writes it into ``offered_qos_profiles``."""
+    """Return a publisher's QoS as rosbag2 writes it into ``offered_qos_profiles``."""
     q = endpoint.qos_profile
     return qos_profile(history=int(q.history), depth=int(q.depth), reliability=int(q.reliability),
                        durability=int(q.durability), deadline_ns=q.deadline.nanoseconds,
@@ -71,10 +82,13 @@ def subscription_qos(publishers: list[TopicEndpointInfo], depth: int) -> QoSProf
     """QoS compatible with every publisher (rosbag2's ``adapt_request_to_offers``)."""
     reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers)
     latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-                      liveliness=LivelinessPolicy.AUTOMATIC)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+    )
 
 
 class RunRecorderNode(Node):
@@ -111,16 +125,22 @@ class RunRecorderNode(Node):
         self._given_up: set[str] = set()
         self._discovery_timer = self.create_timer(settings.discovery_period, self._discover)
         self._poll_timer = self.create_timer(0.1, self._poll)
-        self.get_logger().info(f'recording {len(self._wanted)} topic(s) into {self._writer.directory.resolve()}')
+        self.get_logger().info(
+            f'recording {len(self._wanted)} topic(s) into {self._writer.directory.resolve()}'
+        )
         self._discover()
 
-    # -- discovery ---------------------------------------------------------------------------------
+    # -- discovery --------------------------------------------------------------------------------
     @property
     def bag_directory(self) -> Path:
         return self._writer.directory
 
     def _discover(self) -> None:
-        missing = [t for t in self._wanted if t not in self._subscriptions_by_topic and t not in self._given_up]
+        missing = [
+            t
+            for t in self._wanted
+            if t not in self._subscriptions_by_topic and t not in self._given_up
+        ]
         if not missing:
             return
         graph = dict(self.get_topic_names_and_types())
@@ -152,11 +172,18 @@ class RunRecorderNode(Node):
         offered = sorted({str(p.topic_type_hash) for p in publishers} - {'INVALID'})
         type_hash = found.type_hash or (offered[0] if len(offered) == 1 else '')
         if offered and found.type_hash and offered != [found.type_hash]:
-            self.get_logger().warning(f'{topic}: publishers offer {type_name} with type hash(es) '
-                                      f'{", ".join(offered)}, the installed definition has {found.type_hash}')
+            self.get_logger().warning(
+                f'{topic}: publishers offer {type_name} with type hash(es) '
+                f'{", ".join(offered)}, the installed definition has {found.type_hash}'
+            )
         try:
-            self._writer.add_topic(topic, found.type_name, [offered_qos(p) for p in publishers], type_hash,
-                                   (found.encoding, found.text))
+            self._writer.add_topic(
+                topic,
+                found.type_name,
+                [offered_qos(p) for p in publishers],
+                type_hash,
+                (found.encoding, found.text),
+            )
         except BagError as exc:
             self._give_up(topic, str(exc))
             return
@@ -172,7 +199,7 @@ class RunRecorderNode(Node):
         except BagError as exc:
             self.get_logger().error(str(exc), throttle_duration_sec=1.0)
 
-    # -- messages ----------------------------------------------------------------------------------
+    # -- messages ---------------------------------------------------------------------------------
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         self._received += 1
         if self._use_sim_time:
@@ -183,7 +210,9 @@ class RunRecorderNode(Node):
         try:
             self._writer.write(topic, data, log_time, publish_time)
         except BagError as exc:
-            self.get_logger().error(f'message on {topic} dropped: {exc}', throttle_duration_sec=1.0)
+            self.get_logger().error(
+                f'message on {topic} dropped: {exc}', throttle_duration_sec=1.0
+            )
 
     @property
     def received(self) -> int:
@@ -197,9 +226,13 @@ class RunRecorderNode(Node):
         first = not self._writer.closed
         directory = self._writer.close()
         if first:
-            counts = ', '.join(f'{name} {info.message_count}' for name, info in self._writer.topics.items())
-            self.get_logger().info(f'bag written: {directory.resolve()} ({self._writer.message_count} '
-                                   f'message(s){": " + counts if counts else ""})')
+            counts = ', '.join(
+                f'{name} {info.message_count}' for name, info in self._writer.topics.items()
+            )
+            self.get_logger().info(
+                f'bag written: {directory.resolve()} ({self._writer.message_count} '
+                f'message(s){": " + counts if counts else ""})'
+            )
         return directory
 
 
@@ -207,8 +240,8 @@ def drain(executor: SingleThreadedExecutor, node: RunRecorderNode, quiet: float 
           limit: float = DRAIN_LIMIT) -> None:
     """Serve the subscriptions until none delivers for ``quiet`` s (at most ``limit`` s in all).
 
-    Quiet counts only waits that found nothing: a process the machine did not run for a while (a loaded
-    host) has not seen its queues empty in that time.
+    Quiet counts only waits that found nothing: a process the machine did not run for a while (a
+    loaded host) has not seen its queues empty in that time.
     """
     end = time.monotonic() + limit
     last, heard, idle = node.received, time.monotonic(), 0

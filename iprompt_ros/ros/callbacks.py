@@ -1,9 +1,12 @@
-"""A node's callbacks at their boundary: whatever goes wrong inside one is logged (throttled), counted
-and answered, and the node keeps serving.
+"""A node's callbacks at their boundary.
 
-rclpy re-raises an exception of a callback out of ``spin``: one unforeseen input would end the node. The
-node wraps each callback once, where it registers it (``guard(self._on_ripe)``), instead of copying a
-try/except into each; a service or parameter callback that fails still answers, with the error.
+Whatever goes wrong inside one is logged (throttled), counted and answered, and the node keeps
+serving.
+
+rclpy re-raises an exception of a callback out of ``spin``: one unforeseen input would end the
+node. The node wraps each callback once, where it registers it (``guard(self._on_ripe)``), instead
+of copying a try/except into each; a service or parameter callback that fails still answers, with
+the error.
 """
 
 from __future__ import annotations
@@ -20,22 +23,34 @@ from rclpy.executors import ExternalShutdownException
 
 
 class ThrottledLog:
-    """Warnings and errors throttled by what they say: a new kind of line is logged at once, the same
-    kind again at most once per ``period`` s, with how many were held back meanwhile.
+    """Warnings and errors throttled by what they say.
 
-    A line's kind is its text with the numbers taken out (``key`` overrides): a flood of refusals that
-    differ only in their values costs one line per period, and a different refusal is not held back by
-    another one, unless ``burst`` lines of any kinds were logged in the last period already. The
-    ``kinds`` most recent kinds are remembered.
+    A new kind of line is logged at once, the same kind again at most once per ``period`` s, with
+    how many were held back meanwhile.
+
+    A line's kind is its text with the numbers taken out (``key`` overrides): a flood of refusals
+    that differ only in their values costs one line per period, and a different refusal is not held
+    back by another one, unless ``burst`` lines of any kinds were logged in the last period
+    already. The ``kinds`` most recent kinds are remembered.
     """
 
     def __init__(self, logger, period: float = 5.0, burst: int = 10, kinds: int = 256) -> None:
-        self.logger, self.period, self.burst, self.kinds = logger, float(period), int(burst), int(kinds)
-        self._last: OrderedDict[str, tuple[float, int]] = OrderedDict()    # kind -> (logged at, held back)
-        self._recent: deque[float] = deque()                              # when the last lines were logged
+        self.logger, self.period, self.burst, self.kinds = (
+            logger,
+            float(period),
+            int(burst),
+            int(kinds),
+        )
+        # kind -> (logged at, held back)
+        self._last: OrderedDict[str, tuple[float, int]] = OrderedDict()
+        # when the last lines were logged
+        self._recent: deque[float] = deque()
 
     def __call__(self, severity: str, text: str, key: str | None = None) -> bool:
-        """Log ``text`` at ``severity`` ('info', 'warning' or 'error') unless held back; whether logged."""
+        """Log ``text`` at ``severity`` ('info', 'warning' or 'error') unless held back.
+
+        Whether logged.
+        """
         kind = key if key is not None else re.sub(r'\d+', '#', text)[:120]
         now = time.monotonic()
         while self._recent and now - self._recent[0] >= self.period:
@@ -62,8 +77,11 @@ class ThrottledLog:
 
 
 class CallbackGuard:
-    """Wraps callbacks so that an exception inside one is caught, counted (``errors``), logged through
-    ``log`` and answered by ``on_error(exc, *args)`` (None when not given)."""
+    """Wraps callbacks so that an exception inside one is caught, counted.
+
+    (``errors``), logged through ``log`` and answered by ``on_error(exc, *args)`` (None when not
+    given).
+    """
 
     def __init__(self, log: ThrottledLog) -> None:
         self.log = log
@@ -97,15 +115,22 @@ class CallbackGuard:
         self.errors += 1
         frame = traceback.extract_tb(exc.__traceback__)[-1]
         self.last_error = f'{name}: {type(exc).__name__}: {exc}'
-        self.log('error', f'callback {self.last_error} (at {frame.filename.rsplit("/", 1)[-1]}:{frame.lineno}; '
-                 f'error {self.errors}, still serving)', key=f'{name}:{type(exc).__name__}')
+        self.log(
+            'error',
+            f'callback {self.last_error} (at {frame.filename.rsplit("/", 1)[-1]}:{frame.lineno}; '
+            f'error {self.errors}, still serving)',
+            key=f'{name}:{type(exc).__name__}',
+        )
         if on_error is None:
             return None
         return on_error(exc, *args)
 
 
 def service_failed(exc: Exception, request, response):
-    """``on_error`` of a std_srvs Trigger or SetBool service: refused, with the error as the message."""
+    """``on_error`` of a std_srvs Trigger or SetBool service.
+
+    Refused, with the error as the message.
+    """
     response.success = False
     response.message = f'internal error, nothing done: {type(exc).__name__}: {exc}'
     return response

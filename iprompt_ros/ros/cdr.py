@@ -1,10 +1,11 @@
 """CDR encoding of a JointTrajectory straight from numpy arrays, for the planner's hot path.
 
-rclpy builds a message point by point through generated Python setters and then serialises it again:
-about 0.7 ms for a 100-point trajectory, more than the plan itself. ``rclpy`` publishers also take the
-serialised bytes, so the planner encodes its trajectory once, here, in the layout rmw_fastrtps uses:
-little-endian CDR with its 4-byte encapsulation header, every primitive aligned to its size relative to
-the end of that header. ``test/test_cdr.py`` checks the bytes against rclpy's own serialisation.
+rclpy builds a message point by point through generated Python setters and then serialises it
+again: about 0.7 ms for a 100-point trajectory, more than the plan itself. ``rclpy`` publishers
+also take the serialised bytes, so the planner encodes its trajectory once, here, in the layout
+rmw_fastrtps uses: little-endian CDR with its 4-byte encapsulation header, every primitive aligned
+to its size relative to the end of that header. ``test/test_cdr.py`` checks the bytes against
+rclpy's own serialisation.
 """
 
 from __future__ import annotations
@@ -55,9 +56,11 @@ class _Writer:
 
 @lru_cache(maxsize=64)
 def _point_layout(phase: int, counts: tuple[int, ...]) -> np.dtype:
-    """Structured dtype of one JointTrajectoryPoint starting ``phase`` bytes past an 8-byte boundary:
-    for each of positions, velocities, accelerations, effort a uint32 count, padding to 8 and that many
-    doubles; then time_from_start (int32 sec, uint32 nanosec)."""
+    """Structured dtype of one JointTrajectoryPoint starting ``phase`` bytes past 8-byte alignment.
+
+    For each of positions, velocities, accelerations, effort a uint32 count, padding to 8 and that
+    many doubles; then time_from_start (int32 sec, uint32 nanosec).
+    """
     names, formats, offsets = [], [], []
     offset = phase
 
@@ -75,13 +78,22 @@ def _point_layout(phase: int, counts: tuple[int, ...]) -> np.dtype:
             add(f'v{k}', f'<{count}f8', 8 * count, 8)
     add('sec', '<i4', 4, 4)
     add('nanosec', '<u4', 4, 4)
-    return np.dtype({'names': names, 'formats': formats, 'offsets': offsets, 'itemsize': offset - phase})
+    return np.dtype(
+        {'names': names, 'formats': formats, 'offsets': offsets, 'itemsize': offset - phase}
+    )
 
 
-def encode_joint_trajectory(stamp_sec: int, stamp_nanosec: int, frame_id: str, joint_names: Sequence[str],
-                            times: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None,
-                            accelerations: np.ndarray | None = None) -> bytes:
-    """Serialised trajectory_msgs/JointTrajectory.
+def encode_joint_trajectory(
+    stamp_sec: int,
+    stamp_nanosec: int,
+    frame_id: str,
+    joint_names: Sequence[str],
+    times: np.ndarray,
+    positions: np.ndarray,
+    velocities: np.ndarray | None = None,
+    accelerations: np.ndarray | None = None,
+) -> bytes:
+    """Return serialised trajectory_msgs/JointTrajectory.
 
     Parameters
     ----------
@@ -91,10 +103,11 @@ def encode_joint_trajectory(stamp_sec: int, stamp_nanosec: int, frame_id: str, j
     times : array, shape (n,)
         time_from_start of each point (s).
     positions, velocities, accelerations : array, shape (n, j)
-        Per point; velocities and accelerations may be None (empty in every point). Efforts are empty.
+        Per point; velocities and accelerations may be None (empty in every point). Efforts are
+        empty.
 
-    Points are laid out as one numpy structured array once their alignment repeats from point to point
-    (after at most one point written field by field).
+    Points are laid out as one numpy structured array once their alignment repeats from point to
+    point (after at most one point written field by field).
     """
     times = np.asarray(times, dtype=float)
     n = len(times)
@@ -115,7 +128,8 @@ def encode_joint_trajectory(stamp_sec: int, stamp_nanosec: int, frame_id: str, j
         layout = _point_layout(w.size % 8, counts)
         if layout.itemsize % 8 == 0:
             break
-        for column in columns:                              # this point shifts the alignment: by hand
+        for column in columns:
+            # this point shifts the alignment: by hand
             w.doubles(column[first])
         w.raw(struct.pack('<iI', int(seconds[first]), int(nanoseconds[first])), 4)
         first += 1
@@ -135,9 +149,13 @@ class CdrError(ValueError):
     """Bytes that are not the CDR of the expected message."""
 
 
-def decode_pose_array(data: bytes, max_poses: int | None = None) -> tuple[int, int, str, np.ndarray]:
-    """Header stamp (sec, nanosec), frame_id and poses ``(n, 7)`` [x, y, z, qx, qy, qz, qw] of a
-    serialised geometry_msgs/PoseArray, without building a Python object per pose.
+def decode_pose_array(
+    data: bytes, max_poses: int | None = None
+) -> tuple[int, int, str, np.ndarray]:
+    """Header stamp (sec, nanosec).
+
+    Frame_id and poses ``(n, 7)`` [x, y, z, qx, qy, qz, qw] of a serialised
+    geometry_msgs/PoseArray, without building a Python object per pose.
 
     Poses are 7 doubles each, 8-byte aligned after the count, so the whole array is one numpy view.
     ``max_poses`` refuses larger arrays from their count alone, before reading them.

@@ -1,5 +1,6 @@
-"""Between ROS messages and the numeric core: detections in, trajectories and markers out (the reports:
-:mod:`iprompt_ros.ros.reports`).
+"""Between ROS messages and the numeric core.
+
+Detections in, trajectories and markers out (the reports: :mod:`iprompt_ros.ros.reports`).
 
 Pose convention (docs/paper-reading.md): a detected fruit's position is its centre and its
 orientation a quaternion whose local +z axis is u_stem, the unit vector from the fruit towards its
@@ -39,12 +40,12 @@ class JointStateError(IPrompError):
 
 def arm_joint_positions(names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
                         effort: Sequence[float], joint_names: Sequence[str]) -> np.ndarray:
-    """The positions of ``joint_names`` (3,) from a JointState's fields, checked as a whole.
+    """Return the positions of ``joint_names`` (3,) from a JointState's fields, checked as a whole.
 
-    A JointState may legally leave ``position`` empty (a velocity-only driver) or carry joints of other
-    devices; it tells where the arm is only if every array matches ``name`` in length (velocity and
-    effort may be empty), the names are distinct, the arm's joints are among them and every position is
-    finite.
+    A JointState may legally leave ``position`` empty (a velocity-only driver) or carry joints of
+    other devices; it tells where the arm is only if every array matches ``name`` in length
+    (velocity and effort may be empty), the names are distinct, the arm's joints are among them and
+    every position is finite.
 
     Raises
     ------
@@ -59,7 +60,9 @@ def arm_joint_positions(names: Sequence[str], position: Sequence[float], velocit
         if len(values) not in (0, n):
             raise JointStateError(f'{n} joint name(s) but {len(values)} {field} value(s)')
     if len(set(names)) != n:
-        raise JointStateError(f'joint names repeat: {sorted({x for x in names if names.count(x) > 1})}')
+        raise JointStateError(
+            f'joint names repeat: {sorted({x for x in names if names.count(x) > 1})}'
+        )
     missing = [j for j in joint_names if j not in names]
     if missing:
         raise JointStateError(f'the arm\'s joint(s) {missing} are missing (got {names[:10]})')
@@ -89,23 +92,38 @@ def poses_to_arrays(values: np.ndarray, label: str) -> tuple[np.ndarray, np.ndar
     bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
     if bad.size:
         i = int(bad[0])
-        raise DetectionError(f'{label} pose #{i} has a NaN or infinite value: {values[i].tolist()}')
+        raise DetectionError(
+            f'{label} pose #{i} has a NaN or infinite value: {values[i].tolist()}'
+        )
     quaternions = values[:, 3:]
     norms = np.linalg.norm(quaternions, axis=1)
     bad = np.flatnonzero(np.abs(norms - 1.0) > QUATERNION_NORM_TOLERANCE)
     if bad.size:
         i = int(bad[0])
-        raise DetectionError(f'{label} pose #{i}: orientation quaternion has norm {norms[i]:.6g}, not 1 '
-                             f'(its +z axis is the stem direction)')
+        raise DetectionError(
+            f'{label} pose #{i}: orientation quaternion has norm {norms[i]:.6g}, not 1 '
+            f'(its +z axis is the stem direction)'
+        )
     x, y, z, w = (quaternions / norms[:, None]).T
     # The third column of the rotation matrix: where the fruit's local +z axis (u_stem) points.
-    directions = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)
+    directions = np.stack(
+        [2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1
+    )
     return values[:, :3], directions
 
 
-def scene_from_arrays(ripe_frame: str, ripe: np.ndarray, unripe_frame: str, unripe: np.ndarray, frame_id: str,
-                      table_top_z: float, max_fruits: int) -> Scene:
-    """A scene from ripe and unripe poses ``(n, 7)`` and their frames; ids ``ripe_<i>``, ``unripe_<i>``.
+def scene_from_arrays(
+    ripe_frame: str,
+    ripe: np.ndarray,
+    unripe_frame: str,
+    unripe: np.ndarray,
+    frame_id: str,
+    table_top_z: float,
+    max_fruits: int,
+) -> Scene:
+    """Return a scene from ripe and unripe poses ``(n, 7)`` and their frames.
+
+    Ids ``ripe_<i>``, ``unripe_<i>``.
 
     Raises
     ------
@@ -114,7 +132,9 @@ def scene_from_arrays(ripe_frame: str, ripe: np.ndarray, unripe_frame: str, unri
     """
     for label, frame in (('ripe', ripe_frame), ('unripe', unripe_frame)):
         if frame != frame_id:
-            raise DetectionError(f'{label} detections are in frame {frame!r}, expected {frame_id!r}')
+            raise DetectionError(
+                f'{label} detections are in frame {frame!r}, expected {frame_id!r}'
+            )
     total = len(ripe) + len(unripe)
     if total > max_fruits:
         raise DetectionError(f'{total} detections exceed max_fruits = {max_fruits}')
@@ -123,15 +143,23 @@ def scene_from_arrays(ripe_frame: str, ripe: np.ndarray, unripe_frame: str, unri
     ripe_positions, ripe_directions = poses_to_arrays(ripe, 'ripe')
     unripe_positions, unripe_directions = poses_to_arrays(unripe, 'unripe')
     ids = [f'ripe_{i}' for i in range(len(ripe))] + [f'unripe_{i}' for i in range(len(unripe))]
-    return Scene.from_detections(np.concatenate([ripe_positions, unripe_positions]),
-                                 np.concatenate([ripe_directions, unripe_directions]),
-                                 np.arange(total) < len(ripe), table_top_z, ids=ids, frame_id=frame_id)
+    return Scene.from_detections(
+        np.concatenate([ripe_positions, unripe_positions]),
+        np.concatenate([ripe_directions, unripe_directions]),
+        np.arange(total) < len(ripe),
+        table_top_z,
+        ids=ids,
+        frame_id=frame_id,
+    )
 
 
 def scene_from_detections(ripe: PoseArray, unripe: PoseArray, frame_id: str, table_top_z: float,
                           max_fruits: int, transform: FrameTransform | None = None) -> Scene:
-    """:func:`scene_from_arrays` for PoseArray messages; an array in ``transform.child`` (planner_node's
-    ``detection_frame``) is taken into ``frame_id`` through ``transform`` first."""
+    """:func:`scene_from_arrays` for PoseArray messages.
+
+    An array in ``transform.child`` (planner_node's ``detection_frame``) is taken into ``frame_id``
+    through ``transform`` first.
+    """
     total = len(ripe.poses) + len(unripe.poses)
     if total > max_fruits:
         raise DetectionError(f'{total} detections exceed max_fruits = {max_fruits}')
@@ -145,7 +173,10 @@ def scene_from_detections(ripe: PoseArray, unripe: PoseArray, frame_id: str, tab
 
 
 def pose(position: Iterable[float], stem_direction: Iterable[float]) -> Pose:
-    """A fruit pose: centre ``position``, orientation turning +z onto ``stem_direction`` (shortest arc)."""
+    """Return a fruit pose: centre ``position``, orientation turning +z onto ``stem_direction``.
+
+    (shortest arc).
+    """
     p = Pose()
     p.position.x, p.position.y, p.position.z = (float(v) for v in position)
     u = np.asarray(stem_direction, dtype=float)
@@ -162,8 +193,9 @@ def pose(position: Iterable[float], stem_direction: Iterable[float]) -> Pose:
     return p
 
 
-def pose_arrays_from_scene(scene: Scene, stamp: Time | None = None, positions: np.ndarray | None = None
-                           ) -> tuple[PoseArray, PoseArray]:
+def pose_arrays_from_scene(
+    scene: Scene, stamp: Time | None = None, positions: np.ndarray | None = None
+) -> tuple[PoseArray, PoseArray]:
     """Ripe and unripe PoseArrays of ``scene`` (or of the same fruits at ``positions (n, 3)``)."""
     positions = scene.positions if positions is None else positions
     arrays = []
@@ -176,13 +208,19 @@ def pose_arrays_from_scene(scene: Scene, stamp: Time | None = None, positions: n
 
 
 def duration(seconds: float) -> Duration:
-    """A builtin_interfaces Duration of float seconds, to the nearest nanosecond (:mod:`.stamps`)."""
+    """Return a builtin_interfaces Duration of float seconds, to the nearest nanosecond.
+
+    (:mod:`.stamps`).
+    """
     sec, nanosec = sec_nanosec(seconds)
     return Duration(sec=sec, nanosec=nanosec)
 
 
 def time_stamp(seconds: float) -> Time:
-    """A builtin_interfaces Time of float seconds, to the nearest nanosecond (:mod:`.stamps`)."""
+    """Return a builtin_interfaces Time of float seconds, to the nearest nanosecond.
+
+    (:mod:`.stamps`).
+    """
     sec, nanosec = sec_nanosec(seconds)
     return Time(sec=sec, nanosec=nanosec)
 
@@ -198,15 +236,28 @@ def _doubles(row: np.ndarray) -> array:
 
 
 def joint_trajectory(plan: Plan, frame_id: str, stamp: Time | None = None) -> JointTrajectory:
-    """The plan's joint path as a JointTrajectory (positions, velocities, accelerations per point)."""
+    """Return the plan's joint path as a JointTrajectory.
+
+    (positions, velocities, accelerations per point).
+    """
     message = JointTrajectory(header=Header(stamp=stamp or Time(), frame_id=frame_id),
                               joint_names=list(plan.joint_names))
     seconds, nanoseconds = split_seconds(plan.times)
-    # array('d') fields skip the generated setters' per-element checks: ten times faster than lists.
-    for q, v, a, sec, nsec in zip(plan.joint_positions, plan.joint_velocities, plan.joint_accelerations,
-                                  seconds.tolist(), nanoseconds.tolist()):
+    # array('d') fields skip the generated setters' per-element checks: ten times faster than
+    # lists.
+    for q, v, a, sec, nsec in zip(
+        plan.joint_positions,
+        plan.joint_velocities,
+        plan.joint_accelerations,
+        seconds.tolist(),
+        nanoseconds.tolist(),
+    ):
         point = JointTrajectoryPoint(time_from_start=Duration(sec=sec, nanosec=nsec))
-        point.positions, point.velocities, point.accelerations = _doubles(q), _doubles(v), _doubles(a)
+        point.positions, point.velocities, point.accelerations = (
+            _doubles(q),
+            _doubles(v),
+            _doubles(a),
+        )
         message.points.append(point)
     return message
 
@@ -219,10 +270,15 @@ def _points(array: np.ndarray) -> list[Point]:
     return [Point(x=x, y=y, z=z) for x, y, z in np.asarray(array, dtype=float).tolist()]
 
 
-def path_markers(plan: Plan, frame_id: str, stamp: Time | None = None, tube_every: int = 4) -> MarkerArray:
-    """RViz / Foxglove markers of the I-ProMP: mean path, +-2 sigma tube, via-points, pushed poses and stems.
+def path_markers(
+    plan: Plan, frame_id: str, stamp: Time | None = None, tube_every: int = 4
+) -> MarkerArray:
+    """RViz / Foxglove markers of the I-ProMP.
 
-    The tube is drawn as ellipsoids every ``tube_every`` samples, each 4 sigma across along x, y, z.
+    Mean path, +-2 sigma tube, via-points, pushed poses and stems.
+
+    The tube is drawn as ellipsoids every ``tube_every`` samples, each 4 sigma across along x, y,
+    z.
     """
     header = Header(stamp=stamp or Time(), frame_id=frame_id)
     markers = [Marker(header=header, action=Marker.DELETEALL)]
@@ -232,7 +288,9 @@ def path_markers(plan: Plan, frame_id: str, stamp: Time | None = None, tube_ever
         m.pose.orientation.w = 1.0
         return m
 
-    mean = marker('mean_path', Marker.LINE_STRIP, color=_color(0.1, 0.3, 1.0), points=_points(plan.positions))
+    mean = marker(
+        'mean_path', Marker.LINE_STRIP, color=_color(0.1, 0.3, 1.0), points=_points(plan.positions)
+    )
     mean.scale.x = 0.003
     markers.append(mean)
     sigma = np.sqrt(np.maximum(np.einsum('nii->ni', plan.covariances), 0.0))
@@ -241,15 +299,24 @@ def path_markers(plan: Plan, frame_id: str, stamp: Time | None = None, tube_ever
         tube.pose.position = _points(plan.positions[i:i + 1])[0]
         tube.scale.x, tube.scale.y, tube.scale.z = (float(max(4.0 * s, 1e-4)) for s in sigma[i])
         markers.append(tube)
-    via = marker('via_points', Marker.SPHERE_LIST, color=_color(1.0, 0.8, 0.0), points=_points(plan.via_points))
+    via = marker(
+        'via_points',
+        Marker.SPHERE_LIST,
+        color=_color(1.0, 0.8, 0.0),
+        points=_points(plan.via_points),
+    )
     via.scale.x = via.scale.y = via.scale.z = 0.008
     markers.append(via)
     if plan.pushes:
         pushed = marker('pushed_poses', Marker.SPHERE_LIST, color=_color(0.6, 1.0, 0.6, 0.8),
                         points=_points([p.pushed_position for p in plan.pushes]))
         pushed.scale.x = pushed.scale.y = pushed.scale.z = 0.03
-        stems = marker('pushed_stems', Marker.LINE_LIST, color=_color(0.1, 0.6, 0.1),
-                       points=_points([v for p in plan.pushes for v in (p.root, p.pushed_position)]))
+        stems = marker(
+            'pushed_stems',
+            Marker.LINE_LIST,
+            color=_color(0.1, 0.6, 0.1),
+            points=_points([v for p in plan.pushes for v in (p.root, p.pushed_position)]),
+        )
         stems.scale.x = 0.003
         markers += [pushed, stems]
     return MarkerArray(markers=markers)

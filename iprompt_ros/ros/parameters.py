@@ -10,8 +10,13 @@ from __future__ import annotations
 
 from typing import Any, Callable, Mapping
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -21,7 +26,10 @@ from iprompt_ros.params import PlannerParams
 
 
 def descriptor(spec: Spec) -> ParameterDescriptor:
-    """The ParameterDescriptor of a declared parameter, described for ``ros2 param describe``."""
+    """Return the ParameterDescriptor of a declared parameter.
+
+    Described for ``ros2 param describe``.
+    """
     text = spec.description
     if spec.choices is not None:
         text += f' ({spec.range_text()})'
@@ -41,7 +49,10 @@ def descriptor(spec: Spec) -> ParameterDescriptor:
 
 
 def _as_double(parameter: Parameter) -> Parameter:
-    """``parameter`` with integer values as doubles (INTEGER -> DOUBLE, INTEGER_ARRAY -> DOUBLE_ARRAY)."""
+    """``parameter`` with integer values as doubles.
+
+    (INTEGER -> DOUBLE, INTEGER_ARRAY -> DOUBLE_ARRAY).
+    """
     if parameter.type_ == Parameter.Type.INTEGER:
         return Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
     if parameter.type_ == Parameter.Type.INTEGER_ARRAY:
@@ -58,7 +69,8 @@ def declare(node: Node, name: str, value: Any, meta: ParameterDescriptor, double
 
     ROS types ``-p real_time_factor:=0`` (and ``x: 1`` in a params file) as an integer, which a
     parameter declared with a double default refuses ("Wrong parameter type"): the start value is
-    turned into a double first. :func:`accept_integers_for_doubles` does the same for later changes.
+    turned into a double first. :func:`accept_integers_for_doubles` does the same for later
+    changes.
     """
     overrides = getattr(node, '_parameter_overrides', {})      # rclpy keeps the start values there
     if name in overrides and double:
@@ -67,8 +79,10 @@ def declare(node: Node, name: str, value: Any, meta: ParameterDescriptor, double
 
 
 def accept_integers_for_doubles(node: Node) -> None:
-    """Integer values set at run time (``ros2 param set /node x 1``) become doubles for double
-    parameters."""
+    """Integer values set at run time.
+
+    (``ros2 param set /node x 1``) become doubles for double parameters.
+    """
     def coerce(parameters: list[Parameter]) -> list[Parameter]:
         return [_as_double(p) if node.has_parameter(p.name)
                 and node.describe_parameter(p.name).type in _DOUBLES else p for p in parameters]
@@ -78,9 +92,11 @@ def accept_integers_for_doubles(node: Node) -> None:
 
 def declare_parameters(node: Node, declaration: NodeDeclaration,
                        values: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Declare every parameter of ``declaration`` on ``node``, with its descriptor; the defaults
-    are ``values`` (name -> value; default: the declaration's values in ``config/``). Returns
-    them."""
+    """Declare every parameter of ``declaration`` on ``node``, with its descriptor.
+
+    The defaults are ``values`` (name -> value; default: the declaration's values in ``config/``).
+    Returns them.
+    """
     values = declaration.defaults() if values is None else values
     for spec in declaration.specs():
         declare(node, spec.name, values[spec.name], descriptor(spec),
@@ -94,8 +110,10 @@ def parameter_values(node: Node, names: Any) -> dict[str, Any]:
 
 
 def check_changes(declaration: NodeDeclaration, changes: list[Parameter]) -> str | None:
-    """The reason a batch of changes breaks a declaration (an array's length or element range, a
-    choice: what ROS does not check itself), or None."""
+    """Return the reason a batch of changes breaks a declaration.
+
+    (an array's length or element range, a choice: what ROS does not check itself), or None.
+    """
     names = declaration.names()
     for change in changes:
         if change.name in names:
@@ -107,7 +125,10 @@ def check_changes(declaration: NodeDeclaration, changes: list[Parameter]) -> str
 
 
 def planner_parameters(node: Node, defaults: PlannerParams) -> PlannerParams:
-    """The node's current planner parameters; ParameterError if they do not form valid parameters."""
+    """Return the node's current planner parameters.
+
+    ParameterError if they do not form valid parameters.
+    """
     return PlannerParams.from_flat(parameter_values(node, defaults.to_flat()), base=defaults)
 
 
@@ -116,11 +137,11 @@ def apply_changes(current: PlannerParams, changes: list[Parameter],
                   ) -> tuple[PlannerParams | None, Any, SetParametersResult]:
     """Validate a batch of parameter changes against the planner's own rules, as a whole.
 
-    ``build`` makes what the new parameters are for (the planner node: its planner, tried on reference
-    scenes, see :func:`iprompt_ros.plan_checks.build_planner`) and raises ParameterError if it cannot.
-    Returns the new parameters and what ``build`` built (both None when nothing of the planner changed,
-    or when refused) and the result to hand back to ROS: refused with the reason when any change is
-    invalid or the set cannot be built, and then nothing changes.
+    ``build`` makes what the new parameters are for (the planner node: its planner, tried on
+    reference scenes, see :func:`iprompt_ros.plan_checks.build_planner`) and raises ParameterError
+    if it cannot. Returns the new parameters and what ``build`` built (both None when nothing of
+    the planner changed, or when refused) and the result to hand back to ROS: refused with the
+    reason when any change is invalid or the set cannot be built, and then nothing changes.
     """
     known = current.to_flat()
     flat = {p.name: p.value for p in changes if p.name in known}

@@ -1,10 +1,10 @@
 """The typed reports (iprompt_msgs): built here for the nodes, read here by every tool.
 
 planner_node publishes a :class:`~iprompt_msgs.msg.PlanReport` per plan on ``~/plan_report``,
-harvester_sim_node a :class:`~iprompt_msgs.msg.PickReport` per pick on ``~/pick_report``. Their fields
-are documented in ``interfaces/iprompt_msgs/msg/``. Readers (replay, report, evaluate, demo, the benches,
-the tests) take the fields as they are; what they derive from two reports together (which simulated
-fruit a push moved, the push's signed direction) is derived once, here.
+harvester_sim_node a :class:`~iprompt_msgs.msg.PickReport` per pick on ``~/pick_report``. Their
+fields are documented in ``interfaces/iprompt_msgs/msg/``. Readers (replay, report, evaluate, demo,
+the benches, the tests) take the fields as they are; what they derive from two reports together
+(which simulated fruit a push moved, the push's signed direction) is derived once, here.
 """
 
 from __future__ import annotations
@@ -44,7 +44,8 @@ def _vector(values: Sequence[float]) -> Vector3:
     return Vector3(x=x, y=y, z=z)
 
 
-# ------------------------------------------------------------------------------------------ building
+# ------------------------------------------------------------------------------------------
+# building
 
 
 def plan_report(
@@ -56,12 +57,15 @@ def plan_report(
     executed_errors: Sequence[float] | None = None,
     counters: Mapping[str, int] | None = None,
 ) -> PlanReport:
-    """The PlanReport of ``plan``: SIP's role and decision for every cluster neighbour, the pushes, the
-    via-points and the figures. ``stamp`` is the plan's (that of its planned_trajectory);
-    ``detections_stamp`` the ripe detections' it was planned on, so a recorded run can be planned again
-    (``iprompt-replay --replan``). ``executed_errors`` (one per via-point, m: the executed path's
-    distance, :func:`iprompt_ros.plan_checks.plan_quality`) fill ``ViaPoint.executed_error`` (NaN when
-    not given); ``counters`` the node's counter fields by name (``callback_errors``, ...)."""
+    """Return the PlanReport of ``plan``.
+
+    SIP's role and decision for every cluster neighbour, the pushes, the via-points and the
+    figures. ``stamp`` is the plan's (that of its planned_trajectory); ``detections_stamp`` the
+    ripe detections' it was planned on, so a recorded run can be planned again (``iprompt-replay
+    --replan``). ``executed_errors`` (one per via-point, m: the executed path's distance,
+    :func:`iprompt_ros.plan_checks.plan_quality`) fill ``ViaPoint.executed_error`` (NaN when not
+    given); ``counters`` the node's counter fields by name (``callback_errors``, ...).
+    """
     from iprompt_ros.ros.conversions import (
         duration,
         pose,
@@ -160,9 +164,12 @@ def pick_report(
     contact_radius: float,
     cycle_time: float = math.nan,
 ) -> PickReport:
-    """The PickReport of a pick: its outcome, and Table I (``metrics``) for each of ``fruits``, the
-    (id, ripe) of every fruit hanging at the pick's start in the scene's order. ``start_time`` is the
-    pick's start on the node's clock; the other times are taken relative to it."""
+    """Return the PickReport of a pick.
+
+    Its outcome, and Table I (``metrics``) for each of ``fruits``, the (id, ripe) of every fruit
+    hanging at the pick's start in the scene's order. ``start_time`` is the pick's start on the
+    node's clock; the other times are taken relative to it.
+    """
     rows = []
     for fruit_id, ripe in fruits:
         row = metrics[fruit_id]
@@ -209,10 +216,12 @@ def pick_report(
 
 def harvester_pick_report(harvester: Harvester, result: PickResult, *, stamp: Time,
                           start_time: Time, scene: str) -> PickReport:
-    """The PickReport of the pick ``result`` that just ended on ``harvester``: its outcome, whether
-    it was clean (:func:`iprompt_ros.evaluation.clean_pick`), and Table I over the harvester's log
-    for the target and every other fruit hanging at the pick's start (a fruit cut before it has a
-    NaN displacement), in the scene's order (that of the detections)."""
+    """Return the PickReport of the pick ``result`` that just ended on ``harvester``.
+
+    Its outcome, whether it was clean (:func:`iprompt_ros.evaluation.clean_pick`), and Table I over
+    the harvester's log for the target and every other fruit hanging at the pick's start (a fruit
+    cut before it has a NaN displacement), in the scene's order (that of the detections).
+    """
     from iprompt_ros.evaluation import KNOCK_TOLERANCE, clean_pick   # with the simulation loaded
 
     fruits = harvester.world.fruits
@@ -229,7 +238,8 @@ def harvester_pick_report(harvester: Harvester, result: PickResult, *, stamp: Ti
                        contact_radius=gripper.opening_radius + gripper.fruit_radius_max)
 
 
-# ------------------------------------------------------------------------------------------- reading
+# -------------------------------------------------------------------------------------------
+# reading
 
 
 def stamp_ns(stamp: Any) -> int:
@@ -243,12 +253,15 @@ def seconds(stamp: Any) -> float:
 
 
 def point(value: Any) -> np.ndarray:
-    """A geometry_msgs Point or Vector3 as an array, shape (3,)."""
+    """Return a geometry_msgs Point or Vector3 as an array, shape (3,)."""
     return np.array([value.x, value.y, value.z], dtype=float)
 
 
 def direction_label(push: Push) -> str:
-    """``v1+``: the push's direction name and the sign of u_p (towards +x or +y, or the other way)."""
+    """``v1+``: the push's direction name and the sign of u_p.
+
+    (towards +x or +y, or the other way).
+    """
     return f'{push.direction_name}{"+" if sum(point(push.direction)) > 0 else "-"}'
 
 
@@ -258,20 +271,20 @@ def target_distances(pick: PickReport) -> FruitDistances | None:
 
 
 def neighbour_contact(pick: PickReport) -> bool:
-    """Some neighbour met the gripper by Table I's criterion."""
+    """Tell whether some neighbour met the gripper by Table I's criterion."""
     return any(f.contact for f in pick.fruits if f.role == FruitDistances.ROLE_NEIGHBOUR)
 
 
 def detection_fruit_ids(
     pick: PickReport, ripe_count: int | None = None, unripe_count: int | None = None
 ) -> dict[str, str] | None:
-    """Detection ids (``ripe_<i>``, ``unripe_<j>``) -> the simulation's fruit ids.
+    """Return detection ids (``ripe_<i>``, ``unripe_<j>``) -> the simulation's fruit ids.
 
-    harvester_sim_node publishes the hanging fruits in its scene's order, ripe ones in ``fruits/ripe`` and
-    the others in ``fruits/unripe``, and its pick report lists the fruits hanging at the pick's start in
-    the same order with their ripeness; so ``ripe_<i>`` is the i-th ripe fruit of the report. With the
-    detections' counts given, None when they disagree (then the report cannot tell which fruit a
-    detection was).
+    harvester_sim_node publishes the hanging fruits in its scene's order, ripe ones in
+    ``fruits/ripe`` and the others in ``fruits/unripe``, and its pick report lists the fruits
+    hanging at the pick's start in the same order with their ripeness; so ``ripe_<i>`` is the i-th
+    ripe fruit of the report. With the detections' counts given, None when they disagree (then the
+    report cannot tell which fruit a detection was).
     """
     ripe = [f.fruit_id for f in pick.fruits if f.ripe]
     unripe = [f.fruit_id for f in pick.fruits if not f.ripe]
@@ -287,14 +300,19 @@ def detection_fruit_ids(
 def pushed_fruits(
     plan: PlanReport, fruit_ids: Mapping[str, str] | None
 ) -> list[tuple[str, str | None, str]]:
-    """(detection id, simulation fruit id or None when unknown, ``v1+``) of every push of ``plan``;
-    ``fruit_ids`` from :func:`detection_fruit_ids`."""
+    """Return (detection id, simulation fruit id or None, ``v1+``) of every push of ``plan``.
+
+    The fruit id is None when unknown; ``fruit_ids`` come from :func:`detection_fruit_ids`.
+    """
     fruit_ids = fruit_ids or {}
     return [(p.fruit_id, fruit_ids.get(p.fruit_id), direction_label(p)) for p in plan.pushes]
 
 
 def message_dict(message: Any) -> Any:
-    """A message as plain dicts, lists and numbers (JSON-ready; NaN stays a float), field by field."""
+    """Return a message as plain dicts, lists and numbers.
+
+    (JSON-ready; NaN stays a float), field by field.
+    """
     if hasattr(message, 'get_fields_and_field_types'):
         return {
             name: message_dict(getattr(message, name))

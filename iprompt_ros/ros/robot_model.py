@@ -1,9 +1,12 @@
-"""The robot model on ROS: ``/robot_description`` and the link frames on ``/tf`` and ``/tf_static``.
+"""The robot model on ROS.
 
-What robot_state_publisher does, for the URDF harvester_sim_node simulates: the fixed joints' transforms
-once on ``/tf_static`` (transient local), the moving joints' at every ``joint_states`` on ``/tf``, the URDF
-text on ``/robot_description`` (std_msgs/String, transient local). QoS as robot_state_publisher's and
-tf2's broadcasters', so RViz, Foxglove and tf2 listeners take them as they take those.
+``/robot_description`` and the link frames on ``/tf`` and ``/tf_static``.
+
+What robot_state_publisher does, for the URDF harvester_sim_node simulates: the fixed joints'
+transforms once on ``/tf_static`` (transient local), the moving joints' at every ``joint_states``
+on ``/tf``, the URDF text on ``/robot_description`` (std_msgs/String, transient local). QoS as
+robot_state_publisher's and tf2's broadcasters', so RViz, Foxglove and tf2 listeners take them as
+they take those.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ from tf2_msgs.msg import TFMessage
 
 from iprompt_ros.sim.frames import UrdfError, UrdfJoint, urdf_joints
 
-#: robot_state_publisher's /robot_description and tf2's StaticTransformBroadcaster: latched, depth 1.
+#: robot_state_publisher's /robot_description and tf2's StaticTransformBroadcaster: latched, depth
+#: 1.
 LATCHED_QOS = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
 )
@@ -56,8 +60,9 @@ class RobotModel:
     def transforms(
         self, stamp: Time, names: Sequence[str], positions: Sequence[float]
     ) -> TFMessage:
-        """Every moving joint's transform at the joint positions ``positions`` of joints ``names``, for
-        ``/tf``.
+        """Every moving joint's transform at the joint positions ``positions`` of joints ``names``.
+
+        For ``/tf``.
 
         Raises
         ------

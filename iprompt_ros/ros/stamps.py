@@ -1,4 +1,6 @@
-"""Float seconds as the (sec, nanosec) pairs of builtin_interfaces Time and Duration: one conversion.
+"""Float seconds as the (sec, nanosec) pairs of builtin_interfaces Time and Duration.
+
+One conversion.
 
 Every stamp and time_from_start the package writes goes through :func:`split_seconds`, so a message
 built point by point (``conversions``), one encoded straight from numpy (``cdr``) and a re-plan's
@@ -25,8 +27,8 @@ def split_seconds(seconds: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     Returns
     -------
     sec, nanosec : int64 arrays of the shape of ``seconds``
-        A fraction that rounds up to a full second carries into ``sec`` (2.9999999999 s is 3 s 0 ns,
-        not 2 s 0 ns or 2 s 999,999,999 ns).
+        A fraction that rounds up to a full second carries into ``sec`` (2.9999999999 s is 3 s 0
+        ns, not 2 s 0 ns or 2 s 999,999,999 ns).
 
     Raises
     ------
@@ -50,6 +52,9 @@ def sec_nanosec(seconds: float) -> tuple[int, int]:
 
 
 def total_nanoseconds(seconds: ArrayLike) -> np.ndarray:
-    """``sec * 1e9 + nanosec`` of :func:`split_seconds`, int64: what a message of these times holds."""
+    """``sec * 1e9 + nanosec`` of :func:`split_seconds`, int64.
+
+    What a message of these times holds.
+    """
     sec, nanosec = split_seconds(seconds)
     return sec * NANOSECONDS + nanosec

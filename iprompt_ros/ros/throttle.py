@@ -51,5 +51,8 @@ class Throttle:
         return held
 
     def suffix(self, held: int) -> str:
-        """What a line admitted after ``held`` held-back ones appends to say so ('' for none)."""
+        """Return what a line admitted after ``held`` held-back ones appends to say so.
+
+        ('' for none).
+        """
         return f' [{held} similar line(s) not logged before this one]' if held else ''
