@@ -1,14 +1,14 @@
 """The simulated harvester, ROS-free.
 
-A pybullet polytunnel, a Thorvald-like base with the SCARA PRR arm and its funnel gripper, the scene's
-strawberries on hinged stems, an effort controller and Table I.
+A pybullet polytunnel, a Thorvald-like base with the SCARA PRR arm and its funnel gripper, the
+scene's strawberries on hinged stems, an effort controller and Table I.
 
 Modules: :mod:`params` (``config/harvester_sim.yaml``), :mod:`urdf` (the robot, generated from the
-parameter files), :mod:`world` (pybullet world), :mod:`fruits` (stems and fruits), :mod:`controller`
-(computed-torque trajectory tracking), :mod:`interpolation` (the controller's splines and their exact
-extremes), :mod:`goal_guard` (a goal's reference checked against the table tops and the efforts),
-:mod:`gripper` (infra-red sensors), :mod:`harvester` (the pick sequence and the log), :mod:`metrics`
-(Table I, pure numpy), :mod:`paths` (simple Cartesian paths).
+parameter files), :mod:`world` (pybullet world), :mod:`fruits` (stems and fruits),
+:mod:`controller` (computed-torque trajectory tracking), :mod:`interpolation` (the controller's
+splines and their exact extremes), :mod:`goal_guard` (a goal's reference checked against the table
+tops and the efforts), :mod:`gripper` (infra-red sensors), :mod:`harvester` (the pick sequence and
+the log), :mod:`metrics` (Table I, pure numpy), :mod:`paths` (simple Cartesian paths).
 
 Importing this package does not import pybullet; its simulation modules do.
 """

@@ -4,29 +4,30 @@ Each physics step::
 
     a   = kp (q_ref - q) + kd (qd_ref - qd) + qdd_ref
     a   = clip(a, (-v_low - qd) / dt, (v_high - qd) / dt)    (velocity and position limiter)
-    tau = ID(q, qd, 0) + s (ID(q, qd, a) - ID(q, qd, 0))      (s <= 1: the largest within effort_max)
+    tau = ID(q, qd, 0) + s (ID(q, qd, a) - ID(q, qd, 0))      (s <= 1: largest within effort_max)
 
-with ``v_high = min(v_max, v_stop(q_max - q))`` (and ``v_low`` likewise towards ``q_min``): no faster than the
-speed limit, nor faster towards a position limit than the arm can stop from at ``arm.acceleration_max``
-before reaching it. Scaling the accelerating part of the torques as a whole keeps every joint within the
-limiter's bounds when the efforts saturate (clipped joint by joint, the coupling of shoulder and elbow
-drove the elbow to 2.5 x its speed limit).
+with ``v_high = min(v_max, v_stop(q_max - q))`` (and ``v_low`` likewise towards ``q_min``): no
+faster than the speed limit, nor faster towards a position limit than the arm can stop from at
+``arm.acceleration_max`` before reaching it. Scaling the accelerating part of the torques as a
+whole keeps every joint within the limiter's bounds when the efforts saturate (clipped joint by
+joint, the coupling of shoulder and elbow drove the elbow to 2.5 x its speed limit).
 
-with ``ID`` pybullet's inverse dynamics of the arm (gravity, Coriolis and the mass matrix), so the error
-obeys e'' + kd e' + kp e = 0 while no effort limit is hit. Plain joint PD at 240 Hz was unstable on this arm;
-computed torque is not.
+with ``ID`` pybullet's inverse dynamics of the arm (gravity, Coriolis and the mass matrix), so the
+error obeys e'' + kd e' + kp e = 0 while no effort limit is hit. Plain joint PD at 240 Hz was
+unstable on this arm; computed torque is not.
 
 Semantics, after ros2_control's joint_trajectory_controller:
 
-* A trajectory whose first point has a time above zero starts from the arm's current state at time zero
-  (the controller prepends it), so a goal need not begin exactly where the arm is.
-* The reference is interpolated by piecewise-cubic Hermite splines (:mod:`iprompt_ros.sim.interpolation`):
-  through the points' velocities when given, else with monotone slopes, which cannot overshoot the points.
-* The reference is clipped to the joint position limits (velocity and acceleration zeroed where clipped),
-  and the limiter brakes the arm before a limit whatever the reference and the arm's state (a far first
-  point, an end at speed): the controller never commands the arm beyond them. Goal validation refuses
-  trajectories that would need the clip or end moving towards a limit they cannot stop before. Torques
-  stay within the effort limits.
+* A trajectory whose first point has a time above zero starts from the arm's current state at time
+  zero (the controller prepends it), so a goal need not begin exactly where the arm is.
+* The reference is interpolated by piecewise-cubic Hermite splines
+  (:mod:`iprompt_ros.sim.interpolation`): through the points' velocities when given, else with
+  monotone slopes, which cannot overshoot the points.
+* The reference is clipped to the joint position limits (velocity and acceleration zeroed where
+  clipped), and the limiter brakes the arm before a limit whatever the reference and the arm's
+  state (a far first point, an end at speed): the controller never commands the arm beyond them.
+  Goal validation refuses trajectories that would need the clip or end moving towards a limit they
+  cannot stop before. Torques stay within the effort limits.
 * After the last point the controller holds the last position.
 """
 
@@ -54,25 +55,34 @@ class JointTrajectory:
     positions : array, shape (n, 3)
         Joint positions (m, rad, rad).
     velocities : array, shape (n, 3), optional
-        Joint velocities at the points; when given the interpolation passes through them, else it uses
-        monotone slopes and is at rest at both ends, or starts at ``start_velocity``.
+        Joint velocities at the points; when given the interpolation passes through them, else it
+        uses monotone slopes and is at rest at both ends, or starts at ``start_velocity``.
     start_velocity : array, shape (3,), optional
         Without ``velocities``: the velocity at the first point (default rest).
     """
 
-    def __init__(self, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None,
-                 start_velocity: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        times: np.ndarray,
+        positions: np.ndarray,
+        velocities: np.ndarray | None = None,
+        start_velocity: np.ndarray | None = None,
+    ) -> None:
         times = np.array(times, dtype=float).reshape(-1)
         positions = np.array(positions, dtype=float)
         if positions.ndim == 1:
             positions = positions.reshape(1, -1)
         if positions.shape != (len(times), 3) or len(times) == 0:
-            raise ShapeError(f'times (n,) and positions (n, 3) expected, n >= 1, got {times.shape} and '
-                             f'{positions.shape}')
+            raise ShapeError(
+                f'times (n,) and positions (n, 3) expected, n >= 1, got {times.shape} and '
+                f'{positions.shape}'
+            )
         if velocities is not None:
             velocities = np.array(velocities, dtype=float)
             if velocities.shape != positions.shape:
-                raise ShapeError(f'velocities must have shape {positions.shape}, got {velocities.shape}')
+                raise ShapeError(
+                    f'velocities must have shape {positions.shape}, got {velocities.shape}'
+                )
             if not np.all(np.isfinite(velocities)):
                 raise ShapeError('velocities must be finite')
         if not (np.all(np.isfinite(times)) and np.all(np.isfinite(positions))):
@@ -92,8 +102,10 @@ class JointTrajectory:
 
     @classmethod
     def from_path(cls, path) -> 'JointTrajectory':
-        """Build from a :class:`iprompt_ros.planner.Plan` (its ``joint_positions``, ``joint_velocities``)
-        or an :class:`iprompt_ros.kinematics.TimedJointPath` (``positions``, ``velocities``).
+        """Build from a :class:`iprompt_ros.planner.Plan`.
+
+        (its ``joint_positions``, ``joint_velocities``) or an
+        :class:`iprompt_ros.kinematics.TimedJointPath` (``positions``, ``velocities``).
 
         A Plan's ``positions`` are Cartesian, so its joint fields are taken whenever it has them.
         """
@@ -110,7 +122,9 @@ class JointTrajectory:
         return float(self.times[-1])
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Evaluate the reference at times ``t (m,)``: positions, velocities, accelerations, each (m, 3).
+        """Evaluate the reference at times ``t (m,)``.
+
+        Positions, velocities, accelerations, each (m, 3).
 
         Before the first point the first position is held, after the last the last one, at rest.
         """
@@ -126,8 +140,10 @@ class JointTrajectory:
         return q, qd, qdd
 
     def with_start(self, q: np.ndarray, qd: np.ndarray) -> 'JointTrajectory':
-        """Return this trajectory with the state ``q (3,)``, ``qd (3,)`` prepended at time 0 (if first > 0):
-        the reference starts where the arm is, at its velocity."""
+        """Return this trajectory with the state ``q (3,)``, ``qd (3,)`` prepended at time 0.
+
+        (if first > 0): the reference starts where the arm is, at its velocity.
+        """
         if self.times[0] <= 0.0:
             return self
         times, positions = np.concatenate([[0.0], self.times]), np.vstack([q, self.positions])
@@ -138,10 +154,12 @@ class JointTrajectory:
 
 def reference_grid(trajectory: JointTrajectory, dt: float, lower: np.ndarray,
                    upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """What the controller commands of ``trajectory`` at each physics step of ``dt`` s from its time zero.
+    """Return what the controller commands of ``trajectory`` at each physics step of ``dt`` s.
 
-    Returns positions, velocities and feed-forward accelerations, each (n, 3), clipped to ``lower`` and
-    ``upper`` (3,), and the number of samples clipped.
+    The steps count from the trajectory's time zero.
+
+    Returns positions, velocities and feed-forward accelerations, each (n, 3), clipped to ``lower``
+    and ``upper`` (3,), and the number of samples clipped.
     """
     n = int(np.ceil(trajectory.end_time / dt + 1e-9)) + 1
     q, qd, qdd = trajectory.sample(np.arange(n) * dt)
@@ -149,10 +167,10 @@ def reference_grid(trajectory: JointTrajectory, dt: float, lower: np.ndarray,
     q = np.clip(q, lower, upper)
     qd[clipped] = 0.0
     qdd[clipped] = 0.0
-    # The acceleration sampled at a step's start is fed forward for the whole step. Points closer than a
-    # step can make it thousands of rad/s^2 while the velocity barely changes over the step, and the arm
-    # was kicked beyond its speed limit: bound it by twice the step's mean acceleration. (The mean itself
-    # tracks no better, and shifts the reference by half a step.)
+    # The acceleration sampled at a step's start is fed forward for the whole step. Points closer
+    # than a step can make it thousands of rad/s^2 while the velocity barely changes over the step,
+    # and the arm was kicked beyond its speed limit: bound it by twice the step's mean
+    # acceleration. (The mean itself tracks no better, and shifts the reference by half a step.)
     bound = 2.0 * np.abs(np.diff(qd, axis=0, append=qd[-1:])) / dt
     qdd = np.clip(qdd, -bound, bound)
     return q, qd, qdd, int(np.count_nonzero(np.any(clipped, axis=1)))
@@ -160,7 +178,9 @@ def reference_grid(trajectory: JointTrajectory, dt: float, lower: np.ndarray,
 
 @dataclass(frozen=True)
 class ControllerState:
-    """What the controller commanded at one step; arrays of shape (3,) in joint order (z, shoulder, elbow).
+    """What the controller commanded at one step.
+
+    Arrays of shape (3,) in joint order (z, shoulder, elbow).
 
     Attributes
     ----------
@@ -212,7 +232,11 @@ class EffortController:
         gains = gains or world.sim.controller
         self.kp, self.kd = np.asarray(gains.kp), np.asarray(gains.kd)
         self.effort_max = np.asarray(gains.effort_max)
-        self._kp, self._kd, self._effort_max = list(gains.kp), list(gains.kd), list(gains.effort_max)
+        self._kp, self._kd, self._effort_max = (
+            list(gains.kp),
+            list(gains.kd),
+            list(gains.effort_max),
+        )
         self._velocity_max = list(world.arm.velocity_max)
         self._braking = list(world.arm.acceleration_max)
         self.lower, self.upper = world.kinematics.lower, world.kinematics.upper
@@ -222,7 +246,7 @@ class EffortController:
         self._start_step = 0
         self.hold()
 
-    # -- goals -------------------------------------------------------------------------------------
+    # -- goals ------------------------------------------------------------------------------------
     def follow(self, trajectory: JointTrajectory) -> int:
         """Start tracking ``trajectory`` now (its time zero is the current simulated time).
 
@@ -251,7 +275,7 @@ class EffortController:
         self._q_ref, self._qd_ref, self._qdd_ref, clipped = reference
         return clipped
 
-    # -- stepping ----------------------------------------------------------------------------------
+    # -- stepping ---------------------------------------------------------------------------------
     @property
     def done(self) -> bool:
         """Whether the reference has reached the trajectory's last point."""
@@ -263,7 +287,10 @@ class EffortController:
         return (self.world.steps - self._start_step) * self.world.time_step
 
     def reference(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return the clipped reference now: positions, velocities, accelerations, each shape (3,)."""
+        """Return the clipped reference now.
+
+        Positions, velocities, accelerations, each shape (3,).
+        """
         k = self.world.steps - self._start_step
         if k >= len(self._q_ref) - 1:  # holding the last point, at rest
             return self._q_ref[-1], _ZERO, _ZERO
@@ -281,46 +308,66 @@ class EffortController:
             q_ref, qd_ref, qdd_ref = self._q_ref[-1], _ZERO, _ZERO
         else:
             q_ref, qd_ref, qdd_ref = self._q_ref[k], self._qd_ref[k], self._qdd_ref[k]
-        # Three joints: plain floats are several times cheaper than numpy operations on (3,) arrays.
+        # Three joints: plain floats are several times cheaper than numpy operations on (3,)
+        # arrays.
         qr, qdr, qddr = q_ref.tolist(), qd_ref.tolist(), qdd_ref.tolist()
         acceleration = [kp * (a - b) + kd * (va - vb) + ac for kp, kd, a, b, va, vb, ac
                         in zip(self._kp, self._kd, qr, q, qdr, qd, qddr)]
-        # Velocity and position limiter, as ros2_control's joint limiters saturate a command: no acceleration
-        # that would take a joint past its speed limit by the next step, nor faster towards a position
-        # limit than it can stop from at arm.acceleration_max before reaching it, whatever the reference
-        # asks (a goal ending on a limit at speed made the arm coast 0.025 rad past it); a joint beyond
-        # either is braked back, as far as the effort limits allow.
+        # Velocity and position limiter, as ros2_control's joint limiters saturate a command: no
+        # acceleration that would take a joint past its speed limit by the next step, nor faster
+        # towards a position limit than it can stop from at arm.acceleration_max before reaching
+        # it, whatever the reference asks (a goal ending on a limit at speed made the arm coast
+        # 0.025 rad past it); a joint beyond either is braked back, as far as the effort limits
+        # allow.
         dt = world.time_step
-        acceleration = [min(max(a, (max(-v_max, -self._stop_speed(b - low, a_max)) - v) / dt),
-                            (min(v_max, self._stop_speed(high - b, a_max)) - v) / dt)
-                        for a, b, v, v_max, a_max, low, high
-                        in zip(acceleration, q, qd, self._velocity_max, self._braking, self._lower, self._upper)]
+        acceleration = [
+            min(
+                max(a, (max(-v_max, -self._stop_speed(b - low, a_max)) - v) / dt),
+                (min(v_max, self._stop_speed(high - b, a_max)) - v) / dt,
+            )
+            for a, b, v, v_max, a_max, low, high in zip(
+                acceleration, q, qd, self._velocity_max, self._braking, self._lower, self._upper
+            )
+        ]
         tau = p.calculateInverseDynamics(robot, q, qd, acceleration, physicsClientId=c)
         effort, saturated = self._saturate(tau, q, qd)
-        p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=effort, physicsClientId=c)
-        self.state = ControllerState(time=world.time, desired_positions=q_ref, desired_velocities=qd_ref,
-                                     desired_accelerations=qdd_ref, actual_positions=np.array(q),
-                                     actual_velocities=np.array(qd), effort=np.array(effort),
-                                     saturated=np.array(saturated))
+        p.setJointMotorControlArray(
+            robot, joints, p.TORQUE_CONTROL, forces=effort, physicsClientId=c
+        )
+        self.state = ControllerState(
+            time=world.time,
+            desired_positions=q_ref,
+            desired_velocities=qd_ref,
+            desired_accelerations=qdd_ref,
+            actual_positions=np.array(q),
+            actual_velocities=np.array(qd),
+            effort=np.array(effort),
+            saturated=np.array(saturated),
+        )
         return self.state
 
     def _stop_speed(self, distance: float, deceleration: float) -> float:
-        """Fastest speed towards a limit ``distance`` ahead that the next step may reach, such that the arm
-        still stops before the limit braking at ``deceleration``: v dt + v^2 / (2 a) <= distance (0 at or
-        beyond the limit; stepped as pybullet integrates, velocity first)."""
+        """Fastest speed towards a limit ``distance`` ahead that the next step may reach.
+
+        Such that the arm still stops before the limit braking at ``deceleration``: v dt + v^2 / (2
+        a) <= distance (0 at or beyond the limit; stepped as pybullet integrates, velocity first).
+        """
         dt = self.world.time_step
         if distance <= 0.0:
             return 0.0
         return deceleration * (math.sqrt(dt * dt + 2.0 * distance / deceleration) - dt)
 
-    def _saturate(self, tau: list[float], q: list[float], qd: list[float]) -> tuple[list[float], list[bool]]:
+    def _saturate(
+        self, tau: list[float], q: list[float], qd: list[float]
+    ) -> tuple[list[float], list[bool]]:
         """Torques ``tau`` within the effort limits, and which joints bind.
 
-        Clipping each joint on its own changed the direction of the acceleration: a shoulder held back at
-        its limit while the elbow got its full torque (computed for the shoulder's full acceleration) spun
-        the elbow to 2.5 x its speed limit. So the part of ``tau`` that accelerates, ``tau - ID(q, qd, 0)``,
-        is scaled by the largest factor that fits every joint: each joint then accelerates by the same
-        fraction of what the limiter allowed it, which keeps it within the limiter's bounds.
+        Clipping each joint on its own changed the direction of the acceleration: a shoulder held
+        back at its limit while the elbow got its full torque (computed for the shoulder's full
+        acceleration) spun the elbow to 2.5 x its speed limit. So the part of ``tau`` that
+        accelerates, ``tau - ID(q, qd, 0)``, is scaled by the largest factor that fits every joint:
+        each joint then accelerates by the same fraction of what the limiter allowed it, which
+        keeps it within the limiter's bounds.
         """
         limits = self._effort_max
         if all(-m <= t <= m for t, m in zip(tau, limits)):

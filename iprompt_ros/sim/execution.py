@@ -1,5 +1,6 @@
-"""Trajectory execution on the simulated harvester, as joint_trajectory_controller executes goals;
-no ROS. docs/controller.md is the user's description of these semantics.
+"""Trajectory execution on the simulated harvester, as joint_trajectory_controller executes goals.
+
+No ROS. docs/controller.md is the user's description of these semantics.
 
 How a goal is judged lives here, in two places of one class:
 
@@ -41,8 +42,11 @@ SUCCEEDED, ABORTED, CANCELED = 'succeeded', 'aborted', 'canceled'
 
 def refuse_unsafe(harvester: Harvester, arm: ArmParams, trajectory: JointTrajectory, q: np.ndarray,
                   qd: np.ndarray) -> None:
-    """GoalError when the reference would bring the arm, at joints ``q (3,)`` moving at ``qd (3,)``,
-    into a table top or needs more effort than the controller may command."""
+    """GoalError when the reference would bring the arm.
+
+    At joints ``q (3,)`` moving at ``qd (3,)``, into a table top or needs more effort than the
+    controller may command.
+    """
     controller = harvester.sim.controller
     finding = harvester.guard.check(trajectory, q, qd)
     if isinstance(finding, TableContact):
@@ -62,9 +66,10 @@ def refuse_unsafe(harvester: Harvester, arm: ArmParams, trajectory: JointTraject
 
 
 def check_reference(harvester: Harvester, arm: ArmParams, trajectory: JointTrajectory) -> None:
-    """What :meth:`TrajectoryExecutor.judge` checks of a trajectory starting now, for callers that
-    hold arrays rather than a message (the in-process evaluation): joint and speed limits of the
-    controller's reference from the arm's state, table tops and efforts.
+    """Return what :meth:`TrajectoryExecutor.judge` checks of a trajectory starting now.
+
+    For callers that hold arrays rather than a message (the in-process evaluation): joint and speed
+    limits of the controller's reference from the arm's state, table tops and efforts.
 
     Raises
     ------
@@ -101,8 +106,10 @@ class GoalLimits:
 
 @dataclass(frozen=True)
 class Accepted:
-    """A goal that passed :meth:`TrajectoryExecutor.judge`: the parsed message, the controller's
-    trajectory of it and the resolved tolerances."""
+    """A goal that passed :meth:`TrajectoryExecutor.judge`.
+
+    The parsed message, the controller's trajectory of it and the resolved tolerances.
+    """
 
     parsed: ParsedTrajectory
     trajectory: JointTrajectory
@@ -111,8 +118,11 @@ class Accepted:
 
 @dataclass(frozen=True)
 class Ending:
-    """How an execution ended: the result's ``code`` (control_msgs) and ``text``, and ``state``
-    (:data:`SUCCEEDED`, :data:`ABORTED` or :data:`CANCELED`)."""
+    """How an execution ended.
+
+    The result's ``code`` (control_msgs) and ``text``, and ``state`` (:data:`SUCCEEDED`,
+    :data:`ABORTED` or :data:`CANCELED`).
+    """
 
     code: int
     text: str
@@ -121,9 +131,11 @@ class Ending:
 
 @dataclass
 class Execution:
-    """A trajectory being executed: an action goal (``action``: the goal tolerance is judged) or a
-    message of the topic. ``owner`` is the caller's (the node's goal handle); times are on the
-    executor's clock."""
+    """A trajectory being executed.
+
+    An action goal (``action``: the goal tolerance is judged) or a message of the topic. ``owner``
+    is the caller's (the node's goal handle); times are on the executor's clock.
+    """
 
     label: str
     trajectory: JointTrajectory
@@ -145,8 +157,10 @@ class Execution:
         return any(t > 0 for t in self.tolerances.path_position + self.tolerances.path_velocity)
 
     def feedback_due(self, now: float, rate: float) -> bool:
-        """Whether feedback is due at ``now`` at ``rate`` per second (then the next one is
-        scheduled); never before the start, nor with ``rate`` 0."""
+        """Whether feedback is due at ``now`` at ``rate`` per second.
+
+        (then the next one is scheduled); never before the start, nor with ``rate`` 0.
+        """
         if not self.started or rate <= 0 or now < self.next_feedback - 1e-9:
             return False
         self.next_feedback = max(self.next_feedback + 1.0 / rate, now)
@@ -192,9 +206,11 @@ class TrajectoryExecutor:
 
     # -- judging ---------------------------------------------------------------------------------
     def judge(self, message: Any, goal: Any = None) -> Accepted:
-        """Judge a trajectory_msgs/JointTrajectory (``goal``: the FollowJointTrajectory goal it
-        comes with, whose tolerances it gets; None: a topic message, the default path tolerance
-        only) against the arm's limits, its state, the table tops and the efforts.
+        """Judge a trajectory_msgs/JointTrajectory.
+
+        (``goal``: the FollowJointTrajectory goal it comes with, whose tolerances it gets; None: a
+        topic message, the default path tolerance only) against the arm's limits, its state, the
+        table tops and the efforts.
 
         Raises
         ------
@@ -217,9 +233,11 @@ class TrajectoryExecutor:
     # -- running ---------------------------------------------------------------------------------
     def begin(self, accepted: Accepted, label: str, action: bool = True,
               owner: Any = None) -> Execution:
-        """Execute ``accepted`` (now, or after its start delay), preempting what runs: that ends
-        aborted; a pick approaching its target goes on along the new trajectory when it starts
-        now, else it ends (reported) and the arm holds."""
+        """Execute ``accepted`` (now, or after its start delay), preempting what runs.
+
+        That ends aborted; a pick approaching its target goes on along the new trajectory when it
+        starts now, else it ends (reported) and the arm holds.
+        """
         parsed = accepted.parsed
         old, harvester = self.execution, self.harvester
         keep_pick = (old is not None and old.started and old.picking and not old.canceled
@@ -319,8 +337,11 @@ class TrajectoryExecutor:
                       f'(goal_time_tolerance {tolerances.goal_time:g} s): {text}', ABORTED)
 
     def _pick_ended(self, execution: Execution) -> bool:
-        """The pick ``execution`` drove has ended: reported; whether that ended the execution (a
-        swallowed target), else what it came to is noted and the tolerances judge."""
+        """Report the end of the pick ``execution`` drove.
+
+        Whether that ended the execution (a swallowed target), else what it came to is noted and
+        the tolerances judge.
+        """
         harvester = self.harvester
         result = harvester.result
         self._report(result)
@@ -344,8 +365,10 @@ class TrajectoryExecutor:
 
     # -- stopping --------------------------------------------------------------------------------
     def cancel(self, execution: Execution) -> None:
-        """Cancel accepted: hold the arm now (a pick under way ends, reported); the execution ends
-        canceled at :meth:`conclude_cancel` (once the goal can be canceled)."""
+        """Cancel accepted: hold the arm now (a pick under way ends, reported).
+
+        The execution ends canceled at :meth:`conclude_cancel` (once the goal can be canceled).
+        """
         self._stop_arm()
         execution.canceled = True
 
@@ -357,8 +380,10 @@ class TrajectoryExecutor:
             self._end(execution, SUCCESSFUL, f'canceled: the arm holds {q}', CANCELED)
 
     def preempt(self, reason: str) -> None:
-        """End what runs (aborted with ``reason``; canceled when a cancel was accepted) and hold
-        the arm; a pick under way ends, reported."""
+        """End what runs and hold the arm; a pick under way ends, reported.
+
+        What runs is aborted with ``reason``, or canceled when a cancel was accepted.
+        """
         execution = self.execution
         if execution is None:
             return

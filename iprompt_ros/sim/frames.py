@@ -1,10 +1,12 @@
-"""The link frames of a URDF: each joint's transform from its parent link to its child at a joint position.
+"""The link frames of a URDF.
 
-What robot_state_publisher computes from ``/robot_description`` and ``joint_states``, for the one robot
-this package describes (:mod:`iprompt_ros.sim.urdf`): a tree of fixed, prismatic, revolute and continuous
-joints, each with an origin (xyz, rpy) and an axis. harvester_sim_node publishes the result on ``/tf`` and
-``/tf_static`` (:mod:`iprompt_ros.ros.robot_model`), so RViz and Foxglove draw the arm where the
-simulation has it.
+Each joint's transform from its parent link to its child at a joint position.
+
+What robot_state_publisher computes from ``/robot_description`` and ``joint_states``, for the one
+robot this package describes (:mod:`iprompt_ros.sim.urdf`): a tree of fixed, prismatic, revolute
+and continuous joints, each with an origin (xyz, rpy) and an axis. harvester_sim_node publishes the
+result on ``/tf`` and ``/tf_static`` (:mod:`iprompt_ros.ros.robot_model`), so RViz and Foxglove
+draw the arm where the simulation has it.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ def _quaternion_from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The rotation ``a`` then (in a's frame) ``b``, quaternions [x, y, z, w]."""
+    """Return the rotation ``a`` then (in a's frame) ``b``, quaternions [x, y, z, w]."""
     ax, ay, az, aw = a
     bx, by, bz, bw = b
     return np.array(
@@ -43,13 +45,13 @@ def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """The vector ``v`` (3,) rotated by the unit quaternion ``q`` [x, y, z, w]."""
+    """Return the vector ``v`` (3,) rotated by the unit quaternion ``q`` [x, y, z, w]."""
     u, w = np.asarray(q[:3]), float(q[3])
     return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
 
 
 def quaternion_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """URDF's rpy (fixed axes: roll about x, then pitch about y, then yaw about z) as [x, y, z, w]."""
+    """URDF's rpy (fixed axes: roll about x, pitch about y, yaw about z) as [x, y, z, w]."""
     qx = _quaternion_from_axis_angle(np.array([1.0, 0.0, 0.0]), roll)
     qy = _quaternion_from_axis_angle(np.array([0.0, 1.0, 0.0]), pitch)
     qz = _quaternion_from_axis_angle(np.array([0.0, 0.0, 1.0]), yaw)
@@ -58,8 +60,11 @@ def quaternion_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class UrdfJoint:
-    """One joint: ``child`` link frame in ``parent``'s, at the origin ``xyz`` (m) and ``rpy`` (rad), moving
-    along / about the unit ``axis`` (in the joint frame) for prismatic / revolute joints."""
+    """One joint: ``child`` link frame in ``parent``'s, at the origin ``xyz`` (m) and ``rpy``.
+
+    (rad), moving along / about the unit ``axis`` (in the joint frame) for prismatic / revolute
+    joints.
+    """
 
     name: str
     kind: str
@@ -74,8 +79,10 @@ class UrdfJoint:
         return self.kind in MOVING
 
     def transform(self, position: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """Translation (3,) and rotation [x, y, z, w] of the child frame in the parent's at the joint
-        position ``position`` (m or rad; ignored for fixed joints)."""
+        """Return translation (3,) and rotation [x, y, z, w] of the child frame in the parent's.
+
+        At the joint position ``position`` (m or rad; ignored for fixed joints).
+        """
         translation = np.array(self.xyz, dtype=float)
         rotation = quaternion_from_rpy(*self.rpy)
         axis = np.array(self.axis, dtype=float)
@@ -106,8 +113,8 @@ def urdf_joints(text: str) -> list[UrdfJoint]:
     Raises
     ------
     UrdfError
-        Not XML, not a ``<robot>``, a joint without name, type, parent or child, an unsupported joint
-        type (floating, planar), or a malformed origin or axis.
+        Not XML, not a ``<robot>``, a joint without name, type, parent or child, an unsupported
+        joint type (floating, planar), or a malformed origin or axis.
     """
     try:
         root = ElementTree.fromstring(text)
@@ -169,8 +176,11 @@ def urdf_joints(text: str) -> list[UrdfJoint]:
 def chain_transform(
     joints: list[UrdfJoint], positions: dict[str, float], base: str, link: str
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Translation and rotation of ``link``'s frame in ``base``'s (an ancestor of it), through the
-    joints at ``positions`` (joint name -> position; missing moving joints at 0)."""
+    """Return translation and rotation of ``link``'s frame in ``base``'s.
+
+    (an ancestor of it), through the joints at ``positions`` (joint name -> position; missing
+    moving joints at 0).
+    """
     by_child = {j.child: j for j in joints}
     path = []
     frame = link

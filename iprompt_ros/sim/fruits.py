@@ -1,22 +1,23 @@
 """The scene's strawberries in pybullet: a stem and a fruit, hinged at the stem root on three axes.
 
-Each fruit is one fixed-base multibody: the base sits at the stem root (on the table-top plane), rotated so
-that its local -z axis points from the root to the fruit; three co-located revolute joints about the base's
-x, y (bending) and z (twist about the stem), then a joint along the stem carry the stem capsule, and a fixed
-joint the fruit sphere at the stem's end. A spring-damper ``preload - k r - d w`` on each joint, applied
-every step, pulls the fruit back to the scene pose, so a pushed fruit swings back. ``preload`` is the
-gravity load at the rest pose (``stem.gravity_preload``), so an inclined "stiff" stem stays where the scene
-put it instead of sagging by m g L sin(theta_0) / k.
+Each fruit is one fixed-base multibody: the base sits at the stem root (on the table-top plane),
+rotated so that its local -z axis points from the root to the fruit; three co-located revolute
+joints about the base's x, y (bending) and z (twist about the stem), then a joint along the stem
+carry the stem capsule, and a fixed joint the fruit sphere at the stem's end. A spring-damper
+``preload - k r - d w`` on each joint, applied every step, pulls the fruit back to the scene pose,
+so a pushed fruit swings back. ``preload`` is the gravity load at the rest pose
+(``stem.gravity_preload``), so an inclined "stiff" stem stays where the scene put it instead of
+sagging by m g L sin(theta_0) / k.
 
-The joint along the stem (``stem.buckling``) lets a fruit pushed from below rise as a real stem buckles,
-against ``stem.compression_stiffness``, up to ``stem.max_compression``; it never stretches (a joint limit at
-zero). With ``stem.buckling`` false it is fixed: the stem is rigid in length, and a funnel rim meeting a
-fruit's underside is met by the full reaction of a rigid rod.
+The joint along the stem (``stem.buckling``) lets a fruit pushed from below rise as a real stem
+buckles, against ``stem.compression_stiffness``, up to ``stem.max_compression``; it never stretches
+(a joint limit at zero). With ``stem.buckling`` false it is fixed: the stem is rigid in length, and
+a funnel rim meeting a fruit's underside is met by the full reaction of a rigid rod.
 
-Explicit springs diverge when sqrt(k/I) dt > 2 (I the joint's effective inertia): a bending or buckling
-stiffness that violates ``stem.stability_bound`` is refused; the twist axis, whose inertia is that of the
-fruit about its own centre (tiny), gets its stiffness and damping reduced to the bound instead, as the
-twist of a sphere on a stem does not matter to the pick.
+Explicit springs diverge when sqrt(k/I) dt > 2 (I the joint's effective inertia): a bending or
+buckling stiffness that violates ``stem.stability_bound`` is refused; the twist axis, whose inertia
+is that of the fruit about its own centre (tiny), gets its stiffness and damping reduced to the
+bound instead, as the twist of a sphere on a stem does not matter to the pick.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from iprompt_ros.scene import Scene
 from iprompt_ros.sim.geometry import rotation_to
 from iprompt_ros.sim.params import FruitParams, StemParams
 
-#: Joint (and link) indices inside a fruit multibody: hinge (bend x, bend y, twist), slide along the stem.
+#: Joint (and link) indices inside a fruit multibody: hinge (bend x, bend y, twist), slide along
+#: the stem.
 HINGE_JOINTS = (0, 1, 2)
 SLIDE_JOINT = 3
 STEM_LINK = 3
@@ -43,7 +45,9 @@ _HINGE_MASS = 1e-4  # the hinge links without shape: their mass only keeps the t
 
 @dataclass(frozen=True)
 class Hinge:
-    """The springs of one stem; arrays of shape (m,): bend x, bend y, twist and, if buckling, the slide.
+    """The springs of one stem.
+
+    Arrays of shape (m,): bend x, bend y, twist and, if buckling, the slide.
 
     Attributes
     ----------
@@ -64,8 +68,9 @@ class Hinge:
 class FruitShapes:
     """The collision and visual shapes of fruits and stems in one pybullet client, each made once.
 
-    pybullet frees no shape until ``resetSimulation``, even when the bodies that used it are removed: one
-    sphere serves every fruit, and a stem capsule every stem (and cut stub) of its length.
+    pybullet frees no shape until ``resetSimulation``, even when the bodies that used it are
+    removed: one sphere serves every fruit, and a stem capsule every stem (and cut stub) of its
+    length.
     """
 
     RIPE_RGBA = (0.85, 0.05, 0.05, 1.0)
@@ -78,8 +83,13 @@ class FruitShapes:
         c, r = client, fruit.radius
         self.fruit_collision = p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=c)
         self._fruit_visual = {
-            True: p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=self.RIPE_RGBA, physicsClientId=c),
-            False: p.createVisualShape(p.GEOM_SPHERE, radius=r, rgbaColor=self.UNRIPE_RGBA, physicsClientId=c)}
+            True: p.createVisualShape(
+                p.GEOM_SPHERE, radius=r, rgbaColor=self.RIPE_RGBA, physicsClientId=c
+            ),
+            False: p.createVisualShape(
+                p.GEOM_SPHERE, radius=r, rgbaColor=self.UNRIPE_RGBA, physicsClientId=c
+            ),
+        }
         self._stems: dict[float, tuple[int, int]] = {}
 
     def fruit_visual(self, ripe: bool) -> int:
@@ -91,9 +101,17 @@ class FruitShapes:
         if key not in self._stems:
             c = self.client
             self._stems[key] = (
-                p.createCollisionShape(p.GEOM_CAPSULE, radius=self.stem_radius, height=cylinder, physicsClientId=c),
-                p.createVisualShape(p.GEOM_CAPSULE, radius=self.stem_radius, length=cylinder,
-                                    rgbaColor=self.STEM_RGBA, physicsClientId=c))
+                p.createCollisionShape(
+                    p.GEOM_CAPSULE, radius=self.stem_radius, height=cylinder, physicsClientId=c
+                ),
+                p.createVisualShape(
+                    p.GEOM_CAPSULE,
+                    radius=self.stem_radius,
+                    length=cylinder,
+                    rgbaColor=self.STEM_RGBA,
+                    physicsClientId=c,
+                ),
+            )
         return self._stems[key]
 
 
@@ -134,7 +152,7 @@ class HangingFruits:
         self._ignore_overlaps()
         self._refresh_arrays()
 
-    # -- construction ------------------------------------------------------------------------------
+    # -- construction -----------------------------------------------------------------------------
     def _create(self, i: int) -> None:
         c, scene = self.client, self.scene
         fruit_id = scene.ids[i]
@@ -143,16 +161,21 @@ class HangingFruits:
         r_f, r_s = self._fruit.radius, self._stem.radius
         visible = length - r_f  # the stem ends on the fruit's surface
         if visible <= r_s:
-            raise SceneError(f'fruit {fruit_id}: stem length {length:.4f} m is shorter than the fruit radius '
-                             f'{r_f} m plus the stem radius')
-        # A capsule's height excludes its two caps: with the caps it spans the root to the fruit's surface.
+            raise SceneError(
+                f'fruit {fruit_id}: stem length {length:.4f} m is shorter than the fruit radius '
+                f'{r_f} m plus the stem radius'
+            )
+        # A capsule's height excludes its two caps: with the caps it spans the root to the fruit's
+        # surface.
         stem_col, stem_vis = self.shapes.stem(max(visible - 2 * r_s, 1e-4))
         stem_mid = [0.0, 0.0, -0.5 * visible]
         fruit_vis = self.shapes.fruit_visual(scene.ripe[i])
         identity = [0.0, 0.0, 0.0, 1.0]
         slide = p.JOINT_PRISMATIC if self._stem.buckling else p.JOINT_FIXED
         body = p.createMultiBody(
-            baseMass=0.0, basePosition=root.tolist(), baseOrientation=rotation_to(root - centre).tolist(),
+            baseMass=0.0,
+            basePosition=root.tolist(),
+            baseOrientation=rotation_to(root - centre).tolist(),
             linkMasses=[_HINGE_MASS] * 3 + [self._stem.mass, self._fruit.mass],
             linkCollisionShapeIndices=[-1, -1, -1, stem_col, self.shapes.fruit_collision],
             linkVisualShapeIndices=[-1, -1, -1, stem_vis, fruit_vis],
@@ -162,15 +185,27 @@ class HangingFruits:
             linkInertialFrameOrientations=[identity] * 5,
             linkParentIndices=[0, 1, 2, 3, 4],
             linkJointTypes=[p.JOINT_REVOLUTE] * 3 + [slide, p.JOINT_FIXED],
-            linkJointAxis=[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]],
-            physicsClientId=c)
+            linkJointAxis=[
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.0, 0.0, 1.0],
+                [0.0, 0.0, 0.0],
+            ],
+            physicsClientId=c,
+        )
         joints = self._joints
         # The default velocity motors would hold the joints rigid; the springs are the only loads.
         p.setJointMotorControlArray(body, joints, p.VELOCITY_CONTROL, forces=[0.0] * len(joints),
                                     physicsClientId=c)
         if self._stem.buckling:  # the stem shortens (towards the root, +z) but never stretches
-            p.changeDynamics(body, SLIDE_JOINT, jointLowerLimit=0.0, jointUpperLimit=self._stem.max_compression,
-                             physicsClientId=c)
+            p.changeDynamics(
+                body,
+                SLIDE_JOINT,
+                jointLowerLimit=0.0,
+                jointUpperLimit=self._stem.max_compression,
+                physicsClientId=c,
+            )
         # pybullet's default link damping (0.04) would add drag the parameters do not declare.
         p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
         for link in (STEM_LINK, FRUIT_LINK):
@@ -198,22 +233,36 @@ class HangingFruits:
         damping = np.array([stem.default_damping] * 3 + [stem.axial_damping])[:m]
         bound, dt = stem.stability_bound, self._dt
         k_max = (bound / dt) ** 2 * inertia  # sqrt(k / I) dt <= bound
-        d_max = bound * inertia / dt         # d dt / I <= bound
-        for j, what, unit in ((0, 'bending', 'N m/rad'), (1, 'bending', 'N m/rad'), (3, 'buckling', 'N/m')):
+        d_max = bound * inertia / dt  # d dt / I <= bound
+        for j, what, unit in (
+            (0, 'bending', 'N m/rad'),
+            (1, 'bending', 'N m/rad'),
+            (3, 'buckling', 'N/m'),
+        ):
             if j >= m:
                 continue
             if stiffness[j] > k_max[j]:
-                raise SceneError(f'fruit {fruit_id}: stem {what} stiffness {stiffness[j]} {unit} makes the '
-                                 f'explicit spring unstable at physics.time_step {dt} s (largest '
-                                 f'{k_max[j]:.4g}); reduce the time step or the stiffness')
+                raise SceneError(
+                    f'fruit {fruit_id}: stem {what} stiffness {stiffness[j]} {unit} makes the '
+                    f'explicit spring unstable at physics.time_step {dt} s (largest '
+                    f'{k_max[j]:.4g}); reduce the time step or the stiffness'
+                )
             if damping[j] > d_max[j]:
-                raise SceneError(f'fruit {fruit_id}: stem {what} damping {damping[j]} is unstable at '
-                                 f'physics.time_step {dt} s (largest {d_max[j]:.4g})')
-        return Hinge(stiffness=np.minimum(stiffness, k_max), damping=np.minimum(damping, d_max), preload=preload,
-                     inertia=inertia)
+                raise SceneError(
+                    f'fruit {fruit_id}: stem {what} damping {damping[j]} is unstable at '
+                    f'physics.time_step {dt} s (largest {d_max[j]:.4g})'
+                )
+        return Hinge(
+            stiffness=np.minimum(stiffness, k_max),
+            damping=np.minimum(damping, d_max),
+            preload=preload,
+            inertia=inertia,
+        )
 
     def _find_overlaps(self) -> list[tuple[int, int, int, int]]:
-        """Pairs of fruit parts that interpenetrate in the scene pose: (fruit i, link, fruit j, link).
+        """Pairs of fruit parts that interpenetrate in the scene pose.
+
+        (fruit i, link, fruit j, link).
 
         A scene may route a stem through another fruit (the contact solver would then blast the two
         apart on the first step); such pairs are excluded from collisions.
@@ -223,7 +272,9 @@ class HangingFruits:
         pairs = set()
         for i in range(len(self.bodies)):
             for j in range(i + 1, len(self.bodies)):
-                for point in p.getClosestPoints(self.bodies[i], self.bodies[j], 0.0, physicsClientId=c):
+                for point in p.getClosestPoints(
+                    self.bodies[i], self.bodies[j], 0.0, physicsClientId=c
+                ):
                     if point[8] < 0.0:  # contact distance: negative = penetration
                         pairs.add((i, point[3], j, point[4]))
         return sorted(pairs)
@@ -232,54 +283,81 @@ class HangingFruits:
         c = self.client
         for i, link_i, j, link_j in self.rest_overlaps:
             if self.bodies[i] is not None and self.bodies[j] is not None:
-                p.setCollisionFilterPair(self.bodies[i], self.bodies[j], link_i, link_j, 0, physicsClientId=c)
+                p.setCollisionFilterPair(
+                    self.bodies[i], self.bodies[j], link_i, link_j, 0, physicsClientId=c
+                )
 
     @property
     def overlapping_parts(self) -> list[tuple[str, str, str, str]]:
-        """The parts that overlap in the scene pose and do not collide, e.g. ('n1', 'stem', 'target', 'fruit')."""
+        """The parts that overlap in the scene pose and do not collide, e.g.
+
+        ('n1', 'stem', 'target', 'fruit').
+        """
         part = {STEM_LINK: 'stem', FRUIT_LINK: 'fruit'}
         return [(self.ids[i], part.get(a, str(a)), self.ids[j], part.get(b, str(b)))
                 for i, a, j, b in self.rest_overlaps]
 
     def _gravity_hold(self, body: int) -> np.ndarray:
-        """Compute the loads holding the rest pose against gravity, shape (4,): hinge torques, slide force.
+        """Compute the loads holding the rest pose against gravity, shape (4,).
 
-        Not ``calculateInverseDynamics``: pybullet's inverse dynamics ignores the base orientation of a
-        fixed-base body (it returned zero for every inclined stem). At rest the three hinge axes are the
-        base's axes, so the torques are the base-frame components of -sum_i (c_i - root) x m_i g; the slide
-        along base z carries the stem and the fruit, so its force is -(m_stem + m_fruit) g . z_base.
+        Hinge torques, slide force.
+
+        Not ``calculateInverseDynamics``: pybullet's inverse dynamics ignores the base orientation
+        of a fixed-base body (it returned zero for every inclined stem). At rest the three hinge
+        axes are the base's axes, so the torques are the base-frame components of -sum_i (c_i -
+        root) x m_i g; the slide along base z carries the stem and the fruit, so its force is
+        -(m_stem + m_fruit) g . z_base.
         """
         c = self.client
         root, orientation = p.getBasePositionAndOrientation(body, physicsClientId=c)
-        rotation = np.array(p.getMatrixFromQuaternion(orientation, physicsClientId=c)).reshape(3, 3)
+        rotation = np.array(p.getMatrixFromQuaternion(orientation, physicsClientId=c)).reshape(
+            3, 3
+        )
         engine = p.getPhysicsEngineParameters(physicsClientId=c)
         gravity = np.array([engine[f'gravityAcceleration{axis}'] for axis in 'XYZ'])
         torque = np.zeros(3)
         carried = 0.0
         for link in range(FRUIT_LINK + 1):
             mass = p.getDynamicsInfo(body, link, physicsClientId=c)[0]
-            com = np.array(p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=c)[0])
+            com = np.array(
+                p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=c)[0]
+            )
             torque -= np.cross(com - np.array(root), mass * gravity)
             carried += mass if link >= STEM_LINK else 0.0
         return np.append(rotation.T @ torque, -carried * float(gravity @ rotation[:, 2]))
 
     def _refresh_arrays(self) -> None:
-        """List the attached fruits' springs as (body, k, d, preload) of plain floats, for the step."""
-        self._active = [i for i, body in enumerate(self.bodies) if body is not None]
-        self._springs = [(self.bodies[i], self.hinges[i].stiffness.tolist(), self.hinges[i].damping.tolist(),
-                          self.hinges[i].preload.tolist()) for i in self._active]
+        """List the attached fruits' springs as.
 
-    # -- stepping ----------------------------------------------------------------------------------
+        (body, k, d, preload) of plain floats, for the step.
+        """
+        self._active = [i for i, body in enumerate(self.bodies) if body is not None]
+        self._springs = [
+            (
+                self.bodies[i],
+                self.hinges[i].stiffness.tolist(),
+                self.hinges[i].damping.tolist(),
+                self.hinges[i].preload.tolist(),
+            )
+            for i in self._active
+        ]
+
+    # -- stepping ---------------------------------------------------------------------------------
     def apply_springs(self) -> None:
-        """Set this step's hinge torques ``preload - k r - d w`` (pybullet clears them after each step)."""
+        """Set this step's hinge torques ``preload - k r - d w``.
+
+        (pybullet clears them after each step).
+        """
         c, joints = self.client, self._joints
         for body, k, d, preload in self._springs:
             states = p.getJointStates(body, joints, physicsClientId=c)
             # Plain floats: a handful of fruits, where numpy's per-call cost would dominate.
             tau = [t0 - ki * s[0] - di * s[1] for t0, ki, di, s in zip(preload, k, d, states)]
-            p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL, forces=tau, physicsClientId=c)
+            p.setJointMotorControlArray(
+                body, joints, p.TORQUE_CONTROL, forces=tau, physicsClientId=c
+            )
 
-    # -- queries -----------------------------------------------------------------------------------
+    # -- queries ----------------------------------------------------------------------------------
     def __len__(self) -> int:
         return len(self.ids)
 
@@ -308,7 +386,9 @@ class HangingFruits:
     def hinge_angles(self, fruit_id: str) -> np.ndarray:
         """Joint angles of one attached fruit's hinge (bend x, bend y, twist), shape (3,)."""
         body = self.bodies[self.index(fruit_id)]
-        return np.array([s[0] for s in p.getJointStates(body, HINGE_JOINTS, physicsClientId=self.client)])
+        return np.array(
+            [s[0] for s in p.getJointStates(body, HINGE_JOINTS, physicsClientId=self.client)]
+        )
 
     def compression(self, fruit_id: str) -> float:
         """How far one attached fruit's stem is buckled (shortened) now (m); 0 without buckling."""
@@ -324,7 +404,7 @@ class HangingFruits:
     def body_of(self, fruit_id: str) -> int | None:
         return self.bodies[self.index(fruit_id)]
 
-    # -- changes -----------------------------------------------------------------------------------
+    # -- changes ----------------------------------------------------------------------------------
     def detach(self, fruit_id: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cut a fruit off: its body leaves the world.
 
@@ -352,7 +432,10 @@ class HangingFruits:
         return position, velocity, stem_end
 
     def reset(self) -> list[int]:
-        """Put every fruit back on its stem at the scene pose, at rest; returns the re-created bodies."""
+        """Put every fruit back on its stem at the scene pose, at rest.
+
+        Returns the re-created bodies.
+        """
         c = self.client
         created = []
         for i, body in enumerate(self.bodies):

@@ -1,19 +1,20 @@
-"""What the simulated controller checks of a goal's reference before it moves the arm, beyond the joint and
-speed limits of :mod:`iprompt_ros.ros.trajectory_goals`: that it keeps the arm out of the table tops, and
-that the arm's efforts can follow it.
+"""What the simulated controller checks of a goal's reference before it moves the arm.
+
+Beyond the joint and speed limits of :mod:`iprompt_ros.ros.trajectory_goals`: that it keeps the arm
+out of the table tops, and that the arm's efforts can follow it.
 
 Both were found by the action fuzz with goals that passed every joint and speed check:
 
-* a goal can press the funnel into the underside of a table top (the z joint reaches 0.51, the table top
-  lies at 0.40): pushed at the full effort and sliding off the table's edge, the joints then reached several
-  times their speed limits;
-* a goal can ask for more than the efforts give, e.g. a short first segment that stops a fast arm: with
-  the efforts saturated, shoulder and elbow pull each other about and the elbow reached 1.58 x its speed
-  limit.
+* a goal can press the funnel into the underside of a table top (the z joint reaches 0.51, the
+  table top lies at 0.40): pushed at the full effort and sliding off the table's edge, the joints
+  then reached several times their speed limits;
+* a goal can ask for more than the efforts give, e.g. a short first segment that stops a fast arm:
+  with the efforts saturated, shoulder and elbow pull each other about and the elbow reached 1.58 x
+  its speed limit.
 
-The checks run in a headless pybullet world of their own: the robot and the current scene's table tops, no
-fruits (those are meant to be pushed), posed at each physics step of the reference the controller would
-command (:func:`iprompt_ros.sim.controller.reference_grid`).
+The checks run in a headless pybullet world of their own: the robot and the current scene's table
+tops, no fruits (those are meant to be pushed), posed at each physics step of the reference the
+controller would command (:func:`iprompt_ros.sim.controller.reference_grid`).
 """
 
 from __future__ import annotations
@@ -79,7 +80,8 @@ class GoalGuard:
     sim, planner : SimParams, PlannerParams, optional
         The same parameter sets as the simulated world's.
     clearance : float, optional
-        Distance (m) below which the arm counts as touching a table; default ``controller.table_clearance``.
+        Distance (m) below which the arm counts as touching a table; default
+        ``controller.table_clearance``.
     """
 
     def __init__(self, sim: SimParams | None = None, planner: PlannerParams | None = None,
@@ -92,10 +94,13 @@ class GoalGuard:
         self._fixed_top, self._carried_top = self._heights()
 
     def _heights(self) -> tuple[float, float]:
-        """The highest point of the links that stay put, and that of the links the z joint carries, above the
-        z joint's position. The other joints turn about vertical axes, which changes no link's height; so
-        the arm's highest point is ``max(fixed, q_z + carried)``, and only samples reaching the table's
-        underside need pybullet."""
+        """Return the highest point of the links that stay put.
+
+        And that of the links the z joint carries, above the z joint's position. The other joints
+        turn about vertical axes, which changes no link's height; so the arm's highest point is
+        ``max(fixed, q_z + carried)``, and only samples reaching the table's underside need
+        pybullet.
+        """
         world, c = self.world, self.world.client
         links = range(-1, p.getNumJoints(world.robot, physicsClientId=c))
         tops = []
@@ -103,50 +108,76 @@ class GoalGuard:
             world.set_joint_positions([z, *world.home[1:]])
             tops.append([p.getAABB(world.robot, link, physicsClientId=c)[1][2] for link in links])
         fixed = [low for low, high in zip(*tops) if abs(high - low) < 1e-9]
-        carried = [low - world.kinematics.lower[0] for low, high in zip(*tops) if abs(high - low) >= 1e-9]
+        carried = [
+            low - world.kinematics.lower[0] for low, high in zip(*tops) if abs(high - low) >= 1e-9
+        ]
         return max(fixed, default=-np.inf), max(carried, default=-np.inf)
 
     def set_table_top(self, table_top_z: float | None) -> None:
-        """The scene's table-top height; None: no tables (a scene-less simulation)."""
+        """Return the scene's table-top height; None: no tables (a scene-less simulation)."""
         if table_top_z is not None:
             self.world.set_table_top(table_top_z)
         self.table_top_z = table_top_z
 
     def distance(self, q: np.ndarray) -> float:
-        """Closest distance (m) of the arm at joints ``q (3,)`` to a table top, up to the clearance; inf when
-        further (or without tables)."""
+        """Closest distance (m) of the arm at joints ``q (3,)`` to a table top.
+
+        Up to the clearance; inf when further (or without tables).
+        """
         if self.table_top_z is None:
             return float('inf')
         world = self.world
         world.set_joint_positions(q)
-        closest = [point[8] for table in world.tables
-                   for point in p.getClosestPoints(world.robot, table, self.clearance, physicsClientId=world.client)]
+        closest = [
+            point[8]
+            for table in world.tables
+            for point in p.getClosestPoints(
+                world.robot, table, self.clearance, physicsClientId=world.client
+            )
+        ]
         return min(closest, default=float('inf'))
 
     def reference(self, trajectory: JointTrajectory, q: np.ndarray,
                   qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Times (n,) and the positions, velocities and feed-forward accelerations (n, 3) the controller
-        commands for ``trajectory`` started from the state ``q, qd (3,)``."""
+        """Return times (n,) and the positions, velocities and feed-forward accelerations.
+
+        (n, 3) the controller commands for ``trajectory`` started from the state ``q, qd (3,)``.
+        """
         world = self.world
         started = trajectory.with_start(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
-        q_ref, qd_ref, qdd_ref, _ = reference_grid(started, world.time_step, world.kinematics.lower,
-                                                   world.kinematics.upper)
+        q_ref, qd_ref, qdd_ref, _ = reference_grid(
+            started, world.time_step, world.kinematics.lower, world.kinematics.upper
+        )
         return np.arange(len(q_ref)) * world.time_step, q_ref, qd_ref, qdd_ref
 
-    def check(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> TableContact | Overload | None:
-        """:meth:`first_contact`, then :meth:`first_overload`, from one sampling of the reference: the first
-        finding, or None when the goal may run."""
+    def check(
+        self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray
+    ) -> TableContact | Overload | None:
+        """:meth:`first_contact`, then :meth:`first_overload`, from one sampling of the reference.
+
+        The first finding, or None when the goal may run.
+        """
         reference = self.reference(trajectory, q, qd)
         return self._contact(*reference[:2]) or self._overload(*reference)
 
-    def first_contact(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> TableContact | None:
-        """Where the controller's reference for ``trajectory``, started from the state ``q, qd (3,)``, first
-        comes within the clearance of a table top, sampled at every physics step; None if nowhere."""
+    def first_contact(
+        self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray
+    ) -> TableContact | None:
+        """Where the controller's reference for ``trajectory``.
+
+        Started from the state ``q, qd (3,)``, first comes within the clearance of a table top,
+        sampled at every physics step; None if nowhere.
+        """
         return self._contact(*self.reference(trajectory, q, qd)[:2])
 
-    def first_overload(self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray) -> Overload | None:
-        """Where the reference for ``trajectory`` from ``q, qd (3,)`` first needs more than the allowed effort
-        (inverse dynamics of the arm along it: gravity, Coriolis and inertia); None if nowhere."""
+    def first_overload(
+        self, trajectory: JointTrajectory, q: np.ndarray, qd: np.ndarray
+    ) -> Overload | None:
+        """Where the reference for ``trajectory`` from ``q, qd (3,)`` first needs too much effort.
+
+        Too much: more than the allowed effort (inverse dynamics of the arm along it: gravity,
+        Coriolis and inertia); None if nowhere.
+        """
         return self._overload(*self.reference(trajectory, q, qd))
 
     def _contact(self, times: np.ndarray, positions: np.ndarray) -> TableContact | None:
@@ -163,17 +194,24 @@ class GoalGuard:
     def _overload(self, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
                   accelerations: np.ndarray) -> Overload | None:
         world = self.world
-        for t, a, b, c in zip(times, positions.tolist(), velocities.tolist(), accelerations.tolist()):
+        for t, a, b, c in zip(
+            times, positions.tolist(), velocities.tolist(), accelerations.tolist()
+        ):
             effort = p.calculateInverseDynamics(world.robot, a, b, c, physicsClientId=world.client)
             for j, (value, allowed) in enumerate(zip(effort, self.allowed_effort)):
                 if abs(value) > allowed:
-                    return Overload(time=float(t), joint=j, effort=float(value), allowed=float(allowed))
+                    return Overload(
+                        time=float(t), joint=j, effort=float(value), allowed=float(allowed)
+                    )
         return None
 
     def check_scene(self, scene: Scene) -> None:
-        """Build ``scene``'s fruits in this world and remove them again: SceneError (or another IPrompError)
-        where :meth:`World.load_scene` would fail, before a simulation takes the scene. The table tops are
-        put back where :meth:`set_table_top` had them."""
+        """Build ``scene``'s fruits in this world and remove them again.
+
+        SceneError (or another IPrompError) where :meth:`World.load_scene` would fail, before a
+        simulation takes the scene. The table tops are put back where :meth:`set_table_top` had
+        them.
+        """
         world = self.world
         try:
             world.load_scene(scene)

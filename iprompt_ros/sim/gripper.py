@@ -1,13 +1,15 @@
 """The funnel gripper's three infra-red sensors: which fruit is inside.
 
-Each sensor is a beam across the funnel through its axis, ``funnel.ir_depth`` below the opening, at the
-azimuths ``funnel.ir_angles`` of the gripper frame; pybullet ray tests cast them every step. A beam is
-blocked by the first body it meets; a fruit whose *sphere* blocks at least ``funnel.ir_min_beams`` beams is
-inside. A blocked beam reports whose sphere or stem blocked it; a stem alone never makes a fruit inside.
+Each sensor is a beam across the funnel through its axis, ``funnel.ir_depth`` below the opening, at
+the azimuths ``funnel.ir_angles`` of the gripper frame; pybullet ray tests cast them every step. A
+beam is blocked by the first body it meets; a fruit whose *sphere* blocks at least
+``funnel.ir_min_beams`` beams is inside. A blocked beam reports whose sphere or stem blocked it; a
+stem alone never makes a fruit inside.
 
-The gripper frame is the centre of the opening and the funnel opens upwards: the fruit enters from above as
-the arm rises under it, so with the beams just under the opening a fruit is seen as soon as its lower half
-is in the funnel, before the trajectory's end point (the fruit centre at the opening).
+The gripper frame is the centre of the opening and the funnel opens upwards: the fruit enters from
+above as the arm rises under it, so with the beams just under the opening a fruit is seen as soon
+as its lower half is in the funnel, before the trajectory's end point (the fruit centre at the
+opening).
 """
 
 from __future__ import annotations
@@ -68,7 +70,9 @@ class InfraRedSensors:
         self.reach = float(np.linalg.norm(self.local_starts[0, :2]))  # beam half-length
         self.radius = world.sim.fruit.radius
 
-    def beams(self, pose: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def beams(
+        self, pose: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Beam start and end points in the world (arm base) frame, each shape (m, 3).
 
         ``pose`` is the gripper frame's (position (3,), rotation (3, 3)); default: read it now.
@@ -77,7 +81,10 @@ class InfraRedSensors:
         return position + self.local_starts @ rotation.T, position + self.local_ends @ rotation.T
 
     def _fruit_near(self, pose: tuple[np.ndarray, np.ndarray], positions: np.ndarray) -> bool:
-        """Whether any fruit sphere can touch a beam: its centre within a fruit radius of the beams' disc."""
+        """Whether any fruit sphere can touch a beam.
+
+        Its centre within a fruit radius of the beams' disc.
+        """
         position, rotation = pose
         ox, oy, oz = position.tolist()
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation.tolist()
@@ -99,9 +106,10 @@ class InfraRedSensors:
              fruit_positions: np.ndarray | None = None) -> IRReading:
         """Cast the beams now.
 
-        A ray test costs about 5 us a beam, more than the physics step of a small scene: the beams are cast
-        only while a fruit sphere is within reach of them, which is exact for :attr:`IRReading.inside`;
-        otherwise every beam is reported clear (a stem crossing the funnel alone then goes unreported).
+        A ray test costs about 5 us a beam, more than the physics step of a small scene: the beams
+        are cast only while a fruit sphere is within reach of them, which is exact for
+        :attr:`IRReading.inside`; otherwise every beam is reported clear (a stem crossing the
+        funnel alone then goes unreported).
 
         Parameters
         ----------
@@ -115,10 +123,14 @@ class InfraRedSensors:
         m = len(self.local_starts)
         pose = world.gripper_pose() if pose is None else pose
         if fruits is None:
-            return IRReading(time=world.time, blocked=np.zeros(m, dtype=bool), hits=(None,) * m, inside=())
+            return IRReading(
+                time=world.time, blocked=np.zeros(m, dtype=bool), hits=(None,) * m, inside=()
+            )
         positions = fruits.positions() if fruit_positions is None else fruit_positions
         if not self._fruit_near(pose, positions):
-            return IRReading(time=world.time, blocked=np.zeros(m, dtype=bool), hits=(None,) * m, inside=())
+            return IRReading(
+                time=world.time, blocked=np.zeros(m, dtype=bool), hits=(None,) * m, inside=()
+            )
         starts, ends = self.beams(pose)
         results = p.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=world.client)
         blocked = np.zeros(m, dtype=bool)
@@ -135,7 +147,9 @@ class InfraRedSensors:
                         if link == FRUIT_LINK:
                             counts[hit.fruit_id] = counts.get(hit.fruit_id, 0) + 1
             hits.append(hit)
-        inside = tuple(sorted((f for f, n in counts.items() if n >= self.min_beams), key=lambda f: -counts[f]))
+        inside = tuple(
+            sorted((f for f, n in counts.items() if n >= self.min_beams), key=lambda f: -counts[f])
+        )
         return IRReading(time=world.time, blocked=blocked, hits=tuple(hits), inside=inside)
 
 
@@ -143,8 +157,8 @@ def in_funnel(world: World, position: np.ndarray, above: float = 0.0,
               pose: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
     """Tell whether a point (a fruit centre, shape (3,)) lies inside the funnel.
 
-    Points up to ``above`` metres over the opening, within its radius, count too. ``pose`` is the gripper
-    frame's (position, rotation), default read now.
+    Points up to ``above`` metres over the opening, within its radius, count too. ``pose`` is the
+    gripper frame's (position, rotation), default read now.
     """
     origin, rotation = world.gripper_pose() if pose is None else pose
     local = rotation.T @ (np.asarray(position, dtype=float) - origin)

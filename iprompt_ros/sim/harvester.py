@@ -1,15 +1,19 @@
-"""The simulated harvester: world, effort controller and funnel gripper stepping together through a pick.
+"""The simulated harvester.
 
-A pick (Sect. IV of the paper): the arm follows a joint trajectory while the infra-red sensors watch the
-funnel. When the *target* is inside, the arm leaves the trajectory and rises ``funnel.cut_lift`` (2 cm),
-the scissor cuts the stem after ``funnel.cut_delay`` and the fruit drops into the punnet: success, if the
-target is still in the funnel at the cut. If the trajectory ends without the target inside, the pick
-fails after ``funnel.detect_timeout``. Other fruits seen inside are reported, not cut.
+World, effort controller and funnel gripper stepping together through a pick.
 
-The log records, after every physics step, the gripper frame, the joints (actual and desired) and every
-fruit centre, for Table I (:mod:`iprompt_ros.sim.metrics`). It restarts with each pick (or trajectory
-followed) and stops after ``metrics.log_max_duration``, so a long-running node does not grow without end.
-ROS-free: a node wraps :class:`Harvester`, stepping it from a timer and turning goals into trajectories.
+A pick (Sect. IV of the paper): the arm follows a joint trajectory while the infra-red sensors
+watch the funnel. When the *target* is inside, the arm leaves the trajectory and rises
+``funnel.cut_lift`` (2 cm), the scissor cuts the stem after ``funnel.cut_delay`` and the fruit
+drops into the punnet: success, if the target is still in the funnel at the cut. If the trajectory
+ends without the target inside, the pick fails after ``funnel.detect_timeout``. Other fruits seen
+inside are reported, not cut.
+
+The log records, after every physics step, the gripper frame, the joints (actual and desired) and
+every fruit centre, for Table I (:mod:`iprompt_ros.sim.metrics`). It restarts with each pick (or
+trajectory followed) and stops after ``metrics.log_max_duration``, so a long-running node does not
+grow without end. ROS-free: a node wraps :class:`Harvester`, stepping it from a timer and turning
+goals into trajectories.
 """
 
 from __future__ import annotations
@@ -42,8 +46,8 @@ class PickResult:
     success : bool
         The target was swallowed, still in the funnel at the cut, and cut into the punnet.
     outcome : str
-        ``'cut'``, ``'not_detected'`` (never inside before the timeout), ``'escaped'`` (inside at the
-        detection, out of the funnel at the cut) or ``'aborted'``.
+        ``'cut'``, ``'not_detected'`` (never inside before the timeout), ``'escaped'`` (inside at
+        the detection, out of the funnel at the cut) or ``'aborted'``.
     detect_time, cut_time : float
         Simulated times (s) of the detection and of the cut; NaN when they did not happen.
     target_rest : array, shape (3,)
@@ -52,7 +56,8 @@ class PickResult:
         |target at the detection - target_rest| (m): how far it was pushed before it was swallowed.
         NaN when not detected.
     target_max_displacement : float
-        Largest distance of the target from its rest position before the detection (or the end) (m).
+        Largest distance of the target from its rest position before the detection (or the end)
+        (m).
     neighbour_max_displacement : dict of str to float
         The same for every other fruit, over the whole pick (m); NaN for fruits cut before it.
     others_inside : tuple of str
@@ -129,7 +134,10 @@ class _Pick:
     phase_start: float = 0.0
 
     def track(self, positions: list[list[float]]) -> None:
-        """Update the largest displacements with this step's fruit centres (NaN rows: cut, skipped)."""
+        """Update the largest displacements with this step's fruit centres.
+
+        (NaN rows: cut, skipped).
+        """
         best = self.max_squared
         for i, ((x, y, z), (a, b, c)) in enumerate(zip(positions, self.rest)):
             d = (x - a) ** 2 + (y - b) ** 2 + (z - c) ** 2
@@ -165,7 +173,7 @@ class Harvester:
         self._pick: _Pick | None = None
         self._guard: GoalGuard | None = None    # made when first asked: a second pybullet world
 
-    # -- scene -------------------------------------------------------------------------------------
+    # -- scene ------------------------------------------------------------------------------------
     def load_scene(self, scene: Scene) -> None:
         """Put a scene's fruits in the world (the arm stays where it is); clears the log."""
         self.world.load_scene(scene)
@@ -185,7 +193,7 @@ class Harvester:
         ids = self.world.fruits.ids if self.world.fruits is not None else ()
         self.log = SimLog(fruit_ids=ids)
 
-    # -- picking -----------------------------------------------------------------------------------
+    # -- picking ----------------------------------------------------------------------------------
     @property
     def busy(self) -> bool:
         """A pick is under way."""
@@ -200,18 +208,26 @@ class Harvester:
         return self._guard
 
     def check_scene(self, scene: Scene) -> None:
-        """Raise what :meth:`load_scene` would raise for ``scene`` (SceneError: a stem too short, too stiff
-        for the time step, ...), without touching this world: the goal guard's world builds it."""
+        """Raise what :meth:`load_scene` would raise for ``scene``.
+
+        (SceneError: a stem too short, too stiff for the time step, ...), without touching this
+        world: the goal guard's world builds it.
+        """
         self.guard.check_scene(scene)
 
     def follow(self, trajectory: JointTrajectory) -> int:
-        """Follow a trajectory without picking (no cut); restarts the log. Returns the samples clipped."""
+        """Follow a trajectory without picking (no cut); restarts the log.
+
+        Returns the samples clipped.
+        """
         self.abort()
         self._reset_log()
         return self.controller.follow(trajectory)
 
     def start_pick(self, trajectory: JointTrajectory, target_id: str | None = None) -> int:
-        """Start a pick along ``trajectory``; ``target_id`` None takes the first ripe fruit seen inside.
+        """Start a pick along ``trajectory``.
+
+        ``target_id`` None takes the first ripe fruit seen inside.
 
         Returns the number of reference samples clipped to the joint limits.
         """
@@ -219,7 +235,9 @@ class Harvester:
         if fruits is None:
             raise RuntimeError('no scene is loaded')
         if target_id is not None and not fruits.attached(target_id):
-            raise KeyError(f'fruit {target_id} is not hanging in the scene (unknown or already cut)')
+            raise KeyError(
+                f'fruit {target_id} is not hanging in the scene (unknown or already cut)'
+            )
         self.abort()
         self._reset_log()
         clipped = self.controller.follow(trajectory)
@@ -227,16 +245,24 @@ class Harvester:
         # Rest: the scene pose (the springs' rest), whatever a previous pick left swinging.
         rest = np.where(np.isnan(fruits.positions()), np.nan, fruits.rest_positions)
         give_up = now + self.controller.trajectory.end_time + self.sim.funnel.detect_timeout
-        self._pick = _Pick(target=target_id, rest=rest.tolist(), start_time=now, give_up_time=give_up,
-                           max_squared=[0.0] * len(fruits), phase_start=now)
+        self._pick = _Pick(
+            target=target_id,
+            rest=rest.tolist(),
+            start_time=now,
+            give_up_time=give_up,
+            max_squared=[0.0] * len(fruits),
+            phase_start=now,
+        )
         self.phase, self.result = APPROACH, None
         return clipped
 
     def preempt(self, trajectory: JointTrajectory) -> int:
-        """Replace the trajectory of the pick under way, which goes on: same target, same account (what
-        was seen inside, the displacements). The controller starts ``trajectory`` from the arm's position
-        and velocity when its first point lies after time zero; the pick now gives up
-        ``funnel.detect_timeout`` after its end. Returns the number of reference samples clipped.
+        """Replace the trajectory of the pick under way, which goes on.
+
+        Same target, same account (what was seen inside, the displacements). The controller starts
+        ``trajectory`` from the arm's position and velocity when its first point lies after time
+        zero; the pick now gives up ``funnel.detect_timeout`` after its end. Returns the number of
+        reference samples clipped.
 
         Raises RuntimeError when no pick is approaching its target (none runs, or it is lifting or
         cutting: the target is already inside).
@@ -249,7 +275,10 @@ class Harvester:
         return clipped
 
     def abort(self) -> PickResult | None:
-        """Stop a pick under way (the arm holds where it is); returns its result, outcome 'aborted'."""
+        """Stop a pick under way (the arm holds where it is).
+
+        Returns its result, outcome 'aborted'.
+        """
         if not self.busy:
             return None
         self.controller.hold()
@@ -306,10 +335,13 @@ class Harvester:
                 self._finish(False, 'not_detected')
         elif self.phase == LIFT and self.controller.done:
             self.phase, pick.phase_start = CUT, world.time
-        elif self.phase == CUT and world.time - pick.phase_start >= self.sim.funnel.cut_delay - 1e-12:
+        elif (
+            self.phase == CUT
+            and world.time - pick.phase_start >= self.sim.funnel.cut_delay - 1e-12
+        ):
             i = fruits.index(pick.target)
-            # The scissor cuts what is in the funnel: the target must still be in it (up to half its radius
-            # above the opening, the stem side).
+            # The scissor cuts what is in the funnel: the target must still be in it (up to half
+            # its radius above the opening, the stem side).
             if in_funnel(world, positions[i], above=0.5 * self.sim.fruit.radius, pose=pose):
                 world.cut(pick.target)
                 pick.cut_time = world.time
@@ -318,11 +350,16 @@ class Harvester:
                 self._finish(False, 'escaped')
 
     def _lift(self) -> None:
-        """Leave the trajectory: rise ``cut_lift`` from where the arm is, from its velocity to rest."""
+        """Leave the trajectory.
+
+        Rise ``cut_lift`` from where the arm is, from its velocity to rest.
+        """
         q, qd = self.world.joint_state()
         goal = q.copy()
         goal[0] += self.sim.funnel.cut_lift
-        lift = JointTrajectory([0.0, self.sim.funnel.lift_duration], [q, goal], velocities=[qd, np.zeros(3)])
+        lift = JointTrajectory(
+            [0.0, self.sim.funnel.lift_duration], [q, goal], velocities=[qd, np.zeros(3)]
+        )
         self.controller.follow(lift)
         self.phase = LIFT
 
@@ -337,17 +374,29 @@ class Harvester:
         target_max = pick.target_max
         if i is not None and math.isnan(target_max):  # never detected: over the whole pick
             target_max = math.sqrt(pick.max_squared[i])
-        neighbours = {fruit_id: math.nan if math.isnan(pick.rest[k][0]) else math.sqrt(pick.max_squared[k])
-                      for k, fruit_id in enumerate(fruits.ids) if fruit_id != target}
-        self.result = PickResult(target_id=target, success=success, outcome=outcome,
-                                 detect_time=pick.detect_time, cut_time=pick.cut_time, target_rest=rest,
-                                 target_displacement=displacement, target_max_displacement=target_max,
-                                 neighbour_max_displacement=neighbours, others_inside=tuple(pick.others),
-                                 start_time=pick.start_time, end_time=self.world.time)
+        neighbours = {
+            fruit_id: math.nan if math.isnan(pick.rest[k][0]) else math.sqrt(pick.max_squared[k])
+            for k, fruit_id in enumerate(fruits.ids)
+            if fruit_id != target
+        }
+        self.result = PickResult(
+            target_id=target,
+            success=success,
+            outcome=outcome,
+            detect_time=pick.detect_time,
+            cut_time=pick.cut_time,
+            target_rest=rest,
+            target_displacement=displacement,
+            target_max_displacement=target_max,
+            neighbour_max_displacement=neighbours,
+            others_inside=tuple(pick.others),
+            start_time=pick.start_time,
+            end_time=self.world.time,
+        )
         self.phase = DONE
         return self.result
 
-    # -- log ---------------------------------------------------------------------------------------
+    # -- log --------------------------------------------------------------------------------------
     def _record(self, state: ControllerState, gripper: np.ndarray, positions: np.ndarray) -> None:
         world, log = self.world, self.log
         if log.times and world.time - log.times[0] > self.sim.metrics.log_max_duration:
@@ -360,15 +409,26 @@ class Harvester:
         log.fruits.append(positions)
 
     def metrics(self, fruit_ids: list[str] | None = None) -> dict[str, AltitudeMetric]:
-        """Compute Table I over the log (the last pick), for ``fruit_ids`` (default every fruit)."""
+        """Compute Table I over the log (the last pick), for ``fruit_ids``.
+
+        (default every fruit).
+        """
         data = self.log.arrays()
         ids = list(self.log.fruit_ids) if fruit_ids is None else fruit_ids
-        columns = {fruit_id: data['fruits'][:, list(self.log.fruit_ids).index(fruit_id)] for fruit_id in ids}
+        columns = {
+            fruit_id: data['fruits'][:, list(self.log.fruit_ids).index(fruit_id)]
+            for fruit_id in ids
+        }
         gripper = self.world.planner.gripper
-        return table_one(data['times'], data['gripper'], columns, self.sim.metrics.altitude_tolerance,
-                         gripper.opening_radius + gripper.fruit_radius_max)
+        return table_one(
+            data['times'],
+            data['gripper'],
+            columns,
+            self.sim.metrics.altitude_tolerance,
+            gripper.opening_radius + gripper.fruit_radius_max,
+        )
 
-    # -- lifetime ----------------------------------------------------------------------------------
+    # -- lifetime ---------------------------------------------------------------------------------
     def close(self) -> None:
         if self._guard is not None:
             self._guard.close()

@@ -1,14 +1,17 @@
-"""Table I of the paper: the gripper's horizontal distance to each fruit when it reaches the fruit's altitude.
+"""Table I of the paper.
+
+The gripper's horizontal distance to each fruit when it reaches the fruit's altitude.
 
 docs/paper-reading.md: when the gripper frame reaches a fruit's altitude, the horizontal distance
 between the gripper frame and that fruit; its minimum and maximum over the time spent at that
 altitude, for the target and each pushed neighbour. A contact occurred when ``0 < d_min <= r_f_max
 + r_g_max`` (4.5 cm).
 
-"At the fruit's altitude" is ``|z_gripper - z_fruit| <= tolerance``, and also every instant where that
-difference changes sign between two samples (found by linear interpolation): a gripper moving fast, or a
-coarse log, would otherwise step over the altitude without a sample inside the band. Both paths are taken
-at the same times; NaN rows (a fruit after its cut) are ignored. Pure numpy, no simulation needed.
+"At the fruit's altitude" is ``|z_gripper - z_fruit| <= tolerance``, and also every instant where
+that difference changes sign between two samples (found by linear interpolation): a gripper moving
+fast, or a coarse log, would otherwise step over the altitude without a sample inside the band.
+Both paths are taken at the same times; NaN rows (a fruit after its cut) are ignored. Pure numpy,
+no simulation needed.
 """
 
 from __future__ import annotations
@@ -35,7 +38,8 @@ class AltitudeMetric:
     first_time : float
         First time at the fruit's altitude (s); NaN when not reached.
     samples : int
-        Instants at altitude that entered min and max (samples in the band plus interpolated crossings).
+        Instants at altitude that entered min and max (samples in the band plus interpolated
+        crossings).
     contact : bool
         ``0 < d_min <= contact_radius``.
     """
@@ -49,8 +53,15 @@ class AltitudeMetric:
     contact: bool
 
     def to_dict(self) -> dict:
-        return {'fruit_id': self.fruit_id, 'reached': self.reached, 'd_min': self.d_min, 'd_max': self.d_max,
-                'first_time': self.first_time, 'samples': self.samples, 'contact': self.contact}
+        return {
+            'fruit_id': self.fruit_id,
+            'reached': self.reached,
+            'd_min': self.d_min,
+            'd_max': self.d_max,
+            'first_time': self.first_time,
+            'samples': self.samples,
+            'contact': self.contact,
+        }
 
 
 def _path(name: str, value: np.ndarray, n: int) -> np.ndarray:
@@ -62,7 +73,7 @@ def _path(name: str, value: np.ndarray, n: int) -> np.ndarray:
 
 def altitude_distances(times: np.ndarray, gripper: np.ndarray, fruit: np.ndarray,
                        tolerance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Horizontal gripper-to-fruit distances at the instants the gripper is at the fruit's altitude.
+    """Horizontal gripper-to-fruit distances while the gripper is at the fruit's altitude.
 
     Parameters
     ----------
@@ -76,8 +87,8 @@ def altitude_distances(times: np.ndarray, gripper: np.ndarray, fruit: np.ndarray
     Returns
     -------
     when : array, shape (k,)
-        The instants, in time order: samples in the band and interpolated sign changes of the altitude
-        difference between two samples outside it.
+        The instants, in time order: samples in the band and interpolated sign changes of the
+        altitude difference between two samples outside it.
     distances : array, shape (k,)
         ||(gripper - fruit)_xy|| at those instants (m).
     """
@@ -92,8 +103,8 @@ def altitude_distances(times: np.ndarray, gripper: np.ndarray, fruit: np.ndarray
     band = valid & (np.abs(dz) <= tolerance)
     when = [times[band]]
     distances = [horizontal[band]]
-    # Crossings between consecutive valid samples that are both outside the band (a sample in the band
-    # already counts itself).
+    # Crossings between consecutive valid samples that are both outside the band (a sample in the
+    # band already counts itself).
     a, b = np.arange(n - 1), np.arange(1, n)
     cross = valid[a] & valid[b] & ~band[a] & ~band[b] & (dz[a] * dz[b] < 0)
     if np.any(cross):
@@ -111,7 +122,10 @@ def altitude_distances(times: np.ndarray, gripper: np.ndarray, fruit: np.ndarray
 
 def altitude_metric(fruit_id: str, times: np.ndarray, gripper: np.ndarray, fruit: np.ndarray,
                     tolerance: float, contact_radius: float) -> AltitudeMetric:
-    """Table I row of one fruit: min and max of :func:`altitude_distances`, and the contact test."""
+    """Table I row of one fruit.
+
+    Min and max of :func:`altitude_distances`, and the contact test.
+    """
     when, distances = altitude_distances(times, gripper, fruit, tolerance)
     if len(distances) == 0:
         return AltitudeMetric(fruit_id, False, float('nan'), float('nan'), float('nan'), 0, False)
@@ -120,8 +134,13 @@ def altitude_metric(fruit_id: str, times: np.ndarray, gripper: np.ndarray, fruit
                           bool(0.0 < d_min <= contact_radius))
 
 
-def table_one(times: np.ndarray, gripper: np.ndarray, fruits: Mapping[str, np.ndarray], tolerance: float,
-              contact_radius: float) -> dict[str, AltitudeMetric]:
+def table_one(
+    times: np.ndarray,
+    gripper: np.ndarray,
+    fruits: Mapping[str, np.ndarray],
+    tolerance: float,
+    contact_radius: float,
+) -> dict[str, AltitudeMetric]:
     """Table I for several fruits.
 
     Parameters

@@ -62,12 +62,16 @@ class ControllerParams:
         validate(self, 'controller')
 
     def tracking_overshoot(self, velocity_max) -> np.ndarray:
-        """How far (m, rad, rad) the arm overshoots a reference that stops dead at ``velocity_max (3,)``: the
-        error obeys e'' + kd e' + kp e = 0 (critically damped, omega = sqrt(kp)), whose peak is
-        v / (e omega). Shape (3,); 0 for a joint without gain."""
+        """How far (m, rad, rad) the arm overshoots a reference stopping dead at ``velocity_max``.
+
+        ``velocity_max`` has shape (3,). The error obeys e'' + kd e' + kp e = 0 (critically damped,
+        omega = sqrt(kp)), whose peak is v / (e omega). Shape (3,); 0 for a joint without gain.
+        """
         kp = np.asarray(self.kp, dtype=float)
         with np.errstate(divide='ignore'):
-            return np.where(kp > 0, np.asarray(velocity_max, dtype=float) / (math.e * np.sqrt(kp)), 0.0)
+            return np.where(
+                kp > 0, np.asarray(velocity_max, dtype=float) / (math.e * np.sqrt(kp)), 0.0
+            )
 
 
 @dataclass(frozen=True)
@@ -196,9 +200,11 @@ class MetricsParams:
 
 @dataclass(frozen=True)
 class SimParams(ParameterSet):
-    """Every parameter of harvester_sim_node but the planner's, grouped as in
-    ``config/harvester_sim.yaml``: the simulation's groups (read-only: the world is built once) and
-    the node's own settings."""
+    """Every parameter of harvester_sim_node but the planner's.
+
+    Grouped as in ``config/harvester_sim.yaml``: the simulation's groups (read-only: the world is
+    built once) and the node's own settings.
+    """
 
     CONFIG = 'harvester_sim.yaml'
     NODE = NODE_NAME
@@ -267,5 +273,5 @@ SIM_NODE = NodeDeclaration(NODE_NAME, (
 
 
 def describe(name: str) -> dict[str, Any]:
-    """Description, range and choices of a dotted simulation parameter (ROS descriptors)."""
+    """Return description, range and choices of a dotted simulation parameter (ROS descriptors)."""
     return _describe(SimParams, name, 'simulation parameter')

@@ -1,7 +1,7 @@
 """Simple Cartesian paths for the simulated arm (tests, benchmarks, manual runs).
 
-Straight segments between waypoints, each from rest to rest with a minimum-jerk time law, through the
-SCARA inverse kinematics.
+Straight segments between waypoints, each from rest to rest with a minimum-jerk time law, through
+the SCARA inverse kinematics.
 
 Not the planner: the I-ProMP trajectories come from :mod:`iprompt_ros.planner`.
 """
@@ -20,12 +20,15 @@ _PEAK = 1.875
 
 def waypoint_trajectory(kinematics: ScaraKinematics, waypoints: np.ndarray, speed: float,
                         samples: int = 25, start_time: float = 0.0) -> JointTrajectory:
-    """Straight lines through ``waypoints (m, 3)`` (m >= 2), stopping at each, peak Cartesian speed ``speed``.
+    """Straight lines through ``waypoints (m, 3)``.
 
-    Each segment A -> B follows x = A + (B - A) sigma(t / T), sigma the minimum-jerk polynomial, with
-    T = 1.875 |B - A| / speed; ``samples`` points a segment carry positions from the inverse kinematics
-    and velocities from the Jacobian, so the Hermite interpolation between them is close to the line.
-    ``start_time`` > 0 lets the controller prepend the arm's current state (ros2_control semantics).
+    (m >= 2), stopping at each, peak Cartesian speed ``speed``.
+
+    Each segment A -> B follows x = A + (B - A) sigma(t / T), sigma the minimum-jerk polynomial,
+    with T = 1.875 |B - A| / speed; ``samples`` points a segment carry positions from the inverse
+    kinematics and velocities from the Jacobian, so the Hermite interpolation between them is close
+    to the line. ``start_time`` > 0 lets the controller prepend the arm's current state
+    (ros2_control semantics).
 
     Raises
     ------

@@ -1,17 +1,20 @@
-"""The robot's URDF, generated from the parameter files: a Thorvald-like base carrying the SCARA PRR arm.
+"""The robot's URDF, generated from the parameter files.
 
-The arm's dimensions and limits come from ``config/planner.yaml`` (:class:`~iprompt_ros.params.ArmParams`,
-:class:`~iprompt_ros.params.GripperParams`), the masses, effort limits and the base's shape from
-``config/harvester_sim.yaml``; nothing is typed twice. The simulation generates the URDF at load time;
-``urdf/thorvald_scara.urdf`` is the same text written out for other URDF consumers (robot_state_publisher,
+A Thorvald-like base carrying the SCARA PRR arm.
+
+The arm's dimensions and limits come from ``config/planner.yaml``
+(:class:`~iprompt_ros.params.ArmParams`, :class:`~iprompt_ros.params.GripperParams`), the masses,
+effort limits and the base's shape from ``config/harvester_sim.yaml``; nothing is typed twice. The
+simulation generates the URDF at load time; ``urdf/thorvald_scara.urdf`` is the same text written
+out for other URDF consumers (robot_state_publisher,
 RViz), and a test checks that it still equals the generator's output. Regenerate it with::
 
     python -m iprompt_ros.sim.urdf urdf/thorvald_scara.urdf
 
-Frames: ``base_footprint`` on the ground below ``arm_base`` (the planner's frame, ``robot.arm_base_height``
-above the ground). The joint frames of the arm sit at the gripper frame's height, so that the link frame of
-``gripper_frame`` is exactly :meth:`ScaraKinematics.forward`; the link bodies run ``robot.link_drop`` below
-it, under the funnel that swallows fruits from below.
+Frames: ``base_footprint`` on the ground below ``arm_base`` (the planner's frame,
+``robot.arm_base_height`` above the ground). The joint frames of the arm sit at the gripper frame's
+height, so that the link frame of ``gripper_frame`` is exactly :meth:`ScaraKinematics.forward`; the
+link bodies run ``robot.link_drop`` below it, under the funnel that swallows fruits from below.
 """
 
 from __future__ import annotations
@@ -32,12 +35,20 @@ ROBOT_NAME = 'thorvald_scara'
 GRIPPER_LINK = 'gripper_frame'
 PUNNET_LINK = 'punnet'
 
-_COLOURS = {'chassis': (0.15, 0.35, 0.6, 1.0), 'wheel': (0.1, 0.1, 0.1, 1.0), 'arm': (0.8, 0.8, 0.8, 1.0),
-            'gripper': (0.95, 0.6, 0.1, 1.0), 'punnet': (0.2, 0.2, 0.2, 1.0)}
+_COLOURS = {
+    'chassis': (0.15, 0.35, 0.6, 1.0),
+    'wheel': (0.1, 0.1, 0.1, 1.0),
+    'arm': (0.8, 0.8, 0.8, 1.0),
+    'gripper': (0.95, 0.6, 0.1, 1.0),
+    'punnet': (0.2, 0.2, 0.2, 1.0),
+}
 
 
 def _f(value: float) -> str:
-    """12 significant digits (parameters read back within 1e-12, derived sums print clean), no -0."""
+    """12 significant digits.
+
+    (parameters read back within 1e-12, derived sums print clean), no -0.
+    """
     value = float(value)
     return '0' if abs(value) < 1e-15 else f'{value:.12g}'  # 1e-15: cos(pi/2) and the like
 
@@ -74,16 +85,25 @@ class _Link:
         if self.mass is None:
             return '\n'.join([f'  <link name={quoteattr(self.name)}>', *self.parts, '  </link>'])
         ixx, iyy, izz = self.inertia
-        inertial = (f'    <inertial><origin xyz="{_v(self.com)}" rpy="0 0 0"/><mass value="{_f(self.mass)}"/>'
-                    f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/>'
-                    '</inertial>')
-        return '\n'.join([f'  <link name={quoteattr(self.name)}>', inertial, *self.parts, '  </link>'])
+        inertial = (
+            f'    <inertial><origin xyz="{_v(self.com)}" rpy="0 0 0"/><mass '
+            f'value="{_f(self.mass)}"/>'
+            f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/>'
+            '</inertial>'
+        )
+        return '\n'.join(
+            [f'  <link name={quoteattr(self.name)}>', inertial, *self.parts, '  </link>']
+        )
 
 
 def _joint(name: str, kind: str, parent: str, child: str, xyz=(0.0, 0.0, 0.0), axis=None,
            limits: tuple[float, float, float, float] | None = None) -> str:
-    lines = [f'  <joint name={quoteattr(name)} type="{kind}">', f'    <parent link={quoteattr(parent)}/>',
-             f'    <child link={quoteattr(child)}/>', f'    <origin xyz="{_v(xyz)}" rpy="0 0 0"/>']
+    lines = [
+        f'  <joint name={quoteattr(name)} type="{kind}">',
+        f'    <parent link={quoteattr(parent)}/>',
+        f'    <child link={quoteattr(child)}/>',
+        f'    <origin xyz="{_v(xyz)}" rpy="0 0 0"/>',
+    ]
     if axis is not None:
         lines.append(f'    <axis xyz="{_v(axis)}"/>')
     if limits is not None:
@@ -96,20 +116,25 @@ def _joint(name: str, kind: str, parent: str, child: str, xyz=(0.0, 0.0, 0.0), a
 
 def funnel_shape(gripper: GripperParams, sim: SimParams) -> FunnelShape:
     """Describe the funnel: opening r_g_max from planner.yaml, the rest from harvester_sim.yaml."""
-    return FunnelShape(opening_radius=gripper.opening_radius, bottom_radius=sim.funnel.bottom_radius,
-                       height=sim.funnel.height, thickness=sim.funnel.wall_thickness,
-                       segments=sim.funnel.segments)
+    return FunnelShape(
+        opening_radius=gripper.opening_radius,
+        bottom_radius=sim.funnel.bottom_radius,
+        height=sim.funnel.height,
+        thickness=sim.funnel.wall_thickness,
+        segments=sim.funnel.segments,
+    )
 
 
 def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_inertial: bool = False,
                stop_margin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> str:
     """Generate the URDF text of the robot; its movable joints are exactly ``arm.joint_names``.
 
-    ``root_inertial``: give the root link ``base_footprint`` a token inertial. ROS (KDL) refuses a root
-    link with an inertia, so the bundled file has none; pybullet warns about every link without one, so
-    the simulation asks for it (the base is fixed: the token mass changes nothing).
-    ``stop_margin`` (m, rad, rad): put the joints' hard stops this far outside ``arm.position_min/max``, as
-    a real arm's mechanical stops lie outside its controller's limits (the bundled file: none).
+    ``root_inertial``: give the root link ``base_footprint`` a token inertial. ROS (KDL) refuses a
+    root link with an inertia, so the bundled file has none; pybullet warns about every link
+    without one, so the simulation asks for it (the base is fixed: the token mass changes nothing).
+    ``stop_margin`` (m, rad, rad): put the joints' hard stops this far outside
+    ``arm.position_min/max``, as a real arm's mechanical stops lie outside its controller's limits
+    (the bundled file: none).
     """
     robot = sim.robot
     drop, width, thick = robot.link_drop, robot.link_width, robot.link_thickness
@@ -118,7 +143,7 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
     links: list[_Link] = []
     joints: list[str] = []
 
-    # -- mobile base (static in the simulation: its wheels are fixed) ---------------------------------
+    # -- mobile base (static in the simulation: its wheels are fixed) -----------------------------
     footprint = _Link('base_footprint', mass=1e-3 if root_inertial else None)
     links.append(footprint)
     cx, cy, cz = robot.chassis_size
@@ -132,15 +157,24 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
                                                    0.5 * cz + 0.5 * column), colour='chassis')
     for sx in (-1.0, 1.0):
         for sy in (-1.0, 1.0):
-            base.add('cylinder', (wheel, 0.1), xyz=(sx * 0.4 * cx, sy * (0.5 * cy + 0.06), wheel - chassis_z),
-                     rpy=(0.5 * math.pi, 0.0, 0.0), colour='wheel')
+            base.add(
+                'cylinder',
+                (wheel, 0.1),
+                xyz=(sx * 0.4 * cx, sy * (0.5 * cy + 0.06), wheel - chassis_z),
+                rpy=(0.5 * math.pi, 0.0, 0.0),
+                colour='wheel',
+            )
     links.append(base)
-    joints.append(_joint('base_joint', 'fixed', 'base_footprint', 'base_link', (0.0, 0.0, chassis_z)))
+    joints.append(
+        _joint('base_joint', 'fixed', 'base_footprint', 'base_link', (0.0, 0.0, chassis_z))
+    )
 
     px, py, pz = robot.punnet_size
     punnet = _Link(PUNNET_LINK, 0.05, inertia=box_inertia(0.05, robot.punnet_size))
     wall = 0.003
-    punnet.add('box', (px + 2 * wall, py + 2 * wall, wall), xyz=(0.0, 0.0, -0.5 * wall), colour='punnet')
+    punnet.add(
+        'box', (px + 2 * wall, py + 2 * wall, wall), xyz=(0.0, 0.0, -0.5 * wall), colour='punnet'
+    )
     for sx, sy, size in ((1, 0, (wall, py, pz)), (-1, 0, (wall, py, pz)), (0, 1, (px, wall, pz)),
                          (0, -1, (px, wall, pz))):
         punnet.add('box', size, xyz=(sx * 0.5 * (px + wall), sy * 0.5 * (py + wall), 0.5 * pz),
@@ -150,7 +184,7 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
                          (robot.punnet_position[0], robot.punnet_position[1],
                           robot.punnet_position[2] + robot.arm_base_height)))
 
-    # -- the arm ---------------------------------------------------------------------------------------
+    # -- the arm ----------------------------------------------------------------------------------
     arm_base = _Link('arm_base')
     rail = arm.position_max[0] - arm.position_min[0] + 2 * thick
     arm_base.add('cylinder', (0.015, rail), xyz=(arm.base_offset[0], arm.base_offset[1],
@@ -168,15 +202,37 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
     effort, velocity = sim.controller.effort_max, arm.velocity_max
     low = [a - m for a, m in zip(arm.position_min, stop_margin)]
     high = [a + m for a, m in zip(arm.position_max, stop_margin)]
-    joints.append(_joint(z_joint, 'prismatic', 'arm_base', 'scara_carriage', arm.base_offset, (0, 0, 1),
-                         (low[0], high[0], effort[0], velocity[0])))
+    joints.append(
+        _joint(
+            z_joint,
+            'prismatic',
+            'arm_base',
+            'scara_carriage',
+            arm.base_offset,
+            (0, 0, 1),
+            (low[0], high[0], effort[0], velocity[0]),
+        )
+    )
 
     size1 = (l1 + width, width, thick)
-    link1 = _Link('scara_link1', robot.link1_mass, (0.5 * l1, 0.0, -drop), box_inertia(robot.link1_mass, size1))
+    link1 = _Link(
+        'scara_link1',
+        robot.link1_mass,
+        (0.5 * l1, 0.0, -drop),
+        box_inertia(robot.link1_mass, size1),
+    )
     link1.add('box', size1, xyz=(0.5 * l1, 0.0, -drop))
     links.append(link1)
-    joints.append(_joint(shoulder_joint, 'revolute', 'scara_carriage', 'scara_link1', axis=(0, 0, 1),
-                         limits=(low[1], high[1], effort[1], velocity[1])))
+    joints.append(
+        _joint(
+            shoulder_joint,
+            'revolute',
+            'scara_carriage',
+            'scara_link1',
+            axis=(0, 0, 1),
+            limits=(low[1], high[1], effort[1], velocity[1]),
+        )
+    )
 
     # Link 2 runs under the funnel to the gripper frame (link2_length + gripper_length).
     size2 = (l2 + width, width, thick)
@@ -184,8 +240,17 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
                   box_inertia(robot.link2_mass, size2))
     link2.add('box', size2, xyz=(0.5 * l2, 0.0, -drop - thick))  # a layer under link 1: no overlap
     links.append(link2)
-    joints.append(_joint(elbow_joint, 'revolute', 'scara_link1', 'scara_link2', (l1, 0.0, 0.0), (0, 0, 1),
-                         (low[2], high[2], effort[2], velocity[2])))
+    joints.append(
+        _joint(
+            elbow_joint,
+            'revolute',
+            'scara_link1',
+            'scara_link2',
+            (l1, 0.0, 0.0),
+            (0, 0, 1),
+            (low[2], high[2], effort[2], velocity[2]),
+        )
+    )
 
     funnel = funnel_shape(gripper, sim)
     gripper_size = (2 * funnel.opening_radius, 2 * funnel.opening_radius, funnel.height)
@@ -195,17 +260,26 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
         head.add('box', plate.size, xyz=plate.position, rpy=plate.rpy, colour='gripper')
     post = drop - funnel.height
     if post > 0:  # from the funnel's bottom down to link 2
-        head.add('box', (0.015, 0.015, post), xyz=(0.0, 0.0, -funnel.height - 0.5 * post), colour='gripper')
+        head.add(
+            'box',
+            (0.015, 0.015, post),
+            xyz=(0.0, 0.0, -funnel.height - 0.5 * post),
+            colour='gripper',
+        )
     links.append(head)
     joints.append(_joint('gripper_joint', 'fixed', 'scara_link2', GRIPPER_LINK, (l2, 0.0, 0.0)))
 
     materials = '\n'.join(f'  <material name="{name}"><color rgba="{_v(rgba)}"/></material>'
                           for name, rgba in _COLOURS.items())
-    header = ('<?xml version="1.0"?>\n'
-              '<!-- Generated by iprompt_ros.sim.urdf from config/planner.yaml and config/harvester_sim.yaml;'
-              ' do not edit. -->\n'
-              f'<robot name="{ROBOT_NAME}">')
-    return '\n'.join([header, materials, *(link.xml() for link in links), *joints, '</robot>']) + '\n'
+    header = (
+        '<?xml version="1.0"?>\n'
+        '<!-- Generated by iprompt_ros.sim.urdf from config/planner.yaml and '
+        'config/harvester_sim.yaml; do not edit. -->\n'
+        f'<robot name="{ROBOT_NAME}">'
+    )
+    return (
+        '\n'.join([header, materials, *(link.xml() for link in links), *joints, '</robot>']) + '\n'
+    )
 
 
 def default_urdf() -> str:
