@@ -1,5 +1,6 @@
-"""rosbag2 (Jazzy) compatible MCAP bags without ROS: the one import for writing, reading,
-recovering.
+"""rosbag2 (Jazzy) compatible MCAP bags without ROS.
+
+The one import for writing, reading, recovering.
 
 The parts: the format (:mod:`.format`: constants, QoS profiles, ``metadata.yaml``), the
 crash-tolerant writer (:mod:`.writer`), the checked record-by-record read of an MCAP file

@@ -1,20 +1,23 @@
-"""Message definitions and type hashes of ROS 2 interface types, looked up in the installed share/ trees.
+"""Message definitions and type hashes of ROS 2 interface types.
 
-A bag's ``ros2msg`` schema is the type's ``.msg`` text followed by the text of every type it depends on,
-each preceded by a line of 80 ``=`` and a line ``MSG: pkg/Type``, in the order rosbag2's
-``LocalMessageDefinitionSource`` writes it: depth first, the dependencies of each text in sorted order,
-each dependency once. The RIHS01 type hash is read from the ``.json`` type description that
-rosidl installs beside the ``.msg`` (or ``.action`` / ``.srv``).
+Looked up in the installed share/ trees.
+
+A bag's ``ros2msg`` schema is the type's ``.msg`` text followed by the text of every type it
+depends on, each preceded by a line of 80 ``=`` and a line ``MSG: pkg/Type``, in the order
+rosbag2's ``LocalMessageDefinitionSource`` writes it: depth first, the dependencies of each text in
+sorted order, each dependency once. The RIHS01 type hash is read from the ``.json`` type
+description that rosidl installs beside the ``.msg`` (or ``.action`` / ``.srv``).
 
 Types derived from actions and services have no ``.msg`` of their own; their text is built from the
-``.action`` / ``.srv`` sections the way rosidl defines them (``X_Goal``, ``X_Result``, ``X_Feedback``,
-``X_FeedbackMessage`` = ``goal_id`` + ``feedback``; ``X_Request``, ``X_Response``). References to the
-package's own messages in those texts are written with their package (``pkg/Type``), so readers that
-resolve a bare name relative to ``pkg/action/`` find ``pkg/msg/Type``.
+``.action`` / ``.srv`` sections the way rosidl defines them (``X_Goal``, ``X_Result``,
+``X_Feedback``, ``X_FeedbackMessage`` = ``goal_id`` + ``feedback``; ``X_Request``, ``X_Response``).
+References to the package's own messages in those texts are written with their package
+(``pkg/Type``), so readers that resolve a bare name relative to ``pkg/action/`` find
+``pkg/msg/Type``.
 
-No ROS import is needed: the share directories are found on ``AMENT_PREFIX_PATH``, through the ament
-index marker of the package, and under ``$VIRTUAL_ENV`` / ``sys.prefix`` (where the PyPI wheels of
-ROS 2 Jazzy install them).
+No ROS import is needed: the share directories are found on ``AMENT_PREFIX_PATH``, through the
+ament index marker of the package, and under ``$VIRTUAL_ENV`` / ``sys.prefix`` (where the PyPI
+wheels of ROS 2 Jazzy install them).
 """
 
 from __future__ import annotations
@@ -33,8 +36,25 @@ SCHEMA_ENCODING = 'ros2msg'
 
 # rosbag2's MSG_FIELD_TYPE_REGEX: the type at the start of every (non-comment) line.
 _FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
-_PRIMITIVES = frozenset({'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
-                         'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'})
+_PRIMITIVES = frozenset(
+    {
+        'bool',
+        'byte',
+        'char',
+        'float32',
+        'float64',
+        'int8',
+        'uint8',
+        'int16',
+        'uint16',
+        'int32',
+        'uint32',
+        'int64',
+        'uint64',
+        'string',
+        'wstring',
+    }
+)
 _NAME = r'[A-Za-z][A-Za-z0-9_]*'
 _TYPE_NAME = re.compile(rf'^({_NAME})/(?:({_NAME})/)?({_NAME})$')
 _ACTION_PARTS = {'_Goal': 0, '_Result': 1, '_Feedback': 2}
@@ -42,8 +62,10 @@ _SERVICE_PARTS = {'_Request': 0, '_Response': 1}
 
 
 class DefinitionNotFoundError(LookupError):
-    """No installed definition (or type hash) for a type name; the message names the type and where
-    it was looked for."""
+    """No installed definition (or type hash) for a type name.
+
+    The message names the type and where it was looked for.
+    """
 
 
 @dataclass(frozen=True)
@@ -69,8 +91,10 @@ class MessageDefinition:
 
 
 def split_type_name(type_name: str) -> tuple[str, str, str]:
-    """``pkg/msg/Type`` or ``pkg/Type`` -> ``(pkg, 'msg', 'Type')``; raises DefinitionNotFoundError on
-    a name that is not an interface type name."""
+    """``pkg/msg/Type`` or ``pkg/Type`` -> ``(pkg, 'msg', 'Type')``.
+
+    Raises DefinitionNotFoundError on a name that is not an interface type name.
+    """
     match = _TYPE_NAME.match(type_name or '')
     if not match:
         raise DefinitionNotFoundError(f'{type_name!r} is not a ROS 2 type name like pkg/msg/Type')
@@ -96,8 +120,11 @@ def _prefixes() -> list[Path]:
 
 @functools.lru_cache(maxsize=None)
 def package_share(package: str) -> Path:
-    """The ``share/<package>`` directory: the first prefix whose ament index lists the package, else
-    the first prefix that has a ``share/<package>`` directory."""
+    """Return the ``share/<package>`` directory.
+
+    The first prefix whose ament index lists the package, else the first prefix that has a
+    ``share/<package>`` directory.
+    """
     prefixes = _prefixes()
     for prefix in prefixes:
         if (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / package).is_file():
@@ -106,8 +133,10 @@ def package_share(package: str) -> Path:
         if (prefix / 'share' / package).is_dir():
             return prefix / 'share' / package
     raise DefinitionNotFoundError(
-        f'package {package!r} is not installed in any of {", ".join(map(str, prefixes)) or "no prefix"} '
-        '(set AMENT_PREFIX_PATH)')
+        f'package {package!r} is not installed in any of '
+        f'{", ".join(map(str, prefixes)) or "no prefix"} '
+        '(set AMENT_PREFIX_PATH)'
+    )
 
 
 def _read(path: Path) -> str:
@@ -118,7 +147,7 @@ def _read(path: Path) -> str:
 
 
 def _sections(text: str) -> list[str]:
-    """The parts of a .srv / .action text between its ``---`` lines."""
+    """Return the parts of a .srv / .action text between its ``---`` lines."""
     parts: list[list[str]] = [[]]
     for line in text.splitlines(keepends=True):
         if line.strip() == '---':
@@ -129,7 +158,10 @@ def _sections(text: str) -> list[str]:
 
 
 def _qualify_local_types(text: str, package: str) -> str:
-    """Prefix bare (package-relative) field types of an action or service section with the package."""
+    """Prefix bare (package-relative) field types of an action or service section.
+
+    The prefix is the package.
+    """
     def qualify(match: re.Match) -> str:
         name = match.group(2)
         if name in _PRIMITIVES or '/' in name:
@@ -139,8 +171,10 @@ def _qualify_local_types(text: str, package: str) -> str:
 
 
 def _derived_parent(namespace: str, name: str) -> tuple[str, str, int | None] | None:
-    """For ``action``/``srv`` types: (interface name, file extension, section index or None for
-    FeedbackMessage)."""
+    """For ``action``/``srv`` types.
+
+    (interface name, file extension, section index or None for FeedbackMessage).
+    """
     if namespace == 'action':
         if name.endswith('_FeedbackMessage'):
             return name[:-len('_FeedbackMessage')], '.action', None
@@ -173,19 +207,26 @@ def _own_text(type_name: str) -> tuple[str, str]:
         return f'unique_identifier_msgs/UUID goal_id\n{parent}_Feedback feedback\n', package
     sections = _sections(_read(source))
     if len(sections) <= index:
-        raise DefinitionNotFoundError(f'{source} has {len(sections)} section(s), {type_name} needs {index + 1}')
+        raise DefinitionNotFoundError(
+            f'{source} has {len(sections)} section(s), {type_name} needs {index + 1}'
+        )
     return _qualify_local_types(sections[index], package), package
 
 
 def _dependencies(text: str, package: str, namespace: str) -> list[tuple[str, str]]:
-    """Sorted (name as written in the separator line, full type name to load) of a text's field types."""
+    """Sorted (name as written, full type name to load) of a text's field types.
+
+    The name is as written in the separator line.
+    """
     found: dict[str, str] = {}
     for match in _FIELD_TYPE.finditer(text):
         written = match.group(1)
         if written in _PRIMITIVES:
             continue
         if '/' not in written:
-            sibling = namespace in ('action', 'srv') and _derived_parent(namespace, written) is not None
+            sibling = (
+                namespace in ('action', 'srv') and _derived_parent(namespace, written) is not None
+            )
             if sibling:   # X_Feedback inside X_FeedbackMessage lives beside it, in action/
                 found[f'{package}/{namespace}/{written}'] = f'{package}/{namespace}/{written}'
                 continue
@@ -196,7 +237,7 @@ def _dependencies(text: str, package: str, namespace: str) -> list[tuple[str, st
 
 @functools.lru_cache(maxsize=None)
 def definition_text(type_name: str) -> str:
-    """The full ``ros2msg`` text of a type, as rosbag2 writes it into an MCAP schema."""
+    """Return the full ``ros2msg`` text of a type, as rosbag2 writes it into an MCAP schema."""
     root = normalize_type_name(type_name)
     seen: set[str] = set()
 
@@ -217,7 +258,7 @@ def definition_text(type_name: str) -> str:
 
 @functools.lru_cache(maxsize=None)
 def type_hash(type_name: str) -> str:
-    """The RIHS01 hash of a type from its installed ``.json`` type description."""
+    """Return the RIHS01 hash of a type from its installed ``.json`` type description."""
     full_name = normalize_type_name(type_name)
     package, namespace, name = split_type_name(full_name)
     share = package_share(package)
@@ -240,7 +281,10 @@ def type_hash(type_name: str) -> str:
 
 
 def message_definition(type_name: str) -> MessageDefinition:
-    """Schema name, encoding, full text and type hash of a type (hash ``''`` if none is installed)."""
+    """Return schema name, encoding, full text and type hash of a type.
+
+    (hash ``''`` if none is installed).
+    """
     full_name = normalize_type_name(type_name)
     text = definition_text(full_name)
     try:
@@ -251,9 +295,12 @@ def message_definition(type_name: str) -> MessageDefinition:
 
 
 def message_class(type_name: str) -> type:
-    """The generated Python class of ``pkg/msg/Type`` (also ``pkg/action/X_FeedbackMessage``,
-    ``_Goal``, ``_Result``, ``_Feedback`` and ``pkg/srv/X_Request`` / ``_Response``), imported when
-    asked: this module itself loads no ROS package."""
+    """Return the generated Python class of ``pkg/msg/Type``.
+
+    (also ``pkg/action/X_FeedbackMessage``, ``_Goal``, ``_Result``, ``_Feedback`` and
+    ``pkg/srv/X_Request`` / ``_Response``), imported when asked: this module itself loads no ROS
+    package.
+    """
     package, namespace, name = split_type_name(type_name)
     module = importlib.import_module(f'{package}.{namespace}')
     if namespace == 'msg':

@@ -67,15 +67,19 @@ QOS_KEYS = ('history', 'depth', 'reliability', 'durability', 'deadline', 'lifesp
 
 
 class BagError(Exception):
-    """A bag cannot be written, read or recovered; the message says which file and why, in one
-    line."""
+    """A bag cannot be written, read or recovered.
+
+    The message says which file and why, in one line.
+    """
 
 
 # --------------------------------------------------------------------------------------------- QoS
 
 def qos_time(nanoseconds: int) -> dict[str, int]:
-    """``{sec, nsec}`` of a duration in ns, the way rosbag2 writes rmw_time_t (infinite = 2**63 - 1
-    ns)."""
+    """``{sec, nsec}`` of a duration in ns, the way rosbag2 writes rmw_time_t.
+
+    (infinite = 2**63 - 1 ns).
+    """
     sec, nsec = divmod(int(nanoseconds), 1_000_000_000)
     return {'sec': sec, 'nsec': nsec}
 
@@ -86,8 +90,9 @@ def qos_profile(history: str | int = 'unknown', depth: int = 0,
                 lifespan_ns: int = INFINITE_NS, liveliness: str | int = 'automatic',
                 liveliness_lease_duration_ns: int = INFINITE_NS,
                 avoid_ros_namespace_conventions: bool = False) -> dict[str, Any]:
-    """One entry of ``offered_qos_profiles`` (metadata version 9: policies by name, times as
-    sec/nsec).
+    """One entry of ``offered_qos_profiles``.
+
+    (metadata version 9: policies by name, times as sec/nsec).
 
     Policies may be given as rmw enum values (ints) or names (``keep_last``, ``best_effort``, ...).
     """
@@ -101,9 +106,11 @@ def qos_profile(history: str | int = 'unknown', depth: int = 0,
 
 def normalize_qos_profiles(
         profiles: str | Sequence[Mapping[str, Any]] | None) -> list[dict[str, Any]]:
-    """A list of QoS dicts in rosbag2's version-9 form, from a YAML string (as stored in a
-    channel's metadata or written by older rosbag2 with ints), a list of dicts, or None / ``''``
-    (no profiles)."""
+    """Return a list of QoS dicts in rosbag2's version-9 form, from a YAML string.
+
+    (as stored in a channel's metadata or written by older rosbag2 with ints), a list of dicts, or
+    None / ``''`` (no profiles).
+    """
     if profiles is None or (isinstance(profiles, str) and not profiles.strip()):
         return []
     if isinstance(profiles, (str, bytes)):
@@ -214,7 +221,10 @@ class Span:
 
 def bag_metadata(file_name: str, topics: Sequence[TopicInfo], span: Span,
                  custom_data: Mapping[str, str] | None = None) -> dict[str, Any]:
-    """The ``rosbag2_bagfile_information`` mapping of a one-file bag (metadata version 9)."""
+    """Return the ``rosbag2_bagfile_information`` mapping of a one-file bag.
+
+    (metadata version 9).
+    """
     starting = {'nanoseconds_since_epoch': span.start if span.count else EMPTY_START_NS}
     return {
         'version': METADATA_VERSION,
@@ -244,7 +254,9 @@ def write_metadata(directory: str | os.PathLike, information: Mapping[str, Any])
 
 
 def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
-    """The ``rosbag2_bagfile_information`` mapping of a bag directory (or of a metadata.yaml path).
+    """Return the ``rosbag2_bagfile_information`` mapping of a bag directory.
+
+    (or of a metadata.yaml path).
 
     The file is read within bounds (a regular file of at most 16 MiB, nesting, aliases): a damaged
     or hostile metadata.yaml is a BagError in one line, never a hang or a crash.

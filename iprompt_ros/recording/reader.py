@@ -1,5 +1,8 @@
-"""What a bag holds (:func:`bag_info`) and its messages (:func:`iter_raw_messages`), read from the
-MCAP file itself (:mod:`.scan`); a damaged ``metadata.yaml`` is a warning, never a failure."""
+"""What a bag holds (:func:`bag_info`) and its messages.
+
+(:func:`iter_raw_messages`), read from the MCAP file itself (:mod:`.scan`); a damaged
+``metadata.yaml`` is a warning, never a failure.
+"""
 
 from __future__ import annotations
 
@@ -15,11 +18,14 @@ from iprompt_ros.recording.format import (METADATA_FILE, TYPE_HASH, BagError, To
 from iprompt_ros.recording.scan import (Damage, Tally, listed_files, open_scan, read_records,
                                         resolve_bag)
 
+
 @dataclass
 class MetadataFile:
-    """What a bag's metadata.yaml says, as far as it can be trusted: its topics (only entries whose
-    QoS and hash are well-formed), custom_data, stated message count and file names; ``problem``
-    says why (part of) it was not used."""
+    """What a bag's metadata.yaml says, as far as it can be trusted.
+
+    Its topics (only entries whose QoS and hash are well-formed), custom_data, stated message count
+    and file names; ``problem`` says why (part of) it was not used.
+    """
 
     present: bool = False
     information: dict[str, Any] | None = None
@@ -31,8 +37,11 @@ class MetadataFile:
 
 
 def read_metadata_file(directory: Path) -> MetadataFile:
-    """metadata.yaml of a bag directory, never raising: a damaged one must not stop the tools,
-    which read the .mcap itself (:class:`BagInfo` carries the problem as a warning)."""
+    """metadata.yaml of a bag directory, never raising.
+
+    A damaged one must not stop the tools, which read the .mcap itself (:class:`BagInfo` carries
+    the problem as a warning).
+    """
     path = directory / METADATA_FILE
     result = MetadataFile(present=path.exists() or path.is_symlink())
     if not result.present:
@@ -79,7 +88,8 @@ def read_metadata_file(directory: Path) -> MetadataFile:
 
 @dataclass
 class BagInfo:
-    """What an MCAP file of a bag holds, read from the file itself and checked record by record
+    """What an MCAP file of a bag holds, read from the file itself and checked record by record.
+
     (CRCs), not taken from metadata.yaml or the file's summary.
 
     ``damage`` lists what cannot be read; ``lost`` the messages per topic the file's summary counts
@@ -114,8 +124,10 @@ class BagInfo:
         return bool(self.damage)
 
     def damage_summary(self) -> str:
-        """One line: how many parts are damaged and what was lost with them ('' when nothing
-        is)."""
+        """One line: how many parts are damaged and what was lost with them.
+
+        ('' when nothing is).
+        """
         if not self.damage:
             return ''
         lost = self.lost
@@ -138,8 +150,10 @@ class BagInfo:
 
 
 def bag_info(path: str | os.PathLike) -> BagInfo:
-    """Topics, types, counts and time range of a bag directory or MCAP file, and its damage, read
-    from the file itself as :func:`recover` would."""
+    """Topics, types, counts and time range of a bag directory or MCAP file, and its damage.
+
+    Read from the file itself as :func:`recover` would.
+    """
     directory, file = resolve_bag(path)
     handle, scan = open_scan(file)
     handle.close()
@@ -175,9 +189,11 @@ class RawMessage:
 
 
 def iter_raw_messages(path: str | os.PathLike) -> Iterator[RawMessage]:
-    """Every intact message of a bag directory or MCAP file in file order (a truncated tail and
-    damaged chunks are skipped: :func:`bag_info` says what they held)."""
-    directory, file = resolve_bag(path)
+    """Every intact message of a bag directory or MCAP file in file order.
+
+    (a truncated tail and damaged chunks are skipped: :func:`bag_info` says what they held).
+    """
+    _directory, file = resolve_bag(path)
     handle, scan = open_scan(file)
     handle.close()
     schemas: dict[int, Schema] = {}

@@ -17,6 +17,7 @@ from iprompt_ros.recording.reader import bag_info, read_metadata_file
 from iprompt_ros.recording.scan import Damage, Tally, open_scan, read_records, resolve_bag
 from iprompt_ros.recording.writer import BagWriter
 
+
 @dataclass
 class RecoveryReport:
     """What :func:`recover` did."""
@@ -68,9 +69,11 @@ def _backup_name(file: Path, suffix: str) -> Path:
 
 def _replace_metadata(directory: Path, new: Path | None,
                       information: Mapping[str, Any] | None) -> Path | None:
-    """Put a new metadata.yaml in place (the file ``new``, or written from ``information``),
-    keeping the one it replaces as ``metadata.yaml.bak`` (numbered) unless it said the same;
-    returns that backup."""
+    """Put a new metadata.yaml in place.
+
+    (the file ``new``, or written from ``information``), keeping the one it replaces as
+    ``metadata.yaml.bak`` (numbered) unless it said the same; returns that backup.
+    """
     path = directory / METADATA_FILE
     if new is None:
         new = directory / f'.{METADATA_FILE}.new'
@@ -89,8 +92,10 @@ def _replace_metadata(directory: Path, new: Path | None,
 
 
 def recover(path: str | os.PathLike, chunk_size: int = DEFAULT_CHUNK_SIZE) -> RecoveryReport:
-    """Make a bag readable again after its recorder died (no footer or summary in the MCAP file) or
-    its file was damaged (chunks failing their CRC, records that cannot be read).
+    """Make a bag readable again after its recorder died.
+
+    (no footer or summary in the MCAP file) or its file was damaged (chunks failing their CRC,
+    records that cannot be read).
 
     Reads the file's records in order, checking each; keeps every message of every intact chunk
     (and unchunked message records) and writes them, with the original schemas, channels and times,

@@ -1,5 +1,6 @@
-"""Reading an MCAP file of a bag record by record, each record checked (CRCs, framing), and what is
-damaged.
+"""Reading an MCAP file of a bag record by record, each record checked.
+
+(CRCs, framing), and what is damaged.
 
 :func:`read_records` yields the schemas, channels, messages and metadata that can be read and fills
 a :class:`Scan` with the damage; :class:`Tally` adds the records up into topics and counts. The
@@ -44,8 +45,9 @@ def listed_files(information: Mapping[str, Any]) -> list[str] | None:
 
 
 def resolve_bag(path: str | os.PathLike) -> tuple[Path, Path]:
-    """(bag directory, MCAP file) of a bag directory or of an MCAP file; BagError if there is
-    neither.
+    """(bag directory, MCAP file) of a bag directory or of an MCAP file.
+
+    BagError if there is neither.
 
     A directory's file is the one its metadata.yaml lists; when metadata.yaml is unreadable or
     lists no file that is there, the directory's only ``.mcap`` (its damage is reported by
@@ -145,8 +147,10 @@ class Scan:
         return sum(1 for d in self.damage if d.what.startswith('chunk'))
 
     def lost(self) -> dict[str, int] | None:
-        """Messages per topic that the summary counts and the read did not find; None without a
-        summary to tell (a truncated file, a damaged summary)."""
+        """Messages per topic that the summary counts and the read did not find.
+
+        None without a summary to tell (a truncated file, a damaged summary).
+        """
         if self.expected is None:
             return None
         lost: dict[str, int] = {}
@@ -185,8 +189,10 @@ _READERS = {Opcode.HEADER: Header.read, Opcode.SCHEMA: Schema.read, Opcode.CHANN
 
 
 def _parse(opcode: int, body: bytes):
-    """The record of ``opcode`` held in ``body``; None for a kind this module does not read. Raises
-    on malformed bytes (whatever the mcap library raises)."""
+    """Return the record of ``opcode`` held in ``body``; None for a kind this module does not read.
+
+    Raises on malformed bytes (whatever the mcap library raises).
+    """
     stream = ReadDataStream(io.BytesIO(body))
     if opcode == Opcode.MESSAGE:
         return Message.read(stream, len(body))
@@ -195,8 +201,10 @@ def _parse(opcode: int, body: bytes):
 
 
 def _footer(file: BinaryIO, size: int) -> Footer | None:
-    """The footer of a file its writer finished (footer record, then the closing magic), else
-    None."""
+    """Return the footer of a file its writer finished.
+
+    (footer record, then the closing magic), else None.
+    """
     if size < 2 * len(MAGIC) + _FOOTER_RECORD:
         return None
     file.seek(size - len(MAGIC) - _FOOTER_RECORD)
@@ -221,8 +229,10 @@ class _Summary:
 
 
 def _summary(file: BinaryIO, size: int, footer: Footer) -> tuple[_Summary | None, Damage | None]:
-    """The summary section a finished file's footer points to, checked against its CRC; (None,
-    damage) when it fails, (None, None) when there is none."""
+    """Return the summary section a finished file's footer points to, checked against its CRC.
+
+    (None, damage) when it fails, (None, None) when there is none.
+    """
     footer_at = size - len(MAGIC) - _FOOTER_RECORD
     start = footer.summary_start
     if start == 0:
@@ -263,8 +273,10 @@ def _summary(file: BinaryIO, size: int, footer: Footer) -> tuple[_Summary | None
 
 
 def _indexed_counts(file: BinaryIO, index: ChunkIndex) -> dict[int, int] | None:
-    """Messages per channel of a chunk, from its message index records (None if they cannot be
-    read)."""
+    """Messages per channel of a chunk, from its message index records.
+
+    (None if they cannot be read).
+    """
     counts = {}
     try:
         for channel, offset in index.message_index_offsets.items():
@@ -279,10 +291,11 @@ def _indexed_counts(file: BinaryIO, index: ChunkIndex) -> dict[int, int] | None:
 
 
 def read_records(path: Path, scan: Scan) -> Iterator[Schema | Channel | Message | Metadata]:
-    """Schemas, channels, messages and metadata of an MCAP file in file order, the records of
-    chunks included, each read and checked on its own. ``scan`` comes from :func:`open_scan` (which
-    checked that the file is not empty and starts with the MCAP magic) and is filled in as the
-    records are read.
+    """Schemas, channels, messages and metadata of an MCAP file in file order.
+
+    The records of chunks included, each read and checked on its own. ``scan`` comes from
+    :func:`open_scan` (which checked that the file is not empty and starts with the MCAP magic) and
+    is filled in as the records are read.
 
     A file its writer did not finish (no footer) ends at its last complete record: a truncated
     tail. In a finished file everything that cannot be read is damage (``scan.damage``), reported
@@ -433,13 +446,17 @@ class _Topic:
 
 def _topic_from(channel: Channel, schemas: Mapping[int, Schema], path: Path,
                 fallback: Mapping[str, Mapping[str, Any]]) -> _Topic:
-    """A channel's topic, checked for what a ROS 2 bag needs: a ros2msg/ros2idl schema and cdr
-    data. ``fallback``: metadata.yaml's topics (already checked by :func:`read_metadata_file`), for
-    what the channel lacks."""
+    """Return a channel's topic, checked for what a ROS 2 bag needs.
+
+    A ros2msg/ros2idl schema and cdr data. ``fallback``: metadata.yaml's topics (already checked by
+    :func:`read_metadata_file`), for what the channel lacks.
+    """
     schema = schemas.get(channel.schema_id)
     if channel.message_encoding != SERIALIZATION_FORMAT:
-        raise BagError(f'{path}: topic {channel.topic} has message encoding '
-                       f'{channel.message_encoding!r}, not {SERIALIZATION_FORMAT!r}: not a ROS 2 bag')
+        raise BagError(
+            f'{path}: topic {channel.topic} has message encoding '
+            f'{channel.message_encoding!r}, not {SERIALIZATION_FORMAT!r}: not a ROS 2 bag'
+        )
     if schema is None:
         raise BagError(f'{path}: topic {channel.topic} has no schema (message type unknown)')
     if schema.encoding not in SCHEMA_ENCODINGS:
@@ -465,9 +482,11 @@ def _topic_from(channel: Channel, schemas: Mapping[int, Schema], path: Path,
 
 
 class Tally:
-    """What records read in file order add up to: schemas, channels (as topics), per-topic and
-    overall message counts and log-time spans; messages of an unknown channel are counted as
-    ``scan.orphans``."""
+    """What records read in file order add up to.
+
+    Schemas, channels (as topics), per-topic and overall message counts and log-time spans;
+    messages of an unknown channel are counted as ``scan.orphans``.
+    """
 
     def __init__(self, file: Path, known: Mapping[str, Mapping[str, Any]], scan) -> None:
         self.file, self.known, self.scan = file, known, scan

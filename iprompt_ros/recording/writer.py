@@ -36,9 +36,11 @@ from iprompt_ros.recording.format import (COMPRESSION, DEFAULT_CHUNK_SIZE, LIBRA
                                           TopicInfo, bag_metadata, dump_yaml,
                                           normalize_qos_profiles, write_metadata)
 
+
 class BagWriter:
-    """Writes a rosbag2-Jazzy-compatible MCAP bag: ``<directory>/<name>_0.mcap`` and
-    ``metadata.yaml``.
+    """Writes a rosbag2-Jazzy-compatible MCAP bag.
+
+    ``<directory>/<name>_0.mcap`` and ``metadata.yaml``.
 
     Parameters
     ----------
@@ -147,8 +149,7 @@ class BagWriter:
     def add_topic(self, name: str, type: str,
                   offered_qos_profiles: str | Sequence[Mapping[str, Any]] | None = (),
                   type_hash: str | None = None, definition: tuple[str, str] | None = None) -> None:
-        """Register a topic (an MCAP channel, and its type's schema the first time the type is
-        seen).
+        """Register a topic (an MCAP channel; its type's schema the first time the type is seen).
 
         Parameters
         ----------
@@ -266,8 +267,10 @@ class BagWriter:
             self._chunk_bytes = 0
 
     def poll(self) -> None:
-        """Finish a chunk older than ``flush_period``; rewrite metadata.yaml if ``metadata_period``
-        is up."""
+        """Finish a chunk older than ``flush_period``.
+
+        Rewrite metadata.yaml if ``metadata_period`` is up.
+        """
         self._check_open()
         now = time.monotonic()
         if (self.flush_period and self._pending_span.count
@@ -277,8 +280,11 @@ class BagWriter:
             self._write_metadata()
 
     def close(self) -> Path:
-        """Finish the file (last chunk, ``rosbag2`` metadata record, summary, footer) and write
-        metadata.yaml; returns the bag directory. Closing twice does nothing."""
+        """Finish the file and write metadata.yaml; returns the bag directory.
+
+        Finishing writes the last chunk, the ``rosbag2`` metadata record, the summary and the
+        footer. Closing twice does nothing.
+        """
         if self._closed:
             return self.directory
         try:
