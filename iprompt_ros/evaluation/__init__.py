@@ -1,6 +1,7 @@
-"""Evaluation: I-ProMP against no pushing and a vertical approach, pick by pick (the library; its
-command line is ``iprompt-evaluate``, :mod:`iprompt_ros.tools.evaluate`; docs/evaluation.md
-explains the figures).
+"""Evaluation: I-ProMP against no pushing and a vertical approach, pick by pick.
+
+(the library; its command line is ``iprompt-evaluate``, :mod:`iprompt_ros.tools.evaluate`;
+docs/evaluation.md explains the figures).
 
 :mod:`~iprompt_ros.evaluation.in_process`
     A pick in the simulation without ROS (:func:`evaluate_pick`), the modes, what a clean pick is.

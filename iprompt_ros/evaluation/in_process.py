@@ -1,4 +1,6 @@
-"""Picks in the simulation without ROS: a plan (or a baseline path) executed by the simulated harvester.
+"""Picks in the simulation without ROS.
+
+A plan (or a baseline path) executed by the simulated harvester.
 
 Three ways to approach the target, compared in the paper's spirit:
 
@@ -7,15 +9,17 @@ Three ways to approach the target, compared in the paper's spirit:
 ``no_push``
     The same two ProMPs conditioned only at the start, p_bs and the target (``sip.pushing`` off).
 ``vertical``
-    Straight to p_bs, then straight up into the target: what a planner that ignores the cluster does.
+    Straight to p_bs, then straight up into the target: what a planner that ignores the cluster
+    does.
 ``iprompt_closed``
-    ``iprompt`` with the closed loop (:mod:`iprompt_ros.closed_loop`): every ``closed_loop.period`` the
-    fruits' centres are read from the world, as a detector sees them, and the rest of the pick is
-    re-planned from the arm's state when a fruit is back in the funnel's way or the target moved, at most
-    ``closed_loop.max_replans`` times. Not among the default :data:`MODES`; :data:`ALL_MODES` has it.
+    ``iprompt`` with the closed loop (:mod:`iprompt_ros.closed_loop`): every ``closed_loop.period``
+    the fruits' centres are read from the world, as a detector sees them, and the rest of the pick
+    is re-planned from the arm's state when a fruit is back in the funnel's way or the target
+    moved, at most ``closed_loop.max_replans`` times. Not among the default :data:`MODES`;
+    :data:`ALL_MODES` has it.
 
-A pick is *clean* when the target is swallowed and cut, no other fruit entered the funnel (an unripe fruit
-in the funnel is cut or bruised with it) and the target was not knocked further than
+A pick is *clean* when the target is swallowed and cut, no other fruit entered the funnel (an
+unripe fruit in the funnel is cut or bruised with it) and the target was not knocked further than
 ``knock_tolerance`` before it was swallowed.
 """
 
@@ -47,8 +51,11 @@ KNOCK_TOLERANCE = 0.005
 
 def clean_pick(success: bool, others_inside: Sequence[str], target_displacement: float,
                knock_tolerance: float = KNOCK_TOLERANCE) -> bool:
-    """The target cut, no other fruit in the funnel, the target knocked at most ``knock_tolerance`` (m)
-    before it was swallowed (a NaN displacement, never swallowed, knocked nothing)."""
+    """Return the target cut, no other fruit in the funnel.
+
+    The target knocked at most ``knock_tolerance`` (m) before it was swallowed (a NaN displacement,
+    never swallowed, knocked nothing).
+    """
     return bool(success and not others_inside and not (target_displacement > knock_tolerance))
 
 
@@ -94,7 +101,9 @@ class PickEvaluation:
     @property
     def clean(self) -> bool:
         result = self.result
-        return clean_pick(result.success, result.others_inside, result.target_displacement, self.knock_tolerance)
+        return clean_pick(
+            result.success, result.others_inside, result.target_displacement, self.knock_tolerance
+        )
 
     @property
     def touched(self) -> bool:
@@ -107,21 +116,32 @@ class PickEvaluation:
         return any(self.table[f].contact for f in self.neighbours if f in self.table)
 
 
-def _vertical_trajectory(planner: IProMPPlanner, start: np.ndarray, target: np.ndarray) -> JointTrajectory:
+def _vertical_trajectory(
+    planner: IProMPPlanner, start: np.ndarray, target: np.ndarray
+) -> JointTrajectory:
     pp = planner.params.promp
     below = target - np.array([0.0, 0.0, pp.approach_offset])
     speed = 0.5 * float(planner.params.arm.velocity_max[0])
     return waypoint_trajectory(planner.kinematics, np.array([start, below, target]), speed=speed)
 
 
-def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, target_id: str, mode: str,
-                  start: np.ndarray | None = None, knock_tolerance: float = KNOCK_TOLERANCE,
-                  detected: Scene | None = None) -> PickEvaluation:
-    """Load ``scene``, put the arm at ``start`` (default: home), pick ``target_id`` the ``mode`` way.
+def evaluate_pick(
+    harvester: Harvester,
+    planner: IProMPPlanner,
+    scene: Scene,
+    target_id: str,
+    mode: str,
+    start: np.ndarray | None = None,
+    knock_tolerance: float = KNOCK_TOLERANCE,
+    detected: Scene | None = None,
+) -> PickEvaluation:
+    """Load ``scene``, put the arm at ``start``.
 
-    ``detected`` (default ``scene``) is what the planner is told before the pick: the same fruits where
-    a detector placed them, with its errors; the world holds ``scene``. The closed loop's later
-    detections are the world's.
+    (default: home), pick ``target_id`` the ``mode`` way.
+
+    ``detected`` (default ``scene``) is what the planner is told before the pick: the same fruits
+    where a detector placed them, with its errors; the world holds ``scene``. The closed loop's
+    later detections are the world's.
     """
     detected = scene if detected is None else detected
     if mode not in ALL_MODES:
@@ -131,7 +151,10 @@ def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, ta
     harvester.reset(planner.kinematics.inverse(start)[0])
     plan: Plan | None = None
     if mode == 'vertical':
-        trajectory, plan_time = _vertical_trajectory(planner, start, detected.fruit(target_id).position), math.nan
+        trajectory, plan_time = (
+            _vertical_trajectory(planner, start, detected.fruit(target_id).position),
+            math.nan,
+        )
     else:
         if mode == 'no_push' and planner.params.sip.pushing:
             planner = IProMPPlanner(planner.params.replace(**{'sip.pushing': False}))
@@ -139,8 +162,8 @@ def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, ta
         plan = planner.plan(start, target_id, detected)
         plan_time = time.perf_counter() - began
         trajectory = JointTrajectory.from_path(plan)
-    # The goal checks of harvester_sim_node, with the simulated arm's limits (not the planner's idea
-    # of them): over ROS such a goal is refused (outcome ``refused``).
+    # The goal checks of harvester_sim_node, with the simulated arm's limits (not the planner's
+    # idea of them): over ROS such a goal is refused (outcome ``refused``).
     check_reference(harvester, harvester.world.planner.arm, trajectory)
     began_sim = harvester.world.time
     loop = None
@@ -149,37 +172,59 @@ def evaluate_pick(harvester: Harvester, planner: IProMPPlanner, scene: Scene, ta
         result, loop = run_closed_loop(harvester, planner, plan, detected, target_id)
     else:
         result = harvester.run_pick(trajectory, target_id)
-    # Every other fruit of the scene, as harvester_sim_node's pick report has them: a fruit beyond SIP's
-    # cluster radius that meets the funnel counts too.
+    # Every other fruit of the scene, as harvester_sim_node's pick report has them: a fruit beyond
+    # SIP's cluster radius that meets the funnel counts too.
     cluster = tuple(i for i in scene.ids if i != target_id)
     table = harvester.metrics([target_id, *cluster])
     pushes = list(plan.pushes) if plan is not None else []
     replans, reasons = 0, ()
     if loop is not None:
-        pushes += [p for r in loop.replans if r.plan is not None for p in r.plan.pushes if p.fruit_id in table]
+        pushes += [
+            p
+            for r in loop.replans
+            if r.plan is not None
+            for p in r.plan.pushes
+            if p.fruit_id in table
+        ]
     pushed = tuple(dict.fromkeys(p.fruit_id for p in pushes))
     labels = tuple(dict.fromkeys(f'{p.fruit_id}:{p.direction_name}' for p in pushes))
     if loop is not None:
         replans = loop.replanned
         reasons = tuple(f'{r.elapsed:.3f}s {r.trigger}' + (f': {r.error}' if r.error else '')
                         for r in loop.replans)
-    return PickEvaluation(scene=scene.name, target_id=target_id, mode=mode, result=result, table=table,
-                          pushed=pushed, plan_time_s=plan_time, execution_s=harvester.world.time - began_sim,
-                          knock_tolerance=knock_tolerance, neighbours=tuple(cluster), replans=replans,
-                          replan_reasons=reasons, push_labels=labels)
+    return PickEvaluation(
+        scene=scene.name,
+        target_id=target_id,
+        mode=mode,
+        result=result,
+        table=table,
+        pushed=pushed,
+        plan_time_s=plan_time,
+        execution_s=harvester.world.time - began_sim,
+        knock_tolerance=knock_tolerance,
+        neighbours=tuple(cluster),
+        replans=replans,
+        replan_reasons=reasons,
+        push_labels=labels,
+    )
 
 
 def run_closed_loop(harvester: Harvester, planner: IProMPPlanner, plan: Plan, scene: Scene,
                     target_id: str) -> tuple[PickResult, ClosedLoop]:
-    """Pick ``target_id`` along ``plan`` with the closed loop on, whatever ``closed_loop.enabled`` says.
+    """Pick ``target_id`` along ``plan`` with the closed loop on.
 
-    The harvester steps; every ``closed_loop.period`` of the running trajectory, until the target is
-    inside, the loop reads the fruits' centres from the world (a detector's view; stems from the scene's
-    roots) and the arm's position (forward kinematics of its joints). A new plan preempts the running
-    trajectory from its second sample on, so the controller starts it from the arm's position and
-    velocity, and the pick goes on (:meth:`~iprompt_ros.sim.harvester.Harvester.preempt`).
+    Whatever ``closed_loop.enabled`` says.
+
+    The harvester steps; every ``closed_loop.period`` of the running trajectory, until the target
+    is inside, the loop reads the fruits' centres from the world (a detector's view; stems from the
+    scene's roots) and the arm's position (forward kinematics of its joints). A new plan preempts
+    the running trajectory from its second sample on, so the controller starts it from the arm's
+    position and velocity, and the pick goes on
+    (:meth:`~iprompt_ros.sim.harvester.Harvester.preempt`).
     """
-    loop = ClosedLoop(planner, plan, scene, dataclasses.replace(planner.params.closed_loop, enabled=True))
+    loop = ClosedLoop(
+        planner, plan, scene, dataclasses.replace(planner.params.closed_loop, enabled=True)
+    )
     harvester.start_pick(JointTrajectory.from_path(plan), target_id)
     world, kinematics = harvester.world, planner.kinematics
     while harvester.busy:
@@ -195,7 +240,7 @@ def run_closed_loop(harvester: Harvester, planner: IProMPPlanner, plan: Plan, sc
     return harvester.result, loop
 
 
-# -- many picks, in process ------------------------------------------------------------------------
+# -- many picks, in process -----------------------------------------------------------------------
 _WORKER: dict = {}
 
 
@@ -205,8 +250,9 @@ def _worker_start(params) -> None:
 
 
 def _pool_worker_start(params) -> None:
-    # A forked worker inherits the CLI's SIGTERM handler (raise KeyboardInterrupt); the pool's terminate()
-    # then printed a worker's traceback at the end of every run. The parent handles Ctrl-C for all.
+    # A forked worker inherits the CLI's SIGTERM handler (raise KeyboardInterrupt); the pool's
+    # terminate() then printed a worker's traceback at the end of every run. The parent handles
+    # Ctrl-C for all.
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _worker_start(params)
@@ -220,14 +266,20 @@ def _worker_pick(job: tuple[Scene, str, str]) -> PickEvaluation | tuple[str, str
         return (scene.name, target_id, mode, f'{type(exc).__name__}: {exc}')
 
 
-def evaluate_in_process(picks: list[tuple[Scene, str]], modes: tuple[str, ...] = MODES, jobs: int = 1,
-                        params=None, progress=None) -> list[PickEvaluation | tuple[str, str, str, str]]:
+def evaluate_in_process(
+    picks: list[tuple[Scene, str]],
+    modes: tuple[str, ...] = MODES,
+    jobs: int = 1,
+    params=None,
+    progress=None,
+) -> list[PickEvaluation | tuple[str, str, str, str]]:
     """Every ``(scene, target_id)`` pick in every mode, in ``jobs`` worker processes without ROS.
 
     The same physics and goal checks as ``harvester_sim_node`` (each worker holds one
-    :class:`~iprompt_ros.sim.harvester.Harvester`). Results come in the order of ``picks`` x ``modes``:
-    a :class:`PickEvaluation`, or ``(scene, target, mode, reason)`` when the pick could not be planned or
-    run (an unreachable target, a refused goal). ``progress`` is called once per finished pick.
+    :class:`~iprompt_ros.sim.harvester.Harvester`). Results come in the order of ``picks`` x
+    ``modes``: a :class:`PickEvaluation`, or ``(scene, target, mode, reason)`` when the pick could
+    not be planned or run (an unreachable target, a refused goal). ``progress`` is called once per
+    finished pick.
     """
     from iprompt_ros.params import PlannerParams
 

@@ -1,5 +1,8 @@
-"""What an evaluation picks: the scenes (bundled, files, folders, random and generated clusters) and one
-:class:`PickSpec` per ripe fruit, each picked from home in a freshly reset scene."""
+"""What an evaluation picks.
+
+The scenes (bundled, files, folders, random and generated clusters) and one :class:`PickSpec` per
+ripe fruit, each picked from home in a freshly reset scene.
+"""
 
 from __future__ import annotations
 
@@ -17,7 +20,6 @@ class SetupError(Exception):
     """The evaluation cannot start (bad option, missing package, nodes that do not come up)."""
 
 
-
 @dataclass(frozen=True)
 class PickSpec:
     """One pick to make in every mode.
@@ -29,7 +31,8 @@ class PickSpec:
     source : str
         What the simulation's ``scene`` parameter is set to: a bundled name or a scene file's path.
     layout : Scene
-        The scene the simulation loads (to recognise its detections, and for the vertical approach).
+        The scene the simulation loads (to recognise its detections, and for the vertical
+        approach).
     target : str
         The ripe fruit nearest home: the one the planner goes for.
     """
@@ -40,14 +43,16 @@ class PickSpec:
     target: str
 
 
-
 def home_position() -> np.ndarray:
     from iprompt_ros.params import PlannerParams
     return np.asarray(PlannerParams.default().arm.home_position, dtype=float)
 
 
 def load_scenes(names: Sequence[str]) -> list[tuple[str, str, Scene]]:
-    """``(label, source, scene)`` per bundled scene name or scene file; SetupError if one cannot be read."""
+    """``(label, source, scene)`` per bundled scene name or scene file.
+
+    SetupError if one cannot be read.
+    """
     from iprompt_ros.errors import IPrompError
     from iprompt_ros.resources import scene_file
 
@@ -77,10 +82,12 @@ def load_scenes(names: Sequence[str]) -> list[tuple[str, str, Scene]]:
 
 def pick_specs(scenes: Sequence[tuple[str, str, Scene]], random_seeds: Sequence[int],
                scene_dir: Path, clusters: Sequence[Scene] = ()) -> list[PickSpec]:
-    """The picks of ``scenes`` (from :func:`load_scenes`) and of one random cluster per seed.
+    """Return the picks of ``scenes``.
 
-    Random clusters, and the scenes of later picks in scenes with several ripe fruits, are written into
-    ``scene_dir`` as scene files.
+    (from :func:`load_scenes`) and of one random cluster per seed.
+
+    Random clusters, and the scenes of later picks in scenes with several ripe fruits, are written
+    into ``scene_dir`` as scene files.
     """
     from iprompt_ros.clusters import random_cluster
     from iprompt_ros.planner import pick_order
@@ -93,7 +100,8 @@ def pick_specs(scenes: Sequence[tuple[str, str, Scene]], random_seeds: Sequence[
     for seed in random_seeds:
         try:
             scene = random_cluster(int(seed))
-        except RuntimeError as exc:             # no room for its neighbours: that seed gives no cluster
+        except RuntimeError as exc:
+            # no room for its neighbours: that seed gives no cluster
             raise SetupError(str(exc)) from None
         path = scene_dir / f'{scene.name}.yaml'
         write_scene(scene, path)
@@ -108,7 +116,8 @@ def pick_specs(scenes: Sequence[tuple[str, str, Scene]], random_seeds: Sequence[
         for k, target in enumerate(order):
             layout = scene
             if k:
-                # The k-th pick finds the scene without the ripe fruits nearer home (already picked).
+                # The k-th pick finds the scene without the ripe fruits nearer home (already
+                # picked).
                 layout = scene.without(order[:k])
                 path = scene_dir / f'{label}-without-{"-".join(order[:k])}.yaml'
                 scene_dir.mkdir(parents=True, exist_ok=True)

@@ -1,5 +1,8 @@
-"""Running an evaluation: every pick in every mode, over ROS (one :class:`~iprompt_ros.evaluation.lane.Lane`
-per mode, ``jobs`` at a time on domains of their own) or in process (no ROS graph)."""
+"""Running an evaluation.
+
+Every pick in every mode, over ROS (one :class:`~iprompt_ros.evaluation.lane.Lane` per mode,
+``jobs`` at a time on domains of their own) or in process (no ROS graph).
+"""
 
 from __future__ import annotations
 
@@ -14,6 +17,7 @@ from iprompt_ros.evaluation.lane import Lane, Stopped
 from iprompt_ros.evaluation.picks import PickSpec, SetupError
 from iprompt_ros.evaluation.results import HARNESS_FAILURES, PickRow, row_from_evaluation
 
+
 @dataclass
 class Run:
     rows: list[PickRow] = field(default_factory=list)
@@ -23,15 +27,23 @@ class Run:
     interrupted: bool = False
 
 
-
-def run_in_process(specs: Sequence[PickSpec], modes: Sequence[str], jobs: int, progress: bool = True) -> Run:
+def run_in_process(
+    specs: Sequence[PickSpec], modes: Sequence[str], jobs: int, progress: bool = True
+) -> Run:
     """Every pick in every mode without ROS (``--in-process``), ``jobs`` worker processes."""
     from tqdm import tqdm
 
     from iprompt_ros.evaluation import evaluate_in_process
 
-    with tqdm(total=len(specs) * len(modes), unit='pick', desc='evaluating in process', file=sys.stderr,
-              disable=not progress, dynamic_ncols=True, mininterval=0.2) as bar:
+    with tqdm(
+        total=len(specs) * len(modes),
+        unit='pick',
+        desc='evaluating in process',
+        file=sys.stderr,
+        disable=not progress,
+        dynamic_ncols=True,
+        mininterval=0.2,
+    ) as bar:
         results = evaluate_in_process([(spec.layout, spec.target) for spec in specs], tuple(modes),
                                       jobs=jobs, progress=lambda: bar.update(1))
     rows = [row_from_evaluation(spec, result)
@@ -53,8 +65,10 @@ def run(specs: Sequence[PickSpec], modes: Sequence[str], output: Path, timeout: 
     def on_pick(row: PickRow) -> None:
         with lock:
             clean[row.mode] += row.clean
-            bar.set_postfix_str(f'{row.mode} {row.scene}; clean ' + ' '.join(f'{m} {clean[m]}' for m in modes),
-                                refresh=False)
+            bar.set_postfix_str(
+                f'{row.mode} {row.scene}; clean ' + ' '.join(f'{m} {clean[m]}' for m in modes),
+                refresh=False,
+            )
             bar.update(1)
             if row.outcome in HARNESS_FAILURES:
                 bar.write(f'{row.scene} / {row.target} / {row.mode}: {row.outcome}: {row.reason}')
@@ -93,7 +107,10 @@ def run(specs: Sequence[PickSpec], modes: Sequence[str], output: Path, timeout: 
         finally:
             domains.put(domain)
 
-    threads = [threading.Thread(target=work, args=(mode,), name=f'lane-{mode}', daemon=True) for mode in modes]
+    threads = [
+        threading.Thread(target=work, args=(mode,), name=f'lane-{mode}', daemon=True)
+        for mode in modes
+    ]
     pending = list(threads)
     try:
         # At most ``jobs`` lanes hold a domain at once; the others wait for one in work().
@@ -117,5 +134,7 @@ def run(specs: Sequence[PickSpec], modes: Sequence[str], output: Path, timeout: 
     order = {(s.scene, s.target): k for k, s in enumerate(specs)}
     for mode in modes:
         outcome.rows += results.get(mode, lanes[mode].rows if mode in lanes else [])
-    outcome.rows.sort(key=lambda r: (order.get((r.scene, r.target), len(order)), modes.index(r.mode)))
+    outcome.rows.sort(
+        key=lambda r: (order.get((r.scene, r.target), len(order)), modes.index(r.mode))
+    )
     return outcome

@@ -82,14 +82,17 @@ class HarvesterClient:
         return spin_until(self.executor, condition, timeout, self.period, self.between)
 
     def client(self, service_type: Any, name: str) -> Any:
-        """The (one) client of service ``name``."""
+        """Return the (one) client of service ``name``."""
         key = (service_type, name)
         if key not in self._clients:
             self._clients[key] = self.node.create_client(service_type, name)
         return self._clients[key]
 
     def call(self, service_type: Any, name: str, request: Any, timeout: float = 30.0) -> Any:
-        """The answer of service ``name``; GraphError when it is not there or does not answer."""
+        """Return the answer of service ``name``.
+
+        GraphError when it is not there or does not answer.
+        """
         client = self.client(service_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             raise GraphError(f'{name} is not available')
@@ -99,8 +102,10 @@ class HarvesterClient:
         return answer
 
     def trigger(self, name: str, timeout: float = 10.0) -> tuple[bool, str] | None:
-        """std_srvs/Trigger ``name``: (success, message); None when it is not there or does not
-        answer."""
+        """std_srvs/Trigger ``name``.
+
+        (success, message); None when it is not there or does not answer.
+        """
         from std_srvs.srv import Trigger
 
         client = self.client(Trigger, name)
@@ -111,8 +116,11 @@ class HarvesterClient:
     # ----------------------------------------------------------------------------------------
     def set_scene(self, scene: str, nodes: Sequence[str] = (SIM, PLANNER),
                   timeout: float = 30.0) -> None:
-        """Set the ``scene`` parameter of ``nodes``: the simulation loads it, the planner writes
-        its name into every plan report. GraphError when one refuses."""
+        """Set the ``scene`` parameter of ``nodes``.
+
+        The simulation loads it, the planner writes its name into every plan report. GraphError
+        when one refuses.
+        """
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
         from rcl_interfaces.srv import SetParameters
 
@@ -125,15 +133,19 @@ class HarvesterClient:
                 raise GraphError(f'scene {scene} refused by {node}: {result.reason}')
 
     def reset(self, timeout: float = 10.0) -> tuple[bool, str] | None:
-        """The simulation's ``~/reset`` (the scene's fruits and the arm back): (success, message);
-        None when it does not answer."""
+        """Return the simulation's ``~/reset`` (the scene's fruits and the arm back).
+
+        (success, message); None when it does not answer.
+        """
         return self.trigger(f'/{SIM}/reset', timeout)
 
     def load_scene(self, scene: str, plans: int = 2, timeout: float = 20.0,
                    call_timeout: float = 30.0) -> bool:
-        """Load ``scene`` into both nodes and reset the simulation to it; then wait until ``plans``
-        plan reports have come (the planner sees the new scene). Whether they came in ``timeout``
-        s; GraphError when a node refuses the scene or the reset fails."""
+        """Load ``scene`` into both nodes and reset the simulation to it.
+
+        Then wait until ``plans`` plan reports have come (the planner sees the new scene). Whether
+        they came in ``timeout`` s; GraphError when a node refuses the scene or the reset fails.
+        """
         self.set_scene(scene, timeout=call_timeout)
         if not (self.reset(call_timeout) or (False,))[0]:
             raise GraphError(f'reset to {scene} failed')
@@ -142,14 +154,14 @@ class HarvesterClient:
     # picking
     # ------------------------------------------------------------------------------------------
     def pick_all(self, timeout: float = 30.0) -> tuple[bool, str]:
-        """The planner's ``~/pick_all`` (every ripe fruit in turn): (accepted, message)."""
+        """Return the planner's ``~/pick_all`` (every ripe fruit in turn): (accepted, message)."""
         from std_srvs.srv import Trigger
 
         answer = self.call(Trigger, f'/{PLANNER}/pick_all', Trigger.Request(), timeout)
         return answer.success, answer.message
 
     def pick_next(self, timeout: float = 10.0, busy_for: float = 0.0) -> tuple[bool, str] | None:
-        """The planner's ``~/pick_next``: (accepted, message); None when it does not answer.
+        """Return the planner's ``~/pick_next``: (accepted, message); None when it does not answer.
 
         ``busy_for``: while the planner answers that a pick is in progress (its last goal's result
         is on its way), ask again every 0.1 s for up to this long.
@@ -176,6 +188,8 @@ class HarvesterClient:
         return self.wait(lambda: len(self.pick_reports) >= count, timeout)
 
     def wait_pick_report(self, number: int, timeout: float = 30.0) -> Any:
-        """Pick report number ``number`` (1-based), once it has arrived; None after ``timeout``
-        s."""
+        """Pick report number ``number`` (1-based), once it has arrived.
+
+        None after ``timeout`` s.
+        """
         return self.pick_reports[number - 1] if self.wait_for_picks(number, timeout) else None

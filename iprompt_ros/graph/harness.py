@@ -1,5 +1,7 @@
-"""One ROS domain, the node processes started on it, and a probe node in this process to watch
-them."""
+"""One ROS domain, the node processes started on it.
+
+And a probe node in this process to watch them.
+"""
 
 from __future__ import annotations
 
@@ -15,8 +17,10 @@ from iprompt_ros.graph.waiting import spin_for, spin_until
 
 
 def call_service(executor: Any, client: Any, request: Any, timeout: float) -> Any:
-    """``client``'s answer to ``request``, serving ``executor`` meanwhile; None when the service is
-    not there or does not answer within ``timeout`` s (each)."""
+    """``client``'s answer to ``request``, serving ``executor`` meanwhile.
+
+    None when the service is not there or does not answer within ``timeout`` s (each).
+    """
     if not client.wait_for_service(timeout_sec=timeout):
         return None
     future = client.call_async(request)
@@ -70,8 +74,11 @@ class Harness:
         return process
 
     def close(self, echo: bool = False) -> None:
-        """Stop every process (SIGINT, then SIGKILL), the probe node and an own context; ``echo``:
-        print the tail of each process's log to stderr (pytest shows it when a test fails)."""
+        """Stop every process (SIGINT, then SIGKILL), the probe node and an own context.
+
+        ``echo``: print the tail of each process's log to stderr (pytest shows it when a test
+        fails).
+        """
         self._group.stop()
         if echo:
             for process in self.processes:
@@ -104,8 +111,10 @@ class Harness:
 
     # parameters
     def set_parameter(self, node: str, name: str, value):
-        """SetParameters on ``/<node>``: the rcl_interfaces SetParametersResult (None: no
-        answer)."""
+        """SetParameters on ``/<node>``.
+
+        The rcl_interfaces SetParametersResult (None: no answer).
+        """
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
@@ -115,7 +124,7 @@ class Harness:
         return None if response is None else response.results[0]
 
     def get_parameter(self, node: str, name: str):
-        """The current value of ``name`` on ``/<node>`` (python value), or None."""
+        """Return the current value of ``name`` on ``/<node>`` (python value), or None."""
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
 
@@ -128,8 +137,10 @@ class Harness:
 
 @contextmanager
 def harness(workdir: Path | None = None, domain: int | None = None) -> Iterator[Harness]:
-    """A standalone :class:`Harness` (for the bench), in a temporary directory unless
-    ``workdir``."""
+    """Yield a standalone :class:`Harness`.
+
+    (for the bench), in a temporary directory unless ``workdir``.
+    """
     with tempfile.TemporaryDirectory(prefix='hardening-') as tmp:
         h = Harness(Path(workdir or tmp), domain=domain)
         try:

@@ -26,7 +26,9 @@ MAX_FREE_DOMAIN = 230
 
 
 def free_domain(exclude: Iterable[int] = ()) -> int:
-    """A ROS_DOMAIN_ID for one run, at random in [1, MAX_FREE_DOMAIN] and not in ``exclude``.
+    """Return a ROS_DOMAIN_ID for one run.
+
+    At random in [1, MAX_FREE_DOMAIN] and not in ``exclude``.
 
     At random so that two runs on one machine are unlikely to meet; localhost discovery keeps other
     hosts out anyway.
@@ -60,8 +62,10 @@ def node_env(domain: int, localhost: bool = True, source_tree: bool = True) -> d
 
 
 def node_argv(module: str, **parameters) -> list[str]:
-    """``python -m <module> --ros-args -p name:=value ...`` (dots in names as ``__``:
-    ``sip__pushing``)."""
+    """``python -m <module> --ros-args -p name:=value ...``.
+
+    (dots in names as ``__``: ``sip__pushing``).
+    """
     argv = [sys.executable, '-m', module]
     if parameters:
         argv.append('--ros-args')
@@ -114,7 +118,10 @@ class Process:
         return self.log.read_text(errors='replace') if self.log.exists() else ''
 
     def tail(self, lines: int) -> str:
-        """The last ``lines`` of the log, under a line naming the process and its exit code."""
+        """Return the last ``lines`` of the log.
+
+        Under a line naming the process and its exit code.
+        """
         command = ' '.join(map(str, self.popen.args))
         return (f'--- {self.log.name} ({command}), exit {self.popen.returncode}:\n'
                 + ''.join(self.text().splitlines(keepends=True)[-lines:]))
@@ -131,8 +138,10 @@ class Process:
 
 def start(name: str, argv: Sequence[str], log: Path, env: dict[str, str] | None = None,
           cwd: Path | None = None) -> Process:
-    """Start ``argv`` in a session of its own, stdout and stderr into ``log`` (``env`` None: this
-    one's)."""
+    """Start ``argv`` in a session of its own, stdout and stderr into ``log``.
+
+    (``env`` None: this one's).
+    """
     with Path(log).open('w') as stream:
         popen = subprocess.Popen(list(argv), env=env, cwd=cwd, stdin=subprocess.DEVNULL,
                                  stdout=stream, stderr=subprocess.STDOUT, start_new_session=True)
@@ -152,7 +161,7 @@ class Processes:
         return process
 
     def running(self, names: Iterable[str] | None = None) -> list[Process]:
-        """The started processes (named ``names``) not yet stopped by :meth:`stop`."""
+        """Return the started processes (named ``names``) not yet stopped by :meth:`stop`."""
         chosen = None if names is None else set(names)
         return [p for p in self.started if chosen is None or p.name in chosen]
 

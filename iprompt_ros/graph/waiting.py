@@ -1,5 +1,7 @@
-"""Waiting for a condition of the ROS graph: one loop, serving an executor's callbacks
-meanwhile."""
+"""Waiting for a condition of the ROS graph.
+
+One loop, serving an executor's callbacks meanwhile.
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
-"""Damaged bags: a recorded run of pick reports, joint states and detections, with bits flipped, bytes
-zeroed, tails cut or garbage appended, and its metadata.yaml damaged, through ``iprompt-bag info``,
-``iprompt-report``, ``iprompt-replay`` and ``iprompt-bag recover``: no tool fails with a
+"""Damaged bags: a recorded run of pick reports, joint states and detections, with bits flipped.
+
+Bytes zeroed, tails cut or garbage appended, and its metadata.yaml damaged, through ``iprompt-bag
+info``, ``iprompt-report``, ``iprompt-replay`` and ``iprompt-bag recover``: no tool fails with a
 traceback; no damaged message passes as intact; no loss goes unsaid (info exits 1, report and
 replay refuse unless ``--allow-damaged``, and then say what was lost); recover keeps what it
 replaces, writes every message it read, or changes nothing.
@@ -22,50 +23,90 @@ from pathlib import Path
 
 
 def pick_report(number: int, start: float):
-    """A pick report as harvester_sim_node publishes it: the outcome, then a fruit row."""
+    """Return a pick report as harvester_sim_node publishes it: the outcome, then a fruit row."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
     def values(pairs):
         return [KeyValue(key=k, value=str(v)) for k, v in pairs]
 
-    summary = DiagnosticStatus(level=DiagnosticStatus.OK, name='harvester_sim_node: pick', hardware_id=f'f{number}',
-                               message=f'f{number} cut', values=values([
-                                   ('target', f'f{number}'), ('success', True), ('outcome', 'cut'),
-                                   ('start_time', f'{start:.6g}'), ('duration_s', '1.5'),
-                                   ('target_displacement_m', '0.001')]))
-    fruit = DiagnosticStatus(level=DiagnosticStatus.OK, name='harvester_sim_node: fruit', hardware_id=f'f{number}',
-                             message='target', values=values([
-                                 ('role', 'target'), ('ripe', True), ('reached', True), ('d_min', '0.001'),
-                                 ('d_max', '0.002'), ('contact', False), ('samples', 10),
-                                 ('max_displacement_m', '0.001')]))
+    summary = DiagnosticStatus(
+        level=DiagnosticStatus.OK,
+        name='harvester_sim_node: pick',
+        hardware_id=f'f{number}',
+        message=f'f{number} cut',
+        values=values(
+            [
+                ('target', f'f{number}'),
+                ('success', True),
+                ('outcome', 'cut'),
+                ('start_time', f'{start:.6g}'),
+                ('duration_s', '1.5'),
+                ('target_displacement_m', '0.001'),
+            ]
+        ),
+    )
+    fruit = DiagnosticStatus(
+        level=DiagnosticStatus.OK,
+        name='harvester_sim_node: fruit',
+        hardware_id=f'f{number}',
+        message='target',
+        values=values(
+            [
+                ('role', 'target'),
+                ('ripe', True),
+                ('reached', True),
+                ('d_min', '0.001'),
+                ('d_max', '0.002'),
+                ('contact', False),
+                ('samples', 10),
+                ('max_displacement_m', '0.001'),
+            ]
+        ),
+    )
     message = DiagnosticArray(status=[summary, fruit])
     message.header.stamp.sec = int(start + 2)
     return message
 
 
-def synthetic_run(directory: Path, picks: int = 8, chunk_size: int = 1500) -> list[tuple[str, int, bytes]]:
-    """A bag of a run: pick reports, joint states and detections in small chunks; (topic, log time, data)
-    of every message written."""
+def synthetic_run(
+    directory: Path, picks: int = 8, chunk_size: int = 1500
+) -> list[tuple[str, int, bytes]]:
+    """Return a bag of a run.
+
+    Pick reports, joint states and detections in small chunks; (topic, log time, data) of every
+    message written.
+    """
     from geometry_msgs.msg import Pose, PoseArray
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
     from iprompt_ros.recording.bag import BagWriter, qos_profile
 
-    topics = {'/harvester_sim_node/pick_report': 'diagnostic_msgs/msg/DiagnosticArray',
-              '/joint_states': 'sensor_msgs/msg/JointState', '/fruits/ripe': 'geometry_msgs/msg/PoseArray'}
+    topics = {
+        '/harvester_sim_node/pick_report': 'diagnostic_msgs/msg/DiagnosticArray',
+        '/joint_states': 'sensor_msgs/msg/JointState',
+        '/fruits/ripe': 'geometry_msgs/msg/PoseArray',
+    }
     written = []
-    with BagWriter(directory, chunk_size=chunk_size, flush_period=None, metadata_period=None) as writer:
+    with BagWriter(
+        directory, chunk_size=chunk_size, flush_period=None, metadata_period=None
+    ) as writer:
         for name, type_name in topics.items():
-            writer.add_topic(name, type_name, [qos_profile(reliability='reliable', durability='volatile')])
+            writer.add_topic(
+                name, type_name, [qos_profile(reliability='reliable', durability='volatile')]
+            )
         for k in range(picks * 20):
             t = 1_000_000_000 + k * 100_000_000
-            joints = JointState(name=['z', 'a', 'b'], position=[0.1, 0.2 + 0.01 * k, 0.3], velocity=[0.0] * 3)
+            joints = JointState(
+                name=['z', 'a', 'b'], position=[0.1, 0.2 + 0.01 * k, 0.3], velocity=[0.0] * 3
+            )
             messages = [('/joint_states', joints)]
             if k % 5 == 0:
                 messages.append(('/fruits/ripe', PoseArray(poses=[Pose()] * (k % 3))))
             if k % 20 == 19:
-                messages.append(('/harvester_sim_node/pick_report', pick_report(k // 20, t * 1e-9)))
+                messages.append(
+                    ('/harvester_sim_node/pick_report', pick_report(k // 20, t * 1e-9))
+                )
             for topic, message in messages:
                 data = bytes(serialize_message(message))
                 writer.write(topic, data, t, t)
@@ -78,15 +119,19 @@ METADATA_DAMAGE = {
     'binary': bytes(range(256)),
     'empty': b'',
     'not_a_mapping': b'- 1\n',
-    'alias_bomb': ('a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n' + ''.join(
-        f'a{k}: &a{k} [' + ', '.join([f'*a{k - 1}'] * 10) + ']\n' for k in range(1, 9))
-        + 'rosbag2_bagfile_information: *a8\n').encode(),
+    'alias_bomb': (
+        'a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n'
+        + ''.join(f'a{k}: &a{k} [' + ', '.join([f'*a{k - 1}'] * 10) + ']\n' for k in range(1, 9))
+        + 'rosbag2_bagfile_information: *a8\n'
+    ).encode(),
     'deep': ('rosbag2_bagfile_information: ' + '[' * 5000 + ']' * 5000).encode(),
-    'wrong_types': (b'rosbag2_bagfile_information:\n  message_count: -3\n  relative_file_paths: 5\n'
-                    b'  topics_with_message_count: x\n'),
-    'zero_messages': None,          # the real one, stating no messages
+    'wrong_types': (
+        b'rosbag2_bagfile_information:\n  message_count: -3\n  relative_file_paths: 5\n'
+        b'  topics_with_message_count: x\n'
+    ),
+    'zero_messages': None,  # the real one, stating no messages
     'missing': None,
-    'truncated': None,              # its first half
+    'truncated': None,  # its first half
 }
 
 
@@ -104,8 +149,10 @@ def _damage_metadata(bag: Path, how: str) -> None:
 
 
 def damage_file(data: bytes, how: str, rng: random.Random) -> bytes:
-    """``data`` with damage of kind ``how``: flip (1 to 8 random bits), zero (a run of bytes), cut (the
-    tail), append (garbage), or none."""
+    """Return ``data`` with damage of kind ``how``.
+
+    Flip (1 to 8 random bits), zero (a run of bytes), cut (the tail), append (garbage), or none.
+    """
     data = bytearray(data)
     if how == 'flip':
         for _ in range(rng.randint(1, 8)):
@@ -133,11 +180,17 @@ class BagResult:
     wall_s: float = 0.0
 
     def summary(self) -> str:
-        exits = '; '.join(f'{tool} {dict(sorted(codes.items()))}' for tool, codes in self.exits.items())
-        return (f'{self.cases} damaged bags in {self.wall_s:.0f} s ({self.damaged} losing {self.lost_messages} '
-                f'messages): exit statuses {exits}; recover rewrote {self.recovered}, refused '
-                f'{self.recover_refused}; slowest tool {self.slowest_s:.2f} s; escapes {len(self.escapes)}'
-                + (f' {self.escapes[:3]}' if self.escapes else ''))
+        exits = '; '.join(
+            f'{tool} {dict(sorted(codes.items()))}' for tool, codes in self.exits.items()
+        )
+        return (
+            f'{self.cases} damaged bags in {self.wall_s:.0f} s ({self.damaged} losing '
+            f'{self.lost_messages} '
+            f'messages): exit statuses {exits}; recover rewrote {self.recovered}, refused '
+            f'{self.recover_refused}; slowest tool {self.slowest_s:.2f} s; escapes '
+            f'{len(self.escapes)}'
+            + (f' {self.escapes[:3]}' if self.escapes else '')
+        )
 
 
 def _run_tool(main, argv: list[str]) -> tuple[int, str, str, float]:
@@ -174,7 +227,8 @@ def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
         if code not in (0, 1, 2) or 'Traceback' in err or 'unexpected' in err:
             result.escapes.append(f'{label}: {name} exit {code}: {err.strip()[-200:]}')
         errors = [line for line in err.splitlines() if line and ': warning: ' not in line and
-                  not line.startswith(' ')]      # warnings (a damaged metadata.yaml) may come first
+                  # warnings (a damaged metadata.yaml) may come first
+                  not line.startswith(' ')]
         if code == 2 and len(errors) != 1:
             result.escapes.append(f'{label}: {name} error not one line: {err[:200]!r}')
         return code, out, err
@@ -198,7 +252,9 @@ def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
         except BagError:
             got = None                           # not readable at all: every tool must say so
         if got is not None and got - original:
-            result.escapes.append(f'{label}: {len(got - original)} damaged message(s) passed as intact')
+            result.escapes.append(
+                f'{label}: {len(got - original)} damaged message(s) passed as intact'
+            )
         lost = len(original) if got is None else len(original - got)
         if lost:
             result.damaged += 1
@@ -212,14 +268,20 @@ def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
         code, out, err = tool('report', report_tool.main, ['--json', str(bag)])
         if lost and code == 0:
             result.escapes.append(f'{label}: report exit 0 with {lost} message(s) lost')
-        code, out, err = tool('report --allow-damaged', report_tool.main, ['--json', '--allow-damaged', str(bag)])
+        code, out, err = tool(
+            'report --allow-damaged', report_tool.main, ['--json', '--allow-damaged', str(bag)]
+        )
         if code == 0:
             picks_read = sum(1 for w in got or () if w[0].endswith('pick_report'))
             shown = len(json.loads(out))
             if shown != picks_read:
-                result.escapes.append(f'{label}: report shows {shown} picks of {picks_read} readable')
+                result.escapes.append(
+                    f'{label}: report shows {shown} picks of {picks_read} readable'
+                )
             if picks_read < picks_written and 'lost' not in err:
-                result.escapes.append(f'{label}: report of {picks_read} of {picks_written} picks does not say so')
+                result.escapes.append(
+                    f'{label}: report of {picks_read} of {picks_written} picks does not say so'
+                )
         code, out, err = tool('replay', replay_tool.main, ['--replan', str(bag)])
         if lost and code == 0:
             result.escapes.append(f'{label}: replay exit 0 with {lost} message(s) lost')
@@ -229,7 +291,9 @@ def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
         if code != 0:
             result.recover_refused += 1
             if after != before:
-                result.escapes.append(f'{label}: recover failed ({err.strip()[:100]}) and changed the bag')
+                result.escapes.append(
+                    f'{label}: recover failed ({err.strip()[:100]}) and changed the bag'
+                )
             continue
         result.recovered += 1
         for name, data in before.items():     # everything replaced is kept under another name
@@ -241,10 +305,14 @@ def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
             result.escapes.append(f'{label}: unreadable after recover: {exc}')
             continue
         if got is not None and not got <= now:
-            result.escapes.append(f'{label}: recover wrote {len(now)} messages of the {len(got)} it read')
+            result.escapes.append(
+                f'{label}: recover wrote {len(now)} messages of the {len(got)} it read'
+            )
         code, out, err = tool('info after recover', bag_tool.main, ['info', str(bag)])
         if code != 0 or 'metadata.yaml: states' in out:
-            result.escapes.append(f'{label}: after recover, info exit {code}: {out[-160:]} {err[-160:]}')
+            result.escapes.append(
+                f'{label}: after recover, info exit {code}: {out[-160:]} {err[-160:]}'
+            )
         shutil.rmtree(bag, ignore_errors=True)
     result.wall_s = time.monotonic() - began
     return result

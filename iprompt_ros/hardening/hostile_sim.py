@@ -1,7 +1,9 @@
-"""Hostile input, round two, on the simulation's side: goals at and past the limits, hostile scene
-files (damaged bags: :mod:`iprompt_ros.hardening.damaged_bags`). ``bench/hardening.py --only
-hostile_sim`` runs these at full size and prints their figures; ``test/test_hostile_sim.py`` runs
-them at CI size and asserts that they find nothing.
+"""Hostile input, round two, on the simulation's side.
+
+Goals at and past the limits, hostile scene files (damaged bags:
+:mod:`iprompt_ros.hardening.damaged_bags`). ``bench/hardening.py --only hostile_sim`` runs these at
+full size and prints their figures; ``test/test_hostile_sim.py`` runs them at CI size and asserts
+that they find nothing.
 
 limit_goals
     FollowJointTrajectory goals at a running harvester_sim_node (no scene, as fast as it runs),
@@ -58,12 +60,25 @@ TOLERANCE_VALUES = (0.0, -1.0, 1e-6, 0.05, 1.0, math.inf)
 GOAL_TIMES = (0.0, 0.05, 1.0, 10.0)
 #: Node defaults (default_path_tolerance, default_goal_tolerance, stopped_velocity_tolerance) tried
 #: in turn.
-NODE_TOLERANCES = (([0.0] * 3, [0.0] * 3, 0.01), ([0.02] * 3, [0.01] * 3, 0.05), ([1e-6] * 3, [1e-6] * 3, 0.0))
+NODE_TOLERANCES = (
+    ([0.0] * 3, [0.0] * 3, 0.01),
+    ([0.02] * 3, [0.01] * 3, 0.05),
+    ([1e-6] * 3, [1e-6] * 3, 0.0),
+)
 START_TOLERANCES = (0.05, 0.5, 2.0, 10.0)
 #: Kinds of goal and whether each must be refused (None: either answer is right).
-KINDS = {'end_on_limit_moving': True, 'end_without_room': True, 'end_with_room': False, 'on_limit_at_rest': False,
-         'past_limit_1e-6': True, 'past_limit_1e-3': True, 'through_limit': True, 'fast_to_limit': None,
-         'far_first_point': None, 'anywhere_at_time_zero': False}
+KINDS = {
+    'end_on_limit_moving': True,
+    'end_without_room': True,
+    'end_with_room': False,
+    'on_limit_at_rest': False,
+    'past_limit_1e-6': True,
+    'past_limit_1e-3': True,
+    'through_limit': True,
+    'fast_to_limit': None,
+    'far_first_point': None,
+    'anywhere_at_time_zero': False,
+}
 
 
 @dataclass
@@ -72,7 +87,8 @@ class LimitResult:
     answered: int = 0
     results: dict[str, int] = field(default_factory=dict)
     joint_states: int = 0
-    beyond: list[float] = field(default_factory=lambda: [0.0] * 3)     # worst metres / radians past a limit
+    # worst metres / radians past a limit
+    beyond: list[float] = field(default_factory=lambda: [0.0] * 3)
     speed_ratio: list[float] = field(default_factory=lambda: [0.0] * 3)
     effort_ratio: list[float] = field(default_factory=lambda: [0.0] * 3)
     escapes: list[str] = field(default_factory=list)
@@ -80,25 +96,43 @@ class LimitResult:
     wall_s: float = 0.0
 
     def summary(self) -> str:
-        return (f'{self.goals} goals in {self.wall_s:.0f} s ({self.answered} answered): results '
-                f'{dict(sorted(self.results.items()))}; {self.joint_states} joint states, worst past a position '
-                f'limit {np.round(self.beyond, 7).tolist()} (m, rad, rad), peak speed '
-                f'{np.round(self.speed_ratio, 4).tolist()} x velocity_max, peak effort '
-                f'{np.round(self.effort_ratio, 4).tolist()} x effort_max; escapes {len(self.escapes)}'
-                + (f' {self.escapes[:3]}' if self.escapes else '') + f'; node {"alive" if self.alive else "DIED"}')
+        return (
+            f'{self.goals} goals in {self.wall_s:.0f} s ({self.answered} answered): results '
+            f'{dict(sorted(self.results.items()))}; {self.joint_states} joint states, worst past '
+            f'a position limit {np.round(self.beyond, 7).tolist()} (m, rad, rad), peak speed '
+            f'{np.round(self.speed_ratio, 4).tolist()} x velocity_max, peak effort '
+            f'{np.round(self.effort_ratio, 4).tolist()} x effort_max; escapes {len(self.escapes)}'
+            + (f' {self.escapes[:3]}' if self.escapes else '')
+            + f'; node {"alive" if self.alive else "DIED"}'
+        )
 
 
 def _tolerances(k: int):
-    """The k-th combination of goal tolerances: every value on every joint and field in turn."""
+    """Return the k-th combination of goal tolerances.
+
+    Every value on every joint and field in turn.
+    """
     from builtin_interfaces.msg import Duration
     from control_msgs.msg import JointTolerance
 
     names = arm_limits()['names']
     values = TOLERANCE_VALUES
-    path = [JointTolerance(name=n, position=values[(k + j) % len(values)],
-                           velocity=values[(k + 2 * j + 1) % len(values)]) for j, n in enumerate(names)]
-    goal = [JointTolerance(name=n, position=values[(k + j + 3) % len(values)],
-                           velocity=values[(k + j + 4) % len(values)]) for j, n in enumerate(names)]
+    path = [
+        JointTolerance(
+            name=n,
+            position=values[(k + j) % len(values)],
+            velocity=values[(k + 2 * j + 1) % len(values)],
+        )
+        for j, n in enumerate(names)
+    ]
+    goal = [
+        JointTolerance(
+            name=n,
+            position=values[(k + j + 3) % len(values)],
+            velocity=values[(k + j + 4) % len(values)],
+        )
+        for j, n in enumerate(names)
+    ]
     goal_time = GOAL_TIMES[k % len(GOAL_TIMES)]
     whole = math.floor(goal_time)
     return path, goal, Duration(sec=int(whole), nanosec=int(round((goal_time - whole) * 1e9)))
@@ -109,17 +143,29 @@ def _point(positions, t: float, velocities=None):
     from trajectory_msgs.msg import JointTrajectoryPoint
 
     whole = math.floor(t)
-    point = JointTrajectoryPoint(positions=[float(v) for v in positions],
-                                 time_from_start=Duration(sec=int(whole), nanosec=int(round((t - whole) * 1e9))))
+    point = JointTrajectoryPoint(
+        positions=[float(v) for v in positions],
+        time_from_start=Duration(sec=int(whole), nanosec=int(round((t - whole) * 1e9))),
+    )
     if velocities is not None:
         point.velocities = [float(v) for v in velocities]
     return point
 
 
-def limit_case(kind: str, joint: int, side: int, q: np.ndarray, fraction: float, start_tolerance: float,
-               rng: random.Random | None = None):
-    """The points of one goal of ``kind`` for ``joint`` towards its upper (``side`` +1) or lower (-1) limit,
-    from the arm at ``q (3,)``; speeds at ``fraction`` of the speed limit; ``rng`` for the random kinds."""
+def limit_case(
+    kind: str,
+    joint: int,
+    side: int,
+    q: np.ndarray,
+    fraction: float,
+    start_tolerance: float,
+    rng: random.Random | None = None,
+):
+    """Return the points of one goal of ``kind`` for ``joint`` towards its upper.
+
+    (``side`` +1) or lower (-1) limit, from the arm at ``q (3,)``; speeds at ``fraction`` of the
+    speed limit; ``rng`` for the random kinds.
+    """
     limits = arm_limits()
     low, high, vmax = limits['position_min'], limits['position_max'], limits['velocity_max']
     from iprompt_ros.params import PlannerParams
@@ -134,7 +180,8 @@ def limit_case(kind: str, joint: int, side: int, q: np.ndarray, fraction: float,
         start, end = rest.copy(), rest.copy()
         end[joint] = end_at
         start[joint] = np.clip(end_at - side * 0.3 * speed, low[joint], high[joint])
-        run = max(abs(end[joint] - start[joint]) / speed, 0.05) * 1.5      # the Hermite peaks at 1.5 x average
+        # the Hermite peaks at 1.5 x average
+        run = max(abs(end[joint] - start[joint]) / speed, 0.05) * 1.5
         velocity = np.zeros(3)
         velocity[joint] = side * speed
         approach = 0.5 + float(np.max(np.abs(start - q) / vmax)) * 2.0
@@ -158,7 +205,8 @@ def limit_case(kind: str, joint: int, side: int, q: np.ndarray, fraction: float,
     if kind == 'through_limit':
         target[joint] = limit
         velocity = np.zeros(3)
-        velocity[joint] = side * speed                   # through the limit, outwards, then back inside
+        # through the limit, outwards, then back inside
+        velocity[joint] = side * speed
         inside = rest.copy()
         inside[joint] = limit - side * 0.2
         duration = 1.0 + abs(limit - q[joint]) / vmax[joint] * 2
@@ -184,8 +232,11 @@ def limit_case(kind: str, joint: int, side: int, q: np.ndarray, fraction: float,
 
 
 def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
-    """Every kind of :data:`KINDS` for every joint and side, ``rounds`` times (another speed fraction and
-    tolerance combination each round), at a harvester_sim_node of its own on ``h``."""
+    """Every kind of :data:`KINDS` for every joint and side, ``rounds`` times.
+
+    (another speed fraction and tolerance combination each round), at a harvester_sim_node of its
+    own on ``h``.
+    """
     from control_msgs.action import FollowJointTrajectory
     from rclpy.action import ActionClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -196,10 +247,17 @@ def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
 
     began = time.monotonic()
     limits, result, rng = arm_limits(), LimitResult(), random.Random(seed)
-    sim = h.start('harvester_sim_node', node_argv(SIM, scene='', real_time_factor=0.0, state_rate=1000.0))
+    sim = h.start(
+        'harvester_sim_node', node_argv(SIM, scene='', real_time_factor=0.0, state_rate=1000.0)
+    )
     states: list[bytes] = []
-    draining_subscription(h.node, JointState, '/joint_states', QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE),
-                          lambda data, _: states.append(data))
+    draining_subscription(
+        h.node,
+        JointState,
+        '/joint_states',
+        QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE),
+        lambda data, _: states.append(data),
+    )
     action = ActionClient(h.node, FollowJointTrajectory, ACTION)
     if not (action.wait_for_server(timeout_sec=30.0) and h.spin_until(lambda: states, 30.0)):
         raise RuntimeError(f'harvester_sim_node did not come up (see {sim.log})')
@@ -210,16 +268,26 @@ def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
         rows = [deserialize(data, JointState) for data in states]
         states.clear()
         for message in rows:
-            q, v, e = np.array(message.position), np.array(message.velocity), np.array(message.effort)
+            q, v, e = (
+                np.array(message.position),
+                np.array(message.velocity),
+                np.array(message.effort),
+            )
             result.joint_states += 1
             beyond = np.maximum(limits['position_min'] - q, q - limits['position_max'])
             speed, effort = np.abs(v) / limits['velocity_max'], np.abs(e) / limits['effort_max']
             result.beyond = np.maximum(result.beyond, beyond).tolist()
             result.speed_ratio = np.maximum(result.speed_ratio, speed).tolist()
             result.effort_ratio = np.maximum(result.effort_ratio, effort).tolist()
-            if np.any(beyond > POSITION_SLACK) or np.any(speed > 1 + SPEED_SLACK) or np.any(effort > 1 + 1e-9):
-                result.escapes.append(f'{context[0]}: q {np.round(q, 5).tolist()} v {np.round(v, 4).tolist()} at '
-                                      f'{to_seconds(message.header.stamp):.3f} s')
+            if (
+                np.any(beyond > POSITION_SLACK)
+                or np.any(speed > 1 + SPEED_SLACK)
+                or np.any(effort > 1 + 1e-9)
+            ):
+                result.escapes.append(
+                    f'{context[0]}: q {np.round(q, 5).tolist()} v {np.round(v, 4).tolist()} at '
+                    f'{to_seconds(message.header.stamp):.3f} s'
+                )
         if rows:
             last[0] = np.array(rows[-1].position)
 
@@ -235,7 +303,9 @@ def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
             k = round_ * len(cases) + number
             fraction = (0.25, 0.5, 0.9, 1.0)[(k + round_) % 4]
             if k % 12 == 0:
-                path_default, goal_default, stopped = NODE_TOLERANCES[(k // 12) % len(NODE_TOLERANCES)]
+                path_default, goal_default, stopped = NODE_TOLERANCES[
+                    (k // 12) % len(NODE_TOLERANCES)
+                ]
                 set_node('default_path_tolerance', path_default)
                 set_node('default_goal_tolerance', goal_default)
                 set_node('stopped_velocity_tolerance', stopped)
@@ -248,10 +318,15 @@ def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
             check()
             path, goal_tolerance, goal_time = _tolerances(k)
             points = limit_case(kind, joint, side, last[0], fraction, start_tolerance, rng)
-            goal = FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=list(limits['names']), points=points),
-                                              path_tolerance=path, goal_tolerance=goal_tolerance,
-                                              goal_time_tolerance=goal_time)
-            context[0] = f'{kind} joint {joint} side {side:+d} at {fraction:g} x vmax (tolerances #{k})'
+            goal = FollowJointTrajectory.Goal(
+                trajectory=JointTrajectory(joint_names=list(limits['names']), points=points),
+                path_tolerance=path,
+                goal_tolerance=goal_tolerance,
+                goal_time_tolerance=goal_time,
+            )
+            context[0] = (
+                f'{kind} joint {joint} side {side:+d} at {fraction:g} x vmax (tolerances #{k})'
+            )
             result.goals += 1
             future = action.send_goal_async(goal)
             answer = None
@@ -268,9 +343,13 @@ def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
             result.results[name] = result.results.get(name, 0) + 1
             must_refuse = KINDS[kind]
             if must_refuse and name != 'INVALID_GOAL':
-                result.escapes.append(f'{context[0]}: {name} ({answer.error_string[:80]}), must be refused')
+                result.escapes.append(
+                    f'{context[0]}: {name} ({answer.error_string[:80]}), must be refused'
+                )
             if must_refuse is False and name == 'INVALID_GOAL':
-                result.escapes.append(f'{context[0]}: refused ({answer.error_string[:120]}), must be accepted')
+                result.escapes.append(
+                    f'{context[0]}: refused ({answer.error_string[:120]}), must be accepted'
+                )
             if not sim.alive():
                 break
         set_node('start_tolerance', 0.05)
@@ -285,13 +364,19 @@ def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
 # == hostile scene files
 # =================================================================================
 def _fruit_lines(count: int, extra: str = '') -> str:
-    return ''.join(f'  - {{id: f{i}, ripe: {str(i % 2 == 0).lower()}, position: [{-1.0 + 0.002 * i:.4f}, 0.3, 0.3], '
-                   f'stem_root: [{-1.0 + 0.002 * i:.4f}, 0.3, 0.4]{extra}}}\n' for i in range(count))
+    return ''.join(
+        f'  - {{id: f{i}, ripe: {str(i % 2 == 0).lower()}, position: [{-1.0 + 0.002 * i:.4f}, '
+        f'0.3, 0.3], stem_root: [{-1.0 + 0.002 * i:.4f}, 0.3, 0.4]{extra}}}\n'
+        for i in range(count)
+    )
 
 
 def hostile_scene_files(directory: Path, mutations: int = 0, seed: int = 0) -> dict[str, Path]:
-    """Hostile scene files in ``directory`` by name (every one must be refused), and ``mutations`` random
-    mutations of a good scene file (``mutated_<k>``, which may be valid)."""
+    """Hostile scene files in ``directory`` by name.
+
+    (every one must be refused), and ``mutations`` random mutations of a good scene file
+    (``mutated_<k>``, which may be valid).
+    """
     directory.mkdir(parents=True, exist_ok=True)
     bomb = 'a0: &a0 [x, x, x, x, x, x, x, x, x]\n' + ''.join(
         f'a{k}: &a{k} [' + ', '.join([f'*a{k - 1}'] * 9) + ']\n' for k in range(1, 9))
@@ -303,11 +388,12 @@ def hostile_scene_files(directory: Path, mutations: int = 0, seed: int = 0) -> d
         'just_too_many_fruits': 'table_top_z: 0.4\nfruits:\n' + _fruit_lines(201),
         'oversized': '# ' + 'x' * (3 << 19) + '\ntable_top_z: 0.4\nfruits: []\n',
         'binary': bytes(range(256)) * 4,
-        'short_stem': 'table_top_z: 0.4\nfruits:\n  - {id: s, ripe: true, position: [0.0, 0.3, 0.395], '
-                      'stem_root: [0.0, 0.3, 0.4]}\n',
+        'short_stem': 'table_top_z: 0.4\nfruits:\n  - {id: s, ripe: true, position: [0.0, 0.3, '
+                      '0.395], '
+        'stem_root: [0.0, 0.3, 0.4]}\n',
         'too_stiff': 'table_top_z: 0.4\nfruits:\n' + _fruit_lines(3, ', stiffness: 1.0e9'),
         'nan': 'table_top_z: 0.4\nfruits:\n  - {id: n, ripe: true, position: [.nan, 0.3, 0.3], '
-               'stem_root: [0.0, 0.3, 0.4]}\n',
+        'stem_root: [0.0, 0.3, 0.4]}\n',
         'missing_fields': 'table_top_z: 0.4\nfruits:\n  - {id: m, ripe: true}\n',
         'wrong_types': 'table_top_z: [0.4]\nfruits: 7\n',
         'stiffness_text': 'table_top_z: 0.4\nfruits:\n' + _fruit_lines(1, ', stiffness: soft'),
@@ -337,7 +423,9 @@ def hostile_scene_files(directory: Path, mutations: int = 0, seed: int = 0) -> d
             elif choice < 0.7:
                 del data[at:at + rng.randint(1, 8)]
             else:
-                data[at:at] = rng.choice([b'*', b'&a ', b'[', b'{', b'\t', b'.nan', b'1e999', b'\x00'])
+                data[at:at] = rng.choice(
+                    [b'*', b'&a ', b'[', b'{', b'\t', b'.nan', b'1e999', b'\x00']
+                )
         path = directory / f'mutated_{k}.yaml'
         path.write_bytes(bytes(data))
         paths[f'mutated_{k}'] = path
@@ -345,9 +433,11 @@ def hostile_scene_files(directory: Path, mutations: int = 0, seed: int = 0) -> d
 
 
 def good_scene_text() -> str:
-    return ('description: two fruits within reach\nframe_id: arm_base\ntable_top_z: 0.4\nfruits:\n'
-            '  - {id: near, ripe: true, position: [0.0, 0.3, 0.3], stem_root: [0.0, 0.3, 0.4]}\n'
-            '  - {id: other, ripe: false, position: [0.05, 0.3, 0.3], stem_root: [0.05, 0.3, 0.4]}\n')
+    return (
+        'description: two fruits within reach\nframe_id: arm_base\ntable_top_z: 0.4\nfruits:\n'
+        '  - {id: near, ripe: true, position: [0.0, 0.3, 0.3], stem_root: [0.0, 0.3, 0.4]}\n'
+        '  - {id: other, ripe: false, position: [0.05, 0.3, 0.3], stem_root: [0.05, 0.3, 0.4]}\n'
+    )
 
 
 @dataclass
@@ -362,10 +452,14 @@ class SceneResult:
 
     def summary(self) -> str:
         slowest = max(self.answer_s, default=math.nan)
-        return (f'{self.files} scene files in {self.wall_s:.0f} s: {self.refused} refused with a reason, '
-                f'{self.accepted} accepted and in effect; slowest answer {slowest:.2f} s (bound {ANSWER_WITHIN:g} '
-                f's); escapes {len(self.escapes)}' + (f' {self.escapes[:3]}' if self.escapes else '')
-                + f'; node {"alive" if self.alive else "DIED"}')
+        return (
+            f'{self.files} scene files in {self.wall_s:.0f} s: {self.refused} refused with a '
+            'reason, '
+            f'{self.accepted} accepted and in effect; slowest answer {slowest:.2f} s (bound '
+            f'{ANSWER_WITHIN:g} s); escapes {len(self.escapes)}'
+            + (f' {self.escapes[:3]}' if self.escapes else '')
+            + f'; node {"alive" if self.alive else "DIED"}'
+        )
 
 
 def _fruit_counts(path: Path) -> tuple[int, int] | None:
@@ -381,22 +475,29 @@ def _fruit_counts(path: Path) -> tuple[int, int] | None:
 
 
 def hostile_scenes(h: Harness, mutations: int = 0, seed: int = 0) -> SceneResult:
-    """Each of :func:`hostile_scene_files` as the ``scene`` parameter of a running harvester_sim_node."""
+    """Each of :func:`hostile_scene_files` as ``scene`` of a running harvester_sim_node."""
     from geometry_msgs.msg import PoseArray
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_srvs.srv import Trigger
 
     began = time.monotonic()
     result = SceneResult()
-    sim = h.start('harvester_sim_node', node_argv(SIM, scene='c_iv', real_time_factor=1.0, detection_rate=20.0))
+    sim = h.start(
+        'harvester_sim_node',
+        node_argv(SIM, scene='c_iv', real_time_factor=1.0, detection_rate=20.0),
+    )
     seen = {'ripe': None, 'unripe': None}
     qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
     for key in seen:
-        h.node.create_subscription(PoseArray, f'/fruits/{key}', lambda m, key=key: seen.__setitem__(key, m), qos)
+        h.node.create_subscription(
+            PoseArray, f'/fruits/{key}', lambda m, key=key: seen.__setitem__(key, m), qos
+        )
 
     def detected(timeout: float = 5.0) -> tuple[int, int] | None:
         seen['ripe'] = seen['unripe'] = None
-        if not h.spin_until(lambda: seen['ripe'] is not None and seen['unripe'] is not None, timeout):
+        if not h.spin_until(
+            lambda: seen['ripe'] is not None and seen['unripe'] is not None, timeout
+        ):
             return None
         return len(seen['ripe'].poses), len(seen['unripe'].poses)
 
@@ -439,11 +540,15 @@ def hostile_scenes(h: Harness, mutations: int = 0, seed: int = 0) -> SceneResult
     good.write_text(good_scene_text())
     answer = h.set_parameter('harvester_sim_node', 'scene', str(good))
     if answer is None or not answer.successful or detected() != (1, 1):
-        result.escapes.append(f'a good scene after the hostile ones: {answer}, detections {detected()}')
+        result.escapes.append(
+            f'a good scene after the hostile ones: {answer}, detections {detected()}'
+        )
     good.unlink()
     reset = h.call(Trigger, '/harvester_sim_node/reset', Trigger.Request())
     if reset is None or reset.success or 'kept' not in reset.message or detected() != (1, 1):
-        result.escapes.append(f'~/reset with the scene file gone: {reset}, detections {detected()}')
+        result.escapes.append(
+            f'~/reset with the scene file gone: {reset}, detections {detected()}'
+        )
     result.alive = sim.alive()
     text = sim.text()
     for line in text.splitlines():

@@ -1,12 +1,14 @@
 """Load: 1 kHz detection pairs from another process at a ``planner_node`` subprocess.
 
-The planner keeps only the latest pair (depth-1 QoS), so the plans it publishes come from recent pairs:
-every pair's header stamp is its wall time of publishing, and the plan report's ``detections_stamp`` says
-which pair a plan came from. Figures: rate sent, plans published, drops, plan_time_s p50/p99 (plan
-reports), staleness of each plan (plan stamp - pair stamp, and how many newer pairs had been sent by
-then), publish -> trajectory receive latency p50/p99, and the planner's resident memory growth (VmRSS).
+The planner keeps only the latest pair (depth-1 QoS), so the plans it publishes come from recent
+pairs: every pair's header stamp is its wall time of publishing, and the plan report's
+``detections_stamp`` says which pair a plan came from. Figures: rate sent, plans published, drops,
+plan_time_s p50/p99 (plan reports), staleness of each plan (plan stamp - pair stamp, and how many
+newer pairs had been sent by then), publish -> trajectory receive latency p50/p99, and the
+planner's resident memory growth (VmRSS).
 
-The publisher is this module run as a process: ``python -m iprompt_ros.hardening.load SECONDS RATE OUT``.
+The publisher is this module run as a process: ``python -m iprompt_ros.hardening.load SECONDS RATE
+OUT``.
 """
 
 from __future__ import annotations
@@ -21,16 +23,23 @@ from pathlib import Path
 import numpy as np
 
 from iprompt_ros.graph import Harness, node_argv, spin_until
-from iprompt_ros.hardening.messages import deserialize, draining_subscription, header_stamp_ns, stamp_ns
+from iprompt_ros.hardening.messages import (
+    deserialize,
+    draining_subscription,
+    header_stamp_ns,
+    stamp_ns,
+)
 from iprompt_ros.hardening.system import PLANNER, plannable_clusters, rss_bytes
 
-# -- bounds (the tests assert them; the bench prints against them) -------------------------------------
-#: Plan latency under the 1 kHz load (s): p99 of plan_time_s, and p50 of publish -> trajectory received.
+# -- bounds (the tests assert them; the bench prints against them) --------------------------------
+#: Plan latency under the 1 kHz load (s): p99 of plan_time_s, and p50 of publish -> trajectory
+#: received.
 LATENCY_P99 = 0.010
-#: A plan is "recent" if it is published within this long of its pair being sent (s). Checked at p99, and no
-#: more than STALE_RUN plans in a row may be older: a machine shared with other jobs can stall the planner
-#: for a moment (seen: 300 ms once), after which a latest-only planner's next plan is fresh again, while a
-#: queue would hand out every pair of the stall, one stale plan after another (hundreds at 1 kHz).
+#: A plan is "recent" if it is published within this long of its pair being sent (s). Checked at
+#: p99, and no more than STALE_RUN plans in a row may be older: a machine shared with other jobs
+#: can stall the planner for a moment (seen: 300 ms once), after which a latest-only planner's next
+#: plan is fresh again, while a queue would hand out every pair of the stall, one stale plan after
+#: another (hundreds at 1 kHz).
 STALENESS_MAX = 0.050
 STALE_RUN = 3
 #: Resident memory the planner may gain over the load run (bytes).
@@ -39,7 +48,6 @@ LOAD_RSS_GROWTH = 20 * 2 ** 20
 
 def percentile(values, q: float) -> float:
     return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else math.nan
-
 
 
 @dataclass
@@ -52,7 +60,8 @@ class LoadResult:
     trajectories: int                     # planned_trajectory messages received
     plan_time: list[float]                # plan_time_s of every report (s)
     staleness: list[float]                # plan stamp - pair stamp (s)
-    behind: list[int]                     # pairs sent after the planned one, by the time its plan came out
+    # pairs sent after the planned one, by the time its plan came out
+    behind: list[int]
     latency: list[float]                  # pair sent -> its trajectory received here (s)
     rss_start: int
     rss_max: int
@@ -77,7 +86,7 @@ class LoadResult:
         return longest
 
     def violations(self) -> list[str]:
-        """The bounds this run broke (empty: the planner held the load)."""
+        """Return the bounds this run broke (empty: the planner held the load)."""
         out = []
         if not self.planner_alive:
             out.append('planner_node died')
@@ -86,8 +95,10 @@ class LoadResult:
         if self.planned < 0.1 * self.sent or not self.trajectories:
             out.append(f'only {self.planned} of {self.sent} pairs planned')
         if percentile(self.staleness, 99) > STALENESS_MAX or self.stale_run > STALE_RUN:
-            out.append(f'plans from old pairs: staleness p99 {percentile(self.staleness, 99) * 1e3:.1f} ms, '
-                       f'{self.stale_run} in a row older than {STALENESS_MAX * 1e3:g} ms (a queue)')
+            out.append(
+                f'plans from old pairs: staleness p99 {percentile(self.staleness, 99) * 1e3:.1f} '
+                f'ms, {self.stale_run} in a row older than {STALENESS_MAX * 1e3:g} ms (a queue)'
+            )
         if percentile(self.plan_time, 99) >= LATENCY_P99:
             out.append(f'plan_time p99 {percentile(self.plan_time, 99) * 1e3:.2f} ms')
         if percentile(self.latency, 50) >= LATENCY_P99:
@@ -98,26 +109,39 @@ class LoadResult:
 
     def summary(self) -> str:
         ms = lambda v: f'{v * 1e3:.2f}'  # noqa: E731
-        return (f'{self.sent} pairs in {self.seconds:g} s ({self.rate_sent:.0f} Hz of {self.rate_asked:g} asked); '
-                f'{self.planned} planned, {self.drop_rate:.1%} dropped (superseded by newer pairs); '
-                f'plan_time p50 {ms(percentile(self.plan_time, 50))} ms p99 {ms(percentile(self.plan_time, 99))} '
-                f'ms; pair -> trajectory received p50 {ms(percentile(self.latency, 50))} ms p99 '
-                f'{ms(percentile(self.latency, 99))} ms; staleness p99 {ms(percentile(self.staleness, 99))} ms '
-                f'max {ms(max(self.staleness, default=math.nan))} ms ({self.stale_run} in a row over {STALENESS_MAX * 1e3:g} ms), '
-                f'newer pairs waiting p99 '
-                f'{percentile(self.behind, 99):.0f} max {max(self.behind, default=0)}; planner RSS '
-                f'{self.rss_start / 2 ** 20:.1f} -> max {self.rss_max / 2 ** 20:.1f} MB '
-                f'(+{self.rss_growth / 2 ** 20:.1f} MB)')
+        return (
+            f'{self.sent} pairs in {self.seconds:g} s ({self.rate_sent:.0f} Hz of '
+            f'{self.rate_asked:g} asked); '
+            f'{self.planned} planned, {self.drop_rate:.1%} dropped (superseded by newer pairs); '
+            f'plan_time p50 {ms(percentile(self.plan_time, 50))} ms p99 '
+            f'{ms(percentile(self.plan_time, 99))} '
+            f'ms; pair -> trajectory received p50 {ms(percentile(self.latency, 50))} ms p99 '
+            f'{ms(percentile(self.latency, 99))} ms; staleness p99 '
+            f'{ms(percentile(self.staleness, 99))} ms '
+            f'max {ms(max(self.staleness, default=math.nan))} ms ({self.stale_run} in a row over '
+            f'{STALENESS_MAX * 1e3:g} ms), newer pairs waiting p99 '
+            f'{percentile(self.behind, 99):.0f} max {max(self.behind, default=0)}; planner RSS '
+            f'{self.rss_start / 2 ** 20:.1f} -> max {self.rss_max / 2 ** 20:.1f} MB '
+            f'(+{self.rss_growth / 2 ** 20:.1f} MB)'
+        )
 
 
 def load_pairs(count: int = 16):
-    """Detection pairs of ``count`` plannable random clusters (PoseArrays, stamps set when sent)."""
+    """Return detection pairs of ``count`` plannable random clusters.
+
+    (PoseArrays, stamps set when sent).
+    """
     from iprompt_ros.ros.conversions import pose_arrays_from_scene
-    return [pose_arrays_from_scene(scene) for _, scene in plannable_clusters(count, first_seed=1000)]
+
+    return [
+        pose_arrays_from_scene(scene) for _, scene in plannable_clusters(count, first_seed=1000)
+    ]
 
 
 def publish_load(seconds: float, rate: float, out: Path) -> int:
-    """The load publisher (a process of its own): pairs at ``rate`` for ``seconds``; stamps to ``out``.
+    """Return the load publisher (a process of its own).
+
+    Pairs at ``rate`` for ``seconds``; stamps to ``out``.
 
     Each pair's header stamp is the wall time (ns) it was published at; ripe and unripe share it.
     """
@@ -158,7 +182,10 @@ def publish_load(seconds: float, rate: float, out: Path) -> int:
 
 
 def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
-    """1 kHz detection pairs at a planner_node subprocess for ``seconds``: see the module docstring."""
+    """1 kHz detection pairs at a planner_node subprocess for ``seconds``.
+
+    See the module docstring.
+    """
     from iprompt_msgs.msg import PlanReport
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from trajectory_msgs.msg import JointTrajectory
@@ -169,8 +196,9 @@ def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
     deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
     latched = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    # Raw, and every wake-up drains what has arrived: this process must not be what delays the figures.
-    # Receive times are the middleware's (message info ``received_timestamp``, system clock, ns).
+    # Raw, and every wake-up drains what has arrived: this process must not be what delays the
+    # figures. Receive times are the middleware's (message info ``received_timestamp``, system
+    # clock, ns).
     report_sub = draining_subscription(h.node, PlanReport, '/planner_node/plan_report', deep,
                                        lambda data, received: reports.append((received, data)))
     trajectory_sub = draining_subscription(
@@ -184,8 +212,9 @@ def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
         rss_start = rss_bytes(planner.pid)
         rss = [rss_start]
         out = h.workdir / 'load_stamps.npy'
-        publisher = h.start('load_publisher', [sys.executable, '-m', __name__, str(seconds), str(rate),
-                                               str(out)])
+        publisher = h.start(
+            'load_publisher', [sys.executable, '-m', __name__, str(seconds), str(rate), str(out)]
+        )
         next_sample = [time.monotonic()]
 
         def sample() -> None:
@@ -193,7 +222,9 @@ def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
                 rss.append(rss_bytes(planner.pid))
                 next_sample[0] += 0.2
 
-        spin_until(h.executor, lambda: not publisher.alive(), seconds + 60.0, period=0.005, between=sample)
+        spin_until(
+            h.executor, lambda: not publisher.alive(), seconds + 60.0, period=0.005, between=sample
+        )
         h.spin_for(0.5)                               # the last plans
         alive = planner.alive()
         if alive:
@@ -213,18 +244,40 @@ def load(h: Harness, seconds: float = 10.0, rate: float = 1000.0) -> LoadResult:
         report = deserialize(data, PlanReport)
         pair = stamp_ns(report.detections_stamp)
         if pair not in sent:
-            continue          # not this run's pair: only a participant that is not ours could have sent it
+            # not this run's pair: only a participant that is not ours could have sent it
+            continue
         plan_stamp = stamp_ns(report.header.stamp)
         pairs_planned.add(pair)
         pair_of_plan[plan_stamp] = pair
         plan_time.append(report.plan_time)
         staleness.append((plan_stamp - pair) * 1e-9)
-        behind.append(int(np.searchsorted(stamps, plan_stamp, 'right') - np.searchsorted(stamps, pair, 'right')))
-    latency = [(received - pair_of_plan[stamp]) * 1e-9 for received, stamp in trajectories if stamp in pair_of_plan]
-    return LoadResult(seconds=seconds, rate_asked=rate, sent=len(stamps), rate_sent=len(stamps) / elapsed,
-                      planned=len(pairs_planned), trajectories=len(trajectories), plan_time=plan_time,
-                      staleness=staleness, behind=behind, latency=latency, rss_start=rss_start,
-                      rss_max=max(rss), rss_end=rss[-1], planner_alive=alive)
+        behind.append(
+            int(
+                np.searchsorted(stamps, plan_stamp, 'right')
+                - np.searchsorted(stamps, pair, 'right')
+            )
+        )
+    latency = [
+        (received - pair_of_plan[stamp]) * 1e-9
+        for received, stamp in trajectories
+        if stamp in pair_of_plan
+    ]
+    return LoadResult(
+        seconds=seconds,
+        rate_asked=rate,
+        sent=len(stamps),
+        rate_sent=len(stamps) / elapsed,
+        planned=len(pairs_planned),
+        trajectories=len(trajectories),
+        plan_time=plan_time,
+        staleness=staleness,
+        behind=behind,
+        latency=latency,
+        rss_start=rss_start,
+        rss_max=max(rss),
+        rss_end=rss[-1],
+        planner_alive=alive,
+    )
 
 
 if __name__ == '__main__':

@@ -1,4 +1,7 @@
-"""Message helpers of the hardening scenarios: raw CDR, stamps, a subscription that keeps up with 1 kHz."""
+"""Message helpers of the hardening scenarios.
+
+Raw CDR, stamps, a subscription that keeps up with 1 kHz.
+"""
 
 from __future__ import annotations
 
@@ -12,21 +15,26 @@ def deserialize(data: bytes, message_type):
 
 
 def header_stamp_ns(cdr: bytes) -> int:
-    """The header stamp of a serialised message that starts with a std_msgs/Header (CDR, little-endian)."""
+    """Return the header stamp of a serialised message that starts with a std_msgs/Header.
+
+    (CDR, little-endian).
+    """
     sec, nanosec = struct.unpack_from('<iI', cdr, 4)   # after the 4-byte encapsulation header
     return sec * 1_000_000_000 + nanosec
 
 
 def stamp_ns(stamp) -> int:
-    """A builtin_interfaces Time as integer nanoseconds."""
+    """Return a builtin_interfaces Time as integer nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def draining_subscription(node, message_type, topic: str, qos, keep: Callable[[bytes, int], None]):
-    """A raw subscription whose callback takes every message waiting, calling ``keep(cdr, received_ns)``.
+    """Return a raw subscription whose callback takes every message waiting.
 
-    One executor pass costs far more than taking a message; draining keeps a Python receiver up with
-    hundreds of messages per second.
+    Calling ``keep(cdr, received_ns)``.
+
+    One executor pass costs far more than taking a message; draining keeps a Python receiver up
+    with hundreds of messages per second.
     """
     holder = []
 

@@ -1,5 +1,7 @@
-"""Parameters: out-of-range changes through SetParameters on both nodes, each refused with a reason and
-the previous value kept."""
+"""Parameters: out-of-range changes through SetParameters on both nodes.
+
+Each refused with a reason and the previous value kept.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +24,8 @@ BAD_PARAMETERS = [
     ('harvester_sim_node', 'detection_noise', 1.0),             # [0, 0.1]
     ('harvester_sim_node', 'default_path_tolerance', [0.1, 0.1]),             # one per joint
     ('harvester_sim_node', 'default_goal_tolerance', [math.nan, 0.0, 0.0]),   # finite
-    ('harvester_sim_node', 'scene', 'no_such_scene'),           # neither a file nor a bundled scene
+    # neither a file nor a bundled scene
+    ('harvester_sim_node', 'scene', 'no_such_scene'),
     ('harvester_sim_node', 'controller.kp', [1.0, 1.0, 1.0]),   # read-only
     ('harvester_sim_node', 'clock_period', 0.0),                # [1e-4, 1]
     ('harvester_sim_node', 'state_rate', 'fast'),               # wrong type
@@ -41,13 +44,17 @@ class ParameterCase:
 
     @property
     def ok(self) -> bool:
-        same = self.before == self.after or (isinstance(self.before, float) and math.isnan(self.before)
-                                            and math.isnan(self.after))
+        same = self.before == self.after or (
+            isinstance(self.before, float) and math.isnan(self.before) and math.isnan(self.after)
+        )
         return self.refused and bool(self.reason.strip()) and same and self.before is not None
 
 
 def parameter_refusals(h: Harness, system: System | None = None) -> list[ParameterCase]:
-    """Every :data:`BAD_PARAMETERS` change through SetParameters; the value before and after each."""
+    """Every :data:`BAD_PARAMETERS` change through SetParameters.
+
+    The value before and after each.
+    """
     system = system or System(h, scene='c_iv', real_time_factor=0.0)
     system.wait_ready()
     cases = []

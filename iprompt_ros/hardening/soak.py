@@ -1,8 +1,8 @@
 """Soak: consecutive picks through the ROS system, each on a fresh seeded random cluster.
 
-Each cluster (:func:`iprompt_ros.clusters.random_cluster`) is loaded into ``harvester_sim_node`` through
-its ``scene`` parameter and picked by ``planner_node``'s ``~/pick_next``: every pick reported, both nodes
-alive, RSS and open file descriptors flat.
+Each cluster (:func:`iprompt_ros.clusters.random_cluster`) is loaded into ``harvester_sim_node``
+through its ``scene`` parameter and picked by ``planner_node``'s ``~/pick_next``: every pick
+reported, both nodes alive, RSS and open file descriptors flat.
 """
 
 from __future__ import annotations
@@ -17,15 +17,17 @@ import numpy as np
 from iprompt_ros.graph import Harness
 from iprompt_ros.hardening.system import System, plannable_clusters
 
-# -- bounds (the tests assert them; the bench prints against them) -------------------------------------
-#: Soak: resident memory either node may gain from the end of the warm-up picks to the last pick (bytes).
-#: The warm-up (SOAK_WARMUP picks) fills the allocator's arenas, Fast DDS's history pools and pybullet's
-#: caches; after it, allocator noise is a few MB whatever the run's length (the planner: +1.3 MB over 200
-#: picks). 20 MB over the full run (200 picks) allows 100 kB per pick, less than one scene's pybullet bodies
-#: and shapes or one pick's messages leaked each time. The CI run (10 picks) can only catch leaks of MBs per
-#: pick; the full bench run is the one that measures the slope.
+# -- bounds (the tests assert them; the bench prints against them) --------------------------------
+#: Soak: resident memory either node may gain from the end of the warm-up picks to the last pick
+#: (bytes). The warm-up (SOAK_WARMUP picks) fills the allocator's arenas, Fast DDS's history pools
+#: and pybullet's caches; after it, allocator noise is a few MB whatever the run's length (the
+#: planner: +1.3 MB over 200 picks). 20 MB over the full run (200 picks) allows 100 kB per pick,
+#: less than one scene's pybullet bodies and shapes or one pick's messages leaked each time. The CI
+#: run (10 picks) can only catch leaks of MBs per pick; the full bench run is the one that measures
+#: the slope.
 SOAK_RSS_GROWTH = 20 * 2 ** 20
-#: Soak: open file descriptors either node may gain after the warm-up (nothing should open files per pick).
+#: Soak: open file descriptors either node may gain after the warm-up (nothing should open files
+#: per pick).
 SOAK_FD_GROWTH = 2
 SOAK_WARMUP = 3
 
@@ -46,7 +48,9 @@ class SoakResult:
         """(RSS bytes, fds) gained from the end of the warm-up to the last pick."""
         rows = self.samples[name]
         base = rows[min(SOAK_WARMUP, len(rows)) - 1]
-        return max(r for r, _ in rows[SOAK_WARMUP - 1:]) - base[0], max(f for _, f in rows[SOAK_WARMUP - 1:]) - base[1]
+        return max(r for r, _ in rows[SOAK_WARMUP - 1 :]) - base[0], max(
+            f for _, f in rows[SOAK_WARMUP - 1 :]
+        ) - base[1]
 
     def violations(self) -> list[str]:
         out = [] if self.alive else ['a node died']
@@ -59,7 +63,9 @@ class SoakResult:
                 continue
             rss, fds = self.growth(name)
             if rss >= SOAK_RSS_GROWTH:
-                out.append(f'{name} RSS +{rss / 2 ** 20:.1f} MB ({self.slope(name) / 1024:.0f} kB/pick)')
+                out.append(
+                    f'{name} RSS +{rss / 2 ** 20:.1f} MB ({self.slope(name) / 1024:.0f} kB/pick)'
+                )
             if fds > SOAK_FD_GROWTH:
                 out.append(f'{name} +{fds} file descriptors')
         return out
@@ -70,16 +76,22 @@ class SoakResult:
         return float(np.polyfit(np.arange(len(rss)), rss, 1)[0]) if len(rss) > 2 else math.nan
 
     def summary(self) -> str:
-        parts = [f'{self.picks} picks of {self.asked} clusters in {self.wall_s:.0f} s, {self.reports} reported '
-                 f'({", ".join(f"{k} {v}" for k, v in sorted(self.outcomes.items()))}); '
-                 f'{"both nodes alive" if self.alive else "A NODE DIED"}']
+        parts = [
+            f'{self.picks} picks of {self.asked} clusters in {self.wall_s:.0f} s, {self.reports} '
+            'reported '
+            f'({", ".join(f"{k} {v}" for k, v in sorted(self.outcomes.items()))}); '
+            f'{"both nodes alive" if self.alive else "A NODE DIED"}'
+        ]
         for name, rows in self.samples.items():
             if not rows:
                 continue
             rss, fds = self.growth(name)
-            parts.append(f'{name} RSS {rows[0][0] / 2 ** 20:.1f} -> {rows[-1][0] / 2 ** 20:.1f} MB (+{rss / 2 ** 20:.1f} '
-                         f'MB after {SOAK_WARMUP} warm-up picks, {self.slope(name) / 1024:.0f} kB/pick), fds '
-                         f'{rows[0][1]} -> {rows[-1][1]} (+{fds})')
+            parts.append(
+                f'{name} RSS {rows[0][0] / 2 ** 20:.1f} -> {rows[-1][0] / 2 ** 20:.1f} MB '
+                f'(+{rss / 2 ** 20:.1f} '
+                f'MB after {SOAK_WARMUP} warm-up picks, {self.slope(name) / 1024:.0f} kB/pick), '
+                f'fds {rows[0][1]} -> {rows[-1][1]} (+{fds})'
+            )
         if self.refused or self.missing:
             parts.append(f'refused {self.refused[:3]}, missing {self.missing[:3]}')
         return '; '.join(parts)
@@ -92,7 +104,10 @@ def write_scene(scene, path: Path) -> Path:
 
 
 def soak(h: Harness, picks: int = 10, first_seed: int = 0) -> SoakResult:
-    """``picks`` consecutive picks, each on a fresh seeded random cluster, through the ROS system."""
+    """Return ``picks`` consecutive picks, each on a fresh seeded random cluster.
+
+    Through the ROS system.
+    """
     began = time.monotonic()
     clusters = plannable_clusters(picks, first_seed)
     folder = h.workdir / 'scenes'
@@ -108,12 +123,15 @@ def soak(h: Harness, picks: int = 10, first_seed: int = 0) -> SoakResult:
         if k > 0:
             result = h.set_parameter('harvester_sim_node', 'scene', str(path))
             if result is None or not result.successful:
-                missing.append(f'seed {seed}: scene refused ({None if result is None else result.reason})')
+                missing.append(
+                    f'seed {seed}: scene refused ({None if result is None else result.reason})'
+                )
                 continue
         if not system.wait_for_scene(scene):
             missing.append(f'seed {seed}: the planner never saw the scene')
             continue
-        answer = system.pick_next(busy_for=5.0)   # the planner may not have the last goal's result yet
+        # the planner may not have the last goal's result yet
+        answer = system.pick_next(busy_for=5.0)
         if answer is None or not answer[0]:
             refused.append(f'seed {seed}: {answer}')
             continue
@@ -128,6 +146,14 @@ def soak(h: Harness, picks: int = 10, first_seed: int = 0) -> SoakResult:
         for name, row in system.resources().items():
             samples[name].append(row)
     h.spin_for(0.5)
-    return SoakResult(asked=picks, picks=sent, reports=len(system.pick_reports), outcomes=outcomes,
-                      refused=refused, missing=missing, samples=samples,
-                      alive=system.sim.alive() and system.planner.alive(), wall_s=time.monotonic() - began)
+    return SoakResult(
+        asked=picks,
+        picks=sent,
+        reports=len(system.pick_reports),
+        outcomes=outcomes,
+        refused=refused,
+        missing=missing,
+        samples=samples,
+        alive=system.sim.alive() and system.planner.alive(),
+        wall_s=time.monotonic() - began,
+    )

@@ -1,5 +1,7 @@
-"""The system under test: ``harvester_sim_node`` and ``planner_node`` on a :class:`~iprompt_ros.graph.Harness`,
-watched by its probe through a :class:`~iprompt_ros.graph.HarvesterClient`; the nodes' resources.
+"""The system under test.
+
+``harvester_sim_node`` and ``planner_node`` on a :class:`~iprompt_ros.graph.Harness`, watched by
+its probe through a :class:`~iprompt_ros.graph.HarvesterClient`; the nodes' resources.
 """
 
 from __future__ import annotations
@@ -54,33 +56,52 @@ def plannable_clusters(count: int, first_seed: int = 0):
 
 
 class System(HarvesterClient):
-    """``harvester_sim_node`` and ``planner_node`` (on the simulation's clock) on ``h``, watched by the probe.
+    """``harvester_sim_node`` and ``planner_node``.
 
-    The probe keeps every plan report and pick report (:class:`~iprompt_ros.graph.HarvesterClient`), every
-    joint state (with this process's monotonic receive time) and the latest ripe detections.
+    (on the simulation's clock) on ``h``, watched by the probe.
+
+    The probe keeps every plan report and pick report
+    (:class:`~iprompt_ros.graph.HarvesterClient`), every joint state (with this process's monotonic
+    receive time) and the latest ripe detections.
     """
 
-    def __init__(self, h: Harness, scene: str = 'c_iv', real_time_factor: float = 0.0,
-                 sim_parameters: dict | None = None, planner_parameters: dict | None = None) -> None:
+    def __init__(
+        self,
+        h: Harness,
+        scene: str = 'c_iv',
+        real_time_factor: float = 0.0,
+        sim_parameters: dict | None = None,
+        planner_parameters: dict | None = None,
+    ) -> None:
         from geometry_msgs.msg import PoseArray
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
 
         super().__init__(h.node, h.executor, period=0.01)
         self.h = h
-        self.sim_parameters = dict(scene=scene, real_time_factor=real_time_factor, **(sim_parameters or {}))
+        self.sim_parameters = dict(
+            scene=scene, real_time_factor=real_time_factor, **(sim_parameters or {})
+        )
         self.planner_parameters = dict(use_sim_time=True, **(planner_parameters or {}))
         self.joints: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self.ripe = None
         deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         h.node.create_subscription(JointState, '/joint_states', self._on_joints, deep)
-        h.node.create_subscription(PoseArray, '/fruits/ripe', lambda m: setattr(self, 'ripe', m), deep)
+        h.node.create_subscription(
+            PoseArray, '/fruits/ripe', lambda m: setattr(self, 'ripe', m), deep
+        )
         self.sim = self.start_sim()
         self.planner = self.start_planner()
 
     def _on_joints(self, message) -> None:
-        self.joints.append((time.monotonic(), np.array(message.position), np.array(message.velocity),
-                            np.array(message.effort)))
+        self.joints.append(
+            (
+                time.monotonic(),
+                np.array(message.position),
+                np.array(message.velocity),
+                np.array(message.effort),
+            )
+        )
         if len(self.joints) > 200_000:
             del self.joints[:100_000]
 
@@ -101,23 +122,29 @@ class System(HarvesterClient):
 
         pick_next = self.client(Trigger, '/planner_node/pick_next')
         if not (self.wait_planning(timeout) and pick_next.wait_for_service(timeout_sec=timeout)):
-            raise RuntimeError(f'the system did not come up (see {self.sim.log}, {self.planner.log})')
+            raise RuntimeError(
+                f'the system did not come up (see {self.sim.log}, {self.planner.log})'
+            )
 
     def position(self, timeout: float = 5.0) -> np.ndarray:
-        """The arm's latest joint positions (waits for a fresh joint state)."""
+        """Return the arm's latest joint positions (waits for a fresh joint state)."""
         count = len(self.joints)
         if not self.wait(lambda: len(self.joints) > count, timeout):
             raise RuntimeError('no joint_states')
         return self.joints[-1][1]
 
     def wait_for_scene(self, scene, timeout: float = 20.0) -> bool:
-        """Until ripe detections of ``scene`` arrive and the planner has planned on them or newer ones."""
+        """Wait until the planner has planned on ripe detections of ``scene`` (or newer)."""
         target = scene.positions[np.flatnonzero(scene.ripe)[0]]
 
         def shows_scene() -> bool:
             ripe = self.ripe
-            return ripe is not None and any(np.linalg.norm(np.array([p.position.x, p.position.y, p.position.z])
-                                                           - target) < 2e-3 for p in ripe.poses)
+            return ripe is not None and any(
+                np.linalg.norm(np.array([p.position.x, p.position.y, p.position.z]) - target)
+                < 2e-3
+                for p in ripe.poses
+            )
+
         if not self.wait(shows_scene, timeout):
             return False
         since = to_seconds(self.ripe.header.stamp)
@@ -132,5 +159,8 @@ class System(HarvesterClient):
 
     def resources(self) -> dict[str, tuple[int, int]]:
         """(RSS bytes, open fds) of each node that is alive."""
-        return {p.name: (rss_bytes(p.pid), fd_count(p.pid)) for p in (self.sim, self.planner) if p.alive()}
-
+        return {
+            p.name: (rss_bytes(p.pid), fd_count(p.pid))
+            for p in (self.sim, self.planner)
+            if p.alive()
+        }

@@ -10,8 +10,8 @@ def run_command(prog: str, subject: object, work: Callable[[], int | None],
                 expected: tuple[type[BaseException], ...] = ()) -> int:
     """Run a command's ``work`` and turn its failures into one line on stderr, never a traceback.
 
-    ``expected`` errors (bad input) and OSError exit 2, naming ``subject`` (the file the command was
-    given) where the error does not name one; anything else exits 1; Ctrl-C exits 130.
+    ``expected`` errors (bad input) and OSError exit 2, naming ``subject`` (the file the command
+    was given) where the error does not name one; anything else exits 1; Ctrl-C exits 130.
     """
     try:
         return work() or 0
@@ -19,7 +19,10 @@ def run_command(prog: str, subject: object, work: Callable[[], int | None],
         print(f'{prog}: {exc}', file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f'{prog}: {getattr(exc, "filename", None) or subject}: {exc.strerror or exc}', file=sys.stderr)
+        print(
+            f'{prog}: {getattr(exc, "filename", None) or subject}: {exc.strerror or exc}',
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         return 130

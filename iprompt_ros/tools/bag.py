@@ -1,14 +1,17 @@
-"""``iprompt-bag info BAG`` and ``iprompt-bag recover BAG_OR_FILE``: look into and repair recorded runs.
+"""``iprompt-bag info BAG`` and ``iprompt-bag recover BAG_OR_FILE``.
 
-``info`` reads the MCAP file itself (a bag directory or the ``.mcap``), checking every chunk's CRC, and
-prints its topics, types, message counts and time range, whether the file is complete, and what is
-damaged and what was lost with it. ``recover`` rewrites a file whose recorder was killed (no footer) or
-whose chunks are damaged into a readable bag holding every intact message, keeps the original as
-``<file>.truncated`` (``.damaged``) and rewrites metadata.yaml, keeping the one it replaces as
-``metadata.yaml.bak``. A damaged metadata.yaml is named in a warning and the ``.mcap`` read alone.
+Look into and repair recorded runs.
 
-Exit status: 0 done; 1 ``info`` of a damaged or truncated bag (0 with ``--allow-damaged``); 2 bad input
-(one line on stderr).
+``info`` reads the MCAP file itself (a bag directory or the ``.mcap``), checking every chunk's CRC,
+and prints its topics, types, message counts and time range, whether the file is complete, and what
+is damaged and what was lost with it. ``recover`` rewrites a file whose recorder was killed (no
+footer) or whose chunks are damaged into a readable bag holding every intact message, keeps the
+original as ``<file>.truncated`` (``.damaged``) and rewrites metadata.yaml, keeping the one it
+replaces as ``metadata.yaml.bak``. A damaged metadata.yaml is named in a warning and the ``.mcap``
+read alone.
+
+Exit status: 0 done; 1 ``info`` of a damaged or truncated bag (0 with ``--allow-damaged``); 2 bad
+input (one line on stderr).
 """
 
 from __future__ import annotations
@@ -53,8 +56,10 @@ def describe(info: BagInfo) -> str:
     if info.metadata_message_count is None:
         lines.append('metadata.yaml: missing or unreadable')
     elif info.metadata_message_count != info.message_count:
-        lines.append(f'metadata.yaml: states {info.metadata_message_count} message(s), the file holds '
-                     f'{info.message_count}')
+        lines.append(
+            f'metadata.yaml: states {info.metadata_message_count} message(s), the file holds '
+            f'{info.message_count}'
+        )
     lines.append(f'Topics:       {len(info.topics)}')
     width = max((len(t.name) for t in info.topics), default=0)
     for topic in info.topics:
@@ -67,10 +72,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = parser.add_subparsers(dest='command', required=True)
     info = commands.add_parser('info', help='topics, types, counts, duration and damage of a bag')
     info.add_argument('bag', help='bag directory or .mcap file')
-    info.add_argument('--allow-damaged', action='store_true',
-                      help='exit 0 also for a damaged or truncated bag (the damage is printed all the same)')
-    fix = commands.add_parser('recover', help='make a bag whose recorder was killed, or whose file is damaged, '
-                                              'readable again')
+    info.add_argument(
+        '--allow-damaged',
+        action='store_true',
+        help='exit 0 also for a damaged or truncated bag (the damage is printed all the same)',
+    )
+    fix = commands.add_parser(
+        'recover',
+        help='make a bag whose recorder was killed, or whose file is damaged, ' 'readable again',
+    )
     fix.add_argument('bag', help='bag directory or .mcap file')
     args = parser.parse_args(argv)
 
@@ -85,6 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         whole = found.complete and not found.damaged
         return 0 if whole or args.allow_damaged else 1
     return run_command('iprompt-bag', args.bag, work, (BagError,))
+
 
 if __name__ == '__main__':
     sys.exit(main())

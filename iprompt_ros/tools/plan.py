@@ -1,8 +1,10 @@
-"""``iprompt-plan SCENE.yaml [--target ID] [--json]``: plan picks of a scene file from the command line.
+"""``iprompt-plan SCENE.yaml [--target ID] [--json]``.
 
-Without ``--target`` every ripe fruit is planned in turn (cyclic picking from the arm's home position).
-Errors in the scene, the parameter file or the plan are printed as one line and give exit status 2
-(a FIFO, device or directory given as a file is refused, not read).
+Plan picks of a scene file from the command line.
+
+Without ``--target`` every ripe fruit is planned in turn (cyclic picking from the arm's home
+position). Errors in the scene, the parameter file or the plan are printed as one line and give
+exit status 2 (a FIFO, device or directory given as a file is refused, not read).
 """
 
 from __future__ import annotations
@@ -21,9 +23,11 @@ from iprompt_ros.tools import run_command
 
 def describe(plan: Plan) -> str:
     """One human-readable line per push, after a header line for the plan."""
-    lines = [f'{plan.target_id}: {len(plan.pushes)} push(es), execution {plan.duration:.2f} s, '
-             f'plan {plan.plan_time_s * 1e3:.2f} ms'
-             + (f', {plan.clipped_samples} samples clipped to the joint limits' if plan.clipped else '')]
+    lines = [
+        f'{plan.target_id}: {len(plan.pushes)} push(es), execution {plan.duration:.2f} s, '
+        f'plan {plan.plan_time_s * 1e3:.2f} ms'
+        + (f', {plan.clipped_samples} samples clipped to the joint limits' if plan.clipped else '')
+    ]
     for push in plan.pushes:
         sign = '+' if push.direction.sum() > 0 else '-'
         axis = 'i' if push.direction_name == 'v1' else 'j'
@@ -38,9 +42,15 @@ def describe(plan: Plan) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='iprompt-plan', description=__doc__.splitlines()[0])
     parser.add_argument('scene', help='scene file (YAML)')
-    parser.add_argument('--target', help='id of the ripe fruit to pick (default: every ripe fruit)')
-    parser.add_argument('--params', help='ROS parameter file (default: the bundled config/planner.yaml)')
-    parser.add_argument('--json', action='store_true', help='print one JSON object (a list without --target)')
+    parser.add_argument(
+        '--target', help='id of the ripe fruit to pick (default: every ripe fruit)'
+    )
+    parser.add_argument(
+        '--params', help='ROS parameter file (default: the bundled config/planner.yaml)'
+    )
+    parser.add_argument(
+        '--json', action='store_true', help='print one JSON object (a list without --target)'
+    )
     args = parser.parse_args(argv)
 
     def work() -> None:
@@ -60,6 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(describe(plan))
     # Bad files and plans exit 2 in one line; anything unexpected exits 1, also in one line.
     return run_command('iprompt-plan', args.scene, work, (IPrompError,))
+
 
 if __name__ == '__main__':
     sys.exit(main())
