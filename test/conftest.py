@@ -25,14 +25,16 @@ def ros_domain() -> int:
 
 @pytest.fixture
 def ros_env(ros_domain: int) -> dict[str, str]:
-    """Environment for node subprocesses: this test's domain, localhost discovery, the source
-    tree."""
+    """Environment for node subprocesses.
+
+    This test's domain, localhost discovery, the source tree.
+    """
     return node_env(ros_domain)
 
 
 @pytest.fixture
 def ros_context(ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> Iterator[object]:
-    """An rclpy context of its own on this test's domain, shut down after the test."""
+    """Yield an rclpy context of its own on this test's domain, shut down after the test."""
     import rclpy
     from rclpy.context import Context
 
@@ -47,9 +49,11 @@ def ros_context(ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> Iterator[ob
 
 @pytest.fixture
 def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., object]]:
-    """Start processes (``spawn([argv...])``, a subprocess.Popen) on the test's domain; all are
-    stopped afterwards. Output goes to a log file per process under the test's tmp_path; its tail
-    is printed."""
+    """Start processes (``spawn([argv...])``, a subprocess.Popen) on the test's domain.
+
+    All are stopped afterwards. Output goes to a log file per process under the test's tmp_path;
+    its tail is printed.
+    """
     processes = Processes()
 
     def start(argv: list[str], extra_env: dict[str, str] | None = None):
@@ -63,8 +67,10 @@ def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., obj
 
 @pytest.fixture
 def harness(ros_domain: int, ros_context, tmp_path: Path) -> Iterator[Harness]:
-    """A :class:`iprompt_ros.graph.Harness` on this test's domain: its processes are stopped, their
-    logs' tails printed, when the test ends."""
+    """Yield a :class:`iprompt_ros.graph.Harness` on this test's domain.
+
+    Its processes are stopped, their logs' tails printed, when the test ends.
+    """
     h = Harness(tmp_path, domain=ros_domain, context=ros_context)
     yield h
     h.close(echo=True)

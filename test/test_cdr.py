@@ -20,8 +20,11 @@ def reference(stamp, frame, names, times, q, v, a) -> JointTrajectory:
     message.header.stamp.sec, message.header.stamp.nanosec = stamp
     message.header.frame_id = frame
     for i, t in enumerate(times):
-        sec, nanosec = divmod(round(Fraction(float(t)) * 10**9), 10**9)     # exact, then to the nearest ns
-        point = JointTrajectoryPoint(positions=q[i].tolist(), time_from_start=Duration(sec=sec, nanosec=nanosec))
+        # exact, then to the nearest ns
+        sec, nanosec = divmod(round(Fraction(float(t)) * 10**9), 10**9)
+        point = JointTrajectoryPoint(
+            positions=q[i].tolist(), time_from_start=Duration(sec=sec, nanosec=nanosec)
+        )
         if v is not None:
             point.velocities = v[i].tolist()
         if a is not None:
@@ -31,26 +34,42 @@ def reference(stamp, frame, names, times, q, v, a) -> JointTrajectory:
 
 
 @settings(max_examples=60, deadline=None)
-@given(n=st.integers(0, 12), j=st.integers(1, 4), frame=st.text(st.characters(blacklist_characters='\x00'), max_size=9),
-       with_v=st.booleans(), with_a=st.booleans(), seed=st.integers(0, 10**6))
+@given(
+    n=st.integers(0, 12),
+    j=st.integers(1, 4),
+    frame=st.text(st.characters(blacklist_characters='\x00'), max_size=9),
+    with_v=st.booleans(),
+    with_a=st.booleans(),
+    seed=st.integers(0, 10**6),
+)
 def test_bytes_are_rclpys(n, j, frame, with_v, with_a, seed):
     rng = np.random.default_rng(seed)
     names = [f'joint_{k}' * (k + 1) for k in range(j)]
     times = np.sort(rng.uniform(0, 5, n))
     q, v, a = (rng.normal(size=(n, j)) for _ in range(3))
     stamp = (int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, 10**9)))
-    data = encode_joint_trajectory(*stamp, frame, names, times, q, v if with_v else None, a if with_a else None)
-    expected = reference(stamp, frame, names, times, q, v if with_v else None, a if with_a else None)
+    data = encode_joint_trajectory(
+        *stamp, frame, names, times, q, v if with_v else None, a if with_a else None
+    )
+    expected = reference(
+        stamp, frame, names, times, q, v if with_v else None, a if with_a else None
+    )
     assert deserialize_message(data, JointTrajectory) == expected
-    # Same length as rclpy's own encoding (whose buffer has padding and junk bytes of no fixed value,
-    # so the bytes themselves cannot be compared), and rclpy reads both the same.
+    # Same length as rclpy's own encoding (whose buffer has padding and junk bytes of no fixed
+    # value, so the bytes themselves cannot be compared), and rclpy reads both the same.
     theirs = serialize_message(expected)
     assert len(theirs) >= len(data)
-    assert deserialize_message(theirs, JointTrajectory) == deserialize_message(data, JointTrajectory)
+    assert deserialize_message(theirs, JointTrajectory) == deserialize_message(
+        data, JointTrajectory
+    )
 
 
 @settings(max_examples=60, deadline=None)
-@given(n=st.integers(0, 20), frame=st.text(st.characters(blacklist_characters='\x00'), max_size=12), seed=st.integers(0, 10**6))
+@given(
+    n=st.integers(0, 20),
+    frame=st.text(st.characters(blacklist_characters='\x00'), max_size=12),
+    seed=st.integers(0, 10**6),
+)
 def test_pose_arrays_decode_as_rclpy_encodes_them(n, frame, seed):
     from geometry_msgs.msg import Pose, PoseArray
     from iprompt_ros.ros.cdr import decode_pose_array
@@ -59,14 +78,21 @@ def test_pose_arrays_decode_as_rclpy_encodes_them(n, frame, seed):
     values = rng.normal(size=(n, 7))
     message = PoseArray()
     message.header.frame_id = frame
-    message.header.stamp.sec, message.header.stamp.nanosec = int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, 10**9))
+    message.header.stamp.sec, message.header.stamp.nanosec = (
+        int(rng.integers(0, 2**31 - 1)),
+        int(rng.integers(0, 10**9)),
+    )
     for row in values:
         pose = Pose()
         (pose.position.x, pose.position.y, pose.position.z, pose.orientation.x, pose.orientation.y,
          pose.orientation.z, pose.orientation.w) = row.tolist()
         message.poses.append(pose)
     sec, nanosec, frame_id, poses = decode_pose_array(serialize_message(message))
-    assert (sec, nanosec, frame_id) == (message.header.stamp.sec, message.header.stamp.nanosec, frame)
+    assert (sec, nanosec, frame_id) == (
+        message.header.stamp.sec,
+        message.header.stamp.nanosec,
+        frame,
+    )
     np.testing.assert_array_equal(poses, values.reshape(n, 7))
 
 

@@ -1,6 +1,8 @@
-"""The closed loop: when the rest of a plan no longer holds, the bound on re-plans, the rest of MP2
-re-planned from the arm's position, a preempting trajectory, and closed-loop picks in the
-simulation."""
+"""The closed loop: when the rest of a plan no longer holds, the bound on re-plans.
+
+The rest of MP2 re-planned from the arm's position, a preempting trajectory, and closed-loop picks
+in the simulation.
+"""
 
 import dataclasses
 
@@ -266,9 +268,23 @@ def test_run_closed_loop_aims_at_the_detected_target(harvester):
 
 def test_iprompt_evaluate_runs_the_closed_loop_in_process_only(tmp_path, capsys):
     from iprompt_ros.tools import evaluate
-    args = ['--clusters', 'held_out:2', '--scenes', '', '--modes', 'iprompt,iprompt_closed', '--no-progress']
+
+    args = [
+        '--clusters',
+        'held_out:2',
+        '--scenes',
+        '',
+        '--modes',
+        'iprompt,iprompt_closed',
+        '--no-progress',
+    ]
     assert evaluate.main([*args, '--output', str(tmp_path / 'ros')]) == 1
     assert 'in process only' in capsys.readouterr().err
     assert evaluate.main([*args, '--in-process', '--output', str(tmp_path / 'in')]) == 0
     rows = (tmp_path / 'in' / 'results.csv').read_text().splitlines()[1:]
-    assert sorted(r.split(',')[3] for r in rows) == ['iprompt', 'iprompt', CLOSED_LOOP, CLOSED_LOOP]
+    assert sorted(r.split(',')[3] for r in rows) == [
+        'iprompt',
+        'iprompt',
+        CLOSED_LOOP,
+        CLOSED_LOOP,
+    ]

@@ -6,8 +6,15 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from iprompt_ros.clusters import (CONTROL, KINDS, SPLITS, cluster_kind, cluster_set, occluded_cluster,
-                                  split_seeds)
+from iprompt_ros.clusters import (
+    CONTROL,
+    KINDS,
+    SPLITS,
+    cluster_kind,
+    cluster_set,
+    occluded_cluster,
+    split_seeds,
+)
 from iprompt_ros.kinematics import ScaraKinematics
 from iprompt_ros.params import PlannerParams
 
@@ -23,7 +30,10 @@ def test_splits_are_disjoint_and_kinds_cycle():
         split_seeds('test', 3)
     scenes = cluster_set('held_out', 12)
     assert [s.kind for s in scenes] == list(KINDS) * 2
-    assert [s.name for s in scenes[:2]] == [f'below_{SPLITS["held_out"]}', f'front_{SPLITS["held_out"] + 1}']
+    assert [s.name for s in scenes[:2]] == [
+        f'below_{SPLITS["held_out"]}',
+        f'front_{SPLITS["held_out"] + 1}',
+    ]
 
 
 def test_the_same_seed_gives_the_same_cluster():
@@ -64,7 +74,8 @@ def test_cluster_geometry(seed):
     if scene.kind == CONTROL:
         assert np.all(np.hypot(offsets[:, 0], offsets[:, 1]) >= 0.07 * math.cos(0) - 1e-9)
     else:
-        # every neighbour hangs 0-30 mm (surface to surface) from the target, in the kind's direction
+        # every neighbour hangs 0-30 mm (surface to surface) from the target, in the kind's
+        # direction
         distance = np.linalg.norm(offsets, axis=1)
         assert np.all(distance >= 0.03 - 1e-9) and np.all(distance <= 0.06 + 1e-9)
         if scene.kind == 'below':

@@ -45,7 +45,7 @@ def _share_dir():
 
 
 def _json_hashes():
-    """type name -> RIHS01 string, from the generated type description."""
+    """Type name -> RIHS01 string, from the generated type description."""
     path = _share_dir() / 'action' / 'FollowJointTrajectory.json'
     data = json.loads(path.read_text())
     return {h['type_name']: h['hash_string'] for h in data['type_hashes']}

@@ -1,5 +1,8 @@
-"""iprompt-evaluate: the three modes over ROS (simulation, planner and recorder processes), its tables, and its
-behaviour when a node dies or the set-up is wrong."""
+"""iprompt-evaluate: the three modes over ROS.
+
+(simulation, planner and recorder processes), its tables, and its behaviour when a node dies or the
+set-up is wrong.
+"""
 
 import csv
 import math
@@ -13,8 +16,14 @@ import pytest
 
 from iprompt_ros import evaluation
 from iprompt_ros.evaluation import picks
-from iprompt_ros.evaluation.results import (HARNESS_FAILURES, OCCLUDED, PickRow, judge, row_from_reports,
-                                            summary_table)
+from iprompt_ros.evaluation.results import (
+    HARNESS_FAILURES,
+    OCCLUDED,
+    PickRow,
+    judge,
+    row_from_reports,
+    summary_table,
+)
 from iprompt_ros.graph import spin_until
 from iprompt_ros.recording.bag import bag_info
 from iprompt_ros.tools import evaluate
@@ -23,8 +32,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _evaluate(args, env, timeout):
-    return subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.evaluate', '--no-progress', *args], env=env,
-                          cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, '-m', 'iprompt_ros.tools.evaluate', '--no-progress', *args],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def _rows(path):
@@ -34,19 +49,33 @@ def _rows(path):
 
 def test_quick_evaluation_pushing_beats_no_pushing(ros_env, tmp_path):
     output = tmp_path / 'tmp'
-    run = _evaluate(['--quick', '--output', str(output)], ros_env, timeout=150)    # ~25 s on 2 cores
+    # ~25 s on 2 cores
+    run = _evaluate(['--quick', '--output', str(output)], ros_env, timeout=150)
     assert run.returncode == 0, run.stdout + run.stderr
     assert 'Traceback' not in run.stderr
     rows = _rows(output / 'results.csv')
-    assert set(rows[0]) >= {'scene', 'target', 'mode', 'success', 'clean', 'contact', 'target_displacement_m',
-                            'plan_time_s', 'execution_s', 'others_inside'}
+    assert set(rows[0]) >= {
+        'scene',
+        'target',
+        'mode',
+        'success',
+        'clean',
+        'contact',
+        'target_displacement_m',
+        'plan_time_s',
+        'execution_s',
+        'others_inside',
+    }
     scenes = {r['scene'] for r in rows}
     assert scenes == set(OCCLUDED) | {'random_0', 'random_1'}
     assert len(rows) == 7 * 3 and {r['mode'] for r in rows} == {'iprompt', 'no_push', 'vertical'}
     assert not [r for r in rows if r['outcome'] in HARNESS_FAILURES], rows
 
     occluded = [r for r in rows if r['scene'] in OCCLUDED]
-    clean = {mode: sum(r['clean'] == 'true' for r in occluded if r['mode'] == mode) for mode in evaluation.MODES}
+    clean = {
+        mode: sum(r['clean'] == 'true' for r in occluded if r['mode'] == mode)
+        for mode in evaluation.MODES
+    }
     assert clean['iprompt'] > clean['no_push'], clean
     assert clean['iprompt'] > clean['vertical'], clean
     for row in occluded:
@@ -65,7 +94,10 @@ def test_quick_evaluation_pushing_beats_no_pushing(ros_env, tmp_path):
         info = bag_info(output / 'bags' / mode)
         assert info.message_count > 0
         assert str(output / 'bags' / mode) in run.stdout
-    assert sorted(p.name for p in (output / 'scenes').glob('*.yaml')) == ['random_0.yaml', 'random_1.yaml']
+    assert sorted(p.name for p in (output / 'scenes').glob('*.yaml')) == [
+        'random_0.yaml',
+        'random_1.yaml',
+    ]
 
 
 def _children(domain, name):
@@ -79,7 +111,10 @@ def _children(domain, name):
             environment = (entry / 'environ').read_bytes().split(b'\0')
         except OSError:
             continue
-        if f'iprompt_ros.nodes.{name}'.encode() in command and f'ROS_DOMAIN_ID={domain}'.encode() in environment:
+        if (
+            f'iprompt_ros.nodes.{name}'.encode() in command
+            and f'ROS_DOMAIN_ID={domain}'.encode() in environment
+        ):
             found.append(int(entry.name))
     return found
 
@@ -87,9 +122,27 @@ def _children(domain, name):
 def test_a_node_that_dies_fails_one_pick_and_the_run_goes_on(ros_env, ros_domain, tmp_path):
     output = tmp_path / 'run'
     scenes = 'c_iv,c_vi,fig7a,fig7b,fig7c,c_i_below'
-    process = subprocess.Popen([sys.executable, '-m', 'iprompt_ros.tools.evaluate', '--no-progress', '--scenes',
-                                scenes, '--random', '0', '--modes', 'vertical', '--output', str(output)],
-                               env=ros_env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'iprompt_ros.tools.evaluate',
+            '--no-progress',
+            '--scenes',
+            scenes,
+            '--random',
+            '0',
+            '--modes',
+            'vertical',
+            '--output',
+            str(output),
+        ],
+        env=ros_env,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         log = output / 'logs' / 'vertical' / 'harvester_sim_node.log'
         spin_until(None, lambda: log.is_file() and 'succeeded' in log.read_text(), 60, period=0.05)
@@ -109,8 +162,11 @@ def test_a_node_that_dies_fails_one_pick_and_the_run_goes_on(ros_env, ros_domain
     assert len(died) == 1 and 'harvester_sim_node exited with code -9' in died[0]['reason'], rows
     after = rows[rows.index(died[0]) + 1:]
     assert after and all(r['outcome'] in ('cut', 'not_detected', 'escaped') for r in after), rows
-    assert (output / 'logs' / 'vertical' / 'harvester_sim_node.2.log').is_file()        # restarted
-    assert _children(ros_domain, 'harvester_sim_node') == [] and _children(ros_domain, 'run_recorder_node') == []
+    assert (output / 'logs' / 'vertical' / 'harvester_sim_node.2.log').is_file()  # restarted
+    assert (
+        _children(ros_domain, 'harvester_sim_node') == []
+        and _children(ros_domain, 'run_recorder_node') == []
+    )
     assert bag_info(output / 'bags' / 'vertical').message_count > 0
 
 
@@ -134,21 +190,54 @@ def test_an_existing_output_is_refused(tmp_path):
 
 def test_clean_and_the_reason_when_not():
     tolerance = evaluation.KNOCK_TOLERANCE
-    clean = judge(PickRow('s', 'target', 'iprompt', success=True, target_displacement_m=tolerance, outcome='cut'))
+    clean = judge(
+        PickRow(
+            's', 'target', 'iprompt', success=True, target_displacement_m=tolerance, outcome='cut'
+        )
+    )
     assert clean.clean and clean.reason == ''
-    knocked = judge(PickRow('s', 'target', 'iprompt', success=True, target_displacement_m=tolerance + 1e-4,
-                            outcome='cut'))
+    knocked = judge(
+        PickRow(
+            's',
+            'target',
+            'iprompt',
+            success=True,
+            target_displacement_m=tolerance + 1e-4,
+            outcome='cut',
+        )
+    )
     assert not knocked.clean and 'knocked 5.1 mm' in knocked.reason
-    inside = judge(PickRow('s', 'target', 'no_push', success=True, target_displacement_m=0.0, others_inside='n1',
-                           outcome='cut'))
+    inside = judge(
+        PickRow(
+            's',
+            'target',
+            'no_push',
+            success=True,
+            target_displacement_m=0.0,
+            others_inside='n1',
+            outcome='cut',
+        )
+    )
     assert not inside.clean and 'n1 in the funnel' in inside.reason
     missed = judge(PickRow('s', 'target', 'vertical', outcome='not_detected'))
     assert not missed.clean and 'not_detected' in missed.reason
 
 
 def test_summary_table_rates_and_percentiles():
-    rows = [PickRow('s', f't{k}', 'iprompt', success=True, contact=k < 3, target_displacement_m=k * 1e-3,
-                    plan_time_s=(k + 1) * 1e-3, execution_s=2.0, outcome='cut') for k in range(10)]
+    rows = [
+        PickRow(
+            's',
+            f't{k}',
+            'iprompt',
+            success=True,
+            contact=k < 3,
+            target_displacement_m=k * 1e-3,
+            plan_time_s=(k + 1) * 1e-3,
+            execution_s=2.0,
+            outcome='cut',
+        )
+        for k in range(10)
+    ]
     rows += [PickRow('s', 't0', 'vertical', outcome='not_detected', execution_s=1.0)]
     for row in rows:
         judge(row)
@@ -157,60 +246,122 @@ def test_summary_table_rates_and_percentiles():
     assert cells[:5] == ['iprompt', '10', '100.0 % (10/10)', '60.0 % (6/10)', '30.0 % (3/10)']
     assert cells[5:] == ['4.5', '9.0', '5.50', '9.91', '2.00']          # mm, mm, ms, ms, s
     vertical = [c.strip() for c in lines[3].split('|')[1:-1]]
-    assert vertical == ['vertical', '1', '0.0 % (0/1)', '0.0 % (0/1)', '0.0 % (0/1)', '-', '-', '-', '-', '1.00']
+    assert vertical == [
+        'vertical',
+        '1',
+        '0.0 % (0/1)',
+        '0.0 % (0/1)',
+        '0.0 % (0/1)',
+        '-',
+        '-',
+        '-',
+        '-',
+        '1.00',
+    ]
     assert all(math.isnan(r.plan_time_s) for r in rows if r.mode == 'vertical')
 
 
 def test_picks_of_every_ripe_fruit_and_random_scene_files(tmp_path):
     specs = picks.pick_specs(picks.load_scenes(['c_iii', 'c_iv']), [7, 8], tmp_path)
-    assert [(s.scene, s.target) for s in specs] == [('c_iii', 'target'), ('c_iii', 'ripe2'), ('c_iv', 'target'),
-                                                    ('random_7', 'target'), ('random_8', 'target')]
+    assert [(s.scene, s.target) for s in specs] == [
+        ('c_iii', 'target'),
+        ('c_iii', 'ripe2'),
+        ('c_iv', 'target'),
+        ('random_7', 'target'),
+        ('random_8', 'target'),
+    ]
     second = specs[1]
-    assert 'target' not in second.layout and 'ripe2' in second.layout and Path(second.source).is_file()
+    assert (
+        'target' not in second.layout
+        and 'ripe2' in second.layout
+        and Path(second.source).is_file()
+    )
     assert specs[0].source == 'c_iii'                    # a bundled scene is loaded by name
     for spec in specs[3:]:
         assert Path(spec.source).parent == tmp_path and spec.layout.ripe_ids == ['target']
 
 
 def test_a_row_from_typed_reports_names_pushes_by_scene_fruit():
-    """The planner names fruits by detection (unripe_1), the pick report lists the scene's fruits in the
-    order the simulation detects them: the row names the push by the scene's fruit, also where every
-    stem shares one root (C_II), and takes the figures from the reports' fields."""
+    """The planner names fruits by detection.
+
+    (unripe_1), the pick report lists the scene's fruits in the order the simulation detects them:
+    the row names the push by the scene's fruit, also where every stem shares one root (C_II), and
+    takes the figures from the reports' fields.
+    """
     from geometry_msgs.msg import Vector3
     from iprompt_msgs.msg import FruitDistances, PickReport, PlanReport, Push
 
-    scene = picks.load_scenes(['c_ii_above'])[0][2]          # target, n1, n2: three stems from one root
+    # target, n1, n2: three stems from one root
+    scene = picks.load_scenes(['c_ii_above'])[0][2]
     spec = picks.PickSpec(scene='c_ii_above', source='c_ii_above', layout=scene, target='target')
     role = {True: FruitDistances.ROLE_TARGET, False: FruitDistances.ROLE_NEIGHBOUR}
-    pick = PickReport(target_id='target', outcome='cut', success=True, target_displacement=0.001,
-                      target_max_displacement=0.002, execution_time=2.5, others_inside=['n1'], fruits=[
-                          FruitDistances(fruit_id=f, role=role[f == 'target'], ripe=bool(r), reached=True,
-                                         d_min=0.03, d_max=0.05, contact=f == 'n2')
-                          for f, r in zip(scene.ids, scene.ripe)])
+    pick = PickReport(
+        target_id='target',
+        outcome='cut',
+        success=True,
+        target_displacement=0.001,
+        target_max_displacement=0.002,
+        execution_time=2.5,
+        others_inside=['n1'],
+        fruits=[
+            FruitDistances(
+                fruit_id=f,
+                role=role[f == 'target'],
+                ripe=bool(r),
+                reached=True,
+                d_min=0.03,
+                d_max=0.05,
+                contact=f == 'n2',
+            )
+            for f, r in zip(scene.ids, scene.ripe)
+        ],
+    )
     plan = PlanReport(target_id='ripe_0', plan_time=0.004, pushes=[
         Push(fruit_id='unripe_1', direction_name='v1', direction=Vector3(x=-1.0))])
     row = row_from_reports(spec, 'iprompt', pick, plan)
     assert row.pushes == 'n2:v1' and row.plan_time_s == 0.004 and row.execution_s == 2.5
     assert row.success and row.contact and row.others_inside == 'n1' and row.outcome == 'cut'
-    assert not row.clean and 'n1 in the funnel too' in row.reason          # another fruit was swallowed
+    # another fruit was swallowed
+    assert not row.clean and 'n1 in the funnel too' in row.reason
 
 
-
-# -- in process, on clusters nobody tuned for ------------------------------------------------------
+# -- in process, on clusters nobody tuned for -----------------------------------------------------
 def test_in_process_on_held_out_clusters_pushing_beats_not_pushing(tmp_path):
-    # Held-out seeds (iprompt_ros.clusters.SPLITS): the parameters were chosen on the tuning split only.
-    # 24 clusters, four of each kind; the issue's targets, with room for a small sample.
+    # Held-out seeds (iprompt_ros.clusters.SPLITS): the parameters were chosen on the tuning split
+    # only. 24 clusters, four of each kind; the issue's targets, with room for a small sample.
     output = tmp_path / 'held_out'
-    code = evaluate.main(['--in-process', '--clusters', 'held_out:24', '--scenes', '', '--jobs', '2',
-                          '--modes', 'iprompt,no_push', '--output', str(output), '--no-progress'])
+    code = evaluate.main(
+        [
+            '--in-process',
+            '--clusters',
+            'held_out:24',
+            '--scenes',
+            '',
+            '--jobs',
+            '2',
+            '--modes',
+            'iprompt,no_push',
+            '--output',
+            str(output),
+            '--no-progress',
+        ]
+    )
     assert code == 0
     rows = _rows(output / 'results.csv')
-    assert len(rows) == 24 * 2 and {r['kind'] for r in rows} == {'below', 'front', 'side', 'above', 'mixed',
-                                                                 'control'}
+    assert len(rows) == 24 * 2 and {r['kind'] for r in rows} == {
+        'below',
+        'front',
+        'side',
+        'above',
+        'mixed',
+        'control',
+    }
     by = {(r['scene'], r['mode']): r for r in rows}
     scenes = sorted({r['scene'] for r in rows})
     occluded = [s for s in scenes if not s.startswith('control')]
-    clean = {m: [s for s in occluded if by[(s, m)]['clean'] == 'true'] for m in ('iprompt', 'no_push')}
+    clean = {
+        m: [s for s in occluded if by[(s, m)]['clean'] == 'true'] for m in ('iprompt', 'no_push')
+    }
     assert len(clean['iprompt']) >= 0.85 * len(occluded), clean
     assert all(by[(s, 'iprompt')]['clean'] == 'true' for s in scenes if s.startswith('control'))
     failing = [s for s in occluded if s not in clean['no_push']]
@@ -229,8 +380,21 @@ def test_scenes_folder_in_process(tmp_path):
     for scene in cluster_set('held_out', 3, start=100):
         picks.write_scene(scene, folder / f'{scene.name}.yaml')
     output = tmp_path / 'out'
-    assert evaluate.main(['--in-process', '--scenes', str(folder), '--modes', 'iprompt', '--output', str(output),
-                          '--no-progress']) == 0
+    assert (
+        evaluate.main(
+            [
+                '--in-process',
+                '--scenes',
+                str(folder),
+                '--modes',
+                'iprompt',
+                '--output',
+                str(output),
+                '--no-progress',
+            ]
+        )
+        == 0
+    )
     rows = _rows(output / 'results.csv')
     assert [r['scene'] for r in rows] == sorted(p.stem for p in folder.glob('*.yaml'))
     assert all(r['kind'] and r['plan_time_s'] for r in rows)

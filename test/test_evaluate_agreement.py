@@ -1,8 +1,9 @@
 """The in-process evaluation and the evaluation over ROS agree pick for pick on held-out clusters.
 
-Over ROS the picks go through planner_node, the controller's goal checks in harvester_sim_node and the
-typed reports; in-process they do not. Two disagreements were found this way: plans the controller refused
-(the cubic reference bulged past a speed limit) and contact counted only within SIP's cluster radius.
+Over ROS the picks go through planner_node, the controller's goal checks in harvester_sim_node and
+the typed reports; in-process they do not. Two disagreements were found this way: plans the
+controller refused (the cubic reference bulged past a speed limit) and contact counted only within
+SIP's cluster radius.
 """
 
 import csv
@@ -24,22 +25,50 @@ def _rows(path: Path) -> dict:
 
 
 def test_over_ros_as_in_process(ros_env, tmp_path):
-    assert evaluate.main(['--in-process', *CLUSTERS, '--output', str(tmp_path / 'in'), '--no-progress']) == 0
-    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.evaluate', '--no-progress', *CLUSTERS,
-                          '--output', str(tmp_path / 'ros')], env=ros_env, cwd=ROOT, capture_output=True,
-                         text=True, timeout=240)
+    assert (
+        evaluate.main(
+            ['--in-process', *CLUSTERS, '--output', str(tmp_path / 'in'), '--no-progress']
+        )
+        == 0
+    )
+    run = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'iprompt_ros.tools.evaluate',
+            '--no-progress',
+            *CLUSTERS,
+            '--output',
+            str(tmp_path / 'ros'),
+        ],
+        env=ros_env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert run.returncode == 0, run.stdout + run.stderr
-    inside, over_ros = _rows(tmp_path / 'in' / 'results.csv'), _rows(tmp_path / 'ros' / 'results.csv')
+    inside, over_ros = (
+        _rows(tmp_path / 'in' / 'results.csv'),
+        _rows(tmp_path / 'ros' / 'results.csv'),
+    )
     assert len(inside) == 12 and inside.keys() == over_ros.keys()
     for key, row in inside.items():
         assert {c: row[c] for c in COMPARED} == {c: over_ros[key][c] for c in COMPARED}, key
         assert row['outcome'] != 'refused', row
-    assert {r['kind'] for r in inside.values()} == {'below', 'front', 'side', 'above', 'mixed', 'control'}
+    assert {r['kind'] for r in inside.values()} == {
+        'below',
+        'front',
+        'side',
+        'above',
+        'mixed',
+        'control',
+    }
 
 
 def test_in_process_refuses_what_the_controller_would(tmp_path):
-    # A planner that believes the arm 3x faster and livelier than it is: harvester_sim_node refuses its
-    # goals, and so does the in-process evaluation, with the node's reason.
+    # A planner that believes the arm 3x faster and livelier than it is: harvester_sim_node refuses
+    # its goals, and so does the in-process evaluation, with the node's reason.
     from iprompt_ros.clusters import occluded_cluster, split_seeds
     from iprompt_ros.errors import GoalError
     from iprompt_ros.evaluation import evaluate_pick
@@ -57,4 +86,6 @@ def test_in_process_refuses_what_the_controller_would(tmp_path):
     with Harvester(planner=params) as harvester:
         with pytest.raises(GoalError, match='limit'):
             evaluate_pick(harvester, hasty, scene, 'target', 'iprompt')
-        assert evaluate_pick(harvester, IProMPPlanner(params), scene, 'target', 'iprompt').result.success
+        assert evaluate_pick(
+            harvester, IProMPPlanner(params), scene, 'target', 'iprompt'
+        ).result.success

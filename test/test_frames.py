@@ -1,5 +1,8 @@
-"""Detected poses from another frame (a camera's) into the arm base: positions R p + t, each pose's +z axis
-(a fruit's u_stem) rotated with it; a transform that is none is refused with the reason."""
+"""Detected poses from another frame (a camera's) into the arm base.
+
+Positions R p + t, each pose's +z axis (a fruit's u_stem) rotated with it; a transform that is none
+is refused with the reason.
+"""
 
 import math
 
@@ -24,11 +27,13 @@ vectors = st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(np.array)
 def test_quarter_turn_about_z():
     quarter = [0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)]
     transform = FrameTransform.from_values('base', 'camera', [1.0, 2.0, 3.0], quarter)
-    poses = np.array([[1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])     # stem +z of a fruit flipped about x: -z
+    # stem +z of a fruit flipped about x: -z
+    poses = np.array([[1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
     out = transform.apply(poses)
     np.testing.assert_allclose(out[0, :3], [1.0, 3.0, 3.0], atol=1e-12)       # x -> y, then + t
     np.testing.assert_allclose(rotation_matrix(out[0, 3:])[:, 2], [0.0, 0.0, -1.0], atol=1e-12)
-    assert poses[0, 0] == 1.0                                                  # the input is untouched
+    # the input is untouched
+    assert poses[0, 0] == 1.0
 
 
 @given(quaternions, vectors, vectors, quaternions)
@@ -37,14 +42,19 @@ def test_rigid_and_stem_axis_follows(q, t, p, pose_q):
     out = transform.apply(np.concatenate([p, pose_q])[None, :])[0]
     rotation = rotation_matrix(transform.rotation)
     np.testing.assert_allclose(out[:3], rotation @ p + t, atol=1e-9)
-    np.testing.assert_allclose(rotation_matrix(out[3:])[:, 2], rotation @ rotation_matrix(pose_q)[:, 2], atol=1e-9)
+    np.testing.assert_allclose(
+        rotation_matrix(out[3:])[:, 2], rotation @ rotation_matrix(pose_q)[:, 2], atol=1e-9
+    )
     assert abs(np.linalg.norm(out[3:]) - 1) < 1e-9
 
 
 @given(quaternions, quaternions)
 def test_product_is_composition(a, b):
-    np.testing.assert_allclose(rotation_matrix(quaternion_multiply(a, b)), rotation_matrix(a) @ rotation_matrix(b),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        rotation_matrix(quaternion_multiply(a, b)),
+        rotation_matrix(a) @ rotation_matrix(b),
+        atol=1e-9,
+    )
 
 
 @pytest.mark.parametrize('child, translation, rotation, reason', [

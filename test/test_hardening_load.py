@@ -1,12 +1,16 @@
-"""Load and soak through the ROS system: iprompt_ros.hardening's scenarios at CI size, with their bounds.
+"""Load and soak through the ROS system.
 
-* 1 kHz detection pairs from another process at a planner_node subprocess for 10 s: the planner plans on
-  the latest pair only (no queue: every plan comes from a pair sent moments before), its plan latency p99
-  stays under 10 ms, its resident memory grows by less than 20 MB.
-* Ten consecutive picks on seeded random clusters, simulation and planner over ROS: every pick reported,
-  no crash, RSS and open file descriptors of both nodes flat (bounds and their reasons in load.py, soak.py).
+Iprompt_ros.hardening's scenarios at CI size, with their bounds.
 
-``bench/hardening.py`` runs the same scenarios at full size (60 s, 200 picks) and prints the figures.
+* 1 kHz detection pairs from another process at a planner_node subprocess for 10 s: the planner
+  plans on the latest pair only (no queue: every plan comes from a pair sent moments before), its
+  plan latency p99 stays under 10 ms, its resident memory grows by less than 20 MB.
+* Ten consecutive picks on seeded random clusters, simulation and planner over ROS: every pick
+  reported, no crash, RSS and open file descriptors of both nodes flat (bounds and their reasons in
+  load.py, soak.py).
+
+``bench/hardening.py`` runs the same scenarios at full size (60 s, 200 picks) and prints the
+figures.
 """
 
 from __future__ import annotations
@@ -22,18 +26,21 @@ from iprompt_ros.hardening.load import percentile  # noqa: E402
 def test_planner_keeps_up_with_1khz_detections(harness):
     result = load.load(harness, seconds=10.0, rate=1000.0)
     print(result.summary())
-    # load.LoadResult.violations: the publisher kept 1 kHz; plans come from recent pairs (staleness p99
-    # under STALENESS_MAX and never more than STALE_RUN stale plans in a row: a queue would hand out every
-    # pair in turn, ageing by seconds over the run); plan_time p99 and pair -> trajectory p50 under
-    # LATENCY_P99; RSS growth under LOAD_RSS_GROWTH; the planner alive
+    # load.LoadResult.violations: the publisher kept 1 kHz; plans come from recent pairs (staleness
+    # p99 under STALENESS_MAX and never more than STALE_RUN stale plans in a row: a queue would
+    # hand out every pair in turn, ageing by seconds over the run); plan_time p99 and pair ->
+    # trajectory p50 under LATENCY_P99; RSS growth under LOAD_RSS_GROWTH; the planner alive
     assert not result.violations(), f'{result.violations()}: {result.summary()}'
-    assert percentile(result.behind, 99) <= 50, result.summary()   # only a handful of newer pairs waited
+    # only a handful of newer pairs waited
+    assert percentile(result.behind, 99) <= 50, result.summary()
 
 
 def test_soak_consecutive_picks_on_random_clusters(harness):
     result = soak.soak(harness, picks=10)
     print(result.summary())
-    # every pick sent and reported, both nodes alive, RSS and fds of both within SOAK_RSS_GROWTH and
-    # SOAK_FD_GROWTH after the warm-up (soak.SoakResult.violations)
-    assert result.picks == 10 and all(len(rows) == 10 for rows in result.samples.values()), result.summary()
+    # every pick sent and reported, both nodes alive, RSS and fds of both within SOAK_RSS_GROWTH
+    # and SOAK_FD_GROWTH after the warm-up (soak.SoakResult.violations)
+    assert result.picks == 10 and all(
+        len(rows) == 10 for rows in result.samples.values()
+    ), result.summary()
     assert not result.violations(), f'{result.violations()}: {result.summary()}'

@@ -1,4 +1,6 @@
-"""harvester_sim_node over ROS: the node in a subprocess (real_time_factor 0), clients in this process.
+"""harvester_sim_node over ROS.
+
+The node in a subprocess (real_time_factor 0), clients in this process.
 
 Each test starts its own node on its own ROS domain (conftest's ``spawn`` and ``ros_context``).
 """
@@ -41,14 +43,24 @@ NAMES = list(ARM.joint_names)
 R = FollowJointTrajectory.Result
 ACTION = '/scara_arm_controller/follow_joint_trajectory'
 TOPIC = '/scara_arm_controller/joint_trajectory'
-NODE = [sys.executable, '-m', 'iprompt_ros.nodes.harvester_sim_node', '--ros-args', '-p', 'scene:=c_iv',
-        '-p', 'real_time_factor:=0.0']
+NODE = [
+    sys.executable,
+    '-m',
+    'iprompt_ros.nodes.harvester_sim_node',
+    '--ros-args',
+    '-p',
+    'scene:=c_iv',
+    '-p',
+    'real_time_factor:=0.0',
+]
 
 
 def trajectory(rows, times, names=None, velocities=None) -> JointTrajectory:
     message = JointTrajectory(joint_names=list(NAMES if names is None else names))
     for i, (row, t) in enumerate(zip(rows, times)):
-        point = JointTrajectoryPoint(positions=[float(v) for v in row], time_from_start=duration(t))
+        point = JointTrajectoryPoint(
+            positions=[float(v) for v in row], time_from_start=duration(t)
+        )
         if velocities is not None:
             point.velocities = [float(v) for v in velocities[i]]
         message.points.append(point)
@@ -56,7 +68,10 @@ def trajectory(rows, times, names=None, velocities=None) -> JointTrajectory:
 
 
 class Client:
-    """This test's side of the graph: an action client, subscriptions keeping what arrived, services."""
+    """This test's side of the graph.
+
+    An action client, subscriptions keeping what arrived, services.
+    """
 
     def __init__(self, context) -> None:
         self.node = rclpy.create_node('sim_test_client', context=context)
@@ -76,12 +91,22 @@ class Client:
         self.description: list[String] = []
         self.feedback: list = []
         node = self.node
-        node.create_subscription(Clock, '/clock', lambda m: self.clock.append(m.clock.sec + m.clock.nanosec * 1e-9),
-                                 fast)
+        node.create_subscription(
+            Clock,
+            '/clock',
+            lambda m: self.clock.append(m.clock.sec + m.clock.nanosec * 1e-9),
+            fast,
+        )
         node.create_subscription(JointState, 'joint_states', self._on_joints, fast)
-        node.create_subscription(PoseArray, 'fruits/ripe', lambda m: setattr(self, 'ripe', m), fast)
-        node.create_subscription(PoseArray, 'fruits/unripe', lambda m: setattr(self, 'unripe', m), fast)
-        node.create_subscription(PickReport, '/harvester_sim_node/pick_report', self.reports.append, latched)
+        node.create_subscription(
+            PoseArray, 'fruits/ripe', lambda m: setattr(self, 'ripe', m), fast
+        )
+        node.create_subscription(
+            PoseArray, 'fruits/unripe', lambda m: setattr(self, 'unripe', m), fast
+        )
+        node.create_subscription(
+            PickReport, '/harvester_sim_node/pick_report', self.reports.append, latched
+        )
         node.create_subscription(String, '/robot_description', self.description.append, latched)
         node.create_subscription(TFMessage, '/tf_static', self.tf_static.append, latched)
         node.create_subscription(TFMessage, '/tf', self.tf.append, 100)
@@ -102,8 +127,9 @@ class Client:
 
     def wait_ready(self) -> None:
         assert self.action.wait_for_server(timeout_sec=20.0), 'no action server'
-        assert self.spin_until(lambda: self.joints is not None and self.ripe is not None and len(self.clock) > 2,
-                               20.0), 'no joint_states, detections or /clock'
+        assert self.spin_until(
+            lambda: self.joints is not None and self.ripe is not None and len(self.clock) > 2, 20.0
+        ), 'no joint_states, detections or /clock'
 
     def position(self) -> np.ndarray:
         self.joints = None
@@ -116,7 +142,9 @@ class Client:
         return self.clock[-1]
 
     def send(self, goal: FollowJointTrajectory.Goal, feedback: bool = False):
-        future = self.action.send_goal_async(goal, feedback_callback=self.feedback.append if feedback else None)
+        future = self.action.send_goal_async(
+            goal, feedback_callback=self.feedback.append if feedback else None
+        )
         assert self.spin_until(future.done), 'goal not answered'
         handle = future.result()
         assert handle.accepted
@@ -138,8 +166,10 @@ class Client:
 
     def set_scene(self, name: str):
         value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
-        response = self.call(self.parameters, SetParameters.Request(parameters=[Parameter(name='scene',
-                                                                                           value=value)]))
+        response = self.call(
+            self.parameters,
+            SetParameters.Request(parameters=[Parameter(name='scene', value=value)]),
+        )
         return response.results[0]
 
     def close(self) -> None:
@@ -162,11 +192,12 @@ def sim(spawn, ros_context, tmp_path):
     assert process.poll() is None, 'the node died'
 
 
-# -- streams ------------------------------------------------------------------------------------------
+# -- streams --------------------------------------------------------------------------------------
 def test_clock_joint_states_and_detections(sim):
     first = sim.now()
     sim.spin_for(0.5)
-    assert sim.now() > first + 0.5          # sim time runs faster than the wall (real_time_factor 0)
+    # sim time runs faster than the wall (real_time_factor 0)
+    assert sim.now() > first + 0.5
     assert all(b >= a for a, b in zip(sim.clock, sim.clock[1:]))
     joints = sim.joints
     assert list(joints.name) == NAMES
@@ -181,7 +212,7 @@ def test_clock_joint_states_and_detections(sim):
     assert abs(stamp - sim.now()) < 5.0
 
 
-# -- refusals -----------------------------------------------------------------------------------------
+# -- refusals -------------------------------------------------------------------------------------
 def refusal_cases(here: np.ndarray, now: float):
     q = here.copy()
     q[0] = min(q[0] + 0.01, ARM.position_max[0])
@@ -192,29 +223,71 @@ def refusal_cases(here: np.ndarray, now: float):
     nan = q.copy()
     nan[1] = math.nan
     goals = {
-        'empty points': (FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=NAMES)), R.INVALID_GOAL,
-                         'no points'),
-        'unknown joint': (FollowJointTrajectory.Goal(trajectory=trajectory([q], [1.0], NAMES[:2] + ['wrist'])),
-                          R.INVALID_JOINTS, 'wrist'),
-        'missing joint': (FollowJointTrajectory.Goal(trajectory=trajectory([q[:2]], [1.0], NAMES[:2])),
-                          R.INVALID_JOINTS, 'missing'),
-        'joint twice': (FollowJointTrajectory.Goal(trajectory=trajectory([q], [1.0], [NAMES[0]] * 2 + NAMES[1:2])),
-                        R.INVALID_JOINTS, 'twice'),
-        'times': (FollowJointTrajectory.Goal(trajectory=trajectory([q, q], [1.0, 1.0])), R.INVALID_GOAL,
-                  'increase strictly'),
-        'nan': (FollowJointTrajectory.Goal(trajectory=trajectory([nan], [1.0])), R.INVALID_GOAL, 'non-finite'),
-        'limits': (FollowJointTrajectory.Goal(trajectory=trajectory([high], [5.0])), R.INVALID_GOAL, 'upper limit'),
-        'velocity': (FollowJointTrajectory.Goal(trajectory=trajectory([q], [1.0], velocities=[[0.0, 5.0, 0.0]])),
-                     R.INVALID_GOAL, 'exceeds its limit'),
-        'implied speed': (FollowJointTrajectory.Goal(trajectory=trajectory([fast], [0.1])), R.INVALID_GOAL,
-                          'average'),
-        'tolerance joint': (FollowJointTrajectory.Goal(trajectory=trajectory([q], [1.0]),
-                                                       path_tolerance=[JointTolerance(name='wrist', position=0.1)]),
-                            R.INVALID_JOINTS, 'wrist'),
+        'empty points': (
+            FollowJointTrajectory.Goal(trajectory=JointTrajectory(joint_names=NAMES)),
+            R.INVALID_GOAL,
+            'no points',
+        ),
+        'unknown joint': (
+            FollowJointTrajectory.Goal(trajectory=trajectory([q], [1.0], NAMES[:2] + ['wrist'])),
+            R.INVALID_JOINTS,
+            'wrist',
+        ),
+        'missing joint': (
+            FollowJointTrajectory.Goal(trajectory=trajectory([q[:2]], [1.0], NAMES[:2])),
+            R.INVALID_JOINTS,
+            'missing',
+        ),
+        'joint twice': (
+            FollowJointTrajectory.Goal(
+                trajectory=trajectory([q], [1.0], [NAMES[0]] * 2 + NAMES[1:2])
+            ),
+            R.INVALID_JOINTS,
+            'twice',
+        ),
+        'times': (
+            FollowJointTrajectory.Goal(trajectory=trajectory([q, q], [1.0, 1.0])),
+            R.INVALID_GOAL,
+            'increase strictly',
+        ),
+        'nan': (
+            FollowJointTrajectory.Goal(trajectory=trajectory([nan], [1.0])),
+            R.INVALID_GOAL,
+            'non-finite',
+        ),
+        'limits': (
+            FollowJointTrajectory.Goal(trajectory=trajectory([high], [5.0])),
+            R.INVALID_GOAL,
+            'upper limit',
+        ),
+        'velocity': (
+            FollowJointTrajectory.Goal(
+                trajectory=trajectory([q], [1.0], velocities=[[0.0, 5.0, 0.0]])
+            ),
+            R.INVALID_GOAL,
+            'exceeds its limit',
+        ),
+        'implied speed': (
+            FollowJointTrajectory.Goal(trajectory=trajectory([fast], [0.1])),
+            R.INVALID_GOAL,
+            'average',
+        ),
+        'tolerance joint': (
+            FollowJointTrajectory.Goal(
+                trajectory=trajectory([q], [1.0]),
+                path_tolerance=[JointTolerance(name='wrist', position=0.1)],
+            ),
+            R.INVALID_JOINTS,
+            'wrist',
+        ),
     }
     old = trajectory([q], [1.0])
-    old.header.stamp = Time(sec=int(now) - 2, nanosec=0)      # 1 s long, ended a second ago
-    goals['old stamp'] = (FollowJointTrajectory.Goal(trajectory=old), R.OLD_HEADER_TIMESTAMP, 'in the past')
+    old.header.stamp = Time(sec=int(now) - 2, nanosec=0)  # 1 s long, ended a second ago
+    goals['old stamp'] = (
+        FollowJointTrajectory.Goal(trajectory=old),
+        R.OLD_HEADER_TIMESTAMP,
+        'in the past',
+    )
     return goals
 
 
@@ -230,13 +303,17 @@ def test_every_refusal_over_the_action(sim):
     assert 'refused (INVALID_JOINTS)' in sim.log.read_text()
 
 
-# -- goals ------------------------------------------------------------------------------------------
+# -- goals ----------------------------------------------------------------------------------------
 def test_goal_succeeds_with_feedback(sim):
     start = sim.position()
     target = start + [-0.02, 0.05, -0.05]
-    response = sim.run(FollowJointTrajectory.Goal(trajectory=trajectory([target], [1.0]),
-                                                  goal_tolerance=[JointTolerance(name=n, position=0.005)
-                                                                  for n in NAMES]), feedback=True)
+    response = sim.run(
+        FollowJointTrajectory.Goal(
+            trajectory=trajectory([target], [1.0]),
+            goal_tolerance=[JointTolerance(name=n, position=0.005) for n in NAMES],
+        ),
+        feedback=True,
+    )
     assert response.status == GoalStatus.STATUS_SUCCEEDED
     assert response.result.error_code == R.SUCCESSFUL
     assert 'within the goal tolerance' in response.result.error_string
@@ -246,20 +323,30 @@ def test_goal_succeeds_with_feedback(sim):
     assert len(sim.feedback) > 3
     last = sim.feedback[-1].feedback
     assert list(last.joint_names) == NAMES
-    assert len(last.desired.positions) == len(last.actual.positions) == len(last.error.positions) == 3
-    np.testing.assert_allclose(np.subtract(last.desired.positions, last.actual.positions), last.error.positions,
-                               atol=1e-12)
+    assert (
+        len(last.desired.positions) == len(last.actual.positions) == len(last.error.positions) == 3
+    )
+    np.testing.assert_allclose(
+        np.subtract(last.desired.positions, last.actual.positions),
+        last.error.positions,
+        atol=1e-12,
+    )
 
 
 def test_path_tolerance_violation(sim):
     start = sim.position()
     target = start + [0.0, 0.4, -0.4]
-    goal = FollowJointTrajectory.Goal(trajectory=trajectory([target], [0.5]),
-                                      path_tolerance=[JointTolerance(name=NAMES[1], position=1e-5)])
+    goal = FollowJointTrajectory.Goal(
+        trajectory=trajectory([target], [0.5]),
+        path_tolerance=[JointTolerance(name=NAMES[1], position=1e-5)],
+    )
     response = sim.run(goal)
     assert response.status == GoalStatus.STATUS_ABORTED
     assert response.result.error_code == R.PATH_TOLERANCE_VIOLATED
-    assert 'path tolerance' in response.result.error_string and NAMES[1] in response.result.error_string
+    assert (
+        'path tolerance' in response.result.error_string
+        and NAMES[1] in response.result.error_string
+    )
     # The arm stopped near the start and holds there.
     held = sim.position()
     assert np.abs(held - start).max() < 0.05
@@ -272,25 +359,34 @@ def test_path_tolerance_violation(sim):
 def test_goal_tolerance_violation(sim):
     start = sim.position()
     target = start + [-0.03, 0.1, 0.1]
-    goal = FollowJointTrajectory.Goal(trajectory=trajectory([target], [0.6]),
-                                      goal_tolerance=[JointTolerance(name=NAMES[0], position=1e-9)],
-                                      goal_time_tolerance=duration(0.001))
+    goal = FollowJointTrajectory.Goal(
+        trajectory=trajectory([target], [0.6]),
+        goal_tolerance=[JointTolerance(name=NAMES[0], position=1e-9)],
+        goal_time_tolerance=duration(0.001),
+    )
     response = sim.run(goal)
     assert response.status == GoalStatus.STATUS_ABORTED
     assert response.result.error_code == R.GOAL_TOLERANCE_VIOLATED
-    assert 'goal tolerance' in response.result.error_string and NAMES[0] in response.result.error_string
+    assert (
+        'goal tolerance' in response.result.error_string
+        and NAMES[0] in response.result.error_string
+    )
 
 
 def test_cancel_holds_the_arm(sim):
     start = sim.position()
     target = start + [-0.05, 0.5, -0.5]
-    handle = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([target], [20.0])), feedback=True)
+    handle = sim.send(
+        FollowJointTrajectory.Goal(trajectory=trajectory([target], [20.0])), feedback=True
+    )
     assert sim.spin_until(lambda: len(sim.feedback) > 2)
     cancel = handle.cancel_goal_async()
     assert sim.spin_until(cancel.done)
     response = sim.result(handle)
     assert response.status == GoalStatus.STATUS_CANCELED
-    assert response.result.error_code == R.SUCCESSFUL and 'canceled' in response.result.error_string
+    assert (
+        response.result.error_code == R.SUCCESSFUL and 'canceled' in response.result.error_string
+    )
     held = sim.position()
     assert np.abs(held - target).max() > 0.1            # stopped on the way
     sim.spin_for(0.5)                                   # several simulated seconds
@@ -299,7 +395,9 @@ def test_cancel_holds_the_arm(sim):
 
 def test_a_new_goal_preempts(sim):
     start = sim.position()
-    first = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([start + [0.0, 0.5, -0.5]], [20.0])))
+    first = sim.send(
+        FollowJointTrajectory.Goal(trajectory=trajectory([start + [0.0, 0.5, -0.5]], [20.0]))
+    )
     sim.spin_for(0.2)
     second_target = start + [-0.02, -0.05, 0.05]
     second = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([second_target], [1.0])))
@@ -311,10 +409,12 @@ def test_a_new_goal_preempts(sim):
     np.testing.assert_allclose(sim.position(), second_target, atol=5e-3)
 
 
-
 def test_a_goal_preempting_a_pick_takes_the_pick_over(sim):
-    """As the in-process Harvester.preempt: the first goal ends aborted (preempted), the pick
-    goes on along the second trajectory; one report, of the pick begun with the first goal."""
+    """As the in-process Harvester.preempt.
+
+    The first goal ends aborted (preempted), the pick goes on along the second trajectory; one
+    report, of the pick begun with the first goal.
+    """
     start = sim.position()
     began = sim.now()
     first = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([start + [0.0, 0.5, -0.5]],
@@ -335,7 +435,7 @@ def test_a_goal_preempting_a_pick_takes_the_pick_over(sim):
     assert began <= began_at < before_second            # the pick that began with the first goal
 
 
-# -- topic --------------------------------------------------------------------------------------------
+# -- topic ----------------------------------------------------------------------------------------
 def test_joint_trajectory_topic_and_malformed_messages(sim):
     assert sim.spin_until(lambda: sim.node.count_subscribers(TOPIC) > 0)
     start = sim.position()
@@ -364,25 +464,39 @@ def test_oversized_goals_are_refused_and_a_storm_of_refusals_is_throttled_not_lo
     many = trajectory([start] * 5001, 0.01 * (1 + np.arange(5001)))
     began = time.monotonic()
     response = sim.run(FollowJointTrajectory.Goal(trajectory=many))
-    assert response.result.error_code == R.INVALID_GOAL and 'max_trajectory_points' in response.result.error_string
+    assert (
+        response.result.error_code == R.INVALID_GOAL
+        and 'max_trajectory_points' in response.result.error_string
+    )
     assert time.monotonic() - began < 5.0
     late = trajectory([start], [1.0])
     late.points[0].time_from_start = Duration(sec=0, nanosec=2_000_000_000)
     response = sim.run(FollowJointTrajectory.Goal(trajectory=late))
-    assert response.result.error_code == R.INVALID_GOAL and 'nanosec' in response.result.error_string
+    assert (
+        response.result.error_code == R.INVALID_GOAL and 'nanosec' in response.result.error_string
+    )
     bad = FollowJointTrajectory.Goal(trajectory=trajectory([start], [1.0], names=['a', 'b', 'c']))
-    for _ in range(10):                             # 80 within a second or so, 8 at a time (the action's
+    for _ in range(10):
+        # 80 within a second or so, 8 at a time (the action's
         sent = [sim.action.send_goal_async(bad) for _ in range(8)]      # request queues keep 10)
         assert sim.spin_until(lambda: all(f.done() for f in sent), 10.0)
         results = [f.result().get_result_async() for f in sent]
         assert sim.spin_until(lambda: all(r.done() for r in results), 10.0)
         assert all(r.result().result.error_code == R.INVALID_JOINTS for r in results)
     sim.spin_for(1.2)
-    sim.topic.publish(trajectory([start], [1.0], names=['a', 'b', 'c']))   # a second later: logged, with the count
-    assert sim.spin_until(lambda: 'joint_trajectory message refused (INVALID_JOINTS)' in sim.log.read_text(), 5.0)
-    lines = [line for line in sim.log.read_text().splitlines() if 'refused (INVALID_JOINTS)' in line]
-    held = sum(int(line.split('[')[-1].split()[0]) for line in lines if 'not logged before' in line)
-    assert len(lines) <= 40 and len(lines) + held == 81, (len(lines), held)     # few lines, every one counted
+    # a second later: logged, with the count
+    sim.topic.publish(trajectory([start], [1.0], names=['a', 'b', 'c']))
+    assert sim.spin_until(
+        lambda: 'joint_trajectory message refused (INVALID_JOINTS)' in sim.log.read_text(), 5.0
+    )
+    lines = [
+        line for line in sim.log.read_text().splitlines() if 'refused (INVALID_JOINTS)' in line
+    ]
+    held = sum(
+        int(line.split('[')[-1].split()[0]) for line in lines if 'not logged before' in line
+    )
+    # few lines, every one counted
+    assert len(lines) <= 40 and len(lines) + held == 81, (len(lines), held)
     response = sim.run(FollowJointTrajectory.Goal(trajectory=trajectory([start], [0.5])))
     assert response.result.error_code == R.SUCCESSFUL
 
@@ -390,17 +504,24 @@ def test_oversized_goals_are_refused_and_a_storm_of_refusals_is_throttled_not_lo
 def test_a_scene_that_cannot_be_loaded_is_refused_and_reset_keeps_the_scene(sim, tmp_path):
     # It was accepted ("successful"), then failed to load and left the world empty.
     short = tmp_path / 'short_stem.yaml'
-    short.write_text('table_top_z: 0.4\nfruits:\n  - {id: s, ripe: true, position: [0.0, 0.3, 0.395], '
-                     'stem_root: [0.0, 0.3, 0.4]}\n')
+    short.write_text(
+        'table_top_z: 0.4\nfruits:\n  - {id: s, ripe: true, position: [0.0, 0.3, 0.395], '
+        'stem_root: [0.0, 0.3, 0.4]}\n'
+    )
     refused = sim.set_scene(str(short))
     assert not refused.successful and 'stem length' in refused.reason
     sim.ripe = sim.unripe = None
     assert sim.spin_until(lambda: sim.ripe is not None and sim.unripe is not None)
     assert (len(sim.ripe.poses), len(sim.unripe.poses)) == (1, 1)           # still C_IV
     good = tmp_path / 'good.yaml'
-    good.write_text('table_top_z: 0.4\nfruits:\n' + ''.join(
-        f'  - {{id: f{i}, ripe: true, position: [{0.05 * i}, 0.3, 0.3], stem_root: [{0.05 * i}, 0.3, 0.4]}}\n'
-        for i in range(3)))
+    good.write_text(
+        'table_top_z: 0.4\nfruits:\n'
+        + ''.join(
+            f'  - {{id: f{i}, ripe: true, position: [{0.05 * i}, 0.3, 0.3], stem_root: '
+            f'[{0.05 * i}, 0.3, 0.4]}}\n'
+            for i in range(3)
+        )
+    )
     assert sim.set_scene(str(good)).successful
     sim.ripe = None
     assert sim.spin_until(lambda: sim.ripe is not None and len(sim.ripe.poses) == 3)
@@ -411,7 +532,7 @@ def test_a_scene_that_cannot_be_loaded_is_refused_and_reset_keeps_the_scene(sim,
     assert sim.spin_until(lambda: sim.ripe is not None) and len(sim.ripe.poses) == 3
 
 
-# -- reset and scene parameter ----------------------------------------------------------------------
+# -- reset and scene parameter --------------------------------------------------------------------
 def test_reset_and_scene_parameter(sim):
     home = sim.position()
     sim.run(FollowJointTrajectory.Goal(trajectory=trajectory([home + [-0.05, 0.1, 0.1]], [0.5])))
@@ -430,7 +551,7 @@ def test_reset_and_scene_parameter(sim):
     assert len(sim.ripe.poses) + len(sim.unripe.poses) > 2          # C_VI's fruits, not C_IV's two
 
 
-# -- the pick ----------------------------------------------------------------------------------------
+# -- the pick -------------------------------------------------------------------------------------
 def test_c_iv_pick_from_a_planned_trajectory(sim):
     from iprompt_ros.planner import IProMPPlanner
     from iprompt_ros.resources import config_path
@@ -447,10 +568,20 @@ def test_c_iv_pick_from_a_planned_trajectory(sim):
     assert "picked 'target'" in response.result.error_string
     assert sim.spin_until(lambda: sim.reports, 5.0)
     report = sim.reports[-1]
-    assert report.success and report.outcome == PickReport.OUTCOME_CUT and report.target_id == 'target'
-    assert report.scene == 'c_iv' and report.punnet_count == 1 and report.target_displacement < 0.05
-    assert report.clean == (not report.others_inside and report.target_displacement <= report.knock_tolerance)
-    assert 0 < report.detect_after < report.cut_after <= report.execution_time and math.isnan(report.cycle_time)
+    assert (
+        report.success
+        and report.outcome == PickReport.OUTCOME_CUT
+        and report.target_id == 'target'
+    )
+    assert (
+        report.scene == 'c_iv' and report.punnet_count == 1 and report.target_displacement < 0.05
+    )
+    assert report.clean == (
+        not report.others_inside and report.target_displacement <= report.knock_tolerance
+    )
+    assert 0 < report.detect_after < report.cut_after <= report.execution_time and math.isnan(
+        report.cycle_time
+    )
     assert report.contact_radius == pytest.approx(0.045)
     fruits = {f.fruit_id: f for f in report.fruits}
     assert [f.fruit_id for f in report.fruits] == ['target', 'n1']           # the scene's order
@@ -463,15 +594,16 @@ def test_c_iv_pick_from_a_planned_trajectory(sim):
         else:
             assert math.isnan(row.d_min) and not row.contact
     # The cut fruit is gone from the detections.
-    # (a pair published just before the cut may still be on its way: wait for one without the target)
+    # (a pair published just before the cut may still be on its way: wait for one without the
+    # target)
     sim.ripe = None
     assert sim.spin_until(lambda: sim.ripe is not None and len(sim.ripe.poses) == 0, 5.0)
     assert len(sim.unripe.poses) == 1
 
 
 def test_real_time_factor_keeps_pace(spawn, ros_context):
-    # Integers, as ROS types them (the launch argument's help says 0): a double parameter takes them,
-    # at start (it stopped with "INTEGER ... expecting type DOUBLE") and at run time.
+    # Integers, as ROS types them (the launch argument's help says 0): a double parameter takes
+    # them, at start (it stopped with "INTEGER ... expecting type DOUBLE") and at run time.
     process = spawn(NODE[:-1] + ['real_time_factor:=0', '-p', 'default_goal_tolerance:=[0, 0, 0]'])
     client = Client(ros_context)
 
@@ -483,9 +615,12 @@ def test_real_time_factor_keeps_pace(spawn, ros_context):
     try:
         client.wait_ready()
         assert process.poll() is None
-        (value,) = client.call(client.node.create_client(GetParameters, '/harvester_sim_node/get_parameters'),
-                               GetParameters.Request(names=['real_time_factor'])).values
-        assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 0.0)    # as fast as it can
+        (value,) = client.call(
+            client.node.create_client(GetParameters, '/harvester_sim_node/get_parameters'),
+            GetParameters.Request(names=['real_time_factor']),
+        ).values
+        # as fast as it can
+        assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 0.0)
         value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2)
         result = client.call(client.parameters, SetParameters.Request(
             parameters=[Parameter(name='real_time_factor', value=value)])).results[0]
@@ -493,16 +628,23 @@ def test_real_time_factor_keeps_pace(spawn, ros_context):
         client.spin_for(0.2)
         assert 1.6 < rate() < 2.4
         start = client.position()
-        response = client.run(FollowJointTrajectory.Goal(trajectory=trajectory([start + [-0.02, 0.05, 0.0]], [0.5])))
+        response = client.run(
+            FollowJointTrajectory.Goal(trajectory=trajectory([start + [-0.02, 0.05, 0.0]], [0.5]))
+        )
         assert response.result.error_code == R.SUCCESSFUL
     finally:
         client.close()
 
 
-# -- the robot model ---------------------------------------------------------------------------------
+# -- the robot model ------------------------------------------------------------------------------
 def transform_matrix(transform) -> np.ndarray:
     """4 x 4 homogeneous matrix of a geometry_msgs Transform."""
-    x, y, z, w = (transform.rotation.x, transform.rotation.y, transform.rotation.z, transform.rotation.w)
+    x, y, z, w = (
+        transform.rotation.x,
+        transform.rotation.y,
+        transform.rotation.z,
+        transform.rotation.w,
+    )
     matrix = np.eye(4)
     matrix[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                       [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -512,20 +654,29 @@ def transform_matrix(transform) -> np.ndarray:
 
 
 def test_robot_description_and_transforms_follow_the_arm(sim):
-    """/robot_description is the simulated URDF; /tf_static and /tf, composed as tf2 would, put the
-    gripper frame where the planner's kinematics puts it for the joint_states of the same stamp."""
+    """/robot_description is the simulated URDF.
+
+    /tf_static and /tf, composed as tf2 would, put the gripper frame where the planner's kinematics
+    puts it for the joint_states of the same stamp.
+    """
     from iprompt_ros.kinematics import ScaraKinematics
     from iprompt_ros.sim.params import SimParams
     from iprompt_ros.sim.urdf import robot_urdf
 
     planner = PlannerParams.default()
-    assert sim.spin_until(lambda: sim.description and sim.tf_static, 10.0), 'no robot model (latched topics)'
-    assert sim.description[-1].data == robot_urdf(planner.arm, planner.gripper, SimParams.default())
+    assert sim.spin_until(
+        lambda: sim.description and sim.tf_static, 10.0
+    ), 'no robot model (latched topics)'
+    assert sim.description[-1].data == robot_urdf(
+        planner.arm, planner.gripper, SimParams.default()
+    )
     static = {t.child_frame_id: t for t in sim.tf_static[-1].transforms}
     assert {t.header.frame_id for t in static.values()} == {'base_footprint', 'scara_link2'}
     assert set(static) == {'base_link', 'punnet', 'arm_base', 'gripper_frame'}
     start = sim.position()
-    handle = sim.send(FollowJointTrajectory.Goal(trajectory=trajectory([start + [-0.02, 0.3, -0.4]], [0.6])))
+    handle = sim.send(
+        FollowJointTrajectory.Goal(trajectory=trajectory([start + [-0.02, 0.3, -0.4]], [0.6]))
+    )
     sim.tf.clear()
     sim.states.clear()
     assert sim.result(handle).result.error_code == R.SUCCESSFUL
@@ -549,4 +700,5 @@ def test_robot_description_and_transforms_follow_the_arm(sim):
         moved.append(q)
         compared += 1
     assert compared > 10
-    assert np.ptp(np.array(moved), axis=0).min() > 0.01            # every joint moved in the messages compared
+    # every joint moved in the messages compared
+    assert np.ptp(np.array(moved), axis=0).min() > 0.01

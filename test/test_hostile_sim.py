@@ -1,7 +1,9 @@
-"""Hostile input, round two, at CI size (``iprompt_ros.hardening.hostile_sim``; at full size through
-``bench/hardening.py --only hostile_sim``): goals at and past the joint limits with every
-tolerance, hostile scene files as the simulation's ``scene`` parameter, damaged bags and metadata
-through the bag tools. Each must find nothing.
+"""Hostile input, round two, at CI size.
+
+(``iprompt_ros.hardening.hostile_sim``; at full size through ``bench/hardening.py --only
+hostile_sim``): goals at and past the joint limits with every tolerance, hostile scene files as the
+simulation's ``scene`` parameter, damaged bags and metadata through the bag tools. Each must find
+nothing.
 """
 
 from __future__ import annotations

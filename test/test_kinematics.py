@@ -12,7 +12,8 @@ PARAMS = PlannerParams.default()
 KIN = ScaraKinematics(PARAMS.arm)
 LOW, HIGH = np.array(PARAMS.arm.position_min), np.array(PARAMS.arm.position_max)
 
-# Away from the stretched (theta_2 = 0) and folded (theta_2 = pi) singularities, where IK is ill-posed.
+# Away from the stretched (theta_2 = 0) and folded (theta_2 = pi) singularities, where IK is
+# ill-posed.
 joint_vectors = st.tuples(st.floats(LOW[0], HIGH[0]), st.floats(LOW[1], HIGH[1]),
                           st.floats(LOW[2] + 0.05, HIGH[2] - 0.05)).map(np.array)
 
@@ -34,9 +35,12 @@ def test_batched_round_trip_and_limits(q):
 
 def test_forward_matches_link_lengths():
     l1, l2 = PARAMS.arm.link1_length, PARAMS.arm.link2_length + PARAMS.arm.gripper_length
-    np.testing.assert_allclose(KIN.forward(np.array([0.1, 0.0, 0.0]))[0], [l1 + l2, 0.0, 0.1], atol=1e-12)
-    np.testing.assert_allclose(KIN.forward(np.array([0.0, np.pi / 2, np.pi / 2]))[0], [-l2, l1, 0.0],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        KIN.forward(np.array([0.1, 0.0, 0.0]))[0], [l1 + l2, 0.0, 0.1], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        KIN.forward(np.array([0.0, np.pi / 2, np.pi / 2]))[0], [-l2, l1, 0.0], atol=1e-12
+    )
 
 
 @given(q=joint_vectors)
@@ -88,7 +92,10 @@ class TestTimeScale:
         assert np.all(np.abs(timed.accelerations) <= KIN.acceleration_max * (1 + 1e-9))
         assert timed.times[-1] == pytest.approx(timed.scales[0])
         # the velocities are those of the scaled timing
-        np.testing.assert_allclose(timed.velocities[1:-1], (q[2:] - q[:-2]) / (timed.times[2:] - timed.times[:-2])[:, None])
+        np.testing.assert_allclose(
+            timed.velocities[1:-1],
+            (q[2:] - q[:-2]) / (timed.times[2:] - timed.times[:-2])[:, None],
+        )
 
     def test_slow_path_untouched(self):
         t = np.linspace(0.0, 10.0, 50)
@@ -101,8 +108,10 @@ class TestTimeScale:
         t = np.linspace(0.0, 1.0, 101)
         q = np.zeros((101, 3))
         q[:50, 1] = 0.1 * t[:50]                     # gentle
-        q[50:, 1] = 0.05 + 20.0 * (t[50:] - 0.5)     # brisk
-        timed = time_scale(t, q, KIN.velocity_max, KIN.acceleration_max, [slice(0, 50), slice(50, 101)])
+        q[50:, 1] = 0.05 + 20.0 * (t[50:] - 0.5)  # brisk
+        timed = time_scale(
+            t, q, KIN.velocity_max, KIN.acceleration_max, [slice(0, 50), slice(50, 101)]
+        )
         assert timed.scales[0] == 1.0 and timed.scales[1] > 5.0
         assert np.all(np.diff(timed.times) > 0)
         assert np.all(np.abs(timed.velocities) <= KIN.velocity_max * (1 + 1e-9))

@@ -1,4 +1,7 @@
-"""The funnel's swept volume: which fruits and stems are in its way, and when the opening takes one in."""
+"""The funnel's swept volume.
+
+Which fruits and stems are in its way, and when the opening takes one in.
+"""
 
 import math
 
@@ -19,17 +22,24 @@ def test_the_column_runs_from_p_bs_to_the_target():
     np.testing.assert_allclose(VOLUME.axis, TARGET[:2])
     below = TARGET - [0.0, 0.0, 0.05]
     assert VOLUME.fruit_intrudes(below, 0.0)
-    assert not VOLUME.fruit_intrudes(below + [0.031, 0.0, 0.0], 0.0)     # centre outside the opening
-    assert VOLUME.fruit_intrudes(below + [0.031, 0.0, 0.0], 0.002)      # ... but inside a 2 mm margin
+    # centre outside the opening
+    assert not VOLUME.fruit_intrudes(below + [0.031, 0.0, 0.0], 0.0)
+    # ... but inside a 2 mm margin
+    assert VOLUME.fruit_intrudes(below + [0.031, 0.0, 0.0], 0.002)
     assert not VOLUME.fruit_intrudes(TARGET - [0.0, 0.0, 0.11], 0.0)    # under p_bs: never met
-    assert not VOLUME.fruit_intrudes(TARGET + [0.0, 0.0, 0.02], 0.0, level_tolerance=0.015)   # above
+    # above
+    assert not VOLUME.fruit_intrudes(TARGET + [0.0, 0.0, 0.02], 0.0, level_tolerance=0.015)
 
 
 @settings(max_examples=200, deadline=None)
 @given(x=coordinate, y=coordinate, z=st.floats(-0.12, 0.03), angle=st.floats(0.0, 2 * math.pi))
 def test_intrusion_depends_only_on_distance_from_the_axis_and_altitude(x, y, z, angle):
     point = TARGET + [x, y, z]
-    turned = TARGET + [x * math.cos(angle) - y * math.sin(angle), x * math.sin(angle) + y * math.cos(angle), z]
+    turned = TARGET + [
+        x * math.cos(angle) - y * math.sin(angle),
+        x * math.sin(angle) + y * math.cos(angle),
+        z,
+    ]
     assert VOLUME.fruit_intrudes(point, 0.0, 0.015) == VOLUME.fruit_intrudes(turned, 0.0, 0.015)
     expected = math.hypot(x, y) < 0.03 and -0.1 < z <= 0.015
     assert bool(VOLUME.fruit_intrudes(point, 0.0, 0.015)) == expected
@@ -53,7 +63,9 @@ def test_rotation_about_the_root_keeps_the_stem_length(angle, ax, ay):
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     turned = rotate_about_roots(stems, axes, np.array([0.0, angle]))
     assert turned.shape == (2, 2, 3)
-    np.testing.assert_allclose(np.linalg.norm(turned, axis=-1), np.linalg.norm(stems, axis=1)[:, None] * [1, 1])
+    np.testing.assert_allclose(
+        np.linalg.norm(turned, axis=-1), np.linalg.norm(stems, axis=1)[:, None] * [1, 1]
+    )
     np.testing.assert_allclose(turned[:, 0], stems)
     # the angle between the stem before and after is the angle turned (axes orthogonal to the stem)
     second = turned[1, 1]

@@ -1,5 +1,8 @@
-"""The package as ROS 2 users get it: the colcon install layout, ros2run's way of finding executables,
-and a numeric core that imports no ROS."""
+"""The package as ROS 2 users get it.
+
+The colcon install layout, ros2run's way of finding executables, and a numeric core that imports no
+ROS.
+"""
 
 import json
 import os
@@ -11,27 +14,51 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / 'install' / 'iprompt_ros'
-EXECUTABLES = ['iprompt-plan', 'iprompt-demo', 'iprompt-bag', 'iprompt-replay', 'iprompt-report', 'iprompt-evaluate',
-               'planner_node', 'harvester_sim_node', 'run_recorder_node']
+EXECUTABLES = [
+    'iprompt-plan',
+    'iprompt-demo',
+    'iprompt-bag',
+    'iprompt-replay',
+    'iprompt-report',
+    'iprompt-evaluate',
+    'planner_node',
+    'harvester_sim_node',
+    'run_recorder_node',
+]
 
 
 #: Python modules that are not ROS packages -> their rosdep key (checked against rosdistro's
 #: rosdep/python.yaml), or None for a module rosdistro has no key for, with the reason in PIP_ONLY.
-PYTHON_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
-               'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'pybullet': 'python3-pybullet-pip',
-               'mcap': None, 'setuptools': None, 'hypothesis': 'python3-hypothesis'}
-PIP_ONLY = {'mcap': 'no rosdep key in rosdistro (python.yaml has none): installed from PyPI (requirements.txt)',
-            'setuptools': 'setup.py only, part of every Python install'}
+PYTHON_KEYS = {
+    'numpy': 'python3-numpy',
+    'scipy': 'python3-scipy',
+    'yaml': 'python3-yaml',
+    'matplotlib': 'python3-matplotlib',
+    'tqdm': 'python3-tqdm',
+    'pybullet': 'python3-pybullet-pip',
+    'mcap': None,
+    'setuptools': None,
+    'hypothesis': 'python3-hypothesis',
+}
+PIP_ONLY = {
+    'mcap': 'no rosdep key in rosdistro (python.yaml has none): installed from PyPI '
+            '(requirements.txt)',
+    'setuptools': 'setup.py only, part of every Python install',
+}
 #: ROS packages whose Python module has another name.
 ROS_MODULES = {'tf2_ros': 'tf2_ros_py'}
 #: Keys known to rosdistro's python.yaml (system packages) that package.xml may name.
 SYSTEM_KEYS = set(v for v in PYTHON_KEYS.values() if v) | {'python3-pytest'}
-#: The hardening scenarios run from the tests and the benches only: what they import may be a test_depend.
+#: The hardening scenarios run from the tests and the benches only: what they import may be a
+#: test_depend.
 TEST_SUPPORT = ROOT / 'iprompt_ros' / 'hardening'
 
 
 def imported_modules(paths) -> dict[str, set[str]]:
-    """Top-level module -> files importing it (every import, also inside functions and try blocks)."""
+    """Top-level module -> files importing it.
+
+    (every import, also inside functions and try blocks).
+    """
     import ast
 
     found: dict[str, set[str]] = {}
@@ -87,7 +114,10 @@ def test_every_import_has_a_declared_dependency():
 
 
 def test_declared_system_keys_are_rosdistro_keys():
-    """A key rosdep cannot resolve fails `rosdep install` for everyone: only keys seen in rosdistro."""
+    """A key rosdep cannot resolve fails `rosdep install` for everyone.
+
+    Only keys seen in rosdistro.
+    """
     declared = set().union(*declared_dependencies().values())
     system = {key for key in declared if key.startswith('python3-')}
     assert system <= SYSTEM_KEYS, system - SYSTEM_KEYS
@@ -116,10 +146,16 @@ def test_every_executable_named_in_launch_files_and_docs_exists():
     for path in sorted((ROOT / 'launch').glob('*.py')):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.keyword) and node.arg == 'executable':
-                assert isinstance(node.value, ast.Constant), f'{path.name}: executable is not a literal'
+                assert isinstance(
+                    node.value, ast.Constant
+                ), f'{path.name}: executable is not a literal'
                 named[node.value.value] = path.name
     assert named, 'no Node(executable=...) found in launch/'
-    texts = [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md')), *sorted((ROOT / 'launch').glob('*.py'))]
+    texts = [
+        ROOT / 'README.md',
+        *sorted((ROOT / 'docs').glob('*.md')),
+        *sorted((ROOT / 'launch').glob('*.py')),
+    ]
     for path in texts:
         for name in re.findall(r'ros2 run iprompt_ros ([\w-]+)', path.read_text()):
             named[name] = path.name
@@ -133,15 +169,28 @@ def test_every_executable_named_in_launch_files_and_docs_exists():
 def test_package_xml_declares_its_dependencies():
     text = (ROOT / 'package.xml').read_text()
     assert '<package format="3">' in text and '<build_type>ament_python</build_type>' in text
-    for key in ('rclpy', 'python3-numpy', 'python3-scipy', 'python3-yaml', 'geometry_msgs', 'trajectory_msgs',
-                'control_msgs', 'iprompt_msgs', 'tf2_msgs', 'python3-pytest', 'python3-hypothesis'):
+    for key in (
+        'rclpy',
+        'python3-numpy',
+        'python3-scipy',
+        'python3-yaml',
+        'geometry_msgs',
+        'trajectory_msgs',
+        'control_msgs',
+        'iprompt_msgs',
+        'tf2_msgs',
+        'python3-pytest',
+        'python3-hypothesis',
+    ):
         assert f'>{key}<' in text, key
 
 
 @pytest.mark.skipif(not INSTALL.is_dir(), reason='no colcon install (run make setup)')
 class TestInstalledLayout:
     def test_ament_index_marker_and_share(self):
-        assert (INSTALL / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'iprompt_ros').is_file()
+        assert (
+            INSTALL / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'iprompt_ros'
+        ).is_file()
         assert (INSTALL / 'share' / 'iprompt_ros' / 'package.xml').is_file()
         assert (INSTALL / 'share' / 'iprompt_ros' / 'config' / 'planner.yaml').is_file()
         scenes = list((INSTALL / 'share' / 'iprompt_ros' / 'config' / 'scenes').glob('*.yaml'))
@@ -153,14 +202,23 @@ class TestInstalledLayout:
         assert exe.is_file() and os.access(exe, os.X_OK)
 
     def test_found_the_ros2run_way_and_runs(self):
-        # ros2run: get_package_prefix(pkg) from the ament index, then an executable of that basename
-        # anywhere under <prefix>/lib/<pkg>.
+        # ros2run: get_package_prefix(pkg) from the ament index, then an executable of that
+        # basename anywhere under <prefix>/lib/<pkg>.
         env = {**os.environ, 'AMENT_PREFIX_PATH': str(INSTALL)}
-        script = ('from ament_index_python.packages import get_package_prefix; import os, sys; '
-                  'p = os.path.join(get_package_prefix("iprompt_ros"), "lib", "iprompt_ros"); '
-                  'print([os.path.join(r, f) for r, _, fs in os.walk(p) for f in fs if f == sys.argv[1]][0])')
-        found = subprocess.run([sys.executable, '-c', script, 'iprompt-plan'], env=env, capture_output=True,
-                               text=True, check=True, timeout=60).stdout.strip()
+        script = (
+            'from ament_index_python.packages import get_package_prefix; import os, sys; '
+            'p = os.path.join(get_package_prefix("iprompt_ros"), "lib", "iprompt_ros"); '
+            'print([os.path.join(r, f) for r, _, fs in os.walk(p) for f in fs if f == '
+            'sys.argv[1]][0])'
+        )
+        found = subprocess.run(
+            [sys.executable, '-c', script, 'iprompt-plan'],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=60,
+        ).stdout.strip()
         scene = INSTALL / 'share' / 'iprompt_ros' / 'config' / 'scenes' / 'c_iv.yaml'
         # run it from the install alone: not from this source tree
         env['PYTHONPATH'] = str(next((INSTALL / 'lib').glob('python3*/site-packages')))
@@ -170,23 +228,37 @@ class TestInstalledLayout:
         data = json.loads(run.stdout)
         # C_IV's occluder n1 is in the funnel's way: pushed, or passed through a gap beside it
         assert data['target'] == 'target'
-        assert [p['fruit_id'] for p in data['pushes']] == ['n1'] or 'pass_low:n1' in data['via_kinds']
+        assert [p['fruit_id'] for p in data['pushes']] == ['n1'] or 'pass_low:n1' in data[
+            'via_kinds'
+        ]
 
 
 def test_numeric_core_imports_no_ros():
-    code = ('import sys; import iprompt_ros.planner, iprompt_ros.promp, iprompt_ros.sip, '
-            'iprompt_ros.kinematics, iprompt_ros.scene, iprompt_ros.clusters, iprompt_ros.demonstrations, '
-            'iprompt_ros.frames; '
-            'bad = sorted(m for m in sys.modules if m.split(".")[0] in '
-            '("rclpy", "rosidl_runtime_py", "geometry_msgs", "trajectory_msgs", "pybullet")); print(bad)')
-    out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, check=True,
-                         timeout=60).stdout.strip()
+    code = (
+        'import sys; import iprompt_ros.planner, iprompt_ros.promp, iprompt_ros.sip, '
+        'iprompt_ros.kinematics, iprompt_ros.scene, iprompt_ros.clusters, '
+        'iprompt_ros.demonstrations, iprompt_ros.frames; '
+        'bad = sorted(m for m in sys.modules if m.split(".")[0] in '
+        '("rclpy", "rosidl_runtime_py", "geometry_msgs", "trajectory_msgs", "pybullet")); '
+        'print(bad)'
+    )
+    out = subprocess.run(
+        [sys.executable, '-c', code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    ).stdout.strip()
     assert out == '[]'
 
 
 @pytest.mark.skipif(not INSTALL.is_dir(), reason='no colcon install (run make setup)')
 def test_installed_planner_node_starts_and_answers(spawn, ros_context, ros_env):
-    """The planner_node executable of the install, found as ros2run finds it, joins the graph and serves."""
+    """The planner_node executable of the install, found as ros2run finds it.
+
+    Joins the graph and serves.
+    """
     from std_srvs.srv import Trigger
     import rclpy
 
@@ -197,7 +269,9 @@ def test_installed_planner_node_starts_and_answers(spawn, ros_context, ros_env):
     node = rclpy.create_node('installed_probe', context=ros_context)
     try:
         client = node.create_client(Trigger, 'planner_node/pick_next')
-        assert client.wait_for_service(timeout_sec=30.0), 'installed planner_node never offered its service'
+        assert client.wait_for_service(
+            timeout_sec=30.0
+        ), 'installed planner_node never offered its service'
         future = client.call_async(Trigger.Request())
         executor = rclpy.executors.SingleThreadedExecutor(context=ros_context)
         executor.add_node(node)
@@ -212,22 +286,32 @@ def test_installed_planner_node_starts_and_answers(spawn, ros_context, ros_env):
 #: Paths the docs name that are made, not shipped: by the build, a run, or a user's own workspace.
 MADE = ('install/', 'build/', 'log/', 'runs/', 'plots/', 'eval/', '~/', '/', '$', 'src/', '.venv/')
 #: Files the docs name that a command writes or the reader supplies, not the repository.
-WRITTEN = {'SCENE.yaml': 'a placeholder for the reader\'s scene', 'results.md': 'iprompt-evaluate writes it',
-           'permissions.xml': 'SROS2 writes it into the keystore', 'policy.xml': 'ros2 security generate_policy'}
+WRITTEN = {
+    'SCENE.yaml': 'a placeholder for the reader\'s scene',
+    'results.md': 'iprompt-evaluate writes it',
+    'permissions.xml': 'SROS2 writes it into the keystore',
+    'policy.xml': 'ros2 security generate_policy',
+}
 
 
 def mentioned_paths(text: str) -> set[str]:
-    """Every file path a text names: ``dir/file.ext`` or a bare ``file.ext`` with a file's extension."""
+    """Every file path a text names.
+
+    ``dir/file.ext`` or a bare ``file.ext`` with a file's extension.
+    """
     import re
 
-    pattern = r'(?<![\w./<-])((?:[\w.-]+/)*[\w-]+\.(?:md|py|yaml|yml|urdf|xml|txt|sh|tex|json|cfg|rviz|launch))\b'
+    pattern = (r'(?<![\w./<-])((?:[\w.-]+/)*[\w-]+'
+               r'\.(?:md|py|yaml|yml|urdf|xml|txt|sh|tex|json|cfg|rviz|launch))\b')
     return {m for m in re.findall(pattern, text) if not m.startswith(MADE) and m not in WRITTEN}
 
 
 def test_every_repository_path_in_the_docs_exists():
     """The docs pointed to READING.md (24 times), which is not in this repository."""
     texts = [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md'))]
-    tracked = subprocess.run(['git', 'ls-files'], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    tracked = subprocess.run(
+        ['git', 'ls-files'], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
     names = {Path(t).name for t in tracked}
     missing = []
     for path in texts:
@@ -241,7 +325,8 @@ def test_every_repository_path_in_the_docs_exists():
             if not found:
                 missing.append(f'{path.relative_to(ROOT)}: {mention}')
     assert not missing, missing
-    assert mentioned_paths('see READING.md, docs/x.md and ../shared/y.md') == {      # it would find them
+    # it would find them
+    assert mentioned_paths('see READING.md, docs/x.md and ../shared/y.md') == {
         'READING.md', 'docs/x.md', '../shared/y.md'}
     # ... and comments, docstrings and configuration say where the reading is, too.
     stale = [t for t in tracked if Path(t).suffix in ('.py', '.yaml', '.md', '.xml')

@@ -1,4 +1,7 @@
-"""The whole plan (Algorithm 2): via-points met, joint limits and speed limits held, cyclic picking."""
+"""The whole plan (Algorithm 2).
+
+Via-points met, joint limits and speed limits held, cyclic picking.
+"""
 
 import dataclasses
 
@@ -7,7 +10,13 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from iprompt_ros.clusters import random_cluster
-from iprompt_ros.errors import IPrompError, NotPickableError, ParameterError, TargetError, WorkspaceError
+from iprompt_ros.errors import (
+    IPrompError,
+    NotPickableError,
+    ParameterError,
+    TargetError,
+    WorkspaceError,
+)
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.planner import IProMPPlanner, next_target, pick_order
 from iprompt_ros.resources import config_path, scene_paths
@@ -16,7 +25,10 @@ from iprompt_ros.scene import Scene
 PLANNER = IProMPPlanner()
 PAPER = IProMPPlanner(PLANNER.params.replace(**{'sip.strategy': 'paper'}))
 HOME = PLANNER.params.arm.home_position
-PLANNERS = {'optimal': PLANNER, 'uniform': IProMPPlanner(PLANNER.params.replace(**{'timing.mode': 'uniform'}))}
+PLANNERS = {
+    'optimal': PLANNER,
+    'uniform': IProMPPlanner(PLANNER.params.replace(**{'timing.mode': 'uniform'})),
+}
 
 
 def scene(name):
@@ -26,7 +38,12 @@ def scene(name):
 def check_plan(plan, planner=PLANNER):
     n = len(plan.times)
     assert plan.positions.shape == (n, 3) and plan.covariances.shape == (n, 3, 3)
-    assert plan.joint_positions.shape == plan.joint_velocities.shape == plan.joint_accelerations.shape == (n, 3)
+    assert (
+        plan.joint_positions.shape
+        == plan.joint_velocities.shape
+        == plan.joint_accelerations.shape
+        == (n, 3)
+    )
     assert plan.via_points.shape == (len(plan.via_times), 3) == (len(plan.via_kinds), 3)
     assert np.all(np.diff(plan.times) > 0) and plan.times[0] == 0.0
     assert np.all(np.diff(plan.via_times) > 0)
@@ -44,9 +61,15 @@ def check_plan(plan, planner=PLANNER):
         np.testing.assert_allclose(kin.forward(plan.joint_positions), plan.positions, atol=1e-9)
     np.testing.assert_allclose(plan.covariances, plan.covariances.transpose(0, 2, 1), atol=1e-15)
     assert np.linalg.eigvalsh(plan.covariances).min() > -1e-12
-    assert plan.via_kinds[0] == 'start' and plan.via_kinds[1] == 'approach' and plan.via_kinds[-1] == 'target'
+    assert (
+        plan.via_kinds[0] == 'start'
+        and plan.via_kinds[1] == 'approach'
+        and plan.via_kinds[-1] == 'target'
+    )
     np.testing.assert_allclose(plan.via_points[-1], plan.target)
-    np.testing.assert_allclose(plan.approach_point, plan.target - [0, 0, planner.params.promp.approach_offset])
+    np.testing.assert_allclose(
+        plan.approach_point, plan.target - [0, 0, planner.params.promp.approach_offset]
+    )
 
 
 @pytest.mark.parametrize('mode', PLANNERS)
@@ -59,10 +82,17 @@ def test_every_bundled_scene(path, mode):
 
 
 def test_fig7b_plan_content_geometric():
-    # Fig. 7b's two occluders hang at one level with a gap beside them: the opening rises through it.
+    # Fig. 7b's two occluders hang at one level with a gap beside them: the opening rises through
+    # it.
     plan = PLANNER.plan(HOME, 'target', scene('fig7b'))
-    assert plan.via_kinds == ('start', 'approach', 'pass_low:n2+n1', 'pass_high:n2+n1', 'below_target',
-                              'target')
+    assert plan.via_kinds == (
+        'start',
+        'approach',
+        'pass_low:n2+n1',
+        'pass_high:n2+n1',
+        'below_target',
+        'target',
+    )
     assert plan.pushes == () and len(plan.sip.passages) == 1
     passage = plan.sip.passages[0]
     np.testing.assert_allclose(plan.via_points[2:4], [passage.low, passage.high])
@@ -71,16 +101,29 @@ def test_fig7b_plan_content_geometric():
 
 def test_fig7b_plan_content():
     plan = PAPER.plan(HOME, 'target', scene('fig7b'))
-    assert plan.via_kinds == ('start', 'approach', 'contact:n2', 'release:n2', 'contact:n1', 'release:n1',
-                              'below_target', 'target')
-    # Each push's contact then release, pushes in the order the rising funnel meets them, below-target last.
+    assert plan.via_kinds == (
+        'start',
+        'approach',
+        'contact:n2',
+        'release:n2',
+        'contact:n1',
+        'release:n1',
+        'below_target',
+        'target',
+    )
+    # Each push's contact then release, pushes in the order the rising funnel meets them,
+    # below-target last.
     contacts = [plan.via_points[plan.via_kinds.index(f'contact:{p}'), 2] for p in ('n2', 'n1')]
     assert contacts[0] <= contacts[1]
     assert [p.fruit_id for p in plan.pushes] == ['n2', 'n1']
     assert plan.plan_time_s > 0
     assert plan.time_scales[0] >= 1.0 and plan.time_scales[1] >= 1.0
     data = plan.to_dict()
-    assert data['target'] == 'target' and len(data['pushes']) == 2 and len(data['times']) == len(plan.times)
+    assert (
+        data['target'] == 'target'
+        and len(data['pushes']) == 2
+        and len(data['times']) == len(plan.times)
+    )
 
 
 def test_learning_in_closed_form_equals_learning_from_demonstrations():
@@ -101,12 +144,13 @@ def test_cyclic_picking():
     assert 'target' not in plans[1].sip.cluster
 
 
-
 @pytest.mark.parametrize('seed', range(12))
 def test_one_target_order_nearest_to_where_the_pick_starts(seed):
-    """The node's rule (nearest ripe fruit to the start, first in scene order on a tie), checked by
-    brute force on random clusters with extra ripe fruits: from home each time it is the order by
-    distance from home (the evaluation's), chained it starts each pick at the last target."""
+    """The node's rule (nearest ripe fruit to the start, first in scene order on a tie).
+
+    Checked by brute force on random clusters with extra ripe fruits: from home each time it is the
+    order by distance from home (the evaluation's), chained it starts each pick at the last target.
+    """
     rng = np.random.default_rng(seed)
     base = random_cluster(seed)
     ripe = rng.random(len(base)) < 0.6
@@ -144,7 +188,8 @@ def test_paper_basis_count_misses_via_points_with_two_pushes():
 
 
 def test_clipping_to_joint_limits_is_reported():
-    # The path from home dips below the start's height before rising; a z limit between the two clips it.
+    # The path from home dips below the start's height before rising; a z limit between the two
+    # clips it.
     reference = PLANNER.plan(HOME, 'target', scene('fig7b'))
     dip = reference.joint_positions[:, 0].min()
     assert dip < HOME[2]
@@ -183,20 +228,53 @@ def test_any_sample_count(n_steps):
 
 class TestBadInput:
     def test_target_outside_workspace(self):
-        far = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
-            {'id': 'far', 'ripe': True, 'position': [0.6, 0.3, 0.3], 'stem_root': [0.6, 0.3, 0.4]}]})
+        far = Scene.from_dict(
+            {
+                'table_top_z': 0.4,
+                'fruits': [
+                    {
+                        'id': 'far',
+                        'ripe': True,
+                        'position': [0.6, 0.3, 0.3],
+                        'stem_root': [0.6, 0.3, 0.4],
+                    }
+                ],
+            }
+        )
         with pytest.raises(WorkspaceError, match='target far .* outside the arm'):
             PLANNER.plan(HOME, 'far', far)
 
     def test_target_behind_the_arm(self):
-        behind = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
-            {'id': 'b', 'ripe': True, 'position': [0.1, -0.2, 0.3], 'stem_root': [0.1, -0.2, 0.4]}]})
+        behind = Scene.from_dict(
+            {
+                'table_top_z': 0.4,
+                'fruits': [
+                    {
+                        'id': 'b',
+                        'ripe': True,
+                        'position': [0.1, -0.2, 0.3],
+                        'stem_root': [0.1, -0.2, 0.4],
+                    }
+                ],
+            }
+        )
         with pytest.raises(WorkspaceError, match='target b .* outside the limits'):
             PLANNER.plan(HOME, 'b', behind)
 
     def test_p_bs_below_the_z_travel(self):
-        low = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
-            {'id': 'low', 'ripe': True, 'position': [0.0, 0.25, 0.05], 'stem_root': [0.0, 0.25, 0.4]}]})
+        low = Scene.from_dict(
+            {
+                'table_top_z': 0.4,
+                'fruits': [
+                    {
+                        'id': 'low',
+                        'ripe': True,
+                        'position': [0.0, 0.25, 0.05],
+                        'stem_root': [0.0, 0.25, 0.4],
+                    }
+                ],
+            }
+        )
         with pytest.raises(WorkspaceError, match='approach point p_bs of low'):
             PLANNER.plan(HOME, 'low', low)
 
@@ -230,7 +308,10 @@ class TestBadInput:
 
 
 def test_a_planner_reused_across_scenes_plans_as_a_fresh_one():
-    """The planner keeps prepared conditionings and sample layouts between plans: reuse changes nothing."""
+    """The planner keeps prepared conditionings and sample layouts between plans.
+
+    Reuse changes nothing.
+    """
     reused = IProMPPlanner()
     names = ['fig7b', 'c_iv', 'c_i_below', 'fig7b', 'c_vi', 'c_iv']
     for name in names:
@@ -243,13 +324,20 @@ def test_a_planner_reused_across_scenes_plans_as_a_fresh_one():
 
 
 def test_plan_covariances_are_the_conditioned_promps():
-    """The cached path covariance plus Sigma_x is Eq. (4) of the conditioned ProMPs, computed afresh."""
+    """The cached path covariance plus Sigma_x is Eq.
+
+    (4) of the conditioned ProMPs, computed afresh.
+    """
     planner = IProMPPlanner()
     plan = planner.plan(HOME, 'target', scene('fig7b'))
-    mp1, mp2 = planner.learn(np.array(HOME), plan.target, planner.mp2_basis_count(len(plan.via_points) - 1))
+    mp1, mp2 = planner.learn(
+        np.array(HOME), plan.target, planner.mp2_basis_count(len(plan.via_points) - 1)
+    )
     pp = planner.params.promp
     mp1 = mp1.condition(np.array([0.0, 1.0]), plan.via_points[:2], pp.desired_variance)
-    mp2 = mp2.condition(np.linspace(0, 1, len(plan.via_points) - 1), plan.via_points[1:], pp.desired_variance)
+    mp2 = mp2.condition(
+        np.linspace(0, 1, len(plan.via_points) - 1), plan.via_points[1:], pp.desired_variance
+    )
     n1 = len(planner._mp1_phases) - 1
     grid = planner._mp2_layout(len(plan.via_points) - 3).grid
     expected = np.concatenate([mp1.cov(planner._mp1_phases[:-1]), mp2.cov(grid)])
@@ -260,18 +348,31 @@ def test_plan_covariances_are_the_conditioned_promps():
 def _push(fruit_id, contact_z, release_z):
     from iprompt_ros.sip import Push
     z = np.zeros(3)
-    return Push(fruit_id=fruit_id, position=z, root=z, stem_length=0.1, theta_0=0.0, lean=0.0, theta=0.3,
-                d_theta=0.3, displacement=0.03, direction=np.array([1.0, 0, 0]), direction_name='v1',
-                pushed_position=z, contact_point=np.array([0.0, 0.0, contact_z]),
-                release_point=np.array([0.05, 0.0, release_z]))
+    return Push(
+        fruit_id=fruit_id,
+        position=z,
+        root=z,
+        stem_length=0.1,
+        theta_0=0.0,
+        lean=0.0,
+        theta=0.3,
+        d_theta=0.3,
+        displacement=0.03,
+        direction=np.array([1.0, 0, 0]),
+        direction_name='v1',
+        pushed_position=z,
+        contact_point=np.array([0.0, 0.0, contact_z]),
+        release_point=np.array([0.05, 0.0, release_z]),
+    )
 
 
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.2, 0.4), st.floats(-0.05, 0.05)), min_size=0, max_size=4),
        st.floats(0.2, 0.4))
 def test_mp2_interior_keeps_each_push_together_and_below_target_last(pushes, below_z):
-    # A release point may lie below its own contact point (a stem swung up and then down the arc), or
-    # below the next push's contact: the order is still contact, release per push, then below-target.
+    # A release point may lie below its own contact point (a stem swung up and then down the arc),
+    # or below the next push's contact: the order is still contact, release per push, then
+    # below-target.
     from iprompt_ros.planner import mp2_interior
     made = [_push(f'n{i}', z, z + dz) for i, (z, dz) in enumerate(pushes)]
     points, kinds, variances = mp2_interior(made, np.array([0.0, 0.0, below_z]), 1e-8, 2e-8)

@@ -1,7 +1,9 @@
-"""Hostile detections: 10,000 generated PoseArray pairs through a real planner_node (in this process).
+"""Hostile detections: 10,000 generated PoseArray pairs through a real planner_node.
 
-Whatever arrives, no exception escapes the callbacks, every pair is either planned or refused with a logged
-reason, and no planned trajectory leaves the joint limits.
+(in this process).
+
+Whatever arrives, no exception escapes the callbacks, every pair is either planned or refused with
+a logged reason, and no planned trajectory leaves the joint limits.
 """
 
 from __future__ import annotations
@@ -50,7 +52,8 @@ def pose_arrays(draw, frame: str) -> PoseArray:
     message.header.frame_id = draw(st.sampled_from([frame] * 6 + ['camera', '']))
     base = draw(st.lists(poses(), min_size=0, max_size=6))
     if draw(st.integers(0, 20)) == 0:
-        base = base * draw(st.integers(2, 400))                        # duplicated, oversized, stacked
+        # duplicated, oversized, stacked
+        base = base * draw(st.integers(2, 400))
     message.poses = base
     return message
 
@@ -69,7 +72,9 @@ def within_limits(node: PlannerNode) -> bool:
     plan = node.last_plan
     low, high = np.array(node._params.arm.position_min), np.array(node._params.arm.position_max)
     q = plan.joint_positions
-    speed_ok = np.all(np.abs(plan.joint_velocities) <= np.array(node._params.arm.velocity_max) * (1 + 1e-9))
+    speed_ok = np.all(
+        np.abs(plan.joint_velocities) <= np.array(node._params.arm.velocity_max) * (1 + 1e-9)
+    )
     return bool(np.all(q >= low - 1e-12) and np.all(q <= high + 1e-12) and speed_ok)
 
 
@@ -89,8 +94,8 @@ def test_any_detection_pair(planner, data):
     after = (planner.planned, planner.rejected, planner.unplannable)
     changed = [b - a for a, b in zip(before, after)]
     has_ripe = bool(ripe.poses)
-    # every pair ends one way: planned, refused with a reason, or valid but with no plan (reason logged);
-    # a valid pair without any ripe fruit has nothing to plan
+    # every pair ends one way: planned, refused with a reason, or valid but with no plan (reason
+    # logged); a valid pair without any ripe fruit has nothing to plan
     assert sum(changed) == 1 or (sum(changed) == 0 and not has_ripe and planner._scene is not None)
     if changed[1] or changed[2]:
         assert planner.last_reason and ':' in planner.last_reason
@@ -102,9 +107,12 @@ def test_any_detection_pair(planner, data):
 
 
 def test_count_of_pairs_tried():
-    # the figures of the issue: pairs tried, planned, refused with a logged reason, valid but unplannable;
-    # an exception escaping a callback would have failed test_any_detection_pair
-    print(f"detection fuzz: {COUNT['pairs']} pairs, {COUNT['planned']} planned, {COUNT['refused']} refused with a "
-          f"reason, {COUNT['unplannable']} valid but unplannable (reason logged), escapes 0")
+    # the figures of the issue: pairs tried, planned, refused with a logged reason, valid but
+    # unplannable; an exception escaping a callback would have failed test_any_detection_pair
+    print(
+        f"detection fuzz: {COUNT['pairs']} pairs, {COUNT['planned']} planned, {COUNT['refused']} "
+        "refused with a "
+        f"reason, {COUNT['unplannable']} valid but unplannable (reason logged), escapes 0"
+    )
     assert COUNT['pairs'] >= 10_000
     assert COUNT['planned'] > 0 and COUNT['refused'] > 0, COUNT

@@ -1,5 +1,8 @@
-"""planner_node across processes over DDS: detections in, a JointTrajectory with the expected pushes out;
-bad detections rejected with a logged reason while the node keeps serving; parameters validated."""
+"""planner_node across processes over DDS.
+
+Detections in, a JointTrajectory with the expected pushes out; bad detections rejected with a
+logged reason while the node keeps serving; parameters validated.
+"""
 
 from __future__ import annotations
 
@@ -31,7 +34,9 @@ from iprompt_ros.ros.conversions import pose_arrays_from_scene  # noqa: E402
 from iprompt_ros.scene import Scene  # noqa: E402
 
 PARAMS = PlannerParams.default()
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 
 
 class Client:
@@ -45,15 +50,22 @@ class Client:
         self.unripe = self.node.create_publisher(PoseArray, 'fruits/unripe', detections_qos)
         self.trajectories: list[JointTrajectory] = []
         self.reports: list[PlanReport] = []
-        self.node.create_subscription(JointTrajectory, 'planned_trajectory', self.trajectories.append, LATCHED)
-        self.node.create_subscription(PlanReport, 'planner_node/plan_report', self.reports.append, 10)
+        self.node.create_subscription(
+            JointTrajectory, 'planned_trajectory', self.trajectories.append, LATCHED
+        )
+        self.node.create_subscription(
+            PlanReport, 'planner_node/plan_report', self.reports.append, 10
+        )
 
     def wait(self, condition, timeout: float = 10.0) -> bool:
         return spin_until(self.executor, condition, timeout, period=0.05)
 
     def wait_for_planner(self) -> None:
-        assert self.wait(lambda: self.node.count_subscribers('fruits/ripe') > 0
-                         and self.node.count_subscribers('fruits/unripe') > 0, 30.0), 'planner_node did not start'
+        assert self.wait(
+            lambda: self.node.count_subscribers('fruits/ripe') > 0
+            and self.node.count_subscribers('fruits/unripe') > 0,
+            30.0,
+        ), 'planner_node did not start'
 
     def send(self, ripe: PoseArray, unripe: PoseArray) -> None:
         stamp = self.node.get_clock().now().to_msg()
@@ -63,15 +75,20 @@ class Client:
 
     def plan_for(self, ripe: PoseArray, unripe: PoseArray, timeout: float = 10.0,
                  resend: float = 1.0) -> PlanReport | None:
-        """The plan report of this pair, sent again every ``resend`` s until it comes: the planner's
-        subscriptions are best effort, and a pair sent while the endpoints still match is lost."""
+        """Return the plan report of this pair, sent again every ``resend`` s until it comes.
+
+        The planner's subscriptions are best effort, and a pair sent while the endpoints still
+        match is lost.
+        """
         before = len(self.reports)
 
         def send_and_wait() -> None:
             self.send(ripe, unripe)
             self.wait(lambda: len(self.reports) > before, resend)
 
-        spin_until(None, lambda: len(self.reports) > before, timeout, period=0.0, between=send_and_wait)
+        spin_until(
+            None, lambda: len(self.reports) > before, timeout, period=0.0, between=send_and_wait
+        )
         return self.reports[-1] if len(self.reports) > before else None
 
     def call(self, service_type, name: str, request):
@@ -91,17 +108,28 @@ def pushes(report: PlanReport) -> list[tuple[str, str]]:
 
 
 def way(report: PlanReport) -> tuple[list[tuple[str, str]], dict[str, str], list[str]]:
-    """How a plan clears Fig. 7b's occluders: its pushes, SIP's decisions about the fruits in the way,
-    the via-points' kinds."""
+    """How a plan clears Fig. 7b's occluders.
+
+    Its pushes, SIP's decisions about the fruits in the way, the via-points' kinds.
+    """
     return (pushes(report), {n.fruit_id: n.action for n in report.neighbours if n.selected},
             [v.kind for v in report.via_points])
 
 
 #: Fig. 7b under the default (geometric) strategy: the opening rises beside n1 and n2 (unripe_0,
 #: unripe_1) and through the gap above them, nothing pushed.
-FIG7B_WAY = ([], {'unripe_0': Neighbour.ACTION_PASSED, 'unripe_1': Neighbour.ACTION_PASSED},
-             [ViaPoint.KIND_START, ViaPoint.KIND_APPROACH, ViaPoint.KIND_PASS_LOW, ViaPoint.KIND_PASS_HIGH,
-              ViaPoint.KIND_BELOW_TARGET, ViaPoint.KIND_TARGET])
+FIG7B_WAY = (
+    [],
+    {'unripe_0': Neighbour.ACTION_PASSED, 'unripe_1': Neighbour.ACTION_PASSED},
+    [
+        ViaPoint.KIND_START,
+        ViaPoint.KIND_APPROACH,
+        ViaPoint.KIND_PASS_LOW,
+        ViaPoint.KIND_PASS_HIGH,
+        ViaPoint.KIND_BELOW_TARGET,
+        ViaPoint.KIND_TARGET,
+    ],
+)
 
 
 @pytest.fixture
@@ -113,7 +141,8 @@ def planner(spawn, ros_context, tmp_path, request):
     client = Client(ros_context)
     client.wait_for_planner()
     ripe, unripe, _ = fig7b_detections()
-    assert client.plan_for(ripe, unripe) is not None, 'the planner never planned'   # both ways matched
+    # both ways matched
+    assert client.plan_for(ripe, unripe) is not None, 'the planner never planned'
     yield client, process, tmp_path / 'process0.log'
     client.close()
 
@@ -139,29 +168,47 @@ def test_detections_in_trajectory_out_with_the_expected_pushes(planner):
     final = np.array(trajectory.points[-1].positions)
     target = scene.fruit('target').position
     np.testing.assert_allclose(ScaraKinematics(PARAMS.arm).forward(final)[0], target, atol=1e-3)
-    # unripe detections come in scene order: n1 is unripe_0, n2 unripe_1 (Fig. 7b pushes n2 then n1)
+    # unripe detections come in scene order: n1 is unripe_0, n2 unripe_1 (Fig. 7b pushes n2 then
+    # n1)
     assert pushes(report) == [('unripe_1', 'v1'), ('unripe_0', 'v1')]
     assert report.target_id == 'ripe_0' and 0 < report.plan_time < 0.1
-    assert report.header.stamp == trajectory.header.stamp and report.header.frame_id == PARAMS.frame_id
+    assert (
+        report.header.stamp == trajectory.header.stamp
+        and report.header.frame_id == PARAMS.frame_id
+    )
     assert report.detections_stamp == ripe.header.stamp
     directions = {p.fruit_id: (p.direction.x, p.direction.y, p.direction.z) for p in report.pushes}
     assert directions == {'unripe_1': (1.0, 0.0, 0.0), 'unripe_0': (-1.0, 0.0, 0.0)}
     # Both pushed fruits are bottom neighbours SIP pushed, for a reason it gives.
     neighbours = {n.fruit_id: n for n in report.neighbours}
     for fruit in directions:
-        assert neighbours[fruit].role == Neighbour.ROLE_BOTTOM and neighbours[fruit].action == Neighbour.ACTION_PUSH
-        assert neighbours[fruit].selected and neighbours[fruit].reason and math.isfinite(neighbours[fruit].theta_0)
+        assert (
+            neighbours[fruit].role == Neighbour.ROLE_BOTTOM
+            and neighbours[fruit].action == Neighbour.ACTION_PUSH
+        )
+        assert (
+            neighbours[fruit].selected
+            and neighbours[fruit].reason
+            and math.isfinite(neighbours[fruit].theta_0)
+        )
     # A push's pushed pose lies on its stem's arc: as far from the root as the fruit was.
     for push in report.pushes:
         root = np.array([push.root.x, push.root.y, push.root.z])
         before = np.array([push.position.x, push.position.y, push.position.z])
-        after = np.array([push.pushed_pose.position.x, push.pushed_pose.position.y, push.pushed_pose.position.z])
-        assert np.linalg.norm(after - root) == pytest.approx(np.linalg.norm(before - root), abs=1e-9)
+        after = np.array(
+            [push.pushed_pose.position.x, push.pushed_pose.position.y, push.pushed_pose.position.z]
+        )
+        assert np.linalg.norm(after - root) == pytest.approx(
+            np.linalg.norm(before - root), abs=1e-9
+        )
         assert np.linalg.norm(after - before) == pytest.approx(push.displacement, abs=1e-9)
     kinds = [(v.kind, v.fruit_id) for v in report.via_points]
     assert kinds[:2] == [(ViaPoint.KIND_START, ''), (ViaPoint.KIND_APPROACH, '')]
     assert kinds[-1] == (ViaPoint.KIND_TARGET, '')
-    assert (ViaPoint.KIND_CONTACT, 'unripe_1') in kinds and (ViaPoint.KIND_RELEASE, 'unripe_0') in kinds
+    assert (ViaPoint.KIND_CONTACT, 'unripe_1') in kinds and (
+        ViaPoint.KIND_RELEASE,
+        'unripe_0',
+    ) in kinds
     np.testing.assert_allclose([report.via_points[-1].position.x, report.via_points[-1].position.y,
                                 report.via_points[-1].position.z], target, atol=1e-12)
     assert max(v.error for v in report.via_points) < 0.01
@@ -193,20 +240,48 @@ def test_bad_detections_are_rejected_and_the_node_keeps_serving(planner):
 
     cases = {
         'NaN position': (with_poses(ripe, [bad_pose(p_x=math.nan)]), unripe, 'NaN or infinite'),
-        'infinite position': (ripe, with_poses(unripe, [bad_pose(p_z=math.inf)]), 'NaN or infinite'),
-        'empty arrays': (with_poses(ripe, []), with_poses(unripe, []), 'both pose arrays are empty'),
-        'zero quaternion': (with_poses(ripe, [bad_pose(q_w=0.0)]), unripe, 'quaternion has norm 0'),
-        'stem pointing down': (with_poses(ripe, [bad_pose(q_x=1.0, q_w=0.0)]), unripe, 'does not reach the table'),
-        'unknown frame': (PoseArray(header=type(ripe.header)(frame_id='camera'), poses=ripe.poses), unripe,
-                          "ripe detections are in frame 'camera', expected 'arm_base': no transform is known"),
-        # 8,000 poses (450 kB): more would not come whole over best effort (UDP fragments, unrecovered)
-        '8,000 poses': (with_poses(ripe, [bad_pose()] * 8_000), unripe, '8000 poses exceed the limit of 5000'),
+        'infinite position': (
+            ripe,
+            with_poses(unripe, [bad_pose(p_z=math.inf)]),
+            'NaN or infinite',
+        ),
+        'empty arrays': (
+            with_poses(ripe, []),
+            with_poses(unripe, []),
+            'both pose arrays are empty',
+        ),
+        'zero quaternion': (
+            with_poses(ripe, [bad_pose(q_w=0.0)]),
+            unripe,
+            'quaternion has norm 0',
+        ),
+        'stem pointing down': (
+            with_poses(ripe, [bad_pose(q_x=1.0, q_w=0.0)]),
+            unripe,
+            'does not reach the table',
+        ),
+        'unknown frame': (
+            PoseArray(header=type(ripe.header)(frame_id='camera'), poses=ripe.poses),
+            unripe,
+            "ripe detections are in frame 'camera', expected 'arm_base': no transform is known",
+        ),
+        # 8,000 poses (450 kB): more would not come whole over best effort (UDP fragments,
+        # unrecovered)
+        '8,000 poses': (
+            with_poses(ripe, [bad_pose()] * 8_000),
+            unripe,
+            '8000 poses exceed the limit of 5000',
+        ),
     }
     for name, (bad_ripe, bad_unripe, reason) in cases.items():
         before, logged = len(client.reports), log.read_text().count('detections rejected')
         client.send(bad_ripe, bad_unripe)
-        assert client.wait(lambda: log.read_text().count('detections rejected') > logged, 20.0), f'{name} not rejected'
-        assert reason in log.read_text().splitlines()[-1], f'{name}: the log line does not say "{reason}"'
+        assert client.wait(
+            lambda: log.read_text().count('detections rejected') > logged, 20.0
+        ), f'{name} not rejected'
+        assert (
+            reason in log.read_text().splitlines()[-1]
+        ), f'{name}: the log line does not say "{reason}"'
         assert len(client.reports) == before, f'{name} was planned'
         assert process.poll() is None, f'planner died on {name}'
         # ... and it still plans good detections right after
@@ -225,7 +300,8 @@ def test_parameters_are_validated_at_run_time(planner):
     double = lambda v: ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)  # noqa: E731
     refused = set_parameter(client, 'promp.switch_time', double(1.5))       # outside (0, T)
     assert not refused.successful and 'switch_time' in refused.reason
-    refused = set_parameter(client, 'sip.cluster_radius', double(-1.0))      # below its declared range
+    # below its declared range
+    refused = set_parameter(client, 'sip.cluster_radius', double(-1.0))
     assert not refused.successful
     accepted = set_parameter(client, 'sip.cluster_radius', double(0.06))
     assert accepted.successful
@@ -233,14 +309,31 @@ def test_parameters_are_validated_at_run_time(planner):
     answer = client.call(SetBool, 'planner_node/set_pushing', SetBool.Request(data=False))
     assert answer.success
     report = client.plan_for(ripe, unripe)
-    assert report.pushes == [] and [v.kind for v in report.via_points] == ['start', 'approach', 'target']
-    assert {n.action for n in report.neighbours if n.role == Neighbour.ROLE_BOTTOM} == {Neighbour.ACTION_OFF}
+    assert report.pushes == [] and [v.kind for v in report.via_points] == [
+        'start',
+        'approach',
+        'target',
+    ]
+    assert {n.action for n in report.neighbours if n.role == Neighbour.ROLE_BOTTOM} == {
+        Neighbour.ACTION_OFF
+    }
 
 
-def test_an_integer_sets_a_double_parameter_and_a_bad_value_is_one_line(spawn, ros_context, ros_env):
+def test_an_integer_sets_a_double_parameter_and_a_bad_value_is_one_line(
+    spawn, ros_context, ros_env
+):
     from rcl_interfaces.srv import GetParameters
 
-    spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', 'table_top_z:=1'])
+    spawn(
+        [
+            sys.executable,
+            '-m',
+            'iprompt_ros.nodes.planner_node',
+            '--ros-args',
+            '-p',
+            'table_top_z:=1',
+        ]
+    )
     client = Client(ros_context)
     try:
         client.wait_for_planner()
@@ -248,21 +341,35 @@ def test_an_integer_sets_a_double_parameter_and_a_bad_value_is_one_line(spawn, r
                                GetParameters.Request(names=['table_top_z'])).values
         assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 1.0)
         integer = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=0)
-        assert set_parameter(client, 'sip.cluster_radius', integer).successful is False   # range, not type
+        # range, not type
+        assert set_parameter(client, 'sip.cluster_radius', integer).successful is False
         assert set_parameter(client, 'table_top_z', integer).successful
     finally:
         client.close()
-    for argument, reason in (('table_top_z:=abc', "'abc' of type 'STRING', expecting type 'DOUBLE'"),
-                             ('table_top_z:=100', 'out of range'), ('promp.switch_time:=2', 'must lie in (0, T)')):
-        run = subprocess.run([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', argument],
-                             env=ros_env, capture_output=True, text=True, timeout=60)
+    for argument, reason in (
+        ('table_top_z:=abc', "'abc' of type 'STRING', expecting type 'DOUBLE'"),
+        ('table_top_z:=100', 'out of range'),
+        ('promp.switch_time:=2', 'must lie in (0, T)'),
+    ):
+        run = subprocess.run(
+            [sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args', '-p', argument],
+            env=ros_env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert run.returncode == 2, run.stderr
-        assert run.stderr.startswith('planner_node: cannot start: ') and reason in run.stderr, run.stderr
+        assert (
+            run.stderr.startswith('planner_node: cannot start: ') and reason in run.stderr
+        ), run.stderr
         assert run.stderr.count('\n') == 1 and 'Traceback' not in run.stderr
 
 
 def test_a_best_effort_detector_gets_plans(spawn, ros_context):
-    """A camera driver's sensor-data publisher (best effort): a reliable subscription never matched it."""
+    """A camera driver's sensor-data publisher (best effort).
+
+    A reliable subscription never matched it.
+    """
     spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node'])
     client = Client(ros_context, detections_qos=qos_profile_sensor_data)
     try:
@@ -278,17 +385,27 @@ def test_a_best_effort_detector_gets_plans(spawn, ros_context):
 
 #: The camera's pose in arm_base: 0.6 m up, looking down (180 deg about x), turned 30 deg about z.
 CAMERA = FrameTransform.from_values(
-    'arm_base', 'camera', [0.05, -0.3, 0.6],
-    quaternion_multiply([0.0, 0.0, math.sin(math.pi / 12), math.cos(math.pi / 12)], [1.0, 0.0, 0.0, 0.0]))
+    'arm_base',
+    'camera',
+    [0.05, -0.3, 0.6],
+    quaternion_multiply(
+        [0.0, 0.0, math.sin(math.pi / 12), math.cos(math.pi / 12)], [1.0, 0.0, 0.0, 0.0]
+    ),
+)
 
 
 def in_camera(message: PoseArray) -> PoseArray:
-    """The poses of an arm_base PoseArray as the camera sees them (CAMERA's inverse applied by hand)."""
+    """Return the poses of an arm_base PoseArray as the camera sees them.
+
+    (CAMERA's inverse applied by hand).
+    """
     out = PoseArray(header=type(message.header)(frame_id='camera'))
     rotation = rotation_matrix(CAMERA.rotation)
     inverse = CAMERA.rotation * [-1, -1, -1, 1]
     for pose in message.poses:
-        p = rotation.T @ (np.array([pose.position.x, pose.position.y, pose.position.z]) - CAMERA.translation)
+        p = rotation.T @ (
+            np.array([pose.position.x, pose.position.y, pose.position.z]) - CAMERA.translation
+        )
         o = pose.orientation
         q = quaternion_multiply(inverse, [o.x, o.y, o.z, o.w])
         seen = Pose()
@@ -299,16 +416,28 @@ def in_camera(message: PoseArray) -> PoseArray:
 
 
 def test_detections_in_a_camera_frame_through_the_static_transform(spawn, ros_context, tmp_path):
-    process = spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args',
-                     '-p', 'detection_frame:=camera', '-p', f'detection_translation:={CAMERA.translation.tolist()}',
-                     '-p', f'detection_rotation:={CAMERA.rotation.tolist()}'])
+    process = spawn(
+        [
+            sys.executable,
+            '-m',
+            'iprompt_ros.nodes.planner_node',
+            '--ros-args',
+            '-p',
+            'detection_frame:=camera',
+            '-p',
+            f'detection_translation:={CAMERA.translation.tolist()}',
+            '-p',
+            f'detection_rotation:={CAMERA.rotation.tolist()}',
+        ]
+    )
     client = Client(ros_context)
     log = tmp_path / 'process0.log'
     try:
         client.wait_for_planner()
         ripe, unripe, scene = fig7b_detections()
         seen_ripe, seen_unripe = in_camera(ripe), in_camera(unripe)
-        assert seen_ripe.poses[0].position.z > 0.2          # really another frame: the camera looks down
+        # really another frame: the camera looks down
+        assert seen_ripe.poses[0].position.z > 0.2
         report = client.plan_for(seen_ripe, seen_unripe)
         assert report is not None, log.read_text()[-2000:]
         assert way(report) == FIG7B_WAY                                       # as in arm_base
@@ -322,10 +451,16 @@ def test_detections_in_a_camera_frame_through_the_static_transform(spawn, ros_co
         client.send(lidar, unripe)
         assert client.wait(lambda: "in frame 'lidar'" in log.read_text(), 10.0)
         line = [x for x in log.read_text().splitlines() if "in frame 'lidar'" in x][-1]
-        assert 'detections rejected' in line and 'no transform is known' in line and 'detection_frame:=lidar' in line
+        assert (
+            'detections rejected' in line
+            and 'no transform is known' in line
+            and 'detection_frame:=lidar' in line
+        )
         assert len(client.reports) == before and process.poll() is None
         # A transform that is none is refused as a parameter, and the old one stays.
-        bad = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.0, 0.0, 0.0, 2.0])
+        bad = ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.0, 0.0, 0.0, 2.0]
+        )
         refused = set_parameter(client, 'detection_rotation', bad)
         assert not refused.successful and 'norm 2' in refused.reason
         assert client.plan_for(seen_ripe, seen_unripe) is not None

@@ -1,4 +1,7 @@
-"""ProMP against the paper's equations: Eq. (2) basis, Eq. (3) fit, Eq. (4) marginal, Eqs. (6)-(7)."""
+"""ProMP against the paper's equations.
+
+Eq. (2) basis, Eq. (3) fit, Eq. (4) marginal, Eqs. (6)-(7).
+"""
 
 import numpy as np
 import pytest
@@ -11,22 +14,28 @@ from iprompt_ros.promp import ProMP
 def random_prior(rng, n_basis, n_dims=3):
     size = n_basis * n_dims
     a = rng.normal(size=(size, size))
-    return ProMP.from_weights(n_basis, 0.05, rng.normal(size=size), a @ a.T / size + 1e-3 * np.eye(size),
-                              n_dims=n_dims)
+    return ProMP.from_weights(
+        n_basis, 0.05, rng.normal(size=size), a @ a.T / size + 1e-3 * np.eye(size), n_dims=n_dims
+    )
 
 
 def demos(rng, n_demos=20, n_steps=60):
     t = np.linspace(0.0, 1.0, n_steps)
     base = np.stack([np.sin(np.pi * t), t ** 2, 0.3 * t], axis=1)
-    # Random amounts of a few smooth shapes per dimension: enough variety for Sigma_w to be full rank.
-    shapes = np.stack([np.ones_like(t), t, np.sin(np.pi * t), np.sin(2 * np.pi * t), np.cos(3 * np.pi * t),
-                       t ** 3])
+    # Random amounts of a few smooth shapes per dimension: enough variety for Sigma_w to be full
+    # rank.
+    shapes = np.stack(
+        [np.ones_like(t), t, np.sin(np.pi * t), np.sin(2 * np.pi * t), np.cos(3 * np.pi * t), t**3]
+    )
     amounts = rng.normal(0.0, 0.05, size=(n_demos, len(shapes), 3))
     return np.broadcast_to(t, (n_demos, n_steps)), base + np.einsum('nkd,ks->nsd', amounts, shapes)
 
 
 def eq3_weights(promp, phases, trajectory):
-    """Eq. (3) written out for one demonstration: w = (lambda I + Psi^T Psi)^-1 Psi^T X, per dimension."""
+    """Eq. (3) written out for one demonstration.
+
+    W = (lambda I + Psi^T Psi)^-1 Psi^T X, per dimension.
+    """
     psi = promp.basis(phases)
     w = np.linalg.inv(promp.reg * np.eye(promp.n_basis) + psi.T @ psi) @ psi.T @ trajectory
     return w.T.reshape(-1)                                  # dimension-major
@@ -45,7 +54,9 @@ class TestBasis:
         z = np.array([0.0, 0.3, 0.77, 1.0])
         centres = np.linspace(0, 1, 4)
         raw = np.exp(-(z[:, None] - centres) ** 2 / (2 * 0.02))
-        np.testing.assert_allclose(promp.basis(z), raw / raw.sum(axis=1, keepdims=True), rtol=1e-12)
+        np.testing.assert_allclose(
+            promp.basis(z), raw / raw.sum(axis=1, keepdims=True), rtol=1e-12
+        )
 
     def test_narrow_basis_still_normalised(self):
         psi = ProMP(5, 1e-6).basis(np.array([0.1, 0.5]))
@@ -58,7 +69,9 @@ class TestFit:
         rng = np.random.default_rng(1)
         phases, trajectories = demos(rng)
         promp = ProMP(6, 0.02, reg=1e-6).fit(phases, trajectories)
-        weights = np.array([eq3_weights(promp, phases[i], trajectories[i]) for i in range(len(phases))])
+        weights = np.array(
+            [eq3_weights(promp, phases[i], trajectories[i]) for i in range(len(phases))]
+        )
         np.testing.assert_allclose(promp.mean_w, weights.mean(axis=0), atol=1e-10)
         np.testing.assert_allclose(promp.cov_w, np.cov(weights, rowvar=False), atol=1e-10)
 
@@ -95,9 +108,14 @@ class TestFit:
         samples = promp.sample(z, 4000, rng)
         assert samples.shape == (4000, 25, 3)
         std = np.sqrt(np.einsum('ndd->nd', promp.cov(z) - promp.obs_cov))
-        assert np.all(np.abs(samples.mean(axis=0) - promp.mean(z)) <= 5 * std / np.sqrt(4000) + 1e-9)
-        np.testing.assert_allclose(np.einsum('sni,snj->nij', samples - promp.mean(z), samples - promp.mean(z))
-                                   / 4000, promp.cov(z) - promp.obs_cov, atol=3 * std.max() ** 2 / 10)
+        assert np.all(
+            np.abs(samples.mean(axis=0) - promp.mean(z)) <= 5 * std / np.sqrt(4000) + 1e-9
+        )
+        np.testing.assert_allclose(
+            np.einsum('sni,snj->nij', samples - promp.mean(z), samples - promp.mean(z)) / 4000,
+            promp.cov(z) - promp.obs_cov,
+            atol=3 * std.max() ** 2 / 10,
+        )
 
 
 class TestCondition:
@@ -191,9 +209,17 @@ class TestCondition:
 
 
 class TestBadInput:
-    @pytest.mark.parametrize('kwargs', [dict(n_basis=0, width=0.1), dict(n_basis=3, width=0.0),
-                                        dict(n_basis=3, width=-1.0), dict(n_basis=3, width=float('nan')),
-                                        dict(n_basis=2.5, width=0.1), dict(n_basis=3, width=0.1, reg=-1.0)])
+    @pytest.mark.parametrize(
+        'kwargs',
+        [
+            dict(n_basis=0, width=0.1),
+            dict(n_basis=3, width=0.0),
+            dict(n_basis=3, width=-1.0),
+            dict(n_basis=3, width=float('nan')),
+            dict(n_basis=2.5, width=0.1),
+            dict(n_basis=3, width=0.1, reg=-1.0),
+        ],
+    )
     def test_bad_parameters(self, kwargs):
         with pytest.raises(ParameterError):
             ProMP(**kwargs)
@@ -224,11 +250,15 @@ class TestBadInput:
     @pytest.mark.parametrize('cov', [0.0, -1e-6, float('nan'), -np.eye(3)])
     def test_condition_bad_covariance(self, cov):
         with pytest.raises(IPrompError):
-            random_prior(np.random.default_rng(0), 4).condition(np.array([0.5]), np.zeros((1, 3)), cov)
+            random_prior(np.random.default_rng(0), 4).condition(
+                np.array([0.5]), np.zeros((1, 3)), cov
+            )
 
     def test_condition_nan_position(self):
         with pytest.raises(IPrompError, match='positions'):
-            random_prior(np.random.default_rng(0), 4).condition(np.array([0.5]), np.full((1, 3), np.inf), 1e-6)
+            random_prior(np.random.default_rng(0), 4).condition(
+                np.array([0.5]), np.full((1, 3), np.inf), 1e-6
+            )
 
 
 def test_prepared_conditioning_is_conditioning():

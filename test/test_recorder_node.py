@@ -1,7 +1,9 @@
-"""run_recorder_node across processes over DDS: what the test publishes (several types, one latched)
-comes back from the bag through mcap_ros2 and rosbags with the publishers' QoS, full definitions and
-type hashes; SIGINT and SIGTERM finish the bag; after SIGKILL ``iprompt-bag recover`` keeps every
-message of the complete chunks."""
+"""run_recorder_node across processes over DDS.
+
+What the test publishes (several types, one latched) comes back from the bag through mcap_ros2 and
+rosbags with the publishers' QoS, full definitions and type hashes; SIGINT and SIGTERM finish the
+bag; after SIGKILL ``iprompt-bag recover`` keeps every message of the complete chunks.
+"""
 
 from __future__ import annotations
 
@@ -40,7 +42,9 @@ with warnings.catch_warnings():
     from mcap_ros2.reader import read_ros2_messages  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 TYPES = {'/fruits/ripe': PoseArray, '/planned_trajectory': JointTrajectory,
          '/planner_node/plan_report': PlanReport, '/clock': Clock}
 
@@ -56,7 +60,9 @@ def make(topic: str, i: int):
         m.header.frame_id = f'trajectory {i}'
         return m
     if topic == '/planner_node/plan_report':
-        return PlanReport(target_id=f'report {i}', neighbours=[Neighbour(fruit_id=f'unripe_{i}', reason='clear')])
+        return PlanReport(
+            target_id=f'report {i}', neighbours=[Neighbour(fruit_id=f'unripe_{i}', reason='clear')]
+        )
     return Clock(clock=Time(sec=100 + i))
 
 
@@ -67,9 +73,12 @@ class Publisher:
         self.node = rclpy.create_node('recorder_test_publisher', context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
-        self.publishers = {topic: self.node.create_publisher(kind, topic,
-                                                             LATCHED if topic == '/planned_trajectory' else 10)
-                           for topic, kind in TYPES.items()}
+        self.publishers = {
+            topic: self.node.create_publisher(
+                kind, topic, LATCHED if topic == '/planned_trajectory' else 10
+            )
+            for topic, kind in TYPES.items()
+        }
         self.sent: list[tuple[str, object]] = []
 
     def publish(self, topic: str, i: int) -> None:
@@ -89,9 +98,20 @@ class Publisher:
 
 
 def recorder(spawn, output: Path, topics: list[str], **parameters) -> subprocess.Popen:
-    argv = [sys.executable, '-m', 'iprompt_ros.nodes.run_recorder_node', '--ros-args',
-            '-p', f'output:={output}', '-p', 'bag_name:=bag', '-p', f'topics:=[{", ".join(topics)}]',
-            '-p', 'discovery_period:=0.1']
+    argv = [
+        sys.executable,
+        '-m',
+        'iprompt_ros.nodes.run_recorder_node',
+        '--ros-args',
+        '-p',
+        f'output:={output}',
+        '-p',
+        'bag_name:=bag',
+        '-p',
+        f'topics:=[{", ".join(topics)}]',
+        '-p',
+        'discovery_period:=0.1',
+    ]
     for name, value in parameters.items():
         argv += ['-p', f'{name}:={value}']
     return spawn(argv)
@@ -157,17 +177,31 @@ def test_recorded_bag_holds_what_was_published(spawn, ros_context, tmp_path, sto
     counts = {topic: len(names) for topic, names in expected.items()}
     info = read_metadata(bag)
     assert info['message_count'] == len(client.sent)
-    assert {t['topic_metadata']['name']: t['message_count'] for t in info['topics_with_message_count']} == \
-        counts == seen['counts']
+    assert (
+        {
+            t['topic_metadata']['name']: t['message_count']
+            for t in info['topics_with_message_count']
+        }
+        == counts
+        == seen['counts']
+    )
 
     with open(bag / 'bag_0.mcap', 'rb') as stream:
         summary = make_reader(stream).get_summary()
     schemas = {s.name: s for s in summary.schemas.values()}
     assert 'MSG: geometry_msgs/Pose\n' in schemas['geometry_msgs/msg/PoseArray'].data.decode()
-    assert 'MSG: trajectory_msgs/JointTrajectoryPoint\n' in schemas['trajectory_msgs/msg/JointTrajectory'].data.decode()
+    assert (
+        'MSG: trajectory_msgs/JointTrajectoryPoint\n'
+        in schemas['trajectory_msgs/msg/JointTrajectory'].data.decode()
+    )
     for schema in schemas.values():
-        assert schema.data.decode() == definitions.definition_text(schema.name) and schema.encoding == 'ros2msg'
-    entries = {t['topic_metadata']['name']: t['topic_metadata'] for t in info['topics_with_message_count']}
+        assert (
+            schema.data.decode() == definitions.definition_text(schema.name)
+            and schema.encoding == 'ros2msg'
+        )
+    entries = {
+        t['topic_metadata']['name']: t['topic_metadata'] for t in info['topics_with_message_count']
+    }
     for channel in summary.channels.values():
         # the hash the publisher announces over DDS = the .json one = what the bag states, twice
         (endpoint,) = client.node.get_publishers_info_by_topic(channel.topic)
@@ -177,8 +211,9 @@ def test_recorded_bag_holds_what_was_published(spawn, ros_context, tmp_path, sto
         profiles = yaml.safe_load(channel.metadata['offered_qos_profiles'])
         assert profiles == entries[channel.topic]['offered_qos_profiles'] and len(profiles) == 1
         assert profiles[0]['reliability'] == 'reliable'
-        assert profiles[0]['durability'] == ('transient_local' if channel.topic == '/planned_trajectory'
-                                             else 'volatile')
+        assert profiles[0]['durability'] == (
+            'transient_local' if channel.topic == '/planned_trajectory' else 'volatile'
+        )
     client.close()
 
 
@@ -203,8 +238,13 @@ def test_sigkill_then_recover_keeps_the_complete_chunks(spawn, ros_context, tmp_
     process.wait(timeout=10)
     assert not (bag / 'bag_0.mcap.truncated').exists()
 
-    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.bag', 'recover', str(bag)], cwd=ROOT,
-                         capture_output=True, text=True, timeout=60)
+    run = subprocess.run(
+        [sys.executable, '-m', 'iprompt_ros.tools.bag', 'recover', str(bag)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert run.returncode == 0, run.stderr
     assert 'recovered' in run.stdout and (bag / 'bag_0.mcap.truncated').is_file()
     published = [key(t, m) for t, m in client.sent]
@@ -212,8 +252,12 @@ def test_sigkill_then_recover_keeps_the_complete_chunks(spawn, ros_context, tmp_
     for reader in ('mcap_ros2', 'rosbags', 'anyreader'):
         names = [name for _, name, _ in seen[reader]]
         assert flushed <= len(names) < len(published), reader    # the unfinished chunk is lost
-        assert names == published[:len(names)], reader       # in order, none lost, none twice
-    assert read_metadata(bag)['message_count'] == len(seen['rosbags']) == seen['counts']['/fruits/ripe']
+        assert names == published[:len(names)], reader  # in order, none lost, none twice
+    assert (
+        read_metadata(bag)['message_count']
+        == len(seen['rosbags'])
+        == seen['counts']['/fruits/ripe']
+    )
     client.close()
 
 
@@ -224,8 +268,13 @@ def test_topics_appearing_later_and_action_topics(spawn, ros_context, tmp_path):
     feedback_topic = '/scara_arm_controller/follow_joint_trajectory/_action/feedback'
     status_topic = '/scara_arm_controller/follow_joint_trajectory/_action/status'
     client = Publisher(ros_context)
-    process = recorder(spawn, tmp_path, ['/clock', feedback_topic, status_topic], metadata_period=0.1,
-                       flush_period=0.1)
+    process = recorder(
+        spawn,
+        tmp_path,
+        ['/clock', feedback_topic, status_topic],
+        metadata_period=0.1,
+        flush_period=0.1,
+    )
     bag = tmp_path / 'bag'
     assert client.wait(lambda: client.node.count_subscribers('/clock') > 0, 30.0)
     client.publish('/clock', 1)
@@ -233,22 +282,36 @@ def test_topics_appearing_later_and_action_topics(spawn, ros_context, tmp_path):
     feedback = client.node.create_publisher(feedback_type, feedback_topic, 10)
     status = client.node.create_publisher(GoalStatusArray, status_topic, LATCHED)
     status.publish(GoalStatusArray(status_list=[GoalStatus(status=GoalStatus.STATUS_EXECUTING)]))
-    assert client.wait(lambda: client.node.count_subscribers(feedback_topic) > 0, 20.0), 'late topic missed'
+    assert client.wait(
+        lambda: client.node.count_subscribers(feedback_topic) > 0, 20.0
+    ), 'late topic missed'
     for i in range(3):
         message = feedback_type()
         message.feedback.joint_names = [f'joint {i}']
         feedback.publish(message)
         client.spin(0.01)
-    assert client.wait(lambda: stated_count(bag) == 5, 20.0), f'metadata.yaml states {stated_count(bag)} of 5'
+    assert client.wait(
+        lambda: stated_count(bag) == 5, 20.0
+    ), f'metadata.yaml states {stated_count(bag)} of 5'
     process.send_signal(signal.SIGINT)
     assert process.wait(timeout=20) == 0
-    with AnyReader([bag]) as reader:        # rosbags checks the FeedbackMessage hash against its text
+    with AnyReader([bag]) as reader:
+        # rosbags checks the FeedbackMessage hash against its text
         seen = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()]
-    assert [m.feedback.joint_names[0] for t, m in seen if t == feedback_topic] == ['joint 0', 'joint 1', 'joint 2']
-    assert [m.status_list[0].status for t, m in seen if t == status_topic] == [GoalStatus.STATUS_EXECUTING]
+    assert [m.feedback.joint_names[0] for t, m in seen if t == feedback_topic] == [
+        'joint 0',
+        'joint 1',
+        'joint 2',
+    ]
+    assert [m.status_list[0].status for t, m in seen if t == status_topic] == [
+        GoalStatus.STATUS_EXECUTING
+    ]
     entries = {t['topic_metadata']['name']: t['topic_metadata']
                for t in read_metadata(bag)['topics_with_message_count']}
-    assert entries[feedback_topic]['type'] == 'control_msgs/action/FollowJointTrajectory_FeedbackMessage'
+    assert (
+        entries[feedback_topic]['type']
+        == 'control_msgs/action/FollowJointTrajectory_FeedbackMessage'
+    )
     assert entries[feedback_topic]['type_description_hash'] == str(
         client.node.get_publishers_info_by_topic(feedback_topic)[0].topic_type_hash)
     assert entries[status_topic]['offered_qos_profiles'][0]['durability'] == 'transient_local'
@@ -263,13 +326,18 @@ def test_bad_parameter_is_one_line_and_exit_2(spawn, tmp_path):
 
 
 def test_a_clean_stop_keeps_what_arrived_just_before_it(spawn, ros_context, tmp_path):
-    """In about 1 of 12 demo runs the bag lacked the last pick's report: the recorder stopped spinning at
-    the signal and dropped what its subscriptions still held. Now it drains them first."""
+    """In about 1 of 12 demo runs the bag lacked the last pick's report.
+
+    The recorder stopped spinning at the signal and dropped what its subscriptions still held. Now
+    it drains them first.
+    """
     client = Publisher(ros_context)
     process = recorder(spawn, tmp_path, ['/planner_node/plan_report'], queue_depth=10000)
     bag = tmp_path / 'bag'
-    publisher = client.publishers['/planner_node/plan_report']
-    assert client.wait(lambda: client.node.count_subscribers('/planner_node/plan_report') > 0, 30.0)
+    _publisher = client.publishers['/planner_node/plan_report']
+    assert client.wait(
+        lambda: client.node.count_subscribers('/planner_node/plan_report') > 0, 30.0
+    )
     client.spin(0.5)                                   # matched both ways
     sent = 6000                                        # faster than the recorder takes them
     publisher_qos = QoSProfile(depth=sent, reliability=ReliabilityPolicy.RELIABLE)
@@ -278,10 +346,14 @@ def test_a_clean_stop_keeps_what_arrived_just_before_it(spawn, ros_context, tmp_
     client.spin(0.5)
     for i in range(sent):
         burst.publish(make('/planner_node/plan_report', i))
-    # Every message is in the recorder's reader queue (acknowledged), most not yet taken by its executor.
+    # Every message is in the recorder's reader queue (acknowledged), most not yet taken by its
+    # executor.
     assert burst.wait_for_all_acked(Duration(seconds=60))
     process.send_signal(signal.SIGINT)
     assert process.wait(timeout=30) == 0
-    recorded = [key('/planner_node/plan_report', m.ros_msg) for m in read_ros2_messages(str(bag / 'bag_0.mcap'))]
+    recorded = [
+        key('/planner_node/plan_report', m.ros_msg)
+        for m in read_ros2_messages(str(bag / 'bag_0.mcap'))
+    ]
     assert recorded == [f'report {i}' for i in range(sent)]
     client.close()

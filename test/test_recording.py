@@ -1,6 +1,9 @@
-"""Bags without ROS publishers: the writer's files read back by mcap_ros2 and rosbags, rosbag2's
-definition texts and hashes, metadata.yaml while and after writing, recovery of truncated files, and
-the ``iprompt-bag`` command line on good and bad input."""
+"""Bags without ROS publishers.
+
+The writer's files read back by mcap_ros2 and rosbags, rosbag2's definition texts and hashes,
+metadata.yaml while and after writing, recovery of truncated files, and the ``iprompt-bag`` command
+line on good and bad input.
+"""
 
 from __future__ import annotations
 
@@ -29,8 +32,17 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from iprompt_ros.recording import definitions  # noqa: E402
-from iprompt_ros.recording.bag import (MAGIC, BagError, BagWriter, bag_info, iter_raw_messages,  # noqa: E402
-                                       normalize_qos_profiles, qos_profile, read_metadata, recover)
+from iprompt_ros.recording.bag import (  # noqa: E402
+    MAGIC,
+    BagError,
+    BagWriter,
+    bag_info,
+    iter_raw_messages,
+    normalize_qos_profiles,
+    qos_profile,
+    read_metadata,
+    recover,
+)
 from iprompt_ros.tools import bag as bag_tool  # noqa: E402
 
 with warnings.catch_warnings():
@@ -42,14 +54,21 @@ TYPES = {'/fruits/ripe': ('geometry_msgs/msg/PoseArray', PoseArray),
          '/planned_trajectory': ('trajectory_msgs/msg/JointTrajectory', JointTrajectory),
          '/planner_node/plan_report': ('iprompt_msgs/msg/PlanReport', PlanReport),
          '/clock': ('rosgraph_msgs/msg/Clock', Clock)}
-LATCHED = qos_profile(history='unknown', depth=0, reliability='reliable', durability='transient_local')
-VOLATILE = qos_profile(history='unknown', depth=0, reliability='best_effort', durability='volatile')
+LATCHED = qos_profile(
+    history='unknown', depth=0, reliability='reliable', durability='transient_local'
+)
+VOLATILE = qos_profile(
+    history='unknown', depth=0, reliability='best_effort', durability='volatile'
+)
 
 
 def exact_cdr(message) -> bytes:
-    """rclpy's serialisation cut to the real CDR length: on rmw_fastrtps ``serialize_message`` returns a
-    buffer of the estimated size with junk after the message; the real message ends where the shortest
-    prefix still deserialises to the same message."""
+    """Rclpy's serialisation cut to the real CDR length.
+
+    On rmw_fastrtps ``serialize_message`` returns a buffer of the estimated size with junk after
+    the message; the real message ends where the shortest prefix still deserialises to the same
+    message.
+    """
     data = serialize_message(message)
     kind = type(message)
 
@@ -67,7 +86,7 @@ def exact_cdr(message) -> bytes:
 
 
 def sample(topic: str, i: int):
-    """The i-th message of a topic, each one different."""
+    """Return the i-th message of a topic, each one different."""
     if topic == '/fruits/ripe':
         m = PoseArray()
         m.header.frame_id = f'ripe {i}'
@@ -82,14 +101,20 @@ def sample(topic: str, i: int):
         m.points = [JointTrajectoryPoint(positions=[0.1 * i, 0.2, 0.3]) for _ in range(i % 3 + 1)]
         return m
     if topic == '/planner_node/plan_report':
-        return PlanReport(target_id=f'report {i}', plan_time=i * 1e-3, time_scales=[1.0, 1.0 + i],
-                          neighbours=[Neighbour(fruit_id='unripe_0', role=Neighbour.ROLE_BOTTOM, theta_0=0.1 * i)],
-                          pushes=[Push(fruit_id='unripe_0', direction=Vector3(x=-1.0))] * (i % 2))
+        return PlanReport(
+            target_id=f'report {i}',
+            plan_time=i * 1e-3,
+            time_scales=[1.0, 1.0 + i],
+            neighbours=[
+                Neighbour(fruit_id='unripe_0', role=Neighbour.ROLE_BOTTOM, theta_0=0.1 * i)
+            ],
+            pushes=[Push(fruit_id='unripe_0', direction=Vector3(x=-1.0))] * (i % 2),
+        )
     return Clock(clock=Time(sec=1000 + i, nanosec=i))
 
 
 def foreign_mcap(path: Path) -> Path:
-    """An MCAP file another tool wrote at ``path``: no ros2 profile, a JSON channel."""
+    """Return an MCAP file another tool wrote at ``path``: no ros2 profile, a JSON channel."""
     with open(path, 'wb') as stream:
         writer = McapWriter(stream)
         writer.start(profile='', library='someone else')
@@ -101,7 +126,10 @@ def foreign_mcap(path: Path) -> Path:
 
 
 def key(topic: str, message) -> str:
-    """What tells the messages of a topic apart, from rclpy, mcap_ros2 or rosbags objects alike."""
+    """Return what tells the messages of a topic apart, from rclpy.
+
+    Mcap_ros2 or rosbags objects alike.
+    """
     if topic == '/planner_node/plan_report':
         return message.target_id
     if topic == '/clock':
@@ -109,12 +137,19 @@ def key(topic: str, message) -> str:
     return message.header.frame_id
 
 
-def write_sample_bag(directory: Path, count: int = 40, **options) -> list[tuple[str, int, bytes, object]]:
-    """A bag of ``count`` messages round-robin over TYPES; returns (topic, log time, data, message)."""
+def write_sample_bag(
+    directory: Path, count: int = 40, **options
+) -> list[tuple[str, int, bytes, object]]:
+    """Return a bag of ``count`` messages round-robin over TYPES.
+
+    Returns (topic, log time, data, message).
+    """
     written = []
     with BagWriter(directory, **options) as writer:
         for topic, (type_name, _) in TYPES.items():
-            writer.add_topic(topic, type_name, [LATCHED if topic == '/planned_trajectory' else VOLATILE])
+            writer.add_topic(
+                topic, type_name, [LATCHED if topic == '/planned_trajectory' else VOLATILE]
+            )
         for i in range(count):
             topic = list(TYPES)[i % len(TYPES)]
             message = sample(topic, i)
@@ -126,13 +161,18 @@ def write_sample_bag(directory: Path, count: int = 40, **options) -> list[tuple[
 
 
 def read_everywhere(directory: Path) -> dict[str, list]:
-    """The messages of a bag as each reader sees them: (topic, log time, key) in the reader's order."""
+    """Return the messages of a bag as each reader sees them.
+
+    (topic, log time, key) in the reader's order.
+    """
     mcap_file = next(directory.glob('*.mcap'))
     result = {'mcap_ros2': [(m.channel.topic, m.log_time_ns, key(m.channel.topic, m.ros_msg))
                             for m in read_ros2_messages(str(mcap_file))]}
     with Rosbag2Reader(directory) as reader:
-        result['rosbags'] = [(c.topic, t, key(c.topic, deserialize_message(raw, TYPES[c.topic][1])))
-                             for c, t, raw in reader.messages()]
+        result['rosbags'] = [
+            (c.topic, t, key(c.topic, deserialize_message(raw, TYPES[c.topic][1])))
+            for c, t, raw in reader.messages()
+        ]
         result['rosbags_counts'] = {c.topic: c.msgcount for c in reader.connections}
     with AnyReader([directory]) as reader:
         result['anyreader'] = [(c.topic, t, key(c.topic, reader.deserialize(raw, c.msgtype)))
@@ -142,7 +182,9 @@ def read_everywhere(directory: Path) -> dict[str, list]:
 
 def metadata_counts(directory: Path) -> dict[str, int]:
     info = read_metadata(directory)
-    return {t['topic_metadata']['name']: t['message_count'] for t in info['topics_with_message_count']}
+    return {
+        t['topic_metadata']['name']: t['message_count'] for t in info['topics_with_message_count']
+    }
 
 
 # ------------------------------------------------------------------------------------- definitions
@@ -154,9 +196,13 @@ def test_definition_text_is_rosbag2s_concatenation():
     separator = '\n' + '=' * 80 + '\nMSG: '
     parts = text.split(separator)
     # depth first, each text's dependencies sorted, each type once
-    assert [p.split('\n', 1)[0] for p in parts[1:]] == ['geometry_msgs/Pose', 'geometry_msgs/Point',
-                                                        'geometry_msgs/Quaternion', 'std_msgs/Header',
-                                                        'builtin_interfaces/Time']
+    assert [p.split('\n', 1)[0] for p in parts[1:]] == [
+        'geometry_msgs/Pose',
+        'geometry_msgs/Point',
+        'geometry_msgs/Quaternion',
+        'std_msgs/Header',
+        'builtin_interfaces/Time',
+    ]
     header = (definitions.package_share('std_msgs') / 'msg' / 'Header.msg').read_text()
     assert parts[4] == 'std_msgs/Header\n' + header
 
@@ -174,10 +220,14 @@ def test_type_hash_from_json_matches_the_text(type_name):
 
 def test_action_feedback_message_definition():
     try:
-        found = definitions.message_definition('control_msgs/action/FollowJointTrajectory_FeedbackMessage')
+        found = definitions.message_definition(
+            'control_msgs/action/FollowJointTrajectory_FeedbackMessage'
+        )
     except definitions.DefinitionNotFoundError:
         pytest.skip('control_msgs is not installed')
-    assert found.text.startswith('unique_identifier_msgs/UUID goal_id\nFollowJointTrajectory_Feedback feedback\n')
+    assert found.text.startswith(
+        'unique_identifier_msgs/UUID goal_id\nFollowJointTrajectory_Feedback feedback\n'
+    )
     assert 'MSG: control_msgs/action/FollowJointTrajectory_Feedback\n' in found.text
     store = get_typestore(Stores.EMPTY)
     store.register(get_types_from_msg(found.text, found.type_name))
@@ -203,20 +253,32 @@ def test_round_trip_with_mcap_ros2_and_rosbags(tmp_path, compression):
     for reader in ('mcap_ros2', 'rosbags', 'anyreader'):
         assert seen[reader] == expected, reader
     # the stored bytes are exactly what was written
-    assert [(m.topic, m.data) for m in iter_raw_messages(directory)] == [(t, d) for t, _, d, _ in written]
+    assert [(m.topic, m.data) for m in iter_raw_messages(directory)] == [
+        (t, d) for t, _, d, _ in written
+    ]
 
     counts = {topic: sum(1 for w in written if w[0] == topic) for topic in TYPES}
     assert metadata_counts(directory) == counts == seen['rosbags_counts']
     info = read_metadata(directory)
-    assert info['version'] == 9 and info['storage_identifier'] == 'mcap' and info['ros_distro'] == 'jazzy'
+    assert (
+        info['version'] == 9
+        and info['storage_identifier'] == 'mcap'
+        and info['ros_distro'] == 'jazzy'
+    )
     assert info['message_count'] == 60
     assert info['starting_time']['nanoseconds_since_epoch'] == written[0][1]
     assert info['duration']['nanoseconds'] == written[-1][1] - written[0][1]
-    assert info['relative_file_paths'] == ['run_bag_0.mcap'] and info['files'][0]['message_count'] == 60
+    assert (
+        info['relative_file_paths'] == ['run_bag_0.mcap']
+        and info['files'][0]['message_count'] == 60
+    )
     for entry in info['topics_with_message_count']:
         meta = entry['topic_metadata']
         assert meta['serialization_format'] == 'cdr'
-        assert isinstance(meta['offered_qos_profiles'], list) and len(meta['offered_qos_profiles']) == 1
+        assert (
+            isinstance(meta['offered_qos_profiles'], list)
+            and len(meta['offered_qos_profiles']) == 1
+        )
         assert meta['type_description_hash'] == definitions.type_hash(meta['type'])
 
     with open(directory / 'run_bag_0.mcap', 'rb') as stream:
@@ -232,7 +294,9 @@ def test_round_trip_with_mcap_ros2_and_rosbags(tmp_path, compression):
         assert channel.message_encoding == 'cdr'
         assert set(channel.metadata) == {'offered_qos_profiles', 'topic_type_hash'}
         profiles = yaml.safe_load(channel.metadata['offered_qos_profiles'])
-        expected_durability = 'transient_local' if channel.topic == '/planned_trajectory' else 'volatile'
+        expected_durability = (
+            'transient_local' if channel.topic == '/planned_trajectory' else 'volatile'
+        )
         assert profiles[0]['durability'] == expected_durability
     assert yaml.safe_load(records['rosbag2']['serialized_metadata']) == info
 
@@ -245,7 +309,8 @@ def test_metadata_yaml_describes_what_reached_the_file(tmp_path):
     data = exact_cdr(sample('/fruits/ripe', 3))
     for i in range(5):
         writer.write('/fruits/ripe', data, 10 + i)
-    assert read_metadata(directory)['message_count'] == 0          # all still in the unfinished chunk
+    # all still in the unfinished chunk
+    assert read_metadata(directory)['message_count'] == 0
     assert read_metadata(directory)['topics_with_message_count'] == []
     writer.flush()
     writer.write('/fruits/ripe', data, 20)                          # rewrites metadata.yaml
@@ -255,7 +320,9 @@ def test_metadata_yaml_describes_what_reached_the_file(tmp_path):
 
 
 def test_flush_period_finishes_an_old_chunk(tmp_path):
-    writer = BagWriter(tmp_path / 'bag', chunk_size=1 << 20, flush_period=1e-9, metadata_period=1e-9)
+    writer = BagWriter(
+        tmp_path / 'bag', chunk_size=1 << 20, flush_period=1e-9, metadata_period=1e-9
+    )
     writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock', [])
     writer.write('/clock', exact_cdr(sample('/clock', 1)), 5)
     writer.poll()
@@ -265,10 +332,13 @@ def test_flush_period_finishes_an_old_chunk(tmp_path):
 
 def test_memory_stays_bounded_over_many_chunks(tmp_path):
     data = exact_cdr(Clock(clock=Time(sec=1)))
-    payload = data + bytes(4000)          # a Clock followed by bytes a reader ignores: 4 kB per message
+    # a Clock followed by bytes a reader ignores: 4 kB per message
+    payload = data + bytes(4000)
     tracemalloc.start()
     try:
-        writer = BagWriter(tmp_path / 'bag', chunk_size=64 * 1024, flush_period=None, metadata_period=None)
+        writer = BagWriter(
+            tmp_path / 'bag', chunk_size=64 * 1024, flush_period=None, metadata_period=None
+        )
         writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock', [])
         base = tracemalloc.get_traced_memory()[0]
         for i in range(5000):              # 20 MB in about 300 chunks
@@ -281,16 +351,25 @@ def test_memory_stays_bounded_over_many_chunks(tmp_path):
     assert grown < 2_000_000, f'{grown} bytes kept for 20 MB written'
 
 
-@pytest.mark.parametrize('action, message', [
-    (lambda w: w.write('/unknown', b'\x00\x01\x00\x00', 1), 'has not been added'),
-    (lambda w: w.write('/clock', b'\x00', 1), '4-byte header'),
-    (lambda w: w.write('/clock', b'\x00\x01\x00\x00' + bytes(8), -1), 'log_time_ns'),
-    (lambda w: w.add_topic('/clock', 'std_msgs/msg/String', []), 'was added as'),
-    (lambda w: w.add_topic('/x', 'no_pkg/msg/Nothing', []), 'no_pkg'),
-    (lambda w: w.add_topic('/x', 'rosgraph_msgs/msg/Clock', [{'history': 'keep_last'}]), 'lacks depth'),
-    (lambda w: w.add_topic('/x', 'rosgraph_msgs/msg/Clock', 'not: [valid'), 'not YAML'),
-    (lambda w: w.add_topic('/x', 'rosgraph_msgs/msg/Clock', [], type_hash='md5:abc'), 'RIHS01'),
-])
+@pytest.mark.parametrize(
+    'action, message',
+    [
+        (lambda w: w.write('/unknown', b'\x00\x01\x00\x00', 1), 'has not been added'),
+        (lambda w: w.write('/clock', b'\x00', 1), '4-byte header'),
+        (lambda w: w.write('/clock', b'\x00\x01\x00\x00' + bytes(8), -1), 'log_time_ns'),
+        (lambda w: w.add_topic('/clock', 'std_msgs/msg/String', []), 'was added as'),
+        (lambda w: w.add_topic('/x', 'no_pkg/msg/Nothing', []), 'no_pkg'),
+        (
+            lambda w: w.add_topic('/x', 'rosgraph_msgs/msg/Clock', [{'history': 'keep_last'}]),
+            'lacks depth',
+        ),
+        (lambda w: w.add_topic('/x', 'rosgraph_msgs/msg/Clock', 'not: [valid'), 'not YAML'),
+        (
+            lambda w: w.add_topic('/x', 'rosgraph_msgs/msg/Clock', [], type_hash='md5:abc'),
+            'RIHS01',
+        ),
+    ],
+)
 def test_writer_rejects_bad_input(tmp_path, action, message):
     with BagWriter(tmp_path / 'bag') as writer:
         writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock', [])
@@ -309,9 +388,11 @@ def test_writer_refuses_an_existing_bag_and_bad_options(tmp_path):
 
 
 def test_qos_profiles_accept_rosbag2_v8_integers_and_yaml():
-    v8 = ('- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline: {sec: 9223372036, '
-          'nsec: 854775807}\n  lifespan: {sec: 0, nsec: 0}\n  liveliness: 1\n  liveliness_lease_duration: '
-          '{sec: 1, nsec: 5}\n  avoid_ros_namespace_conventions: false\n')
+    v8 = (
+        '- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline: {sec: '
+        '9223372036, nsec: 854775807}\n  lifespan: {sec: 0, nsec: 0}\n  liveliness: 1\n  '
+        'liveliness_lease_duration: {sec: 1, nsec: 5}\n  avoid_ros_namespace_conventions: false\n'
+    )
     (profile,) = normalize_qos_profiles(v8)
     assert profile['history'] == 'unknown' and profile['reliability'] == 'reliable'
     assert profile['durability'] == 'transient_local' and profile['liveliness'] == 'automatic'
@@ -322,7 +403,10 @@ def test_qos_profiles_accept_rosbag2_v8_integers_and_yaml():
 # -------------------------------------------------------------------------------------- recovery
 
 def write_with_known_chunks(directory: Path, per_chunk: int = 5, chunks: int = 6):
-    """A bag whose chunks end at known messages; returns (written, file sizes after each chunk)."""
+    """Return a bag whose chunks end at known messages.
+
+    Returns (written, file sizes after each chunk).
+    """
     writer = BagWriter(directory, chunk_size=1 << 30, flush_period=None, metadata_period=None)
     for topic, (type_name, _) in TYPES.items():
         writer.add_topic(topic, type_name, [VOLATILE])
@@ -352,7 +436,10 @@ def test_recover_keeps_every_complete_chunk(tmp_path, cut):
     (bag / 'source_0.mcap').write_bytes(data[:length])
     report = recover(bag)
     assert not report.was_complete and report.messages == 5 * kept
-    assert report.backup == bag / 'source_0.mcap.truncated' and report.backup.read_bytes() == data[:length]
+    assert (
+        report.backup == bag / 'source_0.mcap.truncated'
+        and report.backup.read_bytes() == data[:length]
+    )
     seen = read_everywhere(bag)
     for reader in ('mcap_ros2', 'rosbags', 'anyreader'):
         assert seen[reader] == written[:5 * kept], reader
@@ -360,16 +447,19 @@ def test_recover_keeps_every_complete_chunk(tmp_path, cut):
     counts = {t: c for t, c in counts.items() if c}
     assert metadata_counts(bag) == counts == seen['rosbags_counts'] == report.topics
     assert read_metadata(bag)['message_count'] == 5 * kept
-    again = recover(bag)                      # the result is complete: only metadata.yaml is rewritten
+    # the result is complete: only metadata.yaml is rewritten
+    again = recover(bag)
     assert again.was_complete and again.messages == 5 * kept and again.backup is None
 
 
 def test_recover_an_open_writers_file_after_a_simulated_kill(tmp_path):
     bag = tmp_path / 'bag'
-    writer, written, sizes = write_with_known_chunks(bag)
-    writer.write('/clock', exact_cdr(sample('/clock', 999)), 5000)     # in the unfinished chunk: lost
+    writer, written, _sizes = write_with_known_chunks(bag)
+    # in the unfinished chunk: lost
+    writer.write('/clock', exact_cdr(sample('/clock', 999)), 5000)
     copy = tmp_path / 'killed'
-    shutil.copytree(bag, copy)                # what a SIGKILL leaves: chunks and metadata.yaml so far
+    # what a SIGKILL leaves: chunks and metadata.yaml so far
+    shutil.copytree(bag, copy)
     writer.close()
     report = recover(copy)
     assert report.messages == len(written) and report.dropped_bytes == 0
@@ -406,7 +496,7 @@ def test_info_prints_topics_types_counts_and_duration(tmp_path, capsys):
 
 def test_info_flags_a_truncated_file(tmp_path, capsys):
     bag = tmp_path / 'bag'
-    writer, _, sizes = write_with_known_chunks(bag)
+    writer, _, _sizes = write_with_known_chunks(bag)
     assert bag_tool.main(['info', str(bag)]) == 1             # not whole: a script can tell
     out = capsys.readouterr().out
     assert 'TRUNCATED' in out and 'Messages:     30' in out
@@ -458,19 +548,40 @@ def bad_inputs(tmp_path: Path) -> dict[str, tuple[Path, str]]:
 
 
 @pytest.mark.parametrize('command', ['info', 'recover'])
-@pytest.mark.parametrize('case', ['missing', 'empty', 'text', 'garbage', 'torn', 'foreign', 'schemaless',
-                                  'no mcap in directory'])
+@pytest.mark.parametrize(
+    'case',
+    [
+        'missing',
+        'empty',
+        'text',
+        'garbage',
+        'torn',
+        'foreign',
+        'schemaless',
+        'no mcap in directory',
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, command, case):
     path, message = bad_inputs(tmp_path)[case]
     assert bag_tool.main([command, str(path)]) == 2
     err = capsys.readouterr().err
-    assert message in err and err.count('\n') == 1 and err.startswith('iprompt-bag: ') and 'Traceback' not in err
+    assert (
+        message in err
+        and err.count('\n') == 1
+        and err.startswith('iprompt-bag: ')
+        and 'Traceback' not in err
+    )
 
 
 def test_bad_input_from_a_subprocess(tmp_path):
     path, message = bad_inputs(tmp_path)['garbage']
-    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.bag', 'recover', str(path)], cwd=ROOT,
-                         capture_output=True, text=True, timeout=60)
+    run = subprocess.run(
+        [sys.executable, '-m', 'iprompt_ros.tools.bag', 'recover', str(path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert run.returncode == 2 and run.stdout == ''
     assert message in run.stderr and run.stderr.count('\n') == 1 and 'Traceback' not in run.stderr
 
@@ -479,17 +590,26 @@ def test_bag_module_and_command_import_no_ros():
     code = ('import sys; import iprompt_ros.recording.bag, iprompt_ros.tools.bag; '
             'print(sorted(m for m in sys.modules if m.split(".")[0] in '
             '("rclpy", "rosidl_runtime_py", "geometry_msgs", "trajectory_msgs", "rosbags")))')
-    out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, check=True,
-                         timeout=60).stdout.strip()
+    out = subprocess.run(
+        [sys.executable, '-c', code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    ).stdout.strip()
     assert out == '[]'
 
 
-# ------------------------------------------------------------------------------------------- damage
+# -------------------------------------------------------------------------------------------
+# damage
 
 def chunk_indexes(file: Path):
-    """The chunk indexes of a complete file's summary, in file order."""
+    """Return the chunk indexes of a complete file's summary, in file order."""
     with open(file, 'rb') as stream:
-        return sorted(make_reader(stream).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+        return sorted(
+            make_reader(stream).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
+        )
 
 
 def flip_bit(file: Path, offset: int, bit: int = 3) -> None:
@@ -499,8 +619,10 @@ def flip_bit(file: Path, offset: int, bit: int = 3) -> None:
 
 
 def damaged_bag(tmp_path: Path, chunk: int = 1, count: int = 40):
-    """A sample bag of small chunks with one bit flipped in the records of chunk ``chunk``; returns the
-    bag, the messages written and those of the damaged chunk (topic, log time, data)."""
+    """Return a sample bag of small chunks with one bit flipped in the records of chunk ``chunk``.
+
+    Returns the bag, the messages written and those of the damaged chunk (topic, log time, data).
+    """
     bag = tmp_path / 'bag'
     written = write_sample_bag(bag, count=count, chunk_size=600)
     file = bag / 'bag_0.mcap'
@@ -521,14 +643,18 @@ def test_a_flipped_bit_is_reported_with_what_was_lost(tmp_path, capsys):
         expected[topic] = expected.get(topic, 0) + 1
     assert info.lost == expected and info.message_count == len(written) - len(lost)
     assert info.damage[0].messages == len(lost) and info.damage[0].topics == expected
-    assert [(m.topic, m.log_time_ns, m.data) for m in iter_raw_messages(bag)] == [w for w in written if w not in lost]
+    assert [(m.topic, m.log_time_ns, m.data) for m in iter_raw_messages(bag)] == [
+        w for w in written if w not in lost
+    ]
     assert bag_tool.main(['info', str(bag)]) == 1
     out = capsys.readouterr().out
     assert 'DAMAGED' in out and f'{len(lost)} message(s) lost' in out and 'fails its CRC' in out
     assert bag_tool.main(['info', '--allow-damaged', str(bag)]) == 0
 
 
-@pytest.mark.parametrize('where', ['chunk header', 'record length', 'message index', 'summary', 'metadata record'])
+@pytest.mark.parametrize(
+    'where', ['chunk header', 'record length', 'message index', 'summary', 'metadata record']
+)
 def test_damage_anywhere_is_found(tmp_path, where):
     bag = tmp_path / 'bag'
     write_sample_bag(bag, count=40, chunk_size=600)
@@ -537,7 +663,8 @@ def test_damage_anywhere_is_found(tmp_path, where):
     with open(file, 'rb') as stream:
         summary = make_reader(stream).get_summary()
     offset = {'chunk header': indexes[2].chunk_start_offset + 9 + 3,          # message_start_time
-              'record length': indexes[2].chunk_start_offset + 5,             # the chunk's length field
+              # the chunk's length field
+              'record length': indexes[2].chunk_start_offset + 5,
               'message index': next(iter(indexes[2].message_index_offsets.values())) + 12,
               'summary': summary.statistics and file.stat().st_size - 200,
               'metadata record': summary.metadata_indexes[0].offset + 20}[where]
@@ -553,7 +680,10 @@ def test_recover_rewrites_a_damaged_file_and_keeps_what_it_replaces(tmp_path):
     stated = (bag / 'metadata.yaml').read_text()
     report = recover(bag)
     assert report.backup == bag / 'bag_0.mcap.damaged' and report.backup.read_bytes() == original
-    assert report.metadata_backup == bag / 'metadata.yaml.bak' and report.metadata_backup.read_text() == stated
+    assert (
+        report.metadata_backup == bag / 'metadata.yaml.bak'
+        and report.metadata_backup.read_text() == stated
+    )
     assert report.damage and 'damaged part(s) skipped' in report.summary()
     kept = [w for w in written if w not in lost]
     assert [(m.topic, m.log_time_ns, m.data) for m in iter_raw_messages(bag)] == kept
@@ -562,8 +692,8 @@ def test_recover_rewrites_a_damaged_file_and_keeps_what_it_replaces(tmp_path):
 
 
 def test_recover_never_zeroes_a_metadata_yaml(tmp_path):
-    # Damage that leaves no message readable made recover write a metadata.yaml of 0 messages over the
-    # correct one, without a copy.
+    # Damage that leaves no message readable made recover write a metadata.yaml of 0 messages over
+    # the correct one, without a copy.
     bag = tmp_path / 'bag'
     write_sample_bag(bag, count=8)                       # one chunk
     file = bag / 'bag_0.mcap'
@@ -580,20 +710,25 @@ HOSTILE_METADATA = {
     'garbage': 'rosbag2_bagfile_information: [unclosed\n',
     'not a mapping': '- 1\n- 2\n',
     'binary': b'\xff\xfe\x00\x01',
-    'alias bomb': 'a: &a [x, x, x, x, x, x, x, x, x, x]\n' + ''.join(
-        f'{c}: &{c} [' + ', '.join([f'*{p}'] * 10) + ']\n' for p, c in zip('abcdefgh', 'bcdefghi'))
-        + 'rosbag2_bagfile_information: *i\n',
+    'alias bomb': 'a: &a [x, x, x, x, x, x, x, x, x, x]\n'
+    + ''.join(
+        f'{c}: &{c} [' + ', '.join([f'*{p}'] * 10) + ']\n' for p, c in zip('abcdefgh', 'bcdefghi')
+    )
+    + 'rosbag2_bagfile_information: *i\n',
     'deep': 'rosbag2_bagfile_information: ' + '[' * 3000 + ']' * 3000 + '\n',
     'wrong types': 'rosbag2_bagfile_information:\n  message_count: -3\n  relative_file_paths: 5\n'
-                   '  topics_with_message_count:\n    - topic_metadata: {name: /clock, offered_qos_profiles: 7,'
-                   ' type_description_hash: [1]}\n  custom_data: {a: [1]}\n',
-    'other file': 'rosbag2_bagfile_information:\n  message_count: 3\n  relative_file_paths: [elsewhere.mcap]\n',
+    '  topics_with_message_count:\n    - topic_metadata: {name: /clock, offered_qos_profiles: 7,'
+    ' type_description_hash: [1]}\n  custom_data: {a: [1]}\n',
+    'other file': 'rosbag2_bagfile_information:\n  message_count: 3\n  relative_file_paths: '
+                  '[elsewhere.mcap]\n',
     'empty': '',
 }
 
 
 @pytest.mark.parametrize('case', [*HOSTILE_METADATA, 'directory', 'fifo'])
-def test_a_damaged_metadata_yaml_beside_an_intact_mcap_does_not_stop_the_tools(tmp_path, capsys, case):
+def test_a_damaged_metadata_yaml_beside_an_intact_mcap_does_not_stop_the_tools(
+    tmp_path, capsys, case
+):
     import os
     bag = tmp_path / 'bag'
     written = write_sample_bag(bag, count=12)
@@ -612,6 +747,7 @@ def test_a_damaged_metadata_yaml_beside_an_intact_mcap_does_not_stop_the_tools(t
     assert 'warning' in captured.err and 'the .mcap is read alone' in captured.err, captured.err
     assert len(list(iter_raw_messages(bag))) == len(written)
     if case in ('directory', 'other file'):
-        return                              # recover refuses to replace a directory / another bag's file
+        # recover refuses to replace a directory / another bag's file
+        return
     report = recover(bag)
     assert report.metadata_backup is not None and read_metadata(bag)['message_count'] == 12

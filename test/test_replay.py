@@ -1,5 +1,8 @@
-"""iprompt-replay: a recorded run re-planned offline reproduces its trajectories (and a tampered one does
-not); played into the live graph, every message arrives in order with /clock; bad input is one line."""
+"""iprompt-replay: a recorded run re-planned offline reproduces its trajectories.
+
+(and a tampered one does not); played into the live graph, every message arrives in order with
+/clock; bad input is one line.
+"""
 
 from __future__ import annotations
 
@@ -38,8 +41,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @dataclass
 class Run:
-    """A recorded run and what a subscriber saw of it live, in arrival order: ``('plan', report)``,
-    ``('status', GoalStatusArray)``, ``('pick', report)``."""
+    """A recorded run and what a subscriber saw of it live, in arrival order.
+
+    ``('plan', report)``, ``('status', GoalStatusArray)``, ``('pick', report)``.
+    """
 
     bag: Path
     events: list[tuple[str, Any]]
@@ -49,17 +54,29 @@ class Run:
         return [message for kind, message in self.events if kind == 'pick']
 
 
-def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_factor: float = 2.0) -> Run:
-    """What ``iprompt-demo`` does (simulation, planner and recorder processes; every ripe fruit of each scene
-    picked through the action), except that the picking waits until the recorder records every topic.
+def record_run(
+    work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_factor: float = 2.0
+) -> Run:
+    """Return what ``iprompt-demo`` does.
 
-    The demo starts picking as soon as the simulation answers; its recorder, which subscribes to a topic
-    only once it has discovered a publisher, can then miss the first picks or (at real_time_factor 0, the
-    demo's default) the whole run. At 2x real time the recorder also keeps up with /clock to the end.
+    (simulation, planner and recorder processes; every ripe fruit of each scene picked through the
+    action), except that the picking waits until the recorder records every topic.
+
+    The demo starts picking as soon as the simulation answers; its recorder, which subscribes to a
+    topic only once it has discovered a publisher, can then miss the first picks or (at
+    real_time_factor 0, the demo's default) the whole run. At 2x real time the recorder also keeps
+    up with /clock to the end.
     """
     from rclpy.context import Context
 
-    from iprompt_ros.graph import GraphError, HarvesterClient, Processes, free_domain, node_argv, node_env
+    from iprompt_ros.graph import (
+        GraphError,
+        HarvesterClient,
+        Processes,
+        free_domain,
+        node_argv,
+        node_env,
+    )
     from iprompt_ros.nodes.run_recorder_node import DEFAULT_TOPICS
     from iprompt_ros.resources import config_path
     from iprompt_ros.scene import Scene
@@ -74,8 +91,13 @@ def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_
     }
     processes = Processes()
     for name, parameters in commands.items():
-        processes.start(name, node_argv(f'iprompt_ros.nodes.{name}', **parameters), work / f'{name}.log', env,
-                        work)
+        processes.start(
+            name,
+            node_argv(f'iprompt_ros.nodes.{name}', **parameters),
+            work / f'{name}.log',
+            env,
+            work,
+        )
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node('harvest', context=context)
@@ -96,9 +118,13 @@ def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_
         wait(lambda: all(f'recording {t} (' in recorder_log.read_text() for t in wanted), 90,
              'the recorder to record every topic')
         for name in scenes:
-            try:       # as the demo: load it into both nodes (the planner labels its plans), pick every fruit
+            try:
+                # as the demo: load it into both nodes (the planner labels its plans), pick every
+                # fruit
                 if not client.load_scene(name, plans=2, timeout=60, call_timeout=60):
-                    raise AssertionError(f'timed out waiting for plans on the {name} detections\n{logs()}')
+                    raise AssertionError(
+                        f'timed out waiting for plans on the {name} detections\n{logs()}'
+                    )
                 picks = len(client.pick_reports)
                 answer = client.pick_all(60)
             except GraphError as exc:
@@ -119,8 +145,12 @@ def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_
 
 @pytest.fixture(scope='module')
 def run(tmp_path_factory) -> Run:
-    """One recorded run: C_IV and Fig. 7b picked by the simulation, planner and recorder processes."""
-    with pytest.MonkeyPatch.context() as patch:       # this process's participant stays on this host too
+    """One recorded run: C_IV and Fig. 7b picked by the simulation.
+
+    Planner and recorder processes.
+    """
+    with pytest.MonkeyPatch.context() as patch:
+        # this process's participant stays on this host too
         patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         return record_run(tmp_path_factory.mktemp('harvest'))
 
@@ -130,12 +160,19 @@ def bag(run) -> Path:
     return run.bag
 
 
-def copy_bag(source: Path, target: Path, keep=lambda raw: True, change=lambda raw: raw.data) -> Path:
-    """A copy of a bag written with BagWriter, with only the messages ``keep`` accepts, as ``change`` makes them."""
+def copy_bag(
+    source: Path, target: Path, keep=lambda raw: True, change=lambda raw: raw.data
+) -> Path:
+    """Return a copy of a bag written with BagWriter, with only the messages ``keep`` accepts.
+
+    As ``change`` makes them.
+    """
     info = bag_info(source)
     with BagWriter(target, flush_period=None, metadata_period=None) as writer:
         for topic in info.topics:
-            writer.add_topic(topic.name, topic.type, topic.offered_qos_profiles, topic.type_description_hash)
+            writer.add_topic(
+                topic.name, topic.type, topic.offered_qos_profiles, topic.type_description_hash
+            )
         for raw in iter_raw_messages(source):
             if keep(raw):
                 writer.write(raw.topic, change(raw), raw.log_time_ns, raw.publish_time_ns)
@@ -156,8 +193,13 @@ def test_replan_reproduces_every_recorded_trajectory(bag, capsys):
 
 
 def test_replan_from_the_command_line(bag):
-    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.replay', '--replan', str(bag), '-q'],
-                         capture_output=True, text=True, timeout=120, cwd=ROOT)
+    run = subprocess.run(
+        [sys.executable, '-m', 'iprompt_ros.tools.replay', '--replan', str(bag), '-q'],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
     assert run.returncode == 0, run.stdout + run.stderr
     assert run.stdout.splitlines()[-1].endswith('PASS') and '  ok' not in run.stdout
 
@@ -175,29 +217,47 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
         if replay.stamp_ns(message.header.stamp) != stamp:
             return raw.data
         positions = [list(p.positions) for p in message.points]
-        positions[len(positions) // 2][1] += 2e-6          # one joint of one point, by 2 microradians
+        # one joint of one point, by 2 microradians
+        positions[len(positions) // 2][1] += 2e-6
         return encode_joint_trajectory(
-            message.header.stamp.sec, message.header.stamp.nanosec, message.header.frame_id,
-            list(message.joint_names), [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
-                                        for p in message.points], positions,
-            [list(p.velocities) for p in message.points], [list(p.accelerations) for p in message.points])
+            message.header.stamp.sec,
+            message.header.stamp.nanosec,
+            message.header.frame_id,
+            list(message.joint_names),
+            [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in message.points],
+            positions,
+            [list(p.velocities) for p in message.points],
+            [list(p.accelerations) for p in message.points],
+        )
 
     tampered = copy_bag(bag, tmp_path / 'tampered', change=change)
     assert tool.main(['--replan', str(tampered), '-q']) == 1
     out = capsys.readouterr().out
-    differing = [line for line in out.splitlines() if line.startswith('plan ') and 'skipped' not in line]
-    # Only the plan(s) of the changed trajectory (two plans made within one /clock tick share a stamp).
-    assert differing and all(f'stamp {replay.stamp_text(stamp)}' in line and '|dq| 2e-06 rad' in line
-                             and '|dt| 0 s  differs: above the tolerance' in line for line in differing), out
+    differing = [
+        line for line in out.splitlines() if line.startswith('plan ') and 'skipped' not in line
+    ]
+    # Only the plan(s) of the changed trajectory (two plans made within one /clock tick share a
+    # stamp).
+    assert differing and all(
+        f'stamp {replay.stamp_text(stamp)}' in line
+        and '|dq| 2e-06 rad' in line
+        and '|dt| 0 s  differs: above the tolerance' in line
+        for line in differing
+    ), out
     assert out.splitlines()[-1].endswith(f'FAIL ({len(differing)} plan(s) differ)')
-    assert tool.main(['--replan', str(tampered), '-q', '--tolerance', '1e-5']) == 0      # within a looser one
+    # within a looser one
+    assert tool.main(['--replan', str(tampered), '-q', '--tolerance', '1e-5']) == 0
     capsys.readouterr()
 
 
 def test_a_plan_the_bag_lost_fails_the_regression(bag, tmp_path, capsys):
-    """iprompt-replay --replan printed "4 skipped ... PASS" when the recorder had lost trajectories."""
+    """iprompt-replay --replan printed "4 skipped ... PASS" with trajectories lost.
+
+    The recorder had lost those trajectories.
+    """
     recording = replay.load_recording(bag, tool.REPLAN_ROLES)
-    # Stamps of recorded plans (the recorder may also hold older latched trajectories without a report).
+    # Stamps of recorded plans (the recorder may also hold older latched trajectories without a
+    # report).
     stamps = sorted({p.stamp_ns for p in replay.plan_records(recording)})
     assert len(stamps) >= 3
     lost = stamps[len(stamps) // 2]                       # one in the middle of the recording
@@ -209,14 +269,28 @@ def test_a_plan_the_bag_lost_fails_the_regression(bag, tmp_path, capsys):
     holed = copy_bag(bag, tmp_path / 'holed', keep=keep)
     assert tool.main(['--replan', str(holed), '-q']) == 1
     out = capsys.readouterr().out
-    assert f'stamp {replay.stamp_text(lost)}' in out and 'missing: its planned_trajectory is not in the bag' in out
-    assert 'not checkable: the bag lost their data)' in out.splitlines()[-1] and 'FAIL' in out.splitlines()[-1]
-    # Plans made before the recording of planned_trajectory began are no loss: skipped, and it passes.
-    late = copy_bag(bag, tmp_path / 'late', keep=lambda raw: raw.topic != '/planned_trajectory' or replay.stamp_ns(
-        deserialize_message(raw.data, JointTrajectory).header.stamp) >= stamps[1])
+    assert (
+        f'stamp {replay.stamp_text(lost)}' in out
+        and 'missing: its planned_trajectory is not in the bag' in out
+    )
+    assert (
+        'not checkable: the bag lost their data)' in out.splitlines()[-1]
+        and 'FAIL' in out.splitlines()[-1]
+    )
+    # Plans made before the recording of planned_trajectory began are no loss: skipped, and it
+    # passes.
+    late = copy_bag(
+        bag,
+        tmp_path / 'late',
+        keep=lambda raw: raw.topic != '/planned_trajectory'
+        or replay.stamp_ns(deserialize_message(raw.data, JointTrajectory).header.stamp)
+        >= stamps[1],
+    )
     assert tool.main(['--replan', str(late), '-q']) == 0
     out = capsys.readouterr().out
-    assert 'skipped: planned before planned_trajectory was recorded' in out and out.splitlines()[-1].endswith('PASS')
+    assert 'skipped: planned before planned_trajectory was recorded' in out and out.splitlines()[
+        -1
+    ].endswith('PASS')
 
 
 def test_other_parameters_make_other_plans(bag, capsys):
@@ -235,11 +309,20 @@ class Listener:
         self.clock: list[int] = []
         qos = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
         for name, type_name in topics.items():
-            self.node.create_subscription(replay.load_class(type_name), name,
-                                          lambda data, name=name: self.received[name].append(data), qos, raw=True)
+            self.node.create_subscription(
+                replay.load_class(type_name),
+                name,
+                lambda data, name=name: self.received[name].append(data),
+                qos,
+                raw=True,
+            )
         if clock:
-            self.node.create_subscription(Clock, '/clock', lambda m: self.clock.append(replay.stamp_ns(m.clock)),
-                                          QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+            self.node.create_subscription(
+                Clock,
+                '/clock',
+                lambda m: self.clock.append(replay.stamp_ns(m.clock)),
+                QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+            )
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self._stop = False
@@ -263,9 +346,26 @@ def test_play_publishes_every_message_in_order_with_clock(bag, ros_env, ros_cont
     topics = {t.name: t.type for t in info.topics if t.name != '/clock'}
     listener = Listener(ros_context, topics, clock=True)
     try:
-        run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.replay', str(bag), '--rate', '4',
-                              '--clock', '100', '--wait-for-subscribers', '20', '--topics', *topics],
-                             env=ros_env, capture_output=True, text=True, timeout=120)
+        run = subprocess.run(
+            [
+                sys.executable,
+                '-m',
+                'iprompt_ros.tools.replay',
+                str(bag),
+                '--rate',
+                '4',
+                '--clock',
+                '100',
+                '--wait-for-subscribers',
+                '20',
+                '--topics',
+                *topics,
+            ],
+            env=ros_env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     finally:
         listener.close()
     assert run.returncode == 0, run.stdout + run.stderr
@@ -273,46 +373,86 @@ def test_play_publishes_every_message_in_order_with_clock(bag, ros_env, ros_cont
     for raw in iter_raw_messages(bag):
         if raw.topic in expected:
             expected[raw.topic].append(bytes(raw.data))
-    assert {n: len(v) for n, v in listener.received.items()} == {n: len(v) for n, v in expected.items()}
-    assert listener.received == expected                                  # the same bytes, in order
+    assert {n: len(v) for n, v in listener.received.items()} == {
+        n: len(v) for n, v in expected.items()
+    }
+    # the same bytes, in order
+    assert listener.received == expected
     assert f'published {sum(map(len, expected.values()))} message(s)' in run.stdout
-    # /clock: the recorded log times (ns since the epoch), rising, 100 per second over the duration / 4.
+    # /clock: the recorded log times (ns since the epoch), rising, 100 per second over the duration
+    # / 4.
     clock = listener.clock
     assert len(clock) >= 0.5 * 100 * info.duration_ns / 1e9 / 4
-    assert clock == sorted(clock) and info.start_ns <= clock[0] and clock[-1] <= info.end_ns + 100_000_000
-    assert '--clock: the recorded /clock is not played' not in run.stderr      # /clock was not selected
+    assert (
+        clock == sorted(clock)
+        and info.start_ns <= clock[0]
+        and clock[-1] <= info.end_ns + 100_000_000
+    )
+    # /clock was not selected
+    assert '--clock: the recorded /clock is not played' not in run.stderr
 
 
 def small_bag(directory: Path, texts: list[str | bytes], extra_type: bool = False) -> Path:
-    """A bag of /chatter std_msgs/String messages 10 ms apart (bytes are written as they are)."""
+    """Return a bag of /chatter std_msgs/String messages 10 ms apart.
+
+    (bytes are written as they are).
+    """
     with BagWriter(directory, flush_period=None, metadata_period=None) as writer:
         writer.add_topic('/chatter', 'std_msgs/msg/String')
         for k, text in enumerate(texts):
             data = text if isinstance(text, bytes) else bytes(serialize_message(String(data=text)))
             writer.write('/chatter', data, 1_000_000_000 + k * 10_000_000)
         if extra_type:
-            writer.add_topic('/elsewhere', 'nowhere_msgs/msg/Thing', definition=('ros2msg', 'int32 x\n'),
-                             type_hash='')
+            writer.add_topic(
+                '/elsewhere',
+                'nowhere_msgs/msg/Thing',
+                definition=('ros2msg', 'int32 x\n'),
+                type_hash='',
+            )
             writer.write('/elsewhere', b'\x00\x01\x00\x00\x01\x00\x00\x00', 1_100_000_000)
     return directory
 
 
 def test_undecodable_messages_are_skipped_and_counted(tmp_path, ros_env, ros_context):
-    source = small_bag(tmp_path / 'small', ['one', b'\x00\x01\x00\x00\xff\xff\xff\x7f', 'three'], extra_type=True)
+    source = small_bag(
+        tmp_path / 'small', ['one', b'\x00\x01\x00\x00\xff\xff\xff\x7f', 'three'], extra_type=True
+    )
     listener = Listener(ros_context, {'/chatter': 'std_msgs/msg/String'}, clock=False)
     try:
-        run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.replay', str(source),
-                              '--wait-for-subscribers', '20'], env=ros_env, capture_output=True, text=True,
-                             timeout=60)
+        run = subprocess.run(
+            [
+                sys.executable,
+                '-m',
+                'iprompt_ros.tools.replay',
+                str(source),
+                '--wait-for-subscribers',
+                '20',
+            ],
+            env=ros_env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
     finally:
         listener.close()
     assert run.returncode == 1, run.stdout + run.stderr
-    assert [deserialize_message(d, String).data for d in listener.received['/chatter']] == ['one', 'three']
+    assert [deserialize_message(d, String).data for d in listener.received['/chatter']] == [
+        'one',
+        'three',
+    ]
     warnings = [line for line in run.stderr.splitlines() if 'warning' in line]
-    assert len(warnings) == 2, run.stderr          # no class for /elsewhere; one undecodable message
-    assert any('/chatter: message 1 skipped' in w and 'do not decode as std_msgs/msg/String' in w for w in warnings)
+    # no class for /elsewhere; one undecodable message
+    assert len(warnings) == 2, run.stderr
+    assert any(
+        '/chatter: message 1 skipped' in w and 'do not decode as std_msgs/msg/String' in w
+        for w in warnings
+    )
     assert any('/elsewhere' in w and 'nowhere_msgs/msg/Thing' in w for w in warnings)
-    assert 'published 2 message(s)' in run.stdout and '/chatter 1' in run.stdout and '/elsewhere 1' in run.stdout
+    assert (
+        'published 2 message(s)' in run.stdout
+        and '/chatter 1' in run.stdout
+        and '/elsewhere 1' in run.stdout
+    )
     assert 'Traceback' not in run.stderr
 
 
@@ -320,14 +460,28 @@ def test_start_paused_waits_for_resume_and_loops(tmp_path, ros_env, ros_context)
     source = small_bag(tmp_path / 'small', ['a', 'b'])
     listener = Listener(ros_context, {'/chatter': 'std_msgs/msg/String'}, clock=False)
     client = listener.node.create_client(Trigger, '/iprompt_replay/resume')
-    process = subprocess.Popen([sys.executable, '-m', 'iprompt_ros.tools.replay', str(source), '--start-paused',
-                                '--loop'], env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'iprompt_ros.tools.replay',
+            str(source),
+            '--start-paused',
+            '--loop',
+        ],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert client.wait_for_service(timeout_sec=20)
         time.sleep(1.0)
         assert listener.received['/chatter'] == []                 # paused: nothing yet
         future = client.call_async(Trigger.Request())
-        assert spin_until(None, future.done, 10, period=0.02) and future.result().message == 'playing'
+        assert (
+            spin_until(None, future.done, 10, period=0.02) and future.result().message == 'playing'
+        )
         spin_until(None, lambda: len(listener.received['/chatter']) >= 6, 10, period=0.02)
         texts = [deserialize_message(d, String).data for d in listener.received['/chatter']]
         assert texts[:6] == ['a', 'b'] * 3                        # looping
@@ -338,10 +492,11 @@ def test_start_paused_waits_for_resume_and_loops(tmp_path, ros_env, ros_context)
     assert 'interrupted: published' in out and 'Traceback' not in err
 
 
-# ------------------------------------------------------------------------------------------ bad input
+# ------------------------------------------------------------------------------------------ bad
+# input
 
 def bad_inputs(tmp_path: Path, real: Path) -> dict[str, tuple[Path, str]]:
-    """name -> (path, what the one-line message must say)."""
+    """Name -> (path, what the one-line message must say)."""
     (tmp_path / 'empty.mcap').write_bytes(b'')
     data = next(real.glob('*.mcap')).read_bytes()
     (tmp_path / 'truncated.mcap').write_bytes(data[: len(data) // 2])
@@ -350,7 +505,9 @@ def bad_inputs(tmp_path: Path, real: Path) -> dict[str, tuple[Path, str]]:
     sqlite = tmp_path / 'sqlite_bag'
     sqlite.mkdir()
     (sqlite / 'sqlite_bag_0.db3').write_bytes(b'SQLite format 3\x00')
-    (sqlite / 'metadata.yaml').write_text('rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n')
+    (sqlite / 'metadata.yaml').write_text(
+        'rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n'
+    )
     return {
         'missing': (tmp_path / 'missing', 'no such file or directory'),
         'empty': (tmp_path / 'empty.mcap', 'empty file'),
@@ -380,13 +537,20 @@ def test_bags_without_what_replan_needs(bag, tmp_path, capsys):
     chatter = small_bag(tmp_path / 'chatter', ['x'])
     assert tool.main(['--replan', str(chatter)]) == 2
     err = one_line(capsys)
-    assert 're-planning needs /fruits/ripe, /fruits/unripe, /planner_node/plan_report, /planned_trajectory' in err
+    assert (
+        're-planning needs /fruits/ripe, /fruits/unripe, /planner_node/plan_report, '
+        '/planned_trajectory'
+        in err
+    )
 
-    no_trajectories = copy_bag(bag, tmp_path / 'no_trajectories', keep=lambda raw: raw.topic != '/planned_trajectory')
+    no_trajectories = copy_bag(
+        bag, tmp_path / 'no_trajectories', keep=lambda raw: raw.topic != '/planned_trajectory'
+    )
     assert tool.main(['--replan', str(no_trajectories)]) == 2
     assert 'needs /planned_trajectory' in one_line(capsys)
 
-    def unstamped(raw):                                 # plan reports that do not name their detections
+    def unstamped(raw):
+        # plan reports that do not name their detections
         if raw.topic != '/planner_node/plan_report':
             return raw.data
         from builtin_interfaces.msg import Time
@@ -400,28 +564,45 @@ def test_bags_without_what_replan_needs(bag, tmp_path, capsys):
     assert 'do not say which detections they were planned on' in one_line(capsys)
 
     from diagnostic_msgs.msg import DiagnosticArray
-    diagnostics = tmp_path / 'diagnostics'                            # a bag of the untyped reports
+    # a bag of the untyped reports
+    diagnostics = tmp_path / 'diagnostics'
     with BagWriter(diagnostics, flush_period=None, metadata_period=None) as writer:
         writer.add_topic('/planner_node/plan_report', 'diagnostic_msgs/msg/DiagnosticArray')
-        writer.write('/planner_node/plan_report', bytes(serialize_message(DiagnosticArray())), 1_000_000_000)
+        writer.write(
+            '/planner_node/plan_report', bytes(serialize_message(DiagnosticArray())), 1_000_000_000
+        )
     assert tool.main(['--replan', str(diagnostics)]) == 2
     assert ('/planner_node/plan_report is diagnostic_msgs/msg/DiagnosticArray, not '
             'iprompt_msgs/msg/PlanReport') in one_line(capsys)
 
-    no_detections = copy_bag(bag, tmp_path / 'no_detections', keep=lambda raw: raw.topic != '/fruits/ripe')
+    no_detections = copy_bag(
+        bag, tmp_path / 'no_detections', keep=lambda raw: raw.topic != '/fruits/ripe'
+    )
     assert tool.main(['--replan', str(no_detections)]) == 2
-    assert 're-planning needs /fruits/ripe (no messages), which the bag does not hold' in one_line(capsys)
+    assert 're-planning needs /fruits/ripe (no messages), which the bag does not hold' in one_line(
+        capsys
+    )
 
 
 def test_play_of_topics_not_in_the_bag(bag, capsys):
     assert tool.main([str(bag), '--topics', '/not_there', 'neither']) == 2
     err = capsys.readouterr().err
-    assert err.splitlines()[-1] == (f'iprompt-replay: {bag}: none of the topics /neither, /not_there is in the bag')
+    assert err.splitlines()[-1] == (
+        f'iprompt-replay: {bag}: none of the topics /neither, /not_there is in the bag'
+    )
     assert 'Traceback' not in err
 
 
-@pytest.mark.parametrize('argv', [['--rate', '0'], ['--rate', 'fast'], ['--clock', '-1'], ['--tolerance', '-1'],
-                                  ['--replan', '--set', 'novalue']])
+@pytest.mark.parametrize(
+    'argv',
+    [
+        ['--rate', '0'],
+        ['--rate', 'fast'],
+        ['--clock', '-1'],
+        ['--tolerance', '-1'],
+        ['--replan', '--set', 'novalue'],
+    ],
+)
 def test_bad_options_exit_2(argv, bag, capsys):
     with pytest.raises(SystemExit) as exit_info:
         tool.main([str(bag), *argv])
@@ -437,19 +618,26 @@ def test_bad_parameters_are_one_line(bag, tmp_path, capsys):
 
 
 def test_replan_settings_take_the_nodes_own_parameters_and_its_detection_frame(tmp_path):
-    """A parameter file of planner_node (``ros2 param dump``) names its scene label and detection frame:
-    the label changes no plan, the frame's static transform makes the scene the node planned on."""
+    """A parameter file of planner_node.
+
+    (``ros2 param dump``) names its scene label and detection frame: the label changes no plan, the
+    frame's static transform makes the scene the node planned on.
+    """
     from test_planner_node import CAMERA, fig7b_detections, in_camera
 
     params = tmp_path / 'planner.yaml'
-    params.write_text('planner_node:\n  ros__parameters:\n    scene: fig7b\n    detection_frame: camera\n'
-                      f'    detection_translation: {CAMERA.translation.tolist()}\n'
-                      f'    detection_rotation: {CAMERA.rotation.tolist()}\n')
+    params.write_text(
+        'planner_node:\n  ros__parameters:\n    scene: fig7b\n    detection_frame: camera\n'
+        f'    detection_translation: {CAMERA.translation.tolist()}\n'
+        f'    detection_rotation: {CAMERA.rotation.tolist()}\n'
+    )
     settings = replay.ReplanSettings.load(params)
     assert settings.transform is not None and settings.transform.child == 'camera'
-    ripe, unripe, scene = fig7b_detections()
+    ripe, unripe, _scene = fig7b_detections()
     seen = replay.scene_of(in_camera(ripe), in_camera(unripe), settings)
-    np.testing.assert_allclose(seen.positions, replay.scene_of(ripe, unripe, settings).positions, atol=1e-12)
+    np.testing.assert_allclose(
+        seen.positions, replay.scene_of(ripe, unripe, settings).positions, atol=1e-12
+    )
     # without the transform, camera-frame detections are refused as the node refuses them
     with pytest.raises(IPrompError, match="frame 'camera'"):
         replay.scene_of(in_camera(ripe), in_camera(unripe), replay.ReplanSettings.load())

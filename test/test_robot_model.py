@@ -1,10 +1,10 @@
 """The robot model and the interface packages it and the reports need, without a ROS graph.
 
-tf2_msgs/msg/TFMessage is wire-identical to upstream Jazzy's (its RIHS01 hash equals the one rosbags
-computes from its own copy of the Jazzy definitions), so RViz, Foxglove and tf2 take our /tf; the
-iprompt_msgs definitions a bag stores hash to the RIHS01 of the built package; the URDF's link frames, as
-harvester_sim_node publishes them, put the gripper where the planner's kinematics does; bad URDFs are
-refused with a clear error.
+tf2_msgs/msg/TFMessage is wire-identical to upstream Jazzy's (its RIHS01 hash equals the one
+rosbags computes from its own copy of the Jazzy definitions), so RViz, Foxglove and tf2 take our
+/tf; the iprompt_msgs definitions a bag stores hash to the RIHS01 of the built package; the URDF's
+link frames, as harvester_sim_node publishes them, put the gripper where the planner's kinematics
+does; bad URDFs are refused with a clear error.
 """
 
 from __future__ import annotations
@@ -226,7 +226,8 @@ def test_robot_model_messages():
         ('<robot', 'not a URDF'),
         ('<model name="x"/>', 'not <robot>'),
         (
-            '<robot><joint name="j" type="floating"><parent link="a"/><child link="b"/></joint></robot>',
+            '<robot><joint name="j" type="floating"><parent link="a"/><child '
+            'link="b"/></joint></robot>',
             "type 'floating' is not supported",
         ),
         (
@@ -234,12 +235,14 @@ def test_robot_model_messages():
             'needs a name, a type',
         ),
         (
-            '<robot><joint name="j" type="fixed"><parent link="a"/><child link="b"/><origin xyz="1 2"/></joint>'
+            '<robot><joint name="j" type="fixed"><parent link="a"/><child link="b"/><origin '
+            'xyz="1 2"/></joint>'
             '</robot>',
             'is not three finite numbers',
         ),
         (
-            '<robot><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 0"/></joint>'
+            '<robot><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis '
+            'xyz="0 0 0"/></joint>'
             '</robot>',
             'its axis is zero',
         ),
@@ -250,7 +253,8 @@ def test_bad_urdfs_are_refused_with_the_reason(text, message):
         urdf_joints(text)
 
 
-# ------------------------------------------------------------------------------------------ viewers
+# ------------------------------------------------------------------------------------------
+# viewers
 
 
 def _recorded_topics() -> set[str]:

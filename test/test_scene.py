@@ -9,8 +9,20 @@ from iprompt_ros.errors import SceneError, ShapeError
 from iprompt_ros.resources import config_path, scene_paths
 from iprompt_ros.scene import Scene, stem_root_on_table
 
-EXPECTED_SCENES = {'c_i_above', 'c_i_below', 'c_i_level', 'c_ii_above', 'c_ii_below', 'c_ii_level', 'c_iii',
-                   'c_iv', 'c_vi', 'fig7a', 'fig7b', 'fig7c'}
+EXPECTED_SCENES = {
+    'c_i_above',
+    'c_i_below',
+    'c_i_level',
+    'c_ii_above',
+    'c_ii_below',
+    'c_ii_level',
+    'c_iii',
+    'c_iv',
+    'c_vi',
+    'fig7a',
+    'fig7b',
+    'fig7c',
+}
 
 
 def good_entry(**changes):
@@ -33,7 +45,9 @@ def test_bundled_scene_is_valid(path):
     assert scene.ripe_ids, 'every scene has a ripe fruit to pick'
     np.testing.assert_allclose(scene.stem_roots[:, 2], scene.table_top_z)
     assert np.all(scene.positions[:, 2] < scene.table_top_z)
-    gaps = np.linalg.norm(scene.positions[:, None] - scene.positions[None], axis=2) + np.eye(len(scene))
+    gaps = np.linalg.norm(scene.positions[:, None] - scene.positions[None], axis=2) + np.eye(
+        len(scene)
+    )
     assert gaps.min() >= 0.03 - 1e-9, 'fruits of radius 1.5 cm do not overlap'
     assert scene.description
 
@@ -59,7 +73,9 @@ def test_from_detections_finds_roots_on_the_table():
     directions = np.array([[0.0, 0.0, 1.0], [-0.1, 0.0, 1.0]])
     scene = Scene.from_detections(positions, directions, np.array([True, False]), 0.4)
     np.testing.assert_allclose(scene.stem_roots, [[0.0, 0.25, 0.4], [0.02 - 0.014, 0.25, 0.4]])
-    np.testing.assert_allclose(scene.stem_directions[1], directions[1] / np.linalg.norm(directions[1]))
+    np.testing.assert_allclose(
+        scene.stem_directions[1], directions[1] / np.linalg.norm(directions[1])
+    )
 
 
 def test_without():
@@ -70,17 +86,29 @@ def test_without():
 
 
 class TestBadScenes:
-    @pytest.mark.parametrize('entry, message', [
-        (good_entry(position=[float('nan'), 0.25, 0.3]), 'fruit a: position .* is not finite'),
-        (good_entry(stem_root=[0.0, float('inf'), 0.4]), 'fruit a: stem_root .* is not finite'),
-        (good_entry(position=[1e300, 0.25, 0.3]), 'fruit a: position .* is beyond'),
-        (good_entry(stem_root=[0.0, 0.25, 0.35]), 'fruit a: stem root z = 0.35 does not reach the table top'),
-        (good_entry(position=[0.0, 0.25, 0.45], stem_root=[0.0, 0.25, 0.4]), 'fruit a: centre z = 0.45 is not below'),
-        (good_entry(position=[0.0, 0.25]), 'fruit a: position must be 3 numbers'),
-        (good_entry(position='here'), 'fruit a: position must be 3 numbers'),
-        (good_entry(ripe='yes'), 'fruit a: ripe must be true or false'),
-        (good_entry(stiffness=-1.0), 'fruit a: stiffness -1.0 must be positive'),
-    ])
+    @pytest.mark.parametrize(
+        'entry, message',
+        [
+            (good_entry(position=[float('nan'), 0.25, 0.3]), 'fruit a: position .* is not finite'),
+            (
+                good_entry(stem_root=[0.0, float('inf'), 0.4]),
+                'fruit a: stem_root .* is not finite',
+            ),
+            (good_entry(position=[1e300, 0.25, 0.3]), 'fruit a: position .* is beyond'),
+            (
+                good_entry(stem_root=[0.0, 0.25, 0.35]),
+                'fruit a: stem root z = 0.35 does not reach the table top',
+            ),
+            (
+                good_entry(position=[0.0, 0.25, 0.45], stem_root=[0.0, 0.25, 0.4]),
+                'fruit a: centre z = 0.45 is not below',
+            ),
+            (good_entry(position=[0.0, 0.25]), 'fruit a: position must be 3 numbers'),
+            (good_entry(position='here'), 'fruit a: position must be 3 numbers'),
+            (good_entry(ripe='yes'), 'fruit a: ripe must be true or false'),
+            (good_entry(stiffness=-1.0), 'fruit a: stiffness -1.0 must be positive'),
+        ],
+    )
     def test_bad_fruit_names_it(self, entry, message):
         with pytest.raises(SceneError, match=message):
             Scene.from_dict(scene_dict(entry))
@@ -114,7 +142,9 @@ class TestBadScenes:
     @pytest.mark.parametrize('direction', [[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0],
                                            [float('nan'), 0.0, 1.0]])
     def test_stem_that_never_reaches_the_table(self, direction):
-        with pytest.raises(SceneError, match='fruit 0: stem direction .* does not reach the table top'):
+        with pytest.raises(
+            SceneError, match='fruit 0: stem direction .* does not reach the table top'
+        ):
             stem_root_on_table(np.array([[0.0, 0.25, 0.3]]), np.array([direction]), 0.4)
 
     def test_shapes(self):
@@ -139,7 +169,9 @@ class TestRandomClusters:
         again = random_cluster(seed)
         np.testing.assert_array_equal(scene.positions, again.positions)
         assert scene.ripe_ids == ['target'] and 2 <= len(scene) <= 5
-        gaps = np.linalg.norm(scene.positions[:, None] - scene.positions[None], axis=2) + np.eye(len(scene))
+        gaps = np.linalg.norm(scene.positions[:, None] - scene.positions[None], axis=2) + np.eye(
+            len(scene)
+        )
         assert gaps.min() >= 0.03
         distance = np.linalg.norm(scene.positions[1:] - scene.positions[0], axis=1)
         assert np.all(distance <= 0.05 + 1e-12)
@@ -165,33 +197,54 @@ def test_neighbours_direct_and_through_the_tree_agree(seed, n, radius):
     positions = rng.uniform([-0.2, 0.1, 0.1], [0.2, 0.4, 0.39], size=(n, 3))
     roots = positions.copy()
     roots[:, 2] = 0.4
-    scene = Scene(ids=tuple(map(str, range(n))), ripe=np.ones(n, bool), positions=positions, stem_roots=roots,
-                  table_top_z=0.4)
+    scene = Scene(
+        ids=tuple(map(str, range(n))),
+        ripe=np.ones(n, bool),
+        positions=positions,
+        stem_roots=roots,
+        table_top_z=0.4,
+    )
     point = positions[0]
     expected = sorted(scene.kdtree.query_ball_point(point, radius))
     assert sorted(scene.neighbours(point, radius)) == expected
 
 
-# -- hostile scene files ---------------------------------------------------------------------------
+# -- hostile scene files --------------------------------------------------------------------------
 def alias_bomb(levels: int = 9, width: int = 9) -> str:
-    """A few hundred bytes of nested aliases that describe width ** levels nodes (a "billion laughs")."""
+    """Return a few hundred bytes of nested aliases that describe width ** levels nodes.
+
+    (a "billion laughs").
+    """
     lines = ['a0: &a0 ["x", "x", "x", "x", "x", "x", "x", "x", "x"]']
     for level in range(1, levels):
         lines.append(f'a{level}: &a{level} [' + ', '.join([f'*a{level - 1}'] * width) + ']')
     return '\n'.join(lines) + f'\ntable_top_z: 0.4\nfruits: *a{levels - 1}\n'
 
 
-@pytest.mark.parametrize('text, words', [
-    (alias_bomb(), 'nodes once its aliases are expanded'),
-    ('table_top_z: 0.4\nfruits: ' + '[' * 200 + ']' * 200 + '\n', 'nested more than'),
-    ('table_top_z: 0.4\nfruits: &f [*f]\n', 'recursive'),
-    ('table_top_z: 0.4\nfruits: [\n', 'not YAML'),
-    ('table_top_z: 0.4\nfruits:\n  - ' + '\n  - '.join(
-        '{id: f%d, ripe: true, position: [0, 0.25, 0.3], stem_root: [0, 0.25, 0.4]}' % i for i in range(60))
-     + '\n', '60 fruits, more than the 50 allowed'),
-    ('table_top_z: 0.4\nfruits:\n  - {id: a, ripe: true, position: [0, 0.25, 0.3], stem_root: [0, 0.25, '
-     '0.4], stiffness: stiff}\n', 'stiffness must be a number'),
-])
+@pytest.mark.parametrize(
+    'text, words',
+    [
+        (alias_bomb(), 'nodes once its aliases are expanded'),
+        ('table_top_z: 0.4\nfruits: ' + '[' * 200 + ']' * 200 + '\n', 'nested more than'),
+        ('table_top_z: 0.4\nfruits: &f [*f]\n', 'recursive'),
+        ('table_top_z: 0.4\nfruits: [\n', 'not YAML'),
+        (
+            'table_top_z: 0.4\nfruits:\n  - '
+            + '\n  - '.join(
+                '{id: f%d, ripe: true, position: [0, 0.25, 0.3], stem_root: [0, 0.25, 0.4]}' % i
+                for i in range(60)
+            )
+            + '\n',
+            '60 fruits, more than the 50 allowed',
+        ),
+        (
+            'table_top_z: 0.4\nfruits:\n  - {id: a, ripe: true, position: [0, 0.25, 0.3], '
+            'stem_root: [0, 0.25, '
+            '0.4], stiffness: stiff}\n',
+            'stiffness must be a number',
+        ),
+    ],
+)
 def test_hostile_scene_files_are_refused_quickly_in_one_line(tmp_path, text, words):
     import time
     path = tmp_path / 'hostile.yaml'

@@ -1,4 +1,7 @@
-"""Effort controller (iprompt_ros.sim.controller): interpolation, tracking, position and effort limits."""
+"""Effort controller (iprompt_ros.sim.controller).
+
+Interpolation, tracking, position and effort limits.
+"""
 
 import numpy as np
 import pytest
@@ -16,8 +19,8 @@ def world():
         yield w
 
 
-#: How far (m, rad) the arm may pass a position limit: pybullet's integration, not the controller's overshoot
-#: (0.011 to 0.025 rad before the limiter braked for the limits).
+#: How far (m, rad) the arm may pass a position limit: pybullet's integration, not the controller's
+#: overshoot (0.011 to 0.025 rad before the limiter braked for the limits).
 LIMIT_SLACK = 1e-4
 
 
@@ -30,7 +33,7 @@ def run(world: World, controller: EffortController, duration: float):
     return states
 
 
-# -- JointTrajectory -------------------------------------------------------------------------------
+# -- JointTrajectory ------------------------------------------------------------------------------
 def test_trajectory_validation():
     with pytest.raises(ShapeError):
         JointTrajectory([0.0, 1.0], np.zeros((3, 3)))
@@ -62,10 +65,13 @@ def test_first_point_after_zero_starts_from_the_current_state():
     started = trajectory.with_start(np.array([0.1, 0.9, 1.1]), np.zeros(3))
     assert started.times.tolist() == [0.0, 0.5]
     np.testing.assert_allclose(started.positions[0], [0.1, 0.9, 1.1])
-    assert JointTrajectory([0.0, 1.0], np.zeros((2, 3))).with_start(np.ones(3), np.ones(3)).times[0] == 0.0
+    assert (
+        JointTrajectory([0.0, 1.0], np.zeros((2, 3))).with_start(np.ones(3), np.ones(3)).times[0]
+        == 0.0
+    )
 
 
-# -- tracking --------------------------------------------------------------------------------------
+# -- tracking -------------------------------------------------------------------------------------
 def test_tracks_a_cartesian_trajectory(world):
     world.reset()
     controller = EffortController(world)
@@ -85,7 +91,9 @@ def test_tracks_a_cartesian_trajectory(world):
     assert np.abs(qd).max() < 1e-3
     # Feedback fields are consistent.
     last = states[-1]
-    np.testing.assert_allclose(last.error_positions, last.desired_positions - last.actual_positions)
+    np.testing.assert_allclose(
+        last.error_positions, last.desired_positions - last.actual_positions
+    )
     assert last.effort.shape == (3,) and last.saturated.dtype == bool
 
 
@@ -110,8 +118,8 @@ def test_reference_is_clipped_to_the_position_limits(world):
     desired = np.array([s.desired_positions for s in states])
     actual = np.array([s.actual_positions for s in states])
     assert np.all(desired <= upper + 1e-12) and np.all(desired >= lower - 1e-12)
-    # The clipped reference stops dead at the limit: the arm, tracking it, would overshoot by v / (e omega);
-    # the limiter brakes it at arm.acceleration_max before the limit instead.
+    # The clipped reference stops dead at the limit: the arm, tracking it, would overshoot by v /
+    # (e omega); the limiter brakes it at arm.acceleration_max before the limit instead.
     assert np.all(actual <= upper + LIMIT_SLACK), (actual - upper).max(axis=0)
     np.testing.assert_allclose(actual[-1, [0, 2]], upper[[0, 2]], atol=1e-3)
 
@@ -130,8 +138,8 @@ def test_effort_never_exceeds_the_limits():
 
 
 def test_points_closer_than_a_physics_step_do_not_kick_the_arm(world):
-    # The fuzz's find: the spline's acceleration at a step's start, fed forward for the whole step, was
-    # thousands of rad/s^2 for a 1 mrad move in 2 ms, and the arm left its speed limit.
+    # The fuzz's find: the spline's acceleration at a step's start, fed forward for the whole step,
+    # was thousands of rad/s^2 for a 1 mrad move in 2 ms, and the arm left its speed limit.
     world.set_joint_positions(world.home)
     controller = EffortController(world)
     target = world.home + np.array([0.0, 1e-3, 0.0])
@@ -144,16 +152,16 @@ def test_points_closer_than_a_physics_step_do_not_kick_the_arm(world):
 
 
 def test_a_goal_preempting_a_fast_motion_takes_over_its_velocity(world):
-    # Started at rest, the reference stopped the arm dead, which its efforts cannot: it overshot and swung
-    # back past its speed limit. Now the reference starts at the arm's velocity, and a velocity limiter caps
-    # what tracking asks.
+    # Started at rest, the reference stopped the arm dead, which its efforts cannot: it overshot
+    # and swung back past its speed limit. Now the reference starts at the arm's velocity, and a
+    # velocity limiter caps what tracking asks.
     world.set_joint_positions(world.home)
     controller = EffortController(world)
     vmax = np.asarray(world.arm.velocity_max)
     fast = world.home + np.array([0.0, 1.0, -1.0])
     controller.follow(JointTrajectory([0.75], [fast]))        # peaks near the speed limit half-way
     run(world, controller, 0.375)
-    q, qd = world.joint_state()
+    _q, qd = world.joint_state()
     assert np.abs(qd[1]) > 0.8 * vmax[1]
     controller.follow(JointTrajectory([0.3], [world.home]))   # straight back, from full speed
     np.testing.assert_allclose(controller.reference()[1], qd, atol=1e-9)
@@ -162,7 +170,7 @@ def test_a_goal_preempting_a_fast_motion_takes_over_its_velocity(world):
     assert np.all(peak <= vmax * (1 + 1e-6)), peak / vmax
 
 
-# -- limits, whatever the reference ----------------------------------------------------------------
+# -- limits, whatever the reference ---------------------------------------------------------------
 def settle_at(world: World, controller: EffortController, q: np.ndarray) -> None:
     """Bring the arm to ``q`` slowly and let it come to rest."""
     controller.follow(JointTrajectory([3.0], [q]))
@@ -171,8 +179,9 @@ def settle_at(world: World, controller: EffortController, q: np.ndarray) -> None
 
 @pytest.mark.parametrize('joint', [0, 1, 2])
 def test_a_reference_ending_on_a_limit_at_speed_does_not_carry_the_arm_past_it(world, joint):
-    # The reference ends on the upper limit at (almost) the speed limit and then holds: the arm coasted
-    # 0.011 rad (0.025 with saturated efforts) past the limit. The limiter brakes it before the limit.
+    # The reference ends on the upper limit at (almost) the speed limit and then holds: the arm
+    # coasted 0.011 rad (0.025 with saturated efforts) past the limit. The limiter brakes it before
+    # the limit.
     world.reset()
     controller = EffortController(world)
     vmax, upper = np.asarray(world.arm.velocity_max), world.kinematics.upper
@@ -187,12 +196,15 @@ def test_a_reference_ending_on_a_limit_at_speed_does_not_carry_the_arm_past_it(w
     controller.follow(JointTrajectory([0.0, 0.5], [q, end], velocities))
     states = run(world, controller, 1.0)
     actual = np.array([s.actual_positions for s in states])
-    assert actual[:, joint].max() <= upper[joint] + LIMIT_SLACK, actual[:, joint].max() - upper[joint]
+    assert actual[:, joint].max() <= upper[joint] + LIMIT_SLACK, (
+        actual[:, joint].max() - upper[joint]
+    )
     assert np.abs(actual[-1, joint] - upper[joint]) < 1e-3    # and it still gets there
 
 
-# Far first points at time 0 (a start_tolerance of up to 10 is in range): with the efforts saturated and
-# clipped joint by joint, the elbow reached 2.16 to 2.53 x its speed limit (found by a random search).
+# Far first points at time 0 (a start_tolerance of up to 10 is in range): with the efforts
+# saturated and clipped joint by joint, the elbow reached 2.16 to 2.53 x its speed limit (found by
+# a random search).
 FAR_STARTS = [
     ([0.261, 2.986, 0.453], [0.51, 0.0, 0.0], [0.422, 1.286, 1.727], 0.875),
     ([0.06, 1.132, 0.294], [0.16, 0.0, 0.0], [0.147, 0.307, 2.328], 1.543),
@@ -201,8 +213,9 @@ FAR_STARTS = [
 
 
 @pytest.mark.parametrize('arm_at, first, second, duration', FAR_STARTS)
-def test_a_far_first_point_at_time_zero_never_drives_the_arm_past_its_limits(world, arm_at, first, second,
-                                                                             duration):
+def test_a_far_first_point_at_time_zero_never_drives_the_arm_past_its_limits(
+    world, arm_at, first, second, duration
+):
     world.reset()
     controller = EffortController(world)
     settle_at(world, controller, np.array(arm_at))

@@ -1,6 +1,8 @@
-"""The trajectory-execution state machine (iprompt_ros.sim.execution) on the real pybullet
-harvester, without a node: judging, tolerances, cancel, preemption, and picks that a new goal takes
-over."""
+"""The trajectory-execution state machine.
+
+(iprompt_ros.sim.execution) on the real pybullet harvester, without a node: judging, tolerances,
+cancel, preemption, and picks that a new goal takes over.
+"""
 
 from __future__ import annotations
 
@@ -128,7 +130,7 @@ def test_refused_goals_leave_the_running_one_alone(empty):
 
 
 def test_a_goal_into_the_table_top_is_refused_by_the_guard(c_iv):
-    run, scene = c_iv
+    run, _scene = c_iv
     q = run.harvester.world.joint_state()[0]
     high = q.copy()
     high[0] = ARM.position_max[0]
@@ -228,9 +230,11 @@ def test_a_pick_ends_its_goal_with_the_fruit_cut(c_iv):
 
 
 def test_a_goal_preempting_a_pick_takes_it_over(c_iv):
-    """The controller semantics of the in-process Harvester (Harvester.preempt): the new trajectory
-    replaces the old one, the pick goes on: same target, one report, started with the first
-    goal."""
+    """The controller semantics of the in-process Harvester (Harvester.preempt).
+
+    The new trajectory replaces the old one, the pick goes on: same target, one report, started
+    with the first goal.
+    """
     run, scene = c_iv
     first = run.send(plan_message(PLANNER.plan(HOME, 'target', scene)), label='first')
     run.run(0.5)

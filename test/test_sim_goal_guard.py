@@ -1,4 +1,7 @@
-"""Goal guard (iprompt_ros.sim.goal_guard): the reference checked against the table tops and the efforts."""
+"""Goal guard (iprompt_ros.sim.goal_guard).
+
+The reference checked against the table tops and the efforts.
+"""
 
 import numpy as np
 import pytest
@@ -19,7 +22,10 @@ def guard():
 
 
 def sweep(z: float) -> JointTrajectory:
-    """The action fuzz's find: the funnel swept at height z under the table in front and off its edge."""
+    """Return the action fuzz's find.
+
+    The funnel swept at height z under the table in front and off its edge.
+    """
     return JointTrajectory([2.5, 4.145], [[z, 2.529, 3.027], [z, 0.473, 1.515]])
 
 
@@ -65,7 +71,9 @@ def test_a_reference_the_efforts_cannot_follow_is_found(guard):
     moving = np.array([0.0, -0.85, -0.6]) * vmax
     abrupt = JointTrajectory([0.004, 0.3], [home + moving * 0.0012, home])
     overload = guard.first_overload(abrupt, home, moving)
-    assert overload is not None and abs(overload.effort) > overload.allowed and overload.time < 0.01
+    assert (
+        overload is not None and abs(overload.effort) > overload.allowed and overload.time < 0.01
+    )
     # The same stop over half a second is within the efforts, and so is holding against gravity.
     assert guard.first_overload(JointTrajectory([0.5], [home]), home, moving) is None
     assert guard.first_overload(JointTrajectory([1.0], [home]), home, np.zeros(3)) is None
@@ -81,7 +89,12 @@ def test_the_planners_references_are_within_the_allowed_efforts(guard):
     planner = IProMPPlanner(params)
     for name in ('c_iv', 'fig7b'):
         scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
-        plan = planner.plan(np.asarray(params.arm.home_position), scene.ids[int(np.flatnonzero(scene.ripe)[0])],
-                            scene)
+        plan = planner.plan(
+            np.asarray(params.arm.home_position),
+            scene.ids[int(np.flatnonzero(scene.ripe)[0])],
+            scene,
+        )
         start = plan.joint_positions[0]
-        assert guard.first_overload(JointTrajectory.from_path(plan), start, np.zeros(3)) is None, name
+        assert (
+            guard.first_overload(JointTrajectory.from_path(plan), start, np.zeros(3)) is None
+        ), name

@@ -1,4 +1,7 @@
-"""The controller's interpolation (iprompt_ros.sim.interpolation): its points, its shape, its exact extremes."""
+"""The controller's interpolation (iprompt_ros.sim.interpolation).
+
+Its points, its shape, its exact extremes.
+"""
 
 import numpy as np
 import pytest
@@ -41,7 +44,8 @@ def test_reference_passes_its_points(rows, speeds):
     if velocities is not None:
         np.testing.assert_allclose(spline(times, 1), velocities, atol=1e-12)
     else:
-        np.testing.assert_allclose(spline(times[[0, -1]], 1), 0.0, atol=1e-12)   # at rest at both ends
+        # at rest at both ends
+        np.testing.assert_allclose(spline(times[[0, -1]], 1), 0.0, atol=1e-12)
 
 
 @settings(max_examples=80, deadline=None)
@@ -65,9 +69,12 @@ def test_peak_speeds_bound_the_interpolation(rows, speeds, with_velocities):
     dense = dense_times(times)
     sampled = np.abs(spline(dense, 1)).max(axis=0)
     assert np.all(peaks.max(axis=0) >= sampled - 1e-9)
-    # Between samples a peak can only hide at a vertex of the quadratic velocity: by at most |a| (dt / 2)^2.
+    # Between samples a peak can only hide at a vertex of the quadratic velocity: by at most |a|
+    # (dt / 2)^2.
     curvature = np.abs(spline.derivative().c[0]).max(axis=0)
-    assert np.all(peaks.max(axis=0) - sampled <= curvature * (np.diff(dense).max() / 2) ** 2 + 1e-9)
+    assert np.all(
+        peaks.max(axis=0) - sampled <= curvature * (np.diff(dense).max() / 2) ** 2 + 1e-9
+    )
     for j in range(3):
         k = int(np.argmax(peaks[:, j]))
         assert abs(spline(where[k, j], 1)[j]) == pytest.approx(peaks[k, j], rel=1e-9, abs=1e-12)
@@ -83,6 +90,10 @@ def test_position_extremes_are_exact(rows, speeds):
     assert np.all(lowest.min(axis=0) <= sampled.min(axis=0) + 1e-12)
     assert np.all(highest.max(axis=0) >= sampled.max(axis=0) - 1e-12)
     # ... and attained where they are said to be, within their own segment
-    np.testing.assert_allclose(np.diagonal(spline(when_lowest), axis1=1, axis2=2), lowest, atol=1e-9)
-    np.testing.assert_allclose(np.diagonal(spline(when_highest), axis1=1, axis2=2), highest, atol=1e-9)
+    np.testing.assert_allclose(
+        np.diagonal(spline(when_lowest), axis1=1, axis2=2), lowest, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        np.diagonal(spline(when_highest), axis1=1, axis2=2), highest, atol=1e-9
+    )
     assert np.all((when_lowest >= times[:-1, None]) & (when_lowest <= times[1:, None]))

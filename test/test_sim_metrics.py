@@ -17,7 +17,10 @@ FRUIT = np.array([0.0, 0.3, 0.25])
 
 
 def vertical_pass(offset_x: float, n: int = 201, z0: float = 0.15, z1: float = 0.35):
-    """Gripper rising from z0 to z1 at constant x offset from a fruit at rest; samples every 1 mm."""
+    """Gripper rising from z0 to z1 at constant x offset from a fruit at rest.
+
+    Samples every 1 mm.
+    """
     times = np.linspace(0.0, 2.0, n)
     gripper = np.column_stack([np.full(n, FRUIT[0] + offset_x), np.full(n, FRUIT[1]),
                                np.linspace(z0, z1, n)])
@@ -60,10 +63,11 @@ def test_altitude_never_reached():
 
 
 def test_crossing_between_samples_is_interpolated():
-    # Two samples straddle the fruit's altitude, none in the band: the gripper moves diagonally, so the
-    # distance at the crossing is the interpolated one, not either sample's.
+    # Two samples straddle the fruit's altitude, none in the band: the gripper moves diagonally, so
+    # the distance at the crossing is the interpolated one, not either sample's.
     times = np.array([0.0, 1.0])
-    gripper = np.array([[0.00, 0.3, 0.20], [0.04, 0.3, 0.30]])  # crosses z = 0.25 half-way, at x = 0.02
+    # crosses z = 0.25 half-way, at x = 0.02
+    gripper = np.array([[0.00, 0.3, 0.20], [0.04, 0.3, 0.30]])
     fruit = np.tile(FRUIT, (2, 1))
     when, distances = altitude_distances(times, gripper, fruit, tolerance=0.001)
     assert when == pytest.approx([0.5]) and distances == pytest.approx([0.02])
@@ -79,7 +83,8 @@ def test_contact_rule_bounds():
 
 
 def test_moving_fruit_is_measured_at_the_same_instants():
-    # The fruit is carried along i ahead of the gripper, 3 cm away, while the gripper rises through it.
+    # The fruit is carried along i ahead of the gripper, 3 cm away, while the gripper rises through
+    # it.
     times, gripper, fruit = vertical_pass(0.0)
     gripper = gripper.copy()
     gripper[:, 0] = np.linspace(-0.05, 0.05, len(times))
@@ -127,12 +132,16 @@ def test_shapes_are_checked():
 @given(offset=st.floats(0.0, 0.1), angle=st.floats(0.0, 2 * math.pi), dz0=st.floats(-0.1, -0.005),
        dz1=st.floats(0.005, 0.1))
 def test_straight_crossing_matches_the_analytic_distance(offset, angle, dz0, dz1):
-    """A straight segment between two samples either side of the altitude: the metric's distance is where
-    the line meets the fruit's altitude."""
+    """A straight segment between two samples either side of the altitude.
+
+    The metric's distance is where the line meets the fruit's altitude.
+    """
     start = FRUIT + [offset * math.cos(angle), offset * math.sin(angle), dz0]
     drift = np.array([0.02, -0.01, dz1 - dz0])
     gripper = np.array([start, start + drift])
     s = -dz0 / (dz1 - dz0)
     expected = np.linalg.norm((start + s * drift - FRUIT)[:2])
-    when, distances = altitude_distances(np.array([0.0, 1.0]), gripper, np.tile(FRUIT, (2, 1)), 0.001)
+    when, distances = altitude_distances(
+        np.array([0.0, 1.0]), gripper, np.tile(FRUIT, (2, 1)), 0.001
+    )
     assert when == pytest.approx([s]) and distances == pytest.approx([expected], abs=1e-12)

@@ -1,8 +1,10 @@
-"""Picks in the simulation: I-ProMP clears the way, and without it the target is not reached cleanly.
+"""Picks in the simulation.
 
-The C_IV and Fig. 7b scenes of the paper: with the paper's SIP (``sip.strategy: paper``) each pushed
-neighbour is touched by Table I's criterion; with the geometric strategy (the default) the funnel rises
-through a gap beside the occluders. Every bundled scene is picked cleanly either way.
+I-ProMP clears the way, and without it the target is not reached cleanly.
+
+The C_IV and Fig. 7b scenes of the paper: with the paper's SIP (``sip.strategy: paper``) each
+pushed neighbour is touched by Table I's criterion; with the geometric strategy (the default) the
+funnel rises through a gap beside the occluders. Every bundled scene is picked cleanly either way.
 """
 
 import numpy as np
@@ -15,9 +17,12 @@ from iprompt_ros.scene import Scene
 from iprompt_ros.sim.harvester import Harvester
 
 PLANNER = IProMPPlanner()
-# The paper's planner: its SIP rules and its uniform time scaling (with the optimal timing the gripper
-# passes a pushed fruit's altitude between two logged steps' 2 mm band, and Table I misses it).
-PAPER = IProMPPlanner(PLANNER.params.replace(**{'sip.strategy': 'paper', 'timing.mode': 'uniform'}))
+# The paper's planner: its SIP rules and its uniform time scaling (with the optimal timing the
+# gripper passes a pushed fruit's altitude between two logged steps' 2 mm band, and Table I misses
+# it).
+PAPER = IProMPPlanner(
+    PLANNER.params.replace(**{'sip.strategy': 'paper', 'timing.mode': 'uniform'})
+)
 
 
 @pytest.fixture(scope='module')
@@ -35,7 +40,9 @@ def test_pushing_clears_the_way(harvester, name):
     for fruit_id in pushing.pushed:
         row = pushing.table[fruit_id]
         assert row.contact and 0 < row.d_min <= 0.045, f'{fruit_id} not touched: {row}'
-        assert pushing.result.neighbour_max_displacement[fruit_id] > 0.02, f'{fruit_id} barely moved'
+        assert (
+            pushing.result.neighbour_max_displacement[fruit_id] > 0.02
+        ), f'{fruit_id} barely moved'
     assert pushing.clean, pushing.result
     assert pushing.table['target'].d_min < 0.01             # swallowed right under its centre
 
@@ -52,8 +59,11 @@ def test_geometric_strategy_clears_the_way(harvester, name):
     scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
     picked = evaluate_pick(harvester, PLANNER, scene, 'target', 'iprompt')
     assert picked.clean, picked.result
-    handled = {d.fruit_id for d in PLANNER.plan(PLANNER.params.arm.home_position, 'target', scene).sip.decisions
-               if d.action in ('push', 'passed')}
+    handled = {
+        d.fruit_id
+        for d in PLANNER.plan(PLANNER.params.arm.home_position, 'target', scene).sip.decisions
+        if d.action in ('push', 'passed')
+    }
     assert handled, 'the occluders are in the funnel\'s way and were handled'
     assert not evaluate_pick(harvester, PLANNER, scene, 'target', 'no_push').clean
 
@@ -66,7 +76,14 @@ def test_every_bundled_scene_is_picked_cleanly_with_pushing(harvester, planner):
         for target_id in scene.ripe_ids:
             evaluation = evaluate_pick(harvester, planner, scene, target_id, 'iprompt')
             if not evaluation.clean:
-                failures.append((scene.name, target_id, evaluation.result.outcome, evaluation.result.others_inside))
+                failures.append(
+                    (
+                        scene.name,
+                        target_id,
+                        evaluation.result.outcome,
+                        evaluation.result.others_inside,
+                    )
+                )
     assert not failures
 
 

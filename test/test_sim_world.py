@@ -1,4 +1,7 @@
-"""Simulated world (iprompt_ros.sim): URDF vs. kinematics, stems, infra-red sensors, the pick sequence."""
+"""Simulated world (iprompt_ros.sim).
+
+URDF vs. kinematics, stems, infra-red sensors, the pick sequence.
+"""
 
 import math
 from pathlib import Path
@@ -38,7 +41,7 @@ def harvester():
         yield h
 
 
-# -- parameters and URDF ---------------------------------------------------------------------------
+# -- parameters and URDF --------------------------------------------------------------------------
 def test_parameters_load_and_validate():
     sim = SimParams.default()
     assert sim.funnel.cut_lift == pytest.approx(0.02)
@@ -62,16 +65,22 @@ def test_fruit_larger_than_the_planners_largest_is_refused():
 
 
 def test_bundled_urdf_is_the_generated_one():
-    """urdf/thorvald_scara.urdf must be regenerated when a parameter it carries changes:
-    python -m iprompt_ros.sim.urdf urdf/thorvald_scara.urdf"""
+    """urdf/thorvald_scara.urdf must be regenerated when a parameter it carries changes.
+
+    Python -m iprompt_ros.sim.urdf urdf/thorvald_scara.urdf
+    """
     assert bundled_urdf_path().read_text() == default_urdf()
 
 
 def test_bundled_urdf_carries_the_planner_limits():
     client = p.connect(p.DIRECT)
     try:
-        robot = p.loadURDF(str(bundled_urdf_path()), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
-                           physicsClientId=client)
+        robot = p.loadURDF(
+            str(bundled_urdf_path()),
+            useFixedBase=True,
+            flags=p.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=client,
+        )
         infos = [p.getJointInfo(robot, j, physicsClientId=client)
                  for j in range(p.getNumJoints(robot, physicsClientId=client))]
         joints = {info[1].decode(): info for info in infos}
@@ -96,7 +105,8 @@ def test_urdf_forward_kinematics_equals_scara_kinematics(harvester):
         # pybullet reports link frames in single precision.
         np.testing.assert_allclose(world.gripper_position(), kinematics.forward(q)[0], atol=1e-6)
         _, rotation = world.gripper_pose()
-        np.testing.assert_allclose(rotation[:, 2], [0.0, 0.0, 1.0], atol=1e-6)  # the funnel opens upwards
+        # the funnel opens upwards
+        np.testing.assert_allclose(rotation[:, 2], [0.0, 0.0, 1.0], atol=1e-6)
     world.reset()
 
 
@@ -110,7 +120,7 @@ def test_urdf_follows_other_arm_parameters():
         np.testing.assert_allclose(world.gripper_position(), kinematics.forward(q)[0], atol=1e-6)
 
 
-# -- stems and fruits ------------------------------------------------------------------------------
+# -- stems and fruits -----------------------------------------------------------------------------
 def test_fruit_hangs_where_the_scene_says_and_stays(harvester):
     scene = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
         {'id': 'v', 'ripe': True, 'position': [0.0, 0.3, 0.25], 'stem_root': [0.0, 0.3, 0.4]},
@@ -144,8 +154,14 @@ def test_pushed_fruit_swings_back(harvester):
     # Push the fruit along +i with 0.2 N for 0.25 s, then let go.
     peak = 0.0
     for _ in range(60):
-        p.applyExternalForce(body, FRUIT_LINK, [0.2, 0.0, 0.0], world.fruits.position('f1').tolist(),
-                             p.WORLD_FRAME, physicsClientId=world.client)
+        p.applyExternalForce(
+            body,
+            FRUIT_LINK,
+            [0.2, 0.0, 0.0],
+            world.fruits.position('f1').tolist(),
+            p.WORLD_FRAME,
+            physicsClientId=world.client,
+        )
         world.step()
         peak = max(peak, float(np.linalg.norm(world.fruits.position('f1') - TARGET)))
     assert peak > 0.01
@@ -154,18 +170,24 @@ def test_pushed_fruit_swings_back(harvester):
         world.step()
         moved.append(world.fruits.position('f1') - TARGET)
     moved = np.array(moved)
-    assert moved[:, 0].min() < 0.0  # it swung back through its rest pose (a pendulum with a spring)
+    # it swung back through its rest pose (a pendulum with a spring)
+    assert moved[:, 0].min() < 0.0
     assert np.linalg.norm(moved[-1]) < 0.1 * peak
 
 
 def test_arm_pushes_a_fruit_with_the_funnel_rim(harvester):
-    """A horizontal pass at the fruit's altitude, the gripper frame aimed 2.5 cm short of its centre: the
-    rim meets the fruit and carries it; afterwards the fruit swings back."""
+    """A horizontal pass at the fruit's altitude.
+
+    The gripper frame aimed 2.5 cm short of its centre: the rim meets the fruit and carries it;
+    afterwards the fruit swings back.
+    """
     harvester.load_scene(isolated(ripe=False))
     kinematics = harvester.world.kinematics
     start = TARGET + [-0.1, 0.0, 0.0]
     harvester.reset(kinematics.inverse(start)[0])
-    path = waypoint_trajectory(kinematics, np.array([start, TARGET + [-0.025, 0.0, 0.0], start]), speed=0.1)
+    path = waypoint_trajectory(
+        kinematics, np.array([start, TARGET + [-0.025, 0.0, 0.0], start]), speed=0.1
+    )
     harvester.follow(path)
     harvester.run(path.end_time + 1.5)
     fruits = harvester.log.arrays()['fruits'][:, 0]
@@ -178,7 +200,7 @@ def test_too_stiff_a_stem_is_refused(harvester):
         harvester.load_scene(isolated(stiffness=500.0))
 
 
-# -- infra-red sensors -----------------------------------------------------------------------------
+# -- infra-red sensors ----------------------------------------------------------------------------
 def place_under(harvester, point: np.ndarray, depth: float) -> None:
     """Teleport the arm (and hold it) so that the gripper frame is ``depth`` below ``point``."""
     q = harvester.world.kinematics.inverse(point - np.array([0.0, 0.0, depth]))[0]
@@ -189,11 +211,14 @@ def place_under(harvester, point: np.ndarray, depth: float) -> None:
 def test_sensors_see_a_fruit_in_the_funnel_and_nothing_when_empty(harvester):
     harvester.load_scene(isolated())
     harvester.reset()
-    place_under(harvester, TARGET, 0.0)  # fruit centre at the opening: its lower half in the funnel
+    # fruit centre at the opening: its lower half in the funnel
+    place_under(harvester, TARGET, 0.0)
     reading = harvester.sensors.read()
     assert reading.inside == ('f1',) and reading.contains('f1')
     assert reading.blocked.all()
-    assert all(hit is not None and hit.fruit_id == 'f1' and hit.part == 'fruit' for hit in reading.hits)
+    assert all(
+        hit is not None and hit.fruit_id == 'f1' and hit.part == 'fruit' for hit in reading.hits
+    )
     place_under(harvester, TARGET, 0.05)  # 5 cm below the fruit: empty funnel
     reading = harvester.sensors.read()
     assert reading.inside == () and not reading.blocked.any()
@@ -201,7 +226,7 @@ def test_sensors_see_a_fruit_in_the_funnel_and_nothing_when_empty(harvester):
     assert harvester.sensors.read().inside == ()
 
 
-# -- picking ---------------------------------------------------------------------------------------
+# -- picking --------------------------------------------------------------------------------------
 def test_straight_up_under_an_isolated_ripe_fruit_is_picked(harvester):
     harvester.load_scene(isolated())
     kinematics = harvester.world.kinematics
@@ -249,7 +274,9 @@ def test_missing_the_target_fails_after_the_timeout(harvester):
     kinematics = harvester.world.kinematics
     beside = TARGET + [0.08, 0.0, 0.0]
     harvester.reset(kinematics.inverse(beside - [0.0, 0.0, 0.1])[0])
-    trajectory = JointTrajectory([0.0, 1.0], kinematics.inverse(np.array([beside - [0.0, 0.0, 0.1], beside])))
+    trajectory = JointTrajectory(
+        [0.0, 1.0], kinematics.inverse(np.array([beside - [0.0, 0.0, 0.1], beside]))
+    )
     result = harvester.run_pick(trajectory, 'f1')
     assert result.outcome == 'not_detected' and math.isnan(result.detect_time)
     assert result.duration == pytest.approx(1.0 + harvester.sim.funnel.detect_timeout, abs=0.01)
@@ -258,17 +285,37 @@ def test_missing_the_target_fails_after_the_timeout(harvester):
 
 
 def test_cyclic_picks_start_where_the_last_one_ended(harvester):
-    """Pick i's target is pick i+1's start (docs/paper-reading.md): two ripe fruits, one after the
-    other."""
+    """Pick i's target is pick i+1's start (docs/paper-reading.md).
+
+    Two ripe fruits, one after the other.
+    """
     second = TARGET + [0.08, 0.0, 0.02]
-    scene = Scene.from_dict({'table_top_z': 0.4, 'fruits': [
-        {'id': 'a', 'ripe': True, 'position': TARGET.tolist(), 'stem_root': [0.0, 0.3, 0.4]},
-        {'id': 'b', 'ripe': True, 'position': second.tolist(), 'stem_root': [second[0], second[1], 0.4]}]})
+    scene = Scene.from_dict(
+        {
+            'table_top_z': 0.4,
+            'fruits': [
+                {
+                    'id': 'a',
+                    'ripe': True,
+                    'position': TARGET.tolist(),
+                    'stem_root': [0.0, 0.3, 0.4],
+                },
+                {
+                    'id': 'b',
+                    'ripe': True,
+                    'position': second.tolist(),
+                    'stem_root': [second[0], second[1], 0.4],
+                },
+            ],
+        }
+    )
     harvester.load_scene(scene)
     kinematics = harvester.world.kinematics
     below = TARGET - [0.0, 0.0, 0.1]
     harvester.reset(kinematics.inverse(below)[0])
-    first = harvester.run_pick(waypoint_trajectory(kinematics, np.array([below, TARGET]), 0.15), 'a')
+    first = harvester.run_pick(
+        waypoint_trajectory(kinematics, np.array([below, TARGET]), 0.15), 'a'
+    )
     assert first.success
     here = harvester.world.gripper_position()
     path = np.array([here, here - [0.0, 0.0, 0.12], second - [0.0, 0.0, 0.1], second])
@@ -277,7 +324,9 @@ def test_cyclic_picks_start_where_the_last_one_ended(harvester):
     assert list(then.neighbour_max_displacement) == ['a']
     assert math.isnan(then.neighbour_max_displacement['a'])  # cut before this pick
     # The log restarted with the second pick.
-    assert harvester.log.arrays()['times'][0] == pytest.approx(then.start_time + harvester.world.time_step)
+    assert harvester.log.arrays()['times'][0] == pytest.approx(
+        then.start_time + harvester.world.time_step
+    )
 
 
 def test_log_stops_after_its_maximum_duration():
@@ -291,16 +340,20 @@ def test_log_stops_after_its_maximum_duration():
 
 @pytest.mark.parametrize('buckling', [True, False])
 def test_fruit_pushed_from_below_buckles_its_stem_or_stalls_the_arm(buckling):
-    """The funnel's rim rises under a fruit 3.1 cm off its axis (its underside, not the opening). A
-    buckling stem lets the fruit ride up on the rim and the arm keeps to its path; a stem rigid in length
-    holds the fruit up like a rod, so the arm stalls under it until it slips aside."""
+    """The funnel's rim rises under a fruit 3.1 cm off its axis (its underside, not the opening).
+
+    A buckling stem lets the fruit ride up on the rim and the arm keeps to its path; a stem rigid
+    in length holds the fruit up like a rod, so the arm stalls under it until it slips aside.
+    """
     sim = SimParams.default().replace(**{'stem.buckling': buckling})
     with Harvester(sim) as h:
         h.load_scene(isolated(ripe=False))
         kinematics = h.world.kinematics
         start = TARGET + [0.031, 0.0, -0.08]
         h.reset(kinematics.inverse(start)[0])
-        h.follow(waypoint_trajectory(kinematics, np.array([start, start + [0.0, 0.0, 0.1]]), speed=0.1))
+        h.follow(
+            waypoint_trajectory(kinematics, np.array([start, start + [0.0, 0.0, 0.1]]), speed=0.1)
+        )
         h.run(2.5)
         log = h.log.arrays()
         rise = log['fruits'][:, 0, 2].max() - TARGET[2]

@@ -21,7 +21,7 @@ from iprompt_ros.sip import pushed_pose, plan_pushes, stem_occludes
 PARAMS = PlannerParams.default().replace(**{'sip.strategy': 'paper'})
 GEOMETRIC = PlannerParams.default()
 R_G, R_F = PARAMS.gripper.opening_radius, PARAMS.gripper.fruit_radius_max
-I, J = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+I, J = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])  # noqa: E741 (the paper's unit vectors i, j)
 
 # scene -> pushes in order (fruit, direction name, u_p) and the other decisions (fruit -> action)
 EXPECTED = {
@@ -49,7 +49,9 @@ def run(name, target='target', sip=None):
 def test_bundled_scene_decisions(name):
     pushes, others = EXPECTED[name]
     scene, result = run(name)
-    assert [(p.fruit_id, p.direction_name) for p in result.pushes] == [(f, d) for f, d, _ in pushes]
+    assert [(p.fruit_id, p.direction_name) for p in result.pushes] == [
+        (f, d) for f, d, _ in pushes
+    ]
     for push, (_, _, direction) in zip(result.pushes, pushes):
         np.testing.assert_array_equal(push.direction, direction)
     actions = {d.fruit_id: d.action for d in result.decisions if d.action != 'push'}
@@ -77,7 +79,8 @@ def test_no_push_when_already_clear():
     clear = next(d for d in result.decisions if d.fruit_id == 'n1')
     fruit = scene.fruit('n1')
     theta = math.asin(R_G / fruit.stem_length)
-    assert clear.theta_0 >= theta            # d_theta <= 0 (leaning along u_p = +i, away from the target)
+    # d_theta <= 0 (leaning along u_p = +i, away from the target)
+    assert clear.theta_0 >= theta
     assert (fruit.position - fruit.stem_root)[0] > 0
     assert 'n1' not in [p.fruit_id for p in result.pushes]
 
@@ -91,10 +94,16 @@ def test_pushing_off_plans_no_push_but_reports():
 
 def test_paper_unsigned_inclination_is_a_parameter():
     signed = run('c_ii_above')[1].pushes[0]
-    unsigned = run('c_ii_above', sip=dataclasses.replace(PARAMS.sip, signed_inclination=False))[1].pushes[0]
-    assert signed.lean < 0                   # n2 leans towards the target: pushed through the vertical
+    unsigned = run('c_ii_above', sip=dataclasses.replace(PARAMS.sip, signed_inclination=False))[
+        1
+    ].pushes[0]
+    # n2 leans towards the target: pushed through the vertical
+    assert signed.lean < 0
     assert unsigned.d_theta == pytest.approx(signed.theta - signed.theta_0)
-    assert signed.d_theta == pytest.approx(signed.theta + signed.theta_0) and signed.d_theta > unsigned.d_theta
+    assert (
+        signed.d_theta == pytest.approx(signed.theta + signed.theta_0)
+        and signed.d_theta > unsigned.d_theta
+    )
 
 
 def test_c_vi_keeps_the_straight_stem():
@@ -136,15 +145,22 @@ def check_push_geometry(scene, result):
         assert abs(push.lean) == pytest.approx(push.theta_0)
         assert push.d_theta == pytest.approx(push.theta - push.lean)       # sip.signed_inclination
         # lean > 0: the fruit already hangs out along u_p from below its root
-        assert np.sign(push.lean) == np.sign((fruit.position - push.root) @ push.direction) or push.lean == 0
+        assert (
+            np.sign(push.lean) == np.sign((fruit.position - push.root) @ push.direction)
+            or push.lean == 0
+        )
         # the pushed pose is on the stem's arc, d_theta away from the current pose
         assert np.linalg.norm(push.pushed_position - push.root) == pytest.approx(length, abs=1e-12)
         before, after = fruit.position - push.root, push.pushed_position - push.root
         angle = math.acos(np.clip(before @ after / (length * length), -1, 1))
         assert angle == pytest.approx(push.d_theta, abs=1e-7)
         # the chord of that arc is the displacement s
-        assert np.linalg.norm(push.pushed_position - fruit.position) == pytest.approx(push.displacement)
-        assert push.displacement == pytest.approx(math.sqrt(2 * length ** 2 * (1 - math.cos(push.d_theta))))
+        assert np.linalg.norm(push.pushed_position - fruit.position) == pytest.approx(
+            push.displacement
+        )
+        assert push.displacement == pytest.approx(
+            math.sqrt(2 * length**2 * (1 - math.cos(push.d_theta)))
+        )
         # the fruit moves along u_p (and rises, swinging on its stem)
         assert (push.pushed_position - fruit.position) @ push.direction > 0
         assert push.direction[2] == 0 and np.linalg.norm(push.direction) == pytest.approx(1.0)
@@ -152,8 +168,11 @@ def check_push_geometry(scene, result):
             assert np.sign(push.direction[0]) == (1 if fruit.position[0] >= target[0] else -1)
         else:
             np.testing.assert_array_equal(push.direction, J)
-        # via-points: the gripper frame r_g + r_f behind the fruit along u_p (less the rim's overlap after)
-        np.testing.assert_allclose(push.contact_point, fruit.position - (R_G + R_F) * push.direction)
+        # via-points: the gripper frame r_g + r_f behind the fruit along u_p (less the rim's
+        # overlap after)
+        np.testing.assert_allclose(
+            push.contact_point, fruit.position - (R_G + R_F) * push.direction
+        )
         np.testing.assert_allclose(push.release_point, push.pushed_position
                                    - (R_G + R_F - PARAMS.sip.push_overlap) * push.direction)
 
@@ -185,8 +204,7 @@ def test_pushed_pose_keeps_stem_length(d_theta, lean):
         assert (moved - position) @ direction >= -1e-12
 
 
-
-# -- sip.strategy: geometric -------------------------------------------------------------------------
+# -- sip.strategy: geometric ----------------------------------------------------------------------
 from iprompt_ros.clusters import cluster_set, occluded_cluster  # noqa: E402
 from iprompt_ros.kinematics import ScaraKinematics  # noqa: E402
 from iprompt_ros.occlusion import SweptVolume  # noqa: E402
@@ -200,13 +218,19 @@ def geometric(scene, sip=None):
 
 
 def check_geometric(scene, result, sip=GEOMETRIC.sip):
-    """Every fruit in the funnel's way is pushed clear, passed through a gap, or blocked; none else is."""
+    """Every fruit in the funnel's way is pushed clear, passed through a gap, or blocked.
+
+    None else is.
+    """
     target = scene.fruit('target').position
     volume = SweptVolume.of_target(target, APPROACH, R_G)
     others = [i for i, f in enumerate(scene.ids) if f != 'target']
-    in_way = {scene.ids[i] for i in others
-              if volume.fruit_intrudes(scene.positions[i], sip.occlusion_margin, sip.level_tolerance)
-              or volume.stem_intrudes(scene.positions[i], scene.stem_roots[i], sip.occlusion_margin)}
+    in_way = {
+        scene.ids[i]
+        for i in others
+        if volume.fruit_intrudes(scene.positions[i], sip.occlusion_margin, sip.level_tolerance)
+        or volume.stem_intrudes(scene.positions[i], scene.stem_roots[i], sip.occlusion_margin)
+    }
     actions = {d.fruit_id: d.action for d in result.decisions}
     assert set(result.selected) == in_way
     for fruit_id in in_way:
@@ -217,15 +241,24 @@ def check_geometric(scene, result, sip=GEOMETRIC.sip):
         fruit = scene.fruit(push.fruit_id)
         # on the stem's arc, out of the column by the margin, the rim behind it along u_p
         assert np.linalg.norm(push.pushed_position - push.root) == pytest.approx(fruit.stem_length)
-        assert volume.horizontal_distance(push.pushed_position) >= R_G + sip.clearance_margin - 1e-12
+        assert (
+            volume.horizontal_distance(push.pushed_position) >= R_G + sip.clearance_margin - 1e-12
+        )
         assert push.direction[2] == 0 and np.linalg.norm(push.direction) == pytest.approx(1.0)
-        np.testing.assert_allclose(push.contact_point, fruit.position - (R_G + R_F) * push.direction)
+        np.testing.assert_allclose(
+            push.contact_point, fruit.position - (R_G + R_F) * push.direction
+        )
         assert REACH(push.via_points).all()
     for passage in result.passages:
-        # the opening rises straight up through the level, clear of every fruit of the level by the rim
+        # the opening rises straight up through the level, clear of every fruit of the level by the
+        # rim
         np.testing.assert_allclose(passage.low[:2], passage.high[:2])
         assert passage.low[2] < passage.high[2] < target[2]
-        level = [i for i in others if passage.low[2] - 1e-9 <= scene.positions[i, 2] <= passage.high[2] + 1e-9]
+        level = [
+            i
+            for i in others
+            if passage.low[2] - 1e-9 <= scene.positions[i, 2] <= passage.high[2] + 1e-9
+        ]
         for i in level:
             gap = np.linalg.norm(scene.positions[i, :2] - passage.low[:2])
             assert gap >= R_G + R_F + sip.passage_margin - 1e-9

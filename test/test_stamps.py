@@ -1,5 +1,8 @@
-"""One float-seconds-to-(sec, nanosec) conversion for every stamp and time_from_start: nearest ns, with
-the carry into sec that the five former copies got wrong (2.9999999999 s was 2 s 0 ns)."""
+"""One float-seconds-to-(sec, nanosec) conversion for every stamp and time_from_start.
+
+Nearest ns, with the carry into sec that the five former copies got wrong (2.9999999999 s was 2 s 0
+ns).
+"""
 
 from fractions import Fraction
 
@@ -11,14 +14,26 @@ from iprompt_ros.ros.stamps import NANOSECONDS, sec_nanosec, split_seconds, tota
 
 
 def exact(seconds: float) -> int:
-    """The float's exact value in ns, rounded to the nearest integer (ties: half to even)."""
+    """Return the float's exact value in ns, rounded to the nearest integer.
+
+    (ties: half to even).
+    """
     return round(Fraction(seconds) * NANOSECONDS)
 
 
-@pytest.mark.parametrize('seconds, expected', [
-    (2.9999999999, (3, 0)), (2.9999999994, (2, 999_999_999)), (0.0, (0, 0)), (1.5, (1, 500_000_000)),
-    (0.9999999996, (1, 0)), (-0.25, (-1, 750_000_000)), (-1e-10, (0, 0)), (1e-9, (0, 1)),
-])
+@pytest.mark.parametrize(
+    'seconds, expected',
+    [
+        (2.9999999999, (3, 0)),
+        (2.9999999994, (2, 999_999_999)),
+        (0.0, (0, 0)),
+        (1.5, (1, 500_000_000)),
+        (0.9999999996, (1, 0)),
+        (-0.25, (-1, 750_000_000)),
+        (-1e-10, (0, 0)),
+        (1e-9, (0, 1)),
+    ],
+)
 def test_examples(seconds, expected):
     assert sec_nanosec(seconds) == expected
 
@@ -27,9 +42,11 @@ def test_examples(seconds, expected):
 def test_nearest_nanosecond_with_carry(seconds):
     sec, nanosec = sec_nanosec(seconds)
     assert 0 <= nanosec < NANOSECONDS
-    # Only the product frac * 1e9 is rounded before np.round: off by at most a hair beyond half a ns.
-    assert abs(Fraction(sec * NANOSECONDS + nanosec) - Fraction(seconds) * NANOSECONDS) <= Fraction(1, 2) + \
-        Fraction(1, 10**6)
+    # Only the product frac * 1e9 is rounded before np.round: off by at most a hair beyond half a
+    # ns.
+    assert abs(
+        Fraction(sec * NANOSECONDS + nanosec) - Fraction(seconds) * NANOSECONDS
+    ) <= Fraction(1, 2) + Fraction(1, 10**6)
     assert abs(sec * NANOSECONDS + nanosec - exact(seconds)) <= 1
 
 
@@ -37,7 +54,9 @@ def test_nearest_nanosecond_with_carry(seconds):
 def test_arrays_agree_with_scalars(values):
     sec, nanosec = split_seconds(np.array(values, dtype=float))
     assert [(int(s), int(n)) for s, n in zip(sec, nanosec)] == [sec_nanosec(v) for v in values]
-    assert total_nanoseconds(values).tolist() == [s * NANOSECONDS + n for s, n in map(sec_nanosec, values)]
+    assert total_nanoseconds(values).tolist() == [
+        s * NANOSECONDS + n for s, n in map(sec_nanosec, values)
+    ]
 
 
 @pytest.mark.parametrize('bad', [float('nan'), float('inf'), -float('inf')])
@@ -61,4 +80,8 @@ def test_every_converter_uses_it():
     times = np.array([0.0, 0.9999999999, 2.9999999999])
     data = encode_joint_trajectory(0, 0, 'base', ['a'], times, np.zeros((3, 1)))
     points = deserialize_message(data, JointTrajectory).points
-    assert [(p.time_from_start.sec, p.time_from_start.nanosec) for p in points] == [(0, 0), (1, 0), (3, 0)]
+    assert [(p.time_from_start.sec, p.time_from_start.nanosec) for p in points] == [
+        (0, 0),
+        (1, 0),
+        (3, 0),
+    ]

@@ -1,4 +1,7 @@
-"""Time-optimal timing of the planned path: TOPP-RA's answer, the limits and caps held, a consistent timing."""
+"""Time-optimal timing of the planned path.
+
+TOPP-RA's answer, the limits and caps held, a consistent timing.
+"""
 
 import numpy as np
 import pytest
@@ -23,7 +26,9 @@ from iprompt_ros.timing import (PathTiming, TimingLimits, hermite_peak_speeds,
 
 PARAMS = PlannerParams.default()
 OPTIMAL = IProMPPlanner(PARAMS)
-UNCAPPED = IProMPPlanner(PARAMS.replace(**{'timing.push_speed_max': 10.0, 'timing.target_speed_max': 10.0}))
+UNCAPPED = IProMPPlanner(
+    PARAMS.replace(**{'timing.push_speed_max': 10.0, 'timing.target_speed_max': 10.0})
+)
 UNIFORM = IProMPPlanner(PARAMS.replace(**{'timing.mode': 'uniform'}))
 KIN = OPTIMAL.kinematics
 JOINT_LIMITS = TimingLimits(KIN.velocity_max, KIN.acceleration_max)
@@ -31,11 +36,13 @@ toppra.setup_logging('WARNING')
 
 
 def bundled_picks():
-    return [(path.stem, target) for path in scene_paths() for target in Scene.from_yaml(path).ripe_ids]
+    return [
+        (path.stem, target) for path in scene_paths() for target in Scene.from_yaml(path).ripe_ids
+    ]
 
 
 def path_of(planner, name, target):
-    """The plan, its nominal sample times and the sample where MP2 starts (p_bs)."""
+    """Return the plan, its nominal sample times and the sample where MP2 starts (p_bs)."""
     scene = Scene.from_yaml(next(p for p in scene_paths() if p.stem == name))
     plan = planner.plan(planner.params.arm.home_position, target, scene)
     layout = planner._mp2_layout(len(plan.via_points) - 3)
@@ -44,10 +51,17 @@ def path_of(planner, name, target):
 
 def toppra_duration(times, q, grid, sd_end=0.0):
     path = toppra.SplineInterpolator(times, q)
-    constraints = [toppra.constraint.JointVelocityConstraint(np.stack([-KIN.velocity_max, KIN.velocity_max], 1)),
-                   toppra.constraint.JointAccelerationConstraint(
-                       np.stack([-KIN.acceleration_max, KIN.acceleration_max], 1))]
-    algorithm = toppra.algorithm.TOPPRA(constraints, path, gridpoints=grid, parametrizer='ParametrizeConstAccel')
+    constraints = [
+        toppra.constraint.JointVelocityConstraint(
+            np.stack([-KIN.velocity_max, KIN.velocity_max], 1)
+        ),
+        toppra.constraint.JointAccelerationConstraint(
+            np.stack([-KIN.acceleration_max, KIN.acceleration_max], 1)
+        ),
+    ]
+    algorithm = toppra.algorithm.TOPPRA(
+        constraints, path, gridpoints=grid, parametrizer='ParametrizeConstAccel'
+    )
     return algorithm.compute_trajectory(0.0, sd_end).duration
 
 
@@ -58,13 +72,16 @@ def test_same_grid_same_answer_as_toppra(name, target):
     timing = PathTiming.for_plan(times, push_start, PARAMS.timing.junction_refinement)
     ours = timing.time(plan.joint_positions, TimingLimits(KIN.velocity_max, KIN.acceleration_max,
                                                           target_speed_max=0.0), KIN)
-    assert ours.times[-1] == pytest.approx(toppra_duration(times, plan.joint_positions, timing.grid), rel=2e-3)
+    assert ours.times[-1] == pytest.approx(
+        toppra_duration(times, plan.joint_positions, timing.grid), rel=2e-3
+    )
 
 
 @pytest.mark.parametrize('name, target', bundled_picks())
 def test_near_toppra_on_a_fine_grid(name, target):
-    # Without the speed caps the plan lasts within a few percent of toppra's optimum on 400 grid points
-    # with the same end speed (the acceptance figure of issue 12: median <= 1.05, max <= 1.10).
+    # Without the speed caps the plan lasts within a few percent of toppra's optimum on 400 grid
+    # points with the same end speed (the acceptance figure of issue 12: median <= 1.05, max <=
+    # 1.10).
     plan, times, _ = path_of(UNCAPPED, name, target)
     q = plan.joint_positions
     path_speed = np.linalg.norm(plan.joint_velocities[-1]) / np.linalg.norm(
@@ -84,18 +101,21 @@ def test_limits_caps_and_consistency(name, target):
     speed = KIN.cartesian_speed(q, v)
     assert speed[push_start:].max() <= tp.push_speed_max * (1 + 1e-9)
     assert speed[-1] <= tp.target_speed_max * (1 + 1e-9)
-    # Velocities and accelerations belong to these times: per interval, the trapezoidal rule recovers
-    # the displacement. Not in the last four intervals into p_bs, where MP1 meets MP2 at an angle and
-    # the spline bends between samples (the uniform timing is off there too), nor in the three intervals
-    # each side of a push's or passage's via-point, where the path turns as sharply.
+    # Velocities and accelerations belong to these times: per interval, the trapezoidal rule
+    # recovers the displacement. Not in the last four intervals into p_bs, where MP1 meets MP2 at
+    # an angle and the spline bends between samples (the uniform timing is off there too), nor in
+    # the three intervals each side of a push's or passage's via-point, where the path turns as
+    # sharply.
     dt = np.diff(t)[:, None]
     keep = (np.arange(len(dt)) < push_start - 4) | (np.arange(len(dt)) >= push_start)
     for k in np.searchsorted(t, plan.via_times[2:-1]):
         keep[max(0, k - 3):k + 3] = False
     moved = np.abs(np.diff(q, axis=0))[keep]
-    assert np.all(np.abs(np.diff(q, axis=0) - 0.5 * (v[1:] + v[:-1]) * dt)[keep] <= 0.3 * moved + 2e-5)
-    # The mean acceleration over an interval is within 10 % of the limits (the samples' own are within
-    # them exactly; the uniform timing reaches 3.4 x on c_i_above).
+    assert np.all(
+        np.abs(np.diff(q, axis=0) - 0.5 * (v[1:] + v[:-1]) * dt)[keep] <= 0.3 * moved + 2e-5
+    )
+    # The mean acceleration over an interval is within 10 % of the limits (the samples' own are
+    # within them exactly; the uniform timing reaches 3.4 x on c_i_above).
     assert np.all((np.abs(np.diff(v, axis=0)) / dt)[keep] <= 1.1 * KIN.acceleration_max)
     # What the controller makes of it stays within the speed limits and the joint limits.
     check_speeds(t, q, v, PARAMS.arm)
@@ -107,7 +127,8 @@ def test_faster_than_uniform_and_at_a_limit(name, target):
     optimal, _, _ = path_of(OPTIMAL, name, target)
     uniform, _, _ = path_of(UNIFORM, name, target)
     assert optimal.timing == 'optimal' and uniform.timing == 'uniform'
-    np.testing.assert_array_equal(optimal.joint_positions, uniform.joint_positions)   # the same path
+    # the same path
+    np.testing.assert_array_equal(optimal.joint_positions, uniform.joint_positions)
     assert optimal.duration < 0.9 * uniform.duration
     # Time-optimal: hardly a sample is away from every limit (bang-bang in path acceleration).
     use = np.maximum(np.abs(optimal.joint_accelerations) / KIN.acceleration_max,
@@ -120,8 +141,12 @@ def test_target_at_rest_and_push_cap_cost():
     timing = PathTiming.for_plan(times, push_start, 8)
     q = plan.joint_positions
     free = timing.time(q, JOINT_LIMITS, KIN)
-    rest = timing.time(q, TimingLimits(KIN.velocity_max, KIN.acceleration_max, target_speed_max=0.0), KIN)
-    slow = timing.time(q, TimingLimits(KIN.velocity_max, KIN.acceleration_max, push_speed_max=0.05), KIN)
+    rest = timing.time(
+        q, TimingLimits(KIN.velocity_max, KIN.acceleration_max, target_speed_max=0.0), KIN
+    )
+    slow = timing.time(
+        q, TimingLimits(KIN.velocity_max, KIN.acceleration_max, push_speed_max=0.05), KIN
+    )
     np.testing.assert_allclose(rest.velocities[-1], 0.0, atol=1e-12)
     assert np.linalg.norm(free.velocities[-1]) > 0.05
     assert free.times[-1] < rest.times[-1] < slow.times[-1]
@@ -134,8 +159,11 @@ def test_a_straight_joint_line_is_bang_bang():
     # q(s) linear: the optimum accelerates at the limit, then brakes at it; its duration is known.
     times = np.linspace(0.0, 1.0, 201)
     q = np.outer(times, [0.1, 0.4, 0.2])
-    timed = PathTiming(times).time(q, TimingLimits(np.array([10.0, 10.0, 10.0]), KIN.acceleration_max,
-                                                   target_speed_max=0.0), KIN)
+    timed = PathTiming(times).time(
+        q,
+        TimingLimits(np.array([10.0, 10.0, 10.0]), KIN.acceleration_max, target_speed_max=0.0),
+        KIN,
+    )
     # shoulder binds: 0.4 rad, 8 rad/s^2 -> t = 2 sqrt(0.4 / 8)
     assert timed.times[-1] == pytest.approx(2 * np.sqrt(0.4 / 8.0), rel=1e-9)
     assert np.abs(timed.accelerations[:, 1]).max() == pytest.approx(8.0)
@@ -159,8 +187,9 @@ def test_bad_input():
     with pytest.raises(ShapeError):
         PathTiming(times).time(np.full((20, 3), np.nan), JOINT_LIMITS)
     with pytest.raises(ValueError, match='kinematics'):
-        PathTiming(times, push_start=5).time(np.ones((20, 3)), TimingLimits(KIN.velocity_max,
-                                                                            KIN.acceleration_max, 0.3))
+        PathTiming(times, push_start=5).time(
+            np.ones((20, 3)), TimingLimits(KIN.velocity_max, KIN.acceleration_max, 0.3)
+        )
 
 
 @pytest.mark.parametrize('name, value', [('timing.mode', 'fast'), ('timing.push_speed_max', 0.0),
@@ -176,7 +205,8 @@ def test_timing_parameters_are_checked(name, value):
 @given(st.lists(st.floats(0.01, 1.0), min_size=1, max_size=8),
        st.lists(st.floats(-2.0, 2.0), min_size=54, max_size=54))
 def test_hermite_peaks_are_the_controllers(steps, values):
-    # The planner's closed form agrees with the controller's own spline (scipy's Hermite, exact extremes).
+    # The planner's closed form agrees with the controller's own spline (scipy's Hermite, exact
+    # extremes).
     times = np.concatenate([[0.0], np.cumsum(steps)])
     n = len(times)
     q = np.asarray(values[:3 * n]).reshape(n, 3)
@@ -187,9 +217,9 @@ def test_hermite_peaks_are_the_controllers(steps, values):
 
 
 def test_held_out_plans_are_goals_the_controller_takes():
-    # Time-optimal samples sit at the speed limits, and the cubic Hermite between two of them bulged to
-    # 2.005 rad/s on a 2 rad/s joint: over ROS the controller refused 3 of 30 held-out picks. The plan is
-    # now stretched by that bulge (a few per mille at most).
+    # Time-optimal samples sit at the speed limits, and the cubic Hermite between two of them
+    # bulged to 2.005 rad/s on a 2 rad/s joint: over ROS the controller refused 3 of 30 held-out
+    # picks. The plan is now stretched by that bulge (a few per mille at most).
     planned = 0
     for seed in split_seeds('held_out', 30):
         scene = occluded_cluster(seed)
@@ -209,7 +239,8 @@ def test_stretch_keeps_the_path_and_scales_time():
     v = np.array([[0.0, 0.0, 0.0], [0.3, 1.9, 0.0], [0.0, 0.0, 0.0]])
     timed = TimedJointPath(t, q, v, np.zeros_like(q), (1.0,))
     limits = np.array([0.5, 2.0, 2.0])
-    assert hermite_peak_speeds(t, q, v)[:, 1].max() > 2.04     # samples within 2, the Hermite beyond
+    # samples within 2, the Hermite beyond
+    assert hermite_peak_speeds(t, q, v)[:, 1].max() > 2.04
     out = within_reference_limits(timed, limits)
     peaks = hermite_peak_speeds(out.times, out.positions, out.velocities)
     assert (peaks / limits).max() == pytest.approx(1.0, abs=1e-12)

@@ -15,7 +15,9 @@ from iprompt_ros.tools import plan
 def paper_params(tmp_path):
     """config/planner.yaml with the paper's SIP rules (sip.strategy: paper)."""
     path = tmp_path / 'paper.yaml'
-    path.write_text(config_path('planner.yaml').read_text().replace('strategy: geometric', 'strategy: paper'))
+    path.write_text(
+        config_path('planner.yaml').read_text().replace('strategy: geometric', 'strategy: paper')
+    )
     return path
 
 
@@ -36,29 +38,46 @@ def test_json_output(capsys, tmp_path):
 
 
 def test_every_ripe_fruit_without_target(capsys, tmp_path):
-    assert plan.main([str(config_path('scenes', 'c_iii.yaml')), '--params', str(paper_params(tmp_path))]) == 0
+    assert (
+        plan.main(
+            [str(config_path('scenes', 'c_iii.yaml')), '--params', str(paper_params(tmp_path))]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert out.startswith('target: 0 push(es)') and '\nripe2: 0 push(es)' in out
 
 
 def test_human_output_names_pushes(capsys, tmp_path):
-    assert plan.main([str(config_path('scenes', 'c_vi.yaml')), '--params', str(paper_params(tmp_path))]) == 0
+    assert (
+        plan.main(
+            [str(config_path('scenes', 'c_vi.yaml')), '--params', str(paper_params(tmp_path))]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert 'push n2 along v2 (+j)' in out and 'n1: dropped' in out
 
 
 def test_human_output_names_passages(capsys):
-    # The default geometric strategy: fig7b's two occluders hang at one level, with a gap beside them.
+    # The default geometric strategy: fig7b's two occluders hang at one level, with a gap beside
+    # them.
     assert plan.main([str(config_path('scenes', 'fig7b.yaml')), '--target', 'target']) == 0
     out = capsys.readouterr().out
     assert out.startswith('target: 0 push(es)') and 'n1: passed' in out and 'n2: passed' in out
 
 
-@pytest.mark.parametrize('argv, message', [
-    (['missing.yaml'], 'cannot read scene'),
-    ([str(config_path('scenes', 'c_iv.yaml')), '--target', 'n1'], "target 'n1' is not ripe"),
-    ([str(config_path('scenes', 'c_iv.yaml')), '--target', 'zz'], "target 'zz' is not in the scene"),
-])
+@pytest.mark.parametrize(
+    'argv, message',
+    [
+        (['missing.yaml'], 'cannot read scene'),
+        ([str(config_path('scenes', 'c_iv.yaml')), '--target', 'n1'], "target 'n1' is not ripe"),
+        (
+            [str(config_path('scenes', 'c_iv.yaml')), '--target', 'zz'],
+            "target 'zz' is not in the scene",
+        ),
+    ],
+)
 def test_errors_are_one_line_and_exit_2(argv, message, capsys):
     assert plan.main(argv) == 2
     err = capsys.readouterr().err
@@ -69,10 +88,18 @@ def test_bad_scene_file_from_a_subprocess(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('table_top_z: 0.4\nfruits:\n  - {id: a, ripe: true, position: [0, .nan, 0.3], '
                    'stem_root: [0, 0.25, 0.4]}\n')
-    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.tools.plan', str(bad)], capture_output=True,
-                         text=True, timeout=60)
+    run = subprocess.run(
+        [sys.executable, '-m', 'iprompt_ros.tools.plan', str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert run.returncode == 2
-    assert 'fruit a: position' in run.stderr and 'not finite' in run.stderr and 'Traceback' not in run.stderr
+    assert (
+        'fruit a: position' in run.stderr
+        and 'not finite' in run.stderr
+        and 'Traceback' not in run.stderr
+    )
 
 
 INSTALL = Path(__file__).resolve().parents[1] / 'install' / 'iprompt_ros'
@@ -80,7 +107,10 @@ README = Path(__file__).resolve().parents[1] / 'README.md'
 
 
 def readme_install_commands() -> list[list[str]]:
-    """The README's ``install/iprompt_ros/lib/iprompt_ros/<tool> ...`` lines, comments cut."""
+    """Return the README's ``install/iprompt_ros/lib/iprompt_ros/<tool> ...`` lines.
+
+    Comments cut.
+    """
     commands = []
     for line in README.read_text().splitlines():
         if line.startswith('install/iprompt_ros/lib/iprompt_ros/'):
@@ -90,9 +120,12 @@ def readme_install_commands() -> list[list[str]]:
 
 @pytest.mark.skipif(not INSTALL.is_dir(), reason='no colcon install (run make setup)')
 def test_readme_commands_work_without_sourcing(tmp_path):
-    """As a newcomer types them after `make demo`: no `source install/setup.bash`, no PYTHONPATH, no venv
-    on PATH (the executables died with PackageNotFoundError). A command that needs a recorded bag gets a
-    bag written here for its ``runs/<timestamp>-<pid>/<bag>``; those needing a whole run answer --help."""
+    """As a newcomer types them after `make demo`.
+
+    No `source install/setup.bash`, no PYTHONPATH, no venv on PATH (the executables died with
+    PackageNotFoundError). A command that needs a recorded bag gets a bag written here for its
+    ``runs/<timestamp>-<pid>/<bag>``; those needing a whole run answer --help.
+    """
     from iprompt_ros.recording.bag import BagWriter
 
     root = README.parent
@@ -109,9 +142,12 @@ def test_readme_commands_work_without_sourcing(tmp_path):
         needs_run = any('<bag>' in a for a in argv) and argv[1:2] != ['info']
         if argv[1:2] == ['info']:
             argv = [a.replace('runs/<timestamp>-<pid>/<bag>', str(bag)) for a in argv]
-        elif needs_run or tool == 'iprompt-evaluate':         # a whole run, or minutes of evaluation
+        elif needs_run or tool == 'iprompt-evaluate':
+            # a whole run, or minutes of evaluation
             argv = [argv[0], '--help']
-        run = subprocess.run(argv, cwd=root, env=clean, capture_output=True, text=True, timeout=120)
+        run = subprocess.run(
+            argv, cwd=root, env=clean, capture_output=True, text=True, timeout=120
+        )
         assert run.returncode == 0, f'{" ".join(argv)}: {run.stderr[-2000:]}'
         assert 'Traceback' not in run.stderr and run.stdout, argv
         if tool == 'iprompt-plan':
@@ -125,14 +161,19 @@ def test_hostile_files_are_one_line_and_exit_2(tmp_path, capsys):
     fifo = tmp_path / 'fifo.yaml'
     os.mkfifo(fifo)
     deep = tmp_path / 'deep.yaml'
-    deep.write_text('x: ' + '[' * 500 + ']' * 500 + '\n')        # a RecursionError inside PyYAML's composer
+    # a RecursionError inside PyYAML's composer
+    deep.write_text('x: ' + '[' * 500 + ']' * 500 + '\n')
     binary = tmp_path / 'binary.yaml'
     binary.write_bytes(b'\xff\xfe\x00 not text')
     scene = str(config_path('scenes', 'c_iv.yaml'))
-    for argv, words in (([str(fifo)], 'not a regular file'), ([str(deep)], 'nested more than'),
-                        ([str(binary)], 'not UTF-8'), ([scene, '--params', str(fifo)], 'not a regular file'),
-                        ([scene, '--params', str(deep)], 'nested more than'),
-                        ([scene, '--params', str(binary)], 'not UTF-8')):
+    for argv, words in (
+        ([str(fifo)], 'not a regular file'),
+        ([str(deep)], 'nested more than'),
+        ([str(binary)], 'not UTF-8'),
+        ([scene, '--params', str(fifo)], 'not a regular file'),
+        ([scene, '--params', str(deep)], 'nested more than'),
+        ([scene, '--params', str(binary)], 'not UTF-8'),
+    ):
         assert plan.main(argv) == 2, argv
         err = capsys.readouterr().err
         assert words in err and err.count('\n') == 1 and 'Traceback' not in err, (argv, err)

@@ -1,4 +1,7 @@
-"""Trajectory and tolerance checks of the simulated controller (iprompt_ros.ros.trajectory_goals), no ROS graph."""
+"""Trajectory and tolerance checks of the simulated controller.
+
+(iprompt_ros.ros.trajectory_goals), no ROS graph.
+"""
 
 import math
 
@@ -13,10 +16,21 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJ
 
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.ros.conversions import duration, time_stamp
-from iprompt_ros.ros.trajectory_goals import (GOAL_TOLERANCE_VIOLATED, INVALID_GOAL, INVALID_JOINTS,
-                                             OLD_HEADER_TIMESTAMP, PATH_TOLERANCE_VIOLATED, SUCCESSFUL, GoalError,
-                                             Tolerances, check_trajectory, parse_trajectory, resolve_tolerances,
-                                             violation, within)
+from iprompt_ros.ros.trajectory_goals import (
+    GOAL_TOLERANCE_VIOLATED,
+    INVALID_GOAL,
+    INVALID_JOINTS,
+    OLD_HEADER_TIMESTAMP,
+    PATH_TOLERANCE_VIOLATED,
+    SUCCESSFUL,
+    GoalError,
+    Tolerances,
+    check_trajectory,
+    parse_trajectory,
+    resolve_tolerances,
+    violation,
+    within,
+)
 from iprompt_ros.sim.interpolation import reference_spline
 
 ARM = PlannerParams.default().arm
@@ -26,23 +40,25 @@ VMAX = np.asarray(ARM.velocity_max)
 MID = (LOW + HIGH) / 2
 
 
-
-
 def message(rows, times, names=None, velocities=None, stamp=None) -> JointTrajectory:
     points = []
     for i, (row, t) in enumerate(zip(rows, times)):
-        point = JointTrajectoryPoint(positions=[float(v) for v in row], time_from_start=duration(t))
+        point = JointTrajectoryPoint(
+            positions=[float(v) for v in row], time_from_start=duration(t)
+        )
         if velocities is not None and velocities[i] is not None:
             point.velocities = [float(v) for v in velocities[i]]
         points.append(point)
-    trajectory = JointTrajectory(joint_names=list(NAMES if names is None else names), points=points)
+    trajectory = JointTrajectory(
+        joint_names=list(NAMES if names is None else names), points=points
+    )
     if stamp is not None:
         trajectory.header.stamp = time_stamp(stamp)
     return trajectory
 
 
 def refused(code: int, *words: str, **kwargs):
-    """Assert that parse_trajectory refuses with ``code`` and an error_string containing ``words``."""
+    """Assert that parse_trajectory refuses with ``code``, its error_string naming ``words``."""
     msg = kwargs.pop('msg')
     with pytest.raises(GoalError) as info:
         parse_trajectory(msg, ARM, **kwargs)
@@ -55,9 +71,21 @@ def refused(code: int, *words: str, **kwargs):
 
 def test_error_codes_are_control_msgs_ones():
     r = FollowJointTrajectory.Result
-    assert (SUCCESSFUL, INVALID_GOAL, INVALID_JOINTS, OLD_HEADER_TIMESTAMP, PATH_TOLERANCE_VIOLATED,
-            GOAL_TOLERANCE_VIOLATED) == (r.SUCCESSFUL, r.INVALID_GOAL, r.INVALID_JOINTS, r.OLD_HEADER_TIMESTAMP,
-                                         r.PATH_TOLERANCE_VIOLATED, r.GOAL_TOLERANCE_VIOLATED)
+    assert (
+        SUCCESSFUL,
+        INVALID_GOAL,
+        INVALID_JOINTS,
+        OLD_HEADER_TIMESTAMP,
+        PATH_TOLERANCE_VIOLATED,
+        GOAL_TOLERANCE_VIOLATED,
+    ) == (
+        r.SUCCESSFUL,
+        r.INVALID_GOAL,
+        r.INVALID_JOINTS,
+        r.OLD_HEADER_TIMESTAMP,
+        r.PATH_TOLERANCE_VIOLATED,
+        r.GOAL_TOLERANCE_VIOLATED,
+    )
 
 
 def test_one_table_of_error_names_is_the_interfaces():
@@ -134,7 +162,9 @@ def test_non_finite_values_refused(field, bad):
 
 def test_times_refused():
     refused(INVALID_GOAL, 'increase strictly', 'point 1', msg=message([MID, MID], [1.0, 1.0]))
-    refused(INVALID_GOAL, 'increase strictly', 'point 2', msg=message([MID, MID, MID], [1.0, 2.0, 1.5]))
+    refused(
+        INVALID_GOAL, 'increase strictly', 'point 2', msg=message([MID, MID, MID], [1.0, 2.0, 1.5])
+    )
     msg = message([MID], [1.0])
     msg.points[0].time_from_start = Duration(sec=-1, nanosec=0)
     refused(INVALID_GOAL, 'negative time_from_start', msg=msg)
@@ -146,7 +176,13 @@ def test_times_refused():
 def test_positions_outside_limits_refused(joint, side):
     q = MID.copy()
     q[joint] = LOW[joint] - 0.01 if side == 'lower' else HIGH[joint] + 0.01
-    text = refused(INVALID_GOAL, f'{side} limit', repr(NAMES[joint]), 'point 1', msg=message([MID, q], [5.0, 10.0]))
+    text = refused(
+        INVALID_GOAL,
+        f'{side} limit',
+        repr(NAMES[joint]),
+        'point 1',
+        msg=message([MID, q], [5.0, 10.0]),
+    )
     assert ('m' if joint == 0 else 'rad') in text
 
 
@@ -165,7 +201,8 @@ def test_average_speed_between_points_refused():
 
 
 def test_interpolated_speed_refused():
-    # Rest to rest over one segment, a cubic peaks at 1.5 x the average speed: average 0.8 x the limit.
+    # Rest to rest over one segment, a cubic peaks at 1.5 x the average speed: average 0.8 x the
+    # limit.
     start = LOW + 0.1
     q = start.copy()
     q[2] += 0.8 * VMAX[2] * 1.0
@@ -183,11 +220,19 @@ def test_first_segment_from_the_arm():
     near = far.copy()
     near[0] += 0.4
     # From where the arm is to point 0 in 0.5 s: 0.8 m/s on z.
-    refused(INVALID_GOAL, 'from where the arm is to point 0', msg=message([near], [0.5]), current=far)
+    refused(
+        INVALID_GOAL, 'from where the arm is to point 0', msg=message([near], [0.5]), current=far
+    )
     assert check_trajectory(message([near], [5.0]), ARM, current=far) == (SUCCESSFUL, '')
     # A first point at time 0 is a jump unless it is where the arm is.
-    refused(INVALID_GOAL, 'time 0', 'start_tolerance', msg=message([near, near], [0.0, 1.0]), current=far,
-            start_tolerance=0.05)
+    refused(
+        INVALID_GOAL,
+        'time 0',
+        'start_tolerance',
+        msg=message([near, near], [0.0, 1.0]),
+        current=far,
+        start_tolerance=0.05,
+    )
     assert check_trajectory(message([far, near], [0.0, 5.0]), ARM, current=far + 0.01,
                             start_tolerance=0.05) == (SUCCESSFUL, '')
 
@@ -196,7 +241,12 @@ def test_header_stamps():
     rows, times = [MID, MID + 0.01, MID + 0.02], [1.0, 2.0, 3.0]
     parsed = parse_trajectory(message(rows, times, stamp=105.0), ARM, now=100.0)
     assert parsed.start_delay == pytest.approx(5.0) and parsed.skipped == 0
-    refused(INVALID_GOAL, 'ahead of the controller clock', msg=message(rows, times, stamp=1.7e9), now=100.0)
+    refused(
+        INVALID_GOAL,
+        'ahead of the controller clock',
+        msg=message(rows, times, stamp=1.7e9),
+        now=100.0,
+    )
     refused(OLD_HEADER_TIMESTAMP, 'in the past', msg=message(rows, times, stamp=90.0), now=100.0)
     # Part-way: started 1.5 s ago, the first point is past, the others shifted.
     parsed = parse_trajectory(message(rows, times, stamp=98.5), ARM, now=100.0)
@@ -208,9 +258,13 @@ def test_header_stamps():
     assert parse_trajectory(message(rows, times, stamp=1.7e9), ARM).start_delay == 0.0
 
 
-# -- tolerances ----------------------------------------------------------------------------------------
-DEFAULTS = Tolerances(path_position=(0.1, 0.1, 0.1), goal_position=(0.01, 0.02, 0.03), goal_velocity=(0.01,) * 3,
-                      goal_time=0.5)
+# -- tolerances -----------------------------------------------------------------------------------
+DEFAULTS = Tolerances(
+    path_position=(0.1, 0.1, 0.1),
+    goal_position=(0.01, 0.02, 0.03),
+    goal_velocity=(0.01,) * 3,
+    goal_time=0.5,
+)
 
 
 def goal(path=(), goal_tol=(), goal_time=0.0):
@@ -220,27 +274,50 @@ def goal(path=(), goal_tol=(), goal_time=0.0):
 
 def test_tolerance_defaults_override_and_erase():
     assert resolve_tolerances(goal(), ARM, DEFAULTS) == DEFAULTS
-    resolved = resolve_tolerances(goal(path=[JointTolerance(name=NAMES[1], position=0.5, velocity=0.2)],
-                                       goal_tol=[JointTolerance(name=NAMES[0], position=-1.0, velocity=-1.0),
-                                                 JointTolerance(name=NAMES[2], position=0.0)],
-                                       goal_time=2.0), ARM, DEFAULTS)
+    resolved = resolve_tolerances(
+        goal(
+            path=[JointTolerance(name=NAMES[1], position=0.5, velocity=0.2)],
+            goal_tol=[
+                JointTolerance(name=NAMES[0], position=-1.0, velocity=-1.0),
+                JointTolerance(name=NAMES[2], position=0.0),
+            ],
+            goal_time=2.0,
+        ),
+        ARM,
+        DEFAULTS,
+    )
     assert resolved.path_position == (0.1, 0.5, 0.1)
     assert resolved.path_velocity == (0.0, 0.2, 0.0)
     assert resolved.goal_position == (0.0, 0.02, 0.03)       # erased, default, default
     assert resolved.goal_velocity == (0.0, 0.01, 0.01)
     assert resolved.goal_time == 2.0
     # Any negative value erases, as -1 does; infinity is no limit either.
-    resolved = resolve_tolerances(goal(path=[JointTolerance(name=NAMES[0], position=-7.0),
-                                             JointTolerance(name=NAMES[1], position=math.inf)]), ARM, DEFAULTS)
+    resolved = resolve_tolerances(
+        goal(
+            path=[
+                JointTolerance(name=NAMES[0], position=-7.0),
+                JointTolerance(name=NAMES[1], position=math.inf),
+            ]
+        ),
+        ARM,
+        DEFAULTS,
+    )
     assert resolved.path_position[0] == 0.0 and resolved.path_position[1] == math.inf
 
 
-@pytest.mark.parametrize('request_, code, word', [
-    (goal(path=[JointTolerance(name='wrist', position=0.1)]), INVALID_JOINTS, 'wrist'),
-    (goal(goal_tol=[JointTolerance(name=NAMES[0], position=math.nan)]), INVALID_GOAL, 'NaN'),
-    (goal(goal_tol=[JointTolerance(name=NAMES[0], acceleration=math.nan)]), INVALID_GOAL, 'acceleration'),
-    (goal(goal_time=-1.0), INVALID_GOAL, 'negative'),
-])
+@pytest.mark.parametrize(
+    'request_, code, word',
+    [
+        (goal(path=[JointTolerance(name='wrist', position=0.1)]), INVALID_JOINTS, 'wrist'),
+        (goal(goal_tol=[JointTolerance(name=NAMES[0], position=math.nan)]), INVALID_GOAL, 'NaN'),
+        (
+            goal(goal_tol=[JointTolerance(name=NAMES[0], acceleration=math.nan)]),
+            INVALID_GOAL,
+            'acceleration',
+        ),
+        (goal(goal_time=-1.0), INVALID_GOAL, 'negative'),
+    ],
+)
 def test_tolerances_refused(request_, code, word):
     with pytest.raises(GoalError) as info:
         resolve_tolerances(request_, ARM, DEFAULTS)
@@ -261,7 +338,8 @@ def test_multi_dof_refused():
 
 def test_violation():
     tol = (0.01, 0.0, 0.02)
-    assert violation([0.01, 5.0, -0.02], [0, 0, 0], tol, (0, 0, 0), NAMES) is None   # inclusive, 0 unchecked
+    # inclusive, 0 unchecked
+    assert violation([0.01, 5.0, -0.02], [0, 0, 0], tol, (0, 0, 0), NAMES) is None
     text = violation([0.0, 0.0, -0.021], [0, 0, 0], tol, (0, 0, 0), NAMES)
     assert NAMES[2] in text and 'position error' in text and 'rad' in text
     text = violation([0, 0, 0], [0.0, 0.3, 0.0], tol, (0.0, 0.2, 0.0), NAMES)
@@ -272,7 +350,7 @@ def test_violation():
     assert within([0.02, 0.0, 0.0], [0.0, 0.0, 0.0], DEFAULTS, goal=False)
 
 
-# -- properties ----------------------------------------------------------------------------------------
+# -- properties -----------------------------------------------------------------------------------
 fractions = st.floats(0.0, 1.0, allow_nan=False)
 
 
@@ -292,12 +370,15 @@ def test_slow_trajectories_within_limits_are_accepted_in_any_joint_order(rows, o
 
 
 def test_velocities_that_carry_the_interpolation_past_a_limit_are_refused():
-    # The elbow reaches its lower limit at 1.5 rad/s: the Hermite segment dips below it before point 1.
+    # The elbow reaches its lower limit at 1.5 rad/s: the Hermite segment dips below it before
+    # point 1.
     low = float(LOW[2])
     rows = [[MID[0], MID[1], low], [MID[0], MID[1], low + 0.3]]
     msg = message(rows, [0.4, 0.8], velocities=[[0.0, 0.0, -1.5], [0.0, 0.0, 0.0]])
     with pytest.raises(GoalError) as refused:
-        parse_trajectory(msg, ARM, current=np.array([MID[0], MID[1], low + 0.5]), current_velocity=np.zeros(3))
+        parse_trajectory(
+            msg, ARM, current=np.array([MID[0], MID[1], low + 0.5]), current_velocity=np.zeros(3)
+        )
     assert refused.value.error_code == INVALID_GOAL
     text = refused.value.error_string
     assert NAMES[2] in text and 'below its lower limit' in text and 'velocities' in text
@@ -319,12 +400,13 @@ def test_accepted_trajectories_stay_within_the_limits(rows, speeds):
     velocities = (np.asarray(speeds[:len(rows)]) - 0.5) * VMAX
     code, _ = check_trajectory(message(positions, times, velocities=velocities), ARM)
     if code == SUCCESSFUL:
-        reference = reference_spline(times, positions, velocities)(np.linspace(times[0], times[-1], 2001))
+        reference = reference_spline(times, positions, velocities)(
+            np.linspace(times[0], times[-1], 2001)
+        )
         assert np.all(reference >= LOW - 1e-9) and np.all(reference <= HIGH + 1e-9)
 
 
-
-# -- hostile input, round two ------------------------------------------------------------------------
+# -- hostile input, round two ---------------------------------------------------------------------
 @pytest.mark.parametrize('joint', [0, 1, 2])
 def test_a_last_point_on_a_limit_while_moving_is_refused(joint):
     # Accepted and reported SUCCESSFUL, it let the arm coast about 0.025 rad past the limit.
