@@ -1,4 +1,7 @@
-"""ament_python build of iprompt_ros: colcon (or pip) installs the package, its data and executables."""
+"""ament_python build of iprompt_ros.
+
+Colcon (or pip) installs the package, its data and executables.
+"""
 
 import os
 from glob import glob
@@ -8,14 +11,17 @@ from setuptools.command.install_scripts import install_scripts
 
 PACKAGE = 'iprompt_ros'
 
-#: Put in each installed executable after its first line: without `source install/setup.bash` nothing
-#: puts this install's site-packages on sys.path, and the entry point died with PackageNotFoundError.
-FIND_INSTALL = """# iprompt_ros: find this install's Python packages without `source install/setup.bash`
+#: Put in each installed executable after its first line: without `source install/setup.bash`
+#: nothing puts this install's site-packages on sys.path, and the entry point died with
+#: PackageNotFoundError.
+FIND_INSTALL = """# iprompt_ros: this install's packages, without `source install/setup.bash`
 import os as _os, sys as _sys
-_site = _os.path.normpath(_os.path.join(_os.path.dirname(_os.path.realpath(__file__)), {relative!r}))
+_here = _os.path.dirname(_os.path.realpath(__file__))
+_site = _os.path.normpath(_os.path.join(_here, {relative!r}))
 if _os.path.isdir(_site) and _site not in _sys.path:
     _sys.path.insert(0, _site)
-    _os.environ['PYTHONPATH'] = _os.pathsep.join(filter(None, [_site, _os.environ.get('PYTHONPATH')]))
+    _os.environ['PYTHONPATH'] = _os.pathsep.join(
+        filter(None, [_site, _os.environ.get('PYTHONPATH')]))
 """
 
 
@@ -32,7 +38,10 @@ class InstallScripts(install_scripts):
 
 
 def share(folder: str, pattern: str = '*') -> tuple[str, list[str]]:
-    return (f'share/{PACKAGE}/{folder}', sorted(p for p in glob(f'{folder}/{pattern}') if os.path.isfile(p)))
+    return (
+        f'share/{PACKAGE}/{folder}',
+        sorted(p for p in glob(f'{folder}/{pattern}') if os.path.isfile(p)),
+    )
 
 
 setup(

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
-"""What the closed loop adds: I-ProMP with it (``iprompt_closed``) and without (``iprompt``), in
-process,
-on the same clusters; prints a table per kind and every pick whose outcome differs, asserts
-nothing.
+"""What the closed loop adds.
+
+I-ProMP with it (``iprompt_closed``) and without (``iprompt``), in process, on the same clusters;
+prints a table per kind and every pick whose outcome differs, asserts nothing.
 
 Tuning clusters only (``clusters.cluster_set('tuning', N)``): the closed loop's thresholds are
 chosen here; held-out figures are for the final evaluation.
@@ -41,8 +41,10 @@ _WORKER: dict = {}
 
 
 def stale(scene: Scene, sigma: float, seed: int) -> Scene:
-    """``scene`` as a detector with a Gaussian error of ``sigma`` m per axis sees it (roots
-    kept)."""
+    """``scene`` as a detector with a Gaussian error of ``sigma`` m per axis sees it.
+
+    (roots kept).
+    """
     import dataclasses
 
     import numpy as np

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
-"""Hostile inputs at a running ``planner_node`` (:mod:`iprompt_ros.hardening.hostile_planner`):
-malformed joint states, random parameter sets within their declared ranges, ``pick_next`` storms
+"""Hostile inputs at a running ``planner_node`` (:mod:`iprompt_ros.hardening.hostile_planner`).
+
+Malformed joint states, random parameter sets within their declared ranges, ``pick_next`` storms
 during ``pick_all``. Prints each scenario's figures; ``bench/hardening.py --only hostile_planner``
 runs it too.
 
@@ -22,8 +23,10 @@ from iprompt_ros.hardening import hostile_planner  # noqa: E402
 
 
 def run(quick: bool = True) -> int:
-    """Every scenario, at CI size (``quick``) or full size; prints the figures. The number that
-    failed."""
+    """Every scenario, at CI size (``quick``) or full size; prints the figures.
+
+    The number that failed.
+    """
     print('== hostile input at planner_node ==', flush=True)
     failed = 0
     scenarios = (('joint states', hostile_planner.hostile_joint_states, 30 if quick else 200),

@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
-"""Hostile input, round two, on the simulation's side (:mod:`iprompt_ros.hardening.hostile_sim`,
-:mod:`iprompt_ros.hardening.damaged_bags`): goals at and past the limits, hostile scene files,
-damaged bags. Prints their figures; ``bench/hardening.py --only hostile_sim`` runs it too.
+"""Hostile input, round two, on the simulation's side.
+
+(:mod:`iprompt_ros.hardening.hostile_sim`, :mod:`iprompt_ros.hardening.damaged_bags`): goals at and
+past the limits, hostile scene files, damaged bags. Prints their figures; ``bench/hardening.py
+--only hostile_sim`` runs it too.
 
 Usage: ``.venv/bin/python bench/hostile_sim.py [--quick]``.
 """
@@ -23,8 +25,10 @@ from iprompt_ros.hardening.hostile_sim import hostile_scenes, limit_goals  # noq
 
 
 def run(quick: bool = True) -> int:
-    """Every scenario, at CI size (``quick``) or full size; prints the figures. Returns the number
-    of escapes."""
+    """Every scenario, at CI size (``quick``) or full size; prints the figures.
+
+    Returns the number of escapes.
+    """
     escapes = 0
     print('== hostile input, round two: the simulation, bags and files ==', flush=True)
     with harness() as h:

@@ -1,8 +1,11 @@
-"""Latency from publishing a detection pair to receiving the planned JointTrajectory, across processes.
+"""Latency from publishing a detection pair to receiving the planned JointTrajectory.
 
-Beside it, in the same run and interleaved pair by pair, a relay node that only waits for the same pair of
-PoseArrays and republishes one: the DDS floor for this exchange. The planner's cost is the difference of
-the two at p50 (target: at most 1 ms) and p99. Ping-pong: one pair in flight at a time, so no queueing.
+Across processes.
+
+Beside it, in the same run and interleaved pair by pair, a relay node that only waits for the same
+pair of PoseArrays and republishes one: the DDS floor for this exchange. The planner's cost is the
+difference of the two at p50 (target: at most 1 ms) and p99. Ping-pong: one pair in flight at a
+time, so no queueing.
 
 Usage: ``.venv/bin/python bench/latency_bench.py [--pairs N] [--quick]``.
 """
@@ -23,7 +26,10 @@ from iprompt_ros.graph import Processes, free_domain, node_argv, node_env, spin_
 
 
 def relay_main() -> None:
-    """The baseline: pairs ripe/unripe PoseArrays like the planner does, republishes the ripe one."""
+    """Return the baseline: pairs ripe/unripe PoseArrays like the planner does.
+
+    Republishes the ripe one.
+    """
     import rclpy
     from geometry_msgs.msg import PoseArray
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -73,9 +79,15 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     with tempfile.TemporaryDirectory(prefix='latency-bench-') as logs:
         processes = Processes()
-        processes.start('planner_node', node_argv('iprompt_ros.nodes.planner_node'), Path(logs) / 'planner.log',
-                        env)
-        processes.start('relay_node', [sys.executable, __file__, '--relay'], Path(logs) / 'relay.log', env)
+        processes.start(
+            'planner_node',
+            node_argv('iprompt_ros.nodes.planner_node'),
+            Path(logs) / 'planner.log',
+            env,
+        )
+        processes.start(
+            'relay_node', [sys.executable, __file__, '--relay'], Path(logs) / 'relay.log', env
+        )
         try:
             return run(domain, pairs)
         finally:
@@ -98,7 +110,11 @@ def run(domain: int, pairs: int) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     received = {'planner': 0, 'relay': 0}
 
     def counter(kind: str):
@@ -152,12 +168,21 @@ def run(domain: int, pairs: int) -> int:
     p50 = {k: percentile(v, 50) for k, v in latencies.items()}
     p99 = {k: percentile(v, 99) for k, v in latencies.items()}
     added = p50['planner'] - p50['relay']
-    print(f'{pairs} detection pairs each, Fig. 7b scene, ping-pong across processes (Fast DDS, localhost)')
+    print(
+        f'{pairs} detection pairs each, Fig. 7b scene, ping-pong across processes (Fast DDS, '
+        'localhost)'
+    )
     print('| path | p50 ms | p99 ms | lost |\n|---|---|---|---|')
-    for kind, label in (('relay', 'relay (DDS floor)'), ('planner', 'planner_node -> JointTrajectory')):
+    for kind, label in (
+        ('relay', 'relay (DDS floor)'),
+        ('planner', 'planner_node -> JointTrajectory'),
+    ):
         print(f'| {label} | {p50[kind]:.3f} | {p99[kind]:.3f} | {lost[kind]} |')
-    print(f'planner adds {added:.3f} ms at p50 (target <= 1 ms: {"PASS" if added <= 1.0 else "MISS"}), '
-          f'{p99["planner"] - p99["relay"]:.3f} ms at p99')
+    print(
+        f'planner adds {added:.3f} ms at p50 (target <= 1 ms: '
+        f'{"PASS" if added <= 1.0 else "MISS"}), '
+        f'{p99["planner"] - p99["relay"]:.3f} ms at p99'
+    )
     print(f'reproduce: .venv/bin/python bench/latency_bench.py --pairs {pairs}')
     return 0
 

@@ -1,14 +1,15 @@
 #!/usr/bin/env python3
 """How many times faster than real time one C_IV pick runs through the whole ROS system.
 
-The simulation node runs in a subprocess with ``real_time_factor`` 0 (as fast as it can) on a ROS domain of
-its own, localhost discovery; this process plans the pick with the I-ProMP planner (config/scenes/c_iv.yaml,
-from the arm's home), sends it as a FollowJointTrajectory goal and waits for the result. Simulated time is
-the pick's duration from ``~/pick_report`` (start of the pick to the cut), wall time the goal's round trip
-(send to result). Before every repeat, ``~/reset`` puts the scene and the arm back.
+The simulation node runs in a subprocess with ``real_time_factor`` 0 (as fast as it can) on a ROS
+domain of its own, localhost discovery; this process plans the pick with the I-ProMP planner
+(config/scenes/c_iv.yaml, from the arm's home), sends it as a FollowJointTrajectory goal and waits
+for the result. Simulated time is the pick's duration from ``~/pick_report`` (start of the pick to
+the cut), wall time the goal's round trip (send to result). Before every repeat, ``~/reset`` puts
+the scene and the arm back.
 
-For comparison, the same trajectory through the physics alone (``Harvester.run_pick``, no ROS) in this
-process.
+For comparison, the same trajectory through the physics alone (``Harvester.run_pick``, no ROS) in
+this process.
 
     python bench/sim_ros_bench.py [--repeats N]
 
@@ -35,7 +36,7 @@ TARGET_RATIO = 5.0
 
 
 def physics_only(plan) -> tuple[float, float]:
-    """The planned pick in the bare Harvester: simulated and wall seconds."""
+    """Return the planned pick in the bare Harvester: simulated and wall seconds."""
     from iprompt_ros.resources import config_path
     from iprompt_ros.scene import Scene
     from iprompt_ros.sim.controller import JointTrajectory
@@ -64,8 +65,15 @@ def main(argv: list[str] | None = None) -> int:
     domain = graph.free_domain()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     log = Path('/tmp') / f'sim_ros_bench_{os.getpid()}.log'
-    process = graph.start('harvester_sim_node', graph.node_argv('iprompt_ros.nodes.harvester_sim_node', scene='c_iv',
-                                                    real_time_factor=0.0), log, graph.node_env(domain), ROOT)
+    process = graph.start(
+        'harvester_sim_node',
+        graph.node_argv(
+            'iprompt_ros.nodes.harvester_sim_node', scene='c_iv', real_time_factor=0.0
+        ),
+        log,
+        graph.node_env(domain),
+        ROOT,
+    )
 
     import rclpy
     from control_msgs.action import FollowJointTrajectory
@@ -94,7 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     node.create_subscription(PickReport, '/harvester_sim_node/pick_report', reports.append,
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                         durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    action = ActionClient(node, FollowJointTrajectory, '/scara_arm_controller/follow_joint_trajectory')
+    action = ActionClient(
+        node, FollowJointTrajectory, '/scara_arm_controller/follow_joint_trajectory'
+    )
     reset = node.create_client(Trigger, '/harvester_sim_node/reset')
 
     def wait(condition, timeout: float = 30.0) -> bool:
@@ -102,7 +112,9 @@ def main(argv: list[str] | None = None) -> int:
 
     ratios = []
     try:
-        if not action.wait_for_server(timeout_sec=30.0) or not reset.wait_for_service(timeout_sec=30.0):
+        if not action.wait_for_server(timeout_sec=30.0) or not reset.wait_for_service(
+            timeout_sec=30.0
+        ):
             print(f'the simulation node did not come up; its log: {log}')
             return 1
         print(f'C_IV pick: planned trajectory {plan.duration:.3f} s, {len(plan.times)} points')
@@ -122,9 +134,11 @@ def main(argv: list[str] | None = None) -> int:
             report = reports[-1] if len(reports) > count else None
             simulated = report.execution_time if report is not None else float('nan')
             ratios.append(simulated / wall)
-            print(f'pick {k}: error_code {result.error_code} ({result.error_string}); outcome '
-                  f'{report.outcome if report else None}, simulated {simulated:.3f} s in {wall * 1e3:.1f} ms wall: '
-                  f'{ratios[-1]:.1f}x real time')
+            print(
+                f'pick {k}: error_code {result.error_code} ({result.error_string}); outcome '
+                f'{report.outcome if report else None}, simulated {simulated:.3f} s in '
+                f'{wall * 1e3:.1f} ms wall: {ratios[-1]:.1f}x real time'
+            )
     finally:
         action.destroy()
         executor.remove_node(node)
@@ -134,10 +148,15 @@ def main(argv: list[str] | None = None) -> int:
 
     simulated, wall, outcome = physics_only(plan)
     best, median = max(ratios), statistics.median(ratios)
-    print(f'through ROS: best {best:.1f}x, median {median:.1f}x real time; target {TARGET_RATIO:.0f}x: '
-          f'{"met" if median >= TARGET_RATIO else "NOT met"}')
-    print(f'physics only (Harvester.run_pick, no ROS, best of 3): {outcome}, simulated {simulated:.3f} s in '
-          f'{wall * 1e3:.1f} ms: {simulated / wall:.1f}x real time')
+    print(
+        f'through ROS: best {best:.1f}x, median {median:.1f}x real time; target '
+        f'{TARGET_RATIO:.0f}x: '
+        f'{"met" if median >= TARGET_RATIO else "NOT met"}'
+    )
+    print(
+        f'physics only (Harvester.run_pick, no ROS, best of 3): {outcome}, simulated '
+        f'{simulated:.3f} s in {wall * 1e3:.1f} ms: {simulated / wall:.1f}x real time'
+    )
     return 0
 
 

@@ -1,10 +1,12 @@
-"""Launch the simulated harvester and the I-ProMP planner (real ROS 2 Jazzy installs, `ros2 launch`).
+"""Launch the simulated harvester and the I-ProMP planner.
+
+(real ROS 2 Jazzy installs, `ros2 launch`).
 
     ros2 launch iprompt_ros harvester.launch.py scene:=fig7b real_time_factor:=1.0 gui:=false
 
 The planner runs on the simulation's /clock and labels its plan reports with the scene's name. On
-machines without the launch packages, ``ros2 run iprompt_ros iprompt-demo`` (iprompt_ros.tools.demo)
-starts the same pair, with a recorder, and picks every ripe fruit.
+machines without the launch packages, ``ros2 run iprompt_ros iprompt-demo``
+(iprompt_ros.tools.demo) starts the same pair, with a recorder, and picks every ripe fruit.
 """
 
 import os
@@ -21,13 +23,35 @@ def generate_launch_description() -> LaunchDescription:
     scene = LaunchConfiguration('scene')
     rtf = LaunchConfiguration('real_time_factor')
     gui = LaunchConfiguration('gui')
-    return LaunchDescription([
-        DeclareLaunchArgument('scene', default_value='c_iv', description='bundled scene name or a path'),
-        DeclareLaunchArgument('real_time_factor', default_value='1.0', description='0: as fast as possible'),
-        DeclareLaunchArgument('gui', default_value='false', description='pybullet GUI'),
-        Node(package='iprompt_ros', executable='harvester_sim_node', name='harvester_sim_node', output='screen',
-             parameters=[os.path.join(config, 'planner.yaml'), os.path.join(config, 'harvester_sim.yaml'),
-                         {'scene': scene, 'real_time_factor': rtf, 'gui': gui}]),
-        Node(package='iprompt_ros', executable='planner_node', name='planner_node', output='screen',
-             parameters=[os.path.join(config, 'planner.yaml'), {'use_sim_time': True, 'scene': scene}]),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                'scene', default_value='c_iv', description='bundled scene name or a path'
+            ),
+            DeclareLaunchArgument(
+                'real_time_factor', default_value='1.0', description='0: as fast as possible'
+            ),
+            DeclareLaunchArgument('gui', default_value='false', description='pybullet GUI'),
+            Node(
+                package='iprompt_ros',
+                executable='harvester_sim_node',
+                name='harvester_sim_node',
+                output='screen',
+                parameters=[
+                    os.path.join(config, 'planner.yaml'),
+                    os.path.join(config, 'harvester_sim.yaml'),
+                    {'scene': scene, 'real_time_factor': rtf, 'gui': gui},
+                ],
+            ),
+            Node(
+                package='iprompt_ros',
+                executable='planner_node',
+                name='planner_node',
+                output='screen',
+                parameters=[
+                    os.path.join(config, 'planner.yaml'),
+                    {'use_sim_time': True, 'scene': scene},
+                ],
+            ),
+        ]
+    )
