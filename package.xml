@@ -47,6 +47,10 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>diagnostic_msgs</test_depend>  <!-- iprompt_ros/hardening's damaged bags -->
+  <!-- test/test_lint.py runs the ament linters' checks through ruff (ruff.toml). rosdistro's
+       rosdep/python.yaml has no key for ruff (no python3-ruff, ruff or ruff-pip): it comes from
+       PyPI, pinned in requirements.txt. ament_flake8 and ament_pep257 stay declared: they are what
+       a Jazzy machine runs over this package with the same checks. -->
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
 
