@@ -4,8 +4,8 @@
 I-ProMP with it (``iprompt_closed``) and without (``iprompt``), in process, on the same clusters;
 prints a table per kind and every pick whose outcome differs, asserts nothing.
 
-Tuning clusters by default (``clusters.cluster_set('tuning', N)``): the closed loop's thresholds are
-chosen there; ``--split held_out`` gives the figures to report, on clusters nobody tuned on.
+Tuning clusters by default (``clusters.cluster_set('tuning', N)``): the closed loop's thresholds
+are chosen there; ``--split held_out`` gives the figures to report, on clusters nobody tuned on.
 
 Usage (from anywhere; the repository root is put on sys.path):
 
@@ -83,9 +83,13 @@ def evaluate_stale(scenes, sigma: float, modes, jobs: int, params):
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--split', choices=('tuning', 'held_out'), default='tuning',
-                        help='the clusters (default tuning: where thresholds are chosen; held_out for '
-                             'the figures to report)')
+    parser.add_argument(
+        '--split',
+        choices=('tuning', 'held_out'),
+        default='tuning',
+        help='the clusters (default tuning: where thresholds are chosen; held_out for '
+        'the figures to report)',
+    )
     parser.add_argument('--count', type=int, default=240, help='clusters (default 240)')
     parser.add_argument('--start', type=int, default=0, help='first seed of the split (default 0)')
     parser.add_argument('--jobs', type=int, default=2)

@@ -138,8 +138,10 @@ class Decision:
 
 
 def _trapezoid(distance: np.ndarray, speed: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
-    """Time to move ``distance`` from rest to rest at most at ``speed`` and ``acceleration``
-    (a trapezoidal, or when short a triangular, speed profile), elementwise."""
+    """Time to move ``distance`` from rest to rest at most at ``speed`` and ``acceleration``.
+
+    (a trapezoidal, or when short a triangular, speed profile), elementwise.
+    """
     distance = np.abs(distance)
     short = distance < speed * speed / acceleration
     return np.where(short, 2.0 * np.sqrt(distance / acceleration),
@@ -152,8 +154,10 @@ def approach_point(target: np.ndarray, settings: AllocationSettings) -> np.ndarr
 
 
 def reachable(arm: ArmModel, targets: np.ndarray, settings: AllocationSettings) -> np.ndarray:
-    """Whether ``arm`` reaches each of ``targets (n, 3)`` (robot frame) and its p_bs, shape
-    (n,)."""
+    """Whether ``arm`` reaches each of ``targets (n, 3)`` (robot frame) and its p_bs, shape.
+
+    (n,).
+    """
     targets = _rows('targets', targets)
     local = targets - arm.mount
     return (arm.kinematics.reachable(local)
@@ -162,8 +166,10 @@ def reachable(arm: ArmModel, targets: np.ndarray, settings: AllocationSettings) 
 
 def pick_duration(arm: ArmModel, start: np.ndarray, targets: np.ndarray,
                   settings: AllocationSettings) -> np.ndarray:
-    """The travel-time model: seconds a pick of each of ``targets (n, 3)`` takes from ``start
-    (3,)`` (robot frame), shape (n,).
+    """Return the travel-time model.
+
+    Seconds a pick of each of ``targets (n, 3)`` takes from ``start (3,)`` (robot frame), shape
+    (n,).
 
     Joint space, as the arm moves: from the joints at ``start`` to those at p_bs every joint
     follows a rest-to-rest trapezoidal profile at its ``velocity_max`` and ``acceleration_max``,
@@ -185,8 +191,10 @@ def pick_duration(arm: ArmModel, start: np.ndarray, targets: np.ndarray,
 
 def footprint(arm: ArmModel, start: np.ndarray, target: np.ndarray,
               settings: AllocationSettings, samples: int = 8) -> tuple[float, float]:
-    """The interval along the row (x, robot frame) that the arm's links occupy on a pick from
-    ``start (3,)`` to ``target (3,)`` (either may equal the other: an idle arm), as (low, high).
+    """Return the interval along the row.
+
+    (x, robot frame) that the arm's links occupy on a pick from ``start (3,)`` to ``target (3,)``
+    (either may equal the other: an idle arm), as (low, high).
 
     The links' points (base, elbow, gripper) at ``samples`` configurations on the joint-space line
     from ``start`` to p_bs, and at p_bs and the target, padded by ``link_half_width``. Positions
@@ -211,8 +219,10 @@ def footprint(arm: ArmModel, start: np.ndarray, target: np.ndarray,
 
 def apart(low_a: tuple[float, float], a_left: bool, low_b: tuple[float, float],
           separation: float) -> bool:
-    """Whether two footprints keep their mounting order along the row (``a_left``: arm a is
-    mounted left of b, at smaller x) and are at least ``separation`` apart."""
+    """Whether two footprints keep their mounting order along the row.
+
+    (``a_left``: arm a is mounted left of b, at smaller x) and are at least ``separation`` apart.
+    """
     if a_left:
         return low_b[0] - low_a[1] >= separation
     return low_a[0] - low_b[1] >= separation
@@ -230,8 +240,9 @@ def _rows(name: str, value: np.ndarray) -> np.ndarray:
 def allocate(fruit_ids: Sequence[str], positions: np.ndarray, arms: Sequence[ArmModel],
              states: Sequence[ArmState], now: float, settings: AllocationSettings,
              failures: Mapping[tuple[str, str], int] | None = None) -> list[Decision]:
-    """Assign ripe fruits to arms by the module's rules; one :class:`Decision` per fruit, in the
-    order of ``fruit_ids``.
+    """Assign ripe fruits to arms by the module's rules.
+
+    One :class:`Decision` per fruit, in the order of ``fruit_ids``.
 
     Parameters
     ----------

@@ -39,8 +39,11 @@ class RobotArm:
     frame_id: str
 
     def planner_overrides(self, robot_frame: str) -> dict[str, object]:
-        """planner_node parameters of this arm (dotted names): its frame, joints, branch, limits,
-        and the robot frame's pose in its base frame for the detections (detection_frame)."""
+        """planner_node parameters of this arm (dotted names).
+
+        Its frame, joints, branch, limits, and the robot frame's pose in its base frame for the
+        detections (detection_frame).
+        """
         return {'frame_id': self.frame_id, 'arm.joint_names': list(self.arm.joint_names),
                 'arm.elbow': self.arm.elbow, 'arm.position_min': list(self.arm.position_min),
                 'arm.position_max': list(self.arm.position_max),
@@ -50,8 +53,11 @@ class RobotArm:
 
 
 def mirrored(arm: ArmParams) -> ArmParams:
-    """The arm on the other elbow branch: ``elbow`` negated and the elbow joint's limits mirrored
-    (theta_2 in [-max, -min]); the home position stays, reached on the new branch."""
+    """Return the arm on the other elbow branch.
+
+    ``elbow`` negated and the elbow joint's limits mirrored (theta_2 in [-max, -min]); the home
+    position stays, reached on the new branch.
+    """
     low, high = list(arm.position_min), list(arm.position_max)
     low[2], high[2] = -arm.position_max[2], -arm.position_min[2]
     return dataclasses.replace(arm, elbow=-arm.elbow, position_min=tuple(low),
@@ -59,7 +65,7 @@ def mirrored(arm: ArmParams) -> ArmParams:
 
 
 def robot_arms(arms: ArmMountParams, planner: PlannerParams) -> list[RobotArm]:
-    """The robot's arms, in the order of ``arms.names`` (left to right as mounted)."""
+    """Return the robot's arms, in the order of ``arms.names`` (left to right as mounted)."""
     if arms.count == 1:
         return [RobotArm('', np.zeros(3), planner.arm, planner.frame_id)]
     result = []

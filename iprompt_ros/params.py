@@ -339,11 +339,23 @@ class RobotArmsParams(ParameterSet):
 
 
 #: Every parameter of allocator_node: the arms', the allocation's, and the planner's it models.
-ALLOCATOR_NODE = NodeDeclaration('allocator_node', (
-    Part(RobotArmsParams),
-    Part(PlannerParams, only=('arm', 'gripper', 'promp.approach_offset', 'timing.push_speed_max',
-                              'sip.cluster_radius'), read_only=('arm', 'gripper', 'promp', 'timing',
-                                                                'sip'))))
+ALLOCATOR_NODE = NodeDeclaration(
+    'allocator_node',
+    (
+        Part(RobotArmsParams),
+        Part(
+            PlannerParams,
+            only=(
+                'arm',
+                'gripper',
+                'promp.approach_offset',
+                'timing.push_speed_max',
+                'sip.cluster_radius',
+            ),
+            read_only=('arm', 'gripper', 'promp', 'timing', 'sip'),
+        ),
+    ),
+)
 
 
 def describe(name: str) -> dict[str, Any]:

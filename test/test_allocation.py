@@ -31,6 +31,8 @@ def test_the_separation_is_derived_from_the_cluster_radius_and_the_funnel():
     assert SETTINGS.separation == pytest.approx(2 * PLANNER.sip.cluster_radius
                                                 + PLANNER.gripper.opening_radius)
     assert [a.name for a in ARMS] == ['left_arm', 'right_arm'] and ARMS[0].mount[0] < 0
+
+
 HOME = np.asarray(PLANNER.arm.home_position)
 
 coordinate = st.floats(-0.7, 0.7, allow_nan=False)
@@ -132,8 +134,11 @@ def test_the_arms_footprints_stay_ordered_and_separated(case):
 @hyp_settings(max_examples=60, deadline=None)
 @given(st.lists(fruit, min_size=1, max_size=12), st.integers(0, 2**31 - 1))
 def test_a_run_of_allocations_ends_with_every_pickable_fruit_picked_or_dropped(points, seed):
-    """Allocate, 'pick' (fail at random), repeat: every fruit ends picked, out of reach, blocked
-    or failed on max_attempts times by every arm that reaches it; never an endless retry."""
+    """Allocate, 'pick' (fail at random), repeat.
+
+    Every fruit ends picked, out of reach, blocked or failed on max_attempts times by every arm
+    that reaches it; never an endless retry.
+    """
     rng = np.random.default_rng(seed)
     ids, positions = _fruits(points)
     hanging = dict(zip(ids, positions))

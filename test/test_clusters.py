@@ -87,7 +87,8 @@ def test_cluster_geometry(seed):
 
 
 def test_a_target_without_room_for_its_neighbours_is_drawn_again():
-    # Seed 309 (above) drew its target 8 cm under the table top: no neighbour fitted above it, and the
-    # cluster came out empty (found by hypothesis). Such a seed is drawn again; others are unchanged.
+    # Seed 309 (above) drew its target 8 cm under the table top: no neighbour fitted above it, and
+    # the cluster came out empty (found by hypothesis). Such a seed is drawn again; others are
+    # unchanged.
     scene = occluded_cluster(309)
     assert scene.kind == 'above' and len(scene.ids) >= 2

@@ -1,8 +1,11 @@
-"""The main job end to end over DDS: simulation, planner and recorder processes pick C_IV and Fig. 7b
-through the FollowJointTrajectory action; every pushed neighbour is touched by Table I's criterion.
-The run's bag holds the robot model (/robot_description, /tf, /tf_static) and the typed reports, and
-every message in it decodes with independent readers: mcap_ros2, rosbags and Foxglove's own
-(@foxglove/rosmsg2-serialization through node, when scripts/install_js_readers.sh has installed it)."""
+"""The main job end to end over DDS.
+
+Simulation, planner and recorder processes pick C_IV and Fig. 7b through the FollowJointTrajectory
+action; every pushed neighbour is touched by Table I's criterion. The run's bag holds the robot
+model (/robot_description, /tf, /tf_static) and the typed reports, and every message in it decodes
+with independent readers: mcap_ros2, rosbags and Foxglove's own (@foxglove/rosmsg2-serialization
+through node, when scripts/install_js_readers.sh has installed it).
+"""
 
 from __future__ import annotations
 
@@ -45,7 +48,8 @@ def demo(tmp_path_factory) -> Demo:
             'iprompt_ros.tools.demo',
             '--scenes',
             'c_iv,fig7b',
-            '--strategy',      # the paper's pushes: this run checks every pushed neighbour is touched
+            # the paper's pushes: this run checks every pushed neighbour is touched
+            '--strategy',
             'paper',
             '--output',
             str(output),
@@ -71,7 +75,7 @@ def test_demo_picks_c_iv_and_fig7b_and_records(demo):
     assert set(rows) == {'c_iv', 'fig7b'}
     for name, line in rows.items():
         cells = [c.strip() for c in line.split('|')[1:-1]]
-        scene, target, picked, pushed, _, neighbours, plan_ms, execution, cycle = cells
+        _, _, picked, pushed, _, neighbours, plan_ms, execution, cycle = cells
         assert picked == 'yes', line
         assert pushed != '-', line
         for fruit in [word for word in pushed.split() if not word.startswith('v')]:
@@ -118,8 +122,8 @@ def test_the_bag_holds_the_robot_model_and_typed_reports(demo):
         (m.header.stamp.sec, m.header.stamp.nanosec)
         for m in _rclpy_messages(demo.bag, '/joint_states')
     ]
-    # The recorder may discover /tf a moment later than /joint_states, and the run may stop between a
-    # joint state and its /tf: compare over the time both were recorded.
+    # The recorder may discover /tf a moment later than /joint_states, and the run may stop between
+    # a joint state and its /tf: compare over the time both were recorded.
     after = [s for s in states if min(tf) <= s <= max(tf)]
     assert len(after) > 100 and set(after) <= tf
     assert [m.data for m in _rclpy_messages(demo.bag, '/robot_description')] == [default_urdf()]
@@ -127,7 +131,8 @@ def test_the_bag_holds_the_robot_model_and_typed_reports(demo):
     assert offered['/robot_description'] == offered['/tf_static'] == 'transient_local'
     picks = _rclpy_messages(demo.bag, '/harvester_sim_node/pick_report')
     assert [p.scene for p in picks] == ['c_iv', 'fig7b'] and all(p.success for p in picks)
-    # rosbag2's schemas: the .msg text with its dependencies, the RIHS01 hash of the built packages.
+    # rosbag2's schemas: the .msg text with its dependencies, the RIHS01 hash of the built
+    # packages.
     from mcap.reader import make_reader
 
     from iprompt_ros.recording import definitions
@@ -161,8 +166,8 @@ def test_every_message_decodes_with_mcap_ros2_and_rosbags(demo):
         for t in read_metadata(demo.bag)['topics_with_message_count']
     }
     mcap_file = next(demo.bag.glob('*.mcap'))
-    # mcap_ros2 refuses the action feedback's type name (FollowJointTrajectory_FeedbackMessage, as rosbag2
-    # writes it) by ROS 1 naming rules: it reads every other topic; rosbags reads them all.
+    # mcap_ros2 refuses the action feedback's type name (FollowJointTrajectory_FeedbackMessage, as
+    # rosbag2 writes it) by ROS 1 naming rules: it reads every other topic; rosbags reads them all.
     feedback = '/scara_arm_controller/follow_joint_trajectory/_action/feedback'
     by_mcap_ros2: dict[str, list] = {}
     for message in read_ros2_messages(

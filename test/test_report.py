@@ -1,5 +1,8 @@
-"""iprompt-report: Table I of a recorded run equals what the simulation and the planner published live;
---plots writes readable PNGs (also from a bag without markers or feedback); bad input is one line."""
+"""iprompt-report: Table I of a recorded run equals what was published live.
+
+The simulation's and the planner's reports; --plots writes readable PNGs (also from a bag without
+markers or feedback); bad input is one line.
+"""
 
 from __future__ import annotations
 
@@ -23,8 +26,12 @@ PNG = b'\x89PNG\r\n\x1a\n'
 
 @pytest.fixture(scope='module')
 def run(tmp_path_factory) -> Run:
-    """One recorded run (C_IV, Fig. 7b) and the pick reports, plan reports and goal statuses seen live."""
-    with pytest.MonkeyPatch.context() as patch:       # this process's participant stays on this host too
+    """One recorded run (C_IV, Fig. 7b) and the pick reports.
+
+    Plan reports and goal statuses seen live.
+    """
+    with pytest.MonkeyPatch.context() as patch:
+        # this process's participant stays on this host too
         patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         return record_run(tmp_path_factory.mktemp('harvest'))
 
@@ -35,8 +42,11 @@ def executed_plan_times(run: Run) -> list[float]:
 
 
 def executed_plans(run: Run) -> list:
-    """The plan report of each executed plan as seen live: the last plan report received before a new
-    goal appeared in the action's status (planner_node publishes the report, then sends the goal)."""
+    """Return the plan report of each executed plan as seen live.
+
+    The last plan report received before a new goal appeared in the action's status (planner_node
+    publishes the report, then sends the goal).
+    """
     last_plan, seen, plans = None, set(), []
     for kind, message in run.events:
         if kind == 'plan':
@@ -59,30 +69,49 @@ def test_the_report_holds_the_numbers_published_live(run, capsys):
     assert len(plans) == 2
     for pick, message, plan in zip(data, live, plans):
         plan_time = plan.plan_time
-        assert (pick['target'], pick['success'], pick['outcome']) == (message.target_id, True, message.outcome)
-        assert pick['scene'] == pick['plan']['scene'] == message.scene and pick['scene'] in ('c_iv', 'fig7b')
+        assert (pick['target'], pick['success'], pick['outcome']) == (
+            message.target_id,
+            True,
+            message.outcome,
+        )
+        assert pick['scene'] == pick['plan']['scene'] == message.scene and pick['scene'] in (
+            'c_iv',
+            'fig7b',
+        )
         assert pick['execution_s'] == message.execution_time
-        assert pick['start_time'] == (message.start_time.sec * 1_000_000_000 + message.start_time.nanosec) * 1e-9
+        assert (
+            pick['start_time']
+            == (message.start_time.sec * 1_000_000_000 + message.start_time.nanosec) * 1e-9
+        )
         assert pick['plan']['plan_time_s'] == plan_time
-        assert pick['report']['fruits'][0]['fruit_id'] == message.fruits[0].fruit_id     # every field, as sent
+        # every field, as sent
+        assert pick['report']['fruits'][0]['fruit_id'] == message.fruits[0].fruit_id
         fruits = {f.fruit_id: f for f in message.fruits}
         rows = {row['fruit']: row for row in pick['fruits']}
         # The target and every neighbour reached are in the table, with the live values.
-        assert set(rows) == {f for f, v in fruits.items() if v.role == FruitDistances.ROLE_TARGET or v.reached}
+        assert set(rows) == {
+            f for f, v in fruits.items() if v.role == FruitDistances.ROLE_TARGET or v.reached
+        }
         for fruit, row in rows.items():
             live_row = fruits[fruit]
-            assert row['role'] == ('target' if live_row.role == FruitDistances.ROLE_TARGET else 'neighbour')
+            assert row['role'] == (
+                'target' if live_row.role == FruitDistances.ROLE_TARGET else 'neighbour'
+            )
             assert row['d_min'] == live_row.d_min and row['d_max'] == live_row.d_max
             assert row['contact'] == live_row.contact and row['reached'] == live_row.reached
-        # The executed plan's pushes, as published live (none on these scenes with the default geometric
-        # strategy, which passes their occluders); each named by its fruit, and every pushed neighbour
-        # was touched (Table I's contact).
+        # The executed plan's pushes, as published live (none on these scenes with the default
+        # geometric strategy, which passes their occluders); each named by its fruit, and every
+        # pushed neighbour was touched (Table I's contact).
         pushes = pick['plan']['pushes']
         assert [p['detection'] for p in pushes] == [p.fruit_id for p in plan.pushes]
         assert [p['direction'][:2] for p in pushes] == [p.direction_name for p in plan.pushes]
         assert all(p['fruit'] in rows for p in pushes)
-        assert all(rows[p['fruit']]['contact'] and rows[p['fruit']]['pushed'] == p['direction'] for p in pushes)
-    assert [pick['scene'] for pick in data] == ['c_iv', 'fig7b']        # which scene each pick came from
+        assert all(
+            rows[p['fruit']]['contact'] and rows[p['fruit']]['pushed'] == p['direction']
+            for p in pushes
+        )
+    # which scene each pick came from
+    assert [pick['scene'] for pick in data] == ['c_iv', 'fig7b']
 
 
 def test_the_markdown_table(run, capsys):
@@ -90,18 +119,29 @@ def test_the_markdown_table(run, capsys):
     out = capsys.readouterr().out
     lines = out.splitlines()
     assert report.HEADER in lines and report.RULE in lines
-    rows = [[c.strip() for c in line.split('|')[1:-1]] for line in lines if line.startswith('| ') and
-            line != report.HEADER]
+    rows = [
+        [c.strip() for c in line.split('|')[1:-1]]
+        for line in lines
+        if line.startswith('| ') and line != report.HEADER
+    ]
     assert all(len(row) == 14 for row in rows)
     plan_times = executed_plan_times(run)
     for number, (message, plan_time) in enumerate(zip(run.picks, plan_times), 1):
         fruits = {f.fruit_id: f for f in message.fruits}
-        mine = [row[:1] + row[2:] for row in rows if row[0] == str(number)]      # the scene column aside
+        # the scene column aside
+        mine = [row[:1] + row[2:] for row in rows if row[0] == str(number)]
         first = mine[0]
-        assert rows[[r[0] for r in rows].index(str(number))][1] == message.scene == ('c_iv', 'fig7b')[number - 1]
+        assert (
+            rows[[r[0] for r in rows].index(str(number))][1]
+            == message.scene
+            == ('c_iv', 'fig7b')[number - 1]
+        )
         assert first[1:5] == [message.target_id, 'yes', message.target_id, 'target']
-        assert first[10] == f'{plan_time * 1e3:.2f}' and first[11] == f'{message.execution_time:.2f}'
-        assert first[12] == f'{plan_time + message.execution_time:.2f}'      # cycle time, read back
+        assert (
+            first[10] == f'{plan_time * 1e3:.2f}' and first[11] == f'{message.execution_time:.2f}'
+        )
+        # cycle time, read back
+        assert first[12] == f'{plan_time + message.execution_time:.2f}'
         for row in mine:
             live_row = fruits[row[3]]
             assert row[7] == f'{live_row.d_min * 100:.2f}'
@@ -122,7 +162,8 @@ def test_plots_are_written_per_pick(run, tmp_path, capsys):
     for path in written:
         assert path.read_bytes()[:8] == PNG and path.stat().st_size > 50_000
         image = matplotlib.image.imread(path)
-        assert image.shape[:2] == (1170, 1440) and image[..., :3].std() > 0.05      # not a blank page
+        # not a blank page
+        assert image.shape[:2] == (1170, 1440) and image[..., :3].std() > 0.05
 
 
 def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
@@ -134,46 +175,64 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
     assert recorded.source == 'recorded planned_path' and len(recorded.stems) == len(plan.pushes)
     assert len(recorded.via_points) == len(plan.via_points)
 
-    stripped = copy_bag(run.bag, tmp_path / 'stripped',
-                        keep=lambda raw: raw.topic not in ('/planned_path', recording.topics['feedback']))
+    stripped = copy_bag(
+        run.bag,
+        tmp_path / 'stripped',
+        keep=lambda raw: raw.topic not in ('/planned_path', recording.topics['feedback']),
+    )
     bare = replay.load_recording(stripped, report.PLOT_ROLES)
     pick = replay.picks(bare)[1]
     again = report.planned_path(bare, pick, settings)
     assert again.source.startswith('re-planned')
-    np.testing.assert_array_equal(again.mean, recorded.mean)       # the markers hold the plan's mean exactly
+    # the markers hold the plan's mean exactly
+    np.testing.assert_array_equal(again.mean, recorded.mean)
     np.testing.assert_allclose(again.tube_sizes, recorded.tube_sizes, rtol=1e-12)
     np.testing.assert_array_equal(again.via_points, recorded.via_points)
     np.testing.assert_allclose(again.stems, recorded.stems, atol=1e-12)
     start = pick.start_ns
     names = list(settings.params.arm.joint_names)
     from iprompt_ros.kinematics import ScaraKinematics
-    times, q, gripper = report.executed_path(bare, names, ScaraKinematics(settings.params.arm), start, pick.end_ns)
+
+    times, q, _gripper = report.executed_path(
+        bare, names, ScaraKinematics(settings.params.arm), start, pick.end_ns
+    )
     assert len(times) > 20 and np.all(np.diff(times) > 0)
-    error_times, errors, source = report.tracking_error(bare, pick, names, start, pick.end_ns, (times, q))
+    error_times, errors, source = report.tracking_error(
+        bare, pick, names, start, pick.end_ns, (times, q)
+    )
     assert source.startswith('planned trajectory') and len(error_times) == len(times)
-    assert np.nanmax(np.abs(errors[: len(errors) // 2])) < 0.05    # the arm follows the plan until the pick
+    # the arm follows the plan until the pick
+    assert np.nanmax(np.abs(errors[: len(errors) // 2])) < 0.05
     written = report.plot_pick(bare, pick, settings, tmp_path / 'plots' / 'bare.png')
     assert written.read_bytes()[:8] == PNG and written.stat().st_size > 50_000
 
 
 def test_fruit_tracks_follow_the_pushed_neighbours(run):
     recording = replay.load_recording(run.bag, report.PLOT_ROLES)
-    pick = replay.picks(recording)[1]                         # Fig. 7b: n1 and n2 pushed aside
-    tracks = {t.fruit_id: t for t in report.fruit_tracks(recording, pick, pick.start_ns, pick.end_ns)}
+    pick = replay.picks(recording)[1]  # Fig. 7b: n1 and n2 pushed aside
+    tracks = {
+        t.fruit_id: t for t in report.fruit_tracks(recording, pick, pick.start_ns, pick.end_ns)
+    }
     assert set(tracks) == {'target', 'n1', 'n2'}
-    ripe, unripe = replay.detection_pair(recording, pick.plan)           # the fruits at rest, planned on
-    rest = {pick.fruit_ids[f'{kind}_{i}']: position for kind, message in (('ripe', ripe), ('unripe', unripe))
-            for i, position in enumerate(report._poses(message.message))}
+    # the fruits at rest, planned on
+    ripe, unripe = replay.detection_pair(recording, pick.plan)
+    rest = {
+        pick.fruit_ids[f'{kind}_{i}']: position
+        for kind, message in (('ripe', ripe), ('unripe', unripe))
+        for i, position in enumerate(report._poses(message.message))
+    }
     np.testing.assert_allclose(tracks['target'].positions[0], rest['target'], atol=0.01)
     for fruit in pick.fruits:
         if fruit.role != FruitDistances.ROLE_NEIGHBOUR:
             continue
         moved = np.linalg.norm(tracks[fruit.fruit_id].positions - rest[fruit.fruit_id], axis=1)
-        # Pushed aside visibly; sampled at 10 Hz, at most the largest displacement the simulation measured.
+        # Pushed aside visibly; sampled at 10 Hz, at most the largest displacement the simulation
+        # measured.
         assert 0.01 < moved.max() <= fruit.max_displacement + 1e-6, fruit
 
 
-# ------------------------------------------------------------------------------------------ bad input
+# ------------------------------------------------------------------------------------------ bad
+# input
 
 def test_bad_bags_are_one_line_and_exit_2(run, tmp_path, capsys):
     for name, (path, message) in bad_inputs(tmp_path, run.bag).items():
@@ -184,8 +243,15 @@ def test_bad_bags_are_one_line_and_exit_2(run, tmp_path, capsys):
 
 def test_bags_without_pick_reports(run, tmp_path, capsys):
     assert report.main([str(small_bag(tmp_path / 'chatter', ['x']))]) == 2
-    assert 'the report needs /harvester_sim_node/pick_report, which the bag does not hold' in one_line(capsys)
-    no_picks = copy_bag(run.bag, tmp_path / 'no_picks', keep=lambda raw: raw.topic != '/harvester_sim_node/pick_report')
+    assert (
+        'the report needs /harvester_sim_node/pick_report, which the bag does not hold'
+        in one_line(capsys)
+    )
+    no_picks = copy_bag(
+        run.bag,
+        tmp_path / 'no_picks',
+        keep=lambda raw: raw.topic != '/harvester_sim_node/pick_report',
+    )
     assert report.main([str(no_picks), '--plots', str(tmp_path / 'plots')]) == 2
     assert '/harvester_sim_node/pick_report (no messages)' in one_line(capsys)
     assert not (tmp_path / 'plots').exists()
@@ -197,7 +263,10 @@ def test_a_bag_without_plan_reports_still_reports(run, tmp_path, capsys):
     assert report.main([str(only_picks), '--plots', str(tmp_path / 'plots')]) == 0
     out = capsys.readouterr().out
     assert '2 pick(s) without their plan report in the bag' in out
-    first = [c.strip() for c in next(line for line in out.splitlines() if line.startswith('| 1 |')).split('|')]
+    first = [
+        c.strip()
+        for c in next(line for line in out.splitlines() if line.startswith('| 1 |')).split('|')
+    ]
     # No plan time, so no cycle time; the execution time.
     assert first[-4] == '-' and math.isfinite(float(first[-3])) and first[-2] == '-'
     assert len(list((tmp_path / 'plots').glob('*.png'))) == 2        # panels say what is missing
@@ -210,7 +279,9 @@ def test_plots_into_a_file_is_one_line(run, tmp_path, capsys):
 
 
 def test_bad_parameter_file_is_one_line(run, tmp_path, capsys):
-    (tmp_path / 'params.yaml').write_text('planner_node:\n  ros__parameters:\n    arm:\n      link1_length: -1\n')
+    (tmp_path / 'params.yaml').write_text(
+        'planner_node:\n  ros__parameters:\n    arm:\n      link1_length: -1\n'
+    )
     assert report.main([str(run.bag), '--params', str(tmp_path / 'params.yaml')]) == 2
     assert 'arm.link1_length' in one_line(capsys)
 
@@ -223,9 +294,12 @@ def test_a_damaged_bag_is_refused_unless_allowed_and_the_loss_is_said(run, tmp_p
     from iprompt_ros.tools import replay as replay_tool
 
     source, bag = bag_info(run.bag), tmp_path / 'damaged'
-    with BagWriter(bag, chunk_size=1, flush_period=None, metadata_period=None) as writer:   # a chunk a message
+    with BagWriter(bag, chunk_size=1, flush_period=None, metadata_period=None) as writer:
+        # a chunk a message
         for topic in source.topics:
-            writer.add_topic(topic.name, topic.type, topic.offered_qos_profiles, topic.type_description_hash)
+            writer.add_topic(
+                topic.name, topic.type, topic.offered_qos_profiles, topic.type_description_hash
+            )
         for raw in iter_raw_messages(run.bag):
             if raw.topic == '/harvester_sim_node/pick_report':
                 writer.write(raw.topic, raw.data, raw.log_time_ns, raw.publish_time_ns)

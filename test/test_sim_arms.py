@@ -1,5 +1,8 @@
-"""Two arms in one simulated world (issue 13): each its own body, joints, funnel and executor;
-arm-arm contacts end the offending goal as aborted; the single arm is unchanged."""
+"""Two arms in one simulated world (issue 13).
+
+Each its own body, joints, funnel and executor; arm-arm contacts end the offending goal as aborted;
+the single arm is unchanged.
+"""
 
 from __future__ import annotations
 

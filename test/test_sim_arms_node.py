@@ -1,5 +1,8 @@
-"""harvester_sim_node with two arms over DDS (issue 13): each arm's namespaced joint_states and
-FollowJointTrajectory server; an arm driven into the other is aborted with the collision."""
+"""harvester_sim_node with two arms over DDS (issue 13).
+
+Each arm's namespaced joint_states and FollowJointTrajectory server; an arm driven into the other
+is aborted with the collision.
+"""
 
 from __future__ import annotations
 

@@ -152,7 +152,8 @@ def test_cycle_time_and_picks_per_hour():
 
     assert cycle_time(0.002, 1.9) == pytest.approx(1.902)
     assert cycle_time(float('nan'), 2.4) == 2.4             # the vertical approach plans nothing
-    # Two picks cut their fruit in 2 s each, a third failed after 2.5 s: its time counts, its fruit not.
+    # Two picks cut their fruit in 2 s each, a third failed after 2.5 s: its time counts, its fruit
+    # not.
     assert picks_per_hour([2.0, 2.0, 2.5], [True, True, False]) == pytest.approx(3600 * 2 / 6.5)
     assert math.isnan(picks_per_hour([], []))
     assert picks_per_hour([2.0, float('nan')], [True, True]) == pytest.approx(1800)

@@ -1,5 +1,8 @@
-"""An evaluation's results: a row per pick (results.csv), whether it is clean and why not, and the
-Markdown tables of results.md."""
+"""An evaluation's results.
+
+A row per pick (results.csv), whether it is clean and why not, and the Markdown tables of
+results.md.
+"""
 
 from __future__ import annotations
 
@@ -21,14 +24,32 @@ from iprompt_ros.sim.metrics import cycle_time, picks_per_hour
 OCCLUDED = ('c_iv', 'c_vi', 'fig7a', 'fig7b', 'fig7c')
 #: Outcomes that say the harness, not the approach, failed: they make the exit status 3.
 HARNESS_FAILURES = ('timeout', 'node_died', 'not_run', 'error')
-CSV_FIELDS = ('scene', 'kind', 'target', 'mode', 'success', 'clean', 'contact', 'target_displacement_m',
-              'target_max_displacement_m', 'plan_time_s', 'execution_s', 'cycle_s', 'others_inside', 'pushes',
-              'outcome', 'reason')
+CSV_FIELDS = (
+    'scene',
+    'kind',
+    'target',
+    'mode',
+    'success',
+    'clean',
+    'contact',
+    'target_displacement_m',
+    'target_max_displacement_m',
+    'plan_time_s',
+    'execution_s',
+    'cycle_s',
+    'others_inside',
+    'pushes',
+    'outcome',
+    'reason',
+)
 
 
 @dataclass
 class PickRow:
-    """One pick's line of results.csv; NaN where a figure does not exist (no plan, not swallowed)."""
+    """One pick's line of results.csv.
+
+    NaN where a figure does not exist (no plan, not swallowed).
+    """
 
     scene: str
     target: str
@@ -53,18 +74,23 @@ class PickRow:
             if isinstance(value, bool):
                 value = 'true' if value else 'false'
             elif isinstance(value, float):
-                value = '' if math.isnan(value) else f'{round(value, 9) + 0.0:.6g}'   # no 5.6e-17 noise
+                # no 5.6e-17 noise
+                value = '' if math.isnan(value) else f'{round(value, 9) + 0.0:.6g}'
             out[name] = value
         return out
 
 
-
-# -- reports ---------------------------------------------------------------------------------------
+# -- reports --------------------------------------------------------------------------------------
 def judge(row: PickRow, knock_tolerance: float = KNOCK_TOLERANCE) -> PickRow:
-    """Set ``clean`` (evaluation.PickEvaluation's definition) and, when it is not, the reason why."""
+    """Set ``clean`` (evaluation.PickEvaluation's definition) and, when it is not.
+
+    The reason why.
+    """
     displacement = row.target_displacement_m
     row.cycle_s = cycle_time(row.plan_time_s, row.execution_s)
-    row.clean = _evaluation.clean_pick(row.success, row.others_inside, displacement, knock_tolerance)
+    row.clean = _evaluation.clean_pick(
+        row.success, row.others_inside, displacement, knock_tolerance
+    )
     if not row.clean and not row.reason:
         why = []
         if not row.success:
@@ -78,7 +104,7 @@ def judge(row: PickRow, knock_tolerance: float = KNOCK_TOLERANCE) -> PickRow:
 
 
 def row_from_reports(spec: PickSpec, mode: str, pick_report, plan_report=None) -> PickRow:
-    """A row from the simulation's pick report and the planner's plan report (iprompt_msgs)."""
+    """Return a row from the simulation's pick report and the planner's plan report."""
     from iprompt_ros.ros.reports import detection_fruit_ids, neighbour_contact, pushed_fruits
 
     target = pick_report.target_id or spec.target
@@ -95,34 +121,50 @@ def row_from_reports(spec: PickSpec, mode: str, pick_report, plan_report=None) -
                               for detection, fruit, direction in pushed_fruits(plan_report, names))
     judge(row)
     if target != spec.target:
-        row.reason = '; '.join(filter(None, [row.reason, f'went for {target}, expected {spec.target}']))
+        row.reason = '; '.join(
+            filter(None, [row.reason, f'went for {target}, expected {spec.target}'])
+        )
     return row
 
 
 def row_from_evaluation(spec: PickSpec, evaluation) -> PickRow:
-    """A row from an in-process pick (:class:`~iprompt_ros.evaluation.PickEvaluation`), or from the
-    ``(scene, target, mode, reason)`` of a pick that could not be planned or run."""
+    """Return a row from an in-process pick.
+
+    (:class:`~iprompt_ros.evaluation.PickEvaluation`), or from the ``(scene, target, mode,
+    reason)`` of a pick that could not be planned or run.
+    """
     if isinstance(evaluation, tuple):
         _, _, mode, reason = evaluation
         outcome = 'not_pickable' if reason.startswith('NotPickableError') else 'refused'
-        return PickRow(scene=spec.scene, target=spec.target, mode=mode, outcome=outcome, reason=reason)
+        return PickRow(
+            scene=spec.scene, target=spec.target, mode=mode, outcome=outcome, reason=reason
+        )
     result = evaluation.result
-    row = PickRow(scene=spec.scene, target=spec.target, mode=evaluation.mode, success=result.success,
-                  contact=evaluation.contact, target_displacement_m=result.target_displacement,
-                  target_max_displacement_m=result.target_max_displacement,
-                  plan_time_s=evaluation.plan_time_s, execution_s=evaluation.execution_s,
-                  others_inside=' '.join(result.others_inside), outcome=result.outcome,
-                  pushes=' '.join(evaluation.push_labels))
+    row = PickRow(
+        scene=spec.scene,
+        target=spec.target,
+        mode=evaluation.mode,
+        success=result.success,
+        contact=evaluation.contact,
+        target_displacement_m=result.target_displacement,
+        target_max_displacement_m=result.target_max_displacement,
+        plan_time_s=evaluation.plan_time_s,
+        execution_s=evaluation.execution_s,
+        others_inside=' '.join(result.others_inside),
+        outcome=result.outcome,
+        pushes=' '.join(evaluation.push_labels),
+    )
     return judge(row)
 
 
-
-# -- statistics and tables -------------------------------------------------------------------------
+# -- statistics and tables ------------------------------------------------------------------------
 def _rate(flags: list[bool]) -> str:
     return f'{100.0 * sum(flags) / len(flags):.1f} % ({sum(flags)}/{len(flags)})' if flags else '-'
 
 
-def _stat(values: list[float], how: Callable[[np.ndarray], float], scale: float, digits: int) -> str:
+def _stat(
+    values: list[float], how: Callable[[np.ndarray], float], scale: float, digits: int
+) -> str:
     finite = np.array([v for v in values if math.isfinite(v)], dtype=float)
     return f'{how(finite) * scale:.{digits}f}' if finite.size else '-'
 
@@ -132,29 +174,44 @@ def _number(value: float) -> str:
 
 
 def summary_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
-    """The per-mode Markdown table of results.md."""
-    lines = ['| mode | picks | success | clean | contact | target displacement mean (mm) | max (mm) | '
-             'plan time p50 (ms) | p99 (ms) | execution mean (s) | cycle mean (s) | picks per hour |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+    """Return the per-mode Markdown table of results.md."""
+    lines = [
+        '| mode | picks | success | clean | contact | target displacement mean (mm) | max (mm) | '
+        'plan time p50 (ms) | p99 (ms) | execution mean (s) | cycle mean (s) | picks per hour |',
+        '|---|---|---|---|---|---|---|---|---|---|---|---|',
+    ]
     for mode in modes:
         mine = [r for r in rows if r.mode == mode]
         displacement = [r.target_displacement_m for r in mine]
         plan = [r.plan_time_s for r in mine]
-        lines.append(' | '.join([
-            f'| {mode}', str(len(mine)), _rate([r.success for r in mine]), _rate([r.clean for r in mine]),
-            _rate([r.contact for r in mine]), _stat(displacement, np.mean, 1e3, 1), _stat(displacement, np.max, 1e3, 1),
-            _stat(plan, lambda a: np.percentile(a, 50), 1e3, 2), _stat(plan, lambda a: np.percentile(a, 99), 1e3, 2),
-            _stat([r.execution_s for r in mine], np.mean, 1.0, 2), _stat([r.cycle_s for r in mine], np.mean, 1.0, 2),
-            _number(picks_per_hour([r.cycle_s for r in mine], [r.success for r in mine]))]) + ' |')
+        lines.append(
+            ' | '.join(
+                [
+                    f'| {mode}',
+                    str(len(mine)),
+                    _rate([r.success for r in mine]),
+                    _rate([r.clean for r in mine]),
+                    _rate([r.contact for r in mine]),
+                    _stat(displacement, np.mean, 1e3, 1),
+                    _stat(displacement, np.max, 1e3, 1),
+                    _stat(plan, lambda a: np.percentile(a, 50), 1e3, 2),
+                    _stat(plan, lambda a: np.percentile(a, 99), 1e3, 2),
+                    _stat([r.execution_s for r in mine], np.mean, 1.0, 2),
+                    _stat([r.cycle_s for r in mine], np.mean, 1.0, 2),
+                    _number(picks_per_hour([r.cycle_s for r in mine], [r.success for r in mine])),
+                ]
+            )
+            + ' |'
+        )
     return '\n'.join(lines)
 
 
 def kind_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
     """Clean rate per kind of cluster and mode, and what pushing buys against not pushing.
 
-    Rows without a kind (bundled scenes, ``--random`` clusters) are left out. ``rescued``: of the picks
-    where ``no_push`` is not clean, how many ``iprompt`` picks cleanly; ``spoiled``: of those where
-    ``no_push`` is clean, how many ``iprompt`` does not.
+    Rows without a kind (bundled scenes, ``--random`` clusters) are left out. ``rescued``: of the
+    picks where ``no_push`` is not clean, how many ``iprompt`` picks cleanly; ``spoiled``: of those
+    where ``no_push`` is clean, how many ``iprompt`` does not.
     """
     kinds = [k for k in dict.fromkeys(r.kind for r in rows) if k]
     if not kinds:
@@ -196,18 +253,29 @@ def scene_table(rows: Sequence[PickRow], modes: Sequence[str], scenes: Sequence[
             seen.append((row.scene, row.target))
     for scene, target in seen:
         by_mode = {r.mode: r for r in rows if r.scene == scene and r.target == target}
-        lines.append(f'| {scene} | {target} | ' + ' | '.join(_cell(by_mode.get(m)) for m in modes) + ' |')
+        lines.append(
+            f'| {scene} | {target} | ' + ' | '.join(_cell(by_mode.get(m)) for m in modes) + ' |'
+        )
     return '\n'.join(lines)
 
 
 def markdown(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[str], command: str,
              wall_s: float, notes: Sequence[str] = ()) -> str:
     random_scenes = sorted({r.scene for r in rows} - set(bundled))
-    parts = ['# I-ProMP evaluation', '',
-             f'`{command}`, {time.strftime("%Y-%m-%d %H:%M")}: {len({(r.scene, r.target) for r in rows})} '
-             f'pick(s) per mode ({len(bundled)} scene(s) of --scenes, {len(random_scenes)} random cluster(s)), '
-             f'{len(rows)} in all, wall time {wall_s:.0f} s. How to read it: docs/evaluation.md.', '',
-             *[f'{note}\n' for note in notes], '## All picks', '', summary_table(rows, modes), '']
+    parts = [
+        '# I-ProMP evaluation',
+        '',
+        f'`{command}`, {time.strftime("%Y-%m-%d %H:%M")}: '
+        f'{len({(r.scene, r.target) for r in rows})} pick(s) per mode ({len(bundled)} scene(s) of '
+        f'--scenes, {len(random_scenes)} random cluster(s)), {len(rows)} in all, wall time '
+        f'{wall_s:.0f} s. How to read it: docs/evaluation.md.',
+        '',
+        *[f'{note}\n' for note in notes],
+        '## All picks',
+        '',
+        summary_table(rows, modes),
+        '',
+    ]
     by_kind = kind_table(rows, modes)
     if by_kind:
         parts += ['## Per kind of generated cluster (--clusters)', '', by_kind, '']
@@ -217,8 +285,10 @@ def markdown(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[st
               ('Random clusters (--random)', [r for r in rows if r.scene in random_scenes])]
     shown = [rows]
     for title, subset in groups:
-        if subset and not any(len(subset) == len(other) and all(a is b for a, b in zip(subset, other))
-                              for other in shown):
+        if subset and not any(
+            len(subset) == len(other) and all(a is b for a, b in zip(subset, other))
+            for other in shown
+        ):
             shown.append(subset)
             parts += [f'## {title}', '', summary_table(subset, modes), '']
     if bundled:
@@ -226,7 +296,9 @@ def markdown(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[st
     failed = [r for r in rows if r.outcome in HARNESS_FAILURES]
     if failed:
         parts += ['## Picks the harness could not complete', '']
-        parts += [f'- {r.scene} / {r.target} / {r.mode}: {r.outcome}: {r.reason}' for r in failed] + ['']
+        parts += [
+            f'- {r.scene} / {r.target} / {r.mode}: {r.outcome}: {r.reason}' for r in failed
+        ] + ['']
     return '\n'.join(parts)
 
 

@@ -1,31 +1,35 @@
-"""``harvester_sim_node``: the pybullet harvester behind a joint_trajectory_controller-like ROS interface.
+"""``harvester_sim_node``.
+
+The pybullet harvester behind a joint_trajectory_controller-like ROS interface.
 
 Interface (docs/controller.md is the user's description of the controller's semantics)
 -------------------------------------------------------------------------------------
 Publishes
-    ``/clock`` (rosgraph_msgs/Clock) after every batch of physics steps: the simulation's time; far below real
-    time also while no step is due, at least every 50 ms of wall time (a sign of life, the same time).
-    ``joint_states`` (sensor_msgs/JointState): the arm's position, velocity and effort at ``state_rate``.
-    ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray in ``frame_id``, pose convention of
-    docs/paper-reading.md): ground-truth detections of the hanging fruits at ``detection_rate``,
-    with optional Gaussian noise ``detection_noise`` on the centres; cut fruits are gone.
-    ``~/pick_report`` (iprompt_msgs/PickReport, transient local): after every pick, its scene (the
-    ``scene`` parameter it was loaded from), its outcome and Table I (d_min, d_max at the fruit's
-    altitude, contact) for the target and every other fruit.
-    ``/robot_description`` (std_msgs/String, transient local): the URDF simulated; ``/tf_static`` (its fixed
-    joints, transient local) and ``/tf`` (the arm's joints, with every joint_states) as tf2_msgs/TFMessage,
-    unless ``publish_robot_model`` is false (robot_state_publisher does it then, from joint_states).
+    ``/clock`` (rosgraph_msgs/Clock) after every batch of physics steps: the simulation's time; far
+    below real time also while no step is due, at least every 50 ms of wall time (a sign of life,
+    the same time). ``joint_states`` (sensor_msgs/JointState): the arm's position, velocity and
+    effort at ``state_rate``. ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray in
+    ``frame_id``, pose convention of docs/paper-reading.md): ground-truth detections of the hanging
+    fruits at ``detection_rate``, with optional Gaussian noise ``detection_noise`` on the centres;
+    cut fruits are gone. ``~/pick_report`` (iprompt_msgs/PickReport, transient local): after every
+    pick, its scene (the ``scene`` parameter it was loaded from), its outcome and Table I (d_min,
+    d_max at the fruit's altitude, contact) for the target and every other fruit.
+    ``/robot_description`` (std_msgs/String, transient local): the URDF simulated; ``/tf_static``
+    (its fixed joints, transient local) and ``/tf`` (the arm's joints, with every joint_states) as
+    tf2_msgs/TFMessage, unless ``publish_robot_model`` is false (robot_state_publisher does it
+    then, from joint_states).
 Action server
     ``/<controller_name>/follow_joint_trajectory`` (control_msgs/action/FollowJointTrajectory).
 Subscribes
-    ``/<controller_name>/joint_trajectory`` (trajectory_msgs/JointTrajectory): the same, without a result.
+    ``/<controller_name>/joint_trajectory`` (trajectory_msgs/JointTrajectory): the same, without a
+    result.
 Services
     ``~/reset`` (std_srvs/Trigger): reload the scene named by ``scene``, arm home, punnet empty.
 Parameters
-    Every simulation parameter of config/harvester_sim.yaml (dotted names, read-only), the arm's and the
-    gripper's of config/planner.yaml (``arm.*``, ``gripper.*``, read-only: the limits every goal is checked
-    against), and the node's own (:class:`iprompt_ros.sim.params.SimParams`, docs/parameters.md).
-    Stamps are simulation time.
+    Every simulation parameter of config/harvester_sim.yaml (dotted names, read-only), the arm's
+    and the gripper's of config/planner.yaml (``arm.*``, ``gripper.*``, read-only: the limits every
+    goal is checked against), and the node's own (:class:`iprompt_ros.sim.params.SimParams`,
+    docs/parameters.md). Stamps are simulation time.
 
 Two arms (``arms.count`` 2, config/arms.yaml): the world's origin is the robot frame
 (``robot_frame``, the detections' frame); each arm of ``arms.names`` stands at its mount and has
@@ -35,9 +39,9 @@ its own TrajectoryExecutor. A contact between the two arms' moving links aborts 
 arm touching (PATH_TOLERANCE_VIOLATED, the links named) and is logged. With one arm, the names
 above are the single-arm ones.
 
-The simulation steps on a wall timer keeping simulated time at ``real_time_factor`` x wall time, or, with
-``real_time_factor`` 0, as fast as it can in :func:`main`'s loop, serving ROS callbacks between batches of
-steps (at most every ``SERVE_PERIOD`` of wall time).
+The simulation steps on a wall timer keeping simulated time at ``real_time_factor`` x wall time,
+or, with ``real_time_factor`` 0, as fast as it can in :func:`main`'s loop, serving ROS callbacks
+between batches of steps (at most every ``SERVE_PERIOD`` of wall time).
 """
 
 from __future__ import annotations
@@ -89,20 +93,23 @@ from iprompt_ros.sim.urdf import robot_urdf
 
 Result = FollowJointTrajectory.Result
 
-#: Seconds a goal's result is kept for late requests after the goal ends. rclpy keeps it 15 min by default:
-#: the simulation grew by about 40 kB per goal over a soak. Clients ask for the result when the goal is
-#: accepted (rclpy's and the ros2 CLI's do), so a result is delivered long before this.
+#: Seconds a goal's result is kept for late requests after the goal ends. rclpy keeps it 15 min by
+#: default: the simulation grew by about 40 kB per goal over a soak. Clients ask for the result
+#: when the goal is accepted (rclpy's and the ros2 CLI's do), so a result is delivered long before
+#: this.
 RESULT_TIMEOUT = 10
 
-#: Largest number of steps one wall tick may take when the simulation falls behind (x the nominal batch).
+#: Largest number of steps one wall tick may take when the simulation falls behind (x the nominal
+#: batch).
 CATCH_UP = 10
 #: Most ready callbacks served in one pass with real_time_factor 0.
 SERVE_BUDGET = 50
-#: With real_time_factor 0, ROS callbacks are served between batches at most this often (wall s): one pass of
-#: rclpy's executor costs about 0.4 ms, four physics steps' worth; every batch it would halve the speed.
+#: With real_time_factor 0, ROS callbacks are served between batches at most this often (wall s):
+#: one pass of rclpy's executor costs about 0.4 ms, four physics steps' worth; every batch it would
+#: halve the speed.
 SERVE_PERIOD = 0.002
-#: Refusals of goals and messages logged per second at most; the rest are counted, and the next line logged
-#: says how many were not (a sender can make thousands a second).
+#: Refusals of goals and messages logged per second at most; the rest are counted, and the next
+#: line logged says how many were not (a sender can make thousands a second).
 REFUSALS_PER_SECOND = 10
 
 
@@ -151,8 +158,10 @@ class HarvesterSimNode(Node):
         self.arm = arms[0].arm
         self.scene = load_scene(self.get_parameter('scene').value,
                                 self.get_parameter('max_scene_fruits').value)
-        self._scene_name = self.get_parameter('scene').value if self.scene is not None else ''  # for the reports
-        self._accepted_scene: tuple[str, Scene | None] | None = None   # checked by _on_set_parameters
+        # for the reports
+        self._scene_name = self.get_parameter('scene').value if self.scene is not None else ''
+        # checked by _on_set_parameters
+        self._accepted_scene: tuple[str, Scene | None] | None = None
         gui = self.get_parameter('gui').value
         if len(arms) == 1:
             self.robot = None
@@ -164,7 +173,8 @@ class HarvesterSimNode(Node):
         self.world = self.robot.world if self.robot is not None else self.harvester.world
         self.collisions = 0                 # arm-arm contacts that ended goals or were logged
         self._dt = self.world.time_step
-        self._clock_offset = 0.0            # simulated time before the last reset: /clock never goes back
+        # simulated time before the last reset: /clock never goes back
+        self._clock_offset = 0.0
         if self.scene is not None:
             self._load(self.scene)
         self._reset_world()
@@ -185,14 +195,19 @@ class HarvesterSimNode(Node):
         self.trajectories = self.arms[0].trajectories
         self._ripe_pub = self.create_publisher(PoseArray, 'fruits/ripe', reliable)
         self._unripe_pub = self.create_publisher(PoseArray, 'fruits/unripe', reliable)
-        # The URDF as robot_state_publisher would serve it: controller limits, no token root inertia.
+        # The URDF as robot_state_publisher would serve it: controller limits, no token root
+        # inertia.
         self._robot_model = RobotModel(robot_urdf(planner.arm, planner.gripper, sim))
         self._tf_pub = None
         if self.get_parameter('publish_robot_model').value and len(self.arms) == 1:
-            self._description_pub = self.create_publisher(String, '/robot_description', LATCHED_QOS)
+            self._description_pub = self.create_publisher(
+                String, '/robot_description', LATCHED_QOS
+            )
             self._description_pub.publish(String(data=self._robot_model.urdf))
             self._tf_static_pub = self.create_publisher(TFMessage, '/tf_static', LATCHED_QOS)
-            self._tf_static_pub.publish(self._robot_model.static_transforms(stamp(self.sim_time())))
+            self._tf_static_pub.publish(
+                self._robot_model.static_transforms(stamp(self.sim_time()))
+            )
             self._tf_pub = self.create_publisher(TFMessage, '/tf', TF_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._timer = None
@@ -200,22 +215,28 @@ class HarvesterSimNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self.get_logger().info(
-            f'scene {self.get_parameter("scene").value or "(empty)"}, time step {self._dt * 1e3:.3f} ms, '
-            f'real_time_factor {self._rtf:g}; controller(s) '
-            f'{", ".join(a.action_name for a in self.arms)}')
+            f'scene {self.get_parameter("scene").value or "(empty)"}, time step '
+            f'{self._dt * 1e3:.3f} ms, real_time_factor {self._rtf:g}; controller(s) '
+            f'{", ".join(a.action_name for a in self.arms)}'
+        )
 
-    # -- parameters --------------------------------------------------------------------------------
+    # -- parameters -------------------------------------------------------------------------------
     def _read_settings(self) -> None:
         get = lambda name: self.get_parameter(name).value  # noqa: E731
         self._rtf = float(get('real_time_factor'))
         self._frame_id = get('frame_id') if get('arms.count') == 1 else get('robot_frame')
-        self._rates = {name: float(get(name)) for name in ('detection_rate', 'feedback_rate', 'state_rate')}
+        self._rates = {
+            name: float(get(name)) for name in ('detection_rate', 'feedback_rate', 'state_rate')
+        }
         self._noise = float(get('detection_noise'))
         self._batch = max(1, int(round(float(get('clock_period')) / self._dt)))
         stopped = float(get('stopped_velocity_tolerance'))
-        self._defaults = Tolerances(path_position=tuple(float(v) for v in get('default_path_tolerance')),
-                                    goal_position=tuple(float(v) for v in get('default_goal_tolerance')),
-                                    goal_velocity=(stopped,) * 3, goal_time=float(get('default_goal_time_tolerance')))
+        self._defaults = Tolerances(
+            path_position=tuple(float(v) for v in get('default_path_tolerance')),
+            goal_position=tuple(float(v) for v in get('default_goal_tolerance')),
+            goal_velocity=(stopped,) * 3,
+            goal_time=float(get('default_goal_time_tolerance')),
+        )
         self._start_tolerance = float(get('start_tolerance'))
         self._max_duration = float(get('max_trajectory_duration'))
         self._max_points = int(get('max_trajectory_points'))
@@ -231,16 +252,23 @@ class HarvesterSimNode(Node):
                 scene_change = change
             elif change.name == 'max_scene_fruits':
                 max_fruits = change.value
-        if scene_change is not None:     # last: the costliest check, once the rest of the set holds
+        if scene_change is not None:
+            # last: the costliest check, once the rest of the set holds
             try:
-                self._accepted_scene = (scene_change.value, self._check_scene(scene_change.value, max_fruits))
+                self._accepted_scene = (
+                    scene_change.value,
+                    self._check_scene(scene_change.value, max_fruits),
+                )
             except (SceneError, TypeError) as exc:
                 return self._refuse(str(exc))
         return SetParametersResult(successful=True)
 
     def _check_scene(self, value: str, max_fruits: int) -> Scene | None:
-        """The scene ``value`` names, read within bounds and built once in the goal guard's own world (its
-        stems checked as loading checks them), so that a scene accepted loads; SceneError otherwise."""
+        """Return the scene ``value`` names.
+
+        Read within bounds and built once in the goal guard's own world (its stems checked as
+        loading checks them), so that a scene accepted loads; SceneError otherwise.
+        """
         scene = load_scene(value, max_fruits)
         if scene is not None:
             try:
@@ -263,14 +291,14 @@ class HarvesterSimNode(Node):
             self.reset(f'scene set to {self.get_parameter("scene").value or "(empty)"}',
                        accepted[1] if accepted is not None else None, accepted is not None)
 
-    # -- stepping ----------------------------------------------------------------------------------
+    # -- stepping ---------------------------------------------------------------------------------
     @property
     def free_running(self) -> bool:
         """real_time_factor is 0: :func:`main` steps as fast as it can."""
         return self._rtf <= 0.0
 
     def sim_time(self) -> float:
-        """The simulation's clock (s), monotonic across resets."""
+        """Return the simulation's clock (s), monotonic across resets."""
         return self._clock_offset + self.world.time
 
     def _make_timer(self) -> None:
@@ -280,7 +308,9 @@ class HarvesterSimNode(Node):
         self._debt, self._last_tick = 0.0, time.monotonic()
         if not self.free_running:
             period = min(max(self._batch * self._dt / self._rtf, 1e-3), 0.05)
-            self._timer = self.create_timer(period, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._timer = self.create_timer(
+                period, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
 
     def _on_tick(self) -> None:
         """Wall timer: the steps that keep simulated time at real_time_factor x wall time."""
@@ -288,17 +318,23 @@ class HarvesterSimNode(Node):
         self._debt += (now - self._last_tick) * self._rtf / self._dt
         self._last_tick = now
         steps = int(self._debt)
-        if steps > CATCH_UP * self._batch:     # too slow for this factor: drop the backlog, stay responsive
+        if steps > CATCH_UP * self._batch:
+            # too slow for this factor: drop the backlog, stay responsive
             steps, self._debt = CATCH_UP * self._batch, 0.0
         else:
             self._debt -= steps
         if steps:
             self.advance(steps)
-        else:   # far below real time no step is due yet: /clock, unchanged, still says the simulation lives
+        else:
+            # far below real time no step is due yet: /clock, unchanged, still says the simulation
+            # lives
             self._clock_pub.publish(ClockMessage(clock=stamp(self.sim_time())))
 
     def advance(self, steps: int | None = None) -> None:
-        """Step the physics ``steps`` times (default one batch), watching the goal; then publish what is due."""
+        """Step the physics ``steps`` times (default one batch), watching the goal.
+
+        Then publish what is due.
+        """
         executors = [arm.trajectories for arm in self.arms]
         for _ in range(self._batch if steps is None else steps):
             if len(executors) == 1:
@@ -309,7 +345,7 @@ class HarvesterSimNode(Node):
                 self._log_refusal(f'arm-arm contact: {text}', error=True)
         self._publish()
 
-    # -- executions --------------------------------------------------------------------------------
+    # -- executions -------------------------------------------------------------------------------
     def _judge(self, arm: ArmInterface, message, goal=None) -> Accepted:
         """:meth:`TrajectoryExecutor.judge` with the current parameters; GoalError if refused."""
         arm.trajectories.limits = GoalLimits(self._defaults, self._start_tolerance,
@@ -317,7 +353,7 @@ class HarvesterSimNode(Node):
         return arm.trajectories.judge(message, goal)
 
     def _on_end(self, execution: Execution) -> None:
-        """An execution ended: an action goal takes its terminal state and result."""
+        """Return an execution ended: an action goal takes its terminal state and result."""
         if execution.owner is None:
             return
         handle, future = execution.owner
@@ -332,7 +368,7 @@ class HarvesterSimNode(Node):
         if not future.done():
             future.set_result(Result(error_code=ending.code, error_string=ending.text))
 
-    # -- action --------------------------------------------------------------------------------------
+    # -- action -----------------------------------------------------------------------------------
     def _on_goal(self, goal) -> GoalResponse:
         # Every goal is accepted; an invalid one is aborted at once with its error code and reason
         # (docs/controller.md), without disturbing the goal that runs.
@@ -347,9 +383,12 @@ class HarvesterSimNode(Node):
             arm.trajectories.begin(accepted, label, owner=(goal_handle, future))
             arm.goals[key] = future
         except GoalError as exc:
-            self._log_refusal(f'{label} refused ({ERROR_NAMES[exc.error_code]}): {exc.error_string}')
+            self._log_refusal(
+                f'{label} refused ({ERROR_NAMES[exc.error_code]}): {exc.error_string}'
+            )
             arm.goals[key] = Result(error_code=exc.error_code, error_string=exc.error_string)
-        except IPrompError as exc:   # the trajectory passed the checks and the simulation still refused it
+        except IPrompError as exc:
+            # the trajectory passed the checks and the simulation still refused it
             self._log_refusal(f'{label} refused: {exc}', error=True)
             arm.goals[key] = Result(error_code=INVALID_GOAL, error_string=str(exc))
         goal_handle.execute()
@@ -373,7 +412,7 @@ class HarvesterSimNode(Node):
             arm.trajectories.cancel(execution)
         return CancelResponse.ACCEPT
 
-    # -- topic and service ---------------------------------------------------------------------------
+    # -- topic and service ------------------------------------------------------------------------
     def _on_trajectory(self, arm: ArmInterface, message: JointTrajectoryMessage) -> None:
         try:
             arm.trajectories.begin(self._judge(arm, message), 'topic trajectory', action=False)
@@ -384,8 +423,11 @@ class HarvesterSimNode(Node):
             self._log_refusal(f'joint_trajectory message refused: {exc}', error=True)
 
     def _log_refusal(self, line: str, error: bool = False) -> None:
-        """Log a refused goal or message, at most REFUSALS_PER_SECOND a second; the next line logged says
-        how many were not (the action's result still carries every refusal's reason)."""
+        """Log a refused goal or message, at most REFUSALS_PER_SECOND a second.
+
+        The next line logged says how many were not (the action's result still carries every
+        refusal's reason).
+        """
         held = self._refusals.admit()
         if held is None:
             return
@@ -409,12 +451,16 @@ class HarvesterSimNode(Node):
         response.success, response.message = self.reset('~/reset')
         return response
 
-    def reset(self, reason: str, scene: Scene | None = None, checked: bool = False) -> tuple[bool, str]:
-        """Reload the scene of the ``scene`` parameter (``scene`` when ``checked``: the one
-        :meth:`_on_set_parameters` read and checked), arm home, punnet empty; the clock runs on.
+    def reset(
+        self, reason: str, scene: Scene | None = None, checked: bool = False
+    ) -> tuple[bool, str]:
+        """Reload the scene of the ``scene`` parameter.
 
-        A scene file that no longer reads or loads leaves the scene loaded before in place (reloaded, at
-        rest), and the answer says so.
+        (``scene`` when ``checked``: the one :meth:`_on_set_parameters` read and checked), arm
+        home, punnet empty; the clock runs on.
+
+        A scene file that no longer reads or loads leaves the scene loaded before in place
+        (reloaded, at rest), and the answer says so.
         """
         for arm in self.arms:
             arm.trajectories.preempt(f'aborted: {reason}')
@@ -428,28 +474,36 @@ class HarvesterSimNode(Node):
             kept = self.scene
             try:
                 self._load(kept)
-            except IPrompError:      # loaded before, it loads again; should it not, the world is empty
+            except IPrompError:
+                # loaded before, it loads again; should it not, the world is empty
                 kept = None
                 self._load(None)
             self.scene = kept
             self._reset_world()
             if kept is None:
                 self._scene_name = ''
-            message = (f'scene {name!r} could not be loaded ({exc}); '
-                       + (f'the scene loaded before ({kept.name or "unnamed"}, {len(kept)} fruits) is kept'
-                          if kept is not None else 'the world is empty'))
+            message = f'scene {name!r} could not be loaded ({exc}); ' + (
+                f'the scene loaded before ({kept.name or "unnamed"}, {len(kept)} fruits) is kept'
+                if kept is not None
+                else 'the world is empty'
+            )
             self.get_logger().error(message)
             return False, message
         self.scene = scene
         self._scene_name = name if scene is not None else ''
         self._reset_world()
-        message = (f'scene {name} ({len(scene)} fruits)' if scene is not None else 'empty scene') + ', arm home'
+        message = (
+            f'scene {name} ({len(scene)} fruits)' if scene is not None else 'empty scene'
+        ) + ', arm home'
         self.get_logger().info(f'{reason}: {message}')
         return True, message
 
-    # -- publishing ----------------------------------------------------------------------------------
+    # -- publishing -------------------------------------------------------------------------------
     def _publish(self) -> None:
-        """After a batch of steps: /clock, and what is due of joint_states, detections and feedback."""
+        """After a batch of steps.
+
+        /clock, and what is due of joint_states, detections and feedback.
+        """
         now = self.sim_time()
         now_msg = stamp(now)
         self._clock_pub.publish(ClockMessage(clock=now_msg))
@@ -506,7 +560,9 @@ class HarvesterSimNode(Node):
         if fruits is not None:
             positions = fruits.positions()
             roots = fruits.scene.stem_roots
-            noisy = positions + (self._rng.normal(0.0, self._noise, positions.shape) if self._noise > 0 else 0.0)
+            noisy = positions + (
+                self._rng.normal(0.0, self._noise, positions.shape) if self._noise > 0 else 0.0
+            )
             for i in np.flatnonzero(np.isfinite(positions).all(axis=1)):
                 target = ripe if fruits.scene.ripe[i] else unripe
                 target.poses.append(pose(noisy[i], roots[i] - positions[i]))
@@ -561,7 +617,9 @@ def main(args: list[str] | None = None) -> int:
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
             except Exception as exc:  # noqa: BLE001 - a failing callback must not end the simulation
-                node.get_logger().error(f'callback failed, still serving: {type(exc).__name__}: {exc}')
+                node.get_logger().error(
+                    f'callback failed, still serving: {type(exc).__name__}: {exc}'
+                )
                 for arm in node.arms:
                     arm.trajectories.abandon(f'internal error: {type(exc).__name__}: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -293,9 +293,11 @@ class TrajectoryExecutor:
         return state
 
     def collide(self, contacts: list[tuple[str, str, str, str]]) -> str | None:
-        """The arm touched another (``contacts`` of :meth:`World.arm_contacts` naming this arm):
-        the execution under way ends aborted, the arm holds. Returns the reason, None when no
-        contact names this arm."""
+        """Return the arm touched another.
+
+        (``contacts`` of :meth:`World.arm_contacts` naming this arm): the execution under way ends
+        aborted, the arm holds. Returns the reason, None when no contact names this arm.
+        """
         name = self.harvester.world.name
         mine = [c for c in contacts if name in (c[0], c[2])]
         if not mine:
@@ -310,7 +312,6 @@ class TrajectoryExecutor:
             self._stop_arm()
             self._end(execution, PATH_TOLERANCE_VIOLATED, text, ABORTED)
         return text
-
 
     def _monitor(self, execution: Execution, state: ControllerState) -> None:
         """Start, judge and end ``execution`` as joint_trajectory_controller does."""
@@ -455,10 +456,12 @@ class TrajectoryExecutor:
 
 def step_arms(executors: list['TrajectoryExecutor'], world) -> tuple[list[ControllerState],
                                                                       list[str]]:
-    """One physics step of a world of several arms, each executing through its own executor:
-    every arm's control, the physics once, then each arm's sensors and pick, its contacts with
+    """One physics step of a world of several arms, each executing through its own executor.
+
+    Every arm's control, the physics once, then each arm's sensors and pick, its contacts with
     another arm (which abort its goal: :meth:`TrajectoryExecutor.collide`) and its execution.
-    Returns the controller states and the collisions' texts."""
+    Returns the controller states and the collisions' texts.
+    """
     states = [executor.harvester.controller.step() for executor in executors]
     world.step()
     contacts = world.arm_contacts() if len(executors) > 1 else []

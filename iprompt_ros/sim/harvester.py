@@ -450,8 +450,9 @@ class Harvester:
 
 
 class Robot:
-    """Several arms in one world, each a :class:`Harvester` (issue 13): the world is built, loaded,
-    reset and stepped once for all of them.
+    """Several arms in one world, each a :class:`Harvester` (issue 13).
+
+    The world is built, loaded, reset and stepped once for all of them.
 
     Parameters
     ----------

@@ -173,9 +173,11 @@ def format_table(rows: Mapping[str, AltitudeMetric]) -> str:
 
 
 def cycle_time(plan_time: float, execution_time: float) -> float:
-    """Seconds from the detections a pick was planned on to its fruit cut, with the arm at rest and
-    ready for the next: the plan's wall time (NaN, as for a path that was not planned: 0) plus the
-    trajectory's execution to the cut, or to its end and the funnel's timeout when nothing was cut.
+    """Seconds from the detections a pick was planned on to its fruit cut.
+
+    With the arm at rest and ready for the next: the plan's wall time (NaN, as for a path that was
+    not planned: 0) plus the trajectory's execution to the cut, or to its end and the funnel's
+    timeout when nothing was cut.
 
     The harvester's lift ends at rest before the cut, so the cut is when the arm is ready.
     """
@@ -183,9 +185,14 @@ def cycle_time(plan_time: float, execution_time: float) -> float:
 
 
 def picks_per_hour(cycle_times: Sequence[float], picked: Sequence[bool]) -> float:
-    """Fruits cut per hour of picking: 3600 x the picks that cut their fruit over the summed cycle
-    times of every pick, so a failed pick costs its time too. NaN without a measured cycle."""
+    """Fruits cut per hour of picking.
+
+    3600 x the picks that cut their fruit over the summed cycle times of every pick, so a failed
+    pick costs its time too. NaN without a measured cycle.
+    """
     times = [t for t in cycle_times if math.isfinite(t)]
     if not times or sum(times) <= 0.0:
         return math.nan
-    return 3600.0 * sum(bool(p) for p, t in zip(picked, cycle_times) if math.isfinite(t)) / sum(times)
+    return (
+        3600.0 * sum(bool(p) for p, t in zip(picked, cycle_times) if math.isfinite(t)) / sum(times)
+    )

@@ -5,9 +5,10 @@ it towards the table in front of the robot, k up. The table-top plane is the sce
 ``table_top_z``; the table in front spans ``tunnel.table_near_y .. + table_width`` in y, its twin
 mirrors it at -y, and the ground lies ``robot.arm_base_height`` below the arm base.
 
-The robot comes from the URDF generated from the parameter files (:mod:`iprompt_ros.sim.urdf`), loaded
-with ``URDF_USE_INERTIA_FROM_FILE`` (pybullet would otherwise recompute inertias from the collision shapes);
-its three movable joints are ``arm.joint_names``, their default velocity motors are off (torque control).
+The robot comes from the URDF generated from the parameter files (:mod:`iprompt_ros.sim.urdf`),
+loaded with ``URDF_USE_INERTIA_FROM_FILE`` (pybullet would otherwise recompute inertias from the
+collision shapes); its three movable joints are ``arm.joint_names``, their default velocity motors
+are off (torque control).
 
 With several arms (``arms``, :mod:`iprompt_ros.arms`) the world's origin is the robot frame
 and each arm is a robot body of its own, its base at its mount (the URDF's ``arm.base_offset``),
@@ -121,11 +122,14 @@ class World:
         self.arm = self.planner.arm
         self.kinematics = ScaraKinematics(self.arm)
         if self.sim.fruit.radius > self.planner.gripper.fruit_radius_max:
-            raise ParameterError(f'fruit.radius = {self.sim.fruit.radius} exceeds the planner\'s largest fruit '
-                                 f'radius gripper.fruit_radius_max = {self.planner.gripper.fruit_radius_max}')
+            raise ParameterError(
+                f'fruit.radius = {self.sim.fruit.radius} exceeds the planner\'s largest fruit '
+                f'radius gripper.fruit_radius_max = {self.planner.gripper.fruit_radius_max}'
+            )
         self.funnel = funnel_shape(self.planner.gripper, self.sim)
         self.gui = self.sim.gui if gui is None else gui
-        # pybullet caches every URDF file it loads by its path: the world reloads its robot from one file.
+        # pybullet caches every URDF file it loads by its path: the world reloads its robot from
+        # one file.
         self._urdf_folder = tempfile.TemporaryDirectory(prefix='iprompt_urdf_')
         folder = Path(self._urdf_folder.name)
         if arms is None:
@@ -171,8 +175,12 @@ class World:
             p.resetDebugVisualizerCamera(0.9, 60.0, -25.0, [0.0, 0.3, 0.2], physicsClientId=c)
         self.fruit_shapes = FruitShapes(c, self.sim.stem, self.sim.fruit)
         ground = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
-        self.ground = p.createMultiBody(0.0, ground, basePosition=[0.0, 0.0, -self.sim.robot.arm_base_height],
-                                        physicsClientId=c)
+        self.ground = p.createMultiBody(
+            0.0,
+            ground,
+            basePosition=[0.0, 0.0, -self.sim.robot.arm_base_height],
+            physicsClientId=c,
+        )
         for body in self.arms:
             self._load_robot(body)
             # The static base stands on the static ground: their contacts would be computed every
@@ -184,7 +192,7 @@ class World:
         self.robot, self.joint_indices, self.home = first.robot, first.joint_indices, first.home
         self.gripper_link, self.punnet_link = first.gripper_link, first.punnet_link
 
-    # -- robot -------------------------------------------------------------------------------------
+    # -- robot ------------------------------------------------------------------------------------
     def _load_robot(self, body: ArmBody) -> None:
         c = self.client
         body.robot = p.loadURDF(str(body.urdf), [0.0, 0.0, -self.sim.robot.arm_base_height],
@@ -215,7 +223,7 @@ class World:
         self.set_joint_positions(body.home, arm=self.arms.index(body))
 
     def _static_links(self, body: int) -> list[int]:
-        """The links of ``body`` that no joint moves (chassis, mast, punnet): base included."""
+        """Return the links of ``body`` no joint moves (chassis, mast, punnet; the base too)."""
         c, fixed = self.client, [-1]
         for j in range(p.getNumJoints(body, physicsClientId=c)):
             info = p.getJointInfo(body, j, physicsClientId=c)
@@ -224,8 +232,10 @@ class World:
         return fixed
 
     def _filter_static_pairs(self) -> None:
-        """Two arms' chassis and punnets overlap where they are mounted on one robot: only a moving
-        link's contact with the other arm is a collision."""
+        """Two arms' chassis and punnets overlap where they are mounted on one robot.
+
+        Only a moving link's contact with the other arm is a collision.
+        """
         c = self.client
         for a in range(len(self.arms)):
             for b in range(a + 1, len(self.arms)):
@@ -253,7 +263,10 @@ class World:
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def gripper_pose(self, arm: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """Gripper frame (centre of the funnel opening): position (3,) and rotation matrix (3, 3)."""
+        """Gripper frame (centre of the funnel opening).
+
+        Position (3,) and rotation matrix (3, 3).
+        """
         body = self.arms[arm]
         state = p.getLinkState(body.robot, body.gripper_link, computeForwardKinematics=True,
                                physicsClientId=self.client)
@@ -268,8 +281,10 @@ class World:
                                        physicsClientId=self.client)[4])
 
     def arm_contacts(self) -> list[tuple[str, str, str, str]]:
-        """Contacts between two arms' bodies now (after the last step), as (arm, link, other arm,
-        other link); empty with one arm."""
+        """Contacts between two arms' bodies now (after the last step), as.
+
+        (arm, link, other arm, other link); empty with one arm.
+        """
         found = []
         c = self.client
         for a in range(len(self.arms)):
@@ -285,9 +300,12 @@ class World:
             return 'base'
         return p.getJointInfo(body, link, physicsClientId=self.client)[12].decode()
 
-    # -- scene -------------------------------------------------------------------------------------
+    # -- scene ------------------------------------------------------------------------------------
     def _build_tunnel(self, table_top_z: float) -> None:
-        """Two table tops (and legs) along i, one each side of the robot, and the tunnel's hoops."""
+        """Two table tops (and legs) along i, one each side of the robot.
+
+        And the tunnel's hoops.
+        """
         c, tunnel = self.client, self.sim.tunnel
         for body in self._tables + self._decor:
             p.removeBody(body, physicsClientId=c)
@@ -297,44 +315,66 @@ class World:
         leg_height = table_top_z - ground_z
         leg_half = [0.02, 0.02, 0.5 * leg_height]
         top_col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
-        legs_x = np.arange(-half[0], half[0] + 1e-9, 1.5)[:15]  # top + legs: at most 16 coloured shapes
+        # top + legs: at most 16 coloured shapes
+        legs_x = np.arange(-half[0], half[0] + 1e-9, 1.5)[:15]
         for side in (1.0, -1.0):
             centre_y = side * (tunnel.table_near_y + 0.5 * tunnel.table_width)
-            # Legs stand under the far edge, out of the arm's reach; visual only. Every link of a body
-            # costs time each step, so the legs are visuals of the top's single base, not links.
+            # Legs stand under the far edge, out of the arm's reach; visual only. Every link of a
+            # body costs time each step, so the legs are visuals of the top's single base, not
+            # links.
             leg_y = side * (tunnel.table_near_y + tunnel.table_width - 0.03) - centre_y
-            frames = [[0.0, 0.0, 0.0]] + [[float(x), leg_y, -half[2] - 0.5 * leg_height] for x in legs_x]
+            frames = [[0.0, 0.0, 0.0]] + [
+                [float(x), leg_y, -half[2] - 0.5 * leg_height] for x in legs_x
+            ]
             visual = p.createVisualShapeArray(
-                shapeTypes=[p.GEOM_BOX] * len(frames), halfExtents=[half] + [leg_half] * len(legs_x),
+                shapeTypes=[p.GEOM_BOX] * len(frames),
+                halfExtents=[half] + [leg_half] * len(legs_x),
                 visualFramePositions=frames,
-                rgbaColors=[[0.45, 0.35, 0.25, 1.0]] + [[0.5, 0.5, 0.5, 1.0]] * len(legs_x), physicsClientId=c)
-            self._tables.append(p.createMultiBody(0.0, top_col, visual,
-                                                  basePosition=[0.0, centre_y, table_top_z + half[2]],
-                                                  physicsClientId=c))
+                rgbaColors=[[0.45, 0.35, 0.25, 1.0]] + [[0.5, 0.5, 0.5, 1.0]] * len(legs_x),
+                physicsClientId=c,
+            )
+            self._tables.append(
+                p.createMultiBody(
+                    0.0,
+                    top_col,
+                    visual,
+                    basePosition=[0.0, centre_y, table_top_z + half[2]],
+                    physicsClientId=c,
+                )
+            )
         if not self.gui:
             self._table_top_z = table_top_z
             return  # the hoops are only seen; each body costs ~0.6 us a step
-        # Hoops: half circles over the row, standing on the ground, visual only (nothing reaches them).
+        # Hoops: half circles over the row, standing on the ground, visual only (nothing reaches
+        # them).
         radius = table_top_z + tunnel.tunnel_height - ground_z
-        pieces = 16  # pybullet 3.2.7 crashes on createVisualShapeArray with more than 16 coloured shapes
+        # pybullet 3.2.7 crashes on createVisualShapeArray with more than 16 coloured shapes
+        pieces = 16
         seg = radius * math.pi / pieces
         positions, orientations = [], []
         for k in range(pieces):
             a = math.pi * (k + 0.5) / pieces
             positions.append([0.0, radius * math.cos(a), ground_z + radius * math.sin(a)])
-            orientations.append(p.getQuaternionFromEuler([a, 0.0, 0.0]))  # local z along the tangent
-        hoop = p.createVisualShapeArray(shapeTypes=[p.GEOM_BOX] * pieces,
-                                        halfExtents=[[0.01, 0.01, 0.5 * seg]] * pieces,
-                                        visualFramePositions=positions, visualFrameOrientations=orientations,
-                                        rgbaColors=[[0.85, 0.85, 0.85, 1.0]] * pieces, physicsClientId=c)
-        for x in np.arange(-0.5 * tunnel.row_length, 0.5 * tunnel.row_length + 1e-9, tunnel.hoop_spacing):
+            # local z along the tangent
+            orientations.append(p.getQuaternionFromEuler([a, 0.0, 0.0]))
+        hoop = p.createVisualShapeArray(
+            shapeTypes=[p.GEOM_BOX] * pieces,
+            halfExtents=[[0.01, 0.01, 0.5 * seg]] * pieces,
+            visualFramePositions=positions,
+            visualFrameOrientations=orientations,
+            rgbaColors=[[0.85, 0.85, 0.85, 1.0]] * pieces,
+            physicsClientId=c,
+        )
+        for x in np.arange(
+            -0.5 * tunnel.row_length, 0.5 * tunnel.row_length + 1e-9, tunnel.hoop_spacing
+        ):
             self._decor.append(p.createMultiBody(0.0, -1, hoop, basePosition=[float(x), 0.0, 0.0],
                                                  physicsClientId=c))
         self._table_top_z = table_top_z
 
     @property
     def tables(self) -> tuple[int, ...]:
-        """pybullet bodies of the two table tops (none before a scene or table top is set)."""
+        """Pybullet bodies of the two table tops (none before a scene or table top is set)."""
         return tuple(self._tables)
 
     @property
@@ -343,15 +383,21 @@ class World:
         return self._table_top_z
 
     def set_table_top(self, table_top_z: float) -> None:
-        """Put the table tops at ``table_top_z`` (m), without fruits; for a world that only checks poses."""
+        """Put the table tops at ``table_top_z`` (m), without fruits.
+
+        For a world that only checks poses.
+        """
         if self._table_top_z is None or abs(self._table_top_z - table_top_z) > 1e-12:
             self._build_tunnel(table_top_z)
 
     def load_scene(self, scene: Scene) -> HangingFruits:
-        """Replace the fruits (and the table height) by those of ``scene``; the arm's state and the clock go on.
+        """Replace the fruits (and the table height) by those of ``scene``.
 
-        The whole pybullet world is rebuilt: pybullet frees removed bodies and unused shapes only with
-        ``resetSimulation``. Removing the fruits alone grew a long-running simulation by about 60 kB a scene.
+        The arm's state and the clock go on.
+
+        The whole pybullet world is rebuilt: pybullet frees removed bodies and unused shapes only
+        with ``resetSimulation``. Removing the fruits alone grew a long-running simulation by about
+        60 kB a scene.
         """
         states = [self.joint_state(k) for k in range(len(self.arms))]
         time, steps = self.time, self.steps
@@ -361,13 +407,16 @@ class World:
         for k, (q, qd) in enumerate(states):
             self.set_joint_positions(q, qd, arm=k)
         self._build_tunnel(scene.table_top_z)
-        self.fruits = HangingFruits(self.client, scene, self.sim.stem, self.sim.fruit, self.time_step,
-                                    self.fruit_shapes)
+        self.fruits = HangingFruits(
+            self.client, scene, self.sim.stem, self.sim.fruit, self.time_step, self.fruit_shapes
+        )
         self._filter_table_contacts()
         return self.fruits
 
     def _filter_table_contacts(self, bodies: list[int] | None = None) -> None:
-        """Stems hang from the table: their contact with it (at the root) is the hinge's, not a collision.
+        """Stems hang from the table.
+
+        Their contact with it (at the root) is the hinge's, not a collision.
 
         ``bodies``: the fruit bodies to filter, default all.
         """
@@ -404,19 +453,24 @@ class World:
             self.set_joint_positions(body.home if q is None or k else q, arm=k)
         self.time, self.steps = 0.0, 0
 
-    # -- stepping ----------------------------------------------------------------------------------
+    # -- stepping ---------------------------------------------------------------------------------
     def step(self) -> None:
-        """One physics step: the stem springs, then pybullet (the arm's torques are set by the caller)."""
+        """One physics step: the stem springs, then pybullet.
+
+        (the arm's torques are set by the caller).
+        """
         if self.fruits is not None:
             self.fruits.apply_springs()
         p.stepSimulation(physicsClientId=self.client)
         self.steps += 1
         self.time = self.steps * self.time_step
 
-    # -- cutting -----------------------------------------------------------------------------------
+    # -- cutting ----------------------------------------------------------------------------------
     def cut(self, fruit_id: str, arm: int = 0) -> CutFruit:
-        """Cut a fruit's stem: the fruit leaves its stem and drops into arm ``arm``'s punnet; a
-        stub stays hanging."""
+        """Cut a fruit's stem: the fruit leaves its stem and drops into arm ``arm``'s punnet.
+
+        A stub stays hanging.
+        """
         if self.fruits is None:
             raise KeyError(fruit_id)
         c = self.client
@@ -424,20 +478,34 @@ class World:
         root = self.fruits.scene.stem_roots[self.fruits.index(fruit_id)]
         length = float(np.linalg.norm(stem_end - root))
         stub = self.fruit_shapes.stem(length)[1]
-        self._stubs.append(p.createMultiBody(0.0, -1, stub, basePosition=(0.5 * (root + stem_end)).tolist(),
-                                             baseOrientation=rotation_to(root - stem_end).tolist(),
-                                             physicsClientId=c))
+        self._stubs.append(
+            p.createMultiBody(
+                0.0,
+                -1,
+                stub,
+                basePosition=(0.5 * (root + stem_end)).tolist(),
+                baseOrientation=rotation_to(root - stem_end).tolist(),
+                physicsClientId=c,
+            )
+        )
         # Into the punnet on a 3 x 3 grid, layer by layer, dropped from just above its floor.
         body = self.arms[arm]
         floor = np.array(p.getLinkState(body.robot, body.punnet_link, physicsClientId=c)[4])
         n = len(self.punnet)
         r = self.sim.fruit.radius
         spacing = min(self.sim.robot.punnet_size[:2]) / 3.0
-        offset = np.array([((n % 3) - 1) * spacing, ((n // 3 % 3) - 1) * spacing, r + 0.002 + 2 * r * (n // 9)])
+        offset = np.array(
+            [((n % 3) - 1) * spacing, ((n // 3 % 3) - 1) * spacing, r + 0.002 + 2 * r * (n // 9)]
+        )
         ripe = bool(self.fruits.scene.ripe[self.fruits.index(fruit_id)])
         shapes = self.fruit_shapes
-        body = p.createMultiBody(self.sim.fruit.mass, shapes.fruit_collision, shapes.fruit_visual(ripe),
-                                 basePosition=(floor + offset).tolist(), physicsClientId=c)
+        body = p.createMultiBody(
+            self.sim.fruit.mass,
+            shapes.fruit_collision,
+            shapes.fruit_visual(ripe),
+            basePosition=(floor + offset).tolist(),
+            physicsClientId=c,
+        )
         cut = CutFruit(fruit_id=fruit_id, time=self.time, position=position, body=body)
         self.punnet.append(cut)
         return cut
@@ -447,7 +515,7 @@ class World:
         """Fruits cut into the punnet since the last reset."""
         return len(self.punnet)
 
-    # -- lifetime ----------------------------------------------------------------------------------
+    # -- lifetime ---------------------------------------------------------------------------------
     def close(self) -> None:
         """Disconnect the pybullet client (idempotent)."""
         if self.client is not None and p.isConnected(self.client):
@@ -463,9 +531,10 @@ class World:
 
 
 class ArmWorld:
-    """One arm's view of a shared :class:`World`: what a
-    :class:`~iprompt_ros.sim.harvester.Harvester`, its controller and its sensors use of a world,
-    for arm ``index``; the rest is the world's.
+    """One arm's view of a shared :class:`World`.
+
+    What a :class:`~iprompt_ros.sim.harvester.Harvester`, its controller and its sensors use of a
+    world, for arm ``index``; the rest is the world's.
 
     ``step`` is not forwarded: with several arms the world steps once for all
     (:func:`iprompt_ros.sim.harvester.step_arms`).
@@ -514,4 +583,4 @@ class ArmWorld:
         raise RuntimeError('a shared world loads a scene once for all its arms')
 
     def close(self) -> None:
-        """The world is closed by its owner."""
+        """Return the world is closed by its owner."""

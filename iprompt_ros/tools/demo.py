@@ -1,10 +1,13 @@
-"""``iprompt-demo``: the main job. The simulated harvester picks every ripe fruit of the bundled scenes.
+"""``iprompt-demo``: the main job.
 
-It starts ``harvester_sim_node`` (headless, as fast as possible), ``planner_node`` (on the simulation's
-clock) and ``run_recorder_node`` as separate processes, then for each scene resets the simulation to it and
-asks the planner to pick every ripe fruit through the FollowJointTrajectory action. Per pick it prints:
-success, the neighbours pushed, Table I's distances and contact flags, plan time and execution time.
-The run is recorded to ``runs/<timestamp>/`` (a rosbag2 bag), unless ``--no-record``.
+The simulated harvester picks every ripe fruit of the bundled scenes.
+
+It starts ``harvester_sim_node`` (headless, as fast as possible), ``planner_node`` (on the
+simulation's clock) and ``run_recorder_node`` as separate processes, then for each scene resets the
+simulation to it and asks the planner to pick every ripe fruit through the FollowJointTrajectory
+action. Per pick it prints: success, the neighbours pushed, Table I's distances and contact flags,
+plan time and execution time. The run is recorded to ``runs/<timestamp>/`` (a rosbag2 bag), unless
+``--no-record``.
 
 ROS_DOMAIN_ID is taken from the environment (default 0); discovery stays on this host unless
 ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
@@ -28,7 +31,10 @@ from iprompt_ros.scene import Scene
 
 @dataclass
 class PickRow:
-    """One printed row: the pick report (iprompt_msgs/PickReport) and the executed plan's figures."""
+    """One printed row: the pick report.
+
+    (iprompt_msgs/PickReport) and the executed plan's figures.
+    """
 
     report: Any
     pushed: list[str]
@@ -82,11 +88,13 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                              **({'timing__mode': 'uniform'} if strategy == 'paper' else {})),
     }
     if output is not None:
-        # Chunks on disk within 0.5 s, metadata.yaml (counts of what is on disk) every 0.2 s: the demo reads
-        # there that every report it printed is in the bag before it stops the recorder.
+        # Chunks on disk within 0.5 s, metadata.yaml (counts of what is on disk) every 0.2 s: the
+        # demo reads there that every report it printed is in the bag before it stops the recorder.
         nodes['run_recorder_node'] = dict(output=output, flush_period=0.5, metadata_period=0.2)
     for name, parameters in nodes.items():
-        processes.start(name, node_argv(f'iprompt_ros.nodes.{name}', **parameters), log_dir / f'{name}.log')
+        processes.start(
+            name, node_argv(f'iprompt_ros.nodes.{name}', **parameters), log_dir / f'{name}.log'
+        )
     rclpy.init()
     node = rclpy.create_node('harvester_demo')
     executor = SingleThreadedExecutor()
@@ -95,11 +103,21 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
     picks, plans = client.pick_reports, client.plan_reports
 
     if output is not None:
-        # Record from the first pick on: wait until the recorder listens to what the table is made of.
-        # subscribers expected with the recorder: planner + recorder, recorder, this node + recorder ...
-        watched = {'/fruits/ripe': 2, '/planned_trajectory': 1, '/joint_states': 2, '/planner_node/plan_report': 2,
-                   '/harvester_sim_node/pick_report': 2, '/tf': 1, '/robot_description': 1}
-        if not client.wait(lambda: all(node.count_subscribers(t) >= n for t, n in watched.items()), 30.0):
+        # Record from the first pick on: wait until the recorder listens to what the table is made
+        # of. subscribers expected with the recorder: planner + recorder, recorder, this node +
+        # recorder ...
+        watched = {
+            '/fruits/ripe': 2,
+            '/planned_trajectory': 1,
+            '/joint_states': 2,
+            '/planner_node/plan_report': 2,
+            '/harvester_sim_node/pick_report': 2,
+            '/tf': 1,
+            '/robot_description': 1,
+        }
+        if not client.wait(
+            lambda: all(node.count_subscribers(t) >= n for t, n in watched.items()), 30.0
+        ):
             print('warning: the recorder did not subscribe to every topic in time', flush=True)
 
     rows: list[PickRow] = []
@@ -107,7 +125,8 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
         for name in scenes:
             scene = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
             try:
-                client.load_scene(name, plans=2, timeout=20.0)        # the planner sees the new scene
+                # the planner sees the new scene
+                client.load_scene(name, plans=2, timeout=20.0)
                 seen = len(picks)
                 accepted, message = client.pick_all()
             except GraphError as exc:
@@ -122,14 +141,24 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
                     break
                 report = picks[seen + k]
                 plan = plans[-1] if plans else None
-                rows.append(PickRow(report=report, pushed=_pushed(plan, report) if plan is not None else [],
-                                    plan_ms=plan.plan_time * 1e3 if plan is not None else math.nan))
+                rows.append(
+                    PickRow(
+                        report=report,
+                        pushed=_pushed(plan, report) if plan is not None else [],
+                        plan_ms=plan.plan_time * 1e3 if plan is not None else math.nan,
+                    )
+                )
                 print(format_row(rows[-1]), flush=True)
                 if not report.success:
                     break
-        if output is not None and not client.wait(lambda: recorded(output, PICK_REPORT) >= len(picks), 10.0):
-            print(f'warning: after 10 s the bag holds {recorded(output, PICK_REPORT)} of the {len(picks)} '
-                  'pick report(s) received', flush=True)
+        if output is not None and not client.wait(
+            lambda: recorded(output, PICK_REPORT) >= len(picks), 10.0
+        ):
+            print(
+                f'warning: after 10 s the bag holds {recorded(output, PICK_REPORT)} of the '
+                f'{len(picks)} pick report(s) received',
+                flush=True,
+            )
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -138,14 +167,18 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
         processes.stop(['harvester_sim_node', 'planner_node'], grace=15.0)
         processes.stop(grace=15.0)
     if output is not None and recorded(output, PICK_REPORT) < len(picks):
-        raise RuntimeError(f'the bag in {output} holds {recorded(output, PICK_REPORT)} of the {len(picks)} pick '
-                           f'report(s) printed (see {log_dir / "run_recorder_node.log"})')
+        raise RuntimeError(
+            f'the bag in {output} holds {recorded(output, PICK_REPORT)} of the {len(picks)} pick '
+            f'report(s) printed (see {log_dir / "run_recorder_node.log"})'
+        )
     return rows
 
 
-
 def recorded(output: Path, topic: str) -> int:
-    """Messages of ``topic`` in the bag under ``output``, as its metadata.yaml states (0 if none yet)."""
+    """Messages of ``topic`` in the bag under ``output``, as its metadata.yaml states.
+
+    (0 if none yet).
+    """
     from iprompt_ros.recording.bag import BagError, read_metadata
 
     total = 0
@@ -154,7 +187,9 @@ def recorded(output: Path, topic: str) -> int:
             entries = read_metadata(path.parent).get('topics_with_message_count') or []
         except BagError:
             continue
-        total += sum(int(e['message_count']) for e in entries if e['topic_metadata']['name'] == topic)
+        total += sum(
+            int(e['message_count']) for e in entries if e['topic_metadata']['name'] == topic
+        )
     return total
 
 
@@ -168,39 +203,60 @@ def format_row(row: PickRow) -> str:
     report = row.report
     fruits = {f.fruit_id: f for f in report.fruits}
     target = fruits.get(report.target_id)
-    neighbours = ', '.join(f'{f.fruit_id}: {_cm(f.d_min)}/{_cm(f.d_max)} cm{" contact" if f.contact else ""}'
-                           for f in report.fruits if FRUIT_ROLES[f.role] == 'neighbour' and f.reached)
+    neighbours = ', '.join(
+        f'{f.fruit_id}: {_cm(f.d_min)}/{_cm(f.d_max)} cm{" contact" if f.contact else ""}'
+        for f in report.fruits
+        if FRUIT_ROLES[f.role] == 'neighbour' and f.reached
+    )
     distances = f'{_cm(target.d_min)}/{_cm(target.d_max)}' if target is not None else '-'
-    return (f'| {row.scene} | {row.target} | {"yes" if row.success else "NO (" + report.outcome + ")"} | '
-            f'{" ".join(row.pushed) or "-"} | {distances} | {neighbours or "-"} | {row.plan_ms:.2f} | '
-            f'{report.execution_time:.2f} | {row.cycle_s:.2f} |')
+    return (
+        f'| {row.scene} | {row.target} | '
+        f'{"yes" if row.success else "NO (" + report.outcome + ")"} | '
+        f'{" ".join(row.pushed) or "-"} | {distances} | {neighbours or "-"} | {row.plan_ms:.2f} | '
+        f'{report.execution_time:.2f} | {row.cycle_s:.2f} |'
+    )
 
 
-HEADER = ('| scene | target | picked | pushed (direction) | target d_min/d_max cm | neighbours at their '
-          'altitude: d_min/d_max (Table I) | plan ms | execution s | cycle s |\n'
-          '|---|---|---|---|---|---|---|---|---|')
+HEADER = (
+    '| scene | target | picked | pushed (direction) | target d_min/d_max cm | neighbours at their '
+    'altitude: d_min/d_max (Table I) | plan ms | execution s | cycle s |\n'
+    '|---|---|---|---|---|---|---|---|---|'
+)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='iprompt-demo', description=__doc__.splitlines()[0])
     parser.add_argument('--scenes', default=','.join(p.stem for p in scene_paths()),
                         help='comma-separated bundled scene names (default: all)')
-    parser.add_argument('--real-time-factor', type=float, default=0.0, help='0: as fast as possible')
-    parser.add_argument('--timeout', type=float, default=60.0, help='wall seconds to wait for one pick')
+    parser.add_argument(
+        '--real-time-factor', type=float, default=0.0, help='0: as fast as possible'
+    )
+    parser.add_argument(
+        '--timeout', type=float, default=60.0, help='wall seconds to wait for one pick'
+    )
     parser.add_argument('--no-push', action='store_true', help='switch SIP pushing off')
-    parser.add_argument('--strategy', choices=('geometric', 'paper'),
-                        help="SIP's strategy (default: config/planner.yaml's sip.strategy); paper: "
-                             "Algorithm 1's pushes and its uniform timing, where geometric passes most "
-                             'occluders')
+    parser.add_argument(
+        '--strategy',
+        choices=('geometric', 'paper'),
+        help="SIP's strategy (default: config/planner.yaml's sip.strategy); paper: "
+        "Algorithm 1's pushes and its uniform timing, where geometric passes most "
+        'occluders',
+    )
     parser.add_argument('--no-record', action='store_true', help='do not record the run')
-    parser.add_argument('--output', type=Path, help='bag directory (default runs/<timestamp>-<pid>)')
+    parser.add_argument(
+        '--output', type=Path, help='bag directory (default runs/<timestamp>-<pid>)'
+    )
     args = parser.parse_args(argv)
     scenes = [s for s in args.scenes.split(',') if s]
-    stamp = f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"   # two demos started in one second differ
+    # two demos started in one second differ
+    stamp = f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
     output = None if args.no_record else (args.output or Path('runs') / stamp).resolve()
     log_dir = (Path('log') / f'demo-{stamp}').resolve()
-    print(f'harvesting {len(scenes)} scene(s); ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}; '
-          f'node logs in {log_dir}' + (f'; recording to {output}' if output else ''))
+    print(
+        f'harvesting {len(scenes)} scene(s); '
+        f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}; node logs in {log_dir}'
+        + (f'; recording to {output}' if output else '')
+    )
     print(HEADER)
     try:
         rows = run(scenes, output, args.real_time_factor, args.timeout, not args.no_push, log_dir,
@@ -214,7 +270,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from iprompt_ros.sim.metrics import picks_per_hour
 
     hourly = picks_per_hour([r.cycle_s for r in rows], [r.success for r in rows])
-    print(f'\n{picked} of {len(rows)} picks succeeded, {hourly:.0f} picks per hour of cycle time{where}')
+    print(
+        f'\n{picked} of {len(rows)} picks succeeded, {hourly:.0f} picks per hour of cycle '
+        f'time{where}'
+    )
     return 0 if rows and picked == len(rows) else 1
 
 

@@ -1,26 +1,31 @@
-"""``iprompt-report BAG [--plots DIR] [--json]``: Table I of every pick of a recorded run, and Fig. 7's plots.
+"""``iprompt-report BAG [--plots DIR] [--json]``.
+
+Table I of every pick of a recorded run, and Fig. 7's plots.
 
 Table
 -----
-From the recorded ``harvester_sim_node/pick_report`` of each pick: its scene, whether the target was
-picked, and for the target and every neighbour that was pushed or reached, Table I's minimum and maximum
-horizontal distance between the gripper and the fruit while the gripper was at the fruit's altitude, and the contact
-flag (0 < d_min <= r_f_max + r_g_max). A neighbour's push (v1 = along the row, v2 = across it, and its
-sign) comes from the plan report of the executed plan (the last plan made before the pick started, see
-:func:`iprompt_ros.replay.picks`), which also gives the plan time; the execution time is the pick's
-``duration_s``. ``-``: not in the bag. Printed as one Markdown table (``--json``: the same data, exact).
+From the recorded ``harvester_sim_node/pick_report`` of each pick: its scene, whether the target
+was picked, and for the target and every neighbour that was pushed or reached, Table I's minimum
+and maximum horizontal distance between the gripper and the fruit while the gripper was at the
+fruit's altitude, and the contact flag (0 < d_min <= r_f_max + r_g_max). A neighbour's push (v1 =
+along the row, v2 = across it, and its sign) comes from the plan report of the executed plan (the
+last plan made before the pick started, see :func:`iprompt_ros.replay.picks`), which also gives the
+plan time; the execution time is the pick's ``duration_s``. ``-``: not in the bag. Printed as one
+Markdown table (``--json``: the same data, exact).
 
 Plots (``--plots DIR``, one PNG per pick, like the paper's Fig. 7 d-i)
 -------------------------------------------------------------------
-(a) the planned I-ProMP: mean path, +-2 sigma tube, via-points, pushed poses and their stems, with the
+(a) the planned I-ProMP: mean path, +-2 sigma tube, via-points, pushed poses and their stems, with
+    the
 fruits the plan was made on; from the recorded ``planned_path`` markers of the executed plan, else
 re-planned from the recorded detections; (b) the executed gripper path (forward kinematics of the
-recorded ``joint_states``) and every fruit's path (the recorded ground-truth detections); each as side
-(x-z), front (y-z) and top (x-y) views in the arm base frame; (c) the joint tracking error over the pick
-(the FollowJointTrajectory feedback's ``error``, else the executed trajectory minus ``joint_states``).
+recorded ``joint_states``) and every fruit's path (the recorded ground-truth detections); each as
+side (x-z), front (y-z) and top (x-y) views in the arm base frame; (c) the joint tracking error
+over the pick (the FollowJointTrajectory feedback's ``error``, else the executed trajectory minus
+``joint_states``).
 
-Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, no pick reports) are one line on
-stderr and exit status 2.
+Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, no pick reports) are one
+line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -37,8 +42,20 @@ import numpy as np
 
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.recording.bag import BagError
-from iprompt_ros.replay import (Pick, ReplanSettings, ReplayError, Recording, damage_warnings, detection_pair,
-                                load_recording, match_by_stamp, open_bag, picks, plan_records, stamp_ns)
+from iprompt_ros.replay import (
+    Pick,
+    ReplanSettings,
+    ReplayError,
+    Recording,
+    damage_warnings,
+    detection_pair,
+    load_recording,
+    match_by_stamp,
+    open_bag,
+    picks,
+    plan_records,
+    stamp_ns,
+)
 from iprompt_ros.ros.reports import FRUIT_ROLES, detection_fruit_ids, message_dict
 from iprompt_ros.sim.metrics import cycle_time, picks_per_hour
 from iprompt_ros.tools import run_command
@@ -47,12 +64,15 @@ PROG = 'iprompt-report'
 TABLE_ROLES = ('pick_report', 'plan_report', 'ripe', 'unripe')
 PLOT_ROLES = TABLE_ROLES + ('path', 'trajectory', 'joint_states', 'feedback')
 
-HEADER = ('| pick | scene | target | picked | fruit | role | pushed | at its altitude | d_min cm | d_max cm '
-          '| contact | plan ms | execution s | cycle s |')
+HEADER = (
+    '| pick | scene | target | picked | fruit | role | pushed | at its altitude | d_min cm | '
+    'd_max cm | contact | plan ms | execution s | cycle s |'
+)
 RULE = '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|'
 
 
-# -------------------------------------------------------------------------------------------- table
+# --------------------------------------------------------------------------------------------
+# table
 
 def _cm(value: float) -> str:
     return '-' if not math.isfinite(value) else f'{value * 100:.2f}'
@@ -63,7 +83,7 @@ def _fixed(value: float, scale: float = 1.0) -> str:
 
 
 def fruit_rows(pick: Pick) -> list[dict[str, Any]]:
-    """The target, then every neighbour pushed or reached, with its push (``v1+``) or ``''``."""
+    """Return the target, then each neighbour pushed or reached, with its push (``v1+`` or '')."""
     pushed = {p.fruit_id: p.direction for p in pick.pushes if p.fruit_id is not None}
     rows = []
     ordered = sorted(pick.fruits, key=lambda f: FRUIT_ROLES[f.role] != 'target')
@@ -71,15 +91,34 @@ def fruit_rows(pick: Pick) -> list[dict[str, Any]]:
         role = FRUIT_ROLES[fruit.role]
         if role != 'target' and not (fruit.reached or fruit.fruit_id in pushed):
             continue
-        rows.append({'fruit': fruit.fruit_id, 'role': role, 'pushed': pushed.get(fruit.fruit_id, ''),
-                     'reached': fruit.reached, 'd_min': fruit.d_min, 'd_max': fruit.d_max,
-                     'contact': fruit.contact, 'max_displacement_m': fruit.max_displacement,
-                     'values': message_dict(fruit)})
+        rows.append(
+            {
+                'fruit': fruit.fruit_id,
+                'role': role,
+                'pushed': pushed.get(fruit.fruit_id, ''),
+                'reached': fruit.reached,
+                'd_min': fruit.d_min,
+                'd_max': fruit.d_max,
+                'contact': fruit.contact,
+                'max_displacement_m': fruit.max_displacement,
+                'values': message_dict(fruit),
+            }
+        )
     for push in pick.pushes:                       # pushes the bag cannot name by fruit id
         if push.fruit_id is None:
-            rows.append({'fruit': f'{push.detection_id} (detection)', 'role': 'neighbour',
-                         'pushed': push.direction, 'reached': None, 'd_min': math.nan, 'd_max': math.nan,
-                         'contact': None, 'max_displacement_m': math.nan, 'values': {}})
+            rows.append(
+                {
+                    'fruit': f'{push.detection_id} (detection)',
+                    'role': 'neighbour',
+                    'pushed': push.direction,
+                    'reached': None,
+                    'd_min': math.nan,
+                    'd_max': math.nan,
+                    'contact': None,
+                    'max_displacement_m': math.nan,
+                    'values': {},
+                }
+            )
     return rows
 
 
@@ -88,33 +127,59 @@ def _flag(value: bool | None) -> str:
 
 
 def cycle_of(pick: Pick) -> float:
-    """The pick's cycle time from its recorded reports: plan time + execution to the cut
-    (:func:`iprompt_ros.sim.metrics.cycle_time`); NaN when the bag lacks the plan report."""
+    """Return the pick's cycle time from its recorded reports.
+
+    Plan time + execution to the cut (:func:`iprompt_ros.sim.metrics.cycle_time`); NaN when the bag
+    lacks the plan report.
+    """
     if pick.plan is None:
         return math.nan
     return cycle_time(pick.plan.plan_time_s, pick.duration_s)
 
 
 def table(found: Sequence[Pick]) -> str:
-    """Table I of every pick as Markdown: one row per fruit, the pick's figures on its first row."""
+    """Table I of every pick as Markdown.
+
+    One row per fruit, the pick's figures on its first row.
+    """
     lines = [HEADER, RULE]
     for pick in found:
         picked = 'yes' if pick.success else f'NO ({pick.outcome or "?"})'
         plan_ms = _fixed(pick.plan.plan_time_s, 1e3) if pick.plan is not None else '-'
         for k, row in enumerate(fruit_rows(pick)):
             first = k == 0
-            lines.append('| ' + ' | '.join([
-                str(pick.number), (pick.scene or '-') if first else '', pick.target if first else '',
-                picked if first else '', row['fruit'], row['role'],
-                row['pushed'] or '-', _flag(row['reached']), _cm(row['d_min']), _cm(row['d_max']),
-                _flag(row['contact']), plan_ms if first else '', _fixed(pick.duration_s) if first else '',
-                _fixed(cycle_of(pick)) if first else '']) + ' |')
+            lines.append(
+                '| '
+                + ' | '.join(
+                    [
+                        str(pick.number),
+                        (pick.scene or '-') if first else '',
+                        pick.target if first else '',
+                        picked if first else '',
+                        row['fruit'],
+                        row['role'],
+                        row['pushed'] or '-',
+                        _flag(row['reached']),
+                        _cm(row['d_min']),
+                        _cm(row['d_max']),
+                        _flag(row['contact']),
+                        plan_ms if first else '',
+                        _fixed(pick.duration_s) if first else '',
+                        _fixed(cycle_of(pick)) if first else '',
+                    ]
+                )
+                + ' |'
+            )
     return '\n'.join(lines)
 
 
 def summary(found: Sequence[Pick]) -> str:
     picked = sum(p.success for p in found)
-    plan_ms = [p.plan.plan_time_s * 1e3 for p in found if p.plan is not None and math.isfinite(p.plan.plan_time_s)]
+    plan_ms = [
+        p.plan.plan_time_s * 1e3
+        for p in found
+        if p.plan is not None and math.isfinite(p.plan.plan_time_s)
+    ]
     execution = [p.duration_s for p in found if math.isfinite(p.duration_s)]
     parts = [f'{picked} of {len(found)} pick(s) succeeded']
     if plan_ms:
@@ -141,37 +206,62 @@ def _finite(value: Any) -> Any:
 
 
 def as_json(found: Sequence[Pick]) -> list[dict[str, Any]]:
-    """Every pick with the recorded report's fields (``report``) and the figures the table shows."""
+    """Every pick with the recorded report's fields.
+
+    (``report``) and the figures the table shows.
+    """
     def number(value: float) -> float | None:
         return value if math.isfinite(value) else None
 
     data = []
     for pick in found:
         plan = pick.plan
-        data.append({
-            'pick': pick.number, 'scene': pick.scene, 'target': pick.target, 'success': pick.success,
-            'outcome': pick.outcome,
-            'start_time': number(pick.start_time), 'execution_s': number(pick.duration_s),
-            'cycle_s': number(cycle_of(pick)),
-            'report': _finite(message_dict(pick.report)),
-            'plan': None if plan is None else {
-                'number': plan.number, 'stamp_ns': plan.stamp_ns, 'scene': plan.report.scene,
-                'target_detection': plan.target,
-                'plan_time_s': number(plan.plan_time_s), 'plan_time_ms': number(plan.plan_time_s * 1e3),
-                'pushes': [{'detection': p.detection_id, 'fruit': p.fruit_id, 'direction': p.direction}
-                           for p in pick.pushes]},
-            'fruits': [_finite(row) for row in fruit_rows(pick)],
-        })
+        data.append(
+            {
+                'pick': pick.number,
+                'scene': pick.scene,
+                'target': pick.target,
+                'success': pick.success,
+                'outcome': pick.outcome,
+                'start_time': number(pick.start_time),
+                'execution_s': number(pick.duration_s),
+                'cycle_s': number(cycle_of(pick)),
+                'report': _finite(message_dict(pick.report)),
+                'plan': None
+                if plan is None
+                else {
+                    'number': plan.number,
+                    'stamp_ns': plan.stamp_ns,
+                    'scene': plan.report.scene,
+                    'target_detection': plan.target,
+                    'plan_time_s': number(plan.plan_time_s),
+                    'plan_time_ms': number(plan.plan_time_s * 1e3),
+                    'pushes': [
+                        {
+                            'detection': p.detection_id,
+                            'fruit': p.fruit_id,
+                            'direction': p.direction,
+                        }
+                        for p in pick.pushes
+                    ],
+                },
+                'fruits': [_finite(row) for row in fruit_rows(pick)],
+            }
+        )
     return data
 
 
-# -------------------------------------------------------------------------------------------- plots
+# --------------------------------------------------------------------------------------------
+# plots
 
 @dataclass
 class PlannedPath:
-    """What Fig. 7 d-f draws of a plan (arm base frame, m): mean path (n, 3), tube ellipsoid centres
-    (k, 3) and full extents (k, 3) (4 sigma: +-2 sigma), via-points (m, 3), pushed poses (p, 3), stems
-    (p, 2, 3) root -> pushed pose, and where it came from."""
+    """What Fig. 7 d-f draws of a plan (arm base frame, m).
+
+    Mean path (n, 3), tube ellipsoid centres (k, 3) and full extents (k, 3) (4 sigma: +-2 sigma),
+    via-points (m, 3), pushed poses (p, 3), stems (p, 2, 3) root -> pushed pose, and where it came
+    from.
+    """
 
     mean: np.ndarray
     tube_centres: np.ndarray
@@ -187,7 +277,10 @@ def _points(marker: Any) -> np.ndarray:
 
 
 def path_from_markers(markers: Any) -> PlannedPath:
-    """PlannedPath of a recorded ``planned_path`` MarkerArray (iprompt_ros.ros.conversions.path_markers)."""
+    """PlannedPath of a recorded ``planned_path`` MarkerArray.
+
+    (iprompt_ros.ros.conversions.path_markers).
+    """
     by_ns: dict[str, list[Any]] = {}
     for marker in markers.markers:
         by_ns.setdefault(marker.ns, []).append(marker)
@@ -196,15 +289,27 @@ def path_from_markers(markers: Any) -> PlannedPath:
         return _points(by_ns[ns][0]) if ns in by_ns else np.zeros((0, 3))
 
     tube = by_ns.get('tube_2sigma', [])
-    centres = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in tube]).reshape(-1, 3)
+    centres = np.array(
+        [[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in tube]
+    ).reshape(-1, 3)
     sizes = np.array([[m.scale.x, m.scale.y, m.scale.z] for m in tube]).reshape(-1, 3)
     stems = first('pushed_stems')
-    return PlannedPath(first('mean_path'), centres, sizes, first('via_points'), first('pushed_poses'),
-                       stems[: len(stems) // 2 * 2].reshape(-1, 2, 3), 'recorded planned_path')
+    return PlannedPath(
+        first('mean_path'),
+        centres,
+        sizes,
+        first('via_points'),
+        first('pushed_poses'),
+        stems[: len(stems) // 2 * 2].reshape(-1, 2, 3),
+        'recorded planned_path',
+    )
 
 
 def path_from_plan(plan: Any, tube_every: int = 4) -> PlannedPath:
-    """PlannedPath of a re-planned :class:`~iprompt_ros.planner.Plan` (as path_markers draws it)."""
+    """PlannedPath of a re-planned :class:`~iprompt_ros.planner.Plan`.
+
+    (as path_markers draws it).
+    """
     sigma = np.sqrt(np.maximum(np.einsum('nii->ni', plan.covariances), 0.0))
     index = np.arange(0, len(plan.positions), tube_every)
     pushed = np.array([p.pushed_position for p in plan.pushes]).reshape(-1, 3)
@@ -224,15 +329,20 @@ class Track:
 
 
 def _poses(message: Any) -> np.ndarray:
-    return np.array([[p.position.x, p.position.y, p.position.z] for p in message.poses]).reshape(-1, 3)
+    return np.array([[p.position.x, p.position.y, p.position.z] for p in message.poses]).reshape(
+        -1, 3
+    )
 
 
-def fruit_tracks(recording: Recording, pick: Pick, start_ns: int, end_ns: int, gate: float = 0.05) -> list[Track]:
+def fruit_tracks(
+    recording: Recording, pick: Pick, start_ns: int, end_ns: int, gate: float = 0.05
+) -> list[Track]:
     """Every detected fruit's path between ``start_ns`` and ``end_ns`` (detections' header stamps).
 
-    The first detection pair in the window names its fruits as the pick report does (by the simulation's
-    order, :func:`iprompt_ros.ros.reports.detection_fruit_ids`; detection ids when that fails); later pairs are associated
-    greedily, nearest first, with the last position of a track of the same ripeness within ``gate`` m.
+    The first detection pair in the window names its fruits as the pick report does (by the
+    simulation's order, :func:`iprompt_ros.ros.reports.detection_fruit_ids`; detection ids when
+    that fails); later pairs are associated greedily, nearest first, with the last position of a
+    track of the same ripeness within ``gate`` m.
     """
     unripe = recording.by_stamp('unripe')
     pairs = [(m, unripe[m.stamp_ns][-1]) for m in recording['ripe']
@@ -240,7 +350,12 @@ def fruit_tracks(recording: Recording, pick: Pick, start_ns: int, end_ns: int, g
     if not pairs:
         return []
     first_ripe, first_unripe = pairs[0]
-    names = detection_fruit_ids(pick.report, len(first_ripe.message.poses), len(first_unripe.message.poses)) or {}
+    names = (
+        detection_fruit_ids(
+            pick.report, len(first_ripe.message.poses), len(first_unripe.message.poses)
+        )
+        or {}
+    )
     tracks: list[dict[str, Any]] = []
     for kind, message in (('ripe', first_ripe.message), ('unripe', first_unripe.message)):
         for i, position in enumerate(_poses(message)):
@@ -270,8 +385,13 @@ def fruit_tracks(recording: Recording, pick: Pick, start_ns: int, end_ns: int, g
                 track['times'].append(t)
                 track['positions'].append(found[b])
                 track['last'] = found[b]
-    return [Track(tr['id'], tr['ripe'], np.array(tr['times']), np.array(tr['positions']).reshape(-1, 3))
-            for tr in tracks if tr['times']]
+    return [
+        Track(
+            tr['id'], tr['ripe'], np.array(tr['times']), np.array(tr['positions']).reshape(-1, 3)
+        )
+        for tr in tracks
+        if tr['times']
+    ]
 
 
 def _joint_order(names: Sequence[str], wanted: Sequence[str]) -> list[int] | None:
@@ -281,7 +401,10 @@ def _joint_order(names: Sequence[str], wanted: Sequence[str]) -> list[int] | Non
 
 def executed_path(recording: Recording, joint_names: Sequence[str], kinematics: Any, start_ns: int,
                   end_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Times (s), joint positions (n, 3) and gripper positions (n, 3) of the recorded joint_states."""
+    """Return times (s), joint positions (n, 3) and gripper positions.
+
+    (n, 3) of the recorded joint_states.
+    """
     times, joints = [], []
     for state in recording['joint_states']:
         if not start_ns <= state.stamp_ns <= end_ns:
@@ -297,9 +420,15 @@ def executed_path(recording: Recording, joint_names: Sequence[str], kinematics: 
     return np.array(times), q, kinematics.forward(q)
 
 
-def tracking_error(recording: Recording, pick: Pick, joint_names: Sequence[str], start_ns: int, end_ns: int,
-                   joints: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, str]:
-    """Times (s), error desired - actual (n, 3) and its source, over the pick."""
+def tracking_error(
+    recording: Recording,
+    pick: Pick,
+    joint_names: Sequence[str],
+    start_ns: int,
+    end_ns: int,
+    joints: tuple[np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """Return times (s), error desired - actual (n, 3) and its source, over the pick."""
     times, errors = [], []
     for feedback in recording['feedback']:
         message = feedback.message.feedback
@@ -312,10 +441,16 @@ def tracking_error(recording: Recording, pick: Pick, joint_names: Sequence[str],
         times.append(t * 1e-9)
         errors.append([message.error.positions[i] for i in order])
     if times:
-        return np.array(times), np.array(errors), 'FollowJointTrajectory feedback (desired - actual)'
+        return (
+            np.array(times),
+            np.array(errors),
+            'FollowJointTrajectory feedback (desired - actual)',
+        )
     trajectory = None
     if pick.plan is not None:
-        trajectory = match_by_stamp(plan_records(recording), recording['trajectory']).get(pick.plan.number)
+        trajectory = match_by_stamp(plan_records(recording), recording['trajectory']).get(
+            pick.plan.number
+        )
     state_times, q = joints
     if trajectory is None or not len(state_times):
         return np.zeros(0), np.zeros((0, 3)), ''
@@ -326,12 +461,17 @@ def tracking_error(recording: Recording, pick: Pick, joint_names: Sequence[str],
     t_plan = np.array([stamp_ns(p.time_from_start) * 1e-9 for p in message.points])
     q_plan = np.array([[p.positions[i] for i in order] for p in message.points])
     since = state_times - pick.start_time
-    desired = np.stack([np.interp(since, t_plan, q_plan[:, j]) for j in range(q_plan.shape[1])], axis=1)
+    desired = np.stack(
+        [np.interp(since, t_plan, q_plan[:, j]) for j in range(q_plan.shape[1])], axis=1
+    )
     return state_times, desired - q, 'planned trajectory (linear between points) - joint_states'
 
 
 def planned_path(recording: Recording, pick: Pick, settings: ReplanSettings) -> PlannedPath | None:
-    """The executed plan's path: its recorded markers, else a re-plan of its detections, else None."""
+    """Return the executed plan's path.
+
+    Its recorded markers, else a re-plan of its detections, else None.
+    """
     if pick.plan is None:
         return None
     candidates = [m for m in recording['path'] if m.message.markers
@@ -368,14 +508,19 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
     end_ns = pick.end_ns
     planned = planned_path(recording, pick, settings)
     detections = detection_pair(recording, pick.plan) if pick.plan is not None else None
-    state_times, q, gripper = executed_path(recording, joint_names, ScaraKinematics(params.arm), start_ns, end_ns)
+    state_times, q, gripper = executed_path(
+        recording, joint_names, ScaraKinematics(params.arm), start_ns, end_ns
+    )
     tracks = fruit_tracks(recording, pick, start_ns, end_ns)
-    error_times, errors, error_source = tracking_error(recording, pick, joint_names, start_ns, end_ns,
-                                                       (state_times, q))
+    error_times, errors, error_source = tracking_error(
+        recording, pick, joint_names, start_ns, end_ns, (state_times, q)
+    )
     radius = params.gripper.fruit_radius_max
 
     figure = plt.figure(figsize=(16, 13))
-    grid = figure.add_gridspec(3, 3, left=0.05, right=0.98, bottom=0.05, top=0.93, wspace=0.22, hspace=0.3)
+    grid = figure.add_gridspec(
+        3, 3, left=0.05, right=0.98, bottom=0.05, top=0.93, wspace=0.22, hspace=0.3
+    )
     picked = 'picked' if pick.success else f'not picked ({pick.outcome})'
     plan_ms = f'{pick.plan.plan_time_s * 1e3:.2f} ms' if pick.plan is not None else 'not recorded'
     figure.suptitle(f'pick {pick.number}: {pick.target}, {picked}; plan {plan_ms}, execution '
@@ -388,13 +533,27 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
         for kind, message in (('ripe', detections[0].message), ('unripe', detections[1].message)):
             for i, centre in enumerate(_poses(message)):
                 colour = 'tab:red' if kind == 'ripe' else 'tab:olive'
-                axis.add_patch(Circle((centre[a], centre[b]), radius, color=colour, alpha=0.35, lw=0))
-                axis.annotate(names.get(f'{kind}_{i}', f'{kind}_{i}'), (centre[a], centre[b]), fontsize=8,
-                              ha='center', va='center')
+                axis.add_patch(
+                    Circle((centre[a], centre[b]), radius, color=colour, alpha=0.35, lw=0)
+                )
+                axis.annotate(
+                    names.get(f'{kind}_{i}', f'{kind}_{i}'),
+                    (centre[a], centre[b]),
+                    fontsize=8,
+                    ha='center',
+                    va='center',
+                )
 
-    at_plan = [] if detections is None else [_poses(detections[0].message), _poses(detections[1].message)]
-    planned_extent = at_plan + ([] if planned is None else
-                                [planned.mean, planned.via_points, planned.pushed, planned.stems.reshape(-1, 3)])
+    at_plan = (
+        []
+        if detections is None
+        else [_poses(detections[0].message), _poses(detections[1].message)]
+    )
+    planned_extent = at_plan + (
+        []
+        if planned is None
+        else [planned.mean, planned.via_points, planned.pushed, planned.stems.reshape(-1, 3)]
+    )
     executed_extent = [gripper] + [t.positions for t in tracks]
     for column, (xa, ya, a, b, view) in enumerate(VIEWS):
         axis = figure.add_subplot(grid[0, column])
@@ -402,20 +561,46 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
         fruits_at_plan(axis, a, b)
         if planned is not None:
             for centre, size in zip(planned.tube_centres, planned.tube_sizes):
-                axis.add_patch(Ellipse((centre[a], centre[b]), size[a], size[b], fill=False, ec='tab:blue',
-                                       alpha=0.3, lw=0.7))
-            axis.plot(planned.mean[:, a], planned.mean[:, b], color='tab:blue', lw=1.8, label='mean path')
+                axis.add_patch(
+                    Ellipse(
+                        (centre[a], centre[b]),
+                        size[a],
+                        size[b],
+                        fill=False,
+                        ec='tab:blue',
+                        alpha=0.3,
+                        lw=0.7,
+                    )
+                )
+            axis.plot(
+                planned.mean[:, a], planned.mean[:, b], color='tab:blue', lw=1.8, label='mean path'
+            )
             axis.plot([], [], color='tab:blue', alpha=0.3, lw=0.7, label='+-2 sigma (ellipses)')
-            axis.plot(planned.via_points[:, a], planned.via_points[:, b], 'o', color='orange', ms=5,
-                      label='via-points')
+            axis.plot(
+                planned.via_points[:, a],
+                planned.via_points[:, b],
+                'o',
+                color='orange',
+                ms=5,
+                label='via-points',
+            )
             for k, (root, pushed) in enumerate(planned.stems):
                 axis.plot([root[a], pushed[a]], [root[b], pushed[b]], color='tab:green', lw=1.2,
                           label='pushed stem' if k == 0 else None)
             if len(planned.pushed):
-                axis.plot(planned.pushed[:, a], planned.pushed[:, b], 'o', mfc='none', mec='tab:green', ms=12,
-                          label='pushed pose')
+                axis.plot(
+                    planned.pushed[:, a],
+                    planned.pushed[:, b],
+                    'o',
+                    mfc='none',
+                    mec='tab:green',
+                    ms=12,
+                    label='pushed pose',
+                )
         else:
-            axis.text(0.5, 0.5, 'no planned path in the bag', transform=axis.transAxes, ha='center')
+            axis.text(
+                0.5, 0.5, 'no planned path in the bag', transform=axis.transAxes, ha='center'
+            )
         _finish_axis(axis, xa, ya, column == 0, planned_extent, a, b)
 
         axis = figure.add_subplot(grid[1, column])
@@ -423,20 +608,50 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
         for track in tracks:
             colour = 'tab:red' if track.ripe else 'tab:olive'
             axis.plot(track.positions[:, a], track.positions[:, b], color=colour, lw=1.5)
-            axis.add_patch(Circle((track.positions[0, a], track.positions[0, b]), radius, color=colour,
-                                  alpha=0.25, lw=0))
-            axis.annotate(track.fruit_id, (track.positions[0, a], track.positions[0, b]), fontsize=8,
-                          ha='center', va='center')
+            axis.add_patch(
+                Circle(
+                    (track.positions[0, a], track.positions[0, b]),
+                    radius,
+                    color=colour,
+                    alpha=0.25,
+                    lw=0,
+                )
+            )
+            axis.annotate(
+                track.fruit_id,
+                (track.positions[0, a], track.positions[0, b]),
+                fontsize=8,
+                ha='center',
+                va='center',
+            )
         if len(gripper):
-            axis.plot(gripper[:, a], gripper[:, b], color='black', lw=1.5, label='gripper (FK of joint_states)')
+            axis.plot(
+                gripper[:, a],
+                gripper[:, b],
+                color='black',
+                lw=1.5,
+                label='gripper (FK of joint_states)',
+            )
             axis.plot(gripper[0, a], gripper[0, b], 'k>', ms=6)
         if planned is not None:
-            axis.plot(planned.mean[:, a], planned.mean[:, b], color='tab:blue', lw=1, ls='--', label='planned mean')
+            axis.plot(
+                planned.mean[:, a],
+                planned.mean[:, b],
+                color='tab:blue',
+                lw=1,
+                ls='--',
+                label='planned mean',
+            )
         axis.plot([], [], color='tab:red', label='ripe fruit path')
         axis.plot([], [], color='tab:olive', label='unripe fruit path')
         if not len(gripper) and not tracks:
-            axis.text(0.5, 0.5, 'no joint_states or detections in the bag', transform=axis.transAxes,
-                      ha='center')
+            axis.text(
+                0.5,
+                0.5,
+                'no joint_states or detections in the bag',
+                transform=axis.transAxes,
+                ha='center',
+            )
         _finish_axis(axis, xa, ya, column == 0, executed_extent, a, b)
 
     for column, (selected, unit, scale, label) in enumerate(
@@ -465,11 +680,16 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
 
 def _finish_axis(axis: Any, xa: str, ya: str, legend: bool, points: Sequence[np.ndarray] = (),
                  a: int = 0, b: int = 2, margin: float = 0.03) -> None:
-    """Labels, equal scales and limits around ``points`` (the +-2 sigma tube may reach far beyond the
-    cluster; it is clipped rather than let shrink the fruits to dots)."""
+    """Labels, equal scales and limits around ``points``.
+
+    (the +-2 sigma tube may reach far beyond the cluster; it is clipped rather than let shrink the
+    fruits to dots).
+    """
     axis.set_xlabel(f'{xa} (m)')
     axis.set_ylabel(f'{ya} (m)')
-    every = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 3) for p in points] or [np.zeros((0, 3))])
+    every = np.concatenate(
+        [np.asarray(p, dtype=float).reshape(-1, 3) for p in points] or [np.zeros((0, 3))]
+    )
     every = every[np.isfinite(every).all(axis=1)]
     if len(every):
         low, high = every.min(axis=0), every.max(axis=0)
@@ -487,18 +707,29 @@ def _safe(text: str) -> str:
     return ''.join(c if c.isalnum() or c in '-_' else '_' for c in text) or 'pick'
 
 
-# --------------------------------------------------------------------------------------------- main
+# ---------------------------------------------------------------------------------------------
+# main
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0],
-                                     epilog='Exit status: 0 done, 2 bad input (a damaged bag too, without --allow-damaged).')
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description=__doc__.splitlines()[0],
+        epilog='Exit status: 0 done, 2 bad input (a damaged bag too, without --allow-damaged).',
+    )
     parser.add_argument('bag', help='bag directory or .mcap file')
-    parser.add_argument('--plots', type=Path, metavar='DIR', help='write one PNG per pick into DIR')
-    parser.add_argument('--json', action='store_true', help='print the picks as JSON instead of the table')
+    parser.add_argument(
+        '--plots', type=Path, metavar='DIR', help='write one PNG per pick into DIR'
+    )
+    parser.add_argument(
+        '--json', action='store_true', help='print the picks as JSON instead of the table'
+    )
     parser.add_argument('--params', help='planner parameter file for the kinematics and re-plans '
                         '(default: the bundled config/planner.yaml)')
-    parser.add_argument('--allow-damaged', action='store_true',
-                        help='report on the intact part of a damaged bag (what was lost is printed)')
+    parser.add_argument(
+        '--allow-damaged',
+        action='store_true',
+        help='report on the intact part of a damaged bag (what was lost is printed)',
+    )
     args = parser.parse_args(argv)
 
     def work() -> None:
@@ -526,8 +757,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             except ImportError:
                 raise ReplayError('--plots needs matplotlib (pip install matplotlib)') from None
             for pick in found:
-                written = plot_pick(recording, pick, settings,
-                                    args.plots / f'pick_{pick.number:02d}_{_safe(pick.target)}.png')
+                written = plot_pick(
+                    recording,
+                    pick,
+                    settings,
+                    args.plots / f'pick_{pick.number:02d}_{_safe(pick.target)}.png',
+                )
                 print(f'wrote {written}', file=sys.stderr if args.json else sys.stdout)
     return run_command(PROG, args.bag, work, (ReplayError, BagError, IPrompError))
 
