@@ -61,6 +61,18 @@ def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., obj
         sys.stderr.write(process.tail(40))
 
 
+@pytest.fixture(scope='session')
+def recorded_run(tmp_path_factory):
+    """One run recorded as ``iprompt-demo`` records it (C_IV and Fig. 7b picked by the simulation,
+    planner and recorder processes) and what a subscriber saw of it live
+    (:class:`helpers.runs.Run`). Recorded once: test_replay.py and test_report.py only read it."""
+    from helpers.runs import record_run
+
+    with pytest.MonkeyPatch.context() as patch:       # this process's participant stays on this host too
+        patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        return record_run(tmp_path_factory.mktemp('harvest'))
+
+
 @pytest.fixture
 def harness(ros_domain: int, ros_context, tmp_path: Path) -> Iterator[Harness]:
     """A :class:`iprompt_ros.graph.Harness` on this test's domain: its processes are stopped, their

@@ -247,3 +247,37 @@ def test_every_repository_path_in_the_docs_exists():
     stale = [t for t in tracked if Path(t).suffix in ('.py', '.yaml', '.md', '.xml')
              and 'READING.md' in (ROOT / t).read_text() and t != 'test/test_package.py']
     assert not stale, stale
+
+
+def top_level_imports(source: str) -> set[str]:
+    """The top-level modules a Python source imports absolutely (also inside functions)."""
+    import ast
+
+    names = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names |= {alias.name.split('.')[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split('.')[0])
+    return names
+
+
+def test_no_test_imports_another_test_or_a_bench():
+    """test_report imported test_replay, which imported test_recording and test_planner_node: a test
+    file is collected and run by pytest, so what tests share lives in test/helpers/ (or in
+    conftest.py's fixtures); the benches are command lines, not libraries."""
+    import re
+
+    benches = {path.stem for path in (ROOT / 'bench').glob('*.py')} | {'bench'}
+    found = []
+    for path in sorted((ROOT / 'test').rglob('*.py')):
+        text, where = path.read_text(), path.relative_to(ROOT)
+        found += [f'{where} imports {m}' for m in sorted(top_level_imports(text))
+                  if m.startswith('test_') or m in benches]
+        found += [f'{where}: {line.strip()}' for line in text.splitlines()
+                  if re.search(r'sys\.path\.(insert|append)\(.*bench', line)]
+    assert not found, found
+    # ... and it would see them, also inside a function
+    assert top_level_imports('def f():\n    from test_replay import Run\nimport hardening\n') == {
+        'test_replay', 'hardening'}
+

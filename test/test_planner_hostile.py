@@ -27,8 +27,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
-from test_planner_node import Client, fig7b_detections  # noqa: E402
-
+from helpers.planner import Client, fig7b_detections  # noqa: E402
 from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.hardening import hostile_planner  # noqa: E402
 

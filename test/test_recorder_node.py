@@ -30,10 +30,10 @@ from rosbags.rosbag2 import Reader as Rosbag2Reader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from helpers.bags import key  # noqa: E402
 from iprompt_ros.graph import spin_for, spin_until  # noqa: E402
 from iprompt_ros.recording import definitions  # noqa: E402
 from iprompt_ros.recording.bag import read_metadata  # noqa: E402
-from test_recording import key  # noqa: E402
 
 with warnings.catch_warnings():
     warnings.simplefilter('ignore', DeprecationWarning)     # mcap_ros2.reader warns about itself

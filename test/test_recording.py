@@ -28,6 +28,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from helpers.bags import chunk_indexes, flip_bit, foreign_mcap, key  # noqa: E402
 from iprompt_ros.recording import definitions  # noqa: E402
 from iprompt_ros.recording.bag import (MAGIC, BagError, BagWriter, bag_info, iter_raw_messages,  # noqa: E402
                                        normalize_qos_profiles, qos_profile, read_metadata, recover)
@@ -86,27 +87,6 @@ def sample(topic: str, i: int):
                           neighbours=[Neighbour(fruit_id='unripe_0', role=Neighbour.ROLE_BOTTOM, theta_0=0.1 * i)],
                           pushes=[Push(fruit_id='unripe_0', direction=Vector3(x=-1.0))] * (i % 2))
     return Clock(clock=Time(sec=1000 + i, nanosec=i))
-
-
-def foreign_mcap(path: Path) -> Path:
-    """An MCAP file another tool wrote at ``path``: no ros2 profile, a JSON channel."""
-    with open(path, 'wb') as stream:
-        writer = McapWriter(stream)
-        writer.start(profile='', library='someone else')
-        schema = writer.register_schema('Point', 'jsonschema', b'{}')
-        channel = writer.register_channel('/points', 'json', schema)
-        writer.add_message(channel, 1, b'{"x": 1}', 1)
-        writer.finish()
-    return path
-
-
-def key(topic: str, message) -> str:
-    """What tells the messages of a topic apart, from rclpy, mcap_ros2 or rosbags objects alike."""
-    if topic == '/planner_node/plan_report':
-        return message.target_id
-    if topic == '/clock':
-        return f'clock {message.clock.sec}'
-    return message.header.frame_id
 
 
 def write_sample_bag(directory: Path, count: int = 40, **options) -> list[tuple[str, int, bytes, object]]:
@@ -485,18 +465,6 @@ def test_bag_module_and_command_import_no_ros():
 
 
 # ------------------------------------------------------------------------------------------- damage
-
-def chunk_indexes(file: Path):
-    """The chunk indexes of a complete file's summary, in file order."""
-    with open(file, 'rb') as stream:
-        return sorted(make_reader(stream).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
-
-
-def flip_bit(file: Path, offset: int, bit: int = 3) -> None:
-    data = bytearray(file.read_bytes())
-    data[offset] ^= 1 << bit
-    file.write_bytes(bytes(data))
-
 
 def damaged_bag(tmp_path: Path, chunk: int = 1, count: int = 40):
     """A sample bag of small chunks with one bit flipped in the records of chunk ``chunk``; returns the

@@ -7,9 +7,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
 
 import numpy as np
 import pytest
@@ -25,121 +23,22 @@ from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from helpers.bags import bad_bags, copy_bag, one_line, small_bag  # noqa: E402
+from helpers.planner import CAMERA, fig7b_detections, in_camera  # noqa: E402
 from iprompt_ros import replay  # noqa: E402
 from iprompt_ros.errors import IPrompError  # noqa: E402
 from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages  # noqa: E402
 from iprompt_ros.ros.cdr import encode_joint_trajectory  # noqa: E402
 from iprompt_ros.tools import replay as tool  # noqa: E402
-from test_recording import foreign_mcap  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@dataclass
-class Run:
-    """A recorded run and what a subscriber saw of it live, in arrival order: ``('plan', report)``,
-    ``('status', GoalStatusArray)``, ``('pick', report)``."""
-
-    bag: Path
-    events: list[tuple[str, Any]]
-
-    @property
-    def picks(self) -> list[Any]:
-        return [message for kind, message in self.events if kind == 'pick']
-
-
-def record_run(work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_factor: float = 2.0) -> Run:
-    """What ``iprompt-demo`` does (simulation, planner and recorder processes; every ripe fruit of each scene
-    picked through the action), except that the picking waits until the recorder records every topic.
-
-    The demo starts picking as soon as the simulation answers; its recorder, which subscribes to a topic
-    only once it has discovered a publisher, can then miss the first picks or (at real_time_factor 0, the
-    demo's default) the whole run. At 2x real time the recorder also keeps up with /clock to the end.
-    """
-    from rclpy.context import Context
-
-    from iprompt_ros.graph import GraphError, HarvesterClient, Processes, free_domain, node_argv, node_env
-    from iprompt_ros.nodes.run_recorder_node import DEFAULT_TOPICS
-    from iprompt_ros.resources import config_path
-    from iprompt_ros.scene import Scene
-
-    domain = free_domain()
-    env = node_env(domain)
-    output = work / 'run'
-    commands = {
-        'harvester_sim_node': dict(scene=scenes[0], real_time_factor=real_time_factor),
-        'planner_node': dict(use_sim_time=True),
-        'run_recorder_node': dict(output=output),
-    }
-    processes = Processes()
-    for name, parameters in commands.items():
-        processes.start(name, node_argv(f'iprompt_ros.nodes.{name}', **parameters), work / f'{name}.log', env,
-                        work)
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node('harvest', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    client = HarvesterClient(node, executor, goal_status=True)
-    recorder_log = work / 'run_recorder_node.log'
-    wanted = ['/' + t.lstrip('/') for t in DEFAULT_TOPICS]
-
-    def logs() -> str:
-        return '\n'.join(f'--- {p.name}:\n' + p.read_text()[-3000:] for p in work.glob('*.log'))
-
-    def wait(condition, seconds: float, what: str) -> None:
-        if not client.wait(condition, seconds):
-            raise AssertionError(f'timed out waiting for {what}\n{logs()}')
-
-    try:
-        wait(lambda: all(f'recording {t} (' in recorder_log.read_text() for t in wanted), 90,
-             'the recorder to record every topic')
-        for name in scenes:
-            try:       # as the demo: load it into both nodes (the planner labels its plans), pick every fruit
-                if not client.load_scene(name, plans=2, timeout=60, call_timeout=60):
-                    raise AssertionError(f'timed out waiting for plans on the {name} detections\n{logs()}')
-                picks = len(client.pick_reports)
-                answer = client.pick_all(60)
-            except GraphError as exc:
-                raise AssertionError(f'{exc}\n{logs()}') from None
-            assert answer[0], answer[1]
-            ripe = len(Scene.from_yaml(config_path('scenes', f'{name}.yaml')).ripe_ids)
-            wait(lambda: len(client.pick_reports) >= picks + ripe, 120, f'the picks of {name}')
-        client.wait(lambda: False, 1.0)              # the recorder takes in the last messages
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
-        processes.stop(grace=20.0)
-    events = client.events
-    (directory,) = output.iterdir()
-    return Run(directory, events)
-
-
 @pytest.fixture(scope='module')
-def run(tmp_path_factory) -> Run:
-    """One recorded run: C_IV and Fig. 7b picked by the simulation, planner and recorder processes."""
-    with pytest.MonkeyPatch.context() as patch:       # this process's participant stays on this host too
-        patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        return record_run(tmp_path_factory.mktemp('harvest'))
-
-
-@pytest.fixture(scope='module')
-def bag(run) -> Path:
-    return run.bag
-
-
-def copy_bag(source: Path, target: Path, keep=lambda raw: True, change=lambda raw: raw.data) -> Path:
-    """A copy of a bag written with BagWriter, with only the messages ``keep`` accepts, as ``change`` makes them."""
-    info = bag_info(source)
-    with BagWriter(target, flush_period=None, metadata_period=None) as writer:
-        for topic in info.topics:
-            writer.add_topic(topic.name, topic.type, topic.offered_qos_profiles, topic.type_description_hash)
-        for raw in iter_raw_messages(source):
-            if keep(raw):
-                writer.write(raw.topic, change(raw), raw.log_time_ns, raw.publish_time_ns)
-    return target
+def bag(recorded_run) -> Path:
+    """The bag of the run test/conftest.py records once for this file and test_report.py."""
+    return recorded_run.bag
 
 
 # ------------------------------------------------------------------------------------------ replan
@@ -283,20 +182,6 @@ def test_play_publishes_every_message_in_order_with_clock(bag, ros_env, ros_cont
     assert '--clock: the recorded /clock is not played' not in run.stderr      # /clock was not selected
 
 
-def small_bag(directory: Path, texts: list[str | bytes], extra_type: bool = False) -> Path:
-    """A bag of /chatter std_msgs/String messages 10 ms apart (bytes are written as they are)."""
-    with BagWriter(directory, flush_period=None, metadata_period=None) as writer:
-        writer.add_topic('/chatter', 'std_msgs/msg/String')
-        for k, text in enumerate(texts):
-            data = text if isinstance(text, bytes) else bytes(serialize_message(String(data=text)))
-            writer.write('/chatter', data, 1_000_000_000 + k * 10_000_000)
-        if extra_type:
-            writer.add_topic('/elsewhere', 'nowhere_msgs/msg/Thing', definition=('ros2msg', 'int32 x\n'),
-                             type_hash='')
-            writer.write('/elsewhere', b'\x00\x01\x00\x00\x01\x00\x00\x00', 1_100_000_000)
-    return directory
-
-
 def test_undecodable_messages_are_skipped_and_counted(tmp_path, ros_env, ros_context):
     source = small_bag(tmp_path / 'small', ['one', b'\x00\x01\x00\x00\xff\xff\xff\x7f', 'three'], extra_type=True)
     listener = Listener(ros_context, {'/chatter': 'std_msgs/msg/String'}, clock=False)
@@ -340,37 +225,9 @@ def test_start_paused_waits_for_resume_and_loops(tmp_path, ros_env, ros_context)
 
 # ------------------------------------------------------------------------------------------ bad input
 
-def bad_inputs(tmp_path: Path, real: Path) -> dict[str, tuple[Path, str]]:
-    """name -> (path, what the one-line message must say)."""
-    (tmp_path / 'empty.mcap').write_bytes(b'')
-    data = next(real.glob('*.mcap')).read_bytes()
-    (tmp_path / 'truncated.mcap').write_bytes(data[: len(data) // 2])
-    (tmp_path / 'notes.mcap').write_text('not a bag at all\n')
-    (tmp_path / 'nothing').mkdir()
-    sqlite = tmp_path / 'sqlite_bag'
-    sqlite.mkdir()
-    (sqlite / 'sqlite_bag_0.db3').write_bytes(b'SQLite format 3\x00')
-    (sqlite / 'metadata.yaml').write_text('rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n')
-    return {
-        'missing': (tmp_path / 'missing', 'no such file or directory'),
-        'empty': (tmp_path / 'empty.mcap', 'empty file'),
-        'truncated': (tmp_path / 'truncated.mcap', 'truncated (no MCAP footer'),
-        'not mcap': (tmp_path / 'notes.mcap', 'not an MCAP file'),
-        'no mcap in directory': (tmp_path / 'nothing', 'no .mcap file'),
-        'sqlite3 bag': (sqlite, 'a sqlite3 bag'),
-        'another tool': (foreign_mcap(tmp_path / 'other.mcap'), 'not a ROS 2 bag'),
-    }
-
-
-def one_line(capsys) -> str:
-    captured = capsys.readouterr()
-    assert captured.err.count('\n') == 1 and 'Traceback' not in captured.err, captured.err
-    return captured.err
-
-
 @pytest.mark.parametrize('mode', [[], ['--replan']])
 def test_bad_bags_are_one_line_and_exit_2(mode, bag, tmp_path, capsys):
-    for name, (path, message) in bad_inputs(tmp_path, bag).items():
+    for name, (path, message) in bad_bags(tmp_path, bag).items():
         assert tool.main([*mode, str(path)]) == 2, name
         err = one_line(capsys)
         assert err.startswith('iprompt-replay: ') and message in err, (name, err)
@@ -439,8 +296,6 @@ def test_bad_parameters_are_one_line(bag, tmp_path, capsys):
 def test_replan_settings_take_the_nodes_own_parameters_and_its_detection_frame(tmp_path):
     """A parameter file of planner_node (``ros2 param dump``) names its scene label and detection frame:
     the label changes no plan, the frame's static transform makes the scene the node planned on."""
-    from test_planner_node import CAMERA, fig7b_detections, in_camera
-
     params = tmp_path / 'planner.yaml'
     params.write_text('planner_node:\n  ros__parameters:\n    scene: fig7b\n    detection_frame: camera\n'
                       f'    detection_translation: {CAMERA.translation.tolist()}\n'

@@ -14,19 +14,19 @@ pytest.importorskip('matplotlib')
 import numpy as np  # noqa: E402
 from iprompt_msgs.msg import FruitDistances  # noqa: E402
 
+from helpers.bags import bad_bags, chunk_indexes, copy_bag, flip_bit, one_line, small_bag  # noqa: E402
+from helpers.runs import Run  # noqa: E402
 from iprompt_ros import replay  # noqa: E402
 from iprompt_ros.tools import report  # noqa: E402
-from test_replay import Run, bad_inputs, copy_bag, one_line, record_run, small_bag  # noqa: E402
 
 PNG = b'\x89PNG\r\n\x1a\n'
 
 
 @pytest.fixture(scope='module')
-def run(tmp_path_factory) -> Run:
-    """One recorded run (C_IV, Fig. 7b) and the pick reports, plan reports and goal statuses seen live."""
-    with pytest.MonkeyPatch.context() as patch:       # this process's participant stays on this host too
-        patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        return record_run(tmp_path_factory.mktemp('harvest'))
+def run(recorded_run) -> Run:
+    """One recorded run (C_IV, Fig. 7b) and the pick reports, plan reports and goal statuses seen live
+    (test/conftest.py records it once for this file and test_replay.py)."""
+    return recorded_run
 
 
 def executed_plan_times(run: Run) -> list[float]:
@@ -174,7 +174,7 @@ def test_fruit_tracks_follow_the_pushed_neighbours(run):
 # ------------------------------------------------------------------------------------------ bad input
 
 def test_bad_bags_are_one_line_and_exit_2(run, tmp_path, capsys):
-    for name, (path, message) in bad_inputs(tmp_path, run.bag).items():
+    for name, (path, message) in bad_bags(tmp_path, run.bag).items():
         assert report.main([str(path)]) == 2, name
         err = one_line(capsys)
         assert err.startswith('iprompt-report: ') and message in err, (name, err)
@@ -214,8 +214,6 @@ def test_bad_parameter_file_is_one_line(run, tmp_path, capsys):
 
 def test_a_damaged_bag_is_refused_unless_allowed_and_the_loss_is_said(run, tmp_path, capsys):
     # A chunk failing its CRC was skipped silently: exit 0 with one pick fewer.
-    from test_recording import chunk_indexes, flip_bit
-
     from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages
     from iprompt_ros.tools import replay as replay_tool
 

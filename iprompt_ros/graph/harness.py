@@ -69,10 +69,11 @@ class Harness:
         self.processes.append(process)
         return process
 
-    def close(self, echo: bool = False) -> None:
-        """Stop every process (SIGINT, then SIGKILL), the probe node and an own context; ``echo``:
-        print the tail of each process's log to stderr (pytest shows it when a test fails)."""
-        self._group.stop()
+    def close(self, echo: bool = False, grace: float = 10.0) -> None:
+        """Stop every process (SIGINT, then SIGKILL after ``grace`` s), the probe node and an own
+        context; ``echo``: print the tail of each process's log to stderr (pytest shows it when a
+        test fails)."""
+        self._group.stop(grace=grace)
         if echo:
             for process in self.processes:
                 sys.stderr.write(process.tail(30))

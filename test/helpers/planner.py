@@ -1,0 +1,102 @@
+"""The tests' side of planner_node: a client that publishes detections and collects what the
+planner publishes, Fig. 7b's detections, and a camera frame to send them in."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Pose, PoseArray
+from iprompt_msgs.msg import PlanReport
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import JointTrajectory
+
+from iprompt_ros.frames import FrameTransform, quaternion_multiply, rotation_matrix
+from iprompt_ros.graph import spin_until
+from iprompt_ros.resources import config_path
+from iprompt_ros.ros.conversions import pose_arrays_from_scene
+from iprompt_ros.scene import Scene
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Client:
+    """The test's side of the graph: publishes detections, collects what the planner publishes."""
+
+    def __init__(self, context, detections_qos=10) -> None:
+        self.node = rclpy.create_node('planner_test_client', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.ripe = self.node.create_publisher(PoseArray, 'fruits/ripe', detections_qos)
+        self.unripe = self.node.create_publisher(PoseArray, 'fruits/unripe', detections_qos)
+        self.trajectories: list[JointTrajectory] = []
+        self.reports: list[PlanReport] = []
+        self.node.create_subscription(JointTrajectory, 'planned_trajectory', self.trajectories.append, LATCHED)
+        self.node.create_subscription(PlanReport, 'planner_node/plan_report', self.reports.append, 10)
+
+    def wait(self, condition, timeout: float = 10.0) -> bool:
+        return spin_until(self.executor, condition, timeout, period=0.05)
+
+    def wait_for_planner(self) -> None:
+        assert self.wait(lambda: self.node.count_subscribers('fruits/ripe') > 0
+                         and self.node.count_subscribers('fruits/unripe') > 0, 30.0), 'planner_node did not start'
+
+    def send(self, ripe: PoseArray, unripe: PoseArray) -> None:
+        stamp = self.node.get_clock().now().to_msg()
+        ripe.header.stamp = unripe.header.stamp = stamp
+        self.ripe.publish(ripe)
+        self.unripe.publish(unripe)
+
+    def plan_for(self, ripe: PoseArray, unripe: PoseArray, timeout: float = 10.0,
+                 resend: float = 1.0) -> PlanReport | None:
+        """The plan report of this pair, sent again every ``resend`` s until it comes: the planner's
+        subscriptions are best effort, and a pair sent while the endpoints still match is lost."""
+        before = len(self.reports)
+
+        def send_and_wait() -> None:
+            self.send(ripe, unripe)
+            self.wait(lambda: len(self.reports) > before, resend)
+
+        spin_until(None, lambda: len(self.reports) > before, timeout, period=0.0, between=send_and_wait)
+        return self.reports[-1] if len(self.reports) > before else None
+
+    def call(self, service_type, name: str, request):
+        client = self.node.create_client(service_type, name)
+        assert client.wait_for_service(timeout_sec=10.0), name
+        future = client.call_async(request)
+        assert self.wait(future.done, 10.0), f'{name} did not answer'
+        return future.result()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def fig7b_detections() -> tuple[PoseArray, PoseArray, Scene]:
+    scene = Scene.from_yaml(config_path('scenes', 'fig7b.yaml'))
+    ripe, unripe = pose_arrays_from_scene(scene, stamp=None)
+    return ripe, unripe, scene
+
+
+#: The camera's pose in arm_base: 0.6 m up, looking down (180 deg about x), turned 30 deg about z.
+CAMERA = FrameTransform.from_values(
+    'arm_base', 'camera', [0.05, -0.3, 0.6],
+    quaternion_multiply([0.0, 0.0, math.sin(math.pi / 12), math.cos(math.pi / 12)], [1.0, 0.0, 0.0, 0.0]))
+
+
+def in_camera(message: PoseArray) -> PoseArray:
+    """The poses of an arm_base PoseArray as the camera sees them (CAMERA's inverse applied by hand)."""
+    out = PoseArray(header=type(message.header)(frame_id='camera'))
+    rotation = rotation_matrix(CAMERA.rotation)
+    inverse = CAMERA.rotation * [-1, -1, -1, 1]
+    for pose in message.poses:
+        p = rotation.T @ (np.array([pose.position.x, pose.position.y, pose.position.z]) - CAMERA.translation)
+        o = pose.orientation
+        q = quaternion_multiply(inverse, [o.x, o.y, o.z, o.w])
+        seen = Pose()
+        seen.position.x, seen.position.y, seen.position.z = p.tolist()
+        seen.orientation.x, seen.orientation.y, seen.orientation.z, seen.orientation.w = q.tolist()
+        out.poses.append(seen)
+    return out
