@@ -18,8 +18,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from iprompt_ros.graph import harness  # noqa: E402
-from iprompt_ros.hardening.damaged_bags import damaged_bags  # noqa: E402
+from iprompt_ros.hardening.damaged_bags import BagCommands, damaged_bags  # noqa: E402
 from iprompt_ros.hardening.hostile_sim import hostile_scenes, limit_goals  # noqa: E402
+from iprompt_ros.tools import bag, replay, report  # noqa: E402
 
 
 def run(quick: bool = True) -> int:
@@ -34,7 +35,8 @@ def run(quick: bool = True) -> int:
         scenes = hostile_scenes(h, mutations=4 if quick else 60, seed=1)
     print(f'hostile scene files: {scenes.summary()}', flush=True)
     with tempfile.TemporaryDirectory(prefix='hostile-bags-') as tmp:
-        bags = damaged_bags(Path(tmp), cases=30 if quick else 300, seed=1)
+        bags = damaged_bags(Path(tmp), BagCommands(bag.main, report.main, replay.main),
+                            cases=30 if quick else 300, seed=1)
     print(f'damaged bags and metadata: {bags.summary()}', flush=True)
     for found in (goals.escapes, scenes.escapes, bags.escapes):
         escapes += len(found)

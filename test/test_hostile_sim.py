@@ -11,7 +11,8 @@ import pytest
 pytest.importorskip('rclpy')
 
 from iprompt_ros.hardening import hostile_sim  # noqa: E402
-from iprompt_ros.hardening.damaged_bags import damaged_bags  # noqa: E402
+from iprompt_ros.hardening.damaged_bags import BagCommands, damaged_bags  # noqa: E402
+from iprompt_ros.tools import bag, replay, report  # noqa: E402
 
 
 def test_goals_at_and_past_the_limits_never_take_the_arm_past_them(harness):
@@ -34,7 +35,8 @@ def test_hostile_scene_files_are_refused_in_time_and_a_good_one_takes_effect(har
 
 
 def test_damaged_bags_and_metadata_never_lose_messages_unsaid(tmp_path):
-    result = damaged_bags(tmp_path, cases=14, seed=2)
+    commands = BagCommands(bag.main, report.main, replay.main)       # the tools under test
+    result = damaged_bags(tmp_path, commands, cases=14, seed=2)
     print(result.summary())
     assert result.cases == 14 and result.damaged >= 5, result.summary()
     assert result.recovered >= 5, result.summary()

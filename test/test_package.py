@@ -281,3 +281,47 @@ def test_no_test_imports_another_test_or_a_bench():
     assert top_level_imports('def f():\n    from test_replay import Run\nimport hardening\n') == {
         'test_replay', 'hardening'}
 
+
+#: The layers a library module of the package must not import: the nodes and the command lines
+#: build on the library, not the other way round.
+UPPER_LAYERS = ('iprompt_ros.nodes', 'iprompt_ros.tools')
+
+
+def upward_imports(source: str, module: str) -> list[str]:
+    """The modules of UPPER_LAYERS that ``source`` (the text of module ``module``, dotted) imports:
+    absolute or relative, ``import``, ``from x import y`` and ``from iprompt_ros import tools``."""
+    import ast
+
+    package = module.split('.')
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = package[:len(package) - node.level] if node.level else []
+            full = '.'.join(base + ([node.module] if node.module else []))
+            names = [full] + [f'{full}.{alias.name}' for alias in node.names]
+        else:
+            continue
+        found += [name for name in names
+                  if any(name == layer or name.startswith(layer + '.') for layer in UPPER_LAYERS)]
+    return sorted(set(found))
+
+
+def test_no_library_module_imports_a_node_or_a_command_line():
+    """hardening/damaged_bags.py imported the tools' ``main``; replay.py imported from a node."""
+    found = {}
+    for path in sorted((ROOT / 'iprompt_ros').rglob('*.py')):
+        parts = path.relative_to(ROOT).with_suffix('').parts
+        if parts[1] in ('nodes', 'tools'):
+            continue
+        # a relative import counts from the module's package (``pkg.__init__``'s is ``pkg``)
+        upward = upward_imports(path.read_text(), '.'.join(parts))
+        if upward:
+            found[str(path.relative_to(ROOT))] = upward
+    assert not found, found
+    # ... and it would see them, absolute, relative or as a package's attribute
+    sample = ('import iprompt_ros.nodes.planner_node\nfrom ..tools import bag\n'
+              'def f():\n    from iprompt_ros import tools\nfrom iprompt_ros.toolsy import x\n')
+    assert upward_imports(sample, 'iprompt_ros.hardening.x') == [
+        'iprompt_ros.nodes.planner_node', 'iprompt_ros.tools', 'iprompt_ros.tools.bag']

@@ -6,7 +6,8 @@ replay refuse unless ``--allow-damaged``, and then say what was lost); recover k
 replaces, writes every message it read, or changes nothing.
 
 Run through ``bench/hardening.py --only hostile_sim`` (full size) and ``test/test_hostile_sim.py``
-(CI size). It calls the tools' ``main`` in this process: they are what it tests.
+(CI size). It calls the tools' ``main`` in this process: they are what it tests. Its callers hand
+them in (:class:`BagCommands`): a library imports no command line.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable, Sequence
 
 
 def pick_report(number: int, start: float):
@@ -140,6 +142,16 @@ class BagResult:
                 + (f' {self.escapes[:3]}' if self.escapes else ''))
 
 
+@dataclass(frozen=True)
+class BagCommands:
+    """The command lines under test, each ``main(argv) -> exit status``: ``iprompt-bag``
+    (``iprompt_ros.tools.bag.main``), ``iprompt-report`` and ``iprompt-replay``."""
+
+    bag: Callable[[Sequence[str]], int]
+    report: Callable[[Sequence[str]], int]
+    replay: Callable[[Sequence[str]], int]
+
+
 def _run_tool(main, argv: list[str]) -> tuple[int, str, str, float]:
     out, err = io.StringIO(), io.StringIO()
     started = time.monotonic()
@@ -151,10 +163,10 @@ def _run_tool(main, argv: list[str]) -> tuple[int, str, str, float]:
     return code, out.getvalue(), err.getvalue(), time.monotonic() - started
 
 
-def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
-    """``cases`` damaged copies of :func:`synthetic_run` through the four tools (no ROS graph)."""
+def damaged_bags(workdir: Path, commands: BagCommands, cases: int = 30, seed: int = 0) -> BagResult:
+    """``cases`` damaged copies of :func:`synthetic_run` through the four tools of ``commands``
+    (info and recover of ``iprompt-bag``, report, replay; no ROS graph)."""
     from iprompt_ros.recording.bag import BagError, iter_raw_messages
-    from iprompt_ros.tools import bag as bag_tool, replay as replay_tool, report as report_tool
 
     began = time.monotonic()
     result, rng = BagResult(), random.Random(seed)
@@ -203,16 +215,16 @@ def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
         if lost:
             result.damaged += 1
             result.lost_messages += lost
-        code, out, err = tool('info', bag_tool.main, ['info', str(bag)])
+        code, out, err = tool('info', commands.bag, ['info', str(bag)])
         if lost and code == 0:
             result.escapes.append(f'{label}: info exit 0 with {lost} message(s) lost')
         if lost and code == 1 and 'DAMAGED' not in out and 'TRUNCATED' not in out:
             result.escapes.append(f'{label}: info does not say that {lost} message(s) are lost')
-        tool('info --allow-damaged', bag_tool.main, ['info', '--allow-damaged', str(bag)])
-        code, out, err = tool('report', report_tool.main, ['--json', str(bag)])
+        tool('info --allow-damaged', commands.bag, ['info', '--allow-damaged', str(bag)])
+        code, out, err = tool('report', commands.report, ['--json', str(bag)])
         if lost and code == 0:
             result.escapes.append(f'{label}: report exit 0 with {lost} message(s) lost')
-        code, out, err = tool('report --allow-damaged', report_tool.main, ['--json', '--allow-damaged', str(bag)])
+        code, out, err = tool('report --allow-damaged', commands.report, ['--json', '--allow-damaged', str(bag)])
         if code == 0:
             picks_read = sum(1 for w in got or () if w[0].endswith('pick_report'))
             shown = len(json.loads(out))
@@ -220,11 +232,11 @@ def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
                 result.escapes.append(f'{label}: report shows {shown} picks of {picks_read} readable')
             if picks_read < picks_written and 'lost' not in err:
                 result.escapes.append(f'{label}: report of {picks_read} of {picks_written} picks does not say so')
-        code, out, err = tool('replay', replay_tool.main, ['--replan', str(bag)])
+        code, out, err = tool('replay', commands.replay, ['--replan', str(bag)])
         if lost and code == 0:
             result.escapes.append(f'{label}: replay exit 0 with {lost} message(s) lost')
         before = {p.name: p.read_bytes() for p in bag.iterdir() if p.is_file()}
-        code, out, err = tool('recover', bag_tool.main, ['recover', str(bag)])
+        code, out, err = tool('recover', commands.bag, ['recover', str(bag)])
         after = {p.name: p.read_bytes() for p in bag.iterdir() if p.is_file()}
         if code != 0:
             result.recover_refused += 1
@@ -242,7 +254,7 @@ def damaged_bags(workdir: Path, cases: int = 30, seed: int = 0) -> BagResult:
             continue
         if got is not None and not got <= now:
             result.escapes.append(f'{label}: recover wrote {len(now)} messages of the {len(got)} it read')
-        code, out, err = tool('info after recover', bag_tool.main, ['info', str(bag)])
+        code, out, err = tool('info after recover', commands.bag, ['info', str(bag)])
         if code != 0 or 'metadata.yaml: states' in out:
             result.escapes.append(f'{label}: after recover, info exit {code}: {out[-160:]} {err[-160:]}')
         shutil.rmtree(bag, ignore_errors=True)
