@@ -25,7 +25,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from helpers.bags import bad_bags, copy_bag, one_line, small_bag  # noqa: E402
 from helpers.planner import CAMERA, fig7b_detections, in_camera  # noqa: E402
-from iprompt_ros import replay  # noqa: E402
+from iprompt_ros.recording import regression as replay  # noqa: E402
 from iprompt_ros.errors import IPrompError  # noqa: E402
 from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages  # noqa: E402
@@ -312,7 +312,7 @@ def test_replan_settings_take_the_nodes_own_parameters_and_its_detection_frame(t
 
 def test_the_replay_library_imports_no_node_and_no_tool():
     # A library reaches no further up than the core: the nodes and the command lines build on it.
-    code = ('import sys; import iprompt_ros.replay; '
+    code = ('import sys; import iprompt_ros.recording.regression; '
             'print(sorted(m for m in sys.modules if m.startswith(("iprompt_ros.nodes", '
             '"iprompt_ros.tools"))))')
     out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True,

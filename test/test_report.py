@@ -16,7 +16,7 @@ from iprompt_msgs.msg import FruitDistances  # noqa: E402
 
 from helpers.bags import bad_bags, chunk_indexes, copy_bag, flip_bit, one_line, small_bag  # noqa: E402
 from helpers.runs import Run  # noqa: E402
-from iprompt_ros import replay  # noqa: E402
+from iprompt_ros.recording import regression as replay  # noqa: E402
 from iprompt_ros.tools import report  # noqa: E402
 
 PNG = b'\x89PNG\r\n\x1a\n'
