@@ -25,7 +25,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from helpers.bags import bad_bags, copy_bag, one_line, small_bag  # noqa: E402
 from helpers.planner import CAMERA, fig7b_detections, in_camera  # noqa: E402
-from iprompt_ros.recording import regression as replay  # noqa: E402
+from iprompt_ros.recording import decoding, regression  # noqa: E402
 from iprompt_ros.errors import IPrompError  # noqa: E402
 from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages  # noqa: E402
@@ -62,8 +62,8 @@ def test_replan_from_the_command_line(bag):
 
 
 def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
-    recording = replay.load_recording(bag, tool.REPLAN_ROLES)
-    results = replay.replan(recording, replay.ReplanSettings.load())
+    recording = decoding.load_recording(bag, tool.REPLAN_ROLES)
+    results = regression.replan(recording, regression.ReplanSettings.load())
     checked = next(r for r in results if r.status == 'ok')
     stamp = checked.plan.stamp_ns
 
@@ -71,7 +71,7 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
         if raw.topic != '/planned_trajectory':
             return raw.data
         message = deserialize_message(raw.data, JointTrajectory)
-        if replay.stamp_ns(message.header.stamp) != stamp:
+        if decoding.stamp_ns(message.header.stamp) != stamp:
             return raw.data
         positions = [list(p.positions) for p in message.points]
         positions[len(positions) // 2][1] += 2e-6          # one joint of one point, by 2 microradians
@@ -86,7 +86,7 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
     out = capsys.readouterr().out
     differing = [line for line in out.splitlines() if line.startswith('plan ') and 'skipped' not in line]
     # Only the plan(s) of the changed trajectory (two plans made within one /clock tick share a stamp).
-    assert differing and all(f'stamp {replay.stamp_text(stamp)}' in line and '|dq| 2e-06 rad' in line
+    assert differing and all(f'stamp {decoding.stamp_text(stamp)}' in line and '|dq| 2e-06 rad' in line
                              and '|dt| 0 s  differs: above the tolerance' in line for line in differing), out
     assert out.splitlines()[-1].endswith(f'FAIL ({len(differing)} plan(s) differ)')
     assert tool.main(['--replan', str(tampered), '-q', '--tolerance', '1e-5']) == 0      # within a looser one
@@ -95,23 +95,23 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
 
 def test_a_plan_the_bag_lost_fails_the_regression(bag, tmp_path, capsys):
     """iprompt-replay --replan printed "4 skipped ... PASS" when the recorder had lost trajectories."""
-    recording = replay.load_recording(bag, tool.REPLAN_ROLES)
+    recording = decoding.load_recording(bag, tool.REPLAN_ROLES)
     # Stamps of recorded plans (the recorder may also hold older latched trajectories without a report).
-    stamps = sorted({p.stamp_ns for p in replay.plan_records(recording)})
+    stamps = sorted({p.stamp_ns for p in decoding.plan_records(recording)})
     assert len(stamps) >= 3
     lost = stamps[len(stamps) // 2]                       # one in the middle of the recording
 
     def keep(raw):
         return raw.topic != '/planned_trajectory' or \
-            replay.stamp_ns(deserialize_message(raw.data, JointTrajectory).header.stamp) != lost
+            decoding.stamp_ns(deserialize_message(raw.data, JointTrajectory).header.stamp) != lost
 
     holed = copy_bag(bag, tmp_path / 'holed', keep=keep)
     assert tool.main(['--replan', str(holed), '-q']) == 1
     out = capsys.readouterr().out
-    assert f'stamp {replay.stamp_text(lost)}' in out and 'missing: its planned_trajectory is not in the bag' in out
+    assert f'stamp {decoding.stamp_text(lost)}' in out and 'missing: its planned_trajectory is not in the bag' in out
     assert 'not checkable: the bag lost their data)' in out.splitlines()[-1] and 'FAIL' in out.splitlines()[-1]
     # Plans made before the recording of planned_trajectory began are no loss: skipped, and it passes.
-    late = copy_bag(bag, tmp_path / 'late', keep=lambda raw: raw.topic != '/planned_trajectory' or replay.stamp_ns(
+    late = copy_bag(bag, tmp_path / 'late', keep=lambda raw: raw.topic != '/planned_trajectory' or decoding.stamp_ns(
         deserialize_message(raw.data, JointTrajectory).header.stamp) >= stamps[1])
     assert tool.main(['--replan', str(late), '-q']) == 0
     out = capsys.readouterr().out
@@ -134,10 +134,10 @@ class Listener:
         self.clock: list[int] = []
         qos = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
         for name, type_name in topics.items():
-            self.node.create_subscription(replay.load_class(type_name), name,
+            self.node.create_subscription(decoding.load_class(type_name), name,
                                           lambda data, name=name: self.received[name].append(data), qos, raw=True)
         if clock:
-            self.node.create_subscription(Clock, '/clock', lambda m: self.clock.append(replay.stamp_ns(m.clock)),
+            self.node.create_subscription(Clock, '/clock', lambda m: self.clock.append(decoding.stamp_ns(m.clock)),
                                           QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -300,19 +300,19 @@ def test_replan_settings_take_the_nodes_own_parameters_and_its_detection_frame(t
     params.write_text('planner_node:\n  ros__parameters:\n    scene: fig7b\n    detection_frame: camera\n'
                       f'    detection_translation: {CAMERA.translation.tolist()}\n'
                       f'    detection_rotation: {CAMERA.rotation.tolist()}\n')
-    settings = replay.ReplanSettings.load(params)
+    settings = regression.ReplanSettings.load(params)
     assert settings.transform is not None and settings.transform.child == 'camera'
     ripe, unripe, scene = fig7b_detections()
-    seen = replay.scene_of(in_camera(ripe), in_camera(unripe), settings)
-    np.testing.assert_allclose(seen.positions, replay.scene_of(ripe, unripe, settings).positions, atol=1e-12)
+    seen = regression.scene_of(in_camera(ripe), in_camera(unripe), settings)
+    np.testing.assert_allclose(seen.positions, regression.scene_of(ripe, unripe, settings).positions, atol=1e-12)
     # without the transform, camera-frame detections are refused as the node refuses them
     with pytest.raises(IPrompError, match="frame 'camera'"):
-        replay.scene_of(in_camera(ripe), in_camera(unripe), replay.ReplanSettings.load())
+        regression.scene_of(in_camera(ripe), in_camera(unripe), regression.ReplanSettings.load())
 
 
-def test_the_replay_library_imports_no_node_and_no_tool():
+def test_the_replay_libraries_import_no_node_and_no_tool():
     # A library reaches no further up than the core: the nodes and the command lines build on it.
-    code = ('import sys; import iprompt_ros.recording.regression; '
+    code = ('import sys; import iprompt_ros.recording.regression, iprompt_ros.recording.picks; '
             'print(sorted(m for m in sys.modules if m.startswith(("iprompt_ros.nodes", '
             '"iprompt_ros.tools"))))')
     out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True,

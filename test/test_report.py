@@ -16,7 +16,7 @@ from iprompt_msgs.msg import FruitDistances  # noqa: E402
 
 from helpers.bags import bad_bags, chunk_indexes, copy_bag, flip_bit, one_line, small_bag  # noqa: E402
 from helpers.runs import Run  # noqa: E402
-from iprompt_ros.recording import regression as replay  # noqa: E402
+from iprompt_ros.recording import decoding, picks, regression  # noqa: E402
 from iprompt_ros.tools import report  # noqa: E402
 
 PNG = b'\x89PNG\r\n\x1a\n'
@@ -124,9 +124,9 @@ def test_plots_are_written_per_pick(run, tmp_path, capsys):
 
 
 def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
-    recording = replay.load_recording(run.bag, report.PLOT_ROLES)
-    settings = replay.ReplanSettings.load()
-    pick = replay.picks(recording)[1]
+    recording = decoding.load_recording(run.bag, report.PLOT_ROLES)
+    settings = regression.ReplanSettings.load()
+    pick = picks.picks(recording)[1]
     recorded = report.planned_path(recording, pick, settings)
     plan = executed_plans(run)[1]
     assert recorded.source == 'recorded planned_path' and len(recorded.stems) == len(plan.pushes)
@@ -134,8 +134,8 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
 
     stripped = copy_bag(run.bag, tmp_path / 'stripped',
                         keep=lambda raw: raw.topic not in ('/planned_path', recording.topics['feedback']))
-    bare = replay.load_recording(stripped, report.PLOT_ROLES)
-    pick = replay.picks(bare)[1]
+    bare = decoding.load_recording(stripped, report.PLOT_ROLES)
+    pick = picks.picks(bare)[1]
     again = report.planned_path(bare, pick, settings)
     assert again.source.startswith('re-planned')
     np.testing.assert_array_equal(again.mean, recorded.mean)       # the markers hold the plan's mean exactly
@@ -155,11 +155,11 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
 
 
 def test_fruit_tracks_follow_the_pushed_neighbours(run):
-    recording = replay.load_recording(run.bag, report.PLOT_ROLES)
-    pick = replay.picks(recording)[1]                         # Fig. 7b: n1 and n2 pushed aside
+    recording = decoding.load_recording(run.bag, report.PLOT_ROLES)
+    pick = picks.picks(recording)[1]                         # Fig. 7b: n1 and n2 pushed aside
     tracks = {t.fruit_id: t for t in report.fruit_tracks(recording, pick, pick.start_ns, pick.end_ns)}
     assert set(tracks) == {'target', 'n1', 'n2'}
-    ripe, unripe = replay.detection_pair(recording, pick.plan)           # the fruits at rest, planned on
+    ripe, unripe = decoding.detection_pair(recording, pick.plan)           # the fruits at rest, planned on
     rest = {pick.fruit_ids[f'{kind}_{i}']: position for kind, message in (('ripe', ripe), ('unripe', unripe))
             for i, position in enumerate(report._poses(message.message))}
     np.testing.assert_allclose(tracks['target'].positions[0], rest['target'], atol=0.01)

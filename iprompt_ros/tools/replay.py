@@ -22,7 +22,7 @@ For every recorded ``planner_node/plan_report``: the detection pair it names (it
 among the recorded ``fruits/ripe`` and ``fruits/unripe``, the scene planner_node builds of it, the plan
 from the recorded start with the planner's parameters (``config/planner.yaml``, or ``--params FILE``,
 then ``--set NAME=VALUE``), compared with the recorded ``planned_trajectory`` of that report (same header
-stamp; see :func:`iprompt_ros.recording.regression.match_by_stamp`). One line per plan: the largest joint-position
+stamp; see :func:`iprompt_ros.recording.decoding.match_by_stamp`). One line per plan: the largest joint-position
 difference (rad, m for the z joint) and time difference (s); then the largest overall. Exit status 0 when
 every compared plan is within ``--tolerance`` (rad) and ``--time-tolerance`` (s), 1 when one is not (or
 cannot be planned now) or when the bag lost a plan's trajectory or detections (``missing``: published
@@ -47,8 +47,9 @@ import yaml
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.graph import spin_for, spin_until
 from iprompt_ros.recording.bag import BagError, BagInfo, TopicInfo, iter_raw_messages
-from iprompt_ros.recording.regression import (DecodeError, ReplanSettings, ReplayError, damage_warnings, decode, load_class,
-                                load_recording, open_bag, replan, stamp_text)
+from iprompt_ros.recording.decoding import (DecodeError, ReplayError, damage_warnings, decode,
+                                            load_class, load_recording, open_bag, stamp_text)
+from iprompt_ros.recording.regression import ReplanSettings, replan
 from iprompt_ros.tools import run_command
 
 PROG = 'iprompt-replay'

@@ -7,7 +7,7 @@ picked, and for the target and every neighbour that was pushed or reached, Table
 horizontal distance between the gripper and the fruit while the gripper was at the fruit's altitude, and the contact
 flag (0 < d_min <= r_f_max + r_g_max). A neighbour's push (v1 = along the row, v2 = across it, and its
 sign) comes from the plan report of the executed plan (the last plan made before the pick started, see
-:func:`iprompt_ros.recording.regression.picks`), which also gives the plan time; the execution time is the pick's
+:func:`iprompt_ros.recording.picks.picks`), which also gives the plan time; the execution time is the pick's
 ``duration_s``. ``-``: not in the bag. Printed as one Markdown table (``--json``: the same data, exact).
 
 Plots (``--plots DIR``, one PNG per pick, like the paper's Fig. 7 d-i)
@@ -37,8 +37,11 @@ import numpy as np
 
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.recording.bag import BagError
-from iprompt_ros.recording.regression import (Pick, ReplanSettings, ReplayError, Recording, damage_warnings, detection_pair,
-                                load_recording, match_by_stamp, open_bag, picks, plan_records, stamp_ns)
+from iprompt_ros.recording.decoding import (Recording, ReplayError, damage_warnings, detection_pair,
+                                            load_recording, match_by_stamp, open_bag, plan_records)
+from iprompt_ros.recording.picks import Pick, picks
+from iprompt_ros.recording.regression import ReplanSettings
+from iprompt_ros.ros.reports import stamp_ns
 from iprompt_ros.ros.reports import FRUIT_ROLES, detection_fruit_ids, message_dict
 from iprompt_ros.tools import run_command
 
