@@ -16,7 +16,7 @@ from iprompt_msgs.msg import FruitDistances  # noqa: E402
 
 from helpers.bags import bad_bags, chunk_indexes, copy_bag, flip_bit, one_line, small_bag  # noqa: E402
 from helpers.runs import Run  # noqa: E402
-from iprompt_ros.recording import decoding, picks, regression  # noqa: E402
+from iprompt_ros.recording import decoding, figures, picks, regression  # noqa: E402
 from iprompt_ros.tools import report  # noqa: E402
 
 PNG = b'\x89PNG\r\n\x1a\n'
@@ -127,7 +127,7 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
     recording = decoding.load_recording(run.bag, report.PLOT_ROLES)
     settings = regression.ReplanSettings.load()
     pick = picks.picks(recording)[1]
-    recorded = report.planned_path(recording, pick, settings)
+    recorded = figures.planned_path(recording, pick, settings)
     plan = executed_plans(run)[1]
     assert recorded.source == 'recorded planned_path' and len(recorded.stems) == len(plan.pushes)
     assert len(recorded.via_points) == len(plan.via_points)
@@ -136,7 +136,7 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
                         keep=lambda raw: raw.topic not in ('/planned_path', recording.topics['feedback']))
     bare = decoding.load_recording(stripped, report.PLOT_ROLES)
     pick = picks.picks(bare)[1]
-    again = report.planned_path(bare, pick, settings)
+    again = figures.planned_path(bare, pick, settings)
     assert again.source.startswith('re-planned')
     np.testing.assert_array_equal(again.mean, recorded.mean)       # the markers hold the plan's mean exactly
     np.testing.assert_allclose(again.tube_sizes, recorded.tube_sizes, rtol=1e-12)
@@ -145,23 +145,23 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
     start = pick.start_ns
     names = list(settings.params.arm.joint_names)
     from iprompt_ros.kinematics import ScaraKinematics
-    times, q, gripper = report.executed_path(bare, names, ScaraKinematics(settings.params.arm), start, pick.end_ns)
+    times, q, gripper = figures.executed_path(bare, names, ScaraKinematics(settings.params.arm), start, pick.end_ns)
     assert len(times) > 20 and np.all(np.diff(times) > 0)
-    error_times, errors, source = report.tracking_error(bare, pick, names, start, pick.end_ns, (times, q))
+    error_times, errors, source = figures.tracking_error(bare, pick, names, start, pick.end_ns, (times, q))
     assert source.startswith('planned trajectory') and len(error_times) == len(times)
     assert np.nanmax(np.abs(errors[: len(errors) // 2])) < 0.05    # the arm follows the plan until the pick
-    written = report.plot_pick(bare, pick, settings, tmp_path / 'plots' / 'bare.png')
+    written = figures.plot_pick(bare, pick, settings, tmp_path / 'plots' / 'bare.png')
     assert written.read_bytes()[:8] == PNG and written.stat().st_size > 50_000
 
 
 def test_fruit_tracks_follow_the_pushed_neighbours(run):
     recording = decoding.load_recording(run.bag, report.PLOT_ROLES)
     pick = picks.picks(recording)[1]                         # Fig. 7b: n1 and n2 pushed aside
-    tracks = {t.fruit_id: t for t in report.fruit_tracks(recording, pick, pick.start_ns, pick.end_ns)}
+    tracks = {t.fruit_id: t for t in figures.fruit_tracks(recording, pick, pick.start_ns, pick.end_ns)}
     assert set(tracks) == {'target', 'n1', 'n2'}
     ripe, unripe = decoding.detection_pair(recording, pick.plan)           # the fruits at rest, planned on
     rest = {pick.fruit_ids[f'{kind}_{i}']: position for kind, message in (('ripe', ripe), ('unripe', unripe))
-            for i, position in enumerate(report._poses(message.message))}
+            for i, position in enumerate(figures._poses(message.message))}
     np.testing.assert_allclose(tracks['target'].positions[0], rest['target'], atol=0.01)
     for fruit in pick.fruits:
         if fruit.role != FruitDistances.ROLE_NEIGHBOUR:
