@@ -1,12 +1,12 @@
 """Hostile trajectories at a running harvester_sim_node, over the action and the topic.
 
-Hypothesis (``hardening.fuzz.fuzz_strategy``) generates FollowJointTrajectory goals and joint_trajectory messages:
+Hypothesis (``hardening.fuzz_cases.fuzz_strategy``) generates FollowJointTrajectory goals and joint_trajectory messages:
 plausible trajectories from where the arm is, many valid and near the speed limits, mixed with wrong,
 missing, duplicated and unknown joints, NaN / inf / huge values, empty and oversized point lists (up to 2500
 points), decreasing and equal times, huge velocities and accelerations, negative, zero, infinite and NaN
 tolerances, negative and huge goal_time_tolerance, multi-DOF parts, and header stamps in the past and future;
 cancels and resets in between. Meanwhile every joint_states message is checked: positions within the joint
-limits of config/planner.yaml plus the tracking overshoot of the computed-torque loop (``fuzz.arm_limits``
+limits of config/planner.yaml plus the tracking overshoot of the computed-torque loop (``fuzz_cases.arm_limits``
 derives it from controller.kp in config/harvester_sim.yaml), velocities within arm.velocity_max plus the
 loop's velocity swing, efforts within controller.effort_max. The node must stay up and serve a plain goal
 afterwards.

@@ -17,9 +17,9 @@ nodes as subprocesses on a ROS domain of its own with localhost discovery
     simulation.
 :mod:`~iprompt_ros.hardening.parameters`
     Out-of-range parameter changes at run time: refused with a reason, the value kept.
-:mod:`~iprompt_ros.hardening.fuzz`
-    Hypothesis-generated goals and trajectories at the simulation, joint states checked against the
-    limits.
+:mod:`~iprompt_ros.hardening.fuzz`, :mod:`~iprompt_ros.hardening.fuzz_cases`
+    Hypothesis-generated goals and trajectories (the cases) at the simulation, joint states checked
+    against the limits.
 :mod:`~iprompt_ros.hardening.hostile_planner`
     Malformed joint states, random parameter sets and service races at the planner.
 :mod:`~iprompt_ros.hardening.hostile_sim`, :mod:`~iprompt_ros.hardening.damaged_bags`

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from iprompt_ros.graph import Harness, node_argv
-from iprompt_ros.hardening.fuzz import arm_limits
+from iprompt_ros.hardening.fuzz_cases import arm_limits
 from iprompt_ros.hardening.messages import deserialize, draining_subscription, to_seconds
 from iprompt_ros.hardening.system import ACTION, SIM
 
