@@ -44,17 +44,14 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 import rclpy
 from action_msgs.msg import GoalStatus
-from builtin_interfaces.msg import Time
 from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseArray
 from iprompt_msgs.msg import PlanReport
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
@@ -63,37 +60,28 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from iprompt_ros.errors import ERROR_NAMES, IPrompError, ParameterError
-from iprompt_ros.frames import FrameTransform
+from iprompt_ros.errors import ERROR_NAMES, IPrompError
 from iprompt_ros.params import PLANNER_NODE, PlannerParams
-from iprompt_ros.plan_checks import (PlanBudget, build_planner, check_plausible, check_quality,
-                                     check_stamp)
+from iprompt_ros.plan_checks import build_planner, check_quality
 from iprompt_ros.planner import Plan, next_target
 from iprompt_ros.resources import config_path
 from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog, service_failed
-from iprompt_ros.ros.cdr import CdrError, decode_pose_array, encode_joint_trajectory
-from iprompt_ros.ros.conversions import (DetectionError, JointStateError, arm_joint_positions, duration,
-                                         joint_trajectory, path_markers, scene_from_arrays, to_seconds)
-from iprompt_ros.ros.parameters import (accept_integers_for_doubles, apply_changes,
-                                        declare_parameters, planner_parameters)
+from iprompt_ros.ros.cdr import CdrError, encode_joint_trajectory
+from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions, duration,
+                                         joint_trajectory, path_markers, to_seconds)
+from iprompt_ros.ros.detections import (Detections, decode_detections, in_planning_frame, scene_of_pair,
+                                        tf_buffer)
+from iprompt_ros.ros.parameter_changes import (REFERENCE_SCENES, check_change, check_failed, plan_budget,
+                                               static_transform)
+from iprompt_ros.ros.parameters import (accept_integers_for_doubles, declare_parameters, planner_parameters)
 from iprompt_ros.ros.reports import plan_report
 from iprompt_ros.scene import Scene
-
-try:        # tf2 where it is installed (apt's ros-jazzy-tf2-ros-py); the PyPI wheels have none
-    from tf2_ros import Buffer as TransformBuffer, TransformException, TransformListener
-except ImportError:
-    TransformBuffer = TransformListener = None
-    TransformException = Exception
-
-#: The node's parameters of the static detection_frame -> frame_id transform.
-TRANSFORM_PARAMETERS = ('detection_frame', 'detection_translation', 'detection_rotation')
 
 #: History of the latched planned_trajectory publisher. Depth 1 lost plans: a reliable keep-last writer
 #: drops a sample as soon as a newer one comes, so a subscriber that missed it on the wire (a recorder
@@ -103,20 +91,6 @@ TRAJECTORY_HISTORY = 10
 
 STATUS_NAMES = {GoalStatus.STATUS_SUCCEEDED: 'SUCCEEDED', GoalStatus.STATUS_CANCELED: 'CANCELED',
                 GoalStatus.STATUS_ABORTED: 'ABORTED'}
-#: Scenes every parameter set is tried on before it is accepted (bundled, each with a ripe ``target``):
-#: two pushes (five MP2 interior via-points), and none.
-REFERENCE_SCENES = ('fig7b', 'c_i_below')
-#: Node parameters that shape the planner check: a change rebuilds and re-tries the planner.
-CHECK_PARAMETERS = ('plan_memory_limit', 'plan_work_limit', 'plan_tolerance')
-
-
-@dataclass(frozen=True)
-class _Detections:
-    """One decoded PoseArray: header stamp and frame, poses (n, 7) [x, y, z, qx, qy, qz, qw]."""
-
-    stamp: Time
-    frame_id: str
-    poses: np.ndarray
 
 
 class PlannerNode(Node):
@@ -132,16 +106,16 @@ class PlannerNode(Node):
         self._references = [(name, Scene.from_yaml(config_path('scenes', f'{name}.yaml')))
                             for name in REFERENCE_SCENES]
         self._params = planner_parameters(self, defaults)
-        self._planner = build_planner(self._params, self._budget(), self.get_parameter('plan_tolerance').value,
+        self._planner = build_planner(self._params, plan_budget(self._value), self._value('plan_tolerance'),
                                       self._references)
-        self._transform = self._static_transform({}, self._params.frame_id)
-        self.add_on_set_parameters_callback(self._guard(self._on_set_parameters, on_error=_parameters_failed))
+        self._transform = static_transform(self._value, self._params.frame_id)
+        self.add_on_set_parameters_callback(self._guard(self._on_set_parameters, on_error=check_failed))
 
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._ripe: _Detections | None = None
-        self._unripe: _Detections | None = None
+        self._ripe: Detections | None = None
+        self._unripe: Detections | None = None
         self._scene: Scene | None = None
         self._scenes = 0                          # detection pairs accepted so far
         self._scene_stamp = None                  # header stamp of the pair self._scene came from
@@ -156,10 +130,7 @@ class PlannerNode(Node):
         detections = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.create_subscription(PoseArray, 'fruits/ripe', guard(self._on_ripe), detections, raw=True)
         self.create_subscription(PoseArray, 'fruits/unripe', guard(self._on_unripe), detections, raw=True)
-        self._tf = None
-        if TransformBuffer is not None:
-            self._tf = TransformBuffer()
-            self._tf_listener = TransformListener(self._tf, self)
+        self._tf, self._tf_listener = tf_buffer(self)
         self.create_subscription(JointState, 'joint_states', guard(self._on_joint_state), latest)
         if self.get_parameter('use_sim_time').value:
             self.create_subscription(ClockMessage, '/clock', guard(self._on_clock), qos_profile_sensor_data)
@@ -216,33 +187,14 @@ class PlannerNode(Node):
                 'parameters_refused': self.parameters_refused}
 
     # -- parameters --------------------------------------------------------------------------------
-    def _budget(self, values: dict | None = None) -> PlanBudget:
-        """The plan budget of the current parameters, or of those with the changes ``values``."""
-        def value(name: str) -> float:
-            return (values or {}).get(name, self.get_parameter(name).value)
-        return PlanBudget(bytes=value('plan_memory_limit') * 2 ** 20, flops=value('plan_work_limit') * 1e9)
+    def _value(self, name: str):
+        return self.get_parameter(name).value
 
     def _on_set_parameters(self, changes):
         """Accept a set only if the planner it makes is within budget and plans the reference scenes, and
-        the detection_frame transform it gives is one."""
-        values = {p.name: p.value for p in changes}
-        budget = self._budget(values)
-        tolerance = values.get('plan_tolerance', self.get_parameter('plan_tolerance').value)
-
-        def build(params: PlannerParams):
-            return build_planner(params, budget, tolerance, self._references)
-        updated, planner, result = apply_changes(self._params, changes, build)
-        if result.successful and updated is None and set(values) & set(CHECK_PARAMETERS):
-            try:
-                updated, planner = self._params, build(self._params)
-            except ParameterError as exc:
-                result = SetParametersResult(successful=False, reason=str(exc))
-        transform = self._transform
-        if result.successful and set(values) & set(TRANSFORM_PARAMETERS + ('frame_id',)):
-            try:
-                transform = self._static_transform(values, (updated or self._params).frame_id)
-            except ParameterError as exc:
-                result = SetParametersResult(successful=False, reason=str(exc))
+        the detection_frame transform it gives is one (:func:`check_change`)."""
+        result, updated, planner, transform = check_change(self._params, self._transform, changes,
+                                                           self._value, self._references)
         if not result.successful:
             self.parameters_refused += 1
             self._log('warning', f'parameter change refused: {result.reason}')
@@ -254,41 +206,6 @@ class PlannerNode(Node):
             self._params, self._planner = updated, planner
         return result
 
-    def _static_transform(self, changes: dict, frame_id: str) -> FrameTransform | None:
-        """The detection_frame -> ``frame_id`` transform of the parameters (``changes`` over the current
-        values); None without a detection_frame. ParameterError if the values are not a transform."""
-        value = lambda name: changes[name] if name in changes else self.get_parameter(name).value  # noqa: E731
-        child = value('detection_frame')
-        if not child:
-            return None
-        return FrameTransform.from_values(frame_id, child, value('detection_translation'),
-                                          value('detection_rotation'))
-
-    def _in_planning_frame(self, detections: _Detections, label: str) -> np.ndarray:
-        """The poses (n, 7) of ``detections`` in frame_id: as they are, through the static transform, or
-        through tf2. DetectionError (the reason) when no transform is known."""
-        frame, target = detections.frame_id, self._params.frame_id
-        if frame == target:
-            return detections.poses
-        if self._transform is not None and frame == self._transform.child:
-            return self._transform.apply(detections.poses)
-        if self._tf is None:
-            raise DetectionError(
-                f'{label} detections are in frame {frame!r}, expected {target!r}: no transform is known (set '
-                f'detection_frame:={frame} with detection_translation and detection_rotation, its pose in '
-                f'{target!r}; tf2 is not installed)')
-        try:
-            found = self._tf.lookup_transform(target, frame, RosTime.from_msg(detections.stamp))
-        except TransformException as exc:
-            raise DetectionError(f'{label} detections are in frame {frame!r}, expected {target!r}: tf2 has no '
-                                 f'transform between them ({type(exc).__name__}: {exc})') from None
-        t, q = found.transform.translation, found.transform.rotation
-        try:
-            return FrameTransform.from_values(target, frame, [t.x, t.y, t.z], [q.x, q.y, q.z, q.w]).apply(
-                detections.poses)
-        except ParameterError as exc:
-            raise DetectionError(f'{label} detections: the tf2 transform is unusable: {exc}') from None
-
     # -- detections --------------------------------------------------------------------------------
     def _on_ripe(self, data: bytes) -> None:
         self._ripe = self._decode(data, 'ripe')
@@ -298,13 +215,15 @@ class PlannerNode(Node):
         self._unripe = self._decode(data, 'unripe')
         self._try_scene()
 
-    def _decode(self, data: bytes, label: str) -> _Detections | None:
+    def _decode(self, data: bytes, label: str) -> Detections | None:
         try:
-            sec, nanosec, frame, poses = decode_pose_array(data, self.get_parameter('max_fruits').value)
+            return decode_detections(data, self.get_parameter('max_fruits').value)
         except CdrError as exc:
             self._refuse(f'{label} detections: {exc}')
             return None
-        return _Detections(Time(sec=sec, nanosec=nanosec), frame, poses)
+
+    def _in_planning_frame(self, detections: Detections, label: str) -> np.ndarray:
+        return in_planning_frame(detections, label, self._params.frame_id, self._transform, self._tf)
 
     def _refuse(self, reason: str) -> None:
         self.rejected += 1
@@ -337,18 +256,11 @@ class PlannerNode(Node):
             else:
                 self._unripe = unripe
             return
-        frame = self._params.frame_id
         try:
-            now = self.get_clock().now().nanoseconds * 1e-9
-            for detections in (ripe, unripe):
-                check_stamp(to_seconds(detections.stamp), now, self.get_parameter('max_detection_age').value,
-                            self.get_parameter('max_clock_skew').value)
-            scene = scene_from_arrays(frame, self._in_planning_frame(ripe, 'ripe'), frame,
-                                      self._in_planning_frame(unripe, 'unripe'), frame,
-                                      self.get_parameter('table_top_z').value,
-                                      self.get_parameter('max_fruits').value)
-            check_plausible(scene, self._params.gripper.fruit_radius_max,
-                            self.get_parameter('overlap_tolerance').value)
+            scene = scene_of_pair(ripe, unripe, self._params.frame_id, self._in_planning_frame,
+                                  self.get_clock().now().nanoseconds * 1e-9,
+                                  lambda name: self.get_parameter(name).value,
+                                  self._params.gripper.fruit_radius_max)
         except IPrompError as exc:
             self._refuse(str(exc))
             return
@@ -595,12 +507,6 @@ class PlannerNode(Node):
         if not ok:
             self._picks_left = 0
 
-
-
-def _parameters_failed(exc: Exception, changes) -> SetParametersResult:
-    """The answer to a parameter change whose check itself failed: refused, nothing changed."""
-    return SetParametersResult(successful=False, reason=f'internal error checking the change, nothing '
-                                                        f'changed: {type(exc).__name__}: {exc}')
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,98 @@
+"""Detections as planner_node takes them in: a raw PoseArray decoded (:func:`decode_detections`),
+brought into the planning frame (:func:`in_planning_frame`: as they are, through the static
+``detection_frame`` transform, or through tf2 where it is installed), and a pair checked and made
+the scene the planner plans on (:func:`scene_of_pair`). Each refusal is a DetectionError (or
+another IPrompError) whose message is the reason the node logs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rclpy.time import Time as RosTime
+
+from iprompt_ros.errors import ParameterError
+from iprompt_ros.frames import FrameTransform
+from iprompt_ros.plan_checks import check_plausible, check_stamp
+from iprompt_ros.ros.cdr import decode_pose_array
+from iprompt_ros.ros.conversions import DetectionError, scene_from_arrays, to_seconds
+from iprompt_ros.scene import Scene
+
+try:        # tf2 where it is installed (apt's ros-jazzy-tf2-ros-py); the PyPI wheels have none
+    from tf2_ros import Buffer as TransformBuffer, TransformException, TransformListener
+except ImportError:
+    TransformBuffer = TransformListener = None
+    TransformException = Exception
+
+#: The node's parameters of the static detection_frame -> frame_id transform.
+TRANSFORM_PARAMETERS = ('detection_frame', 'detection_translation', 'detection_rotation')
+
+
+@dataclass(frozen=True)
+class Detections:
+    """One decoded PoseArray: header stamp and frame, poses (n, 7) [x, y, z, qx, qy, qz, qw]."""
+
+    stamp: Time
+    frame_id: str
+    poses: np.ndarray
+
+
+def decode_detections(data: bytes, max_fruits: int) -> Detections:
+    """The PoseArray in the CDR ``data``, decoded straight into one array (CdrError: why not)."""
+    sec, nanosec, frame, poses = decode_pose_array(data, max_fruits)
+    return Detections(Time(sec=sec, nanosec=nanosec), frame, poses)
+
+
+def tf_buffer(node: Any) -> tuple[Any, Any]:
+    """A tf2 buffer and the listener that fills it for ``node``; (None, None) without tf2."""
+    if TransformBuffer is None:
+        return None, None
+    buffer = TransformBuffer()
+    return buffer, TransformListener(buffer, node)
+
+
+def in_planning_frame(detections: Detections, label: str, target: str,
+                      transform: FrameTransform | None, tf: Any) -> np.ndarray:
+    """The poses (n, 7) of ``detections`` in ``target`` (frame_id): as they are, through the static
+    ``transform``, or through the tf2 buffer ``tf``. DetectionError (the reason) when no transform is
+    known."""
+    frame = detections.frame_id
+    if frame == target:
+        return detections.poses
+    if transform is not None and frame == transform.child:
+        return transform.apply(detections.poses)
+    if tf is None:
+        raise DetectionError(
+            f'{label} detections are in frame {frame!r}, expected {target!r}: no transform is known (set '
+            f'detection_frame:={frame} with detection_translation and detection_rotation, its pose in '
+            f'{target!r}; tf2 is not installed)')
+    try:
+        found = tf.lookup_transform(target, frame, RosTime.from_msg(detections.stamp))
+    except TransformException as exc:
+        raise DetectionError(f'{label} detections are in frame {frame!r}, expected {target!r}: tf2 has no '
+                             f'transform between them ({type(exc).__name__}: {exc})') from None
+    t, q = found.transform.translation, found.transform.rotation
+    try:
+        return FrameTransform.from_values(target, frame, [t.x, t.y, t.z], [q.x, q.y, q.z, q.w]).apply(
+            detections.poses)
+    except ParameterError as exc:
+        raise DetectionError(f'{label} detections: the tf2 transform is unusable: {exc}') from None
+
+
+def scene_of_pair(ripe: Detections, unripe: Detections, frame: str,
+                  to_frame: Callable[[Detections, str], np.ndarray], now: float,
+                  parameter: Callable[[str], Any], fruit_radius_max: float) -> Scene:
+    """The scene of a detection pair, in ``frame``: each array recent (``max_detection_age``,
+    ``max_clock_skew`` against ``now``, s), brought into the frame by ``to_frame``, at most
+    ``max_fruits``, and plausible (no two fruits overlapping beyond ``overlap_tolerance``);
+    ``parameter(name)`` gives the node's parameter values. IPrompError (the reason) otherwise."""
+    for detections in (ripe, unripe):
+        check_stamp(to_seconds(detections.stamp), now, parameter('max_detection_age'),
+                    parameter('max_clock_skew'))
+    scene = scene_from_arrays(frame, to_frame(ripe, 'ripe'), frame, to_frame(unripe, 'unripe'), frame,
+                              parameter('table_top_z'), parameter('max_fruits'))
+    check_plausible(scene, fruit_radius_max, parameter('overlap_tolerance'))
+    return scene
