@@ -325,3 +325,56 @@ def test_no_library_module_imports_a_node_or_a_command_line():
               'def f():\n    from iprompt_ros import tools\nfrom iprompt_ros.toolsy import x\n')
     assert upward_imports(sample, 'iprompt_ros.hardening.x') == [
         'iprompt_ros.nodes.planner_node', 'iprompt_ros.tools', 'iprompt_ros.tools.bag']
+
+
+#: Longest module of the package, in lines: past it, a module is split at its seam.
+MAX_MODULE_LINES = 550
+
+
+def test_no_module_is_over_550_lines():
+    """planner_node.py, replay.py, planner.py and sip.py were over 600 lines, each two or three
+    ideas."""
+    long = {str(path.relative_to(ROOT)): n for path in sorted((ROOT / 'iprompt_ros').rglob('*.py'))
+            if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES}
+    assert not long, long
+
+
+def layout_table() -> dict[str, list[Path]]:
+    """The README's layout table: each row's first cell -> the paths it names. A name after the
+    first one of a cell is taken beside the first (``iprompt_ros/scene.py``, ``clusters.py``), else
+    from the repository's root (``config/*.yaml``)."""
+    import re
+
+    text = (ROOT / 'README.md').read_text()
+    table = text[text.index('## Layout'):]
+    table = table[:table.index('\n\n', table.index('| path |'))]
+    rows = {}
+    for line in table.splitlines():
+        cell = line.split('|')[1].strip() if line.startswith('| `') else ''
+        names = re.findall(r'`([^`]+)`', cell)
+        if not names:
+            continue
+        first = ROOT / names[0]
+        paths = [first]
+        for name in names[1:]:
+            beside = first.parent / name
+            found = beside.exists() or list(beside.parent.glob(beside.name))
+            paths.append(beside if found else ROOT / name)
+        rows[cell] = paths
+    return rows
+
+
+def test_the_readme_layout_table_matches_the_tree():
+    """Every path in the README's layout table exists, and every module and subpackage at the top
+    of the package has a row: the table had no row for replay.py, errors.py, frames.py, ..."""
+    rows = layout_table()
+    named = [path for paths in rows.values() for path in paths]
+    missing = [str(p.relative_to(ROOT)) for p in named
+               if not (p.exists() or list(p.parent.glob(p.name)))]
+    assert not missing, f'the layout table names what is not there: {missing}'
+    package = ROOT / 'iprompt_ros'
+    tree = [p for p in sorted(package.iterdir()) if (p.suffix == '.py' and p.name != '__init__.py')
+            or (p.is_dir() and (p / '__init__.py').is_file())]
+    unnamed = [str(p.relative_to(ROOT)) for p in tree if p not in named]
+    assert not unnamed, f'modules and packages without a row in the README layout table: {unnamed}'
+    assert (ROOT / 'docs' / 'architecture.md').is_file()
