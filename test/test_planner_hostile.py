@@ -169,6 +169,7 @@ def test_waiting_for_the_action_server_blocks_nothing(spawn, ros_context):
 
 def test_an_error_in_any_callback_is_caught_counted_and_answered(ros_context, monkeypatch):
     from iprompt_ros.nodes import planner_node as module
+    from iprompt_ros.ros import parameter_changes
 
     node = module.PlannerNode(context=ros_context)
     client = Client(ros_context)
@@ -185,7 +186,7 @@ def test_an_error_in_any_callback_is_caught_counted_and_answered(ros_context, mo
         monkeypatch.setattr(node, 'set_parameters', boom)                     # inside a service
         answer = client.call(SetBool, 'planner_node/set_pushing', SetBool.Request(data=False))
         assert not answer.success and 'internal error, nothing done: RuntimeError: injected' in answer.message
-        monkeypatch.setattr(module, 'build_planner', boom)                    # inside the parameter check
+        monkeypatch.setattr(parameter_changes, 'build_planner', boom)         # inside the parameter check
         request = SetParameters.Request(parameters=[Parameter('sip.cluster_radius', value=0.06).to_parameter_msg()])
         answer = client.call(SetParameters, 'planner_node/set_parameters', request).results[0]
         assert not answer.successful and 'nothing changed: RuntimeError: injected' in answer.reason
