@@ -6,7 +6,7 @@ and read-only flag. Everything else comes from these fields:
 
 * the validation (:func:`validate`, called by every parameter dataclass' ``__post_init__``);
 * the dotted ROS names and the conversion from and to them (:class:`ParameterSet`);
-* the ROS declaration, with ranges and read-only flags (:mod:`iprompt_ros.ros.parameters`);
+* the ROS declaration, with ranges and read-only flags (:mod:`iprompt_ros.ros.declare`);
 * the docs' parameter tables (:mod:`iprompt_ros.parameter_docs`).
 
 **Values are not declared here.** The rule, for every node: ``config/*.yaml`` hold values only,

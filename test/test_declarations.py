@@ -41,7 +41,7 @@ def test_every_declared_parameter_is_in_its_nodes_docs_table_and_the_tables_are_
 
 def test_adding_a_simulation_parameter_is_one_field_plus_its_value(tmp_path, ros_context):
     import rclpy
-    from iprompt_ros.ros.parameters import declare_parameters
+    from iprompt_ros.ros.declare import declare_parameters
 
     @dataclass(frozen=True)
     class WithWind(SimParams):          # the one edit: a field of the simulation's declaration

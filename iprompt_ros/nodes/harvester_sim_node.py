@@ -63,7 +63,7 @@ from iprompt_ros.errors import ERROR_NAMES, INVALID_GOAL, IPrompError, GoalError
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.resources import load_scene
 from iprompt_ros.ros.conversions import pose, time_stamp as stamp
-from iprompt_ros.ros.parameters import (accept_integers_for_doubles, check_changes,
+from iprompt_ros.ros.declare import (accept_integers_for_doubles, check_changes,
                                         declare_parameters, parameter_values)
 from iprompt_ros.ros.reports import harvester_pick_report
 from iprompt_ros.ros.robot_model import LATCHED_QOS, TF_QOS, RobotModel

@@ -79,7 +79,7 @@ from iprompt_ros.ros.detections import (Detections, decode_detections, in_planni
                                         tf_buffer)
 from iprompt_ros.ros.parameter_changes import (REFERENCE_SCENES, check_change, check_failed, plan_budget,
                                                static_transform)
-from iprompt_ros.ros.parameters import (accept_integers_for_doubles, declare_parameters, planner_parameters)
+from iprompt_ros.ros.declare import (accept_integers_for_doubles, declare_parameters, planner_parameters)
 from iprompt_ros.ros.reports import plan_report
 from iprompt_ros.scene import Scene
 

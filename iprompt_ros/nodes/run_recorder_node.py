@@ -46,7 +46,7 @@ from iprompt_ros.recording import definitions
 from iprompt_ros.recording.bag import BagError, BagWriter, qos_profile
 from iprompt_ros.recording.definitions import message_class
 from iprompt_ros.recording.params import RECORDER_NODE, RecorderParams
-from iprompt_ros.ros.parameters import declare_parameters, parameter_values
+from iprompt_ros.ros.declare import declare_parameters, parameter_values
 
 #: The topics recorded unless ``topics`` says otherwise (config/run_recorder.yaml).
 DEFAULT_TOPICS = list(RecorderParams.default().topics)

@@ -19,7 +19,7 @@ from iprompt_ros.frames import FrameTransform
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.plan_checks import PlanBudget, build_planner
 from iprompt_ros.ros.detections import TRANSFORM_PARAMETERS
-from iprompt_ros.ros.parameters import apply_changes
+from iprompt_ros.ros.declare import apply_changes
 from iprompt_ros.scene import Scene
 
 #: Scenes every parameter set is tried on before it is accepted (bundled, each with a ripe ``target``):
