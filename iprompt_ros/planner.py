@@ -22,269 +22,22 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
 
 from iprompt_ros.demonstrations import _interpolation_matrix, make_demonstrations
-from iprompt_ros.errors import (IPrompError, NotPickableError, ShapeError, TargetError,
-                                WorkspaceError)
+from iprompt_ros.errors import NotPickableError, WorkspaceError
 from iprompt_ros.kinematics import Differences, ScaraKinematics, time_scale
 from iprompt_ros.occlusion import SweptVolume
 from iprompt_ros.params import PlannerParams
+# Plan, next_target and pick_order live in iprompt_ros.picking; importing them from here works too.
+from iprompt_ros.picking import Plan, _point, next_target, pick_order  # noqa: F401
+from iprompt_ros.plan_layout import _FoldedFit, _Layout, _Step, mp2_interior
 from iprompt_ros.promp import Conditioning, ProMP
 from iprompt_ros.scene import Scene
-from iprompt_ros.sip import Passage, Push, SIPResult, plan_pushes
+from iprompt_ros.sip import SIPResult, plan_pushes
 from iprompt_ros.timing import PathTiming, TimingLimits, within_reference_limits
-
-
-@dataclass(frozen=True)
-class Plan:
-    """A planned pick. Times are execution times, after the time scaling.
-
-    Attributes
-    ----------
-    target_id : str
-    start, target, approach_point : array, shape (3,)
-        g_{t-1}, p_ts and p_bs.
-    times : array, shape (n,)
-    positions : array, shape (n, 3)
-        Mean of the I-ProMP, Cartesian, arm base frame.
-    covariances : array, shape (n, 3, 3)
-        Its marginal covariance (Eq. (4)).
-    via_points : array, shape (m, 3)
-        Every point the ProMPs were conditioned on, in time order.
-    via_times : array, shape (m,)
-    via_kinds : tuple of str, length m
-        ``start``, ``approach`` (p_bs), ``contact:<id>``, ``release:<id>``, ``below_target``,
-        ``target``.
-    via_errors : array, shape (m,)
-        Distance from the mean path to each via-point at its time (m).
-    pushes : tuple of Push
-    sip : SIPResult
-    joint_names : tuple of str
-    joint_positions, joint_velocities, joint_accelerations : array, shape (n, 3)
-    time_scales : tuple of float
-        Factors by which MP1's and MP2's nominal timing were stretched (uniform timing: to respect
-        the joint limits; optimal timing: timed over nominal duration of each phase).
-    clipped_samples : int
-        Samples whose joints were clipped to the position limits (0: nothing was clipped).
-    plan_time_s : float
-        Wall time spent in ``plan``.
-    timing : str
-        ``optimal`` or ``uniform`` (``timing.mode``).
-    """
-
-    target_id: str
-    start: np.ndarray
-    target: np.ndarray
-    approach_point: np.ndarray
-    times: np.ndarray
-    positions: np.ndarray
-    covariances: np.ndarray
-    via_points: np.ndarray
-    via_times: np.ndarray
-    via_kinds: tuple[str, ...]
-    via_errors: np.ndarray
-    pushes: tuple[Push, ...]
-    sip: SIPResult
-    joint_names: tuple[str, ...]
-    joint_positions: np.ndarray
-    joint_velocities: np.ndarray
-    joint_accelerations: np.ndarray
-    time_scales: tuple[float, ...]
-    clipped_samples: int
-    plan_time_s: float = field(default=0.0)
-    timing: str = field(default='uniform')
-
-    @property
-    def clipped(self) -> bool:
-        """Whether any joint sample was clipped to the limits."""
-        return self.clipped_samples > 0
-
-    @property
-    def duration(self) -> float:
-        return float(self.times[-1])
-
-    def to_dict(self) -> dict:
-        """Plain JSON-ready data: the fields ``iprompt-plan --json`` prints."""
-        return {
-            'target': self.target_id,
-            'pushes': [{'fruit_id': p.fruit_id, 'direction': p.direction.tolist(),
-                        'direction_name': p.direction_name, 'displacement': p.displacement,
-                        'pushed_position': p.pushed_position.tolist(), 'd_theta': p.d_theta}
-                       for p in self.pushes],
-            'via_points': self.via_points.tolist(),
-            'via_times': self.via_times.tolist(),
-            'via_kinds': list(self.via_kinds),
-            'times': self.times.tolist(),
-            'positions': self.positions.tolist(),
-            'joint_names': list(self.joint_names),
-            'joint_positions': self.joint_positions.tolist(),
-            'time_scales': list(self.time_scales),
-            'timing': self.timing,
-            'clipped_samples': self.clipped_samples,
-            'plan_time_s': self.plan_time_s,
-        }
-
-
-def _point(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
-    if array.shape != (3,):
-        raise ShapeError(f'{name} must have shape (3,), got {array.shape}')
-    if not np.all(np.isfinite(array)):
-        raise IPrompError(f'{name} {array.tolist()} is not finite')
-    return array
-
-
-def next_target(scene: Scene, start: Sequence[float] | np.ndarray) -> str:
-    """Return the ripe fruit nearest to ``start (3,)``, where the pick starts.
-
-    Cyclic picking along the row (the first in scene order of those equally near). planner_node
-    picks it next, and so do :meth:`IProMPPlanner.plan_all`, the evaluation and the replay
-    (:func:`pick_order`).
-
-    Raises
-    ------
-    TargetError
-        The scene has no ripe fruit.
-    """
-    return pick_order(scene, start, chain=False, count=1)[0]
-
-
-def pick_order(scene: Scene, start: Sequence[float] | np.ndarray, chain: bool = True,
-               count: int | None = None) -> list[str]:
-    """Return the ripe fruits of ``scene`` in the order they are picked.
-
-    Each the :func:`next_target` of the fruits not picked yet: from where the previous pick ended,
-    its target (``chain``), or from ``start`` every time (the arm goes back there between picks);
-    the first ``count`` (default all).
-
-    Raises
-    ------
-    TargetError
-        ``count`` is asked of a scene without ripe fruit.
-    """
-    current = _point('start', start)
-    left = [int(i) for i in np.flatnonzero(scene.ripe)]
-    if not left and count:
-        raise TargetError(f'no ripe fruit to pick in the scene {scene.name or "(unnamed)"}')
-    order: list[str] = []
-    while left and (count is None or len(order) < count):
-        k = left.pop(int(np.argmin(np.linalg.norm(scene.positions[left] - current, axis=1))))
-        order.append(scene.ids[k])
-        if chain:
-            current = scene.positions[k]
-    return order
-
-
-def mp2_interior(pushes: Sequence[Push], below: np.ndarray | None, push_variance: float,
-                 below_variance: float, passages: Sequence[Passage] = ()
-                 ) -> tuple[np.ndarray, list[str], list[float]]:
-    """MP2's interior via-points, in the order the rising funnel must meet them.
-
-    Each push keeps its contact point before its release point (the rim meets the fruit, then
-    carries it along u_p), a passage its low point before its high one; pushes come in the order
-    the funnel meets them, lowest contact point first; the point ``below (3,)`` the target, if
-    given, comes last, just before the target. Sorting every point by altitude on its own (as the
-    paper's "ordered by altitude" reads literally) can put a release before its contact, or the
-    below-target point between the two.
-
-    Returns
-    -------
-    points : array, shape (m, 3)
-    kinds : list of str, length m
-        ``contact:<id>``, ``release:<id>``, ``pass_low:<ids>``, ``pass_high:<ids>``,
-        ``below_target``.
-    variances : list of float, length m
-        Sigma_x* of each point.
-    """
-    steps = [(float(push.contact_point[2]), push) for push in pushes]
-    steps += [(float(passage.low[2]), passage) for passage in passages]
-    points, kinds, variances = [], [], []
-    for _, step in sorted(steps, key=lambda item: item[0]):
-        if isinstance(step, Passage):
-            points += [step.low, step.high]
-            name = '+'.join(step.fruit_ids)
-            kinds += [f'pass_low:{name}', f'pass_high:{name}']
-        else:
-            points += [step.contact_point, step.release_point]
-            kinds += [f'contact:{step.fruit_id}', f'release:{step.fruit_id}']
-        variances += [push_variance] * (len(points) - len(variances))
-    if below is not None:
-        points.append(below)
-        kinds.append('below_target')
-        variances.append(below_variance)
-    return np.array(points, dtype=float).reshape(-1, 3), kinds, variances
-
-
-class _FoldedFit:
-    """Eq. (3) for one phase, folded into matrices (see ``IProMPPlanner.learn_folded``).
-
-    ``gain (n_basis, 3)`` maps a demonstration's control points to its weights, ``residual
-    (n_steps, 3)`` to its fit residual; ``spread (n_basis,)`` is how an end-point offset moves the
-    weights.
-    """
-
-    def __init__(self, template: ProMP, phases: np.ndarray, interpolation: np.ndarray) -> None:
-        self.template = template
-        psi = template.basis(phases)
-        normal = template.reg * np.eye(template.n_basis) + psi.T @ psi
-        self.gain = np.linalg.solve(normal, psi.T @ interpolation)
-        self.residual = interpolation - psi @ self.gain
-        self.spread = self.gain[:, 1] + self.gain[:, 2]
-        self._spread_outer = np.outer(self.spread, self.spread)
-        residual_spread = self.residual[:, 1] + self.residual[:, 2]
-        self.residual_spread_sq = float(residual_spread @ residual_spread) / len(phases)
-        self._cov_w: np.ndarray | None = None
-        self._cov_key: tuple | None = None
-
-    def promp(self, control: np.ndarray, offset_cov: np.ndarray, offset_moment: np.ndarray,
-              prior_variance: float) -> ProMP:
-        """Return the ProMP fitted to demonstrations with mean control points ``control``.
-
-        ``control`` has shape (3, 3).
-        """
-        if self._cov_w is None or self._cov_key != (offset_cov.tobytes(), prior_variance):
-            k = len(self.spread)
-            cov_w = (offset_cov[:, None, :, None] * self._spread_outer[None, :, None, :]).reshape(
-                3 * k, 3 * k
-            )
-            # the diagonal, as a strided view
-            cov_w.reshape(-1)[::3 * k + 1] += prior_variance
-            cov_w.setflags(write=False)
-            self._cov_w, self._cov_key = cov_w, (offset_cov.tobytes(), prior_variance)
-        mean_w = (self.gain @ control).T.reshape(-1)
-        # mean residual per sample
-        beta = self.residual @ control
-        obs_cov = beta.T @ beta / len(beta) + self.residual_spread_sq * offset_moment
-        # Sigma_w depends on the offsets' spread only, not on start or goal: one (read-only) array
-        # serves every plan, which lets prepared conditionings be reused
-        # (IProMPPlanner._mp2_layout).
-        promp = self.template._copy_with(mean_w, self._cov_w)
-        promp.obs_cov = obs_cov
-        return promp
-
-
-@dataclass(frozen=True)
-class _Step:
-    """A prepared conditioning and the covariance of the path it gives (before Sigma_x)."""
-
-    conditioning: Conditioning
-    path_cov: np.ndarray          # (n, 3, 3)
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """Where a plan with a given number of via-points samples its path (see ``_mp2_layout``)."""
-
-    via_phases: np.ndarray        # MP2 phases of p_bs, the interior via-points and the target
-    grid: np.ndarray              # MP2 sample phases, via-point phases included
-    nominal_times: np.ndarray     # every sample's time before time scaling, MP1 then MP2
-    via_index: np.ndarray         # sample index of each via-point, the start first
-    # derivatives within MP1's and MP2's samples, time-scaled separately
-    differences: Differences
 
 
 class IProMPPlanner:
@@ -559,9 +312,7 @@ class IProMPPlanner:
 
     def _conditionings(self, mp1: ProMP, mp2: ProMP, layout: '_Layout', mp2_variances: tuple
                        ) -> tuple['_Step', '_Step']:
-        """Return prepared Eqs.
-
-        (6)-(7) for MP1 and for MP2 with this layout, and their path covariances.
+        """Return prepared Eqs. (6)-(7) for MP1 and MP2 with this layout, and the path covariances.
 
         Sigma_w is the same for every plan (``learn_folded``), and so are the phases and Sigma_x*
         of a layout: the gains and Sigma_w* are computed once, then each plan only updates its
@@ -589,9 +340,9 @@ class IProMPPlanner:
         return conditioned.cov(phases)
 
     def _mp2_layout(self, n_interior: int) -> '_Layout':
-        """Phases and sample grid of a plan with ``n_interior`` MP2 via-points.
+        """Return the phases and sample grid of a plan with ``n_interior`` MP2 via-points.
 
-        The via-points lie between p_bs and the target.
+        They lie between p_bs and the target.
 
         The grid holds the via-points' own phases, so the sampled path passes through every
         via-point at a sample; it depends only on the count, so it is built once per count.

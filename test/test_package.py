@@ -332,3 +332,160 @@ def test_every_repository_path_in_the_docs_exists():
     stale = [t for t in tracked if Path(t).suffix in ('.py', '.yaml', '.md', '.xml')
              and 'READING.md' in (ROOT / t).read_text() and t != 'test/test_package.py']
     assert not stale, stale
+
+
+def top_level_imports(source: str) -> set[str]:
+    """Return the top-level modules a Python source imports absolutely (also inside functions)."""
+    import ast
+
+    names = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names |= {alias.name.split('.')[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split('.')[0])
+    return names
+
+
+def test_no_test_imports_another_test_or_a_bench():
+    """test_report imported test_replay, which imported test_recording and test_planner_node.
+
+    A test file is collected and run by pytest, so what tests share lives in test/helpers/ (or in
+    conftest.py's fixtures); the benches are command lines, not libraries.
+    """
+    import re
+
+    benches = {path.stem for path in (ROOT / 'bench').glob('*.py')} | {'bench'}
+    found = []
+    for path in sorted((ROOT / 'test').rglob('*.py')):
+        text, where = path.read_text(), path.relative_to(ROOT)
+        found += [f'{where} imports {m}' for m in sorted(top_level_imports(text))
+                  if m.startswith('test_') or m in benches]
+        found += [f'{where}: {line.strip()}' for line in text.splitlines()
+                  if re.search(r'sys\.path\.(insert|append)\(.*bench', line)]
+    assert not found, found
+    # ... and it would see them, also inside a function
+    assert top_level_imports('def f():\n    from test_replay import Run\nimport hardening\n') == {
+        'test_replay', 'hardening'}
+
+
+#: The layers a library module of the package must not import: the nodes and the command lines
+#: build on the library, not the other way round.
+UPPER_LAYERS = ('iprompt_ros.nodes', 'iprompt_ros.tools')
+
+
+def upward_imports(source: str, module: str) -> list[str]:
+    """Return the modules of UPPER_LAYERS that ``source``.
+
+    (the text of module ``module``, dotted) imports: absolute or relative, ``import``, ``from x
+    import y`` and ``from iprompt_ros import tools``.
+    """
+    import ast
+
+    package = module.split('.')
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = package[:len(package) - node.level] if node.level else []
+            full = '.'.join(base + ([node.module] if node.module else []))
+            names = [full] + [f'{full}.{alias.name}' for alias in node.names]
+        else:
+            continue
+        found += [name for name in names
+                  if any(name == layer or name.startswith(layer + '.') for layer in UPPER_LAYERS)]
+    return sorted(set(found))
+
+
+def test_no_library_module_imports_a_node_or_a_command_line():
+    """hardening/damaged_bags.py imported the tools' ``main``; replay.py imported from a node."""
+    found = {}
+    for path in sorted((ROOT / 'iprompt_ros').rglob('*.py')):
+        parts = path.relative_to(ROOT).with_suffix('').parts
+        if parts[1] in ('nodes', 'tools'):
+            continue
+        # a relative import counts from the module's package (``pkg.__init__``'s is ``pkg``)
+        upward = upward_imports(path.read_text(), '.'.join(parts))
+        if upward:
+            found[str(path.relative_to(ROOT))] = upward
+    assert not found, found
+    # ... and it would see them, absolute, relative or as a package's attribute
+    sample = ('import iprompt_ros.nodes.planner_node\nfrom ..tools import bag\n'
+              'def f():\n    from iprompt_ros import tools\nfrom iprompt_ros.toolsy import x\n')
+    assert upward_imports(sample, 'iprompt_ros.hardening.x') == [
+        'iprompt_ros.nodes.planner_node', 'iprompt_ros.tools', 'iprompt_ros.tools.bag']
+
+
+#: Longest module of the package, in lines: past it, a module is split at its seam.
+MAX_MODULE_LINES = 550
+
+
+#: Modules still over the limit, each at most this long, until split (the ratchet only tightens).
+OVER_THE_LIMIT = {
+    'iprompt_ros/evaluation/lane.py': 660,
+    'iprompt_ros/hardening/hostile_sim.py': 560,
+    'iprompt_ros/nodes/harvester_sim_node.py': 640,
+    'iprompt_ros/nodes/planner_node.py': 660,
+    'iprompt_ros/ros/trajectory_goals.py': 605,
+    'iprompt_ros/sim/world.py': 590,
+}
+
+
+def test_no_module_is_over_550_lines():
+    """planner_node.py, replay.py, planner.py and sip.py were over 600 lines.
+
+    Each two or three ideas. The modules of OVER_THE_LIMIT may not grow, and leave it when split.
+    """
+    long = {str(path.relative_to(ROOT)): n for path in sorted((ROOT / 'iprompt_ros').rglob('*.py'))
+            if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES}
+    grown = {name: n for name, n in long.items() if n > OVER_THE_LIMIT.get(name, MAX_MODULE_LINES)}
+    assert not grown, grown
+    split = set(OVER_THE_LIMIT) - set(long)
+    assert not split, f'split: take {split} off OVER_THE_LIMIT'
+
+
+def layout_table() -> dict[str, list[Path]]:
+    """Return the README's layout table: each row's first cell -> the paths it names.
+
+    A name after the first one of a cell is taken beside the first (``iprompt_ros/scene.py``,
+    ``clusters.py``), else from the repository's root (``config/*.yaml``).
+    """
+    import re
+
+    text = (ROOT / 'README.md').read_text()
+    table = text[text.index('## Layout'):]
+    table = table[:table.index('\n\n', table.index('| path |'))]
+    rows = {}
+    for line in table.splitlines():
+        cell = line.split('|')[1].strip() if line.startswith('| `') else ''
+        names = re.findall(r'`([^`]+)`', cell)
+        if not names:
+            continue
+        first = ROOT / names[0]
+        paths = [first]
+        for name in names[1:]:
+            beside = first.parent / name
+            found = beside.exists() or list(beside.parent.glob(beside.name))
+            paths.append(beside if found else ROOT / name)
+        rows[cell] = paths
+    return rows
+
+
+def test_the_readme_layout_table_matches_the_tree():
+    """Every path in the README's layout table exists.
+
+    And every module and subpackage at the top of the package has a row: the table had no row for
+    replay.py, errors.py, frames.py, ...
+    """
+    rows = layout_table()
+    named = [path for paths in rows.values() for path in paths]
+    missing = [str(p.relative_to(ROOT)) for p in named
+               if not (p.exists() or list(p.parent.glob(p.name)))]
+    assert not missing, f'the layout table names what is not there: {missing}'
+    package = ROOT / 'iprompt_ros'
+    tree = [p for p in sorted(package.iterdir()) if (p.suffix == '.py' and p.name != '__init__.py')
+            or (p.is_dir() and (p / '__init__.py').is_file())]
+    unnamed = [str(p.relative_to(ROOT)) for p in tree if p not in named]
+    assert not unnamed, f'modules and packages without a row in the README layout table: {unnamed}'
+    assert (ROOT / 'docs' / 'architecture.md').is_file()

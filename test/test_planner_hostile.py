@@ -28,8 +28,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
-from test_planner_node import Client, fig7b_detections  # noqa: E402
-
+from helpers.planner import Client, fig7b_detections  # noqa: E402
 from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.hardening import hostile_planner  # noqa: E402
 
@@ -219,6 +218,7 @@ def test_waiting_for_the_action_server_blocks_nothing(spawn, ros_context):
 
 def test_an_error_in_any_callback_is_caught_counted_and_answered(ros_context, monkeypatch):
     from iprompt_ros.nodes import planner_node as module
+    from iprompt_ros.ros import parameter_changes
 
     node = module.PlannerNode(context=ros_context)
     client = Client(ros_context)
@@ -240,7 +240,7 @@ def test_an_error_in_any_callback_is_caught_counted_and_answered(ros_context, mo
             and 'internal error, nothing done: RuntimeError: injected' in answer.message
         )
         # inside the parameter check
-        monkeypatch.setattr(module, 'build_planner', boom)
+        monkeypatch.setattr(parameter_changes, 'build_planner', boom)
         request = SetParameters.Request(
             parameters=[Parameter('sip.cluster_radius', value=0.06).to_parameter_msg()]
         )

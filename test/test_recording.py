@@ -31,13 +31,14 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from helpers.bags import chunk_indexes, flip_bit, foreign_mcap, key  # noqa: E402
 from iprompt_ros.recording import definitions  # noqa: E402
-from iprompt_ros.recording.bag import (  # noqa: E402
+from iprompt_ros.recording.bag import (
     MAGIC,
     BagError,
     BagWriter,
     bag_info,
-    iter_raw_messages,
+    iter_raw_messages,  # noqa: E402
     normalize_qos_profiles,
     qos_profile,
     read_metadata,
@@ -111,30 +112,6 @@ def sample(topic: str, i: int):
             pushes=[Push(fruit_id='unripe_0', direction=Vector3(x=-1.0))] * (i % 2),
         )
     return Clock(clock=Time(sec=1000 + i, nanosec=i))
-
-
-def foreign_mcap(path: Path) -> Path:
-    """Return an MCAP file another tool wrote at ``path``: no ros2 profile, a JSON channel."""
-    with open(path, 'wb') as stream:
-        writer = McapWriter(stream)
-        writer.start(profile='', library='someone else')
-        schema = writer.register_schema('Point', 'jsonschema', b'{}')
-        channel = writer.register_channel('/points', 'json', schema)
-        writer.add_message(channel, 1, b'{"x": 1}', 1)
-        writer.finish()
-    return path
-
-
-def key(topic: str, message) -> str:
-    """Return what tells the messages of a topic apart, from rclpy.
-
-    Mcap_ros2 or rosbags objects alike.
-    """
-    if topic == '/planner_node/plan_report':
-        return message.target_id
-    if topic == '/clock':
-        return f'clock {message.clock.sec}'
-    return message.header.frame_id
 
 
 def write_sample_bag(
@@ -403,10 +380,7 @@ def test_qos_profiles_accept_rosbag2_v8_integers_and_yaml():
 # -------------------------------------------------------------------------------------- recovery
 
 def write_with_known_chunks(directory: Path, per_chunk: int = 5, chunks: int = 6):
-    """Return a bag whose chunks end at known messages.
-
-    Returns (written, file sizes after each chunk).
-    """
+    """Return a bag whose chunks end at known messages: (written, file sizes after each chunk)."""
     writer = BagWriter(directory, chunk_size=1 << 30, flush_period=None, metadata_period=None)
     for topic, (type_name, _) in TYPES.items():
         writer.add_topic(topic, type_name, [VOLATILE])
@@ -603,20 +577,6 @@ def test_bag_module_and_command_import_no_ros():
 
 # -------------------------------------------------------------------------------------------
 # damage
-
-def chunk_indexes(file: Path):
-    """Return the chunk indexes of a complete file's summary, in file order."""
-    with open(file, 'rb') as stream:
-        return sorted(
-            make_reader(stream).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset
-        )
-
-
-def flip_bit(file: Path, offset: int, bit: int = 3) -> None:
-    data = bytearray(file.read_bytes())
-    data[offset] ^= 1 << bit
-    file.write_bytes(bytes(data))
-
 
 def damaged_bag(tmp_path: Path, chunk: int = 1, count: int = 40):
     """Return a sample bag of small chunks with one bit flipped in the records of chunk ``chunk``.

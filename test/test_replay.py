@@ -10,9 +10,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
 
 import numpy as np
 import pytest
@@ -28,155 +26,22 @@ from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from iprompt_ros import replay  # noqa: E402
+from helpers.bags import bad_bags, copy_bag, one_line, small_bag  # noqa: E402
+from helpers.planner import CAMERA, fig7b_detections, in_camera  # noqa: E402
+from iprompt_ros.recording import decoding, regression  # noqa: E402
 from iprompt_ros.errors import IPrompError  # noqa: E402
 from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages  # noqa: E402
 from iprompt_ros.ros.cdr import encode_joint_trajectory  # noqa: E402
 from iprompt_ros.tools import replay as tool  # noqa: E402
-from test_recording import foreign_mcap  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@dataclass
-class Run:
-    """A recorded run and what a subscriber saw of it live, in arrival order.
-
-    ``('plan', report)``, ``('status', GoalStatusArray)``, ``('pick', report)``.
-    """
-
-    bag: Path
-    events: list[tuple[str, Any]]
-
-    @property
-    def picks(self) -> list[Any]:
-        return [message for kind, message in self.events if kind == 'pick']
-
-
-def record_run(
-    work: Path, scenes: Sequence[str] = ('c_iv', 'fig7b'), real_time_factor: float = 2.0
-) -> Run:
-    """Return what ``iprompt-demo`` does.
-
-    (simulation, planner and recorder processes; every ripe fruit of each scene picked through the
-    action), except that the picking waits until the recorder records every topic.
-
-    The demo starts picking as soon as the simulation answers; its recorder, which subscribes to a
-    topic only once it has discovered a publisher, can then miss the first picks or (at
-    real_time_factor 0, the demo's default) the whole run. At 2x real time the recorder also keeps
-    up with /clock to the end.
-    """
-    from rclpy.context import Context
-
-    from iprompt_ros.graph import (
-        GraphError,
-        HarvesterClient,
-        Processes,
-        free_domain,
-        node_argv,
-        node_env,
-    )
-    from iprompt_ros.nodes.run_recorder_node import DEFAULT_TOPICS
-    from iprompt_ros.resources import config_path
-    from iprompt_ros.scene import Scene
-
-    domain = free_domain()
-    env = node_env(domain)
-    output = work / 'run'
-    commands = {
-        'harvester_sim_node': dict(scene=scenes[0], real_time_factor=real_time_factor),
-        'planner_node': dict(use_sim_time=True),
-        'run_recorder_node': dict(output=output),
-    }
-    processes = Processes()
-    for name, parameters in commands.items():
-        processes.start(
-            name,
-            node_argv(f'iprompt_ros.nodes.{name}', **parameters),
-            work / f'{name}.log',
-            env,
-            work,
-        )
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node('harvest', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    client = HarvesterClient(node, executor, goal_status=True)
-    recorder_log = work / 'run_recorder_node.log'
-    wanted = ['/' + t.lstrip('/') for t in DEFAULT_TOPICS]
-
-    def logs() -> str:
-        return '\n'.join(f'--- {p.name}:\n' + p.read_text()[-3000:] for p in work.glob('*.log'))
-
-    def wait(condition, seconds: float, what: str) -> None:
-        if not client.wait(condition, seconds):
-            raise AssertionError(f'timed out waiting for {what}\n{logs()}')
-
-    try:
-        wait(lambda: all(f'recording {t} (' in recorder_log.read_text() for t in wanted), 90,
-             'the recorder to record every topic')
-        for name in scenes:
-            try:
-                # as the demo: load it into both nodes (the planner labels its plans), pick every
-                # fruit
-                if not client.load_scene(name, plans=2, timeout=60, call_timeout=60):
-                    raise AssertionError(
-                        f'timed out waiting for plans on the {name} detections\n{logs()}'
-                    )
-                picks = len(client.pick_reports)
-                answer = client.pick_all(60)
-            except GraphError as exc:
-                raise AssertionError(f'{exc}\n{logs()}') from None
-            assert answer[0], answer[1]
-            ripe = len(Scene.from_yaml(config_path('scenes', f'{name}.yaml')).ripe_ids)
-            wait(lambda: len(client.pick_reports) >= picks + ripe, 120, f'the picks of {name}')
-        client.wait(lambda: False, 1.0)              # the recorder takes in the last messages
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
-        processes.stop(grace=20.0)
-    events = client.events
-    (directory,) = output.iterdir()
-    return Run(directory, events)
-
-
 @pytest.fixture(scope='module')
-def run(tmp_path_factory) -> Run:
-    """One recorded run: C_IV and Fig. 7b picked by the simulation.
-
-    Planner and recorder processes.
-    """
-    with pytest.MonkeyPatch.context() as patch:
-        # this process's participant stays on this host too
-        patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        return record_run(tmp_path_factory.mktemp('harvest'))
-
-
-@pytest.fixture(scope='module')
-def bag(run) -> Path:
-    return run.bag
-
-
-def copy_bag(
-    source: Path, target: Path, keep=lambda raw: True, change=lambda raw: raw.data
-) -> Path:
-    """Return a copy of a bag written with BagWriter, with only the messages ``keep`` accepts.
-
-    As ``change`` makes them.
-    """
-    info = bag_info(source)
-    with BagWriter(target, flush_period=None, metadata_period=None) as writer:
-        for topic in info.topics:
-            writer.add_topic(
-                topic.name, topic.type, topic.offered_qos_profiles, topic.type_description_hash
-            )
-        for raw in iter_raw_messages(source):
-            if keep(raw):
-                writer.write(raw.topic, change(raw), raw.log_time_ns, raw.publish_time_ns)
-    return target
+def bag(recorded_run) -> Path:
+    """Return the bag of the run test/conftest.py records once for this file and test_report.py."""
+    return recorded_run.bag
 
 
 # ------------------------------------------------------------------------------------------ replan
@@ -205,8 +70,8 @@ def test_replan_from_the_command_line(bag):
 
 
 def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
-    recording = replay.load_recording(bag, tool.REPLAN_ROLES)
-    results = replay.replan(recording, replay.ReplanSettings.load())
+    recording = decoding.load_recording(bag, tool.REPLAN_ROLES)
+    results = regression.replan(recording, regression.ReplanSettings.load())
     checked = next(r for r in results if r.status == 'ok')
     stamp = checked.plan.stamp_ns
 
@@ -214,7 +79,7 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
         if raw.topic != '/planned_trajectory':
             return raw.data
         message = deserialize_message(raw.data, JointTrajectory)
-        if replay.stamp_ns(message.header.stamp) != stamp:
+        if decoding.stamp_ns(message.header.stamp) != stamp:
             return raw.data
         positions = [list(p.positions) for p in message.points]
         # one joint of one point, by 2 microradians
@@ -239,7 +104,7 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
     # Only the plan(s) of the changed trajectory (two plans made within one /clock tick share a
     # stamp).
     assert differing and all(
-        f'stamp {replay.stamp_text(stamp)}' in line
+        f'stamp {decoding.stamp_text(stamp)}' in line
         and '|dq| 2e-06 rad' in line
         and '|dt| 0 s  differs: above the tolerance' in line
         for line in differing
@@ -251,26 +116,23 @@ def test_a_tampered_trajectory_fails_the_regression(bag, tmp_path, capsys):
 
 
 def test_a_plan_the_bag_lost_fails_the_regression(bag, tmp_path, capsys):
-    """iprompt-replay --replan printed "4 skipped ... PASS" with trajectories lost.
-
-    The recorder had lost those trajectories.
-    """
-    recording = replay.load_recording(bag, tool.REPLAN_ROLES)
+    """iprompt-replay --replan printed "4 skipped ... PASS" when the recorder lost trajectories."""
+    recording = decoding.load_recording(bag, tool.REPLAN_ROLES)
     # Stamps of recorded plans (the recorder may also hold older latched trajectories without a
     # report).
-    stamps = sorted({p.stamp_ns for p in replay.plan_records(recording)})
+    stamps = sorted({p.stamp_ns for p in decoding.plan_records(recording)})
     assert len(stamps) >= 3
     lost = stamps[len(stamps) // 2]                       # one in the middle of the recording
 
     def keep(raw):
         return raw.topic != '/planned_trajectory' or \
-            replay.stamp_ns(deserialize_message(raw.data, JointTrajectory).header.stamp) != lost
+            decoding.stamp_ns(deserialize_message(raw.data, JointTrajectory).header.stamp) != lost
 
     holed = copy_bag(bag, tmp_path / 'holed', keep=keep)
     assert tool.main(['--replan', str(holed), '-q']) == 1
     out = capsys.readouterr().out
     assert (
-        f'stamp {replay.stamp_text(lost)}' in out
+        f'stamp {decoding.stamp_text(lost)}' in out
         and 'missing: its planned_trajectory is not in the bag' in out
     )
     assert (
@@ -283,7 +145,7 @@ def test_a_plan_the_bag_lost_fails_the_regression(bag, tmp_path, capsys):
         bag,
         tmp_path / 'late',
         keep=lambda raw: raw.topic != '/planned_trajectory'
-        or replay.stamp_ns(deserialize_message(raw.data, JointTrajectory).header.stamp)
+        or decoding.stamp_ns(deserialize_message(raw.data, JointTrajectory).header.stamp)
         >= stamps[1],
     )
     assert tool.main(['--replan', str(late), '-q']) == 0
@@ -310,7 +172,7 @@ class Listener:
         qos = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE)
         for name, type_name in topics.items():
             self.node.create_subscription(
-                replay.load_class(type_name),
+                decoding.load_class(type_name),
                 name,
                 lambda data, name=name: self.received[name].append(data),
                 qos,
@@ -320,7 +182,7 @@ class Listener:
             self.node.create_subscription(
                 Clock,
                 '/clock',
-                lambda m: self.clock.append(replay.stamp_ns(m.clock)),
+                lambda m: self.clock.append(decoding.stamp_ns(m.clock)),
                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
             )
         self.executor = SingleThreadedExecutor(context=context)
@@ -390,27 +252,6 @@ def test_play_publishes_every_message_in_order_with_clock(bag, ros_env, ros_cont
     )
     # /clock was not selected
     assert '--clock: the recorded /clock is not played' not in run.stderr
-
-
-def small_bag(directory: Path, texts: list[str | bytes], extra_type: bool = False) -> Path:
-    """Return a bag of /chatter std_msgs/String messages 10 ms apart.
-
-    (bytes are written as they are).
-    """
-    with BagWriter(directory, flush_period=None, metadata_period=None) as writer:
-        writer.add_topic('/chatter', 'std_msgs/msg/String')
-        for k, text in enumerate(texts):
-            data = text if isinstance(text, bytes) else bytes(serialize_message(String(data=text)))
-            writer.write('/chatter', data, 1_000_000_000 + k * 10_000_000)
-        if extra_type:
-            writer.add_topic(
-                '/elsewhere',
-                'nowhere_msgs/msg/Thing',
-                definition=('ros2msg', 'int32 x\n'),
-                type_hash='',
-            )
-            writer.write('/elsewhere', b'\x00\x01\x00\x00\x01\x00\x00\x00', 1_100_000_000)
-    return directory
 
 
 def test_undecodable_messages_are_skipped_and_counted(tmp_path, ros_env, ros_context):
@@ -495,39 +336,9 @@ def test_start_paused_waits_for_resume_and_loops(tmp_path, ros_env, ros_context)
 # ------------------------------------------------------------------------------------------ bad
 # input
 
-def bad_inputs(tmp_path: Path, real: Path) -> dict[str, tuple[Path, str]]:
-    """Name -> (path, what the one-line message must say)."""
-    (tmp_path / 'empty.mcap').write_bytes(b'')
-    data = next(real.glob('*.mcap')).read_bytes()
-    (tmp_path / 'truncated.mcap').write_bytes(data[: len(data) // 2])
-    (tmp_path / 'notes.mcap').write_text('not a bag at all\n')
-    (tmp_path / 'nothing').mkdir()
-    sqlite = tmp_path / 'sqlite_bag'
-    sqlite.mkdir()
-    (sqlite / 'sqlite_bag_0.db3').write_bytes(b'SQLite format 3\x00')
-    (sqlite / 'metadata.yaml').write_text(
-        'rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n'
-    )
-    return {
-        'missing': (tmp_path / 'missing', 'no such file or directory'),
-        'empty': (tmp_path / 'empty.mcap', 'empty file'),
-        'truncated': (tmp_path / 'truncated.mcap', 'truncated (no MCAP footer'),
-        'not mcap': (tmp_path / 'notes.mcap', 'not an MCAP file'),
-        'no mcap in directory': (tmp_path / 'nothing', 'no .mcap file'),
-        'sqlite3 bag': (sqlite, 'a sqlite3 bag'),
-        'another tool': (foreign_mcap(tmp_path / 'other.mcap'), 'not a ROS 2 bag'),
-    }
-
-
-def one_line(capsys) -> str:
-    captured = capsys.readouterr()
-    assert captured.err.count('\n') == 1 and 'Traceback' not in captured.err, captured.err
-    return captured.err
-
-
 @pytest.mark.parametrize('mode', [[], ['--replan']])
 def test_bad_bags_are_one_line_and_exit_2(mode, bag, tmp_path, capsys):
-    for name, (path, message) in bad_inputs(tmp_path, bag).items():
+    for name, (path, message) in bad_bags(tmp_path, bag).items():
         assert tool.main([*mode, str(path)]) == 2, name
         err = one_line(capsys)
         assert err.startswith('iprompt-replay: ') and message in err, (name, err)
@@ -623,29 +434,27 @@ def test_replan_settings_take_the_nodes_own_parameters_and_its_detection_frame(t
     (``ros2 param dump``) names its scene label and detection frame: the label changes no plan, the
     frame's static transform makes the scene the node planned on.
     """
-    from test_planner_node import CAMERA, fig7b_detections, in_camera
-
     params = tmp_path / 'planner.yaml'
     params.write_text(
         'planner_node:\n  ros__parameters:\n    scene: fig7b\n    detection_frame: camera\n'
         f'    detection_translation: {CAMERA.translation.tolist()}\n'
         f'    detection_rotation: {CAMERA.rotation.tolist()}\n'
     )
-    settings = replay.ReplanSettings.load(params)
+    settings = regression.ReplanSettings.load(params)
     assert settings.transform is not None and settings.transform.child == 'camera'
     ripe, unripe, _scene = fig7b_detections()
-    seen = replay.scene_of(in_camera(ripe), in_camera(unripe), settings)
+    seen = regression.scene_of(in_camera(ripe), in_camera(unripe), settings)
     np.testing.assert_allclose(
-        seen.positions, replay.scene_of(ripe, unripe, settings).positions, atol=1e-12
+        seen.positions, regression.scene_of(ripe, unripe, settings).positions, atol=1e-12
     )
     # without the transform, camera-frame detections are refused as the node refuses them
     with pytest.raises(IPrompError, match="frame 'camera'"):
-        replay.scene_of(in_camera(ripe), in_camera(unripe), replay.ReplanSettings.load())
+        regression.scene_of(in_camera(ripe), in_camera(unripe), regression.ReplanSettings.load())
 
 
-def test_the_replay_library_imports_no_node_and_no_tool():
+def test_the_replay_libraries_import_no_node_and_no_tool():
     # A library reaches no further up than the core: the nodes and the command lines build on it.
-    code = ('import sys; import iprompt_ros.replay; '
+    code = ('import sys; import iprompt_ros.recording.regression, iprompt_ros.recording.picks; '
             'print(sorted(m for m in sys.modules if m.startswith(("iprompt_ros.nodes", '
             '"iprompt_ros.tools"))))')
     out = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True,

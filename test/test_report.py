@@ -17,23 +17,22 @@ pytest.importorskip('matplotlib')
 import numpy as np  # noqa: E402
 from iprompt_msgs.msg import FruitDistances  # noqa: E402
 
-from iprompt_ros import replay  # noqa: E402
+from helpers.bags import bad_bags, chunk_indexes, copy_bag, flip_bit, one_line, small_bag  # noqa: E402
+from helpers.runs import Run  # noqa: E402
+from iprompt_ros.recording import decoding, figures, picks, regression  # noqa: E402
 from iprompt_ros.tools import report  # noqa: E402
-from test_replay import Run, bad_inputs, copy_bag, one_line, record_run, small_bag  # noqa: E402
 
 PNG = b'\x89PNG\r\n\x1a\n'
 
 
 @pytest.fixture(scope='module')
-def run(tmp_path_factory) -> Run:
+def run(recorded_run) -> Run:
     """One recorded run (C_IV, Fig. 7b) and the pick reports.
 
-    Plan reports and goal statuses seen live.
+    Plan reports and goal statuses seen live (test/conftest.py records it once for this file and
+    test_replay.py).
     """
-    with pytest.MonkeyPatch.context() as patch:
-        # this process's participant stays on this host too
-        patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        return record_run(tmp_path_factory.mktemp('harvest'))
+    return recorded_run
 
 
 def executed_plan_times(run: Run) -> list[float]:
@@ -167,10 +166,10 @@ def test_plots_are_written_per_pick(run, tmp_path, capsys):
 
 
 def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
-    recording = replay.load_recording(run.bag, report.PLOT_ROLES)
-    settings = replay.ReplanSettings.load()
-    pick = replay.picks(recording)[1]
-    recorded = report.planned_path(recording, pick, settings)
+    recording = decoding.load_recording(run.bag, report.PLOT_ROLES)
+    settings = regression.ReplanSettings.load()
+    pick = picks.picks(recording)[1]
+    recorded = figures.planned_path(recording, pick, settings)
     plan = executed_plans(run)[1]
     assert recorded.source == 'recorded planned_path' and len(recorded.stems) == len(plan.pushes)
     assert len(recorded.via_points) == len(plan.via_points)
@@ -180,9 +179,9 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
         tmp_path / 'stripped',
         keep=lambda raw: raw.topic not in ('/planned_path', recording.topics['feedback']),
     )
-    bare = replay.load_recording(stripped, report.PLOT_ROLES)
-    pick = replay.picks(bare)[1]
-    again = report.planned_path(bare, pick, settings)
+    bare = decoding.load_recording(stripped, report.PLOT_ROLES)
+    pick = picks.picks(bare)[1]
+    again = figures.planned_path(bare, pick, settings)
     assert again.source.startswith('re-planned')
     # the markers hold the plan's mean exactly
     np.testing.assert_array_equal(again.mean, recorded.mean)
@@ -193,33 +192,33 @@ def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
     names = list(settings.params.arm.joint_names)
     from iprompt_ros.kinematics import ScaraKinematics
 
-    times, q, _gripper = report.executed_path(
+    times, q, _gripper = figures.executed_path(
         bare, names, ScaraKinematics(settings.params.arm), start, pick.end_ns
     )
     assert len(times) > 20 and np.all(np.diff(times) > 0)
-    error_times, errors, source = report.tracking_error(
+    error_times, errors, source = figures.tracking_error(
         bare, pick, names, start, pick.end_ns, (times, q)
     )
     assert source.startswith('planned trajectory') and len(error_times) == len(times)
     # the arm follows the plan until the pick
     assert np.nanmax(np.abs(errors[: len(errors) // 2])) < 0.05
-    written = report.plot_pick(bare, pick, settings, tmp_path / 'plots' / 'bare.png')
+    written = figures.plot_pick(bare, pick, settings, tmp_path / 'plots' / 'bare.png')
     assert written.read_bytes()[:8] == PNG and written.stat().st_size > 50_000
 
 
 def test_fruit_tracks_follow_the_pushed_neighbours(run):
-    recording = replay.load_recording(run.bag, report.PLOT_ROLES)
-    pick = replay.picks(recording)[1]  # Fig. 7b: n1 and n2 pushed aside
+    recording = decoding.load_recording(run.bag, report.PLOT_ROLES)
+    pick = picks.picks(recording)[1]  # Fig. 7b: n1 and n2 pushed aside
     tracks = {
-        t.fruit_id: t for t in report.fruit_tracks(recording, pick, pick.start_ns, pick.end_ns)
+        t.fruit_id: t for t in figures.fruit_tracks(recording, pick, pick.start_ns, pick.end_ns)
     }
     assert set(tracks) == {'target', 'n1', 'n2'}
     # the fruits at rest, planned on
-    ripe, unripe = replay.detection_pair(recording, pick.plan)
+    ripe, unripe = decoding.detection_pair(recording, pick.plan)
     rest = {
         pick.fruit_ids[f'{kind}_{i}']: position
         for kind, message in (('ripe', ripe), ('unripe', unripe))
-        for i, position in enumerate(report._poses(message.message))
+        for i, position in enumerate(figures._poses(message.message))
     }
     np.testing.assert_allclose(tracks['target'].positions[0], rest['target'], atol=0.01)
     for fruit in pick.fruits:
@@ -235,7 +234,7 @@ def test_fruit_tracks_follow_the_pushed_neighbours(run):
 # input
 
 def test_bad_bags_are_one_line_and_exit_2(run, tmp_path, capsys):
-    for name, (path, message) in bad_inputs(tmp_path, run.bag).items():
+    for name, (path, message) in bad_bags(tmp_path, run.bag).items():
         assert report.main([str(path)]) == 2, name
         err = one_line(capsys)
         assert err.startswith('iprompt-report: ') and message in err, (name, err)
@@ -288,8 +287,6 @@ def test_bad_parameter_file_is_one_line(run, tmp_path, capsys):
 
 def test_a_damaged_bag_is_refused_unless_allowed_and_the_loss_is_said(run, tmp_path, capsys):
     # A chunk failing its CRC was skipped silently: exit 0 with one pick fewer.
-    from test_recording import chunk_indexes, flip_bit
-
     from iprompt_ros.recording.bag import BagWriter, bag_info, iter_raw_messages
     from iprompt_ros.tools import replay as replay_tool
 

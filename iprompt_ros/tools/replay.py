@@ -26,13 +26,13 @@ For every recorded ``planner_node/plan_report``: the detection pair it names (it
 planner_node builds of it, the plan from the recorded start with the planner's parameters
 (``config/planner.yaml``, or ``--params FILE``, then ``--set NAME=VALUE``), compared with the
 recorded ``planned_trajectory`` of that report (same header stamp; see
-:func:`iprompt_ros.replay.match_by_stamp`). One line per plan: the largest joint-position
-difference (rad, m for the z joint) and time difference (s); then the largest overall. Exit status
-0 when every compared plan is within ``--tolerance`` (rad) and ``--time-tolerance`` (s), 1 when one
-is not (or cannot be planned now) or when the bag lost a plan's trajectory or detections
-(``missing``: published while their topic was recorded, yet not in the bag, so that plan goes
-unchecked), 2 when nothing could be compared. Plans made before the recording of what they need
-began are ``skipped``.
+:func:`iprompt_ros.recording.decoding.match_by_stamp`). One line per plan: the largest
+joint-position difference (rad, m for the z joint) and time difference (s); then the largest
+overall. Exit status 0 when every compared plan is within ``--tolerance`` (rad) and
+``--time-tolerance`` (s), 1 when one is not (or cannot be planned now) or when the bag lost a
+plan's trajectory or detections (``missing``: published while their topic was recorded, yet not in
+the bag, so that plan goes unchecked), 2 when nothing could be compared. Plans made before the
+recording of what they need began are ``skipped``.
 
 Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, missing topics, and a
 damaged file unless ``--allow-damaged``) are one line on stderr and exit status 2. With
@@ -53,18 +53,9 @@ import yaml
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.graph import spin_for, spin_until
 from iprompt_ros.recording.bag import BagError, BagInfo, TopicInfo, iter_raw_messages
-from iprompt_ros.replay import (
-    DecodeError,
-    ReplanSettings,
-    ReplayError,
-    damage_warnings,
-    decode,
-    load_class,
-    load_recording,
-    open_bag,
-    replan,
-    stamp_text,
-)
+from iprompt_ros.recording.decoding import (DecodeError, ReplayError, damage_warnings, decode,
+                                            load_class, load_recording, open_bag, stamp_text)
+from iprompt_ros.recording.regression import ReplanSettings, replan
 from iprompt_ros.tools import run_command
 
 PROG = 'iprompt-replay'
@@ -280,7 +271,7 @@ class Player:
         return self._wall_start + (log_time_ns - self._bag_start) / 1e9 / self.rate
 
     def _keep_clock(self) -> None:
-        """Publish /clock when due while a burst of due messages keeps the executor busy."""
+        """Publish /clock when its timer is due while a burst of messages holds the executor."""
         timer = self._clock_timer
         if timer is not None and (timer.time_until_next_call() or 0) <= 0:
             timer.reset()
