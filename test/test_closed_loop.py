@@ -288,3 +288,36 @@ def test_iprompt_evaluate_runs_the_closed_loop_in_process_only(tmp_path, capsys)
         CLOSED_LOOP,
         CLOSED_LOOP,
     ]
+
+
+def test_planner_node_re_plans_a_pick_over_ros(tmp_path):
+    # Over DDS: the simulation's detections carry 5 mm of noise, so the target seems to move by
+    # more than closed_loop.target_tolerance while the pick runs. planner_node re-plans from the
+    # arm's joint_states, preempts its own goal, and the simulation carries the pick on: one pick,
+    # cut, and plan reports numbered by re-plan with their reason.
+    from iprompt_ros.graph import harness
+    from iprompt_ros.hardening.system import System
+
+    with harness(tmp_path) as h:
+        system = System(h, scene='c_iv', sim_parameters={'detection_noise': 0.005},
+                        planner_parameters={'closed_loop.enabled': True,
+                                            'plan_on_detections': False})
+        started = False
+        for _ in range(150):                       # until the planner has detections and the arm
+            answer = system.pick_next()
+            if answer is not None and answer[0]:
+                started = True
+                break
+            h.spin_for(0.2)
+        assert started, answer
+        assert system.wait_for_picks(1, 60.0), (system.pick_reports, system.planner.tail(40))
+        h.spin_for(0.5)
+        picks, plans = system.pick_reports, system.plan_reports
+        assert len(picks) == 1 and picks[0].outcome == 'cut', picks
+        replans = [p for p in plans if p.replan > 0]
+        assert replans, [(p.replan, p.replan_reason) for p in plans]
+        assert [p.replan for p in replans] == list(range(1, len(replans) + 1))
+        assert len(replans) <= PARAMS.closed_loop.max_replans
+        assert all(p.replan_reason.startswith(('target_moved', 'push_moved', 'in_the_way'))
+                   for p in replans)
+        assert plans[0].replan == 0

@@ -426,7 +426,8 @@ OVER_THE_LIMIT = {
     'iprompt_ros/evaluation/lane.py': 660,
     'iprompt_ros/hardening/hostile_sim.py': 560,
     'iprompt_ros/nodes/harvester_sim_node.py': 640,
-    'iprompt_ros/nodes/planner_node.py': 660,
+    # +45 for the closed loop over ROS; its next seam: the goal tracking, as a class of ros/.
+    'iprompt_ros/nodes/planner_node.py': 710,
     'iprompt_ros/ros/trajectory_goals.py': 605,
     'iprompt_ros/sim/world.py': 590,
 }

@@ -70,6 +70,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from iprompt_ros.closed_loop import ClosedLoop, detected_scene
 from iprompt_ros.errors import ERROR_NAMES, IPrompError
 from iprompt_ros.params import PLANNER_NODE, PlannerParams
 from iprompt_ros.plan_checks import build_planner, check_quality
@@ -220,6 +221,9 @@ class PlannerNode(Node):
         self.last_plan: Plan | None = None
         self.lost_goals = 0
         self._goal_count = 0
+        self._loop: ClosedLoop | None = None      # the pick's closed loop (closed_loop.enabled)
+        self._goal_start: float | None = None     # node clock (s) when the running goal started
+        self.replans = 0                          # re-plans sent by the closed loop
         self._heard = time.monotonic()              # the controller's last sign of life (wall)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Steady time: with use_sim_time a dead simulation also stops /clock, and ROS timers with
@@ -332,6 +336,7 @@ class PlannerNode(Node):
         self._scene_stamp = ripe.stamp
         self._scenes += 1
         if self._active is not None:
+            self._closed_loop(scene)
             return
         if self._picks_left > 0 and not self._preparing and self._fresh():
             ok, message = self._pick()
@@ -369,6 +374,13 @@ class PlannerNode(Node):
             self.last_reason = f'no plan for {target}: {exc}'
             self._log('warning', self.last_reason)
             return None
+        return plan if self._publish(plan, for_execution) else None
+
+    def _publish(self, plan: Plan, for_execution: bool, replan: int = 0, reason: str = '') -> bool:
+        """Check the plan's quality and publish it: trajectory, report, markers.
+
+        False (logged, counted) when it misses a via-point beyond plan_tolerance.
+        """
         try:
             quality = check_quality(
                 plan, self._planner.kinematics, self.get_parameter('plan_tolerance').value
@@ -378,7 +390,7 @@ class PlannerNode(Node):
             self.plans_refused += 1
             self.last_reason = f'plan refused: {exc}'
             self._log('warning', self.last_reason)
-            return None
+            return False
         stamp = self.get_clock().now().to_msg()
         frame = self._params.frame_id
         # Already serialised: building the message point by point would cost more than planning.
@@ -387,14 +399,15 @@ class PlannerNode(Node):
             plan.joint_velocities, plan.joint_accelerations))
         self._report_pub.publish(plan_report(
             plan, frame, stamp, self._scene_stamp, scene=self.get_parameter('scene').value,
-            executed_errors=quality.errors, counters=self.counters))
+            executed_errors=quality.errors, counters=self.counters, replan=replan,
+            replan_reason=reason))
         now = time.monotonic()
         if for_execution or now - self._markers_sent >= self.get_parameter('markers_period').value:
             self._markers_sent = now
             self._path_pub.publish(path_markers(plan, frame, stamp))
         self.planned += 1
         self.last_plan = plan
-        return plan
+        return True
 
     def _start_point(self) -> np.ndarray | None:
         """Where the next pick starts.
@@ -533,24 +546,63 @@ class PlannerNode(Node):
         if plan is None:
             self._picks_left = 0
             return False, 'planning failed (see the log)'
-        goal = FollowJointTrajectory.Goal(trajectory=joint_trajectory(plan, self._params.frame_id),
-                                          goal_time_tolerance=duration(
-                                              self.get_parameter('goal_time_tolerance').value))
+        self._picks_left = max(0, self._picks_left - 1)
+        closed = self._params.closed_loop
+        self._loop = (ClosedLoop(self._planner, plan, self._scene, closed) if closed.enabled
+                      else None)
+        self._send(plan)
+        return True, (
+            f'picking {plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
+            f'planned in {plan.plan_time_s * 1e3:.2f} ms'
+        )
+
+    def _send(self, plan: Plan, first: int = 0) -> None:
+        """Send ``plan`` (from sample ``first`` on) as the goal of the pick.
+
+        It preempts the goal that runs, whose result is then ignored (the token moves on).
+        """
+        goal = FollowJointTrajectory.Goal(
+            trajectory=joint_trajectory(plan, self._params.frame_id, first=first),
+            goal_time_tolerance=duration(self.get_parameter('goal_time_tolerance').value))
         self._active = plan
+        self._goal_start = None                   # set when the controller accepts it
         self._goal_count += 1
         token = self._goal_count
         self._heard = time.monotonic()
-        self._picks_left = max(0, self._picks_left - 1)
         on_feedback, on_response = (
             self._guard(self._on_feedback),
             self._guard(self._on_goal_response),
         )
         self._action.send_goal_async(goal, feedback_callback=lambda f: on_feedback(token, f)
                                      ).add_done_callback(lambda f: on_response(token, f))
-        return True, (
-            f'picking {plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
-            f'planned in {plan.plan_time_s * 1e3:.2f} ms'
-        )
+
+    def _closed_loop(self, scene: Scene) -> None:
+        """Check a pick under way against the detections ``scene``; re-plan and preempt if due.
+
+        The detections name the fruits by their order (``ripe_<i>``, ``unripe_<j>``): a pair
+        whose ids differ from the plan's (a fruit appeared or was lost) is not compared.
+        """
+        loop = self._loop
+        if loop is None or self._goal_start is None or self._joints is None:
+            return
+        elapsed = self.get_clock().now().nanoseconds * 1e-9 - self._goal_start
+        if not loop.due(elapsed) or scene.ids != loop.planned.ids:
+            return
+        position = self._planner.kinematics.forward(self._joints)[0]
+        tried = len(loop.replans)
+        plan = loop.update(elapsed, position, detected_scene(loop.planned, scene.positions))
+        if len(loop.replans) == tried:
+            return                                # checked: the plan still holds
+        attempt = loop.replans[-1]
+        reason = f'{attempt.trigger} at {attempt.elapsed:.3f} s'
+        if plan is None or not self._publish(plan, True, replan=len(loop.replans), reason=reason):
+            self._log('warning', f'pick of {loop.plan.target_id}: re-plan ({reason}) failed: '
+                      f'{attempt.error or self.last_reason}; the running plan goes on')
+            return
+        self.replans += 1
+        self.get_logger().info(f'pick of {plan.target_id}: re-planned ({reason}), '
+                               f'{len(plan.pushes)} push(es), {plan.duration:.2f} s')
+        self._send(plan, first=1)
 
     def _on_feedback(self, token: int, feedback) -> None:
         if token == self._goal_count:
@@ -568,6 +620,7 @@ class PlannerNode(Node):
             self._finish(False)
             return
         self._goal_handle = handle
+        self._goal_start = self.get_clock().now().nanoseconds * 1e-9
         self._heard = time.monotonic()
         on_result = self._guard(self._on_result)
         handle.get_result_async().add_done_callback(lambda f: on_result(token, f))
@@ -612,6 +665,7 @@ class PlannerNode(Node):
 
     def _finish(self, ok: bool) -> None:
         plan, self._active, self._goal_handle = self._active, None, None
+        self._loop, self._goal_start = None, None
         if ok:
             # cyclic: without joint_states the next pick starts here
             self._start = plan.target.copy()

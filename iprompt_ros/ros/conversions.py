@@ -235,20 +235,24 @@ def _doubles(row: np.ndarray) -> array:
     return values
 
 
-def joint_trajectory(plan: Plan, frame_id: str, stamp: Time | None = None) -> JointTrajectory:
-    """Return the plan's joint path as a JointTrajectory.
+def joint_trajectory(plan: Plan, frame_id: str, stamp: Time | None = None,
+                     first: int = 0) -> JointTrajectory:
+    """Return the plan's joint path as a JointTrajectory, from sample ``first`` on.
 
-    (positions, velocities, accelerations per point).
+    Positions, velocities and accelerations per point. A re-plan that preempts a running goal
+    leaves out its first sample (the arm's position when it was planned,
+    :func:`iprompt_ros.closed_loop.preempting_samples`): the controller starts from the arm's
+    state.
     """
     message = JointTrajectory(header=Header(stamp=stamp or Time(), frame_id=frame_id),
                               joint_names=list(plan.joint_names))
-    seconds, nanoseconds = split_seconds(plan.times)
+    seconds, nanoseconds = split_seconds(plan.times[first:])
     # array('d') fields skip the generated setters' per-element checks: ten times faster than
     # lists.
     for q, v, a, sec, nsec in zip(
-        plan.joint_positions,
-        plan.joint_velocities,
-        plan.joint_accelerations,
+        plan.joint_positions[first:],
+        plan.joint_velocities[first:],
+        plan.joint_accelerations[first:],
         seconds.tolist(),
         nanoseconds.tolist(),
     ):

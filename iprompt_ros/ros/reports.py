@@ -56,6 +56,8 @@ def plan_report(
     scene: str = '',
     executed_errors: Sequence[float] | None = None,
     counters: Mapping[str, int] | None = None,
+    replan: int = 0,
+    replan_reason: str = '',
 ) -> PlanReport:
     """Return the PlanReport of ``plan``.
 
@@ -64,7 +66,9 @@ def plan_report(
     ripe detections' it was planned on, so a recorded run can be planned again (``iprompt-replay
     --replan``). ``executed_errors`` (one per via-point, m: the executed path's distance,
     :func:`iprompt_ros.plan_checks.plan_quality`) fill ``ViaPoint.executed_error`` (NaN when not
-    given); ``counters`` the node's counter fields by name (``callback_errors``, ...).
+    given); ``counters`` the node's counter fields by name (``callback_errors``, ...);
+    ``replan`` and ``replan_reason`` say which re-plan of a pick by the closed loop it is (0:
+    none).
     """
     from iprompt_ros.ros.conversions import (
         duration,
@@ -143,6 +147,8 @@ def plan_report(
         duration=float(plan.duration),
         time_scales=[float(s) for s in plan.time_scales],
         clipped_samples=int(plan.clipped_samples),
+        replan=int(replan),
+        replan_reason=replan_reason,
         neighbours=neighbours,
         pushes=pushes,
         via_points=via_points,

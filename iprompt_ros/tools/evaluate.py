@@ -198,7 +198,7 @@ def _main(argv: Sequence[str] | None) -> int:
         if _evaluation.CLOSED_LOOP in modes and not args.in_process:
             raise SetupError(
                 f'--modes {_evaluation.CLOSED_LOOP}: the closed loop runs in process only '
-                f'(--in-process); planner_node does not re-plan yet'
+                f'(--in-process); over ROS, set planner_node\'s closed_loop.enabled'
             )
         unknown = [m for m in modes if m not in known]
         if unknown or not modes or len(set(modes)) != len(modes):

@@ -13,6 +13,8 @@ float64 plan_time                         # wall time spent planning (s)
 float64 duration                          # the trajectory's duration (s)
 float64[] time_scales                     # how much MP1's and MP2's nominal timing was stretched
 uint32 clipped_samples                    # samples clipped to the joint limits (0: none)
+uint32 replan                             # 0: a pick's plan; k: the closed loop's k-th re-plan of it
+string replan_reason                      # why it re-planned (target_moved:target (4.1 mm), ...)
 string strategy                           # sip.strategy that decided: geometric or paper
 Neighbour[] neighbours                    # every fruit of C_p, nearest first (geometric: then the
                                           # fruits in the funnel's way beyond the cluster radius)
