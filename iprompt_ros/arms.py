@@ -38,15 +38,39 @@ class RobotArm:
     arm: ArmParams
     frame_id: str
 
-    def planner_overrides(self, robot_frame: str) -> dict[str, object]:
+    def planner_overrides(self, robot_frame: str,
+                          action_name: str | None = None) -> dict[str, object]:
         """planner_node parameters of this arm (dotted names): its frame, joints, branch, limits,
-        and the robot frame's pose in its base frame for the detections (detection_frame)."""
-        return {'frame_id': self.frame_id, 'arm.joint_names': list(self.arm.joint_names),
-                'arm.elbow': self.arm.elbow, 'arm.position_min': list(self.arm.position_min),
-                'arm.position_max': list(self.arm.position_max),
-                'detection_frame': robot_frame,
-                'detection_translation': (-self.mount).tolist(),
-                'detection_rotation': [0.0, 0.0, 0.0, 1.0]}
+        and the robot frame's pose in its base frame for the detections (detection_frame); with
+        ``action_name`` (the single arm's, planner_node.yaml's), this arm's controller."""
+        overrides: dict[str, object] = {
+            'frame_id': self.frame_id, 'arm.joint_names': list(self.arm.joint_names),
+            'arm.elbow': self.arm.elbow, 'arm.position_min': list(self.arm.position_min),
+            'arm.position_max': list(self.arm.position_max),
+            'detection_frame': robot_frame,
+            'detection_translation': (-self.mount).tolist(),
+            'detection_rotation': [0.0, 0.0, 0.0, 1.0]}
+        if action_name is not None:
+            overrides['action_name'] = self.topic(action_name)
+        return overrides
+
+    def topic(self, name: str) -> str:
+        """The single arm's topic, service or action ``name`` for this arm: under its namespace
+        (``/left_arm/joint_states``); the name itself for the single arm."""
+        return f'/{self.name}/{name.lstrip("/")}' if self.name else name
+
+
+def parameter_file(parameters: dict[str, object], node: str = '/**') -> dict[str, object]:
+    """A ROS 2 parameter file's tree (``yaml.safe_dump`` it) giving ``node`` the dotted
+    ``parameters``, nested by their dots as config/*.yaml are."""
+    tree: dict[str, object] = {}
+    for name, value in parameters.items():
+        *groups, leaf = name.split('.')
+        level = tree
+        for group in groups:
+            level = level.setdefault(group, {})
+        level[leaf] = value
+    return {node: {'ros__parameters': tree}}
 
 
 def mirrored(arm: ArmParams) -> ArmParams:
@@ -71,3 +95,28 @@ def robot_arms(arms: ArmMountParams, planner: PlannerParams) -> list[RobotArm]:
         result.append(RobotArm(name, np.array([x, arms.mount_y, arms.mount_z], dtype=float), arm,
                                f'{name}_base'))
     return result
+
+
+#: Topics of the single arm's recording that a two-arm robot has once, for the whole robot.
+ROBOT_TOPICS = ('/clock', '/robot_description', '/tf', '/tf_static')
+#: The simulation's single-arm pick report; each arm of two has its own, ``/<arm>/pick_report``.
+SIM_PICK_REPORT = '/harvester_sim_node/pick_report'
+#: The allocator's decisions (allocator_node's ``~/allocation``).
+ALLOCATION_TOPIC = '/allocator_node/allocation'
+
+
+def robot_topics(arms: list[RobotArm], topics: list[str]) -> list[str]:
+    """What to record of a robot with ``arms``, given the single arm's ``topics``
+    (config/run_recorder.yaml): with one arm, those; with two, each arm's own under its namespace,
+    the robot's (:data:`ROBOT_TOPICS`, the simulation's detections in the robot frame) once, and
+    the allocator's decisions."""
+    if len(arms) == 1 and not arms[0].name:
+        return list(topics)
+    result = []
+    for topic in topics:
+        if topic in ROBOT_TOPICS or topic.startswith('fruits/'):
+            result.append(topic)
+        if topic not in ROBOT_TOPICS:
+            name = 'pick_report' if topic == SIM_PICK_REPORT else topic
+            result += [arm.topic(name) for arm in arms]
+    return result + [ALLOCATION_TOPIC]

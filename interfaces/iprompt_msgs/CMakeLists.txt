@@ -8,6 +8,9 @@ find_package(geometry_msgs REQUIRED)
 find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Allocation.msg"
+  "msg/AllocationDecision.msg"
+  "msg/ArmActivity.msg"
   "msg/FruitDistances.msg"
   "msg/Neighbour.msg"
   "msg/PickReport.msg"

@@ -1,0 +1,325 @@
+"""``allocator_node``: who of a two-arm robot's arms picks which ripe fruit (issue 13).
+
+A node of its own, not a role of the planners: the decision needs every arm's state at once
+(where each is, what it works on, who failed on what), which one place holds without the
+planners agreeing with each other; and a planner that dies leaves the allocation standing, so its
+arm's fruits go to the other arm. The node only wires: the decisions are
+:class:`iprompt_ros.allocation.Dispatcher`'s.
+
+Interface
+---------
+Subscribes
+    ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray in ``robot_frame``, the
+    simulation's detections); per arm ``/<arm>/joint_states`` (where its gripper is) and
+    ``/<arm>/pick_report`` (iprompt_msgs/PickReport: how its pick ended).
+Publishes
+    Per arm ``/<arm>/fruits/ripe`` and ``/<arm>/fruits/unripe``: every detection frame again, with
+    only the fruit given to that arm ripe and every other fruit, ripe or not, among the unripe
+    (obstacles to its planner, which plans the nearest ripe fruit). ``~/allocation``
+    (iprompt_msgs/Allocation, transient local): the decisions, whenever one changes.
+Calls
+    Per arm ``/<arm>/planner_node/pick_next`` (std_srvs/Trigger) to start a pick, once its planner
+    has had ``frames_before_pick`` frames with its fruit ripe; an arm whose service is gone (its
+    planner died) is given no fruit, and a fruit given to it and not yet asked for is given back.
+Action client
+    Per arm ``/<arm>/scara_arm_controller/follow_joint_trajectory``: an idle arm that keeps the
+    other from a fruit, or has nothing left to do, is sent home
+    (:func:`iprompt_ros.allocation.home_trajectory`: down, then the revolute joints, at rest at
+    both waypoints, within the arm's velocity and acceleration limits).
+Parameters
+    ``arms.*``, ``allocation.*``, ``robot_frame`` (config/arms.yaml) and the planner's it models
+    (``arm.*``, ``gripper.*``, ``promp.approach_offset``, ``timing.push_speed_max``,
+    ``sip.cluster_radius``; config/planner.yaml); docs/parameters.md lists them. ``arms.count``
+    must be 2.
+
+Failures: a refused pick (other than "not now": a pick in progress, no fresh detections), a pick
+report that did not cut, or no report within ``allocation.pick_timeout`` wall seconds, counts
+against that arm and fruit; ``allocation.max_attempts`` of them and the arm leaves the fruit.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from control_msgs.action import FollowJointTrajectory
+from geometry_msgs.msg import Point, PoseArray
+from iprompt_msgs.msg import Allocation, AllocationDecision, ArmActivity, PickReport
+from rclpy.action import ActionClient
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from iprompt_ros.allocation import (REASONS, ArmModel, AllocationSettings, Dispatcher,
+                                    Step, home_trajectory)
+from iprompt_ros.arms import RobotArm, robot_arms
+from iprompt_ros.errors import IPrompError
+from iprompt_ros.kinematics import ScaraKinematics
+from iprompt_ros.params import (ALLOCATOR_NODE, PlannerNodeParams, PlannerParams,
+                                RobotArmsParams)
+from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog
+from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions, duration,
+                                         pose_values, to_seconds)
+from iprompt_ros.ros.parameters import (accept_integers_for_doubles, declare_parameters,
+                                        parameter_values)
+
+#: Detection frames an arm's planner gets with its new fruit ripe before it is asked to pick: the
+#: planner plans on the latest pair it holds, and the first may cross the request on the wire.
+FRAMES_BEFORE_PICK = 2
+#: The pick reports kept by the simulation's transient local publisher (and so the depth here).
+REPORTS_DEPTH = 10
+
+
+class AllocatorNode(Node):
+    """Feeds a :class:`Dispatcher` from the graph and carries out its steps."""
+
+    def __init__(self) -> None:
+        super().__init__('allocator_node')
+        self._log = ThrottledLog(self.get_logger(), period=5.0)
+        self._guard = guard = CallbackGuard(self._log)
+        accept_integers_for_doubles(self)
+        declare_parameters(self, ALLOCATOR_NODE)        # iprompt_ros/params.py, config/*.yaml
+        robot = RobotArmsParams.from_flat(parameter_values(
+            self, [s.name for s in RobotArmsParams.specs()]))
+        planner = PlannerParams.from_flat(parameter_values(
+            self, [s.name for s in ALLOCATOR_NODE.parts[1].specs()]), base=PlannerParams.default())
+        if robot.arms.count != 2:
+            raise IPrompError('allocator_node allocates between the two arms of a two-arm robot: '
+                              f'arms.count must be 2, got {robot.arms.count}')
+        self.robot_frame = robot.robot_frame
+        self.arms: list[RobotArm] = robot_arms(robot.arms, planner)
+        models = [ArmModel(a.name, a.mount, ScaraKinematics(a.arm)) for a in self.arms]
+        self.kinematics = [m.kinematics for m in models]
+        allocation = robot.allocation
+        settings = AllocationSettings(allocation.separation, allocation.max_attempts,
+                                      planner.promp.approach_offset, planner.timing.push_speed_max,
+                                      allocation.pick_overhead)
+        self.dispatcher = Dispatcher(models, settings, gate=planner.sip.cluster_radius,
+                                     timeout=allocation.pick_timeout,
+                                     frames_before_pick=FRAMES_BEFORE_PICK)
+        self._joints: list[np.ndarray | None] = [None] * len(self.arms)
+        self._asked_at = [0.0] * len(self.arms)       # node clock when pick_next was called
+        self._ripe: PoseArray | None = None
+        self._unripe: PoseArray | None = None
+        self._published: tuple | None = None
+        self.frames_refused = 0
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=REPORTS_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(PoseArray, 'fruits/ripe', guard(self._on_ripe), reliable)
+        self.create_subscription(PoseArray, 'fruits/unripe', guard(self._on_unripe), reliable)
+        self._ripe_pubs, self._unripe_pubs, self._picks, self._homes = [], [], [], []
+        action = PlannerNodeParams.default().action_name    # the single arm's, namespaced below
+        for a, arm in enumerate(self.arms):
+            self._ripe_pubs.append(self.create_publisher(PoseArray, arm.topic('fruits/ripe'),
+                                                         reliable))
+            self._unripe_pubs.append(self.create_publisher(PoseArray, arm.topic('fruits/unripe'),
+                                                           reliable))
+            self.create_subscription(JointState, arm.topic('joint_states'),
+                                     guard(lambda m, a=a: self._on_joint_state(a, m)), reliable)
+            self.create_subscription(PickReport, arm.topic('pick_report'),
+                                     guard(lambda m, a=a: self._on_pick_report(a, m)), latched)
+            self._picks.append(self.create_client(Trigger, arm.topic('planner_node/pick_next')))
+            self._homes.append(ActionClient(self, FollowJointTrajectory, arm.topic(action)))
+        self._report_pub = self.create_publisher(Allocation, '~/allocation', QoSProfile(
+            depth=100, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        # Steady time: the timeouts are wall seconds, whatever the simulation's clock does.
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(allocation.period, guard(self._on_timer), clock=self._steady)
+        self.get_logger().info(f'allocating between {", ".join(a.name for a in self.arms)} '
+                               f'in {self.robot_frame}')
+
+    # -- inputs ------------------------------------------------------------------------------------
+    def _on_ripe(self, message: PoseArray) -> None:
+        self._ripe = message
+        self._on_frame()
+
+    def _on_unripe(self, message: PoseArray) -> None:
+        self._unripe = message
+        self._on_frame()
+
+    def _on_frame(self) -> None:
+        """A ripe and an unripe array of one stamp: a frame to follow the fruits by and to give
+        each arm's planner."""
+        ripe, unripe = self._ripe, self._unripe
+        if ripe is None or unripe is None or ripe.header.stamp != unripe.header.stamp:
+            return
+        self._ripe = self._unripe = None
+        if ripe.header.frame_id != self.robot_frame or unripe.header.frame_id != self.robot_frame:
+            self.frames_refused += 1
+            self._log('warning', f'detections refused: in frame {ripe.header.frame_id!r} / '
+                                 f'{unripe.header.frame_id!r}, expected {self.robot_frame!r}')
+            return
+        ripe_poses = pose_values(ripe.poses)
+        if not np.isfinite(ripe_poses).all():
+            self.frames_refused += 1
+            self._log('warning', 'detections refused: a ripe pose is not finite')
+            return
+        self.dispatcher.observe(ripe_poses[:, :3])
+        index = {f: i for i, f in enumerate(self.dispatcher.fruits)}     # in the frame's order
+        for a in range(len(self.arms)):
+            mine = {index[f] for f in self.dispatcher.ripe_for(a) if f in index}
+            header = Header(stamp=ripe.header.stamp, frame_id=ripe.header.frame_id)
+            self._ripe_pubs[a].publish(PoseArray(header=header, poses=[
+                ripe.poses[i] for i in sorted(mine)]))
+            self._unripe_pubs[a].publish(PoseArray(header=header, poses=list(unripe.poses) + [
+                p for i, p in enumerate(ripe.poses) if i not in mine]))
+            self.dispatcher.frame_sent(a)
+
+    def _on_joint_state(self, a: int, message: JointState) -> None:
+        try:
+            q = arm_joint_positions(message.name, message.position, message.velocity,
+                                    message.effort, self.arms[a].arm.joint_names)
+        except JointStateError as exc:
+            self._log('warning', f'{self.arms[a].name} joint_states refused: {exc}')
+            return
+        self._joints[a] = q
+        self.dispatcher.set_position(a, self.kinematics[a].forward(q)[0] + self.arms[a].mount)
+
+    def _on_pick_report(self, a: int, report: PickReport) -> None:
+        # The publisher is transient local: reports of picks before this one's request (another
+        # run's) arrive too, and are not this pick's.
+        stamp = to_seconds(report.header.stamp)
+        task = self.dispatcher.tasks[a]
+        if stamp + 1e-9 < self._asked_at[a]:
+            return
+        self.get_logger().info(f'{self.arms[a].name} pick report ({task.activity} {task.fruit}): '
+                               f'{report.outcome} {report.target_id}')
+        self.dispatcher.reported(a, bool(report.success))
+        self._allocate()
+
+    def _sim_now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # -- allocating --------------------------------------------------------------------------------
+    def _on_timer(self) -> None:
+        for a, client in enumerate(self._picks):
+            self.dispatcher.set_available(a, client.service_is_ready())
+        self._allocate()
+
+    def _allocate(self) -> None:
+        step = self.dispatcher.step(self._sim_now(), time.monotonic())
+        for a in step.pick:
+            self._ask(a)
+        for a in step.home:
+            self._send_home(a)
+        self._publish(step)
+
+    def _ask(self, a: int) -> None:
+        self._asked_at[a] = self._sim_now()
+        future = self._picks[a].call_async(Trigger.Request())
+        future.add_done_callback(self._guard(lambda f, a=a: self._on_answer(a, f)))
+
+    def _on_answer(self, a: int, future) -> None:
+        answer = future.result()
+        accepted, message = (answer.success, answer.message) if answer is not None else (
+            False, 'no answer')
+        fruit = self.dispatcher.tasks[a].fruit
+        line = f'{self.arms[a].name} pick_next for {fruit}: {message}'
+        if accepted:        # one call site per severity (rclpy)
+            self.get_logger().info(line)
+        else:
+            self.get_logger().warning(line)
+        self.dispatcher.answered(a, accepted, message, time.monotonic())
+        self._allocate()
+
+    def _send_home(self, a: int) -> None:
+        arm, client, q = self.arms[a], self._homes[a], self._joints[a]
+        if q is None or not client.server_is_ready():
+            self._log('warning', f'{arm.name} cannot go home: no joint_states or no controller')
+            self.dispatcher.homed(a)
+            return
+        times, positions = home_trajectory(self.kinematics[a], q)
+        points = [JointTrajectoryPoint(positions=[float(v) for v in p], velocities=[0.0] * 3,
+                                       time_from_start=duration(float(t)))
+                  for t, p in zip(times, positions)]
+        goal = FollowJointTrajectory.Goal(trajectory=JointTrajectory(
+            joint_names=list(arm.arm.joint_names), points=points))
+        self.get_logger().info(f'{arm.name} goes home ({times[-1]:.2f} s)')
+        client.send_goal_async(goal).add_done_callback(
+            self._guard(lambda f, a=a: self._on_home_goal(a, f)))
+
+    def _on_home_goal(self, a: int, future) -> None:
+        handle = future.result()
+        if handle is None or not handle.accepted:
+            self._log('warning', f'{self.arms[a].name}: the move home was rejected')
+            self.dispatcher.homed(a)
+            return
+        handle.get_result_async().add_done_callback(
+            self._guard(lambda f, a=a: self._on_home_result(a, f)))
+
+    def _on_home_result(self, a: int, future) -> None:
+        result = future.result().result
+        if result.error_code != 0:
+            self._log('warning', f'{self.arms[a].name}: the move home ended with error '
+                                 f'{result.error_code} {result.error_string}')
+        self.dispatcher.homed(a)
+
+    # -- the report --------------------------------------------------------------------------------
+    def _publish(self, step: Step) -> None:
+        """``~/allocation`` when a decision or an arm's activity changed since the last one."""
+        dispatcher = self.dispatcher
+        arms = [(arm.name, task.activity, dispatcher.available[a], task.fruit, task.picked,
+                 task.failed) for a, (arm, task) in enumerate(zip(self.arms, dispatcher.tasks))]
+        decisions = [(d.fruit_id, d.reason, d.arm, d.new) for d in step.decisions]
+        signature = (tuple(arms), tuple(decisions), len(dispatcher.picked), step.finished)
+        if signature == self._published:
+            return
+        self._published = signature
+        failures: dict[str, int] = {}
+        for (_, fruit), count in dispatcher.failures.items():
+            failures[fruit] = failures.get(fruit, 0) + count
+        fruits = dispatcher.fruits
+        message = Allocation(header=Header(stamp=self.get_clock().now().to_msg(),
+                                           frame_id=self.robot_frame),
+                             picked=list(dispatcher.picked), finished=step.finished)
+        for a, (name, activity, available, fruit, picked, failed) in enumerate(arms):
+            message.arms.append(ArmActivity(
+                name=name, activity=activity, available=available, fruit_id=fruit,
+                position=_point(dispatcher.positions[a]), picked=picked, failed=failed))
+        for d in step.decisions:
+            task = next((t for t in dispatcher.tasks if t.fruit == d.fruit_id), None)
+            where = fruits.get(d.fruit_id, task.target if task is not None else None)
+            message.decisions.append(AllocationDecision(
+                fruit_id=d.fruit_id, position=_point(where), reason=REASONS.index(d.reason),
+                arm=d.arm, finish=d.finish, started=d.new, failures=failures.get(d.fruit_id, 0)))
+        self._report_pub.publish(message)
+
+
+def _point(value) -> Point:
+    if value is None:
+        return Point(x=float('nan'), y=float('nan'), z=float('nan'))
+    x, y, z = (float(v) for v in value)
+    return Point(x=x, y=y, z=z)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = AllocatorNode()
+    except (IPrompError, ParameterException) as exc:
+        print(f'allocator_node: cannot start: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
