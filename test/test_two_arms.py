@@ -1,0 +1,147 @@
+"""The two-arm robot end to end over DDS (issue 13): the simulation with two arms, a planner_node
+per arm in its namespace, allocator_node and the recorder pick a short row; a planner killed with
+SIGKILL leaves the other arm picking."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from iprompt_ros.allocation import AllocationSettings, reachable
+from iprompt_ros.arms import robot_arms
+from iprompt_ros.graph import node_argv
+from iprompt_ros.params import PlannerParams, RobotArmsParams
+from iprompt_ros.recording.bag import read_metadata
+from iprompt_ros.resources import load_scene
+
+ROW = 'rows/short_row'
+CONFIG = RobotArmsParams.default()
+PLANNER = PlannerParams.default()
+ARMS = robot_arms(dataclasses.replace(CONFIG.arms, count=2), PLANNER)
+SETTINGS = AllocationSettings(CONFIG.allocation.separation, CONFIG.allocation.max_attempts,
+                              PLANNER.promp.approach_offset, PLANNER.timing.push_speed_max,
+                              CONFIG.allocation.pick_overhead)
+
+
+def _reached_by(arm) -> set[str]:
+    """The row's ripe fruits (simulation ids) ``arm`` reaches."""
+    from iprompt_ros.allocation import ArmModel
+    from iprompt_ros.kinematics import ScaraKinematics
+
+    scene = load_scene(ROW)
+    model = ArmModel(arm.name, arm.mount, ScaraKinematics(arm.arm))
+    ok = reachable(model, scene.positions[scene.ripe], SETTINGS)
+    return {f for f, r in zip(scene.ripe_ids, ok) if r}
+
+
+def _held_twice(allocations) -> list[str]:
+    found = []
+    for message in allocations:
+        held = [a.fruit_id for a in message.arms if a.fruit_id]
+        found += [f for f in held if held.count(f) > 1]
+    return found
+
+
+def test_the_two_arm_demo_picks_every_ripe_fruit_of_a_row_and_records_both_arms(spawn, tmp_path):
+    output = tmp_path / 'run'
+    demo = spawn([sys.executable, '-m', 'iprompt_ros.tools.demo', '--arms', '2', '--scenes', ROW,
+                  '--no-baseline', '--output', str(output), '--timeout', '40'])
+    code = demo.wait(timeout=240)
+    text = (tmp_path / 'process0.log').read_text()
+    assert code == 0, text
+    ripe = load_scene(ROW).ripe_ids
+    cut = {line.split('|')[2].strip() for line in text.splitlines()
+           if line.startswith(('| left_arm |', '| right_arm |')) and '| yes |' in line}
+    assert cut == set(ripe), text
+    arms = {line.split('|')[2].strip() for line in text.splitlines()
+            if line.startswith('| two arms |') and len(line.split('|')) == 7}
+    assert arms == {'left_arm', 'right_arm'}, text       # each arm picked
+    robot, = [line for line in text.splitlines() if line.startswith('| two arms |')
+              and len(line.split('|')) > 7]
+    cells = [c.strip() for c in robot.split('|')[1:-1]]
+    assert cells[1] == cells[2] == str(len(ripe))          # fruits cut, of ripe
+    assert cells[7:10] == ['0', '0', '0'], robot           # no contact, no double assignment
+    # the bag holds both arms' topics and the allocator's decisions
+    bag = Path(text.split('recorded in ')[1].split()[0])
+    counts = {e['topic_metadata']['name']: int(e['message_count'])
+              for e in read_metadata(bag)['topics_with_message_count']}
+    for arm in ARMS:
+        for topic in ('pick_report', 'planner_node/plan_report', 'joint_states', 'fruits/ripe'):
+            assert counts.get(arm.topic(topic), 0) > 0, (arm.topic(topic), counts)
+    assert counts.get('/allocator_node/allocation', 0) > 0, counts
+    from mcap_ros2.reader import read_ros2_messages
+
+    allocations = [m.ros_msg for m in read_ros2_messages(
+        str(next(bag.glob('*.mcap'))), topics=['/allocator_node/allocation'])]
+    assert allocations and allocations[-1].finished
+    assert sorted(allocations[-1].picked) == sorted(f'ripe_{k}' for k in range(len(ripe)))
+    assert not _held_twice(allocations)
+
+
+def test_a_planner_killed_leaves_the_other_arm_picking(harness, tmp_path):
+    from iprompt_msgs.msg import Allocation, PickReport
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from iprompt_ros.tools.demo import planner_argv
+
+    sim = harness.start('harvester_sim_node', node_argv(
+        'iprompt_ros.nodes.harvester_sim_node', arms__count=2, scene=ROW, real_time_factor=0.0))
+    planners = {arm.name: harness.start(f'planner_{arm.name}', planner_argv(
+        arm, CONFIG.robot_frame, ROW, tmp_path)) for arm in ARMS}
+    latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    allocations: list = []
+    cut: dict[str, list[str]] = {arm.name: [] for arm in ARMS}
+    harness.node.create_subscription(Allocation, '/allocator_node/allocation',
+                                     allocations.append, latched)
+    for arm in ARMS:
+        harness.node.create_subscription(
+            PickReport, arm.topic('pick_report'),
+            lambda m, n=arm.name: cut[n].append(m.target_id) if m.success else None, latched)
+    services = [arm.topic('planner_node/pick_next') for arm in ARMS]
+    assert harness.spin_until(lambda: all(
+        any(s == name for name, _ in harness.node.get_service_names_and_types())
+        for s in services), 60.0), 'the planners did not come up'
+    harness.start('allocator_node', node_argv(
+        'iprompt_ros.nodes.allocator_node', use_sim_time=True, arms__count=2,
+        allocation__pick_timeout=5.0))
+    left, right = ARMS
+
+    def left_picking() -> bool:
+        return bool(allocations) and allocations[-1].arms[0].activity == 'picking'
+
+    # killed while its pick is under way: the simulation ends that pick, the right arm goes on
+    assert harness.spin_until(left_picking, 90.0), 'the left arm never started a pick'
+    planners[left.name].kill()                                   # SIGKILL
+    assert harness.spin_until(lambda: not planners[left.name].alive(), 5.0)
+    right_before = len(cut[right.name])
+
+    def finished() -> bool:
+        if not allocations:
+            return False
+        last = allocations[-1]
+        return last.finished and not last.arms[0].available
+
+    assert harness.spin_until(finished, 120.0), 'the row was not finished without the left arm'
+    assert len(cut[right.name]) > right_before, cut            # the right arm went on picking
+    assert not set(cut[left.name]) & set(cut[right.name]) and not _held_twice(allocations)
+    last = allocations[-1]
+    assert [a.name for a in last.arms] == [left.name, right.name]
+    assert [a.activity for a in last.arms] == ['idle', 'idle'] and last.arms[1].available
+    # Every fruit the right arm reaches is cut, or held back by the allocation's rules with its
+    # reason: the left arm, standing at home without a planner, keeps the separation.
+    from iprompt_msgs.msg import AllocationDecision as Decision
+
+    left_over = {d.fruit_id: d for d in last.decisions}
+    reached = _reached_by(right) - set(cut[left.name]) - set(cut[right.name])
+    assert len(left_over) == len(load_scene(ROW).ripe_ids) - len(cut[left.name]) - len(
+        cut[right.name])
+    held = [d for d in left_over.values() if d.arm == right.name]
+    assert len(held) == len(reached), (reached, left_over)
+    assert all(d.reason == Decision.TOO_CLOSE_TO_OTHER_ARM for d in held), held
+    assert all(d.reason == Decision.WAITING for d in left_over.values() if d.arm == left.name)
+    assert sim.alive() and 'arm-arm contact' not in sim.text()
+    assert np.isfinite([a.position.x for a in last.arms]).all()
