@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / 'install' / 'iprompt_ros'
 EXECUTABLES = ['iprompt-plan', 'iprompt-demo', 'iprompt-bag', 'iprompt-replay', 'iprompt-report', 'iprompt-evaluate',
-               'planner_node', 'harvester_sim_node', 'run_recorder_node']
+               'planner_node', 'harvester_sim_node', 'run_recorder_node', 'allocator_node']
 
 
 #: Python modules that are not ROS packages -> their rosdep key (checked against rosdistro's
