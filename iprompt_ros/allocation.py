@@ -375,7 +375,7 @@ def track(known: Mapping[str, np.ndarray], detected: np.ndarray, gate: float,
     return fruits, next_id
 
 
-# -- going home ------------------------------------------------------------------------------------
+# -- going home -----------------------------------------------------------------------------------
 def home_trajectory(kinematics: ScaraKinematics, q: np.ndarray,
                     margin: float = 1.25) -> tuple[np.ndarray, np.ndarray]:
     """Joint waypoints taking an arm from ``q (3,)`` to its home position, at rest at each:

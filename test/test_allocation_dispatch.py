@@ -174,7 +174,8 @@ def test_each_arm_gets_its_own_controller_topics_and_a_parameter_file():
     assert overrides['action_name'] == '/left_arm/scara_arm_controller/follow_joint_trajectory'
     assert overrides['detection_translation'] == pytest.approx(-left.mount)
     tree = parameter_file({'frame_id': 'left_arm_base', 'arm.elbow': -1})
-    assert tree == {'/**': {'ros__parameters': {'frame_id': 'left_arm_base', 'arm': {'elbow': -1}}}}
+    assert tree == {'/**': {'ros__parameters': {'frame_id': 'left_arm_base',
+                                                'arm': {'elbow': -1}}}}
     single = list(RecorderParams.default().topics)
     topics = robot_topics(ROBOT, single)
     assert {'/left_arm/pick_report', '/right_arm/pick_report', '/allocator_node/allocation',

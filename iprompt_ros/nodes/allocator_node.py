@@ -139,7 +139,7 @@ class AllocatorNode(Node):
         self.get_logger().info(f'allocating between {", ".join(a.name for a in self.arms)} '
                                f'in {self.robot_frame}')
 
-    # -- inputs ------------------------------------------------------------------------------------
+    # -- inputs -----------------------------------------------------------------------------------
     def _on_ripe(self, message: PoseArray) -> None:
         self._ripe = message
         self._on_frame()
@@ -201,7 +201,7 @@ class AllocatorNode(Node):
     def _sim_now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    # -- allocating --------------------------------------------------------------------------------
+    # -- allocating -------------------------------------------------------------------------------
     def _on_timer(self) -> None:
         for a, client in enumerate(self._picks):
             self.dispatcher.set_available(a, client.service_is_ready())
@@ -265,7 +265,7 @@ class AllocatorNode(Node):
                                  f'{result.error_code} {result.error_string}')
         self.dispatcher.homed(a)
 
-    # -- the report --------------------------------------------------------------------------------
+    # -- the report -------------------------------------------------------------------------------
     def _publish(self, step: Step) -> None:
         """``~/allocation`` when a decision or an arm's activity changed since the last one."""
         dispatcher = self.dispatcher

@@ -144,7 +144,7 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
 
 
 
-# -- two arms (issue 13) ----------------------------------------------------------------------------
+# -- two arms (issue 13) --------------------------------------------------------------------------
 #: The arm-arm contacts harvester_sim_node logs (each aborts the goal of an arm touching).
 CONTACT = 'arm-arm contact'
 
@@ -337,8 +337,9 @@ def run_two_arms(row: str, output: Path | None, rtf: float, timeout: float, log_
         for k, active in enumerate(passes):
             for arm in arms:
                 if arm.name in active and not processes.running([f'planner_{arm.name}']):
-                    processes.start(f'planner_{arm.name}', planner_argv(
-                        arm, config.robot_frame, row, log_dir), log_dir / f'planner_{arm.name}.log')
+                    argv = planner_argv(arm, config.robot_frame, row, log_dir)
+                    processes.start(f'planner_{arm.name}', argv,
+                                    log_dir / f'planner_{arm.name}.log')
             services = [f'{arm.topic("planner_node/pick_next")}' for arm in arms
                         if arm.name in active]
             if not client.wait(lambda: all(_has_service(node, s) for s in services), 60.0):
@@ -419,7 +420,8 @@ def row_figures(phases: Sequence[Phase], ripe: Sequence[str]) -> tuple[list[str]
     """The figures of a two-arm run as printed lines, and whether the run met issue 13's bar:
     every ripe fruit the one arm cut cut by the two, no arm-arm contact, no fruit assigned twice,
     and (with a one-arm pass) the robot's picks per hour >= 1.8x the one arm's."""
-    lines = ['', '| pass | arm | picks | cut | picks per hour (cycle time) |', '|---|---|---|---|---|']
+    lines = ['', '| pass | arm | picks | cut | picks per hour (cycle time) |',
+             '|---|---|---|---|---|']
     for phase in phases:
         for arm in phase.arms:
             mine = [p for p in phase.picks if p.arm == arm]
@@ -431,8 +433,9 @@ def row_figures(phases: Sequence[Phase], ripe: Sequence[str]) -> tuple[list[str]
     ok = True
     for phase in phases:
         twice = phase.assigned_twice()
-        lines.append(f'| {phase.name} | {len(phase.cut())} | {len(ripe)} | {phase.sim_span():.2f} | '
-                     f'{phase.wall_span():.2f} | {phase.robot_picks_per_hour("sim"):.0f} | '
+        lines.append(f'| {phase.name} | {len(phase.cut())} | {len(ripe)} | '
+                     f'{phase.sim_span():.2f} | {phase.wall_span():.2f} | '
+                     f'{phase.robot_picks_per_hour("sim"):.0f} | '
                      f'{phase.robot_picks_per_hour("wall"):.0f} | {phase.contacts} | '
                      f'{len(twice)} | {phase.reassigned()} |')
         ok &= phase.contacts == 0 and not twice and len(set(phase.cut())) == len(phase.cut())
@@ -442,8 +445,9 @@ def row_figures(phases: Sequence[Phase], ripe: Sequence[str]) -> tuple[list[str]
         missed = sorted(set(one.cut()) - set(two.cut()))
         ratio = two.robot_picks_per_hour('sim') / one.robot_picks_per_hour('sim')
         wall = two.robot_picks_per_hour('wall') / one.robot_picks_per_hour('wall')
-        lines += ['', f'two arms / one arm, robot picks per hour: {ratio:.2f}x on the simulation\'s '
-                      f'clock, {wall:.2f}x on the wall clock (target >= 1.8x on the simulation\'s)',
+        lines += ['', f'two arms / one arm, robot picks per hour: {ratio:.2f}x on the '
+                      f'simulation\'s clock, {wall:.2f}x on the wall clock (target >= 1.8x on '
+                      'the simulation\'s)',
                   f'fruits the one arm cut that the two did not: {", ".join(missed) or "none"}']
         ok &= not missed and ratio >= 1.8
     return lines, ok
