@@ -158,7 +158,7 @@ def reachable(arm: ArmModel, targets: np.ndarray, settings: AllocationSettings) 
 
     (n,).
     """
-    targets = _rows('targets', targets)
+    targets = rows('targets', targets)
     local = targets - arm.mount
     return (arm.kinematics.reachable(local)
             & arm.kinematics.reachable(approach_point(local, settings)))
@@ -178,7 +178,7 @@ def pick_duration(arm: ArmModel, start: np.ndarray, targets: np.ndarray,
     follows a curved path), the same for every arm: it ranks arms, it does not promise times.
     A start the arm cannot reach (it never is) counts from home.
     """
-    targets = _rows('targets', targets)
+    targets = rows('targets', targets)
     kin = arm.kinematics
     local_start = np.asarray(start, dtype=float).reshape(1, 3) - arm.mount
     if not kin.reachable(local_start)[0]:
@@ -228,7 +228,7 @@ def apart(low_a: tuple[float, float], a_left: bool, low_b: tuple[float, float],
     return low_a[0] - low_b[1] >= separation
 
 
-def _rows(name: str, value: np.ndarray) -> np.ndarray:
+def rows(name: str, value: np.ndarray) -> np.ndarray:
     array = np.asarray(value, dtype=float)
     if array.ndim == 1 and array.size == 0:
         array = array.reshape(0, 3)
@@ -239,7 +239,8 @@ def _rows(name: str, value: np.ndarray) -> np.ndarray:
 
 def allocate(fruit_ids: Sequence[str], positions: np.ndarray, arms: Sequence[ArmModel],
              states: Sequence[ArmState], now: float, settings: AllocationSettings,
-             failures: Mapping[tuple[str, str], int] | None = None) -> list[Decision]:
+             failures: Mapping[tuple[str, str], int] | None = None,
+             available: Sequence[bool] | None = None) -> list[Decision]:
     """Assign ripe fruits to arms by the module's rules.
 
     One :class:`Decision` per fruit, in the order of ``fruit_ids``.
@@ -258,8 +259,12 @@ def allocate(fruit_ids: Sequence[str], positions: np.ndarray, arms: Sequence[Arm
     settings : AllocationSettings
     failures : mapping (arm name, fruit id) -> int, optional
         Failed picks so far.
+    available : sequence of bool, length m, optional
+        Which arms may be given a fruit (default all). An arm that may not (its planner is gone,
+        it is on its way home) gets none and is no fruit's best arm, but its footprint counts; a
+        fruit only such arms reach waits for the first of them (``waiting``).
     """
-    positions = _rows('positions', positions)
+    positions = rows('positions', positions)
     if len(fruit_ids) != len(positions):
         raise ShapeError(f'{len(fruit_ids)} fruit ids for {len(positions)} positions')
     if len(arms) != len(states):
@@ -270,7 +275,11 @@ def allocate(fruit_ids: Sequence[str], positions: np.ndarray, arms: Sequence[Arm
     reach = np.array([reachable(arm, positions, settings) for arm in arms]).reshape(m, n)
     tried_out = np.array([[failures.get((arm.name, f), 0) >= settings.max_attempts
                            for f in fruit_ids] for arm in arms], dtype=bool).reshape(m, n)
-    able = reach & ~tried_out
+    untried = reach & ~tried_out
+    usable = np.ones(m, dtype=bool) if available is None else np.asarray(available, dtype=bool)
+    if usable.shape != (m,):
+        raise ShapeError(f'{len(usable)} availability flags for {m} arms')
+    able = untried & usable[:, None]
     free = np.array([max(now, s.busy_until) for s in states])
     finish = np.full((m, n), np.inf)
     for a, (arm, state) in enumerate(zip(arms, states)):
@@ -313,9 +322,13 @@ def allocate(fruit_ids: Sequence[str], positions: np.ndarray, arms: Sequence[Arm
         if not reach[:, i].any():
             decisions[i] = Decision(fruit_ids[i], OUT_OF_REACH)
             continue
-        if not able[:, i].any():
+        if not untried[:, i].any():
             a = int(np.flatnonzero(reach[:, i])[0])
             decisions[i] = Decision(fruit_ids[i], FAILED, arms[a].name)
+            continue
+        if not able[:, i].any():
+            a = int(np.flatnonzero(untried[:, i])[0])
+            decisions[i] = Decision(fruit_ids[i], WAITING, arms[a].name)
             continue
         a = int(best[i])
         span = footprint(arms[a], states[a].position, positions[i], settings)

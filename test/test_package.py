@@ -24,6 +24,7 @@ EXECUTABLES = [
     'planner_node',
     'harvester_sim_node',
     'run_recorder_node',
+    'allocator_node',
 ]
 
 

@@ -26,6 +26,7 @@ from typing import Any, Sequence
 
 from iprompt_ros.graph import PICK_REPORT
 from iprompt_ros.resources import config_path, scene_paths
+from iprompt_ros.tools.demo_two_arms import ROW, two_arms_main
 from iprompt_ros.scene import Scene
 
 
@@ -217,6 +218,8 @@ def format_row(row: PickRow) -> str:
     )
 
 
+#: The bundled row the two-arm demo picks by default.
+
 HEADER = (
     '| scene | target | picked | pushed (direction) | target d_min/d_max cm | neighbours at their '
     'altitude: d_min/d_max (Table I) | plan ms | execution s | cycle s |\n'
@@ -226,8 +229,9 @@ HEADER = (
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='iprompt-demo', description=__doc__.splitlines()[0])
-    parser.add_argument('--scenes', default=','.join(p.stem for p in scene_paths()),
-                        help='comma-separated bundled scene names (default: all)')
+    parser.add_argument('--scenes', default=None,
+                        help='comma-separated bundled scene names (default: all; --arms 2: the '
+                             'row)')
     parser.add_argument(
         '--real-time-factor', type=float, default=0.0, help='0: as fast as possible'
     )
@@ -242,16 +246,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         "Algorithm 1's pushes and its uniform timing, where geometric passes most "
         'occluders',
     )
+    parser.add_argument('--arms', type=int, choices=(1, 2), default=1,
+                        help='2: the two-arm robot (config/arms.yaml) picks a row (--scenes, '
+                             f'default {ROW}), first with one arm, then with both')
+    parser.add_argument('--no-baseline', action='store_true',
+                        help='--arms 2: skip the pass with one arm')
     parser.add_argument('--no-record', action='store_true', help='do not record the run')
     parser.add_argument(
         '--output', type=Path, help='bag directory (default runs/<timestamp>-<pid>)'
     )
     args = parser.parse_args(argv)
-    scenes = [s for s in args.scenes.split(',') if s]
+    scenes = [s for s in (args.scenes or ','.join(p.stem for p in scene_paths())).split(',') if s]
     # two demos started in one second differ
     stamp = f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
     output = None if args.no_record else (args.output or Path('runs') / stamp).resolve()
     log_dir = (Path('log') / f'demo-{stamp}').resolve()
+    if args.arms == 2:
+        return two_arms_main(args, output, log_dir)
     print(
         f'harvesting {len(scenes)} scene(s); '
         f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}; node logs in {log_dir}'
