@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from iprompt_ros.clusters import KINDS
 from iprompt_ros.tools import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,14 +57,7 @@ def test_over_ros_as_in_process(ros_env, tmp_path):
     for key, row in inside.items():
         assert {c: row[c] for c in COMPARED} == {c: over_ros[key][c] for c in COMPARED}, key
         assert row['outcome'] != 'refused', row
-    assert {r['kind'] for r in inside.values()} == {
-        'below',
-        'front',
-        'side',
-        'above',
-        'mixed',
-        'control',
-    }
+    assert {r['kind'] for r in inside.values()} == set(KINDS)
 
 
 def test_in_process_refuses_what_the_controller_would(tmp_path):
