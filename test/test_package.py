@@ -427,7 +427,6 @@ OVER_THE_LIMIT = {
     'iprompt_ros/hardening/hostile_sim.py': 560,
     'iprompt_ros/nodes/harvester_sim_node.py': 640,
     'iprompt_ros/nodes/planner_node.py': 660,
-    'iprompt_ros/ros/trajectory_goals.py': 605,
     'iprompt_ros/sim/world.py': 590,
 }
 

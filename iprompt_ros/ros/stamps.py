@@ -4,13 +4,16 @@ One conversion.
 
 Every stamp and time_from_start the package writes goes through :func:`split_seconds`, so a message
 built point by point (``conversions``), one encoded straight from numpy (``cdr``) and a re-plan's
-expected times (``replay``) agree to the nanosecond. numpy only: no ROS import.
+expected times (``replay``) agree to the nanosecond; every one it reads from a goal goes back
+through :func:`seconds`. numpy only: no ROS import.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from iprompt_ros.errors import INVALID_GOAL, GoalError
 
 NANOSECONDS = 1_000_000_000
 
@@ -58,3 +61,18 @@ def total_nanoseconds(seconds: ArrayLike) -> np.ndarray:
     """
     sec, nanosec = split_seconds(seconds)
     return sec * NANOSECONDS + nanosec
+
+
+def seconds(value, label: str = 'a time') -> float:
+    """Return a builtin_interfaces Duration or Time as float seconds.
+
+    GoalError(INVALID_GOAL) for a nanosec field of a second or more (not normalised: the sender's
+    arithmetic went wrong, and taken at face value 4.29e9 ns would add 4 s unseen).
+    """
+    if value.nanosec >= NANOSECONDS:
+        raise GoalError(
+            INVALID_GOAL,
+            f'{label} has nanosec = {value.nanosec}, not below 1e9: carry whole '
+            f'seconds into sec',
+        )
+    return value.sec + value.nanosec * 1e-9
