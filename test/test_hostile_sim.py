@@ -1,9 +1,9 @@
 """Hostile input, round two, at CI size.
 
-(``iprompt_ros.hardening.hostile_sim``; at full size through ``bench/hardening.py --only
-hostile_sim``): goals at and past the joint limits with every tolerance, hostile scene files as the
-simulation's ``scene`` parameter, damaged bags and metadata through the bag tools. Each must find
-nothing.
+(``iprompt_ros.hardening.hostile_sim``, ``hostile_scenes``, ``damaged_bags``; at full size through
+``bench/hardening.py --only hostile_sim``): goals at and past the joint limits with every
+tolerance, hostile scene files as the simulation's ``scene`` parameter, damaged bags and metadata
+through the bag tools. Each must find nothing.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from iprompt_ros.hardening import hostile_sim  # noqa: E402
+from iprompt_ros.hardening import hostile_scenes, hostile_sim  # noqa: E402
 from iprompt_ros.hardening.damaged_bags import BagCommands, damaged_bags  # noqa: E402
 from iprompt_ros.tools import bag, replay, report  # noqa: E402
 
@@ -30,7 +30,7 @@ def test_goals_at_and_past_the_limits_never_take_the_arm_past_them(harness):
 
 
 def test_hostile_scene_files_are_refused_in_time_and_a_good_one_takes_effect(harness):
-    result = hostile_sim.hostile_scenes(harness, mutations=3, seed=2)
+    result = hostile_scenes.hostile_scenes(harness, mutations=3, seed=2)
     print(result.summary())
     assert result.alive and result.files >= 20 and result.refused >= 18, result.summary()
     assert not result.escapes, '\n'.join(result.escapes[:10])

@@ -23,8 +23,10 @@ nodes as subprocesses on a ROS domain of its own with localhost discovery
     against the limits.
 :mod:`~iprompt_ros.hardening.hostile_planner`
     Malformed joint states, random parameter sets and service races at the planner.
-:mod:`~iprompt_ros.hardening.hostile_sim`, :mod:`~iprompt_ros.hardening.damaged_bags`
-    Goals at and past the limits, hostile scene files; damaged bags through the bag tools.
+:mod:`~iprompt_ros.hardening.hostile_sim`, :mod:`~iprompt_ros.hardening.hostile_scenes`
+    Goals at and past the limits; hostile scene files as the simulation's ``scene``.
+:mod:`~iprompt_ros.hardening.damaged_bags`
+    Damaged bags through the bag tools.
 
 Nothing is imported here: ``python -m iprompt_ros.hardening.load`` runs the load publisher.
 """
