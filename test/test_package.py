@@ -423,7 +423,6 @@ MAX_MODULE_LINES = 550
 
 #: Modules still over the limit, each at most this long, until split (the ratchet only tightens).
 OVER_THE_LIMIT = {
-    'iprompt_ros/evaluation/lane.py': 660,
     'iprompt_ros/nodes/harvester_sim_node.py': 640,
     'iprompt_ros/nodes/planner_node.py': 660,
     'iprompt_ros/sim/world.py': 590,

@@ -12,6 +12,8 @@ docs/evaluation.md explains the figures).
     A row per pick, whether it is clean and why not; results.csv and the tables of results.md.
 :mod:`~iprompt_ros.evaluation.lane`
     One mode over ROS: its nodes as processes on a domain of their own, every pick through them.
+:mod:`~iprompt_ros.evaluation.lane_graph`, :mod:`~iprompt_ros.evaluation.lane_goals`
+    A lane's nodes (started, restarted) and its waits; its goals (ended, or canceled).
 :mod:`~iprompt_ros.evaluation.runs`
     Every pick in every mode: over ROS (lanes in threads) or in process (worker processes).
 
