@@ -244,7 +244,8 @@ def test_summary_table_rates_and_percentiles():
     lines = summary_table(rows, ['iprompt', 'vertical']).splitlines()
     cells = [c.strip() for c in lines[2].split('|')[1:-1]]
     assert cells[:5] == ['iprompt', '10', '100.0 % (10/10)', '60.0 % (6/10)', '30.0 % (3/10)']
-    assert cells[5:] == ['4.5', '9.0', '5.50', '9.91', '2.00']          # mm, mm, ms, ms, s
+    # mm, mm, ms, ms, s; the cycle: plan + execution (s), and 10 picks over their 20.055 s
+    assert cells[5:] == ['4.5', '9.0', '5.50', '9.91', '2.00', '2.01', '1795']
     vertical = [c.strip() for c in lines[3].split('|')[1:-1]]
     assert vertical == [
         'vertical',
@@ -257,6 +258,8 @@ def test_summary_table_rates_and_percentiles():
         '-',
         '-',
         '1.00',
+        '1.00',
+        '0',
     ]
     assert all(math.isnan(r.plan_time_s) for r in rows if r.mode == 'vertical')
 
