@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from iprompt_ros.clusters import random_cluster
 from iprompt_ros.errors import TargetError
@@ -239,11 +239,11 @@ def check_geometric(scene, result, sip=GEOMETRIC.sip):
     assert set(result.blocked) == {f for f, a in actions.items() if a == 'blocked'}
     for push in result.pushes:
         fruit = scene.fruit(push.fruit_id)
-        # on the stem's arc, out of the column by the margin, the rim behind it along u_p
+        # on the stem's arc, out of the column by the margin (aside of it, or swung above the
+        # target's level: seed 14882), the rim behind it along u_p
         assert np.linalg.norm(push.pushed_position - push.root) == pytest.approx(fruit.stem_length)
-        assert (
-            volume.horizontal_distance(push.pushed_position) >= R_G + sip.clearance_margin - 1e-12
-        )
+        assert not volume.fruit_intrudes(push.pushed_position, sip.clearance_margin - 1e-12,
+                                         sip.level_tolerance)
         assert push.direction[2] == 0 and np.linalg.norm(push.direction) == pytest.approx(1.0)
         np.testing.assert_allclose(
             push.contact_point, fruit.position - (R_G + R_F) * push.direction
@@ -274,6 +274,7 @@ def test_geometric_strategy_on_bundled_scenes(name):
 
 @settings(max_examples=120, deadline=None)
 @given(seed=st.integers(0, 10**6 - 1))
+@example(seed=14882)
 def test_geometric_strategy_on_generated_clusters(seed):
     scene = occluded_cluster(seed)
     for sip in (GEOMETRIC.sip, dataclasses.replace(GEOMETRIC.sip, passages=False)):
