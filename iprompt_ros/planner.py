@@ -37,7 +37,8 @@ from iprompt_ros.plan_layout import _FoldedFit, _Layout, _Step, mp2_interior
 from iprompt_ros.promp import Conditioning, ProMP
 from iprompt_ros.scene import Scene
 from iprompt_ros.sip import SIPResult, plan_pushes
-from iprompt_ros.timing import PathTiming, TimingLimits, within_reference_limits
+from iprompt_ros.timing import (PathTiming, TimingLimits, at_rest_on_limits,
+                                within_reference_limits)
 
 
 class IProMPPlanner:
@@ -283,6 +284,7 @@ class IProMPPlanner:
                 kin.acceleration_max,
                 differences=layout.differences,
             )
+        timed = at_rest_on_limits(timed, kin.lower, kin.upper)
         timed = within_reference_limits(timed, kin.velocity_max)
 
         via_points = np.concatenate([start[None], mp2_points])
@@ -498,6 +500,7 @@ class IProMPPlanner:
         joints, clipped = joints[len(checks):], clipped[len(checks):]
         timed = time_scale(layout.grid * (pp.duration - pp.switch_time), joints, kin.velocity_max,
                            kin.acceleration_max)
+        timed = at_rest_on_limits(timed, kin.lower, kin.upper)
         timed = within_reference_limits(timed, kin.velocity_max)
         via_index = np.searchsorted(layout.grid, layout.via_phases)
         return Plan(

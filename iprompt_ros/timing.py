@@ -281,6 +281,62 @@ def hermite_peak_speeds(
     return np.maximum(np.maximum(np.abs(v0), np.abs(v1)), inside)
 
 
+def hermite_extremes(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Return the lowest and highest position on each segment of the cubic Hermite.
+
+    The Hermite through the samples, as the controller draws it.
+
+    Returns
+    -------
+    low, high : array, shape (n - 1, 3)
+    """
+    h = np.diff(times)[:, None]
+    q0, v0, v1 = positions[:-1], velocities[:-1], velocities[1:]
+    slope = np.diff(positions, axis=0) / h
+    a = 3.0 * (v0 + v1) - 6.0 * slope       # v(tau) = a tau^2 + b tau + v0, tau in [0, 1]
+    b = 6.0 * slope - 4.0 * v0 - 2.0 * v1
+    with np.errstate(divide='ignore', invalid='ignore'):
+        root = np.sqrt(np.maximum(b * b - 4.0 * a * v0, 0.0))
+        quadratic = np.abs(a) > 1e-15
+        linear = np.where(np.abs(b) > 1e-15, -v0 / b, 0.0)
+        first = np.where(quadratic, (-b - root) / (2.0 * a), linear)
+        second = np.where(quadratic, (-b + root) / (2.0 * a), linear)
+    values = [positions[:-1], positions[1:]]
+    for tau in (np.nan_to_num(first), np.nan_to_num(second)):
+        tau = np.clip(tau, 0.0, 1.0)
+        values.append(q0 + h * tau * (v0 + tau * (b / 2.0 + tau * a / 3.0)))
+    stacked = np.stack(values)
+    return stacked.min(axis=0), stacked.max(axis=0)
+
+
+def at_rest_on_limits(timed: TimedJointPath, lower: np.ndarray, upper: np.ndarray
+                      ) -> TimedJointPath:
+    """Return ``timed`` with its joints at rest where the controller's reference leaves the limits.
+
+    The planner clips the path to the position limits ``lower``, ``upper`` (3,); a clipped sample
+    kept its speed, and the controller's cubic Hermite through it ran past the limit between
+    samples (up to 0.5 mrad), a goal the controller refuses: 7 of 300 held-out picks. A joint is
+    put at rest on every sample at a limit, and at both ends of any segment still running past one:
+    a Hermite segment at rest at both ends stays between its two samples.
+    """
+    on = (timed.positions <= lower) | (timed.positions >= upper)
+    velocities = np.where(on, 0.0, timed.velocities)
+    for _ in range(len(timed.times)):
+        low, high = hermite_extremes(timed.times, timed.positions, velocities)
+        out = (low < lower) | (high > upper)
+        if not out.any():
+            break
+        on[:-1] |= out
+        on[1:] |= out
+        velocities = np.where(on, 0.0, velocities)
+    if not on.any():
+        return timed
+    return TimedJointPath(times=timed.times, positions=timed.positions, velocities=velocities,
+                          accelerations=np.where(on, 0.0, timed.accelerations),
+                          scales=timed.scales)
+
+
 def within_reference_limits(timed: TimedJointPath, velocity_max: np.ndarray) -> TimedJointPath:
     """Return ``timed`` slowed uniformly, if need be.
 

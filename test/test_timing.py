@@ -21,7 +21,7 @@ from iprompt_ros.scene import Scene
 from iprompt_ros.sim.controller import JointTrajectory
 from iprompt_ros.sim.interpolation import peak_speeds, reference_spline
 from iprompt_ros.ros.trajectory_goals import check_speeds
-from iprompt_ros.timing import (PathTiming, TimingLimits, hermite_peak_speeds,
+from iprompt_ros.timing import (PathTiming, TimingLimits, hermite_extremes, hermite_peak_speeds,
                                 within_reference_limits)
 
 PARAMS = PlannerParams.default()
@@ -221,7 +221,11 @@ def test_held_out_plans_are_goals_the_controller_takes():
     # bulged to 2.005 rad/s on a 2 rad/s joint: over ROS the controller refused 3 of 30 held-out
     # picks. The plan is now stretched by that bulge (a few per mille at most).
     planned = 0
-    for seed in split_seeds('held_out', 30):
+    # and 7 whose shoulder runs along its lower limit (refused in process once the node's goal
+    # checks ran there: the Hermite through clipped samples dipped 0.5 mrad past the limit)
+    edge = [1_200_000 + k for k in (63, 79, 103, 120, 129, 141, 252)]
+    seeds = split_seeds('held_out', 30) + edge
+    for seed in seeds:
         scene = occluded_cluster(seed)
         for planner in (OPTIMAL, UNIFORM):
             try:
@@ -247,3 +251,19 @@ def test_stretch_keeps_the_path_and_scales_time():
     np.testing.assert_array_equal(out.positions, q)
     assert out.times[-1] > 1.02 and out.scales[0] == pytest.approx(out.times[-1])
     assert within_reference_limits(out, limits) is out
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(0.01, 1.0), min_size=1, max_size=8),
+       st.lists(st.floats(-2.0, 2.0), min_size=54, max_size=54))
+def test_hermite_extremes_are_the_controllers(steps, values):
+    from iprompt_ros.sim.interpolation import position_extremes
+
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    n = len(times)
+    q = np.asarray(values[:3 * n]).reshape(n, 3)
+    v = np.asarray(values[27:27 + 3 * n]).reshape(n, 3)
+    low, high = hermite_extremes(times, q, v)
+    lowest, highest, _, _ = position_extremes(reference_spline(times, q, v))
+    np.testing.assert_allclose(low, lowest, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(high, highest, rtol=1e-9, atol=1e-9)
