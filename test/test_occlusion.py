@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 from iprompt_ros.occlusion import SweptVolume, rotate_about_roots
 from iprompt_ros.sip import stem_occludes
@@ -34,6 +34,8 @@ def test_the_column_runs_from_p_bs_to_the_target():
 @settings(max_examples=200, deadline=None)
 @given(x=coordinate, y=coordinate, z=st.floats(-0.12, 0.03), angle=st.floats(0.0, 2 * math.pi))
 def test_intrusion_depends_only_on_distance_from_the_axis_and_altitude(x, y, z, angle):
+    # Off the boundaries by more than rounding: a turned point on the rim may fall either side.
+    assume(abs(math.hypot(x, y) - 0.03) > 1e-9 and abs(z - 0.015) > 1e-9 and abs(z + 0.1) > 1e-9)
     point = TARGET + [x, y, z]
     turned = TARGET + [
         x * math.cos(angle) - y * math.sin(angle),
