@@ -37,8 +37,7 @@ from iprompt_ros.plan_layout import _FoldedFit, _Layout, _Step, mp2_interior
 from iprompt_ros.promp import Conditioning, ProMP
 from iprompt_ros.scene import Scene
 from iprompt_ros.sip import SIPResult, plan_pushes
-from iprompt_ros.timing import (PathTiming, TimingLimits, at_rest_on_limits,
-                                within_reference_limits)
+from iprompt_ros.timing import PathTiming, TimingLimits, for_the_controller
 
 
 class IProMPPlanner:
@@ -284,8 +283,7 @@ class IProMPPlanner:
                 kin.acceleration_max,
                 differences=layout.differences,
             )
-        timed = at_rest_on_limits(timed, kin.lower, kin.upper)
-        timed = within_reference_limits(timed, kin.velocity_max)
+        timed = for_the_controller(timed, kin)
 
         via_points = np.concatenate([start[None], mp2_points])
         return Plan(
@@ -500,8 +498,7 @@ class IProMPPlanner:
         joints, clipped = joints[len(checks):], clipped[len(checks):]
         timed = time_scale(layout.grid * (pp.duration - pp.switch_time), joints, kin.velocity_max,
                            kin.acceleration_max)
-        timed = at_rest_on_limits(timed, kin.lower, kin.upper)
-        timed = within_reference_limits(timed, kin.velocity_max)
+        timed = for_the_controller(timed, kin)
         via_index = np.searchsorted(layout.grid, layout.via_phases)
         return Plan(
             target_id=target_id,

@@ -251,6 +251,19 @@ class PathTiming:
         )
 
 
+def _hermite_velocity(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return each segment's length h (n - 1, 1) and its velocity's a, b (n - 1, 3).
+
+    On each segment the cubic Hermite's velocity is v(tau) = a tau^2 + b tau + v_k, tau = (t - t_k)
+    / h in [0, 1].
+    """
+    h = np.diff(times)[:, None]
+    v0, v1 = velocities[:-1], velocities[1:]
+    slope = np.diff(positions, axis=0) / h
+    return h, 3.0 * (v0 + v1) - 6.0 * slope, 6.0 * slope - 4.0 * v0 - 2.0 * v1
+
+
 def hermite_peak_speeds(
     times: np.ndarray, positions: np.ndarray, velocities: np.ndarray
 ) -> np.ndarray:
@@ -269,12 +282,8 @@ def hermite_peak_speeds(
     -------
     peaks : array, shape (n - 1, 3)
     """
-    h = np.diff(times)[:, None]
+    _, a, b = _hermite_velocity(times, positions, velocities)
     v0, v1 = velocities[:-1], velocities[1:]
-    slope = np.diff(positions, axis=0) / h
-    # v(tau) = a tau^2 + b tau + v0 on tau = (t - t_k) / h in [0, 1]
-    a = 3.0 * (v0 + v1) - 6.0 * slope
-    b = 6.0 * slope - 4.0 * v0 - 2.0 * v1
     with np.errstate(divide='ignore', invalid='ignore'):
         vertex = np.clip(np.nan_to_num(-b / (2.0 * a)), 0.0, 1.0)
     inside = np.abs((a * vertex + b) * vertex + v0)
@@ -291,11 +300,8 @@ def hermite_extremes(times: np.ndarray, positions: np.ndarray, velocities: np.nd
     -------
     low, high : array, shape (n - 1, 3)
     """
-    h = np.diff(times)[:, None]
-    q0, v0, v1 = positions[:-1], velocities[:-1], velocities[1:]
-    slope = np.diff(positions, axis=0) / h
-    a = 3.0 * (v0 + v1) - 6.0 * slope       # v(tau) = a tau^2 + b tau + v0, tau in [0, 1]
-    b = 6.0 * slope - 4.0 * v0 - 2.0 * v1
+    h, a, b = _hermite_velocity(times, positions, velocities)
+    q0, v0 = positions[:-1], velocities[:-1]
     with np.errstate(divide='ignore', invalid='ignore'):
         root = np.sqrt(np.maximum(b * b - 4.0 * a * v0, 0.0))
         quadratic = np.abs(a) > 1e-15
@@ -308,6 +314,16 @@ def hermite_extremes(times: np.ndarray, positions: np.ndarray, velocities: np.nd
         values.append(q0 + h * tau * (v0 + tau * (b / 2.0 + tau * a / 3.0)))
     stacked = np.stack(values)
     return stacked.min(axis=0), stacked.max(axis=0)
+
+
+def for_the_controller(timed: TimedJointPath, kinematics: ScaraKinematics) -> TimedJointPath:
+    """Return ``timed`` as a goal the controller takes.
+
+    Its cubic reference within the joint position limits (:func:`at_rest_on_limits`), then within
+    the speed limits (:func:`within_reference_limits`).
+    """
+    timed = at_rest_on_limits(timed, kinematics.lower, kinematics.upper)
+    return within_reference_limits(timed, kinematics.velocity_max)
 
 
 def at_rest_on_limits(timed: TimedJointPath, lower: np.ndarray, upper: np.ndarray

@@ -201,16 +201,20 @@ def test_timing_parameters_are_checked(name, value):
         PARAMS.replace(**{name: value})
 
 
+def hermite_samples(steps: list[float]):
+    """Sample times from ``steps`` with positions and velocities (n, 3) for them."""
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    values = st.lists(st.floats(-2.0, 2.0), min_size=3 * len(times), max_size=3 * len(times))
+    return st.tuples(st.just(times), values, values).map(
+        lambda s: (s[0], np.reshape(s[1], (-1, 3)), np.reshape(s[2], (-1, 3))))
+
+
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(0.01, 1.0), min_size=1, max_size=8),
-       st.lists(st.floats(-2.0, 2.0), min_size=54, max_size=54))
-def test_hermite_peaks_are_the_controllers(steps, values):
+@given(st.lists(st.floats(0.01, 1.0), min_size=1, max_size=8).flatmap(hermite_samples))
+def test_hermite_peaks_are_the_controllers(samples):
     # The planner's closed form agrees with the controller's own spline (scipy's Hermite, exact
     # extremes).
-    times = np.concatenate([[0.0], np.cumsum(steps)])
-    n = len(times)
-    q = np.asarray(values[:3 * n]).reshape(n, 3)
-    v = np.asarray(values[27:27 + 3 * n]).reshape(n, 3)
+    times, q, v = samples
     ours = hermite_peak_speeds(times, q, v)
     theirs, _ = peak_speeds(reference_spline(times, q, v))
     np.testing.assert_allclose(ours, theirs, rtol=1e-9, atol=1e-9)
@@ -254,15 +258,11 @@ def test_stretch_keeps_the_path_and_scales_time():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(0.01, 1.0), min_size=1, max_size=8),
-       st.lists(st.floats(-2.0, 2.0), min_size=54, max_size=54))
-def test_hermite_extremes_are_the_controllers(steps, values):
+@given(st.lists(st.floats(0.01, 1.0), min_size=1, max_size=8).flatmap(hermite_samples))
+def test_hermite_extremes_are_the_controllers(samples):
     from iprompt_ros.sim.interpolation import position_extremes
 
-    times = np.concatenate([[0.0], np.cumsum(steps)])
-    n = len(times)
-    q = np.asarray(values[:3 * n]).reshape(n, 3)
-    v = np.asarray(values[27:27 + 3 * n]).reshape(n, 3)
+    times, q, v = samples
     low, high = hermite_extremes(times, q, v)
     lowest, highest, _, _ = position_extremes(reference_spline(times, q, v))
     np.testing.assert_allclose(low, lowest, rtol=1e-9, atol=1e-9)
