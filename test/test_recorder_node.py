@@ -86,6 +86,14 @@ class Publisher:
         self.publishers[topic].publish(message)
         self.sent.append((topic, message))
 
+    def matched(self, topic: str) -> bool:
+        """Whether the recorder's reader matched this writer.
+
+        The graph's subscriber count comes sooner, from discovery, and what is published between
+        the two is lost to a volatile reader (CI lost 38 of 60 that way).
+        """
+        return self.publishers[topic].get_subscription_count() > 0
+
     def spin(self, seconds: float) -> None:
         spin_for(self.executor, seconds)
 
@@ -153,7 +161,7 @@ def test_recorded_bag_holds_what_was_published(spawn, ros_context, tmp_path, sto
     process = recorder(spawn, tmp_path, list(TYPES) + ['/not_published'], metadata_period=0.1,
                        flush_period=0.1)
     bag = tmp_path / 'bag'
-    assert client.wait(lambda: all(client.node.count_subscribers(t) for t in TYPES), 30.0), \
+    assert client.wait(lambda: all(client.matched(t) for t in TYPES), 30.0), \
         'the recorder did not subscribe'
     for i in range(1, 16):
         for topic in TYPES:
@@ -222,7 +230,7 @@ def test_sigkill_then_recover_keeps_the_complete_chunks(spawn, ros_context, tmp_
     process = recorder(spawn, tmp_path, ['/fruits/ripe'], chunk_size=2048, flush_period=0.0,
                        metadata_period=0.05)
     bag = tmp_path / 'bag'
-    assert client.wait(lambda: client.node.count_subscribers('/fruits/ripe') > 0, 30.0)
+    assert client.wait(lambda: client.matched('/fruits/ripe'), 30.0)
     for i in range(60):
         client.publish('/fruits/ripe', i)
         client.spin(0.005)
@@ -276,14 +284,14 @@ def test_topics_appearing_later_and_action_topics(spawn, ros_context, tmp_path):
         flush_period=0.1,
     )
     bag = tmp_path / 'bag'
-    assert client.wait(lambda: client.node.count_subscribers('/clock') > 0, 30.0)
+    assert client.wait(lambda: client.matched('/clock'), 30.0)
     client.publish('/clock', 1)
     # the action server's topics appear only now; status is latched as rcl_action makes it
     feedback = client.node.create_publisher(feedback_type, feedback_topic, 10)
     status = client.node.create_publisher(GoalStatusArray, status_topic, LATCHED)
     status.publish(GoalStatusArray(status_list=[GoalStatus(status=GoalStatus.STATUS_EXECUTING)]))
     assert client.wait(
-        lambda: client.node.count_subscribers(feedback_topic) > 0, 20.0
+        lambda: feedback.get_subscription_count() > 0, 20.0
     ), 'late topic missed'
     for i in range(3):
         message = feedback_type()
@@ -336,7 +344,7 @@ def test_a_clean_stop_keeps_what_arrived_just_before_it(spawn, ros_context, tmp_
     bag = tmp_path / 'bag'
     _publisher = client.publishers['/planner_node/plan_report']
     assert client.wait(
-        lambda: client.node.count_subscribers('/planner_node/plan_report') > 0, 30.0
+        lambda: client.matched('/planner_node/plan_report'), 30.0
     )
     client.spin(0.5)                                   # matched both ways
     sent = 6000                                        # faster than the recorder takes them

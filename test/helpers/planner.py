@@ -50,8 +50,8 @@ class Client:
 
     def wait_for_planner(self) -> None:
         assert self.wait(
-            lambda: self.node.count_subscribers('fruits/ripe') > 0
-            and self.node.count_subscribers('fruits/unripe') > 0,
+            lambda: self.ripe.get_subscription_count() > 0
+            and self.unripe.get_subscription_count() > 0,
             30.0,
         ), 'planner_node did not start'
 
