@@ -181,14 +181,15 @@ class PathTiming:
         )
         need = (speed / vmax[:, None]).max(axis=0)
         push_from = self.grid_push_start
+        cart = None
         if np.isfinite(limits.push_speed_max) and push_from < m:
             cart = _cartesian(kinematics, q[self.push_start:, 2], d1[:, push_from:])
             need[push_from:] = np.maximum(need[push_from:], cart / limits.push_speed_max)
         if np.isfinite(limits.target_speed_max):            # 0: arrive at rest
-            cart = float(_cartesian(kinematics, q[-1:, 2], d1[:, -1:])[0])
-            need[-1] = max(
-                need[-1], cart / limits.target_speed_max if limits.target_speed_max > 0 else np.inf
-            )
+            if cart is None:
+                cart = _cartesian(kinematics, q[-1:, 2], d1[:, -1:])
+            cap = limits.target_speed_max
+            need[-1] = max(need[-1], float(cart[-1]) / cap if cap > 0 else np.inf)
         x_cap = np.minimum(1.0 / (need * need), _X_MAX)
 
         # Acceleration rows of step i (interval i to i+1): a x_i + b u_i within +-A at both ends,
@@ -283,11 +284,18 @@ def hermite_peak_speeds(
     peaks : array, shape (n - 1, 3)
     """
     _, a, b = _hermite_velocity(times, positions, velocities)
-    v0, v1 = velocities[:-1], velocities[1:]
+    return _peak_speeds(velocities, a, b)
+
+
+def _peak_speeds(velocities: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`hermite_peak_speeds` from the segments' velocity coefficients."""
+    v0 = velocities[:-1]
     with np.errstate(divide='ignore', invalid='ignore'):
-        vertex = np.clip(np.nan_to_num(-b / (2.0 * a)), 0.0, 1.0)
-    inside = np.abs((a * vertex + b) * vertex + v0)
-    return np.maximum(np.maximum(np.abs(v0), np.abs(v1)), inside)
+        # a = 0 puts the vertex at +-inf (clipped to an end) or, with b = 0, at NaN, which fmax
+        # passes over: either way the ends hold the peak.
+        vertex = np.clip(-b / (2.0 * a), 0.0, 1.0)
+        inside = np.abs((a * vertex + b) * vertex + v0)
+    return np.fmax(np.maximum(np.abs(v0), np.abs(velocities[1:])), inside)
 
 
 def hermite_extremes(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray
@@ -322,8 +330,27 @@ def for_the_controller(timed: TimedJointPath, kinematics: ScaraKinematics) -> Ti
     Its cubic reference within the joint position limits (:func:`at_rest_on_limits`), then within
     the speed limits (:func:`within_reference_limits`).
     """
-    timed = at_rest_on_limits(timed, kinematics.lower, kinematics.upper)
+    lower, upper = kinematics.lower, kinematics.upper
+    h, a, b = _hermite_velocity(timed.times, timed.positions, timed.velocities)
+    if _clear_of_limits(timed, h, a, b, lower, upper):
+        # what at_rest_on_limits would find, with none of its exact extremes: the usual case
+        return _stretched(timed, _peak_speeds(timed.velocities, a, b), kinematics.velocity_max)
+    timed = at_rest_on_limits(timed, lower, upper)
     return within_reference_limits(timed, kinematics.velocity_max)
+
+
+def _clear_of_limits(timed: TimedJointPath, h: np.ndarray, a: np.ndarray, b: np.ndarray,
+                     lower: np.ndarray, upper: np.ndarray) -> bool:
+    """Whether every Hermite segment surely keeps strictly inside the position limits.
+
+    A segment's speed is at most P = |a| + |b| + |v_k| (tau in [0, 1]), so it moves at most h P
+    from either end and stays within h P / 2 of its ends' midpoint. Strict: a sample on a limit
+    is never clear.
+    """
+    q = timed.positions
+    middle = 0.5 * (q[:-1] + q[1:])
+    reach = 0.5 * h * (np.abs(a) + np.abs(b) + np.abs(timed.velocities[:-1]))
+    return bool(np.all(middle - reach > lower) and np.all(middle + reach < upper))
 
 
 def at_rest_on_limits(timed: TimedJointPath, lower: np.ndarray, upper: np.ndarray
@@ -363,6 +390,12 @@ def within_reference_limits(timed: TimedJointPath, velocity_max: np.ndarray) -> 
     a time-optimal path it is at most a few per mille.
     """
     peaks = hermite_peak_speeds(timed.times, timed.positions, timed.velocities)
+    return _stretched(timed, peaks, velocity_max)
+
+
+def _stretched(timed: TimedJointPath, peaks: np.ndarray, velocity_max: np.ndarray
+               ) -> TimedJointPath:
+    """Return ``timed`` slowed by the largest ratio of its ``peaks`` (n - 1, 3) to the limits."""
     stretch = float(np.max(peaks / np.asarray(velocity_max, dtype=float), initial=1.0))
     if stretch <= 1.0:
         return timed

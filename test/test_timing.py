@@ -21,8 +21,8 @@ from iprompt_ros.scene import Scene
 from iprompt_ros.sim.controller import JointTrajectory
 from iprompt_ros.sim.interpolation import peak_speeds, reference_spline
 from iprompt_ros.ros.trajectory_goals import check_speeds
-from iprompt_ros.timing import (PathTiming, TimingLimits, hermite_extremes, hermite_peak_speeds,
-                                within_reference_limits)
+from iprompt_ros.timing import (PathTiming, TimingLimits, at_rest_on_limits, for_the_controller,
+                                hermite_extremes, hermite_peak_speeds, within_reference_limits)
 
 PARAMS = PlannerParams.default()
 OPTIMAL = IProMPPlanner(PARAMS)
@@ -267,3 +267,48 @@ def test_hermite_extremes_are_the_controllers(samples):
     lowest, highest, _, _ = position_extremes(reference_spline(times, q, v))
     np.testing.assert_allclose(low, lowest, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(high, highest, rtol=1e-9, atol=1e-9)
+
+
+def near_the_limits(steps: list[float]):
+    """Return samples (times, positions, velocities) within 5 cm or rad of the limits, some on."""
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    n = len(times)
+    offsets = st.lists(st.floats(-0.05, 0.05), min_size=3 * n, max_size=3 * n)
+    sides = st.lists(st.booleans(), min_size=3 * n, max_size=3 * n)
+    speeds = st.lists(st.floats(-2.0, 2.0), min_size=3 * n, max_size=3 * n)
+
+    def build(drawn):
+        offset, side, speed = (np.reshape(d, (n, 3)) for d in drawn)
+        q = np.clip(np.where(side, KIN.lower + offset, KIN.upper + offset), KIN.lower, KIN.upper)
+        return times, q, np.reshape(speed, (n, 3))
+
+    return st.tuples(offsets, sides, speeds).map(build)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(0.005, 0.3), min_size=1, max_size=8).flatmap(near_the_limits))
+def test_for_the_controller_is_rest_on_limits_then_the_stretch(samples):
+    # Its shortcut (no exact extremes when every segment is surely clear of the limits) changes
+    # nothing: the same goal as the two steps in turn.
+    times, q, v = samples
+    timed = TimedJointPath(times, q, v, np.ones_like(q), (1.0,))
+    ours = for_the_controller(timed, KIN)
+    theirs = within_reference_limits(at_rest_on_limits(timed, KIN.lower, KIN.upper),
+                                     KIN.velocity_max)
+    for name in ('times', 'positions', 'velocities', 'accelerations'):
+        np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name), name)
+    assert ours.scales == theirs.scales
+    low, high = hermite_extremes(ours.times, ours.positions, ours.velocities)
+    assert np.all(low >= KIN.lower - 1e-12) and np.all(high <= KIN.upper + 1e-12)
+
+
+def test_a_plan_clear_of_the_limits_takes_the_shortcut():
+    # the bundled pick the bench times: no sample near a limit, so no exact extremes are needed
+    from iprompt_ros import timing
+
+    plan = OPTIMAL.plan(PARAMS.arm.home_position, 'target',
+                        Scene.from_yaml(next(p for p in scene_paths() if p.stem == 'fig7b')))
+    timed = TimedJointPath(plan.times, plan.joint_positions, plan.joint_velocities,
+                           plan.joint_accelerations, plan.time_scales)
+    h, a, b = timing._hermite_velocity(timed.times, timed.positions, timed.velocities)
+    assert timing._clear_of_limits(timed, h, a, b, KIN.lower, KIN.upper)
