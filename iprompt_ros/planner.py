@@ -28,7 +28,7 @@ import numpy as np
 
 from iprompt_ros.demonstrations import _interpolation_matrix, make_demonstrations
 from iprompt_ros.errors import NotPickableError, WorkspaceError
-from iprompt_ros.kinematics import Differences, ScaraKinematics, time_scale
+from iprompt_ros.kinematics import Differences, ScaraKinematics, TimedJointPath, time_scale
 from iprompt_ros.occlusion import SweptVolume
 from iprompt_ros.params import PlannerParams
 # Plan, next_target and pick_order live in iprompt_ros.picking; importing them from here works too.
@@ -214,29 +214,9 @@ class IProMPPlanner:
     ) -> Plan:
         """Algorithm 2 after SIP: conditioning through SIP's via-points, IK, timing."""
         params, pp = self.params, self.params.promp
-        if sip.blocked:
-            reasons = '; '.join(
-                f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked'
-            )
-            raise NotPickableError(
-                f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip
-            )
-        target = sip.target_position
+        target, interior_points, kinds, layout, mp2_var = self._mp2_via_points(target_id, sip)
         approach = target - np.array([0.0, 0.0, pp.approach_offset])
-        below = target - np.array(
-            [0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin]
-        )
         kin = self.kinematics
-        interior_points, kinds, variances = mp2_interior(
-            sip.pushes,
-            below if params.sip.pushing else None,
-            pp.push_variance,
-            pp.desired_variance,
-            sip.passages,
-        )
-        layout = self._mp2_layout(len(interior_points))
-        mp2_var = (pp.desired_variance, *variances, pp.desired_variance)
-
         mp1, mp2 = self.learn_folded(start, target, self.mp2_basis_count(len(layout.via_phases)))
         mp1_step, mp2_step = self._conditionings(mp1, mp2, layout, mp2_var)
         mp1 = mp1_step.conditioning.apply(mp1, np.stack([start, approach]))
@@ -249,22 +229,12 @@ class IProMPPlanner:
             [mp1_step.path_cov + mp1.obs_cov, mp2_step.path_cov + mp2.obs_cov]
         )
 
-        # One IK call for the points that must be reached exactly and the whole path, one clip to
-        # the joint limits: the former must not need it, the latter reports how many samples did.
         checks = np.concatenate([[target, approach, start], interior_points])
         names = [f'target {target_id}', f'approach point p_bs of {target_id}', 'start',
                  *(f'via-point {kind}' for kind in kinds)]
-        try:
-            joints, clipped = kin.clip(kin.inverse(np.concatenate([checks, positions])))
-        except WorkspaceError:
-            kin.check_reachable(checks, names)
-            raise WorkspaceError(
-                f'the planned path to {target_id} leaves the arm\'s reach'
-            ) from None
-        if clipped[:len(checks)].any():
-            # raises unless they were within rounding of a limit
-            kin.check_reachable(checks, names)
-        joints, clipped = joints[len(checks):], clipped[len(checks):]
+        joints, clipped = self._joint_path(
+            checks, names, positions, f'the planned path to {target_id}'
+        )
         if params.timing.mode == 'optimal':
             path_timing = self._timings.get(id(layout))
             if path_timing is None:
@@ -286,28 +256,90 @@ class IProMPPlanner:
         timed = for_the_controller(timed, kin)
 
         via_points = np.concatenate([start[None], mp2_points])
+        return self._assembled(
+            sip, start, approach, timed, positions, covariances, via_points, layout.via_index,
+            ('start', 'approach', *kinds, 'target'), clipped, began, params.timing.mode,
+        )
+
+    def _mp2_via_points(self, target_id: str, sip: SIPResult
+                        ) -> tuple[np.ndarray, np.ndarray, list[str], '_Layout', tuple]:
+        """Return MP2's via-points from SIP's decisions (Algorithm 2), refusing a blocked target.
+
+        The target, the interior points (k, 3) between p_bs and it and their kinds, the layout of
+        their phases and the desired variances of MP2's via-points (k + 2,).
+        """
+        pp = self.params.promp
+        if sip.blocked:
+            reasons = '; '.join(
+                f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked'
+            )
+            raise NotPickableError(
+                f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip
+            )
+        target = sip.target_position
+        below = target - np.array(
+            [0.0, 0.0, self.params.gripper.fruit_radius_max + pp.below_target_margin]
+        )
+        interior_points, kinds, variances = mp2_interior(
+            sip.pushes,
+            below if self.params.sip.pushing else None,
+            pp.push_variance,
+            pp.desired_variance,
+            sip.passages,
+        )
+        layout = self._mp2_layout(len(interior_points))
+        return target, interior_points, kinds, layout, (
+            pp.desired_variance, *variances, pp.desired_variance
+        )
+
+    def _joint_path(self, checks: np.ndarray, names: list[str], positions: np.ndarray,
+                    what: str) -> tuple[np.ndarray, np.ndarray]:
+        """Return the joints of ``positions (n, 3)`` clipped to the limits, and which were clipped.
+
+        One IK call for the points that must be reached exactly (``checks (k, 3)``, ``names``) and
+        the whole path, one clip to the joint limits: the former must not need it, the latter
+        reports how many samples did.
+        """
+        kin = self.kinematics
+        try:
+            joints, clipped = kin.clip(kin.inverse(np.concatenate([checks, positions])))
+        except WorkspaceError:
+            kin.check_reachable(checks, names)
+            raise WorkspaceError(
+                f'{what} leaves the arm\'s reach'
+            ) from None
+        if clipped[:len(checks)].any():
+            # raises unless they were within rounding of a limit
+            kin.check_reachable(checks, names)
+        return joints[len(checks):], clipped[len(checks):]
+
+    def _assembled(self, sip: SIPResult, start: np.ndarray, approach: np.ndarray,
+                   timed: TimedJointPath, positions: np.ndarray, covariances: np.ndarray,
+                   via_points: np.ndarray, via_index: np.ndarray, via_kinds: tuple,
+                   clipped: np.ndarray, began: float, timing: str) -> Plan:
+        """Return the Plan of a timed path through ``via_points`` at samples ``via_index``."""
         return Plan(
-            target_id=target_id,
+            target_id=sip.target_id,
             start=start,
-            target=target.copy(),
+            target=sip.target_position.copy(),
             approach_point=approach,
             times=timed.times,
             positions=positions,
             covariances=covariances,
             via_points=via_points,
-            via_times=timed.times[layout.via_index],
-            via_kinds=('start', 'approach', *kinds, 'target'),
-            via_errors=np.linalg.norm(positions[layout.via_index] - via_points, axis=1),
+            via_times=timed.times[via_index],
+            via_kinds=via_kinds,
+            via_errors=np.linalg.norm(positions[via_index] - via_points, axis=1),
             pushes=sip.pushes,
             sip=sip,
-            joint_names=params.arm.joint_names,
+            joint_names=self.params.arm.joint_names,
             joint_positions=timed.positions,
             joint_velocities=timed.velocities,
             joint_accelerations=timed.accelerations,
             time_scales=timed.scales,
             clipped_samples=int(np.count_nonzero(clipped)),
             plan_time_s=time.perf_counter() - began,
-            timing=params.timing.mode,
+            timing=timing,
         )
 
     def _conditionings(self, mp1: ProMP, mp2: ProMP, layout: '_Layout', mp2_variances: tuple
@@ -453,28 +485,9 @@ class IProMPPlanner:
     def _plan_rest_through(self, position: np.ndarray, target_id: str, sip: SIPResult,
                            began: float) -> Plan:
         """:meth:`_plan_through` for MP2 alone, from ``position``."""
-        params, pp = self.params, self.params.promp
-        if sip.blocked:
-            reasons = '; '.join(
-                f'{d.fruit_id}: {d.reason}' for d in sip.decisions if d.action == 'blocked'
-            )
-            raise NotPickableError(
-                f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip
-            )
-        target = sip.target_position
-        below = target - np.array(
-            [0.0, 0.0, params.gripper.fruit_radius_max + pp.below_target_margin]
-        )
+        pp = self.params.promp
+        target, interior_points, kinds, layout, mp2_var = self._mp2_via_points(target_id, sip)
         kin = self.kinematics
-        interior_points, kinds, variances = mp2_interior(
-            sip.pushes,
-            below if params.sip.pushing else None,
-            pp.push_variance,
-            pp.desired_variance,
-            sip.passages,
-        )
-        layout = self._mp2_layout(len(interior_points))
-        mp2_var = (pp.desired_variance, *variances, pp.desired_variance)
         mp1, mp2 = self.learn_folded(
             position, target, self.mp2_basis_count(len(layout.via_phases))
         )
@@ -486,39 +499,14 @@ class IProMPPlanner:
 
         checks = np.concatenate([[target, position], interior_points])
         names = [f'target {target_id}', 'start', *(f'via-point {kind}' for kind in kinds)]
-        try:
-            joints, clipped = kin.clip(kin.inverse(np.concatenate([checks, positions])))
-        except WorkspaceError:
-            kin.check_reachable(checks, names)
-            raise WorkspaceError(
-                f'the re-planned path to {target_id} leaves the arm\'s reach'
-            ) from None
-        if clipped[:len(checks)].any():
-            kin.check_reachable(checks, names)
-        joints, clipped = joints[len(checks):], clipped[len(checks):]
+        joints, clipped = self._joint_path(
+            checks, names, positions, f'the re-planned path to {target_id}'
+        )
         timed = time_scale(layout.grid * (pp.duration - pp.switch_time), joints, kin.velocity_max,
                            kin.acceleration_max)
         timed = for_the_controller(timed, kin)
         via_index = np.searchsorted(layout.grid, layout.via_phases)
-        return Plan(
-            target_id=target_id,
-            start=position,
-            target=target.copy(),
-            approach_point=position.copy(),
-            times=timed.times,
-            positions=positions,
-            covariances=covariances,
-            via_points=via_points,
-            via_times=timed.times[via_index],
-            via_kinds=('start', *kinds, 'target'),
-            via_errors=np.linalg.norm(positions[via_index] - via_points, axis=1),
-            pushes=sip.pushes,
-            sip=sip,
-            joint_names=params.arm.joint_names,
-            joint_positions=timed.positions,
-            joint_velocities=timed.velocities,
-            joint_accelerations=timed.accelerations,
-            time_scales=timed.scales,
-            clipped_samples=int(np.count_nonzero(clipped)),
-            plan_time_s=time.perf_counter() - began,
+        return self._assembled(
+            sip, position, position.copy(), timed, positions, covariances, via_points, via_index,
+            ('start', *kinds, 'target'), clipped, began, 'uniform',
         )
