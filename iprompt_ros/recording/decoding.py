@@ -241,15 +241,17 @@ WARNINGS_PER_TOPIC = 5
 
 
 def load_recording(
-    path: str | Path, roles: Iterable[str], info: BagInfo | None = None
+    path: str | Path, roles: Iterable[str], info: BagInfo | None = None,
+    topics: dict[str, str] | None = None,
 ) -> Recording:
     """Decode the messages of the topics of ``roles`` (ROLES keys) from a bag.
 
-    Undecodable messages are skipped, counted and named in ``warnings`` (the first few of each
-    topic).
+    ``topics`` (role -> topic name) adds roles whose topics the caller found itself, as given
+    (each arm's of a two-arm robot, :mod:`~iprompt_ros.recording.arms`). Undecodable messages are
+    skipped, counted and named in ``warnings`` (the first few of each topic).
     """
     info = info or open_bag(path)
-    topics = {}
+    topics = dict(topics or {})
     for role in roles:
         name = find_topic(info, role)
         if name is not None:

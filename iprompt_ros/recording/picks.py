@@ -6,6 +6,7 @@ fruit ids, what ``iprompt-report`` prints and draws.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -13,6 +14,7 @@ from iprompt_ros.recording.decoding import (Decoded, PlanRecord, Recording, dete
                                             latest_pair_before, plan_records)
 from iprompt_ros.ros import reports
 from iprompt_ros.ros.reports import stamp_ns
+from iprompt_ros.sim.metrics import cycle_time
 
 
 @dataclass
@@ -42,6 +44,7 @@ class Pick:
     plan: PlanRecord | None = None
     pushes: list[Push] = field(default_factory=list)
     fruit_ids: dict[str, str] | None = None       # detection id -> fruit id, when known
+    arm: str = ''                                 # the arm's namespace; '' for the single arm
 
     @property
     def target(self) -> str:
@@ -80,6 +83,16 @@ class Pick:
     @property
     def end_ns(self) -> int:
         return self.record.stamp_ns
+
+    @property
+    def cycle_s(self) -> float:
+        """Return the cycle time: plan time + execution to the cut; NaN without the plan report.
+
+        :func:`iprompt_ros.sim.metrics.cycle_time`.
+        """
+        if self.plan is None:
+            return math.nan
+        return cycle_time(self.plan.plan_time_s, self.duration_s)
 
 
 def picks(recording: Recording) -> list[Pick]:
