@@ -31,6 +31,7 @@ line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -40,13 +41,15 @@ from typing import Any, Sequence
 import numpy as np
 
 from iprompt_ros.errors import IPrompError
+from iprompt_ros.recording.arms import (PassFigures, RobotPass, RobotRecording, bag_arms,
+                                        load_robot, pass_figures, robot_passes)
 from iprompt_ros.recording.bag import BagError
 from iprompt_ros.recording.decoding import ReplayError, damage_warnings, load_recording, open_bag
 from iprompt_ros.recording.figures import plot_pick
 from iprompt_ros.recording.picks import Pick, picks
 from iprompt_ros.recording.regression import ReplanSettings
 from iprompt_ros.ros.reports import FRUIT_ROLES, message_dict
-from iprompt_ros.sim.metrics import cycle_time, picks_per_hour
+from iprompt_ros.sim.metrics import picks_per_hour
 from iprompt_ros.tools import run_command
 
 PROG = 'iprompt-report'
@@ -58,6 +61,9 @@ HEADER = (
     'd_max cm | contact | plan ms | execution s | cycle s |'
 )
 RULE = '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|'
+#: The table of a two-arm bag: the arm (its namespace) after the pick's number.
+ARM_HEADER = HEADER.replace('| pick |', '| pick | arm |', 1)
+ARM_RULE = RULE + '---|'
 
 
 # --------------------------------------------------------------------------------------------
@@ -120,17 +126,16 @@ def cycle_of(pick: Pick) -> float:
 
     :func:`iprompt_ros.sim.metrics.cycle_time`; NaN when the bag lacks the plan report.
     """
-    if pick.plan is None:
-        return math.nan
-    return cycle_time(pick.plan.plan_time_s, pick.duration_s)
+    return pick.cycle_s
 
 
-def table(found: Sequence[Pick]) -> str:
+def table(found: Sequence[Pick], arms: bool = False) -> str:
     """Table I of every pick as Markdown.
 
-    One row per fruit, the pick's figures on its first row.
+    One row per fruit, the pick's figures on its first row; with ``arms``, the arm that picked
+    (:data:`ARM_HEADER`).
     """
-    lines = [HEADER, RULE]
+    lines = [ARM_HEADER, ARM_RULE] if arms else [HEADER, RULE]
     for pick in found:
         picked = 'yes' if pick.success else f'NO ({pick.outcome or "?"})'
         plan_ms = _fixed(pick.plan.plan_time_s, 1e3) if pick.plan is not None else '-'
@@ -141,6 +146,7 @@ def table(found: Sequence[Pick]) -> str:
                 + ' | '.join(
                     [
                         str(pick.number),
+                        *([pick.arm] if arms else []),
                         (pick.scene or '-') if first else '',
                         pick.target if first else '',
                         picked if first else '',
@@ -207,6 +213,7 @@ def as_json(found: Sequence[Pick]) -> list[dict[str, Any]]:
         data.append(
             {
                 'pick': pick.number,
+                **({'arm': pick.arm} if pick.arm else {}),
                 'scene': pick.scene,
                 'target': pick.target,
                 'success': pick.success,
@@ -237,6 +244,91 @@ def as_json(found: Sequence[Pick]) -> list[dict[str, Any]]:
             }
         )
     return data
+
+
+# --------------------------------------------------------------------------------------------
+# two arms
+
+ARM_FIGURES_HEADER = ('| arm | picks | cut | clean | cycle p50 s | picks per hour |\n'
+                      '|---|---|---|---|---|---|')
+
+
+def _hourly(value: float) -> str:
+    return '-' if not math.isfinite(value) else f'{value:.0f}'
+
+
+def _fruits(found: dict[str, list[str]]) -> str:
+    return ', '.join(f'{reason} {len(fruits)} ({", ".join(fruits)})'
+                     for reason, fruits in found.items()) or 'none'
+
+
+def pass_text(figures: PassFigures) -> str:
+    """Return a pass's figures as Markdown: per arm, the robot, the allocator's decisions.
+
+    An arm's picks per hour are of its summed cycle times (as the single arm's summary); the
+    robot's of its span, its arms working at once.
+    """
+    lines = [ARM_FIGURES_HEADER]
+    for arm in figures.arms:
+        lines.append(f'| {arm.arm} | {arm.picks} | {arm.cut} | {arm.clean} | '
+                     f'{_fixed(arm.cycle_p50_s)} | {_hourly(arm.picks_per_hour)} |')
+    robot = figures.robot
+    lines.append(f'| robot | {robot.picks} | {robot.cut} | {robot.clean} | '
+                 f'{_fixed(robot.cycle_p50_s)} | {_hourly(robot.picks_per_hour)} |')
+    lines.append(f'robot: {robot.cut} fruit(s) cut in {_fixed(robot.span_s)} s of simulated time '
+                 f"(the first pick's start to the last pick's end): "
+                 f'{_hourly(robot.picks_per_hour)} picks per hour; '
+                 f'{figures.home_moves} move(s) home (not picks)')
+    allocation = figures.allocation
+    if allocation is None:
+        lines.append('allocator: no decisions in the bag')
+        return '\n'.join(lines)
+    given = ', '.join(f'{arm} {n}' for arm, n in allocation.assignments.items())
+    lines.append(
+        f'allocator: {allocation.messages} decision message(s); assigned {given}; '
+        f'{allocation.retries} retry(ies); held back: {_fruits(allocation.held)}; '
+        f'left unpicked: {_fruits(allocation.left)}; '
+        f'assigned twice: {", ".join(allocation.assigned_twice) or "none"}; '
+        f'{"finished" if allocation.finished else "not finished"}')
+    return '\n'.join(lines)
+
+
+def robot_json(arms: Sequence[str], passes: Sequence[RobotPass],
+               figures: Sequence[PassFigures]) -> dict[str, Any]:
+    """The report of a two-arm bag: its arms, and per pass its figures and picks (as_json's)."""
+    return {
+        'arms': list(arms),
+        'passes': [
+            {**_finite(dataclasses.asdict(f)), 'picks': as_json(p.picks)}
+            for p, f in zip(passes, figures)
+        ],
+    }
+
+
+def report_robot(recording: RobotRecording, as_data: bool) -> None:
+    """Print the report of a two-arm bag: per pass, Table I with the arm and the figures."""
+    passes, notes = robot_passes(recording)
+    for note in notes:
+        print(f'{PROG}: warning: {note}', file=sys.stderr)
+    found = [pick for p in passes for pick in p.picks]
+    if not found:
+        raise ReplayError(f'{recording.info.directory}: its pick reports hold no pick (only '
+                          'moves home)')
+    figures = [pass_figures(recording.arms, p) for p in passes]
+    if as_data:
+        json.dump(robot_json(recording.arms, passes, figures), sys.stdout, indent=1)
+        sys.stdout.write('\n')
+        return
+    print(f'{recording.info.directory}: {len(recording.arms)} arm(s) '
+          f'({", ".join(recording.arms)}), {len(found)} pick(s) in {len(passes)} pass(es)')
+    for robot_pass, pass_figures_ in zip(passes, figures):
+        print(f'\n## pass {robot_pass.number} of {len(passes)}\n')
+        if robot_pass.picks:
+            print(table(robot_pass.picks, arms=True))
+            print(f'\n{summary(robot_pass.picks)}\n')
+        else:
+            print('no pick\n')
+        print(pass_text(pass_figures_))
 
 
 def _safe(text: str) -> str:
@@ -273,6 +365,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         info = open_bag(args.bag, allow_damaged=args.allow_damaged)
         for warning in damage_warnings(info):
             print(f'{PROG}: warning: {warning}', file=sys.stderr)
+        if bag_arms(info):
+            if args.plots:
+                raise ReplayError(f'{info.directory}: --plots draws the picks of a single arm; '
+                                  'this bag holds several arms (their figures are in the table)')
+            robot = load_robot(args.bag, TABLE_ROLES, info)
+            for warning in robot.warnings:
+                print(f'{PROG}: warning: {warning}', file=sys.stderr)
+            report_robot(robot, args.json)
+            return
         recording = load_recording(args.bag, PLOT_ROLES if args.plots else TABLE_ROLES, info)
         for warning in recording.warnings:
             print(f'{PROG}: warning: {warning}', file=sys.stderr)
