@@ -25,7 +25,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from iprompt_ros.allocation import ASSIGNED, REASONS, WAITING
-from iprompt_ros.arms import ALLOCATION_TOPIC
+from iprompt_ros.arms import ALLOCATION_TOPIC, SIM_PICK_REPORT
 from iprompt_ros.recording.decoding import (ROLES, Decoded, Recording, ReplayError, find_topic,
                                             load_recording)
 from iprompt_ros.recording.picks import Pick, picks
@@ -33,7 +33,7 @@ from iprompt_ros.recording.reader import BagInfo
 from iprompt_ros.sim.metrics import picks_per_hour
 
 #: An arm's pick report: the two-arm simulation publishes ``/<arm>/pick_report`` for each arm
-#: (the single arm's is ``/harvester_sim_node/pick_report``).
+#: (the single arm's, ``/harvester_sim_node/pick_report``, matches too and is no arm's).
 ARM_PICK_REPORT = re.compile(r'^/([^/]+)/pick_report$')
 ALLOCATION_TYPE = 'iprompt_msgs/msg/Allocation'
 #: ArmActivity.activity of an arm the allocator sends home (its move is no pick).
@@ -48,7 +48,8 @@ def bag_arms(info: BagInfo) -> list[str]:
     Empty for a single-arm bag.
     """
     wanted = ROLES['pick_report'].type
-    found = [ARM_PICK_REPORT.match(t.name) for t in info.topics if t.type == wanted]
+    found = [ARM_PICK_REPORT.match(t.name) for t in info.topics
+             if t.type == wanted and t.name != SIM_PICK_REPORT]
     return sorted(m.group(1) for m in found if m is not None)
 
 

@@ -295,7 +295,7 @@ def pass_text(figures: PassFigures) -> str:
 
 def robot_json(arms: Sequence[str], passes: Sequence[RobotPass],
                figures: Sequence[PassFigures]) -> dict[str, Any]:
-    """The report of a two-arm bag: its arms, and per pass its figures and picks (as_json's)."""
+    """Return the report of a two-arm bag: its arms, and per pass its figures and picks."""
     return {
         'arms': list(arms),
         'passes': [
