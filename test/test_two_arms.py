@@ -47,7 +47,8 @@ def _held_twice(allocations) -> list[str]:
     return found
 
 
-def test_the_two_arm_demo_picks_every_ripe_fruit_of_a_row_and_records_both_arms(spawn, tmp_path):
+def test_the_two_arm_demo_picks_every_ripe_fruit_of_a_row_and_records_both_arms(spawn, tmp_path,
+                                                                                capsys):
     output = tmp_path / 'run'
     demo = spawn([sys.executable, '-m', 'iprompt_ros.tools.demo', '--arms', '2', '--scenes', ROW,
                   '--no-baseline', '--output', str(output), '--timeout', '40'])
@@ -81,6 +82,26 @@ def test_the_two_arm_demo_picks_every_ripe_fruit_of_a_row_and_records_both_arms(
     assert allocations and allocations[-1].finished
     assert sorted(allocations[-1].picked) == sorted(f'ripe_{k}' for k in range(len(ripe)))
     assert not _held_twice(allocations)
+    # iprompt-report reads the bag per arm and gives the figures the demo printed live
+    import json
+
+    from iprompt_ros.tools import report
+
+    capsys.readouterr()
+    assert report.main([str(bag), '--json']) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data['arms'] == [arm.name for arm in ARMS]
+    (run,) = data['passes']
+    assert sorted(p['target'] for p in run['picks'] if p['success']) == sorted(ripe)
+    assert {p['arm'] for p in run['picks']} == {'left_arm', 'right_arm'}
+    printed = {line.split('|')[2].strip(): [c.strip() for c in line.split('|')[3:-1]]
+               for line in text.splitlines()
+               if line.startswith('| two arms |') and len(line.split('|')) == 7}
+    for figures in run['arms']:
+        assert printed[figures['arm']] == [str(figures['picks']), str(figures['cut']),
+                                           f'{figures["picks_per_hour"]:.0f}'], (figures, printed)
+    assert run['robot']['cut'] == len(ripe) and cells[5] == f'{run["robot"]["picks_per_hour"]:.0f}'
+    assert run['allocation']['assigned_twice'] == [] and run['allocation']['finished']
 
 
 def test_a_planner_killed_leaves_the_other_arm_picking(harness, tmp_path):
