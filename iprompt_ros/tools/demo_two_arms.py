@@ -91,24 +91,11 @@ class Phase:
         span = self.sim_span() if clock == 'sim' else self.wall_span()
         return 3600.0 * len(self.cut()) / span if span > 0 else math.nan
 
-    def assigned_twice(self) -> list[str]:
-        """Fruits two arms worked on at once, or given again after they were cut."""
-        found = set()
-        for message in self.allocations:
-            held = [a.fruit_id for a in message.arms if a.fruit_id]
-            found.update(f for f in held if held.count(f) > 1)
-            found.update(d.fruit_id for d in message.decisions
-                         if d.started and d.fruit_id in message.picked)
-        return sorted(found)
+    def allocation(self) -> Any:
+        """Return the allocator's decisions, counted as `iprompt-report` counts them in a bag."""
+        from iprompt_ros.recording.arms import AllocationFigures
 
-    def reassigned(self) -> int:
-        """Return starts of a fruit beyond its first (each after a failed pick)."""
-        starts: dict[str, int] = {}
-        for message in self.allocations:
-            for d in message.decisions:
-                if d.started:
-                    starts[d.fruit_id] = starts.get(d.fruit_id, 0) + 1
-        return sum(n - 1 for n in starts.values())
+        return AllocationFigures.of(self.arms, self.allocations)
 
 
 def planner_argv(arm: Any, robot_frame: str, row: str, folder: Path) -> list[str]:
@@ -316,12 +303,13 @@ def row_figures(phases: Sequence[Phase], ripe: Sequence[str]) -> tuple[list[str]
               '|---|---|---|---|---|---|---|---|---|---|']
     ok = True
     for phase in phases:
-        twice = phase.assigned_twice()
+        counted = phase.allocation()
+        twice = counted.assigned_twice
         lines.append(f'| {phase.name} | {len(phase.cut())} | {len(ripe)} | '
                      f'{phase.sim_span():.2f} | {phase.wall_span():.2f} | '
                      f'{phase.robot_picks_per_hour("sim"):.0f} | '
                      f'{phase.robot_picks_per_hour("wall"):.0f} | {phase.contacts} | '
-                     f'{len(twice)} | {phase.reassigned()} |')
+                     f'{len(twice)} | {counted.retries} |')
         ok &= phase.contacts == 0 and not twice and len(set(phase.cut())) == len(phase.cut())
     two = phases[-1]
     if len(phases) > 1:
