@@ -121,6 +121,11 @@ class Lane:
                 self.graph.node.destroy_subscription(subscription)
         return pairs[0]
 
+    def _unpicked(self, spec: PickSpec, outcome: str, reason: str, **figures: float) -> PickRow:
+        """Return the judged row of a pick that never ran: ``no_plan`` or ``refused``."""
+        return judge(PickRow(scene=spec.scene, target=spec.target, mode=self.mode,
+                             outcome=outcome, reason=reason, **figures))
+
     def _pick_report(self, since: float):
         for report in self.pick_reports:
             if report.start_time.sec + report.start_time.nanosec * 1e-9 >= since - 1e-6:
@@ -144,15 +149,7 @@ class Lane:
         ):
             raise Stale(f'{PLANNER} had not yet taken up the new scene: {answer.message}')
         if not answer.success:
-            return judge(
-                PickRow(
-                    scene=spec.scene,
-                    target=spec.target,
-                    mode=self.mode,
-                    outcome='no_plan',
-                    reason=f'{PLANNER}: {answer.message}',
-                )
-            )
+            return self._unpicked(spec, 'no_plan', reason=f'{PLANNER}: {answer.message}')
 
         # plan_on_detections is off: the first plan report after pick_next is this pick's.
         self.graph.wait(lambda: bool(self.plan_reports), 10.0, f'the plan report of {spec.scene}')
@@ -180,16 +177,8 @@ class Lane:
         report = self._pick_report(since)
         if report is None:
             goal = self.goals.ended(known)[0]
-            return judge(
-                PickRow(
-                    scene=spec.scene,
-                    target=spec.target,
-                    mode=self.mode,
-                    outcome='refused',
-                    plan_time_s=float(plan.plan_time),
-                    reason=self.goals.refusal(goal),
-                )
-            )
+            return self._unpicked(spec, 'refused', reason=self.goals.refusal(goal),
+                                  plan_time_s=float(plan.plan_time))
         goal = self.goals.new_goal(known, 5.0)
         if goal is not None:
             self.goals.end_goal(goal, GOAL_END)
@@ -214,15 +203,7 @@ class Lane:
                 spec.layout.fruit(spec.target).position,
             )
         except IPrompError as exc:
-            return judge(
-                PickRow(
-                    scene=spec.scene,
-                    target=spec.target,
-                    mode=self.mode,
-                    outcome='no_plan',
-                    reason=f'no vertical approach: {exc}',
-                )
-            )
+            return self._unpicked(spec, 'no_plan', reason=f'no vertical approach: {exc}')
         message = JointTrajectory(joint_names=list(planner.params.arm.joint_names))
         for t, q, qd in zip(
             path.times.tolist(), path.positions.tolist(), path.velocities.tolist()
@@ -242,15 +223,7 @@ class Lane:
         self.graph.wait(sent.done, 10.0, 'the controller to take the goal')
         handle = sent.result()
         if handle is None or not handle.accepted:
-            return judge(
-                PickRow(
-                    scene=spec.scene,
-                    target=spec.target,
-                    mode=self.mode,
-                    outcome='refused',
-                    reason='the controller rejected the goal',
-                )
-            )
+            return self._unpicked(spec, 'refused', reason='the controller rejected the goal')
         result = handle.get_result_async()
         ended: list[float] = []
 
@@ -265,16 +238,8 @@ class Lane:
         report = self._pick_report(since)
         if report is None:
             outcome = result.result().result
-            return judge(
-                PickRow(
-                    scene=spec.scene,
-                    target=spec.target,
-                    mode=self.mode,
-                    outcome='refused',
-                    reason=f'the controller: error_code {outcome.error_code}: '
-                           f'{outcome.error_string}',
-                )
-            )
+            return self._unpicked(spec, 'refused', reason=f'the controller: error_code '
+                                  f'{outcome.error_code}: {outcome.error_string}')
         self.goals.end_goal(bytes(handle.goal_id.uuid), GOAL_END)
         return row_from_reports(spec, self.mode, report)
 
