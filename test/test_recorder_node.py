@@ -10,6 +10,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -364,4 +365,28 @@ def test_a_clean_stop_keeps_what_arrived_just_before_it(spawn, ros_context, tmp_
         for m in read_ros2_messages(str(bag / 'bag_0.mcap'))
     ]
     assert recorded == [f'report {i}' for i in range(sent)]
+    client.close()
+
+
+def test_a_topic_that_goes_on_publishing_does_not_hold_the_stop_up(spawn, ros_context, tmp_path):
+    # The drain waits for the backlog (above: thousands, up to DRAIN_LIMIT = 60 s), not for the
+    # messages that keep coming after the signal.
+    client = Publisher(ros_context)
+    process = recorder(spawn, tmp_path, ['/fruits/ripe'])
+    assert client.wait(lambda: client.matched('/fruits/ripe'), 30.0)
+    for i in range(20):
+        client.publish('/fruits/ripe', i)
+        client.spin(0.01)
+    process.send_signal(signal.SIGINT)
+    began = time.monotonic()
+    i = 20
+    while process.poll() is None and time.monotonic() - began < 30.0:
+        client.publish('/fruits/ripe', i)               # 100 Hz on, through the stop
+        client.spin(0.01)
+        i += 1
+    assert process.poll() == 0, 'the recorder was still draining after 30 s'
+    assert time.monotonic() - began < 20.0
+    recorded = [key('/fruits/ripe', m.ros_msg) for m in read_ros2_messages(
+        str(tmp_path / 'bag' / 'bag_0.mcap'))]
+    assert recorded[:20] == [key(t, m) for t, m in client.sent[:20]]
     client.close()

@@ -17,7 +17,8 @@ Writes
     with ``use_sim_time``; its publish time is the publisher's source timestamp.
 Stops
     On SIGINT or SIGTERM: first every message already received is written (the subscriptions are
-    drained until they stay empty for ``DRAIN_QUIET`` s, at most ``DRAIN_LIMIT`` s), then the last
+    drained until none received before the signal came for ``DRAIN_QUIET`` s, at most
+    ``DRAIN_LIMIT`` s), then the last
     chunk, the summary and metadata.yaml, and the bag's path is logged. After a SIGKILL,
     ``iprompt-bag recover`` makes the bag readable again; at most the chunk being filled (bounded
     by ``chunk_size`` and ``flush_period``) is lost.
@@ -61,11 +62,12 @@ from iprompt_ros.ros.declare import declare_parameters, parameter_values
 #: The topics recorded unless ``topics`` says otherwise (config/run_recorder.yaml).
 DEFAULT_TOPICS = list(RecorderParams.default().topics)
 STAMP_FORMAT = '%Y_%m_%d-%H_%M_%S'           # rosbag2's directory stamp
-#: At a stop, the subscriptions are served until no message came for DRAIN_QUIET s (at most
-#: DRAIN_LIMIT s): what arrived just before the signal (a demo's last pick report) is still in
-#: their queues.
+#: At a stop, the subscriptions are served until no message received before the signal came for
+#: DRAIN_QUIET s (at most DRAIN_LIMIT s): what arrived just before it (a demo's last pick report,
+#: or thousands of a burst on a loaded machine: 6,000 took over 5 s in CI) is still in their
+#: queues. Messages received after the signal do not hold the stop up.
 DRAIN_QUIET = 0.3
-DRAIN_LIMIT = 5.0
+DRAIN_LIMIT = 60.0
 
 
 def offered_qos(endpoint: TopicEndpointInfo) -> dict[str, Any]:
@@ -122,6 +124,7 @@ class RunRecorderNode(Node):
                 self._wanted.append(resolved)
         self._subscriptions_by_topic: dict[str, Any] = {}
         self._received = 0
+        self._received_at = 0
         self._given_up: set[str] = set()
         self._discovery_timer = self.create_timer(settings.discovery_period, self._discover)
         self._poll_timer = self.create_timer(0.1, self._poll)
@@ -202,10 +205,11 @@ class RunRecorderNode(Node):
     # -- messages ---------------------------------------------------------------------------------
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         self._received += 1
+        self._received_at = info.get('received_timestamp') or time.time_ns()
         if self._use_sim_time:
             log_time = self.get_clock().now().nanoseconds
         else:
-            log_time = info.get('received_timestamp') or time.time_ns()
+            log_time = self._received_at
         publish_time = info.get('source_timestamp') or log_time
         try:
             self._writer.write(topic, data, log_time, publish_time)
@@ -218,6 +222,11 @@ class RunRecorderNode(Node):
     def received(self) -> int:
         """Messages taken from the subscriptions so far (written or refused)."""
         return self._received
+
+    @property
+    def received_at(self) -> int:
+        """When the middleware received the last message taken (system clock, ns; 0: none)."""
+        return self._received_at
 
     def close(self) -> Path:
         """Finish the bag (idempotent); returns its directory."""
@@ -238,19 +247,22 @@ class RunRecorderNode(Node):
 
 def drain(executor: SingleThreadedExecutor, node: RunRecorderNode, quiet: float = DRAIN_QUIET,
           limit: float = DRAIN_LIMIT) -> None:
-    """Serve the subscriptions until none delivers for ``quiet`` s (at most ``limit`` s in all).
+    """Serve the subscriptions until none delivers a message received before now for ``quiet`` s.
 
-    Quiet counts only waits that found nothing: a process the machine did not run for a while (a
-    loaded host) has not seen its queues empty in that time.
+    At most ``limit`` s in all. Quiet counts only waits that found nothing of the backlog: a
+    process the machine did not run for a while (a loaded host) has not seen its queues empty in
+    that time, and a topic that goes on publishing does not keep the stop waiting.
     """
+    stop_ns = time.time_ns()
     end = time.monotonic() + limit
     last, heard, idle = node.received, time.monotonic(), 0
     while rclpy.ok() and time.monotonic() < end and (idle < 5 or time.monotonic() - heard < quiet):
         executor.spin_once(timeout_sec=0.05)
-        if node.received != last:
-            last, heard, idle = node.received, time.monotonic(), 0
+        if node.received != last and node.received_at <= stop_ns:
+            heard, idle = time.monotonic(), 0
         else:
             idle += 1
+        last = node.received
 
 
 def main(args: list[str] | None = None) -> int:
