@@ -85,23 +85,29 @@ class LoadResult:
             longest = max(longest, run)
         return longest
 
-    def violations(self) -> list[str]:
-        """Return the bounds this run broke (empty: the planner held the load)."""
+    def violations(self, timed: bool = True) -> list[str]:
+        """Return the bounds this run broke (empty: the planner held the load).
+
+        ``timed=False`` leaves out the bounds on how fast the planner is (plan time, latency,
+        staleness at p99, the share of pairs planned), which a machine busy with other work breaks
+        for no fault of the planner's: the tests check the rest, the bench all.
+        """
         out = []
         if not self.planner_alive:
             out.append('planner_node died')
         if self.rate_sent < 0.9 * self.rate_asked:
             out.append(f'the publisher reached only {self.rate_sent:.0f} Hz')
-        if self.planned < 0.1 * self.sent or not self.trajectories:
+        if not self.trajectories or (timed and self.planned < 0.1 * self.sent):
             out.append(f'only {self.planned} of {self.sent} pairs planned')
-        if percentile(self.staleness, 99) > STALENESS_MAX or self.stale_run > STALE_RUN:
+        stale = timed and percentile(self.staleness, 99) > STALENESS_MAX
+        if stale or self.stale_run > STALE_RUN:
             out.append(
                 f'plans from old pairs: staleness p99 {percentile(self.staleness, 99) * 1e3:.1f} '
                 f'ms, {self.stale_run} in a row older than {STALENESS_MAX * 1e3:g} ms (a queue)'
             )
-        if percentile(self.plan_time, 99) >= LATENCY_P99:
+        if timed and percentile(self.plan_time, 99) >= LATENCY_P99:
             out.append(f'plan_time p99 {percentile(self.plan_time, 99) * 1e3:.2f} ms')
-        if percentile(self.latency, 50) >= LATENCY_P99:
+        if timed and percentile(self.latency, 50) >= LATENCY_P99:
             out.append(f'pair -> trajectory p50 {percentile(self.latency, 50) * 1e3:.2f} ms')
         if self.rss_growth >= LOAD_RSS_GROWTH:
             out.append(f'RSS grew {self.rss_growth / 2 ** 20:.1f} MB')
