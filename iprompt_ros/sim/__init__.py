@@ -4,7 +4,8 @@ A pybullet polytunnel, a Thorvald-like base with the SCARA PRR arm and its funne
 scene's strawberries on hinged stems, an effort controller and Table I.
 
 Modules: :mod:`params` (``config/harvester_sim.yaml``), :mod:`urdf` (the robot, generated from the
-parameter files), :mod:`world` (pybullet world), :mod:`fruits` (stems and fruits),
+parameter files), :mod:`world` (pybullet world; built of :mod:`arm_bodies`, the arms' robot bodies,
+and :mod:`tunnel`, the table tops and hoops), :mod:`fruits` (stems and fruits),
 :mod:`controller` (computed-torque trajectory tracking), :mod:`interpolation` (the controller's
 splines and their exact extremes), :mod:`goal_guard` (a goal's reference checked against the table
 tops and the efforts), :mod:`gripper` (infra-red sensors), :mod:`harvester` (the pick sequence and

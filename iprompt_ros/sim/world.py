@@ -5,10 +5,9 @@ it towards the table in front of the robot, k up. The table-top plane is the sce
 ``table_top_z``; the table in front spans ``tunnel.table_near_y .. + table_width`` in y, its twin
 mirrors it at -y, and the ground lies ``robot.arm_base_height`` below the arm base.
 
-The robot comes from the URDF generated from the parameter files (:mod:`iprompt_ros.sim.urdf`),
-loaded with ``URDF_USE_INERTIA_FROM_FILE`` (pybullet would otherwise recompute inertias from the
-collision shapes); its three movable joints are ``arm.joint_names``, their default velocity motors
-are off (torque control).
+The robot comes from the URDF generated from the parameter files, one body per arm
+(:mod:`iprompt_ros.sim.arm_bodies`); the table tops and hoops from :mod:`iprompt_ros.sim.tunnel`.
+This module puts them together, steps the world and answers for it (joints, gripper, cuts).
 
 With several arms (``arms``, :mod:`iprompt_ros.arms`) the world's origin is the robot frame
 and each arm is a robot body of its own, its base at its mount (the URDF's ``arm.base_offset``),
@@ -20,7 +19,6 @@ Arm 0's attributes (``robot``, ``joint_indices``, ...) keep the single-arm names
 from __future__ import annotations
 
 import dataclasses
-import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,51 +28,15 @@ import pybullet as p
 
 from iprompt_ros.errors import ParameterError, ShapeError
 from iprompt_ros.kinematics import ScaraKinematics
-from iprompt_ros.params import ArmParams, PlannerParams
+from iprompt_ros.params import PlannerParams
 from iprompt_ros.scene import Scene
+from iprompt_ros.sim.arm_bodies import (ArmBody, arm_body, arm_contacts, filter_static_pairs,
+                                        load_arm_body)
 from iprompt_ros.sim.fruits import FRUIT_LINK, STEM_LINK, FruitShapes, HangingFruits
 from iprompt_ros.sim.geometry import rotation_to
 from iprompt_ros.sim.params import SimParams
-from iprompt_ros.sim.urdf import GRIPPER_LINK, PUNNET_LINK, funnel_shape, robot_urdf
-
-
-@dataclass
-class ArmBody:
-    """One arm's robot body in the world.
-
-    Attributes
-    ----------
-    name : str
-        The arm's name ('' for the single arm).
-    arm : ArmParams
-        Its parameters in the world (robot) frame: ``base_offset`` includes its mount.
-    kinematics : ScaraKinematics
-        In the world frame.
-    robot : int
-        pybullet body.
-    joint_indices : tuple of int
-    gripper_link, punnet_link : int
-    home : array, shape (3,)
-        Joints at ``arm.home_position`` (taken in the arm's own base frame).
-    urdf : Path
-    """
-
-    name: str
-    arm: ArmParams
-    kinematics: ScaraKinematics
-    urdf: Path
-    robot: int = -1
-    joint_indices: tuple[int, int, int] = (-1, -1, -1)
-    gripper_link: int = -1
-    punnet_link: int = -1
-    home: np.ndarray | None = None
-
-
-def mounted(arm: ArmParams, mount: np.ndarray) -> ArmParams:
-    """``arm`` with its base offset moved by ``mount (3,)``: the same arm, in the robot frame."""
-    offset = tuple(float(a + b) for a, b in zip(arm.base_offset, mount))
-    home = tuple(float(a + b) for a, b in zip(arm.home_position, mount))
-    return dataclasses.replace(arm, base_offset=offset, home_position=home)
+from iprompt_ros.sim.tunnel import build_hoops, build_tables
+from iprompt_ros.sim.urdf import funnel_shape
 
 
 @dataclass(frozen=True)
@@ -134,17 +96,11 @@ class World:
         folder = Path(self._urdf_folder.name)
         if arms is None:
             arms = [('', self.arm, np.zeros(3))]
-        self.arms: list[ArmBody] = []
-        for k, (name, arm, mount) in enumerate(arms):
-            arm = mounted(arm, np.asarray(mount, dtype=float))
-            self.arms.append(ArmBody(name, arm, ScaraKinematics(arm),
-                                     folder / ('robot.urdf' if k == 0 else f'robot_{k}.urdf')))
-            # The hard stops lie twice the tracking overshoot outside the controller's limits: the
-            # arm arriving at a limit must not hit them (the stop's impulse threw the elbow back at
-            # 2.3 x its speed limit).
-            margin = tuple(2.0 * self.sim.controller.tracking_overshoot(arm.velocity_max))
-            self.arms[-1].urdf.write_text(robot_urdf(arm, self.planner.gripper, self.sim,
-                                                     root_inertial=True, stop_margin=margin))
+        self.arms: list[ArmBody] = [
+            arm_body(name, arm, mount, self.planner.gripper, self.sim,
+                     folder / ('robot.urdf' if k == 0 else f'robot_{k}.urdf'))
+            for k, (name, arm, mount) in enumerate(arms)
+        ]
         self.arm, self.kinematics = self.arms[0].arm, self.arms[0].kinematics
         self._urdf = self.arms[0].urdf
         self.client = p.connect(p.GUI if self.gui else p.DIRECT)
@@ -181,69 +137,19 @@ class World:
             basePosition=[0.0, 0.0, -self.sim.robot.arm_base_height],
             physicsClientId=c,
         )
-        for body in self.arms:
-            self._load_robot(body)
+        for k, body in enumerate(self.arms):
+            load_arm_body(c, body, -self.sim.robot.arm_base_height)
+            self.set_joint_positions(body.home, arm=k)
             # The static base stands on the static ground: their contacts would be computed every
             # step for nothing.
             for link in range(-1, p.getNumJoints(body.robot, physicsClientId=c)):
                 p.setCollisionFilterPair(body.robot, self.ground, link, -1, 0, physicsClientId=c)
-        self._filter_static_pairs()
+        filter_static_pairs(c, self.arms)
         first = self.arms[0]
         self.robot, self.joint_indices, self.home = first.robot, first.joint_indices, first.home
         self.gripper_link, self.punnet_link = first.gripper_link, first.punnet_link
 
     # -- robot ------------------------------------------------------------------------------------
-    def _load_robot(self, body: ArmBody) -> None:
-        c = self.client
-        body.robot = p.loadURDF(str(body.urdf), [0.0, 0.0, -self.sim.robot.arm_base_height],
-                                useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
-                                physicsClientId=c)
-        joints, links = {}, {}
-        for j in range(p.getNumJoints(body.robot, physicsClientId=c)):
-            info = p.getJointInfo(body.robot, j, physicsClientId=c)
-            joints[info[1].decode()] = j
-            links[info[12].decode()] = j
-        missing = [name for name in body.arm.joint_names if name not in joints]
-        if missing:
-            raise ParameterError(f'the robot URDF has no joint(s) {missing}')
-        body.joint_indices = tuple(joints[n] for n in body.arm.joint_names)
-        body.gripper_link = links[GRIPPER_LINK]
-        body.punnet_link = links[PUNNET_LINK]
-        # pybullet's default link damping (0.04) is drag the inverse dynamics does not model.
-        for link in range(-1, p.getNumJoints(body.robot, physicsClientId=c)):
-            p.changeDynamics(body.robot, link, linearDamping=0.0, angularDamping=0.0,
-                             jointDamping=0.0, physicsClientId=c)
-        # Torque control needs the default velocity motors off first.
-        p.setJointMotorControlArray(body.robot, body.joint_indices, p.VELOCITY_CONTROL,
-                                    forces=[0.0] * 3, physicsClientId=c)
-        body.home = body.kinematics.inverse(np.asarray(body.arm.home_position))[0]
-        if not body.kinematics.within_limits(body.home)[0]:
-            raise ParameterError(f'arm.home_position {list(body.arm.home_position)} needs joints '
-                                 f'{np.round(body.home, 4).tolist()} outside the joint limits')
-        self.set_joint_positions(body.home, arm=self.arms.index(body))
-
-    def _static_links(self, body: int) -> list[int]:
-        """Return the links of ``body`` no joint moves (chassis, mast, punnet; the base too)."""
-        c, fixed = self.client, [-1]
-        for j in range(p.getNumJoints(body, physicsClientId=c)):
-            info = p.getJointInfo(body, j, physicsClientId=c)
-            if info[2] == p.JOINT_FIXED and info[16] in fixed:
-                fixed.append(j)
-        return fixed
-
-    def _filter_static_pairs(self) -> None:
-        """Two arms' chassis and punnets overlap where they are mounted on one robot.
-
-        Only a moving link's contact with the other arm is a collision.
-        """
-        c = self.client
-        for a in range(len(self.arms)):
-            for b in range(a + 1, len(self.arms)):
-                first, second = self.arms[a].robot, self.arms[b].robot
-                for i in self._static_links(first):
-                    for j in self._static_links(second):
-                        p.setCollisionFilterPair(first, second, i, j, 0, physicsClientId=c)
-
     def set_joint_positions(self, q: np.ndarray, qd: np.ndarray | None = None,
                             arm: int = 0) -> None:
         """Teleport arm ``arm`` to joints ``q (3,)`` (velocities ``qd (3,)``, default zero)."""
@@ -281,95 +187,23 @@ class World:
                                        physicsClientId=self.client)[4])
 
     def arm_contacts(self) -> list[tuple[str, str, str, str]]:
-        """Contacts between two arms' bodies now (after the last step), as.
+        """Contacts between two arms' bodies now (after the last step).
 
-        (arm, link, other arm, other link); empty with one arm.
+        As (arm, link, other arm, other link); empty with one arm.
         """
-        found = []
-        c = self.client
-        for a in range(len(self.arms)):
-            for b in range(a + 1, len(self.arms)):
-                first, second = self.arms[a], self.arms[b]
-                for point in p.getContactPoints(first.robot, second.robot, physicsClientId=c):
-                    found.append((first.name, self._link_name(first.robot, point[3]),
-                                  second.name, self._link_name(second.robot, point[4])))
-        return found
-
-    def _link_name(self, body: int, link: int) -> str:
-        if link < 0:
-            return 'base'
-        return p.getJointInfo(body, link, physicsClientId=self.client)[12].decode()
+        return arm_contacts(self.client, self.arms)
 
     # -- scene ------------------------------------------------------------------------------------
     def _build_tunnel(self, table_top_z: float) -> None:
-        """Two table tops (and legs) along i, one each side of the robot.
+        """Put the two table tops (and legs) at ``table_top_z``, replacing those before.
 
-        And the tunnel's hoops.
+        The hoops only in the GUI: they are only seen, and each body costs ~0.6 us a step.
         """
-        c, tunnel = self.client, self.sim.tunnel
+        c, tunnel, ground_z = self.client, self.sim.tunnel, -self.sim.robot.arm_base_height
         for body in self._tables + self._decor:
             p.removeBody(body, physicsClientId=c)
-        self._tables, self._decor = [], []
-        ground_z = -self.sim.robot.arm_base_height
-        half = [0.5 * tunnel.row_length, 0.5 * tunnel.table_width, 0.5 * tunnel.table_thickness]
-        leg_height = table_top_z - ground_z
-        leg_half = [0.02, 0.02, 0.5 * leg_height]
-        top_col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
-        # top + legs: at most 16 coloured shapes
-        legs_x = np.arange(-half[0], half[0] + 1e-9, 1.5)[:15]
-        for side in (1.0, -1.0):
-            centre_y = side * (tunnel.table_near_y + 0.5 * tunnel.table_width)
-            # Legs stand under the far edge, out of the arm's reach; visual only. Every link of a
-            # body costs time each step, so the legs are visuals of the top's single base, not
-            # links.
-            leg_y = side * (tunnel.table_near_y + tunnel.table_width - 0.03) - centre_y
-            frames = [[0.0, 0.0, 0.0]] + [
-                [float(x), leg_y, -half[2] - 0.5 * leg_height] for x in legs_x
-            ]
-            visual = p.createVisualShapeArray(
-                shapeTypes=[p.GEOM_BOX] * len(frames),
-                halfExtents=[half] + [leg_half] * len(legs_x),
-                visualFramePositions=frames,
-                rgbaColors=[[0.45, 0.35, 0.25, 1.0]] + [[0.5, 0.5, 0.5, 1.0]] * len(legs_x),
-                physicsClientId=c,
-            )
-            self._tables.append(
-                p.createMultiBody(
-                    0.0,
-                    top_col,
-                    visual,
-                    basePosition=[0.0, centre_y, table_top_z + half[2]],
-                    physicsClientId=c,
-                )
-            )
-        if not self.gui:
-            self._table_top_z = table_top_z
-            return  # the hoops are only seen; each body costs ~0.6 us a step
-        # Hoops: half circles over the row, standing on the ground, visual only (nothing reaches
-        # them).
-        radius = table_top_z + tunnel.tunnel_height - ground_z
-        # pybullet 3.2.7 crashes on createVisualShapeArray with more than 16 coloured shapes
-        pieces = 16
-        seg = radius * math.pi / pieces
-        positions, orientations = [], []
-        for k in range(pieces):
-            a = math.pi * (k + 0.5) / pieces
-            positions.append([0.0, radius * math.cos(a), ground_z + radius * math.sin(a)])
-            # local z along the tangent
-            orientations.append(p.getQuaternionFromEuler([a, 0.0, 0.0]))
-        hoop = p.createVisualShapeArray(
-            shapeTypes=[p.GEOM_BOX] * pieces,
-            halfExtents=[[0.01, 0.01, 0.5 * seg]] * pieces,
-            visualFramePositions=positions,
-            visualFrameOrientations=orientations,
-            rgbaColors=[[0.85, 0.85, 0.85, 1.0]] * pieces,
-            physicsClientId=c,
-        )
-        for x in np.arange(
-            -0.5 * tunnel.row_length, 0.5 * tunnel.row_length + 1e-9, tunnel.hoop_spacing
-        ):
-            self._decor.append(p.createMultiBody(0.0, -1, hoop, basePosition=[float(x), 0.0, 0.0],
-                                                 physicsClientId=c))
+        self._tables = build_tables(c, tunnel, ground_z, table_top_z)
+        self._decor = build_hoops(c, tunnel, ground_z, table_top_z) if self.gui else []
         self._table_top_z = table_top_z
 
     @property
