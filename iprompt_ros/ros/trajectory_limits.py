@@ -9,6 +9,8 @@ parse_trajectory` runs them on a goal, the simulation's execution on its re-time
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from iprompt_ros.errors import INVALID_GOAL, GoalError
@@ -28,30 +30,36 @@ def fmt(value: float) -> str:
     return f'{value:.6g}'
 
 
+def _refuse_first(exceeded: np.ndarray, reason: Callable[[int, int], str]) -> None:
+    """Refuse the goal (INVALID_GOAL) at the first ``(i, j)`` where ``exceeded (n, 3)`` holds.
+
+    First in point (or segment) order ``i``, then joint order ``j``; ``reason(i, j)`` says why.
+    Every check of this module names its first offender so.
+    """
+    bad = np.argwhere(exceeded)
+    if bad.size:
+        i, j = (int(x) for x in bad[0])
+        raise GoalError(INVALID_GOAL, reason(i, j))
+
+
 def check_limits(positions: np.ndarray, velocities: np.ndarray | None, arm: ArmParams) -> None:
     """Check positions ``(n, 3)`` against the joint limits, velocities against ``velocity_max``."""
     low, high = np.asarray(arm.position_min), np.asarray(arm.position_max)
-    for i, row in enumerate(positions):
-        for j, q in enumerate(row):
-            if q < low[j] - LIMIT_EPSILON or q > high[j] + LIMIT_EPSILON:
-                side = 'below its lower' if q < low[j] else 'above its upper'
-                limit = low[j] if q < low[j] else high[j]
-                raise GoalError(
-                    INVALID_GOAL,
-                    f'point {i}: joint {arm.joint_names[j]!r} position {fmt(q)} '
-                    f'{UNITS[j]} is {side} limit {fmt(limit)} {UNITS[j]}',
-                )
+    q = np.asarray(positions, dtype=float)
+
+    def outside(i: int, j: int) -> str:
+        side, limit = ('below its lower', low[j]) if q[i, j] < low[j] else ('above its upper',
+                                                                            high[j])
+        return (f'point {i}: joint {arm.joint_names[j]!r} position {fmt(q[i, j])} {UNITS[j]} is '
+                f'{side} limit {fmt(limit)} {UNITS[j]}')
+
+    _refuse_first((q < low - LIMIT_EPSILON) | (q > high + LIMIT_EPSILON), outside)
     if velocities is None:
         return
-    vmax = np.asarray(arm.velocity_max)
-    for i, row in enumerate(velocities):
-        for j, v in enumerate(row):
-            if abs(v) > vmax[j] * (1 + SPEED_SLACK):
-                raise GoalError(
-                    INVALID_GOAL,
-                    f'point {i}: joint {arm.joint_names[j]!r} velocity {fmt(v)} '
-                    f'{UNITS[j]}/s exceeds its limit {fmt(vmax[j])} {UNITS[j]}/s',
-                )
+    vmax, v = np.asarray(arm.velocity_max), np.asarray(velocities, dtype=float)
+    _refuse_first(np.abs(v) > vmax * (1 + SPEED_SLACK), lambda i, j: (
+        f'point {i}: joint {arm.joint_names[j]!r} velocity {fmt(v[i, j])} {UNITS[j]}/s exceeds '
+        f'its limit {fmt(vmax[j])} {UNITS[j]}/s'))
 
 
 def check_speeds(
@@ -86,54 +94,36 @@ def check_speeds(
     if len(t) < 2:
         return
     average = np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None]
-    bad = np.argwhere(average > vmax)
-    if bad.size:
-        i, j = (int(x) for x in bad[0])
+
+    def too_fast(i: int, j: int) -> str:
         segment = ('from where the arm is to point 0' if i + first < 0
                    else f'from point {i + first} to point {i + first + 1}')
-        raise GoalError(
-            INVALID_GOAL,
-            f'joint {arm.joint_names[j]!r} must average {fmt(average[i, j])} '
-            f'{UNITS[j]}/s {segment} ({fmt(t[i])} s to {fmt(t[i + 1])} s), above '
-            f'its limit {fmt(arm.velocity_max[j])} {UNITS[j]}/s',
-        )
+        return (f'joint {arm.joint_names[j]!r} must average {fmt(average[i, j])} {UNITS[j]}/s '
+                f'{segment} ({fmt(t[i])} s to {fmt(t[i + 1])} s), above its limit '
+                f'{fmt(arm.velocity_max[j])} {UNITS[j]}/s')
+
+    _refuse_first(average > vmax, too_fast)
     spline = reference_spline(t, q, v, start_v)
     peaks, where = peak_speeds(spline)
-    bad = np.argwhere(peaks > vmax)
-    if bad.size:
-        i, j = (int(x) for x in bad[0])
-        raise GoalError(
-            INVALID_GOAL,
-            f'the controller\'s cubic interpolation reaches {fmt(peaks[i, j])} '
-            f'{UNITS[j]}/s on joint {arm.joint_names[j]!r} at {fmt(where[i, j])} s, '
-            f'above its limit {fmt(arm.velocity_max[j])} {UNITS[j]}/s: slow the '
-            f'trajectory down or give velocities at the points',
-        )
+    _refuse_first(peaks > vmax, lambda i, j: (
+        f'the controller\'s cubic interpolation reaches {fmt(peaks[i, j])} {UNITS[j]}/s on joint '
+        f'{arm.joint_names[j]!r} at {fmt(where[i, j])} s, above its limit '
+        f'{fmt(arm.velocity_max[j])} {UNITS[j]}/s: slow the trajectory down or give velocities '
+        f'at the points'))
     moving = np.zeros(3) if start_v is None else start_v
     lowest, highest, when_lowest, when_highest = position_extremes(spline)
     low, high = np.asarray(arm.position_min), np.asarray(arm.position_max)
     if first < 0:   # an arm resting a hair beyond a limit (at its hard stop) may still leave it
         low, high = np.minimum(low, q[0]), np.maximum(high, q[0])
-    for bad, values, when, limits, side in (
-        (np.argwhere(lowest < low - LIMIT_EPSILON), lowest, when_lowest, low, 'below its lower'),
-        (
-            np.argwhere(highest > high + LIMIT_EPSILON),
-            highest,
-            when_highest,
-            high,
-            'above its upper',
-        ),
+    for exceeded, values, when, limits, side in (
+        (lowest < low - LIMIT_EPSILON, lowest, when_lowest, low, 'below its lower'),
+        (highest > high + LIMIT_EPSILON, highest, when_highest, high, 'above its upper'),
     ):
-        if bad.size:
-            i, j = (int(x) for x in bad[0])
-            raise GoalError(
-                INVALID_GOAL,
-                f'the controller\'s interpolation takes joint {arm.joint_names[j]!r} '
-                f'to {fmt(values[i, j])} {UNITS[j]} at {fmt(when[i, j])} s, {side} '
-                f'limit {fmt(limits[j])} {UNITS[j]}: carried past it by the '
-                f'velocities at the points, or by the arm\'s own ({fmt(moving[j])} '
-                f'{UNITS[j]}/s)',
-            )
+        _refuse_first(exceeded, lambda i, j: (
+            f'the controller\'s interpolation takes joint {arm.joint_names[j]!r} to '
+            f'{fmt(values[i, j])} {UNITS[j]} at {fmt(when[i, j])} s, {side} limit '
+            f'{fmt(limits[j])} {UNITS[j]}: carried past it by the velocities at the points, or '
+            f'by the arm\'s own ({fmt(moving[j])} {UNITS[j]}/s)'))
     if v is not None:
         check_final_velocity(q[-1], v[-1], arm)
 
