@@ -39,41 +39,36 @@ its own TrajectoryExecutor. A contact between the two arms' moving links aborts 
 arm touching (PATH_TOLERANCE_VIOLATED, the links named) and is logged. With one arm, the names
 above are the single-arm ones.
 
-The simulation steps on a wall timer keeping simulated time at ``real_time_factor`` x wall time,
-or, with ``real_time_factor`` 0, as fast as it can in :func:`main`'s loop, serving ROS callbacks
-between batches of steps (at most every ``SERVE_PERIOD`` of wall time).
+The node wires ROS to tested classes: the arms, their scene and the clock are a
+:class:`~iprompt_ros.sim.simulation.Simulation`, each arm's goals and topics an
+:class:`~iprompt_ros.ros.trajectory_server.ArmInterface`. The simulation steps on a wall timer
+keeping simulated time at ``real_time_factor`` x wall time, or, with ``real_time_factor`` 0, as
+fast as it can in :func:`main`'s loop, serving ROS callbacks between batches of steps (at most
+every ``SERVE_PERIOD`` of wall time).
 """
 
 from __future__ import annotations
 
 import sys
 import time
-from functools import partial
 
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseArray
-from iprompt_msgs.msg import PickReport
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMessage
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
-from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMessage
-from trajectory_msgs.msg import JointTrajectoryPoint
 
 from iprompt_ros.arms import robot_arms
-from iprompt_ros.errors import ERROR_NAMES, INVALID_GOAL, IPrompError, GoalError, SceneError
+from iprompt_ros.errors import IPrompError, SceneError
 from iprompt_ros.params import ArmMountParams, PlannerParams
 from iprompt_ros.resources import load_scene
 from iprompt_ros.ros.conversions import pose, time_stamp as stamp
@@ -82,22 +77,14 @@ from iprompt_ros.ros.declare import (accept_integers_for_doubles, check_changes,
 from iprompt_ros.ros.reports import harvester_pick_report
 from iprompt_ros.ros.robot_model import LATCHED_QOS, TF_QOS, RobotModel
 from iprompt_ros.ros.trajectory_goals import Tolerances
+from iprompt_ros.ros.trajectory_server import ArmInterface
 from iprompt_ros.ros.throttle import Throttle
 from iprompt_ros.scene import Scene
-from iprompt_ros.sim.controller import ControllerState
-from iprompt_ros.sim.execution import (CANCELED, SUCCEEDED, Accepted, Execution, GoalLimits,
-                                       TrajectoryExecutor, step_arms)
-from iprompt_ros.sim.harvester import Harvester, PickResult, Robot
+from iprompt_ros.sim.execution import GoalLimits, step_arms
+from iprompt_ros.sim.harvester import PickResult
 from iprompt_ros.sim.params import SIM_NODE, SimParams
+from iprompt_ros.sim.simulation import Simulation
 from iprompt_ros.sim.urdf import robot_urdf
-
-Result = FollowJointTrajectory.Result
-
-#: Seconds a goal's result is kept for late requests after the goal ends. rclpy keeps it 15 min by
-#: default: the simulation grew by about 40 kB per goal over a soak. Clients ask for the result
-#: when the goal is accepted (rclpy's and the ros2 CLI's do), so a result is delivered long before
-#: this.
-RESULT_TIMEOUT = 10
 
 #: Largest number of steps one wall tick may take when the simulation falls behind (x the nominal
 #: batch).
@@ -111,34 +98,6 @@ SERVE_PERIOD = 0.002
 #: Refusals of goals and messages logged per second at most; the rest are counted, and the next
 #: line logged says how many were not (a sender can make thousands a second).
 REFUSALS_PER_SECOND = 10
-
-
-class ArmInterface:
-    """One simulated arm's ROS interface: its executor, action server, topics and goals."""
-
-    def __init__(self, node: 'HarvesterSimNode', name: str, harvester: Harvester, arm,
-                 controller: str, reliable: QoSProfile, latched: QoSProfile) -> None:
-        self.name, self.harvester, self.arm = name, harvester, arm
-        prefix = f'/{name}' if name else ''
-        # accepted goal id -> Future of its result, or its refusal
-        self.goals: dict[bytes, object] = {}
-        self.trajectories = TrajectoryExecutor(harvester, arm, clock=node.sim_time,
-                                               on_end=node._on_end,
-                                               on_report=partial(node._report, self),
-                                               logger=node.get_logger())
-        self.state_pub = node.create_publisher(JointState, f'{prefix}/joint_states' if name
-                                               else 'joint_states', reliable)
-        self.report_pub = node.create_publisher(PickReport, f'{prefix}/pick_report' if name
-                                                else '~/pick_report', latched)
-        self.action_name = f'{prefix}/{controller}/follow_joint_trajectory'
-        self.action = ActionServer(node, FollowJointTrajectory, self.action_name,
-                                   execute_callback=partial(node._execute, self),
-                                   goal_callback=node._on_goal,
-                                   handle_accepted_callback=partial(node._on_accepted, self),
-                                   cancel_callback=partial(node._on_cancel, self),
-                                   result_timeout=RESULT_TIMEOUT)
-        node.create_subscription(JointTrajectoryMessage, f'{prefix}/{controller}/joint_trajectory',
-                                 partial(node._on_trajectory, self), reliable)
 
 
 class HarvesterSimNode(Node):
@@ -156,28 +115,16 @@ class HarvesterSimNode(Node):
                                    for name in SIM_NODE.names() if name.startswith('arms.')})
         arms = robot_arms(mounts, planner)
         self.arm = arms[0].arm
-        self.scene = load_scene(self.get_parameter('scene').value,
-                                self.get_parameter('max_scene_fruits').value)
-        # for the reports
-        self._scene_name = self.get_parameter('scene').value if self.scene is not None else ''
+        name = self.get_parameter('scene').value
+        # the arms, their scene (named in the reports) and the clock across resets
+        self.simulation = Simulation(
+            arms, sim, planner, gui=self.get_parameter('gui').value,
+            scene=load_scene(name, self.get_parameter('max_scene_fruits').value), scene_name=name)
         # checked by _on_set_parameters
         self._accepted_scene: tuple[str, Scene | None] | None = None
-        gui = self.get_parameter('gui').value
-        if len(arms) == 1:
-            self.robot = None
-            harvesters = [Harvester(sim, planner, gui=gui)]
-        else:
-            self.robot = Robot(arms, sim, planner, gui=gui)
-            harvesters = self.robot.harvesters
-        self.harvester = harvesters[0]
-        self.world = self.robot.world if self.robot is not None else self.harvester.world
+        self.harvester, self.world = self.simulation.harvester, self.simulation.world
         self.collisions = 0                 # arm-arm contacts that ended goals or were logged
         self._dt = self.world.time_step
-        # simulated time before the last reset: /clock never goes back
-        self._clock_offset = 0.0
-        if self.scene is not None:
-            self._load(self.scene)
-        self._reset_world()
         self._read_settings()
         self._rng = np.random.default_rng()
         self._refusals = Throttle(1.0, REFUSALS_PER_SECOND)
@@ -190,8 +137,10 @@ class HarvesterSimNode(Node):
         self._clock_pub = self.create_publisher(ClockMessage, '/clock', reliable)
         controller = self.get_parameter('controller_name').value
         # The goals' state machines, one per arm; the node wires ROS to them.
-        self.arms = [ArmInterface(self, a.name, h, a.arm, controller, reliable, latched)
-                     for a, h in zip(arms, harvesters)]
+        self.arms = [ArmInterface(self, a.name, h, a.arm, controller, reliable, latched,
+                                  clock=self.sim_time, limits=lambda: self._limits,
+                                  on_report=self._report, log_refusal=self._log_refusal)
+                     for a, h in zip(arms, self.simulation.harvesters)]
         self.trajectories = self.arms[0].trajectories
         self._ripe_pub = self.create_publisher(PoseArray, 'fruits/ripe', reliable)
         self._unripe_pub = self.create_publisher(PoseArray, 'fruits/unripe', reliable)
@@ -231,15 +180,16 @@ class HarvesterSimNode(Node):
         self._noise = float(get('detection_noise'))
         self._batch = max(1, int(round(float(get('clock_period')) / self._dt)))
         stopped = float(get('stopped_velocity_tolerance'))
-        self._defaults = Tolerances(
+        defaults = Tolerances(
             path_position=tuple(float(v) for v in get('default_path_tolerance')),
             goal_position=tuple(float(v) for v in get('default_goal_tolerance')),
             goal_velocity=(stopped,) * 3,
             goal_time=float(get('default_goal_time_tolerance')),
         )
-        self._start_tolerance = float(get('start_tolerance'))
-        self._max_duration = float(get('max_trajectory_duration'))
-        self._max_points = int(get('max_trajectory_points'))
+        # what every goal is judged against from now on
+        self._limits = GoalLimits(defaults, float(get('start_tolerance')),
+                                  float(get('max_trajectory_duration')),
+                                  int(get('max_trajectory_points')))
 
     def _on_set_parameters(self, changes) -> SetParametersResult:
         self._accepted_scene = None
@@ -257,25 +207,11 @@ class HarvesterSimNode(Node):
             try:
                 self._accepted_scene = (
                     scene_change.value,
-                    self._check_scene(scene_change.value, max_fruits),
+                    self.simulation.check_scene(scene_change.value, max_fruits),
                 )
             except (SceneError, TypeError) as exc:
                 return self._refuse(str(exc))
         return SetParametersResult(successful=True)
-
-    def _check_scene(self, value: str, max_fruits: int) -> Scene | None:
-        """Return the scene ``value`` names.
-
-        Read within bounds and built once in the goal guard's own world (its stems checked as
-        loading checks them), so that a scene accepted loads; SceneError otherwise.
-        """
-        scene = load_scene(value, max_fruits)
-        if scene is not None:
-            try:
-                self.harvester.check_scene(scene)
-            except IPrompError as exc:
-                raise SceneError(f'scene {value!r} cannot be loaded: {exc}') from None
-        return scene
 
     def _refuse(self, reason: str) -> SetParametersResult:
         self.get_logger().warning(f'parameter change refused: {reason}')
@@ -299,7 +235,7 @@ class HarvesterSimNode(Node):
 
     def sim_time(self) -> float:
         """Return the simulation's clock (s), monotonic across resets."""
-        return self._clock_offset + self.world.time
+        return self.simulation.time
 
     def _make_timer(self) -> None:
         if self._timer is not None:
@@ -345,83 +281,7 @@ class HarvesterSimNode(Node):
                 self._log_refusal(f'arm-arm contact: {text}', error=True)
         self._publish()
 
-    # -- executions -------------------------------------------------------------------------------
-    def _judge(self, arm: ArmInterface, message, goal=None) -> Accepted:
-        """:meth:`TrajectoryExecutor.judge` with the current parameters; GoalError if refused."""
-        arm.trajectories.limits = GoalLimits(self._defaults, self._start_tolerance,
-                                             self._max_duration, self._max_points)
-        return arm.trajectories.judge(message, goal)
-
-    def _on_end(self, execution: Execution) -> None:
-        """Return an execution ended: an action goal takes its terminal state and result."""
-        if execution.owner is None:
-            return
-        handle, future = execution.owner
-        ending = execution.ending
-        if handle.is_active:
-            if ending.state == SUCCEEDED:
-                handle.succeed()
-            elif ending.state == CANCELED and handle.is_cancel_requested:
-                handle.canceled()
-            else:   # ABORTED, or a cancel the goal never took up
-                handle.abort()
-        if not future.done():
-            future.set_result(Result(error_code=ending.code, error_string=ending.text))
-
-    # -- action -----------------------------------------------------------------------------------
-    def _on_goal(self, goal) -> GoalResponse:
-        # Every goal is accepted; an invalid one is aborted at once with its error code and reason
-        # (docs/controller.md), without disturbing the goal that runs.
-        return GoalResponse.ACCEPT
-
-    def _on_accepted(self, arm: ArmInterface, goal_handle) -> None:
-        key = bytes(goal_handle.goal_id.uuid)
-        label = f'{arm.name + " " if arm.name else ""}goal {key.hex()[:8]}'
-        try:
-            accepted = self._judge(arm, goal_handle.request.trajectory, goal_handle.request)
-            future = Future()
-            arm.trajectories.begin(accepted, label, owner=(goal_handle, future))
-            arm.goals[key] = future
-        except GoalError as exc:
-            self._log_refusal(
-                f'{label} refused ({ERROR_NAMES[exc.error_code]}): {exc.error_string}'
-            )
-            arm.goals[key] = Result(error_code=exc.error_code, error_string=exc.error_string)
-        except IPrompError as exc:
-            # the trajectory passed the checks and the simulation still refused it
-            self._log_refusal(f'{label} refused: {exc}', error=True)
-            arm.goals[key] = Result(error_code=INVALID_GOAL, error_string=str(exc))
-        goal_handle.execute()
-
-    async def _execute(self, arm: ArmInterface, goal_handle) -> Result:
-        outcome = arm.goals.pop(bytes(goal_handle.goal_id.uuid), None)
-        if isinstance(outcome, Result):
-            if goal_handle.is_active:
-                goal_handle.abort()
-            return outcome
-        if outcome is None:
-            goal_handle.abort()
-            return Result(error_code=INVALID_GOAL, error_string='goal unknown to the controller')
-        return await outcome
-
-    def _on_cancel(self, arm: ArmInterface, goal_handle) -> CancelResponse:
-        execution = arm.trajectories.execution
-        if execution is not None and execution.owner is not None and \
-                bytes(execution.owner[0].goal_id.uuid) == bytes(goal_handle.goal_id.uuid):
-            # Hold now; it ends canceled after this callback (_publish).
-            arm.trajectories.cancel(execution)
-        return CancelResponse.ACCEPT
-
-    # -- topic and service ------------------------------------------------------------------------
-    def _on_trajectory(self, arm: ArmInterface, message: JointTrajectoryMessage) -> None:
-        try:
-            arm.trajectories.begin(self._judge(arm, message), 'topic trajectory', action=False)
-        except GoalError as exc:
-            self._log_refusal(f'joint_trajectory message refused ({ERROR_NAMES[exc.error_code]}): '
-                              f'{exc.error_string}')
-        except IPrompError as exc:
-            self._log_refusal(f'joint_trajectory message refused: {exc}', error=True)
-
+    # -- refusals, reset -------------------------------------------------------------------------
     def _log_refusal(self, line: str, error: bool = False) -> None:
         """Log a refused goal or message, at most REFUSALS_PER_SECOND a second.
 
@@ -436,16 +296,6 @@ class HarvesterSimNode(Node):
             self.get_logger().error(line)
         else:
             self.get_logger().warning(line)
-
-    def _load(self, scene: Scene | None) -> None:
-        owner = self.robot if self.robot is not None else self.harvester
-        if scene is None:
-            self.world.clear_scene()
-        else:
-            owner.load_scene(scene)
-
-    def _reset_world(self) -> None:
-        (self.robot if self.robot is not None else self.harvester).reset()
 
     def _on_reset(self, request, response):
         response.success, response.message = self.reset('~/reset')
@@ -464,39 +314,14 @@ class HarvesterSimNode(Node):
         """
         for arm in self.arms:
             arm.trajectories.preempt(f'aborted: {reason}')
-        self._clock_offset += self.world.time
-        name = self.get_parameter('scene').value
-        try:
-            if not checked:
-                scene = load_scene(name, self.get_parameter('max_scene_fruits').value)
-            self._load(scene)
-        except IPrompError as exc:
-            kept = self.scene
-            try:
-                self._load(kept)
-            except IPrompError:
-                # loaded before, it loads again; should it not, the world is empty
-                kept = None
-                self._load(None)
-            self.scene = kept
-            self._reset_world()
-            if kept is None:
-                self._scene_name = ''
-            message = f'scene {name!r} could not be loaded ({exc}); ' + (
-                f'the scene loaded before ({kept.name or "unnamed"}, {len(kept)} fruits) is kept'
-                if kept is not None
-                else 'the world is empty'
-            )
+        loaded, message = self.simulation.reload(self.get_parameter('scene').value,
+                                                 self.get_parameter('max_scene_fruits').value,
+                                                 scene, checked)
+        if loaded:
+            self.get_logger().info(f'{reason}: {message}')
+        else:
             self.get_logger().error(message)
-            return False, message
-        self.scene = scene
-        self._scene_name = name if scene is not None else ''
-        self._reset_world()
-        message = (
-            f'scene {name} ({len(scene)} fruits)' if scene is not None else 'empty scene'
-        ) + ', arm home'
-        self.get_logger().info(f'{reason}: {message}')
-        return True, message
+        return loaded, message
 
     # -- publishing -------------------------------------------------------------------------------
     def _publish(self) -> None:
@@ -513,11 +338,7 @@ class HarvesterSimNode(Node):
         if rate > 0 and now >= self._next_state - 1e-9:
             self._next_state = max(self._next_state + 1.0 / rate, now)
             for arm in self.arms:
-                state = arm.harvester.controller.state
-                arm.state_pub.publish(JointState(
-                    header=Header(stamp=now_msg), name=list(arm.arm.joint_names),
-                    position=state.actual_positions.tolist(),
-                    velocity=state.actual_velocities.tolist(), effort=state.effort.tolist()))
+                arm.publish_state(now_msg)
             if self._tf_pub is not None:
                 state = self.harvester.controller.state
                 self._tf_pub.publish(self._robot_model.transforms(now_msg, self.arm.joint_names,
@@ -527,31 +348,7 @@ class HarvesterSimNode(Node):
             self._next_detection = max(self._next_detection + 1.0 / rate, now)
             self._publish_detections(now_msg)
         for arm in self.arms:
-            self._publish_feedback(arm, now, now_msg)
-
-    def _publish_feedback(self, arm: ArmInterface, now: float, now_msg: Time) -> None:
-        execution = arm.trajectories.execution
-        if execution is None or execution.owner is None:
-            return
-        handle = execution.owner[0]
-        if execution.canceled:
-            if handle.is_cancel_requested:
-                arm.trajectories.conclude_cancel()
-            return
-        if execution.feedback_due(now, self._rates['feedback_rate']):
-            handle.publish_feedback(self._feedback(arm, arm.harvester.controller.state, now_msg))
-
-    def _feedback(self, arm: ArmInterface, state: ControllerState,
-                  now_msg: Time) -> FollowJointTrajectory.Feedback:
-        return FollowJointTrajectory.Feedback(
-            header=Header(stamp=now_msg), joint_names=list(arm.arm.joint_names),
-            desired=JointTrajectoryPoint(positions=state.desired_positions.tolist(),
-                                         velocities=state.desired_velocities.tolist(),
-                                         accelerations=state.desired_accelerations.tolist()),
-            actual=JointTrajectoryPoint(positions=state.actual_positions.tolist(),
-                                        velocities=state.actual_velocities.tolist()),
-            error=JointTrajectoryPoint(positions=state.error_positions.tolist(),
-                                       velocities=state.error_velocities.tolist()))
+            arm.publish_feedback(now, now_msg, self._rates['feedback_rate'])
 
     def _publish_detections(self, now_msg: Time) -> None:
         header = Header(stamp=now_msg, frame_id=self._frame_id)
@@ -573,10 +370,11 @@ class HarvesterSimNode(Node):
         """~/pick_report: the pick's outcome and Table I for every fruit hanging at its start."""
         arm.report_pub.publish(harvester_pick_report(
             arm.harvester, result, stamp=stamp(self.sim_time()),
-            start_time=stamp(self._clock_offset + result.start_time), scene=self._scene_name))
+            start_time=stamp(self.simulation.clock_offset + result.start_time),
+            scene=self.simulation.scene_name))
 
     def destroy_node(self) -> None:
-        (self.robot if self.robot is not None else self.harvester).close()
+        self.simulation.close()
         super().destroy_node()
 
 
