@@ -8,22 +8,20 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from helpers.physics import GROUND_Z, SIM, direct_client
 from iprompt_ros.errors import ParameterError
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.sim.arm_bodies import (arm_body, arm_contacts, filter_static_pairs, link_name,
                                         load_arm_body, mounted, static_links)
-from iprompt_ros.sim.params import SimParams
 from iprompt_ros.sim.urdf import GRIPPER_LINK, PUNNET_LINK
 
-SIM, PLANNER = SimParams.default(), PlannerParams.default()
-GROUND_Z = -SIM.robot.arm_base_height
+PLANNER = PlannerParams.default()
 
 
 @pytest.fixture
 def client():
-    c = p.connect(p.DIRECT)
-    yield c
-    p.disconnect(c)
+    with direct_client() as c:
+        yield c
 
 
 def _loaded(client, tmp_path, name='', mount=(0.0, 0.0, 0.0), arm=PLANNER.arm):

@@ -8,18 +8,14 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from iprompt_ros.sim.params import SimParams
+from helpers.physics import GROUND_Z, SIM, direct_client
 from iprompt_ros.sim.tunnel import MAX_VISUAL_SHAPES, build_hoops, build_tables
-
-SIM = SimParams.default()
-GROUND_Z = -SIM.robot.arm_base_height
 
 
 @pytest.fixture
 def client():
-    c = p.connect(p.DIRECT)
-    yield c
-    p.disconnect(c)
+    with direct_client() as c:
+        yield c
 
 
 @pytest.mark.parametrize('table_top_z', [0.4, 0.65])

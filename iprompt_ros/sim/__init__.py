@@ -9,7 +9,9 @@ and :mod:`tunnel`, the table tops and hoops), :mod:`fruits` (stems and fruits),
 :mod:`controller` (computed-torque trajectory tracking), :mod:`interpolation` (the controller's
 splines and their exact extremes), :mod:`goal_guard` (a goal's reference checked against the table
 tops and the efforts), :mod:`gripper` (infra-red sensors), :mod:`harvester` (the pick sequence and
-the log), :mod:`metrics` (Table I, pure numpy), :mod:`paths` (simple Cartesian paths).
+the log), :mod:`metrics` (Table I, pure numpy), :mod:`paths` (simple Cartesian paths),
+:mod:`execution` (trajectory execution as joint_trajectory_controller's), :mod:`simulation` (the
+arms harvester_sim_node runs, their scene and its clock).
 
 Importing this package does not import pybullet; its simulation modules do.
 """
