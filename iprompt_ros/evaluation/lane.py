@@ -136,13 +136,17 @@ class Lane:
         from std_srvs.srv import Trigger
 
         known = set(self.goals.status)
-        for _ in range(50):
+        for _ in range(100):
             answer = self.graph.call(self.graph.pick_next, Trigger.Request(),
                                      f'{PLANNER}/pick_next')
-            if answer.success or 'in progress' not in answer.message:
+            if answer.success or not any(
+                words in answer.message for words in ('in progress', 'no detections yet')
+            ):
                 break
-            # that goal's result is on its way
-            self.graph.pause(0.1, f'{PLANNER} to end its last pick')
+            # that goal's result is on its way, or the planner's best-effort subscriptions still
+            # match the simulation's (seen on a loaded machine: the lane had its pairs, the
+            # planner none yet; loading the scene again does not help that)
+            self.graph.pause(0.1, f'{PLANNER} to end its last pick or to hear the detections')
         if not answer.success and answer.message in (
             'no ripe fruit detected',
             'no detections yet',

@@ -224,7 +224,14 @@ def hostile_joint_states(h: Harness, count: int = 60, seed: int = 0) -> HostileR
         probe.joints.publish(JointState(**fields))
         # taken before the pair (the planner keeps the latest state only)
         h.spin_for(0.05)
-        answer = probe.answers()
+        answer = probe.answers(10.0)
+        # on a loaded host the pair can still overtake the state (two subscriptions, no order
+        # between them): a count one short is asked again before it counts as wrong
+        for _ in range(3):
+            if answer != 'planned' or probe.counter('joint_states_refused') == invalid:
+                break
+            h.spin_for(0.2)
+            answer = probe.answers(10.0)
         if answer is None:
             unanswered.append(label)
         elif answer == 'planned':
