@@ -425,8 +425,6 @@ MAX_MODULE_LINES = 550
 #: Modules still over the limit, each at most this long, until split (the ratchet only tightens).
 OVER_THE_LIMIT = {
     'iprompt_ros/nodes/harvester_sim_node.py': 640,
-    # +45 for the closed loop over ROS; its next seam: the goal tracking, as a class of ros/.
-    'iprompt_ros/nodes/planner_node.py': 710,
     'iprompt_ros/sim/world.py': 590,
 }
 

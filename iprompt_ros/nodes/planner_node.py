@@ -48,21 +48,15 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Callable
 
 import numpy as np
 import rclpy
-from action_msgs.msg import GoalStatus
-from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseArray
 from iprompt_msgs.msg import PlanReport
-from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.task import Future
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
@@ -70,36 +64,27 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from iprompt_ros.closed_loop import ClosedLoop, detected_scene
-from iprompt_ros.errors import ERROR_NAMES, IPrompError
+from iprompt_ros.closed_loop import ClosedLoop
+from iprompt_ros.errors import IPrompError
 from iprompt_ros.params import PLANNER_NODE, PlannerParams
+from iprompt_ros.pick_sequence import PickSequence
 from iprompt_ros.plan_checks import build_planner, check_quality
 from iprompt_ros.planner import Plan, next_target
 from iprompt_ros.resources import config_path
+from iprompt_ros.ros.awaiting import until
 from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog, service_failed
 from iprompt_ros.ros.cdr import CdrError, encode_joint_trajectory
-from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions, duration,
-                                         joint_trajectory, path_markers, to_seconds)
-from iprompt_ros.ros.detections import (
-    Detections,
-    decode_detections,
-    in_planning_frame,
-    scene_of_pair,
-    tf_buffer,
-)
-from iprompt_ros.ros.parameter_changes import (
-    REFERENCE_SCENES,
-    check_change,
-    check_failed,
-    plan_budget,
-    static_transform,
-)
-from iprompt_ros.ros.declare import (
-    accept_integers_for_doubles,
-    declare_parameters,
-    planner_parameters,
-)
+from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions, joint_trajectory,
+                                         path_markers, to_seconds)
+from iprompt_ros.ros.declare import (accept_integers_for_doubles, declare_parameters,
+                                     planner_parameters)
+from iprompt_ros.ros.detections import (Detections, decode_detections, in_planning_frame,
+                                        scene_of_pair, tf_buffer)
+from iprompt_ros.ros.node_main import run_node
+from iprompt_ros.ros.parameter_changes import (REFERENCE_SCENES, check_change, check_failed,
+                                               plan_budget, static_transform)
 from iprompt_ros.ros.reports import plan_report
+from iprompt_ros.ros.trajectory_client import TrajectoryClient
 from iprompt_ros.scene import Scene
 
 #: History of the latched planned_trajectory publisher. Depth 1 lost plans: a reliable keep-last
@@ -108,9 +93,6 @@ from iprompt_ros.scene import Scene
 #: resend is asked for (milliseconds on one host); late joiners get up to this many, the newest
 #: last.
 TRAJECTORY_HISTORY = 10
-
-STATUS_NAMES = {GoalStatus.STATUS_SUCCEEDED: 'SUCCEEDED', GoalStatus.STATUS_CANCELED: 'CANCELED',
-                GoalStatus.STATUS_ABORTED: 'ABORTED'}
 
 
 class PlannerNode(Node):
@@ -140,7 +122,6 @@ class PlannerNode(Node):
         self._ripe: Detections | None = None
         self._unripe: Detections | None = None
         self._scene: Scene | None = None
-        self._scenes = 0                          # detection pairs accepted so far
         self._scene_stamp = None                  # header stamp of the pair self._scene came from
         # the arm's joint positions, from the last usable state
         self._joints: np.ndarray | None = None
@@ -153,82 +134,48 @@ class PlannerNode(Node):
         # QoS warning). Depth 1: only the latest array of each is planned on, a queue would hand
         # out stale ones.
         detections = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.create_subscription(
-            PoseArray, 'fruits/ripe', guard(self._on_ripe), detections, raw=True
-        )
-        self.create_subscription(
-            PoseArray, 'fruits/unripe', guard(self._on_unripe), detections, raw=True
-        )
+        for topic, on_detections in (('fruits/ripe', self._on_ripe),
+                                     ('fruits/unripe', self._on_unripe)):
+            self.create_subscription(PoseArray, topic, guard(on_detections), detections, raw=True)
         self._tf, self._tf_listener = tf_buffer(self)
         self.create_subscription(JointState, 'joint_states', guard(self._on_joint_state), latest)
         if self.get_parameter('use_sim_time').value:
             self.create_subscription(
                 ClockMessage, '/clock', guard(self._on_clock), qos_profile_sensor_data
             )
-        self._trajectory_pub = self.create_publisher(
-            JointTrajectory,
-            'planned_trajectory',
-            QoSProfile(
-                depth=TRAJECTORY_HISTORY,
-                reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL,
-            ),
-        )
+        history = QoSProfile(depth=TRAJECTORY_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._trajectory_pub = self.create_publisher(JointTrajectory, 'planned_trajectory',
+                                                     history)
         self._path_pub = self.create_publisher(MarkerArray, 'planned_path', latched)
         self._report_pub = self.create_publisher(PlanReport, '~/plan_report', 10)
-        self._action = ActionClient(
-            self, FollowJointTrajectory, self.get_parameter('action_name').value
-        )
+        self._picks = PickSequence(self._params.arm.home_position)
+        self._goals = TrajectoryClient(
+            self, self._value('action_name'), guard, lambda: self._value('feedback_timeout'),
+            on_accepted=lambda: self._picks.accepted(self._now()), on_done=self._finish)
         # Reentrant: a pick request waiting for the server or for fresh detections must not hold
         # back the next request (which is refused at once) nor, in the default group, every other
         # callback.
         picking = ReentrantCallbackGroup()
-        self.create_service(
-            Trigger,
-            '~/pick_next',
-            guard(self._on_pick_next, on_error=service_failed),
-            callback_group=picking,
-        )
-        self.create_service(
-            Trigger,
-            '~/pick_all',
-            guard(self._on_pick_all, on_error=service_failed),
-            callback_group=picking,
-        )
+        for name, callback in (('~/pick_next', self._on_pick_next),
+                               ('~/pick_all', self._on_pick_all)):
+            self.create_service(Trigger, name, guard(callback, on_error=service_failed),
+                                callback_group=picking)
         self.create_service(
             SetBool, '~/set_pushing', guard(self._on_set_pushing, on_error=service_failed)
         )
 
-        self._start = np.asarray(self._params.arm.home_position, dtype=float)
         self._markers_sent = -1e9
-        self._active: Plan | None = None          # the plan being executed, None when idle
-        self._goal_handle = None
-        self._picks_left = 0                      # pick_all: how many more picks to try
-        # a pick request waits for the server or detections
-        self._preparing = False
-        # a pick waits for this many pairs (one whole after a cut)
-        self._next_pick_scene = 0
-        self._cut_stamp: float | None = None      # node clock (s) when the last pick ended
-        # detection pairs refused (each logged with its reason)
-        self.rejected = 0
+        self.rejected = 0                         # detection pairs refused (each logged, why)
         self.planned = 0
         self.unplannable = 0                      # valid detections the planner found no plan for
-        # ... of which plans made but missing beyond plan_tolerance
-        self.plans_refused = 0
+        self.plans_refused = 0                    # ... of which plans beyond plan_tolerance
         self.joint_states_refused = 0
         self.parameters_refused = 0
         self.last_reason = ''
         self.last_plan: Plan | None = None
-        self.lost_goals = 0
-        self._goal_count = 0
-        self._loop: ClosedLoop | None = None      # the pick's closed loop (closed_loop.enabled)
-        self._goal_start: float | None = None     # node clock (s) when the running goal started
         self.replans = 0                          # re-plans sent by the closed loop
-        self._heard = time.monotonic()              # the controller's last sign of life (wall)
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        # Steady time: with use_sim_time a dead simulation also stops /clock, and ROS timers with
-        # it.
-        self.create_timer(0.1, guard(self._watchdog), clock=self._steady)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)    # for waits within callbacks
         self.get_logger().info(f'planning for {self._params.frame_id}; executing on '
                                f'{self.get_parameter("action_name").value}')
 
@@ -236,6 +183,11 @@ class PlannerNode(Node):
     def callback_errors(self) -> int:
         """Errors caught at the callbacks' boundary so far (each logged, throttled)."""
         return self._guard.errors
+
+    @property
+    def lost_goals(self) -> int:
+        """Goals given up on: no word from their controller (CONTROLLER_LOST)."""
+        return self._goals.lost
 
     @property
     def counters(self) -> dict[str, int]:
@@ -251,6 +203,10 @@ class PlannerNode(Node):
     # -- parameters -------------------------------------------------------------------------------
     def _value(self, name: str):
         return self.get_parameter(name).value
+
+    def _now(self) -> float:
+        """Return the node's clock, in seconds."""
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_set_parameters(self, changes):
         """Accept a set only if its planner is within budget and plans the reference scenes.
@@ -299,7 +255,7 @@ class PlannerNode(Node):
 
     def _on_joint_state(self, message: JointState) -> None:
         # the controller's process is alive, whatever it sends
-        self._heard = time.monotonic()
+        self._goals.heard()
         self._joint_states_seen = True
         try:
             self._joints = arm_joint_positions(message.name, message.position, message.velocity,
@@ -310,7 +266,7 @@ class PlannerNode(Node):
 
     def _on_clock(self, message: ClockMessage) -> None:
         # A simulation far slower than real time sends feedback seldom, but /clock at a wall rate.
-        self._heard = time.monotonic()
+        self._goals.heard()
 
     def _try_scene(self) -> None:
         if self._ripe is None or self._unripe is None:
@@ -326,35 +282,22 @@ class PlannerNode(Node):
             return
         try:
             scene = scene_of_pair(ripe, unripe, self._params.frame_id, self._in_planning_frame,
-                                  self.get_clock().now().nanoseconds * 1e-9,
-                                  lambda name: self.get_parameter(name).value,
-                                  self._params.gripper.fruit_radius_max)
+                                  self._now(), self._value, self._params.gripper.fruit_radius_max)
         except IPrompError as exc:
             self._refuse(str(exc))
             return
         self._scene = scene
         self._scene_stamp = ripe.stamp
-        self._scenes += 1
-        if self._active is not None:
+        self._picks.detected(to_seconds(ripe.stamp))
+        if self._picks.plan is not None:
             self._closed_loop(scene)
             return
-        if self._picks_left > 0 and not self._preparing and self._fresh():
+        if self._picks.continues():
             ok, message = self._pick()
-            if not ok and self._picks_left == 0:
+            if not ok and self._picks.picks_left == 0:
                 self._log('error', f'pick_all stopped: {message}')
         elif self.get_parameter('plan_on_detections').value and scene.ripe_ids:
             self._plan(scene)
-
-    def _fresh(self) -> bool:
-        """Whether the detections are newer than the last pick.
-
-        Stamped after it ended, and the second pair since (the first may have been on its way when
-        it ended).
-        """
-        if self._cut_stamp is None:
-            return True
-        return (self._scene_stamp is not None and to_seconds(self._scene_stamp) > self._cut_stamp
-                and self._scenes >= self._next_pick_scene)
 
     # -- planning ---------------------------------------------------------------------------------
     def _plan(self, scene: Scene, for_execution: bool = False) -> Plan | None:
@@ -419,31 +362,22 @@ class PlannerNode(Node):
         cannot say where the arm is (refused, logged) leave the last target.
         """
         if self._joints is not None:
-            return self._planner.kinematics.forward(self._joints)[0]
+            return self._arm_position()
         if self._joint_states_seen:
-            self._log(
-                'warning',
-                'no usable joint_states (see the refusals): starting from the last target',
-            )
-            return self._start
+            self._log('warning',
+                      'no usable joint_states (see the refusals): starting from the last target')
+            return self._picks.start
         if self.count_publishers('joint_states') > 0:
             return None
-        return self._start
+        return self._picks.start
+
+    def _arm_position(self) -> np.ndarray | None:
+        """Where the arm is, from the last usable joint_states (None: none yet)."""
+        if self._joints is None:
+            return None
+        return self._planner.kinematics.forward(self._joints)[0]
 
     # -- picking ----------------------------------------------------------------------------------
-    def _busy(self) -> str | None:
-        """Why no pick can start now, or None.
-
-        (The words 'in progress' tell a caller to try again.)
-        """
-        if self._picks_left > 0:
-            return f'pick_all is in progress: {self._picks_left} pick(s) left'
-        if self._active is not None:
-            return f'a pick is in progress ({self._active.target_id})'
-        if self._preparing:
-            return 'a pick is in progress (waiting for the action server or fresh detections)'
-        return None
-
     async def _prepare(self) -> str | None:
         """Wait, without blocking the node.
 
@@ -453,62 +387,37 @@ class PlannerNode(Node):
         """
         if self._scene is None:
             return 'no detections yet'
-        self._preparing = True
+        self._picks.preparing = True
         try:
-            if not await self._until(
-                self._action.server_is_ready, self.get_parameter('server_timeout').value
-            ):
-                return f'action server {self.get_parameter("action_name").value} is not available'
-            if not await self._until(self._fresh, self.get_parameter('detections_timeout').value):
+            # the executor serves every other callback meanwhile
+            if not await until(self, self._goals.server_is_ready, self._value('server_timeout'),
+                               self._guard, self._steady):
+                return f'action server {self._goals.action_name} is not available'
+            if not await until(self, self._picks.fresh, self._value('detections_timeout'),
+                               self._guard, self._steady):
                 return (
-                    f'no detections stamped after the last pick ended (at {self._cut_stamp:.3f} '
-                    f's) within detections_timeout'
+                    f'no detections stamped after the last pick ended (at '
+                    f'{self._picks.cut_stamp:.3f} s) within detections_timeout'
                 )
             return None
         finally:
-            self._preparing = False
-
-    async def _until(self, condition: Callable[[], bool], timeout: float) -> bool:
-        """Whether ``condition`` holds within ``timeout`` wall seconds, polled by a timer.
-
-        The executor serves every other callback meanwhile.
-        """
-        if condition():
-            return True
-        done, deadline = Future(), time.monotonic() + timeout
-
-        def poll() -> None:
-            if not done.done() and (condition() or time.monotonic() >= deadline):
-                done.set_result(condition())
-        timer = self.create_timer(0.02, self._guard(poll), clock=self._steady)
-        try:
-            return bool(await done)
-        finally:
-            self.destroy_timer(timer)
+            self._picks.preparing = False
 
     async def _on_pick_next(self, request, response):
-        busy = self._busy()
-        if busy is not None:
-            response.success, response.message = False, busy
-            return response
-        refusal = await self._prepare()
+        # busy: refused at once, without waiting
+        refusal = self._picks.busy() or await self._prepare()
         response.success, response.message = (False, refusal) if refusal else self._pick()
         return response
 
     async def _on_pick_all(self, request, response):
-        busy = self._busy()
-        if busy is not None:
-            response.success, response.message = False, busy
-            return response
-        refusal = await self._prepare()
+        refusal = self._picks.busy() or await self._prepare()
         count = len(self._scene.ripe_ids) if self._scene is not None else 0
-        if refusal or count == 0 or self._busy() is not None:
-            response.success, response.message = (
-                False,
-                refusal or self._busy() or 'no ripe fruit detected',
-            )
+        # another request may have started a pick while this one waited
+        refusal = refusal or self._picks.busy() or ('' if count else 'no ripe fruit detected')
+        if refusal:
+            response.success, response.message = False, refusal
             return response
-        self._picks_left = count
+        self._picks.picks_left = count
         ok, message = self._pick()
         response.success, response.message = ok, f'picking {count} ripe fruit(s): {message}'
         return response
@@ -525,31 +434,20 @@ class PlannerNode(Node):
 
     def _pick(self) -> tuple[bool, str]:
         """Plan the next ripe fruit and send it to the action server."""
-        if self._active is not None:
-            return False, 'a pick is in progress'
-        if self._scene is None:
-            return False, 'no detections yet'
-        if not self._scene.ripe_ids:
-            self._picks_left = 0
-            return False, 'no ripe fruit detected'
-        if not self._fresh():
-            return False, 'no detections newer than the last pick yet'
-        if not self._action.server_is_ready():      # never a blocking wait here: see _prepare
-            self._picks_left = 0
-            return (
-                False,
-                f'action server {self.get_parameter("action_name").value} is not available',
-            )
+        # never a blocking wait for the server here: see _prepare
+        refusal = self._picks.refusal(self._scene, self._goals.server_is_ready,
+                                      self._goals.action_name)
+        if refusal is not None:
+            return False, refusal
         if self._start_point() is None:
             return False, 'waiting for the first joint_states'
         plan = self._plan(self._scene, for_execution=True)
         if plan is None:
-            self._picks_left = 0
+            self._picks.stop()
             return False, 'planning failed (see the log)'
-        self._picks_left = max(0, self._picks_left - 1)
         closed = self._params.closed_loop
-        self._loop = (ClosedLoop(self._planner, plan, self._scene, closed) if closed.enabled
-                      else None)
+        self._picks.began(ClosedLoop(self._planner, plan, self._scene, closed) if closed.enabled
+                          else None)
         self._send(plan)
         return True, (
             f'picking {plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
@@ -557,148 +455,36 @@ class PlannerNode(Node):
         )
 
     def _send(self, plan: Plan, first: int = 0) -> None:
-        """Send ``plan`` (from sample ``first`` on) as the goal of the pick.
-
-        It preempts the goal that runs, whose result is then ignored (the token moves on).
-        """
-        goal = FollowJointTrajectory.Goal(
-            trajectory=joint_trajectory(plan, self._params.frame_id, first=first),
-            goal_time_tolerance=duration(self.get_parameter('goal_time_tolerance').value))
-        self._active = plan
-        self._goal_start = None                   # set when the controller accepts it
-        self._goal_count += 1
-        token = self._goal_count
-        self._heard = time.monotonic()
-        on_feedback, on_response = (
-            self._guard(self._on_feedback),
-            self._guard(self._on_goal_response),
-        )
-        self._action.send_goal_async(goal, feedback_callback=lambda f: on_feedback(token, f)
-                                     ).add_done_callback(lambda f: on_response(token, f))
+        """Send ``plan`` (from sample ``first`` on) as the pick's goal; it preempts the last."""
+        trajectory = joint_trajectory(plan, self._params.frame_id, first=first)
+        self._picks.sent(plan)
+        self._goals.send(trajectory, self._value('goal_time_tolerance'), plan.target_id)
 
     def _closed_loop(self, scene: Scene) -> None:
-        """Check a pick under way against the detections ``scene``; re-plan and preempt if due.
-
-        The detections name the fruits by their order (``ripe_<i>``, ``unripe_<j>``): a pair
-        whose ids differ from the plan's (a fruit appeared or was lost) is not compared.
-        """
-        loop = self._loop
-        if loop is None or self._goal_start is None or self._joints is None:
-            return
-        elapsed = self.get_clock().now().nanoseconds * 1e-9 - self._goal_start
-        if not loop.due(elapsed) or scene.ids != loop.planned.ids:
-            return
-        position = self._planner.kinematics.forward(self._joints)[0]
-        tried = len(loop.replans)
-        plan = loop.update(elapsed, position, detected_scene(loop.planned, scene.positions))
-        if len(loop.replans) == tried:
-            return                                # checked: the plan still holds
-        attempt = loop.replans[-1]
+        """Check a pick under way against the detections ``scene``; re-plan and preempt if due."""
+        attempt = self._picks.follow(self._now(), scene, self._arm_position)
+        if attempt is None:
+            return                                # nothing checked, or the plan still holds
         reason = f'{attempt.trigger} at {attempt.elapsed:.3f} s'
-        if plan is None or not self._publish(plan, True, replan=len(loop.replans), reason=reason):
-            self._log('warning', f'pick of {loop.plan.target_id}: re-plan ({reason}) failed: '
-                      f'{attempt.error or self.last_reason}; the running plan goes on')
+        plan, replans = attempt.plan, len(self._picks.loop.replans)
+        if plan is None or not self._publish(plan, True, replan=replans, reason=reason):
+            self._log('warning', f'pick of {self._picks.plan.target_id}: re-plan ({reason}) '
+                      f'failed: {attempt.error or self.last_reason}; the running plan goes on')
             return
         self.replans += 1
         self.get_logger().info(f'pick of {plan.target_id}: re-planned ({reason}), '
                                f'{len(plan.pushes)} push(es), {plan.duration:.2f} s')
         self._send(plan, first=1)
 
-    def _on_feedback(self, token: int, feedback) -> None:
-        if token == self._goal_count:
-            self._heard = time.monotonic()
-            self.last_feedback = feedback.feedback
-
-    def _on_goal_response(self, token: int, future) -> None:
-        if token != self._goal_count or self._active is None:
-            return                                 # a goal given up on (controller lost)
-        handle = future.result()
-        if handle is None or not handle.accepted:
-            self.get_logger().error(
-                f'goal for {self._active.target_id} was rejected by the controller'
-            )
-            self._finish(False)
-            return
-        self._goal_handle = handle
-        self._goal_start = self.get_clock().now().nanoseconds * 1e-9
-        self._heard = time.monotonic()
-        on_result = self._guard(self._on_result)
-        handle.get_result_async().add_done_callback(lambda f: on_result(token, f))
-
-    def _on_result(self, token: int, future) -> None:
-        if token != self._goal_count or self._active is None:
-            return
-        response, plan = future.result(), self._active
-        result = response.result
-        code = ERROR_NAMES.get(result.error_code, result.error_code)
-        # error_code SUCCESSFUL of a goal that did not SUCCEED (canceled, aborted) is no successful
-        # pick.
-        ok = response.status == GoalStatus.STATUS_SUCCEEDED and result.error_code == 0
-        if ok or response.status == GoalStatus.STATUS_SUCCEEDED:
-            verdict = code
-        else:
-            status = STATUS_NAMES.get(response.status, f'status {response.status}')
-            verdict = f'{status} (error_code {code})'
-        text = f'pick of {plan.target_id}: {verdict} {result.error_string}'.rstrip()
-        # One call site per severity: rclpy refuses a logging line that changes its severity.
-        if ok:
-            self.get_logger().info(text)
-        else:
-            self.get_logger().error(text)
-        self._finish(ok)
-
-    def _watchdog(self) -> None:
-        """Return a goal whose controller has gone silent fails.
-
-        A killed server never answers its futures.
-        """
-        if self._active is None:
-            return
-        silent = time.monotonic() - self._heard
-        if silent > self.get_parameter('feedback_timeout').value:
-            self.get_logger().error(
-                f'pick of {self._active.target_id}: CONTROLLER_LOST no word from '
-                f'{self.get_parameter("action_name").value} for {silent:.1f} s'
-            )
-            self.lost_goals += 1
-            self._finish(False)
-
     def _finish(self, ok: bool) -> None:
-        plan, self._active, self._goal_handle = self._active, None, None
-        self._loop, self._goal_start = None, None
-        if ok:
-            # cyclic: without joint_states the next pick starts here
-            self._start = plan.target.copy()
-        # The next pick plans on detections made after this one ended (the fruit is gone).
-        self._cut_stamp = self.get_clock().now().nanoseconds * 1e-9
-        self._next_pick_scene = self._scenes + 2
-        if not ok:
-            self._picks_left = 0
+        """End the pick: its goal ended (:class:`TrajectoryClient` logged how)."""
+        self._picks.finished(ok, self._now())
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = PlannerNode()
-    except (IPrompError, ParameterException) as exc:
-        # A bad -p value or params file, or parameters that cannot make a planner: one line that
-        # names it, not a traceback.
-        print(f'planner_node: cannot start: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # rclpy may fail to take a message while the context shuts down under it: only then ignore
-        # it.
-        if rclpy.ok():
-            raise
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # A bad -p value or params file, or parameters that cannot make a planner: one line that names
+    # it, not a traceback.
+    return run_node('planner_node', PlannerNode, (IPrompError, ParameterException), args)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,47 @@
+"""A node's ``main()``: start it, serve until shut down, exit with a code.
+
+rclpy's default signal handlers stay: SIGINT and SIGTERM shut the context down, the spin ends
+(KeyboardInterrupt or ExternalShutdownException) and ``main`` returns 0. A node that cannot start
+(a bad ``-p`` value or parameters file, a configuration the library refuses) prints one line that
+names the reason, not a traceback, and returns ``exit_code``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def run_node(name: str, make: Callable[[], Node], refused: tuple[type[BaseException], ...],
+             args: list[str] | None = None, exit_code: int = 2,
+             spin: Callable[[Node], None] = rclpy.spin) -> int:
+    """Build the node with ``make()`` and ``spin`` it; the process's exit code.
+
+    ``refused`` are the errors of ``make`` that mean "cannot start" (``exit_code``); any other
+    propagates. ``spin(node)`` serves until shutdown; the node is destroyed and rclpy shut down
+    however it ends.
+    """
+    rclpy.init(args=args)
+    try:
+        node = make()
+    except refused as exc:
+        print(f'{name}: cannot start: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return exit_code
+    try:
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        # rclpy may fail to take a message while the context shuts down under it: only then ignore
+        # it.
+        if rclpy.ok():
+            raise
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,188 @@
+"""planner_node's picks one after another, without ROS.
+
+Which pick may start (busy, refused, fresh detections after the cut), pick_all's count, where the
+next pick starts, and the closed loop's check of a running pick, on real plans.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from iprompt_ros.closed_loop import TARGET_MOVED, ClosedLoop
+from iprompt_ros.params import PlannerParams
+from iprompt_ros.pick_sequence import PickSequence
+from iprompt_ros.planner import IProMPPlanner
+from iprompt_ros.scene import Scene
+
+PARAMS = PlannerParams.default()
+PLANNER = IProMPPlanner(PARAMS)
+HOME = np.array(PARAMS.arm.home_position)
+SCENE = Scene(ids=('ripe_0', 'unripe_0'), ripe=np.array([True, False]),
+              positions=np.array([[0.0, 0.25, 0.30], [0.08, 0.25, 0.28]]),
+              stem_roots=np.array([[0.0, 0.25, 0.4], [0.08, 0.25, 0.4]]),
+              table_top_z=0.4, name='pick_sequence_test')
+PLAN = PLANNER.plan(HOME, 'ripe_0', SCENE)
+NO_RIPE = dataclasses.replace(SCENE, ripe=np.array([False, False]))
+
+
+def ready() -> bool:
+    return True
+
+
+def test_an_idle_sequence_may_pick_on_any_detections():
+    picks = PickSequence(HOME)
+    assert picks.busy() is None and picks.fresh() and not picks.continues()
+    assert picks.refusal(SCENE, ready, 'server') is None
+    np.testing.assert_array_equal(picks.start, HOME)
+    assert picks.start is not HOME                          # the caller's array stays its own
+
+
+def test_busy_says_why_and_in_progress():
+    picks = PickSequence(HOME)
+    picks.preparing = True
+    assert picks.busy() == ('a pick is in progress (waiting for the action server or fresh '
+                            'detections)')
+    picks.sent(PLAN)
+    assert picks.busy() == 'a pick is in progress (ripe_0)'
+    picks.picks_left = 2
+    assert picks.busy() == 'pick_all is in progress: 2 pick(s) left'
+
+
+def test_refusals_in_order_and_pick_all_stops_only_where_waiting_would_not_help():
+    asked = []
+
+    def not_ready() -> bool:
+        asked.append(True)
+        return False
+    picks = PickSequence(HOME, picks_left=3)
+    assert picks.refusal(None, not_ready, 'srv') == 'no detections yet' and picks.picks_left == 3
+    picks.finished(True, now=10.0)                           # a cut: these detections are old
+    picks.picks_left = 3
+    assert picks.refusal(SCENE, not_ready, 'srv') == 'no detections newer than the last pick yet'
+    assert picks.picks_left == 3 and not asked               # the server is asked last
+    picks.detected(10.1)
+    picks.detected(10.2)
+    assert picks.refusal(SCENE, not_ready, 'srv') == 'action server srv is not available'
+    assert picks.picks_left == 0 and asked == [True]
+    picks.picks_left = 3
+    assert picks.refusal(NO_RIPE, not_ready, 'srv') == 'no ripe fruit detected'
+    assert picks.picks_left == 0
+    picks.sent(PLAN)
+    assert picks.refusal(SCENE, ready, 'srv') == 'a pick is in progress'
+
+
+def test_after_a_pick_only_the_second_pair_stamped_after_its_end_is_fresh():
+    picks = PickSequence(HOME)
+    picks.sent(PLAN)
+    picks.finished(True, now=10.0)
+    assert not picks.fresh()
+    picks.detected(10.5)            # the first pair after the end may still show the fruit
+    assert not picks.fresh()
+    picks.detected(10.6)
+    assert picks.fresh()
+    late = PickSequence(HOME)
+    late.finished(False, now=10.0)
+    late.detected(9.5)              # pairs stamped before the end, though they came after it
+    late.detected(9.8)
+    assert not late.fresh()
+    late.detected(10.1)
+    assert late.fresh()
+
+
+def test_pick_all_counts_down_and_goes_on_only_when_free_and_fresh():
+    picks = PickSequence(HOME, picks_left=2)
+    assert picks.continues()
+    picks.began(None)
+    picks.sent(PLAN)
+    assert picks.picks_left == 1 and picks.loop is None
+    picks.finished(True, now=1.0)
+    assert picks.plan is None and not picks.continues()    # waits for fresh detections
+    picks.detected(1.1)
+    picks.detected(1.2)
+    assert picks.continues()
+    picks.preparing = True
+    assert not picks.continues()
+    picks.preparing = False
+    picks.began(None)
+    picks.began(None)
+    assert picks.picks_left == 0                            # never below zero
+
+
+def test_a_successful_pick_starts_the_next_at_its_target_a_failed_one_stops_pick_all():
+    picks = PickSequence(HOME, picks_left=2)
+    picks.sent(PLAN)
+    picks.accepted(3.0)
+    picks.finished(True, now=5.0)
+    np.testing.assert_array_equal(picks.start, PLAN.target)
+    assert picks.start is not PLAN.target
+    assert (picks.plan, picks.loop, picks.goal_start, picks.cut_stamp) == (None, None, None, 5.0)
+    assert picks.picks_left == 2
+    picks.sent(PLAN)
+    picks.finished(False, now=6.0)
+    assert picks.picks_left == 0 and picks.cut_stamp == 6.0
+    np.testing.assert_array_equal(picks.start, PLAN.target)
+
+
+def moved(scene: Scene, fruit_id: str, offset) -> Scene:
+    positions = scene.positions.copy()
+    positions[scene.index(fruit_id)] += offset
+    return dataclasses.replace(scene, positions=positions)
+
+
+def running(max_replans: int = 3) -> PickSequence:
+    params = dataclasses.replace(PARAMS.closed_loop, enabled=True, max_replans=max_replans)
+    picks = PickSequence(HOME)
+    picks.began(ClosedLoop(PLANNER, PLAN, SCENE, params))
+    picks.sent(PLAN)
+    return picks
+
+
+def test_the_closed_loop_waits_for_the_goal_and_the_arm():
+    asked = []
+
+    def position():
+        asked.append(True)
+        return HOME
+    drifted = moved(SCENE, 'ripe_0', [0.02, 0.0, 0.0])
+    assert PickSequence(HOME).follow(0.0, drifted, position) is None     # no closed loop
+    picks = running()
+    assert picks.follow(100.0, drifted, position) is None                # no goal accepted yet
+    assert not asked
+    picks.accepted(100.0)
+    assert picks.follow(100.0, drifted, lambda: None) is None            # no joint_states yet
+    assert picks.loop.replans == []
+
+
+def test_the_closed_loop_re_plans_a_moved_target_from_the_goal_start():
+    picks = running()
+    picks.accepted(100.0)
+    assert picks.follow(100.0, SCENE, lambda: HOME) is None              # checked: still holds
+    assert picks.loop.next_check == pytest.approx(PARAMS.closed_loop.period)
+    drifted = moved(SCENE, 'ripe_0', [0.02, 0.0, 0.0])
+    early = 100.0 + 0.5 * PARAMS.closed_loop.period
+    assert picks.follow(early, drifted, lambda: HOME) is None            # not due yet
+    attempt = picks.follow(100.0 + PARAMS.closed_loop.period, drifted, lambda: HOME)
+    assert attempt is not None and attempt.plan is not None
+    assert attempt.trigger.reason == TARGET_MOVED
+    assert attempt.elapsed == pytest.approx(PARAMS.closed_loop.period)
+    np.testing.assert_allclose(attempt.plan.target, drifted.fruit('ripe_0').position)
+    assert picks.loop.plan is attempt.plan and picks.loop.replans == [attempt]
+
+
+def test_the_closed_loop_does_not_compare_detections_of_other_fruits():
+    picks = running()
+    picks.accepted(0.0)
+    renamed = dataclasses.replace(moved(SCENE, 'ripe_0', [0.02, 0.0, 0.0]),
+                                  ids=('ripe_0', 'unripe_1'))
+    assert picks.follow(0.0, renamed, lambda: HOME) is None
+    assert picks.loop.replans == [] and picks.loop.next_check == 0.0    # not even checked
+
+
+def test_a_failed_re_plan_is_handed_back_with_its_error():
+    picks = running(max_replans=1)
+    picks.accepted(0.0)
+    attempt = picks.follow(0.0, moved(SCENE, 'ripe_0', [0.0, 1.0, 0.0]), lambda: HOME)
+    assert attempt is not None and attempt.plan is None and 'WorkspaceError' in attempt.error
+    assert picks.loop.plan is PLAN
+    assert picks.follow(10.0, moved(SCENE, 'ripe_0', [0.02, 0.0, 0.0]), lambda: HOME) is None
