@@ -43,14 +43,12 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import Point, PoseArray
 from iprompt_msgs.msg import Allocation, AllocationDecision, ArmActivity, PickReport
 from rclpy.action import ActionClient
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -70,6 +68,7 @@ from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions, d
                                          pose_values, to_seconds)
 from iprompt_ros.ros.declare import (accept_integers_for_doubles, declare_parameters,
                                         parameter_values)
+from iprompt_ros.ros.node_main import run_node
 
 #: Detection frames an arm's planner gets with its new fruit ripe before it is asked to pick: the
 #: planner plans on the latest pair it holds, and the first may cross the request on the wire.
@@ -306,21 +305,7 @@ def _point(value) -> Point:
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = AllocatorNode()
-    except (IPrompError, ParameterException) as exc:
-        print(f'allocator_node: cannot start: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('allocator_node', AllocatorNode, (IPrompError, ParameterException), args)
 
 
 if __name__ == '__main__':

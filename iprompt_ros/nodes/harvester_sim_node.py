@@ -593,13 +593,14 @@ def serve_ready(executor: SingleThreadedExecutor, budget: int = SERVE_BUDGET) ->
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = HarvesterSimNode()
-    except (IPrompError, ParameterException, InvalidParameterTypeException) as exc:
-        print(f'harvester_sim_node: cannot start: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
+    from iprompt_ros.ros.node_main import run_node
+    return run_node('harvester_sim_node', HarvesterSimNode,
+                    (IPrompError, ParameterException, InvalidParameterTypeException), args,
+                    exit_code=1, spin=simulate)
+
+
+def simulate(node: HarvesterSimNode) -> None:
+    """Step the simulation and serve the node's callbacks until shutdown."""
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     next_serve = 0.0
@@ -622,13 +623,8 @@ def main(args: list[str] | None = None) -> int:
                 )
                 for arm in node.arms:
                     arm.trajectories.abandon(f'internal error: {type(exc).__name__}: {exc}')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
         executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
 
 
 if __name__ == '__main__':

@@ -1,0 +1,67 @@
+"""Every node's ``main()`` (:func:`iprompt_ros.ros.node_main.run_node`), as processes.
+
+SIGINT and SIGTERM end each node with exit code 0; a node that cannot start says why in one line
+and exits with its code (planner_node's own is tested in test_planner_node.py).
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+from iprompt_ros.graph import spin_until  # noqa: E402
+
+NODES = {
+    'planner_node': [],
+    'allocator_node': ['-p', 'arms.count:=2'],
+    'harvester_sim_node': [],
+}
+
+
+def argv(name: str, parameters: list[str]) -> list[str]:
+    return [sys.executable, '-m', f'iprompt_ros.nodes.{name}',
+            *(['--ros-args', *parameters] if parameters else [])]
+
+
+def test_sigint_and_sigterm_end_every_node_with_exit_code_0(spawn, ros_context):
+    started = {(name, sig): spawn(argv(name, parameters))
+               for name, parameters in NODES.items() for sig in (signal.SIGINT, signal.SIGTERM)}
+    probe = rclpy.create_node('node_main_probe', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(probe)
+    try:
+        def up() -> bool:
+            # each node name twice: one process per signal
+            names = [n for n, _ in probe.get_node_names_and_namespaces()]
+            return all(names.count(name) == 2 for name in NODES)
+        assert spin_until(executor, up, 60.0), probe.get_node_names_and_namespaces()
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+    for (name, sig), process in started.items():
+        assert process.poll() is None, name
+        process.send_signal(sig)
+    for (name, sig), process in started.items():
+        assert process.wait(timeout=20.0) == 0, (name, signal.Signals(sig).name)
+
+
+@pytest.mark.parametrize('name, parameters, code, reason', [
+    ('allocator_node', [], 2, 'arms.count must be 2, got 1'),
+    ('harvester_sim_node', ['-p', 'physics.gravity:=abc'], 1, 'physics.gravity'),
+])
+def test_a_node_that_cannot_start_says_why_in_one_line(ros_env, name, parameters, code, reason):
+    run = subprocess.run(argv(name, parameters), env=ros_env, capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == code, run.stderr
+    # pybullet says its build time on import, before the node is made
+    lines = [x for x in run.stderr.splitlines() if not x.startswith('pybullet build time:')]
+    assert len(lines) == 1 and 'Traceback' not in run.stderr, run.stderr
+    assert lines[0].startswith(f'{name}: cannot start: ') and reason in lines[0], run.stderr
