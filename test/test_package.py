@@ -423,10 +423,7 @@ MAX_MODULE_LINES = 550
 
 
 #: Modules still over the limit, each at most this long, until split (the ratchet only tightens).
-OVER_THE_LIMIT = {
-    'iprompt_ros/nodes/harvester_sim_node.py': 640,
-    'iprompt_ros/sim/world.py': 590,
-}
+OVER_THE_LIMIT: dict[str, int] = {}
 
 
 def test_no_module_is_over_550_lines():
