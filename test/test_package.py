@@ -423,10 +423,7 @@ MAX_MODULE_LINES = 550
 
 
 #: Modules still over the limit, each at most this long, until split (the ratchet only tightens).
-OVER_THE_LIMIT = {
-    # +45 for the closed loop over ROS; its next seam: the goal tracking, as a class of ros/.
-    'iprompt_ros/nodes/planner_node.py': 710,
-}
+OVER_THE_LIMIT: dict[str, int] = {}
 
 
 def test_no_module_is_over_550_lines():
