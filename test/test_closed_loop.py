@@ -291,7 +291,7 @@ def test_iprompt_evaluate_runs_the_closed_loop_in_process_only(tmp_path, capsys)
 
 
 def test_planner_node_re_plans_a_pick_over_ros(tmp_path):
-    # Over DDS: the simulation's detections carry 5 mm of noise, so the target seems to move by
+    # Over DDS: the simulation's detections carry 2 mm of noise, so the target seems to move by
     # more than closed_loop.target_tolerance while the pick runs. planner_node re-plans from the
     # arm's joint_states, preempts its own goal, and the simulation carries the pick on: one pick,
     # cut, and plan reports numbered by re-plan with their reason.
@@ -299,7 +299,7 @@ def test_planner_node_re_plans_a_pick_over_ros(tmp_path):
     from iprompt_ros.hardening.system import System
 
     with harness(tmp_path) as h:
-        system = System(h, scene='c_iv', sim_parameters={'detection_noise': 0.005},
+        system = System(h, scene='c_iv', sim_parameters={'detection_noise': 0.002},
                         planner_parameters={'closed_loop.enabled': True,
                                             'plan_on_detections': False})
         started = False
