@@ -199,19 +199,15 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     blocked: list[str] = []
     previous = target - np.array([0.0, 0.0, approach_offset])
     levels = _levels(positions, in_way, r_f)
+
+    def not_pushed(i: int, action: str, reason: str) -> Decision:
+        """Return the decision for fruit ``i``, in the way but left where it hangs."""
+        return Decision(ids[i], positions[i] - target, _theta_0(positions[i], roots[i]), False,
+                        action, reason)
+
     for number, level in enumerate(levels):
         if not sip.pushing:
-            decisions += [
-                Decision(
-                    ids[i],
-                    positions[i] - target,
-                    _theta_0(positions[i], roots[i]),
-                    False,
-                    'off',
-                    'pushing is switched off',
-                )
-                for i in level
-            ]
+            decisions += [not_pushed(i, 'off', 'pushing is switched off') for i in level]
             continue
         passage = _passage(scene, g_index, level, r_g, r_f, sip) if sip.passages else None
         if passage is not None:
@@ -220,15 +216,8 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
             dx, dy = (passage.low[:2] - target[:2]) * 100
             where = f'{dx:.1f}, {dy:.1f}'
             decisions += [
-                Decision(
-                    ids[i],
-                    positions[i] - target,
-                    _theta_0(positions[i], roots[i]),
-                    False,
-                    'passed',
-                    f'in the funnel\'s way: the opening rises through a gap '
-                    f'beside it, at [{where}] cm from the axis',
-                )
+                not_pushed(i, 'passed', f'in the funnel\'s way: the opening rises through a gap '
+                           f'beside it, at [{where}] cm from the axis')
                 for i in level
             ]
             continue
