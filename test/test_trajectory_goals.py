@@ -90,14 +90,15 @@ def test_error_codes_are_control_msgs_ones():
 
 def test_one_table_of_error_names_is_the_interfaces():
     from iprompt_ros import errors
-    from iprompt_ros.nodes import planner_node
-    from iprompt_ros.ros import trajectory_goals
+    from iprompt_ros.ros import trajectory_client, trajectory_goals, trajectory_server
 
     r = FollowJointTrajectory.Result
     names = [n for n in dir(r) if n.isupper() and isinstance(getattr(r, n), int)]
     assert sorted(errors.ERROR_NAMES.values()) == sorted(names)
     assert all(errors.ERROR_NAMES[getattr(r, n)] == n for n in names)
-    assert planner_node.ERROR_NAMES is trajectory_goals.ERROR_NAMES is errors.ERROR_NAMES
+    # the action's client (planner_node's) and server (the simulation's) name codes from it
+    assert (trajectory_client.ERROR_NAMES is trajectory_server.ERROR_NAMES
+            is trajectory_goals.ERROR_NAMES is errors.ERROR_NAMES)
 
 
 def test_valid_trajectory_is_reordered_to_the_arm():

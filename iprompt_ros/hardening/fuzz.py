@@ -21,7 +21,8 @@ import numpy as np
 
 from iprompt_ros.graph import Harness, node_argv
 from iprompt_ros.hardening.fuzz_cases import FuzzCase, arm_limits, describe, fuzz_strategy
-from iprompt_ros.hardening.messages import deserialize, draining_subscription, to_seconds
+from iprompt_ros.hardening.messages import (deserialize, draining_subscription,
+                                             take_joint_states, to_seconds)
 from iprompt_ros.hardening.system import ACTION, SIM, TOPIC
 
 
@@ -284,16 +285,10 @@ def action_fuzz(
     keys = tuple(result.worst)
 
     def check_states() -> None:
-        rows = [deserialize(data, JointState) for data in states]
-        states.clear()
+        rows = take_joint_states(states)
         if rows:
-            last_q[0] = np.array(rows[-1].position)
-        for message in rows:
-            q, v, e = (
-                np.array(message.position),
-                np.array(message.velocity),
-                np.array(message.effort),
-            )
+            last_q[0] = rows[-1][1]
+        for message, q, v, e in rows:
             result.joint_states += 1
             values = dict(
                 zip(

@@ -28,7 +28,8 @@ import numpy as np
 
 from iprompt_ros.graph import Harness, node_argv
 from iprompt_ros.hardening.fuzz_cases import arm_limits
-from iprompt_ros.hardening.messages import deserialize, draining_subscription, to_seconds
+from iprompt_ros.hardening.messages import (deserialize, draining_subscription,
+                                             take_joint_states, to_seconds)
 from iprompt_ros.hardening.system import ACTION, SIM
 
 #: How far (m, rad) a joint may be seen past a position limit: pybullet's integration (1.8e-6
@@ -254,14 +255,8 @@ def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
     context: list[str] = ['start']
 
     def check() -> None:
-        rows = [deserialize(data, JointState) for data in states]
-        states.clear()
-        for message in rows:
-            q, v, e = (
-                np.array(message.position),
-                np.array(message.velocity),
-                np.array(message.effort),
-            )
+        rows = take_joint_states(states)
+        for message, q, v, e in rows:
             result.joint_states += 1
             beyond = np.maximum(limits['position_min'] - q, q - limits['position_max'])
             speed, effort = np.abs(v) / limits['velocity_max'], np.abs(e) / limits['effort_max']
@@ -278,7 +273,7 @@ def limit_goals(h: Harness, rounds: int = 1, seed: int = 0) -> LimitResult:
                     f'{to_seconds(message.header.stamp):.3f} s'
                 )
         if rows:
-            last[0] = np.array(rows[-1].position)
+            last[0] = rows[-1][1]
 
     def set_node(name: str, value) -> None:
         answer = h.set_parameter('harvester_sim_node', name, value)

@@ -8,6 +8,8 @@ from __future__ import annotations
 import struct
 from typing import Callable
 
+import numpy as np
+
 
 def deserialize(data: bytes, message_type):
     from rclpy.serialization import deserialize_message
@@ -54,3 +56,16 @@ def draining_subscription(node, message_type, topic: str, qos, keep: Callable[[b
 
 def to_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+def take_joint_states(received: list[bytes]) -> list[tuple[object, np.ndarray, np.ndarray,
+                                                            np.ndarray]]:
+    """Return each JointState in ``received`` with its position, velocity and effort arrays.
+
+    Serialised messages, which are taken (the list is emptied).
+    """
+    from sensor_msgs.msg import JointState
+
+    rows = [deserialize(data, JointState) for data in received]
+    received.clear()
+    return [(m, np.array(m.position), np.array(m.velocity), np.array(m.effort)) for m in rows]

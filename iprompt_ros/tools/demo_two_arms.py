@@ -176,8 +176,11 @@ def run_two_arms(row: str, output: Path | None, rtf: float, timeout: float, log_
         picks.append(ArmPick(name, report, plans[name][-1].plan_time, time.monotonic()))
         print(format_arm_pick(picks[-1]), flush=True)
 
+    allocation_total = [0]                      # over every pass, as the bag counts them
+
     def on_allocation(message) -> None:
         allocations.append(message)
+        allocation_total[0] += 1
         if first_start[0] is None and any(d.started for d in message.decisions):
             first_start[0] = time.monotonic()
 
@@ -244,6 +247,13 @@ def run_two_arms(row: str, output: Path | None, rtf: float, timeout: float, log_
             if not client.wait(finished, limit):
                 raise RuntimeError(f'the row was not finished within {limit:.0f} s '
                                    f'(see {log_dir})')
+            # Its last decision (finished) is in the bag before the allocator goes: a reliable
+            # sample its writer takes away before the recorder acknowledged it is lost (seen once
+            # in the tests).
+            if output is not None and not client.wait(
+                    lambda: recorded(output, '/allocator_node/allocation') >= allocation_total[0],
+                    10.0):
+                print('warning: the bag does not hold every allocation after 10 s', flush=True)
             processes.stop(['allocator_node'], grace=10.0)
             phases.append(Phase(name, list(active), picks[first_pick:], list(allocations),
                                 first_start[0] or began[0], contacts() - at_start))
