@@ -22,9 +22,10 @@ import pytest
 pytest.importorskip('rclpy')
 
 from builtin_interfaces.msg import Time  # noqa: E402
+from geometry_msgs.msg import Point, Pose, PoseArray, Vector3  # noqa: E402
 from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
 from iprompt_msgs.msg import (Allocation, AllocationDecision, ArmActivity,  # noqa: E402
-                              FruitDistances, PickReport, PlanReport)
+                              FruitDistances, PickReport, PlanReport, Push)
 from rclpy.serialization import serialize_message  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 
@@ -412,3 +413,46 @@ def test_a_recorded_two_arm_bag_reads_as_the_arms_wrote_it(tmp_path):
                               'plan_report': f'/{arm}/{PLAN_REPORT}'}
         assert len(own['pick_report']) == sum(m.arm == arm for m in ROW)
     assert len(recording.allocations) > len(ROW)
+
+
+def poses(points) -> PoseArray:
+    return PoseArray(header=Header(stamp=stamp(0.9), frame_id='robot_base'),
+                     poses=[Pose(position=Point(x=x, y=y, z=z)) for x, y, z in points])
+
+
+def test_pushes_are_named_by_the_fruit_at_the_same_position(tmp_path):
+    # allocator_node re-splits the simulation's detections for each arm (only the arm's own fruit
+    # ripe), so counting cannot name the arm's unripe_<j>: the pose of the simulation's detection
+    # of the same stamp does. Scene order: c0_target and c1_target ripe, n0 and n1 unripe.
+    fruits = {'c0_target': (0.1, 0.0, 0.5), 'n0': (0.11, 0.02, 0.45), 'c1_target': (0.6, 0.0, 0.5),
+              'n1': (0.61, 0.02, 0.45)}
+    sim_ripe, sim_unripe = ['c0_target', 'c1_target'], ['n0', 'n1']
+    arm_ripe, arm_unripe = ['c0_target'], ['n0', 'n1', 'c1_target']      # the left arm's split
+    move = Move('left_arm', 1.0, 2.0, 'ripe_0', 'c0_target')
+    report_message = pick_report(move)
+    report_message.fruits = [FruitDistances(
+        fruit_id=f, role=FruitDistances.ROLE_TARGET if f == 'c0_target'
+        else FruitDistances.ROLE_NEIGHBOUR, ripe=f in sim_ripe, reached=f == 'c0_target',
+        d_min=0.01, d_max=0.04) for f in fruits]
+    plan_message = plan(move)
+    plan_message.detections_stamp = stamp(0.9)
+    plan_message.pushes = [Push(fruit_id='unripe_2', direction_name='v1',
+                                direction=Vector3(x=1.0))]      # the right arm's ripe fruit
+    with BagWriter(tmp_path / 'pushes', flush_period=None, metadata_period=None) as writer:
+        topics = {'/fruits/ripe': poses(fruits[f] for f in sim_ripe),
+                  '/fruits/unripe': poses(fruits[f] for f in sim_unripe),
+                  '/left_arm/fruits/ripe': poses(fruits[f] for f in arm_ripe),
+                  '/left_arm/fruits/unripe': poses(fruits[f] for f in arm_unripe)}
+        for name in topics:
+            writer.add_topic(name, 'geometry_msgs/msg/PoseArray')
+        writer.add_topic(f'/left_arm/{PLAN_REPORT}', 'iprompt_msgs/msg/PlanReport')
+        writer.add_topic('/left_arm/pick_report', 'iprompt_msgs/msg/PickReport')
+        log = 1_000_000_000
+        for name, message in [*topics.items(), (f'/left_arm/{PLAN_REPORT}', plan_message),
+                              ('/left_arm/pick_report', report_message)]:
+            writer.write(name, bytes(serialize_message(message)), log)
+            log += 1_000_000
+    (only,) = report_json(tmp_path / 'pushes')['passes']
+    (pick,) = only['picks']
+    pushed = [row for row in pick['fruits'] if row['pushed']]
+    assert [(row['fruit'], row['pushed']) for row in pushed] == [('c1_target', 'v1+')]

@@ -5,9 +5,10 @@ A two-arm run (``iprompt-demo --arms 2``) records each arm's topics under the ar
 ...; :func:`iprompt_ros.arms.robot_topics`) and allocator_node's decisions
 (``/allocator_node/allocation``). This module finds the arms of a bag (:func:`bag_arms`), decodes
 every arm's topics by role in one read of the bag (:func:`load_robot`), gathers each arm's picks
-as :func:`~iprompt_ros.recording.picks.picks` does for a single arm, tells them from the
-allocator's moves home and splits them by the allocator's runs (:func:`robot_passes`), and gives
-the figures of a pass: per arm, for the robot and of the allocator's decisions
+as :func:`~iprompt_ros.recording.picks.picks` does for a single arm (their pushes named by the
+fruit at the same position in the simulation's detections, :func:`name_by_position`), tells them
+from the allocator's moves home and splits them by the allocator's runs (:func:`robot_passes`),
+and gives the figures of a pass: per arm, for the robot and of the allocator's decisions
 (:func:`pass_figures`). A single-arm bag has no arms here (``bag_arms`` is empty) and is reported
 as before.
 """
@@ -26,10 +27,11 @@ import numpy as np
 
 from iprompt_ros.allocation import ASSIGNED, REASONS, WAITING
 from iprompt_ros.arms import ALLOCATION_TOPIC, SIM_PICK_REPORT
-from iprompt_ros.recording.decoding import (ROLES, Decoded, Recording, ReplayError, find_topic,
-                                            load_recording)
-from iprompt_ros.recording.picks import Pick, picks
+from iprompt_ros.recording.decoding import (ROLES, Decoded, Recording, ReplayError,
+                                            detection_pair, find_topic, load_recording)
+from iprompt_ros.recording.picks import Pick, Push, picks
 from iprompt_ros.recording.reader import BagInfo
+from iprompt_ros.ros import reports
 from iprompt_ros.sim.metrics import picks_per_hour
 
 #: An arm's pick report: the two-arm simulation publishes ``/<arm>/pick_report`` for each arm
@@ -38,6 +40,8 @@ ARM_PICK_REPORT = re.compile(r'^/([^/]+)/pick_report$')
 ALLOCATION_TYPE = 'iprompt_msgs/msg/Allocation'
 #: ArmActivity.activity of an arm the allocator sends home (its move is no pick).
 HOMING = 'homing'
+#: The simulation's detections in the robot's frame, which allocator_node splits for each arm.
+ROBOT_DETECTIONS = {'ripe': '/fruits/ripe', 'unripe': '/fruits/unripe'}
 
 
 # ---------------------------------------------------------------------------------- topics
@@ -87,6 +91,8 @@ class RobotRecording:
     recordings: dict[str, Recording]
     allocations: list[Decoded] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    #: the simulation's own detections (roles ripe and unripe), None when the bag lacks them
+    detections: Recording | None = None
 
 
 def load_robot(path: str | Path, roles: Iterable[str], info: BagInfo) -> RobotRecording:
@@ -105,6 +111,10 @@ def load_robot(path: str | Path, roles: Iterable[str], info: BagInfo) -> RobotRe
                           f'not {ALLOCATION_TYPE}')
     if allocation:
         topics['allocation'] = ALLOCATION_TOPIC
+    names = {t.name for t in info.topics}
+    seen = all(topic in names for topic in ROBOT_DETECTIONS.values())
+    if seen:
+        topics.update({f'robot/{role}': topic for role, topic in ROBOT_DETECTIONS.items()})
     whole = load_recording(path, (), info, topics)
     recordings = {}
     for arm in arms:
@@ -118,7 +128,11 @@ def load_robot(path: str | Path, roles: Iterable[str], info: BagInfo) -> RobotRe
     if allocations:
         mounted = [a.name for a in allocations[-1].message.arms]
         arms.sort(key=lambda a: (mounted.index(a) if a in mounted else len(mounted), a))
-    return RobotRecording(info, arms, recordings, allocations, list(whole.warnings))
+    detections = None
+    if seen:
+        detections = Recording(info, dict(ROBOT_DETECTIONS),
+                               {role: whole[f'robot/{role}'] for role in ROBOT_DETECTIONS})
+    return RobotRecording(info, arms, recordings, allocations, list(whole.warnings), detections)
 
 
 # ---------------------------------------------------------------------------------- passes
@@ -180,6 +194,33 @@ def activity_at(allocations: Sequence[Decoded], arm: str, pick: Pick) -> str | N
     return said
 
 
+def name_by_position(pick: Pick, arm: Recording, detections: Recording) -> None:
+    """Name ``pick``'s detections and pushes by the simulation's fruit ids, matching positions.
+
+    allocator_node hands each arm the simulation's poses unchanged, re-split (only the arm's own
+    fruit ripe), so counting cannot tell which fruit ``unripe_<j>`` of the arm is: the pose of the
+    simulation's detections of the same stamp that is exactly equal does, and
+    :func:`iprompt_ros.ros.reports.detection_fruit_ids` names those. Leaves ``pick`` as it was
+    when either pair is not in the bag.
+    """
+    mine, theirs = detection_pair(arm, pick.plan), detection_pair(detections, pick.plan)
+    if mine is None or theirs is None:
+        return
+    named = reports.detection_fruit_ids(pick.report, len(theirs[0].message.poses),
+                                        len(theirs[1].message.poses))
+    if named is None:
+        return
+    where = {(p.position.x, p.position.y, p.position.z): named[f'{kind}_{i}']
+             for kind, record in zip(ROBOT_DETECTIONS, theirs)
+             for i, p in enumerate(record.message.poses)}
+    pick.fruit_ids = {f'{kind}_{i}': where[key]
+                      for kind, record in zip(ROBOT_DETECTIONS, mine)
+                      for i, p in enumerate(record.message.poses)
+                      if (key := (p.position.x, p.position.y, p.position.z)) in where}
+    pick.pushes = [Push(*push)
+                   for push in reports.pushed_fruits(pick.plan.report, pick.fruit_ids)]
+
+
 def robot_passes(robot: RobotRecording) -> tuple[list[RobotPass], list[str]]:
     """Return the robot's passes and what the reader must know about them.
 
@@ -201,6 +242,8 @@ def robot_passes(robot: RobotRecording) -> tuple[list[RobotPass], list[str]]:
     for arm in robot.arms:
         for pick in picks(robot.recordings[arm]):
             pick.arm = arm
+            if pick.fruit_ids is None and pick.plan is not None and robot.detections is not None:
+                name_by_position(pick, robot.recordings[arm], robot.detections)
             where = passes[bisect.bisect_right(starts, pick.record.index)]
             if runs:
                 home = activity_at(where.allocations, arm, pick) == HOMING
