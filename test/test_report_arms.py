@@ -369,7 +369,10 @@ def row_passes(draw) -> list[list[Move]]:
                     moves.append(Move(arm, at, execution))
                 at += execution + draw(st.floats(0.05, 1.0))
         if not any(not m.home for m in moves):
-            moves.append(Move('left_arm', clock, 1.0, f'ripe_{fruit}', f'c{fruit}_target'))
+            # after the left arm's moves home: an arm makes one move at a time (CI drew a pick
+            # starting with a move home of the same arm, which no allocator sends)
+            free = max((m.end + 0.1 for m in moves if m.arm == 'left_arm'), default=clock)
+            moves.append(Move('left_arm', free, 1.0, f'ripe_{fruit}', f'c{fruit}_target'))
             fruit += 1
         passes.append(moves)
         clock = max(m.end for m in moves) + 1.0
