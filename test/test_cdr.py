@@ -33,11 +33,16 @@ def reference(stamp, frame, names, times, q, v, a) -> JointTrajectory:
     return message
 
 
+# A frame id is a string rclpy can encode: no NUL, no lone surrogate (CI drew '\ud800',
+# which UTF-8 cannot hold and serialize_message refuses before any of our code runs).
+FRAME_CHARACTERS = st.characters(blacklist_characters='\x00', blacklist_categories=('Cs',))
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     n=st.integers(0, 12),
     j=st.integers(1, 4),
-    frame=st.text(st.characters(blacklist_characters='\x00'), max_size=9),
+    frame=st.text(FRAME_CHARACTERS, max_size=9),
     with_v=st.booleans(),
     with_a=st.booleans(),
     seed=st.integers(0, 10**6),
@@ -67,7 +72,7 @@ def test_bytes_are_rclpys(n, j, frame, with_v, with_a, seed):
 @settings(max_examples=60, deadline=None)
 @given(
     n=st.integers(0, 20),
-    frame=st.text(st.characters(blacklist_characters='\x00'), max_size=12),
+    frame=st.text(FRAME_CHARACTERS, max_size=12),
     seed=st.integers(0, 10**6),
 )
 def test_pose_arrays_decode_as_rclpy_encodes_them(n, frame, seed):
