@@ -169,8 +169,12 @@ def pass_events(moves: list[Move], allocator: Allocator | None) -> list[tuple]:
 
 
 def two_arm_bag(directory: Path, passes: list[list[Move]], too_close: set[str] = frozenset(),
-                allocation: bool = True) -> Path:
-    """Write the bag a two-arm run of ``passes`` records (each pass an allocator run)."""
+                allocation: bool = True, late: bool = False) -> Path:
+    """Write the bag a two-arm run of ``passes`` records (each pass an allocator run).
+
+    ``late``: a new allocator's decisions up to the pass's first pick report are recorded just
+    after it, as a recorder that subscribes to the new publisher late takes them.
+    """
     with BagWriter(directory, flush_period=None, metadata_period=None) as writer:
         for arm in ARMS:
             writer.add_topic(f'/{arm}/pick_report', 'iprompt_msgs/msg/PickReport')
@@ -180,7 +184,13 @@ def two_arm_bag(directory: Path, passes: list[list[Move]], too_close: set[str] =
         log = 1_000_000_000
         for moves in passes:
             allocator = Allocator(moves, set(too_close)) if allocation else None
-            for _at, topic, make in pass_events(moves, allocator):
+            events = pass_events(moves, allocator)
+            if late and moves is not passes[0]:
+                first = next(k for k, e in enumerate(events) if e[1].endswith('/pick_report'))
+                held = [e for e in events[:first] if e[1] == ALLOCATION_TOPIC]
+                events = ([e for e in events[:first] if e[1] != ALLOCATION_TOPIC]
+                          + [events[first]] + held + events[first + 1:])
+            for _at, topic, make in events:
                 writer.write(topic, bytes(serialize_message(make())), log)
                 log += 1_000_000
     return directory
@@ -304,6 +314,18 @@ def test_passes_are_split_by_the_allocators_runs(tmp_path):
     assert [p['pick'] for p in first['picks'] + second['picks']] == list(range(1, 10))
     assert first['allocation']['cut'] == ['ripe_0', 'ripe_1', 'ripe_2']
     assert second['allocation']['assignments'] == {'left_arm': 3, 'right_arm': 3}
+
+
+def test_a_pass_begins_at_its_allocators_first_decision_on_the_clock_not_in_bag_order(tmp_path):
+    # A demo's second pass: the recorder took the new allocator's first decisions after the
+    # pass's first pick report, which bag order put in the first pass (6 picks, then 4).
+    one = [Move('left_arm', 1.0 + 2.5 * k, 2.2, f'ripe_{k}', f'c{k}_target') for k in range(3)]
+    two = [Move(ARMS[k % 2], 20.0 + 2.5 * (k // 2), 2.2, f'ripe_{k}', f'c{k}_target')
+           for k in range(4)]
+    first, second = report_json(two_arm_bag(tmp_path / 'late', [one, two], late=True))['passes']
+    assert [f['picks'] for f in first['arms']] == [3, 0]
+    assert [f['picks'] for f in second['arms']] == [2, 2]
+    assert close(second['robot']['picks_per_hour'], expected_robot(two)['picks_per_hour'])
 
 
 def test_without_the_allocation_moves_home_are_the_reports_without_a_plan(tmp_path, capsys):

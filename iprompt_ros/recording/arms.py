@@ -225,13 +225,20 @@ def robot_passes(robot: RobotRecording) -> tuple[list[RobotPass], list[str]]:
     """Return the robot's passes and what the reader must know about them.
 
     Each arm's picks are :func:`~iprompt_ros.recording.picks.picks` of its own topics (its
-    planner's plans, its pick reports). A pick report recorded after a run's first decision and
-    before the next run's belongs to that run's pass (the simulation's clock runs on across
-    resets). A report is a move home when the allocator said the arm was homing as it started;
-    without recorded decisions, when no plan of its planner was made for it.
+    planner's plans, its pick reports). A pick that starts after a run's first decision on the
+    simulation's clock, and before the next run's, belongs to that run's pass (the clock runs on
+    across resets). A report is a move home when the allocator said the arm was homing as it
+    started; without recorded decisions, when no plan of its planner was made for it.
     """
     runs = allocator_runs(robot.allocations)
-    starts = [run[0].index for run in runs[1:]]
+    # Where a run begins: its first decision stamped on the simulation's clock, which runs on
+    # across resets. Bag order would do only if the recorder took each topic as it came, but it
+    # takes a new allocator's first decisions late (a demo's second pass began with a pick its
+    # first decision was recorded after); a run that never heard the clock falls back to it.
+    starts = [next((r.stamp_ns for r in run if r.stamp_ns > 0), None) for run in runs[1:]]
+    by_clock = all(start is not None for start in starts)
+    if not by_clock:
+        starts = [run[0].index for run in runs[1:]]
     passes = [RobotPass(k + 1, [], [], run) for k, run in enumerate(runs or [[]])]
     notes = []
     if not runs:
@@ -244,7 +251,8 @@ def robot_passes(robot: RobotRecording) -> tuple[list[RobotPass], list[str]]:
             pick.arm = arm
             if pick.fruit_ids is None and pick.plan is not None and robot.detections is not None:
                 name_by_position(pick, robot.recordings[arm], robot.detections)
-            where = passes[bisect.bisect_right(starts, pick.record.index)]
+            when = pick.start_ns if by_clock else pick.record.index
+            where = passes[bisect.bisect_right(starts, when)]
             if runs:
                 home = activity_at(where.allocations, arm, pick) == HOMING
             else:
