@@ -226,55 +226,26 @@ def test_any_sample_count(n_steps):
     assert len(plan.times) >= n_steps
 
 
+def lone_fruit(fruit_id: str, position: list[float]) -> Scene:
+    """Return a scene of one ripe fruit hanging straight down from a 0.4 m high table top."""
+    return Scene.from_dict({'table_top_z': 0.4, 'fruits': [
+        {'id': fruit_id, 'ripe': True, 'position': position,
+         'stem_root': [position[0], position[1], 0.4]}]})
+
+
 class TestBadInput:
     def test_target_outside_workspace(self):
-        far = Scene.from_dict(
-            {
-                'table_top_z': 0.4,
-                'fruits': [
-                    {
-                        'id': 'far',
-                        'ripe': True,
-                        'position': [0.6, 0.3, 0.3],
-                        'stem_root': [0.6, 0.3, 0.4],
-                    }
-                ],
-            }
-        )
+        far = lone_fruit('far', [0.6, 0.3, 0.3])
         with pytest.raises(WorkspaceError, match='target far .* outside the arm'):
             PLANNER.plan(HOME, 'far', far)
 
     def test_target_behind_the_arm(self):
-        behind = Scene.from_dict(
-            {
-                'table_top_z': 0.4,
-                'fruits': [
-                    {
-                        'id': 'b',
-                        'ripe': True,
-                        'position': [0.1, -0.2, 0.3],
-                        'stem_root': [0.1, -0.2, 0.4],
-                    }
-                ],
-            }
-        )
+        behind = lone_fruit('b', [0.1, -0.2, 0.3])
         with pytest.raises(WorkspaceError, match='target b .* outside the limits'):
             PLANNER.plan(HOME, 'b', behind)
 
     def test_p_bs_below_the_z_travel(self):
-        low = Scene.from_dict(
-            {
-                'table_top_z': 0.4,
-                'fruits': [
-                    {
-                        'id': 'low',
-                        'ripe': True,
-                        'position': [0.0, 0.25, 0.05],
-                        'stem_root': [0.0, 0.25, 0.4],
-                    }
-                ],
-            }
-        )
+        low = lone_fruit('low', [0.0, 0.25, 0.05])
         with pytest.raises(WorkspaceError, match='approach point p_bs of low'):
             PLANNER.plan(HOME, 'low', low)
 
