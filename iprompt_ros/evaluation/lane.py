@@ -122,9 +122,9 @@ class Lane:
         return pairs[0]
 
     def _unpicked(self, spec: PickSpec, outcome: str, reason: str, **figures: float) -> PickRow:
-        """Return the judged row of a pick that never ran: ``no_plan`` or ``refused``."""
-        return judge(PickRow(scene=spec.scene, target=spec.target, mode=self.mode,
-                             outcome=outcome, reason=reason, **figures))
+        """Return the row of a pick that ended without a pick report (:meth:`run` judges it)."""
+        return PickRow(scene=spec.scene, target=spec.target, mode=self.mode, outcome=outcome,
+                       reason=reason, **figures)
 
     def _pick_report(self, since: float):
         for report in self.pick_reports:
@@ -283,36 +283,18 @@ class Lane:
                 if self.stop_event.is_set():
                     raise Stopped()
                 if self._not_run:
-                    row = PickRow(
-                        scene=spec.scene,
-                        target=spec.target,
-                        mode=self.mode,
-                        outcome='not_run',
-                        reason=self._not_run,
-                    )
+                    row = self._unpicked(spec, 'not_run', self._not_run)
                 else:
                     try:
                         row = self._one(spec)
                     except PickFailure as exc:
-                        row = PickRow(
-                            scene=spec.scene,
-                            target=spec.target,
-                            mode=self.mode,
-                            outcome=exc.outcome,
-                            reason=exc.reason,
-                        )
+                        row = self._unpicked(spec, exc.outcome, exc.reason)
                         if exc.restart:
                             self._not_run = self.graph.restart(exc.reason)
                     except (Stopped, SetupError):
                         raise
                     except Exception as exc:  # noqa: BLE001 - one pick's unexpected failure, not the run's
-                        row = PickRow(
-                            scene=spec.scene,
-                            target=spec.target,
-                            mode=self.mode,
-                            outcome='error',
-                            reason=f'{type(exc).__name__}: {exc}',
-                        )
+                        row = self._unpicked(spec, 'error', f'{type(exc).__name__}: {exc}')
                     judge(row)
                 if self.children.dead([RECORDER]) and not self.recorder_lost:
                     _name, code = self.children.dead([RECORDER])
