@@ -17,6 +17,11 @@ Usage (from anywhere; the repository root is put on sys.path):
 by the cluster's seed), as a detector seeing the cluster from afar would; the world holds the true
 cluster, and the closed loop's detections are the world's. Without it, the planner is told the
 truth.
+
+``--shuffle`` names the closed loop's detections as planner_node's are named, by their order, in a
+new random order at every check (``evaluation.ShuffledDetections``, seeded by the cluster's seed):
+the loop must track the fruits by position (``closed_loop.match_distance``). Without it, the loop
+is told which detection is which fruit.
 """
 
 from __future__ import annotations
@@ -32,7 +37,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import yaml  # noqa: E402
 
 from iprompt_ros.clusters import KINDS, cluster_set  # noqa: E402
-from iprompt_ros.evaluation import CLOSED_LOOP, evaluate_in_process, evaluate_pick  # noqa: E402
+from iprompt_ros.evaluation import (CLOSED_LOOP, ShuffledDetections,  # noqa: E402
+                                    evaluate_in_process, evaluate_pick)
 from iprompt_ros.params import PlannerParams  # noqa: E402
 from iprompt_ros.scene import Scene  # noqa: E402
 
@@ -63,18 +69,24 @@ def _start(params) -> None:
 
 
 def _pick(job):
-    scene, detected, mode = job
+    scene, detected, mode, shuffle = job
+    detector = ShuffledDetections(seed=_seed(scene)) if shuffle else None
     try:
         return evaluate_pick(_WORKER['harvester'], _WORKER['planner'], scene, 'target', mode,
-                             detected=detected)
+                             detected=detected, detector=detector)
     except Exception as exc:  # noqa: BLE001 - a pick that cannot be planned is a result too
         return (scene.name, 'target', mode, f'{type(exc).__name__}: {exc}')
 
 
-def evaluate_stale(scenes, sigma: float, modes, jobs: int, params):
+def _seed(scene: Scene) -> int:
+    return int(scene.name.rsplit('_', 1)[1])
+
+
+def evaluate_detected(scenes, sigma: float, shuffle: bool, modes, jobs: int, params):
+    """Every pick of ``modes`` on ``scenes``, planned on stale detections, the loop's shuffled."""
     import multiprocessing
 
-    work = [(scene, stale(scene, sigma, int(scene.name.rsplit('_', 1)[1])), mode)
+    work = [(scene, stale(scene, sigma, _seed(scene)) if sigma > 0 else scene, mode, shuffle)
             for scene in scenes for mode in modes]
     context = multiprocessing.get_context('fork')
     with context.Pool(jobs, initializer=_start, initargs=(params,)) as pool:
@@ -100,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--stale', type=float, default=0.0, metavar='SIGMA',
                         help='plan from detections with this error per axis '
                              '(m; default 0: the truth)')
+    parser.add_argument('--shuffle', action='store_true',
+                        help="the loop's detections named by a new random order at each check")
     args = parser.parse_args(argv)
     flat = {}
     for item in args.set:
@@ -109,8 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     modes = (CLOSED_LOOP,) if args.closed_only else (OPEN, CLOSED_LOOP)
     scenes = cluster_set(args.split, args.count, args.start)
     began = time.perf_counter()
-    if args.stale > 0:
-        results = evaluate_stale(scenes, args.stale, modes, args.jobs, params)
+    if args.stale > 0 or args.shuffle:
+        results = evaluate_detected(scenes, args.stale, args.shuffle, modes, args.jobs, params)
     else:
         results = evaluate_in_process([(scene, 'target') for scene in scenes], modes,
                                       jobs=args.jobs, params=params)
@@ -130,7 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     first = int(scenes[0].name.rsplit('_', 1)[1]) if scenes else 0
     print(f'{len(scenes)} {args.split} clusters (seeds {first}..{first + len(scenes) - 1}), '
           f'{len(results)} picks in {wall:.0f} s, jobs {args.jobs}; overrides {flat or "none"}; '
-          f'detection error {args.stale * 1000:g} mm per axis')
+          f'detection error {args.stale * 1000:g} mm per axis; '
+          f'{"shuffled, tracked" if args.shuffle else "named"} detections in the loop')
     print(f'closed_loop: {params.closed_loop}')
     header = ('| kind | n | ' + ' | '.join(f'{m} clean' for m in modes)
               + ' | picks re-planned | re-plans |')

@@ -76,3 +76,8 @@
       intrusion_margin: 0.0           # in the way: the rest of the path rises past it within r_g_max
       freeze_distance: 0.03           # none once the opening is within 3 cm below the target's centre
       replan: rest                    # rest: MP2 from the arm's position; fresh: a new plan from it
+      # Detections are matched to the pick's fruits by position (their order names nothing), within
+      # this of where each was at the last check. Tuning clusters, plans on detections 5 mm off per
+      # axis, shuffled detections: 1 cm 84.6 % clean, 2 to 10 cm 96.2 %, as with the true names.
+      # Under 2 r_f_max = 3 cm, the closest two fruits' centres can be.
+      match_distance: 0.025

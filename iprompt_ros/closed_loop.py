@@ -31,10 +31,13 @@ of the trajectory the controller follows.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial.distance import cdist
 
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.occlusion import swallowed
@@ -157,6 +160,54 @@ def detected_scene(planned: Scene, positions: np.ndarray) -> Scene:
                  description=planned.description, kind=planned.kind)
 
 
+def tracked(previous: Scene, now: Scene, match_distance: float) -> Scene:
+    """Return the detections ``now`` under the names ``previous`` gave the same fruits.
+
+    A detector names its fruits by their order (``ripe_<i>``, ``unripe_<j>``), and the order says
+    nothing about which fruit is which from one detection to the next: a fruit the funnel hides
+    drops out, and the rest renumber. Fruits are matched by position instead, ripe with ripe and
+    unripe with unripe, so that the matched pairs are the least distance apart in total (the
+    assignment problem, ``scipy.optimize.linear_sum_assignment``) and no pair is more than
+    ``match_distance`` apart.
+
+    A matched fruit takes its name, stem root and stiffness from ``previous`` (a stem's root does
+    not move; a detector only puts it above the table under the fruit). A fruit left unmatched
+    (new, or moved further than ``match_distance``) keeps its own name, made unlike any name of
+    either scene (a suffix ``+``); a fruit of
+    ``previous`` not detected now is missing from the result.
+    """
+    ids = list(now.ids)
+    roots, stiffness = now.stem_roots.copy(), now.stiffness.copy()
+    matched: set[int] = set()
+    for ripe in (True, False):
+        old = np.flatnonzero(previous.ripe == ripe)
+        new = np.flatnonzero(now.ripe == ripe)
+        if not old.size or not new.size:
+            continue
+        distances = cdist(now.positions[new], previous.positions[old])
+        # Pairs beyond the gate cost more than any set of pairs within it, and are dropped after.
+        rows, columns = linear_sum_assignment(
+            np.where(distances <= match_distance, distances, 1e6)
+        )
+        for i, j in zip(rows, columns):
+            if distances[i, j] <= match_distance:
+                here, there = int(new[i]), int(old[j])
+                ids[here] = previous.ids[there]
+                roots[here] = previous.stem_roots[there]
+                stiffness[here] = previous.stiffness[there]
+                matched.add(here)
+    # A new fruit must not take the name of one the plan knows: it would be judged as that fruit.
+    taken = set(previous.ids) | {ids[i] for i in matched}
+    for i in range(len(ids)):
+        if i not in matched:
+            name = ids[i]
+            while name in taken:
+                name += '+'
+            ids[i] = name
+            taken.add(name)
+    return dataclasses.replace(now, ids=tuple(ids), stem_roots=roots, stiffness=stiffness)
+
+
 @dataclass(frozen=True)
 class Replan:
     """One re-plan of a pick.
@@ -188,6 +239,8 @@ class ClosedLoop:
     params: ClosedLoopParams | None = None
     replans: list[Replan] = field(default_factory=list)
     next_check: float = 0.0
+    #: the last detections passed through :meth:`track`, under the plan's names
+    seen: Scene | None = None
 
     def __post_init__(self) -> None:
         if self.params is None:
@@ -197,6 +250,16 @@ class ClosedLoop:
     def replanned(self) -> int:
         """Re-plans made (failed attempts not counted)."""
         return sum(r.plan is not None for r in self.replans)
+
+    def track(self, detections: Scene) -> Scene:
+        """Return ``detections`` named as the fruits this pick knows (:func:`tracked`).
+
+        Each call matches against the last detections tracked (at first: the planned scene), so a
+        fruit is followed as it moves from one check to the next.
+        """
+        previous = self.seen if self.seen is not None else self.planned
+        self.seen = tracked(previous, detections, self.params.match_distance)
+        return self.seen
 
     def due(self, elapsed: float) -> bool:
         """Whether a detection ``elapsed`` s into the running trajectory should be checked."""

@@ -185,6 +185,9 @@ class ClosedLoopParams:
                                    'target\'s centre: the target is entering (m)', 0.0, 0.2)
     replan: str = param('rest: MP2 re-conditioned from the arm\'s position; fresh: a whole new '
                         'plan from it', choices=('rest', 'fresh'))
+    match_distance: float = param('Detections name fruits by their order: each is matched by '
+                                  'position to a fruit the pick knows, at most this far from '
+                                  'where that fruit was at the last check (m)', 1e-3, 0.2)
 
     def __post_init__(self) -> None:
         validate(self, 'closed_loop')

@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from iprompt_ros.closed_loop import ClosedLoop, Replan, detected_scene
+from iprompt_ros.closed_loop import ClosedLoop, Replan
 from iprompt_ros.picking import Plan
 from iprompt_ros.scene import Scene
 
@@ -147,18 +147,19 @@ class PickSequence:
         ``position()`` is where the arm is (None: not known). Returns the re-plan attempt made
         (its ``plan`` None when planning failed; the loop follows a new plan), or None: no closed
         loop, no goal accepted yet, no check due, or the plan still holds. The detections name the
-        fruits by their order (``ripe_<i>``, ``unripe_<j>``): a pair whose ids differ from the
-        plan's (a fruit appeared or was lost) is not compared.
+        fruits by their order (``ripe_<i>``, ``unripe_<j>``), which changes as fruits hide and
+        show: the loop matches them by position (:meth:`ClosedLoop.track`) before it compares them
+        with the plan.
         """
         loop = self.loop
         if loop is None or self.goal_start is None:
             return None
         elapsed = now - self.goal_start
-        if not loop.due(elapsed) or scene.ids != loop.planned.ids:
+        if not loop.due(elapsed):
             return None
         here = position()
         if here is None:
             return None
         tried = len(loop.replans)
-        loop.update(elapsed, here, detected_scene(loop.planned, scene.positions))
+        loop.update(elapsed, here, loop.track(scene))
         return loop.replans[-1] if len(loop.replans) > tried else None

@@ -8,12 +8,16 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from iprompt_ros import closed_loop
 from iprompt_ros.closed_loop import (IN_THE_WAY, PUSH_MOVED, TARGET_MOVED, ClosedLoop, check,
-                                     detected_scene)
+                                     detected_scene, tracked)
+from iprompt_ros.clusters import occluded_cluster, split_seeds
 from iprompt_ros.errors import ParameterError, WorkspaceError
-from iprompt_ros.evaluation import ALL_MODES, CLOSED_LOOP, MODES, evaluate_pick, run_closed_loop
+from iprompt_ros.evaluation import (ALL_MODES, CLOSED_LOOP, MODES, ShuffledDetections,
+                                    evaluate_pick, named_by_order, run_closed_loop)
 from iprompt_ros.params import PlannerParams
 from iprompt_ros.planner import IProMPPlanner
 from iprompt_ros.resources import config_path
@@ -184,6 +188,59 @@ def test_detected_scene_keeps_the_roots_and_drops_cut_fruits():
     np.testing.assert_allclose(now.stem_roots, SCENE.stem_roots[[0, 2]])
 
 
+def as_detected(scene, order, offsets=0.0):
+    """``scene``'s fruits ``order`` moved by ``offsets``, named as planner_node's detections."""
+    return named_by_order(scene, scene.positions + offsets, order)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.sampled_from(split_seeds('tuning', 30)), data=st.data())
+def test_tracking_names_each_fruit_as_before_whatever_the_order(seed, data):
+    scene = occluded_cluster(seed)
+    order = data.draw(st.permutations(range(len(scene))))
+    hidden = data.draw(st.sets(st.sampled_from(order), max_size=len(scene) - 1))
+    order = [i for i in order if i not in hidden]
+    # up to 3 mm of detection noise per axis: well within the gate and the gaps between fruits
+    offsets = data.draw(st.lists(st.tuples(*[st.floats(-0.003, 0.003)] * 3),
+                                 min_size=len(order), max_size=len(order)))
+    moved_by = np.zeros((len(scene), 3))
+    moved_by[order] = np.array(offsets).reshape(-1, 3)
+    now = tracked(scene, as_detected(scene, order, moved_by), LOOP.match_distance)
+    assert now.ids == tuple(scene.ids[i] for i in order)
+    np.testing.assert_array_equal(now.stem_roots, scene.stem_roots[order])
+    np.testing.assert_array_equal(now.ripe, scene.ripe[order])
+
+
+def test_a_new_order_triggers_nothing_once_tracked():
+    # The node's names: planned on detections in one order, checked on the same fruits in another.
+    planned = as_detected(SCENE, [0, 1, 2], np.zeros((3, 3)))
+    plan = PLANNER.plan(HOME, 'ripe_0', planned)
+    other_order = as_detected(SCENE, [0, 2, 1], np.zeros((3, 3)))   # low and aside swap names
+    t = TIMES['approach']
+    raw = check(plan, t, on_path(t), other_order, planned, LOOP, GRIPPER)
+    assert raw is not None and raw.reason == PUSH_MOVED             # by name, 'low' moved 8 cm
+    assert check(plan, t, on_path(t), tracked(planned, other_order, LOOP.match_distance),
+                 planned, LOOP, GRIPPER) is None
+
+
+def test_a_new_fruit_never_takes_a_name_the_plan_knows():
+    # The target hidden, a new unripe fruit appears: the detector calls it unripe_1, which is the
+    # name the plan gave 'aside'; 'aside' itself moved past the gate.
+    planned = as_detected(SCENE, [0, 1, 2], np.zeros((3, 3)))
+    positions = np.array([[0.005, 0.25, 0.26], [-0.08, 0.25, 0.28], [0.13, 0.25, 0.28]])
+    detected = Scene(ids=('unripe_0', 'unripe_1', 'unripe_2'), ripe=np.zeros(3, dtype=bool),
+                     positions=positions, stem_roots=positions * [1, 1, 0] + [0, 0, 0.4],
+                     table_top_z=0.4)
+    now = tracked(planned, detected, LOOP.match_distance)
+    assert now.ids[0] == 'unripe_0'                                  # low, still where it was
+    assert 'ripe_0' not in now and not set(now.ids[1:]) & set(planned.ids)
+    assert len(set(now.ids)) == 3
+    loop = ClosedLoop(PLANNER, PLANNER.plan(HOME, 'ripe_0', planned), planned, LOOP)
+    assert loop.track(detected).ids == now.ids and loop.seen is not None
+    # the next detections are matched against these, so the new fruit keeps its new name
+    assert loop.track(detected).ids == now.ids
+
+
 def test_parameters_are_declared_with_ranges():
     loop = PlannerParams.default().closed_loop
     assert loop.enabled is False and 1 <= loop.max_replans <= 10
@@ -263,6 +320,29 @@ def test_run_closed_loop_aims_at_the_detected_target(harvester):
     plan = planner.plan(start, 'target', stale)
     result, loop = run_closed_loop(harvester, planner, plan, stale, 'target')
     assert result.success and loop.replanned == 1
+    np.testing.assert_allclose(loop.plan.target, truth.fruit('target').position, atol=1e-3)
+
+
+@pytest.mark.parametrize('name', ['c_iv', 'fig7b'])
+def test_the_closed_loop_tracks_detections_that_come_in_any_order(harvester, name):
+    # test_a_stale_target_detection_is_corrected_in_closed_loop with the fruits named as a
+    # detector names them, in a new order at every check: the loop tracks them by position.
+    truth = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
+    shift = np.array([0.02, 0.0, 0.0])
+    roots = truth.stem_roots.copy()
+    roots[truth.index('target')] += shift
+    stale = dataclasses.replace(moved(truth, 'target', shift), stem_roots=roots)
+    detector = ShuffledDetections(seed=7)
+    planner = IProMPPlanner()
+    start = np.array(planner.params.arm.home_position)
+    harvester.load_scene(truth)
+    harvester.reset(planner.kinematics.inverse(start)[0])
+    plan = planner.plan(start, 'target', stale)
+    result, loop = run_closed_loop(harvester, planner, plan, stale, 'target', detector)
+    assert len(detector.orders) > 5 and any(list(o) != sorted(o) for o in detector.orders)
+    assert result.success and loop.replanned == 1, (result, loop.replans)
+    assert loop.replans[0].trigger.reason == TARGET_MOVED
+    assert loop.replans[0].trigger.fruit_id == 'target'
     np.testing.assert_allclose(loop.plan.target, truth.fruit('target').position, atol=1e-3)
 
 

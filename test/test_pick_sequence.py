@@ -130,8 +130,10 @@ def moved(scene: Scene, fruit_id: str, offset) -> Scene:
     return dataclasses.replace(scene, positions=positions)
 
 
-def running(max_replans: int = 3) -> PickSequence:
-    params = dataclasses.replace(PARAMS.closed_loop, enabled=True, max_replans=max_replans)
+def running(max_replans: int = 3, match_distance: float = PARAMS.closed_loop.match_distance
+            ) -> PickSequence:
+    params = dataclasses.replace(PARAMS.closed_loop, enabled=True, max_replans=max_replans,
+                                 match_distance=match_distance)
     picks = PickSequence(HOME)
     picks.began(ClosedLoop(PLANNER, PLAN, SCENE, params))
     picks.sent(PLAN)
@@ -170,19 +172,36 @@ def test_the_closed_loop_re_plans_a_moved_target_from_the_goal_start():
     assert picks.loop.plan is attempt.plan and picks.loop.replans == [attempt]
 
 
-def test_the_closed_loop_does_not_compare_detections_of_other_fruits():
+def test_the_closed_loop_follows_fruits_by_position_not_by_name():
+    # A detector numbers its fruits in the order it sees them: here the unripe fruit came back as
+    # unripe_1 and a new one, nearer the row's start, took unripe_0 (it was ripe_0's neighbour
+    # 8 cm away before). Matched by name, "unripe_0" would have jumped 10 cm.
     picks = running()
     picks.accepted(0.0)
-    renamed = dataclasses.replace(moved(SCENE, 'ripe_0', [0.02, 0.0, 0.0]),
-                                  ids=('ripe_0', 'unripe_1'))
-    assert picks.follow(0.0, renamed, lambda: HOME) is None
-    assert picks.loop.replans == [] and picks.loop.next_check == 0.0    # not even checked
+    new_fruit = [-0.02, 0.25, 0.28]
+    detected = Scene(ids=('ripe_0', 'unripe_0', 'unripe_1'), ripe=np.array([True, False, False]),
+                     positions=np.array([[0.02, 0.25, 0.30], new_fruit, [0.08, 0.25, 0.28]]),
+                     stem_roots=np.array([[0.02, 0.25, 0.4], [-0.02, 0.25, 0.4],
+                                          [0.08, 0.25, 0.4]]),
+                     table_top_z=0.4, name='pick_sequence_test')
+    attempt = picks.follow(0.0, detected, lambda: HOME)
+    assert attempt is not None and attempt.trigger.reason == TARGET_MOVED
+    assert attempt.trigger.fruit_id == 'ripe_0'
+    assert attempt.trigger.distance == pytest.approx(0.02)
+    # the fruits keep the plan's names; the new one takes a name the plan never gave
+    seen = picks.loop.seen
+    assert seen.fruit('unripe_0').position.tolist() == [0.08, 0.25, 0.28]
+    new_name, = set(seen.ids) - set(SCENE.ids)
+    np.testing.assert_array_equal(seen.fruit(new_name).position, new_fruit)
+    np.testing.assert_array_equal(seen.fruit('ripe_0').stem_root, SCENE.fruit('ripe_0').stem_root)
+    np.testing.assert_allclose(attempt.plan.target, [0.02, 0.25, 0.30])
 
 
 def test_a_failed_re_plan_is_handed_back_with_its_error():
-    picks = running(max_replans=1)
+    # 0.445 m from the base, past the arm's 0.44 m reach; a wide gate still matches the target
+    picks = running(max_replans=1, match_distance=0.2)
     picks.accepted(0.0)
-    attempt = picks.follow(0.0, moved(SCENE, 'ripe_0', [0.0, 1.0, 0.0]), lambda: HOME)
+    attempt = picks.follow(0.0, moved(SCENE, 'ripe_0', [0.0, 0.195, 0.0]), lambda: HOME)
     assert attempt is not None and attempt.plan is None and 'WorkspaceError' in attempt.error
     assert picks.loop.plan is PLAN
     assert picks.follow(10.0, moved(SCENE, 'ripe_0', [0.02, 0.0, 0.0]), lambda: HOME) is None

@@ -21,8 +21,10 @@ The in-process API is importable from here, as before the package was split.
 """
 
 from iprompt_ros.evaluation.in_process import (ALL_MODES, CLOSED_LOOP, KNOCK_TOLERANCE, MODES,
-                                               PickEvaluation, clean_pick, evaluate_in_process,
-                                               evaluate_pick, run_closed_loop)
+                                               PickEvaluation, ShuffledDetections, clean_pick,
+                                               evaluate_in_process, evaluate_pick, named_by_order,
+                                               run_closed_loop)
 
-__all__ = ['ALL_MODES', 'CLOSED_LOOP', 'KNOCK_TOLERANCE', 'MODES', 'PickEvaluation', 'clean_pick',
-           'evaluate_in_process', 'evaluate_pick', 'run_closed_loop']
+__all__ = ['ALL_MODES', 'CLOSED_LOOP', 'KNOCK_TOLERANCE', 'MODES', 'PickEvaluation',
+           'ShuffledDetections', 'clean_pick', 'evaluate_in_process', 'evaluate_pick',
+           'named_by_order', 'run_closed_loop']

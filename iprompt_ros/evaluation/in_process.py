@@ -30,7 +30,7 @@ import signal
 import time
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -134,6 +134,7 @@ def evaluate_pick(
     start: np.ndarray | None = None,
     knock_tolerance: float = KNOCK_TOLERANCE,
     detected: Scene | None = None,
+    detector: Callable[[Scene, np.ndarray], Scene] | None = None,
 ) -> PickEvaluation:
     """Load ``scene``, put the arm at ``start``.
 
@@ -141,7 +142,7 @@ def evaluate_pick(
 
     ``detected`` (default ``scene``) is what the planner is told before the pick: the same fruits
     where a detector placed them, with its errors; the world holds ``scene``. The closed loop's
-    later detections are the world's.
+    later detections are the world's, named by ``detector`` if given (:func:`run_closed_loop`).
     """
     detected = scene if detected is None else detected
     if mode not in ALL_MODES:
@@ -169,7 +170,7 @@ def evaluate_pick(
     loop = None
     if mode == CLOSED_LOOP:
         assert plan is not None
-        result, loop = run_closed_loop(harvester, planner, plan, detected, target_id)
+        result, loop = run_closed_loop(harvester, planner, plan, detected, target_id, detector)
     else:
         result = harvester.run_pick(trajectory, target_id)
     # Every other fruit of the scene, as harvester_sim_node's pick report has them: a fruit beyond
@@ -209,8 +210,49 @@ def evaluate_pick(
     )
 
 
+def named_by_order(scene: Scene, centres: np.ndarray, order: np.ndarray) -> Scene:
+    """Return ``scene``'s fruits ``order`` (indices) at ``centres (n, 3)``, named as detected.
+
+    As planner_node names a detection pair: ``ripe_<i>`` and ``unripe_<j>`` in the order given,
+    stems straight up to the table (a fruit pressed up against it by a push: just below it).
+    """
+    order = np.asarray(order, dtype=int)
+    ripe = scene.ripe[order]
+    positions = np.array(centres, dtype=float)[order]
+    positions[:, 2] = np.minimum(positions[:, 2], scene.table_top_z - 1e-4)
+    counts = np.cumsum(ripe) - 1, np.cumsum(~ripe) - 1
+    ids = tuple(f'ripe_{counts[0][k]}' if is_ripe else f'unripe_{counts[1][k]}'
+                for k, is_ripe in enumerate(ripe.tolist()))
+    roots = positions.copy()
+    roots[:, 2] = scene.table_top_z
+    return Scene(ids=ids, ripe=ripe, positions=positions, stem_roots=roots,
+                 table_top_z=scene.table_top_z, frame_id=scene.frame_id, name=scene.name)
+
+
+@dataclass
+class ShuffledDetections:
+    """A detector with no order: the fruits not cut, in a new random order at every call.
+
+    ``detector(scene, centres)`` for :func:`run_closed_loop`; named by :func:`named_by_order`,
+    seeded by ``seed``.
+    """
+
+    seed: int = 0
+    orders: list = field(default_factory=list)      # the order of each call
+
+    def __post_init__(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+
+    def __call__(self, scene: Scene, centres: np.ndarray) -> Scene:
+        """Return the detections of ``centres (n, 3)`` (NaN rows: cut) in a random order."""
+        order = self._rng.permutation(np.flatnonzero(np.isfinite(centres).all(axis=1)))
+        self.orders.append(order)
+        return named_by_order(scene, centres, order)
+
+
 def run_closed_loop(harvester: Harvester, planner: IProMPPlanner, plan: Plan, scene: Scene,
-                    target_id: str) -> tuple[PickResult, ClosedLoop]:
+                    target_id: str, detector: Callable[[Scene, np.ndarray], Scene] | None = None
+                    ) -> tuple[PickResult, ClosedLoop]:
     """Pick ``target_id`` along ``plan`` with the closed loop on.
 
     Whatever ``closed_loop.enabled`` says.
@@ -221,6 +263,11 @@ def run_closed_loop(harvester: Harvester, planner: IProMPPlanner, plan: Plan, sc
     the running trajectory from its second sample on, so the controller starts it from the arm's
     position and velocity, and the pick goes on
     (:meth:`~iprompt_ros.sim.harvester.Harvester.preempt`).
+
+    The loop knows which detection is which fruit (the scene's names), unless a ``detector`` names
+    them: ``detector(scene, centres)`` turns the centres (NaN rows: cut) into detections as a
+    detector would name them, and the loop tracks them by position
+    (:meth:`~iprompt_ros.closed_loop.ClosedLoop.track`), as planner_node does.
     """
     loop = ClosedLoop(
         planner, plan, scene, dataclasses.replace(planner.params.closed_loop, enabled=True)
@@ -232,8 +279,10 @@ def run_closed_loop(harvester: Harvester, planner: IProMPPlanner, plan: Plan, sc
         if harvester.phase != APPROACH or not loop.due(harvester.controller.elapsed):
             continue
         q, _ = world.joint_state()
-        new = loop.update(harvester.controller.elapsed, kinematics.forward(q)[0],
-                          detected_scene(scene, world.fruits.positions()))
+        centres = world.fruits.positions()
+        now = (detected_scene(scene, centres) if detector is None
+               else loop.track(detector(scene, centres)))
+        new = loop.update(harvester.controller.elapsed, kinematics.forward(q)[0], now)
         if new is not None:
             harvester.preempt(JointTrajectory(*preempting_samples(new)))
     assert harvester.result is not None
