@@ -4,6 +4,7 @@ The rest of MP2 re-planned from the arm's position, a preempting trajectory, and
 in the simulation.
 """
 
+import csv
 import dataclasses
 
 import numpy as np
@@ -346,28 +347,17 @@ def test_the_closed_loop_tracks_detections_that_come_in_any_order(harvester, nam
     np.testing.assert_allclose(loop.plan.target, truth.fruit('target').position, atol=1e-3)
 
 
-def test_iprompt_evaluate_runs_the_closed_loop_in_process_only(tmp_path, capsys):
+def test_iprompt_evaluate_runs_the_closed_loop_in_process(tmp_path):
+    # over ROS too: test_evaluate_agreement runs the mode both ways
     from iprompt_ros.tools import evaluate
 
-    args = [
-        '--clusters',
-        'held_out:2',
-        '--scenes',
-        '',
-        '--modes',
-        'iprompt,iprompt_closed',
-        '--no-progress',
-    ]
-    assert evaluate.main([*args, '--output', str(tmp_path / 'ros')]) == 1
-    assert 'in process only' in capsys.readouterr().err
-    assert evaluate.main([*args, '--in-process', '--output', str(tmp_path / 'in')]) == 0
-    rows = (tmp_path / 'in' / 'results.csv').read_text().splitlines()[1:]
-    assert sorted(r.split(',')[3] for r in rows) == [
-        'iprompt',
-        'iprompt',
-        CLOSED_LOOP,
-        CLOSED_LOOP,
-    ]
+    args = ['--clusters', 'held_out:2', '--scenes', '', '--modes', 'iprompt,iprompt_closed',
+            '--no-progress', '--in-process', '--output', str(tmp_path)]
+    assert evaluate.main(args) == 0
+    with (tmp_path / 'results.csv').open(newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    assert sorted(r['mode'] for r in rows) == ['iprompt', 'iprompt', CLOSED_LOOP, CLOSED_LOOP]
+    assert all(r['replans'] == '0' for r in rows)     # the world's true detections: nothing moved
 
 
 def test_planner_node_re_plans_a_pick_over_ros(tmp_path):

@@ -15,9 +15,11 @@ from iprompt_ros.clusters import KINDS
 from iprompt_ros.tools import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Held-out clusters 24-29: one of each kind; 26 and 28 were the refused ones.
-CLUSTERS = ['--clusters', 'held_out:6:24', '--scenes', '', '--modes', 'iprompt,no_push']
-COMPARED = ('success', 'clean', 'contact', 'outcome', 'pushes', 'others_inside')
+#: Held-out clusters 24-29: one of each kind; 26 and 28 were the refused ones. iprompt_closed runs
+#: planner_node's closed loop over ROS, ClosedLoop in process.
+CLUSTERS = ['--clusters', 'held_out:6:24', '--scenes', '',
+            '--modes', 'iprompt,no_push,iprompt_closed']
+COMPARED = ('success', 'clean', 'contact', 'outcome', 'pushes', 'others_inside', 'replans')
 
 
 def _rows(path: Path) -> dict:
@@ -46,14 +48,14 @@ def test_over_ros_as_in_process(ros_env, tmp_path):
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=240,
+        timeout=360,
     )
     assert run.returncode == 0, run.stdout + run.stderr
     inside, over_ros = (
         _rows(tmp_path / 'in' / 'results.csv'),
         _rows(tmp_path / 'ros' / 'results.csv'),
     )
-    assert len(inside) == 12 and inside.keys() == over_ros.keys()
+    assert len(inside) == 18 and inside.keys() == over_ros.keys()
     for key, row in inside.items():
         assert {c: row[c] for c in COMPARED} == {c: over_ros[key][c] for c in COMPARED}, key
         assert row['outcome'] != 'refused', row

@@ -20,10 +20,10 @@ docs/evaluation.md explains the figures).
 The in-process API is importable from here, as before the package was split.
 """
 
-from iprompt_ros.evaluation.in_process import (ALL_MODES, CLOSED_LOOP, KNOCK_TOLERANCE, MODES,
-                                               PickEvaluation, ShuffledDetections, clean_pick,
-                                               evaluate_in_process, evaluate_pick, named_by_order,
-                                               run_closed_loop)
+from iprompt_ros.evaluation.in_process import (KNOCK_TOLERANCE, PickEvaluation,
+                                               ShuffledDetections, clean_pick, evaluate_in_process,
+                                               evaluate_pick, named_by_order, run_closed_loop)
+from iprompt_ros.evaluation.picks import ALL_MODES, CLOSED_LOOP, MODES
 
 __all__ = ['ALL_MODES', 'CLOSED_LOOP', 'KNOCK_TOLERANCE', 'MODES', 'PickEvaluation',
            'ShuffledDetections', 'clean_pick', 'evaluate_in_process', 'evaluate_pick',

@@ -35,6 +35,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from iprompt_ros.closed_loop import ClosedLoop, detected_scene, preempting_samples
+from iprompt_ros.evaluation.picks import ALL_MODES, CLOSED_LOOP, MODES
 from iprompt_ros.planner import IProMPPlanner, Plan
 from iprompt_ros.scene import Scene
 from iprompt_ros.sim.controller import JointTrajectory
@@ -43,9 +44,6 @@ from iprompt_ros.sim.harvester import APPROACH, Harvester, PickResult
 from iprompt_ros.sim.metrics import AltitudeMetric
 from iprompt_ros.sim.paths import waypoint_trajectory
 
-MODES = ('iprompt', 'no_push', 'vertical')
-CLOSED_LOOP = 'iprompt_closed'
-ALL_MODES = MODES + (CLOSED_LOOP,)
 KNOCK_TOLERANCE = 0.005
 
 

@@ -172,21 +172,24 @@ class Lane:
         def done() -> bool:
             if self._pick_report(since) is not None:
                 return True
-            # this pick's goal, once terminal
-            if not refused_at and self.goals.ended(known):
+            # this pick's goals, once every one is terminal (a re-plan's goal preempts the last)
+            if not self.goals.all_ended(known):
+                refused_at.clear()
+            elif not refused_at:
                 refused_at.append(time.monotonic())
             return bool(refused_at) and time.monotonic() - refused_at[0] > 2.0
 
         self.graph.wait(done, self.timeout, f'the pick report of {spec.scene}')
         report = self._pick_report(since)
         if report is None:
-            goal = self.goals.ended(known)[0]
+            goal = self.goals.ended(known)[-1]
             return self._unpicked(spec, 'refused', reason=self.goals.refusal(goal),
                                   plan_time_s=float(plan.plan_time))
         goal = self.goals.new_goal(known, 5.0)
         if goal is not None:
             self.goals.end_goal(goal, GOAL_END)
-        return row_from_reports(spec, self.mode, report, plan)
+        replans = sum(1 for p in self.plan_reports if p.replan > 0)
+        return row_from_reports(spec, self.mode, report, plan, replans)
 
     def _vertical_pick(self, spec: PickSpec, since: float) -> PickRow:
         from builtin_interfaces.msg import Duration

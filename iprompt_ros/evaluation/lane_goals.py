@@ -39,10 +39,19 @@ class LaneGoals:
         return [goal for goal, status in self.status.items()
                 if goal not in known and status >= ENDED]
 
-    def new_goal(self, known: set[bytes], seconds: float) -> bytes | None:
-        """Return the id of the goal that appears in the action's status beside ``known``.
+    def all_ended(self, known: set[bytes]) -> bool:
+        """Whether there are goals beside ``known`` and every one of them has ended.
 
-        (None after ``seconds``).
+        A pick's closed loop preempts its goal with each re-plan: the pick runs on while its newest
+        goal does.
+        """
+        new = [status for goal, status in self.status.items() if goal not in known]
+        return bool(new) and min(new) >= ENDED
+
+    def new_goal(self, known: set[bytes], seconds: float) -> bytes | None:
+        """Return the id of the newest goal that appears in the action's status beside ``known``.
+
+        (None after ``seconds``; the newest: a closed loop's re-plans preempt a pick's goal).
         """
         def new() -> list[bytes]:
             return [goal for goal in self.status if goal not in known]
@@ -53,7 +62,7 @@ class LaneGoals:
             if exc.outcome != 'timeout':
                 raise
             return None
-        return new()[0]
+        return new()[-1]
 
     def end_goal(self, goal: bytes, seconds: float) -> None:
         """Let ``goal`` end within ``seconds``, else cancel it.

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-from iprompt_ros.evaluation.picks import SetupError
+from iprompt_ros.evaluation.picks import CLOSED_LOOP, SetupError
 from iprompt_ros.graph import HarvesterClient, Processes, node_env, spin_until
 from iprompt_ros.sim.params import SimParams
 
@@ -84,7 +84,8 @@ class LaneGraph:
     ----------
     mode : str
         ``vertical`` runs the simulation alone (the lane sends its own goals), the other modes the
-        planner too, pushing for ``iprompt``.
+        planner too, pushing for ``iprompt`` and ``iprompt_closed``, its closed loop on for
+        ``iprompt_closed``.
     first_scene : str
         The scene the simulation starts with.
     log_dir : Path
@@ -98,6 +99,7 @@ class LaneGraph:
         self.mode, self.first_scene, self.domain, self.stop_event = mode, first_scene, domain, stop
         self.children = Children(log_dir, node_env(domain, localhost=False, source_tree=False))
         self.nodes = (SIM,) if mode == 'vertical' else (SIM, PLANNER)
+        self.pushing = mode in ('iprompt', CLOSED_LOOP)
         self.restarts = 0
 
     # ROS set-up ----------------------------------------------------------------------------------
@@ -214,7 +216,9 @@ class LaneGraph:
                     '-p',
                     'plan_on_detections:=false',
                     '-p',
-                    f'sip.pushing:={"true" if self.mode == "iprompt" else "false"}',
+                    f'sip.pushing:={"true" if self.pushing else "false"}',
+                    '-p',
+                    f'closed_loop.enabled:={"true" if self.mode == CLOSED_LOOP else "false"}',
                 ],
             )
         self.wait(self.reset.service_is_ready, START_TIMEOUT, f'{SIM} to come up')
@@ -225,7 +229,7 @@ class LaneGraph:
         if PLANNER in self.nodes:
             self.wait(self.pick_next.service_is_ready, START_TIMEOUT, f'{PLANNER} to come up')
             from std_srvs.srv import SetBool
-            answer = self.call(self.set_pushing, SetBool.Request(data=self.mode == 'iprompt'),
+            answer = self.call(self.set_pushing, SetBool.Request(data=self.pushing),
                                f'{PLANNER}/set_pushing', resend=2.0)
             if not answer.success:
                 raise SetupError(f'{PLANNER} refused set_pushing: {answer.message}')

@@ -15,6 +15,11 @@ import yaml
 
 from iprompt_ros.scene import Scene
 
+#: The ways to pick that every evaluation compares, and I-ProMP with its closed loop on.
+MODES = ('iprompt', 'no_push', 'vertical')
+CLOSED_LOOP = 'iprompt_closed'
+ALL_MODES = MODES + (CLOSED_LOOP,)
+
 
 class SetupError(Exception):
     """The evaluation cannot start (bad option, missing package, nodes that do not come up)."""

@@ -39,6 +39,7 @@ CSV_FIELDS = (
     'cycle_s',
     'others_inside',
     'pushes',
+    'replans',
     'outcome',
     'reason',
 )
@@ -65,6 +66,7 @@ class PickRow:
     cycle_s: float = math.nan       # sim.metrics.cycle_time: plan time + execution to the cut
     others_inside: str = ''
     pushes: str = ''
+    replans: int = 0                # re-plans the closed loop sent (iprompt_closed)
     outcome: str = ''
     reason: str = ''
 
@@ -103,8 +105,12 @@ def judge(row: PickRow, knock_tolerance: float = KNOCK_TOLERANCE) -> PickRow:
     return row
 
 
-def row_from_reports(spec: PickSpec, mode: str, pick_report, plan_report=None) -> PickRow:
-    """Return a row from the simulation's pick report and the planner's plan report."""
+def row_from_reports(spec: PickSpec, mode: str, pick_report, plan_report=None,
+                     replans: int = 0) -> PickRow:
+    """Return a row from the simulation's pick report and the planner's plan report.
+
+    ``replans``: the closed loop's re-plans of the pick (plan reports with ``replan`` > 0).
+    """
     from iprompt_ros.ros.reports import detection_fruit_ids, neighbour_contact, pushed_fruits
 
     target = pick_report.target_id or spec.target
@@ -113,7 +119,8 @@ def row_from_reports(spec: PickSpec, mode: str, pick_report, plan_report=None) -
                   target_displacement_m=float(pick_report.target_displacement),
                   target_max_displacement_m=float(pick_report.target_max_displacement),
                   execution_s=float(pick_report.execution_time),
-                  others_inside=' '.join(pick_report.others_inside), outcome=pick_report.outcome)
+                  others_inside=' '.join(pick_report.others_inside), outcome=pick_report.outcome,
+                  replans=replans)
     if plan_report is not None:
         row.plan_time_s = float(plan_report.plan_time)
         names = detection_fruit_ids(pick_report)
@@ -153,6 +160,7 @@ def row_from_evaluation(spec: PickSpec, evaluation) -> PickRow:
         others_inside=' '.join(result.others_inside),
         outcome=result.outcome,
         pushes=' '.join(evaluation.push_labels),
+        replans=evaluation.replans,
     )
     return judge(row)
 

@@ -124,8 +124,8 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         '--modes',
         default=','.join(MODES),
-        help=f'comma-separated, of {",".join(MODES)} (default all); with --in-process '
-        f'also {_evaluation.CLOSED_LOOP} (I-ProMP with the closed loop)',
+        help=f'comma-separated, of {",".join(MODES)} (default all), and '
+        f'{_evaluation.CLOSED_LOOP} (I-ProMP with the closed loop)',
     )
     parser.add_argument('--output', type=Path, help='results, bags, logs and scenes go here '
                         '(default runs/evaluate-<timestamp>)')
@@ -159,8 +159,9 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
         parser.error('--random must be >= 0')
     if args.timeout <= 0:
         parser.error('--timeout must be positive')
-    if not 1 <= args.jobs <= (64 if args.in_process else len(MODES)):
-        parser.error(f'--jobs must be 1 to {64 if args.in_process else len(MODES)}')
+    lanes = len(_evaluation.ALL_MODES)
+    if not 1 <= args.jobs <= (64 if args.in_process else lanes):
+        parser.error(f'--jobs must be 1 to {64 if args.in_process else lanes}')
     args.cluster_split, args.cluster_count, args.cluster_start = None, 0, 0
     if args.clusters:
         from iprompt_ros.clusters import SPLITS
@@ -194,12 +195,7 @@ def _main(argv: Sequence[str] | None) -> int:
     command = shlex.join(['iprompt-evaluate', *(sys.argv[1:] if argv is None else argv)])
     try:
         modes = _list(args.modes)
-        known = _evaluation.ALL_MODES if args.in_process else MODES
-        if _evaluation.CLOSED_LOOP in modes and not args.in_process:
-            raise SetupError(
-                f'--modes {_evaluation.CLOSED_LOOP}: the closed loop runs in process only '
-                f'(--in-process); over ROS, set planner_node\'s closed_loop.enabled'
-            )
+        known = _evaluation.ALL_MODES
         unknown = [m for m in modes if m not in known]
         if unknown or not modes or len(set(modes)) != len(modes):
             raise SetupError(
