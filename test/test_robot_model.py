@@ -9,10 +9,13 @@ does; bad URDFs are refused with a clear error.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip('rclpy')
 
@@ -29,7 +32,7 @@ from iprompt_ros.sim.frames import (
     urdf_joints,
 )  # noqa: E402
 from iprompt_ros.sim.params import SimParams  # noqa: E402
-from iprompt_ros.sim.urdf import robot_urdf  # noqa: E402
+from iprompt_ros.sim.urdf import robot_urdf, robot_urdf_of_arms  # noqa: E402
 
 #: tf2_msgs/msg/TFMessage of ROS 2 Jazzy (ros2/geometry2 0.36.x).
 UPSTREAM_TF_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
@@ -172,6 +175,60 @@ def test_gripper_frame_of_the_urdf_is_the_planners_kinematics():
         assert math.atan2(heading[1], heading[0]) == pytest.approx(
             math.remainder(q[1] + q[2], 2 * math.pi)
         )
+
+
+TWO_ARMS = PlannerParams.default()
+
+
+def two_arm_model():
+    from iprompt_ros.arms import robot_arms
+    from iprompt_ros.params import RobotArmsParams
+
+    defaults = RobotArmsParams.default()
+    arms = robot_arms(dataclasses.replace(defaults.arms, count=2), TWO_ARMS)
+    text = robot_urdf_of_arms([(a.name, a.frame_id, a.mount, a.arm) for a in arms],
+                              defaults.robot_frame, TWO_ARMS.gripper, SimParams.default())
+    return arms, defaults.robot_frame, text
+
+
+@settings(max_examples=30, deadline=None)
+@given(fractions=st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6))
+def test_each_arm_of_the_two_arm_urdf_is_its_planners_kinematics_at_its_mount(fractions):
+    arms, robot_frame, text = two_arm_model()
+    joints = urdf_joints(text)
+    positions = {}
+    for arm, f in zip(arms, (fractions[:3], fractions[3:])):
+        low, high = np.array(arm.arm.position_min), np.array(arm.arm.position_max)
+        positions.update(zip(arm.arm.joint_names, low + np.array(f) * (high - low)))
+    for arm in arms:
+        q = np.array([positions[n] for n in arm.arm.joint_names])
+        gripper = f'{arm.name}_gripper_frame'
+        # in the arm's own base frame, the frame its planner plans in ...
+        inside, _ = chain_transform(joints, positions, arm.frame_id, gripper)
+        np.testing.assert_allclose(inside, ScaraKinematics(arm.arm).forward(q)[0], atol=1e-12)
+        # ... which stands at the arm's mount in the robot frame, the detections' frame
+        there, _ = chain_transform(joints, positions, robot_frame, gripper)
+        np.testing.assert_allclose(there, arm.mount + inside, atol=1e-12)
+
+
+def test_the_two_arm_urdf_moves_exactly_both_arms_joints():
+    from builtin_interfaces.msg import Time
+
+    from iprompt_ros.ros.robot_model import RobotModel
+
+    arms, robot_frame, text = two_arm_model()
+    model = RobotModel(text)
+    names = [n for arm in arms for n in arm.arm.joint_names]
+    assert sorted(j.name for j in model.moving) == sorted(names)
+    links = [j.child for j in model.joints]
+    assert len(links) == len(set(links))                        # a tree: one parent per link
+    static = {(t.header.frame_id, t.child_frame_id)
+              for t in model.static_transforms(Time()).transforms}
+    assert ('base_footprint', robot_frame) in static
+    assert {(robot_frame, arm.frame_id) for arm in arms} <= static
+    moving = model.transforms(Time(), names, [0.1] * len(names))
+    assert {t.child_frame_id for t in moving.transforms} == {
+        f'{arm.name}_scara_{link}' for arm in arms for link in ('carriage', 'link1', 'link2')}
 
 
 def test_rpy_is_urdfs_fixed_axis_convention():

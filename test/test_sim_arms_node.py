@@ -1,7 +1,7 @@
 """harvester_sim_node with two arms over DDS (issue 13).
 
-Each arm's namespaced joint_states and FollowJointTrajectory server; an arm driven into the other
-is aborted with the collision.
+Each arm's namespaced joint_states and FollowJointTrajectory server, both arms in the robot model
+on /robot_description and /tf; an arm driven into the other is aborted with the collision.
 """
 
 from __future__ import annotations
@@ -16,6 +16,33 @@ from iprompt_ros.params import PlannerParams, RobotArmsParams
 
 ARMS = robot_arms(dataclasses.replace(RobotArmsParams.default().arms, count=2),
                   PlannerParams.default())
+
+
+def check_the_robot_model_holds_both_arms(harness, states):
+    """/robot_description and /tf describe both arms, as robot_state_publisher would."""
+    from std_msgs.msg import String
+    from tf2_msgs.msg import TFMessage
+
+    from iprompt_ros.ros.robot_model import LATCHED_QOS, TF_QOS
+    from iprompt_ros.sim.frames import urdf_joints
+
+    descriptions, frames = [], {}
+
+    def on_tf(message):
+        for t in message.transforms:
+            frames[t.child_frame_id] = t
+    harness.node.create_subscription(String, '/robot_description', descriptions.append,
+                                     LATCHED_QOS)
+    harness.node.create_subscription(TFMessage, '/tf', on_tf, TF_QOS)
+    carriages = [f'{arm.name}_scara_carriage' for arm in ARMS]
+    assert harness.spin_until(lambda: descriptions and all(c in frames for c in carriages),
+                              30.0), 'no /robot_description or no /tf of both arms'
+    moving = {j.name for j in urdf_joints(descriptions[-1].data) if j.moving}
+    assert moving == {n for arm in ARMS for n in arm.arm.joint_names}
+    for arm, carriage in zip(ARMS, carriages):
+        z = frames[carriage].transform.translation.z
+        assert frames[carriage].header.frame_id == arm.frame_id
+        assert abs(z - (arm.arm.base_offset[2] + states[arm.name][-1].position[0])) < 1e-6
 
 
 def test_two_arms_have_their_own_namespaced_interfaces_and_collisions_abort(harness):
@@ -37,6 +64,7 @@ def test_two_arms_have_their_own_namespaced_interfaces_and_collisions_abort(harn
     for arm in ARMS:
         assert list(states[arm.name][-1].name) == list(arm.arm.joint_names)
     assert harness.node.count_publishers('/joint_states') == 0      # no single-arm names
+    check_the_robot_model_holds_both_arms(harness, states)
     right = ARMS[1]
     client = ActionClient(harness.node, FollowJointTrajectory,
                           f'/{right.name}/scara_arm_controller/follow_joint_trajectory')

@@ -36,8 +36,10 @@ Two arms (``arms.count`` 2, config/arms.yaml): the world's origin is the robot f
 its own interface under its namespace: ``/<arm>/joint_states``, ``/<arm>/pick_report``,
 ``/<arm>/<controller_name>/follow_joint_trajectory`` and ``.../joint_trajectory``, each executed by
 its own TrajectoryExecutor. A contact between the two arms' moving links aborts the goal of each
-arm touching (PATH_TOLERANCE_VIOLATED, the links named) and is logged. With one arm, the names
-above are the single-arm ones.
+arm touching (PATH_TOLERANCE_VIOLATED, the links named) and is logged. ``/robot_description`` and
+``/tf`` hold both arms: ``robot_frame`` at arm-base height above ``base_footprint``, each arm's
+base frame (the frame its planner plans in, ``<arm>_base``) at its mount, its links named after
+it (``<arm>_gripper_frame``). With one arm, the names above are the single-arm ones.
 
 The node wires ROS to tested classes: the arms, their scene and the clock are a
 :class:`~iprompt_ros.sim.simulation.Simulation`, each arm's goals and topics an
@@ -84,7 +86,7 @@ from iprompt_ros.sim.execution import GoalLimits, step_arms
 from iprompt_ros.sim.harvester import PickResult
 from iprompt_ros.sim.params import SIM_NODE, SimParams
 from iprompt_ros.sim.simulation import Simulation
-from iprompt_ros.sim.urdf import robot_urdf
+from iprompt_ros.sim.urdf import robot_urdf, robot_urdf_of_arms
 
 #: Largest number of steps one wall tick may take when the simulation falls behind (x the nominal
 #: batch).
@@ -145,10 +147,13 @@ class HarvesterSimNode(Node):
         self._ripe_pub = self.create_publisher(PoseArray, 'fruits/ripe', reliable)
         self._unripe_pub = self.create_publisher(PoseArray, 'fruits/unripe', reliable)
         # The URDF as robot_state_publisher would serve it: controller limits, no token root
-        # inertia.
-        self._robot_model = RobotModel(robot_urdf(planner.arm, planner.gripper, sim))
+        # inertia; two arms in the robot frame, each at its mount.
+        self._robot_model = RobotModel(
+            robot_urdf(planner.arm, planner.gripper, sim) if len(arms) == 1
+            else robot_urdf_of_arms([(a.name, a.frame_id, a.mount, a.arm) for a in arms],
+                                    self.get_parameter('robot_frame').value, planner.gripper, sim))
         self._tf_pub = None
-        if self.get_parameter('publish_robot_model').value and len(self.arms) == 1:
+        if self.get_parameter('publish_robot_model').value:
             self._description_pub = self.create_publisher(
                 String, '/robot_description', LATCHED_QOS
             )
@@ -340,9 +345,10 @@ class HarvesterSimNode(Node):
             for arm in self.arms:
                 arm.publish_state(now_msg)
             if self._tf_pub is not None:
-                state = self.harvester.controller.state
-                self._tf_pub.publish(self._robot_model.transforms(now_msg, self.arm.joint_names,
-                                                                  state.actual_positions.tolist()))
+                names = [n for arm in self.arms for n in arm.arm.joint_names]
+                positions = [q for arm in self.arms
+                             for q in arm.harvester.controller.state.actual_positions.tolist()]
+                self._tf_pub.publish(self._robot_model.transforms(now_msg, names, positions))
         rate = self._rates['detection_rate']
         if rate > 0 and now >= self._next_detection - 1e-9:
             self._next_detection = max(self._next_detection + 1.0 / rate, now)

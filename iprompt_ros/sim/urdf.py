@@ -22,7 +22,10 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
+from typing import Sequence
 from xml.sax.saxutils import quoteattr
+
+import numpy as np
 
 from iprompt_ros.params import ArmParams, GripperParams, PlannerParams
 from iprompt_ros.resources import share_dir
@@ -136,14 +139,42 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
     ``arm.position_min/max``, as a real arm's mechanical stops lie outside its controller's limits
     (the bundled file: none).
     """
+    links, joints = _base(sim, [arm.base_offset], root_inertial)
+    _add_arm(links, joints, arm, gripper, sim, 'arm_base', '', 'base_footprint',
+             (0.0, 0.0, sim.robot.arm_base_height), stop_margin)
+    return _document(links, joints)
+
+
+def robot_urdf_of_arms(arms: Sequence[tuple[str, str, Sequence[float], ArmParams]],
+                       robot_frame: str, gripper: GripperParams, sim: SimParams) -> str:
+    """Generate the URDF text of a robot with several arms, as ROS sees it.
+
+    ``arms``: (name, base frame, mount (3,) in ``robot_frame``, parameters in the base frame) each
+    (:class:`iprompt_ros.arms.RobotArm`'s fields). The robot frame stands at arm-base height above
+    ``base_footprint``, each arm's base frame at its mount in it; the arm's links and fixed joints
+    take its name before theirs (``left_arm_scara_link1``), its movable joints are its
+    ``joint_names``. One chassis and one punnet: the simulation gives each arm a copy of both, in
+    the same place.
+    """
+    masts = [tuple(np.add(arm.base_offset, mount)) for _, _, mount, arm in arms]
+    links, joints = _base(sim, masts, False)
+    links.append(_Link(robot_frame))
+    joints.append(_joint(f'{robot_frame}_joint', 'fixed', 'base_footprint', robot_frame,
+                         (0.0, 0.0, sim.robot.arm_base_height)))
+    for name, frame, mount, arm in arms:
+        _add_arm(links, joints, arm, gripper, sim, frame, f'{name}_', robot_frame, mount)
+    return _document(links, joints)
+
+
+def _base(sim: SimParams, masts: Sequence[Sequence[float]], root_inertial: bool
+          ) -> tuple[list[_Link], list[str]]:
+    """Return the mobile base (static in the simulation: its wheels are fixed) and the punnet.
+
+    With a mast up to each arm base at ``masts`` (x, y, z offsets).
+    """
     robot = sim.robot
-    drop, width, thick = robot.link_drop, robot.link_width, robot.link_thickness
-    l1, l2 = arm.link1_length, arm.link2_length + arm.gripper_length
-    z_joint, shoulder_joint, elbow_joint = arm.joint_names
     links: list[_Link] = []
     joints: list[str] = []
-
-    # -- mobile base (static in the simulation: its wheels are fixed) -----------------------------
     footprint = _Link('base_footprint', mass=1e-3 if root_inertial else None)
     links.append(footprint)
     cx, cy, cz = robot.chassis_size
@@ -153,8 +184,9 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
     base.add('box', robot.chassis_size, colour='chassis')
     column = robot.arm_base_height - (chassis_z + 0.5 * cz)
     if column > 0:  # the arm's mast, from the chassis top up to the arm base
-        base.add('box', (0.06, 0.06, column), xyz=(arm.base_offset[0], arm.base_offset[1],
-                                                   0.5 * cz + 0.5 * column), colour='chassis')
+        for offset in masts:
+            base.add('box', (0.06, 0.06, column), xyz=(offset[0], offset[1],
+                                                       0.5 * cz + 0.5 * column), colour='chassis')
     for sx in (-1.0, 1.0):
         for sy in (-1.0, 1.0):
             base.add(
@@ -183,19 +215,33 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
     joints.append(_joint('punnet_joint', 'fixed', 'base_footprint', PUNNET_LINK,
                          (robot.punnet_position[0], robot.punnet_position[1],
                           robot.punnet_position[2] + robot.arm_base_height)))
+    return links, joints
 
-    # -- the arm ----------------------------------------------------------------------------------
-    arm_base = _Link('arm_base')
+
+def _add_arm(links: list[_Link], joints: list[str], arm: ArmParams, gripper: GripperParams,
+             sim: SimParams, base_name: str, prefix: str, parent: str, base_xyz: Sequence[float],
+             stop_margin: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+    """Append the SCARA arm: its base frame ``base_name`` at ``base_xyz`` in ``parent``.
+
+    Its links and fixed joints named with ``prefix`` first.
+    """
+    robot = sim.robot
+    drop, width, thick = robot.link_drop, robot.link_width, robot.link_thickness
+    l1, l2 = arm.link1_length, arm.link2_length + arm.gripper_length
+    z_joint, shoulder_joint, elbow_joint = arm.joint_names
+    carriage_name, link1_name, link2_name = (f'{prefix}scara_{part}'
+                                             for part in ('carriage', 'link1', 'link2'))
+    gripper_name = prefix + GRIPPER_LINK
+    arm_base = _Link(base_name)
     rail = arm.position_max[0] - arm.position_min[0] + 2 * thick
     arm_base.add('cylinder', (0.015, rail), xyz=(arm.base_offset[0], arm.base_offset[1],
                  arm.base_offset[2] + 0.5 * (arm.position_min[0] + arm.position_max[0]) - drop),
                  colour='chassis', collision=False)  # the z rail, clear of every fruit
     links.append(arm_base)
-    joints.append(_joint('arm_base_joint', 'fixed', 'base_footprint', 'arm_base',
-                         (0.0, 0.0, robot.arm_base_height)))
+    joints.append(_joint(f'{base_name}_joint', 'fixed', parent, base_name, base_xyz))
 
     carriage_size = (0.07, 0.07, 0.05)
-    carriage = _Link('scara_carriage', robot.carriage_mass, (0.0, 0.0, -drop),
+    carriage = _Link(carriage_name, robot.carriage_mass, (0.0, 0.0, -drop),
                      box_inertia(robot.carriage_mass, carriage_size))
     carriage.add('box', carriage_size, xyz=(0.0, 0.0, -drop), collision=False)
     links.append(carriage)
@@ -206,8 +252,8 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
         _joint(
             z_joint,
             'prismatic',
-            'arm_base',
-            'scara_carriage',
+            base_name,
+            carriage_name,
             arm.base_offset,
             (0, 0, 1),
             (low[0], high[0], effort[0], velocity[0]),
@@ -216,7 +262,7 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
 
     size1 = (l1 + width, width, thick)
     link1 = _Link(
-        'scara_link1',
+        link1_name,
         robot.link1_mass,
         (0.5 * l1, 0.0, -drop),
         box_inertia(robot.link1_mass, size1),
@@ -227,8 +273,8 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
         _joint(
             shoulder_joint,
             'revolute',
-            'scara_carriage',
-            'scara_link1',
+            carriage_name,
+            link1_name,
             axis=(0, 0, 1),
             limits=(low[1], high[1], effort[1], velocity[1]),
         )
@@ -236,7 +282,7 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
 
     # Link 2 runs under the funnel to the gripper frame (link2_length + gripper_length).
     size2 = (l2 + width, width, thick)
-    link2 = _Link('scara_link2', robot.link2_mass, (0.5 * l2, 0.0, -drop - thick),
+    link2 = _Link(link2_name, robot.link2_mass, (0.5 * l2, 0.0, -drop - thick),
                   box_inertia(robot.link2_mass, size2))
     link2.add('box', size2, xyz=(0.5 * l2, 0.0, -drop - thick))  # a layer under link 1: no overlap
     links.append(link2)
@@ -244,8 +290,8 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
         _joint(
             elbow_joint,
             'revolute',
-            'scara_link1',
-            'scara_link2',
+            link1_name,
+            link2_name,
             (l1, 0.0, 0.0),
             (0, 0, 1),
             (low[2], high[2], effort[2], velocity[2]),
@@ -254,7 +300,7 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
 
     funnel = funnel_shape(gripper, sim)
     gripper_size = (2 * funnel.opening_radius, 2 * funnel.opening_radius, funnel.height)
-    head = _Link(GRIPPER_LINK, sim.funnel.mass, (0.0, 0.0, -0.5 * funnel.height),
+    head = _Link(gripper_name, sim.funnel.mass, (0.0, 0.0, -0.5 * funnel.height),
                  box_inertia(sim.funnel.mass, gripper_size))
     for plate in funnel.plates():
         head.add('box', plate.size, xyz=plate.position, rpy=plate.rpy, colour='gripper')
@@ -267,8 +313,11 @@ def robot_urdf(arm: ArmParams, gripper: GripperParams, sim: SimParams, root_iner
             colour='gripper',
         )
     links.append(head)
-    joints.append(_joint('gripper_joint', 'fixed', 'scara_link2', GRIPPER_LINK, (l2, 0.0, 0.0)))
+    joints.append(_joint(f'{prefix}gripper_joint', 'fixed', link2_name, gripper_name,
+                         (l2, 0.0, 0.0)))
 
+
+def _document(links: list[_Link], joints: list[str]) -> str:
     materials = '\n'.join(f'  <material name="{name}"><color rgba="{_v(rgba)}"/></material>'
                           for name, rgba in _COLOURS.items())
     header = (
