@@ -36,14 +36,13 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-from scipy.spatial.distance import cdist
 
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.occlusion import swallowed
 from iprompt_ros.params import ClosedLoopParams, GripperParams
 from iprompt_ros.planner import IProMPPlanner, Plan
 from iprompt_ros.scene import Scene
+from iprompt_ros.tracking import match_by_position
 
 TARGET_MOVED, PUSH_MOVED, IN_THE_WAY = 'target_moved', 'push_moved', 'in_the_way'
 
@@ -166,9 +165,8 @@ def tracked(previous: Scene, now: Scene, match_distance: float) -> Scene:
     A detector names its fruits by their order (``ripe_<i>``, ``unripe_<j>``), and the order says
     nothing about which fruit is which from one detection to the next: a fruit the funnel hides
     drops out, and the rest renumber. Fruits are matched by position instead, ripe with ripe and
-    unripe with unripe, so that the matched pairs are the least distance apart in total (the
-    assignment problem, ``scipy.optimize.linear_sum_assignment``) and no pair is more than
-    ``match_distance`` apart.
+    unripe with unripe, no pair more than ``match_distance`` apart
+    (:func:`iprompt_ros.tracking.match_by_position`).
 
     A matched fruit takes its name, stem root and stiffness from ``previous`` (a stem's root does
     not move; a detector only puts it above the table under the fruit). A fruit left unmatched
@@ -182,16 +180,10 @@ def tracked(previous: Scene, now: Scene, match_distance: float) -> Scene:
     for ripe in (True, False):
         old = np.flatnonzero(previous.ripe == ripe)
         new = np.flatnonzero(now.ripe == ripe)
-        if not old.size or not new.size:
-            continue
-        distances = cdist(now.positions[new], previous.positions[old])
-        # Pairs beyond the gate cost more than any set of pairs within it, and are dropped after.
-        rows, columns = linear_sum_assignment(
-            np.where(distances <= match_distance, distances, 1e6)
-        )
-        for i, j in zip(rows, columns):
-            if distances[i, j] <= match_distance:
-                here, there = int(new[i]), int(old[j])
+        found = match_by_position(previous.positions[old], now.positions[new], match_distance)
+        for here, k in zip(new.tolist(), found.tolist()):
+            if k >= 0:
+                there = int(old[k])
                 ids[here] = previous.ids[there]
                 roots[here] = previous.stem_roots[there]
                 stiffness[here] = previous.stiffness[there]

@@ -16,6 +16,7 @@ import numpy as np
 from iprompt_ros.allocation import (ASSIGNED, TOO_CLOSE, WAITING, AllocationSettings, ArmModel,
                                     ArmState, Decision, allocate, rows)
 from iprompt_ros.kinematics import ScaraKinematics
+from iprompt_ros.tracking import match_by_position
 
 
 # -- following the fruits ------------------------------------------------------------------------
@@ -24,8 +25,8 @@ def track(known: Mapping[str, np.ndarray], detected: np.ndarray, gate: float,
     """Name the ripe fruits of one detection frame by those of the last.
 
     Detections carry no identity (a PoseArray), and a cut fruit leaves the frame, so the k-th
-    detection is not the k-th fruit for long. Each known fruit takes the nearest detection within
-    ``gate`` (pairs matched closest first, each side once); a known fruit left without one is
+    detection is not the k-th fruit for long. The detections are matched to the known fruits within
+    ``gate`` (:func:`iprompt_ros.tracking.match_by_position`); a known fruit left without one is
     gone, a detection left without one is a new fruit ``ripe_<next_id>``.
 
     Parameters
@@ -46,18 +47,9 @@ def track(known: Mapping[str, np.ndarray], detected: np.ndarray, gate: float,
     """
     detected = rows('detected', detected)
     ids = list(known)
-    matched: dict[int, str] = {}
-    if ids and len(detected):
-        old = np.array([known[f] for f in ids], dtype=float).reshape(-1, 3)
-        distance = np.linalg.norm(old[:, None, :] - detected[None, :, :], axis=2)
-        taken: set[str] = set()
-        for flat in np.argsort(distance, axis=None, kind='stable'):
-            k, j = divmod(int(flat), len(detected))
-            if distance[k, j] > gate:
-                break
-            if ids[k] not in taken and j not in matched:
-                matched[j] = ids[k]
-                taken.add(ids[k])
+    old = np.array([known[f] for f in ids], dtype=float).reshape(-1, 3)
+    matched = {j: ids[k] for j, k in enumerate(match_by_position(old, detected, gate).tolist())
+               if k >= 0}
     fruits = {}
     for j, position in enumerate(detected):
         if j not in matched:
