@@ -65,3 +65,40 @@ def test_a_node_that_cannot_start_says_why_in_one_line(ros_env, name, parameters
     lines = [x for x in run.stderr.splitlines() if not x.startswith('pybullet build time:')]
     assert len(lines) == 1 and 'Traceback' not in run.stderr, run.stderr
     assert lines[0].startswith(f'{name}: cannot start: ') and reason in lines[0], run.stderr
+
+
+SLOW_NODE = '''
+import sys, time
+import rclpy
+from iprompt_ros.ros.node_main import run_node
+
+from std_msgs.msg import String
+
+def make():
+    node = rclpy.create_node('slow_to_start')      # in the graph from here on
+    for k in range(600):                            # then a minute of building, as a world loads,
+        time.sleep(0.1)                             # between calls to rclpy
+        node.create_publisher(String, f'topic_{k}', 1)
+    return node
+
+sys.exit(run_node('slow_to_start', make, ()))
+'''
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_node_is_still_being_built_ends_it_with_0(spawn, ros_context, sig):
+    # harvester_sim_node shows in the graph before its world is loaded: a signal then ended it
+    # with a KeyboardInterrupt traceback and -2 (seen under load in a full run)
+    process = spawn([sys.executable, '-c', SLOW_NODE])
+    probe = rclpy.create_node('node_main_probe', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(probe)
+    try:
+        def up() -> bool:
+            return 'slow_to_start' in [n for n, _ in probe.get_node_names_and_namespaces()]
+        assert spin_until(executor, up, 60.0)
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+    process.send_signal(sig)
+    assert process.wait(timeout=20.0) == 0, signal.Signals(sig).name

@@ -1,7 +1,8 @@
 """A node's ``main()``: start it, serve until shut down, exit with a code.
 
 rclpy's default signal handlers stay: SIGINT and SIGTERM shut the context down, the spin ends
-(KeyboardInterrupt or ExternalShutdownException) and ``main`` returns 0. A node that cannot start
+(KeyboardInterrupt or ExternalShutdownException) and ``main`` returns 0, as it does when the signal
+comes while the node is still being built. A node that cannot start
 (a bad ``-p`` value or parameters file, a configuration the library refuses) prints one line that
 names the reason, not a traceback, and returns ``exit_code``.
 """
@@ -27,11 +28,24 @@ def run_node(name: str, make: Callable[[], Node], refused: tuple[type[BaseExcept
     """
     rclpy.init(args=args)
     try:
-        node = make()
-    except refused as exc:
-        print(f'{name}: cannot start: {exc}', file=sys.stderr)
+        try:
+            node = make()
+        except refused as exc:
+            print(f'{name}: cannot start: {exc}', file=sys.stderr)
+            rclpy.try_shutdown()
+            return exit_code
+        except Exception:
+            # rclpy's signal handlers shut the context down under make(): whatever make() called
+            # next failed for that reason alone.
+            if rclpy.ok():
+                raise
+            return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        # A signal while the node is still being built (it shows in the graph from its first
+        # line on; harvester_sim_node then loads its world): it ends as a running node ends. The
+        # outer block also takes a KeyboardInterrupt that lands in the handler above.
         rclpy.try_shutdown()
-        return exit_code
+        return 0
     try:
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
