@@ -220,7 +220,9 @@ class ClosedLoop:
     The plan that runs, the detections it was made from, the re-plans.
 
     Call :meth:`update` with each detection; it returns a new plan to preempt the running one with,
-    or None. The plan's trajectory should be sent from its second sample on
+    or None. Detections named by their order (a detector's, planner_node's) go through
+    :meth:`track` first, so that each fruit is judged by where it is, not by another's position.
+    The plan's trajectory should be sent from its second sample on
     (:func:`preempting_samples`): the controller then starts it from the arm's position and
     velocity.
     """
