@@ -3,11 +3,12 @@
 (the paper's future work: "online closed loop feedback and primitive update").
 
 While the arm follows a plan, detections keep arriving: a :class:`~iprompt_ros.scene.Scene` of
-where the fruits are now (stems from their roots on the table, which do not move). :func:`check`
-decides whether the rest of the plan still holds; :class:`ClosedLoop` re-plans when it does not,
-from the arm's current position, at most ``closed_loop.max_replans`` times, and hands back the new
-plan for the controller to preempt the old one with (its semantics: the new trajectory starts from
-the arm's position and velocity).
+where the fruits are now (stems from their roots on the table, which do not move), matched to the
+fruits the pick knows by position (:func:`tracked`), since a detection array's order names none.
+:func:`check` decides whether the rest of the plan still holds; :class:`ClosedLoop` re-plans when
+it does not, from the arm's current position, at most ``closed_loop.max_replans`` times, and hands
+back the new plan for the controller to preempt the old one with (its semantics: the new
+trajectory starts from the arm's position and velocity).
 
 A re-plan is due (``closed_loop.*`` parameters) when
 
