@@ -2,9 +2,10 @@
 
 A detection array (geometry_msgs/PoseArray) names nothing: the k-th pose is the k-th fruit seen
 in that frame, and a fruit that is cut, hidden by the funnel or newly seen renumbers the rest. The
-allocator (:func:`iprompt_ros.dispatch.track`) and the closed loop
-(:func:`iprompt_ros.closed_loop.tracked`) follow the fruits from one frame to the next by where
-they are.
+allocator (:func:`iprompt_ros.dispatch.track`), the closed loop
+(:func:`iprompt_ros.closed_loop.tracked`) and the report's plots
+(:func:`iprompt_ros.recording.figures.fruit_tracks`) follow the fruits from one frame to the next
+by where they are.
 
 ROS-free. Positions are (n, 3) arrays in one frame, metres.
 """

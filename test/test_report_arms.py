@@ -33,7 +33,7 @@ from helpers.bags import copy_bag, one_line  # noqa: E402
 from iprompt_ros.arms import ALLOCATION_TOPIC  # noqa: E402
 from iprompt_ros.recording import arms as robot  # noqa: E402
 from iprompt_ros.recording.bag import BagWriter  # noqa: E402
-from iprompt_ros.recording.decoding import open_bag  # noqa: E402
+from iprompt_ros.recording.decoding import ReplayError, open_bag  # noqa: E402
 from iprompt_ros.tools import report  # noqa: E402
 
 ARMS = ('left_arm', 'right_arm')
@@ -341,9 +341,8 @@ def test_without_the_allocation_moves_home_are_the_reports_without_a_plan(tmp_pa
 
 
 def test_bad_two_arm_input_is_one_line(tmp_path, capsys):
-    bag = two_arm_bag(tmp_path / 'row', [ROW])
-    assert report.main([str(bag), '--plots', str(tmp_path / 'plots')]) == 2
-    assert 'several arms' in one_line(capsys) and not (tmp_path / 'plots').exists()
+    with pytest.raises(ReplayError, match='middle_arm.*no mount known'):
+        report.arm_settings_of(['left_arm', 'middle_arm'], None)
     homes = two_arm_bag(tmp_path / 'homes', [[Move('left_arm', 1.0, 1.0),
                                               Move('right_arm', 1.0, 1.0)]])
     assert report.main([str(homes)]) == 2

@@ -102,6 +102,24 @@ def test_the_two_arm_demo_picks_every_ripe_fruit_of_a_row_and_records_both_arms(
                                            f'{figures["picks_per_hour"]:.0f}'], (figures, printed)
     assert run['robot']['cut'] == len(ripe) and cells[5] == f'{run["robot"]["picks_per_hour"]:.0f}'
     assert run['allocation']['assigned_twice'] == [] and run['allocation']['finished']
+    # --plots draws each arm's picks in its own base frame: its detections (robot frame) moved by
+    # its mount put the target where its plan aimed
+    plots = tmp_path / 'plots'
+    capsys.readouterr()
+    assert report.main([str(bag), '--plots', str(plots)]) == 0
+    from iprompt_ros.recording import arms as robot_bags, figures
+    from iprompt_ros.recording.decoding import detection_pair, open_bag
+    from iprompt_ros.recording.picks import picks
+
+    recorded = robot_bags.load_robot(bag, report.PLOT_ROLES, open_bag(bag))
+    for arm, settings in report.arm_settings_of(recorded.arms, None).items():
+        made = picks(recorded.recordings[arm])
+        assert len(list(plots.glob(f'{arm}_pick_*.png'))) == len(made) > 0, list(plots.iterdir())
+        for pick in (p for p in made if p.plan is not None):        # not the moves home
+            pair = detection_pair(recorded.recordings[arm], pick.plan)
+            aimed = pick.plan.report.target
+            seen = figures._poses(pair[0].message, settings.transform)
+            assert np.min(np.linalg.norm(seen - [aimed.x, aimed.y, aimed.z], axis=1)) < 1e-3
 
 
 def test_a_planner_killed_leaves_the_other_arm_picking(harness, tmp_path):

@@ -16,10 +16,12 @@ from typing import Any, Sequence
 import numpy as np
 
 from iprompt_ros.errors import IPrompError
+from iprompt_ros.frames import FrameTransform
 from iprompt_ros.recording.decoding import Recording, detection_pair, match_by_stamp, plan_records
 from iprompt_ros.recording.picks import Pick
 from iprompt_ros.recording.regression import ReplanSettings
 from iprompt_ros.ros.reports import detection_fruit_ids, stamp_ns
+from iprompt_ros.tracking import match_by_position
 
 
 @dataclass
@@ -96,21 +98,27 @@ class Track:
     positions: np.ndarray
 
 
-def _poses(message: Any) -> np.ndarray:
-    return np.array([[p.position.x, p.position.y, p.position.z] for p in message.poses]).reshape(
-        -1, 3
-    )
+def _poses(message: Any, transform: FrameTransform | None = None) -> np.ndarray:
+    """Return the positions (n, 3) of a PoseArray in the plan's frame (by ``transform``)."""
+    points = np.array([[p.position.x, p.position.y, p.position.z]
+                       for p in message.poses]).reshape(-1, 3)
+    if transform is None:
+        return points
+    return transform.apply(np.hstack([points, np.tile([0.0, 0.0, 0.0, 1.0], (len(points), 1))])
+                           )[:, :3]
 
 
 def fruit_tracks(
-    recording: Recording, pick: Pick, start_ns: int, end_ns: int, gate: float = 0.05
+    recording: Recording, pick: Pick, start_ns: int, end_ns: int, gate: float = 0.05,
+    transform: FrameTransform | None = None,
 ) -> list[Track]:
     """Every detected fruit's path between ``start_ns`` and ``end_ns`` (detections' header stamps).
 
     The first detection pair in the window names its fruits as the pick report does (by the
     simulation's order, :func:`iprompt_ros.ros.reports.detection_fruit_ids`; detection ids when
-    that fails); later pairs are associated greedily, nearest first, with the last position of a
-    track of the same ripeness within ``gate`` m.
+    that fails); later pairs are matched to the last positions of the tracks of the same ripeness
+    within ``gate`` m (:func:`iprompt_ros.tracking.match_by_position`). ``transform`` brings the
+    detections into the plan's frame (a two-arm robot's arm: from the robot frame).
     """
     unripe = recording.by_stamp('unripe')
     pairs = [(m, unripe[m.stamp_ns][-1]) for m in recording['ripe']
@@ -126,7 +134,7 @@ def fruit_tracks(
     )
     tracks: list[dict[str, Any]] = []
     for kind, message in (('ripe', first_ripe.message), ('unripe', first_unripe.message)):
-        for i, position in enumerate(_poses(message)):
+        for i, position in enumerate(_poses(message, transform)):
             detection = f'{kind}_{i}'
             tracks.append({'id': names.get(detection, detection), 'ripe': kind == 'ripe',
                            'times': [], 'positions': [], 'last': position})
@@ -134,25 +142,16 @@ def fruit_tracks(
         t = ripe.stamp_ns * 1e-9
         for is_ripe, message in ((True, ripe.message), (False, unripe_message.message)):
             candidates = [k for k, track in enumerate(tracks) if track['ripe'] == is_ripe]
-            found = _poses(message)
+            found = _poses(message, transform)
             if not candidates or not len(found):
                 continue
             last = np.array([tracks[k]['last'] for k in candidates])
-            distances = np.linalg.norm(last[:, None, :] - found[None, :, :], axis=2)
-            used_tracks: set[int] = set()
-            used_detections: set[int] = set()
-            for flat in np.argsort(distances, axis=None):
-                a, b = (int(v) for v in np.unravel_index(flat, distances.shape))
-                if distances[a, b] > gate:
-                    break
-                if a in used_tracks or b in used_detections:
-                    continue
-                used_tracks.add(a)
-                used_detections.add(b)
-                track = tracks[candidates[a]]
-                track['times'].append(t)
-                track['positions'].append(found[b])
-                track['last'] = found[b]
+            for b, a in enumerate(match_by_position(last, found, gate).tolist()):
+                if a >= 0:
+                    track = tracks[candidates[a]]
+                    track['times'].append(t)
+                    track['positions'].append(found[b])
+                    track['last'] = found[b]
     return [
         Track(
             tr['id'], tr['ripe'], np.array(tr['times']), np.array(tr['positions']).reshape(-1, 3)
@@ -279,7 +278,8 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
     state_times, q, gripper = executed_path(
         recording, joint_names, ScaraKinematics(params.arm), start_ns, end_ns
     )
-    tracks = fruit_tracks(recording, pick, start_ns, end_ns)
+    transform = settings.transform              # the detections' frame -> the plan's
+    tracks = fruit_tracks(recording, pick, start_ns, end_ns, transform=transform)
     error_times, errors, error_source = tracking_error(
         recording, pick, joint_names, start_ns, end_ns, (state_times, q)
     )
@@ -299,7 +299,7 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
         if detections is None:
             return
         for kind, message in (('ripe', detections[0].message), ('unripe', detections[1].message)):
-            for i, centre in enumerate(_poses(message)):
+            for i, centre in enumerate(_poses(message, transform)):
                 colour = 'tab:red' if kind == 'ripe' else 'tab:olive'
                 axis.add_patch(
                     Circle((centre[a], centre[b]), radius, color=colour, alpha=0.35, lw=0)
@@ -315,7 +315,7 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
     at_plan = (
         []
         if detections is None
-        else [_poses(detections[0].message), _poses(detections[1].message)]
+        else [_poses(detections[0].message, transform), _poses(detections[1].message, transform)]
     )
     planned_extent = at_plan + (
         []

@@ -22,7 +22,8 @@ re-planned from the recorded detections; (b) the executed gripper path (forward 
 recorded ``joint_states``) and every fruit's path (the recorded ground-truth detections); each as
 side (x-z), front (y-z) and top (x-y) views in the arm base frame; (c) the joint tracking error
 over the pick (the FollowJointTrajectory feedback's ``error``, else the executed trajectory minus
-``joint_states``). Drawn by :mod:`iprompt_ros.recording.figures`.
+``joint_states``). Drawn by :mod:`iprompt_ros.recording.figures`. A two-arm bag: one PNG per pick
+of each arm (``<arm>_pick_<n>_...``), in that arm's base frame, its mount from config/arms.yaml.
 
 Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, no pick reports) are one
 line on stderr and exit status 2.
@@ -338,6 +339,43 @@ def _safe(text: str) -> str:
 # ---------------------------------------------------------------------------------------------
 # main
 
+def arm_settings_of(arms: Sequence[str], params_file: Path | None
+                    ) -> dict[str, ReplanSettings]:
+    """Each arm's planner settings, by name, as the launch file and the demo give them.
+
+    Its joints, elbow branch and limits, and the robot frame's pose in its base frame (the arm's
+    detections are in the robot frame): the mounts of ``config/arms.yaml``.
+    """
+    from iprompt_ros.arms import robot_arms
+    from iprompt_ros.params import RobotArmsParams
+
+    robot = RobotArmsParams.default()
+    base = ReplanSettings.load(params_file).params
+    known = {a.name: a for a in robot_arms(dataclasses.replace(robot.arms, count=2), base)}
+    missing = [arm for arm in arms if arm not in known]
+    if missing:
+        raise ReplayError(f'--plots: arm(s) {", ".join(missing)} of the bag are not among '
+                          f'config/arms.yaml\'s arms.names {list(known)}: no mount known')
+    return {arm: ReplanSettings.load(params_file, known[arm].planner_overrides(robot.robot_frame))
+            for arm in arms}
+
+
+def plot_picks(recording: Any, found: Sequence[Pick], settings: ReplanSettings, directory: Path,
+               prefix: str, quiet: bool) -> None:
+    """Write one PNG per pick of ``found`` into ``directory``, named ``<prefix>pick_<n>_<target>``.
+
+    Says each file written (on stderr when ``quiet``: the JSON owns stdout).
+    """
+    try:
+        import matplotlib  # noqa: F401 - only to say clearly that it is missing
+    except ImportError:
+        raise ReplayError('--plots needs matplotlib (pip install matplotlib)') from None
+    for pick in found:
+        written = plot_pick(recording, pick, settings,
+                            directory / f'{prefix}pick_{pick.number:02d}_{_safe(pick.target)}.png')
+        print(f'wrote {written}', file=sys.stderr if quiet else sys.stdout)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog=PROG,
@@ -366,13 +404,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         for warning in damage_warnings(info):
             print(f'{PROG}: warning: {warning}', file=sys.stderr)
         if bag_arms(info):
-            if args.plots:
-                raise ReplayError(f'{info.directory}: --plots draws the picks of a single arm; '
-                                  'this bag holds several arms (their figures are in the table)')
-            robot = load_robot(args.bag, TABLE_ROLES, info)
+            robot = load_robot(args.bag, PLOT_ROLES if args.plots else TABLE_ROLES, info)
             for warning in robot.warnings:
                 print(f'{PROG}: warning: {warning}', file=sys.stderr)
             report_robot(robot, args.json)
+            if args.plots:
+                for arm, arm_settings in arm_settings_of(robot.arms, args.params).items():
+                    recording = robot.recordings[arm]
+                    plot_picks(recording, picks(recording), arm_settings, args.plots,
+                               f'{arm}_', args.json)
             return
         recording = load_recording(args.bag, PLOT_ROLES if args.plots else TABLE_ROLES, info)
         for warning in recording.warnings:
@@ -389,18 +429,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(table(found))
             print(f'\n{summary(found)}')
         if args.plots:
-            try:
-                import matplotlib  # noqa: F401 - only to say clearly that it is missing
-            except ImportError:
-                raise ReplayError('--plots needs matplotlib (pip install matplotlib)') from None
-            for pick in found:
-                written = plot_pick(
-                    recording,
-                    pick,
-                    settings,
-                    args.plots / f'pick_{pick.number:02d}_{_safe(pick.target)}.png',
-                )
-                print(f'wrote {written}', file=sys.stderr if args.json else sys.stdout)
+            plot_picks(recording, found, settings, args.plots, '', args.json)
     return run_command(PROG, args.bag, work, (ReplayError, BagError, IPrompError))
 
 
