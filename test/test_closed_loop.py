@@ -291,15 +291,20 @@ def test_a_still_pick_in_closed_loop_is_not_re_planned(harvester):
     assert evaluation.replans == 0 and evaluation.replan_reasons == ()
 
 
-@pytest.mark.parametrize('name', ['c_iv', 'fig7b'])
-def test_a_stale_target_detection_is_corrected_in_closed_loop(harvester, name):
-    # The plan is made from detections that put the target 2 cm off; the world holds it where it
-    # is.
+def stale_target(name):
+    """Bundled scene ``name`` and detections of it with the target, stem and all, 2 cm off in x."""
     truth = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
     shift = np.array([0.02, 0.0, 0.0])
     roots = truth.stem_roots.copy()
     roots[truth.index('target')] += shift
-    stale = dataclasses.replace(moved(truth, 'target', shift), stem_roots=roots)
+    return truth, dataclasses.replace(moved(truth, 'target', shift), stem_roots=roots)
+
+
+@pytest.mark.parametrize('name', ['c_iv', 'fig7b'])
+def test_a_stale_target_detection_is_corrected_in_closed_loop(harvester, name):
+    # The plan is made from detections that put the target 2 cm off; the world holds it where it
+    # is.
+    truth, stale = stale_target(name)
     planner = IProMPPlanner()
     opened = evaluate_pick(harvester, planner, truth, 'target', 'iprompt', detected=stale)
     assert not opened.result.success and opened.replans == 0     # aims 2 cm off and misses
@@ -328,11 +333,7 @@ def test_run_closed_loop_aims_at_the_detected_target(harvester):
 def test_the_closed_loop_tracks_detections_that_come_in_any_order(harvester, name):
     # test_a_stale_target_detection_is_corrected_in_closed_loop with the fruits named as a
     # detector names them, in a new order at every check: the loop tracks them by position.
-    truth = Scene.from_yaml(config_path('scenes', f'{name}.yaml'))
-    shift = np.array([0.02, 0.0, 0.0])
-    roots = truth.stem_roots.copy()
-    roots[truth.index('target')] += shift
-    stale = dataclasses.replace(moved(truth, 'target', shift), stem_roots=roots)
+    truth, stale = stale_target(name)
     detector = ShuffledDetections(seed=7)
     planner = IProMPPlanner()
     start = np.array(planner.params.arm.home_position)
