@@ -112,14 +112,21 @@ def test_the_two_arm_demo_picks_every_ripe_fruit_of_a_row_and_records_both_arms(
     from iprompt_ros.recording.picks import picks
 
     recorded = robot_bags.load_robot(bag, report.PLOT_ROLES, open_bag(bag))
+    checked = 0
     for arm, settings in report.arm_settings_of(recorded.arms, None).items():
         made = picks(recorded.recordings[arm])
         assert len(list(plots.glob(f'{arm}_pick_*.png'))) == len(made) > 0, list(plots.iterdir())
         for pick in (p for p in made if p.plan is not None):        # not the moves home
             pair = detection_pair(recorded.recordings[arm], pick.plan)
+            if pair is None:
+                # the recorder takes up an arm's detections once the allocator first publishes
+                # them: the pair of an arm's first pick can be missing
+                continue
             aimed = pick.plan.report.target
             seen = figures._poses(pair[0].message, settings.transform)
             assert np.min(np.linalg.norm(seen - [aimed.x, aimed.y, aimed.z], axis=1)) < 1e-3
+            checked += 1
+    assert checked > 0
 
 
 def test_a_planner_killed_leaves_the_other_arm_picking(harness, tmp_path):
