@@ -99,13 +99,14 @@ class Track:
 
 
 def _poses(message: Any, transform: FrameTransform | None = None) -> np.ndarray:
-    """Return the positions (n, 3) of a PoseArray in the plan's frame (by ``transform``)."""
-    points = np.array([[p.position.x, p.position.y, p.position.z]
-                       for p in message.poses]).reshape(-1, 3)
-    if transform is None:
-        return points
-    return transform.apply(np.hstack([points, np.tile([0.0, 0.0, 0.0, 1.0], (len(points), 1))])
-                           )[:, :3]
+    """Return the centres (n, 3) of a PoseArray, taken into the plan's frame as planner_node does.
+
+    (:func:`iprompt_ros.ros.conversions.in_frame`: an array in ``transform.child``, through
+    ``transform``.)
+    """
+    from iprompt_ros.ros.conversions import in_frame     # message packages: only when drawing
+
+    return in_frame(message, transform.parent if transform else '', transform)[1][:, :3]
 
 
 def fruit_tracks(

@@ -163,13 +163,22 @@ def scene_from_detections(ripe: PoseArray, unripe: PoseArray, frame_id: str, tab
     total = len(ripe.poses) + len(unripe.poses)
     if total > max_fruits:
         raise DetectionError(f'{total} detections exceed max_fruits = {max_fruits}')
+    return scene_from_arrays(*in_frame(ripe, frame_id, transform),
+                             *in_frame(unripe, frame_id, transform), frame_id, table_top_z,
+                             max_fruits)
 
-    def in_frame(message: PoseArray) -> tuple[str, np.ndarray]:
-        values = pose_values(message.poses)
-        if transform is not None and message.header.frame_id == transform.child:
-            return frame_id, transform.apply(values)
-        return message.header.frame_id, values
-    return scene_from_arrays(*in_frame(ripe), *in_frame(unripe), frame_id, table_top_z, max_fruits)
+
+def in_frame(message: PoseArray, frame_id: str, transform: FrameTransform | None
+             ) -> tuple[str, np.ndarray]:
+    """Return the frame and the poses (n, 7) of ``message``, in ``frame_id`` where it can.
+
+    An array in ``transform.child`` (planner_node's ``detection_frame``) is taken into
+    ``frame_id`` through ``transform``; any other keeps its own frame.
+    """
+    values = pose_values(message.poses)
+    if transform is not None and message.header.frame_id == transform.child:
+        return frame_id, transform.apply(values)
+    return message.header.frame_id, values
 
 
 def pose(position: Iterable[float], stem_direction: Iterable[float]) -> Pose:
