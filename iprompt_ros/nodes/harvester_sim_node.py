@@ -153,6 +153,7 @@ class HarvesterSimNode(Node):
             else robot_urdf_of_arms([(a.name, a.frame_id, a.mount, a.arm) for a in arms],
                                     self.get_parameter('robot_frame').value, planner.gripper, sim))
         self._tf_pub = None
+        self._model_joints = [n for arm in self.arms for n in arm.arm.joint_names]  # /tf's order
         if self.get_parameter('publish_robot_model').value:
             self._description_pub = self.create_publisher(
                 String, '/robot_description', LATCHED_QOS
@@ -345,10 +346,10 @@ class HarvesterSimNode(Node):
             for arm in self.arms:
                 arm.publish_state(now_msg)
             if self._tf_pub is not None:
-                names = [n for arm in self.arms for n in arm.arm.joint_names]
                 positions = [q for arm in self.arms
                              for q in arm.harvester.controller.state.actual_positions.tolist()]
-                self._tf_pub.publish(self._robot_model.transforms(now_msg, names, positions))
+                self._tf_pub.publish(self._robot_model.transforms(now_msg, self._model_joints,
+                                                                  positions))
         rate = self._rates['detection_rate']
         if rate > 0 and now >= self._next_detection - 1e-9:
             self._next_detection = max(self._next_detection + 1.0 / rate, now)
