@@ -10,6 +10,7 @@ does; bad URDFs are refused with a clear error.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -177,17 +178,16 @@ def test_gripper_frame_of_the_urdf_is_the_planners_kinematics():
         )
 
 
-TWO_ARMS = PlannerParams.default()
-
-
+@functools.cache
 def two_arm_model():
     from iprompt_ros.arms import robot_arms
     from iprompt_ros.params import RobotArmsParams
 
     defaults = RobotArmsParams.default()
-    arms = robot_arms(dataclasses.replace(defaults.arms, count=2), TWO_ARMS)
+    planner = PlannerParams.default()
+    arms = robot_arms(dataclasses.replace(defaults.arms, count=2), planner)
     text = robot_urdf_of_arms([(a.name, a.frame_id, a.mount, a.arm) for a in arms],
-                              defaults.robot_frame, TWO_ARMS.gripper, SimParams.default())
+                              defaults.robot_frame, planner.gripper, SimParams.default())
     return arms, defaults.robot_frame, text
 
 
