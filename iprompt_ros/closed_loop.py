@@ -172,8 +172,8 @@ def tracked(previous: Scene, now: Scene, match_distance: float) -> Scene:
     A matched fruit takes its name, stem root and stiffness from ``previous`` (a stem's root does
     not move; a detector only puts it above the table under the fruit). A fruit left unmatched
     (new, or moved further than ``match_distance``) keeps its own name, made unlike any name of
-    either scene (a suffix ``+``); a fruit of
-    ``previous`` not detected now is missing from the result.
+    either scene (a suffix ``+``); a fruit of ``previous`` not detected now is missing from the
+    result.
     """
     ids = list(now.ids)
     roots, stiffness = now.stem_roots.copy(), now.stiffness.copy()

@@ -2,9 +2,9 @@
 
 rclpy's default signal handlers stay: SIGINT and SIGTERM shut the context down, the spin ends
 (KeyboardInterrupt or ExternalShutdownException) and ``main`` returns 0, as it does when the signal
-comes while the node is still being built. A node that cannot start
-(a bad ``-p`` value or parameters file, a configuration the library refuses) prints one line that
-names the reason, not a traceback, and returns ``exit_code``.
+comes while the node is still being built. A node that cannot start (a bad ``-p`` value or
+parameters file, a configuration the library refuses) prints one line that names the reason, not
+a traceback, and returns ``exit_code``.
 """
 
 from __future__ import annotations
