@@ -8,12 +8,16 @@ for the result. Simulated time is the pick's duration from ``~/pick_report`` (st
 the cut), wall time the goal's round trip (send to result). Before every repeat, ``~/reset`` puts
 the scene and the arm back.
 
-For comparison, the same trajectory through the physics alone (``Harvester.run_pick``, no ROS) in
-this process.
+The node runs once per ``--sources`` entry (``detector.source``: ``truth`` publishes the true
+centres; ``camera`` renders every view of config/harvester_sim.yaml's camera and runs the detector
+model at ``detection_rate`` through the whole pick), so the camera's cost is measured beside the
+truth's in the same run. For comparison, the same trajectory through the physics alone
+(``Harvester.run_pick``, no ROS) in this process.
 
-    python bench/sim_ros_bench.py [--repeats N]
+    python bench/sim_ros_bench.py [--repeats N] [--sources truth,camera]
 
-Prints each pick, then the best and median ratios against the target (5x real time).
+Prints each pick, then per source the best and median ratios against the target (5x real time),
+and the camera's median against the truth's.
 """
 
 from __future__ import annotations
@@ -57,19 +61,14 @@ def physics_only(plan) -> tuple[float, float]:
     return best
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--repeats', type=int, default=5)
-    args = parser.parse_args(argv)
-
+def run_source(source: str, repeats: int, plan) -> list[float]:
+    """Return the real-time ratio of each of ``repeats`` picks, the node on ``source``."""
     domain = graph.free_domain()
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    log = Path('/tmp') / f'sim_ros_bench_{os.getpid()}.log'
+    log = Path('/tmp') / f'sim_ros_bench_{os.getpid()}_{source}.log'
     process = graph.start(
         'harvester_sim_node',
-        graph.node_argv(
-            'iprompt_ros.nodes.harvester_sim_node', scene='c_iv', real_time_factor=0.0
-        ),
+        graph.node_argv('iprompt_ros.nodes.harvester_sim_node', scene='c_iv',
+                        real_time_factor=0.0, detector__source=source),
         log,
         graph.node_env(domain),
         ROOT,
@@ -84,14 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_srvs.srv import Trigger
 
-    from iprompt_ros.config.resources import config_path
-    from iprompt_ros.planning.planner import IProMPPlanner
-    from iprompt_ros.planning.scene import Scene
     from iprompt_ros.ros.conversions import joint_trajectory
-
-    scene = Scene.from_yaml(config_path('scenes', 'c_iv.yaml'))
-    planner = IProMPPlanner()
-    plan = planner.plan(np.asarray(planner.params.arm.home_position), 'target', scene)
 
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -110,15 +102,13 @@ def main(argv: list[str] | None = None) -> int:
     def wait(condition, timeout: float = 30.0) -> bool:
         return graph.spin_until(executor, condition, timeout)
 
-    ratios = []
+    ratios: list[float] = []
     try:
         if not action.wait_for_server(timeout_sec=30.0) or not reset.wait_for_service(
             timeout_sec=30.0
         ):
-            print(f'the simulation node did not come up; its log: {log}')
-            return 1
-        print(f'C_IV pick: planned trajectory {plan.duration:.3f} s, {len(plan.times)} points')
-        for k in range(args.repeats):
+            raise RuntimeError(f'the simulation node did not come up; its log: {log}')
+        for k in range(repeats):
             future = reset.call_async(Trigger.Request())
             wait(future.done)
             count = len(reports)
@@ -135,8 +125,8 @@ def main(argv: list[str] | None = None) -> int:
             simulated = report.execution_time if report is not None else float('nan')
             ratios.append(simulated / wall)
             print(
-                f'pick {k}: error_code {result.error_code} ({result.error_string}); outcome '
-                f'{report.outcome if report else None}, simulated {simulated:.3f} s in '
+                f'{source} pick {k}: error_code {result.error_code} ({result.error_string}); '
+                f'outcome {report.outcome if report else None}, simulated {simulated:.3f} s in '
                 f'{wall * 1e3:.1f} ms wall: {ratios[-1]:.1f}x real time'
             )
     finally:
@@ -145,14 +135,43 @@ def main(argv: list[str] | None = None) -> int:
         node.destroy_node()
         context.try_shutdown()
         process.stop()
+    return ratios
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--repeats', type=int, default=5)
+    parser.add_argument('--sources', default='truth,camera',
+                        help='detector.source values to run the node with, comma-separated')
+    args = parser.parse_args(argv)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+    from iprompt_ros.config.resources import config_path
+    from iprompt_ros.planning.planner import IProMPPlanner
+    from iprompt_ros.planning.scene import Scene
+
+    scene = Scene.from_yaml(config_path('scenes', 'c_iv.yaml'))
+    planner = IProMPPlanner()
+    plan = planner.plan(np.asarray(planner.params.arm.home_position), 'target', scene)
+    print(f'C_IV pick: planned trajectory {plan.duration:.3f} s, {len(plan.times)} points')
+    medians = {}
+    for source in args.sources.split(','):
+        try:
+            ratios = run_source(source, args.repeats, plan)
+        except RuntimeError as error:
+            print(error)
+            return 1
+        best, medians[source] = max(ratios), statistics.median(ratios)
+        print(
+            f'{source}, through ROS: best {best:.1f}x, median {medians[source]:.1f}x real time; '
+            f'target {TARGET_RATIO:.0f}x: '
+            f'{"met" if medians[source] >= TARGET_RATIO else "NOT met"}'
+        )
+    if 'truth' in medians and 'camera' in medians:
+        print(f'camera / truth (median ratios, the same run): '
+              f'{medians["camera"] / medians["truth"]:.2f}')
 
     simulated, wall, outcome = physics_only(plan)
-    best, median = max(ratios), statistics.median(ratios)
-    print(
-        f'through ROS: best {best:.1f}x, median {median:.1f}x real time; target '
-        f'{TARGET_RATIO:.0f}x: '
-        f'{"met" if median >= TARGET_RATIO else "NOT met"}'
-    )
     print(
         f'physics only (Harvester.run_pick, no ROS, best of 3): {outcome}, simulated '
         f'{simulated:.3f} s in {wall * 1e3:.1f} ms: {simulated / wall:.1f}x real time'

@@ -76,6 +76,35 @@ def test_the_camera_sees_what_the_scene_holds_and_not_a_fruit_behind_another(har
     assert found.ripe[list(found.truth).index(2)] == np.False_
 
 
+@pytest.mark.parametrize('scene_name', ['c_iii', 'fig7b', 'c_iv'])
+def test_rendering_the_fruits_window_shows_the_detector_what_the_whole_frame_does(harvester,
+                                                                                 scene_name):
+    """Every fruit pixel lies in the window, labelled alike; its detections are the whole's."""
+    from iprompt_ros.sim.camera import fruit_window, render
+
+    harvester.load_scene(load_scene(scene_name))
+    for camera in Camera.views(SIM.camera):
+        whole = render(harvester.world, camera, whole=True)
+        part = render(harvester.world, camera)
+        left, top, width, height = fruit_window(harvester.world, camera)
+        assert part.labels.shape == (height, width) == part.depth.shape
+        assert (part.camera.width, part.camera.height) == (width, height)
+        inside = whole.labels[top:top + height, left:left + width]
+        assert (whole.labels >= 0).sum() == (inside >= 0).sum() > 0
+        np.testing.assert_array_equal(inside, part.labels)
+        np.testing.assert_allclose(part.depth, whole.depth[top:top + height, left:left + width],
+                                   atol=1e-5)
+        fruit = harvester.world.fruits.positions()[:1]
+        np.testing.assert_allclose(part.camera.project(fruit)[:, :2],
+                                   whole.camera.project(fruit)[:, :2] - [left, top])
+        observation = dataclasses.replace(
+            _observe(harvester, load_scene(scene_name), []), frames=(whole,))
+        from_whole = CameraDetector(QUIET)(observation)
+        from_part = CameraDetector(QUIET)(dataclasses.replace(observation, frames=(part,)))
+        assert from_whole.truth.tolist() == from_part.truth.tolist()
+        np.testing.assert_allclose(from_part.positions, from_whole.positions, atol=1e-5)
+
+
 def test_the_visible_centroid_is_a_radius_short_and_the_sphere_fit_is_not(harvester):
     camera = Camera.views(SIM.camera)[0]
     observation = _observe(harvester, load_scene('c_iii'), [camera])

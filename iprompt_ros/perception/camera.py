@@ -74,6 +74,36 @@ class Camera:
         return cls(position, np.column_stack([right, down, forward]), params.width,
                    params.height, focal, params.near, params.far)
 
+    def window(self, left: int, top: int, width: int, height: int) -> 'Camera':
+        """Return the camera of this one's image window from column ``left``, row ``top``.
+
+        The same optics: pixel ``(u, v)`` of the window is pixel ``(left + u, top + v)`` here.
+        """
+        cx, cy = self.centre
+        return Camera(self.position, self.rotation, int(width), int(height), self.focal,
+                      self.near, self.far, (cx - left, cy - top))
+
+    def bounds(self, points: np.ndarray, radius: float, margin: float = 0.0) -> np.ndarray:
+        """Return the pixel boxes of spheres of ``radius`` at ``points (n, 3)``, shape (n, 4).
+
+        Each row is ``(u_min, v_min, u_max, v_max)`` (px, not clipped to the image): a box
+        holding the sphere's image, grown by ``margin`` px; a NaN row for a sphere not wholly
+        in front of the camera.
+        """
+        projected = self.project(points)
+        z = projected[:, 2]
+        with np.errstate(invalid='ignore'):
+            ahead = z - radius > self.near
+            # the image of a sphere at depth z spans at most f r / sqrt(z^2 - r^2) px about its
+            # centre's; the disc f r / z would clip a sphere off the image's axis
+            half = self.focal * radius / np.sqrt(np.where(ahead, z * z - radius * radius, 1.0))
+        half = half * (1.0 + np.abs(projected[:, :2] - self.centre).max(axis=1) / self.focal)
+        boxes = np.column_stack([projected[:, 0] - half, projected[:, 1] - half,
+                                 projected[:, 0] + half, projected[:, 1] + half])
+        boxes += np.array([-margin, -margin, margin, margin])
+        boxes[~ahead] = np.nan
+        return boxes
+
     @property
     def vertical_fov(self) -> float:
         """Vertical field of view (degrees)."""

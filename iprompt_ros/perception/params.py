@@ -30,8 +30,9 @@ class CameraParams:
                                          'moved between them', -2.0, 2.0)
     look_at: tuple[float, ...] = param('The point each view\'s optical axis passes through, x y '
                                        'z per view, robot frame (m)', -2.0, 2.0)
-    width: int = param('Image width (px); render time grows with the pixels (TinyRenderer: '
-                       '3.4 ms at 160x120, 11 ms at 320x240, 61 ms at 640x480)', 16, 1920)
+    width: int = param('Image width (px); render time grows with the pixels filled (TinyRenderer: '
+                       '3.4 ms at 160x120, 11 ms at 320x240, 61 ms at 640x480; for the detector '
+                       'only the fruits\' window is rendered)', 16, 1920)
     height: int = param('Image height (px)', 12, 1080)
     horizontal_fov: float = param('Horizontal field of view (degrees); an Intel RealSense D435 '
                                   'colour imager has 69', 10.0, 170.0)

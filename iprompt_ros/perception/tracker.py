@@ -32,6 +32,8 @@ from iprompt_ros.perception.detections import Detections, largest_sigma
 #: Cost of a pair beyond the gate: more than any number of pairs within it.
 _BEYOND = 1e9
 
+_EYE = np.eye(3)
+
 
 @dataclass
 class Track:
@@ -143,7 +145,8 @@ class FruitTracker:
         q = self.params.process_noise ** 2
         for track in self.tracks:
             dt = max(stamp - track.updated, 0.0)
-            track.covariance = track.covariance + np.eye(3) * q * dt
+            if dt > 0.0:
+                track.covariance = track.covariance + _EYE * (q * dt)
             track.updated = max(track.updated, stamp)
 
     def update(self, detections: Detections) -> None:
@@ -177,27 +180,33 @@ class FruitTracker:
             keep = within[rows, columns]
             assigned[rows[keep]] = columns[keep]
         vote = math.log((1.0 - p.ripeness_error) / p.ripeness_error)
-        for d, t in enumerate(assigned.tolist()):
-            z, r = detections.positions[d], detections.covariances[d]
+        updated = np.flatnonzero(assigned >= 0)
+        if len(updated):
+            # the Kalman update of every assigned track at once: K = P (P + R)^-1
+            tracks = [self.tracks[t] for t in assigned[updated].tolist()]
+            prior = np.array([t.covariance for t in tracks])
+            means = np.array([t.mean for t in tracks])
+            gains = np.linalg.solve(prior + detections.covariances[updated], prior).swapaxes(1, 2)
+            means = means + np.einsum('kij,kj->ki', gains, detections.positions[updated] - means)
+            covariances = prior - gains @ prior
+            covariances = 0.5 * (covariances + covariances.swapaxes(1, 2))
+            for k, (d, track) in enumerate(zip(updated.tolist(), tracks)):
+                track.mean, track.covariance = means[k], covariances[k]
+                ripe = bool(detections.ripe[d])
+                track.ripe_odds = min(max(track.ripe_odds + (vote if ripe else -vote),
+                                          -p.ripeness_memory), p.ripeness_memory)
+                track.root = track.root + (detections.stem_roots[d] - track.root) / (
+                    track.hits + 1)
+                track.hits += 1
+                track.stamp = stamp
+                track.truth = int(detections.truth[d])
+        for d in np.flatnonzero(assigned < 0).tolist():
             ripe = bool(detections.ripe[d])
-            if t < 0:
-                self.tracks.append(Track(
-                    f'fruit_{self._named}', z.copy(), r.copy(), vote if ripe else -vote,
-                    detections.stem_roots[d].copy(), 1, stamp, stamp,
-                    int(detections.truth[d])))
-                self._named += 1
-                continue
-            track = self.tracks[t]
-            gain = track.covariance @ np.linalg.inv(track.covariance + r)
-            track.mean = track.mean + gain @ (z - track.mean)
-            covariance = (np.eye(3) - gain) @ track.covariance
-            track.covariance = 0.5 * (covariance + covariance.T)
-            track.ripe_odds = float(np.clip(track.ripe_odds + (vote if ripe else -vote),
-                                            -p.ripeness_memory, p.ripeness_memory))
-            track.root = track.root + (detections.stem_roots[d] - track.root) / (track.hits + 1)
-            track.hits += 1
-            track.stamp = stamp
-            track.truth = int(detections.truth[d])
+            self.tracks.append(Track(
+                f'fruit_{self._named}', detections.positions[d].copy(),
+                detections.covariances[d].copy(), vote if ripe else -vote,
+                detections.stem_roots[d].copy(), 1, stamp, stamp, int(detections.truth[d])))
+            self._named += 1
         before = len(self.tracks)
         self.tracks = [t for t in self.tracks if stamp - t.stamp <= p.forget_after]
         self.last_update = (int((assigned >= 0).sum()), int((assigned < 0).sum()),

@@ -7,7 +7,8 @@ a fruit when its segmentation names the fruit's body and its fruit link (not its
 the stems and the table hide what is behind them as they would from a real camera.
 
 Rendering costs (this project's 2-core machine, a dozen fruits and a table: 3.4 ms at 160x120,
-11 ms at 320x240, 61 ms at 640x480), so a frame is rendered only when a detection needs one.
+11 ms at 320x240, 61 ms at 640x480), so a frame is rendered only when a detection needs one, and
+for the detector only the window its fruits can show in.
 """
 
 from __future__ import annotations
@@ -28,13 +29,26 @@ from iprompt_ros.sim.world import World
 _LINK_SHIFT = 24
 
 
-def _matrices(camera: Camera) -> tuple[list[float], list[float]]:
-    """Return pybullet's view and projection matrices of ``camera`` (OpenGL, column-major)."""
+#: Pixels kept around a fruit's image box when only the fruits' window is rendered.
+WINDOW_MARGIN = 2.0
+
+
+def _matrices(camera: Camera, window: tuple[int, int, int, int] | None = None
+              ) -> tuple[list[float], list[float]]:
+    """Return pybullet's view and projection matrices (OpenGL, column-major) of ``camera``.
+
+    ``window`` ``(left, top, width, height)`` (px) narrows the frustum to that part of the image
+    (an off-axis projection): the same rays, fewer pixels.
+    """
     forward, down = camera.rotation[:, 2], camera.rotation[:, 1]
     view = p.computeViewMatrix(camera.position.tolist(), (camera.position + forward).tolist(),
                                (-down).tolist())
-    projection = p.computeProjectionMatrixFOV(camera.vertical_fov, camera.width / camera.height,
-                                              camera.near, camera.far)
+    left, top, width, height = window or (0, 0, camera.width, camera.height)
+    scale = camera.near / camera.focal
+    projection = p.computeProjectionMatrix(
+        (left - 0.5 * camera.width) * scale, (left + width - 0.5 * camera.width) * scale,
+        (0.5 * camera.height - top - height) * scale, (0.5 * camera.height - top) * scale,
+        camera.near, camera.far)
     return view, projection
 
 
@@ -49,22 +63,50 @@ def rendered(camera: Camera) -> Camera:
                                                   0.5 * camera.height - 0.5))
 
 
-def render(world: World, camera: Camera, rgb: bool = False) -> Frame:
+def fruit_window(world: World, camera: Camera) -> tuple[int, int, int, int]:
+    """Return the part of ``camera``'s image the hanging fruits can show in, ``(l, t, w, h)``.
+
+    The union of their spheres' image boxes, clipped to the image; ``w`` or ``h`` is 0 when no
+    fruit is in view.
+    """
+    fruits = world.fruits
+    positions = fruits.positions() if fruits is not None else np.zeros((0, 3))
+    positions = positions[np.isfinite(positions).all(axis=1)]
+    boxes = camera.bounds(positions, world.sim.fruit.radius, WINDOW_MARGIN)
+    boxes = boxes[np.isfinite(boxes).all(axis=1)]
+    if not len(boxes):
+        return 0, 0, 0, 0
+    left = int(np.clip(math.floor(boxes[:, 0].min()), 0, camera.width))
+    top = int(np.clip(math.floor(boxes[:, 1].min()), 0, camera.height))
+    right = int(np.clip(math.ceil(boxes[:, 2].max()), 0, camera.width))
+    bottom = int(np.clip(math.ceil(boxes[:, 3].max()), 0, camera.height))
+    return left, top, max(right - left, 0), max(bottom - top, 0)
+
+
+def render(world: World, camera: Camera, rgb: bool = False, whole: bool = False) -> Frame:
     """Render ``camera``'s frame of ``world``: depth (m, NaN beyond ``far``) and fruit labels.
 
     ``labels`` holds each pixel's fruit index in ``world.fruits`` (-1: not a fruit); ``rgb`` keeps
-    the colour image too.
+    the colour image too. Without ``rgb`` or ``whole``, only the window the fruits can show in is
+    rendered (:func:`fruit_window`), and the frame's camera is that window's: a detector sees the
+    same fruit pixels, and TinyRenderer, whose cost grows with the pixels it fills (a table top
+    across the view took 18 of 30 ms at 320x240), fills a fraction of them.
     """
-    view, projection = _matrices(camera)
+    full = rendered(camera)
+    window = None if rgb or whole else fruit_window(world, camera)
+    if window is not None and (window[2] == 0 or window[3] == 0):
+        return Frame(full.window(0, 0, 0, 0), np.zeros((0, 0)), np.zeros((0, 0), dtype=int))
+    left, top, width, height = window or (0, 0, camera.width, camera.height)
+    view, projection = _matrices(camera, window)
     flags = p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX
     _, _, colour, buffer, segmentation = p.getCameraImage(
-        camera.width, camera.height, view, projection, renderer=p.ER_TINY_RENDERER, flags=flags,
+        width, height, view, projection, renderer=p.ER_TINY_RENDERER, flags=flags,
         physicsClientId=world.client)
-    buffer = np.asarray(buffer, dtype=float).reshape(camera.height, camera.width)
+    buffer = np.asarray(buffer, dtype=float).reshape(height, width)
     near, far = camera.near, camera.far
     depth = far * near / (far - (far - near) * buffer)
     depth[buffer >= 1.0 - 1e-7] = math.nan
-    segmentation = np.asarray(segmentation, dtype=np.int64).reshape(camera.height, camera.width)
+    segmentation = np.asarray(segmentation, dtype=np.int64).reshape(height, width)
     labels = np.full(segmentation.shape, -1, dtype=int)
     fruits = world.fruits
     if fruits is not None:
@@ -78,8 +120,8 @@ def render(world: World, camera: Camera, rgb: bool = False) -> Frame:
                 labels[on_fruit & (bodies == body)] = index
     image = None
     if rgb:
-        image = np.asarray(colour, dtype=np.uint8).reshape(camera.height, camera.width, 4)[..., :3]
-    return Frame(rendered(camera), depth, labels, image)
+        image = np.asarray(colour, dtype=np.uint8).reshape(height, width, 4)[..., :3]
+    return Frame(full.window(left, top, width, height), depth, labels, image)
 
 
 def observe(world: World, stamp: float, frame_id: str, cameras: Sequence[Camera] = (),
