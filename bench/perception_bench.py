@@ -6,7 +6,8 @@ Per detection frame, on bundled scenes and tuning clusters, in the same run:
 - ``truth``: the detector of ``detector.source: truth`` (no frame rendered);
 - ``camera``: every view of ``config/harvester_sim.yaml``'s camera rendered by pybullet's
   TinyRenderer, then the camera detector model;
-- the tracker's update with that frame (planner_node's cost per Detection3DArray).
+- the tracker's update with that frame's camera detections (planner_node's cost per
+  Detection3DArray), timed apart from the rendering, as planner_node runs in its own process.
 
 It prints the wall time per frame and the real-time factor harvester_sim_node could keep at its
 ``detection_rate`` if perception were all it did: ``1 / (rate * frame time)``. The issue's bar is a
@@ -53,22 +54,31 @@ def main(argv: list[str] | None = None) -> int:
     scenes = [load_scene(n) for n in ('c_iv', 'fig7b', 'c_iii')] + cluster_set('tuning',
                                                                                args.clusters)
     times: dict[str, list[float]] = {'truth': [], 'camera': [], 'tracker': []}
+    streams = []
     for scene in scenes:
         harvester.load_scene(scene)
         models = {'truth': (detector_model(dataclasses.replace(sim.detector, source='truth')), ()),
                   'camera': (detector_model(dataclasses.replace(sim.detector, source='camera')),
                              cameras)}
-        tracker = FruitTracker(tracking)
+        stream = []
         for k in range(args.repeats):
             for name, (model, views) in models.items():
                 began = time.perf_counter()
                 found = model(observe(harvester.world, 0.1 * k, scene.frame_id, views))
                 times[name].append(time.perf_counter() - began)
                 if name == 'camera':
-                    began = time.perf_counter()
-                    tracker.update(found)
-                    tracker.estimates()
-                    times['tracker'].append(time.perf_counter() - began)
+                    stream.append(found)
+        streams.append(stream)
+    # the tracker apart from the rendering, as planner_node runs it (in its own process): each
+    # scene's stream of camera detections, three times over
+    for _ in range(3):
+        for stream in streams:
+            tracker = FruitTracker(tracking)
+            for found in stream:
+                began = time.perf_counter()
+                tracker.update(found)
+                tracker.estimates()
+                times['tracker'].append(time.perf_counter() - began)
     print(f'{len(scenes)} scenes x {args.repeats} frames; {len(cameras)} camera view(s) of '
           f'{sim.camera.width}x{sim.camera.height}; detection_rate {rate:g} Hz')
     print('| per frame | median (ms) | p95 (ms) | real-time factor at detection_rate |')

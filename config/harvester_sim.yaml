@@ -84,11 +84,12 @@
       wait_for: ''                      # e.g. '/planner_node,/harvester_demo': before the first step
       join_timeout: 60.0
     camera:                             # an RGB-D camera on the robot (docs/perception.md)
-      # Two views, robot frame: beside the arm's column (right, x +0.2 m) and low on its left; one
-      # view missed 12-17 % of the tuning clusters' targets (hidden by their neighbours or the arm),
-      # the two 0 of 60.
-      positions: [0.2, -0.05, 0.2, -0.12, 0.0, 0.05]
-      look_at: [0.0, 0.25, 0.30, 0.0, 0.25, 0.30]   # the clusters' middle
+      # Three views, robot frame: high on the arm's left, and low on either side of it. Chosen on
+      # 300 tuning clusters (no held-out one looked at): with the two views before (beside the
+      # column and low on its left) 13 clusters had a fruit hidden from both, the funnel then
+      # swallowing it unseen; with these three, none. Each view costs about 2.6 ms a frame.
+      positions: [-0.2, -0.05, 0.35, 0.25, 0.05, 0.05, -0.25, 0.05, 0.05]
+      look_at: [0.0, 0.25, 0.30, 0.0, 0.25, 0.30, 0.0, 0.25, 0.30]   # the clusters' middle
       width: 320
       height: 240
       horizontal_fov: 69.0              # Intel RealSense D435 colour imager

@@ -398,3 +398,32 @@ def test_scenes_folder_in_process(tmp_path):
     assert all(r['kind'] and r['plan_time_s'] for r in rows)
     assert evaluate.main(['--in-process', '--scenes', str(tmp_path / 'empty'), '--output',
                           str(tmp_path / 'o2')]) == 2
+
+
+def test_truth_and_camera_in_one_run_side_by_side(tmp_path):
+    """--perception truth,camera: every pick on each, their per-kind tables in one results.md."""
+    output = tmp_path / 'both'
+    code = evaluate.main(['--in-process', '--clusters', 'held_out:6', '--scenes', '', '--modes',
+                          'iprompt,no_push', '--perception', 'truth,camera', '--jobs', '2',
+                          '--output', str(output), '--no-progress'])
+    assert code == 0
+    rows = _rows(output / 'results.csv')
+    assert len(rows) == 6 * 2 * 2
+    picks = {(r['scene'], r['mode']) for r in rows}
+    for perception in ('truth', 'camera'):
+        mine = {(r['scene'], r['mode']) for r in rows if r['perception'] == perception}
+        assert mine == picks
+    assert all(r['clean'] == 'true' for r in rows
+               if r['kind'] == 'control' and r['mode'] == 'iprompt')
+    table = (output / 'results.md').read_text()
+    truth, camera = (table.index('## Planned on truth'), table.index('## Planned on camera'))
+    assert truth < camera
+    assert table.count('### Per kind of generated cluster') == 2
+    assert table[camera:].count('| all occluded | 5 |') == 1
+
+
+def test_a_perception_given_twice_is_refused(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.main(['--in-process', '--perception', 'camera,camera', '--no-progress'])
+    assert exit_info.value.code == 2
+    assert 'at most once' in capsys.readouterr().err

@@ -67,7 +67,7 @@ MODES = _evaluation.MODES
 # The library (iprompt_ros.evaluation), imported quietly above: this module is its command line.
 from iprompt_ros.evaluation.picks import SetupError, load_scenes, pick_specs  # noqa: E402
 from iprompt_ros.evaluation.results import (HARNESS_FAILURES, OCCLUDED, kind_table,  # noqa: E402
-                                            markdown, summary_table, write_csv)
+                                            markdown, perceptions, summary_table, write_csv)
 from iprompt_ros.evaluation.runs import run, run_in_process  # noqa: E402
 
 QUICK_RANDOM = 2
@@ -145,7 +145,9 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
         '--perception', default='truth',
         help='what the planner is told (--in-process): truth (default), camera (the simulated '
         'RGB-D camera and detector model of config/harvester_sim.yaml, fused by the tracker) or '
-        'noise:SIGMA[:PERSISTENT[:DROP]] (the truth with Gaussian errors, m); docs/perception.md')
+        'noise:SIGMA[:PERSISTENT[:DROP]] (the truth with Gaussian errors, m); several, '
+        'comma-separated (truth,camera), run every pick on each in turn, their tables side by '
+        'side in one results.md; docs/perception.md')
     args = parser.parse_args(argv)
     chosen = args.scenes is not None or args.clusters
     if args.scenes is None:
@@ -162,17 +164,22 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     lanes = len(_evaluation.ALL_MODES)
     if not 1 <= args.jobs <= (64 if args.in_process else lanes):
         parser.error(f'--jobs must be 1 to {64 if args.in_process else lanes}')
-    if args.perception != 'truth' and not args.in_process:
+    specs = _list(args.perception)
+    if not specs or len(set(specs)) != len(specs):
+        parser.error(f'--perception {args.perception!r}: give each perception at most once')
+    if specs != ['truth'] and not args.in_process:
         parser.error('--perception needs --in-process (over ROS the simulation\'s '
                      'detector.source parameter chooses)')
-    args.perceived = None                  # the truth: nothing to load (nor pybullet to import)
-    if args.perception != 'truth':
+    # (label, perception); the truth is None: nothing to load (nor pybullet to import)
+    args.perceived = [(spec, None) for spec in specs]
+    if specs != ['truth']:
         try:
             from iprompt_ros.config.params import PlannerParams
             from iprompt_ros.evaluation.perception import perception_from_spec
             from iprompt_ros.sim.params import SimParams
-            args.perceived = perception_from_spec(args.perception, SimParams.default(),
-                                                  PlannerParams.default().tracking)
+            sim, tracking = SimParams.default(), PlannerParams.default().tracking
+            args.perceived = [(spec, perception_from_spec(spec, sim, tracking))
+                              for spec in specs]
         except ValueError as exc:
             parser.error(str(exc))
     args.cluster_split, args.cluster_count, args.cluster_start = None, 0, 0
@@ -267,8 +274,13 @@ def _main(argv: Sequence[str] | None) -> int:
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         if args.in_process:
-            result = run_in_process(specs, modes, jobs, progress=not args.no_progress,
-                                    perception=args.perceived)
+            result = None
+            for label, perception in args.perceived:
+                part = run_in_process(specs, modes, jobs, progress=not args.no_progress,
+                                      perception=perception)
+                for row in part.rows:
+                    row.perception = label
+                result = part if result is None else result.merged(part)
         else:
             result = run(
                 specs,
@@ -299,12 +311,17 @@ def _main(argv: Sequence[str] | None) -> int:
             'so plan times read higher than in a run with --jobs 1.'
         )
     (output / 'results.md').write_text(markdown(result.rows, modes, labels, command, wall, notes))
-    print()
-    print(summary_table(result.rows, modes))
-    by_kind = kind_table(result.rows, modes)
-    if by_kind:
+    told = perceptions(result.rows)
+    for perception in told:
+        mine = [r for r in result.rows if r.perception == perception]
         print()
-        print(by_kind)
+        if len(told) > 1:
+            print(f'planned on {perception}:')
+        print(summary_table(mine, modes))
+        by_kind = kind_table(mine, modes)
+        if by_kind:
+            print()
+            print(by_kind)
     print()
     print(
         f'{len(result.rows)} pick(s) in {wall:.0f} s; results: {output / "results.csv"}, '

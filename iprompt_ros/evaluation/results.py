@@ -41,6 +41,7 @@ CSV_FIELDS = (
     'replans',
     'outcome',
     'reason',
+    'perception',
 )
 
 
@@ -68,6 +69,7 @@ class PickRow:
     replans: int = 0                # re-plans the closed loop sent (iprompt_closed)
     outcome: str = ''
     reason: str = ''
+    perception: str = 'truth'       # what the planner was told (--perception)
 
     def csv_row(self) -> dict[str, str]:
         out = {}
@@ -263,47 +265,67 @@ def scene_table(rows: Sequence[PickRow], modes: Sequence[str], scenes: Sequence[
     return '\n'.join(lines)
 
 
+def perceptions(rows: Sequence[PickRow]) -> list[str]:
+    """Return the perceptions ``rows`` were planned on, in their order."""
+    return list(dict.fromkeys(r.perception for r in rows))
+
+
 def markdown(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[str], command: str,
              wall_s: float, notes: Sequence[str] = ()) -> str:
+    """Return results.md: the tables of every perception the picks were planned on, in turn."""
+    told = perceptions(rows)
+    picks = len({(r.scene, r.target) for r in rows})
     random_scenes = sorted({r.scene for r in rows} - set(bundled))
     parts = [
         '# I-ProMP evaluation',
         '',
         f'`{command}`, {time.strftime("%Y-%m-%d %H:%M")}: '
-        f'{len({(r.scene, r.target) for r in rows})} pick(s) per mode ({len(bundled)} scene(s) of '
-        f'--scenes, {len(random_scenes)} random cluster(s)), {len(rows)} in all, wall time '
-        f'{wall_s:.0f} s. How to read it: docs/evaluation.md.',
+        f'{picks} pick(s) per mode ({len(bundled)} scene(s) of '
+        f'--scenes, {len(random_scenes)} random cluster(s))'
+        + (f', planned on each of {", ".join(told)}' if len(told) > 1 else '')
+        + f', {len(rows)} in all, wall time {wall_s:.0f} s. How to read it: docs/evaluation.md.',
         '',
         *[f'{note}\n' for note in notes],
-        '## All picks',
-        '',
-        summary_table(rows, modes),
-        '',
     ]
+    for perception in told:
+        mine = [r for r in rows if r.perception == perception]
+        level = '##'
+        if len(told) > 1:
+            parts += [f'## Planned on {perception} (--perception)', '']
+            level = '###'
+        parts += _sections(mine, modes, bundled, random_scenes, level)
+    failed = [r for r in rows if r.outcome in HARNESS_FAILURES]
+    if failed:
+        parts += ['## Picks the harness could not complete', '']
+        parts += [
+            f'- {r.scene} / {r.target} / {r.mode} / {r.perception}: {r.outcome}: {r.reason}'
+            for r in failed
+        ] + ['']
+    return '\n'.join(parts)
+
+
+def _sections(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[str],
+              random_scenes: Sequence[str], level: str) -> list[str]:
+    parts = [f'{level} All picks', '', summary_table(rows, modes), '']
     by_kind = kind_table(rows, modes)
     if by_kind:
-        parts += ['## Per kind of generated cluster (--clusters)', '', by_kind, '']
+        parts += [f'{level} Per kind of generated cluster (--clusters)', '', by_kind, '']
     groups = [('Bundled occluded scenes (' + ', '.join(s for s in OCCLUDED if s in bundled) + ')',
                [r for r in rows if r.scene in OCCLUDED and r.scene in bundled]),
               ('Scenes of --scenes', [r for r in rows if r.scene in bundled]),
               ('Random clusters (--random)', [r for r in rows if r.scene in random_scenes])]
-    shown = [rows]
+    shown = [list(rows)]
     for title, subset in groups:
         if subset and not any(
             len(subset) == len(other) and all(a is b for a, b in zip(subset, other))
             for other in shown
         ):
             shown.append(subset)
-            parts += [f'## {title}', '', summary_table(subset, modes), '']
+            parts += [f'{level} {title}', '', summary_table(subset, modes), '']
     if bundled:
-        parts += ['## Scenes of --scenes, pick by pick', '', scene_table(rows, modes, bundled), '']
-    failed = [r for r in rows if r.outcome in HARNESS_FAILURES]
-    if failed:
-        parts += ['## Picks the harness could not complete', '']
-        parts += [
-            f'- {r.scene} / {r.target} / {r.mode}: {r.outcome}: {r.reason}' for r in failed
-        ] + ['']
-    return '\n'.join(parts)
+        parts += [f'{level} Scenes of --scenes, pick by pick', '', scene_table(rows, modes, bundled),
+                  '']
+    return parts
 
 
 def write_csv(rows: Sequence[PickRow], path: Path) -> None:

@@ -26,6 +26,12 @@ class Run:
     error: str = ''
     interrupted: bool = False
 
+    def merged(self, other: 'Run') -> 'Run':
+        """Return this run followed by ``other`` (another perception's picks, say)."""
+        return Run(self.rows + other.rows, self.warnings + other.warnings,
+                   self.retries + other.retries, self.error or other.error,
+                   self.interrupted or other.interrupted)
+
 
 def run_in_process(
     specs: Sequence[PickSpec], modes: Sequence[str], jobs: int, progress: bool = True,
