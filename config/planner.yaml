@@ -81,6 +81,11 @@
       # axis, shuffled detections: 1 cm 84.6 % clean, 2 to 10 cm 96.2 %, as with the true names.
       # Under 2 r_f_max = 3 cm, the closest two fruits' centres can be.
       match_distance: 0.025
+      # Moved means beyond the tolerance + 3 sigmas of the two estimates compared (a 3-D error's
+      # norm stays under 2.8 sigma 95 % of the time). Tuning clusters, noise 3 mm a frame, 30
+      # picks: 0 sigmas re-planned 24 times on jitter alone (3.0-3.4 mm "moves").
+      uncertainty_sigmas: 3.0
+      blend_time: 0.25                # a re-plan blends from the arm's velocity into the plan
     tracking:
       # Detections fused per fruit over frames (docs/perception.md); chosen on the tuning clusters.
       process_noise: 0.002            # a hanging fruit wanders 2 mm per s^0.5 unseen

@@ -100,6 +100,25 @@ def test_the_target_moved_triggers_until_it_is_entering():
     assert check(PLAN, TIMES['below_target'], entering, knocked, SCENE, LOOP, GRIPPER) is None
 
 
+def test_an_unsure_estimate_moves_by_more_than_its_jitter_before_it_triggers():
+    """Fused detections jitter: a move counts beyond tolerance + k sigma of the two estimates."""
+    t = TIMES['approach']
+    sigma = 0.0013                          # a target fused from 3 mm frames
+    unsure = dataclasses.replace(SCENE, sigmas=np.full(len(SCENE), sigma))
+    jitter = moved(unsure, 'target', [0.0035, 0.0, 0.0])
+    assert check(PLAN, t, on_path(t), jitter, unsure, LOOP, GRIPPER) is None
+    exact = dataclasses.replace(LOOP, uncertainty_sigmas=0.0)
+    trigger = check(PLAN, t, on_path(t), jitter, unsure, exact, GRIPPER)
+    assert trigger is not None and trigger.reason == TARGET_MOVED
+    limit = LOOP.target_tolerance + LOOP.uncertainty_sigmas * np.hypot(sigma, sigma)
+    knocked = moved(unsure, 'target', [limit + 0.001, 0.0, 0.0])
+    trigger = check(PLAN, t, on_path(t), knocked, unsure, LOOP, GRIPPER)
+    assert trigger is not None and trigger.distance == pytest.approx(limit + 0.001)
+    # the truth (sigmas 0) is judged as before
+    assert check(PLAN, t, on_path(t), moved(SCENE, 'target', [0.0035, 0.0, 0.0]), SCENE, LOOP,
+                 GRIPPER) is not None
+
+
 def test_a_fruit_still_to_push_that_moved_triggers_but_not_while_pushed():
     before = TIMES['approach']
     trigger = check(PLAN, before, on_path(before), moved(SCENE, 'low', [0.0, 0.015, 0.0]), SCENE,
@@ -394,3 +413,8 @@ def test_planner_node_re_plans_a_pick_over_ros(tmp_path):
         assert all(p.replan_reason.startswith(('target_moved', 'push_moved', 'in_the_way'))
                    for p in replans)
         assert plans[0].replan == 0
+        # every re-plan started from the arm's state (joint_states' velocities) and the controller
+        # took it: a refused re-plan leaves the old goal running, which this test alone would pass
+        log = system.planner.text()
+        assert "rejected the re-plan's goal" not in log, system.planner.tail(40)
+        assert log.count('re-planned (') == len(replans), system.planner.tail(40)

@@ -86,6 +86,22 @@ def test_without():
     assert rest.ripe_ids == ['ripe2']
 
 
+def test_sigmas_default_to_the_truth_follow_their_fruits_and_are_checked():
+    import dataclasses
+
+    scene = Scene.from_yaml(config_path('scenes', 'c_iii.yaml'))
+    assert not scene.sigmas.any() and scene.sigmas.shape == (len(scene),)
+    sigmas = np.arange(len(scene)) * 1e-3
+    unsure = dataclasses.replace(scene, sigmas=sigmas)
+    rest = unsure.without(['target'])
+    keep = [i for i, name in enumerate(scene.ids) if name != 'target']
+    np.testing.assert_array_equal(rest.sigmas, sigmas[keep])
+    with pytest.raises(SceneError, match='sigmas'):
+        dataclasses.replace(scene, sigmas=-sigmas - 1e-3)
+    with pytest.raises(ShapeError, match='sigmas'):
+        dataclasses.replace(scene, sigmas=sigmas[:1])
+
+
 class TestBadScenes:
     @pytest.mark.parametrize(
         'entry, message',

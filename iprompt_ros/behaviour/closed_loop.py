@@ -41,6 +41,7 @@ import numpy as np
 
 from iprompt_ros.config.params import ClosedLoopParams, GripperParams
 from iprompt_ros.errors import IPrompError
+from iprompt_ros.planning.blending import start_from_state
 from iprompt_ros.planning.occlusion import swallowed
 from iprompt_ros.planning.picking import Plan
 from iprompt_ros.planning.planner import IProMPPlanner
@@ -108,8 +109,14 @@ def check(plan: Plan, elapsed: float, position: np.ndarray, now: Scene, planned:
     target_id = plan.target_id
     if target_id not in now or position[2] > plan.target[2] - params.freeze_distance:
         return None
+
+    def unsure(fruit_id: str) -> float:
+        # How far an estimate may move with nothing moving: both estimates' errors, in sigmas.
+        then = planned.sigmas[planned.index(fruit_id)] if fruit_id in planned else 0.0
+        return params.uncertainty_sigmas * math.hypot(then, now.sigmas[now.index(fruit_id)])
+
     moved = float(np.linalg.norm(now.fruit(target_id).position - plan.target))
-    if moved > params.target_tolerance:
+    if moved > params.target_tolerance + unsure(target_id):
         return Trigger(TARGET_MOVED, target_id, moved)
     times = dict(zip(plan.via_kinds, plan.via_times))
     ahead = {p.fruit_id: p for p in plan.pushes
@@ -128,19 +135,19 @@ def check(plan: Plan, elapsed: float, position: np.ndarray, now: Scene, planned:
         here = now.positions[i]
         if fruit_id in ahead:
             moved = float(np.linalg.norm(here - ahead[fruit_id].position))
-            if moved > params.fruit_tolerance:
+            if moved > params.fruit_tolerance + unsure(fruit_id):
                 return Trigger(PUSH_MOVED, fruit_id, moved)
             continue
         distance = float(np.linalg.norm(here - expected[fruit_id]))
-        candidates.append((fruit_id, distance, fruit_id in pushed))
+        candidates.append((fruit_id, distance, fruit_id in pushed, unsure(fruit_id)))
         offsets.append(here)
     if not candidates:
         return None
     # A fruit sits in the opening once the opening rises past its lower half (as SIP plans).
     lowered = np.array(offsets) - np.array([0.0, 0.0, 0.5 * gripper.fruit_radius_max])
     in_way = swallowed(path, lowered, gripper.opening_radius + params.intrusion_margin)
-    for (fruit_id, moved, was_pushed), hit in zip(candidates, in_way):
-        if hit and (was_pushed or moved > params.fruit_tolerance):
+    for (fruit_id, moved, was_pushed, margin), hit in zip(candidates, in_way):
+        if hit and (was_pushed or moved > params.fruit_tolerance + margin):
             return Trigger(IN_THE_WAY, fruit_id, moved)
     return None
 
@@ -276,11 +283,15 @@ class ClosedLoop:
         """Whether a detection ``elapsed`` s into the running trajectory should be checked."""
         return len(self.replans) < self.params.max_replans and elapsed >= self.next_check - 1e-9
 
-    def update(self, elapsed: float, position: np.ndarray, now: Scene) -> Plan | None:
+    def update(self, elapsed: float, position: np.ndarray, now: Scene,
+               state: tuple[np.ndarray, np.ndarray] | None = None) -> Plan | None:
         """Check the detections ``now`` with the arm at ``position (3,)``; re-plan if due.
 
         ``elapsed`` is the time (s) into the running trajectory. Returns the new plan (the loop
-        then follows it) or None.
+        then follows it) or None. With the arm's joint ``state`` ``(position, velocity)``, each
+        (3,), the new plan starts at it and blends into the plan over ``blend_time``
+        (:func:`~iprompt_ros.planning.blending.start_from_state`), as the controller will start
+        it; without, it starts at rest.
 
         Every attempt counts towards ``max_replans``, failed ones too (their error is kept): a pick
         never re-plans without bound.
@@ -294,6 +305,9 @@ class ClosedLoop:
             return None
         try:
             plan = replan(self.planner, self.plan.target_id, position, now, self.params)
+            if state is not None and self.params.blend_time > 0.0:
+                plan = start_from_state(plan, state[0], state[1], self.params.blend_time,
+                                        self.planner.kinematics)
         except IPrompError as exc:
             self.replans.append(Replan(elapsed, trigger, None, f'{type(exc).__name__}: {exc}'))
             return None

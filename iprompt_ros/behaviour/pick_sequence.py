@@ -151,11 +151,13 @@ class PickSequence:
         if not ok:
             self.picks_left = 0
 
-    def follow(self, now: float, scene: Scene,
-               position: Callable[[], np.ndarray | None]) -> Replan | None:
+    def follow(self, now: float, scene: Scene, position: Callable[[], np.ndarray | None],
+               state: Callable[[], tuple[np.ndarray, np.ndarray] | None] | None = None
+               ) -> Replan | None:
         """Check the running pick against the detections ``scene`` (the closed loop).
 
-        ``position()`` is where the arm is (None: not known). Returns the re-plan attempt made
+        ``position()`` is where the arm is (None: not known); ``state()`` its joint positions and
+        velocities, where a re-plan starts (None: at rest). Returns the re-plan attempt made
         (its ``plan`` None when planning failed; the loop follows a new plan), or None: no closed
         loop, no goal accepted yet, no check due, or the plan still holds. The detections name the
         fruits by their order (``ripe_<i>``, ``unripe_<j>``), which changes as fruits hide and
@@ -172,5 +174,5 @@ class PickSequence:
         if here is None:
             return None
         tried = len(loop.replans)
-        loop.update(elapsed, here, loop.track(scene))
+        loop.update(elapsed, here, loop.track(scene), state() if state is not None else None)
         return loop.replans[-1] if len(loop.replans) > tried else None

@@ -189,6 +189,15 @@ class ClosedLoopParams:
     match_distance: float = param('Detections name fruits by their order: each is matched by '
                                   'position to a fruit the pick knows, at most this far from '
                                   'where that fruit was at the last check (m)', 1e-3, 0.2)
+    blend_time: float = param('A re-plan starts at the arm\'s joint position and velocity and '
+                              'blends into the new plan over this long (s): a plan made from '
+                              'rest, spliced on mid-motion, asked more effort than the joints '
+                              'have (0: no blend)', 0.0, 2.0)
+    uncertainty_sigmas: float = param('A fruit counts as moved only beyond its tolerance plus '
+                                      'this many sigmas of the two estimates compared (the '
+                                      'plan\'s and the latest, Scene.sigmas): jitter of fused '
+                                      'detections is no move (0: the estimates taken as exact)',
+                                      0.0, 10.0)
 
     def __post_init__(self) -> None:
         validate(self, 'closed_loop')

@@ -297,14 +297,14 @@ def run_closed_loop(harvester: Harvester, planner: IProMPPlanner, plan: Plan, sc
         harvester.step()
         if harvester.phase != APPROACH or not loop.due(harvester.controller.elapsed):
             continue
-        q, _ = world.joint_state()
+        q, qd = world.joint_state()
         centres = world.fruits.positions()
         if perceive is not None:
             now = perceive(harvester.controller.elapsed)
         else:
             now = (detected_scene(scene, centres) if detector is None
                    else loop.track(detector(scene, centres)))
-        new = loop.update(harvester.controller.elapsed, kinematics.forward(q)[0], now)
+        new = loop.update(harvester.controller.elapsed, kinematics.forward(q)[0], now, (q, qd))
         if new is not None:
             harvester.preempt(JointTrajectory(*preempting_samples(new)))
     assert harvester.result is not None

@@ -83,8 +83,9 @@ from iprompt_ros.planning.picking import Plan, next_target
 from iprompt_ros.planning.scene import Scene
 from iprompt_ros.ros.awaiting import until
 from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog, service_failed
-from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions, joint_trajectory,
-                                         path_markers, time_stamp, to_seconds)
+from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions,
+                                         arm_joint_velocities, joint_trajectory, path_markers,
+                                         time_stamp, to_seconds)
 from iprompt_ros.ros.declare import (accept_integers_for_doubles, change_key, declare_parameters,
                                      planner_parameters, reader)
 from iprompt_ros.ros.detections import (Detections, decode_detections, in_planning_frame,
@@ -134,8 +135,9 @@ class PlannerNode(Node):
         self._unripe: Detections | None = None
         self._scene: Scene | None = None
         self._scene_stamp = None                  # header stamp of the pair self._scene came from
-        # the arm's joint positions, from the last usable state
+        # the arm's joint positions and velocities (None: not sent), from the last usable state
         self._joints: np.ndarray | None = None
+        self._joint_velocities: np.ndarray | None = None
         self._joint_states_seen = False
         guard = self._guard
         # Its turns on a synchronous simulation's clock (none on a real robot).
@@ -260,7 +262,7 @@ class PlannerNode(Node):
         if updated is not None:
             if updated.arm.joint_names != self._params.arm.joint_names:
                 # read for other joints: wait for a state naming these
-                self._joints = None
+                self._joints = self._joint_velocities = None
             if updated.tracking != self._params.tracking:
                 self._tracker = FruitTracker(updated.tracking)
             self._params, self._planner = updated, planner
@@ -298,6 +300,8 @@ class PlannerNode(Node):
         try:
             self._joints = arm_joint_positions(message.name, message.position, message.velocity,
                                                message.effort, self._params.arm.joint_names)
+            self._joint_velocities = arm_joint_velocities(message.name, message.velocity,
+                                                          self._params.arm.joint_names)
         except JointStateError as exc:
             self.joint_states_refused += 1
             self._log('warning', f'joint_states refused: {exc}', key='joint_states')
@@ -423,6 +427,12 @@ class PlannerNode(Node):
             return None
         return self._picks.start
 
+    def _arm_state(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The arm's joint positions and velocities (None: a state without velocities, or none)."""
+        if self._joints is None or self._joint_velocities is None:
+            return None
+        return self._joints, self._joint_velocities
+
     def _arm_position(self) -> np.ndarray | None:
         """Where the arm is, from the last usable joint_states (None: none yet)."""
         if self._joints is None:
@@ -528,7 +538,7 @@ class PlannerNode(Node):
 
     def _closed_loop(self, scene: Scene) -> None:
         """Check a pick under way against the detections ``scene``; re-plan and preempt if due."""
-        attempt = self._picks.follow(self._now(), scene, self._arm_position)
+        attempt = self._picks.follow(self._now(), scene, self._arm_position, self._arm_state)
         if attempt is None:
             return                                # nothing checked, or the plan still holds
         reason = f'{attempt.trigger} at {attempt.elapsed:.3f} s'

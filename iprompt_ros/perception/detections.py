@@ -172,7 +172,8 @@ class Detections:
         roots[:, 2] = table_top_z
         return Scene(ids=tuple(self.ids), ripe=np.asarray(self.ripe, dtype=bool),
                      positions=positions, stem_roots=roots, table_top_z=table_top_z,
-                     frame_id=self.frame_id, name=name)
+                     frame_id=self.frame_id, name=name,
+                     sigmas=largest_sigma(self.covariances) if len(self) else None)
 
     @classmethod
     def empty(cls, stamp: float = 0.0, frame_id: str = 'arm_base') -> 'Detections':

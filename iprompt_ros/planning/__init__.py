@@ -18,6 +18,8 @@ Algorithm 2, bottom up:
 :mod:`~iprompt_ros.planning.planner`
     :class:`IProMPPlanner`: the whole plan, a :class:`Plan` (:mod:`~iprompt_ros.planning.picking`,
     with the order of picks).
+:mod:`~iprompt_ros.planning.blending`
+    A re-plan started from the arm's state, position and velocity (:func:`start_from_state`).
 :mod:`~iprompt_ros.planning.occlusion`, :mod:`~iprompt_ros.planning.tracking`,
 :mod:`~iprompt_ros.planning.frames`
     Which fruits are in the funnel's way; which detection is which fruit; camera to arm frames.
@@ -25,6 +27,7 @@ Algorithm 2, bottom up:
     Seeded strawberry clusters by kind, in a tuning and a held-out split.
 """
 
+from iprompt_ros.planning.blending import start_from_state
 from iprompt_ros.planning.clusters import cluster_kind, occluded_cluster, split_seeds
 from iprompt_ros.planning.demonstrations import Demonstrations, make_demonstrations
 from iprompt_ros.planning.frames import FrameTransform
@@ -41,4 +44,4 @@ __all__ = ['Conditioning', 'Demonstrations', 'FrameTransform', 'Fruit', 'IProMPP
            'PathTiming', 'Plan', 'ProMP', 'Push', 'SIPResult', 'ScaraKinematics', 'Scene',
            'TimedJointPath', 'TimingLimits', 'cluster_kind', 'load_scene', 'make_demonstrations',
            'next_target', 'occluded_cluster', 'pick_order', 'plan_pushes', 'split_seeds',
-           'time_scale']
+           'start_from_state', 'time_scale']

@@ -143,6 +143,10 @@ class Scene:
         Stem roots, on the plane z = table_top_z.
     stiffness : array, shape (n,)
         Hinge stiffness per stem, NaN where the scene leaves it to the simulation's default.
+    sigmas : array, shape (n,)
+        How unsure each centre is: the largest standard deviation of its estimate (m); 0 for a
+        scene that is the truth (a scene file, the simulation's), set from the tracker's
+        covariances for a scene of detections (``Detections.to_scene``).
     """
 
     ids: tuple[str, ...]
@@ -155,6 +159,7 @@ class Scene:
     name: str = ''
     description: str = ''
     kind: str = ''
+    sigmas: np.ndarray = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         ids = tuple(str(i) for i in self.ids)
@@ -170,6 +175,12 @@ class Scene:
                      else np.asarray(self.stiffness, dtype=float).reshape(-1))
         if stiffness.shape != (n,):
             raise ShapeError(f'stiffness must have shape ({n},), got {stiffness.shape}')
+        sigmas = (np.zeros(n) if self.sigmas is None
+                  else np.asarray(self.sigmas, dtype=float).reshape(-1))
+        if sigmas.shape != (n,):
+            raise ShapeError(f'sigmas must have shape ({n},), got {sigmas.shape}')
+        if not np.all((sigmas >= 0.0) & np.isfinite(sigmas)):
+            raise SceneError('sigmas must be finite and >= 0')
         if not (math.isfinite(self.table_top_z) and abs(self.table_top_z) <= MAX_COORDINATE):
             raise SceneError(
                 f'table_top_z = {self.table_top_z} is not a finite height within '
@@ -209,7 +220,7 @@ class Scene:
             i = int(bad[0])
             raise SceneError(f'fruit {ids[i]}: stiffness {stiffness[i]} must be positive')
         for name, value in (('ids', ids), ('positions', positions), ('stem_roots', roots),
-                            ('ripe', ripe), ('stiffness', stiffness)):
+                            ('ripe', ripe), ('stiffness', stiffness), ('sigmas', sigmas)):
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
             object.__setattr__(self, name, value)
@@ -422,6 +433,7 @@ class Scene:
             name=self.name,
             description=self.description,
             kind=self.kind,
+            sigmas=self.sigmas[keep],
         )
 
 

@@ -72,6 +72,20 @@ def arm_joint_positions(names: Sequence[str], position: Sequence[float], velocit
     return values[[names.index(j) for j in joint_names]]
 
 
+def arm_joint_velocities(names: Sequence[str], velocity: Sequence[float],
+                         joint_names: Sequence[str]) -> np.ndarray | None:
+    """Return the velocities of ``joint_names`` (3,) from a JointState the arm's position came in.
+
+    None when the state leaves ``velocity`` empty (legal) or holds a non-finite one: a re-plan then
+    starts at rest. Call after :func:`arm_joint_positions` accepted the state.
+    """
+    names = list(names)
+    if len(velocity) != len(names):
+        return None
+    values = np.asarray(velocity, dtype=float)[[names.index(j) for j in joint_names]]
+    return values if np.all(np.isfinite(values)) else None
+
+
 def pose_values(poses: Sequence[Pose]) -> np.ndarray:
     """[x, y, z, qx, qy, qz, qw] of each pose, shape (n, 7)."""
     values = np.empty((len(poses), 7))
