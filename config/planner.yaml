@@ -97,3 +97,5 @@
       ripeness_memory: 12.0
       max_target_sigma: 0.003         # a target less sure than 3 mm is not picked (tuning: at 15 mm
                                       # a frame, 6 mm let swapped tracks through, 4.5 % spoiled)
+      target_rise_sigmas: 0.0         # the plan ends this many sigmas above the target's estimate;
+                                      # tuning, camera, 300 clusters: 0, 2 and 4 the same clean picks

@@ -427,3 +427,27 @@ def test_a_perception_given_twice_is_refused(capsys):
         evaluate.main(['--in-process', '--perception', 'camera,camera', '--no-progress'])
     assert exit_info.value.code == 2
     assert 'at most once' in capsys.readouterr().err
+
+
+def test_set_changes_a_planner_parameter_for_the_run(tmp_path):
+    output = tmp_path / 'set'
+    assert evaluate.main(['--in-process', '--scenes', 'c_iv', '--modes', 'iprompt', '--set',
+                          'timing.push_speed_max=0.1', '--output', str(output),
+                          '--no-progress']) == 0
+    slow = float(_rows(output / 'results.csv')[0]['execution_s'])
+    assert evaluate.main(['--in-process', '--scenes', 'c_iv', '--modes', 'iprompt', '--output',
+                          str(tmp_path / 'default'), '--no-progress']) == 0
+    assert slow > float(_rows(tmp_path / 'default' / 'results.csv')[0]['execution_s'])
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--in-process', '--set', 'no_such.parameter=1'], 'no_such.parameter'),
+    (['--in-process', '--set', 'timing.push_speed_max'], 'NAME=VALUE'),
+    (['--in-process', '--set', 'timing.push_speed_max=-1'], 'push_speed_max'),
+    (['--set', 'timing.push_speed_max=0.1'], 'needs --in-process'),
+])
+def test_a_bad_set_is_refused_in_one_line(capsys, args, message):
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.main([*args, '--no-progress'])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err

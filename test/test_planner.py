@@ -351,3 +351,18 @@ def test_mp2_interior_keeps_each_push_together_and_below_target_last(pushes, bel
     assert np.all(np.diff(contact_z) >= 0)
     no_below, no_below_kinds, _ = mp2_interior(made, None, 1e-8, 2e-8)
     assert no_below_kinds == kinds[:-1] and np.array_equal(no_below, points[:-1])
+
+
+def test_an_unsure_target_is_met_above_its_estimate_and_the_truth_as_before():
+    """tracking.target_rise_sigmas: the plan ends k sigma above the estimate; the beams stop it."""
+    scene = Scene.from_yaml(config_path('scenes', 'c_iv.yaml'))
+    planner = IProMPPlanner(PlannerParams.default().replace(**{'tracking.target_rise_sigmas': 2.0}))
+    exact = planner.plan(HOME, 'target', scene)
+    assert exact.positions[-1] == pytest.approx(scene.fruit('target').position, abs=1e-6)
+    sigma = 0.0015
+    unsure = dataclasses.replace(scene, sigmas=np.full(len(scene), sigma))
+    plan = planner.plan(HOME, 'target', unsure)
+    np.testing.assert_allclose(plan.positions[-1], scene.fruit('target').position
+                               + [0.0, 0.0, 2.0 * sigma], atol=1e-6)
+    # where the plan aims (what the closed loop compares against) is still the estimate
+    np.testing.assert_array_equal(plan.target, scene.fruit('target').position)

@@ -148,6 +148,11 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
         'noise:SIGMA[:PERSISTENT[:DROP]] (the truth with Gaussian errors, m); several, '
         'comma-separated (truth,camera), run every pick on each in turn, their tables side by '
         'side in one results.md; docs/perception.md')
+    parser.add_argument(
+        '--set', action='append', default=[], metavar='NAME=VALUE',
+        help='a planner parameter of config/planner.yaml for this run (--in-process), e.g. '
+        '--set tracking.target_rise_sigmas=2 (VALUE read as YAML); repeat for more: a sweep is a '
+        'run per value, on the tuning split')
     args = parser.parse_args(argv)
     chosen = args.scenes is not None or args.clusters
     if args.scenes is None:
@@ -170,6 +175,27 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     if specs != ['truth'] and not args.in_process:
         parser.error('--perception needs --in-process (over ROS the simulation\'s '
                      'detector.source parameter chooses)')
+    args.planner_params = None
+    if args.set:
+        if not args.in_process:
+            parser.error('--set needs --in-process (over ROS, give the nodes -p NAME:=VALUE)')
+        import yaml
+
+        from iprompt_ros.config.params import PlannerParams
+        from iprompt_ros.errors import IPrompError
+        flat = {}
+        for item in args.set:
+            name, sep, text = item.partition('=')
+            if not sep or not name:
+                parser.error(f'--set {item!r}: give NAME=VALUE')
+            try:
+                flat[name.strip()] = yaml.safe_load(text)
+            except yaml.YAMLError as exc:
+                parser.error(f'--set {item!r}: VALUE is not YAML ({exc})')
+        try:
+            args.planner_params = PlannerParams.default().replace(**flat)
+        except (IPrompError, TypeError, ValueError) as exc:
+            parser.error(f'--set: {exc}')
     # (label, perception); the truth is None: nothing to load (nor pybullet to import)
     args.perceived = [(spec, None) for spec in specs]
     if specs != ['truth']:
@@ -177,7 +203,8 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
             from iprompt_ros.config.params import PlannerParams
             from iprompt_ros.evaluation.perception import perception_from_spec
             from iprompt_ros.sim.params import SimParams
-            sim, tracking = SimParams.default(), PlannerParams.default().tracking
+            sim = SimParams.default()
+            tracking = (args.planner_params or PlannerParams.default()).tracking
             args.perceived = [(spec, perception_from_spec(spec, sim, tracking))
                               for spec in specs]
         except ValueError as exc:
@@ -277,7 +304,7 @@ def _main(argv: Sequence[str] | None) -> int:
             result = None
             for label, perception in args.perceived:
                 part = run_in_process(specs, modes, jobs, progress=not args.no_progress,
-                                      perception=perception)
+                                      perception=perception, params=args.planner_params)
                 for row in part.rows:
                     row.perception = label
                 result = part if result is None else result.merged(part)

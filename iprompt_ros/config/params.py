@@ -225,6 +225,10 @@ class TrackingParams:
     max_target_sigma: float = param('A pick whose target\'s estimate is less sure than this (its '
                                     'largest sigma, m) is refused with the reason, not attempted '
                                     'blind', 0.0, 1.0)
+    target_rise_sigmas: float = param('The plan ends this many sigmas of the target\'s estimate '
+                                      'above it: the funnel\'s beams stop the rise once the fruit '
+                                      'is inside, so a fruit estimated low is still swallowed (0: '
+                                      'aim at the estimate)', 0.0, 10.0)
 
     def __post_init__(self) -> None:
         validate(self, 'tracking')

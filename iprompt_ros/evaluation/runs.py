@@ -35,12 +35,12 @@ class Run:
 
 def run_in_process(
     specs: Sequence[PickSpec], modes: Sequence[str], jobs: int, progress: bool = True,
-    perception=None,
+    perception=None, params=None,
 ) -> Run:
     """Every pick in every mode without ROS (``--in-process``), ``jobs`` worker processes.
 
     ``perception`` (:mod:`iprompt_ros.evaluation.perception`; default the truth) is what the
-    planner is told.
+    planner is told; ``params`` the planner's parameters (default config/planner.yaml's).
     """
     from tqdm import tqdm
 
@@ -57,7 +57,7 @@ def run_in_process(
     ) as bar:
         results = evaluate_in_process([(spec.layout, spec.target) for spec in specs], tuple(modes),
                                       jobs=jobs, progress=lambda: bar.update(1),
-                                      perception=perception)
+                                      perception=perception, params=params)
     rows = [row_from_evaluation(spec, result)
             for spec, result in zip((spec for spec in specs for _ in modes), results)]
     return Run(rows=rows)

@@ -179,8 +179,21 @@ class IProMPPlanner:
         began = time.perf_counter()
         pp = self.params.promp
         start = as_point('start', start)
+        rise = self.target_rise(scene, target_id)
         return self._sip_then(scene, target_id, pp.approach_offset,
-                              lambda sip: self._plan_through(start, target_id, sip, began))
+                              lambda sip: self._plan_through(start, target_id, sip, began, rise))
+
+    def target_rise(self, scene: Scene, target_id: str) -> float:
+        """How far above its estimate the plan ends at the target (m).
+
+        ``tracking.target_rise_sigmas`` of the estimate's sigma (``Scene.sigmas``; 0 for the
+        truth). The funnel's beams end the rise as soon as the fruit is inside, so a fruit
+        estimated too low is still swallowed, and one estimated right is met as before.
+        """
+        if target_id not in scene:
+            return 0.0
+        return float(self.params.tracking.target_rise_sigmas
+                     * scene.sigmas[scene.index(target_id)])
 
     def _sip_then(self, scene: Scene, target_id: str, approach_offset: float,
                   build: Callable[[SIPResult], Plan]) -> Plan:
@@ -209,11 +222,12 @@ class IProMPPlanner:
         return build(sip)
 
     def _plan_through(
-        self, start: np.ndarray, target_id: str, sip: SIPResult, began: float
+        self, start: np.ndarray, target_id: str, sip: SIPResult, began: float, rise: float = 0.0
     ) -> Plan:
         """Algorithm 2 after SIP: conditioning through SIP's via-points, IK, timing."""
         params, pp = self.params, self.params.promp
-        target, interior_points, kinds, layout, mp2_var = self._mp2_via_points(target_id, sip)
+        target, interior_points, kinds, layout, mp2_var = self._mp2_via_points(target_id, sip,
+                                                                               rise)
         approach = target - np.array([0.0, 0.0, pp.approach_offset])
         kin = self.kinematics
         mp1, mp2 = self.learn_folded(start, target, self.mp2_basis_count(len(layout.via_phases)))
@@ -260,12 +274,13 @@ class IProMPPlanner:
             ('start', 'approach', *kinds, 'target'), clipped, began, params.timing.mode,
         )
 
-    def _mp2_via_points(self, target_id: str, sip: SIPResult
+    def _mp2_via_points(self, target_id: str, sip: SIPResult, rise: float = 0.0
                         ) -> tuple[np.ndarray, np.ndarray, list[str], 'PlanLayout', tuple]:
         """Return MP2's via-points from SIP's decisions (Algorithm 2), refusing a blocked target.
 
-        The target, the interior points (k, 3) between p_bs and it and their kinds, the layout of
-        their phases and the desired variances of MP2's via-points (k + 2,).
+        The target (``rise`` m above SIP's, :meth:`target_rise`), the interior points (k, 3)
+        between p_bs and it and their kinds, the layout of their phases and the desired variances
+        of MP2's via-points (k + 2,).
         """
         pp = self.params.promp
         if sip.blocked:
@@ -275,10 +290,10 @@ class IProMPPlanner:
             raise NotPickableError(
                 f'{target_id} is not pickable cleanly: {reasons}', sip.blocked, sip
             )
-        target = sip.target_position
-        below = target - np.array(
+        below = sip.target_position - np.array(
             [0.0, 0.0, self.params.gripper.fruit_radius_max + pp.below_target_margin]
         )
+        target = sip.target_position + np.array([0.0, 0.0, rise])
         interior_points, kinds, variances = mp2_interior(
             sip.pushes,
             below if self.params.sip.pushing else None,
@@ -456,8 +471,10 @@ class IProMPPlanner:
             )
         rise = float(target[2] - position[2])
         scene = self._not_yet_passed(scene, target_id, position, rise)
+        lift = self.target_rise(scene, target_id)
         return self._sip_then(scene, target_id, rise,
-                              lambda sip: self._plan_rest_through(position, target_id, sip, began))
+                              lambda sip: self._plan_rest_through(position, target_id, sip, began,
+                                                                  lift))
 
     def _not_yet_passed(
         self, scene: Scene, target_id: str, position: np.ndarray, rise: float
@@ -482,10 +499,11 @@ class IProMPPlanner:
         return scene.without(passed) if passed else scene
 
     def _plan_rest_through(self, position: np.ndarray, target_id: str, sip: SIPResult,
-                           began: float) -> Plan:
+                           began: float, rise: float = 0.0) -> Plan:
         """:meth:`_plan_through` for MP2 alone, from ``position``."""
         pp = self.params.promp
-        target, interior_points, kinds, layout, mp2_var = self._mp2_via_points(target_id, sip)
+        target, interior_points, kinds, layout, mp2_var = self._mp2_via_points(target_id, sip,
+                                                                               rise)
         kin = self.kinematics
         mp1, mp2 = self.learn_folded(
             position, target, self.mp2_basis_count(len(layout.via_phases))
