@@ -91,6 +91,8 @@
       process_noise: 0.002            # a hanging fruit wanders 2 mm per s^0.5 unseen
       gate: 4.0                       # a detection within 4 sigmas of a fruit's estimate is it
       min_gate: 0.008                 # ... or within 8 mm, however sure the estimate
+      jump_gate: 0.02                 # a fruit pushed up to 2 cm between frames keeps its name (under
+                                      # 2 r_f_max: two fruits' centres are never that close)
       confirm: 2                      # planned on from its second detection
       forget_after: 3.0               # forgotten after 3 s unseen (the funnel hides fruits)
       ripeness_error: 0.05            # the detector's ripeness is about 95 % right

@@ -451,3 +451,20 @@ def test_a_bad_set_is_refused_in_one_line(capsys, args, message):
         evaluate.main([*args, '--no-progress'])
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_over_ros_the_planner_is_told_what_the_camera_sees(ros_env, tmp_path):
+    """--perception camera over ROS: the simulation's camera detector, planner_node's tracker."""
+    output = tmp_path / 'camera'
+    run = _evaluate(['--scenes', 'c_iv,fig7b', '--random', '0', '--modes', 'iprompt',
+                     '--perception', 'camera', '--output', str(output)], ros_env, timeout=240)
+    assert run.returncode == 0, run.stdout + run.stderr
+    rows = _rows(output / 'results.csv')
+    assert [(r['scene'], r['perception'], r['outcome']) for r in rows] == [
+        ('c_iv', 'camera', 'cut'), ('fig7b', 'camera', 'cut')], rows
+    planner_log = (output / 'logs' / 'iprompt' / 'planner_node.log').read_text()
+    sim_log = (output / 'logs' / 'iprompt' / 'harvester_sim_node.log').read_text()
+    # the graph ran as asked: the node's camera model, its Detection3DArray through the
+    # planner's tracker, whose names (fruit_<k>) the picks carry (a PoseArray pair's: ripe_<k>)
+    assert 'detections: camera (3 view(s))' in sim_log, sim_log[:2000]
+    assert 'pick of fruit_' in planner_log and 'pick of ripe_' not in planner_log, planner_log

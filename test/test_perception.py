@@ -194,6 +194,56 @@ def test_a_fruit_missing_from_frames_keeps_its_name_and_a_ripe_error_does_not_re
     assert [t.ripe for t in sorted(tracker.confirmed(), key=lambda t: t.truth)] == [True, False]
 
 
+def test_a_pushed_fruit_keeps_its_name_and_leaves_no_ghost_where_it_was():
+    """A push moves a fruit 15 mm between frames: beyond its gate, not beyond ``jump_gate``."""
+    tracker = FruitTracker(TRACKING)
+    still, pushed = np.array([0.0, 0.25, 0.3]), np.array([0.035, 0.25, 0.28])
+    root = np.array([[0.0, 0.25, 0.4], [0.035, 0.25, 0.4]])
+
+    def frame(stamp, positions):
+        return Detections(('a', 'b'), np.array(positions), np.broadcast_to(
+            np.eye(3) * 1e-6, (2, 3, 3)).copy(), np.array([True, False]), np.ones(2), root, stamp,
+            truth=np.array([0, 1]))
+
+    for k in range(5):
+        tracker.update(frame(0.1 * k, [still, pushed]))
+    names = {t.truth: t.name for t in tracker.confirmed()}
+    moved = pushed + [0.015, 0.0, 0.0]
+    tracker.update(frame(0.5, [still, moved]))
+    tracker.update(frame(0.6, [still, moved]))
+    assert len(tracker.tracks) == 2
+    assert {t.truth: t.name for t in tracker.confirmed()} == names
+    estimate = {t.truth: t.mean for t in tracker.confirmed()}[1]
+    np.testing.assert_allclose(estimate, moved, atol=1e-4)
+    # without the jump, the old track lives on where the fruit was: a ghost 15 mm from it
+    ghosts = FruitTracker(dataclasses.replace(TRACKING, jump_gate=0.0))
+    for k in range(5):
+        ghosts.update(frame(0.1 * k, [still, pushed]))
+    ghosts.update(frame(0.5, [still, moved]))
+    assert len(ghosts.tracks) == 3
+
+
+def test_two_tracks_of_one_fruit_are_fused():
+    """Two tracks that converged on one fruit (a view each) become one, the older name kept."""
+    from iprompt_ros.perception.tracker import Track
+
+    tracker = FruitTracker(TRACKING)
+    fruit, root = np.array([0.0, 0.25, 0.3]), np.array([0.0, 0.25, 0.4])
+    covariance = np.eye(3) * 0.0015 ** 2
+    tracker.tracks = [Track('fruit_0', fruit.copy(), covariance.copy(), 2.0, root, 4, 0.0, 0.0),
+                      Track('fruit_1', fruit + [0.0, 0.003, 0.0], covariance.copy(), 1.0, root,
+                            3, 0.0, 0.0),
+                      Track('fruit_2', fruit + [0.03, 0.0, 0.0], covariance.copy(), -2.0, root,
+                            5, 0.0, 0.0)]
+    tracker.update(Detections.empty(0.1))
+    assert [t.name for t in tracker.tracks] == ['fruit_0', 'fruit_2']
+    fused = tracker.tracks[0]
+    np.testing.assert_allclose(fused.mean, fruit + [0.0, 0.0015, 0.0], atol=1e-9)
+    assert fused.hits == 7 and fused.ripe_odds == pytest.approx(3.0)
+    grown = covariance + np.eye(3) * TRACKING.process_noise ** 2 * 0.1   # 0.1 s unseen
+    np.testing.assert_allclose(fused.covariance, grown / 2, rtol=1e-6, atol=1e-15)
+
+
 def test_the_truth_is_reported_as_it_is():
     positions = np.array([[0.0, 0.25, 0.3], [np.nan] * 3])
     roots = np.array([[0.0, 0.25, 0.4]] * 2)

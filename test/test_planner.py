@@ -356,7 +356,8 @@ def test_mp2_interior_keeps_each_push_together_and_below_target_last(pushes, bel
 def test_an_unsure_target_is_met_above_its_estimate_and_the_truth_as_before():
     """tracking.target_rise_sigmas: the plan ends k sigma above the estimate; the beams stop it."""
     scene = Scene.from_yaml(config_path('scenes', 'c_iv.yaml'))
-    planner = IProMPPlanner(PlannerParams.default().replace(**{'tracking.target_rise_sigmas': 2.0}))
+    params = PlannerParams.default().replace(**{'tracking.target_rise_sigmas': 2.0})
+    planner = IProMPPlanner(params)
     exact = planner.plan(HOME, 'target', scene)
     assert exact.positions[-1] == pytest.approx(scene.fruit('target').position, abs=1e-6)
     sigma = 0.0015

@@ -143,7 +143,7 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.add_argument(
         '--perception', default='truth',
-        help='what the planner is told (--in-process): truth (default), camera (the simulated '
+        help='what the planner is told: truth (default), camera (the simulated '
         'RGB-D camera and detector model of config/harvester_sim.yaml, fused by the tracker) or '
         'noise:SIGMA[:PERSISTENT[:DROP]] (the truth with Gaussian errors, m); several, '
         'comma-separated (truth,camera), run every pick on each in turn, their tables side by '
@@ -172,9 +172,6 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     specs = _list(args.perception)
     if not specs or len(set(specs)) != len(specs):
         parser.error(f'--perception {args.perception!r}: give each perception at most once')
-    if specs != ['truth'] and not args.in_process:
-        parser.error('--perception needs --in-process (over ROS the simulation\'s '
-                     'detector.source parameter chooses)')
     args.planner_params = None
     if args.set:
         if not args.in_process:
@@ -309,15 +306,18 @@ def _main(argv: Sequence[str] | None) -> int:
                     row.perception = label
                 result = part if result is None else result.merged(part)
         else:
-            result = run(
-                specs,
-                modes,
-                output,
-                args.timeout,
-                jobs,
-                base_domain,
-                progress=not args.no_progress,
-            )
+            from iprompt_ros.evaluation.perception import ros_arguments
+            result = None
+            for label, perception in args.perceived:
+                # several perceptions: each its own bags and logs
+                where = output / label.replace(':', '_') if len(args.perceived) > 1 else output
+                part = run(specs, modes, where, args.timeout, jobs, base_domain,
+                           progress=not args.no_progress, arguments=ros_arguments(perception))
+                for row in part.rows:
+                    row.perception = label
+                result = part if result is None else result.merged(part)
+                if part.interrupted or part.error:
+                    break
     finally:
         signal.signal(signal.SIGTERM, previous)
     kinds = {spec.scene: spec.layout.kind for spec in specs}

@@ -216,6 +216,10 @@ class TrackingParams:
     gate: float = param('A detection is matched to a fruit within this many sigmas of the '
                         'fruit\'s estimate (Mahalanobis distance)', 0.5, 100.0)
     min_gate: float = param('... or within this distance, whatever the sigmas say (m)', 0.0, 0.1)
+    jump_gate: float = param('A detection matched to no fruit is a fruit that moved (a push) when '
+                             'a fruit not detected in this frame was within this distance (m): '
+                             'it keeps its name and takes the new position (0: never)', 0.0,
+                             0.1)
     confirm: int = param('Detections of a fruit before it is planned on', 1, 100)
     forget_after: float = param('A fruit not detected for this long is forgotten (s)', 0.0, 3600.0)
     ripeness_error: float = param('How often the detector calls ripeness wrong: the weight of '

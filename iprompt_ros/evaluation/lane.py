@@ -53,12 +53,13 @@ class Lane:
         timeout: float,
         stop: threading.Event,
         on_pick: Callable[[PickRow], None],
+        arguments: dict[str, list[str]] | None = None,
     ) -> None:
         self.mode, self.specs, self.domain, self.timeout = mode, list(specs), domain, timeout
         self.stop_event, self.on_pick = stop, on_pick
         self.bag = output / 'bags' / mode
         self.log_dir = output / 'logs' / mode
-        self.graph = LaneGraph(mode, self.specs[0].source, domain, self.log_dir, stop)
+        self.graph = LaneGraph(mode, self.specs[0].source, domain, self.log_dir, stop, arguments)
         self.children = self.graph.children
         self.rows: list[PickRow] = []
         # picks tried again: the planner had not yet taken up the new scene
@@ -80,6 +81,16 @@ class Lane:
                                  resend=2.0).results[0]
         if not result.successful:
             raise PickFailure('error', f'{SIM} refused the scene {spec.source}: {result.reason}')
+        if PLANNER in self.graph.nodes:
+            # the planner's label of its plan reports; a new scene also resets its fruit tracker
+            # (detections_input: detection3d), whose fruits are none of the old scene's
+            request = SetParameters.Request(parameters=[Parameter(
+                name='scene', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                   string_value=spec.scene))])
+            result = self.graph.call(self.graph.planner_parameters, request,
+                                     f'{PLANNER}: set scene', resend=2.0).results[0]
+            if not result.successful:
+                raise PickFailure('error', f'{PLANNER} refused the scene label: {result.reason}')
         answer = self.graph.call(self.graph.reset, Trigger.Request(), f'{SIM}/reset', resend=2.0)
         if not answer.success:
             raise PickFailure('error', f'{SIM}/reset: {answer.message}')

@@ -92,8 +92,10 @@ class LaneGraph:
     """
 
     def __init__(self, mode: str, first_scene: str, domain: int, log_dir: Path,
-                 stop: threading.Event) -> None:
+                 stop: threading.Event, arguments: dict[str, list[str]] | None = None) -> None:
         self.mode, self.first_scene, self.domain, self.stop_event = mode, first_scene, domain, stop
+        # more ROS arguments per node (what the planner is told: ros_arguments of a perception)
+        self.arguments = dict(arguments or {})
         self.children = Children(log_dir, node_env(domain, localhost=False, source_tree=False))
         self.nodes = (SIM,) if mode == 'vertical' else (SIM, PLANNER)
         self.pushing = mode in ('iprompt', CLOSED_LOOP)
@@ -123,6 +125,7 @@ class LaneGraph:
         self.harvester = HarvesterClient(self.node, self.executor)
         client = self.harvester.client
         self.set_parameters = client(SetParameters, f'/{SIM}/set_parameters')
+        self.planner_parameters = client(SetParameters, f'/{PLANNER}/set_parameters')
         self.reset = client(Trigger, f'/{SIM}/reset')
         self.pick_next = client(Trigger, f'/{PLANNER}/pick_next')
         self.set_pushing = client(SetBool, f'/{PLANNER}/set_pushing')
@@ -239,7 +242,8 @@ class LaneGraph:
             [f'/{PLANNER}'] if PLANNER in self.nodes else [])
         self.children.start(SIM, ['-p', 'real_time_factor:=0.0', '-p', 'gui:=false',
                                   '-p', f'scene:={self.first_scene}',
-                                  '-p', f'sync.wait_for:={",".join(participants)}'])
+                                  '-p', f'sync.wait_for:={",".join(participants)}',
+                                  *self.arguments.get(SIM, [])])
         if PLANNER in self.nodes:
             self.children.start(
                 PLANNER,
@@ -254,6 +258,7 @@ class LaneGraph:
                     f'sip.pushing:={"true" if self.pushing else "false"}',
                     '-p',
                     f'closed_loop.enabled:={"true" if self.mode == CLOSED_LOOP else "false"}',
+                    *self.arguments.get(PLANNER, []),
                 ],
             )
         self.wait(self.reset.service_is_ready, START_TIMEOUT, f'{SIM} to come up', graph=True)

@@ -123,6 +123,24 @@ def perception_from_spec(spec: str, sim: SimParams, tracking: TrackingParams,
                      '[:DROP]]')
 
 
+def ros_arguments(perception: Perception | None) -> dict[str, list[str]]:
+    """Return the ROS arguments per node that make a graph perceive as ``perception`` does.
+
+    harvester_sim_node detects with the same detector model (``detector.source`` and its noise
+    figures), planner_node fuses its Detection3DArray with the same tracker
+    (``detections_input: detection3d``). None (the truth): none.
+    """
+    if perception is None:
+        return {}
+    d = perception.detector
+    sim = ['-p', f'detector.source:={d.source}']
+    if d.source == 'noise':
+        sim += ['-p', f'detector.noise_sigma:={d.noise_sigma!r}',
+                '-p', f'detector.noise_persistent:={d.noise_persistent!r}',
+                '-p', f'detector.noise_drop:={d.noise_drop!r}']
+    return {'harvester_sim_node': sim, 'planner_node': ['-p', 'detections_input:=detection3d']}
+
+
 def perceived_scene(perception: Perception, world: World, scene: Scene, target_id: str,
                     seed: int) -> tuple[Scene, str]:
     """Return the scene the planner is told before the pick, and the target's name in it.

@@ -323,8 +323,8 @@ def _sections(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[s
             shown.append(subset)
             parts += [f'{level} {title}', '', summary_table(subset, modes), '']
     if bundled:
-        parts += [f'{level} Scenes of --scenes, pick by pick', '', scene_table(rows, modes, bundled),
-                  '']
+        parts += [f'{level} Scenes of --scenes, pick by pick', '',
+                  scene_table(rows, modes, bundled), '']
     return parts
 
 

@@ -64,7 +64,13 @@ def run_in_process(
 
 
 def run(specs: Sequence[PickSpec], modes: Sequence[str], output: Path, timeout: float, jobs: int,
-        base_domain: int, progress: bool = True) -> Run:
+        base_domain: int, progress: bool = True,
+        arguments: dict[str, list[str]] | None = None) -> Run:
+    """Every pick in every mode over ROS: a lane per mode, ``jobs`` at once.
+
+    ``arguments`` adds ROS arguments per node name (``harvester_sim_node``, ``planner_node``):
+    what the planner is told (:func:`~iprompt_ros.evaluation.perception.ros_arguments`).
+    """
     from tqdm import tqdm
 
     outcome = Run()
@@ -96,7 +102,7 @@ def run(specs: Sequence[PickSpec], modes: Sequence[str], output: Path, timeout: 
         try:
             if stop.is_set():
                 return
-            lane = Lane(mode, specs, domain, output, timeout, stop, on_pick)
+            lane = Lane(mode, specs, domain, output, timeout, stop, on_pick, arguments)
             lanes[mode] = lane
             try:
                 lane.run()

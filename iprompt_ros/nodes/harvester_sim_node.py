@@ -214,7 +214,8 @@ class HarvesterSimNode(Node):
         self.get_logger().info(
             f'scene {self._value("scene") or "(empty)"}, time step '
             f'{self._dt * 1e3:.3f} ms, real_time_factor {self._rtf:g}; controller(s) '
-            f'{", ".join(a.action_name for a in self.arms)}'
+            f'{", ".join(a.action_name for a in self.arms)}; detections: {self._source}'
+            + (f' ({len(self._views)} view(s))' if self._source == 'camera' else '')
         )
 
     # -- parameters -------------------------------------------------------------------------------

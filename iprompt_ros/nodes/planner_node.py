@@ -428,7 +428,7 @@ class PlannerNode(Node):
         return self._picks.start
 
     def _arm_state(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The arm's joint positions and velocities (None: a state without velocities, or none)."""
+        """Return the arm's joint positions and velocities (None: none, or without velocities)."""
         if self._joints is None or self._joint_velocities is None:
             return None
         return self._joints, self._joint_velocities

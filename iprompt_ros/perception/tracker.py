@@ -179,8 +179,24 @@ class FruitTracker:
             rows, columns = linear_sum_assignment(np.where(within, mahalanobis, _BEYOND))
             keep = within[rows, columns]
             assigned[rows[keep]] = columns[keep]
+            jumped = self._jumps(metres, assigned, stamp)
+        else:
+            jumped = {}
         vote = math.log((1.0 - p.ripeness_error) / p.ripeness_error)
+        for d, t in jumped.items():
+            # the fruit was pushed: its old estimate says nothing of where it is now
+            track = self.tracks[t]
+            track.mean = detections.positions[d].copy()
+            track.covariance = detections.covariances[d].copy()
+            track.hits += 1
+            track.stamp = track.updated = stamp
+            track.truth = int(detections.truth[d])
+            ripe = bool(detections.ripe[d])
+            track.ripe_odds = min(max(track.ripe_odds + (vote if ripe else -vote),
+                                      -p.ripeness_memory), p.ripeness_memory)
+            assigned[d] = -2                       # neither updated below nor a new track
         updated = np.flatnonzero(assigned >= 0)
+        jumps = len(jumped)
         if len(updated):
             # the Kalman update of every assigned track at once: K = P (P + R)^-1
             tracks = [self.tracks[t] for t in assigned[updated].tolist()]
@@ -200,7 +216,7 @@ class FruitTracker:
                 track.hits += 1
                 track.stamp = stamp
                 track.truth = int(detections.truth[d])
-        for d in np.flatnonzero(assigned < 0).tolist():
+        for d in np.flatnonzero(assigned == -1).tolist():
             ripe = bool(detections.ripe[d])
             self.tracks.append(Track(
                 f'fruit_{self._named}', detections.positions[d].copy(),
@@ -209,8 +225,74 @@ class FruitTracker:
             self._named += 1
         before = len(self.tracks)
         self.tracks = [t for t in self.tracks if stamp - t.stamp <= p.forget_after]
-        self.last_update = (int((assigned >= 0).sum()), int((assigned < 0).sum()),
-                            before - len(self.tracks))
+        forgotten = before - len(self.tracks)
+        self._merge_converged()
+        self.last_update = (int((assigned >= 0).sum()) + jumps, int((assigned == -1).sum()),
+                            forgotten)
+
+    def _jumps(self, metres: np.ndarray, assigned: np.ndarray, stamp: float) -> dict[int, int]:
+        """Return the detections (index: track) of fruits that moved beyond their gates.
+
+        A pushed fruit moves centimetres in a tenth of a second, far beyond what the random walk
+        expects of a hanging one: its detection fell outside its track's gate, started a track
+        of its own, and the old one lived on where the fruit had been. Two estimates 9-15 mm
+        apart made planner_node refuse the scene as implausible, frame after frame, during the
+        picks over ROS. Detections left over are matched, nearest first, to tracks not detected
+        in this frame (by another view either) within ``jump_gate`` metres: closer than two
+        fruits' centres can be.
+        """
+        p = self.params
+        if p.jump_gate <= 0.0:
+            return {}
+        free = np.flatnonzero(assigned < 0)
+        taken = set(assigned[assigned >= 0].tolist())
+        missed = np.array([t for t, track in enumerate(self.tracks)
+                           if t not in taken and track.stamp < stamp], dtype=int)
+        if not len(free) or not len(missed):
+            return {}
+        cost = metres[np.ix_(free, missed)]
+        rows, columns = linear_sum_assignment(np.where(cost <= p.jump_gate, cost, _BEYOND))
+        keep = cost[rows, columns] <= p.jump_gate
+        return {int(free[r]): int(missed[c]) for r, c in zip(rows[keep], columns[keep])}
+
+    def _merge_converged(self) -> None:
+        """Fuse tracks that have become one fruit: within ``min_gate`` and ``gate`` sigmas.
+
+        A detection beyond every track's gate starts a track; when it was a fruit already tracked
+        (another view's biased sight of it), the two tracks converge and both live on, fed by a
+        view each. Planned on, they were two fruits 2 mm apart: planner_node refused the scene as
+        implausible in frame after frame, and in process the duplicate stood in the funnel's
+        way. Two fruits' centres are at least ``2 r_f`` (some 3 cm) apart, far beyond
+        ``min_gate``. The older track (fewer in its name) keeps its name, the fused estimate and
+        the hits of both.
+        """
+        p = self.params
+        if len(self.tracks) < 2:
+            return
+        means = np.array([t.mean for t in self.tracks])
+        metres = np.linalg.norm(means[:, None] - means[None], axis=2)
+        close = np.triu(metres <= p.min_gate, 1)
+        if not close.any():
+            return
+        covariances = np.array([t.covariance for t in self.tracks])
+        mahalanobis, _ = distances(means, covariances, means, covariances)
+        gone: set[int] = set()
+        for i, j in zip(*np.nonzero(close & (mahalanobis <= p.gate))):
+            if i in gone or j in gone:
+                continue
+            keep, other = self.tracks[i], self.tracks[j]
+            information = np.linalg.inv(keep.covariance) + np.linalg.inv(other.covariance)
+            covariance = np.linalg.inv(information)
+            keep.mean = covariance @ (np.linalg.solve(keep.covariance, keep.mean)
+                                      + np.linalg.solve(other.covariance, other.mean))
+            keep.covariance = 0.5 * (covariance + covariance.T)
+            keep.ripe_odds = min(max(keep.ripe_odds + other.ripe_odds, -p.ripeness_memory),
+                                 p.ripeness_memory)
+            keep.hits += other.hits
+            keep.stamp, keep.updated = max(keep.stamp, other.stamp), max(keep.updated,
+                                                                         other.updated)
+            gone.add(int(j))
+        self.tracks = [t for k, t in enumerate(self.tracks) if k not in gone]
 
     def confirmed(self) -> list[Track]:
         """Return the tracks seen at least ``confirm`` times, in the order first seen."""
