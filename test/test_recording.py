@@ -7,7 +7,9 @@ and hashes, metadata.yaml while and after writing, recovery of truncated files, 
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -37,6 +39,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 from iprompt_ros.bag import (MAGIC, BagError, BagWriter, bag_info, definitions,  # noqa: E402
                              iter_raw_messages, normalize_qos_profiles, qos_profile, read_metadata,
                              recover)
+from iprompt_ros.bag import writer as writer_module  # noqa: E402
 from iprompt_ros.cli import bag as bag_tool  # noqa: E402
 
 with warnings.catch_warnings():
@@ -447,6 +450,113 @@ def test_recover_keeps_original_qos_hashes_and_compression(tmp_path):
     with open(source / 'source_0.mcap', 'rb') as stream:
         summary = make_reader(stream).get_summary()
     assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {'zstd'}
+
+
+# ------------------------------------------------------------------------------------- full disk
+
+class FullDisk:
+    """A bag file on a disk with ``room`` bytes left (None: plenty).
+
+    As a full disk does, a write takes what fits, and once nothing fits it fails with ENOSPC.
+    """
+
+    def __init__(self, file) -> None:
+        self.file, self.room, self.refused = file, None, 0
+
+    def write(self, data) -> int:
+        if self.room is not None:
+            if self.room == 0:
+                self.refused += 1
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            data = bytes(data[:self.room])
+            self.room -= len(data)
+        return self.file.write(data)
+
+    def __getattr__(self, name: str):
+        return getattr(self.file, name)
+
+
+@pytest.fixture
+def full_disk(monkeypatch) -> list[FullDisk]:
+    """Every bag file the writer opens is on a FullDisk (the list holds them)."""
+    disks: list[FullDisk] = []
+
+    def opener(path, *args, **kwargs):
+        file = open(path, *args, **kwargs)
+        if not str(path).endswith('.mcap'):
+            return file
+        disks.append(FullDisk(file))
+        return disks[-1]
+    monkeypatch.setattr(writer_module, 'open', opener, raising=False)
+    return disks
+
+
+def read_counts(bag: Path) -> dict[str, int]:
+    """How many messages each reader reads, and what metadata.yaml and the info command say."""
+    with open(bag / 'bag_0.mcap', 'rb') as stream:
+        by_mcap = sum(1 for _ in make_reader(stream).iter_messages())
+    info = bag_info(bag)
+    return {'metadata.yaml': read_metadata(bag)['message_count'], 'mcap': by_mcap,
+            'iprompt': sum(1 for _ in iter_raw_messages(bag)), 'info': info.message_count}
+
+
+@pytest.mark.parametrize('disk', ['has room again', 'stays full'])
+def test_a_failed_write_is_not_counted_as_written(tmp_path, full_disk, disk):
+    """900 published, 5 write errors: metadata.yaml and the log said 900, the file held 562.
+
+    The file refused chunks, the writer counted them all the same and wrote on after the bytes
+    it lost, so the rest of the file was damaged (rosbags and mcap read 550). Now what the file
+    refuses waits in memory until it takes it (a disk with room again) and only then counts; a
+    disk still full at close leaves a file cut short that metadata.yaml describes and recover
+    completes, and the messages it never took are listed as not written.
+    """
+    bag = tmp_path / 'bag'
+    # a disk that stays full: the writer holds 8,000 bytes for it, then refuses messages too
+    limit = {'max_backlog': 8000} if disk == 'stays full' else {}
+    writer = BagWriter(bag, chunk_size=2000, flush_period=None, metadata_period=None, **limit)
+    writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    file, = full_disk
+    errors, published = 0, 900
+    for i in range(published):
+        if i == 300:
+            file.room = 700                  # the disk fills in the middle of a chunk
+        if i == 600 and disk == 'has room again':
+            file.room = None                 # a log rotated away
+        try:
+            writer.write('/clock', exact_cdr(sample('/clock', i)), 1000 + i)
+            writer.poll()
+        except BagError as exc:
+            errors += 1
+            assert 'No space left on device' in str(exc)
+    assert errors and file.refused
+    if disk == 'has room again':
+        writer.close()
+        # everything is in the file, and the file is whole for every reader
+        assert read_counts(bag) == dict.fromkeys(['metadata.yaml', 'mcap', 'iprompt', 'info'],
+                                                 published)
+        assert bag_info(bag).complete and not bag_info(bag).damaged
+        assert 'not_recorded' not in (read_metadata(bag)['custom_data'] or {})
+        assert [m.ros_msg.clock.sec for m in read_ros2_messages(str(bag / 'bag_0.mcap'))] == [
+            1000 + i for i in range(published)]
+        return
+    with pytest.raises(BagError, match='No space left on device'):
+        writer.close()
+    metadata = read_metadata(bag)
+    info = bag_info(bag)
+    in_file = info.message_count
+    assert not info.complete and 0 < in_file < published
+    # metadata.yaml states what the file holds, the rest is listed as not written
+    assert metadata['message_count'] == in_file == metadata_counts(bag)['/clock']
+    assert writer.message_count == in_file
+    refused = json.loads(metadata['custom_data']['not_recorded'])
+    assert [(e['topic'], e['type']) for e in refused] == [('/clock', 'rosgraph_msgs/msg/Clock')]
+    assert refused[0]['messages'] == published - in_file
+    assert 'No space left on device' in refused[0]['reason']
+    # the info command says it needs a recover, which keeps exactly what metadata.yaml stated
+    assert bag_tool.main(['info', str(bag)]) == 1
+    report = recover(bag)
+    assert report.messages == in_file
+    assert read_counts(bag) == dict.fromkeys(['metadata.yaml', 'mcap', 'iprompt', 'info'], in_file)
 
 
 # ------------------------------------------------------------------------------------ command line
