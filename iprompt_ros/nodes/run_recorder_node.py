@@ -350,8 +350,14 @@ class RunRecorderNode(Node):
             self._counters.close()      # its counts are final before the bag states them
             self._counters = None
         first = not self._writer.closed
-        directory = self._writer.close()
+        try:
+            directory = self._writer.close()
+        except BagError:
+            if first:       # the caller logs the error; what is missing is said all the same
+                self._warn_not_recorded()
+            raise
         if first:
+            # message_count is what the file holds (what metadata.yaml states), nothing more
             counts = ', '.join(
                 f'{name} {info.message_count}' for name, info in self._writer.topics.items()
             )
@@ -359,11 +365,14 @@ class RunRecorderNode(Node):
                 f'bag written: {directory.resolve()} ({self._writer.message_count} '
                 f'message(s){": " + counts if counts else ""})'
             )
-            refused = self._writer.not_recorded
-            if refused:
-                self.get_logger().warning(f'{not_recorded_summary(refused)} (the bag\'s '
-                                          f'custom_data {NOT_RECORDED_KEY} lists them)')
+            self._warn_not_recorded()
         return directory
+
+    def _warn_not_recorded(self) -> None:
+        refused = self._writer.not_recorded
+        if refused:
+            self.get_logger().warning(f'{not_recorded_summary(refused)} (the bag\'s '
+                                      f'custom_data {NOT_RECORDED_KEY} lists them)')
 
 
 def drain(executor: SingleThreadedExecutor, node: RunRecorderNode, quiet: float = DRAIN_QUIET,
