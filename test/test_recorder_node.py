@@ -468,3 +468,58 @@ def test_a_type_change_is_refused_out_loud(spawn, ros_context, tmp_path):
         assert [any_reader.deserialize(raw, c.msgtype).data
                 for c, _, raw in any_reader.messages()] == [f'string {i}' for i in range(5)]
     client.close()
+
+
+@pytest.mark.parametrize('depth, sent', [(None, 6000), (10, 3000)])
+def test_a_burst_beyond_the_queue_is_recorded_or_counted(spawn, ros_context, tmp_path, depth,
+                                                         sent):
+    """6,000 in one burst, default queue_depth 1000: 1,437-1,528 in the bag and not a word.
+
+    The executor gave the recorder one message per turn, far slower than the burst came, and the
+    full KEEP_LAST queue dropped its oldest silently (rmw_fastrtps raises no message_lost event
+    for it). Now each callback takes what its queue holds, and a queue that drops all the same
+    (a depth of 10) shows as gaps in the publisher's sequence numbers: logged, and counted in the
+    bag's custom_data not_recorded, which ``iprompt-bag info`` prints.
+    """
+    from iprompt_ros.bag import bag_info
+
+    client = Publisher(ros_context)
+    topic = '/rt/burst'
+    options = {} if depth is None else {'queue_depth': depth}
+    process = recorder(spawn, tmp_path, [topic], **options)
+    bag = tmp_path / 'bag'
+    burst = client.node.create_publisher(
+        PlanReport, topic, QoSProfile(depth=sent, reliability=ReliabilityPolicy.RELIABLE))
+    assert client.wait(lambda: burst.get_subscription_count() > 0, 30.0)
+    client.spin(0.5)                                   # matched both ways
+    for i in range(sent):
+        burst.publish(make('/planner_node/plan_report', i))
+    assert burst.wait_for_all_acked(Duration(seconds=60))
+    client.spin(1.0)
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=60) == 0
+    log = (tmp_path / 'process0.log').read_text()
+    recorded = [m.ros_msg.target_id for m in read_ros2_messages(str(bag / 'bag_0.mcap'))]
+    metadata = read_metadata(bag)
+    lost = [e['messages'] for e in json.loads(
+        (metadata['custom_data'] or {}).get('not_recorded', '[]')) if e['topic'] == topic]
+    counted = sum(lost)
+    print(f'queue_depth {depth or 1000}: {sent} sent, {len(recorded)} recorded, {counted} '
+          'counted lost')
+    # what is in the bag is in order, and with what was counted lost makes up the burst from the
+    # first message taken on (what a queue drops before it is not seen: iprompt_ros/bag/sequences)
+    numbers = [int(name.split()[1]) for name in recorded]
+    assert numbers == sorted(set(numbers)) and len(numbers) == metadata['message_count']
+    assert len(recorded) + counted == sent - numbers[0], log
+    if depth is None:
+        assert recorded == [f'report {i}' for i in range(sent)], log
+    else:
+        assert counted > 0, 'a depth of 10 kept up with a burst of 3,000?'
+        assert 'message(s) lost before the recorder took them' in log, log
+        info = bag_info(bag)
+        assert [(e.topic, e.messages) for e in info.not_recorded] == [(topic, counted)]
+        result = subprocess.run([sys.executable, '-m', 'iprompt_ros.cli.bag', 'info', str(bag)],
+                                capture_output=True, text=True, cwd=ROOT, timeout=60)
+        assert f'{counted} message(s) published were not recorded' in result.stderr
+        assert 'lost before the recorder took them' in result.stdout
+    client.close()

@@ -874,3 +874,18 @@ def test_a_damaged_metadata_yaml_beside_an_intact_mcap_does_not_stop_the_tools(
         return
     report = recover(bag)
     assert report.metadata_backup is not None and read_metadata(bag)['message_count'] == 12
+
+
+def test_sequence_gaps_count_what_a_queue_dropped():
+    from iprompt_ros.bag.sequences import SequenceWatch
+
+    one = SequenceWatch()
+    assert [one.take(s) for s in (5, 6, 9, 10, 1, 2)] == [0, 0, 2, 0, 0, 0]   # 1: started again
+    assert one.lost == 2
+    # two writers interleaved, told apart by continuity
+    two = SequenceWatch()
+    taken = [two.take(s, writers=2) for s in (100, 3, 101, 4, 104, 5, 105, 6)]
+    assert taken == [0, 0, 0, 0, 2, 0, 0, 0] and two.lost == 2
+    # a writer the graph shows and no message came from yet is new, not a gap
+    assert [two.take(s, writers=3) for s in (40, 106, 41, 7)] == [0, 0, 0, 0]
+    assert [SequenceWatch().take(s) for s in (None, 0, 2**64 - 1)] == [0, 0, 0]

@@ -193,6 +193,7 @@ class BagWriter:
         self._on_disk: set[str] = set()                # topics whose channel record is in the file
         self._not_recorded: dict[tuple[str, str], NotRecorded] = {}
         self._not_written: dict[str, NotRecorded] = {}  # topic -> messages the file refused
+        self._lost: dict[str, NotRecorded] = {}         # topic -> lost before write()
         self._chunk_bytes = 0
         self._chunk_started = 0.0
         self._metadata_written = time.monotonic()
@@ -360,9 +361,22 @@ class BagWriter:
             raise BagError(f'{topic} {type} has not been refused')
         entry.messages = (entry.messages or 0) + messages
 
+    def count_lost(self, topic: str, messages: int, reason: str) -> None:
+        """Count ``messages`` of a recorded topic lost before they reached :meth:`write`.
+
+        They are listed in custom_data (:data:`~.format.NOT_RECORDED_KEY`) with the first
+        ``reason`` given for the topic.
+        """
+        if topic not in self._topics:
+            raise BagError(f'topic {topic!r} has not been added to the bag')
+        entry = self._lost.get(topic)
+        if entry is None:
+            entry = self._lost[topic] = NotRecorded(topic, self._topics[topic].type, reason, 0)
+        entry.messages = (entry.messages or 0) + messages
+
     @property
     def not_recorded(self) -> list[NotRecorded]:
-        """What :meth:`refuse` listed and what the file refused, with the counts so far."""
+        """What :meth:`refuse` listed, what was lost and what the file refused, with counts."""
         return [dataclasses.replace(entry) for entry in self._refusals()]
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
@@ -486,7 +500,7 @@ class BagWriter:
                                              if name in listed], span, custom_data)
 
     def _refusals(self) -> list[NotRecorded]:
-        return [*self._not_recorded.values(), *self._not_written.values()]
+        return [*self._not_recorded.values(), *self._lost.values(), *self._not_written.values()]
 
     def _count_not_written(self, topic: str, count: int) -> None:
         entry = self._not_written.get(topic)

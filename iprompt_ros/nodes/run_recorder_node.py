@@ -17,6 +17,14 @@ One type per topic
     in a warning, its messages are taken by a subscription of their own type that only counts
     them, and the bag's custom_data ``not_recorded`` lists each (topic, type) refused with its
     count and the reason (``iprompt-bag info`` prints it, ``iprompt-report`` warns of it).
+Losses
+    Each callback takes what its subscription's queue holds (``TAKE_BATCH``), so a burst does not
+    outrun a queue of ``queue_depth`` (6,000 at once: all recorded at the default 1,000). What a
+    queue drops all the same (a KEEP_LAST history overwrites its oldest, and rmw_fastrtps raises
+    no message_lost event for it) shows as gaps in the publishers' sequence numbers
+    (:mod:`iprompt_ros.bag.sequences`): logged, and counted per topic in custom_data
+    ``not_recorded``. A disk that refuses bytes is logged; what it refused waits in memory and is
+    counted as written only once in the file (:mod:`iprompt_ros.bag.writer`, "A full disk").
 Writes
     ``<output>/<bag_name>/<bag_name>_0.mcap`` and ``metadata.yaml`` (rosbag2 Jazzy layout, see
     :mod:`iprompt_ros.bag`), with the publishers' offered QoS and type hashes. The log
@@ -59,6 +67,7 @@ from iprompt_ros.bag import NOT_RECORDED_KEY, BagError, BagWriter, definitions, 
 from iprompt_ros.bag.definitions import message_class
 from iprompt_ros.bag.reader import not_recorded_summary
 from iprompt_ros.bag.params import RECORDER_NODE, RecorderParams
+from iprompt_ros.bag.sequences import SequenceWatch
 from iprompt_ros.errors import ParameterError
 from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog
 from iprompt_ros.ros.declare import declare_parameters, parameter_values, reader
@@ -72,6 +81,12 @@ STAMP_FORMAT = '%Y_%m_%d-%H_%M_%S'           # rosbag2's directory stamp
 #: queues. Messages received after the signal do not hold the stop up.
 DRAIN_QUIET = 0.3
 DRAIN_LIMIT = 60.0
+#: Messages a subscription's callback takes from its queue itself after the one it was given.
+#: The executor spends far longer per message than taking and writing it (6,000 in a burst to a
+#: depth of 1,000: 2,129 taken one per executor turn, all 6,000 taken this way), and a full
+#: KEEP_LAST queue drops its oldest without a word. Bounded, so that timers and the other topics
+#: get their turns.
+TAKE_BATCH = 1000
 
 
 def offered_qos(endpoint: TopicEndpointInfo) -> dict[str, Any]:
@@ -174,6 +189,8 @@ class RunRecorderNode(Node):
         self._received = 0
         self._received_at = 0
         self._given_up: set[str] = set()
+        self._sequences: dict[str, SequenceWatch] = {}     # recorded topic -> its writers
+        self._writers: dict[str, int] = {}                 # recorded topic -> publisher count
         # an error inside a callback is logged and counted; the recorder keeps recording
         self._guard = CallbackGuard(ThrottledLog(self.get_logger(), period=5.0))
         self._discovery_timer = self.create_timer(settings.discovery_period,
@@ -198,6 +215,8 @@ class RunRecorderNode(Node):
         if not missing and not self._recorded_types:
             return
         graph = dict(self.get_topic_names_and_types())
+        for topic in self._recorded_types:
+            self._writers[topic] = self.count_publishers(topic)
         for topic in missing:
             types = graph.get(topic)
             if not types:
@@ -295,9 +314,11 @@ class RunRecorderNode(Node):
             self._give_up(topic, str(exc), type_name)
             return
         self._recorded_types[topic] = type_name
+        self._sequences[topic] = SequenceWatch()
+        self._writers[topic] = len(publishers)
         qos = subscription_qos(publishers, self._depth)
         self._subscriptions_by_topic[topic] = self.create_subscription(
-            message_type, topic, self._guard(functools.partial(self._on_message, topic)), qos,
+            message_type, topic, self._guard(functools.partial(self._on_ready, topic)), qos,
             raw=True)
         self.get_logger().info(f'recording {topic} ({type_name}, {qos.reliability.name.lower()}, '
                                f'{qos.durability.name.lower()})')
@@ -309,7 +330,21 @@ class RunRecorderNode(Node):
             self.get_logger().error(str(exc), throttle_duration_sec=1.0)
 
     # -- messages ---------------------------------------------------------------------------------
+    def _on_ready(self, topic: str, data: bytes, info: dict) -> None:
+        self._on_message(topic, data, info)
+        subscription = self._subscriptions_by_topic[topic]
+        for _ in range(TAKE_BATCH):
+            with subscription.handle:
+                taken = subscription.handle.take_message(subscription.msg_type, True)
+            if taken is None:
+                return
+            self._on_message(topic, *taken)
+
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        lost = self._sequences[topic].take(info.get('publication_sequence_number'),
+                                           self._writers.get(topic, 1))
+        if lost:
+            self._count_lost(topic, lost)
         with self._count_lock:
             self._received += 1
             self._received_at = info.get('received_timestamp') or time.time_ns()
@@ -324,6 +359,16 @@ class RunRecorderNode(Node):
             self.get_logger().error(
                 f'message on {topic} dropped: {exc}', throttle_duration_sec=1.0
             )
+
+    def _count_lost(self, topic: str, lost: int) -> None:
+        self._writer.count_lost(
+            topic, lost, f'lost before the recorder took them (gaps in the publishers\' sequence '
+            f'numbers; queue_depth {self._depth})')
+        total = self._sequences[topic].lost
+        self.get_logger().warning(
+            f'{topic}: {lost} message(s) lost before the recorder took them ({total} in all; '
+            f'queue_depth {self._depth}); the bag\'s custom_data {NOT_RECORDED_KEY} counts them',
+            throttle_duration_sec=5.0)
 
     def _on_refused(self, topic: str, type_name: str, _data: bytes, info: dict) -> None:
         # taken like a recorded message, so that the drain at a stop waits for these too
