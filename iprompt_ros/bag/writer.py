@@ -54,6 +54,11 @@ from iprompt_ros.bag.format import (COMPRESSION, DEFAULT_CHUNK_SIZE, LIBRARY, NO
 RETRY_PERIOD = 0.5
 #: At close, how many times the file is offered what it refused (RETRY_PERIOD apart).
 CLOSE_RETRIES = 3
+#: Bytes held beside the bag (RESERVE_FILE) while it is written and given up at a close the disk
+#: refuses: on a disk filled by the recording itself, the summary and the last metadata.yaml
+#: (which otherwise kept stating what it said before the disk filled) still fit.
+RESERVE = 1 << 20
+RESERVE_FILE = '.reserve'
 #: Bytes handed to the file in one write call.
 WRITE_BLOCK = 1 << 20
 
@@ -198,6 +203,12 @@ class BagWriter:
         self._chunk_started = 0.0
         self._metadata_written = time.monotonic()
         self._closed = False
+        self._reserve = self.directory / RESERVE_FILE
+        try:
+            with open(self._reserve, 'xb') as reserve:
+                reserve.write(bytes(RESERVE))   # written, not sparse: the blocks are held
+        except OSError:
+            self._release_reserve()             # a disk without room for it: no reserve
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._write_metadata()
         if not self._push() or self._metadata_failure is not None:
@@ -429,6 +440,7 @@ class BagWriter:
             self._writer.finish()
             for attempt in range(CLOSE_RETRIES):
                 if attempt:
+                    self._release_reserve()
                     time.sleep(RETRY_PERIOD)
                 if self._push():
                     break
@@ -449,8 +461,14 @@ class BagWriter:
                 for topic, count in chunk.counts.items():
                     self._count_not_written(topic, count)
             self._unwritten.clear()
-        with self._io('write metadata.yaml of'):
+        try:
             write_metadata(self.directory, self._information())
+        except OSError:
+            self._release_reserve()
+            with self._io('write metadata.yaml of'):
+                write_metadata(self.directory, self._information())
+        finally:
+            self._release_reserve()
         if problem is not None:
             raise BagError(f'{self.path}: cannot finish the bag: {problem}; the file holds '
                            f'{self._span.count} message(s) in whole chunks (metadata.yaml states '
@@ -498,6 +516,10 @@ class BagWriter:
             custom_data = {**(custom_data or {}), NOT_RECORDED_KEY: encode_not_recorded(refusals)}
         return bag_metadata(self.file_name, [info for name, info in topics.items()
                                              if name in listed], span, custom_data)
+
+    def _release_reserve(self) -> None:
+        with contextlib.suppress(OSError):
+            self._reserve.unlink(missing_ok=True)
 
     def _refusals(self) -> list[NotRecorded]:
         return [*self._not_recorded.values(), *self._lost.values(), *self._not_written.values()]
