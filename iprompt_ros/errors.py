@@ -1,4 +1,7 @@
-"""Exceptions raised by the numeric core; each message names the fruit or field at fault."""
+"""Exceptions raised by the numeric core; each message names the fruit or field at fault.
+
+printable() is how a name read from a file goes into a message.
+"""
 
 
 class IPrompError(ValueError):
@@ -73,3 +76,38 @@ class GoalError(IPrompError):
         super().__init__(error_string)
         self.error_code = int(error_code)
         self.error_string = error_string
+
+
+# -- names from files in messages -----------------------------------------------------------------
+# A scene file, a bag or a parameter file can hold any text; printed raw, a newline in a fruit id
+# forges a log line and a bidi override reorders what the reader sees. Every name that comes from a
+# file reaches a terminal or a log through printable().
+#: Unicode's bidirectional controls: embeddings, overrides, isolates and the marks.
+BIDI_CONTROLS = frozenset('\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e'
+                          '\u2066\u2067\u2068\u2069')
+#: What printable() escapes: C0 controls, DEL, C1 controls, the bidi controls, and U+2028/U+2029
+#: (str.splitlines() and some terminals break lines there).
+UNPRINTABLE = frozenset(
+    [chr(c) for c in range(0x20)] + ['\x7f'] + [chr(c) for c in range(0x80, 0xa0)]
+    + sorted(BIDI_CONTROLS) + ['\u2028', '\u2029']
+)
+_NAMED = {'\n': '\\n', '\r': '\\r', '\t': '\\t'}
+_ESCAPES = {ord(c): _NAMED.get(c, f'\\x{ord(c):02x}' if ord(c) < 0x100 else f'\\u{ord(c):04x}')
+            for c in UNPRINTABLE}
+
+
+def printable(text: object) -> str:
+    r"""Return ``str(text)`` with its control and bidi characters escaped as in a Python literal.
+
+    ``'a\n[ERROR] b'`` (a newline in it) prints as ``a\n[ERROR] b`` on one line; printable
+    ASCII and other Unicode (accents, CJK) are unchanged. For display only: a backslash is not
+    escaped.
+    """
+    return str(text).translate(_ESCAPES)
+
+
+def first_unprintable(text: str) -> str | None:
+    """Return the first character of ``text`` that :func:`printable` would escape, or None."""
+    if text.isprintable():          # no control, format or separator character: the usual case
+        return None
+    return next((c for c in text if c in UNPRINTABLE), None)
