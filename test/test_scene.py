@@ -297,3 +297,52 @@ def test_aliases_within_the_bounds_still_work(tmp_path):
                     '  - {id: a, ripe: true, position: [0.0, 0.25, 0.3], stem_root: *root}\n'
                     '  - {id: b, ripe: false, position: [0.0, 0.25, 0.28], stem_root: *root}\n')
     assert Scene.from_yaml(path).ids == ('a', 'b')
+
+
+@pytest.mark.parametrize('bad', ['\n[ERROR] fake log line', '\x00', '\x1b[2J', '\u202e', '\u2066',
+                                 '\x85', '\r'])
+def test_an_id_that_could_forge_or_reorder_a_line_is_refused_and_named_escaped(bad, tmp_path):
+    """A fruit id with a newline, NUL or bidi override was printed raw by iprompt-plan."""
+    from iprompt_ros.errors import UNPRINTABLE, printable
+
+    fruit_id = f't{bad}x'
+    for make in (lambda: Scene.from_dict(scene_dict(good_entry(id=fruit_id)), name='s'),
+                 lambda: Scene(ids=(fruit_id,), ripe=[True], positions=[[0.0, 0.25, 0.3]],
+                               stem_roots=[[0.0, 0.25, 0.4]], table_top_z=0.4)):
+        with pytest.raises(SceneError) as refused:
+            make()
+        message = str(refused.value)
+        assert f"fruit id '{printable(fruit_id)}' holds" in message, message
+        assert not UNPRINTABLE.intersection(message), message
+    # the id is checked before a message below names it (here: a missing field)
+    entry = good_entry(id=fruit_id)
+    del entry['position']
+    with pytest.raises(SceneError, match='holds') as refused:
+        Scene.from_dict(scene_dict(entry))
+    assert not UNPRINTABLE.intersection(str(refused.value))
+
+
+@pytest.mark.parametrize('field', ['frame_id', 'kind'])
+def test_a_frame_or_kind_with_a_control_character_is_refused(field):
+    data = {**scene_dict(good_entry()), field: 'arm\nbase'}
+    with pytest.raises(SceneError, match=rf"{field} 'arm\\nbase' holds \\n \(U\+000A\)"):
+        Scene.from_dict(data)
+
+
+def test_a_scene_file_named_with_a_newline_is_refused_in_one_line(tmp_path):
+    import yaml
+
+    path = tmp_path / 'evil\n[ERROR] fake.yaml'
+    path.write_text(yaml.safe_dump(scene_dict(good_entry())))
+    with pytest.raises(SceneError) as refused:
+        Scene.from_yaml(path)
+    assert '\n' not in str(refused.value) and "scene name 'evil\\n[ERROR] fake'" in str(
+        refused.value)
+
+
+@given(st.text(alphabet=st.characters(blacklist_categories=('Cc', 'Cs')), min_size=1,
+               max_size=12).filter(lambda t: t.isprintable()))
+@settings(max_examples=50)
+def test_printable_ids_of_any_script_are_kept(fruit_id):
+    scene = Scene.from_dict(scene_dict(good_entry(id=fruit_id)))
+    assert scene.ids == (fruit_id,)

@@ -23,7 +23,7 @@ from scipy.spatial import cKDTree
 
 from iprompt_ros.config.bounded_yaml import YamlLimitError, YamlLimits, load_yaml_file
 from iprompt_ros.config.resources import scene_file
-from iprompt_ros.errors import SceneError, ShapeError
+from iprompt_ros.errors import SceneError, ShapeError, first_unprintable, printable
 
 #: How far (m) a stem root may sit from the table-top plane and still be "on" it.
 ROOT_PLANE_TOLERANCE = 1e-6
@@ -54,6 +54,20 @@ def scene_file_limits(max_fruits: int) -> YamlLimits:
         max_aliases=SCENE_FILE_LIMITS.max_aliases,
         max_nodes=min(SCENE_FILE_LIMITS.max_nodes, 1000 + 40 * max_fruits),
     )
+
+
+def checked_name(label: str, text: str) -> str:
+    """Return ``text``, a fruit id or a scene's name, frame or kind; SceneError if unprintable.
+
+    Such names are printed in log lines, tables and error messages: one holding a newline, a
+    control or a bidi character (what :func:`~iprompt_ros.errors.printable` escapes) could forge a
+    line or reorder it, so it is refused here, where every scene is made, and named escaped.
+    """
+    bad = first_unprintable(text)
+    if bad is not None:
+        raise SceneError(f"{label} '{printable(text)}' holds {printable(bad)} (U+{ord(bad):04X}): "
+                         'ids and names take no control or bidi character')
+    return text
 
 
 @dataclass(frozen=True)
@@ -163,6 +177,12 @@ class Scene:
 
     def __post_init__(self) -> None:
         ids = tuple(str(i) for i in self.ids)
+        checked_name('scene name', self.name)
+        where = f'scene {self.name}: ' if self.name else ''
+        checked_name(f'{where}frame_id', self.frame_id)
+        checked_name(f'{where}kind', self.kind)
+        for fruit_id in ids:
+            checked_name(f'{where}fruit id', fruit_id)
         n = len(ids)
         if n == 0:
             raise SceneError(f'scene {self.name or "(unnamed)"} has no fruits')
@@ -244,6 +264,8 @@ class Scene:
     @classmethod
     def from_dict(cls, data: Any, name: str = '', max_fruits: int = MAX_FRUITS) -> 'Scene':
         """Build from the mapping a scene file holds, of at most ``max_fruits`` fruits."""
+        # refused before any message below prints them
+        checked_name('scene name', name)
         if not isinstance(data, dict):
             raise SceneError(
                 f'scene {name}: expected a mapping with frame_id, table_top_z and fruits'
@@ -266,7 +288,7 @@ class Scene:
         for index, entry in enumerate(entries):
             if not isinstance(entry, dict):
                 raise SceneError(f'scene {name}: fruit #{index} is not a mapping')
-            fruit_id = str(entry.get('id', f'#{index}'))
+            fruit_id = checked_name(f'scene {name}: fruit id', str(entry.get('id', f'#{index}')))
             for key in ('id', 'ripe', 'position', 'stem_root'):
                 if key not in entry:
                     raise SceneError(f'scene {name}: fruit {fruit_id}: field {key} is missing')
@@ -299,7 +321,9 @@ class Scene:
             )
         scene = cls.from_fruits(fruits, table_top_z, str(data.get('frame_id', 'arm_base')), name)
         object.__setattr__(scene, 'description', str(data.get('description', '')))
-        object.__setattr__(scene, 'kind', str(data.get('kind', '')))
+        # set after __post_init__'s checks: checked here
+        object.__setattr__(scene, 'kind', checked_name(f'scene {name}: kind',
+                                                       str(data.get('kind', ''))))
         return scene
 
     @classmethod
@@ -317,7 +341,7 @@ class Scene:
                 path, scene_file_limits(max_fruits) if limits is None else limits
             )
         except YamlLimitError as exc:
-            raise SceneError(f'cannot read scene {exc}') from None
+            raise SceneError(printable(f'cannot read scene {exc}')) from None
         return cls.from_dict(data, name=path.stem, max_fruits=max_fruits)
 
     @classmethod
@@ -454,4 +478,5 @@ def load_scene(value: str, max_fruits: int | None = None) -> Scene | None:
     try:
         return Scene.from_yaml(path, max_fruits=MAX_FRUITS if max_fruits is None else max_fruits)
     except (OSError, ValueError, TypeError, KeyError) as exc:   # SceneError is a ValueError
-        raise SceneError(f'scene {value!r} ({path}) cannot be read: {exc}') from None
+        # the path and the reader's message may quote the file: one printable line for the log
+        raise SceneError(printable(f'scene {value!r} ({path}) cannot be read: {exc}')) from None
