@@ -16,13 +16,14 @@ line on stderr).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from datetime import datetime, timezone
 from typing import Sequence
 
 from iprompt_ros.bag import BagError, BagInfo, bag_info, recover
 from iprompt_ros.cli import run_command
+from iprompt_ros.cli.arguments import ArgumentParser
+from iprompt_ros.errors import printable
 
 #: Damaged parts listed one by one by ``info``.
 MAX_LISTED = 20
@@ -74,11 +75,13 @@ def describe(info: BagInfo) -> str:
             count = '?' if entry.messages is None else entry.messages
             lines.append(f'  {entry.topic:<{width}}  {entry.type or "-"}  {count}  '
                          f'({entry.reason})')
-    return '\n'.join(lines)
+    # topics, types, the library and the reasons are what the file holds: a newline or a bidi
+    # override in one would forge or reorder a line
+    return '\n'.join(printable(line) for line in lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='iprompt-bag', description=__doc__.splitlines()[0])
+    parser = ArgumentParser(prog='iprompt-bag', description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest='command', required=True)
     info = commands.add_parser('info', help='topics, types, counts, duration and damage of a bag')
     info.add_argument('bag', help='bag directory or .mcap file')
@@ -100,7 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         found = bag_info(args.bag)
         for warning in found.warnings:
-            print(f'iprompt-bag: warning: {warning}', file=sys.stderr)
+            print(printable(f'iprompt-bag: warning: {warning}'), file=sys.stderr)
         print(describe(found))
         whole = found.complete and not found.damaged
         return 0 if whole or args.allow_damaged else 1

@@ -17,7 +17,6 @@ ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -27,11 +26,16 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from iprompt_ros.bag import messages_recorded
+from iprompt_ros.cli.arguments import MAX_WAIT_S, ArgumentParser, finite_float
 from iprompt_ros.cli.demo_two_arms import CLIENT_NODE, ROW, two_arms_main
 from iprompt_ros.config.resources import config_path, scene_paths
 from iprompt_ros.graph import PICK_REPORT
 from iprompt_ros.errors import SceneError
 from iprompt_ros.planning.scene import Scene, load_scene
+
+#: harvester_sim_node's declared range of real_time_factor is [0, 1000]: a larger one would be
+#: refused by the node after it started, not here.
+MAX_REAL_TIME_FACTOR = 1000.0
 
 
 @dataclass
@@ -229,15 +233,17 @@ HEADER = (
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='iprompt-demo', description=__doc__.splitlines()[0])
+    parser = ArgumentParser(prog='iprompt-demo', description=__doc__.splitlines()[0])
     parser.add_argument('--scenes', default=None,
                         help='comma-separated bundled scene names (default: all; --arms 2: the '
                              'row)')
     parser.add_argument(
-        '--real-time-factor', type=float, default=0.0, help='0: as fast as possible'
+        '--real-time-factor', type=finite_float(0.0, MAX_REAL_TIME_FACTOR), default=0.0,
+        help=f'0: as fast as possible (default); at most {MAX_REAL_TIME_FACTOR:g}'
     )
     parser.add_argument(
-        '--timeout', type=float, default=60.0, help='wall seconds to wait for one pick'
+        '--timeout', type=finite_float(0.0, MAX_WAIT_S, low_open=True), default=60.0,
+        help='wall seconds to wait for one pick (default 60)'
     )
     parser.add_argument('--no-push', action='store_true', help='switch SIP pushing off')
     parser.add_argument(
@@ -261,8 +267,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         '--output', type=Path, help='bag directory (default runs/<timestamp>-<pid>)'
     )
     args = parser.parse_args(argv)
-    if not args.real_time_factor >= 0.0 or not args.timeout > 0.0:
-        parser.error('--real-time-factor must be >= 0 and --timeout > 0')
     scenes = [s for s in (args.scenes or ','.join(p.stem for p in scene_paths())).split(',') if s]
     try:            # bad input is refused before a node starts (exit 2, one line)
         for name in scenes or ([ROW] if args.arms == 2 else []):

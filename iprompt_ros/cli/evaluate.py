@@ -65,6 +65,8 @@ _evaluation = _import_quietly('iprompt_ros.evaluation')
 MODES = _evaluation.MODES
 
 # The library (iprompt_ros.evaluation), imported quietly above: this module is its command line.
+from iprompt_ros.cli.arguments import (MAX_WAIT_S, ArgumentParser, bounded_int,  # noqa: E402
+                                       finite_float)
 from iprompt_ros.evaluation.picks import SetupError, load_scenes, pick_specs  # noqa: E402
 from iprompt_ros.evaluation.results import (HARNESS_FAILURES, OCCLUDED, kind_table,  # noqa: E402
                                             markdown, perceptions, summary_table, write_csv)
@@ -73,16 +75,43 @@ from iprompt_ros.evaluation.runs import run, run_in_process  # noqa: E402
 QUICK_RANDOM = 2
 #: Largest ROS_DOMAIN_ID Fast DDS accepts (UDP ports 7400 + 250 * domain).
 MAX_DOMAIN = 232
+#: Most random or generated clusters one run takes: a pick per mode each, some days of picking.
+MAX_CLUSTERS = 100_000
+#: Largest --seed: numpy's classic seed range (a seed names its scene file, random_<seed>.yaml).
+MAX_SEED = 2**32 - 1
+#: Most worker processes --in-process starts.
+MAX_WORKERS = 64
 
 
 def _list(text: str) -> list[str]:
     return [item.strip() for item in text.split(',') if item.strip()]
 
 
+def _clusters(text: str) -> tuple[str, int, int]:
+    """``--clusters SPLIT:N[:START]`` as (split, count, start), N and START read as --random is."""
+    from iprompt_ros.planning.clusters import SPLITS
+
+    parts = text.split(':')
+    if len(parts) not in (2, 3) or parts[0] not in SPLITS:
+        raise argparse.ArgumentTypeError(
+            f'{text!r}: give SPLIT:N or SPLIT:N:START with SPLIT one of {", ".join(SPLITS)}')
+    count = bounded_int(0, MAX_CLUSTERS)(parts[1])
+    start = bounded_int(0, MAX_SEED)(parts[2]) if len(parts) == 3 else 0
+    # the splits are ranges of one seed line: tuning's end is held_out's start, and a tuning run
+    # past it would tune on held-out clusters
+    ends = sorted(b for b in SPLITS.values() if b > SPLITS[parts[0]])
+    if ends and SPLITS[parts[0]] + start + count > ends[0]:
+        raise argparse.ArgumentTypeError(
+            f'{text!r}: START + N must be <= {ends[0] - SPLITS[parts[0]]} (the {parts[0]} split '
+            'ends there)')
+    return parts[0], count, start
+
+
 def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
+    """Return the options of ``argv``, checked; a bad one exits 2 with one line on stderr."""
     from iprompt_ros.config.resources import scene_paths
 
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog='iprompt-evaluate',
         description=__doc__.split('\n\n')[0].strip('`'),
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -95,6 +124,7 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     parser.add_argument(
         '--clusters',
+        type=_clusters,
         metavar='SPLIT:N[:START]',
         help='also N generated occluded clusters of the split tuning or held_out '
         '(planning.clusters: kinds below/front/side/above/mixed/control in turn), seeds '
@@ -108,13 +138,14 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     parser.add_argument(
         '--random',
-        type=int,
+        type=bounded_int(0, MAX_CLUSTERS),
         metavar='N',
         help='also N seeded random clusters (default 20; 0 '
         'when --scenes or --clusters is given)',
     )
     parser.add_argument(
-        '--seed', type=int, default=0, help='the random clusters use seeds S, S+1, ... (default 0)'
+        '--seed', type=bounded_int(0, MAX_SEED), default=0,
+        help='the random clusters use seeds S, S+1, ... (default 0)'
     )
     parser.add_argument(
         '--modes',
@@ -132,13 +163,14 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     parser.add_argument(
         '--jobs',
-        type=int,
+        type=bounded_int(1, MAX_WORKERS),
         default=1,
         help='modes run at once, each on its own ROS domain '
         '(ROS_DOMAIN_ID + k); with --in-process, worker processes; default 1',
     )
     parser.add_argument(
-        '--timeout', type=float, help='wall seconds one pick may take (default 60; --quick 30)'
+        '--timeout', type=finite_float(0.0, MAX_WAIT_S, low_open=True),
+        help='wall seconds one pick may take (default 60; --quick 30)'
     )
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.add_argument(
@@ -162,13 +194,11 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
         args.random = 0 if chosen else QUICK_RANDOM if args.quick else 20
     if args.timeout is None:
         args.timeout = 30.0 if args.quick else 60.0
-    if args.random < 0:
-        parser.error('--random must be >= 0')
-    if args.timeout <= 0:
-        parser.error('--timeout must be positive')
     lanes = len(_evaluation.ALL_MODES)
-    if not 1 <= args.jobs <= (64 if args.in_process else lanes):
-        parser.error(f'--jobs must be 1 to {64 if args.in_process else lanes}')
+    if not args.in_process and args.jobs > lanes:
+        # over ROS a job is a mode's graph on a domain of its own: no more jobs than modes
+        parser.error(f'argument --jobs: {args.jobs}: give an integer from 1 to {lanes} '
+                     '(without --in-process)')
     specs = _list(args.perception)
     if not specs or len(set(specs)) != len(specs):
         parser.error(f'--perception {args.perception!r}: give each perception at most once')
@@ -209,22 +239,7 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
                               for spec in specs]
         except ValueError as exc:
             parser.error(str(exc))
-    args.cluster_split, args.cluster_count, args.cluster_start = None, 0, 0
-    if args.clusters:
-        from iprompt_ros.planning.clusters import SPLITS
-        parts = args.clusters.split(':')
-        try:
-            if len(parts) not in (2, 3) or parts[0] not in SPLITS:
-                raise ValueError
-            args.cluster_split, args.cluster_count = parts[0], int(parts[1])
-            args.cluster_start = int(parts[2]) if len(parts) == 3 else 0
-            if args.cluster_count < 0 or args.cluster_start < 0:
-                raise ValueError
-        except ValueError:
-            parser.error(
-                f'--clusters {args.clusters!r}: give SPLIT:N or SPLIT:N:START with SPLIT one of '
-                f'{", ".join(SPLITS)} and N, START >= 0'
-            )
+    args.cluster_split, args.cluster_count, args.cluster_start = args.clusters or (None, 0, 0)
     return args
 
 

@@ -17,13 +17,13 @@ declares.
 
 from __future__ import annotations
 
-import argparse
 import re
 import sys
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from iprompt_ros.bag.params import RECORDER_NODE
+from iprompt_ros.cli.arguments import ArgumentParser
 from iprompt_ros.config.declarations import (NodeDeclaration, ParameterSet, Spec,
                                              load_parameter_file)
 from iprompt_ros.config.params import ALLOCATOR_NODE, PLANNER_NODE
@@ -175,7 +175,7 @@ def config_problems(nodes: Mapping[str, NodeDeclaration] = NODES,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='python -m iprompt_ros.cli.parameter_docs',
+    parser = ArgumentParser(prog='python -m iprompt_ros.cli.parameter_docs',
                                      description='Rewrite the parameter tables of docs/*.md from '
                                                  'the declarations and config/.')
     parser.add_argument('--check', action='store_true', help='only say which docs are stale')

@@ -10,13 +10,13 @@ refused, not read).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from typing import Sequence
 
 from iprompt_ros.behaviour.plan_checks import build_planner, plan_budget, reference_scenes
 from iprompt_ros.cli import run_command
+from iprompt_ros.cli.arguments import ArgumentParser
 from iprompt_ros.config.params import PlannerNodeParams, PlannerParams
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.planning.picking import Plan
@@ -42,7 +42,7 @@ def describe(plan: Plan) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='iprompt-plan', description=__doc__.splitlines()[0])
+    parser = ArgumentParser(prog='iprompt-plan', description=__doc__.splitlines()[0])
     parser.add_argument('scene', help='scene file (YAML)')
     parser.add_argument(
         '--target', help='id of the ripe fruit to pick (default: every ripe fruit)'

@@ -51,7 +51,8 @@ import yaml
 from iprompt_ros.analysis.regression import ReplanSettings, replan
 from iprompt_ros.bag import BagError, BagInfo, TopicInfo, iter_raw_messages
 from iprompt_ros.cli import run_command
-from iprompt_ros.errors import IPrompError
+from iprompt_ros.cli.arguments import MAX_WAIT_S, ArgumentParser, finite_float
+from iprompt_ros.errors import IPrompError, printable
 from iprompt_ros.graph import spin_for, spin_until
 from iprompt_ros.ros.decoding import (DecodeError, ReplayError, damage_warnings, decode,
                                       load_class, load_recording, open_bag, stamp_text)
@@ -65,7 +66,7 @@ REPLAN_ROLES = ('ripe', 'unripe', 'plan_report', 'trajectory')
 
 
 def _error(message: str, status: int = 2) -> int:
-    print(f'{PROG}: {message}', file=sys.stderr)
+    print(printable(f'{PROG}: {message}'), file=sys.stderr)
     return status
 
 
@@ -89,10 +90,10 @@ def run_replan(args: argparse.Namespace) -> int:
     settings = ReplanSettings.load(args.params, dict(args.set or []))
     info = open_bag(args.bag, allow_damaged=args.allow_damaged)
     for warning in damage_warnings(info):
-        print(f'{PROG}: warning: {warning}', file=sys.stderr)
+        print(printable(f'{PROG}: warning: {warning}'), file=sys.stderr)
     recording = load_recording(args.bag, REPLAN_ROLES, info)
     for warning in recording.warnings:
-        print(f'{PROG}: warning: {warning}', file=sys.stderr)
+        print(printable(f'{PROG}: warning: {warning}'), file=sys.stderr)
     recording.require(*REPLAN_ROLES, purpose='re-planning')
     results = replan(recording, settings, args.tolerance, args.time_tolerance)
     source = args.params or 'config/planner.yaml'
@@ -106,16 +107,17 @@ def run_replan(args: argparse.Namespace) -> int:
             continue
         plan = result.plan
         detections = stamp_text(plan.detections_ns) if plan.detections_ns is not None else '-'
+        # the target and the reasons are the bag's: printed escaped, one line a plan
         head = (f'plan {plan.number:4d}  stamp {stamp_text(plan.stamp_ns)}  {plan.target or "?"}  '
                 f'detections {detections}')
         if result.status in ('skipped', 'missing'):
-            print(f'{head}  {result.status}: {result.reason}')
+            print(printable(f'{head}  {result.status}: {result.reason}'))
         else:
-            print(
+            print(printable(
                 f'{head}  |dq| {_number(result.joint_difference)} rad  |dt| '
                 f'{_number(result.time_difference)} s  '
                 f'{result.status}{": " + result.reason if result.reason else ""}'
-            )
+            ))
     skipped = len(results) - len(compared) - len(missing)
     if not compared and not missing:
         reasons = sorted({r.reason for r in results})
@@ -178,7 +180,7 @@ def _selected(info: BagInfo, wanted: Sequence[str] | None, clock: bool) -> list[
         names = {('/' + w.lstrip('/')) for w in wanted}
         missing = sorted(names - {t.name for t in topics})
         for name in missing:
-            print(f'{PROG}: warning: {name} is not in the bag', file=sys.stderr)
+            print(printable(f'{PROG}: warning: {name} is not in the bag'), file=sys.stderr)
         topics = [t for t in topics if t.name in names]
         if not topics:
             raise ReplayError(
@@ -221,7 +223,8 @@ class Player:
             try:
                 self.classes[topic.name] = load_class(topic.type)
             except DecodeError as exc:
-                print(f'{PROG}: warning: {topic.name}: {exc}: not played', file=sys.stderr)
+                print(printable(f'{PROG}: warning: {topic.name}: {exc}: not played'),
+                      file=sys.stderr)
                 self.skipped[topic.name] = topic.message_count
                 continue
             self.publishers[topic.name] = self.node.create_publisher(
@@ -350,9 +353,9 @@ class Player:
                 count = self.skipped.get(raw.topic, 0) + 1
                 self.skipped[raw.topic] = count
                 if count <= 5:
-                    print(
+                    print(printable(
                         f'{PROG}: warning: {raw.topic}: message {index} skipped: {exc}'
-                        + ('; further ones are only counted' if count == 5 else ''),
+                        + ('; further ones are only counted' if count == 5 else '')),
                         file=sys.stderr,
                     )
                 continue
@@ -378,7 +381,7 @@ class Player:
 def run_play(args: argparse.Namespace) -> int:
     info = open_bag(args.bag, allow_damaged=args.allow_damaged)
     for warning in damage_warnings(info):
-        print(f'{PROG}: warning: {warning}', file=sys.stderr)
+        print(printable(f'{PROG}: warning: {warning}'), file=sys.stderr)
     clock_hz = args.clock
     topics = _selected(info, args.topics, clock_hz is not None)
     import rclpy
@@ -441,28 +444,17 @@ def run_play(args: argparse.Namespace) -> int:
 
 # -------------------------------------------------------------------------------------------- main
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f'{text} must be a positive number')
-    return value
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f'{text} must be a number >= 0')
-    return value
+#: Bounds of --rate: a playback slower than a thousandth waits past a day between messages of a
+#: 100 s bag; one faster than a thousand times outruns any subscriber.
+MIN_RATE, MAX_RATE = 1e-3, 1e3
+#: Bounds of --clock (Hz): a /clock tick a thousand seconds apart is no clock; ROS timers do not
+#: keep pace above 10 kHz (a timer's period must also fit rcl's nanoseconds).
+MIN_CLOCK_HZ, MAX_CLOCK_HZ = 1e-3, 1e4
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    """Return the command line's parser: every number bounded, a refusal in one line."""
+    p = ArgumentParser(
         prog=PROG,
         description=__doc__.splitlines()[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -476,13 +468,14 @@ def parser() -> argparse.ArgumentParser:
     )
     play = p.add_argument_group('playing')
     play.add_argument(
-        '-r', '--rate', type=_positive, default=1.0, help='playback speed factor (default 1)'
+        '-r', '--rate', type=finite_float(MIN_RATE, MAX_RATE), default=1.0,
+        help=f'playback speed factor, {MIN_RATE:g} to {MAX_RATE:g} (default 1)'
     )
     play.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
     play.add_argument('-l', '--loop', action='store_true', help='play the bag again and again')
     play.add_argument(
         '--clock',
-        type=_positive,
+        type=finite_float(MIN_CLOCK_HZ, MAX_CLOCK_HZ),
         nargs='?',
         const=DEFAULT_CLOCK_HZ,
         metavar='HZ',
@@ -492,20 +485,20 @@ def parser() -> argparse.ArgumentParser:
     play.add_argument('--start-paused', action='store_true', help='wait for the ~/resume service')
     play.add_argument(
         '--wait-for-subscribers',
-        type=_non_negative,
+        type=finite_float(0.0, MAX_WAIT_S),
         default=0.0,
         metavar='S',
         help='before playing, wait up to S seconds until every publisher has a subscriber',
     )
-    play.add_argument('-d', '--delay', type=_non_negative, default=0.0, metavar='S',
-                      help='wait S seconds before playing (after discovery)')
+    play.add_argument('-d', '--delay', type=finite_float(0.0, MAX_WAIT_S), default=0.0,
+                      metavar='S', help='wait S seconds before playing (after discovery)')
     again = p.add_argument_group('re-planning')
     again.add_argument(
         '--replan', action='store_true', help='re-plan every recorded plan offline and compare'
     )
-    again.add_argument('--tolerance', type=_non_negative, default=1e-6, metavar='RAD',
+    again.add_argument('--tolerance', type=finite_float(0.0), default=1e-6, metavar='RAD',
                        help='largest joint-position difference accepted (default 1e-6)')
-    again.add_argument('--time-tolerance', type=_non_negative, default=1e-6, metavar='S',
+    again.add_argument('--time-tolerance', type=finite_float(0.0), default=1e-6, metavar='S',
                        help='largest time_from_start difference accepted (default 1e-6 s)')
     again.add_argument(
         '--params', help='planner parameter file (default: the bundled config/planner.yaml)'

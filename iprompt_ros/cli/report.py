@@ -30,7 +30,6 @@ line on stderr and exit status 2.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -47,7 +46,8 @@ from iprompt_ros.analysis.picks import Pick, picks
 from iprompt_ros.analysis.regression import ReplanSettings
 from iprompt_ros.bag import BagError
 from iprompt_ros.cli import run_command
-from iprompt_ros.errors import IPrompError
+from iprompt_ros.cli.arguments import ArgumentParser
+from iprompt_ros.errors import IPrompError, printable
 from iprompt_ros.ros.decoding import ReplayError, damage_warnings, load_recording, open_bag
 from iprompt_ros.ros.reports import FRUIT_ROLES, message_dict
 from iprompt_ros.sim.metrics import picks_per_hour
@@ -163,7 +163,8 @@ def table(found: Sequence[Pick], arms: bool = False) -> str:
                 )
                 + ' |'
             )
-    return '\n'.join(lines)
+    # ids, scenes and outcomes are the bag's: a newline in one would forge a row
+    return '\n'.join(printable(line) for line in lines)
 
 
 def summary(found: Sequence[Pick]) -> str:
@@ -278,7 +279,7 @@ def pass_text(figures: PassFigures) -> str:
     allocation = figures.allocation
     if allocation is None:
         lines.append('allocator: no decisions in the bag')
-        return '\n'.join(lines)
+        return '\n'.join(printable(line) for line in lines)
     given = ', '.join(f'{arm} {n}' for arm, n in allocation.assignments.items())
     lines.append(
         f'allocator: {allocation.messages} decision message(s); assigned {given}; '
@@ -286,7 +287,7 @@ def pass_text(figures: PassFigures) -> str:
         f'left unpicked: {_fruits(allocation.left)}; '
         f'assigned twice: {", ".join(allocation.assigned_twice) or "none"}; '
         f'{"finished" if allocation.finished else "not finished"}')
-    return '\n'.join(lines)
+    return '\n'.join(printable(line) for line in lines)
 
 
 def robot_json(arms: Sequence[str], passes: Sequence[RobotPass],
@@ -305,7 +306,7 @@ def report_robot(recording: RobotRecording, as_data: bool) -> None:
     """Print the report of a two-arm bag: per pass, Table I with the arm and the figures."""
     passes, notes = robot_passes(recording)
     for note in notes:
-        print(f'{PROG}: warning: {note}', file=sys.stderr)
+        print(printable(f'{PROG}: warning: {note}'), file=sys.stderr)
     found = [pick for p in passes for pick in p.picks]
     if not found:
         raise ReplayError(f'{recording.info.directory}: its pick reports hold no pick (only '
@@ -315,13 +316,14 @@ def report_robot(recording: RobotRecording, as_data: bool) -> None:
         json.dump(robot_json(recording.arms, passes, figures), sys.stdout, indent=1)
         sys.stdout.write('\n')
         return
-    print(f'{recording.info.directory}: {len(recording.arms)} arm(s) '
-          f'({", ".join(recording.arms)}), {len(found)} pick(s) in {len(passes)} pass(es)')
+    print(printable(f'{recording.info.directory}: {len(recording.arms)} arm(s) '
+                    f'({", ".join(recording.arms)}), {len(found)} pick(s) in {len(passes)} '
+                    'pass(es)'))
     for robot_pass, pass_figures_ in zip(passes, figures):
         print(f'\n## pass {robot_pass.number} of {len(passes)}\n')
         if robot_pass.picks:
             print(table(robot_pass.picks, arms=True))
-            print(f'\n{summary(robot_pass.picks)}\n')
+            print(f'\n{printable(summary(robot_pass.picks))}\n')
         else:
             print('no pick\n')
         print(pass_text(pass_figures_))
@@ -372,7 +374,7 @@ def plot_picks(recording: Any, found: Sequence[Pick], settings: ReplanSettings, 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog=PROG,
         description=__doc__.splitlines()[0],
         epilog='Exit status: 0 done, 2 bad input (a damaged bag too, without --allow-damaged).',
@@ -397,11 +399,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         settings = ReplanSettings.load(args.params)
         info = open_bag(args.bag, allow_damaged=args.allow_damaged)
         for warning in damage_warnings(info):
-            print(f'{PROG}: warning: {warning}', file=sys.stderr)
+            print(printable(f'{PROG}: warning: {warning}'), file=sys.stderr)
         if bag_arms(info):
             robot = load_robot(args.bag, PLOT_ROLES if args.plots else TABLE_ROLES, info)
             for warning in robot.warnings:
-                print(f'{PROG}: warning: {warning}', file=sys.stderr)
+                print(printable(f'{PROG}: warning: {warning}'), file=sys.stderr)
             report_robot(robot, args.json)
             if args.plots:
                 for arm, arm_settings in arm_settings_of(robot.arms, args.params).items():
@@ -411,7 +413,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return
         recording = load_recording(args.bag, PLOT_ROLES if args.plots else TABLE_ROLES, info)
         for warning in recording.warnings:
-            print(f'{PROG}: warning: {warning}', file=sys.stderr)
+            print(printable(f'{PROG}: warning: {warning}'), file=sys.stderr)
         recording.require('pick_report', purpose='the report')
         found = picks(recording)
         if not found:
@@ -422,7 +424,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             print(f'{info.directory}: {len(found)} pick(s)\n')
             print(table(found))
-            print(f'\n{summary(found)}')
+            print(f'\n{printable(summary(found))}')
         if args.plots:
             plot_picks(recording, found, settings, args.plots, '', args.json)
     return run_command(PROG, args.bag, work, (ReplayError, BagError, IPrompError))
