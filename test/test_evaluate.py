@@ -451,3 +451,48 @@ def test_a_bad_set_is_refused_in_one_line(capsys, args, message):
         evaluate.main([*args, '--no-progress'])
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--timeout', 'nan'], "argument --timeout: 'nan': give a finite number > 0"),
+    (['--timeout=-inf'], "argument --timeout: '-inf': give a finite number > 0"),
+    (['--timeout', '1e300'], 'and <= 86400'),
+    (['--seed', '-1'], "argument --seed: '-1': give an integer from 0"),
+    (['--seed', '1.5'], "argument --seed: '1.5'"),
+    (['--random', '-1'], "argument --random: '-1': give an integer from 0"),
+    (['--jobs', '0'], "argument --jobs: '0': give an integer from 1 to 64"),
+    (['--jobs', '9'], 'give an integer from 1 to 4 (without --in-process)'),
+    (['--clusters', 'tuning:-1'], "argument --clusters: '-1': give an integer from 0"),
+    (['--clusters', 'tuning:nan'], "argument --clusters: 'nan'"),
+    (['--clusters', 'sideways:3'], 'SPLIT one of tuning, held_out'),
+    (['--clusters', 'tuning:10:1199995'], 'START + N must be <= 1200000'),
+])
+def test_every_number_is_checked_in_one_line_before_anything_runs(capsys, args, message):
+    """``--timeout nan`` was accepted (its waits never end), ``--seed -1`` gave a traceback."""
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.main([*args, '--no-progress'])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2
+    assert err.startswith('iprompt-evaluate: error: ') and message in err, err
+    assert err.count('\n') == 1, err
+
+
+def test_a_held_out_cluster_range_has_no_end_and_a_tuning_one_reaches_its_end():
+    args = evaluate.parse_arguments(['--clusters', 'tuning:5:1199995'])
+    assert (args.cluster_split, args.cluster_count, args.cluster_start) == ('tuning', 5, 1199995)
+    args = evaluate.parse_arguments(['--clusters', 'held_out:3:5000000'])
+    assert (args.cluster_split, args.cluster_count, args.cluster_start) == ('held_out', 3, 5000000)
+    assert evaluate.parse_arguments([]).cluster_split is None
+
+
+def test_a_written_scene_keeps_a_description_with_a_newline_in_its_comment(tmp_path):
+    """The description heads the file as a comment: raw, its newline would start YAML."""
+    import dataclasses
+
+    from iprompt_ros.planning.scene import Scene, load_scene
+
+    scene = dataclasses.replace(load_scene('c_iv'), description='x\nfruits: []')
+    picks.write_scene(scene, tmp_path / 'c_iv.yaml')
+    text = (tmp_path / 'c_iv.yaml').read_text()
+    assert text.startswith('# x\\nfruits: [], written by iprompt-evaluate\n'), text
+    assert Scene.from_yaml(tmp_path / 'c_iv.yaml').ids == scene.ids

@@ -764,3 +764,15 @@ def test_a_damaged_metadata_yaml_beside_an_intact_mcap_does_not_stop_the_tools(
         return
     report = recover(bag)
     assert report.metadata_backup is not None and read_metadata(bag)['message_count'] == 12
+
+
+def test_info_prints_a_topic_name_that_would_forge_a_line_escaped(tmp_path, capsys):
+    """A bag is a file like any other: its topic names reach the terminal through printable()."""
+    topic = '/chat\n[ERROR] fake \u202eline'
+    with BagWriter(tmp_path / 'bag', flush_period=None, metadata_period=None) as writer:
+        writer.add_topic(topic, 'std_msgs/msg/String')
+        writer.write(topic, bytes(serialize_message(String(data='x'))), 1_000_000_000)
+    assert bag_tool.main(['info', str(tmp_path / 'bag')]) == 0
+    out = capsys.readouterr().out
+    assert '  /chat\\n[ERROR] fake \\u202eline  std_msgs/msg/String  1' in out, out
+    assert not any(line.startswith('[ERROR]') for line in out.splitlines()) and '\u202e' not in out

@@ -227,3 +227,34 @@ def test_demo_refuses_a_scene_it_cannot_load_before_starting_a_node(tmp_path):
     assert run.returncode == 2, run.stderr
     assert run.stderr.startswith("iprompt-demo: unknown scene 'no_such_scene'"), run.stderr
     assert run.stderr.count('\n') == 1 and not (tmp_path / 'log').exists()
+
+
+def test_a_scene_id_that_would_forge_a_log_line_is_refused_in_one_escaped_line(tmp_path):
+    """iprompt-plan exited 0 and printed a line beginning ``[ERROR] fake log line``."""
+    forged = tmp_path / 'forged.yaml'
+    forged.write_text('table_top_z: 0.4\nfruits:\n  - {id: "t\\n[ERROR] fake log line", '
+                      'ripe: true, position: [0, 0.3, 0.3], stem_root: [0, 0.3, 0.4]}\n')
+    run = subprocess.run([sys.executable, '-m', 'iprompt_ros.cli.plan', str(forged)],
+                         capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert run.returncode == 2 and run.stdout == '', (run.stdout, run.stderr)
+    assert run.stderr == ("iprompt-plan: scene forged: fruit id 't\\n[ERROR] fake log line' holds "
+                          '\\n (U+000A): ids and names take no control or bidi character\n')
+
+
+def test_a_command_prints_any_error_as_one_escaped_line(capsys):
+    """run_command: a message quoting a file (a YAML snippet, a topic) stays one line."""
+    from iprompt_ros.cli import run_command
+    from iprompt_ros.errors import IPrompError
+
+    def fail(exc):
+        def work():
+            raise exc
+        return work
+
+    for exc, status in ((IPrompError('bad\n[ERROR] fake \u202e'), 2),
+                        (FileNotFoundError(2, 'gone', 'a\nb.yaml'), 2),
+                        (RuntimeError('x\r\x1b[2Ky'), 1)):
+        assert run_command('tool', 'the\nfile', fail(exc), (IPrompError,)) == status
+        err = capsys.readouterr().err
+        assert err.count('\n') == 1 and '\u202e' not in err and '\x1b' not in err, err
+        assert err.startswith('tool: '), err

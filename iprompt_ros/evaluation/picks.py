@@ -13,6 +13,7 @@ from typing import Sequence
 import numpy as np
 import yaml
 
+from iprompt_ros.errors import printable
 from iprompt_ros.planning.scene import Scene
 
 #: The ways to pick that every evaluation compares, and I-ProMP with its closed loop on.
@@ -133,5 +134,7 @@ def pick_specs(scenes: Sequence[tuple[str, str, Scene]], random_seeds: Sequence[
 
 def write_scene(scene: Scene, path: Path) -> None:
     data = scene.to_dict()
-    path.write_text(f'# {scene.description or scene.name}, written by iprompt-evaluate\n'
+    # a description is free text: a newline in it would end the comment and write YAML
+    comment = printable(scene.description or scene.name)
+    path.write_text(f'# {comment}, written by iprompt-evaluate\n'
                     + yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
