@@ -197,7 +197,7 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     lanes = len(_evaluation.ALL_MODES)
     if not args.in_process and args.jobs > lanes:
         # over ROS a job is a mode's graph on a domain of its own: no more jobs than modes
-        parser.error(f'argument --jobs: {args.jobs}: give an integer from 1 to {lanes} '
+        parser.error(f"argument --jobs: '{args.jobs}': give an integer from 1 to {lanes} "
                      '(without --in-process)')
     specs = _list(args.perception)
     if not specs or len(set(specs)) != len(specs):
