@@ -889,3 +889,15 @@ def test_sequence_gaps_count_what_a_queue_dropped():
     # a writer the graph shows and no message came from yet is new, not a gap
     assert [two.take(s, writers=3) for s in (40, 106, 41, 7)] == [0, 0, 0, 0]
     assert [SequenceWatch().take(s) for s in (None, 0, 2**64 - 1)] == [0, 0, 0]
+
+
+def test_info_prints_a_topic_name_that_would_forge_a_line_escaped(tmp_path, capsys):
+    """A bag is a file like any other: its topic names reach the terminal through printable()."""
+    topic = '/chat\n[ERROR] fake \u202eline'
+    with BagWriter(tmp_path / 'bag', flush_period=None, metadata_period=None) as writer:
+        writer.add_topic(topic, 'std_msgs/msg/String')
+        writer.write(topic, bytes(serialize_message(String(data='x'))), 1_000_000_000)
+    assert bag_tool.main(['info', str(tmp_path / 'bag')]) == 0
+    out = capsys.readouterr().out
+    assert '  /chat\\n[ERROR] fake \\u202eline  std_msgs/msg/String  1' in out, out
+    assert not any(line.startswith('[ERROR]') for line in out.splitlines()) and '\u202e' not in out
