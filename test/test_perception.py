@@ -290,7 +290,20 @@ def test_a_pick_over_dds_planned_on_camera_detections(harness):
     report = client.pick_reports[0]
     assert report.outcome == report.OUTCOME_CUT and report.clean, (report, planner.tail(30))
     # the plan was made on the tracker's fruits, not the simulation's names
-    assert client.plan_reports and client.plan_reports[-1].target_id.startswith('fruit_')
+    plan = client.plan_reports[-1] if client.plan_reports else None
+    assert plan is not None and plan.target_id.startswith('fruit_')
+    # and says how unsure they were: the target sure enough to pick, none unsure
+    assert 0.0 < plan.target_sigma <= TRACKING.max_target_sigma, plan.target_sigma
+    assert plan.target_id not in plan.unsure_fruits
+
+
+def test_the_plan_report_names_how_unsure_the_detections_were():
+    from iprompt_ros.ros.reports import uncertainty
+
+    scene = dataclasses.replace(load_scene('c_iii'), sigmas=[0.001, 0.004, 0.0, 0.0, 0.0])
+    sigma, unsure = uncertainty(scene, scene.ids[0], 0.003)
+    assert sigma == pytest.approx(0.001) and unsure == [scene.ids[1]]
+    assert uncertainty(load_scene('c_iii'), 'target', 0.003) == (0.0, [])
 
 
 def test_the_simulation_publishes_its_views_as_a_camera_driver_does(harness):

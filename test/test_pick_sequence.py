@@ -72,6 +72,15 @@ def test_refusals_in_order_and_pick_all_stops_only_where_waiting_would_not_help(
     assert picks.refusal(SCENE, ready, 'srv') == 'a pick is in progress'
 
 
+def test_no_ripe_fruit_sure_enough_names_the_unsure_ones():
+    """A ripe fruit the tracker is unsure of is no target: the refusal says so, not 'none'."""
+    unsure = dataclasses.replace(NO_RIPE, sigmas=np.array([0.0042, 0.001]))
+    why = PickSequence(HOME).refusal(unsure, ready, 'srv', max_sigma=0.003)
+    assert why.startswith('no ripe fruit detected sure enough to pick: 1 fruit(s) less sure '
+                          'than 3.0 mm') and 'ripe_0 (4.2 mm)' in why, why
+    assert PickSequence(HOME).refusal(NO_RIPE, ready, 'srv', 0.003) == 'no ripe fruit detected'
+
+
 def test_after_a_pick_only_the_second_pair_stamped_after_its_end_is_fresh():
     picks = PickSequence(HOME)
     picks.sent(PLAN)

@@ -11,6 +11,8 @@ Times are seconds on the node's clock; points are (3,) in the arm base frame, me
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -92,12 +94,13 @@ class PickSequence:
         return self.picks_left > 0 and not self.preparing and self.fresh()
 
     def refusal(self, scene: Scene | None, server_ready: Callable[[], bool],
-                server: str) -> str | None:
+                server: str, max_sigma: float = math.inf) -> str | None:
         """Why the next pick cannot be sent now, or None.
 
         On the detections ``scene``, to the action server ``server`` (asked ``server_ready()``
         last: never a blocking wait). pick_all stops (no picks left) where waiting would not help:
-        no ripe fruit, no server.
+        no ripe fruit, no server. Fruits less sure than ``max_sigma`` (``Scene.sigmas``, m) are
+        named: a ripe one among them is no target until more frames make it sure.
         """
         if self.plan is not None:
             return 'a pick is in progress'
@@ -105,6 +108,12 @@ class PickSequence:
             return 'no detections yet'
         if not scene.ripe_ids:
             self.picks_left = 0
+            unsure = [f'{i} ({s * 1e3:.1f} mm)' for i, s in zip(scene.ids, scene.sigmas.tolist())
+                      if s > max_sigma]
+            if unsure:
+                return (f'no ripe fruit detected sure enough to pick: {len(unsure)} fruit(s) '
+                        f'less sure than {max_sigma * 1e3:.1f} mm, not attempted blind: '
+                        f'{", ".join(unsure[:5])}')
             return 'no ripe fruit detected'
         if not self.fresh():
             return 'no detections newer than the last pick yet'

@@ -93,7 +93,7 @@ from iprompt_ros.ros.detections import (Detections, decode_detections, in_planni
 from iprompt_ros.ros.lockstep import PLANNER, Participant, header_stamp, raw_stamp
 from iprompt_ros.ros.node_main import run_node
 from iprompt_ros.ros.parameter_changes import check_change, check_failed, static_transform
-from iprompt_ros.ros.reports import plan_report
+from iprompt_ros.ros.reports import plan_report, uncertainty
 from iprompt_ros.ros.trajectory_client import TrajectoryClient
 
 #: History of the latched planned_trajectory publisher. Depth 1 lost plans: a reliable keep-last
@@ -397,10 +397,13 @@ class PlannerNode(Node):
         self._trajectory_pub.publish(encode_joint_trajectory(
             stamp.sec, stamp.nanosec, frame, plan.joint_names, plan.times, plan.joint_positions,
             plan.joint_velocities, plan.joint_accelerations))
+        sigma, unsure = uncertainty(self._scene, plan.target_id,
+                                    self._params.tracking.max_target_sigma)
         self._sync.publish(self._report_pub, plan_report(
             plan, frame, stamp, self._scene_stamp, scene=self._value('scene'),
             executed_errors=quality.errors, counters=self.counters, replan=replan,
-            replan_reason=reason, answer_time=self._answer_time(plan)))
+            replan_reason=reason, answer_time=self._answer_time(plan), target_sigma=sigma,
+            unsure_fruits=unsure))
         now = self._sync.now()
         now = time.monotonic() if now is None else now
         if for_execution or now - self._markers_sent >= self._value('markers_period'):
@@ -506,7 +509,8 @@ class PlannerNode(Node):
         """Plan the next ripe fruit and send it to the action server."""
         # never a blocking wait for the server here: see _prepare
         refusal = self._picks.refusal(self._scene, self._goals.server_is_ready,
-                                      self._goals.action_name)
+                                      self._goals.action_name,
+                                      self._params.tracking.max_target_sigma)
         if refusal is not None:
             return False, refusal
         if self._start_point() is None:

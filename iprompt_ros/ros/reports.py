@@ -23,6 +23,7 @@ from iprompt_ros.sim.metrics import KNOCK_TOLERANCE, clean_pick
 
 if TYPE_CHECKING:  # readers of bags load neither the planner (scipy) nor the simulation (pybullet)
     from iprompt_ros.planning.picking import Plan
+    from iprompt_ros.planning.scene import Scene
     from iprompt_ros.sim.harvester import Harvester, PickResult
     from iprompt_ros.sim.metrics import AltitudeMetric
 
@@ -50,6 +51,12 @@ def _vector(values: Sequence[float]) -> Vector3:
 # building
 
 
+def uncertainty(scene: Scene, target_id: str, max_sigma: float) -> tuple[float, list[str]]:
+    """Return the target's sigma in ``scene`` (m) and the fruits less sure than ``max_sigma``."""
+    sigma = float(scene.sigmas[scene.index(target_id)]) if target_id in scene else 0.0
+    return sigma, [i for i, s in zip(scene.ids, scene.sigmas.tolist()) if s > max_sigma]
+
+
 def plan_report(
     plan: Plan,
     frame_id: str,
@@ -61,6 +68,8 @@ def plan_report(
     replan: int = 0,
     replan_reason: str = '',
     answer_time: float | None = None,
+    target_sigma: float = 0.0,
+    unsure_fruits: Sequence[str] = (),
 ) -> PlanReport:
     """Return the PlanReport of ``plan``.
 
@@ -72,7 +81,8 @@ def plan_report(
     ``ViaPoint.executed_error`` (NaN when not given); ``counters`` the node's counter fields by
     name (``callback_errors``, ...); ``replan`` and ``replan_reason`` say which re-plan of a pick
     by the closed loop it is (0: none); ``answer_time`` how long the arm waited for it on the
-    simulation's clock (default the plan's own time).
+    simulation's clock (default the plan's own time); ``target_sigma`` and ``unsure_fruits`` how
+    unsure the detections were (:func:`uncertainty`).
     """
     from iprompt_ros.ros.conversions import (duration,  # with the planner: the node has it loaded
                                              pose)
@@ -152,6 +162,8 @@ def plan_report(
         clipped_samples=int(plan.clipped_samples),
         replan=int(replan),
         replan_reason=replan_reason,
+        target_sigma=float(target_sigma),
+        unsure_fruits=list(unsure_fruits),
         neighbours=neighbours,
         pushes=pushes,
         via_points=via_points,

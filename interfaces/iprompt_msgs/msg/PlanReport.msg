@@ -19,6 +19,12 @@ uint32 clipped_samples                    # samples clipped to the joint limits 
 uint32 replan                             # 0: a pick's plan; k: the closed loop's k-th re-plan of it
 string replan_reason                      # why it re-planned (target_moved:target (4.1 mm), ...)
 string strategy                           # sip.strategy that decided: geometric or paper
+float64 target_sigma                      # how unsure the target's estimate was: its largest
+                                          # standard deviation (m); 0 for detections without a
+                                          # covariance (a PoseArray pair, the truth)
+string[] unsure_fruits                    # fruits whose estimate was less sure than
+                                          # tracking.max_target_sigma: a ripe one is not picked
+                                          # until more frames make it sure (Detection3DArray)
 Neighbour[] neighbours                    # every fruit of C_p, nearest first (geometric: then the
                                           # fruits in the funnel's way beyond the cluster radius)
 Push[] pushes                             # in the order the funnel meets them
