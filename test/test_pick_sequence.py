@@ -61,8 +61,8 @@ def test_refusals_in_order_and_pick_all_stops_only_where_waiting_would_not_help(
     picks.picks_left = 3
     assert picks.refusal(SCENE, not_ready, 'srv') == 'no detections newer than the last pick yet'
     assert picks.picks_left == 3 and not asked               # the server is asked last
-    picks.detected(10.1)
-    picks.detected(10.2)
+    picks.detected(10.1, now=10.1)
+    picks.detected(10.2, now=10.2)
     assert picks.refusal(SCENE, not_ready, 'srv') == 'action server srv is not available'
     assert picks.picks_left == 0 and asked == [True]
     picks.picks_left = 3
@@ -77,17 +77,47 @@ def test_after_a_pick_only_the_second_pair_stamped_after_its_end_is_fresh():
     picks.sent(PLAN)
     picks.finished(True, now=10.0)
     assert not picks.fresh()
-    picks.detected(10.5)            # the first pair after the end may still show the fruit
+    picks.detected(10.5, now=10.5)  # the first pair after the end may still show the fruit
     assert not picks.fresh()
-    picks.detected(10.6)
+    picks.detected(10.6, now=10.6)
     assert picks.fresh()
     late = PickSequence(HOME)
     late.finished(False, now=10.0)
-    late.detected(9.5)              # pairs stamped before the end, though they came after it
-    late.detected(9.8)
+    late.detected(9.5, now=10.2)    # pairs stamped before the end, though they came after it
+    late.detected(9.8, now=10.3)
     assert not late.fresh()
-    late.detected(10.1)
+    late.detected(10.1, now=10.4)
     assert late.fresh()
+
+
+def test_a_cut_taken_on_another_clock_is_taken_again_on_the_detections_clock():
+    """Red team, round four (R4): use_sim_time off during a pick, then on again.
+
+    The pick's end was stamped on the wall clock (1.8e9 s), and no detection stamped on the
+    simulation's clock was ever fresh again: every pick refused until the node restarted.
+    """
+    wall, sim = 1.8e9, 1000.0
+    picks = PickSequence(HOME)
+    picks.detected(sim, now=sim)
+    picks.sent(PLAN)
+    picks.finished(True, now=wall)
+    picks.detected(sim + 0.1, now=sim + 0.1)    # back on the simulation's clock
+    assert not picks.fresh() and picks.cut_stamp == sim + 0.1
+    picks.detected(sim + 0.2, now=sim + 0.2)
+    assert picks.fresh()
+    # a simulation restarted at zero: the pick ended at 500 s of the clock before
+    restarted = PickSequence(HOME)
+    restarted.finished(True, now=500.0)
+    restarted.detected(0.1, now=0.1)
+    assert not restarted.fresh()                # the first pair after the pick, as ever
+    restarted.detected(0.2, now=0.2)
+    assert restarted.fresh()
+    # on one clock nothing changes: late pairs stamped before the end stay stale
+    late = PickSequence(HOME)
+    late.finished(True, now=10.0)
+    late.detected(9.8, now=10.1)
+    late.detected(9.9, now=10.2)
+    assert not late.fresh() and late.cut_stamp == 10.0
 
 
 def test_pick_all_counts_down_and_goes_on_only_when_free_and_fresh():
@@ -98,8 +128,8 @@ def test_pick_all_counts_down_and_goes_on_only_when_free_and_fresh():
     assert picks.picks_left == 1 and picks.loop is None
     picks.finished(True, now=1.0)
     assert picks.plan is None and not picks.continues()    # waits for fresh detections
-    picks.detected(1.1)
-    picks.detected(1.2)
+    picks.detected(1.1, now=1.1)
+    picks.detected(1.2, now=1.2)
     assert picks.continues()
     picks.preparing = True
     assert not picks.continues()

@@ -15,14 +15,18 @@ import pytest
 
 pytest.importorskip('rclpy')
 
+from builtin_interfaces.msg import Time  # noqa: E402
+from control_msgs.action import FollowJointTrajectory  # noqa: E402
 from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
 from helpers.planner import CAMERA, Client, fig7b_detections, in_camera  # noqa: E402
 from iprompt_msgs.msg import Neighbour, PlanReport, ViaPoint  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.action import ActionServer  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from std_srvs.srv import SetBool  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from iprompt_ros.config.params import PlannerParams  # noqa: E402
 from iprompt_ros.planning.kinematics import ScaraKinematics  # noqa: E402
@@ -353,5 +357,76 @@ def test_detections_in_a_camera_frame_through_the_static_transform(spawn, ros_co
         refused = set_parameter(client, 'detection_rotation', bad)
         assert not refused.successful and 'norm 2' in refused.reason
         assert client.plan_for(seen_ripe, seen_unripe) is not None
+    finally:
+        client.close()
+
+
+class HeldController:
+    """A FollowJointTrajectory server that holds each goal until the test lets it succeed."""
+
+    def __init__(self, client: Client) -> None:
+        self.held: list = []                    # goal handles accepted, not yet executed
+        self.server = ActionServer(
+            client.node, FollowJointTrajectory, '/scara_arm_controller/follow_joint_trajectory',
+            self._execute, handle_accepted_callback=self.held.append)
+
+    def _execute(self, handle):
+        handle.succeed()
+        return FollowJointTrajectory.Result(error_code=0, error_string='done')
+
+
+def test_a_use_sim_time_flip_during_a_pick_leaves_the_next_pick_on_the_detections_clock(
+        spawn, ros_context, tmp_path):
+    """Red team, round four (R4): use_sim_time off during a pick and on again.
+
+    The pick's end was stamped on the wall clock, 1.8e9 s, and every pick_next after it was
+    refused: no simulation-stamped detections ever came after it.
+    """
+    spawn([sys.executable, '-m', 'iprompt_ros.nodes.planner_node', '--ros-args',
+           '-p', 'use_sim_time:=true', '-p', 'plan_on_detections:=false'])
+    client = Client(ros_context)
+    log = tmp_path / 'process0.log'
+    clock = client.node.create_publisher(Clock, '/clock', 10)
+    controller = HeldController(client)
+    ripe, unripe, _ = fig7b_detections()
+    sim = [1000.0]
+
+    def stamp(seconds: float) -> Time:
+        return Time(sec=int(seconds), nanosec=int(round((seconds % 1) * 1e9)))
+
+    def frames(count: int, condition=lambda: False) -> bool:
+        """Send ``count`` frames 0.1 s of simulated time apart, /clock first, then a pair."""
+        for _ in range(count):
+            sim[0] += 0.1
+            clock.publish(Clock(clock=stamp(sim[0])))
+            ripe.header.stamp = unripe.header.stamp = stamp(sim[0])
+            client.ripe.publish(ripe)
+            client.unripe.publish(unripe)
+            if client.wait(condition, 0.1):
+                return True
+        return condition()
+
+    def pick_next():
+        return client.call(Trigger, 'planner_node/pick_next', Trigger.Request())
+
+    try:
+        client.wait_for_planner()
+        for _ in range(20):
+            frames(3)
+            answer = pick_next()
+            if answer.message != 'no detections yet':
+                break
+        assert answer.success, answer.message
+        assert frames(30, lambda: controller.held), 'the goal never came'
+        # the pick runs; the clock is switched to the wall clock, the pick ends, and back
+        boolean = lambda v: ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=v)  # noqa: E731
+        assert set_parameter(client, 'use_sim_time', boolean(False)).successful
+        controller.held.pop().execute()
+        assert frames(30, lambda: 'pick of ripe_0: SUCCESSFUL' in log.read_text()), \
+            log.read_text()[-2000:]
+        assert set_parameter(client, 'use_sim_time', boolean(True)).successful
+        frames(3)
+        answer = pick_next()
+        assert answer.success, answer.message
     finally:
         client.close()

@@ -6,7 +6,11 @@ ended, and not on the first pair after it either (that pair may have been on its
 ended, the fruit still in it). The node sends the goals and hands every detection pair and every
 end of a goal to a :class:`PickSequence`.
 
-Times are seconds on the node's clock; points are (3,) in the arm base frame, metres.
+Times are seconds on the node's clock; points are (3,) in the arm base frame, metres. The node
+accepts only detections stamped close to its clock, so the cut compares like with like as long as
+the clock stays the one it was taken on; a cut in the future of the clock was taken on another one
+(``use_sim_time`` flipped, a simulation restarted at zero, a wall clock stepped back) and is taken
+again on this one (:meth:`PickSequence.detected`).
 """
 
 from __future__ import annotations
@@ -50,7 +54,7 @@ class PickSequence:
     goal_start: float | None = None
     scenes: int = 0                         # detection pairs accepted so far
     scene_stamp: float | None = None        # the stamp of the last one
-    cut_stamp: float | None = None          # when the last pick ended
+    cut_stamp: float | None = None          # when the last pick ended (see detected)
     next_pick_scene: int = 0                # a pick waits for this many pairs (one after a cut)
     # what ran when the last goal was sent: a re-plan the controller refuses goes back to it
     _running: tuple | None = field(default=None, repr=False)
@@ -58,8 +62,16 @@ class PickSequence:
     def __post_init__(self) -> None:
         self.start = np.array(self.start, dtype=float)
 
-    def detected(self, stamp: float) -> None:
-        """Count an accepted detection pair stamped ``stamp``."""
+    def detected(self, stamp: float, now: float) -> None:
+        """Count an accepted detection pair stamped ``stamp``, received at ``now``.
+
+        The last pick ended before ``now``, on whatever clock the node reads now. A cut later than
+        that was taken on another clock, not the one the detections are stamped on: kept, it would
+        refuse every pick from then on. It becomes ``now``, the latest the pick can have ended on
+        this clock (and the count still waits for the second pair after the pick).
+        """
+        if self.cut_stamp is not None and self.cut_stamp > now:
+            self.cut_stamp = now
         self.scene_stamp = stamp
         self.scenes += 1
 

@@ -344,7 +344,7 @@ class PlannerNode(Node):
         """Go on with the detections ``scene`` of ``stamp``: follow the pick, start one, plan."""
         self._scene = scene
         self._scene_stamp = stamp
-        self._picks.detected(to_seconds(stamp))
+        self._picks.detected(to_seconds(stamp), self._now())
         if self._picks.plan is not None:
             self._closed_loop(scene)
             return
