@@ -1,4 +1,4 @@
-"""The allocator's state machine, the fruit tracker, the way home and the wiring, without ROS.
+"""The allocator's state machine, the fruits' names, the way home and the wiring, without ROS.
 
 The state machine is iprompt_ros.behaviour.dispatch.Dispatcher; the two-arm wiring helpers are
 those of iprompt_ros.config.arms.
@@ -15,7 +15,7 @@ from iprompt_ros.bag.params import RecorderParams
 from iprompt_ros.behaviour.allocation import (ASSIGNED, FAILED, REASONS, TOO_CLOSE, WAITING,
                                               AllocationSettings, ArmModel, allocate)
 from iprompt_ros.behaviour.dispatch import (ACTIVITIES, HOMING, IDLE, PICKING, STARTING,
-                                            Dispatcher, home_trajectory, track)
+                                            Dispatcher, home_trajectory)
 from iprompt_ros.config.arms import parameter_file, robot_arms, robot_topics
 from iprompt_ros.config.params import PlannerNodeParams, PlannerParams, RobotArmsParams
 from iprompt_ros.planning.kinematics import ScaraKinematics
@@ -146,13 +146,86 @@ def test_allocate_gives_no_fruit_to_an_unavailable_arm_but_keeps_its_footprint()
         allocate(ids, positions, ARMS, states, 0.0, SETTINGS, available=[True])
 
 
-def test_the_tracker_keeps_names_through_small_moves_and_names_new_fruits():
-    fruits, next_id = track({}, np.array([[0.0, 0.3, 0.3], [0.1, 0.3, 0.3]]), 0.05, 0)
-    assert list(fruits) == ['ripe_0', 'ripe_1'] and next_id == 2
-    # the first one cut, the second pushed by 2 cm, a new one far away
-    fruits, next_id = track(fruits, np.array([[0.5, 0.3, 0.3], [0.12, 0.3, 0.3]]), 0.05, next_id)
-    assert list(fruits) == ['ripe_2', 'ripe_1'] and next_id == 3
-    assert fruits['ripe_1'] == pytest.approx([0.12, 0.3, 0.3])
+def test_the_names_keep_through_small_moves_and_new_fruits_are_named():
+    d = Dispatcher(ARMS, SETTINGS, gate=0.05, timeout=5.0)
+    d.observe(np.array([[0.0, 0.3, 0.3], [0.1, 0.3, 0.3]]))
+    assert list(d.fruits) == ['ripe_0', 'ripe_1']
+    # the first one gone, the second pushed by 2 cm, a new one far away
+    naming = d.observe(np.array([[0.5, 0.3, 0.3], [0.12, 0.3, 0.3]]))
+    assert list(d.fruits) == ['ripe_2', 'ripe_1'] and naming.new == ['ripe_2']
+    assert d.fruits['ripe_1'] == pytest.approx([0.12, 0.3, 0.3])
+    # the first one back after a frame without it: it kept its name
+    d.observe(np.array([[0.0, 0.3, 0.3], [0.12, 0.3, 0.3], [0.5, 0.3, 0.3]]))
+    assert list(d.fruits) == ['ripe_0', 'ripe_1', 'ripe_2']
+
+
+ROW_OF_FOUR = np.array([[-0.35, 0.26, 0.3], [-0.2, 0.26, 0.3], [0.2, 0.26, 0.3],
+                        [0.35, 0.26, 0.3]])
+
+
+def _run_with_two_detectors(offset, frames: int = 200) -> tuple[Dispatcher, list[str]]:
+    """Pick a row whose frames come from two detectors in turn, the second off by ``offset``.
+
+    The planners are modelled: a pick is taken when the planner's latest frame shows its fruit
+    ripe (else "no ripe fruit detected"), and cuts three frames later. Returns the dispatcher and
+    the frames at which an arm's fruit was missing from its planner's ripe detections.
+    """
+    d = Dispatcher(ARMS, SETTINGS, gate=PLANNER.sip.cluster_radius, timeout=5.0)
+    for a in range(len(ARMS)):
+        d.set_available(a, True)
+    hanging = list(range(len(ROW_OF_FOUR)))
+    cut_at: dict[int, tuple[int, str]] = {}
+    seen_ripe = [False, False]
+    missing = []
+    for k in range(frames):
+        ripe = ROW_OF_FOUR[hanging] + (offset if k % 2 else 0.0)
+        d.observe(ripe)
+        for a in range(len(ARMS)):
+            seen_ripe[a] = bool(d.ripe_for(a))
+            if d.tasks[a].activity in (STARTING, PICKING) and not seen_ripe[a]:
+                missing.append(f'frame {k}: {ARMS[a].name} {d.tasks[a].fruit}')
+            d.frame_sent(a)
+        for a, (at, fruit) in list(cut_at.items()):
+            if k >= at:
+                del cut_at[a]
+                position = d.tasks[a].target
+                hanging = [i for i in hanging
+                           if np.linalg.norm(ROW_OF_FOUR[i] - position) > 0.03
+                           and np.linalg.norm(ROW_OF_FOUR[i] + offset - position) > 0.03]
+                d.reported(a, True)
+        step = d.step(0.1 * k, 0.1 * k)
+        for a in step.pick:
+            if seen_ripe[a]:
+                d.answered(a, True, f'picking {d.tasks[a].fruit}', 0.1 * k)
+                cut_at[a] = (k + 3, d.tasks[a].fruit)
+            else:
+                d.answered(a, False, 'no ripe fruit detected', 0.1 * k)
+        if step.finished and not hanging:
+            break
+    return d, missing
+
+
+@pytest.mark.parametrize('offset', [[0.06, 0.0, 0.0], [0.0, 0.045, -0.04], [-0.09, 0.0, 0.0]])
+def test_two_detectors_that_disagree_beyond_the_gate_do_not_rename_the_fruits(offset):
+    # R10: each frame used to rename every fruit (the second detector's 6 cm beyond the 5 cm
+    # gate), and a fruit given to an arm dropped out of its planner's ripe detections
+    d, missing = _run_with_two_detectors(np.array(offset))
+    assert len(d.picked) == len(ROW_OF_FOUR), (d.picked, d.assignments)
+    assert sorted(d.picked) == [f'ripe_{k}' for k in range(len(ROW_OF_FOUR))]   # 4 names only
+    assert not d.failures and not missing, (d.failures, missing[:5])
+    assert len(d.assignments) == len(ROW_OF_FOUR)
+
+
+def test_a_frame_that_matches_nothing_renames_nothing_and_says_so():
+    d = Dispatcher(ARMS, SETTINGS, gate=0.05, timeout=5.0)
+    d.observe(ROW_OF_FOUR[:1])
+    # one fruit, off by 8 cm: nothing can tell a disagreeing detector from another fruit
+    naming = d.observe(ROW_OF_FOUR[:1] + [0.08, 0.0, 0.0])
+    assert naming.new == ['ripe_1'] and naming.known == 1
+    assert 'matched none of the 1 fruits' in naming.warning(0.05)
+    # ... and the first name is still there when its detector's frame comes again
+    assert d.observe(ROW_OF_FOUR[:1]).names == ['ripe_0']
+    assert d.observe(ROW_OF_FOUR[:1] + [0.08, 0.0, 0.0]).names == ['ripe_1']
 
 
 def test_the_way_home_goes_down_first_and_keeps_within_the_joint_limits():

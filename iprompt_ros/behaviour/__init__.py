@@ -6,9 +6,10 @@
     Re-planning while a pick executes, from the fruits the detections show (:class:`ClosedLoop`).
 :mod:`~iprompt_ros.behaviour.plan_checks`
     What a plan must pass before the arm moves: cost, quality, plausibility, freshness.
-:mod:`~iprompt_ros.behaviour.allocation`, :mod:`~iprompt_ros.behaviour.dispatch`
-    Two arms on one robot: who picks which fruit (:func:`allocate`), and the allocator's run
-    (:class:`Dispatcher`).
+:mod:`~iprompt_ros.behaviour.allocation`, :mod:`~iprompt_ros.behaviour.dispatch`,
+:mod:`~iprompt_ros.behaviour.fruit_names`
+    Two arms on one robot: who picks which fruit (:func:`allocate`), the allocator's run
+    (:class:`Dispatcher`), and its fruits' names across frames of detectors that disagree.
 :mod:`~iprompt_ros.behaviour.lockstep`
     The synchronous simulation's turns: whose turn it is (:class:`Schedule`) and what a turn takes
     (:class:`Inbox`).

@@ -1,7 +1,8 @@
-"""The allocator's run (issue 13): the fruits followed, idle arms sent home, the dispatcher.
+"""The allocator's run (issue 13): idle arms sent home, the dispatcher.
 
-Following the fruits between detection frames, sending an idle arm home, and the
-:class:`Dispatcher` state machine of each arm (idle, starting, picking, homing).
+Sending an idle arm home, and the :class:`Dispatcher` state machine of each arm (idle, starting,
+picking, homing); the fruits are named across frames by
+:class:`iprompt_ros.behaviour.fruit_names.FruitNames`.
 
 ROS-free; the decisions themselves come from :func:`iprompt_ros.behaviour.allocation.allocate`.
 """
@@ -9,54 +10,14 @@ ROS-free; the decisions themselves come from :func:`iprompt_ros.behaviour.alloca
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from iprompt_ros.behaviour.allocation import (ASSIGNED, TOO_CLOSE, WAITING, AllocationSettings,
-                                              ArmModel, ArmState, Decision, allocate, rows)
+                                              ArmModel, ArmState, Decision, allocate)
+from iprompt_ros.behaviour.fruit_names import FruitNames, Naming
 from iprompt_ros.planning.kinematics import ScaraKinematics
-from iprompt_ros.planning.tracking import match_by_position
-
-
-# -- following the fruits ------------------------------------------------------------------------
-def track(known: Mapping[str, np.ndarray], detected: np.ndarray, gate: float,
-          next_id: int) -> tuple[dict[str, np.ndarray], int]:
-    """Name the ripe fruits of one detection frame by those of the last.
-
-    Detections carry no identity (a PoseArray), and a cut fruit leaves the frame, so the k-th
-    detection is not the k-th fruit for long. The detections are matched to the known fruits within
-    ``gate`` (:func:`iprompt_ros.planning.tracking.match_by_position`); a known fruit left without
-    one is gone, a detection left without one is a new fruit ``ripe_<next_id>``.
-
-    Parameters
-    ----------
-    known : mapping of fruit id to array, shape (3,)
-    detected : array, shape (n, 3)
-        This frame's ripe fruit centres (robot frame).
-    gate : float
-        Farthest a fruit moves between two frames (m): ``sip.cluster_radius``, which a pushed
-        fruit stays within and which ripe fruits of different clusters are apart by.
-
-    Returns
-    -------
-    dict of fruit id to array, shape (3,)
-        The fruits of this frame, in the order of ``detected``.
-    int
-        The next free id number.
-    """
-    detected = rows('detected', detected)
-    ids = list(known)
-    old = np.array([known[f] for f in ids], dtype=float).reshape(-1, 3)
-    matched = {j: ids[k] for j, k in enumerate(match_by_position(old, detected, gate).tolist())
-               if k >= 0}
-    fruits = {}
-    for j, position in enumerate(detected):
-        if j not in matched:
-            matched[j] = f'ripe_{next_id}'
-            next_id += 1
-        fruits[matched[j]] = position.copy()
-    return fruits, next_id
 
 
 # -- going home -----------------------------------------------------------------------------------
@@ -177,7 +138,7 @@ class Dispatcher:
     arms : sequence of ArmModel
     settings : AllocationSettings
     gate : float
-        :func:`track`'s gate (m).
+        :class:`FruitNames`' gate (m).
     timeout : float
         Wall seconds a request, a pick or a move home may take before it counts as failed.
     frames_before_pick : int
@@ -205,13 +166,21 @@ class Dispatcher:
         self.failures: dict[tuple[str, str], int] = {}
         self.assignments: list[tuple[str, str]] = []   # (fruit, arm), every fruit given
         self.seen = False
-        self._next_id = 0
+        self.names = FruitNames(gate)
 
     # inputs
-    def observe(self, ripe: np.ndarray) -> None:
-        """Return a detection frame's ripe fruit centres (n, 3), robot frame."""
-        self.fruits, self._next_id = track(self.fruits, ripe, self.gate, self._next_id)
+    def observe(self, ripe: np.ndarray) -> Naming:
+        """Take a frame's ripe fruit centres (n, 3), robot frame; say how they were named.
+
+        :attr:`fruits` becomes this frame's, in its order. A fruit cut that has left the frame is
+        forgotten by name: a neighbour pushed to where it hung is not taken for it (and for cut).
+        """
+        naming = self.names.name(ripe)
+        self.fruits = {f: p.copy() for f, p in zip(naming.names, np.asarray(ripe, dtype=float))}
+        for fruit in set(self.picked) - set(self.fruits):
+            self.names.forget(fruit)
         self.seen = True
+        return naming
 
     def set_position(self, a: int, position: np.ndarray) -> None:
         """Where arm ``a``'s gripper is (robot frame), from its joint states."""

@@ -186,7 +186,10 @@ class AllocatorNode(Node):
             self.frames_refused += 1
             self._log('warning', 'detections refused: a ripe pose is not finite')
             return
-        self.dispatcher.observe(ripe_poses[:, :3])
+        naming = self.dispatcher.observe(ripe_poses[:, :3])
+        warning = naming.warning(self.dispatcher.gate)
+        if warning:
+            self._log('warning', warning)
         index = {f: i for i, f in enumerate(self.dispatcher.fruits)}     # in the frame's order
         for a in range(len(self.arms)):
             mine = {index[f] for f in self.dispatcher.ripe_for(a) if f in index}

@@ -2,7 +2,7 @@
 
 A detection array (geometry_msgs/PoseArray) names nothing: the k-th pose is the k-th fruit seen
 in that frame, and a fruit that is cut, hidden by the funnel or newly seen renumbers the rest. The
-allocator (:func:`iprompt_ros.behaviour.dispatch.track`), the closed loop
+allocator (:class:`iprompt_ros.behaviour.fruit_names.FruitNames`), the closed loop
 (:func:`iprompt_ros.behaviour.closed_loop.tracked`) and the report's plots
 (:func:`iprompt_ros.analysis.figures.fruit_tracks`) follow the fruits from one frame to the next
 by where they are.
