@@ -17,9 +17,10 @@ def test_a_second_detector_is_learned_as_an_offset_and_its_single_fruit_frames_k
     naming = names.name(ROW + OFF)
     # ripe_1 + 6 cm is 3 cm from ripe_2: a gate alone would take it for ripe_2
     assert naming.names == ['ripe_0', 'ripe_1', 'ripe_2', 'ripe_3'] and naming.learned
-    assert naming.offset == pytest.approx(OFF)
+    assert naming.offset == pytest.approx(OFF) and not naming.reference
     assert 'disagree' in naming.warning(0.05) and '6.0 cm' in naming.warning(0.05)
     assert not names.name(ROW + OFF).learned and names.name(ROW).warning(0.05) == ''
+    assert names.name(ROW).reference and not names.name(ROW + OFF).reference
     # the row picked down to one fruit: no consensus in a frame, the offset learned names it
     assert names.name(ROW[3:]).names == ['ripe_3']
     assert names.name(ROW[3:] + OFF).names == ['ripe_3']

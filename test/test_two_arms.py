@@ -201,3 +201,51 @@ def test_a_planner_killed_leaves_the_other_arm_picking(harness, tmp_path):
     assert all(d.reason == Decision.WAITING for d in left_over.values() if d.arm == left.name)
     assert sim.alive() and 'arm-arm contact' not in sim.text()
     assert np.isfinite([a.position.x for a in last.arms]).all()
+
+
+def test_two_detectors_that_disagree_by_6_cm_do_not_livelock_the_robot(harness, tmp_path):
+    """R10: a second detector 6 cm off (beyond the 5 cm gate), its frames between the first's."""
+    from iprompt_msgs.msg import Allocation, PickReport
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from iprompt_ros.cli.demo_two_arms import planner_argv
+    from iprompt_ros.graph import HarvesterClient
+
+    client = HarvesterClient(harness.node, harness.executor)
+    harness.start('harvester_sim_node', node_argv(
+        'iprompt_ros.nodes.harvester_sim_node', arms__count=2, scene=ROW))
+    for arm in ARMS:
+        harness.start(f'planner_{arm.name}', planner_argv(arm, CONFIG.robot_frame, ROW, tmp_path))
+    latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    allocations: list = []
+    reports: list = []
+    harness.node.create_subscription(Allocation, '/allocator_node/allocation',
+                                     allocations.append, latched)
+    for arm in ARMS:
+        harness.node.create_subscription(PickReport, arm.topic('pick_report'), reports.append,
+                                         latched)
+    harness.start('allocator_node', node_argv(
+        'iprompt_ros.nodes.allocator_node', use_sim_time=True, arms__count=2))
+    # The second detector joins once the allocator named the fruits by the first (the
+    # simulation's, right): which of two detectors is right the allocator cannot tell, and it
+    # passes the first one's frames on to the planners.
+    assert client.wait(lambda: bool(allocations), 30.0), 'the allocator never allocated'
+    harness.start('second_detector', [sys.executable, '-m', 'iprompt_ros.testing.second_detector',
+                                      '--offset', '0.06', '0', '0'])
+    ripe = load_scene(ROW).ripe_ids
+
+    def done() -> bool:
+        return bool(allocations) and allocations[-1].finished and len(
+            allocations[-1].picked) == len(ripe)
+
+    finished = client.wait(done, 40.0)
+    names = {d.fruit_id for m in allocations for d in m.decisions} | {
+        f for m in allocations for f in m.picked}
+    numbers = sorted(int(n.split('_')[1]) for n in names)
+    cut = sorted({r.target_id for r in reports if r.success})
+    print(f'R10 two detectors: finished {finished}, cut {len(cut)} of {len(ripe)}, '
+          f'names {len(names)} (up to ripe_{numbers[-1] if numbers else -1}), '
+          f'pick reports {len(reports)}, failed {sum(not r.success for r in reports)}')
+    assert len(names) <= 2 * len(ripe), numbers      # names kept: no new ones at every frame
+    assert finished and cut == sorted(ripe), (cut, allocations[-1] if allocations else None)

@@ -17,7 +17,9 @@ arm's planner's ripe detections (0 of 4 fruits cut in 60 s, 182 names handed out
   through it. The offsets learned are tried on every later frame, so a frame with a single fruit
   left (no consensus possible) is still named through its source's offset;
 * a detection that matches no name, as it is nor through any offset, is a new fruit, and the
-  :class:`Naming` says so (the node logs it, throttled): the names known are kept.
+  :class:`Naming` says so (the node logs it, throttled): the names known are kept;
+* only the frames of the detector the names were made by go on to the planners
+  (:attr:`Naming.reference`).
 
 Why not :class:`iprompt_ros.perception.tracker.FruitTracker`: its gate is in sigmas of the
 detections' covariances, which a PoseArray does not carry, and it fuses the frames into
@@ -75,12 +77,25 @@ class Naming:
     learned: bool = False
     known: int = 0
 
+    @property
+    def reference(self) -> bool:
+        """Whether the frame came from the detector the names were made by (no offset).
+
+        Only its frames go on to the planners: a planner sent frames that show one fruit at two
+        places in turn plans on either, and the one off misses (every pick of R10's scenario
+        ended ``not_detected``). Which detector is right nobody here knows; one of them is
+        consistent, and a wrong one's misses count as failures and end, where two alternating
+        never cut a fruit.
+        """
+        return not np.any(self.offset)
+
     def warning(self, gate: float) -> str:
         """Return what to log about this frame, or '' when it agreed with the names."""
         if self.learned:
             return (f'ripe detections disagree with the fruits named so far by '
                     f'{100 * float(np.linalg.norm(self.offset)):.1f} cm ({_vector(self.offset)}):'
-                    f' another detector, named through that offset')
+                    f' another detector, named through that offset; its frames are not passed on'
+                    f' to the planners')
         if self.new and self.known:
             return (f'{len(self.new)} ripe detection(s) matched none of the {self.known} fruits '
                     f'named, within {100 * gate:.1f} cm nor through a detector offset: named as '

@@ -13,8 +13,9 @@ Subscribes
     simulation's detections); per arm ``/<arm>/joint_states`` (where its gripper is) and
     ``/<arm>/pick_report`` (iprompt_msgs/PickReport: how its pick ended).
 Publishes
-    Per arm ``/<arm>/fruits/ripe`` and ``/<arm>/fruits/unripe``: every detection frame again, with
-    only the fruit given to that arm ripe and every other fruit, ripe or not, among the unripe
+    Per arm ``/<arm>/fruits/ripe`` and ``/<arm>/fruits/unripe``: every detection frame again (of
+    the detector the fruits are named by, when another disagrees: R10), with only the fruit given
+    to that arm ripe and every other fruit, ripe or not, among the unripe
     (obstacles to its planner, which plans the nearest ripe fruit). ``~/allocation``
     (iprompt_msgs/Allocation, transient local): the decisions, whenever one changes.
 Calls
@@ -170,7 +171,8 @@ class AllocatorNode(Node):
     def _on_frame(self) -> None:
         """Take a ripe and an unripe array of one stamp: a frame to follow the fruits by.
 
-        Each arm's planner is given the frame too.
+        Each arm's planner is given the frame too, when it is of the detector the fruits were
+        named by (:attr:`iprompt_ros.behaviour.fruit_names.Naming.reference`).
         """
         ripe, unripe = self._ripe, self._unripe
         if ripe is None or unripe is None or ripe.header.stamp != unripe.header.stamp:
@@ -190,6 +192,8 @@ class AllocatorNode(Node):
         warning = naming.warning(self.dispatcher.gate)
         if warning:
             self._log('warning', warning)
+        if not naming.reference:
+            return
         index = {f: i for i, f in enumerate(self.dispatcher.fruits)}     # in the frame's order
         for a in range(len(self.arms)):
             mine = {index[f] for f in self.dispatcher.ripe_for(a) if f in index}
