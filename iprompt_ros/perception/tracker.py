@@ -157,14 +157,23 @@ class FruitTracker:
         that merges several cameras into one array reports a fruit once per camera.
         """
         views = np.unique(detections.views)
+        counts = np.zeros(2, dtype=int)
         if len(views) > 1:
             for view in views.tolist():
-                self._update(merged(detections.take(np.flatnonzero(detections.views == view)),
-                                    self.params))
-            return
-        self._update(merged(detections, self.params))
+                counts += self._update(merged(
+                    detections.take(np.flatnonzero(detections.views == view)), self.params))
+        else:
+            counts += self._update(merged(detections, self.params))
+        # once a frame, after every view: what was not seen for long, and tracks now one fruit
+        before = len(self.tracks)
+        self.tracks = [t for t in self.tracks
+                       if detections.stamp - t.stamp <= self.params.forget_after]
+        forgotten = before - len(self.tracks)
+        self._merge_converged()
+        self.last_update = (int(counts[0]), int(counts[1]), forgotten)
 
-    def _update(self, detections: Detections) -> None:
+    def _update(self, detections: Detections) -> tuple[int, int]:
+        """Fuse one view's detections; return how many went to tracks, and how many are new."""
         p = self.params
         stamp, self.frame_id = detections.stamp, detections.frame_id
         self._predict(stamp)
@@ -223,12 +232,7 @@ class FruitTracker:
                 detections.covariances[d].copy(), vote if ripe else -vote,
                 detections.stem_roots[d].copy(), 1, stamp, stamp, int(detections.truth[d])))
             self._named += 1
-        before = len(self.tracks)
-        self.tracks = [t for t in self.tracks if stamp - t.stamp <= p.forget_after]
-        forgotten = before - len(self.tracks)
-        self._merge_converged()
-        self.last_update = (int((assigned >= 0).sum()) + jumps, int((assigned == -1).sum()),
-                            forgotten)
+        return int((assigned >= 0).sum()) + jumps, int((assigned == -1).sum())
 
     def _jumps(self, metres: np.ndarray, assigned: np.ndarray, stamp: float) -> dict[int, int]:
         """Return the detections (index: track) of fruits that moved beyond their gates.
