@@ -523,3 +523,51 @@ def test_a_burst_beyond_the_queue_is_recorded_or_counted(spawn, ros_context, tmp
         assert f'{counted} message(s) published were not recorded' in result.stderr
         assert 'lost before the recorder took them' in result.stdout
     client.close()
+
+
+@pytest.mark.parametrize('depth, sent', [(None, 10000), (10, 3000)])
+def test_a_burst_of_a_refused_type_is_counted_whole(spawn, ros_context, tmp_path, depth, sent):
+    """10,000 Int32 after String on one topic, default queue_depth: 1,554 counted, and no word.
+
+    Found by test/test_recorder_fuzz.py. The subscription counting the refused type took one
+    message per executor turn and had no eye on sequence gaps, so its full KEEP_LAST queue
+    dropped the rest unseen. Now it takes its queue in batches and counts the gaps as refused.
+    """
+    from std_msgs.msg import Int32, String
+
+    client = Publisher(ros_context)
+    options = {} if depth is None else {'queue_depth': depth}
+    process = recorder(spawn, tmp_path, ['/rt/y'], metadata_period=0.1, flush_period=0.1,
+                       **options)
+    strings = client.node.create_publisher(String, '/rt/y', 10)
+    assert client.wait(lambda: strings.get_subscription_count() > 0, 30.0)
+    strings.publish(String(data='string 0'))
+    assert client.wait(lambda: stated_count(tmp_path / 'bag') == 1, 20.0)
+    client.node.destroy_publisher(strings)
+    burst = client.node.create_publisher(
+        Int32, '/rt/y', QoSProfile(depth=sent, reliability=ReliabilityPolicy.RELIABLE))
+    assert client.wait(lambda: burst.get_subscription_count() > 0, 20.0)
+    client.spin(0.5)                                   # matched both ways
+
+    def counted() -> int:
+        entries = (read_metadata(tmp_path / 'bag')['custom_data'] or {}).get('not_recorded')
+        return json.loads(entries)[0]['messages'] if entries else 0
+
+    # a few first: what a queue drops before the first message it gave is not seen
+    # (iprompt_ros/bag/sequences.py)
+    for i in range(5):
+        burst.publish(Int32(data=i))
+        client.spin(0.01)
+    assert client.wait(lambda: counted() == 5, 20.0)
+    for i in range(5, sent):
+        burst.publish(Int32(data=i))
+    assert burst.wait_for_all_acked(Duration(seconds=60))
+    client.spin(1.0)
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=60) == 0
+    refused = json.loads(read_metadata(tmp_path / 'bag')['custom_data']['not_recorded'])
+    assert [(e['topic'], e['type'], e['messages']) for e in refused] == [
+        ('/rt/y', 'std_msgs/msg/Int32', sent)]
+    log = (tmp_path / 'process0.log').read_text()
+    assert f'{sent} message(s) published were not recorded' in log, log
+    client.close()

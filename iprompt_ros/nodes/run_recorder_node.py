@@ -16,7 +16,8 @@ One type per topic
     is not recorded. Neither is silent: a publisher of another type on a recorded topic is named
     in a warning, its messages are taken by a subscription of their own type that only counts
     them, and the bag's custom_data ``not_recorded`` lists each (topic, type) refused with its
-    count and the reason (``iprompt-bag info`` prints it, ``iprompt-report`` warns of it).
+    count and the reason (``iprompt-bag info`` prints it, ``iprompt-report`` warns of it). That
+    subscription takes its queue in batches and counts its sequence gaps as refused, as below.
 Losses
     Each callback takes what its subscription's queue holds (``TAKE_BATCH``), so a burst does not
     outrun a queue of ``queue_depth`` (6,000 at once: all recorded at the default 1,000). What a
@@ -184,6 +185,9 @@ class RunRecorderNode(Node):
         self._recorded_types: dict[str, str] = {}          # topic -> its type in the bag
         # (topic, type) refused -> the subscription counting its messages (None: not counted)
         self._refused: dict[tuple[str, str], Any] = {}
+        # the refused types' writers, as for the recorded topics: their queues drop silently too
+        self._refused_sequences: dict[tuple[str, str], SequenceWatch] = {}
+        self._refused_writers: dict[tuple[str, str], int] = {}
         self._counters: Counters | None = None
         self._count_lock = threading.Lock()         # the counters' thread takes messages too
         self._received = 0
@@ -263,12 +267,14 @@ class RunRecorderNode(Node):
                                       'messages cannot be counted (no Python message module)')
             return
         self._writer.refuse(topic, type_name, reason)      # before its first message is counted
+        self._refused_sequences[(topic, type_name)] = SequenceWatch()
+        self._refused_writers[(topic, type_name)] = len(publishers)
         try:
             if self._counters is None:
                 self._counters = Counters(self.context.get_domain_id(), self.get_namespace())
             self._refused[(topic, type_name)] = self._counters.subscribe(
                 message_type, topic,
-                self._guard(functools.partial(self._on_refused, topic, type_name)),
+                self._guard(functools.partial(self._on_refused_ready, topic, type_name)),
                 subscription_qos(publishers, self._depth))
         except Exception as exc:  # noqa: BLE001 - whatever rclpy raises, the refusal is said
             self._writer.refuse(topic, type_name, f'{reason} (not counted: {exc})', counted=False)
@@ -370,12 +376,31 @@ class RunRecorderNode(Node):
             f'queue_depth {self._depth}); the bag\'s custom_data {NOT_RECORDED_KEY} counts them',
             throttle_duration_sec=5.0)
 
+    def _on_refused_ready(self, topic: str, type_name: str, data: bytes, info: dict) -> None:
+        # As _on_ready: one message per executor turn let a burst of the refused type overflow
+        # the counting queue (10,000 refused, 1,554 counted, not a word of the rest).
+        self._on_refused(topic, type_name, data, info)
+        subscription = self._refused.get((topic, type_name))
+        if subscription is None:
+            return          # its first message came before subscribe() returned: next turn
+        for _ in range(TAKE_BATCH):
+            with subscription.handle:
+                taken = subscription.handle.take_message(subscription.msg_type, True)
+            if taken is None:
+                return
+            self._on_refused(topic, type_name, *taken)
+
     def _on_refused(self, topic: str, type_name: str, _data: bytes, info: dict) -> None:
+        # What the counting queue dropped all the same shows as sequence gaps: refused as surely
+        # as the messages taken, so counted with them (the refusal's warning names them all).
+        key = (topic, type_name)
+        lost = self._refused_sequences[key].take(info.get('publication_sequence_number'),
+                                                 self._refused_writers.get(key, 1))
         # taken like a recorded message, so that the drain at a stop waits for these too
         with self._count_lock:
             self._received += 1
             self._received_at = info.get('received_timestamp') or time.time_ns()
-            self._writer.count_refused(topic, type_name)
+            self._writer.count_refused(topic, type_name, 1 + lost)
 
     @property
     def received(self) -> int:
