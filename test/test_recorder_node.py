@@ -571,3 +571,34 @@ def test_a_burst_of_a_refused_type_is_counted_whole(spawn, ros_context, tmp_path
     log = (tmp_path / 'process0.log').read_text()
     assert f'{sent} message(s) published were not recorded' in log, log
     client.close()
+
+
+def test_losses_on_two_topics_are_each_logged_before_a_kill(spawn, ros_context, tmp_path):
+    """Losses on two topics in one second, then SIGKILL: the log named the first one only.
+
+    Found by test/test_recorder_fuzz.py. rclpy throttles a log call per call site, so the line on
+    the first topic's losses held back every other topic's for 5 s, and a recorder killed then
+    writes no summary. Now the lines are throttled per topic.
+    """
+    from std_msgs.msg import String
+
+    client = Publisher(ros_context)
+    topics = ['/rt/p', '/rt/q']
+    process = recorder(spawn, tmp_path, topics, queue_depth=10)
+    qos = QoSProfile(depth=3000, reliability=ReliabilityPolicy.RELIABLE)
+    bursts = [client.node.create_publisher(String, topic, qos) for topic in topics]
+    assert client.wait(lambda: all(b.get_subscription_count() > 0 for b in bursts), 30.0)
+    client.spin(0.5)                                   # matched both ways
+    for i in range(3000):
+        for burst in bursts:
+            burst.publish(String(data=str(i)))
+        if i < 5:
+            client.spin(0.05)   # the first ones taken: a gap is seen after them
+    assert all(b.wait_for_all_acked(Duration(seconds=60)) for b in bursts)
+    client.spin(1.0)
+    process.send_signal(signal.SIGKILL)
+    process.wait(timeout=10)
+    log = (tmp_path / 'process0.log').read_text()
+    for topic in topics:
+        assert f'{topic}: ' in log and 'lost before the recorder took them' in log, log
+    client.close()

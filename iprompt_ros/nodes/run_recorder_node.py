@@ -88,6 +88,8 @@ DRAIN_LIMIT = 60.0
 #: KEEP_LAST queue drops its oldest without a word. Bounded, so that timers and the other topics
 #: get their turns.
 TAKE_BATCH = 1000
+#: Shortest time (s) between two lines on one topic's losses.
+LOST_LOG_PERIOD = 5.0
 
 
 def offered_qos(endpoint: TopicEndpointInfo) -> dict[str, Any]:
@@ -194,6 +196,7 @@ class RunRecorderNode(Node):
         self._received_at = 0
         self._given_up: set[str] = set()
         self._sequences: dict[str, SequenceWatch] = {}     # recorded topic -> its writers
+        self._lost_logged: dict[str, float] = {}           # topic -> when its loss was logged
         self._writers: dict[str, int] = {}                 # recorded topic -> publisher count
         # an error inside a callback is logged and counted; the recorder keeps recording
         self._guard = CallbackGuard(ThrottledLog(self.get_logger(), period=5.0))
@@ -371,10 +374,15 @@ class RunRecorderNode(Node):
             topic, lost, f'lost before the recorder took them (gaps in the publishers\' sequence '
             f'numbers; queue_depth {self._depth})')
         total = self._sequences[topic].lost
+        # Throttled per topic: rclpy's throttle is per call site, so a loss on one topic hid
+        # every other topic's for 5 s, and a recorder killed then (no summary) never named them.
+        now = time.monotonic()
+        if now - self._lost_logged.get(topic, -LOST_LOG_PERIOD) < LOST_LOG_PERIOD:
+            return
+        self._lost_logged[topic] = now
         self.get_logger().warning(
             f'{topic}: {lost} message(s) lost before the recorder took them ({total} in all; '
-            f'queue_depth {self._depth}); the bag\'s custom_data {NOT_RECORDED_KEY} counts them',
-            throttle_duration_sec=5.0)
+            f'queue_depth {self._depth}); the bag\'s custom_data {NOT_RECORDED_KEY} counts them')
 
     def _on_refused_ready(self, topic: str, type_name: str, data: bytes, info: dict) -> None:
         # As _on_ready: one message per executor turn let a burst of the refused type overflow
