@@ -1,0 +1,50 @@
+"""run_recorder_node on a disk that fills up (``python test/helpers/full_disk_recorder.py``).
+
+No tmpfs of a chosen size can be mounted without root, so the recorder's bag file is wrapped as
+test/test_recording.py's FullDisk wraps it (the writer's ``open``): it takes
+``IPROMPT_DISK_ROOM`` bytes, part of a write when only part fits, then refuses every write with
+ENOSPC, for good. ``IPROMPT_MAX_BACKLOG`` (bytes) lowers what the writer holds in memory for the
+file before it refuses messages too, so that a fuzz case of seconds reaches that stage as well.
+Everything else is the node as ``python -m iprompt_ros.nodes.run_recorder_node`` runs it.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import sys
+
+from iprompt_ros.bag import BagWriter
+from iprompt_ros.bag import writer as writer_module
+from iprompt_ros.nodes import run_recorder_node
+
+
+class FullDisk:
+    """A file on a disk with ``room`` bytes left."""
+
+    def __init__(self, file, room: int) -> None:
+        self.file, self.room = file, room
+
+    def write(self, data) -> int:
+        if self.room == 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        data = bytes(data[:self.room])
+        self.room -= len(data)
+        return self.file.write(data)
+
+    def __getattr__(self, name: str):
+        return getattr(self.file, name)
+
+
+def opener(path, *args, **kwargs):
+    file = open(path, *args, **kwargs)
+    if not str(path).endswith('.mcap'):
+        return file     # metadata.yaml and .reserve: the room left is the bag file's to fill
+    return FullDisk(file, int(os.environ['IPROMPT_DISK_ROOM']))
+
+
+if __name__ == '__main__':
+    writer_module.open = opener
+    if os.environ.get('IPROMPT_MAX_BACKLOG'):
+        BagWriter.__init__.__kwdefaults__['max_backlog'] = int(os.environ['IPROMPT_MAX_BACKLOG'])
+    sys.exit(run_recorder_node.main(sys.argv))
