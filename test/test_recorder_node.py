@@ -523,3 +523,82 @@ def test_a_burst_beyond_the_queue_is_recorded_or_counted(spawn, ros_context, tmp
         assert f'{counted} message(s) published were not recorded' in result.stderr
         assert 'lost before the recorder took them' in result.stdout
     client.close()
+
+
+@pytest.mark.parametrize('depth, sent', [(None, 10000), (10, 3000)])
+def test_a_burst_of_a_refused_type_is_counted_whole(spawn, ros_context, tmp_path, depth, sent):
+    """10,000 Int32 after String on one topic, default queue_depth: 1,554 counted, and no word.
+
+    Found by test/test_recorder_fuzz.py. The subscription counting the refused type took one
+    message per executor turn and had no eye on sequence gaps, so its full KEEP_LAST queue
+    dropped the rest unseen. Now it takes its queue in batches and counts the gaps as refused.
+    """
+    from std_msgs.msg import Int32, String
+
+    client = Publisher(ros_context)
+    options = {} if depth is None else {'queue_depth': depth}
+    process = recorder(spawn, tmp_path, ['/rt/y'], metadata_period=0.1, flush_period=0.1,
+                       **options)
+    strings = client.node.create_publisher(String, '/rt/y', 10)
+    assert client.wait(lambda: strings.get_subscription_count() > 0, 30.0)
+    strings.publish(String(data='string 0'))
+    assert client.wait(lambda: stated_count(tmp_path / 'bag') == 1, 20.0)
+    client.node.destroy_publisher(strings)
+    burst = client.node.create_publisher(
+        Int32, '/rt/y', QoSProfile(depth=sent, reliability=ReliabilityPolicy.RELIABLE))
+    assert client.wait(lambda: burst.get_subscription_count() > 0, 20.0)
+    client.spin(0.5)                                   # matched both ways
+
+    def counted() -> int:
+        entries = (read_metadata(tmp_path / 'bag')['custom_data'] or {}).get('not_recorded')
+        return json.loads(entries)[0]['messages'] if entries else 0
+
+    # a few first: what a queue drops before the first message it gave is not seen
+    # (iprompt_ros/bag/sequences.py)
+    for i in range(5):
+        burst.publish(Int32(data=i))
+        client.spin(0.01)
+    assert client.wait(lambda: counted() == 5, 20.0)
+    for i in range(5, sent):
+        burst.publish(Int32(data=i))
+    assert burst.wait_for_all_acked(Duration(seconds=60))
+    client.spin(1.0)
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=60) == 0
+    refused = json.loads(read_metadata(tmp_path / 'bag')['custom_data']['not_recorded'])
+    assert [(e['topic'], e['type'], e['messages']) for e in refused] == [
+        ('/rt/y', 'std_msgs/msg/Int32', sent)]
+    log = (tmp_path / 'process0.log').read_text()
+    assert f'{sent} message(s) published were not recorded' in log, log
+    client.close()
+
+
+def test_losses_on_two_topics_are_each_logged_before_a_kill(spawn, ros_context, tmp_path):
+    """Losses on two topics in one second, then SIGKILL: the log named the first one only.
+
+    Found by test/test_recorder_fuzz.py. rclpy throttles a log call per call site, so the line on
+    the first topic's losses held back every other topic's for 5 s, and a recorder killed then
+    writes no summary. Now the lines are throttled per topic.
+    """
+    from std_msgs.msg import String
+
+    client = Publisher(ros_context)
+    topics = ['/rt/p', '/rt/q']
+    process = recorder(spawn, tmp_path, topics, queue_depth=10)
+    qos = QoSProfile(depth=3000, reliability=ReliabilityPolicy.RELIABLE)
+    bursts = [client.node.create_publisher(String, topic, qos) for topic in topics]
+    assert client.wait(lambda: all(b.get_subscription_count() > 0 for b in bursts), 30.0)
+    client.spin(0.5)                                   # matched both ways
+    for i in range(3000):
+        for burst in bursts:
+            burst.publish(String(data=str(i)))
+        if i < 5:
+            client.spin(0.05)   # the first ones taken: a gap is seen after them
+    assert all(b.wait_for_all_acked(Duration(seconds=60)) for b in bursts)
+    client.spin(1.0)
+    process.send_signal(signal.SIGKILL)
+    process.wait(timeout=10)
+    log = (tmp_path / 'process0.log').read_text()
+    for topic in topics:
+        assert f'{topic}: ' in log and 'lost before the recorder took them' in log, log
+    client.close()
