@@ -23,7 +23,9 @@ SETTINGS = AllocationSettings(separation=CONFIG.allocation.separation,
                               max_attempts=CONFIG.allocation.max_attempts,
                               approach_offset=PLANNER.promp.approach_offset,
                               approach_speed=PLANNER.timing.push_speed_max,
-                              pick_overhead=CONFIG.allocation.pick_overhead)
+                              pick_overhead=CONFIG.allocation.pick_overhead,
+                              still_separation=(CONFIG.allocation.separation
+                                                - PLANNER.sip.cluster_radius))
 #: The two-arm robot of config/arms.yaml (left arm mirrored).
 ARMS = tuple(ArmModel(a.name, a.mount, ScaraKinematics(a.arm)) for a in robot_arms(
     dataclasses.replace(CONFIG.arms, count=2), PLANNER))
@@ -72,8 +74,12 @@ def situations(draw):
 
 
 def _spans(ids, positions, states, decisions):
-    """Each arm's footprint after the allocation: its new fruit's, or the one it stands on."""
-    spans = []
+    """Each arm's footprint after the allocation, and whether it works.
+
+    The footprint is its new fruit's, or the one it stands on; it works with a new fruit or one
+    under way.
+    """
+    spans, working = [], []
     for arm, state in zip(ARMS, states):
         new = [d for d in decisions if d.new and d.arm == arm.name]
         if new:
@@ -82,7 +88,8 @@ def _spans(ids, positions, states, decisions):
         else:
             spans.append(footprint(arm, state.start if state.start is not None
                                    else state.position, state.position, SETTINGS))
-    return spans
+        working.append(bool(new) or state.target is not None)
+    return spans, working
 
 
 @hyp_settings(max_examples=150, deadline=None)
@@ -129,8 +136,39 @@ def test_the_arms_footprints_stay_ordered_and_separated(case):
     # States the allocation made: both arms working apart (or idle at home), as in a run.
     states = [s if s.target is None else _idle(arm) for arm, s in zip(ARMS, states)]
     decisions = allocate(ids, positions, ARMS, states, 1.0, SETTINGS, failures)
-    left, right = _spans(ids, positions, states, decisions)
-    assert apart(left, True, right, SETTINGS.separation), (left, right)
+    (left, right), working = _spans(ids, positions, states, decisions)
+    if all(working):
+        assert apart(left, True, right, SETTINGS.separation), (left, right)
+    elif any(working):      # one stands idle: it pushes no fruit, its links need less room
+        assert apart(left, True, right, SETTINGS.still_gap), (left, right)
+
+
+#: Between the arms, 0.15 m right of the left arm's base: reached by both.
+BETWEEN = np.array([[-0.05, 0.25, 0.26]])
+
+
+def test_an_arm_standing_idle_holds_the_other_back_only_by_its_links():
+    # R9: the left arm gave up on the fruit and stands at home; the right arm's pick of it
+    # comes 0.11 m from the left arm's links, within the separation of two working arms (0.13)
+    # but not within still_separation (0.08): the right arm takes it.
+    ids, positions = _fruits(BETWEEN)
+    assert all(reachable(arm, positions, SETTINGS)[0] for arm in ARMS)
+    gave_up = {('left_arm', 'f0'): SETTINGS.max_attempts}
+    idle = [_idle(arm) for arm in ARMS]
+    decision, = allocate(ids, positions, ARMS, idle, 0.0, SETTINGS, gave_up)
+    assert (decision.reason, decision.arm, decision.new) == (ASSIGNED, 'right_arm', True)
+    # ... as when the left arm may take nothing (its planner dead) ...
+    decision, = allocate(ids, positions, ARMS, idle, 0.0, SETTINGS, available=[False, True])
+    assert (decision.reason, decision.arm, decision.new) == (ASSIGNED, 'right_arm', True)
+    # ... but not when the left arm is on its way home from the middle: it moves
+    homing = dataclasses.replace(idle[0], start=np.array([-0.1, 0.26, 0.3]))
+    decision, = allocate(ids, positions, ARMS, [homing, idle[1]], 0.0, SETTINGS, gave_up)
+    assert (decision.reason, decision.arm) == (TOO_CLOSE, 'right_arm')
+    # without still_separation an idle arm holds the room of a working one
+    working_gap = dataclasses.replace(SETTINGS, still_separation=None)
+    assert working_gap.still_gap == SETTINGS.separation
+    decision, = allocate(ids, positions, ARMS, idle, 0.0, working_gap, gave_up)
+    assert (decision.reason, decision.arm) == (TOO_CLOSE, 'right_arm')
 
 
 @hyp_settings(max_examples=60, deadline=None)

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from iprompt_ros.bag.params import RecorderParams
-from iprompt_ros.behaviour.allocation import (ASSIGNED, FAILED, REASONS, TOO_CLOSE, WAITING,
-                                              AllocationSettings, ArmModel, allocate)
+from iprompt_ros.behaviour.allocation import (ASSIGNED, FAILED, OUT_OF_REACH, REASONS, TOO_CLOSE,
+                                              WAITING, AllocationSettings, ArmModel, Decision,
+                                              allocate)
 from iprompt_ros.behaviour.dispatch import (ACTIVITIES, HOMING, IDLE, PICKING, STARTING,
                                             Dispatcher, home_trajectory)
 from iprompt_ros.config.arms import parameter_file, robot_arms, robot_topics
@@ -24,7 +25,8 @@ PLANNER = PlannerParams.default()
 CONFIG = RobotArmsParams.default()
 SETTINGS = AllocationSettings(CONFIG.allocation.separation, CONFIG.allocation.max_attempts,
                               PLANNER.promp.approach_offset, PLANNER.timing.push_speed_max,
-                              CONFIG.allocation.pick_overhead)
+                              CONFIG.allocation.pick_overhead,
+                              CONFIG.allocation.separation - PLANNER.sip.cluster_radius)
 ROBOT = robot_arms(dataclasses.replace(CONFIG.arms, count=2), PLANNER)
 ARMS = [ArmModel(a.name, a.mount, ScaraKinematics(a.arm)) for a in ROBOT]
 LEFT, RIGHT = 0, 1
@@ -83,17 +85,96 @@ def test_failures_count_against_the_arm_and_end_with_the_fruit_dropped():
 
 
 def test_not_now_answers_are_asked_again_and_a_silent_pick_times_out():
-    d = _dispatcher([[-0.35, 0.26, 0.3]])
+    d = _dispatcher([[-0.35, 0.26, 0.3]])             # the left arm's only
     _start(d)
     d.answered(LEFT, False, 'a pick is in progress (ripe_0)', 0.0)
     assert d.tasks[LEFT].activity == STARTING and not d.failures
     _, step = _start(d, wall=1.0)
     assert step.pick == [LEFT]
     d.answered(LEFT, True, 'picking', 1.0)
-    d.step(2.0, 1.0 + d.timeout + 0.1)        # no pick report within the timeout
-    assert d.failures == {('left_arm', 'ripe_0'): 1}
-    assert d.tasks[LEFT].activity == STARTING                 # its second attempt, at once
-    assert d.assignments == [('ripe_0', 'left_arm')] * 2
+    step = d.step(2.0, 1.0 + d.timeout + 0.1)        # no pick report within the timeout
+    # the planner's silence, not the fruit's failure: not charged, the arm given nothing more
+    assert not d.failures and not d.ready(LEFT) and d.available[LEFT]
+    assert d.tasks[LEFT].activity == IDLE and d.assignments == [('ripe_0', 'left_arm')]
+    assert [(dec.reason, dec.arm) for dec in step.decisions] == [(WAITING, 'left_arm')]
+    assert step.finished                             # the only arm that reaches it gave it up
+    # its pick ends late with a cut: the fruit is cut and the planner lives
+    d.reported(LEFT, True)
+    assert d.picked == ['ripe_0'] and d.ready(LEFT) and d.tasks[LEFT].picked == 1
+
+
+def test_a_silent_planner_is_given_nothing_and_its_fruit_goes_to_the_other_arm_uncharged():
+    # R9: the left planner SIGKILLed or SIGSTOPped, its service still in the graph. The fruit
+    # between the arms is the left arm's (it finishes it first) until its planner leaves the
+    # request unanswered; then the right arm takes it, the left one standing at home.
+    for silence in ('unanswered', 'timeout'):
+        d = _dispatcher([[-0.05, 0.25, 0.26]])
+        _, step = _start(d)
+        assert step.pick == [LEFT] and d.tasks[LEFT].fruit == 'ripe_0'
+        if silence == 'unanswered':
+            d.unanswered(LEFT)                       # a synchronous turn's wait ran out
+            wall = 1.0
+        else:
+            wall = d.timeout + 0.1                   # no answer at all
+        step = d.step(1.0, wall)
+        assert not d.failures and d.tasks[LEFT].failed == 0, silence
+        assert not d.ready(LEFT) and d.available[LEFT], silence
+        new, = [dec for dec in step.decisions if dec.new]
+        assert (new.fruit_id, new.arm) == ('ripe_0', 'right_arm'), silence
+        assert not step.finished and not step.home    # the left arm is home already
+        _, step = _start(d, 1.0, wall)
+        assert step.pick == [RIGHT]
+        d.answered(RIGHT, True, 'picking ripe_0', wall)
+        d.reported(RIGHT, True)
+        d.observe(np.zeros((0, 3)))
+        assert d.step(2.0, wall + 1.0).finished and d.picked == ['ripe_0'], silence
+    # a late answer says the planner lives again
+    d.answered(LEFT, False, 'no ripe fruit detected', wall + 2.0)
+    assert d.ready(LEFT)
+    # a planner gone from the graph and back is a new one, not silent
+    d = _dispatcher([[-0.05, 0.25, 0.26]])
+    _start(d)
+    d.unanswered(LEFT)
+    d.set_available(LEFT, False)
+    d.set_available(LEFT, True)
+    assert d.ready(LEFT)
+
+
+def test_a_late_acceptance_takes_up_the_pick_unless_the_fruit_went_on():
+    d = _dispatcher([[-0.35, 0.26, 0.3]])             # the left arm's only
+    _start(d)
+    d.unanswered(LEFT)
+    d.answered(LEFT, True, 'picking ripe_0', 3.0)     # SIGCONT: it answers after all
+    assert d.ready(LEFT) and d.tasks[LEFT].activity == PICKING and d.tasks[LEFT].fruit == 'ripe_0'
+    d.reported(LEFT, True)
+    assert d.picked == ['ripe_0'] and not d.failures
+    d = _dispatcher([[-0.05, 0.25, 0.26]])            # both reach it
+    _start(d)
+    d.unanswered(LEFT)
+    d.step(1.0, 1.0)
+    assert d.tasks[RIGHT].fruit == 'ripe_0'
+    d.answered(LEFT, True, 'picking ripe_0', 2.0)     # the right arm has it: not taken twice
+    assert d.tasks[LEFT].activity == IDLE and d.ready(LEFT)
+
+
+def test_finished_means_every_fruit_left_is_settled_with_its_reason():
+    d = _dispatcher([[-0.05, 0.25, 0.26]], available=(True, True))
+    assert d.settled(Decision('f', FAILED, 'left_arm'))
+    assert d.settled(Decision('f', OUT_OF_REACH))
+    assert not d.settled(Decision('f', WAITING, 'right_arm'))     # it will take it
+    d.set_available(RIGHT, False)
+    assert d.settled(Decision('f', WAITING, 'right_arm'))         # it gave it up: no planner
+    # held back by an arm at home, which can go no further: given up with the reason
+    assert d.settled(Decision('f', TOO_CLOSE, 'right_arm'))
+    d.set_position(LEFT, np.array([-0.05, 0.26, 0.3]))
+    assert not d.settled(Decision('f', TOO_CLOSE, 'right_arm'))   # it is to go home first
+    # the left arm gave up on the fruit between them, the right arm at home: the right arm
+    # takes it, and the row is finished only once it is cut
+    d = _dispatcher([[-0.05, 0.25, 0.26]])
+    d.failures[('left_arm', 'ripe_0')] = SETTINGS.max_attempts
+    step = d.step(0.0, 0.0)
+    assert [(dec.reason, dec.arm, dec.new) for dec in step.decisions] == [
+        (ASSIGNED, 'right_arm', True)] and not step.finished
 
 
 def test_an_idle_arm_in_the_other_ones_way_is_sent_home():

@@ -1,16 +1,19 @@
 """The two-arm robot end to end over DDS (issue 13).
 
 The simulation with two arms, a planner_node per arm in its namespace, allocator_node and the
-recorder pick a short row; a planner killed with SIGKILL leaves the other arm picking.
+recorder pick a short row; a planner killed with SIGKILL leaves the other arm picking every fruit
+it reaches.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import signal
 import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from iprompt_ros.bag import read_metadata
 from iprompt_ros.behaviour.allocation import AllocationSettings, reachable
@@ -130,7 +133,9 @@ def test_the_two_arm_demo_picks_every_ripe_fruit_of_a_row_and_records_both_arms(
     assert checked > 0
 
 
-def test_a_planner_killed_leaves_the_other_arm_picking(harness, tmp_path):
+@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGSTOP], ids=['killed', 'stopped'])
+def test_a_planner_killed_leaves_the_other_arm_picking(harness, tmp_path, sig):
+    """R9: a planner SIGKILLed, or SIGSTOPped (its service stays in the graph) mid-pick."""
     from iprompt_msgs.msg import Allocation, PickReport
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -171,8 +176,9 @@ def test_a_planner_killed_leaves_the_other_arm_picking(harness, tmp_path):
 
     # killed while its pick is under way: the simulation ends that pick, the right arm goes on
     assert client.wait(left_picking, 90.0), 'the left arm never started a pick'
-    planners[left.name].kill()                                   # SIGKILL
-    assert client.wait_graph(lambda: not planners[left.name].alive(), 5.0)
+    planners[left.name].kill(sig)
+    if sig == signal.SIGKILL:
+        assert client.wait_graph(lambda: not planners[left.name].alive(), 5.0)
     right_before = len(cut[right.name])
 
     def finished() -> bool:
@@ -182,23 +188,35 @@ def test_a_planner_killed_leaves_the_other_arm_picking(harness, tmp_path):
         return last.finished and not last.arms[0].available
 
     assert client.wait(finished, 120.0), 'the row was not finished without the left arm'
+    if sig == signal.SIGSTOP:       # stalled, not dead: it goes on (and stops cleanly at the end)
+        planners[left.name].kill(signal.SIGCONT)
     assert len(cut[right.name]) > right_before, cut            # the right arm went on picking
     assert not set(cut[left.name]) & set(cut[right.name]) and not _held_twice(allocations)
     last = allocations[-1]
     assert [a.name for a in last.arms] == [left.name, right.name]
     assert [a.activity for a in last.arms] == ['idle', 'idle'] and last.arms[1].available
-    # Every fruit the right arm reaches is cut, or held back by the allocation's rules with its
-    # reason: the left arm, standing at home without a planner, keeps the separation.
+    # R9: the dead planner's silence is not charged to its arm, nor to the fruit it held
+    assert last.arms[0].failed == 0 and all(d.failures == 0 for d in last.decisions), last
     from iprompt_msgs.msg import AllocationDecision as Decision
 
     left_over = {d.fruit_id: d for d in last.decisions}
-    reached = _reached_by(right) - set(cut[left.name]) - set(cut[right.name])
+    print(f'R9 {signal.Signals(sig).name} planner: finished {last.finished}, cut left '
+          f'{sorted(cut[left.name])} right {sorted(cut[right.name])}, left over '
+          f'{[(d.fruit_id, d.reason, d.arm) for d in left_over.values()]}, arms '
+          f'{[(a.name, a.available, a.picked, a.failed) for a in last.arms]}')
+    # Every fruit the right arm reaches is cut, the one between the arms too: the left arm,
+    # standing at home without a planner, holds it back only by its links.
+    assert _reached_by(right) <= set(cut[left.name]) | set(cut[right.name]), (cut, left_over)
     assert len(left_over) == len(load_scene(ROW).ripe_ids) - len(cut[left.name]) - len(
         cut[right.name])
-    held = [d for d in left_over.values() if d.arm == right.name]
-    assert len(held) == len(reached), (reached, left_over)
-    assert all(d.reason == Decision.TOO_CLOSE_TO_OTHER_ARM for d in held), held
-    assert all(d.reason == Decision.WAITING for d in left_over.values() if d.arm == left.name)
+    # ... and what is left waits for the left arm, which gave it up with its planner
+    assert all((d.reason, d.arm) == (Decision.WAITING, left.name) for d in left_over.values())
+    # 'finished' came only with nothing left that an arm could still take
+    for message in allocations:
+        if message.finished and not message.arms[0].available:
+            assert all(d.reason in (Decision.OUT_OF_REACH, Decision.FAILED_TOO_OFTEN)
+                       or (d.reason, d.arm) == (Decision.WAITING, left.name)
+                       for d in message.decisions), message
     assert sim.alive() and 'arm-arm contact' not in sim.text()
     assert np.isfinite([a.position.x for a in last.arms]).all()
 

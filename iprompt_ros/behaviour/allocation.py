@@ -18,7 +18,11 @@ The rules, each giving a fruit its :data:`REASONS` entry:
   apart (:func:`row_gap`; ``too_close_to_other_arm``). The default separation is ``2
   sip.cluster_radius + gripper.opening_radius`` (0.13 m): the clusters about the two targets
   (radius r each, the fruits a pick may push) are disjoint, with the funnel's rim r_g_max between
-  them. The
+  them. An arm that stands idle (no fruit, not moving) pushes nothing: a footprint is kept
+  ``still_separation`` from its links (``separation - sip.cluster_radius``, 0.08 m: the working
+  arm's pushes, a cluster radius, still leave the controller's clearance). Otherwise an arm
+  resting at home, where it cannot go further, would hold the other arm back from the fruits
+  between them for good (R9). The
   simulated controller refuses a goal by the same measure (:func:`links_span` and :func:`row_gap`
   over the goal's reference and the other arm's position and remaining path,
   :mod:`iprompt_ros.sim.goal_guard`) at a smaller gap, ``controller.arm_clearance`` (0.03 m =
@@ -109,6 +113,10 @@ class AllocationSettings:
         Gripper speed from p_bs to the target (m/s), ``timing.push_speed_max``.
     pick_overhead : float
         Seconds a pick takes beyond its travel: detection, lift, cut (s).
+    still_separation : float, optional
+        Least gap between a footprint and the links of an arm standing idle (m): ``separation -
+        sip.cluster_radius``, since only the working arm pushes fruits out of its footprint.
+        None: ``separation`` (an idle arm holds the room of a working one).
     """
 
     separation: float
@@ -116,6 +124,12 @@ class AllocationSettings:
     approach_offset: float
     approach_speed: float
     pick_overhead: float
+    still_separation: float | None = None
+
+    @property
+    def still_gap(self) -> float:
+        """The gap kept from an arm standing idle (m)."""
+        return self.separation if self.still_separation is None else self.still_separation
 
 
 @dataclass(frozen=True)
@@ -295,6 +309,9 @@ def allocate(fruit_ids: Sequence[str], positions: np.ndarray, arms: Sequence[Arm
         Which arms may be given a fruit (default all). An arm that may not (its planner is gone,
         it is on its way home) gets none and is no fruit's best arm, but its footprint counts; a
         fruit only such arms reach waits for the first of them (``waiting``).
+
+    An arm standing idle (no target, ``start`` None or its position) keeps the others'
+    footprints ``settings.still_gap`` away, a working or moving one ``settings.separation``.
     """
     positions = rows('positions', positions)
     if len(fruit_ids) != len(positions):
@@ -327,10 +344,14 @@ def allocate(fruit_ids: Sequence[str], positions: np.ndarray, arms: Sequence[Arm
         if busy[a]:
             i = index[state.target]
             decisions[i] = Decision(state.target, ASSIGNED, arms[a].name, float(state.busy_until))
+    # An arm at rest pushes no fruit: it needs only the room of its links, not of a pick.
+    still = [s.target is None and (s.start is None or bool(np.allclose(s.start, s.position)))
+             for s in states]
     left = [[mounted_left(arms[a], arms[b]) for b in range(m)] for a in range(m)]
 
     def fits(a: int, span: tuple[float, float]) -> bool:
-        return all(apart(span, left[a][b], spans[b], settings.separation)
+        return all(apart(span, left[a][b], spans[b],
+                         settings.still_gap if still[b] else settings.separation)
                    for b in range(m) if b != a)
 
     # Each fruit's best arm: the one that finishes it first (ties: the first arm).
@@ -345,7 +366,7 @@ def allocate(fruit_ids: Sequence[str], positions: np.ndarray, arms: Sequence[Arm
             if fits(a, span):
                 decisions[i] = Decision(fruit_ids[i], ASSIGNED, arms[a].name,
                                         float(finish[a, i]), new=True)
-                spans[a] = span
+                spans[a], still[a] = span, False
                 break
     for i in range(n):
         if decisions[i] is not None:

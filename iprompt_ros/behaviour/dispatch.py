@@ -14,8 +14,9 @@ from typing import Sequence
 
 import numpy as np
 
-from iprompt_ros.behaviour.allocation import (ASSIGNED, TOO_CLOSE, WAITING, AllocationSettings,
-                                              ArmModel, ArmState, Decision, allocate)
+from iprompt_ros.behaviour.allocation import (ASSIGNED, FAILED, OUT_OF_REACH, TOO_CLOSE, WAITING,
+                                              AllocationSettings, ArmModel, ArmState, Decision,
+                                              allocate)
 from iprompt_ros.behaviour.fruit_names import FruitNames, Naming
 from iprompt_ros.planning.kinematics import ScaraKinematics
 
@@ -59,8 +60,9 @@ def sent_home(decisions: Sequence[Decision], arms: Sequence[ArmModel], idle: Seq
     An idle arm stays where its last pick ended, and its footprint there counts: it can keep the
     other arm from a fruit (``too_close_to_other_arm``) as long as it stays. So an idle arm away
     from home goes home when it was given nothing and another arm is kept from a fruit, when no
-    fruit waits for it, or when it may take none (its planner is gone). The home footprints are
-    far apart (each arm's home is on its own side of its base).
+    fruit waits for it, or when it may take none (its planner is gone or silent). The home
+    footprints are far apart (each arm's home is on its own side of its base), and an arm at home
+    holds the other back only by its links (``still_separation``): it has nowhere further to go.
     """
     names = [arm.name for arm in arms]
     blocked = {d.arm for d in decisions if d.reason == TOO_CLOSE}
@@ -117,8 +119,9 @@ class Step:
     home : list of int
         Arms to send home now.
     finished : bool
-        Fruits were seen, every arm is idle and nothing more was started: nothing will happen
-        until something changes (a fruit appears, a planner comes back).
+        Fruits were seen, every arm is idle, nothing more was started or sent home, and every
+        ripe fruit left is settled with its reason (:meth:`Dispatcher.settled`): nothing will
+        happen until something changes (a fruit appears, a planner comes back).
     """
 
     decisions: list[Decision]
@@ -148,6 +151,12 @@ class Dispatcher:
         "Not now" answers (:data:`NOT_NOW`) to one request after which it counts as failed.
     home_tolerance : float
         Distance from home within which an arm counts as home (m).
+
+    A planner that leaves a request unanswered, or a pick unreported, past ``timeout`` is
+    *silent* (:attr:`silent`): dead or stalled, though its service may still be in the graph
+    (SIGSTOP; a SIGKILL until discovery times it out). Its arm is given nothing and its fruit goes
+    back uncharged, since the fruit did not fail, the planner did, until the planner answers or
+    cuts again, or its service leaves the graph (a planner that comes back is a new one).
     """
 
     def __init__(self, arms: Sequence[ArmModel], settings: AllocationSettings, gate: float,
@@ -160,6 +169,8 @@ class Dispatcher:
                       for arm in self.arms]
         self.positions = [h.copy() for h in self.homes]
         self.available = [False] * len(self.arms)
+        # the task each silent planner left (None: it answers)
+        self.silent: list[ArmTask | None] = [None] * len(self.arms)
         self.tasks = [ArmTask() for _ in self.arms]
         self.fruits: dict[str, np.ndarray] = {}        # ripe fruits hanging, robot frame
         self.picked: list[str] = []                    # in the order cut
@@ -187,14 +198,21 @@ class Dispatcher:
         self.positions[a] = np.asarray(position, dtype=float).reshape(3)
 
     def set_available(self, a: int, available: bool) -> None:
-        """Whether arm ``a``'s planner is there.
+        """Whether arm ``a``'s planner is there (its service is in the graph).
 
-        A fruit given to an arm whose planner went before it was asked is given back.
+        A fruit given to an arm whose planner went before it was asked is given back. A planner
+        gone from the graph is no longer silent: the one that comes back is a new one.
         """
         self.available[a] = bool(available)
         task = self.tasks[a]
-        if not available and task.activity == STARTING and not task.asked:
-            self.tasks[a] = ArmTask(picked=task.picked, failed=task.failed)
+        if not available:
+            self.silent[a] = None
+            if task.activity == STARTING and not task.asked:
+                self.tasks[a] = ArmTask(picked=task.picked, failed=task.failed)
+
+    def ready(self, a: int) -> bool:
+        """Whether arm ``a`` may be given a fruit: its planner is there and answers."""
+        return self.available[a] and self.silent[a] is None
 
     def frame_sent(self, a: int) -> None:
         """Return a detection frame went to arm ``a``'s planner."""
@@ -211,8 +229,23 @@ class Dispatcher:
         return []
 
     def answered(self, a: int, accepted: bool, message: str, wall: float) -> None:
-        """Return the planner's answer to ``pick_next``."""
+        """Take the planner's answer to ``pick_next``.
+
+        An answer after the planner went silent says it lives again; one that takes the pick it
+        was silent on makes that pick the arm's again, unless the fruit went to another arm or
+        was cut meanwhile.
+        """
         task = self.tasks[a]
+        left = self.silent[a]
+        if left is not None:
+            self.silent[a] = None
+            held = {t.fruit for t in self.tasks if t.activity in (STARTING, PICKING)}
+            if (accepted and task.activity == IDLE and left.fruit not in held
+                    and left.fruit not in self.picked):
+                self.tasks[a] = ArmTask(PICKING, left.fruit, left.target, left.start,
+                                        left.finish, wall, picked=task.picked,
+                                        failed=task.failed)
+            return
         if task.activity != STARTING or not task.asked:
             return
         task.asked = False
@@ -224,9 +257,28 @@ class Dispatcher:
         else:
             self._end(a, False)
 
-    def reported(self, a: int, success: bool) -> None:
-        """Arm ``a``'s pick report (its outcome); ignored unless the arm is picking."""
+    def unanswered(self, a: int) -> None:
+        """Arm ``a``'s planner did not answer ``pick_next`` in time: it is silent."""
         task = self.tasks[a]
+        if task.activity == STARTING and task.asked:
+            self._silence(a)
+
+    def reported(self, a: int, success: bool) -> None:
+        """Arm ``a``'s pick report (its outcome); ignored unless the arm is picking.
+
+        A cut reported after its planner went silent is that planner's pick, ended late: the fruit
+        is cut, and the planner lives. A late miss says nothing of the planner (the allocator's
+        own moves home are reported too) and is ignored.
+        """
+        task = self.tasks[a]
+        left = self.silent[a]
+        if left is not None and task.activity == IDLE:
+            if success:
+                self.silent[a] = None
+                if left.fruit not in self.picked:
+                    self.picked.append(left.fruit)
+                    task.picked += 1
+            return
         if task.activity == PICKING or (task.activity == STARTING and task.asked):
             self._end(a, success)
 
@@ -244,6 +296,32 @@ class Dispatcher:
             self.failures[key] = self.failures.get(key, 0) + 1
             task.failed += 1
         self.tasks[a] = ArmTask(picked=task.picked, failed=task.failed)
+
+    def _silence(self, a: int) -> None:
+        """Arm ``a``'s planner went silent on its task: the fruit goes back, uncharged."""
+        task = self.tasks[a]
+        self.silent[a] = task
+        self.tasks[a] = ArmTask(picked=task.picked, failed=task.failed)
+
+    def settled(self, decision: Decision) -> bool:
+        """Whether nothing more is to come for a fruit left hanging, as its reason says.
+
+        Out of reach, and given up by every arm that reaches it (``failed_too_often``), are
+        settled. So is one waiting for an arm that may take none (its planner gone or silent:
+        that arm gave it up). One held back from an arm (``too_close_to_other_arm``) is settled
+        only while every other arm stands idle at home, from where it can go no further; waiting
+        for an arm that can take it is not.
+        """
+        if decision.reason in (OUT_OF_REACH, FAILED):
+            return True
+        names = [arm.name for arm in self.arms]
+        a = names.index(decision.arm) if decision.arm in names else -1
+        if decision.reason == WAITING:
+            return a >= 0 and not self.ready(a)
+        if decision.reason == TOO_CLOSE:
+            return all(self.tasks[b].activity == IDLE and self.at_home(b)
+                       for b in range(len(self.arms)) if b != a)
+        return False
 
     # the allocation
     def at_home(self, a: int) -> bool:
@@ -266,7 +344,7 @@ class Dispatcher:
         for a, task in enumerate(self.tasks):
             late = wall - task.since > self.timeout
             if late and (task.activity == PICKING or (task.activity == STARTING and task.asked)):
-                self._end(a, False)
+                self._silence(a)
             elif late and task.activity == HOMING:
                 task.activity = IDLE
         picked = set(self.picked)
@@ -276,7 +354,8 @@ class Dispatcher:
                 fruits.setdefault(task.fruit, task.target)
         ids = list(fruits)
         positions = np.array([fruits[f] for f in ids], dtype=float).reshape(-1, 3)
-        usable = [ok and task.activity != HOMING for ok, task in zip(self.available, self.tasks)]
+        ready = [self.ready(a) for a in range(len(self.arms))]
+        usable = [ok and task.activity != HOMING for ok, task in zip(ready, self.tasks)]
         decisions = allocate(ids, positions, self.arms, self.states(), now, self.settings,
                              self.failures, usable)
         names = [arm.name for arm in self.arms]
@@ -292,15 +371,16 @@ class Dispatcher:
                 started = True
         pick = []
         for a, task in enumerate(self.tasks):
-            if (task.activity == STARTING and not task.asked and self.available[a]
+            if (task.activity == STARTING and not task.asked and ready[a]
                     and task.frames >= self.frames_before_pick):
                 task.asked, task.since = True, wall
                 pick.append(a)
         idle = [task.activity == IDLE for task in self.tasks]
         home = sent_home(decisions, self.arms, idle,
-                         [self.at_home(a) for a in range(len(self.arms))], self.available)
+                         [self.at_home(a) for a in range(len(self.arms))], ready)
         for a in home:
             self.tasks[a].activity, self.tasks[a].since = HOMING, wall
         finished = self.seen and not started and not home and all(
-            task.activity == IDLE for task in self.tasks)
+            task.activity == IDLE for task in self.tasks) and all(
+            self.settled(d) for d in decisions)
         return Step(decisions, pick, home, finished)

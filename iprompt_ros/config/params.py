@@ -381,8 +381,9 @@ class AllocationParams:
     pick_overhead: float = param('Seconds a pick takes beyond its travel (detect, lift, cut) in '
                                  'the travel-time model (s)', 0.0, 60.0)
     period: float = param('allocator_node: how often it allocates (wall s)', 0.01, 10.0)
-    pick_timeout: float = param('allocator_node: a pick without a pick report this long (wall '
-                                's) counts as failed', 0.1, 600.0)
+    pick_timeout: float = param('allocator_node: a pick request unanswered or a pick without a '
+                                'pick report this long (wall s): its planner is silent, its arm '
+                                'given nothing until it answers again', 0.1, 600.0)
 
     def __post_init__(self) -> None:
         validate(self, 'allocation')

@@ -22,6 +22,9 @@ Calls
     Per arm ``/<arm>/planner_node/pick_next`` (std_srvs/Trigger) to start a pick, once its planner
     has had ``frames_before_pick`` frames with its fruit ripe; an arm whose service is gone (its
     planner died) is given no fruit, and a fruit given to it and not yet asked for is given back.
+    So is one whose planner leaves the request unanswered, or the pick unreported (dead or
+    stalled, its service still in the graph): it is given nothing until it answers again
+    (``available`` false in ``~/allocation``), and the fruit is not charged.
 Action client
     Per arm ``/<arm>/scara_arm_controller/follow_joint_trajectory``: an idle arm that keeps the
     other from a fruit, or has nothing left to do, is sent home
@@ -33,9 +36,10 @@ Parameters
     ``sip.cluster_radius``; config/planner.yaml); docs/parameters.md lists them. ``arms.count``
     must be 2.
 
-Failures: a refused pick (other than "not now": a pick in progress, no fresh detections), a pick
-report that did not cut, or no report within ``allocation.pick_timeout`` wall seconds, counts
-against that arm and fruit; ``allocation.max_attempts`` of them and the arm leaves the fruit.
+Failures: a refused pick (other than "not now": a pick in progress, no fresh detections) or a
+pick report that did not cut counts against that arm and fruit; ``allocation.max_attempts`` of
+them and the arm leaves the fruit. No answer or no report within ``allocation.pick_timeout`` wall
+seconds is the planner's failure, not the fruit's (above).
 
 On a synchronous simulation's clock (harvester_sim_node with real_time_factor 0) the node takes
 turns (:class:`~iprompt_ros.ros.lockstep.Participant`, a relay: after the planners, before the
@@ -106,9 +110,12 @@ class AllocatorNode(Node):
         models = [ArmModel(a.name, a.mount, ScaraKinematics(a.arm)) for a in self.arms]
         self.kinematics = [m.kinematics for m in models]
         allocation = robot.allocation
+        # an arm standing idle pushes no fruit: only the working arm's pushes (a cluster radius)
+        # eat into the gap the controller keeps
         settings = AllocationSettings(allocation.separation, allocation.max_attempts,
                                       planner.promp.approach_offset, planner.timing.push_speed_max,
-                                      allocation.pick_overhead)
+                                      allocation.pick_overhead,
+                                      allocation.separation - planner.sip.cluster_radius)
         self.dispatcher = Dispatcher(models, settings, gate=planner.sip.cluster_radius,
                                      timeout=allocation.pick_timeout,
                                      frames_before_pick=FRAMES_BEFORE_PICK)
@@ -261,15 +268,19 @@ class AllocatorNode(Node):
 
     def _on_answer(self, a: int, future) -> None:
         answer = future.result()
-        accepted, message = (answer.success, answer.message) if answer is not None else (
-            False, 'no answer')
         fruit = self.dispatcher.tasks[a].fruit
-        line = f'{self.arms[a].name} pick_next for {fruit}: {message}'
-        if accepted:        # one call site per severity (rclpy)
+        if answer is None:      # the turn's wait for it ran out: a dead or stalled planner
+            self.get_logger().warning(f'{self.arms[a].name} pick_next for {fruit}: no answer; '
+                                      'its arm is given nothing until its planner answers again')
+            self.dispatcher.unanswered(a)
+            self._allocate()
+            return
+        line = f'{self.arms[a].name} pick_next for {fruit}: {answer.message}'
+        if answer.success:      # one call site per severity (rclpy)
             self.get_logger().info(line)
         else:
             self.get_logger().warning(line)
-        self.dispatcher.answered(a, accepted, message, self._wall())
+        self.dispatcher.answered(a, answer.success, answer.message, self._wall())
         self._allocate()
 
     def _send_home(self, a: int) -> None:
@@ -310,7 +321,7 @@ class AllocatorNode(Node):
     def _publish(self, step: Step) -> None:
         """``~/allocation`` when a decision or an arm's activity changed since the last one."""
         dispatcher = self.dispatcher
-        arms = [(arm.name, task.activity, dispatcher.available[a], task.fruit, task.picked,
+        arms = [(arm.name, task.activity, dispatcher.ready(a), task.fruit, task.picked,
                  task.failed) for a, (arm, task) in enumerate(zip(self.arms, dispatcher.tasks))]
         decisions = [(d.fruit_id, d.reason, d.arm, d.new) for d in step.decisions]
         signature = (tuple(arms), tuple(decisions), len(dispatcher.picked), step.finished)
