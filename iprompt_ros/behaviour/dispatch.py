@@ -143,7 +143,8 @@ class Dispatcher:
     gate : float
         :class:`FruitNames`' gate (m).
     timeout : float
-        Wall seconds a request, a pick or a move home may take before it counts as failed.
+        Wall seconds a request or a pick may take before its planner counts as silent, and a
+        move home before the arm counts as idle.
     frames_before_pick : int
         Detection frames an arm's planner gets with its new fruit ripe before it is asked: the
         planner plans on the latest frame it has, which must be one of these.
