@@ -55,7 +55,11 @@
       push_overlap: 0.006             # the rim presses 6 mm into a pushed fruit (paper: 0), docs/reading.md
       signed_inclination: true        # a stem leaning towards the target is pushed further (paper: false)
       strategy: geometric             # push what enters the funnel's swept volume (paper: Algorithm 1)
-      occlusion_margin: 0.003         # geometric: in the way when the centre is within r_g_max + this
+      # geometric: in the way when the centre is within r_g_max + this. Tuning clusters 300-899, truth /
+      # camera, occluded clean, rescued, spoiled: 0.003 98.4/98.4/1.6 % and 97.8/95.2/1.3 %; 0.0
+      # 99.0/96.1/0.0 % and 98.0/94.4/0.8 %; -0.003 97.2/89.8/0.3 % and 97.0/90.5/0.8 %. A fruit
+      # 30-33 mm off the axis is nudged aside by the rim; pushed, it knocked the target.
+      occlusion_margin: 0.0
       clearance_margin: 0.005         # geometric: a pushed fruit clears the funnel's column by 5 mm
       max_swing: 0.8                  # geometric: largest swing of a pushed stem (rad)
       passages: true                  # geometric: rise through a gap between fruits rather than push

@@ -513,3 +513,30 @@ def test_a_written_scene_keeps_a_description_with_a_newline_in_its_comment(tmp_p
     text = (tmp_path / 'c_iv.yaml').read_text()
     assert text.startswith('# x\\nfruits: [], written by iprompt-evaluate\n'), text
     assert Scene.from_yaml(tmp_path / 'c_iv.yaml').ids == scene.ids
+
+
+class _Dies:
+    """A detector model whose worker process dies on its first frame."""
+
+    needs_frame = False
+
+    def __call__(self, observation):
+        os._exit(3)
+
+
+def _dying_model(seed):
+    return _Dies()
+
+
+def test_a_worker_that_dies_ends_the_run_with_the_reason_not_a_hang():
+    """multiprocessing.Pool waited forever for the picks of a worker that died."""
+    from iprompt_ros.config.params import PlannerParams
+    from iprompt_ros.evaluation.perception import Perception
+    from iprompt_ros.planning.scene import load_scene
+    from iprompt_ros.sim.params import SimParams
+
+    perception = Perception(SimParams.default().detector, [], PlannerParams.default().tracking,
+                            model_factory=_dying_model)
+    picks_ = [(load_scene('c_iv'), 'target')] * 4
+    with pytest.raises(RuntimeError, match='an evaluation worker died'):
+        evaluation.evaluate_in_process(picks_, ('iprompt',), jobs=2, perception=perception)

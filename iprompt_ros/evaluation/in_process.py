@@ -370,12 +370,26 @@ def evaluate_in_process(
                 progress()
         return results
     import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
 
-    context = multiprocessing.get_context('fork')
-    with context.Pool(jobs, initializer=_pool_worker_start, initargs=(params, perception)) as pool:
-        results = []
-        for result in pool.imap(_worker_pick, work, chunksize=4):
+    # Workers forked from a fresh server process, not from this one: a process that has run a
+    # ROS graph holds DDS threads and shared memory, and a worker forked from it (in the test
+    # suite, after the ROS tests) died; multiprocessing.Pool then waited for its picks forever.
+    # The executor says so instead (BrokenProcessPool).
+    context = multiprocessing.get_context('forkserver')
+    results = []
+    pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_pool_worker_start,
+                               initargs=(params, perception))
+    try:
+        for result in pool.map(_worker_pick, work, chunksize=4):
             results.append(result)
             if progress:
                 progress()
+    except BrokenProcessPool as exc:
+        raise RuntimeError(f'an evaluation worker died after {len(results)} of {len(work)} '
+                           f'picks: {exc}') from None
+    finally:
+        # interrupted: the picks not started are dropped, not waited for
+        pool.shutdown(wait=len(results) == len(work), cancel_futures=True)
     return results
