@@ -103,6 +103,18 @@ def test_not_now_answers_are_asked_again_and_a_silent_pick_times_out():
     assert d.picked == ['ripe_0'] and d.ready(LEFT) and d.tasks[LEFT].picked == 1
 
 
+@pytest.mark.parametrize('message', [
+    'waiting for the first joint_states',
+    'action server /left_arm/scara_arm_controller/follow_joint_trajectory is not available',
+])
+def test_a_planner_still_starting_is_asked_again_not_charged(message):
+    """A CI run gave up an arm's first fruit: its controller came up after its planner."""
+    d = _dispatcher([[-0.35, 0.26, 0.3]])
+    _start(d)
+    d.answered(LEFT, False, message, 0.0)
+    assert d.tasks[LEFT].activity == STARTING and not d.failures
+
+
 def test_a_silent_planner_is_given_nothing_and_its_fruit_goes_to_the_other_arm_uncharged():
     # R9: the left planner SIGKILLed or SIGSTOPped, its service still in the graph. The fruit
     # between the arms is the left arm's (it finishes it first) until its planner leaves the

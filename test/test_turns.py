@@ -6,6 +6,7 @@ out and the clock goes on; a client's own code holds the clock; in real time not
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -22,6 +23,19 @@ SCENES = ('c_iv', 'c_iii', 'fig7b')
 def _busy_loops(count: int) -> list[subprocess.Popen]:
     """``count`` processes spinning a core each, as a loaded machine."""
     return [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(count)]
+
+
+def _comparable(value):
+    """Return ``value`` with every NaN as the string 'nan'.
+
+    NaN != NaN, and a fruit the funnel never came near reports NaN distances: two equal runs
+    compared unequal.
+    """
+    if isinstance(value, float) and math.isnan(value):
+        return 'nan'
+    if isinstance(value, (list, tuple)):
+        return type(value)(_comparable(v) for v in value)
+    return value
 
 
 def _picks(harness, tmp_path, load: int) -> tuple[list, list]:
@@ -56,7 +70,7 @@ def _picks(harness, tmp_path, load: int) -> tuple[list, list]:
               [(v.kind, v.fruit_id, v.position.x, v.position.y, v.position.z)
                for v in p.via_points], [(n.fruit_id, n.action, n.reason) for n in p.neighbours])
              for p in client.plan_reports]
-    return picks, plans
+    return _comparable(picks), _comparable(plans)
 
 
 def test_the_same_picks_give_the_same_reports_however_busy_the_machine(tmp_path):

@@ -81,8 +81,11 @@ def sent_home(decisions: Sequence[Decision], arms: Sequence[ArmModel], idle: Seq
 IDLE, STARTING, PICKING, HOMING = 'idle', 'starting', 'picking', 'homing'
 #: What an arm can be doing, in the order of iprompt_msgs/ArmActivity's constants.
 ACTIVITIES = (IDLE, STARTING, PICKING, HOMING)
-#: Words of a planner's refusal that say "not now", not "this fruit failed": asked again.
-NOT_NOW = ('in progress', 'no ripe fruit detected', 'no detections')
+#: Words of a planner's refusal that say "not now", not "this fruit failed": asked again. A
+#: planner just started has no joint_states or action server yet; charged as failures, the first
+#: fruit of an arm whose controller came up late was given up (a CI run, two-arm test, loaded).
+NOT_NOW = ('in progress', 'no ripe fruit detected', 'no detections',
+           'waiting for the first joint_states', 'is not available')
 
 
 @dataclass
