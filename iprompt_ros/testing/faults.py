@@ -303,11 +303,12 @@ def two_demos(workdir: Path, domain: int | None = None, context=None) -> FaultRe
             cwd = Path(workdir) / f'demo_domain_{d}'
             cwd.mkdir(parents=True, exist_ok=True)
             log = cwd / 'demo.log'
-            # at real time (a pick then lasts 2.4 s) so that the probe has time to look at the
-            # graph
+            # at real time (a pick then lasts 2.4 s), two picks, so that the probe has time to
+            # look at the graph: with one pick, a CI run's demo was over (8.3 s) before the
+            # probe's discovery had seen its planner_node
             demos.append(start(f'demo on domain {d}', [
-                sys.executable, '-m', 'iprompt_ros.cli.demo', '--scenes', 'c_iv', '--no-record',
-                '--real-time-factor', '1'], log, node_env(d), cwd))
+                sys.executable, '-m', 'iprompt_ros.cli.demo', '--scenes', 'c_iv,fig7b',
+                '--no-record', '--real-time-factor', '1'], log, node_env(d), cwd))
         seen: dict[str, int] = {}
         probe = Harness(Path(workdir) / 'probe', domain=first, context=context)
 
@@ -331,7 +332,7 @@ def two_demos(workdir: Path, domain: int | None = None, context=None) -> FaultRe
         result.figures['probe saw (most at once)'] = {k: v for k, v in sorted(seen.items())}
         for demo in demos:
             result.check(f'{demo.name} succeeds', demo.popen.returncode == 0
-                         and '1 of 1 picks succeeded' in demo.text())
+                         and '2 of 2 picks succeeded' in demo.text())
         result.check(
             'the probe saw the first demo\'s nodes', all(seen.get(n, 0) >= 1 for n in wanted)
         )
