@@ -247,8 +247,11 @@ def test_two_detectors_that_disagree_by_6_cm_do_not_livelock_the_robot(harness, 
         'iprompt_ros.nodes.allocator_node', use_sim_time=True, arms__count=2))
     # The second detector joins once the allocator named the fruits by the first (the
     # simulation's, right): which of two detectors is right the allocator cannot tell, and it
-    # passes the first one's frames on to the planners.
-    assert client.wait(lambda: bool(allocations), 30.0), 'the allocator never allocated'
+    # passes the first one's frames on to the planners. Named means decisions: an allocation
+    # comes before any frame too (the planners came up), and a second detector started then
+    # named the fruits in a run (every pick then planned 6 cm off, 0 of 4 cut).
+    assert client.wait(lambda: any(m.decisions for m in allocations), 30.0), \
+        'the allocator never named a fruit'
     harness.start('second_detector', [sys.executable, '-m', 'iprompt_ros.testing.second_detector',
                                       '--offset', '0.06', '0', '0'])
     ripe = load_scene(ROW).ripe_ids

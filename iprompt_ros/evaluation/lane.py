@@ -24,6 +24,7 @@ from iprompt_ros.evaluation.lane_graph import (PLANNER, RECORDER, SIM, LaneGraph
                                                Stopped)
 from iprompt_ros.evaluation.picks import PickSpec, SetupError
 from iprompt_ros.evaluation.results import PickRow, judge, row_from_reports
+from iprompt_ros.perception.pairing import FramePairer
 
 GOAL_TIME_TOLERANCE = PlannerNodeParams.default().goal_time_tolerance   # as planner_node's goals
 #: Wall seconds a goal may run on after its pick was reported, before it is canceled.
@@ -75,6 +76,8 @@ class Lane:
         from rcl_interfaces.srv import SetParameters
         from std_srvs.srv import Trigger
 
+        from iprompt_ros.ros.conversions import to_seconds
+
         value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=spec.source)
         request = SetParameters.Request(parameters=[Parameter(name='scene', value=value)])
         result = self.graph.call(self.graph.set_parameters, request, f'{SIM}: set scene',
@@ -95,18 +98,18 @@ class Lane:
         if not answer.success:
             raise PickFailure('error', f'{SIM}/reset: {answer.message}')
         expected = spec.layout.positions
-        latest: dict[str, object] = {}
+        pairer: FramePairer[PoseArray] = FramePairer()
         pairs: list[float] = []
 
         def on(kind: str, message) -> None:
-            latest[kind] = message
-            ripe, unripe = latest.get('ripe'), latest.get('unripe')
-            if ripe is None or unripe is None or ripe.header.stamp != unripe.header.stamp:
+            pair = pairer.add(kind, to_seconds(message.header.stamp), message)
+            if pair is None:
                 return
+            ripe, unripe = pair
             seen = np.array(
                 [[p.position.x, p.position.y, p.position.z] for p in [*ripe.poses, *unripe.poses]]
             )
-            stamp = ripe.header.stamp.sec + ripe.header.stamp.nanosec * 1e-9
+            stamp = to_seconds(ripe.header.stamp)
             if pairs or (
                 len(seen) == len(expected)
                 and np.all(
@@ -115,7 +118,6 @@ class Lane:
                 )
             ):
                 pairs.append(stamp)
-            latest.clear()
 
         subscriptions = [
             self.graph.node.create_subscription(

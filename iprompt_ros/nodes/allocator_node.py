@@ -73,6 +73,7 @@ from iprompt_ros.config.arms import RobotArm, robot_arms
 from iprompt_ros.config.params import (ALLOCATOR_NODE, PlannerNodeParams, PlannerParams,
                                        RobotArmsParams)
 from iprompt_ros.errors import IPrompError
+from iprompt_ros.perception.pairing import FramePairer
 from iprompt_ros.planning.kinematics import ScaraKinematics
 from iprompt_ros.ros.callbacks import CallbackGuard, ThrottledLog
 from iprompt_ros.ros.conversions import (JointStateError, arm_joint_positions, duration,
@@ -123,8 +124,8 @@ class AllocatorNode(Node):
         # node clock when pick_next was called; a report before this node's first call is not its
         # pick (another run's, from the publisher's transient local history)
         self._asked_at = [float('inf')] * len(self.arms)
-        self._ripe: PoseArray | None = None
-        self._unripe: PoseArray | None = None
+        # two detectors' arrays interleave (R10): each paired with its own stamp's partner
+        self._pairs: FramePairer[PoseArray] = FramePairer()
         self._published: tuple | None = None
         self.frames_refused = 0
 
@@ -168,23 +169,22 @@ class AllocatorNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------------
     def _on_ripe(self, message: PoseArray) -> None:
-        self._ripe = message
-        self._on_frame()
+        self._on_array('ripe', message)
 
     def _on_unripe(self, message: PoseArray) -> None:
-        self._unripe = message
-        self._on_frame()
+        self._on_array('unripe', message)
 
-    def _on_frame(self) -> None:
+    def _on_array(self, kind: str, message: PoseArray) -> None:
+        pair = self._pairs.add(kind, to_seconds(message.header.stamp), message)
+        if pair is not None:
+            self._on_frame(*pair)
+
+    def _on_frame(self, ripe: PoseArray, unripe: PoseArray) -> None:
         """Take a ripe and an unripe array of one stamp: a frame to follow the fruits by.
 
         Each arm's planner is given the frame too, when it is of the detector the fruits were
         named by (:attr:`iprompt_ros.behaviour.fruit_names.Naming.reference`).
         """
-        ripe, unripe = self._ripe, self._unripe
-        if ripe is None or unripe is None or ripe.header.stamp != unripe.header.stamp:
-            return
-        self._ripe = self._unripe = None
         if ripe.header.frame_id != self.robot_frame or unripe.header.frame_id != self.robot_frame:
             self.frames_refused += 1
             self._log('warning', f'detections refused: in frame {ripe.header.frame_id!r} / '

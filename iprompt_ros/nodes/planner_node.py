@@ -78,6 +78,7 @@ from iprompt_ros.behaviour.plan_checks import (build_planner, check_quality, pla
                                               reference_scenes)
 from iprompt_ros.config.params import PLANNER_NODE, PlannerParams
 from iprompt_ros.errors import IPrompError
+from iprompt_ros.perception.pairing import FramePairer
 from iprompt_ros.perception.tracker import FruitTracker
 from iprompt_ros.planning.picking import Plan, next_target
 from iprompt_ros.planning.scene import Scene
@@ -131,8 +132,7 @@ class PlannerNode(Node):
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._ripe: Detections | None = None
-        self._unripe: Detections | None = None
+        self._pairs: FramePairer[Detections] = FramePairer()
         self._scene: Scene | None = None
         self._scene_stamp = None                  # header stamp of the pair self._scene came from
         # the arm's joint positions and velocities (None: not sent), from the last usable state
@@ -269,12 +269,18 @@ class PlannerNode(Node):
 
     # -- detections -------------------------------------------------------------------------------
     def _on_ripe(self, data: bytes) -> None:
-        self._ripe = self._decode(data, 'ripe')
-        self._try_scene()
+        self._on_array('ripe', self._decode(data, 'ripe'))
 
     def _on_unripe(self, data: bytes) -> None:
-        self._unripe = self._decode(data, 'unripe')
-        self._try_scene()
+        self._on_array('unripe', self._decode(data, 'unripe'))
+
+    def _on_array(self, kind: str, detections: Detections | None) -> None:
+        if detections is None:
+            return
+        self._pairs.tolerance = self._value('sync_tolerance')
+        pair = self._pairs.add(kind, to_seconds(detections.stamp), detections)
+        if pair is not None:
+            self._try_scene(*pair)
 
     def _decode(self, data: bytes, label: str) -> Detections | None:
         try:
@@ -320,18 +326,7 @@ class PlannerNode(Node):
         if scene is not None:
             self._on_scene(scene, message.header.stamp)
 
-    def _try_scene(self) -> None:
-        if self._ripe is None or self._unripe is None:
-            return
-        ripe, unripe, self._ripe, self._unripe = self._ripe, self._unripe, None, None
-        gap = abs(to_seconds(ripe.stamp) - to_seconds(unripe.stamp))
-        if gap > self._value('sync_tolerance'):
-            # Not a pair: keep the newer one and wait for its partner.
-            if to_seconds(ripe.stamp) > to_seconds(unripe.stamp):
-                self._ripe = ripe
-            else:
-                self._unripe = unripe
-            return
+    def _try_scene(self, ripe: Detections, unripe: Detections) -> None:
         try:
             scene = scene_of_pair(ripe, unripe, self._params.frame_id, self._in_planning_frame,
                                   self._now(), self._value, self._params.gripper.fruit_radius_max)

@@ -7,6 +7,8 @@
 :mod:`~iprompt_ros.perception.detector`
     The detector models ``truth``, ``noise`` and ``camera`` (:func:`detector_model`): any callable
     ``Observation -> Detections`` is one.
+:mod:`~iprompt_ros.perception.pairing`
+    :class:`FramePairer`: a frame's ripe and unripe arrays paired by stamp, whatever their order.
 :mod:`~iprompt_ros.perception.tracker`
     :class:`FruitTracker`: detections fused over frames, one estimate and covariance per fruit.
 :mod:`~iprompt_ros.perception.params`
@@ -20,9 +22,10 @@ from iprompt_ros.perception.camera import Camera
 from iprompt_ros.perception.detections import Detections, Frame, Observation
 from iprompt_ros.perception.detector import (CameraDetector, DetectorModel, NoiseDetector,
                                              TruthDetector, detector_model, fit_sphere)
+from iprompt_ros.perception.pairing import FramePairer
 from iprompt_ros.perception.params import CameraParams, DetectorParams
 from iprompt_ros.perception.tracker import FruitTracker, Track
 
 __all__ = ['Camera', 'CameraDetector', 'CameraParams', 'DetectorModel', 'DetectorParams',
-           'Detections', 'Frame', 'FruitTracker', 'NoiseDetector', 'Observation', 'Track',
-           'TruthDetector', 'detector_model', 'fit_sphere']
+           'Detections', 'Frame', 'FramePairer', 'FruitTracker', 'NoiseDetector', 'Observation',
+           'Track', 'TruthDetector', 'detector_model', 'fit_sphere']
