@@ -291,15 +291,11 @@ def bag_command(*argv: str) -> subprocess.CompletedProcess:
 FIGURES: list[dict[str, int]] = []
 
 
-# Case 0 (SIGINT mid-burst, disk full, publisher depth 10) left up to 28 messages neither
-# recorded nor counted in about 1 run in 5: an open defect of the recorder (issue 22), suspected
-# in the drain after SIGINT. Marked so that it is seen in every run, not hidden, and passes when
-# it does.
-_OPEN = pytest.mark.xfail(reason='issue 22: SIGINT mid-burst on a full disk can leave messages '
-                                 'uncounted (about 1 run in 5)', strict=False)
-
-
-@pytest.mark.parametrize('case', [pytest.param(0, marks=_OPEN), *range(1, CASES)])
+# Case 0 (SIGINT mid-burst, disk full, publisher depth 10) left up to 28 messages of a topic's
+# tail neither recorded nor counted in about 1 run in 4: the middleware had dropped them, they
+# came again only at the publisher's heartbeat (3 s), and the drain had stopped after 0.3 s quiet,
+# before any later message showed the gap. The drain now waits DRAIN_REPAIR after losses.
+@pytest.mark.parametrize('case', range(CASES))
 def test_nothing_is_lost_without_a_log_line_and_a_count(spawn, ros_context, tmp_path, case):
     scenario = Scenario.draw(case)
     print(scenario.describe())

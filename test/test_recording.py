@@ -7,7 +7,6 @@ and hashes, metadata.yaml while and after writing, recovery of truncated files, 
 
 from __future__ import annotations
 
-import errno
 import json
 import os
 import shutil
@@ -25,6 +24,7 @@ pytest.importorskip('rclpy')
 from builtin_interfaces.msg import Time  # noqa: E402
 from geometry_msgs.msg import Pose, PoseArray, Vector3  # noqa: E402
 from helpers.bags import chunk_indexes, flip_bit, foreign_mcap, key  # noqa: E402
+from helpers.full_disk import FullDisk  # noqa: E402
 from iprompt_msgs.msg import Neighbour, PlanReport, Push  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap.writer import Writer as McapWriter  # noqa: E402
@@ -454,28 +454,6 @@ def test_recover_keeps_original_qos_hashes_and_compression(tmp_path):
 
 # ------------------------------------------------------------------------------------- full disk
 
-class FullDisk:
-    """A bag file on a disk with ``room`` bytes left (None: plenty).
-
-    As a full disk does, a write takes what fits, and once nothing fits it fails with ENOSPC.
-    """
-
-    def __init__(self, file) -> None:
-        self.file, self.room, self.refused = file, None, 0
-
-    def write(self, data) -> int:
-        if self.room is not None:
-            if self.room == 0:
-                self.refused += 1
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-            data = bytes(data[:self.room])
-            self.room -= len(data)
-        return self.file.write(data)
-
-    def __getattr__(self, name: str):
-        return getattr(self.file, name)
-
-
 @pytest.fixture
 def full_disk(monkeypatch) -> list[FullDisk]:
     """Every bag file the writer opens is on a FullDisk (the list holds them)."""
@@ -852,7 +830,6 @@ HOSTILE_METADATA = {
 def test_a_damaged_metadata_yaml_beside_an_intact_mcap_does_not_stop_the_tools(
     tmp_path, capsys, case
 ):
-    import os
     bag = tmp_path / 'bag'
     written = write_sample_bag(bag, count=12)
     metadata = bag / 'metadata.yaml'

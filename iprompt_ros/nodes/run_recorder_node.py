@@ -32,8 +32,9 @@ Writes
     time of a message is its receive time (wall clock, ns, as rosbag2 does), or the node's clock
     with ``use_sim_time``; its publish time is the publisher's source timestamp.
 Stops
-    On SIGINT or SIGTERM: first every message already received is written (the subscriptions are
-    drained until none received before the signal came for ``DRAIN_QUIET`` s, at most
+    On SIGINT or SIGTERM: first every message published before the signal that reaches the
+    recorder is written (the subscriptions are drained until none published before it came for
+    ``DRAIN_QUIET`` s, ``DRAIN_REPAIR`` s when messages were lost near the stop, at most
     ``DRAIN_LIMIT`` s), then the last chunk, the summary and metadata.yaml, and the bag's path is
     logged. After a SIGKILL, ``iprompt-bag recover`` makes the bag readable again; at most the
     chunk being filled (bounded by ``chunk_size`` and ``flush_period``) is lost.
@@ -76,12 +77,16 @@ from iprompt_ros.ros.declare import declare_parameters, parameter_values, reader
 #: The topics recorded unless ``topics`` says otherwise (config/run_recorder.yaml).
 DEFAULT_TOPICS = list(RecorderParams.default().topics)
 STAMP_FORMAT = '%Y_%m_%d-%H_%M_%S'           # rosbag2's directory stamp
-#: At a stop, the subscriptions are served until no message received before the signal came for
+#: At a stop, the subscriptions are served until no message published before the signal came for
 #: DRAIN_QUIET s (at most DRAIN_LIMIT s): what arrived just before it (a demo's last pick report,
 #: or thousands of a burst on a loaded machine: 6,000 took over 5 s in CI) is still in their
-#: queues. Messages received after the signal do not hold the stop up.
+#: queues. Messages published after the signal do not hold the stop up.
 DRAIN_QUIET = 0.3
 DRAIN_LIMIT = 60.0
+#: The drain's quiet after losses near the stop (s): a reliable writer resends what a reader
+#: missed when its heartbeat asks the reader what it lacks, every 3 s by Fast DDS's default
+#: (WriterTimes.heartbeat_period); a gap is seen only once a later message is taken.
+DRAIN_REPAIR = 3.5
 #: Messages a subscription's callback takes from its queue itself after the one it was given.
 #: The executor spends far longer per message than taking and writing it (6,000 in a burst to a
 #: depth of 1,000: 2,129 taken one per executor turn, all 6,000 taken this way), and a full
@@ -194,6 +199,12 @@ class RunRecorderNode(Node):
         self._count_lock = threading.Lock()         # the counters' thread takes messages too
         self._received = 0
         self._received_at = 0
+        #: set by :func:`drain`: the stop (system clock, ns), and the messages taken since that
+        #: were published before it (the backlog the stop waits for)
+        self.stopping_at: int | None = None
+        self.backlog = 0
+        #: when a loss (a sequence gap) was last found (monotonic s)
+        self.lost_at = float('-inf')
         self._given_up: set[str] = set()
         self._sequences: dict[str, SequenceWatch] = {}     # recorded topic -> its writers
         self._lost_logged: dict[str, float] = {}           # topic -> when its loss was logged
@@ -354,9 +365,7 @@ class RunRecorderNode(Node):
                                            self._writers.get(topic, 1))
         if lost:
             self._count_lost(topic, lost)
-        with self._count_lock:
-            self._received += 1
-            self._received_at = info.get('received_timestamp') or time.time_ns()
+        self._took(info)
         if self._use_sim_time:
             log_time = self.get_clock().now().nanoseconds
         else:
@@ -370,6 +379,7 @@ class RunRecorderNode(Node):
             )
 
     def _count_lost(self, topic: str, lost: int) -> None:
+        self.lost_at = time.monotonic()
         self._writer.count_lost(
             topic, lost, f'lost before the recorder took them (gaps in the publishers\' sequence '
             f'numbers; queue_depth {self._depth})')
@@ -404,11 +414,21 @@ class RunRecorderNode(Node):
         key = (topic, type_name)
         lost = self._refused_sequences[key].take(info.get('publication_sequence_number'),
                                                  self._refused_writers.get(key, 1))
+        if lost:
+            self.lost_at = time.monotonic()
         # taken like a recorded message, so that the drain at a stop waits for these too
+        self._took(info)
+        with self._count_lock:
+            self._writer.count_refused(topic, type_name, 1 + lost)
+
+    def _took(self, info: dict) -> None:
         with self._count_lock:
             self._received += 1
             self._received_at = info.get('received_timestamp') or time.time_ns()
-            self._writer.count_refused(topic, type_name, 1 + lost)
+            # by the publisher's clock: a message resent after the stop was published before it
+            if self.stopping_at is not None and (
+                    info.get('source_timestamp') or 0) <= self.stopping_at:
+                self.backlog += 1
 
     @property
     def received(self) -> int:
@@ -454,23 +474,30 @@ class RunRecorderNode(Node):
 
 
 def drain(executor: SingleThreadedExecutor, node: RunRecorderNode, quiet: float = DRAIN_QUIET,
-          limit: float = DRAIN_LIMIT) -> None:
-    """Serve the subscriptions until none delivers a message received before now for ``quiet`` s.
+          limit: float = DRAIN_LIMIT, repair: float = DRAIN_REPAIR) -> None:
+    """Serve the subscriptions until none delivers a message published before now for ``quiet`` s.
 
     It serves at most ``limit`` s in all. Quiet counts only waits that found nothing of the
     backlog: a process the machine did not run for a while (a loaded host) has not seen its queues
-    empty in that time, and a topic that goes on publishing does not keep the stop waiting.
+    empty in that time, and a topic that goes on publishing does not keep the stop waiting. After
+    a loss within ``repair`` s of the stop, quiet is ``repair`` s: the middleware was dropping,
+    and what it dropped of a publisher's last messages comes again only at the publisher's
+    heartbeat. Before the recorder takes one of those, nothing shows that the ones before it were
+    lost (seen in the fuzz: 7 of a topic's last messages neither recorded nor counted).
     """
-    stop_ns = time.time_ns()
-    end = time.monotonic() + limit
-    last, heard, idle = node.received, time.monotonic(), 0
-    while rclpy.ok() and time.monotonic() < end and (idle < 5 or time.monotonic() - heard < quiet):
+    node.stopping_at = time.time_ns()
+    start = time.monotonic()
+    backlog, heard, idle = node.backlog, start, 0
+    while rclpy.ok() and time.monotonic() < start + limit:
+        window = repair if node.lost_at > start - repair else quiet
+        if idle >= 5 and time.monotonic() - heard >= window:
+            break
         executor.spin_once(timeout_sec=0.05)
-        if node.received != last and node.received_at <= stop_ns:
+        if node.backlog != backlog:
             heard, idle = time.monotonic(), 0
         else:
             idle += 1
-        last = node.received
+        backlog = node.backlog
 
 
 def main(args: list[str] | None = None) -> int:

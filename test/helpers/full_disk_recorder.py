@@ -1,39 +1,26 @@
 """run_recorder_node on a disk that fills up (``python test/helpers/full_disk_recorder.py``).
 
-No tmpfs of a chosen size can be mounted without root, so the recorder's bag file is wrapped as
-test/test_recording.py's FullDisk wraps it (the writer's ``open``): it takes
-``IPROMPT_DISK_ROOM`` bytes, part of a write when only part fits, then refuses every write with
-ENOSPC, for good. ``IPROMPT_MAX_BACKLOG`` (bytes) lowers what the writer holds in memory for the
-file before it refuses messages too, so that a fuzz case of seconds reaches that stage as well.
+The recorder's bag file is wrapped in :class:`helpers.full_disk.FullDisk`, as
+test/test_recording.py wraps it (the writer's ``open``): it takes ``IPROMPT_DISK_ROOM`` bytes,
+part of a write when only part fits, then refuses every write with ENOSPC, for good.
+``IPROMPT_MAX_BACKLOG`` (bytes) lowers what the writer holds in memory for the file before it
+refuses messages too, so that a fuzz case of seconds reaches that stage as well.
 Everything else is the node as ``python -m iprompt_ros.nodes.run_recorder_node`` runs it.
 """
 
 from __future__ import annotations
 
-import errno
 import os
 import sys
+from pathlib import Path
 
-from iprompt_ros.bag import BagWriter
-from iprompt_ros.bag import writer as writer_module
-from iprompt_ros.nodes import run_recorder_node
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))     # test/: its helpers package
 
+from helpers.full_disk import FullDisk  # noqa: E402
 
-class FullDisk:
-    """A file on a disk with ``room`` bytes left."""
-
-    def __init__(self, file, room: int) -> None:
-        self.file, self.room = file, room
-
-    def write(self, data) -> int:
-        if self.room == 0:
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        data = bytes(data[:self.room])
-        self.room -= len(data)
-        return self.file.write(data)
-
-    def __getattr__(self, name: str):
-        return getattr(self.file, name)
+from iprompt_ros.bag import BagWriter  # noqa: E402
+from iprompt_ros.bag import writer as writer_module  # noqa: E402
+from iprompt_ros.nodes import run_recorder_node  # noqa: E402
 
 
 def opener(path, *args, **kwargs):
