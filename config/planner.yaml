@@ -60,6 +60,7 @@
       # 99.0/96.1/0.0 % and 98.0/94.4/0.8 %; -0.003 97.2/89.8/0.3 % and 97.0/90.5/0.8 %. A fruit
       # 30-33 mm off the axis is nudged aside by the rim; pushed, it knocked the target.
       occlusion_margin: 0.0
+      low_occlusion_margin: 0.006     # geometric: ... for a fruit wholly below the target (tuning)
       clearance_margin: 0.005         # geometric: a pushed fruit clears the funnel's column by 5 mm
       max_swing: 0.8                  # geometric: largest swing of a pushed stem (rad)
       passages: true                  # geometric: rise through a gap between fruits rather than push

@@ -17,7 +17,7 @@ from iprompt_ros.config.resources import config_path
 from iprompt_ros.errors import TargetError
 from iprompt_ros.planning.clusters import random_cluster
 from iprompt_ros.planning.scene import Scene
-from iprompt_ros.planning.sip import plan_pushes, pushed_pose, stem_occludes
+from iprompt_ros.planning.sip import occlusion_margins, plan_pushes, pushed_pose, stem_occludes
 
 PARAMS = PlannerParams.default().replace(**{'sip.strategy': 'paper'})
 GEOMETRIC = PlannerParams.default()
@@ -229,7 +229,9 @@ def check_geometric(scene, result, sip=GEOMETRIC.sip):
     in_way = {
         scene.ids[i]
         for i in others
-        if volume.fruit_intrudes(scene.positions[i], sip.occlusion_margin, sip.level_tolerance)
+        if volume.fruit_intrudes(scene.positions[i],
+                                 occlusion_margins(scene.positions[i], target, sip, R_F)[0],
+                                 sip.level_tolerance)
         or volume.stem_intrudes(scene.positions[i], scene.stem_roots[i], sip.occlusion_margin)
     }
     actions = {d.fruit_id: d.action for d in result.decisions}

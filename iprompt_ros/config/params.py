@@ -133,6 +133,9 @@ class SIPParams:
                           'printed)', choices=('geometric', 'paper'))
     occlusion_margin: float = param('geometric: a fruit whose centre comes within r_g_max plus '
                                     'this of the funnel\'s axis is in its way (m)', -0.02, 0.05)
+    low_occlusion_margin: float = param(
+        'geometric: occlusion_margin for a fruit wholly below the target (its centre more than '
+        '2 r_f_max under the target\'s), which the rising rim meets first (m)', -0.02, 0.05)
     clearance_margin: float = param('geometric: a pushed fruit clears the funnel\'s column by '
                                     'this (m)', 0.0, 0.05)
     max_swing: float = param('geometric: largest swing of a pushed stem (rad)', 0.02, 1.5)

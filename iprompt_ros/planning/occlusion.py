@@ -59,12 +59,12 @@ class SweptVolume:
         return np.hypot(offset[..., 0], offset[..., 1])
 
     def fruit_intrudes(
-        self, points: np.ndarray, margin: float, level_tolerance: float = 0.0
+        self, points: np.ndarray, margin: float | np.ndarray, level_tolerance: float = 0.0
     ) -> np.ndarray:
         """Whether fruit centres ``points (..., 3)`` lie in the column; shape ``(...)``.
 
-        In the column: within its radius plus ``margin`` of the axis, between p_bs and
-        ``level_tolerance`` above the target's level.
+        In the column: within its radius plus ``margin`` (one, or one per point, shape ``(...)``)
+        of the axis, between p_bs and ``level_tolerance`` above the target's level.
 
         The centre is what counts: a fruit whose centre the rising rim passes outside the opening
         is nudged aside, not swallowed (measured on the tuning clusters without pushing: of fruits

@@ -18,7 +18,7 @@ import numpy as np
 from iprompt_ros.config.params import GripperParams, SIPParams
 from iprompt_ros.errors import TargetError
 from iprompt_ros.planning.scene import Scene
-from iprompt_ros.planning.sip.geometric import geometric_pushes
+from iprompt_ros.planning.sip.geometric import geometric_pushes, occlusion_margins
 from iprompt_ros.planning.sip.paper import paper_pushes
 from iprompt_ros.planning.sip.results import (Decision, Passage, Push, SIPResult, pushed_pose,
                                               stem_occludes)
@@ -50,5 +50,5 @@ def plan_pushes(
     return paper_pushes(scene, target_id, gripper, sip)
 
 
-__all__ = ['Decision', 'Passage', 'Push', 'SIPResult', 'geometric_pushes', 'paper_pushes',
-           'plan_pushes', 'pushed_pose', 'stem_occludes', 'TargetError']
+__all__ = ['Decision', 'Passage', 'Push', 'SIPResult', 'geometric_pushes', 'occlusion_margins',
+           'paper_pushes', 'plan_pushes', 'pushed_pose', 'stem_occludes', 'TargetError']

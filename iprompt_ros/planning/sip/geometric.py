@@ -167,7 +167,8 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
         # Every fruit the column could meet lies within this sphere about the column's middle; a
         # stem that crosses it belongs to a fruit within a stem's length of the target.
         middle = target - np.array([0.0, 0.0, 0.5 * approach_offset])
-        reach = math.hypot(0.5 * approach_offset + r_f, r_g + r_f + max(sip.occlusion_margin, 0.0))
+        widest = max(sip.occlusion_margin, sip.low_occlusion_margin, 0.0)
+        reach = math.hypot(0.5 * approach_offset + r_f, r_g + r_f + widest)
         near = set(scene.neighbours(middle, reach)) | set(
             scene.neighbours(target, sip.cluster_radius + 0.2)
         )
@@ -175,7 +176,8 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
     in_way = []
     if candidates:
         index = np.array(candidates)
-        fruit = volume.fruit_intrudes(positions[index], sip.occlusion_margin, sip.level_tolerance)
+        margins = occlusion_margins(positions[index], target, sip, r_f)
+        fruit = volume.fruit_intrudes(positions[index], margins, sip.level_tolerance)
         stem = volume.stem_intrudes(positions[index], roots[index], sip.occlusion_margin)
         in_way = [int(i) for i in index[fruit | stem]]
     in_way.sort(key=lambda i: positions[i, 2])
@@ -269,6 +271,22 @@ def geometric_pushes(scene: Scene, target_id: str, gripper: GripperParams, sip: 
         blocked=tuple(blocked),
         passages=tuple(passages),
     )
+
+
+def occlusion_margins(positions: np.ndarray, target: np.ndarray, sip: SIPParams,
+                      r_f: float) -> np.ndarray:
+    """Margin (m) by which the column is widened for each fruit centre ``positions (n, 3)``.
+
+    ``sip.low_occlusion_margin`` for a fruit wholly below the ``target (3,)``, its centre more than
+    2 r_f under the target's, ``sip.occlusion_margin`` for the others; shape ``(n,)``. The rising
+    rim meets a low fruit 30-35 mm off the axis long before the target: nudged, it swung back
+    into the opening or rode up on the rim and kept the target out (tuning clusters, below kind).
+    A fruit at the target's level so near the axis is better left to the rim: pushed, it knocked
+    the target (front and side kinds).
+    """
+    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    low = positions[:, 2] < target[2] - 2.0 * r_f
+    return np.where(low, sip.low_occlusion_margin, sip.occlusion_margin)
 
 
 def _theta_0(position: np.ndarray, root: np.ndarray) -> float:
