@@ -146,6 +146,44 @@ def test_a_participant_that_leaves_is_no_longer_awaited():
         '/harvester_demo']
 
 
+def test_a_goal_taken_before_its_sender_named_it_is_not_awaited_moments_later():
+    # The soak of bench/hardening.py: planner_node sent its goal from a pick_next call of a client
+    # that takes no turns; the controller took it, the clock stepped on, and the planner named it
+    # only at its next turn. The schedule had forgotten the arrival and awaited the goal for
+    # sync.timeout (5 s) at every pick.
+    schedule = _schedule(PLANNER_A)
+    _turns(schedule)
+    schedule.goal_accepted(b'g1')
+    for _ in range(3):
+        schedule.moment_over()
+    schedule.answered('/planner_node', {}, goals=[b'g1'])
+    assert schedule.awaited_goals() == {}
+    turn = schedule.next_turn(0.1)      # due: the controller took its goal
+    assert (turn.name, turn.accepted) == ('/planner_node', (b'g1',))
+
+
+def test_a_goal_named_before_it_came_is_awaited_until_it_comes():
+    schedule = _schedule(PLANNER_A)
+    _turns(schedule)
+    schedule.answered('/planner_node', {}, goals=[b'g2'])
+    schedule.moment_over()
+    assert schedule.awaited_goals() == {b'g2': '/planner_node'}
+    schedule.goal_accepted(b'g2')
+    assert schedule.awaited_goals() == {}
+
+
+def test_remembered_goals_are_bounded():
+    from iprompt_ros.behaviour.lockstep import REMEMBERED_GOALS
+    schedule = _schedule(PLANNER_A)
+    for i in range(3 * REMEMBERED_GOALS):
+        schedule.goal_accepted(b'n%d' % i)      # nobody's: a client's that takes no turns
+        schedule.moment_over()
+    schedule.answered('/planner_node', {}, goals=[b'n0'])      # long forgotten: awaited
+    assert schedule.awaited_goals() == {b'n0': '/planner_node'}
+    schedule.answered('/planner_node', {}, goals=[b'n%d' % (3 * REMEMBERED_GOALS - 1)])
+    assert b'n%d' % (3 * REMEMBERED_GOALS - 1) not in schedule.awaited_goals()
+
+
 def test_turns_at_one_moment_are_bounded():
     # two participants that call each other at every turn cannot hold the clock for ever
     a, b = Member('/a', PLANNER), Member('/b', PLANNER)

@@ -38,6 +38,8 @@ PLANNER, RELAY, CLIENT = 0, 1, 2
 #: Most turns at one moment before the schedule gives up on it (a participant that calls another
 #: at every turn, and is called back at every turn, would otherwise hold the clock for ever).
 MAX_TURNS_PER_MOMENT = 1000
+#: Goals taken (or taken before their sender named them) that the schedule remembers.
+REMEMBERED_GOALS = 256
 
 
 @dataclass(frozen=True)
@@ -113,7 +115,7 @@ class Schedule:
         self._unowned_accepted: list[bytes] = []  # taken before its sender said it sent it
         self._unowned_ended: list[bytes] = []
         self._awaited: dict[bytes, str] = {}      # sent, not arrived yet
-        self._arrived: set[bytes] = set()
+        self._arrived: dict[bytes, None] = {}     # taken, newest last (an ordered set)
         self.sequence = 0
         self.turns_this_moment = 0
 
@@ -163,7 +165,7 @@ class Schedule:
 
     def goal_accepted(self, uuid: bytes) -> None:
         """Take note that the controller took the goal ``uuid`` (judged it, whatever it said)."""
-        self._arrived.add(uuid)
+        self._arrived[uuid] = None
         self._awaited.pop(uuid, None)
         self._to_owner(uuid, 'accepted')
 
@@ -279,11 +281,16 @@ class Schedule:
     def moment_over(self) -> None:
         """Begin a new moment: the simulation steps on."""
         self.turns_this_moment = 0
-        # goals of nobody we know are forgotten; arrivals are kept only while someone may still
-        # claim them within the moment
-        self._unowned_accepted.clear()
-        self._unowned_ended.clear()
-        self._arrived.clear()
+        # Arrivals and goals nobody has claimed yet are kept across moments (the newest
+        # REMEMBERED_GOALS): a goal sent outside its sender's turn (from a service callback of a
+        # call by a client that takes no turns) is taken, the clock steps on, and only the
+        # sender's next turn names it. Forgotten at the moment's end, it was awaited as if it had
+        # never come, and the clock stood still for sync.timeout at every such pick (the soak
+        # of bench/hardening.py: 5 s of 5.5 s per pick).
+        del self._unowned_accepted[:-REMEMBERED_GOALS]
+        del self._unowned_ended[:-REMEMBERED_GOALS]
+        for uuid in list(self._arrived)[:-REMEMBERED_GOALS]:
+            del self._arrived[uuid]
 
 
 # -- a participant's side -------------------------------------------------------------------------
