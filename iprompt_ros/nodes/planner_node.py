@@ -4,8 +4,9 @@ Interface
 ---------
 Subscribes
     ``fruits/ripe``, ``fruits/unripe`` (geometry_msgs/PoseArray, pose convention of
-    docs/paper-reading.md): only the latest of each is kept; a pair whose stamps lie within
-    ``sync_tolerance`` is planned. Best effort, depth 1, so both sensor-data
+    docs/paper-reading.md): each array is paired with the other kind's of the nearest stamp
+    within ``sync_tolerance`` (:class:`~iprompt_ros.perception.pairing.FramePairer`, the last 8 of
+    each kind kept), and the pair is planned. Best effort, depth 1, so both sensor-data
     (``qos_profile_sensor_data``) and reliable publishers connect (``detections_reliability``
     reliable: nothing is lost of a reliable publisher, as a synchronous clock wants). Detections in
     ``frame_id`` are used as they are; in ``detection_frame``, through the static transform
