@@ -319,19 +319,18 @@ def test_stale_future_and_impossible_detections_are_refused(spawn, ros_context, 
     now = client.node.get_clock().now().nanoseconds * 1e-9
     cases = {'a century old': (now - 3.15e9, 'old, beyond max_detection_age'),
              'from the future': (now + 60.0, 'in the future of the clock')}
+
     for name, (stamp, reason) in cases.items():
         ripe.header.stamp = unripe.header.stamp = Time(sec=int(stamp), nanosec=0)
-        before = len(client.reports)
         assert until_said(client, ripe, unripe, reason, log_of(tmp_path)), name
-        assert len(client.reports) == before, f'{name} was planned'
+        assert not client.planned_on(ripe.header.stamp), f'{name} was planned'
     # the same place
     inside = type(unripe)(header=unripe.header, poses=[ripe.poses[0], *unripe.poses[1:]])
-    before = len(client.reports)
     ripe.header.stamp = inside.header.stamp = client.node.get_clock().now().to_msg()
     assert until_said(
         client, ripe, inside, 'mm apart: fruits of radius up to 15.0 mm', log_of(tmp_path)
     )
-    assert len(client.reports) == before and process.poll() is None
+    assert not client.planned_on(ripe.header.stamp) and process.poll() is None
     assert plan_for(client, ripe, unripe) is not None
 
 

@@ -199,7 +199,7 @@ def test_bad_detections_are_rejected_and_the_node_keeps_serving(planner):
         ),
     }
     for name, (bad_ripe, bad_unripe, reason) in cases.items():
-        before, logged = len(client.reports), log.read_text().count('detections rejected')
+        logged = log.read_text().count('detections rejected')
         client.send(bad_ripe, bad_unripe)
         assert client.wait(
             lambda: log.read_text().count('detections rejected') > logged, 20.0
@@ -207,7 +207,7 @@ def test_bad_detections_are_rejected_and_the_node_keeps_serving(planner):
         assert (
             reason in log.read_text().splitlines()[-1]
         ), f'{name}: the log line does not say "{reason}"'
-        assert len(client.reports) == before, f'{name} was planned'
+        assert not client.planned_on(bad_ripe.header.stamp), f'{name} was planned'
         assert process.poll() is None, f'planner died on {name}'
         # ... and it still plans good detections right after
         assert client.plan_for(ripe, unripe) is not None, f'no plan after {name}'
@@ -340,7 +340,6 @@ def test_detections_in_a_camera_frame_through_the_static_transform(spawn, ros_co
                                    scene.fruit('target').position, atol=1e-3)
         # A frame it has no transform for is refused with the reason; the node keeps planning.
         lidar = PoseArray(header=type(ripe.header)(frame_id='lidar'), poses=ripe.poses)
-        before = len(client.reports)
         client.send(lidar, unripe)
         assert client.wait(lambda: "in frame 'lidar'" in log.read_text(), 10.0)
         line = [x for x in log.read_text().splitlines() if "in frame 'lidar'" in x][-1]
@@ -349,7 +348,7 @@ def test_detections_in_a_camera_frame_through_the_static_transform(spawn, ros_co
             and 'no transform is known' in line
             and 'detection_frame:=lidar' in line
         )
-        assert len(client.reports) == before and process.poll() is None
+        assert not client.planned_on(lidar.header.stamp) and process.poll() is None
         # A transform that is none is refused as a parameter, and the old one stays.
         bad = ParameterValue(
             type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.0, 0.0, 0.0, 2.0]

@@ -79,6 +79,14 @@ class Client:
         )
         return self.reports[-1] if len(self.reports) > before else None
 
+    def planned_on(self, stamp) -> list[PlanReport]:
+        """Return the plan reports of detections stamped ``stamp`` (builtin_interfaces/Time).
+
+        By the detections' stamp, not by counting: under load the report of a pair that
+        :meth:`plan_for` sent again comes in after the next case's pair was sent.
+        """
+        return [r for r in self.reports if r.detections_stamp == stamp]
+
     def call(self, service_type, name: str, request):
         client = self.node.create_client(service_type, name)
         assert client.wait_for_service(timeout_sec=10.0), name
