@@ -398,8 +398,14 @@ def test_cancel_holds_the_arm(sim):
     assert (
         response.result.error_code == R.SUCCESSFUL and 'canceled' in response.result.error_string
     )
+    stopped = sim.position()
+    assert np.abs(stopped - target).max() > 0.1         # stopped on the way
+    # The first joint_states after the result may come while the hold still brakes the speed the
+    # arm had at the cancel (a clean-clone run: 0.16 mrad on, the arm moving at 20 s per half a
+    # radian): judged from where it came to rest, and that within a braking distance of it.
+    sim.spin_for(0.2)
     held = sim.position()
-    assert np.abs(held - target).max() > 0.1            # stopped on the way
+    assert np.abs(held - stopped).max() < 2e-3
     sim.spin_for(0.5)                                   # several simulated seconds
     np.testing.assert_allclose(sim.position(), held, atol=1e-4)
 
