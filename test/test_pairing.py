@@ -65,13 +65,6 @@ def test_stamps_that_go_back_still_pair():
     assert feed(FramePairer(), arrays) == [('r9', 'u9'), ('r0', 'u0')]
 
 
-def test_clear_forgets_what_waits():
-    pairer = FramePairer()
-    pairer.add('ripe', 1.0, 'r')
-    pairer.clear()
-    assert pairer.add('unripe', 1.0, 'u') is None
-
-
 @pytest.mark.parametrize('kwargs', [{'tolerance': -1.0}, {'tolerance': float('nan')},
                                     {'keep': 0}])
 def test_bad_settings_are_refused(kwargs):

@@ -197,8 +197,6 @@ class RunRecorderNode(Node):
         self._refused_writers: dict[tuple[str, str], int] = {}
         self._counters: Counters | None = None
         self._count_lock = threading.Lock()         # the counters' thread takes messages too
-        self._received = 0
-        self._received_at = 0
         #: set by :func:`drain`: the stop (system clock, ns), and the messages taken since that
         #: were published before it (the backlog the stop waits for)
         self.stopping_at: int | None = None
@@ -365,11 +363,11 @@ class RunRecorderNode(Node):
                                            self._writers.get(topic, 1))
         if lost:
             self._count_lost(topic, lost)
-        self._took(info)
+        received_at = self._took(info)
         if self._use_sim_time:
             log_time = self.get_clock().now().nanoseconds
         else:
-            log_time = self._received_at
+            log_time = received_at
         publish_time = info.get('source_timestamp') or log_time
         try:
             self._writer.write(topic, data, log_time, publish_time)
@@ -421,24 +419,14 @@ class RunRecorderNode(Node):
         with self._count_lock:
             self._writer.count_refused(topic, type_name, 1 + lost)
 
-    def _took(self, info: dict) -> None:
+    def _took(self, info: dict) -> int:
+        """Count a message taken into the stop's backlog; return when it was received (ns)."""
         with self._count_lock:
-            self._received += 1
-            self._received_at = info.get('received_timestamp') or time.time_ns()
             # by the publisher's clock: a message resent after the stop was published before it
             if self.stopping_at is not None and (
                     info.get('source_timestamp') or 0) <= self.stopping_at:
                 self.backlog += 1
-
-    @property
-    def received(self) -> int:
-        """Messages taken from the subscriptions so far (written or refused)."""
-        return self._received
-
-    @property
-    def received_at(self) -> int:
-        """When the middleware received the last message taken (system clock, ns; 0: none)."""
-        return self._received_at
+        return info.get('received_timestamp') or time.time_ns()
 
     def close(self) -> Path:
         """Finish the bag (idempotent); returns its directory."""

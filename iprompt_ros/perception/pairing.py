@@ -58,8 +58,3 @@ class FramePairer(Generic[Item]):
         for k in KINDS:     # what is older than this frame will not be taken
             self._pending[k] = [(s, i) for s, i in self._pending[k] if s > newest]
         return (item, partner) if kind == 'ripe' else (partner, item)
-
-    def clear(self) -> None:
-        """Forget every unpaired array (a new scene)."""
-        for kind in KINDS:
-            self._pending[kind].clear()
