@@ -38,12 +38,15 @@ PYTHON_KEYS = {
     'tqdm': 'python3-tqdm',
     'pybullet': 'python3-pybullet-pip',
     'mcap': None,
+    'ray': None,
     'setuptools': None,
     'hypothesis': 'python3-hypothesis',
 }
 PIP_ONLY = {
     'mcap': 'no rosdep key in rosdistro (python.yaml has none): installed from PyPI '
             '(requirements.txt)',
+    'ray': 'PyPI only (requirements.txt); only iprompt-evaluate --engine ray imports it, and its '
+           'tests skip without it',
     'setuptools': 'setup.py only, part of every Python install',
 }
 #: ROS packages whose Python module has another name.
@@ -265,6 +268,7 @@ MADE = ('install/', 'build/', 'log/', 'runs/', 'plots/', 'eval/', '~/', '/', '$'
 WRITTEN = {
     'SCENE.yaml': 'a placeholder for the reader\'s scene',
     'results.md': 'iprompt-evaluate writes it',
+    'run.json': 'iprompt-evaluate --in-process writes it, beside its journal',
     'permissions.xml': 'SROS2 writes it into the keystore',
     'policy.xml': 'ros2 security generate_policy',
 }

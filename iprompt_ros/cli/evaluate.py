@@ -68,8 +68,12 @@ MODES = _evaluation.MODES
 from iprompt_ros.cli.arguments import (MAX_WAIT_S, ArgumentParser, bounded_int,  # noqa: E402
                                        finite_float)
 from iprompt_ros.evaluation.picks import SetupError, load_scenes, pick_specs  # noqa: E402
-from iprompt_ros.evaluation.results import (HARNESS_FAILURES, OCCLUDED, kind_table,  # noqa: E402
-                                            markdown, perceptions, summary_table, write_csv)
+from iprompt_ros.evaluation.results import (HARNESS_FAILURES, OCCLUDED,  # noqa: E402
+                                            best_configuration, configuration_label, kind_table,
+                                            markdown, perceptions, summary_table, sweep_table,
+                                            swept_names, write_csv)
+from iprompt_ros.evaluation.engines import ENGINES, RETRIES  # noqa: E402
+from iprompt_ros.evaluation.journal import JOURNAL, write_run_file  # noqa: E402
 from iprompt_ros.evaluation.runs import run, run_in_process  # noqa: E402
 
 QUICK_RANDOM = 2
@@ -110,6 +114,7 @@ def _clusters(text: str) -> tuple[str, int, int]:
 def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     """Return the options of ``argv``, checked; a bad one exits 2 with one line on stderr."""
     from iprompt_ros.config.resources import scene_paths
+    from iprompt_ros.planning.clusters import SPLITS
 
     parser = ArgumentParser(
         prog='iprompt-evaluate',
@@ -185,7 +190,37 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
         help='a planner parameter of config/planner.yaml for this run (--in-process), e.g. '
         '--set tracking.target_rise_sigmas=2 (VALUE read as YAML); repeat for more: a sweep is a '
         'run per value, on the tuning split')
+    parser.add_argument(
+        '--engine', choices=ENGINES, default=ENGINES[0],
+        help='with --in-process, where the picks run: local (default: --jobs worker processes on '
+        'this machine) or ray (a Ray task per pick: a local Ray of --jobs CPUs, or the cluster '
+        'of --address); docs/evaluation.md')
+    parser.add_argument(
+        '--address', metavar='ADDR',
+        help='--engine ray: join the Ray cluster at ADDR (host:port of `ray start --head`, or '
+        'auto) instead of starting a local one; --jobs is then ignored')
+    parser.add_argument(
+        '--retries', type=bounded_int(0, 100), default=RETRIES,
+        help=f'times a pick lost with its worker is run again (default {RETRIES}); with the local '
+        'engine, times the pool is restarted')
+    parser.add_argument(
+        '--resume', type=Path, metavar='DIR',
+        help='go on with the --in-process run in DIR (its --output) where it stopped: its own '
+        'options come from DIR/run.json, its finished picks from DIR/picks.jsonl; only '
+        f'{", ".join(RESUME_OPTIONS)} may be given beside it')
+    parser.add_argument(
+        '--sweep', action='append', default=[], metavar='NAME=V1,V2,...',
+        help='evaluate every value of a planner parameter of config/planner.yaml (VALUEs read as '
+        'YAML); repeat for a grid of every combination (--in-process). results.csv gets a column '
+        'per swept parameter, results.md a row per configuration and kind')
+    parser.add_argument(
+        '--split', choices=tuple(SPLITS), default='tuning',
+        help='the split of generated clusters a --sweep may tune on (default tuning): a sweep '
+        "over another split's --clusters is refused, since choosing parameters on the held-out "
+        'clusters voids them as a test; give --split held_out to sweep there knowingly')
     args = parser.parse_args(argv)
+    if args.resume is not None:
+        args = _resumed(parser, args, list(sys.argv[1:] if argv is None else argv))
     chosen = args.scenes is not None or args.clusters
     if args.scenes is None:
         args.scenes = ','.join(OCCLUDED) if args.quick else ','.join(p.stem for p in scene_paths())
@@ -202,42 +237,136 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     specs = _list(args.perception)
     if not specs or len(set(specs)) != len(specs):
         parser.error(f'--perception {args.perception!r}: give each perception at most once')
-    args.planner_params = None
-    if args.set:
-        if not args.in_process:
-            parser.error('--set needs --in-process (over ROS, give the nodes -p NAME:=VALUE)')
-        import yaml
+    in_process_only = [name for name, given in (
+        ('--set', args.set), ('--sweep', args.sweep), ('--resume', args.resume),
+        ('--engine ray', args.engine == 'ray')) if given]
+    if in_process_only and not args.in_process:
+        parser.error(f'{in_process_only[0]} needs --in-process (over ROS, give the nodes '
+                     '-p NAME:=VALUE)')
+    if args.address and args.engine != 'ray':
+        parser.error('--address needs --engine ray')
+    args.cluster_split, args.cluster_count, args.cluster_start = args.clusters or (None, 0, 0)
+    if args.sweep and args.cluster_split and args.cluster_split != args.split:
+        parser.error(f'--sweep over --clusters {args.cluster_split}:...: a sweep chooses '
+                     f'parameters, and choosing them on the {args.cluster_split} split voids it '
+                     f'as a test; sweep --clusters {args.split}:N, or give --split '
+                     f'{args.cluster_split} to sweep there knowingly')
+    args.plans = _plans(parser, args, specs)
+    return args
 
-        from iprompt_ros.config.params import PlannerParams
-        from iprompt_ros.errors import IPrompError
-        flat = {}
-        for item in args.set:
-            name, sep, text = item.partition('=')
-            if not sep or not name:
-                parser.error(f'--set {item!r}: give NAME=VALUE')
-            try:
-                flat[name.strip()] = yaml.safe_load(text)
-            except yaml.YAMLError as exc:
-                parser.error(f'--set {item!r}: VALUE is not YAML ({exc})')
+
+def _yaml_values(option: str, text: str) -> list:
+    """Return the comma-separated YAML values of ``text`` (commas in brackets are a value's)."""
+    import yaml
+
+    items, depth, current = [], 0, ''
+    for char in text:
+        depth += char in '[{' and 1 or (char in ']}' and -1 or 0)
+        if char == ',' and depth == 0:
+            items.append(current)
+            current = ''
+        else:
+            current += char
+    items.append(current)
+    try:
+        values = [yaml.safe_load(item) for item in items if item.strip()]
+    except yaml.YAMLError as exc:
+        raise ValueError(f'{option} {text!r}: a VALUE is not YAML ({exc})') from None
+    if not values:
+        raise ValueError(f'{option} {text!r}: give at least one VALUE')
+    return values
+
+
+def _plans(parser: argparse.ArgumentParser, args: argparse.Namespace, specs: list[str]) -> list:
+    """Return every way of planning the run asks for.
+
+    That is each perception, with each configuration of the sweep (the default parameters, with
+    --set's, when there is none).
+    """
+    import itertools
+
+    from iprompt_ros.config.params import PlannerParams
+    from iprompt_ros.errors import IPrompError
+    from iprompt_ros.evaluation.engines import Setting
+    from iprompt_ros.evaluation.runs import Planned
+
+    import yaml
+
+    flat = {}
+    for item in args.set:
+        name, sep, text = item.partition('=')
+        if not sep or not name.strip():
+            parser.error(f'--set {item!r}: give NAME=VALUE')
         try:
-            args.planner_params = PlannerParams.default().replace(**flat)
-        except (IPrompError, TypeError, ValueError) as exc:
-            parser.error(f'--set: {exc}')
-    # (label, perception); the truth is None: nothing to load (nor pybullet to import)
-    args.perceived = [(spec, None) for spec in specs]
-    if specs != ['truth']:
+            flat[name.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            parser.error(f'--set {item!r}: VALUE is not YAML ({exc})')
+    grid = {}
+    for item in args.sweep:
+        name, sep, text = item.partition('=')
+        if not sep or not name.strip():
+            parser.error(f'--sweep {item!r}: give NAME=V1,V2,...')
+        if name.strip() in grid or name.strip() in flat:
+            parser.error(f'--sweep {item!r}: {name.strip()} is given twice')
         try:
-            from iprompt_ros.config.params import PlannerParams
-            from iprompt_ros.evaluation.perception import perception_from_spec
-            from iprompt_ros.sim.params import SimParams
-            sim = SimParams.default()
-            tracking = (args.planner_params or PlannerParams.default()).tracking
-            args.perceived = [(spec, perception_from_spec(spec, sim, tracking))
-                              for spec in specs]
+            grid[name.strip()] = _yaml_values('--sweep', text)
         except ValueError as exc:
             parser.error(str(exc))
-    args.cluster_split, args.cluster_count, args.cluster_start = args.clusters or (None, 0, 0)
-    return args
+    configurations = []
+    try:
+        base = PlannerParams.default().replace(**flat)
+        for values in itertools.product(*grid.values()):
+            swept = tuple(zip(grid, values))
+            configurations.append((swept, base.replace(**dict(swept)) if swept else base))
+    except (IPrompError, TypeError, ValueError) as exc:
+        parser.error(f'--set/--sweep: {exc}')
+    args.planner_params = base if flat else None
+    plans = []
+    for spec in specs:
+        for swept, params in configurations:
+            perception = None       # the truth: nothing to load (nor pybullet to import)
+            if spec != 'truth':
+                try:
+                    from iprompt_ros.evaluation.perception import perception_from_spec
+                    from iprompt_ros.sim.params import SimParams
+                    perception = perception_from_spec(spec, SimParams.default(), params.tracking)
+                except ValueError as exc:
+                    parser.error(str(exc))
+            plans.append(Planned(Setting(params, perception), spec, swept))
+    return plans
+
+
+#: What --resume may be given with: options that do not change the picks' results.
+RESUME_OPTIONS = ('--jobs', '--engine', '--address', '--retries', '--no-progress')
+
+
+def _resumed(parser: argparse.ArgumentParser, args: argparse.Namespace,
+             argv: list[str]) -> argparse.Namespace:
+    """Return the options of the run in ``args.resume``, with the RESUME_OPTIONS given now."""
+    from iprompt_ros.evaluation.journal import JournalError, read_run_file
+
+    given = [token.split('=')[0] for token in argv if token.startswith('--')]
+    others = [g for g in given if g not in ('--resume', *RESUME_OPTIONS)]
+    if others:
+        parser.error(f'--resume takes the run\'s own options from its run.json: give only '
+                     f'{", ".join(RESUME_OPTIONS)} beside it, not {others[0]}')
+    try:
+        saved = read_run_file(args.resume)
+    except JournalError as exc:
+        parser.error(f'--resume: {exc}')
+    now = []
+    skip = False
+    for token in argv:
+        if skip:
+            skip = False
+        elif token == '--resume':
+            skip = True
+        elif not token.startswith('--resume='):
+            now.append(token)
+    resumed = parser.parse_args([*saved, *now])
+    resumed.output, resumed.resume = args.resume, args.resume
+    resumed.saved_argv = saved
+    return resumed
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -278,6 +407,8 @@ def _main(argv: Sequence[str] | None) -> int:
             if not args.in_process:
                 import control_msgs.action  # noqa: F401
                 import rclpy  # noqa: F401
+            if args.engine == 'ray':
+                import ray  # noqa: F401
         except ImportError as exc:
             raise SetupError(
                 f'{exc.name} cannot be imported ({exc}): run `make setup` or source ROS 2 Jazzy'
@@ -288,15 +419,16 @@ def _main(argv: Sequence[str] | None) -> int:
         output = (
             args.output or Path('runs') / f'evaluate-{time.strftime("%Y%m%d-%H%M%S")}'
         ).resolve()
-        existing = [
-            output / name for name in ('results.csv', 'bags', 'logs') if (output / name).exists()
-        ]
-        if existing:
+        existing = [output / name for name in ('results.csv', 'bags', 'logs', JOURNAL)
+                    if (output / name).exists()]
+        if existing and args.resume is None:
             raise SetupError(f'{existing[0]} exists already: give a new --output directory')
         try:
             output.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise SetupError(f'cannot create {output}: {exc.strerror}') from None
+        if args.in_process and args.resume is None:
+            write_run_file(output, sys.argv[1:] if argv is None else argv)
         clusters = []
         if args.cluster_split:
             from iprompt_ros.planning.clusters import cluster_set
@@ -313,21 +445,19 @@ def _main(argv: Sequence[str] | None) -> int:
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         if args.in_process:
-            result = None
-            for label, perception in args.perceived:
-                part = run_in_process(specs, modes, jobs, progress=not args.no_progress,
-                                      perception=perception, params=args.planner_params)
-                for row in part.rows:
-                    row.perception = label
-                result = part if result is None else result.merged(part)
+            result = run_in_process(specs, modes, args.plans, jobs, progress=not args.no_progress,
+                                    engine=args.engine, address=args.address,
+                                    retries=args.retries, directory=output)
         else:
             from iprompt_ros.evaluation.perception import ros_arguments
             result = None
-            for label, perception in args.perceived:
+            for plan in args.plans:
+                label = plan.perception
                 # several perceptions: each its own bags and logs
-                where = output / label.replace(':', '_') if len(args.perceived) > 1 else output
+                where = output / label.replace(':', '_') if len(args.plans) > 1 else output
                 part = run(specs, modes, where, args.timeout, jobs, base_domain,
-                           progress=not args.no_progress, arguments=ros_arguments(perception))
+                           progress=not args.no_progress,
+                           arguments=ros_arguments(plan.setting.perception))
                 for row in part.rows:
                     row.perception = label
                 result = part if result is None else result.merged(part)
@@ -348,10 +478,13 @@ def _main(argv: Sequence[str] | None) -> int:
             'the previous scene\'s detections (their first tries are not counted).'
         )
     if jobs > 1:
+        what = 'worker processes' if args.in_process else 'modes'
         notes.append(
-            f'{jobs} modes ran at once (--jobs): on a machine with few cores that slows planning, '
-            'so plan times read higher than in a run with --jobs 1.'
+            f'{jobs} {what} ran at once (--jobs): on a machine with few cores that slows '
+            'planning, so plan times read higher than in a run with --jobs 1.'
         )
+    if args.resume is not None:
+        command = shlex.join(['iprompt-evaluate', *args.saved_argv]) + f' (resumed: {command})'
     (output / 'results.md').write_text(markdown(result.rows, modes, labels, command, wall, notes))
     told = perceptions(result.rows)
     for perception in told:
@@ -359,6 +492,12 @@ def _main(argv: Sequence[str] | None) -> int:
         print()
         if len(told) > 1:
             print(f'planned on {perception}:')
+        if swept_names(mine):
+            print(sweep_table(mine, modes))
+            best, clean, spoiled = best_configuration(mine)
+            print(f'most clean I-ProMP picks of occluded clusters: {configuration_label(best)} '
+                  f'({clean} clean, {spoiled} spoiled)')
+            continue
         print(summary_table(mine, modes))
         by_kind = kind_table(mine, modes)
         if by_kind:
@@ -369,6 +508,8 @@ def _main(argv: Sequence[str] | None) -> int:
         f'{len(result.rows)} pick(s) in {wall:.0f} s; results: {output / "results.csv"}, '
         f'{output / "results.md"}'
     )
+    if args.in_process:
+        print(_account(result, args.engine, wall))
     bags = [output / 'bags' / m for m in modes if (output / 'bags' / m).is_dir()]
     if bags:
         print(f'bags (one per mode, iprompt-bag info <dir>): {", ".join(str(b) for b in bags)}')
@@ -390,6 +531,17 @@ def _main(argv: Sequence[str] | None) -> int:
         )
         return 3
     return 0
+
+
+def _account(result, engine: str, wall: float) -> str:
+    """Return the run's honest last line: what ran, what failed, what was retried, how fast."""
+    not_run = sum(r.outcome in HARNESS_FAILURES or r.outcome in ('refused', 'not_pickable')
+                  for r in result.rows)
+    resumed = f', {result.resumed} read back from the journal' if result.resumed else ''
+    return (f'{engine}: {result.ran} pick(s) run now{resumed}; {not_run} of '
+            f'{len(result.rows)} refused or not run; {result.worker_retries} retried after a '
+            f'worker was lost, {result.lost} lost for good; {wall:.1f} s wall, '
+            f'{result.ran / max(wall, 1e-9):.2f} picks/s')
 
 
 def _interrupt(signum: int, frame: object) -> None:

@@ -14,15 +14,18 @@ and docs/evaluation.md explains the figures.
     One mode over ROS: its nodes as processes on a domain of their own, every pick through them.
 :mod:`~iprompt_ros.evaluation.lane_graph`, :mod:`~iprompt_ros.evaluation.lane_goals`
     A lane's nodes (started, restarted) and its waits; its goals (ended, or canceled).
+:mod:`~iprompt_ros.evaluation.engines`, :mod:`~iprompt_ros.evaluation.journal`
+    Where in-process picks run (a local pool, Ray tasks), and their journal on disk (``--resume``).
 :mod:`~iprompt_ros.evaluation.runs`
     Every pick in every mode: over ROS (lanes in threads) or in process (worker processes).
 
 The in-process API is importable from here, as before the package was split.
 """
 
+from iprompt_ros.evaluation.engines import evaluate_in_process
 from iprompt_ros.evaluation.in_process import (KNOCK_TOLERANCE, PickEvaluation, PickNotRun,
-                                               ShuffledDetections, clean_pick, evaluate_in_process,
-                                               evaluate_pick, named_by_order, run_closed_loop)
+                                               ShuffledDetections, clean_pick, evaluate_pick,
+                                               named_by_order, run_closed_loop)
 from iprompt_ros.evaluation.picks import ALL_MODES, CLOSED_LOOP, MODES
 
 __all__ = ['ALL_MODES', 'CLOSED_LOOP', 'KNOCK_TOLERANCE', 'MODES', 'PickEvaluation', 'PickNotRun',

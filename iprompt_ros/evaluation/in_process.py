@@ -25,9 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import signal
 import time
-import zlib
 from dataclasses import dataclass, field
 from typing import Callable, ClassVar
 
@@ -35,7 +33,7 @@ import numpy as np
 
 from iprompt_ros.behaviour.closed_loop import ClosedLoop, detected_scene, preempting_samples
 from iprompt_ros.evaluation.perception import Perception, perceived_scene
-from iprompt_ros.evaluation.picks import ALL_MODES, CLOSED_LOOP, MODES
+from iprompt_ros.evaluation.picks import ALL_MODES, CLOSED_LOOP
 from iprompt_ros.planning.picking import Plan
 from iprompt_ros.planning.planner import IProMPPlanner
 from iprompt_ros.planning.scene import Scene
@@ -309,87 +307,3 @@ def run_closed_loop(harvester: Harvester, planner: IProMPPlanner, plan: Plan, sc
             harvester.preempt(JointTrajectory(*preempting_samples(new)))
     assert harvester.result is not None
     return harvester.result, loop
-
-
-# -- many picks, in process -----------------------------------------------------------------------
-_WORKER: dict = {}
-
-
-def _worker_start(params, perception: Perception | None = None) -> None:
-    _WORKER['harvester'] = Harvester(planner=params)
-    _WORKER['planner'] = IProMPPlanner(params)
-    _WORKER['perception'] = perception
-
-
-def _pool_worker_start(params, perception: Perception | None = None) -> None:
-    # A forked worker inherits the CLI's SIGTERM handler (raise KeyboardInterrupt); the pool's
-    # terminate() then printed a worker's traceback at the end of every run. The parent handles
-    # Ctrl-C for all.
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _worker_start(params, perception)
-
-
-def _worker_pick(job: tuple[Scene, str, str, int]) -> PickEvaluation | PickNotRun:
-    scene, target_id, mode, seed = job
-    try:
-        return evaluate_pick(_WORKER['harvester'], _WORKER['planner'], scene, target_id, mode,
-                             perception=_WORKER.get('perception'), seed=seed)
-    except Exception as exc:  # noqa: BLE001 - a pick that cannot be planned or run is a result too
-        return PickNotRun(scene.name, target_id, mode, f'{type(exc).__name__}: {exc}')
-
-
-def evaluate_in_process(
-    picks: list[tuple[Scene, str]],
-    modes: tuple[str, ...] = MODES,
-    jobs: int = 1,
-    params=None,
-    progress=None,
-    perception: Perception | None = None,
-) -> list[PickEvaluation | PickNotRun]:
-    """Every ``(scene, target_id)`` pick in every mode, in ``jobs`` worker processes without ROS.
-
-    The same physics and goal checks as ``harvester_sim_node`` (each worker holds one
-    :class:`~iprompt_ros.sim.harvester.Harvester`). Results come in the order of ``picks`` x
-    ``modes``: a :class:`PickEvaluation`, or a :class:`PickNotRun` when the pick could not be
-    planned or run (``ran`` tells which). ``progress`` is called once per finished pick.
-    ``perception`` (default: the truth) is what the planner is told; a pick's detector errors are
-    seeded by its scene and target, the same in every mode and however the picks are shared out.
-    """
-    from iprompt_ros.config.params import PlannerParams
-
-    params = params if params is not None else PlannerParams.default()
-    work = [(scene, target, mode, zlib.crc32(f'{scene.name}/{target}'.encode()))
-            for scene, target in picks for mode in modes]
-    if jobs <= 1:
-        _worker_start(params, perception)
-        results = []
-        for job in work:
-            results.append(_worker_pick(job))
-            if progress:
-                progress()
-        return results
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-    from concurrent.futures.process import BrokenProcessPool
-
-    # Workers forked from a fresh server process, not from this one: a process that has run a
-    # ROS graph holds DDS threads and shared memory, and a worker forked from it (in the test
-    # suite, after the ROS tests) died; multiprocessing.Pool then waited for its picks forever.
-    # The executor says so instead (BrokenProcessPool).
-    context = multiprocessing.get_context('forkserver')
-    results = []
-    pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_pool_worker_start,
-                               initargs=(params, perception))
-    try:
-        for result in pool.map(_worker_pick, work, chunksize=4):
-            results.append(result)
-            if progress:
-                progress()
-    except BrokenProcessPool as exc:
-        raise RuntimeError(f'an evaluation worker died after {len(results)} of {len(work)} '
-                           f'picks: {exc}') from None
-    finally:
-        # interrupted: the picks not started are dropped, not waited for
-        pool.shutdown(wait=len(results) == len(work), cancel_futures=True)
-    return results

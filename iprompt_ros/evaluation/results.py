@@ -8,7 +8,7 @@ from __future__ import annotations
 import csv
 import math
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -70,10 +70,14 @@ class PickRow:
     outcome: str = ''
     reason: str = ''
     perception: str = 'truth'       # what the planner was told (--perception)
+    #: The swept parameters' values of the pick's configuration (--sweep), by name; a column each.
+    swept: dict = field(default_factory=dict)
 
     def csv_row(self) -> dict[str, str]:
         out = {}
-        for name, value in asdict(self).items():
+        values = asdict(self)
+        values.update(values.pop('swept'))
+        for name, value in values.items():
             if isinstance(value, bool):
                 value = 'true' if value else 'false'
             elif isinstance(value, float):
@@ -219,27 +223,95 @@ def kind_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
     picks where ``no_push`` is not clean, how many ``iprompt`` picks cleanly; ``spoiled``: of those
     where ``no_push`` is clean, how many ``iprompt`` does not.
     """
-    kinds = [k for k in dict.fromkeys(r.kind for r in rows) if k]
-    if not kinds:
+    groups = _kind_groups(rows, modes)
+    if not groups:
         return ''
     compare = 'iprompt' in modes and 'no_push' in modes
     header = '| kind | clusters | ' + ' | '.join(f'{m} clean' for m in modes)
     header += ' | rescued | spoiled |' if compare else ' |'
     lines = [header, '|---|---|' + '---|' * (len(modes) + 2 * compare)]
+    for label, picks, cells in groups:
+        lines.append(f'| {label} | {picks} | ' + ' | '.join(_rate(c) for c in cells) + ' |')
+    return '\n'.join(lines)
+
+
+def _kind_groups(rows: Sequence[PickRow], modes: Sequence[str]) -> list[tuple[str, int, list]]:
+    """Return per kind, and for all occluded kinds, (label, picks, flags).
+
+    ``flags``: a list of clean flags per mode, then the rescued and the spoiled flags when both
+    iprompt and no_push ran.
+    """
+    kinds = [k for k in dict.fromkeys(r.kind for r in rows) if k]
+    if not kinds:
+        return []
+    compare = 'iprompt' in modes and 'no_push' in modes
+    out = []
     groups = [(k, [k]) for k in kinds] + [('all occluded', [k for k in kinds if k != 'control'])]
     for label, members in groups:
         mine = [r for r in rows if r.kind in members]
         by = {(r.scene, r.target, r.mode): r for r in mine}
         picks = list(dict.fromkeys((r.scene, r.target) for r in mine))
-        cells = [_rate([by[(*p, m)].clean for p in picks if (*p, m) in by]) for m in modes]
+        cells = [[by[(*p, m)].clean for p in picks if (*p, m) in by] for m in modes]
         if compare:
             both = [p for p in picks if (*p, 'iprompt') in by and (*p, 'no_push') in by]
             failing = [p for p in both if not by[(*p, 'no_push')].clean]
             cleaned = [p for p in both if by[(*p, 'no_push')].clean]
-            cells += [_rate([by[(*p, 'iprompt')].clean for p in failing]),
-                      _rate([not by[(*p, 'iprompt')].clean for p in cleaned])]
-        lines.append(f'| {label} | {len(picks)} | ' + ' | '.join(cells) + ' |')
+            cells += [[by[(*p, 'iprompt')].clean for p in failing],
+                      [not by[(*p, 'iprompt')].clean for p in cleaned]]
+        out.append((label, len(picks), cells))
+    return out
+
+
+def configuration_label(configuration: Sequence[tuple[str, object]]) -> str:
+    """``name=value name=value`` of a sweep's configuration."""
+    return ' '.join(f'{name}={value}' for name, value in configuration)
+
+
+def sweep_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
+    """Return a sweep's table: a row per configuration and kind of cluster.
+
+    Scenes without a kind get a row per configuration; a column per swept parameter; clean rates
+    beside no pushing.
+    """
+    names = swept_names(rows)
+    compare = 'iprompt' in modes and 'no_push' in modes
+    header = ('| ' + ' | '.join(names) + ' | kind | picks | '
+              + ' | '.join(f'{m} clean' for m in modes))
+    header += ' | rescued | spoiled |' if compare else ' |'
+    lines = [header, '|' + '---|' * (len(names) + 2 + len(modes) + 2 * compare)]
+    for configuration in configurations(rows):
+        mine = [r for r in rows if tuple(r.swept.items()) == configuration]
+        values = ' | '.join(str(v) for _, v in configuration)
+        groups = _kind_groups(mine, modes)
+        if not groups:
+            picks = len({(r.scene, r.target) for r in mine})
+            cells = [[r.clean for r in mine if r.mode == m] for m in modes]
+            groups = [('(scenes)', picks, cells + [[], []] * compare)]
+        for label, picks, cells in groups:
+            rates = ' | '.join(_rate(c) for c in cells)
+            lines.append(f'| {values} | {label} | {picks} | {rates} |')
     return '\n'.join(lines)
+
+
+def best_configuration(rows: Sequence[PickRow], mode: str = 'iprompt') -> tuple[tuple, int, int]:
+    """Return the sweep's best configuration, and its clean and spoiled counts.
+
+    The best has the most clean ``mode`` picks of occluded clusters (of all picks when no row has
+    a kind); fewer spoiled picks break a tie.
+    """
+    scored = []
+    for configuration in configurations(rows):
+        mine = [r for r in rows if tuple(r.swept.items()) == configuration]
+        groups = {label: cells for label, _, cells in _kind_groups(mine, ['iprompt', 'no_push'])}
+        if 'all occluded' in groups:
+            clean = sum(groups['all occluded'][0] if mode == 'iprompt' else
+                        groups['all occluded'][1])
+            spoiled = sum(groups['all occluded'][3])
+        else:
+            clean, spoiled = sum(r.clean for r in mine if r.mode == mode), 0
+        scored.append((clean, -spoiled, configuration))
+    clean, spoiled, configuration = max(scored, key=lambda s: s[:2])
+    return configuration, clean, -spoiled
 
 
 def _cell(row: PickRow | None) -> str:
@@ -293,7 +365,10 @@ def markdown(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[st
         if len(told) > 1:
             parts += [f'## Planned on {perception} (--perception)', '']
             level = '###'
-        parts += _sections(mine, modes, bundled, random_scenes, level)
+        if swept_names(mine):
+            parts += _sweep_sections(mine, modes, level)
+        else:
+            parts += _sections(mine, modes, bundled, random_scenes, level)
     failed = [r for r in rows if r.outcome in HARNESS_FAILURES]
     if failed:
         parts += ['## Picks the harness could not complete', '']
@@ -328,9 +403,34 @@ def _sections(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[s
     return parts
 
 
+def swept_names(rows: Sequence[PickRow]) -> list[str]:
+    """Return the parameters ``rows`` were swept over (--sweep), in their order."""
+    return list(dict.fromkeys(name for r in rows for name in r.swept))
+
+
+def configurations(rows: Sequence[PickRow]) -> list[tuple]:
+    """Return the configurations of a sweep, in their order: tuples of (name, value) pairs."""
+    return list(dict.fromkeys(tuple(r.swept.items()) for r in rows))
+
+
+def _sweep_sections(rows: Sequence[PickRow], modes: Sequence[str], level: str) -> list[str]:
+    best, clean, spoiled = best_configuration(rows)
+    parts = [f'{level} Sweep (--sweep): a row per configuration and kind', '',
+             sweep_table(rows, modes), '',
+             f'Most clean I-ProMP picks of occluded clusters: {configuration_label(best)} '
+             f'({clean} clean, {spoiled} spoiled). Chosen on these clusters, it says nothing of '
+             'others: evaluate it once on the held-out split.', '']
+    for configuration in configurations(rows):
+        mine = [r for r in rows if tuple(r.swept.items()) == configuration]
+        parts += [f'{level}# {configuration_label(configuration)}', '',
+                  summary_table(mine, modes), '']
+    return parts
+
+
 def write_csv(rows: Sequence[PickRow], path: Path) -> None:
+    """Write results.csv: :data:`CSV_FIELDS`, then a column per swept parameter."""
     with path.open('w', newline='') as stream:
-        writer = csv.DictWriter(stream, fieldnames=CSV_FIELDS)
+        writer = csv.DictWriter(stream, fieldnames=list(CSV_FIELDS) + swept_names(rows))
         writer.writeheader()
         for row in rows:
             writer.writerow(row.csv_row())
@@ -338,18 +438,24 @@ def write_csv(rows: Sequence[PickRow], path: Path) -> None:
 
 def read_csv(path: Path) -> list[PickRow]:
     """results.csv back into rows (for comparing runs)."""
+    import yaml
+
     types = {f.name: f.type for f in fields(PickRow)}
     rows = []
     with path.open(newline='') as stream:
         for record in csv.DictReader(stream):
-            values = {}
+            values: dict = {'swept': {}}
             for name, text in record.items():
                 kind = types.get(name)
                 if kind in ('bool', bool):
                     values[name] = text == 'true'
                 elif kind in ('float', float):
                     values[name] = math.nan if text == '' else float(text)
+                elif kind in ('int', int):
+                    values[name] = int(text)
                 elif kind is not None:
                     values[name] = text
+                else:                           # a swept parameter's column
+                    values['swept'][name] = yaml.safe_load(text)
             rows.append(PickRow(**values))
     return rows

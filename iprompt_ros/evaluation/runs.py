@@ -9,10 +9,12 @@ from __future__ import annotations
 import queue
 import sys
 import threading
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+from iprompt_ros.evaluation.engines import RETRIES, Setting
 from iprompt_ros.evaluation.lane import Lane, Stopped
 from iprompt_ros.evaluation.picks import PickSpec, SetupError
 from iprompt_ros.evaluation.results import HARNESS_FAILURES, PickRow, row_from_evaluation
@@ -25,42 +27,95 @@ class Run:
     retries: int = 0
     error: str = ''
     interrupted: bool = False
+    #: In process: picks run now, picks read back from the journal (--resume), picks sent again
+    #: after their worker was lost, and picks given up after ``--retries`` losses.
+    ran: int = 0
+    resumed: int = 0
+    worker_retries: int = 0
+    lost: int = 0
 
     def merged(self, other: 'Run') -> 'Run':
         """Return this run followed by ``other`` (another perception's picks, say)."""
         return Run(self.rows + other.rows, self.warnings + other.warnings,
                    self.retries + other.retries, self.error or other.error,
-                   self.interrupted or other.interrupted)
+                   self.interrupted or other.interrupted, self.ran + other.ran,
+                   self.resumed + other.resumed, self.worker_retries + other.worker_retries,
+                   self.lost + other.lost)
+
+
+@dataclass(frozen=True)
+class Planned:
+    """One way an in-process run plans its picks, and how its rows are labelled.
+
+    ``perception`` is ``--perception``'s label of ``setting.perception``; ``swept`` the values of
+    the swept parameters (``--sweep``) in ``setting.params``, as (name, value) pairs.
+    """
+
+    setting: Setting
+    perception: str = 'truth'
+    swept: tuple = ()
 
 
 def run_in_process(
-    specs: Sequence[PickSpec], modes: Sequence[str], jobs: int, progress: bool = True,
-    perception=None, params=None,
+    specs: Sequence[PickSpec], modes: Sequence[str], plans: Sequence[Planned], jobs: int,
+    progress: bool = True, engine: str = 'local', address: str | None = None,
+    retries: int = RETRIES, directory: Path | None = None,
 ) -> Run:
-    """Every pick in every mode without ROS (``--in-process``), ``jobs`` worker processes.
+    """Every pick in every mode and way of planning, without ROS (``--in-process``).
 
-    ``perception`` (:mod:`iprompt_ros.evaluation.perception`; default the truth) is what the
-    planner is told; ``params`` the planner's parameters (default config/planner.yaml's).
+    The picks run on ``engine`` (:mod:`iprompt_ros.evaluation.engines`) with ``jobs`` workers.
+    With a ``directory``, every finished pick goes to its journal at once
+    (:mod:`iprompt_ros.evaluation.journal`) and the picks the journal already holds are not run
+    again: they are read back, so that a resumed run gives the same rows as one never stopped.
+    Rows come in the run's order: per way of planning, per pick, per mode.
     """
     from tqdm import tqdm
 
-    from iprompt_ros.evaluation import evaluate_in_process
+    from iprompt_ros.evaluation.engines import PickJob, run_jobs
+    from iprompt_ros.evaluation.journal import Journal, pick_key, read_journal
 
-    with tqdm(
-        total=len(specs) * len(modes),
-        unit='pick',
-        desc='evaluating in process',
-        file=sys.stderr,
-        disable=not progress,
-        dynamic_ncols=True,
-        mininterval=0.2,
-    ) as bar:
-        results = evaluate_in_process([(spec.layout, spec.target) for spec in specs], tuple(modes),
-                                      jobs=jobs, progress=lambda: bar.update(1),
-                                      perception=perception, params=params)
-    rows = [row_from_evaluation(spec, result)
-            for spec, result in zip((spec for spec in specs for _ in modes), results)]
-    return Run(rows=rows)
+    work, keys, labels = [], [], []
+    for number, plan in enumerate(plans):
+        for spec in specs:
+            seed = zlib.crc32(f'{spec.layout.name}/{spec.target}'.encode())
+            for mode in modes:
+                work.append(PickJob(len(work), number, spec.layout, spec.target, mode, seed))
+                keys.append(pick_key(plan.perception, plan.swept, spec.scene, spec.target, mode))
+                labels.append(spec)
+    done = read_journal(directory) if directory is not None else {}
+    rows: list[PickRow | None] = [done.get(key) for key in keys]
+    todo = [job for job in work if rows[job.index] is None]
+    outcome = Run(resumed=len(work) - len(todo))
+    journal = Journal(directory) if directory is not None else None
+    bar = tqdm(total=len(work), initial=outcome.resumed, unit='pick',
+               desc=f'evaluating ({engine})', file=sys.stderr, disable=not progress,
+               dynamic_ncols=True, mininterval=0.5, smoothing=0.05)
+
+    def on_result(job, result) -> None:
+        plan = plans[job.setting]
+        row = row_from_evaluation(labels[job.index], result)
+        row.perception, row.swept = plan.perception, dict(plan.swept)
+        if journal is not None:
+            journal.write(keys[job.index], row)
+        rows[job.index] = row
+        outcome.ran += 1
+        bar.update(1)
+
+    try:
+        stats = run_jobs(engine, todo, [p.setting for p in plans], jobs, on_result, retries,
+                         address)
+        outcome.worker_retries, outcome.lost = stats.retries, stats.lost
+        outcome.warnings += stats.notes
+    except KeyboardInterrupt:
+        outcome.interrupted = True
+    except (RuntimeError, ConnectionError) as exc:     # the engine failed: a pool, a cluster
+        outcome.error = f'{engine}: {exc}'
+    finally:
+        bar.close()
+        if journal is not None:
+            journal.close()
+    outcome.rows = [row for row in rows if row is not None]
+    return outcome
 
 
 def run(specs: Sequence[PickSpec], modes: Sequence[str], output: Path, timeout: float, jobs: int,
