@@ -150,3 +150,29 @@ def test_engine_and_resume_options_are_checked(args, message, tmp_path, capsys):
         evaluate.main(args)
     assert exit_.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_run_joins_a_cluster_started_as_docs_evaluation_md_says(local_run, tmp_path):
+    """``ray start --head`` with the settings the docs give, and a run that names its address."""
+    import secrets
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        port = probe.getsockname()[1]
+    ray = str(Path(sys.executable).with_name('ray'))
+    env = {**os.environ, 'RAY_AUTH_MODE': 'token', 'RAY_AUTH_TOKEN': secrets.token_hex(32),
+           'RAY_worker_niceness': '0', 'PYTHONPATH': str(ROOT)}
+    head = subprocess.run([ray, 'start', '--head', '--node-ip-address=127.0.0.1', f'--port={port}',
+                           '--num-cpus=2', '--include-dashboard=false', '--disable-usage-stats'],
+                          env=env, capture_output=True, text=True, timeout=120)
+    try:
+        assert head.returncode == 0, head.stdout + head.stderr
+        process = _start([*SAMPLE, '--engine', 'ray', '--address', f'127.0.0.1:{port}',
+                          '--output', str(tmp_path)], env=env)
+        out, err = _finish(process)
+        assert process.returncode == 0, out + err
+        assert 'ray: 12 pick(s) run now' in out, out
+        assert _comparable(tmp_path / 'results.csv') == _comparable(local_run / 'results.csv')
+    finally:
+        subprocess.run([ray, 'stop', '--force'], env=env, capture_output=True, timeout=120)
