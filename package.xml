@@ -12,14 +12,17 @@
   <license>Apache-2.0</license>
 
   <!-- Numeric core, simulation, recording, tools. Keys as in rosdistro's rosdep/python.yaml.
-       mcap (the recorder's MCAP writer and reader) has no key there: it comes from PyPI
-       (`pip install mcap`, pinned in requirements.txt); test/test_package.py holds the reasons. -->
+       mcap (the recorder's MCAP writer and reader) has no key of its own there: mcap-ros2-support,
+       a pip key, installs mcap_ros2 and, as its dependency, mcap. Ray (iprompt-evaluate
+       -\-engine ray only) comes from PyPI (requirements.txt); test/test_package.py holds the
+       reasons. -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-pybullet-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
 
   <!-- ROS nodes -->
   <exec_depend>rclpy</exec_depend>
@@ -49,6 +52,9 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>diagnostic_msgs</test_depend>  <!-- iprompt_ros/hardening's damaged bags -->
+  <!-- the reference implementations and readers the tests compare against -->
+  <test_depend>python3-toppra-pip</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
   <!-- test/test_lint.py runs the ament linters' checks through ruff (ruff.toml). rosdistro's
        rosdep/python.yaml has no key for ruff (no python3-ruff, ruff or ruff-pip): it comes from
        PyPI, pinned in requirements.txt. ament_flake8 and ament_pep257 stay declared: they are what

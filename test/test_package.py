@@ -37,14 +37,16 @@ PYTHON_KEYS = {
     'matplotlib': 'python3-matplotlib',
     'tqdm': 'python3-tqdm',
     'pybullet': 'python3-pybullet-pip',
-    'mcap': None,
+    'mcap': 'mcap-ros2-support',
+    'mcap_ros2': 'mcap-ros2-support',
+    'toppra': 'python3-toppra-pip',
+    'rosbags': 'python3-rosbags-pip',
     'ray': None,
     'setuptools': None,
     'hypothesis': 'python3-hypothesis',
+    'pytest': 'python3-pytest',
 }
 PIP_ONLY = {
-    'mcap': 'no rosdep key in rosdistro (python.yaml has none): installed from PyPI '
-            '(requirements.txt)',
     'ray': 'PyPI only (requirements.txt); only iprompt-evaluate --engine ray imports it, and its '
            'tests skip without it',
     'setuptools': 'setup.py only, part of every Python install',
@@ -53,6 +55,8 @@ PIP_ONLY = {
 ROS_MODULES = {'tf2_ros': 'tf2_ros_py'}
 #: Keys known to rosdistro's python.yaml (system packages) that package.xml may name.
 SYSTEM_KEYS = set(v for v in PYTHON_KEYS.values() if v) | {'python3-pytest'}
+#: Test-only packages of this repository, not dependencies.
+LOCAL_TEST_MODULES = {'helpers'}
 #: The hardening scenarios run from the tests and the benches only: what they import may be a
 #: test_depend.
 TEST_SUPPORT = ROOT / 'iprompt_ros' / 'testing'
@@ -109,9 +113,25 @@ def test_every_import_has_a_declared_dependency():
     assert not missing, f'imported but not in package.xml (module: key, files): {missing}'
     requirements = (ROOT / 'requirements.txt').read_text()
     assert all(f'{module}==' in requirements for module in PIP_ONLY if module != 'setuptools')
-    for module in imported_modules(sorted((ROOT / 'test').glob('*.py'))):
-        if module in ('pytest', 'hypothesis'):
-            assert f'python3-{module}' in test_keys
+
+
+def test_every_test_import_has_a_declared_dependency():
+    """`colcon test` on a stock Jazzy install, after `rosdep install`, imports every test.
+
+    toppra, rosbags and mcap_ros2 were imported by tests but declared nowhere.
+    """
+    declared = declared_dependencies()
+    keys = set().union(*declared.values())
+    missing = {}
+    for module, files in imported_modules(sorted((ROOT / 'test').rglob('*.py'))).items():
+        if module in sys.stdlib_module_names or module in LOCAL_TEST_MODULES | {'iprompt_ros'}:
+            continue
+        key = PYTHON_KEYS.get(module, ROS_MODULES.get(module, module))
+        if key is None:
+            assert module in PIP_ONLY, module
+        elif key not in keys:
+            missing[module] = (key, sorted(files))
+    assert not missing, f'imported by tests but not in package.xml (module: key, files): {missing}'
 
 
 def test_declared_system_keys_are_rosdistro_keys():
@@ -123,6 +143,9 @@ def test_declared_system_keys_are_rosdistro_keys():
     system = {key for key in declared if key.startswith('python3-')}
     assert system <= SYSTEM_KEYS, system - SYSTEM_KEYS
     assert 'python3-pybullet' not in declared and 'python3-mcap' not in declared   # no such keys
+    # keys that are not python3-*: seen in rosdistro's python.yaml too
+    assert {k for k in declared if '-' in k and not k.startswith('python3-')} <= {
+        'mcap-ros2-support'}
 
 
 def console_scripts() -> set[str]:
