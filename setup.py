@@ -56,6 +56,7 @@ setup(
         share('config', '*.foxglove.json'),
         share('config/scenes', '*.yaml'),
         share('config/scenes/rows', '*.yaml'),
+        share('config/ros2_control', '*'),
         share('launch', '*.py'),
         share('urdf', '*.urdf'),
     ],

@@ -24,6 +24,7 @@ def generate_launch_description() -> LaunchDescription:
     scene = LaunchConfiguration('scene')
     rtf = LaunchConfiguration('real_time_factor')
     gui = LaunchConfiguration('gui')
+    use_sim_time = LaunchConfiguration('use_sim_time')
     return LaunchDescription(
         [
             DeclareLaunchArgument(
@@ -33,6 +34,10 @@ def generate_launch_description() -> LaunchDescription:
                 'real_time_factor', default_value='1.0', description='0: as fast as possible'
             ),
             DeclareLaunchArgument('gui', default_value='false', description='pybullet GUI'),
+            DeclareLaunchArgument(
+                'use_sim_time', default_value='true',
+                description="true: the planner runs on the simulation's /clock (false: on wall "
+                'time, detections stamped in wall time)'),
             Node(
                 package='iprompt_ros',
                 executable='harvester_sim_node',
@@ -51,7 +56,7 @@ def generate_launch_description() -> LaunchDescription:
                 output='screen',
                 parameters=[
                     os.path.join(config, 'planner.yaml'),
-                    {'use_sim_time': True, 'scene': scene},
+                    {'use_sim_time': use_sim_time, 'scene': scene},
                 ],
             ),
         ]

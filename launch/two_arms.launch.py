@@ -26,6 +26,7 @@ def generate_launch_description() -> LaunchDescription:
     config = os.path.join(get_package_share_directory('iprompt_ros'), 'config')
     scene = LaunchConfiguration('scene')
     rtf = LaunchConfiguration('real_time_factor')
+    use_sim_time = LaunchConfiguration('use_sim_time')
     robot = RobotArmsParams.default()
     arms = robot_arms(dataclasses.replace(robot.arms, count=2), PlannerParams.default())
     action = PlannerNodeParams.default().action_name
@@ -39,12 +40,12 @@ def generate_launch_description() -> LaunchDescription:
         Node(package='iprompt_ros', executable='allocator_node', name='allocator_node',
              output='screen', parameters=[
                  os.path.join(config, 'planner.yaml'), os.path.join(config, 'arms.yaml'),
-                 {**two, 'use_sim_time': True}]),
+                 {**two, 'use_sim_time': use_sim_time}]),
     ]
     for arm in arms:
         overrides = arm.planner_overrides(robot.robot_frame, action)
         # The allocator asks for each pick: no plan on every detection frame.
-        overrides.update(plan_on_detections=False, use_sim_time=True)
+        overrides.update(plan_on_detections=False, use_sim_time=use_sim_time)
         nodes.append(Node(package='iprompt_ros', executable='planner_node', name='planner_node',
                           namespace=arm.name, output='screen', parameters=[
                               os.path.join(config, 'planner.yaml'),
@@ -55,5 +56,8 @@ def generate_launch_description() -> LaunchDescription:
                               description='bundled scene (or row) name, or a path'),
         DeclareLaunchArgument('real_time_factor', default_value='1.0',
                               description='0: as fast as possible'),
+        DeclareLaunchArgument('use_sim_time', default_value='true',
+                              description="true: the planners and the allocator run on the "
+                              "simulation's /clock"),
         *nodes,
     ])

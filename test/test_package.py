@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers.setup_py import console_scripts
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / 'install' / 'iprompt_ros'
@@ -146,18 +147,6 @@ def test_declared_system_keys_are_rosdistro_keys():
     # keys that are not python3-*: seen in rosdistro's python.yaml too
     assert {k for k in declared if '-' in k and not k.startswith('python3-')} <= {
         'mcap-ros2-support'}
-
-
-def console_scripts() -> set[str]:
-    import ast
-
-    tree = ast.parse((ROOT / 'setup.py').read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for key, value in zip(node.keys, node.values):
-                if isinstance(key, ast.Constant) and key.value == 'console_scripts':
-                    return {ast.literal_eval(item).split('=')[0].strip() for item in value.elts}
-    raise AssertionError('setup.py has no console_scripts')
 
 
 def test_every_executable_named_in_launch_files_and_docs_exists():
@@ -304,7 +293,8 @@ def mentioned_paths(text: str) -> set[str]:
     """
     import re
 
-    pattern = (r'(?<![\w./<-])((?:[\w.-]+/)*[\w-]+'
+    # a stem may hold dots itself: harvester.launch.py is one file, not harvester.launch
+    pattern = (r'(?<![\w./<-])((?:[\w.-]+/)*[\w-]+(?:\.[\w-]+)*'
                r'\.(?:md|py|yaml|yml|urdf|xml|txt|sh|tex|json|cfg|rviz|launch))\b')
     return {m for m in re.findall(pattern, text) if not m.startswith(MADE) and m not in WRITTEN}
 

@@ -336,6 +336,11 @@ def test_rviz_config_shows_what_a_run_publishes():
         topics == {'/planned_path', '/fruits/ripe', '/fruits/unripe'}
         and topics <= _recorded_topics()
     )
+    # A Reliable subscription never connects to a best-effort publisher (a camera's detector, the
+    # QoS docs/perception.md recommends); a best-effort one takes both.
+    fruits = [d['Topic'] for d in config['Displays'] if d.get('Topic', {}).get('Value', '')
+              .startswith('/fruits/')]
+    assert [t['Reliability Policy'] for t in fruits] == ['Best Effort', 'Best Effort']
     markers = displays['rviz_default_plugins/MarkerArray']
     assert set(markers['Namespaces']) == {
         'mean_path',
