@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import pytest
 
@@ -153,18 +154,32 @@ def test_the_markdown_table(run, capsys):
     assert ' picks per hour' in lines[-1]
 
 
-def test_plots_are_written_per_pick(run, tmp_path, capsys):
-    import matplotlib.image
-
+def test_plots_are_written_per_pick_as_vector_figures_at_paper_size(run, tmp_path, capsys):
     assert report.main([str(run.bag), '--plots', str(tmp_path / 'plots')]) == 0
-    written = sorted((tmp_path / 'plots').glob('*.png'))
-    assert [p.name for p in written] == ['pick_01_target.png', 'pick_02_target.png']
+    written = sorted((tmp_path / 'plots').glob('*'))
+    assert [p.name for p in written] == ['pick_01_target.pdf', 'pick_02_target.pdf']
     assert capsys.readouterr().out.count('wrote ') == 2
     for path in written:
-        assert path.read_bytes()[:8] == PNG and path.stat().st_size > 50_000
+        data = path.read_bytes()
+        assert data[:5] == b'%PDF-'
+        # the page is the paper's two-column width: 7.16 in = 515.5 pt
+        box = re.search(rb'/MediaBox \[ *0 0 ([\d.]+) ([\d.]+) *\]', data)
+        assert box and abs(float(box[1]) - 7.16 * 72) < 1, box
+
+
+def test_png_plots_have_a_panel_title_each_and_are_not_blank(run, tmp_path):
+    import matplotlib.image
+
+    assert report.main([str(run.bag), '--plots', str(tmp_path / 'png'), '--format', 'png']) == 0
+    for path in sorted((tmp_path / 'png').glob('*.png')):
+        assert path.read_bytes()[:8] == PNG
         image = matplotlib.image.imread(path)
-        # not a blank page
-        assert image.shape[:2] == (1170, 1440) and image[..., :3].std() > 0.05
+        width = round(figures.PAPER_WIDTH_IN * 300)
+        assert abs(image.shape[1] - width) <= 2 and image[..., :3].std() > 0.05
+    assert report.main([str(run.bag), '--plots', str(tmp_path / 'svg'), '--format', 'svg']) == 0
+    svg = (tmp_path / 'svg' / 'pick_02_target.svg').read_text()
+    titles = re.findall(r'\(([a-h])\) (?:plan|executed|tracking error)', svg)
+    assert sorted(titles) == list('abcdefgh'), titles
 
 
 def test_plots_without_markers_or_feedback_fall_back(run, tmp_path):
@@ -270,7 +285,7 @@ def test_a_bag_without_plan_reports_still_reports(run, tmp_path, capsys):
     ]
     # No plan time, so no cycle time; the execution time.
     assert first[-4] == '-' and math.isfinite(float(first[-3])) and first[-2] == '-'
-    assert len(list((tmp_path / 'plots').glob('*.png'))) == 2        # panels say what is missing
+    assert len(list((tmp_path / 'plots').glob('*.pdf'))) == 2        # panels say what is missing
 
 
 def test_plots_into_a_file_is_one_line(run, tmp_path, capsys):

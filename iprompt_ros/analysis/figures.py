@@ -9,6 +9,8 @@ the recorded ``planned_path`` markers, else it is planned again from the recorde
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -258,8 +260,24 @@ def planned_path(recording: Recording, pick: Pick, settings: ReplanSettings) -> 
 VIEWS = (('x', 'z', 0, 2, 'side'), ('y', 'z', 1, 2, 'front'), ('x', 'y', 0, 1, 'top'))
 
 
+#: The paper's two-column width (IEEE, inches): the figure is drawn at the size it is printed.
+PAPER_WIDTH_IN = 7.16
+#: Points of the figure's text at that size.
+FONT_PT = 7.0
+#: Around the cluster: a panel shows the fruits, and the via-points this near the target (m).
+CLUSTER_VIEW_M = 0.06
+
+
 def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: Path) -> Path:
-    """Write the Fig. 7-like PNG of one pick; returns its path."""
+    """Write the Fig. 7-like figure of one pick at paper size; return its path.
+
+    The format is ``path``'s suffix: ``.pdf`` or ``.svg`` (vector, for a paper), ``.png`` (300
+    dpi). Rows: (a)-(c) the plan in three views, (d)-(f) what the arm and the fruits did in the
+    same views and limits, (g)-(h) the joints' tracking error. A view is zoomed on the cluster;
+    the +-2 sigma tube is drawn to scale (an ellipse of semi-axes 2 sigma per sample) where it
+    passes the cluster: between home and the cluster, where nothing conditions the ProMPs, it is
+    wider than the panel and would only hide the fruits.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -282,16 +300,31 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
         recording, pick, joint_names, start_ns, end_ns, (state_times, q)
     )
     radius = params.gripper.fruit_radius_max
+    style = {'font.size': FONT_PT, 'axes.titlesize': FONT_PT + 0.5, 'axes.labelsize': FONT_PT,
+             'xtick.labelsize': FONT_PT - 1, 'ytick.labelsize': FONT_PT - 1,
+             'legend.fontsize': FONT_PT - 1.5, 'pdf.fonttype': 42, 'svg.fonttype': 'none'}
+    with plt.rc_context(style):
+        figure = plt.figure(figsize=(PAPER_WIDTH_IN, 0.98 * PAPER_WIDTH_IN))
+        _draw_pick(figure, plt, Circle, Ellipse, pick, planned, detections, transform, tracks,
+                   gripper, (error_times, errors, error_source), joint_names, radius)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(path, dpi=300)
+        plt.close(figure)
+    return path
 
-    figure = plt.figure(figsize=(16, 13))
+
+def _draw_pick(figure, plt, Circle, Ellipse, pick, planned, detections, transform, tracks,
+               gripper, tracking, joint_names, radius) -> None:
+    error_times, errors, error_source = tracking
     grid = figure.add_gridspec(
-        3, 3, left=0.05, right=0.98, bottom=0.05, top=0.93, wspace=0.22, hspace=0.3
+        3, 3, left=0.07, right=0.99, bottom=0.06, top=0.92, wspace=0.32, hspace=0.42
     )
     picked = 'picked' if pick.success else f'not picked ({pick.outcome})'
     plan_ms = f'{pick.plan.plan_time_s * 1e3:.2f} ms' if pick.plan is not None else 'not recorded'
-    figure.suptitle(f'pick {pick.number}: {pick.target}, {picked}; plan {plan_ms}, execution '
-                    f'{pick.duration_s:.2f} s', fontsize=14)
+    figure.suptitle(f'Pick {pick.number}: {pick.target}, {picked}; plan {plan_ms}, execution '
+                    f'{pick.duration_s:.2f} s', fontsize=FONT_PT + 2)
     names = pick.fruit_ids or {}
+    label = {'fontsize': FONT_PT - 2, 'ha': 'center', 'va': 'center'}
 
     def fruits_at_plan(axis, a: int, b: int) -> None:
         if detections is None:
@@ -302,133 +335,92 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
                 axis.add_patch(
                     Circle((centre[a], centre[b]), radius, color=colour, alpha=0.35, lw=0)
                 )
-                axis.annotate(
-                    names.get(f'{kind}_{i}', f'{kind}_{i}'),
-                    (centre[a], centre[b]),
-                    fontsize=8,
-                    ha='center',
-                    va='center',
-                )
+                axis.annotate(names.get(f'{kind}_{i}', f'{kind}_{i}'), (centre[a], centre[b]),
+                              **label)
 
     at_plan = (
         []
         if detections is None
         else [_poses(detections[0].message, transform), _poses(detections[1].message, transform)]
     )
-    planned_extent = at_plan + (
-        []
-        if planned is None
-        else [planned.mean, planned.via_points, planned.pushed, planned.stems.reshape(-1, 3)]
-    )
-    executed_extent = [gripper] + [t.positions for t in tracks]
+    # The cluster: the fruits at the plan (with their radius), and the via-points and pushed poses
+    # near it. The path from home and its wide tube run off the panel, as in the paper's Fig. 7.
+    fruits = np.concatenate([p.reshape(-1, 3) for p in at_plan] or [np.zeros((0, 3))])
+    if not len(fruits):
+        fruits = np.concatenate([t.positions[:1] for t in tracks] or [np.zeros((0, 3))])
+    extent = [fruits + radius, fruits - radius]
+    if planned is not None and len(fruits):
+        centre = fruits.mean(axis=0)
+        for points in (planned.via_points, planned.pushed, planned.stems.reshape(-1, 3)):
+            points = np.asarray(points).reshape(-1, 3)
+            near = np.linalg.norm(points - centre, axis=1) < CLUSTER_VIEW_M
+            extent.append(points[near])
+    if not len(fruits):
+        extent = [gripper] + ([planned.mean] if planned is not None else [])
+    tube = []               # the tube's samples at the cluster: further off, it is only a haze
+    if planned is not None:
+        near = (np.linalg.norm(planned.tube_centres - fruits.mean(axis=0), axis=1) < CLUSTER_VIEW_M
+                if len(fruits) else np.ones(len(planned.tube_centres), dtype=bool))
+        tube = list(zip(planned.tube_centres[near], planned.tube_sizes[near]))
     for column, (xa, ya, a, b, view) in enumerate(VIEWS):
         axis = figure.add_subplot(grid[0, column])
-        axis.set_title(f'(a) planned I-ProMP, {view} view')
+        axis.set_title(f'({"abc"[column]}) plan, {view} view ({xa}-{ya})')
         fruits_at_plan(axis, a, b)
         if planned is not None:
-            for centre, size in zip(planned.tube_centres, planned.tube_sizes):
-                axis.add_patch(
-                    Ellipse(
-                        (centre[a], centre[b]),
-                        size[a],
-                        size[b],
-                        fill=False,
-                        ec='tab:blue',
-                        alpha=0.3,
-                        lw=0.7,
-                    )
-                )
-            axis.plot(
-                planned.mean[:, a], planned.mean[:, b], color='tab:blue', lw=1.8, label='mean path'
-            )
-            axis.plot([], [], color='tab:blue', alpha=0.3, lw=0.7, label='+-2 sigma (ellipses)')
-            axis.plot(
-                planned.via_points[:, a],
-                planned.via_points[:, b],
-                'o',
-                color='orange',
-                ms=5,
-                label='via-points',
-            )
+            for centre, size in tube:
+                axis.add_patch(Ellipse((centre[a], centre[b]), size[a], size[b], fc='tab:blue',
+                                       ec='tab:blue', lw=0.3, alpha=0.08))
+            axis.plot(planned.mean[:, a], planned.mean[:, b], color='tab:blue', lw=1.2,
+                      label='mean')
+            widest = max((float(np.max(size)) / 2 for _, size in tube), default=math.nan)
+            axis.fill([], [], fc='tab:blue', alpha=0.25,
+                      label=f'±2σ (here ≤ {widest * 1e3:.1f} mm)' if tube else '±2σ')
+            axis.plot(planned.via_points[:, a], planned.via_points[:, b], 'o', color='orange',
+                      ms=3, label='via-points')
             for k, (root, pushed) in enumerate(planned.stems):
-                axis.plot([root[a], pushed[a]], [root[b], pushed[b]], color='tab:green', lw=1.2,
+                axis.plot([root[a], pushed[a]], [root[b], pushed[b]], color='tab:green', lw=1.0,
                           label='pushed stem' if k == 0 else None)
             if len(planned.pushed):
-                axis.plot(
-                    planned.pushed[:, a],
-                    planned.pushed[:, b],
-                    'o',
-                    mfc='none',
-                    mec='tab:green',
-                    ms=12,
-                    label='pushed pose',
-                )
+                axis.plot(planned.pushed[:, a], planned.pushed[:, b], 'o', mfc='none',
+                          mec='tab:green', ms=7, label='pushed pose')
         else:
             axis.text(
                 0.5, 0.5, 'no planned path in the bag', transform=axis.transAxes, ha='center'
             )
-        _finish_axis(axis, xa, ya, column == 0, planned_extent, a, b)
+        _finish_axis(axis, xa, ya, column == 0, extent, a, b, margin=0.01)
+        limits = axis.get_xlim(), axis.get_ylim()
 
         axis = figure.add_subplot(grid[1, column])
-        axis.set_title(f'(b) executed, {view} view')
+        axis.set_title(f'({"def"[column]}) executed, {view} view ({xa}-{ya})')
         for track in tracks:
             colour = 'tab:red' if track.ripe else 'tab:olive'
-            axis.plot(track.positions[:, a], track.positions[:, b], color=colour, lw=1.5)
-            axis.add_patch(
-                Circle(
-                    (track.positions[0, a], track.positions[0, b]),
-                    radius,
-                    color=colour,
-                    alpha=0.25,
-                    lw=0,
-                )
-            )
-            axis.annotate(
-                track.fruit_id,
-                (track.positions[0, a], track.positions[0, b]),
-                fontsize=8,
-                ha='center',
-                va='center',
-            )
+            axis.plot(track.positions[:, a], track.positions[:, b], color=colour, lw=1.0)
+            axis.add_patch(Circle((track.positions[0, a], track.positions[0, b]), radius,
+                                  color=colour, alpha=0.25, lw=0))
+            axis.annotate(track.fruit_id, (track.positions[0, a], track.positions[0, b]),
+                          **label)
         if len(gripper):
-            axis.plot(
-                gripper[:, a],
-                gripper[:, b],
-                color='black',
-                lw=1.5,
-                label='gripper (FK of joint_states)',
-            )
-            axis.plot(gripper[0, a], gripper[0, b], 'k>', ms=6)
+            axis.plot(gripper[:, a], gripper[:, b], color='black', lw=1.0, label='gripper')
         if planned is not None:
-            axis.plot(
-                planned.mean[:, a],
-                planned.mean[:, b],
-                color='tab:blue',
-                lw=1,
-                ls='--',
-                label='planned mean',
-            )
-        axis.plot([], [], color='tab:red', label='ripe fruit path')
-        axis.plot([], [], color='tab:olive', label='unripe fruit path')
+            axis.plot(planned.mean[:, a], planned.mean[:, b], color='tab:blue', lw=0.8, ls='--',
+                      label='planned mean')
+        axis.plot([], [], color='tab:red', label='ripe fruit')
+        axis.plot([], [], color='tab:olive', label='unripe fruit')
         if not len(gripper) and not tracks:
-            axis.text(
-                0.5,
-                0.5,
-                'no joint_states or detections in the bag',
-                transform=axis.transAxes,
-                ha='center',
-            )
-        _finish_axis(axis, xa, ya, column == 0, executed_extent, a, b)
-
-    for column, (selected, unit, scale, label) in enumerate(
+            axis.text(0.5, 0.5, 'no joint_states or detections in the bag',
+                      transform=axis.transAxes, ha='center')
+        _finish_axis(axis, xa, ya, column == 0, (), a, b)
+        axis.set_xlim(*limits[0])
+        axis.set_ylim(*limits[1])
+    for column, (selected, unit, scale, what) in enumerate(
             (([1, 2], 'mrad', 1e3, 'revolute joints'), ([0], 'mm', 1e3, 'prismatic joint'))):
         axis = figure.add_subplot(grid[2, 0:2] if column == 0 else grid[2, 2])
-        axis.set_title(f'(c) tracking error, {label}')
+        axis.set_title(f'({"gh"[column]}) tracking error, {what}')
         if len(error_times):
             since = error_times - pick.start_time
             for j in selected:
-                axis.plot(since, errors[:, j] * scale, lw=1.2, label=joint_names[j])
-            axis.legend(fontsize=8, title=error_source, title_fontsize=7)
+                axis.plot(since, errors[:, j] * scale, lw=1.0, label=joint_names[j])
+            axis.legend(title=error_source, title_fontsize=FONT_PT - 2)
         else:
             axis.text(0.5, 0.5, 'no feedback or joint_states in the bag', transform=axis.transAxes,
                       ha='center')
@@ -437,11 +429,7 @@ def plot_pick(recording: Recording, pick: Pick, settings: ReplanSettings, path: 
         axis.set_ylabel(f'desired - actual ({unit})')
         axis.grid(alpha=0.3)
     if planned is not None:
-        figure.text(0.01, 0.005, f'(a) from the {planned.source}', fontsize=8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=90)
-    plt.close(figure)
-    return path
+        figure.text(0.01, 0.005, f'(a)-(c) from the {planned.source}', fontsize=FONT_PT - 2)
 
 
 def _finish_axis(axis: Any, xa: str, ya: str, legend: bool, points: Sequence[np.ndarray] = (),
@@ -466,4 +454,4 @@ def _finish_axis(axis: Any, xa: str, ya: str, legend: bool, points: Sequence[np.
     axis.set_aspect('equal', adjustable='box')
     axis.grid(alpha=0.3)
     if legend and axis.get_legend_handles_labels()[0]:
-        axis.legend(fontsize=7, loc='best')
+        axis.legend(loc='best')

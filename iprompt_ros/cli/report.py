@@ -1,4 +1,4 @@
-"""``iprompt-report BAG [--plots DIR] [--json]``: Table I of every pick and Fig. 7's plots.
+"""``iprompt-report BAG [--plots DIR [--format pdf|svg|png]] [--json]``: Table I and Fig. 7.
 
 The picks are those of a recorded run.
 
@@ -13,16 +13,19 @@ last plan made before the pick started, see :func:`iprompt_ros.analysis.picks.pi
 gives the plan time; the execution time is the pick's ``duration_s``. ``-``: not in the bag.
 Printed as one Markdown table (``--json``: the same data, exact).
 
-Plots (``--plots DIR``, one PNG per pick, like the paper's Fig. 7 d-i)
--------------------------------------------------------------------
-(a) the planned I-ProMP: mean path, +-2 sigma tube, via-points, pushed poses and their stems, with
-the fruits the plan was made on; from the recorded ``planned_path`` markers of the executed plan,
-else re-planned from the recorded detections; (b) the executed gripper path (forward kinematics of
-the recorded ``joint_states``) and every fruit's path (the recorded ground-truth detections); each
-as side (x-z), front (y-z) and top (x-y) views in the arm base frame; (c) the joint tracking error
-over the pick (the FollowJointTrajectory feedback's ``error``, else the executed trajectory minus
-``joint_states``). Drawn by :mod:`iprompt_ros.analysis.figures`. A two-arm bag: one PNG per pick of
-each arm (``<arm>_pick_<n>_...``), in that arm's base frame, its mount from config/arms.yaml.
+Plots (``--plots DIR``, one figure per pick, like the paper's Fig. 7 d-i)
+----------------------------------------------------------------------
+At the paper's two-column width (7.16 in), as vector PDF (default) or SVG, or PNG at 300 dpi
+(``--format``). (a)-(c) the planned I-ProMP: mean path, +-2 sigma tube to scale, via-points,
+pushed poses and their stems, with the fruits the plan was made on; from the recorded
+``planned_path`` markers of the executed plan, else re-planned from the recorded detections;
+(d)-(f) the executed gripper path (forward kinematics of the recorded ``joint_states``) and every
+fruit's path (the recorded ground-truth detections), in the same limits; each as side (x-z),
+front (y-z) and top (x-y) views in the arm base frame, zoomed on the cluster; (g)-(h) the joint
+tracking error over the pick (the FollowJointTrajectory feedback's ``error``, else the executed
+trajectory minus ``joint_states``). Drawn by :mod:`iprompt_ros.analysis.figures`. A two-arm bag:
+one figure per pick of each arm (``<arm>_pick_<n>_...``), in that arm's base frame, its mount
+from config/arms.yaml.
 
 Errors (a missing, empty, truncated or non-MCAP file, not a ROS 2 bag, no pick reports) are one
 line on stderr and exit status 2.
@@ -357,9 +360,13 @@ def arm_settings_of(arms: Sequence[str], params_file: Path | None
             for arm in arms}
 
 
+#: --format's choices, the default first.
+IMAGE_FORMATS = ('pdf', 'svg', 'png')
+
+
 def plot_picks(recording: Any, found: Sequence[Pick], settings: ReplanSettings, directory: Path,
-               prefix: str, quiet: bool) -> None:
-    """Write one PNG per pick of ``found`` into ``directory``, named ``<prefix>pick_<n>_<target>``.
+               prefix: str, quiet: bool, image_format: str = 'pdf') -> None:
+    """Write one figure per pick of ``found`` into ``directory``: ``<prefix>pick_<n>_<target>``.
 
     Says each file written (on stderr when ``quiet``: the JSON owns stdout).
     """
@@ -369,7 +376,8 @@ def plot_picks(recording: Any, found: Sequence[Pick], settings: ReplanSettings, 
         raise ReplayError('--plots needs matplotlib (pip install matplotlib)') from None
     for pick in found:
         written = plot_pick(recording, pick, settings,
-                            directory / f'{prefix}pick_{pick.number:02d}_{_safe(pick.target)}.png')
+                            directory / f'{prefix}pick_{pick.number:02d}_{_safe(pick.target)}'
+                            f'.{image_format}')
         print(f'wrote {written}', file=sys.stderr if quiet else sys.stdout)
 
 
@@ -381,8 +389,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument('bag', help='bag directory or .mcap file')
     parser.add_argument(
-        '--plots', type=Path, metavar='DIR', help='write one PNG per pick into DIR'
+        '--plots', type=Path, metavar='DIR', help='write one figure per pick into DIR'
     )
+    parser.add_argument(
+        '--format', choices=IMAGE_FORMATS, default=IMAGE_FORMATS[0],
+        help='--plots: pdf (default) or svg, vector at paper size; png at 300 dpi')
     parser.add_argument(
         '--json', action='store_true', help='print the picks as JSON instead of the table'
     )
@@ -409,7 +420,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 for arm, arm_settings in arm_settings_of(robot.arms, args.params).items():
                     recording = robot.recordings[arm]
                     plot_picks(recording, picks(recording), arm_settings, args.plots,
-                               f'{arm}_', args.json)
+                               f'{arm}_', args.json, args.format)
             return
         recording = load_recording(args.bag, PLOT_ROLES if args.plots else TABLE_ROLES, info)
         for warning in recording.warnings:
@@ -426,7 +437,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(table(found))
             print(f'\n{printable(summary(found))}')
         if args.plots:
-            plot_picks(recording, found, settings, args.plots, '', args.json)
+            plot_picks(recording, found, settings, args.plots, '', args.json, args.format)
     return run_command(PROG, args.bag, work, (ReplayError, BagError, IPrompError))
 
 
