@@ -96,6 +96,13 @@ def test_the_best_configuration_has_the_most_clean_occluded_picks_then_the_fewes
     rows += [_row('front', 'no_push', True, m) for m in (0.0, 0.004)]
     best, clean, spoiled = best_configuration(rows)
     assert best == (('sip.margin', 0.004),) and (clean, spoiled) == (3, 0)
+    # a tie keeps the current values: 0.0 is as good as 0.004 once its one failure is clean
+    tied = [r if not (r.swept['sip.margin'] == 0.0 and r.scene == 'below_1') else
+            _row('below', 'iprompt', True, 0.0, 1) for r in rows]
+    assert best_configuration(tied)[0] == (('sip.margin', 0.0),)            # the first of the tie
+    kept = best_configuration(tied, current=(('sip.margin', 0.004),))[0]
+    assert kept == (('sip.margin', 0.004),)
+    assert best_configuration(tied, current=(('sip.margin', 0),))[0] == (('sip.margin', 0.0),)
     table = sweep_table(rows, ['iprompt', 'no_push'])
     assert '| 0.004 | all occluded | 3 | 100.0 % (3/3) |' in table
     # the swept values survive results.csv

@@ -321,6 +321,8 @@ def _plans(parser: argparse.ArgumentParser, args: argparse.Namespace, specs: lis
     except (IPrompError, TypeError, ValueError) as exc:
         parser.error(f'--set/--sweep: {exc}')
     args.planner_params = base if flat else None
+    current = base.to_flat()
+    args.current = tuple((name, current[name]) for name in grid)
     plans = []
     for spec in specs:
         for swept, params in configurations:
@@ -485,7 +487,8 @@ def _main(argv: Sequence[str] | None) -> int:
         )
     if args.resume is not None:
         command = shlex.join(['iprompt-evaluate', *args.saved_argv]) + f' (resumed: {command})'
-    (output / 'results.md').write_text(markdown(result.rows, modes, labels, command, wall, notes))
+    (output / 'results.md').write_text(markdown(result.rows, modes, labels, command, wall, notes,
+                                                args.current))
     told = perceptions(result.rows)
     for perception in told:
         mine = [r for r in result.rows if r.perception == perception]
@@ -494,9 +497,10 @@ def _main(argv: Sequence[str] | None) -> int:
             print(f'planned on {perception}:')
         if swept_names(mine):
             print(sweep_table(mine, modes))
-            best, clean, spoiled = best_configuration(mine)
+            best, clean, spoiled = best_configuration(mine, current=args.current)
+            kept = ', the current values' if best == args.current else ''
             print(f'most clean I-ProMP picks of occluded clusters: {configuration_label(best)} '
-                  f'({clean} clean, {spoiled} spoiled)')
+                  f'({clean} clean, {spoiled} spoiled{kept})')
             continue
         print(summary_table(mine, modes))
         by_kind = kind_table(mine, modes)

@@ -293,11 +293,13 @@ def sweep_table(rows: Sequence[PickRow], modes: Sequence[str]) -> str:
     return '\n'.join(lines)
 
 
-def best_configuration(rows: Sequence[PickRow], mode: str = 'iprompt') -> tuple[tuple, int, int]:
+def best_configuration(rows: Sequence[PickRow], mode: str = 'iprompt',
+                       current: Sequence[tuple[str, object]] = ()) -> tuple[tuple, int, int]:
     """Return the sweep's best configuration, and its clean and spoiled counts.
 
     The best has the most clean ``mode`` picks of occluded clusters (of all picks when no row has
-    a kind); fewer spoiled picks break a tie.
+    a kind); fewer spoiled picks break a tie, and then the ``current`` values (the parameters'
+    values without the sweep): a change that buys nothing is not made.
     """
     scored = []
     for configuration in configurations(rows):
@@ -309,9 +311,19 @@ def best_configuration(rows: Sequence[PickRow], mode: str = 'iprompt') -> tuple[
             spoiled = sum(groups['all occluded'][3])
         else:
             clean, spoiled = sum(r.clean for r in mine if r.mode == mode), 0
-        scored.append((clean, -spoiled, configuration))
-    clean, spoiled, configuration = max(scored, key=lambda s: s[:2])
+        scored.append((clean, -spoiled, _same(configuration, current), configuration))
+    clean, spoiled, _, configuration = max(scored, key=lambda s: s[:3])
     return configuration, clean, -spoiled
+
+
+def _same(configuration: Sequence[tuple[str, object]],
+          current: Sequence[tuple[str, object]]) -> bool:
+    # 0 and 0.0 alike: results.csv gives back an integer for a float swept as 0.0
+    values = dict(current)
+    return bool(values) and all(
+        name in values and (value == values[name] or (isinstance(value, float) and isinstance(
+            values[name], (int, float)) and math.isclose(value, values[name])))
+        for name, value in configuration)
 
 
 def _cell(row: PickRow | None) -> str:
@@ -343,8 +355,12 @@ def perceptions(rows: Sequence[PickRow]) -> list[str]:
 
 
 def markdown(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[str], command: str,
-             wall_s: float, notes: Sequence[str] = ()) -> str:
-    """Return results.md: the tables of every perception the picks were planned on, in turn."""
+             wall_s: float, notes: Sequence[str] = (),
+             current: Sequence[tuple[str, object]] = ()) -> str:
+    """Return results.md: the tables of every perception the picks were planned on, in turn.
+
+    ``current``: the swept parameters' values without the sweep, which a tie keeps.
+    """
     told = perceptions(rows)
     picks = len({(r.scene, r.target) for r in rows})
     random_scenes = sorted({r.scene for r in rows} - set(bundled))
@@ -366,7 +382,7 @@ def markdown(rows: Sequence[PickRow], modes: Sequence[str], bundled: Sequence[st
             parts += [f'## Planned on {perception} (--perception)', '']
             level = '###'
         if swept_names(mine):
-            parts += _sweep_sections(mine, modes, level)
+            parts += _sweep_sections(mine, modes, level, current)
         else:
             parts += _sections(mine, modes, bundled, random_scenes, level)
     failed = [r for r in rows if r.outcome in HARNESS_FAILURES]
@@ -413,13 +429,15 @@ def configurations(rows: Sequence[PickRow]) -> list[tuple]:
     return list(dict.fromkeys(tuple(r.swept.items()) for r in rows))
 
 
-def _sweep_sections(rows: Sequence[PickRow], modes: Sequence[str], level: str) -> list[str]:
-    best, clean, spoiled = best_configuration(rows)
+def _sweep_sections(rows: Sequence[PickRow], modes: Sequence[str], level: str,
+                    current: Sequence[tuple[str, object]] = ()) -> list[str]:
+    best, clean, spoiled = best_configuration(rows, current=current)
+    kept = ', the current values' if _same(best, current) else ''
     parts = [f'{level} Sweep (--sweep): a row per configuration and kind', '',
              sweep_table(rows, modes), '',
              f'Most clean I-ProMP picks of occluded clusters: {configuration_label(best)} '
-             f'({clean} clean, {spoiled} spoiled). Chosen on these clusters, it says nothing of '
-             'others: evaluate it once on the held-out split.', '']
+             f'({clean} clean, {spoiled} spoiled{kept}). Chosen on these clusters, it says '
+             'nothing of others: evaluate it once on the held-out split.', '']
     for configuration in configurations(rows):
         mine = [r for r in rows if tuple(r.swept.items()) == configuration]
         parts += [f'{level}# {configuration_label(configuration)}', '',
