@@ -188,8 +188,8 @@ def parse_arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         '--set', action='append', default=[], metavar='NAME=VALUE',
         help='a planner parameter of config/planner.yaml for this run (--in-process), e.g. '
-        '--set tracking.target_rise_sigmas=2 (VALUE read as YAML); repeat for more: a sweep is a '
-        'run per value, on the tuning split')
+        '--set tracking.target_rise_sigmas=2 (VALUE read as YAML); repeat for more; --sweep for '
+        'several values')
     parser.add_argument(
         '--engine', choices=ENGINES, default=ENGINES[0],
         help='with --in-process, where the picks run: local (default: --jobs worker processes on '
