@@ -206,9 +206,12 @@ def test_clock_joint_states_and_detections(sim):
     assert len(sim.ripe.poses) == 1 and len(sim.unripe.poses) == 1      # C_IV: the target and n1
     target = sim.ripe.poses[0].position
     assert (target.x, target.y, target.z) == pytest.approx((0.0, 0.25, 0.3), abs=2e-3)
-    # The stamps are simulation time.
+    # The stamps are simulation time: on the clock that started at 0 with the node, not the wall's
+    # (1.8e9 s). Not "within 5 s of now()": now() waits for a newer /clock, and at
+    # real_time_factor 0 the simulation runs 5 s in a fraction of a wall second; a clean-clone run
+    # beside a sweep saw the stamp 6.8 s behind.
     stamp = sim.ripe.header.stamp.sec + sim.ripe.header.stamp.nanosec * 1e-9
-    assert abs(stamp - sim.now()) < 5.0
+    assert 0.0 < stamp <= sim.now() < 1e6
 
 
 # -- refusals -------------------------------------------------------------------------------------
