@@ -176,3 +176,49 @@ def test_a_run_joins_a_cluster_started_as_docs_evaluation_md_says(local_run, tmp
         assert _comparable(tmp_path / 'results.csv') == _comparable(local_run / 'results.csv')
     finally:
         subprocess.run([ray, 'stop', '--force'], env=env, capture_output=True, timeout=120)
+
+
+class _DiesOnce:
+    """A detector model (the truth's) whose worker dies on the first frame of one pick, once."""
+
+    needs_frame = False
+
+    def __init__(self, marker: str) -> None:
+        from iprompt_ros.perception.detector import TruthDetector
+
+        self.marker, self.truth = Path(marker), TruthDetector()
+
+    def __call__(self, observation):
+        if not self.marker.exists():
+            self.marker.write_text('died')
+            os._exit(3)
+        return self.truth(observation)
+
+
+class _DyingOnceFactory:
+    def __init__(self, marker: Path) -> None:
+        self.marker = str(marker)
+
+    def __call__(self, seed: int) -> _DiesOnce:
+        return _DiesOnce(self.marker)
+
+
+def test_the_local_pool_sends_a_dead_workers_picks_to_a_new_pool(tmp_path):
+    from iprompt_ros.config.params import PlannerParams
+    from iprompt_ros.evaluation.engines import PickJob, Setting, run_local
+    from iprompt_ros.evaluation.perception import Perception
+    from iprompt_ros.planning.scene import load_scene
+    from iprompt_ros.sim.params import SimParams
+
+    params = PlannerParams.default()
+    perception = Perception(SimParams.default().detector, [], params.tracking,
+                            model_factory=_DyingOnceFactory(tmp_path / 'died'))
+    jobs = [PickJob(k, 0, load_scene(name), 'target', 'iprompt', 1)
+            for k, name in enumerate(['c_iv', 'fig7a', 'fig7b', 'fig7c', 'c_vi', 'c_iv'])]
+    results = {}
+    stats = run_local(jobs, [Setting(params, perception)], 2,
+                      lambda job, result: results.setdefault(job.index, []).append(result))
+    assert (tmp_path / 'died').exists()
+    assert sorted(results) == list(range(6)) and all(len(r) == 1 for r in results.values())
+    assert all(r[0].ran for r in results.values()), results
+    assert stats.retries >= 1 and stats.notes and 'a worker died' in stats.notes[0]
