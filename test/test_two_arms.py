@@ -119,7 +119,7 @@ def test_the_two_arm_demo_picks_every_ripe_fruit_of_a_row_and_records_both_arms(
     checked = 0
     for arm, settings in report.arm_settings_of(recorded.arms, None).items():
         made = picks(recorded.recordings[arm])
-        assert len(list(plots.glob(f'{arm}_pick_*.png'))) == len(made) > 0, list(plots.iterdir())
+        assert len(list(plots.glob(f'{arm}_pick_*.pdf'))) == len(made) > 0, list(plots.iterdir())
         for pick in (p for p in made if p.plan is not None):        # not the moves home
             pair = detection_pair(recorded.recordings[arm], pick.plan)
             if pair is None:
