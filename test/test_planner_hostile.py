@@ -274,8 +274,12 @@ class Controller:
 
 def test_picks_serialise_on_fresh_detections_and_an_unsuccessful_one_is_never_successful(
         spawn, ros_context, tmp_path):
+    # The controller here answers from the test's executor, which a loaded machine can keep from
+    # spinning for over a second: with the default feedback_timeout (1 s) a clean-clone run beside
+    # two busy loops ended the pick CONTROLLER_LOST before the abort came. The abort is under test.
     client, process = start(
-        spawn, ros_context, 'detections_timeout:=1.0', 'plan_on_detections:=false'
+        spawn, ros_context, 'detections_timeout:=1.0', 'plan_on_detections:=false',
+        'feedback_timeout:=30.0'
     )
     controller = Controller(client)
     ripe, unripe, _ = fig7b_detections()
