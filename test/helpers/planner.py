@@ -88,11 +88,25 @@ class Client:
         return [r for r in self.reports if r.detections_stamp == stamp]
 
     def call(self, service_type, name: str, request):
+        """Return the answer of service ``name``.
+
+        A parameter service's request is sent again when no answer came: ``wait_for_service``
+        returns once the server has the client's request reader matched, and a server that
+        answers before it has matched the client's response reader drops the answer (a quiet
+        clean-clone run logged ``failed to send response (timeout): client will not receive
+        response`` and the test waited 10 s for nothing). Asking twice for a parameter changes
+        nothing; a pick request is never sent twice.
+        """
         client = self.node.create_client(service_type, name)
         assert client.wait_for_service(timeout_sec=10.0), name
-        future = client.call_async(request)
-        assert self.wait(future.done, 10.0), f'{name} did not answer'
-        return future.result()
+        tries = 3 if service_type.__module__.startswith('rcl_interfaces.') else 1
+        futures = []
+        for _ in range(tries):
+            futures.append(client.call_async(request))
+            # any answer counts, a late one to an earlier request too
+            if self.wait(lambda: any(f.done() for f in futures), 10.0 if tries == 1 else 5.0):
+                return next(f for f in futures if f.done()).result()
+        raise AssertionError(f'{name} did not answer')
 
     def close(self) -> None:
         self.executor.shutdown()
