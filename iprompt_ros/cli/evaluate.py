@@ -70,8 +70,8 @@ from iprompt_ros.cli.arguments import (MAX_WAIT_S, ArgumentParser, bounded_int, 
 from iprompt_ros.evaluation.picks import SetupError, load_scenes, pick_specs  # noqa: E402
 from iprompt_ros.evaluation.results import (HARNESS_FAILURES, OCCLUDED,  # noqa: E402
                                             best_configuration, configuration_label, kind_table,
-                                            markdown, perceptions, summary_table, sweep_table,
-                                            swept_names, write_csv)
+                                            markdown, perceptions, same_configuration,
+                                            summary_table, sweep_table, swept_names, write_csv)
 from iprompt_ros.evaluation.engines import ENGINES, RETRIES  # noqa: E402
 from iprompt_ros.evaluation.journal import JOURNAL, write_run_file  # noqa: E402
 from iprompt_ros.evaluation.runs import run, run_in_process  # noqa: E402
@@ -498,7 +498,7 @@ def _main(argv: Sequence[str] | None) -> int:
         if swept_names(mine):
             print(sweep_table(mine, modes))
             best, clean, spoiled = best_configuration(mine, current=args.current)
-            kept = ', the current values' if best == args.current else ''
+            kept = ', the current values' if same_configuration(best, args.current) else ''
             print(f'most clean I-ProMP picks of occluded clusters: {configuration_label(best)} '
                   f'({clean} clean, {spoiled} spoiled{kept})')
             continue

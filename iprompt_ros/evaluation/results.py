@@ -311,13 +311,14 @@ def best_configuration(rows: Sequence[PickRow], mode: str = 'iprompt',
             spoiled = sum(groups['all occluded'][3])
         else:
             clean, spoiled = sum(r.clean for r in mine if r.mode == mode), 0
-        scored.append((clean, -spoiled, _same(configuration, current), configuration))
+        scored.append((clean, -spoiled, same_configuration(configuration, current), configuration))
     clean, spoiled, _, configuration = max(scored, key=lambda s: s[:3])
     return configuration, clean, -spoiled
 
 
-def _same(configuration: Sequence[tuple[str, object]],
-          current: Sequence[tuple[str, object]]) -> bool:
+def same_configuration(configuration: Sequence[tuple[str, object]],
+                       current: Sequence[tuple[str, object]]) -> bool:
+    """Return whether ``configuration`` holds the ``current`` values (0 and 0.0 alike)."""
     # 0 and 0.0 alike: results.csv gives back an integer for a float swept as 0.0
     values = dict(current)
     return bool(values) and all(
@@ -432,7 +433,7 @@ def configurations(rows: Sequence[PickRow]) -> list[tuple]:
 def _sweep_sections(rows: Sequence[PickRow], modes: Sequence[str], level: str,
                     current: Sequence[tuple[str, object]] = ()) -> list[str]:
     best, clean, spoiled = best_configuration(rows, current=current)
-    kept = ', the current values' if _same(best, current) else ''
+    kept = ', the current values' if same_configuration(best, current) else ''
     parts = [f'{level} Sweep (--sweep): a row per configuration and kind', '',
              sweep_table(rows, modes), '',
              f'Most clean I-ProMP picks of occluded clusters: {configuration_label(best)} '
