@@ -454,14 +454,32 @@ def test_a_bad_set_is_refused_in_one_line(capsys, args, message):
 
 
 def test_over_ros_the_planner_is_told_what_the_camera_sees(ros_env, tmp_path):
-    """--perception camera over ROS: the simulation's camera detector, planner_node's tracker."""
+    """--perception camera over ROS: the simulation's camera detector, planner_node's tracker.
+
+    Run twice, the second time beside two busy loops: the same rows but for the wall-clock
+    columns. The camera's noise is drawn frame by frame, so a clock that ran on while the recorder
+    subscribed changed the picks (fig7b once ended not_detected).
+    """
     output = tmp_path / 'camera'
-    run = _evaluate(['--scenes', 'c_iv,fig7b', '--random', '0', '--modes', 'iprompt',
-                     '--perception', 'camera', '--output', str(output)], ros_env, timeout=240)
+    args = ['--scenes', 'c_iv,fig7b', '--random', '0', '--modes', 'iprompt',
+            '--perception', 'camera']
+    run = _evaluate([*args, '--output', str(output)], ros_env, timeout=240)
     assert run.returncode == 0, run.stdout + run.stderr
     rows = _rows(output / 'results.csv')
     assert [(r['scene'], r['perception'], r['outcome']) for r in rows] == [
         ('c_iv', 'camera', 'cut'), ('fig7b', 'camera', 'cut')], rows
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(2)]
+    try:
+        again = _evaluate([*args, '--output', str(tmp_path / 'again')], ros_env, timeout=400)
+    finally:
+        for process in busy:
+            process.kill()
+            process.wait()
+    assert again.returncode == 0, again.stdout + again.stderr
+    wall = ('plan_time_s', 'cycle_s')
+    assert [{k: v for k, v in r.items() if k not in wall}
+            for r in _rows(tmp_path / 'again' / 'results.csv')] == [
+        {k: v for k, v in r.items() if k not in wall} for r in rows]
     planner_log = (output / 'logs' / 'iprompt' / 'planner_node.log').read_text()
     sim_log = (output / 'logs' / 'iprompt' / 'harvester_sim_node.log').read_text()
     # the graph ran as asked: the node's camera model, its Detection3DArray through the

@@ -131,6 +131,9 @@ def test_a_client_holds_the_clock_while_its_own_code_runs(harness):
     assert client.wait_graph(lambda: False, 1.0) is False
     assert max(clock) == stood == client.frame_stamps[-1], (stood, clock[-5:])
     assert 'did not answer' not in sim.text()
+    # what a lane's timed-out wait reports of where it stood
+    assert client.lockstep.describe().startswith('synchronous: turn '), client.lockstep.describe()
+    assert ' held; last turn' in client.lockstep.describe(), client.lockstep.describe()
     assert client.wait_frames(2, 20.0)                   # it waits on the simulation: it runs
     client.wait_graph(lambda: False, 0.2)
     assert max(clock) > stood
@@ -146,4 +149,5 @@ def test_in_real_time_nothing_waits_for_turns(harness):
     assert not client.lockstep.clock.synchronous
     assert client.wait_participants([me], 1.0)          # nothing to join: the clock runs free
     assert client.wait_frames(3, 20.0) and not client.lockstep.synchronous
+    assert client.lockstep.describe() == 'the clock runs free for this node'
     client.close()

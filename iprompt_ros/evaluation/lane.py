@@ -299,11 +299,16 @@ class Lane:
         self.plan_reports = self.graph.harvester.plan_reports
         try:
             self.children.start(
-                RECORDER, ['-p', f'output:={self.bag.parent}', '-p', f'bag_name:={self.mode}']
+                # log times on the simulation's clock, as the demo's
+                RECORDER, ['-p', 'use_sim_time:=true', '-p', f'output:={self.bag.parent}',
+                           '-p', f'bag_name:={self.mode}']
             )
             try:
                 self.graph.start_nodes()
-                self.graph.wait(self.graph.recorder_listening, 20.0, f'{RECORDER} to subscribe')
+                # a graph wait: the clock stands still until the recorder listens, so the bag
+                # starts at the same moment of the simulation however long the recorder took
+                self.graph.wait(self.graph.recorder_listening, 20.0, f'{RECORDER} to subscribe',
+                                graph=True)
             except PickFailure as exc:
                 raise SetupError(f'{self.mode}: {exc.reason}') from None
             for spec in self.specs:

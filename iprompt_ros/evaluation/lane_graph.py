@@ -186,8 +186,10 @@ class LaneGraph:
 
         waiting = self.harvester.wait_graph if graph else self.harvester.wait
         if not waiting(condition, seconds, abort):
+            # where this lane stood on the simulation's clock: a wait that should have ended
             raise PickFailure(
-                'timeout', f'timed out after {seconds:g} s waiting for {what}', restart=True
+                'timeout', f'timed out after {seconds:g} s waiting for {what} '
+                f'({self.harvester.lockstep.describe()})', restart=True
             )
 
     @property

@@ -513,6 +513,18 @@ class Participant:
             future.add_done_callback(on_answer)
         self._pending = []
 
+    def describe(self) -> str:
+        """Return this node's standing on the clock in one line (for a wait that timed out)."""
+        if not self.synchronous:
+            return 'the clock runs free for this node'
+        turn = self._turn
+        state = ('no turn under way' if turn is None else
+                 f'turn {turn.sequence} {"held" if self.held else "under way"}'
+                 f'{"" if self._taken else ", its messages not all come"}')
+        return (f'synchronous: {state}; last turn (anyone\'s) '
+                f'{time.monotonic() - self._last_turn:.1f} s ago; {len(self.inbox)} message(s) '
+                'held for the next turn')
+
     def close(self) -> None:
         """Leave the clock and stop the keepalive."""
         self.leave()

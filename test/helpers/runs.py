@@ -44,7 +44,7 @@ def record_run(
     commands = {
         'harvester_sim_node': dict(scene=scenes[0], real_time_factor=real_time_factor),
         'planner_node': dict(use_sim_time=True),
-        'run_recorder_node': dict(output=output),
+        'run_recorder_node': dict(use_sim_time=True, output=output),
     }
     graph = Harness(work, node_name='harvest')
     started = {
@@ -62,11 +62,12 @@ def record_run(
             raise AssertionError(f'timed out waiting for {what}\n{logs()}')
 
     try:
-        wait(
-            lambda: all(f'recording {t} (' in started['run_recorder_node'].text() for t in wanted),
-            90,
-            'the recorder to record every topic',
-        )
+        # a graph wait: the clock stands still until the recorder records every topic
+        if not client.wait_graph(
+                lambda: all(f'recording {t} (' in started['run_recorder_node'].text()
+                            for t in wanted), 90):
+            raise AssertionError(f'timed out waiting for the recorder to record every topic\n'
+                                 f'{logs()}')
         for name in scenes:
             try:
                 # as the demo: load it into both nodes (the planner labels its plans), pick every
