@@ -35,6 +35,7 @@ from iprompt_ros.cli import replay as tool  # noqa: E402
 from iprompt_ros.errors import IPrompError  # noqa: E402
 from iprompt_ros.graph import spin_until  # noqa: E402
 from iprompt_ros.ros import decoding  # noqa: E402
+from iprompt_ros.ros.lockstep import raw_stamp  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -242,7 +243,7 @@ def test_play_publishes_every_message_in_order_with_clock(bag, ros_env, ros_cont
     # the same bytes, in order
     assert listener.received == expected
     assert f'published {sum(map(len, expected.values()))} message(s)' in run.stdout
-    # /clock: the recorded log times (ns since the epoch), rising, 100 per second over the duration
+    # /clock: the recorded log times (simulated ns), rising, 100 per second over the duration
     # / 4.
     clock = listener.clock
     assert len(clock) >= 0.5 * 100 * info.duration_ns / 1e9 / 4
@@ -253,6 +254,31 @@ def test_play_publishes_every_message_in_order_with_clock(bag, ros_env, ros_cont
     )
     # /clock was not selected
     assert '--clock: the recorded /clock is not played' not in run.stderr
+    # ... and the clock played is the one the headers are stamped on (the simulation's, from 0),
+    # not the wall's 1.8e9 s: a subscriber with use_sim_time sees the headers' times
+    stamps = [raw_stamp(bytes(m.data)) for m in iter_raw_messages(bag)
+              if m.topic == '/joint_states']
+    assert clock[-1] / 1e9 < 1e6 and clock[0] / 1e9 <= max(stamps), (clock[:3], stamps[:3])
+    assert min(stamps) <= clock[-1] / 1e9 + 0.2, (clock[-3:], stamps[-3:])
+
+
+def test_the_bag_is_on_the_clock_its_headers_are_stamped_on(bag):
+    """The demo's recorder runs with use_sim_time: log times are simulated time, as the headers.
+
+    rosbag2's ``--use-sim-time``. With wall-clock log times a viewer that plots by log time and
+    one that plots by header stamp were 57 years apart.
+    """
+    info = bag_info(bag)
+    assert 0 <= info.start_ns and info.end_ns / 1e9 < 1e6, (info.start_ns, info.end_ns)
+    gaps = []
+    for message in iter_raw_messages(bag):
+        if message.topic in ('/joint_states', '/detections', '/fruits/ripe'):
+            gaps.append(abs(message.log_time_ns / 1e9 - raw_stamp(bytes(message.data))))
+    assert len(gaps) > 100, len(gaps)
+    # each is received about when it was stamped, on the same clock: the recorder reads it from
+    # /clock, which can lag the messages of a batch of steps behind
+    gaps.sort()
+    assert gaps[len(gaps) // 2] < 0.1 and gaps[-1] < 5.0, (gaps[len(gaps) // 2], gaps[-1])
 
 
 def test_undecodable_messages_are_skipped_and_counted(tmp_path, ros_env, ros_context):

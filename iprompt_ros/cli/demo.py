@@ -110,7 +110,10 @@ def run(scenes: Sequence[str], output: Path | None, rtf: float, timeout: float, 
     if output is not None:
         # Chunks on disk within 0.5 s, metadata.yaml (counts of what is on disk) every 0.2 s: the
         # demo reads there that every report it printed is in the bag before it stops the recorder.
-        nodes['run_recorder_node'] = dict(output=output, flush_period=0.5, metadata_period=0.2)
+        # Log times on the simulation's clock (rosbag2's --use-sim-time): the bag's timeline is
+        # its headers', and iprompt-replay --clock plays that clock back.
+        nodes['run_recorder_node'] = dict(use_sim_time=True, output=output, flush_period=0.5,
+                                          metadata_period=0.2)
     for name, parameters in nodes.items():
         processes.start(
             name, node_argv(f'iprompt_ros.nodes.{name}', **parameters), log_dir / f'{name}.log'

@@ -161,8 +161,9 @@ def run_two_arms(row: str, output: Path | None, rtf: float, timeout: float, log_
     if output is not None:
         topics = robot_topics(arms, list(RecorderParams.default().topics))
         processes.start('run_recorder_node', node_argv(
-            'iprompt_ros.nodes.run_recorder_node', output=output, flush_period=0.5,
-            metadata_period=0.2, topics=topics), log_dir / 'run_recorder_node.log')
+            'iprompt_ros.nodes.run_recorder_node', use_sim_time=True, output=output,
+            flush_period=0.5, metadata_period=0.2, topics=topics),
+            log_dir / 'run_recorder_node.log')
     rclpy.init()
     node = rclpy.create_node(CLIENT_NODE)
     executor = SingleThreadedExecutor()

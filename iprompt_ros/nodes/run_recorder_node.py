@@ -29,8 +29,10 @@ Losses
 Writes
     ``<output>/<bag_name>/<bag_name>_0.mcap`` and ``metadata.yaml`` (rosbag2 Jazzy layout, see
     :mod:`iprompt_ros.bag`), with the publishers' offered QoS and type hashes. The log
-    time of a message is its receive time (wall clock, ns, as rosbag2 does), or the node's clock
-    with ``use_sim_time``; its publish time is the publisher's source timestamp.
+    time of a message is its receive time (wall clock, ns, as rosbag2 does), or, with
+    ``use_sim_time`` (``ros2 bag record --use-sim-time``), the node's clock: the simulation's,
+    the clock the messages' headers are stamped on (0 before the first /clock). Its publish time
+    is the publisher's source timestamp.
 Stops
     On SIGINT or SIGTERM: first every message published before the signal that reaches the
     recorder is written (the subscriptions are drained until none published before it came for
@@ -56,6 +58,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -209,9 +212,12 @@ class RunRecorderNode(Node):
         self._writers: dict[str, int] = {}                 # recorded topic -> publisher count
         # an error inside a callback is logged and counted; the recorder keeps recording
         self._guard = CallbackGuard(ThrottledLog(self.get_logger(), period=5.0))
+        # On the steady clock: with use_sim_time the node's clock stands still before the first
+        # /clock and while a synchronous simulation waits, and discovery must go on meanwhile.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery_timer = self.create_timer(settings.discovery_period,
-                                                  self._guard(self._discover))
-        self._poll_timer = self.create_timer(0.1, self._guard(self._poll))
+                                                  self._guard(self._discover), clock=steady)
+        self._poll_timer = self.create_timer(0.1, self._guard(self._poll), clock=steady)
         self.get_logger().info(
             f'recording {len(self._wanted)} topic(s) into {self._writer.directory.resolve()}'
         )
