@@ -7,6 +7,9 @@
 The planner runs on the simulation's /clock and labels its plan reports with the scene's name. On
 machines without the launch packages, ``ros2 run iprompt_ros iprompt-demo``
 (iprompt_ros.cli.demo) starts the same pair, with a recorder, and picks every ripe fruit.
+
+To watch it: ``rviz2 -d $(ros2 pkg prefix --share iprompt_ros)/config/harvester.rviz``, or
+Foxglove with the layout config/harvester.foxglove.json.
 """
 
 import os

@@ -7,7 +7,9 @@ branch, limits and controller from iprompt_ros.config.arms.RobotArm.planner_over
 allocator_node, which shares the targets out and starts the picks. No simulation: the arms'
 controllers are the robot's (``/<arm>/scara_arm_controller/follow_joint_trajectory``), the
 detections its detector's. docs/real_robot.md; ``two_arms.launch.py`` is the same graph with the
-simulation.
+simulation. The viewer configs config/two_arms.rviz and config/two_arms.foxglove.json show it
+where the robot has the simulation's frames (robot_base, ``<arm>_base``) and one
+/robot_description of both arms.
 """
 
 import dataclasses

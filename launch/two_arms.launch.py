@@ -7,6 +7,9 @@ harvester_sim_node with config/arms.yaml's two arms, one planner_node per arm in
 frame from iprompt_ros.config.arms.RobotArm.planner_overrides) and allocator_node, which starts the
 picks. On machines without the launch packages, ``iprompt-demo --arms 2`` starts the same graph,
 with a recorder, and prints the figures.
+
+To watch both arms: ``rviz2 -d $(ros2 pkg prefix --share iprompt_ros)/config/two_arms.rviz``, or
+Foxglove with the layout config/two_arms.foxglove.json.
 """
 
 import dataclasses
