@@ -10,8 +10,9 @@ setup:
 demo: setup
 	@$(PY) -m iprompt_ros.cli.demo
 
+# Here every test runs: a missing test-only library fails the run instead of skipping its tests.
 test: setup
-	@$(PY) -m pytest -q -p no:cacheprovider test
+	@IPROMPT_REQUIRE_TEST_DEPS=1 $(PY) -m pytest -q -p no:cacheprovider test
 
 bench: setup
 	@$(PY) bench/plan_bench.py

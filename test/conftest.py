@@ -19,15 +19,19 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 import pytest
-from hypothesis import settings
 
 from iprompt_ros.graph import Harness, Processes, free_domain, node_env
 
-settings.register_profile('repeatable', derandomize=True, database=None)
-settings.register_profile('explore')
-settings.load_profile(
-    'explore' if os.environ.get('IPROMPT_HYPOTHESIS') == 'explore' else 'repeatable'
-)
+try:
+    from hypothesis import settings
+except ImportError:     # the property tests skip with the reason (helpers.optional); others run
+    settings = None
+if settings is not None:
+    settings.register_profile('repeatable', derandomize=True, database=None)
+    settings.register_profile('explore')
+    settings.load_profile(
+        'explore' if os.environ.get('IPROMPT_HYPOTHESIS') == 'explore' else 'repeatable'
+    )
 
 ROOT = Path(__file__).resolve().parents[1]
 

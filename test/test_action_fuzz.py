@@ -18,8 +18,10 @@ from __future__ import annotations
 import pytest
 
 pytest.importorskip('rclpy')
-pytest.importorskip('hypothesis')
 
+from helpers.optional import require  # noqa: E402
+
+require('hypothesis')    # iprompt_ros.testing.fuzz draws the goals with it
 from iprompt_ros.testing import fuzz  # noqa: E402
 
 

@@ -6,9 +6,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import settings as hyp_settings
-from hypothesis import strategies as st
 
 from iprompt_ros.behaviour.allocation import (ASSIGNED, FAILED, OUT_OF_REACH, REASONS, TOO_CLOSE,
                                               WAITING, AllocationSettings, ArmModel, ArmState,
@@ -16,6 +13,13 @@ from iprompt_ros.behaviour.allocation import (ASSIGNED, FAILED, OUT_OF_REACH, RE
 from iprompt_ros.config.arms import robot_arms
 from iprompt_ros.config.params import PlannerParams, RobotArmsParams
 from iprompt_ros.planning.kinematics import ScaraKinematics
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given  # noqa: E402
+from hypothesis import settings as hyp_settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 PLANNER = PlannerParams.default()
 CONFIG = RobotArmsParams.default()

@@ -8,11 +8,15 @@ import argparse
 import math
 
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from iprompt_ros.cli import bag, demo, plan, replay, report
 from iprompt_ros.cli.arguments import ArgumentParser, bounded_int, finite_float
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 @given(st.floats(allow_nan=True, allow_infinity=True))

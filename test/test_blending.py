@@ -2,8 +2,6 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.behaviour.closed_loop import preempting_samples
 from iprompt_ros.config.params import PlannerParams
@@ -11,6 +9,12 @@ from iprompt_ros.errors import ShapeError
 from iprompt_ros.planning.blending import hermite_correction, start_from_state
 from iprompt_ros.planning.planner import IProMPPlanner
 from iprompt_ros.planning.scene import load_scene
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 PARAMS = PlannerParams.default()
 PLANNER = IProMPPlanner(PARAMS)

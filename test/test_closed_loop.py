@@ -9,8 +9,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.behaviour import closed_loop
 from iprompt_ros.behaviour.closed_loop import (IN_THE_WAY, PUSH_MOVED, TARGET_MOVED, ClosedLoop,
@@ -25,6 +23,12 @@ from iprompt_ros.planning.planner import IProMPPlanner
 from iprompt_ros.planning.scene import Scene
 from iprompt_ros.sim.controller import JointTrajectory
 from iprompt_ros.sim.harvester import APPROACH, Harvester
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 # Pushes only (no passage), so that the plan pushes the fruit under the target.
 PARAMS = PlannerParams.default().replace(**{'sip.passages': False})

@@ -4,13 +4,17 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.config.params import PlannerParams
 from iprompt_ros.planning.clusters import (CONTROL, KINDS, SPLITS, cluster_kind, cluster_set,
                                            occluded_cluster, split_seeds)
 from iprompt_ros.planning.kinematics import ScaraKinematics
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 KINEMATICS = ScaraKinematics(PlannerParams.default().arm)
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.optional import require
 
 from iprompt_ros.bag import bag_info, iter_raw_messages, read_metadata
 from iprompt_ros.graph import free_domain, node_env
@@ -158,6 +159,8 @@ def test_the_bag_holds_the_robot_model_and_typed_reports(demo):
 
 
 def test_every_message_decodes_with_mcap_ros2_and_rosbags(demo):
+    require('rosbags')
+    require('mcap_ros2')
     from rosbags.highlevel import AnyReader
 
     with warnings.catch_warnings():

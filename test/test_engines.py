@@ -12,12 +12,13 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers.optional import require
 
 from iprompt_ros.cli import evaluate
 from iprompt_ros.evaluation.journal import JOURNAL, read_journal
 from iprompt_ros.evaluation.results import read_csv
 
-pytest.importorskip('ray', reason='Ray is optional on a real install (requirements.txt has it)')
+require('ray')
 
 ROOT = Path(__file__).resolve().parents[1]
 #: 6 held-out clusters, one per kind, in two modes: 12 picks.

@@ -4,10 +4,14 @@ import string
 import unicodedata
 
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from iprompt_ros.errors import BIDI_CONTROLS, UNPRINTABLE, first_unprintable, printable
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 @given(st.text())

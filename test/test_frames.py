@@ -8,11 +8,15 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from iprompt_ros.errors import ParameterError
 from iprompt_ros.planning.frames import FrameTransform, quaternion_multiply, rotation_matrix
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 def unit(v) -> np.ndarray:

@@ -12,6 +12,8 @@ import pytest
 
 pytest.importorskip('rclpy')
 
+from helpers.optional import require  # noqa: E402
+
 from iprompt_ros.cli import bag, replay, report  # noqa: E402
 from iprompt_ros.testing import hostile_scenes, hostile_sim  # noqa: E402
 from iprompt_ros.testing.damaged_bags import BagCommands, damaged_bags  # noqa: E402
@@ -37,6 +39,7 @@ def test_hostile_scene_files_are_refused_in_time_and_a_good_one_takes_effect(har
 
 
 def test_damaged_bags_and_metadata_never_lose_messages_unsaid(tmp_path):
+    require('diagnostic_msgs')      # what damaged_bags writes
     commands = BagCommands(bag.main, report.main, replay.main)       # the tools under test
     result = damaged_bags(tmp_path, commands, cases=14, seed=2)
     print(result.summary())

@@ -2,13 +2,17 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.config.params import PlannerParams
 from iprompt_ros.errors import WorkspaceError
 from iprompt_ros.planning.kinematics import ScaraKinematics
 from iprompt_ros.planning.time_scaling import time_scale
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 PARAMS = PlannerParams.default()
 KIN = ScaraKinematics(PARAMS.arm)

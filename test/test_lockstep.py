@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-from hypothesis import given
-from hypothesis import strategies as st
 
 from iprompt_ros.behaviour.lockstep import CLIENT, PLANNER, RELAY, Inbox, Member, Schedule
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 FRAMES = '/fruits/ripe'
 REPORTS = '/harvester_sim_node/pick_report'

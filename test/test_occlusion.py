@@ -4,11 +4,15 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.planning.occlusion import SweptVolume, rotate_about_roots
 from iprompt_ros.planning.sip import stem_occludes
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import assume, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 TARGET = np.array([0.05, 0.25, 0.30])
 VOLUME = SweptVolume.of_target(TARGET, approach_offset=0.1, opening_radius=0.03)

@@ -5,10 +5,14 @@ from __future__ import annotations
 import random
 
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from iprompt_ros.perception.pairing import FramePairer
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 def feed(pairer: FramePairer, arrays: list[tuple[str, float, str]]) -> list[tuple[str, str]]:

@@ -6,8 +6,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.config.params import PlannerParams
 from iprompt_ros.perception.camera import Camera
@@ -17,6 +15,12 @@ from iprompt_ros.perception.detector import (CameraDetector, NoiseDetector, Trut
 from iprompt_ros.perception.tracker import FruitTracker
 from iprompt_ros.planning.scene import Scene, load_scene
 from iprompt_ros.sim.params import SimParams
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 SIM = SimParams.default()
 TRACKING = PlannerParams.default().tracking

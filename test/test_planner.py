@@ -4,8 +4,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.config.params import PlannerParams
 from iprompt_ros.config.resources import config_path, scene_paths
@@ -15,6 +13,12 @@ from iprompt_ros.planning.clusters import random_cluster
 from iprompt_ros.planning.picking import next_target, pick_order
 from iprompt_ros.planning.planner import IProMPPlanner
 from iprompt_ros.planning.scene import Scene
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 PLANNER = IProMPPlanner()
 PAPER = IProMPPlanner(PLANNER.params.replace(**{'sip.strategy': 'paper'}))

@@ -10,8 +10,6 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 pytest.importorskip('rclpy')
 
@@ -20,6 +18,12 @@ from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 
 from iprompt_ros.nodes.planner_node import PlannerNode  # noqa: E402
+
+from helpers.optional import require  # noqa: E402
+
+require('hypothesis')
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 special = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-320, 0.0, -0.0])

@@ -2,11 +2,15 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.errors import IPrompError, ParameterError, ShapeError
 from iprompt_ros.planning.promp import ProMP
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 def random_prior(rng, n_basis, n_dims=3):

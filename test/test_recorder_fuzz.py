@@ -58,11 +58,15 @@ from rclpy.duration import Duration  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 
 from iprompt_ros.bag import bag_info, iter_raw_messages, read_metadata  # noqa: E402
 from iprompt_ros.graph import spin_for, spin_until  # noqa: E402
+
+from helpers.optional import require  # noqa: E402
+
+require('rosbags')
+from rosbags.highlevel import AnyReader  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 HELPER = Path(__file__).resolve().parent / 'helpers' / 'full_disk_recorder.py'

@@ -30,13 +30,18 @@ from rclpy.duration import Duration  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
-from rosbags.rosbag2 import Reader as Rosbag2Reader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from iprompt_ros.bag import definitions, read_metadata  # noqa: E402
 from iprompt_ros.graph import spin_for, spin_until  # noqa: E402
+
+from helpers.optional import require  # noqa: E402
+
+require('rosbags')
+require('mcap_ros2')
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.rosbag2 import Reader as Rosbag2Reader  # noqa: E402
 
 with warnings.catch_warnings():
     warnings.simplefilter('ignore', DeprecationWarning)     # mcap_ros2.reader warns about itself

@@ -29,9 +29,6 @@ from iprompt_msgs.msg import Neighbour, PlanReport, Push  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap.writer import Writer as McapWriter  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
-from rosbags.rosbag2 import Reader as Rosbag2Reader  # noqa: E402
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
@@ -41,6 +38,14 @@ from iprompt_ros.bag import (MAGIC, BagError, BagWriter, bag_info, definitions, 
                              recover)
 from iprompt_ros.bag import writer as writer_module  # noqa: E402
 from iprompt_ros.cli import bag as bag_tool  # noqa: E402
+
+from helpers.optional import require  # noqa: E402
+
+require('rosbags')
+require('mcap_ros2')
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.rosbag2 import Reader as Rosbag2Reader  # noqa: E402
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
 with warnings.catch_warnings():
     warnings.simplefilter('ignore', DeprecationWarning)     # mcap_ros2.reader warns about itself

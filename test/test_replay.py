@@ -19,6 +19,7 @@ pytest.importorskip('rclpy')
 
 import rclpy  # noqa: E402
 from helpers.bags import bad_bags, copy_bag, one_line, small_bag  # noqa: E402
+from helpers.optional import require  # noqa: E402
 from helpers.planner import CAMERA, fig7b_detections, in_camera  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -401,6 +402,7 @@ def test_bags_without_what_replan_needs(bag, tmp_path, capsys):
     assert tool.main(['--replan', str(old)]) == 2
     assert 'do not say which detections they were planned on' in one_line(capsys)
 
+    require('diagnostic_msgs')
     from diagnostic_msgs.msg import DiagnosticArray
     # a bag of the untyped reports
     diagnostics = tmp_path / 'diagnostics'

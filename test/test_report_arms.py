@@ -24,8 +24,6 @@ pytest.importorskip('rclpy')
 from builtin_interfaces.msg import Time  # noqa: E402
 from geometry_msgs.msg import Point, Pose, PoseArray, Vector3  # noqa: E402
 from helpers.bags import copy_bag, one_line  # noqa: E402
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st
 from iprompt_msgs.msg import (Allocation, AllocationDecision, ArmActivity,  # noqa: E402
                               FruitDistances, PickReport, PlanReport, Push)
 from rclpy.serialization import serialize_message  # noqa: E402
@@ -36,6 +34,12 @@ from iprompt_ros.bag import BagWriter  # noqa: E402
 from iprompt_ros.cli import report  # noqa: E402
 from iprompt_ros.config.arms import ALLOCATION_TOPIC  # noqa: E402
 from iprompt_ros.ros.decoding import ReplayError, open_bag  # noqa: E402
+
+from helpers.optional import require  # noqa: E402
+
+require('hypothesis')
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 ARMS = ('left_arm', 'right_arm')
 PLAN_REPORT = 'planner_node/plan_report'

@@ -15,12 +15,9 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 pytest.importorskip('rclpy')
 
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
 from iprompt_ros.bag import definitions  # noqa: E402
 from iprompt_ros.config.params import PlannerParams  # noqa: E402
@@ -29,6 +26,14 @@ from iprompt_ros.sim.frames import (UrdfError, chain_transform, quaternion_from_
                                     rotate, urdf_joints)
 from iprompt_ros.sim.params import SimParams  # noqa: E402
 from iprompt_ros.sim.urdf import robot_urdf, robot_urdf_of_arms  # noqa: E402
+
+from helpers.optional import require  # noqa: E402
+
+require('hypothesis')
+require('rosbags')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
 #: tf2_msgs/msg/TFMessage of ROS 2 Jazzy (ros2/geometry2 0.36.x).
 UPSTREAM_TF_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'

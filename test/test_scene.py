@@ -2,13 +2,17 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.config.resources import config_path, scene_paths
 from iprompt_ros.errors import SceneError, ShapeError
 from iprompt_ros.planning.clusters import random_cluster, with_row
 from iprompt_ros.planning.scene import Scene, stem_root_on_table
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 EXPECTED_SCENES = {
     'c_i_above',

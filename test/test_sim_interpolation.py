@@ -5,11 +5,15 @@ Its points, its shape, its exact extremes.
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.config.params import PlannerParams
 from iprompt_ros.control.interpolation import peak_speeds, position_extremes, reference_spline
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 ARM = PlannerParams.default().arm
 LOW, HIGH = np.asarray(ARM.position_min), np.asarray(ARM.position_max)

@@ -4,12 +4,16 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.config.params import PlannerParams
 from iprompt_ros.errors import ShapeError
 from iprompt_ros.sim.metrics import altitude_distances, altitude_metric, format_table, table_one
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 GRIPPER = PlannerParams.default().gripper
 CONTACT = GRIPPER.opening_radius + GRIPPER.fruit_radius_max  # 4.5 cm

@@ -9,8 +9,6 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import example, given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.config.params import PlannerParams
 from iprompt_ros.config.resources import config_path
@@ -18,6 +16,12 @@ from iprompt_ros.errors import TargetError
 from iprompt_ros.planning.clusters import random_cluster
 from iprompt_ros.planning.scene import Scene
 from iprompt_ros.planning.sip import occlusion_margins, plan_pushes, pushed_pose, stem_occludes
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import example, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 PARAMS = PlannerParams.default().replace(**{'sip.strategy': 'paper'})
 GEOMETRIC = PlannerParams.default()

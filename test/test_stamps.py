@@ -8,10 +8,14 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from iprompt_ros.control.stamps import NANOSECONDS, sec_nanosec, split_seconds, total_nanoseconds
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 def exact(seconds: float) -> int:

@@ -5,11 +5,6 @@ The tests check TOPP-RA's answer, the limits and caps held, and a consistent tim
 
 import numpy as np
 import pytest
-import toppra
-import toppra.algorithm
-import toppra.constraint
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.config.params import PlannerParams
 from iprompt_ros.config.resources import scene_paths
@@ -24,6 +19,16 @@ from iprompt_ros.planning.timing import (PathTiming, TimingLimits, at_rest_on_li
                                          for_the_controller, hermite_extremes, hermite_peak_speeds,
                                          within_reference_limits)
 from iprompt_ros.sim.controller import JointTrajectory
+
+from helpers.optional import require
+
+require('toppra')
+require('hypothesis')
+import toppra  # noqa: E402
+import toppra.algorithm  # noqa: E402
+import toppra.constraint  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 PARAMS = PlannerParams.default()
 OPTIMAL = IProMPPlanner(PARAMS)

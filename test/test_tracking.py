@@ -3,10 +3,14 @@
 import itertools
 
 import numpy as np
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from iprompt_ros.planning.tracking import match_by_position
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 points = st.lists(st.tuples(*[st.floats(-0.1, 0.1)] * 3), min_size=0, max_size=4).map(
     lambda p: np.array(p, dtype=float).reshape(-1, 3))

@@ -10,8 +10,6 @@ import pytest
 from builtin_interfaces.msg import Duration, Time
 from control_msgs.action import FollowJointTrajectory
 from control_msgs.msg import JointComponentTolerance, JointTolerance
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectoryPoint
 
 from iprompt_ros.config.params import PlannerParams
@@ -22,6 +20,12 @@ from iprompt_ros.control.trajectory_goals import (GOAL_TOLERANCE_VIOLATED, INVAL
                                                   Tolerances, check_trajectory, parse_trajectory,
                                                   resolve_tolerances, violation, within)
 from iprompt_ros.ros.conversions import duration, time_stamp
+
+from helpers.optional import require
+
+require('hypothesis')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 ARM = PlannerParams.default().arm
 NAMES = list(ARM.joint_names)

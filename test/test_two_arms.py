@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.optional import require
 
 from iprompt_ros.bag import read_metadata
 from iprompt_ros.behaviour.allocation import AllocationSettings, reachable
@@ -78,6 +79,7 @@ def test_the_two_arm_demo_picks_every_ripe_fruit_of_a_row_and_records_both_arms(
         for topic in ('pick_report', 'planner_node/plan_report', 'joint_states', 'fruits/ripe'):
             assert counts.get(arm.topic(topic), 0) > 0, (arm.topic(topic), counts)
     assert counts.get('/allocator_node/allocation', 0) > 0, counts
+    require('mcap_ros2')
     from mcap_ros2.reader import read_ros2_messages
 
     allocations = [m.ros_msg for m in read_ros2_messages(

@@ -14,14 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 pytest.importorskip('rclpy')
 
 from builtin_interfaces.msg import Time  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 from vision_msgs.msg import (BoundingBox3D, Detection3D, Detection3DArray,  # noqa: E402
                              ObjectHypothesis, ObjectHypothesisWithPose)
 
@@ -30,6 +27,14 @@ from iprompt_ros.errors import IPrompError, ParameterError, ShapeError  # noqa: 
 from iprompt_ros.ros.conversions import DetectionError  # noqa: E402
 from iprompt_ros.ros.vision import (MAX_FRUITS, RIPE, UNRIPE, detection_array,  # noqa: E402
                                     from_detection_array)
+
+from helpers.optional import require  # noqa: E402
+
+require('hypothesis')
+require('rosbags')
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
