@@ -15,6 +15,7 @@
     server_timeout: 2.0
     detections_timeout: 2.0
     feedback_timeout: 1.0
+    gripper_timeout: 2.0              # 0: no gripper report, a finished trajectory is a pick
     markers_period: 0.1
     answer_time: 0.0                  # synchronous clock: goals start when asked for
     answer_time_measured: false

@@ -76,7 +76,7 @@ def pick_on(client: Client, ripe, unripe, tries: int = 10):
         client.send(ripe, unripe)
         client.wait(lambda: False, 0.3)
         answer = client.call(Trigger, 'planner_node/pick_next', Trigger.Request())
-        if answer.message != 'no detections yet':
+        if not answer.message.startswith('no detections yet'):
             return answer
     return answer
 

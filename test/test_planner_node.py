@@ -413,7 +413,7 @@ def test_a_use_sim_time_flip_during_a_pick_leaves_the_next_pick_on_the_detection
         for _ in range(20):
             frames(3)
             answer = pick_next()
-            if answer.message != 'no detections yet':
+            if not answer.message.startswith('no detections yet'):
                 break
         assert answer.success, answer.message
         assert frames(30, lambda: controller.held), 'the goal never came'

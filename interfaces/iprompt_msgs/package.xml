@@ -4,8 +4,9 @@
   <name>iprompt_msgs</name>
   <version>0.1.0</version>
   <description>
-    Typed reports of iprompt_ros: planner_node's plan report (SIP's decisions, pushes, via-points, plan
-    time) and harvester_sim_node's pick report (outcome, Table I per fruit).
+    Typed interfaces of iprompt_ros: planner_node's Pick action and plan report (SIP's decisions,
+    pushes, via-points, plan time), the gripper's report, and harvester_sim_node's pick report
+    (outcome, Table I per fruit).
   </description>
   <maintainer email="iprompt-ros@example.org">iprompt_ros maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -13,6 +14,7 @@
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
+  <depend>action_msgs</depend>
   <depend>builtin_interfaces</depend>
   <depend>geometry_msgs</depend>
   <depend>std_msgs</depend>

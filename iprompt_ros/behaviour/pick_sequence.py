@@ -138,6 +138,14 @@ class PickSequence:
         """End pick_all: no more picks."""
         self.picks_left = 0
 
+    def preempt(self) -> None:
+        """Give up the pick that runs for a newer request's (its goal is replaced or canceled).
+
+        Nothing was cut: the detections stay fresh, and the newer pick plans on them at once.
+        """
+        self.plan, self.loop, self.goal_start, self._running = None, None, None, None
+        self.picks_left = 0
+
     def began(self, loop: ClosedLoop | None) -> None:
         """Count a pick about to be sent, with its closed loop (None: open loop)."""
         self.picks_left = max(0, self.picks_left - 1)

@@ -301,6 +301,11 @@ class PlannerNodeParams(ParameterSet):
     feedback_timeout: float = param('A goal without feedback, joint_states or (use_sim_time) '
                                     '/clock this long (wall s) means the controller is gone: the '
                                     'pick fails', 0.05, 1e6)
+    gripper_timeout: float = param('How long a ~/pick waits, once its trajectory ended, for the '
+                                   'gripper\'s report of the attempt on gripper/report (wall s): '
+                                   'without one the pick fails GRIPPER_SILENT; 0: the arm has no '
+                                   'gripper that reports, and a trajectory that finished counts '
+                                   'as a pick', 0.0, 60.0)
     markers_period: float = param('Least time between two planned_path marker arrays (s; wall '
                                   'time, or the simulation\'s on a synchronous clock)', 0.0, 1e6)
     answer_time: float = param('On a synchronous simulation\'s clock (real_time_factor 0): the '

@@ -171,10 +171,8 @@ class Lane:
             # match the simulation's (seen on a loaded machine: the lane had its pairs, the
             # planner none yet; loading the scene again does not help that)
             self.graph.pause(0.1, f'{PLANNER} to end its last pick or to hear the detections')
-        if not answer.success and answer.message in (
-            'no ripe fruit detected',
-            'no detections yet',
-        ):
+        if not answer.success and (answer.message == 'no ripe fruit detected'
+                                   or answer.message.startswith('no detections yet')):
             raise Stale(f'{PLANNER} had not yet taken up the new scene: {answer.message}')
         if not answer.success:
             return self._unpicked(spec, 'no_plan', reason=f'{PLANNER}: {answer.message}')

@@ -14,6 +14,8 @@ Publishes
     cut fruits are gone. ``~/pick_report`` (iprompt_msgs/PickReport, transient local): after every
     pick, its scene (the ``scene`` parameter it was loaded from), its outcome and Table I (d_min,
     d_max at the fruit's altitude, contact) for the target and every other fruit.
+    ``gripper/report`` (iprompt_msgs/GripperReport): after every pick too, what a real gripper
+    would say of it (cut, missed, aborted), on which planner_node's ``~/pick`` action ends.
     ``/robot_description`` (std_msgs/String, transient local): the URDF simulated; ``/tf_static``
     (its fixed joints, transient local) and ``/tf`` (the arm's joints, with every joint_states) as
     tf2_msgs/TFMessage, unless ``publish_robot_model`` is false (robot_state_publisher does it
@@ -34,16 +36,16 @@ Parameters
 Two arms (``arms.count`` 2, config/arms.yaml): the world's origin is the robot frame
 (``robot_frame``, the detections' frame); each arm of ``arms.names`` stands at its mount and has
 its own interface under its namespace: ``/<arm>/joint_states``, ``/<arm>/pick_report``,
-``/<arm>/<controller_name>/follow_joint_trajectory`` and ``.../joint_trajectory``, each executed by
-its own TrajectoryExecutor. A goal whose reference would bring the arm's links within
-``controller.arm_clearance`` along the row of the other arm's (where it stands, or on the rest of
-its running goal; the allocator's measure) is refused before the arm moves (INVALID_GOAL, the
-other arm and the gap named). Should the arms touch all the same, the contact between their moving
-links aborts the goal of each arm touching (PATH_TOLERANCE_VIOLATED, the links named) and is
-logged. ``/robot_description`` and
-``/tf`` hold both arms: ``robot_frame`` at arm-base height above ``base_footprint``, each arm's
-base frame (the frame its planner plans in, ``<arm>_base``) at its mount, its links named after
-it (``<arm>_gripper_frame``). With one arm, the names above are the single-arm ones.
+``/<arm>/gripper/report``, ``/<arm>/<controller_name>/follow_joint_trajectory`` and
+``.../joint_trajectory``, each executed by its own TrajectoryExecutor. A goal whose reference would
+bring the arm's links within ``controller.arm_clearance`` along the row of the other arm's (where
+it stands, or on the rest of its running goal; the allocator's measure) is refused before the arm
+moves (INVALID_GOAL, the other arm and the gap named). Should the arms touch all the same, the
+contact between their moving links aborts the goal of each arm touching (PATH_TOLERANCE_VIOLATED,
+the links named) and is logged. ``/robot_description`` and ``/tf`` hold both arms: ``robot_frame``
+at arm-base height above ``base_footprint``, each arm's base frame (the frame its planner plans in,
+``<arm>_base``) at its mount, its links named after it (``<arm>_gripper_frame``). With one arm, the
+names above are the single-arm ones.
 
 The node wires ROS to tested classes: the arms, their scene and the clock are a
 :class:`~iprompt_ros.sim.simulation.Simulation`, each arm's goals and topics an
@@ -93,7 +95,7 @@ from iprompt_ros.ros.conversions import time_stamp as stamp
 from iprompt_ros.ros.declare import (accept_integers_for_doubles, check_changes,
                                      declare_parameters, parameter_values, reader)
 from iprompt_ros.ros.parameter_changes import check_failed
-from iprompt_ros.ros.reports import harvester_pick_report
+from iprompt_ros.ros.reports import gripper_report, harvester_pick_report
 from iprompt_ros.ros.robot_model import LATCHED_QOS, TF_QOS, RobotModel
 from iprompt_ros.ros.trajectory_server import ArmInterface
 from iprompt_ros.ros.turns import Turns
@@ -481,6 +483,9 @@ class HarvesterSimNode(Node):
             start_time=stamp(self.simulation.clock_offset + result.start_time),
             scene=self.simulation.scene_name))
         self.turns.published(arm.report_pub.topic_name, self.sim_time())
+        arm.gripper_pub.publish(gripper_report(result, stamp=stamp(self.sim_time()),
+                                               punnet_count=arm.harvester.world.punnet_count))
+        self.turns.published(arm.gripper_pub.topic_name, self.sim_time())
 
     def destroy_node(self) -> None:
         self.simulation.close()

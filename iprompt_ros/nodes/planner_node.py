@@ -22,8 +22,15 @@ Publishes
     (visualization_msgs/MarkerArray, transient local), ``~/plan_report`` (iprompt_msgs/PlanReport:
     SIP's decisions, pushes, via-points, plan time, the detections planned on, the ``scene``
     parameter's label, the node's counters).
+Action server
+    ``~/pick`` (iprompt_msgs/action/Pick): a target, the next ripe fruit, or all of them; feedback
+    (phase, re-plans, the PlanReport's stamp), a result with an error code and the reason, from the
+    controller's result and the gripper's report (``gripper/report``, iprompt_msgs/GripperReport,
+    awaited ``gripper_timeout`` s); cancelable and preemptible as joint_trajectory_controller's
+    goals (:mod:`iprompt_ros.ros.pick_action`).
 Services
-    ``~/pick_next``, ``~/pick_all`` (std_srvs/Trigger), ``~/set_pushing`` (std_srvs/SetBool). The
+    ``~/pick_next``, ``~/pick_all`` (std_srvs/Trigger; they answer once the pick is sent, and say
+    nothing of its end: ``~/pick`` does), ``~/set_pushing`` (std_srvs/SetBool). The
     picking services serialise: while a pick runs, or pick_all has picks left, either is refused
     with the reason; a pick plans only on detections stamped after the last pick ended (pick_next
     waits up to ``detections_timeout`` for them, and up to ``server_timeout`` for the action
@@ -59,7 +66,7 @@ import time
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray
-from iprompt_msgs.msg import PlanReport
+from iprompt_msgs.msg import GripperReport, PlanReport
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -74,6 +81,7 @@ from visualization_msgs.msg import MarkerArray
 
 from iprompt_ros.bag.cdr import CdrError, encode_joint_trajectory
 from iprompt_ros.behaviour.closed_loop import ClosedLoop
+from iprompt_ros.behaviour.pick_outcome import NO_PLAN, REFUSED
 from iprompt_ros.behaviour.pick_sequence import PickSequence
 from iprompt_ros.behaviour.plan_checks import (build_planner, check_quality, plan_budget,
                                               reference_scenes)
@@ -95,6 +103,7 @@ from iprompt_ros.ros.detections import (Detections, decode_detections, in_planni
 from iprompt_ros.ros.lockstep import PLANNER, Participant, header_stamp, raw_stamp
 from iprompt_ros.ros.node_main import run_node
 from iprompt_ros.ros.parameter_changes import check_change, check_failed, static_transform
+from iprompt_ros.ros.pick_action import PickActions, gripper_event
 from iprompt_ros.ros.reports import plan_report, uncertainty
 from iprompt_ros.ros.trajectory_client import TrajectoryClient
 
@@ -193,6 +202,15 @@ class PlannerNode(Node):
         self.create_service(
             SetBool, '~/set_pushing', guard(self._on_set_pushing, on_error=service_failed)
         )
+        self._actions = PickActions(self, '~/pick', self._on_pick_goal, self._cancel_pick,
+                                    lambda: self._value('gripper_timeout'), picking)
+        self._sync.subscribe(GripperReport, 'gripper/report',
+                             guard(lambda m: self._actions.gripper(gripper_event(m))),
+                             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+                             rank=1, stamp=header_stamp)
+        self.create_timer(0.05, guard(self._actions.check),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._plan_stamp = None                   # header.stamp of the last plan published
 
         self._markers_sent = -1e9
         self.rejected = 0                         # detection pairs refused (each logged, why)
@@ -348,13 +366,15 @@ class PlannerNode(Node):
             ok, message = self._pick()
             if not ok and self._picks.picks_left == 0:
                 self._log('error', f'pick_all stopped: {message}')
+                self._actions.stopped(REFUSED, message)
         elif self._value('plan_on_detections') and scene.ripe_ids:
             # a plan only shown: on a synchronous clock it need not hold the clock
             self._sync.after_turn(self._guard(lambda: self._plan(scene)))
 
     # -- planning ---------------------------------------------------------------------------------
-    def _plan(self, scene: Scene, for_execution: bool = False) -> Plan | None:
-        """Plan the next ripe fruit from the current start and publish it.
+    def _plan(self, scene: Scene, for_execution: bool = False,
+              target: str | None = None) -> Plan | None:
+        """Plan ``target`` (default: the next ripe fruit) from the current start; publish it.
 
         Returns None (logged) on failure.
         """
@@ -362,7 +382,7 @@ class PlannerNode(Node):
         if start is None:
             self._log('info', 'not planning: waiting for the first joint_states')
             return None
-        target = next_target(scene, start)
+        target = target or next_target(scene, start)
         try:
             plan = self._planner.plan(start, target, scene)
         except IPrompError as exc:
@@ -388,6 +408,7 @@ class PlannerNode(Node):
             self._log('warning', self.last_reason)
             return False
         stamp = time_stamp(self._now())
+        self._plan_stamp = stamp
         frame = self._params.frame_id
         # Already serialised: building the message point by point would cost more than planning.
         self._trajectory_pub.publish(encode_joint_trajectory(
@@ -447,7 +468,8 @@ class PlannerNode(Node):
         detections that came, not on the first ones to come).
         """
         if self._scene is None:
-            return 'no detections yet'
+            return 'no detections yet' + (f' ({self.rejected} refused; the last: '
+                                          f'{self.last_reason})' if self.rejected else '')
         if self._sync.synchronous:
             # The clock stands still while a request is served: waiting would never end.
             if not self._goals.server_is_ready():
@@ -501,8 +523,8 @@ class PlannerNode(Node):
         )
         return response
 
-    def _pick(self) -> tuple[bool, str]:
-        """Plan the next ripe fruit and send it to the action server."""
+    def _pick(self, target: str | None = None) -> tuple[bool, str]:
+        """Plan ``target`` (default: the next ripe fruit) and send it to the action server."""
         # never a blocking wait for the server here: see _prepare
         refusal = self._picks.refusal(self._scene, self._goals.server_is_ready,
                                       self._goals.action_name,
@@ -511,14 +533,15 @@ class PlannerNode(Node):
             return False, refusal
         if self._start_point() is None:
             return False, 'waiting for the first joint_states'
-        plan = self._plan(self._scene, for_execution=True)
+        plan = self._plan(self._scene, for_execution=True, target=target)
         if plan is None:
             self._picks.stop()
-            return False, 'planning failed (see the log)'
+            return False, f'planning failed: {self.last_reason}'
         closed = self._params.closed_loop
         self._picks.began(ClosedLoop(self._planner, plan, self._scene, closed) if closed.enabled
                           else None)
         self._send(plan)
+        self._actions.began(plan.target_id, self._now(), self._plan_stamp)
         return True, (
             f'picking {plan.target_id}: {len(plan.pushes)} push(es), {plan.duration:.2f} s, '
             f'planned in {plan.plan_time_s * 1e3:.2f} ms'
@@ -551,6 +574,7 @@ class PlannerNode(Node):
         self.get_logger().info(f'pick of {plan.target_id}: re-planned ({reason}), '
                                f'{len(plan.pushes)} push(es), {plan.duration:.2f} s')
         self._send(plan, first=1)
+        self._actions.replanned(self._plan_stamp)
 
     def _answer_time(self, plan: Plan) -> float:
         """How long the arm waits for ``plan`` on the simulation's clock (s).
@@ -571,6 +595,41 @@ class PlannerNode(Node):
         if ok and self._picks.plan is not None:
             self._tracker.forget(self._picks.plan.target_id)
         self._picks.finished(ok, self._now())
+        self._actions.trajectory_ended(ok, self._goals.last_end, self._picks.picks_left > 0)
+
+    # -- the ~/pick action ------------------------------------------------------------------------
+    async def _on_pick_goal(self, goal) -> tuple[int, str] | None:
+        """Start the pick(s) of a ~/pick goal; (error code, reason) when none can start.
+
+        A pick that runs is preempted, as joint_trajectory_controller's goals are: the new plan
+        replaces its trajectory, or, when none can be made, the arm holds.
+        """
+        target = goal.target.strip()
+        if goal.all and target:
+            return REFUSED, 'give a target or all, not both'
+        running = self._picks.plan is not None or self._picks.picks_left > 0
+        if running:
+            self._picks.preempt()
+        refusal = self._picks.busy() or await self._prepare()
+        if refusal is None and target and target not in self._scene.ripe_ids:
+            refusal = (f'{target} is not a ripe fruit of the latest detections (ripe: '
+                       f'{", ".join(self._scene.ripe_ids[:10]) or "none"})')
+        if refusal is None:
+            if goal.all:
+                self._picks.picks_left = len(self._scene.ripe_ids)
+            ok, message = self._pick(target or None)
+            if ok:
+                return None
+            refusal = message
+        self._picks.stop()
+        if running:
+            self._goals.cancel()
+        return (NO_PLAN if refusal.startswith('planning failed') else REFUSED), refusal
+
+    def _cancel_pick(self) -> None:
+        """Stop the pick that runs (a ~/pick goal canceled): the controller holds the arm."""
+        self._picks.stop()
+        self._goals.cancel()
 
     def destroy_node(self) -> None:
         self._sync.leave()

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Vector3
-from iprompt_msgs.msg import FruitDistances, Neighbour, PickReport, PlanReport, Push, ViaPoint
+from iprompt_msgs.msg import (FruitDistances, GripperReport, Neighbour, PickReport, PlanReport,
+                              Push, ViaPoint)
 from std_msgs.msg import Header
 
 from iprompt_ros.sim.metrics import KNOCK_TOLERANCE, clean_pick
@@ -256,6 +257,27 @@ def harvester_pick_report(harvester: Harvester, result: PickResult, *, stamp: Ti
                        clean=clean, knock_tolerance=KNOCK_TOLERANCE,
                        punnet_count=harvester.world.punnet_count,
                        contact_radius=gripper.opening_radius + gripper.fruit_radius_max)
+
+
+#: PickReport.outcome -> GripperReport.outcome: what a gripper can tell of a pick
+GRIPPER_OUTCOMES = {'cut': 'cut', 'not_detected': 'missed', 'escaped': 'missed',
+                    'aborted': 'aborted'}
+
+
+def gripper_report(result: PickResult, *, stamp: Time, punnet_count: int) -> GripperReport:
+    """Return the GripperReport a real gripper would send of the pick ``result``.
+
+    Only what its sensors and cutter know: cut, missed or aborted, the fruit when one was cut, and
+    the punnet's count; the displacements and Table I stay in the simulation's PickReport.
+    """
+    outcome = GRIPPER_OUTCOMES.get(result.outcome, 'missed')
+    words = {'cut': 'a fruit was swallowed and cut into the punnet',
+             'not_detected': 'no fruit entered the funnel',
+             'escaped': 'the fruit left the funnel before the cut',
+             'aborted': 'the arm stopped before the cut'}.get(result.outcome, result.outcome)
+    return GripperReport(header=Header(stamp=stamp), outcome=outcome, message=words,
+                         fruit_id=(result.target_id or '') if result.success else '',
+                         punnet_count=int(punnet_count))
 
 
 # -------------------------------------------------------------------------------------------

@@ -79,6 +79,8 @@ class TrajectoryClient:
         self._current: int | None = None    # the token of the accepted goal whose result counts
         self._heard = time.monotonic()      # the controller's last sign of life (wall)
         self.last_feedback = None           # the running goal's last feedback
+        self.last_end = ''                  # how the last goal ended, in words
+        self._cancel_on_accept = False      # a cancel came before the controller took the goal
         self.lost = 0                       # goals given up on (CONTROLLER_LOST)
         node.create_timer(WATCHDOG_PERIOD, guard(self._watchdog),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -138,11 +140,13 @@ class TrajectoryClient:
                     self._on_refused(reason)
                 return
             self._node.get_logger().error(f'goal for {self._live} was rejected by the controller')
-            self._end(False)
+            self._end(False, 'the goal was rejected')
             return
         self._handle, self._current = handle, token
         self.heard()
         self._on_accepted()
+        if self._cancel_on_accept:
+            self.cancel()
         on_result = self._guard(self._on_result)
         if self._participant is not None:
             self._participant.expect_result(handle.goal_id)
@@ -156,6 +160,7 @@ class TrajectoryClient:
         ok, words = verdict(response.status, response.result.error_code,
                             response.result.error_string)
         text = f'pick of {self._live}: {words}'
+        self.last_end = words
         # One call site per severity: rclpy refuses a logging line that changes its severity.
         if ok:
             self._node.get_logger().info(text)
@@ -174,8 +179,21 @@ class TrajectoryClient:
                 f'{silent:.1f} s'
             )
             self.lost += 1
-            self._end(False)
+            self._end(False, f'CONTROLLER_LOST no word from {self.action_name} for {silent:.1f} s')
 
-    def _end(self, ok: bool) -> None:
+    def cancel(self) -> None:
+        """Cancel the goal that runs: the controller holds the arm, and its result ends it."""
+        if self._live is None:
+            return
+        if self._handle is None:
+            self._cancel_on_accept = True       # the goal's answer is on its way
+            return
+        self._cancel_on_accept = False
+        self._handle.cancel_goal_async()
+
+    def _end(self, ok: bool, words: str | None = None) -> None:
+        if words is not None:
+            self.last_end = words
         self._live, self._handle, self._current = None, None, None
+        self._cancel_on_accept = False
         self._on_done(ok)

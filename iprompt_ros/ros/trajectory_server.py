@@ -16,7 +16,7 @@ from typing import Any
 
 from builtin_interfaces.msg import Time
 from control_msgs.action import FollowJointTrajectory
-from iprompt_msgs.msg import PickReport
+from iprompt_msgs.msg import GripperReport, PickReport
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -90,6 +90,9 @@ class ArmInterface:
                                                else 'joint_states', reliable)
         self.report_pub = node.create_publisher(PickReport, f'{prefix}/pick_report' if name
                                                 else '~/pick_report', latched)
+        # what a real gripper would tell the planner of each pick (its ~/pick action ends on it)
+        self.gripper_pub = node.create_publisher(GripperReport, f'{prefix}/gripper/report',
+                                                 reliable)
         self.action_name = f'{prefix}/{controller}/follow_joint_trajectory'
         self.action = ActionServer(node, FollowJointTrajectory, self.action_name,
                                    execute_callback=self._execute,
