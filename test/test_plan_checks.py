@@ -181,3 +181,14 @@ def test_stale_and_future_detections_are_refused():
         check_stamp(103.0, 100.0, 10.0, 2.0)
     with pytest.raises(IPrompError):
         check_stamp(float('nan'), 100.0, 10.0, 2.0)
+
+
+def test_detections_on_another_clock_are_told_how_to_stamp():
+    """Wall-clock stamps (1.8e9 s) on a simulation's clock (60 s), and the other way round."""
+    for stamp, now in ((1.8e9, 60.0), (60.0, 1.8e9)):
+        with pytest.raises(SceneError, match='use_sim_time true') as refused:
+            check_stamp(stamp, now, 10.0, 2.0)
+        assert "another clock than the node's" in str(refused.value)
+    with pytest.raises(SceneError) as late:
+        check_stamp(80.0, 100.0, 10.0, 2.0)                    # a late frame: no hint
+    assert 'another clock' not in str(late.value)

@@ -284,6 +284,10 @@ def check_plausible(scene: Scene, fruit_radius: float, overlap_tolerance: float)
     )
 
 
+#: Stamps this far (s, a day) from the node's clock were taken on another clock.
+OTHER_CLOCK = 86400.0
+
+
 def check_stamp(stamp: float, now: float, max_age: float, max_ahead: float) -> None:
     """Refuse (SceneError) detections stamped too long before ``now`` or after it.
 
@@ -295,13 +299,18 @@ def check_stamp(stamp: float, now: float, max_age: float, max_ahead: float) -> N
         raise SceneError(
             f'detections stamped {stamp!r} cannot be compared with the clock ({now!r})'
         )
+    # Days apart: not a late frame but another clock (wall-clock stamps on a simulation's time,
+    # or the other way round). Say how to stamp them.
+    hint = ('; stamped on another clock than the node\'s? Stamp detections on the node\'s '
+            'clock: the /clock of the simulation (or bag) with use_sim_time true, the system '
+            'clock with it false' if abs(age) > OTHER_CLOCK else '')
     if age > max_age:
         raise SceneError(f'detections stamped {stamp:.3f} s are {age:.3f} s old, beyond '
-                         f'max_detection_age {max_age:g} s')
+                         f'max_detection_age {max_age:g} s{hint}')
     if -age > max_ahead:
         raise SceneError(
             f'detections stamped {stamp:.3f} s are {-age:.3f} s in the future of the clock '
-            f'({now:.3f} s), beyond max_clock_skew {max_ahead:g} s'
+            f'({now:.3f} s), beyond max_clock_skew {max_ahead:g} s{hint}'
         )
 
 
