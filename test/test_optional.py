@@ -4,13 +4,13 @@ The switch is ``IPROMPT_REQUIRE_TEST_DEPS=1`` (:mod:`helpers.optional`), which `
 .ci/run set, so that CI never passes with tests skipped for want of a library.
 """
 
-import ast
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from helpers.imports import imported_modules
 from helpers.optional import REASONS, SWITCH, require
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,17 +69,9 @@ def test_ci_sets_the_switch():
 
 def test_every_test_only_import_goes_through_require():
     """A test importing hypothesis, toppra, ... directly would fail to import, not skip."""
-    unguarded = []
-    for path in sorted((ROOT / 'test').glob('test_*.py')):
-        text = path.read_text()
-        for node in ast.walk(ast.parse(text)):
-            if isinstance(node, ast.Import):
-                names = [alias.name for alias in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module]
-            else:
-                continue
-            for top in {name.split('.')[0] for name in names} & set(REASONS):
-                if f"require('{top}')" not in text:
-                    unguarded.append(f'{path.name}:{node.lineno} {top}')
+    tests = sorted((ROOT / 'test').glob('test_*.py'))
+    unguarded = [f'{name} {top}'
+                 for top, names in imported_modules(tests, ROOT).items() if top in REASONS
+                 for name in sorted(names)
+                 if f"require('{top}')" not in (ROOT / name).read_text()]
     assert not unguarded, unguarded

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers.imports import imported_modules as _imported_modules
 from helpers.setup_py import console_scripts
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,21 +65,8 @@ TEST_SUPPORT = ROOT / 'iprompt_ros' / 'testing'
 
 
 def imported_modules(paths) -> dict[str, set[str]]:
-    """Top-level module -> files importing it (every import, also in functions and try blocks)."""
-    import ast
-
-    found: dict[str, set[str]] = {}
-    for path in paths:
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.Import):
-                names = [alias.name for alias in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module]
-            else:
-                continue
-            for name in names:
-                found.setdefault(name.split('.')[0], set()).add(str(path.relative_to(ROOT)))
-    return found
+    """Top-level module -> files of this package importing it (helpers/imports.py)."""
+    return _imported_modules(paths, ROOT)
 
 
 def declared_dependencies() -> dict[str, set[str]]:
