@@ -64,10 +64,10 @@ def ros_context(ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> Iterator[ob
 
 @pytest.fixture
 def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., object]]:
-    """Start processes (``spawn([argv...])``, a subprocess.Popen) on the test's domain.
+    """Start processes on the test's domain, each a subprocess.Popen.
 
-    All are stopped afterwards. Output goes to a log file per process under the test's tmp_path;
-    its tail is printed.
+    ``spawn([argv...])`` starts one. All are stopped afterwards. Output goes to a log file per
+    process under the test's tmp_path; its tail is printed.
     """
     processes = Processes()
 

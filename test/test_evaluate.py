@@ -95,7 +95,7 @@ def test_quick_evaluation_pushing_beats_no_pushing(ros_env, tmp_path):
 
 
 def _children(domain, name):
-    """PIDs of the node processes ``name`` running on ROS domain ``domain`` (this test's own)."""
+    """List the PIDs of the node processes ``name`` on ROS domain ``domain`` (this test's own)."""
     found = []
     for entry in Path('/proc').iterdir():
         if not entry.name.isdigit():

@@ -45,7 +45,7 @@ def linters() -> str:
 
 
 def ruff(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
-    """Run ruff (pinned in requirements.txt) with this package's ruff.toml."""
+    """Run ruff, pinned in requirements.txt, with this package's ruff.toml."""
     command = [sys.executable, '-m', 'ruff', *args, '--config', str(ROOT / 'ruff.toml'),
                '--no-cache']
     done = subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=60)

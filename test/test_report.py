@@ -30,7 +30,7 @@ PNG = b'\x89PNG\r\n\x1a\n'
 
 @pytest.fixture(scope='module')
 def run(recorded_run) -> Run:
-    """One recorded run (C_IV, Fig. 7b) and its pick reports, plan reports and goal statuses.
+    """One recorded run, of C_IV and Fig. 7b, and its pick reports, plan reports and goal statuses.
 
     The reports and statuses are those seen live; test/conftest.py records the run once for this
     file and test_replay.py.

@@ -49,7 +49,7 @@ def _points(marker: Any) -> np.ndarray:
 
 
 def path_from_markers(markers: Any) -> PlannedPath:
-    """PlannedPath of a recorded ``planned_path`` MarkerArray.
+    """Return the PlannedPath of a recorded ``planned_path`` MarkerArray.
 
     It reads back what iprompt_ros.ros.conversions.path_markers draws.
     """
@@ -78,7 +78,7 @@ def path_from_markers(markers: Any) -> PlannedPath:
 
 
 def path_from_plan(plan: Any, tube_every: int = 4) -> PlannedPath:
-    """PlannedPath of a re-planned :class:`~iprompt_ros.planning.picking.Plan`.
+    """Return the PlannedPath of a re-planned :class:`~iprompt_ros.planning.picking.Plan`.
 
     It is the path as path_markers draws it.
     """

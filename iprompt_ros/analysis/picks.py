@@ -51,7 +51,7 @@ class Pick:
 
     @property
     def scene(self) -> str:
-        """The scene the pick was made in (harvester_sim_node's ``scene``); '' in older bags."""
+        """Scene the pick was made in (harvester_sim_node's ``scene``); '' in older bags."""
         return self.report.scene
 
     @property

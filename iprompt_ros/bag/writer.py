@@ -387,7 +387,7 @@ class BagWriter:
 
     @property
     def not_recorded(self) -> list[NotRecorded]:
-        """What :meth:`refuse` listed, what was lost and what the file refused, with counts."""
+        """All :meth:`refuse` listed, what was lost and what the file refused, with counts."""
         return [dataclasses.replace(entry) for entry in self._refusals()]
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
@@ -488,7 +488,7 @@ class BagWriter:
 
     @contextlib.contextmanager
     def _io(self, action: str) -> Iterator[None]:
-        """OSError (a full disk, a removed directory) as BagError naming the file."""
+        """Re-raise OSError (a full disk, a removed directory) as BagError naming the file."""
         try:
             yield
         except OSError as exc:

@@ -128,7 +128,7 @@ class AllocationSettings:
 
     @property
     def still_gap(self) -> float:
-        """The gap kept from an arm standing idle (m)."""
+        """Gap kept from an arm standing idle (m)."""
         return self.separation if self.still_separation is None else self.still_separation
 
 

@@ -122,7 +122,7 @@ class Schedule:
     # -- membership -----------------------------------------------------------------------------
     @property
     def members(self) -> list[Member]:
-        """The participants, in turn order."""
+        """Participants, in turn order."""
         return sorted((s.member for s in self._members.values()), key=lambda m: m.order)
 
     def join(self, member: Member) -> None:

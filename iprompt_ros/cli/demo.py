@@ -49,7 +49,7 @@ class PickRow:
 
     @property
     def scene(self) -> str:
-        """The scene the simulation had loaded for the pick (the report says it)."""
+        """Scene the simulation had loaded for the pick (the report says it)."""
         return self.report.scene
 
     @property

@@ -38,7 +38,7 @@ class ArmPick:
 
     @property
     def cycle_s(self) -> float:
-        """The time the arm waited for its plan, then the execution (the simulation's clock)."""
+        """Time the arm waited for its plan, then the execution (the simulation's clock)."""
         from iprompt_ros.sim.metrics import cycle_time
 
         return cycle_time(self.answer_s, float(self.report.execution_time))

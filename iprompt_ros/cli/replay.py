@@ -147,7 +147,7 @@ def run_replan(args: argparse.Namespace) -> int:
 # -------------------------------------------------------------------------------------------- play
 
 def playback_qos(topic: TopicInfo, volatile_depth: int = VOLATILE_DEPTH):
-    """QoS of the publisher of a recorded topic.
+    """Return the QoS of the publisher of a recorded topic.
 
     It is reliable and transient local when every recorded publisher offered them (else best effort
     / volatile, which every subscriber matches), keep-last with the largest recorded depth (10 when

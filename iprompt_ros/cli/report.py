@@ -194,7 +194,7 @@ def summary(found: Sequence[Pick]) -> str:
 
 
 def _finite(value: Any) -> Any:
-    """NaN and infinities as None (JSON has neither), through dicts and lists."""
+    """Map NaN and infinities to None (JSON has neither), through dicts and lists."""
     if isinstance(value, dict):
         return {k: _finite(v) for k, v in value.items()}
     if isinstance(value, list):

@@ -37,7 +37,10 @@ def share_dir() -> Path:
 
 
 def config_path(*parts: str) -> Path:
-    """Return a file under ``config/``, e.g. ``config_path('scenes', 'c_iv.yaml')``."""
+    """Return a file under ``config/``.
+
+    E.g. ``config_path('scenes', 'c_iv.yaml')``.
+    """
     return share_dir().joinpath('config', *parts)
 
 

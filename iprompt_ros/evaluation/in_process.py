@@ -100,7 +100,7 @@ class PickEvaluation:
 
     @property
     def contact(self) -> bool:
-        """Some neighbour met the gripper by Table I's criterion."""
+        """Whether some neighbour met the gripper by Table I's criterion."""
         return any(self.table[f].contact for f in self.neighbours if f in self.table)
 
 

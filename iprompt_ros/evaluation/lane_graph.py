@@ -194,7 +194,10 @@ class LaneGraph:
 
     @property
     def synchronous(self) -> bool:
-        """The simulation's clock gives this lane turns (it stands still while the lane acts)."""
+        """Whether the simulation's clock gives this lane turns.
+
+        It stands still while the lane acts.
+        """
         return self.harvester.lockstep.synchronous
 
     def pause(self, seconds: float, what: str) -> None:

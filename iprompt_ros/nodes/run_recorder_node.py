@@ -111,7 +111,7 @@ def offered_qos(endpoint: TopicEndpointInfo) -> dict[str, Any]:
 
 
 def subscription_qos(publishers: list[TopicEndpointInfo], depth: int) -> QoSProfile:
-    """QoS compatible with every publisher (rosbag2's ``adapt_request_to_offers``)."""
+    """Return a QoS compatible with every publisher (rosbag2's ``adapt_request_to_offers``)."""
     reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers)
     latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
     return QoSProfile(

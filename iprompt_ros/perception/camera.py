@@ -111,7 +111,7 @@ class Camera:
 
     @property
     def centre(self) -> tuple[float, float]:
-        """The principal point (px): ``principal``, or the image's centre."""
+        """Principal point (px): ``principal``, or the image's centre."""
         return self.principal or (0.5 * self.width, 0.5 * self.height)
 
     def to_optical(self, points: np.ndarray) -> np.ndarray:

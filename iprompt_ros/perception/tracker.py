@@ -77,7 +77,7 @@ class Track:
 
     @property
     def sigma(self) -> float:
-        """The largest standard deviation of the centre (m)."""
+        """Largest standard deviation of the centre (m)."""
         return float(largest_sigma(self.covariance))
 
 

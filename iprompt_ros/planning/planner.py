@@ -197,7 +197,7 @@ class IProMPPlanner:
 
     def _sip_then(self, scene: Scene, target_id: str, approach_offset: float,
                   build: Callable[[SIPResult], Plan]) -> Plan:
-        """SIP's decisions for ``target_id``, then ``build`` a plan through them.
+        """Take SIP's decisions for ``target_id``, then ``build`` a plan through them.
 
         Near the edge of the workspace a passage (SIP does not ask the kinematics about it) or the
         path through it can leave the arm's reach: then SIP decides again without passages, and

@@ -175,7 +175,7 @@ class ProMP:
 
     # -- basis ------------------------------------------------------------------------------------
     def basis(self, phases: np.ndarray) -> np.ndarray:
-        """Normalised Gaussian basis (Eq. (2)) at ``phases (n,)`` in [0, 1], shape (n, n_basis).
+        """Normalised Gaussian basis, Eq. (2), at ``phases (n,)`` in [0, 1], shape (n, n_basis).
 
         The result is read-only: it is cached, since planners evaluate the same phase grids every
         time.

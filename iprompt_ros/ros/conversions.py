@@ -300,7 +300,7 @@ def _points(array: np.ndarray) -> list[Point]:
 def path_markers(
     plan: Plan, frame_id: str, stamp: Time | None = None, tube_every: int = 4
 ) -> MarkerArray:
-    """RViz / Foxglove markers of the I-ProMP.
+    """Return the RViz / Foxglove markers of the I-ProMP.
 
     They show the mean path, the +-2 sigma tube, the via-points, the pushed poses and the stems.
     The tube is drawn as ellipsoids every ``tube_every`` samples, each 4 sigma across along x, y,

@@ -218,7 +218,7 @@ class Recording:
         return index
 
     def require(self, *roles: str, purpose: str) -> None:
-        """ReplayError naming the missing topics when a role has no topic or no message."""
+        """Raise ReplayError naming the missing topics when a role has no topic or no message."""
         def why(role: str) -> str:
             if role not in self.topics:
                 return f'/{ROLES[role].name}'

@@ -54,7 +54,7 @@ def clash_error(harvester: Harvester, clash: ArmClash) -> GoalError:
 
 
 def refuse_clash(harvester: Harvester, times: np.ndarray, positions: np.ndarray) -> None:
-    """GoalError when a reference comes too near another arm.
+    """Raise GoalError when a reference comes too near another arm.
 
     ``times (n,)`` and ``positions (n, 3)``, against where the other arms stand and the rest of
     their running goals

@@ -51,7 +51,7 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def quaternion_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """URDF's rpy (fixed axes: roll about x, pitch about y, yaw about z) as [x, y, z, w]."""
+    """Map URDF's rpy (fixed axes: roll about x, pitch about y, yaw about z) to [x, y, z, w]."""
     qx = _quaternion_from_axis_angle(np.array([1.0, 0.0, 0.0]), roll)
     qy = _quaternion_from_axis_angle(np.array([0.0, 1.0, 0.0]), pitch)
     qz = _quaternion_from_axis_angle(np.array([0.0, 0.0, 1.0]), yaw)

@@ -288,7 +288,7 @@ class HangingFruits:
 
     @property
     def overlapping_parts(self) -> list[tuple[str, str, str, str]]:
-        """The parts that overlap in the scene pose and do not collide.
+        """Parts that overlap in the scene pose and do not collide.
 
         Each is a pair of parts, e.g. ('n1', 'stem', 'target', 'fruit').
         """

@@ -226,7 +226,7 @@ class GoalGuard:
         self.table_top_z = table_top_z
 
     def distance(self, q: np.ndarray) -> float:
-        """Closest distance (m) of the arm at joints ``q (3,)`` to a table top.
+        """Closest distance, in m, of the arm at joints ``q (3,)`` to a table top.
 
         It is counted up to the clearance; inf when further (or without tables).
         """

@@ -203,12 +203,12 @@ class Harvester:
     # -- picking ----------------------------------------------------------------------------------
     @property
     def busy(self) -> bool:
-        """A pick is under way."""
+        """Whether a pick is under way."""
         return self.phase in (APPROACH, LIFT, CUT)
 
     @property
     def guard(self) -> GoalGuard:
-        """The checks of a goal's reference (tables, efforts), with this world's table tops."""
+        """Guard of a goal's reference (tables, efforts), with this world's table tops."""
         if self._guard is None:
             self._guard = GoalGuard(self.world.sim, self.world.planner)
         self._guard.set_table_top(self.world.table_top_z)

@@ -71,7 +71,7 @@ class Simulation:
 
     @property
     def time(self) -> float:
-        """The simulation's clock (s), monotonic across reloads."""
+        """Clock of the simulation (s), monotonic across reloads."""
         return self.clock_offset + self.world.time
 
     def check_scene(self, value: str, max_fruits: int) -> Scene | None:

@@ -74,7 +74,7 @@ class LoadResult:
 
     @property
     def stale_run(self) -> int:
-        """The most consecutive plans (in publishing order) older than STALENESS_MAX."""
+        """Most consecutive plans (in publishing order) older than STALENESS_MAX."""
         longest = run = 0
         for age in self.staleness:
             run = run + 1 if age > STALENESS_MAX else 0
