@@ -162,7 +162,7 @@ def test_action_server_and_client_exchange_goal(ros_context):
         received['positions'] = [list(p.positions) for p in goal.trajectory.points]
         received['path_tolerance'] = [(t.name, t.position) for t in goal.path_tolerance]
         received['component'] = [(t.joint_name, t.component)
-                                  for t in goal.component_goal_tolerance]
+                                 for t in goal.component_goal_tolerance]
         received['goal_time_tolerance'] = goal.goal_time_tolerance.nanosec
         fb = FollowJointTrajectory.Feedback()
         fb.joint_names = list(goal.trajectory.joint_names)

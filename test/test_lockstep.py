@@ -233,7 +233,7 @@ def test_a_latest_only_topic_keeps_the_newest_and_is_waited_for_by_its_stamp():
     assert inbox.has({'/joint_states': (5, 0.06)})
     assert not inbox.has({'/joint_states': (5, 0.08)})
     assert inbox.missing({'/joint_states': (5, 0.08)}) == ['the message of 0.080 s on '
-                                                          '/joint_states']
+                                                           '/joint_states']
     inbox.take()
     assert taken == [0.06]
 

@@ -81,8 +81,8 @@ def test_the_camera_sees_what_the_scene_holds_and_not_a_fruit_behind_another(har
 
 
 @pytest.mark.parametrize('scene_name', ['c_iii', 'fig7b', 'c_iv'])
-def test_rendering_the_fruits_window_shows_the_detector_what_the_whole_frame_does(harvester,
-                                                                                 scene_name):
+def test_rendering_the_fruits_window_shows_the_detector_what_the_whole_frame_does(
+        harvester, scene_name):
     """Every fruit pixel lies in the window, labelled alike; its detections are the whole's."""
     from iprompt_ros.sim.camera import fruit_window, render
 

@@ -348,7 +348,6 @@ def test_a_clean_stop_keeps_what_arrived_just_before_it(spawn, ros_context, tmp_
     client = Publisher(ros_context)
     process = recorder(spawn, tmp_path, ['/planner_node/plan_report'], queue_depth=10000)
     bag = tmp_path / 'bag'
-    _publisher = client.publishers['/planner_node/plan_report']
     assert client.wait(
         lambda: client.matched('/planner_node/plan_report'), 30.0
     )

@@ -26,7 +26,8 @@ from hypothesis import strategies as st  # noqa: E402
 PARAMS = PlannerParams.default().replace(**{'sip.strategy': 'paper'})
 GEOMETRIC = PlannerParams.default()
 R_G, R_F = PARAMS.gripper.opening_radius, PARAMS.gripper.fruit_radius_max
-I, J = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])  # noqa: E741 (the paper's unit vectors i, j)
+# the paper's unit vectors i, j
+I, J = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])  # noqa: E741
 
 # scene -> pushes in order (fruit, direction name, u_p) and the other decisions (fruit -> action)
 EXPECTED = {

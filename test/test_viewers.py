@@ -259,8 +259,8 @@ def _rviz_qos(block: dict[str, Any]) -> Any:
 # -- the tests ------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize('graph_name', sorted(VIEWERS))
-def test_every_topic_of_the_configs_is_one_the_graph_publishes_and_the_bag_records(graphs,
-                                                                                  graph_name):
+def test_every_topic_of_the_configs_is_one_the_graph_publishes_and_the_bag_records(
+        graphs, graph_name):
     from iprompt_ros.bag.params import RecorderParams
 
     graph = graphs[graph_name]

@@ -61,7 +61,7 @@ METADATA_LIMITS = YamlLimits(max_bytes=16 << 20, max_depth=32, max_aliases=1000,
 QOS_LIMITS = YamlLimits(max_bytes=1 << 20, max_depth=16, max_aliases=100, max_nodes=100_000)
 TYPE_HASH = re.compile(r'^(RIHS01_[0-9a-f]{64})?$')
 COMPRESSION = {None: CompressionType.NONE, '': CompressionType.NONE, 'none': CompressionType.NONE,
-                'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
+               'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 
 # rmw's enum values -> the names rosbag2 writes from metadata version 9 on.
 QOS_NAMES = {

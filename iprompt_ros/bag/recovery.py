@@ -137,7 +137,7 @@ def recover(path: str | os.PathLike, chunk_size: int = DEFAULT_CHUNK_SIZE) -> Re
     if not rewrite:
         metadata_backup = _replace_metadata(directory, None,
                                             bag_metadata(file.name, tally.topics, tally.span,
-                                                                            custom_data))
+                                                         custom_data))
     else:
         workdir = directory / f'.recover-{os.getpid()}-{file.stem}'
         if workdir.exists():

@@ -32,7 +32,7 @@ from iprompt_ros.sim.params import SIM_NODE
 
 #: Every node of the package, by name.
 NODES: dict[str, NodeDeclaration] = {d.node: d for d in (PLANNER_NODE, SIM_NODE, RECORDER_NODE,
-                                                          ALLOCATOR_NODE)}
+                                                         ALLOCATOR_NODE)}
 #: A generated block of a doc: its key, its text.
 BLOCK = re.compile(r'(<!-- parameters: (?P<key>[^>]*?) -->\n)(?P<body>.*?)'
                    r'(<!-- end of parameters -->)', re.DOTALL)
@@ -176,8 +176,8 @@ def config_problems(nodes: Mapping[str, NodeDeclaration] = NODES,
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = ArgumentParser(prog='python -m iprompt_ros.cli.parameter_docs',
-                                     description='Rewrite the parameter tables of docs/*.md from '
-                                                 'the declarations and config/.')
+                            description='Rewrite the parameter tables of docs/*.md from '
+                                        'the declarations and config/.')
     parser.add_argument('--check', action='store_true', help='only say which docs are stale')
     args = parser.parse_args(argv)
     stale = []

@@ -104,7 +104,8 @@ class Worker:
             planner = self._planner(job.setting)
             return evaluate_pick(self._harvester(setting.params), planner, job.scene, job.target,
                                  job.mode, perception=setting.perception, seed=job.seed)
-        except Exception as exc:  # noqa: BLE001 - a pick that cannot be planned or run is a result too
+        # a pick that cannot be planned or run is a result too
+        except Exception as exc:  # noqa: BLE001
             return PickNotRun(job.scene.name, job.target, job.mode, f'{type(exc).__name__}: {exc}')
 
     def _planner(self, setting: int):

@@ -156,14 +156,16 @@ def evaluate_pick(
     harvester.load_scene(scene)
     harvester.reset(planner.kinematics.inverse(start)[0])
     plan: Plan | None = None
-    planned_target, perceive = target_id, None
+    planned_target = target_id
+    perceive: Callable[[float], Scene] | None = None
     if perception is not None:
         detected, planned_target = perceived_scene(perception, harvester.world, scene, target_id,
                                                    seed)
 
-        def perceive(now: float) -> Scene:
+        def look(now: float) -> Scene:
             return perception.look(harvester.world, perception.looked * perception.period + now,
                                    scene.frame_id).to_scene(scene.table_top_z, scene.name)
+        perceive = look
     if mode == 'vertical':
         trajectory, plan_time = (
             _vertical_trajectory(planner, start, detected.fruit(planned_target).position),

@@ -323,7 +323,8 @@ class Lane:
                             self._not_run = self.graph.restart(exc.reason)
                     except (Stopped, SetupError):
                         raise
-                    except Exception as exc:  # noqa: BLE001 - one pick's unexpected failure, not the run's
+                    # one pick's unexpected failure, not the run's
+                    except Exception as exc:  # noqa: BLE001
                         row = self._unpicked(spec, 'error', f'{type(exc).__name__}: {exc}')
                     judge(row)
                 if self.children.dead([RECORDER]) and not self.recorder_lost:

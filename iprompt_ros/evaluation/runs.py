@@ -167,7 +167,8 @@ def run(specs: Sequence[PickSpec], modes: Sequence[str], output: Path, timeout: 
                 with lock:
                     outcome.error = outcome.error or str(exc)
                 stop.set()
-            except Exception as exc:  # noqa: BLE001 - one line, not a traceback; the others stop cleanly
+            # one line, not a traceback; the others stop cleanly
+            except Exception as exc:  # noqa: BLE001
                 with lock:
                     outcome.error = outcome.error or f'{mode}: {type(exc).__name__}: {exc}'
                 stop.set()

@@ -154,7 +154,7 @@ class IProMPPlanner:
         n_basis = mp2_n_basis or pp.mp2_n_basis
         if n_basis not in self._mp2_folded:
             self._mp2_folded[n_basis] = FoldedFit(self._mp2_template(n_basis), self._mp2_phases,
-                                                   self._mp2_interpolation)
+                                                  self._mp2_interpolation)
         lift = np.array([0.0, 0.0, pp.approach_offset])
         end = goal + self._offset_mean
         # (3 control points, 3 dims)

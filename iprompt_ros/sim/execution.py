@@ -497,8 +497,8 @@ class TrajectoryExecutor:
             self.logger.warning(line)
 
 
-def step_arms(executors: list['TrajectoryExecutor'], world) -> tuple[list[ControllerState],
-                                                                      list[str]]:
+def step_arms(executors: list['TrajectoryExecutor'],
+              world) -> tuple[list[ControllerState], list[str]]:
     """One physics step of a world of several arms, each executing through its own executor.
 
     The step runs every arm's control, the physics once, then each arm's sensors and pick, its

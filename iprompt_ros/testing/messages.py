@@ -56,8 +56,8 @@ def to_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def take_joint_states(received: list[bytes]) -> list[tuple[object, np.ndarray, np.ndarray,
-                                                            np.ndarray]]:
+def take_joint_states(
+        received: list[bytes]) -> list[tuple[object, np.ndarray, np.ndarray, np.ndarray]]:
     """Return each JointState in ``received`` with its position, velocity and effort arrays.
 
     Serialised messages, which are taken (the list is emptied).

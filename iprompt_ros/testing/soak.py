@@ -48,9 +48,9 @@ class SoakResult:
         """(RSS bytes, fds) gained from the end of the warm-up to the last pick."""
         rows = self.samples[name]
         base = rows[min(SOAK_WARMUP, len(rows)) - 1]
-        return max(r for r, _ in rows[SOAK_WARMUP - 1 :]) - base[0], max(
-            f for _, f in rows[SOAK_WARMUP - 1 :]
-        ) - base[1]
+        since = SOAK_WARMUP - 1
+        return (max(r for r, _ in rows[since:]) - base[0],
+                max(f for _, f in rows[since:]) - base[1])
 
     def violations(self) -> list[str]:
         out = [] if self.alive else ['a node died']

@@ -236,8 +236,8 @@ def target_index(scene: Scene, target_id: str) -> int:
     return g_index
 
 
-def subsets(scene: Scene, g_index: int, sip: SIPParams, r_g: float
-             ) -> tuple[list[tuple[int, list[float]]], list[int], list[int], list[int]]:
+def subsets(scene: Scene, g_index: int, sip: SIPParams,
+            r_g: float) -> tuple[list[tuple[int, list[float]]], list[int], list[int], list[int]]:
     """C_p (index and offset d, nearest first) and the subsets S_d (lowest first), S_p, S_t."""
     target = scene.positions[g_index]
     found = [i for i in scene.neighbours(target, sip.cluster_radius) if i != g_index]
