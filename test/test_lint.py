@@ -88,7 +88,9 @@ def test_the_configuration_catches_what_ament_would(tmp_path, monkeypatch, capsy
     if linters() == 'ament':
         rc, errors, pep257_rc = ament([str(sample)], tmp_path, monkeypatch)
         assert rc == 1 and pep257_rc == 1, errors
-        found = '\n'.join(errors) + capsys.readouterr().out
+        # ament_pep257 prints its findings to stderr
+        captured = capsys.readouterr()
+        found = '\n'.join(errors) + captured.out + captured.err
         for code in ('E501', 'F401', 'D205'):
             assert code in found, (code, found)
         return
