@@ -21,7 +21,7 @@ from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
 from helpers.planner import CAMERA, Client, fig7b_detections, in_camera  # noqa: E402
 from iprompt_msgs.msg import Neighbour, PlanReport, ViaPoint  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
-from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.action import ActionServer  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
@@ -222,7 +222,10 @@ def set_parameter(client: Client, name: str, value: ParameterValue):
 def test_parameters_are_validated_at_run_time(planner):
     client, _, _ = planner
     ripe, unripe, _ = fig7b_detections()
-    double = lambda v: ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)  # noqa: E731
+
+    def double(v):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)
+
     refused = set_parameter(client, 'promp.switch_time', double(1.5))       # outside (0, T)
     assert not refused.successful and 'switch_time' in refused.reason
     # below its declared range
@@ -418,7 +421,10 @@ def test_a_use_sim_time_flip_during_a_pick_leaves_the_next_pick_on_the_detection
         assert answer.success, answer.message
         assert frames(30, lambda: controller.held), 'the goal never came'
         # the pick runs; the clock is switched to the wall clock, the pick ends, and back
-        boolean = lambda v: ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=v)  # noqa: E731
+
+        def boolean(v):
+            return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=v)
+
         assert set_parameter(client, 'use_sim_time', boolean(False)).successful
         controller.held.pop().execute()
         assert frames(30, lambda: 'pick of ripe_0: SUCCESSFUL' in log.read_text()), \

@@ -46,7 +46,7 @@ class PickEnd:
 
     @property
     def cut(self) -> bool:
-        """The gripper (or, without one, the controller) says the fruit was picked."""
+        """Whether the gripper (or, without one, the controller) says the fruit was picked."""
         return self.error_code == SUCCESSFUL
 
 

@@ -292,7 +292,7 @@ class HarvesterSimNode(Node):
 
     @property
     def synchronous(self) -> bool:
-        """The clock waits for its participants' turns (real_time_factor 0 and sync.enabled)."""
+        """Whether the clock waits for the participants' turns (real_time_factor 0, sync on)."""
         return self.free_running and self.turns.enabled
 
     def settle(self) -> int:
@@ -541,7 +541,8 @@ def simulate(node: HarvesterSimNode) -> None:
                     executor.spin_once(timeout_sec=0.05)
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
-            except Exception as exc:  # noqa: BLE001 - a failing callback must not end the simulation
+            # a failing callback must not end the simulation
+            except Exception as exc:  # noqa: BLE001
                 node.get_logger().error(
                     f'callback failed, still serving: {type(exc).__name__}: {exc}'
                 )

@@ -84,7 +84,7 @@ from iprompt_ros.behaviour.closed_loop import ClosedLoop
 from iprompt_ros.behaviour.pick_outcome import NO_PLAN, REFUSED
 from iprompt_ros.behaviour.pick_sequence import PickSequence
 from iprompt_ros.behaviour.plan_checks import (build_planner, check_quality, plan_budget,
-                                              reference_scenes)
+                                               reference_scenes)
 from iprompt_ros.config.params import PLANNER_NODE, PlannerParams
 from iprompt_ros.errors import IPrompError
 from iprompt_ros.perception.pairing import FramePairer
@@ -239,7 +239,7 @@ class PlannerNode(Node):
 
     @property
     def counters(self) -> dict[str, int]:
-        """The counters every plan report carries (PlanReport fields of the same names)."""
+        """Return the counters every plan report carries (PlanReport fields of the same names)."""
         return {
             'callback_errors': self.callback_errors,
             'detections_refused': self.rejected,

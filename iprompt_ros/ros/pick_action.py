@@ -94,7 +94,7 @@ class PickActions:
     # -- what the node tells ----------------------------------------------------------------------
     @property
     def active(self) -> bool:
-        """A goal runs whose picks the node is to report (started, not ended)."""
+        """Whether a goal runs whose picks the node is to report (started, not ended)."""
         return self._goal is not None and self._goal.running and self._goal.result is None
 
     def began(self, target: str, now: float, plan_stamp: Any) -> None:

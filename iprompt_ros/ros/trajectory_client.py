@@ -87,7 +87,7 @@ class TrajectoryClient:
 
     @property
     def running(self) -> str | None:
-        """The target of the goal that runs, None when none does."""
+        """Return the target of the goal that runs, None when none does."""
         return self._live
 
     def server_is_ready(self) -> bool:
