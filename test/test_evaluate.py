@@ -155,7 +155,8 @@ def test_a_node_that_dies_fails_one_pick_and_the_run_goes_on(ros_env, ros_domain
     died = [r for r in rows if r['outcome'] == 'node_died']
     assert len(died) == 1 and 'harvester_sim_node exited with code -9' in died[0]['reason'], rows
     after = rows[rows.index(died[0]) + 1:]
-    assert after and all(r['outcome'] in ('cut', 'not_detected', 'escaped') for r in after), rows
+    assert after and all(r['outcome'] in ('cut', 'not_detected', 'escaped') for r in after), [
+        (r['scene'], r['outcome'], r['reason']) for r in rows]
     assert (output / 'logs' / 'vertical' / 'harvester_sim_node.2.log').is_file()  # restarted
     assert (
         _children(ros_domain, 'harvester_sim_node') == []

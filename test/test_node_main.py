@@ -102,3 +102,24 @@ def test_a_signal_while_the_node_is_still_being_built_ends_it_with_0(spawn, ros_
         probe.destroy_node()
     process.send_signal(sig)
     assert process.wait(timeout=20.0) == 0, signal.Signals(sig).name
+
+
+def test_a_shutdown_that_races_the_signal_handler_is_no_error(monkeypatch):
+    """rclpy.try_shutdown checks, then shuts down: the signal handler can shut down in between.
+
+    It then raised RCLError "rcl_shutdown already called" and the node exited 1 (a clean-clone
+    run, SIGINT while the node was being built).
+    """
+    import rclpy
+
+    from iprompt_ros.ros import node_main
+
+    def raced() -> None:
+        raise RuntimeError('failed to shutdown: rcl_shutdown already called on the given context')
+
+    monkeypatch.setattr(rclpy, 'try_shutdown', raced)
+    monkeypatch.setattr(rclpy, 'ok', lambda: False)
+    node_main._shutdown()                               # shut down meanwhile: nothing to do
+    monkeypatch.setattr(rclpy, 'ok', lambda: True)
+    with pytest.raises(RuntimeError):                   # still up: a real failure
+        node_main._shutdown()

@@ -17,6 +17,20 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 
+def _shutdown() -> None:
+    """Shut rclpy down unless it is already; rclpy's signal handler may do it at the same time.
+
+    ``rclpy.try_shutdown`` checks, then shuts down: a SIGINT between the two (its handler shuts the
+    context down too) made it raise RCLError "rcl_shutdown already called", and the node exit 1
+    instead of 0 (a clean-clone run, a signal while the node was being built).
+    """
+    try:
+        rclpy.try_shutdown()
+    except RuntimeError:        # RCLError: the context was shut down meanwhile
+        if rclpy.ok():
+            raise
+
+
 def run_node(name: str, make: Callable[[], Node], refused: tuple[type[BaseException], ...],
              args: list[str] | None = None, exit_code: int = 2,
              spin: Callable[[Node], None] = rclpy.spin) -> int:
@@ -32,7 +46,7 @@ def run_node(name: str, make: Callable[[], Node], refused: tuple[type[BaseExcept
             node = make()
         except refused as exc:
             print(f'{name}: cannot start: {exc}', file=sys.stderr)
-            rclpy.try_shutdown()
+            _shutdown()
             return exit_code
         except Exception:
             # rclpy's signal handlers shut the context down under make(): whatever make() called
@@ -44,7 +58,7 @@ def run_node(name: str, make: Callable[[], Node], refused: tuple[type[BaseExcept
         # A signal while the node is still being built (it shows in the graph from its first
         # line on; harvester_sim_node then loads its world): it ends as a running node ends. The
         # outer block also takes a KeyboardInterrupt that lands in the handler above.
-        rclpy.try_shutdown()
+        _shutdown()
         return 0
     try:
         spin(node)
@@ -57,5 +71,5 @@ def run_node(name: str, make: Callable[[], Node], refused: tuple[type[BaseExcept
             raise
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        _shutdown()
     return 0
