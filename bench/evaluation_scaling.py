@@ -29,11 +29,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from iprompt_ros.config.params import PlannerParams  # noqa: E402
 from iprompt_ros.evaluation.engines import PickJob, Setting, run_jobs  # noqa: E402
-from iprompt_ros.evaluation.results import row_from_evaluation  # noqa: E402
+from iprompt_ros.evaluation.results import WALL_CLOCK_FIELDS, row_from_evaluation  # noqa: E402
 from iprompt_ros.planning.clusters import cluster_set  # noqa: E402
 
 RUNS = (('local', 2), ('ray', 1), ('ray', 2), ('local', 1))
-WALL_CLOCK = ('plan_time_s', 'cycle_s')
 
 
 def _jobs(count: int) -> list[PickJob]:
@@ -57,7 +56,7 @@ def _measure(engine: str, workers: int, jobs: list[PickJob]) -> dict:
         arrivals.append(time.perf_counter())
         row = row_from_evaluation(PickSpec(job.scene.name, job.scene.name, job.scene, job.target),
                                   result)
-        results[job.index] = {k: v for k, v in row.csv_row().items() if k not in WALL_CLOCK}
+        results[job.index] = {k: v for k, v in row.csv_row().items() if k not in WALL_CLOCK_FIELDS}
 
     began = time.perf_counter()
     stats = run_jobs(engine, jobs, [Setting(PlannerParams.default())], workers, on_result)

@@ -16,7 +16,7 @@ from helpers.optional import require
 
 from iprompt_ros.cli import evaluate
 from iprompt_ros.evaluation.journal import JOURNAL, read_journal
-from iprompt_ros.evaluation.results import read_csv
+from iprompt_ros.evaluation.results import WALL_CLOCK_FIELDS, read_csv
 
 require('ray')
 
@@ -24,15 +24,13 @@ ROOT = Path(__file__).resolve().parents[1]
 #: 6 held-out clusters, one per kind, in two modes: 12 picks.
 SAMPLE = ['--in-process', '--clusters', 'held_out:6', '--scenes', '', '--modes', 'iprompt,no_push',
           '--no-progress']
-#: Columns that are wall-clock figures: the only ones allowed to differ between engines.
-WALL_CLOCK = ('plan_time_s', 'cycle_s')
 RAY_TASK = b'ray::evaluate_pick_task'
 
 
 def _comparable(path: Path) -> list[tuple]:
     rows = read_csv(path)
     assert rows
-    return [tuple((k, v) for k, v in vars(r).items() if k not in WALL_CLOCK) for r in rows]
+    return [tuple((k, v) for k, v in vars(r).items() if k not in WALL_CLOCK_FIELDS) for r in rows]
 
 
 def _start(args, env=None, **kwargs) -> subprocess.Popen:

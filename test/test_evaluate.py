@@ -18,8 +18,8 @@ from iprompt_ros import evaluation
 from iprompt_ros.bag import bag_info
 from iprompt_ros.cli import evaluate
 from iprompt_ros.evaluation import picks
-from iprompt_ros.evaluation.results import (HARNESS_FAILURES, OCCLUDED, PickRow, judge,
-                                            row_from_reports, summary_table)
+from iprompt_ros.evaluation.results import (HARNESS_FAILURES, OCCLUDED, WALL_CLOCK_FIELDS, PickRow,
+                                            judge, row_from_reports, summary_table)
 from iprompt_ros.graph import spin_until
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -477,10 +477,9 @@ def test_over_ros_the_planner_is_told_what_the_camera_sees(ros_env, tmp_path):
             process.kill()
             process.wait()
     assert again.returncode == 0, again.stdout + again.stderr
-    wall = ('plan_time_s', 'cycle_s')
-    assert [{k: v for k, v in r.items() if k not in wall}
+    assert [{k: v for k, v in r.items() if k not in WALL_CLOCK_FIELDS}
             for r in _rows(tmp_path / 'again' / 'results.csv')] == [
-        {k: v for k, v in r.items() if k not in wall} for r in rows]
+        {k: v for k, v in r.items() if k not in WALL_CLOCK_FIELDS} for r in rows]
     planner_log = (output / 'logs' / 'iprompt' / 'planner_node.log').read_text()
     sim_log = (output / 'logs' / 'iprompt' / 'harvester_sim_node.log').read_text()
     # the graph ran as asked: the node's camera model, its Detection3DArray through the

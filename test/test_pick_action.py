@@ -33,7 +33,7 @@ ASK_AGAIN = ('no detections yet', 'no detections stamped after', 'no detections 
 class Picker:
     """The test's ~/pick client: goals, their feedback and results."""
 
-    def __init__(self, node, executor, spin_until) -> None:
+    def __init__(self, node, spin_until) -> None:
         self.node, self.spin_until = node, spin_until
         self.client = ActionClient(node, Pick, '/planner_node/pick')
         self.feedback: dict[int, list] = {}
@@ -92,7 +92,7 @@ def test_refused_canceled_preempted_and_successful_picks_over_the_action(harness
     planner = harness.start('planner_node', node_argv(
         PLANNER, use_sim_time=True, detections_reliability='reliable',
         plan_on_detections=False))
-    picker = Picker(harness.node, harness.executor, harness.spin_until)
+    picker = Picker(harness.node, harness.spin_until)
 
     # refused, with the reason: a fruit the detections do not have
     _, refused = picker.pick(target='no_such_fruit')
@@ -154,7 +154,7 @@ def test_a_finished_trajectory_the_gripper_reports_missed_is_no_pick(spawn, ros_
     client = Client(ros_context)
     controller = FinishingController(client.node)
     gripper = client.node.create_publisher(GripperReport, 'gripper/report', 10)
-    picker = Picker(client.node, client.executor, client.wait)
+    picker = Picker(client.node, client.wait)
     ripe, unripe, _ = fig7b_detections()
     try:
         client.wait_for_planner()

@@ -18,10 +18,7 @@ from dataclasses import dataclass
 # Pick.Result.error_code (interfaces/iprompt_msgs/action/Pick.action)
 SUCCESSFUL, REFUSED, NO_PLAN, CONTROLLER_FAILED, MISSED, GRIPPER_SILENT, CANCELED, PREEMPTED = \
     range(8)
-ERROR_NAMES = {SUCCESSFUL: 'SUCCESSFUL', REFUSED: 'REFUSED', NO_PLAN: 'NO_PLAN',
-               CONTROLLER_FAILED: 'CONTROLLER_FAILED', MISSED: 'MISSED',
-               GRIPPER_SILENT: 'GRIPPER_SILENT', CANCELED: 'CANCELED', PREEMPTED: 'PREEMPTED'}
-#: GripperReport.outcome of a fruit cut into the punnet
+#: GripperReport.OUTCOME_CUT (this module imports no ROS): a fruit cut into the punnet
 CUT = 'cut'
 #: Reports kept: a pick takes the first one after its start, and picks take seconds.
 KEPT_REPORTS = 32

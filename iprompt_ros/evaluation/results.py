@@ -23,6 +23,8 @@ from iprompt_ros.sim.metrics import cycle_time, picks_per_hour
 OCCLUDED = ('c_iv', 'c_vi', 'fig7a', 'fig7b', 'fig7c')
 #: Outcomes that say the harness, not the approach, failed: they make the exit status 3.
 HARNESS_FAILURES = ('timeout', 'node_died', 'not_run', 'error')
+#: The columns measured on the wall clock: the only ones two runs of one command may differ in.
+WALL_CLOCK_FIELDS = ('plan_time_s', 'cycle_s')
 CSV_FIELDS = (
     'scene',
     'kind',

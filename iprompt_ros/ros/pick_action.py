@@ -33,6 +33,7 @@ from rclpy.task import Future
 from iprompt_ros.behaviour.pick_outcome import (CANCELED, CONTROLLER_FAILED, PREEMPTED,
                                                 SUCCESSFUL, GripperEvent, GripperReports,
                                                 PickEnd, pick_end)
+from iprompt_ros.ros.conversions import to_seconds
 
 
 @dataclass
@@ -55,6 +56,11 @@ class _Goal:
     running: bool = True               # the node may still start picks for it
     result: tuple[int, str] | None = None     # set once: how it ended (code, message)
     replans: int = 0
+
+    @property
+    def picked(self) -> int:
+        """Return how many picks of this goal ended cut."""
+        return sum(a.end is not None and a.end.cut for a in self.attempts)
 
 
 class PickActions:
@@ -166,7 +172,7 @@ class PickActions:
         if goal.running or pending:
             return
         ends = [a.end for a in goal.attempts]
-        picked = sum(e.cut for e in ends)
+        picked = goal.picked
         failed = next((e for e in ends if not e.cut), None)
         if not goal.all:
             end = ends[-1]
@@ -189,9 +195,7 @@ class PickActions:
     def _feedback(self, phase: str, target: str, plan_stamp: Any) -> None:
         goal = self._goal
         feedback = Pick.Feedback(phase=phase, target=target, replans=goal.replans,
-                                 attempted=len(goal.attempts),
-                                 picked=sum(a.end is not None and a.end.cut
-                                            for a in goal.attempts))
+                                 attempted=len(goal.attempts), picked=goal.picked)
         if plan_stamp is not None:
             feedback.plan_stamp = plan_stamp
         goal.handle.publish_feedback(feedback)
@@ -229,14 +233,13 @@ class PickActions:
         if handle.is_cancel_requested and code in (CONTROLLER_FAILED, CANCELED):
             code = CANCELED
             message = f'canceled: {message}'
-        ends = [a.end for a in goal.attempts if a.end is not None]
         last = goal.attempts[-1] if goal.attempts else None
         result = Pick.Result(error_code=code, message=message,
                              target=last.target if last is not None else '',
                              gripper_outcome=(last.end.gripper_outcome
                                               if last is not None and last.end is not None
                                               else ''),
-                             attempted=len(goal.attempts), picked=sum(e.cut for e in ends))
+                             attempted=len(goal.attempts), picked=goal.picked)
         if not handle.is_active:
             return result
         if code == SUCCESSFUL:
@@ -250,5 +253,4 @@ class PickActions:
 
 def gripper_event(message: Any) -> GripperEvent:
     """Return a GripperReport as a :class:`GripperEvent` (its stamp in s)."""
-    stamp = message.header.stamp
-    return GripperEvent(stamp.sec + stamp.nanosec * 1e-9, message.outcome, message.message)
+    return GripperEvent(to_seconds(message.header.stamp), message.outcome, message.message)

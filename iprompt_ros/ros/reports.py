@@ -259,9 +259,15 @@ def harvester_pick_report(harvester: Harvester, result: PickResult, *, stamp: Ti
                        contact_radius=gripper.opening_radius + gripper.fruit_radius_max)
 
 
-#: PickReport.outcome -> GripperReport.outcome: what a gripper can tell of a pick
-GRIPPER_OUTCOMES = {'cut': 'cut', 'not_detected': 'missed', 'escaped': 'missed',
-                    'aborted': 'aborted'}
+#: PickReport.outcome -> what a gripper can tell of the pick: GripperReport's outcome, in words
+GRIPPER_OUTCOMES = {
+    PickReport.OUTCOME_CUT: (GripperReport.OUTCOME_CUT,
+                             'a fruit was swallowed and cut into the punnet'),
+    PickReport.OUTCOME_NOT_DETECTED: (GripperReport.OUTCOME_MISSED, 'no fruit entered the funnel'),
+    PickReport.OUTCOME_ESCAPED: (GripperReport.OUTCOME_MISSED,
+                                 'the fruit left the funnel before the cut'),
+    PickReport.OUTCOME_ABORTED: (GripperReport.OUTCOME_ABORTED, 'the arm stopped before the cut'),
+}
 
 
 def gripper_report(result: PickResult, *, stamp: Time, punnet_count: int) -> GripperReport:
@@ -270,11 +276,8 @@ def gripper_report(result: PickResult, *, stamp: Time, punnet_count: int) -> Gri
     Only what its sensors and cutter know: cut, missed or aborted, the fruit when one was cut, and
     the punnet's count; the displacements and Table I stay in the simulation's PickReport.
     """
-    outcome = GRIPPER_OUTCOMES.get(result.outcome, 'missed')
-    words = {'cut': 'a fruit was swallowed and cut into the punnet',
-             'not_detected': 'no fruit entered the funnel',
-             'escaped': 'the fruit left the funnel before the cut',
-             'aborted': 'the arm stopped before the cut'}.get(result.outcome, result.outcome)
+    outcome, words = GRIPPER_OUTCOMES.get(result.outcome,
+                                          (GripperReport.OUTCOME_MISSED, result.outcome))
     return GripperReport(header=Header(stamp=stamp), outcome=outcome, message=words,
                          fruit_id=(result.target_id or '') if result.success else '',
                          punnet_count=int(punnet_count))

@@ -160,13 +160,12 @@ class TrajectoryClient:
         ok, words = verdict(response.status, response.result.error_code,
                             response.result.error_string)
         text = f'pick of {self._live}: {words}'
-        self.last_end = words
         # One call site per severity: rclpy refuses a logging line that changes its severity.
         if ok:
             self._node.get_logger().info(text)
         else:
             self._node.get_logger().error(text)
-        self._end(ok)
+        self._end(ok, words)
 
     def _watchdog(self) -> None:
         """Fail a goal whose controller has gone silent."""
@@ -174,12 +173,10 @@ class TrajectoryClient:
             return
         silent = time.monotonic() - self._heard
         if silent > self._timeout():
-            self._node.get_logger().error(
-                f'pick of {self._live}: CONTROLLER_LOST no word from {self.action_name} for '
-                f'{silent:.1f} s'
-            )
+            words = f'CONTROLLER_LOST no word from {self.action_name} for {silent:.1f} s'
+            self._node.get_logger().error(f'pick of {self._live}: {words}')
             self.lost += 1
-            self._end(False, f'CONTROLLER_LOST no word from {self.action_name} for {silent:.1f} s')
+            self._end(False, words)
 
     def cancel(self) -> None:
         """Cancel the goal that runs: the controller holds the arm, and its result ends it."""
@@ -191,9 +188,8 @@ class TrajectoryClient:
         self._cancel_on_accept = False
         self._handle.cancel_goal_async()
 
-    def _end(self, ok: bool, words: str | None = None) -> None:
-        if words is not None:
-            self.last_end = words
+    def _end(self, ok: bool, words: str) -> None:
+        self.last_end = words
         self._live, self._handle, self._current = None, None, None
         self._cancel_on_accept = False
         self._on_done(ok)
